@@ -1,0 +1,1 @@
+"""Mechanical models of the paper: planar two-link arm, four-DOF arm, planar paths."""

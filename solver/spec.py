@@ -1,0 +1,288 @@
+"""The JSON problem spec (DESIGN.md section 3), validated by pydantic.
+
+The same spec is read by ``armopt solve`` and by ``POST /v1/jobs``. Unknown fields are
+rejected and every number is range-checked, so that a bad spec fails at the boundary with
+the field named, never inside the solver.
+
+Example
+-------
+>>> spec = ProblemSpec.model_validate({
+...     "model": {"type": "planar2", "l1": 0.30, "l2": 0.32},
+...     "cost": {"type": "msd", "m": 3},
+...     "duration": 1.0,
+...     "boundary": {"type": "discrete",
+...                  "start": {"q": [0.0, 0.5235987755982988]},
+...                  "end": {"q": [2.0943951023931953, 1.0471975511965976]}}})
+>>> spec.cost.m
+3
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+__all__ = [
+    "ProblemSpec",
+    "SolverOptions",
+    "OutputOptions",
+    "canonical_json",
+    "spec_hash",
+    "LIMITS",
+]
+
+#: Hard limits on the sizes a spec may ask for (service and CLI alike).
+LIMITS = {
+    "order_max": 80,
+    "intervals": 400,
+    "coordinates": 8,
+    "duration": 100.0,
+    "samples": 20001,
+    "msd_m": 6,
+}
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+Length = Annotated[float, Field(gt=0, le=5.0, allow_inf_nan=False, description="metres")]
+Mass = Annotated[float, Field(gt=0, le=100.0, allow_inf_nan=False, description="kg")]
+Inertia = Annotated[float, Field(gt=0, le=10.0, allow_inf_nan=False, description="kg m^2")]
+Angle = Annotated[float, Field(ge=-100.0, le=100.0, allow_inf_nan=False, description="rad")]
+Vector = Annotated[list[Finite], Field(min_length=1, max_length=LIMITS["coordinates"])]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# --- models ---------------------------------------------------------------------------
+
+
+class Planar2Spec(_Strict):
+    """Two-link planar arm (Fig. 5). Defaults: Table 2 (Nakano et al. 1999)."""
+
+    type: Literal["planar2"]
+    l1: Length = 0.345
+    l2: Length = 0.30
+    m1: Mass = 1.50
+    m2: Mass = 1.11
+    r1: Length = 0.11
+    r2: Length = 0.17
+    I1: Inertia = 0.029
+    I2: Inertia = 0.047
+
+
+class Arm4Spec(_Strict):
+    """Four-DOF arm (Fig. 14, eqs 87-95). Defaults: Table 6."""
+
+    type: Literal["arm4"]
+    l1: Length = 0.30
+    l2: Length = 0.32
+    m1: Mass = 2.185
+    m2: Mass = 1.64
+    r1: Length = 0.15
+    r2: Length = 0.16
+    I1x: Inertia = 0.0983
+    I1z: Inertia = 0.0164
+    I2x: Inertia = 0.0840
+    I2z: Inertia = 0.0140
+
+
+class PathSpec(_Strict):
+    """Hand constrained to a planar shape, one coordinate: the rotation angle phi.
+
+    ``ellipse``: semi-major axis ``a`` and squared eccentricity ``eps = 1 - b^2/a^2``
+    (eqs 76-79); ``cloverleaf``: size ``a`` (eqs 85-86).
+    """
+
+    type: Literal["path"]
+    shape: Literal["ellipse", "cloverleaf"]
+    a: Length = 0.15
+    eps: Annotated[float, Field(ge=0.0, lt=1.0, allow_inf_nan=False)] = 0.0
+
+    @model_validator(mode="after")
+    def _eps_only_for_ellipse(self) -> "PathSpec":
+        if self.shape == "cloverleaf" and self.eps != 0.0:
+            raise ValueError("eps applies to the ellipse only")
+        return self
+
+
+ModelSpec = Annotated[Union[Planar2Spec, Arm4Spec, PathSpec], Field(discriminator="type")]
+
+
+# --- costs ----------------------------------------------------------------------------
+
+
+class MsdSpec(_Strict):
+    """Mean-squared m-th derivative of the hand (eq. 47); m = 3 is minimum jerk."""
+
+    type: Literal["msd"]
+    m: Annotated[int, Field(ge=1, le=LIMITS["msd_m"])] = 3
+
+
+class Viscosity(_Strict):
+    """Joint viscosity matrix B (eq. 64), kg m^2/s."""
+
+    b11: Annotated[float, Field(ge=0, le=100, allow_inf_nan=False)]
+    b12: Annotated[float, Field(ge=-100, le=100, allow_inf_nan=False)]
+    b22: Annotated[float, Field(ge=0, le=100, allow_inf_nan=False)]
+
+
+class MctcSpec(_Strict):
+    """Minimum commanded torque change (eq. 59); viscosity defaults eqs 70-71."""
+
+    type: Literal["mctc"]
+    plane: Literal["horizontal", "vertical"] = "horizontal"
+    viscosity: Viscosity | None = None
+    g: Annotated[float, Field(ge=0, le=100, allow_inf_nan=False)] = 9.81
+
+
+class PathJerkSpec(_Strict):
+    """Squared jerk of the hand along a path model (eqs 75, 80)."""
+
+    type: Literal["path_jerk"]
+
+
+class GeodesicSpec(_Strict):
+    """Kinetic-energy geodesic (eq. 97) plus ``gravity_weight`` times potential (eq. 103)."""
+
+    type: Literal["geodesic"]
+    gravity_weight: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 0.0
+    g: Annotated[float, Field(ge=0, le=100, allow_inf_nan=False)] = 9.81
+
+
+CostSpec = Annotated[
+    Union[MsdSpec, MctcSpec, PathJerkSpec, GeodesicSpec], Field(discriminator="type")
+]
+
+
+# --- boundary -------------------------------------------------------------------------
+
+
+class EndpointSpec(_Strict):
+    """One end of a movement: joint values ``q`` (and derivatives) or a hand position.
+
+    ``dq``, ``ddq``, ``dddq`` are the first three time derivatives (rad/s, rad/s^2, ...),
+    zero when omitted; further derivatives are zero.
+    """
+
+    q: Vector | None = None
+    dq: Vector | None = None
+    ddq: Vector | None = None
+    dddq: Vector | None = None
+    hand: Annotated[list[Finite], Field(min_length=2, max_length=3)] | None = None
+
+    @model_validator(mode="after")
+    def _one_of(self) -> "EndpointSpec":
+        if (self.q is None) == (self.hand is None):
+            raise ValueError("give exactly one of 'q' (joint values) or 'hand' (hand position)")
+        if self.hand is not None and any(
+            v is not None for v in (self.dq, self.ddq, self.dddq)
+        ):
+            raise ValueError("derivatives can only be given with 'q'; a hand target is at rest")
+        lengths = {len(v) for v in (self.q, self.dq, self.ddq, self.dddq) if v is not None}
+        if len(lengths) > 1:
+            raise ValueError("q, dq, ddq, dddq must have the same length")
+        return self
+
+
+class RedundancySpec(_Strict):
+    """Redundancy resolution at a hand target of the 4-DOF arm (sec. 2.7.1).
+
+    The humeral-rotation limits zeta_ext, zeta_int (eq. 114) are constants here (the paper's
+    experimental functions of Wang et al. 1998 are not given); defaults -pi/2 and +pi/2.
+    """
+
+    alpha_points: Annotated[int, Field(ge=4, le=720)] = 36
+    refine: Annotated[int, Field(ge=0, le=10)] = 3
+    zeta_ext: Angle = -1.5707963267948966
+    zeta_int: Angle = 1.5707963267948966
+
+
+class DiscreteBoundarySpec(_Strict):
+    """Point-to-point boundary conditions (eq. 3)."""
+
+    type: Literal["discrete"]
+    start: EndpointSpec
+    end: EndpointSpec
+    redundancy: RedundancySpec | None = None
+
+
+class RhythmicBoundarySpec(_Strict):
+    """``q(0) = start.q``, ``q(T) = end.q``, periodic derivatives (eq. 4)."""
+
+    type: Literal["rhythmic"]
+    start: EndpointSpec
+    end: EndpointSpec
+
+
+class PeriodicBoundarySpec(_Strict):
+    """Closed periodic movement: rhythmic with ``end = start``."""
+
+    type: Literal["periodic"]
+    start: EndpointSpec
+
+
+BoundarySpec = Annotated[
+    Union[DiscreteBoundarySpec, RhythmicBoundarySpec, PeriodicBoundarySpec],
+    Field(discriminator="type"),
+]
+
+
+# --- options --------------------------------------------------------------------------
+
+
+class SolverOptions(_Strict):
+    """Knobs of the hybrid method (Fig. 1). All have defaults that work for the paper's cases."""
+
+    order_max: Annotated[int, Field(ge=1, le=LIMITS["order_max"])] = 20
+    order_step: Annotated[int, Field(ge=1, le=LIMITS["order_max"])] = 1
+    intervals: Annotated[int, Field(ge=2, le=LIMITS["intervals"])] = 100
+    substeps: Annotated[int, Field(ge=1, le=16)] = 1
+    tol: Annotated[float, Field(ge=1e-15, le=1e-2)] = 1e-10
+    newton_max_iter: Annotated[int, Field(ge=1, le=200)] = 30
+    bfgs_max_iter: Annotated[int, Field(ge=1, le=100000)] = 2000
+    quadrature_points: Annotated[int, Field(ge=16, le=4000)] | None = None
+    seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0
+    shooting: bool = True
+    time_limit: Annotated[float, Field(gt=0, le=86400)] | None = None
+
+
+class OutputOptions(_Strict):
+    """What the result carries: ``samples`` trajectory points on [0, T] (both ends
+    included) and the projection ``order`` of the coefficient vectors."""
+
+    samples: Annotated[int, Field(ge=2, le=LIMITS["samples"])] = 101
+    order: Annotated[int, Field(ge=0, le=LIMITS["order_max"])] = 10
+
+
+class ProblemSpec(_Strict):
+    """A complete problem: model, cost, duration, boundary conditions, options."""
+
+    label: Annotated[str, Field(max_length=200)] = ""
+    model: ModelSpec
+    cost: CostSpec
+    duration: Annotated[float, Field(gt=0, le=LIMITS["duration"], allow_inf_nan=False)] = 1.0
+    boundary: BoundarySpec
+    solver: SolverOptions = SolverOptions()
+    output: OutputOptions = OutputOptions()
+
+
+def canonical_json(spec: ProblemSpec | dict[str, Any]) -> str:
+    """Canonical JSON of a spec: defaults filled in, keys sorted, no whitespace.
+
+    Two specs that mean the same problem have the same canonical JSON; the ``label``
+    is excluded, since it names a problem rather than defining it.
+    """
+    if not isinstance(spec, ProblemSpec):
+        spec = ProblemSpec.model_validate(spec)
+    data = spec.model_dump(mode="json", exclude={"label"})
+    return json.dumps(data, sort_keys=True, separators=(",", ":"))
+
+
+def spec_hash(spec: ProblemSpec | dict[str, Any], version: str) -> str:
+    """SHA-256 of the canonical JSON and the solver version (for result reuse)."""
+    text = canonical_json(spec) + "\n" + version
+    return hashlib.sha256(text.encode()).hexdigest()
