@@ -92,7 +92,8 @@ def test_planar_coriolis_is_the_christoffel_form(spec, rng):
         ),
     )
     ref = sp.lambdify([q, dq], christoffel)
-    mdot = sp.lambdify([q, dq], sp.Matrix(2, 2, lambda i, j: sum(sp.diff(M[i, j], x) * v for x, v in zip(q, dq))))
+    Mdot = sp.Matrix(2, 2, lambda i, j: sum(sp.diff(M[i, j], x) * v for x, v in zip(q, dq)))
+    mdot = sp.lambdify([q, dq], Mdot)
     Q, DQ = rng.uniform(-3, 3, (2, 5)), rng.uniform(-5, 5, (2, 5))
     C = planar2.coriolis_matrix(Q, DQ, spec)
     for k in range(5):
@@ -133,7 +134,8 @@ def test_planar_torque_is_the_euler_lagrange_operator(rng):
     sym = sp.lambdify([q, dq, ddq], planar2.torque_expr(q, dq, ddq, spec, B, 9.81))
     np.testing.assert_allclose(np.array(sym(Q, DQ, DDQ)), tau, atol=1e-12)
     horizontal = planar2.torque(Q, DQ, DDQ, spec)  # B_h, no gravity
-    expected = planar2.torque(Q, DQ, DDQ, spec, planar2.B_HORIZONTAL, 9.81) - planar2.gravity_torque(Q, spec)
+    with_gravity = planar2.torque(Q, DQ, DDQ, spec, planar2.B_HORIZONTAL, 9.81)
+    expected = with_gravity - planar2.gravity_torque(Q, spec)
     np.testing.assert_allclose(horizontal, expected, atol=1e-12)
 
 
@@ -180,7 +182,8 @@ def test_planar_inverse_kinematics_of_t1_on_the_y_axis():
 
 @pytest.mark.parametrize("target", [(0.5, 0.5), (0.0, 0.01), (0.0, 0.0)])
 def test_planar_inverse_kinematics_unreachable_target_raises(target):
-    with pytest.raises(ValueError, match=r"hand target \(.*\) m .* reach 0\.045 m <= r <= 0\.645 m"):
+    message = r"hand target \(.*\) m .* reach 0\.045 m <= r <= 0\.645 m"
+    with pytest.raises(ValueError, match=message):
         planar2.inverse_kinematics(target)
 
 
@@ -324,8 +327,9 @@ def test_arm4_eq87_agrees_with_the_rigid_body_chain(chain, rng):
     s = arm4.TABLE6
     for k in range(8):
         np.testing.assert_allclose(M[:, :, k], np.array(chain["M"](Q[:, k]), float), atol=1e-13)
-        np.testing.assert_allclose(arm4.forward_kinematics(Q[:, k]), chain["hand"](Q[:, k]), atol=1e-15)
-        np.testing.assert_allclose(arm4.elbow_position(Q[:, k]), chain["elbow"](Q[:, k]), atol=1e-15)
+        q = Q[:, k]
+        np.testing.assert_allclose(arm4.forward_kinematics(q), chain["hand"](q), atol=1e-15)
+        np.testing.assert_allclose(arm4.elbow_position(q), chain["elbow"](q), atol=1e-15)
         h1, h2 = chain["heights"](Q[:, k])
         V_ref = 9.81 * (s.m1 * (h1 + s.r1) + s.m2 * (h2 + s.l1 + s.r2))
         assert arm4.potential(Q[:, k]) == pytest.approx(V_ref, abs=1e-13)
@@ -401,19 +405,28 @@ def test_arm4_elbow_circle_orientation():
 def test_arm4_elbow_circle_for_a_hand_below_the_shoulder():
     x_h = np.array([0.0, 0.0, -0.5])
     thetas = arm4.inverse_kinematics(x_h, np.linspace(0, 2 * np.pi, 8, endpoint=False))
-    np.testing.assert_allclose(arm4.forward_kinematics(thetas), np.tile(x_h[:, None], 8), atol=1e-12)
+    np.testing.assert_allclose(
+        arm4.forward_kinematics(thetas), np.tile(x_h[:, None], 8), atol=1e-12
+    )
 
 
 @pytest.mark.parametrize("x_h", [(0.0, 0.7, 0.0), (0.01, 0.0, 0.0), (0.0, 0.0, 0.0)])
 def test_arm4_unreachable_target_raises(x_h):
-    with pytest.raises(ValueError, match=r"hand target \(.*\) m .* reach 0\.02 m <= \|x_h\| <= 0\.62 m"):
+    message = r"hand target \(.*\) m .* reach 0\.02 m <= \|x_h\| <= 0\.62 m"
+    with pytest.raises(ValueError, match=message):
         arm4.inverse_kinematics(x_h, [0.0])
 
 
 def test_arm4_admissible():
     ok = np.array([np.pi / 2, 0.0, 0.0, np.pi / 2])
     assert arm4.admissible(ok)
-    for i, bad in [(0, -0.1), (0, np.pi + 0.1), (1, -2.5), (1, 1.1), (2, 1.6), (2, -1.6), (3, 0.0), (3, np.pi)]:
+    violations = [
+        (0, -0.1), (0, np.pi + 0.1),  # eq. 112
+        (1, -2.5), (1, 1.1),  # eq. 113
+        (2, 1.6), (2, -1.6),  # eq. 114
+        (3, 0.0), (3, np.pi),  # eq. 115
+    ]
+    for i, bad in violations:
         q = ok.copy()
         q[i] = bad
         assert not arm4.admissible(q), (i, bad)
@@ -446,16 +459,20 @@ def test_cloverleaf_is_a_four_leaf_rose():
 
 @pytest.mark.parametrize(
     "spec",
-    [PathSpec(type="path", shape="ellipse", a=0.2, eps=0.5), PathSpec(type="path", shape="cloverleaf")],
+    [
+        PathSpec(type="path", shape="ellipse", a=0.2, eps=0.5),
+        PathSpec(type="path", shape="cloverleaf"),
+    ],
 )
 def test_path_symbolic_matches_numeric(spec):
     phi = sp.Symbol("phi", real=True)
     f = sp.lambdify([phi], paths.hand_position_expr(spec, phi))
     x = np.linspace(-1, 7, 30)
     np.testing.assert_allclose(np.array(f(x)), paths.hand_position(spec, x), atol=1e-15)
-    direct = (
-        paths.ellipse(x, spec.a, spec.eps) if spec.shape == "ellipse" else paths.cloverleaf(x, spec.a)
-    )
+    if spec.shape == "ellipse":
+        direct = paths.ellipse(x, spec.a, spec.eps)
+    else:
+        direct = paths.cloverleaf(x, spec.a)
     np.testing.assert_allclose(paths.hand_position(spec, x), direct)
     e = sp.lambdify([phi], paths.ellipse_expr(phi, 0.2, 0.5))
     c = sp.lambdify([phi], paths.cloverleaf_expr(phi, 0.2))
