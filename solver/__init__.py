@@ -2,10 +2,52 @@
 
 Map of the package (Fig. 1 of the paper, left to right):
 
-- :mod:`solver.problem`   Problem, Boundary, jet symbols (eq. 1, 3, 4)
-- :mod:`solver.spec`      the JSON problem spec (pydantic)
+- :mod:`solver.problem`         Problem, Boundary, jet symbols (eqs 1, 3, 4)
+- :mod:`solver.basis`           Jacobi basis (eqs 5-14), Fourier (eqs 15-20), d_AB (eq. 22)
+- :mod:`solver.autodiff`        forward-mode and Taylor-mode AD of a compiled Lagrangian
+- :mod:`solver.euler_lagrange`  EL residual (eq. 2), canonical first-order system (eqs 24-27)
+- :mod:`solver.paramopt`        parameter optimization of eq. 23 (sec. 2.2)
+- :mod:`solver.shooting`        multiple shooting (eqs 40-46)
+- :mod:`solver.hybrid`          ``solve``: the whole pipeline, Solution, Status
+- :mod:`solver.models`, :mod:`solver.costs`   the paper's arms, paths and costs
+- :mod:`solver.analysis`        speed, curvature, power law, hand-path features
+- :mod:`solver.spec`, :mod:`solver.pipeline`  JSON spec in, result JSON out
 """
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__"]
+from .basis import Expansion, FourierBasis, JacobiBasis, boundary_polynomial, distance
+from .euler_lagrange import CompiledLagrangian, compile_lagrangian
+from .hybrid import MESSAGES, Solution, Status, emax, solve
+from .pipeline import build_problem, result_json, solve_spec, validate_spec
+from .problem import Boundary, BoundaryKind, JetSymbols, Problem, total_derivative
+from .spec import ProblemSpec, SolverOptions, canonical_json, spec_hash
+
+__all__ = [
+    "__version__",
+    "Boundary",
+    "BoundaryKind",
+    "CompiledLagrangian",
+    "Expansion",
+    "FourierBasis",
+    "JacobiBasis",
+    "JetSymbols",
+    "MESSAGES",
+    "Problem",
+    "ProblemSpec",
+    "Solution",
+    "SolverOptions",
+    "Status",
+    "boundary_polynomial",
+    "build_problem",
+    "canonical_json",
+    "compile_lagrangian",
+    "distance",
+    "emax",
+    "result_json",
+    "solve",
+    "solve_spec",
+    "spec_hash",
+    "total_derivative",
+    "validate_spec",
+]

@@ -1,0 +1,159 @@
+"""The ``armopt`` command: ``solve``, ``distance``, ``reproduce`` and plugin commands.
+
+Subcommands of other packages (the service's ``serve``, ``worker``, ``run``, ...) are
+discovered through the entry-point group ``armopt.commands``; the solver never imports
+them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from importlib.metadata import entry_points
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+from pydantic import ValidationError
+
+from . import __version__
+from .basis import distance
+
+__all__ = ["main", "format_validation_error"]
+
+
+def format_validation_error(exc: ValidationError) -> str:
+    """One line per bad field: ``field.path: reason``."""
+    lines = []
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err["loc"])
+        lines.append(f"{loc or '(spec)'}: {err['msg']}")
+    return "\n".join(lines)
+
+
+def _load_json(path: str) -> Any:
+    try:
+        return json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise SystemExit(f"armopt: no such file: {path}") from None
+    except json.JSONDecodeError as exc:
+        raise SystemExit(f"armopt: {path} is not valid JSON: {exc}") from None
+
+
+def _summary(result: dict) -> str:
+    po, sh = result["stages"]["paramopt"], result["stages"]["shooting"]
+    lines = [
+        f"{result['label'] or result['cost_type'] + ' on ' + result['model']}",
+        f"  parameter optimization  N={po['order']:<3d} C={po['cost']:.10g}  "
+        f"E_max={po['emax']:.2e}  {po['seconds']:.2f} s",
+    ]
+    if sh:
+        lines.append(
+            f"  multiple shooting       it={sh['iterations']:<3d} C={sh['cost']:.10g}  "
+            f"E_max={sh['emax']:.2e}  defect={sh['defect']:.1e}  {sh['seconds']:.2f} s"
+        )
+    lines.append(f"  status {result['status']}: {result['message']}")
+    if "analysis" in result and "beta" in result["analysis"]:
+        lines.append(f"  power law beta = {result['analysis']['beta']:.6f}")
+    return "\n".join(lines)
+
+
+def _cmd_solve(args: argparse.Namespace) -> int:
+    from .pipeline import solve_spec
+
+    spec = _load_json(args.spec)
+    try:
+        result = solve_spec(spec, cache_dir=args.cache_dir)
+    except ValidationError as exc:
+        print(f"armopt: invalid spec {args.spec}:\n{format_validation_error(exc)}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"armopt: invalid spec {args.spec}: {exc}", file=sys.stderr)
+        return 2
+    text = json.dumps(result)
+    if args.output:
+        Path(args.output).write_text(text)
+    if args.json:
+        print(text)
+    else:
+        print(_summary(result))
+    return 0 if result["success"] else 1
+
+
+def _vector(result: dict, hand_path: bool, name: str) -> tuple[str, np.ndarray]:
+    if hand_path:
+        hp = result.get("analysis", {}).get("hand_path")
+        if hp is None:
+            raise SystemExit(f"armopt: {name} has no hand path features (planar discrete movements only)")
+        return f"hand_path/m1/N{hp['order']}", np.asarray(hp["coefficients"])
+    c = result["coefficients"]
+    return c["signature"], np.asarray(c["values"])
+
+
+def _cmd_distance(args: argparse.Namespace) -> int:
+    a, b = _load_json(args.a), _load_json(args.b)
+    sa, va = _vector(a, args.hand_path, args.a)
+    sb, vb = _vector(b, args.hand_path, args.b)
+    if sa != sb:
+        print(f"armopt: feature vectors differ in basis: {sa} vs {sb}", file=sys.stderr)
+        return 2
+    print(f"d_AB = {distance(va, vb):.6g}  ({sa})")
+    return 0
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from .reproduce import reproduce
+
+    return reproduce(Path(args.examples), args.only, args.cache_dir)
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="armopt", description="Optimal arm movements by the hybrid method (Biess et al. 2006)."
+    )
+    parser.add_argument("--version", action="version", version=f"armopt {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("solve", help="solve a problem spec (JSON) and print a summary")
+    p.add_argument("spec", help="path of the problem spec")
+    p.add_argument("--json", action="store_true", help="print the result JSON to stdout")
+    p.add_argument("-o", "--output", help="write the result JSON to this file")
+    p.add_argument("--cache-dir", default=None, help="keep compiled Lagrangians here")
+    p.set_defaults(func=_cmd_solve)
+
+    p = sub.add_parser("distance", help="d_AB between two result JSON files (eqs 22, 73)")
+    p.add_argument("a")
+    p.add_argument("b")
+    p.add_argument("--hand-path", action="store_true", help="compare hand-path features (eq. 73)")
+    p.set_defaults(func=_cmd_distance)
+
+    p = sub.add_parser("reproduce", help="run the paper's cases in examples/ and print tables")
+    p.add_argument("--examples", default="examples", help="folder of example specs")
+    p.add_argument("--only", default=None, help="only specs whose file name contains this")
+    p.add_argument("--cache-dir", default=None)
+    p.set_defaults(func=_cmd_reproduce)
+
+    for ep in entry_points(group="armopt.commands"):
+        try:
+            register = ep.load()
+        except ImportError as exc:
+            print(f"armopt: commands of {ep.name!r} unavailable ({exc})", file=sys.stderr)
+            continue
+        register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``armopt`` console script."""
+    args = _parser().parse_args(argv)
+    started = time.monotonic()
+    code = int(args.func(args) or 0)
+    if getattr(args, "command", "") == "solve" and not getattr(args, "json", False):
+        print(f"  wall time {time.monotonic() - started:.2f} s")
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

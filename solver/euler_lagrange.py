@@ -1,0 +1,341 @@
+"""Euler-Lagrange equations of a compiled Lagrangian, derived automatically.
+
+The Lagrangian ``F(t, q, ..., q^(m))`` is compiled once (SymPy -> straight-line Python,
+see :mod:`solver.autodiff`) and cached by its expression. Everything else is automatic
+differentiation of that one function:
+
+- the EL residual ``E_i`` of eq. 2 and the canonical momenta ``P_k`` along a jet, from the
+  time series of ``dF/dq^(j)`` (Taylor mode);
+- the explicit first-order system of eqs 24-27 in the equivalent *Ostrogradsky canonical*
+  variables ``y = (q, q', ..., q^(m-1), P_1, ..., P_m)`` of dimension ``D = 2mn``, with
+  ``P_m = dF/dq^(m)`` and ``P_k = dF/dq^(k) - dP_{k+1}/dt``; its right-hand side needs the
+  first and second derivatives of F only, and its exact Jacobian ``dG/dy`` the Hessian,
+  so no symbolic total derivative is ever formed.
+
+Notes
+-----
+Because ``F`` is quadratic in ``v = q^(m)`` with nonsingular Hessian ``W = d^2F/dv^2``,
+``v`` follows from ``P_m = W v + dF/dv|_{v=0}``. The canonical equations are
+``Q_k' = Q_{k+1}`` (k < m), ``Q_m' = v``, ``P_1' = dF/dq``, ``P_k' = dF/dq^(k-1) - P_{k-1}``;
+they are equivalent to eq. 2 (the last one is ``E = 0``), and the boundary conditions
+(30)-(35) translate to conditions on ``y`` (see :mod:`solver.shooting`).
+
+References
+----------
+Biess A, Nagurka M, Flash T (2006) Biological Cybernetics 94:373-391.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import sympy as sp
+
+from .autodiff import NAMESPACE, Dual, TaylorDual, unsupported_functions
+from .problem import JetSymbols
+
+__all__ = ["CompiledLagrangian", "compile_lagrangian"]
+
+
+@dataclass(frozen=True)
+class _Source:
+    n: int
+    m: int
+    code: str
+
+
+def _compile_source(expr: sp.Expr, jet: JetSymbols, m: int) -> str:
+    bad = unsupported_functions(expr)
+    if bad:
+        raise ValueError(f"lagrangian uses unsupported functions: {', '.join(bad)}")
+    args = [jet.t, *jet.flat(m)]
+    f = sp.lambdify(args, expr, modules=[NAMESPACE], cse=True)
+    import inspect
+
+    return inspect.getsource(f)
+
+
+def _expression_key(expr: sp.Expr, n: int, m: int) -> str:
+    return hashlib.sha256(f"{n}|{m}|{sp.srepr(expr)}".encode()).hexdigest()
+
+
+class CompiledLagrangian:
+    """A Lagrangian compiled for numerical evaluation with derivatives.
+
+    Parameters
+    ----------
+    n : int
+        Number of coordinates.
+    m : int
+        Highest derivative in F.
+    source : str
+        Python source of ``F(t, q0_0, q1_0, ..., q{n-1}_m)`` as produced by lambdify.
+    key : str
+        Cache key (hash of the expression).
+
+    Notes
+    -----
+    Jet arrays have shape ``(r + 1, n, B)``: derivative order, coordinate, batch.
+    """
+
+    def __init__(self, n: int, m: int, source: str, key: str) -> None:
+        self.n, self.m, self.key, self.source = n, m, key, source
+        scope: dict = dict(NAMESPACE)
+        exec(compile(source, f"<lagrangian {key[:12]}>", "exec"), scope)
+        self._f = scope["_lambdifygenerated"]
+
+    # --- plain, first and second derivatives --------------------------------------
+
+    def _call(self, t, jet_vars: list) -> object:
+        return self._f(t, *jet_vars)
+
+    def value(self, t: np.ndarray, jet: np.ndarray) -> np.ndarray:
+        """``F`` at a batch of jets; ``jet`` shape (>= m + 1, n, B); returns (B,)."""
+        out = self._call(t, list(jet[: self.m + 1].reshape((self.m + 1) * self.n, -1)))
+        return np.broadcast_to(out, jet.shape[-1:]).astype(float)
+
+    def derivatives(
+        self, t: np.ndarray, jet: np.ndarray, second_order: bool, directions: slice | None = None
+    ) -> Dual:
+        """F with gradient (and Hessian) w.r.t. the flat jet variables ``q^(k)_i``.
+
+        Parameters
+        ----------
+        t : ndarray, shape (B,)
+        jet : ndarray, shape (>= m + 1, n, B)
+        second_order : bool
+            Also propagate the Hessian.
+        directions : slice, optional
+            Differentiate only w.r.t. this slice of the flat jet (default: all ``(m+1) n``).
+
+        Returns
+        -------
+        Dual
+            ``.g`` has shape (k, B), ``.h`` (k, k, B).
+        """
+        flat = jet[: self.m + 1].reshape((self.m + 1) * self.n, -1)
+        directions = directions or slice(0, flat.shape[0])
+        duals = Dual.variables(flat[directions], second_order)
+        args: list = list(flat)
+        args[directions] = duals
+        out = self._call(t, args)
+        if not isinstance(out, Dual):  # F independent of the chosen variables
+            k, b = len(duals), flat.shape[1]
+            v = np.broadcast_to(out, (b,)).astype(float)
+            return Dual(v, np.zeros((k, b)), np.zeros((k, k, b)) if second_order else None)
+        return out
+
+    # --- Taylor mode: EL residual and momenta --------------------------------------
+
+    def gradient_series(self, t: np.ndarray, jet: np.ndarray) -> np.ndarray:
+        """Time series of ``dF/dq^(j)_i`` along a jet of order 2m.
+
+        Parameters
+        ----------
+        t : ndarray, shape (B,)
+        jet : ndarray, shape (2m + 1, n, B)
+            ``q^(0) .. q^(2m)`` at the points; unknown high derivatives may be zero.
+
+        Returns
+        -------
+        ndarray, shape (m + 1, m + 1, n, B)
+            ``out[r, j, i]``: r-th Taylor coefficient of ``dF/dq_i^(j)`` in ``s`` at ``t + s``.
+        """
+        m, n = self.m, self.n
+        b = jet.shape[-1]
+        k = (m + 1) * n
+        args = []
+        for j in range(m + 1):
+            for i in range(n):
+                c = np.zeros((m + 1, 1 + k, b))
+                for r in range(m + 1):
+                    if j + r < jet.shape[0]:
+                        c[r, 0] = jet[j + r, i] / math.factorial(r)
+                c[0, 1 + j * n + i] = 1.0
+                args.append(TaylorDual(c))
+        tc = np.zeros((m + 1, 1 + k, b))
+        tc[0, 0] = t
+        if m >= 1:
+            tc[1, 0] = 1.0
+        out = self._f(TaylorDual(tc), *args)
+        series = out.c[:, 1:] if isinstance(out, TaylorDual) else np.zeros((m + 1, k, b))
+        return series.reshape(m + 1, m + 1, n, b)
+
+    def momenta(self, t: np.ndarray, jet: np.ndarray) -> np.ndarray:
+        """Canonical momenta ``P_k = sum_{j>=k} (-1)^(j-k) D^(j-k) dF/dq^(j)``.
+
+        Returns
+        -------
+        ndarray, shape (m + 1, n, B)
+            ``P_0`` is the Euler-Lagrange residual E of eq. 2; ``P_1..P_m`` the momenta.
+        """
+        s = self.gradient_series(t, jet)
+        m = self.m
+        out = np.zeros((m + 1,) + s.shape[2:])
+        for k in range(m + 1):
+            for j in range(k, m + 1):
+                r = j - k
+                out[k] += (-1) ** r * math.factorial(r) * s[r, j]
+        return out
+
+    def residual(self, t: np.ndarray, jet: np.ndarray) -> np.ndarray:
+        """Euler-Lagrange residual ``E_i(t)`` (eq. 2); jet (2m + 1, n, B) -> (n, B)."""
+        return self.momenta(t, jet)[0]
+
+    def weight(self, t: np.ndarray, jet: np.ndarray) -> np.ndarray:
+        """``W = d^2 F / d(q^(m))^2``, shape (n, n, B) (independent of ``q^(m)``)."""
+        n, m = self.n, self.m
+        d = self.derivatives(t, jet, True, slice(m * n, (m + 1) * n))
+        return d.h
+
+    # --- Ostrogradsky canonical system --------------------------------------------
+
+    def highest(self, t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``v = q^(m)`` from a canonical state: returns ``(jet, v, W)``.
+
+        ``y`` shape (2mn, B) -> jet (m + 1, n, B) with ``jet[m] = v``; W (n, n, B).
+        """
+        n, m = self.n, self.m
+        b = y.shape[-1]
+        jet = np.zeros((m + 1, n, b))
+        jet[:m] = y[: m * n].reshape(m, n, b)
+        d = self.derivatives(t, jet, True, slice(m * n, (m + 1) * n))
+        w = d.h
+        rhs = y[(2 * m - 1) * n :] - d.g
+        v = np.linalg.solve(np.moveaxis(w, -1, 0), np.moveaxis(rhs, -1, 0)[..., None])[..., 0].T
+        jet[m] = v
+        return jet, v, w
+
+    def rhs(
+        self, t: np.ndarray, y: np.ndarray, jacobian: bool
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        """Right-hand side ``G(t, y)`` of the canonical system, optionally ``dG/dy``, and F.
+
+        Parameters
+        ----------
+        t : ndarray, shape (B,)
+        y : ndarray, shape (D, B), ``D = 2mn``
+        jacobian : bool
+
+        Returns
+        -------
+        g : ndarray, shape (D, B)
+        jac : ndarray, shape (D, D, B) or None
+        lagrangian : ndarray, shape (B,)
+            F on the trajectory through ``y`` (for the cost integral).
+        """
+        n, m = self.n, self.m
+        mn = m * n
+        jet, v, w = self.highest(t, y)
+        d = self.derivatives(t, jet, jacobian)
+        b = y.shape[-1]
+        g = np.empty_like(y)
+        g[: mn - n] = y[n:mn]
+        g[mn - n : mn] = v
+        grad = d.g  # ((m+1)n, B)
+        p = y[mn:]
+        g[mn : mn + n] = grad[:n]
+        if m > 1:
+            g[mn + n :] = grad[n:mn] - p[: mn - n]
+        if not jacobian:
+            return g, None, d.v
+        hess = d.h
+        winv = np.moveaxis(np.linalg.inv(np.moveaxis(w, -1, 0)), 0, -1)  # (n, n, B)
+        dim = 2 * mn
+        jac = np.zeros((dim, dim, b))
+        idx = np.arange(mn - n)
+        jac[idx, idx + n] = 1.0
+        # dv/dx = -W^-1 F_vx ; dv/dP_m = W^-1
+        f_vx = hess[mn:, :mn]  # (n, mn, B)
+        dv_dx = -np.einsum("abk,bck->ack", winv, f_vx)
+        jac[mn - n : mn, :mn] = dv_dx
+        jac[mn - n : mn, dim - n :] = winv
+        # P_k' = F_{q^(k-1)} (- P_{k-1}); F evaluated at v(x, P_m)
+        f_xx = hess[:mn, :mn]
+        f_xv = hess[:mn, mn:]
+        jac[mn:, :mn] = f_xx + np.einsum("abk,bck->ack", f_xv, dv_dx)
+        jac[mn:, dim - n :] = np.einsum("abk,bck->ack", f_xv, winv)
+        if m > 1:
+            idx = np.arange(mn - n)
+            jac[mn + n + idx, mn + idx] -= 1.0
+        return g, jac, d.v
+
+    def canonical_from_jet(self, t: np.ndarray, jet: np.ndarray) -> np.ndarray:
+        """Canonical state ``y`` from a jet of order >= 2m - 1; returns (2mn, B)."""
+        m, n = self.m, self.n
+        full = np.zeros((2 * m + 1, n, jet.shape[-1]))
+        full[: jet.shape[0]] = jet[: 2 * m + 1]
+        full[2 * m] = 0.0  # the momenta P_1..P_m do not depend on q^(2m)
+        p = self.momenta(t, full)
+        return np.concatenate([full[:m].reshape(m * n, -1), p[1:].reshape(m * n, -1)])
+
+    def jet_from_canonical(self, t: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """The jet ``q^(0) .. q^(2m)`` of the trajectory through a canonical state.
+
+        ``q^(m)`` follows from ``P_m``; ``q^(m+r)`` (r = 1..m) from ``P_{m-r}`` (with
+        ``P_0 = E = 0``), each linear in the new derivative with matrix ``(-1)^r W``.
+        Returns shape (2m + 1, n, B).
+        """
+        m, n = self.m, self.n
+        b = y.shape[-1]
+        low, _, w = self.highest(t, y)
+        jet = np.zeros((2 * m + 1, n, b))
+        jet[: m + 1] = low
+        target = np.concatenate([np.zeros((1, n, b)), y[m * n :].reshape(m, n, b)])
+        w_b = np.moveaxis(w, -1, 0)
+        for r in range(1, m + 1):
+            p = self.momenta(t, jet)[m - r]
+            rhs = (-1) ** r * (target[m - r] - p)
+            jet[m + r] = np.linalg.solve(w_b, np.moveaxis(rhs, -1, 0)[..., None])[..., 0].T
+        return jet
+
+
+@lru_cache(maxsize=128)
+def _cached(n: int, m: int, key: str, source: str) -> CompiledLagrangian:
+    return CompiledLagrangian(n, m, source, key)
+
+
+_SOURCES: dict[str, str] = {}
+
+
+def compile_lagrangian(
+    expr: sp.Expr, jet: JetSymbols, m: int, cache_dir: str | None = None
+) -> CompiledLagrangian:
+    """Compile a Lagrangian, reusing an in-process or on-disk compilation.
+
+    Parameters
+    ----------
+    expr : sympy.Expr
+        F in the symbols of ``jet``.
+    jet : JetSymbols
+    m : int
+    cache_dir : str, optional
+        Directory where compiled sources are kept across processes (the solver writes
+        nowhere else).
+
+    Returns
+    -------
+    CompiledLagrangian
+    """
+    import os
+
+    key = _expression_key(expr, jet.n, m)
+    source = _SOURCES.get(key)
+    path = os.path.join(cache_dir, f"lagrangian-{key}.py") if cache_dir else None
+    if source is None and path and os.path.exists(path):
+        with open(path, encoding="utf-8") as fh:
+            source = fh.read()
+    if source is None:
+        source = _compile_source(expr, jet, m)
+        if path:
+            os.makedirs(cache_dir, exist_ok=True)
+            tmp = f"{path}.{os.getpid()}.tmp"
+            with open(tmp, "w", encoding="utf-8") as fh:
+                fh.write(source)
+            os.replace(tmp, path)
+    _SOURCES[key] = source
+    return _cached(jet.n, m, key, source)

@@ -1,0 +1,201 @@
+"""Parameter optimization (sec. 2.2): minimize eq. 23 over the expansion coefficients.
+
+The cost ``C(u) = T int_0^1 F(t, q_N, ..., q_N^(m)) dtau`` is computed by Gauss-Legendre
+quadrature; its exact gradient is
+
+    dC/dc_il = T sum_q w_q sum_r (dF/dq_i^(r))(tau_q) (d^r phi_l/dtau^r)(tau_q) / T^r,
+
+with ``dF/dq^(r)`` from forward-mode AD. BFGS (SciPy) runs for orders N = N_min, ...,
+N_max, each warm-started from the previous optimum padded with zeros; order N_min starts
+from small random perturbations around zero with a fixed seed.
+
+Flat layout of the unknown vector (the one pack/unpack pair is :func:`pack` and
+:func:`unpack`): coefficients of coordinate 0, then coordinate 1, ...; shape (n * size,).
+
+References
+----------
+Biess A, Nagurka M, Flash T (2006) Biological Cybernetics 94:373-391.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from scipy.optimize import minimize
+
+from .basis import Expansion, FourierBasis, JacobiBasis, gauss_legendre
+from .euler_lagrange import CompiledLagrangian
+
+__all__ = [
+    "ParamOptResult",
+    "optimize_coefficients",
+    "make_expansion_factory",
+    "pack",
+    "unpack",
+    "expansion_cost",
+]
+
+
+def pack(coefficients: np.ndarray) -> np.ndarray:
+    """(n, size) coefficients -> flat unknown vector."""
+    return np.ascontiguousarray(coefficients).reshape(-1)
+
+
+def unpack(u: np.ndarray, n: int) -> np.ndarray:
+    """Flat unknown vector -> (n, size) coefficients."""
+    return u.reshape(n, -1)
+
+
+@dataclass
+class ParamOptResult:
+    """Outcome of the parameter optimization.
+
+    Attributes
+    ----------
+    expansion : Expansion
+        Expansion at the final order.
+    coefficients : ndarray, shape (n, size)
+    cost : float
+        Eq. 23 at the optimum.
+    order : int
+        Final expansion order N.
+    iterations : int
+        BFGS iterations summed over all orders.
+    converged : bool
+        Whether BFGS met its gradient tolerance at the final order.
+    message : str
+    history : list of (int, float)
+        (order, cost) after each order.
+    cancelled : bool
+    """
+
+    expansion: Expansion
+    coefficients: np.ndarray
+    cost: float
+    order: int
+    iterations: int
+    converged: bool
+    message: str
+    history: list[tuple[int, float]] = field(default_factory=list)
+    cancelled: bool = False
+
+
+def _quadrature_points(order: int, m: int, requested: int | None) -> int:
+    return requested or max(64, 3 * (order + 2 * m) + 24)
+
+
+def expansion_cost(
+    lagrangian: CompiledLagrangian,
+    expansion: Expansion,
+    quadrature_points: int | None = None,
+) -> Callable[[np.ndarray], tuple[float, np.ndarray]]:
+    """Cost eq. 23 and its exact gradient as a function of the flat coefficients."""
+    m, n, T = lagrangian.m, expansion.n, expansion.duration
+    basis = expansion.basis
+    tau, w = gauss_legendre(_quadrature_points(basis.order, m, quadrature_points))
+    t = tau * T
+    mats = [basis.matrix(tau, r) / T**r for r in range(m + 1)]
+    base = expansion.particular_jet(tau, m)
+    for r in range(m + 1):
+        base[r] /= T**r
+    weights = w * T
+
+    def cost(u: np.ndarray) -> tuple[float, np.ndarray]:
+        c = unpack(u, n)
+        jet = base + np.stack([c @ b.T for b in mats])
+        d = lagrangian.derivatives(t, jet, second_order=False)
+        g = (d.g * weights).reshape(m + 1, n, -1)
+        grad = sum(g[r] @ mats[r] for r in range(m + 1))
+        return float(np.dot(d.v, weights)), pack(grad)
+
+    return cost
+
+
+def optimize_coefficients(
+    lagrangian: CompiledLagrangian,
+    make_expansion: Callable[[int], Expansion],
+    order_min: int,
+    order_max: int,
+    order_step: int = 1,
+    max_iter: int = 2000,
+    seed: int = 0,
+    quadrature_points: int | None = None,
+    progress: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> ParamOptResult:
+    """Successive BFGS minimization of eq. 23 for N = order_min .. order_max (sec. 2.2).
+
+    Parameters
+    ----------
+    lagrangian : CompiledLagrangian
+    make_expansion : callable
+        ``make_expansion(N)`` returns the :class:`Expansion` of order N.
+    order_min, order_max, order_step : int
+        Orders visited; the last is always ``order_max``.
+    max_iter : int
+        BFGS iteration limit per order.
+    seed : int
+        Seed of the random initial coefficients at ``order_min``.
+    quadrature_points : int, optional
+        Gauss-Legendre points; default grows with N.
+    progress : callable, optional
+        Called with ``{"stage": "paramopt", "order": N, "cost": C}`` after each order.
+    should_stop : callable, optional
+        Polled between orders; True stops with ``cancelled=True``.
+
+    Returns
+    -------
+    ParamOptResult
+    """
+    orders = list(range(order_min, order_max + 1, order_step))
+    if orders[-1] != order_max:
+        orders.append(order_max)
+    rng = np.random.default_rng(seed)
+    coeffs: np.ndarray | None = None
+    history: list[tuple[int, float]] = []
+    iterations = 0
+    result = None
+    expansion = make_expansion(orders[0])
+    for order in orders:
+        expansion = make_expansion(order)
+        n, size = expansion.n, expansion.basis.size
+        if coeffs is None:
+            coeffs = 1e-3 * rng.standard_normal((n, size))
+        else:
+            padded = np.zeros((n, size))
+            padded[:, : coeffs.shape[1]] = coeffs
+            coeffs = padded
+        fun = expansion_cost(lagrangian, expansion, quadrature_points)
+        c0, g0 = fun(pack(coeffs))
+        gtol = 1e-9 * max(1.0, abs(c0), float(np.max(np.abs(g0))))
+        result = minimize(
+            fun, pack(coeffs), jac=True, method="BFGS",
+            options={"gtol": gtol, "maxiter": max_iter},
+        )
+        coeffs = unpack(result.x, n).copy()
+        iterations += int(result.nit)
+        history.append((order, float(result.fun)))
+        if progress:
+            progress({"stage": "paramopt", "order": order, "cost": float(result.fun)})
+        if should_stop and should_stop():
+            return ParamOptResult(
+                expansion, coeffs, float(result.fun), order, iterations, False,
+                "cancelled", history, cancelled=True,
+            )
+    assert result is not None and coeffs is not None
+    return ParamOptResult(
+        expansion, coeffs, float(result.fun), orders[-1], iterations,
+        bool(result.success), str(result.message), history,
+    )
+
+
+def make_expansion_factory(
+    kind: str, m: int, particular: np.ndarray, duration: float
+) -> Callable[[int], Expansion]:
+    """``N -> Expansion`` for the discrete (Jacobi, eq. 5) or rhythmic (Fourier, eq. 17) scheme."""
+    if kind == "discrete":
+        return lambda order: Expansion(JacobiBasis(m, order), particular, duration)
+    return lambda order: Expansion(FourierBasis(order), particular, duration)

@@ -1,0 +1,54 @@
+"""``armopt reproduce``: run the paper's cases in ``examples/`` and print one table each."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from .pipeline import solve_spec
+
+__all__ = ["TABLES", "reproduce"]
+
+#: File-name prefix -> title of the paper table the cases belong to.
+TABLES = {
+    "msd-": "Table 1: mean-squared derivative costs (sec. 2.4)",
+    "mctc-h-": "Table 3: minimum commanded torque change, horizontal plane (sec. 2.5)",
+    "mctc-v-": "Table 3: minimum commanded torque change, vertical plane (sec. 2.5)",
+    "ellipse-": "Table 5: minimum jerk along an ellipse (sec. 2.6.1)",
+    "cloverleaf": "Sec. 2.6.2: minimum jerk along a cloverleaf",
+    "geodesic-w1-": "Table 7: geodesics with gravity, C_w=1 (sec. 2.7)",
+    "geodesic-": "Table 7: geodesics, C (sec. 2.7)",
+}
+
+
+def _table_of(name: str) -> str | None:
+    for prefix, title in TABLES.items():
+        if name.startswith(prefix):
+            return title
+    return None
+
+
+def reproduce(examples: Path, only: str | None = None, cache_dir: str | None = None) -> int:
+    """Solve every example spec and print a table per paper table; exit 1 if any failed."""
+    groups: dict[str, list[Path]] = {}
+    for path in sorted(examples.glob("*.json")):
+        title = _table_of(path.name)
+        if title and (only is None or only in path.name):
+            groups.setdefault(title, []).append(path)
+    failed = 0
+    for title in TABLES.values():
+        if title not in groups:
+            continue
+        print(f"\n{title}")
+        print(f"  {'case':<24} {'N':>3} {'C (param.opt.)':>15} {'E_max':>9} "
+              f"{'C (shooting)':>15} {'E_max':>9} {'extra':>12} {'seconds':>8}  status")
+        for path in groups[title]:
+            result = solve_spec(json.loads(path.read_text()), cache_dir=cache_dir)
+            po, sh = result["stages"]["paramopt"], result["stages"]["shooting"] or {}
+            extra = result.get("analysis", {}).get("beta")
+            extra_s = f"beta={extra:.4f}" if extra is not None else ""
+            print(f"  {path.stem:<24} {po['order']:>3} {po['cost']:>15.8g} {po['emax']:>9.1e} "
+                  f"{sh.get('cost', float('nan')):>15.10g} {sh.get('emax', float('nan')):>9.1e} "
+                  f"{extra_s:>12} {result['seconds']['total']:>8.2f}  {result['status']}")
+            failed += not result["success"]
+    return 1 if failed else 0

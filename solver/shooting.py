@@ -1,0 +1,320 @@
+"""Multiple shooting (sec. 2.3, eqs 40-46) on the canonical Euler-Lagrange system.
+
+Unknowns: the node states ``s_0, ..., s_p`` (each of dimension ``D = 2mn``, canonical
+layout of :mod:`solver.euler_lagrange`), flattened node by node (:func:`pack_nodes`,
+:func:`unpack_nodes` are the one pair that slices it). Equations (eq. 45): the continuity
+defects ``Y(t_{k+1}; t_k, s_k) - s_{k+1}`` and the boundary conditions ``R(s_0, s_p)``.
+
+All p subintervals are integrated at once, vectorized, by the explicit 8th-order
+Dormand-Prince tableau (DOP853) with fixed steps; the Jacobian blocks ``dY/ds_k`` are the
+exact derivatives of that discrete flow (internal differentiation), so Newton converges
+quadratically. The block-bidiagonal Jacobian is factorized by a sparse LU.
+
+Boundary conditions in canonical variables:
+
+- discrete (eqs 30-31): ``q^(j)(0)``, ``q^(j)(T)`` for ``j < m`` are the first ``mn``
+  components of ``s_0`` and ``s_p``;
+- rhythmic (eqs 33-35): ``q(0) = q0``, ``q(T) = qf`` and periodicity of
+  ``q', ..., q^(m-1)`` and of ``P_2, ..., P_m``. For a Lagrangian invariant under
+  ``q -> q + (qf - q0)`` (checked by :func:`solver.hybrid.solve`) this is equivalent to the
+  periodicity of ``q', ..., q^(2m-2)`` of eq. 35 and it is the natural (transversality)
+  condition of the variational problem.
+
+References
+----------
+Biess A, Nagurka M, Flash T (2006) Biological Cybernetics 94:373-391.
+Stoer J, Bulirsch R (1980) Introduction to numerical analysis. Springer.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import scipy.sparse as sparse
+from scipy.integrate._ivp import dop853_coefficients as _dop
+from scipy.sparse.linalg import splu
+
+from .euler_lagrange import CompiledLagrangian
+from .problem import BoundaryKind
+
+__all__ = [
+    "BoundaryConditions",
+    "ShootingResult",
+    "flow",
+    "multiple_shooting",
+    "pack_nodes",
+    "unpack_nodes",
+]
+
+_STAGES = _dop.N_STAGES
+_A = _dop.A[:_STAGES, :_STAGES]
+_B = _dop.B
+_C = _dop.C[:_STAGES]
+
+
+def pack_nodes(nodes: np.ndarray) -> np.ndarray:
+    """(p + 1, D) node states -> flat unknown vector."""
+    return np.ascontiguousarray(nodes).reshape(-1)
+
+
+def unpack_nodes(s: np.ndarray, dim: int) -> np.ndarray:
+    """Flat unknown vector -> (p + 1, D) node states."""
+    return s.reshape(-1, dim)
+
+
+@dataclass(frozen=True)
+class BoundaryConditions:
+    """Linear boundary conditions ``R = A0 s_0 + Ap s_p - c = 0`` (eq. 44).
+
+    Attributes
+    ----------
+    a0, ap : ndarray, shape (D, D)
+    c : ndarray, shape (D,)
+    """
+
+    a0: np.ndarray
+    ap: np.ndarray
+    c: np.ndarray
+
+    @classmethod
+    def build(cls, kind: BoundaryKind, m: int, n: int, start: np.ndarray, end: np.ndarray) -> "BoundaryConditions":
+        """Conditions for discrete (``start``, ``end``: (m, n)) or rhythmic ((1, n)) movements."""
+        dim, mn = 2 * m * n, m * n
+        a0 = np.zeros((dim, dim))
+        ap = np.zeros((dim, dim))
+        c = np.zeros(dim)
+        if kind is BoundaryKind.DISCRETE:
+            a0[np.arange(mn), np.arange(mn)] = 1.0
+            ap[mn + np.arange(mn), np.arange(mn)] = 1.0
+            c[:mn] = np.asarray(start).reshape(-1)
+            c[mn:] = np.asarray(end).reshape(-1)
+            return cls(a0, ap, c)
+        a0[np.arange(n), np.arange(n)] = 1.0
+        ap[n + np.arange(n), np.arange(n)] = 1.0
+        c[:n] = np.asarray(start).reshape(-1)
+        c[n : 2 * n] = np.asarray(end).reshape(-1)
+        periodic = np.concatenate([np.arange(n, mn), np.arange(mn + n, dim)])
+        rows = 2 * n + np.arange(periodic.size)
+        ap[rows, periodic] = 1.0
+        a0[rows, periodic] = -1.0
+        return cls(a0, ap, c)
+
+    def residual(self, s0: np.ndarray, sp: np.ndarray) -> np.ndarray:
+        return self.a0 @ s0 + self.ap @ sp - self.c
+
+
+def flow(
+    lagrangian: CompiledLagrangian,
+    t0: np.ndarray,
+    h: float | np.ndarray,
+    y0: np.ndarray,
+    substeps: int,
+    jacobian: bool,
+    dense: bool = False,
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray | None]:
+    """Integrate the canonical system over ``[t0, t0 + h]`` for a batch of start states.
+
+    Parameters
+    ----------
+    lagrangian : CompiledLagrangian
+    t0 : ndarray, shape (B,)
+        Start times.
+    h : float or ndarray, shape (B,)
+        Interval length (one for all, or one per start state).
+    y0 : ndarray, shape (D, B)
+        Start states.
+    substeps : int
+        Fixed DOP853 steps per interval.
+    jacobian : bool
+        Also propagate ``dY/dy0`` (exact derivative of the discrete flow).
+    dense : bool
+        Also return the states at the substep points.
+
+    Returns
+    -------
+    y1 : ndarray, shape (D, B)
+    phi : ndarray, shape (D, D, B) or None
+    cost : ndarray, shape (B,)
+        ``int F dt`` over each interval (integrated alongside the state).
+    states : ndarray, shape (substeps + 1, D, B) or None
+    """
+    dim, b = y0.shape
+    y = y0.copy()
+    phi = np.repeat(np.eye(dim)[:, :, None], b, axis=2) if jacobian else None
+    cost = np.zeros(b)
+    states = [y.copy()] if dense else None
+    dt = h / substeps
+    k = np.empty((_STAGES, dim, b))
+    kc = np.empty((_STAGES, b))
+    kphi = np.empty((_STAGES, dim, dim, b)) if jacobian else None
+    for step in range(substeps):
+        ts = t0 + step * dt
+        for i in range(_STAGES):
+            yi = y + dt * np.tensordot(_A[i, :i], k[:i], axes=1) if i else y
+            g, jac, f = lagrangian.rhs(ts + _C[i] * dt, yi, jacobian)
+            k[i], kc[i] = g, f
+            if jacobian:
+                pi = phi + dt * np.tensordot(_A[i, :i], kphi[:i], axes=1) if i else phi
+                kphi[i] = np.einsum("abk,bck->ack", jac, pi)
+        y = y + dt * np.tensordot(_B, k, axes=1)
+        cost = cost + dt * (_B @ kc)
+        if jacobian:
+            phi = phi + dt * np.tensordot(_B, kphi, axes=1)
+        if dense:
+            states.append(y.copy())
+    return y, phi, cost, (np.stack(states) if dense else None)
+
+
+@dataclass
+class ShootingResult:
+    """Outcome of the multiple shooting Newton iteration.
+
+    Attributes
+    ----------
+    nodes : ndarray, shape (p + 1, D)
+        Node states ``s_k``.
+    status : str
+        ``converged``, ``max_iterations``, ``singular_jacobian``, ``diverged``,
+        ``cancelled`` or ``time_limit``.
+    iterations : int
+    defect : float
+        Max-norm of the continuity defects (eq. 43), scaled per component.
+    boundary_residual : float
+        Max-norm of ``R(s_0, s_p)`` (eq. 44).
+    history : list of float
+        Scaled residual norm before each Newton step.
+    """
+
+    nodes: np.ndarray
+    status: str
+    iterations: int
+    defect: float
+    boundary_residual: float
+    history: list[float] = field(default_factory=list)
+
+
+def _jacobian(phi: np.ndarray, bc: BoundaryConditions, p: int, dim: int) -> sparse.csc_matrix:
+    """Block-bidiagonal Jacobian of eq. 45: rows k: [.. Phi_k, -I ..]; last: [A0 .. Ap]."""
+    rows, cols, vals = [], [], []
+    ii, jj = np.meshgrid(np.arange(dim), np.arange(dim), indexing="ij")
+    for k in range(p):
+        rows.append((k * dim + ii).ravel())
+        cols.append((k * dim + jj).ravel())
+        vals.append(phi[:, :, k].ravel())
+        rows.append(k * dim + np.arange(dim))
+        cols.append((k + 1) * dim + np.arange(dim))
+        vals.append(-np.ones(dim))
+    for block, col in ((bc.a0, 0), (bc.ap, p)):
+        nz = np.nonzero(block)
+        rows.append(p * dim + nz[0])
+        cols.append(col * dim + nz[1])
+        vals.append(block[nz])
+    size = (p + 1) * dim
+    return sparse.csc_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(size, size)
+    )
+
+
+def multiple_shooting(
+    lagrangian: CompiledLagrangian,
+    duration: float,
+    bc: BoundaryConditions,
+    nodes0: np.ndarray,
+    substeps: int = 1,
+    tol: float = 1e-10,
+    max_iter: int = 30,
+    progress: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+    deadline: float | None = None,
+) -> ShootingResult:
+    """Damped Newton on eq. 45 from the initial guess eq. 46.
+
+    Parameters
+    ----------
+    lagrangian : CompiledLagrangian
+    duration : float
+        T in seconds.
+    bc : BoundaryConditions
+    nodes0 : ndarray, shape (p + 1, D)
+        Initial node states (eq. 46, from the parameter optimization).
+    substeps : int
+        Integration steps per shooting interval.
+    tol : float
+        Convergence when the scaled max-norm of eq. 45 is below ``tol``.
+    max_iter : int
+    progress, should_stop : callable, optional
+        Progress report ``{"stage": "shooting", "iteration": k, "residual": r}`` and a cancel
+        check, both between iterations.
+    deadline : float, optional
+        ``time.monotonic()`` value after which the iteration stops (status ``time_limit``).
+
+    Returns
+    -------
+    ShootingResult
+
+    Notes
+    -----
+    Residual components are scaled by ``max(1, max_k |s_k,j|)`` of the initial guess, so
+    that coordinates (rad) and momenta (which may be large) weigh alike. A Newton step is
+    halved until the scaled residual decreases (Armijo-like, down to 2^-10); failing that,
+    the status is ``diverged``.
+    """
+    p = nodes0.shape[0] - 1
+    dim = nodes0.shape[1]
+    h = duration / p
+    t0 = np.arange(p) * h
+    scale = np.maximum(1.0, np.max(np.abs(nodes0), axis=0))
+    row_scale = np.concatenate([np.tile(scale, p), np.ones(dim)])
+
+    def residual(nodes: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        y1, phi, _, _ = flow(lagrangian, t0, h, nodes[:-1].T, substeps, jacobian)
+        defects = (y1.T - nodes[1:]).reshape(-1)
+        res = np.concatenate([defects, bc.residual(nodes[0], nodes[-1])])
+        return res / row_scale, phi
+
+    def summary(nodes: np.ndarray, res: np.ndarray, status: str, it: int, history: list[float]) -> ShootingResult:
+        defect = float(np.max(np.abs(res[:-dim]))) if p else 0.0
+        bres = float(np.max(np.abs(res[-dim:])))
+        return ShootingResult(nodes, status, it, defect, bres, history)
+
+    nodes = nodes0.copy()
+    history: list[float] = []
+    res, phi = residual(nodes, True)
+    for it in range(max_iter + 1):
+        norm = float(np.max(np.abs(res)))
+        history.append(norm)
+        if progress:
+            progress({"stage": "shooting", "iteration": it, "residual": norm})
+        if not np.isfinite(norm):
+            return summary(nodes, res, "diverged", it, history)
+        if norm <= tol:
+            return summary(nodes, res, "converged", it, history)
+        if it == max_iter:
+            break
+        if should_stop and should_stop():
+            return summary(nodes, res, "cancelled", it, history)
+        if deadline is not None and time.monotonic() > deadline:
+            return summary(nodes, res, "time_limit", it, history)
+        jac = _jacobian(phi, bc, p, dim)
+        jac = sparse.diags(1.0 / row_scale) @ jac
+        try:
+            step = splu(jac.tocsc()).solve(-res)
+        except RuntimeError:
+            return summary(nodes, res, "singular_jacobian", it, history)
+        if not np.all(np.isfinite(step)):
+            return summary(nodes, res, "singular_jacobian", it, history)
+        lam = 1.0
+        while True:
+            trial = nodes + lam * unpack_nodes(step, dim)
+            res_t, phi_t = residual(trial, True)
+            norm_t = float(np.max(np.abs(res_t)))
+            if np.isfinite(norm_t) and norm_t < (1.0 - 0.25 * lam) * norm or norm_t <= tol:
+                nodes, res, phi = trial, res_t, phi_t
+                break
+            lam *= 0.5
+            if lam < 2.0**-10:
+                return summary(nodes, res, "diverged", it + 1, history)
+    return summary(nodes, res, "max_iterations", max_iter, history)
