@@ -125,13 +125,11 @@ def _analysis(spec: ProblemSpec, solution: Solution) -> dict[str, Any]:
     T = solution.problem.duration
     samples = 1000 if solution.problem.boundary.kind.value == "rhythmic" else spec.output.samples
     t = np.linspace(0.0, T, samples, endpoint=solution.problem.boundary.kind.value != "rhythmic")
-    jet = solution.trajectory.jet(t, 2)
-    x = entry.hand(spec.model, jet[0])
-    eps = 1e-6 * T
-    xp = entry.hand(spec.model, solution.trajectory(np.clip(t + eps, 0, T)))
-    xm = entry.hand(spec.model, solution.trajectory(np.clip(t - eps, 0, T)))
-    dt = np.clip(t + eps, 0, T) - np.clip(t - eps, 0, T)
-    dx = (xp - xm) / dt
+    x = entry.hand(spec.model, solution.trajectory(t))
+    eps = 1e-4 * T
+    xp = entry.hand(spec.model, solution.trajectory(t + eps))
+    xm = entry.hand(spec.model, solution.trajectory(t - eps))
+    dx = (xp - xm) / (2 * eps)
     ddx = (xp - 2 * x + xm) / eps**2
     out: dict[str, Any] = {"t": t.tolist(), "hand": x.T.tolist(), "speed": speed(dx).tolist()}
     if x.shape[0] == 2:
