@@ -1,0 +1,40 @@
+"""The HTTP API: :func:`create_app` builds the FastAPI application.
+
+Routers per resource live in :mod:`service.api.routers`; errors are mapped to problem+json in
+:mod:`service.api.errors`. The static dashboard (``web/``) is served at ``/`` when present.
+"""
+
+from __future__ import annotations
+
+from fastapi import FastAPI
+from fastapi.responses import RedirectResponse
+from fastapi.staticfiles import StaticFiles
+
+import solver
+from service.api.errors import install_error_handlers
+from service.api.routers import health, jobs
+from service.config import Settings, get_settings
+from service.tasks import create_celery
+
+__all__ = ["create_app"]
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The API application for ``settings`` (default: from the environment)."""
+    settings = settings or get_settings()
+    app = FastAPI(
+        title="armopt",
+        version=solver.__version__,
+        summary="Optimal human arm movements (Biess, Nagurka & Flash 2006) as a service.",
+        docs_url="/docs",
+    )
+    app.state.settings = settings
+    app.state.celery = create_celery(settings)
+    install_error_handlers(app)
+    app.include_router(health.router)
+    app.include_router(jobs.router, prefix="/v1")
+    if settings.web_dir is not None and settings.web_dir.is_dir():
+        app.mount("/", StaticFiles(directory=settings.web_dir, html=True), name="web")
+    else:
+        app.add_api_route("/", lambda: RedirectResponse("/docs"), include_in_schema=False)
+    return app

@@ -1,0 +1,96 @@
+"""Settings of the service, read from the environment in this one place.
+
+Every knob is an environment variable with the prefix ``ARMOPT_`` (e.g.
+``ARMOPT_DATABASE_URL``). The defaults run everything on one machine with no external
+server: a SQLite database and an embedded SQLite broker, both under ``./var/``.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field, field_validator, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+__all__ = ["Settings", "get_settings"]
+
+#: The repository root (where ``migrations/`` and ``web/`` live).
+ROOT = Path(__file__).resolve().parent.parent
+
+
+class Settings(BaseSettings):
+    """All settings of the API, the worker and the migrations.
+
+    Attributes are documented by their ``Field`` descriptions, which ``service/README.md``
+    reproduces as a table.
+    """
+
+    model_config = SettingsConfigDict(env_prefix="ARMOPT_", extra="ignore", frozen=True)
+
+    database_url: str = Field(
+        "sqlite:///var/armopt.db",
+        description="SQLAlchemy URL of the jobs database, e.g. postgresql+psycopg://user@host/db.",
+    )
+    broker_url: str = Field(
+        "sqla+sqlite:///var/broker.sqlite",
+        description="Celery broker URL, e.g. redis://host:6379/0; the default is an embedded "
+        "SQLite broker (kombu's SQLAlchemy transport).",
+    )
+    queue: str = Field("solver", description="Name of the Celery queue the solver tasks use.")
+    cache_dir: str | None = Field(
+        ".armopt-cache",
+        description="Directory of the solver's derivation cache (shared by the workers of one "
+        "machine); empty for none.",
+    )
+    soft_time_limit: float = Field(
+        600.0, gt=0, description="Seconds after which a solve is interrupted and its job fails."
+    )
+    time_limit: float = Field(
+        660.0, gt=0, description="Hard limit in seconds: the worker process is killed."
+    )
+    max_attempts: int = Field(
+        3, ge=1, description="Runs of a job (first run plus re-runs after a lost worker) "
+        "before it is marked failed."
+    )
+    heartbeat_interval: float = Field(
+        2.0, gt=0, description="Seconds between a running job's heartbeats and progress writes "
+        "(also the latency of a cancel)."
+    )
+    heartbeat_timeout: float = Field(
+        30.0, gt=0, description="A running job without a heartbeat for this long has lost its "
+        "worker and is re-queued (or failed after max_attempts)."
+    )
+    reap_interval: float = Field(
+        10.0, gt=0, description="Seconds between the workers' sweeps for lost jobs."
+    )
+    worker_concurrency: int = Field(
+        1, ge=1, description="Solver processes per worker (each single-threaded BLAS)."
+    )
+    shutdown_timeout: float = Field(
+        10.0, gt=0, description="Seconds a stopping worker waits for its running solve before it "
+        "re-queues the job and exits."
+    )
+    web_dir: Path | None = Field(
+        ROOT / "web", description="Directory of the static dashboard served at /, if it exists; empty for none."
+    )
+    log_level: str = Field("info", description="Log level of the API and the worker.")
+
+    @field_validator("cache_dir", "web_dir", mode="before")
+    @classmethod
+    def _empty_is_none(cls, value: object) -> object:
+        return None if value == "" else value
+
+    @model_validator(mode="after")
+    def _hard_after_soft(self) -> "Settings":
+        if self.time_limit <= self.soft_time_limit:
+            raise ValueError("time_limit must exceed soft_time_limit")
+        if self.heartbeat_timeout <= 2 * self.heartbeat_interval:
+            raise ValueError("heartbeat_timeout must exceed twice heartbeat_interval")
+        return self
+
+
+@lru_cache(maxsize=1)
+def get_settings() -> Settings:
+    """The process-wide settings, read from the environment on first use."""
+    return Settings()

@@ -1,0 +1,96 @@
+"""Database engine, sessions and migrations.
+
+One engine per process and URL. SQLite (the embedded default) is put in WAL mode with a busy
+timeout, and every transaction starts with ``BEGIN IMMEDIATE`` so that the API and the
+worker processes queue for the write lock instead of failing with "database is locked".
+The schema is created only by the Alembic migrations in ``migrations/``.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from alembic import command
+from alembic.config import Config
+from sqlalchemy import Engine, create_engine, event
+from sqlalchemy.engine import make_url
+from sqlalchemy.orm import Session, sessionmaker
+
+from service.config import ROOT
+
+__all__ = ["get_engine", "session_scope", "alembic_config", "migrate"]
+
+MIGRATIONS_DIR = ROOT / "migrations"
+
+_engines: dict[tuple[int, str], tuple[Engine, sessionmaker[Session]]] = {}
+
+
+def _configure_sqlite(engine: Engine) -> None:
+    """WAL journal, busy timeout and ``BEGIN IMMEDIATE`` transactions for SQLite."""
+
+    @event.listens_for(engine, "connect")
+    def _on_connect(dbapi_connection: Any, _record: Any) -> None:
+        dbapi_connection.isolation_level = None  # let the "begin" hook below issue BEGIN
+        cursor = dbapi_connection.cursor()
+        cursor.execute("PRAGMA journal_mode=WAL")
+        cursor.execute("PRAGMA busy_timeout=30000")
+        cursor.execute("PRAGMA foreign_keys=ON")
+        cursor.close()
+
+    @event.listens_for(engine, "begin")
+    def _on_begin(connection: Any) -> None:
+        connection.exec_driver_sql("BEGIN IMMEDIATE")
+
+
+def _create_engine(url: str) -> Engine:
+    parsed = make_url(url)
+    if parsed.get_backend_name() == "sqlite":
+        if parsed.database and parsed.database != ":memory:":
+            Path(parsed.database).parent.mkdir(parents=True, exist_ok=True)
+        engine = create_engine(url, connect_args={"timeout": 30})
+        _configure_sqlite(engine)
+        return engine
+    return create_engine(url, pool_pre_ping=True)
+
+
+def _entry(url: str) -> tuple[Engine, sessionmaker[Session]]:
+    # Keyed by pid too: a forked worker process must not reuse its parent's connections.
+    key = (os.getpid(), url)
+    if key not in _engines:
+        engine = _create_engine(url)
+        _engines[key] = engine, sessionmaker(engine, expire_on_commit=False)
+    return _engines[key]
+
+
+def get_engine(url: str) -> Engine:
+    """The engine of ``url`` in this process (created on first use)."""
+    return _entry(url)[0]
+
+
+@contextmanager
+def session_scope(url: str) -> Iterator[Session]:
+    """A session in one transaction: committed on success, rolled back on error."""
+    session = _entry(url)[1]()
+    try:
+        with session.begin():
+            yield session
+    finally:
+        session.close()
+
+
+def alembic_config(url: str) -> Config:
+    """An Alembic configuration for the migrations in ``migrations/`` on ``url``."""
+    config = Config(str(MIGRATIONS_DIR / "alembic.ini"))
+    config.set_main_option("script_location", str(MIGRATIONS_DIR))
+    config.attributes["database_url"] = url
+    return config
+
+
+def migrate(url: str, revision: str = "head") -> None:
+    """Upgrade the database at ``url`` to ``revision`` (creating it if it is a new SQLite file)."""
+    get_engine(url)  # creates the directory of a SQLite file
+    command.upgrade(alembic_config(url), revision)

@@ -1,0 +1,75 @@
+"""Feature vectors of a result for nearest-movement search (DESIGN.md section 5).
+
+A result carries the expansion coefficients of its joint trajectory (``coefficients``:
+one list per coordinate) and, for planar hand paths, the m = 1 coefficients of the path
+``y(x)`` (``analysis.hand_path``, eqs 72-73). Each becomes one
+:class:`~service.models.Feature` row whose signature names the space it lives in.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from service.models import Feature
+
+__all__ = ["LAYOUT_VERSION", "signature", "extract_features"]
+
+#: Version of the flat layout of ``Feature.vector`` (coordinate-major: all coefficients of
+#: the first coordinate, then of the second, ...), the same as the solver's signature.
+LAYOUT_VERSION = 1
+
+
+def signature(basis: str, m: int, order: int, n: int) -> str:
+    """The basis signature of a coefficient vector, e.g. ``"jacobi/m3/N10/n2/v1"``.
+
+    The format is the solver's ``coefficients.signature``.
+    """
+    return f"{basis}/m{m}/N{order}/n{n}/v{LAYOUT_VERSION}"
+
+
+def _joint(document: dict[str, Any]) -> tuple[str, list[float], Any] | None:
+    block = document.get("coefficients")
+    if not block or not block.get("values"):
+        return None
+    values = block["values"]
+    vector = [float(v) for coordinate in values for v in coordinate]
+    return (
+        signature(block["basis"], block["m"], block["order"], len(values)),
+        vector,
+        document.get("boundary"),
+    )
+
+
+def _hand_path(document: dict[str, Any]) -> tuple[str, list[float], Any] | None:
+    analysis = document.get("analysis") or {}
+    path = analysis.get("hand_path")
+    if not path or not path.get("coefficients"):
+        return None
+    hand = analysis.get("hand") or []
+    boundary = {
+        "abscissa": path.get("abscissa"),
+        "start": hand[0] if hand else None,
+        "end": hand[-1] if hand else None,
+    }
+    vector = [float(v) for v in path["coefficients"]]
+    return signature("jacobi", 1, path["order"], 1), vector, boundary
+
+
+def extract_features(document: dict[str, Any], result_id: str, job_id: str) -> list[Feature]:
+    """The feature rows of a result document (none for a part it does not have)."""
+    rows = []
+    for kind, extract in (("joint", _joint), ("hand_path", _hand_path)):
+        found = extract(document)
+        if found is not None:
+            sig, vector, boundary = found
+            rows.append(
+                Feature(
+                    result_id=result_id,
+                    job_id=job_id,
+                    kind=kind,
+                    signature=sig,
+                    vector=vector,
+                    boundary=boundary,
+                )
+            )
+    return rows

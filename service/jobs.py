@@ -1,0 +1,400 @@
+"""The job life cycle in SQL: every state transition of a job, each one conditional.
+
+The ``jobs`` table is the source of truth (DESIGN.md section 5). Each transition is an
+``UPDATE ... WHERE`` on the state it leaves (and, for a running job, on the claim token of
+the run that owns it), so a task delivered twice, a worker presumed dead that comes back,
+and the reaper racing a worker all resolve to exactly one winner.
+
+The functions take a session inside a transaction (see :func:`service.db.session_scope`)
+and never commit themselves.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import hashlib
+import json
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+from typing import Any
+
+from sqlalchemy import and_, or_, select, update
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session, joinedload
+
+import solver
+from solver.spec import ProblemSpec, canonical_json, spec_hash
+from service.config import Settings
+from service.features import extract_features
+from service.models import Job, JobState, Result, new_id, utcnow
+
+__all__ = [
+    "Claim",
+    "IdempotencyKeyReused",
+    "InvalidCursor",
+    "JobFilters",
+    "submit",
+    "get_job",
+    "list_jobs",
+    "mark_enqueued",
+    "request_cancel",
+    "claim",
+    "heartbeat",
+    "finish_with_reuse",
+    "finish",
+    "fail",
+    "reap",
+]
+
+
+#: Figures of a solver stage stored as ``results.residuals`` (the rest stays in the document).
+RESIDUAL_KEYS = ("cost", "emax", "defect", "boundary_residual", "iterations", "order", "status")
+
+
+class IdempotencyKeyReused(Exception):
+    """An ``Idempotency-Key`` was sent again with a different request body."""
+
+    def __init__(self, job_id: str) -> None:
+        super().__init__(job_id)
+        self.job_id = job_id
+
+
+class InvalidCursor(ValueError):
+    """A pagination cursor that this service did not issue."""
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A running job as its worker sees it after claiming it."""
+
+    job_id: str
+    token: str
+    spec: dict[str, Any]
+    spec_hash: str
+    fresh: bool
+    attempt: int
+
+
+@dataclass(frozen=True)
+class JobFilters:
+    """Filters of the job listing; ``None`` means any."""
+
+    state: JobState | None = None
+    model: str | None = None
+    cost: str | None = None
+    label: str | None = None
+
+
+def _request_hash(spec: ProblemSpec, fresh: bool) -> str:
+    text = json.dumps([canonical_json(spec), spec.label, fresh])
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _reusable_result(session: Session, hash_: str) -> Result | None:
+    return session.scalars(
+        select(Result)
+        .where(Result.spec_hash == hash_, Result.success.is_(True))
+        .order_by(Result.created_at.desc())
+        .limit(1)
+    ).first()
+
+
+def submit(
+    session: Session,
+    spec: ProblemSpec,
+    *,
+    fresh: bool = False,
+    idempotency_key: str | None = None,
+) -> tuple[Job, bool]:
+    """Create a job for ``spec``, or find the one an idempotency key already made.
+
+    A job whose spec has a stored successful result (same canonical hash and solver
+    version) is created already succeeded, sharing that result, unless ``fresh``.
+
+    Returns
+    -------
+    job : Job
+    needs_enqueue : bool
+        Whether the job is new and queued (the caller enqueues it after commit).
+
+    Raises
+    ------
+    IdempotencyKeyReused
+        If ``idempotency_key`` belongs to a job submitted with a different body.
+    """
+    request_hash = _request_hash(spec, fresh)
+    if idempotency_key is not None:
+        existing = _job_by_key(session, idempotency_key, request_hash)
+        if existing is not None:
+            return existing, False
+    hash_ = spec_hash(spec, solver.__version__)
+    job = Job(
+        id=new_id(),
+        spec=spec.model_dump(mode="json"),
+        spec_hash=hash_,
+        solver_version=solver.__version__,
+        label=spec.label,
+        model=spec.model.type,
+        cost=spec.cost.type,
+        fresh=fresh,
+        idempotency_key=idempotency_key,
+        request_hash=request_hash,
+        created_at=utcnow(),
+    )
+    reused = None if fresh else _reusable_result(session, hash_)
+    if reused is not None:
+        job.state = JobState.succeeded.value
+        job.result_id = reused.id
+        job.result_reused = True
+        job.finished_at = job.created_at
+    try:
+        with session.begin_nested():
+            session.add(job)
+    except IntegrityError:
+        # A concurrent retry with the same key won the insert.
+        existing = _job_by_key(session, idempotency_key or "", request_hash)
+        if existing is None:
+            raise
+        return existing, False
+    return job, reused is None
+
+
+def _job_by_key(session: Session, key: str, request_hash: str) -> Job | None:
+    job = session.scalars(select(Job).where(Job.idempotency_key == key)).first()
+    if job is not None and job.request_hash != request_hash:
+        raise IdempotencyKeyReused(job.id)
+    return job
+
+
+def get_job(session: Session, job_id: str, *, with_result: bool = False) -> Job | None:
+    """The job ``job_id`` (with its result loaded if asked), or ``None``."""
+    options = [joinedload(Job.result)] if with_result else []
+    return session.get(Job, job_id, options=options)
+
+
+def _encode_cursor(job: Job) -> str:
+    raw = json.dumps([job.created_at.isoformat(), job.id]).encode()
+    return base64.urlsafe_b64encode(raw).decode().rstrip("=")
+
+
+def _decode_cursor(cursor: str) -> tuple[datetime, str]:
+    try:
+        raw = base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4))
+        created, job_id = json.loads(raw)
+        return datetime.fromisoformat(created), str(job_id)
+    except (binascii.Error, ValueError, TypeError) as exc:
+        raise InvalidCursor(f"invalid cursor {cursor!r}") from exc
+
+
+def list_jobs(
+    session: Session, filters: JobFilters, *, limit: int, cursor: str | None = None
+) -> tuple[list[Job], str | None]:
+    """Jobs newest first, ``limit`` per page; returns the page and the next page's cursor."""
+    query = select(Job).options(joinedload(Job.result))
+    for column, value in (
+        (Job.state, filters.state.value if filters.state else None),
+        (Job.model, filters.model),
+        (Job.cost, filters.cost),
+        (Job.label, filters.label),
+    ):
+        if value is not None:
+            query = query.where(column == value)
+    if cursor is not None:
+        created, job_id = _decode_cursor(cursor)
+        query = query.where(
+            or_(Job.created_at < created, and_(Job.created_at == created, Job.id < job_id))
+        )
+    query = query.order_by(Job.created_at.desc(), Job.id.desc()).limit(limit + 1)
+    jobs = list(session.scalars(query).unique())
+    next_cursor = _encode_cursor(jobs[limit - 1]) if len(jobs) > limit else None
+    return jobs[:limit], next_cursor
+
+
+def mark_enqueued(session: Session, job_id: str) -> None:
+    """Record that the job's task was published to the broker."""
+    session.execute(update(Job).where(Job.id == job_id).values(enqueued_at=utcnow()))
+
+
+def request_cancel(session: Session, job_id: str) -> Job | None:
+    """Cancel a queued job at once, or ask the worker of a running job to stop.
+
+    Returns the job after the transition (``None`` if there is no such job); a finished
+    job is returned unchanged.
+    """
+    now = utcnow()
+    session.execute(
+        update(Job)
+        .where(Job.id == job_id, Job.state == JobState.queued.value)
+        .values(state=JobState.cancelled.value, cancel_requested=True, finished_at=now)
+    )
+    session.execute(
+        update(Job)
+        .where(Job.id == job_id, Job.state == JobState.running.value)
+        .values(cancel_requested=True)
+    )
+    session.expire_all()
+    return get_job(session, job_id, with_result=True)
+
+
+def claim(session: Session, job_id: str, worker: str) -> Claim | None:
+    """Move a queued job to running for one run; ``None`` if it is not queued.
+
+    A second delivery of the same task, or the task of a cancelled or finished job, finds
+    nothing to claim.
+    """
+    token = new_id()
+    now = utcnow()
+    claimed = session.execute(
+        update(Job)
+        .where(Job.id == job_id, Job.state == JobState.queued.value)
+        .values(
+            state=JobState.running.value,
+            attempts=Job.attempts + 1,
+            claim_token=token,
+            worker=worker,
+            started_at=now,
+            heartbeat_at=now,
+            progress=None,
+        )
+    ).rowcount
+    if not claimed:
+        return None
+    job = session.execute(
+        select(Job.spec, Job.spec_hash, Job.fresh, Job.attempts).where(Job.id == job_id)
+    ).one()
+    return Claim(job_id, token, job.spec, job.spec_hash, job.fresh, job.attempts)
+
+
+def _owned(claim_: Claim) -> Any:
+    return and_(
+        Job.id == claim_.job_id,
+        Job.state == JobState.running.value,
+        Job.claim_token == claim_.token,
+    )
+
+
+def heartbeat(session: Session, claim_: Claim, progress: dict[str, Any] | None) -> bool | None:
+    """Record that the run is alive, with its latest progress.
+
+    Returns whether a cancel was requested, or ``None`` if the run no longer owns the job
+    (it was presumed lost and re-queued, or finished elsewhere): the run should stop.
+    """
+    values: dict[str, Any] = {"heartbeat_at": utcnow()}
+    if progress is not None:
+        values["progress"] = progress
+    if not session.execute(update(Job).where(_owned(claim_)).values(**values)).rowcount:
+        return None
+    return bool(session.scalar(select(Job.cancel_requested).where(Job.id == claim_.job_id)))
+
+
+def _close(session: Session, claim_: Claim, **values: Any) -> bool:
+    values.setdefault("finished_at", utcnow())
+    return bool(session.execute(update(Job).where(_owned(claim_)).values(**values)).rowcount)
+
+
+def finish_with_reuse(session: Session, claim_: Claim) -> bool:
+    """Finish the run with a stored result of the same spec, if there is one by now."""
+    result = _reusable_result(session, claim_.spec_hash)
+    if result is None:
+        return False
+    return _close(
+        session, claim_, state=JobState.succeeded.value, result_id=result.id, result_reused=True
+    )
+
+
+def finish(session: Session, claim_: Claim, document: dict[str, Any]) -> JobState | None:
+    """Store the solver's result document and close the run, in the caller's transaction.
+
+    A converged solve succeeds; any other status fails the job with the solver's message
+    (the result is kept for inspection); ``"cancelled"`` cancels it and stores nothing.
+    Returns the new state, or ``None`` if the run no longer owned the job (nothing stored).
+    """
+    if document.get("status") == "cancelled":
+        return JobState.cancelled if _close(session, claim_, state="cancelled") else None
+    success = bool(document.get("success"))
+    stages = {name: stage for name, stage in (document.get("stages") or {}).items() if stage}
+    result = Result(
+        id=new_id(),
+        spec_hash=claim_.spec_hash,
+        solver_version=str(document.get("solver_version", solver.__version__)),
+        success=success,
+        status=str(document.get("status", "")),
+        message=str(document.get("message", "")),
+        cost=document.get("cost"),
+        emax=document.get("emax"),
+        residuals={
+            name: {k: v for k, v in stage.items() if k in RESIDUAL_KEYS}
+            for name, stage in stages.items()
+        },
+        timings=document.get("seconds") or {},
+        document=document,
+        created_at=utcnow(),
+    )
+    state = JobState.succeeded if success else JobState.failed
+    error = None if success else f"{result.status}: {result.message}"
+    if not _close(session, claim_, state=state.value, error=error):
+        return None
+    session.add(result)
+    session.flush()
+    session.execute(update(Job).where(Job.id == claim_.job_id).values(result_id=result.id))
+    session.add_all(extract_features(document, result.id, claim_.job_id))
+    return state
+
+
+def fail(session: Session, claim_: Claim, message: str) -> bool:
+    """Fail the run with ``message`` (an unsolvable spec, a time limit, a crash)."""
+    return _close(session, claim_, state=JobState.failed.value, error=message)
+
+
+def reap(session: Session, settings: Settings) -> list[str]:
+    """Settle the jobs whose worker was lost; return the ids to (re-)enqueue.
+
+    A running job without a heartbeat for ``heartbeat_timeout`` lost its worker. It is
+    cancelled if a cancel was requested, failed if it ran past the hard time limit or has
+    used ``max_attempts`` runs, and re-queued otherwise. Queued jobs that were never
+    published (the broker was down at submission) are returned too.
+    """
+    now = utcnow()
+    requeue = list(session.scalars(
+        select(Job.id).where(
+            Job.state == JobState.queued.value,
+            Job.enqueued_at.is_(None),
+            Job.created_at < now - timedelta(seconds=settings.heartbeat_timeout),
+        )
+    ).all())
+    stale = session.execute(
+        select(Job.id, Job.claim_token, Job.attempts, Job.cancel_requested, Job.started_at)
+        .where(
+            Job.state == JobState.running.value,
+            Job.heartbeat_at < now - timedelta(seconds=settings.heartbeat_timeout),
+        )
+    ).all()
+    for job in stale:
+        values: dict[str, Any] = {"finished_at": now}
+        if job.cancel_requested:
+            values["state"] = JobState.cancelled.value
+        elif job.started_at + timedelta(seconds=settings.time_limit) <= now:
+            values.update(
+                state=JobState.failed.value,
+                error=f"time limit of {settings.time_limit:g} s exceeded",
+            )
+        elif job.attempts >= settings.max_attempts:
+            values.update(
+                state=JobState.failed.value,
+                error=f"worker lost during each of {job.attempts} attempts",
+            )
+        else:
+            values = {"state": JobState.queued.value, "claim_token": None, "enqueued_at": None}
+        settled = session.execute(
+            update(Job)
+            .where(
+                Job.id == job.id,
+                Job.state == JobState.running.value,
+                Job.claim_token == job.claim_token,
+            )
+            .values(**values)
+        ).rowcount
+        if settled and values["state"] == JobState.queued.value:
+            requeue.append(job.id)
+    return requeue

@@ -1,0 +1,194 @@
+"""The Celery application, the solver task and the reaper of lost jobs.
+
+The task takes only a job id. It claims the job with a conditional update, runs the solver
+with a monitor thread that writes heartbeats and progress back and relays cancel requests,
+and stores the result in one transaction. Delivery is at least once (late acks, requeue on
+a lost worker process, prefetch 1); a second delivery finds nothing to claim.
+
+A worker that dies outright (the machine, ``kill -9``) leaves its job ``running`` with a
+stale heartbeat. Every worker runs a :class:`Reaper` that settles such jobs, re-queueing
+them until ``max_attempts``, so no job stays ``running`` forever.
+
+Run a worker with ``armopt worker`` (see :mod:`service.cli`), which sets one BLAS thread per
+process before the solver is imported.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from typing import Any
+
+from celery import Celery, bootsteps
+from celery.exceptions import SoftTimeLimitExceeded
+from kombu import Queue
+
+import solver
+from service import jobs
+from service.config import Settings, get_settings
+from service.db import session_scope
+
+__all__ = ["TASK_NAME", "create_celery", "enqueue", "run_job", "solve_job", "celery_app"]
+
+log = logging.getLogger(__name__)
+
+TASK_NAME = "armopt.solve_job"
+
+
+class Reaper(bootsteps.StartStopStep):
+    """Worker bootstep: every ``reap_interval`` seconds, settle jobs whose worker was lost."""
+
+    requires = {"celery.worker.components:Timer"}
+
+    def __init__(self, worker: Any, **kwargs: Any) -> None:
+        super().__init__(worker, **kwargs)
+        self.tref: Any = None
+
+    def start(self, worker: Any) -> None:
+        settings = get_settings()
+        self.tref = worker.timer.call_repeatedly(
+            settings.reap_interval, reap_once, (worker.app, settings), priority=10
+        )
+
+    def stop(self, worker: Any) -> None:
+        if self.tref is not None:
+            self.tref.cancel()
+
+
+def create_celery(settings: Settings) -> Celery:
+    """A Celery application configured from ``settings`` (used by the API to publish too)."""
+    app = Celery("armopt", broker=settings.broker_url, set_as_current=False)
+    transport_options: dict[str, Any] = {}
+    if settings.broker_url.startswith(("redis://", "rediss://")):
+        # Unacked messages return after this long; the reaper usually re-queues sooner.
+        transport_options["visibility_timeout"] = int(2 * settings.time_limit)
+    app.conf.update(
+        task_queues=[Queue(settings.queue)],
+        task_default_queue=settings.queue,
+        task_routes={TASK_NAME: {"queue": settings.queue}},
+        task_acks_late=True,
+        task_reject_on_worker_lost=True,
+        task_ignore_result=True,
+        task_soft_time_limit=settings.soft_time_limit,
+        task_time_limit=settings.time_limit,
+        worker_prefetch_multiplier=1,
+        worker_concurrency=settings.worker_concurrency,
+        worker_soft_shutdown_timeout=settings.shutdown_timeout,
+        worker_hijack_root_logger=False,
+        broker_connection_retry_on_startup=True,
+        broker_transport_options=transport_options,
+        task_serializer="json",
+        accept_content=["json"],
+    )
+    app.steps["worker"].add(Reaper)
+    return app
+
+
+celery_app = create_celery(get_settings())
+
+
+def enqueue(app: Celery, settings: Settings, job_id: str) -> bool:
+    """Publish the task of a committed job; ``False`` (logged) if the broker is unreachable.
+
+    An unpublished job stays ``queued`` and is published by the next reaper sweep.
+    """
+    try:
+        app.send_task(TASK_NAME, args=[job_id], queue=settings.queue, retry=False)
+    except Exception:  # noqa: BLE001 - any broker failure leaves the job for the reaper
+        log.exception("could not enqueue job %s; the reaper will retry", job_id)
+        return False
+    with session_scope(settings.database_url) as session:
+        jobs.mark_enqueued(session, job_id)
+    return True
+
+
+def reap_once(app: Celery, settings: Settings) -> None:
+    """One reaper sweep: settle lost jobs and publish those to run (again)."""
+    try:
+        with session_scope(settings.database_url) as session:
+            job_ids = jobs.reap(session, settings)
+        for job_id in job_ids:
+            log.warning("re-enqueueing job %s", job_id)
+            enqueue(app, settings, job_id)
+    except Exception:  # noqa: BLE001 - a failed sweep must not stop the worker
+        log.exception("reaper sweep failed")
+
+
+class _Monitor(threading.Thread):
+    """Heartbeats, progress and cancel relay of one run, every ``heartbeat_interval`` s."""
+
+    def __init__(self, settings: Settings, claim: jobs.Claim) -> None:
+        super().__init__(name=f"monitor-{claim.job_id}", daemon=True)
+        self._settings = settings
+        self._claim = claim
+        self._latest: dict[str, Any] | None = None
+        self._done = threading.Event()
+        self._halt = False
+
+    def report(self, progress: dict[str, Any]) -> None:
+        """Progress callback of the solver: remember the latest report."""
+        self._latest = dict(progress)
+
+    def should_stop(self) -> bool:
+        """Cancel check of the solver: a cancel was requested or the job is no longer ours."""
+        return self._halt
+
+    def run(self) -> None:
+        while not self._done.wait(self._settings.heartbeat_interval):
+            try:
+                with session_scope(self._settings.database_url) as session:
+                    cancel = jobs.heartbeat(session, self._claim, self._latest)
+            except Exception:  # noqa: BLE001 - a missed beat is retried at the next interval
+                log.exception("heartbeat of job %s failed", self._claim.job_id)
+                continue
+            if cancel is None or cancel:
+                self._halt = True
+
+    def close(self) -> None:
+        """Stop the thread and wait for it."""
+        self._done.set()
+        self.join()
+
+
+def run_job(settings: Settings, job_id: str, worker: str) -> jobs.JobState | None:
+    """Claim and run one job; returns its final state, or ``None`` if nothing was claimed."""
+    url = settings.database_url
+    with session_scope(url) as session:
+        claim = jobs.claim(session, job_id, worker)
+        if claim is not None and not claim.fresh and jobs.finish_with_reuse(session, claim):
+            return jobs.JobState.succeeded
+    if claim is None:
+        log.info("job %s is not queued (delivered twice, cancelled or done): skipped", job_id)
+        return None
+    log.info("job %s: attempt %d on %s", job_id, claim.attempt, worker)
+    monitor = _Monitor(settings, claim)
+    monitor.start()
+    try:
+        document = solver.solve_spec(
+            claim.spec,
+            progress=monitor.report,
+            should_stop=monitor.should_stop,
+            cache_dir=settings.cache_dir,
+        )
+        monitor.close()
+        with session_scope(url) as session:
+            return jobs.finish(session, claim, document)
+    except SoftTimeLimitExceeded:
+        message = f"time limit of {settings.soft_time_limit:g} s exceeded"
+    except ValueError as exc:  # a spec that validates but cannot be solved
+        message = str(exc)
+    except Exception as exc:
+        log.exception("job %s crashed", job_id)
+        message = f"internal error: {type(exc).__name__}: {exc}"
+    finally:
+        monitor.close()
+    with session_scope(url) as session:
+        return jobs.JobState.failed if jobs.fail(session, claim, message) else None
+
+
+@celery_app.task(name=TASK_NAME, bind=True)
+def solve_job(self: Any, job_id: str) -> str | None:
+    """Celery task: run the job ``job_id`` (see :func:`run_job`)."""
+    state = run_job(get_settings(), job_id, self.request.hostname or "worker")
+    return None if state is None else state.value
+

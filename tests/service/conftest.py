@@ -1,0 +1,285 @@
+"""Fixtures of the service tests: a real database, a real broker, real worker processes.
+
+Every test runs on each available backend:
+
+- ``embedded``: SQLite and the kombu SQLAlchemy broker in a temporary directory (always);
+- ``production``: PostgreSQL and Redis, when ``ARMOPT_TEST_DATABASE_URL`` and
+  ``ARMOPT_TEST_BROKER_URL`` are set (``.ci/run`` sets them). Each session creates its own
+  database ``armopt_test_<random>`` and queue, and drops them at the end. If the variables are
+  set but a server does not answer, the session stops with an error: no silent skip.
+
+Workers are ``python -m service worker`` subprocesses (never eager mode), killed at teardown.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+import redis
+from fastapi.testclient import TestClient
+from sqlalchemy import create_engine, text
+from sqlalchemy.engine import make_url
+
+from service.api import create_app
+from service.config import ROOT, Settings
+from service.db import migrate
+
+FAST_SPEC: dict[str, Any] = {
+    "model": {"type": "planar2", "l1": 0.30, "l2": 0.32},
+    "cost": {"type": "msd", "m": 1},
+    "duration": 1.0,
+    "boundary": {
+        "type": "discrete",
+        "start": {"q": [0.0, 0.5235987755982988]},
+        "end": {"q": [2.0943951023931953, 1.0471975511965976]},
+    },
+    "solver": {"order_max": 6, "intervals": 20},
+}
+
+#: A solve that takes seconds: long enough to cancel it or kill its worker mid-way.
+SLOW_SPEC: dict[str, Any] = {
+    **FAST_SPEC,
+    "cost": {"type": "msd", "m": 3},
+    "solver": {"order_max": 40, "intervals": 200},
+}
+
+TERMINAL = ("succeeded", "failed", "cancelled")
+
+#: Fast heartbeats and sweeps, so that a lost worker is noticed within seconds.
+TEST_SETTINGS: dict[str, Any] = {
+    "heartbeat_interval": 0.2,
+    "heartbeat_timeout": 3.0,
+    "reap_interval": 0.5,
+    "soft_time_limit": 120.0,
+    "time_limit": 150.0,
+    "max_attempts": 2,
+    "shutdown_timeout": 2.0,
+    "web_dir": "",
+}
+
+
+def settings_env(settings: Settings) -> dict[str, str]:
+    """The environment that gives a subprocess ``settings``."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("ARMOPT_")}
+    for name, value in settings.model_dump().items():
+        env[f"ARMOPT_{name.upper()}"] = "" if value is None else str(value)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
+    return env
+
+
+@dataclass
+class Worker:
+    """A ``python -m service worker`` process (its own process group, killed as a whole)."""
+
+    process: subprocess.Popen[bytes]
+    log: Path
+
+    @classmethod
+    def start(cls, env: dict[str, str], log: Path, *args: str) -> "Worker":
+        handle = log.open("wb")
+        process = subprocess.Popen(
+            [sys.executable, "-m", "service", "worker", *args],
+            cwd=ROOT, env=env, stdout=handle, stderr=subprocess.STDOUT, start_new_session=True,
+        )
+        handle.close()
+        worker = cls(process, log)
+        worker.wait_ready()
+        return worker
+
+    def wait_ready(self, timeout: float = 60.0) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if b" ready." in self.log.read_bytes():
+                return
+            if self.process.poll() is not None:
+                break
+            time.sleep(0.1)
+        raise RuntimeError(f"worker did not start:\n{self.log.read_text()[-3000:]}")
+
+    def kill(self) -> None:
+        """SIGKILL the worker and its pool processes (a machine dying, not a shutdown)."""
+        if self.process.poll() is None:
+            os.killpg(self.process.pid, signal.SIGKILL)
+        self.process.wait()
+
+
+@dataclass
+class Stack:
+    """One backend: settings, an API client and the worker processes of the session."""
+
+    name: str
+    settings: Settings
+    tmp: Path
+    client: TestClient
+    workers: list[Worker] = field(default_factory=list)
+
+    @property
+    def env(self) -> dict[str, str]:
+        return settings_env(self.settings)
+
+    def start_worker(self) -> Worker:
+        log = self.tmp / f"worker-{len(self.workers)}.log"
+        worker = Worker.start(self.env, log)
+        self.workers.append(worker)
+        return worker
+
+    def submit(self, spec: dict[str, Any], **headers: str) -> dict[str, Any]:
+        response = self.client.post("/v1/jobs", json=spec, headers=headers)
+        assert response.status_code == 202, response.text
+        return response.json()
+
+    def wait(
+        self, job_id: str, states: tuple[str, ...] = TERMINAL, timeout: float = 120.0
+    ) -> dict[str, Any]:
+        deadline = time.monotonic() + timeout
+        while True:
+            job = self.client.get(f"/v1/jobs/{job_id}").json()
+            if job["state"] in states:
+                return job
+            if time.monotonic() > deadline:
+                logs = "\n".join(w.log.read_text()[-2000:] for w in self.workers)
+                raise AssertionError(f"job stuck in {job['state']}: {job}\n{logs}")
+            time.sleep(0.1)
+
+
+def _fail_loudly(what: str, url: str, exc: Exception) -> None:
+    pytest.exit(
+        f"{what} at {make_url(url).render_as_string(hide_password=True)} does not answer "
+        f"({exc!r}); unset ARMOPT_TEST_DATABASE_URL / ARMOPT_TEST_BROKER_URL to use the "
+        "embedded backend",
+        returncode=3,
+    )
+
+
+@dataclass
+class Backend:
+    """Where one session's data lives: a database URL, a broker URL, a queue name."""
+
+    database_url: str
+    broker_url: str
+    queue: str
+    cleanup: list[Any] = field(default_factory=list)
+
+    @classmethod
+    def embedded(cls, tmp: Path) -> "Backend":
+        return cls(f"sqlite:///{tmp}/armopt.db", f"sqla+sqlite:///{tmp}/broker.sqlite", "solver")
+
+    @classmethod
+    def production(cls, database_url: str, broker_url: str) -> "Backend":
+        suffix = uuid.uuid4().hex[:10]
+        backend = cls(create_database(database_url, suffix), broker_url, f"solver-test-{suffix}")
+        backend.cleanup.append(lambda: drop_database(backend.database_url))
+        try:
+            client = redis.Redis.from_url(broker_url, socket_timeout=5)
+            client.ping()
+        except redis.RedisError as exc:
+            _fail_loudly("Redis", broker_url, exc)
+        backend.cleanup.append(
+            lambda: client.delete(
+                backend.queue,
+                f"_kombu.binding.{backend.queue}",
+                f"_kombu.binding_permanent.{backend.queue}",
+            )
+        )
+        return backend
+
+    def close(self) -> None:
+        for step in reversed(self.cleanup):
+            step()
+
+
+def create_database(admin_url: str, suffix: str) -> str:
+    """Create the database ``armopt_test_<suffix>`` on the server of ``admin_url``."""
+    name = f"armopt_test_{suffix}"
+    try:
+        admin = create_engine(admin_url, isolation_level="AUTOCOMMIT")
+        with admin.connect() as connection:
+            connection.execute(text(f'CREATE DATABASE "{name}"'))
+        admin.dispose()
+    except Exception as exc:  # noqa: BLE001
+        _fail_loudly("PostgreSQL", admin_url, exc)
+    return make_url(admin_url).set(database=name).render_as_string(hide_password=False)
+
+
+def drop_database(url: str) -> None:
+    """Drop the database of ``url`` (closing any connection still open to it)."""
+    parsed = make_url(url)
+    admin = create_engine(
+        parsed.set(database=os.environ.get("ARMOPT_TEST_ADMIN_DB", "postgres")),
+        isolation_level="AUTOCOMMIT",
+    )
+    with admin.connect() as connection:
+        connection.execute(text(f'DROP DATABASE IF EXISTS "{parsed.database}" WITH (FORCE)'))
+    admin.dispose()
+
+
+def _backends() -> list[str]:
+    database = os.environ.get("ARMOPT_TEST_DATABASE_URL")
+    broker = os.environ.get("ARMOPT_TEST_BROKER_URL")
+    if bool(database) != bool(broker):
+        raise pytest.UsageError(
+            "set both ARMOPT_TEST_DATABASE_URL and ARMOPT_TEST_BROKER_URL, or neither"
+        )
+    return ["embedded", "production"] if database else ["embedded"]
+
+
+def make_backend(name: str, tmp: Path) -> Backend:
+    """The backend ``name`` for one session, with its data under ``tmp``."""
+    if name == "embedded":
+        return Backend.embedded(tmp)
+    return Backend.production(
+        os.environ["ARMOPT_TEST_DATABASE_URL"], os.environ["ARMOPT_TEST_BROKER_URL"]
+    )
+
+
+def make_settings(backend: Backend, tmp: Path, **overrides: Any) -> Settings:
+    """Test settings on ``backend`` (the derivation cache is shared by the session)."""
+    return Settings(
+        database_url=backend.database_url,
+        broker_url=backend.broker_url,
+        queue=backend.queue,
+        cache_dir=str(tmp.parent / "cache"),
+        **{**TEST_SETTINGS, **overrides},
+    )
+
+
+@pytest.fixture(scope="session", params=_backends())
+def stack(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Stack]:
+    """A migrated database, a broker, the API and one running worker, for the session."""
+    tmp = tmp_path_factory.mktemp(request.param)
+    backend = make_backend(request.param, tmp)
+    try:
+        settings = make_settings(backend, tmp)
+        migrate(settings.database_url)
+        with TestClient(create_app(settings)) as client:
+            stack = Stack(request.param, settings, tmp, client)
+            try:
+                stack.start_worker()
+                yield stack
+            finally:
+                for worker in stack.workers:
+                    worker.kill()
+    finally:
+        backend.close()
+
+
+@pytest.fixture()
+def scratch_backend(
+    request: pytest.FixtureRequest, stack: Stack, tmp_path: Path
+) -> Iterator[Backend]:
+    """An empty database (no schema) and a broker of the same kind as ``stack``."""
+    backend = make_backend(stack.name, tmp_path)
+    try:
+        yield backend
+    finally:
+        backend.close()
