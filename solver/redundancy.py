@@ -1,0 +1,267 @@
+"""Redundancy resolution at the final target of the four-DOF arm (sec. 2.7.1, Fig. 17).
+
+A pointing movement of the arm of sec. 2.7 is given by the initial configuration and the
+final *hand* position only (eq. 107): ``theta(0) = theta_0``, ``x_h(1) = x_f``. The final
+configurations reaching ``x_f`` form a one-parameter family ``theta(alpha, x_f)``, the
+rotation of the elbow on its circle about the shoulder-hand axis (eqs 108-111,
+:func:`solver.models.arm4.inverse_kinematics`), restricted to the biomechanically
+admissible set ``I(x_f)`` (eqs 112-115, :func:`solver.models.arm4.admissible`). The
+optimal movement is the geodesic of least cost over that family.
+
+:func:`resolve` computes it in three steps:
+
+1. *Grid.* ``alpha_points`` rotation angles uniform on ``[0, 2 pi)``; the admissible ones
+   are kept, and for each the configuration-space problem with ``end = {"q":
+   theta(alpha)}`` is solved by parameter optimization at a modest order (the *screening*
+   options, see :func:`screening_options`).
+2. *Refinement.* ``refine`` rounds of successively finer grids around the best angle so
+   far: with the current spacing ``h``, the angles ``alpha* +- h/3, alpha* +- 2h/3`` are
+   added (admissible ones only) and ``h`` becomes ``h/3``.
+3. *Final solve.* The full hybrid method (the spec's own solver options) at ``alpha*``.
+
+Screening costs are parameter-optimization minima over a subspace, so they bound the
+true cost of each angle from above; the final cost (a converged shooting solution whose
+cost does not exceed its own parameter optimization's) is therefore at most every
+screening cost in ``cost_vs_alpha``.
+
+References
+----------
+Biess A, Nagurka M, Flash T (2006) Simulating discrete and rhythmic multi-joint human arm
+movements by optimization of nonlinear performance indices. Biological Cybernetics
+94:373-391.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Callable
+
+import numpy as np
+
+from .models import arm4
+from .pipeline import solve_spec
+from .spec import ProblemSpec, SolverOptions
+
+__all__ = ["resolve", "admissible_postures", "screening_options", "SCREENING"]
+
+#: Upper limits of the screening options used on the alpha grid (step 1 and 2).
+SCREENING = {"order_max": 6, "bfgs_max_iter": 500}
+
+_TWO_PI = 2.0 * np.pi
+
+
+def _as_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
+    return spec if isinstance(spec, ProblemSpec) else ProblemSpec.model_validate(spec)
+
+
+def screening_options(options: SolverOptions) -> SolverOptions:
+    """Solver options of the grid solves: the spec's, capped at :data:`SCREENING`, no shooting.
+
+    Parameters
+    ----------
+    options : SolverOptions
+        The spec's solver options (used unchanged for the final solve).
+
+    Returns
+    -------
+    SolverOptions
+    """
+    return options.model_copy(update={
+        "order_max": min(options.order_max, SCREENING["order_max"]),
+        "order_step": 1,
+        "bfgs_max_iter": min(options.bfgs_max_iter, SCREENING["bfgs_max_iter"]),
+        "shooting": False,
+        "time_limit": None,
+    })
+
+
+def _check(spec: ProblemSpec) -> tuple[np.ndarray, np.ndarray]:
+    """The initial configuration and the hand target of a redundancy spec; ValueError if not one."""
+    b = spec.boundary
+    if spec.model.type != "arm4":
+        raise ValueError(
+            f"model: redundancy resolution (sec. 2.7.1) applies to the arm4 model, "
+            f"not {spec.model.type!r}"
+        )
+    if b.type != "discrete" or getattr(b, "redundancy", None) is None:
+        raise ValueError(
+            "boundary: redundancy resolution needs a discrete boundary with a "
+            "'redundancy' block (alpha_points, refine, zeta_ext, zeta_int)"
+        )
+    if b.start.q is None or len(b.start.q) != 4:
+        raise ValueError(
+            "boundary.start.q: redundancy resolution needs the initial configuration as "
+            "4 joint angles (theta, eta, zeta, phi) (eq. 107)"
+        )
+    if b.end.hand is None or len(b.end.hand) != 3:
+        raise ValueError(
+            "boundary.end.hand: redundancy resolution needs the final target as a hand "
+            "position [x, y, z] in metres (eq. 107)"
+        )
+    r = b.redundancy
+    if not r.zeta_ext < r.zeta_int:
+        raise ValueError(
+            f"boundary.redundancy: zeta_ext ({r.zeta_ext}) must be below zeta_int ({r.zeta_int})"
+        )
+    return np.asarray(b.start.q, dtype=float), np.asarray(b.end.hand, dtype=float)
+
+
+def admissible_postures(
+    x_f: np.ndarray,
+    alpha: np.ndarray,
+    model: arm4.Arm4Spec,
+    zeta_ext: float,
+    zeta_int: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Final configurations ``theta(alpha, x_f)`` and which of them are admissible.
+
+    Parameters
+    ----------
+    x_f : ndarray, shape (3,)
+        Hand target in metres.
+    alpha : ndarray, shape (K,)
+        Elbow rotation angles (rad), see :func:`solver.models.arm4.elbow_circle`.
+    model : Arm4Spec
+    zeta_ext, zeta_int : float
+        Humeral-rotation limits of eq. 114 (rad).
+
+    Returns
+    -------
+    q : ndarray, shape (4, K)
+        Joint angles (eqs 108-111).
+    ok : ndarray of bool, shape (K,)
+        Eqs 112-115 hold and the configuration reaches ``x_f`` (to 1e-9 m; this excludes
+        the singular postures where eqs 108-111 are undefined).
+
+    Raises
+    ------
+    ValueError
+        If the target is out of reach.
+    """
+    q = arm4.inverse_kinematics(x_f, alpha, model)
+    reach = np.linalg.norm(arm4.forward_kinematics(q, model) - x_f[:, None], axis=0)
+    ok = arm4.admissible(q, zeta_ext, zeta_int) & (reach <= 1e-9)
+    return q, ok
+
+
+def resolve(
+    spec: ProblemSpec | dict[str, Any],
+    *,
+    progress: Callable[[dict], None] | None = None,
+    cache_dir: str | None = None,
+) -> dict[str, Any]:
+    """Optimal final posture and geodesic for a hand target of the arm4 model (sec. 2.7.1).
+
+    Parameters
+    ----------
+    spec : ProblemSpec or dict
+        Model ``arm4``, any cost defined on it (the paper: ``geodesic``), boundary
+        ``{"type": "discrete", "start": {"q": [4 angles]}, "end": {"hand": [x, y, z]},
+        "redundancy": {"alpha_points", "refine", "zeta_ext", "zeta_int"}}``. The spec's
+        ``solver`` options are used for the final solve; the grid uses
+        :func:`screening_options` of them.
+    progress : callable, optional
+        Called with ``{"stage": "redundancy", "alpha": a, "cost": c, "evaluations": k}``
+        after every screening solve.
+    cache_dir : str, optional
+        Passed to :func:`solver.pipeline.solve_spec`.
+
+    Returns
+    -------
+    dict
+        ``alpha_star`` (rad, in ``[0, 2 pi)``), ``q_final`` (the 4 final joint angles),
+        ``cost_vs_alpha`` (``[[alpha, cost], ...]`` of every admissible screening solve,
+        sorted by alpha), ``result`` (the result JSON of the optimal movement, with
+        ``boundary.end`` = ``q_final``), and ``admissible_fraction`` (share of the grid
+        inside ``I(x_f)``), ``screening`` (the options of the grid solves),
+        ``evaluations``, ``seconds``.
+
+    Raises
+    ------
+    pydantic.ValidationError
+        The spec does not match the schema.
+    ValueError
+        Not a redundancy spec (the message names the field), the target is out of reach,
+        or no elbow position on the circle gives an admissible posture (eqs 112-115).
+
+    Notes
+    -----
+    The cost as a function of alpha is assumed unimodal within one grid spacing of the
+    best grid angle; a finer ``alpha_points`` guards against missing a narrow basin.
+    """
+    start_time = time.monotonic()
+    spec = _as_spec(spec)
+    q0, x_f = _check(spec)
+    red = spec.boundary.redundancy
+    base = spec.model_dump(mode="json")
+    base["boundary"] = {
+        "type": "discrete",
+        "start": spec.boundary.start.model_dump(mode="json", exclude_none=True),
+        "end": {"q": [0.0, 0.0, 0.0, 0.0]},
+    }
+    screen = screening_options(spec.solver)
+
+    try:
+        alpha = np.arange(red.alpha_points) * (_TWO_PI / red.alpha_points)
+        q_grid, ok = admissible_postures(x_f, alpha, spec.model, red.zeta_ext, red.zeta_int)
+    except ValueError as exc:
+        raise ValueError(f"boundary.end.hand: target not reachable: {exc}") from None
+    if not np.any(ok):
+        raise ValueError(
+            f"boundary.end.hand: no admissible final posture reaches {x_f.tolist()} m: none "
+            f"of the {red.alpha_points} elbow positions on the circle satisfies eqs 112-115 "
+            f"(0 <= theta <= pi, -3pi/4 <= eta <= pi/3, {red.zeta_ext:.4g} <= zeta <= "
+            f"{red.zeta_int:.4g}, 0 < phi < pi)"
+        )
+
+    costs: dict[float, float] = {}
+
+    def spec_for(q_f: np.ndarray, options: SolverOptions) -> dict[str, Any]:
+        s = dict(base)
+        s["boundary"] = dict(base["boundary"], end={"q": [float(v) for v in q_f]})
+        s["solver"] = options.model_dump(mode="json")
+        return s
+
+    def evaluate(a: float, q_f: np.ndarray) -> float:
+        a = float(np.mod(a, _TWO_PI))
+        if a not in costs:
+            r = solve_spec(spec_for(q_f, screen), cache_dir=cache_dir)
+            c = r["cost"]
+            costs[a] = float("inf") if c is None else float(c)
+            if progress:
+                progress({"stage": "redundancy", "alpha": a, "cost": costs[a],
+                          "evaluations": len(costs)})
+        return costs[a]
+
+    for a, q_f in zip(alpha[ok], q_grid[:, ok].T):
+        evaluate(a, q_f)
+
+    h = _TWO_PI / red.alpha_points
+    for _ in range(red.refine):
+        best = min(costs, key=costs.__getitem__)
+        trial = best + h * np.array([-2.0, -1.0, 1.0, 2.0]) / 3.0
+        q_t, ok_t = admissible_postures(x_f, trial, spec.model, red.zeta_ext, red.zeta_int)
+        for a, q_f in zip(trial[ok_t], q_t[:, ok_t].T):
+            evaluate(a, q_f)
+        h /= 3.0
+
+    finite = {a: c for a, c in costs.items() if np.isfinite(c)}
+    if not finite:
+        raise ValueError("boundary.end.hand: no admissible final posture gave a finite cost")
+    alpha_star = min(finite, key=finite.__getitem__)
+    q_star = admissible_postures(
+        x_f, np.array([alpha_star]), spec.model, red.zeta_ext, red.zeta_int
+    )[0][:, 0]
+    final_spec = spec_for(q_star, spec.solver)
+    final_spec["label"] = spec.label
+    result = solve_spec(final_spec, cache_dir=cache_dir)
+    return {
+        "alpha_star": alpha_star,
+        "q_final": q_star.tolist(),
+        "cost_vs_alpha": [[a, costs[a]] for a in sorted(costs)],
+        "result": result,
+        "admissible_fraction": float(np.mean(ok)),
+        "screening": screen.model_dump(mode="json"),
+        "evaluations": len(costs),
+        "seconds": time.monotonic() - start_time,
+    }
