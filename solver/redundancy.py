@@ -38,11 +38,12 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .costs import COSTS
 from .models import arm4
 from .pipeline import solve_spec
 from .spec import ProblemSpec, SolverOptions
 
-__all__ = ["resolve", "admissible_postures", "screening_options", "SCREENING"]
+__all__ = ["resolve", "validate", "admissible_postures", "screening_options", "SCREENING"]
 
 #: Upper limits of the screening options used on the alpha grid (step 1 and 2).
 SCREENING = {"order_max": 6, "bfgs_max_iter": 500}
@@ -83,6 +84,8 @@ def _check(spec: ProblemSpec) -> tuple[np.ndarray, np.ndarray]:
             f"model: redundancy resolution (sec. 2.7.1) applies to the arm4 model, "
             f"not {spec.model.type!r}"
         )
+    if "arm4" not in COSTS[spec.cost.type].models:
+        raise ValueError(f"cost: {spec.cost.type!r} is not defined for model 'arm4'")
     if b.type != "discrete" or getattr(b, "redundancy", None) is None:
         raise ValueError(
             "boundary: redundancy resolution needs a discrete boundary with a "
@@ -144,10 +147,49 @@ def admissible_postures(
     return q, ok
 
 
+def _grid(spec: ProblemSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``q0, x_f`` and the alpha grid with its postures and admissibility; ValueError if empty."""
+    q0, x_f = _check(spec)
+    red = spec.boundary.redundancy
+    try:
+        alpha = np.arange(red.alpha_points) * (_TWO_PI / red.alpha_points)
+        q_grid, ok = admissible_postures(x_f, alpha, spec.model, red.zeta_ext, red.zeta_int)
+    except ValueError as exc:
+        raise ValueError(f"boundary.end.hand: target not reachable: {exc}") from None
+    if not np.any(ok):
+        raise ValueError(
+            f"boundary.end.hand: no admissible final posture reaches {x_f.tolist()} m: none "
+            f"of the {red.alpha_points} elbow positions on the circle satisfies eqs 112-115 "
+            f"(0 <= theta <= pi, -3pi/4 <= eta <= pi/3, {red.zeta_ext:.4g} <= zeta <= "
+            f"{red.zeta_int:.4g}, 0 < phi < pi)"
+        )
+    return q0, x_f, alpha, q_grid, ok
+
+
+def validate(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
+    """Cheap checks of a redundancy spec, without solving (for a 422 at submission).
+
+    Model ``arm4`` with a cost defined on it, ``start.q`` with 4 angles, ``end.hand`` with
+    3 coordinates, ``zeta_ext < zeta_int``, a reachable target and a non-empty admissible
+    set on the alpha grid.
+
+    Raises
+    ------
+    pydantic.ValidationError
+        The spec does not match the schema.
+    ValueError
+        As :func:`resolve`; the message names the field.
+    """
+    spec = _as_spec(spec)
+    _grid(spec)
+    return spec
+
+
 def resolve(
     spec: ProblemSpec | dict[str, Any],
     *,
     progress: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
     cache_dir: str | None = None,
 ) -> dict[str, Any]:
     """Optimal final posture and geodesic for a hand target of the arm4 model (sec. 2.7.1).
@@ -163,6 +205,9 @@ def resolve(
     progress : callable, optional
         Called with ``{"stage": "redundancy", "alpha": a, "cost": c, "evaluations": k}``
         after every screening solve.
+    should_stop : callable, optional
+        Polled between solves (and passed to them); True ends the search, and the final
+        solve then returns status ``cancelled`` (``result["success"]`` is false).
     cache_dir : str, optional
         Passed to :func:`solver.pipeline.solve_spec`.
 
@@ -174,7 +219,7 @@ def resolve(
         sorted by alpha), ``result`` (the result JSON of the optimal movement, with
         ``boundary.end`` = ``q_final``), and ``admissible_fraction`` (share of the grid
         inside ``I(x_f)``), ``screening`` (the options of the grid solves),
-        ``evaluations``, ``seconds``.
+        ``evaluations``, ``cancelled`` (bool), ``seconds``.
 
     Raises
     ------
@@ -191,7 +236,7 @@ def resolve(
     """
     start_time = time.monotonic()
     spec = _as_spec(spec)
-    q0, x_f = _check(spec)
+    _, x_f, alpha, q_grid, ok = _grid(spec)
     red = spec.boundary.redundancy
     base = spec.model_dump(mode="json")
     base["boundary"] = {
@@ -201,19 +246,6 @@ def resolve(
     }
     screen = screening_options(spec.solver)
 
-    try:
-        alpha = np.arange(red.alpha_points) * (_TWO_PI / red.alpha_points)
-        q_grid, ok = admissible_postures(x_f, alpha, spec.model, red.zeta_ext, red.zeta_int)
-    except ValueError as exc:
-        raise ValueError(f"boundary.end.hand: target not reachable: {exc}") from None
-    if not np.any(ok):
-        raise ValueError(
-            f"boundary.end.hand: no admissible final posture reaches {x_f.tolist()} m: none "
-            f"of the {red.alpha_points} elbow positions on the circle satisfies eqs 112-115 "
-            f"(0 <= theta <= pi, -3pi/4 <= eta <= pi/3, {red.zeta_ext:.4g} <= zeta <= "
-            f"{red.zeta_int:.4g}, 0 < phi < pi)"
-        )
-
     costs: dict[float, float] = {}
 
     def spec_for(q_f: np.ndarray, options: SolverOptions) -> dict[str, Any]:
@@ -222,22 +254,29 @@ def resolve(
         s["solver"] = options.model_dump(mode="json")
         return s
 
+    def stopped() -> bool:
+        return bool(should_stop and should_stop())
+
     def evaluate(a: float, q_f: np.ndarray) -> float:
         a = float(np.mod(a, _TWO_PI))
-        if a not in costs:
-            r = solve_spec(spec_for(q_f, screen), cache_dir=cache_dir)
+        if a not in costs and not stopped():
+            r = solve_spec(spec_for(q_f, screen), should_stop=should_stop, cache_dir=cache_dir)
+            if r["status"] == "cancelled":
+                return float("inf")
             c = r["cost"]
             costs[a] = float("inf") if c is None else float(c)
             if progress:
                 progress({"stage": "redundancy", "alpha": a, "cost": costs[a],
                           "evaluations": len(costs)})
-        return costs[a]
+        return costs.get(a, float("inf"))
 
     for a, q_f in zip(alpha[ok], q_grid[:, ok].T):
         evaluate(a, q_f)
 
     h = _TWO_PI / red.alpha_points
     for _ in range(red.refine):
+        if stopped() or not costs:
+            break
         best = min(costs, key=costs.__getitem__)
         trial = best + h * np.array([-2.0, -1.0, 1.0, 2.0]) / 3.0
         q_t, ok_t = admissible_postures(x_f, trial, spec.model, red.zeta_ext, red.zeta_int)
@@ -246,15 +285,16 @@ def resolve(
         h /= 3.0
 
     finite = {a: c for a, c in costs.items() if np.isfinite(c)}
-    if not finite:
-        raise ValueError("boundary.end.hand: no admissible final posture gave a finite cost")
+    cancelled = stopped()
+    if not finite:  # cancelled before any screening solve, or none gave a finite cost:
+        finite = {float(alpha[ok][0]): float("inf")}  # the final solve reports its status
     alpha_star = min(finite, key=finite.__getitem__)
     q_star = admissible_postures(
         x_f, np.array([alpha_star]), spec.model, red.zeta_ext, red.zeta_int
     )[0][:, 0]
     final_spec = spec_for(q_star, spec.solver)
     final_spec["label"] = spec.label
-    result = solve_spec(final_spec, cache_dir=cache_dir)
+    result = solve_spec(final_spec, should_stop=should_stop, cache_dir=cache_dir)
     return {
         "alpha_star": alpha_star,
         "q_final": q_star.tolist(),
@@ -263,5 +303,6 @@ def resolve(
         "admissible_fraction": float(np.mean(ok)),
         "screening": screen.model_dump(mode="json"),
         "evaluations": len(costs),
+        "cancelled": cancelled,
         "seconds": time.monotonic() - start_time,
     }

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from solver.models import arm4
-from solver.redundancy import admissible_postures, resolve, screening_options
+from solver.redundancy import admissible_postures, resolve, screening_options, validate
 from solver.spec import ProblemSpec, SolverOptions
 
 THETA1 = [np.pi / 2, -np.pi / 4, np.pi / 4, np.pi / 12]  # Table 7 start configurations
@@ -96,6 +96,18 @@ def test_accepts_a_problem_spec_and_reports_progress():
     assert {e["stage"] for e in events} == {"redundancy"}
 
 
+def test_cancel_stops_the_search():
+    out = resolve(_spec(), should_stop=lambda: True)
+    assert out["cancelled"] and out["evaluations"] == 0
+    assert out["result"]["status"] == "cancelled" and not out["result"]["success"]
+
+
+def test_validate_checks_without_solving():
+    assert validate(_spec()).boundary.redundancy.alpha_points == 12
+    with pytest.raises(ValueError, match="not reachable"):
+        validate(_spec([0.0, 0.0, 1.0]))
+
+
 @pytest.mark.parametrize("hand", [[0.0, 0.0, 1.0], [0.7, 0.0, 0.0], [0.0, 0.01, 0.0]])
 def test_unreachable_target_is_rejected(hand):
     with pytest.raises(ValueError, match="not reachable"):
@@ -121,6 +133,13 @@ def test_not_a_redundancy_spec(edit, field):
     edit(spec)
     with pytest.raises(ValueError, match=field):
         resolve(spec)
+
+
+def test_costs_not_defined_on_arm4_are_rejected():
+    spec = _spec()
+    spec["cost"] = {"type": "mctc"}
+    with pytest.raises(ValueError, match="cost"):
+        validate(spec)
 
 
 def test_other_models_are_rejected():
