@@ -131,7 +131,7 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("reproduce", help="run the paper's cases in examples/ and print tables")
     p.add_argument("--examples", default="examples", help="folder of example specs")
-    p.add_argument("--only", default=None, help="only specs whose file name contains this")
+    p.add_argument("--only", default=None, help="only specs whose file name contains this text")
     p.add_argument("--cache-dir", default=None)
     p.set_defaults(func=_cmd_reproduce)
 

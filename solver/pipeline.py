@@ -75,8 +75,6 @@ def _endpoint_rows(spec: ProblemSpec, end: EndpointSpec, where: str, n: int, m: 
 def _boundary(spec: ProblemSpec, n: int, m: int) -> Boundary:
     b = spec.boundary
     if b.type == "discrete":
-        if b.redundancy is not None:
-            raise ValueError("boundary.redundancy: use solver.redundancy for arm4 hand targets")
         return Boundary.discrete(
             _endpoint_rows(spec, b.start, "start", n, m), _endpoint_rows(spec, b.end, "end", n, m)
         )
@@ -97,6 +95,10 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
         The spec is well formed but not solvable; the message names the field.
     """
     spec = _as_spec(spec)
+    if spec.boundary.type == "discrete" and spec.boundary.redundancy is not None:
+        from .redundancy import validate
+
+        return validate(spec)
     cost = COSTS[spec.cost.type]
     if spec.model.type not in cost.models:
         raise ValueError(
@@ -170,7 +172,7 @@ def result_json(spec: ProblemSpec, solution: Solution) -> dict[str, Any]:
         "stages": {
             "paramopt": {
                 "cost": _finite(po.cost), "emax": _finite(po.emax), "order": po.order,
-                "iterations": po.iterations, "seconds": po.seconds,
+                "iterations": po.iterations, "seconds": po.seconds, "status": po.status,
             },
             "shooting": None if sh is None else {
                 "cost": _finite(sh.cost), "emax": _finite(sh.emax), "defect": _finite(sh.defect),
@@ -219,6 +221,14 @@ def solve_spec(
     raises ``pydantic.ValidationError`` / ``ValueError`` for a bad spec.
     """
     spec = _as_spec(spec)
+    if spec.boundary.type == "discrete" and spec.boundary.redundancy is not None:
+        from .redundancy import resolve
+
+        out = resolve(spec, progress=progress, should_stop=should_stop, cache_dir=cache_dir)
+        result = out["result"]
+        keys = ("alpha_star", "q_final", "cost_vs_alpha", "admissible_fraction", "evaluations")
+        result["redundancy"] = {k: out[k] for k in keys}
+        return result
     problem = build_problem(spec)
     solution = solve(problem, spec.solver, progress, should_stop, cache_dir)
     return result_json(spec, solution)

@@ -17,6 +17,7 @@ TABLES = {
     "ellipse-": "Table 5: minimum jerk along an ellipse (sec. 2.6.1)",
     "cloverleaf": "Sec. 2.6.2: minimum jerk along a cloverleaf",
     "geodesic-w1-": "Table 7: geodesics with gravity, C_w=1 (sec. 2.7)",
+    "redundancy-": "Sec. 2.7.1: redundancy resolution at the final target",
     "geodesic-": "Table 7: geodesics, C (sec. 2.7)",
 }
 
