@@ -46,11 +46,18 @@ FAST_SPEC: dict[str, Any] = {
     "solver": {"order_max": 6, "intervals": 20},
 }
 
-#: A solve that takes seconds: long enough to cancel it or kill its worker mid-way.
+#: A solve of about 20 s, to cancel mid-way.
 SLOW_SPEC: dict[str, Any] = {
     **FAST_SPEC,
     "cost": {"type": "msd", "m": 3},
     "solver": {"order_max": 40, "intervals": 200},
+}
+
+#: A solve of a few seconds, to kill its worker mid-way and still see it re-run quickly.
+MEDIUM_SPEC: dict[str, Any] = {
+    **FAST_SPEC,
+    "cost": {"type": "msd", "m": 3},
+    "solver": {"order_max": 12, "intervals": 50},
 }
 
 TERMINAL = ("succeeded", "failed", "cancelled")
@@ -274,12 +281,18 @@ def stack(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFacto
 
 
 @pytest.fixture()
-def scratch_backend(
-    request: pytest.FixtureRequest, stack: Stack, tmp_path: Path
-) -> Iterator[Backend]:
+def scratch_backend(stack: Stack, tmp_path: Path) -> Iterator[Backend]:
     """An empty database (no schema) and a broker of the same kind as ``stack``."""
     backend = make_backend(stack.name, tmp_path)
     try:
         yield backend
     finally:
         backend.close()
+
+
+@pytest.fixture()
+def scratch_settings(scratch_backend: Backend, tmp_path: Path) -> Settings:
+    """Settings on a migrated scratch database that no worker watches."""
+    settings = make_settings(scratch_backend, tmp_path)
+    migrate(settings.database_url)
+    return settings

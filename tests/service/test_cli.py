@@ -1,0 +1,113 @@
+"""The commands ``armopt serve | worker | migrate | run``; ``run`` end to end on a fresh directory."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+from service.cli import register, worker_command, worker_environment
+from service.config import ROOT
+from tests.service.conftest import FAST_SPEC, TEST_SETTINGS
+
+ARMOPT = Path(sys.executable).with_name("armopt")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers(dest="command", required=True))
+    return parser
+
+
+def test_subcommands_and_their_defaults() -> None:
+    parser = _parser()
+    serve = parser.parse_args(["serve"])
+    assert (serve.host, serve.port, callable(serve.func)) == ("127.0.0.1", 8000, True)
+    assert parser.parse_args(["worker", "--concurrency", "3"]).concurrency == 3
+    assert callable(parser.parse_args(["migrate"]).func)
+    run = parser.parse_args(["run", "--port", "9000"])
+    assert (run.host, run.port) == ("127.0.0.1", 9000)
+
+
+def test_worker_command_uses_the_solver_queue_with_one_blas_thread() -> None:
+    command = worker_command(2)
+    assert command[command.index("--queues") + 1] == "solver"
+    assert command[command.index("--concurrency") + 1] == "2"
+    env = worker_environment({"PATH": "/bin", "OMP_NUM_THREADS": "8"})
+    assert env["OMP_NUM_THREADS"] == env["OPENBLAS_NUM_THREADS"] == env["MKL_NUM_THREADS"] == "1"
+    assert env["PATH"] == "/bin"
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def _children(pid: int) -> list[int]:
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def _wait_for_line(log: Path, prefix: str, process: subprocess.Popen[bytes]) -> str:
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline and process.poll() is None:
+        for line in log.read_text().splitlines():
+            if line.startswith(prefix):
+                return line
+        time.sleep(0.2)
+    raise AssertionError(f"no {prefix!r} line:\n{log.read_text()[-3000:]}")
+
+
+@pytest.mark.skipif(not ARMOPT.exists(), reason="the armopt console script is not installed")
+def test_run_on_a_fresh_directory_then_ctrl_c(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("ARMOPT_")}
+    env.update({f"ARMOPT_{k.upper()}": str(v) for k, v in TEST_SETTINGS.items()})
+    env["PYTHONPATH"] = str(ROOT)
+    port = _free_port()
+    log = tmp_path / "run.log"
+    with log.open("wb") as out:
+        process = subprocess.Popen(
+            [str(ARMOPT), "run", "--port", str(port)],
+            cwd=tmp_path, env=env, stdout=out, stderr=subprocess.STDOUT,
+        )
+    try:
+        line = _wait_for_line(log, "armopt dashboard:", process)
+        url = f"http://127.0.0.1:{port}/"
+        assert line == f"armopt dashboard: {url}"
+        assert (tmp_path / "var" / "armopt.db").exists()
+        children = _children(process.pid)
+        assert len(children) == 2, "the API and one worker"
+
+        with httpx.Client(base_url=url, timeout=10) as client:
+            assert client.get("/readyz").status_code == 200
+            job = client.post("/v1/jobs", json=FAST_SPEC).json()
+            deadline = time.monotonic() + 60
+            while (state := client.get(f"/v1/jobs/{job['id']}").json()["state"]) != "succeeded":
+                assert state in ("queued", "running") and time.monotonic() < deadline, state
+                time.sleep(0.1)
+
+        process.send_signal(signal.SIGINT)  # Ctrl-C
+        assert process.wait(timeout=30) == 0, log.read_text()[-3000:]
+        assert not [pid for pid in children if Path(f"/proc/{pid}").exists()], "children reaped"
+        with pytest.raises(httpx.ConnectError):
+            httpx.get(url + "healthz", timeout=2)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
