@@ -29,52 +29,72 @@ class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="ARMOPT_", extra="ignore", frozen=True)
 
     database_url: str = Field(
-        "sqlite:///var/armopt.db",
+        default="sqlite:///var/armopt.db",
         description="SQLAlchemy URL of the jobs database, e.g. postgresql+psycopg://user@host/db.",
     )
     broker_url: str = Field(
-        "sqla+sqlite:///var/broker.sqlite",
+        default="sqla+sqlite:///var/broker.sqlite",
         description="Celery broker URL, e.g. redis://host:6379/0; the default is an embedded "
         "SQLite broker (kombu's SQLAlchemy transport).",
     )
-    queue: str = Field("solver", description="Name of the Celery queue the solver tasks use.")
+    queue: str = Field(
+        default="solver", description="Name of the Celery queue the solver tasks use."
+    )
+    broker_prefix: str = Field(
+        default="",
+        description="Prefix of every key the broker writes to Redis, so that deployments can "
+        "share one Redis database.",
+    )
     cache_dir: str | None = Field(
-        ".armopt-cache",
+        default=".armopt-cache",
         description="Directory of the solver's derivation cache (shared by the workers of one "
         "machine); empty for none.",
     )
     soft_time_limit: float = Field(
-        600.0, gt=0, description="Seconds after which a solve is interrupted and its job fails."
+        default=600.0,
+        gt=0,
+        description="Seconds after which a solve is interrupted and its job fails.",
     )
     time_limit: float = Field(
-        660.0, gt=0, description="Hard limit in seconds: the worker process is killed."
+        default=660.0,
+        gt=0,
+        description="Hard limit in seconds: the worker's pool process is killed.",
     )
     max_attempts: int = Field(
-        3, ge=1, description="Runs of a job (first run plus re-runs after a lost worker) "
-        "before it is marked failed."
+        default=3,
+        ge=1,
+        description="Runs of a job (first run plus re-runs after a lost worker) before it is "
+        "marked failed.",
     )
     heartbeat_interval: float = Field(
-        2.0, gt=0, description="Seconds between a running job's heartbeats and progress writes "
-        "(also the latency of a cancel)."
+        default=2.0,
+        gt=0,
+        description="Seconds between a running job's heartbeats and progress writes (also the "
+        "latency of a cancel).",
     )
     heartbeat_timeout: float = Field(
-        30.0, gt=0, description="A running job without a heartbeat for this long has lost its "
-        "worker and is re-queued (or failed after max_attempts)."
+        default=30.0,
+        gt=0,
+        description="A running job without a heartbeat for this long has lost its worker and "
+        "is re-queued (or failed after max_attempts).",
     )
     reap_interval: float = Field(
-        10.0, gt=0, description="Seconds between the workers' sweeps for lost jobs."
+        default=10.0, gt=0, description="Seconds between the workers' sweeps for lost jobs."
     )
     worker_concurrency: int = Field(
-        1, ge=1, description="Solver processes per worker (each single-threaded BLAS)."
+        default=1, ge=1, description="Solver processes per worker (each single-threaded BLAS)."
     )
     shutdown_timeout: float = Field(
-        10.0, gt=0, description="Seconds a stopping worker waits for its running solve before it "
-        "re-queues the job and exits."
+        default=10.0,
+        gt=0,
+        description="Seconds a stopping worker waits for its running solve before it exits "
+        "(the job is then re-run).",
     )
     web_dir: Path | None = Field(
-        ROOT / "web", description="Directory of the static dashboard served at /, if it exists; empty for none."
+        default=ROOT / "web",
+        description="Directory of the static dashboard served at /, if it exists; empty for none.",
     )
-    log_level: str = Field("info", description="Log level of the API and the worker.")
+    log_level: str = Field(default="info", description="Log level of the API and the worker.")
 
     @field_validator("cache_dir", "web_dir", mode="before")
     @classmethod
@@ -82,7 +102,7 @@ class Settings(BaseSettings):
         return None if value == "" else value
 
     @model_validator(mode="after")
-    def _hard_after_soft(self) -> "Settings":
+    def _hard_after_soft(self) -> Settings:
         if self.time_limit <= self.soft_time_limit:
             raise ValueError("time_limit must exceed soft_time_limit")
         if self.heartbeat_timeout <= 2 * self.heartbeat_interval:

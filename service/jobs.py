@@ -17,17 +17,17 @@ import hashlib
 import json
 from dataclasses import dataclass
 from datetime import datetime, timedelta
-from typing import Any
+from typing import Any, cast
 
-from sqlalchemy import and_, or_, select, update
+from sqlalchemy import CursorResult, Update, and_, or_, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, joinedload
 
 import solver
-from solver.spec import ProblemSpec, canonical_json, spec_hash
 from service.config import Settings
 from service.features import extract_features
 from service.models import Job, JobState, Result, new_id, utcnow
+from solver.spec import ProblemSpec, canonical_json, spec_hash
 
 __all__ = [
     "Claim",
@@ -84,6 +84,11 @@ class JobFilters:
     model: str | None = None
     cost: str | None = None
     label: str | None = None
+
+
+def _updated(session: Session, statement: Update) -> int:
+    """Execute a conditional ``UPDATE``; returns the number of rows it changed."""
+    return cast(CursorResult[Any], session.execute(statement)).rowcount
 
 
 def _request_hash(spec: ProblemSpec, fresh: bool) -> str:
@@ -152,8 +157,10 @@ def submit(
         with session.begin_nested():
             session.add(job)
     except IntegrityError:
+        if idempotency_key is None:
+            raise
         # A concurrent retry with the same key won the insert.
-        existing = _job_by_key(session, idempotency_key or "", request_hash)
+        existing = _job_by_key(session, idempotency_key, request_hash)
         if existing is None:
             raise
         return existing, False
@@ -245,7 +252,8 @@ def claim(session: Session, job_id: str, worker: str) -> Claim | None:
     """
     token = new_id()
     now = utcnow()
-    claimed = session.execute(
+    claimed = _updated(
+        session,
         update(Job)
         .where(Job.id == job_id, Job.state == JobState.queued.value)
         .values(
@@ -256,8 +264,8 @@ def claim(session: Session, job_id: str, worker: str) -> Claim | None:
             started_at=now,
             heartbeat_at=now,
             progress=None,
-        )
-    ).rowcount
+        ),
+    )
     if not claimed:
         return None
     job = session.execute(
@@ -283,14 +291,14 @@ def heartbeat(session: Session, claim_: Claim, progress: dict[str, Any] | None) 
     values: dict[str, Any] = {"heartbeat_at": utcnow()}
     if progress is not None:
         values["progress"] = progress
-    if not session.execute(update(Job).where(_owned(claim_)).values(**values)).rowcount:
+    if not _updated(session, update(Job).where(_owned(claim_)).values(**values)):
         return None
     return bool(session.scalar(select(Job.cancel_requested).where(Job.id == claim_.job_id)))
 
 
 def _close(session: Session, claim_: Claim, **values: Any) -> bool:
     values.setdefault("finished_at", utcnow())
-    return bool(session.execute(update(Job).where(_owned(claim_)).values(**values)).rowcount)
+    return bool(_updated(session, update(Job).where(_owned(claim_)).values(**values)))
 
 
 def finish_with_reuse(session: Session, claim_: Claim) -> bool:
@@ -386,15 +394,16 @@ def reap(session: Session, settings: Settings) -> list[str]:
             )
         else:
             values = {"state": JobState.queued.value, "claim_token": None, "enqueued_at": None}
-        settled = session.execute(
+        settled = _updated(
+            session,
             update(Job)
             .where(
                 Job.id == job.id,
                 Job.state == JobState.running.value,
                 Job.claim_token == job.claim_token,
             )
-            .values(**values)
-        ).rowcount
+            .values(**values),
+        )
         if settled and values["state"] == JobState.queued.value:
             requeue.append(job.id)
     return requeue

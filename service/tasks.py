@@ -62,6 +62,8 @@ def create_celery(settings: Settings) -> Celery:
     if settings.broker_url.startswith(("redis://", "rediss://")):
         # Unacked messages return after this long; the reaper usually re-queues sooner.
         transport_options["visibility_timeout"] = int(2 * settings.time_limit)
+        if settings.broker_prefix:
+            transport_options["global_keyprefix"] = settings.broker_prefix
     app.conf.update(
         task_queues=[Queue(settings.queue)],
         task_default_queue=settings.queue,

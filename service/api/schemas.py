@@ -48,7 +48,7 @@ class ResultSummary(BaseModel):
     reused: bool = Field(description="Whether the result was computed for an earlier job.")
 
     @classmethod
-    def of(cls, result: Result, reused: bool) -> "ResultSummary":
+    def of(cls, result: Result, reused: bool) -> ResultSummary:
         """The summary of ``result``."""
         return cls(
             id=result.id,
@@ -93,7 +93,7 @@ class JobOut(BaseModel):
     links: JobLinks
 
     @classmethod
-    def of(cls, job: Job) -> "JobOut":
+    def of(cls, job: Job) -> JobOut:
         """The resource of ``job`` (its ``result`` relationship must be loaded)."""
         path = f"/v1/jobs/{job.id}"
         return cls(

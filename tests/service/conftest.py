@@ -5,7 +5,7 @@ Every test runs on each available backend:
 - ``embedded``: SQLite and the kombu SQLAlchemy broker in a temporary directory (always);
 - ``production``: PostgreSQL and Redis, when ``ARMOPT_TEST_DATABASE_URL`` and
   ``ARMOPT_TEST_BROKER_URL`` are set (``.ci/run`` sets them). Each session creates its own
-  database ``armopt_test_<random>`` and queue, and drops them at the end. If the variables are
+  database ``armopt_test_<random>`` and Redis key prefix, and deletes them at the end. If the variables are
   set but a server does not answer, the session stops with an error: no silent skip.
 
 Workers are ``python -m service worker`` subprocesses (never eager mode), killed at teardown.
@@ -92,7 +92,7 @@ class Worker:
     log: Path
 
     @classmethod
-    def start(cls, env: dict[str, str], log: Path, *args: str) -> "Worker":
+    def start(cls, env: dict[str, str], log: Path, *args: str) -> Worker:
         handle = log.open("wb")
         process = subprocess.Popen(
             [sys.executable, "-m", "service", "worker", *args],
@@ -170,39 +170,40 @@ def _fail_loudly(what: str, url: str, exc: Exception) -> None:
 
 @dataclass
 class Backend:
-    """Where one session's data lives: a database URL, a broker URL, a queue name."""
+    """Where one session's data lives: a database URL, a broker URL, a Redis key prefix."""
 
     database_url: str
     broker_url: str
-    queue: str
+    broker_prefix: str = ""
     cleanup: list[Any] = field(default_factory=list)
 
     @classmethod
-    def embedded(cls, tmp: Path) -> "Backend":
-        return cls(f"sqlite:///{tmp}/armopt.db", f"sqla+sqlite:///{tmp}/broker.sqlite", "solver")
+    def embedded(cls, tmp: Path) -> Backend:
+        return cls(f"sqlite:///{tmp}/armopt.db", f"sqla+sqlite:///{tmp}/broker.sqlite")
 
     @classmethod
-    def production(cls, database_url: str, broker_url: str) -> "Backend":
-        suffix = uuid.uuid4().hex[:10]
-        backend = cls(create_database(database_url, suffix), broker_url, f"solver-test-{suffix}")
-        backend.cleanup.append(lambda: drop_database(backend.database_url))
+    def production(cls, database_url: str, broker_url: str) -> Backend:
         try:
             client = redis.Redis.from_url(broker_url, socket_timeout=5)
             client.ping()
         except redis.RedisError as exc:
             _fail_loudly("Redis", broker_url, exc)
-        backend.cleanup.append(
-            lambda: client.delete(
-                backend.queue,
-                f"_kombu.binding.{backend.queue}",
-                f"_kombu.binding_permanent.{backend.queue}",
-            )
-        )
+        suffix = uuid.uuid4().hex[:10]
+        prefix = f"armopt-test-{suffix}:"
+        backend = cls(create_database(database_url, suffix), broker_url, prefix)
+        backend.cleanup.append(lambda: drop_database(backend.database_url))
+        backend.cleanup.append(lambda: _delete_keys(client, prefix))
         return backend
 
     def close(self) -> None:
         for step in reversed(self.cleanup):
             step()
+
+
+def _delete_keys(client: redis.Redis, prefix: str) -> None:
+    keys = list(client.scan_iter(match=f"{prefix}*"))
+    if keys:
+        client.delete(*keys)
 
 
 def create_database(admin_url: str, suffix: str) -> str:
@@ -254,14 +255,16 @@ def make_settings(backend: Backend, tmp: Path, **overrides: Any) -> Settings:
     return Settings(
         database_url=backend.database_url,
         broker_url=backend.broker_url,
-        queue=backend.queue,
+        broker_prefix=backend.broker_prefix,
         cache_dir=str(tmp.parent / "cache"),
         **{**TEST_SETTINGS, **overrides},
     )
 
 
 @pytest.fixture(scope="session", params=_backends())
-def stack(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Stack]:
+def stack(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[Stack]:
     """A migrated database, a broker, the API and one running worker, for the session."""
     tmp = tmp_path_factory.mktemp(request.param)
     backend = make_backend(request.param, tmp)

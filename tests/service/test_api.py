@@ -46,7 +46,8 @@ def test_submit_poll_result(stack: Stack) -> None:
     rows = list(csv.reader(io.StringIO(response.text)))
     assert rows[0] == ["t", "q1", "q2"]
     assert len(rows) - 1 == len(result["trajectory"]["t"])
-    assert [float(v) for v in rows[1]] == [result["trajectory"]["t"][0], *result["trajectory"]["q"][0]]
+    trajectory = result["trajectory"]
+    assert [float(v) for v in rows[1]] == [trajectory["t"][0], *trajectory["q"][0]]
 
     with session_scope(stack.settings.database_url) as session:
         kinds = session.scalars(
@@ -81,7 +82,9 @@ def test_invalid_specs_are_422_naming_each_field(stack: Stack) -> None:
         assert response.status_code == 422
         assert field in {e["field"] for e in response.json()["errors"]}
 
-    response = stack.client.post("/v1/jobs", content=b"{not json", headers={"content-type": "application/json"})
+    response = stack.client.post(
+        "/v1/jobs", content=b"{not json", headers={"content-type": "application/json"}
+    )
     assert response.status_code == 422
     assert _count_jobs(stack) == before, "an invalid spec must never become a job"
 
@@ -121,7 +124,8 @@ def test_identical_specs_reuse_the_result(stack: Stack) -> None:
     assert again["state"] == "succeeded"
     assert again["result"]["reused"] is True
     assert again["result"]["id"] == first["result"]["id"]
-    assert stack.client.get(f"/v1/jobs/{again['id']}/result").json()["cost"] == first["result"]["cost"]
+    reused = stack.client.get(f"/v1/jobs/{again['id']}/result").json()
+    assert reused["cost"] == first["result"]["cost"]
 
     fresh = stack.submit(labelled(spec, "dedupe", fresh=True))
     assert fresh["state"] in ("queued", "running")

@@ -1,4 +1,4 @@
-"""The commands ``armopt serve | worker | migrate | run``; ``run`` end to end on a fresh directory."""
+"""The commands ``armopt serve | worker | migrate | run``; ``run`` end to end."""
 
 from __future__ import annotations
 

@@ -136,7 +136,7 @@ def get_trajectory_csv(job_id: str, settings: SettingsDep) -> PlainTextResponse:
     writer = csv.writer(out, lineterminator="\n")
     n = len(trajectory["q"][0]) if trajectory["q"] else 0
     writer.writerow(["t", *(f"q{i + 1}" for i in range(n))])
-    writer.writerows([t, *q] for t, q in zip(trajectory["t"], trajectory["q"]))
+    writer.writerows([t, *q] for t, q in zip(trajectory["t"], trajectory["q"], strict=True))
     return PlainTextResponse(
         out.getvalue(),
         media_type="text/csv",
