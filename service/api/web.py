@@ -1,0 +1,102 @@
+"""The dashboard's routes: static ``web/`` at ``/``, Plotly from its package, the examples.
+
+:func:`mount_web` adds
+
+- ``GET /static/plotly.min.js``: the ``plotly.min.js`` shipped inside the ``plotly`` Python
+  package (no copy in the repository, no CDN: the dashboard works offline);
+- ``GET /v1/examples``: the names of ``examples/*.json``; ``GET /v1/examples/{name}``: one spec;
+- ``web/`` as static files at ``/`` (unless :func:`service.api.create_app` mounted it already).
+
+A mount at ``/`` matches every path, so the routes added here are moved in front of it.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+from fastapi import APIRouter, FastAPI
+from fastapi.responses import FileResponse
+from fastapi.staticfiles import StaticFiles
+from starlette.routing import Mount
+
+from service.api.errors import NotFound
+from service.config import ROOT
+
+__all__ = ["mount_web", "plotly_js_path", "EXAMPLES_DIR", "WEB_DIR"]
+
+EXAMPLES_DIR = ROOT / "examples"
+WEB_DIR = ROOT / "web"
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+
+
+def plotly_js_path() -> Path:
+    """The ``plotly.min.js`` bundled in the installed ``plotly`` package."""
+    import plotly
+
+    path = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
+    if not path.is_file():  # pragma: no cover - a broken plotly install
+        raise FileNotFoundError(f"plotly.min.js not found at {path}")
+    return path
+
+
+def _examples() -> list[Path]:
+    return sorted(EXAMPLES_DIR.glob("*.json"))
+
+
+router = APIRouter(tags=["web"])
+
+
+@router.get("/static/plotly.min.js", include_in_schema=False)
+def plotly_js() -> FileResponse:
+    """Plotly, from the installed Python package."""
+    return FileResponse(
+        plotly_js_path(),
+        media_type="application/javascript",
+        headers={"Cache-Control": "public, max-age=86400"},
+    )
+
+
+@router.get("/v1/examples", summary="List the example specs")
+def list_examples() -> dict[str, Any]:
+    """The problem specs of the paper's cases (``examples/*.json``), by name and label."""
+    items = []
+    for path in _examples():
+        try:
+            label = json.loads(path.read_text()).get("label", "")
+        except (OSError, ValueError):
+            continue
+        items.append({"name": path.stem, "label": label, "href": f"/v1/examples/{path.stem}"})
+    return {"items": items}
+
+
+@router.get("/v1/examples/{name}", summary="Get one example spec")
+def get_example(name: str) -> dict[str, Any]:
+    """The spec ``examples/{name}.json``."""
+    if name.endswith(".json"):
+        name = name[: -len(".json")]
+    path = EXAMPLES_DIR / f"{name}.json"
+    if not _NAME.match(name) or not path.is_file():
+        raise NotFound(f"no example {name!r}")
+    return json.loads(path.read_text())
+
+
+def mount_web(app: FastAPI, web_dir: Path | None = None) -> None:
+    """Add the dashboard's routes to ``app`` (idempotent)."""
+    if getattr(app.state, "web_mounted", False):
+        return
+    app.state.web_mounted = True
+    app.include_router(router)
+    routes = app.router.routes
+    roots = [r for r in routes if isinstance(r, Mount) and r.path in ("", "/")]
+    if not roots:
+        directory = web_dir or WEB_DIR
+        if directory.is_dir():
+            app.mount("/", StaticFiles(directory=directory, html=True), name="web")
+            roots = [routes[-1]]
+    # Without web/, create_app routes "/" to /docs; that route matches "/" only, no reorder.
+    for mount in roots:
+        routes.remove(mount)
+        routes.append(mount)
