@@ -84,7 +84,12 @@ def get_example(name: str) -> dict[str, Any]:
 
 
 def mount_web(app: FastAPI, web_dir: Path | None = None) -> None:
-    """Add the dashboard's routes to ``app`` (idempotent)."""
+    """Add the dashboard's routes to ``app`` (idempotent).
+
+    Static files come from ``web_dir``, else ``app.state.settings.web_dir`` when the app has
+    settings (``None`` there: no static files, as ``create_app`` does), else ``web/``. Call it
+    after the other routers; it keeps any mount at ``/`` last.
+    """
     if getattr(app.state, "web_mounted", False):
         return
     app.state.web_mounted = True
@@ -92,8 +97,9 @@ def mount_web(app: FastAPI, web_dir: Path | None = None) -> None:
     routes = app.router.routes
     roots = [r for r in routes if isinstance(r, Mount) and r.path in ("", "/")]
     if not roots:
-        directory = web_dir or WEB_DIR
-        if directory.is_dir():
+        settings = getattr(app.state, "settings", None)
+        directory = web_dir or (settings.web_dir if settings is not None else WEB_DIR)
+        if directory is not None and Path(directory).is_dir():
             app.mount("/", StaticFiles(directory=directory, html=True), name="web")
             roots = [routes[-1]]
     # Without web/, create_app routes "/" to /docs; that route matches "/" only, no reorder.
