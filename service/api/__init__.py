@@ -8,11 +8,11 @@ from __future__ import annotations
 
 from fastapi import FastAPI
 from fastapi.responses import RedirectResponse
-from fastapi.staticfiles import StaticFiles
 
 import solver
 from service.api.errors import install_error_handlers
 from service.api.routers import health, jobs
+from service.api.web import mount_web
 from service.config import Settings, get_settings
 from service.tasks import create_celery
 
@@ -33,8 +33,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_error_handlers(app)
     app.include_router(health.router)
     app.include_router(jobs.router, prefix="/v1")
-    if settings.web_dir is not None and settings.web_dir.is_dir():
-        app.mount("/", StaticFiles(directory=settings.web_dir, html=True), name="web")
-    else:
+    if settings.web_dir is None or not settings.web_dir.is_dir():
         app.add_api_route("/", lambda: RedirectResponse("/docs"), include_in_schema=False)
+    mount_web(app)
     return app
