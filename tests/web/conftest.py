@@ -11,6 +11,7 @@ A missing Chromium or Playwright is an error, never a skip: install them with
 from __future__ import annotations
 
 import os
+import tempfile
 import socket
 import threading
 import time
@@ -37,7 +38,9 @@ CHROMIUM_ARGS = [
     "--disable-sync",
     "--no-first-run",
 ]
-DOCS = ROOT / "docs"
+#: Where the browser tests save their screenshots: ``docs/`` when ARMOPT_SCREENSHOTS=1
+#: (to refresh the README's pictures), else a scratch folder, so a test run leaves the tree clean.
+DOCS = ROOT / "docs" if os.environ.get("ARMOPT_SCREENSHOTS") == "1" else Path(tempfile.mkdtemp(prefix="armopt-shots-"))
 
 #: The fast spec of the browser tests: msd m = 1 with a low order and few intervals.
 WEB_FAST_SPEC: dict[str, Any] = {**FAST_SPEC, "label": "web test msd m=1"}
