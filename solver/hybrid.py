@@ -304,7 +304,7 @@ def solve(
     order_min = 0 if kind is BoundaryKind.DISCRETE else 1
     po: ParamOptResult = optimize_coefficients(
         lagrangian, make, min(order_min, options.order_max), options.order_max,
-        options.order_step, options.bfgs_max_iter, options.seed,
+        options.order_step, options.bfgs_max_iter, options.seed, options.paramopt,
         options.quadrature_points, progress, should_stop,
     )
     po_traj = SeriesTrajectory(po.expansion, po.coefficients)

@@ -87,31 +87,74 @@ def _quadrature_points(order: int, m: int, requested: int | None) -> int:
     return requested or max(64, 3 * (order + 2 * m) + 24)
 
 
+class ExpansionCost:
+    """Cost eq. 23, its exact gradient and Hessian as functions of the flat coefficients.
+
+    Parameters
+    ----------
+    lagrangian : CompiledLagrangian
+    expansion : Expansion
+    quadrature_points : int, optional
+
+    Notes
+    -----
+    With ``B_r = d^r phi / dt^r`` at the quadrature nodes, the gradient is
+    ``sum_r B_r^T (w * dF/dq^(r))`` and the Hessian ``sum_{r,s} B_r^T diag(w d2F/dq^(r)dq^(s)) B_s``
+    (per coordinate pair); F's derivatives come from forward-mode AD.
+    """
+
+    def __init__(
+        self, lagrangian: CompiledLagrangian, expansion: Expansion, quadrature_points: int | None = None
+    ) -> None:
+        m, T = lagrangian.m, expansion.duration
+        basis = expansion.basis
+        tau, w = gauss_legendre(_quadrature_points(basis.order, m, quadrature_points))
+        self.lagrangian, self.n, self.m = lagrangian, expansion.n, m
+        self.t = tau * T
+        self.mats = np.stack([basis.matrix(tau, r) / T**r for r in range(m + 1)])
+        base = expansion.particular_jet(tau, m)
+        for r in range(m + 1):
+            base[r] /= T**r
+        self.base = base
+        self.weights = w * T
+        self._last: tuple[bytes, object] | None = None
+
+    def _derivatives(self, u: np.ndarray, second_order: bool):
+        key = u.tobytes()
+        if self._last is not None and self._last[0] == key and (self._last[1].h is not None or not second_order):
+            return self._last[1]
+        c = unpack(u, self.n)
+        jet = self.base + np.einsum("il,rql->riq", c, self.mats)
+        d = self.lagrangian.derivatives(self.t, jet, second_order=second_order)
+        self._last = (key, d)
+        return d
+
+    def __call__(self, u: np.ndarray) -> tuple[float, np.ndarray]:
+        """Cost and gradient."""
+        d = self._derivatives(u, False)
+        m, n = self.m, self.n
+        g = (d.g * self.weights).reshape(m + 1, n, -1)
+        grad = np.einsum("riq,rql->il", g, self.mats)
+        return float(np.dot(d.v, self.weights)), pack(grad)
+
+    def hessian(self, u: np.ndarray) -> np.ndarray:
+        """Exact Hessian, shape (n size, n size)."""
+        d = self._derivatives(u, True)
+        m, n = self.m, self.n
+        h = (d.h * self.weights).reshape(m + 1, n, m + 1, n, -1)
+        left = np.einsum("risjq,rql->iljsq", h, self.mats)
+        hc = np.einsum("iljsq,sqk->iljk", left, self.mats)
+        size = self.mats.shape[2]
+        return hc.reshape(n * size, n * size)
+
+
 def expansion_cost(
     lagrangian: CompiledLagrangian,
     expansion: Expansion,
     quadrature_points: int | None = None,
-) -> Callable[[np.ndarray], tuple[float, np.ndarray]]:
-    """Cost eq. 23 and its exact gradient as a function of the flat coefficients."""
-    m, n, T = lagrangian.m, expansion.n, expansion.duration
-    basis = expansion.basis
-    tau, w = gauss_legendre(_quadrature_points(basis.order, m, quadrature_points))
-    t = tau * T
-    mats = [basis.matrix(tau, r) / T**r for r in range(m + 1)]
-    base = expansion.particular_jet(tau, m)
-    for r in range(m + 1):
-        base[r] /= T**r
-    weights = w * T
-
-    def cost(u: np.ndarray) -> tuple[float, np.ndarray]:
-        c = unpack(u, n)
-        jet = base + np.stack([c @ b.T for b in mats])
-        d = lagrangian.derivatives(t, jet, second_order=False)
-        g = (d.g * weights).reshape(m + 1, n, -1)
-        grad = sum(g[r] @ mats[r] for r in range(m + 1))
-        return float(np.dot(d.v, weights)), pack(grad)
-
-    return cost
+) -> ExpansionCost:
+    """Cost eq. 23 with its exact gradient (call) and Hessian (``.hessian``)."""
+    return ExpansionCost(lagrangian, expansion, quadrature_points)
 
 
 def optimize_coefficients(
@@ -122,11 +165,12 @@ def optimize_coefficients(
     order_step: int = 1,
     max_iter: int = 2000,
     seed: int = 0,
+    method: str = "bfgs",
     quadrature_points: int | None = None,
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> ParamOptResult:
-    """Successive BFGS minimization of eq. 23 for N = order_min .. order_max (sec. 2.2).
+    """Successive minimization of eq. 23 for N = order_min .. order_max (sec. 2.2).
 
     Parameters
     ----------
@@ -139,6 +183,8 @@ def optimize_coefficients(
         BFGS iteration limit per order.
     seed : int
         Seed of the random initial coefficients at ``order_min``.
+    method : {"bfgs", "newton"}
+        SciPy's BFGS, or its trust-region Newton (``trust-exact``) with the exact Hessian.
     quadrature_points : int, optional
         Gauss-Legendre points; default grows with N.
     progress : callable, optional
@@ -171,9 +217,10 @@ def optimize_coefficients(
         fun = expansion_cost(lagrangian, expansion, quadrature_points)
         c0, g0 = fun(pack(coeffs))
         gtol = 1e-9 * max(1.0, abs(c0), float(np.max(np.abs(g0))))
+        extra = {"hess": fun.hessian} if method == "newton" else {}
         result = minimize(
-            fun, pack(coeffs), jac=True, method="BFGS",
-            options={"gtol": gtol, "maxiter": max_iter},
+            fun, pack(coeffs), jac=True, method="trust-exact" if method == "newton" else "BFGS",
+            options={"gtol": gtol, "maxiter": max_iter}, **extra,
         )
         coeffs = unpack(result.x, n).copy()
         iterations += int(result.nit)
