@@ -128,8 +128,12 @@ class _Monitor(threading.Thread):
         self._halt = False
 
     def report(self, progress: dict[str, Any]) -> None:
-        """Progress callback of the solver: remember the latest report."""
-        self._latest = dict(progress)
+        """Progress callback of the solver: merge the report into the latest progress.
+
+        Merged, so that a shooting report (iteration, residual) keeps the order N that
+        parameter optimization reached.
+        """
+        self._latest = {**(self._latest or {}), **progress}
 
     def should_stop(self) -> bool:
         """Cancel check of the solver: a cancel was requested or the job is no longer ours."""

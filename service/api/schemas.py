@@ -32,8 +32,9 @@ class Progress(BaseModel):
 
     stage: str | None = Field(None, description='"paramopt" or "shooting".')
     order: int | None = Field(None, description="Expansion order N of the current stage.")
-    iteration: int | None = Field(None, description="BFGS or Newton iteration.")
-    residual: float | None = None
+    iteration: int | None = Field(None, description="Newton iteration of multiple shooting.")
+    residual: float | None = Field(None, description="Newton residual norm.")
+    cost: float | None = Field(None, description="Cost at the latest order N.")
 
 
 class ResultSummary(BaseModel):
