@@ -85,11 +85,16 @@ class Dual:
 
     def __mul__(self, o: Any) -> "Dual":
         if isinstance(o, Dual):
+            g = self.g * o.v
+            g += o.g * self.v
             h = None
             if self.h is not None:
+                h = self.h * o.v
+                h += o.h * self.v
                 cross = self.g[:, None] * o.g[None, :]
-                h = self.h * o.v + o.h * self.v + cross + cross.transpose(1, 0, 2)
-            return Dual(self.v * o.v, self.g * o.v + o.g * self.v, h)
+                h += cross
+                h += cross.transpose(1, 0, 2)
+            return Dual(self.v * o.v, g, h)
         return Dual(self.v * o, self.g * o, None if self.h is None else self.h * o)
 
     __rmul__ = __mul__

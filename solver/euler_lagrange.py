@@ -331,11 +331,11 @@ def compile_lagrangian(
             source = fh.read()
     if source is None:
         source = _compile_source(expr, jet, m)
-        if path:
-            os.makedirs(cache_dir, exist_ok=True)
-            tmp = f"{path}.{os.getpid()}.tmp"
-            with open(tmp, "w", encoding="utf-8") as fh:
-                fh.write(source)
-            os.replace(tmp, path)
+    if path and not os.path.exists(path):
+        os.makedirs(cache_dir, exist_ok=True)
+        tmp = f"{path}.{os.getpid()}.tmp"
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(source)
+        os.replace(tmp, path)
     _SOURCES[key] = source
     return _cached(jet.n, m, key, source)

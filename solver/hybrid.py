@@ -125,7 +125,11 @@ class FlowTrajectory(Trajectory):
 
     def jet(self, t: np.ndarray, upto: int) -> np.ndarray:
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        return self.lagrangian.jet_from_canonical(t, self.states(t))[: upto + 1]
+        y = self.states(t)
+        n, m = self.lagrangian.n, self.lagrangian.m
+        if upto < m:  # q .. q^(m-1) are components of the canonical state
+            return y[: (upto + 1) * n].reshape(upto + 1, n, -1)
+        return self.lagrangian.jet_from_canonical(t, y)[: upto + 1]
 
 
 @dataclass

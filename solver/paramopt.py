@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
-from scipy.optimize import minimize
+from scipy.optimize import OptimizeResult, minimize
 
 from .basis import Expansion, FourierBasis, JacobiBasis, gauss_legendre
 from .euler_lagrange import CompiledLagrangian
@@ -157,6 +157,44 @@ def expansion_cost(
     return ExpansionCost(lagrangian, expansion, quadrature_points)
 
 
+def _damped_newton(fun: ExpansionCost, u0: np.ndarray, gtol: float, max_iter: int) -> OptimizeResult:
+    """Newton's method with the exact Hessian, Levenberg-damped until the cost decreases.
+
+    The step solves ``(H + mu I) du = -g`` by Cholesky; ``mu`` grows tenfold while the
+    matrix is not positive definite or the step does not lower the cost, and shrinks after a
+    successful step. Stops when ``max |g| <= gtol``.
+    """
+    u = u0.copy()
+    cost, grad = fun(u)
+    mu = 0.0
+    it = 0
+    message = "gradient below tolerance"
+    while np.max(np.abs(grad)) > gtol:
+        if it == max_iter:
+            message = "iteration limit"
+            break
+        it += 1
+        hess = fun.hessian(u)
+        scale = max(float(np.max(np.abs(np.diag(hess)))), 1e-300)
+        while True:
+            try:
+                chol = np.linalg.cholesky(hess + mu * scale * np.eye(u.size))
+                step = -np.linalg.solve(chol.T, np.linalg.solve(chol, grad))
+                trial_cost, trial_grad = fun(u + step)
+                if np.isfinite(trial_cost) and trial_cost <= cost:
+                    break
+            except np.linalg.LinAlgError:
+                pass
+            mu = max(10.0 * mu, 1e-12)
+            if mu > 1e8:
+                return OptimizeResult(x=u, fun=cost, jac=grad, nit=it, success=False,
+                                      message="no descent step (Hessian damping exhausted)")
+        u, cost, grad = u + step, trial_cost, trial_grad
+        mu = mu / 100.0 if mu > 1e-10 else 0.0
+    return OptimizeResult(x=u, fun=cost, jac=grad, nit=it, success=message.startswith("gradient"),
+                          message=message)
+
+
 def optimize_coefficients(
     lagrangian: CompiledLagrangian,
     make_expansion: Callable[[int], Expansion],
@@ -184,7 +222,7 @@ def optimize_coefficients(
     seed : int
         Seed of the random initial coefficients at ``order_min``.
     method : {"bfgs", "newton"}
-        SciPy's BFGS, or its trust-region Newton (``trust-exact``) with the exact Hessian.
+        SciPy's BFGS, or damped Newton with the exact Hessian (:func:`_damped_newton`).
     quadrature_points : int, optional
         Gauss-Legendre points; default grows with N.
     progress : callable, optional
@@ -217,11 +255,12 @@ def optimize_coefficients(
         fun = expansion_cost(lagrangian, expansion, quadrature_points)
         c0, g0 = fun(pack(coeffs))
         gtol = 1e-9 * max(1.0, abs(c0), float(np.max(np.abs(g0))))
-        extra = {"hess": fun.hessian} if method == "newton" else {}
-        result = minimize(
-            fun, pack(coeffs), jac=True, method="trust-exact" if method == "newton" else "BFGS",
-            options={"gtol": gtol, "maxiter": max_iter}, **extra,
-        )
+        if method == "newton":
+            result = _damped_newton(fun, pack(coeffs), gtol, max_iter)
+        else:
+            result = minimize(
+                fun, pack(coeffs), jac=True, method="BFGS", options={"gtol": gtol, "maxiter": max_iter}
+            )
         coeffs = unpack(result.x, n).copy()
         iterations += int(result.nit)
         history.append((order, float(result.fun)))

@@ -238,7 +238,7 @@ class SolverOptions(_Strict):
     """Knobs of the hybrid method (Fig. 1). All have defaults that work for the paper's cases.
 
     ``paramopt`` chooses the minimizer of eq. 23: ``bfgs`` (the paper's quasi-Newton) or
-    ``newton`` (trust-region Newton with the exact Hessian, far fewer iterations);
+    ``newton`` (damped Newton with the exact Hessian, far fewer iterations);
     ``bfgs_max_iter`` limits the iterations of either per order.
     """
 
