@@ -95,6 +95,58 @@ class Settings(BaseSettings):
         description="Directory of the static dashboard served at /, if it exists; empty for none.",
     )
     log_level: str = Field(default="info", description="Log level of the API and the worker.")
+    log_format: str = Field(
+        default="text",
+        pattern="^(text|json)$",
+        description='"json" for one JSON object per log line (with the job id), else "text".',
+    )
+    requeue_after: float = Field(
+        default=60.0,
+        gt=0,
+        description="A job still queued this many seconds after its task was published is "
+        "published again if the broker lost its message (e.g. a Redis restart).",
+    )
+    api_tokens: str = Field(
+        default="",
+        description="Comma-separated bearer tokens allowed to write (submit, cancel, sweeps) "
+        "and read; empty: the API is open (then serve binds to loopback only).",
+    )
+    read_tokens: str = Field(
+        default="", description="Comma-separated bearer tokens allowed to read only."
+    )
+    protect_reads: bool = Field(
+        default=False, description="Reads need a token too (when api_tokens is set)."
+    )
+    allow_open: bool = Field(
+        default=False,
+        description="Let an API without tokens listen on a non-loopback interface.",
+    )
+    cors_origins: str = Field(
+        default="", description="Comma-separated origins allowed by CORS; empty: CORS off."
+    )
+    max_body_bytes: int = Field(
+        default=1 << 20, ge=1024, description="Largest request body accepted (413 beyond)."
+    )
+    retry_after: int = Field(
+        default=5,
+        ge=1,
+        description="Seconds in the Retry-After header of a 503 (database unreachable).",
+    )
+
+    @property
+    def write_token_set(self) -> frozenset[str]:
+        """The tokens of ``api_tokens``."""
+        return _split(self.api_tokens)
+
+    @property
+    def read_token_set(self) -> frozenset[str]:
+        """The tokens that may read: ``api_tokens`` and ``read_tokens``."""
+        return _split(self.api_tokens) | _split(self.read_tokens)
+
+    @property
+    def cors_origin_list(self) -> list[str]:
+        """The origins of ``cors_origins``."""
+        return sorted(_split(self.cors_origins))
 
     @field_validator("cache_dir", "web_dir", mode="before")
     @classmethod
@@ -108,6 +160,10 @@ class Settings(BaseSettings):
         if self.heartbeat_timeout <= 2 * self.heartbeat_interval:
             raise ValueError("heartbeat_timeout must exceed twice heartbeat_interval")
         return self
+
+
+def _split(value: str) -> frozenset[str]:
+    return frozenset(part.strip() for part in value.split(",") if part.strip())
 
 
 @lru_cache(maxsize=1)
