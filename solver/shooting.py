@@ -259,8 +259,10 @@ def multiple_shooting(
     -----
     Residual components are scaled by ``max(1, max_k |s_k,j|)`` of the initial guess, so
     that coordinates (rad) and momenta (which may be large) weigh alike. A Newton step is
-    halved until the scaled residual decreases (Armijo-like, down to 2^-10); failing that,
-    the status is ``diverged``.
+    halved until it passes the natural monotonicity test of Deuflhard's affine-invariant
+    Newton method: the simplified Newton correction at the trial point, computed with the
+    same LU factors, must be shorter than ``(1 - lambda/4)`` times the Newton step
+    (down to ``lambda = 2^-12``; failing that, the status is ``diverged``).
     """
     p = nodes0.shape[0] - 1
     dim = nodes0.shape[1]
@@ -298,23 +300,30 @@ def multiple_shooting(
             return summary(nodes, res, "cancelled", it, history)
         if deadline is not None and time.monotonic() > deadline:
             return summary(nodes, res, "time_limit", it, history)
-        jac = _jacobian(phi, bc, p, dim)
-        jac = sparse.diags(1.0 / row_scale) @ jac
+        jac = sparse.diags(1.0 / row_scale) @ _jacobian(phi, bc, p, dim)
         try:
-            step = splu(jac.tocsc()).solve(-res)
+            lu = splu(jac.tocsc())
         except RuntimeError:
             return summary(nodes, res, "singular_jacobian", it, history)
+        step = lu.solve(-res)
         if not np.all(np.isfinite(step)):
             return summary(nodes, res, "singular_jacobian", it, history)
+        step_norm = float(np.linalg.norm(step))
         lam = 1.0
         while True:
             trial = nodes + lam * unpack_nodes(step, dim)
-            res_t, phi_t = residual(trial, True)
+            res_t, _ = residual(trial, False)
             norm_t = float(np.max(np.abs(res_t)))
-            if np.isfinite(norm_t) and norm_t < (1.0 - 0.25 * lam) * norm or norm_t <= tol:
-                nodes, res, phi = trial, res_t, phi_t
+            if norm_t <= tol:
                 break
+            if np.isfinite(norm_t):
+                # natural monotonicity test (Deuflhard): simplified Newton correction at the trial
+                simplified = float(np.linalg.norm(lu.solve(-res_t)))
+                if simplified <= (1.0 - 0.25 * lam) * step_norm:
+                    break
             lam *= 0.5
-            if lam < 2.0**-10:
+            if lam < 2.0**-12:
                 return summary(nodes, res, "diverged", it + 1, history)
+        nodes = trial
+        res, phi = residual(nodes, True)
     return summary(nodes, res, "max_iterations", max_iter, history)

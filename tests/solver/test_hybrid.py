@@ -22,11 +22,10 @@ OPTIONS = {
     1: dict(order_max=6, intervals=100),
     2: dict(order_max=8, intervals=60),
     3: dict(order_max=12, intervals=60),
-    4: dict(order_max=20, intervals=50, newton_max_iter=60),
+    4: dict(order_max=20, intervals=100),
 }
-#: max |theta - theta*| bound; for m = 4 the brief's 1e-9 needs ~80 intervals (~60 s, see
-#: report), with 50 intervals the integration error is ~2e-8.
-THETA_TOL = {1: 1e-9, 2: 1e-9, 3: 1e-9, 4: 5e-8}
+#: max |theta - theta*| bound (the brief's 1e-9 for every m).
+THETA_TOL = {1: 1e-9, 2: 1e-9, 3: 1e-9, 4: 1e-9}
 
 
 @pytest.fixture(scope="module", params=[1, 2, 3, 4], ids=lambda m: f"m{m}")
