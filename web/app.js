@@ -639,7 +639,7 @@ function renderCoefficients(r) {
     marker: { color: COLORS[i % COLORS.length] } }));
   Plotly.newPlot("plot-coefficients", traces, { barmode: "group", margin: { t: 30, r: 10, b: 40, l: 55 },
     title: { text: `${c.signature}`, font: { size: 12 } }, xaxis: { title: { text: "k" }, dtick: 1 },
-    yaxis: { title: { text: "a_k" } }, legend: { orientation: "h", y: -0.2 } }, PLOT_CONFIG);
+    yaxis: { title: { text: coefficientAxisLabel(r) } }, legend: { orientation: "h", y: -0.2 } }, PLOT_CONFIG);
 }
 
 function renderResiduals(r) {
@@ -828,3 +828,8 @@ function setup() {
 }
 
 document.addEventListener("DOMContentLoaded", setup);
+
+/** Axis label of a coefficient vector: c_k for the Jacobi basis (eq. 13), a_k/b_k for Fourier (eqs 18-19). */
+function coefficientAxisLabel(result) {
+  return result && result.coefficients && result.coefficients.basis === "fourier" ? "a_k, b_k" : "c_k";
+}
