@@ -1,0 +1,103 @@
+"""Projection of sampled data (solver.projection): eqs 5, 13, 17-20, order rule eq. 21."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from solver.analysis import hand_path_coefficients
+from solver.basis import Expansion, FourierBasis, JacobiBasis, boundary_polynomial
+from solver.projection import SampleError, project_hand_path, project_trajectory
+
+RNG = np.random.default_rng(20061)
+T = 1.3
+
+
+def _discrete(coef: np.ndarray, m: int, t: np.ndarray) -> np.ndarray:
+    """q(t) of eq. 5 with ends q0 = (0.1, -0.2), qf = (1.0, 0.4), at rest."""
+    n = coef.shape[0]
+    start = np.zeros((m, n))
+    end = np.zeros((m, n))
+    start[0], end[0] = [0.1, -0.2], [1.0, 0.4]
+    exp = Expansion(JacobiBasis(m, coef.shape[1] - 1), boundary_polynomial(start, end, T), T)
+    return exp.jet(t, coef, 0)[0]
+
+
+@pytest.mark.parametrize("m", [1, 3])
+def test_recovers_jacobi_coefficients_from_irregular_samples(m: int) -> None:
+    coef = RNG.normal(size=(2, 7)) * 0.1
+    t = np.sort(np.concatenate([[0.0, T], RNG.uniform(0, T, 60)]))
+    out = project_trajectory(t, _discrete(coef, m, t), basis="jacobi", m=m, order=6)
+    np.testing.assert_allclose(out.values, coef, atol=1e-10)
+    assert out.signature == f"jacobi/m{m}/N6/n2/v1"
+    assert len(out.vector) == 14 and out.rms_residual < 1e-10
+
+
+def test_threshold_rule_eq21_finds_the_generating_order() -> None:
+    coef = np.zeros((2, 6))
+    coef[:, :5] = RNG.normal(size=(2, 5)) * 0.1  # order 4 exactly
+    t = np.linspace(0, T, 80)
+    out = project_trajectory(t, _discrete(coef, 3, t), m=3)
+    assert out.order == 4
+    assert out.order_rule["met"] and out.order_rule["change"] < 1e-4
+    np.testing.assert_allclose(out.values, coef[:, :5], atol=1e-9)
+
+
+def test_dense_samples_give_the_projection_eq13() -> None:
+    def q(t: np.ndarray) -> np.ndarray:
+        tau = t / T
+        return np.vstack([np.sin(3 * tau) * tau**2 + 0.3 * tau, np.exp(tau) - 1])
+
+    t = np.linspace(0, T, 4001)
+    start = np.zeros((2, 2))
+    end = np.zeros((2, 2))
+    start[0], end[0] = q(np.array([0.0]))[:, 0], q(np.array([T]))[:, 0]
+    exp = Expansion(JacobiBasis(2, 8), boundary_polynomial(start, end, T), T)
+    reference = exp.project(q)
+    out = project_trajectory(t, q(t), m=2, order=8)
+    np.testing.assert_allclose(out.values, reference, atol=2e-4)
+
+
+def test_fourier_coefficients_and_noise() -> None:
+    coef = RNG.normal(size=(1, 6)) * 0.2  # 3 harmonics
+    t = np.linspace(0, T, 200)
+    tau = t / T
+    q = 0.5 + (2 * np.pi) * tau + coef @ FourierBasis(3).matrix(tau, 0).T
+    out = project_trajectory(t, q, basis="fourier", order=3)
+    np.testing.assert_allclose(out.values, coef, atol=1e-10)
+    assert out.signature == "fourier/m3/N3/n1/v1"
+
+    noisy = q + RNG.normal(scale=1e-3, size=q.shape)
+    auto = project_trajectory(t, noisy, basis="fourier", order_max=8)
+    assert auto.order_rule["met"] is False and auto.order == 8  # noise never settles
+    fixed = project_trajectory(t, noisy, basis="fourier", order=3)
+    np.testing.assert_allclose(fixed.values, coef, atol=2e-2)  # 1/(2 pi k) scaling amplifies noise
+
+
+def test_hand_path_matches_the_stored_fit() -> None:
+    x = np.linspace(0.0, 0.3, 50)
+    y = 0.4 + 0.05 * np.sin(np.pi * x / 0.3)
+    stored = hand_path_coefficients(np.vstack([x, y]), 10)
+    out = project_hand_path(x, y, order=10)
+    np.testing.assert_allclose(out.values[0], stored["coefficients"])
+    assert out.kind == "hand_path" and out.signature == "jacobi/m1/N10/n1/v1"
+    assert project_hand_path(x, y).order_rule["met"]
+
+
+@pytest.mark.parametrize(
+    ("t", "q", "message"),
+    [
+        ([0.0, 0.2, 0.1, 0.3, 0.4, 0.5], [[0.0] * 6], "strictly increasing"),
+        ([0.0, 0.1, 0.2, 0.3, 0.4, 0.5], [[0.0, 1.0, float("nan"), 0.0, 0.0, 0.0]], "values[0][2]"),
+        ([0.0, 0.1, 0.2], [[0.0, 1.0, 2.0]], "too few samples for order 6"),
+        ([0.0, 0.1, 0.2], [[0.0, 1.0]], "one value per time"),
+    ],
+)
+def test_bad_samples_say_why(t: list, q: list, message: str) -> None:
+    with pytest.raises(SampleError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        project_trajectory(t, q, order=6)
+
+
+def test_bad_hand_path() -> None:
+    with pytest.raises(SampleError, match="monotone"):
+        project_hand_path([0.0, 0.2, 0.1, 0.3], [0.0, 0.1, 0.1, 0.0], order=1)
