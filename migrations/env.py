@@ -8,7 +8,7 @@ from alembic import context
 
 from service.config import get_settings
 from service.db import get_engine
-from service.models import Base
+from service.models import Base, include_object
 
 config = context.config
 if config.config_file_name is not None and not config.attributes.get("database_url"):
@@ -30,6 +30,7 @@ def run_migrations_online() -> None:
         context.configure(
             connection=connection,
             target_metadata=Base.metadata,
+            include_object=include_object,
             render_as_batch=connection.dialect.name == "sqlite",
         )
         with context.begin_transaction():

@@ -12,7 +12,7 @@ from typing import Any
 
 from service.models import Feature
 
-__all__ = ["LAYOUT_VERSION", "signature", "extract_features"]
+__all__ = ["LAYOUT_VERSION", "signature", "endpoints", "extract_features"]
 
 #: Version of the flat layout of ``Feature.vector`` (coordinate-major: all coefficients of
 #: the first coordinate, then of the second, ...), the same as the solver's signature.
@@ -25,6 +25,20 @@ def signature(basis: str, m: int, order: int, n: int) -> str:
     The format is the solver's ``coefficients.signature``.
     """
     return f"{basis}/m{m}/N{order}/n{n}/v{LAYOUT_VERSION}"
+
+
+def endpoints(kind: str, boundary: Any) -> list[float] | None:
+    """Flat start and end positions of a feature's boundary: ``q(0), q(T)`` (the first
+    row of the joint boundary's derivative rows), or the hand path's start and end x-y."""
+    if not isinstance(boundary, dict):
+        return None
+    start, end = boundary.get("start"), boundary.get("end")
+    if start is None or end is None:
+        return None
+    if kind == "joint":
+        start = start[0] if start and isinstance(start[0], list) else start
+        end = end[0] if end and isinstance(end[0], list) else end
+    return [float(v) for v in [*start, *end]]
 
 
 def _joint(document: dict[str, Any]) -> tuple[str, list[float], Any] | None:
@@ -70,6 +84,7 @@ def extract_features(document: dict[str, Any], result_id: str, job_id: str) -> l
                     signature=sig,
                     vector=vector,
                     boundary=boundary,
+                    endpoints=endpoints(kind, boundary),
                 )
             )
     return rows

@@ -28,7 +28,19 @@ from sqlalchemy import (
 from sqlalchemy.engine import Dialect
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
-__all__ = ["Base", "JobState", "Job", "Result", "Feature", "utcnow", "new_id"]
+__all__ = [
+    "Base",
+    "JobState",
+    "Job",
+    "Result",
+    "Feature",
+    "Sweep",
+    "SweepPoint",
+    "POSTGRES_ONLY",
+    "include_object",
+    "utcnow",
+    "new_id",
+]
 
 
 def utcnow() -> datetime:
@@ -160,5 +172,48 @@ class Feature(Base):
     signature: Mapped[str] = mapped_column(String(100))
     vector: Mapped[list[float]] = mapped_column(JSON)
     boundary: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    #: Start then end positions of the movement (joint values, or hand x-y for a hand path),
+    #: flat: the boundary values the search filters on (they are not in the coefficients).
+    endpoints: Mapped[list[float] | None] = mapped_column(JSON)
 
     __table_args__ = (Index("ix_features_signature", "signature", "kind"),)
+
+
+class Sweep(Base):
+    """A grid of jobs over one or two parameters of a base spec."""
+
+    __tablename__ = "sweeps"
+
+    id: Mapped[str] = mapped_column(String(36), primary_key=True, default=new_id)
+    label: Mapped[str] = mapped_column(String(200), default="")
+    base: Mapped[dict[str, Any]] = mapped_column(JSON)
+    parameters: Mapped[list[dict[str, Any]]] = mapped_column(JSON)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class SweepPoint(Base):
+    """One grid point of a sweep: its parameter values and the job that solves it."""
+
+    __tablename__ = "sweep_points"
+
+    sweep_id: Mapped[str] = mapped_column(
+        ForeignKey("sweeps.id", ondelete="CASCADE"), primary_key=True
+    )
+    position: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=False)
+    values: Mapped[list[Any]] = mapped_column(JSON)
+    job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id"), index=True)
+
+
+#: Schema objects of migration 0002 that exist on PostgreSQL only (``cube`` columns filled
+#: by a trigger and their GiST index); the ORM never reads them, so they are not mapped.
+POSTGRES_ONLY = {
+    ("column", "features", "embedding"),
+    ("column", "features", "endpoints_cube"),
+    ("index", "features", "ix_features_knn"),
+}
+
+
+def include_object(obj: Any, name: str | None, type_: str, reflected: bool, compare_to: Any) -> bool:
+    """Alembic filter: leave the PostgreSQL-only objects out of model comparisons."""
+    table = getattr(getattr(obj, "table", None), "name", None)
+    return not (reflected and compare_to is None and (type_, table, name) in POSTGRES_ONLY)

@@ -8,10 +8,10 @@ from alembic.runtime.migration import MigrationContext
 from sqlalchemy import inspect
 
 from service.db import alembic_config, get_engine, migrate
-from service.models import Base
+from service.models import Base, include_object
 from tests.service.conftest import Backend
 
-TABLES = {"jobs", "results", "features"}
+TABLES = {"jobs", "results", "features", "sweeps", "sweep_points"}
 
 
 def test_upgrade_from_empty_then_downgrade(scratch_backend: Backend) -> None:
@@ -22,7 +22,9 @@ def test_upgrade_from_empty_then_downgrade(scratch_backend: Backend) -> None:
     migrate(url)
     assert TABLES <= set(inspect(engine).get_table_names())
     with engine.connect() as connection:
-        context = MigrationContext.configure(connection)
+        context = MigrationContext.configure(
+            connection, opts={"include_object": include_object}
+        )
         assert context.get_current_revision() is not None
         assert compare_metadata(context, Base.metadata) == [], "models and migrations differ"
 
