@@ -8,26 +8,21 @@ JSON-serializable dict (keys documented in the README, "Result JSON").
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any, Callable
 
 import numpy as np
+from pydantic import TypeAdapter
 
 from . import __version__
 from .analysis import curvature, hand_path_coefficients, power_law, speed
-from .costs import COSTS, MODELS, build_lagrangian
+from .costs import COSTS, MODELS, Lagrangian, build_lagrangian
 from .hybrid import Solution, solve
 from .models import arm4, planar2
 from .problem import Boundary, Problem
 from .spec import EndpointSpec, ProblemSpec
 
 __all__ = ["build_problem", "validate_spec", "solve_spec", "result_json"]
-
-
-@dataclass(frozen=True)
-class _Endpoints:
-    start: np.ndarray
-    end: np.ndarray
 
 
 def _as_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
@@ -109,10 +104,20 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     return spec
 
 
+@lru_cache(maxsize=64)
+def _lagrangian(model_json: str, cost_json: str) -> Lagrangian:
+    """The symbolic Lagrangian of a model and cost, built once per process."""
+    model = ProblemSpec.model_fields["model"].annotation
+    cost = ProblemSpec.model_fields["cost"].annotation
+    return build_lagrangian(
+        TypeAdapter(model).validate_json(model_json), TypeAdapter(cost).validate_json(cost_json)
+    )
+
+
 def build_problem(spec: ProblemSpec | dict[str, Any]) -> Problem:
     """The :class:`Problem` a spec describes."""
     spec = validate_spec(spec)
-    lag = build_lagrangian(spec.model, spec.cost)
+    lag = _lagrangian(spec.model.model_dump_json(), spec.cost.model_dump_json())
     name = spec.label or f"{spec.cost.type} on {spec.model.type}"
     return Problem(lag.expr, lag.jet, lag.m, spec.duration, _boundary(spec, lag.n, lag.m), name)
 

@@ -312,7 +312,8 @@ def multiple_shooting(
         lam = 1.0
         while True:
             trial = nodes + lam * unpack_nodes(step, dim)
-            res_t, _ = residual(trial, False)
+            # full steps are usually accepted: compute their sensitivities right away
+            res_t, phi_t = residual(trial, lam == 1.0)
             norm_t = float(np.max(np.abs(res_t)))
             if norm_t <= tol:
                 break
@@ -325,5 +326,5 @@ def multiple_shooting(
             if lam < 2.0**-12:
                 return summary(nodes, res, "diverged", it + 1, history)
         nodes = trial
-        res, phi = residual(nodes, True)
+        res, phi = (res_t, phi_t) if phi_t is not None else residual(nodes, True)
     return summary(nodes, res, "max_iterations", max_iter, history)
