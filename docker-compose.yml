@@ -31,8 +31,13 @@ services:
   api:
     <<: *armopt
     command: ["armopt", "serve", "--host", "0.0.0.0", "--port", "8000"]
+    environment:
+      <<: *armopt-env
+      # Set ARMOPT_API_TOKENS (comma-separated) before publishing the port beyond localhost.
+      ARMOPT_API_TOKENS: ${ARMOPT_API_TOKENS:-}
+      ARMOPT_ALLOW_OPEN: "true"
     ports:
-      - "8000:8000"
+      - "127.0.0.1:8000:8000"
     depends_on: &after-migrate
       migrate:
         condition: service_completed_successfully

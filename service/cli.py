@@ -59,9 +59,36 @@ def worker_command(concurrency: int | None = None) -> list[str]:
     ]
 
 
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
+
+
+def _access_note(host: str) -> str | None:
+    """The access line printed at start, or ``None`` if an open API must not bind ``host``."""
+    settings = get_settings()
+    if settings.write_token_set:
+        reads = "need a token too" if settings.protect_reads else "are open"
+        return f"armopt: writes need a bearer token (ARMOPT_API_TOKENS); reads {reads}"
+    if host not in LOOPBACK and not settings.allow_open:
+        return None
+    where = "on loopback only" if host in LOOPBACK else f"on {host} (ARMOPT_ALLOW_OPEN)"
+    return f"armopt: no ARMOPT_API_TOKENS: the API is open, without tokens, {where}"
+
+
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
+    from service import logs
+
+    note = _access_note(args.host)
+    if note is None:
+        print(
+            f"armopt: refusing to serve an open API on {args.host}: set ARMOPT_API_TOKENS "
+            "(or ARMOPT_ALLOW_OPEN=true behind a private network)",
+            file=sys.stderr, flush=True,
+        )
+        return 2
+    print(note, flush=True)
+    logs.configure(get_settings().log_level, get_settings().log_format)
     uvicorn.run(
         "service.api:create_app",
         factory=True,

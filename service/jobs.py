@@ -15,11 +15,12 @@ import base64
 import binascii
 import hashlib
 import json
+import math
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 from typing import Any, cast
 
-from sqlalchemy import CursorResult, Update, and_, or_, select, update
+from sqlalchemy import CursorResult, Update, and_, func, or_, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, joinedload
 
@@ -44,7 +45,9 @@ __all__ = [
     "finish_with_reuse",
     "finish",
     "fail",
+    "finite",
     "reap",
+    "stale_queued",
 ]
 
 
@@ -290,7 +293,7 @@ def heartbeat(session: Session, claim_: Claim, progress: dict[str, Any] | None) 
     """
     values: dict[str, Any] = {"heartbeat_at": utcnow()}
     if progress is not None:
-        values["progress"] = progress
+        values["progress"] = finite(progress)
     if not _updated(session, update(Job).where(_owned(claim_)).values(**values)):
         return None
     return bool(session.scalar(select(Job.cancel_requested).where(Job.id == claim_.job_id)))
@@ -320,6 +323,7 @@ def finish(session: Session, claim_: Claim, document: dict[str, Any]) -> JobStat
     """
     if document.get("status") == "cancelled":
         return JobState.cancelled if _close(session, claim_, state="cancelled") else None
+    document = finite(document)
     success = bool(document.get("success"))
     stages = {name: stage for name, stage in (document.get("stages") or {}).items() if stage}
     result = Result(
@@ -350,9 +354,44 @@ def finish(session: Session, claim_: Claim, document: dict[str, Any]) -> JobStat
     return state
 
 
-def fail(session: Session, claim_: Claim, message: str) -> bool:
-    """Fail the run with ``message`` (an unsolvable spec, a time limit, a crash)."""
-    return _close(session, claim_, state=JobState.failed.value, error=message)
+def fail(
+    session: Session, claim_: Claim, message: str, progress: dict[str, Any] | None = None
+) -> bool:
+    """Fail the run with ``message`` (an unsolvable spec, a time limit, a crash).
+
+    ``progress``, the run's latest progress report (with its residual), is kept on the job.
+    """
+    values: dict[str, Any] = {"state": JobState.failed.value, "error": message}
+    if progress:
+        values["progress"] = finite(progress)
+    return _close(session, claim_, **values)
+
+
+def stale_queued(session: Session, settings: Settings) -> tuple[list[str], int]:
+    """Queued jobs published more than ``requeue_after`` s ago, and the number queued."""
+    cutoff = utcnow() - timedelta(seconds=settings.requeue_after)
+    suspects = list(session.scalars(
+        select(Job.id).where(
+            Job.state == JobState.queued.value,
+            Job.enqueued_at.is_not(None),
+            Job.enqueued_at < cutoff,
+        ).order_by(Job.created_at)
+    ).all())
+    queued = session.scalar(
+        select(func.count()).select_from(Job).where(Job.state == JobState.queued.value)
+    )
+    return suspects, int(queued or 0)
+
+
+def finite(value: Any) -> Any:
+    """``value`` with every NaN or infinite float replaced by ``None`` (JSON has neither)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [finite(v) for v in value]
+    return value
 
 
 def reap(session: Session, settings: Settings) -> list[str]:

@@ -19,16 +19,24 @@ import logging
 import threading
 from typing import Any
 
-from celery import Celery, bootsteps
+from celery import Celery, bootsteps, signals
 from celery.exceptions import SoftTimeLimitExceeded
 from kombu import Queue
 
 import solver
-from service import jobs
+from service import jobs, logs
 from service.config import Settings, get_settings
 from service.db import session_scope
 
-__all__ = ["TASK_NAME", "create_celery", "enqueue", "run_job", "solve_job", "celery_app"]
+__all__ = [
+    "TASK_NAME",
+    "broker_queue_length",
+    "create_celery",
+    "enqueue",
+    "run_job",
+    "solve_job",
+    "celery_app",
+]
 
 log = logging.getLogger(__name__)
 
@@ -89,6 +97,24 @@ def create_celery(settings: Settings) -> Celery:
 celery_app = create_celery(get_settings())
 
 
+@signals.after_setup_logger.connect
+def _structured_logs(**_: Any) -> None:
+    """Worker logs: the ``service`` loggers with the job id (``ARMOPT_LOG_FORMAT``)."""
+    settings = get_settings()
+    logs.configure(settings.log_level, settings.log_format)
+
+
+def broker_queue_length(app: Celery, settings: Settings) -> int | None:
+    """Messages waiting in the solver queue of the broker; ``None`` if it does not answer."""
+    try:
+        with app.connection_for_write() as connection:
+            connection.ensure_connection(max_retries=1, timeout=2)
+            with connection.channel() as channel:
+                return int(channel.queue_declare(queue=settings.queue).message_count)
+    except Exception:  # noqa: BLE001 - any broker failure means "unknown"
+        return None
+
+
 def enqueue(app: Celery, settings: Settings, job_id: str) -> bool:
     """Publish the task of a committed job; ``False`` (logged) if the broker is unreachable.
 
@@ -110,10 +136,37 @@ def reap_once(app: Celery, settings: Settings) -> None:
         with session_scope(settings.database_url) as session:
             job_ids = jobs.reap(session, settings)
         for job_id in job_ids:
-            log.warning("re-enqueueing job %s", job_id)
+            log.warning("re-enqueueing job %s", job_id, extra={"job_id": job_id})
             enqueue(app, settings, job_id)
+        republish_lost(app, settings)
     except Exception:  # noqa: BLE001 - a failed sweep must not stop the worker
         log.exception("reaper sweep failed")
+
+
+def republish_lost(app: Celery, settings: Settings) -> list[str]:
+    """Publish again the queued jobs whose message the broker lost (e.g. Redis restarted).
+
+    A job still ``queued`` ``requeue_after`` seconds after its publication is suspect;
+    if the broker's queue then holds fewer messages than there are queued jobs, messages
+    were lost, and the suspects are published again (a duplicate finds nothing to claim).
+    Returns the ids published.
+    """
+    with session_scope(settings.database_url) as session:
+        suspects, queued = jobs.stale_queued(session, settings)
+    if not suspects:
+        return []
+    depth = broker_queue_length(app, settings)
+    if depth is None or depth >= queued:
+        return []
+    log.warning(
+        "broker holds %d messages for %d queued jobs: publishing %d again",
+        depth, queued, len(suspects),
+    )
+    published = []
+    for job_id in suspects:
+        if enqueue(app, settings, job_id):
+            published.append(job_id)
+    return published
 
 
 class _Monitor(threading.Thread):
@@ -134,6 +187,11 @@ class _Monitor(threading.Thread):
         parameter optimization reached.
         """
         self._latest = {**(self._latest or {}), **progress}
+
+    @property
+    def latest(self) -> dict[str, Any] | None:
+        """The latest merged progress report (stage, order, iteration, residual)."""
+        return self._latest
 
     def should_stop(self) -> bool:
         """Cancel check of the solver: a cancel was requested or the job is no longer ours."""
@@ -166,6 +224,16 @@ def run_job(settings: Settings, job_id: str, worker: str) -> jobs.JobState | Non
     if claim is None:
         log.info("job %s is not queued (delivered twice, cancelled or done): skipped", job_id)
         return None
+    token = logs.job_id.set(job_id)
+    try:
+        return _run_claimed(settings, claim, worker)
+    finally:
+        logs.job_id.reset(token)
+
+
+def _run_claimed(settings: Settings, claim: jobs.Claim, worker: str) -> jobs.JobState | None:
+    url = settings.database_url
+    job_id = claim.job_id
     log.info("job %s: attempt %d on %s", job_id, claim.attempt, worker)
     monitor = _Monitor(settings, claim)
     monitor.start()
@@ -188,8 +256,13 @@ def run_job(settings: Settings, job_id: str, worker: str) -> jobs.JobState | Non
         message = f"internal error: {type(exc).__name__}: {exc}"
     finally:
         monitor.close()
+    latest = monitor.latest
+    if latest:
+        message += " (last progress: " + ", ".join(f"{k}={v}" for k, v in latest.items()) + ")"
+    log.warning("job %s failed: %s", job_id, message)
     with session_scope(url) as session:
-        return jobs.JobState.failed if jobs.fail(session, claim, message) else None
+        failed = jobs.fail(session, claim, message, progress=latest)
+        return jobs.JobState.failed if failed else None
 
 
 @celery_app.task(name=TASK_NAME, bind=True)

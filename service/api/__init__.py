@@ -6,12 +6,14 @@ Routers per resource live in :mod:`service.api.routers`; errors are mapped to pr
 
 from __future__ import annotations
 
-from fastapi import FastAPI
+from fastapi import Depends, FastAPI
+from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import RedirectResponse
 
 import solver
 from service.api.errors import install_error_handlers
-from service.api.routers import health, jobs
+from service.api.routers import health, jobs, metrics
+from service.api.security import BodyLimitMiddleware, access
 from service.api.web import mount_web
 from service.config import Settings, get_settings
 from service.tasks import create_celery
@@ -27,13 +29,25 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version=solver.__version__,
         summary="Optimal human arm movements (Biess, Nagurka & Flash 2006) as a service.",
         docs_url="/docs",
+        # Token checks on every route (writes when ARMOPT_API_TOKENS is set; reads if asked).
+        dependencies=[Depends(access)],
     )
     app.state.settings = settings
     app.state.celery = create_celery(settings)
     install_error_handlers(app)
     app.include_router(health.router)
+    app.include_router(metrics.router)
     app.include_router(jobs.router, prefix="/v1")
     if settings.web_dir is None or not settings.web_dir.is_dir():
         app.add_api_route("/", lambda: RedirectResponse("/docs"), include_in_schema=False)
     mount_web(app)
+    if settings.cors_origin_list:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=settings.cors_origin_list,
+            allow_methods=["GET", "POST"],
+            allow_headers=["Authorization", "Content-Type", "Idempotency-Key"],
+            expose_headers=["Location", "Link", "Retry-After"],
+        )
+    app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes)
     return app

@@ -13,6 +13,8 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from sqlalchemy.exc import DisconnectionError, InterfaceError, OperationalError
+from sqlalchemy.exc import TimeoutError as SQLATimeoutError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 __all__ = ["Problem", "NotFound", "Conflict", "Invalid", "Unavailable", "install_error_handlers"]
@@ -33,6 +35,7 @@ class Problem(Exception):
     status = 400
     title = "Bad request"
     kind = "bad-request"
+    headers: dict[str, str] = {}
 
     def __init__(self, detail: str, **extra: Any) -> None:
         super().__init__(detail)
@@ -113,7 +116,26 @@ def _field(loc: tuple[Any, ...], body: Any) -> str:
 
 async def _on_problem(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, Problem)
-    return problem_response(exc.status, exc.title, exc.detail, exc.kind, request, **exc.extra)
+    response = problem_response(
+        exc.status, exc.title, exc.detail, exc.kind, request, **exc.extra
+    )
+    response.headers.update(exc.headers)
+    return response
+
+
+async def _on_database_down(request: Request, exc: Exception) -> JSONResponse:
+    """The database is unreachable (or SQLite is locked): 503 with ``Retry-After``."""
+    log.warning(
+        "database unavailable on %s %s: %s", request.method, request.url.path,
+        str(exc).splitlines()[0] if str(exc) else type(exc).__name__,
+    )
+    retry = getattr(request.app.state.settings, "retry_after", 5)
+    response = problem_response(
+        503, "Service unavailable", "the database is unreachable; retry later",
+        "database-unavailable", request, retry_after=retry,
+    )
+    response.headers["Retry-After"] = str(retry)
+    return response
 
 
 async def _on_validation(request: Request, exc: Exception) -> JSONResponse:
@@ -130,7 +152,9 @@ async def _on_validation(request: Request, exc: Exception) -> JSONResponse:
 
 async def _on_http(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, StarletteHTTPException)
-    title = {404: "Not found", 405: "Method not allowed"}.get(exc.status_code, "HTTP error")
+    title = {
+        404: "Not found", 405: "Method not allowed", 413: "Request body too large"
+    }.get(exc.status_code, "HTTP error")
     response = problem_response(
         exc.status_code, title, str(exc.detail), title.lower().replace(" ", "-"), request
     )
@@ -150,4 +174,6 @@ def install_error_handlers(app: FastAPI) -> None:
     app.add_exception_handler(Problem, _on_problem)
     app.add_exception_handler(RequestValidationError, _on_validation)
     app.add_exception_handler(StarletteHTTPException, _on_http)
+    for error in (OperationalError, InterfaceError, DisconnectionError, SQLATimeoutError):
+        app.add_exception_handler(error, _on_database_down)
     app.add_exception_handler(Exception, _on_unexpected)

@@ -7,6 +7,7 @@ from sqlalchemy import text
 
 from service.api.deps import CeleryDep, SettingsDep
 from service.api.errors import Unavailable
+from service.api.security import OPEN
 from service.db import get_engine
 
 __all__ = ["router"]
@@ -14,7 +15,7 @@ __all__ = ["router"]
 router = APIRouter(tags=["health"])
 
 
-@router.get("/healthz", summary="Liveness")
+@router.get("/healthz", summary="Liveness", openapi_extra=OPEN)
 def healthz() -> dict[str, str]:
     """The process is up."""
     return {"status": "ok"}
@@ -23,6 +24,7 @@ def healthz() -> dict[str, str]:
 @router.get(
     "/readyz",
     summary="Readiness",
+    openapi_extra=OPEN,
     responses={503: {"description": "The database or the broker is unreachable."}},
 )
 def readyz(settings: SettingsDep, celery: CeleryDep) -> dict[str, object]:

@@ -1,0 +1,238 @@
+"""Reliability and security: limits, tokens, CORS, a lost database, lost broker messages,
+failing solvers, metrics. The long drills (Redis restart, load) are in ``bench/``."""
+
+from __future__ import annotations
+
+import copy
+import time
+from datetime import timedelta
+from typing import Any
+
+import pytest
+from celery.exceptions import SoftTimeLimitExceeded
+from fastapi.testclient import TestClient
+from sqlalchemy import update
+
+import solver
+from service import jobs, tasks
+from service.api import create_app
+from service.config import Settings
+from service.db import session_scope
+from service.models import Job, utcnow
+from solver.spec import ProblemSpec
+from tests.service.conftest import FAST_SPEC, SLOW_SPEC, Stack, Worker, settings_env
+
+PROBLEM = "application/problem+json"
+
+
+def _spec(**changes: Any) -> dict[str, Any]:
+    spec = copy.deepcopy(FAST_SPEC)
+    for path, value in changes.items():
+        node = spec
+        *parents, last = path.split("__")
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[last] = value
+    return spec
+
+
+@pytest.mark.parametrize(
+    ("changes", "field", "limit"),
+    [
+        ({"solver__order_max": 81}, "solver.order_max", "80"),
+        ({"solver__intervals": 401}, "solver.intervals", "400"),
+        ({"duration": 101.0}, "duration", "100"),
+        ({"output__samples": 20002}, "output.samples", "20001"),
+        ({"boundary__start__q": [0.0] * 9}, "boundary.start.q", "8"),
+    ],
+)
+def test_hard_limits_are_422_naming_the_limit(
+    stack: Stack, changes: dict[str, Any], field: str, limit: str
+) -> None:
+    response = stack.client.post("/v1/jobs", json=_spec(**changes))
+    assert response.status_code == 422, response.text
+    assert response.headers["content-type"] == PROBLEM
+    errors = {e["field"]: e["message"] for e in response.json()["errors"]}
+    assert field in errors, errors
+    assert limit in errors[field], errors
+
+
+def test_body_size_limit_is_413(stack: Stack) -> None:
+    big = {**FAST_SPEC, "label": "x" * (stack.settings.max_body_bytes + 10)}
+    response = stack.client.post("/v1/jobs", json=big)
+    assert response.status_code == 413
+    assert response.headers["content-type"] == PROBLEM
+    assert "max_body_bytes" in response.json()["detail"]
+
+
+def _client(settings: Settings, **changes: Any) -> TestClient:
+    return TestClient(create_app(settings.model_copy(update=changes)))
+
+
+def test_tokens_401_403_and_open_reads(scratch_settings: Settings) -> None:
+    client = _client(scratch_settings, api_tokens="writer-1,writer-2", read_tokens="reader")
+    spec = {**FAST_SPEC, "label": "token"}
+    assert client.get("/healthz").status_code == 200
+    assert client.get("/v1/jobs").status_code == 200  # reads open by default
+
+    response = client.post("/v1/jobs", json=spec)
+    assert response.status_code == 401
+    assert response.headers["content-type"] == PROBLEM
+    assert response.headers["www-authenticate"].startswith("Bearer")
+    bad = client.post("/v1/jobs", json=spec, headers={"Authorization": "Bearer nope"})
+    assert bad.status_code == 401
+    reader = client.post("/v1/jobs", json=spec, headers={"Authorization": "Bearer reader"})
+    assert reader.status_code == 403
+    assert reader.headers["content-type"] == PROBLEM
+    writer = client.post("/v1/jobs", json=spec, headers={"Authorization": "Bearer writer-2"})
+    assert writer.status_code == 202, writer.text
+    job_id = writer.json()["id"]
+    assert client.post(f"/v1/jobs/{job_id}:cancel").status_code == 401
+    cancel = client.post(
+        f"/v1/jobs/{job_id}:cancel", headers={"Authorization": "Bearer writer-1"}
+    )
+    assert cancel.status_code == 202
+
+    closed = _client(scratch_settings, api_tokens="writer-1", read_tokens="reader",
+                     protect_reads=True)
+    assert closed.get("/healthz").status_code == 200
+    assert closed.get(f"/v1/jobs/{job_id}").status_code == 401
+    ok = closed.get(f"/v1/jobs/{job_id}", headers={"Authorization": "Bearer reader"})
+    assert ok.status_code == 200
+    assert ok.json()["state"] == "cancelled"
+
+
+def test_cors_off_by_default(scratch_settings: Settings) -> None:
+    preflight = {"Origin": "https://elsewhere.example", "Access-Control-Request-Method": "POST"}
+    plain = _client(scratch_settings)
+    response = plain.options("/v1/jobs", headers=preflight)
+    assert "access-control-allow-origin" not in response.headers
+    allowed = _client(scratch_settings, cors_origins="https://elsewhere.example")
+    response = allowed.options("/v1/jobs", headers=preflight)
+    assert response.headers["access-control-allow-origin"] == "https://elsewhere.example"
+
+
+def test_database_unreachable_is_503_with_retry_after(scratch_settings: Settings) -> None:
+    client = _client(
+        scratch_settings, database_url="postgresql+psycopg://armopt@127.0.0.1:9/none"
+    )
+    for method, path, body in (
+        ("GET", "/v1/jobs", None),
+        ("GET", "/v1/jobs/some-id", None),
+        ("POST", "/v1/jobs", {**FAST_SPEC, "label": "db down"}),
+        ("GET", "/metrics", None),
+    ):
+        response = client.request(method, path, json=body)
+        assert response.status_code == 503, (path, response.text)
+        assert response.headers["content-type"] == PROBLEM
+        assert response.headers["retry-after"] == str(scratch_settings.retry_after)
+        assert response.json()["type"].endswith("database-unavailable")
+
+
+def _queued_job(settings: Settings, label: str, **spec_changes: Any) -> str:
+    spec = ProblemSpec.model_validate({**FAST_SPEC, "label": label, **spec_changes})
+    with session_scope(settings.database_url) as session:
+        job, _ = jobs.submit(session, spec, fresh=True)
+    return job.id
+
+
+def test_messages_lost_by_the_broker_are_published_again(stack: Stack) -> None:
+    # A job the broker "lost": published (enqueued_at set) long ago, no message anywhere.
+    job_id = _queued_job(stack.settings, "lost message")
+    with session_scope(stack.settings.database_url) as session:
+        session.execute(
+            update(Job).where(Job.id == job_id).values(enqueued_at=utcnow() - timedelta(hours=1))
+        )
+    settings = stack.settings.model_copy(update={"requeue_after": 1.0})
+    published = tasks.republish_lost(stack.client.app.state.celery, settings)
+    assert job_id in published
+    done = stack.wait(job_id, timeout=60)
+    assert done["state"] == "succeeded", done
+    assert done["attempts"] == 1
+
+
+def _run_with(
+    monkeypatch: pytest.MonkeyPatch, settings: Settings, outcome: Any
+) -> dict[str, Any]:
+    def fake_solve(spec: Any, progress: Any = None, **_: Any) -> dict[str, Any]:
+        progress({"stage": "shooting", "order": 6, "iteration": 3, "residual": float("nan")})
+        if isinstance(outcome, BaseException):
+            raise outcome
+        return outcome
+
+    monkeypatch.setattr(solver, "solve_spec", fake_solve)
+    job_id = _queued_job(settings, f"fails {type(outcome).__name__}")
+    tasks.run_job(settings, job_id, "test")
+    client = TestClient(create_app(settings))
+    return client.get(f"/v1/jobs/{job_id}").json() | {"_client": client}
+
+
+def test_solver_failures_end_failed_with_reason_and_residuals(
+    scratch_settings: Settings, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    diverged = {
+        "success": False,
+        "status": "diverged",
+        "message": "not converged: the Newton iteration diverged",
+        "cost": float("nan"),
+        "emax": float("inf"),
+        "stages": {"shooting": {"defect": float("nan"), "iterations": 7, "status": "diverged"}},
+        "trajectory": {"t": [0.0], "q": [[float("nan"), 0.0]]},
+    }
+    job = _run_with(monkeypatch, scratch_settings, diverged)
+    assert job["state"] == "failed"
+    assert job["error"].startswith("diverged: not converged")
+    assert job["result"]["success"] is False and job["result"]["cost"] is None
+    result = job["_client"].get(f"/v1/jobs/{job['id']}/result")
+    assert result.status_code == 200
+    assert result.json()["stages"]["shooting"] == {
+        "defect": None, "iterations": 7, "status": "diverged"
+    }
+
+    job = _run_with(monkeypatch, scratch_settings, FloatingPointError("overflow in exp"))
+    assert job["state"] == "failed"
+    assert "FloatingPointError: overflow in exp" in job["error"]
+    assert "iteration=3" in job["error"]
+    assert job["progress"]["iteration"] == 3 and job["progress"]["residual"] is None
+
+    job = _run_with(monkeypatch, scratch_settings, SoftTimeLimitExceeded())
+    assert job["state"] == "failed"
+    assert job["error"].startswith(f"time limit of {scratch_settings.soft_time_limit:g} s")
+
+
+def test_time_limit_fails_the_job_and_the_worker_lives_on(
+    scratch_settings: Settings, tmp_path: Any
+) -> None:
+    settings = scratch_settings.model_copy(update={"soft_time_limit": 1.0, "time_limit": 4.0})
+    worker = Worker.start(settings_env(settings), tmp_path / "worker.log")
+    try:
+        client = TestClient(create_app(settings))
+        slow = client.post("/v1/jobs", json={**SLOW_SPEC, "label": "too slow", "fresh": True})
+        fast = client.post("/v1/jobs", json={**FAST_SPEC, "label": "after", "fresh": True})
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            states = [client.get(f"/v1/jobs/{r.json()['id']}").json() for r in (slow, fast)]
+            if all(s["state"] in ("succeeded", "failed") for s in states):
+                break
+            time.sleep(0.2)
+        assert states[0]["state"] == "failed", states[0]
+        assert states[0]["error"].startswith("time limit of 1 s exceeded")
+        assert states[0]["progress"], "the last progress (with its residual) is kept"
+        assert states[1]["state"] == "succeeded", states[1]
+        assert worker.process.poll() is None
+    finally:
+        worker.kill()
+
+
+def test_metrics_in_prometheus_text_format(stack: Stack) -> None:
+    job = stack.submit({**FAST_SPEC, "label": "metrics", "fresh": True})
+    stack.wait(job["id"])
+    response = stack.client.get("/metrics")
+    assert response.status_code == 200
+    assert response.headers["content-type"].startswith("text/plain")
+    text = response.text
+    for state in ("queued", "running", "succeeded", "failed", "cancelled"):
+        assert f'armopt_jobs{{state="{state}"}}' in text
+    assert 'armopt_solve_seconds_bucket{le="+Inf",state="succeeded"}' in text
+    assert "armopt_solve_seconds_count" in text and "armopt_solve_seconds_sum" in text
+    assert "armopt_queue_depth" in text and "armopt_broker_queue_messages" in text
