@@ -200,7 +200,7 @@ class SweepPoint(Base):
         ForeignKey("sweeps.id", ondelete="CASCADE"), primary_key=True
     )
     position: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=False)
-    values: Mapped[list[Any]] = mapped_column(JSON)
+    values: Mapped[dict[str, Any]] = mapped_column(JSON)
     job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id"), index=True)
 
 

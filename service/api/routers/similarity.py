@@ -1,0 +1,175 @@
+"""Movement similarity: ``POST /v1/projections`` and ``POST /v1/search``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter
+
+from service import search
+from service.api.deps import SettingsDep
+from service.api.errors import Conflict, Invalid, NotFound
+from service.api.security import READ_ONLY
+from service.api.similarity_schemas import (
+    ProjectionOut,
+    ProjectionRequest,
+    SearchHitOut,
+    SearchOut,
+    SearchRequest,
+)
+from service.db import session_scope
+from solver.projection import Projection, SampleError, project_hand_path, project_trajectory
+
+__all__ = ["router", "project"]
+
+router = APIRouter(tags=["similarity"])
+
+
+def project(body: ProjectionRequest) -> Projection:
+    """The projection of the samples (``solver.projection``); a :class:`SampleError` is 422."""
+    try:
+        if body.trajectory is not None:
+            s = body.trajectory
+            return project_trajectory(
+                s.t,
+                s.values,
+                basis=s.basis,
+                m=s.m,
+                order=s.order,
+                duration=s.duration,
+                start_derivatives=s.start_derivatives,
+                end_derivatives=s.end_derivatives,
+                threshold=s.threshold,
+                order_max=s.order_max,
+            )
+        assert body.hand_path is not None
+        h = body.hand_path
+        return project_hand_path(
+            h.x, h.y, order=h.order, threshold=h.threshold, order_max=h.order_max
+        )
+    except SampleError as exc:
+        raise Invalid(f"bad samples: {exc}") from exc
+
+
+def _out(projection: Projection) -> ProjectionOut:
+    return ProjectionOut(**projection.as_dict(), vector=projection.vector)
+
+
+@router.post(
+    "/projections",
+    response_model=ProjectionOut,
+    summary="Project measured samples onto the basis",
+    responses={422: {"description": "Bad samples: unsorted times, NaN, too few for the order."}},
+    openapi_extra=READ_ONLY,
+)
+def create_projection(body: ProjectionRequest) -> ProjectionOut:
+    """Coefficient vectors of sampled trajectories (least squares on the Jacobi or Fourier
+    basis, eqs 5, 13, 17-20) or of an x-y hand path (eq. 72), with the order by the threshold
+    rule of eq. 21 when none is given. The answer can be passed to ``POST /v1/search`` as
+    ``coefficients``."""
+    return _out(project(body))
+
+
+def _query(session: Any, body: SearchRequest) -> tuple[str, str, list[float], dict[str, Any], str | None]:
+    """(signature, kind, vector, query description, result to exclude)."""
+    if body.job_id is not None:
+        kind = body.kind or "joint"
+        job, feature = search.query_of_job(session, body.job_id, kind)
+        if job is None:
+            raise NotFound(f"no job {body.job_id!r}")
+        if feature is None:
+            if job.state != "succeeded":
+                raise Conflict(
+                    f"job {body.job_id} is {job.state}; only succeeded jobs have stored "
+                    "movements", state=job.state,
+                )
+            raise NotFound(f"job {body.job_id} has no stored {kind} coefficients", kind=kind)
+        query = {"source": "job", "job_id": job.id}
+        return feature.signature, kind, list(feature.vector), query, feature.result_id
+    if body.vector is not None:
+        assert body.signature is not None
+        return body.signature, body.kind or "joint", body.vector, {"source": "vector"}, None
+    if body.coefficients is not None:
+        block = body.coefficients
+        vector = [v for row in block.values for v in row]
+        kind = body.kind or block.kind or "joint"
+        return block.signature, kind, vector, {"source": "coefficients"}, None
+    assert body.samples is not None
+    projection = project(body.samples)
+    query = {"source": "samples", "projection": _out(projection).model_dump()}
+    return projection.signature, body.kind or projection.kind, projection.vector, query, None
+
+
+@router.post(
+    "/search",
+    response_model=SearchOut,
+    summary="Nearest stored movements by d_AB",
+    responses={
+        404: {"description": "No such job, or it has no stored coefficients of that kind."},
+        409: {"description": "The job has not succeeded (yet)."},
+        422: {"description": "Bad query: signature, vector length, samples."},
+    },
+    openapi_extra=READ_ONLY,
+)
+def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
+    """The ``k`` stored movements nearest the query by d_AB (eqs 22, 73), nearest first,
+    compared only within the query's signature (basis, m, order, coordinates, layout).
+
+    On PostgreSQL the GiST index of the ``cube`` extension orders by ``<->`` (KNN); vectors
+    longer than cube's 100 dimensions and SQLite use an exact numpy scan, with the same
+    results. A query with no compatible stored movement returns no items and a ``message``.
+    """
+    filters_in = body.boundary
+    with session_scope(settings.database_url) as session:
+        signature, kind, vector, query, exclude = _query(session, body)
+        filters = search.SearchFilters(
+            model=body.model,
+            cost=body.cost,
+            label=body.label,
+            start=filters_in.start if filters_in else None,
+            end=filters_in.end if filters_in else None,
+            tolerance=filters_in.tolerance if filters_in else 1e-6,
+            exclude_result=exclude,
+        )
+        try:
+            outcome = search.nearest(
+                session, signature, kind, vector, body.k, filters, body.method
+            )
+        except search.SignatureError as exc:
+            raise Invalid(str(exc)) from exc
+        message = None
+        if not outcome.hits:
+            stored = search.stored_signatures(session, kind)
+            if stored.get(signature, 0) - (1 if exclude else 0) <= 0:
+                others = ", ".join(f"{sig} ({count})" for sig, count in list(stored.items())[:8])
+                message = (
+                    f"no stored {kind} movement has signature {signature}; distances are "
+                    "defined only within one signature"
+                    + (f". Stored signatures: {others}" if others else "; nothing is stored yet")
+                )
+            else:
+                message = f"no stored {kind} movement of signature {signature} matches the filters"
+    query.update(signature=signature, kind=kind, vector=vector)
+    return SearchOut(
+        items=[
+            SearchHitOut(
+                job_id=hit.job_id,
+                label=hit.label,
+                model=hit.model,
+                cost_type=hit.cost_type,
+                distance=hit.distance,
+                cost=hit.cost,
+                emax=hit.emax,
+                result_id=hit.result_id,
+                endpoints=hit.endpoints,
+            )
+            for hit in outcome.hits
+        ],
+        signature=signature,
+        kind=kind,
+        method=outcome.method,
+        candidates=outcome.candidates,
+        message=message,
+        notes=outcome.notes,
+        query=query,
+    )
