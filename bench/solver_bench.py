@@ -425,12 +425,14 @@ def main() -> None:
     check_analytic()
     t_start = time.perf_counter()
 
+    fast = dict(order_max=30, order_step=30, paramopt="newton", intervals=100, substeps=1)
     if args.quick:
-        hybrid_settings = [dict(order_max=20, intervals=100, substeps=1)]
+        hybrid_settings = [fast, dict(order_max=20, intervals=100, substeps=1)]
         bvp_tols = [1e-6]
         hs_meshes = [400]
     else:
-        hybrid_settings = [dict(order_max=o, intervals=100, substeps=1) for o in (10, 15, 20, 30)]
+        hybrid_settings = [fast, dict(fast, order_max=20, order_step=20)]
+        hybrid_settings += [dict(order_max=o, intervals=100, substeps=1) for o in (10, 15, 20, 30)]
         hybrid_settings += [dict(order_max=20, intervals=50, substeps=1),
                             dict(order_max=20, intervals=50, substeps=2),
                             dict(order_max=20, intervals=100, substeps=2)]
@@ -441,6 +443,8 @@ def main() -> None:
         print(f"== m = {m}: C* = {exact_cost(m):.6f}", flush=True)
         for k, s in enumerate(hybrid_settings):
             label = f"N={s['order_max']} p={s['intervals']} sub={s['substeps']}"
+            if s.get("paramopt") == "newton":
+                label += " newton direct"
             run_ours(m, s, repeats, label)
         run_ours(m, dict(order_max=20, shooting=False), repeats, "N=20 shooting=False", "paramopt")
         setup = Setup(m)

@@ -37,6 +37,7 @@ __all__ = [
     "solve",
     "check_problem",
     "emax",
+    "final_status",
 ]
 
 
@@ -214,6 +215,20 @@ def emax(lagrangian: CompiledLagrangian, trajectory: Trajectory, times: np.ndarr
     return float(np.max(np.sum(np.abs(e), axis=0)))
 
 
+def final_status(shooting_status: str, shooting_cost: float, paramopt_cost: float) -> Status:
+    """Status of a solve from the shooting outcome and both stages' costs.
+
+    A converged shooting solution is a stationary point of the cost; if it costs more than
+    the (feasible) parameter-optimization trajectory it cannot be the minimum
+    (DESIGN.md section 6 on Table 3), and the solve says so (``NOT_MINIMUM``). The relative
+    slack 1e-9 absorbs the quadrature error of the parameter-optimization cost.
+    """
+    status = _SHOOTING_STATUS[shooting_status]
+    if status is Status.CONVERGED and shooting_cost > paramopt_cost * (1.0 + 1e-9) + 1e-12:
+        return Status.NOT_MINIMUM
+    return status
+
+
 def emax_times(duration: float, intervals: int) -> np.ndarray:
     """Where eq. 58 is evaluated: the shooting nodes and the midpoints between them."""
     return np.linspace(0.0, duration, 2 * intervals + 1)
@@ -354,7 +369,4 @@ def solve(
         history=sh.history,
     )
     seconds["shooting"] = sh_report.seconds
-    status = _SHOOTING_STATUS[sh.status]
-    if status is Status.CONVERGED and cost > po.cost * (1.0 + 1e-9) + 1e-12:
-        status = Status.NOT_MINIMUM
-    return finish(status, traj, cost, e, sh_report)
+    return finish(final_status(sh.status, cost, po.cost), traj, cost, e, sh_report)

@@ -132,10 +132,11 @@ def _analysis(spec: ProblemSpec, solution: Solution) -> dict[str, Any]:
     T = solution.problem.duration
     samples = 1000 if solution.problem.boundary.kind.value == "rhythmic" else spec.output.samples
     t = np.linspace(0.0, T, samples, endpoint=solution.problem.boundary.kind.value != "rhythmic")
-    x = entry.hand(spec.model, solution.trajectory(t))
     eps = 1e-4 * T
-    xp = entry.hand(spec.model, solution.trajectory(t + eps))
-    xm = entry.hand(spec.model, solution.trajectory(t - eps))
+    k = t.size
+    # one evaluation of the trajectory at t, t + eps, t - eps (central differences)
+    hand = entry.hand(spec.model, solution.trajectory(np.concatenate([t, t + eps, t - eps])))
+    x, xp, xm = hand[:, :k], hand[:, k : 2 * k], hand[:, 2 * k :]
     dx = (xp - xm) / (2 * eps)
     ddx = (xp - 2 * x + xm) / eps**2
     out: dict[str, Any] = {"t": t.tolist(), "hand": x.T.tolist(), "speed": speed(dx).tolist()}

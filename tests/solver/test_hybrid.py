@@ -11,7 +11,7 @@ import pytest
 import sympy as sp
 
 from solver import Boundary, JetSymbols, Problem, Status, build_problem, solve
-from solver.hybrid import Trajectory
+from solver.hybrid import MESSAGES, Trajectory, final_status
 from solver.spec import SolverOptions
 
 from conftest import EXAMPLES, THETA0, THETAF, analytic_jet, analytic_theta, exact_cost, table1_spec
@@ -189,3 +189,22 @@ def test_deterministic(m1_problem) -> None:
     np.testing.assert_array_equal(a.coefficients(6), b.coefficients(6))
     t = np.linspace(0, 1, 33)
     np.testing.assert_array_equal(a.trajectory(t), b.trajectory(t))
+
+
+@pytest.mark.parametrize(
+    ("shooting", "c_shoot", "c_param", "expected"),
+    [
+        ("converged", 796.636, 806.093, Status.CONVERGED),
+        ("converged", 796.636, 796.636 * (1 + 1e-12), Status.CONVERGED),
+        ("converged", 810.0, 806.093, Status.NOT_MINIMUM),
+        ("max_iterations", 810.0, 806.093, Status.MAX_ITERATIONS),
+        ("diverged", float("nan"), 806.093, Status.DIVERGED),
+    ],
+)
+def test_final_status_flags_a_stationary_point_above_the_feasible_cost(
+    shooting: str, c_shoot: float, c_param: float, expected: Status
+) -> None:
+    assert final_status(shooting, c_shoot, c_param) is expected
+    assert (MESSAGES[expected].startswith("the shooting solution is a stationary point")) == (
+        expected is Status.NOT_MINIMUM
+    )
