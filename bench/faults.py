@@ -1,0 +1,221 @@
+"""Fault drills against PostgreSQL and a private Redis server; prints what happened.
+
+    .venv/bin/python bench/faults.py
+
+(a) a worker SIGKILLed mid-solve; (b) Redis restarted (without persistence) while jobs are
+queued; (c) the database unreachable for a few seconds (a TCP proxy in front of PostgreSQL
+is closed and reopened); (d) a solve past its time limit, then the same worker solves on.
+Uses a database ``armopt_bench_*`` on the PostgreSQL server (``ARMOPT_BENCH_DATABASE_URL``,
+default the CI one) and its own redis-server on a free loopback port.
+"""
+
+from __future__ import annotations
+
+import socket
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+from sqlalchemy.engine import make_url
+
+from _stack import (
+    FAST_SPEC, MEDIUM_SPEC, SLOW_SPEC, PrivateDatabase, PrivateRedis, environment,
+    free_port, wait_all, worker,
+)
+
+TMP = Path(tempfile.mkdtemp(prefix="armopt-faults-"))
+
+SETTINGS: dict[str, Any] = {
+    "heartbeat_interval": 0.5,
+    "heartbeat_timeout": 4.0,
+    "reap_interval": 1.0,
+    "requeue_after": 5.0,
+    "max_attempts": 3,
+    "soft_time_limit": 120.0,
+    "time_limit": 150.0,
+    "shutdown_timeout": 2.0,
+    "web_dir": "",
+    "cache_dir": str(TMP / "cache"),
+}
+
+
+class Proxy:
+    """A TCP proxy 127.0.0.1:port -> target that can be cut (all connections) and restored."""
+
+    def __init__(self, target: tuple[str, int]) -> None:
+        self.target = target
+        self.port = free_port()
+        self.sockets: list[socket.socket] = []
+        self.listener: socket.socket | None = None
+
+    def start(self) -> None:
+        self.listener = socket.create_server(("127.0.0.1", self.port), reuse_port=True)
+        threading.Thread(target=self._accept, args=(self.listener,), daemon=True).start()
+
+    def _accept(self, listener: socket.socket) -> None:
+        while True:
+            try:
+                client, _ = listener.accept()
+            except OSError:
+                return
+            upstream = socket.create_connection(self.target)
+            self.sockets += [client, upstream]
+            for a, b in ((client, upstream), (upstream, client)):
+                threading.Thread(target=self._pipe, args=(a, b), daemon=True).start()
+
+    @staticmethod
+    def _pipe(a: socket.socket, b: socket.socket) -> None:
+        try:
+            while data := a.recv(65536):
+                b.sendall(data)
+        except OSError:
+            pass
+        for s in (a, b):
+            try:
+                s.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+
+    def cut(self) -> None:
+        if self.listener is not None:
+            try:  # wakes the accept() of the other thread; close() alone does not
+                self.listener.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+            self.listener.close()
+            self.listener = None
+        for s in self.sockets:
+            try:
+                s.shutdown(socket.SHUT_RDWR)
+                s.close()
+            except OSError:
+                pass
+        self.sockets.clear()
+
+
+def submit(client: httpx.Client, spec: dict[str, Any], label: str) -> str:
+    response = client.post("/v1/jobs", json={**spec, "label": label, "fresh": True})
+    response.raise_for_status()
+    return str(response.json()["id"])
+
+
+def drill_kill(client: httpx.Client, env: dict[str, str]) -> None:
+    w = worker(env, TMP / "kill-1.log")
+    job_id = submit(client, MEDIUM_SPEC, "sigkill")
+    while not (job := client.get(f"/v1/jobs/{job_id}").json())["progress"]:
+        time.sleep(0.05)
+    w.kill()
+    killed = time.monotonic()
+    print(f"(a) SIGKILL of the worker mid-solve (state {job['state']}, stage "
+          f"{job['progress'].get('stage')})")
+    w = worker(env, TMP / "kill-2.log")
+    [done] = wait_all(client, [job_id], 120)
+    print(f"    -> {done['state']}, attempts {done['attempts']}, "
+          f"{time.monotonic() - killed:.1f} s after the kill")
+    w.stop()
+
+
+def drill_redis(client: httpx.Client, env: dict[str, str], redis: PrivateRedis) -> None:
+    w = worker(env, TMP / "redis-1.log")
+    busy = submit(client, MEDIUM_SPEC, "busy during redis restart")
+    queued = [submit(client, FAST_SPEC, f"queued {i}") for i in range(8)]
+    time.sleep(0.5)
+    states = [client.get(f"/v1/jobs/{i}").json()["state"] for i in queued]
+    redis.stop()
+    down = time.monotonic()
+    time.sleep(2.0)
+    redis.start()
+    print(f"(b) Redis restarted without persistence while {states.count('queued')} jobs "
+          f"were queued (their messages lost) and 1 was running")
+    jobs = wait_all(client, [busy, *queued], 180)
+    finished = sum(j["state"] == "succeeded" for j in jobs)
+    print(f"    -> {finished}/{len(jobs)} succeeded, the last "
+          f"{time.monotonic() - down:.1f} s after the restart "
+          f"(worker reconnected; sweeper republished after requeue_after="
+          f"{SETTINGS['requeue_after']:g} s)")
+    w.stop()
+
+
+def drill_database(env: dict[str, str], database_url: str, broker_url: str) -> None:
+    import warnings
+
+    warnings.simplefilter("ignore")
+    from fastapi.testclient import TestClient
+
+    from service.api import create_app
+    from service.config import Settings
+
+    url = make_url(database_url)
+    proxy = Proxy((url.host or "127.0.0.1", url.port or 5432))
+    proxy.start()
+    proxied = url.set(host="127.0.0.1", port=proxy.port).render_as_string(hide_password=False)
+    settings = Settings(database_url=proxied, broker_url=broker_url,
+                        **{k: v for k, v in SETTINGS.items()})
+    client = TestClient(create_app(settings))
+    before = client.get("/v1/jobs?limit=1").status_code
+    proxy.cut()
+    answers = []
+    t0 = time.monotonic()
+    for _ in range(5):
+        r = client.get("/v1/jobs?limit=1")
+        answers.append((r.status_code, r.headers.get("retry-after"),
+                        r.headers.get("content-type")))
+    r = client.post("/v1/jobs", json={**FAST_SPEC, "label": "db down"})
+    answers.append((r.status_code, r.headers.get("retry-after"), r.headers.get("content-type")))
+    latency = (time.monotonic() - t0) / len(answers)
+    time.sleep(2.0)
+    proxy.start()
+    back = time.monotonic()
+    while (status := client.get("/v1/jobs?limit=1").status_code) != 200:
+        time.sleep(0.1)
+        if time.monotonic() - back > 30:
+            break
+    print(f"(c) database unreachable: before {before}; during {sorted(set(answers))} "
+          f"(mean {latency * 1000:.0f} ms each); after it is back: {status} within "
+          f"{time.monotonic() - back:.2f} s, no restart")
+    proxy.cut()
+
+
+def drill_time_limit(client: httpx.Client, env: dict[str, str]) -> None:
+    limited = {**env, "ARMOPT_SOFT_TIME_LIMIT": "2", "ARMOPT_TIME_LIMIT": "5"}
+    w = worker(limited, TMP / "limit.log")
+    slow = submit(client, SLOW_SPEC, "past its time limit")
+    fast = submit(client, FAST_SPEC, "after the time limit")
+    jobs = wait_all(client, [slow, fast], 120)
+    print(f"(d) solve past its 2 s time limit -> {jobs[0]['state']}: {jobs[0]['error']!r}; "
+          f"the next job on the same worker -> {jobs[1]['state']}; worker alive: "
+          f"{w.process.poll() is None}")
+    w.stop()
+
+
+def main() -> None:
+    database = PrivateDatabase()
+    redis = PrivateRedis()
+    redis.start()
+    api_process = None
+    try:
+        from service.db import migrate
+        from _stack import api
+
+        migrate(database.url)
+        env = environment(database_url=database.url, broker_url=redis.url, **SETTINGS)
+        port = free_port()
+        api_process = api(env, TMP / "api.log", port)
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30) as client:
+            drill_kill(client, env)
+            drill_redis(client, env, redis)
+            drill_database(env, database.url, redis.url)
+            drill_time_limit(client, env)
+    finally:
+        if api_process is not None:
+            api_process.stop()
+        redis.close()
+        database.close()
+    print(f"logs: {TMP}")
+
+
+if __name__ == "__main__":
+    main()
