@@ -1,0 +1,333 @@
+"""A small client of the armopt service for lab scripts (needs only ``httpx``).
+
+It imports nothing of the server (no FastAPI, SQLAlchemy or Celery), so
+``pip install 'armopt[client]'`` is enough::
+
+    from service.client import Client
+
+    api = Client("http://127.0.0.1:8000")            # token: ARMOPT_TOKEN, if the server wants one
+    job = api.submit(spec)                           # a problem spec (dict or path of a JSON file)
+    job = api.wait(job["id"])                        # progress bar on stderr
+    result = api.result(job["id"])                   # the solver's result JSON
+    hits = api.search(job_id=job["id"], k=5)["items"]
+    proj = api.project(t, [q1, q2], m=3, order=10)   # measured samples -> coefficients
+    hits = api.search(coefficients=proj, k=5)["items"]
+    sweep = api.sweep(spec, {"model.eps": [0.1, 0.5, 0.9]}, wait=True)
+
+Errors of the API raise :class:`ApiError` with the problem+json body (``status``,
+``detail``, ``errors``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any, Iterable, TextIO
+
+import httpx
+
+__all__ = ["DEFAULT_URL", "ApiError", "Client"]
+
+#: The local service (``armopt run``); ``ARMOPT_URL`` overrides it.
+DEFAULT_URL = "http://127.0.0.1:8000"
+TERMINAL = ("succeeded", "failed", "cancelled")
+
+
+class ApiError(Exception):
+    """An error answer of the service (problem+json)."""
+
+    def __init__(self, status: int, problem: dict[str, Any]) -> None:
+        self.status = status
+        self.problem = problem
+        super().__init__(f"{status} {problem.get('title', '')}: {problem.get('detail', problem)}")
+
+
+def _spec(spec: dict[str, Any] | str | Path) -> dict[str, Any]:
+    if isinstance(spec, (str, Path)):
+        return json.loads(Path(spec).read_text())
+    return spec
+
+
+def _list(values: Iterable[Any]) -> list[Any]:
+    """Lists of floats from numpy arrays or any iterables (NaN kept: the server says why)."""
+    if hasattr(values, "tolist"):
+        return values.tolist()  # type: ignore[no-any-return]
+    return [_list(v) if isinstance(v, (list, tuple)) or hasattr(v, "tolist") else v for v in values]
+
+
+class Client:
+    """The service at ``url`` (default ``ARMOPT_URL`` or :data:`DEFAULT_URL`).
+
+    Parameters
+    ----------
+    url : str, optional
+    token : str, optional
+        Bearer token (default ``ARMOPT_TOKEN``), needed when the server sets
+        ``ARMOPT_API_TOKENS``.
+    timeout : float
+        Seconds per HTTP request.
+    transport : httpx.BaseTransport, optional
+        For tests (e.g. an ASGI/WSGI transport).
+    """
+
+    def __init__(
+        self,
+        url: str | None = None,
+        *,
+        token: str | None = None,
+        timeout: float = 30.0,
+        transport: httpx.BaseTransport | None = None,
+    ) -> None:
+        self.url = (url or os.environ.get("ARMOPT_URL") or DEFAULT_URL).rstrip("/")
+        token = token if token is not None else os.environ.get("ARMOPT_TOKEN")
+        headers = {"Authorization": f"Bearer {token}"} if token else {}
+        self._http = httpx.Client(
+            base_url=self.url, headers=headers, timeout=timeout, transport=transport
+        )
+
+    def close(self) -> None:
+        self._http.close()
+
+    def __enter__(self) -> Client:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # --- HTTP ------------------------------------------------------------------------
+
+    def _request(self, method: str, path: str, body: Any = None, **kwargs: Any) -> Any:
+        if body is not None:
+            kwargs["content"] = json.dumps(body)  # NaN passes through; the server names it
+            kwargs.setdefault("headers", {})["Content-Type"] = "application/json"
+        response = self._http.request(method, path, **kwargs)
+        if response.status_code >= 400:
+            try:
+                problem = response.json()
+            except ValueError:
+                problem = {"detail": response.text}
+            raise ApiError(response.status_code, problem)
+        if response.headers.get("content-type", "").startswith("application/json"):
+            return response.json()
+        return response.text
+
+    # --- jobs ------------------------------------------------------------------------
+
+    def submit(
+        self,
+        spec: dict[str, Any] | str | Path,
+        *,
+        fresh: bool = False,
+        idempotency_key: str | None = None,
+    ) -> dict[str, Any]:
+        """Queue a solve of ``spec`` (a dict or the path of a JSON file); returns the job."""
+        body = dict(_spec(spec))
+        if fresh:
+            body["fresh"] = True
+        headers = {"Idempotency-Key": idempotency_key} if idempotency_key else {}
+        return self._request("POST", "/v1/jobs", body, headers=headers)  # type: ignore[no-any-return]
+
+    def job(self, job_id: str) -> dict[str, Any]:
+        """The job resource (state, progress, result summary)."""
+        return self._request("GET", f"/v1/jobs/{job_id}")  # type: ignore[no-any-return]
+
+    def wait(
+        self,
+        job_id: str,
+        *,
+        timeout: float | None = None,
+        interval: float = 0.5,
+        progress: bool = True,
+        stream: TextIO | None = None,
+    ) -> dict[str, Any]:
+        """Poll until the job is finished; returns the job. A progress line on stderr shows
+        the state, the stage, the order N and the Newton iteration (``progress=False``: none).
+
+        Raises ``TimeoutError`` after ``timeout`` seconds.
+        """
+        stream = stream or sys.stderr
+        start = time.monotonic()
+        bar = _Bar(stream) if progress else None
+        while True:
+            job = self.job(job_id)
+            if bar is not None:
+                bar.job(job, time.monotonic() - start)
+            if job["state"] in TERMINAL:
+                if bar is not None:
+                    bar.close()
+                return job
+            if timeout is not None and time.monotonic() - start > timeout:
+                if bar is not None:
+                    bar.close()
+                raise TimeoutError(f"job {job_id} still {job['state']} after {timeout:g} s")
+            time.sleep(interval)
+
+    def result(self, job_id: str) -> dict[str, Any]:
+        """The solver's result JSON of a finished job."""
+        return self._request("GET", f"/v1/jobs/{job_id}/result")  # type: ignore[no-any-return]
+
+    def solve(self, spec: dict[str, Any] | str | Path, **wait: Any) -> dict[str, Any]:
+        """``submit``, ``wait`` and ``result`` in one call."""
+        job = self.wait(self.submit(spec)["id"], **wait)
+        if job["state"] != "succeeded":
+            raise RuntimeError(f"job {job['id']} {job['state']}: {job.get('error')}")
+        return self.result(job["id"])
+
+    # --- similarity ------------------------------------------------------------------
+
+    def project(
+        self,
+        t: Iterable[float] | None = None,
+        values: Iterable[Iterable[float]] | None = None,
+        *,
+        hand_path: tuple[Iterable[float], Iterable[float]] | None = None,
+        **options: Any,
+    ) -> dict[str, Any]:
+        """Coefficient vectors of sampled data (``POST /v1/projections``).
+
+        Either ``t`` and ``values`` (one row per coordinate; options ``basis``, ``m``,
+        ``order``, ``duration``, ``threshold``, ...) or ``hand_path=(x, y)`` (options
+        ``order``, ``threshold``). The answer can be passed to :meth:`search` as
+        ``coefficients``.
+        """
+        return self._request("POST", "/v1/projections", _samples(t, values, hand_path, options))  # type: ignore[no-any-return]
+
+    def search(
+        self,
+        job_id: str | None = None,
+        *,
+        k: int = 10,
+        vector: Iterable[float] | None = None,
+        signature: str | None = None,
+        coefficients: dict[str, Any] | None = None,
+        samples: dict[str, Any] | None = None,
+        **filters: Any,
+    ) -> dict[str, Any]:
+        """The ``k`` nearest stored movements (``POST /v1/search``); answer ``items``.
+
+        Query: ``job_id``, or ``vector`` + ``signature``, or ``coefficients`` (a result's or
+        :meth:`project`'s), or ``samples`` (a projection request body). ``filters``: ``model``,
+        ``cost``, ``label``, ``boundary={"start": ..., "end": ..., "tolerance": ...}``,
+        ``kind``, ``method``.
+        """
+        body: dict[str, Any] = {"k": k, **{n: v for n, v in filters.items() if v is not None}}
+        if job_id is not None:
+            body["job_id"] = job_id
+        if vector is not None:
+            body["vector"] = _list(vector)
+            body["signature"] = signature
+        if coefficients is not None:
+            body["coefficients"] = coefficients
+        if samples is not None:
+            body["samples"] = samples
+        return self._request("POST", "/v1/search", body)  # type: ignore[no-any-return]
+
+    # --- sweeps ----------------------------------------------------------------------
+
+    def sweep(
+        self,
+        base: dict[str, Any] | str | Path,
+        grid: dict[str, list[Any]] | list[dict[str, Any]],
+        *,
+        label: str = "",
+        fresh: bool = False,
+        wait: bool = False,
+        timeout: float | None = None,
+        interval: float = 1.0,
+        progress: bool = True,
+    ) -> dict[str, Any]:
+        """Start a sweep over one or two parameters; with ``wait`` poll until done.
+
+        ``grid`` maps dotted paths to values (``{"model.eps": [0.1, 0.5]}``) or is the list
+        of ``{"path", "values", "names"}`` of the API.
+        """
+        parameters = (
+            [{"path": path, "values": _list(values)} for path, values in grid.items()]
+            if isinstance(grid, dict)
+            else grid
+        )
+        body = {"base": _spec(base), "parameters": parameters, "label": label, "fresh": fresh}
+        sweep = self._request("POST", "/v1/sweeps", body)
+        if not wait:
+            return sweep  # type: ignore[no-any-return]
+        start = time.monotonic()
+        bar = _Bar(sys.stderr) if progress else None
+        while True:
+            sweep = self._request("GET", f"/v1/sweeps/{sweep['id']}")
+            if bar is not None:
+                bar.fraction(sweep["progress"], f"sweep {sweep['counts']}", time.monotonic() - start)
+            if sweep["done"]:
+                break
+            if timeout is not None and time.monotonic() - start > timeout:
+                raise TimeoutError(f"sweep {sweep['id']} not done after {timeout:g} s")
+            time.sleep(interval)
+        if bar is not None:
+            bar.close()
+        return sweep  # type: ignore[no-any-return]
+
+    def get_sweep(self, sweep_id: str) -> dict[str, Any]:
+        """Progress and table of a sweep."""
+        return self._request("GET", f"/v1/sweeps/{sweep_id}")  # type: ignore[no-any-return]
+
+
+def _samples(
+    t: Iterable[float] | None,
+    values: Iterable[Iterable[float]] | None,
+    hand_path: tuple[Iterable[float], Iterable[float]] | None,
+    options: dict[str, Any],
+) -> dict[str, Any]:
+    options = {n: v for n, v in options.items() if v is not None}
+    if hand_path is not None:
+        x, y = hand_path
+        return {"hand_path": {"x": _list(x), "y": _list(y), **options}}
+    if t is None or values is None:
+        raise ValueError("give t and values, or hand_path=(x, y)")
+    return {"trajectory": {"t": _list(t), "values": _list(values), **options}}
+
+
+class _Bar:
+    """A one-line text progress bar (rewritten in place on a terminal)."""
+
+    WIDTH = 24
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream = stream
+        self.tty = stream.isatty()
+        self.last = ""
+
+    def job(self, job: dict[str, Any], seconds: float) -> None:
+        p = job.get("progress") or {}
+        state = job["state"]
+        done = {"succeeded": 1.0, "failed": 1.0, "cancelled": 1.0, "queued": 0.0}.get(state)
+        parts = [state]
+        if p.get("stage"):
+            parts.append(str(p["stage"]))
+        if p.get("order") is not None:
+            parts.append(f"N={p['order']}")
+        if p.get("iteration") is not None:
+            parts.append(f"it={p['iteration']}")
+        if p.get("residual") is not None:
+            parts.append(f"res={p['residual']:.1e}")
+        if done is None:  # running: paramopt is about half the work, shooting the rest
+            done = 0.25 if p.get("stage") != "shooting" else 0.75
+        self.fraction(done, " ".join(parts), seconds)
+
+    def fraction(self, done: float, text: str, seconds: float) -> None:
+        filled = int(round(done * self.WIDTH))
+        line = f"[{'#' * filled}{'.' * (self.WIDTH - filled)}] {text} ({seconds:.0f} s)"
+        if line == self.last:
+            return
+        if self.tty:
+            self.stream.write("\r" + line.ljust(len(self.last)))
+        elif line.split(" (")[0] != self.last.split(" (")[0]:
+            self.stream.write(line + "\n")
+        self.last = line
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.tty and self.last:
+            self.stream.write("\n")
+            self.stream.flush()

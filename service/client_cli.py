@@ -1,0 +1,212 @@
+"""``armopt submit | search | project``: commands that talk to a running service.
+
+They need only ``httpx`` (``pip install 'armopt[client]'``) and are registered through the
+entry point ``armopt.commands: client``; ``python -m service.client_cli ...`` runs the same
+without the console script. ``--url`` defaults to ``ARMOPT_URL`` or the local service
+(http://127.0.0.1:8000); ``--token`` to ``ARMOPT_TOKEN``.
+
+- ``armopt submit spec.json [--wait] [--fresh] [--result out.json]``
+- ``armopt search (JOB_ID | --result result.json | --coefficients proj.json | --samples s.csv)
+  [-k 10] [--model M] [--cost C] [--label L] [--kind joint|hand_path] [--json]``
+- ``armopt project samples.csv|samples.json [--basis jacobi|fourier] [--m 3] [--order N]
+  [--hand-path]`` prints the coefficients JSON (ready for ``search --coefficients``).
+
+Samples files: CSV with a header ``t,q1,...,qn`` (or ``x,y`` with ``--hand-path``), or JSON
+``{"t": [...], "values": [[...], ...]}`` / ``{"x": [...], "y": [...]}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from service.client import ApiError, Client
+
+__all__ = ["register", "main", "read_samples"]
+
+
+def read_samples(path: str, hand_path: bool = False) -> dict[str, Any]:
+    """Samples from a CSV (header ``t,q1,...`` or ``x,y``) or JSON file, as lists."""
+    text = Path(path).read_text()
+    if path.endswith(".json"):
+        data = json.loads(text)
+        return {"x": data["x"], "y": data["y"]} if hand_path else {
+            "t": data["t"], "values": data["values"]}
+    rows = [row for row in csv.reader(text.splitlines()) if row]
+    header, body = rows[0], [[float(v) for v in row] for row in rows[1:]]
+    columns = [list(c) for c in zip(*body, strict=True)] if body else [[] for _ in header]
+    if hand_path:
+        return {"x": columns[0], "y": columns[1]}
+    return {"t": columns[0], "values": columns[1:]}
+
+
+def _client(args: argparse.Namespace) -> Client:
+    return Client(args.url, token=args.token)
+
+
+def _print(data: Any) -> None:
+    print(json.dumps(data, indent=2, allow_nan=True))
+
+
+def _submit(args: argparse.Namespace) -> int:
+    with _client(args) as api:
+        job = api.submit(args.spec, fresh=args.fresh)
+        print(f"job {job['id']} {job['state']}", file=sys.stderr)
+        if not (args.wait or args.result):
+            _print(job)
+            return 0
+        job = api.wait(job["id"], progress=not args.quiet)
+        if args.result and job["state"] == "succeeded":
+            Path(args.result).write_text(json.dumps(api.result(job["id"])))
+            print(f"result written to {args.result}", file=sys.stderr)
+        summary = job.get("result") or {}
+        print(f"job {job['id']} {job['state']}: cost {summary.get('cost')}, "
+              f"E_max {summary.get('emax')}{'; ' + job['error'] if job.get('error') else ''}")
+        return 0 if job["state"] == "succeeded" else 1
+
+
+def _projection_body(args: argparse.Namespace, path: str) -> dict[str, Any]:
+    samples = read_samples(path, args.hand_path)
+    if args.hand_path:
+        return {"hand_path": {**samples, **({"order": args.order} if args.order is not None else {})}}
+    options = {"basis": args.basis, "m": args.m}
+    if args.order is not None:
+        options["order"] = args.order
+    if args.duration is not None:
+        options["duration"] = args.duration
+    return {"trajectory": {**samples, **options}}
+
+
+def _project(args: argparse.Namespace) -> int:
+    with _client(args) as api:
+        body = _projection_body(args, args.samples)
+        out = api._request("POST", "/v1/projections", body)
+    _print(out)
+    return 0
+
+
+def _search(args: argparse.Namespace) -> int:
+    query: dict[str, Any] = {}
+    if args.job_id:
+        query["job_id"] = args.job_id
+    elif args.result:
+        query["coefficients"] = json.loads(Path(args.result).read_text())["coefficients"]
+    elif args.coefficients:
+        query["coefficients"] = json.loads(Path(args.coefficients).read_text())
+    elif args.samples:
+        query["samples"] = _projection_body(args, args.samples)
+    else:
+        print("armopt search: give a job id, --result, --coefficients or --samples",
+              file=sys.stderr)
+        return 2
+    filters = {"model": args.model, "cost": args.cost, "label": args.label, "kind": args.kind}
+    with _client(args) as api:
+        out = api.search(k=args.k, **query, **filters)
+    if args.json:
+        _print(out)
+        return 0
+    print(f"signature {out['signature']} ({out['kind']}), {out['method']} search"
+          + "".join(f"; {note}" for note in out["notes"]))
+    if out.get("message"):
+        print(out["message"])
+    if out["items"]:
+        print(f"{'rank':>4}  {'d_AB':>12}  {'job':36}  {'model':8}  {'cost':6}  label")
+    for rank, item in enumerate(out["items"], 1):
+        print(f"{rank:>4}  {item['distance']:12.6g}  {item['job_id']:36}  {item['model']:8}  "
+              f"{item['cost_type']:6}  {item['label']}")
+    return 0
+
+
+def _connection(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--url", default=None,
+                        help="service URL (default ARMOPT_URL or http://127.0.0.1:8000)")
+    parser.add_argument("--token", default=None, help="bearer token (default ARMOPT_TOKEN)")
+
+
+def _projection_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--hand-path", action="store_true", help="samples are x,y of the hand")
+    parser.add_argument("--basis", choices=["jacobi", "fourier"], default="jacobi")
+    parser.add_argument("--m", type=int, default=3, help="Jacobi basis order m (default 3)")
+    parser.add_argument("--order", type=int, default=None,
+                        help="expansion order N (default: threshold rule of eq. 21)")
+    parser.add_argument("--duration", type=float, default=None, help="T (default t[-1]-t[0])")
+
+
+def _guard(func: Any) -> Any:
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return int(func(args))
+        except ApiError as exc:
+            print(f"armopt: {exc}", file=sys.stderr)
+            for error in exc.problem.get("errors") or []:
+                print(f"  {error.get('field')}: {error.get('message')}", file=sys.stderr)
+            return 1
+        except OSError as exc:  # an unreadable file
+            print(f"armopt: {exc}", file=sys.stderr)
+            return 1
+
+    return run
+
+
+def _connect_guard(func: Any) -> Any:
+    import httpx
+
+    inner = _guard(func)
+
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return inner(args)
+        except httpx.HTTPError as exc:
+            print(f"armopt: cannot reach the service: {exc}", file=sys.stderr)
+            return 1
+
+    return run
+
+
+def register(subparsers: Any) -> None:
+    """Add ``submit``, ``search`` and ``project`` to the ``armopt`` parser's ``subparsers``."""
+    submit = subparsers.add_parser("submit", help="submit a spec to a running service")
+    submit.add_argument("spec", help="problem spec (JSON file)")
+    submit.add_argument("--wait", action="store_true", help="wait with a progress bar")
+    submit.add_argument("--fresh", action="store_true", help="solve even if a result is stored")
+    submit.add_argument("--result", metavar="FILE", help="wait, then write the result JSON")
+    submit.add_argument("--quiet", action="store_true", help="no progress bar")
+    _connection(submit)
+    submit.set_defaults(func=_connect_guard(_submit))
+
+    search = subparsers.add_parser("search", help="nearest stored movements by d_AB")
+    search.add_argument("job_id", nargs="?", help="query: the movement of this job")
+    search.add_argument("--result", metavar="FILE", help="query: a result JSON's coefficients")
+    search.add_argument("--coefficients", metavar="FILE", help="query: `armopt project` output")
+    search.add_argument("--samples", metavar="FILE", help="query: samples (CSV or JSON)")
+    search.add_argument("-k", type=int, default=10, help="number of neighbours (default 10)")
+    search.add_argument("--model", default=None)
+    search.add_argument("--cost", default=None, help="cost type, e.g. msd")
+    search.add_argument("--label", default=None)
+    search.add_argument("--kind", choices=["joint", "hand_path"], default=None)
+    search.add_argument("--json", action="store_true", help="print the JSON answer")
+    _projection_options(search)
+    _connection(search)
+    search.set_defaults(func=_connect_guard(_search))
+
+    project = subparsers.add_parser("project", help="coefficients of measured samples")
+    project.add_argument("samples", help="CSV (t,q1,..,qn or x,y) or JSON samples file")
+    _projection_options(project)
+    _connection(project)
+    project.set_defaults(func=_connect_guard(_project))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m service.client_cli submit | search | project ...``."""
+    parser = argparse.ArgumentParser(prog="python -m service.client_cli")
+    register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    return int(args.func(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
