@@ -191,6 +191,7 @@ def test_search_end_to_end_by_job_and_by_projected_samples(stack: Stack) -> None
     for i, end in enumerate([1.0471975511965976, 1.1, 1.6]):
         spec = copy.deepcopy(FAST_SPEC)
         spec["label"] = f"e2e-{tag}-{i}"
+        spec["fresh"] = True  # own results, so that the label filter sees them
         spec["boundary"]["end"]["q"][1] = end
         ids.append(stack.submit(spec)["id"])
     docs = []
