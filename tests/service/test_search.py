@@ -153,11 +153,23 @@ def test_incompatible_and_bad_queries(stack: Stack, synthetic: list) -> None:
         ({"vector": [0.0] * 5, "signature": "nonsense"}, 422, "not of the form"),
         ({"job_id": "nope"}, 404, "no job"),
         ({"k": 3}, 422, "exactly one query"),
+        ({"job_id": _failed_job(stack)}, 409, "only succeeded jobs"),
     ]:
         response = stack.client.post("/v1/search", json=body)
         assert response.status_code == status, response.text
         assert response.headers["content-type"] == PROBLEM
         assert text in response.text
+
+
+def _failed_job(stack: Stack) -> str:
+    job_id = new_id()
+    with session_scope(stack.settings.database_url) as session:
+        session.add(Job(
+            id=job_id, spec={}, spec_hash="x", solver_version="test", label="failed",
+            model="planar2", cost="msd", fresh=False, request_hash="x", state="failed",
+            attempts=1, cancel_requested=False, result_reused=False, created_at=utcnow(),
+        ))
+    return job_id
 
 
 def test_projection_errors_say_why(stack: Stack) -> None:

@@ -77,12 +77,12 @@ def _query(session: Any, body: SearchRequest) -> tuple[str, str, list[float], di
         job, feature = search.query_of_job(session, body.job_id, kind)
         if job is None:
             raise NotFound(f"no job {body.job_id!r}")
+        if job.state != "succeeded":
+            raise Conflict(
+                f"job {body.job_id} is {job.state}; only succeeded jobs have stored movements",
+                state=job.state,
+            )
         if feature is None:
-            if job.state != "succeeded":
-                raise Conflict(
-                    f"job {body.job_id} is {job.state}; only succeeded jobs have stored "
-                    "movements", state=job.state,
-                )
             raise NotFound(f"job {body.job_id} has no stored {kind} coefficients", kind=kind)
         query = {"source": "job", "job_id": job.id}
         return feature.signature, kind, list(feature.vector), query, feature.result_id
