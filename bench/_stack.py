@@ -174,7 +174,9 @@ def api(env: dict[str, str], log: Path, port: int) -> Process:
     raise RuntimeError(log.read_text()[-3000:])
 
 
-def wait_all(client: httpx.Client, ids: list[str], timeout: float) -> list[dict[str, Any]]:
+def wait_all(
+    client: httpx.Client, ids: list[str], timeout: float, interval: float = 0.2
+) -> list[dict[str, Any]]:
     deadline = time.monotonic() + timeout
     while True:
         jobs = [client.get(f"/v1/jobs/{i}").json() for i in ids]
@@ -182,4 +184,4 @@ def wait_all(client: httpx.Client, ids: list[str], timeout: float) -> list[dict[
             return jobs
         if time.monotonic() > deadline:
             return jobs
-        time.sleep(0.2)
+        time.sleep(interval)
