@@ -72,13 +72,27 @@ class ApiError extends Error {
   }
 }
 
+/** The API token of this browser (localStorage), sent as a bearer token when set. */
+function apiToken() {
+  try { return localStorage.getItem("armopt-token") || ""; } catch { return ""; }
+}
+
+function askToken() {
+  const value = prompt("API token (empty for none):", apiToken());
+  if (value === null) return;
+  try { localStorage.setItem("armopt-token", value.trim()); } catch { /* private mode: keep none */ }
+  $("#token-button").classList.toggle("active", Boolean(apiToken()));
+}
+
 async function api(path, options = {}) {
   let response;
+  const token = apiToken();
   try {
     response = await fetch(path, {
       ...options,
       headers: { Accept: "application/json, application/problem+json",
-        ...(options.body ? { "Content-Type": "application/json" } : {}), ...(options.headers || {}) },
+        ...(options.body ? { "Content-Type": "application/json" } : {}),
+        ...(token ? { Authorization: `Bearer ${token}` } : {}), ...(options.headers || {}) },
     });
   } catch (exc) {
     banner(`Cannot reach the API (${exc.message}).`);
@@ -833,3 +847,10 @@ document.addEventListener("DOMContentLoaded", setup);
 function coefficientAxisLabel(result) {
   return result && result.coefficients && result.coefficients.basis === "fourier" ? "a_k, b_k" : "c_k";
 }
+
+document.addEventListener("DOMContentLoaded", () => {
+  const button = $("#token-button");
+  if (!button) return;
+  button.addEventListener("click", askToken);
+  button.classList.toggle("active", Boolean(apiToken()));
+});

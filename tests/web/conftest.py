@@ -10,6 +10,7 @@ A missing Chromium or Playwright is an error, never a skip: install them with
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
 import socket
@@ -85,25 +86,33 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
     migrate(settings.database_url)
     app = create_app(settings)
     mount_web(app)  # a no-op if the app factory already calls it
+    with serve(app) as url:
+        worker = Worker.start(settings_env(settings), tmp / "worker.log")
+        try:
+            with httpx.Client(base_url=url, timeout=30) as client:
+                yield LiveServer(url, client, worker)
+        finally:
+            worker.kill()
+            backend.close()
+
+
+@contextlib.contextmanager
+def serve(app: Any) -> Iterator[str]:
+    """Run ``app`` with uvicorn in a thread on a free loopback port; yields its URL."""
     port = _free_port()
     server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
-    url = f"http://127.0.0.1:{port}"
     deadline = time.monotonic() + 30
     while not server.started:
         if time.monotonic() > deadline or not thread.is_alive():
             raise RuntimeError("uvicorn did not start")
         time.sleep(0.05)
-    worker = Worker.start(settings_env(settings), tmp / "worker.log")
     try:
-        with httpx.Client(base_url=url, timeout=30) as client:
-            yield LiveServer(url, client, worker)
+        yield f"http://127.0.0.1:{port}"
     finally:
-        worker.kill()
         server.should_exit = True
         thread.join(timeout=10)
-        backend.close()
 
 
 @pytest.fixture(scope="session")
