@@ -207,7 +207,7 @@ class SweepPoint(Base):
 #: Schema objects of migration 0002 that exist on PostgreSQL only (``cube`` columns filled
 #: by a trigger and their GiST index); the ORM never reads them, so they are not mapped.
 POSTGRES_ONLY = {
-    ("column", "features", "embedding"),
+    ("column", "features", "knn_key"),
     ("column", "features", "endpoints_cube"),
     ("index", "features", "ix_features_knn"),
 }

@@ -2,11 +2,14 @@
 
 Two execution paths give the same answer on the same data:
 
-- **index** (PostgreSQL): KNN ordering ``embedding <-> cube(query)`` on the GiST index
-  ``ix_features_knn (signature, kind, embedding)`` of migration 0002. The candidates it
-  returns (a margin more than ``k``) are re-ranked by d_AB computed in numpy from the stored
-  JSON vectors, ties broken by feature id, so float rounding inside ``cube`` cannot reorder
-  the answer.
+- **index** (PostgreSQL): the GiST index ``ix_features_knn (signature, kind, knn_key)`` of
+  migration 0002, where ``knn_key`` is a cube of the leading coefficients of each coordinate
+  (:func:`key_index`, about 8 components: an R-tree degrades with the dimension, and 22
+  dimensions already make it visit most of its pages). Rows stream from a server-side cursor
+  in KNN order of the key distance, are ranked by the full d_AB in numpy, and the stream
+  stops once the key distance of the last row exceeds the k-th full distance: the key
+  distance is a lower bound of d_AB (an orthogonal projection), so no row left unread can
+  be nearer. The answer is exact, the same as the scan's.
 - **exact** (SQLite, vectors longer than cube's 100 dimensions, or on request): every
   candidate row of the signature is loaded and ranked in numpy. It is the reference the
   indexed search is tested against.
@@ -17,6 +20,7 @@ the end-point tolerance is the Chebyshev distance (``<=>`` of cube, ``max |a - b
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -39,8 +43,10 @@ __all__ = [
 
 #: Largest dimension the ``cube`` extension accepts.
 CUBE_MAX_DIM = 100
-#: Extra KNN candidates fetched beyond k before the exact re-ranking.
-MARGIN = 16
+#: Components of the KNN key (about; see :func:`key_index`), as in migration 0002's trigger.
+KEY_SIZE = 8
+#: Rows per fetch of the KNN stream.
+BATCH = 64
 
 
 class SignatureError(ValueError):
@@ -76,6 +82,21 @@ def signature_size(sig: str) -> int:
     return p["n"] * per
 
 
+def key_index(signature: str, size: int) -> list[int]:
+    """Positions in a flat vector of its KNN key: the first ``ceil(KEY_SIZE / n)``
+    coefficients of each of the n coordinates (the lowest orders, which carry most of a
+    smooth movement). Mirrors the trigger ``armopt_features_cube`` of migration 0002."""
+    try:
+        n = parse_signature(signature)["n"]
+    except SignatureError:
+        n = 0
+    if n < 1 or size % n:
+        n = 1
+    per = size // n
+    lead = min(per, math.ceil(KEY_SIZE / n))
+    return [i * per + j for i in range(n) for j in range(lead)]
+
+
 @dataclass(frozen=True)
 class SearchFilters:
     """Optional restrictions of a search; ``None`` means any."""
@@ -107,6 +128,7 @@ class Hit:
     emax: float | None
     distance: float
     endpoints: list[float] | None
+    vector: list[float] | None = field(default=None, repr=False)
 
 
 @dataclass
@@ -193,6 +215,7 @@ def _rank(rows: list[Any], query: np.ndarray, k: int) -> list[Hit]:
             emax=rows[i].emax,
             distance=float(d[i]),
             endpoints=rows[i].endpoints,
+            vector=rows[i].vector,
         )
         for i in order
     ]
@@ -237,7 +260,7 @@ def nearest(
     index, values = _endpoint_target(filters, n_end)
     base = _base(signature, kind, filters)
     if use_index:
-        statement = base.where(text("features.embedding IS NOT NULL"))
+        statement = base.where(text("features.knn_key IS NOT NULL"))
         if index:
             statement = statement.where(
                 text(
@@ -251,18 +274,62 @@ def nearest(
                     bindparam("ep_tol", float(filters.tolerance)),
                 )
             )
+        key = key_index(signature, query.size)
         statement = statement.order_by(
-            text("features.embedding <-> cube(CAST(:q AS float8[]))").bindparams(
-                bindparam("q", [float(v) for v in query])
+            text("features.knn_key <-> cube(CAST(:q AS float8[]))").bindparams(
+                bindparam("q", [float(v) for v in query[key]])
             )
-        ).limit(k + MARGIN)
-        rows = list(session.execute(statement).all())
-        return Outcome(_rank(rows, query, k), "index", None, notes)
+        )
+        return Outcome(_pruned(session, statement, query, key, k), "index", None, notes)
     rows = list(session.execute(base).all())
     if index:
         rows = [row for row, keep in zip(rows, _endpoint_mask(rows, index, values,
                                                                filters.tolerance)) if keep]
     return Outcome(_rank(rows, query, k), "exact", len(rows), notes)
+
+
+def _pruned(session: Session, statement: Select[Any], query: np.ndarray, key: list[int],
+            k: int) -> list[Hit]:
+    """The k nearest of the rows ``statement`` streams in order of the key distance."""
+    result = session.execute(statement.execution_options(stream_results=True,
+                                                         max_row_buffer=BATCH))
+    best: list[Any] = []
+    try:
+        for batch in result.partitions(BATCH):
+            best = [_as_row(hit) for hit in _rank(best + list(batch), query, k)]
+            if len(best) < k:
+                continue
+            last = np.asarray(batch[-1].vector, dtype=float)[key]
+            bound = float(np.sqrt(np.sum((last - query[key]) ** 2)))
+            # unread rows have a key distance >= bound, hence d_AB >= bound
+            if bound > best[-1].distance * (1 + 1e-9):
+                break
+    finally:
+        result.close()
+    return _rank(best, query, k)
+
+
+@dataclass(frozen=True)
+class _Row:
+    """A ranked row kept between the batches of :func:`_pruned`."""
+
+    id: int
+    job_id: str
+    result_id: str
+    vector: list[float]
+    endpoints: list[float] | None
+    label: str
+    model: str
+    cost_type: str
+    cost: float | None
+    emax: float | None
+    distance: float
+
+
+def _as_row(hit: Hit) -> _Row:
+    assert hit.vector is not None
+    return _Row(hit.feature_id, hit.job_id, hit.result_id, hit.vector, hit.endpoints,
+                hit.label, hit.model, hit.cost_type, hit.cost, hit.emax, hit.distance)
 
 
 def query_of_job(session: Session, job_id: str, kind: str) -> tuple[Job | None, Feature | None]:

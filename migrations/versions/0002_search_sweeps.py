@@ -7,12 +7,13 @@ Create Date: 2026-12-13
 On every database: ``features.endpoints`` (start and end positions, flat, back-filled from
 ``features.boundary``), and the tables ``sweeps`` and ``sweep_points``.
 
-On PostgreSQL only: the ``cube`` and ``btree_gist`` contrib extensions; ``features.embedding``
-and ``features.endpoints_cube`` (``cube`` values kept equal to ``vector`` and ``endpoints``
-by a trigger, NULL for vectors longer than cube's 100 dimensions) and the GiST index
-``ix_features_knn (signature, embedding)`` for KNN ordering by ``<->``
-(DESIGN.md section 5). These objects are not mapped by the ORM
-(``service.models.POSTGRES_ONLY``).
+On PostgreSQL only: the ``cube`` and ``btree_gist`` contrib extensions; ``features.knn_key``
+and ``features.endpoints_cube`` (``cube`` values kept by a trigger: the key is the leading
+coefficients of each coordinate, about 8 components, of vectors of at most cube's 100
+dimensions, NULL for longer ones; the end points as a cube) and the GiST index
+``ix_features_knn (signature, kind, knn_key)`` for KNN ordering by ``<->``
+(DESIGN.md section 5; the search's exact pruning on the key is in ``service.search``).
+These objects are not mapped by the ORM (``service.models.POSTGRES_ONLY``).
 """
 
 from __future__ import annotations
@@ -27,15 +28,27 @@ down_revision: str | None = "0001"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
+#: Must match ``service.search.key_index`` (KEY_SIZE = 8).
 CUBE_TRIGGER = """
 CREATE OR REPLACE FUNCTION armopt_features_cube() RETURNS trigger LANGUAGE plpgsql AS $$
+DECLARE
+    size int := json_array_length(NEW.vector);
+    n int := coalesce(substring(NEW.signature from '/n([0-9]+)/')::int, 0);
+    per int;
+    lead int;
 BEGIN
-    IF json_array_length(NEW.vector) BETWEEN 1 AND 100 THEN
-        NEW.embedding := cube(ARRAY(
-            SELECT e::float8 FROM json_array_elements_text(NEW.vector) WITH ORDINALITY AS x(e, i)
-            ORDER BY i));
+    IF size BETWEEN 1 AND 100 THEN
+        IF n < 1 OR size % n <> 0 THEN
+            n := 1;
+        END IF;
+        per := size / n;
+        lead := least(per, ceil(8.0 / n)::int);
+        NEW.knn_key := cube(ARRAY(
+            SELECT (NEW.vector ->> (i * per + j))::float8
+            FROM generate_series(0, n - 1) AS i, generate_series(0, lead - 1) AS j
+            ORDER BY i, j));
     ELSE
-        NEW.embedding := NULL;
+        NEW.knn_key := NULL;
     END IF;
     IF NEW.endpoints IS NOT NULL AND json_typeof(NEW.endpoints) = 'array'
             AND json_array_length(NEW.endpoints) BETWEEN 1 AND 100 THEN
@@ -109,15 +122,15 @@ def upgrade() -> None:
     if connection.dialect.name == "postgresql":
         op.execute("CREATE EXTENSION IF NOT EXISTS cube")
         op.execute("CREATE EXTENSION IF NOT EXISTS btree_gist")
-        op.execute("ALTER TABLE features ADD COLUMN embedding cube, ADD COLUMN endpoints_cube cube")
+        op.execute("ALTER TABLE features ADD COLUMN knn_key cube, ADD COLUMN endpoints_cube cube")
         op.execute(CUBE_TRIGGER)
         op.execute(
-            "CREATE TRIGGER features_cube BEFORE INSERT OR UPDATE OF vector, endpoints "
+            "CREATE TRIGGER features_cube BEFORE INSERT OR UPDATE OF vector, signature, endpoints "
             "ON features FOR EACH ROW EXECUTE FUNCTION armopt_features_cube()"
         )
         op.execute("UPDATE features SET vector = vector")  # fill the cubes of existing rows
         op.execute(
-            "CREATE INDEX ix_features_knn ON features USING gist (signature, kind, embedding)"
+            "CREATE INDEX ix_features_knn ON features USING gist (signature, kind, knn_key)"
         )
 
 
@@ -127,7 +140,7 @@ def downgrade() -> None:
         op.execute("DROP INDEX IF EXISTS ix_features_knn")
         op.execute("DROP TRIGGER IF EXISTS features_cube ON features")
         op.execute("DROP FUNCTION IF EXISTS armopt_features_cube()")
-        op.execute("ALTER TABLE features DROP COLUMN embedding, DROP COLUMN endpoints_cube")
+        op.execute("ALTER TABLE features DROP COLUMN knn_key, DROP COLUMN endpoints_cube")
         # The extensions stay: other databases objects may use them.
     op.drop_index("ix_sweep_points_job_id", table_name="sweep_points")
     op.drop_table("sweep_points")
