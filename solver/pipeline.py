@@ -12,17 +12,19 @@ from functools import lru_cache
 from typing import Any, Callable
 
 import numpy as np
+import sympy as sp
 from pydantic import TypeAdapter
 
 from . import __version__
 from .analysis import curvature, hand_path_coefficients, power_law, speed
+from .autodiff import NAMESPACE, TaylorDual
 from .costs import COSTS, MODELS, Lagrangian, build_lagrangian
 from .hybrid import Solution, solve
 from .models import arm4, planar2
 from .problem import Boundary, Problem
 from .spec import EndpointSpec, ProblemSpec
 
-__all__ = ["build_problem", "validate_spec", "solve_spec", "result_json"]
+__all__ = ["build_problem", "validate_spec", "solve_spec", "result_json", "hand_kinematics"]
 
 
 def _as_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
@@ -126,19 +128,55 @@ def _finite(x: float | None) -> float | None:
     return None if x is None or not np.isfinite(x) else float(x)
 
 
-def _analysis(spec: ProblemSpec, solution: Solution) -> dict[str, Any]:
-    """Hand path, speed, curvature and power law of the returned trajectory."""
-    entry = MODELS[spec.model.type]
-    T = solution.problem.duration
-    samples = 1000 if solution.problem.boundary.kind.value == "rhythmic" else spec.output.samples
-    t = np.linspace(0.0, T, samples, endpoint=solution.problem.boundary.kind.value != "rhythmic")
-    eps = 1e-4 * T
-    k = t.size
-    # one evaluation of the trajectory at t, t + eps, t - eps (central differences)
-    hand = entry.hand(spec.model, solution.trajectory(np.concatenate([t, t + eps, t - eps])))
-    x, xp, xm = hand[:, :k], hand[:, k : 2 * k], hand[:, 2 * k :]
-    dx = (xp - xm) / (2 * eps)
-    ddx = (xp - 2 * x + xm) / eps**2
+@lru_cache(maxsize=64)
+def _hand_function(model_json: str) -> Callable[..., Any]:
+    """The model's hand position compiled to run on Taylor series of the joint angles."""
+    model = TypeAdapter(ProblemSpec.model_fields["model"].annotation).validate_json(model_json)
+    entry = MODELS[model.type]
+    q = sp.symbols(f"q0:{entry.n}", real=True)
+    return sp.lambdify(q, entry.hand_expr(model, q), modules=[NAMESPACE])
+
+
+def hand_kinematics(spec: ProblemSpec, jet: np.ndarray) -> np.ndarray:
+    """Hand position, velocity and acceleration from the joint jet, exactly (Taylor mode).
+
+    Parameters
+    ----------
+    spec : ProblemSpec
+    jet : ndarray, shape (>= 3, n, K)
+        ``q, q', q''`` at K times.
+
+    Returns
+    -------
+    ndarray, shape (3, dim, K)
+        ``x, x', x''`` of the hand.
+    """
+    k = jet.shape[-1]
+    series = []
+    for i in range(jet.shape[1]):
+        c = np.zeros((3, 1, k))
+        c[0, 0], c[1, 0], c[2, 0] = jet[0, i], jet[1, i], 0.5 * jet[2, i]
+        series.append(TaylorDual(c))
+    coords = _hand_function(spec.model.model_dump_json())(*series)
+    out = np.zeros((3, len(coords), k))
+    for d, x in enumerate(coords):
+        if isinstance(x, TaylorDual):
+            out[:, d] = x.c[:, 0] * np.array([1.0, 1.0, 2.0])[:, None]
+        else:
+            out[0, d] = x
+    return out
+
+
+def _analysis(spec: ProblemSpec, solution: Solution, t: np.ndarray, jet: np.ndarray) -> dict[str, Any]:
+    """Hand path, speed (eq. 81), curvature (eq. 82), power law (eq. 83), hand-path features.
+
+    ``jet`` holds ``q, q', q''`` at the times ``t``. Rhythmic movements are analysed on 1000
+    samples of one period, endpoint not repeated (DESIGN.md section 6).
+    """
+    if solution.problem.boundary.kind.value == "rhythmic":
+        t = np.linspace(0.0, solution.problem.duration, 1000, endpoint=False)
+        jet = solution.trajectory.jet(t, 2)
+    x, dx, ddx = hand_kinematics(spec, jet)
     out: dict[str, Any] = {"t": t.tolist(), "hand": x.T.tolist(), "speed": speed(dx).tolist()}
     if x.shape[0] == 2:
         kappa = curvature(dx, ddx)
@@ -210,7 +248,7 @@ def result_json(spec: ProblemSpec, solution: Solution) -> dict[str, Any]:
         "solver_version": __version__,
     }
     if np.all(np.isfinite(jet[0])):
-        result["analysis"] = _analysis(spec, solution)
+        result["analysis"] = _analysis(spec, solution, t, jet)
     return result
 
 
