@@ -431,7 +431,7 @@ def main() -> None:
         bvp_tols = [1e-6]
         hs_meshes = [400]
     else:
-        hybrid_settings = [fast, dict(fast, order_max=20, order_step=20)]
+        hybrid_settings = [fast, dict(fast, intervals=60), dict(fast, order_max=20, order_step=20)]
         hybrid_settings += [dict(order_max=o, intervals=100, substeps=1) for o in (10, 15, 20, 30)]
         hybrid_settings += [dict(order_max=20, intervals=50, substeps=1),
                             dict(order_max=20, intervals=50, substeps=2),
