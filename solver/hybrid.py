@@ -12,6 +12,7 @@ Biess A, Nagurka M, Flash T (2006) Biological Cybernetics 94:373-391.
 
 from __future__ import annotations
 
+import abc
 import enum
 import time
 from dataclasses import dataclass, field
@@ -79,12 +80,12 @@ _SHOOTING_STATUS = {
 }
 
 
-class Trajectory:
-    """A trajectory with its derivatives at any time (protocol of both stages)."""
+class Trajectory(abc.ABC):
+    """A trajectory with its derivatives at any time (the interface of both stages)."""
 
-    def jet(self, t: np.ndarray, upto: int) -> np.ndarray:  # pragma: no cover - interface
+    @abc.abstractmethod
+    def jet(self, t: np.ndarray, upto: int) -> np.ndarray:
         """``q^(r)(t)`` for ``r = 0..upto``; shape (upto + 1, n, K)."""
-        raise NotImplementedError
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         """``q(t)``; shape (n, K)."""

@@ -74,8 +74,8 @@ def _wait_for_line(log: Path, prefix: str, process: subprocess.Popen[bytes]) -> 
     raise AssertionError(f"no {prefix!r} line:\n{log.read_text()[-3000:]}")
 
 
-@pytest.mark.skipif(not ARMOPT.exists(), reason="the armopt console script is not installed")
 def test_run_on_a_fresh_directory_then_ctrl_c(tmp_path: Path) -> None:
+    assert ARMOPT.exists(), f"the armopt console script is not installed at {ARMOPT} (make install)"
     env = {k: v for k, v in os.environ.items() if not k.startswith("ARMOPT_")}
     env.update({f"ARMOPT_{k.upper()}": str(v) for k, v in TEST_SETTINGS.items()})
     env["PYTHONPATH"] = str(ROOT)
