@@ -819,10 +819,7 @@ async function findSimilar() {
           el("td", {}, jid ? el("button", { type: "button", onclick: () => setCompareIds([...new Set([...compareIds, jid])]) }, "add to compare") : ""));
       })));
   } catch (exc) {
-    if (exc instanceof ApiError && (exc.status === 404 || exc.status === 405) && !/job/i.test(exc.problem.detail || "")) {
-      out.replaceChildren(el("p", { class: "notice", id: "similar-unavailable" },
-        `Similarity search is not available on this server yet (POST /v1/search answered ${exc.status}).`));
-    } else out.replaceChildren(el("p", { class: "error" }, `Search failed: ${exc.message}`));
+    out.replaceChildren(el("p", { class: "error" }, `Search failed: ${exc.message}`));
   }
 }
 

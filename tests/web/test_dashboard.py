@@ -206,10 +206,10 @@ def test_compare_view(page: Any, offline: list[str], live_server: LiveServer) ->
 
     page.select_option("#similar-job", ids[0])
     page.click("#similar-go")
-    outcome = page.locator("#similar-result table, #similar-result #similar-unavailable")
-    outcome.first.wait_for()
-    if page.locator("#similar-unavailable").count():
-        assert "not available" in page.inner_text("#similar-unavailable")
+    page.wait_for_selector("#similar-result table.similar")
+    hits = page.inner_text("#similar-result table.similar")
+    # the same-signature job is found; the m = 2 job (another signature) is not
+    assert ids[1] in hits and ids[2] not in hits
     DOCS.mkdir(exist_ok=True)
     page.screenshot(path=str(DOCS / "dashboard-compare.png"), full_page=True)
     assert not offline, f"requests left the server: {offline}"
