@@ -5,6 +5,7 @@ creating and dropping one database."""
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -28,15 +29,9 @@ ADMIN_URL = os.environ.get(
     "ARMOPT_BENCH_DATABASE_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/postgres"
 )
 
+#: Table 1, m = 1 (examples/msd-m1.json) at a low order: solves in well under a second.
 FAST_SPEC: dict[str, Any] = {
-    "model": {"type": "planar2", "l1": 0.30, "l2": 0.32},
-    "cost": {"type": "msd", "m": 1},
-    "duration": 1.0,
-    "boundary": {
-        "type": "discrete",
-        "start": {"q": [0.0, 0.5235987755982988]},
-        "end": {"q": [2.0943951023931953, 1.0471975511965976]},
-    },
+    **{k: v for k, v in json.loads((ROOT / "examples" / "msd-m1.json").read_text()).items() if k != "label"},
     "solver": {"order_max": 6, "intervals": 20},
 }
 MEDIUM_SPEC = {**FAST_SPEC, "cost": {"type": "msd", "m": 3},

@@ -13,6 +13,7 @@ Workers are ``python -m service worker`` subprocesses (never eager mode), killed
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -34,15 +35,9 @@ from service.api import create_app
 from service.config import ROOT, Settings
 from service.db import migrate
 
+#: Table 1, m = 1 (examples/msd-m1.json) at a low order: solves in well under a second.
 FAST_SPEC: dict[str, Any] = {
-    "model": {"type": "planar2", "l1": 0.30, "l2": 0.32},
-    "cost": {"type": "msd", "m": 1},
-    "duration": 1.0,
-    "boundary": {
-        "type": "discrete",
-        "start": {"q": [0.0, 0.5235987755982988]},
-        "end": {"q": [2.0943951023931953, 1.0471975511965976]},
-    },
+    **{k: v for k, v in json.loads((ROOT / "examples" / "msd-m1.json").read_text()).items() if k != "label"},
     "solver": {"order_max": 6, "intervals": 20},
 }
 
