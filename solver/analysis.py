@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .basis import Expansion, JacobiBasis
+from .basis import JacobiBasis
 
 __all__ = ["speed", "curvature", "power_law", "hand_path_coefficients"]
 
@@ -74,8 +74,3 @@ def hand_path_coefficients(x: np.ndarray, order: int = 10) -> dict:
     basis = JacobiBasis(1, order)
     coef, *_ = np.linalg.lstsq(basis.matrix(lam[inside], 0), resid[inside], rcond=None)
     return {"abscissa": "xy"[a], "order": order, "coefficients": coef.tolist()}
-
-
-def expansion_of(expansion: Expansion) -> str:
-    """Name of the basis of an expansion (``jacobi`` or ``fourier``)."""
-    return expansion.basis.kind

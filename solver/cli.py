@@ -54,7 +54,7 @@ def _summary(result: dict) -> str:
             f"  multiple shooting       it={sh['iterations']:<3d} C={sh['cost']:.10g}  "
             f"E_max={sh['emax']:.2e}  defect={sh['defect']:.1e}  {sh['seconds']:.2f} s"
         )
-    lines.append(f"  status {result['status']}: {result['message']}")
+    lines.append(f"  {result['message']} (status {result['status']})")
     if "analysis" in result and "beta" in result["analysis"]:
         lines.append(f"  power law beta = {result['analysis']['beta']:.6f}")
     return "\n".join(lines)
