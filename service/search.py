@@ -130,6 +130,11 @@ class Hit:
     endpoints: list[float] | None
     vector: list[float] | None = field(default=None, repr=False)
 
+    @property
+    def id(self) -> int:
+        """The feature id, so that hits rank alongside database rows (:func:`_rank`)."""
+        return self.feature_id
+
 
 @dataclass
 class Outcome:
@@ -296,7 +301,7 @@ def _pruned(session: Session, statement: Select[Any], query: np.ndarray, key: li
     best: list[Any] = []
     try:
         for batch in result.partitions(BATCH):
-            best = [_as_row(hit) for hit in _rank(best + list(batch), query, k)]
+            best = _rank(best + list(batch), query, k)
             if len(best) < k:
                 continue
             last = np.asarray(batch[-1].vector, dtype=float)[key]
@@ -307,29 +312,6 @@ def _pruned(session: Session, statement: Select[Any], query: np.ndarray, key: li
     finally:
         result.close()
     return _rank(best, query, k)
-
-
-@dataclass(frozen=True)
-class _Row:
-    """A ranked row kept between the batches of :func:`_pruned`."""
-
-    id: int
-    job_id: str
-    result_id: str
-    vector: list[float]
-    endpoints: list[float] | None
-    label: str
-    model: str
-    cost_type: str
-    cost: float | None
-    emax: float | None
-    distance: float
-
-
-def _as_row(hit: Hit) -> _Row:
-    assert hit.vector is not None
-    return _Row(hit.feature_id, hit.job_id, hit.result_id, hit.vector, hit.endpoints,
-                hit.label, hit.model, hit.cost_type, hit.cost, hit.emax, hit.distance)
 
 
 def query_of_job(session: Session, job_id: str, kind: str) -> tuple[Job | None, Feature | None]:
