@@ -359,10 +359,9 @@ def solve(
         lagrangian, T, bc, guess.T, options.substeps, options.tol, options.newton_max_iter,
         progress, should_stop, deadline,
     )
-    _, _, costs, _ = flow(lagrangian, t_nodes[:-1], T / p, sh.nodes[:-1].T, options.substeps, False)
     traj = FlowTrajectory(lagrangian, t_nodes, sh.nodes, options.substeps)
     times = emax_times(T, p)
-    cost = float(np.sum(costs))
+    cost = sh.cost
     e = emax(lagrangian, traj, times)
     sh_report = StageReport(
         cost=cost, emax=e, seconds=time.monotonic() - sh_start, iterations=sh.iterations,

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 import scipy.sparse as sparse
@@ -184,6 +184,8 @@ class ShootingResult:
         Max-norm of the continuity defects (eq. 43), scaled per component.
     boundary_residual : float
         Max-norm of ``R(s_0, s_p)`` (eq. 44).
+    cost : float
+        ``int_0^T F dt`` along the flow from the final nodes (integrated with the state).
     history : list of float
         Scaled residual norm before each Newton step.
     """
@@ -193,7 +195,16 @@ class ShootingResult:
     iterations: int
     defect: float
     boundary_residual: float
+    cost: float
     history: list[float] = field(default_factory=list)
+
+
+class _Evaluation(NamedTuple):
+    """Scaled residual of eq. 45, its sensitivities (or None) and the cost at some nodes."""
+
+    res: np.ndarray
+    phi: np.ndarray | None
+    cost: float
 
 
 def _jacobian(phi: np.ndarray, bc: BoundaryConditions, p: int, dim: int) -> sparse.csc_matrix:
@@ -271,60 +282,60 @@ def multiple_shooting(
     scale = np.maximum(1.0, np.max(np.abs(nodes0), axis=0))
     row_scale = np.concatenate([np.tile(scale, p), np.ones(dim)])
 
-    def residual(nodes: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
-        y1, phi, _, _ = flow(lagrangian, t0, h, nodes[:-1].T, substeps, jacobian)
+    def residual(nodes: np.ndarray, jacobian: bool) -> _Evaluation:
+        y1, phi, cost, _ = flow(lagrangian, t0, h, nodes[:-1].T, substeps, jacobian)
         defects = (y1.T - nodes[1:]).reshape(-1)
         res = np.concatenate([defects, bc.residual(nodes[0], nodes[-1])])
-        return res / row_scale, phi
+        return _Evaluation(res / row_scale, phi, float(np.sum(cost)))
 
-    def summary(nodes: np.ndarray, res: np.ndarray, status: str, it: int, history: list[float]) -> ShootingResult:
-        defect = float(np.max(np.abs(res[:-dim]))) if p else 0.0
-        bres = float(np.max(np.abs(res[-dim:])))
-        return ShootingResult(nodes, status, it, defect, bres, history)
+    def summary(nodes: np.ndarray, ev: _Evaluation, status: str, it: int, history: list[float]) -> ShootingResult:
+        defect = float(np.max(np.abs(ev.res[:-dim]))) if p else 0.0
+        bres = float(np.max(np.abs(ev.res[-dim:])))
+        return ShootingResult(nodes, status, it, defect, bres, ev.cost, history)
 
     nodes = nodes0.copy()
     history: list[float] = []
-    res, phi = residual(nodes, True)
+    ev = residual(nodes, True)
     for it in range(max_iter + 1):
-        norm = float(np.max(np.abs(res)))
+        norm = float(np.max(np.abs(ev.res)))
         history.append(norm)
         if progress:
             progress({"stage": "shooting", "iteration": it, "residual": norm})
         if not np.isfinite(norm):
-            return summary(nodes, res, "diverged", it, history)
+            return summary(nodes, ev, "diverged", it, history)
         if norm <= tol:
-            return summary(nodes, res, "converged", it, history)
+            return summary(nodes, ev, "converged", it, history)
         if it == max_iter:
             break
         if should_stop and should_stop():
-            return summary(nodes, res, "cancelled", it, history)
+            return summary(nodes, ev, "cancelled", it, history)
         if deadline is not None and time.monotonic() > deadline:
-            return summary(nodes, res, "time_limit", it, history)
-        jac = sparse.diags(1.0 / row_scale) @ _jacobian(phi, bc, p, dim)
+            return summary(nodes, ev, "time_limit", it, history)
+        jac = sparse.diags(1.0 / row_scale) @ _jacobian(ev.phi, bc, p, dim)
         try:
             lu = splu(jac.tocsc())
         except RuntimeError:
-            return summary(nodes, res, "singular_jacobian", it, history)
-        step = lu.solve(-res)
+            return summary(nodes, ev, "singular_jacobian", it, history)
+        step = lu.solve(-ev.res)
         if not np.all(np.isfinite(step)):
-            return summary(nodes, res, "singular_jacobian", it, history)
+            return summary(nodes, ev, "singular_jacobian", it, history)
         step_norm = float(np.linalg.norm(step))
         lam = 1.0
         while True:
             trial = nodes + lam * unpack_nodes(step, dim)
             # full steps are usually accepted: compute their sensitivities right away
-            res_t, phi_t = residual(trial, lam == 1.0)
-            norm_t = float(np.max(np.abs(res_t)))
+            ev_t = residual(trial, lam == 1.0)
+            norm_t = float(np.max(np.abs(ev_t.res)))
             if norm_t <= tol:
                 break
             if np.isfinite(norm_t):
                 # natural monotonicity test (Deuflhard): simplified Newton correction at the trial
-                simplified = float(np.linalg.norm(lu.solve(-res_t)))
+                simplified = float(np.linalg.norm(lu.solve(-ev_t.res)))
                 if simplified <= (1.0 - 0.25 * lam) * step_norm:
                     break
             lam *= 0.5
             if lam < 2.0**-12:
-                return summary(nodes, res, "diverged", it + 1, history)
+                return summary(nodes, ev, "diverged", it + 1, history)
         nodes = trial
-        res, phi = (res_t, phi_t) if phi_t is not None else residual(nodes, True)
-    return summary(nodes, res, "max_iterations", max_iter, history)
+        ev = ev_t if ev_t.phi is not None else residual(nodes, True)
+    return summary(nodes, ev, "max_iterations", max_iter, history)
