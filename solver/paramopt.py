@@ -35,7 +35,7 @@ __all__ = [
     "make_expansion_factory",
     "pack",
     "unpack",
-    "expansion_cost",
+    "ExpansionCost",
 ]
 
 
@@ -148,15 +148,6 @@ class ExpansionCost:
         return hc.reshape(n * size, n * size)
 
 
-def expansion_cost(
-    lagrangian: CompiledLagrangian,
-    expansion: Expansion,
-    quadrature_points: int | None = None,
-) -> ExpansionCost:
-    """Cost eq. 23 with its exact gradient (call) and Hessian (``.hessian``)."""
-    return ExpansionCost(lagrangian, expansion, quadrature_points)
-
-
 def _damped_newton(fun: ExpansionCost, u0: np.ndarray, gtol: float, max_iter: int) -> OptimizeResult:
     """Newton's method with the exact Hessian, Levenberg-damped until the cost decreases.
 
@@ -252,7 +243,7 @@ def optimize_coefficients(
             padded = np.zeros((n, size))
             padded[:, : coeffs.shape[1]] = coeffs
             coeffs = padded
-        fun = expansion_cost(lagrangian, expansion, quadrature_points)
+        fun = ExpansionCost(lagrangian, expansion, quadrature_points)
         c0, g0 = fun(pack(coeffs))
         gtol = 1e-9 * max(1.0, abs(c0), float(np.max(np.abs(g0))))
         if method == "newton":
