@@ -20,7 +20,7 @@ from typing import Callable
 
 import numpy as np
 
-from .basis import Expansion, FourierBasis, JacobiBasis, boundary_polynomial
+from .basis import Expansion, boundary_polynomial
 from .euler_lagrange import CompiledLagrangian, compile_lagrangian
 from .paramopt import ParamOptResult, make_expansion_factory, optimize_coefficients
 from .problem import BoundaryKind, Problem

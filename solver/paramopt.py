@@ -19,7 +19,6 @@ Biess A, Nagurka M, Flash T (2006) Biological Cybernetics 94:373-391.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from typing import Callable
 

@@ -20,7 +20,7 @@ from .analysis import curvature, hand_path_coefficients, power_law, speed
 from .autodiff import NAMESPACE, TaylorDual
 from .costs import COSTS, MODELS, Lagrangian, build_lagrangian
 from .hybrid import Solution, solve
-from .models import arm4, planar2
+from .models import planar2
 from .problem import Boundary, Problem
 from .spec import EndpointSpec, ProblemSpec
 

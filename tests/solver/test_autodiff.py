@@ -6,7 +6,6 @@ with the solver's :data:`solver.autodiff.NAMESPACE` as its module.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest

@@ -4,11 +4,9 @@ and every termination status of :func:`solver.hybrid.solve`."""
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 import pytest
-import sympy as sp
 
 from solver import Boundary, JetSymbols, Problem, Status, build_problem, solve
 from solver.hybrid import MESSAGES, Trajectory, final_status
