@@ -81,6 +81,12 @@ class Settings(BaseSettings):
     reap_interval: float = Field(
         default=10.0, gt=0, description="Seconds between the workers' sweeps for lost jobs."
     )
+    store_retry_timeout: float = Field(
+        default=60.0,
+        ge=0,
+        description="Seconds a worker retries storing a finished solve while the database is "
+        "unreachable; after that the job is left to the reaper (re-run).",
+    )
     worker_concurrency: int = Field(
         default=1, ge=1, description="Solver processes per worker (each single-threaded BLAS)."
     )

@@ -18,13 +18,21 @@ from alembic import command
 from alembic.config import Config
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
+from sqlalchemy.exc import DisconnectionError, InterfaceError, OperationalError
+from sqlalchemy.exc import TimeoutError as PoolTimeoutError
 from sqlalchemy.orm import Session, sessionmaker
 
 from service.config import ROOT
 
-__all__ = ["get_engine", "session_scope", "alembic_config", "migrate"]
+__all__ = ["UNAVAILABLE", "get_engine", "session_scope", "alembic_config", "migrate"]
 
 MIGRATIONS_DIR = ROOT / "migrations"
+
+#: The errors of a database that is unreachable or busy (not of a bad statement): the API
+#: answers them with 503, a worker retries the write.
+UNAVAILABLE: tuple[type[Exception], ...] = (
+    OperationalError, InterfaceError, DisconnectionError, PoolTimeoutError,
+)
 
 _engines: dict[tuple[int, str], tuple[Engine, sessionmaker[Session]]] = {}
 

@@ -22,7 +22,7 @@ from typing import Any, cast
 
 from sqlalchemy import CursorResult, Update, and_, func, or_, select, update
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import Session, joinedload
+from sqlalchemy.orm import Session, joinedload, undefer
 
 import solver
 from service.config import Settings
@@ -39,6 +39,7 @@ __all__ = [
     "get_job",
     "list_jobs",
     "mark_enqueued",
+    "mark_unpublished",
     "request_cancel",
     "claim",
     "heartbeat",
@@ -114,11 +115,22 @@ def submit(
     *,
     fresh: bool = False,
     idempotency_key: str | None = None,
+    publish_on_commit: bool = False,
 ) -> tuple[Job, bool]:
     """Create a job for ``spec``, or find the one an idempotency key already made.
 
     A job whose spec has a stored successful result (same canonical hash and solver
     version) is created already succeeded, sharing that result, unless ``fresh``.
+    The job is returned with its ``result`` relationship loaded.
+
+    Parameters
+    ----------
+    publish_on_commit : bool
+        The caller publishes the task right after the commit (the API): the publication
+        time is written with the insert, so that a submission is one transaction. If
+        publishing then fails, the caller clears it with :func:`mark_unpublished` and the
+        reaper publishes the job; if the caller dies first, the job is found by
+        :func:`stale_queued`.
 
     Returns
     -------
@@ -153,9 +165,13 @@ def submit(
     reused = None if fresh else _reusable_result(session, hash_)
     if reused is not None:
         job.state = JobState.succeeded.value
-        job.result_id = reused.id
+        job.result = reused
         job.result_reused = True
         job.finished_at = job.created_at
+    else:
+        job.result = None
+        if publish_on_commit:
+            job.enqueued_at = job.created_at
     try:
         with session.begin_nested():
             session.add(job)
@@ -171,15 +187,26 @@ def submit(
 
 
 def _job_by_key(session: Session, key: str, request_hash: str) -> Job | None:
-    job = session.scalars(select(Job).where(Job.idempotency_key == key)).first()
+    job = session.scalars(
+        select(Job).options(joinedload(Job.result)).where(Job.idempotency_key == key)
+    ).first()
     if job is not None and job.request_hash != request_hash:
         raise IdempotencyKeyReused(job.id)
     return job
 
 
-def get_job(session: Session, job_id: str, *, with_result: bool = False) -> Job | None:
-    """The job ``job_id`` (with its result loaded if asked), or ``None``."""
-    options = [joinedload(Job.result)] if with_result else []
+def get_job(
+    session: Session, job_id: str, *, with_result: bool = False, with_document: bool = False
+) -> Job | None:
+    """The job ``job_id``, or ``None``.
+
+    ``with_result`` loads its result's key figures, ``with_document`` the full result
+    document too (the trajectory: large, so only for the routes that return it).
+    """
+    if with_document:
+        options = [joinedload(Job.result).options(undefer(Result.document))]
+    else:
+        options = [joinedload(Job.result)] if with_result else []
     return session.get(Job, job_id, options=options)
 
 
@@ -224,6 +251,15 @@ def list_jobs(
 def mark_enqueued(session: Session, job_id: str) -> None:
     """Record that the job's task was published to the broker."""
     session.execute(update(Job).where(Job.id == job_id).values(enqueued_at=utcnow()))
+
+
+def mark_unpublished(session: Session, job_id: str) -> None:
+    """Record that publishing the task of a queued job failed (the reaper publishes it)."""
+    session.execute(
+        update(Job)
+        .where(Job.id == job_id, Job.state == JobState.queued.value)
+        .values(enqueued_at=None)
+    )
 
 
 def request_cancel(session: Session, job_id: str) -> Job | None:

@@ -14,7 +14,9 @@ import json
 import logging
 from datetime import UTC, datetime
 
-__all__ = ["job_id", "JobIdFilter", "JsonFormatter", "TEXT_FORMAT", "configure", "attach"]
+__all__ = [
+    "job_id", "JobIdFilter", "JsonFormatter", "TEXT_FORMAT", "configure", "attach", "first_line",
+]
 
 job_id: contextvars.ContextVar[str | None] = contextvars.ContextVar("armopt_job_id", default=None)
 
@@ -71,3 +73,9 @@ def configure(level: str, fmt: str) -> None:
     attach(handler, fmt)
     logger.addHandler(handler)
     logger.propagate = False
+
+
+def first_line(exc: BaseException) -> str:
+    """The first line of an exception's message (a database driver's error spans several)."""
+    text = str(exc)
+    return text.splitlines()[0] if text else type(exc).__name__

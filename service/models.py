@@ -150,7 +150,8 @@ class Result(Base):
     emax: Mapped[float | None] = mapped_column(Float)
     residuals: Mapped[dict[str, Any]] = mapped_column(JSON)
     timings: Mapped[dict[str, Any]] = mapped_column(JSON)
-    document: Mapped[dict[str, Any]] = mapped_column(JSON)
+    #: Loaded only where asked (``undefer``): a job's poll never parses the trajectory.
+    document: Mapped[dict[str, Any]] = mapped_column(JSON, deferred=True, deferred_raiseload=True)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
 
     __table_args__ = (Index("ix_results_reuse", "spec_hash", "success"),)

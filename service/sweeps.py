@@ -15,7 +15,7 @@ from typing import Any
 
 from pydantic import ValidationError
 from sqlalchemy import select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, undefer
 
 import solver
 from service import jobs
@@ -118,7 +118,8 @@ def create(
 ) -> tuple[Sweep, list[str]]:
     """Create the sweep and its jobs in the caller's transaction.
 
-    Returns the sweep and the ids of the jobs to enqueue after commit.
+    Returns the sweep and the ids of the jobs to publish after commit (with
+    :func:`service.tasks.enqueue_submitted`: their publication time is set already).
     """
     points = grid(base, parameters, label)
     sweep = Sweep(
@@ -132,7 +133,7 @@ def create(
     session.flush()
     to_enqueue = []
     for position, (shown, spec) in enumerate(points):
-        job, needs_enqueue = jobs.submit(session, spec, fresh=fresh)
+        job, needs_enqueue = jobs.submit(session, spec, fresh=fresh, publish_on_commit=True)
         session.add(SweepPoint(sweep_id=sweep.id, position=position, values=shown, job_id=job.id))
         if needs_enqueue:
             to_enqueue.append(job.id)
@@ -154,7 +155,9 @@ def report(session: Session, sweep_id: str) -> dict[str, Any] | None:
     result_ids = {row.result_id for row in rows if row.result_id}
     results = {
         r.id: r
-        for r in session.scalars(select(Result).where(Result.id.in_(result_ids))).all()
+        for r in session.scalars(
+            select(Result).options(undefer(Result.document)).where(Result.id.in_(result_ids))
+        ).all()
     } if result_ids else {}
     counts = Counter(row.state for row in rows)
     items = []

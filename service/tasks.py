@@ -17,28 +17,34 @@ from __future__ import annotations
 
 import logging
 import threading
-from typing import Any
+import time
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 from celery import Celery, bootsteps, signals
 from celery.exceptions import SoftTimeLimitExceeded
 from kombu import Queue
+from sqlalchemy.orm import Session
 
 import solver
 from service import jobs, logs
 from service.config import Settings, get_settings
-from service.db import session_scope
+from service.db import UNAVAILABLE, session_scope
 
 __all__ = [
     "TASK_NAME",
     "broker_queue_length",
     "create_celery",
     "enqueue",
+    "enqueue_submitted",
     "run_job",
     "solve_job",
     "celery_app",
 ]
 
 log = logging.getLogger(__name__)
+
+T = TypeVar("T")
 
 TASK_NAME = "armopt.solve_job"
 
@@ -115,19 +121,39 @@ def broker_queue_length(app: Celery, settings: Settings) -> int | None:
         return None
 
 
-def enqueue(app: Celery, settings: Settings, job_id: str) -> bool:
-    """Publish the task of a committed job; ``False`` (logged) if the broker is unreachable.
-
-    An unpublished job stays ``queued`` and is published by the next reaper sweep.
-    """
+def _publish(app: Celery, settings: Settings, job_id: str) -> bool:
     try:
         app.send_task(TASK_NAME, args=[job_id], queue=settings.queue, retry=False)
     except Exception:  # noqa: BLE001 - any broker failure leaves the job for the reaper
         log.exception("could not enqueue job %s; the reaper will retry", job_id)
         return False
+    return True
+
+
+def enqueue(app: Celery, settings: Settings, job_id: str) -> bool:
+    """Publish the task of a committed job; ``False`` (logged) if the broker is unreachable.
+
+    An unpublished job stays ``queued`` and is published by the next reaper sweep.
+    """
+    if not _publish(app, settings, job_id):
+        return False
     with session_scope(settings.database_url) as session:
         jobs.mark_enqueued(session, job_id)
     return True
+
+
+def enqueue_submitted(app: Celery, settings: Settings, job_id: str) -> bool:
+    """Publish the task of a job committed with its publication time already set.
+
+    The API's path (see ``publish_on_commit`` of :func:`service.jobs.submit`): no second
+    transaction when the broker takes the message; if it does not, the publication time
+    is cleared, and the next reaper sweep publishes the job.
+    """
+    if _publish(app, settings, job_id):
+        return True
+    with session_scope(settings.database_url) as session:
+        jobs.mark_unpublished(session, job_id)
+    return False
 
 
 def reap_once(app: Celery, settings: Settings) -> None:
@@ -139,6 +165,8 @@ def reap_once(app: Celery, settings: Settings) -> None:
             log.warning("re-enqueueing job %s", job_id, extra={"job_id": job_id})
             enqueue(app, settings, job_id)
         republish_lost(app, settings)
+    except UNAVAILABLE as exc:  # the next sweep tries again
+        log.warning("reaper sweep failed: %s", logs.first_line(exc))
     except Exception:  # noqa: BLE001 - a failed sweep must not stop the worker
         log.exception("reaper sweep failed")
 
@@ -199,11 +227,16 @@ class _Monitor(threading.Thread):
 
     def run(self) -> None:
         while not self._done.wait(self._settings.heartbeat_interval):
+            job_id = self._claim.job_id
             try:
                 with session_scope(self._settings.database_url) as session:
                     cancel = jobs.heartbeat(session, self._claim, self._latest)
-            except Exception:  # noqa: BLE001 - a missed beat is retried at the next interval
-                log.exception("heartbeat of job %s failed", self._claim.job_id)
+            except UNAVAILABLE as exc:  # a missed beat is retried at the next interval
+                log.warning("heartbeat of job %s failed: %s", job_id, logs.first_line(exc),
+                            extra={"job_id": job_id})
+                continue
+            except Exception:  # noqa: BLE001 - the same, but this one is a bug
+                log.exception("heartbeat of job %s failed", job_id, extra={"job_id": job_id})
                 continue
             if cancel is None or cancel:
                 self._halt = True
@@ -232,7 +265,6 @@ def run_job(settings: Settings, job_id: str, worker: str) -> jobs.JobState | Non
 
 
 def _run_claimed(settings: Settings, claim: jobs.Claim, worker: str) -> jobs.JobState | None:
-    url = settings.database_url
     job_id = claim.job_id
     log.info("job %s: attempt %d on %s", job_id, claim.attempt, worker)
     monitor = _Monitor(settings, claim)
@@ -245,8 +277,9 @@ def _run_claimed(settings: Settings, claim: jobs.Claim, worker: str) -> jobs.Job
             cache_dir=settings.cache_dir,
         )
         monitor.close()
-        with session_scope(url) as session:
-            return jobs.finish(session, claim, document)
+        return _store(settings, lambda session: jobs.finish(session, claim, document))
+    except UNAVAILABLE:
+        raise  # the database stayed away: the job is left to the reaper
     except SoftTimeLimitExceeded:
         message = f"time limit of {settings.soft_time_limit:g} s exceeded"
     except ValueError as exc:  # a spec that validates but cannot be solved
@@ -260,9 +293,30 @@ def _run_claimed(settings: Settings, claim: jobs.Claim, worker: str) -> jobs.Job
     if latest:
         message += " (last progress: " + ", ".join(f"{k}={v}" for k, v in latest.items()) + ")"
     log.warning("job %s failed: %s", job_id, message)
-    with session_scope(url) as session:
-        failed = jobs.fail(session, claim, message, progress=latest)
-        return jobs.JobState.failed if failed else None
+    failed = _store(settings, lambda session: jobs.fail(session, claim, message, progress=latest))
+    return jobs.JobState.failed if failed else None
+
+
+def _store(settings: Settings, write: Callable[[Session], T]) -> T:
+    """Run ``write`` in a transaction, retrying while the database is unreachable.
+
+    A solve that took minutes is not thrown away for a database restart: the write is
+    retried with backoff (0.5 s doubling to 5 s) for ``store_retry_timeout`` seconds, after
+    which the error propagates and the job, still ``running`` without heartbeats, is
+    re-queued by the reaper.
+    """
+    deadline = time.monotonic() + settings.store_retry_timeout
+    delay = 0.5
+    while True:
+        try:
+            with session_scope(settings.database_url) as session:
+                return write(session)
+        except UNAVAILABLE as exc:
+            if time.monotonic() + delay > deadline:
+                raise
+            log.warning("database unavailable (%s); retrying in %.1f s", logs.first_line(exc), delay)
+            time.sleep(delay)
+            delay = min(2 * delay, 5.0)
 
 
 @celery_app.task(name=TASK_NAME, bind=True)
@@ -270,4 +324,3 @@ def solve_job(self: Any, job_id: str) -> str | None:
     """Celery task: run the job ``job_id`` (see :func:`run_job`)."""
     state = run_job(get_settings(), job_id, self.request.hostname or "worker")
     return None if state is None else state.value
-

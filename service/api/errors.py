@@ -13,9 +13,10 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from sqlalchemy.exc import DisconnectionError, InterfaceError, OperationalError
-from sqlalchemy.exc import TimeoutError as SQLATimeoutError
 from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from service.db import UNAVAILABLE
+from service.logs import first_line
 
 __all__ = ["Problem", "NotFound", "Conflict", "Invalid", "Unavailable", "install_error_handlers"]
 
@@ -127,7 +128,7 @@ async def _on_database_down(request: Request, exc: Exception) -> JSONResponse:
     """The database is unreachable (or SQLite is locked): 503 with ``Retry-After``."""
     log.warning(
         "database unavailable on %s %s: %s", request.method, request.url.path,
-        str(exc).splitlines()[0] if str(exc) else type(exc).__name__,
+        first_line(exc),
     )
     retry = getattr(request.app.state.settings, "retry_after", 5)
     response = problem_response(
@@ -174,6 +175,6 @@ def install_error_handlers(app: FastAPI) -> None:
     app.add_exception_handler(Problem, _on_problem)
     app.add_exception_handler(RequestValidationError, _on_validation)
     app.add_exception_handler(StarletteHTTPException, _on_http)
-    for error in (OperationalError, InterfaceError, DisconnectionError, SQLATimeoutError):
+    for error in UNAVAILABLE:
         app.add_exception_handler(error, _on_database_down)
     app.add_exception_handler(Exception, _on_unexpected)

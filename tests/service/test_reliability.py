@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import time
+from collections.abc import Iterator
 from datetime import timedelta
 from typing import Any
 
@@ -12,6 +13,7 @@ import pytest
 from celery.exceptions import SoftTimeLimitExceeded
 from fastapi.testclient import TestClient
 from sqlalchemy import update
+from sqlalchemy.engine import make_url
 
 import solver
 from service import jobs, tasks
@@ -20,7 +22,10 @@ from service.config import Settings
 from service.db import session_scope
 from service.models import Job, utcnow
 from solver.spec import ProblemSpec
-from tests.service.conftest import FAST_SPEC, SLOW_SPEC, Stack, Worker, settings_env
+from tests.service.conftest import (
+    FAST_SPEC, MEDIUM_SPEC, SLOW_SPEC, TERMINAL, Stack, Worker, settings_env,
+)
+from tests.service.tcp_proxy import TcpProxy
 
 PROBLEM = "application/problem+json"
 
@@ -127,6 +132,122 @@ def test_database_unreachable_is_503_with_retry_after(scratch_settings: Settings
         assert response.headers["content-type"] == PROBLEM
         assert response.headers["retry-after"] == str(scratch_settings.retry_after)
         assert response.json()["type"].endswith("database-unavailable")
+
+
+@pytest.fixture()
+def database_proxy(scratch_settings: Settings) -> Iterator[tuple[TcpProxy, str]]:
+    """A cuttable TCP proxy to the scratch database's server, and the URL through it."""
+    url = make_url(scratch_settings.database_url)
+    if url.get_backend_name() != "postgresql":
+        pytest.skip("a database server to lose: the production backend (PostgreSQL) only")
+    proxy = TcpProxy(url.host or "127.0.0.1", url.port or 5432)
+    try:
+        yield proxy, url.set(host="127.0.0.1", port=proxy.port).render_as_string(False)
+    finally:
+        proxy.close()
+
+
+def _assert_database_down(response: Any, settings: Settings) -> None:
+    assert response.status_code == 503, response.text
+    assert response.headers["content-type"] == PROBLEM
+    assert response.headers["retry-after"] == str(settings.retry_after)
+    assert response.json()["type"].endswith("database-unavailable")
+
+
+def test_api_recovers_by_itself_when_the_database_comes_back(
+    scratch_settings: Settings, database_proxy: tuple[TcpProxy, str]
+) -> None:
+    proxy, url = database_proxy
+    client = _client(scratch_settings, database_url=url)
+    before = client.post("/v1/jobs", json={**FAST_SPEC, "label": "before the outage"})
+    assert before.status_code == 202, before.text
+    job_id = before.json()["id"]
+
+    proxy.cut()  # every pooled connection is dropped, new ones are refused
+    for method, path, body in (
+        ("GET", f"/v1/jobs/{job_id}", None),
+        ("POST", "/v1/jobs", {**FAST_SPEC, "label": "during the outage"}),
+        ("GET", "/v1/jobs", None),
+    ):
+        _assert_database_down(client.request(method, path, json=body), scratch_settings)
+    ready = client.get("/readyz")
+    assert ready.status_code == 503
+    assert ready.json()["checks"]["database"].startswith("error")
+
+    proxy.restore()  # the same application, not restarted
+    again = client.get(f"/v1/jobs/{job_id}")
+    assert again.status_code == 200, again.text
+    assert again.json()["state"] == "queued"
+    after = client.post("/v1/jobs", json={**FAST_SPEC, "label": "after the outage"})
+    assert after.status_code == 202, after.text
+    labels = [j["label"] for j in client.get("/v1/jobs").json()["items"]]
+    assert labels == ["after the outage", "before the outage"], "nothing lost, nothing extra"
+    assert client.get("/readyz").status_code == 200
+
+
+def test_a_solve_survives_a_database_outage_in_its_worker(
+    scratch_settings: Settings, database_proxy: tuple[TcpProxy, str], tmp_path: Any
+) -> None:
+    proxy, url = database_proxy
+    through_proxy = scratch_settings.model_copy(update={"database_url": url})
+    log = tmp_path / "worker.log"
+    worker = Worker.start(settings_env(through_proxy), log)
+    try:
+        client = _client(scratch_settings)  # the API keeps its own path to the database
+        job_id = client.post(
+            "/v1/jobs", json={**MEDIUM_SPEC, "label": "outage mid-solve", "fresh": True}
+        ).json()["id"]
+        _wait_for(client, job_id, ("running",))
+        proxy.cut()
+        # The solve ends during the outage: its worker keeps retrying to store it.
+        deadline = time.monotonic() + 60
+        while b"database unavailable" not in log.read_bytes():
+            assert time.monotonic() < deadline, log.read_text()[-3000:]
+            time.sleep(0.05)
+        proxy.restore()
+        job = _wait_for(client, job_id, TERMINAL)
+        assert job["state"] == "succeeded", job
+        assert job["attempts"] == 1, "the finished solve was stored, not run again"
+        assert job["result"]["emax"] < 1e-6
+        assert b"heartbeat of job" in log.read_bytes(), "the heartbeats failed meanwhile"
+        assert worker.process.poll() is None
+    finally:
+        worker.kill()
+
+
+def _wait_for(
+    client: TestClient, job_id: str, states: tuple[str, ...], timeout: float = 90.0
+) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout
+    while (job := client.get(f"/v1/jobs/{job_id}").json())["state"] not in states:
+        assert time.monotonic() < deadline, job
+        time.sleep(0.05)
+    return job
+
+
+def test_an_unreachable_broker_leaves_the_job_to_the_reaper(scratch_settings: Settings) -> None:
+    client = _client(scratch_settings, broker_url="redis://127.0.0.1:9/0")
+    response = client.post("/v1/jobs", json={**FAST_SPEC, "label": "broker down"})
+    assert response.status_code == 202, response.text
+    job_id = response.json()["id"]
+    with session_scope(scratch_settings.database_url) as session:
+        job = session.get(Job, job_id)
+        assert job is not None and job.state == "queued"
+        assert job.enqueued_at is None, "not published: the reaper's to publish"
+        session.execute(
+            update(Job).where(Job.id == job_id).values(created_at=utcnow() - timedelta(hours=1))
+        )
+    with session_scope(scratch_settings.database_url) as session:
+        assert jobs.reap(session, scratch_settings) == [job_id]
+
+
+def test_a_published_submission_is_one_transaction(scratch_settings: Settings) -> None:
+    client = _client(scratch_settings)
+    response = client.post("/v1/jobs", json={**FAST_SPEC, "label": "published"})
+    assert response.status_code == 202
+    with session_scope(scratch_settings.database_url) as session:
+        job = session.get(Job, response.json()["id"])
+        assert job is not None and job.enqueued_at == job.created_at
 
 
 def _queued_job(settings: Settings, label: str, **spec_changes: Any) -> str:

@@ -16,7 +16,7 @@ from service.api.errors import Conflict, Invalid, NotFound, Problem
 from service.api.schemas import JobOut, JobPage, JobRequest
 from service.db import session_scope
 from service.models import Job, JobState
-from service.tasks import enqueue
+from service.tasks import enqueue_submitted
 
 __all__ = ["router"]
 
@@ -32,9 +32,9 @@ IdempotencyKey = Annotated[
 ]
 
 
-def _load(settings: SettingsDep, job_id: str) -> Job:
+def _load(settings: SettingsDep, job_id: str, *, with_document: bool = False) -> Job:
     with session_scope(settings.database_url) as session:
-        job = jobs.get_job(session, job_id, with_result=True)
+        job = jobs.get_job(session, job_id, with_result=True, with_document=with_document)
     if job is None:
         raise NotFound(f"no job {job_id!r}")
     return job
@@ -63,17 +63,22 @@ def submit_job(
     with session_scope(settings.database_url) as session:
         try:
             job, needs_enqueue = jobs.submit(
-                session, spec, fresh=body.fresh, idempotency_key=idempotency_key
+                session,
+                spec,
+                fresh=body.fresh,
+                idempotency_key=idempotency_key,
+                publish_on_commit=True,
             )
         except jobs.IdempotencyKeyReused as exc:
             raise Invalid(
                 "Idempotency-Key was already used with a different request body",
                 job_id=exc.job_id,
             ) from exc
+        out = JobOut.of(job)
     if needs_enqueue:
-        enqueue(celery, settings, job.id)
+        enqueue_submitted(celery, settings, job.id)
     response.headers["Location"] = f"/v1/jobs/{job.id}"
-    return JobOut.of(_load(settings, job.id))
+    return out
 
 
 @router.get("", response_model=JobPage, summary="List jobs")
@@ -120,7 +125,7 @@ def _result_of(job: Job) -> dict:
 )
 def get_result(job_id: str, settings: SettingsDep) -> JSONResponse:
     """The full result document of the solver."""
-    return JSONResponse(_result_of(_load(settings, job_id)))
+    return JSONResponse(_result_of(_load(settings, job_id, with_document=True)))
 
 
 @router.get(
@@ -131,7 +136,7 @@ def get_result(job_id: str, settings: SettingsDep) -> JSONResponse:
 )
 def get_trajectory_csv(job_id: str, settings: SettingsDep) -> PlainTextResponse:
     """The trajectory, one row per sample: ``t, q1, ..., qn``."""
-    trajectory = _result_of(_load(settings, job_id))["trajectory"]
+    trajectory = _result_of(_load(settings, job_id, with_document=True))["trajectory"]
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
     n = len(trajectory["q"][0]) if trajectory["q"] else 0

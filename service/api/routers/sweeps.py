@@ -9,7 +9,7 @@ from service.api.deps import CeleryDep, SettingsDep
 from service.api.errors import Invalid, NotFound
 from service.api.similarity_schemas import SweepOut, SweepRequest
 from service.db import session_scope
-from service.tasks import enqueue
+from service.tasks import enqueue_submitted
 
 __all__ = ["router"]
 
@@ -46,7 +46,7 @@ def create_sweep(
         except sweeps.SweepError as exc:
             raise Invalid(str(exc), point=exc.point) from exc
     for job_id in to_enqueue:
-        enqueue(celery, settings, job_id)
+        enqueue_submitted(celery, settings, job_id)
     response.headers["Location"] = f"/v1/sweeps/{sweep.id}"
     return _load(settings, sweep.id)
 
