@@ -15,6 +15,7 @@ x-armopt: &armopt
     ARMOPT_DATABASE_URL: postgresql+psycopg://armopt:armopt@postgres:5432/armopt
     ARMOPT_BROKER_URL: redis://redis:6379/0
     ARMOPT_CACHE_DIR: /cache
+    ARMOPT_LOG_FORMAT: json
   volumes:
     - cache:/cache
   restart: unless-stopped
@@ -36,6 +37,7 @@ services:
       # Set ARMOPT_API_TOKENS (comma-separated) before publishing the port beyond localhost.
       ARMOPT_API_TOKENS: ${ARMOPT_API_TOKENS:-}
       ARMOPT_ALLOW_OPEN: "true"
+      ARMOPT_API_WORKERS: "2"
     ports:
       - "127.0.0.1:8000:8000"
     depends_on: &after-migrate

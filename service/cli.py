@@ -49,7 +49,9 @@ def worker_command(concurrency: int | None = None) -> list[str]:
     """The command line of a Celery worker on the solver queue."""
     settings = get_settings()
     return [
-        sys.executable, "-m", "celery", "-A", "service.tasks:celery_app", "worker",
+        sys.executable, "-m", "celery", "-A", "service.tasks:celery_app",
+        *(["--quiet"] if settings.log_format == "json" else []),  # no ASCII-art banner
+        "worker",
         "--queues", settings.queue,
         "--concurrency", str(concurrency or settings.worker_concurrency),
         "--pool", "prefork",
@@ -88,13 +90,15 @@ def _serve(args: argparse.Namespace) -> int:
         )
         return 2
     print(note, flush=True)
-    logs.configure(get_settings().log_level, get_settings().log_format)
+    settings = get_settings()
     uvicorn.run(
         "service.api:create_app",
         factory=True,
         host=args.host,
         port=args.port,
-        log_level=get_settings().log_level.lower(),
+        workers=settings.api_workers,
+        log_config=logs.server_config(settings.log_level, settings.log_format),
+        log_level=settings.log_level.lower(),
     )
     return 0
 

@@ -87,6 +87,12 @@ class Settings(BaseSettings):
         description="Seconds a worker retries storing a finished solve while the database is "
         "unreachable; after that the job is left to the reaper (re-run).",
     )
+    api_workers: int = Field(
+        default=1,
+        ge=1,
+        description="Processes of ``armopt serve`` (uvicorn workers); 2 on a 2-core server "
+        "under load (see bench/load.py).",
+    )
     worker_concurrency: int = Field(
         default=1, ge=1, description="Solver processes per worker (each single-threaded BLAS)."
     )

@@ -1,8 +1,9 @@
 """Structured logs: every record carries the id of the job it is about.
 
-:data:`job_id` is a context variable set while a worker runs a job (and by the API around
-the handling of one job); :class:`JobIdFilter` copies it into each record as ``job_id``
-(``-`` outside a job). ``ARMOPT_LOG_FORMAT=json`` writes one JSON object per line
+:data:`job_id` is a context variable set while a worker runs a job; :class:`JobIdFilter`
+copies it into each record as ``job_id`` (``-`` outside a job), unless the record names its
+job itself (``extra={"job_id": ...}``, as the API's submission and cancel lines and the
+worker's heartbeat thread do). ``ARMOPT_LOG_FORMAT=json`` writes one JSON object per line
 (``ts``, ``level``, ``logger``, ``message``, ``job_id``, ``exc`` if any), the default
 ``text`` a readable line with ``job=<id>``.
 """
@@ -13,9 +14,11 @@ import contextvars
 import json
 import logging
 from datetime import UTC, datetime
+from typing import Any
 
 __all__ = [
-    "job_id", "JobIdFilter", "JsonFormatter", "TEXT_FORMAT", "configure", "attach", "first_line",
+    "job_id", "JobIdFilter", "JsonFormatter", "TEXT_FORMAT", "configure", "attach", "server_config",
+    "first_line",
 ]
 
 job_id: contextvars.ContextVar[str | None] = contextvars.ContextVar("armopt_job_id", default=None)
@@ -44,6 +47,9 @@ class JsonFormatter(logging.Formatter):
             "job_id": getattr(record, "job_id", None) or job_id.get(),
             "process": record.process,
         }
+        if record.name == "uvicorn.access" and isinstance(record.args, tuple) and len(record.args) == 5:
+            client, method, path, http_version, status = record.args
+            entry.update(client=client, method=method, path=path, http=http_version, status=status)
         if record.exc_info:
             entry["exc"] = self.formatException(record.exc_info)
         return json.dumps(entry, default=str)
@@ -73,6 +79,34 @@ def configure(level: str, fmt: str) -> None:
     attach(handler, fmt)
     logger.addHandler(handler)
     logger.propagate = False
+
+
+def server_config(level: str, fmt: str) -> dict[str, Any]:
+    """A :func:`logging.config.dictConfig` for ``armopt serve`` (each uvicorn process).
+
+    uvicorn's own and access loggers and the ``service`` loggers, all to stderr in format
+    ``fmt`` with the job id; an access record in JSON has ``method``, ``path``, ``status``
+    and ``client`` fields.
+    """
+    formatter: dict[str, Any] = (
+        {"()": f"{__name__}.JsonFormatter"} if fmt == "json" else {"format": TEXT_FORMAT}
+    )
+    logger = {"handlers": ["stderr"], "level": level.upper(), "propagate": False}
+    return {
+        "version": 1,
+        "disable_existing_loggers": False,
+        "filters": {"job_id": {"()": f"{__name__}.JobIdFilter"}},
+        "formatters": {"armopt": formatter},
+        "handlers": {
+            "stderr": {
+                "class": "logging.StreamHandler",
+                "formatter": "armopt",
+                "filters": ["job_id"],
+                "stream": "ext://sys.stderr",
+            }
+        },
+        "loggers": {name: dict(logger) for name in ("service", "uvicorn", "uvicorn.access")},
+    }
 
 
 def first_line(exc: BaseException) -> str:

@@ -104,10 +104,12 @@ celery_app = create_celery(get_settings())
 
 
 @signals.after_setup_logger.connect
-def _structured_logs(**_: Any) -> None:
-    """Worker logs: the ``service`` loggers with the job id (``ARMOPT_LOG_FORMAT``)."""
+def _structured_logs(logger: logging.Logger | None = None, **_: Any) -> None:
+    """Worker logs, Celery's own included: the format of ``ARMOPT_LOG_FORMAT``, with the job id."""
     settings = get_settings()
     logs.configure(settings.log_level, settings.log_format)
+    for handler in logger.handlers if logger is not None else ():
+        logs.attach(handler, settings.log_format)
 
 
 def broker_queue_length(app: Celery, settings: Settings) -> int | None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+import logging
 from typing import Annotated
 
 from fastapi import APIRouter, Header, Query, Response
@@ -21,6 +22,8 @@ from service.tasks import enqueue_submitted
 __all__ = ["router"]
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
+
+log = logging.getLogger(__name__)
 
 IdempotencyKey = Annotated[
     str | None,
@@ -77,6 +80,9 @@ def submit_job(
         out = JobOut.of(job)
     if needs_enqueue:
         enqueue_submitted(celery, settings, job.id)
+    reused = " (result reused)" if job.result_reused else ""
+    log.info("job %s submitted: %s %s, %s%s", job.id, job.model, job.cost, job.state, reused,
+             extra={"job_id": job.id})
     response.headers["Location"] = f"/v1/jobs/{job.id}"
     return out
 
@@ -164,4 +170,5 @@ def cancel_job(job_id: str, settings: SettingsDep) -> JobOut:
         raise NotFound(f"no job {job_id!r}")
     if job.state in (JobState.succeeded.value, JobState.failed.value):
         raise Conflict(f"job {job_id} already {job.state}", state=job.state)
+    log.info("job %s: cancel requested, now %s", job_id, job.state, extra={"job_id": job_id})
     return JobOut.of(job)
