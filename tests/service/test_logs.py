@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -59,8 +60,9 @@ def test_api_and_worker_write_json_lines_with_the_job_id(
             [sys.executable, "-m", "service", "serve", "--port", str(port)],
             cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
         )
-    worker = Worker.start(env, tmp_path / "worker.log")
+    worker = None
     try:
+        worker = Worker.start(env, tmp_path / "worker.log")
         with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=10) as client:
             deadline = time.monotonic() + 60
             while True:
@@ -72,11 +74,12 @@ def test_api_and_worker_write_json_lines_with_the_job_id(
                     time.sleep(0.2)
             job_id = client.post("/v1/jobs", json={**FAST_SPEC, "label": "json logs"}).json()["id"]
             while client.get(f"/v1/jobs/{job_id}").json()["state"] != "succeeded":
-                assert time.monotonic() < deadline, worker.log.read_text()[-3000:]
+                assert time.monotonic() < deadline, (tmp_path / "worker.log").read_text()[-3000:]
                 time.sleep(0.1)
     finally:
-        worker.kill()
-        os.killpg(api.pid, 15)
+        if worker is not None:
+            worker.kill()
+        os.killpg(api.pid, signal.SIGTERM)
         api.wait(timeout=30)
 
     api_entries = _entries(api_log)
@@ -85,9 +88,10 @@ def test_api_and_worker_write_json_lines_with_the_job_id(
     assert submitted[0]["message"].startswith(f"job {job_id} submitted: planar2 msd, queued")
     posts = [e for e in api_entries if e.get("path") == "/v1/jobs" and e["method"] == "POST"]
     assert [e["status"] for e in posts] == [202]
-    assert len({e["process"] for e in api_entries if e["logger"] == "uvicorn.access"}) >= 1
+    started = {e["process"] for e in api_entries if e["message"].startswith("Started server")}
+    assert len(started) == 2, "ARMOPT_API_WORKERS=2: two uvicorn processes"
 
-    worker_entries = _entries(worker.log)
+    worker_entries = _entries(tmp_path / "worker.log")
     about_job = [e for e in worker_entries if e["job_id"] == job_id]
     assert any(e["message"].startswith(f"job {job_id}: attempt 1") for e in about_job)
     assert any(e["logger"] == "celery.app.trace" and "succeeded" in e["message"]
