@@ -24,9 +24,16 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from service.config import ROOT
 
-__all__ = ["UNAVAILABLE", "get_engine", "session_scope", "alembic_config", "migrate"]
+__all__ = [
+    "POOL_SIZE", "UNAVAILABLE", "get_engine", "session_scope", "alembic_config", "migrate",
+]
 
 MIGRATIONS_DIR = ROOT / "migrations"
+
+#: Connections an engine keeps open (plus a few more under bursts). The API runs at most this
+#: many requests at once per process, so that a request never waits for a connection and none
+#: is opened and closed per request (a new PostgreSQL connection costs a server process).
+POOL_SIZE = 16
 
 #: The errors of a database that is unreachable or busy (not of a bad statement): the API
 #: answers them with 503, a worker retries the write.
@@ -59,10 +66,12 @@ def _create_engine(url: str) -> Engine:
     if parsed.get_backend_name() == "sqlite":
         if parsed.database and parsed.database != ":memory:":
             Path(parsed.database).parent.mkdir(parents=True, exist_ok=True)
-        engine = create_engine(url, connect_args={"timeout": 30})
+        engine = create_engine(
+            url, connect_args={"timeout": 30}, pool_size=POOL_SIZE, max_overflow=4
+        )
         _configure_sqlite(engine)
         return engine
-    return create_engine(url, pool_pre_ping=True)
+    return create_engine(url, pool_pre_ping=True, pool_size=POOL_SIZE, max_overflow=4)
 
 
 def _entry(url: str) -> tuple[Engine, sessionmaker[Session]]:

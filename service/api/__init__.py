@@ -6,6 +6,10 @@ Routers per resource live in :mod:`service.api.routers`; errors are mapped to pr
 
 from __future__ import annotations
 
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from anyio import to_thread
 from fastapi import Depends, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import RedirectResponse
@@ -16,15 +20,24 @@ from service.api.routers import health, jobs, metrics, similarity, sweeps
 from service.api.security import BodyLimitMiddleware, access
 from service.api.web import mount_web
 from service.config import Settings, get_settings
+from service.db import POOL_SIZE
 from service.tasks import create_celery
 
 __all__ = ["create_app"]
+
+
+@asynccontextmanager
+async def _lifespan(_app: FastAPI) -> AsyncIterator[None]:
+    # Route handlers run in anyio's thread pool: no more of them at once than pooled connections.
+    to_thread.current_default_thread_limiter().total_tokens = POOL_SIZE
+    yield
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The API application for ``settings`` (default: from the environment)."""
     settings = settings or get_settings()
     app = FastAPI(
+        lifespan=_lifespan,
         title="armopt",
         version=solver.__version__,
         summary="Optimal human arm movements (Biess, Nagurka & Flash 2006) as a service.",
