@@ -36,8 +36,9 @@ FAST_SPEC: dict[str, Any] = {
 }
 MEDIUM_SPEC = {**FAST_SPEC, "cost": {"type": "msd", "m": 3},
                "solver": {"order_max": 12, "intervals": 50}}
+#: About 7 s here (order and intervals at the spec limits): runs past a 2 s time limit.
 SLOW_SPEC = {**FAST_SPEC, "cost": {"type": "msd", "m": 3},
-             "solver": {"order_max": 40, "intervals": 200}}
+             "solver": {"order_max": 80, "intervals": 400}}
 
 
 def free_port() -> int:

@@ -11,9 +11,7 @@ default the CI one) and its own redis-server on a free loopback port.
 
 from __future__ import annotations
 
-import socket
 import tempfile
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -22,9 +20,10 @@ import httpx
 from sqlalchemy.engine import make_url
 
 from _stack import (
-    FAST_SPEC, MEDIUM_SPEC, SLOW_SPEC, PrivateDatabase, PrivateRedis, environment,
+    FAST_SPEC, SLOW_SPEC, PrivateDatabase, PrivateRedis, environment,
     free_port, wait_all, worker,
 )
+from tests.service.tcp_proxy import TcpProxy  # _stack puts the repository root on the path
 
 TMP = Path(tempfile.mkdtemp(prefix="armopt-faults-"))
 
@@ -42,60 +41,6 @@ SETTINGS: dict[str, Any] = {
 }
 
 
-class Proxy:
-    """A TCP proxy 127.0.0.1:port -> target that can be cut (all connections) and restored."""
-
-    def __init__(self, target: tuple[str, int]) -> None:
-        self.target = target
-        self.port = free_port()
-        self.sockets: list[socket.socket] = []
-        self.listener: socket.socket | None = None
-
-    def start(self) -> None:
-        self.listener = socket.create_server(("127.0.0.1", self.port), reuse_port=True)
-        threading.Thread(target=self._accept, args=(self.listener,), daemon=True).start()
-
-    def _accept(self, listener: socket.socket) -> None:
-        while True:
-            try:
-                client, _ = listener.accept()
-            except OSError:
-                return
-            upstream = socket.create_connection(self.target)
-            self.sockets += [client, upstream]
-            for a, b in ((client, upstream), (upstream, client)):
-                threading.Thread(target=self._pipe, args=(a, b), daemon=True).start()
-
-    @staticmethod
-    def _pipe(a: socket.socket, b: socket.socket) -> None:
-        try:
-            while data := a.recv(65536):
-                b.sendall(data)
-        except OSError:
-            pass
-        for s in (a, b):
-            try:
-                s.shutdown(socket.SHUT_RDWR)
-            except OSError:
-                pass
-
-    def cut(self) -> None:
-        if self.listener is not None:
-            try:  # wakes the accept() of the other thread; close() alone does not
-                self.listener.shutdown(socket.SHUT_RDWR)
-            except OSError:
-                pass
-            self.listener.close()
-            self.listener = None
-        for s in self.sockets:
-            try:
-                s.shutdown(socket.SHUT_RDWR)
-                s.close()
-            except OSError:
-                pass
-        self.sockets.clear()
-
-
 def submit(client: httpx.Client, spec: dict[str, Any], label: str) -> str:
     response = client.post("/v1/jobs", json={**spec, "label": label, "fresh": True})
     response.raise_for_status()
@@ -104,8 +49,10 @@ def submit(client: httpx.Client, spec: dict[str, Any], label: str) -> str:
 
 def drill_kill(client: httpx.Client, env: dict[str, str]) -> None:
     w = worker(env, TMP / "kill-1.log")
-    job_id = submit(client, MEDIUM_SPEC, "sigkill")
+    job_id = submit(client, SLOW_SPEC, "sigkill")
     while not (job := client.get(f"/v1/jobs/{job_id}").json())["progress"]:
+        if job["state"] not in ("queued", "running"):
+            raise RuntimeError(f"the job ended before it could be killed: {job}")
         time.sleep(0.05)
     w.kill()
     killed = time.monotonic()
@@ -120,7 +67,7 @@ def drill_kill(client: httpx.Client, env: dict[str, str]) -> None:
 
 def drill_redis(client: httpx.Client, env: dict[str, str], redis: PrivateRedis) -> None:
     w = worker(env, TMP / "redis-1.log")
-    busy = submit(client, MEDIUM_SPEC, "busy during redis restart")
+    busy = submit(client, SLOW_SPEC, "busy during redis restart")
     queued = [submit(client, FAST_SPEC, f"queued {i}") for i in range(8)]
     time.sleep(0.5)
     states = [client.get(f"/v1/jobs/{i}").json()["state"] for i in queued]
@@ -149,8 +96,7 @@ def drill_database(env: dict[str, str], database_url: str, broker_url: str) -> N
     from service.config import Settings
 
     url = make_url(database_url)
-    proxy = Proxy((url.host or "127.0.0.1", url.port or 5432))
-    proxy.start()
+    proxy = TcpProxy(url.host or "127.0.0.1", url.port or 5432)
     proxied = url.set(host="127.0.0.1", port=proxy.port).render_as_string(hide_password=False)
     settings = Settings(database_url=proxied, broker_url=broker_url,
                         **{k: v for k, v in SETTINGS.items()})
@@ -167,7 +113,7 @@ def drill_database(env: dict[str, str], database_url: str, broker_url: str) -> N
     answers.append((r.status_code, r.headers.get("retry-after"), r.headers.get("content-type")))
     latency = (time.monotonic() - t0) / len(answers)
     time.sleep(2.0)
-    proxy.start()
+    proxy.restore()
     back = time.monotonic()
     while (status := client.get("/v1/jobs?limit=1").status_code) != 200:
         time.sleep(0.1)
@@ -176,7 +122,7 @@ def drill_database(env: dict[str, str], database_url: str, broker_url: str) -> N
     print(f"(c) database unreachable: before {before}; during {sorted(set(answers))} "
           f"(mean {latency * 1000:.0f} ms each); after it is back: {status} within "
           f"{time.monotonic() - back:.2f} s, no restart")
-    proxy.cut()
+    proxy.close()
 
 
 def drill_time_limit(client: httpx.Client, env: dict[str, str]) -> None:

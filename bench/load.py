@@ -1,6 +1,6 @@
 """Load drill: the API (uvicorn) on loopback with PostgreSQL and a private Redis.
 
-    .venv/bin/python bench/load.py [--clients 50] [--rates 50,100,200,300] [--seconds 15]
+    .venv/bin/python bench/load.py [--clients 50] [--rates 50,100,200,300] [--seconds 20]
 
 1. Solver throughput: ``--jobs`` fresh solves with 1 worker process, then with 2
    (``--concurrency 2``), in jobs per minute and their ratio.
@@ -197,7 +197,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--clients", type=int, default=50)
     parser.add_argument("--requests", type=int, default=5000, help="bound per phase")
-    parser.add_argument("--seconds", type=float, default=15.0, help="bound per phase")
+    parser.add_argument("--seconds", type=float, default=20.0, help="bound per phase")
     parser.add_argument(
         "--rates", type=lambda text: [float(r) for r in text.split(",") if r],
         default=[50.0, 100.0, 200.0, 300.0], help="offered rates in req/s, comma-separated",

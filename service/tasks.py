@@ -69,10 +69,18 @@ class Reaper(bootsteps.StartStopStep):
             self.tref.cancel()
 
 
-def create_celery(settings: Settings) -> Celery:
-    """A Celery application configured from ``settings`` (used by the API to publish too)."""
+def create_celery(settings: Settings, *, publisher: bool = False) -> Celery:
+    """A Celery application configured from ``settings``.
+
+    ``publisher``: the API's application, which only publishes. Its connection attempts
+    give up after one quick retry (0.3 s instead of kombu's default of about 6 s), so that
+    a submission never hangs on a broker that is down: the job is stored, and the reaper
+    publishes it once the broker is back.
+    """
     app = Celery("armopt", broker=settings.broker_url, set_as_current=False)
-    transport_options: dict[str, Any] = {}
+    transport_options: dict[str, Any] = (
+        {"max_retries": 1, "interval_start": 0.2, "interval_step": 0.2} if publisher else {}
+    )
     if settings.broker_url.startswith(("redis://", "rediss://")):
         # Unacked messages return after this long; the reaper usually re-queues sooner.
         transport_options["visibility_timeout"] = int(2 * settings.time_limit)

@@ -46,7 +46,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         dependencies=[Depends(access)],
     )
     app.state.settings = settings
-    app.state.celery = create_celery(settings)
+    app.state.celery = create_celery(settings, publisher=True)
     install_error_handlers(app)
     app.include_router(health.router)
     app.include_router(metrics.router)

@@ -41,11 +41,12 @@ FAST_SPEC: dict[str, Any] = {
     "solver": {"order_max": 6, "intervals": 20},
 }
 
-#: A solve of about 20 s, to cancel mid-way.
+#: A solve of about 7 s here (order and intervals at the spec limits), to cancel mid-way or
+#: to run past a time limit of 1-2 s.
 SLOW_SPEC: dict[str, Any] = {
     **FAST_SPEC,
     "cost": {"type": "msd", "m": 3},
-    "solver": {"order_max": 40, "intervals": 200},
+    "solver": {"order_max": 80, "intervals": 400},
 }
 
 #: A solve of a few seconds, to kill its worker mid-way and still see it re-run quickly.

@@ -79,4 +79,8 @@ class TcpProxy:
     def close(self) -> None:
         """Stop listening and drop every connection."""
         self.cut()
+        try:  # wakes the accepting thread; close() alone does not
+            self._listener.shutdown(socket.SHUT_RDWR)
+        except OSError:
+            pass
         self._listener.close()

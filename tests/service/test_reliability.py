@@ -227,8 +227,10 @@ def _wait_for(
 
 def test_an_unreachable_broker_leaves_the_job_to_the_reaper(scratch_settings: Settings) -> None:
     client = _client(scratch_settings, broker_url="redis://127.0.0.1:9/0")
+    started = time.monotonic()
     response = client.post("/v1/jobs", json={**FAST_SPEC, "label": "broker down"})
     assert response.status_code == 202, response.text
+    assert time.monotonic() - started < 2, "a submission does not hang on a broker that is down"
     job_id = response.json()["id"]
     with session_scope(scratch_settings.database_url) as session:
         job = session.get(Job, job_id)

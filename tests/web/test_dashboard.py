@@ -156,8 +156,7 @@ def test_422_is_shown_next_to_the_field(page: Any, live_server: LiveServer) -> N
 def test_jobs_list_updates_live_and_cancel(page: Any, live_server: LiveServer) -> None:
     page.goto("/")
     page.wait_for_selector("#view-jobs:not([hidden])")
-    slow = {**SLOW_SPEC, "solver": {"order_max": 80, "intervals": 400}}  # ~15 s
-    job = live_server.submit(unique(slow, label="slow", fresh=True))
+    job = live_server.submit(unique(SLOW_SPEC, label="slow", fresh=True))
     row = page.locator(f"tr[data-id='{job['id']}']")
     row.wait_for(timeout=10_000)  # appears without a reload
     page.wait_for_selector(f"tr[data-id='{job['id']}'][data-state='running'] progress", timeout=60_000)
