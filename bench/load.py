@@ -12,7 +12,8 @@
    ``--seconds`` per phase: p50/p95/p99 latency per kind and the error count (any non-2xx
    answer or transport error). Unpaced, latency is set by the queue (Little's law:
    clients / throughput), not by the service time; the latency target is read at the
-   offered rates.
+   offered rates. ``--solving N`` keeps N worker processes solving the submitted jobs
+   during these phases (on 2 cores, the API then shares the machine with the solver).
 """
 
 from __future__ import annotations
@@ -204,6 +205,10 @@ def main() -> None:
     )
     parser.add_argument("--jobs", type=int, default=16, help="solves per throughput run")
     parser.add_argument("--api-workers", type=int, default=2, help="ARMOPT_API_WORKERS")
+    parser.add_argument(
+        "--solving", type=int, default=0,
+        help="worker processes solving the submitted jobs during the API load (default none)",
+    )
     parser.add_argument("--skip-throughput", action="store_true")
     args = parser.parse_args()
 
@@ -231,10 +236,17 @@ def main() -> None:
             seed = client.post("/v1/jobs", json={**FAST_SPEC, "label": "seed"}).json()["id"]
             wait_all(client, [seed], 120)
             w.stop()
-        print(f"API load ({args.api_workers} API processes; no worker running: "
-              "submissions queue up):")
+        solving = (f"{args.solving} worker process(es) solving the submissions meanwhile"
+                   if args.solving else "no worker running: submissions queue up")
+        print(f"API load ({args.api_workers} API processes; {solving}):")
+        busy = worker(env, TMP / "solving.log", concurrency=args.solving) if args.solving else None
+        try:
+            results = asyncio.run(phases(base, args, seed))
+        finally:
+            if busy is not None:
+                busy.stop()
         met = []
-        for rate, phase in asyncio.run(phases(base, args, seed)):
+        for rate, phase in results:
             report(phase, args.clients, rate)
             if rate is not None and not phase.errors and pct(
                 [1000 * v for v in phase.latencies["submit"]], 99
