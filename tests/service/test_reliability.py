@@ -62,6 +62,20 @@ def test_hard_limits_are_422_naming_the_limit(
     assert limit in errors[field], errors
 
 
+def test_sweep_size_limit_is_422_naming_the_limit(scratch_settings: Settings) -> None:
+    client = _client(scratch_settings)
+    durations = [round(0.5 + 0.05 * i, 2) for i in range(21)]
+    response = client.post("/v1/sweeps", json={
+        "base": {**FAST_SPEC, "label": "too big"},
+        "parameters": [{"path": "duration", "values": durations},
+                       {"path": "solver.order_max", "values": list(range(5, 25))}],
+    })
+    assert response.status_code == 422, response.text
+    assert response.headers["content-type"] == PROBLEM
+    assert response.json()["detail"] == "the grid has 420 points; at most 400 are allowed"
+    assert client.get("/v1/jobs").json()["items"] == [], "no job of a refused sweep"
+
+
 def test_body_size_limit_is_413(stack: Stack) -> None:
     big = {**FAST_SPEC, "label": "x" * (stack.settings.max_body_bytes + 10)}
     response = stack.client.post("/v1/jobs", json=big)
