@@ -94,6 +94,10 @@ def test_api_and_worker_write_json_lines_with_the_job_id(
     worker_entries = _entries(tmp_path / "worker.log")
     about_job = [e for e in worker_entries if e["job_id"] == job_id]
     assert any(e["message"].startswith(f"job {job_id}: attempt 1") for e in about_job)
-    assert any(e["logger"] == "celery.app.trace" and "succeeded" in e["message"]
-               for e in worker_entries), "Celery's own lines are JSON too"
+    # Celery's own lines are JSON too (those logged before the job ended: the worker is
+    # killed as soon as it has succeeded, maybe before Celery logs that).
+    assert any(e["logger"] == "celery.apps.worker" and e["message"].endswith(" ready.")
+               for e in worker_entries)
+    assert any(e["logger"] == "celery.worker.strategy" and "received" in e["message"]
+               for e in worker_entries)
     assert all(e["level"] in ("debug", "info", "warning", "error") for e in worker_entries)
