@@ -8,6 +8,9 @@ Every test runs on each available backend:
   database ``armopt_test_<random>`` and Redis key prefix, and deletes them at the end. If the variables are
   set but a server does not answer, the session stops with an error: no silent skip.
 
+The database-outage tests of ``test_reliability.py`` need a server to lose (a TCP proxy in
+front of PostgreSQL) and run on the production backend only.
+
 Workers are ``python -m service worker`` subprocesses (never eager mode), killed at teardown.
 """
 
@@ -227,7 +230,8 @@ def drop_database(url: str) -> None:
     admin.dispose()
 
 
-def _backends() -> list[str]:
+def backends() -> list[str]:
+    """The backends of this run: always ``embedded``, ``production`` when configured."""
     database = os.environ.get("ARMOPT_TEST_DATABASE_URL")
     broker = os.environ.get("ARMOPT_TEST_BROKER_URL")
     if bool(database) != bool(broker):
@@ -257,7 +261,7 @@ def make_settings(backend: Backend, tmp: Path, **overrides: Any) -> Settings:
     )
 
 
-@pytest.fixture(scope="session", params=_backends())
+@pytest.fixture(scope="session", params=backends())
 def stack(
     request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
 ) -> Iterator[Stack]:

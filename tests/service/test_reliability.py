@@ -7,6 +7,7 @@ import copy
 import time
 from collections.abc import Iterator
 from datetime import timedelta
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -19,11 +20,12 @@ import solver
 from service import jobs, tasks
 from service.api import create_app
 from service.config import Settings
-from service.db import session_scope
+from service.db import migrate, session_scope
 from service.models import Job, utcnow
 from solver.spec import ProblemSpec
 from tests.service.conftest import (
-    FAST_SPEC, MEDIUM_SPEC, SLOW_SPEC, TERMINAL, Stack, Worker, settings_env,
+    FAST_SPEC, MEDIUM_SPEC, SLOW_SPEC, TERMINAL, Stack, Worker, backends, make_backend,
+    make_settings, settings_env,
 )
 from tests.service.tcp_proxy import TcpProxy
 
@@ -149,11 +151,27 @@ def test_database_unreachable_is_503_with_retry_after(scratch_settings: Settings
 
 
 @pytest.fixture()
-def database_proxy(scratch_settings: Settings) -> Iterator[tuple[TcpProxy, str]]:
-    """A cuttable TCP proxy to the scratch database's server, and the URL through it."""
-    url = make_url(scratch_settings.database_url)
-    if url.get_backend_name() != "postgresql":
-        pytest.skip("a database server to lose: the production backend (PostgreSQL) only")
+def postgres_settings(tmp_path: Path) -> Iterator[Settings]:
+    """Settings on a migrated scratch database of the PostgreSQL server (a server to lose).
+
+    Only the production backend has one: ``.ci/run`` sets ``ARMOPT_TEST_DATABASE_URL``, so CI
+    always runs these tests; a local run on the embedded backend alone skips them.
+    """
+    if "production" not in backends():
+        pytest.skip("needs PostgreSQL: set ARMOPT_TEST_DATABASE_URL and ARMOPT_TEST_BROKER_URL")
+    backend = make_backend("production", tmp_path)
+    try:
+        settings = make_settings(backend, tmp_path)
+        migrate(settings.database_url)
+        yield settings
+    finally:
+        backend.close()
+
+
+@pytest.fixture()
+def database_proxy(postgres_settings: Settings) -> Iterator[tuple[TcpProxy, str]]:
+    """A cuttable TCP proxy to the PostgreSQL server, and the database URL through it."""
+    url = make_url(postgres_settings.database_url)
     proxy = TcpProxy(url.host or "127.0.0.1", url.port or 5432)
     try:
         yield proxy, url.set(host="127.0.0.1", port=proxy.port).render_as_string(False)
@@ -169,10 +187,10 @@ def _assert_database_down(response: Any, settings: Settings) -> None:
 
 
 def test_api_recovers_by_itself_when_the_database_comes_back(
-    scratch_settings: Settings, database_proxy: tuple[TcpProxy, str]
+    postgres_settings: Settings, database_proxy: tuple[TcpProxy, str]
 ) -> None:
     proxy, url = database_proxy
-    client = _client(scratch_settings, database_url=url)
+    client = _client(postgres_settings, database_url=url)
     before = client.post("/v1/jobs", json={**FAST_SPEC, "label": "before the outage"})
     assert before.status_code == 202, before.text
     job_id = before.json()["id"]
@@ -183,7 +201,7 @@ def test_api_recovers_by_itself_when_the_database_comes_back(
         ("POST", "/v1/jobs", {**FAST_SPEC, "label": "during the outage"}),
         ("GET", "/v1/jobs", None),
     ):
-        _assert_database_down(client.request(method, path, json=body), scratch_settings)
+        _assert_database_down(client.request(method, path, json=body), postgres_settings)
     ready = client.get("/readyz")
     assert ready.status_code == 503
     assert ready.json()["checks"]["database"].startswith("error")
@@ -200,14 +218,14 @@ def test_api_recovers_by_itself_when_the_database_comes_back(
 
 
 def test_a_solve_survives_a_database_outage_in_its_worker(
-    scratch_settings: Settings, database_proxy: tuple[TcpProxy, str], tmp_path: Any
+    postgres_settings: Settings, database_proxy: tuple[TcpProxy, str], tmp_path: Path
 ) -> None:
     proxy, url = database_proxy
-    through_proxy = scratch_settings.model_copy(update={"database_url": url})
+    through_proxy = postgres_settings.model_copy(update={"database_url": url})
     log = tmp_path / "worker.log"
     worker = Worker.start(settings_env(through_proxy), log)
     try:
-        client = _client(scratch_settings)  # the API keeps its own path to the database
+        client = _client(postgres_settings)  # the API keeps its own path to the database
         job_id = client.post(
             "/v1/jobs", json={**MEDIUM_SPEC, "label": "outage mid-solve", "fresh": True}
         ).json()["id"]
