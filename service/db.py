@@ -34,6 +34,7 @@ MIGRATIONS_DIR = ROOT / "migrations"
 #: many requests at once per process, so that a request never waits for a connection and none
 #: is opened and closed per request (a new PostgreSQL connection costs a server process).
 POOL_SIZE = 16
+_POOL: dict[str, Any] = {"pool_size": POOL_SIZE, "max_overflow": 4}
 
 #: The errors of a database that is unreachable or busy (not of a bad statement): the API
 #: answers them with 503, a worker retries the write.
@@ -66,12 +67,12 @@ def _create_engine(url: str) -> Engine:
     if parsed.get_backend_name() == "sqlite":
         if parsed.database and parsed.database != ":memory:":
             Path(parsed.database).parent.mkdir(parents=True, exist_ok=True)
-        engine = create_engine(
-            url, connect_args={"timeout": 30}, pool_size=POOL_SIZE, max_overflow=4
-        )
+        pool = {} if parsed.database in (None, "", ":memory:") else _POOL  # one connection
+        engine = create_engine(url, connect_args={"timeout": 30}, **pool)
         _configure_sqlite(engine)
         return engine
-    return create_engine(url, pool_pre_ping=True, pool_size=POOL_SIZE, max_overflow=4)
+    connect = {"connect_timeout": 5} if parsed.get_backend_name() == "postgresql" else {}
+    return create_engine(url, pool_pre_ping=True, connect_args=connect, **_POOL)
 
 
 def _entry(url: str) -> tuple[Engine, sessionmaker[Session]]:

@@ -430,13 +430,14 @@ def finite(value: Any) -> Any:
     return value
 
 
-def reap(session: Session, settings: Settings) -> list[str]:
+def reap(session: Session, settings: Settings, *, settle_running: bool = True) -> list[str]:
     """Settle the jobs whose worker was lost; return the ids to (re-)enqueue.
 
     A running job without a heartbeat for ``heartbeat_timeout`` lost its worker. It is
     cancelled if a cancel was requested, failed if it ran past the hard time limit or has
-    used ``max_attempts`` runs, and re-queued otherwise. Queued jobs that were never
-    published (the broker was down at submission) are returned too.
+    used ``max_attempts`` runs, and re-queued otherwise (not if ``settle_running`` is false:
+    right after a database outage, when every heartbeat looks stale). Queued jobs that were
+    never published (the broker was down at submission) are returned too.
     """
     now = utcnow()
     requeue = list(session.scalars(
@@ -446,6 +447,8 @@ def reap(session: Session, settings: Settings) -> list[str]:
             Job.created_at < now - timedelta(seconds=settings.heartbeat_timeout),
         )
     ).all())
+    if not settle_running:
+        return requeue
     stale = session.execute(
         select(Job.id, Job.claim_token, Job.attempts, Job.cancel_requested, Job.started_at)
         .where(

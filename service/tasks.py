@@ -16,6 +16,7 @@ process before the solver is imported.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -57,12 +58,20 @@ class Reaper(bootsteps.StartStopStep):
     def __init__(self, worker: Any, **kwargs: Any) -> None:
         super().__init__(worker, **kwargs)
         self.tref: Any = None
+        self.database_failed_at = -math.inf
 
     def start(self, worker: Any) -> None:
         settings = get_settings()
         self.tref = worker.timer.call_repeatedly(
-            settings.reap_interval, reap_once, (worker.app, settings), priority=10
+            settings.reap_interval, self.sweep, (worker.app, settings), priority=10
         )
+
+    def sweep(self, app: Celery, settings: Settings) -> None:
+        """One sweep; running jobs are left alone for ``heartbeat_timeout`` s after the
+        database was unreachable, so that their heartbeats, missed meanwhile, resume first."""
+        settle = time.monotonic() - self.database_failed_at > settings.heartbeat_timeout
+        if not reap_once(app, settings, settle_running=settle):
+            self.database_failed_at = time.monotonic()
 
     def stop(self, worker: Any) -> None:
         if self.tref is not None:
@@ -73,14 +82,18 @@ def create_celery(settings: Settings, *, publisher: bool = False) -> Celery:
     """A Celery application configured from ``settings``.
 
     ``publisher``: the API's application, which only publishes. Its connection attempts
-    give up after one quick retry (0.3 s instead of kombu's default of about 6 s), so that
-    a submission never hangs on a broker that is down: the job is stored, and the reaper
-    publishes it once the broker is back.
+    give up after one quick retry (0.3 s instead of kombu's default of about 6 s; with Redis,
+    after a 2 s connect timeout if the server does not answer at all), so that a submission
+    never hangs on a broker that is down: the job is stored, and the reaper publishes it
+    once the broker is back.
     """
     app = Celery("armopt", broker=settings.broker_url, set_as_current=False)
     transport_options: dict[str, Any] = (
         {"max_retries": 1, "interval_start": 0.2, "interval_step": 0.2} if publisher else {}
     )
+    if publisher and settings.broker_url.startswith(("redis://", "rediss://")):
+        # A Redis that does not answer at all (no refusal either) must not hold a request.
+        transport_options.update(socket_connect_timeout=2, socket_timeout=5)
     if settings.broker_url.startswith(("redis://", "rediss://")):
         # Unacked messages return after this long; the reaper usually re-queues sooner.
         transport_options["visibility_timeout"] = int(2 * settings.time_limit)
@@ -134,8 +147,9 @@ def broker_queue_length(app: Celery, settings: Settings) -> int | None:
 def _publish(app: Celery, settings: Settings, job_id: str) -> bool:
     try:
         app.send_task(TASK_NAME, args=[job_id], queue=settings.queue, retry=False)
-    except Exception:  # noqa: BLE001 - any broker failure leaves the job for the reaper
-        log.exception("could not enqueue job %s; the reaper will retry", job_id)
+    except Exception as exc:  # noqa: BLE001 - any broker failure leaves the job for the reaper
+        log.warning("could not enqueue job %s (%s); the reaper will retry", job_id,
+                    logs.first_line(exc), extra={"job_id": job_id})
         return False
     return True
 
@@ -161,24 +175,33 @@ def enqueue_submitted(app: Celery, settings: Settings, job_id: str) -> bool:
     """
     if _publish(app, settings, job_id):
         return True
-    with session_scope(settings.database_url) as session:
-        jobs.mark_unpublished(session, job_id)
+    try:
+        with session_scope(settings.database_url) as session:
+            jobs.mark_unpublished(session, job_id)
+    except UNAVAILABLE as exc:  # the job is stored: the lost-message sweep will find it
+        log.warning("job %s: could not record the failed publication (%s)", job_id,
+                    logs.first_line(exc), extra={"job_id": job_id})
     return False
 
 
-def reap_once(app: Celery, settings: Settings) -> None:
-    """One reaper sweep: settle lost jobs and publish those to run (again)."""
+def reap_once(app: Celery, settings: Settings, *, settle_running: bool = True) -> bool:
+    """One reaper sweep: settle lost jobs and publish those to run (again).
+
+    Returns ``False`` if the database was unreachable (the next sweep tries again).
+    """
     try:
         with session_scope(settings.database_url) as session:
-            job_ids = jobs.reap(session, settings)
+            job_ids = jobs.reap(session, settings, settle_running=settle_running)
         for job_id in job_ids:
             log.warning("re-enqueueing job %s", job_id, extra={"job_id": job_id})
             enqueue(app, settings, job_id)
         republish_lost(app, settings)
-    except UNAVAILABLE as exc:  # the next sweep tries again
+    except UNAVAILABLE as exc:
         log.warning("reaper sweep failed: %s", logs.first_line(exc))
+        return False
     except Exception:  # noqa: BLE001 - a failed sweep must not stop the worker
         log.exception("reaper sweep failed")
+    return True
 
 
 def republish_lost(app: Celery, settings: Settings) -> list[str]:
@@ -286,7 +309,7 @@ def _run_claimed(settings: Settings, claim: jobs.Claim, worker: str) -> jobs.Job
             should_stop=monitor.should_stop,
             cache_dir=settings.cache_dir,
         )
-        monitor.close()
+        # The monitor keeps beating while the result is stored (retried through an outage).
         return _store(settings, lambda session: jobs.finish(session, claim, document))
     except UNAVAILABLE:
         raise  # the database stayed away: the job is left to the reaper

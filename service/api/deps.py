@@ -1,4 +1,8 @@
-"""Dependencies of the route handlers: the settings and the Celery app of the application."""
+"""Dependencies of the route handlers: the settings and the Celery app of the application.
+
+Both are ``async``: they only read ``app.state``, so they run on the event loop instead of
+taking a slot of the thread pool.
+"""
 
 from __future__ import annotations
 
@@ -12,11 +16,11 @@ from service.config import Settings
 __all__ = ["SettingsDep", "CeleryDep"]
 
 
-def _settings(request: Request) -> Settings:
+async def _settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def _celery(request: Request) -> Celery:
+async def _celery(request: Request) -> Celery:
     return request.app.state.celery
 
 

@@ -105,6 +105,9 @@ def test_the_reaper_settles_jobs_of_lost_workers(
         assert jobs.reap(session, scratch_settings) == [], "a fresh heartbeat is left alone"
     _age_heartbeat(scratch_settings, job_id, scratch_settings.heartbeat_timeout + 1)
     with session_scope(url) as session:
+        assert jobs.reap(session, scratch_settings, settle_running=False) == []
+        assert session.get(Job, job_id).state == "running", "left alone after an outage"
+    with session_scope(url) as session:
         requeued = jobs.reap(session, scratch_settings)
     assert requeued == ([job_id] if state == "queued" else [])
     job = _job(scratch_settings, job_id)

@@ -72,6 +72,9 @@ def test_api_and_worker_write_json_lines_with_the_job_id(
                 except httpx.TransportError:
                     assert time.monotonic() < deadline and api.poll() is None, api_log.read_text()
                     time.sleep(0.2)
+            while api_log.read_text().count("Started server process") < 2:  # both processes
+                assert time.monotonic() < deadline, api_log.read_text()
+                time.sleep(0.1)
             job_id = client.post("/v1/jobs", json={**FAST_SPEC, "label": "json logs"}).json()["id"]
             while client.get(f"/v1/jobs/{job_id}").json()["state"] != "succeeded":
                 assert time.monotonic() < deadline, (tmp_path / "worker.log").read_text()[-3000:]

@@ -231,11 +231,14 @@ def test_a_solve_survives_a_database_outage_in_its_worker(
         ).json()["id"]
         _wait_for(client, job_id, ("running",))
         proxy.cut()
-        # The solve ends during the outage: its worker keeps retrying to store it.
+        # The solve ends during the outage: its worker keeps retrying to store it, for longer
+        # than the heartbeat timeout, so that every heartbeat looks stale when the database
+        # is back (the worker's own reaper must not re-queue the job then).
         deadline = time.monotonic() + 60
         while b"database unavailable" not in log.read_bytes():
             assert time.monotonic() < deadline, log.read_text()[-3000:]
             time.sleep(0.05)
+        time.sleep(postgres_settings.heartbeat_timeout + 1)
         proxy.restore()
         job = _wait_for(client, job_id, TERMINAL)
         assert job["state"] == "succeeded", job
