@@ -101,16 +101,21 @@ class Phase:
 
 async def load(
     clients: list[httpx.AsyncClient], total: int, seconds: float, seed_job: str,
-    rate: float | None,
+    rate: float | None, seed: int = 0,
 ) -> Phase:
-    """Drive the API with ``clients``, paced at ``rate`` requests/s in all (``None``: unpaced)."""
+    """Drive the API with ``clients``, paced at ``rate`` requests/s in all (``None``: unpaced).
+
+    Paced, a request's latency counts from the time it was due, so that a client that falls
+    behind its schedule (the service was slow) is charged the wait (no coordinated omission).
+    ``seed`` varies the random choices between phases.
+    """
     phase = Phase()
     known = [seed_job]
     issued = 0
     t0 = time.monotonic()
     deadline = t0 + seconds
 
-    async def one(client: httpx.AsyncClient, rng: random.Random) -> None:
+    async def one(client: httpx.AsyncClient, rng: random.Random, due: float) -> None:
         roll = rng.random()
         if roll < 0.3:
             kind = "submit"
@@ -124,10 +129,10 @@ async def load(
         else:
             kind = "search"
             request = client.post("/v1/search", json={"job_id": seed_job, "k": 5})
-        start = time.perf_counter()
+        start = min(due, time.monotonic())
         try:
             response = await request
-            elapsed = time.perf_counter() - start
+            elapsed = time.monotonic() - start
             if response.status_code >= 300:
                 key = f"{kind} {response.status_code}"
                 phase.errors[key] = phase.errors.get(key, 0) + 1
@@ -141,7 +146,7 @@ async def load(
 
     async def client_loop(index: int) -> None:
         nonlocal issued
-        rng = random.Random(index)
+        rng = random.Random(1000 * seed + index)
         due = time.monotonic()
         while True:
             if rate is not None:  # Poisson arrivals, len(clients) / rate s apart on average
@@ -152,7 +157,7 @@ async def load(
             if issued >= total or time.monotonic() >= deadline:
                 return
             issued += 1
-            await one(clients[index], rng)
+            await one(clients[index], rng, due if rate is not None else time.monotonic())
 
     await asyncio.gather(*(client_loop(i) for i in range(len(clients))))
     phase.wall = time.monotonic() - t0
@@ -177,8 +182,8 @@ async def phases(
         # requests in ~250 ms).
         await load(clients, 10 * args.clients, 5.0, seed, None)
         return [
-            (rate, await load(clients, args.requests, args.seconds, seed, rate))
-            for rate in [*args.rates, None]
+            (rate, await load(clients, args.requests, args.seconds, seed, rate, phase + 1))
+            for phase, rate in enumerate([*args.rates, None])
         ]
 
 
