@@ -15,6 +15,7 @@ process before the solver is imported.
 
 from __future__ import annotations
 
+import contextvars
 import logging
 import math
 import threading
@@ -131,6 +132,23 @@ def _structured_logs(logger: logging.Logger | None = None, **_: Any) -> None:
     logs.configure(settings.log_level, settings.log_format)
     for handler in logger.handlers if logger is not None else ():
         logs.attach(handler, settings.log_format)
+
+
+_job_contexts: dict[str, contextvars.Token[str | None]] = {}
+
+
+@signals.task_prerun.connect
+def _enter_job(task_id: str, task: Any, args: Any = None, **_: Any) -> None:
+    """Celery's own lines about a solve task (its "succeeded" line) carry the job id too."""
+    if task.name == TASK_NAME and args:
+        _job_contexts[task_id] = logs.job_id.set(str(args[0]))
+
+
+@signals.task_postrun.connect
+def _leave_job(task_id: str, **_: Any) -> None:
+    token = _job_contexts.pop(task_id, None)
+    if token is not None:
+        logs.job_id.reset(token)
 
 
 def broker_queue_length(app: Celery, settings: Settings) -> int | None:

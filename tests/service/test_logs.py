@@ -76,8 +76,11 @@ def test_api_and_worker_write_json_lines_with_the_job_id(
                 assert time.monotonic() < deadline, api_log.read_text()
                 time.sleep(0.1)
             job_id = client.post("/v1/jobs", json={**FAST_SPEC, "label": "json logs"}).json()["id"]
-            while client.get(f"/v1/jobs/{job_id}").json()["state"] != "succeeded":
-                assert time.monotonic() < deadline, (tmp_path / "worker.log").read_text()[-3000:]
+            # Celery logs "succeeded" just after the job is stored: wait for that line too.
+            worker_log = tmp_path / "worker.log"
+            while (client.get(f"/v1/jobs/{job_id}").json()["state"] != "succeeded"
+                   or "celery.app.trace" not in worker_log.read_text()):
+                assert time.monotonic() < deadline, worker_log.read_text()[-3000:]
                 time.sleep(0.1)
     finally:
         if worker is not None:
@@ -97,10 +100,9 @@ def test_api_and_worker_write_json_lines_with_the_job_id(
     worker_entries = _entries(tmp_path / "worker.log")
     about_job = [e for e in worker_entries if e["job_id"] == job_id]
     assert any(e["message"].startswith(f"job {job_id}: attempt 1") for e in about_job)
-    # Celery's own lines are JSON too (those logged before the job ended: the worker is
-    # killed as soon as it has succeeded, maybe before Celery logs that).
+    # Celery's own lines are JSON too; its line about the solve task names the job.
     assert any(e["logger"] == "celery.apps.worker" and e["message"].endswith(" ready.")
                for e in worker_entries)
-    assert any(e["logger"] == "celery.worker.strategy" and "received" in e["message"]
-               for e in worker_entries)
+    assert any(e["logger"] == "celery.app.trace" and "succeeded" in e["message"]
+               for e in about_job)
     assert all(e["level"] in ("debug", "info", "warning", "error") for e in worker_entries)
