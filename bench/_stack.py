@@ -15,6 +15,9 @@ import sys
 import tempfile
 import time
 import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -181,3 +184,36 @@ def wait_all(
         if time.monotonic() > deadline:
             return jobs
         time.sleep(interval)
+
+
+@dataclass
+class ServiceStack:
+    """A migrated private database, a private Redis and the API, as :func:`service_stack` made."""
+
+    database: PrivateDatabase
+    redis: PrivateRedis
+    env: dict[str, str]
+    base: str
+
+
+@contextmanager
+def service_stack(log_dir: Path, **settings: Any) -> Iterator[ServiceStack]:
+    """Create a private database and Redis, migrate, start the API with ``settings``
+    (its log in ``log_dir/api.log``); stop and drop everything at exit."""
+    from service.db import migrate
+
+    database = PrivateDatabase()
+    redis = PrivateRedis()
+    server = None
+    try:
+        redis.start()
+        migrate(database.url)
+        env = environment(database_url=database.url, broker_url=redis.url, **settings)
+        port = free_port()
+        server = api(env, log_dir / "api.log", port)
+        yield ServiceStack(database, redis, env, f"http://127.0.0.1:{port}")
+    finally:
+        if server is not None:
+            server.stop()
+        redis.close()
+        database.close()

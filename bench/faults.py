@@ -19,10 +19,7 @@ from typing import Any
 import httpx
 from sqlalchemy.engine import make_url
 
-from _stack import (
-    FAST_SPEC, SLOW_SPEC, PrivateDatabase, PrivateRedis, environment,
-    free_port, wait_all, worker,
-)
+from _stack import FAST_SPEC, SLOW_SPEC, PrivateRedis, service_stack, wait_all, worker
 from tests.service.tcp_proxy import TcpProxy  # _stack puts the repository root on the path
 
 TMP = Path(tempfile.mkdtemp(prefix="armopt-faults-"))
@@ -138,28 +135,12 @@ def drill_time_limit(client: httpx.Client, env: dict[str, str]) -> None:
 
 
 def main() -> None:
-    database = PrivateDatabase()
-    redis = PrivateRedis()
-    redis.start()
-    api_process = None
-    try:
-        from service.db import migrate
-        from _stack import api
-
-        migrate(database.url)
-        env = environment(database_url=database.url, broker_url=redis.url, **SETTINGS)
-        port = free_port()
-        api_process = api(env, TMP / "api.log", port)
-        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30) as client:
-            drill_kill(client, env)
-            drill_redis(client, env, redis)
-            drill_database(env, database.url, redis.url)
-            drill_time_limit(client, env)
-    finally:
-        if api_process is not None:
-            api_process.stop()
-        redis.close()
-        database.close()
+    with service_stack(TMP, **SETTINGS) as stack, \
+            httpx.Client(base_url=stack.base, timeout=30) as client:
+        drill_kill(client, stack.env)
+        drill_redis(client, stack.env, stack.redis)
+        drill_database(stack.env, stack.database.url, stack.redis.url)
+        drill_time_limit(client, stack.env)
     print(f"logs: {TMP}")
 
 

@@ -31,10 +31,7 @@ from pathlib import Path
 
 import httpx
 
-from _stack import (
-    FAST_SPEC, MEDIUM_SPEC, PrivateDatabase, PrivateRedis, api, environment, free_port,
-    wait_all, worker,
-)
+from _stack import FAST_SPEC, MEDIUM_SPEC, service_stack, wait_all, worker
 
 TMP = Path(tempfile.mkdtemp(prefix="armopt-load-"))
 
@@ -217,19 +214,9 @@ def main() -> None:
     parser.add_argument("--skip-throughput", action="store_true")
     args = parser.parse_args()
 
-    database = PrivateDatabase()
-    redis = PrivateRedis()
-    redis.start()
-    server = None
-    try:
-        from service.db import migrate
-
-        migrate(database.url)
-        env = environment(database_url=database.url, broker_url=redis.url, web_dir="",
-                          cache_dir=str(TMP / "cache"), api_workers=args.api_workers)
-        port = free_port()
-        server = api(env, TMP / "api.log", port)
-        base = f"http://127.0.0.1:{port}"
+    with service_stack(TMP, web_dir="", cache_dir=str(TMP / "cache"),
+                       api_workers=args.api_workers) as stack:
+        env, base = stack.env, stack.base
         with httpx.Client(base_url=base, timeout=30) as client:
             if not args.skip_throughput:
                 print("solver throughput (PostgreSQL + Redis):")
@@ -259,11 +246,6 @@ def main() -> None:
                 met.append(f"{rate:g}")
         print(f"  submit p99 < {TARGET_MS:g} ms with zero errors at offered rates (req/s): "
               f"{', '.join(met) or 'none'}")
-    finally:
-        if server is not None:
-            server.stop()
-        redis.close()
-        database.close()
     print(f"logs: {TMP}")
 
 
