@@ -4,8 +4,8 @@ Two registries map the spec's ``type`` strings to their definitions:
 
 - :data:`MODELS` (``planar2``, ``arm4``, ``path``): number of coordinates, hand position
   (symbolic and numeric), and the energies used by the geodesic cost;
-- :data:`COSTS` (``msd``, ``path_jerk``, ``mctc``, ``geodesic``): the models a cost
-  applies to, its order ``m`` and the builder of ``F``.
+- :data:`COSTS` (``msd``, ``path_jerk``, ``mctc``, ``geodesic``, ``sum``): the models a
+  cost applies to, its order ``m``, the builder of ``F`` and its title.
 
 :func:`build_lagrangian` combines one of each into a :class:`Lagrangian`. ``F`` is a SymPy
 expression in the symbols of a :class:`~solver.problem.JetSymbols`; time derivatives of the
@@ -133,9 +133,29 @@ def _geodesic(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
     return F
 
 
+def _sum(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
+    for k, term in enumerate(cost.terms):
+        _check_applies(model, term.cost, f"cost.terms[{k}].cost")
+    top = _order(cost)
+    if sum(t.weight for t in cost.terms if _order(t.cost) == top) == 0:
+        raise ValueError(
+            f"cost.terms: the terms of the highest order m = {top} have total weight 0, so F "
+            f"does not depend on q^({top}) and the Euler-Lagrange equations (eq. 2) have no "
+            f"order 2m; give one of them a weight > 0"
+        )
+    return sp.Add(
+        *[_weight(t.weight) * COSTS[t.cost.type].build(model, t.cost, jet) for t in cost.terms
+          if t.weight > 0]
+    )
+
+
+def _weight(w: float) -> sp.Expr:
+    return sp.Integer(int(w)) if float(w).is_integer() else sp.Float(w)
+
+
 @dataclass(frozen=True)
 class CostEntry:
-    """A performance index.
+    """A performance index: everything about it is registered here, once.
 
     Attributes
     ----------
@@ -145,19 +165,50 @@ class CostEntry:
         Highest derivative ``m`` in ``F``.
     build : callable ``(model_spec, cost_spec, jet) -> sympy.Expr``
         The Lagrangian in the jet symbols.
+    title : str
+        What the cost is, in a few words (the catalog and the dashboard show it).
     """
 
     models: frozenset[str]
     order: Callable[[Any], int]
     build: Callable[[Any, Any, JetSymbols], sp.Expr]
+    title: str = ""
+
+
+def _order(cost: Any) -> int:
+    return COSTS[cost.type].order(cost)
+
+
+def _check_applies(model: Any, cost: Any, field: str) -> None:
+    entry = COSTS.get(cost.type)
+    if entry is None:
+        raise ValueError(f"{field}: unknown cost type {cost.type!r}; known: {sorted(COSTS)}")
+    if model.type not in entry.models:
+        raise ValueError(
+            f"{field}: cost {cost.type!r} is not defined for model {model.type!r} "
+            f"(it applies to: {', '.join(sorted(entry.models))})"
+        )
 
 
 #: Costs by spec ``type``.
 COSTS: dict[str, CostEntry] = {
-    "msd": CostEntry(frozenset(MODELS), lambda c: c.m, _msd),
-    "path_jerk": CostEntry(frozenset({"path"}), lambda c: 3, _path_jerk),
-    "mctc": CostEntry(frozenset({"planar2"}), lambda c: 3, _mctc),
-    "geodesic": CostEntry(frozenset({"planar2", "arm4"}), lambda c: 1, _geodesic),
+    "msd": CostEntry(
+        frozenset(MODELS), lambda c: c.m, _msd, "mean-squared m-th derivative of the hand"
+    ),
+    "path_jerk": CostEntry(
+        frozenset({"path"}), lambda c: 3, _path_jerk, "squared hand jerk along a path"
+    ),
+    "mctc": CostEntry(
+        frozenset({"planar2"}), lambda c: 3, _mctc, "minimum commanded torque change"
+    ),
+    "geodesic": CostEntry(
+        frozenset({"planar2", "arm4"}), lambda c: 1, _geodesic,
+        "kinetic-energy geodesic plus weighted potential",
+    ),
+    "sum": CostEntry(
+        frozenset(MODELS), lambda c: max(_order(t.cost) for t in c.terms), _sum,
+        "weighted sum of costs",
+    ),
 }
 
 
@@ -195,7 +246,7 @@ def build_lagrangian(model: ModelSpec, cost: CostSpec) -> Lagrangian:
     ----------
     model : Planar2Spec, Arm4Spec or PathSpec
         Mechanical model.
-    cost : MsdSpec, PathJerkSpec, MctcSpec or GeodesicSpec
+    cost : MsdSpec, PathJerkSpec, MctcSpec, GeodesicSpec or SumSpec
         Performance index.
 
     Returns
@@ -219,18 +270,14 @@ def build_lagrangian(model: ModelSpec, cost: CostSpec) -> Lagrangian:
     - ``geodesic``: ``F = 1/2 q'^T M(q) q' + w V(q)`` (eq. 97 and eq. 103 as corrected:
       the potential inside the integral), ``m = 1``; arm4 (eqs 87, 102) or planar2
       (eq. 61 and the potential of the arm in the vertical plane).
+    - ``sum``: ``F = sum_k w_k F_k`` over the terms with ``w_k > 0``; ``m`` is the highest
+      order of the terms, whose total weight must be positive.
     """
     model_entry = MODELS.get(model.type)
-    cost_entry = COSTS.get(cost.type)
     if model_entry is None:
         raise ValueError(f"unknown model type {model.type!r}; known: {sorted(MODELS)}")
-    if cost_entry is None:
-        raise ValueError(f"unknown cost type {cost.type!r}; known: {sorted(COSTS)}")
-    if model.type not in cost_entry.models:
-        raise ValueError(
-            f"cost {cost.type!r} is not defined for model {model.type!r} "
-            f"(it applies to: {', '.join(sorted(cost_entry.models))})"
-        )
+    _check_applies(model, cost, "cost")
+    cost_entry = COSTS[cost.type]
     m = cost_entry.order(cost)
     jet = JetSymbols(model_entry.n, 2 * m)
     key = json.dumps(

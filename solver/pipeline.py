@@ -20,9 +20,11 @@ from .analysis import curvature, hand_path_coefficients, power_law, speed
 from .autodiff import NAMESPACE, TaylorDual
 from .costs import COSTS, MODELS, Lagrangian, build_lagrangian
 from .hybrid import Solution, solve
+from .legendre import check_legendre
 from .models import planar2
 from .problem import Boundary, Problem
 from .spec import EndpointSpec, ProblemSpec
+from .terms import term_values
 
 __all__ = ["build_problem", "validate_spec", "solve_spec", "result_json", "hand_kinematics"]
 
@@ -82,7 +84,8 @@ def _boundary(spec: ProblemSpec, n: int, m: int) -> Boundary:
 
 
 def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
-    """Cheap checks beyond the schema: model/cost pair, coordinates, reachable targets.
+    """Cheap checks beyond the schema: model/cost pair, coordinates, reachable targets, and
+    for costs the user assembles (``sum``) the Legendre condition (:func:`check_legendre`).
 
     Raises
     ------
@@ -102,8 +105,18 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
             f"cost: {spec.cost.type!r} is not defined for model {spec.model.type!r} "
             f"(it applies to: {', '.join(sorted(cost.models))})"
         )
-    _boundary(spec, MODELS[spec.model.type].n, cost.order(spec.cost))
+    boundary = _boundary(spec, MODELS[spec.model.type].n, cost.order(spec.cost))
+    if spec.cost.type in _USER_BUILT:
+        lag = _lagrangian(spec.model.model_dump_json(), spec.cost.model_dump_json())
+        check_legendre(
+            lag, boundary.start[0], boundary.end[0], spec.duration, _USER_BUILT[spec.cost.type]
+        )
     return spec
+
+
+#: Costs the user assembles, checked for the Legendre condition before solving: the spec
+#: field the message names.
+_USER_BUILT = {"sum": "cost"}
 
 
 @lru_cache(maxsize=64)
@@ -249,6 +262,10 @@ def result_json(spec: ProblemSpec, solution: Solution) -> dict[str, Any]:
     }
     if np.all(np.isfinite(jet[0])):
         result["analysis"] = _analysis(spec, solution, t, jet)
+        if spec.cost.type == "sum":
+            result["analysis"]["terms"] = term_values(
+                spec.model, spec.cost, solution.trajectory, T, spec.solver.intervals
+            )
     return result
 
 

@@ -42,6 +42,7 @@ LIMITS = {
     "duration": 100.0,
     "samples": 20001,
     "msd_m": 6,
+    "sum_terms": 8,
 }
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
@@ -153,8 +154,40 @@ class GeodesicSpec(_Strict):
     g: Annotated[float, Field(ge=0, le=100, allow_inf_nan=False)] = 9.81
 
 
-CostSpec = Annotated[
+TermCostSpec = Annotated[
     Union[MsdSpec, MctcSpec, PathJerkSpec, GeodesicSpec], Field(discriminator="type")
+]
+
+
+class TermSpec(_Strict):
+    """One term ``w_k F_k`` of a weighted sum of costs."""
+
+    weight: Annotated[
+        float, Field(ge=0.0, le=1e6, allow_inf_nan=False, description="w_k >= 0, dimensionless")
+    ]
+    cost: TermCostSpec
+
+
+class SumSpec(_Strict):
+    """Weighted sum of costs, ``F = sum_k w_k F_k`` (the integrand of eq. 1).
+
+    The order ``m`` is the highest order of the terms; the terms of that order must have a
+    positive total weight (their weighted Hessian in ``q^(m)`` must be positive definite),
+    lower-order terms are added as they are. Nested sums are not allowed (write one sum).
+    """
+
+    type: Literal["sum"]
+    terms: Annotated[list[TermSpec], Field(min_length=1, max_length=LIMITS["sum_terms"])]
+
+    @model_validator(mode="after")
+    def _some_weight(self) -> "SumSpec":
+        if not any(term.weight > 0 for term in self.terms):
+            raise ValueError("at least one term needs a weight > 0")
+        return self
+
+
+CostSpec = Annotated[
+    Union[MsdSpec, MctcSpec, PathJerkSpec, GeodesicSpec, SumSpec], Field(discriminator="type")
 ]
 
 
