@@ -157,6 +157,11 @@ class Dual:
         d = 1.0 / (1.0 + self.v * self.v)
         return self._chain(np.arctan(self.v), d, -2.0 * self.v * d * d)
 
+    def tanh(self) -> "Dual":
+        t = np.tanh(self.v)
+        d = 1.0 - t * t
+        return self._chain(t, d, -2.0 * t * d)
+
 
 # --- truncated time series with a tangent part ----------------------------------------
 
@@ -349,6 +354,13 @@ class TaylorDual:
         f0 = self._dual_value(np.arctan(a0), 1.0 / (1.0 + a0 * a0))
         return TaylorDual(self._integrate_product(f0, h))
 
+    def tanh(self) -> "TaylorDual":
+        """``tanh a = s (1 - e) / (1 + e)`` with ``e = exp(-2 s a)``, ``s = sign(a_0)``:
+        the exponential never overflows."""
+        s = np.where(self.c[0, 0] < 0, -1.0, 1.0)
+        e = (self * (-2.0 * s)).exp()
+        return (1.0 - e) / (e + 1.0) * s
+
 
 # --- the namespace a compiled Lagrangian runs in ---------------------------------------
 
@@ -372,11 +384,12 @@ NAMESPACE: dict[str, Any] = {
     "log": _dispatch("log", np.log),
     "sqrt": _dispatch("sqrt", np.sqrt),
     "atan": _dispatch("atan", np.arctan),
+    "tanh": _dispatch("tanh", np.tanh),
     "pi": math.pi,
     "E": math.e,
 }
 
-_SUPPORTED = {"sin", "cos", "tan", "exp", "log", "atan"}
+_SUPPORTED = {"sin", "cos", "tan", "exp", "log", "atan", "tanh"}
 
 
 def unsupported_functions(expr: Any) -> list[str]:

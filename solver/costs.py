@@ -22,18 +22,32 @@ movements by optimization of nonlinear performance indices. Biological Cyberneti
 from __future__ import annotations
 
 import json
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, get_args
 
 import numpy as np
 import sympy as sp
 
+from solver.expression import ExpressionError, canonical, parse
 from solver.models import arm4, paths, planar2
 from solver.problem import JetSymbols, total_derivative
-from solver.spec import CostSpec, ModelSpec
+from solver.spec import LIMITS, CostSpec, FreeSpec, MctcSpec, ModelSpec, Planar2Spec
+from solver.symbols import SymbolTable, expression_lagrangian
 
-__all__ = ["ModelEntry", "CostEntry", "MODELS", "COSTS", "Lagrangian", "build_lagrangian"]
+__all__ = [
+    "ModelEntry",
+    "CostEntry",
+    "MODELS",
+    "COSTS",
+    "Lagrangian",
+    "build_lagrangian",
+    "catalog",
+    "coordinate_count",
+    "expression_symbols",
+    "symbol_table",
+]
 
 
 @dataclass(frozen=True)
@@ -42,14 +56,14 @@ class ModelEntry:
 
     Attributes
     ----------
-    n : int
-        Number of generalized coordinates.
+    n : int or None
+        Number of generalized coordinates (None: the spec's ``coordinates``).
     dim : int
-        Dimension of the hand position (2 in the plane, 3 in space).
-    hand_expr : callable ``(spec, q) -> list of sympy.Expr``
+        Dimension of the hand position (2 in the plane, 3 in space, 0 without a hand).
+    hand_expr : callable ``(spec, q) -> list of sympy.Expr`` or None
         Symbolic hand position (length ``dim``) for coordinate expressions ``q``
         (length ``n``).
-    hand : callable ``(spec, q) -> ndarray``
+    hand : callable ``(spec, q) -> ndarray`` or None
         Numeric hand position, ``q`` of shape ``(n, K)`` -> shape ``(dim, K)``, metres.
     kinetic_energy_expr : callable ``(spec, q, dq) -> sympy.Expr`` or None
         ``1/2 q'^T M(q) q'``, for models with inertia.
@@ -57,10 +71,10 @@ class ModelEntry:
         Gravitational potential energy, for models with inertia.
     """
 
-    n: int
+    n: int | None
     dim: int
-    hand_expr: Callable[[Any, Sequence[sp.Expr]], list[sp.Expr]]
-    hand: Callable[[Any, np.ndarray], np.ndarray]
+    hand_expr: Callable[[Any, Sequence[sp.Expr]], list[sp.Expr]] | None
+    hand: Callable[[Any, np.ndarray], np.ndarray] | None
     kinetic_energy_expr: Callable[[Any, Sequence[sp.Expr], Sequence[sp.Expr]], sp.Expr] | None
     potential_expr: Callable[[Any, Sequence[sp.Expr], float], sp.Expr] | None
 
@@ -91,11 +105,25 @@ MODELS: dict[str, ModelEntry] = {
         kinetic_energy_expr=None,
         potential_expr=None,
     ),
+    "free": ModelEntry(
+        n=None, dim=0, hand_expr=None, hand=None, kinetic_energy_expr=None, potential_expr=None
+    ),
 }
+
+#: Models with a hand (the hand costs and the hand symbols apply to them).
+HAND_MODELS = frozenset(k for k, e in MODELS.items() if e.hand_expr is not None)
+
+
+def coordinate_count(model: Any) -> int:
+    """Number of generalized coordinates of a model spec."""
+    n = MODELS[model.type].n
+    return model.coordinates if n is None else n
 
 
 def _squared_hand_derivative(model: Any, jet: JetSymbols, m: int) -> sp.Expr:
-    hand = MODELS[model.type].hand_expr(model, jet.q[0])
+    hand_expr = MODELS[model.type].hand_expr
+    assert hand_expr is not None
+    hand = hand_expr(model, jet.q[0])
     return sp.Add(*[total_derivative(x, jet, m) ** 2 for x in hand])
 
 
@@ -113,15 +141,47 @@ _MCTC_PLANES: dict[str, np.ndarray] = {
 }
 
 
-def _mctc(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
+def _torques(
+    model: Any, cost: Any
+) -> Callable[[Sequence[sp.Expr], Sequence[sp.Expr], Sequence[sp.Expr]], list[sp.Expr]]:
+    """Commanded torques ``tau(q, q', q'')`` of eq. 60 in the plane of an mctc spec."""
     if cost.viscosity is None:
         B = _MCTC_PLANES[cost.plane]
     else:
         v = cost.viscosity
         B = np.array([[v.b11, v.b12], [v.b12, v.b22]])
     g = cost.g if cost.plane == "vertical" else 0.0
-    tau = planar2.torque_expr(jet.q[0], jet.q[1], jet.q[2], model, B, g)
+    return lambda q, dq, ddq: planar2.torque_expr(q, dq, ddq, model, B, g)
+
+
+def _mctc(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
+    tau = _torques(model, cost)(jet.q[0], jet.q[1], jet.q[2])
     return sp.Add(*[total_derivative(t, jet) ** 2 for t in tau])
+
+
+def symbol_table(model: Any, m: int, plane: str = "horizontal") -> SymbolTable:
+    """The symbols an expression Lagrangian of order ``m`` may use on a model.
+
+    The torques are those of the built-in ``mctc`` cost in ``plane`` (its defaults), on the
+    models ``mctc`` applies to.
+    """
+    entry = MODELS[model.type]
+    hand_expr = entry.hand_expr
+    torque = None
+    if model.type in COSTS["mctc"].models:
+        torque = _torques(model, MctcSpec(type="mctc", plane=plane))  # type: ignore[arg-type]
+    return SymbolTable(
+        n=coordinate_count(model),
+        m=m,
+        coordinate_names=tuple(getattr(model, "names", None) or ()),
+        hand=None if hand_expr is None else (lambda q: hand_expr(model, q)),
+        hand_names=("x", "y", "z")[: entry.dim],
+        torque=torque,
+    )
+
+
+def _expression(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
+    return expression_lagrangian(cost.lagrangian, symbol_table(model, cost.m, cost.plane), jet)[0]
 
 
 def _geodesic(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
@@ -143,10 +203,15 @@ def _sum(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
             f"does not depend on q^({top}) and the Euler-Lagrange equations (eq. 2) have no "
             f"order 2m; give one of them a weight > 0"
         )
-    return sp.Add(
-        *[_weight(t.weight) * COSTS[t.cost.type].build(model, t.cost, jet) for t in cost.terms
-          if t.weight > 0]
-    )
+    parts = []
+    for k, term in enumerate(cost.terms):
+        if term.weight == 0:
+            continue
+        try:
+            parts.append(_weight(term.weight) * COSTS[term.cost.type].build(model, term.cost, jet))
+        except ExpressionError as exc:
+            raise exc.at(f"cost.terms[{k}].cost.lagrangian") from None
+    return sp.Add(*parts)
 
 
 def _weight(w: float) -> sp.Expr:
@@ -192,9 +257,7 @@ def _check_applies(model: Any, cost: Any, field: str) -> None:
 
 #: Costs by spec ``type``.
 COSTS: dict[str, CostEntry] = {
-    "msd": CostEntry(
-        frozenset(MODELS), lambda c: c.m, _msd, "mean-squared m-th derivative of the hand"
-    ),
+    "msd": CostEntry(HAND_MODELS, lambda c: c.m, _msd, "mean-squared m-th derivative of the hand"),
     "path_jerk": CostEntry(
         frozenset({"path"}), lambda c: 3, _path_jerk, "squared hand jerk along a path"
     ),
@@ -204,6 +267,9 @@ COSTS: dict[str, CostEntry] = {
     "geodesic": CostEntry(
         frozenset({"planar2", "arm4"}), lambda c: 1, _geodesic,
         "kinetic-energy geodesic plus weighted potential",
+    ),
+    "expression": CostEntry(
+        frozenset(MODELS), lambda c: c.m, _expression, "Lagrangian written as an expression"
     ),
     "sum": CostEntry(
         frozenset(MODELS), lambda c: max(_order(t.cost) for t in c.terms), _sum,
@@ -228,8 +294,9 @@ class Lagrangian:
     n : int
         Number of coordinates.
     key : str
-        Canonical JSON of the model and cost specs (defaults filled in, keys sorted):
-        equal keys mean equal Lagrangians, for caching derived functions.
+        Canonical JSON of the model and cost specs (defaults filled in, keys sorted,
+        expression texts replaced by their canonical parse): equal keys mean equal
+        Lagrangians, for caching derived functions.
     """
 
     expr: sp.Expr
@@ -244,9 +311,9 @@ def build_lagrangian(model: ModelSpec, cost: CostSpec) -> Lagrangian:
 
     Parameters
     ----------
-    model : Planar2Spec, Arm4Spec or PathSpec
+    model : Planar2Spec, Arm4Spec, PathSpec or FreeSpec
         Mechanical model.
-    cost : MsdSpec, PathJerkSpec, MctcSpec, GeodesicSpec or SumSpec
+    cost : MsdSpec, PathJerkSpec, MctcSpec, GeodesicSpec, ExpressionSpec or SumSpec
         Performance index.
 
     Returns
@@ -270,21 +337,124 @@ def build_lagrangian(model: ModelSpec, cost: CostSpec) -> Lagrangian:
     - ``geodesic``: ``F = 1/2 q'^T M(q) q' + w V(q)`` (eq. 97 and eq. 103 as corrected:
       the potential inside the integral), ``m = 1``; arm4 (eqs 87, 102) or planar2
       (eq. 61 and the potential of the arm in the vertical plane).
+    - ``expression``: the user's text (:mod:`solver.expression`) with the symbols of
+      :func:`symbol_table` substituted; any model.
     - ``sum``: ``F = sum_k w_k F_k`` over the terms with ``w_k > 0``; ``m`` is the highest
       order of the terms, whose total weight must be positive.
+
+    Built Lagrangians are cached by ``key`` (expression texts keyed by their canonical
+    parse), so equal expressions are derived once per process.
     """
-    model_entry = MODELS.get(model.type)
-    if model_entry is None:
+    if model.type not in MODELS:
         raise ValueError(f"unknown model type {model.type!r}; known: {sorted(MODELS)}")
     _check_applies(model, cost, "cost")
-    cost_entry = COSTS[cost.type]
-    m = cost_entry.order(cost)
-    jet = JetSymbols(model_entry.n, 2 * m)
     key = json.dumps(
-        {"model": model.model_dump(mode="json"), "cost": cost.model_dump(mode="json")},
+        {"model": model.model_dump(mode="json"), "cost": _canonical_cost(cost)},
         sort_keys=True,
         separators=(",", ":"),
     )
-    return Lagrangian(
-        expr=cost_entry.build(model, cost, jet), jet=jet, m=m, n=model_entry.n, key=key
-    )
+    cached = _BUILT.get(key)
+    if cached is not None:
+        _BUILT.move_to_end(key)
+        return cached
+    cost_entry = COSTS[cost.type]
+    m = cost_entry.order(cost)
+    n = coordinate_count(model)
+    jet = JetSymbols(n, 2 * m)
+    lag = Lagrangian(expr=cost_entry.build(model, cost, jet), jet=jet, m=m, n=n, key=key)
+    _BUILT[key] = lag
+    if len(_BUILT) > _BUILT_MAX:
+        _BUILT.popitem(last=False)
+    return lag
+
+
+#: Derivation cache: built Lagrangians by their canonical key (least recently used last out).
+_BUILT: OrderedDict[str, Lagrangian] = OrderedDict()
+_BUILT_MAX = 128
+
+
+def _canonical_cost(cost: Any) -> dict[str, Any]:
+    """The cost spec as JSON with each expression text replaced by its canonical parse."""
+    data = cost.model_dump(mode="json")
+    if cost.type == "expression":
+        data["lagrangian"] = canonical(parse(cost.lagrangian))
+    elif cost.type == "sum":
+        for term, spec in zip(data["terms"], cost.terms):
+            term["cost"] = _canonical_cost(spec.cost)
+    return data
+
+
+# --- the catalog (GET /v1/catalog) --------------------------------------------------------
+
+#: Units of cost parameters, by parameter name.
+_UNITS = {"g": "m/s^2", "viscosity": "kg m^2/s", "weight": None, "m": None}
+
+
+def _cost_specs() -> dict[str, type]:
+    union = get_args(get_args(CostSpec)[0])
+    return {get_args(cls.model_fields["type"].annotation)[0]: cls for cls in union}
+
+
+def _default_model(model_type: str) -> Any:
+    from solver.spec import Arm4Spec, PathSpec
+
+    return {
+        "planar2": lambda: Planar2Spec(type="planar2"),
+        "arm4": lambda: Arm4Spec(type="arm4"),
+        "path": lambda: PathSpec(type="path", shape="ellipse"),
+        "free": lambda: FreeSpec(type="free", coordinates=LIMITS["coordinates"]),
+    }[model_type]()
+
+
+def expression_symbols(model: str | Any, m: int = LIMITS["msd_m"]) -> list[str]:
+    """The canonical symbol names of expression costs on a model, up to order ``m``.
+
+    Parameters
+    ----------
+    model : str or model spec
+        A model type (its default spec; a free model with the most coordinates) or a spec.
+    m : int
+        Highest derivative (default: the largest allowed).
+
+    Returns
+    -------
+    list of str
+        ``q1, dq1, .., x, dx, .., tau1, .., t, pi`` (aliases such as ``d2q1`` not listed).
+    """
+    spec = _default_model(model) if isinstance(model, str) else model
+    return symbol_table(spec, m).names()
+
+
+def catalog() -> list[dict[str, Any]]:
+    """The costs of the registry, for ``GET /v1/catalog`` (``costs`` key).
+
+    Returns
+    -------
+    list of dict
+        Per cost: ``type``, ``title``, ``models`` (sorted), ``parameters`` (``name``,
+        ``default``, ``required``, ``unit``, ``description`` of each spec field but
+        ``type``) and, for ``expression``, ``symbols`` per model.
+    """
+    specs = _cost_specs()
+    out = []
+    for name, entry in COSTS.items():
+        params = []
+        for field_name, info in specs[name].model_fields.items():
+            if field_name == "type":
+                continue
+            param: dict[str, Any] = {
+                "name": field_name,
+                "unit": _UNITS.get(field_name),
+                "description": info.description or "",
+            }
+            default = None if info.is_required() else info.get_default()
+            param["default"] = getattr(default, "model_dump", lambda: default)()
+            param["required"] = info.is_required()
+            params.append(param)
+        item: dict[str, Any] = {
+            "type": name, "title": entry.title, "models": sorted(entry.models), "parameters": params,
+        }
+        if name == "expression":
+            item["symbols"] = {model: expression_symbols(model) for model in sorted(entry.models)}
+        out.append(item)
+    return out

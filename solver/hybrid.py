@@ -222,10 +222,11 @@ def final_status(shooting_status: str, shooting_cost: float, paramopt_cost: floa
     A converged shooting solution is a stationary point of the cost; if it costs more than
     the (feasible) parameter-optimization trajectory it cannot be the minimum
     (DESIGN.md section 6 on Table 3), and the solve says so (``NOT_MINIMUM``). The relative
-    slack 1e-9 absorbs the quadrature error of the parameter-optimization cost.
+    slack 1e-9 (of ``|cost|``: costs of user Lagrangians may be negative) absorbs the
+    quadrature error of the parameter-optimization cost.
     """
     status = _SHOOTING_STATUS[shooting_status]
-    if status is Status.CONVERGED and shooting_cost > paramopt_cost * (1.0 + 1e-9) + 1e-12:
+    if status is Status.CONVERGED and shooting_cost > paramopt_cost + 1e-9 * abs(paramopt_cost) + 1e-12:
         return Status.NOT_MINIMUM
     return status
 

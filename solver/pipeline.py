@@ -18,7 +18,7 @@ from pydantic import TypeAdapter
 from . import __version__
 from .analysis import curvature, hand_path_coefficients, power_law, speed
 from .autodiff import NAMESPACE, TaylorDual
-from .costs import COSTS, MODELS, Lagrangian, build_lagrangian
+from .costs import COSTS, MODELS, Lagrangian, build_lagrangian, coordinate_count
 from .hybrid import Solution, solve
 from .legendre import check_legendre
 from .models import planar2
@@ -85,7 +85,8 @@ def _boundary(spec: ProblemSpec, n: int, m: int) -> Boundary:
 
 def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     """Cheap checks beyond the schema: model/cost pair, coordinates, reachable targets, and
-    for costs the user assembles (``sum``) the Legendre condition (:func:`check_legendre`).
+    for costs the user assembles (``sum``, ``expression``) the Legendre condition
+    (:func:`check_legendre`).
 
     Raises
     ------
@@ -105,7 +106,7 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
             f"cost: {spec.cost.type!r} is not defined for model {spec.model.type!r} "
             f"(it applies to: {', '.join(sorted(cost.models))})"
         )
-    boundary = _boundary(spec, MODELS[spec.model.type].n, cost.order(spec.cost))
+    boundary = _boundary(spec, coordinate_count(spec.model), cost.order(spec.cost))
     if spec.cost.type in _USER_BUILT:
         lag = _lagrangian(spec.model.model_dump_json(), spec.cost.model_dump_json())
         check_legendre(
@@ -116,7 +117,7 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
 
 #: Costs the user assembles, checked for the Legendre condition before solving: the spec
 #: field the message names.
-_USER_BUILT = {"sum": "cost"}
+_USER_BUILT = {"sum": "cost", "expression": "cost.lagrangian"}
 
 
 @lru_cache(maxsize=64)
@@ -146,7 +147,8 @@ def _hand_function(model_json: str) -> Callable[..., Any]:
     """The model's hand position compiled to run on Taylor series of the joint angles."""
     model = TypeAdapter(ProblemSpec.model_fields["model"].annotation).validate_json(model_json)
     entry = MODELS[model.type]
-    q = sp.symbols(f"q0:{entry.n}", real=True)
+    assert entry.hand_expr is not None
+    q = sp.symbols(f"q0:{coordinate_count(model)}", real=True)
     return sp.lambdify(q, entry.hand_expr(model, q), modules=[NAMESPACE])
 
 
@@ -189,6 +191,8 @@ def _analysis(spec: ProblemSpec, solution: Solution, t: np.ndarray, jet: np.ndar
     if solution.problem.boundary.kind.value == "rhythmic":
         t = np.linspace(0.0, solution.problem.duration, 1000, endpoint=False)
         jet = solution.trajectory.jet(t, 2)
+    if MODELS[spec.model.type].hand_expr is None:  # a free model: no hand to analyse
+        return {"t": t.tolist()}
     x, dx, ddx = hand_kinematics(spec, jet)
     out: dict[str, Any] = {"t": t.tolist(), "hand": x.T.tolist(), "speed": speed(dx).tolist()}
     if x.shape[0] == 2:

@@ -23,7 +23,9 @@ import hashlib
 import json
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from .expression import MAX_LENGTH, RESERVED, ExpressionError, jet_names, parse
 
 __all__ = [
     "ProblemSpec",
@@ -110,7 +112,39 @@ class PathSpec(_Strict):
         return self
 
 
-ModelSpec = Annotated[Union[Planar2Spec, Arm4Spec, PathSpec], Field(discriminator="type")]
+CoordinateName = Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_]{0,31}$")]
+
+
+class FreeSpec(_Strict):
+    """Abstract coordinates without kinematics or dynamics, for expression costs.
+
+    ``names`` (optional, one per coordinate) label the coordinates and may be used in the
+    Lagrangian besides ``q1 .. qn`` (with the same derivative prefixes: ``ds``, ``dds``,
+    ``d3s``). Boundary values are given by ``q`` (and derivatives) only.
+    """
+
+    type: Literal["free"]
+    coordinates: Annotated[int, Field(ge=1, le=LIMITS["coordinates"], description="n")]
+    names: list[CoordinateName] | None = None
+
+    @model_validator(mode="after")
+    def _names(self) -> "FreeSpec":
+        if self.names is None:
+            return self
+        if len(self.names) != self.coordinates:
+            raise ValueError(f"names: give one name per coordinate ({self.coordinates})")
+        seen = {name: "a reserved name" for name in RESERVED}
+        for base in [f"q{i + 1}" for i in range(self.coordinates)] + self.names:
+            for name in jet_names(base, LIMITS["msd_m"]):
+                if name in seen:
+                    raise ValueError(f"names: {name!r} (from {base!r}) clashes with {seen[name]}")
+                seen[name] = f"{base!r}"
+        return self
+
+
+ModelSpec = Annotated[
+    Union[Planar2Spec, Arm4Spec, PathSpec, FreeSpec], Field(discriminator="type")
+]
 
 
 # --- costs ----------------------------------------------------------------------------
@@ -120,7 +154,7 @@ class MsdSpec(_Strict):
     """Mean-squared m-th derivative of the hand (eq. 47); m = 3 is minimum jerk."""
 
     type: Literal["msd"]
-    m: Annotated[int, Field(ge=1, le=LIMITS["msd_m"])] = 3
+    m: Annotated[int, Field(ge=1, le=LIMITS["msd_m"], description="derivative order m")] = 3
 
 
 class Viscosity(_Strict):
@@ -135,9 +169,16 @@ class MctcSpec(_Strict):
     """Minimum commanded torque change (eq. 59); viscosity defaults eqs 70-71."""
 
     type: Literal["mctc"]
-    plane: Literal["horizontal", "vertical"] = "horizontal"
-    viscosity: Viscosity | None = None
-    g: Annotated[float, Field(ge=0, le=100, allow_inf_nan=False)] = 9.81
+    plane: Annotated[
+        Literal["horizontal", "vertical"],
+        Field(description="plane of the movement: viscosity of eq. 70 or 71, gravity if vertical"),
+    ] = "horizontal"
+    viscosity: Annotated[
+        Viscosity | None, Field(description="joint viscosity B (eq. 64), overrides the plane's")
+    ] = None
+    g: Annotated[
+        float, Field(ge=0, le=100, allow_inf_nan=False, description="gravity, vertical plane")
+    ] = 9.81
 
 
 class PathJerkSpec(_Strict):
@@ -150,12 +191,44 @@ class GeodesicSpec(_Strict):
     """Kinetic-energy geodesic (eq. 97) plus ``gravity_weight`` times potential (eq. 103)."""
 
     type: Literal["geodesic"]
-    gravity_weight: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 0.0
-    g: Annotated[float, Field(ge=0, le=100, allow_inf_nan=False)] = 9.81
+    gravity_weight: Annotated[
+        float, Field(ge=0.0, le=1.0, allow_inf_nan=False, description="weight w of V (eq. 103)")
+    ] = 0.0
+    g: Annotated[float, Field(ge=0, le=100, allow_inf_nan=False, description="gravity")] = 9.81
+
+
+class ExpressionSpec(_Strict):
+    """A Lagrangian ``F`` written by the user (README, "Expression costs").
+
+    The text is parsed by a whitelist over the Python AST (:mod:`solver.expression`), never
+    evaluated. Symbols: ``q1 .. qn`` and derivatives ``dq1, ddq1, d3q1, ..`` up to ``m``,
+    ``t``, ``pi``; the hand ``x, y`` (``z``) and its derivatives on models with a hand; the
+    torques ``tau1, tau2`` of eq. 60 and their derivatives on planar2, in ``plane``
+    (viscosity of eq. 70 or 71, gravity in the vertical plane, as ``mctc``).
+    """
+
+    type: Literal["expression"]
+    lagrangian: Annotated[
+        str, Field(min_length=1, max_length=MAX_LENGTH, description="F, e.g. d3q1**2 + d3q2**2")
+    ]
+    m: Annotated[int, Field(ge=1, le=LIMITS["msd_m"], description="highest derivative in F")]
+    plane: Annotated[
+        Literal["horizontal", "vertical"], Field(description="plane of tau1, tau2 (as mctc)")
+    ] = "horizontal"
+
+    @field_validator("lagrangian")
+    @classmethod
+    def _whitelisted(cls, text: str) -> str:
+        try:
+            parse(text)
+        except ExpressionError as exc:
+            raise ValueError(exc.detail) from None
+        return text
 
 
 TermCostSpec = Annotated[
-    Union[MsdSpec, MctcSpec, PathJerkSpec, GeodesicSpec], Field(discriminator="type")
+    Union[MsdSpec, MctcSpec, PathJerkSpec, GeodesicSpec, ExpressionSpec],
+    Field(discriminator="type"),
 ]
 
 
@@ -177,7 +250,10 @@ class SumSpec(_Strict):
     """
 
     type: Literal["sum"]
-    terms: Annotated[list[TermSpec], Field(min_length=1, max_length=LIMITS["sum_terms"])]
+    terms: Annotated[
+        list[TermSpec],
+        Field(min_length=1, max_length=LIMITS["sum_terms"], description="[{weight, cost}]"),
+    ]
 
     @model_validator(mode="after")
     def _some_weight(self) -> "SumSpec":
@@ -187,7 +263,8 @@ class SumSpec(_Strict):
 
 
 CostSpec = Annotated[
-    Union[MsdSpec, MctcSpec, PathJerkSpec, GeodesicSpec, SumSpec], Field(discriminator="type")
+    Union[MsdSpec, MctcSpec, PathJerkSpec, GeodesicSpec, ExpressionSpec, SumSpec],
+    Field(discriminator="type"),
 ]
 
 

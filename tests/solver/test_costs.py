@@ -221,12 +221,13 @@ def test_incompatible_pairs_raise(model, cost):
 
 
 def test_registries_cover_the_spec_types():
-    assert set(MODELS) == {"planar2", "arm4", "path"}
-    assert set(COSTS) == {"msd", "path_jerk", "mctc", "geodesic", "sum"}
+    assert set(MODELS) == {"planar2", "arm4", "path", "free"}
+    assert set(COSTS) == {"msd", "path_jerk", "mctc", "geodesic", "expression", "sum"}
     assert {k: (e.n, e.dim) for k, e in MODELS.items()} == {
         "planar2": (2, 2),
         "arm4": (4, 3),
         "path": (1, 2),
+        "free": (None, 0),
     }
 
 

@@ -1,0 +1,286 @@
+"""Expression Lagrangians and the free model, end to end, against analytic values:
+
+- ``dq1**2 - 25 q1**2`` (m = 1, q: 0 -> 1): the stationary path is ``sin(5t)/sin(5T)`` with
+  ``C = 5 cot(5T)``; it is a minimum for T < pi/5 only (Jacobi's conjugate point at pi/5);
+- ``d3q1**2 + d3q2**2`` (q: (0, 0) -> (1, 2), T = 1): the quintic, ``C = 720 |dq|^2 = 3600``;
+- ``d3x**2 + d3y**2`` on the Table-1 arm: the built-in msd(3), ``C* = 796.6359937596``;
+- ``dtau1**2 + dtau2**2``: the built-in MCTC of examples/mctc-{h,v}-T1-T2.json;
+- symbol errors, the Legendre check and the derivation cache.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from solver import solve_spec, validate_spec
+from solver.costs import build_lagrangian, catalog, expression_symbols
+from solver.euler_lagrange import compile_lagrangian
+from solver.spec import ExpressionSpec, FreeSpec, MctcSpec, MsdSpec, Planar2Spec, ProblemSpec
+
+from conftest import EXAMPLES, exact_cost, table1_spec
+
+TABLE1_ARM = Planar2Spec(type="planar2", l1=0.30, l2=0.32)
+
+
+def _free(text: str, m: int, q0: list, qf: list, duration: float = 1.0, **model) -> dict:
+    return {
+        "model": {"type": "free", "coordinates": len(q0), **model},
+        "cost": {"type": "expression", "lagrangian": text, "m": m},
+        "duration": duration,
+        "boundary": {"type": "discrete", "start": {"q": q0}, "end": {"q": qf}},
+    }
+
+
+@functools.cache
+def _solve(spec_json: str) -> dict:
+    return solve_spec(json.loads(spec_json))
+
+
+def solve(spec: dict) -> dict:
+    return _solve(json.dumps(spec, sort_keys=True))
+
+
+def _assert_minimum(result: dict) -> None:
+    po, sh = result["stages"]["paramopt"], result["stages"]["shooting"]
+    assert result["success"], result["message"]
+    assert sh["status"] == "converged" and sh["cost"] <= po["cost"] + 1e-12 * abs(po["cost"])
+
+
+# --- analytic cases -------------------------------------------------------------------------
+
+
+def test_harmonic_lagrangian_before_the_conjugate_point():
+    """T = 0.5 < pi/5: C = 5 cot(2.5) and q(t) = sin(5t)/sin(2.5)."""
+    result = solve(_free("dq1**2 - 25*q1**2", 1, [0.0], [1.0], 0.5))
+    _assert_minimum(result)
+    assert result["model"] == "free" and result["cost_type"] == "expression"
+    assert result["cost"] == pytest.approx(5.0 / math.tan(2.5), rel=1e-9)
+    t = np.asarray(result["trajectory"]["t"])
+    q = np.asarray(result["trajectory"]["q"])[:, 0]
+    np.testing.assert_allclose(q, np.sin(5 * t) / np.sin(2.5), atol=1e-9)
+    assert set(result["analysis"]) == {"t"}  # no hand to analyse
+
+
+def test_harmonic_lagrangian_past_the_conjugate_point_is_not_a_minimum():
+    """T = 1 > pi/5: the stationary path exists (C = 5 cot 5) but the functional is
+    unbounded below, so the solve must not call it a minimum."""
+    result = solve(_free("dq1**2 - 25*q1**2", 1, [0.0], [1.0], 1.0))
+    assert not result["success"]
+    assert result["status"] != "converged"
+
+
+def test_third_derivative_on_free_coordinates_is_the_quintic():
+    result = solve(_free("d3q1**2 + d3q2**2", 3, [0.0, 0.0], [1.0, 2.0]))
+    _assert_minimum(result)
+    assert result["cost"] == pytest.approx(3600.0, rel=1e-9)
+    t = np.asarray(result["trajectory"]["t"])
+    quintic = 10 * t**3 - 15 * t**4 + 6 * t**5
+    np.testing.assert_allclose(np.asarray(result["trajectory"]["q"]),
+                               np.stack([quintic, 2 * quintic], axis=1), atol=1e-9)
+
+
+def test_hand_jerk_expression_is_min_jerk():
+    spec = table1_spec(3)
+    spec["cost"] = {"type": "expression", "lagrangian": "d3x**2 + d3y**2", "m": 3}
+    result = solve(spec)
+    _assert_minimum(result)
+    assert result["cost"] == pytest.approx(796.6359937596, rel=1e-9)
+    assert result["cost"] == pytest.approx(exact_cost(3), rel=1e-9)
+    expr = build_lagrangian(TABLE1_ARM, ExpressionSpec.model_validate(spec["cost"]))
+    msd = build_lagrangian(TABLE1_ARM, MsdSpec(type="msd", m=3))
+    assert expr.expr == msd.expr  # the same SymPy Lagrangian, hence the same compiled code
+    assert compile_lagrangian(expr.expr, expr.jet, 3) is compile_lagrangian(msd.expr, msd.jet, 3)
+
+
+def test_min_jerk_plus_angle_jerk_is_a_minimum_above_min_jerk():
+    spec = table1_spec(3)
+    spec["cost"] = {"type": "sum", "terms": [
+        {"weight": 1.0, "cost": {"type": "msd", "m": 3}},
+        {"weight": 0.2, "cost": {"type": "expression", "lagrangian": "d3q1**2 + d3q2**2", "m": 3}},
+    ]}
+    result = solve(spec)
+    _assert_minimum(result)
+    assert result["cost"] >= 796.636
+    jerk, angle = result["analysis"]["terms"]
+    assert jerk["value"] > exact_cost(3)  # the sum trades hand jerk for angle jerk
+    assert jerk["weighted"] + angle["weighted"] == pytest.approx(result["cost"], rel=1e-10)
+
+
+@pytest.mark.parametrize("name", ["mctc-h-T1-T2", "mctc-v-T1-T2"])
+def test_mctc_written_as_an_expression_reproduces_the_builtin(name):
+    builtin = json.loads((EXAMPLES / f"{name}.json").read_text())
+    plane = builtin["cost"]["plane"]
+    spec = dict(builtin, cost={"type": "expression", "lagrangian": "dtau1**2 + dtau2**2", "m": 3,
+                               "plane": plane})
+    a, b = solve(builtin), solve(spec)
+    _assert_minimum(a)
+    _assert_minimum(b)
+    assert b["cost"] == pytest.approx(a["cost"], rel=1e-10)
+    np.testing.assert_allclose(b["trajectory"]["q"], a["trajectory"]["q"], rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("plane", ["horizontal", "vertical"])
+def test_torque_symbols_are_the_mctc_torques(plane):
+    model = Planar2Spec(type="planar2")
+    expr = build_lagrangian(model, ExpressionSpec(type="expression", m=3, plane=plane,
+                                                  lagrangian="dtau1**2 + dtau2**2"))
+    assert expr.expr == build_lagrangian(model, MctcSpec(type="mctc", plane=plane)).expr
+
+
+def test_arm4_hand_symbols_are_the_hand_in_space():
+    from solver.spec import Arm4Spec
+
+    model = Arm4Spec(type="arm4")
+    expr = build_lagrangian(model, ExpressionSpec(type="expression", m=2,
+                                                  lagrangian="ddx**2 + ddy**2 + ddz**2"))
+    assert expr.expr == build_lagrangian(model, MsdSpec(type="msd", m=2)).expr
+
+
+# --- the free model's names ----------------------------------------------------------------
+
+
+def test_free_coordinate_names_are_aliases():
+    a = build_lagrangian(FreeSpec(type="free", coordinates=2, names=["s", "phi"]),
+                         ExpressionSpec(type="expression", m=2, lagrangian="dds**2 + d2phi**2"))
+    b = build_lagrangian(FreeSpec(type="free", coordinates=2),
+                         ExpressionSpec(type="expression", m=2, lagrangian="ddq1**2 + ddq2**2"))
+    assert a.expr == b.expr
+
+
+@pytest.mark.parametrize(
+    "names, message",
+    [
+        (["s"], "one name per coordinate"),
+        (["t", "u"], "'t' .* clashes with a reserved name"),
+        (["s", "ds"], "'ds' .* clashes with 's'"),
+        (["q2", "u"], "'q2' .* clashes with 'q2'"),
+        (["s", "9a"], "String should match pattern"),
+    ],
+)
+def test_bad_free_names_are_refused(names, message):
+    with pytest.raises(ValueError, match=message):
+        FreeSpec(type="free", coordinates=2, names=names)
+
+
+def test_free_model_takes_no_hand_target_and_no_hand_cost():
+    spec = _free("dq1**2", 1, [0.0], [1.0])
+    spec["boundary"]["end"] = {"hand": [0.1, 0.2]}
+    with pytest.raises(ValueError, match="boundary.end.hand: hand targets are supported for"):
+        validate_spec(spec)
+    spec = _free("dq1**2", 1, [0.0], [1.0])
+    spec["cost"] = {"type": "msd", "m": 3}
+    with pytest.raises(ValueError, match="'msd' is not defined for model 'free'"):
+        validate_spec(spec)
+
+
+# --- errors (422 before queueing) ------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        (_free("dq1**2 + x", 1, [0.0], [1.0]),
+         r"cost.lagrangian: unknown name \(symbols: q1, dq1, t, pi\) 'x' at position 10"),
+        (_free("d3q1**2 + d4q1", 3, [0.0], [1.0]),
+         r"cost.lagrangian: derivative of order 4 above m = 3 'd4q1' at position 11"),
+        (_free("dq1**2", 2, [0.0], [1.0]),
+         r"cost.lagrangian: the highest derivative in the Lagrangian must be m = 2; it has "
+         r"order 1"),
+        (_free("-d3q1**2 - d3q2**2", 3, [0.0, 0.0], [1.0, 2.0]),
+         r"cost.lagrangian: the Hessian of F in the highest derivatives q\^\(3\) is not "
+         r"positive definite \(eigenvalues -2, -2"),
+        (_free("d3q1**2", 3, [0.0, 0.0], [1.0, 2.0]),
+         r"cost.lagrangian: the Hessian of F .* is not positive definite"),
+        (_free("d3q1**4 + d3q2**2", 3, [0.0, 0.0], [1.0, 2.0]),
+         r"cost.lagrangian: F is not quadratic in the highest derivatives q\^\(3\)"),
+        (_free("dq1**2 * sqrt(-1 - q1**2)", 1, [0.0], [1.0]),
+         r"cost.lagrangian: F or its Hessian in q\^\(1\) is not finite"),
+    ],
+    ids=["unknown", "above-m", "below-m", "negative", "semidefinite", "quartic", "domain"],
+)
+def test_expression_errors_name_the_field(spec, message):
+    with pytest.raises(ValueError, match=message):
+        validate_spec(spec)
+
+
+def test_planar2_symbols_and_their_orders():
+    spec = table1_spec(3)
+    spec["cost"] = {"type": "expression", "lagrangian": "d3x**2 + d3y**2 + tau1", "m": 1}
+    spec["boundary"] = {"type": "discrete", "start": {"q": [0.1, 0.5]}, "end": {"q": [0.2, 0.6]}}
+    spec["cost"]["lagrangian"] = "dx**2 + dy**2 + tau1"
+    with pytest.raises(ValueError, match=r"derivative of order 2 above m = 1 'tau1' at position 17"):
+        validate_spec(spec)
+    spec["model"] = {"type": "arm4"}
+    spec["boundary"] = {"type": "discrete", "start": {"q": [0.1] * 4}, "end": {"q": [0.2] * 4}}
+    spec["cost"]["lagrangian"] = "dx**2 + dtau1"
+    with pytest.raises(ValueError, match=r"unknown name \(symbols: q1, dq1, .*, z, dz, t, pi\) "
+                                         r"'dtau1'"):
+        validate_spec(spec)
+
+
+def test_an_expression_term_of_a_sum_is_named_by_its_path():
+    spec = table1_spec(3)
+    spec["cost"] = {"type": "sum", "terms": [
+        {"weight": 1.0, "cost": {"type": "msd", "m": 3}},
+        {"weight": 0.5, "cost": {"type": "expression", "lagrangian": "d3q1**2 + w", "m": 3}},
+    ]}
+    with pytest.raises(ValueError, match=r"^cost.terms\[1\].cost.lagrangian: unknown name .* 'w' "
+                                         r"at position 11"):
+        validate_spec(spec)
+
+
+# --- derivation cache and catalog ------------------------------------------------------------
+
+
+def test_equal_expressions_share_one_derivation():
+    model = FreeSpec(type="free", coordinates=1)
+    a = build_lagrangian(model, ExpressionSpec(type="expression", m=1,
+                                               lagrangian="dq1**2 - 25*q1**2"))
+    b = build_lagrangian(model, ExpressionSpec(type="expression", m=1,
+                                               lagrangian="-25 * q1 ** 2 + (dq1)**2"))
+    c = build_lagrangian(model, ExpressionSpec(type="expression", m=1,
+                                               lagrangian="dq1**2 - 24*q1**2"))
+    assert a is b and a.key == b.key
+    assert c.key != a.key
+    assert "dq1**2" not in a.key and "Symbol('dq1', real=True)" in json.loads(a.key)["cost"][
+        "lagrangian"]
+
+
+def test_the_catalog_lists_costs_and_symbols_per_model():
+    costs = {c["type"]: c for c in catalog()}
+    assert set(costs) == {"msd", "path_jerk", "mctc", "geodesic", "expression", "sum"}
+    assert costs["msd"]["models"] == ["arm4", "path", "planar2"]
+    assert costs["expression"]["models"] == ["arm4", "free", "path", "planar2"]
+    m = {p["name"]: p for p in costs["msd"]["parameters"]}["m"]
+    assert (m["default"], m["required"], m["unit"]) == (3, False, None)
+    g = {p["name"]: p for p in costs["mctc"]["parameters"]}["g"]
+    assert (g["default"], g["unit"]) == (9.81, "m/s^2")
+    symbols = costs["expression"]["symbols"]
+    assert symbols["planar2"] == expression_symbols("planar2")
+    assert expression_symbols("planar2", 3) == [
+        "q1", "dq1", "ddq1", "d3q1", "q2", "dq2", "ddq2", "d3q2",
+        "x", "dx", "ddx", "d3x", "y", "dy", "ddy", "d3y",
+        "tau1", "dtau1", "tau2", "dtau2", "t", "pi",
+    ]
+    assert "z" in symbols["arm4"] and "tau1" not in symbols["arm4"]
+    assert symbols["free"][:3] == ["q1", "dq1", "ddq1"] and "q8" in symbols["free"]
+    assert "x" not in symbols["free"]
+    assert ProblemSpec.model_validate(_free("dq1**2", 1, [0.0], [1.0])).model.coordinates == 1
+
+
+def test_lagrangian_text_of_the_table_is_exactly_the_hand_derivative():
+    """x, dx through forward kinematics: F = dx**2 equals the squared hand velocity."""
+    lag = build_lagrangian(TABLE1_ARM, ExpressionSpec(type="expression", m=1,
+                                                      lagrangian="dx**2 + dy**2"))
+    f = sp.lambdify(lag.jet.flat(1), lag.expr)
+    a, b, da, db = 0.3, 1.1, 0.7, -0.4
+    l1, l2 = TABLE1_ARM.l1, TABLE1_ARM.l2
+    dx = -l1 * math.sin(a) * da - l2 * math.sin(a + b) * (da + db)
+    dy = l1 * math.cos(a) * da + l2 * math.cos(a + b) * (da + db)
+    assert f(a, b, da, db) == pytest.approx(dx**2 + dy**2, rel=1e-14)
