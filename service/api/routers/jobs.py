@@ -5,7 +5,8 @@ from __future__ import annotations
 import csv
 import io
 import logging
-from typing import Annotated
+import re
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Header, Query, Response
 from fastapi.responses import JSONResponse, PlainTextResponse
@@ -43,6 +44,18 @@ def _load(settings: SettingsDep, job_id: str, *, with_document: bool = False) ->
     return job
 
 
+_FIELD_PREFIX = re.compile(r"^([a-z_]+(?:\.[a-z_]+|\[\d+\])*): (.+)$", re.DOTALL)
+
+
+def _field_of(message: str) -> dict[str, Any]:
+    """``errors`` naming the field of a solver message ``"<field>: <reason>"`` (as the
+    schema's 422 does), so that a client can show the reason next to the field."""
+    match = _FIELD_PREFIX.match(message)
+    if match is None:
+        return {}
+    return {"errors": [{"field": match[1], "message": match[2], "type": "value_error"}]}
+
+
 @router.post(
     "",
     status_code=202,
@@ -62,7 +75,7 @@ def submit_job(
     try:
         solver.validate_spec(spec)
     except ValueError as exc:
-        raise Invalid(str(exc)) from exc
+        raise Invalid(str(exc), **_field_of(str(exc))) from exc
     with session_scope(settings.database_url) as session:
         try:
             job, needs_enqueue = jobs.submit(
