@@ -257,7 +257,7 @@ def test_every_example_round_trips_through_the_form(page: Any, live_server: Live
     assert len(names) >= 29
     for name in names:
         load_example(page, name)
-        built = page.evaluate("() => buildSpec()")
+        built = page.evaluate("() => armopt.buildSpec()")
         assert built == live_server.client.get(f"/v1/examples/{name}").json(), name
     # The raw tab shows the same spec the form would submit.
     page.click(".tabs [data-tab='raw']")

@@ -35,7 +35,7 @@ def test_writes_carry_the_token_set_in_the_page(browser: Any, protected_url: str
     page = context.new_page()
     try:
         page.goto("/")
-        submit = "spec => api('/v1/jobs', {method: 'POST', body: JSON.stringify(spec)}).then(j => j.state, e => e.status)"
+        submit = "spec => armopt.api('/v1/jobs', {method: 'POST', body: JSON.stringify(spec)}).then(j => j.state, e => e.status)"
         assert page.evaluate(submit, WEB_FAST_SPEC) == 401
         page.once("dialog", lambda dialog: dialog.accept(TOKEN))
         page.click("#token-button")

@@ -1,0 +1,55 @@
+/* armopt dashboard: a static single-page app on the JSON API, ES modules without a build step.
+ *
+ * Views (hash routes): #/ jobs list, #/submit form + raw JSON, #/job/{id} job view,
+ * #/compare?ids=a,b,... overlay of several jobs with d_AB.
+ * Plots use the Plotly bundle served by the API at /static/plotly.min.js (works offline).
+ */
+import { api, apiToken, askToken, banner } from "./api.js";
+import { setCompareIds, showCompare } from "./compare.js";
+import { setupJob, showJob } from "./job.js";
+import { loadJobs, selected, showJobs } from "./jobs.js";
+import { findSimilar } from "./search.js";
+import { buildSpec, setupSubmit, showSubmit } from "./submit.js";
+import { $, $$, clearTimers } from "./util.js";
+
+function route() {
+  clearTimers();
+  const hash = location.hash.replace(/^#/, "") || "/";
+  const [path, query] = hash.split("?");
+  const params = new URLSearchParams(query || "");
+  const parts = path.split("/").filter(Boolean);
+  $$(".view").forEach((v) => (v.hidden = true));
+  $$("nav a[data-nav]").forEach((a) => a.classList.remove("active"));
+  const show = (name) => {
+    $(`#view-${name}`).hidden = false;
+    const nav = $(`nav a[data-nav="${name}"]`);
+    if (nav) nav.classList.add("active");
+  };
+  if (parts[0] === "submit") { show("submit"); showSubmit(); }
+  else if (parts[0] === "job" && parts[1]) { show("job"); showJob(decodeURIComponent(parts[1])); }
+  else if (parts[0] === "compare") {
+    show("compare");
+    showCompare((params.get("ids") || "").split(",").filter(Boolean));
+  } else { show("jobs"); showJobs(); }
+}
+
+function setup() {
+  setupSubmit();
+  setupJob();
+  $("#filter-state").addEventListener("change", () => { clearTimers(); showJobs(); });
+  $("#filter-model").addEventListener("change", () => { clearTimers(); showJobs(); });
+  $("#jobs-more").addEventListener("click", () => loadJobs(true));
+  $("#compare-selected").addEventListener("click", () => setCompareIds([...selected]));
+  $("#similar-go").addEventListener("click", findSimilar);
+  if (typeof Plotly === "undefined") banner("Plotly did not load from /static/plotly.min.js; plots are unavailable.");
+  window.addEventListener("hashchange", route);
+  const button = $("#token-button");
+  button.addEventListener("click", askToken);
+  button.classList.toggle("active", Boolean(apiToken()));
+  route();
+}
+
+/** For scripts and tests in the page (modules keep their names private). */
+window.armopt = { api, buildSpec };
+
+setup();

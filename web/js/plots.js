@@ -1,0 +1,139 @@
+/* The job view's plots: joints, hand path and arm (2D or 3D), speed, power law, coefficients, residuals. */
+import { coordNames } from "./models.js";
+import { $, COLORS, column, el, fmt, PLOT_CONFIG } from "./util.js";
+
+export function renderJoints(r) {
+  const tr = r.trajectory, n = r.n, names = coordNames(r.model, n);
+  const traces = [];
+  const rows = [["q", tr.q, "rad"], ["dq", tr.dq, "rad/s"], ["ddq", tr.ddq, "rad/s²"]].filter((x) => x[1]);
+  rows.forEach(([key, data], row) => {
+    for (let i = 0; i < n; i++) {
+      traces.push({ x: tr.t, y: column(data, i), mode: "lines", name: `${key}: ${names[i]}`,
+        legendgroup: names[i], line: { color: COLORS[i % COLORS.length], dash: ["solid", "dash", "dot"][row] },
+        xaxis: "x", yaxis: row ? `y${row + 1}` : "y", meta: key });
+    }
+  });
+  const layout = {
+    margin: { t: 10, r: 10, b: 40, l: 60 }, grid: { rows: rows.length, columns: 1, pattern: "coupled", roworder: "top to bottom" },
+    xaxis: { title: { text: "t (s)" } }, legend: { orientation: "h", y: -0.12 },
+  };
+  rows.forEach(([key, , unit], row) => { layout[row ? `yaxis${row + 1}` : "yaxis"] = { title: { text: `${key} (${unit})` } }; });
+  Plotly.newPlot("plot-joints", traces, layout, PLOT_CONFIG);
+}
+
+/** Arm segments (shoulder → elbow → hand) at a few instants, or null if the model has no arm. */
+export function armPoints(r, spec, count = 5) {
+  const q = r.trajectory.q, hand = r.analysis && r.analysis.hand;
+  if (!hand || !q || (r.model !== "planar2" && r.model !== "arm4")) return null;
+  const l1 = (spec.model && spec.model.l1) || (r.model === "arm4" ? 0.30 : 0.345);
+  // trajectory and analysis share the sampling when their lengths agree.
+  const tq = r.trajectory.t, th = r.analysis.t || tq;
+  const pick = Array.from({ length: count }, (_, k) => Math.round((k * (th.length - 1)) / (count - 1)));
+  return pick.map((j) => {
+    const t = th[j];
+    let i = tq.length === th.length ? j : tq.reduce((b, v, k) => (Math.abs(v - t) < Math.abs(tq[b] - t) ? k : b), 0);
+    const qi = q[i];
+    let elbow;
+    if (r.model === "planar2") elbow = [l1 * Math.cos(qi[0]), l1 * Math.sin(qi[0])];
+    else {
+      const [theta, eta] = qi;
+      elbow = [-l1 * Math.sin(eta) * Math.sin(theta), l1 * Math.cos(eta) * Math.sin(theta), -l1 * Math.cos(theta)];
+    }
+    const shoulder = elbow.map(() => 0);
+    return { t, points: [shoulder, elbow, hand[j]] };
+  });
+}
+
+export function renderHand(job, r) {
+  const hand = (r.analysis && r.analysis.hand) || [];
+  const dim = hand.length ? hand[0].length : 2;
+  const arms = armPoints(r, job.spec);
+  const traces = [];
+  if (dim === 3) {
+    $("#hand-title").textContent = "Hand path (3D) and arm";
+    traces.push({ type: "scatter3d", mode: "lines", name: "hand path", x: column(hand, 0), y: column(hand, 1), z: column(hand, 2),
+      line: { color: COLORS[0], width: 5 } });
+    (arms || []).forEach((a, k) => traces.push({ type: "scatter3d", mode: "lines+markers", name: "arm (5 instants)",
+      hovertext: `t=${fmt(a.t, 3)} s`,
+      x: column(a.points, 0), y: column(a.points, 1), z: column(a.points, 2),
+      line: { color: "#777", width: 3 }, marker: { size: 3, color: "#444" }, showlegend: k === 0, legendgroup: "arm" }));
+    Plotly.newPlot("plot-hand", traces, { margin: { t: 0, r: 0, b: 0, l: 0 },
+      scene: { aspectmode: "data", xaxis: { title: "x (m)" }, yaxis: { title: "y (m)" }, zaxis: { title: "z (m)" } } }, PLOT_CONFIG);
+    return;
+  }
+  $("#hand-title").textContent = arms ? "Hand path and arm" : "Hand path";
+  traces.push({ x: column(hand, 0), y: column(hand, 1), mode: "lines", name: "hand path", line: { color: COLORS[0], width: 3 } });
+  (arms || []).forEach((a, k) => traces.push({ x: column(a.points, 0), y: column(a.points, 1), mode: "lines+markers",
+    name: "arm", legendgroup: "arm", showlegend: k === 0, hovertext: `t=${fmt(a.t, 3)} s`,
+    line: { color: "rgba(90,90,90,0.6)", width: 2 }, marker: { size: 5, color: "#555" } }));
+  if (hand.length) traces.push({ x: [hand[0][0], hand[hand.length - 1][0]], y: [hand[0][1], hand[hand.length - 1][1]],
+    mode: "markers", name: "start / end", marker: { size: 9, color: [COLORS[2], COLORS[1]] } });
+  Plotly.newPlot("plot-hand", traces, { margin: { t: 10, r: 10, b: 40, l: 55 },
+    xaxis: { title: { text: "x (m)" } }, yaxis: { title: { text: "y (m)" }, scaleanchor: "x", scaleratio: 1 },
+    legend: { orientation: "h", y: -0.2 } }, PLOT_CONFIG);
+}
+
+export function renderSpeed(r) {
+  const a = r.analysis || {};
+  Plotly.newPlot("plot-speed", [{ x: a.t, y: a.speed, mode: "lines", name: "speed", line: { color: COLORS[0] } }],
+    { margin: { t: 10, r: 10, b: 40, l: 55 }, xaxis: { title: { text: "t (s)" } },
+      yaxis: { title: { text: "v (m/s)" }, rangemode: "tozero" } }, PLOT_CONFIG);
+}
+
+export function renderPowerLaw(r) {
+  const a = r.analysis || {};
+  const card = $("#card-powerlaw");
+  if (a.beta === undefined || !a.curvature) { card.hidden = true; return; }
+  card.hidden = false;
+  const lk = [], lv = [];
+  a.curvature.forEach((k, i) => {
+    const v = a.speed[i];
+    if (k !== null && v !== null && k !== 0 && v > 0 && Number.isFinite(k)) { lk.push(Math.log(Math.abs(k))); lv.push(Math.log(v)); }
+  });
+  const x0 = Math.min(...lk), x1 = Math.max(...lk), lg = Math.log(a.gain);
+  Plotly.newPlot("plot-powerlaw", [
+    { x: lk, y: lv, mode: "markers", name: "samples", marker: { size: 4, color: COLORS[0] } },
+    { x: [x0, x1], y: [lg - a.beta * x0, lg - a.beta * x1], mode: "lines", name: `fit β = ${fmt(a.beta, 4)}`,
+      line: { color: COLORS[1], width: 2 } },
+  ], { margin: { t: 10, r: 10, b: 40, l: 55 }, xaxis: { title: { text: "log κ" } }, yaxis: { title: { text: "log v" } },
+    legend: { x: 0.02, y: 0.02 } }, PLOT_CONFIG);
+}
+
+export function renderCoefficients(r) {
+  const c = r.coefficients;
+  if (!c || !c.values) { Plotly.purge("plot-coefficients"); return; }
+  const names = coordNames(r.model, c.values.length);
+  const traces = c.values.map((vals, i) => ({ type: "bar", name: names[i], x: vals.map((_, k) => k), y: vals,
+    marker: { color: COLORS[i % COLORS.length] } }));
+  Plotly.newPlot("plot-coefficients", traces, { barmode: "group", margin: { t: 30, r: 10, b: 40, l: 55 },
+    title: { text: `${c.signature}`, font: { size: 12 } }, xaxis: { title: { text: "k" }, dtick: 1 },
+    yaxis: { title: { text: coefficientAxisLabel(r) } }, legend: { orientation: "h", y: -0.2 } }, PLOT_CONFIG);
+}
+
+export function renderResiduals(r) {
+  const s = r.stages || {}, p = s.paramopt || {}, sh = s.shooting;
+  const rows = [
+    ["", "parameter optimization", "multiple shooting"],
+    ["status", "", sh ? sh.status : "not run"],
+    ["order N", p.order, ""],
+    ["iterations", p.iterations, sh ? sh.iterations : ""],
+    ["cost C", fmt(p.cost, 9), sh ? fmt(sh.cost, 9) : ""],
+    ["E_max", fmt(p.emax, 3), sh ? fmt(sh.emax, 3) : ""],
+    ["defect", "", sh ? fmt(sh.defect, 3) : ""],
+    ["boundary residual", "", sh ? fmt(sh.boundary_residual, 3) : ""],
+    ["seconds", fmt(p.seconds, 3), sh ? fmt(sh.seconds, 3) : ""],
+  ];
+  $("#residuals").replaceChildren(...rows.map((row, i) => el("tr", {},
+    row.map((cell, j) => el(i === 0 || j === 0 ? "th" : "td", { class: j ? "num" : "" }, cell ?? "")))));
+  const hist = sh && sh.residual_history;
+  if (hist && hist.length) {
+    Plotly.newPlot("plot-residual-history", [{ y: hist, x: hist.map((_, k) => k), mode: "lines+markers", name: "Newton residual" }],
+      { margin: { t: 10, r: 10, b: 35, l: 55 }, xaxis: { title: { text: "Newton iteration" }, dtick: 1 },
+        yaxis: { type: "log", title: { text: "residual" }, exponentformat: "e" } }, PLOT_CONFIG);
+  } else Plotly.purge("plot-residual-history");
+}
+
+/** Axis label of a coefficient vector: c_k for the Jacobi basis (eq. 13), a_k/b_k for Fourier (eqs 18-19). */
+export function coefficientAxisLabel(result) {
+  return result && result.coefficients && result.coefficients.basis === "fourier" ? "a_k, b_k" : "c_k";
+}
