@@ -1,5 +1,6 @@
 /* The job view (#/job/{id}): state, progress, summary, downloads, cancel, the plots once terminal. */
 import { api, getResult } from "./api.js";
+import { renderTerms } from "./costs.js";
 import { progressCell } from "./jobs.js";
 import { renderCoefficients, renderHand, renderJoints, renderPowerLaw, renderResiduals, renderSpeed } from "./plots.js";
 import { $, $$, el, fmt, later, TERMINAL } from "./util.js";
@@ -60,6 +61,7 @@ export function renderSummary(job, r) {
 export function renderJob(job, r) {
   $("#job-plots").hidden = false;
   renderSummary(job, r);
+  renderTerms(r);
   renderJoints(r);
   renderHand(job, r);
   renderSpeed(r);

@@ -6,6 +6,7 @@
  */
 import { api, apiToken, askToken, banner } from "./api.js";
 import { setCompareIds, showCompare } from "./compare.js";
+import { setupCosts } from "./costs.js";
 import { setupJob, showJob } from "./job.js";
 import { loadJobs, selected, showJobs } from "./jobs.js";
 import { findSimilar } from "./search.js";
@@ -34,6 +35,7 @@ function route() {
 }
 
 function setup() {
+  setupCosts();
   setupSubmit();
   setupJob();
   $("#filter-state").addEventListener("change", () => { clearTimers(); showJobs(); });

@@ -11,6 +11,8 @@ export const COST_MODELS = {
   mctc: ["planar2"],
   geodesic: ["planar2", "arm4"],
   path_jerk: ["path"],
+  sum: ["planar2", "arm4", "path", "free"],
+  expression: ["planar2", "arm4", "path", "free"],
 };
 export const MODEL_DEFAULTS = {
   planar2: { cost: "msd", boundary: "discrete",
@@ -19,6 +21,7 @@ export const MODEL_DEFAULTS = {
     start: "1.5707963267948966, -0.7853981633974483, 0.7853981633974483, 0.2617993877991494",
     end: "1.0471975511965976, -0.2617993877991494, 0.39269908169872414, 0.7853981633974483" },
   path: { cost: "path_jerk", boundary: "rhythmic", start: "0", end: "6.283185307179586" },
+  free: { cost: "expression", boundary: "discrete", start: "0", end: "1", lagrangian: "d3q1**2", m: 3 },
 };
 
 export function coordNames(model, n) {

@@ -1,5 +1,6 @@
 /* The submit view (#/submit): the spec form, the raw JSON tab, the paper examples, 422 errors per field. */
 import { api, ApiError } from "./api.js";
+import { readTerms, setTerms } from "./costs.js";
 import { COST_MODELS, MODEL_DEFAULTS } from "./models.js";
 import { $, $$, el } from "./util.js";
 
@@ -52,6 +53,8 @@ export function buildSpec() {
     setIf(model, "a", parseNumber(formValue("model.a")));
     if (model.shape === "ellipse") setIf(model, "eps", parseNumber(formValue("model.eps")));
     else delete model.eps;
+  } else if (modelType === "free") {
+    setIf(model, "coordinates", parseNumber(formValue("model.coordinates")));
   } else {
     setIf(model, "l1", parseNumber(formValue("model.l1")));
     setIf(model, "l2", parseNumber(formValue("model.l2")));
@@ -62,6 +65,12 @@ export function buildSpec() {
   if (costType === "msd") setIf(cost, "m", parseNumber(formValue("cost.m")));
   if (costType === "mctc" && (cost.plane || formValue("cost.plane") !== "horizontal")) cost.plane = formValue("cost.plane");
   if (costType === "geodesic") setIf(cost, "gravity_weight", parseNumber(formValue("cost.gravity_weight")));
+  if (costType === "expression") {
+    cost.lagrangian = formValue("cost.lagrangian");
+    setIf(cost, "m", parseNumber(formValue("cost.m")));
+    if (cost.plane || formValue("cost.plane") !== "horizontal") cost.plane = formValue("cost.plane");
+  }
+  if (costType === "sum") cost.terms = readTerms();
   spec.cost = cost;
   setIf(spec, "duration", parseNumber(formValue("duration")));
   const btype = formValue("boundary.type");
@@ -90,11 +99,12 @@ export function fillForm(spec) {
   setFormValue("model.type", m.type);
   onModelChange(false);
   // Absent values become empty inputs, which the spec omits (the API fills its defaults).
-  for (const k of ["l1", "l2", "a", "eps"]) setFormValue(`model.${k}`, m[k] ?? "");
+  for (const k of ["l1", "l2", "a", "eps", "coordinates"]) setFormValue(`model.${k}`, m[k] ?? "");
   setFormValue("model.shape", m.shape);
   const c = spec.cost || {};
   setFormValue("cost.type", c.type);
-  for (const k of ["m", "gravity_weight"]) setFormValue(`cost.${k}`, c[k] ?? "");
+  for (const k of ["m", "gravity_weight", "lagrangian"]) setFormValue(`cost.${k}`, c[k] ?? "");
+  if (c.type === "sum") setTerms(c.terms);
   setFormValue("cost.plane", c.plane || "horizontal");
   setFormValue("duration", spec.duration ?? "");
   const b = spec.boundary || {};
@@ -122,6 +132,7 @@ export function onModelChange(resetValues = true) {
     setFormValue("boundary.end.kind", "q");
     setFormValue("boundary.start", d.start);
     setFormValue("boundary.end", d.end);
+    if (d.lagrangian) { setFormValue("cost.lagrangian", d.lagrangian); setFormValue("cost.m", d.m); }
   }
   updateFormVisibility();
 }
@@ -131,7 +142,7 @@ export function updateFormVisibility() {
   const shape = formValue("model.shape");
   $$("#spec-form [class*='only-']").forEach((f) => {
     const classes = Array.from(f.classList).filter((c) => c.startsWith("only-"));
-    const models = classes.filter((c) => ["only-planar2", "only-arm4", "only-path"].includes(c));
+    const models = classes.filter((c) => ["only-planar2", "only-arm4", "only-path", "only-free"].includes(c));
     let visible = models.some((c) => c === `only-${model}`);
     if (f.classList.contains("only-ellipse")) visible = visible && shape === "ellipse";
     f.hidden = !visible;
@@ -141,8 +152,9 @@ export function updateFormVisibility() {
     o.disabled = !COST_MODELS[o.value].includes(model);
   });
   for (const name of ["start", "end"]) {
-    $(`#spec-form select[name='boundary.${name}.kind'] option[value='hand']`).disabled = model === "path";
-    if (model === "path") setFormValue(`boundary.${name}.kind`, "q");
+    const noHand = model === "path" || model === "free";
+    $(`#spec-form select[name='boundary.${name}.kind'] option[value='hand']`).disabled = noHand;
+    if (noHand) setFormValue(`boundary.${name}.kind`, "q");
   }
 }
 
@@ -154,13 +166,16 @@ export function clearErrors() {
   box.replaceChildren();
 }
 
-/** The form field of an API error location such as "boundary.start.q[1]" (longest prefix). */
+/** The form field of an API error location such as "boundary.start.q[1]" (longest prefix; a
+ * field named with its indices first, e.g. a sum's "cost.terms[1].cost.lagrangian"). */
 export function fieldFor(location) {
-  let name = (location || "").replace(/\[\d+\]/g, "");
-  while (name) {
-    const f = $(`#spec-form .field[data-field="${name}"]`);
-    if (f && !f.hidden) return f;
-    name = name.includes(".") ? name.slice(0, name.lastIndexOf(".")) : "";
+  for (const exact of [true, false]) {
+    let name = exact ? location || "" : (location || "").replace(/\[\d+\]/g, "");
+    while (name) {
+      const f = $(`#spec-form .field[data-field="${name}"]`);
+      if (f && !f.hidden && !f.closest("[hidden]")) return f;
+      name = name.includes(".") ? name.slice(0, name.lastIndexOf(".")) : "";
+    }
   }
   return null;
 }
