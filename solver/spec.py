@@ -198,13 +198,17 @@ class GeodesicSpec(_Strict):
 
 
 class ExpressionSpec(_Strict):
-    """A Lagrangian ``F`` written by the user (README, "Expression costs").
+    """A Lagrangian ``F`` written by the user (README, "Your own cost").
 
     The text is parsed by a whitelist over the Python AST (:mod:`solver.expression`), never
     evaluated. Symbols: ``q1 .. qn`` and derivatives ``dq1, ddq1, d3q1, ..`` up to ``m``,
     ``t``, ``pi``; the hand ``x, y`` (``z``) and its derivatives on models with a hand; the
-    torques ``tau1, tau2`` of eq. 60 and their derivatives on planar2, in ``plane``
-    (viscosity of eq. 70 or 71, gravity in the vertical plane, as ``mctc``).
+    torques ``tau1, tau2`` of eq. 60 and their derivatives (up to ``m - 2``) on planar2, in
+    ``plane`` (viscosity of eq. 70 or 71, gravity in the vertical plane, as ``mctc``).
+    Functions ``sin cos tan exp log sqrt tanh``; operators ``+ - * / **`` with numeric
+    exponents ``|p| <= 12``; at most 2000 characters, nesting depth 50. ``F`` must contain
+    an ``m``-th derivative, be quadratic in them with a positive-definite Hessian (checked
+    at sampled jets); otherwise 422 naming ``cost.lagrangian``, the token and its position.
     """
 
     type: Literal["expression"]
@@ -246,7 +250,10 @@ class SumSpec(_Strict):
 
     The order ``m`` is the highest order of the terms; the terms of that order must have a
     positive total weight (their weighted Hessian in ``q^(m)`` must be positive definite),
-    lower-order terms are added as they are. Nested sums are not allowed (write one sum).
+    lower-order terms are added as they are. Why: the Euler-Lagrange equations (eq. 2, order
+    2m) are solved for ``q^(2m)`` with that Hessian (eq. 24), lower-order terms do not enter
+    it, and the boundary fixes ``q .. q^(m-1)`` (eq. 3) whatever the terms. Nested sums are
+    not allowed (write one sum). ``analysis.terms`` gives each term's value on the solution.
     """
 
     type: Literal["sum"]
