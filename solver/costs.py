@@ -386,10 +386,6 @@ def _canonical_cost(cost: Any) -> dict[str, Any]:
 
 # --- the catalog (GET /v1/catalog) --------------------------------------------------------
 
-#: Units of cost parameters, by parameter name.
-_UNITS = {"g": "m/s^2", "viscosity": "kg m^2/s", "weight": None, "m": None}
-
-
 def _cost_specs() -> dict[str, type]:
     union = get_args(get_args(CostSpec)[0])
     return {get_args(cls.model_fields["type"].annotation)[0]: cls for cls in union}
@@ -442,9 +438,10 @@ def catalog() -> list[dict[str, Any]]:
         for field_name, info in specs[name].model_fields.items():
             if field_name == "type":
                 continue
+            extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
             param: dict[str, Any] = {
                 "name": field_name,
-                "unit": _UNITS.get(field_name),
+                "unit": extra.get("unit"),
                 "description": info.description or "",
             }
             default = None if info.is_required() else info.get_default()

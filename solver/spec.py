@@ -60,6 +60,11 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+def _unit(unit: str) -> dict[str, Any]:
+    """Field keywords recording a parameter's unit (read by the catalog, shown in OpenAPI)."""
+    return {"json_schema_extra": {"unit": unit}}
+
+
 # --- models ---------------------------------------------------------------------------
 
 
@@ -174,10 +179,13 @@ class MctcSpec(_Strict):
         Field(description="plane of the movement: viscosity of eq. 70 or 71, gravity if vertical"),
     ] = "horizontal"
     viscosity: Annotated[
-        Viscosity | None, Field(description="joint viscosity B (eq. 64), overrides the plane's")
+        Viscosity | None,
+        Field(description="joint viscosity B (eq. 64), overrides the plane's", **_unit("kg m^2/s")),
     ] = None
     g: Annotated[
-        float, Field(ge=0, le=100, allow_inf_nan=False, description="gravity, vertical plane")
+        float,
+        Field(ge=0, le=100, allow_inf_nan=False, description="gravity, vertical plane",
+              **_unit("m/s^2")),
     ] = 9.81
 
 
@@ -194,7 +202,9 @@ class GeodesicSpec(_Strict):
     gravity_weight: Annotated[
         float, Field(ge=0.0, le=1.0, allow_inf_nan=False, description="weight w of V (eq. 103)")
     ] = 0.0
-    g: Annotated[float, Field(ge=0, le=100, allow_inf_nan=False, description="gravity")] = 9.81
+    g: Annotated[
+        float, Field(ge=0, le=100, allow_inf_nan=False, description="gravity", **_unit("m/s^2"))
+    ] = 9.81
 
 
 class ExpressionSpec(_Strict):
@@ -230,10 +240,10 @@ class ExpressionSpec(_Strict):
         return text
 
 
-TermCostSpec = Annotated[
-    Union[MsdSpec, MctcSpec, PathJerkSpec, GeodesicSpec, ExpressionSpec],
-    Field(discriminator="type"),
-]
+#: The costs a term of a sum may be (every cost but the sum itself), in catalog order.
+TERM_COST_SPECS = (MsdSpec, PathJerkSpec, MctcSpec, GeodesicSpec, ExpressionSpec)
+
+TermCostSpec = Annotated[Union[TERM_COST_SPECS], Field(discriminator="type")]
 
 
 class TermSpec(_Strict):
@@ -269,10 +279,7 @@ class SumSpec(_Strict):
         return self
 
 
-CostSpec = Annotated[
-    Union[MsdSpec, MctcSpec, PathJerkSpec, GeodesicSpec, ExpressionSpec, SumSpec],
-    Field(discriminator="type"),
-]
+CostSpec = Annotated[Union[(*TERM_COST_SPECS, SumSpec)], Field(discriminator="type")]
 
 
 # --- boundary -------------------------------------------------------------------------

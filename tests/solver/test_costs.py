@@ -4,6 +4,7 @@ independent numpy computations (finite differences of hand paths and torques).""
 from __future__ import annotations
 
 import json
+import typing
 from math import factorial
 
 import numpy as np
@@ -16,6 +17,7 @@ from solver.models import arm4
 from solver.problem import Boundary, Problem
 from solver.spec import (
     Arm4Spec,
+    CostSpec,
     GeodesicSpec,
     MctcSpec,
     MsdSpec,
@@ -223,6 +225,8 @@ def test_incompatible_pairs_raise(model, cost):
 def test_registries_cover_the_spec_types():
     assert set(MODELS) == {"planar2", "arm4", "path", "free"}
     assert set(COSTS) == {"msd", "path_jerk", "mctc", "geodesic", "expression", "sum"}
+    union = typing.get_args(typing.get_args(CostSpec)[0])
+    assert {typing.get_args(c.model_fields["type"].annotation)[0] for c in union} == set(COSTS)
     assert {k: (e.n, e.dim) for k, e in MODELS.items()} == {
         "planar2": (2, 2),
         "arm4": (4, 3),
