@@ -34,7 +34,7 @@ from solver.expression import ExpressionError, canonical, parse
 from solver.models import arm4, paths, planar2
 from solver.problem import JetSymbols, total_derivative
 from solver.spec import LIMITS, CostSpec, FreeSpec, MctcSpec, ModelSpec, Planar2Spec
-from solver.symbols import SymbolTable, expression_lagrangian
+from solver.symbols import SymbolTable, check_expression, expression_lagrangian
 
 __all__ = [
     "ModelEntry",
@@ -44,6 +44,7 @@ __all__ = [
     "Lagrangian",
     "build_lagrangian",
     "catalog",
+    "check_cost",
     "coordinate_count",
     "expression_symbols",
     "symbol_table",
@@ -194,15 +195,7 @@ def _geodesic(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
 
 
 def _sum(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
-    for k, term in enumerate(cost.terms):
-        _check_applies(model, term.cost, f"cost.terms[{k}].cost")
-    top = _order(cost)
-    if sum(t.weight for t in cost.terms if _order(t.cost) == top) == 0:
-        raise ValueError(
-            f"cost.terms: the terms of the highest order m = {top} have total weight 0, so F "
-            f"does not depend on q^({top}) and the Euler-Lagrange equations (eq. 2) have no "
-            f"order 2m; give one of them a weight > 0"
-        )
+    _check_sum(model, cost)
     parts = []
     for k, term in enumerate(cost.terms):
         if term.weight == 0:
@@ -212,6 +205,40 @@ def _sum(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
         except ExpressionError as exc:
             raise exc.at(f"cost.terms[{k}].cost.lagrangian") from None
     return sp.Add(*parts)
+
+
+def _check_sum(model: Any, cost: Any) -> None:
+    for k, term in enumerate(cost.terms):
+        _check_applies(model, term.cost, f"cost.terms[{k}].cost")
+    top = _order(cost)
+    if sum(t.weight for t in cost.terms if _order(t.cost) == top) == 0:
+        raise ValueError(
+            f"cost.terms: the terms of the highest order m = {top} have total weight 0, so F "
+            f"does not depend on q^({top}) and the Euler-Lagrange equations (eq. 2) have no "
+            f"order 2m; give one of them a weight > 0"
+        )
+
+
+def check_cost(model: Any, cost: Any) -> None:
+    """The checks of :func:`build_lagrangian` that need no symbolic derivation.
+
+    The cost applies to the model (each term of a sum too), a sum's top-order terms have a
+    positive weight, and expression texts pass :func:`~solver.symbols.check_expression`.
+
+    Raises
+    ------
+    ValueError
+        Naming the field (``cost``, ``cost.terms[k].cost``, ``cost.lagrangian``, ...).
+    """
+    _check_applies(model, cost, "cost")
+    if cost.type == "sum":
+        _check_sum(model, cost)
+        for k, term in enumerate(cost.terms):
+            if term.cost.type == "expression":
+                table = symbol_table(model, term.cost.m, term.cost.plane)
+                check_expression(term.cost.lagrangian, table, f"cost.terms[{k}].cost.lagrangian")
+    elif cost.type == "expression":
+        check_expression(cost.lagrangian, symbol_table(model, cost.m, cost.plane))
 
 
 def _weight(w: float) -> sp.Expr:

@@ -18,12 +18,12 @@ from pydantic import TypeAdapter
 from . import __version__
 from .analysis import curvature, hand_path_coefficients, power_law, speed
 from .autodiff import NAMESPACE, TaylorDual
-from .costs import COSTS, MODELS, Lagrangian, build_lagrangian, coordinate_count
+from .costs import COSTS, MODELS, Lagrangian, build_lagrangian, check_cost, coordinate_count
 from .hybrid import Solution, solve
 from .legendre import check_legendre
 from .models import planar2
 from .problem import Boundary, Problem
-from .spec import EndpointSpec, ProblemSpec
+from .spec import LIMITS, EndpointSpec, ProblemSpec
 from .terms import term_values
 
 __all__ = ["build_problem", "validate_spec", "solve_spec", "result_json", "hand_kinematics"]
@@ -85,8 +85,9 @@ def _boundary(spec: ProblemSpec, n: int, m: int) -> Boundary:
 
 def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     """Cheap checks beyond the schema: model/cost pair, coordinates, reachable targets, and
-    for costs the user assembles (``sum``, ``expression``) the Legendre condition
-    (:func:`check_legendre`).
+    for costs the user assembles (``sum``, ``expression``) their symbols and orders and,
+    when the derivation is light (:data:`_LIGHT_ORDER`), the Legendre condition
+    (:func:`check_legendre`; otherwise :func:`build_problem` checks it).
 
     Raises
     ------
@@ -108,16 +109,32 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
         )
     boundary = _boundary(spec, coordinate_count(spec.model), cost.order(spec.cost))
     if spec.cost.type in _USER_BUILT:
-        lag = _lagrangian(spec.model.model_dump_json(), spec.cost.model_dump_json())
-        check_legendre(
-            lag, boundary.start[0], boundary.end[0], spec.duration, _USER_BUILT[spec.cost.type]
-        )
+        check_cost(spec.model, spec.cost)
+        if _light(spec):
+            _check_user_built(spec, boundary)
     return spec
 
 
 #: Costs the user assembles, checked for the Legendre condition before solving: the spec
 #: field the message names.
 _USER_BUILT = {"sum": "cost", "expression": "cost.lagrangian"}
+
+#: Highest order m whose symbolic derivation is light enough to run before queueing, by
+#: model (seconds); above it (arm4: 10 s at m = 4 to minutes at m = 6) the Legendre check
+#: runs in the worker, whose job then fails with the same message.
+_LIGHT_ORDER = {"arm4": 3}
+
+
+def _light(spec: ProblemSpec) -> bool:
+    order = COSTS[spec.cost.type].order(spec.cost)
+    return order <= _LIGHT_ORDER.get(spec.model.type, LIMITS["msd_m"])
+
+
+def _check_user_built(spec: ProblemSpec, boundary: Boundary) -> None:
+    lag = _lagrangian(spec.model.model_dump_json(), spec.cost.model_dump_json())
+    check_legendre(
+        lag, boundary.start[0], boundary.end[0], spec.duration, _USER_BUILT[spec.cost.type]
+    )
 
 
 @lru_cache(maxsize=64)
@@ -134,8 +151,11 @@ def build_problem(spec: ProblemSpec | dict[str, Any]) -> Problem:
     """The :class:`Problem` a spec describes."""
     spec = validate_spec(spec)
     lag = _lagrangian(spec.model.model_dump_json(), spec.cost.model_dump_json())
+    boundary = _boundary(spec, lag.n, lag.m)
+    if spec.cost.type in _USER_BUILT and not _light(spec):
+        _check_user_built(spec, boundary)
     name = spec.label or f"{spec.cost.type} on {spec.model.type}"
-    return Problem(lag.expr, lag.jet, lag.m, spec.duration, _boundary(spec, lag.n, lag.m), name)
+    return Problem(lag.expr, lag.jet, lag.m, spec.duration, boundary, name)
 
 
 def _finite(x: float | None) -> float | None:

@@ -27,7 +27,7 @@ import sympy as sp
 from .expression import ExpressionError, derivative_name, jet_names, parse
 from .problem import JetSymbols, total_derivative
 
-__all__ = ["SymbolTable", "expression_lagrangian"]
+__all__ = ["SymbolTable", "check_expression", "expression_lagrangian"]
 
 #: Which jet entries a name stands for: ("q", i, k), ("hand", j, k) or ("tau", j, k).
 Entry = tuple[str, int, int]
@@ -91,7 +91,7 @@ class SymbolTable:
         return [*out, "t", "pi"]
 
     def order_of(self, name: str) -> int | None:
-        """The derivative order of the highest entry ``name`` stands for at any ``m``."""
+        """The highest derivative of ``q`` that ``name`` contains (at any ``m``)."""
         entry = self._build(self.m + 8).get(name)
         if entry is None:
             return None
@@ -122,6 +122,50 @@ class SymbolTable:
         return lambda name: value(*self._entries[name])
 
 
+def check_expression(text: str, table: SymbolTable, field: str = "cost.lagrangian") -> sp.Expr:
+    """Parse a Lagrangian against a table, without deriving anything.
+
+    Each name stands for a derivative of ``q`` of known order (``d<k>x``: k, ``d<k>tau1``:
+    k + 2), so the orders are checked on the names: none above ``m`` and the highest
+    equal to ``m``.
+
+    Returns
+    -------
+    sympy.Expr
+        F in the user's names.
+
+    Raises
+    ------
+    ExpressionError
+        Syntax or whitelist errors, unknown names, derivatives above ``m``, or a highest
+        derivative below ``m``.
+    """
+    try:
+        parsed = parse(text, table, field)
+    except ExpressionError as exc:
+        order = table.order_of(exc.token) if exc.reason == "unknown name" else None
+        if order is not None:
+            raise ExpressionError(
+                field, f"derivative of order {order} above m = {table.m}", exc.token,
+                exc.position,
+            ) from None
+        if exc.reason == "unknown name":
+            raise ExpressionError(
+                field, f"unknown name (symbols: {', '.join(table.names())})", exc.token,
+                exc.position,
+            ) from None
+        raise
+    orders = [table.order_of(s.name) for s in parsed.free_symbols if s.name != "t"]
+    top = max((k for k in orders if k is not None), default=None)
+    if top != table.m:
+        highest = "no derivative (nor coordinate)" if top is None else f"order {top}"
+        raise ExpressionError(
+            field,
+            f"the highest derivative in the Lagrangian must be m = {table.m}; it has {highest}",
+        )
+    return parsed
+
+
 def expression_lagrangian(
     text: str, table: SymbolTable, jet: JetSymbols, field: str = "cost.lagrangian"
 ) -> tuple[sp.Expr, sp.Expr]:
@@ -146,32 +190,9 @@ def expression_lagrangian(
     Raises
     ------
     ExpressionError
-        Syntax or whitelist errors, unknown names, derivatives above ``m``, or a highest
-        derivative below ``m``.
+        As :func:`check_expression`.
     """
-    try:
-        parsed = parse(text, table, field)
-    except ExpressionError as exc:
-        order = table.order_of(exc.token) if exc.reason == "unknown name" else None
-        if order is not None:
-            raise ExpressionError(
-                field, f"derivative of order {order} above m = {table.m}", exc.token,
-                exc.position,
-            ) from None
-        if exc.reason == "unknown name":
-            raise ExpressionError(
-                field, f"unknown name (symbols: {', '.join(table.names())})", exc.token,
-                exc.position,
-            ) from None
-        raise
+    parsed = check_expression(text, table, field)
     resolve = table.resolve(jet)
     mapping = {s: resolve(s.name) for s in parsed.free_symbols if s.name != "t"}
-    expr = parsed.xreplace(mapping)
-    top = [k for k in range(table.m + 1) if any(expr.has(s) for s in jet.q[k])]
-    if not top or top[-1] != table.m:
-        highest = f"order {top[-1]}" if top else "no derivative (nor coordinate)"
-        raise ExpressionError(
-            field,
-            f"the highest derivative in the Lagrangian must be m = {table.m}; it has {highest}",
-        )
-    return expr, parsed
+    return parsed.xreplace(mapping), parsed

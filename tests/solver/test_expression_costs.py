@@ -284,3 +284,26 @@ def test_lagrangian_text_of_the_table_is_exactly_the_hand_derivative():
     dx = -l1 * math.sin(a) * da - l2 * math.sin(a + b) * (da + db)
     dy = l1 * math.cos(a) * da + l2 * math.cos(a + b) * (da + db)
     assert f(a, b, da, db) == pytest.approx(dx**2 + dy**2, rel=1e-14)
+
+
+def test_heavy_derivations_are_checked_by_the_worker():
+    """On arm4 with m > 3 the symbolic derivation takes from seconds to minutes, so before
+    queueing only names and orders are checked; the Legendre check runs in build_problem."""
+    from solver import build_problem
+
+    spec = {
+        "model": {"type": "arm4"},
+        "cost": {"type": "expression", "lagrangian": "-d4q1**2 - d4q2**2 - d4q3**2 - d4q4**2",
+                 "m": 4},
+        "boundary": {"type": "discrete", "start": {"q": [0.1, 0.2, 0.3, 0.4]},
+                     "end": {"q": [0.5, 0.6, 0.7, 0.8]}},
+    }
+    validate_spec(spec)
+    with pytest.raises(ValueError, match=r"cost.lagrangian: the Hessian .* not positive definite"):
+        build_problem(spec)
+    spec["cost"]["lagrangian"] = "d4x**2 + d5q1"
+    with pytest.raises(ValueError, match=r"derivative of order 5 above m = 4 'd5q1'"):
+        validate_spec(spec)
+    spec["cost"]["lagrangian"] = "d3x**2 + d3q1**2"
+    with pytest.raises(ValueError, match=r"must be m = 4; it has order 3"):
+        validate_spec(spec)
