@@ -22,6 +22,7 @@ movements by optimization of nonlinear performance indices. Biological Cyberneti
 from __future__ import annotations
 
 import json
+import threading
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -380,24 +381,28 @@ def build_lagrangian(model: ModelSpec, cost: CostSpec) -> Lagrangian:
         sort_keys=True,
         separators=(",", ":"),
     )
-    cached = _BUILT.get(key)
-    if cached is not None:
-        _BUILT.move_to_end(key)
-        return cached
+    with _BUILT_LOCK:
+        cached = _BUILT.get(key)
+        if cached is not None:
+            _BUILT.move_to_end(key)
+            return cached
     cost_entry = COSTS[cost.type]
     m = cost_entry.order(cost)
     n = coordinate_count(model)
     jet = JetSymbols(n, 2 * m)
     lag = Lagrangian(expr=cost_entry.build(model, cost, jet), jet=jet, m=m, n=n, key=key)
-    _BUILT[key] = lag
-    if len(_BUILT) > _BUILT_MAX:
-        _BUILT.popitem(last=False)
+    with _BUILT_LOCK:
+        _BUILT[key] = lag
+        if len(_BUILT) > _BUILT_MAX:
+            _BUILT.popitem(last=False)
     return lag
 
 
-#: Derivation cache: built Lagrangians by their canonical key (least recently used last out).
+#: Derivation cache: built Lagrangians by their canonical key (least recently used first
+#: out); API threads share it.
 _BUILT: OrderedDict[str, Lagrangian] = OrderedDict()
 _BUILT_MAX = 128
+_BUILT_LOCK = threading.Lock()
 
 
 def _canonical_cost(cost: Any) -> dict[str, Any]:
