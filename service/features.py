@@ -11,21 +11,9 @@ from __future__ import annotations
 from typing import Any
 
 from service.models import Feature
+from solver.basis import LAYOUT_VERSION, signature
 
 __all__ = ["LAYOUT_VERSION", "signature", "endpoints", "extract_features"]
-
-#: Version of the flat layout of ``Feature.vector`` (coordinate-major: all coefficients of
-#: the first coordinate, then of the second, ...), the same as the solver's signature.
-LAYOUT_VERSION = 1
-
-
-def signature(basis: str, m: int, order: int, n: int) -> str:
-    """The basis signature of a coefficient vector, e.g. ``"jacobi/m3/N10/n2/v1"``.
-
-    The format is the solver's ``coefficients.signature``.
-    """
-    return f"{basis}/m{m}/N{order}/n{n}/v{LAYOUT_VERSION}"
-
 
 def endpoints(kind: str, boundary: Any) -> list[float] | None:
     """Flat start and end positions of a feature's boundary: ``q(0), q(T)`` (the first

@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Callable, Literal
+from typing import Callable, ClassVar, Literal, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.polynomial import polynomial as P
@@ -37,11 +37,39 @@ __all__ = [
     "JacobiBasis",
     "FourierBasis",
     "Basis",
+    "BASES",
+    "LAYOUT_VERSION",
+    "signature",
     "boundary_polynomial",
     "Expansion",
     "gauss_legendre",
     "distance",
 ]
+
+
+#: Version of the flat layout of coefficient vectors (coordinate-major: all coefficients
+#: of the first coordinate, then of the second, ...), the last part of a signature.
+LAYOUT_VERSION = 1
+
+
+def signature(basis: str, m: int, order: int, n: int) -> str:
+    """The basis signature of a coefficient vector, e.g. ``"jacobi/m3/N10/n2/v1"``.
+
+    The one place the format is written: the result document's ``coefficients.signature``,
+    the service's feature rows and the projections of measured movements all use it.
+
+    Parameters
+    ----------
+    basis : str
+        ``"jacobi"`` or ``"fourier"`` (a key of :data:`BASES`).
+    m : int
+        The cost's derivative order (Jacobi: the basis order ``m`` of eq. 10).
+    order : int
+        Expansion order N.
+    n : int
+        Number of coordinates.
+    """
+    return f"{basis}/m{m}/N{order}/n{n}/v{LAYOUT_VERSION}"
 
 
 @lru_cache(maxsize=64)
@@ -109,6 +137,8 @@ class JacobiBasis:
     m: int
     order: int
     kind: Literal["jacobi"] = "jacobi"
+    #: Boundary types this basis expands (eq. 5: point to point).
+    boundary: ClassVar[tuple[str, ...]] = ("discrete",)
 
     @property
     def size(self) -> int:
@@ -150,9 +180,24 @@ class JacobiBasis:
             out += math.comb(deriv, j) * wd[:, None] * pk
         return out * (4.0**m) * self.normalization()
 
-    def signature(self) -> str:
-        """Basis signature used to compare feature vectors (``jacobi/m3/N10``)."""
-        return f"jacobi/m{self.m}/N{self.order}"
+    def signature(self, n: int, m: int | None = None) -> str:
+        """:func:`signature` of ``n`` coordinates in this basis (``m`` is the basis's own)."""
+        return signature(self.kind, self.m if m is None else m, self.order, n)
+
+    def with_order(self, order: int) -> JacobiBasis:
+        """The same basis at another expansion order."""
+        return JacobiBasis(self.m, order)
+
+    def min_samples(self) -> int:
+        """Fewest samples a least-squares fit in this basis needs (coefficients plus the
+        two ends of the particular part)."""
+        return self.size + 2
+
+    def project(self, residual: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+        """``c_ik = 2 int_0^1 Q_i(tau) phi_k(tau) dtau`` (eq. 13) of ``residual(tau)`` (shape
+        (n, K)), by Gauss-Legendre quadrature; shape (n, N + 1)."""
+        tau, w = gauss_legendre(max(4 * self.size + 8 * self.m, 64))
+        return 2.0 * (residual(tau) * w) @ self.matrix(tau, 0)
 
 
 @dataclass(frozen=True)
@@ -167,6 +212,8 @@ class FourierBasis:
 
     order: int
     kind: Literal["fourier"] = "fourier"
+    #: Boundary types this basis expands (eq. 17).
+    boundary: ClassVar[tuple[str, ...]] = ("rhythmic", "periodic")
 
     @property
     def size(self) -> int:
@@ -186,11 +233,76 @@ class FourierBasis:
             out[:, 1::2] += 1.0 / w
         return out
 
-    def signature(self) -> str:
-        return f"fourier/N{self.order}"
+    def signature(self, n: int, m: int | None = None) -> str:
+        """:func:`signature` of ``n`` coordinates (``m``: the cost's order, default 1)."""
+        return signature(self.kind, 1 if m is None else m, self.order, n)
+
+    def with_order(self, order: int) -> FourierBasis:
+        """The same basis at another number of harmonics."""
+        return FourierBasis(order)
+
+    def min_samples(self) -> int:
+        """Fewest samples a least-squares fit in this basis needs."""
+        return self.size + 2
+
+    def project(self, residual: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+        """``[a_1, b_1, ...]`` of eqs 18-19 of the periodic ``residual(tau)`` (shape (n, K));
+        after an integration by parts ``a_k = 4 pi k int Qt sin``, ``b_k = -4 pi k int Qt
+        cos``, by the trapezoidal rule (spectrally accurate for periodic integrands)."""
+        points = max(8 * self.order + 64, 256)
+        tau = np.arange(points) / points
+        resid = residual(tau)
+        k = np.arange(1, self.order + 1)
+        arg = 2.0 * np.pi * k[None, :] * tau[:, None]
+        out = np.empty((resid.shape[0], self.size))
+        out[:, 0::2] = 4.0 * np.pi * k * (resid @ np.sin(arg)) / points
+        out[:, 1::2] = -4.0 * np.pi * k * (resid @ np.cos(arg)) / points
+        return out
 
 
-Basis = JacobiBasis | FourierBasis
+@runtime_checkable
+class Basis(Protocol):
+    """What the solver, projections and search ask of an expansion basis.
+
+    A new basis is one module with a class like :class:`JacobiBasis` and a line in
+    :data:`BASES`.
+    """
+
+    order: int
+    kind: str
+    boundary: ClassVar[tuple[str, ...]]
+
+    @property
+    def size(self) -> int:
+        """Coefficients per coordinate."""
+        ...
+
+    def matrix(self, tau: np.ndarray, deriv: int = 0) -> np.ndarray:
+        """``d^r/dtau^r`` of the basis functions at ``tau``; shape (len(tau), size)."""
+        ...
+
+    def signature(self, n: int, m: int | None = None) -> str:
+        """The :func:`signature` of ``n`` coordinates in this basis."""
+        ...
+
+    def with_order(self, order: int) -> Basis:
+        """The same basis at another order."""
+        ...
+
+    def min_samples(self) -> int:
+        """Fewest samples a fit in this basis needs."""
+        ...
+
+    def project(self, residual: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+        """Coefficients of ``residual(tau)`` (shape (n, K)); shape (n, size)."""
+        ...
+
+
+#: Bases by name (the ``coefficients.basis`` of a result, the first part of a signature).
+BASES: dict[str, type[JacobiBasis] | type[FourierBasis]] = {
+    "jacobi": JacobiBasis,
+    "fourier": FourierBasis,
+}
 
 
 def boundary_polynomial(start: np.ndarray, end: np.ndarray, duration: float) -> np.ndarray:
@@ -246,7 +358,7 @@ class Expansion:
         T in seconds.
     """
 
-    basis: JacobiBasis | FourierBasis
+    basis: Basis
     particular: np.ndarray
     duration: float
 
@@ -302,26 +414,8 @@ class Expansion:
         computed by the trapezoidal rule, which is spectrally accurate for periodic
         integrands.
         """
-        basis = self.basis if order is None else _with_order(self.basis, order)
-        if isinstance(basis, JacobiBasis):
-            tau, w = gauss_legendre(max(4 * basis.size + 8 * basis.m, 64))
-            resid = q(tau * self.duration) - self.particular_jet(tau, 0)[0]
-            return 2.0 * (resid * w) @ basis.matrix(tau, 0)
-        points = max(8 * basis.order + 64, 256)
-        tau = np.arange(points) / points
-        resid = q(tau * self.duration) - self.particular_jet(tau, 0)[0]
-        k = np.arange(1, basis.order + 1)
-        arg = 2.0 * np.pi * k[None, :] * tau[:, None]
-        out = np.empty((self.n, basis.size))
-        out[:, 0::2] = 4.0 * np.pi * k * (resid @ np.sin(arg)) / points
-        out[:, 1::2] = -4.0 * np.pi * k * (resid @ np.cos(arg)) / points
-        return out
-
-
-def _with_order(basis: JacobiBasis | FourierBasis, order: int) -> JacobiBasis | FourierBasis:
-    if isinstance(basis, JacobiBasis):
-        return JacobiBasis(basis.m, order)
-    return FourierBasis(order)
+        basis = self.basis if order is None else self.basis.with_order(order)
+        return basis.project(lambda tau: q(tau * self.duration) - self.particular_jet(tau, 0)[0])
 
 
 def distance(u_a: np.ndarray, u_b: np.ndarray) -> float:

@@ -2,8 +2,8 @@
 
 Two registries map the spec's ``type`` strings to their definitions:
 
-- :data:`MODELS` (``planar2``, ``arm4``, ``path``): number of coordinates, hand position
-  (symbolic and numeric), and the energies used by the geodesic cost;
+- :data:`solver.models.MODELS` (``planar2``, ``arm4``, ``path``, ``planar``): the
+  :class:`~solver.models.base.Model` objects (coordinates, hand position, energies, torques);
 - :data:`COSTS` (``msd``, ``path_jerk``, ``mctc``, ``geodesic``): the models a cost
   applies to, its order ``m`` and the builder of ``F``.
 
@@ -22,76 +22,18 @@ movements by optimization of nonlinear performance indices. Biological Cyberneti
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import sympy as sp
 
-from solver.models import arm4, paths, planar2
+from solver.models import MODELS
 from solver.problem import JetSymbols, total_derivative
 from solver.spec import CostSpec, ModelSpec
 
-__all__ = ["ModelEntry", "CostEntry", "MODELS", "COSTS", "Lagrangian", "build_lagrangian"]
-
-
-@dataclass(frozen=True)
-class ModelEntry:
-    """What the costs need to know about a mechanical model.
-
-    Attributes
-    ----------
-    n : int
-        Number of generalized coordinates.
-    dim : int
-        Dimension of the hand position (2 in the plane, 3 in space).
-    hand_expr : callable ``(spec, q) -> list of sympy.Expr``
-        Symbolic hand position (length ``dim``) for coordinate expressions ``q``
-        (length ``n``).
-    hand : callable ``(spec, q) -> ndarray``
-        Numeric hand position, ``q`` of shape ``(n, K)`` -> shape ``(dim, K)``, metres.
-    kinetic_energy_expr : callable ``(spec, q, dq) -> sympy.Expr`` or None
-        ``1/2 q'^T M(q) q'``, for models with inertia.
-    potential_expr : callable ``(spec, q, g) -> sympy.Expr`` or None
-        Gravitational potential energy, for models with inertia.
-    """
-
-    n: int
-    dim: int
-    hand_expr: Callable[[Any, Sequence[sp.Expr]], list[sp.Expr]]
-    hand: Callable[[Any, np.ndarray], np.ndarray]
-    kinetic_energy_expr: Callable[[Any, Sequence[sp.Expr], Sequence[sp.Expr]], sp.Expr] | None
-    potential_expr: Callable[[Any, Sequence[sp.Expr], float], sp.Expr] | None
-
-
-#: Models by spec ``type``. The ``path`` model's hand is in the shape frame (eq. 77).
-MODELS: dict[str, ModelEntry] = {
-    "planar2": ModelEntry(
-        n=2,
-        dim=2,
-        hand_expr=lambda s, q: planar2.forward_kinematics_expr(q, s),
-        hand=lambda s, q: planar2.forward_kinematics(q, s),
-        kinetic_energy_expr=lambda s, q, dq: planar2.kinetic_energy_expr(q, dq, s),
-        potential_expr=lambda s, q, g: planar2.potential_expr(q, s, g),
-    ),
-    "arm4": ModelEntry(
-        n=4,
-        dim=3,
-        hand_expr=lambda s, q: arm4.forward_kinematics_expr(q, s),
-        hand=lambda s, q: arm4.forward_kinematics(q, s),
-        kinetic_energy_expr=lambda s, q, dq: arm4.kinetic_energy_expr(q, dq, s),
-        potential_expr=lambda s, q, g: arm4.potential_expr(q, s, g),
-    ),
-    "path": ModelEntry(
-        n=1,
-        dim=2,
-        hand_expr=lambda s, q: paths.hand_position_expr(s, q[0]),
-        hand=lambda s, q: paths.hand_position(s, np.asarray(q, dtype=float)[0]),
-        kinetic_energy_expr=None,
-        potential_expr=None,
-    ),
-}
+__all__ = ["CostEntry", "MODELS", "COSTS", "Lagrangian", "build_lagrangian"]
 
 
 def _squared_hand_derivative(model: Any, jet: JetSymbols, m: int) -> sp.Expr:
@@ -107,26 +49,25 @@ def _path_jerk(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
     return _squared_hand_derivative(model, jet, 3)
 
 
-_MCTC_PLANES: dict[str, np.ndarray] = {
-    "horizontal": planar2.B_HORIZONTAL,
-    "vertical": planar2.B_VERTICAL,
-}
-
-
 def _mctc(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
+    entry = MODELS[model.type]
     if cost.viscosity is None:
-        B = _MCTC_PLANES[cost.plane]
+        B = entry.default_viscosity(model, cost.plane)
+    elif entry.n(model) != 2:
+        raise ValueError(
+            f"cost.viscosity: the 2 x 2 viscosity applies to two joints, the model has "
+            f"{entry.n(model)}; omit it to use the plane's default"
+        )
     else:
         v = cost.viscosity
         B = np.array([[v.b11, v.b12], [v.b12, v.b22]])
     g = cost.g if cost.plane == "vertical" else 0.0
-    tau = planar2.torque_expr(jet.q[0], jet.q[1], jet.q[2], model, B, g)
+    tau = entry.torque_expr(model, jet.q[0], jet.q[1], jet.q[2], B, g)
     return sp.Add(*[total_derivative(t, jet) ** 2 for t in tau])
 
 
 def _geodesic(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
     entry = MODELS[model.type]
-    assert entry.kinetic_energy_expr is not None and entry.potential_expr is not None
     F = entry.kinetic_energy_expr(model, jet.q[0], jet.q[1])
     if cost.gravity_weight != 0:
         F += cost.gravity_weight * entry.potential_expr(model, jet.q[0], cost.g)
@@ -156,8 +97,8 @@ class CostEntry:
 COSTS: dict[str, CostEntry] = {
     "msd": CostEntry(frozenset(MODELS), lambda c: c.m, _msd),
     "path_jerk": CostEntry(frozenset({"path"}), lambda c: 3, _path_jerk),
-    "mctc": CostEntry(frozenset({"planar2"}), lambda c: 3, _mctc),
-    "geodesic": CostEntry(frozenset({"planar2", "arm4"}), lambda c: 1, _geodesic),
+    "mctc": CostEntry(frozenset({"planar2", "planar"}), lambda c: 3, _mctc),
+    "geodesic": CostEntry(frozenset({"planar2", "arm4", "planar"}), lambda c: 1, _geodesic),
 }
 
 
@@ -232,12 +173,13 @@ def build_lagrangian(model: ModelSpec, cost: CostSpec) -> Lagrangian:
             f"(it applies to: {', '.join(sorted(cost_entry.models))})"
         )
     m = cost_entry.order(cost)
-    jet = JetSymbols(model_entry.n, 2 * m)
+    n = model_entry.n(model)
+    jet = JetSymbols(n, 2 * m)
     key = json.dumps(
         {"model": model.model_dump(mode="json"), "cost": cost.model_dump(mode="json")},
         sort_keys=True,
         separators=(",", ":"),
     )
     return Lagrangian(
-        expr=cost_entry.build(model, cost, jet), jet=jet, m=m, n=model_entry.n, key=key
+        expr=cost_entry.build(model, cost, jet), jet=jet, m=m, n=n, key=key
     )

@@ -18,9 +18,10 @@ from pydantic import TypeAdapter
 from . import __version__
 from .analysis import curvature, hand_path_coefficients, power_law, speed
 from .autodiff import NAMESPACE, TaylorDual
-from .costs import COSTS, MODELS, Lagrangian, build_lagrangian
+from .basis import signature
+from .costs import COSTS, Lagrangian, build_lagrangian
+from .models import MODELS
 from .hybrid import Solution, solve
-from .models import planar2
 from .problem import Boundary, Problem
 from .spec import EndpointSpec, ProblemSpec
 
@@ -40,17 +41,10 @@ def _joint_values(spec: ProblemSpec, end: EndpointSpec, where: str, n: int) -> n
             )
         return np.asarray(end.q, dtype=float)
     hand = np.asarray(end.hand, dtype=float)
-    if spec.model.type == "planar2":
-        if hand.size != 2:
-            raise ValueError(f"boundary.{where}.hand: planar2 needs [x, y], got {hand.size} values")
-        try:
-            return planar2.inverse_kinematics(hand, spec.model)
-        except ValueError as exc:
-            raise ValueError(f"boundary.{where}.hand: {exc}") from None
-    raise ValueError(
-        f"boundary.{where}.hand: hand targets are supported for planar2 "
-        f"(and as the final target of arm4 with redundancy resolution), not for {spec.model.type!r}"
-    )
+    try:
+        return MODELS[spec.model.type].inverse_kinematics(spec.model, hand)
+    except ValueError as exc:
+        raise ValueError(f"boundary.{where}.hand: {exc}") from None
 
 
 def _endpoint_rows(spec: ProblemSpec, end: EndpointSpec, where: str, n: int, m: int) -> np.ndarray:
@@ -102,7 +96,7 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
             f"cost: {spec.cost.type!r} is not defined for model {spec.model.type!r} "
             f"(it applies to: {', '.join(sorted(cost.models))})"
         )
-    _boundary(spec, MODELS[spec.model.type].n, cost.order(spec.cost))
+    _boundary(spec, MODELS[spec.model.type].n(spec.model), cost.order(spec.cost))
     return spec
 
 
@@ -133,7 +127,7 @@ def _hand_function(model_json: str) -> Callable[..., Any]:
     """The model's hand position compiled to run on Taylor series of the joint angles."""
     model = TypeAdapter(ProblemSpec.model_fields["model"].annotation).validate_json(model_json)
     entry = MODELS[model.type]
-    q = sp.symbols(f"q0:{entry.n}", real=True)
+    q = sp.symbols(f"q0:{entry.n(model)}", real=True)
     return sp.lambdify(q, entry.hand_expr(model, q), modules=[NAMESPACE])
 
 
@@ -231,7 +225,7 @@ def result_json(spec: ProblemSpec, solution: Solution) -> dict[str, Any]:
             "m": solution.problem.m,
             "order": spec.output.order,
             "n": solution.problem.n,
-            "signature": f"{basis.kind}/m{solution.problem.m}/N{spec.output.order}/n{solution.problem.n}/v1",
+            "signature": signature(basis.kind, solution.problem.m, spec.output.order, solution.problem.n),
             "values": coeffs.tolist(),
         },
         "boundary": {

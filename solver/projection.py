@@ -35,7 +35,7 @@ from typing import Literal
 import numpy as np
 
 from .analysis import hand_path_coefficients
-from .basis import FourierBasis, JacobiBasis, boundary_polynomial
+from .basis import LAYOUT_VERSION, FourierBasis, JacobiBasis, boundary_polynomial, signature
 
 __all__ = [
     "SampleError",
@@ -49,8 +49,6 @@ __all__ = [
     "project_hand_path",
 ]
 
-#: Layout version of flat coefficient vectors (coordinate-major), as in the result JSON.
-LAYOUT_VERSION = 1
 #: Threshold of the order rule of eq. 21, in the units of the samples (rad).
 DEFAULT_THRESHOLD = 1e-4
 #: Highest order tried by the threshold rule when none is given.
@@ -59,11 +57,6 @@ DEFAULT_ORDER_MAX = 20
 
 class SampleError(ValueError):
     """Samples that cannot be projected; the message says why (the service answers 422)."""
-
-
-def signature(basis: str, m: int, order: int, n: int) -> str:
-    """Basis signature of a coefficient vector (the result JSON's ``coefficients.signature``)."""
-    return f"{basis}/m{m}/N{order}/n{n}/v{LAYOUT_VERSION}"
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,8 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 __all__ = [
     "ProblemSpec",
+    "PlanarSpec",
+    "LinkSpec",
     "SolverOptions",
     "OutputOptions",
     "canonical_json",
@@ -109,7 +111,29 @@ class PathSpec(_Strict):
         return self
 
 
-ModelSpec = Annotated[Union[Planar2Spec, Arm4Spec, PathSpec], Field(discriminator="type")]
+class LinkSpec(_Strict):
+    """One link of the planar n-link arm: length ``l``, mass ``m``, distance ``r`` from its
+    proximal joint to its centre of mass, moment of inertia ``I`` about that centre."""
+
+    l: Length  # noqa: E741 (the paper's symbol)
+    m: Mass
+    r: Length
+    I: Inertia  # noqa: E741 (the paper's symbol)
+
+
+class PlanarSpec(_Strict):
+    """Planar arm of 2-4 links (solver.models.planar); default: the two links of Table 2."""
+
+    type: Literal["planar"]
+    links: Annotated[list[LinkSpec], Field(min_length=2, max_length=4)] = [
+        LinkSpec(l=0.345, m=1.50, r=0.11, I=0.029),
+        LinkSpec(l=0.30, m=1.11, r=0.17, I=0.047),
+    ]
+
+
+ModelSpec = Annotated[
+    Union[Planar2Spec, Arm4Spec, PathSpec, PlanarSpec], Field(discriminator="type")
+]
 
 
 # --- costs ----------------------------------------------------------------------------

@@ -38,6 +38,7 @@ import numpy as np
 import sympy as sp
 from numpy.typing import ArrayLike
 
+from solver.models.base import Model, NotDefined
 from solver.spec import Arm4Spec
 
 __all__ = [
@@ -60,6 +61,8 @@ __all__ = [
     "elbow_circle",
     "inverse_kinematics",
     "admissible",
+    "Arm4Model",
+    "MODEL",
 ]
 
 #: The arm of Table 6: the defaults of :class:`~solver.spec.Arm4Spec`.
@@ -518,3 +521,55 @@ def admissible(
         & (ph > 0)
         & (ph < np.pi)
     )
+
+
+# --- the model registry's entry ----------------------------------------------------------
+
+
+class Arm4Model(Model):
+    """The four-DOF arm as a :class:`~solver.models.base.Model`."""
+
+    type = "arm4"
+    title = "four-DOF arm (shoulder and elbow)"
+    spec = Arm4Spec
+    hand_names = ("x", "y", "z")
+    boundary = ("discrete",)
+    descriptions = {
+        "l1": "upper-arm length",
+        "l2": "forearm length",
+        "m1": "upper-arm mass",
+        "m2": "forearm mass",
+        "r1": "shoulder to upper-arm centre of mass",
+        "r2": "elbow to forearm centre of mass",
+        "I1x": "upper-arm moment of inertia about a transverse axis",
+        "I1z": "upper-arm moment of inertia about its long axis",
+        "I2x": "forearm moment of inertia about a transverse axis",
+        "I2z": "forearm moment of inertia about its long axis",
+    }
+
+    def coordinates(self, spec: Any) -> tuple[str, ...]:
+        return ("theta", "eta", "zeta", "phi")
+
+    def hand_expr(self, spec: Any, q: Sequence[sp.Expr]) -> list[sp.Expr]:
+        return forward_kinematics_expr(q, spec)
+
+    def hand(self, spec: Any, q: np.ndarray) -> np.ndarray:
+        return forward_kinematics(q, spec)
+
+    def inverse_kinematics(self, spec: Any, hand: np.ndarray) -> np.ndarray:
+        raise NotDefined(
+            "the arm4 model is redundant (a circle of elbow positions reaches each hand "
+            "target, eqs 108-111): a hand target is the final target of a discrete boundary "
+            "with a 'redundancy' block (sec. 2.7.1)"
+        )
+
+    def kinetic_energy_expr(
+        self, spec: Any, q: Sequence[sp.Expr], dq: Sequence[sp.Expr]
+    ) -> sp.Expr:
+        return kinetic_energy_expr(q, dq, spec)
+
+    def potential_expr(self, spec: Any, q: Sequence[sp.Expr], g: float) -> sp.Expr:
+        return potential_expr(q, spec, g)
+
+
+MODEL = Arm4Model()

@@ -15,7 +15,7 @@ movements by optimization of nonlinear performance indices. Biological Cyberneti
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from types import ModuleType
 from typing import Any
 
@@ -23,6 +23,7 @@ import numpy as np
 import sympy as sp
 from numpy.typing import ArrayLike
 
+from solver.models.base import Model
 from solver.spec import PathSpec
 
 __all__ = [
@@ -32,6 +33,8 @@ __all__ = [
     "cloverleaf_expr",
     "hand_position",
     "hand_position_expr",
+    "PathModel",
+    "MODEL",
 ]
 
 
@@ -122,3 +125,35 @@ def hand_position(spec: PathSpec, phi: ArrayLike) -> np.ndarray:
 def hand_position_expr(spec: PathSpec, phi: sp.Expr) -> list[sp.Expr]:
     """Symbolic hand position ``[x', y']`` on the shape of a path spec."""
     return _SHAPES[spec.shape](phi, spec, sp)
+
+
+# --- the model registry's entry ----------------------------------------------------------
+
+
+class PathModel(Model):
+    """The hand on a planar shape as a :class:`~solver.models.base.Model` (one coordinate)."""
+
+    type = "path"
+    title = "hand along a planar path (ellipse or cloverleaf)"
+    spec = PathSpec
+    hand_names = ("x'", "y'")
+    descriptions = {
+        "shape": "ellipse or cloverleaf",
+        "a": "ellipse semi-major axis, or cloverleaf size",
+        "eps": "squared eccentricity 1 - b^2/a^2 of the ellipse",
+    }
+
+    def default(self) -> Any:
+        return PathSpec(type="path", shape="ellipse")
+
+    def coordinates(self, spec: Any) -> tuple[str, ...]:
+        return ("phi",)
+
+    def hand_expr(self, spec: Any, q: Sequence[sp.Expr]) -> list[sp.Expr]:
+        return hand_position_expr(spec, q[0])
+
+    def hand(self, spec: Any, q: np.ndarray) -> np.ndarray:
+        return hand_position(spec, np.asarray(q, dtype=float)[0])
+
+
+MODEL = PathModel()

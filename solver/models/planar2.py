@@ -28,6 +28,7 @@ import numpy as np
 import sympy as sp
 from numpy.typing import ArrayLike
 
+from solver.models.base import Model
 from solver.spec import Planar2Spec
 
 __all__ = [
@@ -50,6 +51,8 @@ __all__ = [
     "kinetic_energy_expr",
     "torque",
     "torque_expr",
+    "Planar2Model",
+    "MODEL",
 ]
 
 #: The arm of Table 2 (Nakano et al. 1999): the defaults of :class:`~solver.spec.Planar2Spec`.
@@ -411,3 +414,64 @@ def torque_expr(
     if g != 0:
         tau += gravity_torque_expr(q, spec, g)
     return list(tau)
+
+
+# --- the model registry's entry ----------------------------------------------------------
+
+
+class Planar2Model(Model):
+    """The two-link planar arm as a :class:`~solver.models.base.Model`."""
+
+    type = "planar2"
+    title = "two-link planar arm"
+    spec = Planar2Spec
+    hand_names = ("x", "y")
+    descriptions = {
+        "l1": "upper-arm length",
+        "l2": "forearm length",
+        "m1": "upper-arm mass",
+        "m2": "forearm mass",
+        "r1": "shoulder to upper-arm centre of mass",
+        "r2": "elbow to forearm centre of mass",
+        "I1": "upper-arm moment of inertia about its centre of mass",
+        "I2": "forearm moment of inertia about its centre of mass",
+    }
+
+    def coordinates(self, spec: Any) -> tuple[str, ...]:
+        return ("theta1", "theta2")
+
+    def hand_expr(self, spec: Any, q: Sequence[sp.Expr]) -> list[sp.Expr]:
+        return forward_kinematics_expr(q, spec)
+
+    def hand(self, spec: Any, q: np.ndarray) -> np.ndarray:
+        return forward_kinematics(q, spec)
+
+    def inverse_kinematics(self, spec: Any, hand: np.ndarray) -> np.ndarray:
+        if np.size(hand) != 2:
+            raise ValueError(f"planar2 needs [x, y], got {np.size(hand)} values")
+        return inverse_kinematics(hand, spec)
+
+    def kinetic_energy_expr(
+        self, spec: Any, q: Sequence[sp.Expr], dq: Sequence[sp.Expr]
+    ) -> sp.Expr:
+        return kinetic_energy_expr(q, dq, spec)
+
+    def potential_expr(self, spec: Any, q: Sequence[sp.Expr], g: float) -> sp.Expr:
+        return potential_expr(q, spec, g)
+
+    def torque_expr(
+        self,
+        spec: Any,
+        q: Sequence[sp.Expr],
+        dq: Sequence[sp.Expr],
+        ddq: Sequence[sp.Expr],
+        viscosity: np.ndarray,
+        g: float,
+    ) -> list[sp.Expr]:
+        return torque_expr(q, dq, ddq, spec, viscosity, g)
+
+    def default_viscosity(self, spec: Any, plane: str) -> np.ndarray:
+        return B_VERTICAL if plane == "vertical" else B_HORIZONTAL
+
+
+MODEL = Planar2Model()

@@ -221,22 +221,23 @@ def test_incompatible_pairs_raise(model, cost):
 
 
 def test_registries_cover_the_spec_types():
-    assert set(MODELS) == {"planar2", "arm4", "path"}
+    assert set(MODELS) == {"planar2", "arm4", "path", "planar"}
     assert set(COSTS) == {"msd", "path_jerk", "mctc", "geodesic"}
-    assert {k: (e.n, e.dim) for k, e in MODELS.items()} == {
+    assert {k: (e.n(e.default()), e.dim) for k, e in MODELS.items()} == {
         "planar2": (2, 2),
         "arm4": (4, 3),
         "path": (1, 2),
+        "planar": (2, 2),
     }
 
 
 @pytest.mark.parametrize("model", [PLANAR_T1, ARM4, ELLIPSE, CLOVER])
 def test_model_hand_symbolic_matches_numeric(model):
     entry = MODELS[model.type]
-    q = sp.symbols(f"x0:{entry.n}", real=True)
+    q = sp.symbols(f"x0:{entry.n(model)}", real=True)
     expr = entry.hand_expr(model, q)
     assert len(expr) == entry.dim
-    Q = np.random.default_rng(2).uniform(-2, 2, (entry.n, 9))
+    Q = np.random.default_rng(2).uniform(-2, 2, (entry.n(model), 9))
     out = entry.hand(model, Q)
     assert out.shape == (entry.dim, 9)
     np.testing.assert_allclose(np.array(sp.lambdify([q], expr)(Q)), out, atol=1e-15)

@@ -1,0 +1,160 @@
+"""What the solver offers, as data: models, costs, bases and limits (``GET /v1/catalog``).
+
+Built from the registries (:data:`solver.models.MODELS`, :data:`solver.costs.COSTS`,
+:data:`solver.basis.BASES`) and the spec classes, so that a client (the dashboard) builds
+its forms, labels and coordinate names from it instead of keeping its own tables. Keys
+may be added, never renamed.
+"""
+
+from __future__ import annotations
+
+import typing
+from typing import Any
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    SerializerFunctionWrapHandler,
+    model_serializer,
+)
+
+from .basis import BASES
+from .costs import COSTS
+from .models import MODELS
+from .models.base import Parameter, parameters_of
+from .spec import LIMITS, CostSpec
+
+__all__ = ["Catalog", "ModelInfo", "CostInfo", "BasisInfo", "ParameterInfo", "catalog"]
+
+
+class ParameterInfo(BaseModel):
+    """One parameter of a model or cost spec."""
+
+    name: str
+    default: Any = Field(description="The value used when the spec omits the parameter.")
+    unit: str | None = Field(description="SI unit, or null for dimensionless/choice values.")
+    description: str
+    choices: list[Any] | None = Field(None, description="The allowed values of a choice.")
+
+
+class ModelInfo(BaseModel):
+    """A mechanical model (``model.type`` of a spec)."""
+
+    type: str
+    title: str
+    coordinates: list[str] = Field(description="Coordinate names of the default model.")
+    coordinate_units: list[str]
+    hand: list[str] = Field(description="Names of the hand coordinates.")
+    parameters: list[ParameterInfo]
+    costs: list[str] = Field(description="Cost types defined for this model.")
+    boundary: list[str] = Field(description="Boundary types this model is used with.")
+
+
+class CostInfo(BaseModel):
+    """A performance index (``cost.type`` of a spec)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    type: str
+    title: str
+    models: list[str] = Field(description="Model types the cost is defined for.")
+    parameters: list[ParameterInfo]
+    symbols: dict[str, list[str]] | None = Field(
+        None, description="Per model, the symbols a user expression may use (expression costs)."
+    )
+
+    @model_serializer(mode="wrap")
+    def _symbols_only_when_taken(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        out: dict[str, Any] = handler(self)
+        if out.get("symbols") is None:
+            out.pop("symbols", None)
+        return out
+
+
+class BasisInfo(BaseModel):
+    """An expansion basis of the parameter optimization (sec. 2.1)."""
+
+    type: str
+    boundary: list[str] = Field(description="Boundary types the basis expands.")
+
+
+class Catalog(BaseModel):
+    """Everything a client needs to build a problem spec."""
+
+    models: list[ModelInfo]
+    costs: list[CostInfo]
+    bases: list[BasisInfo]
+    limits: dict[str, int | float] = Field(description="Hard limits on the sizes a spec may ask for.")
+
+
+#: Title and parameter descriptions/units of each cost (until the cost registry carries them).
+_COST_TEXT: dict[str, tuple[str, dict[str, str], dict[str, str]]] = {
+    "msd": ("mean-squared derivative of the hand", {"m": "derivative order (3: minimum jerk)"}, {}),
+    "path_jerk": ("squared jerk of the hand along a path", {}, {}),
+    "mctc": (
+        "minimum commanded torque change",
+        {
+            "plane": "horizontal or vertical (gravity along -y)",
+            "viscosity": "joint viscosity {b11, b12, b22}; default by plane (eqs 70-71)",
+            "g": "gravitational acceleration (vertical plane)",
+        },
+        {"viscosity": "kg m^2/s", "g": "m/s^2"},
+    ),
+    "geodesic": (
+        "kinetic-energy geodesic, plus weighted potential energy",
+        {"gravity_weight": "weight of the potential energy (eq. 103)", "g": "gravitational acceleration"},
+        {"g": "m/s^2"},
+    ),
+}
+
+_COST_SPECS = {
+    typing.get_args(cls.model_fields["type"].annotation)[0]: cls
+    for cls in typing.get_args(typing.get_args(CostSpec)[0])
+}
+
+
+def _info(parameters: list[Parameter], units: dict[str, str] | None = None) -> list[ParameterInfo]:
+    units = units or {}
+    return [
+        ParameterInfo(
+            name=p.name,
+            default=p.default,
+            unit=units.get(p.name, p.unit),
+            description=p.description,
+            choices=p.choices,
+        )
+        for p in parameters
+    ]
+
+
+def catalog() -> Catalog:
+    """The catalog of the registries (see the module docstring)."""
+    models = []
+    for name, model in MODELS.items():
+        spec = model.default()
+        models.append(
+            ModelInfo(
+                type=name,
+                title=model.title,
+                coordinates=list(model.coordinates(spec)),
+                coordinate_units=list(model.coordinate_units(spec)),
+                hand=list(model.hand_names),
+                parameters=_info(model.parameters()),
+                costs=[c for c, entry in COSTS.items() if name in entry.models],
+                boundary=list(model.boundary),
+            )
+        )
+    costs = []
+    for name, entry in COSTS.items():
+        title, descriptions, units = _COST_TEXT.get(name, (name, {}, {}))
+        costs.append(
+            CostInfo(
+                type=name,
+                title=title,
+                models=[m for m in MODELS if m in entry.models],
+                parameters=_info(parameters_of(_COST_SPECS[name], descriptions), units),
+            )
+        )
+    bases = [BasisInfo(type=name, boundary=list(cls.boundary)) for name, cls in BASES.items()]
+    return Catalog(models=models, costs=costs, bases=bases, limits=dict(LIMITS))

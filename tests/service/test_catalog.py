@@ -1,0 +1,85 @@
+"""GET /v1/catalog: the shape agreed with the dashboard, and every entry usable as a spec."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from solver import validate_spec
+from solver.costs import build_lagrangian
+from solver.spec import LIMITS, ProblemSpec
+from tests.service.conftest import Stack
+
+
+def _by_type(items: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    return {item["type"]: item for item in items}
+
+
+def test_catalog_shape_and_values(stack: Stack) -> None:
+    response = stack.client.get("/v1/catalog")
+    assert response.status_code == 200, response.text
+    body = response.json()
+    assert set(body) == {"models", "costs", "bases", "limits"}
+    models, costs = _by_type(body["models"]), _by_type(body["costs"])
+    assert {"planar2", "arm4", "path", "planar"} <= models.keys()
+    assert {"msd", "mctc", "geodesic", "path_jerk"} <= costs.keys()
+
+    planar2 = models["planar2"]
+    assert planar2["coordinates"] == ["theta1", "theta2"]
+    assert planar2["coordinate_units"] == ["rad", "rad"]
+    assert planar2["hand"] == ["x", "y"]
+    params = {p["name"]: p for p in planar2["parameters"]}
+    assert params["l1"] == {
+        "name": "l1", "default": 0.345, "unit": "m", "description": "upper-arm length",
+        "choices": None,
+    }
+    assert params["m2"]["default"] == 1.11 and params["m2"]["unit"] == "kg"
+    assert params["I1"]["unit"] == "kg m^2"
+    assert set(planar2["costs"]) == {"msd", "mctc", "geodesic"}
+    assert models["arm4"]["coordinates"] == ["theta", "eta", "zeta", "phi"]
+    assert models["arm4"]["hand"] == ["x", "y", "z"]
+
+    assert costs["msd"]["parameters"] == [{
+        "name": "m", "default": 3, "unit": None,
+        "description": "derivative order (3: minimum jerk)", "choices": None,
+    }]
+    assert set(costs["mctc"]["models"]) == {"planar2", "planar"}
+    plane = {p["name"]: p for p in costs["mctc"]["parameters"]}["plane"]
+    assert plane["choices"] == ["horizontal", "vertical"] and plane["default"] == "horizontal"
+    assert "symbols" not in costs["msd"]
+
+    assert _by_type(body["bases"]) == {
+        "jacobi": {"type": "jacobi", "boundary": ["discrete"]},
+        "fourier": {"type": "fourier", "boundary": ["rhythmic", "periodic"]},
+    }
+    assert body["limits"]["order_max"] == LIMITS["order_max"] == 80
+    assert body["limits"]["intervals"] == LIMITS["intervals"] == 400
+
+
+def test_every_catalog_pair_builds_and_validates(stack: Stack) -> None:
+    """Each model with its defaults, and each cost the catalog lists for it, is a valid spec."""
+    body = stack.client.get("/v1/catalog").json()
+    costs = _by_type(body["costs"])
+    for model in body["models"]:
+        values = {p["name"]: p["default"] for p in model["parameters"] if p["default"] is not None}
+        for p in model["parameters"]:
+            if p["default"] is None and p["choices"]:
+                values[p["name"]] = p["choices"][0]
+        n = len(model["coordinates"])
+        for cost_type in model["costs"]:
+            assert model["type"] in costs[cost_type]["models"]
+            cost = {p["name"]: p["default"] for p in costs[cost_type]["parameters"]}
+            spec = ProblemSpec.model_validate({
+                "model": {"type": model["type"], **values},
+                "cost": {"type": cost_type, **{k: v for k, v in cost.items() if v is not None}},
+                "boundary": {"type": "discrete", "start": {"q": [0.1] * n}, "end": {"q": [0.5] * n}},
+            })
+            lag = build_lagrangian(spec.model, spec.cost)
+            assert lag.n == n
+            validate_spec(spec)
+
+
+def test_catalog_is_in_the_openapi_schema(stack: Stack) -> None:
+    schema = stack.client.get("/openapi.json").json()
+    ok = schema["paths"]["/v1/catalog"]["get"]["responses"]["200"]["content"]["application/json"]
+    assert ok["schema"] == {"$ref": "#/components/schemas/Catalog"}
+    assert {"ModelInfo", "CostInfo", "BasisInfo", "ParameterInfo"} <= schema["components"]["schemas"].keys()
