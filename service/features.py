@@ -12,6 +12,7 @@ from typing import Any
 
 from service.models import Feature
 from solver.basis import LAYOUT_VERSION, signature
+from solver.result import ResultDocument
 
 __all__ = ["LAYOUT_VERSION", "signature", "endpoints", "extract_features"]
 
@@ -29,36 +30,35 @@ def endpoints(kind: str, boundary: Any) -> list[float] | None:
     return [float(v) for v in [*start, *end]]
 
 
-def _joint(document: dict[str, Any]) -> tuple[str, list[float], Any] | None:
-    block = document.get("coefficients")
-    if not block or not block.get("values"):
+def _joint(document: ResultDocument) -> tuple[str, list[float], Any] | None:
+    block = document.coefficients
+    if not block.values:
         return None
-    values = block["values"]
-    vector = [float(v) for coordinate in values for v in coordinate]
-    return (
-        signature(block["basis"], block["m"], block["order"], len(values)),
-        vector,
-        document.get("boundary"),
-    )
+    vector = [float(v) for coordinate in block.values for v in coordinate]  # type: ignore[arg-type]
+    boundary = document.boundary.to_json()
+    return signature(block.basis, block.m, block.order, len(block.values)), vector, boundary
 
 
-def _hand_path(document: dict[str, Any]) -> tuple[str, list[float], Any] | None:
-    analysis = document.get("analysis") or {}
-    path = analysis.get("hand_path")
-    if not path or not path.get("coefficients"):
+def _hand_path(document: ResultDocument) -> tuple[str, list[float], Any] | None:
+    analysis = document.analysis
+    path = analysis.hand_path if analysis is not None else None
+    if analysis is None or path is None or not path.coefficients:
         return None
-    hand = analysis.get("hand") or []
+    hand = analysis.hand
     boundary = {
-        "abscissa": path.get("abscissa"),
+        "abscissa": path.abscissa,
         "start": hand[0] if hand else None,
         "end": hand[-1] if hand else None,
     }
-    vector = [float(v) for v in path["coefficients"]]
-    return signature("jacobi", 1, path["order"], 1), vector, boundary
+    vector = [float(v) for v in path.coefficients]  # type: ignore[arg-type]
+    return signature("jacobi", 1, path.order, 1), vector, boundary
 
 
-def extract_features(document: dict[str, Any], result_id: str, job_id: str) -> list[Feature]:
+def extract_features(
+    document: ResultDocument | dict[str, Any], result_id: str, job_id: str
+) -> list[Feature]:
     """The feature rows of a result document (none for a part it does not have)."""
+    document = ResultDocument.of(document)
     rows = []
     for kind, extract in (("joint", _joint), ("hand_path", _hand_path)):
         found = extract(document)

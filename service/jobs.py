@@ -28,6 +28,7 @@ import solver
 from service.config import Settings
 from service.features import extract_features
 from service.models import Job, JobState, Result, new_id, utcnow
+from solver.result import ResultDocument, finite
 from solver.spec import ProblemSpec, canonical_json, spec_hash
 
 __all__ = [
@@ -350,35 +351,39 @@ def finish_with_reuse(session: Session, claim_: Claim) -> bool:
     )
 
 
-def finish(session: Session, claim_: Claim, document: dict[str, Any]) -> JobState | None:
+def finish(
+    session: Session, claim_: Claim, document: ResultDocument | dict[str, Any]
+) -> JobState | None:
     """Store the solver's result document and close the run, in the caller's transaction.
 
     A converged solve succeeds; any other status fails the job with the solver's message
     (the result is kept for inspection); ``"cancelled"`` cancels it and stores nothing.
     Returns the new state, or ``None`` if the run no longer owned the job (nothing stored).
     """
-    if document.get("status") == "cancelled":
+    document = ResultDocument.of(document)
+    if document.status == "cancelled":
         return JobState.cancelled if _close(session, claim_, state="cancelled") else None
-    document = finite(document)
-    success = bool(document.get("success"))
-    stages = {name: stage for name, stage in (document.get("stages") or {}).items() if stage}
+    stored = document.to_json()
+    stages = {"paramopt": document.stages.paramopt, "shooting": document.stages.shooting}
     result = Result(
         id=new_id(),
         spec_hash=claim_.spec_hash,
-        solver_version=str(document.get("solver_version", solver.__version__)),
-        success=success,
-        status=str(document.get("status", "")),
-        message=str(document.get("message", "")),
-        cost=document.get("cost"),
-        emax=document.get("emax"),
+        solver_version=document.solver_version,
+        success=document.success,
+        status=document.status,
+        message=document.message,
+        cost=stored["cost"],
+        emax=stored["emax"],
         residuals={
-            name: {k: v for k, v in stage.items() if k in RESIDUAL_KEYS}
+            name: finite({k: getattr(stage, k) for k in RESIDUAL_KEYS if hasattr(stage, k)})
             for name, stage in stages.items()
+            if stage is not None
         },
-        timings=document.get("seconds") or {},
-        document=document,
+        timings=stored["seconds"],
+        document=stored,
         created_at=utcnow(),
     )
+    success = document.success
     state = JobState.succeeded if success else JobState.failed
     error = None if success else f"{result.status}: {result.message}"
     if not _close(session, claim_, state=state.value, error=error):
@@ -417,17 +422,6 @@ def stale_queued(session: Session, settings: Settings) -> tuple[list[str], int]:
         select(func.count()).select_from(Job).where(Job.state == JobState.queued.value)
     )
     return suspects, int(queued or 0)
-
-
-def finite(value: Any) -> Any:
-    """``value`` with every NaN or infinite float replaced by ``None`` (JSON has neither)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: finite(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [finite(v) for v in value]
-    return value
 
 
 def reap(session: Session, settings: Settings, *, settle_running: bool = True) -> list[str]:

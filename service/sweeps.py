@@ -20,6 +20,7 @@ from sqlalchemy.orm import Session, undefer
 import solver
 from service import jobs
 from service.models import Job, JobState, Result, Sweep, SweepPoint, new_id, utcnow
+from solver.result import ResultDocument
 from solver.spec import ProblemSpec
 
 __all__ = ["MAX_POINTS", "SweepError", "set_path", "grid", "create", "report"]
@@ -163,7 +164,7 @@ def report(session: Session, sweep_id: str) -> dict[str, Any] | None:
     items = []
     for row in rows:
         result = results.get(row.result_id) if row.result_id else None
-        analysis = (result.document.get("analysis") or {}) if result is not None else {}
+        analysis = ResultDocument.of(result.document).analysis if result is not None else None
         items.append({
             "position": row.position,
             "parameters": row.values,
@@ -171,7 +172,7 @@ def report(session: Session, sweep_id: str) -> dict[str, Any] | None:
             "state": row.state,
             "cost": result.cost if result is not None else None,
             "emax": result.emax if result is not None else None,
-            "beta": analysis.get("beta"),
+            "beta": analysis.beta if analysis is not None else None,
             "status": result.status if result is not None else None,
             "error": row.error,
         })

@@ -11,7 +11,9 @@ Map of the package (Fig. 1 of the paper, left to right):
 - :mod:`solver.hybrid`          ``solve``: the whole pipeline, Solution, Status
 - :mod:`solver.models`, :mod:`solver.costs`   the paper's arms, paths and costs
 - :mod:`solver.analysis`        speed, curvature, power law, hand-path features
-- :mod:`solver.spec`, :mod:`solver.pipeline`  JSON spec in, result JSON out
+- :mod:`solver.spec`, :mod:`solver.pipeline`  JSON spec in, result document out
+- :mod:`solver.result`          the typed result document (ResultDocument)
+- :mod:`solver.catalog`         models, costs, bases and limits as data (GET /v1/catalog)
 """
 
 __version__ = "0.1.0"
@@ -19,8 +21,9 @@ __version__ = "0.1.0"
 from .basis import Expansion, FourierBasis, JacobiBasis, boundary_polynomial, distance
 from .euler_lagrange import CompiledLagrangian, compile_lagrangian
 from .hybrid import MESSAGES, Solution, Status, emax, solve
-from .pipeline import build_problem, result_json, solve_spec, validate_spec
+from .pipeline import build_problem, result_document, solve_spec, validate_spec
 from .problem import Boundary, BoundaryKind, JetSymbols, Problem, total_derivative
+from .result import ResultDocument
 from .spec import ProblemSpec, SolverOptions, canonical_json, spec_hash
 
 __all__ = [
@@ -35,6 +38,7 @@ __all__ = [
     "MESSAGES",
     "Problem",
     "ProblemSpec",
+    "ResultDocument",
     "Solution",
     "SolverOptions",
     "Status",
@@ -44,7 +48,7 @@ __all__ = [
     "compile_lagrangian",
     "distance",
     "emax",
-    "result_json",
+    "result_document",
     "solve",
     "solve_spec",
     "spec_hash",

@@ -11,13 +11,7 @@ from __future__ import annotations
 import typing
 from typing import Any
 
-from pydantic import (
-    BaseModel,
-    ConfigDict,
-    Field,
-    SerializerFunctionWrapHandler,
-    model_serializer,
-)
+from pydantic import BaseModel, ConfigDict, Field
 
 from .basis import BASES
 from .costs import COSTS
@@ -61,15 +55,10 @@ class CostInfo(BaseModel):
     models: list[str] = Field(description="Model types the cost is defined for.")
     parameters: list[ParameterInfo]
     symbols: dict[str, list[str]] | None = Field(
-        None, description="Per model, the symbols a user expression may use (expression costs)."
+        None,
+        description="Per model, the symbols a user expression may use (expression costs).",
+        exclude_if=lambda value: value is None,
     )
-
-    @model_serializer(mode="wrap")
-    def _symbols_only_when_taken(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
-        out: dict[str, Any] = handler(self)
-        if out.get("symbols") is None:
-            out.pop("symbols", None)
-        return out
 
 
 class BasisInfo(BaseModel):

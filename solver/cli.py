@@ -19,7 +19,8 @@ import numpy as np
 from pydantic import ValidationError
 
 from . import __version__
-from .basis import distance
+from .basis import distance, signature
+from .result import ResultDocument
 
 __all__ = ["main", "format_validation_error"]
 
@@ -42,22 +43,27 @@ def _load_json(path: str) -> Any:
         raise SystemExit(f"armopt: {path} is not valid JSON: {exc}") from None
 
 
-def _summary(result: dict) -> str:
-    po, sh = result["stages"]["paramopt"], result["stages"]["shooting"]
+def _summary(result: ResultDocument) -> str:
+    po, sh = result.stages.paramopt, result.stages.shooting
     lines = [
-        f"{result['label'] or result['cost_type'] + ' on ' + result['model']}",
-        f"  parameter optimization  N={po['order']:<3d} C={po['cost']:.10g}  "
-        f"E_max={po['emax']:.2e}  {po['seconds']:.2f} s",
+        f"{result.label or result.cost_type + ' on ' + result.model}",
+        f"  parameter optimization  N={po.order:<3d} C={_num(po.cost, '.10g')}  "
+        f"E_max={_num(po.emax, '.2e')}  {po.seconds:.2f} s",
     ]
     if sh:
         lines.append(
-            f"  multiple shooting       it={sh['iterations']:<3d} C={sh['cost']:.10g}  "
-            f"E_max={sh['emax']:.2e}  defect={sh['defect']:.1e}  {sh['seconds']:.2f} s"
+            f"  multiple shooting       it={sh.iterations:<3d} C={_num(sh.cost, '.10g')}  "
+            f"E_max={_num(sh.emax, '.2e')}  defect={_num(sh.defect, '.1e')}  {sh.seconds:.2f} s"
         )
-    lines.append(f"  {result['message']} (status {result['status']})")
-    if "analysis" in result and "beta" in result["analysis"]:
-        lines.append(f"  power law beta = {result['analysis']['beta']:.6f}")
+    lines.append(f"  {result.message} (status {result.status})")
+    if result.analysis is not None and result.analysis.beta is not None:
+        lines.append(f"  power law beta = {result.analysis.beta:.6f}")
     return "\n".join(lines)
+
+
+def _num(value: float | None, fmt: str) -> str:
+    """A figure of the summary; ``nan`` for a non-finite one (null in the JSON)."""
+    return format(float("nan") if value is None else value, fmt)
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
@@ -72,28 +78,37 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"armopt: invalid spec {args.spec}: {exc}", file=sys.stderr)
         return 2
-    text = json.dumps(result)
+    text = result.model_dump_json()
     if args.output:
         Path(args.output).write_text(text)
     if args.json:
         print(text)
     else:
         print(_summary(result))
-    return 0 if result["success"] else 1
+    return 0 if result.success else 1
 
 
-def _vector(result: dict, hand_path: bool, name: str) -> tuple[str, np.ndarray]:
+def _load_result(path: str) -> ResultDocument:
+    try:
+        return ResultDocument.model_validate(_load_json(path))
+    except ValidationError as exc:
+        raise SystemExit(
+            f"armopt: {path} is not a result document:\n{format_validation_error(exc)}"
+        ) from None
+
+
+def _vector(result: ResultDocument, hand_path: bool, name: str) -> tuple[str, np.ndarray]:
     if hand_path:
-        hp = result.get("analysis", {}).get("hand_path")
+        hp = result.analysis.hand_path if result.analysis is not None else None
         if hp is None:
             raise SystemExit(f"armopt: {name} has no hand path features (planar discrete movements only)")
-        return f"hand_path/m1/N{hp['order']}", np.asarray(hp["coefficients"])
-    c = result["coefficients"]
-    return c["signature"], np.asarray(c["values"])
+        return signature("jacobi", 1, hp.order, 1), np.asarray(hp.coefficients, dtype=float)
+    c = result.coefficients
+    return c.signature, np.asarray(c.values, dtype=float)
 
 
 def _cmd_distance(args: argparse.Namespace) -> int:
-    a, b = _load_json(args.a), _load_json(args.b)
+    a, b = _load_result(args.a), _load_result(args.b)
     sa, va = _vector(a, args.hand_path, args.a)
     sb, vb = _vector(b, args.hand_path, args.b)
     if sa != sb:

@@ -1,9 +1,9 @@
 """From a JSON problem spec to a result JSON: the contract of the CLI and the service.
 
 ``solve_spec(spec)`` validates the spec, builds the :class:`~solver.problem.Problem`
-(Lagrangian from the registries of :mod:`solver.costs`, boundary values with inverse
-kinematics for hand targets), runs :func:`solver.hybrid.solve`, and returns a plain
-JSON-serializable dict (keys documented in the README, "Result JSON").
+(Lagrangian from the registries of :mod:`solver.costs`, boundary values with the model's
+inverse kinematics for hand targets), runs :func:`solver.hybrid.solve`, and returns a
+:class:`~solver.result.ResultDocument` (README, "Result JSON"; docs/design.md).
 """
 
 from __future__ import annotations
@@ -23,9 +23,10 @@ from .costs import COSTS, Lagrangian, build_lagrangian
 from .models import MODELS
 from .hybrid import Solution, solve
 from .problem import Boundary, Problem
+from .result import Redundancy, ResultDocument
 from .spec import EndpointSpec, ProblemSpec
 
-__all__ = ["build_problem", "validate_spec", "solve_spec", "result_json", "hand_kinematics"]
+__all__ = ["build_problem", "validate_spec", "solve_spec", "result_document", "hand_kinematics"]
 
 
 def _as_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
@@ -186,8 +187,8 @@ def _analysis(spec: ProblemSpec, solution: Solution, t: np.ndarray, jet: np.ndar
     return out
 
 
-def result_json(spec: ProblemSpec, solution: Solution) -> dict[str, Any]:
-    """The result JSON of a solved spec (README, "Result JSON")."""
+def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
+    """The result document of a solved spec (README, "Result JSON")."""
     T = solution.problem.duration
     t = np.linspace(0.0, T, spec.output.samples)
     jet = solution.trajectory.jet(t, 2)
@@ -243,7 +244,7 @@ def result_json(spec: ProblemSpec, solution: Solution) -> dict[str, Any]:
     }
     if np.all(np.isfinite(jet[0])):
         result["analysis"] = _analysis(spec, solution, t, jet)
-    return result
+    return ResultDocument.model_validate(result)
 
 
 def solve_spec(
@@ -252,8 +253,8 @@ def solve_spec(
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
     cache_dir: str | None = None,
-) -> dict[str, Any]:
-    """Solve a problem spec and return the result JSON.
+) -> ResultDocument:
+    """Solve a problem spec and return its result document.
 
     Never raises for non-convergence (``success`` is false and ``status`` says why);
     raises ``pydantic.ValidationError`` / ``ValueError`` for a bad spec.
@@ -263,10 +264,9 @@ def solve_spec(
         from .redundancy import resolve
 
         out = resolve(spec, progress=progress, should_stop=should_stop, cache_dir=cache_dir)
-        result = out["result"]
         keys = ("alpha_star", "q_final", "cost_vs_alpha", "admissible_fraction", "evaluations")
-        result["redundancy"] = {k: out[k] for k in keys}
-        return result
+        redundancy = Redundancy.model_validate({k: out[k] for k in keys})
+        return out["result"].model_copy(update={"redundancy": redundancy})
     problem = build_problem(spec)
     solution = solve(problem, spec.solver, progress, should_stop, cache_dir)
-    return result_json(spec, solution)
+    return result_document(spec, solution)

@@ -261,9 +261,9 @@ def resolve(
         a = float(np.mod(a, _TWO_PI))
         if a not in costs and not stopped():
             r = solve_spec(spec_for(q_f, screen), should_stop=should_stop, cache_dir=cache_dir)
-            if r["status"] == "cancelled":
+            if r.status == "cancelled":
                 return float("inf")
-            c = r["cost"]
+            c = r.cost
             costs[a] = float("inf") if c is None else float(c)
             if progress:
                 progress({"stage": "redundancy", "alpha": a, "cost": costs[a],

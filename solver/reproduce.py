@@ -29,6 +29,10 @@ def _table_of(name: str) -> str | None:
     return None
 
 
+def _nan(value: float | None) -> float:
+    return float("nan") if value is None else value
+
+
 def reproduce(examples: Path, only: str | None = None, cache_dir: str | None = None) -> int:
     """Solve every example spec and print a table per paper table; exit 1 if any failed."""
     groups: dict[str, list[Path]] = {}
@@ -45,11 +49,13 @@ def reproduce(examples: Path, only: str | None = None, cache_dir: str | None = N
               f"{'C (shooting)':>15} {'E_max':>9} {'extra':>12} {'seconds':>8}  status")
         for path in groups[title]:
             result = solve_spec(json.loads(path.read_text()), cache_dir=cache_dir)
-            po, sh = result["stages"]["paramopt"], result["stages"]["shooting"] or {}
-            extra = result.get("analysis", {}).get("beta")
-            extra_s = f"beta={extra:.4f}" if extra is not None else ""
-            print(f"  {path.stem:<24} {po['order']:>3} {po['cost']:>15.8g} {po['emax']:>9.1e} "
-                  f"{sh.get('cost', float('nan')):>15.10g} {sh.get('emax', float('nan')):>9.1e} "
-                  f"{extra_s:>12} {result['seconds']['total']:>8.2f}  {result['status']}")
-            failed += not result["success"]
+            po, sh = result.stages.paramopt, result.stages.shooting
+            beta = result.analysis.beta if result.analysis is not None else None
+            extra_s = f"beta={beta:.4f}" if beta is not None else ""
+            sh_cost = _nan(sh.cost) if sh else float("nan")
+            sh_emax = _nan(sh.emax) if sh else float("nan")
+            print(f"  {path.stem:<24} {po.order:>3} {_nan(po.cost):>15.8g} {_nan(po.emax):>9.1e} "
+                  f"{sh_cost:>15.10g} {sh_emax:>9.1e} "
+                  f"{extra_s:>12} {result.seconds['total']:>8.2f}  {result.status}")
+            failed += not result.success
     return 1 if failed else 0

@@ -154,7 +154,9 @@ def test_a_solve_that_does_not_converge_fails_and_keeps_its_result(
     scratch_settings: Settings, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     document = solver.solve_spec(FAST_SPEC)
-    document.update(success=False, status="max_iterations", message="too many iterations")
+    document = document.model_copy(
+        update={"success": False, "status": "max_iterations", "message": "too many iterations"}
+    )
     monkeypatch.setattr(solver, "solve_spec", lambda *a, **k: document)
     job_id = _submit(scratch_settings)
     assert run_job(scratch_settings, job_id, "w") is JobState.failed
@@ -172,7 +174,7 @@ def test_features_carry_the_solvers_signature() -> None:
     joint = rows["joint"]
     assert joint.signature == document["coefficients"]["signature"]
     assert len(joint.vector) == sum(len(c) for c in document["coefficients"]["values"])
-    assert joint.boundary == document["boundary"]
+    assert joint.boundary == document["boundary"].to_json()
     hand = rows["hand_path"]
     assert hand.vector == document["analysis"]["hand_path"]["coefficients"]
     assert hand.signature.startswith("jacobi/m1/")

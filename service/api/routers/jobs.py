@@ -8,7 +8,7 @@ import logging
 from typing import Annotated
 
 from fastapi import APIRouter, Header, Query, Response
-from fastapi.responses import JSONResponse, PlainTextResponse
+from fastapi.responses import PlainTextResponse
 
 import solver
 from service import jobs
@@ -18,6 +18,7 @@ from service.api.schemas import JobOut, JobPage, JobRequest
 from service.db import session_scope
 from service.models import Job, JobState
 from service.tasks import enqueue_submitted
+from solver.result import ResultDocument
 
 __all__ = ["router"]
 
@@ -116,22 +117,23 @@ def get_job(job_id: str, settings: SettingsDep) -> JobOut:
     return JobOut.of(_load(settings, job_id))
 
 
-def _result_of(job: Job) -> dict:
+def _result_of(job: Job) -> ResultDocument:
     if job.result is None:
         if JobState(job.state).terminal:
             raise NotFound(f"job {job.id} is {job.state} without a result", state=job.state)
         raise Conflict(f"job {job.id} is {job.state}; no result yet", state=job.state)
-    return job.result.document
+    return ResultDocument.of(job.result.document)
 
 
 @router.get(
     "/{job_id}/result",
     summary="Get the result",
-    responses={200: {"description": "The solver's result JSON (as ``armopt solve`` writes it)."}},
+    response_model=ResultDocument,
+    responses={200: {"description": "The solver's result document (as ``armopt solve`` writes it)."}},
 )
-def get_result(job_id: str, settings: SettingsDep) -> JSONResponse:
+def get_result(job_id: str, settings: SettingsDep) -> ResultDocument:
     """The full result document of the solver."""
-    return JSONResponse(_result_of(_load(settings, job_id, with_document=True)))
+    return _result_of(_load(settings, job_id, with_document=True))
 
 
 @router.get(
@@ -142,12 +144,12 @@ def get_result(job_id: str, settings: SettingsDep) -> JSONResponse:
 )
 def get_trajectory_csv(job_id: str, settings: SettingsDep) -> PlainTextResponse:
     """The trajectory, one row per sample: ``t, q1, ..., qn``."""
-    trajectory = _result_of(_load(settings, job_id, with_document=True))["trajectory"]
+    trajectory = _result_of(_load(settings, job_id, with_document=True)).trajectory
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
-    n = len(trajectory["q"][0]) if trajectory["q"] else 0
+    n = len(trajectory.q[0]) if trajectory.q else 0
     writer.writerow(["t", *(f"q{i + 1}" for i in range(n))])
-    writer.writerows([t, *q] for t, q in zip(trajectory["t"], trajectory["q"], strict=True))
+    writer.writerows([t, *q] for t, q in zip(trajectory.t, trajectory.q, strict=True))
     return PlainTextResponse(
         out.getvalue(),
         media_type="text/csv",
