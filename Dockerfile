@@ -19,8 +19,8 @@ RUN mkdir -p solver service \
     && rm -rf solver service build *.egg-info
 
 COPY . .
-# Editable: migrations/ and web/ are found next to the packages, in /app.
-RUN pip install --no-deps -e . \
+# A normal install: migrations, dashboard and examples are package data (pyproject.toml).
+RUN pip install --no-deps . \
     && useradd --create-home --uid 1000 armopt \
     && mkdir -p /cache /app/var \
     && chown armopt /cache /app/var

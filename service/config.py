@@ -13,10 +13,14 @@ from pathlib import Path
 from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from solver.resources import data_dir
+
 __all__ = ["Settings", "get_settings"]
 
-#: The repository root (where ``migrations/`` and ``web/`` live).
+#: The repository root of a checkout (in an installed wheel: site-packages).
 ROOT = Path(__file__).resolve().parent.parent
+#: The static dashboard: ``web/`` of the checkout, or ``service/web`` installed.
+WEB_DIR = data_dir(__file__, "web")
 
 
 class Settings(BaseSettings):
@@ -103,7 +107,7 @@ class Settings(BaseSettings):
         "(the job is then re-run).",
     )
     web_dir: Path | None = Field(
-        default=ROOT / "web",
+        default=WEB_DIR,
         description="Directory of the static dashboard served at /, if it exists; empty for none.",
     )
     log_level: str = Field(default="info", description="Log level of the API and the worker.")

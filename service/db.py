@@ -22,13 +22,14 @@ from sqlalchemy.exc import DisconnectionError, InterfaceError, OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeoutError
 from sqlalchemy.orm import Session, sessionmaker
 
-from service.config import ROOT
+from solver.resources import data_dir
 
 __all__ = [
     "POOL_SIZE", "UNAVAILABLE", "get_engine", "session_scope", "alembic_config", "migrate",
 ]
 
-MIGRATIONS_DIR = ROOT / "migrations"
+#: The Alembic scripts: ``migrations/`` of the checkout, or ``service/migrations`` installed.
+MIGRATIONS_DIR = data_dir(__file__, "migrations")
 
 #: Connections an engine keeps open (plus a few more under bursts). The API runs at most this
 #: many requests at once per process, so that a request never waits for a connection and none

@@ -20,6 +20,7 @@ from pydantic import ValidationError
 
 from . import __version__
 from .basis import distance, signature
+from .resources import EXAMPLES_DIR
 from .result import ResultDocument
 
 __all__ = ["main", "format_validation_error"]
@@ -121,7 +122,7 @@ def _cmd_distance(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from .reproduce import reproduce
 
-    return reproduce(Path(args.examples), args.only, args.cache_dir)
+    return reproduce(Path(args.examples) if args.examples else EXAMPLES_DIR, args.only, args.cache_dir)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -145,7 +146,9 @@ def _parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_distance)
 
     p = sub.add_parser("reproduce", help="run the paper's cases in examples/ and print tables")
-    p.add_argument("--examples", default="examples", help="folder of example specs")
+    p.add_argument(
+        "--examples", default=None, help="folder of example specs (default: the packaged examples)"
+    )
     p.add_argument("--only", default=None, help="only specs whose file name contains this text")
     p.add_argument("--cache-dir", default=None)
     p.set_defaults(func=_cmd_reproduce)

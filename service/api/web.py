@@ -23,12 +23,11 @@ from fastapi.staticfiles import StaticFiles
 from starlette.routing import Mount
 
 from service.api.errors import NotFound
-from service.config import ROOT
+from service.config import WEB_DIR
+from solver.resources import EXAMPLES_DIR
 
 __all__ = ["mount_web", "plotly_js_path", "EXAMPLES_DIR", "WEB_DIR"]
 
-EXAMPLES_DIR = ROOT / "examples"
-WEB_DIR = ROOT / "web"
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 
 
