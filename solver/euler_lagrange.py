@@ -305,7 +305,7 @@ _SOURCES: dict[str, str] = {}
 def compile_lagrangian(
     expr: sp.Expr, jet: JetSymbols, m: int, cache_dir: str | None = None
 ) -> CompiledLagrangian:
-    """Compile a Lagrangian, reusing an in-process or on-disk compilation.
+    """Compile a Lagrangian, reusing an in-process compilation.
 
     Parameters
     ----------
@@ -314,28 +314,16 @@ def compile_lagrangian(
     jet : JetSymbols
     m : int
     cache_dir : str, optional
-        Directory where compiled sources are kept across processes (the solver writes
-        nowhere else).
+        Directory for derived artefacts shared across processes. The lambdified source of F
+        is never read from it: regenerating it costs 0.07-0.25 s per expression and process
+        (the paper's cases, measured), and a process executes only code it generated.
 
     Returns
     -------
     CompiledLagrangian
     """
-    import os
-
     key = _expression_key(expr, jet.n, m)
     source = _SOURCES.get(key)
-    path = os.path.join(cache_dir, f"lagrangian-{key}.py") if cache_dir else None
-    if source is None and path and os.path.exists(path):
-        with open(path, encoding="utf-8") as fh:
-            source = fh.read()
     if source is None:
-        source = _compile_source(expr, jet, m)
-    if path and not os.path.exists(path):
-        os.makedirs(cache_dir, exist_ok=True)
-        tmp = f"{path}.{os.getpid()}.tmp"
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(source)
-        os.replace(tmp, path)
-    _SOURCES[key] = source
+        source = _SOURCES[key] = _compile_source(expr, jet, m)
     return _cached(jet.n, m, key, source)

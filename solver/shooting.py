@@ -34,9 +34,9 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 import scipy.sparse as sparse
-from scipy.integrate._ivp import dop853_coefficients as _dop
 from scipy.sparse.linalg import splu
 
+from . import dop853 as _dop
 from .euler_lagrange import CompiledLagrangian
 from .problem import BoundaryKind
 
@@ -50,9 +50,9 @@ __all__ = [
 ]
 
 _STAGES = _dop.N_STAGES
-_A = _dop.A[:_STAGES, :_STAGES]
+_A = _dop.A
 _B = _dop.B
-_C = _dop.C[:_STAGES]
+_C = _dop.C
 
 
 def pack_nodes(nodes: np.ndarray) -> np.ndarray:

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from solver import compile_lagrangian
+from solver.euler_lagrange import _expression_key
 from solver.costs import build_lagrangian
 from solver.spec import MsdSpec, Planar2Spec
 
@@ -110,22 +111,21 @@ def test_derivation_is_cached(lag, compiled) -> None:
     assert elapsed < 0.5
 
 
-def test_cache_dir_writes_there_and_nowhere_else(tmp_path, record_writes) -> None:
-    # a Lagrangian no other test compiles, so that the compilation really happens here
+def test_cache_dir_is_never_executed_from(tmp_path, record_writes) -> None:
+    """A file planted in the cache directory under the name the old disk cache used is
+    never executed: the source is regenerated in the process (issue 16)."""
     fresh = build_lagrangian(Planar2Spec(type="planar2", l1=0.3017, l2=0.3203), MsdSpec(type="msd", m=2))
     cache = tmp_path / "cache"
+    cache.mkdir()
+    marker = tmp_path / "executed"
+    key = _expression_key(fresh.expr, fresh.jet.n, fresh.m)
+    (cache / f"lagrangian-{key}.py").write_text(
+        f"open({str(marker)!r}, 'w').close()\ndef _lambdifygenerated(*a):\n    return 0.0\n"
+    )
+    record_writes.clear()
     compiled = compile_lagrangian(fresh.expr, fresh.jet, fresh.m, cache_dir=str(cache))
-    files = list(cache.iterdir())
-    assert len(files) == 1 and files[0].read_text() == compiled.source
-    assert record_writes, "the compilation should have written the cache file"
-    for path in record_writes:
-        assert os.path.abspath(path).startswith(str(cache)), path
-
-
-def test_cache_dir_is_filled_even_if_compiled_in_memory(lag, compiled, tmp_path) -> None:
-    """cache_dir keeps compiled sources 'across processes': a Lagrangian already compiled
-    in this process must still be left in the directory that is asked for."""
-    cache = tmp_path / "cache2"
-    again = compile_lagrangian(lag.expr, lag.jet, lag.m, cache_dir=str(cache))
-    assert again is compiled
-    assert cache.is_dir() and len(list(cache.iterdir())) == 1
+    assert not marker.exists()
+    assert "_lambdifygenerated" in compiled.source and "executed" not in compiled.source
+    jet = np.random.default_rng(1).normal(size=(3, 2, 4))
+    assert np.all(compiled.value(np.zeros(4), jet) > 0)  # a squared derivative, not the plant
+    assert record_writes == []
