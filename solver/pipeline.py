@@ -24,7 +24,7 @@ from .models import MODELS
 from .hybrid import Solution, solve
 from .problem import Boundary, Problem
 from .result import Redundancy, ResultDocument
-from .spec import EndpointSpec, ProblemSpec
+from .spec import CostSpec, EndpointSpec, ModelSpec, ProblemSpec
 
 __all__ = ["build_problem", "validate_spec", "solve_spec", "result_document", "hand_kinematics"]
 
@@ -101,13 +101,15 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     return spec
 
 
+_MODEL_SPEC: TypeAdapter[ModelSpec] = TypeAdapter(ModelSpec)
+_COST_SPEC: TypeAdapter[CostSpec] = TypeAdapter(CostSpec)
+
+
 @lru_cache(maxsize=64)
 def _lagrangian(model_json: str, cost_json: str) -> Lagrangian:
     """The symbolic Lagrangian of a model and cost, built once per process."""
-    model = ProblemSpec.model_fields["model"].annotation
-    cost = ProblemSpec.model_fields["cost"].annotation
     return build_lagrangian(
-        TypeAdapter(model).validate_json(model_json), TypeAdapter(cost).validate_json(cost_json)
+        _MODEL_SPEC.validate_json(model_json), _COST_SPEC.validate_json(cost_json)
     )
 
 
@@ -126,7 +128,7 @@ def _finite(x: float | None) -> float | None:
 @lru_cache(maxsize=64)
 def _hand_function(model_json: str) -> Callable[..., Any]:
     """The model's hand position compiled to run on Taylor series of the joint angles."""
-    model = TypeAdapter(ProblemSpec.model_fields["model"].annotation).validate_json(model_json)
+    model = _MODEL_SPEC.validate_json(model_json)
     entry = MODELS[model.type]
     q = sp.symbols(f"q0:{entry.n(model)}", real=True)
     return sp.lambdify(q, entry.hand_expr(model, q), modules=[NAMESPACE])

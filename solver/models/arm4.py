@@ -123,7 +123,7 @@ def constants(spec: Arm4Spec = TABLE6) -> Arm4Constants:
 # --- formulas, generic over the math module (numpy or sympy) ----------------------------
 
 
-def _omega(q: Sequence[Any], dq: Sequence[Any], lib: ModuleType) -> tuple[Any, Any, Any]:
+def _omega(q: Any, dq: Any, lib: ModuleType) -> tuple[Any, Any, Any]:
     th, _, ze, _ = q
     dth, deta, dze, _ = dq
     return (
@@ -133,7 +133,7 @@ def _omega(q: Sequence[Any], dq: Sequence[Any], lib: ModuleType) -> tuple[Any, A
     )
 
 
-def _kinetic(q: Sequence[Any], dq: Sequence[Any], c: Arm4Constants, lib: ModuleType) -> Any:
+def _kinetic(q: Any, dq: Any, c: Arm4Constants, lib: ModuleType) -> Any:
     wx, wy, wz = _omega(q, dq, lib)
     cp, sp_ = lib.cos(q[3]), lib.sin(q[3])
     dphi = dq[3]
@@ -146,7 +146,7 @@ def _kinetic(q: Sequence[Any], dq: Sequence[Any], c: Arm4Constants, lib: ModuleT
     ) / 2
 
 
-def _potential(q: Sequence[Any], s: Arm4Spec, g: float, lib: ModuleType) -> Any:
+def _potential(q: Any, s: Arm4Spec, g: float, lib: ModuleType) -> Any:
     th, _, ze, ph = q
     ct = lib.cos(th)
     return (
@@ -158,13 +158,13 @@ def _potential(q: Sequence[Any], s: Arm4Spec, g: float, lib: ModuleType) -> Any:
     )
 
 
-def _elbow(q: Sequence[Any], l1: float, lib: ModuleType) -> list[Any]:
+def _elbow(q: Any, l1: float, lib: ModuleType) -> list[Any]:
     th, eta = q[0], q[1]
     st = lib.sin(th)
     return [-l1 * lib.sin(eta) * st, l1 * lib.cos(eta) * st, -l1 * lib.cos(th)]
 
 
-def _hand(q: Sequence[Any], l1: float, l2: float, lib: ModuleType) -> list[Any]:
+def _hand(q: Any, l1: float, l2: float, lib: ModuleType) -> list[Any]:
     th, eta, ze, ph = q
     st, ct = lib.sin(th), lib.cos(th)
     se, ce = lib.sin(eta), lib.cos(eta)

@@ -14,6 +14,7 @@ the pipeline turns it into a message naming the field).
 
 from __future__ import annotations
 
+import builtins
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal, get_args, get_origin
@@ -98,7 +99,7 @@ class Model:
 
     type: ClassVar[str]
     title: ClassVar[str]
-    spec: ClassVar[type[BaseModel]]
+    spec: ClassVar[builtins.type[BaseModel]]
     hand_names: ClassVar[tuple[str, ...]] = ("x", "y")
     descriptions: ClassVar[dict[str, str]] = {}
     boundary: ClassVar[tuple[str, ...]] = ("discrete", "rhythmic", "periodic")

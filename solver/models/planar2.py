@@ -115,14 +115,14 @@ def constants(spec: Planar2Spec = TABLE2) -> Planar2Constants:
 # --- formulas, generic over the math module (numpy or sympy) ----------------------------
 
 
-def _fk(q: Sequence[Any], l1: float, l2: float, lib: ModuleType) -> list[Any]:
+def _fk(q: Any, l1: float, l2: float, lib: ModuleType) -> list[Any]:
     return [
         l1 * lib.cos(q[0]) + l2 * lib.cos(q[0] + q[1]),
         l1 * lib.sin(q[0]) + l2 * lib.sin(q[0] + q[1]),
     ]
 
 
-def _inertia(q: Sequence[Any], c: Planar2Constants, lib: ModuleType) -> list[list[Any]]:
+def _inertia(q: Any, c: Planar2Constants, lib: ModuleType) -> list[list[Any]]:
     c2 = lib.cos(q[1])
     return [
         [c.alpha + 2 * c.beta * c2, c.delta + c.beta * c2],
@@ -131,7 +131,7 @@ def _inertia(q: Sequence[Any], c: Planar2Constants, lib: ModuleType) -> list[lis
 
 
 def _coriolis(
-    q: Sequence[Any], dq: Sequence[Any], c: Planar2Constants, lib: ModuleType
+    q: Any, dq: Any, c: Planar2Constants, lib: ModuleType
 ) -> list[list[Any]]:
     h = c.beta * lib.sin(q[1])
     return [
@@ -140,18 +140,19 @@ def _coriolis(
     ]
 
 
-def _gravity(q: Sequence[Any], c: Planar2Constants, g: float, lib: ModuleType) -> list[Any]:
+def _gravity(q: Any, c: Planar2Constants, g: float, lib: ModuleType) -> list[Any]:
     c12 = lib.cos(q[0] + q[1])
     return [g * (c.gamma * lib.cos(q[0]) + c.rho * c12), g * c.rho * c12]
 
 
-def _potential(q: Sequence[Any], c: Planar2Constants, g: float, lib: ModuleType) -> Any:
+def _potential(q: Any, c: Planar2Constants, g: float, lib: ModuleType) -> Any:
     return g * (c.gamma * lib.sin(q[0]) + c.rho * lib.sin(q[0] + q[1]))
 
 
 def _stack(entries: list[Any]) -> np.ndarray:
     """A vector or matrix (list of lists) of broadcast-compatible entries -> one array,
     with the list axes first."""
+    shape: tuple[int, ...]
     if isinstance(entries[0], list):
         shape, items = (len(entries), len(entries[0])), [e for row in entries for e in row]
     else:
