@@ -24,9 +24,10 @@ Biess A, Nagurka M, Flash T (2006) Biological Cybernetics 94:373-391.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Callable, ClassVar, Literal, Protocol, runtime_checkable
+from typing import ClassVar, Literal, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.polynomial import polynomial as P

@@ -74,7 +74,9 @@ class Catalog(BaseModel):
     models: list[ModelInfo]
     costs: list[CostInfo]
     bases: list[BasisInfo]
-    limits: dict[str, int | float] = Field(description="Hard limits on the sizes a spec may ask for.")
+    limits: dict[str, int | float] = Field(
+        description="Hard limits on the sizes a spec may ask for."
+    )
 
 
 #: Title and parameter descriptions/units of each cost (until the cost registry carries them).
@@ -92,7 +94,10 @@ _COST_TEXT: dict[str, tuple[str, dict[str, str], dict[str, str]]] = {
     ),
     "geodesic": (
         "kinetic-energy geodesic, plus weighted potential energy",
-        {"gravity_weight": "weight of the potential energy (eq. 103)", "g": "gravitational acceleration"},
+        {
+            "gravity_weight": "weight of the potential energy (eq. 103)",
+            "g": "gravitational acceleration",
+        },
         {"g": "m/s^2"},
     ),
 }

@@ -8,8 +8,9 @@ inverse kinematics for hand targets), runs :func:`solver.hybrid.solve`, and retu
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import lru_cache
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import sympy as sp
@@ -20,8 +21,8 @@ from .analysis import curvature, hand_path_coefficients, power_law, speed
 from .autodiff import NAMESPACE, TaylorDual
 from .basis import signature
 from .costs import COSTS, Lagrangian, build_lagrangian
-from .models import MODELS
 from .hybrid import Solution, solve
+from .models import MODELS
 from .problem import Boundary, Problem
 from .result import Redundancy, ResultDocument
 from .spec import CostSpec, EndpointSpec, ModelSpec, ProblemSpec

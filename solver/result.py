@@ -217,5 +217,5 @@ class ResultDocument(Block):
 
     @classmethod
     def of(cls, document: ResultDocument | dict[str, Any]) -> ResultDocument:
-        """``document`` as a :class:`ResultDocument` (a stored or hand-written dict is validated)."""
+        """``document`` as a :class:`ResultDocument` (a stored or written dict is validated)."""
         return document if isinstance(document, cls) else cls.model_validate(document)

@@ -38,19 +38,29 @@ def venv(tmp_path_factory: pytest.TempPathFactory) -> Path:
     wheels = tmp / "wheels"
     subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(ROOT)],
-        check=True, cwd=tmp, timeout=120,
+        check=True,
+        cwd=tmp,
+        timeout=120,
     )
     (wheel,) = wheels.glob("armopt-*.whl")
     env_dir = tmp / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(env_dir)], check=True, timeout=120)
     purelib = subprocess.run(
-        [str(env_dir / "bin" / "python"), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
-        check=True, capture_output=True, text=True,
+        [
+            str(env_dir / "bin" / "python"),
+            "-c",
+            "import sysconfig; print(sysconfig.get_path('purelib'))",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
     ).stdout.strip()
     Path(purelib, "armopt-test-dependencies.pth").write_text(sysconfig.get_path("purelib") + "\n")
     subprocess.run(
         [str(env_dir / "bin" / "python"), "-m", "pip", "install", "-q", "--no-deps", str(wheel)],
-        check=True, cwd=tmp, timeout=120,
+        check=True,
+        cwd=tmp,
+        timeout=120,
     )
     return env_dir
 
@@ -70,22 +80,35 @@ def test_installed_wheel_works_from_any_directory(venv: Path, tmp_path: Path) ->
     env = _env(tmp_path)
 
     def run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
-        return subprocess.run(args, cwd=tmp_path, env=env, capture_output=True, text=True,
-                              timeout=timeout)
+        return subprocess.run(
+            args, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=timeout
+        )
 
-    where = run(str(bin_ / "python"), "-c",
-                "import solver, service, service.db, service.config as c; "
-                "print(solver.__file__); print(service.db.MIGRATIONS_DIR); print(c.WEB_DIR)")
+    where = run(
+        str(bin_ / "python"),
+        "-c",
+        "import solver, service, service.db, service.config as c; "
+        "print(solver.__file__); print(service.db.MIGRATIONS_DIR); print(c.WEB_DIR)",
+    )
     assert where.returncode == 0, where.stderr
     for line in where.stdout.split():
         assert line.startswith(str(venv)), where.stdout  # the installed copy, not the checkout
 
     spec = tmp_path / "spec.json"
-    spec.write_text(json.dumps({
-        "model": {"type": "planar2"}, "cost": {"type": "msd", "m": 1},
-        "boundary": {"type": "discrete", "start": {"q": [0.2, 1.0]}, "end": {"q": [1.0, 0.6]}},
-        "solver": {"order_max": 4, "intervals": 10},
-    }))
+    spec.write_text(
+        json.dumps(
+            {
+                "model": {"type": "planar2"},
+                "cost": {"type": "msd", "m": 1},
+                "boundary": {
+                    "type": "discrete",
+                    "start": {"q": [0.2, 1.0]},
+                    "end": {"q": [1.0, 0.6]},
+                },
+                "solver": {"order_max": 4, "intervals": 10},
+            }
+        )
+    )
     solved = run(str(bin_ / "armopt"), "solve", str(spec), "--json")
     assert solved.returncode == 0, solved.stderr
     assert json.loads(solved.stdout)["status"] == "converged"
@@ -99,9 +122,14 @@ def test_installed_wheel_works_from_any_directory(venv: Path, tmp_path: Path) ->
     assert (tmp_path / "jobs.db").is_file()
 
     port = _free_port()
-    server = subprocess.Popen([str(bin_ / "armopt"), "run", "--port", str(port)], cwd=tmp_path,
-                              env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                              start_new_session=True)
+    server = subprocess.Popen(
+        [str(bin_ / "armopt"), "run", "--port", str(port)],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
     try:
         base = f"http://127.0.0.1:{port}"
         deadline = time.monotonic() + 60
@@ -110,7 +138,9 @@ def test_installed_wheel_works_from_any_directory(venv: Path, tmp_path: Path) ->
                 page = httpx.get(base + "/", timeout=2)
                 break
             except httpx.TransportError:
-                assert server.poll() is None and time.monotonic() < deadline, "armopt run did not start"
+                assert server.poll() is None and time.monotonic() < deadline, (
+                    "armopt run did not start"
+                )
                 time.sleep(0.3)
         assert page.status_code == 200 and "<html" in page.text.lower()
         catalog = httpx.get(base + "/v1/catalog").json()
@@ -122,7 +152,10 @@ def test_installed_wheel_works_from_any_directory(venv: Path, tmp_path: Path) ->
         assert any(item["name"] == "msd-m1" for item in examples["items"])
         job = httpx.post(base + "/v1/jobs", json=json.loads(spec.read_text())).json()
         deadline = time.monotonic() + 60
-        while (state := httpx.get(f"{base}/v1/jobs/{job['id']}").json()["state"]) in ("queued", "running"):
+        while (state := httpx.get(f"{base}/v1/jobs/{job['id']}").json()["state"]) in (
+            "queued",
+            "running",
+        ):
             assert time.monotonic() < deadline, "the job did not finish"
             time.sleep(0.3)
         assert state == "succeeded"

@@ -68,8 +68,12 @@ def parameters_of(spec_class: type[BaseModel], descriptions: dict[str, str]) -> 
         if isinstance(default, BaseModel):
             default = default.model_dump(mode="json")
         elif isinstance(default, list):
-            default = [d.model_dump(mode="json") if isinstance(d, BaseModel) else d for d in default]
-        choices = list(get_args(field.annotation)) if get_origin(field.annotation) is Literal else None
+            default = [
+                d.model_dump(mode="json") if isinstance(d, BaseModel) else d for d in default
+            ]
+        choices = (
+            list(get_args(field.annotation)) if get_origin(field.annotation) is Literal else None
+        )
         out.append(
             Parameter(
                 name, default, unit_of(field.description), descriptions.get(name, ""), choices

@@ -67,8 +67,8 @@ def _angles(q: Sequence[Any]) -> list[Any]:
 def _hand(q: Sequence[Any], spec: PlanarSpec, lib: ModuleType) -> list[Any]:
     phi = _angles(q)
     return [
-        sum(link.l * lib.cos(p) for link, p in zip(spec.links, phi)),
-        sum(link.l * lib.sin(p) for link, p in zip(spec.links, phi)),
+        sum(link.l * lib.cos(p) for link, p in zip(spec.links, phi, strict=True)),
+        sum(link.l * lib.sin(p) for link, p in zip(spec.links, phi, strict=True)),
     ]
 
 
@@ -80,10 +80,15 @@ def _inertia(q: Sequence[Any], spec: PlanarSpec, lib: ModuleType) -> list[list[A
             entry: Any = 0.0
             for i in range(k, n):
                 w = [links[a].l for a in range(i)] + [links[i].r]
-                entry = entry + links[i].I + links[i].m * sum(
-                    w[a] * w[b] * lib.cos(phi[a] - phi[b])
-                    for a in range(j, i + 1)
-                    for b in range(k, i + 1)
+                entry = (
+                    entry
+                    + links[i].I
+                    + links[i].m
+                    * sum(
+                        w[a] * w[b] * lib.cos(phi[a] - phi[b])
+                        for a in range(j, i + 1)
+                        for b in range(k, i + 1)
+                    )
                 )
             M[j][k] = M[k][j] = entry
     return M
@@ -145,7 +150,7 @@ def torque_expr(
     n = len(spec.links)
     x = sp.symbols(f"x0:{n}", real=True)
     M = inertia_matrix_expr(x, spec)
-    back = dict(zip(x, q))
+    back = dict(zip(x, q, strict=True))
     dM = [M.diff(xk) for xk in x]
     tau = []
     for i in range(n):
@@ -157,7 +162,7 @@ def torque_expr(
         tau.append(sp.sympify(t).xreplace(back))
     if g != 0:
         V = _potential(x, spec, g, sp)
-        tau = [t + V.diff(xi).xreplace(back) for t, xi in zip(tau, x)]
+        tau = [t + V.diff(xi).xreplace(back) for t, xi in zip(tau, x, strict=True)]
     return tau
 
 

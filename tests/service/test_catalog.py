@@ -29,7 +29,10 @@ def test_catalog_shape_and_values(stack: Stack) -> None:
     assert planar2["hand"] == ["x", "y"]
     params = {p["name"]: p for p in planar2["parameters"]}
     assert params["l1"] == {
-        "name": "l1", "default": 0.345, "unit": "m", "description": "upper-arm length",
+        "name": "l1",
+        "default": 0.345,
+        "unit": "m",
+        "description": "upper-arm length",
         "choices": None,
     }
     assert params["m2"]["default"] == 1.11 and params["m2"]["unit"] == "kg"
@@ -38,10 +41,15 @@ def test_catalog_shape_and_values(stack: Stack) -> None:
     assert models["arm4"]["coordinates"] == ["theta", "eta", "zeta", "phi"]
     assert models["arm4"]["hand"] == ["x", "y", "z"]
 
-    assert costs["msd"]["parameters"] == [{
-        "name": "m", "default": 3, "unit": None,
-        "description": "derivative order (3: minimum jerk)", "choices": None,
-    }]
+    assert costs["msd"]["parameters"] == [
+        {
+            "name": "m",
+            "default": 3,
+            "unit": None,
+            "description": "derivative order (3: minimum jerk)",
+            "choices": None,
+        }
+    ]
     assert set(costs["mctc"]["models"]) == {"planar2", "planar"}
     plane = {p["name"]: p for p in costs["mctc"]["parameters"]}["plane"]
     assert plane["choices"] == ["horizontal", "vertical"] and plane["default"] == "horizontal"
@@ -68,11 +76,17 @@ def test_every_catalog_pair_builds_and_validates(stack: Stack) -> None:
         for cost_type in model["costs"]:
             assert model["type"] in costs[cost_type]["models"]
             cost = {p["name"]: p["default"] for p in costs[cost_type]["parameters"]}
-            spec = ProblemSpec.model_validate({
-                "model": {"type": model["type"], **values},
-                "cost": {"type": cost_type, **{k: v for k, v in cost.items() if v is not None}},
-                "boundary": {"type": "discrete", "start": {"q": [0.1] * n}, "end": {"q": [0.5] * n}},
-            })
+            spec = ProblemSpec.model_validate(
+                {
+                    "model": {"type": model["type"], **values},
+                    "cost": {"type": cost_type, **{k: v for k, v in cost.items() if v is not None}},
+                    "boundary": {
+                        "type": "discrete",
+                        "start": {"q": [0.1] * n},
+                        "end": {"q": [0.5] * n},
+                    },
+                }
+            )
             lag = build_lagrangian(spec.model, spec.cost)
             assert lag.n == n
             validate_spec(spec)
@@ -82,4 +96,6 @@ def test_catalog_is_in_the_openapi_schema(stack: Stack) -> None:
     schema = stack.client.get("/openapi.json").json()
     ok = schema["paths"]["/v1/catalog"]["get"]["responses"]["200"]["content"]["application/json"]
     assert ok["schema"] == {"$ref": "#/components/schemas/Catalog"}
-    assert {"ModelInfo", "CostInfo", "BasisInfo", "ParameterInfo"} <= schema["components"]["schemas"].keys()
+    assert {"ModelInfo", "CostInfo", "BasisInfo", "ParameterInfo"} <= schema["components"][
+        "schemas"
+    ].keys()

@@ -20,6 +20,7 @@ def test_consistency_and_quadrature_order_conditions() -> None:
 
 def test_eighth_order_on_the_exponential() -> None:
     """One step of y' = y: the error is h^9 / 9! (and halving h divides it by ~512)."""
+
     def step(h: float) -> float:
         k = np.zeros(12)
         for i in range(12):

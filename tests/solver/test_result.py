@@ -8,7 +8,6 @@ import math
 import numpy as np
 import pytest
 
-import solver
 from solver import ResultDocument, solve_spec
 from solver.basis import signature
 from solver.result import ShootingStage
@@ -36,7 +35,9 @@ def test_solve_spec_returns_a_typed_document(document: ResultDocument) -> None:
     assert document.coefficients.signature == signature("jacobi", 2, 4, 2) == "jacobi/m2/N4/n2/v1"
     assert np.shape(document.coefficients.values) == (2, 5)
     assert document.boundary.start[0] == [0.2, 1.0] and document.boundary.end[0] == [1.0, 0.6]
-    assert len(document.trajectory.t) == 11 and document.trajectory.q[0] == pytest.approx([0.2, 1.0])
+    assert len(document.trajectory.t) == 11 and document.trajectory.q[0] == pytest.approx(
+        [0.2, 1.0]
+    )
     assert document.analysis is not None and document.analysis.hand_path is not None
     assert document.redundancy is None
     # key access reads the same values (scripts written against the JSON)
@@ -47,7 +48,9 @@ def test_solve_spec_returns_a_typed_document(document: ResultDocument) -> None:
 def test_json_round_trip_and_absent_blocks(document: ResultDocument) -> None:
     data = json.loads(document.model_dump_json())
     assert "redundancy" not in data and "analysis" in data
-    assert data["stages"]["shooting"]["residual_history"] == document.stages.shooting.residual_history
+    assert (
+        data["stages"]["shooting"]["residual_history"] == document.stages.shooting.residual_history
+    )
     again = ResultDocument.model_validate(data)
     assert again == document
     assert set(document.keys()) == set(data)
@@ -82,14 +85,22 @@ def test_missing_required_keys_are_rejected(document: ResultDocument) -> None:
     with pytest.raises(ValueError, match="coefficients"):
         ResultDocument.of(data)
     with pytest.raises(ValueError, match="iterations"):
-        ShootingStage.model_validate({"cost": 1.0, "emax": 0.0, "defect": 0.0,
-                                      "boundary_residual": 0.0, "seconds": 0.1,
-                                      "status": "converged", "residual_history": []})
+        ShootingStage.model_validate(
+            {
+                "cost": 1.0,
+                "emax": 0.0,
+                "defect": 0.0,
+                "boundary_residual": 0.0,
+                "seconds": 0.1,
+                "status": "converged",
+                "residual_history": [],
+            }
+        )
 
 
 def test_one_signature_function() -> None:
-    import solver.projection
     import service.features
+    import solver.projection
 
     assert solver.projection.signature is signature
     assert service.features.signature is signature
