@@ -286,6 +286,7 @@ def _particular(problem: Problem) -> np.ndarray:
 def solve(
     problem: Problem,
     options: SolverOptions | None = None,
+    *,
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
     cache_dir: str | None = None,
@@ -323,9 +324,11 @@ def solve(
     make = make_expansion_factory(kind.value, m, _particular(problem), T)
     order_min = 0 if kind is BoundaryKind.DISCRETE else 1
     po: ParamOptResult = optimize_coefficients(
-        lagrangian, make, min(order_min, options.order_max), options.order_max,
-        options.order_step, options.bfgs_max_iter, options.seed, options.paramopt,
-        options.quadrature_points, progress, should_stop,
+        lagrangian, make,
+        order_min=min(order_min, options.order_max), order_max=options.order_max,
+        order_step=options.order_step, max_iter=options.bfgs_max_iter, seed=options.seed,
+        method=options.paramopt, quadrature_points=options.quadrature_points,
+        progress=progress, should_stop=should_stop,
     )
     po_traj = SeriesTrajectory(po.expansion, po.coefficients)
     po_times = emax_times(T, options.intervals)
@@ -356,8 +359,9 @@ def solve(
     guess = lagrangian.canonical_from_jet(t_nodes, po_traj.jet(t_nodes, 2 * m - 1))
     bc = BoundaryConditions.build(kind, m, n, problem.boundary.start, problem.boundary.end)
     sh = multiple_shooting(
-        lagrangian, T, bc, guess.T, options.substeps, options.tol, options.newton_max_iter,
-        progress, should_stop, deadline,
+        lagrangian, T, bc, guess.T, substeps=options.substeps, tol=options.tol,
+        max_iter=options.newton_max_iter, progress=progress, should_stop=should_stop,
+        deadline=deadline,
     )
     traj = FlowTrajectory(lagrangian, t_nodes, sh.nodes, options.substeps)
     times = emax_times(T, p)

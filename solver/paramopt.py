@@ -188,6 +188,7 @@ def _damped_newton(fun: ExpansionCost, u0: np.ndarray, gtol: float, max_iter: in
 def optimize_coefficients(
     lagrangian: CompiledLagrangian,
     make_expansion: Callable[[int], Expansion],
+    *,
     order_min: int,
     order_max: int,
     order_step: int = 1,

@@ -14,67 +14,32 @@ from typing import Any
 
 import numpy as np
 import sympy as sp
-from pydantic import TypeAdapter
 
 from . import __version__
 from .analysis import curvature, hand_path_coefficients, power_law, speed
 from .autodiff import NAMESPACE, TaylorDual
 from .basis import signature
-from .costs import COSTS, Lagrangian, build_lagrangian
+from .costs import COSTS
 from .hybrid import Solution, solve
 from .models import MODELS
-from .problem import Boundary, Problem
+from .problem import Problem
+from .problems import MODEL_SPEC, boundary_values, problem_of
+from .redundancy import Resolution, resolve, validate_redundancy
 from .result import Redundancy, ResultDocument
-from .spec import CostSpec, EndpointSpec, ModelSpec, ProblemSpec
+from .spec import ProblemSpec
 
-__all__ = ["build_problem", "validate_spec", "solve_spec", "result_document", "hand_kinematics"]
+__all__ = [
+    "build_problem",
+    "validate_spec",
+    "solve_spec",
+    "result_document",
+    "redundancy_document",
+    "hand_kinematics",
+]
 
 
 def _as_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     return spec if isinstance(spec, ProblemSpec) else ProblemSpec.model_validate(spec)
-
-
-def _joint_values(spec: ProblemSpec, end: EndpointSpec, where: str, n: int) -> np.ndarray:
-    """Joint values of an endpoint: ``q`` as given, or inverse kinematics of ``hand``."""
-    if end.q is not None:
-        if len(end.q) != n:
-            raise ValueError(
-                f"boundary.{where}.q: model {spec.model.type!r} has {n} coordinates, got {len(end.q)}"
-            )
-        return np.asarray(end.q, dtype=float)
-    hand = np.asarray(end.hand, dtype=float)
-    try:
-        return MODELS[spec.model.type].inverse_kinematics(spec.model, hand)
-    except ValueError as exc:
-        raise ValueError(f"boundary.{where}.hand: {exc}") from None
-
-
-def _endpoint_rows(spec: ProblemSpec, end: EndpointSpec, where: str, n: int, m: int) -> np.ndarray:
-    rows = np.zeros((m, n))
-    rows[0] = _joint_values(spec, end, where, n)
-    for k, name in enumerate(("dq", "ddq", "dddq"), start=1):
-        value = getattr(end, name)
-        if value is None:
-            continue
-        if k >= m:
-            raise ValueError(
-                f"boundary.{where}.{name}: a cost with m = {m} fixes derivatives below "
-                f"order {m} only (eq. 3)"
-            )
-        rows[k] = value
-    return rows
-
-
-def _boundary(spec: ProblemSpec, n: int, m: int) -> Boundary:
-    b = spec.boundary
-    if b.type == "discrete":
-        return Boundary.discrete(
-            _endpoint_rows(spec, b.start, "start", n, m), _endpoint_rows(spec, b.end, "end", n, m)
-        )
-    q0 = _joint_values(spec, b.start, "start", n)
-    if b.type == "periodic":
-        return Boundary.rhythmic(q0, q0)
-    return Boundary.rhythmic(q0, _joint_values(spec, b.end, "end", n))
 
 
 def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
@@ -89,37 +54,20 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     """
     spec = _as_spec(spec)
     if spec.boundary.type == "discrete" and spec.boundary.redundancy is not None:
-        from .redundancy import validate
-
-        return validate(spec)
+        return validate_redundancy(spec)
     cost = COSTS[spec.cost.type]
     if spec.model.type not in cost.models:
         raise ValueError(
             f"cost: {spec.cost.type!r} is not defined for model {spec.model.type!r} "
             f"(it applies to: {', '.join(sorted(cost.models))})"
         )
-    _boundary(spec, MODELS[spec.model.type].n(spec.model), cost.order(spec.cost))
+    boundary_values(spec, MODELS[spec.model.type].n(spec.model), cost.order(spec.cost))
     return spec
-
-
-_MODEL_SPEC: TypeAdapter[ModelSpec] = TypeAdapter(ModelSpec)
-_COST_SPEC: TypeAdapter[CostSpec] = TypeAdapter(CostSpec)
-
-
-@lru_cache(maxsize=64)
-def _lagrangian(model_json: str, cost_json: str) -> Lagrangian:
-    """The symbolic Lagrangian of a model and cost, built once per process."""
-    return build_lagrangian(
-        _MODEL_SPEC.validate_json(model_json), _COST_SPEC.validate_json(cost_json)
-    )
 
 
 def build_problem(spec: ProblemSpec | dict[str, Any]) -> Problem:
     """The :class:`Problem` a spec describes."""
-    spec = validate_spec(spec)
-    lag = _lagrangian(spec.model.model_dump_json(), spec.cost.model_dump_json())
-    name = spec.label or f"{spec.cost.type} on {spec.model.type}"
-    return Problem(lag.expr, lag.jet, lag.m, spec.duration, _boundary(spec, lag.n, lag.m), name)
+    return problem_of(validate_spec(spec))
 
 
 def _finite(x: float | None) -> float | None:
@@ -129,7 +77,7 @@ def _finite(x: float | None) -> float | None:
 @lru_cache(maxsize=64)
 def _hand_function(model_json: str) -> Callable[..., Any]:
     """The model's hand position compiled to run on Taylor series of the joint angles."""
-    model = _MODEL_SPEC.validate_json(model_json)
+    model = MODEL_SPEC.validate_json(model_json)
     entry = MODELS[model.type]
     q = sp.symbols(f"q0:{entry.n(model)}", real=True)
     return sp.lambdify(q, entry.hand_expr(model, q), modules=[NAMESPACE])
@@ -259,17 +207,33 @@ def solve_spec(
 ) -> ResultDocument:
     """Solve a problem spec and return its result document.
 
-    Never raises for non-convergence (``success`` is false and ``status`` says why);
-    raises ``pydantic.ValidationError`` / ``ValueError`` for a bad spec.
+    The spec is validated once (:func:`validate_spec`), then travels as a
+    :class:`~solver.spec.ProblemSpec`. Never raises for non-convergence (``success`` is
+    false and ``status`` says why); raises ``pydantic.ValidationError`` / ``ValueError``
+    for a bad spec.
     """
-    spec = _as_spec(spec)
+    spec = validate_spec(spec)
     if spec.boundary.type == "discrete" and spec.boundary.redundancy is not None:
-        from .redundancy import resolve
-
         out = resolve(spec, progress=progress, should_stop=should_stop, cache_dir=cache_dir)
-        keys = ("alpha_star", "q_final", "cost_vs_alpha", "admissible_fraction", "evaluations")
-        redundancy = Redundancy.model_validate({k: out[k] for k in keys})
-        return out["result"].model_copy(update={"redundancy": redundancy})
-    problem = build_problem(spec)
-    solution = solve(problem, spec.solver, progress, should_stop, cache_dir)
+        return redundancy_document(out)
+    solution = solve(
+        problem_of(spec),
+        spec.solver,
+        progress=progress,
+        should_stop=should_stop,
+        cache_dir=cache_dir,
+    )
     return result_document(spec, solution)
+
+
+def redundancy_document(out: Resolution) -> ResultDocument:
+    """The result document of a redundancy resolution: the optimal movement's, with its
+    ``redundancy`` block (sec. 2.7.1)."""
+    block = Redundancy(
+        alpha_star=out.alpha_star,
+        q_final=out.q_final,
+        cost_vs_alpha=out.cost_vs_alpha,
+        admissible_fraction=out.admissible_fraction,
+        evaluations=out.evaluations,
+    )
+    return result_document(out.spec, out.solution).model_copy(update={"redundancy": block})

@@ -34,16 +34,27 @@ movements by optimization of nonlinear performance indices. Biological Cyberneti
 from __future__ import annotations
 
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from .costs import COSTS
+from .hybrid import Solution, solve
 from .models import arm4
-from .pipeline import solve_spec
-from .spec import ProblemSpec, SolverOptions
+from .problem import Problem
+from .problems import problem_of
+from .spec import DiscreteBoundarySpec, EndpointSpec, ProblemSpec, RedundancySpec, SolverOptions
 
-__all__ = ["resolve", "validate", "admissible_postures", "screening_options", "SCREENING"]
+__all__ = [
+    "Resolution",
+    "resolve",
+    "validate_redundancy",
+    "admissible_postures",
+    "screening_options",
+    "SCREENING",
+]
 
 #: Upper limits of the screening options used on the alpha grid (step 1 and 2).
 SCREENING = {"order_max": 6, "bfgs_max_iter": 500}
@@ -76,6 +87,53 @@ def screening_options(options: SolverOptions) -> SolverOptions:
     })
 
 
+@dataclass(frozen=True)
+class Resolution:
+    """Outcome of :func:`resolve`.
+
+    Attributes
+    ----------
+    alpha_star : float
+        Optimal elbow rotation angle (rad, in ``[0, 2 pi)``).
+    q_final : list of float
+        The 4 final joint angles at ``alpha_star``.
+    cost_vs_alpha : list of [alpha, cost]
+        Every admissible screening solve, sorted by alpha.
+    admissible_fraction : float
+        Share of the alpha grid inside ``I(x_f)``.
+    screening : SolverOptions
+        The options of the grid solves.
+    evaluations : int
+    cancelled : bool
+    seconds : float
+    spec : ProblemSpec
+        The final problem: the spec with ``boundary.end.q = q_final``, no redundancy block.
+    solution : Solution
+        The hybrid solve of ``spec`` with the spec's own solver options.
+    """
+
+    alpha_star: float
+    q_final: list[float]
+    cost_vs_alpha: list[list[float]]
+    admissible_fraction: float
+    screening: SolverOptions
+    evaluations: int
+    cancelled: bool
+    seconds: float
+    spec: ProblemSpec
+    solution: Solution
+
+
+def _redundancy(spec: ProblemSpec) -> RedundancySpec:
+    b = spec.boundary
+    if not isinstance(b, DiscreteBoundarySpec) or b.redundancy is None:
+        raise ValueError(
+            "boundary: redundancy resolution needs a discrete boundary with a "
+            "'redundancy' block (alpha_points, refine, zeta_ext, zeta_int)"
+        )
+    return b.redundancy
+
+
 def _check(spec: ProblemSpec) -> tuple[np.ndarray, np.ndarray]:
     """The initial configuration and the hand target of a redundancy spec; ValueError if not one."""
     b = spec.boundary
@@ -86,11 +144,7 @@ def _check(spec: ProblemSpec) -> tuple[np.ndarray, np.ndarray]:
         )
     if "arm4" not in COSTS[spec.cost.type].models:
         raise ValueError(f"cost: {spec.cost.type!r} is not defined for model 'arm4'")
-    if b.type != "discrete" or getattr(b, "redundancy", None) is None:
-        raise ValueError(
-            "boundary: redundancy resolution needs a discrete boundary with a "
-            "'redundancy' block (alpha_points, refine, zeta_ext, zeta_int)"
-        )
+    r = _redundancy(spec)
     if b.start.q is None or len(b.start.q) != 4:
         raise ValueError(
             "boundary.start.q: redundancy resolution needs the initial configuration as "
@@ -101,7 +155,6 @@ def _check(spec: ProblemSpec) -> tuple[np.ndarray, np.ndarray]:
             "boundary.end.hand: redundancy resolution needs the final target as a hand "
             "position [x, y, z] in metres (eq. 107)"
         )
-    r = b.redundancy
     if not r.zeta_ext < r.zeta_int:
         raise ValueError(
             f"boundary.redundancy: zeta_ext ({r.zeta_ext}) must be below zeta_int ({r.zeta_int})"
@@ -150,7 +203,8 @@ def admissible_postures(
 def _grid(spec: ProblemSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``q0, x_f`` and the alpha grid with its postures and admissibility; ValueError if empty."""
     q0, x_f = _check(spec)
-    red = spec.boundary.redundancy
+    red = _redundancy(spec)
+    assert isinstance(spec.model, arm4.Arm4Spec)  # _check: the model is arm4
     try:
         alpha = np.arange(red.alpha_points) * (_TWO_PI / red.alpha_points)
         q_grid, ok = admissible_postures(x_f, alpha, spec.model, red.zeta_ext, red.zeta_int)
@@ -166,7 +220,7 @@ def _grid(spec: ProblemSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
     return q0, x_f, alpha, q_grid, ok
 
 
-def validate(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
+def validate_redundancy(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     """Cheap checks of a redundancy spec, without solving (for a 422 at submission).
 
     Model ``arm4`` with a cost defined on it, ``start.q`` with 4 angles, ``end.hand`` with
@@ -191,7 +245,7 @@ def resolve(
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
     cache_dir: str | None = None,
-) -> dict[str, Any]:
+) -> Resolution:
     """Optimal final posture and geodesic for a hand target of the arm4 model (sec. 2.7.1).
 
     Parameters
@@ -207,19 +261,16 @@ def resolve(
         after every screening solve.
     should_stop : callable, optional
         Polled between solves (and passed to them); True ends the search, and the final
-        solve then returns status ``cancelled`` (``result["success"]`` is false).
+        solve then returns status ``cancelled``.
     cache_dir : str, optional
-        Passed to :func:`solver.pipeline.solve_spec`.
+        Passed to :func:`solver.hybrid.solve`.
 
     Returns
     -------
-    dict
-        ``alpha_star`` (rad, in ``[0, 2 pi)``), ``q_final`` (the 4 final joint angles),
-        ``cost_vs_alpha`` (``[[alpha, cost], ...]`` of every admissible screening solve,
-        sorted by alpha), ``result`` (the result JSON of the optimal movement, with
-        ``boundary.end`` = ``q_final``), and ``admissible_fraction`` (share of the grid
-        inside ``I(x_f)``), ``screening`` (the options of the grid solves),
-        ``evaluations``, ``cancelled`` (bool), ``seconds``.
+    Resolution
+        The final problem is built once per candidate posture (one Lagrangian for all)
+        and solved by :func:`solver.hybrid.solve` directly;
+        :func:`solver.pipeline.redundancy_document` makes its result document.
 
     Raises
     ------
@@ -237,22 +288,21 @@ def resolve(
     start_time = time.monotonic()
     spec = _as_spec(spec)
     _, x_f, alpha, q_grid, ok = _grid(spec)
-    red = spec.boundary.redundancy
-    base = spec.model_dump(mode="json")
-    base["boundary"] = {
-        "type": "discrete",
-        "start": spec.boundary.start.model_dump(mode="json", exclude_none=True),
-        "end": {"q": [0.0, 0.0, 0.0, 0.0]},
-    }
+    red = _redundancy(spec)
+    model = spec.model
+    assert isinstance(model, arm4.Arm4Spec)  # _grid: the model is arm4
+    assert isinstance(spec.boundary, DiscreteBoundarySpec)
+    start = spec.boundary.start
     screen = screening_options(spec.solver)
-
     costs: dict[float, float] = {}
 
-    def spec_for(q_f: np.ndarray, options: SolverOptions) -> dict[str, Any]:
-        s = dict(base)
-        s["boundary"] = dict(base["boundary"], end={"q": [float(v) for v in q_f]})
-        s["solver"] = options.model_dump(mode="json")
-        return s
+    def spec_for(q_f: np.ndarray) -> ProblemSpec:
+        end = EndpointSpec(q=[float(v) for v in q_f])
+        boundary = DiscreteBoundarySpec(type="discrete", start=start, end=end)
+        return spec.model_copy(update={"boundary": boundary})
+
+    def problem_for(q_f: np.ndarray) -> Problem:
+        return problem_of(spec_for(q_f))  # the Lagrangian is built once (problems.lagrangian)
 
     def stopped() -> bool:
         return bool(should_stop and should_stop())
@@ -260,17 +310,19 @@ def resolve(
     def evaluate(a: float, q_f: np.ndarray) -> float:
         a = float(np.mod(a, _TWO_PI))
         if a not in costs and not stopped():
-            r = solve_spec(spec_for(q_f, screen), should_stop=should_stop, cache_dir=cache_dir)
-            if r.status == "cancelled":
+            solution = solve(
+                problem_for(q_f), screen, should_stop=should_stop, cache_dir=cache_dir
+            )
+            if solution.status.name == "CANCELLED":
                 return float("inf")
-            c = r.cost
-            costs[a] = float("inf") if c is None else float(c)
+            c = solution.cost
+            costs[a] = float(c) if np.isfinite(c) else float("inf")
             if progress:
                 progress({"stage": "redundancy", "alpha": a, "cost": costs[a],
                           "evaluations": len(costs)})
         return costs.get(a, float("inf"))
 
-    for a, q_f in zip(alpha[ok], q_grid[:, ok].T):
+    for a, q_f in zip(alpha[ok], q_grid[:, ok].T, strict=True):
         evaluate(a, q_f)
 
     h = _TWO_PI / red.alpha_points
@@ -279,8 +331,8 @@ def resolve(
             break
         best = min(costs, key=costs.__getitem__)
         trial = best + h * np.array([-2.0, -1.0, 1.0, 2.0]) / 3.0
-        q_t, ok_t = admissible_postures(x_f, trial, spec.model, red.zeta_ext, red.zeta_int)
-        for a, q_f in zip(trial[ok_t], q_t[:, ok_t].T):
+        q_t, ok_t = admissible_postures(x_f, trial, model, red.zeta_ext, red.zeta_int)
+        for a, q_f in zip(trial[ok_t], q_t[:, ok_t].T, strict=True):
             evaluate(a, q_f)
         h /= 3.0
 
@@ -289,20 +341,22 @@ def resolve(
     if not finite:  # cancelled before any screening solve, or none gave a finite cost:
         finite = {float(alpha[ok][0]): float("inf")}  # the final solve reports its status
     alpha_star = min(finite, key=finite.__getitem__)
-    q_star = admissible_postures(
-        x_f, np.array([alpha_star]), spec.model, red.zeta_ext, red.zeta_int
-    )[0][:, 0]
-    final_spec = spec_for(q_star, spec.solver)
-    final_spec["label"] = spec.label
-    result = solve_spec(final_spec, should_stop=should_stop, cache_dir=cache_dir)
-    return {
-        "alpha_star": alpha_star,
-        "q_final": q_star.tolist(),
-        "cost_vs_alpha": [[a, costs[a]] for a in sorted(costs)],
-        "result": result,
-        "admissible_fraction": float(np.mean(ok)),
-        "screening": screen.model_dump(mode="json"),
-        "evaluations": len(costs),
-        "cancelled": cancelled,
-        "seconds": time.monotonic() - start_time,
-    }
+    q_star = admissible_postures(x_f, np.array([alpha_star]), model, red.zeta_ext, red.zeta_int)[
+        0
+    ][:, 0]
+    final = spec_for(q_star)
+    solution = solve(
+        problem_for(q_star), spec.solver, should_stop=should_stop, cache_dir=cache_dir
+    )
+    return Resolution(
+        alpha_star=alpha_star,
+        q_final=q_star.tolist(),
+        cost_vs_alpha=[[a, costs[a]] for a in sorted(costs)],
+        admissible_fraction=float(np.mean(ok)),
+        screening=screen,
+        evaluations=len(costs),
+        cancelled=cancelled,
+        seconds=time.monotonic() - start_time,
+        spec=final,
+        solution=solution,
+    )

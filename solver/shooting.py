@@ -234,6 +234,7 @@ def multiple_shooting(
     duration: float,
     bc: BoundaryConditions,
     nodes0: np.ndarray,
+    *,
     substeps: int = 1,
     tol: float = 1e-10,
     max_iter: int = 30,

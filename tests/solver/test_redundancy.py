@@ -9,7 +9,14 @@ import numpy as np
 import pytest
 
 from solver.models import arm4
-from solver.redundancy import admissible_postures, resolve, screening_options, validate
+from solver.pipeline import redundancy_document
+from solver.redundancy import (
+    Resolution,
+    admissible_postures,
+    resolve,
+    screening_options,
+    validate_redundancy,
+)
 from solver.spec import ProblemSpec, SolverOptions
 
 THETA1 = [np.pi / 2, -np.pi / 4, np.pi / 4, np.pi / 12]  # Table 7 start configurations
@@ -34,37 +41,38 @@ def _spec(hand=TARGET, *, gravity_weight=0.0, **redundancy) -> dict:
 
 
 @functools.cache
-def _resolved() -> dict:
+def _resolved() -> Resolution:
     return resolve(_spec())
 
 
 def test_optimal_cost_is_below_every_grid_cost():
     out = _resolved()
-    result = out["result"]
-    assert result["success"], result["message"]
-    costs = np.array([c for _, c in out["cost_vs_alpha"]])
-    assert len(costs) == out["evaluations"] >= 12 * out["admissible_fraction"]
+    result = redundancy_document(out)
+    assert result.success, result.message
+    costs = np.array([c for _, c in out.cost_vs_alpha])
+    assert len(costs) == out.evaluations >= 12 * out.admissible_fraction
     assert np.all(np.isfinite(costs))
-    assert result["cost"] <= costs.min() * (1.0 + 1e-9)
-    assert np.all(result["cost"] <= costs * (1.0 + 1e-9))
+    assert result.cost <= costs.min() * (1.0 + 1e-9)
+    assert np.all(result.cost <= costs * (1.0 + 1e-9))
+    assert result.redundancy is not None and result.redundancy.alpha_star == out.alpha_star
     # alpha_star is the best evaluated angle, and refinement improved on the plain grid.
-    alphas = np.array([a for a, _ in out["cost_vs_alpha"]])
-    assert out["alpha_star"] == pytest.approx(alphas[np.argmin(costs)])
+    alphas = np.array([a for a, _ in out.cost_vs_alpha])
+    assert out.alpha_star == pytest.approx(alphas[np.argmin(costs)])
     grid = np.isclose(np.mod(alphas * 12 / (2 * np.pi) + 0.5, 1.0), 0.5, atol=1e-9)
     assert costs.min() < costs[grid].min()
 
 
 def test_final_posture_reaches_the_target_and_is_admissible():
     out = _resolved()
-    q_final = np.array(out["q_final"])
+    q_final = np.array(out.q_final)
     assert np.max(np.abs(arm4.forward_kinematics(q_final) - TARGET)) < 1e-9
     assert arm4.admissible(q_final)
-    result = out["result"]
-    assert np.allclose(result["boundary"]["end"][0], q_final, atol=0, rtol=0)
-    q_T = np.array(result["trajectory"]["q"])[-1]
+    result = redundancy_document(out)
+    assert np.allclose(result.boundary.end[0], q_final, atol=0, rtol=0)
+    q_T = np.array(result.trajectory.q)[-1]
     assert np.max(np.abs(arm4.forward_kinematics(q_T) - TARGET)) < 1e-9
-    assert np.allclose(np.array(result["trajectory"]["q"])[0], THETA1, atol=1e-12)
-    assert result["stages"]["shooting"]["emax"] <= 1e-12
+    assert np.allclose(np.array(result.trajectory.q)[0], THETA1, atol=1e-12)
+    assert result.stages.shooting is not None and result.stages.shooting.emax <= 1e-12
 
 
 def test_free_final_posture_beats_the_prescribed_one():
@@ -75,8 +83,8 @@ def test_free_final_posture_beats_the_prescribed_one():
     del spec["boundary"]["redundancy"]
     spec["boundary"]["end"] = {"q": THETA2}
     fixed = solve_spec(spec)
-    assert fixed["success"]
-    assert _resolved()["result"]["cost"] <= fixed["cost"]
+    assert fixed.success
+    assert _resolved().solution.cost <= fixed.cost
 
 
 def test_grid_and_screening_options():
@@ -92,20 +100,21 @@ def test_accepts_a_problem_spec_and_reports_progress():
     events = []
     spec = ProblemSpec.model_validate(_spec(alpha_points=6, refine=0))
     out = resolve(spec, progress=events.append)
-    assert len(events) == out["evaluations"] == len(out["cost_vs_alpha"])
+    assert len(events) == out.evaluations == len(out.cost_vs_alpha)
     assert {e["stage"] for e in events} == {"redundancy"}
 
 
 def test_cancel_stops_the_search():
     out = resolve(_spec(), should_stop=lambda: True)
-    assert out["cancelled"] and out["evaluations"] == 0
-    assert out["result"]["status"] == "cancelled" and not out["result"]["success"]
+    assert out.cancelled and out.evaluations == 0
+    result = redundancy_document(out)
+    assert result.status == "cancelled" and not result.success
 
 
 def test_validate_checks_without_solving():
-    assert validate(_spec()).boundary.redundancy.alpha_points == 12
+    assert validate_redundancy(_spec()).boundary.redundancy.alpha_points == 12
     with pytest.raises(ValueError, match="not reachable"):
-        validate(_spec([0.0, 0.0, 1.0]))
+        validate_redundancy(_spec([0.0, 0.0, 1.0]))
 
 
 @pytest.mark.parametrize("hand", [[0.0, 0.0, 1.0], [0.7, 0.0, 0.0], [0.0, 0.01, 0.0]])
@@ -139,7 +148,7 @@ def test_costs_not_defined_on_arm4_are_rejected():
     spec = _spec()
     spec["cost"] = {"type": "mctc"}
     with pytest.raises(ValueError, match="cost"):
-        validate(spec)
+        validate_redundancy(spec)
 
 
 def test_other_models_are_rejected():
