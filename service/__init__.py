@@ -1,6 +1,6 @@
 """armopt.service: the solver as a REST service with a job queue and SQL storage.
 
-Map of the package (DESIGN.md sections 2 and 5):
+Map of the package (docs/design.md sections 2 and 5):
 
 - :mod:`service.config`    the one ``Settings`` class (environment, prefix ``ARMOPT_``)
 - :mod:`service.db`        engines, sessions, Alembic migrations (``migrations/``)

@@ -1,4 +1,4 @@
-"""Feature vectors of a result for nearest-movement search (DESIGN.md section 5).
+"""Feature vectors of a result for nearest-movement search (docs/design.md section 5).
 
 A result carries the expansion coefficients of its joint trajectory (``coefficients``:
 one list per coordinate) and, for planar hand paths, the m = 1 coefficients of the path

@@ -1,6 +1,6 @@
 """The job life cycle in SQL: every state transition of a job, each one conditional.
 
-The ``jobs`` table is the source of truth (DESIGN.md section 5). Each transition is an
+The ``jobs`` table is the source of truth (docs/design.md section 5). Each transition is an
 ``UPDATE ... WHERE`` on the state it leaves (and, for a running job, on the claim token of
 the run that owns it), so a task delivered twice, a worker presumed dead that comes back,
 and the reaper racing a worker all resolve to exactly one winner.

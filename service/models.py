@@ -2,7 +2,7 @@
 
 A job is one submission; a result is one computed solution, which several jobs may share
 (identical specs reuse it). The features of a result are its coefficient vectors, each
-with the basis signature they can be compared within (DESIGN.md section 5).
+with the basis signature they can be compared within (docs/design.md section 5).
 """
 
 from __future__ import annotations

@@ -35,7 +35,7 @@ def power_law(v: np.ndarray, kappa: np.ndarray) -> tuple[float, float]:
     """Fit ``v = g kappa^(-beta)`` (eq. 83): returns ``(beta, g)``.
 
     ``beta`` is minus the slope of the unweighted least-squares line of ``log v`` on
-    ``log |kappa|`` (DESIGN.md section 6); samples with zero curvature are left out.
+    ``log |kappa|`` (docs/design.md section 6); samples with zero curvature are left out.
     """
     keep = np.isfinite(kappa) & (np.abs(kappa) > 0) & (v > 0)
     slope, intercept = np.polyfit(np.log(np.abs(kappa[keep])), np.log(v[keep]), 1)

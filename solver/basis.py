@@ -14,7 +14,7 @@ Rhythmic movements (eq. 17)::
                + sum_{k=1}^{N} [a_ik sin(2 pi k tau) + b_ik (1 - cos(2 pi k tau))] / (2 pi k)
 
 Coefficient vectors (eq. 21): ``[c_i0 ... c_iN]`` (discrete; the printed vectors run from
-k = 0, DESIGN.md section 6) and ``[a_i1, b_i1, ..., a_iN, b_iN]`` (rhythmic).
+k = 0, docs/design.md section 6) and ``[a_i1, b_i1, ..., a_iN, b_iN]`` (rhythmic).
 
 References
 ----------

@@ -221,7 +221,7 @@ def final_status(shooting_status: str, shooting_cost: float, paramopt_cost: floa
 
     A converged shooting solution is a stationary point of the cost; if it costs more than
     the (feasible) parameter-optimization trajectory it cannot be the minimum
-    (DESIGN.md section 6 on Table 3), and the solve says so (``NOT_MINIMUM``). The relative
+    (docs/design.md section 6 on Table 3), and the solve says so (``NOT_MINIMUM``). The relative
     slack 1e-9 absorbs the quadrature error of the parameter-optimization cost.
     """
     status = _SHOOTING_STATUS[shooting_status]

@@ -1,4 +1,4 @@
-"""The JSON problem spec (DESIGN.md section 3), validated by pydantic.
+"""The JSON problem spec (docs/design.md section 3), validated by pydantic.
 
 The same spec is read by ``armopt solve`` and by ``POST /v1/jobs``. Unknown fields are
 rejected and every number is range-checked, so that a bad spec fails at the boundary with

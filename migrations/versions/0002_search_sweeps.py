@@ -12,7 +12,7 @@ and ``features.endpoints_cube`` (``cube`` values kept by a trigger: the key is t
 coefficients of each coordinate, about 8 components, of vectors of at most cube's 100
 dimensions, NULL for longer ones; the end points as a cube) and the GiST index
 ``ix_features_knn (signature, kind, knn_key)`` for KNN ordering by ``<->``
-(DESIGN.md section 5; the search's exact pruning on the key is in ``service.search``).
+(docs/design.md section 5; the search's exact pruning on the key is in ``service.search``).
 These objects are not mapped by the ORM (``service.models.POSTGRES_ONLY``).
 """
 

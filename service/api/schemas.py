@@ -14,7 +14,7 @@ __all__ = ["JobRequest", "Progress", "ResultSummary", "JobLinks", "JobOut", "Job
 
 
 class JobRequest(ProblemSpec):
-    """A problem spec (DESIGN.md section 3) plus the options of its submission."""
+    """A problem spec (docs/design.md section 3) plus the options of its submission."""
 
     fresh: bool = Field(
         False, description="Solve again even if an identical spec has a stored result."

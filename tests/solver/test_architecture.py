@@ -57,3 +57,19 @@ def test_no_import_circle_in_solver() -> None:
         if name not in state:
             visit(name, [])
     assert len(graph) >= 20
+
+
+def test_every_document_the_code_names_exists() -> None:
+    """A ``*.md`` named in the code (``docs/design.md section 6``) is in the repository."""
+    import re
+
+    root = SOLVER.parent
+    named: dict[str, set[str]] = {}
+    for folder in ("solver", "service", "tests", "migrations", "web", "bench"):
+        for path in (root / folder).rglob("*"):
+            if path.suffix in (".py", ".js", ".html") and path.is_file():
+                for name in re.findall(r"[A-Za-z0-9_./-]+\.md\b", path.read_text()):
+                    named.setdefault(name, set()).add(str(path.relative_to(root)))
+    assert "docs/design.md" in named
+    missing = {name: where for name, where in named.items() if not (root / name).is_file()}
+    assert missing == {}

@@ -4,11 +4,11 @@ Each example is solved once per session (``_solve`` is cached) and every criteri
 asserted on real numbers:
 
 - MCTC (sec. 2.5, Table 3): converged, shooting E_max <= 1e-8, shooting cost <= the
-  parameter-optimization cost (DESIGN.md sec. 6: the printed shooting column is not a
+  parameter-optimization cost (docs/design.md sec. 6: the printed shooting column is not a
   minimum, so the verified minimum is the target);
 - ellipse (sec. 2.6.1, Table 5): shooting E_max <= 1e-10, the costs agree with every printed
   digit of Table 5, beta -> 30/91 + 0.000336 eps^2 (eq. 84), a_2(eps = 0.1) ~ 0.00182 (the
-  exact optimum, DESIGN.md sec. 6), only even harmonics;
+  exact optimum, docs/design.md sec. 6), only even harmonics;
 - cloverleaf (sec. 2.6.2): converged, only a_4 and a_8 significantly non-zero;
 - geodesics (sec. 2.7, Table 7), with C and C_w=1: E_max <= 1e-12;
 - minimum jerk (Table 1, m = 3): a straight hand path, i.e. the null hand-path vector of
@@ -94,7 +94,7 @@ def test_mctc_hand_path_is_curved_and_min_jerk_hand_path_is_straight():
 
 
 def test_min_jerk_reaches_the_analytic_minimum():
-    """Table 1, m = 3: 720 |x_f - x_0|^2 = 796.636 (DESIGN.md sec. 6 erratum)."""
+    """Table 1, m = 3: 720 |x_f - x_0|^2 = 796.636 (docs/design.md sec. 6 erratum)."""
     result = _solve("msd-m3")
     hand = np.asarray(result["analysis"]["hand"])
     exact = 720.0 * float(np.sum((hand[-1] - hand[0]) ** 2))  # hand: (K, 2)
@@ -133,7 +133,7 @@ def test_ellipse_power_law_exponent_stays_near_two_thirds_law():
 
 
 def test_ellipse_fourier_representation():
-    """One significant coefficient a_2; a_2(0.1) ~ 0.00182 (DESIGN.md sec. 6, not 0.0017)."""
+    """One significant coefficient a_2; a_2(0.1) ~ 0.00182 (docs/design.md sec. 6, not 0.0017)."""
     a, b = _fourier(_solve("ellipse-eps0.1"))
     assert a[1] == pytest.approx(0.00182, rel=0.05)
     assert np.pi * 0.1 / 182 < a[1]  # above the first-order value printed in the paper
