@@ -124,19 +124,19 @@ class Resolution:
     solution: Solution
 
 
-def _redundancy(spec: ProblemSpec) -> RedundancySpec:
+def _redundancy(spec: ProblemSpec) -> tuple[DiscreteBoundarySpec, RedundancySpec]:
+    """The discrete boundary of a redundancy spec and its ``redundancy`` block."""
     b = spec.boundary
     if not isinstance(b, DiscreteBoundarySpec) or b.redundancy is None:
         raise ValueError(
             "boundary: redundancy resolution needs a discrete boundary with a "
             "'redundancy' block (alpha_points, refine, zeta_ext, zeta_int)"
         )
-    return b.redundancy
+    return b, b.redundancy
 
 
 def _check(spec: ProblemSpec) -> tuple[np.ndarray, np.ndarray]:
     """The initial configuration and the hand target of a redundancy spec; ValueError if not one."""
-    b = spec.boundary
     if spec.model.type != "arm4":
         raise ValueError(
             f"model: redundancy resolution (sec. 2.7.1) applies to the arm4 model, "
@@ -144,7 +144,7 @@ def _check(spec: ProblemSpec) -> tuple[np.ndarray, np.ndarray]:
         )
     if "arm4" not in COSTS[spec.cost.type].models:
         raise ValueError(f"cost: {spec.cost.type!r} is not defined for model 'arm4'")
-    r = _redundancy(spec)
+    b, r = _redundancy(spec)
     if b.start.q is None or len(b.start.q) != 4:
         raise ValueError(
             "boundary.start.q: redundancy resolution needs the initial configuration as "
@@ -203,7 +203,7 @@ def admissible_postures(
 def _grid(spec: ProblemSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``q0, x_f`` and the alpha grid with its postures and admissibility; ValueError if empty."""
     q0, x_f = _check(spec)
-    red = _redundancy(spec)
+    _, red = _redundancy(spec)
     assert isinstance(spec.model, arm4.Arm4Spec)  # _check: the model is arm4
     try:
         alpha = np.arange(red.alpha_points) * (_TWO_PI / red.alpha_points)
@@ -288,11 +288,10 @@ def resolve(
     start_time = time.monotonic()
     spec = _as_spec(spec)
     _, x_f, alpha, q_grid, ok = _grid(spec)
-    red = _redundancy(spec)
+    boundary, red = _redundancy(spec)
     model = spec.model
     assert isinstance(model, arm4.Arm4Spec)  # _grid: the model is arm4
-    assert isinstance(spec.boundary, DiscreteBoundarySpec)
-    start = spec.boundary.start
+    start = boundary.start
     screen = screening_options(spec.solver)
     costs: dict[float, float] = {}
 
