@@ -2,8 +2,8 @@
 
 Two registries map the spec's ``type`` strings to their definitions:
 
-- :data:`MODELS` (``planar2``, ``arm4``, ``path``): number of coordinates, hand position
-  (symbolic and numeric), and the energies used by the geodesic cost;
+- :data:`solver.models.MODELS` (``planar2``, ``arm4``, ``path``, ``planar``, ``free``): the
+  :class:`~solver.models.base.Model` objects (coordinates, hand position, energies, torques);
 - :data:`COSTS` (``msd``, ``path_jerk``, ``mctc``, ``geodesic``, ``sum``): the models a
   cost applies to, its order ``m``, the builder of ``F`` and its title.
 
@@ -26,106 +26,35 @@ import threading
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, get_args
+from typing import Any
 
 import numpy as np
 import sympy as sp
 
 from solver.expression import ExpressionError, canonical, parse
-from solver.models import arm4, paths, planar2
+from solver.models import MODELS
 from solver.problem import JetSymbols, total_derivative
-from solver.spec import LIMITS, CostSpec, FreeSpec, MctcSpec, ModelSpec, Planar2Spec
+from solver.spec import LIMITS, CostSpec, FreeSpec, MctcSpec, ModelSpec
 from solver.symbols import SymbolTable, check_expression, expression_lagrangian
 
 __all__ = [
-    "ModelEntry",
     "CostEntry",
     "MODELS",
     "COSTS",
     "Lagrangian",
     "build_lagrangian",
-    "catalog",
     "check_cost",
-    "coordinate_count",
     "expression_symbols",
     "symbol_table",
 ]
 
 
-@dataclass(frozen=True)
-class ModelEntry:
-    """What the costs need to know about a mechanical model.
-
-    Attributes
-    ----------
-    n : int or None
-        Number of generalized coordinates (None: the spec's ``coordinates``).
-    dim : int
-        Dimension of the hand position (2 in the plane, 3 in space, 0 without a hand).
-    hand_expr : callable ``(spec, q) -> list of sympy.Expr`` or None
-        Symbolic hand position (length ``dim``) for coordinate expressions ``q``
-        (length ``n``).
-    hand : callable ``(spec, q) -> ndarray`` or None
-        Numeric hand position, ``q`` of shape ``(n, K)`` -> shape ``(dim, K)``, metres.
-    kinetic_energy_expr : callable ``(spec, q, dq) -> sympy.Expr`` or None
-        ``1/2 q'^T M(q) q'``, for models with inertia.
-    potential_expr : callable ``(spec, q, g) -> sympy.Expr`` or None
-        Gravitational potential energy, for models with inertia.
-    """
-
-    n: int | None
-    dim: int
-    hand_expr: Callable[[Any, Sequence[sp.Expr]], list[sp.Expr]] | None
-    hand: Callable[[Any, np.ndarray], np.ndarray] | None
-    kinetic_energy_expr: Callable[[Any, Sequence[sp.Expr], Sequence[sp.Expr]], sp.Expr] | None
-    potential_expr: Callable[[Any, Sequence[sp.Expr], float], sp.Expr] | None
-
-
-#: Models by spec ``type``. The ``path`` model's hand is in the shape frame (eq. 77).
-MODELS: dict[str, ModelEntry] = {
-    "planar2": ModelEntry(
-        n=2,
-        dim=2,
-        hand_expr=lambda s, q: planar2.forward_kinematics_expr(q, s),
-        hand=lambda s, q: planar2.forward_kinematics(q, s),
-        kinetic_energy_expr=lambda s, q, dq: planar2.kinetic_energy_expr(q, dq, s),
-        potential_expr=lambda s, q, g: planar2.potential_expr(q, s, g),
-    ),
-    "arm4": ModelEntry(
-        n=4,
-        dim=3,
-        hand_expr=lambda s, q: arm4.forward_kinematics_expr(q, s),
-        hand=lambda s, q: arm4.forward_kinematics(q, s),
-        kinetic_energy_expr=lambda s, q, dq: arm4.kinetic_energy_expr(q, dq, s),
-        potential_expr=lambda s, q, g: arm4.potential_expr(q, s, g),
-    ),
-    "path": ModelEntry(
-        n=1,
-        dim=2,
-        hand_expr=lambda s, q: paths.hand_position_expr(s, q[0]),
-        hand=lambda s, q: paths.hand_position(s, np.asarray(q, dtype=float)[0]),
-        kinetic_energy_expr=None,
-        potential_expr=None,
-    ),
-    "free": ModelEntry(
-        n=None, dim=0, hand_expr=None, hand=None, kinetic_energy_expr=None, potential_expr=None
-    ),
-}
-
 #: Models with a hand (the hand costs and the hand symbols apply to them).
-HAND_MODELS = frozenset(k for k, e in MODELS.items() if e.hand_expr is not None)
-
-
-def coordinate_count(model: Any) -> int:
-    """Number of generalized coordinates of a model spec."""
-    n = MODELS[model.type].n
-    return model.coordinates if n is None else n
+HAND_MODELS = frozenset(k for k, m in MODELS.items() if m.dim > 0)
 
 
 def _squared_hand_derivative(model: Any, jet: JetSymbols, m: int) -> sp.Expr:
-    hand_expr = MODELS[model.type].hand_expr
-    assert hand_expr is not None
-    hand = hand_expr(model, jet.q[0])
+    hand = MODELS[model.type].hand_expr(model, jet.q[0])
     return sp.Add(*[total_derivative(x, jet, m) ** 2 for x in hand])
 
 
@@ -137,23 +66,23 @@ def _path_jerk(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
     return _squared_hand_derivative(model, jet, 3)
 
 
-_MCTC_PLANES: dict[str, np.ndarray] = {
-    "horizontal": planar2.B_HORIZONTAL,
-    "vertical": planar2.B_VERTICAL,
-}
-
-
 def _torques(
     model: Any, cost: Any
 ) -> Callable[[Sequence[sp.Expr], Sequence[sp.Expr], Sequence[sp.Expr]], list[sp.Expr]]:
     """Commanded torques ``tau(q, q', q'')`` of eq. 60 in the plane of an mctc spec."""
+    entry = MODELS[model.type]
     if cost.viscosity is None:
-        B = _MCTC_PLANES[cost.plane]
+        B = entry.default_viscosity(model, cost.plane)
+    elif entry.n(model) != 2:
+        raise ValueError(
+            f"cost.viscosity: the 2 x 2 viscosity applies to two joints, the model has "
+            f"{entry.n(model)}; omit it to use the plane's default"
+        )
     else:
         v = cost.viscosity
         B = np.array([[v.b11, v.b12], [v.b12, v.b22]])
     g = cost.g if cost.plane == "vertical" else 0.0
-    return lambda q, dq, ddq: planar2.torque_expr(q, dq, ddq, model, B, g)
+    return lambda q, dq, ddq: entry.torque_expr(model, q, dq, ddq, B, g)
 
 
 def _mctc(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
@@ -168,15 +97,14 @@ def symbol_table(model: Any, m: int, plane: str = "horizontal") -> SymbolTable:
     models ``mctc`` applies to.
     """
     entry = MODELS[model.type]
-    hand_expr = entry.hand_expr
     torque = None
     if model.type in COSTS["mctc"].models:
         torque = _torques(model, MctcSpec(type="mctc", plane=plane))  # type: ignore[arg-type]
     return SymbolTable(
-        n=coordinate_count(model),
+        n=entry.n(model),
         m=m,
         coordinate_names=tuple(getattr(model, "names", None) or ()),
-        hand=None if hand_expr is None else (lambda q: hand_expr(model, q)),
+        hand=(lambda q: entry.hand_expr(model, q)) if entry.dim else None,
         hand_names=("x", "y", "z")[: entry.dim],
         torque=torque,
     )
@@ -188,7 +116,6 @@ def _expression(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
 
 def _geodesic(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
     entry = MODELS[model.type]
-    assert entry.kinetic_energy_expr is not None and entry.potential_expr is not None
     F = entry.kinetic_energy_expr(model, jet.q[0], jet.q[1])
     if cost.gravity_weight != 0:
         F += cost.gravity_weight * entry.potential_expr(model, jet.q[0], cost.g)
@@ -285,16 +212,16 @@ def _check_applies(model: Any, cost: Any, field: str) -> None:
 
 #: Costs by spec ``type``.
 COSTS: dict[str, CostEntry] = {
-    "msd": CostEntry(HAND_MODELS, lambda c: c.m, _msd, "mean-squared m-th derivative of the hand"),
+    "msd": CostEntry(HAND_MODELS, lambda c: c.m, _msd, "mean-squared derivative of the hand"),
     "path_jerk": CostEntry(
-        frozenset({"path"}), lambda c: 3, _path_jerk, "squared hand jerk along a path"
+        frozenset({"path"}), lambda c: 3, _path_jerk, "squared jerk of the hand along a path"
     ),
     "mctc": CostEntry(
-        frozenset({"planar2"}), lambda c: 3, _mctc, "minimum commanded torque change"
+        frozenset({"planar2", "planar"}), lambda c: 3, _mctc, "minimum commanded torque change"
     ),
     "geodesic": CostEntry(
-        frozenset({"planar2", "arm4"}), lambda c: 1, _geodesic,
-        "kinetic-energy geodesic plus weighted potential",
+        frozenset({"planar2", "arm4", "planar"}), lambda c: 1, _geodesic,
+        "kinetic-energy geodesic, plus weighted potential energy",
     ),
     "expression": CostEntry(
         frozenset(MODELS), lambda c: c.m, _expression, "Lagrangian written as an expression"
@@ -339,7 +266,7 @@ def build_lagrangian(model: ModelSpec, cost: CostSpec) -> Lagrangian:
 
     Parameters
     ----------
-    model : Planar2Spec, Arm4Spec, PathSpec or FreeSpec
+    model : Planar2Spec, Arm4Spec, PathSpec, PlanarSpec or FreeSpec
         Mechanical model.
     cost : MsdSpec, PathJerkSpec, MctcSpec, GeodesicSpec, ExpressionSpec or SumSpec
         Performance index.
@@ -359,7 +286,7 @@ def build_lagrangian(model: ModelSpec, cost: CostSpec) -> Lagrangian:
     - ``path_jerk``: ``F = |d^3 x' / dt^3|^2`` in the shape frame (eqs 75, 77), path
       models; for the ellipse this is eq. 80 in physical time, i.e. without the
       ``a^2 / T^5`` factor of normalized time.
-    - ``mctc``: ``F = |d tau / dt|^2`` (eq. 59) with ``tau`` of eq. 60, planar2 only;
+    - ``mctc``: ``F = |d tau / dt|^2`` (eq. 59) with ``tau`` of eq. 60, planar arms;
       ``horizontal``: ``B_h`` (eq. 70), ``N = 0``; ``vertical``: ``B_v`` (eq. 71) and
       gravity ``g`` along -y (eq. 63). A ``viscosity`` in the spec overrides ``B``.
     - ``geodesic``: ``F = 1/2 q'^T M(q) q' + w V(q)`` (eq. 97 and eq. 103 as corrected:
@@ -388,7 +315,7 @@ def build_lagrangian(model: ModelSpec, cost: CostSpec) -> Lagrangian:
             return cached
     cost_entry = COSTS[cost.type]
     m = cost_entry.order(cost)
-    n = coordinate_count(model)
+    n = MODELS[model.type].n(model)
     jet = JetSymbols(n, 2 * m)
     lag = Lagrangian(expr=cost_entry.build(model, cost, jet), jet=jet, m=m, n=n, key=key)
     with _BUILT_LOCK:
@@ -416,22 +343,7 @@ def _canonical_cost(cost: Any) -> dict[str, Any]:
     return data
 
 
-# --- the catalog (GET /v1/catalog) --------------------------------------------------------
-
-def _cost_specs() -> dict[str, type]:
-    union = get_args(get_args(CostSpec)[0])
-    return {get_args(cls.model_fields["type"].annotation)[0]: cls for cls in union}
-
-
-def _default_model(model_type: str) -> Any:
-    from solver.spec import Arm4Spec, PathSpec
-
-    return {
-        "planar2": lambda: Planar2Spec(type="planar2"),
-        "arm4": lambda: Arm4Spec(type="arm4"),
-        "path": lambda: PathSpec(type="path", shape="ellipse"),
-        "free": lambda: FreeSpec(type="free", coordinates=LIMITS["coordinates"]),
-    }[model_type]()
+# --- expression symbols (GET /v1/catalog) ------------------------------------------------
 
 
 def expression_symbols(model: str | Any, m: int = LIMITS["msd_m"]) -> list[str]:
@@ -449,41 +361,11 @@ def expression_symbols(model: str | Any, m: int = LIMITS["msd_m"]) -> list[str]:
     list of str
         ``q1, dq1, .., x, dx, .., tau1, .., t, pi`` (aliases such as ``d2q1`` not listed).
     """
-    spec = _default_model(model) if isinstance(model, str) else model
+    if isinstance(model, str):
+        spec = (
+            FreeSpec(type="free", coordinates=LIMITS["coordinates"]) if model == "free"
+            else MODELS[model].default()
+        )
+    else:
+        spec = model
     return symbol_table(spec, m).names()
-
-
-def catalog() -> list[dict[str, Any]]:
-    """The costs of the registry, for ``GET /v1/catalog`` (``costs`` key).
-
-    Returns
-    -------
-    list of dict
-        Per cost: ``type``, ``title``, ``models`` (sorted), ``parameters`` (``name``,
-        ``default``, ``required``, ``unit``, ``description`` of each spec field but
-        ``type``) and, for ``expression``, ``symbols`` per model.
-    """
-    specs = _cost_specs()
-    out = []
-    for name, entry in COSTS.items():
-        params = []
-        for field_name, info in specs[name].model_fields.items():
-            if field_name == "type":
-                continue
-            extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
-            param: dict[str, Any] = {
-                "name": field_name,
-                "unit": extra.get("unit"),
-                "description": info.description or "",
-            }
-            default = None if info.is_required() else info.get_default()
-            param["default"] = getattr(default, "model_dump", lambda: default)()
-            param["required"] = info.is_required()
-            params.append(param)
-        item: dict[str, Any] = {
-            "type": name, "title": entry.title, "models": sorted(entry.models), "parameters": params,
-        }
-        if name == "expression":
-            item["symbols"] = {model: expression_symbols(model) for model in sorted(entry.models)}
-        out.append(item)
-    return out

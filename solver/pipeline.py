@@ -1,86 +1,47 @@
 """From a JSON problem spec to a result JSON: the contract of the CLI and the service.
 
 ``solve_spec(spec)`` validates the spec, builds the :class:`~solver.problem.Problem`
-(Lagrangian from the registries of :mod:`solver.costs`, boundary values with inverse
-kinematics for hand targets), runs :func:`solver.hybrid.solve`, and returns a plain
-JSON-serializable dict (keys documented in the README, "Result JSON").
+(Lagrangian from the registries of :mod:`solver.costs`, boundary values with the model's
+inverse kinematics for hand targets), runs :func:`solver.hybrid.solve`, and returns a
+:class:`~solver.result.ResultDocument` (README, "Result JSON"; docs/design.md).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import lru_cache
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import sympy as sp
-from pydantic import TypeAdapter
 
 from . import __version__
 from .analysis import curvature, hand_path_coefficients, power_law, speed
 from .autodiff import NAMESPACE, TaylorDual
-from .costs import COSTS, MODELS, Lagrangian, build_lagrangian, check_cost, coordinate_count
+from .basis import signature
+from .costs import COSTS, check_cost
 from .hybrid import Solution, solve
 from .legendre import check_legendre
-from .models import planar2
+from .models import MODELS
 from .problem import Boundary, Problem
-from .spec import LIMITS, EndpointSpec, ProblemSpec
+from .problems import MODEL_SPEC, boundary_values, lagrangian, problem_of
+from .redundancy import Resolution, resolve, validate_redundancy
+from .result import Redundancy, ResultDocument
+from .spec import LIMITS, ProblemSpec
 from .terms import term_values
 
-__all__ = ["build_problem", "validate_spec", "solve_spec", "result_json", "hand_kinematics"]
+__all__ = [
+    "build_problem",
+    "validate_spec",
+    "solve_spec",
+    "result_document",
+    "redundancy_document",
+    "hand_kinematics",
+]
 
 
 def _as_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     return spec if isinstance(spec, ProblemSpec) else ProblemSpec.model_validate(spec)
-
-
-def _joint_values(spec: ProblemSpec, end: EndpointSpec, where: str, n: int) -> np.ndarray:
-    """Joint values of an endpoint: ``q`` as given, or inverse kinematics of ``hand``."""
-    if end.q is not None:
-        if len(end.q) != n:
-            raise ValueError(
-                f"boundary.{where}.q: model {spec.model.type!r} has {n} coordinates, got {len(end.q)}"
-            )
-        return np.asarray(end.q, dtype=float)
-    hand = np.asarray(end.hand, dtype=float)
-    if spec.model.type == "planar2":
-        if hand.size != 2:
-            raise ValueError(f"boundary.{where}.hand: planar2 needs [x, y], got {hand.size} values")
-        try:
-            return planar2.inverse_kinematics(hand, spec.model)
-        except ValueError as exc:
-            raise ValueError(f"boundary.{where}.hand: {exc}") from None
-    raise ValueError(
-        f"boundary.{where}.hand: hand targets are supported for planar2 "
-        f"(and as the final target of arm4 with redundancy resolution), not for {spec.model.type!r}"
-    )
-
-
-def _endpoint_rows(spec: ProblemSpec, end: EndpointSpec, where: str, n: int, m: int) -> np.ndarray:
-    rows = np.zeros((m, n))
-    rows[0] = _joint_values(spec, end, where, n)
-    for k, name in enumerate(("dq", "ddq", "dddq"), start=1):
-        value = getattr(end, name)
-        if value is None:
-            continue
-        if k >= m:
-            raise ValueError(
-                f"boundary.{where}.{name}: a cost with m = {m} fixes derivatives below "
-                f"order {m} only (eq. 3)"
-            )
-        rows[k] = value
-    return rows
-
-
-def _boundary(spec: ProblemSpec, n: int, m: int) -> Boundary:
-    b = spec.boundary
-    if b.type == "discrete":
-        return Boundary.discrete(
-            _endpoint_rows(spec, b.start, "start", n, m), _endpoint_rows(spec, b.end, "end", n, m)
-        )
-    q0 = _joint_values(spec, b.start, "start", n)
-    if b.type == "periodic":
-        return Boundary.rhythmic(q0, q0)
-    return Boundary.rhythmic(q0, _joint_values(spec, b.end, "end", n))
 
 
 def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
@@ -98,16 +59,14 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     """
     spec = _as_spec(spec)
     if spec.boundary.type == "discrete" and spec.boundary.redundancy is not None:
-        from .redundancy import validate
-
-        return validate(spec)
+        return validate_redundancy(spec)
     cost = COSTS[spec.cost.type]
     if spec.model.type not in cost.models:
         raise ValueError(
             f"cost: {spec.cost.type!r} is not defined for model {spec.model.type!r} "
             f"(it applies to: {', '.join(sorted(cost.models))})"
         )
-    boundary = _boundary(spec, coordinate_count(spec.model), cost.order(spec.cost))
+    boundary = boundary_values(spec, MODELS[spec.model.type].n(spec.model), cost.order(spec.cost))
     if spec.cost.type in _USER_BUILT:
         check_cost(spec.model, spec.cost)
         if _light(spec):
@@ -121,7 +80,7 @@ _USER_BUILT = {"sum": "cost", "expression": "cost.lagrangian"}
 
 #: Highest order m whose symbolic derivation is light enough to run before queueing, by
 #: model (seconds); above it (arm4: 10 s at m = 4 to minutes at m = 6) the Legendre check
-#: runs in the worker, whose job then fails with the same message.
+#: runs when the problem is built (in the worker), whose job then fails with the message.
 _LIGHT_ORDER = {"arm4": 3}
 
 
@@ -131,31 +90,24 @@ def _light(spec: ProblemSpec) -> bool:
 
 
 def _check_user_built(spec: ProblemSpec, boundary: Boundary) -> None:
-    lag = _lagrangian(spec.model.model_dump_json(), spec.cost.model_dump_json())
+    lag = lagrangian(spec.model.model_dump_json(), spec.cost.model_dump_json())
     check_legendre(
         lag, boundary.start[0], boundary.end[0], spec.duration, _USER_BUILT[spec.cost.type]
     )
 
 
-@lru_cache(maxsize=64)
-def _lagrangian(model_json: str, cost_json: str) -> Lagrangian:
-    """The symbolic Lagrangian of a model and cost, built once per process."""
-    model = ProblemSpec.model_fields["model"].annotation
-    cost = ProblemSpec.model_fields["cost"].annotation
-    return build_lagrangian(
-        TypeAdapter(model).validate_json(model_json), TypeAdapter(cost).validate_json(cost_json)
-    )
+def _problem(spec: ProblemSpec) -> Problem:
+    """:func:`~solver.problems.problem_of` a validated spec, with the Legendre check that
+    :func:`validate_spec` left for later (heavy derivations)."""
+    problem = problem_of(spec)
+    if spec.cost.type in _USER_BUILT and not _light(spec):
+        _check_user_built(spec, problem.boundary)
+    return problem
 
 
 def build_problem(spec: ProblemSpec | dict[str, Any]) -> Problem:
     """The :class:`Problem` a spec describes."""
-    spec = validate_spec(spec)
-    lag = _lagrangian(spec.model.model_dump_json(), spec.cost.model_dump_json())
-    boundary = _boundary(spec, lag.n, lag.m)
-    if spec.cost.type in _USER_BUILT and not _light(spec):
-        _check_user_built(spec, boundary)
-    name = spec.label or f"{spec.cost.type} on {spec.model.type}"
-    return Problem(lag.expr, lag.jet, lag.m, spec.duration, boundary, name)
+    return _problem(validate_spec(spec))
 
 
 def _finite(x: float | None) -> float | None:
@@ -165,10 +117,9 @@ def _finite(x: float | None) -> float | None:
 @lru_cache(maxsize=64)
 def _hand_function(model_json: str) -> Callable[..., Any]:
     """The model's hand position compiled to run on Taylor series of the joint angles."""
-    model = TypeAdapter(ProblemSpec.model_fields["model"].annotation).validate_json(model_json)
+    model = MODEL_SPEC.validate_json(model_json)
     entry = MODELS[model.type]
-    assert entry.hand_expr is not None
-    q = sp.symbols(f"q0:{coordinate_count(model)}", real=True)
+    q = sp.symbols(f"q0:{entry.n(model)}", real=True)
     return sp.lambdify(q, entry.hand_expr(model, q), modules=[NAMESPACE])
 
 
@@ -206,12 +157,12 @@ def _analysis(spec: ProblemSpec, solution: Solution, t: np.ndarray, jet: np.ndar
     """Hand path, speed (eq. 81), curvature (eq. 82), power law (eq. 83), hand-path features.
 
     ``jet`` holds ``q, q', q''`` at the times ``t``. Rhythmic movements are analysed on 1000
-    samples of one period, endpoint not repeated (DESIGN.md section 6).
+    samples of one period, endpoint not repeated (docs/design.md section 6).
     """
     if solution.problem.boundary.kind.value == "rhythmic":
         t = np.linspace(0.0, solution.problem.duration, 1000, endpoint=False)
         jet = solution.trajectory.jet(t, 2)
-    if MODELS[spec.model.type].hand_expr is None:  # a free model: no hand to analyse
+    if MODELS[spec.model.type].dim == 0:  # a free model: no hand to analyse
         return {"t": t.tolist()}
     x, dx, ddx = hand_kinematics(spec, jet)
     out: dict[str, Any] = {"t": t.tolist(), "hand": x.T.tolist(), "speed": speed(dx).tolist()}
@@ -229,8 +180,8 @@ def _analysis(spec: ProblemSpec, solution: Solution, t: np.ndarray, jet: np.ndar
     return out
 
 
-def result_json(spec: ProblemSpec, solution: Solution) -> dict[str, Any]:
-    """The result JSON of a solved spec (README, "Result JSON")."""
+def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
+    """The result document of a solved spec (README, "Result JSON")."""
     T = solution.problem.duration
     t = np.linspace(0.0, T, spec.output.samples)
     jet = solution.trajectory.jet(t, 2)
@@ -268,7 +219,7 @@ def result_json(spec: ProblemSpec, solution: Solution) -> dict[str, Any]:
             "m": solution.problem.m,
             "order": spec.output.order,
             "n": solution.problem.n,
-            "signature": f"{basis.kind}/m{solution.problem.m}/N{spec.output.order}/n{solution.problem.n}/v1",
+            "signature": signature(basis.kind, solution.problem.m, spec.output.order, solution.problem.n),
             "values": coeffs.tolist(),
         },
         "boundary": {
@@ -290,7 +241,7 @@ def result_json(spec: ProblemSpec, solution: Solution) -> dict[str, Any]:
             result["analysis"]["terms"] = term_values(
                 spec.model, spec.cost, solution.trajectory, T, spec.solver.intervals
             )
-    return result
+    return ResultDocument.model_validate(result)
 
 
 def solve_spec(
@@ -299,21 +250,36 @@ def solve_spec(
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
     cache_dir: str | None = None,
-) -> dict[str, Any]:
-    """Solve a problem spec and return the result JSON.
+) -> ResultDocument:
+    """Solve a problem spec and return its result document.
 
-    Never raises for non-convergence (``success`` is false and ``status`` says why);
-    raises ``pydantic.ValidationError`` / ``ValueError`` for a bad spec.
+    The spec is validated once (:func:`validate_spec`), then travels as a
+    :class:`~solver.spec.ProblemSpec`. Never raises for non-convergence (``success`` is
+    false and ``status`` says why); raises ``pydantic.ValidationError`` / ``ValueError``
+    for a bad spec.
     """
-    spec = _as_spec(spec)
+    spec = validate_spec(spec)
     if spec.boundary.type == "discrete" and spec.boundary.redundancy is not None:
-        from .redundancy import resolve
-
         out = resolve(spec, progress=progress, should_stop=should_stop, cache_dir=cache_dir)
-        result = out["result"]
-        keys = ("alpha_star", "q_final", "cost_vs_alpha", "admissible_fraction", "evaluations")
-        result["redundancy"] = {k: out[k] for k in keys}
-        return result
-    problem = build_problem(spec)
-    solution = solve(problem, spec.solver, progress, should_stop, cache_dir)
-    return result_json(spec, solution)
+        return redundancy_document(out)
+    solution = solve(
+        _problem(spec),
+        spec.solver,
+        progress=progress,
+        should_stop=should_stop,
+        cache_dir=cache_dir,
+    )
+    return result_document(spec, solution)
+
+
+def redundancy_document(out: Resolution) -> ResultDocument:
+    """The result document of a redundancy resolution: the optimal movement's, with its
+    ``redundancy`` block (sec. 2.7.1)."""
+    block = Redundancy(
+        alpha_star=out.alpha_star,
+        q_final=out.q_final,
+        cost_vs_alpha=out.cost_vs_alpha,
+        admissible_fraction=out.admissible_fraction,
+        evaluations=out.evaluations,
+    )
+    return result_document(out.spec, out.solution).model_copy(update={"redundancy": block})

@@ -1,4 +1,4 @@
-"""The JSON problem spec (DESIGN.md section 3), validated by pydantic.
+"""The JSON problem spec (docs/design.md section 3), validated by pydantic.
 
 The same spec is read by ``armopt solve`` and by ``POST /v1/jobs``. Unknown fields are
 rejected and every number is range-checked, so that a bad spec fails at the boundary with
@@ -29,6 +29,8 @@ from .expression import MAX_LENGTH, RESERVED, ExpressionError, jet_names, parse
 
 __all__ = [
     "ProblemSpec",
+    "PlanarSpec",
+    "LinkSpec",
     "SolverOptions",
     "OutputOptions",
     "canonical_json",
@@ -117,6 +119,26 @@ class PathSpec(_Strict):
         return self
 
 
+class LinkSpec(_Strict):
+    """One link of the planar n-link arm: length ``l``, mass ``m``, distance ``r`` from its
+    proximal joint to its centre of mass, moment of inertia ``I`` about that centre."""
+
+    l: Length  # noqa: E741 (the paper's symbol)
+    m: Mass
+    r: Length
+    I: Inertia  # noqa: E741 (the paper's symbol)
+
+
+class PlanarSpec(_Strict):
+    """Planar arm of 2-4 links (solver.models.planar); default: the two links of Table 2."""
+
+    type: Literal["planar"]
+    links: Annotated[list[LinkSpec], Field(min_length=2, max_length=4)] = [
+        LinkSpec(l=0.345, m=1.50, r=0.11, I=0.029),
+        LinkSpec(l=0.30, m=1.11, r=0.17, I=0.047),
+    ]
+
+
 CoordinateName = Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_]{0,31}$")]
 
 
@@ -129,7 +151,7 @@ class FreeSpec(_Strict):
     """
 
     type: Literal["free"]
-    coordinates: Annotated[int, Field(ge=1, le=LIMITS["coordinates"], description="n")]
+    coordinates: Annotated[int, Field(ge=1, le=LIMITS["coordinates"], description="n")] = 1
     names: list[CoordinateName] | None = None
 
     @model_validator(mode="after")
@@ -148,7 +170,7 @@ class FreeSpec(_Strict):
 
 
 ModelSpec = Annotated[
-    Union[Planar2Spec, Arm4Spec, PathSpec, FreeSpec], Field(discriminator="type")
+    Union[Planar2Spec, Arm4Spec, PathSpec, PlanarSpec, FreeSpec], Field(discriminator="type")
 ]
 
 
@@ -159,7 +181,7 @@ class MsdSpec(_Strict):
     """Mean-squared m-th derivative of the hand (eq. 47); m = 3 is minimum jerk."""
 
     type: Literal["msd"]
-    m: Annotated[int, Field(ge=1, le=LIMITS["msd_m"], description="derivative order m")] = 3
+    m: Annotated[int, Field(ge=1, le=LIMITS["msd_m"], description="derivative order (3: minimum jerk)")] = 3
 
 
 class Viscosity(_Strict):
@@ -176,16 +198,19 @@ class MctcSpec(_Strict):
     type: Literal["mctc"]
     plane: Annotated[
         Literal["horizontal", "vertical"],
-        Field(description="plane of the movement: viscosity of eq. 70 or 71, gravity if vertical"),
+        Field(description="horizontal or vertical (gravity along -y)"),
     ] = "horizontal"
     viscosity: Annotated[
         Viscosity | None,
-        Field(description="joint viscosity B (eq. 64), overrides the plane's", **_unit("kg m^2/s")),
+        Field(
+            description="joint viscosity {b11, b12, b22}; default by plane (eqs 70-71)",
+            **_unit("kg m^2/s"),
+        ),
     ] = None
     g: Annotated[
         float,
-        Field(ge=0, le=100, allow_inf_nan=False, description="gravity, vertical plane",
-              **_unit("m/s^2")),
+        Field(ge=0, le=100, allow_inf_nan=False,
+              description="gravitational acceleration (vertical plane)", **_unit("m/s^2")),
     ] = 9.81
 
 
@@ -200,10 +225,14 @@ class GeodesicSpec(_Strict):
 
     type: Literal["geodesic"]
     gravity_weight: Annotated[
-        float, Field(ge=0.0, le=1.0, allow_inf_nan=False, description="weight w of V (eq. 103)")
+        float,
+        Field(ge=0.0, le=1.0, allow_inf_nan=False,
+              description="weight of the potential energy (eq. 103)"),
     ] = 0.0
     g: Annotated[
-        float, Field(ge=0, le=100, allow_inf_nan=False, description="gravity", **_unit("m/s^2"))
+        float,
+        Field(ge=0, le=100, allow_inf_nan=False, description="gravitational acceleration",
+              **_unit("m/s^2")),
     ] = 9.81
 
 

@@ -38,6 +38,7 @@ import numpy as np
 import sympy as sp
 from numpy.typing import ArrayLike
 
+from solver.models.base import Model, NotDefined
 from solver.spec import Arm4Spec
 
 __all__ = [
@@ -60,6 +61,8 @@ __all__ = [
     "elbow_circle",
     "inverse_kinematics",
     "admissible",
+    "Arm4Model",
+    "MODEL",
 ]
 
 #: The arm of Table 6: the defaults of :class:`~solver.spec.Arm4Spec`.
@@ -120,7 +123,7 @@ def constants(spec: Arm4Spec = TABLE6) -> Arm4Constants:
 # --- formulas, generic over the math module (numpy or sympy) ----------------------------
 
 
-def _omega(q: Sequence[Any], dq: Sequence[Any], lib: ModuleType) -> tuple[Any, Any, Any]:
+def _omega(q: Any, dq: Any, lib: ModuleType) -> tuple[Any, Any, Any]:
     th, _, ze, _ = q
     dth, deta, dze, _ = dq
     return (
@@ -130,7 +133,7 @@ def _omega(q: Sequence[Any], dq: Sequence[Any], lib: ModuleType) -> tuple[Any, A
     )
 
 
-def _kinetic(q: Sequence[Any], dq: Sequence[Any], c: Arm4Constants, lib: ModuleType) -> Any:
+def _kinetic(q: Any, dq: Any, c: Arm4Constants, lib: ModuleType) -> Any:
     wx, wy, wz = _omega(q, dq, lib)
     cp, sp_ = lib.cos(q[3]), lib.sin(q[3])
     dphi = dq[3]
@@ -143,7 +146,7 @@ def _kinetic(q: Sequence[Any], dq: Sequence[Any], c: Arm4Constants, lib: ModuleT
     ) / 2
 
 
-def _potential(q: Sequence[Any], s: Arm4Spec, g: float, lib: ModuleType) -> Any:
+def _potential(q: Any, s: Arm4Spec, g: float, lib: ModuleType) -> Any:
     th, _, ze, ph = q
     ct = lib.cos(th)
     return (
@@ -155,13 +158,13 @@ def _potential(q: Sequence[Any], s: Arm4Spec, g: float, lib: ModuleType) -> Any:
     )
 
 
-def _elbow(q: Sequence[Any], l1: float, lib: ModuleType) -> list[Any]:
+def _elbow(q: Any, l1: float, lib: ModuleType) -> list[Any]:
     th, eta = q[0], q[1]
     st = lib.sin(th)
     return [-l1 * lib.sin(eta) * st, l1 * lib.cos(eta) * st, -l1 * lib.cos(th)]
 
 
-def _hand(q: Sequence[Any], l1: float, l2: float, lib: ModuleType) -> list[Any]:
+def _hand(q: Any, l1: float, l2: float, lib: ModuleType) -> list[Any]:
     th, eta, ze, ph = q
     st, ct = lib.sin(th), lib.cos(th)
     se, ce = lib.sin(eta), lib.cos(eta)
@@ -518,3 +521,55 @@ def admissible(
         & (ph > 0)
         & (ph < np.pi)
     )
+
+
+# --- the model registry's entry ----------------------------------------------------------
+
+
+class Arm4Model(Model):
+    """The four-DOF arm as a :class:`~solver.models.base.Model`."""
+
+    type = "arm4"
+    title = "four-DOF arm (shoulder and elbow)"
+    spec = Arm4Spec
+    hand_names = ("x", "y", "z")
+    boundary = ("discrete",)
+    descriptions = {
+        "l1": "upper-arm length",
+        "l2": "forearm length",
+        "m1": "upper-arm mass",
+        "m2": "forearm mass",
+        "r1": "shoulder to upper-arm centre of mass",
+        "r2": "elbow to forearm centre of mass",
+        "I1x": "upper-arm moment of inertia about a transverse axis",
+        "I1z": "upper-arm moment of inertia about its long axis",
+        "I2x": "forearm moment of inertia about a transverse axis",
+        "I2z": "forearm moment of inertia about its long axis",
+    }
+
+    def coordinates(self, spec: Any) -> tuple[str, ...]:
+        return ("theta", "eta", "zeta", "phi")
+
+    def hand_expr(self, spec: Any, q: Sequence[sp.Expr]) -> list[sp.Expr]:
+        return forward_kinematics_expr(q, spec)
+
+    def hand(self, spec: Any, q: np.ndarray) -> np.ndarray:
+        return forward_kinematics(q, spec)
+
+    def inverse_kinematics(self, spec: Any, hand: np.ndarray) -> np.ndarray:
+        raise NotDefined(
+            "the arm4 model is redundant (a circle of elbow positions reaches each hand "
+            "target, eqs 108-111): a hand target is the final target of a discrete boundary "
+            "with a 'redundancy' block (sec. 2.7.1)"
+        )
+
+    def kinetic_energy_expr(
+        self, spec: Any, q: Sequence[sp.Expr], dq: Sequence[sp.Expr]
+    ) -> sp.Expr:
+        return kinetic_energy_expr(q, dq, spec)
+
+    def potential_expr(self, spec: Any, q: Sequence[sp.Expr], g: float) -> sp.Expr:
+        return potential_expr(q, spec, g)
+
+
+MODEL = Arm4Model()

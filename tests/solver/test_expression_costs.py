@@ -19,7 +19,8 @@ import pytest
 import sympy as sp
 
 from solver import solve_spec, validate_spec
-from solver.costs import build_lagrangian, catalog, expression_symbols
+from solver.catalog import catalog
+from solver.costs import build_lagrangian, expression_symbols
 from solver.euler_lagrange import compile_lagrangian
 from solver.spec import ExpressionSpec, FreeSpec, MctcSpec, MsdSpec, Planar2Spec, ProblemSpec
 
@@ -64,7 +65,7 @@ def test_harmonic_lagrangian_before_the_conjugate_point():
     t = np.asarray(result["trajectory"]["t"])
     q = np.asarray(result["trajectory"]["q"])[:, 0]
     np.testing.assert_allclose(q, np.sin(5 * t) / np.sin(2.5), atol=1e-9)
-    assert set(result["analysis"]) == {"t"}  # no hand to analyse
+    assert result.analysis.hand is None and result.analysis.speed is None  # no hand
 
 
 def test_harmonic_lagrangian_past_the_conjugate_point_is_not_a_minimum():
@@ -171,7 +172,7 @@ def test_bad_free_names_are_refused(names, message):
 def test_free_model_takes_no_hand_target_and_no_hand_cost():
     spec = _free("dq1**2", 1, [0.0], [1.0])
     spec["boundary"]["end"] = {"hand": [0.1, 0.2]}
-    with pytest.raises(ValueError, match="boundary.end.hand: hand targets are supported for"):
+    with pytest.raises(ValueError, match="boundary.end.hand: hand targets need a unique inverse kinematics, which model .free. does not have"):
         validate_spec(spec)
     spec = _free("dq1**2", 1, [0.0], [1.0])
     spec["cost"] = {"type": "msd", "m": 3}
@@ -253,12 +254,12 @@ def test_equal_expressions_share_one_derivation():
 
 
 def test_the_catalog_lists_costs_and_symbols_per_model():
-    costs = {c["type"]: c for c in catalog()}
+    costs = {c["type"]: c for c in catalog().model_dump(mode="json")["costs"]}
     assert set(costs) == {"msd", "path_jerk", "mctc", "geodesic", "expression", "sum"}
-    assert costs["msd"]["models"] == ["arm4", "path", "planar2"]
-    assert costs["expression"]["models"] == ["arm4", "free", "path", "planar2"]
+    assert costs["msd"]["models"] == ["planar2", "arm4", "path", "planar"]
+    assert costs["expression"]["models"] == ["planar2", "arm4", "path", "planar", "free"]
     m = {p["name"]: p for p in costs["msd"]["parameters"]}["m"]
-    assert (m["default"], m["required"], m["unit"]) == (3, False, None)
+    assert (m["default"], m["unit"]) == (3, None)
     g = {p["name"]: p for p in costs["mctc"]["parameters"]}["g"]
     assert (g["default"], g["unit"]) == (9.81, "m/s^2")
     symbols = costs["expression"]["symbols"]
