@@ -53,7 +53,7 @@ export function renderSummary(job, r) {
     item("model", `${r.model} / ${r.cost_type}`), item("n, m", `${r.n}, ${r.m}`),
     item("T", `${r.duration} s`),
   ];
-  if (r.analysis && r.analysis.beta !== undefined) summary.push(item("β", fmt(r.analysis.beta, 5)));
+  if (r.analysis && r.analysis.beta != null) summary.push(item("β", fmt(r.analysis.beta, 5)));
   if (job.result && job.result.reused) summary.push(item("result", "reused"));
   $("#job-summary").replaceChildren(...summary);
 }

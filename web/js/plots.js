@@ -83,7 +83,7 @@ export function renderSpeed(r) {
 export function renderPowerLaw(r) {
   const a = r.analysis || {};
   const card = $("#card-powerlaw");
-  if (a.beta === undefined || !a.curvature) { card.hidden = true; return; }
+  if (a.beta == null || !a.curvature) { card.hidden = true; return; }
   card.hidden = false;
   const lk = [], lv = [];
   a.curvature.forEach((k, i) => {
