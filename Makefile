@@ -3,6 +3,9 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+# `make run PORT=8123 HOST=0.0.0.0`
+PORT   ?= 8000
+HOST   ?= 127.0.0.1
 
 .PHONY: run test install bench reproduce clean
 
@@ -15,7 +18,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/armopt run
+	$(BIN)/armopt run --host $(HOST) --port $(PORT)
 
 # The browser tests drive Debian's Chromium; install it when missing (root or sudo).
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)

@@ -7,13 +7,20 @@
 - ``armopt serve``: the API (uvicorn) on ``--host``/``--port``.
 - ``armopt worker``: a Celery worker on the solver queue, one BLAS thread per process.
 - ``armopt run``: migrate, then the API and one worker as child processes until Ctrl-C.
+
+``serve`` and ``run`` refuse a port that is in use at once (exit 1, "port N is in use"),
+before anything starts. The first Ctrl-C of ``run`` says what it waits for (the worker's
+running jobs, if any) and stops within about a second when the worker is idle; a second
+Ctrl-C stops everything at once.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -21,10 +28,13 @@ import time
 from typing import Any
 
 import httpx
+from sqlalchemy import select
 from sqlalchemy.engine import make_url
+from sqlalchemy.exc import SQLAlchemyError
 
 from service.config import get_settings
-from service.db import migrate
+from service.db import migrate, session_scope
+from service.models import Job, JobState
 
 __all__ = ["register", "worker_command", "worker_environment"]
 
@@ -76,11 +86,41 @@ def _access_note(host: str) -> str | None:
     return f"armopt: no ARMOPT_API_TOKENS: the API is open, without tokens, {where}"
 
 
+def port_in_use(host: str, port: int) -> bool:
+    """Whether ``host:port`` is taken: a bind as uvicorn makes it (``SO_REUSEADDR``) fails."""
+    for family, kind, proto, _, address in socket.getaddrinfo(
+        host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE
+    ):
+        with socket.socket(family, kind, proto) as sock:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                sock.bind(address)
+            except OSError as exc:
+                if exc.errno == errno.EADDRINUSE:
+                    return True
+                raise
+    return False
+
+
+def _refuse_busy_port(host: str, port: int) -> bool:
+    """Print why and return True when ``port`` is taken (nothing has started yet)."""
+    if not port_in_use(host, port):
+        return False
+    print(
+        f"armopt: port {port} is in use on {host}; choose another one with --port "
+        f"(make run PORT=...)",
+        file=sys.stderr, flush=True,
+    )
+    return True
+
+
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from service import logs
 
+    if _refuse_busy_port(args.host, args.port):
+        return 1
     note = _access_note(args.host)
     if note is None:
         print(
@@ -121,18 +161,37 @@ def _redact(url: str) -> str:
 
 
 def _wait_until_up(url: str, process: subprocess.Popen[Any], timeout: float = 60.0) -> bool:
+    """Whether ``process`` (still running) answers ``/healthz`` at ``url`` within ``timeout`` s."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and process.poll() is None:
         try:
             if httpx.get(url + "healthz", timeout=1.0).status_code == 200:
-                return True
+                return process.poll() is None
         except httpx.HTTPError:
             pass
         time.sleep(0.2)
     return False
 
 
+def _running_jobs(worker_pid: int) -> list[str] | None:
+    """Ids of the jobs the worker of ``armopt run`` (``worker_pid``) is solving; ``None``
+    if the database cannot tell (then the worker is given its full shutdown time)."""
+    try:
+        with session_scope(get_settings().database_url) as session:
+            rows = session.scalars(
+                select(Job.id).where(
+                    Job.state == JobState.running.value,
+                    Job.worker.startswith(f"armopt-{worker_pid}@"),
+                )
+            )
+            return list(rows)
+    except SQLAlchemyError:
+        return None
+
+
 def _run(args: argparse.Namespace) -> int:
+    if _refuse_busy_port(args.host, args.port):
+        return 1
     status = _migrate(args)
     if status:
         return status
@@ -158,25 +217,69 @@ def _run(args: argparse.Namespace) -> int:
             if any(child.poll() is not None for child in children):
                 print("armopt: a child process exited; stopping", file=sys.stderr, flush=True)
                 break
+        interrupted = stop.is_set()
+        stop.clear()
+        _shutdown(api, worker, stop)
     finally:
-        _stop(children, get_settings().shutdown_timeout + 5.0)
+        for child in children:
+            if child.poll() is None:  # an exception above: leave nothing behind
+                _kill_group(child)
         for signum, handler in previous.items():
             signal.signal(signum, handler)
-    return 0 if stop.is_set() else 1
+    return 0 if interrupted else 1
 
 
-def _stop(children: list[subprocess.Popen[Any]], timeout: float) -> None:
-    """SIGTERM the children, then SIGKILL those still running after ``timeout`` s."""
-    for child in children:
+#: Seconds an idle worker is given to finish its warm shutdown before it is killed.
+IDLE_GRACE = 1.0
+
+
+def _shutdown(api: subprocess.Popen[Any], worker: subprocess.Popen[Any], force: threading.Event) -> None:
+    """Stop the API and the worker, saying what is waited for; ``force`` (a second Ctrl-C)
+    kills both at once.
+
+    An idle worker (no running job in the database) is killed after :data:`IDLE_GRACE` s:
+    Celery's warm shutdown of an idle prefork worker takes several seconds and loses
+    nothing (messages are acknowledged late). A busy worker gets ``shutdown_timeout`` s
+    to finish its jobs (they are re-queued after that).
+    """
+    for child in (api, worker):
         if child.poll() is None:
             child.terminate()
-    deadline = time.monotonic() + timeout
-    for child in children:
-        try:
-            child.wait(timeout=max(0.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            child.kill()
-            child.wait()
+    running = _running_jobs(worker.pid) if worker.poll() is None else []
+    budget = get_settings().shutdown_timeout + 5.0
+    if running:
+        ids = ", ".join(job_id[:8] for job_id in running)
+        print(
+            f"armopt: stopping: waiting up to {budget:.0f} s for the worker to finish its running "
+            f"job{'s' if len(running) > 1 else ''} {ids} (Ctrl-C again to stop at once)",
+            flush=True,
+        )
+    else:
+        print("armopt: stopping the API and the worker (Ctrl-C again to stop at once)", flush=True)
+    start = time.monotonic()
+    while any(child.poll() is None for child in (api, worker)):
+        if force.is_set():
+            print("armopt: stopping at once", flush=True)
+            break
+        elapsed = time.monotonic() - start
+        if elapsed > budget:
+            break
+        if worker.poll() is None and elapsed > IDLE_GRACE and _running_jobs(worker.pid) == []:
+            _kill_group(worker)
+        time.sleep(0.1)
+    for child in (api, worker):
+        if child.poll() is None:
+            _kill_group(child)
+    print("armopt: stopped", flush=True)
+
+
+def _kill_group(child: subprocess.Popen[Any]) -> None:
+    """SIGKILL ``child`` and its process group (the worker's pool processes) and reap it."""
+    try:
+        os.killpg(child.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    child.wait()
 
 
 def _add_address(parser: argparse.ArgumentParser) -> None:

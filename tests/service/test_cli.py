@@ -16,7 +16,7 @@ import pytest
 
 from service.cli import register, worker_command, worker_environment
 from service.config import ROOT
-from tests.service.conftest import FAST_SPEC, TEST_SETTINGS
+from tests.service.conftest import FAST_SPEC, SLOW_SPEC, TEST_SETTINGS
 
 ARMOPT = Path(sys.executable).with_name("armopt")
 
@@ -74,18 +74,43 @@ def _wait_for_line(log: Path, prefix: str, process: subprocess.Popen[bytes]) -> 
     raise AssertionError(f"no {prefix!r} line:\n{log.read_text()[-3000:]}")
 
 
-def test_run_on_a_fresh_directory_then_ctrl_c(tmp_path: Path) -> None:
-    assert ARMOPT.exists(), f"the armopt console script is not installed at {ARMOPT} (make install)"
+def _run_env(**settings: object) -> dict[str, str]:
+    """This environment without ARMOPT_*, plus the test settings and ``settings``."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("ARMOPT_")}
-    env.update({f"ARMOPT_{k.upper()}": str(v) for k, v in TEST_SETTINGS.items()})
+    env.update({f"ARMOPT_{k.upper()}": str(v) for k, v in {**TEST_SETTINGS, **settings}.items()})
     env["PYTHONPATH"] = str(ROOT)
-    port = _free_port()
+    return env
+
+
+def _start_run(tmp_path: Path, port: int, **settings: object) -> tuple[subprocess.Popen[bytes], Path]:
     log = tmp_path / "run.log"
     with log.open("wb") as out:
         process = subprocess.Popen(
             [str(ARMOPT), "run", "--port", str(port)],
-            cwd=tmp_path, env=env, stdout=out, stderr=subprocess.STDOUT,
+            cwd=tmp_path, env=_run_env(**settings), stdout=out, stderr=subprocess.STDOUT,
         )
+    return process, log
+
+
+def _wait_state(client: httpx.Client, job_id: str, wanted: str) -> None:
+    deadline = time.monotonic() + 60
+    while (state := client.get(f"/v1/jobs/{job_id}").json()["state"]) != wanted:
+        assert state in ("queued", "running") and time.monotonic() < deadline, state
+        time.sleep(0.1)
+
+
+def _ctrl_c(process: subprocess.Popen[bytes], log: Path) -> float:
+    """Send SIGINT (Ctrl-C); the seconds until ``process`` exited with status 0."""
+    start = time.monotonic()
+    process.send_signal(signal.SIGINT)
+    assert process.wait(timeout=30) == 0, log.read_text()[-3000:]
+    return time.monotonic() - start
+
+
+def test_run_on_a_fresh_directory_then_ctrl_c(tmp_path: Path) -> None:
+    assert ARMOPT.exists(), f"the armopt console script is not installed at {ARMOPT} (make install)"
+    port = _free_port()
+    process, log = _start_run(tmp_path, port)
     try:
         line = _wait_for_line(log, "armopt dashboard:", process)
         url = f"http://127.0.0.1:{port}/"
@@ -97,13 +122,13 @@ def test_run_on_a_fresh_directory_then_ctrl_c(tmp_path: Path) -> None:
         with httpx.Client(base_url=url, timeout=10) as client:
             assert client.get("/readyz").status_code == 200
             job = client.post("/v1/jobs", json=FAST_SPEC).json()
-            deadline = time.monotonic() + 60
-            while (state := client.get(f"/v1/jobs/{job['id']}").json()["state"]) != "succeeded":
-                assert state in ("queued", "running") and time.monotonic() < deadline, state
-                time.sleep(0.1)
+            _wait_state(client, job["id"], "succeeded")
 
-        process.send_signal(signal.SIGINT)  # Ctrl-C
-        assert process.wait(timeout=30) == 0, log.read_text()[-3000:]
+        # Idle: Ctrl-C says what it stops and is done within 3 s (Celery alone takes 5-7 s).
+        seconds = _ctrl_c(process, log)
+        assert "armopt: stopping the API and the worker (Ctrl-C again to stop at once)" in log.read_text()
+        assert seconds < 3.0, f"an idle `armopt run` took {seconds:.1f} s to stop"
+        assert log.read_text().rstrip().endswith("armopt: stopped")
         assert not [pid for pid in children if Path(f"/proc/{pid}").exists()], "children reaped"
         with pytest.raises(httpx.ConnectError):
             httpx.get(url + "healthz", timeout=2)
@@ -111,3 +136,45 @@ def test_run_on_a_fresh_directory_then_ctrl_c(tmp_path: Path) -> None:
         if process.poll() is None:
             process.kill()
             process.wait()
+
+
+def test_ctrl_c_names_the_running_job_and_a_second_one_forces(tmp_path: Path) -> None:
+    port = _free_port()
+    # A worker that would wait a minute for its running solve.
+    process, log = _start_run(tmp_path, port, shutdown_timeout=60)
+    try:
+        _wait_for_line(log, "armopt dashboard:", process)
+        children = _children(process.pid)
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}/", timeout=10) as client:
+            job = client.post("/v1/jobs", json={**SLOW_SPEC, "fresh": True}).json()
+            _wait_state(client, job["id"], "running")
+        process.send_signal(signal.SIGINT)
+        line = _wait_for_line(log, "armopt: stopping: waiting up to", process)
+        assert line == (f"armopt: stopping: waiting up to 65 s for the worker to finish its running "
+                        f"job {job['id'][:8]} (Ctrl-C again to stop at once)")
+        time.sleep(0.5)
+        assert process.poll() is None, "a busy worker is waited for"
+        seconds = _ctrl_c(process, log)
+        assert "armopt: stopping at once" in log.read_text()
+        assert seconds < 3.0, f"the second Ctrl-C took {seconds:.1f} s"
+        assert not [pid for pid in children if Path(f"/proc/{pid}").exists()], "children killed"
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+
+
+@pytest.mark.parametrize("command", ["run", "serve", "make"])
+def test_a_busy_port_is_refused_at_once(tmp_path: Path, command: str) -> None:
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        argv = (["make", "-s", "-C", str(ROOT), "run", f"PORT={port}"] if command == "make"
+                else [str(ARMOPT), command, "--port", str(port)])
+        done = subprocess.run(argv, cwd=tmp_path, env=_run_env(), capture_output=True,
+                              text=True, timeout=60)
+    assert done.returncode != 0
+    assert f"armopt: port {port} is in use on 127.0.0.1" in done.stderr
+    assert "armopt dashboard" not in done.stdout + done.stderr
+    assert not (tmp_path / "var").exists(), "refused before migrating"
