@@ -3,7 +3,9 @@
 :func:`mount_web` adds
 
 - ``GET /static/plotly.min.js``: the ``plotly.min.js`` shipped inside the ``plotly`` Python
-  package (no copy in the repository, no CDN: the dashboard works offline);
+  package (no copy in the repository, no CDN: the dashboard works offline), gzip-compressed
+  when the client accepts it, with an ETag of its version and a day of caching;
+- ``/docs`` and ``/redoc`` from local assets (:mod:`service.api.offline_docs`);
 - ``GET /v1/examples``: the names of ``examples/*.json``; ``GET /v1/examples/{name}``: one spec;
 - ``web/`` as static files at ``/`` (unless :func:`service.api.create_app` mounted it already).
 
@@ -12,20 +14,23 @@ A mount at ``/`` matches every path, so the routes added here are moved in front
 
 from __future__ import annotations
 
+import gzip
 import json
 import re
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from fastapi import APIRouter, FastAPI
-from fastapi.responses import FileResponse
+from fastapi import APIRouter, FastAPI, Request
+from fastapi.responses import Response
 from fastapi.staticfiles import StaticFiles
 from starlette.routing import Mount
 
 from service.api.errors import NotFound
+from service.api.offline_docs import mount_docs
 from service.config import ROOT
 
-__all__ = ["mount_web", "plotly_js_path", "EXAMPLES_DIR", "WEB_DIR"]
+__all__ = ["mount_web", "plotly_js_path", "plotly_js_version", "EXAMPLES_DIR", "WEB_DIR"]
 
 EXAMPLES_DIR = ROOT / "examples"
 WEB_DIR = ROOT / "web"
@@ -49,14 +54,31 @@ def _examples() -> list[Path]:
 router = APIRouter(tags=["web"])
 
 
+@lru_cache(maxsize=1)
+def _plotly_bundle() -> tuple[bytes, bytes]:
+    """The bundle and its gzip compression (once per process: about 4.8 MB to 1.4 MB)."""
+    raw = plotly_js_path().read_bytes()
+    return raw, gzip.compress(raw, compresslevel=6, mtime=0)
+
+
+def plotly_js_version() -> str:
+    """The plotly.js version in the bundle's header comment (``/** plotly.js v4.1.1 ...``)."""
+    match = re.search(rb"plotly\.js v(\d+\.\d+\.\d+)", _plotly_bundle()[0][:300])
+    return match.group(1).decode() if match else "unknown"
+
+
 @router.get("/static/plotly.min.js", include_in_schema=False)
-def plotly_js() -> FileResponse:
-    """Plotly, from the installed Python package."""
-    return FileResponse(
-        plotly_js_path(),
-        media_type="application/javascript",
-        headers={"Cache-Control": "public, max-age=86400"},
-    )
+def plotly_js(request: Request) -> Response:
+    """Plotly, from the installed Python package; gzip when accepted, revalidated by ETag."""
+    etag = f'"plotly.js-{plotly_js_version()}"'
+    headers = {"Cache-Control": "public, max-age=86400", "ETag": etag, "Vary": "Accept-Encoding"}
+    if request.headers.get("if-none-match") == etag:
+        return Response(status_code=304, headers=headers)
+    raw, compressed = _plotly_bundle()
+    if "gzip" in request.headers.get("accept-encoding", ""):
+        return Response(compressed, media_type="application/javascript",
+                        headers={**headers, "Content-Encoding": "gzip"})
+    return Response(raw, media_type="application/javascript", headers=headers)
 
 
 @router.get("/v1/examples", summary="List the example specs")
@@ -94,6 +116,7 @@ def mount_web(app: FastAPI, web_dir: Path | None = None) -> None:
         return
     app.state.web_mounted = True
     app.include_router(router)
+    mount_docs(app)
     routes = app.router.routes
     roots = [r for r in routes if isinstance(r, Mount) and r.path in ("", "/")]
     if not roots:

@@ -11,6 +11,7 @@ A missing Chromium or Playwright is an error, never a skip: install them with
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import tempfile
 import socket
@@ -45,6 +46,26 @@ DOCS = ROOT / "docs" if os.environ.get("ARMOPT_SCREENSHOTS") == "1" else Path(te
 
 #: The fast spec of the browser tests: msd m = 1 with a low order and few intervals.
 WEB_FAST_SPEC: dict[str, Any] = {**FAST_SPEC, "label": "web test msd m=1"}
+
+
+#: The shape of GET /v1/catalog agreed with the i16 branch (served by :func:`with_catalog` only
+#: while the app has no such route of its own).
+CATALOG_CONTRACT = Path(__file__).with_name("catalog_contract.json")
+
+
+def with_catalog(app: Any) -> Any:
+    """``app`` with ``GET /v1/catalog`` answering :data:`CATALOG_CONTRACT` if it has no route."""
+    from starlette.routing import Mount
+
+    if any(getattr(r, "path", None) == "/v1/catalog" for r in app.router.routes):
+        return app
+    contract = json.loads(CATALOG_CONTRACT.read_text())
+    app.add_api_route("/v1/catalog", lambda: contract, include_in_schema=False)
+    routes = app.router.routes
+    for mount in [r for r in routes if isinstance(r, Mount) and r.path in ("", "/")]:
+        routes.remove(mount)
+        routes.append(mount)
+    return app
 
 
 def _free_port() -> int:
@@ -86,6 +107,7 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
     migrate(settings.database_url)
     app = create_app(settings)
     mount_web(app)  # a no-op if the app factory already calls it
+    with_catalog(app)
     with serve(app) as url:
         worker = Worker.start(settings_env(settings), tmp / "worker.log")
         try:

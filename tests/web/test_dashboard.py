@@ -87,10 +87,11 @@ def test_submit_through_form_and_job_view(page: Any, offline: list[str], live_se
     assert (job["spec"]["solver"]["order_max"], job["spec"]["solver"]["intervals"]) == (6, 20)
     assert job["spec"]["cost"] == {"type": "msd", "m": 1}
 
-    page.wait_for_selector("#job-state.state-succeeded", timeout=120_000)
+    page.wait_for_selector("#job-state.state-succeeded, #job-state.state-failed", timeout=120_000)
+    assert live_server.client.get(f"/v1/jobs/{job_id}").json()["state"] == "succeeded", live_server.client.get(f"/v1/jobs/{job_id}").json()
     wait_plot(page, "plot-joints", count=6)
     assert traces(page, "plot-joints") == [
-        f"{d}: {c}" for d in ("q", "dq", "ddq") for c in ("θ₁ (shoulder)", "θ₂ (elbow)")
+        f"{d}: {c}" for d in ("q", "dq", "ddq") for c in ("θ₁", "θ₂")
     ]
     wait_plot(page, "plot-hand")
     names = traces(page, "plot-hand")
@@ -208,7 +209,10 @@ def test_compare_view(page: Any, offline: list[str], live_server: LiveServer) ->
     page.wait_for_selector("#similar-result table.similar")
     hits = page.inner_text("#similar-result table.similar")
     # the same-signature job is found; the m = 2 job (another signature) is not
-    assert ids[1] in hits and ids[2] not in hits
+    assert ids[1][:8] in hits and ids[2][:8] not in hits and ids[1] not in hits  # short ids
+    link = page.locator(f"#similar-result tr[data-id='{ids[1]}'] a")
+    assert link.get_attribute("href") == f"#/job/{ids[1]}" and link.inner_text() == ids[1][:8]
+    assert "job_id" not in hits and "result_id" not in hits  # headings, not raw keys
     DOCS.mkdir(exist_ok=True)
     page.screenshot(path=str(DOCS / "dashboard-compare.png"), full_page=True)
     assert not offline, f"requests left the server: {offline}"

@@ -11,7 +11,7 @@ from service.api import create_app
 from service.config import ROOT
 from service.db import migrate
 from tests.service.conftest import Backend, make_settings
-from tests.web.conftest import WEB_FAST_SPEC, serve
+from tests.web.conftest import WEB_FAST_SPEC, serve, with_catalog
 
 TOKEN = "lab-secret-token"
 
@@ -24,7 +24,7 @@ def protected_url(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     settings = make_settings(backend, tmp, web_dir=str(ROOT / "web"), api_tokens=TOKEN)
     migrate(settings.database_url)
     try:
-        with serve(create_app(settings)) as url:
+        with serve(with_catalog(create_app(settings))) as url:
             yield url
     finally:
         backend.close()

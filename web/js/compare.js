@@ -1,6 +1,7 @@
 /* The compare view (#/compare?ids=a,b,...): picker, overlaid hand paths and speeds, d_AB table. */
 import { api, getResult } from "./api.js";
-import { selected } from "./jobs.js";
+import { handNames } from "./catalog.js";
+import { scene3d } from "./plots.js";
 import { $, COLORS, column, el, fmt, PLOT_CONFIG } from "./util.js";
 
 export let compareIds = [];
@@ -23,8 +24,11 @@ export function distance(a, b) {
 export function handPathDistance(a, b) {
   const ha = a.analysis && a.analysis.hand_path, hb = b.analysis && b.analysis.hand_path;
   if (!ha || !hb) return { why: "hand-path coefficients only for planar discrete movements" };
-  if (ha.order !== hb.order || ha.abscissa !== hb.abscissa)
-    return { why: `hand paths differ in order/abscissa (${ha.abscissa} N${ha.order} vs ${hb.abscissa} N${hb.order})` };
+  if (ha.abscissa !== hb.abscissa)
+    return { why: `not comparable: A's hand path is expanded as a function of ${ha.abscissa}, B's of ${hb.abscissa} `
+      + "(eq. 73 needs the same abscissa; it follows the larger hand displacement)" };
+  if (ha.order !== hb.order)
+    return { why: `not comparable: the hand paths are expanded to different orders (A N=${ha.order}, B N=${hb.order})` };
   return { d: Math.sqrt(ha.coefficients.reduce((s, x, i) => s + (x - hb.coefficients[i]) ** 2, 0)) };
 }
 
@@ -36,6 +40,12 @@ export async function renderPicker() {
   const known = new Set(items.map((j) => j.id));
   const extra = compareIds.filter((id) => !known.has(id));
   for (const id of extra) { try { items.push(await api(`/v1/jobs/${id}`)); } catch { /* gone */ } }
+  // The compared jobs first, in their order, then the others newest first.
+  const rank = (job) => (compareIds.includes(job.id) ? compareIds.indexOf(job.id) : compareIds.length);
+  items.sort((a, b) => rank(a) - rank(b));
+  const filter = $("#compare-filter");
+  filter.hidden = items.length < 2;
+  $("#compare-count").textContent = `${compareIds.length} selected`;
   picker.replaceChildren(...items.map((job) => {
     const box = el("input", { type: "checkbox", "data-id": job.id });
     box.checked = compareIds.includes(job.id);
@@ -44,15 +54,27 @@ export async function renderPicker() {
       if (box.checked) ids.push(job.id);
       setCompareIds(ids);
     });
-    return el("label", { class: "pick" }, box, ` ${job.label || job.id.slice(0, 8)} `,
-      el("span", { class: "muted" }, `${job.model}/${job.cost} C=${fmt(job.result && job.result.cost, 5)}`));
+    const created = new Date(job.created_at);
+    return el("label", { class: "pick", "data-id": job.id, title: job.id }, box, " ", job.label || "(no label)", " ",
+      el("code", {}, job.id.slice(0, 8)), " ",
+      el("span", { class: "muted" }, `${job.model}/${job.cost} C=${fmt(job.result && job.result.cost, 5)} · `
+        + `${created.toLocaleDateString()} ${created.toLocaleTimeString()}`));
   }));
   if (!items.length) picker.replaceChildren(el("span", { class: "muted" }, "no succeeded jobs yet"));
+  filterPicker();
+}
+
+/** Show only the picker's jobs whose label, id, model or cost contain the filter text (ticked ones always). */
+export function filterPicker() {
+  const text = $("#compare-filter").value.trim().toLowerCase();
+  for (const label of document.querySelectorAll("#compare-picker label.pick")) {
+    const ticked = label.querySelector("input").checked;
+    label.hidden = Boolean(text) && !ticked && !label.textContent.toLowerCase().includes(text) && !label.dataset.id.startsWith(text);
+  }
 }
 
 export async function showCompare(ids) {
   compareIds = ids;
-  selected.clear(); ids.forEach((id) => selected.add(id));
   await renderPicker();
   const sel = $("#similar-job");
   const jobs = [];
@@ -81,7 +103,7 @@ export async function showCompare(ids) {
   });
   const mixed = !all3d && ok.some((j) => j.r.analysis.hand[0].length === 3);
   Plotly.newPlot("plot-compare-hand", handTraces, all3d
-    ? { margin: { t: 0, r: 0, b: 0, l: 0 }, scene: { aspectmode: "data" } }
+    ? { margin: { t: 10, r: 10, b: 10, l: 10 }, scene: scene3d(handNames(ok[0].r.model, 3)) }
     : { margin: { t: mixed ? 30 : 10, r: 10, b: 40, l: 55 }, title: mixed ? { text: "3D paths projected on x–y", font: { size: 12 } } : undefined,
       xaxis: { title: { text: "x (m)" } }, yaxis: { title: { text: "y (m)" }, scaleanchor: "x", scaleratio: 1 },
       legend: { orientation: "h", y: -0.2 } }, PLOT_CONFIG);

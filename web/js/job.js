@@ -31,12 +31,14 @@ export async function showJob(id) {
   $("#job-message").textContent = msg;
   if (!TERMINAL.has(job.state)) {
     $("#job-plots").hidden = true;
+    $("#job-warning").hidden = true;
     $("#job-summary").replaceChildren(el("span", { class: "muted" }, "waiting for the solver…"));
     later(() => showJob(id), 700);
     return;
   }
   if (!job.result) {
     $("#job-plots").hidden = true;
+    $("#job-warning").hidden = true;
     $("#job-summary").replaceChildren();
     return;
   }
@@ -57,8 +59,19 @@ export function renderSummary(job, r) {
   $("#job-summary").replaceChildren(...summary);
 }
 
+/** The warning over the plots of a job that did not succeed or whose solve did not converge. */
+export function jobWarning(job, r) {
+  if (job.state === "succeeded" && (!r.status || r.status === "converged")) return "";
+  const why = job.error || r.message || r.status || job.state;
+  return `This job ${job.state === "succeeded" ? "did not converge" : job.state}: ${why}. `
+    + "The plots show the solver's last iterate, not an optimal movement.";
+}
+
 export function renderJob(job, r) {
   $("#job-plots").hidden = false;
+  const warning = jobWarning(job, r);
+  $("#job-warning").hidden = !warning;
+  $("#job-warning").textContent = warning;
   renderSummary(job, r);
   renderJoints(r);
   renderHand(job, r);

@@ -5,12 +5,13 @@
  * Plots use the Plotly bundle served by the API at /static/plotly.min.js (works offline).
  */
 import { api, apiToken, askToken, banner } from "./api.js";
-import { setCompareIds, showCompare } from "./compare.js";
+import { current } from "./catalog.js";
+import { filterPicker, setCompareIds, showCompare } from "./compare.js";
 import { setupJob, showJob } from "./job.js";
 import { loadJobs, selected, showJobs } from "./jobs.js";
 import { findSimilar } from "./search.js";
 import { buildSpec, setupSubmit, showSubmit } from "./submit.js";
-import { $, $$, clearTimers } from "./util.js";
+import { $, $$, clearTimers, el } from "./util.js";
 
 function route() {
   clearTimers();
@@ -33,20 +34,28 @@ function route() {
   } else { show("jobs"); showJobs(); }
 }
 
-function setup() {
-  setupSubmit();
+async function setup() {
+  const button = $("#token-button");
+  button.addEventListener("click", askToken);
+  button.classList.toggle("active", Boolean(apiToken()));
+  if (typeof Plotly === "undefined") banner("Plotly did not load from /static/plotly.min.js; plots are unavailable.");
+  try { await setupSubmit(); } // loads the catalog the forms and labels are built from
+  catch (exc) { banner(`The catalog (GET /v1/catalog) did not load: ${exc.message}`); }
+  $("#filter-model").append(...current().models.map((m) => el("option", { value: m.type }, m.type)));
   setupJob();
   $("#filter-state").addEventListener("change", () => { clearTimers(); showJobs(); });
   $("#filter-model").addEventListener("change", () => { clearTimers(); showJobs(); });
   $("#jobs-more").addEventListener("click", () => loadJobs(true));
-  $("#compare-selected").addEventListener("click", () => setCompareIds([...selected]));
+  $("#compare-selected").addEventListener("click", () => {
+    const ids = [...selected];
+    selected.clear(); // the compare view has its own selection from here on
+    setCompareIds(ids);
+  });
+  $("#compare-filter").addEventListener("input", filterPicker);
   $("#similar-go").addEventListener("click", findSimilar);
-  if (typeof Plotly === "undefined") banner("Plotly did not load from /static/plotly.min.js; plots are unavailable.");
   window.addEventListener("hashchange", route);
-  const button = $("#token-button");
-  button.addEventListener("click", askToken);
-  button.classList.toggle("active", Boolean(apiToken()));
   route();
+  document.body.dataset.ready = "1";
 }
 
 /** For scripts and tests in the page (modules keep their names private). */

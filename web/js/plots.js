@@ -1,11 +1,11 @@
 /* The job view's plots: joints, hand path and arm (2D or 3D), speed, power law, coefficients, residuals. */
-import { coordNames } from "./models.js";
+import { coordNames, coordUnit, handNames, parameterDefault } from "./catalog.js";
 import { $, COLORS, column, el, fmt, PLOT_CONFIG } from "./util.js";
 
 export function renderJoints(r) {
-  const tr = r.trajectory, n = r.n, names = coordNames(r.model, n);
+  const tr = r.trajectory, n = r.n, names = coordNames(r.model, n), u = coordUnit(r.model);
   const traces = [];
-  const rows = [["q", tr.q, "rad"], ["dq", tr.dq, "rad/s"], ["ddq", tr.ddq, "rad/s²"]].filter((x) => x[1]);
+  const rows = [["q", tr.q, u], ["dq", tr.dq, `${u}/s`], ["ddq", tr.ddq, `${u}/s²`]].filter((x) => x[1]);
   rows.forEach(([key, data], row) => {
     for (let i = 0; i < n; i++) {
       traces.push({ x: tr.t, y: column(data, i), mode: "lines", name: `${key}: ${names[i]}`,
@@ -17,7 +17,9 @@ export function renderJoints(r) {
     margin: { t: 10, r: 10, b: 40, l: 60 }, grid: { rows: rows.length, columns: 1, pattern: "coupled", roworder: "top to bottom" },
     xaxis: { title: { text: "t (s)" } }, legend: { orientation: "h", y: -0.12 },
   };
-  rows.forEach(([key, , unit], row) => { layout[row ? `yaxis${row + 1}` : "yaxis"] = { title: { text: `${key} (${unit})` } }; });
+  rows.forEach(([key, , unit], row) => {
+    layout[row ? `yaxis${row + 1}` : "yaxis"] = { title: { text: `${key} (${unit})` }, automargin: true };
+  });
   Plotly.newPlot("plot-joints", traces, layout, PLOT_CONFIG);
 }
 
@@ -25,7 +27,7 @@ export function renderJoints(r) {
 export function armPoints(r, spec, count = 5) {
   const q = r.trajectory.q, hand = r.analysis && r.analysis.hand;
   if (!hand || !q || (r.model !== "planar2" && r.model !== "arm4")) return null;
-  const l1 = (spec.model && spec.model.l1) || (r.model === "arm4" ? 0.30 : 0.345);
+  const l1 = (spec.model && spec.model.l1) || parameterDefault(r.model, "l1");
   // trajectory and analysis share the sampling when their lengths agree.
   const tq = r.trajectory.t, th = r.analysis.t || tq;
   const pick = Array.from({ length: count }, (_, k) => Math.round((k * (th.length - 1)) / (count - 1)));
@@ -57,8 +59,8 @@ export function renderHand(job, r) {
       hovertext: `t=${fmt(a.t, 3)} s`,
       x: column(a.points, 0), y: column(a.points, 1), z: column(a.points, 2),
       line: { color: "#777", width: 3 }, marker: { size: 3, color: "#444" }, showlegend: k === 0, legendgroup: "arm" }));
-    Plotly.newPlot("plot-hand", traces, { margin: { t: 0, r: 0, b: 0, l: 0 },
-      scene: { aspectmode: "data", xaxis: { title: "x (m)" }, yaxis: { title: "y (m)" }, zaxis: { title: "z (m)" } } }, PLOT_CONFIG);
+    Plotly.newPlot("plot-hand", traces, { margin: { t: 10, r: 10, b: 10, l: 10 },
+      scene: scene3d(handNames(r.model, 3)), legend: { orientation: "h", y: 0 } }, PLOT_CONFIG);
     return;
   }
   $("#hand-title").textContent = arms ? "Hand path and arm" : "Hand path";
@@ -68,16 +70,35 @@ export function renderHand(job, r) {
     line: { color: "rgba(90,90,90,0.6)", width: 2 }, marker: { size: 5, color: "#555" } }));
   if (hand.length) traces.push({ x: [hand[0][0], hand[hand.length - 1][0]], y: [hand[0][1], hand[hand.length - 1][1]],
     mode: "markers", name: "start / end", marker: { size: 9, color: [COLORS[2], COLORS[1]] } });
+  const [hx, hy] = handNames(r.model, 2);
   Plotly.newPlot("plot-hand", traces, { margin: { t: 10, r: 10, b: 40, l: 55 },
-    xaxis: { title: { text: "x (m)" } }, yaxis: { title: { text: "y (m)" }, scaleanchor: "x", scaleratio: 1 },
+    xaxis: { title: { text: `${hx} (m)` }, automargin: true },
+    yaxis: { title: { text: `${hy} (m)` }, scaleanchor: "x", scaleratio: 1, automargin: true },
     legend: { orientation: "h", y: -0.2 } }, PLOT_CONFIG);
+}
+
+/** A 3D scene with the hand coordinates' names and units on its axes (title objects: plotly.js 4). */
+export function scene3d(names) {
+  const axis = (name) => ({ title: { text: `${name} (m)` } });
+  return { aspectmode: "data", xaxis: axis(names[0]), yaxis: axis(names[1]), zaxis: axis(names[2]) };
+}
+
+/** The bars of one coordinate's coefficients with their real indices: c_k, k = 0..N (Jacobi,
+ * eq. 13), or a_k and b_k, k = 1..N, from [a_1, b_1, ..., a_N, b_N] (Fourier, eqs 18-19). */
+export function coefficientSeries(basis, values) {
+  if (basis !== "fourier") return [{ name: "", k: values.map((_, k) => k), y: values }];
+  const half = Array.from({ length: values.length / 2 }, (_, i) => i);
+  return [
+    { name: "a_k", k: half.map((i) => i + 1), y: half.map((i) => values[2 * i]) },
+    { name: "b_k", k: half.map((i) => i + 1), y: half.map((i) => values[2 * i + 1]) },
+  ];
 }
 
 export function renderSpeed(r) {
   const a = r.analysis || {};
   Plotly.newPlot("plot-speed", [{ x: a.t, y: a.speed, mode: "lines", name: "speed", line: { color: COLORS[0] } }],
-    { margin: { t: 10, r: 10, b: 40, l: 55 }, xaxis: { title: { text: "t (s)" } },
-      yaxis: { title: { text: "v (m/s)" }, rangemode: "tozero" } }, PLOT_CONFIG);
+    { margin: { t: 10, r: 10, b: 40, l: 55 }, xaxis: { title: { text: "t (s)" }, automargin: true },
+      yaxis: { title: { text: "v (m/s)" }, rangemode: "tozero", automargin: true } }, PLOT_CONFIG);
 }
 
 export function renderPowerLaw(r) {
@@ -103,11 +124,12 @@ export function renderCoefficients(r) {
   const c = r.coefficients;
   if (!c || !c.values) { Plotly.purge("plot-coefficients"); return; }
   const names = coordNames(r.model, c.values.length);
-  const traces = c.values.map((vals, i) => ({ type: "bar", name: names[i], x: vals.map((_, k) => k), y: vals,
-    marker: { color: COLORS[i % COLORS.length] } }));
+  const traces = c.values.flatMap((vals, i) => coefficientSeries(c.basis, vals).map((series, j) => ({
+    type: "bar", name: series.name ? `${names[i]}: ${series.name}` : names[i], x: series.k, y: series.y,
+    marker: { color: COLORS[(2 * i + j) % COLORS.length] } })));
   Plotly.newPlot("plot-coefficients", traces, { barmode: "group", margin: { t: 30, r: 10, b: 40, l: 55 },
-    title: { text: `${c.signature}`, font: { size: 12 } }, xaxis: { title: { text: "k" }, dtick: 1 },
-    yaxis: { title: { text: coefficientAxisLabel(r) } }, legend: { orientation: "h", y: -0.2 } }, PLOT_CONFIG);
+    title: { text: `${c.signature}`, font: { size: 12 } }, xaxis: { title: { text: "k" }, dtick: 1, automargin: true },
+    yaxis: { title: { text: coefficientAxisLabel(r) }, automargin: true }, legend: { orientation: "h", y: -0.2 } }, PLOT_CONFIG);
 }
 
 export function renderResiduals(r) {
@@ -129,7 +151,8 @@ export function renderResiduals(r) {
   if (hist && hist.length) {
     Plotly.newPlot("plot-residual-history", [{ y: hist, x: hist.map((_, k) => k), mode: "lines+markers", name: "Newton residual" }],
       { margin: { t: 10, r: 10, b: 35, l: 55 }, xaxis: { title: { text: "Newton iteration" }, dtick: 1 },
-        yaxis: { type: "log", title: { text: "residual" }, exponentformat: "e" } }, PLOT_CONFIG);
+        // One tick per decade, labelled 1e-5 etc. (plotly's default log labels read "1, 5, 2, 0.1, 5").
+        yaxis: { type: "log", title: { text: "residual" }, dtick: 1, tickformat: ".0e", automargin: true } }, PLOT_CONFIG);
   } else Plotly.purge("plot-residual-history");
 }
 

@@ -1,9 +1,10 @@
 /* The submit view (#/submit): the spec form, the raw JSON tab, the paper examples, 422 errors per field. */
 import { api, ApiError } from "./api.js";
-import { COST_MODELS, MODEL_DEFAULTS } from "./models.js";
+import { coordUnit, costInfo, current, loadCatalog, modelInfo, pretty } from "./catalog.js";
+import { readParameter, renderParameters, writeParameter } from "./fields.js";
 import { $, $$, el } from "./util.js";
 
-export let formBase = null; // the example spec the form was loaded from (fields the form lacks)
+let formBase = null; // the example spec the form was loaded from (fields the form lacks)
 
 export function formValue(name) {
   const input = $(`#spec-form [name="${name}"]`);
@@ -41,28 +42,33 @@ export function clone(x) { return x === undefined ? undefined : JSON.parse(JSON.
 
 export function setIf(obj, key, value) { if (value !== undefined && value !== "") obj[key] = value; }
 
+/** The parameter fields (inputs and selects) under ``#${box}``. */
+function parameterInputs(box) { return $$(`#${box} [name]`); }
+
+/** ``target`` with the values of the parameter fields under ``#${box}`` (empty ones removed). */
+function readParameters(box, prefix, target) {
+  for (const input of parameterInputs(box)) {
+    const key = input.name.slice(prefix.length + 1);
+    const value = readParameter(input, parseNumber);
+    if (value === undefined) delete target[key]; else target[key] = value;
+  }
+  return target;
+}
+
+function fillParameters(box, prefix, source) {
+  for (const input of parameterInputs(box)) writeParameter(input, source[input.name.slice(prefix.length + 1)]);
+}
+
 export function buildSpec() {
   const base = clone(formBase) || {};
   const spec = {};
   setIf(spec, "label", formValue("label"));
   const modelType = formValue("model.type");
   const model = base.model && base.model.type === modelType ? base.model : { type: modelType };
-  if (modelType === "path") {
-    model.shape = formValue("model.shape");
-    setIf(model, "a", parseNumber(formValue("model.a")));
-    if (model.shape === "ellipse") setIf(model, "eps", parseNumber(formValue("model.eps")));
-    else delete model.eps;
-  } else {
-    setIf(model, "l1", parseNumber(formValue("model.l1")));
-    setIf(model, "l2", parseNumber(formValue("model.l2")));
-  }
-  spec.model = model;
+  spec.model = readParameters("model-fields", "model", model);
   const costType = formValue("cost.type");
   const cost = base.cost && base.cost.type === costType ? base.cost : { type: costType };
-  if (costType === "msd") setIf(cost, "m", parseNumber(formValue("cost.m")));
-  if (costType === "mctc" && (cost.plane || formValue("cost.plane") !== "horizontal")) cost.plane = formValue("cost.plane");
-  if (costType === "geodesic") setIf(cost, "gravity_weight", parseNumber(formValue("cost.gravity_weight")));
-  spec.cost = cost;
+  spec.cost = readParameters("cost-fields", "cost", cost);
   setIf(spec, "duration", parseNumber(formValue("duration")));
   const btype = formValue("boundary.type");
   const endpoint = (name) => {
@@ -88,17 +94,15 @@ export function fillForm(spec) {
   setFormValue("label", spec.label || "");
   const m = spec.model || {};
   setFormValue("model.type", m.type);
-  onModelChange(false);
-  // Absent values become empty inputs, which the spec omits (the API fills its defaults).
-  for (const k of ["l1", "l2", "a", "eps"]) setFormValue(`model.${k}`, m[k] ?? "");
-  setFormValue("model.shape", m.shape);
+  renderModel();
+  fillParameters("model-fields", "model", m);
   const c = spec.cost || {};
   setFormValue("cost.type", c.type);
-  for (const k of ["m", "gravity_weight"]) setFormValue(`cost.${k}`, c[k] ?? "");
-  setFormValue("cost.plane", c.plane || "horizontal");
+  renderCost();
+  fillParameters("cost-fields", "cost", c);
   setFormValue("duration", spec.duration ?? "");
   const b = spec.boundary || {};
-  setFormValue("boundary.type", b.type === "periodic" ? "rhythmic" : b.type);
+  setFormValue("boundary.type", b.type);
   const ends = { start: b.start || {}, end: b.end || b.start || {} };
   for (const [name, e] of Object.entries(ends)) {
     const kind = e.hand ? "hand" : "q";
@@ -108,42 +112,66 @@ export function fillForm(spec) {
   const s = spec.solver || {};
   setFormValue("solver.order_max", s.order_max ?? "");
   setFormValue("solver.intervals", s.intervals ?? "");
-  updateFormVisibility();
+  setFormValue("fresh", Boolean(spec.fresh));
 }
 
-export function onModelChange(resetValues = true) {
+/** The paper examples' specs, fetched once and in parallel. */
+let exampleSpecs = null;
+function allExamples() {
+  if (!exampleSpecs) exampleSpecs = Promise.all(examples.map((ex) => api(`/v1/examples/${ex.name}`)));
+  return exampleSpecs;
+}
+
+/** The first paper example of a model type (its endpoints are the form's defaults), or null. */
+async function firstExample(type) {
+  return (await allExamples()).find((spec) => spec.model && spec.model.type === type) || null;
+}
+
+/** A new model type: its parameters, its first cost and boundary, endpoints from its first example. */
+export async function onModelChange() {
   const type = formValue("model.type");
-  const d = MODEL_DEFAULTS[type];
-  if (resetValues) {
-    formBase = null;
-    setFormValue("cost.type", d.cost);
-    setFormValue("boundary.type", d.boundary);
-    setFormValue("boundary.start.kind", "q");
-    setFormValue("boundary.end.kind", "q");
-    setFormValue("boundary.start", d.start);
-    setFormValue("boundary.end", d.end);
-  }
-  updateFormVisibility();
+  const info = modelInfo(type);
+  formBase = null;
+  renderModel();
+  setFormValue("cost.type", info.costs[0]);
+  renderCost();
+  setFormValue("boundary.type", info.boundary[0]);
+  const ex = await firstExample(type).catch(() => null);
+  const b = ex && ex.boundary;
+  const zeros = info.coordinates.map(() => 0).join(", ");
+  setFormValue("boundary.start.kind", "q");
+  setFormValue("boundary.end.kind", "q");
+  setFormValue("boundary.start", b && b.start && b.start.q ? b.start.q : zeros);
+  setFormValue("boundary.end", b && b.end && b.end.q ? b.end.q : zeros);
 }
 
-export function updateFormVisibility() {
-  const model = formValue("model.type"), cost = formValue("cost.type");
-  const shape = formValue("model.shape");
-  $$("#spec-form [class*='only-']").forEach((f) => {
-    const classes = Array.from(f.classList).filter((c) => c.startsWith("only-"));
-    const models = classes.filter((c) => ["only-planar2", "only-arm4", "only-path"].includes(c));
-    let visible = models.some((c) => c === `only-${model}`);
-    if (f.classList.contains("only-ellipse")) visible = visible && shape === "ellipse";
-    f.hidden = !visible;
-  });
-  $$("#spec-form [class*='cost-']").forEach((f) => (f.hidden = !f.classList.contains(`cost-${cost}`)));
-  $$("#spec-form select[name='cost.type'] option").forEach((o) => {
-    o.disabled = !COST_MODELS[o.value].includes(model);
-  });
-  for (const name of ["start", "end"]) {
-    $(`#spec-form select[name='boundary.${name}.kind'] option[value='hand']`).disabled = model === "path";
-    if (model === "path") setFormValue(`boundary.${name}.kind`, "q");
-  }
+/** The model's parameter fields, boundary types and coordinate hint; which costs apply. */
+function renderModel() {
+  const info = modelInfo(formValue("model.type"));
+  if (!info) return;
+  renderParameters($("#model-fields"), "model", info.parameters);
+  const boundary = $("#spec-form select[name='boundary.type']");
+  const kept = boundary.value;
+  boundary.replaceChildren(...info.boundary.map((b) => el("option", { value: b }, b)));
+  if (info.boundary.includes(kept)) boundary.value = kept;
+  $$("#spec-form select[name='cost.type'] option").forEach((o) => { o.disabled = !info.costs.includes(o.value); });
+  const coords = info.coordinates.map(pretty).join(", ");
+  $("#endpoint-hint").textContent = `joint values q in ${coordUnit(info.type)} (${coords}) or a hand position in m `
+    + `(${info.hand.join(", ")}); comma-separated, pi allowed`;
+}
+
+function renderCost() {
+  const info = costInfo(formValue("cost.type"));
+  renderParameters($("#cost-fields"), "cost", info ? info.parameters : []);
+}
+
+/** Model and cost selects from the catalog. */
+function renderChoices() {
+  const cat = current();
+  $("#spec-form select[name='model.type']").replaceChildren(...cat.models.map((m) =>
+    el("option", { value: m.type }, `${m.type} — ${m.title}`)));
+  $("#spec-form select[name='cost.type']").replaceChildren(...cat.costs.map((c) =>
+    el("option", { value: c.type }, `${c.type} — ${c.title}`)));
 }
 
 export function clearErrors() {
@@ -197,8 +225,10 @@ export async function submitSpec(spec, fromForm) {
   try {
     const job = await api("/v1/jobs", { method: "POST", body: JSON.stringify(spec) });
     location.hash = `#/job/${job.id}`;
+    return true;
   } catch (exc) {
     if (exc instanceof ApiError) showErrors(exc, fromForm);
+    return false;
   } finally {
     button.disabled = false;
   }
@@ -210,15 +240,18 @@ export function selectTab(name) {
   clearErrors();
 }
 
-export let examplesLoaded = false;
+let examples = []; // names and labels of the paper examples (GET /v1/examples)
+let examplesLoaded = false;
 export async function showSubmit() {
   if (examplesLoaded) return;
   examplesLoaded = true;
-  if (!$("#raw-spec").value) $("#raw-spec").value = JSON.stringify(buildSpec(), null, 2);
   const list = $("#examples-list");
   try {
-    const { items } = await api("/v1/examples");
-    list.replaceChildren(...items.map((ex) => el("button", {
+    ({ items: examples } = await api("/v1/examples"));
+    // The form's defaults first (endpoints from the first example of the model), then the chips,
+    // so that a chip clicked at once is not overwritten by the defaults arriving late.
+    if (!formBase) await onModelChange();
+    list.replaceChildren(...examples.map((ex) => el("button", {
       type: "button", class: "chip", "data-example": ex.name, title: ex.label,
       onclick: async () => {
         const spec = await api(`/v1/examples/${ex.name}`);
@@ -232,14 +265,24 @@ export async function showSubmit() {
     examplesLoaded = false;
     list.replaceChildren(el("span", { class: "muted" }, `examples unavailable: ${exc.message}`));
   }
+  if (!$("#raw-spec").value) $("#raw-spec").value = JSON.stringify(buildSpec(), null, 2);
 }
 
-export function setupSubmit() {
+/** After a submission: "solve again even if cached" applies to that one only. */
+function resetOnce() { setFormValue("fresh", false); }
+
+export async function setupSubmit() {
   const form = $("#spec-form");
-  $("#spec-form [name='model.type']").addEventListener("change", () => onModelChange(true));
-  $("#spec-form [name='model.shape']").addEventListener("change", updateFormVisibility);
-  $("#spec-form [name='cost.type']").addEventListener("change", updateFormVisibility);
-  form.addEventListener("submit", (e) => { e.preventDefault(); submitSpec(buildSpec(), true); });
+  await loadCatalog();
+  renderChoices();
+  renderModel();
+  renderCost();
+  $("#spec-form [name='model.type']").addEventListener("change", () => onModelChange());
+  $("#spec-form [name='cost.type']").addEventListener("change", renderCost);
+  form.addEventListener("submit", async (e) => {
+    e.preventDefault();
+    if (await submitSpec(buildSpec(), true)) resetOnce();
+  });
   $$(".tabs [data-tab]").forEach((t) => t.addEventListener("click", () => {
     if (t.dataset.tab === "raw") $("#raw-spec").value = JSON.stringify(buildSpec(), null, 2);
     selectTab(t.dataset.tab);
@@ -258,5 +301,4 @@ export function setupSubmit() {
     catch (exc) { showErrors(new ApiError(0, { title: "Invalid JSON", detail: exc.message }), false); return; }
     submitSpec(spec, false);
   });
-  updateFormVisibility();
 }
