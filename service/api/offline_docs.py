@@ -62,13 +62,17 @@ def mount_docs(app: FastAPI) -> None:
         )
 
     def redoc(_: Request) -> HTMLResponse:
-        return get_redoc_html(
+        page = get_redoc_html(
             openapi_url=openapi_url,
             title=f"{title} - ReDoc",
             redoc_js_url="/static/docs/redoc.standalone.js",
             redoc_favicon_url="/static/docs/favicon.png",
             with_google_fonts=False,
         )
+        # ReDoc's sidebar loads its maker's logo from a CDN (and hides it when that fails):
+        # images from this server only, so the page never reaches out.
+        page.headers["Content-Security-Policy"] = "img-src 'self' data: blob:"
+        return page
 
     routes = app.router.routes
     routes[:] = [r for r in routes if not (isinstance(r, Route) and r.path in ("/docs", "/redoc"))]

@@ -21,6 +21,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlparse
 
 import httpx
 import pytest
@@ -169,3 +170,40 @@ def page(browser: Any, live_server: LiveServer) -> Iterator[Any]:
     finally:
         context.close()
     assert not errors, f"JavaScript errors on the page: {errors}"
+
+
+@pytest.fixture()
+def offline(page: Any, live_server: LiveServer) -> list[str]:
+    """Abort every request that leaves the live server; the list of those requests."""
+    outside: list[str] = []
+    host = urlparse(live_server.url).netloc
+
+    def handle(route: Any) -> None:
+        if urlparse(route.request.url).netloc == host:
+            route.continue_()
+        else:
+            outside.append(route.request.url)
+            route.abort()
+
+    page.route("**/*", handle)
+    return outside
+
+
+#: What a picture for the README must not show: the page's error banner, a failed search,
+#: a job warning, the submit view's error box (unless the picture is of field errors).
+ERROR_SELECTORS = ("#banner", "#similar-result .error", "#job-warning", "#compare-message .error")
+
+
+def screenshot(page: Any, name: str, *, field_errors: bool = False) -> Path:
+    """Save a full-page screenshot to :data:`DOCS` after checking that it shows no error banner
+    (``docs/dashboard-compare.png`` once showed "POST /v1/search answered 405")."""
+    selectors = ERROR_SELECTORS if field_errors else (*ERROR_SELECTORS, "#submit-errors")
+    for selector in selectors:
+        visible = page.eval_on_selector_all(
+            selector, "els => els.filter(e => e.offsetParent !== null && e.textContent.trim())"
+                      ".map(e => e.textContent)")
+        assert not visible, f"{name} would show an error ({selector}): {visible}"
+    DOCS.mkdir(exist_ok=True)
+    path = DOCS / name
+    page.screenshot(path=str(path), full_page=True)
+    return path

@@ -8,12 +8,11 @@ import math
 import re
 import uuid
 from typing import Any
-from urllib.parse import urlparse
 
 import pytest
 
 from tests.service.conftest import SLOW_SPEC
-from tests.web.conftest import DOCS, WEB_FAST_SPEC, LiveServer
+from tests.web.conftest import WEB_FAST_SPEC, LiveServer, screenshot
 
 TRACES = ".scatterlayer .trace"
 
@@ -40,23 +39,6 @@ def load_example(page: Any, name: str) -> None:
 
 def unique(spec: dict[str, Any], **changes: Any) -> dict[str, Any]:
     return {**spec, "label": f"{spec.get('label', 'job')} {uuid.uuid4().hex[:6]}", **changes}
-
-
-@pytest.fixture()
-def offline(page: Any, live_server: LiveServer) -> list[str]:
-    """Abort every request that leaves the live server; the list of those requests."""
-    outside: list[str] = []
-    host = urlparse(live_server.url).netloc
-
-    def handle(route: Any) -> None:
-        if urlparse(route.request.url).netloc == host:
-            route.continue_()
-        else:
-            outside.append(route.request.url)
-            route.abort()
-
-    page.route("**/*", handle)
-    return outside
 
 
 def test_plotly_and_examples_are_served_locally(live_server: LiveServer) -> None:
@@ -107,8 +89,7 @@ def test_submit_through_form_and_job_view(page: Any, offline: list[str], live_se
     with page.expect_download() as download:
         page.click("#job-download-csv")
     assert download.value.suggested_filename.endswith(".csv")
-    DOCS.mkdir(exist_ok=True)
-    page.screenshot(path=str(DOCS / "dashboard-job.png"), full_page=True)
+    screenshot(page, "dashboard-job.png")
 
     page.click("nav a[data-nav='jobs']")
     row = page.locator(f"tr[data-id='{job_id}']")
@@ -130,8 +111,7 @@ def test_422_is_shown_next_to_the_field(page: Any, live_server: LiveServer) -> N
     assert page.locator(".field[data-field='duration'] .field-error").is_visible()
     assert "422" in page.inner_text("#submit-errors")
     assert "#/submit" in page.url  # nothing was submitted
-    DOCS.mkdir(exist_ok=True)
-    page.screenshot(path=str(DOCS / "dashboard-submit.png"), full_page=True)
+    screenshot(page, "dashboard-submit.png", field_errors=True)
 
     # A bad value in a list lands on its endpoint field.
     page.fill("[name='cost.m']", "1")
@@ -213,8 +193,7 @@ def test_compare_view(page: Any, offline: list[str], live_server: LiveServer) ->
     link = page.locator(f"#similar-result tr[data-id='{ids[1]}'] a")
     assert link.get_attribute("href") == f"#/job/{ids[1]}" and link.inner_text() == ids[1][:8]
     assert "job_id" not in hits and "result_id" not in hits  # headings, not raw keys
-    DOCS.mkdir(exist_ok=True)
-    page.screenshot(path=str(DOCS / "dashboard-compare.png"), full_page=True)
+    screenshot(page, "dashboard-compare.png")
     assert not offline, f"requests left the server: {offline}"
 
 
@@ -250,7 +229,7 @@ def test_arm4_job_shows_arm_in_3d(page: Any, live_server: LiveServer) -> None:
     assert [elbow["x"][1], elbow["y"][1], elbow["z"][1]] == pytest.approx(expected)
     assert [elbow["x"][2], elbow["y"][2], elbow["z"][2]] == pytest.approx(result["analysis"]["hand"][0])
     wait_plot(page, "plot-joints", count=12)
-    page.screenshot(path=str(DOCS / "dashboard-arm4.png"), full_page=True)
+    screenshot(page, "dashboard-arm4.png")
 
 
 def test_every_example_round_trips_through_the_form(page: Any, live_server: LiveServer) -> None:
