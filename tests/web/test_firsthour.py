@@ -135,7 +135,8 @@ def test_job_view_labels_ticks_and_titles(page: Any, live_server: LiveServer, fa
     ticks = page.eval_on_selector_all("#plot-residual-history .ytick text", "ts => ts.map(t => t.textContent)")
     assert ticks and all(re.fullmatch(r"1e[+−-]?\d+", t) for t in ticks), ticks
     exponents = [int(t[2:].replace("−", "-")) for t in ticks]
-    assert exponents == list(range(exponents[0], exponents[0] + len(exponents))), "one tick per decade"
+    steps = {b - a for a, b in zip(exponents, exponents[1:], strict=False)}
+    assert len(steps) == 1 and steps.pop() >= 1 and len(ticks) <= 8, f"whole, even decades: {ticks}"
     assert page.is_hidden("#job-warning")
     _assert_titles_not_clipped(page)
 
@@ -221,11 +222,11 @@ def test_compare_count_picker_and_hand_path_message(page: Any, live_server: Live
     labels = page.eval_on_selector_all("#compare-picker label.pick", "ls => ls.map(l => l.textContent)")
     assert len(set(labels)) == len(labels), "labels tell jobs apart (short id and date)"
     assert page.inner_text("#compare-count") == "2 selected"
+    height = page.evaluate("() => document.getElementById('compare-picker').getBoundingClientRect().height")
+    assert height > 200 or len(picked) < 8, f"a {height} px picker for {len(picked)} jobs"
     page.fill("#compare-filter", ids[1][:8])
     shown = page.eval_on_selector_all("#compare-picker label.pick:not([hidden])", "ls => ls.map(l => l.dataset.id)")
     assert set(shown) == {ids[0], ids[1], ids[2]}, "the filter keeps the ticked jobs and the match"
-    assert page.evaluate("() => document.getElementById('compare-picker').getBoundingClientRect().height") > 200 \
-        or len(picked) < 8
 
     # The jobs list counts only what is ticked there.
     page.click("nav a[data-nav='jobs']")

@@ -80,7 +80,9 @@ export function renderHand(job, r) {
 /** A 3D scene with the hand coordinates' names and units on its axes (title objects: plotly.js 4). */
 export function scene3d(names) {
   const axis = (name) => ({ title: { text: `${name} (m)` } });
-  return { aspectmode: "data", xaxis: axis(names[0]), yaxis: axis(names[1]), zaxis: axis(names[2]) };
+  // The camera a little further out than plotly's default, so that the axis titles stay in view.
+  return { aspectmode: "data", camera: { eye: { x: 1.6, y: 1.6, z: 1.1 } },
+    xaxis: axis(names[0]), yaxis: axis(names[1]), zaxis: axis(names[2]) };
 }
 
 /** The bars of one coordinate's coefficients with their real indices: c_k, k = 0..N (Jacobi,
@@ -132,6 +134,14 @@ export function renderCoefficients(r) {
     yaxis: { title: { text: coefficientAxisLabel(r) }, automargin: true }, legend: { orientation: "h", y: -0.2 } }, PLOT_CONFIG);
 }
 
+/** Decades between log-axis ticks so that values spanning many decades get about five ticks. */
+export function decadeStep(values) {
+  const positive = values.filter((v) => v > 0);
+  if (!positive.length) return 1;
+  const decades = Math.log10(Math.max(...positive) / Math.min(...positive));
+  return Math.max(1, Math.ceil(decades / 5));
+}
+
 export function renderResiduals(r) {
   const s = r.stages || {}, p = s.paramopt || {}, sh = s.shooting;
   const rows = [
@@ -151,8 +161,9 @@ export function renderResiduals(r) {
   if (hist && hist.length) {
     Plotly.newPlot("plot-residual-history", [{ y: hist, x: hist.map((_, k) => k), mode: "lines+markers", name: "Newton residual" }],
       { margin: { t: 10, r: 10, b: 35, l: 55 }, xaxis: { title: { text: "Newton iteration" }, dtick: 1 },
-        // One tick per decade, labelled 1e-5 etc. (plotly's default log labels read "1, 5, 2, 0.1, 5").
-        yaxis: { type: "log", title: { text: "residual" }, dtick: 1, tickformat: ".0e", automargin: true } }, PLOT_CONFIG);
+        // Ticks on whole decades, about five, labelled 1e-5 (plotly's own log labels read "1, 5, 2, 0.1, 5").
+        yaxis: { type: "log", title: { text: "residual" }, dtick: decadeStep(hist), tickformat: ".0e", automargin: true } },
+      PLOT_CONFIG);
   } else Plotly.purge("plot-residual-history");
 }
 
