@@ -4,7 +4,7 @@
 #   docker compose up -d --scale worker=4 # more workers on this machine
 #
 # The one-shot `migrate` service applies the Alembic migrations before the API and the
-# workers start. To add workers on other machines, run the same image there with the same
+# workers start; it retries for two minutes while PostgreSQL does not answer yet. To add workers on other machines, run the same image there with the same
 # ARMOPT_DATABASE_URL and ARMOPT_BROKER_URL (pointing at this machine's PostgreSQL and Redis)
 # and the command `armopt worker` (see service/README.md, "Scaling out").
 
@@ -23,8 +23,8 @@ x-armopt: &armopt
 services:
   migrate:
     <<: *armopt
-    command: ["armopt", "migrate"]
-    restart: "no"
+    command: ["armopt", "migrate", "--wait", "120"]
+    restart: on-failure
     depends_on:
       postgres:
         condition: service_healthy
@@ -88,7 +88,9 @@ services:
       - pgdata:/var/lib/postgresql/data
     restart: unless-stopped
     healthcheck:
-      test: ["CMD-SHELL", "pg_isready -U armopt -d armopt"]
+      # Over TCP (-h): the image's first-start init server listens on the socket only, so a
+      # socket check can pass before PostgreSQL accepts the connections of the other services.
+      test: ["CMD-SHELL", "pg_isready -h 127.0.0.1 -p 5432 -U armopt -d armopt"]
       interval: 5s
       timeout: 3s
       retries: 10

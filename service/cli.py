@@ -3,7 +3,8 @@
 ``solver.cli`` discovers :func:`register` through the entry-point group
 ``armopt.commands``; ``python -m service <command>`` runs the same commands without it.
 
-- ``armopt migrate``: upgrade the database of ``ARMOPT_DATABASE_URL`` to the latest schema.
+- ``armopt migrate [--wait SECONDS]``: upgrade the database of ``ARMOPT_DATABASE_URL`` to the
+  latest schema, retrying for ``--wait`` s while the database does not answer.
 - ``armopt serve``: the API (uvicorn) on ``--host``/``--port``.
 - ``armopt worker``: a Celery worker on the solver queue, one BLAS thread per process.
 - ``armopt run``: migrate, then the API and one worker as child processes until Ctrl-C.
@@ -30,7 +31,7 @@ from typing import Any
 import httpx
 from sqlalchemy import select
 from sqlalchemy.engine import make_url
-from sqlalchemy.exc import SQLAlchemyError
+from sqlalchemy.exc import OperationalError, SQLAlchemyError
 
 from service.config import get_settings
 from service.db import migrate, session_scope
@@ -151,7 +152,21 @@ def _worker(args: argparse.Namespace) -> int:
 
 def _migrate(args: argparse.Namespace) -> int:
     url = get_settings().database_url
-    migrate(url)
+    wait = getattr(args, "wait", 0.0)
+    deadline = time.monotonic() + wait
+    while True:
+        try:
+            migrate(url)
+            break
+        except OperationalError as exc:  # the database does not answer (yet)
+            if time.monotonic() >= deadline:
+                print(f"armopt: cannot reach the database {_redact(url)}: {exc.orig or exc}",
+                      file=sys.stderr, flush=True)
+                return 1
+            left = deadline - time.monotonic()
+            print(f"armopt: database {_redact(url)} not ready; retrying for {left:.0f} s more",
+                  file=sys.stderr, flush=True)
+            time.sleep(min(2.0, max(0.1, left)))
     print(f"armopt: database migrated to the latest schema ({_redact(url)})", flush=True)
     return 0
 
@@ -301,6 +316,10 @@ def register(subparsers: Any) -> None:
     worker.set_defaults(func=_worker)
 
     migrate = subparsers.add_parser("migrate", help="upgrade the database schema")
+    migrate.add_argument(
+        "--wait", type=float, default=0.0, metavar="SECONDS",
+        help="retry this long while the database does not answer (containers starting together)",
+    )
     migrate.set_defaults(func=_migrate)
 
     run = subparsers.add_parser(

@@ -13,8 +13,10 @@ It imports nothing of the server (no FastAPI, SQLAlchemy or Celery), so
     proj = api.project(t, [q1, q2], m=3, order=10)   # measured samples -> coefficients
     hits = api.search(coefficients=proj, k=5)["items"]
     sweep = api.sweep(spec, {"model.eps": [0.1, 0.5, 0.9]}, wait=True)
+    hits.to_dataframe(); sweep.to_dataframe()        # pandas tables, when pandas is installed
 
-Errors of the API raise :class:`ApiError` with the problem+json body (``status``,
+Progress bars use ``tqdm`` when it is installed (``pip install 'armopt[extras]'``; in Jupyter
+a notebook widget through ``tqdm.auto``), else one plain line per change. Errors of the API raise :class:`ApiError` with the problem+json body (``status``,
 ``detail``, ``errors``).
 """
 
@@ -29,7 +31,7 @@ from typing import Any, Iterable, TextIO
 
 import httpx
 
-__all__ = ["DEFAULT_URL", "ApiError", "Client"]
+__all__ = ["DEFAULT_URL", "Answer", "ApiError", "Client", "to_dataframe"]
 
 #: The local service (``armopt run``); ``ARMOPT_URL`` overrides it.
 DEFAULT_URL = "http://127.0.0.1:8000"
@@ -150,7 +152,7 @@ class Client:
         """
         stream = stream or sys.stderr
         start = time.monotonic()
-        bar = _Bar(stream) if progress else None
+        bar = _progress_bar(stream) if progress else None
         while True:
             job = self.job(job_id)
             if bar is not None:
@@ -223,7 +225,7 @@ class Client:
             body["coefficients"] = coefficients
         if samples is not None:
             body["samples"] = samples
-        return self._request("POST", "/v1/search", body)  # type: ignore[no-any-return]
+        return Answer(self._request("POST", "/v1/search", body))
 
     # --- sweeps ----------------------------------------------------------------------
 
@@ -252,9 +254,9 @@ class Client:
         body = {"base": _spec(base), "parameters": parameters, "label": label, "fresh": fresh}
         sweep = self._request("POST", "/v1/sweeps", body)
         if not wait:
-            return sweep  # type: ignore[no-any-return]
+            return Answer(sweep)
         start = time.monotonic()
-        bar = _Bar(sys.stderr) if progress else None
+        bar = _progress_bar(sys.stderr) if progress else None
         while True:
             sweep = self._request("GET", f"/v1/sweeps/{sweep['id']}")
             if bar is not None:
@@ -266,11 +268,11 @@ class Client:
             time.sleep(interval)
         if bar is not None:
             bar.close()
-        return sweep  # type: ignore[no-any-return]
+        return Answer(sweep)
 
     def get_sweep(self, sweep_id: str) -> dict[str, Any]:
         """Progress and table of a sweep."""
-        return self._request("GET", f"/v1/sweeps/{sweep_id}")  # type: ignore[no-any-return]
+        return Answer(self._request("GET", f"/v1/sweeps/{sweep_id}"))
 
 
 def _samples(
@@ -331,3 +333,70 @@ class _Bar:
         if self.tty and self.last:
             self.stream.write("\n")
             self.stream.flush()
+
+
+class _TqdmBar(_Bar):
+    """The same progress through ``tqdm.auto`` (a widget in Jupyter, a bar on a terminal)."""
+
+    STEPS = 1000
+
+    def __init__(self, stream: TextIO) -> None:
+        from tqdm.auto import tqdm
+
+        super().__init__(stream)
+        self.bar = tqdm(total=self.STEPS, file=stream, leave=True, dynamic_ncols=True,
+                        bar_format="{bar} {desc} ({elapsed})")
+
+    def fraction(self, done: float, text: str, seconds: float) -> None:
+        self.bar.set_description_str(text, refresh=False)
+        self.bar.update(int(round(done * self.STEPS)) - self.bar.n)  # refreshes
+        self.last = text
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _progress_bar(stream: TextIO) -> _Bar:
+    """A tqdm bar when tqdm is installed, else the plain one."""
+    try:
+        import tqdm  # noqa: F401
+    except ImportError:
+        return _Bar(stream)
+    return _TqdmBar(stream)
+
+
+def to_dataframe(answer: Any) -> Any:
+    """A ``pandas.DataFrame`` of an answer's rows (its ``items``: the hits of
+    :meth:`Client.search`, the table of a sweep; any answer listing ``items``, fits included),
+    or of a plain list of dicts. Nested values (a sweep point's ``parameters``) become columns
+    of their own, named by their keys (``model.eps``).
+
+    Raises ``ImportError`` naming the extra to install when pandas is missing.
+    """
+    try:
+        import pandas as pd
+    except ImportError as exc:
+        raise ImportError("to_dataframe needs pandas: pip install 'armopt[extras]'") from exc
+    rows = answer
+    if isinstance(answer, dict):
+        if not isinstance(answer.get("items"), list):
+            raise ValueError(f"no rows (items) in this answer (keys {sorted(answer)})")
+        rows = answer["items"]
+    flat = []
+    for row in rows:
+        out = {}
+        for name, value in row.items():
+            if isinstance(value, dict):
+                out.update(value)
+            else:
+                out[name] = value
+        flat.append(out)
+    return pd.DataFrame(flat)
+
+
+class Answer(dict[str, Any]):
+    """A JSON answer of the service (a plain ``dict``) with :meth:`to_dataframe`."""
+
+    def to_dataframe(self) -> Any:
+        """:func:`to_dataframe` of this answer."""
+        return to_dataframe(self)

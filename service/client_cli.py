@@ -55,10 +55,14 @@ def _print(data: Any) -> None:
 def _submit(args: argparse.Namespace) -> int:
     with _client(args) as api:
         job = api.submit(args.spec, fresh=args.fresh)
-        print(f"job {job['id']} {job['state']}", file=sys.stderr)
         if not (args.wait or args.result):
-            _print(job)
+            if args.quiet:  # for scripts: JOB=$(armopt submit spec.json --quiet)
+                print(job["id"])
+            else:
+                print(f"job {job['id']} {job['state']}", file=sys.stderr)
+                _print(job)
             return 0
+        print(f"job {job['id']} {job['state']}", file=sys.stderr)
         job = api.wait(job["id"], progress=not args.quiet)
         if args.result and job["state"] == "succeeded":
             Path(args.result).write_text(json.dumps(api.result(job["id"])))
@@ -69,9 +73,21 @@ def _submit(args: argparse.Namespace) -> int:
         return 0 if job["state"] == "succeeded" else 1
 
 
+def is_hand_path_file(path: str) -> bool:
+    """A CSV whose header starts ``x,y`` (or a JSON with ``x`` and ``y`` but no ``t``) holds
+    hand positions, whatever ``--hand-path`` says: there is no time column to read."""
+    text = Path(path).read_text()
+    if path.endswith(".json"):
+        data = json.loads(text)
+        return isinstance(data, dict) and "x" in data and "y" in data and "t" not in data
+    first = next((row for row in csv.reader(text.splitlines()) if row), [])
+    return [c.strip().lower() for c in first[:2]] == ["x", "y"]
+
+
 def _projection_body(args: argparse.Namespace, path: str) -> dict[str, Any]:
-    samples = read_samples(path, args.hand_path)
-    if args.hand_path:
+    hand_path = args.hand_path or is_hand_path_file(path)
+    samples = read_samples(path, hand_path)
+    if hand_path:
         return {"hand_path": {**samples, **({"order": args.order} if args.order is not None else {})}}
     options = {"basis": args.basis, "m": args.m}
     if args.order is not None:
@@ -174,7 +190,8 @@ def register(subparsers: Any) -> None:
     submit.add_argument("--wait", action="store_true", help="wait with a progress bar")
     submit.add_argument("--fresh", action="store_true", help="solve even if a result is stored")
     submit.add_argument("--result", metavar="FILE", help="wait, then write the result JSON")
-    submit.add_argument("--quiet", action="store_true", help="no progress bar")
+    submit.add_argument("--quiet", action="store_true",
+                        help="no progress bar; without --wait, print only the job id")
     _connection(submit)
     submit.set_defaults(func=_connect_guard(_submit))
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import itertools
 import json
+import re
 from collections import Counter
 from typing import Any
 
@@ -65,6 +66,20 @@ def _shown(value: Any) -> str:
     return value if isinstance(value, str) else json.dumps(value, separators=(",", ":"))
 
 
+def default_label(base: dict[str, Any], parameters: list[dict[str, Any]]) -> str:
+    """The base spec's label without the parts the grid changes: "minimum jerk along an
+    ellipse, eps=0.5, Table 5" swept over ``model.eps`` gives "minimum jerk along an ellipse"
+    (each point then adds "[model.eps=0.9]"; a table reference no longer applies either)."""
+    leaves = {p["path"].rsplit(".", 1)[-1] for p in parameters}
+    parts = [part.strip() for part in str(base.get("label") or "").split(",")]
+    kept = [
+        part for part in parts
+        if part and not re.match(r"Table\s+\d+$", part)
+        and not any(re.match(rf"{re.escape(leaf)}\s*=", part) for leaf in leaves)
+    ]
+    return ", ".join(kept) or "sweep"
+
+
 def grid(
     base: dict[str, Any], parameters: list[dict[str, Any]], label: str = ""
 ) -> list[tuple[dict[str, Any], ProblemSpec]]:
@@ -79,7 +94,7 @@ def grid(
         total *= size
     if total > MAX_POINTS:
         raise SweepError(f"the grid has {total} points; at most {MAX_POINTS} are allowed")
-    prefix = label or str(base.get("label") or "sweep")
+    prefix = label or default_label(base, parameters)
     out = []
     for position, combo in enumerate(itertools.product(*(range(s) for s in sizes))):
         spec = copy.deepcopy(base)
