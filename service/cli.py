@@ -241,7 +241,12 @@ def _run(args: argparse.Namespace) -> int:
                 _kill_group(child)
         for signum, handler in previous.items():
             signal.signal(signum, handler)
-    return 0 if interrupted else 1
+    # Nothing is left to clean up (the children are reaped, the output is flushed below): skip
+    # the interpreter's teardown of some 700 modules, 1-2 s on a loaded machine, so that an
+    # idle `armopt run` stops within the 3 s a Ctrl-C should take.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0 if interrupted else 1)
 
 
 #: Seconds an idle worker is given to finish its warm shutdown before it is killed.
