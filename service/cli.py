@@ -253,7 +253,9 @@ def _run(args: argparse.Namespace) -> int:
 IDLE_GRACE = 1.0
 
 
-def _shutdown(api: subprocess.Popen[Any], worker: subprocess.Popen[Any], force: threading.Event) -> None:
+def _shutdown(
+    api: subprocess.Popen[Any], worker: subprocess.Popen[Any], force: threading.Event
+) -> None:
     """Stop the API and the worker, saying what is waited for; ``force`` (a second Ctrl-C)
     kills both at once.
 

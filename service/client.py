@@ -16,7 +16,9 @@ It imports nothing of the server (no FastAPI, SQLAlchemy or Celery), so
     hits.to_dataframe(); sweep.to_dataframe()        # pandas tables, when pandas is installed
 
 Progress bars use ``tqdm`` when it is installed (``pip install 'armopt[extras]'``; in Jupyter
-a notebook widget through ``tqdm.auto``), else one plain line per change. Errors of the API raise :class:`ApiError` with the problem+json body (``status``,
+a notebook widget through ``tqdm.auto``), else one plain line per change.
+
+Errors of the API raise :class:`ApiError` with the problem+json body (``status``,
 ``detail``, ``errors``).
 """
 

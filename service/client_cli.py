@@ -88,7 +88,8 @@ def _projection_body(args: argparse.Namespace, path: str) -> dict[str, Any]:
     hand_path = args.hand_path or is_hand_path_file(path)
     samples = read_samples(path, hand_path)
     if hand_path:
-        return {"hand_path": {**samples, **({"order": args.order} if args.order is not None else {})}}
+        order = {"order": args.order} if args.order is not None else {}
+        return {"hand_path": {**samples, **order}}
     options = {"basis": args.basis, "m": args.m}
     if args.order is not None:
         options["order"] = args.order

@@ -77,9 +77,11 @@ def mount_docs(app: FastAPI) -> None:
     routes = app.router.routes
     routes[:] = [r for r in routes if not (isinstance(r, Route) and r.path in ("/docs", "/redoc"))]
     # In front: a mount at "/" (the dashboard) would match these paths too.
-    for route in reversed([
-        Route("/docs", swagger, include_in_schema=False),
-        Route("/redoc", redoc, include_in_schema=False),
-        Route("/static/docs/{name}", _asset, include_in_schema=False),
-    ]):
+    for route in reversed(
+        [
+            Route("/docs", swagger, include_in_schema=False),
+            Route("/redoc", redoc, include_in_schema=False),
+            Route("/static/docs/{name}", _asset, include_in_schema=False),
+        ]
+    ):
         routes.insert(0, route)

@@ -28,12 +28,11 @@ from starlette.routing import Mount
 
 from service.api.errors import NotFound
 from service.api.offline_docs import mount_docs
-from service.config import ROOT
+from service.config import WEB_DIR
+from solver.resources import EXAMPLES_DIR
 
 __all__ = ["mount_web", "plotly_js_path", "plotly_js_version", "EXAMPLES_DIR", "WEB_DIR"]
 
-EXAMPLES_DIR = ROOT / "examples"
-WEB_DIR = ROOT / "web"
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 
 

@@ -28,6 +28,7 @@ import numpy as np
 import sympy as sp
 from numpy.typing import ArrayLike
 
+from solver.models.base import Model
 from solver.spec import Planar2Spec
 
 __all__ = [
@@ -50,6 +51,8 @@ __all__ = [
     "kinetic_energy_expr",
     "torque",
     "torque_expr",
+    "Planar2Model",
+    "MODEL",
 ]
 
 #: The arm of Table 2 (Nakano et al. 1999): the defaults of :class:`~solver.spec.Planar2Spec`.
@@ -112,14 +115,14 @@ def constants(spec: Planar2Spec = TABLE2) -> Planar2Constants:
 # --- formulas, generic over the math module (numpy or sympy) ----------------------------
 
 
-def _fk(q: Sequence[Any], l1: float, l2: float, lib: ModuleType) -> list[Any]:
+def _fk(q: Any, l1: float, l2: float, lib: ModuleType) -> list[Any]:
     return [
         l1 * lib.cos(q[0]) + l2 * lib.cos(q[0] + q[1]),
         l1 * lib.sin(q[0]) + l2 * lib.sin(q[0] + q[1]),
     ]
 
 
-def _inertia(q: Sequence[Any], c: Planar2Constants, lib: ModuleType) -> list[list[Any]]:
+def _inertia(q: Any, c: Planar2Constants, lib: ModuleType) -> list[list[Any]]:
     c2 = lib.cos(q[1])
     return [
         [c.alpha + 2 * c.beta * c2, c.delta + c.beta * c2],
@@ -128,7 +131,7 @@ def _inertia(q: Sequence[Any], c: Planar2Constants, lib: ModuleType) -> list[lis
 
 
 def _coriolis(
-    q: Sequence[Any], dq: Sequence[Any], c: Planar2Constants, lib: ModuleType
+    q: Any, dq: Any, c: Planar2Constants, lib: ModuleType
 ) -> list[list[Any]]:
     h = c.beta * lib.sin(q[1])
     return [
@@ -137,18 +140,19 @@ def _coriolis(
     ]
 
 
-def _gravity(q: Sequence[Any], c: Planar2Constants, g: float, lib: ModuleType) -> list[Any]:
+def _gravity(q: Any, c: Planar2Constants, g: float, lib: ModuleType) -> list[Any]:
     c12 = lib.cos(q[0] + q[1])
     return [g * (c.gamma * lib.cos(q[0]) + c.rho * c12), g * c.rho * c12]
 
 
-def _potential(q: Sequence[Any], c: Planar2Constants, g: float, lib: ModuleType) -> Any:
+def _potential(q: Any, c: Planar2Constants, g: float, lib: ModuleType) -> Any:
     return g * (c.gamma * lib.sin(q[0]) + c.rho * lib.sin(q[0] + q[1]))
 
 
 def _stack(entries: list[Any]) -> np.ndarray:
     """A vector or matrix (list of lists) of broadcast-compatible entries -> one array,
     with the list axes first."""
+    shape: tuple[int, ...]
     if isinstance(entries[0], list):
         shape, items = (len(entries), len(entries[0])), [e for row in entries for e in row]
     else:
@@ -411,3 +415,64 @@ def torque_expr(
     if g != 0:
         tau += gravity_torque_expr(q, spec, g)
     return list(tau)
+
+
+# --- the model registry's entry ----------------------------------------------------------
+
+
+class Planar2Model(Model):
+    """The two-link planar arm as a :class:`~solver.models.base.Model`."""
+
+    type = "planar2"
+    title = "two-link planar arm"
+    spec = Planar2Spec
+    hand_names = ("x", "y")
+    descriptions = {
+        "l1": "upper-arm length",
+        "l2": "forearm length",
+        "m1": "upper-arm mass",
+        "m2": "forearm mass",
+        "r1": "shoulder to upper-arm centre of mass",
+        "r2": "elbow to forearm centre of mass",
+        "I1": "upper-arm moment of inertia about its centre of mass",
+        "I2": "forearm moment of inertia about its centre of mass",
+    }
+
+    def coordinates(self, spec: Any) -> tuple[str, ...]:
+        return ("theta1", "theta2")
+
+    def hand_expr(self, spec: Any, q: Sequence[sp.Expr]) -> list[sp.Expr]:
+        return forward_kinematics_expr(q, spec)
+
+    def hand(self, spec: Any, q: np.ndarray) -> np.ndarray:
+        return forward_kinematics(q, spec)
+
+    def inverse_kinematics(self, spec: Any, hand: np.ndarray) -> np.ndarray:
+        if np.size(hand) != 2:
+            raise ValueError(f"planar2 needs [x, y], got {np.size(hand)} values")
+        return inverse_kinematics(hand, spec)
+
+    def kinetic_energy_expr(
+        self, spec: Any, q: Sequence[sp.Expr], dq: Sequence[sp.Expr]
+    ) -> sp.Expr:
+        return kinetic_energy_expr(q, dq, spec)
+
+    def potential_expr(self, spec: Any, q: Sequence[sp.Expr], g: float) -> sp.Expr:
+        return potential_expr(q, spec, g)
+
+    def torque_expr(
+        self,
+        spec: Any,
+        q: Sequence[sp.Expr],
+        dq: Sequence[sp.Expr],
+        ddq: Sequence[sp.Expr],
+        viscosity: np.ndarray,
+        g: float,
+    ) -> list[sp.Expr]:
+        return torque_expr(q, dq, ddq, spec, viscosity, g)
+
+    def default_viscosity(self, spec: Any, plane: str) -> np.ndarray:
+        return B_VERTICAL if plane == "vertical" else B_HORIZONTAL
+
+
+MODEL = Planar2Model()

@@ -16,7 +16,7 @@ import pytest
 
 from service.api.web import plotly_js_path
 from service.config import ROOT
-from tests.web.conftest import CATALOG_CONTRACT, WEB_FAST_SPEC, LiveServer
+from tests.web.conftest import WEB_FAST_SPEC, LiveServer
 from tests.web.test_dashboard import traces, unique, wait_plot
 
 WEB = ROOT / "web"
@@ -42,9 +42,9 @@ def catalog(live_server: LiveServer) -> dict[str, Any]:
 # ------------------------------------------------------------------ catalog-driven forms --
 
 
-def test_the_catalog_fixture_keeps_the_agreed_shape() -> None:
-    """The contract of TEAM.md: keys the dashboard reads (extended, never renamed)."""
-    contract = json.loads(CATALOG_CONTRACT.read_text())
+def test_the_catalog_has_the_keys_the_dashboard_reads(live_server: LiveServer) -> None:
+    """The contract of GET /v1/catalog the dashboard is built on (keys extended, never renamed)."""
+    contract = catalog(live_server)
     assert set(contract) >= {"models", "costs", "bases", "limits"}
     for model in contract["models"]:
         assert set(model) >= {"type", "title", "coordinates", "coordinate_units", "hand", "parameters",
