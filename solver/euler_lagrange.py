@@ -305,7 +305,7 @@ _SOURCES: dict[str, str] = {}
 def compile_lagrangian(
     expr: sp.Expr, jet: JetSymbols, m: int, cache_dir: str | None = None
 ) -> CompiledLagrangian:
-    """Compile a Lagrangian, reusing an in-process compilation.
+    """Compile a Lagrangian, reusing an in-process or a verified on-disk compilation.
 
     Parameters
     ----------
@@ -314,9 +314,9 @@ def compile_lagrangian(
     jet : JetSymbols
     m : int
     cache_dir : str, optional
-        Directory for derived artefacts shared across processes. The lambdified source of F
-        is never read from it: regenerating it costs 0.07-0.25 s per expression and process
-        (the paper's cases, measured), and a process executes only code it generated.
+        Directory where generated sources are kept across processes (the solver writes
+        nowhere else). A file is executed only if it is one this user wrote: see
+        :func:`_load`.
 
     Returns
     -------
@@ -324,6 +324,68 @@ def compile_lagrangian(
     """
     key = _expression_key(expr, jet.n, m)
     source = _SOURCES.get(key)
+    if source is None and cache_dir:
+        source = _load(cache_dir, key)
     if source is None:
-        source = _SOURCES[key] = _compile_source(expr, jet, m)
+        source = _compile_source(expr, jet, m)
+    if cache_dir and _load(cache_dir, key) is None:
+        _store(cache_dir, key, source)
+    _SOURCES[key] = source
     return _cached(jet.n, m, key, source)
+
+
+def _digest(source: str) -> str:
+    return hashlib.sha256(source.encode()).hexdigest()
+
+
+def _private(path: str) -> bool:
+    """Owned by this user and writable by nobody else."""
+    import os
+
+    st = os.stat(path)
+    return st.st_uid == os.geteuid() and not st.st_mode & 0o022
+
+
+def _load(cache_dir: str, key: str) -> str | None:
+    """The cached source of ``key``, if it is one this user wrote, else ``None``.
+
+    Names are content-addressed, ``lagrangian-<expression key>-<sha256 of the source>.py``;
+    a file is used only if the directory and the file belong to this user and are writable
+    by nobody else, and its content hashes to its name (so a torn or altered file is
+    ignored). Regenerating a source costs 0.07-0.25 s for the paper's cases, measured,
+    which a fresh worker process saves.
+    """
+    import os
+
+    head = f"lagrangian-{key}-"
+    try:
+        if not _private(cache_dir):
+            return None
+        names = [n for n in os.listdir(cache_dir) if n.startswith(head) and n.endswith(".py")]
+    except OSError:
+        return None
+    for name in names:
+        path = os.path.join(cache_dir, name)
+        try:
+            if not _private(path):
+                continue
+            with open(path, encoding="utf-8") as fh:
+                source = fh.read()
+        except OSError:
+            continue
+        if name == f"{head}{_digest(source)}.py":
+            return source
+    return None
+
+
+def _store(cache_dir: str, key: str, source: str) -> None:
+    """Write ``source`` under its content-addressed name, atomically, private to this user."""
+    import os
+
+    os.makedirs(cache_dir, mode=0o700, exist_ok=True)
+    path = os.path.join(cache_dir, f"lagrangian-{key}-{_digest(source)}.py")
+    tmp = f"{path}.{os.getpid()}.tmp"
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w", encoding="utf-8") as fh:
+        fh.write(source)
+    os.replace(tmp, path)

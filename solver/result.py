@@ -12,8 +12,8 @@ has a typed field keeps it through validation, storage and the API, never silent
 dropped. To type a new key, add an optional field to the block it belongs to (e.g.
 ``certificate: Certificate | None = None`` on :class:`ResultDocument`,
 ``integration_error: float | None = None`` on :class:`ShootingStage`); optional
-top-level blocks that are ``None`` are left out of the JSON (``exclude_if``, listed in
-:data:`OPTIONAL_BLOCKS`).
+blocks and keys only some movements have (``analysis``, ``redundancy``,
+``analysis.beta``, ...) are left out of the JSON when ``None`` (``exclude_if``).
 
 Numbers that are not finite are ``null`` in the JSON (``model_dump_json``; the service
 stores them so), hence the ``float | None`` of the arrays.
@@ -37,7 +37,6 @@ __all__ = [
     "HandPath",
     "Analysis",
     "Redundancy",
-    "OPTIONAL_BLOCKS",
     "finite",
 ]
 
@@ -76,8 +75,9 @@ class Block(BaseModel):
     def __contains__(self, key: object) -> bool:
         if not isinstance(key, str):
             return False
-        if key in type(self).model_fields:
-            return getattr(self, key) is not None or key not in OPTIONAL_BLOCKS
+        field = type(self).model_fields.get(key)
+        if field is not None:  # a None that the JSON leaves out (exclude_if) is absent
+            return getattr(self, key) is not None or field.exclude_if is None
         return key in (self.model_extra or {})
 
     def get(self, key: str, default: Any = None) -> Any:
@@ -92,6 +92,11 @@ class Block(BaseModel):
     def keys(self) -> list[str]:
         """The keys of the JSON form."""
         return [k for k in [*type(self).model_fields, *(self.model_extra or {})] if k in self]
+
+
+def _absent(value: Any) -> bool:
+    """Optional blocks and keys some movements lack are left out of the JSON when None."""
+    return value is None
 
 
 class ParamOptStage(Block):
@@ -167,10 +172,10 @@ class Analysis(Block):
     t: list[float]
     hand: list[list[Number]]
     speed: list[Number]
-    curvature: list[Number] | None = None
-    beta: Number = None
-    gain: Number = None
-    hand_path: HandPath | None = None
+    curvature: list[Number] | None = Field(None, exclude_if=_absent, description="Planar only.")
+    beta: Number = Field(None, exclude_if=_absent, description="Rhythmic planar movements.")
+    gain: Number = Field(None, exclude_if=_absent, description="Rhythmic planar movements.")
+    hand_path: HandPath | None = Field(None, exclude_if=_absent, description="Discrete planar.")
 
 
 class Redundancy(Block):
@@ -181,14 +186,6 @@ class Redundancy(Block):
     cost_vs_alpha: list[list[Number]]
     admissible_fraction: float
     evaluations: int
-
-
-#: Top-level blocks left out of the JSON when absent.
-OPTIONAL_BLOCKS = frozenset({"analysis", "redundancy"})
-
-
-def _absent(value: Any) -> bool:
-    return value is None
 
 
 class ResultDocument(Block):

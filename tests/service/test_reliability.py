@@ -328,24 +328,31 @@ def _run_with(
 def test_solver_failures_end_failed_with_reason_and_residuals(
     scratch_settings: Settings, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    diverged = {
+    # a real document, turned into a diverged solve with non-finite figures
+    solved = solver.solve_spec(FAST_SPEC)
+    assert solved.stages.shooting is not None
+    shooting = solved.stages.shooting.model_copy(
+        update={"defect": float("nan"), "iterations": 7, "status": "diverged"}
+    )
+    trajectory = solved.trajectory.model_copy(update={"q": [[float("nan"), 0.0]], "t": [0.0]})
+    diverged = solved.model_copy(update={
         "success": False,
         "status": "diverged",
         "message": "not converged: the Newton iteration diverged",
         "cost": float("nan"),
         "emax": float("inf"),
-        "stages": {"shooting": {"defect": float("nan"), "iterations": 7, "status": "diverged"}},
-        "trajectory": {"t": [0.0], "q": [[float("nan"), 0.0]]},
-    }
+        "stages": solved.stages.model_copy(update={"shooting": shooting}),
+        "trajectory": trajectory,
+    })
     job = _run_with(monkeypatch, scratch_settings, diverged)
     assert job["state"] == "failed"
     assert job["error"].startswith("diverged: not converged")
     assert job["result"]["success"] is False and job["result"]["cost"] is None
     result = job["_client"].get(f"/v1/jobs/{job['id']}/result")
     assert result.status_code == 200
-    assert result.json()["stages"]["shooting"] == {
-        "defect": None, "iterations": 7, "status": "diverged"
-    }
+    stage = result.json()["stages"]["shooting"]
+    assert (stage["defect"], stage["iterations"], stage["status"]) == (None, 7, "diverged")
+    assert result.json()["trajectory"]["q"] == [[None, 0.0]]
 
     job = _run_with(monkeypatch, scratch_settings, FloatingPointError("overflow in exp"))
     assert job["state"] == "failed"

@@ -20,7 +20,7 @@ def test_openapi_declares_the_result_document(stack: Stack) -> None:
 
 
 def test_served_result_validates_as_a_document(stack: Stack) -> None:
-    job = stack.client.post("/v1/jobs", json={**FAST_SPEC, "label": "typed"}).json()
+    job = stack.client.post("/v1/jobs", json={**FAST_SPEC, "label": "typed", "fresh": True}).json()
     assert stack.wait(job["id"])["state"] == "succeeded"
     body = stack.client.get(f"/v1/jobs/{job['id']}/result").json()
     doc = ResultDocument.model_validate(body)

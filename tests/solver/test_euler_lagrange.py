@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
 import time
 
@@ -111,21 +112,45 @@ def test_derivation_is_cached(lag, compiled) -> None:
     assert elapsed < 0.5
 
 
-def test_cache_dir_is_never_executed_from(tmp_path, record_writes) -> None:
-    """A file planted in the cache directory under the name the old disk cache used is
-    never executed: the source is regenerated in the process (issue 16)."""
+def test_cache_dir_writes_there_and_nowhere_else(tmp_path, record_writes) -> None:
+    # a Lagrangian no other test compiles, so that the compilation really happens here
     fresh = build_lagrangian(Planar2Spec(type="planar2", l1=0.3017, l2=0.3203), MsdSpec(type="msd", m=2))
     cache = tmp_path / "cache"
-    cache.mkdir()
+    compiled = compile_lagrangian(fresh.expr, fresh.jet, fresh.m, cache_dir=str(cache))
+    files = list(cache.iterdir())
+    assert len(files) == 1 and files[0].read_text() == compiled.source
+    assert record_writes, "the compilation should have written the cache file"
+    for path in record_writes:
+        assert os.path.abspath(path).startswith(str(cache)), path
+
+
+def test_cache_dir_is_filled_even_if_compiled_in_memory(lag, compiled, tmp_path) -> None:
+    """cache_dir keeps compiled sources 'across processes': a Lagrangian already compiled
+    in this process must still be left in the directory that is asked for."""
+    cache = tmp_path / "cache2"
+    again = compile_lagrangian(lag.expr, lag.jet, lag.m, cache_dir=str(cache))
+    assert again is compiled
+    assert cache.is_dir() and len(list(cache.iterdir())) == 1
+
+
+def test_cache_dir_never_executes_a_file_it_did_not_write(tmp_path) -> None:
+    """Planted files are ignored: the old unverified name, a name whose hash is not the
+    content's, and a file others may write (issue 16)."""
+    fresh = build_lagrangian(Planar2Spec(type="planar2", l1=0.3031, l2=0.3203), MsdSpec(type="msd", m=2))
+    cache = tmp_path / "cache"
+    cache.mkdir(mode=0o700)
     marker = tmp_path / "executed"
     key = _expression_key(fresh.expr, fresh.jet.n, fresh.m)
-    (cache / f"lagrangian-{key}.py").write_text(
-        f"open({str(marker)!r}, 'w').close()\ndef _lambdifygenerated(*a):\n    return 0.0\n"
-    )
-    record_writes.clear()
+    evil = f"open({str(marker)!r}, 'w').close()\ndef _lambdifygenerated(*a):\n    return 0.0\n"
+    (cache / f"lagrangian-{key}.py").write_text(evil)
+    (cache / f"lagrangian-{key}-{'0' * 64}.py").write_text(evil)
+    shared = cache / f"lagrangian-{key}-{hashlib.sha256(evil.encode()).hexdigest()}.py"
+    shared.write_text(evil)
+    shared.chmod(0o666)
     compiled = compile_lagrangian(fresh.expr, fresh.jet, fresh.m, cache_dir=str(cache))
     assert not marker.exists()
-    assert "_lambdifygenerated" in compiled.source and "executed" not in compiled.source
+    assert "executed" not in compiled.source
     jet = np.random.default_rng(1).normal(size=(3, 2, 4))
     assert np.all(compiled.value(np.zeros(4), jet) > 0)  # a squared derivative, not the plant
-    assert record_writes == []
+    genuine = cache / f"lagrangian-{key}-{hashlib.sha256(compiled.source.encode()).hexdigest()}.py"
+    assert genuine.read_text() == compiled.source and genuine.stat().st_mode & 0o077 == 0

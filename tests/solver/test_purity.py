@@ -44,9 +44,11 @@ def test_solver_runs_without_service_packages_and_writes_only_cache_dir(tmp_path
     assert out["success"] is True
     assert abs(out["cost"] / exact_cost(1) - 1) < 1e-8
     assert out["service_loaded"] == []
+    assert out["writes"], "the fresh process compiles the Lagrangian into cache_dir"
     for path in out["writes"]:
         assert str(Path(path).resolve()).startswith(str(cache.resolve())), path
-    assert {p.name for p in tmp_path.iterdir()} <= {"cache"}
+    assert len(list(cache.iterdir())) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cache"]
 
 
 def test_solver_source_reads_no_environment() -> None:
