@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -35,9 +36,15 @@ def _free_port() -> int:
 @pytest.fixture(scope="module")
 def venv(tmp_path_factory: pytest.TempPathFactory) -> Path:
     tmp = tmp_path_factory.mktemp("package")
-    wheels = tmp / "wheels"
+    wheels, source = tmp / "wheels", tmp / "source"
+    # a clean copy of the sources, so that no stale build/ of the checkout leaks into the wheel
+    ignore = shutil.ignore_patterns("__pycache__", "*.egg-info", "build", "var", ".*")
+    for name in ("solver", "service", "web", "migrations", "examples"):
+        shutil.copytree(ROOT / name, source / name, ignore=ignore)
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy2(ROOT / name, source / name)
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(ROOT)],
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(source)],
         check=True,
         cwd=tmp,
         timeout=120,
@@ -143,6 +150,8 @@ def test_installed_wheel_works_from_any_directory(venv: Path, tmp_path: Path) ->
                 )
                 time.sleep(0.3)
         assert page.status_code == 200 and "<html" in page.text.lower()
+        script = httpx.get(base + "/js/main.js")  # the dashboard's modules are package data
+        assert script.status_code == 200 and "import" in script.text
         catalog = httpx.get(base + "/v1/catalog").json()
         assert {m["type"] for m in catalog["models"]} >= {"planar2", "arm4", "planar"}
         assert {c["type"] for c in catalog["costs"]} >= {"msd", "mctc", "geodesic"}
