@@ -32,7 +32,8 @@ def joint_values(spec: ProblemSpec, end: EndpointSpec, where: str, n: int) -> np
     if end.q is not None:
         if len(end.q) != n:
             raise ValueError(
-                f"boundary.{where}.q: model {spec.model.type!r} has {n} coordinates, got {len(end.q)}"
+                f"boundary.{where}.q: model {spec.model.type!r} has {n} coordinates, "
+                f"got {len(end.q)}"
             )
         return np.asarray(end.q, dtype=float)
     hand = np.asarray(end.hand, dtype=float)
