@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .basis import JacobiBasis
+from .handpath import Frame, path_coefficients, path_frame
 
 __all__ = ["speed", "curvature", "power_law", "hand_path_coefficients"]
 
@@ -42,35 +42,44 @@ def power_law(v: np.ndarray, kappa: np.ndarray) -> tuple[float, float]:
     return float(-slope), float(np.exp(intercept))
 
 
-def hand_path_coefficients(x: np.ndarray, order: int = 10) -> dict:
-    """Hand path ``y(x)`` expanded in the m = 1 scheme (eq. 72), for d_AB (eq. 73).
+def hand_path_coefficients(
+    x: np.ndarray,
+    order: int = 10,
+    *,
+    frame: Frame = "xy",
+    t: np.ndarray | None = None,
+    dx: np.ndarray | None = None,
+) -> dict:
+    """Hand path expanded in the m = 1 scheme (eq. 72), for d_AB (eq. 73).
 
     Parameters
     ----------
     x : ndarray, shape (2, K)
-        Hand positions along the movement, K >= order + 2, monotone in the abscissa.
+        Hand positions along the movement, K >= 2.
     order : int
         Expansion order N.
+    frame : "xy" or "chord"
+        "xy": the paper's ``y(x)`` with ``lambda = (x - x_0)/(x_f - x_0)``, the axes
+        interchanged only when ``x_0 = x_f`` (footnote 1); "chord": ``lambda`` along the
+        start-to-end chord, the expanded function the deviation normal to it
+        (:mod:`solver.handpath`).
+    t, dx : ndarray, shapes (K,) and (2, K), optional
+        Sample times and hand velocities (a computed movement): the path between samples
+        is then the cubic Hermite interpolant instead of the polyline.
 
     Returns
     -------
     dict
-        ``{"abscissa": "x" | "y", "order": N, "coefficients": [c_0 .. c_N]}``. When
-        ``x_0 = x_f`` the axes are interchanged (footnote 1).
+        ``{"frame", "order": N, "coefficients": [c_0 .. c_N], "start", "end", "length"}``
+        plus ``"abscissa": "x" | "y"`` in the "xy" frame.
 
     Notes
     -----
-    ``lambda = (x - x_0)/(x_f - x_0)``; ``y(lambda) = y_0 + (y_f - y_0) lambda + sum c_k
-    phi_k^(1)(lambda)``; the coefficients are a least-squares fit on the samples, which for
-    a densely sampled smooth path equals the projection eq. 13. A straight path is the null
-    vector.
+    ``c_k = 2 int_0^1 w(lambda) phi_k^(1)(lambda) dlambda`` (eq. 13 with m = 1) by
+    Gauss-Legendre quadrature along the interpolant (:func:`solver.handpath.path_coefficients`),
+    not a least-squares fit. A straight path is the null vector.
     """
-    span = np.abs(x[:, -1] - x[:, 0])
-    a = 0 if span[0] >= span[1] else 1
-    u, w = x[a], x[1 - a]
-    lam = (u - u[0]) / (u[-1] - u[0])
-    resid = w - (w[0] + (w[-1] - w[0]) * lam)
-    inside = (lam > 0) & (lam < 1)
-    basis = JacobiBasis(1, order)
-    coef, *_ = np.linalg.lstsq(basis.matrix(lam[inside], 0), resid[inside], rcond=None)
-    return {"abscissa": "xy"[a], "order": order, "coefficients": coef.tolist()}
+    x = np.asarray(x, dtype=float)
+    path = path_frame(frame, x[:, 0], x[:, -1])
+    coef = path_coefficients(x, order, path, t=t, velocities=dx)
+    return {**path.describe(), "order": order, "coefficients": coef.tolist()}

@@ -171,7 +171,9 @@ def _analysis(spec: ProblemSpec, solution: Solution, t: np.ndarray, jet: np.ndar
     """Hand path, speed (eq. 81), curvature (eq. 82), power law (eq. 83), hand-path features.
 
     ``jet`` holds ``q, q', q''`` at the times ``t``. Rhythmic movements are analysed on 1000
-    samples of one period, endpoint not repeated (DESIGN.md section 6).
+    samples of one period, endpoint not repeated (DESIGN.md section 6). A discrete planar
+    movement gets its hand path in the paper's y(x) form (``hand_path``, eq. 72) and in the
+    rotation-invariant chord frame (``hand_chord``, :mod:`solver.handpath`).
     """
     if solution.problem.boundary.kind.value == "rhythmic":
         t = np.linspace(0.0, solution.problem.duration, 1000, endpoint=False)
@@ -186,8 +188,11 @@ def _analysis(spec: ProblemSpec, solution: Solution, t: np.ndarray, jet: np.ndar
             out["beta"], out["gain"] = beta, gain
         else:
             try:
-                out["hand_path"] = hand_path_coefficients(x, spec.output.order)
-            except np.linalg.LinAlgError:
+                for key, frame in (("hand_path", "xy"), ("hand_chord", "chord")):
+                    out[key] = hand_path_coefficients(
+                        x, spec.output.order, frame=frame, t=t, dx=dx
+                    )
+            except ValueError:  # the hand ends where it started: no path to expand
                 pass
     return out
 

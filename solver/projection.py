@@ -8,16 +8,25 @@ with computed movements by d_AB (eqs 22, 73).
 - Discrete movements (eq. 5): the particular part is the boundary polynomial (Appendix A)
   through the sample end values (at rest: zero end derivatives unless given); the
   coefficients ``c_ik`` of ``phi_k^(m)`` (eq. 10) are the weighted least-squares fit of the
-  remainder, with trapezoidal weights in ``tau`` so that on dense samples the fit is the
-  projection of eq. 13 even for irregular sampling.
+  remainder, with trapezoidal weights in ``tau``: on dense samples this is the projection
+  of eq. 13 (1e-6 from the Gauss-Legendre integral at 101 samples, 1e-10 at 1001), and it
+  recovers an expansion exactly from as few samples as it has unknowns.
 - Rhythmic movements (eq. 17): the particular part is ``q_0 + (q_f - q_0) tau`` from the
   first and last samples; the coefficients ``[a_1, b_1, ..., a_N, b_N]`` (eqs 18-20) are
   the same weighted least-squares fit on the Fourier functions.
-- Hand paths (eq. 72): ``y(lambda)`` in the m = 1 scheme, the fit of
-  :func:`solver.analysis.hand_path_coefficients` (the one stored for computed movements).
+- Hand paths (eq. 72): the deviation from the start-to-end line in the m = 1 scheme, by
+  the integral of eq. 13 along the path (:mod:`solver.handpath`), in the rotation-invariant
+  chord frame (the default: it needs no monotone abscissa, so noisy recordings project) or
+  in the paper's y(x) form (``frame="xy"``, the one of ``analysis.hand_path``).
 
-When no order is given it is chosen by the threshold rule of eq. 21: the smallest N such
-that ``max_j |q_N(t_j) - q_{N+1}(t_j)| < threshold`` on the samples (default 1e-4 rad).
+**The order** (when none is given) is chosen by a rule that stops at the noise
+(:func:`choose_order`): the noise level is estimated from the residual at the highest
+order tried; when it is below ``threshold`` the data are smooth and eq. 21's rule decides
+(the smallest N with ``max_j |q_N(t_j) - q_{N+1}(t_j)| < threshold``); otherwise the order
+minimises generalised cross-validation, ``GCV(N) = (RSS/K) / (1 - p/K)^2`` (K residuals,
+p coefficients; Craven & Wahba 1979), which stops adding coefficients once they fit noise.
+Eq. 21 alone does not stop on noise: every coefficient added to a noisy fit changes it by
+about the noise, so it runs to ``order_max`` or stops at random.
 
 Every problem with the samples raises :class:`SampleError` (a ``ValueError``) whose message
 says what is wrong (unsorted times, NaN, too few points for the order).
@@ -25,17 +34,19 @@ says what is wrong (unsorted times, NaN, too few points for the order).
 References
 ----------
 Biess A, Nagurka M, Flash T (2006) Biological Cybernetics 94:373-391.
+Craven P, Wahba G (1979) Numerische Mathematik 31:377-403.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Callable, Literal
 
 import numpy as np
+from scipy.stats import f as f_dist
 
-from .analysis import hand_path_coefficients
 from .basis import FourierBasis, JacobiBasis, boundary_polynomial
+from .handpath import Frame, path_coefficients, path_frame
 
 __all__ = [
     "SampleError",
@@ -43,7 +54,9 @@ __all__ = [
     "LAYOUT_VERSION",
     "DEFAULT_THRESHOLD",
     "DEFAULT_ORDER_MAX",
+    "ORDER_RULES",
     "signature",
+    "choose_order",
     "check_samples",
     "project_trajectory",
     "project_hand_path",
@@ -53,17 +66,27 @@ __all__ = [
 LAYOUT_VERSION = 1
 #: Threshold of the order rule of eq. 21, in the units of the samples (rad).
 DEFAULT_THRESHOLD = 1e-4
-#: Highest order tried by the threshold rule when none is given.
+#: Highest order tried by the order rule when none is given.
 DEFAULT_ORDER_MAX = 20
+#: Names of the order rules (:func:`choose_order`).
+ORDER_RULES = ("auto", "threshold", "noise", "gcv")
+OrderRule = Literal["auto", "threshold", "noise", "gcv"]
+#: Significance level of the "noise" rule's F test.
+NOISE_LEVEL = 0.01
 
 
 class SampleError(ValueError):
     """Samples that cannot be projected; the message says why (the service answers 422)."""
 
 
-def signature(basis: str, m: int, order: int, n: int) -> str:
-    """Basis signature of a coefficient vector (the result JSON's ``coefficients.signature``)."""
-    return f"{basis}/m{m}/N{order}/n{n}/v{LAYOUT_VERSION}"
+def signature(basis: str, m: int, order: int, n: int, frame: str | None = None) -> str:
+    """Basis signature of a coefficient vector (the result JSON's ``coefficients.signature``).
+
+    A hand path in the chord frame carries ``/chord`` at the end (``jacobi/m1/N10/n1/v1/chord``),
+    so that it is never compared with the paper's y(x) form of the same order.
+    """
+    base = f"{basis}/m{m}/N{order}/n{n}/v{LAYOUT_VERSION}"
+    return base + "/chord" if frame == "chord" else base
 
 
 @dataclass(frozen=True)
@@ -80,12 +103,18 @@ class Projection:
         Expansion order N.
     values : list of list of float
         One coefficient vector per coordinate (eq. 13 / eqs 18-19 layout).
-    kind : "joint" or "hand_path"
+    kind : "joint", "hand_path" (the paper's y(x) form) or "hand_chord" (chord frame)
     order_rule : dict
-        How the order was found: ``{"given": true}`` or the threshold rule's
-        ``{"threshold", "met", "change"}`` (``change`` is ``max |q_N - q_{N+1}|``).
+        How the order was found (:func:`choose_order`): ``rule`` ("given", "threshold" or
+        "gcv"), ``noise`` (the estimated noise level, in the units of the samples), and
+        ``threshold``, ``met``, ``change`` (``max |q_N - q_{N+1}|``) of eq. 21 or ``gcv``
+        (the criterion at each order tried, from the lowest).
     rms_residual : float
         Root-mean-square difference between the samples and the fitted expansion.
+    abscissa : "x", "y" or None
+        The axis of ``lambda`` of a hand path in the "xy" frame.
+    frame : dict or None
+        A hand path's frame: ``frame`` ("xy" or "chord"), ``start``, ``end``, ``length``.
     """
 
     basis: str
@@ -96,6 +125,7 @@ class Projection:
     order_rule: dict = field(default_factory=dict)
     rms_residual: float = 0.0
     abscissa: str | None = None
+    frame: dict | None = None
 
     @property
     def n(self) -> int:
@@ -103,7 +133,8 @@ class Projection:
 
     @property
     def signature(self) -> str:
-        return signature(self.basis, self.m, self.order, self.n)
+        frame = self.frame["frame"] if self.frame else None
+        return signature(self.basis, self.m, self.order, self.n, frame)
 
     @property
     def vector(self) -> list[float]:
@@ -125,6 +156,8 @@ class Projection:
         }
         if self.abscissa is not None:
             out["abscissa"] = self.abscissa
+        if self.frame is not None:
+            out["frame"] = self.frame
         return out
 
 
@@ -201,6 +234,7 @@ def project_trajectory(
     end_derivatives: object = None,
     threshold: float = DEFAULT_THRESHOLD,
     order_max: int = DEFAULT_ORDER_MAX,
+    rule: OrderRule = "auto",
 ) -> Projection:
     """Coefficient vectors of sampled joint trajectories (eqs 5, 13; 17-20; order eq. 21).
 
@@ -216,7 +250,7 @@ def project_trajectory(
         Order of the Jacobi basis (the cost's highest derivative); with ``fourier`` it only
         names the signature.
     order : int, optional
-        Expansion order N; by the threshold rule of eq. 21 when omitted.
+        Expansion order N; by ``rule`` when omitted.
     duration : float, optional
         T; default ``t[-1] - t[0]``.
     start_derivatives, end_derivatives : array_like, shape (m - 1, n), optional
@@ -226,6 +260,8 @@ def project_trajectory(
         Of the order rule (eq. 21), in the units of ``values``.
     order_max : int
         Highest order the rule tries (also limited by the number of samples).
+    rule : "auto", "threshold" or "gcv"
+        The order rule (:func:`choose_order`).
 
     Raises
     ------
@@ -278,61 +314,147 @@ def project_trajectory(
         coef = _fit(phi, resid, weights)
         return coef, coef @ phi.T  # (n, size), fitted remainder (n, K)
 
-    if order is not None:
-        coef, fitted = fit(order)
-        rule: dict = {"given": True}
-    else:
-        coef, fitted, rule = _threshold_rule(fit, basis, t.size, threshold, order_max)
-        order = rule.pop("order")
-    rms = float(np.sqrt(np.mean((resid - fitted) ** 2)))
-    return Projection(basis, m, int(order), coef.tolist(), "joint", rule, rms)
-
-
-def _threshold_rule(fit, basis: str, samples: int, threshold: float, order_max: int):
-    """Eq. 21: the smallest N with ``max |q_N - q_{N+1}| < threshold`` on the samples.
-
-    If no order up to ``order_max`` (or the largest the samples allow) meets it, the last
-    order tried is returned with ``met = false``.
-    """
     first = 0 if basis == "jacobi" else 1
+    highest = _highest(basis, t.size, order_max, first)
+    coef, fitted, info = choose_order(fit, resid, first, highest, order, threshold, rule)
+    rms = float(np.sqrt(np.mean((resid - fitted) ** 2)))
+    return Projection(basis, m, info.pop("order"), coef.tolist(), "joint", info, rms)
+
+
+def _highest(basis: str, samples: int, order_max: int, first: int) -> int:
+    """The highest order the samples allow, at most ``order_max``."""
     highest = first
     while highest + 1 <= order_max and _min_points(basis, highest + 1) <= samples:
         highest += 1
-    coef, fitted = fit(first)
+    return highest
+
+
+def choose_order(
+    fit: Callable[[int], tuple[np.ndarray, np.ndarray]],
+    data: np.ndarray,
+    first: int,
+    highest: int,
+    order: int | None = None,
+    threshold: float = DEFAULT_THRESHOLD,
+    rule: OrderRule = "auto",
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """The expansion order of noisy or clean samples, and how it was found.
+
+    Parameters
+    ----------
+    fit : callable
+        ``fit(N) -> (coefficients, fitted)``: the expansion of order N and its values at
+        the samples, shaped like ``data``.
+    data : ndarray, shape (n, K)
+        The function expanded, at the samples (the remainder after the particular part; it
+        vanishes at the two end samples, which therefore carry no residual).
+    first, highest : int
+        The lowest and highest orders to try.
+    order : int, optional
+        A given order: only the noise is estimated.
+    threshold : float
+        Of eq. 21, in the units of ``data``.
+    rule : "auto", "threshold" or "gcv"
+        "threshold": eq. 21, the smallest N with ``max |q_N - q_{N+1}| < threshold`` (the
+        last order tried, with ``met = false``, if none); "gcv": the N minimising
+        ``GCV(N) = (RSS_N / K) / (1 - p_N / K)^2`` over ``first..highest`` (K residuals,
+        ``p_N`` coefficients); "auto": eq. 21 when the estimated noise is below
+        ``threshold``, GCV otherwise.
+
+    Returns
+    -------
+    coefficients, fitted, info
+        ``info``: ``order``, ``rule``, ``noise`` and the figures of the rule (module notes).
+
+    Notes
+    -----
+    The noise level is ``sqrt(RSS / (K - p))`` at the highest order tried (at the given
+    order when there is one): the residual of an expansion that has taken up the movement,
+    corrected for the coefficients it fitted.
+    """
+    residuals = data.shape[0] * max(data.shape[1] - 2, 1)
+    fits: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def get(order_: int) -> tuple[np.ndarray, np.ndarray]:
+        if order_ not in fits:
+            fits[order_] = fit(order_)
+        return fits[order_]
+
+    def rss(order_: int) -> float:
+        return float(np.sum((data - get(order_)[1]) ** 2))
+
+    def noise_at(order_: int) -> float:
+        return float(np.sqrt(rss(order_) / max(residuals - get(order_)[0].size, 1)))
+
+    if order is not None:
+        coef, fitted = get(order)
+        return coef, fitted, {"order": order, "rule": "given", "given": True,
+                              "noise": noise_at(order)}
+    noise = noise_at(highest)
+    if rule == "auto":
+        rule = "threshold" if noise < threshold else "noise"
+    if rule == "noise":
+        p_max = get(highest)[0].size
+        dof = max(residuals - p_max, 1)
+        for order_ in range(first, highest):
+            extra = p_max - get(order_)[0].size
+            f_stat = (rss(order_) - rss(highest)) / extra / max(noise**2, 1e-300)
+            if f_stat <= f_dist.ppf(1.0 - NOISE_LEVEL, extra, dof):
+                return *get(order_), {"order": order_, "rule": "noise", "noise": noise,
+                                      "f": f_stat, "level": NOISE_LEVEL}
+        return *get(highest), {"order": highest, "rule": "noise", "noise": noise,
+                               "f": None, "level": NOISE_LEVEL}
+    if rule == "gcv":
+        gcv = [
+            rss(o) / residuals / (1.0 - min(get(o)[0].size / residuals, 0.999)) ** 2
+            for o in range(first, highest + 1)
+        ]
+        best = first + int(np.argmin(gcv))
+        return *get(best), {"order": best, "rule": "gcv", "noise": noise, "gcv": gcv}
+    if rule != "threshold":
+        raise SampleError(f"the order rule must be one of {', '.join(ORDER_RULES)}, got {rule!r}")
     change = float("inf")
-    for order in range(first, highest):
-        coef_next, fitted_next = fit(order + 1)
-        change = float(np.max(np.abs(fitted - fitted_next)))
+    for order_ in range(first, highest):
+        change = float(np.max(np.abs(get(order_)[1] - get(order_ + 1)[1])))
         if change < threshold:
-            return coef, fitted, {"order": order, "threshold": threshold, "met": True,
-                                  "change": change}
-        coef, fitted = coef_next, fitted_next
-    return coef, fitted, {"order": highest, "threshold": threshold, "met": False,
-                          "change": None if change == float("inf") else change}
+            return *get(order_), {"order": order_, "rule": "threshold", "noise": noise,
+                                  "threshold": threshold, "met": True, "change": change}
+    return *get(highest), {"order": highest, "rule": "threshold", "noise": noise,
+                           "threshold": threshold, "met": False,
+                           "change": None if change == float("inf") else change}
 
 
 def project_hand_path(
     x: object,
     y: object,
     *,
+    frame: Frame = "chord",
     order: int | None = None,
     threshold: float = DEFAULT_THRESHOLD,
     order_max: int = DEFAULT_ORDER_MAX,
+    rule: OrderRule = "auto",
 ) -> Projection:
-    """Coefficients of a planar hand path ``y(x)`` in the m = 1 scheme (eqs 72-73).
+    """Coefficients of a planar hand path in the m = 1 scheme (eqs 72-73, 13).
 
     Parameters
     ----------
     x, y : array_like, shape (K,)
-        Hand positions in the order of the movement; the abscissa (x, or y when the path
-        is steeper, footnote 1) must be strictly monotone.
+        Hand positions in the order of the movement.
+    frame : "chord" or "xy"
+        "chord" (default): the deviation normal to the start-to-end chord as a function of
+        the normalised position along it; no monotone coordinate is needed, so noisy
+        recordings project. "xy": the paper's ``y(x)`` (axes interchanged only when
+        ``x_0 = x_f``, footnote 1), whose abscissa must be strictly monotone.
     order : int, optional
-        N; by the threshold rule of eq. 21 (in metres here) when omitted.
+        N; by ``rule`` when omitted (in metres here: ``threshold`` and the noise level).
+    rule : "auto", "threshold" or "gcv"
+        The order rule (:func:`choose_order`).
 
     Notes
     -----
-    The fit is :func:`solver.analysis.hand_path_coefficients`, the same as for computed
-    movements, so a sampled stored path projects onto its stored vector.
+    The coefficients are :func:`solver.analysis.hand_path_coefficients` of the samples, the
+    integral of eq. 13 along the polyline through them (:mod:`solver.handpath`); a computed
+    movement's stored vector is the same integral along its cubic Hermite interpolant.
     """
     try:
         xy = np.asarray([x, y], dtype=float)
@@ -344,38 +466,43 @@ def project_hand_path(
     if bad.size:
         i, j = bad[0]
         raise SampleError(f"{'xy'[i]}[{j}] is {xy[i, j]} (not a finite number)")
-    span = np.abs(xy[:, -1] - xy[:, 0])
-    a = 0 if span[0] >= span[1] else 1
-    if span[a] == 0:
-        raise SampleError("the hand path starts and ends at the same point")
-    steps = np.diff(xy[a]) * np.sign(xy[a, -1] - xy[a, 0])
-    if np.any(steps <= 0):
-        j = int(np.flatnonzero(steps <= 0)[0])
-        raise SampleError(
-            f"the abscissa {'xy'[a]} of the hand path must be strictly monotone: "
-            f"{'xy'[a]}[{j + 1}] = {xy[a, j + 1]:g} does not move on from {xy[a, j]:g}"
-        )
+    try:
+        path = path_frame(frame, xy[:, 0], xy[:, -1])
+    except ValueError as exc:
+        raise SampleError(str(exc)) from None
+    if path.abscissa is not None:
+        a = "xy".index(path.abscissa)
+        steps = np.diff(xy[a]) * np.sign(xy[a, -1] - xy[a, 0])
+        if np.any(steps <= 0):
+            j = int(np.flatnonzero(steps <= 0)[0])
+            raise SampleError(
+                f"the abscissa {'xy'[a]} of the hand path must be strictly monotone in the "
+                f"'xy' frame: {'xy'[a]}[{j + 1}] = {xy[a, j + 1]:g} does not move on from "
+                f"{xy[a, j]:g} (the 'chord' frame takes noisy paths)"
+            )
     samples = xy.shape[1]
     if order is not None and samples < order + 3:
         raise SampleError(
             f"too few samples for order {order}: {samples} given, at least {order + 3} needed"
         )
-    u, w = xy[a], xy[1 - a]
-    lam = (u - u[0]) / (u[-1] - u[0])
-    resid = w - (w[0] + (w[-1] - w[0]) * lam)
+    if order is None and samples < 4:
+        raise SampleError(f"too few samples to choose an order: {samples} given")
+    lam, w = path.coordinates(xy)
+    highest = order if order is not None else min(order_max, samples - 3)
+    full = path_coefficients(xy, highest, path)
+    # the expansion lives on [0, 1]: samples that noise put beyond an end are compared
+    # with its end value (phi_k of high order grows fast outside the interval)
+    phi = JacobiBasis(1, highest).matrix(np.clip(lam, 0.0, 1.0), 0)
 
     def fit(order_: int) -> tuple[np.ndarray, np.ndarray]:
-        out = hand_path_coefficients(xy, order_)
-        coef = np.asarray(out["coefficients"])[None, :]
-        return coef, coef @ JacobiBasis(1, order_).matrix(lam, 0).T
+        # eq. 13 is a projection: the coefficients of order N are the leading N + 1
+        coef = full[None, : order_ + 1]
+        return coef, coef @ phi[:, : order_ + 1].T
 
-    if order is not None:
-        coef, fitted = fit(order)
-        rule: dict = {"given": True}
-    else:
-        if samples < 4:
-            raise SampleError(f"too few samples to choose an order: {samples} given")
-        coef, fitted, rule = _threshold_rule(fit, "jacobi", samples, threshold, order_max)
-        order = rule.pop("order")
-    rms = float(np.sqrt(np.mean((resid - fitted[0]) ** 2)))
-    return Projection("jacobi", 1, int(order), coef.tolist(), "hand_path", rule, rms, "xy"[a])
+    coef, fitted, info = choose_order(fit, w[None, :], 0, highest, order, threshold, rule)
+    rms = float(np.sqrt(np.mean((w - fitted[0]) ** 2)))
+    kind = "hand_chord" if frame == "chord" else "hand_path"
+    return Projection(
+        "jacobi", 1, info.pop("order"), coef.tolist(), kind, info, rms, path.abscissa,
+        path.describe(),
+    )

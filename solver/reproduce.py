@@ -5,9 +5,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
+
 from .pipeline import solve_spec
 
-__all__ = ["TABLES", "reproduce"]
+__all__ = ["TABLES", "TABLE4", "table4", "reproduce"]
 
 #: File-name prefix -> title of the paper table the cases belong to.
 TABLES = {
@@ -20,6 +22,29 @@ TABLES = {
     "redundancy-": "Sec. 2.7.1: redundancy resolution at the final target",
     "geodesic-": "Table 7: geodesics, C (sec. 2.7)",
 }
+
+
+#: Title of Table 4 (sec. 2.5), computed from the MCTC cases of Table 3.
+TABLE4 = "Table 4: distance of hand paths, MJ - MCTC(h) and MCTC(h) - MCTC(v) (eq. 73)"
+
+
+def table4(results: dict[str, dict]) -> list[tuple[str, float, float]]:
+    """Rows ``(targets, d(MJ, MCTC(h)), d(MCTC(h), MCTC(v)))`` of Table 4 (eq. 73).
+
+    ``results`` maps case names (``mctc-h-T1-T4``, ...) to result documents; a target pair
+    is a row when both planes are there. The hand paths are the paper's ``y(x)`` form
+    (``analysis.hand_path``: eq. 72, axes interchanged only when ``x_0 = x_f``, footnote 1);
+    the minimum-jerk path is straight, the null vector, so its distance is ``|c_h|``.
+    """
+    rows = []
+    for name, result in results.items():
+        if not name.startswith("mctc-h-") or name.replace("-h-", "-v-") not in results:
+            continue
+        c_h = np.asarray(result["analysis"]["hand_path"]["coefficients"])
+        c_v = np.asarray(results[name.replace("-h-", "-v-")]["analysis"]["hand_path"]["coefficients"])
+        targets = name.removeprefix("mctc-h-").replace("-", "->")
+        rows.append((targets, float(np.linalg.norm(c_h)), float(np.linalg.norm(c_h - c_v))))
+    return rows
 
 
 def _table_of(name: str) -> str | None:
@@ -37,6 +62,7 @@ def reproduce(examples: Path, only: str | None = None, cache_dir: str | None = N
         if title and (only is None or only in path.name):
             groups.setdefault(title, []).append(path)
     failed = 0
+    solved: dict[str, dict] = {}
     for title in TABLES.values():
         if title not in groups:
             continue
@@ -45,6 +71,7 @@ def reproduce(examples: Path, only: str | None = None, cache_dir: str | None = N
               f"{'C (shooting)':>15} {'E_max':>9} {'extra':>12} {'seconds':>8}  status")
         for path in groups[title]:
             result = solve_spec(json.loads(path.read_text()), cache_dir=cache_dir)
+            solved[path.stem] = result
             po, sh = result["stages"]["paramopt"], result["stages"]["shooting"] or {}
             extra = result.get("analysis", {}).get("beta")
             extra_s = f"beta={extra:.4f}" if extra is not None else ""
@@ -52,4 +79,10 @@ def reproduce(examples: Path, only: str | None = None, cache_dir: str | None = N
                   f"{sh.get('cost', float('nan')):>15.10g} {sh.get('emax', float('nan')):>9.1e} "
                   f"{extra_s:>12} {result['seconds']['total']:>8.2f}  {result['status']}")
             failed += not result["success"]
+    rows = table4({k: v for k, v in solved.items() if v["success"]})
+    if rows:
+        print(f"\n{TABLE4}")
+        print(f"  {'targets':<24} {'MJ - MCTC(h)':>13} {'MCTC(h) - MCTC(v)':>18}")
+        for targets, d_mj, d_hv in rows:
+            print(f"  {targets:<24} {d_mj:>13.4f} {d_hv:>18.4f}")
     return 1 if failed else 0

@@ -27,6 +27,8 @@ import numpy as np
 import pytest
 
 from solver import solve_spec
+from solver.projection import project_hand_path
+from solver.reproduce import table4
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
@@ -185,3 +187,57 @@ def test_geodesic_kinetic_energy_is_conserved():
     energy = arm4.kinetic_energy(q, dq)
     assert np.ptp(energy) < 1e-8 * np.mean(energy)
     assert np.mean(energy) * result["duration"] == pytest.approx(result["cost"], rel=1e-8)
+
+
+# --- hand paths (sec. 2.5): Table 4 with footnote 1, noisy recordings in the chord frame --
+
+#: Table 4 (MJ - MCTC(h), MCTC(h) - MCTC(v)) on the verified minima with the paper's rule
+#: (axes interchanged only when x_0 = x_f): T1->T4 and T1->T6 are the rows the former
+#: |dy| > |dx| rule changed (0.0450 and 0.0177 then); the other rows are as before.
+TABLE4 = {
+    "T1->T2": (0.00755, 0.00274),
+    "T1->T4": (0.0675, None),
+    "T1->T6": (0.0221, None),
+    "T3->T6": (0.04212, 0.01129),
+    "T5->T4": (0.07067, 0.01521),
+}
+
+
+def test_table4_with_the_paper_axis_rule():
+    rows = {targets: (d_mj, d_hv) for targets, d_mj, d_hv in table4({n: _solve(n) for n in MCTC})}
+    assert set(rows) == set(TABLE4)
+    for targets, (mj, hv) in TABLE4.items():
+        assert rows[targets][0] == pytest.approx(mj, abs=5e-4 if hv is None else 5e-5), targets
+        if hv is not None:
+            assert rows[targets][1] == pytest.approx(hv, abs=5e-5), targets
+    assert _solve("mctc-h-T1-T4")["analysis"]["hand_path"]["abscissa"] == "x"
+    assert _solve("mctc-h-T1-T2")["analysis"]["hand_path"]["abscissa"] == "y"
+
+
+def _nearest(query: np.ndarray, library: dict[str, np.ndarray]) -> str:
+    """The library entry nearest ``query`` by d_AB (eq. 73) on their common leading
+    coefficients (an orthogonal expansion's leading coefficients do not depend on N)."""
+    def d(v: np.ndarray) -> float:
+        k = min(v.size, query.size)
+        return float(np.linalg.norm(v[:k] - query[:k]))
+    return min(library, key=lambda name: d(library[name]))
+
+
+def test_noisy_hand_paths_project_and_find_their_source():
+    """4 MCTC examples x 5 seeds, Gaussian noise of 0.5 % of the path's range on x and y,
+    projected in the chord frame with the default order rule; the library is every stored
+    MCTC hand path (both planes: h and v paths are only 0.003-0.015 apart) and minimum jerk."""
+    names = [*MCTC, "msd-m3"]
+    library = {n: np.asarray(_solve(n)["analysis"]["hand_chord"]["coefficients"]) for n in names}
+    found, rules = 0, set()
+    for name in ("mctc-h-T1-T4", "mctc-h-T1-T6", "mctc-h-T3-T6", "mctc-h-T5-T4"):
+        hand = np.asarray(_solve(name)["analysis"]["hand"]).T
+        for seed in range(5):
+            noise = np.random.default_rng(seed).normal(size=hand.shape)
+            noisy = hand + 0.005 * np.ptp(hand, axis=1).max() * noise
+            projection = project_hand_path(*noisy)
+            assert projection.kind == "hand_chord"
+            rules.add(projection.order_rule["rule"])
+            found += _nearest(np.asarray(projection.values[0]), library) == name
+    assert rules == {"noise"}
+    assert found >= 19, found

@@ -68,8 +68,13 @@ def test_fourier_coefficients_and_noise() -> None:
     assert out.signature == "fourier/m3/N3/n1/v1"
 
     noisy = q + RNG.normal(scale=1e-3, size=q.shape)
+    eq21 = project_trajectory(t, noisy, basis="fourier", order_max=8, rule="threshold")
+    assert eq21.order_rule["met"] is False and eq21.order == 8  # noise never settles
     auto = project_trajectory(t, noisy, basis="fourier", order_max=8)
-    assert auto.order_rule["met"] is False and auto.order == 8  # noise never settles
+    # the residual reaches the noise level before order_max; the noise level is estimated
+    assert auto.order_rule["rule"] == "noise" and 3 <= auto.order < 8
+    assert auto.order_rule["noise"] == pytest.approx(1e-3, rel=0.15)
+    np.testing.assert_allclose(np.asarray(auto.values)[:, :6], coef, atol=2e-2)
     fixed = project_trajectory(t, noisy, basis="fourier", order=3)
     np.testing.assert_allclose(fixed.values, coef, atol=2e-2)  # 1/(2 pi k) scaling amplifies noise
 
@@ -77,11 +82,13 @@ def test_fourier_coefficients_and_noise() -> None:
 def test_hand_path_matches_the_stored_fit() -> None:
     x = np.linspace(0.0, 0.3, 50)
     y = 0.4 + 0.05 * np.sin(np.pi * x / 0.3)
-    stored = hand_path_coefficients(np.vstack([x, y]), 10)
-    out = project_hand_path(x, y, order=10)
-    np.testing.assert_allclose(out.values[0], stored["coefficients"])
-    assert out.kind == "hand_path" and out.signature == "jacobi/m1/N10/n1/v1"
-    assert project_hand_path(x, y).order_rule["met"]
+    for frame in ("xy", "chord"):
+        stored = hand_path_coefficients(np.vstack([x, y]), 10, frame=frame)
+        out = project_hand_path(x, y, order=10, frame=frame)
+        np.testing.assert_allclose(out.values[0], stored["coefficients"], atol=1e-15)
+    assert out.kind == "hand_chord" and out.signature == "jacobi/m1/N10/n1/v1/chord"
+    auto = project_hand_path(x, y)
+    assert auto.order_rule["rule"] == "threshold" and auto.order_rule["met"]
 
 
 @pytest.mark.parametrize(
@@ -100,4 +107,4 @@ def test_bad_samples_say_why(t: list, q: list, message: str) -> None:
 
 def test_bad_hand_path() -> None:
     with pytest.raises(SampleError, match="monotone"):
-        project_hand_path([0.0, 0.2, 0.1, 0.3], [0.0, 0.1, 0.1, 0.0], order=1)
+        project_hand_path([0.0, 0.2, 0.1, 0.3], [0.0, 0.1, 0.1, 0.0], order=1, frame="xy")
