@@ -2,7 +2,8 @@
 
 A result carries the expansion coefficients of its joint trajectory (``coefficients``:
 one list per coordinate) and, for planar hand paths, the m = 1 coefficients of the path
-``y(x)`` (``analysis.hand_path``, eqs 72-73). Each becomes one
+``y(x)`` (``analysis.hand_path``, eqs 72-73) and in the chord frame (``analysis.hand_chord``,
+``solver.handpath``). Each becomes one
 :class:`~service.models.Feature` row whose signature names the space it lives in.
 """
 
@@ -54,9 +55,11 @@ def _joint(document: dict[str, Any]) -> tuple[str, list[float], Any] | None:
     )
 
 
-def _hand_path(document: dict[str, Any]) -> tuple[str, list[float], Any] | None:
+def _hand(document: dict[str, Any], key: str) -> tuple[str, list[float], Any] | None:
+    """The hand path ``analysis[key]``: ``hand_path`` (y(x), eq. 72) or ``hand_chord``
+    (chord frame, signature ending in ``/chord``)."""
     analysis = document.get("analysis") or {}
-    path = analysis.get("hand_path")
+    path = analysis.get(key)
     if not path or not path.get("coefficients"):
         return None
     hand = analysis.get("hand") or []
@@ -66,14 +69,15 @@ def _hand_path(document: dict[str, Any]) -> tuple[str, list[float], Any] | None:
         "end": hand[-1] if hand else None,
     }
     vector = [float(v) for v in path["coefficients"]]
-    return signature("jacobi", 1, path["order"], 1), vector, boundary
+    suffix = "/chord" if key == "hand_chord" else ""
+    return signature("jacobi", 1, path["order"], 1) + suffix, vector, boundary
 
 
 def extract_features(document: dict[str, Any], result_id: str, job_id: str) -> list[Feature]:
     """The feature rows of a result document (none for a part it does not have)."""
     rows = []
-    for kind, extract in (("joint", _joint), ("hand_path", _hand_path)):
-        found = extract(document)
+    for kind in ("joint", "hand_path", "hand_chord"):
+        found = _joint(document) if kind == "joint" else _hand(document, kind)
         if found is not None:
             sig, vector, boundary = found
             rows.append(

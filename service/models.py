@@ -1,4 +1,5 @@
-"""ORM tables: ``jobs`` (the source of truth), ``results`` and ``features``.
+"""ORM tables: ``jobs`` (the source of truth), ``results`` and ``features``; measured
+``movements`` and their ``movement_features``.
 
 A job is one submission; a result is one computed solution, which several jobs may share
 (identical specs reuse it). The features of a result are its coefficient vectors, each
@@ -36,6 +37,8 @@ __all__ = [
     "Feature",
     "Sweep",
     "SweepPoint",
+    "Movement",
+    "MovementFeature",
     "POSTGRES_ONLY",
     "include_object",
     "utcnow",
@@ -203,6 +206,54 @@ class SweepPoint(Base):
     position: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=False)
     values: Mapped[dict[str, Any]] = mapped_column(JSON)
     job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id"), index=True)
+
+
+class Movement(Base):
+    """A measured movement: its samples (SI units) and where they came from."""
+
+    __tablename__ = "movements"
+
+    id: Mapped[str] = mapped_column(String(36), primary_key=True, default=new_id)
+    label: Mapped[str] = mapped_column(String(200), default="")
+    subject: Mapped[str] = mapped_column(String(100), default="")
+    session: Mapped[str] = mapped_column(String(100), default="")
+    trial: Mapped[str] = mapped_column(String(100), default="")
+    #: Model type of the joint coordinates or of the inverse kinematics ("" if none).
+    model: Mapped[str] = mapped_column(String(40), default="")
+    #: "trajectory" (joint samples) or "hand_path" (x-y samples of the hand).
+    source: Mapped[str] = mapped_column(String(16))
+    #: ``{"t": [...], "values": [[...], ...]}`` or ``{"t": [...] | None, "x": [...], "y": [...]}``.
+    samples: Mapped[dict[str, Any]] = mapped_column(JSON, deferred=True, deferred_raiseload=True)
+    #: The units the samples were given in (they are stored converted to SI).
+    units: Mapped[dict[str, Any]] = mapped_column(JSON)
+    #: How the movement was made: the request's options, the file, markers, plane, window.
+    details: Mapped[dict[str, Any]] = mapped_column(JSON)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+    __table_args__ = (
+        CheckConstraint("source IN ('trajectory', 'hand_path')", name="ck_movements_source"),
+        Index("ix_movements_created", "created_at", "id"),
+    )
+
+
+class MovementFeature(Base):
+    """A coefficient vector of a measured movement (as :class:`Feature` of a result)."""
+
+    __tablename__ = "movement_features"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    movement_id: Mapped[str] = mapped_column(ForeignKey("movements.id", ondelete="CASCADE"))
+    kind: Mapped[str] = mapped_column(String(16))
+    signature: Mapped[str] = mapped_column(String(100))
+    vector: Mapped[list[float]] = mapped_column(JSON)
+    #: The projection: values, order rule, noise, residual, frame (``Projection.as_dict``).
+    projection: Mapped[dict[str, Any]] = mapped_column(JSON)
+    endpoints: Mapped[list[float] | None] = mapped_column(JSON)
+
+    __table_args__ = (
+        Index("ix_movement_features_signature", "signature", "kind"),
+        Index("ix_movement_features_movement", "movement_id"),
+    )
 
 
 #: Schema objects of migration 0002 that exist on PostgreSQL only (``cube`` columns filled

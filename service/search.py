@@ -54,9 +54,12 @@ class SignatureError(ValueError):
 
 
 def parse_signature(sig: str) -> dict[str, Any]:
-    """``"jacobi/m3/N10/n2/v1"`` -> ``{"basis": "jacobi", "m": 3, "order": 10, "n": 2, "v": 1}``."""
+    """``"jacobi/m3/N10/n2/v1"`` -> ``{"basis": "jacobi", "m": 3, "order": 10, "n": 2, "v": 1}``.
+
+    A hand path in the chord frame ends in ``/chord`` (``"frame": "chord"``)."""
+    frame = "chord" if sig.endswith("/chord") else None
     try:
-        basis, m, order, n, version = sig.split("/")
+        basis, m, order, n, version = sig.removesuffix("/chord").split("/")
         if basis not in ("jacobi", "fourier") or not (
             m[0] == "m" and order[0] == "N" and n[0] == "n" and version[0] == "v"
         ):
@@ -67,6 +70,7 @@ def parse_signature(sig: str) -> dict[str, Any]:
             "order": int(order[1:]),
             "n": int(n[1:]),
             "v": int(version[1:]),
+            **({"frame": frame} if frame else {}),
         }
     except (ValueError, IndexError):
         raise SignatureError(

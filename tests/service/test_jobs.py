@@ -175,4 +175,7 @@ def test_features_carry_the_solvers_signature() -> None:
     assert joint.boundary == document["boundary"]
     hand = rows["hand_path"]
     assert hand.vector == document["analysis"]["hand_path"]["coefficients"]
-    assert hand.signature.startswith("jacobi/m1/")
+    assert hand.signature.startswith("jacobi/m1/") and not hand.signature.endswith("/chord")
+    chord = rows["hand_chord"]
+    assert chord.vector == document["analysis"]["hand_chord"]["coefficients"]
+    assert chord.signature == hand.signature + "/chord"

@@ -237,13 +237,16 @@ def test_search_end_to_end_by_job_and_by_projected_samples(stack: Stack) -> None
     same = _search(stack, {"coefficients": projection, "k": 3, "label": f"e2e-{tag}-0"})
     assert _pairs(same) == _pairs(found)
 
-    # hand path: the stored hand-path feature, searched by x-y samples of the hand
+    # hand path: the stored hand-path features (chord frame by default, the paper's y(x)
+    # form on request), searched by x-y samples of the hand; stored: the integral along the
+    # cubic Hermite interpolant, projected: along the polyline through the 101 samples
     hand = np.asarray(doc["analysis"]["hand"]).T
-    hp = _search(stack, {"samples": {"hand_path": {"x": hand[0].tolist(), "y": hand[1].tolist(),
-                                                   "order": doc["analysis"]["hand_path"]["order"]}},
-                         "k": 1, "label": f"e2e-{tag}-0"})
-    assert hp["kind"] == "hand_path" and hp["items"][0]["job_id"] == ids[0]
-    assert hp["items"][0]["distance"] < 1e-9
+    for frame, kind in (("chord", "hand_chord"), ("xy", "hand_path")):
+        path = {"x": hand[0].tolist(), "y": hand[1].tolist(), "frame": frame,
+                "order": doc["analysis"][kind]["order"]}
+        hp = _search(stack, {"samples": {"hand_path": path}, "k": 1, "label": f"e2e-{tag}-0"})
+        assert hp["kind"] == kind and hp["items"][0]["job_id"] == ids[0]
+        assert hp["items"][0]["distance"] < 1e-4
 
 
 def test_sweep_over_duration(stack: Stack) -> None:

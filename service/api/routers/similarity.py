@@ -6,7 +6,7 @@ from typing import Any
 
 from fastapi import APIRouter
 
-from service import search
+from service import movements, search
 from service.api.deps import SettingsDep
 from service.api.errors import Conflict, Invalid, NotFound
 from service.api.security import READ_ONLY
@@ -30,23 +30,10 @@ def project(body: ProjectionRequest) -> Projection:
     try:
         if body.trajectory is not None:
             s = body.trajectory
-            return project_trajectory(
-                s.t,
-                s.values,
-                basis=s.basis,
-                m=s.m,
-                order=s.order,
-                duration=s.duration,
-                start_derivatives=s.start_derivatives,
-                end_derivatives=s.end_derivatives,
-                threshold=s.threshold,
-                order_max=s.order_max,
-            )
+            return project_trajectory(s.t, s.values, **s.options())
         assert body.hand_path is not None
         h = body.hand_path
-        return project_hand_path(
-            h.x, h.y, order=h.order, threshold=h.threshold, order_max=h.order_max
-        )
+        return project_hand_path(h.x, h.y, frame=h.frame, **h.options())
     except SampleError as exc:
         raise Invalid(f"bad samples: {exc}") from exc
 
@@ -86,6 +73,17 @@ def _query(session: Any, body: SearchRequest) -> tuple[str, str, list[float], di
             raise NotFound(f"job {body.job_id} has no stored {kind} coefficients", kind=kind)
         query = {"source": "job", "job_id": job.id}
         return feature.signature, kind, list(feature.vector), query, feature.result_id
+    if body.movement_id is not None:
+        kind = body.kind or "joint"
+        movement, stored = movements.query_of_movement(session, body.movement_id, kind)
+        if movement is None:
+            raise NotFound(f"no movement {body.movement_id!r}")
+        if stored is None:
+            raise NotFound(
+                f"movement {body.movement_id} has no stored {kind} coefficients", kind=kind
+            )
+        query = {"source": "movement", "movement_id": movement.id}
+        return stored.signature, kind, list(stored.vector), query, None
     if body.vector is not None:
         assert body.signature is not None
         return body.signature, body.kind or "joint", body.vector, {"source": "vector"}, None
@@ -115,61 +113,115 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
     """The ``k`` stored movements nearest the query by d_AB (eqs 22, 73), nearest first,
     compared only within the query's signature (basis, m, order, coordinates, layout).
 
+    ``target`` chooses computed movements (results of jobs, the default), measured ones
+    (``POST /v1/movements``; an exact scan, filtered by model, label, subject, session) or
+    both, merged by distance. A query from a ``movement_id`` leaves that movement out.
+
     On PostgreSQL the GiST index of the ``cube`` extension orders by ``<->`` (KNN); vectors
     longer than cube's 100 dimensions and SQLite use an exact numpy scan, with the same
     results. A query with no compatible stored movement returns no items and a ``message``.
     """
-    filters_in = body.boundary
+    items: list[SearchHitOut] = []
+    method: str = "exact"
+    candidates: int | None = 0
+    notes: list[str] = []
+    messages: list[str] = []
     with session_scope(settings.database_url) as session:
         signature, kind, vector, query, exclude = _query(session, body)
-        filters = search.SearchFilters(
-            model=body.model,
-            cost=body.cost,
-            label=body.label,
-            start=filters_in.start if filters_in else None,
-            end=filters_in.end if filters_in else None,
-            tolerance=filters_in.tolerance if filters_in else 1e-6,
-            exclude_result=exclude,
-        )
-        try:
-            outcome = search.nearest(
-                session, signature, kind, vector, body.k, filters, body.method
+        if body.target in ("computed", "all"):
+            outcome, message = _computed(session, body, signature, kind, vector, exclude)
+            items += [_computed_hit(hit) for hit in outcome.hits]
+            method, candidates, notes = outcome.method, outcome.candidates, outcome.notes
+            messages += [message] if message else []
+        if body.target in ("measured", "all"):
+            found, ranked = movements.nearest_measured(
+                session, signature, kind, vector, body.k,
+                movements.MovementFilters(
+                    subject=body.subject, session=body.session, label=body.label,
+                    model=body.model, exclude=body.movement_id,
+                ),
             )
-        except search.SignatureError as exc:
-            raise Invalid(str(exc)) from exc
-        message = None
-        if not outcome.hits:
-            stored = search.stored_signatures(session, kind)
-            if stored.get(signature, 0) - (1 if exclude else 0) <= 0:
-                others = ", ".join(f"{sig} ({count})" for sig, count in list(stored.items())[:8])
-                message = (
-                    f"no stored {kind} movement has signature {signature}; distances are "
-                    "defined only within one signature"
-                    + (f". Stored signatures: {others}" if others else "; nothing is stored yet")
-                )
-            else:
-                message = f"no stored {kind} movement of signature {signature} matches the filters"
+            items += [_measured_hit(hit) for hit in found]
+            candidates = None if candidates is None else candidates + ranked
+            if not found:
+                messages.append(f"no stored measured {kind} movement of signature {signature} "
+                                "matches")
+    items = sorted(items, key=lambda hit: hit.distance)[: body.k]
     query.update(signature=signature, kind=kind, vector=vector)
     return SearchOut(
-        items=[
-            SearchHitOut(
-                job_id=hit.job_id,
-                label=hit.label,
-                model=hit.model,
-                cost_type=hit.cost_type,
-                distance=hit.distance,
-                cost=hit.cost,
-                emax=hit.emax,
-                result_id=hit.result_id,
-                endpoints=hit.endpoints,
-            )
-            for hit in outcome.hits
-        ],
+        items=items,
         signature=signature,
         kind=kind,
-        method=outcome.method,
-        candidates=outcome.candidates,
-        message=message,
-        notes=outcome.notes,
+        method=method,  # type: ignore[arg-type]
+        candidates=candidates,
+        message="; ".join(messages) if not items and messages else None,
+        notes=notes,
         query=query,
+    )
+
+
+def _computed(
+    session: Any, body: SearchRequest, signature: str, kind: str, vector: list[float],
+    exclude: str | None,
+) -> tuple[search.Outcome, str | None]:
+    """The nearest computed movements and, when there are none, why."""
+    filters_in = body.boundary
+    filters = search.SearchFilters(
+        model=body.model,
+        cost=body.cost,
+        label=body.label,
+        start=filters_in.start if filters_in else None,
+        end=filters_in.end if filters_in else None,
+        tolerance=filters_in.tolerance if filters_in else 1e-6,
+        exclude_result=exclude,
+    )
+    try:
+        outcome = search.nearest(session, signature, kind, vector, body.k, filters, body.method)
+    except search.SignatureError as exc:
+        raise Invalid(str(exc)) from exc
+    message = None
+    if not outcome.hits:
+        stored = search.stored_signatures(session, kind)
+        if stored.get(signature, 0) - (1 if exclude else 0) <= 0:
+            others = ", ".join(f"{sig} ({count})" for sig, count in list(stored.items())[:8])
+            message = (
+                f"no stored {kind} movement has signature {signature}; distances are "
+                "defined only within one signature"
+                + (f". Stored signatures: {others}" if others else "; nothing is stored yet")
+            )
+        else:
+            message = f"no stored {kind} movement of signature {signature} matches the filters"
+    return outcome, message
+
+
+def _computed_hit(hit: search.Hit) -> SearchHitOut:
+    return SearchHitOut(
+        job_id=hit.job_id,
+        label=hit.label,
+        model=hit.model,
+        cost_type=hit.cost_type,
+        distance=hit.distance,
+        cost=hit.cost,
+        emax=hit.emax,
+        result_id=hit.result_id,
+        endpoints=hit.endpoints,
+    )
+
+
+def _measured_hit(hit: movements.MeasuredHit) -> SearchHitOut:
+    return SearchHitOut(
+        job_id=None,
+        label=hit.label,
+        model=hit.model,
+        cost_type=None,
+        distance=hit.distance,
+        cost=None,
+        emax=None,
+        result_id=None,
+        endpoints=hit.endpoints,
+        target="measured",
+        movement_id=hit.movement_id,
+        subject=hit.subject,
+        session=hit.session,
+        trial=hit.trial,
     )
