@@ -12,6 +12,8 @@ It imports nothing of the server (no FastAPI, SQLAlchemy or Celery), so
     hits = api.search(job_id=job["id"], k=5)["items"]
     proj = api.project(t, [q1, q2], m=3, order=10)   # measured samples -> coefficients
     hits = api.search(coefficients=proj, k=5)["items"]
+    (mv,) = api.upload_movement("trial04.c3d", hand="RFIN", plane="xz")   # or CSV trials
+    hits = api.search(movement_id=mv["id"], kind="hand_chord", k=5)["items"]
     sweep = api.sweep(spec, {"model.eps": [0.1, 0.5, 0.9]}, wait=True)
 
 Errors of the API raise :class:`ApiError` with the problem+json body (``status``,
@@ -208,10 +210,11 @@ class Client:
     ) -> dict[str, Any]:
         """The ``k`` nearest stored movements (``POST /v1/search``); answer ``items``.
 
-        Query: ``job_id``, or ``vector`` + ``signature``, or ``coefficients`` (a result's or
-        :meth:`project`'s), or ``samples`` (a projection request body). ``filters``: ``model``,
-        ``cost``, ``label``, ``boundary={"start": ..., "end": ..., "tolerance": ...}``,
-        ``kind``, ``method``.
+        Query: ``job_id``, ``movement_id`` (a stored measured movement), or ``vector`` +
+        ``signature``, or ``coefficients`` (a result's or :meth:`project`'s), or ``samples``
+        (a projection request body). ``filters``: ``model``, ``cost``, ``label``,
+        ``boundary={"start": ..., "end": ..., "tolerance": ...}``, ``kind``, ``method``,
+        ``target`` (``computed``, ``measured`` or ``all``), ``subject``, ``session``.
         """
         body: dict[str, Any] = {"k": k, **{n: v for n, v in filters.items() if v is not None}}
         if job_id is not None:
@@ -224,6 +227,65 @@ class Client:
         if samples is not None:
             body["samples"] = samples
         return self._request("POST", "/v1/search", body)  # type: ignore[no-any-return]
+
+    # --- measured movements -----------------------------------------------------------
+
+    def store_movement(
+        self,
+        t: Iterable[float] | None = None,
+        values: Iterable[Iterable[float]] | None = None,
+        *,
+        hand_path: tuple[Iterable[float], Iterable[float]] | None = None,
+        labels: dict[str, str] | None = None,
+        model: dict[str, Any] | None = None,
+        units: dict[str, str] | None = None,
+        ik: str | None = None,
+        m: int | None = None,
+        **options: Any,
+    ) -> dict[str, Any]:
+        """Store a measured movement with its projections (``POST /v1/movements``).
+
+        Samples as for :meth:`project` (``hand_path=(x, y)`` may carry ``t=...`` among the
+        options); ``labels``: ``label``, ``subject``, ``session``, ``trial``; ``units``:
+        ``{"time": "ms", "angle": "deg", "length": "mm"}``; ``ik``: ``elbow_down`` or
+        ``elbow_up`` (joint angles of a hand path, with a planar2 ``model``); ``m``: of the
+        joint projection. Search from it with ``search(movement_id=...)``.
+        """
+        if hand_path is not None and t is not None:
+            options["t"] = t
+        if hand_path is None:  # m of the joint projection: of the samples, or of ik angles
+            options["m"], m = m, None
+        body = _samples(None if hand_path is not None else t, values, hand_path, options)
+        extra = {"model": model, "units": units, "ik": ik, "m": m}
+        body.update({**(labels or {}), **{n: v for n, v in extra.items() if v is not None}})
+        return self._request("POST", "/v1/movements", body)  # type: ignore[no-any-return]
+
+    def upload_movement(
+        self, file: str | Path | bytes, *, format: str | None = None, **options: Any
+    ) -> list[dict[str, Any]]:
+        """Store the movements of a CSV (one per trial) or C3D file (``POST
+        /v1/movements:upload``); returns them. ``options``: the route's query parameters
+        (``hand``, ``shoulder``, ``elbow``, ``plane``, ``start``, ``end``, ``model``, ``ik``,
+        ``subject``, ``session``, ``label``, units, ``order``, ...)."""
+        name = "" if isinstance(file, bytes) else Path(file).name
+        data = file if isinstance(file, bytes) else Path(file).read_bytes()
+        if format is None and name:
+            format = "c3d" if name.lower().endswith(".c3d") else "csv" if name.lower().endswith(".csv") else None
+        params = {n: v for n, v in {**options, "format": format}.items() if v is not None}
+        kind = "application/octet-stream" if format != "csv" else "text/csv"
+        out = self._request("POST", "/v1/movements:upload", content=data, params=params,
+                            headers={"Content-Type": kind, "X-Filename": name})
+        return out["items"]  # type: ignore[no-any-return]
+
+    def movements(self, *, limit: int = 50, cursor: str | None = None, **filters: Any) -> dict[str, Any]:
+        """One page of stored measured movements, newest first (``subject``, ``session``,
+        ``trial``, ``label``, ``model`` filters); ``next_cursor`` for the next page."""
+        params = {n: v for n, v in {**filters, "limit": limit, "cursor": cursor}.items() if v is not None}
+        return self._request("GET", "/v1/movements", params=params)  # type: ignore[no-any-return]
+
+    def movement(self, movement_id: str) -> dict[str, Any]:
+        """A stored measured movement with its samples and projections."""
+        return self._request("GET", f"/v1/movements/{movement_id}")  # type: ignore[no-any-return]
 
     # --- sweeps ----------------------------------------------------------------------
 

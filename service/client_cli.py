@@ -9,7 +9,13 @@ without the console script. ``--url`` defaults to ``ARMOPT_URL`` or the local se
 - ``armopt search (JOB_ID | --result result.json | --coefficients proj.json | --samples s.csv)
   [-k 10] [--model M] [--cost C] [--label L] [--kind joint|hand_path] [--json]``
 - ``armopt project samples.csv|samples.json [--basis jacobi|fourier] [--m 3] [--order N]
-  [--hand-path]`` prints the coefficients JSON (ready for ``search --coefficients``).
+  [--hand-path] [--store]`` prints the coefficients JSON (ready for ``search
+  --coefficients``); with ``--store`` it stores the samples as a measured movement instead.
+- ``armopt movements upload FILE.csv|FILE.c3d [--hand M --shoulder M --elbow M --plane xz
+  --start S --end S --model planar2 --ik elbow_down ...]``, ``armopt movements list
+  [--subject S ...]``, ``armopt movements show ID``: measured movements.
+- ``armopt search --movement ID [--target computed|measured|all]``: search from a stored
+  measured movement, or among them.
 
 Samples files: CSV with a header ``t,q1,...,qn`` (or ``x,y`` with ``--hand-path``), or JSON
 ``{"t": [...], "values": [[...], ...]}`` / ``{"x": [...], "y": [...]}``.
@@ -27,6 +33,11 @@ from typing import Any
 from service.client import ApiError, Client
 
 __all__ = ["register", "main", "read_samples"]
+
+#: Options of ``armopt movements upload`` passed as query parameters.
+UPLOAD_OPTIONS = ("format", "hand", "shoulder", "elbow", "ik", "plane", "time_unit",
+                  "angle_unit", "length_unit", "rule", "start", "end", "l1", "l2", "m",
+                  "order", "label", "subject", "session", "model")
 
 
 def read_samples(path: str, hand_path: bool = False) -> dict[str, Any]:
@@ -84,8 +95,50 @@ def _projection_body(args: argparse.Namespace, path: str) -> dict[str, Any]:
 def _project(args: argparse.Namespace) -> int:
     with _client(args) as api:
         body = _projection_body(args, args.samples)
-        out = api._request("POST", "/v1/projections", body)
+        if args.store:
+            labels = {"label": args.label, "subject": args.subject, "session": args.session,
+                      "trial": args.trial}
+            out = api._request("POST", "/v1/movements", {**body, **labels})
+            print(f"movement {out['id']} stored: {', '.join(out['projections'])}",
+                  file=sys.stderr)
+        else:
+            out = api._request("POST", "/v1/projections", body)
     _print(out)
+    return 0
+
+
+def _movement_line(movement: dict[str, Any]) -> str:
+    kinds = ", ".join(f"{k} N={p['order']}" for k, p in movement["projections"].items())
+    names = "/".join(v for v in (movement["subject"], movement["session"], movement["trial"]) if v)
+    return f"{movement['id']}  {movement['source']:10}  {names or '-':20}  {movement['label'] or '-':16}  {kinds}"
+
+
+def _movements(args: argparse.Namespace) -> int:
+    if args.action in ("upload", "show") and not args.file:
+        what = "a CSV or C3D file" if args.action == "upload" else "a movement id"
+        print(f"armopt movements {args.action}: give {what}", file=sys.stderr)
+        return 2
+    with _client(args) as api:
+        if args.action == "upload":
+            options = {n: getattr(args, n) for n in UPLOAD_OPTIONS}
+            items = api.upload_movement(args.file, **options)
+            if args.json:
+                _print(items)
+            for movement in items if not args.json else []:
+                print(_movement_line(movement))
+            return 0
+        if args.action == "show":
+            _print(api.movement(args.file))
+            return 0
+        page = api.movements(subject=args.subject, session=args.session, label=args.label,
+                             model=args.model, limit=args.limit)
+    if args.json:
+        _print(page)
+        return 0
+    for movement in page["items"]:
+        print(_movement_line(movement))
+    if page["next_cursor"]:
+        print(f"(more: cursor {page['next_cursor']})")
     return 0
 
 
@@ -93,6 +146,8 @@ def _search(args: argparse.Namespace) -> int:
     query: dict[str, Any] = {}
     if args.job_id:
         query["job_id"] = args.job_id
+    elif args.movement:
+        query["movement_id"] = args.movement
     elif args.result:
         query["coefficients"] = json.loads(Path(args.result).read_text())["coefficients"]
     elif args.coefficients:
@@ -100,10 +155,11 @@ def _search(args: argparse.Namespace) -> int:
     elif args.samples:
         query["samples"] = _projection_body(args, args.samples)
     else:
-        print("armopt search: give a job id, --result, --coefficients or --samples",
+        print("armopt search: give a job id, --movement, --result, --coefficients or --samples",
               file=sys.stderr)
         return 2
-    filters = {"model": args.model, "cost": args.cost, "label": args.label, "kind": args.kind}
+    filters = {"model": args.model, "cost": args.cost, "label": args.label, "kind": args.kind,
+               "target": args.target}
     with _client(args) as api:
         out = api.search(k=args.k, **query, **filters)
     if args.json:
@@ -114,10 +170,11 @@ def _search(args: argparse.Namespace) -> int:
     if out.get("message"):
         print(out["message"])
     if out["items"]:
-        print(f"{'rank':>4}  {'d_AB':>12}  {'job':36}  {'model':8}  {'cost':6}  label")
+        print(f"{'rank':>4}  {'d_AB':>12}  {'job or movement':36}  {'model':8}  {'cost':6}  label")
     for rank, item in enumerate(out["items"], 1):
-        print(f"{rank:>4}  {item['distance']:12.6g}  {item['job_id']:36}  {item['model']:8}  "
-              f"{item['cost_type']:6}  {item['label']}")
+        source = item["job_id"] or item.get("movement_id") or ""
+        print(f"{rank:>4}  {item['distance']:12.6g}  {source:36}  {item['model'] or '-':8}  "
+              f"{item['cost_type'] or 'meas.':6}  {item['label']}")
     return 0
 
 
@@ -187,7 +244,10 @@ def register(subparsers: Any) -> None:
     search.add_argument("--model", default=None)
     search.add_argument("--cost", default=None, help="cost type, e.g. msd")
     search.add_argument("--label", default=None)
-    search.add_argument("--kind", choices=["joint", "hand_path"], default=None)
+    search.add_argument("--movement", metavar="ID", help="query: a stored measured movement")
+    search.add_argument("--kind", choices=["joint", "hand_path", "hand_chord"], default=None)
+    search.add_argument("--target", choices=["computed", "measured", "all"], default=None,
+                        help="search computed movements (default), measured ones, or both")
     search.add_argument("--json", action="store_true", help="print the JSON answer")
     _projection_options(search)
     _connection(search)
@@ -195,9 +255,36 @@ def register(subparsers: Any) -> None:
 
     project = subparsers.add_parser("project", help="coefficients of measured samples")
     project.add_argument("samples", help="CSV (t,q1,..,qn or x,y) or JSON samples file")
+    project.add_argument("--store", action="store_true",
+                         help="store the samples as a measured movement (POST /v1/movements)")
+    for name in ("label", "subject", "session", "trial"):
+        project.add_argument(f"--{name}", default="", help=f"{name} of a stored movement")
     _projection_options(project)
     _connection(project)
     project.set_defaults(func=_connect_guard(_project))
+
+    movements = subparsers.add_parser("movements", help="measured movements: upload, list, show")
+    movements.add_argument("action", choices=["upload", "list", "show"])
+    movements.add_argument("file", nargs="?", help="upload: CSV or C3D file; show: movement id")
+    upload = movements.add_argument_group("upload (query parameters of /v1/movements:upload)")
+    upload.add_argument("--format", choices=["csv", "c3d"], default=None)
+    for name, text in (("hand", "C3D hand marker"), ("shoulder", "C3D shoulder marker (origin)"),
+                       ("elbow", "C3D elbow marker (l1, l2)"), ("ik", "elbow_down or elbow_up"),
+                       ("plane", "C3D plane: xy, xz or yz"), ("time_unit", "s or ms"),
+                       ("angle_unit", "rad or deg"), ("length_unit", "m, cm or mm (CSV x, y)"),
+                       ("rule", "order rule: auto, threshold, noise, gcv")):
+        upload.add_argument(f"--{name.replace('_', '-')}", dest=name, default=None, help=text)
+    for name in ("start", "end", "l1", "l2"):
+        upload.add_argument(f"--{name}", type=float, default=None,
+                            help="C3D trial window, s" if name in ("start", "end") else "m")
+    upload.add_argument("--m", type=int, default=None, help="m of joint projections")
+    upload.add_argument("--order", type=int, default=None, help="N (default: order rule)")
+    for name in ("label", "subject", "session", "model"):
+        movements.add_argument(f"--{name}", default=None)
+    movements.add_argument("--limit", type=int, default=50, help="list: page size")
+    movements.add_argument("--json", action="store_true", help="print the JSON answer")
+    _connection(movements)
+    movements.set_defaults(func=_connect_guard(_movements))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -92,3 +92,51 @@ def test_client_imports_without_server_dependencies() -> None:
     )
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     assert done.stdout.strip() == "ok", done.stderr
+
+
+def test_client_and_cli_store_and_upload_movements(
+    api: Client, stack: Stack, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture,
+) -> None:
+    spec = {**copy.deepcopy(FAST_SPEC), "label": f"mvc-{uuid.uuid4().hex[:6]}"}
+    job = api.wait(api.submit(spec, fresh=True)["id"], interval=0.1, progress=False)
+    result = api.result(job["id"])
+    t = np.asarray(result["trajectory"]["t"])
+    q = np.asarray(result["trajectory"]["q"]).T
+    subject = f"cl-{uuid.uuid4().hex[:6]}"
+    stored = api.store_movement(t, np.degrees(q), units={"angle": "deg"}, m=1, order=10,
+                                labels={"subject": subject, "trial": "1"},
+                                model=spec["model"])
+    assert set(stored["projections"]) >= {"joint", "hand_chord"}
+    hit = api.search(movement_id=stored["id"], k=1, label=spec["label"])["items"][0]
+    assert hit["job_id"] == job["id"] and hit["distance"] < 1e-4
+    hand = np.asarray(result["analysis"]["hand"]).T
+    rows = ["t,x,y"] + [f"{a},{b},{c}" for a, b, c in zip(t, *hand)]
+    (tmp_path / "hand.csv").write_text("\n".join(rows) + "\n")
+    (uploaded,) = api.upload_movement(tmp_path / "hand.csv", subject=subject, order=10)
+    assert uploaded["details"]["file"] == "hand.csv" and uploaded["source"] == "hand_path"
+    page = api.movements(subject=subject)
+    assert [m["id"] for m in page["items"]] == [uploaded["id"], stored["id"]]
+    assert api.movement(stored["id"])["samples"]["t"] == pytest.approx(t.tolist())
+
+    monkeypatch.setattr(
+        client_cli, "Client", functools.partial(Client, transport=stack.client._transport)
+    )
+    url = ["--url", "http://testserver"]
+    assert client_cli.main(["movements", "upload", str(tmp_path / "hand.csv"), "--subject",
+                            subject, "--order", "10", *url]) == 0
+    line = capsys.readouterr().out
+    assert "hand_path" in line and "hand_chord N=10" in line
+    assert client_cli.main(["movements", "list", "--subject", subject, *url]) == 0
+    assert len(capsys.readouterr().out.strip().splitlines()) == 3
+    assert client_cli.main(["movements", "upload", *url]) == 2
+    (tmp_path / "samples.csv").write_text(
+        "t,q1,q2\n" + "\n".join(f"{a},{b},{c}" for a, b, c in zip(t, *q)) + "\n")
+    assert client_cli.main(["project", str(tmp_path / "samples.csv"), "--m", "1", "--order",
+                            "10", "--store", "--subject", subject, *url]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again["subject"] == subject and again["projections"]["joint"]["order"] == 10
+    assert client_cli.main(["search", "--movement", stored["id"], "--target", "all", "-k", "50",
+                            *url]) == 0
+    out = capsys.readouterr().out
+    assert again["id"] in out and "meas." in out and job["id"] in out

@@ -11,7 +11,9 @@ from service.db import alembic_config, get_engine, migrate
 from service.models import Base, include_object
 from tests.service.conftest import Backend
 
-TABLES = {"jobs", "results", "features", "sweeps", "sweep_points", "movements", "movement_features"}
+TABLES = {
+    "jobs", "results", "features", "sweeps", "sweep_points", "movements", "movement_features",
+}
 
 
 def test_upgrade_from_empty_then_downgrade(scratch_backend: Backend) -> None:

@@ -166,6 +166,10 @@ def test_bad_movements_are_422_saying_why(stack: Stack) -> None:
           "ik": "elbow_up", "model": ARM}, "outside the reach"),
         ({"trajectory": {"t": [0, 0.2, 0.1, 0.3, 0.4], "values": [[0] * 5]}}, "strictly increasing"),
     ]
+    short = stack.client.post("/v1/search", json={
+        "vector": [0.0] * 3, "signature": "jacobi/m1/N10/n1/v1/chord", "kind": "hand_chord",
+        "target": "measured"})
+    assert short.status_code == 422 and "has 11 components, got 3" in short.text
     for body, text in cases:
         response = stack.client.post("/v1/movements", json=body)
         assert response.status_code == 422, response.text

@@ -134,6 +134,7 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
             method, candidates, notes = outcome.method, outcome.candidates, outcome.notes
             messages += [message] if message else []
         if body.target in ("measured", "all"):
+            _check_size(signature, vector)
             found, ranked = movements.nearest_measured(
                 session, signature, kind, vector, body.k,
                 movements.MovementFilters(
@@ -158,6 +159,18 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
         notes=notes,
         query=query,
     )
+
+
+def _check_size(signature: str, vector: list[float]) -> None:
+    """A 422 unless ``vector`` has the length of ``signature`` (as ``search.nearest`` checks)."""
+    try:
+        expected = search.signature_size(signature)
+    except search.SignatureError as exc:
+        raise Invalid(str(exc)) from exc
+    if len(vector) != expected:
+        raise Invalid(
+            f"a vector of signature {signature} has {expected} components, got {len(vector)}"
+        )
 
 
 def _computed(
