@@ -277,3 +277,22 @@ def test_c3d_upload_projection_search(stack: Stack, solved: list[dict[str, Any]]
     window = stack.client.post("/v1/movements:upload", content=data,
                                params={**params, "start": 50.0, "end": 60.0})
     assert window.status_code == 422 and "holds 0 frames" in window.json()["detail"]
+
+
+def test_noisy_joint_samples_at_the_default_order_find_their_source(
+    stack: Stack, solved: list[dict[str, Any]]
+) -> None:
+    """Issue 14 acceptance: joint samples with 0.002 rad noise, projected with the default
+    order rule (it stops at the noise, not at N = 10), find their source among the stored
+    N = 10 results, compared on the common leading coefficients (search across orders)."""
+    ours = {s["job_id"] for s in solved}  # other tests store the same specs: rank among ours
+    for n, source in enumerate(solved):
+        for seed in range(3):
+            t, q = _noisy_q(source["doc"], 10 * n + seed, 0.002)
+            samples = {"trajectory": {"t": t.tolist(), "values": q.tolist(), "m": 1}}
+            projection = stack.client.post("/v1/projections", json=samples).json()
+            assert projection["order_rule"]["rule"] == "noise"
+            assert projection["order_rule"]["noise"] == pytest.approx(0.002, rel=0.3)
+            found = _search(stack, {"samples": samples, "k": 200})
+            ranked = [i["job_id"] for i in found["items"] if i["job_id"] in ours]
+            assert ranked and ranked[0] == source["job_id"], (n, seed, projection["order"])
