@@ -173,12 +173,21 @@ def _hand_projections(
 def project(recording: Recording) -> tuple[list[Projection], dict[str, Any], list[str]]:
     """The projections of a recording, the samples to store and notes.
 
+    The samples to store carry ``fitted``: each projection's expansion at the samples, by
+    kind (joint values, or hand x-y), for plots of the fit and its residual.
+
     Raises
     ------
     MovementError
         Samples that do not project (the message is the projection's), a model or ``ik``
         that does not fit the samples.
     """
+    projections, samples, notes = _projections(recording)
+    samples["fitted"] = {p.kind: p.fitted.tolist() for p in projections if p.fitted is not None}
+    return projections, samples, notes
+
+
+def _projections(recording: Recording) -> tuple[list[Projection], dict[str, Any], list[str]]:
     notes: list[str] = []
     arm = _planar2(recording.model)
     values = np.asarray(recording.values, dtype=float)

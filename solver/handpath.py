@@ -102,6 +102,11 @@ class PathFrame:
         lam = self.along @ rel
         return lam, self.across @ rel - self.rise * lam
 
+    def points(self, lam: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Positions of ``(lambda, w)``, shape (2, K): the inverse of :meth:`coordinates`
+        (``start + lambda (end - start) + w across``, as ``along . across = 0``)."""
+        return self.start[:, None] + np.outer(self.end - self.start, lam) + np.outer(self.across, w)
+
     def rates(self, velocities: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(lambda', w')`` of velocities of shape (2, K) (the linear part of the map)."""
         dlam = self.along @ velocities

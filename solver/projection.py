@@ -126,6 +126,9 @@ class Projection:
     rms_residual: float = 0.0
     abscissa: str | None = None
     frame: dict | None = None
+    #: The expansion at the samples, shaped like them (joint values, or hand x-y); not part
+    #: of :meth:`as_dict`.
+    fitted: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
     def n(self) -> int:
@@ -318,7 +321,8 @@ def project_trajectory(
     highest = _highest(basis, t.size, order_max, first)
     coef, fitted, info = choose_order(fit, resid, first, highest, order, threshold, rule)
     rms = float(np.sqrt(np.mean((resid - fitted) ** 2)))
-    return Projection(basis, m, info.pop("order"), coef.tolist(), "joint", info, rms)
+    return Projection(basis, m, info.pop("order"), coef.tolist(), "joint", info, rms,
+                      fitted=particular.T + fitted)
 
 
 def _highest(basis: str, samples: int, order_max: int, first: int) -> int:
@@ -504,5 +508,5 @@ def project_hand_path(
     kind = "hand_chord" if frame == "chord" else "hand_path"
     return Projection(
         "jacobi", 1, info.pop("order"), coef.tolist(), kind, info, rms, path.abscissa,
-        path.describe(),
+        path.describe(), path.points(np.clip(lam, 0.0, 1.0), fitted[0]),
     )

@@ -133,7 +133,11 @@ def test_noisy_hand_path_with_ik_and_list_pages(stack: Stack, solved: list[dict[
         assert chord["order_rule"]["rule"] == "noise" and chord["order_rule"]["noise"] > 1e-4
         if "hand_path" not in stored["projections"]:
             assert any("y(x)" in note for note in stored["details"]["notes"])
-        q = np.asarray(stack.client.get(f"/v1/movements/{stored['id']}").json()["samples"]["q"])
+        one = stack.client.get(f"/v1/movements/{stored['id']}").json()["samples"]
+        fitted = np.asarray(one["fitted"]["hand_chord"])  # the expansion at the samples
+        residual = np.hypot(*(fitted - noisy))  # normal to the chord: the fit's residual
+        assert float(np.sqrt(np.mean(residual**2))) == pytest.approx(chord["rms_residual"], rel=1e-6)
+        q = np.asarray(one["q"])
         assert np.all(q[1] >= 0)  # elbow_down
         error = q - np.asarray(doc["trajectory"]["q"]).T  # hand noise 2.7 mm here
         assert float(np.sqrt(np.mean(error**2))) < 0.03
