@@ -1,13 +1,15 @@
 /* armopt dashboard: a static single-page app on the JSON API, ES modules without a build step.
  *
  * Views (hash routes): #/ jobs list, #/submit form + raw JSON, #/job/{id} job view,
- * #/compare?ids=a,b,... overlay of several jobs with d_AB.
+ * #/compare?ids=a,b,... overlay of several jobs with d_AB, #/movements upload and list of
+ * measured movements, #/movement/{id} one of them with its projection and nearest movements.
  * Plots use the Plotly bundle served by the API at /static/plotly.min.js (works offline).
  */
 import { api, apiToken, askToken, banner } from "./api.js";
 import { setCompareIds, showCompare } from "./compare.js";
 import { setupJob, showJob } from "./job.js";
 import { loadJobs, selected, showJobs } from "./jobs.js";
+import { setupMovements, showMovement, showMovements } from "./movements.js";
 import { findSimilar } from "./search.js";
 import { buildSpec, setupSubmit, showSubmit } from "./submit.js";
 import { $, $$, clearTimers } from "./util.js";
@@ -30,12 +32,15 @@ function route() {
   else if (parts[0] === "compare") {
     show("compare");
     showCompare((params.get("ids") || "").split(",").filter(Boolean));
-  } else { show("jobs"); showJobs(); }
+  } else if (parts[0] === "movements") { show("movements"); showMovements(); }
+  else if (parts[0] === "movement" && parts[1]) { show("movements"); showMovement(decodeURIComponent(parts[1])); }
+  else { show("jobs"); showJobs(); }
 }
 
 function setup() {
   setupSubmit();
   setupJob();
+  setupMovements();
   $("#filter-state").addEventListener("change", () => { clearTimers(); showJobs(); });
   $("#filter-model").addEventListener("change", () => { clearTimers(); showJobs(); });
   $("#jobs-more").addEventListener("click", () => loadJobs(true));
