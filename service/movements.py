@@ -22,17 +22,16 @@ The functions take a session inside a transaction and never commit.
 
 from __future__ import annotations
 
-import base64
-import binascii
-import json
 from dataclasses import dataclass, field
-from datetime import datetime
 from typing import Any, Literal
 
 import numpy as np
 from sqlalchemy import and_, or_, select
 from sqlalchemy.orm import Session, undefer
 
+from service.jobs import InvalidCursor
+from service.jobs import _decode_cursor as decode_cursor  # (created_at, id) cursors, as jobs'
+from service.jobs import _encode_cursor as encode_cursor
 from service.models import Movement, MovementFeature
 from solver.models import planar2
 from solver.projection import Projection, SampleError, project_hand_path, project_trajectory
@@ -63,10 +62,6 @@ IK_BRANCHES = ("elbow_down", "elbow_up")
 
 class MovementError(ValueError):
     """A recording that cannot be stored; the message says why (the API answers 422)."""
-
-
-class InvalidCursor(ValueError):
-    """A pagination cursor that this service did not issue."""
 
 
 @dataclass
@@ -294,20 +289,6 @@ def features_of(session: Session, movement_ids: list[str]) -> dict[str, list[Mov
     return out
 
 
-def _encode_cursor(movement: Movement) -> str:
-    raw = json.dumps([movement.created_at.isoformat(), movement.id]).encode()
-    return base64.urlsafe_b64encode(raw).decode().rstrip("=")
-
-
-def _decode_cursor(cursor: str) -> tuple[datetime, str]:
-    try:
-        raw = base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4))
-        created, movement_id = json.loads(raw)
-        return datetime.fromisoformat(created), str(movement_id)
-    except (binascii.Error, ValueError, TypeError) as exc:
-        raise InvalidCursor(f"invalid cursor {cursor!r}") from exc
-
-
 def _filtered(query: Any, filters: MovementFilters) -> Any:
     for column, value in (
         (Movement.subject, filters.subject),
@@ -329,7 +310,7 @@ def list_movements(
     """Movements newest first, ``limit`` per page; returns the page and the next cursor."""
     query = _filtered(select(Movement), filters)
     if cursor is not None:
-        created, movement_id = _decode_cursor(cursor)
+        created, movement_id = decode_cursor(cursor)
         query = query.where(
             or_(
                 Movement.created_at < created,
@@ -338,7 +319,8 @@ def list_movements(
         )
     query = query.order_by(Movement.created_at.desc(), Movement.id.desc()).limit(limit + 1)
     rows = list(session.scalars(query))
-    next_cursor = _encode_cursor(rows[limit - 1]) if len(rows) > limit else None
+    more = len(rows) > limit
+    next_cursor = encode_cursor(rows[limit - 1]) if more else None  # type: ignore[arg-type]
     return rows[:limit], next_cursor
 
 

@@ -125,19 +125,20 @@ class PathFrame:
         return out
 
 
+def _ends(start: object, end: object) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Start, end and chord as arrays; a ValueError if the path ends where it starts."""
+    p0, pf = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
+    if not np.any(pf - p0):
+        raise ValueError("the hand path starts and ends at the same point")
+    return p0, pf, pf - p0
+
+
 def paper_frame(start: object, end: object) -> PathFrame:
     """The frame of eq. 72: ``lambda`` along x, interchanged with y only when ``x_0 = x_f``
-    (footnote 1; equality up to :data:`SAME_X` of ``|y_f - y_0|``).
-
-    Raises
-    ------
-    ValueError
-        When the path starts and ends at the same point.
+    (footnote 1; equality up to :data:`SAME_X` of ``|y_f - y_0|``). A ValueError when the
+    path starts and ends at the same point.
     """
-    p0, pf = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
-    delta = pf - p0
-    if not np.any(delta):
-        raise ValueError("the hand path starts and ends at the same point")
+    p0, pf, delta = _ends(start, end)
     a = 1 if abs(delta[0]) <= SAME_X * abs(delta[1]) else 0
     along = np.zeros(2)
     along[a] = 1.0 / delta[a]
@@ -148,17 +149,10 @@ def paper_frame(start: object, end: object) -> PathFrame:
 
 def chord_frame(start: object, end: object) -> PathFrame:
     """The rotation-invariant frame: ``lambda`` along the chord (normalised), ``w`` normal.
-
-    Raises
-    ------
-    ValueError
-        When the path starts and ends at the same point.
+    A ValueError when the path starts and ends at the same point.
     """
-    p0, pf = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
-    delta = pf - p0
+    p0, pf, delta = _ends(start, end)
     length = float(np.hypot(*delta))
-    if length == 0:
-        raise ValueError("the hand path starts and ends at the same point")
     e = delta / length
     return PathFrame("chord", p0, pf, e / length, np.array([-e[1], e[0]]), 0.0)
 

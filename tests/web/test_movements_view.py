@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from tests.web.conftest import WEB_FAST_SPEC, LiveServer
+from tests.web.conftest import LiveServer
 from tests.web.test_dashboard import traces, wait_plot
 
 
@@ -17,7 +17,11 @@ def test_upload_csv_shows_projection_residual_and_nearest(
     page: Any, live_server: LiveServer, tmp_path: Any
 ) -> None:
     label = f"movement source {uuid.uuid4().hex[:6]}"
-    job = live_server.wait(live_server.submit({**WEB_FAST_SPEC, "label": label, "fresh": True})["id"])
+    # a curved hand path (MCTC, Table 3) that no other browser test computes, so that the
+    # source is the nearest movement (minimum-jerk paths are all straight: the null vector)
+    spec = live_server.client.get("/v1/examples/mctc-h-T1-T4").json()
+    spec = {**spec, "label": label, "fresh": True, "solver": {"order_max": 10, "intervals": 40}}
+    job = live_server.wait(live_server.submit(spec)["id"])
     assert job["state"] == "succeeded"
     result = live_server.client.get(f"/v1/jobs/{job['id']}/result").json()
     t = np.asarray(result["trajectory"]["t"])
