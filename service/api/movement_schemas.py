@@ -62,9 +62,10 @@ class MovementRequest(_Strict):
     def _one(self) -> MovementRequest:
         if (self.trajectory is None) == (self.hand_path is None):
             raise ValueError("give exactly one of 'trajectory' or 'hand_path'")
-        if self.hand_path is not None and self.hand_path.t is not None and len(
-            self.hand_path.t
-        ) != len(self.hand_path.x):
+        h = self.hand_path
+        if h is not None and len(h.y) != len(h.x):
+            raise ValueError(f"hand_path.x has {len(h.x)} samples, hand_path.y {len(h.y)}")
+        if h is not None and h.t is not None and len(h.t) != len(h.x):
             raise ValueError("hand_path.t needs one time per x-y sample")
         return self
 

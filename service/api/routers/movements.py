@@ -16,7 +16,7 @@ from service.api.movement_schemas import MovementOut, MovementPage, MovementRequ
 from service.config import Settings
 from service.db import session_scope
 from service.recordings import ANGLE_UNITS, LENGTH_UNITS, TIME_UNITS, FileOptions, read_file
-from solver.projection import OrderRule
+from solver.projection import OrderRule, SampleError, check_samples
 from solver.spec import LIMITS, ModelSpec
 
 __all__ = ["router", "recording_of"]
@@ -35,6 +35,10 @@ def recording_of(body: MovementRequest) -> movements.Recording:
     model = body.model.model_dump() if body.model is not None else None
     if body.trajectory is not None:
         s = body.trajectory
+        try:
+            t, q = check_samples(s.t, s.values)
+        except SampleError as exc:
+            raise Invalid(f"bad samples: {exc}") from exc
         joint = s.options()
         if joint["duration"] is not None:
             joint["duration"] *= ts
@@ -43,7 +47,7 @@ def recording_of(body: MovementRequest) -> movements.Recording:
                 joint[key] = [[v * angle / ts ** (j + 1) for v in row]
                               for j, row in enumerate(joint[key])]
         return movements.Recording(
-            "trajectory", np.asarray(s.t) * ts, np.asarray(s.values, dtype=float) * angle,
+            "trajectory", t * ts, q * angle,
             model=model, joint=joint, labels=labels,
             units={"time": body.units.time, "angle": body.units.angle},
         )
