@@ -245,6 +245,8 @@ class MovementFeature(Base):
     movement_id: Mapped[str] = mapped_column(ForeignKey("movements.id", ondelete="CASCADE"))
     kind: Mapped[str] = mapped_column(String(16))
     signature: Mapped[str] = mapped_column(String(100))
+    #: The expansion order N of ``vector``.
+    order: Mapped[int] = mapped_column("expansion_order", Integer)
     vector: Mapped[list[float]] = mapped_column(JSON)
     #: The projection: values, order rule, noise, residual, frame (``Projection.as_dict``).
     projection: Mapped[dict[str, Any]] = mapped_column(JSON)

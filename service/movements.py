@@ -258,6 +258,7 @@ def store(session: Session, recording: Recording) -> tuple[Movement, list[Moveme
             movement_id=movement.id,
             kind=p.kind,
             signature=p.signature,
+            order=p.order,
             vector=p.vector,
             projection=p.as_dict(),
             endpoints=_endpoints(p, samples),

@@ -51,6 +51,7 @@ def upgrade() -> None:
         ),
         sa.Column("kind", sa.String(16), nullable=False),
         sa.Column("signature", sa.String(100), nullable=False),
+        sa.Column("expansion_order", sa.Integer(), nullable=False),
         sa.Column("vector", sa.JSON(), nullable=False),
         sa.Column("projection", sa.JSON(), nullable=False),
         sa.Column("endpoints", sa.JSON(), nullable=True),
