@@ -45,7 +45,7 @@ from typing import Callable, Literal
 import numpy as np
 from scipy.stats import f as f_dist
 
-from .basis import FourierBasis, JacobiBasis, boundary_polynomial
+from .basis import LAYOUT_VERSION, FourierBasis, JacobiBasis, boundary_polynomial, signature
 from .handpath import Frame, path_coefficients, path_frame
 
 __all__ = [
@@ -62,8 +62,6 @@ __all__ = [
     "project_hand_path",
 ]
 
-#: Layout version of flat coefficient vectors (coordinate-major), as in the result JSON.
-LAYOUT_VERSION = 1
 #: Threshold of the order rule of eq. 21, in the units of the samples (rad).
 DEFAULT_THRESHOLD = 1e-4
 #: Highest order tried by the order rule when none is given.
@@ -77,16 +75,6 @@ NOISE_LEVEL = 0.01
 
 class SampleError(ValueError):
     """Samples that cannot be projected; the message says why (the service answers 422)."""
-
-
-def signature(basis: str, m: int, order: int, n: int, frame: str | None = None) -> str:
-    """Basis signature of a coefficient vector (the result JSON's ``coefficients.signature``).
-
-    A hand path in the chord frame carries ``/chord`` at the end (``jacobi/m1/N10/n1/v1/chord``),
-    so that it is never compared with the paper's y(x) form of the same order.
-    """
-    base = f"{basis}/m{m}/N{order}/n{n}/v{LAYOUT_VERSION}"
-    return base + "/chord" if frame == "chord" else base
 
 
 @dataclass(frozen=True)
