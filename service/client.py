@@ -270,17 +270,21 @@ class Client:
         name = "" if isinstance(file, bytes) else Path(file).name
         data = file if isinstance(file, bytes) else Path(file).read_bytes()
         if format is None and name:
-            format = "c3d" if name.lower().endswith(".c3d") else "csv" if name.lower().endswith(".csv") else None
+            suffix = Path(name).suffix.lower()
+            format = {".c3d": "c3d", ".csv": "csv"}.get(suffix)
         params = {n: v for n, v in {**options, "format": format}.items() if v is not None}
         kind = "application/octet-stream" if format != "csv" else "text/csv"
         out = self._request("POST", "/v1/movements:upload", content=data, params=params,
                             headers={"Content-Type": kind, "X-Filename": name})
         return out["items"]  # type: ignore[no-any-return]
 
-    def movements(self, *, limit: int = 50, cursor: str | None = None, **filters: Any) -> dict[str, Any]:
+    def movements(
+        self, *, limit: int = 50, cursor: str | None = None, **filters: Any
+    ) -> dict[str, Any]:
         """One page of stored measured movements, newest first (``subject``, ``session``,
         ``trial``, ``label``, ``model`` filters); ``next_cursor`` for the next page."""
-        params = {n: v for n, v in {**filters, "limit": limit, "cursor": cursor}.items() if v is not None}
+        query = {**filters, "limit": limit, "cursor": cursor}
+        params = {n: v for n, v in query.items() if v is not None}
         return self._request("GET", "/v1/movements", params=params)  # type: ignore[no-any-return]
 
     def movement(self, movement_id: str) -> dict[str, Any]:

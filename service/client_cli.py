@@ -110,7 +110,8 @@ def _project(args: argparse.Namespace) -> int:
 def _movement_line(movement: dict[str, Any]) -> str:
     kinds = ", ".join(f"{k} N={p['order']}" for k, p in movement["projections"].items())
     names = "/".join(v for v in (movement["subject"], movement["session"], movement["trial"]) if v)
-    return f"{movement['id']}  {movement['source']:10}  {names or '-':20}  {movement['label'] or '-':16}  {kinds}"
+    label = movement["label"] or "-"
+    return f"{movement['id']}  {movement['source']:10}  {names or '-':20}  {label:16}  {kinds}"
 
 
 def _movements(args: argparse.Namespace) -> int:

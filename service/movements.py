@@ -198,7 +198,8 @@ def _projections(recording: Recording) -> tuple[list[Projection], dict[str, Any]
             if arm is not None:
                 if values.shape[0] != 2:
                     raise MovementError(
-                        f"a planar2 movement has 2 joint angles, these samples have {values.shape[0]}"
+                        "a planar2 movement has 2 joint angles, these samples have "
+                        f"{values.shape[0]}"
                     )
                 hand = planar2.forward_kinematics(values, arm)
                 projections += _hand_projections(hand, recording.hand, notes)
@@ -229,7 +230,9 @@ def _endpoints(projection: Projection, samples: dict[str, Any]) -> list[float]:
     return [float(v) for v in (*projection.frame["start"], *projection.frame["end"])]
 
 
-def store(session: Session, recording: Recording) -> tuple[Movement, list[MovementFeature], list[str]]:
+def store(
+    session: Session, recording: Recording
+) -> tuple[Movement, list[MovementFeature], list[str]]:
     """Project a recording and add its movement and feature rows to the session."""
     projections, samples, notes = project(recording)
     labels = recording.labels
@@ -270,7 +273,9 @@ def store(session: Session, recording: Recording) -> tuple[Movement, list[Moveme
     return movement, rows, notes
 
 
-def get_movement(session: Session, movement_id: str, *, with_samples: bool = False) -> Movement | None:
+def get_movement(
+    session: Session, movement_id: str, *, with_samples: bool = False
+) -> Movement | None:
     """The movement ``movement_id`` (with its samples if asked), or ``None``."""
     options = [undefer(Movement.samples)] if with_samples else []
     return session.get(Movement, movement_id, options=options)
@@ -321,7 +326,7 @@ def list_movements(
     query = query.order_by(Movement.created_at.desc(), Movement.id.desc()).limit(limit + 1)
     rows = list(session.scalars(query))
     more = len(rows) > limit
-    next_cursor = encode_cursor(rows[limit - 1]) if more else None  # type: ignore[arg-type]
+    next_cursor = encode_cursor(rows[limit - 1]) if more else None
     return rows[:limit], next_cursor
 
 

@@ -30,8 +30,16 @@ import numpy as np
 
 from service.movements import MovementError, Recording
 
-__all__ = ["FileOptions", "TIME_UNITS", "ANGLE_UNITS", "LENGTH_UNITS", "read_file", "read_csv",
-           "read_c3d", "is_c3d"]
+__all__ = [
+    "FileOptions",
+    "TIME_UNITS",
+    "ANGLE_UNITS",
+    "LENGTH_UNITS",
+    "read_file",
+    "read_csv",
+    "read_c3d",
+    "is_c3d",
+]
 
 #: Factors to SI of the units samples may come in.
 TIME_UNITS = {"s": 1.0, "ms": 1e-3}
@@ -93,8 +101,13 @@ def _unit(table: dict[str, float], value: str, name: str) -> float:
 
 
 def _recording(
-    options: FileOptions, source: str, t: np.ndarray | None, values: np.ndarray,
-    labels: dict[str, str], units: dict[str, str], details: dict[str, Any],
+    options: FileOptions,
+    source: str,
+    t: np.ndarray | None,
+    values: np.ndarray,
+    labels: dict[str, str],
+    units: dict[str, str],
+    details: dict[str, Any],
 ) -> Recording:
     return Recording(
         source=source,  # type: ignore[arg-type]
@@ -104,8 +117,12 @@ def _recording(
         ik=options.ik,
         joint=dict(options.joint),
         hand=dict(options.hand_options),
-        labels={"label": options.label, "subject": options.subject,
-                "session": options.session, **labels},
+        labels={
+            "label": options.label,
+            "subject": options.subject,
+            "session": options.session,
+            **labels,
+        },
         units=units,
         details={"file": options.filename, **details},
     )
@@ -116,13 +133,18 @@ def read_csv(text: str, options: FileOptions) -> list[Recording]:
     rows = list(csv.reader(io.StringIO(text)))
     rows = [r for r in rows if any(cell.strip() for cell in r)]
     if len(rows) < 2:
-        raise MovementError(f"the CSV file has {len(rows)} non-empty rows; a header and samples are needed")
+        raise MovementError(
+            f"the CSV file has {len(rows)} non-empty rows; a header and samples are needed"
+        )
     header = [h.strip() for h in rows[0]]
     lower = [h.lower() for h in header]
     time_col = next((lower.index(n) for n in ("t", "time") if n in lower), None)
     label_cols = {n: lower.index(n) for n in ("trial", "subject", "session") if n in lower}
-    joint_cols = [i for i, h in enumerate(lower) if h[:1] == "q" and h[1:].isdigit()
-                  or h[:5] == "theta" and h[5:].isdigit()]
+    joint_cols = [
+        i
+        for i, h in enumerate(lower)
+        if h[:1] == "q" and h[1:].isdigit() or h[:5] == "theta" and h[5:].isdigit()
+    ]
     hand_cols = [lower.index(n) for n in ("x", "y") if n in lower]
     known = {time_col, *label_cols.values(), *joint_cols, *hand_cols}
     unknown = [header[i] for i in range(len(header)) if i not in known]
@@ -145,31 +167,52 @@ def read_csv(text: str, options: FileOptions) -> list[Recording]:
         key = row[label_cols["trial"]].strip() if "trial" in label_cols else ""
         trials.setdefault(key, []).append(row)
     scale_t = _unit(TIME_UNITS, options.time_unit, "time_unit")
-    scale = (_unit(LENGTH_UNITS, options.length_unit, "length_unit") if source == "hand_path"
-             else _unit(ANGLE_UNITS, options.angle_unit, "angle_unit"))
+    scale = (
+        _unit(LENGTH_UNITS, options.length_unit, "length_unit")
+        if source == "hand_path"
+        else _unit(ANGLE_UNITS, options.angle_unit, "angle_unit")
+    )
     out = []
     for trial, trial_rows in trials.items():
         try:
             numbers = np.array([[float(r[i]) for i in data_cols] for r in trial_rows]).T
-            t = (np.array([float(r[time_col]) for r in trial_rows]) * scale_t
-                 if time_col is not None else None)
+            t = (
+                np.array([float(r[time_col]) for r in trial_rows]) * scale_t
+                if time_col is not None
+                else None
+            )
         except ValueError as exc:
             raise MovementError(f"trial {trial!r}: a value is not a number ({exc})") from None
         labels = {"trial": trial}
         for name in ("subject", "session"):
             if name in label_cols:
                 labels[name] = trial_rows[0][label_cols[name]].strip()
-        units = {"time": options.time_unit,
-                 ("length" if source == "hand_path" else "angle"):
-                 options.length_unit if source == "hand_path" else options.angle_unit}
-        out.append(_recording(options, source, t, numbers * scale, labels, units,
-                              {"format": "csv", "columns": [header[i] for i in data_cols],
-                               "samples": len(trial_rows)}))
+        units = {
+            "time": options.time_unit,
+            ("length" if source == "hand_path" else "angle"): options.length_unit
+            if source == "hand_path"
+            else options.angle_unit,
+        }
+        out.append(
+            _recording(
+                options,
+                source,
+                t,
+                numbers * scale,
+                labels,
+                units,
+                {
+                    "format": "csv",
+                    "columns": [header[i] for i in data_cols],
+                    "samples": len(trial_rows),
+                },
+            )
+        )
     return out
 
 
 def _c3d_reader(data: bytes) -> Any:
-    import c3d  # the optional reader (extra "service")
+    import c3d  # type: ignore[import-untyped]  # the reader (extra "service")
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -194,8 +237,10 @@ def read_c3d(data: bytes, options: FileOptions) -> list[Recording]:
         unit = reader.get("POINT:UNITS").string_value.strip() or "mm"
     except AttributeError:
         unit = "mm"
-    what = (f"the file has markers {labels}, {frames.shape[0]} frames at {rate:g} Hz "
-            f"({frames.shape[0] / rate if rate else 0:g} s), units {unit!r}")
+    what = (
+        f"the file has markers {labels}, {frames.shape[0]} frames at {rate:g} Hz "
+        f"({frames.shape[0] / rate if rate else 0:g} s), units {unit!r}"
+    )
     if unit not in LENGTH_UNITS:
         raise MovementError(f"unknown POINT:UNITS {unit!r}; {what}")
     if options.hand is None:
@@ -208,7 +253,9 @@ def read_c3d(data: bytes, options: FileOptions) -> list[Recording]:
     end = t[-1] if options.end is None else options.end
     window = (t >= start - 1e-9) & (t <= end + 1e-9)
     if window.sum() < 4:
-        raise MovementError(f"the window {start:g}-{end:g} s holds {int(window.sum())} frames; {what}")
+        raise MovementError(
+            f"the window {start:g}-{end:g} s holds {int(window.sum())} frames; {what}"
+        )
 
     def marker(name: str | None, role: str) -> np.ndarray | None:
         if name is None:
@@ -230,9 +277,15 @@ def read_c3d(data: bytes, options: FileOptions) -> list[Recording]:
     elbow = marker(options.elbow, "elbow")
     assert hand is not None
     details: dict[str, Any] = {
-        "format": "c3d", "markers": labels, "rate": rate, "units": unit,
-        "hand": options.hand, "shoulder": options.shoulder, "elbow": options.elbow,
-        "plane": options.plane, "window": [float(t[window][0]), float(t[window][-1])],
+        "format": "c3d",
+        "markers": labels,
+        "rate": rate,
+        "units": unit,
+        "hand": options.hand,
+        "shoulder": options.shoulder,
+        "elbow": options.elbow,
+        "plane": options.plane,
+        "window": [float(t[window][0]), float(t[window][-1])],
     }
     if shoulder is not None:
         hand = hand - shoulder
@@ -242,7 +295,14 @@ def read_c3d(data: bytes, options: FileOptions) -> list[Recording]:
         l2 = float(np.median(np.hypot(*(hand + shoulder - elbow))))
         model = {**model, "l1": l1, "l2": l2}
         details["lengths_from_markers"] = [l1, l2]
-    recording = _recording(options, "hand_path", t[window] - t[window][0], hand, {},
-                           {"time": "s", "length": unit}, details)
+    recording = _recording(
+        options,
+        "hand_path",
+        t[window] - t[window][0],
+        hand,
+        {},
+        {"time": "s", "length": unit},
+        details,
+    )
     recording.model = model
     return [recording]

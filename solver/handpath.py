@@ -179,12 +179,18 @@ def _hermite(
     p0, p1 = points[:, :-1, None], points[:, 1:, None]
     v0, v1 = velocities[:, :-1, None] * h, velocities[:, 1:, None] * h
     s2, s3 = s**2, s**3
-    pos = (2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * v0 + (-2 * s3 + 3 * s2) * p1 + (
-        s3 - s2
-    ) * v1
-    rate = (6 * s2 - 6 * s) * p0 + (3 * s2 - 4 * s + 1) * v0 + (-6 * s2 + 6 * s) * p1 + (
-        3 * s2 - 2 * s
-    ) * v1
+    pos = (
+        (2 * s3 - 3 * s2 + 1) * p0
+        + (s3 - 2 * s2 + s) * v0
+        + (-2 * s3 + 3 * s2) * p1
+        + (s3 - s2) * v1
+    )
+    rate = (
+        (6 * s2 - 6 * s) * p0
+        + (3 * s2 - 4 * s + 1) * v0
+        + (-6 * s2 + 6 * s) * p1
+        + (3 * s2 - 2 * s) * v1
+    )
     return pos, rate
 
 
@@ -218,7 +224,7 @@ def path_coefficients(
     basis = JacobiBasis(1, order)
     cubic = velocities is not None
     s, weights = _nodes(order, cubic)
-    if cubic:
+    if velocities is not None:
         assert t is not None, "velocities need their times"
         pos, rate = _hermite(points, velocities, np.asarray(t, dtype=float), s)
         lam, w = frame.coordinates(pos.reshape(2, -1))

@@ -39,8 +39,9 @@ Craven P, Wahba G (1979) Numerische Mathematik 31:377-403.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable, Literal
+from typing import Literal
 
 import numpy as np
 from scipy.stats import f as f_dist

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
 from .pipeline import solve_spec
+from .result import ResultDocument
 
 __all__ = ["TABLES", "TABLE4", "table4", "reproduce"]
 
@@ -28,7 +30,7 @@ TABLES = {
 TABLE4 = "Table 4: distance of hand paths, MJ - MCTC(h) and MCTC(h) - MCTC(v) (eq. 73)"
 
 
-def table4(results: dict[str, dict]) -> list[tuple[str, float, float]]:
+def table4(results: Mapping[str, ResultDocument | dict]) -> list[tuple[str, float, float]]:
     """Rows ``(targets, d(MJ, MCTC(h)), d(MCTC(h), MCTC(v)))`` of Table 4 (eq. 73).
 
     ``results`` maps case names (``mctc-h-T1-T4``, ...) to result documents; a target pair
@@ -40,8 +42,9 @@ def table4(results: dict[str, dict]) -> list[tuple[str, float, float]]:
     for name, result in results.items():
         if not name.startswith("mctc-h-") or name.replace("-h-", "-v-") not in results:
             continue
+        other = results[name.replace("-h-", "-v-")]
         c_h = np.asarray(result["analysis"]["hand_path"]["coefficients"])
-        c_v = np.asarray(results[name.replace("-h-", "-v-")]["analysis"]["hand_path"]["coefficients"])
+        c_v = np.asarray(other["analysis"]["hand_path"]["coefficients"])
         targets = name.removeprefix("mctc-h-").replace("-", "->")
         rows.append((targets, float(np.linalg.norm(c_h)), float(np.linalg.norm(c_h - c_v))))
     return rows
@@ -66,7 +69,7 @@ def reproduce(examples: Path, only: str | None = None, cache_dir: str | None = N
         if title and (only is None or only in path.name):
             groups.setdefault(title, []).append(path)
     failed = 0
-    solved: dict[str, dict] = {}
+    solved: dict[str, ResultDocument] = {}
     for title in TABLES.values():
         if title not in groups:
             continue

@@ -103,13 +103,11 @@ class MovementOut(BaseModel):
             session=movement.session,
             trial=movement.trial,
             model=movement.model,
-            source=movement.source,  # type: ignore[arg-type]
+            source=movement.source,
             created_at=movement.created_at,
             units=movement.units,
             details=movement.details,
-            projections={
-                f.kind: ProjectionOut(**f.projection, vector=f.vector) for f in features
-            },
+            projections={f.kind: ProjectionOut(**f.projection, vector=f.vector) for f in features},
             samples=movement.samples if with_samples else None,
             links={"self": f"/v1/movements/{movement.id}"},
         )

@@ -68,18 +68,28 @@ def test_store_joint_samples_in_other_units_and_search_both_ways(
     t, q = _noisy_q(doc, 1, 1e-4)
     subject = f"s-{uuid.uuid4().hex[:6]}"
     body = {
-        "subject": subject, "session": "a", "trial": "1", "label": "joint", "model": ARM,
+        "subject": subject,
+        "session": "a",
+        "trial": "1",
+        "label": "joint",
+        "model": ARM,
         "units": {"time": "ms", "angle": "deg"},
-        "trajectory": {"t": (t * 1e3).tolist(), "values": np.degrees(q).tolist(), "m": 1,
-                       "order": 10},
+        "trajectory": {
+            "t": (t * 1e3).tolist(),
+            "values": np.degrees(q).tolist(),
+            "m": 1,
+            "order": 10,
+        },
     }
     stored = _post(stack, body)
     assert stored["subject"] == subject and stored["source"] == "trajectory"
     assert set(stored["projections"]) == {"joint", "hand_chord", "hand_path"}
     joint = stored["projections"]["joint"]
     assert joint["signature"] == doc["coefficients"]["signature"] == "jacobi/m1/N10/n2/v1"
-    si = stack.client.post("/v1/projections", json={"trajectory": {
-        "t": t.tolist(), "values": q.tolist(), "m": 1, "order": 10}}).json()
+    si = stack.client.post(
+        "/v1/projections",
+        json={"trajectory": {"t": t.tolist(), "values": q.tolist(), "m": 1, "order": 10}},
+    ).json()
     np.testing.assert_allclose(joint["vector"], si["vector"], atol=1e-12)  # units converted
     # the chord-frame hand path of the forward kinematics
     hand = planar2.forward_kinematics(q, Planar2Spec(**ARM))
@@ -87,11 +97,14 @@ def test_store_joint_samples_in_other_units_and_search_both_ways(
 
     # from the measured movement to its computed source
     found = _search(stack, {"movement_id": stored["id"], "k": 1})
-    assert found["query"]["source"] == "movement" and found["items"][0]["job_id"] == source["job_id"]
+    assert (
+        found["query"]["source"] == "movement" and found["items"][0]["job_id"] == source["job_id"]
+    )
     assert found["items"][0]["target"] == "computed" and found["items"][0]["distance"] < 2e-3
     # from the computed movement to the measured one, and both
-    measured = _search(stack, {"job_id": source["job_id"], "target": "measured",
-                               "subject": subject})
+    measured = _search(
+        stack, {"job_id": source["job_id"], "target": "measured", "subject": subject}
+    )
     assert [i["movement_id"] for i in measured["items"]] == [stored["id"]]
     assert measured["items"][0]["distance"] == pytest.approx(found["items"][0]["distance"])
     both = _search(stack, {"job_id": source["job_id"], "target": "all", "k": 50})
@@ -100,16 +113,16 @@ def test_store_joint_samples_in_other_units_and_search_both_ways(
     distances = [i["distance"] for i in both["items"]]
     assert distances == sorted(distances)
     # a movement never finds itself among measured movements
-    itself = _search(stack, {"movement_id": stored["id"], "target": "measured",
-                             "subject": subject})
+    itself = _search(stack, {"movement_id": stored["id"], "target": "measured", "subject": subject})
     assert itself["items"] == [] and "no stored measured" in itself["message"]
 
     one = stack.client.get(f"/v1/movements/{stored['id']}").json()
     np.testing.assert_allclose(one["samples"]["values"], q, atol=1e-12)
     np.testing.assert_allclose(one["samples"]["t"], t, atol=1e-12)
     assert stack.client.get(f"/v1/movements/{uuid.uuid4()}").status_code == 404
-    missing = stack.client.post("/v1/search", json={"movement_id": stored["id"],
-                                                    "kind": "hand_path", "k": 1})
+    missing = stack.client.post(
+        "/v1/search", json={"movement_id": stored["id"], "kind": "hand_path", "k": 1}
+    )
     assert missing.status_code == 200  # it has one (forward kinematics)
 
 
@@ -122,10 +135,21 @@ def test_noisy_hand_path_with_ik_and_list_pages(stack: Stack, solved: list[dict[
         doc = source["doc"]
         hand = np.asarray(doc["analysis"]["hand"]).T
         noisy = hand + 0.005 * np.ptp(hand, axis=1).max() * np.random.default_rng(n).normal(
-            size=hand.shape)
-        body = {"subject": subject, "trial": str(n), "model": ARM, "ik": "elbow_down", "m": 1,
-                "hand_path": {"x": noisy[0].tolist(), "y": noisy[1].tolist(),
-                              "t": doc["trajectory"]["t"], "order_max": 10}}
+            size=hand.shape
+        )
+        body = {
+            "subject": subject,
+            "trial": str(n),
+            "model": ARM,
+            "ik": "elbow_down",
+            "m": 1,
+            "hand_path": {
+                "x": noisy[0].tolist(),
+                "y": noisy[1].tolist(),
+                "t": doc["trajectory"]["t"],
+                "order_max": 10,
+            },
+        }
         stored = _post(stack, body)
         ids.append(stored["id"])
         assert set(stored["projections"]) >= {"joint", "hand_chord"}
@@ -136,7 +160,9 @@ def test_noisy_hand_path_with_ik_and_list_pages(stack: Stack, solved: list[dict[
         one = stack.client.get(f"/v1/movements/{stored['id']}").json()["samples"]
         fitted = np.asarray(one["fitted"]["hand_chord"])  # the expansion at the samples
         residual = np.hypot(*(fitted - noisy))  # normal to the chord: the fit's residual
-        assert float(np.sqrt(np.mean(residual**2))) == pytest.approx(chord["rms_residual"], rel=1e-6)
+        assert float(np.sqrt(np.mean(residual**2))) == pytest.approx(
+            chord["rms_residual"], rel=1e-6
+        )
         q = np.asarray(one["q"])
         assert np.all(q[1] >= 0)  # elbow_down
         error = q - np.asarray(doc["trajectory"]["q"]).T  # hand noise 2.7 mm here
@@ -145,8 +171,9 @@ def test_noisy_hand_path_with_ik_and_list_pages(stack: Stack, solved: list[dict[
     first = page.json()
     assert [m["id"] for m in first["items"]] == ids[::-1][:2]
     assert 'rel="next"' in page.headers["link"]
-    rest = stack.client.get("/v1/movements", params={"subject": subject, "limit": 2,
-                                                     "cursor": first["next_cursor"]}).json()
+    rest = stack.client.get(
+        "/v1/movements", params={"subject": subject, "limit": 2, "cursor": first["next_cursor"]}
+    ).json()
     assert [m["id"] for m in rest["items"]] == ids[:1] and rest["next_cursor"] is None
     assert stack.client.get("/v1/movements", params={"cursor": "nope"}).status_code == 400
 
@@ -162,17 +189,42 @@ def test_joint_angles_on_both_elbow_branches() -> None:
 
 def test_bad_movements_are_422_saying_why(stack: Stack) -> None:
     cases = [
-        ({"trajectory": {"t": [0, 1], "values": [[0, 1]]}, "hand_path": {"x": [0, 1], "y": [0, 1]}},
-         "exactly one"),
-        ({"hand_path": {"x": [0.1, 0.2, 0.3, 0.4], "y": [0.3] * 4, "t": [0, 1, 2, 3]},
-          "ik": "elbow_up"}, "needs a planar2 model"),
-        ({"hand_path": {"x": [2.0, 2.1, 2.2, 2.3], "y": [0.3] * 4, "t": [0, 1, 2, 3]},
-          "ik": "elbow_up", "model": ARM}, "outside the reach"),
-        ({"trajectory": {"t": [0, 0.2, 0.1, 0.3, 0.4], "values": [[0] * 5]}}, "strictly increasing"),
+        (
+            {
+                "trajectory": {"t": [0, 1], "values": [[0, 1]]},
+                "hand_path": {"x": [0, 1], "y": [0, 1]},
+            },
+            "exactly one",
+        ),
+        (
+            {
+                "hand_path": {"x": [0.1, 0.2, 0.3, 0.4], "y": [0.3] * 4, "t": [0, 1, 2, 3]},
+                "ik": "elbow_up",
+            },
+            "needs a planar2 model",
+        ),
+        (
+            {
+                "hand_path": {"x": [2.0, 2.1, 2.2, 2.3], "y": [0.3] * 4, "t": [0, 1, 2, 3]},
+                "ik": "elbow_up",
+                "model": ARM,
+            },
+            "outside the reach",
+        ),
+        (
+            {"trajectory": {"t": [0, 0.2, 0.1, 0.3, 0.4], "values": [[0] * 5]}},
+            "strictly increasing",
+        ),
     ]
-    short = stack.client.post("/v1/search", json={
-        "vector": [0.0] * 3, "signature": "jacobi/m1/N10/n1/v1/chord", "kind": "hand_chord",
-        "target": "measured"})
+    short = stack.client.post(
+        "/v1/search",
+        json={
+            "vector": [0.0] * 3,
+            "signature": "jacobi/m1/N10/n1/v1/chord",
+            "kind": "hand_chord",
+            "target": "measured",
+        },
+    )
     assert short.status_code == 422 and "has 11 components, got 3" in short.text
     for body, text in cases:
         response = stack.client.post("/v1/movements", json=body)
@@ -184,17 +236,22 @@ def test_bad_movements_are_422_saying_why(stack: Stack) -> None:
 def _csv(trials: dict[str, np.ndarray], t: np.ndarray, columns: str) -> bytes:
     lines = [f"trial,t,{columns}"]
     for name, values in trials.items():
-        lines += [",".join([name, f"{ti:.6f}", *(f"{v:.9g}" for v in row)])
-                  for ti, row in zip(t, values.T)]
+        lines += [
+            ",".join([name, f"{ti:.6f}", *(f"{v:.9g}" for v in row)])
+            for ti, row in zip(t, values.T)
+        ]
     return ("\n".join(lines) + "\n").encode()
 
 
 def test_csv_upload_with_several_trials(stack: Stack, solved: list[dict[str, Any]]) -> None:
     session = f"csv-{uuid.uuid4().hex[:6]}"
     t = np.asarray(solved[0]["doc"]["trajectory"]["t"])
-    trials = {f"T{i}": np.asarray(s["doc"]["analysis"]["hand"]).T * 1e3 for i, s in enumerate(solved)}
+    trials = {
+        f"T{i}": np.asarray(s["doc"]["analysis"]["hand"]).T * 1e3 for i, s in enumerate(solved)
+    }
     response = stack.client.post(
-        "/v1/movements:upload", content=_csv(trials, t, "x,y"),
+        "/v1/movements:upload",
+        content=_csv(trials, t, "x,y"),
         params={"session": session, "length_unit": "mm", "order": 10},
         headers={"content-type": "text/csv"},
     )
@@ -204,14 +261,24 @@ def test_csv_upload_with_several_trials(stack: Stack, solved: list[dict[str, Any
     for item, source in zip(items, solved):
         stored = np.asarray(source["doc"]["analysis"]["hand_chord"]["coefficients"])
         np.testing.assert_allclose(item["projections"]["hand_chord"]["vector"], stored, atol=1e-4)
-        found = _search(stack, {"movement_id": item["id"], "kind": "hand_chord", "k": 1,
-                                "label": source["doc"]["label"]})
+        found = _search(
+            stack,
+            {
+                "movement_id": item["id"],
+                "kind": "hand_chord",
+                "k": 1,
+                "label": source["doc"]["label"],
+            },
+        )
         assert found["items"][0]["job_id"] == source["job_id"]
     listed = stack.client.get("/v1/movements", params={"session": session}).json()["items"]
     assert len(listed) == 3
 
-    bad = stack.client.post("/v1/movements:upload", content=b"time,wrist\n0,1\n1,2\n",
-                            headers={"content-type": "text/csv"})
+    bad = stack.client.post(
+        "/v1/movements:upload",
+        content=b"time,wrist\n0,1\n1,2\n",
+        headers={"content-type": "text/csv"},
+    )
     assert bad.status_code == 422 and "['time', 'wrist']" in bad.json()["detail"]
     empty = stack.client.post("/v1/movements:upload", content=b"")
     assert empty.status_code == 422 and "empty" in empty.json()["detail"]
@@ -249,12 +316,25 @@ def test_c3d_upload_projection_search(stack: Stack, solved: list[dict[str, Any]]
     angles, l1 and l2 from the markers) -> search finding its computed source."""
     source = solved[2]
     data = _c3d_file(source["doc"], 4)
-    params = {"hand": "RFIN", "shoulder": "RSHO", "elbow": "RELB", "plane": "xz",
-              "start": 0.29, "end": 1.29, "model": "planar2", "ik": "elbow_down", "m": 1,
-              "order": 10, "label": "c3d"}
-    response = stack.client.post("/v1/movements:upload", content=data, params=params,
-                                 headers={"content-type": "application/octet-stream",
-                                          "x-filename": "trial04.c3d"})
+    params = {
+        "hand": "RFIN",
+        "shoulder": "RSHO",
+        "elbow": "RELB",
+        "plane": "xz",
+        "start": 0.29,
+        "end": 1.29,
+        "model": "planar2",
+        "ik": "elbow_down",
+        "m": 1,
+        "order": 10,
+        "label": "c3d",
+    }
+    response = stack.client.post(
+        "/v1/movements:upload",
+        content=data,
+        params=params,
+        headers={"content-type": "application/octet-stream", "x-filename": "trial04.c3d"},
+    )
     assert response.status_code == 201, response.text
     (movement,) = response.json()["items"]
     details = movement["details"]
@@ -265,21 +345,31 @@ def test_c3d_upload_projection_search(stack: Stack, solved: list[dict[str, Any]]
     assert movement["projections"]["joint"]["signature"] == "jacobi/m1/N10/n2/v1"
     found = _search(stack, {"movement_id": movement["id"], "k": 1})
     assert found["items"][0]["job_id"] == source["job_id"]
-    hand = _search(stack, {"movement_id": movement["id"], "kind": "hand_chord", "k": 1,
-                           "label": source["doc"]["label"]})
+    hand = _search(
+        stack,
+        {
+            "movement_id": movement["id"],
+            "kind": "hand_chord",
+            "k": 1,
+            "label": source["doc"]["label"],
+        },
+    )
     assert hand["items"][0]["distance"] < 2e-3
 
-    wrong = stack.client.post("/v1/movements:upload", content=data,
-                              params={**params, "hand": "LFIN"})
+    wrong = stack.client.post(
+        "/v1/movements:upload", content=data, params={**params, "hand": "LFIN"}
+    )
     assert wrong.status_code == 422
     detail = wrong.json()["detail"]
     assert "no marker 'LFIN'" in detail and "['RSHO', 'RELB', 'RFIN', 'HEAD']" in detail
     assert "frames at 100 Hz" in detail
-    garbage = stack.client.post("/v1/movements:upload", content=b"\x02P" + b"\x00" * 600,
-                                params=params)
+    garbage = stack.client.post(
+        "/v1/movements:upload", content=b"\x02P" + b"\x00" * 600, params=params
+    )
     assert garbage.status_code == 422 and "C3D" in garbage.json()["detail"]
-    window = stack.client.post("/v1/movements:upload", content=data,
-                               params={**params, "start": 50.0, "end": 60.0})
+    window = stack.client.post(
+        "/v1/movements:upload", content=data, params={**params, "start": 50.0, "end": 60.0}
+    )
     assert window.status_code == 422 and "holds 0 frames" in window.json()["detail"]
 
 

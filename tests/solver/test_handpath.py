@@ -22,11 +22,19 @@ def _w(lam: np.ndarray) -> np.ndarray:
 def _eq13_by_quad(order: int) -> np.ndarray:
     """c_k = 2 int_0^1 w phi_k dlambda by adaptive quadrature (an independent method)."""
     basis = JacobiBasis(1, order)
-    return np.array([
-        2 * quad(lambda s, k=k: float(_w(np.array([s]))[0] * basis.matrix(np.array([s]))[0, k]),
-                 0, 1, limit=200, epsabs=1e-14)[0]
-        for k in range(order + 1)
-    ])
+    return np.array(
+        [
+            2
+            * quad(
+                lambda s, k=k: float(_w(np.array([s]))[0] * basis.matrix(np.array([s]))[0, k]),
+                0,
+                1,
+                limit=200,
+                epsabs=1e-14,
+            )[0]
+            for k in range(order + 1)
+        ]
+    )
 
 
 def _path(samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -59,7 +67,8 @@ def test_eq13_is_an_integral_not_a_fit_of_clustered_samples() -> None:
     assert np.max(np.abs(path_coefficients(x, ORDER, frame) - reference)) > 1e-6
     # orthogonality (eq. 12): the leading coefficients do not depend on the order
     np.testing.assert_allclose(
-        path_coefficients(x, 20, frame)[: ORDER + 1], path_coefficients(x, ORDER, frame),
+        path_coefficients(x, 20, frame)[: ORDER + 1],
+        path_coefficients(x, ORDER, frame),
         atol=1e-15,
     )
 

@@ -28,10 +28,17 @@ _MODEL: TypeAdapter[Any] = TypeAdapter(ModelSpec)
 
 def recording_of(body: MovementRequest) -> movements.Recording:
     """The recording of a request body, in SI units."""
-    ts, angle, length = (TIME_UNITS[body.units.time], ANGLE_UNITS[body.units.angle],
-                         LENGTH_UNITS[body.units.length])
-    labels = {"label": body.label, "subject": body.subject, "session": body.session,
-              "trial": body.trial}
+    ts, angle, length = (
+        TIME_UNITS[body.units.time],
+        ANGLE_UNITS[body.units.angle],
+        LENGTH_UNITS[body.units.length],
+    )
+    labels = {
+        "label": body.label,
+        "subject": body.subject,
+        "session": body.session,
+        "trial": body.trial,
+    }
     model = body.model.model_dump() if body.model is not None else None
     if body.trajectory is not None:
         s = body.trajectory
@@ -44,21 +51,31 @@ def recording_of(body: MovementRequest) -> movements.Recording:
             joint["duration"] *= ts
         for key in ("start_derivatives", "end_derivatives"):
             if joint[key] is not None:  # row j - 1 holds q^(j): rad / s^j
-                joint[key] = [[v * angle / ts ** (j + 1) for v in row]
-                              for j, row in enumerate(joint[key])]
+                joint[key] = [
+                    [v * angle / ts ** (j + 1) for v in row] for j, row in enumerate(joint[key])
+                ]
         return movements.Recording(
-            "trajectory", t * ts, q * angle,
-            model=model, joint=joint, labels=labels,
+            "trajectory",
+            t * ts,
+            q * angle,
+            model=model,
+            joint=joint,
+            labels=labels,
             units={"time": body.units.time, "angle": body.units.angle},
         )
     assert body.hand_path is not None
     h = body.hand_path
     hand = h.options()
     return movements.Recording(
-        "hand_path", None if h.t is None else np.asarray(h.t) * ts,
-        np.asarray([h.x, h.y], dtype=float) * length, model=model, ik=body.ik,
-        joint={"m": body.m, "rule": h.rule, "order_max": h.order_max}, hand=hand,
-        labels=labels, units={"time": body.units.time, "length": body.units.length},
+        "hand_path",
+        None if h.t is None else np.asarray(h.t) * ts,
+        np.asarray([h.x, h.y], dtype=float) * length,
+        model=model,
+        ik=body.ik,
+        joint={"m": body.m, "rule": h.rule, "order_max": h.order_max},
+        hand=hand,
+        labels=labels,
+        units={"time": body.units.time, "length": body.units.length},
     )
 
 
@@ -83,7 +100,9 @@ def _store_all(settings: Settings, recordings: list[movements.Recording]) -> lis
     summary="Store a measured movement",
     responses={422: {"description": "Bad samples, or a model/ik that does not fit them."}},
 )
-def create_movement(body: MovementRequest, response: Response, settings: SettingsDep) -> MovementOut:
+def create_movement(
+    body: MovementRequest, response: Response, settings: SettingsDep
+) -> MovementOut:
     """Store joint or hand samples with their projections (the joint vector; the hand path
     in the chord frame and, when its abscissa is monotone, in the paper's y(x) form; planar2
     forward or inverse kinematics between the two). Search from it with ``movement_id``."""
@@ -97,8 +116,12 @@ def create_movement(body: MovementRequest, response: Response, settings: Setting
     status_code=201,
     response_model=UploadOut,
     summary="Store the movements of a CSV or C3D file",
-    responses={422: {"description": "A file that cannot be read, or options that do not fit "
-                                    "it; the message says what is in the file."}},
+    responses={
+        422: {
+            "description": "A file that cannot be read, or options that do not fit "
+            "it; the message says what is in the file."
+        }
+    },
     openapi_extra={
         "requestBody": {
             "required": True,
@@ -152,10 +175,23 @@ async def upload_movements(
             raise Invalid(f"model: {exc.errors()[0]['msg']}") from None
     projection = {"order": order, "order_max": order_max, "rule": rule}
     options = FileOptions(
-        format=format, label=label, subject=subject, session=session, model=spec,
-        time_unit=time_unit, angle_unit=angle_unit, length_unit=length_unit, hand=hand,
-        shoulder=shoulder, elbow=elbow, plane=plane, start=start, end=end, ik=ik,
-        joint={**projection, "m": m}, hand_options=projection,
+        format=format,
+        label=label,
+        subject=subject,
+        session=session,
+        model=spec,
+        time_unit=time_unit,
+        angle_unit=angle_unit,
+        length_unit=length_unit,
+        hand=hand,
+        shoulder=shoulder,
+        elbow=elbow,
+        plane=plane,
+        start=start,
+        end=end,
+        ik=ik,
+        joint={**projection, "m": m},
+        hand_options=projection,
         filename=request.headers.get("x-filename", "")[:200],
     )
 
