@@ -2,7 +2,8 @@
 
 A result carries the expansion coefficients of its joint trajectory (``coefficients``:
 one list per coordinate) and, for planar hand paths, the m = 1 coefficients of the path
-``y(x)`` (``analysis.hand_path``, eqs 72-73). Each becomes one
+``y(x)`` (``analysis.hand_path``, eqs 72-73) and in the chord frame (``analysis.hand_chord``,
+``solver.handpath``). Each becomes one
 :class:`~service.models.Feature` row whose signature names the space it lives in.
 """
 
@@ -39,9 +40,11 @@ def _joint(document: ResultDocument) -> tuple[str, list[float], Any] | None:
     return signature(block.basis, block.m, block.order, len(block.values)), vector, boundary
 
 
-def _hand_path(document: ResultDocument) -> tuple[str, list[float], Any] | None:
+def _hand(document: ResultDocument, key: str) -> tuple[str, list[float], Any] | None:
+    """The hand path ``analysis.<key>``: ``hand_path`` (y(x), eq. 72) or ``hand_chord``
+    (chord frame, signature ending in ``/chord``)."""
     analysis = document.analysis
-    path = analysis.hand_path if analysis is not None else None
+    path = analysis[key] if analysis is not None and key in analysis else None
     if analysis is None or path is None or not path.coefficients:
         return None
     hand = analysis.hand
@@ -51,7 +54,8 @@ def _hand_path(document: ResultDocument) -> tuple[str, list[float], Any] | None:
         "end": hand[-1] if hand else None,
     }
     vector = [float(v) for v in path.coefficients]  # type: ignore[arg-type]
-    return signature("jacobi", 1, path.order, 1), vector, boundary
+    frame = "chord" if key == "hand_chord" else None
+    return signature("jacobi", 1, path.order, 1, frame), vector, boundary
 
 
 def extract_features(
@@ -60,8 +64,8 @@ def extract_features(
     """The feature rows of a result document (none for a part it does not have)."""
     document = ResultDocument.of(document)
     rows = []
-    for kind, extract in (("joint", _joint), ("hand_path", _hand_path)):
-        found = extract(document)
+    for kind in ("joint", "hand_path", "hand_chord"):
+        found = _joint(document) if kind == "joint" else _hand(document, kind)
         if found is not None:
             sig, vector, boundary = found
             rows.append(

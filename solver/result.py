@@ -159,9 +159,11 @@ class TrajectorySamples(Block):
 
 
 class HandPath(Block):
-    """m = 1 coefficients of a planar hand path ``y(x)`` (eqs 72-73)."""
+    """m = 1 coefficients of a planar hand path (eqs 72-73): the paper's ``y(x)`` form
+    (``abscissa`` x or y) or the chord frame (``frame: "chord"``, no abscissa); with
+    ``frame``, ``start``, ``end``, ``length`` (``solver.handpath``)."""
 
-    abscissa: str
+    abscissa: str | None = None
     order: int
     coefficients: list[Number]
 
@@ -176,6 +178,9 @@ class Analysis(Block):
     beta: Number = Field(None, exclude_if=_absent, description="Rhythmic planar movements.")
     gain: Number = Field(None, exclude_if=_absent, description="Rhythmic planar movements.")
     hand_path: HandPath | None = Field(None, exclude_if=_absent, description="Discrete planar.")
+    hand_chord: HandPath | None = Field(
+        None, exclude_if=_absent, description="Discrete planar: the chord frame."
+    )
 
 
 class Redundancy(Block):
