@@ -64,7 +64,8 @@ def test_project_a_hand_csv_with_an_x_y_header(
     implicit = json.loads(capsys.readouterr().out)
     assert client_cli.main(["project", str(tmp_path / "hand.csv"), "--order", "4", "--hand-path"]) == 0
     explicit = json.loads(capsys.readouterr().out)
-    assert implicit == explicit and "hand_path" in json.dumps(implicit)
+    # a hand path is projected in the chord frame by default (issue 14)
+    assert implicit == explicit and implicit["kind"] == "hand_chord"
     assert client_cli.is_hand_path_file(str(tmp_path / "hand.csv"))
     (tmp_path / "joints.csv").write_text("t,q1\n0,0\n0.5,0.2\n1,0.4\n")
     assert not client_cli.is_hand_path_file(str(tmp_path / "joints.csv"))
