@@ -21,11 +21,14 @@ from typing import Callable
 import numpy as np
 
 from .basis import Expansion, boundary_polynomial
+from .dense import DenseFlow
 from .euler_lagrange import CompiledLagrangian, compile_lagrangian
+from .hermite import hermite_derivative
+from .integration import IntegrationError, integration_error, refinement
 from .paramopt import ParamOptResult, make_expansion_factory, optimize_coefficients
-from .problem import BoundaryKind, Problem
-from .shooting import BoundaryConditions, flow, multiple_shooting
-from .spec import SolverOptions
+from .problem import Boundary, BoundaryKind, Problem
+from .shooting import BoundaryConditions, multiple_shooting
+from .spec import LIMITS, SolverOptions
 
 __all__ = [
     "Status",
@@ -53,6 +56,8 @@ class Status(enum.IntEnum):
     TIME_LIMIT = 5
     NOT_MINIMUM = 6
     PARAMOPT_ONLY = 7
+    TOO_COARSE = 8
+    UNBOUNDED = 9
 
 
 #: The one table of termination messages.
@@ -68,6 +73,14 @@ MESSAGES: dict[Status, str] = {
         "parameter-optimization trajectory, so it is not the minimum"
     ),
     Status.PARAMOPT_ONLY: "parameter optimization only (shooting disabled): E_max is not small",
+    Status.TOO_COARSE: (
+        "not converged to the requested accuracy: the integration is too coarse even at the "
+        "finest shooting grid allowed"
+    ),
+    Status.UNBOUNDED: (
+        "the cost is unbounded below: parameter optimization found an indefinite Hessian and "
+        "a cost running away, so there is no minimum"
+    ),
 }
 
 _SHOOTING_STATUS = {
@@ -108,7 +121,8 @@ class SeriesTrajectory(Trajectory):
 class FlowTrajectory(Trajectory):
     """The shooting trajectory: the canonical flow from the converged node states (eq. 41).
 
-    ``q(t)`` for ``t`` in ``[t_k, t_k+1)`` is integrated from ``s_k``; the jet up to
+    ``q(t)`` for ``t`` in ``[t_k, t_k+1)`` is the flow from ``s_k``, sampled by the
+    integrator's continuous extension (:class:`solver.dense.DenseFlow`); the jet up to
     ``q^(2m)`` follows from the canonical state (:meth:`CompiledLagrangian.jet_from_canonical`).
     """
 
@@ -116,14 +130,18 @@ class FlowTrajectory(Trajectory):
         self, lagrangian: CompiledLagrangian, times: np.ndarray, nodes: np.ndarray, substeps: int
     ) -> None:
         self.lagrangian, self.times, self.nodes, self.substeps = lagrangian, times, nodes, substeps
+        self._dense: DenseFlow | None = None
+
+    @property
+    def dense(self) -> DenseFlow:
+        """The continuous extension of the flow (built on first use)."""
+        if self._dense is None:
+            self._dense = DenseFlow(self.lagrangian, self.times, self.nodes, self.substeps)
+        return self._dense
 
     def states(self, t: np.ndarray) -> np.ndarray:
-        """Canonical states at ``t``; shape (D, K)."""
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        k = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 2)
-        dt = t - self.times[k]
-        y, _, _, _ = flow(self.lagrangian, self.times[k], dt, self.nodes[k].T, self.substeps, False)
-        return y
+        """Canonical states at ``t``; shape (D, K), from DOP853's continuous extension."""
+        return self.dense(t)
 
     def jet(self, t: np.ndarray, upto: int) -> np.ndarray:
         t = np.atleast_1d(np.asarray(t, dtype=float))
@@ -132,6 +150,48 @@ class FlowTrajectory(Trajectory):
         if upto < m:  # q .. q^(m-1) are components of the canonical state
             return y[: (upto + 1) * n].reshape(upto + 1, n, -1)
         return self.lagrangian.jet_from_canonical(t, y)[: upto + 1]
+
+
+class NodeJetTrajectory(Trajectory):
+    """The shooting solution represented by its node jets only, independent of the flow.
+
+    At the nodes, the jets ``q^(0..2m)`` of the node states
+    (:meth:`CompiledLagrangian.jet_from_canonical`), with the prescribed boundary values of
+    eqs 3-4 in place of the flow's at ``t = 0`` and ``T`` (rhythmic: ``q(T) = q_f`` and the
+    derivatives of ``t = 0``). Between the nodes, ``q^(d)`` for ``d < 2m`` is the two-point
+    Hermite interpolant of the derivatives ``d..2m``, and ``q^(2m)`` the second derivative of
+    the Hermite interpolant of ``q^(2m-2..2m)``. Eq. 58 on this representation is small only
+    if the node jets fit together as one solution of eq. 2 that meets the boundary
+    conditions; it grows with node defects, boundary violations and integration error.
+    """
+
+    def __init__(
+        self, lagrangian: CompiledLagrangian, times: np.ndarray, nodes: np.ndarray, boundary: Boundary
+    ) -> None:
+        m = lagrangian.m
+        jets = lagrangian.jet_from_canonical(times, nodes.T)
+        if boundary.kind is BoundaryKind.DISCRETE:
+            jets[:m, :, 0], jets[:m, :, -1] = boundary.start, boundary.end
+        else:
+            jets[1:, :, -1] = jets[1:, :, 0]
+            jets[0, :, 0], jets[0, :, -1] = boundary.start[0], boundary.end[0]
+        self.m, self.times, self.jets = m, times, jets
+
+    def jet(self, t: np.ndarray, upto: int) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        k = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 2)
+        h = self.times[k + 1] - self.times[k]
+        s = (t - self.times[k]) / h
+        left, right = self.jets[:, :, k], self.jets[:, :, k + 1]
+        top = 2 * self.m
+        low = top - 2
+        out = np.empty((upto + 1,) + left.shape[1:])
+        for d in range(upto + 1):
+            if d < top:
+                out[d] = hermite_derivative(left[d:], right[d:], h, s, 0)
+            else:
+                out[d] = hermite_derivative(left[low:], right[low:], h, s, d - low)
+        return out
 
 
 @dataclass
@@ -147,6 +207,12 @@ class StageReport:
     boundary_residual: float | None = None
     status: str = ""
     history: list = field(default_factory=list)
+    emax_flow: float | None = None
+    integration_error: float | None = None
+    cost_error: float | None = None
+    intervals: int | None = None
+    substeps: int | None = None
+    refinements: list = field(default_factory=list)
 
 
 @dataclass
@@ -336,10 +402,12 @@ def solve(
     )
     seconds = {"compile": compiled - start, "paramopt": po_report.seconds}
 
-    def finish(status: Status, traj: Trajectory, cost: float, e: float, sh: StageReport | None) -> Solution:
+    def finish(
+        status: Status, traj: Trajectory, cost: float, e: float, sh: StageReport | None, detail: str = ""
+    ) -> Solution:
         seconds["total"] = time.monotonic() - start
         return Solution(
-            success=status is Status.CONVERGED, status=status, message=MESSAGES[status],
+            success=status is Status.CONVERGED, status=status, message=MESSAGES[status] + detail,
             cost=cost, emax=e, paramopt=po_report, shooting=sh, trajectory=traj,
             expansion=po.expansion, problem=problem, lagrangian=lagrangian, seconds=seconds,
             emax_times=po_times,
@@ -351,22 +419,58 @@ def solve(
         return finish(Status.PARAMOPT_ONLY, po_traj, po.cost, po_report.emax, None)
 
     sh_start = time.monotonic()
-    p = options.intervals
-    t_nodes = np.linspace(0.0, T, p + 1)
-    guess = lagrangian.canonical_from_jet(t_nodes, po_traj.jet(t_nodes, 2 * m - 1))
     bc = BoundaryConditions.build(kind, m, n, problem.boundary.start, problem.boundary.end)
-    sh = multiple_shooting(
-        lagrangian, T, bc, guess.T, options.substeps, options.tol, options.newton_max_iter,
-        progress, should_stop, deadline,
-    )
-    traj = FlowTrajectory(lagrangian, t_nodes, sh.nodes, options.substeps)
+    p, substeps = options.intervals, options.substeps
+    t_nodes = np.linspace(0.0, T, p + 1)
+    guess = lagrangian.canonical_from_jet(t_nodes, po_traj.jet(t_nodes, 2 * m - 1)).T
+    refinements: list[dict] = []
+    while True:
+        sh = multiple_shooting(
+            lagrangian, T, bc, guess, substeps, options.tol, options.newton_max_iter,
+            progress, should_stop, deadline,
+        )
+        traj = FlowTrajectory(lagrangian, t_nodes, sh.nodes, substeps)
+        if sh.status != "converged":
+            ierr = None
+            break
+        ierr = integration_error(lagrangian, t_nodes, bc, sh.nodes, substeps, sh.cost, traj.dense)
+        if _accurate(ierr, sh.cost, options.tol):
+            break
+        finer = refinement(ierr.q, options.tol, substeps, p, LIMITS["substeps"], LIMITS["intervals"])
+        refinements.append({"substeps": substeps, "intervals": p, "integration_error": ierr.q,
+                            "cost_error": ierr.cost})
+        if finer is None or (deadline is not None and time.monotonic() > deadline):
+            break
+        substeps, p_new = finer
+        if p_new != p:
+            p, t_nodes = p_new, np.linspace(0.0, T, p_new + 1)
+            guess = traj.states(t_nodes).T
+        else:
+            guess = sh.nodes
     times = emax_times(T, p)
     cost = sh.cost
-    e = emax(lagrangian, traj, times)
+    e = emax(lagrangian, NodeJetTrajectory(lagrangian, t_nodes, sh.nodes, problem.boundary), times)
     sh_report = StageReport(
         cost=cost, emax=e, seconds=time.monotonic() - sh_start, iterations=sh.iterations,
         defect=sh.defect, boundary_residual=sh.boundary_residual, status=sh.status,
-        history=sh.history,
+        history=sh.history, emax_flow=emax(lagrangian, traj, times),
+        integration_error=None if ierr is None else ierr.q,
+        cost_error=None if ierr is None else ierr.cost,
+        intervals=p, substeps=substeps, refinements=refinements,
     )
     seconds["shooting"] = sh_report.seconds
-    return finish(final_status(sh.status, cost, po.cost), traj, cost, e, sh_report)
+    status = final_status(sh.status, cost, po.cost)
+    detail = ""
+    if ierr is not None and not _accurate(ierr, cost, options.tol):
+        status = Status.TOO_COARSE
+        detail = (
+            f": estimated global integration error {ierr.q:.3g} rad, cost error {ierr.cost:.3g} "
+            f"with {p} intervals x {substeps} substeps (tolerance {options.tol:g}); raise "
+            "solver.intervals"
+        )
+    return finish(status, traj, cost, e, sh_report, detail)
+
+
+def _accurate(err: IntegrationError, cost: float, tol: float) -> bool:
+    """Whether the integration error is within the solve's tolerance (q in rad, cost relative)."""
+    return err.q <= tol and err.cost <= tol * max(1.0, abs(cost))

@@ -42,6 +42,7 @@ LIMITS = {
     "duration": 100.0,
     "samples": 20001,
     "msd_m": 6,
+    "substeps": 16,
 }
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
@@ -245,7 +246,7 @@ class SolverOptions(_Strict):
     order_max: Annotated[int, Field(ge=1, le=LIMITS["order_max"])] = 20
     order_step: Annotated[int, Field(ge=1, le=LIMITS["order_max"])] = 1
     intervals: Annotated[int, Field(ge=2, le=LIMITS["intervals"])] = 100
-    substeps: Annotated[int, Field(ge=1, le=16)] = 1
+    substeps: Annotated[int, Field(ge=1, le=LIMITS["substeps"])] = 1
     tol: Annotated[float, Field(ge=1e-15, le=1e-2)] = 1e-10
     newton_max_iter: Annotated[int, Field(ge=1, le=200)] = 30
     paramopt: Literal["bfgs", "newton"] = "bfgs"

@@ -63,14 +63,17 @@ def test_converged_with_exact_cost(table1) -> None:
 
 def test_shooting_emax_small_and_paramopt_emax_large(table1) -> None:
     m, sol = table1
+    # on the flow itself E vanishes to round-off (kept as emax_flow) ...
     if m <= 3:
-        assert sol.emax <= 1e-8
+        assert sol.shooting.emax_flow <= 1e-8
     else:
         # for m = 4 the terms of E are ~1e12: even theta* rounded to double has E ~ 1e-4
         t = np.linspace(0, 1, 11)
         floor = np.max(np.sum(np.abs(sol.lagrangian.residual(t, analytic_jet(t, 4, 8))), axis=0))
-        assert sol.emax <= 10 * floor
-    assert sol.paramopt.emax >= 1e3 * sol.emax
+        assert sol.shooting.emax_flow <= 10 * floor
+    # ... the reported E_max is evaluated on the node jets, independent of the flow
+    assert sol.emax == sol.shooting.emax > sol.shooting.emax_flow
+    assert sol.paramopt.emax >= 1e2 * sol.emax
     assert sol.paramopt.cost >= sol.cost * (1 - 1e-9)
 
 
@@ -105,8 +108,8 @@ def test_emax_detects_a_perturbed_trajectory(table1) -> None:
     # psi is exact: with d = 0 the wrapper reproduces the solution's E_max
     assert _Perturbed(sol.trajectory, 1.0, 0.0).jet(np.array([0.3]), 2 * m) == pytest.approx(
         sol.trajectory.jet(np.array([0.3]), 2 * m))
-    assert sol.emax_of(pert) >= 1e3 * sol.emax
-    assert sol.emax_of(sol.trajectory) == pytest.approx(sol.emax, rel=1e-12, abs=1e-300)
+    assert sol.emax_of(pert) >= 1e3 * sol.shooting.emax_flow
+    assert sol.emax_of(sol.trajectory) == pytest.approx(sol.shooting.emax_flow, rel=1e-12, abs=1e-300)
 
 
 # --- statuses --------------------------------------------------------------------------
