@@ -15,12 +15,13 @@ from __future__ import annotations
 import abc
 import enum
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
 
 from .basis import Expansion, boundary_polynomial
+from .certificate import Certificate, certify
 from .dense import DenseFlow
 from .euler_lagrange import CompiledLagrangian, compile_lagrangian
 from .hermite import hermite_derivative
@@ -40,6 +41,7 @@ __all__ = [
     "Solution",
     "solve",
     "check_problem",
+    "check_postures",
     "emax",
     "final_status",
 ]
@@ -68,10 +70,7 @@ MESSAGES: dict[Status, str] = {
     Status.DIVERGED: "not converged: the Newton iteration diverged (no descent step found)",
     Status.CANCELLED: "cancelled before convergence",
     Status.TIME_LIMIT: "stopped at the time limit before convergence",
-    Status.NOT_MINIMUM: (
-        "the shooting solution is a stationary point whose cost exceeds that of the "
-        "parameter-optimization trajectory, so it is not the minimum"
-    ),
+    Status.NOT_MINIMUM: "the shooting solution is a stationary point that is not the minimum",
     Status.PARAMOPT_ONLY: "parameter optimization only (shooting disabled): E_max is not small",
     Status.TOO_COARSE: (
         "not converged to the requested accuracy: the integration is too coarse even at the "
@@ -241,6 +240,9 @@ class Solution:
         Wall seconds per stage ("compile", "paramopt", "shooting", "total").
     emax_times : ndarray
         Times at which eq. 58 was evaluated.
+    certificate : Certificate or None
+        Second-variation certificate (:mod:`solver.certificate`) of a converged,
+        accurately integrated shooting solution.
     """
 
     success: bool
@@ -256,6 +258,7 @@ class Solution:
     lagrangian: CompiledLagrangian
     seconds: dict[str, float]
     emax_times: np.ndarray
+    certificate: Certificate | None = None
 
     def coefficients(self, order: int) -> np.ndarray:
         """Coefficient vectors of the returned trajectory up to ``order`` (eqs 13, 18-19).
@@ -291,7 +294,8 @@ def final_status(shooting_status: str, shooting_cost: float, paramopt_cost: floa
     slack 1e-9 absorbs the quadrature error of the parameter-optimization cost.
     """
     status = _SHOOTING_STATUS[shooting_status]
-    if status is Status.CONVERGED and shooting_cost > paramopt_cost * (1.0 + 1e-9) + 1e-12:
+    slack = 1e-9 * abs(paramopt_cost) + 1e-12
+    if status is Status.CONVERGED and shooting_cost > paramopt_cost + slack:
         return Status.NOT_MINIMUM
     return status
 
@@ -310,6 +314,14 @@ def check_problem(problem: Problem, lagrangian: CompiledLagrangian, seed: int = 
     """
     rng = np.random.default_rng(seed)
     n, m = problem.n, problem.m
+    if problem.boundary.kind is BoundaryKind.RHYTHMIC and m == 1:
+        raise ValueError(
+            "boundary.type: a rhythmic movement needs a cost with m >= 2. With m = 1, eq. 4 "
+            "fixes q(0) and q(T) only; the Euler-Lagrange equations (order 2) take no further "
+            "condition, so the velocity cannot also be made periodic and the movement would "
+            "jump in velocity at t = 0 = T. Use a discrete boundary or a cost with m >= 2"
+        )
+    check_postures(problem, lagrangian)
     points = 8
     t = rng.uniform(0.0, problem.duration, points)
     jet = rng.normal(size=(m + 1, n, points))
@@ -339,6 +351,33 @@ def check_problem(problem: Problem, lagrangian: CompiledLagrangian, seed: int = 
                 f"rhythmic problem {problem.name!r}: the Lagrangian is not invariant under "
                 "q -> q + (q_f - q_0), so periodic boundary conditions do not define a "
                 "periodic movement"
+            )
+
+
+def check_postures(problem: Problem, lagrangian: CompiledLagrangian) -> None:
+    """Reject start or end postures where ``W = d^2F/d(q^(m))^2`` is singular.
+
+    There eq. 24 cannot be solved for the highest derivative (for a hand-space cost on
+    planar2: ``q2 = 0`` or ``pi``, the stretched or folded arm). ``W`` is evaluated at the
+    boundary values (``q^(m)`` and unknown derivatives zero; W does not depend on
+    ``q^(m)``).
+
+    Raises
+    ------
+    ValueError
+        Naming ``boundary.start.q`` or ``boundary.end.q``.
+    """
+    m, n = problem.m, problem.n
+    for where, rows, t in (("start", problem.boundary.start, 0.0), ("end", problem.boundary.end, problem.duration)):
+        jet = np.zeros((m + 1, n, 1))
+        jet[: rows.shape[0], :, 0] = rows
+        w = lagrangian.weight(np.array([t]), jet)[:, :, 0]
+        cond = np.linalg.cond(w) if np.all(np.isfinite(w)) else np.inf
+        if not np.isfinite(cond) or cond > 1e12:
+            raise ValueError(
+                f"boundary.{where}.q: the posture {np.round(rows[0], 12).tolist()} is singular for "
+                f"this cost: d^2F/d(q^({m}))^2 there has condition number {cond:.3g}, so eq. 24 "
+                f"cannot be solved for q^({2 * m}) (for a hand-space cost on planar2: q2 = 0 or pi)"
             )
 
 
@@ -391,7 +430,7 @@ def solve(
     po: ParamOptResult = optimize_coefficients(
         lagrangian, make, min(order_min, options.order_max), options.order_max,
         options.order_step, options.bfgs_max_iter, options.seed, options.paramopt,
-        options.quadrature_points, progress, should_stop,
+        options.quadrature_points, progress, should_stop, deadline,
     )
     po_traj = SeriesTrajectory(po.expansion, po.coefficients)
     po_times = emax_times(T, options.intervals)
@@ -413,8 +452,11 @@ def solve(
             emax_times=po_times,
         )
 
-    if po.cancelled:
-        return finish(Status.CANCELLED, po_traj, po.cost, po_report.emax, None)
+    if po.stopped:
+        status = {"cancelled": Status.CANCELLED, "time_limit": Status.TIME_LIMIT,
+                  "unbounded": Status.UNBOUNDED}[po.stopped]
+        detail = f" ({po.message})" if status is Status.UNBOUNDED else " (in parameter optimization)"
+        return finish(status, po_traj, po.cost, po_report.emax, None, detail)
     if not options.shooting:
         return finish(Status.PARAMOPT_ONLY, po_traj, po.cost, po_report.emax, None)
 
@@ -458,9 +500,9 @@ def solve(
         cost_error=None if ierr is None else ierr.cost,
         intervals=p, substeps=substeps, refinements=refinements,
     )
-    seconds["shooting"] = sh_report.seconds
     status = final_status(sh.status, cost, po.cost)
     detail = ""
+    cert: Certificate | None = None
     if ierr is not None and not _accurate(ierr, cost, options.tol):
         status = Status.TOO_COARSE
         detail = (
@@ -468,7 +510,37 @@ def solve(
             f"with {p} intervals x {substeps} substeps (tolerance {options.tol:g}); raise "
             "solver.intervals"
         )
-    return finish(status, traj, cost, e, sh_report, detail)
+    elif ierr is not None:
+        cert = certify(lagrangian, kind, traj, ierr.phi, po.expansion)
+        status, detail, cert = _reconcile(status, cert)
+    sh_report.seconds = time.monotonic() - sh_start
+    seconds["shooting"] = sh_report.seconds
+    if cert is not None:
+        seconds["certificate"] = cert.seconds
+    sol = finish(status, traj, cost, e, sh_report, detail)
+    sol.certificate = cert
+    return sol
+
+
+def _reconcile(status: Status, cert: Certificate) -> tuple[Status, str, Certificate]:
+    """Status, message detail and certificate of a converged solve, consistent with each other.
+
+    The second variation says whether the stationary point is a local minimum; a stationary
+    point that costs more than the parameter-optimization trajectory (``NOT_MINIMUM`` from
+    :func:`final_status`) is not the minimum whatever its second variation says.
+    """
+    if status is Status.NOT_MINIMUM:
+        why = ": its cost exceeds that of the parameter-optimization trajectory"
+        if cert.verdict == "minimum":
+            message = f"a local minimum by the second variation, but not the least cost{why}"
+        else:
+            message = f"{cert.message}; and{why}"
+        return status, why, replace(cert, verdict="not_minimum", message=message)
+    if cert.verdict == "not_minimum":
+        return Status.NOT_MINIMUM, f": {cert.message}", cert
+    if cert.verdict == "undetermined":
+        return status, f"; second variation {cert.message}", cert
+    return status, "; " + cert.message, cert
 
 
 def _accurate(err: IntegrationError, cost: float, tol: float) -> bool:

@@ -27,6 +27,7 @@ from scipy.optimize import OptimizeResult, minimize
 
 from .basis import Expansion, FourierBasis, JacobiBasis, gauss_legendre
 from .euler_lagrange import CompiledLagrangian
+from .stopping import IterationMonitor, unbounded_direction
 
 __all__ = [
     "ParamOptResult",
@@ -69,6 +70,10 @@ class ParamOptResult:
     history : list of (int, float)
         (order, cost) after each order.
     cancelled : bool
+    stopped : str
+        Why the optimization ended early: ``""`` (it did not), ``"cancelled"``,
+        ``"time_limit"`` or ``"unbounded"`` (the cost runs away along a direction of
+        negative curvature, :func:`unbounded_direction`).
     """
 
     expansion: Expansion
@@ -80,6 +85,7 @@ class ParamOptResult:
     message: str
     history: list[tuple[int, float]] = field(default_factory=list)
     cancelled: bool = False
+    stopped: str = ""
 
 
 def _quadrature_points(order: int, m: int, requested: int | None) -> int:
@@ -147,12 +153,16 @@ class ExpansionCost:
         return hc.reshape(n * size, n * size)
 
 
-def _damped_newton(fun: ExpansionCost, u0: np.ndarray, gtol: float, max_iter: int) -> OptimizeResult:
+def _damped_newton(
+    fun: ExpansionCost, u0: np.ndarray, gtol: float, max_iter: int,
+    callback: Callable[[OptimizeResult], None] | None = None,
+) -> OptimizeResult:
     """Newton's method with the exact Hessian, Levenberg-damped until the cost decreases.
 
     The step solves ``(H + mu I) du = -g`` by Cholesky; ``mu`` grows tenfold while the
     matrix is not positive definite or the step does not lower the cost, and shrinks after a
-    successful step. Stops when ``max |g| <= gtol``.
+    successful step. Stops when ``max |g| <= gtol``, or when ``callback`` (called after
+    every step with the current ``x`` and ``fun``, as SciPy's) raises ``StopIteration``.
     """
     u = u0.copy()
     cost, grad = fun(u)
@@ -181,6 +191,12 @@ def _damped_newton(fun: ExpansionCost, u0: np.ndarray, gtol: float, max_iter: in
                                       message="no descent step (Hessian damping exhausted)")
         u, cost, grad = u + step, trial_cost, trial_grad
         mu = mu / 100.0 if mu > 1e-10 else 0.0
+        if callback is not None:
+            try:
+                callback(OptimizeResult(x=u, fun=cost))
+            except StopIteration:
+                message = "stopped by callback"
+                break
     return OptimizeResult(x=u, fun=cost, jac=grad, nit=it, success=message.startswith("gradient"),
                           message=message)
 
@@ -197,6 +213,7 @@ def optimize_coefficients(
     quadrature_points: int | None = None,
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    deadline: float | None = None,
 ) -> ParamOptResult:
     """Successive minimization of eq. 23 for N = order_min .. order_max (sec. 2.2).
 
@@ -218,7 +235,16 @@ def optimize_coefficients(
     progress : callable, optional
         Called with ``{"stage": "paramopt", "order": N, "cost": C}`` after each order.
     should_stop : callable, optional
-        Polled between orders; True stops with ``cancelled=True``.
+        Polled after every iteration; True stops with ``cancelled=True``.
+    deadline : float, optional
+        ``time.monotonic()`` value of the time limit, checked after every iteration
+        (``stopped="time_limit"``).
+
+    Notes
+    -----
+    An order that ends without convergence is checked for a cost unbounded below
+    (:func:`solver.stopping.unbounded_direction`); coefficients growing a million-fold
+    within an order end it early (:class:`solver.stopping.IterationMonitor`).
 
     Returns
     -------
@@ -233,6 +259,7 @@ def optimize_coefficients(
     iterations = 0
     result = None
     expansion = make_expansion(orders[0])
+    monitor = IterationMonitor(should_stop, deadline)
     for order in orders:
         expansion = make_expansion(order)
         n, size = expansion.n, expansion.basis.size
@@ -245,21 +272,34 @@ def optimize_coefficients(
         fun = ExpansionCost(lagrangian, expansion, quadrature_points)
         c0, g0 = fun(pack(coeffs))
         gtol = 1e-9 * max(1.0, abs(c0), float(np.max(np.abs(g0))))
+        monitor.start(pack(coeffs))
         if method == "newton":
-            result = _damped_newton(fun, pack(coeffs), gtol, max_iter)
+            result = _damped_newton(fun, pack(coeffs), gtol, max_iter, monitor)
         else:
             result = minimize(
-                fun, pack(coeffs), jac=True, method="BFGS", options={"gtol": gtol, "maxiter": max_iter}
+                fun, pack(coeffs), jac=True, method="BFGS", callback=monitor,
+                options={"gtol": gtol, "maxiter": max_iter},
             )
         coeffs = unpack(result.x, n).copy()
         iterations += int(result.nit)
         history.append((order, float(result.fun)))
         if progress:
             progress({"stage": "paramopt", "order": order, "cost": float(result.fun)})
-        if should_stop and should_stop():
+        reason = monitor.reason or monitor.check()
+        if reason in ("", "runaway") and not result.success:
+            unbounded, lam = unbounded_direction(fun, result.x)
+            if unbounded:
+                reason = "unbounded"
+                result.message = (
+                    f"the cost is unbounded below at order {order}: the Hessian of eq. 23 has "
+                    f"the eigenvalue {lam:.4g} and the cost falls to {float(result.fun):.6g} and "
+                    "beyond along its eigenvector"
+                )
+        if reason in ("cancelled", "time_limit", "unbounded"):
             return ParamOptResult(
                 expansion, coeffs, float(result.fun), order, iterations, False,
-                "cancelled", history, cancelled=True,
+                reason if reason != "unbounded" else str(result.message), history,
+                cancelled=reason == "cancelled", stopped=reason,
             )
     assert result is not None and coeffs is not None
     return ParamOptResult(

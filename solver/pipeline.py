@@ -19,7 +19,8 @@ from . import __version__
 from .analysis import curvature, hand_path_coefficients, power_law, speed
 from .autodiff import NAMESPACE, TaylorDual
 from .costs import COSTS, MODELS, Lagrangian, build_lagrangian
-from .hybrid import Solution, solve
+from .euler_lagrange import compile_lagrangian
+from .hybrid import Solution, check_problem, solve
 from .models import planar2
 from .problem import Boundary, Problem
 from .spec import EndpointSpec, ProblemSpec
@@ -82,7 +83,9 @@ def _boundary(spec: ProblemSpec, n: int, m: int) -> Boundary:
 
 
 def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
-    """Cheap checks beyond the schema: model/cost pair, coordinates, reachable targets.
+    """Checks beyond the schema: model/cost pair, coordinates, reachable targets, and
+    :func:`solver.hybrid.check_problem` (singular start/end postures, m = 1 rhythmic
+    movements, Lagrangians the method does not apply to) on the compiled Lagrangian.
 
     Raises
     ------
@@ -102,7 +105,10 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
             f"cost: {spec.cost.type!r} is not defined for model {spec.model.type!r} "
             f"(it applies to: {', '.join(sorted(cost.models))})"
         )
-    _boundary(spec, MODELS[spec.model.type].n, cost.order(spec.cost))
+    boundary = _boundary(spec, MODELS[spec.model.type].n, cost.order(spec.cost))
+    lag = _lagrangian(spec.model.model_dump_json(), spec.cost.model_dump_json())
+    problem = Problem(lag.expr, lag.jet, lag.m, spec.duration, boundary, spec.label or "problem")
+    check_problem(problem, compile_lagrangian(lag.expr, lag.jet, lag.m), spec.solver.seed)
     return spec
 
 
@@ -231,6 +237,7 @@ def result_json(spec: ProblemSpec, solution: Solution) -> dict[str, Any]:
             },
         },
         "seconds": solution.seconds,
+        "certificate": None if solution.certificate is None else solution.certificate.to_json(),
         "coefficients": {
             "basis": basis.kind,
             "m": solution.problem.m,

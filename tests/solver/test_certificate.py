@@ -1,0 +1,70 @@
+"""Second-variation certificate (solver.certificate) on the oscillator F = q'^2 - k^2 q^2.
+
+q(0) = 0, q(T) = 1: the stationary solution is sin(kt)/sin(kT) with cost k cot(kT); the
+first point conjugate to 0 is pi/k. For T < pi/k it is the minimum; for T > pi/k the cost
+is unbounded below (a variation sin(pi t/T) has negative second variation).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from solver import Boundary, JetSymbols, Problem, Status, compile_lagrangian, solve
+from solver.basis import Expansion, JacobiBasis, boundary_polynomial
+from solver.certificate import certify
+from solver.hybrid import FlowTrajectory
+from solver.integration import integration_error
+from solver.problem import BoundaryKind
+from solver.shooting import BoundaryConditions, multiple_shooting
+from solver.spec import SolverOptions
+
+K = 5.0
+
+
+def _oscillator(duration: float) -> Problem:
+    jet = JetSymbols(1, 1)
+    lagrangian = jet.q[1][0] ** 2 - K**2 * jet.q[0][0] ** 2
+    return Problem(lagrangian, jet, 1, duration, Boundary.discrete([[0.0]], [[1.0]]), f"oscillator T={duration}")
+
+
+def test_oscillator_below_the_conjugate_point_is_a_certified_minimum() -> None:
+    sol = solve(_oscillator(0.5), SolverOptions(order_max=10, intervals=50))
+    assert sol.status is Status.CONVERGED and sol.success, sol.message
+    assert sol.cost == pytest.approx(K / np.tan(K * 0.5), rel=1e-10)  # k cot(kT) = -6.69324...
+    cert = sol.certificate
+    assert cert.verdict == "minimum"
+    assert cert.legendre_holds and cert.legendre_min_eigenvalue == pytest.approx(2.0, rel=1e-12)
+    assert not cert.conjugate_found and cert.conjugate_time is None
+    assert cert.hessian_min_eigenvalue > 0 and cert.hessian_order == sol.paramopt.order
+    assert "local minimum" in sol.message
+
+
+def test_oscillator_beyond_the_conjugate_point_stops_parameter_optimization() -> None:
+    sol = solve(_oscillator(1.0), SolverOptions(order_max=10, intervals=50))
+    assert sol.status is Status.UNBOUNDED and not sol.success
+    assert "unbounded below" in sol.message and "eigenvalue" in sol.message
+    assert sol.shooting is None and sol.paramopt.iterations < 50
+    # the cost ran away far below the stationary value k cot(kT) = -1.479
+    assert sol.cost < -1e3
+
+
+def test_oscillator_stationary_point_beyond_pi_over_k_has_its_conjugate_point() -> None:
+    T, p = 1.0, 50
+    prob = _oscillator(T)
+    lag = compile_lagrangian(prob.lagrangian, prob.jet, prob.m)
+    t = np.linspace(0.0, T, p + 1)
+    exact = np.stack([np.sin(K * t), 2.0 * K * np.cos(K * t)]) / np.sin(K * T)  # (q, P = 2 q')
+    bc = BoundaryConditions.build(BoundaryKind.DISCRETE, 1, 1, prob.boundary.start, prob.boundary.end)
+    sh = multiple_shooting(lag, T, bc, (exact * 1.01).T, substeps=2)
+    assert sh.status == "converged"
+    assert sh.cost == pytest.approx(K / np.tan(K * T), rel=1e-10)
+    traj = FlowTrajectory(lag, t, sh.nodes, 2)
+    err = integration_error(lag, t, bc, sh.nodes, 2, sh.cost)
+    expansion = Expansion(JacobiBasis(1, 10), boundary_polynomial(prob.boundary.start, prob.boundary.end, T), T)
+    cert = certify(lag, BoundaryKind.DISCRETE, traj, err.phi, expansion)
+    assert cert.verdict == "not_minimum"
+    assert cert.conjugate_found and cert.conjugate_time == pytest.approx(np.pi / K, abs=1e-9)
+    assert cert.legendre_holds  # W = 2 everywhere: the Jacobi condition is what fails
+    assert cert.hessian_min_eigenvalue < 0
+    assert "conjugate point at t = 0.628318530" in cert.message
