@@ -47,6 +47,8 @@ __all__ = ["Certificate", "certify", "legendre", "conjugate_point"]
 
 #: Eigenvalues below this fraction of the largest count as zero.
 _RELATIVE_ZERO = 1e-10
+#: Condition number of the propagated solution basis above which it is orthonormalized.
+_REORTHONORMALIZE = 1e6
 
 
 @dataclass(frozen=True)
@@ -110,6 +112,18 @@ def legendre(lagrangian: CompiledLagrangian, t: np.ndarray, jet: np.ndarray) -> 
     return float(vals[k, 0]), float(t[k]), float(np.max(np.abs(vals)))
 
 
+def _det_equilibrated(a: np.ndarray) -> float:
+    """``det`` of ``a`` after positive row and column scaling (its sign is ``a``'s).
+
+    Near ``t = 0`` the entries of ``Phi_QP`` are graded like ``t^(i + j)``; equilibration
+    removes the grading so that the sign is not round-off.
+    """
+    for _ in range(2):
+        a = a / np.maximum(np.max(np.abs(a), axis=1, keepdims=True), 1e-300)
+        a = a / np.maximum(np.max(np.abs(a), axis=0, keepdims=True), 1e-300)
+    return float(np.linalg.det(a))
+
+
 def conjugate_point(
     lagrangian: CompiledLagrangian, times: np.ndarray, nodes: np.ndarray, phi: np.ndarray, substeps: int
 ) -> float | None:
@@ -126,10 +140,12 @@ def conjugate_point(
 
     Notes
     -----
-    The fundamental matrix grows exponentially, so ``Phi(t) (0, I)`` is propagated as an
-    orthonormal basis ``X`` of the same subspace (QR after every interval), with the sign
-    of the discarded triangular factors accumulated: ``sign det Phi_QP = sign det X_Q *
-    prod sign det R``.
+    ``X = Phi(t) (0, I)`` is propagated with its columns scaled to unit max-norm. Near
+    ``t = 0`` its Q block is graded like ``t^(i + j)``, which row and column equilibration
+    undo (:func:`_det_equilibrated`). Later the columns align with the fastest-growing
+    solutions; when ``X`` becomes ill-conditioned it is replaced by an orthonormal basis of
+    the same subspace (QR), with the sign of the discarded triangular factor accumulated:
+    ``sign det Phi_QP = sign det X_Q * prod sign det R``.
     """
     mn = lagrangian.m * lagrangian.n
     dim = nodes.shape[1]
@@ -137,15 +153,19 @@ def conjugate_point(
     sign = 1.0
     reference = 0.0
     for k in range(phi.shape[2]):
-        q, r = np.linalg.qr(phi[:, :, k] @ basis)
-        new_sign = sign * float(np.sign(np.prod(np.diag(r))))
-        current = new_sign * float(np.sign(np.linalg.det(q[:mn])))
+        new = phi[:, :, k] @ basis
+        new = new / np.max(np.abs(new), axis=0, keepdims=True)
+        new_sign = sign
+        if np.linalg.cond(new) > _REORTHONORMALIZE:
+            new, r = np.linalg.qr(new)
+            new_sign = sign * float(np.sign(np.prod(np.diag(r))))
+        current = new_sign * float(np.sign(_det_equilibrated(new[:mn])))
         if k == 0:
             reference = current
         elif current != reference:
             return _locate(lagrangian, times[k], times[k + 1] - times[k], nodes[k], basis, mn,
                            substeps, reference * sign)
-        basis, sign = q, new_sign
+        basis, sign = new, new_sign
     return None
 
 
@@ -162,12 +182,12 @@ def _locate(
     def det(tau: float) -> float:
         steps = max(1, int(np.ceil(substeps * tau / h)))
         _, part, _, _ = flow(lagrangian, np.array([t0]), tau, s0[:, None], steps, True)
-        q, r = np.linalg.qr(part[:, :, 0] @ basis)
-        return reference * float(np.sign(np.prod(np.diag(r)))) * float(np.linalg.det(q[:mn]))
+        return reference * _det_equilibrated((part[:, :, 0] @ basis)[:mn])
 
-    if det(h) >= 0.0:  # the determinant touches zero at t0 + h
+    lo = 1e-9 * h
+    if det(h) >= 0.0 or det(lo) <= 0.0:  # the determinant touches zero at t0 or t0 + h
         return float(t0 + h)
-    return float(t0 + brentq(det, 1e-9 * h, h, xtol=1e-14 * max(1.0, t0 + h), rtol=1e-14))
+    return float(t0 + brentq(det, lo, h, xtol=1e-14 * max(1.0, t0 + h), rtol=1e-14))
 
 
 def _hessian(lagrangian: CompiledLagrangian, expansion: Expansion, trajectory) -> tuple[float, float]:

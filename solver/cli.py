@@ -21,7 +21,7 @@ from pydantic import ValidationError
 from . import __version__
 from .basis import distance
 
-__all__ = ["main", "format_validation_error"]
+__all__ = ["main", "format_validation_error", "verdict_line"]
 
 
 def format_validation_error(exc: ValidationError) -> str:
@@ -54,10 +54,24 @@ def _summary(result: dict) -> str:
             f"  multiple shooting       it={sh['iterations']:<3d} C={sh['cost']:.10g}  "
             f"E_max={sh['emax']:.2e}  defect={sh['defect']:.1e}  {sh['seconds']:.2f} s"
         )
+        if sh.get("integration_error") is not None:
+            lines.append(
+                f"  integration error       {sh['integration_error']:.1e} rad, cost "
+                f"{sh['cost_error']:.1e} ({sh['intervals']} intervals x {sh['substeps']} substeps)"
+            )
     lines.append(f"  {result['message']} (status {result['status']})")
+    lines.append(f"  {verdict_line(result)}")
     if "analysis" in result and "beta" in result["analysis"]:
         lines.append(f"  power law beta = {result['analysis']['beta']:.6f}")
     return "\n".join(lines)
+
+
+def verdict_line(result: dict) -> str:
+    """``verdict: minimum | not_minimum | undetermined | none`` with the certificate's reason."""
+    cert = result.get("certificate")
+    if not cert:
+        return f"verdict: none (no certificate: status {result['status']})"
+    return f"verdict: {cert['verdict']} ({cert['message']}; {cert['seconds']:.3f} s)"
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:

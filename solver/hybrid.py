@@ -321,7 +321,6 @@ def check_problem(problem: Problem, lagrangian: CompiledLagrangian, seed: int = 
             "condition, so the velocity cannot also be made periodic and the movement would "
             "jump in velocity at t = 0 = T. Use a discrete boundary or a cost with m >= 2"
         )
-    check_postures(problem, lagrangian)
     points = 8
     t = rng.uniform(0.0, problem.duration, points)
     jet = rng.normal(size=(m + 1, n, points))
@@ -352,6 +351,7 @@ def check_problem(problem: Problem, lagrangian: CompiledLagrangian, seed: int = 
                 "q -> q + (q_f - q_0), so periodic boundary conditions do not define a "
                 "periodic movement"
             )
+    check_postures(problem, lagrangian)
 
 
 def check_postures(problem: Problem, lagrangian: CompiledLagrangian) -> None:
@@ -455,7 +455,7 @@ def solve(
     if po.stopped:
         status = {"cancelled": Status.CANCELLED, "time_limit": Status.TIME_LIMIT,
                   "unbounded": Status.UNBOUNDED}[po.stopped]
-        detail = f" ({po.message})" if status is Status.UNBOUNDED else " (in parameter optimization)"
+        detail = f" ({po.message})" if status is Status.UNBOUNDED else ""
         return finish(status, po_traj, po.cost, po_report.emax, None, detail)
     if not options.shooting:
         return finish(Status.PARAMOPT_ONLY, po_traj, po.cost, po_report.emax, None)
@@ -466,11 +466,13 @@ def solve(
     t_nodes = np.linspace(0.0, T, p + 1)
     guess = lagrangian.canonical_from_jet(t_nodes, po_traj.jet(t_nodes, 2 * m - 1)).T
     refinements: list[dict] = []
+    iterations, history = 0, []
     while True:
         sh = multiple_shooting(
             lagrangian, T, bc, guess, substeps, options.tol, options.newton_max_iter,
             progress, should_stop, deadline,
         )
+        iterations, history = iterations + sh.iterations, history + sh.history
         traj = FlowTrajectory(lagrangian, t_nodes, sh.nodes, substeps)
         if sh.status != "converged":
             ierr = None
@@ -493,15 +495,15 @@ def solve(
     cost = sh.cost
     e = emax(lagrangian, NodeJetTrajectory(lagrangian, t_nodes, sh.nodes, problem.boundary), times)
     sh_report = StageReport(
-        cost=cost, emax=e, seconds=time.monotonic() - sh_start, iterations=sh.iterations,
+        cost=cost, emax=e, seconds=time.monotonic() - sh_start, iterations=iterations,
         defect=sh.defect, boundary_residual=sh.boundary_residual, status=sh.status,
-        history=sh.history, emax_flow=emax(lagrangian, traj, times),
+        history=history, emax_flow=emax(lagrangian, traj, times),
         integration_error=None if ierr is None else ierr.q,
         cost_error=None if ierr is None else ierr.cost,
         intervals=p, substeps=substeps, refinements=refinements,
     )
     status = final_status(sh.status, cost, po.cost)
-    detail = ""
+    detail = f": {sh.reason}" if sh.reason else ""
     cert: Certificate | None = None
     if ierr is not None and not _accurate(ierr, cost, options.tol):
         status = Status.TOO_COARSE
@@ -540,7 +542,7 @@ def _reconcile(status: Status, cert: Certificate) -> tuple[Status, str, Certific
         return Status.NOT_MINIMUM, f": {cert.message}", cert
     if cert.verdict == "undetermined":
         return status, f"; second variation {cert.message}", cert
-    return status, "; " + cert.message, cert
+    return status, "", cert
 
 
 def _accurate(err: IntegrationError, cost: float, tol: float) -> bool:

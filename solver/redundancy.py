@@ -58,6 +58,9 @@ def _as_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
 def screening_options(options: SolverOptions) -> SolverOptions:
     """Solver options of the grid solves: the spec's, capped at :data:`SCREENING`, no shooting.
 
+    The spec's ``time_limit`` applies to the whole resolution (:func:`resolve` gives every
+    solve the time that is left), not to each screening solve.
+
     Parameters
     ----------
     options : SolverOptions
@@ -208,6 +211,8 @@ def resolve(
     should_stop : callable, optional
         Polled between solves (and passed to them); True ends the search, and the final
         solve then returns status ``cancelled`` (``result["success"]`` is false).
+        The spec's ``solver.time_limit`` bounds the whole resolution the same way: each
+        solve gets the time left, and the final one ends ``time_limit`` when none is.
     cache_dir : str, optional
         Passed to :func:`solver.pipeline.solve_spec`.
 
@@ -247,21 +252,30 @@ def resolve(
     screen = screening_options(spec.solver)
 
     costs: dict[float, float] = {}
+    limit = spec.solver.time_limit
+    deadline = None if limit is None else start_time + limit
+
+    def remaining(options: SolverOptions) -> SolverOptions:
+        """``options`` with the time left of the spec's ``time_limit`` (at least 1 ns)."""
+        if deadline is None:
+            return options
+        return options.model_copy(update={"time_limit": max(1e-9, deadline - time.monotonic())})
 
     def spec_for(q_f: np.ndarray, options: SolverOptions) -> dict[str, Any]:
         s = dict(base)
         s["boundary"] = dict(base["boundary"], end={"q": [float(v) for v in q_f]})
-        s["solver"] = options.model_dump(mode="json")
+        s["solver"] = remaining(options).model_dump(mode="json")
         return s
 
     def stopped() -> bool:
-        return bool(should_stop and should_stop())
+        late = deadline is not None and time.monotonic() > deadline
+        return bool(late or (should_stop and should_stop()))
 
     def evaluate(a: float, q_f: np.ndarray) -> float:
         a = float(np.mod(a, _TWO_PI))
         if a not in costs and not stopped():
             r = solve_spec(spec_for(q_f, screen), should_stop=should_stop, cache_dir=cache_dir)
-            if r["status"] == "cancelled":
+            if r["status"] in ("cancelled", "time_limit"):
                 return float("inf")
             c = r["cost"]
             costs[a] = float("inf") if c is None else float(c)
@@ -285,7 +299,7 @@ def resolve(
         h /= 3.0
 
     finite = {a: c for a, c in costs.items() if np.isfinite(c)}
-    cancelled = stopped()
+    cancelled = bool(should_stop and should_stop())
     if not finite:  # cancelled before any screening solve, or none gave a finite cost:
         finite = {float(alpha[ok][0]): float("inf")}  # the final solve reports its status
     alpha_star = min(finite, key=finite.__getitem__)

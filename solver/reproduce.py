@@ -42,14 +42,15 @@ def reproduce(examples: Path, only: str | None = None, cache_dir: str | None = N
             continue
         print(f"\n{title}")
         print(f"  {'case':<24} {'N':>3} {'C (param.opt.)':>15} {'E_max':>9} "
-              f"{'C (shooting)':>15} {'E_max':>9} {'extra':>12} {'seconds':>8}  status")
+              f"{'C (shooting)':>15} {'E_max':>9} {'extra':>12} {'seconds':>8}  {'verdict':<12}  status")
         for path in groups[title]:
             result = solve_spec(json.loads(path.read_text()), cache_dir=cache_dir)
             po, sh = result["stages"]["paramopt"], result["stages"]["shooting"] or {}
             extra = result.get("analysis", {}).get("beta")
             extra_s = f"beta={extra:.4f}" if extra is not None else ""
+            verdict = (result.get("certificate") or {}).get("verdict", "none")
             print(f"  {path.stem:<24} {po['order']:>3} {po['cost']:>15.8g} {po['emax']:>9.1e} "
                   f"{sh.get('cost', float('nan')):>15.10g} {sh.get('emax', float('nan')):>9.1e} "
-                  f"{extra_s:>12} {result['seconds']['total']:>8.2f}  {result['status']}")
+                  f"{extra_s:>12} {result['seconds']['total']:>8.2f}  {verdict:<12}  {result['status']}")
             failed += not result["success"]
     return 1 if failed else 0

@@ -46,6 +46,7 @@ __all__ = [
     "flow",
     "multiple_shooting",
     "pack_nodes",
+    "rising_residual",
     "unpack_nodes",
 ]
 
@@ -188,6 +189,8 @@ class ShootingResult:
         ``int_0^T F dt`` along the flow from the final nodes (integrated with the state).
     history : list of float
         Scaled residual norm before each Newton step.
+    reason : str
+        Why a ``diverged`` iteration stopped early (:func:`rising_residual`), else ``""``.
     """
 
     nodes: np.ndarray
@@ -197,6 +200,33 @@ class ShootingResult:
     boundary_residual: float
     cost: float
     history: list[float] = field(default_factory=list)
+    reason: str = ""
+
+
+#: Newton stops (``diverged``) when the residual rose in this many successive steps and is
+#: above the best residual so far.
+RISING_STEPS = 3
+
+
+def rising_residual(history: list[float], steps: int = RISING_STEPS) -> str:
+    """Why to stop a Newton iteration whose residual keeps rising, or ``""``.
+
+    Parameters
+    ----------
+    history : list of float
+        Residual norms before each step, the current one last.
+    steps : int
+        Successive rises that end the iteration.
+    """
+    if len(history) <= steps:
+        return ""
+    tail = history[-steps - 1 :]
+    if all(b > a for a, b in zip(tail, tail[1:])) and tail[-1] > min(history):
+        return (
+            f"the residual rose in {steps} successive Newton steps, from {tail[0]:.3g} to "
+            f"{tail[-1]:.3g} (best {min(history):.3g})"
+        )
+    return ""
 
 
 class _Evaluation(NamedTuple):
@@ -273,7 +303,9 @@ def multiple_shooting(
     halved until it passes the natural monotonicity test of Deuflhard's affine-invariant
     Newton method: the simplified Newton correction at the trial point, computed with the
     same LU factors, must be shorter than ``(1 - lambda/4)`` times the Newton step
-    (down to ``lambda = 2^-12``; failing that, the status is ``diverged``).
+    (down to ``lambda = 2^-12``; failing that, the status is ``diverged``). Accepted steps
+    whose residual rises :data:`RISING_STEPS` times in a row also end the iteration
+    (``diverged``, :func:`rising_residual`) instead of running to ``max_iter``.
     """
     p = nodes0.shape[0] - 1
     dim = nodes0.shape[1]
@@ -307,6 +339,11 @@ def multiple_shooting(
             return summary(nodes, ev, "converged", it, history)
         if it == max_iter:
             break
+        rising = rising_residual(history)
+        if rising:
+            result = summary(nodes, ev, "diverged", it, history)
+            result.reason = rising
+            return result
         if should_stop and should_stop():
             return summary(nodes, ev, "cancelled", it, history)
         if deadline is not None and time.monotonic() > deadline:

@@ -37,7 +37,7 @@ def test_oscillator_below_the_conjugate_point_is_a_certified_minimum() -> None:
     assert cert.legendre_holds and cert.legendre_min_eigenvalue == pytest.approx(2.0, rel=1e-12)
     assert not cert.conjugate_found and cert.conjugate_time is None
     assert cert.hessian_min_eigenvalue > 0 and cert.hessian_order == sol.paramopt.order
-    assert "local minimum" in sol.message
+    assert cert.message.startswith("a strict local minimum") and cert.seconds < sol.seconds["total"]
 
 
 def test_oscillator_beyond_the_conjugate_point_stops_parameter_optimization() -> None:

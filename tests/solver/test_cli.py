@@ -33,8 +33,9 @@ def test_solve_json_and_output_file(tmp_path, capsys) -> None:
     assert result["success"] is True and result["status"] == "converged"
     assert isinstance(result["message"], str) and result["message"]
     assert result["cost"] == pytest.approx(exact_cost(1), rel=1e-8)
-    assert result["emax"] < 1e-10
     po, sh = result["stages"]["paramopt"], result["stages"]["shooting"]
+    assert result["emax"] == sh["emax"] and sh["emax_flow"] < 1e-10
+    assert sh["integration_error"] < 1e-10 and result["certificate"]["verdict"] == "minimum"
     assert set(po) >= {"cost", "emax", "order", "seconds"} and po["order"] == 20
     assert set(sh) >= {"cost", "emax", "defect", "iterations", "seconds"}
     assert sh["cost"] == result["cost"] and sh["iterations"] >= 1 and sh["defect"] < 1e-9

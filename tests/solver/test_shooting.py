@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 import warnings
 
 import numpy as np
@@ -45,11 +46,20 @@ def test_wild_initial_guess_diverges_with_its_residuals() -> None:
 
 
 def test_time_limit_stops_the_shooting_stage() -> None:
+    prob, lag, bc = _table1_m1()
+    sol = solve(prob, SolverOptions(order_max=4, intervals=20, shooting=False))
+    t = np.linspace(0.0, prob.duration, 21)
+    guess = lag.canonical_from_jet(t, sol.trajectory.jet(t, 1)).T
+    res = multiple_shooting(lag, prob.duration, bc, guess, deadline=time.monotonic())
+    assert res.status == "time_limit" and res.iterations == 0
+    assert res.history[0] > 1e-10
+
+
+def test_time_limit_stops_parameter_optimization_at_its_first_iteration() -> None:
     prob, _, _ = _table1_m1()
     sol = solve(prob, SolverOptions(order_max=4, intervals=20, time_limit=1e-9))
     assert sol.status is Status.TIME_LIMIT and not sol.success
-    assert sol.shooting is not None and sol.shooting.iterations == 0
-    assert sol.shooting.history[0] > 1e-10
+    assert sol.shooting is None and sol.paramopt.iterations == 1
 
 
 def test_converged_shooting_reports_small_defects() -> None:
