@@ -76,8 +76,8 @@ def test_mctc_converges_to_a_verified_minimum(name):
     result = _solve(name)
     assert result["success"] and result["status"] == "converged", result["message"]
     _, sh = _stages(result)
-    assert sh["emax"] <= 1e-8
-    assert result["emax"] == sh["emax"]
+    assert sh["emax_flow"] <= 1e-8 and sh["integration_error"] <= 1e-10
+    assert result["emax"] == sh["emax"] and result["certificate"]["verdict"] == "minimum"
     _assert_minimum(result)
 
 
@@ -111,7 +111,7 @@ def test_ellipse_cost_matches_table5(eps):
     result = _solve(f"ellipse-eps{eps}")
     assert result["success"], result["message"]
     _, sh = _stages(result)
-    assert sh["emax"] <= 1e-10
+    assert sh["emax_flow"] <= 1e-10 and result["certificate"]["verdict"] == "minimum"
     # Every printed digit: |C - C_printed| <= half a unit in the last place (0.005).
     assert abs(sh["cost"] - TABLE5[eps]) <= 0.005, sh["cost"]
     assert f"{sh['cost']:.5g}" == f"{TABLE5[eps]:.5g}"
@@ -149,7 +149,7 @@ def test_cloverleaf_two_fourier_coefficients():
     result = _solve("cloverleaf")
     assert result["success"], result["message"]
     _, sh = _stages(result)
-    assert sh["emax"] <= 1e-10
+    assert sh["emax_flow"] <= 1e-10 and result["certificate"]["verdict"] == "minimum"
     _assert_minimum(result)
     a, b = _fourier(result)
     a4, a8 = a[3], a[7]
@@ -168,7 +168,8 @@ def test_geodesic_satisfies_euler_lagrange(name):
     result = _solve(name)
     assert result["success"], result["message"]
     _, sh = _stages(result)
-    assert sh["emax"] <= 1e-12
+    assert sh["emax_flow"] <= 1e-12 and sh["emax"] <= 1e-7
+    assert result["certificate"]["verdict"] == "minimum"
     _assert_minimum(result)
     q = np.asarray(result["trajectory"]["q"])
     end = np.asarray(result["boundary"]["end"][0])

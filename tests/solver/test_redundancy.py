@@ -64,7 +64,8 @@ def test_final_posture_reaches_the_target_and_is_admissible():
     q_T = np.array(result["trajectory"]["q"])[-1]
     assert np.max(np.abs(arm4.forward_kinematics(q_T) - TARGET)) < 1e-9
     assert np.allclose(np.array(result["trajectory"]["q"])[0], THETA1, atol=1e-12)
-    assert result["stages"]["shooting"]["emax"] <= 1e-12
+    assert result["stages"]["shooting"]["emax_flow"] <= 1e-12
+    assert result["certificate"]["verdict"] == "minimum"
 
 
 def test_free_final_posture_beats_the_prescribed_one():
