@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from solver import Boundary, JetSymbols, Problem, Status, compile_lagrangian, solve
+from solver import Boundary, JetSymbols, Problem, Status, compile_lagrangian, solve, solve_spec
 from solver.basis import Expansion, JacobiBasis, boundary_polynomial
 from solver.certificate import certify
 from solver.hybrid import FlowTrajectory
@@ -68,3 +68,25 @@ def test_oscillator_stationary_point_beyond_pi_over_k_has_its_conjugate_point() 
     assert cert.legendre_holds  # W = 2 everywhere: the Jacobi condition is what fails
     assert cert.hessian_min_eigenvalue < 0
     assert "conjugate point at t = 0.628318530" in cert.message
+
+
+@pytest.mark.parametrize(
+    "m, duration, start, end, integral",
+    [
+        (3, 0.8, [0.1, 0.35], [-0.2, 0.4], 720.0),  # int (s''')^2 of 10t^3 - 15t^4 + 6t^5
+        (2, 1.3, [0.25, 0.2], [-0.1, 0.45], 12.0),  # int (s'')^2 of 3t^2 - 2t^3
+    ],
+)
+def test_held_out_msd_cases_are_certified_minima_at_the_analytic_cost(m, duration, start, end, integral) -> None:
+    """Other arm, durations and targets than Table 1: the hand moves on the straight line with
+    the polynomial profile of the rest-to-rest MSD problem, C = integral |x_f - x_0|^2 / T^(2m-1)."""
+    spec = {"model": {"type": "planar2", "l1": 0.33, "l2": 0.29}, "cost": {"type": "msd", "m": m},
+            "duration": duration,
+            "boundary": {"type": "discrete", "start": {"hand": start}, "end": {"hand": end}},
+            "solver": {"order_max": 12, "intervals": 60}}
+    result = solve_spec(spec)
+    exact = integral * float(np.sum((np.array(end) - np.array(start)) ** 2)) / duration ** (2 * m - 1)
+    assert result["success"], result["message"]
+    assert result["cost"] == pytest.approx(exact, rel=1e-9)
+    assert result["certificate"]["verdict"] == "minimum"
+    assert result["certificate"]["legendre"]["holds"] and not result["certificate"]["conjugate_point"]["found"]

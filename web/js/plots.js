@@ -121,7 +121,12 @@ export function renderResiduals(r) {
     ["E_max", fmt(p.emax, 3), sh ? fmt(sh.emax, 3) : ""],
     ["defect", "", sh ? fmt(sh.defect, 3) : ""],
     ["boundary residual", "", sh ? fmt(sh.boundary_residual, 3) : ""],
+    ["E_max on the flow", "", sh ? fmt(sh.emax_flow, 3) : ""],
+    ["integration error (rad)", "", sh ? fmt(sh.integration_error, 3) : ""],
+    ["cost error", "", sh ? fmt(sh.cost_error, 3) : ""],
+    ["grid", "", sh && sh.intervals ? `${sh.intervals} intervals × ${sh.substeps} substeps` : ""],
     ["seconds", fmt(p.seconds, 3), sh ? fmt(sh.seconds, 3) : ""],
+    ...certificateRows(r.certificate),
   ];
   $("#residuals").replaceChildren(...rows.map((row, i) => el("tr", {},
     row.map((cell, j) => el(i === 0 || j === 0 ? "th" : "td", { class: j ? "num" : "" }, cell ?? "")))));
@@ -131,6 +136,19 @@ export function renderResiduals(r) {
       { margin: { t: 10, r: 10, b: 35, l: 55 }, xaxis: { title: { text: "Newton iteration" }, dtick: 1 },
         yaxis: { type: "log", title: { text: "residual" }, exponentformat: "e" } }, PLOT_CONFIG);
   } else Plotly.purge("plot-residual-history");
+}
+
+/** Rows of the second-variation certificate (README, "Verdicts") for the residual table. */
+export function certificateRows(cert) {
+  if (!cert) return [["verdict", "", "none (no certificate)"]];
+  const conj = cert.conjugate_point || {}, leg = cert.legendre || {}, hess = cert.hessian || {};
+  return [
+    ["verdict", "", cert.verdict],
+    ["Legendre: min eigenvalue", "", `${fmt(leg.min_eigenvalue, 3)} (${leg.holds ? "holds" : "fails"})`],
+    ["conjugate point", "", conj.found ? `t = ${fmt(conj.time, 6)} s` : "none in (0, T]"],
+    ["Hessian: min eigenvalue", hess.order != null ? `N = ${hess.order}` : "", fmt(hess.min_eigenvalue, 3)],
+    ["certificate", "", cert.message],
+  ];
 }
 
 /** Axis label of a coefficient vector: c_k for the Jacobi basis (eq. 13), a_k/b_k for Fourier (eqs 18-19). */
