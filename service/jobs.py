@@ -53,7 +53,10 @@ __all__ = [
 
 
 #: Figures of a solver stage stored as ``results.residuals`` (the rest stays in the document).
-RESIDUAL_KEYS = ("cost", "emax", "defect", "boundary_residual", "iterations", "order", "status")
+RESIDUAL_KEYS = (
+    "cost", "emax", "emax_flow", "defect", "boundary_residual", "integration_error", "cost_error",
+    "iterations", "order", "status",
+)
 
 
 class IdempotencyKeyReused(Exception):
