@@ -8,6 +8,8 @@ Map of the package (Fig. 1 of the paper, left to right):
 - :mod:`solver.euler_lagrange`  EL residual (eq. 2), canonical first-order system (eqs 24-27)
 - :mod:`solver.paramopt`        parameter optimization of eq. 23 (sec. 2.2)
 - :mod:`solver.shooting`        multiple shooting (eqs 40-46)
+- :mod:`solver.dense`, :mod:`solver.integration`   dense output, a-posteriori integration error
+- :mod:`solver.certificate`     second-variation certificate (Legendre, Jacobi, Hessian)
 - :mod:`solver.hybrid`          ``solve``: the whole pipeline, Solution, Status
 - :mod:`solver.models`, :mod:`solver.costs`   the paper's arms, paths and costs
 - :mod:`solver.analysis`        speed, curvature, power law, hand-path features
@@ -17,8 +19,10 @@ Map of the package (Fig. 1 of the paper, left to right):
 __version__ = "0.1.0"
 
 from .basis import Expansion, FourierBasis, JacobiBasis, boundary_polynomial, distance
+from .certificate import Certificate, certify
 from .euler_lagrange import CompiledLagrangian, compile_lagrangian
 from .hybrid import MESSAGES, Solution, Status, emax, solve
+from .integration import IntegrationError, integration_error
 from .pipeline import build_problem, result_json, solve_spec, validate_spec
 from .problem import Boundary, BoundaryKind, JetSymbols, Problem, total_derivative
 from .spec import ProblemSpec, SolverOptions, canonical_json, spec_hash
@@ -27,8 +31,10 @@ __all__ = [
     "__version__",
     "Boundary",
     "BoundaryKind",
+    "Certificate",
     "CompiledLagrangian",
     "Expansion",
+    "IntegrationError",
     "FourierBasis",
     "JacobiBasis",
     "JetSymbols",
@@ -41,9 +47,11 @@ __all__ = [
     "boundary_polynomial",
     "build_problem",
     "canonical_json",
+    "certify",
     "compile_lagrangian",
     "distance",
     "emax",
+    "integration_error",
     "result_json",
     "solve",
     "solve_spec",

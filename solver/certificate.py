@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.optimize import brentq
@@ -42,6 +42,9 @@ from .euler_lagrange import CompiledLagrangian
 from .paramopt import ExpansionCost, pack
 from .problem import BoundaryKind
 from .shooting import flow
+
+if TYPE_CHECKING:
+    from .hybrid import FlowTrajectory
 
 __all__ = ["Certificate", "certify", "legendre", "conjugate_point"]
 
@@ -190,7 +193,9 @@ def _locate(
     return float(t0 + brentq(det, lo, h, xtol=1e-14 * max(1.0, t0 + h), rtol=1e-14))
 
 
-def _hessian(lagrangian: CompiledLagrangian, expansion: Expansion, trajectory) -> tuple[float, float]:
+def _hessian(
+    lagrangian: CompiledLagrangian, expansion: Expansion, trajectory: FlowTrajectory
+) -> tuple[float, float]:
     """Smallest and largest |eigenvalue| of the Hessian of eq. 23 at the projection of ``trajectory``."""
     fun = ExpansionCost(lagrangian, expansion)
     hess = fun.hessian(pack(expansion.project(trajectory)))
@@ -201,7 +206,7 @@ def _hessian(lagrangian: CompiledLagrangian, expansion: Expansion, trajectory) -
 def certify(
     lagrangian: CompiledLagrangian,
     kind: BoundaryKind,
-    trajectory,
+    trajectory: FlowTrajectory,
     phi: np.ndarray,
     expansion: Expansion,
 ) -> Certificate:

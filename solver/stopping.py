@@ -15,6 +15,7 @@ import time
 from typing import Callable, Protocol
 
 import numpy as np
+from scipy.optimize import OptimizeResult
 
 __all__ = ["IterationMonitor", "unbounded_direction", "RUNAWAY"]
 
@@ -58,7 +59,7 @@ class IterationMonitor:
             return "time_limit"
         return ""
 
-    def __call__(self, intermediate_result) -> None:
+    def __call__(self, intermediate_result: OptimizeResult) -> None:
         self.reason = self.check()
         x, f = intermediate_result.x, intermediate_result.fun
         if not self.reason and (not np.isfinite(f) or np.max(np.abs(x)) > RUNAWAY * self.scale):
