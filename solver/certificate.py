@@ -231,7 +231,9 @@ def certify(
     times, m = trajectory.times, lagrangian.m
     T = float(times[-1])
     t = np.linspace(0.0, T, 4 * (len(times) - 1) + 1)
-    lam, t_lam, w_scale = legendre(lagrangian, t, trajectory.jet(t, m))
+    jet = np.zeros((m + 1, lagrangian.n, t.size))  # W depends on q .. q^(m-1), the state's Q
+    jet[:m] = trajectory.states(t)[: m * lagrangian.n].reshape(m, lagrangian.n, -1)
+    lam, t_lam, w_scale = legendre(lagrangian, t, jet)
     leg_holds = lam > _RELATIVE_ZERO * w_scale
     t_conj = conjugate_point(lagrangian, times, trajectory.nodes, phi, trajectory.substeps)
     h_min, h_scale = _hessian(lagrangian, expansion, trajectory)

@@ -467,6 +467,7 @@ def solve(
     guess = lagrangian.canonical_from_jet(t_nodes, po_traj.jet(t_nodes, 2 * m - 1)).T
     refinements: list[dict] = []
     iterations, history = 0, []
+    timed_out = False
     while True:
         sh = multiple_shooting(
             lagrangian, T, bc, guess, substeps, options.tol, options.newton_max_iter,
@@ -477,13 +478,18 @@ def solve(
         if sh.status != "converged":
             ierr = None
             break
-        ierr = integration_error(lagrangian, t_nodes, bc, sh.nodes, substeps, sh.cost, traj.dense)
+        ierr = integration_error(
+            lagrangian, t_nodes, bc, sh.nodes, substeps, sh.cost, traj.dense, sh.sensitivities
+        )
         if _accurate(ierr, sh.cost, options.tol):
             break
         finer = refinement(ierr.q, options.tol, substeps, p, LIMITS["substeps"], LIMITS["intervals"])
         refinements.append({"substeps": substeps, "intervals": p, "integration_error": ierr.q,
                             "cost_error": ierr.cost})
-        if finer is None or (deadline is not None and time.monotonic() > deadline):
+        if deadline is not None and time.monotonic() > deadline:
+            timed_out = True
+            break
+        if finer is None:
             break
         substeps, p_new = finer
         if p_new != p:
@@ -505,7 +511,9 @@ def solve(
     status = final_status(sh.status, cost, po.cost)
     detail = f": {sh.reason}" if sh.reason else ""
     cert: Certificate | None = None
-    if ierr is not None and not _accurate(ierr, cost, options.tol):
+    if timed_out:
+        status, detail = Status.TIME_LIMIT, " (while refining a grid too coarse for the tolerance)"
+    elif ierr is not None and not _accurate(ierr, cost, options.tol):
         status = Status.TOO_COARSE
         detail = (
             f": estimated global integration error {ierr.q:.3g} rad, cost error {ierr.cost:.3g} "

@@ -57,6 +57,7 @@ def integration_error(
     substeps: int,
     cost: float,
     dense: DenseFlow | None = None,
+    phi: np.ndarray | None = None,
 ) -> IntegrationError:
     """Global integration error of the shooting trajectory through ``nodes``.
 
@@ -75,6 +76,9 @@ def integration_error(
     dense : DenseFlow, optional
         The continuous extension the trajectory is sampled with; its error inside the
         substeps enters ``q``, so that ``q`` bounds the error between the nodes too.
+    phi : ndarray, shape (D, D, p), optional
+        The shooting sensitivities at ``nodes``, if the Newton iteration has them
+        (otherwise they are computed).
 
     Returns
     -------
@@ -83,7 +87,8 @@ def integration_error(
     p, dim = nodes.shape[0] - 1, nodes.shape[1]
     n = lagrangian.n
     h = np.diff(times)
-    y_coarse, phi, _, _ = flow(lagrangian, times[:-1], h, nodes[:-1].T, substeps, True)
+    y_coarse, phi_new, _, _ = flow(lagrangian, times[:-1], h, nodes[:-1].T, substeps, phi is None)
+    phi = phi if phi is not None else phi_new
     y_fine, _, _, _ = flow(lagrangian, times[:-1], h, nodes[:-1].T, 2 * substeps, False)
     defects = np.concatenate([(y_fine - y_coarse).T.reshape(-1), np.zeros(dim)])
     try:

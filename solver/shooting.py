@@ -191,6 +191,8 @@ class ShootingResult:
         Scaled residual norm before each Newton step.
     reason : str
         Why a ``diverged`` iteration stopped early (:func:`rising_residual`), else ``""``.
+    sensitivities : ndarray, shape (D, D, p), or None
+        ``dY/ds_k`` at the final nodes when the last evaluation computed them.
     """
 
     nodes: np.ndarray
@@ -201,6 +203,7 @@ class ShootingResult:
     cost: float
     history: list[float] = field(default_factory=list)
     reason: str = ""
+    sensitivities: np.ndarray | None = None
 
 
 #: Newton stops (``diverged``) when the residual rose in this many successive steps and is
@@ -323,7 +326,7 @@ def multiple_shooting(
     def summary(nodes: np.ndarray, ev: _Evaluation, status: str, it: int, history: list[float]) -> ShootingResult:
         defect = float(np.max(np.abs(ev.res[:-dim]))) if p else 0.0
         bres = float(np.max(np.abs(ev.res[-dim:])))
-        return ShootingResult(nodes, status, it, defect, bres, ev.cost, history)
+        return ShootingResult(nodes, status, it, defect, bres, ev.cost, history, sensitivities=ev.phi)
 
     nodes = nodes0.copy()
     history: list[float] = []
