@@ -16,7 +16,7 @@ import abc
 import enum
 import time
 from dataclasses import dataclass, field, replace
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -28,7 +28,7 @@ from .hermite import hermite_derivative
 from .integration import IntegrationError, integration_error, refinement
 from .paramopt import ParamOptResult, make_expansion_factory, optimize_coefficients
 from .problem import Boundary, BoundaryKind, Problem
-from .shooting import BoundaryConditions, multiple_shooting
+from .shooting import BoundaryConditions, ShootingResult, multiple_shooting
 from .spec import LIMITS, SolverOptions
 
 __all__ = [
@@ -462,56 +462,24 @@ def solve(
 
     sh_start = time.monotonic()
     bc = BoundaryConditions.build(kind, m, n, problem.boundary.start, problem.boundary.end)
-    p, substeps = options.intervals, options.substeps
-    t_nodes = np.linspace(0.0, T, p + 1)
-    guess = lagrangian.canonical_from_jet(t_nodes, po_traj.jet(t_nodes, 2 * m - 1)).T
-    refinements: list[dict] = []
-    iterations, history = 0, []
-    timed_out = False
-    while True:
-        sh = multiple_shooting(
-            lagrangian, T, bc, guess, substeps, options.tol, options.newton_max_iter,
-            progress, should_stop, deadline,
-        )
-        iterations, history = iterations + sh.iterations, history + sh.history
-        traj = FlowTrajectory(lagrangian, t_nodes, sh.nodes, substeps)
-        if sh.status != "converged":
-            ierr = None
-            break
-        ierr = integration_error(
-            lagrangian, t_nodes, bc, sh.nodes, substeps, sh.cost, traj.dense, sh.sensitivities
-        )
-        if _accurate(ierr, sh.cost, options.tol):
-            break
-        finer = refinement(ierr.q, options.tol, substeps, p, LIMITS["substeps"], LIMITS["intervals"])
-        refinements.append({"substeps": substeps, "intervals": p, "integration_error": ierr.q,
-                            "cost_error": ierr.cost})
-        if deadline is not None and time.monotonic() > deadline:
-            timed_out = True
-            break
-        if finer is None:
-            break
-        substeps, p_new = finer
-        if p_new != p:
-            p, t_nodes = p_new, np.linspace(0.0, T, p_new + 1)
-            guess = traj.states(t_nodes).T
-        else:
-            guess = sh.nodes
+    shot = _shoot_accurately(lagrangian, T, bc, po_traj, options, progress, should_stop, deadline)
+    sh, traj, ierr, t_nodes = shot.result, shot.trajectory, shot.error, shot.trajectory.times
+    p, substeps = len(t_nodes) - 1, shot.trajectory.substeps
     times = emax_times(T, p)
     cost = sh.cost
     e = emax(lagrangian, NodeJetTrajectory(lagrangian, t_nodes, sh.nodes, problem.boundary), times)
     sh_report = StageReport(
-        cost=cost, emax=e, seconds=time.monotonic() - sh_start, iterations=iterations,
+        cost=cost, emax=e, seconds=time.monotonic() - sh_start, iterations=shot.iterations,
         defect=sh.defect, boundary_residual=sh.boundary_residual, status=sh.status,
-        history=history, emax_flow=emax(lagrangian, traj, times),
+        history=shot.history, emax_flow=emax(lagrangian, traj, times),
         integration_error=None if ierr is None else ierr.q,
         cost_error=None if ierr is None else ierr.cost,
-        intervals=p, substeps=substeps, refinements=refinements,
+        intervals=p, substeps=substeps, refinements=shot.refinements,
     )
     status = final_status(sh.status, cost, po.cost)
     detail = f": {sh.reason}" if sh.reason else ""
     cert: Certificate | None = None
-    if timed_out:
+    if shot.timed_out:
         status, detail = Status.TIME_LIMIT, " (while refining a grid too coarse for the tolerance)"
     elif ierr is not None and not _accurate(ierr, cost, options.tol):
         status = Status.TOO_COARSE
@@ -530,6 +498,64 @@ def solve(
     sol = finish(status, traj, cost, e, sh_report, detail)
     sol.certificate = cert
     return sol
+
+
+class _Shot(NamedTuple):
+    """Outcome of :func:`_shoot_accurately`: the last Newton run and how it was reached."""
+
+    result: ShootingResult
+    trajectory: FlowTrajectory
+    error: IntegrationError | None
+    iterations: int
+    history: list[float]
+    refinements: list[dict]
+    timed_out: bool
+
+
+def _shoot_accurately(
+    lagrangian: CompiledLagrangian,
+    duration: float,
+    bc: BoundaryConditions,
+    start: Trajectory,
+    options: SolverOptions,
+    progress: Callable[[dict], None] | None,
+    should_stop: Callable[[], bool] | None,
+    deadline: float | None,
+) -> _Shot:
+    """Multiple shooting from ``start`` (eq. 46), refined until the integration error is
+    within ``options.tol`` (:mod:`solver.integration`) or the grid is at its limits."""
+    m, T = lagrangian.m, duration
+    p, substeps = options.intervals, options.substeps
+    t_nodes = np.linspace(0.0, T, p + 1)
+    guess = lagrangian.canonical_from_jet(t_nodes, start.jet(t_nodes, 2 * m - 1)).T
+    refinements: list[dict] = []
+    iterations, history = 0, []
+    while True:
+        sh = multiple_shooting(
+            lagrangian, T, bc, guess, substeps, options.tol, options.newton_max_iter,
+            progress, should_stop, deadline,
+        )
+        iterations, history = iterations + sh.iterations, history + sh.history
+        traj = FlowTrajectory(lagrangian, t_nodes, sh.nodes, substeps)
+        if sh.status != "converged":
+            return _Shot(sh, traj, None, iterations, history, refinements, False)
+        ierr = integration_error(
+            lagrangian, t_nodes, bc, sh.nodes, substeps, sh.cost, traj.dense, sh.sensitivities
+        )
+        if _accurate(ierr, sh.cost, options.tol):
+            return _Shot(sh, traj, ierr, iterations, history, refinements, False)
+        finer = refinement(ierr.q, options.tol, substeps, p, LIMITS["substeps"], LIMITS["intervals"])
+        refinements.append({"substeps": substeps, "intervals": p, "integration_error": ierr.q,
+                            "cost_error": ierr.cost})
+        timed_out = deadline is not None and time.monotonic() > deadline
+        if timed_out or finer is None:
+            return _Shot(sh, traj, ierr, iterations, history, refinements, timed_out)
+        substeps, p_new = finer
+        if p_new != p:
+            p, t_nodes = p_new, np.linspace(0.0, T, p_new + 1)
+            guess = traj.states(t_nodes).T
+        else:
+            guess = sh.nodes
 
 
 def _reconcile(status: Status, cert: Certificate) -> tuple[Status, str, Certificate]:
