@@ -21,6 +21,17 @@ def test_solve_summary(capsys) -> None:
     assert "E_max=" in text and "status converged" in text
     cost = float(text.split("multiple shooting")[1].split("C=")[1].split()[0])
     assert cost == pytest.approx(exact_cost(1), rel=1e-8)
+    assert "\n  verdict: minimum (a strict local minimum: the strengthened Legendre condition holds" in text
+    assert "integration error" in text and "rad" in text
+
+
+def test_reproduce_prints_the_verdict_per_case(capsys) -> None:
+    code = main(["reproduce", "--examples", str(EXAMPLES), "--only", "geodesic-1-2"])
+    text = capsys.readouterr().out
+    assert code == 0
+    header, row = [line for line in text.splitlines() if line.strip()][1:3]
+    assert "verdict" in header.split() and row.split()[0] == "geodesic-1-2"
+    assert row.split()[-2:] == ["minimum", "converged"]
 
 
 def test_solve_json_and_output_file(tmp_path, capsys) -> None:
