@@ -290,7 +290,7 @@ def final_status(shooting_status: str, shooting_cost: float, paramopt_cost: floa
 
     A converged shooting solution is a stationary point of the cost; if it costs more than
     the (feasible) parameter-optimization trajectory it cannot be the minimum
-    (DESIGN.md section 6 on Table 3), and the solve says so (``NOT_MINIMUM``). The relative
+    (docs/design.md section 6 on Table 3), and the solve says so (``NOT_MINIMUM``). The relative
     slack 1e-9 absorbs the quadrature error of the parameter-optimization cost.
     """
     status = _SHOOTING_STATUS[shooting_status]
@@ -391,6 +391,7 @@ def _particular(problem: Problem) -> np.ndarray:
 def solve(
     problem: Problem,
     options: SolverOptions | None = None,
+    *,
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
     cache_dir: str | None = None,
@@ -428,9 +429,11 @@ def solve(
     make = make_expansion_factory(kind.value, m, _particular(problem), T)
     order_min = 0 if kind is BoundaryKind.DISCRETE else 1
     po: ParamOptResult = optimize_coefficients(
-        lagrangian, make, min(order_min, options.order_max), options.order_max,
-        options.order_step, options.bfgs_max_iter, options.seed, options.paramopt,
-        options.quadrature_points, progress, should_stop, deadline,
+        lagrangian, make,
+        order_min=min(order_min, options.order_max), order_max=options.order_max,
+        order_step=options.order_step, max_iter=options.bfgs_max_iter, seed=options.seed,
+        method=options.paramopt, quadrature_points=options.quadrature_points,
+        progress=progress, should_stop=should_stop, deadline=deadline,
     )
     po_traj = SeriesTrajectory(po.expansion, po.coefficients)
     po_times = emax_times(T, options.intervals)
@@ -532,8 +535,9 @@ def _shoot_accurately(
     iterations, history = 0, []
     while True:
         sh = multiple_shooting(
-            lagrangian, T, bc, guess, substeps, options.tol, options.newton_max_iter,
-            progress, should_stop, deadline,
+            lagrangian, T, bc, guess, substeps=substeps, tol=options.tol,
+            max_iter=options.newton_max_iter, progress=progress, should_stop=should_stop,
+            deadline=deadline,
         )
         iterations, history = iterations + sh.iterations, history + sh.history
         traj = FlowTrajectory(lagrangian, t_nodes, sh.nodes, substeps)

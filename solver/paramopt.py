@@ -204,6 +204,7 @@ def _damped_newton(
 def optimize_coefficients(
     lagrangian: CompiledLagrangian,
     make_expansion: Callable[[int], Expansion],
+    *,
     order_min: int,
     order_max: int,
     order_step: int = 1,

@@ -40,7 +40,7 @@ def _shoot(prob, lag, intervals: int, substeps: int):
     t = np.linspace(0.0, prob.duration, intervals + 1)
     guess = lag.canonical_from_jet(t, po.trajectory.jet(t, 2 * prob.m - 1)).T
     bc = BoundaryConditions.build(BoundaryKind.DISCRETE, prob.m, prob.n, prob.boundary.start, prob.boundary.end)
-    sh = multiple_shooting(lag, prob.duration, bc, guess, substeps)
+    sh = multiple_shooting(lag, prob.duration, bc, guess, substeps=substeps)
     assert sh.status == "converged"
     return t, bc, sh
 
