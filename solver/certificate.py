@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 from scipy.optimize import brentq
@@ -43,10 +43,19 @@ from .paramopt import ExpansionCost, pack
 from .problem import BoundaryKind
 from .shooting import flow
 
-if TYPE_CHECKING:
-    from .hybrid import FlowTrajectory
-
 __all__ = ["Certificate", "certify", "legendre", "conjugate_point"]
+
+class FlowTrajectory(Protocol):
+    """What the certificate reads of a shooting trajectory (:class:`solver.hybrid.FlowTrajectory`)."""
+
+    times: np.ndarray
+    nodes: np.ndarray
+    substeps: int
+
+    def states(self, t: np.ndarray) -> np.ndarray: ...
+
+    def __call__(self, t: np.ndarray) -> np.ndarray: ...
+
 
 #: Eigenvalues below this fraction of the largest count as zero.
 _RELATIVE_ZERO = 1e-10

@@ -9,9 +9,9 @@ Extending it
 ------------
 Every block allows extra keys (``extra="allow"``): a stage that adds a key before it
 has a typed field keeps it through validation, storage and the API, never silently
-dropped. To type a new key, add an optional field to the block it belongs to (e.g.
-``certificate: Certificate | None = None`` on :class:`ResultDocument`,
-``integration_error: float | None = None`` on :class:`ShootingStage`); optional
+dropped. To type a new key, add an optional field to the block it belongs to (as
+``certificate: Certificate | None`` on :class:`ResultDocument` and
+``integration_error`` on :class:`ShootingStage`); optional
 top-level blocks that are ``None`` are left out of the JSON (``exclude_if``, listed in
 :data:`OPTIONAL_BLOCKS`).
 

@@ -196,7 +196,9 @@ def test_three_link_mctc_converges() -> None:
         }
     )
     assert result.success, result.message
-    assert result.stages.shooting is not None and result.emax < 1e-6
+    sh = result.stages.shooting
+    assert sh is not None and sh.emax_flow < 1e-6 and sh.integration_error <= 1e-10
+    assert result.certificate is not None and result.certificate.verdict == "minimum"
     assert 0 < result.cost <= result.stages.paramopt.cost * (1 + 1e-9)
 
 

@@ -66,16 +66,16 @@ def test_non_finite_numbers_are_null(document: ResultDocument) -> None:
 def test_extra_keys_are_kept_not_dropped(document: ResultDocument) -> None:
     """A key added by another stage before it has a typed field survives validation and JSON."""
     data = document.to_json()
-    data["certificate"] = {"kind": "second_variation", "positive": True}
-    data["stages"]["shooting"]["integration_error"] = 1.5e-11
+    data["fit"] = {"kind": "inverse_optimal_control", "positive": True}
+    data["stages"]["shooting"]["jacobian_condition"] = 1.5e11
     data["analysis"]["terms"] = {"jerk": 1.0}
     doc = ResultDocument.of(data)
-    assert doc["certificate"] == {"kind": "second_variation", "positive": True}
+    assert doc["fit"] == {"kind": "inverse_optimal_control", "positive": True}
     assert doc.stages.shooting is not None
-    assert doc.stages.shooting.model_extra == {"integration_error": 1.5e-11}
+    assert doc.stages.shooting.model_extra == {"jacobian_condition": 1.5e11}
     out = json.loads(doc.model_dump_json())
-    assert out["certificate"]["positive"] is True
-    assert out["stages"]["shooting"]["integration_error"] == 1.5e-11
+    assert out["fit"]["positive"] is True
+    assert out["stages"]["shooting"]["jacobian_condition"] == 1.5e11
     assert out["analysis"]["terms"] == {"jerk": 1.0}
 
 
