@@ -43,10 +43,11 @@ def _as_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     return spec if isinstance(spec, ProblemSpec) else ProblemSpec.model_validate(spec)
 
 
-def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
+def validate_spec(spec: ProblemSpec | dict[str, Any], *, cache_dir: str | None = None) -> ProblemSpec:
     """Checks beyond the schema: model/cost pair, coordinates, reachable targets, and
     :func:`solver.hybrid.check_problem` (singular start/end postures, m = 1 rhythmic
-    movements, Lagrangians the method does not apply to) on the compiled Lagrangian.
+    movements, Lagrangians the method does not apply to) on the compiled Lagrangian
+    (kept in ``cache_dir`` if given, as by :func:`solve_spec`).
 
     Raises
     ------
@@ -66,7 +67,7 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
         )
     boundary_values(spec, MODELS[spec.model.type].n(spec.model), cost.order(spec.cost))
     problem = problem_of(spec)
-    lag = compile_lagrangian(problem.lagrangian, problem.jet, problem.m)
+    lag = compile_lagrangian(problem.lagrangian, problem.jet, problem.m, cache_dir)
     check_problem(problem, lag, spec.solver.seed)
     return spec
 
@@ -224,7 +225,7 @@ def solve_spec(
     false and ``status`` says why); raises ``pydantic.ValidationError`` / ``ValueError``
     for a bad spec.
     """
-    spec = validate_spec(spec)
+    spec = validate_spec(spec, cache_dir=cache_dir)
     if spec.boundary.type == "discrete" and spec.boundary.redundancy is not None:
         out = resolve(spec, progress=progress, should_stop=should_stop, cache_dir=cache_dir)
         return redundancy_document(out)

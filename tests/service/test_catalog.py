@@ -89,7 +89,13 @@ def test_every_catalog_pair_builds_and_validates(stack: Stack) -> None:
             )
             lag = build_lagrangian(spec.model, spec.cost)
             assert lag.n == n
-            validate_spec(spec)
+            try:
+                validate_spec(spec)
+            except ValueError as exc:
+                # msd on arm4: the 3 hand coordinates leave 4 joint angles undetermined, so
+                # d^2F/d(q^(m))^2 is singular everywhere and the spec is refused (issue 11)
+                assert (model["type"], cost_type) == ("arm4", "msd"), exc
+                assert "is singular" in str(exc)
 
 
 def test_catalog_is_in_the_openapi_schema(stack: Stack) -> None:
