@@ -15,17 +15,21 @@ from __future__ import annotations
 import abc
 import enum
 import time
-from dataclasses import dataclass, field
-from typing import Callable
+from dataclasses import dataclass, field, replace
+from typing import Callable, NamedTuple
 
 import numpy as np
 
 from .basis import Expansion, boundary_polynomial
+from .certificate import Certificate, certify
+from .dense import DenseFlow
 from .euler_lagrange import CompiledLagrangian, compile_lagrangian
+from .hermite import hermite_derivative
+from .integration import IntegrationError, integration_error, refinement
 from .paramopt import ParamOptResult, make_expansion_factory, optimize_coefficients
-from .problem import BoundaryKind, Problem
-from .shooting import BoundaryConditions, flow, multiple_shooting
-from .spec import SolverOptions
+from .problem import Boundary, BoundaryKind, Problem
+from .shooting import BoundaryConditions, ShootingResult, multiple_shooting
+from .spec import LIMITS, SolverOptions
 
 __all__ = [
     "Status",
@@ -37,6 +41,7 @@ __all__ = [
     "Solution",
     "solve",
     "check_problem",
+    "check_postures",
     "emax",
     "final_status",
 ]
@@ -53,6 +58,8 @@ class Status(enum.IntEnum):
     TIME_LIMIT = 5
     NOT_MINIMUM = 6
     PARAMOPT_ONLY = 7
+    TOO_COARSE = 8
+    UNBOUNDED = 9
 
 
 #: The one table of termination messages.
@@ -63,11 +70,16 @@ MESSAGES: dict[Status, str] = {
     Status.DIVERGED: "not converged: the Newton iteration diverged (no descent step found)",
     Status.CANCELLED: "cancelled before convergence",
     Status.TIME_LIMIT: "stopped at the time limit before convergence",
-    Status.NOT_MINIMUM: (
-        "the shooting solution is a stationary point whose cost exceeds that of the "
-        "parameter-optimization trajectory, so it is not the minimum"
-    ),
+    Status.NOT_MINIMUM: "the shooting solution is a stationary point that is not the minimum",
     Status.PARAMOPT_ONLY: "parameter optimization only (shooting disabled): E_max is not small",
+    Status.TOO_COARSE: (
+        "not converged to the requested accuracy: the integration is too coarse even at the "
+        "finest shooting grid allowed"
+    ),
+    Status.UNBOUNDED: (
+        "the cost is unbounded below: parameter optimization found an indefinite Hessian and "
+        "a cost running away, so there is no minimum"
+    ),
 }
 
 _SHOOTING_STATUS = {
@@ -108,7 +120,8 @@ class SeriesTrajectory(Trajectory):
 class FlowTrajectory(Trajectory):
     """The shooting trajectory: the canonical flow from the converged node states (eq. 41).
 
-    ``q(t)`` for ``t`` in ``[t_k, t_k+1)`` is integrated from ``s_k``; the jet up to
+    ``q(t)`` for ``t`` in ``[t_k, t_k+1)`` is the flow from ``s_k``, sampled by the
+    integrator's continuous extension (:class:`solver.dense.DenseFlow`); the jet up to
     ``q^(2m)`` follows from the canonical state (:meth:`CompiledLagrangian.jet_from_canonical`).
     """
 
@@ -116,14 +129,18 @@ class FlowTrajectory(Trajectory):
         self, lagrangian: CompiledLagrangian, times: np.ndarray, nodes: np.ndarray, substeps: int
     ) -> None:
         self.lagrangian, self.times, self.nodes, self.substeps = lagrangian, times, nodes, substeps
+        self._dense: DenseFlow | None = None
+
+    @property
+    def dense(self) -> DenseFlow:
+        """The continuous extension of the flow (built on first use)."""
+        if self._dense is None:
+            self._dense = DenseFlow(self.lagrangian, self.times, self.nodes, self.substeps)
+        return self._dense
 
     def states(self, t: np.ndarray) -> np.ndarray:
-        """Canonical states at ``t``; shape (D, K)."""
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        k = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 2)
-        dt = t - self.times[k]
-        y, _, _, _ = flow(self.lagrangian, self.times[k], dt, self.nodes[k].T, self.substeps, False)
-        return y
+        """Canonical states at ``t``; shape (D, K), from DOP853's continuous extension."""
+        return self.dense(t)
 
     def jet(self, t: np.ndarray, upto: int) -> np.ndarray:
         t = np.atleast_1d(np.asarray(t, dtype=float))
@@ -132,6 +149,48 @@ class FlowTrajectory(Trajectory):
         if upto < m:  # q .. q^(m-1) are components of the canonical state
             return y[: (upto + 1) * n].reshape(upto + 1, n, -1)
         return self.lagrangian.jet_from_canonical(t, y)[: upto + 1]
+
+
+class NodeJetTrajectory(Trajectory):
+    """The shooting solution represented by its node jets only, independent of the flow.
+
+    At the nodes, the jets ``q^(0..2m)`` of the node states
+    (:meth:`CompiledLagrangian.jet_from_canonical`), with the prescribed boundary values of
+    eqs 3-4 in place of the flow's at ``t = 0`` and ``T`` (rhythmic: ``q(T) = q_f`` and the
+    derivatives of ``t = 0``). Between the nodes, ``q^(d)`` for ``d < 2m`` is the two-point
+    Hermite interpolant of the derivatives ``d..2m``, and ``q^(2m)`` the second derivative of
+    the Hermite interpolant of ``q^(2m-2..2m)``. Eq. 58 on this representation is small only
+    if the node jets fit together as one solution of eq. 2 that meets the boundary
+    conditions; it grows with node defects, boundary violations and integration error.
+    """
+
+    def __init__(
+        self, lagrangian: CompiledLagrangian, times: np.ndarray, nodes: np.ndarray, boundary: Boundary
+    ) -> None:
+        m = lagrangian.m
+        jets = lagrangian.jet_from_canonical(times, nodes.T)
+        if boundary.kind is BoundaryKind.DISCRETE:
+            jets[:m, :, 0], jets[:m, :, -1] = boundary.start, boundary.end
+        else:
+            jets[1:, :, -1] = jets[1:, :, 0]
+            jets[0, :, 0], jets[0, :, -1] = boundary.start[0], boundary.end[0]
+        self.m, self.times, self.jets = m, times, jets
+
+    def jet(self, t: np.ndarray, upto: int) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        k = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 2)
+        h = self.times[k + 1] - self.times[k]
+        s = (t - self.times[k]) / h
+        left, right = self.jets[:, :, k], self.jets[:, :, k + 1]
+        top = 2 * self.m
+        low = top - 2
+        out = np.empty((upto + 1,) + left.shape[1:])
+        for d in range(upto + 1):
+            if d < top:
+                out[d] = hermite_derivative(left[d:], right[d:], h, s, 0)
+            else:
+                out[d] = hermite_derivative(left[low:], right[low:], h, s, d - low)
+        return out
 
 
 @dataclass
@@ -147,6 +206,12 @@ class StageReport:
     boundary_residual: float | None = None
     status: str = ""
     history: list = field(default_factory=list)
+    emax_flow: float | None = None
+    integration_error: float | None = None
+    cost_error: float | None = None
+    intervals: int | None = None
+    substeps: int | None = None
+    refinements: list = field(default_factory=list)
 
 
 @dataclass
@@ -175,6 +240,9 @@ class Solution:
         Wall seconds per stage ("compile", "paramopt", "shooting", "total").
     emax_times : ndarray
         Times at which eq. 58 was evaluated.
+    certificate : Certificate or None
+        Second-variation certificate (:mod:`solver.certificate`) of a converged,
+        accurately integrated shooting solution.
     """
 
     success: bool
@@ -190,6 +258,7 @@ class Solution:
     lagrangian: CompiledLagrangian
     seconds: dict[str, float]
     emax_times: np.ndarray
+    certificate: Certificate | None = None
 
     def coefficients(self, order: int) -> np.ndarray:
         """Coefficient vectors of the returned trajectory up to ``order`` (eqs 13, 18-19).
@@ -225,7 +294,8 @@ def final_status(shooting_status: str, shooting_cost: float, paramopt_cost: floa
     slack 1e-9 absorbs the quadrature error of the parameter-optimization cost.
     """
     status = _SHOOTING_STATUS[shooting_status]
-    if status is Status.CONVERGED and shooting_cost > paramopt_cost * (1.0 + 1e-9) + 1e-12:
+    slack = 1e-9 * abs(paramopt_cost) + 1e-12
+    if status is Status.CONVERGED and shooting_cost > paramopt_cost + slack:
         return Status.NOT_MINIMUM
     return status
 
@@ -244,6 +314,13 @@ def check_problem(problem: Problem, lagrangian: CompiledLagrangian, seed: int = 
     """
     rng = np.random.default_rng(seed)
     n, m = problem.n, problem.m
+    if problem.boundary.kind is BoundaryKind.RHYTHMIC and m == 1:
+        raise ValueError(
+            "boundary.type: a rhythmic movement needs a cost with m >= 2. With m = 1, eq. 4 "
+            "fixes q(0) and q(T) only; the Euler-Lagrange equations (order 2) take no further "
+            "condition, so the velocity cannot also be made periodic and the movement would "
+            "jump in velocity at t = 0 = T. Use a discrete boundary or a cost with m >= 2"
+        )
     points = 8
     t = rng.uniform(0.0, problem.duration, points)
     jet = rng.normal(size=(m + 1, n, points))
@@ -273,6 +350,34 @@ def check_problem(problem: Problem, lagrangian: CompiledLagrangian, seed: int = 
                 f"rhythmic problem {problem.name!r}: the Lagrangian is not invariant under "
                 "q -> q + (q_f - q_0), so periodic boundary conditions do not define a "
                 "periodic movement"
+            )
+    check_postures(problem, lagrangian)
+
+
+def check_postures(problem: Problem, lagrangian: CompiledLagrangian) -> None:
+    """Reject start or end postures where ``W = d^2F/d(q^(m))^2`` is singular.
+
+    There eq. 24 cannot be solved for the highest derivative (for a hand-space cost on
+    planar2: ``q2 = 0`` or ``pi``, the stretched or folded arm). ``W`` is evaluated at the
+    boundary values (``q^(m)`` and unknown derivatives zero; W does not depend on
+    ``q^(m)``).
+
+    Raises
+    ------
+    ValueError
+        Naming ``boundary.start.q`` or ``boundary.end.q``.
+    """
+    m, n = problem.m, problem.n
+    for where, rows, t in (("start", problem.boundary.start, 0.0), ("end", problem.boundary.end, problem.duration)):
+        jet = np.zeros((m + 1, n, 1))
+        jet[: rows.shape[0], :, 0] = rows
+        w = lagrangian.weight(np.array([t]), jet)[:, :, 0]
+        cond = np.linalg.cond(w) if np.all(np.isfinite(w)) else np.inf
+        if not np.isfinite(cond) or cond > 1e12:
+            raise ValueError(
+                f"boundary.{where}.q: the posture {np.round(rows[0], 12).tolist()} is singular for "
+                f"this cost: d^2F/d(q^({m}))^2 there has condition number {cond:.3g}, so eq. 24 "
+                f"cannot be solved for q^({2 * m}) (for a hand-space cost on planar2: q2 = 0 or pi)"
             )
 
 
@@ -328,7 +433,7 @@ def solve(
         order_min=min(order_min, options.order_max), order_max=options.order_max,
         order_step=options.order_step, max_iter=options.bfgs_max_iter, seed=options.seed,
         method=options.paramopt, quadrature_points=options.quadrature_points,
-        progress=progress, should_stop=should_stop,
+        progress=progress, should_stop=should_stop, deadline=deadline,
     )
     po_traj = SeriesTrajectory(po.expansion, po.coefficients)
     po_times = emax_times(T, options.intervals)
@@ -339,38 +444,145 @@ def solve(
     )
     seconds = {"compile": compiled - start, "paramopt": po_report.seconds}
 
-    def finish(status: Status, traj: Trajectory, cost: float, e: float, sh: StageReport | None) -> Solution:
+    def finish(
+        status: Status, traj: Trajectory, cost: float, e: float, sh: StageReport | None, detail: str = ""
+    ) -> Solution:
         seconds["total"] = time.monotonic() - start
         return Solution(
-            success=status is Status.CONVERGED, status=status, message=MESSAGES[status],
+            success=status is Status.CONVERGED, status=status, message=MESSAGES[status] + detail,
             cost=cost, emax=e, paramopt=po_report, shooting=sh, trajectory=traj,
             expansion=po.expansion, problem=problem, lagrangian=lagrangian, seconds=seconds,
             emax_times=po_times,
         )
 
-    if po.cancelled:
-        return finish(Status.CANCELLED, po_traj, po.cost, po_report.emax, None)
+    if po.stopped:
+        status = {"cancelled": Status.CANCELLED, "time_limit": Status.TIME_LIMIT,
+                  "unbounded": Status.UNBOUNDED}[po.stopped]
+        detail = f" ({po.message})" if status is Status.UNBOUNDED else ""
+        return finish(status, po_traj, po.cost, po_report.emax, None, detail)
     if not options.shooting:
         return finish(Status.PARAMOPT_ONLY, po_traj, po.cost, po_report.emax, None)
 
     sh_start = time.monotonic()
-    p = options.intervals
-    t_nodes = np.linspace(0.0, T, p + 1)
-    guess = lagrangian.canonical_from_jet(t_nodes, po_traj.jet(t_nodes, 2 * m - 1))
     bc = BoundaryConditions.build(kind, m, n, problem.boundary.start, problem.boundary.end)
-    sh = multiple_shooting(
-        lagrangian, T, bc, guess.T, substeps=options.substeps, tol=options.tol,
-        max_iter=options.newton_max_iter, progress=progress, should_stop=should_stop,
-        deadline=deadline,
-    )
-    traj = FlowTrajectory(lagrangian, t_nodes, sh.nodes, options.substeps)
+    shot = _shoot_accurately(lagrangian, T, bc, po_traj, options, progress, should_stop, deadline)
+    sh, traj, ierr, t_nodes = shot.result, shot.trajectory, shot.error, shot.trajectory.times
+    p, substeps = len(t_nodes) - 1, shot.trajectory.substeps
     times = emax_times(T, p)
     cost = sh.cost
-    e = emax(lagrangian, traj, times)
+    e = emax(lagrangian, NodeJetTrajectory(lagrangian, t_nodes, sh.nodes, problem.boundary), times)
     sh_report = StageReport(
-        cost=cost, emax=e, seconds=time.monotonic() - sh_start, iterations=sh.iterations,
+        cost=cost, emax=e, seconds=time.monotonic() - sh_start, iterations=shot.iterations,
         defect=sh.defect, boundary_residual=sh.boundary_residual, status=sh.status,
-        history=sh.history,
+        history=shot.history, emax_flow=emax(lagrangian, traj, times),
+        integration_error=None if ierr is None else ierr.q,
+        cost_error=None if ierr is None else ierr.cost,
+        intervals=p, substeps=substeps, refinements=shot.refinements,
     )
+    status = final_status(sh.status, cost, po.cost)
+    detail = f": {sh.reason}" if sh.reason else ""
+    cert: Certificate | None = None
+    if shot.timed_out:
+        status, detail = Status.TIME_LIMIT, " (while refining a grid too coarse for the tolerance)"
+    elif ierr is not None and not _accurate(ierr, cost, options.tol):
+        status = Status.TOO_COARSE
+        detail = (
+            f": estimated global integration error {ierr.q:.3g} rad, cost error {ierr.cost:.3g} "
+            f"with {p} intervals x {substeps} substeps (tolerance {options.tol:g}); raise "
+            "solver.intervals"
+        )
+    elif ierr is not None:
+        cert = certify(lagrangian, kind, traj, ierr.phi, po.expansion)
+        status, detail, cert = _reconcile(status, cert)
+    sh_report.seconds = time.monotonic() - sh_start
     seconds["shooting"] = sh_report.seconds
-    return finish(final_status(sh.status, cost, po.cost), traj, cost, e, sh_report)
+    if cert is not None:
+        seconds["certificate"] = cert.seconds
+    sol = finish(status, traj, cost, e, sh_report, detail)
+    sol.certificate = cert
+    return sol
+
+
+class _Shot(NamedTuple):
+    """Outcome of :func:`_shoot_accurately`: the last Newton run and how it was reached."""
+
+    result: ShootingResult
+    trajectory: FlowTrajectory
+    error: IntegrationError | None
+    iterations: int
+    history: list[float]
+    refinements: list[dict]
+    timed_out: bool
+
+
+def _shoot_accurately(
+    lagrangian: CompiledLagrangian,
+    duration: float,
+    bc: BoundaryConditions,
+    start: Trajectory,
+    options: SolverOptions,
+    progress: Callable[[dict], None] | None,
+    should_stop: Callable[[], bool] | None,
+    deadline: float | None,
+) -> _Shot:
+    """Multiple shooting from ``start`` (eq. 46), refined until the integration error is
+    within ``options.tol`` (:mod:`solver.integration`) or the grid is at its limits."""
+    m, T = lagrangian.m, duration
+    p, substeps = options.intervals, options.substeps
+    t_nodes = np.linspace(0.0, T, p + 1)
+    guess = lagrangian.canonical_from_jet(t_nodes, start.jet(t_nodes, 2 * m - 1)).T
+    refinements: list[dict] = []
+    iterations, history = 0, []
+    while True:
+        sh = multiple_shooting(
+            lagrangian, T, bc, guess, substeps=substeps, tol=options.tol,
+            max_iter=options.newton_max_iter, progress=progress, should_stop=should_stop,
+            deadline=deadline,
+        )
+        iterations, history = iterations + sh.iterations, history + sh.history
+        traj = FlowTrajectory(lagrangian, t_nodes, sh.nodes, substeps)
+        if sh.status != "converged":
+            return _Shot(sh, traj, None, iterations, history, refinements, False)
+        ierr = integration_error(
+            lagrangian, t_nodes, bc, sh.nodes, substeps, sh.cost, traj.dense, sh.sensitivities
+        )
+        if _accurate(ierr, sh.cost, options.tol):
+            return _Shot(sh, traj, ierr, iterations, history, refinements, False)
+        finer = refinement(ierr.q, options.tol, substeps, p, LIMITS["substeps"], LIMITS["intervals"])
+        refinements.append({"substeps": substeps, "intervals": p, "integration_error": ierr.q,
+                            "cost_error": ierr.cost})
+        timed_out = deadline is not None and time.monotonic() > deadline
+        if timed_out or finer is None:
+            return _Shot(sh, traj, ierr, iterations, history, refinements, timed_out)
+        substeps, p_new = finer
+        if p_new != p:
+            p, t_nodes = p_new, np.linspace(0.0, T, p_new + 1)
+            guess = traj.states(t_nodes).T
+        else:
+            guess = sh.nodes
+
+
+def _reconcile(status: Status, cert: Certificate) -> tuple[Status, str, Certificate]:
+    """Status, message detail and certificate of a converged solve, consistent with each other.
+
+    The second variation says whether the stationary point is a local minimum; a stationary
+    point that costs more than the parameter-optimization trajectory (``NOT_MINIMUM`` from
+    :func:`final_status`) is not the minimum whatever its second variation says.
+    """
+    if status is Status.NOT_MINIMUM:
+        why = ": its cost exceeds that of the parameter-optimization trajectory"
+        if cert.verdict == "minimum":
+            message = f"a local minimum by the second variation, but not the least cost{why}"
+        else:
+            message = f"{cert.message}; and{why}"
+        return status, why, replace(cert, verdict="not_minimum", message=message)
+    if cert.verdict == "not_minimum":
+        return Status.NOT_MINIMUM, f": {cert.message}", cert
+    if cert.verdict == "undetermined":
+        return status, f"; second variation {cert.message}", cert
+    return status, "", cert
+
+
+def _accurate(err: IntegrationError, cost: float, tol: float) -> bool:
+    """Whether the integration error is within the solve's tolerance (q in rad, cost relative)."""
+    return err.q <= tol and err.cost <= tol * max(1.0, abs(cost))

@@ -20,7 +20,8 @@ from .analysis import curvature, hand_path_coefficients, power_law, speed
 from .autodiff import NAMESPACE, TaylorDual
 from .basis import signature
 from .costs import COSTS
-from .hybrid import Solution, solve
+from .euler_lagrange import compile_lagrangian
+from .hybrid import Solution, check_problem, solve
 from .models import MODELS
 from .problem import Problem
 from .problems import MODEL_SPEC, boundary_values, problem_of
@@ -42,8 +43,11 @@ def _as_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     return spec if isinstance(spec, ProblemSpec) else ProblemSpec.model_validate(spec)
 
 
-def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
-    """Cheap checks beyond the schema: model/cost pair, coordinates, reachable targets.
+def validate_spec(spec: ProblemSpec | dict[str, Any], *, cache_dir: str | None = None) -> ProblemSpec:
+    """Checks beyond the schema: model/cost pair, coordinates, reachable targets, and
+    :func:`solver.hybrid.check_problem` (singular start/end postures, m = 1 rhythmic
+    movements, Lagrangians the method does not apply to) on the compiled Lagrangian
+    (kept in ``cache_dir`` if given, as by :func:`solve_spec`).
 
     Raises
     ------
@@ -62,6 +66,9 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
             f"(it applies to: {', '.join(sorted(cost.models))})"
         )
     boundary_values(spec, MODELS[spec.model.type].n(spec.model), cost.order(spec.cost))
+    problem = problem_of(spec)
+    lag = compile_lagrangian(problem.lagrangian, problem.jet, problem.m, cache_dir)
+    check_problem(problem, lag, spec.solver.seed)
     return spec
 
 
@@ -174,9 +181,15 @@ def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
                 "boundary_residual": _finite(sh.boundary_residual), "iterations": sh.iterations,
                 "seconds": sh.seconds, "status": sh.status,
                 "residual_history": [_finite(r) for r in sh.history],
+                "emax_flow": _finite(sh.emax_flow),
+                "integration_error": _finite(sh.integration_error),
+                "cost_error": _finite(sh.cost_error),
+                "intervals": sh.intervals, "substeps": sh.substeps,
+                "refinements": sh.refinements,
             },
         },
         "seconds": solution.seconds,
+        "certificate": None if solution.certificate is None else solution.certificate.to_json(),
         "coefficients": {
             "basis": basis.kind,
             "m": solution.problem.m,
@@ -217,7 +230,7 @@ def solve_spec(
     false and ``status`` says why); raises ``pydantic.ValidationError`` / ``ValueError``
     for a bad spec.
     """
-    spec = validate_spec(spec)
+    spec = validate_spec(spec, cache_dir=cache_dir)
     if spec.boundary.type == "discrete" and spec.boundary.redundancy is not None:
         out = resolve(spec, progress=progress, should_stop=should_stop, cache_dir=cache_dir)
         return redundancy_document(out)

@@ -9,9 +9,9 @@ Extending it
 ------------
 Every block allows extra keys (``extra="allow"``): a stage that adds a key before it
 has a typed field keeps it through validation, storage and the API, never silently
-dropped. To type a new key, add an optional field to the block it belongs to (e.g.
-``certificate: Certificate | None = None`` on :class:`ResultDocument`,
-``integration_error: float | None = None`` on :class:`ShootingStage`); optional
+dropped. To type a new key, add an optional field to the block it belongs to (as
+``certificate: Certificate | None`` on :class:`ResultDocument` and
+``integration_error`` on :class:`ShootingStage`); optional
 blocks and keys only some movements have (``analysis``, ``redundancy``,
 ``analysis.beta``, ...) are left out of the JSON when ``None`` (``exclude_if``).
 
@@ -37,6 +37,7 @@ __all__ = [
     "HandPath",
     "Analysis",
     "Redundancy",
+    "Certificate",
     "finite",
 ]
 
@@ -121,6 +122,16 @@ class ShootingStage(Block):
     seconds: float
     status: str
     residual_history: list[Number] = Field(description="Newton residual per iteration.")
+    emax_flow: Number = Field(None, description="E_max on the canonical flow itself (round-off).")
+    integration_error: Number = Field(
+        None, description="Estimated global integration error, max over the trajectory (rad)."
+    )
+    cost_error: Number = Field(None, description="Estimated integration error of the cost.")
+    intervals: int | None = Field(None, description="Shooting intervals of the returned solution.")
+    substeps: int | None = Field(None, description="DOP853 steps per interval.")
+    refinements: list[dict[str, Any]] = Field(
+        default_factory=list, description="Grids rejected as too coarse, with their errors."
+    )
 
 
 class Stages(Block):
@@ -183,6 +194,39 @@ class Analysis(Block):
     )
 
 
+class Legendre(Block):
+    """Strengthened Legendre condition: d^2F/d(q^(m))^2 positive definite along the trajectory."""
+
+    holds: bool
+    min_eigenvalue: Number
+    time: Number = Field(None, description="Where the smallest eigenvalue occurs (s).")
+
+
+class ConjugatePoint(Block):
+    """Jacobi condition: the first point conjugate to t = 0 in (0, T], if any."""
+
+    found: bool
+    time: Number = None
+
+
+class Hessian(Block):
+    """Smallest eigenvalue of the Hessian of eq. 23 at the projection of the solution."""
+
+    min_eigenvalue: Number
+    order: int | None
+
+
+class Certificate(Block):
+    """Second-variation certificate of a converged solve (solver.certificate)."""
+
+    verdict: str = Field(description='"minimum", "not_minimum" or "undetermined".')
+    legendre: Legendre
+    conjugate_point: ConjugatePoint
+    hessian: Hessian
+    message: str
+    seconds: float = Field(0.0, description="Time the certificate took.")
+
+
 class Redundancy(Block):
     """The redundancy resolution of the final posture (sec. 2.7.1)."""
 
@@ -214,6 +258,9 @@ class ResultDocument(Block):
     boundary: BoundaryValues
     trajectory: TrajectorySamples
     solver_version: str
+    certificate: Certificate | None = Field(
+        None, description="Second-variation certificate; null unless shooting converged accurately."
+    )
     analysis: Analysis | None = Field(None, exclude_if=_absent)
     redundancy: Redundancy | None = Field(None, exclude_if=_absent)
 
