@@ -27,7 +27,6 @@ Biess A, Nagurka M, Flash T (2006) Biological Cybernetics 94:373-391.
 
 from __future__ import annotations
 
-import hashlib
 import math
 from dataclasses import dataclass
 from functools import lru_cache
@@ -36,6 +35,7 @@ import numpy as np
 import sympy as sp
 
 from .autodiff import NAMESPACE, Dual, TaylorDual, unsupported_functions
+from .compiled import Kernels, available, expression_key, load_kernels
 from .problem import JetSymbols
 
 __all__ = ["CompiledLagrangian", "compile_lagrangian"]
@@ -59,10 +59,6 @@ def _compile_source(expr: sp.Expr, jet: JetSymbols, m: int) -> str:
     return inspect.getsource(f)
 
 
-def _expression_key(expr: sp.Expr, n: int, m: int) -> str:
-    return hashlib.sha256(f"{n}|{m}|{sp.srepr(expr)}".encode()).hexdigest()
-
-
 class CompiledLagrangian:
     """A Lagrangian compiled for numerical evaluation with derivatives.
 
@@ -76,14 +72,17 @@ class CompiledLagrangian:
         Python source of ``F(t, q0_0, q1_0, ..., q{n-1}_m)`` as produced by lambdify.
     key : str
         Cache key (hash of the expression).
+    kernels : Kernels, optional
+        The compiled backend (:mod:`solver.compiled`); F's derivatives and the canonical
+        right-hand side then come from it, otherwise from :class:`Dual` numbers.
 
     Notes
     -----
     Jet arrays have shape ``(r + 1, n, B)``: derivative order, coordinate, batch.
     """
 
-    def __init__(self, n: int, m: int, source: str, key: str) -> None:
-        self.n, self.m, self.key, self.source = n, m, key, source
+    def __init__(self, n: int, m: int, source: str, key: str, kernels: Kernels | None = None) -> None:
+        self.n, self.m, self.key, self.source, self.kernels = n, m, key, source, kernels
         scope: dict = dict(NAMESPACE)
         exec(compile(source, f"<lagrangian {key[:12]}>", "exec"), scope)
         self._f = scope["_lambdifygenerated"]
@@ -119,6 +118,9 @@ class CompiledLagrangian:
         """
         flat = jet[: self.m + 1].reshape((self.m + 1) * self.n, -1)
         directions = directions or slice(0, flat.shape[0])
+        if self.kernels is not None:
+            v, g, h = self.kernels.fgh(t, flat)
+            return Dual(v, g[directions], h[directions, directions] if second_order else None)
         duals = Dual.variables(flat[directions], second_order)
         args: list = list(flat)
         args[directions] = duals
@@ -228,6 +230,8 @@ class CompiledLagrangian:
         lagrangian : ndarray, shape (B,)
             F on the trajectory through ``y`` (for the cost integral).
         """
+        if self.kernels is not None:
+            return self.kernels.canonical(t, y, jacobian)
         n, m = self.n, self.m
         mn = m * n
         jet, v, w = self.highest(t, y)
@@ -263,6 +267,30 @@ class CompiledLagrangian:
             idx = np.arange(mn - n)
             jac[mn + n + idx, mn + idx] -= 1.0
         return g, jac, d.v
+
+    def rhs_tangent(
+        self, t: np.ndarray, y: np.ndarray, pi: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``G(t, y)``, the product ``(dG/dy) Pi`` and F, for the variational equations.
+
+        Parameters
+        ----------
+        t : ndarray, shape (B,)
+        y : ndarray, shape (D, B)
+        pi : ndarray, shape (D, S, B)
+            S sensitivity directions per point.
+
+        Returns
+        -------
+        g : ndarray, shape (D, B)
+        product : ndarray, shape (D, S, B)
+        lagrangian : ndarray, shape (B,)
+        """
+        if self.kernels is not None:
+            return self.kernels.tangent(t, y, pi)
+        g, jac, f = self.rhs(t, y, True)
+        product = np.matmul(np.moveaxis(jac, -1, 0), np.moveaxis(pi, -1, 0))
+        return g, np.moveaxis(product, 0, -1), f
 
     def canonical_from_jet(self, t: np.ndarray, jet: np.ndarray) -> np.ndarray:
         """Canonical state ``y`` from a jet of order >= 2m - 1; returns (2mn, B)."""
@@ -300,10 +328,11 @@ def _cached(n: int, m: int, key: str, source: str) -> CompiledLagrangian:
 
 
 _SOURCES: dict[str, str] = {}
+_COMPILED: dict[str, CompiledLagrangian] = {}
 
 
 def compile_lagrangian(
-    expr: sp.Expr, jet: JetSymbols, m: int, cache_dir: str | None = None
+    expr: sp.Expr, jet: JetSymbols, m: int, cache_dir: str | None = None, backend: str = "auto"
 ) -> CompiledLagrangian:
     """Compile a Lagrangian, reusing an in-process or on-disk compilation.
 
@@ -316,6 +345,10 @@ def compile_lagrangian(
     cache_dir : str, optional
         Directory where compiled sources are kept across processes (the solver writes
         nowhere else).
+    backend : {"auto", "numba", "dual"}
+        ``numba``: the compiled kernels of :mod:`solver.compiled`, compiled once per
+        expression and process (and cached in ``cache_dir``); ``dual``: automatic
+        differentiation only (the reference); ``auto``: numba when it is installed.
 
     Returns
     -------
@@ -323,7 +356,9 @@ def compile_lagrangian(
     """
     import os
 
-    key = _expression_key(expr, jet.n, m)
+    if backend not in ("auto", "numba", "dual"):
+        raise ValueError(f"backend must be 'auto', 'numba' or 'dual', got {backend!r}")
+    key = expression_key(expr, jet.n, m)
     source = _SOURCES.get(key)
     path = os.path.join(cache_dir, f"lagrangian-{key}.py") if cache_dir else None
     if source is None and path and os.path.exists(path):
@@ -338,4 +373,10 @@ def compile_lagrangian(
             fh.write(source)
         os.replace(tmp, path)
     _SOURCES[key] = source
-    return _cached(jet.n, m, key, source)
+    if backend == "dual" or (backend == "auto" and not available()):
+        return _cached(jet.n, m, key, source)
+    compiled = _COMPILED.get(key)
+    if compiled is None:
+        kernels = load_kernels(expr, jet.flat(m), jet.t, jet.n, m, cache_dir)
+        compiled = _COMPILED[key] = CompiledLagrangian(jet.n, m, source, key, kernels)
+    return compiled

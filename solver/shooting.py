@@ -154,11 +154,11 @@ def flow(
         ts = t0 + step * dt
         for i in range(_STAGES):
             yi = y + dt * np.tensordot(_A[i, :i], k[:i], axes=1) if i else y
-            g, jac, f = lagrangian.rhs(ts + _C[i] * dt, yi, jacobian)
-            k[i], kc[i] = g, f
-            if jacobian:
+            if jacobian:  # the variational equation: (dG/dy) Pi, compiled when available
                 pi = phi + dt * np.tensordot(_A[i, :i], kphi[:i], axes=1) if i else phi
-                kphi[i] = np.einsum("abk,bck->ack", jac, pi)
+                k[i], kphi[i], kc[i] = lagrangian.rhs_tangent(ts + _C[i] * dt, yi, pi)
+            else:
+                k[i], _, kc[i] = lagrangian.rhs(ts + _C[i] * dt, yi, False)
         y = y + dt * np.tensordot(_B, k, axes=1)
         cost = cost + dt * (_B @ kc)
         if jacobian:

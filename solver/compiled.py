@@ -1,0 +1,443 @@
+"""Compiled evaluation backend: numba kernels generated from the SymPy Lagrangian.
+
+For a Lagrangian ``F(t, x)`` in the flat jet variables ``x = (q^(0), ..., q^(m))`` (eq. 1)
+this module generates, once, straight-line Python source for ``F``, its gradient and its
+Hessian with respect to ``x`` (SymPy derivatives with common-subexpression elimination),
+and fixed driver code that evaluates, for a batch of points,
+
+- ``F``, ``dF/dx`` and ``d^2F/dx^2`` (the gradient and Hessian of eq. 23 in the parameter
+  optimization, :mod:`solver.paramopt`);
+- the right-hand side ``G`` of the Ostrogradsky canonical system (eqs 24-27, see
+  :mod:`solver.euler_lagrange`), optionally with the product ``(dG/dy) Pi`` of its exact
+  Jacobian with a batch of sensitivity matrices (the variational equations of multiple
+  shooting, :mod:`solver.shooting`).
+
+The source is compiled by numba. It depends only on the canonical expression, so it is
+keyed by :func:`expression_key` and never by the name of a cost: every Lagrangian,
+built-in or user expression, goes through the same path.
+
+Cache across processes: with a cache directory the source is written there under a
+content-addressed name ``armopt_<key>_<sha256 of the source>.py`` and compiled with
+numba's ``cache=True`` (machine code in ``__pycache__`` beside it). A file is loaded only
+if its content hashes to its name and carries the expression key, and only from a
+directory owned by this user and writable by nobody else; otherwise the source is
+regenerated (and compiled in memory when the directory is not trusted).
+
+The automatic-differentiation path (:class:`solver.autodiff.Dual`) stays the fallback
+(numba missing) and the reference of the tests.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import stat
+import sys
+import types
+from functools import lru_cache
+
+import numpy as np
+import sympy as sp
+from sympy.printing.pycode import PythonCodePrinter
+
+__all__ = ["Kernels", "available", "expression_key", "generate_source", "load_kernels"]
+
+_PREFIX = "armopt_"
+
+
+@lru_cache(maxsize=1)
+def available() -> bool:
+    """Whether numba can be imported (else the Dual path is used)."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@lru_cache(maxsize=256)
+def expression_key(expr: sp.Expr, n: int, m: int) -> str:
+    """SHA-256 of the canonical expression (its ``srepr``) and its sizes, computed once per
+    expression and process."""
+    return hashlib.sha256(f"{n}|{m}|{sp.srepr(expr)}".encode()).hexdigest()
+
+
+# --- code generation -------------------------------------------------------------------
+
+_DRIVERS = '''
+
+@njit(cache=CACHE, error_model="numpy")
+def _solve(a, b):
+    """Solve a x = b in place (Gaussian elimination, partial pivoting); b (n, r)."""
+    n = a.shape[0]
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(a[r, c]) > abs(a[p, c]):
+                p = r
+        if p != c:
+            for j in range(n):
+                a[c, j], a[p, j] = a[p, j], a[c, j]
+            for j in range(b.shape[1]):
+                b[c, j], b[p, j] = b[p, j], b[c, j]
+        for r in range(c + 1, n):
+            f = a[r, c] / a[c, c]
+            for j in range(c, n):
+                a[r, j] -= f * a[c, j]
+            for j in range(b.shape[1]):
+                b[r, j] -= f * b[c, j]
+    for c in range(n - 1, -1, -1):
+        for j in range(b.shape[1]):
+            s = b[c, j]
+            for k in range(c + 1, n):
+                s -= a[c, k] * b[k, j]
+            b[c, j] = s / a[c, c]
+
+
+@njit(cache=CACHE, error_model="numpy")
+def fgh(t, x, v, g, h):
+    """F, gradient, Hessian at a batch: x (K, B) -> v (B,), g (K, B), h (K, K, B)."""
+    xb = np.empty(K)
+    gb = np.empty(K)
+    hb = np.empty((K, K))
+    for b in range(t.shape[0]):
+        for i in range(K):
+            xb[i] = x[i, b]
+        v[b] = _point(t[b], xb, gb, hb)
+        for i in range(K):
+            g[i, b] = gb[i]
+            for j in range(K):
+                h[i, j, b] = hb[i, j]
+
+
+@njit(cache=CACHE, error_model="numpy")
+def _canonical(tb, yb, xb, gb, hb, jac, want_jac):
+    """G(t, y) into gout (returns F) and, if want_jac, dG/dy into jac (D, D)."""
+    mn = M * N
+    dim = 2 * mn
+    for i in range(K):
+        xb[i] = 0.0
+    for i in range(mn):
+        xb[i] = yb[i]
+    _point(tb, xb, gb, hb)  # at v = 0: F_v(0) and W = F_vv
+    w = np.empty((N, N))
+    rhs = np.empty((N, N + 1))
+    for i in range(N):
+        for j in range(N):
+            w[i, j] = hb[mn + i, mn + j]
+            rhs[i, 1 + j] = 1.0 if i == j else 0.0
+        rhs[i, 0] = yb[dim - N + i] - gb[mn + i]
+    _solve(w, rhs)  # column 0: v = q^(m); columns 1..N: W^-1
+    for i in range(N):
+        xb[mn + i] = rhs[i, 0]
+    f = _point(tb, xb, gb, hb)
+    out = np.empty(dim)
+    for i in range(mn - N):
+        out[i] = yb[N + i]
+    for i in range(N):
+        out[mn - N + i] = rhs[i, 0]
+        out[mn + i] = gb[i]
+    for i in range(N, mn):
+        out[mn + i] = gb[i] - yb[mn + i - N]
+    if want_jac:
+        for i in range(dim):
+            for j in range(dim):
+                jac[i, j] = 0.0
+        for i in range(mn - N):
+            jac[i, i + N] = 1.0
+        # dv/dx = -W^-1 F_vx, dv/dP_m = W^-1
+        for a in range(N):
+            for c in range(mn):
+                s = 0.0
+                for b in range(N):
+                    s -= rhs[a, 1 + b] * hb[mn + b, c]
+                jac[mn - N + a, c] = s
+            for c in range(N):
+                jac[mn - N + a, dim - N + c] = rhs[a, 1 + c]
+        # P' rows: F_xx + F_xv dv/dx, and F_xv W^-1
+        for a in range(mn):
+            for c in range(mn):
+                s = hb[a, c]
+                for b in range(N):
+                    s += hb[a, mn + b] * jac[mn - N + b, c]
+                jac[mn + a, c] = s
+            for c in range(N):
+                s = 0.0
+                for b in range(N):
+                    s += hb[a, mn + b] * rhs[b, 1 + c]
+                jac[mn + a, dim - N + c] = s
+        for i in range(mn - N):
+            jac[mn + N + i, mn + i] -= 1.0
+    return f, out
+
+
+@njit(cache=CACHE, error_model="numpy")
+def canonical(t, y, gout, fout, jout, want_jac):
+    """G (D, B), F (B,) and, if want_jac, dG/dy (D, D, B) at a batch of states y (D, B)."""
+    dim = 2 * M * N
+    xb = np.empty(K)
+    gb = np.empty(K)
+    hb = np.empty((K, K))
+    yb = np.empty(dim)
+    jac = np.empty((dim, dim))
+    for b in range(t.shape[0]):
+        for i in range(dim):
+            yb[i] = y[i, b]
+        f, out = _canonical(t[b], yb, xb, gb, hb, jac, want_jac)
+        fout[b] = f
+        for i in range(dim):
+            gout[i, b] = out[i]
+        if want_jac:
+            for i in range(dim):
+                for j in range(dim):
+                    jout[i, j, b] = jac[i, j]
+
+
+@njit(cache=CACHE, error_model="numpy")
+def tangent(t, y, pi, gout, fout, kout):
+    """G, F and (dG/dy) Pi for a batch: pi (D, S, B) -> kout (D, S, B)."""
+    dim = 2 * M * N
+    dirs = pi.shape[1]
+    xb = np.empty(K)
+    gb = np.empty(K)
+    hb = np.empty((K, K))
+    yb = np.empty(dim)
+    jac = np.empty((dim, dim))
+    for b in range(t.shape[0]):
+        for i in range(dim):
+            yb[i] = y[i, b]
+        f, out = _canonical(t[b], yb, xb, gb, hb, jac, True)
+        fout[b] = f
+        for i in range(dim):
+            gout[i, b] = out[i]
+            for s in range(dirs):
+                kout[i, s, b] = 0.0
+            for j in range(dim):
+                a = jac[i, j]
+                if a != 0.0:
+                    for s in range(dirs):
+                        kout[i, s, b] += a * pi[j, s, b]
+'''
+
+
+class _Printer(PythonCodePrinter):
+    """Python code with ``math`` functions, valid in numba's nopython mode."""
+
+    def __init__(self) -> None:
+        super().__init__({"standard": "python3", "fully_qualified_modules": True})
+
+
+def generate_source(expr: sp.Expr, symbols: list[sp.Symbol], t: sp.Symbol, n: int, m: int, key: str) -> str:
+    """Straight-line source of F, its gradient and Hessian, plus the batch drivers.
+
+    Parameters
+    ----------
+    expr : sympy.Expr
+        F in ``t`` and the flat jet ``symbols`` (``q^(0)_0 .. q^(m)_{n-1}``).
+    symbols : list of sympy.Symbol
+        The ``K = (m + 1) n`` flat jet variables, in order.
+    t : sympy.Symbol
+    n, m : int
+    key : str
+        :func:`expression_key`, written into the header (checked on load).
+
+    Returns
+    -------
+    str
+        A module with ``fgh``, ``canonical`` and ``tangent`` (see the drivers) whose
+        ``@njit`` decorators read the module constant ``CACHE``.
+    """
+    k = len(symbols)
+    grad = [sp.diff(expr, s) for s in symbols]
+    pairs = [(i, j) for i in range(k) for j in range(i, k)]
+    hess = [sp.diff(grad[i], symbols[j]) for i, j in pairs]
+    replacements, reduced = sp.cse([expr, *grad, *hess], symbols=sp.numbered_symbols("_c"))
+    printer = _Printer()
+    lines = [
+        f"# armopt compiled Lagrangian, key {key}",
+        "import math",
+        "import numpy as np",
+        "from numba import njit",
+        "",
+        "CACHE = True",
+        f"N, M, K = {n}, {m}, {k}",
+        "",
+        "",
+        '@njit(cache=CACHE, error_model="numpy")',
+        "def _point(t, x, g, h):",
+        '    """F at one point; fills its gradient g (K,) and Hessian h (K, K)."""',
+    ]
+    lines += [f"    {s.name} = x[{i}]" for i, s in enumerate(symbols)]
+    lines += [f"    {lhs.name} = {printer.doprint(rhs)}" for lhs, rhs in replacements]
+    value, grad_r, hess_r = reduced[0], reduced[1 : 1 + k], reduced[1 + k :]
+    lines += [f"    g[{i}] = {printer.doprint(e)}" for i, e in enumerate(grad_r)]
+    for (i, j), e in zip(pairs, hess_r):
+        lines.append(f"    h[{i}, {j}] = {printer.doprint(e)}")
+        if i != j:
+            lines.append(f"    h[{j}, {i}] = h[{i}, {j}]")
+    lines.append(f"    return {printer.doprint(value)} + 0.0 * t")
+    return "\n".join(lines) + "\n" + _DRIVERS
+
+
+# --- loading ---------------------------------------------------------------------------
+
+
+def _trusted(directory: str) -> bool:
+    """A directory we may load code from: ours, and writable by nobody else."""
+    try:
+        st = os.stat(directory)
+    except OSError:
+        return False
+    return (
+        stat.S_ISDIR(st.st_mode)
+        and st.st_uid == os.getuid()
+        and not st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
+    )
+
+
+def _verified(path: str, key: str) -> str | None:
+    """The source in ``path`` if it hashes to its name and carries ``key``."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            source = fh.read()
+    except OSError:
+        return None
+    digest = hashlib.sha256(source.encode()).hexdigest()
+    name = os.path.basename(path)
+    if name != f"{_PREFIX}{key[:32]}_{digest[:32]}.py" or f"key {key}\n" not in source.split("\n", 1)[0] + "\n":
+        return None
+    return source
+
+
+def _find(cache_dir: str, key: str) -> str | None:
+    """A verified cached source file for ``key`` in ``cache_dir``."""
+    head = f"{_PREFIX}{key[:32]}_"
+    try:
+        names = sorted(f for f in os.listdir(cache_dir) if f.startswith(head) and f.endswith(".py"))
+    except OSError:
+        return None
+    for name in names:
+        path = os.path.join(cache_dir, name)
+        if _verified(path, key) is not None:
+            return path
+    return None
+
+
+def _write(cache_dir: str, key: str, source: str) -> str:
+    digest = hashlib.sha256(source.encode()).hexdigest()
+    path = os.path.join(cache_dir, f"{_PREFIX}{key[:32]}_{digest[:32]}.py")
+    if not os.path.exists(path):
+        tmp = f"{path}.{os.getpid()}.tmp"
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(source)
+        os.replace(tmp, path)
+    return path
+
+
+def _import_file(path: str) -> types.ModuleType:
+    name = os.path.basename(path)[:-3]
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _in_memory(source: str, key: str) -> types.ModuleType:
+    module = types.ModuleType(f"{_PREFIX}{key[:32]}")
+    code = source.replace("CACHE = True", "CACHE = False", 1)
+    exec(compile(code, f"<armopt compiled {key[:12]}>", "exec"), module.__dict__)
+    return module
+
+
+class Kernels:
+    """Compiled F derivatives and canonical right-hand side of one Lagrangian.
+
+    Parameters
+    ----------
+    module : module
+        The generated module (see :func:`generate_source`).
+    n, m : int
+
+    Notes
+    -----
+    Shapes follow :class:`solver.euler_lagrange.CompiledLagrangian`: batch axes trailing.
+    """
+
+    def __init__(self, module: types.ModuleType, n: int, m: int) -> None:
+        self.module, self.n, self.m = module, n, m
+        self.k = (m + 1) * n
+        self.dim = 2 * m * n
+
+    def fgh(self, t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """F (B,), gradient (K, B) and Hessian (K, K, B) at flat jets ``x`` (K, B)."""
+        b = x.shape[1]
+        v, g, h = np.empty(b), np.empty((self.k, b)), np.empty((self.k, self.k, b))
+        self.module.fgh(_times(t, b), np.ascontiguousarray(x, dtype=float), v, g, h)
+        return v, g, h
+
+    def canonical(
+        self, t: np.ndarray, y: np.ndarray, jacobian: bool
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        """``G`` (D, B), ``dG/dy`` (D, D, B) or None, and F (B,) at states ``y`` (D, B)."""
+        b = y.shape[1]
+        g, f = np.empty((self.dim, b)), np.empty(b)
+        jac = np.empty((self.dim, self.dim, b) if jacobian else (1, 1, 1))
+        self.module.canonical(_times(t, b), np.ascontiguousarray(y, dtype=float), g, f, jac, jacobian)
+        return g, (jac if jacobian else None), f
+
+    def tangent(
+        self, t: np.ndarray, y: np.ndarray, pi: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``G`` (D, B), ``(dG/dy) Pi`` (D, S, B) and F (B,) for sensitivities ``pi`` (D, S, B)."""
+        b = y.shape[1]
+        g, f = np.empty((self.dim, b)), np.empty(b)
+        k = np.empty((self.dim, pi.shape[1], b))
+        self.module.tangent(
+            _times(t, b), np.ascontiguousarray(y, dtype=float), np.ascontiguousarray(pi, dtype=float), g, f, k
+        )
+        return g, k, f
+
+
+def _times(t: np.ndarray | float, b: int) -> np.ndarray:
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(t, dtype=float), (b,)))
+
+
+def load_kernels(
+    expr: sp.Expr, symbols: list[sp.Symbol], t: sp.Symbol, n: int, m: int, cache_dir: str | None
+) -> Kernels:
+    """Compile (or load from ``cache_dir``) the kernels of a Lagrangian and warm them up.
+
+    Parameters
+    ----------
+    expr, symbols, t, n, m
+        As in :func:`generate_source`.
+    cache_dir : str, optional
+        Directory of the cross-process cache (created with mode 0700 if missing).
+
+    Returns
+    -------
+    Kernels
+    """
+    key = expression_key(expr, n, m)
+    module = None
+    if cache_dir:
+        os.makedirs(cache_dir, mode=0o700, exist_ok=True)
+        if _trusted(cache_dir):
+            path = _find(cache_dir, key) or _write(
+                cache_dir, key, generate_source(expr, symbols, t, n, m, key)
+            )
+            module = _import_file(path)
+    if module is None:
+        module = _in_memory(generate_source(expr, symbols, t, n, m, key), key)
+    kernels = Kernels(module, n, m)
+    dim = 2 * m * n
+    y = np.ones((dim, 1))  # compile (or load) every entry point now, not inside a solve
+    kernels.fgh(np.zeros(1), np.ones(((m + 1) * n, 1)))
+    kernels.canonical(np.zeros(1), y, True)
+    kernels.tangent(np.zeros(1), y, np.ones((dim, 1, 1)))
+    return kernels
