@@ -41,7 +41,7 @@ import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-__all__ = ["Kernels", "available", "expression_key", "generate_source", "load_kernels"]
+__all__ = ["Kernels", "available", "expression_key", "generate_source", "load_kernels", "store_kernels"]
 
 _PREFIX = "armopt_"
 
@@ -96,127 +96,90 @@ def _solve(a, b):
 
 
 @njit(cache=CACHE, error_model="numpy")
-def fgh(t, x, v, g, h):
-    """F, gradient, Hessian at a batch: x (K, B) -> v (B,), g (K, B), h (K, K, B)."""
+def run(mode, t, z, pi, v, g, h, gout, kout):
+    """The one entry point (a single call site of _point keeps compilation short).
+
+    mode 0: F, gradient, Hessian at flat jets z (K, B) into v (B,), g (K, B), h (K, K, B).
+    mode 1: canonical G (D, B) into gout and F into v, at states z (D, B).
+    mode 2: as mode 1, and (dG/dy) pi into kout for pi (D, S, B).
+    """
+    mn = M * N
+    dim = 2 * mn
     xb = np.empty(K)
     gb = np.empty(K)
     hb = np.empty((K, K))
-    for b in range(t.shape[0]):
-        for i in range(K):
-            xb[i] = x[i, b]
-        v[b] = _point(t[b], xb, gb, hb)
-        for i in range(K):
-            g[i, b] = gb[i]
-            for j in range(K):
-                h[i, j, b] = hb[i, j]
-
-
-@njit(cache=CACHE, error_model="numpy")
-def _canonical(tb, yb, xb, gb, hb, jac, want_jac):
-    """G(t, y) into gout (returns F) and, if want_jac, dG/dy into jac (D, D)."""
-    mn = M * N
-    dim = 2 * mn
-    for i in range(K):
-        xb[i] = 0.0
-    for i in range(mn):
-        xb[i] = yb[i]
-    _point(tb, xb, gb, hb)  # at v = 0: F_v(0) and W = F_vv
     w = np.empty((N, N))
-    rhs = np.empty((N, N + 1))
-    for i in range(N):
-        for j in range(N):
-            w[i, j] = hb[mn + i, mn + j]
-            rhs[i, 1 + j] = 1.0 if i == j else 0.0
-        rhs[i, 0] = yb[dim - N + i] - gb[mn + i]
-    _solve(w, rhs)  # column 0: v = q^(m); columns 1..N: W^-1
-    for i in range(N):
-        xb[mn + i] = rhs[i, 0]
-    f = _point(tb, xb, gb, hb)
-    out = np.empty(dim)
-    for i in range(mn - N):
-        out[i] = yb[N + i]
-    for i in range(N):
-        out[mn - N + i] = rhs[i, 0]
-        out[mn + i] = gb[i]
-    for i in range(N, mn):
-        out[mn + i] = gb[i] - yb[mn + i - N]
-    if want_jac:
-        for i in range(dim):
-            for j in range(dim):
-                jac[i, j] = 0.0
+    sol = np.empty((N, N + 1))
+    jac = np.zeros((dim, dim))
+    passes = 1 if mode == 0 else 2
+    for b in range(t.shape[0]):
+        if mode == 0:
+            for i in range(K):
+                xb[i] = z[i, b]
+        else:
+            for i in range(K):
+                xb[i] = z[i, b] if i < mn else 0.0
+        f = 0.0
+        for p in range(passes):
+            f = _point(t[b], xb, gb, hb)
+            if p + 1 < passes:
+                # at v = 0: P_m = W v + F_v(0), W = F_vv; column 0 of sol: v, then W^-1
+                for i in range(N):
+                    for j in range(N):
+                        w[i, j] = hb[mn + i, mn + j]
+                        sol[i, 1 + j] = 1.0 if i == j else 0.0
+                    sol[i, 0] = z[dim - N + i, b] - gb[mn + i]
+                _solve(w, sol)
+                for i in range(N):
+                    xb[mn + i] = sol[i, 0]
+        v[b] = f
+        if mode == 0:
+            for i in range(K):
+                g[i, b] = gb[i]
+                for j in range(K):
+                    h[i, j, b] = hb[i, j]
+            continue
+        for i in range(mn - N):
+            gout[i, b] = z[N + i, b]
+        for i in range(N):
+            gout[mn - N + i, b] = sol[i, 0]
+            gout[mn + i, b] = gb[i]
+        for i in range(N, mn):
+            gout[mn + i, b] = gb[i] - z[mn + i - N, b]
+        if mode == 1:
+            continue
         for i in range(mn - N):
             jac[i, i + N] = 1.0
         # dv/dx = -W^-1 F_vx, dv/dP_m = W^-1
         for a in range(N):
             for c in range(mn):
                 s = 0.0
-                for b in range(N):
-                    s -= rhs[a, 1 + b] * hb[mn + b, c]
+                for e in range(N):
+                    s -= sol[a, 1 + e] * hb[mn + e, c]
                 jac[mn - N + a, c] = s
             for c in range(N):
-                jac[mn - N + a, dim - N + c] = rhs[a, 1 + c]
-        # P' rows: F_xx + F_xv dv/dx, and F_xv W^-1
+                jac[mn - N + a, dim - N + c] = sol[a, 1 + c]
+        # rows of P': F_xx + F_xv dv/dx, F_xv W^-1, and -1 on P_{k-1}
         for a in range(mn):
             for c in range(mn):
                 s = hb[a, c]
-                for b in range(N):
-                    s += hb[a, mn + b] * jac[mn - N + b, c]
+                for e in range(N):
+                    s += hb[a, mn + e] * jac[mn - N + e, c]
                 jac[mn + a, c] = s
             for c in range(N):
                 s = 0.0
-                for b in range(N):
-                    s += hb[a, mn + b] * rhs[b, 1 + c]
+                for e in range(N):
+                    s += hb[a, mn + e] * sol[e, 1 + c]
                 jac[mn + a, dim - N + c] = s
         for i in range(mn - N):
-            jac[mn + N + i, mn + i] -= 1.0
-    return f, out
-
-
-@njit(cache=CACHE, error_model="numpy")
-def canonical(t, y, gout, fout, jout, want_jac):
-    """G (D, B), F (B,) and, if want_jac, dG/dy (D, D, B) at a batch of states y (D, B)."""
-    dim = 2 * M * N
-    xb = np.empty(K)
-    gb = np.empty(K)
-    hb = np.empty((K, K))
-    yb = np.empty(dim)
-    jac = np.empty((dim, dim))
-    for b in range(t.shape[0]):
+            jac[mn + N + i, mn + i] = -1.0
         for i in range(dim):
-            yb[i] = y[i, b]
-        f, out = _canonical(t[b], yb, xb, gb, hb, jac, want_jac)
-        fout[b] = f
-        for i in range(dim):
-            gout[i, b] = out[i]
-        if want_jac:
-            for i in range(dim):
-                for j in range(dim):
-                    jout[i, j, b] = jac[i, j]
-
-
-@njit(cache=CACHE, error_model="numpy")
-def tangent(t, y, pi, gout, fout, kout):
-    """G, F and (dG/dy) Pi for a batch: pi (D, S, B) -> kout (D, S, B)."""
-    dim = 2 * M * N
-    dirs = pi.shape[1]
-    xb = np.empty(K)
-    gb = np.empty(K)
-    hb = np.empty((K, K))
-    yb = np.empty(dim)
-    jac = np.empty((dim, dim))
-    for b in range(t.shape[0]):
-        for i in range(dim):
-            yb[i] = y[i, b]
-        f, out = _canonical(t[b], yb, xb, gb, hb, jac, True)
-        fout[b] = f
-        for i in range(dim):
-            gout[i, b] = out[i]
-            for s in range(dirs):
+            for s in range(pi.shape[1]):
                 kout[i, s, b] = 0.0
             for j in range(dim):
                 a = jac[i, j]
                 if a != 0.0:
-                    for s in range(dirs):
+                    for s in range(pi.shape[1]):
                         kout[i, s, b] += a * pi[j, s, b]
 '''
 
@@ -245,7 +208,7 @@ def generate_source(expr: sp.Expr, symbols: list[sp.Symbol], t: sp.Symbol, n: in
     Returns
     -------
     str
-        A module with ``fgh``, ``canonical`` and ``tangent`` (see the drivers) whose
+        A module whose entry point ``run`` (see the driver) evaluates batches; its
         ``@njit`` decorators read the module constant ``CACHE``.
     """
     k = len(symbols)
@@ -368,8 +331,8 @@ class Kernels:
     Shapes follow :class:`solver.euler_lagrange.CompiledLagrangian`: batch axes trailing.
     """
 
-    def __init__(self, module: types.ModuleType, n: int, m: int) -> None:
-        self.module, self.n, self.m = module, n, m
+    def __init__(self, module: types.ModuleType, n: int, m: int, key: str, source: str) -> None:
+        self.module, self.n, self.m, self.key, self.source = module, n, m, key, source
         self.k = (m + 1) * n
         self.dim = 2 * m * n
 
@@ -377,18 +340,20 @@ class Kernels:
         """F (B,), gradient (K, B) and Hessian (K, K, B) at flat jets ``x`` (K, B)."""
         b = x.shape[1]
         v, g, h = np.empty(b), np.empty((self.k, b)), np.empty((self.k, self.k, b))
-        self.module.fgh(_times(t, b), np.ascontiguousarray(x, dtype=float), v, g, h)
+        self.module.run(0, _times(t, b), _c(x), _NONE3, v, g, h, _NONE2, _NONE3)
         return v, g, h
 
     def canonical(
         self, t: np.ndarray, y: np.ndarray, jacobian: bool
     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
         """``G`` (D, B), ``dG/dy`` (D, D, B) or None, and F (B,) at states ``y`` (D, B)."""
+        if jacobian:
+            eye = np.broadcast_to(np.eye(self.dim)[:, :, None], (self.dim, self.dim, y.shape[1]))
+            return self.tangent(t, y, eye)
         b = y.shape[1]
         g, f = np.empty((self.dim, b)), np.empty(b)
-        jac = np.empty((self.dim, self.dim, b) if jacobian else (1, 1, 1))
-        self.module.canonical(_times(t, b), np.ascontiguousarray(y, dtype=float), g, f, jac, jacobian)
-        return g, (jac if jacobian else None), f
+        self.module.run(1, _times(t, b), _c(y), _NONE3, f, _NONE2, _NONE3, g, _NONE3)
+        return g, None, f
 
     def tangent(
         self, t: np.ndarray, y: np.ndarray, pi: np.ndarray
@@ -397,14 +362,29 @@ class Kernels:
         b = y.shape[1]
         g, f = np.empty((self.dim, b)), np.empty(b)
         k = np.empty((self.dim, pi.shape[1], b))
-        self.module.tangent(
-            _times(t, b), np.ascontiguousarray(y, dtype=float), np.ascontiguousarray(pi, dtype=float), g, f, k
-        )
+        self.module.run(2, _times(t, b), _c(y), _c(pi), f, _NONE2, _NONE3, g, k)
         return g, k, f
 
 
+_NONE2 = np.empty((0, 0))
+_NONE3 = np.empty((0, 0, 0))
+
+
+def _c(a: np.ndarray) -> np.ndarray:
+    """C-contiguous, writable float64 (one numba signature for every call)."""
+    a = np.ascontiguousarray(a, dtype=float)
+    return a if a.flags.writeable else a.copy()
+
+
 def _times(t: np.ndarray | float, b: int) -> np.ndarray:
-    return np.ascontiguousarray(np.broadcast_to(np.asarray(t, dtype=float), (b,)))
+    return _c(np.broadcast_to(np.asarray(t, dtype=float), (b,)))
+
+
+def store_kernels(kernels: Kernels, cache_dir: str) -> None:
+    """Leave the source of kernels compiled in memory in ``cache_dir`` for other processes."""
+    os.makedirs(cache_dir, mode=0o700, exist_ok=True)
+    if _trusted(cache_dir) and _find(cache_dir, kernels.key) is None:
+        _write(cache_dir, kernels.key, kernels.source)
 
 
 def load_kernels(
@@ -424,20 +404,21 @@ def load_kernels(
     Kernels
     """
     key = expression_key(expr, n, m)
-    module = None
+    module = source = None
     if cache_dir:
         os.makedirs(cache_dir, mode=0o700, exist_ok=True)
         if _trusted(cache_dir):
-            path = _find(cache_dir, key) or _write(
-                cache_dir, key, generate_source(expr, symbols, t, n, m, key)
-            )
+            path = _find(cache_dir, key)
+            if path is None:
+                source = generate_source(expr, symbols, t, n, m, key)
+                path = _write(cache_dir, key, source)
             module = _import_file(path)
-    if module is None:
-        module = _in_memory(generate_source(expr, symbols, t, n, m, key), key)
-    kernels = Kernels(module, n, m)
+            source = source or _verified(path, key)
+    if module is None or source is None:
+        source = generate_source(expr, symbols, t, n, m, key)
+        module = _in_memory(source, key)
+    kernels = Kernels(module, n, m, key, source)
     dim = 2 * m * n
-    y = np.ones((dim, 1))  # compile (or load) every entry point now, not inside a solve
-    kernels.fgh(np.zeros(1), np.ones(((m + 1) * n, 1)))
-    kernels.canonical(np.zeros(1), y, True)
-    kernels.tangent(np.zeros(1), y, np.ones((dim, 1, 1)))
+    # compile (or load) now, not inside a solve
+    kernels.tangent(np.zeros(1), np.ones((dim, 1)), np.ones((dim, 1, 1)))
     return kernels

@@ -35,7 +35,7 @@ import numpy as np
 import sympy as sp
 
 from .autodiff import NAMESPACE, Dual, TaylorDual, unsupported_functions
-from .compiled import Kernels, available, expression_key, load_kernels
+from .compiled import Kernels, available, expression_key, load_kernels, store_kernels
 from .problem import JetSymbols
 
 __all__ = ["CompiledLagrangian", "compile_lagrangian"]
@@ -379,4 +379,6 @@ def compile_lagrangian(
     if compiled is None:
         kernels = load_kernels(expr, jet.flat(m), jet.t, jet.n, m, cache_dir)
         compiled = _COMPILED[key] = CompiledLagrangian(jet.n, m, source, key, kernels)
+    elif cache_dir:
+        store_kernels(compiled.kernels, cache_dir)
     return compiled

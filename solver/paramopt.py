@@ -5,9 +5,11 @@ quadrature; its exact gradient is
 
     dC/dc_il = T sum_q w_q sum_r (dF/dq_i^(r))(tau_q) (d^r phi_l/dtau^r)(tau_q) / T^r,
 
-with ``dF/dq^(r)`` from forward-mode AD. BFGS (SciPy) runs for orders N = N_min, ...,
-N_max, each warm-started from the previous optimum padded with zeros; order N_min starts
-from small random perturbations around zero with a fixed seed.
+with ``dF/dq^(r)`` from the compiled backend (:mod:`solver.compiled`) or forward-mode AD.
+The default minimizer is damped Newton with the exact Hessian over doubling orders, stopped
+when the coefficients have converged; the paper's BFGS (SciPy) over N = N_min, ..., N_max
+is ``method="bfgs"``. Each order is warm-started from the previous optimum padded with
+zeros; order N_min starts from small random perturbations around zero with a fixed seed.
 
 Flat layout of the unknown vector (the one pack/unpack pair is :func:`pack` and
 :func:`unpack`): coefficients of coordinate 0, then coordinate 1, ...; shape (n * size,).
@@ -29,7 +31,10 @@ from .basis import Expansion, FourierBasis, JacobiBasis, gauss_legendre
 from .euler_lagrange import CompiledLagrangian
 
 __all__ = [
+    "COEFFICIENT_TOL",
     "ParamOptResult",
+    "coefficients_converged",
+    "newton_orders",
     "optimize_coefficients",
     "make_expansion_factory",
     "pack",
@@ -116,6 +121,13 @@ class ExpansionCost:
             base[r] /= T**r
         self.base = base
         self.weights = w * T
+        # design[q, (r, i), (i, l)] = d^r phi_l / dt^r (tau_q): the jet is linear in the
+        # coefficients, so gradient and Hessian are products with this one matrix
+        n, size, k = self.n, self.mats.shape[2], (m + 1) * self.n
+        design = np.zeros((tau.size, m + 1, n, n, size))
+        for i in range(n):
+            design[:, :, i, i, :] = np.moveaxis(self.mats, 1, 0)
+        self.design = design.reshape(tau.size, k, n * size)
         self._last: tuple[bytes, object] | None = None
 
     def _derivatives(self, u: np.ndarray, second_order: bool):
@@ -123,7 +135,7 @@ class ExpansionCost:
         if self._last is not None and self._last[0] == key and (self._last[1].h is not None or not second_order):
             return self._last[1]
         c = unpack(u, self.n)
-        jet = self.base + np.einsum("il,rql->riq", c, self.mats)
+        jet = self.base + np.swapaxes(self.mats @ c.T, 1, 2)
         d = self.lagrangian.derivatives(self.t, jet, second_order=second_order)
         self._last = (key, d)
         return d
@@ -131,20 +143,16 @@ class ExpansionCost:
     def __call__(self, u: np.ndarray) -> tuple[float, np.ndarray]:
         """Cost and gradient."""
         d = self._derivatives(u, False)
-        m, n = self.m, self.n
-        g = (d.g * self.weights).reshape(m + 1, n, -1)
-        grad = np.einsum("riq,rql->il", g, self.mats)
-        return float(np.dot(d.v, self.weights)), pack(grad)
+        g = (d.g * self.weights).T.reshape(-1)  # (q, (r, i))
+        grad = g @ self.design.reshape(g.size, -1)
+        return float(np.dot(d.v, self.weights)), grad
 
     def hessian(self, u: np.ndarray) -> np.ndarray:
-        """Exact Hessian, shape (n size, n size)."""
+        """Exact Hessian, shape (n size, n size): ``sum_q D_q^T (w_q d2F(tau_q)) D_q``."""
         d = self._derivatives(u, True)
-        m, n = self.m, self.n
-        h = (d.h * self.weights).reshape(m + 1, n, m + 1, n, -1)
-        left = np.einsum("risjq,rql->iljsq", h, self.mats)
-        hc = np.einsum("iljsq,sqk->iljk", left, self.mats)
-        size = self.mats.shape[2]
-        return hc.reshape(n * size, n * size)
+        h = np.moveaxis(d.h * self.weights, -1, 0)  # (Q, K, K)
+        left = h @ self.design  # (Q, K, n size)
+        return self.design.reshape(-1, self.design.shape[2]).T @ left.reshape(-1, left.shape[2])
 
 
 def _damped_newton(fun: ExpansionCost, u0: np.ndarray, gtol: float, max_iter: int) -> OptimizeResult:
@@ -185,6 +193,53 @@ def _damped_newton(fun: ExpansionCost, u0: np.ndarray, gtol: float, max_iter: in
                           message=message)
 
 
+#: Coefficients have converged when raising the order changes none of them, and adds none,
+#: by more than this times the largest coefficient (:func:`coefficients_converged`).
+COEFFICIENT_TOL = 1e-10
+
+#: Newton stops early only at orders from this one on: below it, symmetry can make
+#: successive orders agree trivially (the cloverleaf's first harmonics are all zero).
+MIN_CONVERGED_ORDER = 8
+
+
+def coefficients_converged(previous: np.ndarray, current: np.ndarray, tol: float = COEFFICIENT_TOL) -> bool:
+    """Whether the expansion has converged between two orders.
+
+    Parameters
+    ----------
+    previous : ndarray, shape (n, size_lo)
+        Optimal coefficients at the lower order.
+    current : ndarray, shape (n, size_hi)
+        Optimal coefficients at the higher order (``size_hi >= size_lo``).
+    tol : float
+
+    Returns
+    -------
+    bool
+        ``max |current - padded previous| <= tol * max(1, max |current|)``: the common
+        coefficients agree and the added ones are negligible.
+    """
+    padded = np.zeros_like(current)
+    padded[:, : previous.shape[1]] = previous
+    return bool(np.max(np.abs(current - padded)) <= tol * max(1.0, float(np.max(np.abs(current)))))
+
+
+def newton_orders(order_min: int, order_max: int, order_step: int) -> list[int]:
+    """Orders Newton visits: doubling (at least ``order_step`` more each time) up to ``order_max``."""
+    orders = [order_min]
+    while orders[-1] < order_max:
+        orders.append(min(order_max, max(orders[-1] + order_step, 2 * orders[-1])))
+    return orders
+
+
+def _ladder(order_min: int, order_max: int, order_step: int) -> list[int]:
+    """The paper's successive orders N = order_min, order_min + step, ..., order_max."""
+    orders = list(range(order_min, order_max + 1, order_step))
+    if orders[-1] != order_max:
+        orders.append(order_max)
+    return orders
+
+
 def optimize_coefficients(
     lagrangian: CompiledLagrangian,
     make_expansion: Callable[[int], Expansion],
@@ -193,12 +248,12 @@ def optimize_coefficients(
     order_step: int = 1,
     max_iter: int = 2000,
     seed: int = 0,
-    method: str = "bfgs",
+    method: str = "newton",
     quadrature_points: int | None = None,
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> ParamOptResult:
-    """Successive minimization of eq. 23 for N = order_min .. order_max (sec. 2.2).
+    """Successive minimization of eq. 23 over increasing orders N (sec. 2.2).
 
     Parameters
     ----------
@@ -206,13 +261,17 @@ def optimize_coefficients(
     make_expansion : callable
         ``make_expansion(N)`` returns the :class:`Expansion` of order N.
     order_min, order_max, order_step : int
-        Orders visited; the last is always ``order_max``.
+        ``bfgs`` visits N = order_min, order_min + step, ..., order_max (the paper);
+        ``newton`` visits :func:`newton_orders` and stops at the first order whose
+        coefficients have converged (:func:`coefficients_converged`), at most order_max.
     max_iter : int
-        BFGS iteration limit per order.
+        Iteration limit per order.
     seed : int
         Seed of the random initial coefficients at ``order_min``.
-    method : {"bfgs", "newton"}
-        SciPy's BFGS, or damped Newton with the exact Hessian (:func:`_damped_newton`).
+    method : {"newton", "bfgs"}
+        Damped Newton with the exact Hessian (:func:`_damped_newton`; at an order where
+        it does not converge, BFGS takes over from the same start), or SciPy's BFGS at
+        every order of the ladder, as in the paper.
     quadrature_points : int, optional
         Gauss-Legendre points; default grows with N.
     progress : callable, optional
@@ -224,9 +283,10 @@ def optimize_coefficients(
     -------
     ParamOptResult
     """
-    orders = list(range(order_min, order_max + 1, order_step))
-    if orders[-1] != order_max:
-        orders.append(order_max)
+    if method not in ("newton", "bfgs"):
+        raise ValueError(f"paramopt must be 'newton' or 'bfgs', got {method!r}")
+    newton = method == "newton"
+    orders = newton_orders(order_min, order_max, order_step) if newton else _ladder(order_min, order_max, order_step)
     rng = np.random.default_rng(seed)
     coeffs: np.ndarray | None = None
     history: list[tuple[int, float]] = []
@@ -236,6 +296,7 @@ def optimize_coefficients(
     for order in orders:
         expansion = make_expansion(order)
         n, size = expansion.n, expansion.basis.size
+        previous = coeffs
         if coeffs is None:
             coeffs = 1e-3 * rng.standard_normal((n, size))
         else:
@@ -245,12 +306,12 @@ def optimize_coefficients(
         fun = ExpansionCost(lagrangian, expansion, quadrature_points)
         c0, g0 = fun(pack(coeffs))
         gtol = 1e-9 * max(1.0, abs(c0), float(np.max(np.abs(g0))))
-        if method == "newton":
-            result = _damped_newton(fun, pack(coeffs), gtol, max_iter)
-        else:
-            result = minimize(
-                fun, pack(coeffs), jac=True, method="BFGS", options={"gtol": gtol, "maxiter": max_iter}
-            )
+        result = _damped_newton(fun, pack(coeffs), gtol, max_iter) if newton else None
+        if result is None or not result.success:
+            start = pack(coeffs)
+            if result is not None:
+                iterations += int(result.nit)
+            result = minimize(fun, start, jac=True, method="BFGS", options={"gtol": gtol, "maxiter": max_iter})
         coeffs = unpack(result.x, n).copy()
         iterations += int(result.nit)
         history.append((order, float(result.fun)))
@@ -261,9 +322,14 @@ def optimize_coefficients(
                 expansion, coeffs, float(result.fun), order, iterations, False,
                 "cancelled", history, cancelled=True,
             )
+        if (
+            newton and previous is not None and order >= MIN_CONVERGED_ORDER and result.success
+            and coefficients_converged(previous, coeffs)
+        ):
+            break
     assert result is not None and coeffs is not None
     return ParamOptResult(
-        expansion, coeffs, float(result.fun), orders[-1], iterations,
+        expansion, coeffs, float(result.fun), history[-1][0], iterations,
         bool(result.success), str(result.message), history,
     )
 

@@ -229,6 +229,17 @@ def _jacobian(phi: np.ndarray, bc: BoundaryConditions, p: int, dim: int) -> spar
     )
 
 
+def _predicted_last(history: list[float], tol: float) -> bool:
+    """Whether quadratic convergence predicts the next residual below ``tol / 10``.
+
+    With ``r_{k+1} ~ C r_k^2`` and ``C`` estimated from the last two residuals, the next
+    is about ``r_k^3 / r_{k-1}^2``.
+    """
+    if len(history) < 2 or not history[-2] > 0.0:
+        return False
+    return history[-1] ** 3 / history[-2] ** 2 <= 0.1 * tol
+
+
 def multiple_shooting(
     lagrangian: CompiledLagrangian,
     duration: float,
@@ -323,8 +334,9 @@ def multiple_shooting(
         lam = 1.0
         while True:
             trial = nodes + lam * unpack_nodes(step, dim)
-            # full steps are usually accepted: compute their sensitivities right away
-            ev_t = residual(trial, lam == 1.0)
+            # full steps are usually accepted: compute their sensitivities right away,
+            # unless this step is predicted to be the last (they would go unused)
+            ev_t = residual(trial, lam == 1.0 and not _predicted_last(history, tol))
             norm_t = float(np.max(np.abs(ev_t.res)))
             if norm_t <= tol:
                 break
@@ -337,5 +349,5 @@ def multiple_shooting(
             if lam < 2.0**-12:
                 return summary(nodes, ev, "diverged", it + 1, history)
         nodes = trial
-        ev = ev_t if ev_t.phi is not None else residual(nodes, True)
+        ev = ev_t if ev_t.phi is not None or norm_t <= tol else residual(nodes, True)
     return summary(nodes, ev, "max_iterations", max_iter, history)

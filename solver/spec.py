@@ -237,9 +237,11 @@ BoundarySpec = Annotated[
 class SolverOptions(_Strict):
     """Knobs of the hybrid method (Fig. 1). All have defaults that work for the paper's cases.
 
-    ``paramopt`` chooses the minimizer of eq. 23: ``bfgs`` (the paper's quasi-Newton) or
-    ``newton`` (damped Newton with the exact Hessian, far fewer iterations);
-    ``bfgs_max_iter`` limits the iterations of either per order.
+    ``paramopt`` chooses the minimizer of eq. 23: ``newton`` (the default: damped Newton
+    with the exact Hessian over doubling orders N <= ``order_max``, stopped when the
+    coefficients have converged) or ``bfgs`` (the paper's quasi-Newton at every order
+    0, ``order_step``, ..., ``order_max``); ``bfgs_max_iter`` limits the iterations of
+    either per order.
     """
 
     order_max: Annotated[int, Field(ge=1, le=LIMITS["order_max"])] = 20
@@ -248,7 +250,7 @@ class SolverOptions(_Strict):
     substeps: Annotated[int, Field(ge=1, le=16)] = 1
     tol: Annotated[float, Field(ge=1e-15, le=1e-2)] = 1e-10
     newton_max_iter: Annotated[int, Field(ge=1, le=200)] = 30
-    paramopt: Literal["bfgs", "newton"] = "bfgs"
+    paramopt: Literal["newton", "bfgs"] = "newton"
     bfgs_max_iter: Annotated[int, Field(ge=1, le=100000)] = 2000
     quadrature_points: Annotated[int, Field(ge=16, le=4000)] | None = None
     seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0

@@ -25,7 +25,9 @@ def lag():
 
 @pytest.fixture(scope="module")
 def compiled(lag):
-    return compile_lagrangian(lag.expr, lag.jet, lag.m)
+    """The automatic-differentiation path (the numba backend is checked against it in
+    test_compiled.py)."""
+    return compile_lagrangian(lag.expr, lag.jet, lag.m, backend="dual")
 
 
 @pytest.fixture(scope="module")
@@ -104,10 +106,14 @@ def test_canonical_round_trip(compiled, exact_jet) -> None:
 
 def test_derivation_is_cached(lag, compiled) -> None:
     start = time.perf_counter()
-    again = compile_lagrangian(lag.expr, lag.jet, lag.m)
+    again = compile_lagrangian(lag.expr, lag.jet, lag.m, backend="dual")
     elapsed = time.perf_counter() - start
     assert again is compiled
     assert elapsed < 0.5
+    numba = compile_lagrangian(lag.expr, lag.jet, lag.m)
+    start = time.perf_counter()
+    assert compile_lagrangian(lag.expr, lag.jet, lag.m) is numba
+    assert time.perf_counter() - start < 0.5
 
 
 def test_cache_dir_writes_there_and_nowhere_else(tmp_path, record_writes) -> None:
@@ -115,8 +121,10 @@ def test_cache_dir_writes_there_and_nowhere_else(tmp_path, record_writes) -> Non
     fresh = build_lagrangian(Planar2Spec(type="planar2", l1=0.3017, l2=0.3203), MsdSpec(type="msd", m=2))
     cache = tmp_path / "cache"
     compiled = compile_lagrangian(fresh.expr, fresh.jet, fresh.m, cache_dir=str(cache))
-    files = list(cache.iterdir())
-    assert len(files) == 1 and files[0].read_text() == compiled.source
+    sources = sorted(cache.glob("lagrangian-*.py"))
+    assert len(sources) == 1 and sources[0].read_text() == compiled.source
+    kernels = sorted(cache.glob("armopt_*.py"))  # the numba backend's generated module
+    assert len(kernels) == 1 and compiled.key in kernels[0].read_text().splitlines()[0]
     assert record_writes, "the compilation should have written the cache file"
     for path in record_writes:
         assert os.path.abspath(path).startswith(str(cache)), path
@@ -126,6 +134,8 @@ def test_cache_dir_is_filled_even_if_compiled_in_memory(lag, compiled, tmp_path)
     """cache_dir keeps compiled sources 'across processes': a Lagrangian already compiled
     in this process must still be left in the directory that is asked for."""
     cache = tmp_path / "cache2"
-    again = compile_lagrangian(lag.expr, lag.jet, lag.m, cache_dir=str(cache))
+    again = compile_lagrangian(lag.expr, lag.jet, lag.m, cache_dir=str(cache), backend="dual")
     assert again is compiled
-    assert cache.is_dir() and len(list(cache.iterdir())) == 1
+    assert cache.is_dir() and len(list(cache.glob("lagrangian-*.py"))) == 1
+    compile_lagrangian(lag.expr, lag.jet, lag.m, cache_dir=str(cache))
+    assert len(list(cache.glob("armopt_*.py"))) == 1

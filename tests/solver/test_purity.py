@@ -47,7 +47,10 @@ def test_solver_runs_without_service_packages_and_writes_only_cache_dir(tmp_path
     assert out["writes"], "the fresh process compiles the Lagrangian into cache_dir"
     for path in out["writes"]:
         assert str(Path(path).resolve()).startswith(str(cache.resolve())), path
-    assert len(list(cache.iterdir())) == 1
+    # the Dual path's source, the numba backend's generated module and numba's __pycache__
+    names = sorted(p.name for p in cache.iterdir())
+    assert len(names) == 3 and names[0] == "__pycache__", names
+    assert names[1].startswith("armopt_") and names[2].startswith("lagrangian-"), names
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cache"]
 
 
