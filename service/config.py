@@ -37,6 +37,18 @@ class Settings(BaseSettings):
         description="Celery broker URL, e.g. redis://host:6379/0; the default is an embedded "
         "SQLite broker (kombu's SQLAlchemy transport).",
     )
+    broker_polling_interval: float = Field(
+        default=0.1,
+        gt=0,
+        le=10,
+        description="Seconds between polls of an empty queue on the embedded SQLite broker "
+        "(kombu polls once a second by default).",
+    )
+    warm_up: bool = Field(
+        default=True,
+        description="Compile the example costs' Lagrangians when a worker starts, before it "
+        "takes jobs.",
+    )
     queue: str = Field(
         default="solver", description="Name of the Celery queue the solver tasks use."
     )

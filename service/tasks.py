@@ -29,7 +29,7 @@ from kombu import Queue
 from sqlalchemy.orm import Session
 
 import solver
-from service import jobs, logs
+from service import broker, jobs, logs, warmup
 from service.config import Settings, get_settings
 from service.db import UNAVAILABLE, session_scope
 
@@ -88,6 +88,8 @@ def create_celery(settings: Settings, *, publisher: bool = False) -> Celery:
     never hangs on a broker that is down: the job is stored, and the reaper publishes it
     once the broker is back.
     """
+    if broker.is_embedded(settings.broker_url):
+        broker.install(settings.broker_polling_interval)
     app = Celery("armopt", broker=settings.broker_url, set_as_current=False)
     transport_options: dict[str, Any] = (
         {"max_retries": 1, "interval_start": 0.2, "interval_step": 0.2} if publisher else {}
@@ -123,6 +125,14 @@ def create_celery(settings: Settings, *, publisher: bool = False) -> Celery:
 
 
 celery_app = create_celery(get_settings())
+
+
+@signals.worker_init.connect
+def _warm_up(**_: Any) -> None:
+    """Compile the example costs before the pool forks, so workers are warm for job one."""
+    settings = get_settings()
+    if settings.warm_up:
+        warmup.warm(settings.cache_dir)
 
 
 @signals.after_setup_logger.connect

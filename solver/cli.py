@@ -106,7 +106,7 @@ def _cmd_distance(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from .reproduce import reproduce
 
-    return reproduce(Path(args.examples), args.only, args.cache_dir)
+    return reproduce(Path(args.examples), args.only, args.cache_dir, paper=args.paper)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -133,6 +133,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--examples", default="examples", help="folder of example specs")
     p.add_argument("--only", default=None, help="only specs whose file name contains this text")
     p.add_argument("--cache-dir", default=None)
+    p.add_argument(
+        "--paper", action="store_true",
+        help="the paper's successive BFGS at every order (paramopt = bfgs) instead of Newton",
+    )
     p.set_defaults(func=_cmd_reproduce)
 
     for ep in entry_points(group="armopt.commands"):

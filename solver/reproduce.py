@@ -29,8 +29,14 @@ def _table_of(name: str) -> str | None:
     return None
 
 
-def reproduce(examples: Path, only: str | None = None, cache_dir: str | None = None) -> int:
-    """Solve every example spec and print a table per paper table; exit 1 if any failed."""
+def reproduce(
+    examples: Path, only: str | None = None, cache_dir: str | None = None, paper: bool = False
+) -> int:
+    """Solve every example spec and print a table per paper table; exit 1 if any failed.
+
+    ``paper``: parameter optimization by the paper's successive BFGS over every order
+    (``"paramopt": "bfgs"``) instead of the default Newton.
+    """
     groups: dict[str, list[Path]] = {}
     for path in sorted(examples.glob("*.json")):
         title = _table_of(path.name)
@@ -44,7 +50,10 @@ def reproduce(examples: Path, only: str | None = None, cache_dir: str | None = N
         print(f"  {'case':<24} {'N':>3} {'C (param.opt.)':>15} {'E_max':>9} "
               f"{'C (shooting)':>15} {'E_max':>9} {'extra':>12} {'seconds':>8}  status")
         for path in groups[title]:
-            result = solve_spec(json.loads(path.read_text()), cache_dir=cache_dir)
+            spec = json.loads(path.read_text())
+            if paper:
+                spec.setdefault("solver", {})["paramopt"] = "bfgs"
+            result = solve_spec(spec, cache_dir=cache_dir)
             po, sh = result["stages"]["paramopt"], result["stages"]["shooting"] or {}
             extra = result.get("analysis", {}).get("beta")
             extra_s = f"beta={extra:.4f}" if extra is not None else ""

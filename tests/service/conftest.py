@@ -71,6 +71,7 @@ TEST_SETTINGS: dict[str, Any] = {
     "max_attempts": 2,
     "shutdown_timeout": 2.0,
     "web_dir": "",
+    "warm_up": False,  # a worker's warm-up is tested on its own (test_warmup.py)
 }
 
 
