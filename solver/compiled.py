@@ -288,9 +288,10 @@ def _find(cache_dir: str, key: str) -> str | None:
 
 
 def _write(cache_dir: str, key: str, source: str) -> str:
+    """Write ``source`` under its content-addressed name (replacing a corrupted file)."""
     digest = hashlib.sha256(source.encode()).hexdigest()
     path = os.path.join(cache_dir, f"{_PREFIX}{key[:32]}_{digest[:32]}.py")
-    if not os.path.exists(path):
+    if _verified(path, key) != source:
         tmp = f"{path}.{os.getpid()}.tmp"
         with open(tmp, "w", encoding="utf-8") as fh:
             fh.write(source)
