@@ -218,7 +218,8 @@ class Setup:
 # --- peer (a): scipy solve_bvp -------------------------------------------------------
 
 
-def run_bvp(setup: Setup, tol: float, repeats: int, nodes: int = 101):
+def bvp_problem(setup: Setup, tol: float, nodes: int = 101):
+    """``(call, finish)``: one solve_bvp call, and ``finish(sol) -> (cost, q at T_EVAL, note)``."""
     from scipy.integrate import solve_bvp
 
     m, n, L, prob = setup.m, setup.n, setup.L, setup.prob
@@ -252,17 +253,23 @@ def run_bvp(setup: Setup, tol: float, repeats: int, nodes: int = 101):
             return solve_bvp(fun, bc, x, y0, fun_jac=fun_jac, bc_jac=bc_jac, tol=tol,
                              max_nodes=100000)
 
+    def finish(sol):
+        note = f"status {sol.status} ({'ok' if sol.success else 'FAILED'}), nodes {sol.x.size}"
+        if not sol.success:
+            note += f": {sol.message}"
+        # cost: F along the C1 cubic interpolant of the canonical state, composite Simpson
+        tt = np.linspace(0.0, T, 20001)
+        f = L.rhs(tt, sol.sol(tt), jacobian=False)[2]
+        return float(simpson(f, tt)), sol.sol(T_EVAL)[:n], note
+
+    return call, finish
+
+
+def run_bvp(setup: Setup, tol: float, repeats: int, nodes: int = 101):
+    call, finish = bvp_problem(setup, tol, nodes)
     cold, warm, sol = timed(call, repeats)
-    note = f"status {sol.status} ({'ok' if sol.success else 'FAILED'}), nodes {sol.x.size}"
-    if not sol.success:
-        note += f": {sol.message}"
-    # cost: F along the C1 cubic interpolant of the canonical state, composite Simpson
-    tt = np.linspace(0.0, T, 20001)
-    yy = sol.sol(tt)
-    f = L.rhs(tt, yy, jacobian=False)[2]
-    cost = float(simpson(f, tt))
-    q = sol.sol(T_EVAL)[:n]
-    return record(m, "solve_bvp", f"tol={tol:g}", cold, warm, cost, q, None, note,
+    cost, q, note = finish(sol)
+    return record(setup.m, "solve_bvp", f"tol={tol:g}", cold, warm, cost, q, None, note,
                   extra={"success": bool(sol.success), "nodes": int(sol.x.size)})
 
 
@@ -289,7 +296,9 @@ def casadi_integrand(m: int):
     return ca.Function("F", [ca.vertcat(*jet[:m]), jet[m]], [f])
 
 
-def run_hs(setup: Setup, intervals: int, repeats: int):
+def hs_problem(setup: Setup, intervals: int):
+    """``(build, w0, finish)``: the NLP constructor, its initial guess, and
+    ``finish(solver, res) -> (cost, q at T_EVAL, note, success)``."""
     import casadi as ca
     from scipy.interpolate import BPoly
 
@@ -335,6 +344,24 @@ def run_hs(setup: Setup, intervals: int, repeats: int):
     w0 = np.concatenate([x_guess.T.reshape(-1), u_guess.T.reshape(-1),
                          xm_guess.T.reshape(-1), um_guess.T.reshape(-1)])
 
+    def finish(S, res):
+        stats = S.stats()
+        w = np.asarray(res["x"]).ravel()
+        Xs = w[: nx * (intervals + 1)].reshape(intervals + 1, nx).T  # (nx, K)
+        Us = w[nx * (intervals + 1): (nx + n) * (intervals + 1)].reshape(intervals + 1, n).T
+        # interpolate q by piecewise Hermite polynomials matching q..q^(m) at the nodes
+        q = np.empty((n, SAMPLES))
+        for i in range(n):
+            derivs = np.stack([Xs[k * n + i] for k in range(m)] + [Us[i]], axis=1)
+            q[i] = BPoly.from_derivatives(tn, derivs)(T_EVAL)
+        note = f"{stats['return_status']}, iters {stats['iter_count']}, vars {w.size}"
+        return float(res["f"]), q, note, bool(stats["success"])
+
+    return build, w0, finish
+
+
+def run_hs(setup: Setup, intervals: int, repeats: int):
+    build, w0, finish = hs_problem(setup, intervals)
     # cold = NLP construction + first solve; warm = median of solves reusing the NLP object
     t0 = time.perf_counter()
     S = build()
@@ -342,19 +369,9 @@ def run_hs(setup: Setup, intervals: int, repeats: int):
     solve_once = lambda: S(x0=w0, lbg=0, ubg=0)  # noqa: E731
     cold, warm, res = timed(solve_once, repeats)
     cold += t_build
-    stats = S.stats()
-    w = np.asarray(res["x"]).ravel()
-    Xs = w[: nx * (intervals + 1)].reshape(intervals + 1, nx).T  # (nx, K)
-    Us = w[nx * (intervals + 1): (nx + n) * (intervals + 1)].reshape(intervals + 1, n).T
-    # interpolate q by piecewise Hermite polynomials matching q..q^(m) at the nodes
-    q = np.empty((n, SAMPLES))
-    for i in range(n):
-        derivs = np.stack([Xs[k * n + i] for k in range(m)] + [Us[i]], axis=1)
-        q[i] = BPoly.from_derivatives(tn, derivs)(T_EVAL)
-    note = (f"{stats['return_status']}, iters {stats['iter_count']}, vars {w.size}, "
-            f"build {t_build:.2f}s")
-    return record(m, "hs-ipopt", f"intervals={intervals}", cold, warm, float(res["f"]), q, None,
-                  note, extra={"success": bool(stats["success"])})
+    cost, q, note, success = finish(S, res)
+    return record(setup.m, "hs-ipopt", f"intervals={intervals}", cold, warm, cost, q, None,
+                  f"{note}, build {t_build:.2f}s", extra={"success": success})
 
 
 # --- report --------------------------------------------------------------------------

@@ -1,0 +1,274 @@
+"""Race: examples/msd-m3.json as shipped vs Hermite-Simpson/IPOPT (K = 1200) vs solve_bvp.
+
+Run by hand (not a test)::
+
+    .venv/bin/python bench/race.py                 # the race, 7 interleaved rounds
+    .venv/bin/python bench/race.py --extras        # also: cold start, MCTC/geodesic, reproduce
+    .venv/bin/python bench/race.py --latency       # also: msd-m1 submit -> succeeded, embedded
+
+One process, one BLAS thread (as a worker runs), the three methods interleaved round by
+round, so that the load of a shared machine hits them alike: the ratios are what counts.
+
+- ``ours``: ``solver.solve_spec`` on examples/msd-m3.json exactly as shipped (Newton
+  parameter optimization, numba backend, 101 output samples, analysis included);
+  accuracy max|dtheta| at its 101 output times against the analytic minimum-jerk
+  solution (straight hand path, inverse kinematics).
+- ``hs-ipopt``: Hermite-Simpson collocation in CasADi + IPOPT, K = 1200 intervals, the
+  NLP built once (its construction reported apart), solves reusing it
+  (:func:`solver_bench.hs_problem`); max|dtheta| at 1001 times.
+- ``solve_bvp``: scipy's collocation on our canonical system with its exact Jacobian,
+  tol 1e-7 (:func:`solver_bench.bvp_problem`); max|dtheta| at 1001 times.
+
+Both peers start from our parameter-optimization trajectory (order 20), which is not
+included in their times. The split of ours (compile / parameter optimization / shooting /
+output / analysis) comes from a second, stage-by-stage run per round.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import contextlib  # noqa: E402
+import copy  # noqa: E402
+import io  # noqa: E402
+import json  # noqa: E402
+import statistics  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent))
+
+import solver_bench as sb  # noqa: E402
+
+EXAMPLES = HERE.parent / "examples"
+SPEC = json.loads((EXAMPLES / "msd-m3.json").read_text())
+
+
+def _median(xs: list[float]) -> float:
+    return statistics.median(xs)
+
+
+def ours_call() -> dict:
+    import solver
+
+    return solver.solve_spec(copy.deepcopy(SPEC))
+
+
+def ours_accuracy(result: dict) -> float:
+    t = np.asarray(result["trajectory"]["t"])
+    q = np.asarray(result["trajectory"]["q"]).T
+    return float(np.max(np.abs(q - sb.exact_theta(3, t))))
+
+
+def ours_split() -> dict[str, float]:
+    """Stage times of one solve of the spec, output and analysis timed on their own."""
+    from solver.hybrid import solve
+    from solver.pipeline import _analysis, build_problem
+    from solver.spec import ProblemSpec
+
+    spec = ProblemSpec.model_validate(copy.deepcopy(SPEC))
+    t0 = time.perf_counter()
+    problem = build_problem(spec)
+    build = time.perf_counter() - t0
+    solution = solve(problem, spec.solver)
+    t1 = time.perf_counter()
+    t = np.linspace(0.0, problem.duration, spec.output.samples)
+    jet = solution.trajectory.jet(t, 2)
+    solution.coefficients(spec.output.order)
+    t2 = time.perf_counter()
+    _analysis(spec, solution, t, jet)
+    t3 = time.perf_counter()
+    s = solution.seconds
+    return {"build": build, "compile": s["compile"], "paramopt": s["paramopt"],
+            "shooting": s.get("shooting", 0.0), "output": t2 - t1, "analysis": t3 - t2}
+
+
+def race(rounds: int) -> dict[str, float]:
+    print(f"load average at start: {os.getloadavg()}", flush=True)
+    setup = sb.Setup(3)
+    build_hs, w0, finish_hs = sb.hs_problem(setup, 1200)
+    t0 = time.perf_counter()
+    nlp = build_hs()
+    hs_build = time.perf_counter() - t0
+    bvp_call, bvp_finish = sb.bvp_problem(setup, 1e-7)
+
+    runs = {
+        "ours": lambda: ours_call(),
+        "hs-ipopt": lambda: nlp(x0=w0, lbg=0, ubg=0),
+        "solve_bvp": bvp_call,
+    }
+    times: dict[str, list[float]] = {k: [] for k in runs}
+    outputs: dict[str, object] = {}
+    for name, fn in runs.items():  # first calls (cold for ours: compilation in this process)
+        t0 = time.perf_counter()
+        outputs[name] = fn()
+        print(f"  first call {name}: {time.perf_counter() - t0:.3f} s", flush=True)
+    splits = []
+    for r in range(rounds):
+        for name, fn in runs.items():
+            t0 = time.perf_counter()
+            outputs[name] = fn()
+            times[name].append(time.perf_counter() - t0)
+        splits.append(ours_split())
+        print(f"  round {r + 1}: " + ", ".join(f"{k} {v[-1]:.3f}" for k, v in times.items()), flush=True)
+
+    ours = outputs["ours"]
+    hs_cost, hs_q, hs_note, _ = finish_hs(nlp, outputs["hs-ipopt"])
+    bvp_cost, bvp_q, bvp_note = bvp_finish(outputs["solve_bvp"])
+    acc = {
+        "ours": ours_accuracy(ours),
+        "hs-ipopt": sb.accuracy(3, hs_q, hs_cost)[1],
+        "solve_bvp": sb.accuracy(3, bvp_q, bvp_cost)[1],
+    }
+    cost = {"ours": ours["cost"], "hs-ipopt": hs_cost, "solve_bvp": bvp_cost}
+    cstar = sb.exact_cost(3)
+    print(f"\nmsd-m3 race, {rounds} interleaved rounds (median [min .. max] wall s); "
+          f"HS NLP construction {hs_build:.2f} s (not in the times)")
+    print(f"  {'method':<10} {'median':>8} {'min':>8} {'max':>8} {'max|dth|':>9} {'|C-C*|/C*':>9}  note")
+    notes = {"ours": f"{ours['status']}, N={ours['stages']['paramopt']['order']}, "
+                     f"newton {ours['stages']['shooting']['iterations']}",
+             "hs-ipopt": hs_note, "solve_bvp": bvp_note}
+    for name, ts in times.items():
+        print(f"  {name:<10} {_median(ts):8.3f} {min(ts):8.3f} {max(ts):8.3f} {acc[name]:9.1e} "
+              f"{abs(cost[name] - cstar) / cstar:9.1e}  {notes[name]}")
+    ratio_hs = [a / b for a, b in zip(times["ours"], times["hs-ipopt"])]
+    ratio_bvp = [a / b for a, b in zip(times["ours"], times["solve_bvp"])]
+    print(f"  ours / hs-ipopt per round: median {_median(ratio_hs):.3f} "
+          f"[{min(ratio_hs):.3f} .. {max(ratio_hs):.3f}]  (target <= 0.15)")
+    print(f"  ours / solve_bvp per round: median {_median(ratio_bvp):.3f}")
+    keys = splits[0].keys()
+    print("  split of ours (median s): " + ", ".join(f"{k} {_median([s[k] for s in splits]):.4f}" for k in keys))
+    print(f"load average at end: {os.getloadavg()}", flush=True)
+    return {"hs": _median(times["hs-ipopt"]), "ours": _median(times["ours"])}
+
+
+COLD = r"""
+import time
+start = time.perf_counter()
+import json, sys
+import solver
+result = solver.solve_spec(json.load(open(sys.argv[1])), cache_dir=sys.argv[2])
+print(json.dumps({"seconds": time.perf_counter() - start, "success": result["success"],
+                  "compile": result["seconds"]["compile"]}))
+"""
+
+
+def cold_start() -> None:
+    """New process, compiled cache present: wall time to the first result."""
+    with tempfile.TemporaryDirectory() as cache:
+        rows = []
+        for attempt in range(3):
+            t0 = time.perf_counter()
+            proc = subprocess.run(
+                [sys.executable, "-c", COLD, str(EXAMPLES / "msd-m3.json"), cache],
+                capture_output=True, text=True, check=True, cwd=HERE.parent,
+            )
+            wall = time.perf_counter() - t0
+            inner = json.loads(proc.stdout.strip().splitlines()[-1])
+            rows.append((wall, inner))
+            label = "empty cache (compiles)" if attempt == 0 else "cache present"
+            print(f"  cold process, {label}: {wall:.2f} s wall (in-process {inner['seconds']:.2f} s, "
+                  f"compile {inner['compile']:.2f} s)", flush=True)
+
+
+def warm_examples(names: list[str], repeats: int = 5) -> None:
+    import solver
+
+    for name in names:
+        spec = json.loads((EXAMPLES / f"{name}.json").read_text())
+        solver.solve_spec(copy.deepcopy(spec))
+        ts = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            r = solver.solve_spec(copy.deepcopy(spec))
+            ts.append(time.perf_counter() - t0)
+        print(f"  {name:<18} warm median {_median(ts):.3f} s  ({r['status']}, "
+              f"N={r['stages']['paramopt']['order']}, cost {r['cost']:.10g})", flush=True)
+
+
+def reproduce_times(hs: float) -> None:
+    from solver.reproduce import reproduce
+
+    for paper in (False, True):
+        out = io.StringIO()
+        t0 = time.perf_counter()
+        with contextlib.redirect_stdout(out):
+            code = reproduce(EXAMPLES, paper=paper)
+        wall = time.perf_counter() - t0
+        label = "--paper (BFGS)" if paper else "default (Newton)"
+        print(f"  armopt reproduce {label}: {wall:.2f} s = {wall / hs:.1f} HS/IPOPT solves, exit {code}",
+              flush=True)
+
+
+def latency(submissions: int) -> None:
+    """msd-m1 as shipped, submit -> succeeded on the embedded default, 1 s vs 0.1 s polling."""
+    import httpx
+
+    import _stack
+    from service.db import migrate
+
+    spec = json.loads((EXAMPLES / "msd-m1.json").read_text())
+    for interval in (1.0, 0.1):
+        with tempfile.TemporaryDirectory() as tmp:
+            db = f"sqlite:///{tmp}/armopt.db"
+            migrate(db)
+            env = _stack.environment(database_url=db, broker_url=f"sqla+sqlite:///{tmp}/broker.sqlite",
+                                     broker_polling_interval=interval, cache_dir=f"{tmp}/cache",
+                                     web_dir="")
+            port = _stack.free_port()
+            api = _stack.api(env, Path(tmp) / "api.log", port)
+            worker = _stack.worker(env, Path(tmp) / "worker.log")
+            try:
+                lat = []
+                with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30) as client:
+                    for i in range(submissions + 1):
+                        t0 = time.perf_counter()
+                        job = client.post("/v1/jobs", json={**spec, "label": f"lat{i}", "fresh": True}).json()
+                        while client.get(f"/v1/jobs/{job['id']}").json()["state"] not in (
+                            "succeeded", "failed", "cancelled"
+                        ):
+                            time.sleep(0.01)
+                        if i:  # the first job is the worker's first solve
+                            lat.append(time.perf_counter() - t0)
+                print(f"  polling {interval:.1f} s: msd-m1 submit -> succeeded median {_median(lat):.3f} s "
+                      f"[{min(lat):.3f} .. {max(lat):.3f}] over {len(lat)} jobs", flush=True)
+            finally:
+                worker.stop()
+                api.stop()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=7)
+    parser.add_argument("--extras", action="store_true",
+                        help="cold start, MCTC and geodesic examples, armopt reproduce")
+    parser.add_argument("--latency", action="store_true", help="embedded service latency of msd-m1")
+    parser.add_argument("--submissions", type=int, default=15)
+    args = parser.parse_args()
+    figures = race(args.rounds)
+    if args.extras:
+        print("\ncold start (new process):")
+        cold_start()
+        print("\nwarm examples:")
+        warm_examples(["mctc-h-T1-T2", "mctc-v-T1-T6", "geodesic-1-2", "geodesic-w1-1-4", "msd-m1"])
+        print("\nreproduce:")
+        reproduce_times(figures["hs"])
+    if args.latency:
+        print("\nembedded service latency:")
+        latency(args.submissions)
+    print(f"load average at exit: {os.getloadavg()}")
+
+
+if __name__ == "__main__":
+    main()
