@@ -31,13 +31,13 @@ def warm(cache_dir: str | None, examples: Path = EXAMPLES) -> list[str]:
     start = time.monotonic()
     keys: list[str] = []
     for path in sorted(examples.glob("*.json")) if examples.is_dir() else []:
-        spec = json.loads(path.read_text())
-        if spec.get("boundary", {}).get("redundancy") is not None:
-            continue  # its cost (geodesic on arm4) is warmed by the geodesic examples
         try:
+            spec = json.loads(path.read_text())
+            if spec.get("boundary", {}).get("redundancy") is not None:
+                continue  # its cost (geodesic on arm4) is warmed by the geodesic examples
             problem = build_problem(spec)
             compiled = compile_lagrangian(problem.lagrangian, problem.jet, problem.m, cache_dir)
-        except (ValueError, OSError) as exc:
+        except (ValueError, OSError, AttributeError) as exc:
             log.warning("warm-up: skipped %s: %s", path.name, exc)
             continue
         if compiled.key not in keys:
