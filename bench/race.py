@@ -198,8 +198,17 @@ def warm_examples(names: list[str], repeats: int = 5) -> None:
 
 
 def reproduce_times(hs: float) -> None:
+    """``armopt reproduce`` in this process, every example Lagrangian compiled beforehand."""
+    from solver import build_problem, compile_lagrangian
     from solver.reproduce import reproduce
 
+    t0 = time.perf_counter()
+    for path in sorted(EXAMPLES.glob("*.json")):
+        spec = json.loads(path.read_text())
+        if spec["boundary"].get("redundancy") is None:
+            problem = build_problem(spec)
+            compile_lagrangian(problem.lagrangian, problem.jet, problem.m)
+    print(f"  (compiling the example Lagrangians first: {time.perf_counter() - t0:.1f} s)")
     for paper in (False, True):
         out = io.StringIO()
         t0 = time.perf_counter()
@@ -211,7 +220,7 @@ def reproduce_times(hs: float) -> None:
               flush=True)
 
 
-def latency(submissions: int) -> None:
+def latency(submissions: int, cache: str) -> None:
     """msd-m1 as shipped, submit -> succeeded on the embedded default, 1 s vs 0.1 s polling."""
     import httpx
 
@@ -224,11 +233,12 @@ def latency(submissions: int) -> None:
             db = f"sqlite:///{tmp}/armopt.db"
             migrate(db)
             env = _stack.environment(database_url=db, broker_url=f"sqla+sqlite:///{tmp}/broker.sqlite",
-                                     broker_polling_interval=interval, cache_dir=f"{tmp}/cache",
-                                     web_dir="")
+                                     broker_polling_interval=interval, cache_dir=cache, web_dir="")
             port = _stack.free_port()
             api = _stack.api(env, Path(tmp) / "api.log", port)
-            worker = _stack.worker(env, Path(tmp) / "worker.log")
+            # the worker warms up (compiles the example costs, or loads them from the cache)
+            worker = _stack.Process(["worker", "--concurrency", "1"], env, Path(tmp) / "worker.log")
+            worker.wait_for(b" ready.", timeout=900)
             try:
                 lat = []
                 with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30) as client:
@@ -255,6 +265,8 @@ def main() -> None:
                         help="cold start, MCTC and geodesic examples, armopt reproduce")
     parser.add_argument("--latency", action="store_true", help="embedded service latency of msd-m1")
     parser.add_argument("--submissions", type=int, default=15)
+    parser.add_argument("--cache-dir", default=str(HERE.parent / ".armopt-cache"),
+                        help="the workers' compiled-kernel cache (--latency)")
     args = parser.parse_args()
     figures = race(args.rounds)
     if args.extras:
@@ -266,7 +278,7 @@ def main() -> None:
         reproduce_times(figures["hs"])
     if args.latency:
         print("\nembedded service latency:")
-        latency(args.submissions)
+        latency(args.submissions, args.cache_dir)
     print(f"load average at exit: {os.getloadavg()}")
 
 

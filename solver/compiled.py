@@ -41,9 +41,13 @@ import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-__all__ = ["Kernels", "available", "expression_key", "generate_source", "load_kernels", "store_kernels"]
+__all__ = ["CompileError", "Kernels", "available", "expression_key", "generate_source", "load_kernels", "store_kernels"]
 
 _PREFIX = "armopt_"
+
+
+class CompileError(RuntimeError):
+    """numba could not compile the generated kernels (the Dual path is used instead)."""
 
 
 @lru_cache(maxsize=1)
@@ -420,6 +424,10 @@ def load_kernels(
         module = _in_memory(source, key)
     kernels = Kernels(module, n, m, key, source)
     dim = 2 * m * n
-    # compile (or load) now, not inside a solve
-    kernels.tangent(np.zeros(1), np.ones((dim, 1)), np.ones((dim, 1, 1)))
+    from numba.core.errors import NumbaError
+
+    try:  # compile (or load) now, not inside a solve
+        kernels.tangent(np.zeros(1), np.ones((dim, 1)), np.ones((dim, 1, 1)))
+    except NumbaError as exc:
+        raise CompileError(f"numba could not compile the Lagrangian {key[:12]}: {exc}") from exc
     return kernels

@@ -35,7 +35,7 @@ import numpy as np
 import sympy as sp
 
 from .autodiff import NAMESPACE, Dual, TaylorDual, unsupported_functions
-from .compiled import Kernels, available, expression_key, load_kernels, store_kernels
+from .compiled import CompileError, Kernels, available, expression_key, load_kernels, store_kernels
 from .problem import JetSymbols
 
 __all__ = ["CompiledLagrangian", "compile_lagrangian"]
@@ -377,7 +377,12 @@ def compile_lagrangian(
         return _cached(jet.n, m, key, source)
     compiled = _COMPILED.get(key)
     if compiled is None:
-        kernels = load_kernels(expr, jet.flat(m), jet.t, jet.n, m, cache_dir)
+        try:
+            kernels = load_kernels(expr, jet.flat(m), jet.t, jet.n, m, cache_dir)
+        except CompileError:
+            if backend == "numba":
+                raise
+            return _cached(jet.n, m, key, source)
         compiled = _COMPILED[key] = CompiledLagrangian(jet.n, m, source, key, kernels)
     elif cache_dir:
         store_kernels(compiled.kernels, cache_dir)
