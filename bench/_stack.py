@@ -157,7 +157,7 @@ class Process:
 
 def worker(env: dict[str, str], log: Path, concurrency: int = 1) -> Process:
     process = Process(["worker", "--concurrency", str(concurrency)], env, log)
-    process.wait_for(b" ready.")
+    process.wait_for(b" ready.", timeout=900)  # a first warm-up compiles the example costs
     return process
 
 

@@ -44,10 +44,10 @@ class Settings(BaseSettings):
         description="Seconds between polls of an empty queue on the embedded SQLite broker "
         "(kombu polls once a second by default).",
     )
-    warm_up: bool = Field(
-        default=True,
-        description="Compile the example costs' Lagrangians when a worker starts, before it "
-        "takes jobs.",
+    warm_up_examples: Path | None = Field(
+        default=ROOT / "examples",
+        description="Directory of problem specs whose Lagrangians a worker compiles when it "
+        "starts, before it takes jobs (the shipped examples); empty for none.",
     )
     queue: str = Field(
         default="solver", description="Name of the Celery queue the solver tasks use."
@@ -172,7 +172,7 @@ class Settings(BaseSettings):
         """The origins of ``cors_origins``."""
         return sorted(_split(self.cors_origins))
 
-    @field_validator("cache_dir", "web_dir", mode="before")
+    @field_validator("cache_dir", "web_dir", "warm_up_examples", mode="before")
     @classmethod
     def _empty_is_none(cls, value: object) -> object:
         return None if value == "" else value

@@ -131,8 +131,8 @@ celery_app = create_celery(get_settings())
 def _warm_up(**_: Any) -> None:
     """Compile the example costs before the pool forks, so workers are warm for job one."""
     settings = get_settings()
-    if settings.warm_up:
-        warmup.warm(settings.cache_dir)
+    if settings.warm_up_examples is not None:
+        warmup.warm(settings.cache_dir, settings.warm_up_examples)
 
 
 @signals.after_setup_logger.connect

@@ -1,8 +1,9 @@
 """Worker warm-up: compile the example costs' Lagrangians before the first job.
 
 Run once in the worker's main process before its pool forks (Celery's ``worker_init``),
-so that every pool process starts with the compiled kernels of the example costs in
-memory, and the cross-process cache (``ARMOPT_CACHE_DIR``) holds them for later processes.
+on the specs of ``ARMOPT_WARM_UP_EXAMPLES`` (the shipped examples by default), so that
+every pool process starts with their compiled kernels in memory, and the cross-process
+cache (``ARMOPT_CACHE_DIR``) holds them for later processes.
 A user's first solve of one of these costs then pays no compilation.
 """
 
@@ -15,15 +16,11 @@ from pathlib import Path
 
 from solver import build_problem, compile_lagrangian
 
-__all__ = ["EXAMPLES", "warm"]
+__all__ = ["warm"]
 
 log = logging.getLogger(__name__)
 
-#: The example specs shipped with the project (one per paper case).
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-
-
-def warm(cache_dir: str | None, examples: Path = EXAMPLES) -> list[str]:
+def warm(cache_dir: str | None, examples: Path) -> list[str]:
     """Compile the Lagrangian of every example spec once; returns their expression keys.
 
     A spec that cannot be built is logged and skipped: warming never stops a worker.

@@ -71,7 +71,6 @@ TEST_SETTINGS: dict[str, Any] = {
     "max_attempts": 2,
     "shutdown_timeout": 2.0,
     "web_dir": "",
-    "warm_up": False,  # a worker's warm-up is tested on its own (test_warmup.py)
 }
 
 
@@ -103,7 +102,7 @@ class Worker:
         worker.wait_ready()
         return worker
 
-    def wait_ready(self, timeout: float = 60.0) -> None:
+    def wait_ready(self, timeout: float = 300.0) -> None:  # the first warm-up compiles
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if b" ready." in self.log.read_bytes():
@@ -258,8 +257,19 @@ def make_settings(backend: Backend, tmp: Path, **overrides: Any) -> Settings:
         broker_url=backend.broker_url,
         broker_prefix=backend.broker_prefix,
         cache_dir=str(tmp.parent / "cache"),
+        warm_up_examples=str(_warm_up_examples(tmp.parent)),
         **{**TEST_SETTINGS, **overrides},
     )
+
+
+def _warm_up_examples(directory: Path) -> Path:
+    """The test specs' Lagrangians, which the workers compile before taking jobs."""
+    examples = directory / "warm-up"
+    if not examples.is_dir():
+        examples.mkdir()
+        for name, spec in (("fast", FAST_SPEC), ("medium", MEDIUM_SPEC)):
+            (examples / f"{name}.json").write_text(json.dumps(spec))
+    return examples
 
 
 @pytest.fixture(scope="session", params=backends())
