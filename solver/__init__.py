@@ -6,6 +6,7 @@ Map of the package (Fig. 1 of the paper, left to right):
 - :mod:`solver.basis`           Jacobi basis (eqs 5-14), Fourier (eqs 15-20), d_AB (eq. 22)
 - :mod:`solver.autodiff`        forward-mode and Taylor-mode AD of a compiled Lagrangian
 - :mod:`solver.euler_lagrange`  EL residual (eq. 2), canonical first-order system (eqs 24-27)
+- :mod:`solver.compiled`        numba kernels generated from F (derivatives, canonical RHS)
 - :mod:`solver.paramopt`        parameter optimization of eq. 23 (sec. 2.2)
 - :mod:`solver.shooting`        multiple shooting (eqs 40-46)
 - :mod:`solver.hybrid`          ``solve``: the whole pipeline, Solution, Status
