@@ -41,7 +41,7 @@ MEDIUM_SPEC = {**FAST_SPEC, "cost": {"type": "msd", "m": 3},
                "solver": {"order_max": 12, "intervals": 50}}
 #: About 7 s here (order and intervals at the spec limits): runs past a 2 s time limit.
 SLOW_SPEC = {**FAST_SPEC, "cost": {"type": "msd", "m": 3},
-             "solver": {"order_max": 80, "intervals": 400}}
+             "solver": {"order_max": 80, "intervals": 400, "paramopt": "bfgs"}}
 
 
 def free_port() -> int:

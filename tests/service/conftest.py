@@ -49,7 +49,8 @@ FAST_SPEC: dict[str, Any] = {
 SLOW_SPEC: dict[str, Any] = {
     **FAST_SPEC,
     "cost": {"type": "msd", "m": 3},
-    "solver": {"order_max": 80, "intervals": 400},
+    # the paper's BFGS at every order up to 80: Newton (the default) would finish in ~1 s
+    "solver": {"order_max": 80, "intervals": 400, "paramopt": "bfgs"},
 }
 
 #: A solve of a few seconds, to kill its worker mid-way and still see it re-run quickly.
@@ -71,6 +72,7 @@ TEST_SETTINGS: dict[str, Any] = {
     "max_attempts": 2,
     "shutdown_timeout": 2.0,
     "web_dir": "",
+    "warm_up_examples": "",  # the session's workers warm the test specs (make_settings)
 }
 
 
@@ -257,8 +259,7 @@ def make_settings(backend: Backend, tmp: Path, **overrides: Any) -> Settings:
         broker_url=backend.broker_url,
         broker_prefix=backend.broker_prefix,
         cache_dir=str(tmp.parent / "cache"),
-        warm_up_examples=str(_warm_up_examples(tmp.parent)),
-        **{**TEST_SETTINGS, **overrides},
+        **{**TEST_SETTINGS, "warm_up_examples": str(_warm_up_examples(tmp.parent)), **overrides},
     )
 
 
