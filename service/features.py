@@ -1,4 +1,4 @@
-"""Feature vectors of a result for nearest-movement search (DESIGN.md section 5).
+"""Feature vectors of a result for nearest-movement search (docs/design.md section 5).
 
 A result carries the expansion coefficients of its joint trajectory (``coefficients``:
 one list per coordinate) and, for planar hand paths, the m = 1 coefficients of the path
@@ -11,21 +11,10 @@ from __future__ import annotations
 from typing import Any
 
 from service.models import Feature
+from solver.basis import LAYOUT_VERSION, signature
+from solver.result import ResultDocument
 
 __all__ = ["LAYOUT_VERSION", "signature", "endpoints", "extract_features"]
-
-#: Version of the flat layout of ``Feature.vector`` (coordinate-major: all coefficients of
-#: the first coordinate, then of the second, ...), the same as the solver's signature.
-LAYOUT_VERSION = 1
-
-
-def signature(basis: str, m: int, order: int, n: int) -> str:
-    """The basis signature of a coefficient vector, e.g. ``"jacobi/m3/N10/n2/v1"``.
-
-    The format is the solver's ``coefficients.signature``.
-    """
-    return f"{basis}/m{m}/N{order}/n{n}/v{LAYOUT_VERSION}"
-
 
 def endpoints(kind: str, boundary: Any) -> list[float] | None:
     """Flat start and end positions of a feature's boundary: ``q(0), q(T)`` (the first
@@ -41,36 +30,35 @@ def endpoints(kind: str, boundary: Any) -> list[float] | None:
     return [float(v) for v in [*start, *end]]
 
 
-def _joint(document: dict[str, Any]) -> tuple[str, list[float], Any] | None:
-    block = document.get("coefficients")
-    if not block or not block.get("values"):
+def _joint(document: ResultDocument) -> tuple[str, list[float], Any] | None:
+    block = document.coefficients
+    if not block.values:
         return None
-    values = block["values"]
-    vector = [float(v) for coordinate in values for v in coordinate]
-    return (
-        signature(block["basis"], block["m"], block["order"], len(values)),
-        vector,
-        document.get("boundary"),
-    )
+    vector = [float(v) for coordinate in block.values for v in coordinate]  # type: ignore[arg-type]
+    boundary = document.boundary.to_json()
+    return signature(block.basis, block.m, block.order, len(block.values)), vector, boundary
 
 
-def _hand_path(document: dict[str, Any]) -> tuple[str, list[float], Any] | None:
-    analysis = document.get("analysis") or {}
-    path = analysis.get("hand_path")
-    if not path or not path.get("coefficients"):
+def _hand_path(document: ResultDocument) -> tuple[str, list[float], Any] | None:
+    analysis = document.analysis
+    path = analysis.hand_path if analysis is not None else None
+    if analysis is None or path is None or not path.coefficients:
         return None
-    hand = analysis.get("hand") or []
+    hand = analysis.hand
     boundary = {
-        "abscissa": path.get("abscissa"),
+        "abscissa": path.abscissa,
         "start": hand[0] if hand else None,
         "end": hand[-1] if hand else None,
     }
-    vector = [float(v) for v in path["coefficients"]]
-    return signature("jacobi", 1, path["order"], 1), vector, boundary
+    vector = [float(v) for v in path.coefficients]  # type: ignore[arg-type]
+    return signature("jacobi", 1, path.order, 1), vector, boundary
 
 
-def extract_features(document: dict[str, Any], result_id: str, job_id: str) -> list[Feature]:
+def extract_features(
+    document: ResultDocument | dict[str, Any], result_id: str, job_id: str
+) -> list[Feature]:
     """The feature rows of a result document (none for a part it does not have)."""
+    document = ResultDocument.of(document)
     rows = []
     for kind, extract in (("joint", _joint), ("hand_path", _hand_path)):
         found = extract(document)

@@ -334,7 +334,7 @@ _COMPILED: dict[str, CompiledLagrangian] = {}
 def compile_lagrangian(
     expr: sp.Expr, jet: JetSymbols, m: int, cache_dir: str | None = None, backend: str = "auto"
 ) -> CompiledLagrangian:
-    """Compile a Lagrangian, reusing an in-process or on-disk compilation.
+    """Compile a Lagrangian, reusing an in-process compilation.
 
     Parameters
     ----------
@@ -343,8 +343,9 @@ def compile_lagrangian(
     jet : JetSymbols
     m : int
     cache_dir : str, optional
-        Directory where compiled sources are kept across processes (the solver writes
-        nowhere else).
+        Directory for derived artefacts shared across processes: the numba backend's
+        generated kernels (content-addressed, verified on load, see :mod:`solver.compiled`).
+        The lambdified source of F is never read from it (regenerated per process).
     backend : {"auto", "numba", "dual"}
         ``numba``: the compiled kernels of :mod:`solver.compiled`, compiled once per
         expression and process (and cached in ``cache_dir``); ``dual``: automatic
@@ -354,25 +355,12 @@ def compile_lagrangian(
     -------
     CompiledLagrangian
     """
-    import os
-
     if backend not in ("auto", "numba", "dual"):
         raise ValueError(f"backend must be 'auto', 'numba' or 'dual', got {backend!r}")
     key = expression_key(expr, jet.n, m)
     source = _SOURCES.get(key)
-    path = os.path.join(cache_dir, f"lagrangian-{key}.py") if cache_dir else None
-    if source is None and path and os.path.exists(path):
-        with open(path, encoding="utf-8") as fh:
-            source = fh.read()
     if source is None:
-        source = _compile_source(expr, jet, m)
-    if path and not os.path.exists(path):
-        os.makedirs(cache_dir, exist_ok=True)
-        tmp = f"{path}.{os.getpid()}.tmp"
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(source)
-        os.replace(tmp, path)
-    _SOURCES[key] = source
+        source = _SOURCES[key] = _compile_source(expr, jet, m)
     if backend == "dual" or (backend == "auto" and not available()):
         return _cached(jet.n, m, key, source)
     compiled = _COMPILED.get(key)

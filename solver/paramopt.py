@@ -243,6 +243,7 @@ def _ladder(order_min: int, order_max: int, order_step: int) -> list[int]:
 def optimize_coefficients(
     lagrangian: CompiledLagrangian,
     make_expansion: Callable[[int], Expansion],
+    *,
     order_min: int,
     order_max: int,
     order_step: int = 1,

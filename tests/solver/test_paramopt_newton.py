@@ -46,10 +46,10 @@ def _setup(name: str):
 def test_newton_reaches_the_bfgs_minimum(name) -> None:
     options, lag, make, order_min = _setup(name)
     assert options.paramopt == "newton"  # the default
-    newton = optimize_coefficients(lag, make, order_min, options.order_max, options.order_step,
-                                   options.bfgs_max_iter, options.seed, "newton")
-    bfgs = optimize_coefficients(lag, make, order_min, newton.order, options.order_step,
-                                 options.bfgs_max_iter, options.seed, "bfgs")
+    common = {"order_min": order_min, "order_step": options.order_step,
+              "max_iter": options.bfgs_max_iter, "seed": options.seed}
+    newton = optimize_coefficients(lag, make, order_max=options.order_max, method="newton", **common)
+    bfgs = optimize_coefficients(lag, make, order_max=newton.order, method="bfgs", **common)
     assert newton.converged and newton.order == bfgs.order
     assert newton.cost <= bfgs.cost * (1 + 1e-14)
     # the same minimum to 1e-14, except where BFGS stops at its gradient tolerance above
@@ -66,11 +66,11 @@ def test_newton_reaches_the_bfgs_minimum(name) -> None:
 def test_newton_stops_when_the_coefficients_have_converged() -> None:
     """Ellipse eps = 0.1: the coefficients at N = 16 equal those at N = 8 (to 1e-10)."""
     options, lag, make, order_min = _setup("ellipse-eps0.1")
-    result = optimize_coefficients(lag, make, order_min, 80, 1, 200, 0, "newton")
+    result = optimize_coefficients(lag, make, order_min=order_min, order_max=80, max_iter=200)
     orders = [o for o, _ in result.history]
     assert orders == [1, 2, 4, 8, 16] and result.order == 16
     # and it is a real stop: going on to N = 32 changes nothing
-    further = optimize_coefficients(lag, make, 32, 32, 1, 200, 0, "newton")
+    further = optimize_coefficients(lag, make, order_min=32, order_max=32, max_iter=200)
     padded = np.zeros_like(further.coefficients)
     padded[:, : result.coefficients.shape[1]] = result.coefficients
     assert coefficients_converged(result.coefficients, further.coefficients, 1e-9)
@@ -89,4 +89,4 @@ def test_coefficients_converged_compares_common_and_added_terms() -> None:
 def test_unknown_method_is_rejected() -> None:
     options, lag, make, order_min = _setup("msd-m1")
     with pytest.raises(ValueError, match="paramopt"):
-        optimize_coefficients(lag, make, 0, 2, method="lbfgs")
+        optimize_coefficients(lag, make, order_min=0, order_max=2, method="lbfgs")

@@ -44,13 +44,13 @@ def test_solver_runs_without_service_packages_and_writes_only_cache_dir(tmp_path
     assert out["success"] is True
     assert abs(out["cost"] / exact_cost(1) - 1) < 1e-8
     assert out["service_loaded"] == []
-    assert out["writes"], "the fresh process compiles the Lagrangian into cache_dir"
     for path in out["writes"]:
         assert str(Path(path).resolve()).startswith(str(cache.resolve())), path
-    # the Dual path's source, the numba backend's generated module and numba's __pycache__
+    # the numba backend's generated module and numba's __pycache__ (the lambdified source of
+    # the Dual path is regenerated per process, never cached)
+    assert out["writes"], "the fresh process writes the compiled kernels into cache_dir"
     names = sorted(p.name for p in cache.iterdir())
-    assert len(names) == 3 and names[0] == "__pycache__", names
-    assert names[1].startswith("armopt_") and names[2].startswith("lagrangian-"), names
+    assert len(names) == 2 and names[0] == "__pycache__" and names[1].startswith("armopt_"), names
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cache"]
 
 
