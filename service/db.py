@@ -18,14 +18,14 @@ from alembic import command
 from alembic.config import Config
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
-from sqlalchemy.exc import DisconnectionError, InterfaceError, OperationalError
+from sqlalchemy.exc import DBAPIError, DisconnectionError, InterfaceError, OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeoutError
 from sqlalchemy.orm import Session, sessionmaker
 
 from service.config import ROOT
 
 __all__ = [
-    "POOL_SIZE", "UNAVAILABLE", "get_engine", "session_scope", "alembic_config", "migrate",
+    "POOL_SIZE", "UNAVAILABLE", "unreachable", "get_engine", "session_scope", "alembic_config", "migrate",
 ]
 
 MIGRATIONS_DIR = ROOT / "migrations"
@@ -41,6 +41,31 @@ _POOL: dict[str, Any] = {"pool_size": POOL_SIZE, "max_overflow": 4}
 UNAVAILABLE: tuple[type[Exception], ...] = (
     OperationalError, InterfaceError, DisconnectionError, PoolTimeoutError,
 )
+
+#: SQLSTATE classes and codes of PostgreSQL that mean "not reachable now": connection
+#: exceptions (08), operator intervention (57P01-57P05: shutdown, crash, cannot connect now)
+#: and too many connections (53300). Other errors (a program limit such as cube's 100
+#: dimensions, 54000) are not an outage, whatever exception class the driver chose.
+_UNREACHABLE_SQLSTATE = ("08", "57P", "53300")
+_SQLITE_UNREACHABLE = ("SQLITE_BUSY", "SQLITE_LOCKED", "SQLITE_CANTOPEN", "SQLITE_IOERR")
+
+
+def unreachable(exc: BaseException) -> bool:
+    """Whether a database error means the database is unreachable or busy (retry later)."""
+    if isinstance(exc, DisconnectionError | PoolTimeoutError):
+        return True
+    if isinstance(exc, DBAPIError) and exc.connection_invalidated:
+        return True
+    orig = getattr(exc, "orig", None)
+    sqlstate = getattr(orig, "sqlstate", None)
+    if sqlstate:
+        return str(sqlstate).startswith(_UNREACHABLE_SQLSTATE)
+    sqlite_error = getattr(orig, "sqlite_errorname", None)
+    if sqlite_error is not None:
+        return str(sqlite_error).startswith(_SQLITE_UNREACHABLE)
+    # psycopg's own connection failures (refused, timed out, closed) carry no SQLSTATE.
+    return isinstance(exc, OperationalError | InterfaceError)
+
 
 _engines: dict[tuple[int, str], tuple[Engine, sessionmaker[Session]]] = {}
 

@@ -17,7 +17,7 @@ import hashlib
 import json
 import math
 from dataclasses import dataclass
-from datetime import datetime, timedelta
+from datetime import datetime, timedelta, timezone
 from typing import Any, cast
 
 from sqlalchemy import CursorResult, Update, and_, func, or_, select, update
@@ -62,6 +62,10 @@ class IdempotencyKeyReused(Exception):
     def __init__(self, job_id: str) -> None:
         super().__init__(job_id)
         self.job_id = job_id
+
+
+#: Longest cursor accepted (an issued one is about 70 characters).
+MAX_CURSOR = 200
 
 
 class InvalidCursor(ValueError):
@@ -216,12 +220,22 @@ def _encode_cursor(job: Job) -> str:
 
 
 def _decode_cursor(cursor: str) -> tuple[datetime, str]:
+    """The (created_at, id) of a cursor of :func:`_encode_cursor`; anything else (tampered,
+    naive or out-of-range times, other shapes) is an :class:`InvalidCursor`."""
     try:
+        if len(cursor) > MAX_CURSOR:
+            raise ValueError("too long")
         raw = base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4))
-        created, job_id = json.loads(raw)
-        return datetime.fromisoformat(created), str(job_id)
-    except (binascii.Error, ValueError, TypeError) as exc:
-        raise InvalidCursor(f"invalid cursor {cursor!r}") from exc
+        decoded = json.loads(raw)
+        if not (isinstance(decoded, list) and len(decoded) == 2
+                and all(isinstance(part, str) for part in decoded)):
+            raise ValueError("not a pair of strings")
+        created = datetime.fromisoformat(decoded[0])
+        if created.tzinfo is None:
+            raise ValueError("naive time")
+        return created.astimezone(timezone.utc), decoded[1]
+    except (binascii.Error, ValueError, TypeError, OverflowError, RecursionError) as exc:
+        raise InvalidCursor(f"invalid cursor {cursor[:80]!r}") from exc
 
 
 def list_jobs(

@@ -26,6 +26,8 @@ __all__ = ["MAX_POINTS", "SweepError", "set_path", "grid", "create", "report"]
 
 #: Largest number of grid points of one sweep.
 MAX_POINTS = 400
+#: Longest label of a sweep or a job (the column's length).
+LABEL_MAX = 200
 
 
 class SweepError(ValueError):
@@ -79,7 +81,10 @@ def grid(
         total *= size
     if total > MAX_POINTS:
         raise SweepError(f"the grid has {total} points; at most {MAX_POINTS} are allowed")
-    prefix = label or str(base.get("label") or "sweep")
+    base_label = base.get("label", "")
+    if not isinstance(base_label, str) or len(base_label) > LABEL_MAX:
+        raise SweepError(f"base.label: must be a string of at most {LABEL_MAX} characters")
+    prefix = label or base_label or "sweep"
     out = []
     for position, combo in enumerate(itertools.product(*(range(s) for s in sizes))):
         spec = copy.deepcopy(base)
@@ -91,7 +96,7 @@ def grid(
             name = parameter["names"][i] if parameter.get("names") else None
             shown[parameter["path"]] = name if name is not None else value
             names.append(f"{parameter['path']}={name if name is not None else _shown(value)}")
-        spec["label"] = f"{prefix} [{', '.join(names)}]"[:200]
+        spec["label"] = f"{prefix} [{', '.join(names)}]"[:LABEL_MAX]
         try:
             problem = ProblemSpec.model_validate(spec)
             solver.validate_spec(problem)
@@ -124,7 +129,7 @@ def create(
     points = grid(base, parameters, label)
     sweep = Sweep(
         id=new_id(),
-        label=label or str(base.get("label") or ""),
+        label=label or base.get("label") or "",
         base=base,
         parameters=parameters,
         created_at=utcnow(),

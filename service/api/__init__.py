@@ -11,10 +11,10 @@ from contextlib import asynccontextmanager
 
 from anyio import to_thread
 from fastapi import Depends, FastAPI
-from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import RedirectResponse
 
 import solver
+from service.api.edge import EdgeMiddleware, ProblemCORSMiddleware, guard_body
 from service.api.errors import install_error_handlers
 from service.api.routers import health, jobs, metrics, similarity, sweeps
 from service.api.security import BodyLimitMiddleware, access
@@ -42,8 +42,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version=solver.__version__,
         summary="Optimal human arm movements (Biess, Nagurka & Flash 2006) as a service.",
         docs_url="/docs",
-        # Token checks on every route (writes when ARMOPT_API_TOKENS is set; reads if asked).
-        dependencies=[Depends(access)],
+        # Token checks on every route (writes when ARMOPT_API_TOKENS is set; reads if asked),
+        # then the checks of any JSON body (NUL, non-finite numbers, strict types).
+        dependencies=[Depends(access), Depends(guard_body)],
     )
     app.state.settings = settings
     app.state.celery = create_celery(settings, publisher=True)
@@ -58,11 +59,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     mount_web(app)
     if settings.cors_origin_list:
         app.add_middleware(
-            CORSMiddleware,
+            ProblemCORSMiddleware,
             allow_origins=settings.cors_origin_list,
             allow_methods=["GET", "POST"],
             allow_headers=["Authorization", "Content-Type", "Idempotency-Key"],
             expose_headers=["Location", "Link", "Retry-After"],
         )
     app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes)
+    app.add_middleware(EdgeMiddleware)  # outermost: its headers and its 500 cover the rest
     return app

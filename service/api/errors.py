@@ -15,7 +15,9 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from service.db import UNAVAILABLE
+from sqlalchemy.exc import DataError, DBAPIError
+
+from service.db import UNAVAILABLE, unreachable
 from service.logs import first_line
 
 __all__ = ["Problem", "NotFound", "Conflict", "Invalid", "Unavailable", "install_error_handlers"]
@@ -124,8 +126,19 @@ async def _on_problem(request: Request, exc: Exception) -> JSONResponse:
     return response
 
 
-async def _on_database_down(request: Request, exc: Exception) -> JSONResponse:
-    """The database is unreachable (or SQLite is locked): 503 with ``Retry-After``."""
+async def _on_database_error(request: Request, exc: Exception) -> JSONResponse:
+    """A database error, classified: 503 with ``Retry-After`` only when the database is
+    unreachable (or SQLite is locked); a value the driver refuses (``DataError``) is a 422;
+    anything else (a bad statement, a broken limit) is a 500, logged."""
+    if isinstance(exc, DataError):
+        log.warning("data error on %s %s: %s", request.method, request.url.path,
+                    first_line(exc))
+        return problem_response(
+            422, "Invalid request", "a value of the request cannot be stored or compared",
+            "invalid-value", request,
+        )
+    if isinstance(exc, DBAPIError) and not unreachable(exc):
+        return await _on_unexpected(request, exc)
     log.warning(
         "database unavailable on %s %s: %s", request.method, request.url.path,
         first_line(exc),
@@ -175,6 +188,6 @@ def install_error_handlers(app: FastAPI) -> None:
     app.add_exception_handler(Problem, _on_problem)
     app.add_exception_handler(RequestValidationError, _on_validation)
     app.add_exception_handler(StarletteHTTPException, _on_http)
-    for error in UNAVAILABLE:
-        app.add_exception_handler(error, _on_database_down)
+    for error in (*UNAVAILABLE, DBAPIError):
+        app.add_exception_handler(error, _on_database_error)
     app.add_exception_handler(Exception, _on_unexpected)
