@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import logging
 import math
-from functools import lru_cache
 from typing import Any
 from urllib.parse import parse_qsl
 
@@ -193,12 +192,15 @@ def body_errors(value: Any) -> list[dict[str, Any]]:
     return sorted(errors, key=lambda e: [str(p) for p in e["loc"]])
 
 
-@lru_cache(maxsize=256)
-def _adapter(route: APIRoute) -> TypeAdapter[Any] | None:
-    field = route.body_field
-    if field is None:
-        return None
-    return TypeAdapter(field.field_info.annotation)
+_adapters: dict[int, tuple[APIRoute, TypeAdapter[Any]]] = {}
+
+
+def _adapter(route: APIRoute, field: Any) -> TypeAdapter[Any]:
+    """The (cached) validator of the route's body type (routes are not hashable)."""
+    cached = _adapters.get(id(route))
+    if cached is None or cached[0] is not route:
+        cached = _adapters[id(route)] = (route, TypeAdapter(field.field_info.annotation))
+    return cached[1]
 
 
 async def guard_body(request: Request) -> None:
@@ -217,11 +219,8 @@ async def guard_body(request: Request) -> None:
         return  # FastAPI answers the parse error itself
     errors = body_errors(body)
     if not errors:
-        adapter = _adapter(route)
-        if adapter is None:
-            return
         try:
-            adapter.validate_json(await request.body(), strict=True)
+            _adapter(route, route.body_field).validate_json(await request.body(), strict=True)
             return
         except ValidationError as exc:
             errors = [

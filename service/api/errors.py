@@ -117,12 +117,19 @@ def _field(loc: tuple[Any, ...], body: Any) -> str:
     return ".".join(parts).replace(".[", "[")
 
 
+def _retry_after(request: Request) -> int:
+    return int(getattr(request.app.state.settings, "retry_after", 5))
+
+
 async def _on_problem(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, Problem)
-    response = problem_response(
-        exc.status, exc.title, exc.detail, exc.kind, request, **exc.extra
-    )
+    extra = dict(exc.extra)
+    if exc.status == 503:
+        extra.setdefault("retry_after", _retry_after(request))
+    response = problem_response(exc.status, exc.title, exc.detail, exc.kind, request, **extra)
     response.headers.update(exc.headers)
+    if exc.status == 503:
+        response.headers["Retry-After"] = str(extra["retry_after"])
     return response
 
 
@@ -143,7 +150,7 @@ async def _on_database_error(request: Request, exc: Exception) -> JSONResponse:
         "database unavailable on %s %s: %s", request.method, request.url.path,
         first_line(exc),
     )
-    retry = getattr(request.app.state.settings, "retry_after", 5)
+    retry = _retry_after(request)
     response = problem_response(
         503, "Service unavailable", "the database is unreachable; retry later",
         "database-unavailable", request, retry_after=retry,
@@ -166,6 +173,12 @@ async def _on_validation(request: Request, exc: Exception) -> JSONResponse:
 
 async def _on_http(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, StarletteHTTPException)
+    if exc.status_code == 405 and ":" in request.url.path.rsplit("/", 1)[-1]:
+        # ``/v1/jobs/{id}:CANCEL`` or any other unknown action: no such resource.
+        action = request.url.path.rsplit(":", 1)[-1]
+        return problem_response(
+            404, "Not found", f"no action {action!r} here", "not-found", request
+        )
     title = {
         404: "Not found", 405: "Method not allowed", 413: "Request body too large"
     }.get(exc.status_code, "HTTP error")

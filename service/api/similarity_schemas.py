@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from solver.projection import DEFAULT_ORDER_MAX, DEFAULT_THRESHOLD
 from solver.spec import LIMITS
@@ -28,6 +28,12 @@ __all__ = [
 
 MAX_SAMPLES = LIMITS["samples"]
 Order = Annotated[int, Field(ge=0, le=LIMITS["order_max"])]
+#: Largest magnitude of a sample, time, coefficient or filter value: far beyond any
+#: measured movement, and small enough that the projections (powers up to the 2m-th of
+#: the samples, eqs 13, 20) and d_AB (eq. 22) cannot overflow.
+MAX_MAGNITUDE = 1e12
+Value = Annotated[float, Field(ge=-MAX_MAGNITUDE, le=MAX_MAGNITUDE, allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0, le=MAX_MAGNITUDE, allow_inf_nan=False)]
 
 
 class _Strict(BaseModel):
@@ -37,8 +43,8 @@ class _Strict(BaseModel):
 class TrajectorySamples(_Strict):
     """Sampled joint coordinates: ``values[i][j] = q_i(t[j])``."""
 
-    t: list[float] = Field(min_length=2, max_length=MAX_SAMPLES, description="Times, s.")
-    values: list[Annotated[list[float], Field(max_length=MAX_SAMPLES)]] = Field(
+    t: list[Value] = Field(min_length=2, max_length=MAX_SAMPLES, description="Times, s.")
+    values: list[Annotated[list[Value], Field(max_length=MAX_SAMPLES)]] = Field(
         min_length=1, max_length=LIMITS["coordinates"], description="One list per coordinate."
     )
     basis: Literal["jacobi", "fourier"] = Field(
@@ -48,26 +54,26 @@ class TrajectorySamples(_Strict):
         3, description="Order of the Jacobi basis (the cost's m); part of the signature."
     )
     order: Order | None = Field(None, description="N; by the threshold rule of eq. 21 if omitted.")
-    duration: Annotated[float, Field(gt=0)] | None = Field(
+    duration: Positive | None = Field(
         None, description="T; default t[-1] - t[0]."
     )
-    start_derivatives: list[list[float]] | None = Field(
+    start_derivatives: list[list[Value]] | None = Field(
         None, description="q^(j)(0), j = 1..m-1 (rows); zero (at rest) if omitted."
     )
-    end_derivatives: list[list[float]] | None = Field(
+    end_derivatives: list[list[Value]] | None = Field(
         None, description="q^(j)(T), j = 1..m-1 (rows); zero (at rest) if omitted."
     )
-    threshold: Annotated[float, Field(gt=0)] = DEFAULT_THRESHOLD
+    threshold: Positive = DEFAULT_THRESHOLD
     order_max: Order = DEFAULT_ORDER_MAX
 
 
 class HandPathSamples(_Strict):
     """A planar hand path as x-y samples in the order of the movement."""
 
-    x: list[float] = Field(min_length=2, max_length=MAX_SAMPLES)
-    y: list[float] = Field(min_length=2, max_length=MAX_SAMPLES)
+    x: list[Value] = Field(min_length=2, max_length=MAX_SAMPLES)
+    y: list[Value] = Field(min_length=2, max_length=MAX_SAMPLES)
     order: Order | None = None
-    threshold: Annotated[float, Field(gt=0)] = DEFAULT_THRESHOLD
+    threshold: Positive = DEFAULT_THRESHOLD
     order_max: Order = DEFAULT_ORDER_MAX
 
 
@@ -105,9 +111,13 @@ class ProjectionOut(BaseModel):
 class BoundaryFilter(_Strict):
     """Stored movements whose start/end positions are within ``tolerance`` of these."""
 
-    start: list[float] | None = Field(None, description="q(0), or the hand's start [x, y].")
-    end: list[float] | None = Field(None, description="q(T), or the hand's end [x, y].")
-    tolerance: Annotated[float, Field(ge=0)] = 1e-6
+    start: list[Value] | None = Field(
+        None, max_length=LIMITS["coordinates"], description="q(0), or the hand's start [x, y]."
+    )
+    end: list[Value] | None = Field(
+        None, max_length=LIMITS["coordinates"], description="q(T), or the hand's end [x, y]."
+    )
+    tolerance: Annotated[float, Field(ge=0, le=MAX_MAGNITUDE, allow_inf_nan=False)] = 1e-6
 
     @model_validator(mode="after")
     def _some(self) -> BoundaryFilter:
@@ -121,9 +131,22 @@ class CoefficientsIn(BaseModel):
 
     model_config = ConfigDict(extra="ignore")
 
-    signature: str
-    values: list[list[float]]
+    signature: str = Field(max_length=200)
+    values: list[Annotated[list[Value], Field(max_length=10_000)]] = Field(
+        min_length=1, max_length=LIMITS["coordinates"]
+    )
     kind: Literal["joint", "hand_path"] | None = None
+
+    @field_validator("values")
+    @classmethod
+    def _rectangular(cls, values: list[list[float]]) -> list[list[float]]:
+        lengths = {len(row) for row in values}
+        if len(lengths) != 1:
+            raise ValueError(
+                f"'values' must have one row of the same length per coordinate (got rows of "
+                f"{', '.join(str(n) for n in sorted(lengths))} values)"
+            )
+        return values
 
 
 class SearchRequest(_Strict):
@@ -131,8 +154,10 @@ class SearchRequest(_Strict):
     ``samples``), ``k`` and optional filters."""
 
     job_id: str | None = Field(None, description="The stored movement of this job.")
-    vector: list[float] | None = Field(None, max_length=10_000, description="Flat vector.")
-    signature: str | None = Field(None, description='e.g. "jacobi/m3/N10/n2/v1".')
+    vector: list[Value] | None = Field(None, max_length=10_000, description="Flat vector.")
+    signature: str | None = Field(
+        None, max_length=200, description='e.g. "jacobi/m3/N10/n2/v1".'
+    )
     coefficients: CoefficientsIn | None = Field(
         None, description="A result's or projection's coefficients block."
     )

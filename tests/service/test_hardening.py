@@ -82,3 +82,125 @@ def test_invalid_cursor_is_400(stack: Stack, cursor: str) -> None:
     assert response.status_code == 400, response.text
     assert response.headers["content-type"] == PROBLEM
     assert response.json()["detail"].startswith("invalid cursor")
+
+
+def _raw(stack: Stack, url: str, text: str) -> Any:
+    return stack.client.post(url, content=text, headers={"Content-Type": "application/json"})
+
+
+SWEEP_PARAMETERS = '[{"path": "duration", "values": [1.0, 1.1]}]'
+TRAJECTORY = '"t": [0, 0.25, 0.5, 0.75, 1], "values": [[0, 0.1, 0.2, 0.3, 0.4]]'
+VECTOR_QUERY = '"signature": "jacobi/m3/N0/n2/v1", "vector": [0.1, 0.2]'
+
+
+@pytest.mark.parametrize(
+    ("url", "text", "field"),
+    [
+        # non-finite numbers (Python's json reads NaN, Infinity and 1e400 = inf)
+        ("/v1/sweeps", '{"base": {"label": NaN}, "parameters": ' + SWEEP_PARAMETERS + "}",
+         "base.label"),
+        ("/v1/sweeps", '{"base": {}, "parameters": [{"path": "label", "values": [NaN]}]}',
+         "parameters[0].values[0]"),
+        ("/v1/sweeps", '{"base": {"label": "' + "x" * 201 + '"}, "parameters": '
+         + SWEEP_PARAMETERS + "}", None),
+        ("/v1/sweeps", '{"base": {"label": 5}, "parameters": ' + SWEEP_PARAMETERS + "}", None),
+        ("/v1/search", "{" + VECTOR_QUERY.replace("0.1", "NaN") + "}", "vector[0]"),
+        ("/v1/search", "{" + VECTOR_QUERY.replace("0.2", "-Infinity") + "}", "vector[1]"),
+        ("/v1/search", "{" + VECTOR_QUERY.replace("0.2", "1e308") + "}", "vector[1]"),
+        ("/v1/search", "{" + VECTOR_QUERY + ', "boundary": {"start": [NaN, 0]}}',
+         "boundary.start[0]"),
+        ("/v1/search", "{" + VECTOR_QUERY + ', "boundary": {"end": [' + ", ".join(["0"] * 101)
+         + "]}}", "boundary.end"),
+        ("/v1/search", '{"coefficients": {"signature": "jacobi/m3/N1/n2/v1", '
+         '"values": [[1, 2, 3], [4]]}}', "coefficients.values"),
+        ("/v1/projections", '{"trajectory": {' + TRAJECTORY + ', "duration": 1e308}}',
+         "trajectory.duration"),
+        ("/v1/projections", '{"trajectory": {"t": [0, 0.25, 0.5, 0.75, 1], '
+         '"values": [[0, 1e308, -1e308, 1e308, 0]]}}', "trajectory.values[0][1]"),
+        ("/v1/projections", '{"trajectory": {' + TRAJECTORY
+         + ', "start_derivatives": [[NaN], [0]]}}', "trajectory.start_derivatives[0][0]"),
+        ("/v1/projections", '{"hand_path": {"x": [0, 1e400, 2], "y": [0, 1, 2]}}',
+         "hand_path.x[1]"),
+        # strict types: no strings or booleans for numbers, no strings for booleans
+        ("/v1/jobs", json.dumps(_spec("strict", duration="1.0")), "duration"),
+        ("/v1/jobs", json.dumps(_spec("strict", duration=True)), "duration"),
+        ("/v1/jobs", json.dumps(_spec("strict", fresh="yes")), "fresh"),
+        ("/v1/search", '{"k": "5", ' + VECTOR_QUERY + "}", "k"),
+    ],
+)
+def test_non_finite_huge_and_loose_values_are_422(
+    stack: Stack, url: str, text: str, field: str | None
+) -> None:
+    response = _raw(stack, url, text)
+    assert response.status_code == 422, response.text
+    assert response.headers["content-type"] == PROBLEM
+    if field is not None:
+        assert field in _fields(response), response.json()
+
+
+def test_a_tiny_duration_projection_is_422_not_nulls(stack: Stack) -> None:
+    response = _raw(stack, "/v1/projections",
+                    '{"trajectory": {' + TRAJECTORY + ', "duration": 1e-300, "order": 4}}')
+    assert response.status_code == 422, response.text
+    assert response.json()["field"] == "trajectory"
+
+
+def test_strict_mode_still_takes_integers_for_floats_and_every_example() -> None:
+    from pydantic import TypeAdapter
+
+    from service.api.schemas import JobRequest
+    from service.config import ROOT
+
+    adapter = TypeAdapter(JobRequest)
+    examples = sorted((ROOT / "examples").glob("*.json"))
+    assert len(examples) >= 30
+    for path in examples:
+        adapter.validate_json(path.read_text(), strict=True)
+    spec = adapter.validate_json(json.dumps(_spec("ints", duration=1)), strict=True)
+    assert spec.duration == 1.0 and isinstance(spec.duration, float)
+
+
+def test_integer_json_numbers_are_accepted_for_float_fields(stack: Stack) -> None:
+    response = stack.client.post(
+        "/v1/projections",
+        json={"trajectory": {"t": [0, 1, 2, 3, 4], "values": [[0, 1, 2, 3, 4]], "order": 1}},
+    )
+    assert response.status_code == 200, response.text
+    # q(t) = t on [0, 4] is exactly the boundary polynomial: the remainder is zero.
+    assert response.json()["rms_residual"] < 1e-9
+
+
+def test_link_keeps_every_filter(stack: Stack) -> None:
+    label = f"link-{stack.name}"
+    for _ in range(3):
+        stack.wait(stack.submit(_spec(label))["id"])
+    response = stack.client.get(
+        "/v1/jobs", params={"state": "succeeded", "label": label, "model": "planar2",
+                            "cost": "msd", "limit": 2},
+    )
+    link = response.headers["link"]
+    assert link.endswith('>; rel="next"')
+    target = link[1:link.index(">")]
+    for part in ("state=succeeded", f"label={label}", "model=planar2", "cost=msd", "limit=2",
+                 "cursor="):
+        assert part in target, target
+    rest = stack.client.get(target).json()["items"]
+    assert len(rest) == 1 and rest[0]["label"] == label and rest[0]["state"] == "succeeded"
+
+
+def test_unknown_actions_are_404(stack: Stack) -> None:
+    job = stack.submit(_spec("actions"))
+    for action in ("CANCEL", "cancel2", "retry"):
+        response = stack.client.post(f"/v1/jobs/{job['id']}:{action}")
+        assert response.status_code == 404, (action, response.text)
+        assert response.headers["content-type"] == PROBLEM
+
+
+def test_security_headers_on_every_response(stack: Stack) -> None:
+    for method, url in [("GET", "/healthz"), ("GET", "/v1/jobs/nope"), ("GET", "/openapi.json"),
+                        ("POST", "/v1/jobs")]:
+        headers = stack.client.request(method, url).headers
+        assert headers["x-content-type-options"] == "nosniff", url
+        assert headers["x-frame-options"] == "DENY"
+        assert "frame-ancestors 'none'" in headers["content-security-policy"]
+        assert headers["referrer-policy"] == "no-referrer"

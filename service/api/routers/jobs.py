@@ -6,6 +6,7 @@ import csv
 import io
 import logging
 from typing import Annotated
+from urllib.parse import urlencode
 
 from fastapi import APIRouter, Header, Query, Response
 from fastapi.responses import JSONResponse, PlainTextResponse
@@ -106,7 +107,15 @@ def list_jobs(
         except jobs.InvalidCursor as exc:
             raise Problem(str(exc)) from exc
     if next_cursor is not None:
-        response.headers["Link"] = f'</v1/jobs?cursor={next_cursor}&limit={limit}>; rel="next"'
+        query = {
+            name: value
+            for name, value in (
+                ("state", state.value if state else None), ("model", model), ("cost", cost),
+                ("label", label), ("limit", limit), ("cursor", next_cursor),
+            )
+            if value is not None
+        }
+        response.headers["Link"] = f'</v1/jobs?{urlencode(query)}>; rel="next"'
     return JobPage(items=[JobOut.of(job) for job in page], next_cursor=next_cursor)
 
 

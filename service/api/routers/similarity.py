@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from fastapi import APIRouter
@@ -26,29 +27,48 @@ router = APIRouter(tags=["similarity"])
 
 
 def project(body: ProjectionRequest) -> Projection:
-    """The projection of the samples (``solver.projection``); a :class:`SampleError` is 422."""
+    """The projection of the samples (``solver.projection``).
+
+    A :class:`SampleError`, an overflow, or coefficients that are not finite are a 422
+    naming the samples (``trajectory`` or ``hand_path``).
+    """
+    field = "trajectory" if body.trajectory is not None else "hand_path"
     try:
-        if body.trajectory is not None:
-            s = body.trajectory
-            return project_trajectory(
-                s.t,
-                s.values,
-                basis=s.basis,
-                m=s.m,
-                order=s.order,
-                duration=s.duration,
-                start_derivatives=s.start_derivatives,
-                end_derivatives=s.end_derivatives,
-                threshold=s.threshold,
-                order_max=s.order_max,
-            )
-        assert body.hand_path is not None
-        h = body.hand_path
-        return project_hand_path(
-            h.x, h.y, order=h.order, threshold=h.threshold, order_max=h.order_max
-        )
+        projection = _project(body)
     except SampleError as exc:
-        raise Invalid(f"bad samples: {exc}") from exc
+        raise Invalid(f"bad samples: {exc}", field=field) from exc
+    except (OverflowError, FloatingPointError, ZeroDivisionError) as exc:
+        raise Invalid(
+            f"bad samples: {field}: the projection overflows (values or duration too large "
+            "or too small)", field=field,
+        ) from exc
+    figures = [*projection.vector, projection.rms_residual]
+    if not all(math.isfinite(v) for v in figures):
+        raise Invalid(
+            f"bad samples: {field}: the projection is not finite (values or duration too large "
+            "or too small)", field=field,
+        )
+    return projection
+
+
+def _project(body: ProjectionRequest) -> Projection:
+    if body.trajectory is not None:
+        s = body.trajectory
+        return project_trajectory(
+            s.t,
+            s.values,
+            basis=s.basis,
+            m=s.m,
+            order=s.order,
+            duration=s.duration,
+            start_derivatives=s.start_derivatives,
+            end_derivatives=s.end_derivatives,
+            threshold=s.threshold,
+            order_max=s.order_max,
+        )
+    assert body.hand_path is not None
+    h = body.hand_path
+    return project_hand_path(h.x, h.y, order=h.order, threshold=h.threshold, order_max=h.order_max)
 
 
 def _out(projection: Projection) -> ProjectionOut:
