@@ -36,10 +36,10 @@ __all__ = [
     "InvalidCursor",
     "JobFilters",
     "submit",
+    "submit_many",
     "get_job",
     "list_jobs",
     "mark_enqueued",
-    "mark_unpublished",
     "request_cancel",
     "claim",
     "heartbeat",
@@ -119,7 +119,6 @@ def submit(
     *,
     fresh: bool = False,
     idempotency_key: str | None = None,
-    publish_on_commit: bool = False,
 ) -> tuple[Job, bool]:
     """Create a job for ``spec``, or find the one an idempotency key already made.
 
@@ -127,20 +126,12 @@ def submit(
     version) is created already succeeded, sharing that result, unless ``fresh``.
     The job is returned with its ``result`` relationship loaded.
 
-    Parameters
-    ----------
-    publish_on_commit : bool
-        The caller publishes the task right after the commit (the API): the publication
-        time is written with the insert, so that a submission is one transaction. If
-        publishing then fails, the caller clears it with :func:`mark_unpublished` and the
-        reaper publishes the job; if the caller dies first, the job is found by
-        :func:`stale_queued`.
-
     Returns
     -------
     job : Job
     needs_enqueue : bool
-        Whether the job is new and queued (the caller enqueues it after commit).
+        Whether the job is new and queued: the caller publishes it after the commit (the
+        row, with no publication time yet, is the outbox entry the reaper falls back on).
 
     Raises
     ------
@@ -152,30 +143,9 @@ def submit(
         existing = _job_by_key(session, idempotency_key, request_hash)
         if existing is not None:
             return existing, False
-    hash_ = spec_hash(spec, solver.__version__)
-    job = Job(
-        id=new_id(),
-        spec=spec.model_dump(mode="json"),
-        spec_hash=hash_,
-        solver_version=solver.__version__,
-        label=spec.label,
-        model=spec.model.type,
-        cost=spec.cost.type,
-        fresh=fresh,
-        idempotency_key=idempotency_key,
-        request_hash=request_hash,
-        created_at=utcnow(),
-    )
-    reused = None if fresh else _reusable_result(session, hash_)
-    if reused is not None:
-        job.state = JobState.succeeded.value
-        job.result = reused
-        job.result_reused = True
-        job.finished_at = job.created_at
-    else:
-        job.result = None
-        if publish_on_commit:
-            job.enqueued_at = job.created_at
+    job = _new_job(spec, fresh, request_hash, idempotency_key)
+    reused = None if fresh else _reusable_result(session, job.spec_hash)
+    _settle_reuse(job, reused)
     try:
         with session.begin_nested():
             session.add(job)
@@ -188,6 +158,55 @@ def submit(
             raise
         return existing, False
     return job, reused is None
+
+
+def _new_job(
+    spec: ProblemSpec, fresh: bool, request_hash: str, idempotency_key: str | None = None
+) -> Job:
+    return Job(
+        id=new_id(),
+        spec=spec.model_dump(mode="json"),
+        spec_hash=spec_hash(spec, solver.__version__),
+        solver_version=solver.__version__,
+        label=spec.label,
+        model=spec.model.type,
+        cost=spec.cost.type,
+        fresh=fresh,
+        idempotency_key=idempotency_key,
+        request_hash=request_hash,
+        created_at=utcnow(),
+    )
+
+
+def _settle_reuse(job: Job, reused: Result | None) -> None:
+    """Create ``job`` succeeded with the stored ``reused`` result, or queued without one."""
+    job.result = reused
+    if reused is not None:
+        job.state = JobState.succeeded.value
+        job.result_reused = True
+        job.finished_at = job.created_at
+
+
+def submit_many(
+    session: Session, specs: list[ProblemSpec], *, fresh: bool = False
+) -> list[tuple[Job, bool]]:
+    """:func:`submit` for many specs at once (a sweep): one query for the stored results
+    of all of them and one insert, instead of a round trip or three per spec."""
+    new = [_new_job(spec, fresh, _request_hash(spec, fresh)) for spec in specs]
+    stored: dict[str, Result] = {}
+    if not fresh:
+        for result in session.scalars(
+            select(Result)
+            .where(Result.spec_hash.in_({job.spec_hash for job in new}),
+                   Result.success.is_(True))
+            .order_by(Result.created_at)
+        ):
+            stored[result.spec_hash] = result  # the newest last
+    for job in new:
+        _settle_reuse(job, stored.get(job.spec_hash))
+    session.add_all(new)
+    session.flush()
+    return [(job, job.result is None) for job in new]
 
 
 def _job_by_key(session: Session, key: str, request_hash: str) -> Job | None:
@@ -262,18 +281,9 @@ def list_jobs(
     return jobs[:limit], next_cursor
 
 
-def mark_enqueued(session: Session, job_id: str) -> None:
-    """Record that the job's task was published to the broker."""
-    session.execute(update(Job).where(Job.id == job_id).values(enqueued_at=utcnow()))
-
-
-def mark_unpublished(session: Session, job_id: str) -> None:
-    """Record that publishing the task of a queued job failed (the reaper publishes it)."""
-    session.execute(
-        update(Job)
-        .where(Job.id == job_id, Job.state == JobState.queued.value)
-        .values(enqueued_at=None)
-    )
+def mark_enqueued(session: Session, *job_ids: str) -> None:
+    """Record that the tasks of these jobs were published to the broker."""
+    session.execute(update(Job).where(Job.id.in_(job_ids)).values(enqueued_at=utcnow()))
 
 
 def request_cancel(session: Session, job_id: str) -> Job | None:

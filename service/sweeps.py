@@ -123,8 +123,8 @@ def create(
 ) -> tuple[Sweep, list[str]]:
     """Create the sweep and its jobs in the caller's transaction.
 
-    Returns the sweep and the ids of the jobs to publish after commit (with
-    :func:`service.tasks.enqueue_submitted`: their publication time is set already).
+    Returns the sweep and the ids of the jobs to publish after commit (in bulk, by
+    :class:`service.outbox.Publisher`).
     """
     points = grid(base, parameters, label)
     sweep = Sweep(
@@ -136,13 +136,13 @@ def create(
     )
     session.add(sweep)
     session.flush()
-    to_enqueue = []
-    for position, (shown, spec) in enumerate(points):
-        job, needs_enqueue = jobs.submit(session, spec, fresh=fresh, publish_on_commit=True)
-        session.add(SweepPoint(sweep_id=sweep.id, position=position, values=shown, job_id=job.id))
-        if needs_enqueue:
-            to_enqueue.append(job.id)
+    submitted = jobs.submit_many(session, [spec for _, spec in points], fresh=fresh)
+    session.add_all(
+        SweepPoint(sweep_id=sweep.id, position=position, values=shown, job_id=job.id)
+        for position, ((shown, _), (job, _)) in enumerate(zip(points, submitted, strict=True))
+    )
     session.flush()
+    to_enqueue = [job.id for job, needs_enqueue in submitted if needs_enqueue]
     return sweep, to_enqueue
 
 

@@ -20,7 +20,7 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
 from celery import Celery, bootsteps, signals
@@ -38,7 +38,7 @@ __all__ = [
     "broker_queue_length",
     "create_celery",
     "enqueue",
-    "enqueue_submitted",
+    "publish_many",
     "run_job",
     "solve_job",
     "celery_app",
@@ -184,22 +184,29 @@ def enqueue(app: Celery, settings: Settings, job_id: str) -> bool:
     return True
 
 
-def enqueue_submitted(app: Celery, settings: Settings, job_id: str) -> bool:
-    """Publish the task of a job committed with its publication time already set.
+def publish_many(app: Celery, settings: Settings, job_ids: Sequence[str]) -> list[str]:
+    """Publish the tasks of committed jobs over one broker connection, and record their
+    publication in one transaction; returns the ids published.
 
-    The API's path (see ``publish_on_commit`` of :func:`service.jobs.submit`): no second
-    transaction when the broker takes the message; if it does not, the publication time
-    is cleared, and the next reaper sweep publishes the job.
+    A broker failure stops the batch: the jobs not published stay without a publication
+    time, for the next call or the reaper (the ``jobs`` rows are the outbox).
     """
-    if _publish(app, settings, job_id):
-        return True
+    published: list[str] = []
     try:
+        with app.producer_or_acquire() as producer:
+            for job_id in job_ids:
+                app.send_task(
+                    TASK_NAME, args=[job_id], queue=settings.queue, retry=False,
+                    producer=producer,
+                )
+                published.append(job_id)
+    except Exception as exc:  # noqa: BLE001 - any broker failure leaves the jobs for the reaper
+        log.warning("could not enqueue %d job(s) (%s); the reaper will retry",
+                    len(job_ids) - len(published), logs.first_line(exc))
+    if published:
         with session_scope(settings.database_url) as session:
-            jobs.mark_unpublished(session, job_id)
-    except UNAVAILABLE as exc:  # the job is stored: the lost-message sweep will find it
-        log.warning("job %s: could not record the failed publication (%s)", job_id,
-                    logs.first_line(exc), extra={"job_id": job_id})
-    return False
+            jobs.mark_enqueued(session, *published)
+    return published
 
 
 def reap_once(app: Celery, settings: Settings, *, settle_running: bool = True) -> bool:

@@ -21,16 +21,18 @@ from service.api.security import BodyLimitMiddleware, access
 from service.api.web import mount_web
 from service.config import Settings, get_settings
 from service.db import POOL_SIZE
+from service.outbox import Publisher
 from service.tasks import create_celery
 
 __all__ = ["create_app"]
 
 
 @asynccontextmanager
-async def _lifespan(_app: FastAPI) -> AsyncIterator[None]:
+async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     # Route handlers run in anyio's thread pool: no more of them at once than pooled connections.
     to_thread.current_default_thread_limiter().total_tokens = POOL_SIZE
     yield
+    await to_thread.run_sync(app.state.publisher.close)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -48,6 +50,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.celery = create_celery(settings, publisher=True)
+    app.state.publisher = Publisher(app.state.celery, settings)
     install_error_handlers(app)
     app.include_router(health.router)
     app.include_router(metrics.router)

@@ -1,4 +1,5 @@
-"""Dependencies of the route handlers: the settings and the Celery app of the application.
+"""Dependencies of the route handlers: the settings, the Celery app and the publisher of
+the application.
 
 Both are ``async``: they only read ``app.state``, so they run on the event loop instead of
 taking a slot of the thread pool.
@@ -12,8 +13,9 @@ from celery import Celery
 from fastapi import Depends, Request
 
 from service.config import Settings
+from service.outbox import Publisher
 
-__all__ = ["SettingsDep", "CeleryDep"]
+__all__ = ["SettingsDep", "CeleryDep", "PublisherDep"]
 
 
 async def _settings(request: Request) -> Settings:
@@ -24,5 +26,10 @@ async def _celery(request: Request) -> Celery:
     return request.app.state.celery
 
 
+async def _publisher(request: Request) -> Publisher:
+    return request.app.state.publisher
+
+
 SettingsDep = Annotated[Settings, Depends(_settings)]
 CeleryDep = Annotated[Celery, Depends(_celery)]
+PublisherDep = Annotated[Publisher, Depends(_publisher)]

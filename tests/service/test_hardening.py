@@ -5,11 +5,21 @@ from __future__ import annotations
 import base64
 import copy
 import json
+import time
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
+import httpx
 import pytest
+from sqlalchemy import func, select
 
+from service.api import create_app
+from service.config import Settings
+from service.db import session_scope
+from service.models import Job
 from tests.service.conftest import FAST_SPEC, Stack
+from tests.service.live_server import HungListener, serve
 
 PROBLEM = "application/problem+json"
 
@@ -204,3 +214,88 @@ def test_security_headers_on_every_response(stack: Stack) -> None:
         assert headers["x-frame-options"] == "DENY"
         assert "frame-ancestors 'none'" in headers["content-security-policy"]
         assert headers["referrer-policy"] == "no-referrer"
+
+
+@pytest.fixture()
+def hung_broker() -> Iterator[HungListener]:
+    listener = HungListener()
+    try:
+        yield listener
+    finally:
+        listener.close()
+
+
+def test_a_hung_broker_never_blocks_a_request(
+    stack: Stack, scratch_settings: Settings, hung_broker: HungListener
+) -> None:
+    # A database that no worker watches: the jobs stay unpublished.
+    settings = scratch_settings.model_copy(
+        update={"broker_url": f"redis://127.0.0.1:{hung_broker.port}/0"}
+    )
+    app = create_app(settings)
+    with serve(app) as url, httpx.Client(base_url=url, timeout=30) as client:
+        label = f"hung broker {stack.name}"
+        seconds = []
+        for i in range(5):
+            started = time.monotonic()
+            response = client.post("/v1/jobs", json=_spec(label, duration=1.0 + i / 100))
+            seconds.append(time.monotonic() - started)
+            assert response.status_code == 202, response.text
+        assert sorted(seconds)[2] < 0.5, seconds
+
+        # 16 submissions at once (as many as the route handlers' limiter): none waits for
+        # the broker, and the liveness probe does not wait for them.
+        def submit(i: int) -> int:
+            spec = _spec(label, duration=1.1 + i / 100)
+            return client.post("/v1/jobs", json=spec).status_code
+
+        with ThreadPoolExecutor(16) as pool:
+            pending = [pool.submit(submit, i) for i in range(16)]
+            probes = []
+            for _ in range(5):
+                started = time.monotonic()
+                assert client.get("/healthz").status_code == 200
+                probes.append(time.monotonic() - started)
+            assert [f.result() for f in pending] == [202] * 16
+        assert min(probes) < 0.05, probes
+
+        # A 400-point sweep: stored in one transaction, published in bulk, off the request.
+        started = time.monotonic()
+        response = client.post("/v1/sweeps", json={
+            "base": _spec(f"{label} sweep"),
+            "parameters": [{"path": "duration", "values": [1.0 + i / 1000 for i in range(400)]}],
+        })
+        sweep_seconds = time.monotonic() - started
+        assert response.status_code == 202, response.text
+        assert response.json()["total"] == 400
+        assert sweep_seconds < 2.0, sweep_seconds
+        print(f"{stack.name}: submissions {seconds}, healthz {probes}, sweep {sweep_seconds:.2f} s")
+        assert hung_broker.connections >= 1, "the publisher did try the broker"
+    with session_scope(settings.database_url) as session:
+        unpublished = session.scalar(
+            select(func.count()).select_from(Job).where(
+                Job.label.startswith(label), Job.enqueued_at.is_(None)
+            )
+        )
+    assert unpublished == 5 + 16 + 400, "nothing was published: the reaper will publish them"
+
+
+def test_an_api_error_keeps_the_connection_open(stack: Stack) -> None:
+    app = create_app(stack.settings)
+
+    @app.get("/boom", include_in_schema=False)
+    def boom() -> None:
+        raise RuntimeError("a bug")
+
+    with serve(app) as url, httpx.Client(base_url=url, timeout=30) as client:
+        for _ in range(3):
+            response = client.get("/boom")
+            assert response.status_code == 500
+            assert response.headers["content-type"] == PROBLEM
+            assert "a bug" not in response.text
+            assert response.headers.get("connection") != "close"
+        # The same keep-alive connection still answers (no "connection reset").
+        assert client.get("/healthz").status_code == 200
+        assert client.get("/v1/jobs/%00").status_code == 404
+        assert client.get("/v1/jobs", params={"label": "\u0000"}).status_code == 422
+        assert client.get("/healthz").status_code == 200

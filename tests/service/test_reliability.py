@@ -278,13 +278,20 @@ def test_an_unreachable_broker_leaves_the_job_to_the_reaper(scratch_settings: Se
         assert jobs.reap(session, scratch_settings) == [job_id]
 
 
-def test_a_published_submission_is_one_transaction(scratch_settings: Settings) -> None:
+def test_a_submission_is_published_off_the_request_path(scratch_settings: Settings) -> None:
     client = _client(scratch_settings)
     response = client.post("/v1/jobs", json={**FAST_SPEC, "label": "published"})
     assert response.status_code == 202
-    with session_scope(scratch_settings.database_url) as session:
-        job = session.get(Job, response.json()["id"])
-        assert job is not None and job.enqueued_at == job.created_at
+    deadline = time.monotonic() + 30
+    while True:  # the publisher thread publishes and records it
+        with session_scope(scratch_settings.database_url) as session:
+            job = session.get(Job, response.json()["id"])
+            assert job is not None
+            if job.enqueued_at is not None:
+                break
+        assert time.monotonic() < deadline, "never published"
+        time.sleep(0.05)
+    assert job.enqueued_at >= job.created_at
 
 
 def _queued_job(settings: Settings, label: str, **spec_changes: Any) -> str:

@@ -16,8 +16,8 @@ router = APIRouter(tags=["health"])
 
 
 @router.get("/healthz", summary="Liveness", openapi_extra=OPEN)
-def healthz() -> dict[str, str]:
-    """The process is up."""
+async def healthz() -> dict[str, str]:
+    """The process is up (on the event loop: never queued behind busy route handlers)."""
     return {"status": "ok"}
 
 

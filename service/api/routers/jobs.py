@@ -13,12 +13,11 @@ from fastapi.responses import JSONResponse, PlainTextResponse
 
 import solver
 from service import jobs
-from service.api.deps import CeleryDep, SettingsDep
+from service.api.deps import PublisherDep, SettingsDep
 from service.api.errors import Conflict, Invalid, NotFound, Problem
 from service.api.schemas import JobOut, JobPage, JobRequest
 from service.db import session_scope
 from service.models import Job, JobState
-from service.tasks import enqueue_submitted
 
 __all__ = ["router"]
 
@@ -55,7 +54,7 @@ def submit_job(
     body: JobRequest,
     response: Response,
     settings: SettingsDep,
-    celery: CeleryDep,
+    publisher: PublisherDep,
     idempotency_key: IdempotencyKey = None,
 ) -> JobOut:
     """Queue a solve of the spec, or reuse the stored result of an identical spec."""
@@ -71,7 +70,6 @@ def submit_job(
                 spec,
                 fresh=body.fresh,
                 idempotency_key=idempotency_key,
-                publish_on_commit=True,
             )
         except jobs.IdempotencyKeyReused as exc:
             raise Invalid(
@@ -80,7 +78,7 @@ def submit_job(
             ) from exc
         out = JobOut.of(job)
     if needs_enqueue:
-        enqueue_submitted(celery, settings, job.id)
+        publisher.publish([job.id])  # off the request path: never waits for the broker
     reused = " (result reused)" if job.result_reused else ""
     log.info("job %s submitted: %s %s, %s%s", job.id, job.model, job.cost, job.state, reused,
              extra={"job_id": job.id})

@@ -5,11 +5,10 @@ from __future__ import annotations
 from fastapi import APIRouter, Response
 
 from service import sweeps
-from service.api.deps import CeleryDep, SettingsDep
+from service.api.deps import PublisherDep, SettingsDep
 from service.api.errors import Invalid, NotFound
 from service.api.similarity_schemas import SweepOut, SweepRequest
 from service.db import session_scope
-from service.tasks import enqueue_submitted
 
 __all__ = ["router"]
 
@@ -32,7 +31,7 @@ def _load(settings: SettingsDep, sweep_id: str) -> SweepOut:
     responses={422: {"description": "A grid point's spec is invalid (the point is named)."}},
 )
 def create_sweep(
-    body: SweepRequest, response: Response, settings: SettingsDep, celery: CeleryDep
+    body: SweepRequest, response: Response, settings: SettingsDep, publisher: PublisherDep
 ) -> SweepOut:
     """One job per point of the grid over one or two parameters (dotted paths into the base
     spec, e.g. ``model.eps``, ``duration``, ``cost.gravity_weight``, ``boundary``), queued
@@ -45,8 +44,7 @@ def create_sweep(
             )
         except sweeps.SweepError as exc:
             raise Invalid(str(exc), point=exc.point) from exc
-    for job_id in to_enqueue:
-        enqueue_submitted(celery, settings, job_id)
+    publisher.publish(to_enqueue)  # in bulk, off the request path
     response.headers["Location"] = f"/v1/sweeps/{sweep.id}"
     return _load(settings, sweep.id)
 
