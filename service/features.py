@@ -8,6 +8,7 @@ one list per coordinate) and, for planar hand paths, the m = 1 coefficients of t
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from service.models import Feature
@@ -38,7 +39,17 @@ def endpoints(kind: str, boundary: Any) -> list[float] | None:
     if kind == "joint":
         start = start[0] if start and isinstance(start[0], list) else start
         end = end[0] if end and isinstance(end[0], list) else end
-    return [float(v) for v in [*start, *end]]
+    return _finite([*start, *end])
+
+
+def _finite(values: Any) -> list[float] | None:
+    """``values`` as floats, or ``None`` if one is missing, not a number or not finite (the
+    result of a solve that diverged: stored, but not searchable)."""
+    try:
+        floats = [float(v) for v in values]
+    except (TypeError, ValueError):
+        return None
+    return floats if all(math.isfinite(v) for v in floats) else None
 
 
 def _joint(document: dict[str, Any]) -> tuple[str, list[float], Any] | None:
@@ -46,7 +57,9 @@ def _joint(document: dict[str, Any]) -> tuple[str, list[float], Any] | None:
     if not block or not block.get("values"):
         return None
     values = block["values"]
-    vector = [float(v) for coordinate in values for v in coordinate]
+    vector = _finite(v for coordinate in values for v in coordinate)
+    if vector is None:
+        return None
     return (
         signature(block["basis"], block["m"], block["order"], len(values)),
         vector,
@@ -65,12 +78,15 @@ def _hand_path(document: dict[str, Any]) -> tuple[str, list[float], Any] | None:
         "start": hand[0] if hand else None,
         "end": hand[-1] if hand else None,
     }
-    vector = [float(v) for v in path["coefficients"]]
+    vector = _finite(path["coefficients"])
+    if vector is None:
+        return None
     return signature("jacobi", 1, path["order"], 1), vector, boundary
 
 
 def extract_features(document: dict[str, Any], result_id: str, job_id: str) -> list[Feature]:
-    """The feature rows of a result document (none for a part it does not have)."""
+    """The feature rows of a result document (none for a part it does not have, or whose
+    coefficients are not all finite)."""
     rows = []
     for kind, extract in (("joint", _joint), ("hand_path", _hand_path)):
         found = extract(document)

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from datetime import datetime, timedelta, timezone
 from typing import Any, cast
 
+import numpy as np
 from sqlalchemy import CursorResult, Update, and_, func, or_, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, joinedload, undefer
@@ -47,6 +48,7 @@ __all__ = [
     "finish",
     "fail",
     "finite",
+    "user_message",
     "reap",
     "stale_queued",
 ]
@@ -441,6 +443,14 @@ def stale_queued(session: Session, settings: Settings) -> tuple[list[str], int]:
         select(func.count()).select_from(Job).where(Job.state == JobState.queued.value)
     )
     return suspects, int(queued or 0)
+
+
+def user_message(exc: ValueError) -> str:
+    """What a user is told of a spec that cannot be solved: the solver's own message, but
+    no library internals (numpy's "Singular matrix"); the log keeps the exception."""
+    if isinstance(exc, np.linalg.LinAlgError | FloatingPointError):
+        return "numerical failure: a singular or ill-conditioned linear system"
+    return str(exc)
 
 
 def finite(value: Any) -> Any:

@@ -108,7 +108,9 @@ def grid(
                 position,
             ) from None
         except ValueError as exc:
-            raise SweepError(f"grid point {position} ({', '.join(names)}): {exc}", position) from None
+            raise SweepError(
+                f"grid point {position} ({', '.join(names)}): {jobs.user_message(exc)}", position
+            ) from None
         out.append((shown, problem))
     return out
 

@@ -341,10 +341,15 @@ def _run_claimed(settings: Settings, claim: jobs.Claim, worker: str) -> jobs.Job
     except SoftTimeLimitExceeded:
         message = f"time limit of {settings.soft_time_limit:g} s exceeded"
     except ValueError as exc:  # a spec that validates but cannot be solved
-        message = str(exc)
-    except Exception as exc:
-        log.exception("job %s crashed", job_id)
-        message = f"internal error: {type(exc).__name__}: {exc}"
+        log.warning("job %s cannot be solved: %s", job_id, logs.first_line(exc),
+                    exc_info=True, extra={"job_id": job_id})
+        message = jobs.user_message(exc)
+    except ArithmeticError:  # overflow, division by zero: a solve gone numerically wrong
+        log.exception("job %s: numerical failure", job_id, extra={"job_id": job_id})
+        message = "numerical failure: overflow or division by zero"
+    except Exception:
+        log.exception("job %s crashed", job_id, extra={"job_id": job_id})
+        message = "internal error (the worker's log has the details, under this job's id)"
     finally:
         monitor.close()
     latest = monitor.latest

@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import copy
 import json
+import math
 import time
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -17,7 +18,7 @@ from sqlalchemy import func, select
 from service.api import create_app
 from service.config import Settings
 from service.db import session_scope
-from service.models import Job
+from service.models import Feature, Job
 from tests.service.conftest import FAST_SPEC, Stack
 from tests.service.live_server import HungListener, serve
 
@@ -299,3 +300,38 @@ def test_an_api_error_keeps_the_connection_open(stack: Stack) -> None:
         assert client.get("/v1/jobs/%00").status_code == 404
         assert client.get("/v1/jobs", params={"label": "\u0000"}).status_code == 422
         assert client.get("/healthz").status_code == 200
+
+
+def _no_constant(name: str) -> None:
+    raise AssertionError(f"{name} in a JSON document")
+
+
+def _diverging(kind: str) -> dict[str, Any]:
+    spec = _spec(f"diverges by {kind}", fresh=True)
+    if kind == "end":
+        spec["boundary"]["end"]["q"] = [1e150, -1e150]
+    elif kind == "duration":
+        spec["duration"] = 1e-300
+    else:
+        spec["cost"] = {"type": "msd", "m": 3}
+        spec["boundary"]["start"]["dq"] = [1e300, -1e300]
+    return spec
+
+
+@pytest.mark.parametrize("kind", ["end", "duration", "start-velocity"])
+def test_a_diverged_solve_keeps_its_result_and_reason(stack: Stack, kind: str) -> None:
+    job = stack.wait(stack.submit(_diverging(kind))["id"])
+    assert job["state"] == "failed", job
+    status, message = job["result"]["status"], job["result"]["message"]
+    assert job["error"] == f"{status}: {message}"
+    assert status != "internal" and "Error" not in job["error"], job["error"]
+    document = stack.client.get(f"/v1/jobs/{job['id']}/result")
+    assert document.status_code == 200
+    assert document.json()["success"] is False and document.json()["status"] == status
+    json.loads(document.text, parse_constant=_no_constant)  # non-finite numbers are null
+    with session_scope(stack.settings.database_url) as session:
+        count = session.scalar(
+            select(func.count()).select_from(Feature).where(Feature.job_id == job["id"])
+        )
+        stored = session.scalar(select(Feature.vector).where(Feature.job_id == job["id"]))
+    assert count == 0 or all(math.isfinite(v) for v in stored), "no non-finite feature"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from datetime import timedelta
 
+import numpy as np
 import pytest
 from celery.exceptions import SoftTimeLimitExceeded
 from sqlalchemy import func, select, update
@@ -131,7 +132,11 @@ def test_unpublished_jobs_are_published_by_the_reaper(scratch_settings: Settings
     [
         (SoftTimeLimitExceeded(), "time limit of 120 s exceeded"),
         (ValueError("boundary.end.hand: out of reach"), "boundary.end.hand: out of reach"),
-        (RuntimeError("boom"), "internal error: RuntimeError: boom"),
+        (RuntimeError("boom"), "internal error (the worker's log has the details, under this "
+         "job's id)"),
+        (np.linalg.LinAlgError("Singular matrix"),
+         "numerical failure: a singular or ill-conditioned linear system"),
+        (OverflowError("math range error"), "numerical failure: overflow or division by zero"),
     ],
 )
 def test_a_solve_that_raises_fails_its_job(

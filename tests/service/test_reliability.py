@@ -356,7 +356,8 @@ def test_solver_failures_end_failed_with_reason_and_residuals(
 
     job = _run_with(monkeypatch, scratch_settings, FloatingPointError("overflow in exp"))
     assert job["state"] == "failed"
-    assert "FloatingPointError: overflow in exp" in job["error"]
+    assert job["error"].startswith("numerical failure: overflow or division by zero")
+    assert "FloatingPointError" not in job["error"], "no exception text for users"
     assert "iteration=3" in job["error"]
     assert job["progress"]["iteration"] == 3 and job["progress"]["residual"] is None
 

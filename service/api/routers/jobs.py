@@ -12,7 +12,7 @@ from fastapi import APIRouter, Header, Query, Response
 from fastapi.responses import JSONResponse, PlainTextResponse
 
 import solver
-from service import jobs
+from service import jobs, logs
 from service.api.deps import PublisherDep, SettingsDep
 from service.api.errors import Conflict, Invalid, NotFound, Problem
 from service.api.schemas import JobOut, JobPage, JobRequest
@@ -62,7 +62,8 @@ def submit_job(
     try:
         solver.validate_spec(spec)
     except ValueError as exc:
-        raise Invalid(str(exc)) from exc
+        log.info("unsolvable spec: %s", logs.first_line(exc))
+        raise Invalid(jobs.user_message(exc)) from exc
     with session_scope(settings.database_url) as session:
         try:
             job, needs_enqueue = jobs.submit(
