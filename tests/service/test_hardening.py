@@ -13,11 +13,13 @@ from typing import Any
 
 import httpx
 import pytest
-from sqlalchemy import func, select
+from fastapi.testclient import TestClient
+from sqlalchemy import func, select, text
+from sqlalchemy.exc import DBAPIError
 
 from service.api import create_app
 from service.config import Settings
-from service.db import session_scope
+from service.db import get_engine, session_scope, unreachable
 from service.models import Feature, Job
 from tests.service.conftest import FAST_SPEC, Stack
 from tests.service.live_server import HungListener, serve
@@ -335,3 +337,63 @@ def test_a_diverged_solve_keeps_its_result_and_reason(stack: Stack, kind: str) -
         )
         stored = session.scalar(select(Feature.vector).where(Feature.job_id == job["id"]))
     assert count == 0 or all(math.isfinite(v) for v in stored), "no non-finite feature"
+
+
+def test_docs_follow_protect_reads(scratch_settings: Settings) -> None:
+    open_reads = TestClient(create_app(scratch_settings.model_copy(
+        update={"api_tokens": "writer", "read_tokens": "reader"})))
+    for path in ("/docs", "/redoc", "/openapi.json"):
+        assert open_reads.get(path).status_code == 200, path
+    closed = TestClient(create_app(scratch_settings.model_copy(
+        update={"api_tokens": "writer", "read_tokens": "reader", "protect_reads": True})))
+    for path in ("/docs", "/redoc", "/openapi.json"):
+        response = closed.get(path)
+        assert response.status_code == 401, path
+        assert response.headers["content-type"] == PROBLEM
+        assert response.headers["www-authenticate"].startswith("Bearer")
+        assert closed.get(path, headers={"Authorization": "Bearer nope"}).status_code == 401
+        for token in ("reader", "writer"):
+            allowed = closed.get(path, headers={"Authorization": f"Bearer {token}"})
+            assert allowed.status_code == 200, (path, token)
+    assert closed.get("/healthz").status_code == 200
+
+
+def test_a_refused_cors_preflight_is_a_problem(scratch_settings: Settings) -> None:
+    client = TestClient(create_app(scratch_settings.model_copy(
+        update={"cors_origins": "https://dashboard.example"})))
+    response = client.options("/v1/jobs", headers={
+        "Origin": "https://elsewhere.example", "Access-Control-Request-Method": "POST"})
+    assert response.status_code == 400
+    assert response.headers["content-type"] == PROBLEM
+    problem = response.json()
+    assert problem["status"] == 400 and "origin" in problem["detail"].lower()
+    allowed = client.options("/v1/jobs", headers={
+        "Origin": "https://dashboard.example", "Access-Control-Request-Method": "POST"})
+    assert allowed.status_code == 200
+    assert allowed.headers["access-control-allow-origin"] == "https://dashboard.example"
+
+
+def test_readyz_503_is_a_problem_with_retry_after(scratch_settings: Settings) -> None:
+    client = TestClient(create_app(scratch_settings.model_copy(
+        update={"broker_url": "redis://127.0.0.1:9/0"})))
+    response = client.get("/readyz")
+    assert response.status_code == 503
+    assert response.headers["content-type"] == PROBLEM
+    assert response.headers["retry-after"] == str(scratch_settings.retry_after)
+    assert response.json()["checks"]["database"] == "ok"
+    assert response.json()["checks"]["broker"].startswith("error")
+
+
+def test_database_errors_are_classified(stack: Stack) -> None:
+    engine = get_engine(stack.settings.database_url)
+    statement = (
+        "SELECT cube(array_fill(0::float8, ARRAY[101]))"  # cube's limit: 100 dimensions
+        if stack.name == "production" else "SELECT * FROM no_such_table"
+    )
+    with pytest.raises(DBAPIError) as caught, engine.connect() as connection:
+        connection.execute(text(statement))
+    assert not unreachable(caught.value), "an input or statement error is not an outage"
+    down = "postgresql+psycopg://armopt@127.0.0.1:9/none"
+    with pytest.raises(DBAPIError) as caught:
+        get_engine(down).connect()
+    assert unreachable(caught.value)
