@@ -50,6 +50,7 @@ __all__ = [
     "finite",
     "user_message",
     "reap",
+    "release_worker",
     "stale_queued",
 ]
 
@@ -427,6 +428,25 @@ def fail(
     if progress:
         values["progress"] = finite(progress)
     return _close(session, claim_, **values)
+
+
+def release_worker(session: Session, worker: str) -> list[str]:
+    """Re-queue the running jobs of ``worker``, which is shutting down; returns their ids.
+
+    Their runs lose the claim: at its next heartbeat each solve is stopped through the
+    cancel path, and nothing it would store is kept. The interrupted attempt is not
+    counted against ``max_attempts``.
+    """
+    running = and_(Job.worker == worker, Job.state == JobState.running.value)
+    job_ids = list(session.scalars(select(Job.id).where(running)).all())
+    if job_ids:
+        session.execute(
+            update(Job)
+            .where(running, Job.id.in_(job_ids))
+            .values(state=JobState.queued.value, claim_token=None, enqueued_at=None,
+                    attempts=Job.attempts - 1)
+        )
+    return job_ids
 
 
 def stale_queued(session: Session, settings: Settings) -> tuple[list[str], int]:

@@ -39,6 +39,7 @@ __all__ = [
     "create_celery",
     "enqueue",
     "publish_many",
+    "release_running",
     "run_job",
     "solve_job",
     "celery_app",
@@ -69,7 +70,11 @@ class Reaper(bootsteps.StartStopStep):
 
     def sweep(self, app: Celery, settings: Settings) -> None:
         """One sweep; running jobs are left alone for ``heartbeat_timeout`` s after the
-        database was unreachable, so that their heartbeats, missed meanwhile, resume first."""
+        database was unreachable, so that their heartbeats, missed meanwhile, resume first.
+        A worker that is shutting down sweeps no more: it would publish the jobs it just
+        re-queued and take them again while it drains."""
+        if _shutting_down.is_set():
+            return
         settle = time.monotonic() - self.database_failed_at > settings.heartbeat_timeout
         if not reap_once(app, settings, settle_running=settle):
             self.database_failed_at = time.monotonic()
@@ -132,6 +137,38 @@ def _structured_logs(logger: logging.Logger | None = None, **_: Any) -> None:
     logs.configure(settings.log_level, settings.log_format)
     for handler in logger.handlers if logger is not None else ():
         logs.attach(handler, settings.log_format)
+
+
+#: Set when this worker process starts its shutdown.
+_shutting_down = threading.Event()
+
+
+@signals.worker_shutting_down.connect
+def _release_after_timeout(sender: Any = None, **_: Any) -> None:
+    """SIGTERM (warm shutdown): running solves get ``shutdown_timeout`` s to finish; then
+    their jobs are re-queued, which stops the solves through the cancel path (their next
+    heartbeat finds the job no longer theirs), so the worker exits. The re-queued jobs are
+    left unpublished: the reaper of the next worker to run publishes them (not this one,
+    which would take them again while it drains)."""
+    _shutting_down.set()
+    settings = get_settings()
+    timer = threading.Timer(settings.shutdown_timeout, release_running, (settings, str(sender)))
+    timer.daemon = True
+    timer.start()
+
+
+def release_running(settings: Settings, worker: str) -> list[str]:
+    """Re-queue the running jobs of ``worker`` (shutting down); returns their ids."""
+    try:
+        with session_scope(settings.database_url) as session:
+            job_ids = jobs.release_worker(session, worker)
+    except UNAVAILABLE as exc:  # the reaper re-queues them once their heartbeats stop
+        log.warning("could not re-queue the jobs of %s: %s", worker, logs.first_line(exc))
+        return []
+    for job_id in job_ids:
+        log.warning("job %s: %s is shutting down after %g s; re-queued", job_id, worker,
+                    settings.shutdown_timeout, extra={"job_id": job_id})
+    return job_ids
 
 
 _job_contexts: dict[str, contextvars.Token[str | None]] = {}

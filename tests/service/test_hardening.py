@@ -6,6 +6,7 @@ import base64
 import copy
 import json
 import math
+import signal
 import time
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -17,11 +18,12 @@ from fastapi.testclient import TestClient
 from sqlalchemy import func, select, text
 from sqlalchemy.exc import DBAPIError
 
+from service import jobs
 from service.api import create_app
 from service.config import Settings
 from service.db import get_engine, session_scope, unreachable
 from service.models import Feature, Job
-from tests.service.conftest import FAST_SPEC, Stack
+from tests.service.conftest import FAST_SPEC, MEDIUM_SPEC, SLOW_SPEC, Stack, Worker, settings_env
 from tests.service.live_server import HungListener, serve
 
 PROBLEM = "application/problem+json"
@@ -397,3 +399,59 @@ def test_database_errors_are_classified(stack: Stack) -> None:
     with pytest.raises(DBAPIError) as caught:
         get_engine(down).connect()
     assert unreachable(caught.value)
+
+
+def _wait_state(client: TestClient, job_id: str, states: tuple[str, ...],
+                timeout: float = 120.0) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout
+    while (job := client.get(f"/v1/jobs/{job_id}").json())["state"] not in states:
+        assert time.monotonic() < deadline, job
+        time.sleep(0.05)
+    return job
+
+
+def test_sigterm_honours_the_shutdown_timeout(scratch_settings: Settings, tmp_path: Any) -> None:
+    settings = scratch_settings.model_copy(update={"shutdown_timeout": 1.0})
+    client = TestClient(create_app(settings))
+    worker = Worker.start(settings_env(settings), tmp_path / "worker.log")
+    try:
+        job_id = client.post("/v1/jobs", json={**SLOW_SPEC, "label": "sigterm",
+                                               "fresh": True}).json()["id"]
+        _wait_state(client, job_id, ("running",))
+        time.sleep(0.5)
+        started = time.monotonic()
+        worker.process.send_signal(signal.SIGTERM)
+        worker.process.wait(60)
+        seconds = time.monotonic() - started
+        log = worker.log.read_text()
+        # The timeout, a heartbeat interval (0.2 s), an iteration check and Celery's own
+        # shutdown; the state below shows that the solve did not run to its end.
+        assert seconds < settings.shutdown_timeout + 15, (seconds, log[-3000:])
+        assert "re-queued" in log
+        job = client.get(f"/v1/jobs/{job_id}").json()
+        assert job["state"] == "queued" and job["attempts"] == 0, job
+        assert job["result"] is None
+    finally:
+        worker.kill()
+    # Left for the reaper of the next worker, which publishes it at once (it is old enough).
+    with session_scope(settings.database_url) as session:
+        assert session.get(Job, job_id).enqueued_at is None
+        assert job_id in jobs.reap(session, settings)
+
+
+def test_sigterm_lets_a_solve_that_ends_in_time_finish(
+    scratch_settings: Settings, tmp_path: Any
+) -> None:
+    settings = scratch_settings.model_copy(update={"shutdown_timeout": 60.0})
+    client = TestClient(create_app(settings))
+    worker = Worker.start(settings_env(settings), tmp_path / "worker.log")
+    try:
+        job_id = client.post("/v1/jobs", json={**MEDIUM_SPEC, "label": "sigterm in time",
+                                               "fresh": True}).json()["id"]
+        _wait_state(client, job_id, ("running",))
+        worker.process.send_signal(signal.SIGTERM)
+        worker.process.wait(90)
+        job = client.get(f"/v1/jobs/{job_id}").json()
+        assert job["state"] == "succeeded" and job["attempts"] == 1, job
+    finally:
+        worker.kill()
