@@ -149,18 +149,47 @@ def submit(
     job = _new_job(spec, fresh, request_hash, idempotency_key)
     reused = None if fresh else _reusable_result(session, job.spec_hash)
     _settle_reuse(job, reused)
+    if reused is None and not fresh:
+        job.solve_claim = job.spec_hash
     try:
         with session.begin_nested():
             session.add(job)
     except IntegrityError:
-        if idempotency_key is None:
+        if idempotency_key is not None:
+            # A concurrent retry with the same key won the insert.
+            existing = _job_by_key(session, idempotency_key, request_hash)
+            if existing is not None:
+                return existing, False
+        leader = _solving(session, job.spec_hash)
+        if leader is None:
             raise
-        # A concurrent retry with the same key won the insert.
-        existing = _job_by_key(session, idempotency_key, request_hash)
-        if existing is None:
-            raise
-        return existing, False
+        # The same spec is being solved: this job follows that solve and takes its result.
+        job = _new_job(spec, fresh, request_hash, idempotency_key)
+        job.result, job.follows = None, leader
+        with session.begin_nested():
+            session.add(job)
+        return job, False
     return job, reused is None
+
+
+def _solving(session: Session, hash_: str) -> str | None:
+    """The id of the queued or running job that solves the spec of hash ``hash_``."""
+    return session.scalar(select(Job.id).where(Job.solve_claim == hash_))
+
+
+def _settle_followers(session: Session, job_id: str, result_id: str | None) -> None:
+    """The job ``job_id`` ended (its solve claim is cleared): the queued jobs that follow it
+    succeed with its result, or, without one, become ordinary unpublished jobs that the
+    reaper publishes."""
+    followers = and_(Job.follows == job_id, Job.state == JobState.queued.value)
+    if result_id is not None:
+        values: dict[str, Any] = {
+            "state": JobState.succeeded.value, "result_id": result_id, "result_reused": True,
+            "finished_at": utcnow(),
+        }
+    else:
+        values = {"enqueued_at": None}
+    session.execute(update(Job).where(followers).values(follows=None, **values))
 
 
 def _new_job(
@@ -205,11 +234,23 @@ def submit_many(
             .order_by(Result.created_at)
         ):
             stored[result.spec_hash] = result  # the newest last
+    solving = {} if fresh else dict(session.execute(
+        select(Job.solve_claim, Job.id).where(Job.solve_claim.in_({j.spec_hash for j in new}))
+    ).tuples().all())
     for job in new:
         _settle_reuse(job, stored.get(job.spec_hash))
-    session.add_all(new)
-    session.flush()
-    return [(job, job.result is None) for job in new]
+        if job.result is None and not fresh:
+            if job.spec_hash in solving:
+                job.follows = solving[job.spec_hash]
+            else:
+                job.solve_claim = job.spec_hash
+                solving[job.spec_hash] = job.id
+    try:
+        with session.begin_nested():
+            session.add_all(new)
+    except IntegrityError:  # another process claimed one of these solves meanwhile
+        return [submit(session, spec, fresh=fresh) for spec in specs]
+    return [(job, job.result is None and job.follows is None) for job in new]
 
 
 def _job_by_key(session: Session, key: str, request_hash: str) -> Job | None:
@@ -296,11 +337,14 @@ def request_cancel(session: Session, job_id: str) -> Job | None:
     job is returned unchanged.
     """
     now = utcnow()
-    session.execute(
+    if _updated(
+        session,
         update(Job)
         .where(Job.id == job_id, Job.state == JobState.queued.value)
-        .values(state=JobState.cancelled.value, cancel_requested=True, finished_at=now)
-    )
+        .values(state=JobState.cancelled.value, cancel_requested=True, finished_at=now,
+                solve_claim=None, follows=None),
+    ):
+        _settle_followers(session, job_id, None)
     session.execute(
         update(Job)
         .where(Job.id == job_id, Job.state == JobState.running.value)
@@ -364,7 +408,9 @@ def heartbeat(session: Session, claim_: Claim, progress: dict[str, Any] | None) 
 
 def _close(session: Session, claim_: Claim, **values: Any) -> bool:
     values.setdefault("finished_at", utcnow())
-    return bool(_updated(session, update(Job).where(_owned(claim_)).values(**values)))
+    return bool(_updated(
+        session, update(Job).where(_owned(claim_)).values(solve_claim=None, **values)
+    ))
 
 
 def finish_with_reuse(session: Session, claim_: Claim) -> bool:
@@ -372,9 +418,12 @@ def finish_with_reuse(session: Session, claim_: Claim) -> bool:
     result = _reusable_result(session, claim_.spec_hash)
     if result is None:
         return False
-    return _close(
+    closed = _close(
         session, claim_, state=JobState.succeeded.value, result_id=result.id, result_reused=True
     )
+    if closed:
+        _settle_followers(session, claim_.job_id, result.id)
+    return closed
 
 
 def finish(session: Session, claim_: Claim, document: dict[str, Any]) -> JobState | None:
@@ -385,7 +434,10 @@ def finish(session: Session, claim_: Claim, document: dict[str, Any]) -> JobStat
     Returns the new state, or ``None`` if the run no longer owned the job (nothing stored).
     """
     if document.get("status") == "cancelled":
-        return JobState.cancelled if _close(session, claim_, state="cancelled") else None
+        if not _close(session, claim_, state="cancelled"):
+            return None
+        _settle_followers(session, claim_.job_id, None)
+        return JobState.cancelled
     document = finite(document)
     success = bool(document.get("success"))
     stages = {name: stage for name, stage in (document.get("stages") or {}).items() if stage}
@@ -414,6 +466,7 @@ def finish(session: Session, claim_: Claim, document: dict[str, Any]) -> JobStat
     session.flush()
     session.execute(update(Job).where(Job.id == claim_.job_id).values(result_id=result.id))
     session.add_all(extract_features(document, result.id, claim_.job_id))
+    _settle_followers(session, claim_.job_id, result.id if success else None)
     return state
 
 
@@ -427,7 +480,10 @@ def fail(
     values: dict[str, Any] = {"state": JobState.failed.value, "error": message}
     if progress:
         values["progress"] = finite(progress)
-    return _close(session, claim_, **values)
+    closed = _close(session, claim_, **values)
+    if closed:
+        _settle_followers(session, claim_.job_id, None)
+    return closed
 
 
 def release_worker(session: Session, worker: str) -> list[str]:
@@ -460,7 +516,9 @@ def stale_queued(session: Session, settings: Settings) -> tuple[list[str], int]:
         ).order_by(Job.created_at)
     ).all())
     queued = session.scalar(
-        select(func.count()).select_from(Job).where(Job.state == JobState.queued.value)
+        select(func.count()).select_from(Job).where(
+            Job.state == JobState.queued.value, Job.follows.is_(None)
+        )
     )
     return suspects, int(queued or 0)
 
@@ -498,6 +556,7 @@ def reap(session: Session, settings: Settings, *, settle_running: bool = True) -
         select(Job.id).where(
             Job.state == JobState.queued.value,
             Job.enqueued_at.is_(None),
+            Job.follows.is_(None),  # a follower waits for the job it follows
             Job.created_at < now - timedelta(seconds=settings.heartbeat_timeout),
         )
     ).all())
@@ -511,7 +570,7 @@ def reap(session: Session, settings: Settings, *, settle_running: bool = True) -
         )
     ).all()
     for job in stale:
-        values: dict[str, Any] = {"finished_at": now}
+        values: dict[str, Any] = {"finished_at": now, "solve_claim": None}
         if job.cancel_requested:
             values["state"] = JobState.cancelled.value
         elif job.started_at + timedelta(seconds=settings.time_limit) <= now:
@@ -538,4 +597,6 @@ def reap(session: Session, settings: Settings, *, settle_running: bool = True) -
         )
         if settled and values["state"] == JobState.queued.value:
             requeue.append(job.id)
+        elif settled:
+            _settle_followers(session, job.id, None)
     return requeue

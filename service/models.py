@@ -122,6 +122,10 @@ class Job(Base):
     started_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     heartbeat_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    #: The spec hash while this job is the one that solves it (unique), else NULL.
+    solve_claim: Mapped[str | None] = mapped_column(String(64))
+    #: The job whose solve of the same spec this queued job waits for, else NULL.
+    follows: Mapped[str | None] = mapped_column(String(36))
 
     result: Mapped[Result | None] = relationship(lazy="raise")
 
@@ -132,6 +136,8 @@ class Job(Base):
         ),
         Index("ix_jobs_created", "created_at", "id"),
         Index("ix_jobs_state", "state", "heartbeat_at"),
+        Index("ux_jobs_solve_claim", "solve_claim", unique=True),
+        Index("ix_jobs_follows", "follows"),
     )
 
 

@@ -10,20 +10,30 @@ import signal
 import time
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
+from datetime import timedelta
 from typing import Any
 
 import httpx
 import pytest
 from fastapi.testclient import TestClient
-from sqlalchemy import func, select, text
+from sqlalchemy import func, select, text, update
 from sqlalchemy.exc import DBAPIError
 
+import solver
 from service import jobs
 from service.api import create_app
 from service.config import Settings
 from service.db import get_engine, session_scope, unreachable
-from service.models import Feature, Job
-from tests.service.conftest import FAST_SPEC, MEDIUM_SPEC, SLOW_SPEC, Stack, Worker, settings_env
+from service.models import Feature, Job, JobState, utcnow
+from solver.spec import ProblemSpec
+from tests.service.conftest import (
+    FAST_SPEC,
+    MEDIUM_SPEC,
+    SLOW_SPEC,
+    Stack,
+    Worker,
+    settings_env,
+)
 from tests.service.live_server import HungListener, serve
 
 PROBLEM = "application/problem+json"
@@ -455,3 +465,78 @@ def test_sigterm_lets_a_solve_that_ends_in_time_finish(
         assert job["state"] == "succeeded" and job["attempts"] == 1, job
     finally:
         worker.kill()
+
+
+def test_concurrent_identical_submissions_solve_once(stack: Stack) -> None:
+    spec = _spec("twenty at once", duration=1.2345)
+    # Two API "processes" (apps) on the same database, ten submissions each, all at once.
+    with serve(create_app(stack.settings)) as one, serve(create_app(stack.settings)) as two:
+        def submit(i: int) -> dict[str, Any]:
+            url = (one, two)[i % 2]
+            response = httpx.post(f"{url}/v1/jobs", json={**spec, "label": f"twin {i}"},
+                                  timeout=60)
+            assert response.status_code == 202, response.text
+            return response.json()
+
+        with ThreadPoolExecutor(20) as pool:
+            submitted = list(pool.map(submit, range(20)))
+    ids = [job["id"] for job in submitted]
+    assert len(set(ids)) == 20, "each submission is its own job"
+    done = [stack.wait(job_id) for job_id in ids]
+    assert {job["state"] for job in done} == {"succeeded"}
+    assert {job["label"] for job in done} == {f"twin {i}" for i in range(20)}
+    assert len({job["result"]["id"] for job in done}) == 1, "one solve, one result"
+    assert sum(not job["result"]["reused"] for job in done) == 1
+    # Only one job ever reached a worker (the others followed its solve, never claimed).
+    assert sorted(job["attempts"] for job in done) == [0] * 19 + [1]
+    with session_scope(stack.settings.database_url) as session:
+        result_id = done[0]["result"]["id"]
+        features = session.scalar(
+            select(func.count()).select_from(Feature).where(
+                Feature.result_id == result_id, Feature.kind == "joint")
+        )
+        claims = session.scalar(
+            select(func.count()).select_from(Job).where(Job.solve_claim.is_not(None),
+                                                        Job.id.in_(ids))
+        )
+    assert features == 1 and claims == 0
+    hits = stack.client.post("/v1/search", json={"job_id": ids[0], "k": 5}).json()["items"]
+    assert all(hit["distance"] > 0 for hit in hits), "the movement is not found twice"
+
+
+@pytest.mark.parametrize("ending", ["fails", "cancelled while queued", "succeeds"])
+def test_followers_take_the_result_or_are_released(
+    scratch_settings: Settings, ending: str
+) -> None:
+    spec = ProblemSpec.model_validate(_spec(f"leader {ending}"))
+    url = scratch_settings.database_url
+    with session_scope(url) as session:
+        leader, leader_queued = jobs.submit(session, spec)
+        follower, follower_queued = jobs.submit(session, spec)
+    assert (leader_queued, follower_queued) == (True, False)
+    with session_scope(url) as session:
+        assert session.get(Job, follower.id).follows == leader.id
+        if ending == "cancelled while queued":
+            jobs.request_cancel(session, leader.id)
+        else:
+            claim = jobs.claim(session, leader.id, "w")
+            assert claim is not None
+            if ending == "fails":
+                assert jobs.fail(session, claim, "numerical failure")
+            else:
+                document = solver.solve_spec(FAST_SPEC)
+                assert jobs.finish(session, claim, document) is JobState.succeeded
+    with session_scope(url) as session:
+        after = session.get(Job, follower.id)
+        assert after.follows is None and session.get(Job, leader.id).solve_claim is None
+        if ending == "succeeds":
+            assert after.state == "succeeded" and after.result_reused
+            assert after.result_id == session.get(Job, leader.id).result_id
+        else:
+            assert after.state == "queued" and after.enqueued_at is None
+            session.execute(update(Job).where(Job.id == follower.id)
+                            .values(created_at=utcnow() - timedelta(hours=1)))
+            assert jobs.reap(session, scratch_settings) == [follower.id]
+        # A new identical submission now claims the solve itself (or reuses the result).
+        third, queued = jobs.submit(session, spec)
+        assert third.follows is None and queued == (ending != "succeeds")
