@@ -420,51 +420,50 @@ def _wait_state(client: TestClient, job_id: str, states: tuple[str, ...],
     return job
 
 
-def test_sigterm_honours_the_shutdown_timeout(scratch_settings: Settings, tmp_path: Any) -> None:
-    settings = scratch_settings.model_copy(update={"shutdown_timeout": 1.0})
+def _sigterm_mid_solve(
+    settings: Settings, log: Any, spec: dict[str, Any]
+) -> tuple[dict[str, Any], float, str]:
+    """Run ``spec`` on a worker, SIGTERM the worker once the job runs, wait for it to exit;
+    returns the job after the exit, the seconds from the signal to the exit, the log."""
     client = TestClient(create_app(settings))
-    worker = Worker.start(settings_env(settings), tmp_path / "worker.log")
+    worker = Worker.start(settings_env(settings), log)
     try:
-        job_id = client.post("/v1/jobs", json={**SLOW_SPEC, "label": "sigterm",
-                                               "fresh": True}).json()["id"]
+        job_id = client.post("/v1/jobs", json={**spec, "fresh": True}).json()["id"]
         _wait_state(client, job_id, ("running",))
-        time.sleep(0.5)
         started = time.monotonic()
         worker.process.send_signal(signal.SIGTERM)
-        worker.process.wait(60)
+        worker.process.wait(120)
         seconds = time.monotonic() - started
-        log = worker.log.read_text()
-        # The timeout, a heartbeat interval (0.2 s), an iteration check and Celery's own
-        # shutdown; the state below shows that the solve did not run to its end.
-        assert seconds < settings.shutdown_timeout + 15, (seconds, log[-3000:])
-        assert "re-queued" in log
-        job = client.get(f"/v1/jobs/{job_id}").json()
-        assert job["state"] == "queued" and job["attempts"] == 0, job
-        assert job["result"] is None
     finally:
         worker.kill()
+    return client.get(f"/v1/jobs/{job_id}").json(), seconds, log.read_text()
+
+
+def test_sigterm_honours_the_shutdown_timeout(scratch_settings: Settings, tmp_path: Any) -> None:
+    settings = scratch_settings.model_copy(update={"shutdown_timeout": 1.0})
+    job, seconds, log = _sigterm_mid_solve(
+        settings, tmp_path / "worker.log", {**SLOW_SPEC, "label": "sigterm"}
+    )
+    # The timeout, a heartbeat interval (0.2 s), an iteration check and Celery's own
+    # shutdown; the state shows that the solve did not run to its end.
+    assert seconds < settings.shutdown_timeout + 15, (seconds, log[-3000:])
+    assert "re-queued" in log
+    assert job["state"] == "queued" and job["attempts"] == 0, job
+    assert job["result"] is None
     # Left for the reaper of the next worker, which publishes it at once (it is old enough).
     with session_scope(settings.database_url) as session:
-        assert session.get(Job, job_id).enqueued_at is None
-        assert job_id in jobs.reap(session, settings)
+        assert session.get(Job, job["id"]).enqueued_at is None
+        assert job["id"] in jobs.reap(session, settings)
 
 
 def test_sigterm_lets_a_solve_that_ends_in_time_finish(
     scratch_settings: Settings, tmp_path: Any
 ) -> None:
     settings = scratch_settings.model_copy(update={"shutdown_timeout": 60.0})
-    client = TestClient(create_app(settings))
-    worker = Worker.start(settings_env(settings), tmp_path / "worker.log")
-    try:
-        job_id = client.post("/v1/jobs", json={**MEDIUM_SPEC, "label": "sigterm in time",
-                                               "fresh": True}).json()["id"]
-        _wait_state(client, job_id, ("running",))
-        worker.process.send_signal(signal.SIGTERM)
-        worker.process.wait(90)
-        job = client.get(f"/v1/jobs/{job_id}").json()
-        assert job["state"] == "succeeded" and job["attempts"] == 1, job
-    finally:
-        worker.kill()
+    job, _, _ = _sigterm_mid_solve(
+        settings, tmp_path / "worker.log", {**MEDIUM_SPEC, "label": "sigterm in time"}
+    )
+    assert job["state"] == "succeeded" and job["attempts"] == 1, job
 
 
 def test_concurrent_identical_submissions_solve_once(stack: Stack) -> None:
