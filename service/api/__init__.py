@@ -14,7 +14,7 @@ from fastapi import Depends, FastAPI
 from fastapi.responses import RedirectResponse
 
 import solver
-from service.api.edge import EdgeMiddleware, ProblemCORSMiddleware, guard_body
+from service.api.edge import EdgeMiddleware, ProblemCORSMiddleware, guard_body, guard_query
 from service.api.errors import install_error_handlers
 from service.api.routers import health, jobs, metrics, similarity, sweeps
 from service.api.security import BodyLimitMiddleware, access
@@ -45,8 +45,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         summary="Optimal human arm movements (Biess, Nagurka & Flash 2006) as a service.",
         docs_url="/docs",
         # Token checks on every route (writes when ARMOPT_API_TOKENS is set; reads if asked),
-        # then the checks of any JSON body (NUL, non-finite numbers, strict types).
-        dependencies=[Depends(access), Depends(guard_body)],
+        # then the checks of any JSON body (NUL, non-finite numbers, strict types) and of
+        # numeric query parameters (strict numbers).
+        dependencies=[Depends(access), Depends(guard_body), Depends(guard_query)],
     )
     app.state.settings = settings
     app.state.celery = create_celery(settings, publisher=True)

@@ -11,6 +11,9 @@
   infinite number (``NaN``, ``Infinity``, ``1e400``) — and validated in pydantic's *strict*
   mode (no ``"1.0"`` for a number, ``true`` for a number or ``"yes"`` for a boolean; a JSON
   integer is still a valid float). Each bad value is a 422 naming its field.
+- :func:`guard_query`, a dependency of the application: a numeric query parameter must be
+  written as a JSON number (an integer for an ``int``): no ``5.0``, `` 5``, ``+5``, ``5_0``,
+  ``NaN`` or ``inf`` (pydantic's lax mode takes some of those).
 - :class:`ProblemCORSMiddleware`: a refused CORS preflight is a 400 problem+json.
 """
 
@@ -18,7 +21,10 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import Any
+import re
+import types
+from collections.abc import Iterator
+from typing import Any, Union, get_args, get_origin
 from urllib.parse import parse_qsl
 
 from fastapi import Request
@@ -38,6 +44,7 @@ __all__ = [
     "EdgeMiddleware",
     "ProblemCORSMiddleware",
     "guard_body",
+    "guard_query",
     "body_errors",
 ]
 
@@ -230,3 +237,42 @@ async def guard_body(request: Request) -> None:
     raise RequestValidationError(
         [{**e, "loc": ("body", *e["loc"])} for e in errors], body=body
     )
+
+
+_INTEGER = re.compile(r"-?[0-9]+")
+_NUMBER = re.compile(r"-?(0|[1-9][0-9]*)(\.[0-9]+)?([eE][+-]?[0-9]+)?")
+
+
+def _numeric(annotation: Any) -> type | None:
+    """``int`` or ``float`` if the parameter's type is one of them (or optional), else None."""
+    if get_origin(annotation) in (Union, types.UnionType):
+        kinds = {_numeric(arg) for arg in get_args(annotation) if arg is not type(None)}
+        return kinds.pop() if len(kinds) == 1 else None
+    if annotation is bool:
+        return None
+    return annotation if annotation in (int, float) else None
+
+
+def _query_fields(dependant: Any) -> Iterator[Any]:
+    yield from dependant.query_params
+    for sub in dependant.dependencies:
+        yield from _query_fields(sub)
+
+
+async def guard_query(request: Request) -> None:
+    """Dependency: numeric query parameters are strict JSON numbers; otherwise 422."""
+    route = request.scope.get("route")
+    if not isinstance(route, APIRoute) or not request.query_params:
+        return
+    errors = []
+    for field in _query_fields(route.dependant):
+        kind = _numeric(field.field_info.annotation)
+        if kind is None:
+            continue
+        pattern, what = (_INTEGER, "an integer") if kind is int else (_NUMBER, "a number")
+        for value in request.query_params.getlist(field.alias):
+            if not pattern.fullmatch(value):
+                errors.append({"loc": ("query", field.alias), "msg": f"must be {what}",
+                               "type": f"{kind.__name__}_type"})
+    if errors:
+        raise RequestValidationError(errors)

@@ -163,6 +163,14 @@ def test_non_finite_huge_and_loose_values_are_422(
         assert field in _fields(response), response.json()
 
 
+@pytest.mark.parametrize("limit", ["5.0", " 5", "+5", "5_0", "1e1", "NaN", "true", ""])
+def test_numeric_query_parameters_are_strict(stack: Stack, limit: str) -> None:
+    response = stack.client.get("/v1/jobs", params={"limit": limit})
+    assert response.status_code == 422, response.text
+    assert "query.limit" in _fields(response)
+    assert stack.client.get("/v1/jobs", params={"limit": "5"}).status_code == 200
+
+
 def test_a_tiny_duration_projection_is_422_not_nulls(stack: Stack) -> None:
     response = _raw(stack, "/v1/projections",
                     '{"trajectory": {' + TRAJECTORY + ', "duration": 1e-300, "order": 4}}')
