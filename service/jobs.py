@@ -23,7 +23,7 @@ from typing import Any, cast
 import numpy as np
 from sqlalchemy import CursorResult, Update, and_, func, or_, select, update
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import Session, joinedload, undefer
+from sqlalchemy.orm import Session, aliased, joinedload, undefer
 
 import solver
 from service.config import Settings
@@ -146,30 +146,30 @@ def submit(
         existing = _job_by_key(session, idempotency_key, request_hash)
         if existing is not None:
             return existing, False
-    job = _new_job(spec, fresh, request_hash, idempotency_key)
-    reused = None if fresh else _reusable_result(session, job.spec_hash)
-    _settle_reuse(job, reused)
-    if reused is None and not fresh:
-        job.solve_claim = job.spec_hash
-    try:
-        with session.begin_nested():
-            session.add(job)
-    except IntegrityError:
-        if idempotency_key is not None:
-            # A concurrent retry with the same key won the insert.
-            existing = _job_by_key(session, idempotency_key, request_hash)
-            if existing is not None:
-                return existing, False
-        leader = _solving(session, job.spec_hash)
-        if leader is None:
-            raise
-        # The same spec is being solved: this job follows that solve and takes its result.
+    tries = 3
+    while True:
         job = _new_job(spec, fresh, request_hash, idempotency_key)
-        job.result, job.follows = None, leader
-        with session.begin_nested():
-            session.add(job)
-        return job, False
-    return job, reused is None
+        reused = None if fresh else _reusable_result(session, job.spec_hash)
+        _settle_reuse(job, reused)
+        if reused is None and not fresh:
+            # The same spec being solved: this job follows that solve and takes its result.
+            job.follows = _solving(session, job.spec_hash)
+            if job.follows is None:
+                job.solve_claim = job.spec_hash
+        try:
+            with session.begin_nested():
+                session.add(job)
+        except IntegrityError:
+            if idempotency_key is not None:
+                # A concurrent retry with the same key won the insert.
+                existing = _job_by_key(session, idempotency_key, request_hash)
+                if existing is not None:
+                    return existing, False
+            tries -= 1
+            if not tries:
+                raise
+            continue  # another submission claimed the solve meanwhile: look again
+        return job, reused is None and job.follows is None
 
 
 def _solving(session: Session, hash_: str) -> str | None:
@@ -552,6 +552,17 @@ def reap(session: Session, settings: Settings, *, settle_running: bool = True) -
     never published (the broker was down at submission) are returned too.
     """
     now = utcnow()
+    # Followers whose job ended before they were committed (a race with its last moment):
+    # released like the others; the worker that claims one reuses the stored result.
+    leader = aliased(Job)
+    session.execute(
+        update(Job)
+        .where(
+            Job.state == JobState.queued.value,
+            Job.follows.in_(select(leader.id).where(leader.solve_claim.is_(None))),
+        )
+        .values(follows=None, enqueued_at=None)
+    )
     requeue = list(session.scalars(
         select(Job.id).where(
             Job.state == JobState.queued.value,
