@@ -25,7 +25,8 @@ from sqlalchemy.orm import Session, sessionmaker
 from service.config import ROOT
 
 __all__ = [
-    "POOL_SIZE", "UNAVAILABLE", "unreachable", "get_engine", "session_scope", "alembic_config", "migrate",
+    "POOL_SIZE", "UNAVAILABLE", "unreachable", "get_engine", "session_scope", "alembic_config",
+    "migrate",
 ]
 
 MIGRATIONS_DIR = ROOT / "migrations"

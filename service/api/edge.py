@@ -123,7 +123,9 @@ class EdgeMiddleware:
             )
         names = _nul_query_parameters(scope)
         if names:
-            errors = [{"field": name, "message": NUL_MESSAGE, "type": "string_nul"} for name in names]
+            errors = [
+                {"field": name, "message": NUL_MESSAGE, "type": "string_nul"} for name in names
+            ]
             return problem_response(
                 422, "Invalid request", f"invalid fields: {', '.join(names)}", "validation",
                 request, errors=errors,

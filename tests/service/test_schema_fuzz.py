@@ -87,7 +87,8 @@ def _hostile_requests(case: schemathesis.Case) -> Iterator[dict[str, Any]]:
     for name in list(case.path_parameters or {})[:MUTATED_LEAVES]:
         for text in HOSTILE_TEXT[:3]:
             values = {k: quote(str(v), safe="") for k, v in case.path_parameters.items()}
-            yield {**base, "url": case.operation.path.format(**{**values, name: quote(text, safe="")})}
+            values[name] = quote(text, safe="")
+            yield {**base, "url": case.operation.path.format(**values)}
     body = case.body
     if case.media_type != "application/json" or not isinstance(body, dict | list):
         return
