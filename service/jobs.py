@@ -15,9 +15,8 @@ import base64
 import binascii
 import hashlib
 import json
-import math
 from dataclasses import dataclass
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 from typing import Any, cast
 
 import numpy as np
@@ -297,7 +296,7 @@ def _decode_cursor(cursor: str) -> tuple[datetime, str]:
         created = datetime.fromisoformat(decoded[0])
         if created.tzinfo is None:
             raise ValueError("naive time")
-        return created.astimezone(timezone.utc), decoded[1]
+        return created.astimezone(UTC), decoded[1]
     except (binascii.Error, ValueError, TypeError, OverflowError, RecursionError) as exc:
         raise InvalidCursor(f"invalid cursor {cursor[:80]!r}") from exc
 

@@ -74,8 +74,9 @@ class Publisher:
             try:
                 publish_many(self._app, self._settings, batch)
             except Exception:  # noqa: BLE001 - e.g. the database is down: the reaper publishes
-                log.exception("publishing %d job(s) failed; the reaper will publish them",
-                              len(batch))
+                log.exception(
+                    "publishing %d job(s) failed; the reaper will publish them", len(batch)
+                )
 
     def close(self, timeout: float = 2.0) -> None:
         """Publish what is queued (for at most ``timeout`` s) and stop the thread."""

@@ -32,10 +32,10 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.routing import APIRoute
 from pydantic import TypeAdapter, ValidationError
-from starlette.responses import Response
+from starlette.responses import JSONResponse, Response
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from service.api.errors import Problem, problem_response
+from service.api.errors import MEDIA_TYPE, Problem, problem_body, problem_response
 from service.api.security import access
 
 __all__ = [
@@ -108,7 +108,10 @@ class EdgeMiddleware:
             log.exception("unhandled error on %s %s", scope.get("method"), scope.get("path"))
             if not started:
                 response = problem_response(
-                    500, "Internal server error", "an unexpected error occurred", "internal",
+                    500,
+                    "Internal server error",
+                    "an unexpected error occurred",
+                    "internal",
                     Request(scope),
                 )
                 await response(scope, receive, send_with_headers)
@@ -118,7 +121,10 @@ class EdgeMiddleware:
         request = Request(scope)
         if NUL in scope.get("path", ""):
             return problem_response(
-                404, "Not found", "no resource at a path with a NUL character", "not-found",
+                404,
+                "Not found",
+                "no resource at a path with a NUL character",
+                "not-found",
                 request,
             )
         names = _nul_query_parameters(scope)
@@ -127,8 +133,12 @@ class EdgeMiddleware:
                 {"field": name, "message": NUL_MESSAGE, "type": "string_nul"} for name in names
             ]
             return problem_response(
-                422, "Invalid request", f"invalid fields: {', '.join(names)}", "validation",
-                request, errors=errors,
+                422,
+                "Invalid request",
+                f"invalid fields: {', '.join(names)}",
+                "validation",
+                request,
+                errors=errors,
             )
         if scope.get("path") in DOC_PATHS:
             try:
@@ -150,25 +160,17 @@ class ProblemCORSMiddleware(CORSMiddleware):
         if response.status_code < 400:
             return response
         detail = bytes(response.body).decode(errors="replace")
-        problem = problem_response(
-            response.status_code, "CORS request refused", detail, "cors-refused",
-            _HeadersOnly(request_headers),
+        headers = {
+            name: value
+            for name, value in response.headers.items()
+            if name.lower() not in ("content-type", "content-length")
+        }
+        body = problem_body(
+            response.status_code, "CORS request refused", detail, "cors-refused", ""
         )
-        for name, value in response.headers.items():
-            if name.lower() not in ("content-type", "content-length"):
-                problem.headers[name] = value
-        return problem
-
-
-class _HeadersOnly:
-    """The little of a request that :func:`problem_response` reads, for a CORS preflight."""
-
-    class _URL:
-        path = ""
-
-    def __init__(self, headers: Any) -> None:
-        self.headers = headers
-        self.url = self._URL()
+        return JSONResponse(
+            body, status_code=response.status_code, headers=headers, media_type=MEDIA_TYPE
+        )
 
 
 def body_errors(value: Any) -> list[dict[str, Any]]:
@@ -186,10 +188,13 @@ def body_errors(value: Any) -> list[dict[str, Any]]:
                 errors.append({"loc": loc, "msg": NUL_MESSAGE, "type": "string_nul"})
         elif isinstance(node, float):
             if not math.isfinite(node):
-                errors.append({
-                    "loc": loc, "msg": "must be a finite number (not NaN or infinite)",
-                    "type": "finite_number",
-                })
+                errors.append(
+                    {
+                        "loc": loc,
+                        "msg": "must be a finite number (not NaN or infinite)",
+                        "type": "finite_number",
+                    }
+                )
         elif isinstance(node, dict):
             for key, item in node.items():
                 if NUL in str(key):
@@ -236,9 +241,7 @@ async def guard_body(request: Request) -> None:
                 {"loc": tuple(e["loc"]), "msg": e["msg"], "type": e["type"]}
                 for e in exc.errors(include_url=False, include_input=False)
             ]
-    raise RequestValidationError(
-        [{**e, "loc": ("body", *e["loc"])} for e in errors], body=body
-    )
+    raise RequestValidationError([{**e, "loc": ("body", *e["loc"])} for e in errors], body=body)
 
 
 _INTEGER = re.compile(r"-?[0-9]+")
@@ -274,7 +277,12 @@ async def guard_query(request: Request) -> None:
         pattern, what = (_INTEGER, "an integer") if kind is int else (_NUMBER, "a number")
         for value in request.query_params.getlist(field.alias):
             if not pattern.fullmatch(value):
-                errors.append({"loc": ("query", field.alias), "msg": f"must be {what}",
-                               "type": f"{kind.__name__}_type"})
+                errors.append(
+                    {
+                        "loc": ("query", field.alias),
+                        "msg": f"must be {what}",
+                        "type": f"{kind.__name__}_type",
+                    }
+                )
     if errors:
         raise RequestValidationError(errors)

@@ -19,7 +19,10 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from service.db import UNAVAILABLE, unreachable
 from service.logs import first_line
 
-__all__ = ["Problem", "NotFound", "Conflict", "Invalid", "Unavailable", "install_error_handlers"]
+__all__ = [
+    "Problem", "NotFound", "Conflict", "Invalid", "Unavailable", "problem_body",
+    "problem_response", "install_error_handlers",
+]
 
 log = logging.getLogger(__name__)
 
@@ -77,18 +80,25 @@ class Unavailable(Problem):
     kind = "unavailable"
 
 
-def problem_response(
-    status: int, title: str, detail: str, kind: str, request: Request, **extra: Any
-) -> JSONResponse:
-    """The problem+json response of one error."""
-    body = {
+def problem_body(
+    status: int, title: str, detail: str, kind: str, instance: str, **extra: Any
+) -> dict[str, Any]:
+    """The problem object of one error."""
+    return {
         "type": TYPE_BASE + kind,
         "title": title,
         "status": status,
         "detail": detail,
-        "instance": request.url.path,
+        "instance": instance,
         **extra,
     }
+
+
+def problem_response(
+    status: int, title: str, detail: str, kind: str, request: Request, **extra: Any
+) -> JSONResponse:
+    """The problem+json response of one error."""
+    body = problem_body(status, title, detail, kind, request.url.path, **extra)
     return JSONResponse(body, status_code=status, media_type=MEDIA_TYPE)
 
 

@@ -26,7 +26,8 @@ __all__ = [
     "SweepOut",
 ]
 
-MAX_SAMPLES = LIMITS["samples"]
+MAX_SAMPLES = int(LIMITS["samples"])
+COORDINATES = int(LIMITS["coordinates"])
 Order = Annotated[int, Field(ge=0, le=LIMITS["order_max"])]
 #: Largest magnitude of a sample, time, coefficient or filter value: far beyond any
 #: measured movement, and small enough that the projections (powers up to the 2m-th of
@@ -45,7 +46,7 @@ class TrajectorySamples(_Strict):
 
     t: list[Value] = Field(min_length=2, max_length=MAX_SAMPLES, description="Times, s.")
     values: list[Annotated[list[Value], Field(max_length=MAX_SAMPLES)]] = Field(
-        min_length=1, max_length=LIMITS["coordinates"], description="One list per coordinate."
+        min_length=1, max_length=COORDINATES, description="One list per coordinate."
     )
     basis: Literal["jacobi", "fourier"] = Field(
         "jacobi", description="jacobi: discrete movement (eq. 5); fourier: rhythmic (eq. 17)."
@@ -112,10 +113,10 @@ class BoundaryFilter(_Strict):
     """Stored movements whose start/end positions are within ``tolerance`` of these."""
 
     start: list[Value] | None = Field(
-        None, max_length=LIMITS["coordinates"], description="q(0), or the hand's start [x, y]."
+        None, max_length=COORDINATES, description="q(0), or the hand's start [x, y]."
     )
     end: list[Value] | None = Field(
-        None, max_length=LIMITS["coordinates"], description="q(T), or the hand's end [x, y]."
+        None, max_length=COORDINATES, description="q(T), or the hand's end [x, y]."
     )
     tolerance: Annotated[float, Field(ge=0, le=MAX_MAGNITUDE, allow_inf_nan=False)] = 1e-6
 
@@ -133,7 +134,7 @@ class CoefficientsIn(BaseModel):
 
     signature: str = Field(max_length=200)
     values: list[Annotated[list[Value], Field(max_length=10_000)]] = Field(
-        min_length=1, max_length=LIMITS["coordinates"]
+        min_length=1, max_length=COORDINATES
     )
     kind: Literal["joint", "hand_path"] | None = None
 
