@@ -9,6 +9,7 @@ one list per coordinate) and, for planar hand paths, the m = 1 coefficients of t
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from service.models import Feature
@@ -28,14 +29,26 @@ def endpoints(kind: str, boundary: Any) -> list[float] | None:
     if kind == "joint":
         start = start[0] if start and isinstance(start[0], list) else start
         end = end[0] if end and isinstance(end[0], list) else end
-    return [float(v) for v in [*start, *end]]
+    return _finite([*start, *end])
+
+
+def _finite(values: Any) -> list[float] | None:
+    """``values`` as floats, or ``None`` if one is missing, not a number or not finite (the
+    result of a solve that diverged: stored, but not searchable)."""
+    try:
+        floats = [float(v) for v in values]
+    except (TypeError, ValueError):
+        return None
+    return floats if all(math.isfinite(v) for v in floats) else None
 
 
 def _joint(document: ResultDocument) -> tuple[str, list[float], Any] | None:
     block = document.coefficients
     if not block.values:
         return None
-    vector = [float(v) for coordinate in block.values for v in coordinate]  # type: ignore[arg-type]
+    vector = _finite(v for coordinate in block.values for v in coordinate)
+    if vector is None:
+        return None
     boundary = document.boundary.to_json()
     return signature(block.basis, block.m, block.order, len(block.values)), vector, boundary
 
@@ -53,7 +66,9 @@ def _hand(document: ResultDocument, key: str) -> tuple[str, list[float], Any] | 
         "start": hand[0] if hand else None,
         "end": hand[-1] if hand else None,
     }
-    vector = [float(v) for v in path.coefficients]  # type: ignore[arg-type]
+    vector = _finite(path.coefficients)
+    if vector is None:
+        return None
     frame = "chord" if key == "hand_chord" else None
     return signature("jacobi", 1, path.order, 1, frame), vector, boundary
 
@@ -61,7 +76,8 @@ def _hand(document: ResultDocument, key: str) -> tuple[str, list[float], Any] | 
 def extract_features(
     document: ResultDocument | dict[str, Any], result_id: str, job_id: str
 ) -> list[Feature]:
-    """The feature rows of a result document (none for a part it does not have)."""
+    """The feature rows of a result document (none for a part it does not have, or whose
+    coefficients are not all finite)."""
     document = ResultDocument.of(document)
     rows = []
     for kind in ("joint", "hand_path", "hand_chord"):

@@ -15,14 +15,14 @@ import base64
 import binascii
 import hashlib
 import json
-import math
 from dataclasses import dataclass
-from datetime import datetime, timedelta
+from datetime import UTC, datetime, timedelta
 from typing import Any, cast
 
+import numpy as np
 from sqlalchemy import CursorResult, Update, and_, func, or_, select, update
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import Session, joinedload, undefer
+from sqlalchemy.orm import Session, aliased, joinedload, undefer
 
 import solver
 from service.config import Settings
@@ -37,10 +37,10 @@ __all__ = [
     "InvalidCursor",
     "JobFilters",
     "submit",
+    "submit_many",
     "get_job",
     "list_jobs",
     "mark_enqueued",
-    "mark_unpublished",
     "request_cancel",
     "claim",
     "heartbeat",
@@ -48,7 +48,9 @@ __all__ = [
     "finish",
     "fail",
     "finite",
+    "user_message",
     "reap",
+    "release_worker",
     "stale_queued",
 ]
 
@@ -66,6 +68,10 @@ class IdempotencyKeyReused(Exception):
     def __init__(self, job_id: str) -> None:
         super().__init__(job_id)
         self.job_id = job_id
+
+
+#: Longest cursor accepted (an issued one is about 70 characters).
+MAX_CURSOR = 200
 
 
 class InvalidCursor(ValueError):
@@ -119,7 +125,6 @@ def submit(
     *,
     fresh: bool = False,
     idempotency_key: str | None = None,
-    publish_on_commit: bool = False,
 ) -> tuple[Job, bool]:
     """Create a job for ``spec``, or find the one an idempotency key already made.
 
@@ -127,20 +132,12 @@ def submit(
     version) is created already succeeded, sharing that result, unless ``fresh``.
     The job is returned with its ``result`` relationship loaded.
 
-    Parameters
-    ----------
-    publish_on_commit : bool
-        The caller publishes the task right after the commit (the API): the publication
-        time is written with the insert, so that a submission is one transaction. If
-        publishing then fails, the caller clears it with :func:`mark_unpublished` and the
-        reaper publishes the job; if the caller dies first, the job is found by
-        :func:`stale_queued`.
-
     Returns
     -------
     job : Job
     needs_enqueue : bool
-        Whether the job is new and queued (the caller enqueues it after commit).
+        Whether the job is new and queued: the caller publishes it after the commit (the
+        row, with no publication time yet, is the outbox entry the reaper falls back on).
 
     Raises
     ------
@@ -152,11 +149,59 @@ def submit(
         existing = _job_by_key(session, idempotency_key, request_hash)
         if existing is not None:
             return existing, False
-    hash_ = spec_hash(spec, solver.__version__)
-    job = Job(
+    tries = 3
+    while True:
+        job = _new_job(spec, fresh, request_hash, idempotency_key)
+        reused = None if fresh else _reusable_result(session, job.spec_hash)
+        _settle_reuse(job, reused)
+        if reused is None and not fresh:
+            # The same spec being solved: this job follows that solve and takes its result.
+            job.follows = _solving(session, job.spec_hash)
+            if job.follows is None:
+                job.solve_claim = job.spec_hash
+        try:
+            with session.begin_nested():
+                session.add(job)
+        except IntegrityError:
+            if idempotency_key is not None:
+                # A concurrent retry with the same key won the insert.
+                existing = _job_by_key(session, idempotency_key, request_hash)
+                if existing is not None:
+                    return existing, False
+            tries -= 1
+            if not tries:
+                raise
+            continue  # another submission claimed the solve meanwhile: look again
+        return job, reused is None and job.follows is None
+
+
+def _solving(session: Session, hash_: str) -> str | None:
+    """The id of the queued or running job that solves the spec of hash ``hash_``."""
+    return session.scalar(select(Job.id).where(Job.solve_claim == hash_))
+
+
+def _settle_followers(session: Session, job_id: str, result_id: str | None) -> None:
+    """The job ``job_id`` ended (its solve claim is cleared): the queued jobs that follow it
+    succeed with its result, or, without one, become ordinary unpublished jobs that the
+    reaper publishes."""
+    followers = and_(Job.follows == job_id, Job.state == JobState.queued.value)
+    if result_id is not None:
+        values: dict[str, Any] = {
+            "state": JobState.succeeded.value, "result_id": result_id, "result_reused": True,
+            "finished_at": utcnow(),
+        }
+    else:
+        values = {"enqueued_at": None}
+    session.execute(update(Job).where(followers).values(follows=None, **values))
+
+
+def _new_job(
+    spec: ProblemSpec, fresh: bool, request_hash: str, idempotency_key: str | None = None
+) -> Job:
+    return Job(
         id=new_id(),
         spec=spec.model_dump(mode="json"),
-        spec_hash=hash_,
+        spec_hash=spec_hash(spec, solver.__version__),
         solver_version=solver.__version__,
         label=spec.label,
         model=spec.model.type,
@@ -166,28 +211,49 @@ def submit(
         request_hash=request_hash,
         created_at=utcnow(),
     )
-    reused = None if fresh else _reusable_result(session, hash_)
+
+
+def _settle_reuse(job: Job, reused: Result | None) -> None:
+    """Create ``job`` succeeded with the stored ``reused`` result, or queued without one."""
+    job.result = reused
     if reused is not None:
         job.state = JobState.succeeded.value
-        job.result = reused
         job.result_reused = True
         job.finished_at = job.created_at
-    else:
-        job.result = None
-        if publish_on_commit:
-            job.enqueued_at = job.created_at
+
+
+def submit_many(
+    session: Session, specs: list[ProblemSpec], *, fresh: bool = False
+) -> list[tuple[Job, bool]]:
+    """:func:`submit` for many specs at once (a sweep): one query for the stored results
+    of all of them and one insert, instead of a round trip or three per spec."""
+    new = [_new_job(spec, fresh, _request_hash(spec, fresh)) for spec in specs]
+    stored: dict[str, Result] = {}
+    if not fresh:
+        for result in session.scalars(
+            select(Result)
+            .where(Result.spec_hash.in_({job.spec_hash for job in new}),
+                   Result.success.is_(True))
+            .order_by(Result.created_at)
+        ):
+            stored[result.spec_hash] = result  # the newest last
+    solving = {} if fresh else dict(session.execute(
+        select(Job.solve_claim, Job.id).where(Job.solve_claim.in_({j.spec_hash for j in new}))
+    ).tuples().all())
+    for job in new:
+        _settle_reuse(job, stored.get(job.spec_hash))
+        if job.result is None and not fresh:
+            if job.spec_hash in solving:
+                job.follows = solving[job.spec_hash]
+            else:
+                job.solve_claim = job.spec_hash
+                solving[job.spec_hash] = job.id
     try:
         with session.begin_nested():
-            session.add(job)
-    except IntegrityError:
-        if idempotency_key is None:
-            raise
-        # A concurrent retry with the same key won the insert.
-        existing = _job_by_key(session, idempotency_key, request_hash)
-        if existing is None:
-            raise
-        return existing, False
-    return job, reused is None
+            session.add_all(new)
+    except IntegrityError:  # another process claimed one of these solves meanwhile
+        return [submit(session, spec, fresh=fresh) for spec in specs]
+    return [(job, job.result is None and job.follows is None) for job in new]
 
 
 def _job_by_key(session: Session, key: str, request_hash: str) -> Job | None:
@@ -220,12 +286,22 @@ def _encode_cursor(job: Job) -> str:
 
 
 def _decode_cursor(cursor: str) -> tuple[datetime, str]:
+    """The (created_at, id) of a cursor of :func:`_encode_cursor`; anything else (tampered,
+    naive or out-of-range times, other shapes) is an :class:`InvalidCursor`."""
     try:
+        if len(cursor) > MAX_CURSOR:
+            raise ValueError("too long")
         raw = base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4))
-        created, job_id = json.loads(raw)
-        return datetime.fromisoformat(created), str(job_id)
-    except (binascii.Error, ValueError, TypeError) as exc:
-        raise InvalidCursor(f"invalid cursor {cursor!r}") from exc
+        decoded = json.loads(raw)
+        if not (isinstance(decoded, list) and len(decoded) == 2
+                and all(isinstance(part, str) for part in decoded)):
+            raise ValueError("not a pair of strings")
+        created = datetime.fromisoformat(decoded[0])
+        if created.tzinfo is None:
+            raise ValueError("naive time")
+        return created.astimezone(UTC), decoded[1]
+    except (binascii.Error, ValueError, TypeError, OverflowError, RecursionError) as exc:
+        raise InvalidCursor(f"invalid cursor {cursor[:80]!r}") from exc
 
 
 def list_jobs(
@@ -252,18 +328,9 @@ def list_jobs(
     return jobs[:limit], next_cursor
 
 
-def mark_enqueued(session: Session, job_id: str) -> None:
-    """Record that the job's task was published to the broker."""
-    session.execute(update(Job).where(Job.id == job_id).values(enqueued_at=utcnow()))
-
-
-def mark_unpublished(session: Session, job_id: str) -> None:
-    """Record that publishing the task of a queued job failed (the reaper publishes it)."""
-    session.execute(
-        update(Job)
-        .where(Job.id == job_id, Job.state == JobState.queued.value)
-        .values(enqueued_at=None)
-    )
+def mark_enqueued(session: Session, *job_ids: str) -> None:
+    """Record that the tasks of these jobs were published to the broker."""
+    session.execute(update(Job).where(Job.id.in_(job_ids)).values(enqueued_at=utcnow()))
 
 
 def request_cancel(session: Session, job_id: str) -> Job | None:
@@ -273,11 +340,14 @@ def request_cancel(session: Session, job_id: str) -> Job | None:
     job is returned unchanged.
     """
     now = utcnow()
-    session.execute(
+    if _updated(
+        session,
         update(Job)
         .where(Job.id == job_id, Job.state == JobState.queued.value)
-        .values(state=JobState.cancelled.value, cancel_requested=True, finished_at=now)
-    )
+        .values(state=JobState.cancelled.value, cancel_requested=True, finished_at=now,
+                solve_claim=None, follows=None),
+    ):
+        _settle_followers(session, job_id, None)
     session.execute(
         update(Job)
         .where(Job.id == job_id, Job.state == JobState.running.value)
@@ -341,7 +411,9 @@ def heartbeat(session: Session, claim_: Claim, progress: dict[str, Any] | None) 
 
 def _close(session: Session, claim_: Claim, **values: Any) -> bool:
     values.setdefault("finished_at", utcnow())
-    return bool(_updated(session, update(Job).where(_owned(claim_)).values(**values)))
+    return bool(_updated(
+        session, update(Job).where(_owned(claim_)).values(solve_claim=None, **values)
+    ))
 
 
 def finish_with_reuse(session: Session, claim_: Claim) -> bool:
@@ -349,9 +421,12 @@ def finish_with_reuse(session: Session, claim_: Claim) -> bool:
     result = _reusable_result(session, claim_.spec_hash)
     if result is None:
         return False
-    return _close(
+    closed = _close(
         session, claim_, state=JobState.succeeded.value, result_id=result.id, result_reused=True
     )
+    if closed:
+        _settle_followers(session, claim_.job_id, result.id)
+    return closed
 
 
 def finish(
@@ -365,7 +440,10 @@ def finish(
     """
     document = ResultDocument.of(document)
     if document.status == "cancelled":
-        return JobState.cancelled if _close(session, claim_, state="cancelled") else None
+        if not _close(session, claim_, state="cancelled"):
+            return None
+        _settle_followers(session, claim_.job_id, None)
+        return JobState.cancelled
     stored = document.to_json()
     stages = {"paramopt": document.stages.paramopt, "shooting": document.stages.shooting}
     result = Result(
@@ -395,6 +473,7 @@ def finish(
     session.flush()
     session.execute(update(Job).where(Job.id == claim_.job_id).values(result_id=result.id))
     session.add_all(extract_features(document, result.id, claim_.job_id))
+    _settle_followers(session, claim_.job_id, result.id if success else None)
     return state
 
 
@@ -408,7 +487,29 @@ def fail(
     values: dict[str, Any] = {"state": JobState.failed.value, "error": message}
     if progress:
         values["progress"] = finite(progress)
-    return _close(session, claim_, **values)
+    closed = _close(session, claim_, **values)
+    if closed:
+        _settle_followers(session, claim_.job_id, None)
+    return closed
+
+
+def release_worker(session: Session, worker: str) -> list[str]:
+    """Re-queue the running jobs of ``worker``, which is shutting down; returns their ids.
+
+    Their runs lose the claim: at its next heartbeat each solve is stopped through the
+    cancel path, and nothing it would store is kept. The interrupted attempt is not
+    counted against ``max_attempts``.
+    """
+    running = and_(Job.worker == worker, Job.state == JobState.running.value)
+    job_ids = list(session.scalars(select(Job.id).where(running)).all())
+    if job_ids:
+        session.execute(
+            update(Job)
+            .where(running, Job.id.in_(job_ids))
+            .values(state=JobState.queued.value, claim_token=None, enqueued_at=None,
+                    attempts=Job.attempts - 1)
+        )
+    return job_ids
 
 
 def stale_queued(session: Session, settings: Settings) -> tuple[list[str], int]:
@@ -422,9 +523,19 @@ def stale_queued(session: Session, settings: Settings) -> tuple[list[str], int]:
         ).order_by(Job.created_at)
     ).all())
     queued = session.scalar(
-        select(func.count()).select_from(Job).where(Job.state == JobState.queued.value)
+        select(func.count()).select_from(Job).where(
+            Job.state == JobState.queued.value, Job.follows.is_(None)
+        )
     )
     return suspects, int(queued or 0)
+
+
+def user_message(exc: ValueError) -> str:
+    """What a user is told of a spec that cannot be solved: the solver's own message, but
+    no library internals (numpy's "Singular matrix"); the log keeps the exception."""
+    if isinstance(exc, np.linalg.LinAlgError | FloatingPointError):
+        return "numerical failure: a singular or ill-conditioned linear system"
+    return str(exc)
 
 
 def reap(session: Session, settings: Settings, *, settle_running: bool = True) -> list[str]:
@@ -437,10 +548,22 @@ def reap(session: Session, settings: Settings, *, settle_running: bool = True) -
     never published (the broker was down at submission) are returned too.
     """
     now = utcnow()
+    # Followers whose job ended before they were committed (a race with its last moment):
+    # released like the others; the worker that claims one reuses the stored result.
+    leader = aliased(Job)
+    session.execute(
+        update(Job)
+        .where(
+            Job.state == JobState.queued.value,
+            Job.follows.in_(select(leader.id).where(leader.solve_claim.is_(None))),
+        )
+        .values(follows=None, enqueued_at=None)
+    )
     requeue = list(session.scalars(
         select(Job.id).where(
             Job.state == JobState.queued.value,
             Job.enqueued_at.is_(None),
+            Job.follows.is_(None),  # a follower waits for the job it follows
             Job.created_at < now - timedelta(seconds=settings.heartbeat_timeout),
         )
     ).all())
@@ -454,7 +577,7 @@ def reap(session: Session, settings: Settings, *, settle_running: bool = True) -
         )
     ).all()
     for job in stale:
-        values: dict[str, Any] = {"finished_at": now}
+        values: dict[str, Any] = {"finished_at": now, "solve_claim": None}
         if job.cancel_requested:
             values["state"] = JobState.cancelled.value
         elif job.started_at + timedelta(seconds=settings.time_limit) <= now:
@@ -481,4 +604,6 @@ def reap(session: Session, settings: Settings, *, settle_running: bool = True) -
         )
         if settled and values["state"] == JobState.queued.value:
             requeue.append(job.id)
+        elif settled:
+            _settle_followers(session, job.id, None)
     return requeue

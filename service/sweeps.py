@@ -28,6 +28,8 @@ __all__ = ["MAX_POINTS", "SweepError", "set_path", "grid", "create", "report"]
 
 #: Largest number of grid points of one sweep.
 MAX_POINTS = 400
+#: Longest label of a sweep or a job (the column's length).
+LABEL_MAX = 200
 
 
 class SweepError(ValueError):
@@ -95,6 +97,9 @@ def grid(
         total *= size
     if total > MAX_POINTS:
         raise SweepError(f"the grid has {total} points; at most {MAX_POINTS} are allowed")
+    base_label = base.get("label", "")
+    if not isinstance(base_label, str) or len(base_label) > LABEL_MAX:
+        raise SweepError(f"base.label: must be a string of at most {LABEL_MAX} characters")
     prefix = label or default_label(base, parameters)
     out = []
     for position, combo in enumerate(itertools.product(*(range(s) for s in sizes))):
@@ -107,7 +112,7 @@ def grid(
             name = parameter["names"][i] if parameter.get("names") else None
             shown[parameter["path"]] = name if name is not None else value
             names.append(f"{parameter['path']}={name if name is not None else _shown(value)}")
-        spec["label"] = f"{prefix} [{', '.join(names)}]"[:200]
+        spec["label"] = f"{prefix} [{', '.join(names)}]"[:LABEL_MAX]
         try:
             problem = ProblemSpec.model_validate(spec)
             solver.validate_spec(problem)
@@ -119,7 +124,9 @@ def grid(
                 position,
             ) from None
         except ValueError as exc:
-            raise SweepError(f"grid point {position} ({', '.join(names)}): {exc}", position) from None
+            raise SweepError(
+                f"grid point {position} ({', '.join(names)}): {jobs.user_message(exc)}", position
+            ) from None
         out.append((shown, problem))
     return out
 
@@ -134,26 +141,26 @@ def create(
 ) -> tuple[Sweep, list[str]]:
     """Create the sweep and its jobs in the caller's transaction.
 
-    Returns the sweep and the ids of the jobs to publish after commit (with
-    :func:`service.tasks.enqueue_submitted`: their publication time is set already).
+    Returns the sweep and the ids of the jobs to publish after commit (in bulk, by
+    :class:`service.outbox.Publisher`).
     """
     points = grid(base, parameters, label)
     sweep = Sweep(
         id=new_id(),
-        label=label or str(base.get("label") or ""),
+        label=label or base.get("label") or "",
         base=base,
         parameters=parameters,
         created_at=utcnow(),
     )
     session.add(sweep)
     session.flush()
-    to_enqueue = []
-    for position, (shown, spec) in enumerate(points):
-        job, needs_enqueue = jobs.submit(session, spec, fresh=fresh, publish_on_commit=True)
-        session.add(SweepPoint(sweep_id=sweep.id, position=position, values=shown, job_id=job.id))
-        if needs_enqueue:
-            to_enqueue.append(job.id)
+    submitted = jobs.submit_many(session, [spec for _, spec in points], fresh=fresh)
+    session.add_all(
+        SweepPoint(sweep_id=sweep.id, position=position, values=shown, job_id=job.id)
+        for position, ((shown, _), (job, _)) in enumerate(zip(points, submitted, strict=True))
+    )
     session.flush()
+    to_enqueue = [job.id for job, needs_enqueue in submitted if needs_enqueue]
     return sweep, to_enqueue
 
 

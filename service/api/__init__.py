@@ -11,26 +11,28 @@ from contextlib import asynccontextmanager
 
 from anyio import to_thread
 from fastapi import Depends, FastAPI
-from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import RedirectResponse
 
 import solver
+from service.api.edge import EdgeMiddleware, ProblemCORSMiddleware, guard_body, guard_query
 from service.api.errors import install_error_handlers
 from service.api.routers import catalog, health, jobs, metrics, movements, similarity, sweeps
 from service.api.security import BodyLimitMiddleware, access
 from service.api.web import mount_web
 from service.config import Settings, get_settings
 from service.db import POOL_SIZE
+from service.outbox import Publisher
 from service.tasks import create_celery
 
 __all__ = ["create_app"]
 
 
 @asynccontextmanager
-async def _lifespan(_app: FastAPI) -> AsyncIterator[None]:
+async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     # Route handlers run in anyio's thread pool: no more of them at once than pooled connections.
     to_thread.current_default_thread_limiter().total_tokens = POOL_SIZE
     yield
+    await to_thread.run_sync(app.state.publisher.close)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -42,11 +44,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version=solver.__version__,
         summary="Optimal human arm movements (Biess, Nagurka & Flash 2006) as a service.",
         docs_url="/docs",
-        # Token checks on every route (writes when ARMOPT_API_TOKENS is set; reads if asked).
-        dependencies=[Depends(access)],
+        # Token checks on every route (writes when ARMOPT_API_TOKENS is set; reads if asked),
+        # then the checks of any JSON body (NUL, non-finite numbers, strict types) and of
+        # numeric query parameters (strict numbers).
+        dependencies=[Depends(access), Depends(guard_body), Depends(guard_query)],
     )
     app.state.settings = settings
     app.state.celery = create_celery(settings, publisher=True)
+    app.state.publisher = Publisher(app.state.celery, settings)
     install_error_handlers(app)
     app.include_router(health.router)
     app.include_router(metrics.router)
@@ -60,11 +65,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     mount_web(app)
     if settings.cors_origin_list:
         app.add_middleware(
-            CORSMiddleware,
+            ProblemCORSMiddleware,
             allow_origins=settings.cors_origin_list,
             allow_methods=["GET", "POST"],
             allow_headers=["Authorization", "Content-Type", "Idempotency-Key"],
             expose_headers=["Location", "Link", "Retry-After"],
         )
     app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes)
+    app.add_middleware(EdgeMiddleware)  # outermost: its headers and its 500 cover the rest
     return app

@@ -13,12 +13,16 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from sqlalchemy.exc import DataError, DBAPIError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from service.db import UNAVAILABLE
+from service.db import UNAVAILABLE, unreachable
 from service.logs import first_line
 
-__all__ = ["Problem", "NotFound", "Conflict", "Invalid", "Unavailable", "install_error_handlers"]
+__all__ = [
+    "Problem", "NotFound", "Conflict", "Invalid", "Unavailable", "problem_body",
+    "problem_response", "install_error_handlers",
+]
 
 log = logging.getLogger(__name__)
 
@@ -76,18 +80,25 @@ class Unavailable(Problem):
     kind = "unavailable"
 
 
-def problem_response(
-    status: int, title: str, detail: str, kind: str, request: Request, **extra: Any
-) -> JSONResponse:
-    """The problem+json response of one error."""
-    body = {
+def problem_body(
+    status: int, title: str, detail: str, kind: str, instance: str, **extra: Any
+) -> dict[str, Any]:
+    """The problem object of one error."""
+    return {
         "type": TYPE_BASE + kind,
         "title": title,
         "status": status,
         "detail": detail,
-        "instance": request.url.path,
+        "instance": instance,
         **extra,
     }
+
+
+def problem_response(
+    status: int, title: str, detail: str, kind: str, request: Request, **extra: Any
+) -> JSONResponse:
+    """The problem+json response of one error."""
+    body = problem_body(status, title, detail, kind, request.url.path, **extra)
     return JSONResponse(body, status_code=status, media_type=MEDIA_TYPE)
 
 
@@ -115,22 +126,40 @@ def _field(loc: tuple[Any, ...], body: Any) -> str:
     return ".".join(parts).replace(".[", "[")
 
 
+def _retry_after(request: Request) -> int:
+    return int(getattr(request.app.state.settings, "retry_after", 5))
+
+
 async def _on_problem(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, Problem)
-    response = problem_response(
-        exc.status, exc.title, exc.detail, exc.kind, request, **exc.extra
-    )
+    extra = dict(exc.extra)
+    if exc.status == 503:
+        extra.setdefault("retry_after", _retry_after(request))
+    response = problem_response(exc.status, exc.title, exc.detail, exc.kind, request, **extra)
     response.headers.update(exc.headers)
+    if exc.status == 503:
+        response.headers["Retry-After"] = str(extra["retry_after"])
     return response
 
 
-async def _on_database_down(request: Request, exc: Exception) -> JSONResponse:
-    """The database is unreachable (or SQLite is locked): 503 with ``Retry-After``."""
+async def _on_database_error(request: Request, exc: Exception) -> JSONResponse:
+    """A database error, classified: 503 with ``Retry-After`` only when the database is
+    unreachable (or SQLite is locked); a value the driver refuses (``DataError``) is a 422;
+    anything else (a bad statement, a broken limit) is a 500, logged."""
+    if isinstance(exc, DataError):
+        log.warning("data error on %s %s: %s", request.method, request.url.path,
+                    first_line(exc))
+        return problem_response(
+            422, "Invalid request", "a value of the request cannot be stored or compared",
+            "invalid-value", request,
+        )
+    if isinstance(exc, DBAPIError) and not unreachable(exc):
+        return await _on_unexpected(request, exc)
     log.warning(
         "database unavailable on %s %s: %s", request.method, request.url.path,
         first_line(exc),
     )
-    retry = getattr(request.app.state.settings, "retry_after", 5)
+    retry = _retry_after(request)
     response = problem_response(
         503, "Service unavailable", "the database is unreachable; retry later",
         "database-unavailable", request, retry_after=retry,
@@ -153,6 +182,12 @@ async def _on_validation(request: Request, exc: Exception) -> JSONResponse:
 
 async def _on_http(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, StarletteHTTPException)
+    if exc.status_code == 405 and ":" in request.url.path.rsplit("/", 1)[-1]:
+        # ``/v1/jobs/{id}:CANCEL`` or any other unknown action: no such resource.
+        action = request.url.path.rsplit(":", 1)[-1]
+        return problem_response(
+            404, "Not found", f"no action {action!r} here", "not-found", request
+        )
     title = {
         404: "Not found", 405: "Method not allowed", 413: "Request body too large"
     }.get(exc.status_code, "HTTP error")
@@ -175,6 +210,6 @@ def install_error_handlers(app: FastAPI) -> None:
     app.add_exception_handler(Problem, _on_problem)
     app.add_exception_handler(RequestValidationError, _on_validation)
     app.add_exception_handler(StarletteHTTPException, _on_http)
-    for error in UNAVAILABLE:
-        app.add_exception_handler(error, _on_database_down)
+    for error in (*UNAVAILABLE, DBAPIError):
+        app.add_exception_handler(error, _on_database_error)
     app.add_exception_handler(Exception, _on_unexpected)

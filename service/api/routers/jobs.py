@@ -6,18 +6,18 @@ import csv
 import io
 import logging
 from typing import Annotated
+from urllib.parse import urlencode
 
 from fastapi import APIRouter, Header, Query, Response
 from fastapi.responses import PlainTextResponse
 
 import solver
-from service import jobs
-from service.api.deps import CeleryDep, SettingsDep
+from service import jobs, logs
+from service.api.deps import PublisherDep, SettingsDep
 from service.api.errors import Conflict, Invalid, NotFound, Problem
 from service.api.schemas import JobOut, JobPage, JobRequest
 from service.db import session_scope
 from service.models import Job, JobState
-from service.tasks import enqueue_submitted
 from solver.result import ResultDocument
 
 __all__ = ["router"]
@@ -55,7 +55,7 @@ def submit_job(
     body: JobRequest,
     response: Response,
     settings: SettingsDep,
-    celery: CeleryDep,
+    publisher: PublisherDep,
     idempotency_key: IdempotencyKey = None,
 ) -> JobOut:
     """Queue a solve of the spec, or reuse the stored result of an identical spec."""
@@ -63,7 +63,8 @@ def submit_job(
     try:
         solver.validate_spec(spec)
     except ValueError as exc:
-        raise Invalid(str(exc)) from exc
+        log.info("unsolvable spec: %s", logs.first_line(exc))
+        raise Invalid(jobs.user_message(exc)) from exc
     with session_scope(settings.database_url) as session:
         try:
             job, needs_enqueue = jobs.submit(
@@ -71,7 +72,6 @@ def submit_job(
                 spec,
                 fresh=body.fresh,
                 idempotency_key=idempotency_key,
-                publish_on_commit=True,
             )
         except jobs.IdempotencyKeyReused as exc:
             raise Invalid(
@@ -80,7 +80,7 @@ def submit_job(
             ) from exc
         out = JobOut.of(job)
     if needs_enqueue:
-        enqueue_submitted(celery, settings, job.id)
+        publisher.publish([job.id])  # off the request path: never waits for the broker
     reused = " (result reused)" if job.result_reused else ""
     log.info("job %s submitted: %s %s, %s%s", job.id, job.model, job.cost, job.state, reused,
              extra={"job_id": job.id})
@@ -107,7 +107,15 @@ def list_jobs(
         except jobs.InvalidCursor as exc:
             raise Problem(str(exc)) from exc
     if next_cursor is not None:
-        response.headers["Link"] = f'</v1/jobs?cursor={next_cursor}&limit={limit}>; rel="next"'
+        query = {
+            name: value
+            for name, value in (
+                ("state", state.value if state else None), ("model", model), ("cost", cost),
+                ("label", label), ("limit", limit), ("cursor", next_cursor),
+            )
+            if value is not None
+        }
+        response.headers["Link"] = f'</v1/jobs?{urlencode(query)}>; rel="next"'
     return JobPage(items=[JobOut.of(job) for job in page], next_cursor=next_cursor)
 
 
