@@ -41,7 +41,7 @@ MEDIUM_SPEC = {**FAST_SPEC, "cost": {"type": "msd", "m": 3},
                "solver": {"order_max": 12, "intervals": 50}}
 #: About 7 s here (order and intervals at the spec limits): runs past a 2 s time limit.
 SLOW_SPEC = {**FAST_SPEC, "cost": {"type": "msd", "m": 3},
-             "solver": {"order_max": 80, "intervals": 400}}
+             "solver": {"order_max": 80, "intervals": 400, "paramopt": "bfgs"}}
 
 
 def free_port() -> int:
@@ -157,7 +157,7 @@ class Process:
 
 def worker(env: dict[str, str], log: Path, concurrency: int = 1) -> Process:
     process = Process(["worker", "--concurrency", str(concurrency)], env, log)
-    process.wait_for(b" ready.")
+    process.wait_for(b" ready.", timeout=900)  # a first warm-up compiles the example costs
     return process
 
 

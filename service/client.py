@@ -12,7 +12,13 @@ It imports nothing of the server (no FastAPI, SQLAlchemy or Celery), so
     hits = api.search(job_id=job["id"], k=5)["items"]
     proj = api.project(t, [q1, q2], m=3, order=10)   # measured samples -> coefficients
     hits = api.search(coefficients=proj, k=5)["items"]
+    (mv,) = api.upload_movement("trial04.c3d", hand="RFIN", plane="xz")   # or CSV trials
+    hits = api.search(movement_id=mv["id"], kind="hand_chord", k=5)["items"]
     sweep = api.sweep(spec, {"model.eps": [0.1, 0.5, 0.9]}, wait=True)
+    hits.to_dataframe(); sweep.to_dataframe()        # pandas tables, when pandas is installed
+
+Progress bars use ``tqdm`` when it is installed (``pip install 'armopt[extras]'``; in Jupyter
+a notebook widget through ``tqdm.auto``), else one plain line per change.
 
 Errors of the API raise :class:`ApiError` with the problem+json body (``status``,
 ``detail``, ``errors``).
@@ -29,7 +35,7 @@ from typing import Any, Iterable, TextIO
 
 import httpx
 
-__all__ = ["DEFAULT_URL", "ApiError", "Client"]
+__all__ = ["DEFAULT_URL", "Answer", "ApiError", "Client", "to_dataframe"]
 
 #: The local service (``armopt run``); ``ARMOPT_URL`` overrides it.
 DEFAULT_URL = "http://127.0.0.1:8000"
@@ -150,7 +156,7 @@ class Client:
         """
         stream = stream or sys.stderr
         start = time.monotonic()
-        bar = _Bar(stream) if progress else None
+        bar = _progress_bar(stream) if progress else None
         while True:
             job = self.job(job_id)
             if bar is not None:
@@ -208,10 +214,11 @@ class Client:
     ) -> dict[str, Any]:
         """The ``k`` nearest stored movements (``POST /v1/search``); answer ``items``.
 
-        Query: ``job_id``, or ``vector`` + ``signature``, or ``coefficients`` (a result's or
-        :meth:`project`'s), or ``samples`` (a projection request body). ``filters``: ``model``,
-        ``cost``, ``label``, ``boundary={"start": ..., "end": ..., "tolerance": ...}``,
-        ``kind``, ``method``.
+        Query: ``job_id``, ``movement_id`` (a stored measured movement), or ``vector`` +
+        ``signature``, or ``coefficients`` (a result's or :meth:`project`'s), or ``samples``
+        (a projection request body). ``filters``: ``model``, ``cost``, ``label``,
+        ``boundary={"start": ..., "end": ..., "tolerance": ...}``, ``kind``, ``method``,
+        ``target`` (``computed``, ``measured`` or ``all``), ``subject``, ``session``.
         """
         body: dict[str, Any] = {"k": k, **{n: v for n, v in filters.items() if v is not None}}
         if job_id is not None:
@@ -223,7 +230,70 @@ class Client:
             body["coefficients"] = coefficients
         if samples is not None:
             body["samples"] = samples
-        return self._request("POST", "/v1/search", body)  # type: ignore[no-any-return]
+        return Answer(self._request("POST", "/v1/search", body))
+
+    # --- measured movements -----------------------------------------------------------
+
+    def store_movement(
+        self,
+        t: Iterable[float] | None = None,
+        values: Iterable[Iterable[float]] | None = None,
+        *,
+        hand_path: tuple[Iterable[float], Iterable[float]] | None = None,
+        labels: dict[str, str] | None = None,
+        model: dict[str, Any] | None = None,
+        units: dict[str, str] | None = None,
+        ik: str | None = None,
+        m: int | None = None,
+        **options: Any,
+    ) -> dict[str, Any]:
+        """Store a measured movement with its projections (``POST /v1/movements``).
+
+        Samples as for :meth:`project` (``hand_path=(x, y)`` may carry ``t=...`` among the
+        options); ``labels``: ``label``, ``subject``, ``session``, ``trial``; ``units``:
+        ``{"time": "ms", "angle": "deg", "length": "mm"}``; ``ik``: ``elbow_down`` or
+        ``elbow_up`` (joint angles of a hand path, with a planar2 ``model``); ``m``: of the
+        joint projection. Search from it with ``search(movement_id=...)``.
+        """
+        if hand_path is not None and t is not None:
+            options["t"] = t
+        if hand_path is None:  # m of the joint projection: of the samples, or of ik angles
+            options["m"], m = m, None
+        body = _samples(None if hand_path is not None else t, values, hand_path, options)
+        extra = {"model": model, "units": units, "ik": ik, "m": m}
+        body.update({**(labels or {}), **{n: v for n, v in extra.items() if v is not None}})
+        return self._request("POST", "/v1/movements", body)  # type: ignore[no-any-return]
+
+    def upload_movement(
+        self, file: str | Path | bytes, *, format: str | None = None, **options: Any
+    ) -> list[dict[str, Any]]:
+        """Store the movements of a CSV (one per trial) or C3D file (``POST
+        /v1/movements:upload``); returns them. ``options``: the route's query parameters
+        (``hand``, ``shoulder``, ``elbow``, ``plane``, ``start``, ``end``, ``model``, ``ik``,
+        ``subject``, ``session``, ``label``, units, ``order``, ...)."""
+        name = "" if isinstance(file, bytes) else Path(file).name
+        data = file if isinstance(file, bytes) else Path(file).read_bytes()
+        if format is None and name:
+            suffix = Path(name).suffix.lower()
+            format = {".c3d": "c3d", ".csv": "csv"}.get(suffix)
+        params = {n: v for n, v in {**options, "format": format}.items() if v is not None}
+        kind = "application/octet-stream" if format != "csv" else "text/csv"
+        out = self._request("POST", "/v1/movements:upload", content=data, params=params,
+                            headers={"Content-Type": kind, "X-Filename": name})
+        return out["items"]  # type: ignore[no-any-return]
+
+    def movements(
+        self, *, limit: int = 50, cursor: str | None = None, **filters: Any
+    ) -> dict[str, Any]:
+        """One page of stored measured movements, newest first (``subject``, ``session``,
+        ``trial``, ``label``, ``model`` filters); ``next_cursor`` for the next page."""
+        query = {**filters, "limit": limit, "cursor": cursor}
+        params = {n: v for n, v in query.items() if v is not None}
+        return self._request("GET", "/v1/movements", params=params)  # type: ignore[no-any-return]
+
+    def movement(self, movement_id: str) -> dict[str, Any]:
+        """A stored measured movement with its samples and projections."""
+        return self._request("GET", f"/v1/movements/{movement_id}")  # type: ignore[no-any-return]
 
     # --- sweeps ----------------------------------------------------------------------
 
@@ -252,9 +322,9 @@ class Client:
         body = {"base": _spec(base), "parameters": parameters, "label": label, "fresh": fresh}
         sweep = self._request("POST", "/v1/sweeps", body)
         if not wait:
-            return sweep  # type: ignore[no-any-return]
+            return Answer(sweep)
         start = time.monotonic()
-        bar = _Bar(sys.stderr) if progress else None
+        bar = _progress_bar(sys.stderr) if progress else None
         while True:
             sweep = self._request("GET", f"/v1/sweeps/{sweep['id']}")
             if bar is not None:
@@ -266,11 +336,11 @@ class Client:
             time.sleep(interval)
         if bar is not None:
             bar.close()
-        return sweep  # type: ignore[no-any-return]
+        return Answer(sweep)
 
     def get_sweep(self, sweep_id: str) -> dict[str, Any]:
         """Progress and table of a sweep."""
-        return self._request("GET", f"/v1/sweeps/{sweep_id}")  # type: ignore[no-any-return]
+        return Answer(self._request("GET", f"/v1/sweeps/{sweep_id}"))
 
 
 def _samples(
@@ -331,3 +401,70 @@ class _Bar:
         if self.tty and self.last:
             self.stream.write("\n")
             self.stream.flush()
+
+
+class _TqdmBar(_Bar):
+    """The same progress through ``tqdm.auto`` (a widget in Jupyter, a bar on a terminal)."""
+
+    STEPS = 1000
+
+    def __init__(self, stream: TextIO) -> None:
+        from tqdm.auto import tqdm
+
+        super().__init__(stream)
+        self.bar = tqdm(total=self.STEPS, file=stream, leave=True, dynamic_ncols=True,
+                        bar_format="{bar} {desc} ({elapsed})")
+
+    def fraction(self, done: float, text: str, seconds: float) -> None:
+        self.bar.set_description_str(text, refresh=False)
+        self.bar.update(int(round(done * self.STEPS)) - self.bar.n)  # refreshes
+        self.last = text
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _progress_bar(stream: TextIO) -> _Bar:
+    """A tqdm bar when tqdm is installed, else the plain one."""
+    try:
+        import tqdm  # noqa: F401
+    except ImportError:
+        return _Bar(stream)
+    return _TqdmBar(stream)
+
+
+def to_dataframe(answer: Any) -> Any:
+    """A ``pandas.DataFrame`` of an answer's rows (its ``items``: the hits of
+    :meth:`Client.search`, the table of a sweep; any answer listing ``items``, fits included),
+    or of a plain list of dicts. Nested values (a sweep point's ``parameters``) become columns
+    of their own, named by their keys (``model.eps``).
+
+    Raises ``ImportError`` naming the extra to install when pandas is missing.
+    """
+    try:
+        import pandas as pd
+    except ImportError as exc:
+        raise ImportError("to_dataframe needs pandas: pip install 'armopt[extras]'") from exc
+    rows = answer
+    if isinstance(answer, dict):
+        if not isinstance(answer.get("items"), list):
+            raise ValueError(f"no rows (items) in this answer (keys {sorted(answer)})")
+        rows = answer["items"]
+    flat = []
+    for row in rows:
+        out = {}
+        for name, value in row.items():
+            if isinstance(value, dict):
+                out.update(value)
+            else:
+                out[name] = value
+        flat.append(out)
+    return pd.DataFrame(flat)
+
+
+class Answer(dict[str, Any]):
+    """A JSON answer of the service (a plain ``dict``) with :meth:`to_dataframe`."""
+
+    def to_dataframe(self) -> Any:
+        """:func:`to_dataframe` of this answer."""
+        return to_dataframe(self)

@@ -2,12 +2,14 @@
 
 A result carries the expansion coefficients of its joint trajectory (``coefficients``:
 one list per coordinate) and, for planar hand paths, the m = 1 coefficients of the path
-``y(x)`` (``analysis.hand_path``, eqs 72-73). Each becomes one
+``y(x)`` (``analysis.hand_path``, eqs 72-73) and in the chord frame (``analysis.hand_chord``,
+``solver.handpath``). Each becomes one
 :class:`~service.models.Feature` row whose signature names the space it lives in.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from service.models import Feature
@@ -27,21 +29,35 @@ def endpoints(kind: str, boundary: Any) -> list[float] | None:
     if kind == "joint":
         start = start[0] if start and isinstance(start[0], list) else start
         end = end[0] if end and isinstance(end[0], list) else end
-    return [float(v) for v in [*start, *end]]
+    return _finite([*start, *end])
+
+
+def _finite(values: Any) -> list[float] | None:
+    """``values`` as floats, or ``None`` if one is missing, not a number or not finite (the
+    result of a solve that diverged: stored, but not searchable)."""
+    try:
+        floats = [float(v) for v in values]
+    except (TypeError, ValueError):
+        return None
+    return floats if all(math.isfinite(v) for v in floats) else None
 
 
 def _joint(document: ResultDocument) -> tuple[str, list[float], Any] | None:
     block = document.coefficients
     if not block.values:
         return None
-    vector = [float(v) for coordinate in block.values for v in coordinate]  # type: ignore[arg-type]
+    vector = _finite(v for coordinate in block.values for v in coordinate)
+    if vector is None:
+        return None
     boundary = document.boundary.to_json()
     return signature(block.basis, block.m, block.order, len(block.values)), vector, boundary
 
 
-def _hand_path(document: ResultDocument) -> tuple[str, list[float], Any] | None:
+def _hand(document: ResultDocument, key: str) -> tuple[str, list[float], Any] | None:
+    """The hand path ``analysis.<key>``: ``hand_path`` (y(x), eq. 72) or ``hand_chord``
+    (chord frame, signature ending in ``/chord``)."""
     analysis = document.analysis
-    path = analysis.hand_path if analysis is not None else None
+    path = analysis[key] if analysis is not None and key in analysis else None
     if analysis is None or path is None or not path.coefficients:
         return None
     hand = analysis.hand
@@ -50,18 +66,22 @@ def _hand_path(document: ResultDocument) -> tuple[str, list[float], Any] | None:
         "start": hand[0] if hand else None,
         "end": hand[-1] if hand else None,
     }
-    vector = [float(v) for v in path.coefficients]  # type: ignore[arg-type]
-    return signature("jacobi", 1, path.order, 1), vector, boundary
+    vector = _finite(path.coefficients)
+    if vector is None:
+        return None
+    frame = "chord" if key == "hand_chord" else None
+    return signature("jacobi", 1, path.order, 1, frame), vector, boundary
 
 
 def extract_features(
     document: ResultDocument | dict[str, Any], result_id: str, job_id: str
 ) -> list[Feature]:
-    """The feature rows of a result document (none for a part it does not have)."""
+    """The feature rows of a result document (none for a part it does not have, or whose
+    coefficients are not all finite)."""
     document = ResultDocument.of(document)
     rows = []
-    for kind, extract in (("joint", _joint), ("hand_path", _hand_path)):
-        found = extract(document)
+    for kind in ("joint", "hand_path", "hand_chord"):
+        found = _joint(document) if kind == "joint" else _hand(document, kind)
         if found is not None:
             sig, vector, boundary = found
             rows.append(

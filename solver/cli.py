@@ -23,7 +23,7 @@ from .basis import distance, signature
 from .resources import EXAMPLES_DIR
 from .result import ResultDocument
 
-__all__ = ["main", "format_validation_error"]
+__all__ = ["main", "format_validation_error", "verdict_line"]
 
 
 def format_validation_error(exc: ValidationError) -> str:
@@ -56,10 +56,24 @@ def _summary(result: ResultDocument) -> str:
             f"  multiple shooting       it={sh.iterations:<3d} C={_num(sh.cost, '.10g')}  "
             f"E_max={_num(sh.emax, '.2e')}  defect={_num(sh.defect, '.1e')}  {sh.seconds:.2f} s"
         )
+        if sh.integration_error is not None:
+            lines.append(
+                f"  integration error       {sh.integration_error:.1e} rad, cost "
+                f"{_num(sh.cost_error, '.1e')} ({sh.intervals} intervals x {sh.substeps} substeps)"
+            )
     lines.append(f"  {result.message} (status {result.status})")
+    lines.append(f"  {verdict_line(result)}")
     if result.analysis is not None and result.analysis.beta is not None:
         lines.append(f"  power law beta = {result.analysis.beta:.6f}")
     return "\n".join(lines)
+
+
+def verdict_line(result: ResultDocument) -> str:
+    """``verdict: minimum | not_minimum | undetermined | none`` with the certificate's reason."""
+    cert = result.certificate
+    if cert is None:
+        return f"verdict: none (no certificate: status {result.status})"
+    return f"verdict: {cert.verdict} ({cert.message}; {cert.seconds:.3f} s)"
 
 
 def _num(value: float | None, fmt: str) -> str:
@@ -122,7 +136,9 @@ def _cmd_distance(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from .reproduce import reproduce
 
-    return reproduce(Path(args.examples) if args.examples else EXAMPLES_DIR, args.only, args.cache_dir)
+    return reproduce(
+        Path(args.examples) if args.examples else EXAMPLES_DIR, args.only, args.cache_dir, paper=args.paper
+    )
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -151,6 +167,10 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--only", default=None, help="only specs whose file name contains this text")
     p.add_argument("--cache-dir", default=None)
+    p.add_argument(
+        "--paper", action="store_true",
+        help="the paper's successive BFGS at every order (paramopt = bfgs) instead of Newton",
+    )
     p.set_defaults(func=_cmd_reproduce)
 
     for ep in entry_points(group="armopt.commands"):

@@ -69,6 +69,9 @@ def _as_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
 def screening_options(options: SolverOptions) -> SolverOptions:
     """Solver options of the grid solves: the spec's, capped at :data:`SCREENING`, no shooting.
 
+    The spec's ``time_limit`` applies to the whole resolution (:func:`resolve` gives every
+    solve the time that is left), not to each screening solve.
+
     Parameters
     ----------
     options : SolverOptions
@@ -262,6 +265,8 @@ def resolve(
     should_stop : callable, optional
         Polled between solves (and passed to them); True ends the search, and the final
         solve then returns status ``cancelled``.
+        The spec's ``solver.time_limit`` bounds the whole resolution the same way: each
+        solve gets the time left, and the final one ends ``time_limit`` when none is.
     cache_dir : str, optional
         Passed to :func:`solver.hybrid.solve`.
 
@@ -294,6 +299,14 @@ def resolve(
     start = boundary.start
     screen = screening_options(spec.solver)
     costs: dict[float, float] = {}
+    limit = spec.solver.time_limit
+    deadline = None if limit is None else start_time + limit
+
+    def remaining(options: SolverOptions) -> SolverOptions:
+        """``options`` with the time left of the spec's ``time_limit`` (at least 1 ns)."""
+        if deadline is None:
+            return options
+        return options.model_copy(update={"time_limit": max(1e-9, deadline - time.monotonic())})
 
     def spec_for(q_f: np.ndarray) -> ProblemSpec:
         end = EndpointSpec(q=[float(v) for v in q_f])
@@ -304,15 +317,16 @@ def resolve(
         return problem_of(spec_for(q_f))  # the Lagrangian is built once (problems.lagrangian)
 
     def stopped() -> bool:
-        return bool(should_stop and should_stop())
+        late = deadline is not None and time.monotonic() > deadline
+        return bool(late or (should_stop and should_stop()))
 
     def evaluate(a: float, q_f: np.ndarray) -> float:
         a = float(np.mod(a, _TWO_PI))
         if a not in costs and not stopped():
             solution = solve(
-                problem_for(q_f), screen, should_stop=should_stop, cache_dir=cache_dir
+                problem_for(q_f), remaining(screen), should_stop=should_stop, cache_dir=cache_dir
             )
-            if solution.status.name == "CANCELLED":
+            if solution.status.name in ("CANCELLED", "TIME_LIMIT"):
                 return float("inf")
             c = solution.cost
             costs[a] = float(c) if np.isfinite(c) else float("inf")
@@ -336,7 +350,7 @@ def resolve(
         h /= 3.0
 
     finite = {a: c for a, c in costs.items() if np.isfinite(c)}
-    cancelled = stopped()
+    cancelled = bool(should_stop and should_stop())
     if not finite:  # cancelled before any screening solve, or none gave a finite cost:
         finite = {float(alpha[ok][0]): float("inf")}  # the final solve reports its status
     alpha_star = min(finite, key=finite.__getitem__)
@@ -345,7 +359,7 @@ def resolve(
     ][:, 0]
     final = spec_for(q_star)
     solution = solve(
-        problem_for(q_star), spec.solver, should_stop=should_stop, cache_dir=cache_dir
+        problem_for(q_star), remaining(spec.solver), should_stop=should_stop, cache_dir=cache_dir
     )
     return Resolution(
         alpha_star=alpha_star,

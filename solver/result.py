@@ -9,11 +9,11 @@ Extending it
 ------------
 Every block allows extra keys (``extra="allow"``): a stage that adds a key before it
 has a typed field keeps it through validation, storage and the API, never silently
-dropped. To type a new key, add an optional field to the block it belongs to (e.g.
-``certificate: Certificate | None = None`` on :class:`ResultDocument`,
-``integration_error: float | None = None`` on :class:`ShootingStage`); optional
-top-level blocks that are ``None`` are left out of the JSON (``exclude_if``, listed in
-:data:`OPTIONAL_BLOCKS`).
+dropped. To type a new key, add an optional field to the block it belongs to (as
+``certificate: Certificate | None`` on :class:`ResultDocument` and
+``integration_error`` on :class:`ShootingStage`); optional
+blocks and keys only some movements have (``analysis``, ``redundancy``,
+``analysis.beta``, ...) are left out of the JSON when ``None`` (``exclude_if``).
 
 Numbers that are not finite are ``null`` in the JSON (``model_dump_json``; the service
 stores them so), hence the ``float | None`` of the arrays.
@@ -38,7 +38,7 @@ __all__ = [
     "CostTerm",
     "Analysis",
     "Redundancy",
-    "OPTIONAL_BLOCKS",
+    "Certificate",
     "finite",
 ]
 
@@ -77,8 +77,9 @@ class Block(BaseModel):
     def __contains__(self, key: object) -> bool:
         if not isinstance(key, str):
             return False
-        if key in type(self).model_fields:
-            return getattr(self, key) is not None or key not in OPTIONAL_BLOCKS
+        field = type(self).model_fields.get(key)
+        if field is not None:  # a None that the JSON leaves out (exclude_if) is absent
+            return getattr(self, key) is not None or field.exclude_if is None
         return key in (self.model_extra or {})
 
     def get(self, key: str, default: Any = None) -> Any:
@@ -93,6 +94,11 @@ class Block(BaseModel):
     def keys(self) -> list[str]:
         """The keys of the JSON form."""
         return [k for k in [*type(self).model_fields, *(self.model_extra or {})] if k in self]
+
+
+def _absent(value: Any) -> bool:
+    """Optional blocks and keys some movements lack are left out of the JSON when None."""
+    return value is None
 
 
 class ParamOptStage(Block):
@@ -117,6 +123,16 @@ class ShootingStage(Block):
     seconds: float
     status: str
     residual_history: list[Number] = Field(description="Newton residual per iteration.")
+    emax_flow: Number = Field(None, description="E_max on the canonical flow itself (round-off).")
+    integration_error: Number = Field(
+        None, description="Estimated global integration error, max over the trajectory (rad)."
+    )
+    cost_error: Number = Field(None, description="Estimated integration error of the cost.")
+    intervals: int | None = Field(None, description="Shooting intervals of the returned solution.")
+    substeps: int | None = Field(None, description="DOP853 steps per interval.")
+    refinements: list[dict[str, Any]] = Field(
+        default_factory=list, description="Grids rejected as too coarse, with their errors."
+    )
 
 
 class Stages(Block):
@@ -155,9 +171,11 @@ class TrajectorySamples(Block):
 
 
 class HandPath(Block):
-    """m = 1 coefficients of a planar hand path ``y(x)`` (eqs 72-73)."""
+    """m = 1 coefficients of a planar hand path (eqs 72-73): the paper's ``y(x)`` form
+    (``abscissa`` x or y) or the chord frame (``frame: "chord"``, no abscissa); with
+    ``frame``, ``start``, ``end``, ``length`` (``solver.handpath``)."""
 
-    abscissa: str
+    abscissa: str | None = None
     order: int
     coefficients: list[Number]
 
@@ -177,13 +195,49 @@ class Analysis(Block):
     ``sum`` cost. A model without a hand (``free``) has only ``t`` (and ``terms``)."""
 
     t: list[float]
-    hand: list[list[Number]] | None = Field(None, exclude_if=lambda v: v is None)
-    speed: list[Number] | None = Field(None, exclude_if=lambda v: v is None)
-    curvature: list[Number] | None = None
-    beta: Number = None
-    gain: Number = None
-    hand_path: HandPath | None = None
-    terms: list[CostTerm] | None = Field(None, exclude_if=lambda v: v is None)
+    hand: list[list[Number]] | None = Field(None, exclude_if=_absent, description="Not for free.")
+    speed: list[Number] | None = Field(None, exclude_if=_absent, description="Not for free.")
+    curvature: list[Number] | None = Field(None, exclude_if=_absent, description="Planar only.")
+    beta: Number = Field(None, exclude_if=_absent, description="Rhythmic planar movements.")
+    gain: Number = Field(None, exclude_if=_absent, description="Rhythmic planar movements.")
+    hand_path: HandPath | None = Field(None, exclude_if=_absent, description="Discrete planar.")
+    hand_chord: HandPath | None = Field(
+        None, exclude_if=_absent, description="Discrete planar: the chord frame."
+    )
+    terms: list[CostTerm] | None = Field(None, exclude_if=_absent, description="sum costs.")
+
+
+class Legendre(Block):
+    """Strengthened Legendre condition: d^2F/d(q^(m))^2 positive definite along the trajectory."""
+
+    holds: bool
+    min_eigenvalue: Number
+    time: Number = Field(None, description="Where the smallest eigenvalue occurs (s).")
+
+
+class ConjugatePoint(Block):
+    """Jacobi condition: the first point conjugate to t = 0 in (0, T], if any."""
+
+    found: bool
+    time: Number = None
+
+
+class Hessian(Block):
+    """Smallest eigenvalue of the Hessian of eq. 23 at the projection of the solution."""
+
+    min_eigenvalue: Number
+    order: int | None
+
+
+class Certificate(Block):
+    """Second-variation certificate of a converged solve (solver.certificate)."""
+
+    verdict: str = Field(description='"minimum", "not_minimum" or "undetermined".')
+    legendre: Legendre
+    conjugate_point: ConjugatePoint
+    hessian: Hessian
+    message: str
+    seconds: float = Field(0.0, description="Time the certificate took.")
 
 
 class Redundancy(Block):
@@ -194,14 +248,6 @@ class Redundancy(Block):
     cost_vs_alpha: list[list[Number]]
     admissible_fraction: float
     evaluations: int
-
-
-#: Top-level blocks left out of the JSON when absent.
-OPTIONAL_BLOCKS = frozenset({"analysis", "redundancy"})
-
-
-def _absent(value: Any) -> bool:
-    return value is None
 
 
 class ResultDocument(Block):
@@ -225,6 +271,9 @@ class ResultDocument(Block):
     boundary: BoundaryValues
     trajectory: TrajectorySamples
     solver_version: str
+    certificate: Certificate | None = Field(
+        None, description="Second-variation certificate; null unless shooting converged accurately."
+    )
     analysis: Analysis | None = Field(None, exclude_if=_absent)
     redundancy: Redundancy | None = Field(None, exclude_if=_absent)
 

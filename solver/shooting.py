@@ -46,6 +46,7 @@ __all__ = [
     "flow",
     "multiple_shooting",
     "pack_nodes",
+    "rising_residual",
     "unpack_nodes",
 ]
 
@@ -154,11 +155,11 @@ def flow(
         ts = t0 + step * dt
         for i in range(_STAGES):
             yi = y + dt * np.tensordot(_A[i, :i], k[:i], axes=1) if i else y
-            g, jac, f = lagrangian.rhs(ts + _C[i] * dt, yi, jacobian)
-            k[i], kc[i] = g, f
-            if jacobian:
+            if jacobian:  # the variational equation: (dG/dy) Pi, compiled when available
                 pi = phi + dt * np.tensordot(_A[i, :i], kphi[:i], axes=1) if i else phi
-                kphi[i] = np.einsum("abk,bck->ack", jac, pi)
+                k[i], kphi[i], kc[i] = lagrangian.rhs_tangent(ts + _C[i] * dt, yi, pi)
+            else:
+                k[i], _, kc[i] = lagrangian.rhs(ts + _C[i] * dt, yi, False)
         y = y + dt * np.tensordot(_B, k, axes=1)
         cost = cost + dt * (_B @ kc)
         if jacobian:
@@ -188,6 +189,10 @@ class ShootingResult:
         ``int_0^T F dt`` along the flow from the final nodes (integrated with the state).
     history : list of float
         Scaled residual norm before each Newton step.
+    reason : str
+        Why a ``diverged`` iteration stopped early (:func:`rising_residual`), else ``""``.
+    sensitivities : ndarray, shape (D, D, p), or None
+        ``dY/ds_k`` at the final nodes when the last evaluation computed them.
     """
 
     nodes: np.ndarray
@@ -197,6 +202,34 @@ class ShootingResult:
     boundary_residual: float
     cost: float
     history: list[float] = field(default_factory=list)
+    reason: str = ""
+    sensitivities: np.ndarray | None = None
+
+
+#: Newton stops (``diverged``) when the residual rose in this many successive steps and is
+#: above the best residual so far.
+RISING_STEPS = 3
+
+
+def rising_residual(history: list[float], steps: int = RISING_STEPS) -> str:
+    """Why to stop a Newton iteration whose residual keeps rising, or ``""``.
+
+    Parameters
+    ----------
+    history : list of float
+        Residual norms before each step, the current one last.
+    steps : int
+        Successive rises that end the iteration.
+    """
+    if len(history) <= steps:
+        return ""
+    tail = history[-steps - 1 :]
+    if all(b > a for a, b in zip(tail, tail[1:])) and tail[-1] > min(history):
+        return (
+            f"the residual rose in {steps} successive Newton steps, from {tail[0]:.3g} to "
+            f"{tail[-1]:.3g} (best {min(history):.3g})"
+        )
+    return ""
 
 
 class _Evaluation(NamedTuple):
@@ -227,6 +260,17 @@ def _jacobian(phi: np.ndarray, bc: BoundaryConditions, p: int, dim: int) -> spar
     return sparse.csc_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(size, size)
     )
+
+
+def _predicted_last(history: list[float], tol: float) -> bool:
+    """Whether quadratic convergence predicts the next residual below ``tol / 10``.
+
+    With ``r_{k+1} ~ C r_k^2`` and ``C`` estimated from the last two residuals, the next
+    is about ``r_k^3 / r_{k-1}^2``.
+    """
+    if len(history) < 2 or not history[-2] > 0.0:
+        return False
+    return history[-1] ** 3 / history[-2] ** 2 <= 0.1 * tol
 
 
 def multiple_shooting(
@@ -274,7 +318,9 @@ def multiple_shooting(
     halved until it passes the natural monotonicity test of Deuflhard's affine-invariant
     Newton method: the simplified Newton correction at the trial point, computed with the
     same LU factors, must be shorter than ``(1 - lambda/4)`` times the Newton step
-    (down to ``lambda = 2^-12``; failing that, the status is ``diverged``).
+    (down to ``lambda = 2^-12``; failing that, the status is ``diverged``). Accepted steps
+    whose residual rises :data:`RISING_STEPS` times in a row also end the iteration
+    (``diverged``, :func:`rising_residual`) instead of running to ``max_iter``.
     """
     p = nodes0.shape[0] - 1
     dim = nodes0.shape[1]
@@ -292,7 +338,7 @@ def multiple_shooting(
     def summary(nodes: np.ndarray, ev: _Evaluation, status: str, it: int, history: list[float]) -> ShootingResult:
         defect = float(np.max(np.abs(ev.res[:-dim]))) if p else 0.0
         bres = float(np.max(np.abs(ev.res[-dim:])))
-        return ShootingResult(nodes, status, it, defect, bres, ev.cost, history)
+        return ShootingResult(nodes, status, it, defect, bres, ev.cost, history, sensitivities=ev.phi)
 
     nodes = nodes0.copy()
     history: list[float] = []
@@ -308,6 +354,11 @@ def multiple_shooting(
             return summary(nodes, ev, "converged", it, history)
         if it == max_iter:
             break
+        rising = rising_residual(history)
+        if rising:
+            result = summary(nodes, ev, "diverged", it, history)
+            result.reason = rising
+            return result
         if should_stop and should_stop():
             return summary(nodes, ev, "cancelled", it, history)
         if deadline is not None and time.monotonic() > deadline:
@@ -324,8 +375,9 @@ def multiple_shooting(
         lam = 1.0
         while True:
             trial = nodes + lam * unpack_nodes(step, dim)
-            # full steps are usually accepted: compute their sensitivities right away
-            ev_t = residual(trial, lam == 1.0)
+            # full steps are usually accepted: compute their sensitivities right away,
+            # unless this step is predicted to be the last (they would go unused)
+            ev_t = residual(trial, lam == 1.0 and not _predicted_last(history, tol))
             norm_t = float(np.max(np.abs(ev_t.res)))
             if norm_t <= tol:
                 break
@@ -338,5 +390,5 @@ def multiple_shooting(
             if lam < 2.0**-12:
                 return summary(nodes, ev, "diverged", it + 1, history)
         nodes = trial
-        ev = ev_t if ev_t.phi is not None else residual(nodes, True)
+        ev = ev_t if ev_t.phi is not None or norm_t <= tol else residual(nodes, True)
     return summary(nodes, ev, "max_iterations", max_iter, history)

@@ -5,9 +5,9 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from solver.projection import DEFAULT_ORDER_MAX, DEFAULT_THRESHOLD
+from solver.projection import DEFAULT_ORDER_MAX, DEFAULT_THRESHOLD, OrderRule
 from solver.spec import LIMITS
 
 __all__ = [
@@ -26,8 +26,22 @@ __all__ = [
     "SweepOut",
 ]
 
-MAX_SAMPLES = LIMITS["samples"]
+MAX_SAMPLES = int(LIMITS["samples"])
+COORDINATES = int(LIMITS["coordinates"])
 Order = Annotated[int, Field(ge=0, le=LIMITS["order_max"])]
+#: Which stored vectors a search compares with.
+Kind = Literal["joint", "hand_path", "hand_chord"]
+RULE_DESCRIPTION = (
+    "Order rule when no order is given: auto (eq. 21 on smooth samples, 'noise' on noisy "
+    "ones), threshold (eq. 21), noise (the residual reaches the estimated noise level: F "
+    "test against order_max at 1 %), gcv (generalised cross-validation)."
+)
+#: Largest magnitude of a sample, time, coefficient or filter value: far beyond any
+#: measured movement, and small enough that the projections (powers up to the 2m-th of
+#: the samples, eqs 13, 20) and d_AB (eq. 22) cannot overflow.
+MAX_MAGNITUDE = 1e12
+Value = Annotated[float, Field(ge=-MAX_MAGNITUDE, le=MAX_MAGNITUDE, allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0, le=MAX_MAGNITUDE, allow_inf_nan=False)]
 
 
 class _Strict(BaseModel):
@@ -37,9 +51,9 @@ class _Strict(BaseModel):
 class TrajectorySamples(_Strict):
     """Sampled joint coordinates: ``values[i][j] = q_i(t[j])``."""
 
-    t: list[float] = Field(min_length=2, max_length=MAX_SAMPLES, description="Times, s.")
-    values: list[Annotated[list[float], Field(max_length=MAX_SAMPLES)]] = Field(
-        min_length=1, max_length=LIMITS["coordinates"], description="One list per coordinate."
+    t: list[Value] = Field(min_length=2, max_length=MAX_SAMPLES, description="Times, s.")
+    values: list[Annotated[list[Value], Field(max_length=MAX_SAMPLES)]] = Field(
+        min_length=1, max_length=COORDINATES, description="One list per coordinate."
     )
     basis: Literal["jacobi", "fourier"] = Field(
         "jacobi", description="jacobi: discrete movement (eq. 5); fourier: rhythmic (eq. 17)."
@@ -48,27 +62,47 @@ class TrajectorySamples(_Strict):
         3, description="Order of the Jacobi basis (the cost's m); part of the signature."
     )
     order: Order | None = Field(None, description="N; by the threshold rule of eq. 21 if omitted.")
-    duration: Annotated[float, Field(gt=0)] | None = Field(
+    duration: Positive | None = Field(
         None, description="T; default t[-1] - t[0]."
     )
-    start_derivatives: list[list[float]] | None = Field(
+    start_derivatives: list[list[Value]] | None = Field(
         None, description="q^(j)(0), j = 1..m-1 (rows); zero (at rest) if omitted."
     )
-    end_derivatives: list[list[float]] | None = Field(
+    end_derivatives: list[list[Value]] | None = Field(
         None, description="q^(j)(T), j = 1..m-1 (rows); zero (at rest) if omitted."
     )
-    threshold: Annotated[float, Field(gt=0)] = DEFAULT_THRESHOLD
+    threshold: Positive = DEFAULT_THRESHOLD
     order_max: Order = DEFAULT_ORDER_MAX
+    rule: OrderRule = Field("auto", description=RULE_DESCRIPTION)
+
+    def options(self) -> dict[str, Any]:
+        """The options of ``solver.projection.project_trajectory`` (without the samples)."""
+        return self.model_dump(exclude={"t", "values"})
 
 
 class HandPathSamples(_Strict):
     """A planar hand path as x-y samples in the order of the movement."""
 
-    x: list[float] = Field(min_length=2, max_length=MAX_SAMPLES)
-    y: list[float] = Field(min_length=2, max_length=MAX_SAMPLES)
+    x: list[Value] = Field(min_length=2, max_length=MAX_SAMPLES)
+    y: list[Value] = Field(min_length=2, max_length=MAX_SAMPLES)
+    t: list[Value] | None = Field(
+        None, max_length=MAX_SAMPLES,
+        description="Sample times, s (stored with a movement; needed for 'ik').",
+    )
+    frame: Literal["chord", "xy"] = Field(
+        "chord",
+        description="chord: deviation normal to the start-end chord (rotation-invariant, "
+        "takes noisy paths; kind hand_chord); xy: the paper's y(x), eq. 72 (kind hand_path).",
+    )
     order: Order | None = None
-    threshold: Annotated[float, Field(gt=0)] = DEFAULT_THRESHOLD
+    threshold: Positive = DEFAULT_THRESHOLD
     order_max: Order = DEFAULT_ORDER_MAX
+    rule: OrderRule = Field("auto", description=RULE_DESCRIPTION)
+
+    def options(self) -> dict[str, Any]:
+        """The options of ``solver.projection.project_hand_path`` (without the frame)."""
+        return {"order": self.order, "threshold": self.threshold,
+                "order_max": self.order_max, "rule": self.rule}
 
 
 class ProjectionRequest(_Strict):
@@ -87,7 +121,7 @@ class ProjectionRequest(_Strict):
 class ProjectionOut(BaseModel):
     """Coefficient vectors in the layout of the result JSON's ``coefficients`` block."""
 
-    kind: Literal["joint", "hand_path"]
+    kind: Kind
     basis: str
     m: int
     order: int
@@ -96,18 +130,27 @@ class ProjectionOut(BaseModel):
     values: list[list[float]] = Field(description="One coefficient vector per coordinate.")
     vector: list[float] = Field(description="The flat feature vector (coordinate-major).")
     order_rule: dict[str, Any] = Field(
-        description='{"given": true}, or the threshold rule of eq. 21: threshold, met, change.'
+        description="How the order was chosen: rule (given, threshold, noise, gcv), noise "
+        "(the estimated noise level, units of the samples) and the rule's figures "
+        "(threshold, met, change of eq. 21; f, level of the noise rule; gcv per order)."
     )
     rms_residual: float = Field(description="RMS difference of samples and fitted expansion.")
     abscissa: str | None = None
+    frame: dict[str, Any] | None = Field(
+        None, description="A hand path's frame: frame (chord or xy), start, end, length."
+    )
 
 
 class BoundaryFilter(_Strict):
     """Stored movements whose start/end positions are within ``tolerance`` of these."""
 
-    start: list[float] | None = Field(None, description="q(0), or the hand's start [x, y].")
-    end: list[float] | None = Field(None, description="q(T), or the hand's end [x, y].")
-    tolerance: Annotated[float, Field(ge=0)] = 1e-6
+    start: list[Value] | None = Field(
+        None, max_length=COORDINATES, description="q(0), or the hand's start [x, y]."
+    )
+    end: list[Value] | None = Field(
+        None, max_length=COORDINATES, description="q(T), or the hand's end [x, y]."
+    )
+    tolerance: Annotated[float, Field(ge=0, le=MAX_MAGNITUDE, allow_inf_nan=False)] = 1e-6
 
     @model_validator(mode="after")
     def _some(self) -> BoundaryFilter:
@@ -121,29 +164,54 @@ class CoefficientsIn(BaseModel):
 
     model_config = ConfigDict(extra="ignore")
 
-    signature: str
-    values: list[list[float]]
-    kind: Literal["joint", "hand_path"] | None = None
+    signature: str = Field(max_length=200)
+    values: list[Annotated[list[Value], Field(max_length=10_000)]] = Field(
+        min_length=1, max_length=COORDINATES
+    )
+    kind: Kind | None = None
+
+    @field_validator("values")
+    @classmethod
+    def _rectangular(cls, values: list[list[float]]) -> list[list[float]]:
+        lengths = {len(row) for row in values}
+        if len(lengths) != 1:
+            raise ValueError(
+                f"'values' must have one row of the same length per coordinate (got rows of "
+                f"{', '.join(str(n) for n in sorted(lengths))} values)"
+            )
+        return values
 
 
 class SearchRequest(_Strict):
-    """A query (exactly one of ``job_id``, ``vector`` + ``signature``, ``coefficients``,
-    ``samples``), ``k`` and optional filters."""
+    """A query (exactly one of ``job_id``, ``movement_id``, ``vector`` + ``signature``,
+    ``coefficients``, ``samples``), ``k``, the ``target`` and optional filters."""
 
     job_id: str | None = Field(None, description="The stored movement of this job.")
-    vector: list[float] | None = Field(None, max_length=10_000, description="Flat vector.")
-    signature: str | None = Field(None, description='e.g. "jacobi/m3/N10/n2/v1".')
+    movement_id: str | None = Field(None, description="A stored measured movement.")
+    vector: list[Value] | None = Field(None, max_length=10_000, description="Flat vector.")
+    signature: str | None = Field(
+        None, max_length=200, description='e.g. "jacobi/m3/N10/n2/v1".'
+    )
     coefficients: CoefficientsIn | None = Field(
         None, description="A result's or projection's coefficients block."
     )
     samples: ProjectionRequest | None = Field(None, description="Raw samples, projected first.")
-    kind: Literal["joint", "hand_path"] | None = Field(
-        None, description="Which vectors to compare (default joint; hand_path for x-y samples)."
+    kind: Kind | None = Field(
+        None,
+        description="Which vectors to compare (default joint; hand_chord or hand_path for "
+        "x-y samples, as projected).",
+    )
+    target: Literal["computed", "measured", "all"] = Field(
+        "computed",
+        description="Search computed movements (results of jobs), measured ones "
+        "(POST /v1/movements) or both.",
     )
     k: Annotated[int, Field(ge=1, le=200)] = 10
     model: str | None = None
     cost: str | None = Field(None, description='Cost type, e.g. "msd".')
     label: str | None = None
+    subject: str | None = Field(None, description="Measured movements of this subject only.")
+    session: str | None = Field(None, description="Measured movements of this session only.")
     boundary: BoundaryFilter | None = None
     method: Literal["auto", "index", "exact"] = Field(
         "auto", description="auto: the cube index on PostgreSQL, the exact scan elsewhere."
@@ -155,6 +223,7 @@ class SearchRequest(_Strict):
             name
             for name, value in (
                 ("job_id", self.job_id),
+                ("movement_id", self.movement_id),
                 ("vector", self.vector),
                 ("coefficients", self.coefficients),
                 ("samples", self.samples),
@@ -163,7 +232,7 @@ class SearchRequest(_Strict):
         ]
         if len(given) != 1:
             raise ValueError(
-                "give exactly one query: 'job_id', 'vector' (with 'signature'), "
+                "give exactly one query: 'job_id', 'movement_id', 'vector' (with 'signature'), "
                 f"'coefficients' or 'samples' (got {', '.join(given) or 'none'})"
             )
         if self.vector is not None and self.signature is None:
@@ -172,17 +241,22 @@ class SearchRequest(_Strict):
 
 
 class SearchHitOut(BaseModel):
-    """One stored movement near the query."""
+    """One stored movement near the query: computed (a job's result) or measured."""
 
-    job_id: str
+    job_id: str | None = Field(description="The job of a computed movement.")
     label: str
     model: str
-    cost_type: str
+    cost_type: str | None
     distance: float = Field(description="d_AB (eqs 22, 73).")
     cost: float | None
     emax: float | None
-    result_id: str
+    result_id: str | None
     endpoints: list[float] | None = Field(description="Start then end positions.")
+    target: Literal["computed", "measured"] = "computed"
+    movement_id: str | None = Field(None, description="The measured movement.")
+    subject: str | None = None
+    session: str | None = None
+    trial: str | None = None
 
 
 class SearchOut(BaseModel):

@@ -49,7 +49,8 @@ FAST_SPEC: dict[str, Any] = {
 SLOW_SPEC: dict[str, Any] = {
     **FAST_SPEC,
     "cost": {"type": "msd", "m": 3},
-    "solver": {"order_max": 80, "intervals": 400},
+    # the paper's BFGS at every order up to 80: Newton (the default) would finish in ~1 s
+    "solver": {"order_max": 80, "intervals": 400, "paramopt": "bfgs"},
 }
 
 #: A solve of a few seconds, to kill its worker mid-way and still see it re-run quickly.
@@ -71,6 +72,7 @@ TEST_SETTINGS: dict[str, Any] = {
     "max_attempts": 2,
     "shutdown_timeout": 2.0,
     "web_dir": "",
+    "warm_up_examples": "",  # the session's workers warm the test specs (make_settings)
 }
 
 
@@ -102,7 +104,7 @@ class Worker:
         worker.wait_ready()
         return worker
 
-    def wait_ready(self, timeout: float = 60.0) -> None:
+    def wait_ready(self, timeout: float = 300.0) -> None:  # the first warm-up compiles
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if b" ready." in self.log.read_bytes():
@@ -257,8 +259,18 @@ def make_settings(backend: Backend, tmp: Path, **overrides: Any) -> Settings:
         broker_url=backend.broker_url,
         broker_prefix=backend.broker_prefix,
         cache_dir=str(tmp.parent / "cache"),
-        **{**TEST_SETTINGS, **overrides},
+        **{**TEST_SETTINGS, "warm_up_examples": str(_warm_up_examples(tmp.parent)), **overrides},
     )
+
+
+def _warm_up_examples(directory: Path) -> Path:
+    """The test specs' Lagrangians, which the workers compile before taking jobs."""
+    examples = directory / "warm-up"
+    if not examples.is_dir():
+        examples.mkdir()
+        for name, spec in (("fast", FAST_SPEC), ("medium", MEDIUM_SPEC)):
+            (examples / f"{name}.json").write_text(json.dumps(spec))
+    return examples
 
 
 @pytest.fixture(scope="session", params=backends())

@@ -18,6 +18,7 @@ from solver.problem import Boundary, Problem
 from solver.spec import (
     Arm4Spec,
     CostSpec,
+    ExpressionSpec,
     GeodesicSpec,
     MctcSpec,
     MsdSpec,
@@ -85,8 +86,14 @@ def test_msd_planar2_is_the_squared_hand_derivative(m):
     np.testing.assert_allclose(_evaluate(lag, traj, TIMES), ref, rtol=1e-8)
 
 
-def test_msd_arm4_is_the_squared_hand_acceleration():
-    lag = build_lagrangian(ARM4, MsdSpec(type="msd", m=2))
+def test_arm4_hand_acceleration_expression_is_the_squared_hand_acceleration():
+    """msd is not offered on arm4 (W singular: 3 hand coordinates, 4 joints); the same
+    integrand of eq. 47 written as an expression is the squared hand acceleration."""
+    with pytest.raises(ValueError, match="cost 'msd' is not defined for model 'arm4'"):
+        build_lagrangian(ARM4, MsdSpec(type="msd", m=2))
+    lag = build_lagrangian(
+        ARM4, ExpressionSpec(type="expression", m=2, lagrangian="ddx**2 + ddy**2 + ddz**2")
+    )
     assert (lag.m, lag.n) == (2, 4)
     traj = _trajectory(4, seed=7)
     ref = np.sum(_fd_derivative(_hand_along(ARM4, traj), TIMES, 2) ** 2, axis=0)

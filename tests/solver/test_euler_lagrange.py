@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from solver import compile_lagrangian
-from solver.euler_lagrange import _expression_key
+from solver.compiled import expression_key as _expression_key
 from solver.costs import build_lagrangian
 from solver.spec import MsdSpec, Planar2Spec
 
@@ -26,7 +26,9 @@ def lag():
 
 @pytest.fixture(scope="module")
 def compiled(lag):
-    return compile_lagrangian(lag.expr, lag.jet, lag.m)
+    """The automatic-differentiation path (the numba backend is checked against it in
+    test_compiled.py)."""
+    return compile_lagrangian(lag.expr, lag.jet, lag.m, backend="dual")
 
 
 @pytest.fixture(scope="module")
@@ -105,10 +107,14 @@ def test_canonical_round_trip(compiled, exact_jet) -> None:
 
 def test_derivation_is_cached(lag, compiled) -> None:
     start = time.perf_counter()
-    again = compile_lagrangian(lag.expr, lag.jet, lag.m)
+    again = compile_lagrangian(lag.expr, lag.jet, lag.m, backend="dual")
     elapsed = time.perf_counter() - start
     assert again is compiled
     assert elapsed < 0.5
+    numba = compile_lagrangian(lag.expr, lag.jet, lag.m)
+    start = time.perf_counter()
+    assert compile_lagrangian(lag.expr, lag.jet, lag.m) is numba
+    assert time.perf_counter() - start < 0.5
 
 
 def test_cache_dir_is_never_executed_from(tmp_path, record_writes) -> None:
@@ -128,4 +134,16 @@ def test_cache_dir_is_never_executed_from(tmp_path, record_writes) -> None:
     assert "_lambdifygenerated" in compiled.source and "executed" not in compiled.source
     jet = np.random.default_rng(1).normal(size=(3, 2, 4))
     assert np.all(compiled.value(np.zeros(4), jet) > 0)  # a squared derivative, not the plant
-    assert record_writes == []
+    # what is written is the numba backend's generated module (and numba's cache), in cache_dir
+    kernels = sorted(cache.glob("armopt_*.py"))
+    assert len(kernels) == 1 and compiled.key in kernels[0].read_text().splitlines()[0]
+    for path in record_writes:
+        assert os.path.abspath(path).startswith(str(cache)), path
+
+
+def test_cache_dir_is_filled_even_if_compiled_in_memory(lag, tmp_path) -> None:
+    """Kernels compiled in memory are still left in a cache directory asked for later."""
+    compile_lagrangian(lag.expr, lag.jet, lag.m)
+    cache = tmp_path / "cache2"
+    compile_lagrangian(lag.expr, lag.jet, lag.m, cache_dir=str(cache))
+    assert len(list(cache.glob("armopt_*.py"))) == 1

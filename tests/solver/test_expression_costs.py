@@ -18,10 +18,16 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from solver import solve_spec, validate_spec
+from solver import Boundary, JetSymbols, Problem, build_problem, solve_spec, validate_spec
+from solver.basis import Expansion, JacobiBasis, boundary_polynomial
 from solver.catalog import catalog
+from solver.certificate import Certificate, certify
 from solver.costs import build_lagrangian, expression_symbols
 from solver.euler_lagrange import compile_lagrangian
+from solver.hybrid import FlowTrajectory
+from solver.integration import integration_error
+from solver.problem import BoundaryKind
+from solver.shooting import BoundaryConditions, multiple_shooting
 from solver.spec import ExpressionSpec, FreeSpec, MctcSpec, MsdSpec, Planar2Spec, ProblemSpec
 
 from conftest import EXAMPLES, exact_cost, table1_spec
@@ -66,14 +72,51 @@ def test_harmonic_lagrangian_before_the_conjugate_point():
     q = np.asarray(result["trajectory"]["q"])[:, 0]
     np.testing.assert_allclose(q, np.sin(5 * t) / np.sin(2.5), atol=1e-9)
     assert result.analysis.hand is None and result.analysis.speed is None  # no hand
+    assert result.certificate is not None and result.certificate.verdict == "minimum"
+    assert not result.certificate.conjugate_point.found
+
+
+def _stationary_certificate(problem: Problem) -> Certificate:
+    """The certificate of the exact stationary path sin(5t)/sin(5T) of ``problem`` (the
+    oscillator q: 0 -> 1 on [0, T]), refined by multiple shooting as a solve would."""
+    T, p = problem.duration, 50
+    lag = compile_lagrangian(problem.lagrangian, problem.jet, problem.m)
+    t = np.linspace(0.0, T, p + 1)
+    exact = np.stack([np.sin(5 * t), 10 * np.cos(5 * t)]) / np.sin(5 * T)  # (q, P = 2 q')
+    bc = BoundaryConditions.build(BoundaryKind.DISCRETE, 1, 1, problem.boundary.start,
+                                  problem.boundary.end)
+    sh = multiple_shooting(lag, T, bc, (exact * 1.01).T, substeps=2)
+    assert sh.status == "converged" and sh.cost == pytest.approx(5 / math.tan(5 * T), rel=1e-10)
+    err = integration_error(lag, t, bc, sh.nodes, 2, sh.cost)
+    expansion = Expansion(JacobiBasis(1, 10),
+                          boundary_polynomial(problem.boundary.start, problem.boundary.end, T), T)
+    return certify(lag, BoundaryKind.DISCRETE, FlowTrajectory(lag, t, sh.nodes, 2), err.phi,
+                   expansion)
 
 
 def test_harmonic_lagrangian_past_the_conjugate_point_is_not_a_minimum():
     """T = 1 > pi/5: the stationary path exists (C = 5 cot 5) but the functional is
-    unbounded below, so the solve must not call it a minimum."""
-    result = solve(_free("dq1**2 - 25*q1**2", 1, [0.0], [1.0], 1.0))
+    unbounded below, so the solve must not call it a minimum; the certificate of the
+    stationary path finds Jacobi's conjugate point at pi/5, as for the same Lagrangian
+    written with the Python API (tests/solver/test_certificate.py)."""
+    spec = _free("dq1**2 - 25*q1**2", 1, [0.0], [1.0], 1.0)
+    result = solve(spec)
     assert not result["success"]
     assert result["status"] != "converged"
+    assert result.certificate is None or result.certificate.verdict != "minimum"
+
+    cert = _stationary_certificate(build_problem(spec))
+    assert cert.verdict == "not_minimum" and cert.legendre_holds  # W = 2: Jacobi fails
+    assert cert.conjugate_found and cert.conjugate_time == pytest.approx(math.pi / 5, abs=2e-3)
+    jet = JetSymbols(1, 1)
+    api = Problem(jet.q[1][0] ** 2 - 25 * jet.q[0][0] ** 2, jet, 1, 1.0,
+                  Boundary.discrete([[0.0]], [[1.0]]), "oscillator")
+    same = _stationary_certificate(api)
+    assert (cert.verdict, cert.legendre_holds, cert.conjugate_found) == (
+        same.verdict, same.legendre_holds, same.conjugate_found)
+    assert cert.conjugate_time == pytest.approx(same.conjugate_time, abs=1e-12)
+    assert cert.hessian_min_eigenvalue == pytest.approx(same.hessian_min_eigenvalue, rel=1e-9)
+    assert cert.hessian_min_eigenvalue < 0
 
 
 def test_third_derivative_on_free_coordinates_is_the_quintic():
@@ -132,15 +175,6 @@ def test_torque_symbols_are_the_mctc_torques(plane):
     expr = build_lagrangian(model, ExpressionSpec(type="expression", m=3, plane=plane,
                                                   lagrangian="dtau1**2 + dtau2**2"))
     assert expr.expr == build_lagrangian(model, MctcSpec(type="mctc", plane=plane)).expr
-
-
-def test_arm4_hand_symbols_are_the_hand_in_space():
-    from solver.spec import Arm4Spec
-
-    model = Arm4Spec(type="arm4")
-    expr = build_lagrangian(model, ExpressionSpec(type="expression", m=2,
-                                                  lagrangian="ddx**2 + ddy**2 + ddz**2"))
-    assert expr.expr == build_lagrangian(model, MsdSpec(type="msd", m=2)).expr
 
 
 # --- the free model's names ----------------------------------------------------------------
@@ -256,7 +290,7 @@ def test_equal_expressions_share_one_derivation():
 def test_the_catalog_lists_costs_and_symbols_per_model():
     costs = {c["type"]: c for c in catalog().model_dump(mode="json")["costs"]}
     assert set(costs) == {"msd", "path_jerk", "mctc", "geodesic", "expression", "sum"}
-    assert costs["msd"]["models"] == ["planar2", "arm4", "path", "planar"]
+    assert costs["msd"]["models"] == ["planar2", "path", "planar"]  # arm4: singular W
     assert costs["expression"]["models"] == ["planar2", "arm4", "path", "planar", "free"]
     m = {p["name"]: p for p in costs["msd"]["parameters"]}["m"]
     assert (m["default"], m["unit"]) == (3, None)

@@ -46,7 +46,12 @@ def test_solver_runs_without_service_packages_and_writes_only_cache_dir(tmp_path
     assert out["service_loaded"] == []
     for path in out["writes"]:
         assert str(Path(path).resolve()).startswith(str(cache.resolve())), path
-    assert {p.name for p in tmp_path.iterdir()} <= {"cache"}
+    # the numba backend's generated module and numba's __pycache__ (the lambdified source of
+    # the Dual path is regenerated per process, never cached)
+    assert out["writes"], "the fresh process writes the compiled kernels into cache_dir"
+    names = sorted(p.name for p in cache.iterdir())
+    assert len(names) == 2 and names[0] == "__pycache__" and names[1].startswith("armopt_"), names
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cache"]
 
 
 def test_solver_source_reads_no_environment() -> None:

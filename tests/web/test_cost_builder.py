@@ -33,6 +33,7 @@ def test_expression_on_a_free_model_through_the_form(page: Any, live_server: Liv
 
     page.fill("[name='cost.lagrangian']", "dq1**2 - 25*q1**2")
     page.fill("[name='duration']", "0.5")
+    page.fill("[name='boundary.end']", "1")  # the form starts a model without examples at 0 -> 0
     _fast(page)
     page.click("#submit-form")
     page.wait_for_url(re.compile(r"#/job/[0-9a-f-]+$"))

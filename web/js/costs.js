@@ -1,37 +1,72 @@
-/* The cost builder of the submit form: a weighted sum of terms (weight + cost each) or an
- * expression Lagrangian; and the job view's table of the terms' values (analysis.terms). */
+/* The cost builder of the submit form, from the catalog: a cost with a ``terms`` parameter is
+ * built as rows of weighted terms (weight + a cost of the model with its own parameters), a
+ * cost that takes user symbols (``symbols`` in the catalog) shows the model's symbols; and the
+ * job view's table of the terms' values (analysis.terms). No cost names here: all from
+ * GET /v1/catalog. */
+import { costInfo, current, modelInfo } from "./catalog.js";
+import { readParameter, renderParameters, writeParameter } from "./fields.js";
 import { $, $$, el, fmt } from "./util.js";
 
-/** Cost types a term of a sum may have, and the parameters each shows. */
-export const TERM_TYPES = { msd: ["m"], mctc: ["plane"], geodesic: ["gravity_weight"], path_jerk: [], expression: ["lagrangian", "m", "plane"] };
-
-function param(k, name, label, input) {
-  return el("label", { class: "term-param", "data-param": name, "data-field": `cost.terms[${k}].cost.${name}` }, label, " ", input);
+/** Whether a catalog cost is assembled from terms (its spec has ``terms``). */
+export function hasTerms(info) {
+  return Boolean(info && info.parameters.some((p) => p.name === "terms"));
 }
 
-/** One row of the terms table; ``term`` is a spec term {weight, cost}. */
-export function termRow(term) {
-  const c = term.cost || { type: "msd" };
-  const type = el("select", { name: "type" }, Object.keys(TERM_TYPES).map((t) => el("option", { value: t }, t)));
-  type.value = c.type;
-  const plane = el("select", { name: "plane" }, el("option", {}, "horizontal"), el("option", {}, "vertical"));
-  plane.value = c.plane || "horizontal";
+/** The costs a term may have on ``model``: those the model offers, except term-built ones. */
+function termCosts(model) {
+  const offered = (modelInfo(model) || {}).costs || [];
+  return current().costs.filter((c) => offered.includes(c.type) && !hasTerms(c));
+}
+
+/** The terms a new term-built cost starts from: the model's first built-in cost, and 0.2 of a
+ * user Lagrangian, the squared third derivatives of the coordinates. */
+function startingTerms(model) {
+  const costs = termCosts(model);
+  const user = costs.find((c) => c.symbols);
+  const builtin = costs.find((c) => !c.symbols) || user;
+  const n = ((modelInfo(model) || {}).coordinates || ["q1"]).length;
+  const lagrangian = Array.from({ length: n }, (_, i) => `d3q${i + 1}**2`).join(" + ");
+  const terms = [{ weight: 1, cost: { type: builtin.type } }];
+  if (user) terms.push({ weight: 0.2, cost: { type: user.type, lagrangian, m: 3 } });
+  return terms;
+}
+
+/** A Lagrangian is read as typed text (never as a number or JSON) under ``box``. */
+function textLagrangians(box) {
+  $$("input[name$='lagrangian']", box).forEach((input) => {
+    input.dataset.kind = "text";
+    input.classList.add("lagrangian");
+    input.spellcheck = false;
+  });
+}
+
+let modelOfTerms = null; // the model type the rows were made for
+
+/** Render the parameters of the term ``row``'s cost type, filled from ``cost``. */
+function renderTermParameters(row, cost) {
+  const box = $(".term-params", row);
+  const info = costInfo($("[name='type']", row).value);
+  renderParameters(box, "cost", info ? info.parameters : [], { bare: true });
+  textLagrangians(box);
+  for (const input of $$("[name]", box)) writeParameter(input, cost[input.name]);
+  renumberTerms();
+}
+
+/** One row of the terms; ``term`` is a spec term {weight, cost}. */
+export function termRow(term, model) {
+  const c = term.cost || {};
+  const type = el("select", { name: "type" }, termCosts(model).map((x) => el("option", { value: x.type }, x.type)));
+  if (c.type) type.value = c.type;
   const row = el("div", { class: "term" },
-    el("label", { class: "term-weight" }, "weight ", el("input", { name: "weight", type: "number", step: "any", min: "0", value: term.weight ?? 1 })),
-    el("label", { class: "term-type" }, "cost ", type),
-    param(0, "m", "m", el("input", { name: "m", type: "number", step: "1", min: "1", value: c.m ?? 3 })),
-    param(0, "plane", "plane", plane),
-    param(0, "gravity_weight", "w", el("input", { name: "gravity_weight", type: "number", step: "any", value: c.gravity_weight ?? 0 })),
-    param(0, "lagrangian", "F =", el("input", { name: "lagrangian", class: "lagrangian", spellcheck: "false", value: c.lagrangian ?? "d3q1**2 + d3q2**2" })),
-    el("button", { type: "button", class: "term-remove", title: "remove this term", onclick: () => { row.remove(); renumberTerms(); } }, "×"));
-  type.addEventListener("change", () => showTermParams(row));
-  showTermParams(row);
+    el("label", { class: "term-weight field" }, "weight ",
+      el("input", { name: "weight", type: "number", step: "any", min: "0", value: term.weight ?? 1 })),
+    el("label", { class: "term-type field" }, "cost ", type),
+    el("div", { class: "term-params" }),
+    el("button", { type: "button", class: "term-remove", title: "remove this term",
+      onclick: () => { row.remove(); renumberTerms(); } }, "×"));
+  type.addEventListener("change", () => renderTermParameters(row, {}));
+  renderTermParameters(row, c);
   return row;
-}
-
-function showTermParams(row) {
-  const shown = TERM_TYPES[$("[name='type']", row).value] || [];
-  $$(".term-param", row).forEach((p) => (p.hidden = !shown.includes(p.dataset.param)));
 }
 
 /** Give every row the field names of its index, so a 422 on ``cost.terms[k]...`` lands on it. */
@@ -41,52 +76,67 @@ export function renumberTerms() {
     row.classList.add("field");
     $(".term-weight", row).dataset.field = `cost.terms[${k}].weight`;
     $(".term-type", row).dataset.field = `cost.terms[${k}].cost`;
-    $$(".term-param", row).forEach((p) => (p.dataset.field = `cost.terms[${k}].cost.${p.dataset.param}`));
-    $$("label", row).forEach((l) => l.classList.add("field"));
+    $$(".term-params [name]", row).forEach((input) => {
+      input.closest(".field").dataset.field = `cost.terms[${k}].cost.${input.name}`;
+    });
   });
 }
 
-export function setTerms(terms) {
-  $("#cost-terms").replaceChildren(...(terms || []).map(termRow));
+export function setTerms(terms, model) {
+  modelOfTerms = model;
+  $("#cost-terms").replaceChildren(...(terms || []).map((t) => termRow(t, model)));
   renumberTerms();
 }
-
-export function addTerm(term = { weight: 1, cost: { type: "msd", m: 3 } }) {
-  $("#cost-terms").append(termRow(term));
-  renumberTerms();
-}
-
-const number = (text) => (text === "" ? undefined : Number(text));
 
 /** The spec's ``terms`` from the rows (numbers as typed; the API names what is wrong). */
-export function readTerms() {
+export function readTerms(parseNumber) {
   return $$("#cost-terms .term").map((row) => {
-    const v = (name) => $(`[name='${name}']`, row).value.trim();
-    const cost = { type: v("type") };
-    const shown = TERM_TYPES[cost.type];
-    if (shown.includes("m")) cost.m = number(v("m"));
-    if (shown.includes("lagrangian")) cost.lagrangian = v("lagrangian");
-    if (shown.includes("plane") && v("plane") !== "horizontal") cost.plane = v("plane");
-    if (shown.includes("gravity_weight") && v("gravity_weight") !== "") cost.gravity_weight = number(v("gravity_weight"));
-    return { weight: number(v("weight")), cost };
+    const cost = { type: $("[name='type']", row).value };
+    for (const input of $$(".term-params [name]", row)) {
+      const value = readParameter(input, parseNumber);
+      if (value !== undefined) cost[input.name] = value;
+    }
+    return { weight: readParameter($("[name='weight']", row), parseNumber), cost };
   });
 }
 
-/** analysis.terms of a sum cost as a table: type, weight, value C_k, weighted w_k C_k. */
+/** Show the builder of a term-built cost (rows kept while the model stays) and the symbols
+ * of a cost that takes them, for the cost ``info`` on ``model``. */
+export function renderCostBuilder(info, model) {
+  const built = hasTerms(info);
+  $("#cost-builder").hidden = !built;
+  if (built && (modelOfTerms !== model || !$$("#cost-terms .term").length)) setTerms(startingTerms(model), model);
+  const symbols = info && info.symbols && info.symbols[model];
+  const hint = $("#cost-symbols");
+  hint.hidden = !symbols;
+  hint.textContent = symbols ? `symbols on ${model}: ${symbols.join(" ")}; functions sin cos tan exp log sqrt `
+    + "tanh; operators + - * / ** (numeric exponents)" : "";
+  textLagrangians($("#cost-fields"));
+}
+
+export function setupCosts() {
+  $("#add-term").addEventListener("click", () => {
+    const model = modelOfTerms;
+    $("#cost-terms").append(termRow({ weight: 1, cost: {} }, model));
+    renumberTerms();
+  });
+}
+
+/** A term's cost for display: its Lagrangian, or its type and parameters ("<type>, m = 1"). */
+function describe(cost) {
+  if (cost.lagrangian) return `F = ${cost.lagrangian}`;
+  const params = Object.entries(cost).filter(([k, v]) => k !== "type" && v !== null && typeof v !== "object");
+  return [cost.type, ...params.map(([k, v]) => `${k} = ${v}`)].join(", ");
+}
+
+/** analysis.terms of a term-built cost as a table: cost, weight, value C_k, weighted w_k C_k. */
 export function renderTerms(r) {
   const box = $("#job-terms");
   const terms = r.analysis && r.analysis.terms;
   box.hidden = !terms;
   if (!terms) { box.replaceChildren(); return; }
-  const describe = (c) => (c.type === "expression" ? `F = ${c.lagrangian}` : c.type === "msd" ? `msd, m = ${c.m}` : c.type);
   box.replaceChildren(el("h3", {}, "Cost terms"), el("table", { class: "terms" },
     el("tr", {}, el("th", {}, "term"), el("th", {}, "weight"), el("th", {}, "value C_k"), el("th", {}, "weighted w_k C_k")),
     terms.map((t) => el("tr", {}, el("td", {}, describe(t.cost)), el("td", {}, fmt(t.weight, 6)),
       el("td", {}, fmt(t.value, 9)), el("td", {}, fmt(t.weighted, 9))))));
-}
-
-export function setupCosts() {
-  $("#add-term").addEventListener("click", () => addTerm());
-  if (!$$("#cost-terms .term").length) setTerms([{ weight: 1, cost: { type: "msd", m: 3 } },
-    { weight: 0.2, cost: { type: "expression", lagrangian: "d3q1**2 + d3q2**2", m: 3 } }]);
 }

@@ -1,0 +1,433 @@
+"""Compiled evaluation backend: numba kernels generated from the SymPy Lagrangian.
+
+For a Lagrangian ``F(t, x)`` in the flat jet variables ``x = (q^(0), ..., q^(m))`` (eq. 1)
+this module generates, once, straight-line Python source for ``F``, its gradient and its
+Hessian with respect to ``x`` (SymPy derivatives with common-subexpression elimination),
+and fixed driver code that evaluates, for a batch of points,
+
+- ``F``, ``dF/dx`` and ``d^2F/dx^2`` (the gradient and Hessian of eq. 23 in the parameter
+  optimization, :mod:`solver.paramopt`);
+- the right-hand side ``G`` of the Ostrogradsky canonical system (eqs 24-27, see
+  :mod:`solver.euler_lagrange`), optionally with the product ``(dG/dy) Pi`` of its exact
+  Jacobian with a batch of sensitivity matrices (the variational equations of multiple
+  shooting, :mod:`solver.shooting`).
+
+The source is compiled by numba. It depends only on the canonical expression, so it is
+keyed by :func:`expression_key` and never by the name of a cost: every Lagrangian,
+built-in or user expression, goes through the same path.
+
+Cache across processes: with a cache directory the source is written there under a
+content-addressed name ``armopt_<key>_<sha256 of the source>.py`` and compiled with
+numba's ``cache=True`` (machine code in ``__pycache__`` beside it). A file is loaded only
+if its content hashes to its name and carries the expression key, and only from a
+directory owned by this user and writable by nobody else; otherwise the source is
+regenerated (and compiled in memory when the directory is not trusted).
+
+The automatic-differentiation path (:class:`solver.autodiff.Dual`) stays the fallback
+(numba missing) and the reference of the tests.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import stat
+import sys
+import types
+from functools import lru_cache
+
+import numpy as np
+import sympy as sp
+from sympy.printing.pycode import PythonCodePrinter
+
+__all__ = ["CompileError", "Kernels", "available", "expression_key", "generate_source", "load_kernels", "store_kernels"]
+
+_PREFIX = "armopt_"
+
+
+class CompileError(RuntimeError):
+    """numba could not compile the generated kernels (the Dual path is used instead)."""
+
+
+@lru_cache(maxsize=1)
+def available() -> bool:
+    """Whether numba can be imported (else the Dual path is used)."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@lru_cache(maxsize=256)
+def expression_key(expr: sp.Expr, n: int, m: int) -> str:
+    """SHA-256 of the canonical expression (its ``srepr``) and its sizes, computed once per
+    expression and process."""
+    return hashlib.sha256(f"{n}|{m}|{sp.srepr(expr)}".encode()).hexdigest()
+
+
+# --- code generation -------------------------------------------------------------------
+
+_DRIVERS = '''
+
+@njit(cache=CACHE, error_model="numpy")
+def _solve(a, b):
+    """Solve a x = b in place (Gaussian elimination, partial pivoting); b (n, r)."""
+    n = a.shape[0]
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(a[r, c]) > abs(a[p, c]):
+                p = r
+        if p != c:
+            for j in range(n):
+                a[c, j], a[p, j] = a[p, j], a[c, j]
+            for j in range(b.shape[1]):
+                b[c, j], b[p, j] = b[p, j], b[c, j]
+        for r in range(c + 1, n):
+            f = a[r, c] / a[c, c]
+            for j in range(c, n):
+                a[r, j] -= f * a[c, j]
+            for j in range(b.shape[1]):
+                b[r, j] -= f * b[c, j]
+    for c in range(n - 1, -1, -1):
+        for j in range(b.shape[1]):
+            s = b[c, j]
+            for k in range(c + 1, n):
+                s -= a[c, k] * b[k, j]
+            b[c, j] = s / a[c, c]
+
+
+@njit(cache=CACHE, error_model="numpy")
+def run(mode, t, z, pi, v, g, h, gout, kout):
+    """The one entry point (a single call site of _point keeps compilation short).
+
+    mode 0: F, gradient, Hessian at flat jets z (K, B) into v (B,), g (K, B), h (K, K, B).
+    mode 1: canonical G (D, B) into gout and F into v, at states z (D, B).
+    mode 2: as mode 1, and (dG/dy) pi into kout for pi (D, S, B).
+    """
+    mn = M * N
+    dim = 2 * mn
+    xb = np.empty(K)
+    gb = np.empty(K)
+    hb = np.empty((K, K))
+    w = np.empty((N, N))
+    sol = np.empty((N, N + 1))
+    jac = np.zeros((dim, dim))
+    passes = 1 if mode == 0 else 2
+    for b in range(t.shape[0]):
+        if mode == 0:
+            for i in range(K):
+                xb[i] = z[i, b]
+        else:
+            for i in range(K):
+                xb[i] = z[i, b] if i < mn else 0.0
+        f = 0.0
+        for p in range(passes):
+            f = _point(t[b], xb, gb, hb)
+            if p + 1 < passes:
+                # at v = 0: P_m = W v + F_v(0), W = F_vv; column 0 of sol: v, then W^-1
+                for i in range(N):
+                    for j in range(N):
+                        w[i, j] = hb[mn + i, mn + j]
+                        sol[i, 1 + j] = 1.0 if i == j else 0.0
+                    sol[i, 0] = z[dim - N + i, b] - gb[mn + i]
+                _solve(w, sol)
+                for i in range(N):
+                    xb[mn + i] = sol[i, 0]
+        v[b] = f
+        if mode == 0:
+            for i in range(K):
+                g[i, b] = gb[i]
+                for j in range(K):
+                    h[i, j, b] = hb[i, j]
+            continue
+        for i in range(mn - N):
+            gout[i, b] = z[N + i, b]
+        for i in range(N):
+            gout[mn - N + i, b] = sol[i, 0]
+            gout[mn + i, b] = gb[i]
+        for i in range(N, mn):
+            gout[mn + i, b] = gb[i] - z[mn + i - N, b]
+        if mode == 1:
+            continue
+        for i in range(mn - N):
+            jac[i, i + N] = 1.0
+        # dv/dx = -W^-1 F_vx, dv/dP_m = W^-1
+        for a in range(N):
+            for c in range(mn):
+                s = 0.0
+                for e in range(N):
+                    s -= sol[a, 1 + e] * hb[mn + e, c]
+                jac[mn - N + a, c] = s
+            for c in range(N):
+                jac[mn - N + a, dim - N + c] = sol[a, 1 + c]
+        # rows of P': F_xx + F_xv dv/dx, F_xv W^-1, and -1 on P_{k-1}
+        for a in range(mn):
+            for c in range(mn):
+                s = hb[a, c]
+                for e in range(N):
+                    s += hb[a, mn + e] * jac[mn - N + e, c]
+                jac[mn + a, c] = s
+            for c in range(N):
+                s = 0.0
+                for e in range(N):
+                    s += hb[a, mn + e] * sol[e, 1 + c]
+                jac[mn + a, dim - N + c] = s
+        for i in range(mn - N):
+            jac[mn + N + i, mn + i] = -1.0
+        for i in range(dim):
+            for s in range(pi.shape[1]):
+                kout[i, s, b] = 0.0
+            for j in range(dim):
+                a = jac[i, j]
+                if a != 0.0:
+                    for s in range(pi.shape[1]):
+                        kout[i, s, b] += a * pi[j, s, b]
+'''
+
+
+class _Printer(PythonCodePrinter):
+    """Python code with ``math`` functions, valid in numba's nopython mode."""
+
+    def __init__(self) -> None:
+        super().__init__({"standard": "python3", "fully_qualified_modules": True})
+
+
+def generate_source(expr: sp.Expr, symbols: list[sp.Symbol], t: sp.Symbol, n: int, m: int, key: str) -> str:
+    """Straight-line source of F, its gradient and Hessian, plus the batch drivers.
+
+    Parameters
+    ----------
+    expr : sympy.Expr
+        F in ``t`` and the flat jet ``symbols`` (``q^(0)_0 .. q^(m)_{n-1}``).
+    symbols : list of sympy.Symbol
+        The ``K = (m + 1) n`` flat jet variables, in order.
+    t : sympy.Symbol
+    n, m : int
+    key : str
+        :func:`expression_key`, written into the header (checked on load).
+
+    Returns
+    -------
+    str
+        A module whose entry point ``run`` (see the driver) evaluates batches; its
+        ``@njit`` decorators read the module constant ``CACHE``.
+    """
+    k = len(symbols)
+    grad = [sp.diff(expr, s) for s in symbols]
+    pairs = [(i, j) for i in range(k) for j in range(i, k)]
+    hess = [sp.diff(grad[i], symbols[j]) for i, j in pairs]
+    replacements, reduced = sp.cse([expr, *grad, *hess], symbols=sp.numbered_symbols("_c"))
+    printer = _Printer()
+    lines = [
+        f"# armopt compiled Lagrangian, key {key}",
+        "import math",
+        "import numpy as np",
+        "from numba import njit",
+        "",
+        "CACHE = True",
+        f"N, M, K = {n}, {m}, {k}",
+        "",
+        "",
+        '@njit(cache=CACHE, error_model="numpy")',
+        "def _point(t, x, g, h):",
+        '    """F at one point; fills its gradient g (K,) and Hessian h (K, K)."""',
+    ]
+    lines += [f"    {s.name} = x[{i}]" for i, s in enumerate(symbols)]
+    lines += [f"    {lhs.name} = {printer.doprint(rhs)}" for lhs, rhs in replacements]
+    value, grad_r, hess_r = reduced[0], reduced[1 : 1 + k], reduced[1 + k :]
+    lines += [f"    g[{i}] = {printer.doprint(e)}" for i, e in enumerate(grad_r)]
+    for (i, j), e in zip(pairs, hess_r):
+        lines.append(f"    h[{i}, {j}] = {printer.doprint(e)}")
+        if i != j:
+            lines.append(f"    h[{j}, {i}] = h[{i}, {j}]")
+    lines.append(f"    return {printer.doprint(value)} + 0.0 * t")
+    return "\n".join(lines) + "\n" + _DRIVERS
+
+
+# --- loading ---------------------------------------------------------------------------
+
+
+def _trusted(directory: str) -> bool:
+    """A directory we may load code from: ours, and writable by nobody else."""
+    try:
+        st = os.stat(directory)
+    except OSError:
+        return False
+    return (
+        stat.S_ISDIR(st.st_mode)
+        and st.st_uid == os.getuid()
+        and not st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
+    )
+
+
+def _verified(path: str, key: str) -> str | None:
+    """The source in ``path`` if it hashes to its name and carries ``key``."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            source = fh.read()
+    except OSError:
+        return None
+    digest = hashlib.sha256(source.encode()).hexdigest()
+    name = os.path.basename(path)
+    if name != f"{_PREFIX}{key[:32]}_{digest[:32]}.py" or f"key {key}\n" not in source.split("\n", 1)[0] + "\n":
+        return None
+    return source
+
+
+def _find(cache_dir: str, key: str) -> str | None:
+    """A verified cached source file for ``key`` in ``cache_dir``."""
+    head = f"{_PREFIX}{key[:32]}_"
+    try:
+        names = sorted(f for f in os.listdir(cache_dir) if f.startswith(head) and f.endswith(".py"))
+    except OSError:
+        return None
+    for name in names:
+        path = os.path.join(cache_dir, name)
+        if _verified(path, key) is not None:
+            return path
+    return None
+
+
+def _write(cache_dir: str, key: str, source: str) -> str:
+    """Write ``source`` under its content-addressed name (replacing a corrupted file)."""
+    digest = hashlib.sha256(source.encode()).hexdigest()
+    path = os.path.join(cache_dir, f"{_PREFIX}{key[:32]}_{digest[:32]}.py")
+    if _verified(path, key) != source:
+        tmp = f"{path}.{os.getpid()}.tmp"
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(source)
+        os.replace(tmp, path)
+    return path
+
+
+def _import_file(path: str) -> types.ModuleType:
+    name = os.path.basename(path)[:-3]
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _in_memory(source: str, key: str) -> types.ModuleType:
+    module = types.ModuleType(f"{_PREFIX}{key[:32]}")
+    code = source.replace("CACHE = True", "CACHE = False", 1)
+    exec(compile(code, f"<armopt compiled {key[:12]}>", "exec"), module.__dict__)
+    return module
+
+
+class Kernels:
+    """Compiled F derivatives and canonical right-hand side of one Lagrangian.
+
+    Parameters
+    ----------
+    module : module
+        The generated module (see :func:`generate_source`).
+    n, m : int
+
+    Notes
+    -----
+    Shapes follow :class:`solver.euler_lagrange.CompiledLagrangian`: batch axes trailing.
+    """
+
+    def __init__(self, module: types.ModuleType, n: int, m: int, key: str, source: str) -> None:
+        self.module, self.n, self.m, self.key, self.source = module, n, m, key, source
+        self.k = (m + 1) * n
+        self.dim = 2 * m * n
+
+    def fgh(self, t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """F (B,), gradient (K, B) and Hessian (K, K, B) at flat jets ``x`` (K, B)."""
+        b = x.shape[1]
+        v, g, h = np.empty(b), np.empty((self.k, b)), np.empty((self.k, self.k, b))
+        self.module.run(0, _times(t, b), _c(x), _NONE3, v, g, h, _NONE2, _NONE3)
+        return v, g, h
+
+    def canonical(
+        self, t: np.ndarray, y: np.ndarray, jacobian: bool
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        """``G`` (D, B), ``dG/dy`` (D, D, B) or None, and F (B,) at states ``y`` (D, B)."""
+        if jacobian:
+            eye = np.broadcast_to(np.eye(self.dim)[:, :, None], (self.dim, self.dim, y.shape[1]))
+            return self.tangent(t, y, eye)
+        b = y.shape[1]
+        g, f = np.empty((self.dim, b)), np.empty(b)
+        self.module.run(1, _times(t, b), _c(y), _NONE3, f, _NONE2, _NONE3, g, _NONE3)
+        return g, None, f
+
+    def tangent(
+        self, t: np.ndarray, y: np.ndarray, pi: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``G`` (D, B), ``(dG/dy) Pi`` (D, S, B) and F (B,) for sensitivities ``pi`` (D, S, B)."""
+        b = y.shape[1]
+        g, f = np.empty((self.dim, b)), np.empty(b)
+        k = np.empty((self.dim, pi.shape[1], b))
+        self.module.run(2, _times(t, b), _c(y), _c(pi), f, _NONE2, _NONE3, g, k)
+        return g, k, f
+
+
+_NONE2 = np.empty((0, 0))
+_NONE3 = np.empty((0, 0, 0))
+
+
+def _c(a: np.ndarray) -> np.ndarray:
+    """C-contiguous, writable float64 (one numba signature for every call)."""
+    a = np.ascontiguousarray(a, dtype=float)
+    return a if a.flags.writeable else a.copy()
+
+
+def _times(t: np.ndarray | float, b: int) -> np.ndarray:
+    return _c(np.broadcast_to(np.asarray(t, dtype=float), (b,)))
+
+
+def store_kernels(kernels: Kernels, cache_dir: str) -> None:
+    """Leave the source of kernels compiled in memory in ``cache_dir`` for other processes."""
+    os.makedirs(cache_dir, mode=0o700, exist_ok=True)
+    if _trusted(cache_dir) and _find(cache_dir, kernels.key) is None:
+        _write(cache_dir, kernels.key, kernels.source)
+
+
+def load_kernels(
+    expr: sp.Expr, symbols: list[sp.Symbol], t: sp.Symbol, n: int, m: int, cache_dir: str | None
+) -> Kernels:
+    """Compile (or load from ``cache_dir``) the kernels of a Lagrangian and warm them up.
+
+    Parameters
+    ----------
+    expr, symbols, t, n, m
+        As in :func:`generate_source`.
+    cache_dir : str, optional
+        Directory of the cross-process cache (created with mode 0700 if missing).
+
+    Returns
+    -------
+    Kernels
+    """
+    key = expression_key(expr, n, m)
+    module = source = None
+    if cache_dir:
+        os.makedirs(cache_dir, mode=0o700, exist_ok=True)
+        if _trusted(cache_dir):
+            path = _find(cache_dir, key)
+            if path is None:
+                source = generate_source(expr, symbols, t, n, m, key)
+                path = _write(cache_dir, key, source)
+            module = _import_file(path)
+            source = source or _verified(path, key)
+    if module is None or source is None:
+        source = generate_source(expr, symbols, t, n, m, key)
+        module = _in_memory(source, key)
+    kernels = Kernels(module, n, m, key, source)
+    dim = 2 * m * n
+    from numba.core.errors import NumbaError
+
+    try:  # compile (or load) now, not inside a solve
+        kernels.tangent(np.zeros(1), np.ones((dim, 1)), np.ones((dim, 1, 1)))
+    except NumbaError as exc:
+        raise CompileError(f"numba could not compile the Lagrangian {key[:12]}: {exc}") from exc
+    return kernels
