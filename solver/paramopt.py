@@ -169,13 +169,17 @@ def _damped_newton(
 
     The step solves ``(H + mu I) du = -g`` by Cholesky; ``mu`` grows tenfold while the
     matrix is not positive definite or the step does not lower the cost, and shrinks after a
-    successful step. Stops when ``max |g| <= gtol``, or when ``callback`` (called after
-    every step with the current ``x`` and ``fun``, as SciPy's) raises ``StopIteration``.
+    successful step. Stops when ``max |g| <= gtol``, when ``callback`` (called after
+    every step with the current ``x`` and ``fun``, as SciPy's) raises ``StopIteration``, or
+    when the Hessian is indefinite along a direction in which the cost is unbounded below
+    (:func:`solver.stopping.unbounded_direction`, checked at the first indefinite step and
+    every fifth after it).
     """
     u = u0.copy()
     cost, grad = fun(u)
     mu = 0.0
     it = 0
+    indefinite = 0
     message = "gradient below tolerance"
     while np.max(np.abs(grad)) > gtol:
         if it == max_iter:
@@ -184,6 +188,11 @@ def _damped_newton(
         it += 1
         hess = fun.hessian(u)
         scale = max(float(np.max(np.abs(np.diag(hess)))), 1e-300)
+        if mu == 0.0 and not _positive_definite(hess):
+            indefinite += 1
+            if indefinite % 5 == 1 and unbounded_direction(fun, u)[0]:
+                return OptimizeResult(x=u, fun=cost, jac=grad, nit=it, success=False,
+                                      message="indefinite Hessian along which the cost is unbounded")
         while True:
             try:
                 chol = np.linalg.cholesky(hess + mu * scale * np.eye(u.size))
@@ -207,6 +216,14 @@ def _damped_newton(
                 break
     return OptimizeResult(x=u, fun=cost, jac=grad, nit=it, success=message.startswith("gradient"),
                           message=message)
+
+
+def _positive_definite(matrix: np.ndarray) -> bool:
+    try:
+        np.linalg.cholesky(matrix)
+    except np.linalg.LinAlgError:
+        return False
+    return True
 
 
 #: Coefficients have converged when raising the order changes none of them, and adds none,
@@ -336,7 +353,9 @@ def optimize_coefficients(
         gtol = 1e-9 * max(1.0, abs(c0), float(np.max(np.abs(g0))))
         monitor.start(pack(coeffs))
         result = _damped_newton(fun, pack(coeffs), gtol, max_iter, monitor) if newton else None
-        if result is None or (not result.success and not monitor.reason):
+        if result is None or (
+            not result.success and not monitor.reason and not unbounded_direction(fun, result.x)[0]
+        ):
             start = pack(coeffs)
             if result is not None:
                 iterations += int(result.nit)

@@ -45,8 +45,10 @@ def test_oscillator_beyond_the_conjugate_point_stops_parameter_optimization() ->
     assert sol.status is Status.UNBOUNDED and not sol.success
     assert "unbounded below" in sol.message and "eigenvalue" in sol.message
     assert sol.shooting is None and sol.paramopt.iterations < 50
-    # the cost ran away far below the stationary value k cot(kT) = -1.479
-    assert sol.cost < -1e3
+    # Newton stops at its first step on the indefinite Hessian, already below the stationary
+    # value k cot(kT) = -1.479, and the message carries the cost found beyond it
+    assert sol.cost < K / np.tan(K * 1.0) - 1.0
+    assert "falls to" in sol.message
 
 
 def test_oscillator_stationary_point_beyond_pi_over_k_has_its_conjugate_point() -> None:
