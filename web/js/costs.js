@@ -59,7 +59,7 @@ export function termRow(term, model) {
   if (c.type) type.value = c.type;
   const row = el("div", { class: "term" },
     el("label", { class: "term-weight field" }, "weight ",
-      el("input", { name: "weight", type: "number", step: "any", min: "0", value: term.weight ?? 1 })),
+      el("input", { name: "weight", type: "number", "data-kind": "number", step: "any", min: "0", value: term.weight ?? 1 })),
     el("label", { class: "term-type field" }, "cost ", type),
     el("div", { class: "term-params" }),
     el("button", { type: "button", class: "term-remove", title: "remove this term",
