@@ -321,11 +321,10 @@ def test_lagrangian_text_of_the_table_is_exactly_the_hand_derivative():
     assert f(a, b, da, db) == pytest.approx(dx**2 + dy**2, rel=1e-14)
 
 
-def test_heavy_derivations_are_checked_by_the_worker():
-    """On arm4 with m > 3 the symbolic derivation takes from seconds to minutes, so before
-    queueing only names and orders are checked; the Legendre check runs in build_problem."""
-    from solver import build_problem
-
+def test_heavy_derivations_are_checked_before_queueing():
+    """On arm4 with m > 3 the symbolic derivation takes from seconds to minutes; validate_spec
+    derives it anyway (for check_problem, cached for the solve), so the Legendre check runs
+    there too, as do the checks of names and orders."""
     spec = {
         "model": {"type": "arm4"},
         "cost": {"type": "expression", "lagrangian": "-d4q1**2 - d4q2**2 - d4q3**2 - d4q4**2",
@@ -333,9 +332,8 @@ def test_heavy_derivations_are_checked_by_the_worker():
         "boundary": {"type": "discrete", "start": {"q": [0.1, 0.2, 0.3, 0.4]},
                      "end": {"q": [0.5, 0.6, 0.7, 0.8]}},
     }
-    validate_spec(spec)
     with pytest.raises(ValueError, match=r"cost.lagrangian: the Hessian .* not positive definite"):
-        build_problem(spec)
+        validate_spec(spec)
     spec["cost"]["lagrangian"] = "d4x**2 + d5q1"
     with pytest.raises(ValueError, match=r"derivative of order 5 above m = 4 'd5q1'"):
         validate_spec(spec)
