@@ -43,11 +43,12 @@ def _as_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     return spec if isinstance(spec, ProblemSpec) else ProblemSpec.model_validate(spec)
 
 
-def validate_spec(spec: ProblemSpec | dict[str, Any], *, cache_dir: str | None = None) -> ProblemSpec:
+def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     """Checks beyond the schema: model/cost pair, coordinates, reachable targets, and
     :func:`solver.hybrid.check_problem` (singular start/end postures, m = 1 rhythmic
-    movements, Lagrangians the method does not apply to) on the compiled Lagrangian
-    (kept in ``cache_dir`` if given, as by :func:`solve_spec`).
+    movements, Lagrangians the method does not apply to) on the Lagrangian compiled with
+    the Dual-number backend (a tenth of a second, where the numba kernels the solve uses
+    take seconds: the API validates every submission).
 
     Raises
     ------
@@ -67,7 +68,7 @@ def validate_spec(spec: ProblemSpec | dict[str, Any], *, cache_dir: str | None =
         )
     boundary_values(spec, MODELS[spec.model.type].n(spec.model), cost.order(spec.cost))
     problem = problem_of(spec)
-    lag = compile_lagrangian(problem.lagrangian, problem.jet, problem.m, cache_dir)
+    lag = compile_lagrangian(problem.lagrangian, problem.jet, problem.m, backend="dual")
     check_problem(problem, lag, spec.solver.seed)
     return spec
 
@@ -230,7 +231,7 @@ def solve_spec(
     false and ``status`` says why); raises ``pydantic.ValidationError`` / ``ValueError``
     for a bad spec.
     """
-    spec = validate_spec(spec, cache_dir=cache_dir)
+    spec = validate_spec(spec)
     if spec.boundary.type == "discrete" and spec.boundary.redundancy is not None:
         out = resolve(spec, progress=progress, should_stop=should_stop, cache_dir=cache_dir)
         return redundancy_document(out)

@@ -133,7 +133,8 @@ def test_emax_rises_for_too_coarse_integration(fine) -> None:
 
 def test_time_limit_during_parameter_optimization() -> None:
     spec = json.loads((EXAMPLES / "msd-m3.json").read_text())
-    spec["solver"] = {"order_max": 40, "time_limit": 0.5}
+    # the paper's successive BFGS: Newton can reach order 40 within the limit on a quiet machine
+    spec["solver"] = {"order_max": 40, "time_limit": 0.5, "paramopt": "bfgs"}
     prob = build_problem(spec)
     solve(prob, SolverOptions(order_max=2, shooting=False))  # compile outside the measurement
     sol = solve(prob, SolverOptions(**spec["solver"]))
@@ -155,11 +156,13 @@ def test_cancel_is_polled_every_iteration() -> None:
 
 def test_time_limit_bounds_redundancy_screening() -> None:
     spec = json.loads((EXAMPLES / "redundancy-1-2.json").read_text())
-    spec["solver"] = dict(spec.get("solver", {}), time_limit=0.5)
+    # warm, the whole screening (29 solves) takes about 0.4 s here: limit it to 0.1 s
+    spec["solver"] = dict(spec.get("solver", {}), time_limit=0.1)
+    solve_spec({**spec, "solver": dict(spec["solver"], time_limit=0.01)})  # compile (numba) first
     started = time.monotonic()
     result = solve_spec(spec)
     assert result["status"] == "time_limit" and not result["success"]
-    assert time.monotonic() - started < 3.0
+    assert time.monotonic() - started < 1.0
     assert result["redundancy"]["evaluations"] < spec["boundary"]["redundancy"].get("alpha_points", 36)
 
 
