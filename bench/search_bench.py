@@ -38,7 +38,7 @@ from service.db import get_engine, migrate, session_scope  # noqa: E402
 from service.features import signature  # noqa: E402
 from service.models import Feature, Job, Result, utcnow  # noqa: E402
 
-SIG = signature("jacobi", 3, 10, 2)
+SIG = signature("jacobi", 3, 2)
 DIM = 22
 
 
@@ -89,7 +89,7 @@ def _populate(url: str, rows: int, jobs: int, rng: np.random.Generator) -> tuple
         with engine.begin() as connection:
             connection.execute(insert(Feature), [
                 {"result_id": job_ids[i % jobs], "job_id": job_ids[i % jobs], "kind": "joint",
-                 "signature": SIG, "vector": vectors[i].tolist(),
+                 "signature": SIG, "order": 10, "vector": vectors[i].tolist(),
                  "boundary": {"type": "discrete", "start": [ends[i, :2].tolist()],
                               "end": [ends[i, 2:].tolist()]},
                  "endpoints": ends[i].tolist()}
@@ -132,7 +132,7 @@ def main() -> int:
                 "JOIN results ON results.id = features.result_id WHERE features.signature = :s "
                 "AND features.kind = 'joint' AND results.success AND features.knn_key IS NOT "
                 "NULL ORDER BY features.knn_key <-> cube(CAST(:q AS float8[])) LIMIT 64"
-            ), {"s": SIG, "q": queries[0][search.key_index(SIG, DIM)].tolist()}).scalars().all()
+            ), {"s": SIG, "q": queries[0][search.key_index(2, 11)].tolist()}).scalars().all()
         uses_index = any("ix_features_knn" in line for line in plan)
         timed: dict[str, list[float]] = {"index": [], "exact": []}
         answers: dict[str, list[list[str]]] = {"index": [], "exact": []}

@@ -160,8 +160,9 @@ class Result(Base):
 class Feature(Base):
     """A coefficient vector of a result, for nearest-movement search.
 
-    ``signature`` (basis, m, order, number of coordinates, layout version) names the space
-    the vector lives in; only vectors of one signature are compared.
+    ``signature`` (basis, m, number of coordinates, layout version) names the space the
+    vector lives in; only vectors of one signature are compared, on the leading
+    coefficients they have in common (``order`` is the vector's expansion order).
     """
 
     __tablename__ = "features"
@@ -171,6 +172,7 @@ class Feature(Base):
     job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"))
     kind: Mapped[str] = mapped_column(String(16))
     signature: Mapped[str] = mapped_column(String(100))
+    order: Mapped[int] = mapped_column("expansion_order", Integer)
     vector: Mapped[list[float]] = mapped_column(JSON)
     boundary: Mapped[dict[str, Any] | None] = mapped_column(JSON)
     #: Start then end positions of the movement (joint values, or hand x-y for a hand path),

@@ -1,18 +1,30 @@
 """Nearest stored movements by d_AB (eqs 22, 73) within one basis signature.
 
+A signature names the space of a vector without its order (``jacobi/m3/n2/v1``: basis, m,
+coordinates, layout); a query given with the solver's signature (``jacobi/m3/N10/n2/v1``)
+searches the same space. The coefficients are projections on an orthogonal basis (eqs
+12-13: ``c_k = 2 int Q phi_k``; eqs 18-19), so the leading ones do not depend on the order
+they were computed at, and two vectors of orders N_a and N_b are compared on their common
+leading coefficients: ``d_AB`` of eq. 22 over ``k <= min(N_a, N_b)`` of every coordinate
+(the first ``2 min(N_a, N_b)`` Fourier coefficients). New results store their joint
+features at :data:`~solver.pipeline.FEATURE_ORDER` (20), so a query of any order up to 20
+is compared on all its coefficients.
+
 Two execution paths give the same answer on the same data:
 
 - **index** (PostgreSQL): the GiST index ``ix_features_knn (signature, kind, knn_key)`` of
   migration 0002, where ``knn_key`` is a cube of the leading coefficients of each coordinate
   (:func:`key_index`, about 8 components: an R-tree degrades with the dimension, and 22
   dimensions already make it visit most of its pages). Rows stream from a server-side cursor
-  in KNN order of the key distance, are ranked by the full d_AB in numpy, and the stream
-  stops once the key distance of the last row exceeds the k-th full distance: the key
-  distance is a lower bound of d_AB (an orthogonal projection), so no row left unread can
-  be nearer. The answer is exact, the same as the scan's.
-- **exact** (SQLite, vectors longer than cube's 100 dimensions, or on request): every
-  candidate row of the signature is loaded and ranked in numpy. It is the reference the
-  indexed search is tested against.
+  in KNN order of the key distance, are ranked by d_AB in numpy, and the stream stops once
+  the key distance of the last row exceeds the k-th distance: the key distance is a lower
+  bound of d_AB on any common leading coefficients that include the key's (an orthogonal
+  projection), so no row left unread can be nearer. Rows with fewer leading coefficients
+  than the key have no key and are ranked exactly. The answer is exact, the same as the
+  scan's.
+- **exact** (SQLite, a query with fewer leading coefficients than the key, or on request):
+  every candidate row of the signature is loaded and ranked in numpy. It is the reference
+  the indexed search is tested against.
 
 Filters (model, cost type, label, end points within a tolerance) apply in SQL on both paths;
 the end-point tolerance is the Chebyshev distance (``<=>`` of cube, ``max |a - b|`` in numpy).
@@ -25,75 +37,85 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
-from sqlalchemy import Select, and_, bindparam, select, text
+from sqlalchemy import (
+    ColumnElement,
+    Float,
+    Select,
+    and_,
+    bindparam,
+    cast,
+    func,
+    literal_column,
+    select,
+    text,
+)
+from sqlalchemy.dialects.postgresql import ARRAY, DOUBLE_PRECISION
 from sqlalchemy.orm import Session
 
+from service.features import SignatureError, order_of, parse_signature, per_coordinate
 from service.models import Feature, Job, Result
 
 __all__ = [
-    "CUBE_MAX_DIM",
+    "KEY_SIZE",
+    "SignatureError",
     "SearchFilters",
+    "Query",
     "Hit",
     "Outcome",
     "parse_signature",
-    "signature_size",
+    "query_space",
+    "key_index",
     "nearest",
     "query_of_job",
+    "stored_signatures",
 ]
 
-#: Largest dimension the ``cube`` extension accepts.
-CUBE_MAX_DIM = 100
-#: Components of the KNN key (about; see :func:`key_index`), as in migration 0002's trigger.
+#: Components of the KNN key (about; see :func:`key_index`), as in the trigger
+#: ``armopt_features_cube`` (migration 0003).
 KEY_SIZE = 8
 #: Rows per fetch of the KNN stream.
 BATCH = 64
 
 
-class SignatureError(ValueError):
-    """A signature that does not parse, or a vector of the wrong length for it."""
+@dataclass(frozen=True)
+class Query:
+    """A query vector in its search space: the signature without order, the order, ``n``."""
+
+    space: str
+    basis: str
+    n: int
+    order: int
+    vector: np.ndarray
+
+    @property
+    def per(self) -> int:
+        """Coefficients per coordinate."""
+        return per_coordinate(self.basis, self.order)
 
 
-def parse_signature(sig: str) -> dict[str, Any]:
-    """``"jacobi/m3/N10/n2/v1"`` -> ``{"basis": "jacobi", "m": 3, "order": 10, "n": 2, "v": 1}``."""
-    try:
-        basis, m, order, n, version = sig.split("/")
-        if basis not in ("jacobi", "fourier") or not (
-            m[0] == "m" and order[0] == "N" and n[0] == "n" and version[0] == "v"
-        ):
-            raise ValueError
-        return {
-            "basis": basis,
-            "m": int(m[1:]),
-            "order": int(order[1:]),
-            "n": int(n[1:]),
-            "v": int(version[1:]),
-        }
-    except (ValueError, IndexError):
-        raise SignatureError(
-            f"signature {sig!r} is not of the form basis/m<m>/N<order>/n<coordinates>/v<layout>"
-            ', e.g. "jacobi/m3/N10/n2/v1"'
-        ) from None
+def query_space(signature: str, vector: list[float]) -> Query:
+    """The :class:`Query` of ``vector`` given with ``signature`` (with or without ``N``);
+    raises :class:`SignatureError` when the signature does not parse or the length does
+    not fit it."""
+    p = parse_signature(signature)
+    query = np.asarray(vector, dtype=float)
+    order = order_of(signature, query.size)
+    return Query(p["space"], p["basis"], p["n"], order, query)
 
 
-def signature_size(sig: str) -> int:
-    """Length of a flat vector of signature ``sig``: ``n (N + 1)`` (Jacobi) or ``2 n N``."""
-    p = parse_signature(sig)
-    per = p["order"] + 1 if p["basis"] == "jacobi" else 2 * p["order"]
-    return p["n"] * per
+def key_lead(n: int) -> int:
+    """Leading coefficients per coordinate in the key: ``ceil(KEY_SIZE / n)``."""
+    return math.ceil(KEY_SIZE / n)
 
 
-def key_index(signature: str, size: int) -> list[int]:
-    """Positions in a flat vector of its KNN key: the first ``ceil(KEY_SIZE / n)``
-    coefficients of each of the n coordinates (the lowest orders, which carry most of a
-    smooth movement). Mirrors the trigger ``armopt_features_cube`` of migration 0002."""
-    try:
-        n = parse_signature(signature)["n"]
-    except SignatureError:
-        n = 0
-    if n < 1 or size % n:
-        n = 1
-    per = size // n
-    lead = min(per, math.ceil(KEY_SIZE / n))
+def key_index(n: int, per: int) -> list[int]:
+    """Positions in a flat vector (``n`` coordinates of ``per`` coefficients) of its KNN
+    key: the first :func:`key_lead` coefficients of each coordinate (the lowest orders,
+    which carry most of a smooth movement); none when ``per`` is shorter. Mirrors the
+    trigger ``armopt_features_cube`` of migration 0003."""
+    lead = key_lead(n)
+    if per < lead:
+        return []
     return [i * per + j for i in range(n) for j in range(lead)]
 
 
@@ -128,6 +150,8 @@ class Hit:
     emax: float | None
     distance: float
     endpoints: list[float] | None
+    #: Order of the stored vector; the distance is over ``min(order, query order)``.
+    order: int = 0
     vector: list[float] | None = field(default=None, repr=False)
 
     @property
@@ -144,6 +168,9 @@ class Outcome:
     method: Literal["index", "exact"]
     candidates: int | None
     notes: list[str] = field(default_factory=list)
+    #: The query's search space (signature without order) and order.
+    signature: str = ""
+    order: int = 0
 
 
 def _endpoint_target(filters: SearchFilters, n_end: int | None) -> tuple[list[int], list[float]]:
@@ -162,12 +189,13 @@ def _endpoint_target(filters: SearchFilters, n_end: int | None) -> tuple[list[in
     return index, values
 
 
-def _base(signature: str, kind: str, filters: SearchFilters) -> Select[Any]:
+def _base(space: str, kind: str, filters: SearchFilters) -> Select[Any]:
     query = (
         select(
             Feature.id,
             Feature.job_id,
             Feature.result_id,
+            Feature.order,
             Feature.vector,
             Feature.endpoints,
             Job.label,
@@ -178,7 +206,7 @@ def _base(signature: str, kind: str, filters: SearchFilters) -> Select[Any]:
         )
         .join(Job, Job.id == Feature.job_id)
         .join(Result, Result.id == Feature.result_id)
-        .where(Feature.signature == signature, Feature.kind == kind, Result.success.is_(True))
+        .where(Feature.signature == space, Feature.kind == kind, Result.success.is_(True))
     )
     for column, value in ((Job.model, filters.model), (Job.cost, filters.cost),
                           (Job.label, filters.label)):
@@ -200,12 +228,28 @@ def _endpoint_mask(rows: list[Any], index: list[int], values: list[float], tol: 
     return keep
 
 
-def _rank(rows: list[Any], query: np.ndarray, k: int) -> list[Hit]:
+def distances(rows: list[Any], query: Query) -> np.ndarray:
+    """d_AB (eq. 22) of each row's ``vector`` to the query on their common leading
+    coefficients: ``min(per_row, per_query)`` of each of the ``n`` coordinates."""
+    d = np.empty(len(rows))
+    by_size: dict[int, list[int]] = {}
+    for i, row in enumerate(rows):
+        by_size.setdefault(len(row.vector), []).append(i)
+    q = query.vector.reshape(query.n, query.per)
+    for size, members in by_size.items():
+        per = size // query.n
+        common = min(per, query.per)
+        stored = np.asarray([rows[i].vector for i in members], dtype=float)
+        stored = stored.reshape(len(members), query.n, per)[:, :, :common]
+        d[members] = np.sqrt(np.sum((stored - q[None, :, :common]) ** 2, axis=(1, 2)))
+    return d
+
+
+def _rank(rows: list[Any], query: Query, k: int) -> list[Hit]:
     """The k rows nearest ``query`` by d_AB in numpy, ties by feature id."""
     if not rows:
         return []
-    vectors = np.asarray([row.vector for row in rows], dtype=float)
-    d = np.sqrt(np.sum((vectors - query[None, :]) ** 2, axis=1))
+    d = distances(rows, query)
     ids = np.asarray([row.id for row in rows])
     order = np.lexsort((ids, d))[:k]
     return [
@@ -220,6 +264,7 @@ def _rank(rows: list[Any], query: np.ndarray, k: int) -> list[Hit]:
             emax=rows[i].emax,
             distance=float(d[i]),
             endpoints=rows[i].endpoints,
+            order=int(rows[i].order),
             vector=rows[i].vector,
         )
         for i in order
@@ -237,35 +282,34 @@ def nearest(
 ) -> Outcome:
     """The ``k`` stored movements of ``signature``/``kind`` nearest ``vector`` by d_AB.
 
-    ``method="auto"`` uses the GiST index on PostgreSQL when the vector has at most
-    :data:`CUBE_MAX_DIM` components and the exact scan otherwise; ``"index"`` on SQLite or
-    for a longer vector falls back to the exact scan with a note.
+    ``signature`` may carry the order (the solver's ``jacobi/m3/N10/n2/v1``) or not
+    (``jacobi/m3/n2/v1``, the order then follows from the length of ``vector``); stored
+    vectors of any order are compared on the leading coefficients they share with it.
+    ``method="auto"`` uses the GiST index on PostgreSQL when the query has the key's
+    leading coefficients and the exact scan otherwise; ``"index"`` on SQLite or for a
+    shorter query falls back to the exact scan with a note.
     """
-    query = np.asarray(vector, dtype=float)
-    expected = signature_size(signature)
-    if query.size != expected:
-        raise SignatureError(
-            f"a vector of signature {signature} has {expected} components, got {query.size}"
-        )
+    query = query_space(signature, vector)
     notes: list[str] = []
     postgres = session.get_bind().dialect.name == "postgresql"
-    use_index = postgres and method != "exact" and query.size <= CUBE_MAX_DIM
+    key = key_index(query.n, query.per)
+    use_index = postgres and method != "exact" and bool(key)
     if method == "index" and not postgres:
         notes.append("the cube index exists on PostgreSQL only; exact scan used")
-    if postgres and method != "exact" and query.size > CUBE_MAX_DIM:
+    if postgres and method != "exact" and not key:
         notes.append(
-            f"vectors of {query.size} components exceed cube's {CUBE_MAX_DIM} dimensions; "
-            "exact scan used"
+            f"a query of order {query.order} has fewer than the key's {key_lead(query.n)} "
+            "leading coefficients per coordinate; exact scan used"
         )
     n_end = None
     if filters.start is not None and filters.end is not None:
         n_end = len(filters.start)
     elif filters.end is not None:
-        n_end = parse_signature(signature)["n"] if kind == "joint" else 2
+        n_end = query.n if kind == "joint" else 2
     index, values = _endpoint_target(filters, n_end)
-    base = _base(signature, kind, filters)
+    base = _base(query.space, kind, filters)
     if use_index:
-        statement = base.where(text("features.knn_key IS NOT NULL"))
+        statement = base
         if index:
             statement = statement.where(
                 text(
@@ -279,35 +323,42 @@ def nearest(
                     bindparam("ep_tol", float(filters.tolerance)),
                 )
             )
-        key = key_index(signature, query.size)
-        statement = statement.order_by(
-            text("features.knn_key <-> cube(CAST(:q AS float8[]))").bindparams(
-                bindparam("q", [float(v) for v in query[key]])
-            )
+        unkeyed = list(session.execute(statement.where(text("features.knn_key IS NULL"))).all())
+        distance = _cube_distance("features.knn_key", query.vector[key])
+        keyed = (
+            statement.add_columns(distance.label("key_distance"))
+            .where(text("features.knn_key IS NOT NULL"))
+            .order_by(distance)
         )
-        return Outcome(_pruned(session, statement, query, key, k), "index", None, notes)
+        hits = _pruned(session, keyed, query, k, _rank(unkeyed, query, k))
+        return Outcome(hits, "index", None, notes, query.space, query.order)
     rows = list(session.execute(base).all())
     if index:
         rows = [row for row, keep in zip(rows, _endpoint_mask(rows, index, values,
                                                                filters.tolerance)) if keep]
-    return Outcome(_rank(rows, query, k), "exact", len(rows), notes)
+    return Outcome(_rank(rows, query, k), "exact", len(rows), notes, query.space, query.order)
 
 
-def _pruned(session: Session, statement: Select[Any], query: np.ndarray, key: list[int],
-            k: int) -> list[Hit]:
-    """The k nearest of the rows ``statement`` streams in order of the key distance."""
+def _cube_distance(column: str, point: np.ndarray) -> ColumnElement[float]:
+    """``column <-> cube(point)`` (Euclidean distance of cubes, PostgreSQL)."""
+    array = ARRAY(DOUBLE_PRECISION)
+    cube = func.cube(cast(bindparam(None, [float(v) for v in point], type_=array), array))
+    return literal_column(column).op("<->", return_type=Float)(cube)
+
+
+def _pruned(session: Session, statement: Select[Any], query: Query, k: int,
+            best: list[Any]) -> list[Hit]:
+    """The k nearest of ``best`` and of the rows ``statement`` streams in order of their
+    ``key_distance``."""
     result = session.execute(statement.execution_options(stream_results=True,
                                                          max_row_buffer=BATCH))
-    best: list[Any] = []
     try:
         for batch in result.partitions(BATCH):
             best = _rank(best + list(batch), query, k)
             if len(best) < k:
                 continue
-            last = np.asarray(batch[-1].vector, dtype=float)[key]
-            bound = float(np.sqrt(np.sum((last - query[key]) ** 2)))
-            # unread rows have a key distance >= bound, hence d_AB >= bound
-            if bound > best[-1].distance * (1 + 1e-9):
+            # unread rows have a key distance >= the last one's, hence d_AB >= it
+            if float(batch[-1].key_distance) > best[-1].distance * (1 + 1e-9):
                 break
     finally:
         result.close()
@@ -330,8 +381,6 @@ def query_of_job(session: Session, job_id: str, kind: str) -> tuple[Job | None, 
 
 def stored_signatures(session: Session, kind: str, basis: str | None = None) -> dict[str, int]:
     """Signatures of stored features of ``kind`` with their counts (for "no match" hints)."""
-    from sqlalchemy import func
-
     query = (
         select(Feature.signature, func.count())
         .where(Feature.kind == kind)

@@ -24,7 +24,20 @@ from .models import planar2
 from .problem import Boundary, Problem
 from .spec import EndpointSpec, ProblemSpec
 
-__all__ = ["build_problem", "validate_spec", "solve_spec", "result_json", "hand_kinematics"]
+__all__ = [
+    "FEATURE_ORDER",
+    "build_problem",
+    "validate_spec",
+    "solve_spec",
+    "result_json",
+    "hand_kinematics",
+]
+
+#: Order of the joint coefficients stored for similarity search (the result's ``features``
+#: block), whatever the output order: the coefficients are projections on an orthogonal
+#: basis (eqs 12-13, 18-19), so a search compares any two movements on their common
+#: leading coefficients (``service.search``).
+FEATURE_ORDER = 20
 
 
 def _as_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
@@ -233,6 +246,10 @@ def result_json(spec: ProblemSpec, solution: Solution) -> dict[str, Any]:
             "n": solution.problem.n,
             "signature": f"{basis.kind}/m{solution.problem.m}/N{spec.output.order}/n{solution.problem.n}/v1",
             "values": coeffs.tolist(),
+        },
+        "features": {
+            "joint": {"order": FEATURE_ORDER,
+                      "values": solution.coefficients(FEATURE_ORDER).tolist()},
         },
         "boundary": {
             "type": solution.problem.boundary.kind.value,

@@ -132,7 +132,9 @@ class SearchRequest(_Strict):
 
     job_id: str | None = Field(None, description="The stored movement of this job.")
     vector: list[float] | None = Field(None, max_length=10_000, description="Flat vector.")
-    signature: str | None = Field(None, description='e.g. "jacobi/m3/N10/n2/v1".')
+    signature: str | None = Field(
+        None, description='e.g. "jacobi/m3/n2/v1" (any order) or "jacobi/m3/N10/n2/v1".'
+    )
     coefficients: CoefficientsIn | None = Field(
         None, description="A result's or projection's coefficients block."
     )
@@ -183,13 +185,18 @@ class SearchHitOut(BaseModel):
     emax: float | None
     result_id: str
     endpoints: list[float] | None = Field(description="Start then end positions.")
+    order: int = Field(description="Order N of the stored vector.")
+    compared_order: int = Field(
+        description="min(order, query order): d_AB is over the leading coefficients up to it."
+    )
 
 
 class SearchOut(BaseModel):
     """The k nearest stored movements, nearest first."""
 
     items: list[SearchHitOut]
-    signature: str
+    signature: str = Field(description='The search space, without order: "jacobi/m3/n2/v1".')
+    order: int = Field(description="Order N of the query vector.")
     kind: str
     method: Literal["index", "exact"] = Field(
         description="index: KNN on the cube GiST index (PostgreSQL); exact: numpy scan."

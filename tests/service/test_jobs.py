@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from datetime import timedelta
 
+import numpy as np
 import pytest
 from celery.exceptions import SoftTimeLimitExceeded
 from sqlalchemy import func, select, update
@@ -12,7 +13,7 @@ import solver
 from service import jobs
 from service.config import Settings
 from service.db import session_scope
-from service.features import extract_features
+from service.features import FEATURE_ORDER, extract_features
 from service.models import Job, JobState, Result, utcnow
 from service.tasks import run_job
 from solver.spec import ProblemSpec
@@ -170,8 +171,15 @@ def test_features_carry_the_solvers_signature() -> None:
     document = solver.solve_spec(FAST_SPEC)
     rows = {row.kind: row for row in extract_features(document, "r", "j")}
     joint = rows["joint"]
-    assert joint.signature == document["coefficients"]["signature"]
-    assert len(joint.vector) == sum(len(c) for c in document["coefficients"]["values"])
+    block = document["coefficients"]
+    assert joint.signature == f"jacobi/m{block['m']}/n2/v1"
+    assert block["signature"] == f"jacobi/m{block['m']}/N{block['order']}/n2/v1"
+    # stored at the fixed feature order; its leading coefficients are the output order's
+    # (projections on an orthogonal basis, computed here by two different quadratures)
+    assert joint.order == FEATURE_ORDER == 20 and len(joint.vector) == 2 * 21
+    leading = np.asarray(joint.vector).reshape(2, 21)[:, : block["order"] + 1]
+    np.testing.assert_allclose(leading, block["values"], rtol=0, atol=1e-8)  # quadrature
+    assert np.max(np.abs(np.asarray(joint.vector).reshape(2, 21)[:, 11:])) > 1e-8
     assert joint.boundary == document["boundary"]
     hand = rows["hand_path"]
     assert hand.vector == document["analysis"]["hand_path"]["coefficients"]

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import json
+from datetime import UTC, datetime
+
+import sqlalchemy as sa
 from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
@@ -33,3 +37,60 @@ def test_upgrade_from_empty_then_downgrade(scratch_backend: Backend) -> None:
 
     migrate(url)  # and back up again
     assert TABLES <= set(inspect(engine).get_table_names())
+
+
+def _legacy_rows(url: str) -> None:
+    """At revision 0002: two succeeded jobs with joint features of order 10 and 5 under the
+    old signatures (with N), and a failed one."""
+    now = datetime.now(UTC).replace(tzinfo=None)
+    results = sa.table("results", *(sa.column(c) for c in (
+        "id", "spec_hash", "solver_version", "success", "status", "message", "residuals",
+        "timings", "document", "created_at")))
+    jobs = sa.table("jobs", *(sa.column(c) for c in (
+        "id", "spec", "spec_hash", "solver_version", "label", "model", "cost", "fresh",
+        "request_hash", "state", "attempts", "cancel_requested", "result_id",
+        "result_reused", "created_at")))
+    features = sa.table("features", *(sa.column(c) for c in (
+        "result_id", "job_id", "kind", "signature", "vector", "boundary", "endpoints")))
+    with get_engine(url).begin() as connection:
+        for i, (order, success) in enumerate([(10, True), (5, True), (10, False)]):
+            key = f"legacy-{i}"
+            connection.execute(results.insert().values(
+                id=key, spec_hash=key, solver_version="t", success=success, status="s",
+                message="", residuals=sa.literal({}, sa.JSON()), timings=sa.literal({}, sa.JSON()),
+                document=sa.literal({}, sa.JSON()), created_at=now))
+            connection.execute(jobs.insert().values(
+                id=key, spec=sa.literal({}, sa.JSON()), spec_hash=key, solver_version="t",
+                label=f"lab-{i}", model="planar2", cost="msd", fresh=False, request_hash=key,
+                state="succeeded" if success else "failed", attempts=1,
+                cancel_requested=False, result_id=key, result_reused=False, created_at=now))
+            connection.execute(features.insert().values(
+                result_id=key, job_id=key, kind="joint",
+                signature=f"jacobi/m3/N{order}/n2/v1",
+                vector=sa.literal([0.1 * i] * (2 * (order + 1)), sa.JSON()),
+                boundary=sa.literal(None, sa.JSON()),
+                endpoints=sa.literal([0.0, 0.1, 0.5, 0.6], sa.JSON())))
+
+
+def _features(url: str) -> list[dict]:
+    with get_engine(url).connect() as connection:
+        return [dict(row._mapping) for row in connection.execute(
+            sa.text("SELECT * FROM features ORDER BY job_id"))]
+
+
+def test_search_data_migrations(scratch_backend: Backend) -> None:
+    """0003: the order leaves the signature for its own column; downgrade restores it."""
+    url = scratch_backend.database_url
+    config = alembic_config(url)
+    command.upgrade(config, "0002")
+    _legacy_rows(url)
+    command.upgrade(config, "0003")
+    rows = _features(url)
+    assert [(r["signature"], r["expansion_order"]) for r in rows] == [
+        ("jacobi/m3/n2/v1", 10), ("jacobi/m3/n2/v1", 5), ("jacobi/m3/n2/v1", 10)]
+    assert [len(r["vector"] if isinstance(r["vector"], list) else json.loads(r["vector"]))
+            for r in rows] == [22, 12, 22]
+    command.downgrade(config, "0002")
+    assert [r["signature"] for r in _features(url)] == [
+        "jacobi/m3/N10/n2/v1", "jacobi/m3/N5/n2/v1", "jacobi/m3/N10/n2/v1"]
+    command.downgrade(config, "base")

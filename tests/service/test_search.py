@@ -21,9 +21,11 @@ from service.models import Feature, Job, Result, new_id, utcnow
 from tests.service.conftest import FAST_SPEC, Stack
 
 PROBLEM = "application/problem+json"
-#: Signatures no solve in the tests produces: 22 and 120 components.
-SIG22 = signature("jacobi", 5, 10, 2)
-SIG120 = signature("jacobi", 5, 59, 2)
+#: Signatures no solve in the tests produces: 22 components (order 10) and 120 (order 59).
+SIG22 = signature("jacobi", 5, 2)
+SIG120 = signature("jacobi", 6, 2)
+#: A space for vectors of several orders.
+SIG_ORDERS = signature("jacobi", 7, 2)
 
 
 def _insert(stack: Stack, sig: str, vectors: np.ndarray, tag: str) -> list[dict[str, Any]]:
@@ -51,6 +53,7 @@ def _insert(stack: Stack, sig: str, vectors: np.ndarray, tag: str) -> list[dict[
             session.flush()
             feature = Feature(
                 result_id=result_id, job_id=job_id, kind="joint", signature=sig,
+                order=len(vector) // 2 - 1,
                 vector=[float(v) for v in vector],
                 boundary={"type": "discrete", "start": [start], "end": [end]},
                 endpoints=[*start, *end],
@@ -134,22 +137,62 @@ def test_filters_and_boundary_tolerance(stack: Stack, synthetic: list) -> None:
     assert [item["job_id"] for item in answer["items"]] == [synthetic[3]["job_id"]]
 
 
-def test_long_vectors_fall_back_to_the_exact_scan(stack: Stack) -> None:
+def test_long_vectors_use_the_index(stack: Stack) -> None:
+    """Vectors longer than cube's 100 dimensions: the key has 8 components."""
     rows = _insert(stack, SIG120, np.random.default_rng(3).normal(size=(20, 120)), "long")
     query = rows[4]["vector"] + 0.01
     answer = _search(stack, {"vector": query.tolist(), "signature": SIG120, "k": 3})
-    assert answer["method"] == "exact"
+    postgres = stack.settings.database_url.startswith("postgresql")
+    assert answer["method"] == ("index" if postgres else "exact")
     _same(_pairs(answer), _reference(rows, query, 3))
-    if stack.settings.database_url.startswith("postgresql"):
-        assert "exceed cube's 100 dimensions" in answer["notes"][0]
+
+
+def _truncated(vector: np.ndarray, order: int) -> np.ndarray:
+    """The leading coefficients ``k <= order`` of both coordinates of a 2-coordinate vector."""
+    return vector.reshape(2, -1)[:, : order + 1].ravel()
+
+
+def test_search_across_orders(stack: Stack) -> None:
+    """Stored vectors of orders 20, 10, 5 and 2 (order 2 has fewer leading coefficients than
+    the key), queries of orders 20, 8 and 2, with the solver's signature (with N) or the
+    search one: each distance is over the common leading coefficients, compared with a
+    reference that truncates both vectors here."""
+    rng = np.random.default_rng(21)
+    full = rng.normal(size=(120, 2, 21)) / (1.0 + np.arange(21)) ** 1.5
+    orders = [(20, 10, 5, 2)[i % 4] for i in range(120)]
+    rows = []
+    for order in (20, 10, 5, 2):
+        members = [i for i in range(120) if orders[i] == order]
+        vectors = np.asarray([_truncated(full[i].ravel(), order) for i in members])
+        for row, i in zip(_insert(stack, SIG_ORDERS, vectors, f"ord{order}"), members):
+            rows.append({**row, "order": order, "full": full[i].ravel()})
+    postgres = stack.settings.database_url.startswith("postgresql")
+    seen = set()
+    for q_order in (20, 8, 2):
+        noisy = full[7].ravel() + 0.05 * rng.normal(size=42)
+        query = _truncated(noisy, q_order)
+        d = [float(np.linalg.norm(_truncated(r["full"], min(q_order, r["order"]))
+                                  - _truncated(noisy, min(q_order, r["order"])))) for r in rows]
+        want = sorted(range(len(rows)), key=lambda i: (d[i], rows[i]["id"]))[:10]
+        seen |= {rows[i]["order"] for i in want}
+        for sig in (SIG_ORDERS, f"jacobi/m7/N{q_order}/n2/v1"):
+            answer = _search(stack, {"vector": query.tolist(), "signature": sig, "k": 10})
+            assert answer["signature"] == SIG_ORDERS and answer["order"] == q_order
+            assert answer["method"] == ("index" if postgres and q_order >= 3 else "exact")
+            _same(_pairs(answer), [(rows[i]["job_id"], d[i]) for i in want])
+            assert [item["order"] for item in answer["items"]] == [rows[i]["order"] for i in want]
+            assert all(item["compared_order"] == min(q_order, item["order"])
+                       for item in answer["items"])
+    assert seen == {20, 10, 5, 2}  # the rankings mix stored orders
 
 
 def test_incompatible_and_bad_queries(stack: Stack, synthetic: list) -> None:
-    sig = signature("jacobi", 4, 3, 3)
+    sig = signature("jacobi", 4, 3)
     answer = _search(stack, {"vector": [0.0] * 12, "signature": sig, "k": 3})
     assert answer["items"] == [] and f"signature {sig}" in answer["message"]
     for body, status, text in [
-        ({"vector": [0.0] * 5, "signature": SIG22}, 422, "has 22 components"),
+        ({"vector": [0.0] * 5, "signature": "jacobi/m5/N10/n2/v1"}, 422, "has 22 components"),
+        ({"vector": [0.0] * 5, "signature": SIG22}, 422, "for some order N, got 5"),
         ({"vector": [0.0] * 5, "signature": "nonsense"}, 422, "not of the form"),
         ({"job_id": "nope"}, 404, "no job"),
         ({"k": 3}, 422, "exactly one query"),
@@ -213,9 +256,9 @@ def test_search_end_to_end_by_job_and_by_projected_samples(stack: Stack) -> None
 
     answer = _search(stack, {"job_id": ids[0], "k": 5, "label": f"e2e-{tag}-1"})
     assert [item["job_id"] for item in answer["items"]] == [ids[1]]
-    want = math.dist(
-        [v for row in docs[0]["coefficients"]["values"] for v in row],
-        [v for row in docs[1]["coefficients"]["values"] for v in row],
+    want = math.dist(  # both stored at the feature order
+        [v for row in docs[0]["features"]["joint"]["values"] for v in row],
+        [v for row in docs[1]["features"]["joint"]["values"] for v in row],
     )
     assert answer["items"][0]["distance"] == pytest.approx(want, rel=1e-12)
     everyone = _search(stack, {"job_id": ids[0], "k": 50})

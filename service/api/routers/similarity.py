@@ -113,7 +113,8 @@ def _query(session: Any, body: SearchRequest) -> tuple[str, str, list[float], di
 )
 def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
     """The ``k`` stored movements nearest the query by d_AB (eqs 22, 73), nearest first,
-    compared only within the query's signature (basis, m, order, coordinates, layout).
+    compared only within the query's signature (basis, m, coordinates, layout), on the
+    leading coefficients the query and each stored vector have in common (any orders).
 
     On PostgreSQL the GiST index of the ``cube`` extension orders by ``<->`` (KNN); vectors
     longer than cube's 100 dimensions and SQLite use an exact numpy scan, with the same
@@ -137,6 +138,7 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
             )
         except search.SignatureError as exc:
             raise Invalid(str(exc)) from exc
+        signature = outcome.signature
         message = None
         if not outcome.hits:
             stored = search.stored_signatures(session, kind)
@@ -162,10 +164,13 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
                 emax=hit.emax,
                 result_id=hit.result_id,
                 endpoints=hit.endpoints,
+                order=hit.order,
+                compared_order=min(hit.order, outcome.order),
             )
             for hit in outcome.hits
         ],
         signature=signature,
+        order=outcome.order,
         kind=kind,
         method=outcome.method,
         candidates=outcome.candidates,
