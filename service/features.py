@@ -164,6 +164,9 @@ def extract_features(document: dict[str, Any], result_id: str, job_id: str) -> l
                     vector=vector,
                     boundary=boundary,
                     endpoints=endpoints(kind, boundary),
+                    label=str(document.get("label") or ""),
+                    model=str(document.get("model") or ""),
+                    cost_type=str(document.get("cost_type") or ""),
                 )
             )
     return rows

@@ -34,6 +34,7 @@ __all__ = [
     "Job",
     "Result",
     "Feature",
+    "SearchProjection",
     "Sweep",
     "SweepPoint",
     "POSTGRES_ONLY",
@@ -178,8 +179,46 @@ class Feature(Base):
     #: Start then end positions of the movement (joint values, or hand x-y for a hand path),
     #: flat: the boundary values the search filters on (they are not in the coefficients).
     endpoints: Mapped[list[float] | None] = mapped_column(JSON)
+    #: The job's label, model and cost type (the search filters, kept with the vector so
+    #: that PostgreSQL filters inside the KNN index).
+    label: Mapped[str] = mapped_column(String(200), default="")
+    model: Mapped[str] = mapped_column(String(40), default="")
+    cost_type: Mapped[str] = mapped_column(String(40), default="")
+    #: Version of the :class:`SearchProjection` of the PostgreSQL ``knn_key`` (0: the
+    #: leading coefficients, set by the trigger on insert).
+    key_version: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
 
     __table_args__ = (Index("ix_features_signature", "signature", "kind"),)
+
+
+class SearchProjection(Base):
+    """A data-adapted orthonormal key of one signature and kind (``service.search_keys``).
+
+    ``components`` (``KEY_SIZE`` rows, orthonormal) are the leading principal components of
+    the stored vectors' leading coefficients up to ``prefix_order`` (centred by ``mean``);
+    the key of a vector is ``components @ (prefix - mean)``. States: ``building`` (keys being
+    written), ``active``, ``retired`` (no row keyed by it any more).
+    """
+
+    __tablename__ = "search_projections"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    signature: Mapped[str] = mapped_column(String(100))
+    kind: Mapped[str] = mapped_column(String(16))
+    version: Mapped[int] = mapped_column(Integer)
+    prefix_order: Mapped[int] = mapped_column(Integer)
+    mean: Mapped[list[float]] = mapped_column(JSON)
+    components: Mapped[list[list[float]]] = mapped_column(JSON)
+    #: Fit figures: sample and stored rows, captured variance, residual variance per order.
+    fit: Mapped[dict[str, Any]] = mapped_column(JSON)
+    #: Recall of ``method: approximate`` against the exact answer on a sample of queries.
+    recall: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    state: Mapped[str] = mapped_column(String(16))
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+    __table_args__ = (
+        Index("ix_search_projections_version", "signature", "kind", "version", unique=True),
+    )
 
 
 class Sweep(Base):
@@ -207,12 +246,13 @@ class SweepPoint(Base):
     job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id"), index=True)
 
 
-#: Schema objects of migration 0002 that exist on PostgreSQL only (``cube`` columns filled
-#: by a trigger and their GiST index); the ORM never reads them, so they are not mapped.
+#: Schema objects of migrations 0002 and 0004 that exist on PostgreSQL only (``cube`` columns
+#: filled by a trigger and their indexes); the ORM never reads them, so they are not mapped.
 POSTGRES_ONLY = {
     ("column", "features", "knn_key"),
     ("column", "features", "endpoints_cube"),
     ("index", "features", "ix_features_knn"),
+    ("index", "features", "ix_features_unkeyed"),
 }
 
 

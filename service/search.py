@@ -10,30 +10,38 @@ leading coefficients: ``d_AB`` of eq. 22 over ``k <= min(N_a, N_b)`` of every co
 features at :data:`~solver.pipeline.FEATURE_ORDER` (20), so a query of any order up to 20
 is compared on all its coefficients.
 
-Two execution paths give the same answer on the same data:
+Three execution paths:
 
-- **index** (PostgreSQL): the GiST index ``ix_features_knn (signature, kind, knn_key)`` of
-  migration 0002, where ``knn_key`` is a cube of the leading coefficients of each coordinate
-  (:func:`key_index`, about 8 components: an R-tree degrades with the dimension, and 22
-  dimensions already make it visit most of its pages). Rows stream from a server-side cursor
-  in KNN order of the key distance, are ranked by d_AB in numpy, and the stream stops once
-  the key distance of the last row exceeds the k-th distance: the key distance is a lower
-  bound of d_AB on any common leading coefficients that include the key's (an orthogonal
-  projection), so no row left unread can be nearer. Rows with fewer leading coefficients
-  than the key have no key and are ranked exactly. The answer is exact, the same as the
-  scan's.
-- **exact** (SQLite, a query with fewer leading coefficients than the key, or on request):
-  every candidate row of the signature is loaded and ranked in numpy. It is the reference
-  the indexed search is tested against.
+- **index** (PostgreSQL, exact): the GiST index ``ix_features_knn (signature, kind,
+  key_version, knn_key, label, model, cost_type, endpoints_cube)`` (migration 0004). The
+  ``knn_key`` of a row is an 8-component orthonormal projection of its coefficients: the
+  leading coefficients of each coordinate (key version 0, written by a trigger on insert,
+  :func:`key_index`), or the leading principal components of the signature's stored
+  vectors (a fitted :class:`~service.models.SearchProjection`, version >= 1, written by
+  ``service.search_keys``). For each key version in use the rows stream from a server-side
+  cursor in KNN order of the key distance, filtered inside the index (label, model, cost
+  type, end-point box), are ranked by d_AB in numpy, and the stream stops once the key
+  distance of the last row exceeds the k-th distance found so far. A key distance is a
+  lower bound of d_AB on any common leading coefficients that include the key's (an
+  orthogonal projection: ``|P (a - b)| <= |a - b|``), so no row left unread can be nearer:
+  the answer is the exact scan's. Rows without a key (fewer leading coefficients than it)
+  are ranked exactly.
+- **exact** (SQLite, a query with fewer leading coefficients than a key in use, or on
+  request): every candidate row of the signature is loaded and ranked in numpy. It is the
+  reference the indexed search is tested against.
+- **approximate** (PostgreSQL, on request): the first :data:`APPROX_ROWS` rows of each
+  key's KNN stream, ranked by d_AB, without the stopping bound; the recall against the
+  exact answer measured on a sample of stored queries when the key was fitted is reported.
 
-Filters (model, cost type, label, end points within a tolerance) apply in SQL on both paths;
-the end-point tolerance is the Chebyshev distance (``<=>`` of cube, ``max |a - b|`` in numpy).
+Filters (model, cost type, label, end points within a tolerance) are the same on all paths:
+equality, and each given start/end value ``v`` with ``v - tol <= stored <= v + tol``
+(``<@`` of a cube box in SQL, the same comparisons in numpy).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -53,28 +61,35 @@ from sqlalchemy.dialects.postgresql import ARRAY, DOUBLE_PRECISION
 from sqlalchemy.orm import Session
 
 from service.features import SignatureError, order_of, parse_signature, per_coordinate
-from service.models import Feature, Job, Result
+from service.models import Feature, Job, Result, SearchProjection
 
 __all__ = [
     "KEY_SIZE",
+    "APPROX_ROWS",
     "SignatureError",
     "SearchFilters",
     "Query",
+    "KeySpace",
     "Hit",
     "Outcome",
     "parse_signature",
     "query_space",
+    "key_lead",
     "key_index",
+    "key_spaces",
+    "distances",
     "nearest",
     "query_of_job",
     "stored_signatures",
 ]
 
-#: Components of the KNN key (about; see :func:`key_index`), as in the trigger
-#: ``armopt_features_cube`` (migration 0003).
+#: Components of the KNN key, as in the trigger ``armopt_features_cube`` (migration 0003).
 KEY_SIZE = 8
 #: Rows per fetch of the KNN stream.
 BATCH = 64
+#: Rows of each key's KNN stream that ``method: approximate`` ranks.
+APPROX_ROWS = 128
+Method = Literal["auto", "index", "exact", "approximate"]
 
 
 @dataclass(frozen=True)
@@ -109,14 +124,77 @@ def key_lead(n: int) -> int:
 
 
 def key_index(n: int, per: int) -> list[int]:
-    """Positions in a flat vector (``n`` coordinates of ``per`` coefficients) of its KNN
-    key: the first :func:`key_lead` coefficients of each coordinate (the lowest orders,
-    which carry most of a smooth movement); none when ``per`` is shorter. Mirrors the
-    trigger ``armopt_features_cube`` of migration 0003."""
+    """Positions in a flat vector (``n`` coordinates of ``per`` coefficients) of its key
+    of version 0: the first :func:`key_lead` coefficients of each coordinate (the lowest
+    orders, which carry most of a smooth movement); none when ``per`` is shorter. Mirrors
+    the trigger ``armopt_features_cube`` of migration 0003."""
     lead = key_lead(n)
     if per < lead:
         return []
     return [i * per + j for i in range(n) for j in range(lead)]
+
+
+@dataclass(frozen=True)
+class KeySpace:
+    """One key version: 0 (leading coefficients) or a fitted projection of the leading
+    ``per`` coefficients of each coordinate, ``components @ (prefix - mean)``."""
+
+    version: int
+    n: int
+    #: Coefficients per coordinate the key reads.
+    per: int
+    mean: np.ndarray | None = None
+    components: np.ndarray | None = None
+    recall: dict[str, Any] | None = None
+    active: bool = True
+
+    @classmethod
+    def leading(cls, n: int) -> KeySpace:
+        return cls(0, n, key_lead(n))
+
+    @classmethod
+    def of(cls, projection: SearchProjection, basis: str, n: int) -> KeySpace:
+        return cls(
+            projection.version,
+            n,
+            per_coordinate(basis, projection.prefix_order),
+            np.asarray(projection.mean, dtype=float),
+            np.asarray(projection.components, dtype=float),
+            projection.recall,
+            projection.state == "active",
+        )
+
+    def keys(self, vectors: np.ndarray) -> np.ndarray:
+        """Keys of flat vectors of one length, shape (rows, size) -> (rows, KEY_SIZE);
+        the vectors must have at least :attr:`per` coefficients per coordinate."""
+        rows = vectors.shape[0]
+        per_x = vectors.shape[1] // self.n
+        prefix = vectors.reshape(rows, self.n, per_x)[:, :, : self.per].reshape(rows, -1)
+        if self.components is None:
+            return prefix
+        return (prefix - self.mean) @ self.components.T
+
+    def key(self, query: Query) -> np.ndarray | None:
+        """The query's key, or ``None`` when it has fewer coefficients than the key reads."""
+        if query.per < self.per:
+            return None
+        return self.keys(query.vector[None, :])[0]
+
+
+def key_spaces(session: Session, space: str, kind: str) -> list[KeySpace]:
+    """The key versions rows of ``space``/``kind`` may carry: 0, then the fitted
+    projections being built or active (``service.search_keys``)."""
+    p = parse_signature(space)
+    projections = session.scalars(
+        select(SearchProjection)
+        .where(
+            SearchProjection.signature == space,
+            SearchProjection.kind == kind,
+            SearchProjection.state.in_(("building", "active")),
+        )
+        .order_by(SearchProjection.version)
+    ).all()
+    return [KeySpace.leading(p["n"])] + [KeySpace.of(x, p["basis"], p["n"]) for x in projections]
 
 
 @dataclass(frozen=True)
@@ -165,51 +243,71 @@ class Outcome:
     """The answer of :func:`nearest`."""
 
     hits: list[Hit]
-    method: Literal["index", "exact"]
+    method: Literal["index", "exact", "approximate"]
     candidates: int | None
     notes: list[str] = field(default_factory=list)
     #: The query's search space (signature without order) and order.
     signature: str = ""
     order: int = 0
+    #: Rows read from the database (all paths).
+    rows_read: int = 0
+    #: ``method: approximate``: the recall measured when its key was fitted, if any.
+    recall: dict[str, Any] | None = None
 
 
-def _endpoint_target(filters: SearchFilters, n_end: int | None) -> tuple[list[int], list[float]]:
-    """0-based positions in ``endpoints`` and the values they must match."""
-    index: list[int] = []
-    values: list[float] = []
-    half = n_end
-    if filters.start is not None:
-        index += list(range(len(filters.start)))
-        values += list(filters.start)
-    if filters.end is not None:
-        if half is None:
-            half = len(filters.end)
-        index += [half + i for i in range(len(filters.end))]
-        values += list(filters.end)
-    return index, values
+@dataclass(frozen=True)
+class _Box:
+    """End-point filter: ``lower <= endpoints <= upper`` on ``size`` stored values."""
+
+    size: int
+    lower: list[float]
+    upper: list[float]
+
+
+def _box(filters: SearchFilters, kind: str, n: int) -> _Box | None:
+    """The end-point box of the filters: stored endpoints have ``2 n`` (joint) or 4 (hand
+    path) values, start then end; unconstrained values are within +-inf."""
+    if filters.start is None and filters.end is None:
+        return None
+    size = 2 * n if kind == "joint" else 4
+    half = size // 2
+    if filters.start is not None and filters.end is not None:
+        half = len(filters.start)
+    lower, upper = [-math.inf] * size, [math.inf] * size
+    given = [(i, v) for i, v in enumerate(filters.start or [])]
+    given += [(half + i, v) for i, v in enumerate(filters.end or [])]
+    if any(i >= size for i, _ in given):
+        return _Box(size, [], [])  # more values than stored: nothing matches
+    tol = float(filters.tolerance)
+    for i, v in given:
+        lower[i], upper[i] = float(v) - tol, float(v) + tol
+    return _Box(size, lower, upper)
+
+
+def _in_box(ends: list[float] | None, box: _Box) -> bool:
+    if ends is None or len(ends) != box.size or not box.lower:
+        return False
+    e = np.asarray(ends, dtype=float)
+    return bool(np.all(e >= np.asarray(box.lower)) and np.all(e <= np.asarray(box.upper)))
+
+
+_COLUMNS = (
+    Feature.id,
+    Feature.job_id,
+    Feature.result_id,
+    Feature.order,
+    Feature.vector,
+    Feature.endpoints,
+    Feature.label,
+    Feature.model,
+    Feature.cost_type,
+)
 
 
 def _base(space: str, kind: str, filters: SearchFilters) -> Select[Any]:
-    query = (
-        select(
-            Feature.id,
-            Feature.job_id,
-            Feature.result_id,
-            Feature.order,
-            Feature.vector,
-            Feature.endpoints,
-            Job.label,
-            Job.model,
-            Job.cost.label("cost_type"),
-            Result.cost,
-            Result.emax,
-        )
-        .join(Job, Job.id == Feature.job_id)
-        .join(Result, Result.id == Feature.result_id)
-        .where(Feature.signature == space, Feature.kind == kind, Result.success.is_(True))
-    )
-    for column, value in ((Job.model, filters.model), (Job.cost, filters.cost),
-                          (Job.label, filters.label)):
+    query = select(*_COLUMNS).where(Feature.signature == space, Feature.kind == kind)
+    for column, value in ((Feature.model, filters.model), (Feature.cost_type, filters.cost),
+                          (Feature.label, filters.label)):
         if value is not None:
             query = query.where(column == value)
     if filters.exclude_result is not None:
@@ -217,15 +315,23 @@ def _base(space: str, kind: str, filters: SearchFilters) -> Select[Any]:
     return query
 
 
-def _endpoint_mask(rows: list[Any], index: list[int], values: list[float], tol: float) -> np.ndarray:
-    keep = np.zeros(len(rows), dtype=bool)
-    target = np.asarray(values)
-    for i, row in enumerate(rows):
-        ends = row.endpoints
-        if ends is None or len(ends) <= max(index):
-            continue
-        keep[i] = np.max(np.abs(np.asarray(ends, dtype=float)[index] - target)) <= tol
-    return keep
+def _cube(point: list[float] | np.ndarray) -> ColumnElement[Any]:
+    array = ARRAY(DOUBLE_PRECISION)
+    return func.cube(cast(bindparam(None, [float(v) for v in point], type_=array), array))
+
+
+def _with_box(statement: Select[Any], box: _Box | None) -> Select[Any]:
+    """The end-point filter in SQL: ``endpoints_cube <@ box`` (inside the GiST index)."""
+    if box is None:
+        return statement
+    if not box.lower:
+        return statement.where(text("false"))
+    contained = literal_column("features.endpoints_cube").op("<@", is_comparison=True)(
+        func.cube(*(cast(bindparam(None, b, type_=ARRAY(DOUBLE_PRECISION)),
+                         ARRAY(DOUBLE_PRECISION)) for b in (box.lower, box.upper)))
+    )
+    return statement.where(contained, func.cube_dim(literal_column("features.endpoints_cube"))
+                           == box.size)
 
 
 def distances(rows: list[Any], query: Query) -> np.ndarray:
@@ -260,14 +366,33 @@ def _rank(rows: list[Any], query: Query, k: int) -> list[Hit]:
             label=rows[i].label,
             model=rows[i].model,
             cost_type=rows[i].cost_type,
-            cost=rows[i].cost,
-            emax=rows[i].emax,
+            cost=None,
+            emax=None,
             distance=float(d[i]),
             endpoints=rows[i].endpoints,
             order=int(rows[i].order),
             vector=rows[i].vector,
         )
         for i in order
+    ]
+
+
+def _with_results(session: Session, hits: list[Hit]) -> list[Hit]:
+    """The hits with their result's cost and E_max (one query for the k hits)."""
+    if not hits:
+        return hits
+    figures = {
+        row.id: row
+        for row in session.execute(
+            select(Result.id, Result.cost, Result.emax).where(
+                Result.id.in_({hit.result_id for hit in hits})
+            )
+        )
+    }
+    return [
+        replace(hit, cost=figures[hit.result_id].cost, emax=figures[hit.result_id].emax)
+        if hit.result_id in figures else hit
+        for hit in hits
     ]
 
 
@@ -278,91 +403,97 @@ def nearest(
     vector: list[float],
     k: int,
     filters: SearchFilters = SearchFilters(),
-    method: Literal["auto", "index", "exact"] = "auto",
+    method: Method = "auto",
 ) -> Outcome:
     """The ``k`` stored movements of ``signature``/``kind`` nearest ``vector`` by d_AB.
 
     ``signature`` may carry the order (the solver's ``jacobi/m3/N10/n2/v1``) or not
     (``jacobi/m3/n2/v1``, the order then follows from the length of ``vector``); stored
     vectors of any order are compared on the leading coefficients they share with it.
-    ``method="auto"`` uses the GiST index on PostgreSQL when the query has the key's
-    leading coefficients and the exact scan otherwise; ``"index"`` on SQLite or for a
-    shorter query falls back to the exact scan with a note.
+    ``method="auto"`` and ``"index"`` use the GiST index on PostgreSQL when the query has
+    the coefficients every key in use reads, and the exact scan otherwise (with a note);
+    ``"approximate"`` reads a fixed number of rows per key (PostgreSQL; exact elsewhere).
     """
     query = query_space(signature, vector)
     notes: list[str] = []
     postgres = session.get_bind().dialect.name == "postgresql"
-    key = key_index(query.n, query.per)
-    use_index = postgres and method != "exact" and bool(key)
-    if method == "index" and not postgres:
-        notes.append("the cube index exists on PostgreSQL only; exact scan used")
-    if postgres and method != "exact" and not key:
-        notes.append(
-            f"a query of order {query.order} has fewer than the key's {key_lead(query.n)} "
-            "leading coefficients per coordinate; exact scan used"
-        )
-    n_end = None
-    if filters.start is not None and filters.end is not None:
-        n_end = len(filters.start)
-    elif filters.end is not None:
-        n_end = query.n if kind == "joint" else 2
-    index, values = _endpoint_target(filters, n_end)
+    box = _box(filters, kind, query.n)
     base = _base(query.space, kind, filters)
-    if use_index:
-        statement = base
-        if index:
-            statement = statement.where(
-                text(
-                    "CASE WHEN cube_dim(features.endpoints_cube) >= :ep_dim THEN "
-                    "cube_subset(features.endpoints_cube, CAST(:ep_index AS int[])) "
-                    "<=> cube(CAST(:ep_values AS float8[])) <= :ep_tol ELSE false END"
-                ).bindparams(
-                    bindparam("ep_dim", max(index) + 1),
-                    bindparam("ep_index", [i + 1 for i in index]),
-                    bindparam("ep_values", [float(v) for v in values]),
-                    bindparam("ep_tol", float(filters.tolerance)),
-                )
-            )
-        unkeyed = list(session.execute(statement.where(text("features.knn_key IS NULL"))).all())
-        distance = _cube_distance("features.knn_key", query.vector[key])
-        keyed = (
+    if method in ("index", "approximate") and not postgres:
+        notes.append("the cube index exists on PostgreSQL only; exact scan used")
+    if postgres and method != "exact":
+        spaces = key_spaces(session, query.space, kind)
+        short = [s for s in spaces if s.key(query) is None]
+        if not short:
+            return _indexed(session, _with_box(base, box), query, k, spaces,
+                            "approximate" if method == "approximate" else "index", notes)
+        notes.append(
+            f"a query of order {query.order} has fewer than the {short[0].per} leading "
+            f"coefficients per coordinate that key version {short[0].version} reads; "
+            "exact scan used"
+        )
+    rows = list(session.execute(base).all())
+    read = len(rows)
+    if box is not None:
+        rows = [row for row in rows if _in_box(row.endpoints, box)]
+    hits = _with_results(session, _rank(rows, query, k))
+    return Outcome(hits, "exact", len(rows), notes, query.space, query.order, read)
+
+
+def _indexed(session: Session, statement: Select[Any], query: Query, k: int,
+             spaces: list[KeySpace], method: Literal["index", "approximate"],
+             notes: list[str]) -> Outcome:
+    """The KNN streams of every key version (rows without a key ranked first)."""
+    unkeyed = list(session.execute(statement.where(text("features.knn_key IS NULL"))).all())
+    best = _rank(unkeyed, query, k)
+    read = len(unkeyed)
+    for space in spaces:
+        point = space.key(query)
+        assert point is not None
+        distance = literal_column("features.knn_key").op("<->", return_type=Float)(_cube(point))
+        stream = (
             statement.add_columns(distance.label("key_distance"))
-            .where(text("features.knn_key IS NOT NULL"))
+            .where(Feature.key_version == space.version, text("features.knn_key IS NOT NULL"))
             .order_by(distance)
         )
-        hits = _pruned(session, keyed, query, k, _rank(unkeyed, query, k))
-        return Outcome(hits, "index", None, notes, query.space, query.order)
-    rows = list(session.execute(base).all())
-    if index:
-        rows = [row for row, keep in zip(rows, _endpoint_mask(rows, index, values,
-                                                               filters.tolerance)) if keep]
-    return Outcome(_rank(rows, query, k), "exact", len(rows), notes, query.space, query.order)
-
-
-def _cube_distance(column: str, point: np.ndarray) -> ColumnElement[float]:
-    """``column <-> cube(point)`` (Euclidean distance of cubes, PostgreSQL)."""
-    array = ARRAY(DOUBLE_PRECISION)
-    cube = func.cube(cast(bindparam(None, [float(v) for v in point], type_=array), array))
-    return literal_column(column).op("<->", return_type=Float)(cube)
+        limit = APPROX_ROWS if method == "approximate" else None
+        best, count = _pruned(session, stream, query, k, best, limit)
+        read += count
+    recall = None
+    if method == "approximate":
+        keyed = [s for s in spaces if s.active]
+        recall = keyed[-1].recall
+        notes.append(
+            f"approximate: the first {APPROX_ROWS} rows of each key's KNN stream, ranked by "
+            "d_AB; not guaranteed exact"
+            + (f" (recall@{recall['k']} {recall['recall']:.3f} on {recall['queries']} stored "
+               f"queries, key version {keyed[-1].version})" if recall else "")
+        )
+    hits = _with_results(session, best)
+    return Outcome(hits, method, None, notes, query.space, query.order, read, recall)
 
 
 def _pruned(session: Session, statement: Select[Any], query: Query, k: int,
-            best: list[Any]) -> list[Hit]:
+            best: list[Any], limit: int | None) -> tuple[list[Hit], int]:
     """The k nearest of ``best`` and of the rows ``statement`` streams in order of their
-    ``key_distance``."""
+    ``key_distance`` (at most ``limit`` rows without the bound); and the rows read."""
     result = session.execute(statement.execution_options(stream_results=True,
                                                          max_row_buffer=BATCH))
+    read = 0
     try:
         for batch in result.partitions(BATCH):
+            read += len(batch)
             best = _rank(best + list(batch), query, k)
-            if len(best) < k:
+            if limit is not None:
+                if read >= limit:
+                    break
                 continue
             # unread rows have a key distance >= the last one's, hence d_AB >= it
-            if float(batch[-1].key_distance) > best[-1].distance * (1 + 1e-9):
+            if len(best) == k and float(batch[-1].key_distance) > best[-1].distance * (1 + 1e-9):
                 break
     finally:
         result.close()
-    return _rank(best, query, k)
+    return best, read
 
 
 def query_of_job(session: Session, job_id: str, kind: str) -> tuple[Job | None, Feature | None]:

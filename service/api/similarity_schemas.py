@@ -147,8 +147,10 @@ class SearchRequest(_Strict):
     cost: str | None = Field(None, description='Cost type, e.g. "msd".')
     label: str | None = None
     boundary: BoundaryFilter | None = None
-    method: Literal["auto", "index", "exact"] = Field(
-        "auto", description="auto: the cube index on PostgreSQL, the exact scan elsewhere."
+    method: Literal["auto", "index", "exact", "approximate"] = Field(
+        "auto",
+        description="auto: the cube index on PostgreSQL (exact), the exact scan elsewhere; "
+        "approximate: a fixed number of rows per key (PostgreSQL), with its measured recall.",
     )
 
     @model_validator(mode="after")
@@ -198,10 +200,15 @@ class SearchOut(BaseModel):
     signature: str = Field(description='The search space, without order: "jacobi/m3/n2/v1".')
     order: int = Field(description="Order N of the query vector.")
     kind: str
-    method: Literal["index", "exact"] = Field(
-        description="index: KNN on the cube GiST index (PostgreSQL); exact: numpy scan."
+    method: Literal["index", "exact", "approximate"] = Field(
+        description="index: KNN on the cube GiST index (PostgreSQL, exact); exact: numpy "
+        "scan; approximate: a fixed number of KNN rows per key."
     )
     candidates: int | None = Field(description="Rows the exact scan ranked.")
+    rows_read: int = Field(description="Rows read from the database for this answer.")
+    recall: dict[str, Any] | None = Field(
+        None, description="approximate: {k, queries, recall} measured when the key was fitted."
+    )
     message: str | None = Field(description="Why nothing was found, when so.")
     notes: list[str] = Field(description="E.g. why the exact scan was used on PostgreSQL.")
     query: dict[str, Any] = Field(description="The query vector, its source and projection.")

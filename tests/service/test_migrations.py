@@ -15,7 +15,7 @@ from service.db import alembic_config, get_engine, migrate
 from service.models import Base, include_object
 from tests.service.conftest import Backend
 
-TABLES = {"jobs", "results", "features", "sweeps", "sweep_points"}
+TABLES = {"jobs", "results", "features", "sweeps", "sweep_points", "search_projections"}
 
 
 def test_upgrade_from_empty_then_downgrade(scratch_backend: Backend) -> None:
@@ -79,7 +79,8 @@ def _features(url: str) -> list[dict]:
 
 
 def test_search_data_migrations(scratch_backend: Backend) -> None:
-    """0003: the order leaves the signature for its own column; downgrade restores it."""
+    """0003: the order leaves the signature for its own column; 0004: the filter columns;
+    downgrades restore the signatures."""
     url = scratch_backend.database_url
     config = alembic_config(url)
     command.upgrade(config, "0002")
@@ -93,4 +94,13 @@ def test_search_data_migrations(scratch_backend: Backend) -> None:
     command.downgrade(config, "0002")
     assert [r["signature"] for r in _features(url)] == [
         "jacobi/m3/N10/n2/v1", "jacobi/m3/N5/n2/v1", "jacobi/m3/N10/n2/v1"]
+    # 0004: the job's filter columns copied to its features; those of failed results go
+    command.upgrade(config, "0004")
+    rows = _features(url)
+    assert [(r["job_id"], r["label"], r["model"], r["cost_type"], r["key_version"])
+            for r in rows] == [("legacy-0", "lab-0", "planar2", "msd", 0),
+                               ("legacy-1", "lab-1", "planar2", "msd", 0)]
+    command.downgrade(config, "0002")
+    assert [r["signature"] for r in _features(url)] == ["jacobi/m3/N10/n2/v1",
+                                                        "jacobi/m3/N5/n2/v1"]
     command.downgrade(config, "base")

@@ -53,7 +53,8 @@ def _insert(stack: Stack, sig: str, vectors: np.ndarray, tag: str) -> list[dict[
             session.flush()
             feature = Feature(
                 result_id=result_id, job_id=job_id, kind="joint", signature=sig,
-                order=len(vector) // 2 - 1,
+                order=len(vector) // 2 - 1, label=f"{tag}-{i % 2}", model=model,
+                cost_type="msd",
                 vector=[float(v) for v in vector],
                 boundary={"type": "discrete", "start": [start], "end": [end]},
                 endpoints=[*start, *end],

@@ -174,6 +174,8 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
         kind=kind,
         method=outcome.method,
         candidates=outcome.candidates,
+        rows_read=outcome.rows_read,
+        recall=outcome.recall,
         message=message,
         notes=outcome.notes,
         query=query,

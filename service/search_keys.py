@@ -1,0 +1,337 @@
+"""Fitted search keys: a principal-component projection per signature, versioned, rebuilt
+in the background when it drifts (issue 19; the search side is ``service.search``).
+
+The key of a stored vector must be a lower bound of d_AB for the search to stay exact; the
+distance in any orthonormal projection of the coefficients is one. The leading coefficients
+(key version 0) are such a projection but a loose one; the leading principal components of
+the stored vectors of one signature capture the most variance that 8 orthonormal directions
+can, so their distances are closer to d_AB and the KNN stream stops sooner.
+
+**Fit** (:func:`fit_projection`). From a sample of the signature's rows (at most
+:data:`SAMPLE_ROWS`): for each candidate prefix order L (from the version-0 key's leading
+coefficients up to :data:`KEY_ORDER_MAX` and the order of 99 % of the sample) the variance
+the key leaves out is the variance of the coefficients past L plus the variance of the
+prefix past its first :data:`~service.search.KEY_SIZE` principal components; L is the
+smallest order within 10 % of the least such residual (a lower L serves queries of lower
+order). The projection stores the prefix order, the mean and the components
+(``SearchProjection``, a new version in state ``building``).
+
+**Rebuild** (:func:`rekey`). The rows of order >= L get ``knn_key = components @ (prefix -
+mean)`` and the new ``key_version`` in batches of :data:`REKEY_BATCH`, each its own
+transaction; rows of an older fitted version with a lower order return to version 0. Then
+the version becomes ``active`` and the older ones ``retired``. A query streams every key
+version in use (0, building, active) separately, so answers stay exact during a rebuild
+and for rows inserted since (they are on version 0 until the next refresh).
+
+**When** (:func:`refresh`). A signature with at least :data:`MIN_ROWS` rows and no
+projection is fitted; one with an active projection is refitted when its rows have grown
+:data:`DRIFT_GROWTH` times since the fit or the variance the active key captures on a fresh
+sample has fallen by :data:`DRIFT_CAPTURE` (of the total) since the fit; otherwise only the
+rows still on version 0 are keyed. ``python -m service.search_keys --loop 600`` runs
+:func:`refresh_all` every 10 minutes in the background (a worker's side process, a cron
+job or a compose service); ``--force`` refits now.
+
+After each fit the recall of ``method: approximate`` against the exact indexed answer is
+measured on :data:`RECALL_QUERIES` stored vectors (their own result left out) and stored
+with the projection; the API reports it with approximate answers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from typing import Any
+
+import numpy as np
+from sqlalchemy import func, select, tablesample, text, update
+from sqlalchemy.orm import Session
+
+from service.db import session_scope
+from service.features import parse_signature, per_coordinate
+from service.models import Feature, SearchProjection
+from service.search import KEY_SIZE, KeySpace, SearchFilters, key_lead, nearest
+
+__all__ = [
+    "MIN_ROWS",
+    "SAMPLE_ROWS",
+    "KEY_ORDER_MAX",
+    "REKEY_BATCH",
+    "DRIFT_GROWTH",
+    "DRIFT_CAPTURE",
+    "RECALL_QUERIES",
+    "fit_projection",
+    "rekey",
+    "measure_recall",
+    "refresh",
+    "refresh_all",
+    "main",
+]
+
+#: Rows of a signature before a projection is fitted.
+MIN_ROWS = 1000
+#: Rows sampled for a fit.
+SAMPLE_ROWS = 20_000
+#: Highest prefix order a key reads (queries of lower order fall back to the exact scan).
+KEY_ORDER_MAX = 10
+#: Rows per transaction of a rebuild.
+REKEY_BATCH = 5000
+#: Growth of the stored rows since the fit that triggers a refit.
+DRIFT_GROWTH = 2.0
+#: Drop of the captured variance fraction (fresh sample vs fit) that triggers a refit.
+DRIFT_CAPTURE = 0.05
+#: Stored vectors used as queries to measure the recall of ``method: approximate``.
+RECALL_QUERIES = 50
+
+
+def _count(session: Session, signature: str, kind: str) -> int:
+    return int(session.scalar(select(func.count()).select_from(Feature).where(
+        Feature.signature == signature, Feature.kind == kind)) or 0)
+
+
+def _sample(session: Session, signature: str, kind: str, size: int) -> list[list[float]]:
+    """Up to ``size`` vectors of the signature, drawn at random (on PostgreSQL from a
+    sample of the table's pages when the signature has many more rows)."""
+    total = _count(session, signature, kind)
+    table: Any = Feature.__table__
+    if session.get_bind().dialect.name == "postgresql" and total > 4 * size:
+        table = tablesample(table, func.system(min(100.0, 400.0 * size / total)))
+    statement = (
+        select(table.c.vector)
+        .where(table.c.signature == signature, table.c.kind == kind)
+        .order_by(func.random())
+        .limit(size)
+    )
+    return [list(v) for v in session.scalars(statement)]
+
+
+def _captured(prefix: np.ndarray, components: np.ndarray, mean: np.ndarray) -> float:
+    """Fraction of the prefix variance the components capture."""
+    centred = prefix - mean
+    total = float(np.sum(centred**2))
+    return float(np.sum((centred @ components.T) ** 2)) / total if total > 0 else 1.0
+
+
+def fit_projection(session: Session, signature: str, kind: str, *,
+                   sample: int = SAMPLE_ROWS, order: int | None = None) -> SearchProjection | None:
+    """A new projection version (state ``building``) fitted on a sample of the stored rows;
+    ``order`` forces the prefix order. ``None`` when too few rows have the key's
+    coefficients."""
+    p = parse_signature(signature)
+    n, basis = p["n"], p["basis"]
+    lowest = key_lead(n)
+    vectors = [v for v in _sample(session, signature, kind, sample) if len(v) // n >= lowest]
+    pers = np.asarray([len(v) // n for v in vectors])
+    if len(vectors) < 4 * KEY_SIZE:
+        return None
+    top = min(int(np.percentile(pers, 1)), per_coordinate(basis, KEY_ORDER_MAX))
+    if order is not None:
+        top = min(top, per_coordinate(basis, order))
+    full = np.asarray([np.reshape(v, (n, -1))[:, :top] for v, per in zip(vectors, pers)
+                       if per >= top])
+    var = full.var(axis=0)  # (n, top)
+    residual: dict[int, float] = {}
+    for per in range(lowest if order is None else top, top + 1):
+        if basis == "fourier" and per % 2:
+            continue
+        prefix = full[:, :, :per].reshape(len(full), -1)
+        eig = np.linalg.svd(prefix - prefix.mean(axis=0), compute_uv=False) ** 2 / len(full)
+        residual[per] = float(var[:, per:].sum() + eig[KEY_SIZE:].sum())
+    if not residual:
+        return None
+    least = min(residual.values())
+    per = min(q for q, r in residual.items() if r <= 1.1 * least + 1e-300)
+    prefix = full[:, :, :per].reshape(len(full), -1)
+    mean = prefix.mean(axis=0)
+    _, _, vt = np.linalg.svd(prefix - mean, full_matrices=False)
+    components = vt[: min(KEY_SIZE, vt.shape[0])]
+    prefix_order = per - 1 if basis == "jacobi" else per // 2
+    version = int(session.scalar(select(func.max(SearchProjection.version)).where(
+        SearchProjection.signature == signature, SearchProjection.kind == kind)) or 0) + 1
+    projection = SearchProjection(
+        signature=signature, kind=kind, version=version, prefix_order=prefix_order,
+        mean=mean.tolist(), components=components.tolist(), recall=None, state="building",
+        fit={
+            "sample_rows": len(full),
+            "stored_rows": _count(session, signature, kind),
+            "captured": _captured(prefix, components, mean),
+            "total_variance": float(var.sum()),
+            "residual_variance": {str(q): r for q, r in residual.items()},
+        },
+    )
+    session.add(projection)
+    session.flush()
+    return projection
+
+
+def rekey(url: str, projection_id: int, batch: int = REKEY_BATCH) -> int:
+    """Write the keys of ``projection_id`` into every row that can carry them, in batches,
+    then make it the active version; returns the rows keyed."""
+    with session_scope(url) as session:
+        projection = session.get(SearchProjection, projection_id)
+        assert projection is not None
+        signature, kind, version = projection.signature, projection.kind, projection.version
+        p = parse_signature(signature)
+        space = KeySpace.of(projection, p["basis"], p["n"])
+        lowest_order = projection.prefix_order
+    where = (Feature.signature == signature, Feature.kind == kind)
+    done, last = 0, 0
+    while True:
+        with session_scope(url) as session:
+            rows = session.execute(
+                select(Feature.id, Feature.vector).where(
+                    *where, Feature.key_version != version, Feature.order >= lowest_order,
+                    Feature.id > last,
+                ).order_by(Feature.id).limit(batch)
+            ).all()
+            if not rows:
+                break
+            _write_keys(session, space, rows)
+            last = rows[-1].id
+            done += len(rows)
+    with session_scope(url) as session:
+        stale = (*where, Feature.key_version.not_in((0, version)), Feature.order < lowest_order)
+        if session.get_bind().dialect.name == "postgresql":
+            # the triggers give them back their leading-coefficient key (version 0)
+            session.execute(update(Feature).where(*stale).values(vector=Feature.vector))
+        else:
+            session.execute(update(Feature).where(*stale).values(key_version=0))
+        session.execute(update(SearchProjection).where(
+            SearchProjection.signature == signature, SearchProjection.kind == kind,
+            SearchProjection.version != version, SearchProjection.state != "retired",
+        ).values(state="retired"))
+        session.execute(update(SearchProjection).where(
+            SearchProjection.id == projection_id).values(state="active"))
+    return done
+
+
+def _write_keys(session: Session, space: KeySpace, rows: list[Any]) -> None:
+    """Keys and version of one batch of rows (the cube only exists on PostgreSQL)."""
+    ids = [row.id for row in rows]
+    if session.get_bind().dialect.name != "postgresql":
+        session.execute(update(Feature).where(Feature.id.in_(ids))
+                        .values(key_version=space.version))
+        return
+    by_size: dict[int, list[int]] = {}
+    for i, row in enumerate(rows):
+        by_size.setdefault(len(row.vector), []).append(i)
+    keys = np.empty((len(rows), KEY_SIZE if space.components is None
+                     else space.components.shape[0]))
+    for members in by_size.values():
+        keys[members] = space.keys(np.asarray([rows[i].vector for i in members], dtype=float))
+    session.execute(
+        text(
+            "UPDATE features SET knn_key = CAST(r.key AS cube), key_version = :version "
+            "FROM (SELECT unnest(CAST(:ids AS int[])) AS id, "
+            "unnest(CAST(:keys AS text[])) AS key) AS r WHERE features.id = r.id"
+        ),
+        {"version": space.version, "ids": ids,
+         "keys": ["(" + ", ".join(repr(float(v)) for v in key) + ")" for key in keys]},
+    )
+
+
+def measure_recall(url: str, signature: str, kind: str, k: int = 10,
+                   queries: int = RECALL_QUERIES) -> dict[str, Any] | None:
+    """Recall@k of ``method: approximate`` against the exact indexed answer, on stored
+    vectors of the signature as queries (their own result left out), stored with the
+    active projection. PostgreSQL only (elsewhere approximate is the exact scan)."""
+    with session_scope(url) as session:
+        if session.get_bind().dialect.name != "postgresql":
+            return None
+        sample = session.execute(
+            select(Feature.vector, Feature.result_id).where(
+                Feature.signature == signature, Feature.kind == kind)
+            .order_by(func.random()).limit(queries)
+        ).all()
+    found = 0
+    for vector, result_id in sample:
+        with session_scope(url) as session:
+            filters = SearchFilters(exclude_result=result_id)
+            exact = nearest(session, signature, kind, vector, k, filters, "index")
+            approx = nearest(session, signature, kind, vector, k, filters, "approximate")
+        found += len({h.feature_id for h in exact.hits} & {h.feature_id for h in approx.hits})
+    recall = {"k": k, "queries": len(sample), "recall": found / max(1, k * len(sample))}
+    with session_scope(url) as session:
+        session.execute(update(SearchProjection).where(
+            SearchProjection.signature == signature, SearchProjection.kind == kind,
+            SearchProjection.state == "active").values(recall=recall))
+    return recall
+
+
+def refresh(url: str, signature: str, kind: str, *, force: bool = False) -> dict[str, Any]:
+    """Fit, refit or top up the keys of one signature by the rules of the module
+    docstring; returns what was done and why."""
+    with session_scope(url) as session:
+        count = _count(session, signature, kind)
+        active = session.scalars(select(SearchProjection).where(
+            SearchProjection.signature == signature, SearchProjection.kind == kind,
+            SearchProjection.state == "active")).first()
+        reason = None
+        if force:
+            reason = "forced"
+        elif active is None:
+            reason = "no fitted key" if count >= MIN_ROWS else None
+        elif count >= DRIFT_GROWTH * active.fit["stored_rows"]:
+            reason = f"rows grew from {active.fit['stored_rows']} to {count}"
+        else:
+            p = parse_signature(signature)
+            space = KeySpace.of(active, p["basis"], p["n"])
+            vectors = [v for v in _sample(session, signature, kind, SAMPLE_ROWS // 4)
+                       if len(v) // p["n"] >= space.per]
+            if vectors:
+                prefix = np.asarray([np.reshape(v, (p["n"], -1))[:, : space.per].ravel()
+                                     for v in vectors])
+                now = _captured(prefix, space.components, prefix.mean(axis=0))
+                if now < active.fit["captured"] - DRIFT_CAPTURE:
+                    reason = f"captured variance fell from {active.fit['captured']:.3f} to {now:.3f}"
+        if reason is None and active is None:
+            return {"signature": signature, "kind": kind, "rows": count, "action": "none",
+                    "reason": f"fewer than {MIN_ROWS} rows"}
+        projection = fit_projection(session, signature, kind) if reason else active
+        if projection is None:
+            return {"signature": signature, "kind": kind, "rows": count, "action": "none",
+                    "reason": "too few rows with the key's leading coefficients"}
+        projection_id, version = projection.id, projection.version
+    started = time.perf_counter()
+    keyed = rekey(url, projection_id)
+    out = {"signature": signature, "kind": kind, "rows": count, "version": version,
+           "action": "fit" if reason else "top-up", "reason": reason or "new rows on version 0",
+           "keyed": keyed, "seconds": round(time.perf_counter() - started, 1)}
+    if reason:
+        out["recall"] = measure_recall(url, signature, kind)
+    return out
+
+
+def refresh_all(url: str, *, force: bool = False) -> list[dict[str, Any]]:
+    """:func:`refresh` of every stored signature and kind."""
+    with session_scope(url) as session:
+        pairs = session.execute(select(Feature.signature, Feature.kind).distinct()).all()
+    return [refresh(url, sig, kind, force=force) for sig, kind in pairs]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m service.search_keys [--signature S --kind K] [--force] [--loop SECONDS]``."""
+    from service.config import get_settings
+
+    parser = argparse.ArgumentParser(prog="python -m service.search_keys",
+                                     description="Fit and rebuild the search keys.")
+    parser.add_argument("--database-url", default=None, help="default ARMOPT_DATABASE_URL")
+    parser.add_argument("--signature", help="one signature (default: all stored)")
+    parser.add_argument("--kind", default="joint")
+    parser.add_argument("--force", action="store_true", help="refit now")
+    parser.add_argument("--loop", type=float, default=0.0,
+                        help="run again every LOOP seconds (0: once)")
+    args = parser.parse_args(argv)
+    url = args.database_url or get_settings().database_url
+    while True:
+        reports = ([refresh(url, args.signature, args.kind, force=args.force)]
+                   if args.signature else refresh_all(url, force=args.force))
+        for report in reports:
+            print(report, flush=True)
+        if args.loop <= 0:
+            return 0
+        time.sleep(args.loop)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

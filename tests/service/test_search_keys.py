@@ -1,0 +1,216 @@
+"""Fitted search keys (``service.search_keys``): the indexed search stays identical to a
+numpy reference computed here with fitted keys, mixed key versions (rows inserted after a
+fit, a rebuild half done) and filters; the fitted key prunes more than the leading
+coefficients; the refit rules; ``method: approximate`` and its measured recall."""
+
+from __future__ import annotations
+
+import uuid
+from typing import Any
+
+import numpy as np
+import pytest
+from sqlalchemy import func, select
+
+from service import search_keys
+from service.db import session_scope
+from service.features import signature
+from service.models import Feature, Job, Result, SearchProjection, new_id, utcnow
+from service.search import APPROX_ROWS, KEY_SIZE, SearchFilters, key_spaces, nearest
+from tests.service.conftest import Stack
+
+
+def _vectors(rng: np.random.Generator, rows: int, order: int) -> np.ndarray:
+    """Vectors of 2 coordinates: a 5-dimensional family whose variance is spread over all
+    orders (slowly decaying coefficients, where the leading ones make a poor key) plus
+    small noise, truncated to ``order``."""
+    scale = (1.0 + np.arange(21)) ** -0.25
+    mixing = np.random.default_rng(0).normal(size=(5, 2, 21)) * scale
+    latent = rng.normal(size=(rows, 5))
+    full = np.einsum("rl,lck->rck", latent, mixing) + 0.002 * rng.normal(size=(rows, 2, 21))
+    return full[:, :, : order + 1].reshape(rows, -1)
+
+
+def _store(stack: Stack, sig: str, vectors: np.ndarray, tag: str) -> list[dict[str, Any]]:
+    """One succeeded job + result + joint feature per vector (filter columns set)."""
+    rng = np.random.default_rng(len(vectors))
+    rows = []
+    with session_scope(stack.settings.database_url) as session:
+        for i, vector in enumerate(vectors):
+            job_id = new_id()
+            ends = [float(v) for v in rng.uniform(-1, 1, 4).round(2)]
+            session.add(Result(
+                id=job_id, spec_hash=uuid.uuid4().hex, solver_version="test", success=True,
+                status="converged", message="", cost=float(i), emax=0.0, residuals={},
+                timings={}, document={}, created_at=utcnow(),
+            ))
+            session.flush()
+            session.add(Job(
+                id=job_id, spec={}, spec_hash=uuid.uuid4().hex, solver_version="test",
+                label=f"{tag}-{i % 3}", model="planar2", cost="msd", fresh=False,
+                request_hash="x", state="succeeded", attempts=1, cancel_requested=False,
+                result_id=job_id, result_reused=False, created_at=utcnow(),
+            ))
+            session.flush()
+            feature = Feature(
+                result_id=job_id, job_id=job_id, kind="joint", signature=sig,
+                order=len(vector) // 2 - 1, vector=[float(v) for v in vector],
+                boundary=None, endpoints=ends, label=f"{tag}-{i % 3}", model="planar2",
+                cost_type="msd",
+            )
+            session.add(feature)
+            session.flush()
+            rows.append({"id": feature.id, "job_id": job_id, "vector": np.asarray(vector),
+                         "label": f"{tag}-{i % 3}", "endpoints": ends})
+    return rows
+
+
+def _reference(rows: list[dict[str, Any]], query: np.ndarray, k: int, keep=lambda r: True):
+    """Nearest by d_AB on the common leading coefficients, ties by id."""
+    out = []
+    for r in rows:
+        if not keep(r):
+            continue
+        per = min(len(r["vector"]), len(query)) // 2
+        a = r["vector"].reshape(2, -1)[:, :per]
+        b = query.reshape(2, -1)[:, :per]
+        out.append((float(np.sqrt(np.sum((a - b) ** 2))), r["id"], r["job_id"]))
+    return [(job, d) for d, _, job in sorted(out)[:k]]
+
+
+def _check(stack: Stack, sig: str, rows: list, query: np.ndarray, k: int = 10,
+           filters: SearchFilters = SearchFilters(), keep=lambda r: True) -> int:
+    postgres = stack.settings.database_url.startswith("postgresql")
+    want = _reference(rows, query, k, keep)
+    with session_scope(stack.settings.database_url) as session:
+        out = nearest(session, sig, "joint", query.tolist(), k, filters)
+    assert out.method == ("index" if postgres else "exact")
+    assert [h.job_id for h in out.hits] == [w[0] for w in want]
+    np.testing.assert_allclose([h.distance for h in out.hits], [w[1] for w in want], rtol=1e-12)
+    return out.rows_read
+
+
+@pytest.fixture(scope="module")
+def fitted(stack: Stack) -> dict[str, Any]:
+    """A signature of 600 rows (orders 20, 10 and 2) with a fitted key version 1."""
+    sig = signature("jacobi", 8, 2)
+    rows = []
+    for order, count in ((20, 480), (10, 100), (2, 20)):
+        rows += _store(stack, sig, _vectors(np.random.default_rng(order), count, order),
+                       f"fit{order}")
+    report = search_keys.refresh(stack.settings.database_url, sig, "joint", force=True)
+    return {"sig": sig, "rows": rows, "report": report}
+
+
+def test_fit_and_rekey(stack: Stack, fitted: dict[str, Any]) -> None:
+    report = fitted["report"]
+    assert report["action"] == "fit" and report["version"] == 1
+    assert report["keyed"] == 580  # all but the 20 rows of order 2 (below the key)
+    with session_scope(stack.settings.database_url) as session:
+        projection = session.scalars(select(SearchProjection).where(
+            SearchProjection.signature == fitted["sig"])).one()
+        components = np.asarray(projection.components)
+        versions = dict(session.execute(
+            select(Feature.key_version, func.count()).where(Feature.signature == fitted["sig"])
+            .group_by(Feature.key_version)).all())
+        spaces = key_spaces(session, fitted["sig"], "joint")
+    assert projection.state == "active" and 2 <= projection.prefix_order <= 10
+    np.testing.assert_allclose(components @ components.T, np.eye(KEY_SIZE), atol=1e-12)
+    # a 5-dimensional family: 8 components capture all but the noise
+    assert projection.fit["captured"] > 0.99
+    assert versions == {1: 580, 0: 20}
+    assert [s.version for s in spaces] == [0, 1]
+
+
+def test_fitted_keys_stay_exact_and_prune_more(stack: Stack, fitted: dict[str, Any]) -> None:
+    rows, sig = fitted["rows"], fitted["sig"]
+    rng = np.random.default_rng(3)
+    read = []
+    for i in (3, 200, 490, 590):
+        for order in (20, 10):
+            query = rows[i]["vector"].reshape(2, -1)
+            query = np.pad(query, ((0, 0), (0, max(0, 21 - query.shape[1]))))[:, : order + 1]
+            query = query.ravel() + 0.005 * rng.normal(size=2 * (order + 1))
+            read.append(_check(stack, sig, rows, query))
+    label = rows[0]["label"]
+    start = rows[7]["endpoints"][:2]
+    _check(stack, sig, rows, rows[7]["vector"], 5,
+           SearchFilters(label=label, start=start, tolerance=0.3),
+           lambda r: r["label"] == label and all(
+               s - 0.3 <= e <= s + 0.3 for s, e in zip(start, r["endpoints"][:2])))
+    if stack.settings.database_url.startswith("postgresql"):
+        assert max(read) < len(rows) / 2  # the streams stopped early
+    # pruning power: rows whose key distance is within the 10th d_AB must be read
+    with session_scope(stack.settings.database_url) as session:
+        leading, fitted_key = key_spaces(session, sig, "joint")
+    full = np.asarray([r["vector"] for r in rows if len(r["vector"]) == 42])
+    for i in (3, 200, 400):
+        query = rows[i]["vector"] + 0.005 * rng.normal(size=42)
+        kth = np.sort(np.linalg.norm(full - query, axis=1))[9]
+        must = [int(np.sum(np.linalg.norm(space.keys(full) - space.keys(query[None, :]),
+                                          axis=1) <= kth)) for space in (leading, fitted_key)]
+        assert must[1] < must[0] / 2, must
+
+
+def test_mixed_versions_during_a_rebuild(stack: Stack, fitted: dict[str, Any]) -> None:
+    """Rows inserted after the fit (version 0) and a second version half written: still
+    the numpy reference's answers; completing the rebuild retires version 1."""
+    url, sig = stack.settings.database_url, fitted["sig"]
+    rows = fitted["rows"] + _store(stack, sig, _vectors(np.random.default_rng(8), 60, 20), "late")
+    with session_scope(url) as session:
+        projection = search_keys.fit_projection(session, sig, "joint")
+        assert projection is not None and projection.version == 2
+        space = [s for s in key_spaces(session, sig, "joint") if s.version == 2][0]
+        half = session.execute(select(Feature.id, Feature.vector).where(
+            Feature.signature == sig, Feature.order >= projection.prefix_order)
+            .order_by(Feature.id).limit(300)).all()
+        search_keys._write_keys(session, space, half)
+        pid = projection.id
+    with session_scope(url) as session:
+        versions = set(session.scalars(select(Feature.key_version).where(
+            Feature.signature == sig).distinct()))
+    assert versions == {0, 1, 2}
+    for i in (5, 400, 650):
+        _check(stack, sig, rows, rows[i]["vector"] + 0.003)
+    search_keys.rekey(url, pid)
+    with session_scope(url) as session:
+        states = dict(session.execute(select(SearchProjection.version, SearchProjection.state)
+                                      .where(SearchProjection.signature == sig)).all())
+        assert [s.version for s in key_spaces(session, sig, "joint")] == [0, 2]
+    assert states == {1: "retired", 2: "active"}
+    _check(stack, sig, rows, rows[650]["vector"] + 0.003)
+
+
+def test_refit_rules(stack: Stack) -> None:
+    url, sig = stack.settings.database_url, signature("jacobi", 9, 2)
+    _store(stack, sig, _vectors(np.random.default_rng(1), 40, 20), "few")
+    assert search_keys.refresh(url, sig, "joint")["action"] == "none"  # < MIN_ROWS
+    first = search_keys.refresh(url, sig, "joint", force=True)
+    assert first["action"] == "fit" and first["version"] == 1
+    _store(stack, sig, _vectors(np.random.default_rng(1), 10, 20), "more")
+    again = search_keys.refresh(url, sig, "joint")
+    assert again["action"] == "top-up" and again["keyed"] == 10
+    _store(stack, sig, _vectors(np.random.default_rng(1), 40, 20), "double")
+    grown = search_keys.refresh(url, sig, "joint")
+    assert grown["action"] == "fit" and grown["version"] == 2
+    assert grown["reason"] == "rows grew from 40 to 90"
+
+
+def test_approximate_reports_its_recall(stack: Stack, fitted: dict[str, Any]) -> None:
+    rows, sig = fitted["rows"], fitted["sig"]
+    measured = search_keys.measure_recall(stack.settings.database_url, sig, "joint")
+    body = {"vector": (rows[11]["vector"] + 0.003).tolist(), "signature": sig, "k": 10,
+            "method": "approximate"}
+    answer = stack.client.post("/v1/search", json=body).json()
+    if stack.settings.database_url.startswith("postgresql"):
+        assert answer["method"] == "approximate"
+        recall = answer["recall"]
+        assert recall == measured and fitted["report"]["recall"]["k"] == 10
+        assert recall["k"] == 10 and recall["queries"] == search_keys.RECALL_QUERIES
+        assert 0.0 < recall["recall"] <= 1.0
+        assert "recall@10" in answer["notes"][0]
+        assert answer["rows_read"] <= 2 * APPROX_ROWS + 20  # two keys in use, 20 unkeyed
+    else:
+        assert answer["method"] == "exact" and answer["recall"] is None and measured is None
+        want = _reference(rows, np.asarray(body["vector"]), 10)
+        assert [item["job_id"] for item in answer["items"]] == [w[0] for w in want]
