@@ -1,31 +1,50 @@
-"""Nearest-movement search on PostgreSQL: cube GiST KNN versus the exact numpy scan.
+"""Nearest-movement search on PostgreSQL at 1e4 to 1e6 stored vectors.
 
 Creates a scratch database ``armopt_bench_<random>`` on the server of ``--database-url``
 (default ``ARMOPT_TEST_DATABASE_URL`` or postgresql+psycopg://postgres@127.0.0.1:5432/postgres),
-migrates it, stores ``--rows`` feature vectors of 22 dimensions (the signature of a planar
-two-joint movement at order 10: ``jacobi/m3/N10/n2/v1``) spread over ``--jobs`` succeeded
-jobs, and measures
+migrates it and grows it through the sizes of ``--rows`` (default 10000,100000). The stored
+vectors are realistic: ``--movements`` planar two-joint movements are solved first (a sweep
+over start and end targets, durations 0.8 and 1.2 s and the costs msd m=3, mctc horizontal,
+mctc vertical; all in the signature ``jacobi/m3/n2/v1``, features at order 20: 42
+components; cached in ``--cache``), and every stored row is one of them mixed with a random
+other of the same cost (weight up to 0.3: a movement between nearby targets), scaled by
+1 +- 5 % and perturbed by 5 % of the spread of each coefficient, with its end points mixed
+alike, one of 20 labels (subjects) and the cost's type.
 
-- the insert rate of feature rows (batched INSERTs through the ORM's table, including the
-  trigger that fills the cube column),
-- the latency of ``service.search.nearest`` with k = 10, indexed (KNN stream on the cube key
-  with exact pruning) and exact (numpy scan), p50 and p95, and that both give the same answer,
-- the plan of the indexed query (it must be an index scan of ``ix_features_knn``).
+At each size it
 
+- inserts the new rows (ORM batches of 5000, through the triggers and the GiST index) and
+  reports the insert rate,
+- refreshes the fitted key (``service.search_keys.refresh``: a fit when the rows have
+  grown 2x, then the rebuild of the keys; reported with its time),
+- times ``service.search.nearest`` with k = 10: plain (order-20 and order-10 queries, half
+  each: perturbed stored movements), filtered (the query's label and start point within
+  0.15 rad) and ``method: approximate``; p50, p95, and the rows read per query,
+- checks that indexed and exact-scan answers are identical on ``--exact-queries`` queries,
+  and reports the recall of the approximate answers against the indexed ones,
+- reports the load average of the machine (the timings are only comparable at equal load).
+
+The growth exponent of p95 between consecutive sizes is ``log(p95_b / p95_a) /
+log(n_b / n_a)`` (1 = linear in the store). ``--plot docs/search-latency.png`` draws p50/p95
+against the store size (matplotlib, the ``bench`` extra); ``--json`` writes the figures.
 The database is dropped at the end unless ``--keep``.
 
-    .venv/bin/python bench/search_bench.py                   # 100 000 rows, ~1 min
-    .venv/bin/python bench/search_bench.py --rows 20000 --queries 50
+    .venv/bin/python bench/search_bench.py                          # 1e4, 1e5: ~5 min
+    .venv/bin/python bench/search_bench.py --rows 10000,100000,1000000 --jobs 10000 \\
+        --plot docs/search-latency.png --json docs/search-latency.json
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import os
 import sys
 import time
 import uuid
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from sqlalchemy import create_engine, insert, text
@@ -35,11 +54,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from service import search  # noqa: E402
 from service.db import get_engine, migrate, session_scope  # noqa: E402
-from service.features import signature  # noqa: E402
+from service.features import extract_features, signature  # noqa: E402
 from service.models import Feature, Job, Result, utcnow  # noqa: E402
+from service.search_keys import refresh  # noqa: E402
 
 SIG = signature("jacobi", 3, 2)
-DIM = 22
+LABELS = 20
+#: Hand targets (m) of the sweep, in the planar arm's workspace (shoulder at the origin).
+TARGETS = [(0.0, 0.3), (0.0, 0.5), (-0.2, 0.4), (0.2, 0.4), (-0.1, 0.55), (0.15, 0.3)]
+COSTS = [{"type": "msd", "m": 3}, {"type": "mctc", "plane": "horizontal"},
+         {"type": "mctc", "plane": "vertical"}]
+DURATIONS = [0.8, 1.2]
 
 
 def _admin(url: str, sql: str) -> None:
@@ -54,18 +79,88 @@ def _percentiles(seconds: list[float]) -> tuple[float, float]:
     return float(np.percentile(ms, 50)), float(np.percentile(ms, 95))
 
 
-def _vectors(rng: np.random.Generator, rows: int) -> np.ndarray:
-    """Coefficient-like vectors: a few clusters, coefficients decaying with k."""
-    scale = np.tile(0.5 / (1.0 + np.arange(11)) ** 1.5, 2)
-    centres = rng.normal(size=(50, DIM)) * scale
-    return centres[rng.integers(0, 50, rows)] + 0.3 * rng.normal(size=(rows, DIM)) * scale
+def _movements(count: int, cache: Path) -> dict[str, np.ndarray]:
+    """Solved movements of the sweep: vectors (order 20), end points, cost index."""
+    if cache.exists():
+        data = dict(np.load(cache))
+        if len(data["vectors"]) >= count:
+            return {key: value[:count] for key, value in data.items()}
+    from solver.pipeline import solve_spec
+
+    grid = [(c, d, a, b) for c in range(len(COSTS)) for d in DURATIONS
+            for a in range(len(TARGETS)) for b in range(len(TARGETS)) if a != b]
+    rng = np.random.default_rng(14)
+    vectors, ends, costs = [], [], []
+    started = time.perf_counter()
+    for c, duration, a, b in [grid[i] for i in rng.permutation(len(grid))]:
+        if len(vectors) == count:
+            break
+        spec = {"model": {"type": "planar2"}, "cost": COSTS[c], "duration": duration,
+                "boundary": {"type": "discrete", "start": {"hand": list(TARGETS[a])},
+                             "end": {"hand": list(TARGETS[b])}},
+                "solver": {"order_max": 10, "intervals": 40}}
+        document = solve_spec(spec)
+        rows = [row for row in extract_features(document, "r", "j") if row.kind == "joint"]
+        if not rows:
+            continue
+        vectors.append(rows[0].vector)
+        ends.append(rows[0].endpoints)
+        costs.append(c)
+    print(f"solved {len(vectors)} movements in {time.perf_counter() - started:.0f} s "
+          f"(cached in {cache})", flush=True)
+    data = {"vectors": np.asarray(vectors), "ends": np.asarray(ends), "costs": np.asarray(costs)}
+    np.savez(cache, **data)
+    return data
 
 
-def _populate(url: str, rows: int, jobs: int, rng: np.random.Generator) -> tuple[np.ndarray, float]:
-    now = utcnow()
+def _rows(base: dict[str, np.ndarray], count: int, rng: np.random.Generator
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Perturbed mixtures of the solved movements: vectors, end points, cost index."""
+    vectors, ends, costs = base["vectors"], base["ends"], base["costs"]
+    spread = vectors.std(axis=0)
+    first = rng.integers(0, len(vectors), count)
+    partner = np.empty(count, dtype=int)
+    for c in np.unique(costs):
+        same = np.flatnonzero(costs == c)
+        mine = costs[first] == c
+        partner[mine] = rng.choice(same, int(mine.sum()))
+    w = rng.uniform(0, 0.3, count)[:, None]
+    scale = 1.0 + 0.05 * rng.normal(size=(count, 1))
+    out = scale * ((1 - w) * vectors[first] + w * vectors[partner])
+    out += 0.05 * spread * rng.normal(size=out.shape)
+    points = ((1 - w) * ends[first] + w * ends[partner]).round(3)
+    return out, points, costs[first]
+
+
+def _label(i: int) -> str:
+    return f"subject-{i % LABELS}"
+
+
+def _populate(url: str, first: int, vectors: np.ndarray, points: np.ndarray,
+              costs: np.ndarray, job_ids: list[str]) -> float:
+    """Insert the arrays as rows ``first ..``; returns rows per second."""
     engine = get_engine(url)
+    batch = 5000
+    started = time.perf_counter()
+    for lo in range(0, len(vectors), batch):
+        chunk = range(lo, min(len(vectors), lo + batch))
+        with engine.begin() as connection:
+            connection.execute(insert(Feature), [
+                {"result_id": job_ids[(first + i) % len(job_ids)],
+                 "job_id": job_ids[(first + i) % len(job_ids)], "kind": "joint",
+                 "signature": SIG, "expansion_order": 20, "vector": vectors[i].tolist(),
+                 "boundary": None, "endpoints": points[i].tolist(),
+                 "label": _label(first + i), "model": "planar2",
+                 "cost_type": COSTS[costs[i]]["type"]}
+                for i in chunk
+            ])
+    return len(vectors) / (time.perf_counter() - started)
+
+
+def _jobs(url: str, jobs: int) -> list[str]:
+    now = utcnow()
     job_ids = [str(uuid.uuid4()) for _ in range(jobs)]
-    with engine.begin() as connection:
+    with get_engine(url).begin() as connection:
         connection.execute(insert(Result), [
             {"id": jid, "spec_hash": uuid.uuid4().hex, "solver_version": "bench", "success": True,
              "status": "converged", "message": "", "cost": float(i), "emax": 0.0,
@@ -74,106 +169,168 @@ def _populate(url: str, rows: int, jobs: int, rng: np.random.Generator) -> tuple
         ])
         connection.execute(insert(Job), [
             {"id": jid, "spec": {}, "spec_hash": uuid.uuid4().hex, "solver_version": "bench",
-             "label": f"bench-{i % 10}", "model": "planar2", "cost": "msd", "fresh": False,
+             "label": "bench", "model": "planar2", "cost": "msd", "fresh": False,
              "idempotency_key": None, "request_hash": "x", "state": "succeeded", "attempts": 1,
              "cancel_requested": False, "result_id": jid, "result_reused": False,
              "created_at": now}
-            for i, jid in enumerate(job_ids)
+            for jid in job_ids
         ])
-    vectors = _vectors(rng, rows)
-    ends = rng.uniform(-1, 2, size=(rows, 4)).round(2)
-    batch = 5000
-    start = time.perf_counter()
-    for first in range(0, rows, batch):
-        chunk = range(first, min(rows, first + batch))
-        with engine.begin() as connection:
-            connection.execute(insert(Feature), [
-                {"result_id": job_ids[i % jobs], "job_id": job_ids[i % jobs], "kind": "joint",
-                 "signature": SIG, "order": 10, "vector": vectors[i].tolist(),
-                 "boundary": {"type": "discrete", "start": [ends[i, :2].tolist()],
-                              "end": [ends[i, 2:].tolist()]},
-                 "endpoints": ends[i].tolist()}
-                for i in chunk
-            ])
-    seconds = time.perf_counter() - start
-    with engine.connect() as connection:
+    return job_ids
+
+
+def _vacuum(url: str) -> None:
+    with get_engine(url).connect() as connection:
         connection.execution_options(isolation_level="AUTOCOMMIT").execute(
             text("VACUUM ANALYZE features"))
-    return vectors, rows / seconds
+
+
+def _timed(url: str, queries: list[tuple[list[float], search.SearchFilters]],
+           method: search.Method) -> tuple[list[float], list[int], list[list[int]]]:
+    seconds, read, answers = [], [], []
+    for vector, filters in queries:
+        started = time.perf_counter()
+        with session_scope(url) as session:
+            out = search.nearest(session, SIG, "joint", vector, 10, filters, method)
+        seconds.append(time.perf_counter() - started)
+        read.append(out.rows_read)
+        answers.append([hit.feature_id for hit in out.hits])
+    return seconds, read, answers
+
+
+def _measure(url: str, stored: np.ndarray, points: np.ndarray, labels: list[str],
+             args: argparse.Namespace, rng: np.random.Generator) -> dict[str, Any]:
+    """Latency, rows read, identity and recall at the current size."""
+    picks = rng.integers(0, len(stored), args.queries)
+    spread = stored.std(axis=0)
+    plain, filtered = [], []
+    for j, i in enumerate(picks):
+        vector = stored[i] + 0.02 * spread * rng.normal(size=stored.shape[1])
+        if j % 2:  # a measurement projected at order 10
+            vector = vector.reshape(2, 21)[:, :11].ravel()
+        plain.append((vector.tolist(), search.SearchFilters()))
+        filtered.append((vector.tolist(), search.SearchFilters(
+            label=labels[i], start=points[i][:2].tolist(), tolerance=0.15)))
+    _timed(url, plain[:5], "index")  # warm-up: caches, plans
+    out: dict[str, Any] = {"load": os.getloadavg()}
+    answers: dict[str, list[list[int]]] = {}
+    for name, queries, method in (("plain", plain, "index"), ("filtered", filtered, "index"),
+                                  ("approximate", plain, "approximate")):
+        seconds, read, answers[name] = _timed(url, queries, method)
+        p50, p95 = _percentiles(seconds)
+        out[name] = {"p50": p50, "p95": p95, "rows_read_mean": float(np.mean(read)),
+                     "rows_read_p95": float(np.percentile(read, 95))}
+    hits = sum(len(set(a) & set(b)) for a, b in zip(answers["approximate"], answers["plain"]))
+    out["approximate"]["recall"] = hits / max(1, sum(len(b) for b in answers["plain"]))
+    exact_seconds, _, exact = _timed(url, plain[: args.exact_queries], "exact")
+    exact_f = _timed(url, filtered[: args.exact_queries], "exact")[2]
+    out["exact"] = {"p50": _percentiles(exact_seconds)[0], "queries": args.exact_queries}
+    out["identical"] = (exact == answers["plain"][: args.exact_queries]
+                        and exact_f == answers["filtered"][: args.exact_queries])
+    return out
+
+
+def _plot(path: Path, figures: list[dict[str, Any]]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sizes = [f["rows"] for f in figures]
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for name, style in (("plain", "o-"), ("filtered", "s-"), ("approximate", "^--")):
+        ax.plot(sizes, [f[name]["p95"] for f in figures], style, label=f"{name} p95")
+        ax.plot(sizes, [f[name]["p50"] for f in figures], style, alpha=0.4,
+                label=f"{name} p50")
+    ax.axhline(50, color="grey", lw=0.8, ls=":")
+    ax.axhline(100, color="grey", lw=0.8, ls=":")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("stored vectors (jacobi/m3/n2/v1, order 20)")
+    ax.set_ylabel("latency of a k = 10 search, ms")
+    load = ", ".join(f"{f['load'][0]:.1f}" for f in figures)
+    ax.set_title(f"armopt search, PostgreSQL, 2 cores (load {load})", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--database-url", default=os.environ.get(
         "ARMOPT_TEST_DATABASE_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/postgres"))
-    parser.add_argument("--rows", type=int, default=100_000)
+    parser.add_argument("--rows", default="10000,100000",
+                        help="store sizes, comma-separated, increasing")
     parser.add_argument("--jobs", type=int, default=1000)
-    parser.add_argument("--queries", type=int, default=200, help="indexed searches timed")
-    parser.add_argument("--exact-queries", type=int, default=20, help="exact scans timed")
+    parser.add_argument("--movements", type=int, default=120, help="solved base movements")
+    parser.add_argument("--cache", type=Path, default=Path("/tmp/armopt_search_movements.npz"))
+    parser.add_argument("--queries", type=int, default=200, help="timed searches per kind")
+    parser.add_argument("--exact-queries", type=int, default=5, help="exact scans compared")
+    parser.add_argument("--plot", type=Path, help="PNG of latency against store size")
+    parser.add_argument("--json", type=Path, help="write the figures as JSON")
     parser.add_argument("--keep", action="store_true", help="keep the scratch database")
     args = parser.parse_args()
+    sizes = [int(float(s)) for s in args.rows.split(",")]
 
+    base = _movements(args.movements, args.cache)
     name = f"armopt_bench_{uuid.uuid4().hex[:8]}"
     _admin(args.database_url, f'CREATE DATABASE "{name}"')
     url = make_url(args.database_url).set(database=name).render_as_string(hide_password=False)
     rng = np.random.default_rng(2006)
+    figures: list[dict[str, Any]] = []
     try:
         migrate(url)
-        vectors, rate = _populate(url, args.rows, args.jobs, rng)
-        print(f"stored {args.rows} feature vectors of {DIM} dimensions "
-              f"({args.jobs} jobs): insert rate {rate:,.0f} rows/s")
-
-        queries = vectors[rng.integers(0, args.rows, args.queries)] + 0.01 * rng.normal(
-            size=(args.queries, DIM))
-        with session_scope(url) as session:  # warm-up: caches, plan
-            search.nearest(session, SIG, "joint", queries[0].tolist(), 10, method="index")
-            plan = session.execute(text(
-                "EXPLAIN SELECT features.id FROM features JOIN jobs ON jobs.id = features.job_id "
-                "JOIN results ON results.id = features.result_id WHERE features.signature = :s "
-                "AND features.kind = 'joint' AND results.success AND features.knn_key IS NOT "
-                "NULL ORDER BY features.knn_key <-> cube(CAST(:q AS float8[])) LIMIT 64"
-            ), {"s": SIG, "q": queries[0][search.key_index(2, 11)].tolist()}).scalars().all()
-        uses_index = any("ix_features_knn" in line for line in plan)
-        timed: dict[str, list[float]] = {"index": [], "exact": []}
-        answers: dict[str, list[list[str]]] = {"index": [], "exact": []}
-        for method, count in (("index", args.queries), ("exact", args.exact_queries)):
-            for query in queries[:count]:
-                start = time.perf_counter()
-                with session_scope(url) as session:
-                    out = search.nearest(session, SIG, "joint", query.tolist(), 10, method=method)
-                timed[method].append(time.perf_counter() - start)
-                answers[method].append([hit.job_id + str(hit.feature_id) for hit in out.hits])
-                assert out.method == method
-        same = answers["index"][: args.exact_queries] == answers["exact"]
-
-        filtered = []
-        for query in queries[:50]:
-            start = time.perf_counter()
-            with session_scope(url) as session:
-                search.nearest(session, SIG, "joint", query.tolist(), 10, search.SearchFilters(
-                    label="bench-3", start=[0.5, 0.5], tolerance=0.8), method="index")
-            filtered.append(time.perf_counter() - start)
-
-        p50, p95 = _percentiles(timed["index"])
-        e50, e95 = _percentiles(timed["exact"])
-        f50, f95 = _percentiles(filtered)
-        print(f"k = 10 search, indexed (cube GiST KNN): p50 {p50:.1f} ms, p95 {p95:.1f} ms "
-              f"({args.queries} queries) {'PASS' if p95 < 50 else 'FAIL'} (target p95 < 50 ms)")
-        print(f"k = 10 search, exact scan (numpy):     p50 {e50:.1f} ms, p95 {e95:.1f} ms "
-              f"({args.exact_queries} queries); speed-up x{e50 / p50:.0f} at p50")
-        print(f"k = 10 search, indexed + label and start-point filters: p50 {f50:.1f} ms, "
-              f"p95 {f95:.1f} ms (50 queries)")
-        print(f"indexed and exact answers identical: {same}; plan uses ix_features_knn: "
-              f"{uses_index}")
-        if not uses_index:
-            print("\n".join(plan))
-        return 0 if same and uses_index else 1
+        job_ids = _jobs(url, args.jobs)
+        vectors, points, costs = _rows(base, sizes[-1], rng)
+        labels = [_label(i) for i in range(sizes[-1])]
+        done = 0
+        for size in sizes:
+            new = slice(done, size)
+            rate = _populate(url, done, vectors[new], points[new], costs[new], job_ids)
+            done = size
+            _vacuum(url)
+            started = time.perf_counter()
+            report = refresh(url, SIG, "joint")
+            rebuild = time.perf_counter() - started
+            _vacuum(url)
+            print(f"{size:>8} rows: insert {rate:,.0f} rows/s; key {report['action']} "
+                  f"({report.get('reason')}), {report.get('keyed', 0)} rows keyed in "
+                  f"{rebuild:.0f} s", flush=True)
+            figure = _measure(url, vectors[:size], points[:size], labels[:size], args, rng)
+            figure.update(rows=size, insert_rate=rate, key=report, rebuild_seconds=rebuild)
+            figures.append(figure)
+            _print(figure, figures)
+        if args.json:
+            args.json.write_text(json.dumps(figures, indent=1, default=str))
+        if args.plot:
+            _plot(args.plot, figures)
+            print(f"plot: {args.plot}")
+        return 0 if all(f["identical"] for f in figures) else 1
     finally:
         get_engine(url).dispose()
         if not args.keep:
             _admin(args.database_url, f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
         else:
             print(f"kept database {name}")
+
+
+def _print(figure: dict[str, Any], figures: list[dict[str, Any]]) -> None:
+    load = " ".join(f"{x:.2f}" for x in figure["load"])
+    print(f"  load average {load}")
+    for name in ("plain", "filtered", "approximate"):
+        f = figure[name]
+        extra = f", recall@10 {f['recall']:.3f}" if "recall" in f else ""
+        print(f"  {name:12} p50 {f['p50']:7.1f} ms  p95 {f['p95']:7.1f} ms  rows read "
+              f"mean {f['rows_read_mean']:7.0f}  p95 {f['rows_read_p95']:7.0f}{extra}")
+    print(f"  exact scan   p50 {figure['exact']['p50']:7.0f} ms ({figure['exact']['queries']} "
+          f"queries); indexed and exact answers identical: {figure['identical']}")
+    if len(figures) > 1:
+        a, b = figures[-2], figure
+        ratio = math.log(b["rows"] / a["rows"])
+        for name in ("plain", "filtered"):
+            growth = b[name]["p95"] / a[name]["p95"]
+            print(f"  growth {a['rows']} -> {b['rows']} ({name}): p95 x{growth:.2f}, "
+                  f"exponent {math.log(growth) / ratio:.2f}")
+    sys.stdout.flush()
 
 
 if __name__ == "__main__":

@@ -53,9 +53,12 @@ from sqlalchemy import (
     bindparam,
     cast,
     func,
+    literal,
     literal_column,
+    null,
     select,
     text,
+    union_all,
 )
 from sqlalchemy.dialects.postgresql import ARRAY, DOUBLE_PRECISION
 from sqlalchemy.orm import Session
@@ -85,7 +88,7 @@ __all__ = [
 
 #: Components of the KNN key, as in the trigger ``armopt_features_cube`` (migration 0003).
 KEY_SIZE = 8
-#: Rows per fetch of the KNN stream.
+#: Rows of each KNN stream read in the first round (then 4x more per round).
 BATCH = 64
 #: Rows of each key's KNN stream that ``method: approximate`` ranks.
 APPROX_ROWS = 128
@@ -295,7 +298,7 @@ _COLUMNS = (
     Feature.id,
     Feature.job_id,
     Feature.result_id,
-    Feature.order,
+    Feature.order.label("order"),
     Feature.vector,
     Feature.endpoints,
     Feature.label,
@@ -443,22 +446,46 @@ def nearest(
 def _indexed(session: Session, statement: Select[Any], query: Query, k: int,
              spaces: list[KeySpace], method: Literal["index", "approximate"],
              notes: list[str]) -> Outcome:
-    """The KNN streams of every key version (rows without a key ranked first)."""
-    unkeyed = list(session.execute(statement.where(text("features.knn_key IS NULL"))).all())
-    best = _rank(unkeyed, query, k)
-    read = len(unkeyed)
+    """The k nearest by the KNN streams of every key version, read in rounds of one
+    statement each (a ``UNION ALL`` of one ``ORDER BY key distance LIMIT`` part per stream
+    still open, and in the first round the rows without a key)."""
+    distances_ = []
     for space in spaces:
         point = space.key(query)
         assert point is not None
-        distance = literal_column("features.knn_key").op("<->", return_type=Float)(_cube(point))
-        stream = (
-            statement.add_columns(distance.label("key_distance"))
-            .where(Feature.key_version == space.version, text("features.knn_key IS NOT NULL"))
-            .order_by(distance)
+        distances_.append(
+            literal_column("features.knn_key").op("<->", return_type=Float)(_cube(point))
         )
-        limit = APPROX_ROWS if method == "approximate" else None
-        best, count = _pruned(session, stream, query, k, best, limit)
-        read += count
+    window = {i: (0, APPROX_ROWS if method == "approximate" else BATCH)
+              for i in range(len(spaces))}
+    best: list[Hit] = []
+    read, first = 0, True
+    while window:
+        parts = [
+            statement.add_columns(literal(i).label("part"), distances_[i].label("key_distance"))
+            .where(Feature.key_version == spaces[i].version, text("features.knn_key IS NOT NULL"))
+            .order_by(distances_[i]).offset(offset).limit(limit)
+            for i, (offset, limit) in window.items()
+        ]
+        if first:
+            parts.append(statement.add_columns(
+                literal(-1).label("part"), null().cast(Float).label("key_distance"),
+            ).where(text("features.knn_key IS NULL")))
+        rows = list(session.execute(union_all(*parts)).all())
+        read += len(rows)
+        best = _rank(best + rows, query, k)
+        first = False
+        if method == "approximate":
+            break
+        for i, (offset, limit) in list(window.items()):
+            got = [row.key_distance for row in rows if row.part == i]
+            # unread rows of stream i have a key distance >= the largest read, hence d_AB >= it
+            if len(got) < limit or (
+                len(best) == k and max(got) > best[-1].distance * (1 + 1e-9)
+            ):
+                del window[i]
+            else:
+                window[i] = (offset + limit, 4 * limit)
     recall = None
     if method == "approximate":
         keyed = [s for s in spaces if s.active]
@@ -471,29 +498,6 @@ def _indexed(session: Session, statement: Select[Any], query: Query, k: int,
         )
     hits = _with_results(session, best)
     return Outcome(hits, method, None, notes, query.space, query.order, read, recall)
-
-
-def _pruned(session: Session, statement: Select[Any], query: Query, k: int,
-            best: list[Any], limit: int | None) -> tuple[list[Hit], int]:
-    """The k nearest of ``best`` and of the rows ``statement`` streams in order of their
-    ``key_distance`` (at most ``limit`` rows without the bound); and the rows read."""
-    result = session.execute(statement.execution_options(stream_results=True,
-                                                         max_row_buffer=BATCH))
-    read = 0
-    try:
-        for batch in result.partitions(BATCH):
-            read += len(batch)
-            best = _rank(best + list(batch), query, k)
-            if limit is not None:
-                if read >= limit:
-                    break
-                continue
-            # unread rows have a key distance >= the last one's, hence d_AB >= it
-            if len(best) == k and float(batch[-1].key_distance) > best[-1].distance * (1 + 1e-9):
-                break
-    finally:
-        result.close()
-    return best, read
 
 
 def query_of_job(session: Session, job_id: str, kind: str) -> tuple[Job | None, Feature | None]:

@@ -19,7 +19,9 @@ order). The projection stores the prefix order, the mean and the components
 **Rebuild** (:func:`rekey`). The rows of order >= L get ``knn_key = components @ (prefix -
 mean)`` and the new ``key_version`` in batches of :data:`REKEY_BATCH`, each its own
 transaction; rows of an older fitted version with a lower order return to version 0. Then
-the version becomes ``active`` and the older ones ``retired``. A query streams every key
+the version becomes ``active`` and the older ones ``retired``; when more than
+:data:`REINDEX_FRACTION` of the rows got new keys, ``REINDEX INDEX CONCURRENTLY`` rebuilds
+the GiST index (its pages were split for the old keys; queries go on meanwhile). A query streams every key
 version in use (0, building, active) separately, so answers stay exact during a rebuild
 and for rows inserted since (they are on version 0 until the next refresh).
 
@@ -47,7 +49,7 @@ import numpy as np
 from sqlalchemy import func, select, tablesample, text, update
 from sqlalchemy.orm import Session
 
-from service.db import session_scope
+from service.db import get_engine, session_scope
 from service.features import parse_signature, per_coordinate
 from service.models import Feature, SearchProjection
 from service.search import KEY_SIZE, KeySpace, SearchFilters, key_lead, nearest
@@ -57,6 +59,7 @@ __all__ = [
     "SAMPLE_ROWS",
     "KEY_ORDER_MAX",
     "REKEY_BATCH",
+    "REINDEX_FRACTION",
     "DRIFT_GROWTH",
     "DRIFT_CAPTURE",
     "RECALL_QUERIES",
@@ -76,6 +79,8 @@ SAMPLE_ROWS = 20_000
 KEY_ORDER_MAX = 10
 #: Rows per transaction of a rebuild.
 REKEY_BATCH = 5000
+#: Fraction of a signature's rows re-keyed above which the GiST index is rebuilt.
+REINDEX_FRACTION = 0.2
 #: Growth of the stored rows since the fit that triggers a refit.
 DRIFT_GROWTH = 2.0
 #: Drop of the captured variance fraction (fresh sample vs fit) that triggers a refit.
@@ -202,6 +207,13 @@ def rekey(url: str, projection_id: int, batch: int = REKEY_BATCH) -> int:
         ).values(state="retired"))
         session.execute(update(SearchProjection).where(
             SearchProjection.id == projection_id).values(state="active"))
+        postgres = session.get_bind().dialect.name == "postgresql"
+        total = _count(session, signature, kind)
+    if postgres and done >= REINDEX_FRACTION * total:
+        # the GiST pages were split for the old keys; rebuilt, they cluster the new ones
+        with get_engine(url).connect() as connection:
+            connection.execution_options(isolation_level="AUTOCOMMIT").execute(
+                text("REINDEX INDEX CONCURRENTLY ix_features_knn"))
     return done
 
 
@@ -283,7 +295,8 @@ def refresh(url: str, signature: str, kind: str, *, force: bool = False) -> dict
                                      for v in vectors])
                 now = _captured(prefix, space.components, prefix.mean(axis=0))
                 if now < active.fit["captured"] - DRIFT_CAPTURE:
-                    reason = f"captured variance fell from {active.fit['captured']:.3f} to {now:.3f}"
+                    reason = (f"captured variance fell from {active.fit['captured']:.3f} "
+                              f"to {now:.3f}")
         if reason is None and active is None:
             return {"signature": signature, "kind": kind, "rows": count, "action": "none",
                     "reason": f"fewer than {MIN_ROWS} rows"}

@@ -5,7 +5,6 @@ coefficients; the refit rules; ``method: approximate`` and its measured recall."
 
 from __future__ import annotations
 
-import uuid
 from typing import Any
 
 import numpy as np
@@ -15,9 +14,10 @@ from sqlalchemy import func, select
 from service import search_keys
 from service.db import session_scope
 from service.features import signature
-from service.models import Feature, Job, Result, SearchProjection, new_id, utcnow
+from service.models import Feature, SearchProjection
 from service.search import APPROX_ROWS, KEY_SIZE, SearchFilters, key_spaces, nearest
 from tests.service.conftest import Stack
+from tests.service.test_search import _insert
 
 
 def _vectors(rng: np.random.Generator, rows: int, order: int) -> np.ndarray:
@@ -29,40 +29,6 @@ def _vectors(rng: np.random.Generator, rows: int, order: int) -> np.ndarray:
     latent = rng.normal(size=(rows, 5))
     full = np.einsum("rl,lck->rck", latent, mixing) + 0.002 * rng.normal(size=(rows, 2, 21))
     return full[:, :, : order + 1].reshape(rows, -1)
-
-
-def _store(stack: Stack, sig: str, vectors: np.ndarray, tag: str) -> list[dict[str, Any]]:
-    """One succeeded job + result + joint feature per vector (filter columns set)."""
-    rng = np.random.default_rng(len(vectors))
-    rows = []
-    with session_scope(stack.settings.database_url) as session:
-        for i, vector in enumerate(vectors):
-            job_id = new_id()
-            ends = [float(v) for v in rng.uniform(-1, 1, 4).round(2)]
-            session.add(Result(
-                id=job_id, spec_hash=uuid.uuid4().hex, solver_version="test", success=True,
-                status="converged", message="", cost=float(i), emax=0.0, residuals={},
-                timings={}, document={}, created_at=utcnow(),
-            ))
-            session.flush()
-            session.add(Job(
-                id=job_id, spec={}, spec_hash=uuid.uuid4().hex, solver_version="test",
-                label=f"{tag}-{i % 3}", model="planar2", cost="msd", fresh=False,
-                request_hash="x", state="succeeded", attempts=1, cancel_requested=False,
-                result_id=job_id, result_reused=False, created_at=utcnow(),
-            ))
-            session.flush()
-            feature = Feature(
-                result_id=job_id, job_id=job_id, kind="joint", signature=sig,
-                order=len(vector) // 2 - 1, vector=[float(v) for v in vector],
-                boundary=None, endpoints=ends, label=f"{tag}-{i % 3}", model="planar2",
-                cost_type="msd",
-            )
-            session.add(feature)
-            session.flush()
-            rows.append({"id": feature.id, "job_id": job_id, "vector": np.asarray(vector),
-                         "label": f"{tag}-{i % 3}", "endpoints": ends})
-    return rows
 
 
 def _reference(rows: list[dict[str, Any]], query: np.ndarray, k: int, keep=lambda r: True):
@@ -96,7 +62,7 @@ def fitted(stack: Stack) -> dict[str, Any]:
     sig = signature("jacobi", 8, 2)
     rows = []
     for order, count in ((20, 480), (10, 100), (2, 20)):
-        rows += _store(stack, sig, _vectors(np.random.default_rng(order), count, order),
+        rows += _insert(stack, sig, _vectors(np.random.default_rng(order), count, order),
                        f"fit{order}")
     report = search_keys.refresh(stack.settings.database_url, sig, "joint", force=True)
     return {"sig": sig, "rows": rows, "report": report}
@@ -156,7 +122,8 @@ def test_mixed_versions_during_a_rebuild(stack: Stack, fitted: dict[str, Any]) -
     """Rows inserted after the fit (version 0) and a second version half written: still
     the numpy reference's answers; completing the rebuild retires version 1."""
     url, sig = stack.settings.database_url, fitted["sig"]
-    rows = fitted["rows"] + _store(stack, sig, _vectors(np.random.default_rng(8), 60, 20), "late")
+    late = _insert(stack, sig, _vectors(np.random.default_rng(8), 60, 20), "late")
+    rows = fitted["rows"] + late
     with session_scope(url) as session:
         projection = search_keys.fit_projection(session, sig, "joint")
         assert projection is not None and projection.version == 2
@@ -183,14 +150,14 @@ def test_mixed_versions_during_a_rebuild(stack: Stack, fitted: dict[str, Any]) -
 
 def test_refit_rules(stack: Stack) -> None:
     url, sig = stack.settings.database_url, signature("jacobi", 9, 2)
-    _store(stack, sig, _vectors(np.random.default_rng(1), 40, 20), "few")
+    _insert(stack, sig, _vectors(np.random.default_rng(1), 40, 20), "few")
     assert search_keys.refresh(url, sig, "joint")["action"] == "none"  # < MIN_ROWS
     first = search_keys.refresh(url, sig, "joint", force=True)
     assert first["action"] == "fit" and first["version"] == 1
-    _store(stack, sig, _vectors(np.random.default_rng(1), 10, 20), "more")
+    _insert(stack, sig, _vectors(np.random.default_rng(1), 10, 20), "more")
     again = search_keys.refresh(url, sig, "joint")
     assert again["action"] == "top-up" and again["keyed"] == 10
-    _store(stack, sig, _vectors(np.random.default_rng(1), 40, 20), "double")
+    _insert(stack, sig, _vectors(np.random.default_rng(1), 40, 20), "double")
     grown = search_keys.refresh(url, sig, "joint")
     assert grown["action"] == "fit" and grown["version"] == 2
     assert grown["reason"] == "rows grew from 40 to 90"
