@@ -88,8 +88,9 @@ __all__ = [
 
 #: Components of the KNN key, as in the trigger ``armopt_features_cube`` (migration 0003).
 KEY_SIZE = 8
-#: Rows of each KNN stream read in the first round (then 4x more per round).
-BATCH = 64
+#: Least rows of each KNN stream read in the first round (2 k if more; then 4x more per
+#: round): with a filter the index must find that many matching rows.
+FIRST_ROWS = 16
 #: Rows of each key's KNN stream that ``method: approximate`` ranks.
 APPROX_ROWS = 128
 Method = Literal["auto", "index", "exact", "approximate"]
@@ -456,7 +457,7 @@ def _indexed(session: Session, statement: Select[Any], query: Query, k: int,
         distances_.append(
             literal_column("features.knn_key").op("<->", return_type=Float)(_cube(point))
         )
-    window = {i: (0, APPROX_ROWS if method == "approximate" else BATCH)
+    window = {i: (0, APPROX_ROWS if method == "approximate" else max(2 * k, FIRST_ROWS))
               for i in range(len(spaces))}
     best: list[Hit] = []
     read, first = 0, True

@@ -15,7 +15,8 @@ On PostgreSQL: the GiST index ``ix_features_knn`` becomes
 (btree_gist for the scalar columns), so the KNN scan checks the filters inside the index;
 ``ix_features_unkeyed`` lists the rows without a key; the trigger ``features_key_reset`` puts
 an inserted row, or one whose vector changes, on key version 0 (the trigger
-``features_cube`` writes its leading-coefficient key).
+``features_cube`` writes its leading-coefficient key); its ``WHEN`` clause spares the
+plpgsql call for the usual insert, already on version 0.
 """
 
 from __future__ import annotations
@@ -115,7 +116,8 @@ def upgrade() -> None:
         op.execute(KEY_RESET)
         op.execute(
             "CREATE TRIGGER features_key_reset BEFORE INSERT OR UPDATE OF vector, signature "
-            "ON features FOR EACH ROW EXECUTE FUNCTION armopt_features_key_reset()"
+            "ON features FOR EACH ROW WHEN (NEW.key_version <> 0) "
+            "EXECUTE FUNCTION armopt_features_key_reset()"
         )
 
 
