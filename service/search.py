@@ -18,10 +18,11 @@ Three execution paths:
   leading coefficients of each coordinate (key version 0, written by a trigger on insert,
   :func:`key_index`), or the leading principal components of the signature's stored
   vectors (a fitted :class:`~service.models.SearchProjection`, version >= 1, written by
-  ``service.search_keys``). For each key version in use the rows stream from a server-side
-  cursor in KNN order of the key distance, filtered inside the index (label, model, cost
-  type, end-point box), are ranked by d_AB in numpy, and the stream stops once the key
-  distance of the last row exceeds the k-th distance found so far. A key distance is a
+  ``service.search_keys``). For each key version in use the rows are read in KNN order of
+  the key distance, filtered inside the index (label, model, cost type, end-point box), in
+  rounds of one statement (``max(2 k, 16)`` rows per version, then 4x more), ranked by d_AB
+  in numpy, and a version's stream stops once the key distance of its last row exceeds the
+  k-th distance found so far. A key distance is a
   lower bound of d_AB on any common leading coefficients that include the key's (an
   orthogonal projection: ``|P (a - b)| <= |a - b|``), so no row left unread can be nearer:
   the answer is the exact scan's. Rows without a key (fewer leading coefficients than it)

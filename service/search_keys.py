@@ -13,7 +13,8 @@ coefficients up to :data:`KEY_ORDER_MAX` and the order of 99 % of the sample) th
 the key leaves out is the variance of the coefficients past L plus the variance of the
 prefix past its first :data:`~service.search.KEY_SIZE` principal components; L is the
 smallest order within 10 % of the least such residual (a lower L serves queries of lower
-order). The projection stores the prefix order, the mean and the components
+order). The key keeps the fewest components (2 to 8) that leave at most
+:data:`KEY_RESIDUAL` of the variance out. The projection stores the prefix order, the mean and the components
 (``SearchProjection``, a new version in state ``building``).
 
 **Rebuild** (:func:`rekey`). The rows of order >= L get ``knn_key = components @ (prefix -
@@ -58,6 +59,7 @@ __all__ = [
     "MIN_ROWS",
     "SAMPLE_ROWS",
     "KEY_ORDER_MAX",
+    "KEY_RESIDUAL",
     "REKEY_BATCH",
     "REINDEX_FRACTION",
     "DRIFT_GROWTH",
@@ -77,6 +79,10 @@ MIN_ROWS = 1000
 SAMPLE_ROWS = 20_000
 #: Highest prefix order a key reads (queries of lower order fall back to the exact scan).
 KEY_ORDER_MAX = 10
+#: Variance fraction a fitted key may leave out: it has the fewest components (2 to
+#: KEY_SIZE) that capture the rest (an R-tree prunes better in fewer dimensions; at 2e5
+#: bench rows 4 components halved the p50 of 8 with the same rows read).
+KEY_RESIDUAL = 5e-3
 #: Rows per transaction of a rebuild.
 REKEY_BATCH = 5000
 #: Fraction of a signature's rows re-keyed above which the GiST index is rebuilt.
@@ -118,7 +124,8 @@ def _captured(prefix: np.ndarray, components: np.ndarray, mean: np.ndarray) -> f
 
 
 def fit_projection(session: Session, signature: str, kind: str, *,
-                   sample: int = SAMPLE_ROWS, order: int | None = None) -> SearchProjection | None:
+                   sample: int = SAMPLE_ROWS, order: int | None = None,
+                   components: int | None = None) -> SearchProjection | None:
     """A new projection version (state ``building``) fitted on a sample of the stored rows;
     ``order`` forces the prefix order. ``None`` when too few rows have the key's
     coefficients."""
@@ -148,8 +155,13 @@ def fit_projection(session: Session, signature: str, kind: str, *,
     per = min(q for q, r in residual.items() if r <= 1.1 * least + 1e-300)
     prefix = full[:, :, :per].reshape(len(full), -1)
     mean = prefix.mean(axis=0)
-    _, _, vt = np.linalg.svd(prefix - mean, full_matrices=False)
-    components = vt[: min(KEY_SIZE, vt.shape[0])]
+    _, sv, vt = np.linalg.svd(prefix - mean, full_matrices=False)
+    if components is None:  # the fewest that leave at most KEY_RESIDUAL of the variance out
+        total = float(var.sum())
+        left = total - np.cumsum(sv**2 / len(full))
+        components = next((d for d in range(2, KEY_SIZE + 1)
+                           if d <= len(left) and left[d - 1] <= KEY_RESIDUAL * total), KEY_SIZE)
+    components = vt[: min(components, vt.shape[0])]
     prefix_order = per - 1 if basis == "jacobi" else per // 2
     version = int(session.scalar(select(func.max(SearchProjection.version)).where(
         SearchProjection.signature == signature, SearchProjection.kind == kind)) or 0) + 1

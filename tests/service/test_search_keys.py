@@ -81,9 +81,10 @@ def test_fit_and_rekey(stack: Stack, fitted: dict[str, Any]) -> None:
             .group_by(Feature.key_version)).all())
         spaces = key_spaces(session, fitted["sig"], "joint")
     assert projection.state == "active" and 2 <= projection.prefix_order <= 10
-    np.testing.assert_allclose(components @ components.T, np.eye(KEY_SIZE), atol=1e-12)
-    # a 5-dimensional family: 8 components capture all but the noise
-    assert projection.fit["captured"] > 0.99
+    # a 5-dimensional family: 5 components (of at most 8) capture all but the noise
+    assert components.shape[0] == 5 <= KEY_SIZE
+    np.testing.assert_allclose(components @ components.T, np.eye(5), atol=1e-12)
+    assert projection.fit["captured"] > 1 - search_keys.KEY_RESIDUAL
     assert versions == {1: 580, 0: 20}
     assert [s.version for s in spaces] == [0, 1]
 
