@@ -54,11 +54,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from service import search  # noqa: E402
 from service.db import get_engine, migrate, session_scope  # noqa: E402
-from service.features import extract_features, signature  # noqa: E402
+from service.features import extract_features, space_signature  # noqa: E402
 from service.models import Feature, Job, Result, utcnow  # noqa: E402
 from service.search_keys import refresh  # noqa: E402
 
-SIG = signature("jacobi", 3, 2)
+SIG = space_signature("jacobi", 3, 2)
 LABELS = 20
 #: Hand targets (m) of the sweep, in the planar arm's workspace (shoulder at the origin).
 TARGETS = [(0.0, 0.3), (0.0, 0.5), (-0.2, 0.4), (0.2, 0.4), (-0.1, 0.55), (0.15, 0.3)]

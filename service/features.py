@@ -1,4 +1,4 @@
-"""Feature vectors of a result for nearest-movement search (DESIGN.md section 5).
+"""Feature vectors of a result for nearest-movement search (docs/design.md section 5).
 
 A result carries the expansion coefficients of its joint trajectory (``coefficients``: one
 list per coordinate at the output order, and ``features.joint`` at the fixed
@@ -7,7 +7,8 @@ of the path ``y(x)`` (``analysis.hand_path``, eqs 72-73). Each becomes one
 :class:`~service.models.Feature` row.
 
 The signature of a feature names the space it lives in, without the order: basis, m,
-number of coordinates and layout version (``"jacobi/m3/n2/v1"``); ``Feature.order`` holds
+number of coordinates and layout version (``"jacobi/m3/n2/v1"``,
+:func:`~solver.basis.space_signature`); ``Feature.order`` holds
 its order. The coefficients are projections on an orthogonal basis (eqs 12-13, 18-19), so
 the leading ones do not depend on the order they were computed at, and two vectors of one
 signature are compared on their common leading coefficients (``service.search``).
@@ -19,13 +20,16 @@ import re
 from typing import Any
 
 from service.models import Feature
+from solver.basis import LAYOUT_VERSION, signature, space_signature
 from solver.pipeline import FEATURE_ORDER
+from solver.result import ResultDocument
 
 __all__ = [
     "LAYOUT_VERSION",
     "FEATURE_ORDER",
     "SignatureError",
     "signature",
+    "space_signature",
     "parse_signature",
     "per_coordinate",
     "order_of",
@@ -33,20 +37,11 @@ __all__ = [
     "extract_features",
 ]
 
-#: Version of the flat layout of ``Feature.vector`` (coordinate-major: all coefficients of
-#: the first coordinate, then of the second, ...), the same as the solver's signature.
-LAYOUT_VERSION = 1
-
 _SIGNATURE = re.compile(r"^(jacobi|fourier)/m(\d+)/(?:N(\d+)/)?n(\d+)/v(\d+)$")
 
 
 class SignatureError(ValueError):
     """A signature that does not parse, or a vector of the wrong length for it."""
-
-
-def signature(basis: str, m: int, n: int) -> str:
-    """The search signature of a coefficient vector, e.g. ``"jacobi/m3/n2/v1"`` (no order)."""
-    return f"{basis}/m{m}/n{n}/v{LAYOUT_VERSION}"
 
 
 def parse_signature(sig: str) -> dict[str, Any]:
@@ -113,41 +108,40 @@ def endpoints(kind: str, boundary: Any) -> list[float] | None:
     return [float(v) for v in [*start, *end]]
 
 
-def _joint(document: dict[str, Any]) -> tuple[str, int, list[float], Any] | None:
-    block = document.get("coefficients")
-    if not block or not block.get("values"):
+def _joint(document: ResultDocument) -> tuple[str, int, list[float], Any] | None:
+    block = document.coefficients
+    if not block.values:
         return None
-    stored = (document.get("features") or {}).get("joint") or {}
-    order, values = (stored["order"], stored["values"]) if stored.get("values") else (
-        block["order"], block["values"])
-    vector = [float(v) for coordinate in values for v in coordinate]
-    return (
-        signature(block["basis"], block["m"], len(values)),
-        int(order),
-        vector,
-        document.get("boundary"),
-    )
+    stored = document.features.joint if document.features is not None else None
+    order, values = (stored.order, stored.values) if stored and stored.values else (
+        block.order, block.values)
+    vector = [float(v) for coordinate in values for v in coordinate]  # type: ignore[arg-type]
+    boundary = document.boundary.to_json()
+    return space_signature(block.basis, block.m, len(values)), int(order), vector, boundary
 
 
-def _hand_path(document: dict[str, Any]) -> tuple[str, int, list[float], Any] | None:
-    analysis = document.get("analysis") or {}
-    path = analysis.get("hand_path")
-    if not path or not path.get("coefficients"):
+def _hand_path(document: ResultDocument) -> tuple[str, int, list[float], Any] | None:
+    analysis = document.analysis
+    path = analysis.hand_path if analysis is not None else None
+    if analysis is None or path is None or not path.coefficients:
         return None
-    hand = analysis.get("hand") or []
+    hand = analysis.hand
     boundary = {
-        "abscissa": path.get("abscissa"),
+        "abscissa": path.abscissa,
         "start": hand[0] if hand else None,
         "end": hand[-1] if hand else None,
     }
-    vector = [float(v) for v in path["coefficients"]]
-    return signature("jacobi", 1, 1), int(path["order"]), vector, boundary
+    vector = [float(v) for v in path.coefficients]  # type: ignore[arg-type]
+    return space_signature("jacobi", 1, 1), int(path.order), vector, boundary
 
 
-def extract_features(document: dict[str, Any], result_id: str, job_id: str) -> list[Feature]:
+def extract_features(
+    document: ResultDocument | dict[str, Any], result_id: str, job_id: str
+) -> list[Feature]:
     """The feature rows of a succeeded result document (none for a part it does not have,
     none for a failed solve: search compares succeeded movements only)."""
-    if document.get("success") is False:
+    document = ResultDocument.of(document)
+    if not document.success:
         return []
     rows = []
     for kind, extract in (("joint", _joint), ("hand_path", _hand_path)):
@@ -164,9 +158,9 @@ def extract_features(document: dict[str, Any], result_id: str, job_id: str) -> l
                     vector=vector,
                     boundary=boundary,
                     endpoints=endpoints(kind, boundary),
-                    label=str(document.get("label") or ""),
-                    model=str(document.get("model") or ""),
-                    cost_type=str(document.get("cost_type") or ""),
+                    label=document.label,
+                    model=document.model,
+                    cost_type=document.cost_type,
                 )
             )
     return rows

@@ -16,16 +16,16 @@ import numpy as np
 import pytest
 
 from service.db import session_scope
-from service.features import signature
+from service.features import space_signature
 from service.models import Feature, Job, Result, new_id, utcnow
 from tests.service.conftest import FAST_SPEC, Stack
 
 PROBLEM = "application/problem+json"
 #: Signatures no solve in the tests produces: 22 components (order 10) and 120 (order 59).
-SIG22 = signature("jacobi", 5, 2)
-SIG120 = signature("jacobi", 6, 2)
+SIG22 = space_signature("jacobi", 5, 2)
+SIG120 = space_signature("jacobi", 6, 2)
 #: A space for vectors of several orders.
-SIG_ORDERS = signature("jacobi", 7, 2)
+SIG_ORDERS = space_signature("jacobi", 7, 2)
 
 
 def _insert(stack: Stack, sig: str, vectors: np.ndarray, tag: str) -> list[dict[str, Any]]:
@@ -188,7 +188,7 @@ def test_search_across_orders(stack: Stack) -> None:
 
 
 def test_incompatible_and_bad_queries(stack: Stack, synthetic: list) -> None:
-    sig = signature("jacobi", 4, 3)
+    sig = space_signature("jacobi", 4, 3)
     answer = _search(stack, {"vector": [0.0] * 12, "signature": sig, "k": 3})
     assert answer["items"] == [] and f"signature {sig}" in answer["message"]
     for body, status, text in [

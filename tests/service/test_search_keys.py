@@ -13,7 +13,7 @@ from sqlalchemy import func, select
 
 from service import search_keys
 from service.db import session_scope
-from service.features import signature
+from service.features import space_signature
 from service.models import Feature, SearchProjection
 from service.search import APPROX_ROWS, KEY_SIZE, SearchFilters, key_spaces, nearest
 from tests.service.conftest import Stack
@@ -59,7 +59,7 @@ def _check(stack: Stack, sig: str, rows: list, query: np.ndarray, k: int = 10,
 @pytest.fixture(scope="module")
 def fitted(stack: Stack) -> dict[str, Any]:
     """A signature of 600 rows (orders 20, 10 and 2) with a fitted key version 1."""
-    sig = signature("jacobi", 8, 2)
+    sig = space_signature("jacobi", 8, 2)
     rows = []
     for order, count in ((20, 480), (10, 100), (2, 20)):
         rows += _insert(stack, sig, _vectors(np.random.default_rng(order), count, order),
@@ -150,7 +150,7 @@ def test_mixed_versions_during_a_rebuild(stack: Stack, fitted: dict[str, Any]) -
 
 
 def test_refit_rules(stack: Stack) -> None:
-    url, sig = stack.settings.database_url, signature("jacobi", 9, 2)
+    url, sig = stack.settings.database_url, space_signature("jacobi", 9, 2)
     _insert(stack, sig, _vectors(np.random.default_rng(1), 40, 20), "few")
     assert search_keys.refresh(url, sig, "joint")["action"] == "none"  # < MIN_ROWS
     first = search_keys.refresh(url, sig, "joint", force=True)
