@@ -62,8 +62,11 @@ SIG = space_signature("jacobi", 3, 2)
 LABELS = 20
 #: Hand targets (m) of the sweep, in the planar arm's workspace (shoulder at the origin).
 TARGETS = [(0.0, 0.3), (0.0, 0.5), (-0.2, 0.4), (0.2, 0.4), (-0.1, 0.55), (0.15, 0.3)]
-COSTS = [{"type": "msd", "m": 3}, {"type": "mctc", "plane": "horizontal"},
-         {"type": "mctc", "plane": "vertical"}]
+COSTS = [
+    {"type": "msd", "m": 3},
+    {"type": "mctc", "plane": "horizontal"},
+    {"type": "mctc", "plane": "vertical"},
+]
 DURATIONS = [0.8, 1.2]
 
 
@@ -87,18 +90,31 @@ def _movements(count: int, cache: Path) -> dict[str, np.ndarray]:
             return {key: value[:count] for key, value in data.items()}
     from solver.pipeline import solve_spec
 
-    grid = [(c, d, a, b) for c in range(len(COSTS)) for d in DURATIONS
-            for a in range(len(TARGETS)) for b in range(len(TARGETS)) if a != b]
+    grid = [
+        (c, d, a, b)
+        for c in range(len(COSTS))
+        for d in DURATIONS
+        for a in range(len(TARGETS))
+        for b in range(len(TARGETS))
+        if a != b
+    ]
     rng = np.random.default_rng(14)
     vectors, ends, costs = [], [], []
     started = time.perf_counter()
     for c, duration, a, b in [grid[i] for i in rng.permutation(len(grid))]:
         if len(vectors) == count:
             break
-        spec = {"model": {"type": "planar2"}, "cost": COSTS[c], "duration": duration,
-                "boundary": {"type": "discrete", "start": {"hand": list(TARGETS[a])},
-                             "end": {"hand": list(TARGETS[b])}},
-                "solver": {"order_max": 10, "intervals": 40}}
+        spec = {
+            "model": {"type": "planar2"},
+            "cost": COSTS[c],
+            "duration": duration,
+            "boundary": {
+                "type": "discrete",
+                "start": {"hand": list(TARGETS[a])},
+                "end": {"hand": list(TARGETS[b])},
+            },
+            "solver": {"order_max": 10, "intervals": 40},
+        }
         document = solve_spec(spec)
         rows = [row for row in extract_features(document, "r", "j") if row.kind == "joint"]
         if not rows:
@@ -106,15 +122,19 @@ def _movements(count: int, cache: Path) -> dict[str, np.ndarray]:
         vectors.append(rows[0].vector)
         ends.append(rows[0].endpoints)
         costs.append(c)
-    print(f"solved {len(vectors)} movements in {time.perf_counter() - started:.0f} s "
-          f"(cached in {cache})", flush=True)
+    print(
+        f"solved {len(vectors)} movements in {time.perf_counter() - started:.0f} s "
+        f"(cached in {cache})",
+        flush=True,
+    )
     data = {"vectors": np.asarray(vectors), "ends": np.asarray(ends), "costs": np.asarray(costs)}
     np.savez(cache, **data)
     return data
 
 
-def _rows(base: dict[str, np.ndarray], count: int, rng: np.random.Generator
-          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _rows(
+    base: dict[str, np.ndarray], count: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Perturbed mixtures of the solved movements: vectors, end points, cost index."""
     vectors, ends, costs = base["vectors"], base["ends"], base["costs"]
     spread = vectors.std(axis=0)
@@ -136,8 +156,14 @@ def _label(i: int) -> str:
     return f"subject-{i % LABELS}"
 
 
-def _populate(url: str, first: int, vectors: np.ndarray, points: np.ndarray,
-              costs: np.ndarray, job_ids: list[str]) -> float:
+def _populate(
+    url: str,
+    first: int,
+    vectors: np.ndarray,
+    points: np.ndarray,
+    costs: np.ndarray,
+    job_ids: list[str],
+) -> float:
     """Insert the arrays as rows ``first ..``; returns rows per second."""
     engine = get_engine(url)
     batch = 5000
@@ -145,15 +171,25 @@ def _populate(url: str, first: int, vectors: np.ndarray, points: np.ndarray,
     for lo in range(0, len(vectors), batch):
         chunk = range(lo, min(len(vectors), lo + batch))
         with engine.begin() as connection:
-            connection.execute(insert(Feature), [
-                {"result_id": job_ids[(first + i) % len(job_ids)],
-                 "job_id": job_ids[(first + i) % len(job_ids)], "kind": "joint",
-                 "signature": SIG, "expansion_order": 20, "vector": vectors[i].tolist(),
-                 "boundary": None, "endpoints": points[i].tolist(),
-                 "label": _label(first + i), "model": "planar2",
-                 "cost_type": COSTS[costs[i]]["type"]}
-                for i in chunk
-            ])
+            connection.execute(
+                insert(Feature),
+                [
+                    {
+                        "result_id": job_ids[(first + i) % len(job_ids)],
+                        "job_id": job_ids[(first + i) % len(job_ids)],
+                        "kind": "joint",
+                        "signature": SIG,
+                        "expansion_order": 20,
+                        "vector": vectors[i].tolist(),
+                        "boundary": None,
+                        "endpoints": points[i].tolist(),
+                        "label": _label(first + i),
+                        "model": "planar2",
+                        "cost_type": COSTS[costs[i]]["type"],
+                    }
+                    for i in chunk
+                ],
+            )
     return len(vectors) / (time.perf_counter() - started)
 
 
@@ -161,31 +197,63 @@ def _jobs(url: str, jobs: int) -> list[str]:
     now = utcnow()
     job_ids = [str(uuid.uuid4()) for _ in range(jobs)]
     with get_engine(url).begin() as connection:
-        connection.execute(insert(Result), [
-            {"id": jid, "spec_hash": uuid.uuid4().hex, "solver_version": "bench", "success": True,
-             "status": "converged", "message": "", "cost": float(i), "emax": 0.0,
-             "residuals": {}, "timings": {}, "document": {}, "created_at": now}
-            for i, jid in enumerate(job_ids)
-        ])
-        connection.execute(insert(Job), [
-            {"id": jid, "spec": {}, "spec_hash": uuid.uuid4().hex, "solver_version": "bench",
-             "label": "bench", "model": "planar2", "cost": "msd", "fresh": False,
-             "idempotency_key": None, "request_hash": "x", "state": "succeeded", "attempts": 1,
-             "cancel_requested": False, "result_id": jid, "result_reused": False,
-             "created_at": now}
-            for jid in job_ids
-        ])
+        connection.execute(
+            insert(Result),
+            [
+                {
+                    "id": jid,
+                    "spec_hash": uuid.uuid4().hex,
+                    "solver_version": "bench",
+                    "success": True,
+                    "status": "converged",
+                    "message": "",
+                    "cost": float(i),
+                    "emax": 0.0,
+                    "residuals": {},
+                    "timings": {},
+                    "document": {},
+                    "created_at": now,
+                }
+                for i, jid in enumerate(job_ids)
+            ],
+        )
+        connection.execute(
+            insert(Job),
+            [
+                {
+                    "id": jid,
+                    "spec": {},
+                    "spec_hash": uuid.uuid4().hex,
+                    "solver_version": "bench",
+                    "label": "bench",
+                    "model": "planar2",
+                    "cost": "msd",
+                    "fresh": False,
+                    "idempotency_key": None,
+                    "request_hash": "x",
+                    "state": "succeeded",
+                    "attempts": 1,
+                    "cancel_requested": False,
+                    "result_id": jid,
+                    "result_reused": False,
+                    "created_at": now,
+                }
+                for jid in job_ids
+            ],
+        )
     return job_ids
 
 
 def _vacuum(url: str) -> None:
     with get_engine(url).connect() as connection:
         connection.execution_options(isolation_level="AUTOCOMMIT").execute(
-            text("VACUUM ANALYZE features"))
+            text("VACUUM ANALYZE features")
+        )
 
 
-def _timed(url: str, queries: list[tuple[list[float], search.SearchFilters]],
-           method: search.Method) -> tuple[list[float], list[int], list[list[int]]]:
+def _timed(
+    url: str, queries: list[tuple[list[float], search.SearchFilters]], method: search.Method
+) -> tuple[list[float], list[int], list[list[int]]]:
     seconds, read, answers = [], [], []
     for vector, filters in queries:
         started = time.perf_counter()
@@ -197,8 +265,14 @@ def _timed(url: str, queries: list[tuple[list[float], search.SearchFilters]],
     return seconds, read, answers
 
 
-def _measure(url: str, stored: np.ndarray, points: np.ndarray, labels: list[str],
-             args: argparse.Namespace, rng: np.random.Generator) -> dict[str, Any]:
+def _measure(
+    url: str,
+    stored: np.ndarray,
+    points: np.ndarray,
+    labels: list[str],
+    args: argparse.Namespace,
+    rng: np.random.Generator,
+) -> dict[str, Any]:
     """Latency, rows read, identity and recall at the current size."""
     picks = rng.integers(0, len(stored), args.queries)
     spread = stored.std(axis=0)
@@ -208,24 +282,39 @@ def _measure(url: str, stored: np.ndarray, points: np.ndarray, labels: list[str]
         if j % 2:  # a measurement projected at order 10
             vector = vector.reshape(2, 21)[:, :11].ravel()
         plain.append((vector.tolist(), search.SearchFilters()))
-        filtered.append((vector.tolist(), search.SearchFilters(
-            label=labels[i], start=points[i][:2].tolist(), tolerance=0.15)))
+        filtered.append(
+            (
+                vector.tolist(),
+                search.SearchFilters(label=labels[i], start=points[i][:2].tolist(), tolerance=0.15),
+            )
+        )
     _timed(url, plain[:5], "index")  # warm-up: caches, plans
     out: dict[str, Any] = {"load": os.getloadavg()}
     answers: dict[str, list[list[int]]] = {}
-    for name, queries, method in (("plain", plain, "index"), ("filtered", filtered, "index"),
-                                  ("approximate", plain, "approximate")):
+    for name, queries, method in (
+        ("plain", plain, "index"),
+        ("filtered", filtered, "index"),
+        ("approximate", plain, "approximate"),
+    ):
         seconds, read, answers[name] = _timed(url, queries, method)
         p50, p95 = _percentiles(seconds)
-        out[name] = {"p50": p50, "p95": p95, "rows_read_mean": float(np.mean(read)),
-                     "rows_read_p95": float(np.percentile(read, 95))}
-    hits = sum(len(set(a) & set(b)) for a, b in zip(answers["approximate"], answers["plain"]))
+        out[name] = {
+            "p50": p50,
+            "p95": p95,
+            "rows_read_mean": float(np.mean(read)),
+            "rows_read_p95": float(np.percentile(read, 95)),
+        }
+    hits = sum(
+        len(set(a) & set(b)) for a, b in zip(answers["approximate"], answers["plain"], strict=True)
+    )
     out["approximate"]["recall"] = hits / max(1, sum(len(b) for b in answers["plain"]))
     exact_seconds, _, exact = _timed(url, plain[: args.exact_queries], "exact")
     exact_f = _timed(url, filtered[: args.exact_queries], "exact")[2]
     out["exact"] = {"p50": _percentiles(exact_seconds)[0], "queries": args.exact_queries}
-    out["identical"] = (exact == answers["plain"][: args.exact_queries]
-                        and exact_f == answers["filtered"][: args.exact_queries])
+    out["identical"] = (
+        exact == answers["plain"][: args.exact_queries]
+        and exact_f == answers["filtered"][: args.exact_queries]
+    )
     return out
 
 
@@ -239,8 +328,7 @@ def _plot(path: Path, figures: list[dict[str, Any]]) -> None:
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for name, style in (("plain", "o-"), ("filtered", "s-"), ("approximate", "^--")):
         ax.plot(sizes, [f[name]["p95"] for f in figures], style, label=f"{name} p95")
-        ax.plot(sizes, [f[name]["p50"] for f in figures], style, alpha=0.4,
-                label=f"{name} p50")
+        ax.plot(sizes, [f[name]["p50"] for f in figures], style, alpha=0.4, label=f"{name} p50")
     ax.axhline(50, color="grey", lw=0.8, ls=":")
     ax.axhline(100, color="grey", lw=0.8, ls=":")
     ax.set_xscale("log")
@@ -256,10 +344,15 @@ def _plot(path: Path, figures: list[dict[str, Any]]) -> None:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--database-url", default=os.environ.get(
-        "ARMOPT_TEST_DATABASE_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/postgres"))
-    parser.add_argument("--rows", default="10000,100000",
-                        help="store sizes, comma-separated, increasing")
+    parser.add_argument(
+        "--database-url",
+        default=os.environ.get(
+            "ARMOPT_TEST_DATABASE_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/postgres"
+        ),
+    )
+    parser.add_argument(
+        "--rows", default="10000,100000", help="store sizes, comma-separated, increasing"
+    )
     parser.add_argument("--jobs", type=int, default=1000)
     parser.add_argument("--movements", type=int, default=120, help="solved base movements")
     parser.add_argument("--cache", type=Path, default=Path("/tmp/armopt_search_movements.npz"))
@@ -292,9 +385,12 @@ def main() -> int:
             report = refresh(url, SIG, "joint")
             rebuild = time.perf_counter() - started
             _vacuum(url)
-            print(f"{size:>8} rows: insert {rate:,.0f} rows/s; key {report['action']} "
-                  f"({report.get('reason')}), {report.get('keyed', 0)} rows keyed in "
-                  f"{rebuild:.0f} s", flush=True)
+            print(
+                f"{size:>8} rows: insert {rate:,.0f} rows/s; key {report['action']} "
+                f"({report.get('reason')}), {report.get('keyed', 0)} rows keyed in "
+                f"{rebuild:.0f} s",
+                flush=True,
+            )
             figure = _measure(url, vectors[:size], points[:size], labels[:size], args, rng)
             figure.update(rows=size, insert_rate=rate, key=report, rebuild_seconds=rebuild)
             figures.append(figure)
@@ -319,17 +415,23 @@ def _print(figure: dict[str, Any], figures: list[dict[str, Any]]) -> None:
     for name in ("plain", "filtered", "approximate"):
         f = figure[name]
         extra = f", recall@10 {f['recall']:.3f}" if "recall" in f else ""
-        print(f"  {name:12} p50 {f['p50']:7.1f} ms  p95 {f['p95']:7.1f} ms  rows read "
-              f"mean {f['rows_read_mean']:7.0f}  p95 {f['rows_read_p95']:7.0f}{extra}")
-    print(f"  exact scan   p50 {figure['exact']['p50']:7.0f} ms ({figure['exact']['queries']} "
-          f"queries); indexed and exact answers identical: {figure['identical']}")
+        print(
+            f"  {name:12} p50 {f['p50']:7.1f} ms  p95 {f['p95']:7.1f} ms  rows read "
+            f"mean {f['rows_read_mean']:7.0f}  p95 {f['rows_read_p95']:7.0f}{extra}"
+        )
+    print(
+        f"  exact scan   p50 {figure['exact']['p50']:7.0f} ms ({figure['exact']['queries']} "
+        f"queries); indexed and exact answers identical: {figure['identical']}"
+    )
     if len(figures) > 1:
         a, b = figures[-2], figure
         ratio = math.log(b["rows"] / a["rows"])
         for name in ("plain", "filtered"):
             growth = b[name]["p95"] / a[name]["p95"]
-            print(f"  growth {a['rows']} -> {b['rows']} ({name}): p95 x{growth:.2f}, "
-                  f"exponent {math.log(growth) / ratio:.2f}")
+            print(
+                f"  growth {a['rows']} -> {b['rows']} ({name}): p95 x{growth:.2f}, "
+                f"exponent {math.log(growth) / ratio:.2f}"
+            )
     sys.stdout.flush()
 
 

@@ -296,7 +296,7 @@ def _in_box(ends: list[float] | None, box: _Box) -> bool:
     return bool(np.all(e >= np.asarray(box.lower)) and np.all(e <= np.asarray(box.upper)))
 
 
-_COLUMNS = (
+_COLUMNS: tuple[Any, ...] = (
     Feature.id,
     Feature.job_id,
     Feature.result_id,
@@ -310,7 +310,9 @@ _COLUMNS = (
 
 
 def _base(space: str, kind: str, filters: SearchFilters) -> Select[Any]:
-    query = select(*_COLUMNS).where(Feature.signature == space, Feature.kind == kind)
+    query: Select[Any] = select(*_COLUMNS).where(
+        Feature.signature == space, Feature.kind == kind
+    )
     for column, value in ((Feature.model, filters.model), (Feature.cost_type, filters.cost),
                           (Feature.label, filters.label)):
         if value is not None:

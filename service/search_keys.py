@@ -14,17 +14,18 @@ the key leaves out is the variance of the coefficients past L plus the variance 
 prefix past its first :data:`~service.search.KEY_SIZE` principal components; L is the
 smallest order within 10 % of the least such residual (a lower L serves queries of lower
 order). The key keeps the fewest components (2 to 8) that leave at most
-:data:`KEY_RESIDUAL` of the variance out. The projection stores the prefix order, the mean and the components
-(``SearchProjection``, a new version in state ``building``).
+:data:`KEY_RESIDUAL` of the variance out. The projection stores the prefix order, the mean
+and the components (``SearchProjection``, a new version in state ``building``).
 
 **Rebuild** (:func:`rekey`). The rows of order >= L get ``knn_key = components @ (prefix -
 mean)`` and the new ``key_version`` in batches of :data:`REKEY_BATCH`, each its own
 transaction; rows of an older fitted version with a lower order return to version 0. Then
 the version becomes ``active`` and the older ones ``retired``; when more than
 :data:`REINDEX_FRACTION` of the rows got new keys, ``REINDEX INDEX CONCURRENTLY`` rebuilds
-the GiST index (its pages were split for the old keys; queries go on meanwhile). A query streams every key
-version in use (0, building, active) separately, so answers stay exact during a rebuild
-and for rows inserted since (they are on version 0 until the next refresh).
+the GiST index (its pages were split for the old keys; queries go on meanwhile). A query
+streams every key version in use (0, building, active) separately, so answers stay exact
+during a rebuild and for rows inserted since (they are on version 0 until the next
+refresh).
 
 **When** (:func:`refresh`). A signature with at least :data:`MIN_ROWS` rows and no
 projection is fitted; one with an active projection is refitted when its rows have grown
@@ -44,6 +45,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -96,8 +98,14 @@ RECALL_QUERIES = 50
 
 
 def _count(session: Session, signature: str, kind: str) -> int:
-    return int(session.scalar(select(func.count()).select_from(Feature).where(
-        Feature.signature == signature, Feature.kind == kind)) or 0)
+    return int(
+        session.scalar(
+            select(func.count())
+            .select_from(Feature)
+            .where(Feature.signature == signature, Feature.kind == kind)
+        )
+        or 0
+    )
 
 
 def _sample(session: Session, signature: str, kind: str, size: int) -> list[list[float]]:
@@ -123,9 +131,15 @@ def _captured(prefix: np.ndarray, components: np.ndarray, mean: np.ndarray) -> f
     return float(np.sum((centred @ components.T) ** 2)) / total if total > 0 else 1.0
 
 
-def fit_projection(session: Session, signature: str, kind: str, *,
-                   sample: int = SAMPLE_ROWS, order: int | None = None,
-                   components: int | None = None) -> SearchProjection | None:
+def fit_projection(
+    session: Session,
+    signature: str,
+    kind: str,
+    *,
+    sample: int = SAMPLE_ROWS,
+    order: int | None = None,
+    components: int | None = None,
+) -> SearchProjection | None:
     """A new projection version (state ``building``) fitted on a sample of the stored rows;
     ``order`` forces the prefix order. ``None`` when too few rows have the key's
     coefficients."""
@@ -139,8 +153,13 @@ def fit_projection(session: Session, signature: str, kind: str, *,
     top = min(int(np.percentile(pers, 1)), per_coordinate(basis, KEY_ORDER_MAX))
     if order is not None:
         top = min(top, per_coordinate(basis, order))
-    full = np.asarray([np.reshape(v, (n, -1))[:, :top] for v, per in zip(vectors, pers)
-                       if per >= top])
+    full = np.asarray(
+        [
+            np.reshape(v, (n, -1))[:, :top]
+            for v, per in zip(vectors, pers, strict=True)
+            if per >= top
+        ]
+    )
     var = full.var(axis=0)  # (n, top)
     residual: dict[int, float] = {}
     for per in range(lowest if order is None else top, top + 1):
@@ -159,19 +178,40 @@ def fit_projection(session: Session, signature: str, kind: str, *,
     if components is None:  # the fewest that leave at most KEY_RESIDUAL of the variance out
         total = float(var.sum())
         left = total - np.cumsum(sv**2 / len(full))
-        components = next((d for d in range(2, KEY_SIZE + 1)
-                           if d <= len(left) and left[d - 1] <= KEY_RESIDUAL * total), KEY_SIZE)
-    components = vt[: min(components, vt.shape[0])]
+        components = next(
+            (
+                d
+                for d in range(2, KEY_SIZE + 1)
+                if d <= len(left) and left[d - 1] <= KEY_RESIDUAL * total
+            ),
+            KEY_SIZE,
+        )
+    directions = vt[: min(components, vt.shape[0])]
     prefix_order = per - 1 if basis == "jacobi" else per // 2
-    version = int(session.scalar(select(func.max(SearchProjection.version)).where(
-        SearchProjection.signature == signature, SearchProjection.kind == kind)) or 0) + 1
+    version = (
+        int(
+            session.scalar(
+                select(func.max(SearchProjection.version)).where(
+                    SearchProjection.signature == signature, SearchProjection.kind == kind
+                )
+            )
+            or 0
+        )
+        + 1
+    )
     projection = SearchProjection(
-        signature=signature, kind=kind, version=version, prefix_order=prefix_order,
-        mean=mean.tolist(), components=components.tolist(), recall=None, state="building",
+        signature=signature,
+        kind=kind,
+        version=version,
+        prefix_order=prefix_order,
+        mean=mean.tolist(),
+        components=directions.tolist(),
+        recall=None,
+        state="building",
         fit={
             "sample_rows": len(full),
             "stored_rows": _count(session, signature, kind),
-            "captured": _captured(prefix, components, mean),
+            "captured": _captured(prefix, directions, mean),
             "total_variance": float(var.sum()),
             "residual_variance": {str(q): r for q, r in residual.items()},
         },
@@ -196,10 +236,15 @@ def rekey(url: str, projection_id: int, batch: int = REKEY_BATCH) -> int:
     while True:
         with session_scope(url) as session:
             rows = session.execute(
-                select(Feature.id, Feature.vector).where(
-                    *where, Feature.key_version != version, Feature.order >= lowest_order,
+                select(Feature.id, Feature.vector)
+                .where(
+                    *where,
+                    Feature.key_version != version,
+                    Feature.order >= lowest_order,
                     Feature.id > last,
-                ).order_by(Feature.id).limit(batch)
+                )
+                .order_by(Feature.id)
+                .limit(batch)
             ).all()
             if not rows:
                 break
@@ -213,34 +258,46 @@ def rekey(url: str, projection_id: int, batch: int = REKEY_BATCH) -> int:
             session.execute(update(Feature).where(*stale).values(vector=Feature.vector))
         else:
             session.execute(update(Feature).where(*stale).values(key_version=0))
-        session.execute(update(SearchProjection).where(
-            SearchProjection.signature == signature, SearchProjection.kind == kind,
-            SearchProjection.version != version, SearchProjection.state != "retired",
-        ).values(state="retired"))
-        session.execute(update(SearchProjection).where(
-            SearchProjection.id == projection_id).values(state="active"))
+        session.execute(
+            update(SearchProjection)
+            .where(
+                SearchProjection.signature == signature,
+                SearchProjection.kind == kind,
+                SearchProjection.version != version,
+                SearchProjection.state != "retired",
+            )
+            .values(state="retired")
+        )
+        session.execute(
+            update(SearchProjection)
+            .where(SearchProjection.id == projection_id)
+            .values(state="active")
+        )
         postgres = session.get_bind().dialect.name == "postgresql"
         total = _count(session, signature, kind)
     if postgres and done >= REINDEX_FRACTION * total:
         # the GiST pages were split for the old keys; rebuilt, they cluster the new ones
         with get_engine(url).connect() as connection:
             connection.execution_options(isolation_level="AUTOCOMMIT").execute(
-                text("REINDEX INDEX CONCURRENTLY ix_features_knn"))
+                text("REINDEX INDEX CONCURRENTLY ix_features_knn")
+            )
     return done
 
 
-def _write_keys(session: Session, space: KeySpace, rows: list[Any]) -> None:
+def _write_keys(session: Session, space: KeySpace, rows: Sequence[Any]) -> None:
     """Keys and version of one batch of rows (the cube only exists on PostgreSQL)."""
     ids = [row.id for row in rows]
     if session.get_bind().dialect.name != "postgresql":
-        session.execute(update(Feature).where(Feature.id.in_(ids))
-                        .values(key_version=space.version))
+        session.execute(
+            update(Feature).where(Feature.id.in_(ids)).values(key_version=space.version)
+        )
         return
     by_size: dict[int, list[int]] = {}
     for i, row in enumerate(rows):
         by_size.setdefault(len(row.vector), []).append(i)
-    keys = np.empty((len(rows), KEY_SIZE if space.components is None
-                     else space.components.shape[0]))
+    keys = np.empty(
+        (len(rows), KEY_SIZE if space.components is None else space.components.shape[0])
+    )
     for members in by_size.values():
         keys[members] = space.keys(np.asarray([rows[i].vector for i in members], dtype=float))
     session.execute(
@@ -249,13 +306,17 @@ def _write_keys(session: Session, space: KeySpace, rows: list[Any]) -> None:
             "FROM (SELECT unnest(CAST(:ids AS int[])) AS id, "
             "unnest(CAST(:keys AS text[])) AS key) AS r WHERE features.id = r.id"
         ),
-        {"version": space.version, "ids": ids,
-         "keys": ["(" + ", ".join(repr(float(v)) for v in key) + ")" for key in keys]},
+        {
+            "version": space.version,
+            "ids": ids,
+            "keys": ["(" + ", ".join(repr(float(v)) for v in key) + ")" for key in keys],
+        },
     )
 
 
-def measure_recall(url: str, signature: str, kind: str, k: int = 10,
-                   queries: int = RECALL_QUERIES) -> dict[str, Any] | None:
+def measure_recall(
+    url: str, signature: str, kind: str, k: int = 10, queries: int = RECALL_QUERIES
+) -> dict[str, Any] | None:
     """Recall@k of ``method: approximate`` against the exact indexed answer, on stored
     vectors of the signature as queries (their own result left out), stored with the
     active projection. PostgreSQL only (elsewhere approximate is the exact scan)."""
@@ -263,9 +324,10 @@ def measure_recall(url: str, signature: str, kind: str, k: int = 10,
         if session.get_bind().dialect.name != "postgresql":
             return None
         sample = session.execute(
-            select(Feature.vector, Feature.result_id).where(
-                Feature.signature == signature, Feature.kind == kind)
-            .order_by(func.random()).limit(queries)
+            select(Feature.vector, Feature.result_id)
+            .where(Feature.signature == signature, Feature.kind == kind)
+            .order_by(func.random())
+            .limit(queries)
         ).all()
     found = 0
     for vector, result_id in sample:
@@ -276,9 +338,15 @@ def measure_recall(url: str, signature: str, kind: str, k: int = 10,
         found += len({h.feature_id for h in exact.hits} & {h.feature_id for h in approx.hits})
     recall = {"k": k, "queries": len(sample), "recall": found / max(1, k * len(sample))}
     with session_scope(url) as session:
-        session.execute(update(SearchProjection).where(
-            SearchProjection.signature == signature, SearchProjection.kind == kind,
-            SearchProjection.state == "active").values(recall=recall))
+        session.execute(
+            update(SearchProjection)
+            .where(
+                SearchProjection.signature == signature,
+                SearchProjection.kind == kind,
+                SearchProjection.state == "active",
+            )
+            .values(recall=recall)
+        )
     return recall
 
 
@@ -287,9 +355,13 @@ def refresh(url: str, signature: str, kind: str, *, force: bool = False) -> dict
     docstring; returns what was done and why."""
     with session_scope(url) as session:
         count = _count(session, signature, kind)
-        active = session.scalars(select(SearchProjection).where(
-            SearchProjection.signature == signature, SearchProjection.kind == kind,
-            SearchProjection.state == "active")).first()
+        active = session.scalars(
+            select(SearchProjection).where(
+                SearchProjection.signature == signature,
+                SearchProjection.kind == kind,
+                SearchProjection.state == "active",
+            )
+        ).first()
         reason = None
         if force:
             reason = "forced"
@@ -300,28 +372,51 @@ def refresh(url: str, signature: str, kind: str, *, force: bool = False) -> dict
         else:
             p = parse_signature(signature)
             space = KeySpace.of(active, p["basis"], p["n"])
-            vectors = [v for v in _sample(session, signature, kind, SAMPLE_ROWS // 4)
-                       if len(v) // p["n"] >= space.per]
+            vectors = [
+                v
+                for v in _sample(session, signature, kind, SAMPLE_ROWS // 4)
+                if len(v) // p["n"] >= space.per
+            ]
             if vectors:
-                prefix = np.asarray([np.reshape(v, (p["n"], -1))[:, : space.per].ravel()
-                                     for v in vectors])
+                prefix = np.asarray(
+                    [np.reshape(v, (p["n"], -1))[:, : space.per].ravel() for v in vectors]
+                )
+                assert space.components is not None
                 now = _captured(prefix, space.components, prefix.mean(axis=0))
                 if now < active.fit["captured"] - DRIFT_CAPTURE:
-                    reason = (f"captured variance fell from {active.fit['captured']:.3f} "
-                              f"to {now:.3f}")
+                    reason = (
+                        f"captured variance fell from {active.fit['captured']:.3f} to {now:.3f}"
+                    )
         if reason is None and active is None:
-            return {"signature": signature, "kind": kind, "rows": count, "action": "none",
-                    "reason": f"fewer than {MIN_ROWS} rows"}
+            return {
+                "signature": signature,
+                "kind": kind,
+                "rows": count,
+                "action": "none",
+                "reason": f"fewer than {MIN_ROWS} rows",
+            }
         projection = fit_projection(session, signature, kind) if reason else active
         if projection is None:
-            return {"signature": signature, "kind": kind, "rows": count, "action": "none",
-                    "reason": "too few rows with the key's leading coefficients"}
+            return {
+                "signature": signature,
+                "kind": kind,
+                "rows": count,
+                "action": "none",
+                "reason": "too few rows with the key's leading coefficients",
+            }
         projection_id, version = projection.id, projection.version
     started = time.perf_counter()
     keyed = rekey(url, projection_id)
-    out = {"signature": signature, "kind": kind, "rows": count, "version": version,
-           "action": "fit" if reason else "top-up", "reason": reason or "new rows on version 0",
-           "keyed": keyed, "seconds": round(time.perf_counter() - started, 1)}
+    out = {
+        "signature": signature,
+        "kind": kind,
+        "rows": count,
+        "version": version,
+        "action": "fit" if reason else "top-up",
+        "reason": reason or "new rows on version 0",
+        "keyed": keyed,
+        "seconds": round(time.perf_counter() - started, 1),
+    }
     if reason:
         out["recall"] = measure_recall(url, signature, kind)
     return out
@@ -338,19 +433,24 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m service.search_keys [--signature S --kind K] [--force] [--loop SECONDS]``."""
     from service.config import get_settings
 
-    parser = argparse.ArgumentParser(prog="python -m service.search_keys",
-                                     description="Fit and rebuild the search keys.")
+    parser = argparse.ArgumentParser(
+        prog="python -m service.search_keys", description="Fit and rebuild the search keys."
+    )
     parser.add_argument("--database-url", default=None, help="default ARMOPT_DATABASE_URL")
     parser.add_argument("--signature", help="one signature (default: all stored)")
     parser.add_argument("--kind", default="joint")
     parser.add_argument("--force", action="store_true", help="refit now")
-    parser.add_argument("--loop", type=float, default=0.0,
-                        help="run again every LOOP seconds (0: once)")
+    parser.add_argument(
+        "--loop", type=float, default=0.0, help="run again every LOOP seconds (0: once)"
+    )
     args = parser.parse_args(argv)
     url = args.database_url or get_settings().database_url
     while True:
-        reports = ([refresh(url, args.signature, args.kind, force=args.force)]
-                   if args.signature else refresh_all(url, force=args.force))
+        reports = (
+            [refresh(url, args.signature, args.kind, force=args.force)]
+            if args.signature
+            else refresh_all(url, force=args.force)
+        )
         for report in reports:
             print(report, flush=True)
         if args.loop <= 0:

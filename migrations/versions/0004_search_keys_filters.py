@@ -51,9 +51,7 @@ def upgrade() -> None:
         batch.add_column(sa.Column("label", sa.String(200), nullable=False, server_default=""))
         batch.add_column(sa.Column("model", sa.String(40), nullable=False, server_default=""))
         batch.add_column(sa.Column("cost_type", sa.String(40), nullable=False, server_default=""))
-        batch.add_column(
-            sa.Column("key_version", sa.Integer(), nullable=False, server_default="0")
-        )
+        batch.add_column(sa.Column("key_version", sa.Integer(), nullable=False, server_default="0"))
     features = sa.table(
         "features",
         sa.column("job_id", sa.String()),
@@ -73,9 +71,7 @@ def upgrade() -> None:
     connection = op.get_bind()
     connection.execute(
         features.delete().where(
-            features.c.result_id.in_(
-                sa.select(results.c.id).where(results.c.success.is_(False))
-            )
+            features.c.result_id.in_(sa.select(results.c.id).where(results.c.success.is_(False)))
         )
     )
     job = jobs.c.id == features.c.job_id
@@ -110,8 +106,7 @@ def upgrade() -> None:
         op.execute("DROP INDEX IF EXISTS ix_features_knn")
         op.execute(KNN_INDEX)
         op.execute(
-            "CREATE INDEX ix_features_unkeyed ON features (signature, kind) "
-            "WHERE knn_key IS NULL"
+            "CREATE INDEX ix_features_unkeyed ON features (signature, kind) WHERE knn_key IS NULL"
         )
         op.execute(KEY_RESET)
         op.execute(
@@ -130,9 +125,7 @@ def downgrade() -> None:
         op.execute("DROP INDEX IF EXISTS ix_features_knn")
         # back to the leading-coefficient keys of every row (0003's trigger)
         op.execute("UPDATE features SET vector = vector WHERE key_version <> 0")
-        op.execute(
-            "CREATE INDEX ix_features_knn ON features USING gist (signature, kind, knn_key)"
-        )
+        op.execute("CREATE INDEX ix_features_knn ON features USING gist (signature, kind, knn_key)")
     op.drop_index("ix_search_projections_version", table_name="search_projections")
     op.drop_table("search_projections")
     with op.batch_alter_table("features") as batch:

@@ -44,8 +44,15 @@ def _reference(rows: list[dict[str, Any]], query: np.ndarray, k: int, keep=lambd
     return [(job, d) for d, _, job in sorted(out)[:k]]
 
 
-def _check(stack: Stack, sig: str, rows: list, query: np.ndarray, k: int = 10,
-           filters: SearchFilters = SearchFilters(), keep=lambda r: True) -> int:
+def _check(
+    stack: Stack,
+    sig: str,
+    rows: list,
+    query: np.ndarray,
+    k: int = 10,
+    filters: SearchFilters = SearchFilters(),
+    keep=lambda r: True,
+) -> int:
     postgres = stack.settings.database_url.startswith("postgresql")
     want = _reference(rows, query, k, keep)
     with session_scope(stack.settings.database_url) as session:
@@ -62,8 +69,9 @@ def fitted(stack: Stack) -> dict[str, Any]:
     sig = space_signature("jacobi", 8, 2)
     rows = []
     for order, count in ((20, 480), (10, 100), (2, 20)):
-        rows += _insert(stack, sig, _vectors(np.random.default_rng(order), count, order),
-                       f"fit{order}")
+        rows += _insert(
+            stack, sig, _vectors(np.random.default_rng(order), count, order), f"fit{order}"
+        )
     report = search_keys.refresh(stack.settings.database_url, sig, "joint", force=True)
     return {"sig": sig, "rows": rows, "report": report}
 
@@ -73,12 +81,17 @@ def test_fit_and_rekey(stack: Stack, fitted: dict[str, Any]) -> None:
     assert report["action"] == "fit" and report["version"] == 1
     assert report["keyed"] == 580  # all but the 20 rows of order 2 (below the key)
     with session_scope(stack.settings.database_url) as session:
-        projection = session.scalars(select(SearchProjection).where(
-            SearchProjection.signature == fitted["sig"])).one()
+        projection = session.scalars(
+            select(SearchProjection).where(SearchProjection.signature == fitted["sig"])
+        ).one()
         components = np.asarray(projection.components)
-        versions = dict(session.execute(
-            select(Feature.key_version, func.count()).where(Feature.signature == fitted["sig"])
-            .group_by(Feature.key_version)).all())
+        versions = dict(
+            session.execute(
+                select(Feature.key_version, func.count())
+                .where(Feature.signature == fitted["sig"])
+                .group_by(Feature.key_version)
+            ).all()
+        )
         spaces = key_spaces(session, fitted["sig"], "joint")
     assert projection.state == "active" and 2 <= projection.prefix_order <= 10
     # a 5-dimensional family: 5 components (of at most 8) capture all but the noise
@@ -101,10 +114,18 @@ def test_fitted_keys_stay_exact_and_prune_more(stack: Stack, fitted: dict[str, A
             read.append(_check(stack, sig, rows, query))
     label = rows[0]["label"]
     start = rows[7]["endpoints"][:2]
-    _check(stack, sig, rows, rows[7]["vector"], 5,
-           SearchFilters(label=label, start=start, tolerance=0.3),
-           lambda r: r["label"] == label and all(
-               s - 0.3 <= e <= s + 0.3 for s, e in zip(start, r["endpoints"][:2])))
+    _check(
+        stack,
+        sig,
+        rows,
+        rows[7]["vector"],
+        5,
+        SearchFilters(label=label, start=start, tolerance=0.3),
+        lambda r: (
+            r["label"] == label
+            and all(s - 0.3 <= e <= s + 0.3 for s, e in zip(start, r["endpoints"][:2]))
+        ),
+    )
     if stack.settings.database_url.startswith("postgresql"):
         assert max(read) < len(rows) / 2  # the streams stopped early
     # pruning power: rows whose key distance is within the 10th d_AB must be read
@@ -114,8 +135,12 @@ def test_fitted_keys_stay_exact_and_prune_more(stack: Stack, fitted: dict[str, A
     for i in (3, 200, 400):
         query = rows[i]["vector"] + 0.005 * rng.normal(size=42)
         kth = np.sort(np.linalg.norm(full - query, axis=1))[9]
-        must = [int(np.sum(np.linalg.norm(space.keys(full) - space.keys(query[None, :]),
-                                          axis=1) <= kth)) for space in (leading, fitted_key)]
+        must = [
+            int(
+                np.sum(np.linalg.norm(space.keys(full) - space.keys(query[None, :]), axis=1) <= kth)
+            )
+            for space in (leading, fitted_key)
+        ]
         assert must[1] < must[0] / 2, must
 
 
@@ -129,21 +154,30 @@ def test_mixed_versions_during_a_rebuild(stack: Stack, fitted: dict[str, Any]) -
         projection = search_keys.fit_projection(session, sig, "joint")
         assert projection is not None and projection.version == 2
         space = [s for s in key_spaces(session, sig, "joint") if s.version == 2][0]
-        half = session.execute(select(Feature.id, Feature.vector).where(
-            Feature.signature == sig, Feature.order >= projection.prefix_order)
-            .order_by(Feature.id).limit(300)).all()
+        half = session.execute(
+            select(Feature.id, Feature.vector)
+            .where(Feature.signature == sig, Feature.order >= projection.prefix_order)
+            .order_by(Feature.id)
+            .limit(300)
+        ).all()
         search_keys._write_keys(session, space, half)
         pid = projection.id
     with session_scope(url) as session:
-        versions = set(session.scalars(select(Feature.key_version).where(
-            Feature.signature == sig).distinct()))
+        versions = set(
+            session.scalars(select(Feature.key_version).where(Feature.signature == sig).distinct())
+        )
     assert versions == {0, 1, 2}
     for i in (5, 400, 650):
         _check(stack, sig, rows, rows[i]["vector"] + 0.003)
     search_keys.rekey(url, pid)
     with session_scope(url) as session:
-        states = dict(session.execute(select(SearchProjection.version, SearchProjection.state)
-                                      .where(SearchProjection.signature == sig)).all())
+        states = dict(
+            session.execute(
+                select(SearchProjection.version, SearchProjection.state).where(
+                    SearchProjection.signature == sig
+                )
+            ).all()
+        )
         assert [s.version for s in key_spaces(session, sig, "joint")] == [0, 2]
     assert states == {1: "retired", 2: "active"}
     _check(stack, sig, rows, rows[650]["vector"] + 0.003)
@@ -167,8 +201,12 @@ def test_refit_rules(stack: Stack) -> None:
 def test_approximate_reports_its_recall(stack: Stack, fitted: dict[str, Any]) -> None:
     rows, sig = fitted["rows"], fitted["sig"]
     measured = search_keys.measure_recall(stack.settings.database_url, sig, "joint")
-    body = {"vector": (rows[11]["vector"] + 0.003).tolist(), "signature": sig, "k": 10,
-            "method": "approximate"}
+    body = {
+        "vector": (rows[11]["vector"] + 0.003).tolist(),
+        "signature": sig,
+        "k": 10,
+        "method": "approximate",
+    }
     answer = stack.client.post("/v1/search", json=body).json()
     if stack.settings.database_url.startswith("postgresql"):
         assert answer["method"] == "approximate"
