@@ -197,7 +197,11 @@ class SearchOut(BaseModel):
     """The k nearest stored movements, nearest first."""
 
     items: list[SearchHitOut]
-    signature: str = Field(description='The search space, without order: "jacobi/m3/n2/v1".')
+    signature: str = Field(description='The query\'s signature, e.g. "jacobi/m3/N10/n2/v1".')
+    space: str = Field(
+        description='The search space, without order: "jacobi/m3/n2/v1"; stored vectors of '
+        "any order in it are compared on their common leading coefficients."
+    )
     order: int = Field(description="Order N of the query vector.")
     kind: str
     method: Literal["index", "exact", "approximate"] = Field(

@@ -39,7 +39,9 @@ def test_client_workflow(api: Client, stack: Stack) -> None:
     assert proj["signature"] == result["coefficients"]["signature"]
     hits = api.search(coefficients=proj, k=1, label=spec["label"])["items"]
     assert hits[0]["job_id"] == job["id"] and hits[0]["distance"] < 1e-3
-    assert api.search(job["id"], k=3)["signature"] == proj["signature"]
+    by_job = api.search(job["id"], k=3)  # the job's features are stored at order 20
+    assert by_job["space"] == proj["signature"].replace(f"/N{proj['order']}/", "/")
+    assert by_job["signature"] == proj["signature"].replace(f"/N{proj['order']}/", "/N20/")
     sweep = api.sweep(spec, {"duration": [0.9, 1.1]}, wait=True, interval=0.2, progress=False)
     assert sweep["done"] and [r["state"] for r in sweep["items"]] == ["succeeded"] * 2
     with pytest.raises(ApiError) as info:

@@ -178,7 +178,8 @@ def test_search_across_orders(stack: Stack) -> None:
         seen |= {rows[i]["order"] for i in want}
         for sig in (SIG_ORDERS, f"jacobi/m7/N{q_order}/n2/v1"):
             answer = _search(stack, {"vector": query.tolist(), "signature": sig, "k": 10})
-            assert answer["signature"] == SIG_ORDERS and answer["order"] == q_order
+            assert answer["space"] == SIG_ORDERS and answer["order"] == q_order
+            assert answer["signature"] == f"jacobi/m7/N{q_order}/n2/v1"
             assert answer["method"] == ("index" if postgres and q_order >= 3 else "exact")
             _same(_pairs(answer), [(rows[i]["job_id"], d[i]) for i in want])
             assert [item["order"] for item in answer["items"]] == [rows[i]["order"] for i in want]

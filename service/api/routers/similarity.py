@@ -18,6 +18,7 @@ from service.api.similarity_schemas import (
     SearchRequest,
 )
 from service.db import session_scope
+from solver.basis import signature as solver_signature
 from solver.projection import Projection, SampleError, project_hand_path, project_trajectory
 
 __all__ = ["router", "project"]
@@ -138,19 +139,21 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
             )
         except search.SignatureError as exc:
             raise Invalid(str(exc)) from exc
-        signature = outcome.signature
+        space = outcome.signature
+        p = search.parse_signature(space)
+        signature = solver_signature(p["basis"], p["m"], outcome.order, p["n"])
         message = None
         if not outcome.hits:
             stored = search.stored_signatures(session, kind)
-            if stored.get(signature, 0) - (1 if exclude else 0) <= 0:
+            if stored.get(space, 0) - (1 if exclude else 0) <= 0:
                 others = ", ".join(f"{sig} ({count})" for sig, count in list(stored.items())[:8])
                 message = (
-                    f"no stored {kind} movement has signature {signature}; distances are "
+                    f"no stored {kind} movement has signature {space}; distances are "
                     "defined only within one signature"
                     + (f". Stored signatures: {others}" if others else "; nothing is stored yet")
                 )
             else:
-                message = f"no stored {kind} movement of signature {signature} matches the filters"
+                message = f"no stored {kind} movement of signature {space} matches the filters"
     query.update(signature=signature, kind=kind, vector=vector)
     return SearchOut(
         items=[
@@ -170,6 +173,7 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
             for hit in outcome.hits
         ],
         signature=signature,
+        space=space,
         order=outcome.order,
         kind=kind,
         method=outcome.method,
