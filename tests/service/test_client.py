@@ -77,7 +77,9 @@ def test_cli_submit_project_search(
     assert spec["label"] in text
     assert client_cli.main(["search", "--samples", str(tmp_path / "samples.csv"),
                             "--m", "1", "--order", "3", "--json"]) == 0
-    assert "no stored joint movement has signature" in json.loads(capsys.readouterr().out)["message"]
+    low = json.loads(capsys.readouterr().out)  # order 3 finds the order-20 features
+    assert low["order"] == 3 and low["items"] and low["message"] is None
+    assert all(item["compared_order"] == 3 for item in low["items"])
 
 
 def test_client_imports_without_server_dependencies() -> None:
