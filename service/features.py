@@ -1,5 +1,6 @@
 """Feature vectors of a result for nearest-movement search (docs/design.md section 5).
 
+<<<<<<< HEAD
 A result carries the expansion coefficients of its joint trajectory (``coefficients``: one
 list per coordinate at the output order, and ``features.joint`` at the fixed
 :data:`~solver.pipeline.FEATURE_ORDER`) and, for planar hand paths, the m = 1 coefficients
@@ -12,6 +13,13 @@ number of coordinates and layout version (``"jacobi/m3/n2/v1"``,
 its order. The coefficients are projections on an orthogonal basis (eqs 12-13, 18-19), so
 the leading ones do not depend on the order they were computed at, and two vectors of one
 signature are compared on their common leading coefficients (``service.search``).
+=======
+A result carries the expansion coefficients of its joint trajectory (``coefficients``:
+one list per coordinate) and, for planar hand paths, the m = 1 coefficients of the path
+``y(x)`` (``analysis.hand_path``, eqs 72-73) and in the chord frame (``analysis.hand_chord``,
+``solver.handpath``). Each becomes one
+:class:`~service.models.Feature` row whose signature names the space it lives in.
+>>>>>>> main
 """
 
 from __future__ import annotations
@@ -120,9 +128,15 @@ def _joint(document: ResultDocument) -> tuple[str, int, list[float], Any] | None
     return space_signature(block.basis, block.m, len(values)), int(order), vector, boundary
 
 
+<<<<<<< HEAD
 def _hand_path(document: ResultDocument) -> tuple[str, int, list[float], Any] | None:
+=======
+def _hand(document: ResultDocument, key: str) -> tuple[str, list[float], Any] | None:
+    """The hand path ``analysis.<key>``: ``hand_path`` (y(x), eq. 72) or ``hand_chord``
+    (chord frame, signature ending in ``/chord``)."""
+>>>>>>> main
     analysis = document.analysis
-    path = analysis.hand_path if analysis is not None else None
+    path = analysis[key] if analysis is not None and key in analysis else None
     if analysis is None or path is None or not path.coefficients:
         return None
     hand = analysis.hand
@@ -132,7 +146,12 @@ def _hand_path(document: ResultDocument) -> tuple[str, int, list[float], Any] | 
         "end": hand[-1] if hand else None,
     }
     vector = [float(v) for v in path.coefficients]  # type: ignore[arg-type]
+<<<<<<< HEAD
     return space_signature("jacobi", 1, 1), int(path.order), vector, boundary
+=======
+    frame = "chord" if key == "hand_chord" else None
+    return signature("jacobi", 1, path.order, 1, frame), vector, boundary
+>>>>>>> main
 
 
 def extract_features(
@@ -144,8 +163,8 @@ def extract_features(
     if not document.success:
         return []
     rows = []
-    for kind, extract in (("joint", _joint), ("hand_path", _hand_path)):
-        found = extract(document)
+    for kind in ("joint", "hand_path", "hand_chord"):
+        found = _joint(document) if kind == "joint" else _hand(document, kind)
         if found is not None:
             sig, order, vector, boundary = found
             rows.append(

@@ -1,7 +1,7 @@
 """Search across orders: the feature signature without N, the order in its own column.
 
 Revision ID: 0003
-Revises: 0002
+Revises: 0003_movements
 Create Date: 2026-12-16
 
 ``features.expansion_order`` holds the order of each stored vector and ``features.signature``
@@ -26,7 +26,7 @@ import sqlalchemy as sa
 from alembic import context, op
 
 revision: str = "0003"
-down_revision: str | None = "0002"
+down_revision: str | None = "0003_movements"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
