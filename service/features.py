@@ -1,10 +1,10 @@
 """Feature vectors of a result for nearest-movement search (docs/design.md section 5).
 
-<<<<<<< HEAD
 A result carries the expansion coefficients of its joint trajectory (``coefficients``: one
 list per coordinate at the output order, and ``features.joint`` at the fixed
 :data:`~solver.pipeline.FEATURE_ORDER`) and, for planar hand paths, the m = 1 coefficients
-of the path ``y(x)`` (``analysis.hand_path``, eqs 72-73). Each becomes one
+of the path ``y(x)`` (``analysis.hand_path``, eqs 72-73) and in the chord frame
+(``analysis.hand_chord``, ``solver.handpath``). Each becomes one
 :class:`~service.models.Feature` row.
 
 The signature of a feature names the space it lives in, without the order: basis, m,
@@ -13,13 +13,6 @@ number of coordinates and layout version (``"jacobi/m3/n2/v1"``,
 its order. The coefficients are projections on an orthogonal basis (eqs 12-13, 18-19), so
 the leading ones do not depend on the order they were computed at, and two vectors of one
 signature are compared on their common leading coefficients (``service.search``).
-=======
-A result carries the expansion coefficients of its joint trajectory (``coefficients``:
-one list per coordinate) and, for planar hand paths, the m = 1 coefficients of the path
-``y(x)`` (``analysis.hand_path``, eqs 72-73) and in the chord frame (``analysis.hand_chord``,
-``solver.handpath``). Each becomes one
-:class:`~service.models.Feature` row whose signature names the space it lives in.
->>>>>>> main
 """
 
 from __future__ import annotations
@@ -45,7 +38,7 @@ __all__ = [
     "extract_features",
 ]
 
-_SIGNATURE = re.compile(r"^(jacobi|fourier)/m(\d+)/(?:N(\d+)/)?n(\d+)/v(\d+)$")
+_SIGNATURE = re.compile(r"^(jacobi|fourier)/m(\d+)/(?:N(\d+)/)?n(\d+)/v(\d+)(/chord)?$")
 
 
 class SignatureError(ValueError):
@@ -69,7 +62,8 @@ def parse_signature(sig: str) -> dict[str, Any]:
         "order": None if match[3] is None else int(match[3]),
         "n": n,
         "v": v,
-        "space": f"{basis}/m{m}/n{n}/v{v}",
+        "space": f"{basis}/m{m}/n{n}/v{v}" + (match[6] or ""),
+        **({"frame": "chord"} if match[6] else {}),
     }
 
 
@@ -128,13 +122,9 @@ def _joint(document: ResultDocument) -> tuple[str, int, list[float], Any] | None
     return space_signature(block.basis, block.m, len(values)), int(order), vector, boundary
 
 
-<<<<<<< HEAD
-def _hand_path(document: ResultDocument) -> tuple[str, int, list[float], Any] | None:
-=======
-def _hand(document: ResultDocument, key: str) -> tuple[str, list[float], Any] | None:
+def _hand(document: ResultDocument, key: str) -> tuple[str, int, list[float], Any] | None:
     """The hand path ``analysis.<key>``: ``hand_path`` (y(x), eq. 72) or ``hand_chord``
     (chord frame, signature ending in ``/chord``)."""
->>>>>>> main
     analysis = document.analysis
     path = analysis[key] if analysis is not None and key in analysis else None
     if analysis is None or path is None or not path.coefficients:
@@ -146,12 +136,8 @@ def _hand(document: ResultDocument, key: str) -> tuple[str, list[float], Any] | 
         "end": hand[-1] if hand else None,
     }
     vector = [float(v) for v in path.coefficients]  # type: ignore[arg-type]
-<<<<<<< HEAD
-    return space_signature("jacobi", 1, 1), int(path.order), vector, boundary
-=======
     frame = "chord" if key == "hand_chord" else None
-    return signature("jacobi", 1, path.order, 1, frame), vector, boundary
->>>>>>> main
+    return space_signature("jacobi", 1, 1, frame), int(path.order), vector, boundary
 
 
 def extract_features(

@@ -249,10 +249,6 @@ class SweepPoint(Base):
     job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id"), index=True)
 
 
-<<<<<<< HEAD
-#: Schema objects of migrations 0002 and 0004 that exist on PostgreSQL only (``cube`` columns
-#: filled by a trigger and their indexes); the ORM never reads them, so they are not mapped.
-=======
 class Movement(Base):
     """A measured movement: its samples (SI units) and where they came from."""
 
@@ -303,9 +299,8 @@ class MovementFeature(Base):
     )
 
 
-#: Schema objects of migration 0002 that exist on PostgreSQL only (``cube`` columns filled
-#: by a trigger and their GiST index); the ORM never reads them, so they are not mapped.
->>>>>>> main
+#: Schema objects of migrations 0002 and 0004 that exist on PostgreSQL only (``cube`` columns
+#: filled by a trigger and their indexes); the ORM never reads them, so they are not mapped.
 POSTGRES_ONLY = {
     ("column", "features", "knn_key"),
     ("column", "features", "endpoints_cube"),

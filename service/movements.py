@@ -29,6 +29,7 @@ import numpy as np
 from sqlalchemy import and_, or_, select
 from sqlalchemy.orm import Session, undefer
 
+from service import search
 from service.jobs import InvalidCursor
 from service.jobs import _decode_cursor as decode_cursor  # (created_at, id) cursors, as jobs'
 from service.jobs import _encode_cursor as encode_cursor
@@ -356,9 +357,12 @@ def nearest_measured(
 ) -> tuple[list[MeasuredHit], int]:
     """The ``k`` stored measured movements of ``signature``/``kind`` nearest ``vector`` by
     d_AB (an exact numpy scan, ties by feature id); returns the hits and the rows ranked."""
+    space = search.query_space(signature, vector)
+    p = search.parse_signature(space.space)
     query = _filtered(
         select(
             MovementFeature.id,
+            MovementFeature.signature,
             MovementFeature.vector,
             MovementFeature.endpoints,
             Movement.id.label("movement_id"),
@@ -369,15 +373,16 @@ def nearest_measured(
             Movement.model,
         )
         .join(Movement, Movement.id == MovementFeature.movement_id)
-        .where(MovementFeature.signature == signature, MovementFeature.kind == kind),
+        .where(MovementFeature.signature.like(f"{p['basis']}/m{p['m']}/N%"),
+               MovementFeature.kind == kind),
         filters,
     )
-    rows = list(session.execute(query).all())
+    # any order of the query's search space, compared on the common leading coefficients
+    rows = [row for row in session.execute(query).all()
+            if search.parse_signature(row.signature)["space"] == space.space]
     if not rows:
         return [], 0
-    q = np.asarray(vector, dtype=float)
-    vectors = np.asarray([row.vector for row in rows], dtype=float)
-    d = np.sqrt(np.sum((vectors - q[None, :]) ** 2, axis=1))
+    d = search.distances(rows, space)
     order = np.lexsort((np.asarray([row.id for row in rows]), d))[:k]
     hits = [
         MeasuredHit(

@@ -113,7 +113,6 @@ class Query:
         return per_coordinate(self.basis, self.order)
 
 
-<<<<<<< HEAD
 def query_space(signature: str, vector: list[float]) -> Query:
     """The :class:`Query` of ``vector`` given with ``signature`` (with or without ``N``);
     raises :class:`SignatureError` when the signature does not parse or the length does
@@ -122,32 +121,6 @@ def query_space(signature: str, vector: list[float]) -> Query:
     query = np.asarray(vector, dtype=float)
     order = order_of(signature, query.size)
     return Query(p["space"], p["basis"], p["n"], order, query)
-=======
-def parse_signature(sig: str) -> dict[str, Any]:
-    """``"jacobi/m3/N10/n2/v1"`` -> ``{"basis": "jacobi", "m": 3, "order": 10, "n": 2, "v": 1}``.
-
-    A hand path in the chord frame ends in ``/chord`` (``"frame": "chord"``)."""
-    frame = "chord" if sig.endswith("/chord") else None
-    try:
-        basis, m, order, n, version = sig.removesuffix("/chord").split("/")
-        if basis not in ("jacobi", "fourier") or not (
-            m[0] == "m" and order[0] == "N" and n[0] == "n" and version[0] == "v"
-        ):
-            raise ValueError
-        return {
-            "basis": basis,
-            "m": int(m[1:]),
-            "order": int(order[1:]),
-            "n": int(n[1:]),
-            "v": int(version[1:]),
-            **({"frame": frame} if frame else {}),
-        }
-    except (ValueError, IndexError):
-        raise SignatureError(
-            f"signature {sig!r} is not of the form basis/m<m>/N<order>/n<coordinates>/v<layout>"
-            ', e.g. "jacobi/m3/N10/n2/v1"'
-        ) from None
->>>>>>> main
 
 
 def key_lead(n: int) -> int:

@@ -79,12 +79,12 @@ def signature(basis: str, m: int, order: int, n: int, frame: str | None = None) 
     return base + "/chord" if frame == "chord" else base
 
 
-def space_signature(basis: str, m: int, n: int) -> str:
+def space_signature(basis: str, m: int, n: int, frame: str | None = None) -> str:
     """The search space of coefficient vectors of any order: :func:`signature` without
     ``N<order>``, e.g. ``"jacobi/m3/n2/v1"``. The coefficients are projections on an
     orthogonal basis (eqs 12-13, 18-19), so vectors of two orders are compared on their
     common leading coefficients (``service.search``)."""
-    return f"{basis}/m{m}/n{n}/v{LAYOUT_VERSION}"
+    return f"{basis}/m{m}/n{n}/v{LAYOUT_VERSION}" + (f"/{frame}" if frame else "")
 
 
 @lru_cache(maxsize=64)

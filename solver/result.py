@@ -37,12 +37,8 @@ __all__ = [
     "HandPath",
     "Analysis",
     "Redundancy",
-<<<<<<< HEAD
     "StoredCoefficients",
     "Features",
-    "OPTIONAL_BLOCKS",
-=======
->>>>>>> main
     "finite",
 ]
 
@@ -199,7 +195,6 @@ class Redundancy(Block):
     evaluations: int
 
 
-<<<<<<< HEAD
 class StoredCoefficients(Block):
     """Coefficient vectors at a fixed order (``solver.pipeline.FEATURE_ORDER``)."""
 
@@ -214,16 +209,6 @@ class Features(Block):
     joint: StoredCoefficients
 
 
-#: Top-level blocks left out of the JSON when absent.
-OPTIONAL_BLOCKS = frozenset({"analysis", "redundancy", "features"})
-
-
-def _absent(value: Any) -> bool:
-    return value is None
-
-
-=======
->>>>>>> main
 class ResultDocument(Block):
     """The result of one solve (README, "Result JSON")."""
 

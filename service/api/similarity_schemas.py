@@ -230,18 +230,15 @@ class SearchHitOut(BaseModel):
     emax: float | None
     result_id: str | None
     endpoints: list[float] | None = Field(description="Start then end positions.")
-<<<<<<< HEAD
-    order: int = Field(description="Order N of the stored vector.")
-    compared_order: int = Field(
-        description="min(order, query order): d_AB is over the leading coefficients up to it."
+    order: int | None = Field(None, description="Order N of the stored vector (computed).")
+    compared_order: int | None = Field(
+        None, description="min(order, query order): d_AB is over the leading coefficients up to it."
     )
-=======
     target: Literal["computed", "measured"] = "computed"
     movement_id: str | None = Field(None, description="The measured movement.")
     subject: str | None = None
     session: str | None = None
     trial: str | None = None
->>>>>>> main
 
 
 class SearchOut(BaseModel):

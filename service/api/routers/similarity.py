@@ -128,15 +128,24 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
     candidates: int | None = 0
     notes: list[str] = []
     messages: list[str] = []
+    rows_read, recall = 0, None
     with session_scope(settings.database_url) as session:
         signature, kind, vector, query, exclude = _query(session, body)
+        try:
+            q = search.query_space(signature, vector)
+        except search.SignatureError as exc:
+            raise Invalid(str(exc)) from exc
+        space, order = q.space, q.order
+        p = search.parse_signature(space)
+        signature = solver_signature(p["basis"], p["m"], order, p["n"], p.get("frame"))
         if body.target in ("computed", "all"):
             outcome, message = _computed(session, body, signature, kind, vector, exclude)
-            items += [_computed_hit(hit) for hit in outcome.hits]
+            items += [_computed_hit(hit, outcome.order) for hit in outcome.hits]
             method, candidates, notes = outcome.method, outcome.candidates, outcome.notes
+            rows_read, recall = outcome.rows_read, outcome.recall
+            space, order = outcome.signature, outcome.order
             messages += [message] if message else []
         if body.target in ("measured", "all"):
-            _check_size(signature, vector)
             found, ranked = movements.nearest_measured(
                 session, signature, kind, vector, body.k,
                 movements.MovementFilters(
@@ -144,43 +153,6 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
                     model=body.model, exclude=body.movement_id,
                 ),
             )
-<<<<<<< HEAD
-        except search.SignatureError as exc:
-            raise Invalid(str(exc)) from exc
-        space = outcome.signature
-        p = search.parse_signature(space)
-        signature = solver_signature(p["basis"], p["m"], outcome.order, p["n"])
-        message = None
-        if not outcome.hits:
-            stored = search.stored_signatures(session, kind)
-            if stored.get(space, 0) - (1 if exclude else 0) <= 0:
-                others = ", ".join(f"{sig} ({count})" for sig, count in list(stored.items())[:8])
-                message = (
-                    f"no stored {kind} movement has signature {space}; distances are "
-                    "defined only within one signature"
-                    + (f". Stored signatures: {others}" if others else "; nothing is stored yet")
-                )
-            else:
-                message = f"no stored {kind} movement of signature {space} matches the filters"
-    query.update(signature=signature, kind=kind, vector=vector)
-    return SearchOut(
-        items=[
-            SearchHitOut(
-                job_id=hit.job_id,
-                label=hit.label,
-                model=hit.model,
-                cost_type=hit.cost_type,
-                distance=hit.distance,
-                cost=hit.cost,
-                emax=hit.emax,
-                result_id=hit.result_id,
-                endpoints=hit.endpoints,
-                order=hit.order,
-                compared_order=min(hit.order, outcome.order),
-            )
-            for hit in outcome.hits
-        ],
-=======
             items += [_measured_hit(hit) for hit in found]
             candidates = None if candidates is None else candidates + ranked
             if not found:
@@ -190,38 +162,18 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
     query.update(signature=signature, kind=kind, vector=vector)
     return SearchOut(
         items=items,
->>>>>>> main
         signature=signature,
         space=space,
-        order=outcome.order,
+        order=order,
         kind=kind,
-<<<<<<< HEAD
-        method=outcome.method,
-        candidates=outcome.candidates,
-        rows_read=outcome.rows_read,
-        recall=outcome.recall,
-        message=message,
-        notes=outcome.notes,
-=======
         method=method,  # type: ignore[arg-type]
         candidates=candidates,
+        rows_read=rows_read,
+        recall=recall,
         message="; ".join(messages) if not items and messages else None,
         notes=notes,
->>>>>>> main
         query=query,
     )
-
-
-def _check_size(signature: str, vector: list[float]) -> None:
-    """A 422 unless ``vector`` has the length of ``signature`` (as ``search.nearest`` checks)."""
-    try:
-        expected = search.signature_size(signature)
-    except search.SignatureError as exc:
-        raise Invalid(str(exc)) from exc
-    if len(vector) != expected:
-        raise Invalid(
-            f"a vector of signature {signature} has {expected} components, got {len(vector)}"
-        )
 
 
 def _computed(
@@ -244,22 +196,25 @@ def _computed(
     except search.SignatureError as exc:
         raise Invalid(str(exc)) from exc
     message = None
+    space = outcome.signature
     if not outcome.hits:
         stored = search.stored_signatures(session, kind)
-        if stored.get(signature, 0) - (1 if exclude else 0) <= 0:
+        if stored.get(space, 0) - (1 if exclude else 0) <= 0:
             others = ", ".join(f"{sig} ({count})" for sig, count in list(stored.items())[:8])
             message = (
-                f"no stored {kind} movement has signature {signature}; distances are "
+                f"no stored {kind} movement has signature {space}; distances are "
                 "defined only within one signature"
                 + (f". Stored signatures: {others}" if others else "; nothing is stored yet")
             )
         else:
-            message = f"no stored {kind} movement of signature {signature} matches the filters"
+            message = f"no stored {kind} movement of signature {space} matches the filters"
     return outcome, message
 
 
-def _computed_hit(hit: search.Hit) -> SearchHitOut:
+def _computed_hit(hit: search.Hit, query_order: int) -> SearchHitOut:
     return SearchHitOut(
+        order=hit.order,
+        compared_order=min(hit.order, query_order),
         job_id=hit.job_id,
         label=hit.label,
         model=hit.model,
