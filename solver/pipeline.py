@@ -30,6 +30,7 @@ from .result import Redundancy, ResultDocument
 from .spec import ProblemSpec
 
 __all__ = [
+    "FEATURE_ORDER",
     "build_problem",
     "validate_spec",
     "solve_spec",
@@ -37,6 +38,12 @@ __all__ = [
     "redundancy_document",
     "hand_kinematics",
 ]
+
+#: Order of the joint coefficients stored for similarity search (the result's ``features``
+#: block), whatever the output order: the coefficients are projections on an orthogonal
+#: basis (eqs 12-13, 18-19), so a search compares any two movements on their common
+#: leading coefficients (``service.search``).
+FEATURE_ORDER = 20
 
 
 def _as_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
@@ -198,6 +205,10 @@ def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
             "n": solution.problem.n,
             "signature": signature(basis.kind, solution.problem.m, spec.output.order, solution.problem.n),
             "values": coeffs.tolist(),
+        },
+        "features": {
+            "joint": {"order": FEATURE_ORDER,
+                      "values": solution.coefficients(FEATURE_ORDER).tolist()},
         },
         "boundary": {
             "type": solution.problem.boundary.kind.value,

@@ -38,6 +38,8 @@ __all__ = [
     "Analysis",
     "Redundancy",
     "Certificate",
+    "StoredCoefficients",
+    "Features",
     "finite",
 ]
 
@@ -237,6 +239,20 @@ class Redundancy(Block):
     evaluations: int
 
 
+class StoredCoefficients(Block):
+    """Coefficient vectors at a fixed order (``solver.pipeline.FEATURE_ORDER``)."""
+
+    order: int
+    values: list[list[Number]] = Field(description="One coefficient vector per coordinate.")
+
+
+class Features(Block):
+    """What similarity search stores of the result: the joint coefficients at the fixed
+    feature order, whatever the output order (the leading ones are the output order's)."""
+
+    joint: StoredCoefficients
+
+
 class ResultDocument(Block):
     """The result of one solve (README, "Result JSON")."""
 
@@ -263,6 +279,7 @@ class ResultDocument(Block):
     )
     analysis: Analysis | None = Field(None, exclude_if=_absent)
     redundancy: Redundancy | None = Field(None, exclude_if=_absent)
+    features: Features | None = Field(None, exclude_if=_absent)
 
     @classmethod
     def of(cls, document: ResultDocument | dict[str, Any]) -> ResultDocument:

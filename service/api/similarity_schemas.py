@@ -190,7 +190,8 @@ class SearchRequest(_Strict):
     movement_id: str | None = Field(None, description="A stored measured movement.")
     vector: list[Value] | None = Field(None, max_length=10_000, description="Flat vector.")
     signature: str | None = Field(
-        None, max_length=200, description='e.g. "jacobi/m3/N10/n2/v1".'
+        None, max_length=200,
+        description='e.g. "jacobi/m3/n2/v1" (any order) or "jacobi/m3/N10/n2/v1".',
     )
     coefficients: CoefficientsIn | None = Field(
         None, description="A result's or projection's coefficients block."
@@ -213,8 +214,10 @@ class SearchRequest(_Strict):
     subject: str | None = Field(None, description="Measured movements of this subject only.")
     session: str | None = Field(None, description="Measured movements of this session only.")
     boundary: BoundaryFilter | None = None
-    method: Literal["auto", "index", "exact"] = Field(
-        "auto", description="auto: the cube index on PostgreSQL, the exact scan elsewhere."
+    method: Literal["auto", "index", "exact", "approximate"] = Field(
+        "auto",
+        description="auto: the cube index on PostgreSQL (exact), the exact scan elsewhere; "
+        "approximate: a fixed number of rows per key (PostgreSQL), with its measured recall.",
     )
 
     @model_validator(mode="after")
@@ -252,6 +255,10 @@ class SearchHitOut(BaseModel):
     emax: float | None
     result_id: str | None
     endpoints: list[float] | None = Field(description="Start then end positions.")
+    order: int | None = Field(None, description="Order N of the stored vector (computed).")
+    compared_order: int | None = Field(
+        None, description="min(order, query order): d_AB is over the leading coefficients up to it."
+    )
     target: Literal["computed", "measured"] = "computed"
     movement_id: str | None = Field(None, description="The measured movement.")
     subject: str | None = None
@@ -263,12 +270,22 @@ class SearchOut(BaseModel):
     """The k nearest stored movements, nearest first."""
 
     items: list[SearchHitOut]
-    signature: str
+    signature: str = Field(description='The query\'s signature, e.g. "jacobi/m3/N10/n2/v1".')
+    space: str = Field(
+        description='The search space, without order: "jacobi/m3/n2/v1"; stored vectors of '
+        "any order in it are compared on their common leading coefficients."
+    )
+    order: int = Field(description="Order N of the query vector.")
     kind: str
-    method: Literal["index", "exact"] = Field(
-        description="index: KNN on the cube GiST index (PostgreSQL); exact: numpy scan."
+    method: Literal["index", "exact", "approximate"] = Field(
+        description="index: KNN on the cube GiST index (PostgreSQL, exact); exact: numpy "
+        "scan; approximate: a fixed number of KNN rows per key."
     )
     candidates: int | None = Field(description="Rows the exact scan ranked.")
+    rows_read: int = Field(description="Rows read from the database for this answer.")
+    recall: dict[str, Any] | None = Field(
+        None, description="approximate: {k, queries, recall} measured when the key was fitted."
+    )
     message: str | None = Field(description="Why nothing was found, when so.")
     notes: list[str] = Field(description="E.g. why the exact scan was used on PostgreSQL.")
     query: dict[str, Any] = Field(description="The query vector, its source and projection.")
