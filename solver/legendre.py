@@ -3,7 +3,8 @@
 The hybrid method needs ``F`` quadratic in the highest derivative ``v = q^(m)`` with a
 Hessian ``W = d^2F/dv^2`` that is nonsingular (eq. 24 is solved for ``q^(2m)`` with it) and,
 for a minimum, positive definite (the Legendre condition). :func:`check_legendre` checks
-both at sampled jets, on the compiled Lagrangian the solver will use.
+both at sampled jets, on the Lagrangian compiled with the Dual-number backend, as
+:func:`solver.pipeline.validate_spec` compiles it (no numba compile before queueing).
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ def check_legendre(
         F is not finite at any sampled jet, not quadratic in ``q^(m)``, or ``W`` is not
         positive definite at some sampled jet (the message gives the jet).
     """
-    compiled = compile_lagrangian(lag.expr, lag.jet, lag.m)
+    compiled = compile_lagrangian(lag.expr, lag.jet, lag.m, backend="dual")  # as validation
     m, n = lag.m, lag.n
     rng = np.random.default_rng(seed)
     t = rng.uniform(0.0, duration, _POINTS)

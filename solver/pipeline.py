@@ -32,6 +32,7 @@ from .spec import ProblemSpec
 from .terms import term_values
 
 __all__ = [
+    "FEATURE_ORDER",
     "build_problem",
     "validate_spec",
     "solve_spec",
@@ -40,18 +41,25 @@ __all__ = [
     "hand_kinematics",
 ]
 
+#: Order of the joint coefficients stored for similarity search (the result's ``features``
+#: block), whatever the output order: the coefficients are projections on an orthogonal
+#: basis (eqs 12-13, 18-19), so a search compares any two movements on their common
+#: leading coefficients (``service.search``).
+FEATURE_ORDER = 20
+
 
 def _as_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     return spec if isinstance(spec, ProblemSpec) else ProblemSpec.model_validate(spec)
 
 
-def validate_spec(spec: ProblemSpec | dict[str, Any], *, cache_dir: str | None = None) -> ProblemSpec:
+def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     """Checks beyond the schema: model/cost pair, coordinates, reachable targets, for costs
     the user assembles (``sum``, ``expression``) their symbols and orders and the Legendre
     condition (:func:`check_legendre`, naming the field), and
     :func:`solver.hybrid.check_problem` (singular start/end postures, m = 1 rhythmic
-    movements, Lagrangians the method does not apply to) on the compiled Lagrangian
-    (kept in ``cache_dir`` if given, as by :func:`solve_spec`).
+    movements, Lagrangians the method does not apply to) on the Lagrangian compiled with
+    the Dual-number backend (a tenth of a second, where the numba kernels the solve uses
+    take seconds: the API validates every submission).
 
     Raises
     ------
@@ -74,13 +82,13 @@ def validate_spec(spec: ProblemSpec | dict[str, Any], *, cache_dir: str | None =
         check_cost(spec.model, spec.cost)
     problem = problem_of(spec)
     if spec.cost.type in _USER_BUILT:
-        lag = lagrangian(spec.model.model_dump_json(), spec.cost.model_dump_json())
         check_legendre(
-            lag, problem.boundary.start[0], problem.boundary.end[0], spec.duration,
+            lagrangian(spec.model.model_dump_json(), spec.cost.model_dump_json()),
+            problem.boundary.start[0], problem.boundary.end[0], spec.duration,
             _USER_BUILT[spec.cost.type], spec.solver.seed,
         )
-    compiled = compile_lagrangian(problem.lagrangian, problem.jet, problem.m, cache_dir)
-    check_problem(problem, compiled, spec.solver.seed)
+    lag = compile_lagrangian(problem.lagrangian, problem.jet, problem.m, backend="dual")
+    check_problem(problem, lag, spec.solver.seed)
     return spec
 
 
@@ -217,6 +225,10 @@ def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
             "signature": signature(basis.kind, solution.problem.m, spec.output.order, solution.problem.n),
             "values": coeffs.tolist(),
         },
+        "features": {
+            "joint": {"order": FEATURE_ORDER,
+                      "values": solution.coefficients(FEATURE_ORDER).tolist()},
+        },
         "boundary": {
             "type": solution.problem.boundary.kind.value,
             "start": solution.problem.boundary.start.tolist(),
@@ -253,7 +265,7 @@ def solve_spec(
     false and ``status`` says why); raises ``pydantic.ValidationError`` / ``ValueError``
     for a bad spec.
     """
-    spec = validate_spec(spec, cache_dir=cache_dir)
+    spec = validate_spec(spec)
     if spec.boundary.type == "discrete" and spec.boundary.redundancy is not None:
         out = resolve(spec, progress=progress, should_stop=should_stop, cache_dir=cache_dir)
         return redundancy_document(out)
