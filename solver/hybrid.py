@@ -372,8 +372,13 @@ def check_postures(problem: Problem, lagrangian: CompiledLagrangian) -> None:
         jet = np.zeros((m + 1, n, 1))
         jet[: rows.shape[0], :, 0] = rows
         w = lagrangian.weight(np.array([t]), jet)[:, :, 0]
-        cond = np.linalg.cond(w) if np.all(np.isfinite(w)) else np.inf
-        if not np.isfinite(cond) or cond > 1e12:
+        if not np.all(np.isfinite(w)):
+            raise ValueError(
+                f"boundary.{where}: d^2F/d(q^({m}))^2 is not finite at the {where} (its values or "
+                "derivatives are too large for this cost to be evaluated)"
+            )
+        cond = np.linalg.cond(w)
+        if cond > 1e12:
             raise ValueError(
                 f"boundary.{where}.q: the posture {np.round(rows[0], 12).tolist()} is singular for "
                 f"this cost: d^2F/d(q^({m}))^2 there has condition number {cond:.3g}, so eq. 24 "

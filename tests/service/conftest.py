@@ -57,7 +57,8 @@ SLOW_SPEC: dict[str, Any] = {
 MEDIUM_SPEC: dict[str, Any] = {
     **FAST_SPEC,
     "cost": {"type": "msd", "m": 3},
-    "solver": {"order_max": 12, "intervals": 50},
+    # the paper's BFGS: Newton (the default) solves it before a test can kill its worker
+    "solver": {"order_max": 12, "intervals": 50, "paramopt": "bfgs"},
 }
 
 TERMINAL = ("succeeded", "failed", "cancelled")

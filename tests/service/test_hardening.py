@@ -342,7 +342,14 @@ def _diverging(kind: str) -> dict[str, Any]:
     return spec
 
 
-@pytest.mark.parametrize("kind", ["end", "duration", "start-velocity"])
+def test_a_start_velocity_too_large_to_evaluate_is_refused(stack: Stack) -> None:
+    """dq = +-1e300 makes the cost's Hessian overflow at the start: a 422 before queueing."""
+    response = stack.client.post("/v1/jobs", json=_diverging("start-velocity"))
+    assert response.status_code == 422, response.text
+    assert response.json()["detail"].startswith("boundary.start: d^2F/d(q^(3))^2 is not finite")
+
+
+@pytest.mark.parametrize("kind", ["end", "duration"])
 def test_a_diverged_solve_keeps_its_result_and_reason(stack: Stack, kind: str) -> None:
     job = stack.wait(stack.submit(_diverging(kind))["id"])
     assert job["state"] == "failed", job

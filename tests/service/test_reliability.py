@@ -243,7 +243,8 @@ def test_a_solve_survives_a_database_outage_in_its_worker(
         job = _wait_for(client, job_id, TERMINAL)
         assert job["state"] == "succeeded", job
         assert job["attempts"] == 1, "the finished solve was stored, not run again"
-        assert job["result"]["stages"]["shooting"]["emax_flow"] < 1e-6
+        document = client.get(f"/v1/jobs/{job_id}/result").json()
+        assert document["stages"]["shooting"]["emax_flow"] < 1e-6
         assert b"heartbeat of job" in log.read_bytes(), "the heartbeats failed meanwhile"
         assert worker.process.poll() is None
     finally:
