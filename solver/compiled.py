@@ -239,7 +239,7 @@ def generate_source(expr: sp.Expr, symbols: list[sp.Symbol], t: sp.Symbol, n: in
     lines += [f"    {lhs.name} = {printer.doprint(rhs)}" for lhs, rhs in replacements]
     value, grad_r, hess_r = reduced[0], reduced[1 : 1 + k], reduced[1 + k :]
     lines += [f"    g[{i}] = {printer.doprint(e)}" for i, e in enumerate(grad_r)]
-    for (i, j), e in zip(pairs, hess_r):
+    for (i, j), e in zip(pairs, hess_r, strict=True):
         lines.append(f"    h[{i}, {j}] = {printer.doprint(e)}")
         if i != j:
             lines.append(f"    h[{j}, {i}] = h[{i}, {j}]")

@@ -345,7 +345,7 @@ def _canonical_cost(cost: Any) -> dict[str, Any]:
     if cost.type == "expression":
         data["lagrangian"] = canonical(parse(cost.lagrangian))
     elif cost.type == "sum":
-        for term, spec in zip(data["terms"], cost.terms):
+        for term, spec in zip(data["terms"], cost.terms, strict=True):
             term["cost"] = _canonical_cost(spec.cost)
     return data
 

@@ -224,7 +224,7 @@ def rising_residual(history: list[float], steps: int = RISING_STEPS) -> str:
     if len(history) <= steps:
         return ""
     tail = history[-steps - 1 :]
-    if all(b > a for a, b in zip(tail, tail[1:])) and tail[-1] > min(history):
+    if all(b > a for a, b in zip(tail, tail[1:], strict=False)) and tail[-1] > min(history):
         return (
             f"the residual rose in {steps} successive Newton steps, from {tail[0]:.3g} to "
             f"{tail[-1]:.3g} (best {min(history):.3g})"
