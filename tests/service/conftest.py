@@ -57,8 +57,9 @@ SLOW_SPEC: dict[str, Any] = {
 MEDIUM_SPEC: dict[str, Any] = {
     **FAST_SPEC,
     "cost": {"type": "msd", "m": 3},
-    # the paper's BFGS: Newton (the default) solves it before a test can kill its worker
-    "solver": {"order_max": 12, "intervals": 50, "paramopt": "bfgs"},
+    # the paper's BFGS over 60 orders (2-3 s warm): Newton, the default, and the compiled
+    # kernels solve smaller specs before a test can kill their worker
+    "solver": {"order_max": 60, "intervals": 200, "paramopt": "bfgs"},
 }
 
 TERMINAL = ("succeeded", "failed", "cancelled")
