@@ -1,0 +1,467 @@
+"""Inverse optimal control: which mixture of costs explains a measured movement.
+
+Given a measured discrete movement (joint samples) and candidate costs ``F_1 .. F_K``, find
+the weights ``w`` on the simplex (``w_k >= 0``, ``sum w_k = 1``) of ``F = sum_k w_k F_k``
+whose optimal movement is the measured one. Two methods:
+
+- **residual** (single level, :func:`residual_fit`): the measured movement is projected on
+  the Jacobi basis of the highest order ``M`` of the terms (eqs 5, 13; order chosen by the
+  data, :func:`choose_order`). At an optimum of eq. 1 within the expansion (eq. 23) the
+  gradient of the cost with respect to the coefficients vanishes,
+  ``dJ/dc_il = int_0^T sum_j dF/dq_i^(j) phi_l^(j) dt = int_0^T E_i phi_l dt = 0``
+  (integration by parts; ``phi_l`` and its first ``M - 1`` derivatives vanish at both ends,
+  eq. 10; ``E`` is the Euler-Lagrange residual of eq. 2). That gradient is linear in the
+  weights: ``g(w) = sum_k w_k g_k``, with ``g_k`` the gradient of term ``k`` alone at the
+  measured coefficients, evaluated by Gauss-Legendre quadrature with the analytic
+  derivatives of the series. So ``w`` solves ``A w = 0`` in the least-squares sense on the
+  simplex (``A = [g_1 .. g_K]``, columns scaled to unit norm so that terms of different
+  units compete fairly), solved exactly by enumerating the active sets. This weak
+  form of eq. 2 needs derivatives of the measured series up to ``M`` only (the pointwise
+  ``E`` needs ``2M``), which keeps the noise amplification of high derivatives down; and
+  only the lowest ``L`` test functions ``phi_0 .. phi_{L-1}`` are used (default: the fewest
+  with ``n L >= K`` equations): noise adds high-order components whose contribution to
+  every term's gradient is positive (a bias, not a mean-zero error), and it dominates the
+  high test functions first (measured on planar2: with 0.003 rad noise, L = 1 recovers
+  0.8/0.2 to 0.005, L = 4 to 0.13).
+  Uncertainty: a residual bootstrap (the projection's residuals resampled with a fixed
+  seed, the fit repeated), the standard deviation of each weight.
+- **bilevel** (:func:`bilevel_fit`): minimize ``d_AB`` (eq. 22) between the measured
+  coefficients and those of the optimal movement of ``sum_k w_k F_k`` with the measured
+  boundary, over a grid on the simplex (:func:`simplex_grid`), then a derivative-free local
+  refinement from the best grid point (:func:`refine_on_simplex`). The objective (a forward
+  solve) is supplied by the caller: in-process here, fanned out as jobs by the service.
+
+``weights`` (:func:`effort_shares`) divide each raw weight's term by the term's own minimum
+cost for the task: ``s_k = w_k C*_k / sum_j w_j C*_j``, where ``C*_k`` is the cost of the
+optimal movement of ``F_k`` alone with the same boundary and duration, so that terms of
+different units compare as shares of effort.
+
+References
+----------
+Biess A, Nagurka M, Flash T (2006) Biological Cybernetics 94:373-391.
+Berret B, Chiovetto E, Nori F, Pozzo T (2011) PLoS Comput Biol 7:e1002183 (bilevel IOC).
+Bečanović F et al. (2024) reliable single-level inverse optimal control from optimality
+conditions.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize, minimize_scalar
+
+from .basis import Expansion, JacobiBasis, boundary_polynomial, distance, gauss_legendre
+from .costs import COSTS, build_lagrangian
+from .euler_lagrange import compile_lagrangian
+from .projection import Projection, SampleError, check_samples, project_trajectory
+
+__all__ = [
+    "MeasuredMovement",
+    "ResidualFit",
+    "BilevelFit",
+    "measure",
+    "choose_order",
+    "residual_fit",
+    "simplex_grid",
+    "simplex_projection",
+    "refine_on_simplex",
+    "bilevel_fit",
+    "effort_shares",
+    "mixture_cost",
+    "predicted_distance",
+    "joint_rms",
+]
+
+#: Highest projection order tried by :func:`choose_order`.
+ORDER_MAX = 20
+
+
+@dataclass(frozen=True)
+class MeasuredMovement:
+    """A measured discrete movement projected on ``JacobiBasis(m, order)``.
+
+    Attributes
+    ----------
+    t, values : ndarray
+        The samples, times shifted to start at 0 (shape (K,), (n, K)).
+    duration : float
+    projection : Projection
+        The coefficient vectors (``projection.values``, shape (n, order + 1)).
+    expansion : Expansion
+        Particular part (boundary polynomial through the end samples, at rest) plus basis.
+    start, end : ndarray, shape (n,)
+        The boundary positions (the end samples).
+    """
+
+    t: np.ndarray
+    values: np.ndarray
+    duration: float
+    projection: Projection
+    expansion: Expansion
+    start: np.ndarray
+    end: np.ndarray
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        return np.asarray(self.projection.values)
+
+    def fitted(self, t: np.ndarray | None = None) -> np.ndarray:
+        """The projected movement at ``t`` (default: the sample times); shape (n, K)."""
+        return self.expansion.jet(self.t if t is None else t, self.coefficients, 0)[0]
+
+
+def choose_order(t: np.ndarray, values: np.ndarray, m: int, duration: float,
+                 order_max: int = ORDER_MAX) -> tuple[int, dict[str, Any]]:
+    """Projection order by generalized cross-validation of the least-squares fit.
+
+    ``GCV(N) = K RSS_N / (K - p_N)^2`` with ``p_N = N + 1`` coefficients per coordinate
+    (the data choose the order: noise raises the chosen order's residual, not the order).
+
+    Returns
+    -------
+    order, rule : int, dict
+        ``rule = {"rule": "gcv", "gcv": [...per order...]}``.
+    """
+    samples = t.size
+    highest = min(order_max, samples - 4)
+    if highest < 0:
+        raise SampleError(f"too few samples to choose an order: {samples} given")
+    scores = []
+    for order in range(highest + 1):
+        p = project_trajectory(t, values, m=m, order=order, duration=duration)
+        rss = p.rms_residual**2 * samples
+        scores.append(samples * rss / (samples - (order + 1)) ** 2)
+    best = int(np.argmin(scores))
+    return best, {"rule": "gcv", "gcv": [float(s) for s in scores]}
+
+
+def measure(t: object, values: object, m: int, *, duration: float | None = None,
+            order: int | None = None) -> MeasuredMovement:
+    """Project joint samples for a fit (eqs 5, 13), order by :func:`choose_order` if omitted.
+
+    Raises
+    ------
+    SampleError
+        Bad samples (the message names the problem).
+    """
+    t, q = check_samples(t, values)
+    t = t - t[0]
+    T = float(t[-1]) if duration is None else float(duration)
+    if order is None:
+        order, rule = choose_order(t, q, m, T)
+    else:
+        rule = {"given": True}
+    p = project_trajectory(t, q, m=m, order=order, duration=T)
+    p = Projection(p.basis, p.m, p.order, p.values, p.kind, rule, p.rms_residual)
+    n = q.shape[0]
+    zeros = np.zeros((m - 1, n))
+    poly = boundary_polynomial(np.vstack([q[:, 0], zeros]), np.vstack([q[:, -1], zeros]), T)
+    expansion = Expansion(JacobiBasis(m, order), poly, T)
+    return MeasuredMovement(t, q, T, p, expansion, q[:, 0].copy(), q[:, -1].copy())
+
+
+def _gradients(model: Any, terms: Sequence[Any], movement: MeasuredMovement,
+               tests: int | None = None) -> np.ndarray:
+    """``A[:, k] = dJ_k/dc`` at the measured coefficients (weak form of eq. 2); (n (N+1), K)."""
+    basis = movement.expansion.basis
+    T = movement.duration
+    tau, wq = gauss_legendre(max(2 * basis.size + 4 * basis.m, 48))
+    t = tau * T
+    jet = movement.expansion.jet(t, movement.coefficients, basis.m)
+    columns = []
+    for cost in terms:
+        lag = build_lagrangian(model, cost)
+        compiled = compile_lagrangian(lag.expr, lag.jet, lag.m)
+        g = compiled.derivatives(t, jet, False).g.reshape(lag.m + 1, lag.n, -1)
+        grad = np.zeros((lag.n, basis.size))
+        for j in range(lag.m + 1):
+            phi = basis.matrix(tau, j) / T**j  # (G, N + 1)
+            grad += (g[j] * (wq * T)) @ phi
+        columns.append(grad[:, :tests].ravel())
+    return np.column_stack(columns)
+
+
+def _simplex_least_squares(a: np.ndarray) -> tuple[np.ndarray, float]:
+    """Weights of ``min |sum_k v_k a_k / |a_k||`` over the simplex (``v >= 0, sum v = 1``),
+    exactly, by enumerating the active sets; returns ``w ~ v_k / |a_k|`` (summing to 1)
+    and the minimum.
+
+    The columns are scaled to unit norm so that a term with a small gradient (a cost of small
+    units) is not favoured: unscaled, ``|A w|`` is smallest on that term's vertex whatever
+    the movement.
+    """
+    k = a.shape[1]
+    norms = np.linalg.norm(a, axis=0)
+    norms[norms == 0] = 1.0
+    scaled = a / norms
+    best_v, best_r = np.eye(k)[0], np.inf
+    ones = np.ones
+    for size in range(1, k + 1):
+        for subset in itertools.combinations(range(k), size):
+            s = list(subset)
+            gram = scaled[:, s].T @ scaled[:, s]
+            x = np.linalg.lstsq(gram, ones(size), rcond=1e-12)[0]
+            if x.sum() <= 0 or np.any(x < -1e-12 * np.abs(x).max()):
+                continue
+            v = np.zeros(k)
+            v[s] = np.clip(x, 0, None) / x.sum()
+            resid = float(np.linalg.norm(scaled @ v))
+            if resid < best_r * (1 - 1e-12):
+                best_v, best_r = v, resid
+    w = best_v / norms
+    return w / w.sum(), best_r
+
+
+@dataclass(frozen=True)
+class ResidualFit:
+    """Result of :func:`residual_fit`.
+
+    Attributes
+    ----------
+    raw_weights : ndarray, shape (K,)
+        On the raw terms, summing to 1.
+    residual_norm : float
+        ``|sum_k v_k g_k / |g_k||`` with ``v_k ~ w_k |g_k|`` on the simplex: the gradient of
+        the fitted cost at the measured coefficients relative to the terms' own (0: the
+        movement is exactly optimal for ``w``; 1: no cancellation at all).
+    uncertainty : ndarray, shape (K,)
+        Bootstrap standard deviation of each raw weight.
+    movement : MeasuredMovement
+    bootstrap : int
+        Number of bootstrap replicates.
+    tests : int
+        Number of test functions ``L``.
+    """
+
+    raw_weights: np.ndarray
+    residual_norm: float
+    uncertainty: np.ndarray
+    movement: MeasuredMovement
+    bootstrap: int = 0
+    tests: int = 1
+
+    def as_dict(self) -> dict[str, Any]:
+        p = self.movement.projection
+        return {
+            "raw_weights": self.raw_weights.tolist(),
+            "residual_norm": self.residual_norm,
+            "uncertainty": self.uncertainty.tolist(),
+            "bootstrap": self.bootstrap,
+            "tests": self.tests,
+            "projection": {"basis": p.basis, "m": p.m, "order": p.order,
+                           "rule": p.order_rule.get("rule", "given"),
+                           "rms_residual": p.rms_residual},
+        }
+
+
+def residual_fit(model: Any, terms: Sequence[Any], t: object, values: object, *,
+                 duration: float | None = None, order: int | None = None,
+                 tests: int | None = None, bootstrap: int = 30, seed: int = 0) -> ResidualFit:
+    """Single-level fit of the weights (weak form of eq. 2 on the measured projection).
+
+    Parameters
+    ----------
+    model : model spec
+    terms : sequence of cost specs
+        The candidate costs ``F_k`` (2 or more).
+    t, values : array_like
+        Joint samples, shapes (K,) and (n, K).
+    duration : float, optional
+        Default: the samples' span.
+    order : int, optional
+        Projection order; by :func:`choose_order` when omitted.
+    tests : int, optional
+        Number ``L`` of test functions (default: the fewest with ``n L >= K``).
+    bootstrap : int
+        Residual-bootstrap replicates for the uncertainty (0: none).
+    seed : int
+        Of the bootstrap's generator (results are reproducible).
+
+    Raises
+    ------
+    SampleError, ValueError
+        Bad samples or terms.
+    """
+    if len(terms) < 2:
+        raise ValueError("terms: at least 2 candidate costs are needed")
+    m = max(COSTS[c.type].order(c) for c in terms)
+    movement = measure(t, values, m, duration=duration, order=order)
+    n = movement.values.shape[0]
+    tests = -(-len(terms) // n) if tests is None else tests
+    if not 1 <= tests <= movement.projection.order + 1:
+        raise ValueError(f"tests: between 1 and the projection order + 1, got {tests}")
+    a = _gradients(model, terms, movement, tests)
+    w, resid = _simplex_least_squares(a)
+    rng = np.random.default_rng(seed)
+    fitted = movement.fitted()
+    noise = movement.values - fitted
+    draws = []
+    for _ in range(bootstrap):
+        pick = rng.integers(0, noise.shape[1], noise.shape[1])
+        q = fitted + noise[:, pick]
+        q[:, [0, -1]] = movement.values[:, [0, -1]]
+        replicate = measure(movement.t, q, m, duration=movement.duration,
+                            order=movement.projection.order)
+        draws.append(_simplex_least_squares(_gradients(model, terms, replicate, tests))[0])
+    spread = np.std(draws, axis=0) if draws else np.zeros_like(w)
+    return ResidualFit(w, resid, spread, movement, bootstrap, tests)
+
+
+# --- bilevel -----------------------------------------------------------------------------
+
+
+def simplex_grid(k: int, points: int) -> list[np.ndarray]:
+    """The regular grid on the (k - 1)-simplex with ``points`` points per edge (vertices
+    included): ``w = a / (points - 1)`` for non-negative integers ``a`` summing to
+    ``points - 1``."""
+    if points < 2:
+        raise ValueError(f"grid: at least 2 points per edge, got {points}")
+    steps = points - 1
+    out = []
+    for a in itertools.product(range(steps + 1), repeat=k - 1):
+        if sum(a) <= steps:
+            out.append(np.array([*a, steps - sum(a)], dtype=float) / steps)
+    return out
+
+
+def simplex_projection(x: np.ndarray) -> np.ndarray:
+    """Euclidean projection of ``x`` onto the probability simplex (sort-based)."""
+    x = np.asarray(x, dtype=float)
+    u = np.sort(x)[::-1]
+    css = np.cumsum(u) - 1.0
+    idx = np.arange(1, x.size + 1)
+    rho = int(np.nonzero(u - css / idx > 0)[0][-1])
+    return np.maximum(x - css[rho] / (rho + 1), 0.0)
+
+
+def refine_on_simplex(objective: Callable[[np.ndarray], float], start: np.ndarray, *,
+                      step: float, tol: float = 1e-3, max_evals: int = 20
+                      ) -> tuple[np.ndarray, float, int]:
+    """Derivative-free local minimization of ``objective(w)`` on the simplex.
+
+    Two terms: bounded Brent search on ``w_1`` in ``[start_1 - step, start_1 + step]``;
+    more: Nelder-Mead on the first ``K - 1`` weights, each point projected onto the simplex
+    (:func:`simplex_projection`). Returns ``(w, objective(w), evaluations)``.
+    """
+    start = np.asarray(start, dtype=float)
+    evals = 0
+
+    def f(w: np.ndarray) -> float:
+        nonlocal evals
+        evals += 1
+        return float(objective(w))
+
+    if start.size == 2:
+        lo, hi = max(0.0, start[0] - step), min(1.0, start[0] + step)
+        out = minimize_scalar(lambda x: f(np.array([x, 1.0 - x])), bounds=(lo, hi),
+                              method="bounded", options={"xatol": tol, "maxiter": max_evals})
+        w = np.array([out.x, 1.0 - out.x])
+        return w, float(out.fun), evals
+    simplex0 = [start[:-1]] + [start[:-1] + step * e for e in np.eye(start.size - 1)]
+
+    def g(x: np.ndarray) -> float:
+        return f(simplex_projection(np.append(x, 1.0 - x.sum())))
+
+    out = minimize(g, start[:-1], method="Nelder-Mead",
+                   options={"initial_simplex": np.array(simplex0), "xatol": tol,
+                            "fatol": 0.0, "maxfev": max_evals})
+    w = simplex_projection(np.append(out.x, 1.0 - out.x.sum()))
+    return w, float(out.fun), evals
+
+
+@dataclass(frozen=True)
+class BilevelFit:
+    """Result of :func:`bilevel_fit`: the best weights, their ``d_AB``, the landscape
+    (``[(w, d_AB or None), ...]`` of the grid), the refinement's evaluations."""
+
+    raw_weights: np.ndarray
+    distance: float
+    landscape: list[tuple[list[float], float | None]] = field(default_factory=list)
+    failed: list[list[float]] = field(default_factory=list)
+    evaluations: int = 0
+
+
+def bilevel_fit(objective: Callable[[np.ndarray], float | None], k: int, *, grid: int = 5,
+                tol: float = 1e-3, max_evals: int = 20,
+                landscape: Sequence[tuple[Sequence[float], float | None]] | None = None,
+                start: np.ndarray | None = None) -> BilevelFit:
+    """Bilevel fit: ``min_w d_AB(w)`` on the simplex, grid then local refinement.
+
+    Parameters
+    ----------
+    objective : callable
+        ``w -> d_AB`` of the optimal movement of ``sum_k w_k F_k`` (None if the solve
+        failed: that point is reported in ``failed`` and the best of the rest is used).
+    k : int
+        Number of terms.
+    grid : int
+        Points per edge of :func:`simplex_grid`.
+    landscape : sequence, optional
+        Grid values already computed (e.g. by jobs); else computed here.
+    start : ndarray, optional
+        A further candidate start (e.g. the residual fit's weights).
+    """
+    if landscape is None:
+        landscape = [(w.tolist(), objective(w)) for w in simplex_grid(k, grid)]
+    points = [(list(map(float, w)), None if d is None else float(d)) for w, d in landscape]
+    failed = [w for w, d in points if d is None]
+    ok = [(np.array(w), d) for w, d in points if d is not None]
+    if start is not None:
+        d0 = objective(np.asarray(start, dtype=float))
+        if d0 is not None:
+            ok.append((np.asarray(start, dtype=float), float(d0)))
+    if not ok:
+        raise RuntimeError(f"bilevel fit: every grid point failed ({len(failed)} points)")
+    w0, d0 = min(ok, key=lambda p: p[1])
+
+    def safe(w: np.ndarray) -> float:
+        d = objective(w)
+        return np.inf if d is None else d
+
+    w, d, evals = refine_on_simplex(safe, w0, step=1.0 / (grid - 1), tol=tol, max_evals=max_evals)
+    if not d < d0:
+        w, d = w0, d0
+    return BilevelFit(w, float(d), points, failed, evals)
+
+
+# --- helpers shared by the in-process and the service fits ------------------------------
+
+
+def effort_shares(raw_weights: Sequence[float], min_costs: Sequence[float]) -> list[float]:
+    """``s_k = w_k C*_k / sum_j w_j C*_j``: raw weights as shares of effort, each term
+    divided by its own minimum cost ``C*_k`` for the task."""
+    x = np.asarray(raw_weights, dtype=float) * np.asarray(min_costs, dtype=float)
+    total = x.sum()
+    return (x / total).tolist() if total > 0 else [float("nan")] * x.size
+
+
+def mixture_cost(terms: Sequence[dict[str, Any]], weights: Sequence[float]) -> dict[str, Any]:
+    """The cost spec of ``sum_k w_k F_k`` (terms as JSON), zero-weight terms dropped (a sum
+    needs a positive weight on its highest order; one remaining term is that cost alone)."""
+    kept = [(float(w), c) for w, c in zip(weights, terms) if w > 1e-12]
+    if len(kept) == 1:
+        return kept[0][1]
+    return {"type": "sum", "terms": [{"weight": w, "cost": c} for w, c in kept]}
+
+
+def predicted_distance(movement: MeasuredMovement, t: Sequence[float],
+                       q: Sequence[Sequence[float]]) -> float:
+    """``d_AB`` (eq. 22) between the measured coefficients and a predicted movement's
+    samples (rows of ``q`` per time) projected on the same basis, order and duration."""
+    p = movement.projection
+    pred = project_trajectory(np.asarray(t), np.asarray(q, dtype=float).T, m=p.m,
+                              order=p.order, duration=movement.duration)
+    return distance(np.asarray(pred.values), movement.coefficients)
+
+
+def joint_rms(movement: MeasuredMovement, t: Sequence[float],
+              q: Sequence[Sequence[float]]) -> float:
+    """Joint-angle RMS (rad) between the measured samples and a predicted movement
+    (rows of ``q`` per time, linearly interpolated at the sample times)."""
+    q = np.asarray(q, dtype=float)
+    pred = np.array([np.interp(movement.t, t, q[:, i]) for i in range(q.shape[1])])
+    return float(np.sqrt(np.mean((pred - movement.values) ** 2)))
