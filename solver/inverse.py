@@ -199,16 +199,17 @@ def _simplex_least_squares(a: np.ndarray) -> tuple[np.ndarray, float]:
     norms[norms == 0] = 1.0
     scaled = a / norms
     best_v, best_r = np.eye(k)[0], np.inf
-    ones = np.ones
     for size in range(1, k + 1):
         for subset in itertools.combinations(range(k), size):
             s = list(subset)
-            gram = scaled[:, s].T @ scaled[:, s]
-            x = np.linalg.lstsq(gram, ones(size), rcond=1e-12)[0]
-            if x.sum() <= 0 or np.any(x < -1e-12 * np.abs(x).max()):
+            kkt = np.zeros((size + 1, size + 1))  # min v'Gv s.t. sum v = 1 (G may be singular)
+            kkt[:size, :size] = scaled[:, s].T @ scaled[:, s]
+            kkt[:size, size] = kkt[size, :size] = 1.0
+            x = np.linalg.lstsq(kkt, np.r_[np.zeros(size), 1.0], rcond=1e-12)[0][:size]
+            if np.any(x < -1e-9):
                 continue
             v = np.zeros(k)
-            v[s] = np.clip(x, 0, None) / x.sum()
+            v[s] = np.clip(x, 0, None) / np.clip(x, 0, None).sum()
             resid = float(np.linalg.norm(scaled @ v))
             if resid < best_r * (1 - 1e-12):
                 best_v, best_r = v, resid
