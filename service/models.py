@@ -205,6 +205,44 @@ class SweepPoint(Base):
     job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id"), index=True)
 
 
+class Fit(Base):
+    """A fit of a cost mixture to a measured movement (``POST /v1/fits``).
+
+    ``request`` is the validated body; ``state`` queued -> running -> succeeded / failed /
+    cancelled; ``phase`` the fit task's step (``start``, ``grid``, ``predict``); ``data``
+    what the steps computed so far (the residual fit, the landscape); ``result`` the
+    result block of ``GET /v1/fits/{id}``.
+    """
+
+    __tablename__ = "fits"
+
+    id: Mapped[str] = mapped_column(String(36), primary_key=True, default=new_id)
+    label: Mapped[str] = mapped_column(String(200), default="")
+    request: Mapped[dict[str, Any]] = mapped_column(JSON)
+    state: Mapped[str] = mapped_column(String(16), default=JobState.queued.value)
+    phase: Mapped[str] = mapped_column(String(16), default="start")
+    progress: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    data: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    result: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    error: Mapped[str | None] = mapped_column(Text)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+
+    __table_args__ = (Index("ix_fits_created", "created_at", "id"),)
+
+
+class FitJob(Base):
+    """A job a fit created: a grid point (``role`` ``grid``) or the prediction."""
+
+    __tablename__ = "fit_jobs"
+
+    fit_id: Mapped[str] = mapped_column(ForeignKey("fits.id", ondelete="CASCADE"), primary_key=True)
+    position: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=False)
+    role: Mapped[str] = mapped_column(String(16))
+    weights: Mapped[list[float]] = mapped_column(JSON)
+    job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id"), index=True)
+
+
 #: Schema objects of migration 0002 that exist on PostgreSQL only (``cube`` columns filled
 #: by a trigger and their GiST index); the ORM never reads them, so they are not mapped.
 POSTGRES_ONLY = {

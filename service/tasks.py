@@ -35,6 +35,9 @@ from service.db import UNAVAILABLE, session_scope
 
 __all__ = [
     "TASK_NAME",
+    "FIT_TASK_NAME",
+    "advance_fit",
+    "enqueue_fit",
     "broker_queue_length",
     "create_celery",
     "enqueue",
@@ -49,6 +52,7 @@ log = logging.getLogger(__name__)
 T = TypeVar("T")
 
 TASK_NAME = "armopt.solve_job"
+FIT_TASK_NAME = "armopt.advance_fit"
 
 
 class Reaper(bootsteps.StartStopStep):
@@ -103,7 +107,8 @@ def create_celery(settings: Settings, *, publisher: bool = False) -> Celery:
     app.conf.update(
         task_queues=[Queue(settings.queue)],
         task_default_queue=settings.queue,
-        task_routes={TASK_NAME: {"queue": settings.queue}},
+        task_routes={TASK_NAME: {"queue": settings.queue},
+                     FIT_TASK_NAME: {"queue": settings.queue}},
         task_acks_late=True,
         task_reject_on_worker_lost=True,
         task_ignore_result=True,
@@ -375,3 +380,44 @@ def solve_job(self: Any, job_id: str) -> str | None:
     """Celery task: run the job ``job_id`` (see :func:`run_job`)."""
     state = run_job(get_settings(), job_id, self.request.hostname or "worker")
     return None if state is None else state.value
+
+
+def enqueue_fit(app: Celery, settings: Settings, fit_id: str, countdown: float = 0.0) -> bool:
+    """Publish the fit task of ``fit_id`` (after ``countdown`` s); ``False`` (logged) if the
+    broker is unreachable."""
+    try:
+        app.send_task(FIT_TASK_NAME, args=[fit_id], queue=settings.queue, retry=False,
+                      countdown=countdown or None)
+    except Exception as exc:  # noqa: BLE001 - any broker failure: reported to the caller
+        log.warning("could not publish the task of fit %s (%s)", fit_id, logs.first_line(exc))
+        return False
+    return True
+
+
+@celery_app.task(name=FIT_TASK_NAME, bind=True)
+def advance_fit(self: Any, fit_id: str) -> str | None:
+    """Celery task: one step of the fit ``fit_id`` (:func:`service.fits.advance`); publishes
+    the jobs it created and itself again with a countdown while the fit is unfinished, so
+    that no worker process ever waits on other jobs."""
+    from service import fits
+
+    settings = get_settings()
+
+    def solve(spec: Any) -> Any:
+        return solver.solve_spec(spec, cache_dir=settings.cache_dir)
+
+    step = _store(settings, lambda session: fits.advance(session, fit_id))
+    if step.refine:
+        with session_scope(settings.database_url) as session:
+            inputs = fits.refinement_inputs(session, fit_id)
+        if inputs is None:
+            return "done"
+        weights, evaluations, error = fits.refine(*inputs, solve)
+        step = _store(settings, lambda session: fits.predict(session, fit_id, weights,
+                                                             evaluations, error))
+    for job_id in step.to_enqueue:
+        enqueue_submitted(self.app, settings, job_id)
+    if step.again is not None:
+        enqueue_fit(self.app, settings, fit_id, step.again)
+        return "running"
+    return "done"

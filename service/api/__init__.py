@@ -16,7 +16,7 @@ from fastapi.responses import RedirectResponse
 
 import solver
 from service.api.errors import install_error_handlers
-from service.api.routers import catalog, health, jobs, metrics, similarity, sweeps
+from service.api.routers import catalog, fits, health, jobs, metrics, similarity, sweeps
 from service.api.security import BodyLimitMiddleware, access
 from service.api.web import mount_web
 from service.config import Settings, get_settings
@@ -53,6 +53,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(jobs.router, prefix="/v1")
     app.include_router(similarity.router, prefix="/v1")
     app.include_router(sweeps.router, prefix="/v1")
+    app.include_router(fits.router, prefix="/v1")
     app.include_router(catalog.router, prefix="/v1")
     if settings.web_dir is None or not settings.web_dir.is_dir():
         app.add_api_route("/", lambda: RedirectResponse("/docs"), include_in_schema=False)

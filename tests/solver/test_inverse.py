@@ -20,14 +20,14 @@ from solver.inverse import (
 )
 from solver.projection import SampleError
 
-from fit_subjects import HAND_JERK, JOINT_JERK, MCTC, specs, subject, task
+from tests.fit_subjects import HAND_JERK, JOINT_JERK, MCTC, specs, subject, task
 
 TABLE1_MIX = [(0.8, HAND_JERK), (0.2, JOINT_JERK)]
 
 
 def test_residual_fit_is_exact_on_noise_free_samples():
-    t, q = subject("table1", TABLE1_MIX, noise=0.0)
-    model, costs = specs("table1", [HAND_JERK, JOINT_JERK])
+    t, q = subject("msd-m3", TABLE1_MIX, noise=0.0)
+    model, costs = specs("msd-m3", [HAND_JERK, JOINT_JERK])
     fit = residual_fit(model, costs, t, q, bootstrap=0)
     assert fit.raw_weights == pytest.approx([0.8, 0.2], abs=1e-3)
     assert fit.residual_norm < 1e-3
@@ -36,8 +36,8 @@ def test_residual_fit_is_exact_on_noise_free_samples():
 def test_residual_fit_recovers_hand_and_joint_jerk_under_noise():
     """0.8 msd(3) + 0.2 joint jerk, Table 1's arm and boundary, 120 of 1001 samples, 0.003
     rad noise: each raw weight within 0.05; the bootstrap spread covers the error."""
-    t, q = subject("table1", TABLE1_MIX, noise=0.003)
-    model, costs = specs("table1", [HAND_JERK, JOINT_JERK])
+    t, q = subject("msd-m3", TABLE1_MIX, noise=0.003)
+    model, costs = specs("msd-m3", [HAND_JERK, JOINT_JERK])
     fit = residual_fit(model, costs, t, q)
     assert fit.raw_weights == pytest.approx([0.8, 0.2], abs=0.05)
     assert sum(fit.raw_weights) == pytest.approx(1.0, abs=1e-12)
@@ -69,9 +69,9 @@ def _objective(task_name, terms, movement):
 
 
 def test_bilevel_fit_recovers_hand_and_joint_jerk_under_noise():
-    t, q = subject("table1", TABLE1_MIX, noise=0.003)
+    t, q = subject("msd-m3", TABLE1_MIX, noise=0.003)
     movement = measure(t, q, 3)
-    fit = bilevel_fit(_objective("table1", [HAND_JERK, JOINT_JERK], movement), 2, grid=3,
+    fit = bilevel_fit(_objective("msd-m3", [HAND_JERK, JOINT_JERK], movement), 2, grid=3,
                       tol=0.01, max_evals=8)
     assert fit.raw_weights == pytest.approx([0.8, 0.2], abs=0.05)
     assert [w for w, _ in fit.landscape] == [[0.0, 1.0], [0.5, 0.5], [1.0, 0.0]]
@@ -112,15 +112,15 @@ def test_effort_shares_and_mixture_cost():
 
 
 def test_joint_rms_of_the_measured_movement_itself_is_its_noise():
-    t, q = subject("table1", TABLE1_MIX, noise=0.0)
+    t, q = subject("msd-m3", TABLE1_MIX, noise=0.0)
     movement = measure(t, q, 3)
     assert joint_rms(movement, t, q.T) == pytest.approx(0.0, abs=1e-15)
     assert predicted_distance(movement, t, q.T) == pytest.approx(0.0, abs=1e-9)
 
 
 def test_bad_input_names_the_problem():
-    model, costs = specs("table1", [HAND_JERK, JOINT_JERK])
-    t, q = subject("table1", TABLE1_MIX, noise=0.0)
+    model, costs = specs("msd-m3", [HAND_JERK, JOINT_JERK])
+    t, q = subject("msd-m3", TABLE1_MIX, noise=0.0)
     with pytest.raises(ValueError, match="terms"):
         residual_fit(model, costs[:1], t, q)
     with pytest.raises(SampleError, match="strictly increasing"):

@@ -7,12 +7,14 @@ import copy
 import functools
 import json
 
+from pathlib import Path
+
 import numpy as np
 
 from solver import solve_spec
 from solver.spec import ProblemSpec
 
-from conftest import EXAMPLES, table1_spec
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 JOINT_JERK = {"type": "expression", "m": 3, "lagrangian": "d3q1**2+d3q2**2"}
 HAND_JERK = {"type": "msd", "m": 3}
@@ -21,9 +23,8 @@ GEODESIC = {"type": "geodesic"}
 
 
 def task(name: str) -> dict:
-    """A spec whose model, duration and boundary are the task's (``table1`` or an example)."""
-    if name == "table1":
-        return table1_spec(3)
+    """A spec whose model, duration and boundary are the task's: an example's name
+    (``msd-m3``: Table 1's arm and boundary)."""
     return copy.deepcopy(json.loads((EXAMPLES / f"{name}.json").read_text()))
 
 

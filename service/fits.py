@@ -1,0 +1,521 @@
+"""Fits of cost mixtures to measured movements (``/v1/fits``; :mod:`solver.inverse`).
+
+A fit is a row of ``fits`` plus one ``fit_jobs`` row per job it created. The fit task
+(:func:`advance`, run by a worker) moves it through its phases and never waits on other
+jobs inside a worker process: when the jobs of a phase are not all finished it returns a
+delay and the task is published again with that countdown.
+
+- ``start``: the samples are projected and, for ``residual`` and ``auto``, the residual
+  fit is computed (with its bootstrap); the grid jobs are submitted: the simplex grid for
+  ``bilevel`` / ``auto``, the K vertices (each term alone) for ``residual``. Identical
+  points reuse stored results like any submission.
+- ``grid``: once every grid job is finished, ``d_AB`` of each successful one is the
+  landscape; the vertices' costs are the terms' minimum costs ``C*_k`` (for ``weights``).
+  ``bilevel`` / ``auto`` refine the best grid point (``auto``: or the residual fit's
+  weights, if better) by solves inline in the fit task; then the prediction job, the
+  mixture at the fitted weights, is submitted.
+- ``predict``: once it is finished, ``distance`` and ``rms`` are those of the prediction.
+
+Failed grid points are listed in ``result.failed`` and the best of the rest is used.
+Cancelling a fit cancels its jobs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+from sqlalchemy import select
+from sqlalchemy.orm import Session, undefer
+
+import solver
+from service import jobs
+from service.models import Fit, FitJob, Job, JobState, Result, new_id, utcnow
+from solver.inverse import (
+    MeasuredMovement,
+    bilevel_fit,
+    effort_shares,
+    joint_rms,
+    measure,
+    mixture_cost,
+    predicted_distance,
+    residual_fit,
+    simplex_grid,
+)
+from solver.models import MODELS
+from solver.projection import SampleError
+from solver.costs import COSTS
+from solver.spec import LIMITS, ModelSpec, ProblemSpec
+
+__all__ = [
+    "FitError",
+    "FitRequest",
+    "MAX_GRID_POINTS",
+    "validate",
+    "create",
+    "advance",
+    "refinement_inputs",
+    "refine",
+    "predict",
+    "report",
+    "cancel",
+    "list_fits",
+]
+
+#: Most grid points (jobs) of one fit.
+MAX_GRID_POINTS = 200
+#: Samples of each predicted trajectory (d_AB and rms are computed from them).
+PREDICTION_SAMPLES = 401
+#: Delay before the fit task looks again at unfinished jobs, in seconds.
+POLL = 1.0
+MAX_SAMPLES = 100_000
+
+_MODEL: TypeAdapter[Any] = TypeAdapter(ModelSpec)
+
+
+class FitError(ValueError):
+    """A fit request that cannot be processed; ``field`` names the body field at fault."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(f"{field}: {message}")
+        self.field = field
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class FitSamples(_Strict):
+    """Joint samples (``values[i][j] = q_i(t_j)``) or a planar hand path (``hand[0]`` = x,
+    ``hand[1]`` = y), converted by the model's inverse kinematics where it is unique."""
+
+    t: list[float] = Field(min_length=4, max_length=MAX_SAMPLES, description="Times, s.")
+    values: list[Annotated[list[float], Field(max_length=MAX_SAMPLES)]] | None = Field(
+        None, max_length=LIMITS["coordinates"], description="values[i][j] = q_i(t_j), rad."
+    )
+    hand: list[Annotated[list[float], Field(max_length=MAX_SAMPLES)]] | None = Field(
+        None, max_length=3, description="hand[k][j]: hand coordinate k at t_j, m."
+    )
+
+
+class FitEndpoint(_Strict):
+    q: list[float]
+
+
+class FitBoundary(_Strict):
+    """Boundary positions of the predictions (default: the end samples); at rest."""
+
+    start: FitEndpoint
+    end: FitEndpoint
+
+
+class FitTerm(_Strict):
+    cost: dict[str, Any] = Field(description="A cost spec, as a term of a sum without weight.")
+
+
+class FitRequest(_Strict):
+    """Body of ``POST /v1/fits``."""
+
+    label: Annotated[str, Field(max_length=200)] = ""
+    model: dict[str, Any] = Field(description='A model spec, e.g. {"type": "planar2"}.')
+    duration: Annotated[float, Field(gt=0, le=1e4)] | None = Field(
+        None, description="T, s; default: the samples' span.")
+    samples: FitSamples
+    boundary: FitBoundary | None = None
+    terms: list[FitTerm] = Field(min_length=2, max_length=8, description="Candidate costs.")
+    method: Literal["residual", "bilevel", "auto"] = "auto"
+    grid: Annotated[int, Field(ge=2, le=50)] | None = Field(
+        None, description="Points per edge of the simplex grid (default 5, 4 for 3 terms, "
+        "3 for more).")
+    tol: Annotated[float, Field(gt=0, le=0.5)] = Field(
+        1e-3, description="Tolerance of the local refinement on the weights.")
+
+
+def _field(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _joint_values(body: FitRequest, model: Any) -> np.ndarray:
+    entry = MODELS[model.type]
+    n = entry.n(model)
+    s = body.samples
+    if (s.values is None) == (s.hand is None):
+        raise FitError("samples", "give exactly one of 'values' (joint samples) or 'hand'")
+    if s.values is not None:
+        if len(s.values) != n:
+            raise FitError("samples.values", f"model {model.type!r} has {n} coordinates, "
+                           f"the samples have {len(s.values)}")
+        return np.asarray(s.values, dtype=float)
+    hand = np.asarray(s.hand, dtype=float)
+    if hand.shape[0] != entry.dim:
+        raise FitError("samples.hand", f"model {model.type!r} has a {entry.dim}-D hand, "
+                       f"the samples have {hand.shape[0]} rows")
+    q = np.empty((n, hand.shape[1]))
+    for j in range(hand.shape[1]):
+        try:
+            q[:, j] = entry.inverse_kinematics(model, hand[:, j])
+        except ValueError as exc:  # NotDefined is a ValueError too
+            raise FitError(f"samples.hand[:][{j}]", str(exc)) from None
+    return np.unwrap(q, axis=1)
+
+
+def validate(body: FitRequest) -> tuple[ProblemSpec, MeasuredMovement]:
+    """Check a fit request and project its samples.
+
+    Returns the spec of the sum of all terms (weights 1; its model, duration and boundary
+    are placeholders) and the measured movement.
+
+    Raises
+    ------
+    FitError
+        Naming the field (``model``, ``terms[k].cost...``, ``samples...``, ``boundary``,
+        ``grid``).
+    """
+    try:
+        model = _MODEL.validate_python(body.model)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        raise FitError(_field(("model", *first["loc"][1:])), first["msg"]) from None
+    n = MODELS[model.type].n(model)
+    spec_json = {
+        "model": body.model, "duration": 1.0,
+        "cost": {"type": "sum", "terms": [{"weight": 1.0, "cost": t.cost} for t in body.terms]},
+        "boundary": {"type": "discrete", "start": {"q": [0.0] * n}, "end": {"q": [1.0] * n}},
+    }
+    try:
+        spec = ProblemSpec.model_validate(spec_json)
+        solver.validate_spec(spec)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        raise FitError(_rename(_field(first["loc"])), first["msg"]) from None
+    except ValueError as exc:
+        where, _, message = str(exc).partition(": ")
+        raise FitError(_rename(where) if message else "terms", message or str(exc)) from None
+    q = _joint_values(body, model)
+    if body.boundary is not None:
+        for side, column in (("start", 0), ("end", -1)):
+            value = getattr(body.boundary, side).q
+            if len(value) != n:
+                raise FitError(f"boundary.{side}.q", f"{n} values needed, got {len(value)}")
+            q[:, column] = value
+    m = COSTS["sum"].order(spec.cost)
+    try:
+        movement = measure(body.samples.t, q, m, duration=body.duration)
+    except SampleError as exc:
+        raise FitError("samples", str(exc)) from None
+    k = len(body.terms)
+    points = len(simplex_grid(k, _grid(body))) if k <= 8 else 0
+    if body.method != "residual" and points > MAX_GRID_POINTS:
+        raise FitError("grid", f"{points} grid points for {k} terms; at most "
+                       f"{MAX_GRID_POINTS} are allowed")
+    return spec, movement
+
+
+def _rename(where: str) -> str:
+    """``cost.terms[k].cost...`` of the sum spec -> ``terms[k].cost...`` of the body."""
+    if where.startswith("cost.terms"):
+        return where[len("cost."):]
+    return where if where.startswith(("model", "terms")) else f"terms ({where})"
+
+
+def _grid(body: FitRequest) -> int:
+    if body.grid is not None:
+        return body.grid
+    return {2: 5, 3: 4}.get(len(body.terms), 3)
+
+
+def _job_spec(body: FitRequest, movement: MeasuredMovement, weights: Any, label: str
+              ) -> ProblemSpec:
+    """The problem of ``sum_k w_k F_k`` on the measured task (boundary at rest)."""
+    return ProblemSpec.model_validate({
+        "label": label[:200],
+        "model": body.model,
+        "cost": mixture_cost([t.cost for t in body.terms], [float(w) for w in weights]),
+        "duration": movement.duration,
+        "boundary": {"type": "discrete", "start": {"q": movement.start.tolist()},
+                     "end": {"q": movement.end.tolist()}},
+        "output": {"samples": PREDICTION_SAMPLES, "order": movement.projection.order},
+    })
+
+
+def _shown(weights: Any) -> str:
+    return "[" + ", ".join(f"{float(w):.3g}" for w in weights) + "]"
+
+
+def create(session: Session, body: FitRequest) -> Fit:
+    """Validate and store a fit (state ``queued``, phase ``start``) in the caller's
+    transaction; the caller publishes the fit task after commit.
+
+    Raises
+    ------
+    FitError
+    """
+    validate(body)
+    fit = Fit(id=new_id(), label=body.label, request=body.model_dump(mode="json"),
+              state=JobState.queued.value, phase="start", created_at=utcnow(),
+              progress={"phase": "start", "finished": 0, "total": 0})
+    session.add(fit)
+    session.flush()
+    return fit
+
+
+def _submit(session: Session, fit: Fit, body: FitRequest, movement: MeasuredMovement,
+            points: list[Any], role: str, start: int) -> list[str]:
+    to_enqueue = []
+    for position, w in enumerate(points, start):
+        spec = _job_spec(body, movement, w, f"fit {fit.label or fit.id[:8]} {role} w={_shown(w)}")
+        job, needs_enqueue = jobs.submit(session, spec, publish_on_commit=True)
+        session.add(FitJob(fit_id=fit.id, position=position, role=role,
+                           weights=[float(x) for x in w], job_id=job.id))
+        if needs_enqueue:
+            to_enqueue.append(job.id)
+    session.flush()
+    return to_enqueue
+
+
+def _rows(session: Session, fit_id: str, role: str | None = None) -> list[Any]:
+    query = (select(FitJob.position, FitJob.role, FitJob.weights, Job.id, Job.state, Job.error,
+                    Job.result_id)
+             .join(Job, Job.id == FitJob.job_id).where(FitJob.fit_id == fit_id)
+             .order_by(FitJob.position))
+    if role is not None:
+        query = query.where(FitJob.role == role)
+    return list(session.execute(query).all())
+
+
+def _documents(session: Session, rows: list[Any]) -> dict[str, dict[str, Any]]:
+    ids = {r.result_id for r in rows if r.result_id}
+    if not ids:
+        return {}
+    results = session.scalars(select(Result).options(undefer(Result.document))
+                              .where(Result.id.in_(ids))).all()
+    return {r.id: r.document for r in results}
+
+
+def _terminal(state: str) -> bool:
+    return JobState(state).terminal
+
+
+class Step:
+    """What a step of the fit task did: the jobs to publish, the delay before the next step
+    (``None``: the fit is finished), and whether the next step is the refinement (run
+    outside any transaction: it solves inline)."""
+
+    def __init__(self, to_enqueue: list[str], again: float | None, refine: bool = False) -> None:
+        self.to_enqueue, self.again, self.refine = to_enqueue, again, refine
+
+
+def advance(session: Session, fit_id: str) -> Step:
+    """One step of the fit task (see the module docstring), in one short transaction."""
+    fit = session.get(Fit, fit_id)
+    if fit is None or _terminal(fit.state):
+        return Step([], None)
+    body = FitRequest.model_validate(fit.request)
+    try:
+        spec, movement = validate(body)
+    except FitError as exc:  # validated at submission; kept for a changed solver
+        _finish(fit, JobState.failed, error=str(exc))
+        return Step([], None)
+    fit.state = JobState.running.value
+    if fit.phase == "start":
+        return _start(session, fit, body, spec, movement)
+    if fit.phase == "refine":
+        return Step([], 0.0, refine=True)
+    rows = _rows(session, fit.id)
+    unfinished = [r for r in rows if not _terminal(r.state)]
+    fit.progress = {"phase": fit.phase, "finished": len(rows) - len(unfinished),
+                    "total": len(rows)}
+    if unfinished:
+        return Step([], POLL)
+    if fit.phase == "grid":
+        points, min_costs = _landscape(rows, _documents(session, rows), movement)
+        fit.data = {**(fit.data or {}), "landscape": points, "min_costs": min_costs}
+        fit.phase = "refine"
+        return Step([], 0.0, refine=True)
+    return _conclude(session, fit, body, movement, rows)
+
+
+def refinement_inputs(session: Session, fit_id: str
+                      ) -> tuple[FitRequest, MeasuredMovement, dict[str, Any]] | None:
+    """What the refinement needs (``None`` if the fit is not in that phase any more)."""
+    fit = session.get(Fit, fit_id)
+    if fit is None or fit.phase != "refine" or _terminal(fit.state):
+        return None
+    body = FitRequest.model_validate(fit.request)
+    return body, validate(body)[1], dict(fit.data or {})
+
+
+def refine(body: FitRequest, movement: MeasuredMovement, data: dict[str, Any],
+           solve: Callable[[ProblemSpec], Any]) -> tuple[list[float], int, str | None]:
+    """The fitted raw weights (no database access): the residual fit's for ``residual``,
+    else the grid's best refined by inline solves (``auto``: the residual fit's weights are
+    a candidate start too). Returns ``(weights, inline solves, error)``."""
+    residual_w = np.asarray(data["residual"]["raw_weights"])
+    if body.method == "residual":
+        return residual_w.tolist(), 0, None
+
+    def objective(w: np.ndarray) -> float | None:
+        doc = solve(_job_spec(body, movement, w, "fit refinement"))
+        if not doc["success"]:
+            return None
+        return predicted_distance(movement, doc["trajectory"]["t"], doc["trajectory"]["q"])
+
+    try:
+        out = bilevel_fit(objective, len(body.terms), grid=_grid(body), tol=body.tol,
+                          landscape=[(p["weights"], p["distance"]) for p in data["landscape"]],
+                          start=residual_w if body.method == "auto" else None)
+    except RuntimeError as exc:
+        return [], 0, str(exc)
+    return [float(w) for w in out.raw_weights], out.evaluations, None
+
+
+def predict(session: Session, fit_id: str, weights: list[float], evaluations: int,
+            error: str | None) -> Step:
+    """After the refinement: submit the prediction job at ``weights`` (or fail the fit)."""
+    fit = session.get(Fit, fit_id)
+    if fit is None or fit.phase != "refine" or _terminal(fit.state):
+        return Step([], None)
+    if error is not None:
+        _finish(fit, JobState.failed, error=error)
+        return Step([], None)
+    body = FitRequest.model_validate(fit.request)
+    movement = validate(body)[1]
+    position = len(_rows(session, fit.id))
+    to_enqueue = _submit(session, fit, body, movement, [weights], "prediction", position)
+    fit.data = {**(fit.data or {}), "raw_weights": weights, "evaluations": evaluations}
+    fit.phase = "predict"
+    return Step(to_enqueue, POLL)
+
+
+def _start(session: Session, fit: Fit, body: FitRequest, spec: ProblemSpec,
+           movement: MeasuredMovement) -> Step:
+    """The residual fit (every method: its bootstrap is the reported uncertainty) and the
+    grid jobs."""
+    terms = [t.cost for t in spec.cost.terms]  # type: ignore[union-attr]
+    residual = residual_fit(spec.model, terms, movement.t, movement.values,
+                            duration=movement.duration, order=movement.projection.order)
+    data: dict[str, Any] = {"projection": movement.projection.as_dict(),
+                            "residual": residual.as_dict()}
+    k = len(body.terms)
+    points = list(np.eye(k)) if body.method == "residual" else simplex_grid(k, _grid(body))
+    to_enqueue = _submit(session, fit, body, movement, points, "grid", 0)
+    fit.data, fit.phase = data, "grid"
+    fit.progress = {"phase": "grid", "finished": 0, "total": len(points)}
+    return Step(to_enqueue, POLL)
+
+
+def _landscape(rows: list[Any], documents: dict[str, dict[str, Any]],
+               movement: MeasuredMovement) -> tuple[list[dict[str, Any]], list[float | None]]:
+    """Grid points with their ``d_AB`` (None where the job failed) and, per vertex, the
+    minimum cost ``C*_k`` of the term alone."""
+    points, k = [], len(rows[0].weights) if rows else 0
+    min_costs: list[float | None] = [None] * k
+    for r in rows:
+        doc = documents.get(r.result_id) if r.result_id else None
+        ok = doc is not None and doc.get("success") and r.state == JobState.succeeded.value
+        d = predicted_distance(movement, doc["trajectory"]["t"], doc["trajectory"]["q"]) \
+            if ok else None
+        points.append({"weights": r.weights, "distance": d, "job_id": r.id, "state": r.state,
+                       "error": None if ok else (r.error or (doc or {}).get("message"))})
+        hot = [i for i, w in enumerate(r.weights) if w > 0]
+        if ok and len(hot) == 1:
+            min_costs[hot[0]] = doc["cost"]
+    return points, min_costs
+
+
+def _conclude(session: Session, fit: Fit, body: FitRequest, movement: MeasuredMovement,
+              rows: list[Any]) -> Step:
+    data = dict(fit.data or {})
+    prediction = [r for r in rows if r.role == "prediction"][-1]
+    doc = _documents(session, [prediction]).get(prediction.result_id or "")
+    raw = data["raw_weights"]
+    min_costs = data["min_costs"]
+    distance = rms = None
+    if doc is not None and doc.get("success"):
+        t, q = doc["trajectory"]["t"], doc["trajectory"]["q"]
+        distance = predicted_distance(movement, t, q)
+        rms = joint_rms(movement, t, q)
+    residual = data["residual"]
+    fit.result = {
+        "method": body.method,
+        "terms": [t.cost for t in body.terms],
+        "raw_weights": raw,
+        "weights": effort_shares(raw, min_costs) if None not in min_costs else None,
+        "min_costs": min_costs,
+        "distance": distance,
+        "rms": None if rms is None else {"rad": rms, "deg": float(np.degrees(rms))},
+        "uncertainty": residual["uncertainty"],
+        "residual": residual,
+        "landscape": [{k: p[k] for k in ("weights", "distance", "job_id", "state")}
+                      for p in data["landscape"]],
+        "failed": [{"weights": p["weights"], "job_id": p["job_id"], "error": p["error"]}
+                   for p in data["landscape"] if p["distance"] is None],
+        "refinement_solves": data["evaluations"],
+        "prediction_job_id": prediction.id,
+        "prediction_state": prediction.state,
+        "projection": data["projection"],
+        "measured": {"t": movement.t.tolist(), "q": movement.values.T.tolist()},
+    }
+    state = JobState.succeeded if distance is not None else JobState.failed
+    _finish(fit, state, error=None if distance is not None else
+            f"the prediction job {prediction.id} did not succeed ({prediction.state})")
+    return Step([], None)
+
+
+def _finish(fit: Fit, state: JobState, error: str | None = None) -> None:
+    fit.state, fit.error, fit.finished_at = state.value, error, utcnow()
+    fit.progress = {**(fit.progress or {}), "phase": "done"}
+
+
+def report(session: Session, fit_id: str) -> dict[str, Any] | None:
+    """``GET /v1/fits/{id}`` (``None`` if there is no such fit)."""
+    fit = session.get(Fit, fit_id)
+    if fit is None:
+        return None
+    rows = _rows(session, fit.id)
+    finished = sum(1 for r in rows if _terminal(r.state))
+    return {
+        "id": fit.id,
+        "label": fit.label,
+        "state": fit.state,
+        "phase": fit.phase,
+        "method": fit.request.get("method", "auto"),
+        "created_at": fit.created_at,
+        "finished_at": fit.finished_at,
+        "progress": {**(fit.progress or {}), "jobs_finished": finished, "jobs": len(rows)},
+        "error": fit.error,
+        "result": fit.result,
+        "jobs": [{"job_id": r.id, "role": r.role, "weights": r.weights, "state": r.state}
+                 for r in rows],
+        "links": {"self": f"/v1/fits/{fit.id}", "cancel": f"/v1/fits/{fit.id}:cancel"},
+    }
+
+
+def cancel(session: Session, fit_id: str) -> bool | None:
+    """Cancel a fit and its jobs; ``None`` if there is no such fit, ``False`` if it was
+    already finished."""
+    fit = session.get(Fit, fit_id)
+    if fit is None:
+        return None
+    if _terminal(fit.state):
+        return False
+    _finish(fit, JobState.cancelled)
+    for r in _rows(session, fit.id):
+        if not _terminal(r.state):
+            jobs.request_cancel(session, r.id)
+    return True
+
+
+def list_fits(session: Session, limit: int = 50) -> list[dict[str, Any]]:
+    """The newest fits first (``GET /v1/fits``)."""
+    rows = session.scalars(select(Fit).order_by(Fit.created_at.desc(), Fit.id.desc())
+                           .limit(limit)).all()
+    return [{"id": f.id, "label": f.label, "state": f.state, "phase": f.phase,
+             "method": f.request.get("method", "auto"), "created_at": f.created_at,
+             "raw_weights": (f.result or {}).get("raw_weights"),
+             "links": {"self": f"/v1/fits/{f.id}"}} for f in rows]

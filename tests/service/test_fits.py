@@ -1,0 +1,107 @@
+"""POST /v1/fits: the residual and bilevel fits through the service (both backends), bad
+input named, cancellation of a fit's jobs."""
+
+from __future__ import annotations
+
+import time
+import uuid
+from typing import Any
+
+import pytest
+
+from tests.fit_subjects import HAND_JERK, JOINT_JERK, subject, task
+from tests.service.conftest import TERMINAL, Stack
+
+TERMS = [{"cost": HAND_JERK}, {"cost": JOINT_JERK}]
+
+
+def _body(**extra: Any) -> dict[str, Any]:
+    t, q = subject("msd-m3", [(0.8, HAND_JERK), (0.2, JOINT_JERK)], noise=0.003)
+    return {"label": f"fit-{uuid.uuid4().hex[:6]}", "model": task("msd-m3")["model"],
+            "samples": {"t": t.tolist(), "values": q.tolist()}, "terms": TERMS, **extra}
+
+
+def _wait_fit(stack: Stack, fit_id: str, timeout: float = 400.0) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout
+    while True:
+        fit = stack.client.get(f"/v1/fits/{fit_id}").json()
+        if fit["state"] in TERMINAL:
+            return fit
+        if time.monotonic() > deadline:
+            logs = "\n".join(w.log.read_text()[-3000:] for w in stack.workers)
+            raise AssertionError(f"fit stuck: {fit}\n{logs}")
+        time.sleep(0.3)
+
+
+def _start(stack: Stack, body: dict[str, Any]) -> dict[str, Any]:
+    response = stack.client.post("/v1/fits", json=body)
+    assert response.status_code == 202, response.text
+    fit = response.json()
+    assert response.headers["location"] == f"/v1/fits/{fit['id']}"
+    return fit
+
+
+def test_residual_then_bilevel_fit_recover_the_mixture(stack: Stack) -> None:
+    fit = _wait_fit(stack, _start(stack, _body(method="residual"))["id"])
+    assert fit["state"] == "succeeded", fit
+    result = fit["result"]
+    assert result["method"] == "residual"
+    assert result["raw_weights"] == pytest.approx([0.8, 0.2], abs=0.05)
+    assert sum(result["raw_weights"]) == pytest.approx(1.0)
+    # weights: raw weights times each term's minimum cost (the vertices' job costs)
+    c = result["min_costs"]
+    shares = [result["raw_weights"][k] * c[k] for k in range(2)]
+    assert result["weights"] == pytest.approx([s / sum(shares) for s in shares], rel=1e-9)
+    assert [p["weights"] for p in result["landscape"]] == [[1.0, 0.0], [0.0, 1.0]]
+    assert result["rms"]["rad"] == pytest.approx(0.003, rel=0.4)  # the noise
+    assert result["rms"]["deg"] == pytest.approx(result["rms"]["rad"] * 57.29577951, rel=1e-9)
+    assert 0 < result["distance"] < min(p["distance"] for p in result["landscape"])
+    assert len(result["uncertainty"]) == 2 and result["failed"] == []
+    prediction = stack.client.get(f"/v1/jobs/{result['prediction_job_id']}").json()
+    assert prediction["state"] == "succeeded"
+
+    fit = _wait_fit(stack, _start(stack, _body(method="bilevel", grid=3, tol=0.01))["id"])
+    assert fit["state"] == "succeeded", fit
+    result = fit["result"]
+    assert result["raw_weights"] == pytest.approx([0.8, 0.2], abs=0.05)
+    assert [p["weights"] for p in result["landscape"]] == [[0.0, 1.0], [0.5, 0.5], [1.0, 0.0]]
+    assert result["distance"] <= min(p["distance"] for p in result["landscape"]) + 1e-12
+    grid_jobs = [j for j in fit["jobs"] if j["role"] == "grid"]
+    assert len(grid_jobs) == 3 and all(j["state"] == "succeeded" for j in grid_jobs)
+    listed = stack.client.get("/v1/fits").json()["items"]
+    assert fit["id"] in [f["id"] for f in listed]
+
+
+@pytest.mark.parametrize("change, field", [
+    ({"terms": TERMS[:1]}, "terms"),
+    ({"terms": [TERMS[0], {"cost": {"type": "expression", "m": 3, "lagrangian": "zz"}}]},
+     "terms[1].cost.lagrangian"),
+    ({"samples": {"t": [0, 0.5, 0.7, 1.0], "values": [[0, 1, 2, 3]]}}, "samples.values"),
+    ({"samples": {"t": [0, 0.5, 0.7, 1.0], "hand": [[5, 5, 5, 5], [0, 0, 0, 0]]}},
+     "samples.hand[:][0]"),
+    ({"grid": 30, "terms": TERMS * 2}, "grid"),
+    ({"samples": {"t": [0, 0.7, 0.5, 1.0], "values": [[0, 1, 2, 3]] * 2}}, "samples"),
+])
+def test_bad_input_is_422_naming_the_field(stack: Stack, change: dict, field: str) -> None:
+    response = stack.client.post("/v1/fits", json={**_body(), **change})
+    assert response.status_code == 422, response.text
+    problem = response.json()
+    where = problem.get("field") or str(problem.get("errors", problem))
+    assert field in where, problem
+
+
+def test_cancelled_fit_cancels_its_jobs(stack: Stack) -> None:
+    fit = _start(stack, _body(method="bilevel", grid=6, label=f"cancel-{uuid.uuid4().hex[:6]}"))
+    deadline = time.monotonic() + 60
+    while not stack.client.get(f"/v1/fits/{fit['id']}").json()["jobs"]:
+        assert time.monotonic() < deadline
+        time.sleep(0.2)
+    response = stack.client.post(f"/v1/fits/{fit['id']}:cancel")
+    assert response.status_code == 200 and response.json()["state"] == "cancelled"
+    for job in response.json()["jobs"]:
+        done = stack.wait(job["job_id"])
+        assert done["state"] in ("cancelled", "succeeded")  # reused or finished first
+    assert any(stack.client.get(f"/v1/jobs/{j['job_id']}").json()["state"] == "cancelled"
+               for j in response.json()["jobs"])
+    assert stack.client.post("/v1/fits/nope:cancel").status_code == 404
+    assert stack.client.get("/v1/fits/nope").status_code == 404
