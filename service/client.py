@@ -273,6 +273,73 @@ class Client:
         return self._request("GET", f"/v1/sweeps/{sweep_id}")  # type: ignore[no-any-return]
 
 
+    # --- fits ------------------------------------------------------------------------
+
+    def fit(
+        self,
+        model: dict[str, Any] | str,
+        t: Iterable[float],
+        values: Iterable[Iterable[float]] | None = None,
+        terms: Iterable[dict[str, Any]] = (),
+        *,
+        hand: Iterable[Iterable[float]] | None = None,
+        method: str = "auto",
+        grid: int | None = None,
+        tol: float | None = None,
+        duration: float | None = None,
+        label: str = "",
+        wait: bool = True,
+        timeout: float | None = None,
+        interval: float = 1.0,
+        progress: bool = True,
+    ) -> dict[str, Any]:
+        """Fit a mixture of the candidate cost specs ``terms`` to measured joint samples
+        (``values[i][j] = q_i(t_j)``, or a planar ``hand`` path); with ``wait`` poll (with a
+        progress bar) until the fit is finished and return it (``result`` holds ``weights``,
+        ``raw_weights``, ``distance``, ``rms``, ``uncertainty``, ``landscape``, ...)."""
+        samples: dict[str, Any] = {"t": _list(t)}
+        if values is not None:
+            samples["values"] = [_list(v) for v in values]
+        if hand is not None:
+            samples["hand"] = [_list(v) for v in hand]
+        body: dict[str, Any] = {
+            "label": label,
+            "model": {"type": model} if isinstance(model, str) else model,
+            "samples": samples,
+            "terms": [{"cost": c} for c in terms],
+            "method": method,
+        }
+        for name, value in (("grid", grid), ("tol", tol), ("duration", duration)):
+            if value is not None:
+                body[name] = value
+        fit = self._request("POST", "/v1/fits", body)
+        if not wait:
+            return fit  # type: ignore[no-any-return]
+        start = time.monotonic()
+        bar = _Bar(sys.stderr) if progress else None
+        while fit["state"] not in ("succeeded", "failed", "cancelled"):
+            if timeout is not None and time.monotonic() - start > timeout:
+                raise TimeoutError(f"fit {fit['id']} not done after {timeout:g} s")
+            time.sleep(interval)
+            fit = self.get_fit(fit["id"])
+            if bar is not None:
+                p = fit["progress"]
+                done = p["jobs_finished"] / p["jobs"] if p.get("jobs") else 0.0
+                bar.fraction(done, f"fit {fit['state']} {p.get('phase')} "
+                             f"jobs {p['jobs_finished']}/{p['jobs']}", time.monotonic() - start)
+        if bar is not None:
+            bar.close()
+        return fit  # type: ignore[no-any-return]
+
+    def get_fit(self, fit_id: str) -> dict[str, Any]:
+        """State, progress and result of a fit."""
+        return self._request("GET", f"/v1/fits/{fit_id}")  # type: ignore[no-any-return]
+
+    def cancel_fit(self, fit_id: str) -> dict[str, Any]:
+        """Cancel a fit and its unfinished jobs."""
+        return self._request("POST", f"/v1/fits/{fit_id}:cancel")  # type: ignore[no-any-return]
+
+
 def _samples(
     t: Iterable[float] | None,
     values: Iterable[Iterable[float]] | None,

@@ -1,4 +1,4 @@
-"""``armopt submit | search | project``: commands that talk to a running service.
+"""``armopt submit | search | project | fit``: commands that talk to a running service.
 
 They need only ``httpx`` (``pip install 'armopt[client]'``) and are registered through the
 entry point ``armopt.commands: client``; ``python -m service.client_cli ...`` runs the same
@@ -10,6 +10,10 @@ without the console script. ``--url`` defaults to ``ARMOPT_URL`` or the local se
   [-k 10] [--model M] [--cost C] [--label L] [--kind joint|hand_path] [--json]``
 - ``armopt project samples.csv|samples.json [--basis jacobi|fourier] [--m 3] [--order N]
   [--hand-path]`` prints the coefficients JSON (ready for ``search --coefficients``).
+- ``armopt fit samples.csv --model planar2 --term msd:3 --term 'expression:d3q1**2+d3q2**2'
+  [--method auto|residual|bilevel] [--grid G] [--tol TOL] [--duration T] [--json]`` fits a
+  mixture of the terms (``TYPE[:ARG]``: ``msd:M``, ``mctc:PLANE``, ``geodesic[:W]``,
+  ``expression:TEXT``, or a cost spec as JSON) and prints the weights as a table (or JSON).
 
 Samples files: CSV with a header ``t,q1,...,qn`` (or ``x,y`` with ``--hand-path``), or JSON
 ``{"t": [...], "values": [[...], ...]}`` / ``{"x": [...], "y": [...]}``.
@@ -20,13 +24,14 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import re
 import sys
 from pathlib import Path
 from typing import Any
 
 from service.client import ApiError, Client
 
-__all__ = ["register", "main", "read_samples"]
+__all__ = ["register", "main", "read_samples", "parse_term"]
 
 
 def read_samples(path: str, hand_path: bool = False) -> dict[str, Any]:
@@ -121,6 +126,80 @@ def _search(args: argparse.Namespace) -> int:
     return 0
 
 
+def parse_term(text: str) -> dict[str, Any]:
+    """A ``--term`` of ``armopt fit``: ``msd:3``, ``mctc`` / ``mctc:vertical``,
+    ``geodesic`` / ``geodesic:W`` (gravity weight), ``expression:TEXT`` (its order ``m`` is
+    the highest derivative named in TEXT: ``d3q1`` -> 3, ``ddq1`` -> 2, ``dq1`` -> 1), or a
+    cost spec as JSON.
+
+    Raises
+    ------
+    ValueError
+        Naming the term.
+    """
+    if text.lstrip().startswith("{"):
+        try:
+            out = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"--term {text!r}: not valid JSON ({exc})") from None
+        if not isinstance(out, dict):
+            raise ValueError(f"--term {text!r}: a JSON cost spec must be an object")
+        return out
+    kind, _, arg = text.partition(":")
+    try:
+        if kind == "msd":
+            return {"type": "msd", "m": int(arg or 3)}
+        if kind == "mctc":
+            return {"type": "mctc", "plane": arg or "horizontal"}
+        if kind == "geodesic":
+            return {"type": "geodesic", **({"gravity_weight": float(arg)} if arg else {})}
+    except ValueError:
+        raise ValueError(f"--term {text!r}: {arg!r} is not a number") from None
+    if kind == "expression" and arg:
+        orders = [int(d) if d else 1 for d in re.findall(r"\bd(\d*)[a-z]", arg)]
+        orders += [2 for _ in re.findall(r"\bdd[a-z]", arg)]
+        return {"type": "expression", "m": max(orders, default=1), "lagrangian": arg}
+    raise ValueError(f"--term {text!r}: expected msd:M, mctc[:PLANE], geodesic[:W], "
+                     f"expression:TEXT or a JSON cost spec")
+
+
+def _fit(args: argparse.Namespace) -> int:
+    try:
+        terms = [parse_term(t) for t in args.term]
+        model = json.loads(args.model) if args.model.lstrip().startswith("{") else args.model
+    except ValueError as exc:
+        print(f"armopt fit: {exc}", file=sys.stderr)
+        return 2
+    samples = read_samples(args.samples)  # t, then q1..qn (or x, y with --hand)
+    t = samples["t"]
+    columns = ({"values": None, "hand": samples["values"]} if args.hand
+               else {"values": samples["values"], "hand": None})
+    with _client(args) as api:
+        fit = api.fit(model, t, terms=terms, method=args.method, grid=args.grid, tol=args.tol,
+                      duration=args.duration, label=args.label, progress=not args.quiet,
+                      **columns)
+    if args.json:
+        _print(fit)
+        return 0 if fit["state"] == "succeeded" else 1
+    print(f"fit {fit['id']} {fit['state']}" + (f": {fit['error']}" if fit.get("error") else ""))
+    result = fit.get("result") or {}
+    if not result:
+        return 1
+    print(f"method {result['method']}; d_AB {result['distance']:.6g}; rms "
+          f"{result['rms']['rad']:.4g} rad ({result['rms']['deg']:.3g} deg); prediction job "
+          f"{result['prediction_job_id']}")
+    print(f"{'term':40}  {'raw weight':>10}  {'share':>8}  {'+/-':>8}")
+    shares = result.get("weights") or [None] * len(result["raw_weights"])
+    for term, raw, share, err in zip(result["terms"], result["raw_weights"], shares,
+                                     result["uncertainty"], strict=True):
+        name = json.dumps(term, separators=(",", ":"))[:40]
+        shown = f"{share:8.3f}" if share is not None else f"{'-':>8}"
+        print(f"{name:40}  {raw:10.4f}  {shown}  {err:8.3f}")
+    for failed in result.get("failed") or []:
+        print(f"failed grid point {failed['weights']}: {failed['error']}")
+    return 0
+
+
 def _connection(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--url", default=None,
                         help="service URL (default ARMOPT_URL or http://127.0.0.1:8000)")
@@ -168,7 +247,8 @@ def _connect_guard(func: Any) -> Any:
 
 
 def register(subparsers: Any) -> None:
-    """Add ``submit``, ``search`` and ``project`` to the ``armopt`` parser's ``subparsers``."""
+    """Add ``submit``, ``search``, ``project`` and ``fit`` to the ``armopt`` parser's
+    ``subparsers``."""
     submit = subparsers.add_parser("submit", help="submit a spec to a running service")
     submit.add_argument("spec", help="problem spec (JSON file)")
     submit.add_argument("--wait", action="store_true", help="wait with a progress bar")
@@ -199,9 +279,26 @@ def register(subparsers: Any) -> None:
     _connection(project)
     project.set_defaults(func=_connect_guard(_project))
 
+    fit = subparsers.add_parser("fit", help="which mixture of costs explains measured samples")
+    fit.add_argument("samples", help="CSV t,q1,..,qn (or t,x,y with --hand) or JSON samples")
+    fit.add_argument("--model", required=True,
+                     help="model type (e.g. planar2, default parameters) or a model spec JSON")
+    fit.add_argument("--term", action="append", required=True,
+                     help="candidate cost (2 to 8): msd:3, mctc, geodesic, expression:TEXT, JSON")
+    fit.add_argument("--method", choices=["auto", "residual", "bilevel"], default="auto")
+    fit.add_argument("--grid", type=int, default=None, help="points per edge of the simplex")
+    fit.add_argument("--tol", type=float, default=None, help="refinement tolerance on weights")
+    fit.add_argument("--duration", type=float, default=None, help="T (default the span)")
+    fit.add_argument("--hand", action="store_true", help="samples are t,x,y of the hand")
+    fit.add_argument("--label", default="")
+    fit.add_argument("--json", action="store_true", help="print the fit JSON")
+    fit.add_argument("--quiet", action="store_true", help="no progress bar")
+    _connection(fit)
+    fit.set_defaults(func=_connect_guard(_fit))
+
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m service.client_cli submit | search | project ...``."""
+    """``python -m service.client_cli submit | search | project | fit ...``."""
     parser = argparse.ArgumentParser(prog="python -m service.client_cli")
     register(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)

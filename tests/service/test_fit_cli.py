@@ -1,0 +1,56 @@
+"""``armopt fit``: the terms' syntax, and a residual fit through a running service with the
+table printed."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from service import client_cli
+from service.client import Client
+from service.client_cli import main, parse_term
+from tests.fit_subjects import HAND_JERK, JOINT_JERK, subject, task
+from tests.service.conftest import Stack
+
+
+@pytest.mark.parametrize("text, spec", [
+    ("msd:3", {"type": "msd", "m": 3}),
+    ("expression:d3q1**2+d3q2**2", {"type": "expression", "m": 3,
+                                    "lagrangian": "d3q1**2+d3q2**2"}),
+    ("expression:ddq1**2+dq2**2", {"type": "expression", "m": 2,
+                                   "lagrangian": "ddq1**2+dq2**2"}),
+    ("mctc", {"type": "mctc", "plane": "horizontal"}),
+    ("geodesic:0.5", {"type": "geodesic", "gravity_weight": 0.5}),
+    ('{"type": "msd", "m": 2}', {"type": "msd", "m": 2}),
+])
+def test_parse_term(text: str, spec: dict) -> None:
+    assert parse_term(text) == spec
+
+
+def test_bad_term_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    csv = tmp_path / "s.csv"
+    csv.write_text("t,q1,q2\n0,0,0\n1,1,1\n")
+    assert main(["fit", str(csv), "--model", "planar2", "--term", "msd:x", "--term", "mctc"]) == 2
+    assert "--term 'msd:x'" in capsys.readouterr().err
+
+
+def test_fit_command_prints_the_weights(stack: Stack, tmp_path: Path,
+                                        capsys: pytest.CaptureFixture[str],
+                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    t, q = subject("msd-m3", [(0.8, HAND_JERK), (0.2, JOINT_JERK)], noise=0.003)
+    csv = tmp_path / "samples.csv"
+    csv.write_text("t,q1,q2\n" + "".join(f"{a:.17g},{b:.17g},{c:.17g}\n" for a, b, c in zip(t, *q)))
+    monkeypatch.setattr(client_cli, "_client", lambda args: Client(
+        "http://testserver", transport=stack.client._transport))
+    model = json.dumps(task("msd-m3")["model"])
+    code = main(["fit", str(csv), "--model", model, "--term", "msd:3",
+                 "--term", "expression:d3q1**2+d3q2**2", "--method", "residual", "--quiet"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    rows = [line.split() for line in out.splitlines() if line.startswith("{")]
+    assert len(rows) == 2
+    assert float(rows[0][1]) == pytest.approx(0.8, abs=0.05)
+    assert float(rows[1][1]) == pytest.approx(0.2, abs=0.05)
+    assert "d_AB" in out and "deg" in out
