@@ -485,6 +485,8 @@ def report(session: Session, fit_id: str) -> dict[str, Any] | None:
         "state": fit.state,
         "phase": fit.phase,
         "method": fit.request.get("method", "auto"),
+        "model": fit.request["model"],
+        "terms": fit.request["terms"],
         "created_at": fit.created_at,
         "finished_at": fit.finished_at,
         "progress": {**(fit.progress or {}), "jobs_finished": finished, "jobs": len(rows)},

@@ -20,7 +20,7 @@ from solver.inverse import (
 )
 from solver.projection import SampleError
 
-from tests.fit_subjects import HAND_JERK, JOINT_JERK, MCTC, specs, subject, task
+from tests.fit_subjects import GEODESIC, HAND_JERK, JOINT_JERK, MCTC, specs, subject, task
 
 TABLE1_MIX = [(0.8, HAND_JERK), (0.2, JOINT_JERK)]
 
@@ -127,3 +127,21 @@ def test_bad_input_names_the_problem():
         residual_fit(model, costs, t[::-1], q)
     with pytest.raises(ValueError, match="tests"):
         residual_fit(model, costs, t, q, tests=0)
+
+
+THREE = [(0.0004, HAND_JERK), (0.0001, JOINT_JERK), (0.9995, GEODESIC)]
+
+
+def test_residual_fit_of_three_terms_with_the_geodesic():
+    """0.0004 msd(3) + 0.0001 joint jerk + 0.9995 geodesic (weighted term values on the
+    solution 1.29, 0.53, 1.04: each matters): exact without noise; at 0.003 rad each raw
+    weight within 0.05 (the jerk terms' small raw weights are then biased low, see the
+    README's failure modes)."""
+    model, costs = specs("msd-m3", [c for _, c in THREE])
+    t, q = subject("msd-m3", THREE, noise=0.0)
+    exact = residual_fit(model, costs, t, q, bootstrap=0)
+    assert exact.raw_weights == pytest.approx([w for w, _ in THREE], rel=1e-4)
+    assert exact.tests == 2  # n L >= K: 2 coordinates x 2 test functions for 3 terms
+    t, q = subject("msd-m3", THREE, noise=0.003)
+    noisy = residual_fit(model, costs, t, q, bootstrap=10)
+    assert noisy.raw_weights == pytest.approx([w for w, _ in THREE], abs=0.05)

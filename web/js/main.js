@@ -1,12 +1,13 @@
 /* armopt dashboard: a static single-page app on the JSON API, ES modules without a build step.
  *
  * Views (hash routes): #/ jobs list, #/submit form + raw JSON, #/job/{id} job view,
- * #/compare?ids=a,b,... overlay of several jobs with d_AB.
+ * #/compare?ids=a,b,... overlay of several jobs with d_AB, #/fits and #/fit/{id} cost-mixture fits.
  * Plots use the Plotly bundle served by the API at /static/plotly.min.js (works offline).
  */
 import { api, apiToken, askToken, banner } from "./api.js";
 import { setCompareIds, showCompare } from "./compare.js";
 import { setupCosts } from "./costs.js";
+import { showFit, showFits } from "./fits.js";
 import { setupJob, showJob } from "./job.js";
 import { loadJobs, selected, showJobs } from "./jobs.js";
 import { findSimilar } from "./search.js";
@@ -28,6 +29,8 @@ function route() {
   };
   if (parts[0] === "submit") { show("submit"); showSubmit(); }
   else if (parts[0] === "job" && parts[1]) { show("job"); showJob(decodeURIComponent(parts[1])); }
+  else if (parts[0] === "fits") { show("fits"); showFits(); }
+  else if (parts[0] === "fit" && parts[1]) { show("fit"); showFit(decodeURIComponent(parts[1])); }
   else if (parts[0] === "compare") {
     show("compare");
     showCompare((params.get("ids") || "").split(",").filter(Boolean));

@@ -1,0 +1,116 @@
+"""Inverse optimal control benchmark: recovery error against noise and wall time.
+
+The synthetic subject of the tests (0.8 msd(3) + 0.2 joint-angle jerk on Table 1's arm and
+boundary, 120 of 1001 samples) with Gaussian noise of 0, 0.001, 0.003 and 0.01 rad:
+
+- ``residual``: :func:`solver.inverse.residual_fit` (30 bootstrap replicates) in process;
+- ``bilevel``: :func:`solver.inverse.bilevel_fit` with the grid solved by a pool of 1 or 2
+  worker processes (as the service fans the grid out as jobs: each worker derives and
+  compiles the Lagrangians once, as a warm service worker has) and the refinement solved
+  inline, as the fit task does.
+
+Targets: a residual fit under 1 s; a two-term bilevel fit under 30 s with 2 workers.
+
+    .venv/bin/python bench/fit_bench.py                 # all noise levels, 1 and 2 workers
+    .venv/bin/python bench/fit_bench.py --quick         # noise 0.003 only
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from solver import solve_spec  # noqa: E402
+from solver.inverse import (  # noqa: E402
+    bilevel_fit,
+    measure,
+    mixture_cost,
+    predicted_distance,
+    residual_fit,
+    simplex_grid,
+)
+from tests.fit_subjects import HAND_JERK, JOINT_JERK, specs, subject, task  # noqa: E402
+
+MIX = [(0.8, HAND_JERK), (0.2, JOINT_JERK)]
+TERMS = [HAND_JERK, JOINT_JERK]
+
+
+def _solve(weights: list[float]) -> tuple[list[float], list[list[float]]] | None:
+    spec = task("msd-m3")
+    spec["cost"] = mixture_cost(TERMS, weights)
+    spec["output"] = {"samples": 401}
+    doc = solve_spec(spec)
+    if not doc["success"]:
+        return None
+    return doc["trajectory"]["t"], doc["trajectory"]["q"]
+
+
+def _warm(_: int) -> None:
+    _solve([0.5, 0.5])  # derive and compile in the worker process
+
+
+def bilevel(t: np.ndarray, q: np.ndarray, workers: int, grid: int, tol: float) -> dict:
+    movement = measure(t, q, 3)
+
+    def distance(out: tuple | None) -> float | None:
+        return None if out is None else predicted_distance(movement, *out)
+
+    with ProcessPoolExecutor(workers) as pool:
+        list(pool.map(_warm, range(workers)))
+        start = time.perf_counter()
+        points = simplex_grid(2, grid)
+        landscape = [(w.tolist(), distance(out))
+                     for w, out in zip(points, pool.map(_solve, [w.tolist() for w in points]))]
+        fit = bilevel_fit(lambda w: distance(_solve(w.tolist())), 2, grid=grid, tol=tol,
+                          landscape=landscape)
+        seconds = time.perf_counter() - start
+    return {"raw_weights": fit.raw_weights.tolist(), "seconds": seconds,
+            "solves": len(points) + fit.evaluations, "distance": fit.distance}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--quick", action="store_true", help="noise 0.003 only")
+    parser.add_argument("--grid", type=int, default=5)
+    parser.add_argument("--tol", type=float, default=0.005)
+    parser.add_argument("--json", metavar="FILE")
+    args = parser.parse_args()
+    noises = [0.003] if args.quick else [0.0, 0.001, 0.003, 0.01]
+    model, costs = specs("msd-m3", TERMS)
+    _solve([0.5, 0.5])  # warm this process (derivation, compilation) for the inline solves
+    rows = []
+    for noise in noises:
+        t, q = subject("msd-m3", MIX, noise=noise)
+        residual_fit(model, costs, t, q, bootstrap=0)  # warm the compiled terms
+        start = time.perf_counter()
+        fit = residual_fit(model, costs, t, q)
+        seconds = time.perf_counter() - start
+        rows.append({"method": "residual", "noise": noise, "workers": 0,
+                     "error": float(abs(fit.raw_weights[0] - 0.8)), "seconds": seconds,
+                     "order": fit.movement.projection.order,
+                     "uncertainty": float(fit.uncertainty[0])})
+        print(json.dumps(rows[-1]), flush=True)
+        for workers in (1, 2):
+            out = bilevel(t, q, workers, args.grid, args.tol)
+            rows.append({"method": "bilevel", "noise": noise, "workers": workers,
+                         "error": abs(out["raw_weights"][0] - 0.8), "seconds": out["seconds"],
+                         "solves": out["solves"]})
+            print(json.dumps(rows[-1]), flush=True)
+    print(f"\n{'method':8}  {'noise rad':>9}  {'workers':>7}  {'|w1 - 0.8|':>10}  {'wall s':>7}")
+    for r in rows:
+        print(f"{r['method']:8}  {r['noise']:9.3g}  {r['workers'] or '-':>7}  "
+              f"{r['error']:10.4f}  {r['seconds']:7.2f}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,124 @@
+/* Fits of cost mixtures (#/fits list, #/fit/{id} view): the weights (bars), the d_AB
+ * landscape over the simplex (a curve for two terms, a ternary plot for three), and the
+ * measured movement overlaid with the prediction (joint angles, hand path, speed). */
+import { api } from "./api.js";
+import { $, COLORS, column, el, fmt, later, PLOT_CONFIG, TERMINAL } from "./util.js";
+
+const LAYOUT = { margin: { t: 10, r: 10, b: 45, l: 60 }, legend: { orientation: "h", y: -0.25 } };
+
+export function termName(cost) {
+  if (cost.type === "expression") return `expression: ${cost.lagrangian}`;
+  if (cost.type === "msd") return `msd m=${cost.m ?? 3}`;
+  return cost.type + (cost.plane ? ` (${cost.plane})` : "");
+}
+
+export async function showFits() {
+  const body = $("#fits-table tbody");
+  const page = await api("/v1/fits?limit=100");
+  body.replaceChildren(...page.items.map((f) => el("tr", { "data-id": f.id },
+    el("td", {}, el("span", { class: `state state-${f.state}` }, f.state)),
+    el("td", {}, el("a", { href: `#/fit/${f.id}` }, f.label || f.id.slice(0, 8))),
+    el("td", {}, f.method),
+    el("td", {}, f.phase),
+    el("td", { class: "num" }, f.raw_weights ? f.raw_weights.map((w) => fmt(w, 3)).join(" / ") : "—"),
+    el("td", { title: f.created_at }, new Date(f.created_at).toLocaleTimeString()))));
+  $("#fits-empty").hidden = page.items.length > 0;
+  if (page.items.some((f) => !TERMINAL.has(f.state))) later(() => { if (!$("#view-fits").hidden) showFits(); }, 1500);
+}
+
+/** Planar two-link forward kinematics (the dashboard draws the measured hand path). */
+function planarHand(model, q) {
+  if (model.type !== "planar2") return null;
+  const l1 = model.l1 ?? 0.3, l2 = model.l2 ?? 0.32;
+  return q.map(([a, b]) => [l1 * Math.cos(a) + l2 * Math.cos(a + b), l1 * Math.sin(a) + l2 * Math.sin(a + b)]);
+}
+
+function speedOf(t, hand) {
+  const v = [];
+  for (let j = 1; j < t.length; j++) {
+    const d = Math.hypot(hand[j][0] - hand[j - 1][0], hand[j][1] - hand[j - 1][1]);
+    v.push([(t[j] + t[j - 1]) / 2, d / (t[j] - t[j - 1])]);
+  }
+  return v;
+}
+
+function renderWeights(fit) {
+  const r = fit.result, names = r.terms.map(termName);
+  const traces = [{ type: "bar", name: "raw weight", x: names, y: r.raw_weights,
+    error_y: { type: "data", array: r.uncertainty, visible: true }, marker: { color: COLORS[0] } }];
+  if (r.weights) traces.push({ type: "bar", name: "share of effort", x: names, y: r.weights, marker: { color: COLORS[2] } });
+  Plotly.newPlot("plot-fit-weights", traces, { ...LAYOUT, barmode: "group", yaxis: { title: { text: "weight" }, range: [0, 1] } }, PLOT_CONFIG);
+}
+
+function renderLandscape(fit) {
+  const r = fit.result, ok = r.landscape.filter((p) => p.distance !== null);
+  const k = r.terms.length;
+  if (k === 3) {
+    Plotly.newPlot("plot-fit-landscape", [{ type: "scatterternary", mode: "markers", name: "grid",
+      a: ok.map((p) => p.weights[0]), b: ok.map((p) => p.weights[1]), c: ok.map((p) => p.weights[2]),
+      text: ok.map((p) => `d_AB ${fmt(p.distance, 4)}`),
+      marker: { size: 12, color: ok.map((p) => p.distance), colorscale: "Viridis", showscale: true } },
+    { type: "scatterternary", mode: "markers", name: "fit", a: [r.raw_weights[0]], b: [r.raw_weights[1]], c: [r.raw_weights[2]],
+      marker: { size: 14, symbol: "x", color: COLORS[1] } }],
+    { ...LAYOUT, ternary: { aaxis: { title: termName(r.terms[0]) }, baxis: { title: termName(r.terms[1]) },
+      caxis: { title: termName(r.terms[2]) } } }, PLOT_CONFIG);
+    return;
+  }
+  if (k === 2) {
+    Plotly.newPlot("plot-fit-landscape", [
+      { x: ok.map((p) => p.weights[0]), y: ok.map((p) => p.distance), mode: "lines+markers", name: "grid d_AB" },
+      { x: [r.raw_weights[0]], y: [r.distance], mode: "markers", name: "fit", marker: { size: 12, symbol: "x", color: COLORS[1] } }],
+    { ...LAYOUT, xaxis: { title: { text: `raw weight of ${termName(r.terms[0])}` } }, yaxis: { title: { text: "d_AB" } } }, PLOT_CONFIG);
+    return;
+  }
+  $("#plot-fit-landscape").replaceChildren(el("table", { class: "distances" },
+    ...ok.map((p) => el("tr", {}, el("td", {}, p.weights.map((w) => fmt(w, 3)).join(" / ")), el("td", { class: "num" }, fmt(p.distance, 4))))));
+}
+
+function renderOverlay(fit, predicted) {
+  const m = fit.result.measured, tr = predicted.trajectory, n = tr.q[0].length;
+  const joints = [];
+  for (let i = 0; i < n; i++) {
+    joints.push({ x: m.t, y: column(m.q, i), mode: "markers", name: `measured q${i + 1}`, marker: { size: 4, color: COLORS[i] } });
+    joints.push({ x: tr.t, y: column(tr.q, i), mode: "lines", name: `predicted q${i + 1}`, line: { color: COLORS[i] } });
+  }
+  Plotly.newPlot("plot-fit-joints", joints, { ...LAYOUT, xaxis: { title: { text: "t (s)" } }, yaxis: { title: { text: "q (rad)" } } }, PLOT_CONFIG);
+  const measuredHand = planarHand(fit.model, m.q), a = predicted.analysis || {};
+  const hand = [];
+  if (measuredHand) hand.push({ x: column(measuredHand, 0), y: column(measuredHand, 1), mode: "markers", name: "measured", marker: { size: 4, color: COLORS[0] } });
+  if (a.hand) hand.push({ x: column(a.hand, 0), y: column(a.hand, 1), mode: "lines", name: "predicted", line: { color: COLORS[1] } });
+  Plotly.newPlot("plot-fit-hand", hand, { ...LAYOUT, xaxis: { title: { text: "x (m)" } }, yaxis: { title: { text: "y (m)" }, scaleanchor: "x" } }, PLOT_CONFIG);
+  const speed = [];
+  if (measuredHand) {
+    const v = speedOf(m.t, measuredHand);
+    speed.push({ x: column(v, 0), y: column(v, 1), mode: "markers", name: "measured (differences)", marker: { size: 4, color: COLORS[0] } });
+  }
+  if (a.speed) speed.push({ x: a.t, y: a.speed, mode: "lines", name: "predicted", line: { color: COLORS[1] } });
+  Plotly.newPlot("plot-fit-speed", speed, { ...LAYOUT, xaxis: { title: { text: "t (s)" } }, yaxis: { title: { text: "v (m/s)" } } }, PLOT_CONFIG);
+}
+
+export async function showFit(id) {
+  const fit = await api(`/v1/fits/${encodeURIComponent(id)}`);
+  $("#fit-title").textContent = `Fit ${fit.label || fit.id.slice(0, 8)}`;
+  const state = $("#fit-state");
+  state.textContent = fit.state;
+  state.className = `state state-${fit.state}`;
+  const p = fit.progress || {};
+  $("#fit-progress").textContent = TERMINAL.has(fit.state) ? "" : `${fit.phase}: jobs ${p.jobs_finished}/${p.jobs}`;
+  $("#fit-message").textContent = fit.error || "";
+  $("#fit-cancel").hidden = TERMINAL.has(fit.state);
+  $("#fit-cancel").onclick = async () => { await api(`/v1/fits/${fit.id}:cancel`, { method: "POST" }); showFit(fit.id); };
+  const r = fit.result;
+  $("#fit-results").hidden = !r;
+  if (!r) { later(() => { if (!$("#view-fit").hidden) showFit(id); }, 1000); return; }
+  $("#fit-summary").replaceChildren(
+    el("div", {}, el("b", {}, "method "), r.method),
+    el("div", {}, el("b", {}, "d_AB "), fmt(r.distance, 5)),
+    el("div", {}, el("b", {}, "rms "), r.rms ? `${fmt(r.rms.rad, 4)} rad (${fmt(r.rms.deg, 3)}°)` : "—"),
+    el("div", {}, el("b", {}, "prediction "), el("a", { href: `#/job/${r.prediction_job_id}` }, r.prediction_job_id.slice(0, 8))),
+    ...r.failed.map((f) => el("div", { class: "errors" }, `failed grid point ${f.weights.join(" / ")}: ${f.error}`)));
+  renderWeights(fit);
+  renderLandscape(fit);
+  try { renderOverlay(fit, await api(`/v1/jobs/${r.prediction_job_id}/result`)); }
+  catch (exc) { $("#fit-message").textContent = `prediction: ${exc.message}`; }
+}
