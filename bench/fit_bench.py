@@ -67,8 +67,8 @@ def bilevel(t: np.ndarray, q: np.ndarray, workers: int, grid: int, tol: float) -
         list(pool.map(_warm, range(workers)))
         start = time.perf_counter()
         points = simplex_grid(2, grid)
-        landscape = [(w.tolist(), distance(out))
-                     for w, out in zip(points, pool.map(_solve, [w.tolist() for w in points]))]
+        solved = list(pool.map(_solve, [w.tolist() for w in points]))
+        landscape = [(w.tolist(), distance(out)) for w, out in zip(points, solved, strict=True)]
         fit = bilevel_fit(lambda w: distance(_solve(w.tolist())), 2, grid=grid, tol=tol,
                           landscape=landscape)
         seconds = time.perf_counter() - start

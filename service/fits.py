@@ -22,6 +22,7 @@ Cancelling a fit cancels its jobs.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Annotated, Any, Literal
 
@@ -33,6 +34,7 @@ from sqlalchemy.orm import Session, undefer
 import solver
 from service import jobs
 from service.models import Fit, FitJob, Job, JobState, Result, new_id, utcnow
+from solver.costs import COSTS
 from solver.inverse import (
     MeasuredMovement,
     bilevel_fit,
@@ -46,7 +48,6 @@ from solver.inverse import (
 )
 from solver.models import MODELS
 from solver.projection import SampleError
-from solver.costs import COSTS
 from solver.spec import LIMITS, ModelSpec, ProblemSpec
 
 __all__ = [
@@ -71,6 +72,7 @@ PREDICTION_SAMPLES = 401
 #: Delay before the fit task looks again at unfinished jobs, in seconds.
 POLL = 1.0
 MAX_SAMPLES = 100_000
+MAX_COORDINATES = int(LIMITS["coordinates"])
 
 _MODEL: TypeAdapter[Any] = TypeAdapter(ModelSpec)
 
@@ -93,7 +95,7 @@ class FitSamples(_Strict):
 
     t: list[float] = Field(min_length=4, max_length=MAX_SAMPLES, description="Times, s.")
     values: list[Annotated[list[float], Field(max_length=MAX_SAMPLES)]] | None = Field(
-        None, max_length=LIMITS["coordinates"], description="values[i][j] = q_i(t_j), rad."
+        None, max_length=MAX_COORDINATES, description="values[i][j] = q_i(t_j), rad."
     )
     hand: list[Annotated[list[float], Field(max_length=MAX_SAMPLES)]] | None = Field(
         None, max_length=3, description="hand[k][j]: hand coordinate k at t_j, m."
@@ -121,16 +123,19 @@ class FitRequest(_Strict):
     label: Annotated[str, Field(max_length=200)] = ""
     model: dict[str, Any] = Field(description='A model spec, e.g. {"type": "planar2"}.')
     duration: Annotated[float, Field(gt=0, le=1e4)] | None = Field(
-        None, description="T, s; default: the samples' span.")
+        None, description="T, s; default: the samples' span."
+    )
     samples: FitSamples
     boundary: FitBoundary | None = None
     terms: list[FitTerm] = Field(min_length=2, max_length=8, description="Candidate costs.")
     method: Literal["residual", "bilevel", "auto"] = "auto"
     grid: Annotated[int, Field(ge=2, le=50)] | None = Field(
-        None, description="Points per edge of the simplex grid (default 5, 4 for 3 terms, "
-        "3 for more).")
+        None,
+        description="Points per edge of the simplex grid (default 5, 4 for 3 terms, 3 for more).",
+    )
     tol: Annotated[float, Field(gt=0, le=0.5)] = Field(
-        1e-3, description="Tolerance of the local refinement on the weights.")
+        1e-3, description="Tolerance of the local refinement on the weights."
+    )
 
 
 def _field(loc: tuple[Any, ...]) -> str:
@@ -148,13 +153,17 @@ def _joint_values(body: FitRequest, model: Any) -> np.ndarray:
         raise FitError("samples", "give exactly one of 'values' (joint samples) or 'hand'")
     if s.values is not None:
         if len(s.values) != n:
-            raise FitError("samples.values", f"model {model.type!r} has {n} coordinates, "
-                           f"the samples have {len(s.values)}")
+            raise FitError(
+                "samples.values",
+                f"model {model.type!r} has {n} coordinates, the samples have {len(s.values)}",
+            )
         return np.asarray(s.values, dtype=float)
     hand = np.asarray(s.hand, dtype=float)
     if hand.shape[0] != entry.dim:
-        raise FitError("samples.hand", f"model {model.type!r} has a {entry.dim}-D hand, "
-                       f"the samples have {hand.shape[0]} rows")
+        raise FitError(
+            "samples.hand",
+            f"model {model.type!r} has a {entry.dim}-D hand, the samples have {hand.shape[0]} rows",
+        )
     q = np.empty((n, hand.shape[1]))
     for j in range(hand.shape[1]):
         try:
@@ -183,7 +192,8 @@ def validate(body: FitRequest) -> tuple[ProblemSpec, MeasuredMovement]:
         raise FitError(_field(("model", *first["loc"][1:])), first["msg"]) from None
     n = MODELS[model.type].n(model)
     spec_json = {
-        "model": body.model, "duration": 1.0,
+        "model": body.model,
+        "duration": 1.0,
         "cost": {"type": "sum", "terms": [{"weight": 1.0, "cost": t.cost} for t in body.terms]},
         "boundary": {"type": "discrete", "start": {"q": [0.0] * n}, "end": {"q": [1.0] * n}},
     }
@@ -209,17 +219,18 @@ def validate(body: FitRequest) -> tuple[ProblemSpec, MeasuredMovement]:
     except SampleError as exc:
         raise FitError("samples", str(exc)) from None
     k = len(body.terms)
-    points = len(simplex_grid(k, _grid(body))) if k <= 8 else 0
+    points = math.comb(_grid(body) - 1 + k - 1, k - 1)  # len(simplex_grid(k, grid))
     if body.method != "residual" and points > MAX_GRID_POINTS:
-        raise FitError("grid", f"{points} grid points for {k} terms; at most "
-                       f"{MAX_GRID_POINTS} are allowed")
+        raise FitError(
+            "grid", f"{points} grid points for {k} terms; at most {MAX_GRID_POINTS} are allowed"
+        )
     return spec, movement
 
 
 def _rename(where: str) -> str:
     """``cost.terms[k].cost...`` of the sum spec -> ``terms[k].cost...`` of the body."""
     if where.startswith("cost.terms"):
-        return where[len("cost."):]
+        return where[len("cost.") :]
     return where if where.startswith(("model", "terms")) else f"terms ({where})"
 
 
@@ -229,18 +240,24 @@ def _grid(body: FitRequest) -> int:
     return {2: 5, 3: 4}.get(len(body.terms), 3)
 
 
-def _job_spec(body: FitRequest, movement: MeasuredMovement, weights: Any, label: str
-              ) -> ProblemSpec:
+def _job_spec(
+    body: FitRequest, movement: MeasuredMovement, weights: Any, label: str
+) -> ProblemSpec:
     """The problem of ``sum_k w_k F_k`` on the measured task (boundary at rest)."""
-    return ProblemSpec.model_validate({
-        "label": label[:200],
-        "model": body.model,
-        "cost": mixture_cost([t.cost for t in body.terms], [float(w) for w in weights]),
-        "duration": movement.duration,
-        "boundary": {"type": "discrete", "start": {"q": movement.start.tolist()},
-                     "end": {"q": movement.end.tolist()}},
-        "output": {"samples": PREDICTION_SAMPLES, "order": movement.projection.order},
-    })
+    return ProblemSpec.model_validate(
+        {
+            "label": label[:200],
+            "model": body.model,
+            "cost": mixture_cost([t.cost for t in body.terms], [float(w) for w in weights]),
+            "duration": movement.duration,
+            "boundary": {
+                "type": "discrete",
+                "start": {"q": movement.start.tolist()},
+                "end": {"q": movement.end.tolist()},
+            },
+            "output": {"samples": PREDICTION_SAMPLES, "order": movement.projection.order},
+        }
+    )
 
 
 def _shown(weights: Any) -> str:
@@ -256,22 +273,42 @@ def create(session: Session, body: FitRequest) -> Fit:
     FitError
     """
     validate(body)
-    fit = Fit(id=new_id(), label=body.label, request=body.model_dump(mode="json"),
-              state=JobState.queued.value, phase="start", created_at=utcnow(),
-              progress={"phase": "start", "finished": 0, "total": 0})
+    fit = Fit(
+        id=new_id(),
+        label=body.label,
+        request=body.model_dump(mode="json"),
+        state=JobState.queued.value,
+        phase="start",
+        created_at=utcnow(),
+        progress={"phase": "start", "finished": 0, "total": 0},
+    )
     session.add(fit)
     session.flush()
     return fit
 
 
-def _submit(session: Session, fit: Fit, body: FitRequest, movement: MeasuredMovement,
-            points: list[Any], role: str, start: int) -> list[str]:
+def _submit(
+    session: Session,
+    fit: Fit,
+    body: FitRequest,
+    movement: MeasuredMovement,
+    points: list[Any],
+    role: str,
+    start: int,
+) -> list[str]:
     to_enqueue = []
     for position, w in enumerate(points, start):
         spec = _job_spec(body, movement, w, f"fit {fit.label or fit.id[:8]} {role} w={_shown(w)}")
         job, needs_enqueue = jobs.submit(session, spec, publish_on_commit=True)
-        session.add(FitJob(fit_id=fit.id, position=position, role=role,
-                           weights=[float(x) for x in w], job_id=job.id))
+        session.add(
+            FitJob(
+                fit_id=fit.id,
+                position=position,
+                role=role,
+                weights=[float(x) for x in w],
+                job_id=job.id,
+            )
+        )
         if needs_enqueue:
             to_enqueue.append(job.id)
     session.flush()
@@ -279,10 +316,20 @@ def _submit(session: Session, fit: Fit, body: FitRequest, movement: MeasuredMove
 
 
 def _rows(session: Session, fit_id: str, role: str | None = None) -> list[Any]:
-    query = (select(FitJob.position, FitJob.role, FitJob.weights, Job.id, Job.state, Job.error,
-                    Job.result_id)
-             .join(Job, Job.id == FitJob.job_id).where(FitJob.fit_id == fit_id)
-             .order_by(FitJob.position))
+    query = (
+        select(
+            FitJob.position,
+            FitJob.role,
+            FitJob.weights,
+            Job.id,
+            Job.state,
+            Job.error,
+            Job.result_id,
+        )
+        .join(Job, Job.id == FitJob.job_id)
+        .where(FitJob.fit_id == fit_id)
+        .order_by(FitJob.position)
+    )
     if role is not None:
         query = query.where(FitJob.role == role)
     return list(session.execute(query).all())
@@ -292,8 +339,9 @@ def _documents(session: Session, rows: list[Any]) -> dict[str, dict[str, Any]]:
     ids = {r.result_id for r in rows if r.result_id}
     if not ids:
         return {}
-    results = session.scalars(select(Result).options(undefer(Result.document))
-                              .where(Result.id.in_(ids))).all()
+    results = session.scalars(
+        select(Result).options(undefer(Result.document)).where(Result.id.in_(ids))
+    ).all()
     return {r.id: r.document for r in results}
 
 
@@ -328,8 +376,7 @@ def advance(session: Session, fit_id: str) -> Step:
         return Step([], 0.0, refine=True)
     rows = _rows(session, fit.id)
     unfinished = [r for r in rows if not _terminal(r.state)]
-    fit.progress = {"phase": fit.phase, "finished": len(rows) - len(unfinished),
-                    "total": len(rows)}
+    fit.progress = {"phase": fit.phase, "finished": len(rows) - len(unfinished), "total": len(rows)}
     if unfinished:
         return Step([], POLL)
     if fit.phase == "grid":
@@ -340,8 +387,9 @@ def advance(session: Session, fit_id: str) -> Step:
     return _conclude(session, fit, body, movement, rows)
 
 
-def refinement_inputs(session: Session, fit_id: str
-                      ) -> tuple[FitRequest, MeasuredMovement, dict[str, Any]] | None:
+def refinement_inputs(
+    session: Session, fit_id: str
+) -> tuple[FitRequest, MeasuredMovement, dict[str, Any]] | None:
     """What the refinement needs (``None`` if the fit is not in that phase any more)."""
     fit = session.get(Fit, fit_id)
     if fit is None or fit.phase != "refine" or _terminal(fit.state):
@@ -350,8 +398,12 @@ def refinement_inputs(session: Session, fit_id: str
     return body, validate(body)[1], dict(fit.data or {})
 
 
-def refine(body: FitRequest, movement: MeasuredMovement, data: dict[str, Any],
-           solve: Callable[[ProblemSpec], Any]) -> tuple[list[float], int, str | None]:
+def refine(
+    body: FitRequest,
+    movement: MeasuredMovement,
+    data: dict[str, Any],
+    solve: Callable[[ProblemSpec], Any],
+) -> tuple[list[float], int, str | None]:
     """The fitted raw weights (no database access): the residual fit's for ``residual``,
     else the grid's best refined by inline solves (``auto``: the residual fit's weights are
     a candidate start too). Returns ``(weights, inline solves, error)``."""
@@ -366,16 +418,22 @@ def refine(body: FitRequest, movement: MeasuredMovement, data: dict[str, Any],
         return predicted_distance(movement, doc["trajectory"]["t"], doc["trajectory"]["q"])
 
     try:
-        out = bilevel_fit(objective, len(body.terms), grid=_grid(body), tol=body.tol,
-                          landscape=[(p["weights"], p["distance"]) for p in data["landscape"]],
-                          start=residual_w if body.method == "auto" else None)
+        out = bilevel_fit(
+            objective,
+            len(body.terms),
+            grid=_grid(body),
+            tol=body.tol,
+            landscape=[(p["weights"], p["distance"]) for p in data["landscape"]],
+            start=residual_w if body.method == "auto" else None,
+        )
     except RuntimeError as exc:
         return [], 0, str(exc)
     return [float(w) for w in out.raw_weights], out.evaluations, None
 
 
-def predict(session: Session, fit_id: str, weights: list[float], evaluations: int,
-            error: str | None) -> Step:
+def predict(
+    session: Session, fit_id: str, weights: list[float], evaluations: int, error: str | None
+) -> Step:
     """After the refinement: submit the prediction job at ``weights`` (or fail the fit)."""
     fit = session.get(Fit, fit_id)
     if fit is None or fit.phase != "refine" or _terminal(fit.state):
@@ -392,15 +450,25 @@ def predict(session: Session, fit_id: str, weights: list[float], evaluations: in
     return Step(to_enqueue, POLL)
 
 
-def _start(session: Session, fit: Fit, body: FitRequest, spec: ProblemSpec,
-           movement: MeasuredMovement) -> Step:
+def _start(
+    session: Session, fit: Fit, body: FitRequest, spec: ProblemSpec, movement: MeasuredMovement
+) -> Step:
     """The residual fit (every method: its bootstrap is the reported uncertainty) and the
     grid jobs."""
-    terms = [t.cost for t in spec.cost.terms]  # type: ignore[union-attr]
-    residual = residual_fit(spec.model, terms, movement.t, movement.values,
-                            duration=movement.duration, order=movement.projection.order)
-    data: dict[str, Any] = {"projection": movement.projection.as_dict(),
-                            "residual": residual.as_dict()}
+    assert spec.cost.type == "sum"
+    terms = [t.cost for t in spec.cost.terms]
+    residual = residual_fit(
+        spec.model,
+        terms,
+        movement.t,
+        movement.values,
+        duration=movement.duration,
+        order=movement.projection.order,
+    )
+    data: dict[str, Any] = {
+        "projection": movement.projection.as_dict(),
+        "residual": residual.as_dict(),
+    }
     k = len(body.terms)
     points = list(np.eye(k)) if body.method == "residual" else simplex_grid(k, _grid(body))
     to_enqueue = _submit(session, fit, body, movement, points, "grid", 0)
@@ -409,27 +477,36 @@ def _start(session: Session, fit: Fit, body: FitRequest, spec: ProblemSpec,
     return Step(to_enqueue, POLL)
 
 
-def _landscape(rows: list[Any], documents: dict[str, dict[str, Any]],
-               movement: MeasuredMovement) -> tuple[list[dict[str, Any]], list[float | None]]:
+def _landscape(
+    rows: list[Any], documents: dict[str, dict[str, Any]], movement: MeasuredMovement
+) -> tuple[list[dict[str, Any]], list[float | None]]:
     """Grid points with their ``d_AB`` (None where the job failed) and, per vertex, the
     minimum cost ``C*_k`` of the term alone."""
     points, k = [], len(rows[0].weights) if rows else 0
     min_costs: list[float | None] = [None] * k
     for r in rows:
         doc = documents.get(r.result_id) if r.result_id else None
-        ok = doc is not None and doc.get("success") and r.state == JobState.succeeded.value
-        d = predicted_distance(movement, doc["trajectory"]["t"], doc["trajectory"]["q"]) \
-            if ok else None
-        points.append({"weights": r.weights, "distance": d, "job_id": r.id, "state": r.state,
-                       "error": None if ok else (r.error or (doc or {}).get("message"))})
-        hot = [i for i, w in enumerate(r.weights) if w > 0]
-        if ok and len(hot) == 1:
-            min_costs[hot[0]] = doc["cost"]
+        d = None
+        if doc is not None and doc.get("success") and r.state == JobState.succeeded.value:
+            d = predicted_distance(movement, doc["trajectory"]["t"], doc["trajectory"]["q"])
+            hot = [i for i, w in enumerate(r.weights) if w > 0]
+            if len(hot) == 1:
+                min_costs[hot[0]] = doc["cost"]
+        points.append(
+            {
+                "weights": r.weights,
+                "distance": d,
+                "job_id": r.id,
+                "state": r.state,
+                "error": None if d is not None else (r.error or (doc or {}).get("message")),
+            }
+        )
     return points, min_costs
 
 
-def _conclude(session: Session, fit: Fit, body: FitRequest, movement: MeasuredMovement,
-              rows: list[Any]) -> Step:
+def _conclude(
+    session: Session, fit: Fit, body: FitRequest, movement: MeasuredMovement, rows: list[Any]
+) -> Step:
     data = dict(fit.data or {})
     prediction = [r for r in rows if r.role == "prediction"][-1]
     doc = _documents(session, [prediction]).get(prediction.result_id or "")
@@ -451,10 +528,14 @@ def _conclude(session: Session, fit: Fit, body: FitRequest, movement: MeasuredMo
         "rms": None if rms is None else {"rad": rms, "deg": float(np.degrees(rms))},
         "uncertainty": residual["uncertainty"],
         "residual": residual,
-        "landscape": [{k: p[k] for k in ("weights", "distance", "job_id", "state")}
-                      for p in data["landscape"]],
-        "failed": [{"weights": p["weights"], "job_id": p["job_id"], "error": p["error"]}
-                   for p in data["landscape"] if p["distance"] is None],
+        "landscape": [
+            {k: p[k] for k in ("weights", "distance", "job_id", "state")} for p in data["landscape"]
+        ],
+        "failed": [
+            {"weights": p["weights"], "job_id": p["job_id"], "error": p["error"]}
+            for p in data["landscape"]
+            if p["distance"] is None
+        ],
         "refinement_solves": data["evaluations"],
         "prediction_job_id": prediction.id,
         "prediction_state": prediction.state,
@@ -462,8 +543,13 @@ def _conclude(session: Session, fit: Fit, body: FitRequest, movement: MeasuredMo
         "measured": {"t": movement.t.tolist(), "q": movement.values.T.tolist()},
     }
     state = JobState.succeeded if distance is not None else JobState.failed
-    _finish(fit, state, error=None if distance is not None else
-            f"the prediction job {prediction.id} did not succeed ({prediction.state})")
+    _finish(
+        fit,
+        state,
+        error=None
+        if distance is not None
+        else f"the prediction job {prediction.id} did not succeed ({prediction.state})",
+    )
     return Step([], None)
 
 
@@ -492,8 +578,9 @@ def report(session: Session, fit_id: str) -> dict[str, Any] | None:
         "progress": {**(fit.progress or {}), "jobs_finished": finished, "jobs": len(rows)},
         "error": fit.error,
         "result": fit.result,
-        "jobs": [{"job_id": r.id, "role": r.role, "weights": r.weights, "state": r.state}
-                 for r in rows],
+        "jobs": [
+            {"job_id": r.id, "role": r.role, "weights": r.weights, "state": r.state} for r in rows
+        ],
         "links": {"self": f"/v1/fits/{fit.id}", "cancel": f"/v1/fits/{fit.id}:cancel"},
     }
 
@@ -515,9 +602,19 @@ def cancel(session: Session, fit_id: str) -> bool | None:
 
 def list_fits(session: Session, limit: int = 50) -> list[dict[str, Any]]:
     """The newest fits first (``GET /v1/fits``)."""
-    rows = session.scalars(select(Fit).order_by(Fit.created_at.desc(), Fit.id.desc())
-                           .limit(limit)).all()
-    return [{"id": f.id, "label": f.label, "state": f.state, "phase": f.phase,
-             "method": f.request.get("method", "auto"), "created_at": f.created_at,
-             "raw_weights": (f.result or {}).get("raw_weights"),
-             "links": {"self": f"/v1/fits/{f.id}"}} for f in rows]
+    rows = session.scalars(
+        select(Fit).order_by(Fit.created_at.desc(), Fit.id.desc()).limit(limit)
+    ).all()
+    return [
+        {
+            "id": f.id,
+            "label": f.label,
+            "state": f.state,
+            "phase": f.phase,
+            "method": f.request.get("method", "auto"),
+            "created_at": f.created_at,
+            "raw_weights": (f.result or {}).get("raw_weights"),
+            "links": {"self": f"/v1/fits/{f.id}"},
+        }
+        for f in rows
+    ]

@@ -114,8 +114,9 @@ class MeasuredMovement:
         return self.expansion.jet(self.t if t is None else t, self.coefficients, 0)[0]
 
 
-def choose_order(t: np.ndarray, values: np.ndarray, m: int, duration: float,
-                 order_max: int = ORDER_MAX) -> tuple[int, dict[str, Any]]:
+def choose_order(
+    t: np.ndarray, values: np.ndarray, m: int, duration: float, order_max: int = ORDER_MAX
+) -> tuple[int, dict[str, Any]]:
     """Projection order by generalized cross-validation of the least-squares fit.
 
     ``GCV(N) = K RSS_N / (K - p_N)^2`` with ``p_N = N + 1`` coefficients per coordinate
@@ -139,8 +140,9 @@ def choose_order(t: np.ndarray, values: np.ndarray, m: int, duration: float,
     return best, {"rule": "gcv", "gcv": [float(s) for s in scores]}
 
 
-def measure(t: object, values: object, m: int, *, duration: float | None = None,
-            order: int | None = None) -> MeasuredMovement:
+def measure(
+    t: object, values: object, m: int, *, duration: float | None = None, order: int | None = None
+) -> MeasuredMovement:
     """Project joint samples for a fit (eqs 5, 13), order by :func:`choose_order` if omitted.
 
     Raises
@@ -148,26 +150,27 @@ def measure(t: object, values: object, m: int, *, duration: float | None = None,
     SampleError
         Bad samples (the message names the problem).
     """
-    t, q = check_samples(t, values)
-    t = t - t[0]
-    T = float(t[-1]) if duration is None else float(duration)
+    times, q = check_samples(t, values)
+    times = times - times[0]
+    T = float(times[-1]) if duration is None else float(duration)
     if order is None:
-        order, rule = choose_order(t, q, m, T)
+        order, rule = choose_order(times, q, m, T)
     else:
         rule = {"given": True}
-    p = project_trajectory(t, q, m=m, order=order, duration=T)
+    p = project_trajectory(times, q, m=m, order=order, duration=T)
     p = Projection(p.basis, p.m, p.order, p.values, p.kind, rule, p.rms_residual)
     n = q.shape[0]
     zeros = np.zeros((m - 1, n))
     poly = boundary_polynomial(np.vstack([q[:, 0], zeros]), np.vstack([q[:, -1], zeros]), T)
     expansion = Expansion(JacobiBasis(m, order), poly, T)
-    return MeasuredMovement(t, q, T, p, expansion, q[:, 0].copy(), q[:, -1].copy())
+    return MeasuredMovement(times, q, T, p, expansion, q[:, 0].copy(), q[:, -1].copy())
 
 
-def _gradients(model: Any, terms: Sequence[Any], movement: MeasuredMovement,
-               tests: int | None = None) -> np.ndarray:
+def _gradients(
+    model: Any, terms: Sequence[Any], movement: MeasuredMovement, tests: int | None = None
+) -> np.ndarray:
     """``A[:, k] = dJ_k/dc`` at the measured coefficients (weak form of eq. 2); (n (N+1), K)."""
-    basis = movement.expansion.basis
+    basis = JacobiBasis(movement.projection.m, movement.projection.order)
     T = movement.duration
     tau, wq = gauss_legendre(max(2 * basis.size + 4 * basis.m, 48))
     t = tau * T
@@ -253,15 +256,28 @@ class ResidualFit:
             "uncertainty": self.uncertainty.tolist(),
             "bootstrap": self.bootstrap,
             "tests": self.tests,
-            "projection": {"basis": p.basis, "m": p.m, "order": p.order,
-                           "rule": p.order_rule.get("rule", "given"),
-                           "rms_residual": p.rms_residual},
+            "projection": {
+                "basis": p.basis,
+                "m": p.m,
+                "order": p.order,
+                "rule": p.order_rule.get("rule", "given"),
+                "rms_residual": p.rms_residual,
+            },
         }
 
 
-def residual_fit(model: Any, terms: Sequence[Any], t: object, values: object, *,
-                 duration: float | None = None, order: int | None = None,
-                 tests: int | None = None, bootstrap: int = 30, seed: int = 0) -> ResidualFit:
+def residual_fit(
+    model: Any,
+    terms: Sequence[Any],
+    t: object,
+    values: object,
+    *,
+    duration: float | None = None,
+    order: int | None = None,
+    tests: int | None = None,
+    bootstrap: int = 30,
+    seed: int = 0,
+) -> ResidualFit:
     """Single-level fit of the weights (weak form of eq. 2 on the measured projection).
 
     Parameters
@@ -305,8 +321,9 @@ def residual_fit(model: Any, terms: Sequence[Any], t: object, values: object, *,
         pick = rng.integers(0, noise.shape[1], noise.shape[1])
         q = fitted + noise[:, pick]
         q[:, [0, -1]] = movement.values[:, [0, -1]]
-        replicate = measure(movement.t, q, m, duration=movement.duration,
-                            order=movement.projection.order)
+        replicate = measure(
+            movement.t, q, m, duration=movement.duration, order=movement.projection.order
+        )
         draws.append(_simplex_least_squares(_gradients(model, terms, replicate, tests))[0])
     spread = np.std(draws, axis=0) if draws else np.zeros_like(w)
     return ResidualFit(w, resid, spread, movement, bootstrap, tests)
@@ -339,9 +356,14 @@ def simplex_projection(x: np.ndarray) -> np.ndarray:
     return np.maximum(x - css[rho] / (rho + 1), 0.0)
 
 
-def refine_on_simplex(objective: Callable[[np.ndarray], float], start: np.ndarray, *,
-                      step: float, tol: float = 1e-3, max_evals: int = 20
-                      ) -> tuple[np.ndarray, float, int]:
+def refine_on_simplex(
+    objective: Callable[[np.ndarray], float],
+    start: np.ndarray,
+    *,
+    step: float,
+    tol: float = 1e-3,
+    max_evals: int = 20,
+) -> tuple[np.ndarray, float, int]:
     """Derivative-free local minimization of ``objective(w)`` on the simplex.
 
     Two terms: bounded Brent search on ``w_1`` in ``[start_1 - step, start_1 + step]``;
@@ -358,8 +380,12 @@ def refine_on_simplex(objective: Callable[[np.ndarray], float], start: np.ndarra
 
     if start.size == 2:
         lo, hi = max(0.0, start[0] - step), min(1.0, start[0] + step)
-        out = minimize_scalar(lambda x: f(np.array([x, 1.0 - x])), bounds=(lo, hi),
-                              method="bounded", options={"xatol": tol, "maxiter": max_evals})
+        out = minimize_scalar(
+            lambda x: f(np.array([x, 1.0 - x])),
+            bounds=(lo, hi),
+            method="bounded",
+            options={"xatol": tol, "maxiter": max_evals},
+        )
         w = np.array([out.x, 1.0 - out.x])
         return w, float(out.fun), evals
     simplex0 = [start[:-1]] + [start[:-1] + step * e for e in np.eye(start.size - 1)]
@@ -367,9 +393,17 @@ def refine_on_simplex(objective: Callable[[np.ndarray], float], start: np.ndarra
     def g(x: np.ndarray) -> float:
         return f(simplex_projection(np.append(x, 1.0 - x.sum())))
 
-    out = minimize(g, start[:-1], method="Nelder-Mead",
-                   options={"initial_simplex": np.array(simplex0), "xatol": tol,
-                            "fatol": 0.0, "maxfev": max_evals})
+    out = minimize(
+        g,
+        start[:-1],
+        method="Nelder-Mead",
+        options={
+            "initial_simplex": np.array(simplex0),
+            "xatol": tol,
+            "fatol": 0.0,
+            "maxfev": max_evals,
+        },
+    )
     w = simplex_projection(np.append(out.x, 1.0 - out.x.sum()))
     return w, float(out.fun), evals
 
@@ -386,10 +420,16 @@ class BilevelFit:
     evaluations: int = 0
 
 
-def bilevel_fit(objective: Callable[[np.ndarray], float | None], k: int, *, grid: int = 5,
-                tol: float = 1e-3, max_evals: int = 20,
-                landscape: Sequence[tuple[Sequence[float], float | None]] | None = None,
-                start: np.ndarray | None = None) -> BilevelFit:
+def bilevel_fit(
+    objective: Callable[[np.ndarray], float | None],
+    k: int,
+    *,
+    grid: int = 5,
+    tol: float = 1e-3,
+    max_evals: int = 20,
+    landscape: Sequence[tuple[Sequence[float], float | None]] | None = None,
+    start: np.ndarray | None = None,
+) -> BilevelFit:
     """Bilevel fit: ``min_w d_AB(w)`` on the simplex, grid then local refinement.
 
     Parameters
@@ -443,26 +483,33 @@ def effort_shares(raw_weights: Sequence[float], min_costs: Sequence[float]) -> l
 def mixture_cost(terms: Sequence[dict[str, Any]], weights: Sequence[float]) -> dict[str, Any]:
     """The cost spec of ``sum_k w_k F_k`` (terms as JSON), zero-weight terms dropped (a sum
     needs a positive weight on its highest order; one remaining term is that cost alone)."""
-    kept = [(float(w), c) for w, c in zip(weights, terms) if w > 1e-12]
+    kept = [(float(w), c) for w, c in zip(weights, terms, strict=True) if w > 1e-12]
     if len(kept) == 1:
         return kept[0][1]
     return {"type": "sum", "terms": [{"weight": w, "cost": c} for w, c in kept]}
 
 
-def predicted_distance(movement: MeasuredMovement, t: Sequence[float],
-                       q: Sequence[Sequence[float]]) -> float:
+def predicted_distance(
+    movement: MeasuredMovement, t: Sequence[float], q: Sequence[Sequence[float]]
+) -> float:
     """``d_AB`` (eq. 22) between the measured coefficients and a predicted movement's
     samples (rows of ``q`` per time) projected on the same basis, order and duration."""
     p = movement.projection
-    pred = project_trajectory(np.asarray(t), np.asarray(q, dtype=float).T, m=p.m,
-                              order=p.order, duration=movement.duration)
+    pred = project_trajectory(
+        np.asarray(t),
+        np.asarray(q, dtype=float).T,
+        m=p.m,
+        order=p.order,
+        duration=movement.duration,
+    )
     return distance(np.asarray(pred.values), movement.coefficients)
 
 
-def joint_rms(movement: MeasuredMovement, t: Sequence[float],
-              q: Sequence[Sequence[float]]) -> float:
+def joint_rms(
+    movement: MeasuredMovement, t: Sequence[float], q: Sequence[Sequence[float]]
+) -> float:
     """Joint-angle RMS (rad) between the measured samples and a predicted movement
     (rows of ``q`` per time, linearly interpolated at the sample times)."""
-    q = np.asarray(q, dtype=float)
-    pred = np.array([np.interp(movement.t, t, q[:, i]) for i in range(q.shape[1])])
+    rows = np.asarray(q, dtype=float)
+    pred = np.array([np.interp(movement.t, t, rows[:, i]) for i in range(rows.shape[1])])
     return float(np.sqrt(np.mean((pred - movement.values) ** 2)))

@@ -41,7 +41,8 @@ def test_fit_command_prints_the_weights(stack: Stack, tmp_path: Path,
                                         monkeypatch: pytest.MonkeyPatch) -> None:
     t, q = subject("msd-m3", [(0.8, HAND_JERK), (0.2, JOINT_JERK)], noise=0.003)
     csv = tmp_path / "samples.csv"
-    csv.write_text("t,q1,q2\n" + "".join(f"{a:.17g},{b:.17g},{c:.17g}\n" for a, b, c in zip(t, *q)))
+    lines = [f"{a:.17g},{b:.17g},{c:.17g}" for a, b, c in zip(t, *q, strict=True)]
+    csv.write_text("t,q1,q2\n" + "\n".join(lines) + "\n")
     monkeypatch.setattr(client_cli, "_client", lambda args: Client(
         "http://testserver", transport=stack.client._transport))
     model = json.dumps(task("msd-m3")["model"])

@@ -19,7 +19,6 @@ from solver.inverse import (
     simplex_projection,
 )
 from solver.projection import SampleError
-
 from tests.fit_subjects import GEODESIC, HAND_JERK, JOINT_JERK, MCTC, specs, subject, task
 
 TABLE1_MIX = [(0.8, HAND_JERK), (0.2, JOINT_JERK)]
