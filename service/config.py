@@ -41,6 +41,18 @@ class Settings(BaseSettings):
         description="Celery broker URL, e.g. redis://host:6379/0; the default is an embedded "
         "SQLite broker (kombu's SQLAlchemy transport).",
     )
+    broker_polling_interval: float = Field(
+        default=0.1,
+        gt=0,
+        le=10,
+        description="Seconds between polls of an empty queue on the embedded SQLite broker "
+        "(kombu polls once a second by default).",
+    )
+    warm_up_examples: Path | None = Field(
+        default=ROOT / "examples",
+        description="Directory of problem specs whose Lagrangians a worker compiles when it "
+        "starts, before it takes jobs (the shipped examples); empty for none.",
+    )
     queue: str = Field(
         default="solver", description="Name of the Celery queue the solver tasks use."
     )
@@ -164,7 +176,7 @@ class Settings(BaseSettings):
         """The origins of ``cors_origins``."""
         return sorted(_split(self.cors_origins))
 
-    @field_validator("cache_dir", "web_dir", mode="before")
+    @field_validator("cache_dir", "web_dir", "warm_up_examples", mode="before")
     @classmethod
     def _empty_is_none(cls, value: object) -> object:
         return None if value == "" else value

@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import itertools
 import json
+import re
 from collections import Counter
 from typing import Any
 
@@ -27,6 +28,8 @@ __all__ = ["MAX_POINTS", "SweepError", "set_path", "grid", "create", "report"]
 
 #: Largest number of grid points of one sweep.
 MAX_POINTS = 400
+#: Longest label of a sweep or a job (the column's length).
+LABEL_MAX = 200
 
 
 class SweepError(ValueError):
@@ -66,6 +69,20 @@ def _shown(value: Any) -> str:
     return value if isinstance(value, str) else json.dumps(value, separators=(",", ":"))
 
 
+def default_label(base: dict[str, Any], parameters: list[dict[str, Any]]) -> str:
+    """The base spec's label without the parts the grid changes: "minimum jerk along an
+    ellipse, eps=0.5, Table 5" swept over ``model.eps`` gives "minimum jerk along an ellipse"
+    (each point then adds "[model.eps=0.9]"; a table reference no longer applies either)."""
+    leaves = {p["path"].rsplit(".", 1)[-1] for p in parameters}
+    parts = [part.strip() for part in str(base.get("label") or "").split(",")]
+    kept = [
+        part for part in parts
+        if part and not re.match(r"Table\s+\d+$", part)
+        and not any(re.match(rf"{re.escape(leaf)}\s*=", part) for leaf in leaves)
+    ]
+    return ", ".join(kept) or "sweep"
+
+
 def grid(
     base: dict[str, Any], parameters: list[dict[str, Any]], label: str = ""
 ) -> list[tuple[dict[str, Any], ProblemSpec]]:
@@ -80,7 +97,10 @@ def grid(
         total *= size
     if total > MAX_POINTS:
         raise SweepError(f"the grid has {total} points; at most {MAX_POINTS} are allowed")
-    prefix = label or str(base.get("label") or "sweep")
+    base_label = base.get("label", "")
+    if not isinstance(base_label, str) or len(base_label) > LABEL_MAX:
+        raise SweepError(f"base.label: must be a string of at most {LABEL_MAX} characters")
+    prefix = label or default_label(base, parameters)
     out = []
     for position, combo in enumerate(itertools.product(*(range(s) for s in sizes))):
         spec = copy.deepcopy(base)
@@ -92,7 +112,7 @@ def grid(
             name = parameter["names"][i] if parameter.get("names") else None
             shown[parameter["path"]] = name if name is not None else value
             names.append(f"{parameter['path']}={name if name is not None else _shown(value)}")
-        spec["label"] = f"{prefix} [{', '.join(names)}]"[:200]
+        spec["label"] = f"{prefix} [{', '.join(names)}]"[:LABEL_MAX]
         try:
             problem = ProblemSpec.model_validate(spec)
             solver.validate_spec(problem)
@@ -104,7 +124,9 @@ def grid(
                 position,
             ) from None
         except ValueError as exc:
-            raise SweepError(f"grid point {position} ({', '.join(names)}): {exc}", position) from None
+            raise SweepError(
+                f"grid point {position} ({', '.join(names)}): {jobs.user_message(exc)}", position
+            ) from None
         out.append((shown, problem))
     return out
 
@@ -119,26 +141,26 @@ def create(
 ) -> tuple[Sweep, list[str]]:
     """Create the sweep and its jobs in the caller's transaction.
 
-    Returns the sweep and the ids of the jobs to publish after commit (with
-    :func:`service.tasks.enqueue_submitted`: their publication time is set already).
+    Returns the sweep and the ids of the jobs to publish after commit (in bulk, by
+    :class:`service.outbox.Publisher`).
     """
     points = grid(base, parameters, label)
     sweep = Sweep(
         id=new_id(),
-        label=label or str(base.get("label") or ""),
+        label=label or base.get("label") or "",
         base=base,
         parameters=parameters,
         created_at=utcnow(),
     )
     session.add(sweep)
     session.flush()
-    to_enqueue = []
-    for position, (shown, spec) in enumerate(points):
-        job, needs_enqueue = jobs.submit(session, spec, fresh=fresh, publish_on_commit=True)
-        session.add(SweepPoint(sweep_id=sweep.id, position=position, values=shown, job_id=job.id))
-        if needs_enqueue:
-            to_enqueue.append(job.id)
+    submitted = jobs.submit_many(session, [spec for _, spec in points], fresh=fresh)
+    session.add_all(
+        SweepPoint(sweep_id=sweep.id, position=position, values=shown, job_id=job.id)
+        for position, ((shown, _), (job, _)) in enumerate(zip(points, submitted, strict=True))
+    )
     session.flush()
+    to_enqueue = [job.id for job, needs_enqueue in submitted if needs_enqueue]
     return sweep, to_enqueue
 
 

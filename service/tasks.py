@@ -20,7 +20,7 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
 from celery import Celery, bootsteps, signals
@@ -29,7 +29,7 @@ from kombu import Queue
 from sqlalchemy.orm import Session
 
 import solver
-from service import jobs, logs
+from service import broker, jobs, logs, warmup
 from service.config import Settings, get_settings
 from service.db import UNAVAILABLE, session_scope
 
@@ -41,7 +41,8 @@ __all__ = [
     "broker_queue_length",
     "create_celery",
     "enqueue",
-    "enqueue_submitted",
+    "publish_many",
+    "release_running",
     "run_job",
     "solve_job",
     "celery_app",
@@ -73,7 +74,11 @@ class Reaper(bootsteps.StartStopStep):
 
     def sweep(self, app: Celery, settings: Settings) -> None:
         """One sweep; running jobs are left alone for ``heartbeat_timeout`` s after the
-        database was unreachable, so that their heartbeats, missed meanwhile, resume first."""
+        database was unreachable, so that their heartbeats, missed meanwhile, resume first.
+        A worker that is shutting down sweeps no more: it would publish the jobs it just
+        re-queued and take them again while it drains."""
+        if _shutting_down.is_set():
+            return
         settle = time.monotonic() - self.database_failed_at > settings.heartbeat_timeout
         if not reap_once(app, settings, settle_running=settle):
             self.database_failed_at = time.monotonic()
@@ -92,6 +97,8 @@ def create_celery(settings: Settings, *, publisher: bool = False) -> Celery:
     never hangs on a broker that is down: the job is stored, and the reaper publishes it
     once the broker is back.
     """
+    if broker.is_embedded(settings.broker_url):
+        broker.install(settings.broker_polling_interval)
     app = Celery("armopt", broker=settings.broker_url, set_as_current=False)
     transport_options: dict[str, Any] = (
         {"max_retries": 1, "interval_start": 0.2, "interval_step": 0.2} if publisher else {}
@@ -130,6 +137,14 @@ def create_celery(settings: Settings, *, publisher: bool = False) -> Celery:
 celery_app = create_celery(get_settings())
 
 
+@signals.worker_init.connect
+def _warm_up(**_: Any) -> None:
+    """Compile the example costs before the pool forks, so workers are warm for job one."""
+    settings = get_settings()
+    if settings.warm_up_examples is not None:
+        warmup.warm(settings.cache_dir, settings.warm_up_examples)
+
+
 @signals.after_setup_logger.connect
 def _structured_logs(logger: logging.Logger | None = None, **_: Any) -> None:
     """Worker logs, Celery's own included: the format of ``ARMOPT_LOG_FORMAT``, with the job id."""
@@ -137,6 +152,38 @@ def _structured_logs(logger: logging.Logger | None = None, **_: Any) -> None:
     logs.configure(settings.log_level, settings.log_format)
     for handler in logger.handlers if logger is not None else ():
         logs.attach(handler, settings.log_format)
+
+
+#: Set when this worker process starts its shutdown.
+_shutting_down = threading.Event()
+
+
+@signals.worker_shutting_down.connect
+def _release_after_timeout(sender: Any = None, **_: Any) -> None:
+    """SIGTERM (warm shutdown): running solves get ``shutdown_timeout`` s to finish; then
+    their jobs are re-queued, which stops the solves through the cancel path (their next
+    heartbeat finds the job no longer theirs), so the worker exits. The re-queued jobs are
+    left unpublished: the reaper of the next worker to run publishes them (not this one,
+    which would take them again while it drains)."""
+    _shutting_down.set()
+    settings = get_settings()
+    timer = threading.Timer(settings.shutdown_timeout, release_running, (settings, str(sender)))
+    timer.daemon = True
+    timer.start()
+
+
+def release_running(settings: Settings, worker: str) -> list[str]:
+    """Re-queue the running jobs of ``worker`` (shutting down); returns their ids."""
+    try:
+        with session_scope(settings.database_url) as session:
+            job_ids = jobs.release_worker(session, worker)
+    except UNAVAILABLE as exc:  # the reaper re-queues them once their heartbeats stop
+        log.warning("could not re-queue the jobs of %s: %s", worker, logs.first_line(exc))
+        return []
+    for job_id in job_ids:
+        log.warning("job %s: %s is shutting down after %g s; re-queued", job_id, worker,
+                    settings.shutdown_timeout, extra={"job_id": job_id})
+    return job_ids
 
 
 _job_contexts: dict[str, contextvars.Token[str | None]] = {}
@@ -189,22 +236,29 @@ def enqueue(app: Celery, settings: Settings, job_id: str) -> bool:
     return True
 
 
-def enqueue_submitted(app: Celery, settings: Settings, job_id: str) -> bool:
-    """Publish the task of a job committed with its publication time already set.
+def publish_many(app: Celery, settings: Settings, job_ids: Sequence[str]) -> list[str]:
+    """Publish the tasks of committed jobs over one broker connection, and record their
+    publication in one transaction; returns the ids published.
 
-    The API's path (see ``publish_on_commit`` of :func:`service.jobs.submit`): no second
-    transaction when the broker takes the message; if it does not, the publication time
-    is cleared, and the next reaper sweep publishes the job.
+    A broker failure stops the batch: the jobs not published stay without a publication
+    time, for the next call or the reaper (the ``jobs`` rows are the outbox).
     """
-    if _publish(app, settings, job_id):
-        return True
+    published: list[str] = []
     try:
+        with app.producer_or_acquire() as producer:
+            for job_id in job_ids:
+                app.send_task(
+                    TASK_NAME, args=[job_id], queue=settings.queue, retry=False,
+                    producer=producer,
+                )
+                published.append(job_id)
+    except Exception as exc:  # noqa: BLE001 - any broker failure leaves the jobs for the reaper
+        log.warning("could not enqueue %d job(s) (%s); the reaper will retry",
+                    len(job_ids) - len(published), logs.first_line(exc))
+    if published:
         with session_scope(settings.database_url) as session:
-            jobs.mark_unpublished(session, job_id)
-    except UNAVAILABLE as exc:  # the job is stored: the lost-message sweep will find it
-        log.warning("job %s: could not record the failed publication (%s)", job_id,
-                    logs.first_line(exc), extra={"job_id": job_id})
-    return False
+            jobs.mark_enqueued(session, *published)
+    return published
 
 
 def reap_once(app: Celery, settings: Settings, *, settle_running: bool = True) -> bool:
@@ -339,10 +393,15 @@ def _run_claimed(settings: Settings, claim: jobs.Claim, worker: str) -> jobs.Job
     except SoftTimeLimitExceeded:
         message = f"time limit of {settings.soft_time_limit:g} s exceeded"
     except ValueError as exc:  # a spec that validates but cannot be solved
-        message = str(exc)
-    except Exception as exc:
-        log.exception("job %s crashed", job_id)
-        message = f"internal error: {type(exc).__name__}: {exc}"
+        log.warning("job %s cannot be solved: %s", job_id, logs.first_line(exc),
+                    exc_info=True, extra={"job_id": job_id})
+        message = jobs.user_message(exc)
+    except ArithmeticError:  # overflow, division by zero: a solve gone numerically wrong
+        log.exception("job %s: numerical failure", job_id, extra={"job_id": job_id})
+        message = "numerical failure: overflow or division by zero"
+    except Exception:
+        log.exception("job %s crashed", job_id, extra={"job_id": job_id})
+        message = "internal error (the worker's log has the details, under this job's id)"
     finally:
         monitor.close()
     latest = monitor.latest

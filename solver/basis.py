@@ -53,7 +53,7 @@ __all__ = [
 LAYOUT_VERSION = 1
 
 
-def signature(basis: str, m: int, order: int, n: int) -> str:
+def signature(basis: str, m: int, order: int, n: int, frame: str | None = None) -> str:
     """The basis signature of a coefficient vector, e.g. ``"jacobi/m3/N10/n2/v1"``.
 
     The one place the format is written: the result document's ``coefficients.signature``,
@@ -69,8 +69,13 @@ def signature(basis: str, m: int, order: int, n: int) -> str:
         Expansion order N.
     n : int
         Number of coordinates.
+    frame : str, optional
+        ``"chord"`` for a hand path in the chord frame (``solver.handpath``): the signature
+        ends in ``/chord`` (``jacobi/m1/N10/n1/v1/chord``), so that it is never compared with
+        the paper's y(x) form of the same order.
     """
-    return f"{basis}/m{m}/N{order}/n{n}/v{LAYOUT_VERSION}"
+    base = f"{basis}/m{m}/N{order}/n{n}/v{LAYOUT_VERSION}"
+    return base + "/chord" if frame == "chord" else base
 
 
 @lru_cache(maxsize=64)

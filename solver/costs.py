@@ -210,9 +210,15 @@ def _check_applies(model: Any, cost: Any, field: str) -> None:
         )
 
 
+#: Models ``msd`` applies to: those with a hand, but not arm4, whose 3 hand coordinates leave
+#: its 4 joint angles undetermined, so ``d^2F/d(q^(m))^2`` is singular everywhere and every
+#: spec would be refused (:func:`solver.hybrid.check_problem`). :func:`build_lagrangian`
+#: still builds eq. 47 there.
+MSD_MODELS = HAND_MODELS - {"arm4"}
+
 #: Costs by spec ``type``.
 COSTS: dict[str, CostEntry] = {
-    "msd": CostEntry(HAND_MODELS, lambda c: c.m, _msd, "mean-squared derivative of the hand"),
+    "msd": CostEntry(MSD_MODELS, lambda c: c.m, _msd, "mean-squared derivative of the hand"),
     "path_jerk": CostEntry(
         frozenset({"path"}), lambda c: 3, _path_jerk, "squared jerk of the hand along a path"
     ),
@@ -282,7 +288,8 @@ def build_lagrangian(model: ModelSpec, cost: CostSpec) -> Lagrangian:
 
     Notes
     -----
-    - ``msd``: ``F = |d^m x_hand / dt^m|^2`` (eq. 47), any model with a hand.
+    - ``msd``: ``F = |d^m x_hand / dt^m|^2`` (eq. 47), any model with a hand (offered on
+      all but arm4, where it is singular: :data:`MSD_MODELS`).
     - ``path_jerk``: ``F = |d^3 x' / dt^3|^2`` in the shape frame (eqs 75, 77), path
       models; for the ellipse this is eq. 80 in physical time, i.e. without the
       ``a^2 / T^5`` factor of normalized time.

@@ -5,9 +5,11 @@ quadrature; its exact gradient is
 
     dC/dc_il = T sum_q w_q sum_r (dF/dq_i^(r))(tau_q) (d^r phi_l/dtau^r)(tau_q) / T^r,
 
-with ``dF/dq^(r)`` from forward-mode AD. BFGS (SciPy) runs for orders N = N_min, ...,
-N_max, each warm-started from the previous optimum padded with zeros; order N_min starts
-from small random perturbations around zero with a fixed seed.
+with ``dF/dq^(r)`` from the compiled backend (:mod:`solver.compiled`) or forward-mode AD.
+The default minimizer is damped Newton with the exact Hessian over doubling orders, stopped
+when the coefficients have converged; the paper's BFGS (SciPy) over N = N_min, ..., N_max
+is ``method="bfgs"``. Each order is warm-started from the previous optimum padded with
+zeros; order N_min starts from small random perturbations around zero with a fixed seed.
 
 Flat layout of the unknown vector (the one pack/unpack pair is :func:`pack` and
 :func:`unpack`): coefficients of coordinate 0, then coordinate 1, ...; shape (n * size,).
@@ -27,9 +29,13 @@ from scipy.optimize import OptimizeResult, minimize
 
 from .basis import Expansion, FourierBasis, JacobiBasis, gauss_legendre
 from .euler_lagrange import CompiledLagrangian
+from .stopping import IterationMonitor, unbounded_direction
 
 __all__ = [
+    "COEFFICIENT_TOL",
     "ParamOptResult",
+    "coefficients_converged",
+    "newton_orders",
     "optimize_coefficients",
     "make_expansion_factory",
     "pack",
@@ -69,6 +75,10 @@ class ParamOptResult:
     history : list of (int, float)
         (order, cost) after each order.
     cancelled : bool
+    stopped : str
+        Why the optimization ended early: ``""`` (it did not), ``"cancelled"``,
+        ``"time_limit"`` or ``"unbounded"`` (the cost runs away along a direction of
+        negative curvature, :func:`unbounded_direction`).
     """
 
     expansion: Expansion
@@ -80,6 +90,7 @@ class ParamOptResult:
     message: str
     history: list[tuple[int, float]] = field(default_factory=list)
     cancelled: bool = False
+    stopped: str = ""
 
 
 def _quadrature_points(order: int, m: int, requested: int | None) -> int:
@@ -116,6 +127,13 @@ class ExpansionCost:
             base[r] /= T**r
         self.base = base
         self.weights = w * T
+        # design[q, (r, i), (i, l)] = d^r phi_l / dt^r (tau_q): the jet is linear in the
+        # coefficients, so gradient and Hessian are products with this one matrix
+        n, size, k = self.n, self.mats.shape[2], (m + 1) * self.n
+        design = np.zeros((tau.size, m + 1, n, n, size))
+        for i in range(n):
+            design[:, :, i, i, :] = np.moveaxis(self.mats, 1, 0)
+        self.design = design.reshape(tau.size, k, n * size)
         self._last: tuple[bytes, object] | None = None
 
     def _derivatives(self, u: np.ndarray, second_order: bool):
@@ -123,7 +141,7 @@ class ExpansionCost:
         if self._last is not None and self._last[0] == key and (self._last[1].h is not None or not second_order):
             return self._last[1]
         c = unpack(u, self.n)
-        jet = self.base + np.einsum("il,rql->riq", c, self.mats)
+        jet = self.base + np.swapaxes(self.mats @ c.T, 1, 2)
         d = self.lagrangian.derivatives(self.t, jet, second_order=second_order)
         self._last = (key, d)
         return d
@@ -131,33 +149,37 @@ class ExpansionCost:
     def __call__(self, u: np.ndarray) -> tuple[float, np.ndarray]:
         """Cost and gradient."""
         d = self._derivatives(u, False)
-        m, n = self.m, self.n
-        g = (d.g * self.weights).reshape(m + 1, n, -1)
-        grad = np.einsum("riq,rql->il", g, self.mats)
-        return float(np.dot(d.v, self.weights)), pack(grad)
+        g = (d.g * self.weights).T.reshape(-1)  # (q, (r, i))
+        grad = g @ self.design.reshape(g.size, -1)
+        return float(np.dot(d.v, self.weights)), grad
 
     def hessian(self, u: np.ndarray) -> np.ndarray:
-        """Exact Hessian, shape (n size, n size)."""
+        """Exact Hessian, shape (n size, n size): ``sum_q D_q^T (w_q d2F(tau_q)) D_q``."""
         d = self._derivatives(u, True)
-        m, n = self.m, self.n
-        h = (d.h * self.weights).reshape(m + 1, n, m + 1, n, -1)
-        left = np.einsum("risjq,rql->iljsq", h, self.mats)
-        hc = np.einsum("iljsq,sqk->iljk", left, self.mats)
-        size = self.mats.shape[2]
-        return hc.reshape(n * size, n * size)
+        h = np.moveaxis(d.h * self.weights, -1, 0)  # (Q, K, K)
+        left = h @ self.design  # (Q, K, n size)
+        return self.design.reshape(-1, self.design.shape[2]).T @ left.reshape(-1, left.shape[2])
 
 
-def _damped_newton(fun: ExpansionCost, u0: np.ndarray, gtol: float, max_iter: int) -> OptimizeResult:
+def _damped_newton(
+    fun: ExpansionCost, u0: np.ndarray, gtol: float, max_iter: int,
+    callback: Callable[[OptimizeResult], None] | None = None,
+) -> OptimizeResult:
     """Newton's method with the exact Hessian, Levenberg-damped until the cost decreases.
 
     The step solves ``(H + mu I) du = -g`` by Cholesky; ``mu`` grows tenfold while the
     matrix is not positive definite or the step does not lower the cost, and shrinks after a
-    successful step. Stops when ``max |g| <= gtol``.
+    successful step. Stops when ``max |g| <= gtol``, when ``callback`` (called after
+    every step with the current ``x`` and ``fun``, as SciPy's) raises ``StopIteration``, or
+    when the Hessian is indefinite along a direction in which the cost is unbounded below
+    (:func:`solver.stopping.unbounded_direction`, checked at the first indefinite step and
+    every fifth after it).
     """
     u = u0.copy()
     cost, grad = fun(u)
     mu = 0.0
     it = 0
+    indefinite = 0
     message = "gradient below tolerance"
     while np.max(np.abs(grad)) > gtol:
         if it == max_iter:
@@ -166,6 +188,11 @@ def _damped_newton(fun: ExpansionCost, u0: np.ndarray, gtol: float, max_iter: in
         it += 1
         hess = fun.hessian(u)
         scale = max(float(np.max(np.abs(np.diag(hess)))), 1e-300)
+        if mu == 0.0 and not _positive_definite(hess):
+            indefinite += 1
+            if indefinite % 5 == 1 and unbounded_direction(fun, u)[0]:
+                return OptimizeResult(x=u, fun=cost, jac=grad, nit=it, success=False,
+                                      message="indefinite Hessian along which the cost is unbounded")
         while True:
             try:
                 chol = np.linalg.cholesky(hess + mu * scale * np.eye(u.size))
@@ -181,8 +208,69 @@ def _damped_newton(fun: ExpansionCost, u0: np.ndarray, gtol: float, max_iter: in
                                       message="no descent step (Hessian damping exhausted)")
         u, cost, grad = u + step, trial_cost, trial_grad
         mu = mu / 100.0 if mu > 1e-10 else 0.0
+        if callback is not None:
+            try:
+                callback(OptimizeResult(x=u, fun=cost))
+            except StopIteration:
+                message = "stopped by callback"
+                break
     return OptimizeResult(x=u, fun=cost, jac=grad, nit=it, success=message.startswith("gradient"),
                           message=message)
+
+
+def _positive_definite(matrix: np.ndarray) -> bool:
+    try:
+        np.linalg.cholesky(matrix)
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
+#: Coefficients have converged when raising the order changes none of them, and adds none,
+#: by more than this times the largest coefficient (:func:`coefficients_converged`).
+COEFFICIENT_TOL = 1e-10
+
+#: Newton stops early only at orders from this one on: below it, symmetry can make
+#: successive orders agree trivially (the cloverleaf's first harmonics are all zero).
+MIN_CONVERGED_ORDER = 8
+
+
+def coefficients_converged(previous: np.ndarray, current: np.ndarray, tol: float = COEFFICIENT_TOL) -> bool:
+    """Whether the expansion has converged between two orders.
+
+    Parameters
+    ----------
+    previous : ndarray, shape (n, size_lo)
+        Optimal coefficients at the lower order.
+    current : ndarray, shape (n, size_hi)
+        Optimal coefficients at the higher order (``size_hi >= size_lo``).
+    tol : float
+
+    Returns
+    -------
+    bool
+        ``max |current - padded previous| <= tol * max(1, max |current|)``: the common
+        coefficients agree and the added ones are negligible.
+    """
+    padded = np.zeros_like(current)
+    padded[:, : previous.shape[1]] = previous
+    return bool(np.max(np.abs(current - padded)) <= tol * max(1.0, float(np.max(np.abs(current)))))
+
+
+def newton_orders(order_min: int, order_max: int, order_step: int) -> list[int]:
+    """Orders Newton visits: doubling (at least ``order_step`` more each time) up to ``order_max``."""
+    orders = [order_min]
+    while orders[-1] < order_max:
+        orders.append(min(order_max, max(orders[-1] + order_step, 2 * orders[-1])))
+    return orders
+
+
+def _ladder(order_min: int, order_max: int, order_step: int) -> list[int]:
+    """The paper's successive orders N = order_min, order_min + step, ..., order_max."""
+    orders = list(range(order_min, order_max + 1, order_step))
+    if orders[-1] != order_max:
+        orders.append(order_max)
+    return orders
 
 
 def optimize_coefficients(
@@ -194,12 +282,13 @@ def optimize_coefficients(
     order_step: int = 1,
     max_iter: int = 2000,
     seed: int = 0,
-    method: str = "bfgs",
+    method: str = "newton",
     quadrature_points: int | None = None,
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    deadline: float | None = None,
 ) -> ParamOptResult:
-    """Successive minimization of eq. 23 for N = order_min .. order_max (sec. 2.2).
+    """Successive minimization of eq. 23 over increasing orders N (sec. 2.2).
 
     Parameters
     ----------
@@ -207,36 +296,52 @@ def optimize_coefficients(
     make_expansion : callable
         ``make_expansion(N)`` returns the :class:`Expansion` of order N.
     order_min, order_max, order_step : int
-        Orders visited; the last is always ``order_max``.
+        ``bfgs`` visits N = order_min, order_min + step, ..., order_max (the paper);
+        ``newton`` visits :func:`newton_orders` and stops at the first order whose
+        coefficients have converged (:func:`coefficients_converged`), at most order_max.
     max_iter : int
-        BFGS iteration limit per order.
+        Iteration limit per order.
     seed : int
         Seed of the random initial coefficients at ``order_min``.
-    method : {"bfgs", "newton"}
-        SciPy's BFGS, or damped Newton with the exact Hessian (:func:`_damped_newton`).
+    method : {"newton", "bfgs"}
+        Damped Newton with the exact Hessian (:func:`_damped_newton`; at an order where
+        it does not converge, BFGS takes over from the same start), or SciPy's BFGS at
+        every order of the ladder, as in the paper.
     quadrature_points : int, optional
         Gauss-Legendre points; default grows with N.
     progress : callable, optional
         Called with ``{"stage": "paramopt", "order": N, "cost": C}`` after each order.
     should_stop : callable, optional
-        Polled between orders; True stops with ``cancelled=True``.
+        Polled after every iteration; True stops with ``cancelled=True``.
+    deadline : float, optional
+        ``time.monotonic()`` value of the time limit, checked after every iteration
+        (``stopped="time_limit"``).
+
+    Notes
+    -----
+    An order that ends without convergence is checked for a cost unbounded below
+    (:func:`solver.stopping.unbounded_direction`); coefficients growing a million-fold
+    within an order end it early (:class:`solver.stopping.IterationMonitor`).
 
     Returns
     -------
     ParamOptResult
     """
-    orders = list(range(order_min, order_max + 1, order_step))
-    if orders[-1] != order_max:
-        orders.append(order_max)
+    if method not in ("newton", "bfgs"):
+        raise ValueError(f"paramopt must be 'newton' or 'bfgs', got {method!r}")
+    newton = method == "newton"
+    orders = newton_orders(order_min, order_max, order_step) if newton else _ladder(order_min, order_max, order_step)
     rng = np.random.default_rng(seed)
     coeffs: np.ndarray | None = None
     history: list[tuple[int, float]] = []
     iterations = 0
     result = None
     expansion = make_expansion(orders[0])
+    monitor = IterationMonitor(should_stop, deadline)
     for order in orders:
         expansion = make_expansion(order)
         n, size = expansion.n, expansion.basis.size
+        previous = coeffs
         if coeffs is None:
             coeffs = 1e-3 * rng.standard_normal((n, size))
         else:
@@ -246,25 +351,48 @@ def optimize_coefficients(
         fun = ExpansionCost(lagrangian, expansion, quadrature_points)
         c0, g0 = fun(pack(coeffs))
         gtol = 1e-9 * max(1.0, abs(c0), float(np.max(np.abs(g0))))
-        if method == "newton":
-            result = _damped_newton(fun, pack(coeffs), gtol, max_iter)
-        else:
+        monitor.start(pack(coeffs))
+        result = _damped_newton(fun, pack(coeffs), gtol, max_iter, monitor) if newton else None
+        if result is None or (
+            not result.success and not monitor.reason and not unbounded_direction(fun, result.x)[0]
+        ):
+            start = pack(coeffs)
+            if result is not None:
+                iterations += int(result.nit)
+                monitor.start(start)
             result = minimize(
-                fun, pack(coeffs), jac=True, method="BFGS", options={"gtol": gtol, "maxiter": max_iter}
+                fun, start, jac=True, method="BFGS", callback=monitor,
+                options={"gtol": gtol, "maxiter": max_iter},
             )
         coeffs = unpack(result.x, n).copy()
         iterations += int(result.nit)
         history.append((order, float(result.fun)))
         if progress:
             progress({"stage": "paramopt", "order": order, "cost": float(result.fun)})
-        if should_stop and should_stop():
+        reason = monitor.reason or monitor.check()
+        if reason in ("", "runaway") and not result.success:
+            unbounded, lam = unbounded_direction(fun, result.x)
+            if unbounded:
+                reason = "unbounded"
+                result.message = (
+                    f"the cost is unbounded below at order {order}: the Hessian of eq. 23 has "
+                    f"the eigenvalue {lam:.4g} and the cost falls to {float(result.fun):.6g} and "
+                    "beyond along its eigenvector"
+                )
+        if reason in ("cancelled", "time_limit", "unbounded"):
             return ParamOptResult(
                 expansion, coeffs, float(result.fun), order, iterations, False,
-                "cancelled", history, cancelled=True,
+                reason if reason != "unbounded" else str(result.message), history,
+                cancelled=reason == "cancelled", stopped=reason,
             )
+        if (
+            newton and previous is not None and order >= MIN_CONVERGED_ORDER and result.success
+            and coefficients_converged(previous, coeffs)
+        ):
+            break
     assert result is not None and coeffs is not None
     return ParamOptResult(
-        expansion, coeffs, float(result.fun), orders[-1], iterations,
+        expansion, coeffs, float(result.fun), history[-1][0], iterations,
         bool(result.success), str(result.message), history,
     )
 

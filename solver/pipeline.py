@@ -20,14 +20,15 @@ from .analysis import curvature, hand_path_coefficients, power_law, speed
 from .autodiff import NAMESPACE, TaylorDual
 from .basis import signature
 from .costs import COSTS, check_cost
-from .hybrid import Solution, solve
+from .euler_lagrange import compile_lagrangian
+from .hybrid import Solution, check_problem, solve
 from .legendre import check_legendre
 from .models import MODELS
-from .problem import Boundary, Problem
+from .problem import Problem
 from .problems import MODEL_SPEC, boundary_values, lagrangian, problem_of
 from .redundancy import Resolution, resolve, validate_redundancy
 from .result import Redundancy, ResultDocument
-from .spec import LIMITS, ProblemSpec
+from .spec import ProblemSpec
 from .terms import term_values
 
 __all__ = [
@@ -44,11 +45,13 @@ def _as_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     return spec if isinstance(spec, ProblemSpec) else ProblemSpec.model_validate(spec)
 
 
-def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
-    """Cheap checks beyond the schema: model/cost pair, coordinates, reachable targets, and
-    for costs the user assembles (``sum``, ``expression``) their symbols and orders and,
-    when the derivation is light (:data:`_LIGHT_ORDER`), the Legendre condition
-    (:func:`check_legendre`; otherwise :func:`build_problem` checks it).
+def validate_spec(spec: ProblemSpec | dict[str, Any], *, cache_dir: str | None = None) -> ProblemSpec:
+    """Checks beyond the schema: model/cost pair, coordinates, reachable targets, for costs
+    the user assembles (``sum``, ``expression``) their symbols and orders and the Legendre
+    condition (:func:`check_legendre`, naming the field), and
+    :func:`solver.hybrid.check_problem` (singular start/end postures, m = 1 rhythmic
+    movements, Lagrangians the method does not apply to) on the compiled Lagrangian
+    (kept in ``cache_dir`` if given, as by :func:`solve_spec`).
 
     Raises
     ------
@@ -66,11 +69,18 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
             f"cost: {spec.cost.type!r} is not defined for model {spec.model.type!r} "
             f"(it applies to: {', '.join(sorted(cost.models))})"
         )
-    boundary = boundary_values(spec, MODELS[spec.model.type].n(spec.model), cost.order(spec.cost))
+    boundary_values(spec, MODELS[spec.model.type].n(spec.model), cost.order(spec.cost))
     if spec.cost.type in _USER_BUILT:
         check_cost(spec.model, spec.cost)
-        if _light(spec):
-            _check_user_built(spec, boundary)
+    problem = problem_of(spec)
+    if spec.cost.type in _USER_BUILT:
+        lag = lagrangian(spec.model.model_dump_json(), spec.cost.model_dump_json())
+        check_legendre(
+            lag, problem.boundary.start[0], problem.boundary.end[0], spec.duration,
+            _USER_BUILT[spec.cost.type], spec.solver.seed,
+        )
+    compiled = compile_lagrangian(problem.lagrangian, problem.jet, problem.m, cache_dir)
+    check_problem(problem, compiled, spec.solver.seed)
     return spec
 
 
@@ -78,36 +88,10 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
 #: field the message names.
 _USER_BUILT = {"sum": "cost", "expression": "cost.lagrangian"}
 
-#: Highest order m whose symbolic derivation is light enough to run before queueing, by
-#: model (seconds); above it (arm4: 10 s at m = 4 to minutes at m = 6) the Legendre check
-#: runs when the problem is built (in the worker), whose job then fails with the message.
-_LIGHT_ORDER = {"arm4": 3}
-
-
-def _light(spec: ProblemSpec) -> bool:
-    order = COSTS[spec.cost.type].order(spec.cost)
-    return order <= _LIGHT_ORDER.get(spec.model.type, LIMITS["msd_m"])
-
-
-def _check_user_built(spec: ProblemSpec, boundary: Boundary) -> None:
-    lag = lagrangian(spec.model.model_dump_json(), spec.cost.model_dump_json())
-    check_legendre(
-        lag, boundary.start[0], boundary.end[0], spec.duration, _USER_BUILT[spec.cost.type]
-    )
-
-
-def _problem(spec: ProblemSpec) -> Problem:
-    """:func:`~solver.problems.problem_of` a validated spec, with the Legendre check that
-    :func:`validate_spec` left for later (heavy derivations)."""
-    problem = problem_of(spec)
-    if spec.cost.type in _USER_BUILT and not _light(spec):
-        _check_user_built(spec, problem.boundary)
-    return problem
-
 
 def build_problem(spec: ProblemSpec | dict[str, Any]) -> Problem:
     """The :class:`Problem` a spec describes."""
-    return _problem(validate_spec(spec))
+    return problem_of(validate_spec(spec))
 
 
 def _finite(x: float | None) -> float | None:
@@ -157,7 +141,9 @@ def _analysis(spec: ProblemSpec, solution: Solution, t: np.ndarray, jet: np.ndar
     """Hand path, speed (eq. 81), curvature (eq. 82), power law (eq. 83), hand-path features.
 
     ``jet`` holds ``q, q', q''`` at the times ``t``. Rhythmic movements are analysed on 1000
-    samples of one period, endpoint not repeated (docs/design.md section 6).
+    samples of one period, endpoint not repeated (docs/design.md section 6). A discrete planar
+    movement gets its hand path in the paper's y(x) form (``hand_path``, eq. 72) and in the
+    rotation-invariant chord frame (``hand_chord``, :mod:`solver.handpath`).
     """
     if solution.problem.boundary.kind.value == "rhythmic":
         t = np.linspace(0.0, solution.problem.duration, 1000, endpoint=False)
@@ -174,8 +160,11 @@ def _analysis(spec: ProblemSpec, solution: Solution, t: np.ndarray, jet: np.ndar
             out["beta"], out["gain"] = beta, gain
         else:
             try:
-                out["hand_path"] = hand_path_coefficients(x, spec.output.order)
-            except np.linalg.LinAlgError:
+                for key, frame in (("hand_path", "xy"), ("hand_chord", "chord")):
+                    out[key] = hand_path_coefficients(
+                        x, spec.output.order, frame=frame, t=t, dx=dx
+                    )
+            except ValueError:  # the hand ends where it started: no path to expand
                 pass
     return out
 
@@ -211,9 +200,15 @@ def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
                 "boundary_residual": _finite(sh.boundary_residual), "iterations": sh.iterations,
                 "seconds": sh.seconds, "status": sh.status,
                 "residual_history": [_finite(r) for r in sh.history],
+                "emax_flow": _finite(sh.emax_flow),
+                "integration_error": _finite(sh.integration_error),
+                "cost_error": _finite(sh.cost_error),
+                "intervals": sh.intervals, "substeps": sh.substeps,
+                "refinements": sh.refinements,
             },
         },
         "seconds": solution.seconds,
+        "certificate": None if solution.certificate is None else solution.certificate.to_json(),
         "coefficients": {
             "basis": basis.kind,
             "m": solution.problem.m,
@@ -258,12 +253,12 @@ def solve_spec(
     false and ``status`` says why); raises ``pydantic.ValidationError`` / ``ValueError``
     for a bad spec.
     """
-    spec = validate_spec(spec)
+    spec = validate_spec(spec, cache_dir=cache_dir)
     if spec.boundary.type == "discrete" and spec.boundary.redundancy is not None:
         out = resolve(spec, progress=progress, should_stop=should_stop, cache_dir=cache_dir)
         return redundancy_document(out)
     solution = solve(
-        _problem(spec),
+        problem_of(spec),
         spec.solver,
         progress=progress,
         should_stop=should_stop,

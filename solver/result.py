@@ -9,9 +9,9 @@ Extending it
 ------------
 Every block allows extra keys (``extra="allow"``): a stage that adds a key before it
 has a typed field keeps it through validation, storage and the API, never silently
-dropped. To type a new key, add an optional field to the block it belongs to (e.g.
-``certificate: Certificate | None = None`` on :class:`ResultDocument`,
-``integration_error: float | None = None`` on :class:`ShootingStage`); optional
+dropped. To type a new key, add an optional field to the block it belongs to (as
+``certificate: Certificate | None`` on :class:`ResultDocument` and
+``integration_error`` on :class:`ShootingStage`); optional
 blocks and keys only some movements have (``analysis``, ``redundancy``,
 ``analysis.beta``, ...) are left out of the JSON when ``None`` (``exclude_if``).
 
@@ -38,6 +38,7 @@ __all__ = [
     "CostTerm",
     "Analysis",
     "Redundancy",
+    "Certificate",
     "finite",
 ]
 
@@ -122,6 +123,16 @@ class ShootingStage(Block):
     seconds: float
     status: str
     residual_history: list[Number] = Field(description="Newton residual per iteration.")
+    emax_flow: Number = Field(None, description="E_max on the canonical flow itself (round-off).")
+    integration_error: Number = Field(
+        None, description="Estimated global integration error, max over the trajectory (rad)."
+    )
+    cost_error: Number = Field(None, description="Estimated integration error of the cost.")
+    intervals: int | None = Field(None, description="Shooting intervals of the returned solution.")
+    substeps: int | None = Field(None, description="DOP853 steps per interval.")
+    refinements: list[dict[str, Any]] = Field(
+        default_factory=list, description="Grids rejected as too coarse, with their errors."
+    )
 
 
 class Stages(Block):
@@ -160,9 +171,11 @@ class TrajectorySamples(Block):
 
 
 class HandPath(Block):
-    """m = 1 coefficients of a planar hand path ``y(x)`` (eqs 72-73)."""
+    """m = 1 coefficients of a planar hand path (eqs 72-73): the paper's ``y(x)`` form
+    (``abscissa`` x or y) or the chord frame (``frame: "chord"``, no abscissa); with
+    ``frame``, ``start``, ``end``, ``length`` (``solver.handpath``)."""
 
-    abscissa: str
+    abscissa: str | None = None
     order: int
     coefficients: list[Number]
 
@@ -182,13 +195,49 @@ class Analysis(Block):
     ``sum`` cost. A model without a hand (``free``) has only ``t`` (and ``terms``)."""
 
     t: list[float]
-    hand: list[list[Number]] | None = Field(None, exclude_if=_absent, description="Models with a hand.")
-    speed: list[Number] | None = Field(None, exclude_if=_absent, description="Models with a hand.")
+    hand: list[list[Number]] | None = Field(None, exclude_if=_absent, description="Not for free.")
+    speed: list[Number] | None = Field(None, exclude_if=_absent, description="Not for free.")
     curvature: list[Number] | None = Field(None, exclude_if=_absent, description="Planar only.")
     beta: Number = Field(None, exclude_if=_absent, description="Rhythmic planar movements.")
     gain: Number = Field(None, exclude_if=_absent, description="Rhythmic planar movements.")
     hand_path: HandPath | None = Field(None, exclude_if=_absent, description="Discrete planar.")
-    terms: list[CostTerm] | None = Field(None, exclude_if=_absent, description="Terms of a sum cost.")
+    hand_chord: HandPath | None = Field(
+        None, exclude_if=_absent, description="Discrete planar: the chord frame."
+    )
+    terms: list[CostTerm] | None = Field(None, exclude_if=_absent, description="sum costs.")
+
+
+class Legendre(Block):
+    """Strengthened Legendre condition: d^2F/d(q^(m))^2 positive definite along the trajectory."""
+
+    holds: bool
+    min_eigenvalue: Number
+    time: Number = Field(None, description="Where the smallest eigenvalue occurs (s).")
+
+
+class ConjugatePoint(Block):
+    """Jacobi condition: the first point conjugate to t = 0 in (0, T], if any."""
+
+    found: bool
+    time: Number = None
+
+
+class Hessian(Block):
+    """Smallest eigenvalue of the Hessian of eq. 23 at the projection of the solution."""
+
+    min_eigenvalue: Number
+    order: int | None
+
+
+class Certificate(Block):
+    """Second-variation certificate of a converged solve (solver.certificate)."""
+
+    verdict: str = Field(description='"minimum", "not_minimum" or "undetermined".')
+    legendre: Legendre
+    conjugate_point: ConjugatePoint
+    hessian: Hessian
+    message: str
+    seconds: float = Field(0.0, description="Time the certificate took.")
 
 
 class Redundancy(Block):
@@ -222,6 +271,9 @@ class ResultDocument(Block):
     boundary: BoundaryValues
     trajectory: TrajectorySamples
     solver_version: str
+    certificate: Certificate | None = Field(
+        None, description="Second-variation certificate; null unless shooting converged accurately."
+    )
     analysis: Analysis | None = Field(None, exclude_if=_absent)
     redundancy: Redundancy | None = Field(None, exclude_if=_absent)
 

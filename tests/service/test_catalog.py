@@ -46,6 +46,9 @@ def test_catalog_shape_and_values(stack: Stack) -> None:
     assert "x" not in symbols["free"] and "q8" in symbols["free"]
     assert models["arm4"]["coordinates"] == ["theta", "eta", "zeta", "phi"]
     assert models["arm4"]["hand"] == ["x", "y", "z"]
+    # msd on arm4 is singular everywhere (3 hand coordinates, 4 joints): not offered
+    assert "msd" not in models["arm4"]["costs"] and "arm4" not in costs["msd"]["models"]
+    assert set(models["arm4"]["costs"]) == {"geodesic", "expression", "sum"}
 
     assert costs["msd"]["parameters"] == [
         {
@@ -102,7 +105,7 @@ def test_every_catalog_pair_builds_and_validates(stack: Stack) -> None:
             )
             lag = build_lagrangian(spec.model, spec.cost)
             assert lag.n == n
-            validate_spec(spec)
+            validate_spec(spec)  # every pair the catalog offers is solvable
 
 
 def test_catalog_is_in_the_openapi_schema(stack: Stack) -> None:
