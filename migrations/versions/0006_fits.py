@@ -1,7 +1,7 @@
 """Fits of cost mixtures to measured movements: the tables ``fits`` and ``fit_jobs``.
 
-Revision ID: 0003_fits
-Revises: 0002
+Revision ID: 0006_fits
+Revises: 0005
 Create Date: 2026-12-16
 """
 
@@ -12,8 +12,8 @@ from collections.abc import Sequence
 import sqlalchemy as sa
 from alembic import op
 
-revision: str = "0003_fits"
-down_revision: str | None = "0002"
+revision: str = "0006_fits"
+down_revision: str | None = "0005"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
