@@ -72,6 +72,9 @@ PREDICTION_SAMPLES = 401
 #: Delay before the fit task looks again at unfinished jobs, in seconds.
 POLL = 1.0
 MAX_SAMPLES = 100_000
+#: Largest magnitude of a sample or boundary value (the edge-protection bound of the API).
+MAX_MAGNITUDE = 1e12
+Value = Annotated[float, Field(ge=-MAX_MAGNITUDE, le=MAX_MAGNITUDE, allow_inf_nan=False)]
 MAX_COORDINATES = int(LIMITS["coordinates"])
 
 _MODEL: TypeAdapter[Any] = TypeAdapter(ModelSpec)
@@ -93,17 +96,17 @@ class FitSamples(_Strict):
     """Joint samples (``values[i][j] = q_i(t_j)``) or a planar hand path (``hand[0]`` = x,
     ``hand[1]`` = y), converted by the model's inverse kinematics where it is unique."""
 
-    t: list[float] = Field(min_length=4, max_length=MAX_SAMPLES, description="Times, s.")
-    values: list[Annotated[list[float], Field(max_length=MAX_SAMPLES)]] | None = Field(
+    t: list[Value] = Field(min_length=4, max_length=MAX_SAMPLES, description="Times, s.")
+    values: list[Annotated[list[Value], Field(max_length=MAX_SAMPLES)]] | None = Field(
         None, max_length=MAX_COORDINATES, description="values[i][j] = q_i(t_j), rad."
     )
-    hand: list[Annotated[list[float], Field(max_length=MAX_SAMPLES)]] | None = Field(
+    hand: list[Annotated[list[Value], Field(max_length=MAX_SAMPLES)]] | None = Field(
         None, max_length=3, description="hand[k][j]: hand coordinate k at t_j, m."
     )
 
 
 class FitEndpoint(_Strict):
-    q: list[float]
+    q: list[Value] = Field(max_length=MAX_COORDINATES)
 
 
 class FitBoundary(_Strict):
@@ -299,7 +302,7 @@ def _submit(
     to_enqueue = []
     for position, w in enumerate(points, start):
         spec = _job_spec(body, movement, w, f"fit {fit.label or fit.id[:8]} {role} w={_shown(w)}")
-        job, needs_enqueue = jobs.submit(session, spec, publish_on_commit=True)
+        job, needs_enqueue = jobs.submit(session, spec)
         session.add(
             FitJob(
                 fit_id=fit.id,

@@ -474,8 +474,7 @@ def advance_fit(self: Any, fit_id: str) -> str | None:
         weights, evaluations, error = fits.refine(*inputs, solve)
         step = _store(settings, lambda session: fits.predict(session, fit_id, weights,
                                                              evaluations, error))
-    for job_id in step.to_enqueue:
-        enqueue_submitted(self.app, settings, job_id)
+    publish_many(self.app, settings, step.to_enqueue)  # the rest: the reaper's
     if step.again is not None:
         enqueue_fit(self.app, settings, fit_id, step.again)
         return "running"

@@ -6,7 +6,7 @@ from __future__ import annotations
 import logging
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Query, Response
+from fastapi import APIRouter, BackgroundTasks, Query, Response
 
 from service import fits
 from service.api.deps import CeleryDep, SettingsDep
@@ -29,6 +29,11 @@ def _load(settings: SettingsDep, fit_id: str) -> dict[str, Any]:
     return out
 
 
+def _publish(celery: Any, settings: Any, fit_id: str) -> None:
+    if not enqueue_fit(celery, settings, fit_id):
+        log.warning("fit %s is stored but its task was not published", fit_id)
+
+
 @router.post(
     "",
     status_code=202,
@@ -36,7 +41,11 @@ def _load(settings: SettingsDep, fit_id: str) -> dict[str, Any]:
     responses={422: {"description": "Bad samples, terms, model or grid (the field is named)."}},
 )
 def create_fit(
-    body: fits.FitRequest, response: Response, settings: SettingsDep, celery: CeleryDep
+    body: fits.FitRequest,
+    response: Response,
+    settings: SettingsDep,
+    celery: CeleryDep,
+    background: BackgroundTasks,
 ) -> dict[str, Any]:
     """Which mixture of the candidate ``terms`` explains the measured movement: the
     ``residual`` (single-level), ``bilevel`` (d_AB over the simplex, fanned out as jobs) or
@@ -47,8 +56,7 @@ def create_fit(
         except fits.FitError as exc:
             raise Invalid(str(exc), field=exc.field) from exc
         fit_id = fit.id
-    if not enqueue_fit(celery, settings, fit_id):
-        log.warning("fit %s is stored but its task was not published", fit_id)
+    background.add_task(_publish, celery, settings, fit_id)  # after the answer: never blocks it
     response.headers["Location"] = f"/v1/fits/{fit_id}"
     return _load(settings, fit_id)
 
