@@ -6,10 +6,9 @@ import { $, COLORS, column, el, fmt, later, PLOT_CONFIG, TERMINAL } from "./util
 
 const LAYOUT = { margin: { t: 10, r: 10, b: 45, l: 60 }, legend: { orientation: "h", y: -0.25 } };
 
+/** A term's cost spec in a few words (its fields; no cost names in the dashboard's code). */
 export function termName(cost) {
-  if (cost.type === "expression") return `expression: ${cost.lagrangian}`;
-  if (cost.type === "msd") return `msd m=${cost.m ?? 3}`;
-  return cost.type + (cost.plane ? ` (${cost.plane})` : "");
+  return Object.entries(cost).map(([k, v]) => (k === "type" ? v : `${k}=${v}`)).join(" ");
 }
 
 export async function showFits() {
