@@ -25,10 +25,11 @@ export async function showFits() {
   if (page.items.some((f) => !TERMINAL.has(f.state))) later(() => { if (!$("#view-fits").hidden) showFits(); }, 1500);
 }
 
-/** Planar two-link forward kinematics (the dashboard draws the measured hand path). */
+/** Two-link planar forward kinematics for a model spec with l1 and l2 and two joints (the
+ * dashboard draws the measured hand path with it); null otherwise. */
 function planarHand(model, q) {
-  if (model.type !== "planar2") return null;
-  const l1 = model.l1 ?? 0.3, l2 = model.l2 ?? 0.32;
+  if (model.l1 === undefined || model.l2 === undefined || !q.length || q[0].length !== 2) return null;
+  const { l1, l2 } = model;
   return q.map(([a, b]) => [l1 * Math.cos(a) + l2 * Math.cos(a + b), l1 * Math.sin(a) + l2 * Math.sin(a + b)]);
 }
 
