@@ -2,12 +2,14 @@
  *
  * Views (hash routes): #/ jobs list, #/submit form + raw JSON, #/job/{id} job view,
  * #/compare?ids=a,b,... overlay of several jobs with d_AB, #/movements upload and list of
- * measured movements, #/movement/{id} one of them with its projection and nearest movements.
+ * measured movements, #/movement/{id} one of them with its projection and nearest movements,
+ * #/fits and #/fit/{id} cost-mixture fits.
  * Plots use the Plotly bundle served by the API at /static/plotly.min.js (works offline).
  */
 import { api, apiToken, askToken, banner } from "./api.js";
 import { current } from "./catalog.js";
 import { filterPicker, setCompareIds, showCompare } from "./compare.js";
+import { showFit, showFits } from "./fits.js";
 import { setupJob, showJob } from "./job.js";
 import { loadJobs, selected, showJobs } from "./jobs.js";
 import { setupMovements, showMovement, showMovements } from "./movements.js";
@@ -30,6 +32,8 @@ function route() {
   };
   if (parts[0] === "submit") { show("submit"); showSubmit(); }
   else if (parts[0] === "job" && parts[1]) { show("job"); showJob(decodeURIComponent(parts[1])); }
+  else if (parts[0] === "fits") { show("fits"); showFits(); }
+  else if (parts[0] === "fit" && parts[1]) { show("fit"); showFit(decodeURIComponent(parts[1])); }
   else if (parts[0] === "compare") {
     show("compare");
     showCompare((params.get("ids") || "").split(",").filter(Boolean));
