@@ -382,9 +382,9 @@ class Client:
         for name, value in (("grid", grid), ("tol", tol), ("duration", duration)):
             if value is not None:
                 body[name] = value
-        fit = self._request("POST", "/v1/fits", body)
+        fit = Answer(self._request("POST", "/v1/fits", body))
         if not wait:
-            return fit  # type: ignore[no-any-return]
+            return fit
         start = time.monotonic()
         bar = _Bar(sys.stderr) if progress else None
         while fit["state"] not in ("succeeded", "failed", "cancelled"):
@@ -399,11 +399,11 @@ class Client:
                              f"jobs {p['jobs_finished']}/{p['jobs']}", time.monotonic() - start)
         if bar is not None:
             bar.close()
-        return fit  # type: ignore[no-any-return]
+        return fit
 
-    def get_fit(self, fit_id: str) -> dict[str, Any]:
-        """State, progress and result of a fit."""
-        return self._request("GET", f"/v1/fits/{fit_id}")  # type: ignore[no-any-return]
+    def get_fit(self, fit_id: str) -> Answer:
+        """State, progress and result of a fit (``.to_dataframe()``: one row per term)."""
+        return Answer(self._request("GET", f"/v1/fits/{fit_id}"))
 
     def cancel_fit(self, fit_id: str) -> dict[str, Any]:
         """Cancel a fit and its unfinished jobs."""
@@ -502,8 +502,9 @@ def _progress_bar(stream: TextIO) -> _Bar:
 
 def to_dataframe(answer: Any) -> Any:
     """A ``pandas.DataFrame`` of an answer's rows (its ``items``: the hits of
-    :meth:`Client.search`, the table of a sweep; any answer listing ``items``, fits included),
-    or of a plain list of dicts. Nested values (a sweep point's ``parameters``) become columns
+    :meth:`Client.search`, the table of a sweep, any answer listing ``items``; for a fit of
+    :meth:`Client.fit`, one row per candidate term with its cost spec, ``raw_weight``,
+    ``weight``, ``uncertainty`` and ``min_cost``), or of a plain list of dicts. Nested values (a sweep point's ``parameters``) become columns
     of their own, named by their keys (``model.eps``).
 
     Raises ``ImportError`` naming the extra to install when pandas is missing.
@@ -513,7 +514,9 @@ def to_dataframe(answer: Any) -> Any:
     except ImportError as exc:
         raise ImportError("to_dataframe needs pandas: pip install 'armopt[extras]'") from exc
     rows = answer
-    if isinstance(answer, dict):
+    if isinstance(answer, dict) and isinstance(answer.get("result"), dict) and "raw_weights" in answer["result"]:
+        rows = _fit_rows(answer["result"])
+    elif isinstance(answer, dict):
         if not isinstance(answer.get("items"), list):
             raise ValueError(f"no rows (items) in this answer (keys {sorted(answer)})")
         rows = answer["items"]
@@ -527,6 +530,20 @@ def to_dataframe(answer: Any) -> Any:
                 out[name] = value
         flat.append(out)
     return pd.DataFrame(flat)
+
+
+def _fit_rows(result: dict[str, Any]) -> list[dict[str, Any]]:
+    """One row per term of a fit's ``result``."""
+    columns = {"raw_weight": "raw_weights", "weight": "weights", "uncertainty": "uncertainty",
+               "min_cost": "min_costs"}
+    rows = []
+    for k, term in enumerate(result.get("terms") or []):
+        row: dict[str, Any] = {"term": k, "cost": term}
+        for column, key in columns.items():
+            values = result.get(key)
+            row[column] = values[k] if isinstance(values, list) and k < len(values) else None
+        rows.append(row)
+    return rows
 
 
 class Answer(dict[str, Any]):
