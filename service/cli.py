@@ -60,15 +60,25 @@ def worker_command(concurrency: int | None = None) -> list[str]:
     """The command line of a Celery worker on the solver queue."""
     settings = get_settings()
     return [
-        sys.executable, "-m", "celery", "-A", "service.tasks:celery_app",
+        sys.executable,
+        "-m",
+        "celery",
+        "-A",
+        "service.tasks:celery_app",
         *(["--quiet"] if settings.log_format == "json" else []),  # no ASCII-art banner
         "worker",
-        "--queues", settings.queue,
-        "--concurrency", str(concurrency or settings.worker_concurrency),
-        "--pool", "prefork",
-        "--loglevel", settings.log_level.upper(),
-        "--hostname", f"armopt-{os.getpid()}@%h",
-        "--without-mingle", "--without-gossip",
+        "--queues",
+        settings.queue,
+        "--concurrency",
+        str(concurrency or settings.worker_concurrency),
+        "--pool",
+        "prefork",
+        "--loglevel",
+        settings.log_level.upper(),
+        "--hostname",
+        f"armopt-{os.getpid()}@%h",
+        "--without-mingle",
+        "--without-gossip",
     ]
 
 
@@ -110,7 +120,8 @@ def _refuse_busy_port(host: str, port: int) -> bool:
     print(
         f"armopt: port {port} is in use on {host}; choose another one with --port "
         f"(make run PORT=...)",
-        file=sys.stderr, flush=True,
+        file=sys.stderr,
+        flush=True,
     )
     return True
 
@@ -127,7 +138,8 @@ def _serve(args: argparse.Namespace) -> int:
         print(
             f"armopt: refusing to serve an open API on {args.host}: set ARMOPT_API_TOKENS "
             "(or ARMOPT_ALLOW_OPEN=true behind a private network)",
-            file=sys.stderr, flush=True,
+            file=sys.stderr,
+            flush=True,
         )
         return 2
     print(note, flush=True)
@@ -160,12 +172,18 @@ def _migrate(args: argparse.Namespace) -> int:
             break
         except OperationalError as exc:  # the database does not answer (yet)
             if time.monotonic() >= deadline:
-                print(f"armopt: cannot reach the database {_redact(url)}: {exc.orig or exc}",
-                      file=sys.stderr, flush=True)
+                print(
+                    f"armopt: cannot reach the database {_redact(url)}: {exc.orig or exc}",
+                    file=sys.stderr,
+                    flush=True,
+                )
                 return 1
             left = deadline - time.monotonic()
-            print(f"armopt: database {_redact(url)} not ready; retrying for {left:.0f} s more",
-                  file=sys.stderr, flush=True)
+            print(
+                f"armopt: database {_redact(url)} not ready; retrying for {left:.0f} s more",
+                file=sys.stderr,
+                flush=True,
+            )
             time.sleep(min(2.0, max(0.1, left)))
     print(f"armopt: database migrated to the latest schema ({_redact(url)})", flush=True)
     return 0
@@ -317,20 +335,23 @@ def register(subparsers: Any) -> None:
 
     worker = subparsers.add_parser("worker", help="run a Celery worker on the solver queue")
     worker.add_argument(
-        "--concurrency", type=int, default=None,
+        "--concurrency",
+        type=int,
+        default=None,
         help="solver processes (default ARMOPT_WORKER_CONCURRENCY, 1)",
     )
     worker.set_defaults(func=_worker)
 
     migrate = subparsers.add_parser("migrate", help="upgrade the database schema")
     migrate.add_argument(
-        "--wait", type=float, default=0.0, metavar="SECONDS",
+        "--wait",
+        type=float,
+        default=0.0,
+        metavar="SECONDS",
         help="retry this long while the database does not answer (containers starting together)",
     )
     migrate.set_defaults(func=_migrate)
 
-    run = subparsers.add_parser(
-        "run", help="migrate, then run the API and one worker until Ctrl-C"
-    )
+    run = subparsers.add_parser("run", help="migrate, then run the API and one worker until Ctrl-C")
     _add_address(run)
     run.set_defaults(func=_run)

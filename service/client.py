@@ -30,8 +30,9 @@ import json
 import os
 import sys
 import time
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable, TextIO
+from typing import Any, TextIO
 
 import httpx
 
@@ -278,8 +279,13 @@ class Client:
             format = {".c3d": "c3d", ".csv": "csv"}.get(suffix)
         params = {n: v for n, v in {**options, "format": format}.items() if v is not None}
         kind = "application/octet-stream" if format != "csv" else "text/csv"
-        out = self._request("POST", "/v1/movements:upload", content=data, params=params,
-                            headers={"Content-Type": kind, "X-Filename": name})
+        out = self._request(
+            "POST",
+            "/v1/movements:upload",
+            content=data,
+            params=params,
+            headers={"Content-Type": kind, "X-Filename": name},
+        )
         return out["items"]  # type: ignore[no-any-return]
 
     def movements(
@@ -328,7 +334,9 @@ class Client:
         while True:
             sweep = self._request("GET", f"/v1/sweeps/{sweep['id']}")
             if bar is not None:
-                bar.fraction(sweep["progress"], f"sweep {sweep['counts']}", time.monotonic() - start)
+                bar.fraction(
+                    sweep["progress"], f"sweep {sweep['counts']}", time.monotonic() - start
+                )
             if sweep["done"]:
                 break
             if timeout is not None and time.monotonic() - start > timeout:
@@ -341,7 +349,6 @@ class Client:
     def get_sweep(self, sweep_id: str) -> dict[str, Any]:
         """Progress and table of a sweep."""
         return Answer(self._request("GET", f"/v1/sweeps/{sweep_id}"))
-
 
     # --- fits ------------------------------------------------------------------------
 
@@ -395,8 +402,11 @@ class Client:
             if bar is not None:
                 p = fit["progress"]
                 done = p["jobs_finished"] / p["jobs"] if p.get("jobs") else 0.0
-                bar.fraction(done, f"fit {fit['state']} {p.get('phase')} "
-                             f"jobs {p['jobs_finished']}/{p['jobs']}", time.monotonic() - start)
+                bar.fraction(
+                    done,
+                    f"fit {fit['state']} {p.get('phase')} jobs {p['jobs_finished']}/{p['jobs']}",
+                    time.monotonic() - start,
+                )
         if bar is not None:
             bar.close()
         return fit
@@ -479,8 +489,13 @@ class _TqdmBar(_Bar):
         from tqdm.auto import tqdm
 
         super().__init__(stream)
-        self.bar = tqdm(total=self.STEPS, file=stream, leave=True, dynamic_ncols=True,
-                        bar_format="{bar} {desc} ({elapsed})")
+        self.bar = tqdm(
+            total=self.STEPS,
+            file=stream,
+            leave=True,
+            dynamic_ncols=True,
+            bar_format="{bar} {desc} ({elapsed})",
+        )
 
     def fraction(self, done: float, text: str, seconds: float) -> None:
         self.bar.set_description_str(text, refresh=False)
@@ -514,7 +529,11 @@ def to_dataframe(answer: Any) -> Any:
     except ImportError as exc:
         raise ImportError("to_dataframe needs pandas: pip install 'armopt[extras]'") from exc
     rows = answer
-    if isinstance(answer, dict) and isinstance(answer.get("result"), dict) and "raw_weights" in answer["result"]:
+    if (
+        isinstance(answer, dict)
+        and isinstance(answer.get("result"), dict)
+        and "raw_weights" in answer["result"]
+    ):
         rows = _fit_rows(answer["result"])
     elif isinstance(answer, dict):
         if not isinstance(answer.get("items"), list):
@@ -534,8 +553,12 @@ def to_dataframe(answer: Any) -> Any:
 
 def _fit_rows(result: dict[str, Any]) -> list[dict[str, Any]]:
     """One row per term of a fit's ``result``."""
-    columns = {"raw_weight": "raw_weights", "weight": "weights", "uncertainty": "uncertainty",
-               "min_cost": "min_costs"}
+    columns = {
+        "raw_weight": "raw_weights",
+        "weight": "weights",
+        "uncertainty": "uncertainty",
+        "min_cost": "min_costs",
+    }
     rows = []
     for k, term in enumerate(result.get("terms") or []):
         row: dict[str, Any] = {"term": k, "cost": term}

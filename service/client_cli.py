@@ -40,9 +40,28 @@ from service.client import ApiError, Client
 __all__ = ["register", "main", "read_samples", "parse_term"]
 
 #: Options of ``armopt movements upload`` passed as query parameters.
-UPLOAD_OPTIONS = ("format", "hand", "shoulder", "elbow", "ik", "plane", "time_unit",
-                  "angle_unit", "length_unit", "rule", "start", "end", "l1", "l2", "m",
-                  "order", "label", "subject", "session", "model")
+UPLOAD_OPTIONS = (
+    "format",
+    "hand",
+    "shoulder",
+    "elbow",
+    "ik",
+    "plane",
+    "time_unit",
+    "angle_unit",
+    "length_unit",
+    "rule",
+    "start",
+    "end",
+    "l1",
+    "l2",
+    "m",
+    "order",
+    "label",
+    "subject",
+    "session",
+    "model",
+)
 
 
 def read_samples(path: str, hand_path: bool = False) -> dict[str, Any]:
@@ -50,8 +69,11 @@ def read_samples(path: str, hand_path: bool = False) -> dict[str, Any]:
     text = Path(path).read_text()
     if path.endswith(".json"):
         data = json.loads(text)
-        return {"x": data["x"], "y": data["y"]} if hand_path else {
-            "t": data["t"], "values": data["values"]}
+        return (
+            {"x": data["x"], "y": data["y"]}
+            if hand_path
+            else {"t": data["t"], "values": data["values"]}
+        )
     rows = [row for row in csv.reader(text.splitlines()) if row]
     header, body = rows[0], [[float(v) for v in row] for row in rows[1:]]
     columns = [list(c) for c in zip(*body, strict=True)] if body else [[] for _ in header]
@@ -84,8 +106,10 @@ def _submit(args: argparse.Namespace) -> int:
             Path(args.result).write_text(json.dumps(api.result(job["id"])))
             print(f"result written to {args.result}", file=sys.stderr)
         summary = job.get("result") or {}
-        print(f"job {job['id']} {job['state']}: cost {summary.get('cost')}, "
-              f"E_max {summary.get('emax')}{'; ' + job['error'] if job.get('error') else ''}")
+        print(
+            f"job {job['id']} {job['state']}: cost {summary.get('cost')}, "
+            f"E_max {summary.get('emax')}{'; ' + job['error'] if job.get('error') else ''}"
+        )
         return 0 if job["state"] == "succeeded" else 1
 
 
@@ -118,11 +142,14 @@ def _project(args: argparse.Namespace) -> int:
     with _client(args) as api:
         body = _projection_body(args, args.samples)
         if args.store:
-            labels = {"label": args.label, "subject": args.subject, "session": args.session,
-                      "trial": args.trial}
+            labels = {
+                "label": args.label,
+                "subject": args.subject,
+                "session": args.session,
+                "trial": args.trial,
+            }
             out = api._request("POST", "/v1/movements", {**body, **labels})
-            print(f"movement {out['id']} stored: {', '.join(out['projections'])}",
-                  file=sys.stderr)
+            print(f"movement {out['id']} stored: {', '.join(out['projections'])}", file=sys.stderr)
         else:
             out = api._request("POST", "/v1/projections", body)
     _print(out)
@@ -153,8 +180,13 @@ def _movements(args: argparse.Namespace) -> int:
         if args.action == "show":
             _print(api.movement(args.file))
             return 0
-        page = api.movements(subject=args.subject, session=args.session, label=args.label,
-                             model=args.model, limit=args.limit)
+        page = api.movements(
+            subject=args.subject,
+            session=args.session,
+            label=args.label,
+            model=args.model,
+            limit=args.limit,
+        )
     if args.json:
         _print(page)
         return 0
@@ -178,26 +210,37 @@ def _search(args: argparse.Namespace) -> int:
     elif args.samples:
         query["samples"] = _projection_body(args, args.samples)
     else:
-        print("armopt search: give a job id, --movement, --result, --coefficients or --samples",
-              file=sys.stderr)
+        print(
+            "armopt search: give a job id, --movement, --result, --coefficients or --samples",
+            file=sys.stderr,
+        )
         return 2
-    filters = {"model": args.model, "cost": args.cost, "label": args.label, "kind": args.kind,
-               "target": args.target}
+    filters = {
+        "model": args.model,
+        "cost": args.cost,
+        "label": args.label,
+        "kind": args.kind,
+        "target": args.target,
+    }
     with _client(args) as api:
         out = api.search(k=args.k, **query, **filters)
     if args.json:
         _print(out)
         return 0
-    print(f"signature {out['signature']} ({out['kind']}), {out['method']} search"
-          + "".join(f"; {note}" for note in out["notes"]))
+    print(
+        f"signature {out['signature']} ({out['kind']}), {out['method']} search"
+        + "".join(f"; {note}" for note in out["notes"])
+    )
     if out.get("message"):
         print(out["message"])
     if out["items"]:
         print(f"{'rank':>4}  {'d_AB':>12}  {'job or movement':36}  {'model':8}  {'cost':6}  label")
     for rank, item in enumerate(out["items"], 1):
         source = item["job_id"] or item.get("movement_id") or ""
-        print(f"{rank:>4}  {item['distance']:12.6g}  {source:36}  {item['model'] or '-':8}  "
-              f"{item['cost_type'] or 'meas.':6}  {item['label']}")
+        print(
+            f"{rank:>4}  {item['distance']:12.6g}  {source:36}  {item['model'] or '-':8}  "
+            f"{item['cost_type'] or 'meas.':6}  {item['label']}"
+        )
     return 0
 
 
@@ -234,8 +277,10 @@ def parse_term(text: str) -> dict[str, Any]:
         orders = [int(d) if d else 1 for d in re.findall(r"\bd(\d*)[a-z]", arg)]
         orders += [2 for _ in re.findall(r"\bdd[a-z]", arg)]
         return {"type": "expression", "m": max(orders, default=1), "lagrangian": arg}
-    raise ValueError(f"--term {text!r}: expected msd:M, mctc[:PLANE], geodesic[:W], "
-                     f"expression:TEXT or a JSON cost spec")
+    raise ValueError(
+        f"--term {text!r}: expected msd:M, mctc[:PLANE], geodesic[:W], "
+        f"expression:TEXT or a JSON cost spec"
+    )
 
 
 def _fit(args: argparse.Namespace) -> int:
@@ -247,12 +292,24 @@ def _fit(args: argparse.Namespace) -> int:
         return 2
     samples = read_samples(args.samples)  # t, then q1..qn (or x, y with --hand)
     t = samples["t"]
-    columns = ({"values": None, "hand": samples["values"]} if args.hand
-               else {"values": samples["values"], "hand": None})
+    columns = (
+        {"values": None, "hand": samples["values"]}
+        if args.hand
+        else {"values": samples["values"], "hand": None}
+    )
     with _client(args) as api:
-        fit = api.fit(model, t, terms=terms, method=args.method, grid=args.grid, tol=args.tol,
-                      duration=args.duration, label=args.label, progress=not args.quiet,
-                      **columns)
+        fit = api.fit(
+            model,
+            t,
+            terms=terms,
+            method=args.method,
+            grid=args.grid,
+            tol=args.tol,
+            duration=args.duration,
+            label=args.label,
+            progress=not args.quiet,
+            **columns,
+        )
     if args.json:
         _print(fit)
         return 0 if fit["state"] == "succeeded" else 1
@@ -260,13 +317,16 @@ def _fit(args: argparse.Namespace) -> int:
     result = fit.get("result") or {}
     if not result:
         return 1
-    print(f"method {result['method']}; d_AB {result['distance']:.6g}; rms "
-          f"{result['rms']['rad']:.4g} rad ({result['rms']['deg']:.3g} deg); prediction job "
-          f"{result['prediction_job_id']}")
+    print(
+        f"method {result['method']}; d_AB {result['distance']:.6g}; rms "
+        f"{result['rms']['rad']:.4g} rad ({result['rms']['deg']:.3g} deg); prediction job "
+        f"{result['prediction_job_id']}"
+    )
     print(f"{'term':40}  {'raw weight':>10}  {'share':>8}  {'+/-':>8}")
     shares = result.get("weights") or [None] * len(result["raw_weights"])
-    for term, raw, share, err in zip(result["terms"], result["raw_weights"], shares,
-                                     result["uncertainty"], strict=True):
+    for term, raw, share, err in zip(
+        result["terms"], result["raw_weights"], shares, result["uncertainty"], strict=True
+    ):
         name = json.dumps(term, separators=(",", ":"))[:40]
         shown = f"{share:8.3f}" if share is not None else f"{'-':>8}"
         print(f"{name:40}  {raw:10.4f}  {shown}  {err:8.3f}")
@@ -276,8 +336,9 @@ def _fit(args: argparse.Namespace) -> int:
 
 
 def _connection(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--url", default=None,
-                        help="service URL (default ARMOPT_URL or http://127.0.0.1:8000)")
+    parser.add_argument(
+        "--url", default=None, help="service URL (default ARMOPT_URL or http://127.0.0.1:8000)"
+    )
     parser.add_argument("--token", default=None, help="bearer token (default ARMOPT_TOKEN)")
 
 
@@ -285,8 +346,12 @@ def _projection_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--hand-path", action="store_true", help="samples are x,y of the hand")
     parser.add_argument("--basis", choices=["jacobi", "fourier"], default="jacobi")
     parser.add_argument("--m", type=int, default=3, help="Jacobi basis order m (default 3)")
-    parser.add_argument("--order", type=int, default=None,
-                        help="expansion order N (default: threshold rule of eq. 21)")
+    parser.add_argument(
+        "--order",
+        type=int,
+        default=None,
+        help="expansion order N (default: threshold rule of eq. 21)",
+    )
     parser.add_argument("--duration", type=float, default=None, help="T (default t[-1]-t[0])")
 
 
@@ -329,8 +394,11 @@ def register(subparsers: Any) -> None:
     submit.add_argument("--wait", action="store_true", help="wait with a progress bar")
     submit.add_argument("--fresh", action="store_true", help="solve even if a result is stored")
     submit.add_argument("--result", metavar="FILE", help="wait, then write the result JSON")
-    submit.add_argument("--quiet", action="store_true",
-                        help="no progress bar; without --wait, print only the job id")
+    submit.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress bar; without --wait, print only the job id",
+    )
     _connection(submit)
     submit.set_defaults(func=_connect_guard(_submit))
 
@@ -345,8 +413,12 @@ def register(subparsers: Any) -> None:
     search.add_argument("--label", default=None)
     search.add_argument("--movement", metavar="ID", help="query: a stored measured movement")
     search.add_argument("--kind", choices=["joint", "hand_path", "hand_chord"], default=None)
-    search.add_argument("--target", choices=["computed", "measured", "all"], default=None,
-                        help="search computed movements (default), measured ones, or both")
+    search.add_argument(
+        "--target",
+        choices=["computed", "measured", "all"],
+        default=None,
+        help="search computed movements (default), measured ones, or both",
+    )
     search.add_argument("--json", action="store_true", help="print the JSON answer")
     _projection_options(search)
     _connection(search)
@@ -354,8 +426,11 @@ def register(subparsers: Any) -> None:
 
     project = subparsers.add_parser("project", help="coefficients of measured samples")
     project.add_argument("samples", help="CSV (t,q1,..,qn or x,y) or JSON samples file")
-    project.add_argument("--store", action="store_true",
-                         help="store the samples as a measured movement (POST /v1/movements)")
+    project.add_argument(
+        "--store",
+        action="store_true",
+        help="store the samples as a measured movement (POST /v1/movements)",
+    )
     for name in ("label", "subject", "session", "trial"):
         project.add_argument(f"--{name}", default="", help=f"{name} of a stored movement")
     _projection_options(project)
@@ -364,10 +439,17 @@ def register(subparsers: Any) -> None:
 
     fit = subparsers.add_parser("fit", help="which mixture of costs explains measured samples")
     fit.add_argument("samples", help="CSV t,q1,..,qn (or t,x,y with --hand) or JSON samples")
-    fit.add_argument("--model", required=True,
-                     help="model type (e.g. planar2, default parameters) or a model spec JSON")
-    fit.add_argument("--term", action="append", required=True,
-                     help="candidate cost (2 to 8): msd:3, mctc, geodesic, expression:TEXT, JSON")
+    fit.add_argument(
+        "--model",
+        required=True,
+        help="model type (e.g. planar2, default parameters) or a model spec JSON",
+    )
+    fit.add_argument(
+        "--term",
+        action="append",
+        required=True,
+        help="candidate cost (2 to 8): msd:3, mctc, geodesic, expression:TEXT, JSON",
+    )
     fit.add_argument("--method", choices=["auto", "residual", "bilevel"], default="auto")
     fit.add_argument("--grid", type=int, default=None, help="points per edge of the simplex")
     fit.add_argument("--tol", type=float, default=None, help="refinement tolerance on weights")
@@ -384,15 +466,25 @@ def register(subparsers: Any) -> None:
     movements.add_argument("file", nargs="?", help="upload: CSV or C3D file; show: movement id")
     upload = movements.add_argument_group("upload (query parameters of /v1/movements:upload)")
     upload.add_argument("--format", choices=["csv", "c3d"], default=None)
-    for name, text in (("hand", "C3D hand marker"), ("shoulder", "C3D shoulder marker (origin)"),
-                       ("elbow", "C3D elbow marker (l1, l2)"), ("ik", "elbow_down or elbow_up"),
-                       ("plane", "C3D plane: xy, xz or yz"), ("time_unit", "s or ms"),
-                       ("angle_unit", "rad or deg"), ("length_unit", "m, cm or mm (CSV x, y)"),
-                       ("rule", "order rule: auto, threshold, noise, gcv")):
+    for name, text in (
+        ("hand", "C3D hand marker"),
+        ("shoulder", "C3D shoulder marker (origin)"),
+        ("elbow", "C3D elbow marker (l1, l2)"),
+        ("ik", "elbow_down or elbow_up"),
+        ("plane", "C3D plane: xy, xz or yz"),
+        ("time_unit", "s or ms"),
+        ("angle_unit", "rad or deg"),
+        ("length_unit", "m, cm or mm (CSV x, y)"),
+        ("rule", "order rule: auto, threshold, noise, gcv"),
+    ):
         upload.add_argument(f"--{name.replace('_', '-')}", dest=name, default=None, help=text)
     for name in ("start", "end", "l1", "l2"):
-        upload.add_argument(f"--{name}", type=float, default=None,
-                            help="C3D trial window, s" if name in ("start", "end") else "m")
+        upload.add_argument(
+            f"--{name}",
+            type=float,
+            default=None,
+            help="C3D trial window, s" if name in ("start", "end") else "m",
+        )
     upload.add_argument("--m", type=int, default=None, help="m of joint projections")
     upload.add_argument("--order", type=int, default=None, help="N (default: order rule)")
     for name in ("label", "subject", "session", "model"):

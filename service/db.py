@@ -25,7 +25,12 @@ from sqlalchemy.orm import Session, sessionmaker
 from solver.resources import data_dir
 
 __all__ = [
-    "POOL_SIZE", "UNAVAILABLE", "unreachable", "get_engine", "session_scope", "alembic_config",
+    "POOL_SIZE",
+    "UNAVAILABLE",
+    "unreachable",
+    "get_engine",
+    "session_scope",
+    "alembic_config",
     "migrate",
 ]
 
@@ -41,7 +46,10 @@ _POOL: dict[str, Any] = {"pool_size": POOL_SIZE, "max_overflow": 4}
 #: The errors of a database that is unreachable or busy (not of a bad statement): the API
 #: answers them with 503, a worker retries the write.
 UNAVAILABLE: tuple[type[Exception], ...] = (
-    OperationalError, InterfaceError, DisconnectionError, PoolTimeoutError,
+    OperationalError,
+    InterfaceError,
+    DisconnectionError,
+    PoolTimeoutError,
 )
 
 #: SQLSTATE classes and codes of PostgreSQL that mean "not reachable now": connection

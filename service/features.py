@@ -126,8 +126,9 @@ def _joint(document: ResultDocument) -> tuple[str, int, list[float], Any] | None
     if not block.values:
         return None
     stored = document.features.joint if document.features is not None else None
-    order, values = (stored.order, stored.values) if stored and stored.values else (
-        block.order, block.values)
+    order, values = (
+        (stored.order, stored.values) if stored and stored.values else (block.order, block.values)
+    )
     vector = _finite(v for coordinate in values for v in coordinate)
     if vector is None:
         return None

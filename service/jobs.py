@@ -57,8 +57,16 @@ __all__ = [
 
 #: Figures of a solver stage stored as ``results.residuals`` (the rest stays in the document).
 RESIDUAL_KEYS = (
-    "cost", "emax", "emax_flow", "defect", "boundary_residual", "integration_error", "cost_error",
-    "iterations", "order", "status",
+    "cost",
+    "emax",
+    "emax_flow",
+    "defect",
+    "boundary_residual",
+    "integration_error",
+    "cost_error",
+    "iterations",
+    "order",
+    "status",
 )
 
 
@@ -187,7 +195,9 @@ def _settle_followers(session: Session, job_id: str, result_id: str | None) -> N
     followers = and_(Job.follows == job_id, Job.state == JobState.queued.value)
     if result_id is not None:
         values: dict[str, Any] = {
-            "state": JobState.succeeded.value, "result_id": result_id, "result_reused": True,
+            "state": JobState.succeeded.value,
+            "result_id": result_id,
+            "result_reused": True,
             "finished_at": utcnow(),
         }
     else:
@@ -232,14 +242,23 @@ def submit_many(
     if not fresh:
         for result in session.scalars(
             select(Result)
-            .where(Result.spec_hash.in_({job.spec_hash for job in new}),
-                   Result.success.is_(True))
+            .where(Result.spec_hash.in_({job.spec_hash for job in new}), Result.success.is_(True))
             .order_by(Result.created_at)
         ):
             stored[result.spec_hash] = result  # the newest last
-    solving = {} if fresh else dict(session.execute(
-        select(Job.solve_claim, Job.id).where(Job.solve_claim.in_({j.spec_hash for j in new}))
-    ).tuples().all())
+    solving = (
+        {}
+        if fresh
+        else dict(
+            session.execute(
+                select(Job.solve_claim, Job.id).where(
+                    Job.solve_claim.in_({j.spec_hash for j in new})
+                )
+            )
+            .tuples()
+            .all()
+        )
+    )
     for job in new:
         _settle_reuse(job, stored.get(job.spec_hash))
         if job.result is None and not fresh:
@@ -293,8 +312,11 @@ def _decode_cursor(cursor: str) -> tuple[datetime, str]:
             raise ValueError("too long")
         raw = base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4))
         decoded = json.loads(raw)
-        if not (isinstance(decoded, list) and len(decoded) == 2
-                and all(isinstance(part, str) for part in decoded)):
+        if not (
+            isinstance(decoded, list)
+            and len(decoded) == 2
+            and all(isinstance(part, str) for part in decoded)
+        ):
             raise ValueError("not a pair of strings")
         created = datetime.fromisoformat(decoded[0])
         if created.tzinfo is None:
@@ -344,8 +366,13 @@ def request_cancel(session: Session, job_id: str) -> Job | None:
         session,
         update(Job)
         .where(Job.id == job_id, Job.state == JobState.queued.value)
-        .values(state=JobState.cancelled.value, cancel_requested=True, finished_at=now,
-                solve_claim=None, follows=None),
+        .values(
+            state=JobState.cancelled.value,
+            cancel_requested=True,
+            finished_at=now,
+            solve_claim=None,
+            follows=None,
+        ),
     ):
         _settle_followers(session, job_id, None)
     session.execute(
@@ -411,9 +438,9 @@ def heartbeat(session: Session, claim_: Claim, progress: dict[str, Any] | None) 
 
 def _close(session: Session, claim_: Claim, **values: Any) -> bool:
     values.setdefault("finished_at", utcnow())
-    return bool(_updated(
-        session, update(Job).where(_owned(claim_)).values(solve_claim=None, **values)
-    ))
+    return bool(
+        _updated(session, update(Job).where(_owned(claim_)).values(solve_claim=None, **values))
+    )
 
 
 def finish_with_reuse(session: Session, claim_: Claim) -> bool:
@@ -506,8 +533,12 @@ def release_worker(session: Session, worker: str) -> list[str]:
         session.execute(
             update(Job)
             .where(running, Job.id.in_(job_ids))
-            .values(state=JobState.queued.value, claim_token=None, enqueued_at=None,
-                    attempts=Job.attempts - 1)
+            .values(
+                state=JobState.queued.value,
+                claim_token=None,
+                enqueued_at=None,
+                attempts=Job.attempts - 1,
+            )
         )
     return job_ids
 
@@ -515,17 +546,21 @@ def release_worker(session: Session, worker: str) -> list[str]:
 def stale_queued(session: Session, settings: Settings) -> tuple[list[str], int]:
     """Queued jobs published more than ``requeue_after`` s ago, and the number queued."""
     cutoff = utcnow() - timedelta(seconds=settings.requeue_after)
-    suspects = list(session.scalars(
-        select(Job.id).where(
-            Job.state == JobState.queued.value,
-            Job.enqueued_at.is_not(None),
-            Job.enqueued_at < cutoff,
-        ).order_by(Job.created_at)
-    ).all())
+    suspects = list(
+        session.scalars(
+            select(Job.id)
+            .where(
+                Job.state == JobState.queued.value,
+                Job.enqueued_at.is_not(None),
+                Job.enqueued_at < cutoff,
+            )
+            .order_by(Job.created_at)
+        ).all()
+    )
     queued = session.scalar(
-        select(func.count()).select_from(Job).where(
-            Job.state == JobState.queued.value, Job.follows.is_(None)
-        )
+        select(func.count())
+        .select_from(Job)
+        .where(Job.state == JobState.queued.value, Job.follows.is_(None))
     )
     return suspects, int(queued or 0)
 
@@ -559,19 +594,20 @@ def reap(session: Session, settings: Settings, *, settle_running: bool = True) -
         )
         .values(follows=None, enqueued_at=None)
     )
-    requeue = list(session.scalars(
-        select(Job.id).where(
-            Job.state == JobState.queued.value,
-            Job.enqueued_at.is_(None),
-            Job.follows.is_(None),  # a follower waits for the job it follows
-            Job.created_at < now - timedelta(seconds=settings.heartbeat_timeout),
-        )
-    ).all())
+    requeue = list(
+        session.scalars(
+            select(Job.id).where(
+                Job.state == JobState.queued.value,
+                Job.enqueued_at.is_(None),
+                Job.follows.is_(None),  # a follower waits for the job it follows
+                Job.created_at < now - timedelta(seconds=settings.heartbeat_timeout),
+            )
+        ).all()
+    )
     if not settle_running:
         return requeue
     stale = session.execute(
-        select(Job.id, Job.claim_token, Job.attempts, Job.cancel_requested, Job.started_at)
-        .where(
+        select(Job.id, Job.claim_token, Job.attempts, Job.cancel_requested, Job.started_at).where(
             Job.state == JobState.running.value,
             Job.heartbeat_at < now - timedelta(seconds=settings.heartbeat_timeout),
         )

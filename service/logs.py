@@ -17,7 +17,13 @@ from datetime import UTC, datetime
 from typing import Any
 
 __all__ = [
-    "job_id", "JobIdFilter", "JsonFormatter", "TEXT_FORMAT", "configure", "attach", "server_config",
+    "job_id",
+    "JobIdFilter",
+    "JsonFormatter",
+    "TEXT_FORMAT",
+    "configure",
+    "attach",
+    "server_config",
     "first_line",
 ]
 
@@ -47,7 +53,11 @@ class JsonFormatter(logging.Formatter):
             "job_id": getattr(record, "job_id", None) or job_id.get(),
             "process": record.process,
         }
-        if record.name == "uvicorn.access" and isinstance(record.args, tuple) and len(record.args) == 5:
+        if (
+            record.name == "uvicorn.access"
+            and isinstance(record.args, tuple)
+            and len(record.args) == 5
+        ):
             client, method, path, http_version, status = record.args
             entry.update(client=client, method=method, path=path, http=http_version, status=status)
         if record.exc_info:

@@ -353,7 +353,9 @@ POSTGRES_ONLY = {
 }
 
 
-def include_object(obj: Any, name: str | None, type_: str, reflected: bool, compare_to: Any) -> bool:
+def include_object(
+    obj: Any, name: str | None, type_: str, reflected: bool, compare_to: Any
+) -> bool:
     """Alembic filter: leave the PostgreSQL-only objects out of model comparisons."""
     table = getattr(getattr(obj, "table", None), "name", None)
     return not (reflected and compare_to is None and (type_, table, name) in POSTGRES_ONLY)

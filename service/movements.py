@@ -373,13 +373,18 @@ def nearest_measured(
             Movement.model,
         )
         .join(Movement, Movement.id == MovementFeature.movement_id)
-        .where(MovementFeature.signature.like(f"{p['basis']}/m{p['m']}/N%"),
-               MovementFeature.kind == kind),
+        .where(
+            MovementFeature.signature.like(f"{p['basis']}/m{p['m']}/N%"),
+            MovementFeature.kind == kind,
+        ),
         filters,
     )
     # any order of the query's search space, compared on the common leading coefficients
-    rows = [row for row in session.execute(query).all()
-            if search.parse_signature(row.signature)["space"] == space.space]
+    rows = [
+        row
+        for row in session.execute(query).all()
+        if search.parse_signature(row.signature)["space"] == space.space
+    ]
     if not rows:
         return [], 0
     d = search.distances(rows, space)

@@ -310,11 +310,12 @@ _COLUMNS: tuple[Any, ...] = (
 
 
 def _base(space: str, kind: str, filters: SearchFilters) -> Select[Any]:
-    query: Select[Any] = select(*_COLUMNS).where(
-        Feature.signature == space, Feature.kind == kind
-    )
-    for column, value in ((Feature.model, filters.model), (Feature.cost_type, filters.cost),
-                          (Feature.label, filters.label)):
+    query: Select[Any] = select(*_COLUMNS).where(Feature.signature == space, Feature.kind == kind)
+    for column, value in (
+        (Feature.model, filters.model),
+        (Feature.cost_type, filters.cost),
+        (Feature.label, filters.label),
+    ):
         if value is not None:
             query = query.where(column == value)
     if filters.exclude_result is not None:
@@ -334,11 +335,16 @@ def _with_box(statement: Select[Any], box: _Box | None) -> Select[Any]:
     if not box.lower:
         return statement.where(text("false"))
     contained = literal_column("features.endpoints_cube").op("<@", is_comparison=True)(
-        func.cube(*(cast(bindparam(None, b, type_=ARRAY(DOUBLE_PRECISION)),
-                         ARRAY(DOUBLE_PRECISION)) for b in (box.lower, box.upper)))
+        func.cube(
+            *(
+                cast(bindparam(None, b, type_=ARRAY(DOUBLE_PRECISION)), ARRAY(DOUBLE_PRECISION))
+                for b in (box.lower, box.upper)
+            )
+        )
     )
-    return statement.where(contained, func.cube_dim(literal_column("features.endpoints_cube"))
-                           == box.size)
+    return statement.where(
+        contained, func.cube_dim(literal_column("features.endpoints_cube")) == box.size
+    )
 
 
 def distances(rows: list[Any], query: Query) -> np.ndarray:
@@ -398,7 +404,8 @@ def _with_results(session: Session, hits: list[Hit]) -> list[Hit]:
     }
     return [
         replace(hit, cost=figures[hit.result_id].cost, emax=figures[hit.result_id].emax)
-        if hit.result_id in figures else hit
+        if hit.result_id in figures
+        else hit
         for hit in hits
     ]
 
@@ -432,8 +439,15 @@ def nearest(
         spaces = key_spaces(session, query.space, kind)
         short = [s for s in spaces if s.key(query) is None]
         if not short:
-            return _indexed(session, _with_box(base, box), query, k, spaces,
-                            "approximate" if method == "approximate" else "index", notes)
+            return _indexed(
+                session,
+                _with_box(base, box),
+                query,
+                k,
+                spaces,
+                "approximate" if method == "approximate" else "index",
+                notes,
+            )
         notes.append(
             f"a query of order {query.order} has fewer than the {short[0].per} leading "
             f"coefficients per coordinate that key version {short[0].version} reads; "
@@ -447,9 +461,15 @@ def nearest(
     return Outcome(hits, "exact", len(rows), notes, query.space, query.order, read)
 
 
-def _indexed(session: Session, statement: Select[Any], query: Query, k: int,
-             spaces: list[KeySpace], method: Literal["index", "approximate"],
-             notes: list[str]) -> Outcome:
+def _indexed(
+    session: Session,
+    statement: Select[Any],
+    query: Query,
+    k: int,
+    spaces: list[KeySpace],
+    method: Literal["index", "approximate"],
+    notes: list[str],
+) -> Outcome:
     """The k nearest by the KNN streams of every key version, read in rounds of one
     statement each (a ``UNION ALL`` of one ``ORDER BY key distance LIMIT`` part per stream
     still open, and in the first round the rows without a key)."""
@@ -460,21 +480,28 @@ def _indexed(session: Session, statement: Select[Any], query: Query, k: int,
         distances_.append(
             literal_column("features.knn_key").op("<->", return_type=Float)(_cube(point))
         )
-    window = {i: (0, APPROX_ROWS if method == "approximate" else max(2 * k, FIRST_ROWS))
-              for i in range(len(spaces))}
+    window = {
+        i: (0, APPROX_ROWS if method == "approximate" else max(2 * k, FIRST_ROWS))
+        for i in range(len(spaces))
+    }
     best: list[Hit] = []
     read, first = 0, True
     while window:
         parts = [
             statement.add_columns(literal(i).label("part"), distances_[i].label("key_distance"))
             .where(Feature.key_version == spaces[i].version, text("features.knn_key IS NOT NULL"))
-            .order_by(distances_[i]).offset(offset).limit(limit)
+            .order_by(distances_[i])
+            .offset(offset)
+            .limit(limit)
             for i, (offset, limit) in window.items()
         ]
         if first:
-            parts.append(statement.add_columns(
-                literal(-1).label("part"), null().cast(Float).label("key_distance"),
-            ).where(text("features.knn_key IS NULL")))
+            parts.append(
+                statement.add_columns(
+                    literal(-1).label("part"),
+                    null().cast(Float).label("key_distance"),
+                ).where(text("features.knn_key IS NULL"))
+            )
         rows = list(session.execute(union_all(*parts)).all())
         read += len(rows)
         best = _rank(best + rows, query, k)
@@ -484,9 +511,7 @@ def _indexed(session: Session, statement: Select[Any], query: Query, k: int,
         for i, (offset, limit) in list(window.items()):
             got = [row.key_distance for row in rows if row.part == i]
             # unread rows of stream i have a key distance >= the largest read, hence d_AB >= it
-            if len(got) < limit or (
-                len(best) == k and max(got) > best[-1].distance * (1 + 1e-9)
-            ):
+            if len(got) < limit or (len(best) == k and max(got) > best[-1].distance * (1 + 1e-9)):
                 del window[i]
             else:
                 window[i] = (offset + limit, 4 * limit)
@@ -497,8 +522,12 @@ def _indexed(session: Session, statement: Select[Any], query: Query, k: int,
         notes.append(
             f"approximate: the first {APPROX_ROWS} rows of each key's KNN stream, ranked by "
             "d_AB; not guaranteed exact"
-            + (f" (recall@{recall['k']} {recall['recall']:.3f} on {recall['queries']} stored "
-               f"queries, key version {keyed[-1].version})" if recall else "")
+            + (
+                f" (recall@{recall['k']} {recall['recall']:.3f} on {recall['queries']} stored "
+                f"queries, key version {keyed[-1].version})"
+                if recall
+                else ""
+            )
         )
     hits = _with_results(session, best)
     return Outcome(hits, method, None, notes, query.space, query.order, read, recall)

@@ -76,8 +76,10 @@ def default_label(base: dict[str, Any], parameters: list[dict[str, Any]]) -> str
     leaves = {p["path"].rsplit(".", 1)[-1] for p in parameters}
     parts = [part.strip() for part in str(base.get("label") or "").split(",")]
     kept = [
-        part for part in parts
-        if part and not re.match(r"Table\s+\d+$", part)
+        part
+        for part in parts
+        if part
+        and not re.match(r"Table\s+\d+$", part)
         and not any(re.match(rf"{re.escape(leaf)}\s*=", part) for leaf in leaves)
     ]
     return ", ".join(kept) or "sweep"
@@ -176,28 +178,34 @@ def report(session: Session, sweep_id: str) -> dict[str, Any] | None:
         .order_by(SweepPoint.position)
     ).all()
     result_ids = {row.result_id for row in rows if row.result_id}
-    results = {
-        r.id: r
-        for r in session.scalars(
-            select(Result).options(undefer(Result.document)).where(Result.id.in_(result_ids))
-        ).all()
-    } if result_ids else {}
+    results = (
+        {
+            r.id: r
+            for r in session.scalars(
+                select(Result).options(undefer(Result.document)).where(Result.id.in_(result_ids))
+            ).all()
+        }
+        if result_ids
+        else {}
+    )
     counts = Counter(row.state for row in rows)
     items = []
     for row in rows:
         result = results.get(row.result_id) if row.result_id else None
         analysis = ResultDocument.of(result.document).analysis if result is not None else None
-        items.append({
-            "position": row.position,
-            "parameters": row.values,
-            "job_id": row.id,
-            "state": row.state,
-            "cost": result.cost if result is not None else None,
-            "emax": result.emax if result is not None else None,
-            "beta": analysis.beta if analysis is not None else None,
-            "status": result.status if result is not None else None,
-            "error": row.error,
-        })
+        items.append(
+            {
+                "position": row.position,
+                "parameters": row.values,
+                "job_id": row.id,
+                "state": row.state,
+                "cost": result.cost if result is not None else None,
+                "emax": result.emax if result is not None else None,
+                "beta": analysis.beta if analysis is not None else None,
+                "status": result.status if result is not None else None,
+                "error": row.error,
+            }
+        )
     finished = sum(n for state, n in counts.items() if JobState(state).terminal)
     total = len(rows)
     return {

@@ -114,8 +114,10 @@ def create_celery(settings: Settings, *, publisher: bool = False) -> Celery:
     app.conf.update(
         task_queues=[Queue(settings.queue)],
         task_default_queue=settings.queue,
-        task_routes={TASK_NAME: {"queue": settings.queue},
-                     FIT_TASK_NAME: {"queue": settings.queue}},
+        task_routes={
+            TASK_NAME: {"queue": settings.queue},
+            FIT_TASK_NAME: {"queue": settings.queue},
+        },
         task_acks_late=True,
         task_reject_on_worker_lost=True,
         task_ignore_result=True,
@@ -181,8 +183,13 @@ def release_running(settings: Settings, worker: str) -> list[str]:
         log.warning("could not re-queue the jobs of %s: %s", worker, logs.first_line(exc))
         return []
     for job_id in job_ids:
-        log.warning("job %s: %s is shutting down after %g s; re-queued", job_id, worker,
-                    settings.shutdown_timeout, extra={"job_id": job_id})
+        log.warning(
+            "job %s: %s is shutting down after %g s; re-queued",
+            job_id,
+            worker,
+            settings.shutdown_timeout,
+            extra={"job_id": job_id},
+        )
     return job_ids
 
 
@@ -218,8 +225,12 @@ def _publish(app: Celery, settings: Settings, job_id: str) -> bool:
     try:
         app.send_task(TASK_NAME, args=[job_id], queue=settings.queue, retry=False)
     except Exception as exc:  # noqa: BLE001 - any broker failure leaves the job for the reaper
-        log.warning("could not enqueue job %s (%s); the reaper will retry", job_id,
-                    logs.first_line(exc), extra={"job_id": job_id})
+        log.warning(
+            "could not enqueue job %s (%s); the reaper will retry",
+            job_id,
+            logs.first_line(exc),
+            extra={"job_id": job_id},
+        )
         return False
     return True
 
@@ -248,13 +259,19 @@ def publish_many(app: Celery, settings: Settings, job_ids: Sequence[str]) -> lis
         with app.producer_or_acquire() as producer:
             for job_id in job_ids:
                 app.send_task(
-                    TASK_NAME, args=[job_id], queue=settings.queue, retry=False,
+                    TASK_NAME,
+                    args=[job_id],
+                    queue=settings.queue,
+                    retry=False,
                     producer=producer,
                 )
                 published.append(job_id)
     except Exception as exc:  # noqa: BLE001 - any broker failure leaves the jobs for the reaper
-        log.warning("could not enqueue %d job(s) (%s); the reaper will retry",
-                    len(job_ids) - len(published), logs.first_line(exc))
+        log.warning(
+            "could not enqueue %d job(s) (%s); the reaper will retry",
+            len(job_ids) - len(published),
+            logs.first_line(exc),
+        )
     if published:
         with session_scope(settings.database_url) as session:
             jobs.mark_enqueued(session, *published)
@@ -298,7 +315,9 @@ def republish_lost(app: Celery, settings: Settings) -> list[str]:
         return []
     log.warning(
         "broker holds %d messages for %d queued jobs: publishing %d again",
-        depth, queued, len(suspects),
+        depth,
+        queued,
+        len(suspects),
     )
     published = []
     for job_id in suspects:
@@ -342,8 +361,12 @@ class _Monitor(threading.Thread):
                 with session_scope(self._settings.database_url) as session:
                     cancel = jobs.heartbeat(session, self._claim, self._latest)
             except UNAVAILABLE as exc:  # a missed beat is retried at the next interval
-                log.warning("heartbeat of job %s failed: %s", job_id, logs.first_line(exc),
-                            extra={"job_id": job_id})
+                log.warning(
+                    "heartbeat of job %s failed: %s",
+                    job_id,
+                    logs.first_line(exc),
+                    extra={"job_id": job_id},
+                )
                 continue
             except Exception:  # noqa: BLE001 - the same, but this one is a bug
                 log.exception("heartbeat of job %s failed", job_id, extra={"job_id": job_id})
@@ -393,8 +416,13 @@ def _run_claimed(settings: Settings, claim: jobs.Claim, worker: str) -> jobs.Job
     except SoftTimeLimitExceeded:
         message = f"time limit of {settings.soft_time_limit:g} s exceeded"
     except ValueError as exc:  # a spec that validates but cannot be solved
-        log.warning("job %s cannot be solved: %s", job_id, logs.first_line(exc),
-                    exc_info=True, extra={"job_id": job_id})
+        log.warning(
+            "job %s cannot be solved: %s",
+            job_id,
+            logs.first_line(exc),
+            exc_info=True,
+            extra={"job_id": job_id},
+        )
         message = jobs.user_message(exc)
     except ArithmeticError:  # overflow, division by zero: a solve gone numerically wrong
         log.exception("job %s: numerical failure", job_id, extra={"job_id": job_id})
@@ -429,7 +457,9 @@ def _store(settings: Settings, write: Callable[[Session], T]) -> T:
         except UNAVAILABLE as exc:
             if time.monotonic() + delay > deadline:
                 raise
-            log.warning("database unavailable (%s); retrying in %.1f s", logs.first_line(exc), delay)
+            log.warning(
+                "database unavailable (%s); retrying in %.1f s", logs.first_line(exc), delay
+            )
             time.sleep(delay)
             delay = min(2 * delay, 5.0)
 
@@ -445,8 +475,13 @@ def enqueue_fit(app: Celery, settings: Settings, fit_id: str, countdown: float =
     """Publish the fit task of ``fit_id`` (after ``countdown`` s); ``False`` (logged) if the
     broker is unreachable."""
     try:
-        app.send_task(FIT_TASK_NAME, args=[fit_id], queue=settings.queue, retry=False,
-                      countdown=countdown or None)
+        app.send_task(
+            FIT_TASK_NAME,
+            args=[fit_id],
+            queue=settings.queue,
+            retry=False,
+            countdown=countdown or None,
+        )
     except Exception as exc:  # noqa: BLE001 - any broker failure: reported to the caller
         log.warning("could not publish the task of fit %s (%s)", fit_id, logs.first_line(exc))
         return False
@@ -472,8 +507,9 @@ def advance_fit(self: Any, fit_id: str) -> str | None:
         if inputs is None:
             return "done"
         weights, evaluations, error = fits.refine(*inputs, solve)
-        step = _store(settings, lambda session: fits.predict(session, fit_id, weights,
-                                                             evaluations, error))
+        step = _store(
+            settings, lambda session: fits.predict(session, fit_id, weights, evaluations, error)
+        )
     publish_many(self.app, settings, step.to_enqueue)  # the rest: the reaper's
     if step.again is not None:
         enqueue_fit(self.app, settings, fit_id, step.again)

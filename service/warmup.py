@@ -20,6 +20,7 @@ __all__ = ["warm"]
 
 log = logging.getLogger(__name__)
 
+
 def warm(cache_dir: str | None, examples: Path) -> list[str]:
     """Compile the Lagrangian of every example spec once; returns their expression keys.
 

@@ -20,7 +20,8 @@ Batch axes are trailing; derivative axes are leading.
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -52,21 +53,21 @@ class Dual:
         self.h = h
 
     @classmethod
-    def variables(cls, values: np.ndarray, second_order: bool) -> list["Dual"]:
+    def variables(cls, values: np.ndarray, second_order: bool) -> list[Dual]:
         """Independent variables: ``values`` has shape (k, B); returns k Duals."""
         k, b = values.shape
         eye = np.eye(k)[:, :, None] * np.ones((1, 1, b))
         zero = np.zeros((k, k, b)) if second_order else None
         return [cls(values[i], eye[i], zero) for i in range(k)]
 
-    def _chain(self, f0: Any, f1: Any, f2: Any) -> "Dual":
+    def _chain(self, f0: Any, f1: Any, f2: Any) -> Dual:
         """``f(self)`` given ``f, f', f''`` evaluated at the value."""
         h = None
         if self.h is not None:
             h = f1 * self.h + f2 * (self.g[:, None] * self.g[None, :])
         return Dual(f0, f1 * self.g, h)
 
-    def __add__(self, o: Any) -> "Dual":
+    def __add__(self, o: Any) -> Dual:
         if isinstance(o, Dual):
             h = None if self.h is None else self.h + o.h
             return Dual(self.v + o.v, self.g + o.g, h)
@@ -74,16 +75,16 @@ class Dual:
 
     __radd__ = __add__
 
-    def __neg__(self) -> "Dual":
+    def __neg__(self) -> Dual:
         return Dual(-self.v, -self.g, None if self.h is None else -self.h)
 
-    def __sub__(self, o: Any) -> "Dual":
+    def __sub__(self, o: Any) -> Dual:
         return self + (-o)
 
-    def __rsub__(self, o: Any) -> "Dual":
+    def __rsub__(self, o: Any) -> Dual:
         return (-self) + o
 
-    def __mul__(self, o: Any) -> "Dual":
+    def __mul__(self, o: Any) -> Dual:
         if isinstance(o, Dual):
             g = self.g * o.v
             g += o.g * self.v
@@ -99,19 +100,19 @@ class Dual:
 
     __rmul__ = __mul__
 
-    def reciprocal(self) -> "Dual":
+    def reciprocal(self) -> Dual:
         r = 1.0 / self.v
         return self._chain(r, -r * r, 2.0 * r * r * r)
 
-    def __truediv__(self, o: Any) -> "Dual":
+    def __truediv__(self, o: Any) -> Dual:
         if isinstance(o, Dual):
             return self * o.reciprocal()
         return self * (1.0 / o)
 
-    def __rtruediv__(self, o: Any) -> "Dual":
+    def __rtruediv__(self, o: Any) -> Dual:
         return self.reciprocal() * o
 
-    def __pow__(self, c: Any) -> "Dual":
+    def __pow__(self, c: Any) -> Dual:
         if isinstance(c, Dual):
             return (c * self.log()).exp()
         c = float(c)
@@ -125,39 +126,39 @@ class Dual:
         p1 = p2 * self.v
         return self._chain(p1 * self.v, c * p1, c * (c - 1.0) * p2)
 
-    def __rpow__(self, base: Any) -> "Dual":
+    def __rpow__(self, base: Any) -> Dual:
         return (self * math.log(base)).exp()
 
-    def sin(self) -> "Dual":
+    def sin(self) -> Dual:
         s, c = np.sin(self.v), np.cos(self.v)
         return self._chain(s, c, -s)
 
-    def cos(self) -> "Dual":
+    def cos(self) -> Dual:
         s, c = np.sin(self.v), np.cos(self.v)
         return self._chain(c, -s, -c)
 
-    def tan(self) -> "Dual":
+    def tan(self) -> Dual:
         t = np.tan(self.v)
         d = 1.0 + t * t
         return self._chain(t, d, 2.0 * t * d)
 
-    def exp(self) -> "Dual":
+    def exp(self) -> Dual:
         e = np.exp(self.v)
         return self._chain(e, e, e)
 
-    def log(self) -> "Dual":
+    def log(self) -> Dual:
         r = 1.0 / self.v
         return self._chain(np.log(self.v), r, -r * r)
 
-    def sqrt(self) -> "Dual":
+    def sqrt(self) -> Dual:
         s = np.sqrt(self.v)
         return self._chain(s, 0.5 / s, -0.25 / (s * self.v))
 
-    def atan(self) -> "Dual":
+    def atan(self) -> Dual:
         d = 1.0 / (1.0 + self.v * self.v)
         return self._chain(np.arctan(self.v), d, -2.0 * self.v * d * d)
 
-    def tanh(self) -> "Dual":
+    def tanh(self) -> Dual:
         t = np.tanh(self.v)
         d = 1.0 - t * t
         return self._chain(t, d, -2.0 * t * d)
@@ -211,7 +212,7 @@ class TaylorDual:
         out[0, 0] = value
         return out
 
-    def __add__(self, o: Any) -> "TaylorDual":
+    def __add__(self, o: Any) -> TaylorDual:
         if isinstance(o, TaylorDual):
             return TaylorDual(self.c + o.c)
         c = self.c.copy()
@@ -220,16 +221,16 @@ class TaylorDual:
 
     __radd__ = __add__
 
-    def __neg__(self) -> "TaylorDual":
+    def __neg__(self) -> TaylorDual:
         return TaylorDual(-self.c)
 
-    def __sub__(self, o: Any) -> "TaylorDual":
+    def __sub__(self, o: Any) -> TaylorDual:
         return self + (-o)
 
-    def __rsub__(self, o: Any) -> "TaylorDual":
+    def __rsub__(self, o: Any) -> TaylorDual:
         return (-self) + o
 
-    def __mul__(self, o: Any) -> "TaylorDual":
+    def __mul__(self, o: Any) -> TaylorDual:
         if not isinstance(o, TaylorDual):
             return TaylorDual(self.c * o)
         a, b = self.c, o.c
@@ -241,7 +242,7 @@ class TaylorDual:
 
     __rmul__ = __mul__
 
-    def __truediv__(self, o: Any) -> "TaylorDual":
+    def __truediv__(self, o: Any) -> TaylorDual:
         if not isinstance(o, TaylorDual):
             return TaylorDual(self.c / o)
         a, b = self.c, o.c
@@ -253,7 +254,7 @@ class TaylorDual:
             out[k] = self._ddiv(acc, b[0])
         return TaylorDual(out)
 
-    def __rtruediv__(self, o: Any) -> "TaylorDual":
+    def __rtruediv__(self, o: Any) -> TaylorDual:
         return TaylorDual(self._const(o)) / self
 
     def _integrate_product(self, f0: np.ndarray, h: np.ndarray) -> np.ndarray:
@@ -275,7 +276,7 @@ class TaylorDual:
         out[1:] = f1 * self.c[0, 1:]
         return out
 
-    def exp(self) -> "TaylorDual":
+    def exp(self) -> TaylorDual:
         a = self.c
         out = np.empty_like(a)
         e0 = np.exp(a[0, 0])
@@ -304,22 +305,22 @@ class TaylorDual:
             c[k] = acc_c / k
         return s, c
 
-    def sin(self) -> "TaylorDual":
+    def sin(self) -> TaylorDual:
         return TaylorDual(self._sincos()[0])
 
-    def cos(self) -> "TaylorDual":
+    def cos(self) -> TaylorDual:
         return TaylorDual(self._sincos()[1])
 
-    def tan(self) -> "TaylorDual":
+    def tan(self) -> TaylorDual:
         s, c = self._sincos()
         return TaylorDual(s) / TaylorDual(c)
 
-    def log(self) -> "TaylorDual":
+    def log(self) -> TaylorDual:
         a0 = self.c[0, 0]
         h = (TaylorDual(self._const(1.0)) / self).c
         return TaylorDual(self._integrate_product(self._dual_value(np.log(a0), 1.0 / a0), h))
 
-    def __pow__(self, p: Any) -> "TaylorDual":
+    def __pow__(self, p: Any) -> TaylorDual:
         if isinstance(p, TaylorDual):
             return (p * self.log()).exp()
         p = float(p)
@@ -342,19 +343,19 @@ class TaylorDual:
             out[k] = self._ddiv(acc / k, a[0])
         return TaylorDual(out)
 
-    def __rpow__(self, base: Any) -> "TaylorDual":
+    def __rpow__(self, base: Any) -> TaylorDual:
         return (self * math.log(base)).exp()
 
-    def sqrt(self) -> "TaylorDual":
+    def sqrt(self) -> TaylorDual:
         return self**0.5
 
-    def atan(self) -> "TaylorDual":
+    def atan(self) -> TaylorDual:
         a0 = self.c[0, 0]
         h = (TaylorDual(self._const(1.0)) / (self * self + 1.0)).c
         f0 = self._dual_value(np.arctan(a0), 1.0 / (1.0 + a0 * a0))
         return TaylorDual(self._integrate_product(f0, h))
 
-    def tanh(self) -> "TaylorDual":
+    def tanh(self) -> TaylorDual:
         """``tanh a = s (1 - e) / (1 + e)`` with ``e = exp(-2 s a)``, ``s = sign(a_0)``:
         the exponential never overflows."""
         s = np.where(self.c[0, 0] < 0, -1.0, 1.0)

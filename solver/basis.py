@@ -407,7 +407,9 @@ class Expansion:
             out[r] /= self.duration**r
         return out
 
-    def project(self, q: Callable[[np.ndarray], np.ndarray], order: int | None = None) -> np.ndarray:
+    def project(
+        self, q: Callable[[np.ndarray], np.ndarray], order: int | None = None
+    ) -> np.ndarray:
         """Coefficients of a trajectory, eqs 13-14 (discrete) or 18-20 (rhythmic).
 
         Parameters

@@ -90,7 +90,8 @@ def _cost_parameters(name: str) -> tuple[list[Parameter], dict[str, str]]:
     fields = _COST_SPECS[name].model_fields
     descriptions = {k: f.description or "" for k, f in fields.items()}
     units = {
-        k: f.json_schema_extra["unit"] for k, f in fields.items()
+        k: f.json_schema_extra["unit"]
+        for k, f in fields.items()
         if isinstance(f.json_schema_extra, dict) and "unit" in f.json_schema_extra
     }
     return parameters_of(_COST_SPECS[name], descriptions), units
@@ -137,7 +138,8 @@ def catalog() -> Catalog:
                 parameters=_info(*_cost_parameters(name)),
                 symbols=(
                     {m: expression_symbols(m) for m in MODELS if m in entry.models}
-                    if name == "expression" else None
+                    if name == "expression"
+                    else None
                 ),
             )
         )

@@ -45,6 +45,7 @@ from .shooting import flow
 
 __all__ = ["Certificate", "certify", "legendre", "conjugate_point"]
 
+
 class FlowTrajectory(Protocol):
     """What the certificate reads of a shooting trajectory (:class:`solver.hybrid.FlowTrajectory`)."""
 
@@ -101,8 +102,11 @@ class Certificate:
         """The ``certificate`` object of the result JSON."""
         return {
             "verdict": self.verdict,
-            "legendre": {"holds": self.legendre_holds, "min_eigenvalue": self.legendre_min_eigenvalue,
-                         "time": self.legendre_time},
+            "legendre": {
+                "holds": self.legendre_holds,
+                "min_eigenvalue": self.legendre_min_eigenvalue,
+                "time": self.legendre_time,
+            },
             "conjugate_point": {"found": self.conjugate_found, "time": self.conjugate_time},
             "hessian": {"min_eigenvalue": self.hessian_min_eigenvalue, "order": self.hessian_order},
             "message": self.message,
@@ -110,7 +114,9 @@ class Certificate:
         }
 
 
-def legendre(lagrangian: CompiledLagrangian, t: np.ndarray, jet: np.ndarray) -> tuple[float, float, float]:
+def legendre(
+    lagrangian: CompiledLagrangian, t: np.ndarray, jet: np.ndarray
+) -> tuple[float, float, float]:
     """Smallest eigenvalue of ``W(t)`` over the samples, where it occurs, and the largest |eigenvalue|.
 
     Parameters
@@ -137,7 +143,11 @@ def _det_equilibrated(a: np.ndarray) -> float:
 
 
 def conjugate_point(
-    lagrangian: CompiledLagrangian, times: np.ndarray, nodes: np.ndarray, phi: np.ndarray, substeps: int
+    lagrangian: CompiledLagrangian,
+    times: np.ndarray,
+    nodes: np.ndarray,
+    phi: np.ndarray,
+    substeps: int,
 ) -> float | None:
     """First point conjugate to ``t = 0`` in ``(0, T]`` for fixed ``q .. q^(m-1)`` at 0, or None.
 
@@ -175,15 +185,29 @@ def conjugate_point(
         if k == 0:
             reference = current
         elif current != reference:
-            return _locate(lagrangian, times[k], times[k + 1] - times[k], nodes[k], basis, mn,
-                           substeps, reference * sign)
+            return _locate(
+                lagrangian,
+                times[k],
+                times[k + 1] - times[k],
+                nodes[k],
+                basis,
+                mn,
+                substeps,
+                reference * sign,
+            )
         basis, sign = new, new_sign
     return None
 
 
 def _locate(
-    lagrangian: CompiledLagrangian, t0: float, h: float, s0: np.ndarray, basis: np.ndarray,
-    mn: int, substeps: int, reference: float,
+    lagrangian: CompiledLagrangian,
+    t0: float,
+    h: float,
+    s0: np.ndarray,
+    basis: np.ndarray,
+    mn: int,
+    substeps: int,
+    reference: float,
 ) -> float:
     """Zero of ``det Phi_QP`` in ``(t0, t0 + h]`` by Brent's method on partial-interval flows.
 
@@ -251,8 +275,10 @@ def certify(
 
     failed, doubts = [], []
     if lam < -_RELATIVE_ZERO * w_scale:
-        failed.append(f"the Legendre condition fails: d^2F/d(q^({m}))^2 has the eigenvalue "
-                      f"{lam:.4g} at t = {t_lam:.6g} s")
+        failed.append(
+            f"the Legendre condition fails: d^2F/d(q^({m}))^2 has the eigenvalue "
+            f"{lam:.4g} at t = {t_lam:.6g} s"
+        )
     elif not leg_holds:
         doubts.append(f"d^2F/d(q^({m}))^2 is singular at t = {t_lam:.6g} s")
     if t_conj is not None and t_conj < T * (1.0 - 1e-9):
@@ -268,15 +294,25 @@ def certify(
         verdict, message = "undetermined", "undetermined: " + "; ".join(doubts)
     else:
         verdict = "minimum"
-        checks = (f"the strengthened Legendre condition holds (min eigenvalue {lam:.4g}) and "
-                  "there is no conjugate point in (0, T]")
+        checks = (
+            f"the strengthened Legendre condition holds (min eigenvalue {lam:.4g}) and "
+            "there is no conjugate point in (0, T]"
+        )
         if kind is BoundaryKind.RHYTHMIC:
-            checks += (f" for fixed ends, and the Hessian of eq. 23 at order {order} is positive "
-                       f"definite (min eigenvalue {h_min:.4g})")
+            checks += (
+                f" for fixed ends, and the Hessian of eq. 23 at order {order} is positive "
+                f"definite (min eigenvalue {h_min:.4g})"
+            )
         message = f"a strict local minimum: {checks}"
     return Certificate(
-        verdict=verdict, legendre_holds=bool(leg_holds), legendre_min_eigenvalue=lam,
-        legendre_time=t_lam, conjugate_found=t_conj is not None, conjugate_time=t_conj,
-        hessian_min_eigenvalue=h_min, hessian_order=order, message=message,
+        verdict=verdict,
+        legendre_holds=bool(leg_holds),
+        legendre_min_eigenvalue=lam,
+        legendre_time=t_lam,
+        conjugate_found=t_conj is not None,
+        conjugate_time=t_conj,
+        hessian_min_eigenvalue=h_min,
+        hessian_order=order,
+        message=message,
         seconds=time.monotonic() - start,
     )

@@ -11,9 +11,10 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Sequence
 from importlib.metadata import entry_points
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 from pydantic import ValidationError
@@ -116,7 +117,9 @@ def _vector(result: ResultDocument, hand_path: bool, name: str) -> tuple[str, np
     if hand_path:
         hp = result.analysis.hand_path if result.analysis is not None else None
         if hp is None:
-            raise SystemExit(f"armopt: {name} has no hand path features (planar discrete movements only)")
+            raise SystemExit(
+                f"armopt: {name} has no hand path features (planar discrete movements only)"
+            )
         return signature("jacobi", 1, hp.order, 1), np.asarray(hp.coefficients, dtype=float)
     c = result.coefficients
     return c.signature, np.asarray(c.values, dtype=float)
@@ -137,7 +140,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from .reproduce import reproduce
 
     return reproduce(
-        Path(args.examples) if args.examples else EXAMPLES_DIR, args.only, args.cache_dir, paper=args.paper
+        Path(args.examples) if args.examples else EXAMPLES_DIR,
+        args.only,
+        args.cache_dir,
+        paper=args.paper,
     )
 
 
@@ -168,7 +174,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--only", default=None, help="only specs whose file name contains this text")
     p.add_argument("--cache-dir", default=None)
     p.add_argument(
-        "--paper", action="store_true",
+        "--paper",
+        action="store_true",
         help="the paper's successive BFGS at every order (paramopt = bfgs) instead of Newton",
     )
     p.set_defaults(func=_cmd_reproduce)

@@ -41,7 +41,15 @@ import numpy as np
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-__all__ = ["CompileError", "Kernels", "available", "expression_key", "generate_source", "load_kernels", "store_kernels"]
+__all__ = [
+    "CompileError",
+    "Kernels",
+    "available",
+    "expression_key",
+    "generate_source",
+    "load_kernels",
+    "store_kernels",
+]
 
 _PREFIX = "armopt_"
 
@@ -195,7 +203,9 @@ class _Printer(PythonCodePrinter):
         super().__init__({"standard": "python3", "fully_qualified_modules": True})
 
 
-def generate_source(expr: sp.Expr, symbols: list[sp.Symbol], t: sp.Symbol, n: int, m: int, key: str) -> str:
+def generate_source(
+    expr: sp.Expr, symbols: list[sp.Symbol], t: sp.Symbol, n: int, m: int, key: str
+) -> str:
     """Straight-line source of F, its gradient and Hessian, plus the batch drivers.
 
     Parameters
@@ -272,7 +282,10 @@ def _verified(path: str, key: str) -> str | None:
         return None
     digest = hashlib.sha256(source.encode()).hexdigest()
     name = os.path.basename(path)
-    if name != f"{_PREFIX}{key[:32]}_{digest[:32]}.py" or f"key {key}\n" not in source.split("\n", 1)[0] + "\n":
+    if (
+        name != f"{_PREFIX}{key[:32]}_{digest[:32]}.py"
+        or f"key {key}\n" not in source.split("\n", 1)[0] + "\n"
+    ):
         return None
     return source
 

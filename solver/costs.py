@@ -226,14 +226,18 @@ COSTS: dict[str, CostEntry] = {
         frozenset({"planar2", "planar"}), lambda c: 3, _mctc, "minimum commanded torque change"
     ),
     "geodesic": CostEntry(
-        frozenset({"planar2", "arm4", "planar"}), lambda c: 1, _geodesic,
+        frozenset({"planar2", "arm4", "planar"}),
+        lambda c: 1,
+        _geodesic,
         "kinetic-energy geodesic, plus weighted potential energy",
     ),
     "expression": CostEntry(
         frozenset(MODELS), lambda c: c.m, _expression, "Lagrangian written as an expression"
     ),
     "sum": CostEntry(
-        frozenset(MODELS), lambda c: max(_order(t.cost) for t in c.terms), _sum,
+        frozenset(MODELS),
+        lambda c: max(_order(t.cost) for t in c.terms),
+        _sum,
         "weighted sum of costs",
     ),
 }
@@ -370,7 +374,8 @@ def expression_symbols(model: str | Any, m: int = LIMITS["msd_m"]) -> list[str]:
     """
     if isinstance(model, str):
         spec = (
-            FreeSpec(type="free", coordinates=LIMITS["coordinates"]) if model == "free"
+            FreeSpec(type="free", coordinates=LIMITS["coordinates"])
+            if model == "free"
             else MODELS[model].default()
         )
     else:

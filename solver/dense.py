@@ -57,7 +57,9 @@ class DenseFlow:
         _, _, _, states = flow(lagrangian, times[:-1], h, nodes[:-1].T, substeps, False, dense=True)
         dim = nodes.shape[1]
         dt = np.tile(h / substeps, substeps)  # (substeps * p,), substep-major
-        t_old = (times[:-1][None, :] + np.arange(substeps)[:, None] * (h / substeps)[None, :]).ravel()
+        t_old = (
+            times[:-1][None, :] + np.arange(substeps)[:, None] * (h / substeps)[None, :]
+        ).ravel()
         y_old = np.moveaxis(states[:-1], 1, 0).reshape(dim, substeps * p)
         y_new = np.moveaxis(states[1:], 1, 0).reshape(dim, substeps * p)
         k = np.empty((_EXTENDED, dim, substeps * p))
@@ -66,7 +68,9 @@ class DenseFlow:
                 yi = y_new
             else:
                 yi = y_old + dt * np.tensordot(_dop.A[i, :i], k[:i], axes=1) if i else y_old
-            k[i] = lagrangian.rhs(t_old + _dop.C[i] * dt if i != _STAGES else t_old + dt, yi, False)[0]
+            k[i] = lagrangian.rhs(
+                t_old + _dop.C[i] * dt if i != _STAGES else t_old + dt, yi, False
+            )[0]
         delta = y_new - y_old
         coef = np.empty((_dop.INTERPOLATOR_POWER, dim, substeps * p))
         coef[0] = delta

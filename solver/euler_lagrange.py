@@ -81,7 +81,9 @@ class CompiledLagrangian:
     Jet arrays have shape ``(r + 1, n, B)``: derivative order, coordinate, batch.
     """
 
-    def __init__(self, n: int, m: int, source: str, key: str, kernels: Kernels | None = None) -> None:
+    def __init__(
+        self, n: int, m: int, source: str, key: str, kernels: Kernels | None = None
+    ) -> None:
         self.n, self.m, self.key, self.source, self.kernels = n, m, key, source, kernels
         scope: dict = dict(NAMESPACE)
         exec(compile(source, f"<lagrangian {key[:12]}>", "exec"), scope)

@@ -88,7 +88,7 @@ class ExpressionError(ValueError):
         where = f" {self.token!r} at position {self.position}" if self.position else ""
         return f"{self.reason}{where}"
 
-    def at(self, field: str) -> "ExpressionError":
+    def at(self, field: str) -> ExpressionError:
         """The same error for another field name (a term inside a sum)."""
         return ExpressionError(field, self.reason, self.token, self.position)
 
@@ -294,8 +294,9 @@ def parse(
         whitelist; the message names the token and its position.
     """
     if len(text) > MAX_LENGTH:
-        raise ExpressionError(field, f"longer than {MAX_LENGTH} characters", text[MAX_LENGTH:],
-                              MAX_LENGTH + 1)
+        raise ExpressionError(
+            field, f"longer than {MAX_LENGTH} characters", text[MAX_LENGTH:], MAX_LENGTH + 1
+        )
     if not text.strip():
         raise ExpressionError(field, "empty expression")
     try:
@@ -308,8 +309,9 @@ def parse(
         start = sum(len(s) + 1 for s in lines[:line])
         column = max(exc.offset or 1, 1)
         token = lines[line][column - 1 : column + 9] if line < len(lines) else ""
-        raise ExpressionError(field, f"syntax error ({exc.msg})", token or text[-10:],
-                              start + column) from None
+        raise ExpressionError(
+            field, f"syntax error ({exc.msg})", token or text[-10:], start + column
+        ) from None
     except (ValueError, MemoryError, RecursionError) as exc:
         raise ExpressionError(field, f"not an expression ({exc})") from None
     depth, node = _depth(tree.body)

@@ -15,8 +15,9 @@ from __future__ import annotations
 import abc
 import enum
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
@@ -114,7 +115,9 @@ class SeriesTrajectory(Trajectory):
         self.expansion, self.coefficients = expansion, coefficients
 
     def jet(self, t: np.ndarray, upto: int) -> np.ndarray:
-        return self.expansion.jet(np.atleast_1d(np.asarray(t, dtype=float)), self.coefficients, upto)
+        return self.expansion.jet(
+            np.atleast_1d(np.asarray(t, dtype=float)), self.coefficients, upto
+        )
 
 
 class FlowTrajectory(Trajectory):
@@ -165,7 +168,11 @@ class NodeJetTrajectory(Trajectory):
     """
 
     def __init__(
-        self, lagrangian: CompiledLagrangian, times: np.ndarray, nodes: np.ndarray, boundary: Boundary
+        self,
+        lagrangian: CompiledLagrangian,
+        times: np.ndarray,
+        nodes: np.ndarray,
+        boundary: Boundary,
     ) -> None:
         m = lagrangian.m
         jets = lagrangian.jet_from_canonical(times, nodes.T)
@@ -369,7 +376,10 @@ def check_postures(problem: Problem, lagrangian: CompiledLagrangian) -> None:
         Naming ``boundary.start.q`` or ``boundary.end.q``.
     """
     m, n = problem.m, problem.n
-    for where, rows, t in (("start", problem.boundary.start, 0.0), ("end", problem.boundary.end, problem.duration)):
+    for where, rows, t in (
+        ("start", problem.boundary.start, 0.0),
+        ("end", problem.boundary.end, problem.duration),
+    ):
         jet = np.zeros((m + 1, n, 1))
         jet[: rows.shape[0], :, 0] = rows
         w = lagrangian.weight(np.array([t]), jet)[:, :, 0]
@@ -435,35 +445,63 @@ def solve(
     make = make_expansion_factory(kind.value, m, _particular(problem), T)
     order_min = 0 if kind is BoundaryKind.DISCRETE else 1
     po: ParamOptResult = optimize_coefficients(
-        lagrangian, make,
-        order_min=min(order_min, options.order_max), order_max=options.order_max,
-        order_step=options.order_step, max_iter=options.bfgs_max_iter, seed=options.seed,
-        method=options.paramopt, quadrature_points=options.quadrature_points,
-        progress=progress, should_stop=should_stop, deadline=deadline,
+        lagrangian,
+        make,
+        order_min=min(order_min, options.order_max),
+        order_max=options.order_max,
+        order_step=options.order_step,
+        max_iter=options.bfgs_max_iter,
+        seed=options.seed,
+        method=options.paramopt,
+        quadrature_points=options.quadrature_points,
+        progress=progress,
+        should_stop=should_stop,
+        deadline=deadline,
     )
     po_traj = SeriesTrajectory(po.expansion, po.coefficients)
     po_times = emax_times(T, options.intervals)
     po_report = StageReport(
-        cost=po.cost, emax=emax(lagrangian, po_traj, po_times),
-        seconds=time.monotonic() - compiled, iterations=po.iterations, order=po.order,
-        status="converged" if po.converged else po.message, history=po.history,
+        cost=po.cost,
+        emax=emax(lagrangian, po_traj, po_times),
+        seconds=time.monotonic() - compiled,
+        iterations=po.iterations,
+        order=po.order,
+        status="converged" if po.converged else po.message,
+        history=po.history,
     )
     seconds = {"compile": compiled - start, "paramopt": po_report.seconds}
 
     def finish(
-        status: Status, traj: Trajectory, cost: float, e: float, sh: StageReport | None, detail: str = ""
+        status: Status,
+        traj: Trajectory,
+        cost: float,
+        e: float,
+        sh: StageReport | None,
+        detail: str = "",
     ) -> Solution:
         seconds["total"] = time.monotonic() - start
         return Solution(
-            success=status is Status.CONVERGED, status=status, message=MESSAGES[status] + detail,
-            cost=cost, emax=e, paramopt=po_report, shooting=sh, trajectory=traj,
-            expansion=po.expansion, problem=problem, lagrangian=lagrangian, seconds=seconds,
+            success=status is Status.CONVERGED,
+            status=status,
+            message=MESSAGES[status] + detail,
+            cost=cost,
+            emax=e,
+            paramopt=po_report,
+            shooting=sh,
+            trajectory=traj,
+            expansion=po.expansion,
+            problem=problem,
+            lagrangian=lagrangian,
+            seconds=seconds,
             emax_times=po_times,
         )
 
     if po.stopped:
-        status = {"cancelled": Status.CANCELLED, "time_limit": Status.TIME_LIMIT,
-                  "unbounded": Status.UNBOUNDED}[po.stopped]
+        status = {
+            "cancelled": Status.CANCELLED,
+            "time_limit": Status.TIME_LIMIT,
+            "unbounded": Status.UNBOUNDED,
+        }[po.stopped]
         detail = f" ({po.message})" if status is Status.UNBOUNDED else ""
         return finish(status, po_traj, po.cost, po_report.emax, None, detail)
     if not options.shooting:
@@ -478,12 +516,20 @@ def solve(
     cost = sh.cost
     e = emax(lagrangian, NodeJetTrajectory(lagrangian, t_nodes, sh.nodes, problem.boundary), times)
     sh_report = StageReport(
-        cost=cost, emax=e, seconds=time.monotonic() - sh_start, iterations=shot.iterations,
-        defect=sh.defect, boundary_residual=sh.boundary_residual, status=sh.status,
-        history=shot.history, emax_flow=emax(lagrangian, traj, times),
+        cost=cost,
+        emax=e,
+        seconds=time.monotonic() - sh_start,
+        iterations=shot.iterations,
+        defect=sh.defect,
+        boundary_residual=sh.boundary_residual,
+        status=sh.status,
+        history=shot.history,
+        emax_flow=emax(lagrangian, traj, times),
         integration_error=None if ierr is None else ierr.q,
         cost_error=None if ierr is None else ierr.cost,
-        intervals=p, substeps=substeps, refinements=shot.refinements,
+        intervals=p,
+        substeps=substeps,
+        refinements=shot.refinements,
     )
     status = final_status(sh.status, cost, po.cost)
     detail = f": {sh.reason}" if sh.reason else ""
@@ -541,8 +587,15 @@ def _shoot_accurately(
     iterations, history = 0, []
     while True:
         sh = multiple_shooting(
-            lagrangian, T, bc, guess, substeps=substeps, tol=options.tol,
-            max_iter=options.newton_max_iter, progress=progress, should_stop=should_stop,
+            lagrangian,
+            T,
+            bc,
+            guess,
+            substeps=substeps,
+            tol=options.tol,
+            max_iter=options.newton_max_iter,
+            progress=progress,
+            should_stop=should_stop,
             deadline=deadline,
         )
         iterations, history = iterations + sh.iterations, history + sh.history
@@ -554,9 +607,17 @@ def _shoot_accurately(
         )
         if _accurate(ierr, sh.cost, options.tol):
             return _Shot(sh, traj, ierr, iterations, history, refinements, False)
-        finer = refinement(ierr.q, options.tol, substeps, p, LIMITS["substeps"], LIMITS["intervals"])
-        refinements.append({"substeps": substeps, "intervals": p, "integration_error": ierr.q,
-                            "cost_error": ierr.cost})
+        finer = refinement(
+            ierr.q, options.tol, substeps, p, LIMITS["substeps"], LIMITS["intervals"]
+        )
+        refinements.append(
+            {
+                "substeps": substeps,
+                "intervals": p,
+                "integration_error": ierr.q,
+                "cost_error": ierr.cost,
+            }
+        )
         timed_out = deadline is not None and time.monotonic() > deadline
         if timed_out or finer is None:
             return _Shot(sh, traj, ierr, iterations, history, refinements, timed_out)

@@ -99,7 +99,10 @@ def integration_error(
     _, _, c_fine, _ = flow(lagrangian, times[:-1], h, corrected[:-1].T, 2 * substeps, False)
     scale = np.maximum(1.0, np.max(np.abs(nodes), axis=0))
     return IntegrationError(
-        q=max(float(np.max(np.abs(delta[:, :n]))), dense.interpolation_error(lagrangian, n) if dense else 0.0),
+        q=max(
+            float(np.max(np.abs(delta[:, :n]))),
+            dense.interpolation_error(lagrangian, n) if dense else 0.0,
+        ),
         state=float(np.max(np.abs(delta) / scale)),
         cost=float(abs(np.sum(c_fine) - cost)),
         phi=phi,

@@ -21,8 +21,8 @@ Biess A, Nagurka M, Flash T (2006) Biological Cybernetics 94:373-391.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 from scipy.optimize import OptimizeResult, minimize
@@ -114,7 +114,10 @@ class ExpansionCost:
     """
 
     def __init__(
-        self, lagrangian: CompiledLagrangian, expansion: Expansion, quadrature_points: int | None = None
+        self,
+        lagrangian: CompiledLagrangian,
+        expansion: Expansion,
+        quadrature_points: int | None = None,
     ) -> None:
         m, T = lagrangian.m, expansion.duration
         basis = expansion.basis
@@ -138,7 +141,11 @@ class ExpansionCost:
 
     def _derivatives(self, u: np.ndarray, second_order: bool):
         key = u.tobytes()
-        if self._last is not None and self._last[0] == key and (self._last[1].h is not None or not second_order):
+        if (
+            self._last is not None
+            and self._last[0] == key
+            and (self._last[1].h is not None or not second_order)
+        ):
             return self._last[1]
         c = unpack(u, self.n)
         jet = self.base + np.swapaxes(self.mats @ c.T, 1, 2)
@@ -162,7 +169,10 @@ class ExpansionCost:
 
 
 def _damped_newton(
-    fun: ExpansionCost, u0: np.ndarray, gtol: float, max_iter: int,
+    fun: ExpansionCost,
+    u0: np.ndarray,
+    gtol: float,
+    max_iter: int,
     callback: Callable[[OptimizeResult], None] | None = None,
 ) -> OptimizeResult:
     """Newton's method with the exact Hessian, Levenberg-damped until the cost decreases.
@@ -191,8 +201,14 @@ def _damped_newton(
         if mu == 0.0 and not _positive_definite(hess):
             indefinite += 1
             if indefinite % 5 == 1 and unbounded_direction(fun, u)[0]:
-                return OptimizeResult(x=u, fun=cost, jac=grad, nit=it, success=False,
-                                      message="indefinite Hessian along which the cost is unbounded")
+                return OptimizeResult(
+                    x=u,
+                    fun=cost,
+                    jac=grad,
+                    nit=it,
+                    success=False,
+                    message="indefinite Hessian along which the cost is unbounded",
+                )
         while True:
             try:
                 chol = np.linalg.cholesky(hess + mu * scale * np.eye(u.size))
@@ -204,8 +220,14 @@ def _damped_newton(
                 pass
             mu = max(10.0 * mu, 1e-12)
             if mu > 1e8:
-                return OptimizeResult(x=u, fun=cost, jac=grad, nit=it, success=False,
-                                      message="no descent step (Hessian damping exhausted)")
+                return OptimizeResult(
+                    x=u,
+                    fun=cost,
+                    jac=grad,
+                    nit=it,
+                    success=False,
+                    message="no descent step (Hessian damping exhausted)",
+                )
         u, cost, grad = u + step, trial_cost, trial_grad
         mu = mu / 100.0 if mu > 1e-10 else 0.0
         if callback is not None:
@@ -214,8 +236,9 @@ def _damped_newton(
             except StopIteration:
                 message = "stopped by callback"
                 break
-    return OptimizeResult(x=u, fun=cost, jac=grad, nit=it, success=message.startswith("gradient"),
-                          message=message)
+    return OptimizeResult(
+        x=u, fun=cost, jac=grad, nit=it, success=message.startswith("gradient"), message=message
+    )
 
 
 def _positive_definite(matrix: np.ndarray) -> bool:
@@ -235,7 +258,9 @@ COEFFICIENT_TOL = 1e-10
 MIN_CONVERGED_ORDER = 8
 
 
-def coefficients_converged(previous: np.ndarray, current: np.ndarray, tol: float = COEFFICIENT_TOL) -> bool:
+def coefficients_converged(
+    previous: np.ndarray, current: np.ndarray, tol: float = COEFFICIENT_TOL
+) -> bool:
     """Whether the expansion has converged between two orders.
 
     Parameters
@@ -330,7 +355,11 @@ def optimize_coefficients(
     if method not in ("newton", "bfgs"):
         raise ValueError(f"paramopt must be 'newton' or 'bfgs', got {method!r}")
     newton = method == "newton"
-    orders = newton_orders(order_min, order_max, order_step) if newton else _ladder(order_min, order_max, order_step)
+    orders = (
+        newton_orders(order_min, order_max, order_step)
+        if newton
+        else _ladder(order_min, order_max, order_step)
+    )
     rng = np.random.default_rng(seed)
     coeffs: np.ndarray | None = None
     history: list[tuple[int, float]] = []
@@ -361,7 +390,11 @@ def optimize_coefficients(
                 iterations += int(result.nit)
                 monitor.start(start)
             result = minimize(
-                fun, start, jac=True, method="BFGS", callback=monitor,
+                fun,
+                start,
+                jac=True,
+                method="BFGS",
+                callback=monitor,
                 options={"gtol": gtol, "maxiter": max_iter},
             )
         coeffs = unpack(result.x, n).copy()
@@ -381,19 +414,35 @@ def optimize_coefficients(
                 )
         if reason in ("cancelled", "time_limit", "unbounded"):
             return ParamOptResult(
-                expansion, coeffs, float(result.fun), order, iterations, False,
-                reason if reason != "unbounded" else str(result.message), history,
-                cancelled=reason == "cancelled", stopped=reason,
+                expansion,
+                coeffs,
+                float(result.fun),
+                order,
+                iterations,
+                False,
+                reason if reason != "unbounded" else str(result.message),
+                history,
+                cancelled=reason == "cancelled",
+                stopped=reason,
             )
         if (
-            newton and previous is not None and order >= MIN_CONVERGED_ORDER and result.success
+            newton
+            and previous is not None
+            and order >= MIN_CONVERGED_ORDER
+            and result.success
             and coefficients_converged(previous, coeffs)
         ):
             break
     assert result is not None and coeffs is not None
     return ParamOptResult(
-        expansion, coeffs, float(result.fun), history[-1][0], iterations,
-        bool(result.success), str(result.message), history,
+        expansion,
+        coeffs,
+        float(result.fun),
+        history[-1][0],
+        iterations,
+        bool(result.success),
+        str(result.message),
+        history,
     )
 
 

@@ -84,8 +84,11 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     if spec.cost.type in _USER_BUILT:
         check_legendre(
             lagrangian(spec.model.model_dump_json(), spec.cost.model_dump_json()),
-            problem.boundary.start[0], problem.boundary.end[0], spec.duration,
-            _USER_BUILT[spec.cost.type], spec.solver.seed,
+            problem.boundary.start[0],
+            problem.boundary.end[0],
+            spec.duration,
+            _USER_BUILT[spec.cost.type],
+            spec.solver.seed,
         )
     lag = compile_lagrangian(problem.lagrangian, problem.jet, problem.m, backend="dual")
     check_problem(problem, lag, spec.solver.seed)
@@ -145,7 +148,9 @@ def hand_kinematics(spec: ProblemSpec, jet: np.ndarray) -> np.ndarray:
     return out
 
 
-def _analysis(spec: ProblemSpec, solution: Solution, t: np.ndarray, jet: np.ndarray) -> dict[str, Any]:
+def _analysis(
+    spec: ProblemSpec, solution: Solution, t: np.ndarray, jet: np.ndarray
+) -> dict[str, Any]:
     """Hand path, speed (eq. 81), curvature (eq. 82), power law (eq. 83), hand-path features.
 
     ``jet`` holds ``q, q', q''`` at the times ``t``. Rhythmic movements are analysed on 1000
@@ -169,9 +174,7 @@ def _analysis(spec: ProblemSpec, solution: Solution, t: np.ndarray, jet: np.ndar
         else:
             try:
                 for key, frame in (("hand_path", "xy"), ("hand_chord", "chord")):
-                    out[key] = hand_path_coefficients(
-                        x, spec.output.order, frame=frame, t=t, dx=dx
-                    )
+                    out[key] = hand_path_coefficients(x, spec.output.order, frame=frame, t=t, dx=dx)
             except ValueError:  # the hand ends where it started: no path to expand
                 pass
     return out
@@ -200,18 +203,29 @@ def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
         "duration": T,
         "stages": {
             "paramopt": {
-                "cost": _finite(po.cost), "emax": _finite(po.emax), "order": po.order,
-                "iterations": po.iterations, "seconds": po.seconds, "status": po.status,
+                "cost": _finite(po.cost),
+                "emax": _finite(po.emax),
+                "order": po.order,
+                "iterations": po.iterations,
+                "seconds": po.seconds,
+                "status": po.status,
             },
-            "shooting": None if sh is None else {
-                "cost": _finite(sh.cost), "emax": _finite(sh.emax), "defect": _finite(sh.defect),
-                "boundary_residual": _finite(sh.boundary_residual), "iterations": sh.iterations,
-                "seconds": sh.seconds, "status": sh.status,
+            "shooting": None
+            if sh is None
+            else {
+                "cost": _finite(sh.cost),
+                "emax": _finite(sh.emax),
+                "defect": _finite(sh.defect),
+                "boundary_residual": _finite(sh.boundary_residual),
+                "iterations": sh.iterations,
+                "seconds": sh.seconds,
+                "status": sh.status,
                 "residual_history": [_finite(r) for r in sh.history],
                 "emax_flow": _finite(sh.emax_flow),
                 "integration_error": _finite(sh.integration_error),
                 "cost_error": _finite(sh.cost_error),
-                "intervals": sh.intervals, "substeps": sh.substeps,
+                "intervals": sh.intervals,
+                "substeps": sh.substeps,
                 "refinements": sh.refinements,
             },
         },
@@ -222,12 +236,16 @@ def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
             "m": solution.problem.m,
             "order": spec.output.order,
             "n": solution.problem.n,
-            "signature": signature(basis.kind, solution.problem.m, spec.output.order, solution.problem.n),
+            "signature": signature(
+                basis.kind, solution.problem.m, spec.output.order, solution.problem.n
+            ),
             "values": coeffs.tolist(),
         },
         "features": {
-            "joint": {"order": FEATURE_ORDER,
-                      "values": solution.coefficients(FEATURE_ORDER).tolist()},
+            "joint": {
+                "order": FEATURE_ORDER,
+                "values": solution.coefficients(FEATURE_ORDER).tolist(),
+            },
         },
         "boundary": {
             "type": solution.problem.boundary.kind.value,

@@ -117,19 +117,17 @@ class Boundary:
         object.__setattr__(self, "start", np.atleast_2d(np.asarray(self.start, dtype=float)))
         object.__setattr__(self, "end", np.atleast_2d(np.asarray(self.end, dtype=float)))
         if self.start.shape != self.end.shape:
-            raise ValueError(
-                f"boundary: start has shape {self.start.shape}, end {self.end.shape}"
-            )
+            raise ValueError(f"boundary: start has shape {self.start.shape}, end {self.end.shape}")
         if not (np.all(np.isfinite(self.start)) and np.all(np.isfinite(self.end))):
             raise ValueError("boundary: values must be finite")
 
     @classmethod
-    def discrete(cls, start, end) -> "Boundary":
+    def discrete(cls, start, end) -> Boundary:
         """Rest-or-moving point-to-point boundary values (eq. 3)."""
         return cls(BoundaryKind.DISCRETE, start, end)
 
     @classmethod
-    def rhythmic(cls, q0, qf) -> "Boundary":
+    def rhythmic(cls, q0, qf) -> Boundary:
         """``q(0) = q0``, ``q(T) = qf`` and periodic derivatives (eq. 4)."""
         return cls(BoundaryKind.RHYTHMIC, np.atleast_2d(q0), np.atleast_2d(qf))
 

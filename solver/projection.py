@@ -200,9 +200,7 @@ def _trapezoid_weights(tau: np.ndarray) -> np.ndarray:
     return w
 
 
-def _fit(
-    phi: np.ndarray, resid: np.ndarray, weights: np.ndarray
-) -> np.ndarray:
+def _fit(phi: np.ndarray, resid: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """Weighted least squares ``min sum_j w_j |resid_j - phi_j c|^2``; returns (n, size)."""
     s = np.sqrt(weights)[:, None]
     coef, *_ = np.linalg.lstsq(phi * s, resid.T * s, rcond=None)
@@ -310,8 +308,9 @@ def project_trajectory(
     highest = _highest(basis, t.size, order_max, first)
     coef, fitted, info = choose_order(fit, resid, first, highest, order, threshold, rule)
     rms = float(np.sqrt(np.mean((resid - fitted) ** 2)))
-    return Projection(basis, m, info.pop("order"), coef.tolist(), "joint", info, rms,
-                      fitted=particular.T + fitted)
+    return Projection(
+        basis, m, info.pop("order"), coef.tolist(), "joint", info, rms, fitted=particular.T + fitted
+    )
 
 
 def _highest(basis: str, samples: int, order_max: int, first: int) -> int:
@@ -381,8 +380,11 @@ def choose_order(
 
     if order is not None:
         coef, fitted = get(order)
-        return coef, fitted, {"order": order, "rule": "given", "given": True,
-                              "noise": noise_at(order)}
+        return (
+            coef,
+            fitted,
+            {"order": order, "rule": "given", "given": True, "noise": noise_at(order)},
+        )
     noise = noise_at(highest)
     if rule == "auto":
         rule = "threshold" if noise < threshold else "noise"
@@ -393,10 +395,20 @@ def choose_order(
             extra = p_max - get(order_)[0].size
             f_stat = (rss(order_) - rss(highest)) / extra / max(noise**2, 1e-300)
             if f_stat <= f_dist.ppf(1.0 - NOISE_LEVEL, extra, dof):
-                return *get(order_), {"order": order_, "rule": "noise", "noise": noise,
-                                      "f": f_stat, "level": NOISE_LEVEL}
-        return *get(highest), {"order": highest, "rule": "noise", "noise": noise,
-                               "f": None, "level": NOISE_LEVEL}
+                return *get(order_), {
+                    "order": order_,
+                    "rule": "noise",
+                    "noise": noise,
+                    "f": f_stat,
+                    "level": NOISE_LEVEL,
+                }
+        return *get(highest), {
+            "order": highest,
+            "rule": "noise",
+            "noise": noise,
+            "f": None,
+            "level": NOISE_LEVEL,
+        }
     if rule == "gcv":
         gcv = [
             rss(o) / residuals / (1.0 - min(get(o)[0].size / residuals, 0.999)) ** 2
@@ -410,11 +422,22 @@ def choose_order(
     for order_ in range(first, highest):
         change = float(np.max(np.abs(get(order_)[1] - get(order_ + 1)[1])))
         if change < threshold:
-            return *get(order_), {"order": order_, "rule": "threshold", "noise": noise,
-                                  "threshold": threshold, "met": True, "change": change}
-    return *get(highest), {"order": highest, "rule": "threshold", "noise": noise,
-                           "threshold": threshold, "met": False,
-                           "change": None if change == float("inf") else change}
+            return *get(order_), {
+                "order": order_,
+                "rule": "threshold",
+                "noise": noise,
+                "threshold": threshold,
+                "met": True,
+                "change": change,
+            }
+    return *get(highest), {
+        "order": highest,
+        "rule": "threshold",
+        "noise": noise,
+        "threshold": threshold,
+        "met": False,
+        "change": None if change == float("inf") else change,
+    }
 
 
 def project_hand_path(
@@ -452,7 +475,9 @@ def project_hand_path(
     try:
         xy = np.asarray([x, y], dtype=float)
     except (TypeError, ValueError) as exc:
-        raise SampleError(f"hand path samples must be two equal-length lists of numbers: {exc}") from None
+        raise SampleError(
+            f"hand path samples must be two equal-length lists of numbers: {exc}"
+        ) from None
     if xy.ndim != 2:
         raise SampleError("hand path samples must be two equal-length lists of numbers")
     bad = np.argwhere(~np.isfinite(xy))
@@ -496,6 +521,14 @@ def project_hand_path(
     rms = float(np.sqrt(np.mean((w - fitted[0]) ** 2)))
     kind = "hand_chord" if frame == "chord" else "hand_path"
     return Projection(
-        "jacobi", 1, info.pop("order"), coef.tolist(), kind, info, rms, path.abscissa,
-        path.describe(), path.points(np.clip(lam, 0.0, 1.0), fitted[0]),
+        "jacobi",
+        1,
+        info.pop("order"),
+        coef.tolist(),
+        kind,
+        info,
+        rms,
+        path.abscissa,
+        path.describe(),
+        path.points(np.clip(lam, 0.0, 1.0), fitted[0]),
     )

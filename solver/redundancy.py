@@ -81,13 +81,15 @@ def screening_options(options: SolverOptions) -> SolverOptions:
     -------
     SolverOptions
     """
-    return options.model_copy(update={
-        "order_max": min(options.order_max, SCREENING["order_max"]),
-        "order_step": 1,
-        "bfgs_max_iter": min(options.bfgs_max_iter, SCREENING["bfgs_max_iter"]),
-        "shooting": False,
-        "time_limit": None,
-    })
+    return options.model_copy(
+        update={
+            "order_max": min(options.order_max, SCREENING["order_max"]),
+            "order_step": 1,
+            "bfgs_max_iter": min(options.bfgs_max_iter, SCREENING["bfgs_max_iter"]),
+            "shooting": False,
+            "time_limit": None,
+        }
+    )
 
 
 @dataclass(frozen=True)
@@ -331,8 +333,9 @@ def resolve(
             c = solution.cost
             costs[a] = float(c) if np.isfinite(c) else float("inf")
             if progress:
-                progress({"stage": "redundancy", "alpha": a, "cost": costs[a],
-                          "evaluations": len(costs)})
+                progress(
+                    {"stage": "redundancy", "alpha": a, "cost": costs[a], "evaluations": len(costs)}
+                )
         return costs.get(a, float("inf"))
 
     for a, q_f in zip(alpha[ok], q_grid[:, ok].T, strict=True):
@@ -354,9 +357,9 @@ def resolve(
     if not finite:  # cancelled before any screening solve, or none gave a finite cost:
         finite = {float(alpha[ok][0]): float("inf")}  # the final solve reports its status
     alpha_star = min(finite, key=finite.__getitem__)
-    q_star = admissible_postures(x_f, np.array([alpha_star]), model, red.zeta_ext, red.zeta_int)[
-        0
-    ][:, 0]
+    q_star = admissible_postures(x_f, np.array([alpha_star]), model, red.zeta_ext, red.zeta_int)[0][
+        :, 0
+    ]
     final = spec_for(q_star)
     solution = solve(
         problem_for(q_star), remaining(spec.solver), should_stop=should_stop, cache_dir=cache_dir

@@ -80,8 +80,10 @@ def reproduce(
         if title not in groups:
             continue
         print(f"\n{title}")
-        print(f"  {'case':<24} {'N':>3} {'C (param.opt.)':>15} {'E_max':>9} "
-              f"{'C (shooting)':>15} {'E_max':>9} {'extra':>12} {'seconds':>8}  {'verdict':<12}  status")
+        print(
+            f"  {'case':<24} {'N':>3} {'C (param.opt.)':>15} {'E_max':>9} "
+            f"{'C (shooting)':>15} {'E_max':>9} {'extra':>12} {'seconds':>8}  {'verdict':<12}  status"
+        )
         for path in groups[title]:
             spec = json.loads(path.read_text())
             if paper:
@@ -94,9 +96,11 @@ def reproduce(
             sh_cost = _nan(sh.cost) if sh else float("nan")
             sh_emax = _nan(sh.emax) if sh else float("nan")
             verdict = result.certificate.verdict if result.certificate is not None else "none"
-            print(f"  {path.stem:<24} {po.order:>3} {_nan(po.cost):>15.8g} {_nan(po.emax):>9.1e} "
-                  f"{sh_cost:>15.10g} {sh_emax:>9.1e} "
-                  f"{extra_s:>12} {result.seconds['total']:>8.2f}  {verdict:<12}  {result.status}")
+            print(
+                f"  {path.stem:<24} {po.order:>3} {_nan(po.cost):>15.8g} {_nan(po.emax):>9.1e} "
+                f"{sh_cost:>15.10g} {sh_emax:>9.1e} "
+                f"{extra_s:>12} {result.seconds['total']:>8.2f}  {verdict:<12}  {result.status}"
+            )
             failed += not result.success
     rows = table4({k: v for k, v in solved.items() if v.success})
     if rows:

@@ -29,8 +29,9 @@ Stoer J, Bulirsch R (1980) Introduction to numerical analysis. Springer.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sparse
@@ -81,7 +82,9 @@ class BoundaryConditions:
     c: np.ndarray
 
     @classmethod
-    def build(cls, kind: BoundaryKind, m: int, n: int, start: np.ndarray, end: np.ndarray) -> "BoundaryConditions":
+    def build(
+        cls, kind: BoundaryKind, m: int, n: int, start: np.ndarray, end: np.ndarray
+    ) -> BoundaryConditions:
         """Conditions for discrete (``start``, ``end``: (m, n)) or rhythmic ((1, n)) movements."""
         dim, mn = 2 * m * n, m * n
         a0 = np.zeros((dim, dim))
@@ -335,10 +338,14 @@ def multiple_shooting(
         res = np.concatenate([defects, bc.residual(nodes[0], nodes[-1])])
         return _Evaluation(res / row_scale, phi, float(np.sum(cost)))
 
-    def summary(nodes: np.ndarray, ev: _Evaluation, status: str, it: int, history: list[float]) -> ShootingResult:
+    def summary(
+        nodes: np.ndarray, ev: _Evaluation, status: str, it: int, history: list[float]
+    ) -> ShootingResult:
         defect = float(np.max(np.abs(ev.res[:-dim]))) if p else 0.0
         bres = float(np.max(np.abs(ev.res[-dim:])))
-        return ShootingResult(nodes, status, it, defect, bres, ev.cost, history, sensitivities=ev.phi)
+        return ShootingResult(
+            nodes, status, it, defect, bres, ev.cost, history, sensitivities=ev.phi
+        )
 
     nodes = nodes0.copy()
     history: list[float] = []

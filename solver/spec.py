@@ -114,7 +114,7 @@ class PathSpec(_Strict):
     eps: Annotated[float, Field(ge=0.0, lt=1.0, allow_inf_nan=False)] = 0.0
 
     @model_validator(mode="after")
-    def _eps_only_for_ellipse(self) -> "PathSpec":
+    def _eps_only_for_ellipse(self) -> PathSpec:
         if self.shape == "cloverleaf" and self.eps != 0.0:
             raise ValueError("eps applies to the ellipse only")
         return self
@@ -156,7 +156,7 @@ class FreeSpec(_Strict):
     names: list[CoordinateName] | None = None
 
     @model_validator(mode="after")
-    def _names(self) -> "FreeSpec":
+    def _names(self) -> FreeSpec:
         if self.names is None:
             return self
         if len(self.names) != self.coordinates:
@@ -171,7 +171,7 @@ class FreeSpec(_Strict):
 
 
 ModelSpec = Annotated[
-    Union[Planar2Spec, Arm4Spec, PathSpec, PlanarSpec, FreeSpec], Field(discriminator="type")
+    Planar2Spec | Arm4Spec | PathSpec | PlanarSpec | FreeSpec, Field(discriminator="type")
 ]
 
 
@@ -182,7 +182,9 @@ class MsdSpec(_Strict):
     """Mean-squared m-th derivative of the hand (eq. 47); m = 3 is minimum jerk."""
 
     type: Literal["msd"]
-    m: Annotated[int, Field(ge=1, le=LIMITS["msd_m"], description="derivative order (3: minimum jerk)")] = 3
+    m: Annotated[
+        int, Field(ge=1, le=LIMITS["msd_m"], description="derivative order (3: minimum jerk)")
+    ] = 3
 
 
 class Viscosity(_Strict):
@@ -210,8 +212,13 @@ class MctcSpec(_Strict):
     ] = None
     g: Annotated[
         float,
-        Field(ge=0, le=100, allow_inf_nan=False,
-              description="gravitational acceleration (vertical plane)", **_unit("m/s^2")),
+        Field(
+            ge=0,
+            le=100,
+            allow_inf_nan=False,
+            description="gravitational acceleration (vertical plane)",
+            **_unit("m/s^2"),
+        ),
     ] = 9.81
 
 
@@ -227,13 +234,22 @@ class GeodesicSpec(_Strict):
     type: Literal["geodesic"]
     gravity_weight: Annotated[
         float,
-        Field(ge=0.0, le=1.0, allow_inf_nan=False,
-              description="weight of the potential energy (eq. 103)"),
+        Field(
+            ge=0.0,
+            le=1.0,
+            allow_inf_nan=False,
+            description="weight of the potential energy (eq. 103)",
+        ),
     ] = 0.0
     g: Annotated[
         float,
-        Field(ge=0, le=100, allow_inf_nan=False, description="gravitational acceleration",
-              **_unit("m/s^2")),
+        Field(
+            ge=0,
+            le=100,
+            allow_inf_nan=False,
+            description="gravitational acceleration",
+            **_unit("m/s^2"),
+        ),
     ] = 9.81
 
 
@@ -273,7 +289,7 @@ class ExpressionSpec(_Strict):
 #: The costs a term of a sum may be (every cost but the sum itself), in catalog order.
 TERM_COST_SPECS = (MsdSpec, PathJerkSpec, MctcSpec, GeodesicSpec, ExpressionSpec)
 
-TermCostSpec = Annotated[Union[TERM_COST_SPECS], Field(discriminator="type")]
+TermCostSpec = Annotated[Union[TERM_COST_SPECS], Field(discriminator="type")]  # noqa: UP007
 
 
 class TermSpec(_Strict):
@@ -303,7 +319,7 @@ class SumSpec(_Strict):
     ]
 
     @model_validator(mode="after")
-    def _some_weight(self) -> "SumSpec":
+    def _some_weight(self) -> SumSpec:
         if not any(term.weight > 0 for term in self.terms):
             raise ValueError("at least one term needs a weight > 0")
         return self
@@ -329,12 +345,10 @@ class EndpointSpec(_Strict):
     hand: Annotated[list[Finite], Field(min_length=2, max_length=3)] | None = None
 
     @model_validator(mode="after")
-    def _one_of(self) -> "EndpointSpec":
+    def _one_of(self) -> EndpointSpec:
         if (self.q is None) == (self.hand is None):
             raise ValueError("give exactly one of 'q' (joint values) or 'hand' (hand position)")
-        if self.hand is not None and any(
-            v is not None for v in (self.dq, self.ddq, self.dddq)
-        ):
+        if self.hand is not None and any(v is not None for v in (self.dq, self.ddq, self.dddq)):
             raise ValueError("derivatives can only be given with 'q'; a hand target is at rest")
         lengths = {len(v) for v in (self.q, self.dq, self.ddq, self.dddq) if v is not None}
         if len(lengths) > 1:
@@ -380,7 +394,7 @@ class PeriodicBoundarySpec(_Strict):
 
 
 BoundarySpec = Annotated[
-    Union[DiscreteBoundarySpec, RhythmicBoundarySpec, PeriodicBoundarySpec],
+    DiscreteBoundarySpec | RhythmicBoundarySpec | PeriodicBoundarySpec,
     Field(discriminator="type"),
 ]
 

@@ -12,7 +12,8 @@ is indefinite).
 from __future__ import annotations
 
 import time
-from typing import Callable, Protocol
+from collections.abc import Callable
+from typing import Protocol
 
 import numpy as np
 from scipy.optimize import OptimizeResult

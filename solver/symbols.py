@@ -58,7 +58,9 @@ class SymbolTable:
     coordinate_names: Sequence[str] = ()
     hand: Callable[[Sequence[sp.Expr]], list[sp.Expr]] | None = None
     hand_names: Sequence[str] = ()
-    torque: Callable[[Sequence[sp.Expr], Sequence[sp.Expr], Sequence[sp.Expr]], list[sp.Expr]] | None = None
+    torque: (
+        Callable[[Sequence[sp.Expr], Sequence[sp.Expr], Sequence[sp.Expr]], list[sp.Expr]] | None
+    ) = None
     _entries: dict[str, Entry] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -146,12 +148,16 @@ def check_expression(text: str, table: SymbolTable, field: str = "cost.lagrangia
         order = table.order_of(exc.token) if exc.reason == "unknown name" else None
         if order is not None:
             raise ExpressionError(
-                field, f"derivative of order {order} above m = {table.m}", exc.token,
+                field,
+                f"derivative of order {order} above m = {table.m}",
+                exc.token,
                 exc.position,
             ) from None
         if exc.reason == "unknown name":
             raise ExpressionError(
-                field, f"unknown name (symbols: {', '.join(table.names())})", exc.token,
+                field,
+                f"unknown name (symbols: {', '.join(table.names())})",
+                exc.token,
                 exc.position,
             ) from None
         raise

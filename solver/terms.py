@@ -66,11 +66,13 @@ def term_values(
     for term in cost.terms:
         value = integrate_cost(model, term.cost, trajectory, duration, intervals)
         finite = bool(np.isfinite(value))
-        out.append({
-            "type": term.cost.type,
-            "weight": term.weight,
-            "cost": term.cost.model_dump(mode="json"),
-            "value": value if finite else None,
-            "weighted": term.weight * value if finite else None,
-        })
+        out.append(
+            {
+                "type": term.cost.type,
+                "weight": term.weight,
+                "cost": term.cost.model_dump(mode="json"),
+                "value": value if finite else None,
+                "weighted": term.weight * value if finite else None,
+            }
+        )
     return out

@@ -20,8 +20,14 @@ from service.db import UNAVAILABLE, unreachable
 from service.logs import first_line
 
 __all__ = [
-    "Problem", "NotFound", "Conflict", "Invalid", "Unavailable", "problem_body",
-    "problem_response", "install_error_handlers",
+    "Problem",
+    "NotFound",
+    "Conflict",
+    "Invalid",
+    "Unavailable",
+    "problem_body",
+    "problem_response",
+    "install_error_handlers",
 ]
 
 log = logging.getLogger(__name__)
@@ -147,22 +153,30 @@ async def _on_database_error(request: Request, exc: Exception) -> JSONResponse:
     unreachable (or SQLite is locked); a value the driver refuses (``DataError``) is a 422;
     anything else (a bad statement, a broken limit) is a 500, logged."""
     if isinstance(exc, DataError):
-        log.warning("data error on %s %s: %s", request.method, request.url.path,
-                    first_line(exc))
+        log.warning("data error on %s %s: %s", request.method, request.url.path, first_line(exc))
         return problem_response(
-            422, "Invalid request", "a value of the request cannot be stored or compared",
-            "invalid-value", request,
+            422,
+            "Invalid request",
+            "a value of the request cannot be stored or compared",
+            "invalid-value",
+            request,
         )
     if isinstance(exc, DBAPIError) and not unreachable(exc):
         return await _on_unexpected(request, exc)
     log.warning(
-        "database unavailable on %s %s: %s", request.method, request.url.path,
+        "database unavailable on %s %s: %s",
+        request.method,
+        request.url.path,
         first_line(exc),
     )
     retry = _retry_after(request)
     response = problem_response(
-        503, "Service unavailable", "the database is unreachable; retry later",
-        "database-unavailable", request, retry_after=retry,
+        503,
+        "Service unavailable",
+        "the database is unreachable; retry later",
+        "database-unavailable",
+        request,
+        retry_after=retry,
     )
     response.headers["Retry-After"] = str(retry)
     return response
@@ -188,9 +202,9 @@ async def _on_http(request: Request, exc: Exception) -> JSONResponse:
         return problem_response(
             404, "Not found", f"no action {action!r} here", "not-found", request
         )
-    title = {
-        404: "Not found", 405: "Method not allowed", 413: "Request body too large"
-    }.get(exc.status_code, "HTTP error")
+    title = {404: "Not found", 405: "Method not allowed", 413: "Request body too large"}.get(
+        exc.status_code, "HTTP error"
+    )
     response = problem_response(
         exc.status_code, title, str(exc.detail), title.lower().replace(" ", "-"), request
     )

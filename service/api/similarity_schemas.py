@@ -62,9 +62,7 @@ class TrajectorySamples(_Strict):
         3, description="Order of the Jacobi basis (the cost's m); part of the signature."
     )
     order: Order | None = Field(None, description="N; by the threshold rule of eq. 21 if omitted.")
-    duration: Positive | None = Field(
-        None, description="T; default t[-1] - t[0]."
-    )
+    duration: Positive | None = Field(None, description="T; default t[-1] - t[0].")
     start_derivatives: list[list[Value]] | None = Field(
         None, description="q^(j)(0), j = 1..m-1 (rows); zero (at rest) if omitted."
     )
@@ -86,7 +84,8 @@ class HandPathSamples(_Strict):
     x: list[Value] = Field(min_length=2, max_length=MAX_SAMPLES)
     y: list[Value] = Field(min_length=2, max_length=MAX_SAMPLES)
     t: list[Value] | None = Field(
-        None, max_length=MAX_SAMPLES,
+        None,
+        max_length=MAX_SAMPLES,
         description="Sample times, s (stored with a movement; needed for 'ik').",
     )
     frame: Literal["chord", "xy"] = Field(
@@ -101,8 +100,12 @@ class HandPathSamples(_Strict):
 
     def options(self) -> dict[str, Any]:
         """The options of ``solver.projection.project_hand_path`` (without the frame)."""
-        return {"order": self.order, "threshold": self.threshold,
-                "order_max": self.order_max, "rule": self.rule}
+        return {
+            "order": self.order,
+            "threshold": self.threshold,
+            "order_max": self.order_max,
+            "rule": self.rule,
+        }
 
 
 class ProjectionRequest(_Strict):
@@ -190,7 +193,8 @@ class SearchRequest(_Strict):
     movement_id: str | None = Field(None, description="A stored measured movement.")
     vector: list[Value] | None = Field(None, max_length=10_000, description="Flat vector.")
     signature: str | None = Field(
-        None, max_length=200,
+        None,
+        max_length=200,
         description='e.g. "jacobi/m3/n2/v1" (any order) or "jacobi/m3/N10/n2/v1".',
     )
     coefficients: CoefficientsIn | None = Field(

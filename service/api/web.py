@@ -75,8 +75,11 @@ def plotly_js(request: Request) -> Response:
         return Response(status_code=304, headers=headers)
     raw, compressed = _plotly_bundle()
     if "gzip" in request.headers.get("accept-encoding", ""):
-        return Response(compressed, media_type="application/javascript",
-                        headers={**headers, "Content-Encoding": "gzip"})
+        return Response(
+            compressed,
+            media_type="application/javascript",
+            headers={**headers, "Content-Encoding": "gzip"},
+        )
     return Response(raw, media_type="application/javascript", headers=headers)
 
 

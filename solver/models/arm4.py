@@ -152,9 +152,9 @@ def _potential(q: Any, s: Arm4Spec, g: float, lib: ModuleType) -> Any:
     return (
         g * s.m1 * s.r1 * (1 - ct)
         + g * s.m2 * (s.l1 + s.r2)
-        - g * s.m2 * (
-            s.l1 * ct + s.r2 * (lib.cos(ph) * ct - lib.cos(ze) * lib.sin(ph) * lib.sin(th))
-        )
+        - g
+        * s.m2
+        * (s.l1 * ct + s.r2 * (lib.cos(ph) * ct - lib.cos(ze) * lib.sin(ph) * lib.sin(th)))
     )
 
 

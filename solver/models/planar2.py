@@ -130,9 +130,7 @@ def _inertia(q: Any, c: Planar2Constants, lib: ModuleType) -> list[list[Any]]:
     ]
 
 
-def _coriolis(
-    q: Any, dq: Any, c: Planar2Constants, lib: ModuleType
-) -> list[list[Any]]:
+def _coriolis(q: Any, dq: Any, c: Planar2Constants, lib: ModuleType) -> list[list[Any]]:
     h = c.beta * lib.sin(q[1])
     return [
         [-h * dq[1], -h * (dq[0] + dq[1])],
@@ -238,9 +236,7 @@ def inverse_kinematics(hand: ArrayLike, spec: Planar2Spec = TABLE2) -> np.ndarra
             f"{lo:.6g} m <= r <= {hi:.6g} m of the arm (l1={l1}, l2={l2})"
         )
     theta2 = np.arccos(np.clip((r**2 - l1**2 - l2**2) / (2 * l1 * l2), -1.0, 1.0))
-    theta1 = np.arctan2(y, x) - np.arccos(
-        np.clip((r**2 + l1**2 - l2**2) / (2 * l1 * r), -1.0, 1.0)
-    )
+    theta1 = np.arctan2(y, x) - np.arccos(np.clip((r**2 + l1**2 - l2**2) / (2 * l1 * r), -1.0, 1.0))
     return np.stack([theta1, theta2])
 
 

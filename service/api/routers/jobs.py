@@ -96,8 +96,15 @@ def submit_job(
     if needs_enqueue:
         publisher.publish([job.id])  # off the request path: never waits for the broker
     reused = " (result reused)" if job.result_reused else ""
-    log.info("job %s submitted: %s %s, %s%s", job.id, job.model, job.cost, job.state, reused,
-             extra={"job_id": job.id})
+    log.info(
+        "job %s submitted: %s %s, %s%s",
+        job.id,
+        job.model,
+        job.cost,
+        job.state,
+        reused,
+        extra={"job_id": job.id},
+    )
     response.headers["Location"] = f"/v1/jobs/{job.id}"
     return out
 
@@ -124,8 +131,12 @@ def list_jobs(
         query = {
             name: value
             for name, value in (
-                ("state", state.value if state else None), ("model", model), ("cost", cost),
-                ("label", label), ("limit", limit), ("cursor", next_cursor),
+                ("state", state.value if state else None),
+                ("model", model),
+                ("cost", cost),
+                ("label", label),
+                ("limit", limit),
+                ("cursor", next_cursor),
             )
             if value is not None
         }
@@ -151,7 +162,9 @@ def _result_of(job: Job) -> ResultDocument:
     "/{job_id}/result",
     summary="Get the result",
     response_model=ResultDocument,
-    responses={200: {"description": "The solver's result document (as ``armopt solve`` writes it)."}},
+    responses={
+        200: {"description": "The solver's result document (as ``armopt solve`` writes it)."}
+    },
 )
 def get_result(job_id: str, settings: SettingsDep) -> ResultDocument:
     """The full result document of the solver."""

@@ -57,12 +57,14 @@ class _Collector:
             )
             attempts = session.scalar(select(func.coalesce(func.sum(Job.attempts), 0)))
             seconds = _seconds(session.get_bind().dialect.name)
-            columns = [
-                func.sum(case((seconds <= bound, 1), else_=0)) for bound in SOLVE_BUCKETS
-            ]
+            columns = [func.sum(case((seconds <= bound, 1), else_=0)) for bound in SOLVE_BUCKETS]
             rows = session.execute(
-                select(Job.state, func.count(), func.coalesce(func.sum(seconds), literal(0.0)),
-                       *columns)
+                select(
+                    Job.state,
+                    func.count(),
+                    func.coalesce(func.sum(seconds), literal(0.0)),
+                    *columns,
+                )
                 .where(
                     Job.state.in_([JobState.succeeded.value, JobState.failed.value]),
                     Job.started_at.is_not(None),
@@ -82,13 +84,15 @@ class _Collector:
             "armopt_solve_seconds", "Wall time of finished runs.", labels=["state"]
         )
         for state, count, total, *cumulative in rows:
-            buckets = [(f"{b:g}", float(c or 0)) for b, c in zip(SOLVE_BUCKETS, cumulative,
-                                                                 strict=True)]
+            buckets = [
+                (f"{b:g}", float(c or 0)) for b, c in zip(SOLVE_BUCKETS, cumulative, strict=True)
+            ]
             buckets.append(("+Inf", float(count)))
             histogram.add_metric([state], buckets, float(total or 0.0))
         yield histogram
         yield GaugeMetricFamily(
-            "armopt_queue_depth", "Jobs queued in the jobs table.",
+            "armopt_queue_depth",
+            "Jobs queued in the jobs table.",
             value=float(counts.get(JobState.queued.value, 0)),
         )
         depth = broker_queue_length(self.celery, self.settings)

@@ -41,13 +41,15 @@ def project(body: ProjectionRequest) -> Projection:
     except (OverflowError, FloatingPointError, ZeroDivisionError) as exc:
         raise Invalid(
             f"bad samples: {field}: the projection overflows (values or duration too large "
-            "or too small)", field=field,
+            "or too small)",
+            field=field,
         ) from exc
     figures = [*projection.vector, projection.rms_residual]
     if not all(math.isfinite(v) for v in figures):
         raise Invalid(
             f"bad samples: {field}: the projection is not finite (values or duration too large "
-            "or too small)", field=field,
+            "or too small)",
+            field=field,
         )
     return projection
 
@@ -80,7 +82,9 @@ def create_projection(body: ProjectionRequest) -> ProjectionOut:
     return _out(project(body))
 
 
-def _query(session: Any, body: SearchRequest) -> tuple[str, str, list[float], dict[str, Any], str | None]:
+def _query(
+    session: Any, body: SearchRequest
+) -> tuple[str, str, list[float], dict[str, Any], str | None]:
     """(signature, kind, vector, query description, result to exclude)."""
     if body.job_id is not None:
         kind = body.kind or "joint"
@@ -169,17 +173,25 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
             messages += [message] if message else []
         if body.target in ("measured", "all"):
             found, ranked = movements.nearest_measured(
-                session, signature, kind, vector, body.k,
+                session,
+                signature,
+                kind,
+                vector,
+                body.k,
                 movements.MovementFilters(
-                    subject=body.subject, session=body.session, label=body.label,
-                    model=body.model, exclude=body.movement_id,
+                    subject=body.subject,
+                    session=body.session,
+                    label=body.label,
+                    model=body.model,
+                    exclude=body.movement_id,
                 ),
             )
             items += [_measured_hit(hit) for hit in found]
             candidates = None if candidates is None else candidates + ranked
             if not found:
-                messages.append(f"no stored measured {kind} movement of signature {signature} "
-                                "matches")
+                messages.append(
+                    f"no stored measured {kind} movement of signature {signature} matches"
+                )
     items = sorted(items, key=lambda hit: hit.distance)[: body.k]
     query.update(signature=signature, kind=kind, vector=vector)
     return SearchOut(
@@ -199,7 +211,11 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
 
 
 def _computed(
-    session: Any, body: SearchRequest, signature: str, kind: str, vector: list[float],
+    session: Any,
+    body: SearchRequest,
+    signature: str,
+    kind: str,
+    vector: list[float],
     exclude: str | None,
 ) -> tuple[search.Outcome, str | None]:
     """The nearest computed movements and, when there are none, why."""
