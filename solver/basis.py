@@ -283,9 +283,17 @@ class Basis(Protocol):
     :data:`BASES`.
     """
 
-    order: int
-    kind: str
     boundary: ClassVar[tuple[str, ...]]
+
+    @property
+    def order(self) -> int:
+        """Expansion order N."""
+        ...
+
+    @property
+    def kind(self) -> str:
+        """The basis' name (a key of :data:`BASES`)."""
+        ...
 
     @property
     def size(self) -> int:

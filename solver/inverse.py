@@ -54,9 +54,10 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize, minimize_scalar
 
-from .basis import Expansion, JacobiBasis, boundary_polynomial, distance, gauss_legendre
+from .basis import Expansion, JacobiBasis, boundary_polynomial, distance
 from .costs import COSTS, build_lagrangian
 from .euler_lagrange import compile_lagrangian
+from .paramopt import ExpansionCost, pack
 from .projection import Projection, SampleError, check_samples, project_trajectory
 
 __all__ = [
@@ -92,9 +93,14 @@ class MeasuredMovement:
     projection : Projection
         The coefficient vectors (``projection.values``, shape (n, order + 1)).
     expansion : Expansion
-        Particular part (boundary polynomial through the end samples, at rest) plus basis.
+        Particular part (boundary polynomial through ``start`` and ``end``, at rest) plus
+        basis.
     start, end : ndarray, shape (n,)
-        The boundary positions (the end samples).
+        The boundary positions: given, or estimated with the coefficients from all samples.
+    precision : ndarray, shape (n (order + 1), n (order + 1))
+        Inverse covariance of the flat coefficients (:func:`solver.paramopt.pack`) over the
+        noise variance: ``X^T X`` of the least-squares fit, the boundary positions (when
+        estimated) eliminated (their Schur complement).
     """
 
     t: np.ndarray
@@ -104,6 +110,7 @@ class MeasuredMovement:
     expansion: Expansion
     start: np.ndarray
     end: np.ndarray
+    precision: np.ndarray
 
     @property
     def coefficients(self) -> np.ndarray:
@@ -114,36 +121,103 @@ class MeasuredMovement:
         return self.expansion.jet(self.t if t is None else t, self.coefficients, 0)[0]
 
 
-def choose_order(
-    t: np.ndarray, values: np.ndarray, m: int, duration: float, order_max: int = ORDER_MAX
-) -> tuple[int, dict[str, Any]]:
-    """Projection order by generalized cross-validation of the least-squares fit.
+def _rest_steps(tau: np.ndarray, m: int, duration: float) -> np.ndarray:
+    """The particular part of eq. 5 at rest for a unit start and for a unit end
+    (Appendix A), at ``tau``; shape (K, 2)."""
+    zero, unit = np.zeros((m, 1)), np.zeros((m, 1))
+    unit[0, 0] = 1.0
+    vander = np.vander(tau, 2 * m, increasing=True)
+    return np.column_stack(
+        [
+            vander @ boundary_polynomial(unit, zero, duration)[:, 0],
+            vander @ boundary_polynomial(zero, unit, duration)[:, 0],
+        ]
+    )
 
-    ``GCV(N) = K RSS_N / (K - p_N)^2`` with ``p_N = N + 1`` coefficients per coordinate
-    (the data choose the order: noise raises the chosen order's residual, not the order).
+
+def _least_squares(
+    t: np.ndarray,
+    values: np.ndarray,
+    m: int,
+    order: int,
+    duration: float,
+    ends: tuple[np.ndarray, np.ndarray] | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
+    """Fit of ``q_i(t) = s_i P_0 + e_i P_1 + sum_l c_il phi_l`` to the samples (eq. 5), the
+    ends ``s, e`` estimated unless given. Returns ``(start, end, c, rss, precision)``."""
+    tau = t / duration
+    steps = _rest_steps(tau, m, duration)
+    phi = JacobiBasis(m, order).matrix(tau, 0)
+    if ends is None:
+        design = np.column_stack([steps, phi])
+        sol = np.linalg.lstsq(design, values.T, rcond=None)[0]
+        start, end, c = sol[0], sol[1], sol[2:].T
+        normal = design.T @ design
+        block = normal[2:, 2:] - normal[2:, :2] @ np.linalg.solve(normal[:2, :2], normal[:2, 2:])
+    else:
+        start, end = ends
+        rhs = values.T - steps @ np.vstack([start, end])
+        c = np.linalg.lstsq(phi, rhs, rcond=None)[0].T
+        block = phi.T @ phi
+    fitted = steps @ np.vstack([start, end]) + phi @ c.T
+    rss = float(np.sum((values.T - fitted) ** 2))
+    precision = np.kron(np.eye(values.shape[0]), block)
+    return np.asarray(start, float), np.asarray(end, float), c, rss, precision
+
+
+def choose_order(
+    t: np.ndarray,
+    values: np.ndarray,
+    m: int,
+    duration: float,
+    order_max: int = ORDER_MAX,
+    ends: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[int, dict[str, Any]]:
+    """Projection order: generalized cross-validation, at least ``2 m``.
+
+    ``GCV(N) = K RSS_N / (K - p_N)^2`` with ``p_N`` the fitted parameters per coordinate
+    (``N + 1`` coefficients, plus the two ends unless given): the data choose the order, noise
+    raises the residual rather than the order. The fit then takes at least ``2 m`` (the
+    order of the Euler-Lagrange equation, eq. 2): the optimum of a mixture is an expansion of
+    its own, and truncating it below that biases the weights (measured on 0.5 MCTC + 0.5
+    msd(3): 0.03 at order 3, 0.01 at 4, 0.002 at 5 and 6), while the residual fit weighs
+    the noisier high coefficients down by their covariance (:func:`residual_fit`).
 
     Returns
     -------
     order, rule : int, dict
-        ``rule = {"rule": "gcv", "gcv": [...per order...]}``.
+        ``rule = {"rule": "gcv", "gcv": [...per order from 0...], "gcv_order": N_gcv}``.
     """
     samples = t.size
-    highest = min(order_max, samples - 4)
+    free = 2 if ends is None else 0
+    highest = min(order_max, samples - 3 - free)
     if highest < 0:
         raise SampleError(f"too few samples to choose an order: {samples} given")
     scores = []
     for order in range(highest + 1):
-        p = project_trajectory(t, values, m=m, order=order, duration=duration)
-        rss = p.rms_residual**2 * samples
-        scores.append(samples * rss / (samples - (order + 1)) ** 2)
+        rss = _least_squares(t, values, m, order, duration, ends)[3] / values.shape[0]
+        scores.append(samples * rss / (samples - (order + 1 + free)) ** 2)
     best = int(np.argmin(scores))
-    return best, {"rule": "gcv", "gcv": [float(s) for s in scores]}
+    rule = {"rule": "gcv", "gcv": [float(s) for s in scores], "gcv_order": best}
+    return min(max(best, 2 * m), highest), rule
 
 
 def measure(
-    t: object, values: object, m: int, *, duration: float | None = None, order: int | None = None
+    t: object,
+    values: object,
+    m: int,
+    *,
+    duration: float | None = None,
+    order: int | None = None,
+    start: object = None,
+    end: object = None,
 ) -> MeasuredMovement:
     """Project joint samples for a fit (eqs 5, 13), order by :func:`choose_order` if omitted.
+
+    The boundary positions ``start`` and ``end`` (at rest) are estimated from all samples
+    with the coefficients (least squares) unless both are given: pinning the expansion to
+    the first and last sample would carry their noise into every prediction of the
+    bilevel fit and into the residual.
 
     Raises
     ------
@@ -153,54 +227,60 @@ def measure(
     times, q = check_samples(t, values)
     times = times - times[0]
     T = float(times[-1]) if duration is None else float(duration)
+    ends = None
+    if start is not None and end is not None:
+        ends = (np.asarray(start, dtype=float), np.asarray(end, dtype=float))
     if order is None:
-        order, rule = choose_order(times, q, m, T)
+        order, rule = choose_order(times, q, m, T, ends=ends)
     else:
-        rule = {"given": True}
-    p = project_trajectory(times, q, m=m, order=order, duration=T)
-    p = Projection(p.basis, p.m, p.order, p.values, p.kind, rule, p.rms_residual)
-    n = q.shape[0]
-    zeros = np.zeros((m - 1, n))
-    poly = boundary_polynomial(np.vstack([q[:, 0], zeros]), np.vstack([q[:, -1], zeros]), T)
+        rule = {"rule": "given"}
+    if times.size < order + 3:
+        raise SampleError(f"too few samples for order {order}: {times.size} given")
+    s, e, c, rss, precision = _least_squares(times, q, m, order, T, ends)
+    p = Projection("jacobi", m, order, c.tolist(), "joint", rule, float(np.sqrt(rss / q.size)))
+    zeros = np.zeros((m - 1, q.shape[0]))
+    poly = boundary_polynomial(np.vstack([s, zeros]), np.vstack([e, zeros]), T)
     expansion = Expansion(JacobiBasis(m, order), poly, T)
-    return MeasuredMovement(times, q, T, p, expansion, q[:, 0].copy(), q[:, -1].copy())
+    return MeasuredMovement(times, q, T, p, expansion, s, e, precision)
 
 
-def _gradients(
-    model: Any, terms: Sequence[Any], movement: MeasuredMovement, tests: int | None = None
-) -> np.ndarray:
-    """``A[:, k] = dJ_k/dc`` at the measured coefficients (weak form of eq. 2); (n (N+1), K)."""
-    basis = JacobiBasis(movement.projection.m, movement.projection.order)
-    T = movement.duration
-    tau, wq = gauss_legendre(max(2 * basis.size + 4 * basis.m, 48))
-    t = tau * T
-    jet = movement.expansion.jet(t, movement.coefficients, basis.m)
-    columns = []
-    for cost in terms:
-        lag = build_lagrangian(model, cost)
-        compiled = compile_lagrangian(lag.expr, lag.jet, lag.m)
-        g = compiled.derivatives(t, jet, False).g.reshape(lag.m + 1, lag.n, -1)
-        grad = np.zeros((lag.n, basis.size))
-        for j in range(lag.m + 1):
-            phi = basis.matrix(tau, j) / T**j  # (G, N + 1)
-            grad += (g[j] * (wq * T)) @ phi
-        columns.append(grad[:, :tests].ravel())
-    return np.column_stack(columns)
+class _Linearized:
+    """The terms' gradients ``g_k`` and Hessians ``H_k`` of eq. 23 with respect to the
+    flat coefficients, at the measured coefficients (all test functions ``phi_l``)."""
+
+    def __init__(self, model: Any, terms: Sequence[Any], movement: MeasuredMovement) -> None:
+        u = pack(movement.coefficients)
+        grads, hessians = [], []
+        for cost in terms:
+            lag = build_lagrangian(model, cost)
+            fun = ExpansionCost(compile_lagrangian(lag.expr, lag.jet, lag.m), movement.expansion)
+            grads.append(fun(u)[1])
+            hessians.append(fun.hessian(u))
+        self.g, self.h = np.array(grads), np.array(hessians)
+        self.precision = movement.precision
+
+    def step(self, w: np.ndarray) -> np.ndarray:
+        """The Newton step ``-H(w)^-1 g(w)`` from the measured coefficients to the optimum
+        of ``sum_k w_k F_k`` within the expansion (first order)."""
+        return -np.linalg.solve(np.tensordot(w, self.h, 1), w @ self.g)
+
+    def objective(self, w: np.ndarray) -> tuple[float, np.ndarray]:
+        """``f(w) = s^T P s`` (``s``: :meth:`step`, ``P``: the coefficients' precision) and
+        its gradient ``df/dw_k = -2 s^T P H^-1 (g_k + H_k s)``."""
+        hw = np.tensordot(w, self.h, 1)
+        s = -np.linalg.solve(hw, w @ self.g)
+        ps = self.precision @ s
+        ds = -np.linalg.solve(hw, (self.g + np.einsum("kij,j->ki", self.h, s)).T)
+        return float(s @ ps), 2.0 * ds.T @ ps
 
 
-def _simplex_least_squares(a: np.ndarray) -> tuple[np.ndarray, float]:
-    """Weights of ``min |sum_k v_k a_k / |a_k||`` over the simplex (``v >= 0, sum v = 1``),
-    exactly, by enumerating the active sets; returns ``w ~ v_k / |a_k|`` (summing to 1)
-    and the minimum.
-
-    The columns are scaled to unit norm so that a term with a small gradient (a cost of small
-    units) is not favoured: unscaled, ``|A w|`` is smallest on that term's vertex whatever
-    the movement.
-    """
-    k = a.shape[1]
-    norms = np.linalg.norm(a, axis=0)
+def _unit_start(g: np.ndarray) -> np.ndarray:
+    """A start for :func:`_fit_weights`: ``min |sum_k v_k g_k / |g_k||`` over the simplex,
+    exactly by enumerating the active sets, mapped back to ``w ~ v_k / |g_k|``."""
+    k = g.shape[0]
+    norms = np.linalg.norm(g, axis=1)
     norms[norms == 0] = 1.0
-    scaled = a / norms
+    scaled = (g / norms[:, None]).T
     best_v, best_r = np.eye(k)[0], np.inf
     for size in range(1, k + 1):
         for subset in itertools.combinations(range(k), size):
@@ -217,7 +297,49 @@ def _simplex_least_squares(a: np.ndarray) -> tuple[np.ndarray, float]:
             if resid < best_r * (1 - 1e-12):
                 best_v, best_r = v, resid
     w = best_v / norms
-    return w / w.sum(), best_r
+    return w / w.sum()
+
+
+def _fit_weights(lin: _Linearized) -> tuple[np.ndarray, float]:
+    """``min_w s(w)^T P s(w)`` on the simplex (SLSQP from :func:`_unit_start` and from the
+    centre; the better end point); returns ``(w, f(w))``."""
+    k = lin.g.shape[0]
+    best: tuple[np.ndarray, float] | None = None
+    for w0 in (_unit_start(lin.g), np.full(k, 1.0 / k)):
+        try:
+            f0 = max(lin.objective(w0)[0], 1e-300)
+        except np.linalg.LinAlgError:
+            continue
+
+        def scaled(w: np.ndarray, f0: float = f0) -> tuple[float, np.ndarray]:
+            try:
+                f, df = lin.objective(w)
+            except np.linalg.LinAlgError:
+                return 1e30, np.zeros(k)
+            return f / f0, df / f0
+
+        out = minimize(
+            scaled,
+            w0,
+            jac=True,
+            method="SLSQP",
+            bounds=[(0.0, 1.0)] * k,
+            constraints=[
+                {"type": "eq", "fun": lambda w: w.sum() - 1.0, "jac": lambda w: np.ones(k)}
+            ],
+            options={"ftol": 1e-14, "maxiter": 200},
+        )
+        w = np.clip(out.x, 0.0, None)
+        w = w / w.sum()
+        try:
+            f = lin.objective(w)[0]
+        except np.linalg.LinAlgError:
+            continue
+        if best is None or f < best[1]:
+            best = (w, f)
+    if best is None:
+        raise ValueError("terms: the mixture's Hessian is singular at every start")
+    return best
 
 
 @dataclass(frozen=True)
@@ -229,16 +351,17 @@ class ResidualFit:
     raw_weights : ndarray, shape (K,)
         On the raw terms, summing to 1.
     residual_norm : float
-        ``|sum_k v_k g_k / |g_k||`` with ``v_k ~ w_k |g_k|`` on the simplex: the gradient of
-        the fitted cost at the measured coefficients relative to the terms' own (0: the
-        movement is exactly optimal for ``w``; 1: no cancellation at all).
+        ``sqrt(f(w) / (n K))``, rad: the RMS over the samples of the first-order step from
+        the measured movement to the optimum of the fitted mixture within the expansion (0:
+        the measured movement is exactly optimal for ``w``; about the noise level or less for
+        an explained movement).
     uncertainty : ndarray, shape (K,)
         Bootstrap standard deviation of each raw weight.
     movement : MeasuredMovement
     bootstrap : int
         Number of bootstrap replicates.
     tests : int
-        Number of test functions ``L``.
+        Number of test functions ``phi_l`` per coordinate (all: ``order + 1``).
     """
 
     raw_weights: np.ndarray
@@ -274,11 +397,26 @@ def residual_fit(
     *,
     duration: float | None = None,
     order: int | None = None,
-    tests: int | None = None,
+    start: object = None,
+    end: object = None,
     bootstrap: int = 30,
     seed: int = 0,
 ) -> ResidualFit:
-    """Single-level fit of the weights (weak form of eq. 2 on the measured projection).
+    """Single-level fit of the weights (eqs 2, 23 on the measured projection).
+
+    At the optimum of ``F_w = sum_k w_k F_k`` within the expansion the gradient of eq. 23
+    with respect to the coefficients vanishes; that gradient is the Euler-Lagrange
+    residual E of eq. 2 tested against the basis functions (integration by parts; ``phi_l``
+    and its first ``m - 1`` derivatives vanish at both ends, eq. 10), so it needs the
+    measured series' derivatives up to ``m`` only. At the measured coefficients ``c`` it is
+    ``g(w) = sum_k w_k g_k``, linear in ``w``, and ``s(w) = -H(w)^-1 g(w)`` (``H(w) =
+    sum_k w_k H_k``, the terms' Hessians) is the Newton step from ``c`` to the optimum of
+    ``F_w``. The weights minimize ``f(w) = s(w)^T P s(w)`` on the simplex, ``P`` the
+    inverse covariance of ``c`` (per unit noise variance): the generalized least squares
+    of the residual, to first order the squared distance in the samples between the measured
+    movement and the optimum of ``F_w``. It is scale free (``s`` is invariant under
+    ``w -> a w``), so terms of different units need no normalization, and the noisy high
+    coefficients count by their precision rather than equally.
 
     Parameters
     ----------
@@ -291,8 +429,8 @@ def residual_fit(
         Default: the samples' span.
     order : int, optional
         Projection order; by :func:`choose_order` when omitted.
-    tests : int, optional
-        Number ``L`` of test functions (default: the fewest with ``n L >= K``).
+    start, end : array_like, optional
+        Boundary positions; estimated from the samples unless both given (:func:`measure`).
     bootstrap : int
         Residual-bootstrap replicates for the uncertainty (0: none).
     seed : int
@@ -306,27 +444,27 @@ def residual_fit(
     if len(terms) < 2:
         raise ValueError("terms: at least 2 candidate costs are needed")
     m = max(COSTS[c.type].order(c) for c in terms)
-    movement = measure(t, values, m, duration=duration, order=order)
-    n = movement.values.shape[0]
-    tests = -(-len(terms) // n) if tests is None else tests
-    if not 1 <= tests <= movement.projection.order + 1:
-        raise ValueError(f"tests: between 1 and the projection order + 1, got {tests}")
-    a = _gradients(model, terms, movement, tests)
-    w, resid = _simplex_least_squares(a)
+    movement = measure(t, values, m, duration=duration, order=order, start=start, end=end)
+    w, f = _fit_weights(_Linearized(model, terms, movement))
     rng = np.random.default_rng(seed)
     fitted = movement.fitted()
     noise = movement.values - fitted
     draws = []
     for _ in range(bootstrap):
         pick = rng.integers(0, noise.shape[1], noise.shape[1])
-        q = fitted + noise[:, pick]
-        q[:, [0, -1]] = movement.values[:, [0, -1]]
         replicate = measure(
-            movement.t, q, m, duration=movement.duration, order=movement.projection.order
+            movement.t,
+            fitted + noise[:, pick],
+            m,
+            duration=movement.duration,
+            order=movement.projection.order,
+            start=start,
+            end=end,
         )
-        draws.append(_simplex_least_squares(_gradients(model, terms, replicate, tests))[0])
+        draws.append(_fit_weights(_Linearized(model, terms, replicate))[0])
     spread = np.std(draws, axis=0) if draws else np.zeros_like(w)
-    return ResidualFit(w, resid, spread, movement, bootstrap, tests)
+    rms = float(np.sqrt(f / movement.values.size))
+    return ResidualFit(w, rms, spread, movement, bootstrap, movement.projection.order + 1)
 
 
 # --- bilevel -----------------------------------------------------------------------------
