@@ -33,6 +33,7 @@ from sqlalchemy.orm import Session, undefer
 
 import solver
 from service import jobs
+from service.api.similarity_schemas import Value
 from service.models import Fit, FitJob, Job, JobState, Result, new_id, utcnow
 from solver.costs import COSTS
 from solver.inverse import (
@@ -72,9 +73,6 @@ PREDICTION_SAMPLES = 401
 #: Delay before the fit task looks again at unfinished jobs, in seconds.
 POLL = 1.0
 MAX_SAMPLES = 100_000
-#: Largest magnitude of a sample or boundary value (the edge-protection bound of the API).
-MAX_MAGNITUDE = 1e12
-Value = Annotated[float, Field(ge=-MAX_MAGNITUDE, le=MAX_MAGNITUDE, allow_inf_nan=False)]
 MAX_COORDINATES = int(LIMITS["coordinates"])
 
 _MODEL: TypeAdapter[Any] = TypeAdapter(ModelSpec)
@@ -210,15 +208,10 @@ def validate(body: FitRequest) -> tuple[ProblemSpec, MeasuredMovement]:
         where, _, message = str(exc).partition(": ")
         raise FitError(_rename(where) if message else "terms", message or str(exc)) from None
     q = _joint_values(body, model)
-    if body.boundary is not None:
-        for side, column in (("start", 0), ("end", -1)):
-            value = getattr(body.boundary, side).q
-            if len(value) != n:
-                raise FitError(f"boundary.{side}.q", f"{n} values needed, got {len(value)}")
-            q[:, column] = value
+    ends = _ends(body, n)
     m = COSTS["sum"].order(spec.cost)
     try:
-        movement = measure(body.samples.t, q, m, duration=body.duration)
+        movement = measure(body.samples.t, q, m, duration=body.duration, start=ends[0], end=ends[1])
     except SampleError as exc:
         raise FitError("samples", str(exc)) from None
     k = len(body.terms)
@@ -228,6 +221,17 @@ def validate(body: FitRequest) -> tuple[ProblemSpec, MeasuredMovement]:
             "grid", f"{points} grid points for {k} terms; at most {MAX_GRID_POINTS} are allowed"
         )
     return spec, movement
+
+
+def _ends(body: FitRequest, n: int) -> tuple[list[float] | None, list[float] | None]:
+    """The given boundary positions (``None``: estimated from the samples, :func:`measure`)."""
+    if body.boundary is None:
+        return None, None
+    for side in ("start", "end"):
+        value = getattr(body.boundary, side).q
+        if len(value) != n:
+            raise FitError(f"boundary.{side}.q", f"{n} values needed, got {len(value)}")
+    return body.boundary.start.q, body.boundary.end.q
 
 
 def _rename(where: str) -> str:
@@ -460,6 +464,7 @@ def _start(
     grid jobs."""
     assert spec.cost.type == "sum"
     terms = [t.cost for t in spec.cost.terms]
+    ends = _ends(body, movement.values.shape[0])
     residual = residual_fit(
         spec.model,
         terms,
@@ -467,6 +472,8 @@ def _start(
         movement.values,
         duration=movement.duration,
         order=movement.projection.order,
+        start=ends[0],
+        end=ends[1],
     )
     data: dict[str, Any] = {
         "projection": movement.projection.as_dict(),

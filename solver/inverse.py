@@ -57,7 +57,7 @@ from scipy.optimize import minimize, minimize_scalar
 from .basis import Expansion, JacobiBasis, boundary_polynomial, distance
 from .costs import COSTS, build_lagrangian
 from .euler_lagrange import compile_lagrangian
-from .paramopt import ExpansionCost, pack
+from .paramopt import ExpansionCost, _damped_newton, pack, unpack
 from .projection import Projection, SampleError, check_samples, project_trajectory
 
 __all__ = [
@@ -71,6 +71,7 @@ __all__ = [
     "simplex_projection",
     "refine_on_simplex",
     "bilevel_fit",
+    "MixturePredictor",
     "effort_shares",
     "mixture_cost",
     "predicted_distance",
@@ -79,6 +80,8 @@ __all__ = [
 
 #: Highest projection order tried by :func:`choose_order`.
 ORDER_MAX = 20
+#: Samples of each predicted trajectory (``d_AB`` and ``rms`` are computed from them).
+PREDICTION_SAMPLES = 401
 
 
 @dataclass(frozen=True)
@@ -607,6 +610,99 @@ def bilevel_fit(
     return BilevelFit(w, float(d), points, failed, evals)
 
 
+class MixturePredictor:
+    """``w -> d_AB`` of the optimum of ``sum_k w_k F_k`` within the expansion: the inner
+    solve of the bilevel fit as a parameter optimization (sec. 2.2, eq. 23) alone.
+
+    Each term is compiled once (:class:`~solver.paramopt.ExpansionCost` on
+    ``JacobiBasis(m, order)`` with the measured boundary at rest); the mixture's cost,
+    gradient and exact Hessian are the weighted sums of the terms', so a new ``w`` costs
+    no derivation and no compilation (a hybrid solve compiles every new mixture: about 10 s
+    under load, against about 1 s for the solve). Damped Newton
+    (:func:`solver.paramopt.optimize_coefficients`' method) is warm-started from the optimum
+    of the nearest weights solved so far, else (or if that fails) from the measured
+    coefficients. The shooting stage of the hybrid method is left
+    out: the prediction job at the fitted weights is a full solve.
+
+    Parameters
+    ----------
+    model : model spec
+    terms : sequence of cost specs
+    movement : MeasuredMovement
+        Supplies the boundary (its estimated ends), the duration and the basis order ``m``.
+    order : int
+        Expansion order of the predictions.
+    gtol : float
+        Newton's gradient tolerance, relative to the largest gradient entry of the start
+        (the measured coefficients, padded with zeros, for the first weights).
+    """
+
+    def __init__(
+        self,
+        model: Any,
+        terms: Sequence[Any],
+        movement: MeasuredMovement,
+        order: int = 15,
+        gtol: float = 1e-8,
+    ) -> None:
+        basis = JacobiBasis(movement.projection.m, order)
+        self.expansion = Expansion(basis, movement.expansion.particular, movement.duration)
+        self.funs = []
+        for cost in terms:
+            lag = build_lagrangian(model, cost)
+            compiled = compile_lagrangian(lag.expr, lag.jet, lag.m)
+            self.funs.append(ExpansionCost(compiled, self.expansion))
+        self.movement, self.gtol = movement, gtol
+        measured = movement.coefficients
+        padded = np.zeros((measured.shape[0], basis.size))
+        keep = min(basis.size, measured.shape[1])
+        padded[:, :keep] = measured[:, :keep]
+        self.start = pack(padded)
+        self.solved: list[tuple[np.ndarray, np.ndarray]] = []
+        self.t = np.linspace(0.0, movement.duration, PREDICTION_SAMPLES)
+
+    def optimum(self, w: np.ndarray) -> np.ndarray | None:
+        """Flat coefficients of the optimum of ``sum_k w_k F_k`` (None: Newton failed)."""
+        w = np.asarray(w, dtype=float)
+        funs = [(wk, f) for wk, f in zip(w, self.funs, strict=True) if wk > 0]
+
+        class Mixture:
+            def __call__(self, u: np.ndarray) -> tuple[float, np.ndarray]:
+                parts = [(wk, f(u)) for wk, f in funs]
+                return sum(wk * c for wk, (c, _) in parts), sum(wk * g for wk, (_, g) in parts)
+
+            def hessian(self, u: np.ndarray) -> np.ndarray:
+                return sum(wk * f.hessian(u) for wk, f in funs)
+
+        starts = [self.start]
+        if self.solved:
+            starts.insert(0, min(self.solved, key=lambda p: float(np.abs(p[0] - w).sum()))[1])
+        mixture = Mixture()
+        for u0 in starts:
+            scale = max(float(np.max(np.abs(mixture(u0)[1]))), 1e-300)
+            out = _damped_newton(mixture, u0, self.gtol * scale, 50)  # type: ignore[arg-type]
+            if out.success:
+                break
+        else:
+            return None
+        self.solved.append((w, out.x))
+        return np.asarray(out.x)
+
+    def trajectory(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(t, q)`` of the optimum at :data:`PREDICTION_SAMPLES` times (``q`` rows per
+        time, as a result's trajectory), or None."""
+        u = self.optimum(w)
+        if u is None:
+            return None
+        c = unpack(u, self.movement.values.shape[0])
+        return self.t, self.expansion.jet(self.t, c, 0)[0].T
+
+    def __call__(self, w: np.ndarray) -> float | None:
+        """``d_AB`` (eq. 22) between the optimum and the measured movement (None: failed)."""
+        out = self.trajectory(w)
+        return None if out is None else predicted_distance(self.movement, *out)
+
+
 # --- helpers shared by the in-process and the service fits ------------------------------
 
 
@@ -628,7 +724,7 @@ def mixture_cost(terms: Sequence[dict[str, Any]], weights: Sequence[float]) -> d
 
 
 def predicted_distance(
-    movement: MeasuredMovement, t: Sequence[float], q: Sequence[Sequence[float]]
+    movement: MeasuredMovement, t: Sequence[float] | np.ndarray, q: Sequence[Any] | np.ndarray
 ) -> float:
     """``d_AB`` (eq. 22) between the measured coefficients and a predicted movement's
     samples (rows of ``q`` per time) projected on the same basis, order and duration."""
@@ -644,7 +740,7 @@ def predicted_distance(
 
 
 def joint_rms(
-    movement: MeasuredMovement, t: Sequence[float], q: Sequence[Sequence[float]]
+    movement: MeasuredMovement, t: Sequence[float] | np.ndarray, q: Sequence[Any] | np.ndarray
 ) -> float:
     """Joint-angle RMS (rad) between the measured samples and a predicted movement
     (rows of ``q`` per time, linearly interpolated at the sample times)."""

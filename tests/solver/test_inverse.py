@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from solver import solve_spec
 from solver.inverse import (
+    MixturePredictor,
     bilevel_fit,
     effort_shares,
     joint_rms,
@@ -19,7 +19,7 @@ from solver.inverse import (
     simplex_projection,
 )
 from solver.projection import SampleError
-from tests.fit_subjects import GEODESIC, HAND_JERK, JOINT_JERK, MCTC, specs, subject, task
+from tests.fit_subjects import GEODESIC, HAND_JERK, JOINT_JERK, MCTC, specs, subject
 
 TABLE1_MIX = [(0.8, HAND_JERK), (0.2, JOINT_JERK)]
 
@@ -46,37 +46,59 @@ def test_residual_fit_recovers_hand_and_joint_jerk_under_noise():
     assert fit.movement.projection.rms_residual == pytest.approx(0.003, rel=0.3)
 
 
+MCTC_MIX = [(0.5, MCTC), (0.5, HAND_JERK)]
+
+
 def test_residual_fit_recovers_mctc_and_hand_jerk():
-    """0.5 MCTC + 0.5 msd(3) on the task of examples/mctc-h-T1-T2.json (noise 0.001 rad;
-    at 0.003 rad the residual fit is biased, see the README)."""
-    t, q = subject("mctc-h-T1-T2", [(0.5, MCTC), (0.5, HAND_JERK)], noise=0.001)
+    """0.5 MCTC + 0.5 msd(3) on the task of examples/mctc-h-T1-T2.json, 0.003 rad: a 0.05
+    change of w moves the movement by only 0.001 rad RMS; the generalized least squares
+    with the ends estimated recovers it (the unweighted residual with the end samples as
+    boundary gave 0.44 / 0.56 here)."""
+    t, q = subject("mctc-h-T1-T2", MCTC_MIX, noise=0.003)
     model, costs = specs("mctc-h-T1-T2", [MCTC, HAND_JERK])
     fit = residual_fit(model, costs, t, q, bootstrap=0)
     assert fit.raw_weights == pytest.approx([0.5, 0.5], abs=0.05)
-
-
-def _objective(task_name, terms, movement):
-    def objective(w):
-        spec = task(task_name)
-        spec["cost"] = mixture_cost(terms, w)
-        spec["output"] = {"samples": 401}
-        result = solve_spec(spec)
-        if not result["success"]:
-            return None
-        return predicted_distance(movement, result["trajectory"]["t"], result["trajectory"]["q"])
-    return objective
+    # the ends are estimated from all samples: closer to the true ends than the end samples
+    t0, q0 = subject("mctc-h-T1-T2", MCTC_MIX, noise=0.0)
+    assert np.abs(fit.movement.start - q0[:, 0]).max() < np.abs(q[:, 0] - q0[:, 0]).max()
+    assert fit.movement.projection.order == 6  # GCV's order raised to 2 m
+    # the residual (rad) is below the noise: the movement is explained
+    assert 0 < fit.residual_norm < 0.003
 
 
 def test_bilevel_fit_recovers_hand_and_joint_jerk_under_noise():
     t, q = subject("msd-m3", TABLE1_MIX, noise=0.003)
-    movement = measure(t, q, 3)
-    fit = bilevel_fit(_objective("msd-m3", [HAND_JERK, JOINT_JERK], movement), 2, grid=3,
-                      tol=0.01, max_evals=8)
+    model, costs = specs("msd-m3", [HAND_JERK, JOINT_JERK])
+    predictor = MixturePredictor(model, costs, measure(t, q, 3))
+    fit = bilevel_fit(predictor, 2, grid=3, tol=0.01, max_evals=8)
     assert fit.raw_weights == pytest.approx([0.8, 0.2], abs=0.05)
     assert [w for w, _ in fit.landscape] == [[0.0, 1.0], [0.5, 0.5], [1.0, 0.0]]
     best_grid = min(d for _, d in fit.landscape)
     assert fit.distance <= best_grid
     assert fit.failed == []
+
+
+def test_bilevel_fit_recovers_mctc_and_hand_jerk():
+    """Subject (b) at 0.003 rad by d_AB alone, the inner solves by Newton within the
+    expansion (MixturePredictor): the vertices, then Brent on [0, 1]."""
+    t, q = subject("mctc-h-T1-T2", MCTC_MIX, noise=0.003)
+    model, costs = specs("mctc-h-T1-T2", [MCTC, HAND_JERK])
+    predictor = MixturePredictor(model, costs, measure(t, q, 3))
+    fit = bilevel_fit(predictor, 2, grid=2, tol=1e-3, max_evals=12)
+    assert fit.raw_weights == pytest.approx([0.5, 0.5], abs=0.05)
+    assert fit.distance < min(d for _, d in fit.landscape)
+
+
+def test_mixture_predictor_agrees_with_the_hybrid_solve():
+    """The in-expansion optimum of 0.8 msd(3) + 0.2 joint jerk is the hybrid solve's (the
+    subject without noise) to well below the noise of the tests."""
+    t, q = subject("msd-m3", TABLE1_MIX, noise=0.0)
+    model, costs = specs("msd-m3", [HAND_JERK, JOINT_JERK])
+    predictor = MixturePredictor(model, costs, measure(t, q, 3))
+    tp, qp = predictor.trajectory(np.array([0.8, 0.2]))
+    predicted = np.array([np.interp(t, tp, row) for row in qp.T])
+    assert np.abs(predicted - q).max() < 1e-4
+    assert predictor(np.array([0.8, 0.2])) < 1e-4 < predictor(np.array([0.7, 0.3]))
 
 
 def test_bilevel_fit_reports_failed_points_and_uses_the_rest():
@@ -106,8 +128,9 @@ def test_effort_shares_and_mixture_cost():
     assert effort_shares([0.8, 0.2], [1.0, 12.0]) == pytest.approx([0.25, 0.75])
     assert mixture_cost([HAND_JERK, JOINT_JERK], [0.0, 1.0]) == JOINT_JERK
     assert mixture_cost([HAND_JERK, JOINT_JERK], [0.25, 0.75]) == {
-        "type": "sum", "terms": [{"weight": 0.25, "cost": HAND_JERK},
-                                 {"weight": 0.75, "cost": JOINT_JERK}]}
+        "type": "sum",
+        "terms": [{"weight": 0.25, "cost": HAND_JERK}, {"weight": 0.75, "cost": JOINT_JERK}],
+    }
 
 
 def test_joint_rms_of_the_measured_movement_itself_is_its_noise():
@@ -124,23 +147,34 @@ def test_bad_input_names_the_problem():
         residual_fit(model, costs[:1], t, q)
     with pytest.raises(SampleError, match="strictly increasing"):
         residual_fit(model, costs, t[::-1], q)
-    with pytest.raises(ValueError, match="tests"):
-        residual_fit(model, costs, t, q, tests=0)
+    with pytest.raises(SampleError, match="too few samples"):
+        residual_fit(model, costs, t[:8], q[:, :8], order=6)
 
 
 THREE = [(0.0004, HAND_JERK), (0.0001, JOINT_JERK), (0.9995, GEODESIC)]
 
 
-def test_residual_fit_of_three_terms_with_the_geodesic():
+def test_three_terms_with_the_geodesic_by_both_methods():
     """0.0004 msd(3) + 0.0001 joint jerk + 0.9995 geodesic (weighted term values on the
-    solution 1.29, 0.53, 1.04: each matters): exact without noise; at 0.003 rad each raw
-    weight within 0.05 (the jerk terms' small raw weights are then biased low, see the
-    README's failure modes)."""
+    solution 1.29, 0.53, 1.04: each matters), 0.003 rad: both methods recover each raw
+    weight within 0.05 and, not to pass on the geodesic vertex alone, each share of effort
+    (``weights``, the vertices' costs C*_k) within 0.05 too."""
     model, costs = specs("msd-m3", [c for _, c in THREE])
+    truth = [w for w, _ in THREE]
     t, q = subject("msd-m3", THREE, noise=0.0)
     exact = residual_fit(model, costs, t, q, bootstrap=0)
-    assert exact.raw_weights == pytest.approx([w for w, _ in THREE], rel=1e-4)
-    assert exact.tests == 2  # n L >= K: 2 coordinates x 2 test functions for 3 terms
+    assert exact.raw_weights == pytest.approx(truth, rel=1e-4)
     t, q = subject("msd-m3", THREE, noise=0.003)
-    noisy = residual_fit(model, costs, t, q, bootstrap=10)
-    assert noisy.raw_weights == pytest.approx([w for w, _ in THREE], abs=0.05)
+    noisy = residual_fit(model, costs, t, q, bootstrap=5)
+    assert noisy.raw_weights == pytest.approx(truth, abs=0.05)
+    assert noisy.tests == noisy.movement.projection.order + 1
+    predictor = MixturePredictor(model, costs, measure(t, q, 3))
+    fit = bilevel_fit(predictor, 3, grid=2, tol=1e-4, max_evals=12, start=noisy.raw_weights)
+    assert fit.raw_weights == pytest.approx(truth, abs=0.05)
+    min_costs = [
+        predictor.funs[k](predictor.optimum(np.eye(3)[k]))[0] for k in range(3)
+    ]  # C*_k: each term alone
+    true_shares = effort_shares(truth, min_costs)
+    assert min(true_shares) > 0.1  # every term has a real share of the effort
+    assert effort_shares(noisy.raw_weights, min_costs) == pytest.approx(true_shares, abs=0.05)
+    assert effort_shares(fit.raw_weights, min_costs) == pytest.approx(true_shares, abs=0.05)
