@@ -247,16 +247,26 @@ def measure(
     return MeasuredMovement(times, q, T, p, expansion, s, e, precision)
 
 
+def _term_costs(model: Any, terms: Sequence[Any], expansion: Expansion) -> list[ExpansionCost]:
+    """Each term's cost eq. 23 on ``expansion`` (derived and compiled once per process)."""
+    out = []
+    for cost in terms:
+        lag = build_lagrangian(model, cost)
+        out.append(ExpansionCost(compile_lagrangian(lag.expr, lag.jet, lag.m), expansion))
+    return out
+
+
 class _Linearized:
     """The terms' gradients ``g_k`` and Hessians ``H_k`` of eq. 23 with respect to the
-    flat coefficients, at the measured coefficients (all test functions ``phi_l``)."""
+    flat coefficients, at the measured coefficients (all test functions ``phi_l``).
+    ``funs``: each term's :class:`~solver.paramopt.ExpansionCost` on the movement's basis
+    (:func:`_term_costs`; moved to this movement's boundary here)."""
 
-    def __init__(self, model: Any, terms: Sequence[Any], movement: MeasuredMovement) -> None:
+    def __init__(self, funs: Sequence[ExpansionCost], movement: MeasuredMovement) -> None:
         u = pack(movement.coefficients)
         grads, hessians = [], []
-        for cost in terms:
-            lag = build_lagrangian(model, cost)
-            fun = ExpansionCost(compile_lagrangian(lag.expr, lag.jet, lag.m), movement.expansion)
+        for term in funs:
+            fun = term.with_particular(movement.expansion)
             grads.append(fun(u)[1])
             hessians.append(fun.hessian(u))
         self.g, self.h = np.array(grads), np.array(hessians)
@@ -303,12 +313,16 @@ def _unit_start(g: np.ndarray) -> np.ndarray:
     return w / w.sum()
 
 
-def _fit_weights(lin: _Linearized) -> tuple[np.ndarray, float]:
-    """``min_w s(w)^T P s(w)`` on the simplex (SLSQP from :func:`_unit_start` and from the
-    centre; the better end point); returns ``(w, f(w))``."""
+def _fit_weights(
+    lin: _Linearized, starts: Sequence[np.ndarray] | None = None
+) -> tuple[np.ndarray, float]:
+    """``min_w s(w)^T P s(w)`` on the simplex by SLSQP from each start (default:
+    :func:`_unit_start` and the centre), the best end point; returns ``(w, f(w))``."""
     k = lin.g.shape[0]
     best: tuple[np.ndarray, float] | None = None
-    for w0 in (_unit_start(lin.g), np.full(k, 1.0 / k)):
+    if starts is None:
+        starts = (_unit_start(lin.g), np.full(k, 1.0 / k))
+    for w0 in starts:
         try:
             f0 = max(lin.objective(w0)[0], 1e-300)
         except np.linalg.LinAlgError:
@@ -448,7 +462,8 @@ def residual_fit(
         raise ValueError("terms: at least 2 candidate costs are needed")
     m = max(COSTS[c.type].order(c) for c in terms)
     movement = measure(t, values, m, duration=duration, order=order, start=start, end=end)
-    w, f = _fit_weights(_Linearized(model, terms, movement))
+    funs = _term_costs(model, terms, movement.expansion)
+    w, f = _fit_weights(_Linearized(funs, movement))
     rng = np.random.default_rng(seed)
     fitted = movement.fitted()
     noise = movement.values - fitted
@@ -464,7 +479,7 @@ def residual_fit(
             start=start,
             end=end,
         )
-        draws.append(_fit_weights(_Linearized(model, terms, replicate))[0])
+        draws.append(_fit_weights(_Linearized(funs, replicate), [w])[0])
     spread = np.std(draws, axis=0) if draws else np.zeros_like(w)
     rms = float(np.sqrt(f / movement.values.size))
     return ResidualFit(w, rms, spread, movement, bootstrap, movement.projection.order + 1)
@@ -647,11 +662,7 @@ class MixturePredictor:
     ) -> None:
         basis = JacobiBasis(movement.projection.m, order)
         self.expansion = Expansion(basis, movement.expansion.particular, movement.duration)
-        self.funs = []
-        for cost in terms:
-            lag = build_lagrangian(model, cost)
-            compiled = compile_lagrangian(lag.expr, lag.jet, lag.m)
-            self.funs.append(ExpansionCost(compiled, self.expansion))
+        self.funs = _term_costs(model, terms, self.expansion)
         self.movement, self.gtol = movement, gtol
         measured = movement.coefficients
         padded = np.zeros((measured.shape[0], basis.size))

@@ -21,6 +21,7 @@ Biess A, Nagurka M, Flash T (2006) Biological Cybernetics 94:373-391.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -138,6 +139,18 @@ class ExpansionCost:
             design[:, :, i, i, :] = np.moveaxis(self.mats, 1, 0)
         self.design = design.reshape(tau.size, k, n * size)
         self._last: tuple[bytes, object] | None = None
+
+    def with_particular(self, expansion: Expansion) -> ExpansionCost:
+        """The same cost on ``expansion``, which must have this one's basis and duration
+        (only the particular part, the boundary, differs): the quadrature and the design
+        matrices are shared, not recomputed."""
+        out = copy.copy(self)
+        tau = self.t / expansion.duration
+        base = expansion.particular_jet(tau, self.m)
+        for r in range(self.m + 1):
+            base[r] /= expansion.duration**r
+        out.base, out._last = base, None
+        return out
 
     def _derivatives(self, u: np.ndarray, second_order: bool):
         key = u.tobytes()
