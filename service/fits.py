@@ -12,8 +12,9 @@ delay and the task is published again with that countdown.
 - ``grid``: once every grid job is finished, ``d_AB`` of each successful one is the
   landscape; the vertices' costs are the terms' minimum costs ``C*_k`` (for ``weights``).
   ``bilevel`` / ``auto`` refine the best grid point (``auto``: or the residual fit's
-  weights, if better) by solves inline in the fit task; then the prediction job, the
-  mixture at the fitted weights, is submitted.
+  weights, if better) inline in the fit task, by Newton within the expansion
+  (:class:`solver.inverse.MixturePredictor`); then the prediction job, a hybrid solve of
+  the mixture at the fitted weights, is submitted.
 - ``predict``: once it is finished, ``distance`` and ``rms`` are those of the prediction.
 
 Failed grid points are listed in ``result.failed`` and the best of the rest is used.
@@ -23,7 +24,6 @@ Cancelling a fit cancels its jobs.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -37,7 +37,9 @@ from service.api.similarity_schemas import Value
 from service.models import Fit, FitJob, Job, JobState, Result, new_id, utcnow
 from solver.costs import COSTS
 from solver.inverse import (
+    PREDICTION_SAMPLES,
     MeasuredMovement,
+    MixturePredictor,
     bilevel_fit,
     effort_shares,
     joint_rms,
@@ -68,8 +70,6 @@ __all__ = [
 
 #: Most grid points (jobs) of one fit.
 MAX_GRID_POINTS = 200
-#: Samples of each predicted trajectory (d_AB and rms are computed from them).
-PREDICTION_SAMPLES = 401
 #: Delay before the fit task looks again at unfinished jobs, in seconds.
 POLL = 1.0
 MAX_SAMPLES = 100_000
@@ -406,23 +406,19 @@ def refinement_inputs(
 
 
 def refine(
-    body: FitRequest,
-    movement: MeasuredMovement,
-    data: dict[str, Any],
-    solve: Callable[[ProblemSpec], Any],
+    body: FitRequest, movement: MeasuredMovement, data: dict[str, Any]
 ) -> tuple[list[float], int, str | None]:
     """The fitted raw weights (no database access): the residual fit's for ``residual``,
-    else the grid's best refined by inline solves (``auto``: the residual fit's weights are
-    a candidate start too). Returns ``(weights, inline solves, error)``."""
+    else the grid's best refined inline (``auto``: the residual fit's weights are a
+    candidate start too), each inner solve a Newton parameter optimization within the
+    expansion (:class:`solver.inverse.MixturePredictor`: no compilation per weight).
+    Returns ``(weights, inline solves, error)``."""
     residual_w = np.asarray(data["residual"]["raw_weights"])
     if body.method == "residual":
         return residual_w.tolist(), 0, None
-
-    def objective(w: np.ndarray) -> float | None:
-        doc = solve(_job_spec(body, movement, w, "fit refinement"))
-        if not doc["success"]:
-            return None
-        return predicted_distance(movement, doc["trajectory"]["t"], doc["trajectory"]["q"])
+    spec = validate(body)[0]
+    assert spec.cost.type == "sum"
+    objective = MixturePredictor(spec.model, [t.cost for t in spec.cost.terms], movement)
 
     try:
         out = bilevel_fit(

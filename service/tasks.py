@@ -496,17 +496,13 @@ def advance_fit(self: Any, fit_id: str) -> str | None:
     from service import fits
 
     settings = get_settings()
-
-    def solve(spec: Any) -> Any:
-        return solver.solve_spec(spec, cache_dir=settings.cache_dir)
-
     step = _store(settings, lambda session: fits.advance(session, fit_id))
     if step.refine:
         with session_scope(settings.database_url) as session:
             inputs = fits.refinement_inputs(session, fit_id)
         if inputs is None:
             return "done"
-        weights, evaluations, error = fits.refine(*inputs, solve)
+        weights, evaluations, error = fits.refine(*inputs)
         step = _store(
             settings, lambda session: fits.predict(session, fit_id, weights, evaluations, error)
         )
