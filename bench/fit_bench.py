@@ -4,10 +4,14 @@ The synthetic subject of the tests (0.8 msd(3) + 0.2 joint-angle jerk on Table 1
 boundary, 120 of 1001 samples) with Gaussian noise of 0, 0.001, 0.003 and 0.01 rad:
 
 - ``residual``: :func:`solver.inverse.residual_fit` (30 bootstrap replicates) in process;
-- ``bilevel``: :func:`solver.inverse.bilevel_fit` with the grid solved by a pool of 1 or 2
-  worker processes (as the service fans the grid out as jobs: each worker derives and
-  compiles the Lagrangians once, as a warm service worker has) and the refinement solved
-  inline, as the fit task does.
+- ``bilevel``: the fit task's ``auto`` path: the simplex grid solved by hybrid solves in a
+  pool of 1 or 2 worker processes (as the service fans the grid out as jobs: each worker has
+  derived and compiled the 0.5 / 0.5 mixture, as a warm service worker has; a new mixture
+  compiles), then :func:`solver.inverse.bilevel_fit` refines inline from the better of the
+  grid's best and the residual fit's weights, its inner solves by
+  :class:`solver.inverse.MixturePredictor` (Newton within the expansion, no compilation),
+  as the fit task does. The prediction job (one hybrid solve at the fitted weights) is
+  timed apart (``predict s``).
 
 Targets: a residual fit under 1 s; a two-term bilevel fit under 30 s with 2 workers.
 
@@ -30,6 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from solver import solve_spec  # noqa: E402
 from solver.inverse import (  # noqa: E402
+    MixturePredictor,
     bilevel_fit,
     measure,
     mixture_cost,
@@ -57,30 +62,38 @@ def _warm(_: int) -> None:
     _solve([0.5, 0.5])  # derive and compile in the worker process
 
 
-def bilevel(t: np.ndarray, q: np.ndarray, workers: int, grid: int, tol: float) -> dict:
+def bilevel(
+    t: np.ndarray, q: np.ndarray, workers: int, grid: int, tol: float, start: np.ndarray
+) -> dict:
     movement = measure(t, q, 3)
+    model, costs = specs("msd-m3", TERMS)
 
     def distance(out: tuple | None) -> float | None:
         return None if out is None else predicted_distance(movement, *out)
 
     with ProcessPoolExecutor(workers) as pool:
         list(pool.map(_warm, range(workers)))
-        start = time.perf_counter()
+        begin = time.perf_counter()
         points = simplex_grid(2, grid)
         solved = list(pool.map(_solve, [w.tolist() for w in points]))
         landscape = [(w.tolist(), distance(out)) for w, out in zip(points, solved, strict=True)]
-        fit = bilevel_fit(lambda w: distance(_solve(w.tolist())), 2, grid=grid, tol=tol,
-                          landscape=landscape)
-        seconds = time.perf_counter() - start
-    return {"raw_weights": fit.raw_weights.tolist(), "seconds": seconds,
-            "solves": len(points) + fit.evaluations, "distance": fit.distance}
+        grid_s = time.perf_counter() - begin
+        predictor = MixturePredictor(model, costs, movement)
+        fit = bilevel_fit(predictor, 2, grid=grid, tol=tol, landscape=landscape, start=start)
+        seconds = time.perf_counter() - begin
+    begin = time.perf_counter()
+    _solve(fit.raw_weights.tolist())
+    predict = time.perf_counter() - begin
+    return {"raw_weights": fit.raw_weights.tolist(), "seconds": seconds, "grid_s": grid_s,
+            "predict_s": predict, "solves": len(points), "inner": fit.evaluations + 1,
+            "distance": fit.distance}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--quick", action="store_true", help="noise 0.003 only")
-    parser.add_argument("--grid", type=int, default=5)
-    parser.add_argument("--tol", type=float, default=0.005)
+    parser.add_argument("--grid", type=int, default=3)
+    parser.add_argument("--tol", type=float, default=0.001)
     parser.add_argument("--json", metavar="FILE")
     args = parser.parse_args()
     noises = [0.003] if args.quick else [0.0, 0.001, 0.003, 0.01]
@@ -99,15 +112,18 @@ def main() -> None:
                      "uncertainty": float(fit.uncertainty[0])})
         print(json.dumps(rows[-1]), flush=True)
         for workers in (1, 2):
-            out = bilevel(t, q, workers, args.grid, args.tol)
+            out = bilevel(t, q, workers, args.grid, args.tol, fit.raw_weights)
             rows.append({"method": "bilevel", "noise": noise, "workers": workers,
                          "error": abs(out["raw_weights"][0] - 0.8), "seconds": out["seconds"],
-                         "solves": out["solves"]})
+                         "grid_s": out["grid_s"], "predict_s": out["predict_s"],
+                         "solves": out["solves"], "inner": out["inner"]})
             print(json.dumps(rows[-1]), flush=True)
-    print(f"\n{'method':8}  {'noise rad':>9}  {'workers':>7}  {'|w1 - 0.8|':>10}  {'wall s':>7}")
+    print(f"\n{'method':8}  {'noise rad':>9}  {'workers':>7}  {'|w1 - 0.8|':>10}  {'wall s':>7}"
+          f"  {'predict s':>9}")
     for r in rows:
+        predict = f"{r['predict_s']:9.2f}" if "predict_s" in r else f"{'-':>9}"
         print(f"{r['method']:8}  {r['noise']:9.3g}  {r['workers'] or '-':>7}  "
-              f"{r['error']:10.4f}  {r['seconds']:7.2f}")
+              f"{r['error']:10.4f}  {r['seconds']:7.2f}  {predict}")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2))
 

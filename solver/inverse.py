@@ -5,31 +5,28 @@ the weights ``w`` on the simplex (``w_k >= 0``, ``sum w_k = 1``) of ``F = sum_k 
 whose optimal movement is the measured one. Two methods:
 
 - **residual** (single level, :func:`residual_fit`): the measured movement is projected on
-  the Jacobi basis of the highest order ``M`` of the terms (eqs 5, 13; order chosen by the
-  data, :func:`choose_order`). At an optimum of eq. 1 within the expansion (eq. 23) the
-  gradient of the cost with respect to the coefficients vanishes,
+  the Jacobi basis of the highest order ``M`` of the terms (eqs 5, 13), its ends estimated
+  with the coefficients (:func:`measure`; order by :func:`choose_order`). At an optimum of
+  eq. 1 within the expansion (eq. 23) the gradient of the cost with respect to the
+  coefficients vanishes,
   ``dJ/dc_il = int_0^T sum_j dF/dq_i^(j) phi_l^(j) dt = int_0^T E_i phi_l dt = 0``
   (integration by parts; ``phi_l`` and its first ``M - 1`` derivatives vanish at both ends,
-  eq. 10; ``E`` is the Euler-Lagrange residual of eq. 2). That gradient is linear in the
-  weights: ``g(w) = sum_k w_k g_k``, with ``g_k`` the gradient of term ``k`` alone at the
-  measured coefficients, evaluated by Gauss-Legendre quadrature with the analytic
-  derivatives of the series. So ``w`` solves ``A w = 0`` in the least-squares sense on the
-  simplex (``A = [g_1 .. g_K]``, columns scaled to unit norm so that terms of different
-  units compete fairly), solved exactly by enumerating the active sets. This weak
-  form of eq. 2 needs derivatives of the measured series up to ``M`` only (the pointwise
-  ``E`` needs ``2M``), which keeps the noise amplification of high derivatives down; and
-  only the lowest ``L`` test functions ``phi_0 .. phi_{L-1}`` are used (default: the fewest
-  with ``n L >= K`` equations): noise adds high-order components whose contribution to
-  every term's gradient is positive (a bias, not a mean-zero error), and it dominates the
-  high test functions first (measured on planar2: with 0.003 rad noise, L = 1 recovers
-  0.8/0.2 to 0.005, L = 4 to 0.13).
+  eq. 10; ``E`` is the Euler-Lagrange residual of eq. 2): a weak form that needs derivatives
+  of the measured series up to ``M`` only. That gradient is linear in the weights,
+  ``g(w) = sum_k w_k g_k``; the weights minimize the generalized least squares
+  ``s(w)^T P s(w)`` of the Newton step ``s(w) = -H(w)^-1 g(w)`` (``H``: the mixture's
+  Hessian, ``P``: the coefficients' inverse covariance) on the simplex, to first order the
+  distance between the measured movement and the optimum of the mixture: scale free, and
+  each direction weighed by its precision (noise dominates the high test functions).
   Uncertainty: a residual bootstrap (the projection's residuals resampled with a fixed
   seed, the fit repeated), the standard deviation of each weight.
 - **bilevel** (:func:`bilevel_fit`): minimize ``d_AB`` (eq. 22) between the measured
   coefficients and those of the optimal movement of ``sum_k w_k F_k`` with the measured
   boundary, over a grid on the simplex (:func:`simplex_grid`), then a derivative-free local
   refinement from the best grid point (:func:`refine_on_simplex`). The objective (a forward
-  solve) is supplied by the caller: in-process here, fanned out as jobs by the service.
+  solve) is supplied by the caller: hybrid solves fanned out as jobs by the service for the
+  grid, :class:`MixturePredictor` (Newton within the expansion, no compilation per weight)
+  for the refinement.
 
 ``weights`` (:func:`effort_shares`) divide each raw weight's term by the term's own minimum
 cost for the task: ``s_k = w_k C*_k / sum_j w_j C*_j``, where ``C*_k`` is the cost of the
