@@ -174,11 +174,15 @@ class ExpansionCost:
         return float(np.dot(d.v, self.weights)), grad
 
     def hessian(self, u: np.ndarray) -> np.ndarray:
-        """Exact Hessian, shape (n size, n size): ``sum_q D_q^T (w_q d2F(tau_q)) D_q``."""
+        """Exact Hessian, shape (n size, n size): ``sum_q D_q^T (w_q d2F(tau_q)) D_q``,
+        computed per block of the design (``D`` is block diagonal over the coordinates:
+        ``B_r`` for each), not with the dense ``D``."""
         d = self._derivatives(u, True)
-        h = np.moveaxis(d.h * self.weights, -1, 0)  # (Q, K, K)
-        left = h @ self.design  # (Q, K, n size)
-        return self.design.reshape(-1, self.design.shape[2]).T @ left.reshape(-1, left.shape[2])
+        m1, n, size = self.m + 1, self.n, self.mats.shape[2]
+        h = (d.h * self.weights).reshape(m1, n, m1, n, -1)  # (r, i, s, j, q)
+        left = np.einsum("risjq,sqp->riqjp", h, self.mats, optimize=True)
+        out = np.einsum("rql,riqjp->iljp", self.mats, left, optimize=True)
+        return out.reshape(n * size, n * size)
 
 
 def _damped_newton(
