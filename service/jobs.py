@@ -161,12 +161,14 @@ def submit(
     while True:
         job = _new_job(spec, fresh, request_hash, idempotency_key)
         reused = None if fresh else _reusable_result(session, job.spec_hash)
-        _settle_reuse(job, reused)
         if reused is None and not fresh:
             # The same spec being solved: this job follows that solve and takes its result.
-            job.follows = _solving(session, job.spec_hash)
+            job.follows = _solving(session, job.spec_hash).get(job.spec_hash)
             if job.follows is None:
-                job.solve_claim = job.spec_hash
+                reused = _reusable_result(session, job.spec_hash)  # a solve that just ended
+                if reused is None:
+                    job.solve_claim = job.spec_hash
+        _settle_reuse(job, reused)
         try:
             with session.begin_nested():
                 session.add(job)
@@ -183,9 +185,22 @@ def submit(
         return job, reused is None and job.follows is None
 
 
-def _solving(session: Session, hash_: str) -> str | None:
-    """The id of the queued or running job that solves the spec of hash ``hash_``."""
-    return session.scalar(select(Job.id).where(Job.solve_claim == hash_))
+def _solving(session: Session, *hashes: str) -> dict[str, str]:
+    """The ids of the queued or running jobs that solve the specs of these hashes, by hash.
+
+    Their rows are locked (``FOR SHARE``) until the caller commits: a leader cannot end, and
+    settle its followers, between this look-up and the commit of the jobs that follow it,
+    which its settlement would miss (they would stay queued after it, to be published as
+    ordinary jobs). A leader that ended meanwhile is not returned (PostgreSQL re-checks the
+    condition on the row it waited for); on SQLite, ``BEGIN IMMEDIATE`` serializes the
+    transactions anyway.
+    """
+    rows = session.execute(
+        select(Job.solve_claim, Job.id)
+        .where(Job.solve_claim.in_(hashes))
+        .with_for_update(read=True)
+    )
+    return {hash_: job_id for hash_, job_id in rows if hash_ is not None}
 
 
 def _settle_followers(session: Session, job_id: str, result_id: str | None) -> None:
@@ -239,26 +254,17 @@ def submit_many(
     of all of them and one insert, instead of a round trip or three per spec."""
     new = [_new_job(spec, fresh, _request_hash(spec, fresh)) for spec in specs]
     stored: dict[str, Result] = {}
+    solving: dict[str, str] = {}
     if not fresh:
+        hashes = {job.spec_hash for job in new}
+        # the solves first (locked, see _solving), then the results: one that just ended
+        solving = _solving(session, *hashes)
         for result in session.scalars(
             select(Result)
-            .where(Result.spec_hash.in_({job.spec_hash for job in new}), Result.success.is_(True))
+            .where(Result.spec_hash.in_(hashes), Result.success.is_(True))
             .order_by(Result.created_at)
         ):
             stored[result.spec_hash] = result  # the newest last
-    solving = (
-        {}
-        if fresh
-        else dict(
-            session.execute(
-                select(Job.solve_claim, Job.id).where(
-                    Job.solve_claim.in_({j.spec_hash for j in new})
-                )
-            )
-            .tuples()
-            .all()
-        )
-    )
     for job in new:
         _settle_reuse(job, stored.get(job.spec_hash))
         if job.result is None and not fresh:

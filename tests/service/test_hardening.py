@@ -503,10 +503,8 @@ def test_concurrent_identical_submissions_solve_once(stack: Stack) -> None:
     assert {job["label"] for job in done} == {f"twin {i}" for i in range(20)}
     assert len({job["result"]["id"] for job in done}) == 1, "one solve, one result"
     assert sum(not job["result"]["reused"] for job in done) == 1
-    # Solved once: one result, computed for one job and reused by the 19 others. (A follower
-    # can still reach a worker, about 1 run in 3 on PostgreSQL here, and takes the stored
-    # result there without solving: its attempts is then 1 too.)
-    assert sum(job["attempts"] for job in done) >= 1
+    # Only one job ever reached a worker (the others followed its solve, never claimed).
+    assert sorted(job["attempts"] for job in done) == [0] * 19 + [1]
     with session_scope(stack.settings.database_url) as session:
         result_id = done[0]["result"]["id"]
         features = session.scalar(
@@ -520,6 +518,40 @@ def test_concurrent_identical_submissions_solve_once(stack: Stack) -> None:
     assert features == 1 and claims == 0
     hits = stack.client.post("/v1/search", json={"job_id": ids[0], "k": 5}).json()["items"]
     assert all(hit["distance"] > 0 for hit in hits), "the movement is not found twice"
+
+
+def test_a_leader_ending_while_a_follower_commits_still_settles_it(
+    scratch_settings: Settings,
+) -> None:
+    """The race of the concurrent submissions: a follower looks up the solve, the leader ends
+    before the follower commits. The leader's end waits for that commit (its row is locked
+    by the look-up) and then settles the follower, which never becomes an ordinary job."""
+    spec = ProblemSpec.model_validate(_spec("leader ends meanwhile"))
+    url = scratch_settings.database_url
+    with session_scope(url) as session:
+        leader, _ = jobs.submit(session, spec)
+    with session_scope(url) as session:
+        claim = jobs.claim(session, leader.id, "w")
+    assert claim is not None
+    document = solver.solve_spec(FAST_SPEC)
+
+    def finish() -> float:
+        with session_scope(url) as session:
+            assert jobs.finish(session, claim, document) is JobState.succeeded
+        return time.monotonic()
+
+    with ThreadPoolExecutor(1) as pool, session_scope(url) as session:
+        follower, queued = jobs.submit(session, spec)
+        assert follower.follows == leader.id and not queued
+        ended = pool.submit(finish)
+        time.sleep(0.5)  # the leader's end is under way, blocked until this commit
+        assert not ended.done()
+        committed = time.monotonic()
+    assert ended.result() >= committed
+    with session_scope(url) as session:
+        after = session.get(Job, follower.id)
+        assert (after.state, after.follows, after.attempts) == ("succeeded", None, 0)
+        assert after.result_id == session.get(Job, leader.id).result_id
 
 
 @pytest.mark.parametrize("ending", ["fails", "cancelled while queued", "succeeds"])
