@@ -354,11 +354,12 @@ class Client:
 
     def fit(
         self,
-        model: dict[str, Any] | str,
-        t: Iterable[float],
+        model: dict[str, Any] | str | None = None,
+        t: Iterable[float] | None = None,
         values: Iterable[Iterable[float]] | None = None,
         terms: Iterable[dict[str, Any]] = (),
         *,
+        movement_id: str | None = None,
         hand: Iterable[Iterable[float]] | None = None,
         method: str = "auto",
         grid: int | None = None,
@@ -371,21 +372,27 @@ class Client:
         progress: bool = True,
     ) -> dict[str, Any]:
         """Fit a mixture of the candidate cost specs ``terms`` to measured joint samples
-        (``values[i][j] = q_i(t_j)``, or a planar ``hand`` path); with ``wait`` poll (with a
-        progress bar) until the fit is finished and return it (``result`` holds ``weights``,
-        ``raw_weights``, ``distance``, ``rms``, ``uncertainty``, ``landscape``, ...)."""
-        samples: dict[str, Any] = {"t": _list(t)}
-        if values is not None:
-            samples["values"] = [_list(v) for v in values]
-        if hand is not None:
-            samples["hand"] = [_list(v) for v in hand]
+        (``t`` and ``values[i][j] = q_i(t_j)``, or a planar ``hand`` path) or to the stored
+        measured movement ``movement_id`` (its model is the default ``model``); with
+        ``wait`` poll (with a progress bar) until the fit is finished and return it
+        (``result`` holds ``weights``, ``raw_weights``, ``distance``, ``rms``,
+        ``uncertainty``, ``landscape``, ...)."""
         body: dict[str, Any] = {
             "label": label,
-            "model": {"type": model} if isinstance(model, str) else model,
-            "samples": samples,
             "terms": [{"cost": c} for c in terms],
             "method": method,
         }
+        if model is not None:
+            body["model"] = {"type": model} if isinstance(model, str) else model
+        if movement_id is not None:
+            body["movement_id"] = movement_id
+        if t is not None or values is not None or hand is not None:
+            samples: dict[str, Any] = {"t": [] if t is None else _list(t)}
+            if values is not None:
+                samples["values"] = [_list(v) for v in values]
+            if hand is not None:
+                samples["hand"] = [_list(v) for v in hand]
+            body["samples"] = samples
         for name, value in (("grid", grid), ("tol", tol), ("duration", duration)):
             if value is not None:
                 body[name] = value

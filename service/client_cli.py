@@ -19,7 +19,9 @@ without the console script. ``--url`` defaults to ``ARMOPT_URL`` or the local se
 - ``armopt fit samples.csv --model planar2 --term msd:3 --term 'expression:d3q1**2+d3q2**2'
   [--method auto|residual|bilevel] [--grid G] [--tol TOL] [--duration T] [--json]`` fits a
   mixture of the terms (``TYPE[:ARG]``: ``msd:M``, ``mctc:PLANE``, ``geodesic[:W]``,
-  ``expression:TEXT``, or a cost spec as JSON) and prints the weights as a table (or JSON).
+  ``expression:TEXT``, or a cost spec as JSON) and prints the weights as a table (or JSON);
+  ``armopt fit --movement ID --term ...`` fits a stored measured movement (its model unless
+  ``--model`` is given).
 
 Samples files: CSV with a header ``t,q1,...,qn`` (or ``x,y`` with ``--hand-path``), or JSON
 ``{"t": [...], "values": [[...], ...]}`` / ``{"x": [...], "y": [...]}``.
@@ -285,22 +287,25 @@ def parse_term(text: str) -> dict[str, Any]:
 
 def _fit(args: argparse.Namespace) -> int:
     try:
+        if (args.samples is None) == (args.movement is None):
+            raise ValueError("give a SAMPLES file or --movement ID (a stored movement), not both")
+        if args.samples is not None and args.model is None:
+            raise ValueError("--model is needed with a SAMPLES file")
         terms = [parse_term(t) for t in args.term]
-        model = json.loads(args.model) if args.model.lstrip().startswith("{") else args.model
+        model = args.model
+        if model is not None and model.lstrip().startswith("{"):
+            model = json.loads(model)
     except ValueError as exc:
         print(f"armopt fit: {exc}", file=sys.stderr)
         return 2
-    samples = read_samples(args.samples)  # t, then q1..qn (or x, y with --hand)
-    t = samples["t"]
-    columns = (
-        {"values": None, "hand": samples["values"]}
-        if args.hand
-        else {"values": samples["values"], "hand": None}
-    )
+    columns: dict[str, Any] = {"movement_id": args.movement}
+    if args.samples is not None:
+        samples = read_samples(args.samples)  # t, then q1..qn (or x, y with --hand)
+        columns["t"] = samples["t"]
+        columns["hand" if args.hand else "values"] = samples["values"]
     with _client(args) as api:
         fit = api.fit(
             model,
-            t,
             terms=terms,
             method=args.method,
             grid=args.grid,
@@ -438,11 +443,18 @@ def register(subparsers: Any) -> None:
     project.set_defaults(func=_connect_guard(_project))
 
     fit = subparsers.add_parser("fit", help="which mixture of costs explains measured samples")
-    fit.add_argument("samples", help="CSV t,q1,..,qn (or t,x,y with --hand) or JSON samples")
+    fit.add_argument(
+        "samples", nargs="?", help="CSV t,q1,..,qn (or t,x,y with --hand) or JSON samples"
+    )
+    fit.add_argument(
+        "--movement",
+        metavar="ID",
+        help="fit the stored measured movement ID (/v1/movements) instead of SAMPLES",
+    )
     fit.add_argument(
         "--model",
-        required=True,
-        help="model type (e.g. planar2, default parameters) or a model spec JSON",
+        help="model type (e.g. planar2, default parameters) or a model spec JSON; "
+        "needed with SAMPLES, default the movement's with --movement",
     )
     fit.add_argument(
         "--term",

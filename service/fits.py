@@ -5,6 +5,11 @@ A fit is a row of ``fits`` plus one ``fit_jobs`` row per job it created. The fit
 jobs inside a worker process: when the jobs of a phase are not all finished it returns a
 delay and the task is published again with that countdown.
 
+The samples are the body's, or those of a stored measured movement (``movement_id``,
+:func:`from_movement`). Unless a ``boundary`` is given, the boundary of the predictions is
+the at-rest end values of a least-squares fit of all the samples
+(:func:`solver.projection.rest_end_values`), not the two noisy end samples.
+
 - ``start``: the samples are projected and, for ``residual`` and ``auto``, the residual
   fit is computed (with its bootstrap); the grid jobs are submitted: the simplex grid for
   ``bilevel`` / ``auto``, the K vertices (each term alone) for ``residual``. Identical
@@ -13,7 +18,11 @@ delay and the task is published again with that countdown.
   landscape; the vertices' costs are the terms' minimum costs ``C*_k`` (for ``weights``).
   ``bilevel`` / ``auto`` refine the best grid point (``auto``: or the residual fit's
   weights, if better) by solves inline in the fit task; then the prediction job, the
-  mixture at the fitted weights, is submitted.
+  mixture at the fitted weights, is submitted. The task running the refinement holds the
+  fit's claim and beats ``heartbeat_at`` (:class:`service.tasks.FitMonitor`): it stops
+  between inner solves, and stops the solve under way, once the fit is cancelled; a fit
+  whose beats stop (its worker was lost) is re-queued by the reaper (:func:`reap`), and
+  failed after ``max_attempts`` lost runs.
 - ``predict``: once it is finished, ``distance`` and ``rms`` are those of the prediction.
 
 Failed grid points are listed in ``result.failed`` and the best of the rest is used.
@@ -24,16 +33,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from datetime import timedelta
 from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
-from sqlalchemy import select
+from sqlalchemy import CursorResult, select, update
 from sqlalchemy.orm import Session, undefer
 
 import solver
 from service import jobs
-from service.models import Fit, FitJob, Job, JobState, Result, new_id, utcnow
+from service.config import Settings
+from service.models import Fit, FitJob, Job, JobState, Movement, Result, new_id, utcnow
 from solver.costs import COSTS
 from solver.inverse import (
     MeasuredMovement,
@@ -47,21 +58,26 @@ from solver.inverse import (
     simplex_grid,
 )
 from solver.models import MODELS
-from solver.projection import SampleError
+from solver.projection import SampleError, rest_end_values
 from solver.spec import LIMITS, ModelSpec, ProblemSpec
 
 __all__ = [
     "FitError",
+    "FitStopped",
     "FitRequest",
     "MAX_GRID_POINTS",
     "validate",
+    "from_movement",
     "create",
     "advance",
     "refinement_inputs",
     "refine",
     "predict",
+    "release",
+    "beat",
     "report",
     "cancel",
+    "reap",
     "list_fits",
 ]
 
@@ -88,6 +104,10 @@ class FitError(ValueError):
         self.field = field
 
 
+class FitStopped(Exception):
+    """The refinement stopped: the fit was cancelled, or its claim was lost."""
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
@@ -110,7 +130,8 @@ class FitEndpoint(_Strict):
 
 
 class FitBoundary(_Strict):
-    """Boundary positions of the predictions (default: the end samples); at rest."""
+    """Boundary positions of the predictions (default: the at-rest end values of the
+    samples' least-squares fit, :func:`solver.projection.rest_end_values`); at rest."""
 
     start: FitEndpoint
     end: FitEndpoint
@@ -124,11 +145,17 @@ class FitRequest(_Strict):
     """Body of ``POST /v1/fits``."""
 
     label: Annotated[str, Field(max_length=200)] = ""
-    model: dict[str, Any] = Field(description='A model spec, e.g. {"type": "planar2"}.')
+    model: dict[str, Any] | None = Field(
+        None,
+        description='A model spec, e.g. {"type": "planar2"}; default: the movement\'s model.',
+    )
     duration: Annotated[float, Field(gt=0, le=1e4)] | None = Field(
         None, description="T, s; default: the samples' span."
     )
-    samples: FitSamples
+    samples: FitSamples | None = Field(None, description="The measured samples, or movement_id.")
+    movement_id: Annotated[str, Field(min_length=1, max_length=36)] | None = Field(
+        None, description="A stored measured movement (/v1/movements) instead of samples."
+    )
     boundary: FitBoundary | None = None
     terms: list[FitTerm] = Field(min_length=2, max_length=8, description="Candidate costs.")
     method: Literal["residual", "bilevel", "auto"] = "auto"
@@ -152,6 +179,8 @@ def _joint_values(body: FitRequest, model: Any) -> np.ndarray:
     entry = MODELS[model.type]
     n = entry.n(model)
     s = body.samples
+    if s is None:
+        raise FitError("samples", "give 'samples' or 'movement_id'")
     if (s.values is None) == (s.hand is None):
         raise FitError("samples", "give exactly one of 'values' (joint samples) or 'hand'")
     if s.values is not None:
@@ -188,11 +217,7 @@ def validate(body: FitRequest) -> tuple[ProblemSpec, MeasuredMovement]:
         Naming the field (``model``, ``terms[k].cost...``, ``samples...``, ``boundary``,
         ``grid``).
     """
-    try:
-        model = _MODEL.validate_python(body.model)
-    except ValidationError as exc:
-        first = exc.errors()[0]
-        raise FitError(_field(("model", *first["loc"][1:])), first["msg"]) from None
+    model = _model(body.model)
     n = MODELS[model.type].n(model)
     spec_json = {
         "model": body.model,
@@ -210,14 +235,18 @@ def validate(body: FitRequest) -> tuple[ProblemSpec, MeasuredMovement]:
         where, _, message = str(exc).partition(": ")
         raise FitError(_rename(where) if message else "terms", message or str(exc)) from None
     q = _joint_values(body, model)
-    if body.boundary is not None:
-        for side, column in (("start", 0), ("end", -1)):
-            value = getattr(body.boundary, side).q
-            if len(value) != n:
-                raise FitError(f"boundary.{side}.q", f"{n} values needed, got {len(value)}")
-            q[:, column] = value
+    assert body.samples is not None
     m = COSTS["sum"].order(spec.cost)
     try:
+        if body.boundary is not None:
+            for side, column in (("start", 0), ("end", -1)):
+                value = getattr(body.boundary, side).q
+                if len(value) != n:
+                    raise FitError(f"boundary.{side}.q", f"{n} values needed, got {len(value)}")
+                q[:, column] = value
+        else:  # the projected samples' end values, at rest: not the two noisy end samples
+            start, end, _ = rest_end_values(body.samples.t, q, m=m, duration=body.duration)
+            q[:, 0], q[:, -1] = start, end
         movement = measure(body.samples.t, q, m, duration=body.duration)
     except SampleError as exc:
         raise FitError("samples", str(exc)) from None
@@ -228,6 +257,63 @@ def validate(body: FitRequest) -> tuple[ProblemSpec, MeasuredMovement]:
             "grid", f"{points} grid points for {k} terms; at most {MAX_GRID_POINTS} are allowed"
         )
     return spec, movement
+
+
+def _model(model: dict[str, Any] | None) -> Any:
+    if model is None:
+        raise FitError("model", "give 'model' (or a 'movement_id' whose movement has one)")
+    try:
+        return _MODEL.validate_python(model)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        raise FitError(_field(("model", *first["loc"][1:])), first["msg"]) from None
+
+
+def from_movement(session: Session, body: FitRequest) -> FitRequest:
+    """The body with the samples and, unless given, the model of its stored movement
+    (``movement_id``); the body itself if it has samples.
+
+    The movement's joint samples are used (joint angles, or the joint angles of a hand path
+    stored with ``ik``); a hand path without them is converted by the model's inverse
+    kinematics like a ``hand`` body.
+
+    Raises
+    ------
+    FitError
+        Both or neither of ``samples`` and ``movement_id``; no such movement (field
+        ``movement_id``); a ``model`` other than the movement's, or none at all (``model``).
+    """
+    if body.samples is not None and body.movement_id is not None:
+        raise FitError("movement_id", "give 'samples' or 'movement_id', not both")
+    if body.movement_id is None:
+        if body.samples is None:
+            raise FitError("samples", "give 'samples' or 'movement_id'")
+        return body
+    movement = session.get(Movement, body.movement_id, options=[undefer(Movement.samples)])
+    if movement is None:
+        raise FitError("movement_id", f"no movement {body.movement_id!r}")
+    stored = movement.samples
+    if stored.get("t") is None:
+        raise FitError("movement_id", f"movement {movement.id} has no sample times")
+    joint = stored.get("values") if movement.source == "trajectory" else stored.get("q")
+    samples = (
+        FitSamples(t=stored["t"], values=joint)
+        if joint is not None
+        else FitSamples(t=stored["t"], hand=[stored["x"], stored["y"]])
+    )
+    recorded = (movement.details or {}).get("model")
+    model = body.model if body.model is not None else recorded
+    if body.model is not None and recorded is not None:
+        given, own = _model(body.model).model_dump(), _model(recorded).model_dump()
+        if given != own:
+            raise FitError(
+                "model",
+                f"movement {movement.id} was recorded with the model {own}, not {given} "
+                "(leave 'model' out to use the movement's)",
+            )
+    if model is None:
+        raise FitError("model", f"movement {movement.id} was stored without a model: give 'model'")
+    return body.model_copy(update={"samples": samples, "model": model})
 
 
 def _rename(where: str) -> str:
@@ -275,10 +361,12 @@ def create(session: Session, body: FitRequest) -> Fit:
     ------
     FitError
     """
+    body = from_movement(session, body)
     validate(body)
     fit = Fit(
         id=new_id(),
         label=body.label,
+        movement_id=body.movement_id,
         request=body.model_dump(mode="json"),
         state=JobState.queued.value,
         phase="start",
@@ -354,14 +442,39 @@ def _terminal(state: str) -> bool:
 
 class Step:
     """What a step of the fit task did: the jobs to publish, the delay before the next step
-    (``None``: the fit is finished), and whether the next step is the refinement (run
-    outside any transaction: it solves inline)."""
+    (``None``: the fit is finished, or another task carries it on), and, if the next step
+    is the refinement (run outside any transaction: it solves inline), the token of the
+    claim this task holds on it."""
 
-    def __init__(self, to_enqueue: list[str], again: float | None, refine: bool = False) -> None:
-        self.to_enqueue, self.again, self.refine = to_enqueue, again, refine
+    def __init__(
+        self, to_enqueue: list[str], again: float | None, claim: str | None = None
+    ) -> None:
+        self.to_enqueue, self.again, self.claim = to_enqueue, again, claim
+
+    @property
+    def refine(self) -> bool:
+        return self.claim is not None
 
 
-def advance(session: Session, fit_id: str) -> Step:
+def _updated(session: Session, statement: Any) -> int:
+    result: CursorResult[Any] = session.execute(statement)  # type: ignore[assignment]
+    return result.rowcount
+
+
+def _claim_refinement(session: Session, fit: Fit, worker: str) -> Step:
+    """Claim the refinement for this task; a fit already claimed is left to its holder
+    (or, if that holder was lost, to the reaper)."""
+    token = new_id()
+    claimed = _updated(
+        session,
+        update(Fit)
+        .where(Fit.id == fit.id, Fit.claim_token.is_(None))
+        .values(claim_token=token, worker=worker, heartbeat_at=utcnow()),
+    )
+    return Step([], 0.0, claim=token) if claimed else Step([], None)
+
+
+def advance(session: Session, fit_id: str, worker: str = "worker") -> Step:
     """One step of the fit task (see the module docstring), in one short transaction."""
     fit = session.get(Fit, fit_id)
     if fit is None or _terminal(fit.state):
@@ -376,7 +489,7 @@ def advance(session: Session, fit_id: str) -> Step:
     if fit.phase == "start":
         return _start(session, fit, body, spec, movement)
     if fit.phase == "refine":
-        return Step([], 0.0, refine=True)
+        return _claim_refinement(session, fit, worker)
     rows = _rows(session, fit.id)
     unfinished = [r for r in rows if not _terminal(r.state)]
     fit.progress = {"phase": fit.phase, "finished": len(rows) - len(unfinished), "total": len(rows)}
@@ -386,7 +499,8 @@ def advance(session: Session, fit_id: str) -> Step:
         points, min_costs = _landscape(rows, _documents(session, rows), movement)
         fit.data = {**(fit.data or {}), "landscape": points, "min_costs": min_costs}
         fit.phase = "refine"
-        return Step([], 0.0, refine=True)
+        session.flush()
+        return _claim_refinement(session, fit, worker)
     return _conclude(session, fit, body, movement, rows)
 
 
@@ -405,17 +519,31 @@ def refine(
     body: FitRequest,
     movement: MeasuredMovement,
     data: dict[str, Any],
-    solve: Callable[[ProblemSpec], Any],
+    solve: Callable[[ProblemSpec, Callable[[], bool]], Any],
+    should_stop: Callable[[], bool] = lambda: False,
 ) -> tuple[list[float], int, str | None]:
     """The fitted raw weights (no database access): the residual fit's for ``residual``,
     else the grid's best refined by inline solves (``auto``: the residual fit's weights are
-    a candidate start too). Returns ``(weights, inline solves, error)``."""
+    a candidate start too). Returns ``(weights, inline solves, error)``.
+
+    ``solve(spec, should_stop)`` solves one spec; ``should_stop()`` is asked before each
+    solve and by the solve under way.
+
+    Raises
+    ------
+    FitStopped
+        ``should_stop()`` said so (the fit was cancelled or its claim lost).
+    """
     residual_w = np.asarray(data["residual"]["raw_weights"])
     if body.method == "residual":
         return residual_w.tolist(), 0, None
 
     def objective(w: np.ndarray) -> float | None:
-        doc = solve(_job_spec(body, movement, w, "fit refinement"))
+        if should_stop():
+            raise FitStopped
+        doc = solve(_job_spec(body, movement, w, "fit refinement"), should_stop)
+        if doc["status"] == "cancelled" or should_stop():
+            raise FitStopped
         if not doc["success"]:
             return None
         return predicted_distance(movement, doc["trajectory"]["t"], doc["trajectory"]["q"])
@@ -434,10 +562,44 @@ def refine(
     return [float(w) for w in out.raw_weights], out.evaluations, None
 
 
+def release(session: Session, fit_id: str, claim: str) -> bool:
+    """Give the refinement's claim up; ``False`` if this run no longer held it."""
+    return bool(
+        _updated(
+            session,
+            update(Fit)
+            .where(Fit.id == fit_id, Fit.claim_token == claim)
+            .values(claim_token=None, worker=None),
+        )
+    )
+
+
+def beat(session: Session, fit_id: str, claim: str) -> bool:
+    """Heartbeat of the refinement; ``False`` if it should stop (the fit is finished or
+    cancelled, or this run lost its claim)."""
+    running = [JobState.queued.value, JobState.running.value]
+    return bool(
+        _updated(
+            session,
+            update(Fit)
+            .where(Fit.id == fit_id, Fit.claim_token == claim, Fit.state.in_(running))
+            .values(heartbeat_at=utcnow()),
+        )
+    )
+
+
 def predict(
-    session: Session, fit_id: str, weights: list[float], evaluations: int, error: str | None
+    session: Session,
+    fit_id: str,
+    claim: str,
+    weights: list[float],
+    evaluations: int,
+    error: str | None,
 ) -> Step:
-    """After the refinement: submit the prediction job at ``weights`` (or fail the fit)."""
+    """After the refinement: submit the prediction job at ``weights`` (or fail the fit),
+    and give the claim up; nothing if this run no longer held it."""
+    if not release(session, fit_id, claim):
+        return Step([], None)
     fit = session.get(Fit, fit_id)
     if fit is None or fit.phase != "refine" or _terminal(fit.state):
         return Step([], None)
@@ -523,6 +685,12 @@ def _conclude(
     residual = data["residual"]
     fit.result = {
         "method": body.method,
+        "movement_id": body.movement_id,
+        "boundary": {
+            "start": {"q": movement.start.tolist()},
+            "end": {"q": movement.end.tolist()},
+            "source": "given" if body.boundary is not None else "rest_end_values",
+        },
         "terms": [t.cost for t in body.terms],
         "raw_weights": raw,
         "weights": effort_shares(raw, min_costs) if None not in min_costs else None,
@@ -561,6 +729,41 @@ def _finish(fit: Fit, state: JobState, error: str | None = None) -> None:
     fit.progress = {**(fit.progress or {}), "phase": "done"}
 
 
+def reap(session: Session, settings: Settings) -> list[str]:
+    """Settle the fits whose refinement lost its worker (no heartbeat for
+    ``heartbeat_timeout``): re-queued (the claim dropped; the caller publishes the fit task
+    of each returned id) until ``max_attempts`` such runs, then failed saying so."""
+    now = utcnow()
+    stale = session.execute(
+        select(Fit.id, Fit.claim_token, Fit.attempts, Fit.worker, Fit.phase).where(
+            Fit.state.in_([JobState.queued.value, JobState.running.value]),
+            Fit.claim_token.is_not(None),
+            Fit.heartbeat_at < now - timedelta(seconds=settings.heartbeat_timeout),
+        )
+    ).all()
+    requeue = []
+    for fit in stale:
+        attempts = fit.attempts + 1
+        values: dict[str, Any] = {"claim_token": None, "worker": None, "attempts": attempts}
+        if attempts >= settings.max_attempts:
+            values.update(
+                state=JobState.failed.value,
+                finished_at=now,
+                error=f"the worker running the fit's {fit.phase} step was lost "
+                f"(last {fit.worker}), {attempts} time(s); max_attempts is "
+                f"{settings.max_attempts}",
+            )
+        settled = _updated(
+            session,
+            update(Fit)
+            .where(Fit.id == fit.id, Fit.claim_token == fit.claim_token)
+            .values(**values),
+        )
+        if settled and "state" not in values:
+            requeue.append(fit.id)
+    return requeue
+
+
 def report(session: Session, fit_id: str) -> dict[str, Any] | None:
     """``GET /v1/fits/{id}`` (``None`` if there is no such fit)."""
     fit = session.get(Fit, fit_id)
@@ -580,12 +783,21 @@ def report(session: Session, fit_id: str) -> dict[str, Any] | None:
         "finished_at": fit.finished_at,
         "progress": {**(fit.progress or {}), "jobs_finished": finished, "jobs": len(rows)},
         "error": fit.error,
+        "attempts": fit.attempts,
+        "movement_id": fit.movement_id,
         "result": fit.result,
         "jobs": [
             {"job_id": r.id, "role": r.role, "weights": r.weights, "state": r.state} for r in rows
         ],
-        "links": {"self": f"/v1/fits/{fit.id}", "cancel": f"/v1/fits/{fit.id}:cancel"},
+        "links": _links(fit),
     }
+
+
+def _links(fit: Fit) -> dict[str, str]:
+    links = {"self": f"/v1/fits/{fit.id}", "cancel": f"/v1/fits/{fit.id}:cancel"}
+    if fit.movement_id is not None:
+        links["movement"] = f"/v1/movements/{fit.movement_id}"
+    return links
 
 
 def cancel(session: Session, fit_id: str) -> bool | None:
@@ -603,11 +815,14 @@ def cancel(session: Session, fit_id: str) -> bool | None:
     return True
 
 
-def list_fits(session: Session, limit: int = 50) -> list[dict[str, Any]]:
-    """The newest fits first (``GET /v1/fits``)."""
-    rows = session.scalars(
-        select(Fit).order_by(Fit.created_at.desc(), Fit.id.desc()).limit(limit)
-    ).all()
+def list_fits(
+    session: Session, limit: int = 50, movement_id: str | None = None
+) -> list[dict[str, Any]]:
+    """The newest fits first (``GET /v1/fits``), those of ``movement_id`` if given."""
+    query = select(Fit)
+    if movement_id is not None:
+        query = query.where(Fit.movement_id == movement_id)
+    rows = session.scalars(query.order_by(Fit.created_at.desc(), Fit.id.desc()).limit(limit)).all()
     return [
         {
             "id": f.id,
@@ -615,9 +830,10 @@ def list_fits(session: Session, limit: int = 50) -> list[dict[str, Any]]:
             "state": f.state,
             "phase": f.phase,
             "method": f.request.get("method", "auto"),
+            "movement_id": f.movement_id,
             "created_at": f.created_at,
             "raw_weights": (f.result or {}).get("raw_weights"),
-            "links": {"self": f"/v1/fits/{f.id}"},
+            "links": _links(f),
         }
         for f in rows
     ]

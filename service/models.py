@@ -327,8 +327,19 @@ class Fit(Base):
     error: Mapped[str | None] = mapped_column(Text)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
     finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    #: The stored measured movement the fit was made from (``POST /v1/fits`` ``movement_id``).
+    movement_id: Mapped[str | None] = mapped_column(String(36))
+    #: Held while a worker runs the inline refinement, which beats ``heartbeat_at``.
+    claim_token: Mapped[str | None] = mapped_column(String(36))
+    worker: Mapped[str | None] = mapped_column(String(200))
+    heartbeat_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    #: Refinement runs whose worker was lost (the reaper fails the fit at ``max_attempts``).
+    attempts: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
 
-    __table_args__ = (Index("ix_fits_created", "created_at", "id"),)
+    __table_args__ = (
+        Index("ix_fits_created", "created_at", "id"),
+        Index("ix_fits_movement", "movement_id"),
+    )
 
 
 class FitJob(Base):

@@ -7,7 +7,8 @@ a lost worker process, prefetch 1); a second delivery finds nothing to claim.
 
 A worker that dies outright (the machine, ``kill -9``) leaves its job ``running`` with a
 stale heartbeat. Every worker runs a :class:`Reaper` that settles such jobs, re-queueing
-them until ``max_attempts``, so no job stays ``running`` forever.
+them until ``max_attempts``, so no job stays ``running`` forever; the same for a fit whose
+inline refinement lost its worker (:func:`service.fits.reap`).
 
 Run a worker with ``armopt worker`` (see :mod:`service.cli`), which sets one BLAS thread per
 process before the solver is imported.
@@ -29,13 +30,14 @@ from kombu import Queue
 from sqlalchemy.orm import Session
 
 import solver
-from service import broker, jobs, logs, warmup
+from service import broker, fits, jobs, logs, warmup
 from service.config import Settings, get_settings
 from service.db import UNAVAILABLE, session_scope
 
 __all__ = [
     "TASK_NAME",
     "FIT_TASK_NAME",
+    "FitMonitor",
     "advance_fit",
     "enqueue_fit",
     "broker_queue_length",
@@ -286,9 +288,13 @@ def reap_once(app: Celery, settings: Settings, *, settle_running: bool = True) -
     try:
         with session_scope(settings.database_url) as session:
             job_ids = jobs.reap(session, settings, settle_running=settle_running)
+            fit_ids = fits.reap(session, settings) if settle_running else []
         for job_id in job_ids:
             log.warning("re-enqueueing job %s", job_id, extra={"job_id": job_id})
             enqueue(app, settings, job_id)
+        for fit_id in fit_ids:
+            log.warning("fit %s: its refinement lost its worker; re-enqueueing", fit_id)
+            enqueue_fit(app, settings, fit_id)
         republish_lost(app, settings)
     except UNAVAILABLE as exc:
         log.warning("reaper sweep failed: %s", logs.first_line(exc))
@@ -488,28 +494,72 @@ def enqueue_fit(app: Celery, settings: Settings, fit_id: str, countdown: float =
     return True
 
 
+class FitMonitor(threading.Thread):
+    """Heartbeats of a fit's refinement every ``heartbeat_interval`` s; :meth:`should_stop`
+    turns true once the fit is cancelled (or finished) or the run lost its claim."""
+
+    def __init__(self, settings: Settings, fit_id: str, claim: str) -> None:
+        super().__init__(name=f"fit-monitor-{fit_id}", daemon=True)
+        self._settings, self._fit_id, self._claim = settings, fit_id, claim
+        self._done = threading.Event()
+        self._halt = threading.Event()
+
+    def should_stop(self) -> bool:
+        return self._halt.is_set()
+
+    def run(self) -> None:
+        while not self._done.wait(self._settings.heartbeat_interval):
+            try:
+                with session_scope(self._settings.database_url) as session:
+                    alive = fits.beat(session, self._fit_id, self._claim)
+            except UNAVAILABLE as exc:  # a missed beat is retried at the next interval
+                log.warning("heartbeat of fit %s failed: %s", self._fit_id, logs.first_line(exc))
+                continue
+            if not alive:
+                self._halt.set()
+
+    def close(self) -> None:
+        self._done.set()
+        self.join()
+
+
+def _refine(settings: Settings, fit_id: str, claim: str) -> fits.Step:
+    """The fit's refinement under its claim, beating and stopping on cancel."""
+    monitor = FitMonitor(settings, fit_id, claim)
+    monitor.start()
+
+    def solve(spec: Any, should_stop: Callable[[], bool]) -> Any:
+        return solver.solve_spec(spec, should_stop=should_stop, cache_dir=settings.cache_dir)
+
+    try:
+        with session_scope(settings.database_url) as session:
+            inputs = fits.refinement_inputs(session, fit_id)
+        weights: list[float] = []
+        evaluations, error = 0, None
+        if inputs is not None:
+            weights, evaluations, error = fits.refine(*inputs, solve, monitor.should_stop)
+    except fits.FitStopped:
+        log.info("fit %s: refinement stopped (cancelled, or its claim was lost)", fit_id)
+        _store(settings, lambda session: fits.release(session, fit_id, claim))
+        return fits.Step([], None)
+    finally:
+        monitor.close()
+    return _store(
+        settings,
+        lambda session: fits.predict(session, fit_id, claim, weights, evaluations, error),
+    )
+
+
 @celery_app.task(name=FIT_TASK_NAME, bind=True)
 def advance_fit(self: Any, fit_id: str) -> str | None:
     """Celery task: one step of the fit ``fit_id`` (:func:`service.fits.advance`); publishes
     the jobs it created and itself again with a countdown while the fit is unfinished, so
     that no worker process ever waits on other jobs."""
-    from service import fits
-
     settings = get_settings()
-
-    def solve(spec: Any) -> Any:
-        return solver.solve_spec(spec, cache_dir=settings.cache_dir)
-
-    step = _store(settings, lambda session: fits.advance(session, fit_id))
-    if step.refine:
-        with session_scope(settings.database_url) as session:
-            inputs = fits.refinement_inputs(session, fit_id)
-        if inputs is None:
-            return "done"
-        weights, evaluations, error = fits.refine(*inputs, solve)
-        step = _store(
-            settings, lambda session: fits.predict(session, fit_id, weights, evaluations, error)
-        )
+    worker = self.request.hostname or "worker"
+    step = _store(settings, lambda session: fits.advance(session, fit_id, worker))
+    if step.claim is not None:
+        step = _refine(settings, fit_id, step.claim)
     publish_many(self.app, settings, step.to_enqueue)  # the rest: the reaper's
     if step.again is not None:
         enqueue_fit(self.app, settings, fit_id, step.again)

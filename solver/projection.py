@@ -60,6 +60,7 @@ __all__ = [
     "choose_order",
     "check_samples",
     "project_trajectory",
+    "rest_end_values",
     "project_hand_path",
 ]
 
@@ -311,6 +312,75 @@ def project_trajectory(
     return Projection(
         basis, m, info.pop("order"), coef.tolist(), "joint", info, rms, fitted=particular.T + fitted
     )
+
+
+def rest_end_values(
+    t: object,
+    values: object,
+    *,
+    m: int,
+    order: int | None = None,
+    duration: float | None = None,
+    order_max: int = DEFAULT_ORDER_MAX,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Start and end positions of a movement at rest, estimated from all its samples.
+
+    The trapezoid-weighted least-squares fit (as eq. 13's) of
+    ``q(tau) = q0 (1 - s(tau)) + qT s(tau) + sum_l c_l phi_l(tau)``, ``tau = (t - t0) / T``,
+    where ``s`` is the particular part of eq. 5 from 0 to 1 at rest (Appendix A: zero
+    derivatives up to ``m - 1`` at both ends; ``10 tau^3 - 15 tau^4 + 6 tau^5`` for m = 3)
+    and ``phi_l`` are the functions of ``JacobiBasis(m, order)``. The end positions are
+    unknowns of the fit, informed by every sample, instead of the two end samples through
+    which :func:`project_trajectory`'s particular part passes (their noise is the
+    boundary's otherwise). Without ``order``, the order minimizes the generalized
+    cross-validation score ``K RSS_N / (K - N - 3)^2`` of this fit (``N + 3`` unknowns per
+    coordinate).
+
+    Parameters
+    ----------
+    t : array_like, shape (K,)
+    values : array_like, shape (n, K)
+    m : int
+        Order of the Jacobi basis (derivatives at rest at both ends: ``1 .. m - 1``).
+    order : int, optional
+        Expansion order N; by generalized cross-validation up to ``order_max`` if omitted.
+    duration : float, optional
+        T; default ``t[-1] - t[0]``.
+
+    Returns
+    -------
+    start, end : ndarray, shape (n,)
+    order : int
+        The order of the fit.
+
+    Raises
+    ------
+    SampleError
+        Bad samples, or fewer than ``order + 4`` of them.
+    """
+    t, q = check_samples(t, values)
+    T = float(t[-1] - t[0]) if duration is None else float(duration)
+    if not np.isfinite(T) or T <= 0:
+        raise SampleError(f"duration must be positive, got {T:g}")
+    highest = min(order_max, t.size - 4) if order is None else order
+    if highest < 0 or t.size < highest + 4:
+        raise SampleError(f"too few samples for the end values: {t.size} given")
+    tau = (t - t[0]) / T
+    weights = _trapezoid_weights(tau)
+    rest = np.zeros((max(m, 1) - 1, 1))
+    s_poly = boundary_polynomial(np.vstack([[0.0], rest]), np.vstack([[1.0], rest]), T)
+    s = np.vander(tau, 2 * max(m, 1), increasing=True) @ s_poly[:, 0]
+
+    def fit(order_: int) -> tuple[np.ndarray, float]:
+        phi = np.column_stack([1.0 - s, s, JacobiBasis(m, order_).matrix(tau, 0)])
+        coef = _fit(phi, q, weights)
+        rss = float(np.sum((q - coef @ phi.T) ** 2))
+        return coef, t.size * rss / (t.size - (order_ + 3)) ** 2
+
+    fits = [fit(order)] if order is not None else [fit(n) for n in range(highest + 1)]
+    best = int(np.argmin([score for _, score in fits]))
+    coef = fits[best][0]
+    return coef[:, 0].copy(), coef[:, 1].copy(), order if order is not None else best
 
 
 def _highest(basis: str, samples: int, order_max: int, first: int) -> int:

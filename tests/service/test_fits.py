@@ -7,8 +7,10 @@ import time
 import uuid
 from typing import Any
 
+import numpy as np
 import pytest
 
+from service import fits
 from tests.fit_subjects import HAND_JERK, JOINT_JERK, subject, task
 from tests.service.conftest import TERMINAL, Stack
 
@@ -105,3 +107,86 @@ def test_cancelled_fit_cancels_its_jobs(stack: Stack) -> None:
                for j in response.json()["jobs"])
     assert stack.client.post("/v1/fits/nope:cancel").status_code == 404
     assert stack.client.get("/v1/fits/nope").status_code == 404
+
+
+def _store_movement(stack: Stack, **extra: Any) -> dict[str, Any]:
+    t, q = subject("msd-m3", [(0.8, HAND_JERK), (0.2, JOINT_JERK)], noise=0.003)
+    body = {"label": f"measured-{uuid.uuid4().hex[:6]}", "model": task("msd-m3")["model"],
+            "trajectory": {"t": t.tolist(), "values": q.tolist(), "m": 3}, **extra}
+    response = stack.client.post("/v1/movements", json=body)
+    assert response.status_code == 201, response.text
+    return response.json()
+
+
+def test_fit_from_a_stored_movement(stack: Stack) -> None:
+    movement = _store_movement(stack)
+    body = {"movement_id": movement["id"], "terms": TERMS, "method": "residual",
+            "label": f"from-movement-{uuid.uuid4().hex[:6]}"}
+    fit = _wait_fit(stack, _start(stack, body)["id"])
+    assert fit["state"] == "succeeded", fit
+    assert fit["movement_id"] == fit["result"]["movement_id"] == movement["id"]
+    assert fit["links"]["movement"] == f"/v1/movements/{movement['id']}"
+    # the movement's model (as stored: every parameter), by default
+    assert fit["model"] == {**fit["model"], **task("msd-m3")["model"]}
+    assert fit["result"]["raw_weights"] == pytest.approx([0.8, 0.2], abs=0.05)
+    # the same samples in the body give the same fit
+    direct = _wait_fit(stack, _start(stack, _body(method="residual"))["id"])
+    assert fit["result"]["raw_weights"] == pytest.approx(direct["result"]["raw_weights"],
+                                                         abs=1e-9)
+    listed = stack.client.get("/v1/fits", params={"movement_id": movement["id"]}).json()
+    assert [f["id"] for f in listed["items"]] == [fit["id"]]
+    assert listed["items"][0]["movement_id"] == movement["id"]
+    other = stack.client.get("/v1/fits", params={"movement_id": "nope"}).json()
+    assert other["items"] == []
+
+
+@pytest.mark.parametrize("change, field, says", [
+    ({"samples": {"t": [0, 0.5, 0.7, 1.0], "values": [[0, 1, 2, 3]] * 2}}, "movement_id",
+     "not both"),
+    ({"movement_id": None}, "samples", "'samples' or 'movement_id'"),
+    ({"movement_id": "no-such-movement"}, "movement_id", "no movement 'no-such-movement'"),
+    ({"model": {"type": "planar2", "l1": 0.31, "l2": 0.32}}, "model", "recorded with"),
+])
+def test_bad_movement_fits_are_422_naming_the_field(
+    stack: Stack, change: dict, field: str, says: str
+) -> None:
+    movement = _store_movement(stack)
+    body = {"movement_id": movement["id"], "terms": TERMS, **change}
+    response = stack.client.post("/v1/fits", json=body)
+    assert response.status_code == 422, response.text
+    problem = response.json()
+    assert problem["field"] == field and says in problem["detail"], problem
+
+
+def test_a_movement_without_a_model_needs_one(stack: Stack) -> None:
+    movement = _store_movement(stack, model=None)
+    body = {"movement_id": movement["id"], "terms": TERMS, "method": "residual"}
+    response = stack.client.post("/v1/fits", json=body)
+    assert response.status_code == 422 and response.json()["field"] == "model"
+    assert "without a model" in response.json()["detail"]
+    response = stack.client.post("/v1/fits", json={**body, "model": task("msd-m3")["model"]})
+    assert response.status_code == 202, response.text
+
+
+def test_default_boundary_is_the_projection_end_values_at_rest() -> None:
+    """Issue 13: the boundary defaults to the at-rest end values of the projected samples,
+    estimated from all of them: over 12 noisy subjects (0.003 rad) its error is less than
+    half the end samples' own noise; a given boundary is used as given."""
+    true = task("msd-m3")["boundary"]
+    q0, qT = np.array(true["start"]["q"]), np.array(true["end"]["q"])
+    estimated, samples = [], []
+    for seed in range(12):
+        t, q = subject("msd-m3", [(0.8, HAND_JERK), (0.2, JOINT_JERK)], noise=0.003,
+                       seed=seed)
+        body = fits.FitRequest.model_validate({**_body(), "samples": {
+            "t": t.tolist(), "values": q.tolist()}})
+        movement = fits.validate(body)[1]
+        estimated += [*(movement.start - q0), *(movement.end - qT)]
+        samples += [*(q[:, 0] - q0), *(q[:, -1] - qT)]
+    rms_estimated = float(np.sqrt(np.mean(np.square(estimated))))
+    rms_samples = float(np.sqrt(np.mean(np.square(samples))))
+    assert rms_samples == pytest.approx(0.003, rel=0.35)
+    assert rms_estimated < 0.5 * rms_samples, (rms_estimated, rms_samples)
+    given = {"start": {"q": [0.01, 0.5]}, "end": {"q": [2.1, 1.05]}}
+    movement = fits.validate(fits.FitRequest.model_validate({**_body(), "boundary": given}))[1]
+    assert movement.start.tolist() == [0.01, 0.5] and movement.end.tolist() == [2.1, 1.05]

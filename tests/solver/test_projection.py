@@ -7,7 +7,12 @@ import pytest
 
 from solver.analysis import hand_path_coefficients
 from solver.basis import Expansion, FourierBasis, JacobiBasis, boundary_polynomial
-from solver.projection import SampleError, project_hand_path, project_trajectory
+from solver.projection import (
+    SampleError,
+    project_hand_path,
+    project_trajectory,
+    rest_end_values,
+)
 
 RNG = np.random.default_rng(20061)
 T = 1.3
@@ -108,3 +113,33 @@ def test_bad_samples_say_why(t: list, q: list, message: str) -> None:
 def test_bad_hand_path() -> None:
     with pytest.raises(SampleError, match="monotone"):
         project_hand_path([0.0, 0.2, 0.1, 0.3], [0.0, 0.1, 0.1, 0.0], order=1, frame="xy")
+
+
+def test_rest_end_values_are_exact_on_an_expansion_and_average_the_noise() -> None:
+    """A movement at rest that the basis represents (the eq. 118 minimum-jerk part plus two
+    basis functions) gives its ends to rounding, at irregular samples; with noise of
+    0.003 rad the ends come from all samples, not the two end samples: their error over 40
+X
+    rng = np.random.default_rng(3)
+    t = np.sort(np.r_[0.0, rng.uniform(0.0, 1.3, 118), 1.3])
+    q0, qT = np.array([0.2, -0.4]), np.array([1.1, 0.3])
+    expansion = Expansion(
+        JacobiBasis(3, 2),
+        boundary_polynomial(np.vstack([q0, np.zeros((2, 2))]), np.vstack([qT, np.zeros((2, 2))]), 1.3),
+        1.3,
+    )
+    q = expansion.jet(t, np.array([[0.05, -0.02, 0.01], [0.0, 0.03, 0.0]]), 0)[0]
+    start, end, order = rest_end_values(t, q, m=3, order=2)
+    assert np.max(np.abs(start - q0)) < 1e-12 and np.max(np.abs(end - qT)) < 1e-12
+    assert order == 2
+    errors, ends = [], []
+    for seed in range(40):
+        noisy = q + 0.003 * np.random.default_rng(seed).standard_normal(q.shape)
+        start, end, _ = rest_end_values(t, noisy, m=3)
+        errors += [*(start - q0), *(end - qT)]
+        ends += [*(noisy[:, 0] - q0), *(noisy[:, -1] - qT)]
+    rms, rms_ends = np.sqrt(np.mean(np.square(errors))), np.sqrt(np.mean(np.square(ends)))
+    assert rms_ends == pytest.approx(0.003, rel=0.2)
+    assert rms < 0.5 * rms_ends, (rms, rms_ends)
+    with pytest.raises(SampleError, match="too few samples"):
+        rest_end_values(t[:5], q[:, :5], m=3, order=2)

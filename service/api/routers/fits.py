@@ -47,9 +47,10 @@ def create_fit(
     celery: CeleryDep,
     background: BackgroundTasks,
 ) -> dict[str, Any]:
-    """Which mixture of the candidate ``terms`` explains the measured movement: the
-    ``residual`` (single-level), ``bilevel`` (d_AB over the simplex, fanned out as jobs) or
-    ``auto`` (both) fit; ``GET`` the ``Location`` for its progress and result."""
+    """Which mixture of the candidate ``terms`` explains the measured movement (``samples``,
+    or the stored movement ``movement_id``, whose model is the default): the ``residual``
+    (single-level), ``bilevel`` (d_AB over the simplex, fanned out as jobs) or ``auto``
+    (both) fit; ``GET`` the ``Location`` for its progress and result."""
     with session_scope(settings.database_url) as session:
         try:
             fit = fits.create(session, body)
@@ -63,11 +64,15 @@ def create_fit(
 
 @router.get("", summary="List fits")
 def list_fits(
-    settings: SettingsDep, limit: Annotated[int, Query(ge=1, le=200)] = 50
+    settings: SettingsDep,
+    limit: Annotated[int, Query(ge=1, le=200)] = 50,
+    movement_id: Annotated[
+        str | None, Query(max_length=36, description="Only the fits of this stored movement.")
+    ] = None,
 ) -> dict[str, Any]:
     """The newest fits first, with their state and raw weights."""
     with session_scope(settings.database_url) as session:
-        return {"items": fits.list_fits(session, limit)}
+        return {"items": fits.list_fits(session, limit, movement_id=movement_id)}
 
 
 @router.get("/{fit_id}", summary="Get a fit")
