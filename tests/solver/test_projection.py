@@ -119,7 +119,7 @@ def test_rest_end_values_are_exact_on_an_expansion_and_average_the_noise() -> No
     """A movement at rest that the basis represents (the eq. 118 minimum-jerk part plus two
     basis functions) gives its ends to rounding, at irregular samples; with noise of
     0.003 rad the ends come from all samples, not the two end samples: their error over 40
-X
+    seeds is about a third of the end samples' (measured 0.0010 vs 0.0031)."""
     rng = np.random.default_rng(3)
     t = np.sort(np.r_[0.0, rng.uniform(0.0, 1.3, 118), 1.3])
     q0, qT = np.array([0.2, -0.4]), np.array([1.1, 0.3])
