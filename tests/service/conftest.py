@@ -161,6 +161,17 @@ class Stack:
                 raise AssertionError(f"job stuck in {job['state']}: {job}\n{logs}")
             time.sleep(0.1)
 
+    def wait_fit(self, fit_id: str, timeout: float = 400.0) -> dict[str, Any]:
+        deadline = time.monotonic() + timeout
+        while True:
+            fit = self.client.get(f"/v1/fits/{fit_id}").json()
+            if fit["state"] in TERMINAL:
+                return fit
+            if time.monotonic() > deadline:
+                logs = "\n".join(w.log.read_text()[-3000:] for w in self.workers)
+                raise AssertionError(f"fit stuck: {fit}\n{logs}")
+            time.sleep(0.3)
+
 
 def _fail_loudly(what: str, url: str, exc: Exception) -> None:
     pytest.exit(

@@ -5,14 +5,18 @@ from __future__ import annotations
 
 import time
 import uuid
+from datetime import timedelta
 from typing import Any
 
 import numpy as np
 import pytest
 
 from service import fits
+from service.config import Settings
+from service.db import session_scope
+from service.models import Fit, utcnow
 from tests.fit_subjects import HAND_JERK, JOINT_JERK, subject, task
-from tests.service.conftest import TERMINAL, Stack
+from tests.service.conftest import FAST_SPEC, TERMINAL, Stack
 
 TERMS = [{"cost": HAND_JERK}, {"cost": JOINT_JERK}]
 
@@ -23,16 +27,8 @@ def _body(**extra: Any) -> dict[str, Any]:
             "samples": {"t": t.tolist(), "values": q.tolist()}, "terms": TERMS, **extra}
 
 
-def _wait_fit(stack: Stack, fit_id: str, timeout: float = 400.0) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout
-    while True:
-        fit = stack.client.get(f"/v1/fits/{fit_id}").json()
-        if fit["state"] in TERMINAL:
-            return fit
-        if time.monotonic() > deadline:
-            logs = "\n".join(w.log.read_text()[-3000:] for w in stack.workers)
-            raise AssertionError(f"fit stuck: {fit}\n{logs}")
-        time.sleep(0.3)
+def _wait_fit(stack: Stack, fit_id: str) -> dict[str, Any]:
+    return stack.wait_fit(fit_id)
 
 
 def _start(stack: Stack, body: dict[str, Any]) -> dict[str, Any]:
@@ -190,3 +186,90 @@ def test_default_boundary_is_the_projection_end_values_at_rest() -> None:
     given = {"start": {"q": [0.01, 0.5]}, "end": {"q": [2.1, 1.05]}}
     movement = fits.validate(fits.FitRequest.model_validate({**_body(), "boundary": given}))[1]
     assert movement.start.tolist() == [0.01, 0.5] and movement.end.tolist() == [2.1, 1.05]
+
+
+def _claim(stack: Stack, fit_id: str) -> str | None:
+    with session_scope(stack.settings.database_url) as session:
+        return session.get(Fit, fit_id).claim_token
+
+
+def _wait_refining(stack: Stack, fit_id: str, timeout: float = 300.0) -> None:
+    """Until a worker runs the fit's refinement (it holds the fit's claim)."""
+    deadline = time.monotonic() + timeout
+    while _claim(stack, fit_id) is None:
+        fit = stack.client.get(f"/v1/fits/{fit_id}").json()
+        assert fit["state"] not in TERMINAL and time.monotonic() < deadline, fit
+        time.sleep(0.2)
+
+
+def test_cancel_during_the_refinement_stops_it_promptly(stack: Stack) -> None:
+    """The refinement (tol 1e-4: up to 20 inline solves, each compiling its mixture, about
+    10 s here) stops at the cancel: between inner solves and inside the one under way (the
+    solver's cancel check); the worker is then free for other jobs."""
+    fit = _start(stack, _body(method="bilevel", grid=3, tol=1e-4,
+                              label=f"cancel-refine-{uuid.uuid4().hex[:6]}"))
+    _wait_refining(stack, fit["id"])
+    time.sleep(1.0)  # inside the first inline solve
+    cancelled_at = time.monotonic()
+    response = stack.client.post(f"/v1/fits/{fit['id']}:cancel")
+    assert response.status_code == 200 and response.json()["state"] == "cancelled"
+    while _claim(stack, fit["id"]) is not None:  # given up by the stopped refinement
+        assert time.monotonic() - cancelled_at < 45, "the refinement did not stop"
+        time.sleep(0.1)
+    print("CANCEL-RELEASED", time.monotonic() - cancelled_at)
+    log = stack.workers[-1].log.read_text()
+    assert f"fit {fit['id']}: refinement stopped" in log
+    job = stack.submit({**FAST_SPEC, "label": f"after-cancel-{uuid.uuid4().hex[:6]}",
+                        "fresh": True})
+    assert stack.wait(job["id"], timeout=60)["state"] == "succeeded"
+    after = stack.client.get(f"/v1/fits/{fit['id']}").json()
+    assert after["state"] == "cancelled" and after["result"] is None
+    assert [j for j in after["jobs"] if j["role"] == "prediction"] == []
+
+
+def test_a_fit_whose_refinement_lost_its_worker_is_requeued(stack: Stack) -> None:
+    """kill -9 of the worker running a fit's refinement: the reaper of the next worker
+    finds the fit's heartbeat stale, drops the claim and re-publishes the fit task; the
+    refinement runs again there and the fit succeeds (one lost run counted)."""
+    fit = _start(stack, _body(method="bilevel", grid=3, tol=0.3,
+                              label=f"killed-refine-{uuid.uuid4().hex[:6]}"))
+    _wait_refining(stack, fit["id"])
+    stack.workers[-1].kill()  # no shutdown, no ack, no goodbye
+    assert _claim(stack, fit["id"]) is not None
+    worker = stack.start_worker()
+    done = _wait_fit(stack, fit["id"])
+    assert done["state"] == "succeeded", done
+    assert done["attempts"] == 1
+    assert f"fit {fit['id']}: its refinement lost its worker" in worker.log.read_text()
+    result = done["result"]
+    assert result["distance"] <= min(p["distance"] for p in result["landscape"]) + 1e-12
+    assert result["raw_weights"][0] == pytest.approx(0.8, abs=0.15)
+
+
+@pytest.mark.parametrize("attempts, state", [(0, "running"), (1, "failed")])
+def test_the_reaper_requeues_a_lost_refinement_then_fails_it(
+    scratch_settings: Settings, attempts: int, state: str
+) -> None:
+    """max_attempts 2: the first lost run is re-queued (the claim dropped, the id returned
+    for publication), the second fails the fit saying why."""
+    stale = utcnow() - timedelta(seconds=2 * scratch_settings.heartbeat_timeout)
+    with session_scope(scratch_settings.database_url) as session:
+        fit = fits.create(session, fits.FitRequest.model_validate(_body()))
+        fit.state, fit.phase, fit.attempts = "running", "refine", attempts
+        fit.claim_token, fit.worker, fit.heartbeat_at = "lost-run", "w1", stale
+        fit_id = fit.id
+    with session_scope(scratch_settings.database_url) as session:
+        requeued = fits.reap(session, scratch_settings)
+        after = session.get(Fit, fit_id)
+        assert (after.state, after.claim_token, after.attempts) == (state, None, attempts + 1)
+    if state == "running":
+        assert requeued == [fit_id] and after.error is None
+    else:
+        assert requeued == [] and after.finished_at is not None
+        assert after.error == ("the worker running the fit's refine step was lost (last w1), "
+                               "2 time(s); max_attempts is 2")
+    with session_scope(scratch_settings.database_url) as session:  # a fresh beat: left alone
+        session.get(Fit, fit_id).claim_token = "live-run"
+        session.get(Fit, fit_id).heartbeat_at = utcnow()
+    with session_scope(scratch_settings.database_url) as session:
+        assert fits.reap(session, scratch_settings) == []

@@ -311,9 +311,11 @@ def _c3d_file(doc: dict[str, Any], seed: int) -> bytes:
     return out.getvalue()
 
 
-def test_c3d_upload_projection_search(stack: Stack, solved: list[dict[str, Any]]) -> None:
-    """A C3D file written here goes upload -> projection (hand path and elbow_down joint
-    angles, l1 and l2 from the markers) -> search finding its computed source."""
+def test_c3d_upload_projection_search_fit(stack: Stack, solved: list[dict[str, Any]]) -> None:
+    """Issue 14 acceptance: a C3D file written here goes upload -> projection (hand path and
+    elbow_down joint angles, l1 and l2 from the markers) -> search finding its computed
+    source -> fit of a cost mixture from the stored movement, which finds the source's
+    cost (msd m = 1, the hand's velocity) rather than the joints' velocity."""
     source = solved[2]
     data = _c3d_file(source["doc"], 4)
     params = {
@@ -355,6 +357,20 @@ def test_c3d_upload_projection_search(stack: Stack, solved: list[dict[str, Any]]
         },
     )
     assert hand["items"][0]["distance"] < 2e-3
+    terms = [{"cost": {"type": "msd", "m": 1}},
+             {"cost": {"type": "expression", "m": 1, "lagrangian": "dq1**2+dq2**2"}}]
+    started = stack.client.post(
+        "/v1/fits", json={"movement_id": movement["id"], "terms": terms, "method": "residual"}
+    )
+    assert started.status_code == 202, started.text
+    fit = stack.wait_fit(started.json()["id"])
+    assert fit["state"] == "succeeded", fit
+    assert fit["movement_id"] == movement["id"]
+    assert fit["model"]["l1"] == pytest.approx(0.3, abs=2e-3)  # the movement's, from markers
+    assert fit["result"]["raw_weights"][0] > 0.95, fit["result"]["raw_weights"]
+    assert fit["result"]["rms"]["deg"] < 0.5  # the prediction follows the recording
+    listed = stack.client.get("/v1/fits", params={"movement_id": movement["id"]}).json()
+    assert [f["id"] for f in listed["items"]] == [fit["id"]]
 
     wrong = stack.client.post(
         "/v1/movements:upload", content=data, params={**params, "hand": "LFIN"}

@@ -20,7 +20,7 @@ function termCosts(model) {
 
 /** The terms a new term-built cost starts from: the model's first built-in cost, and 0.2 of a
  * user Lagrangian, the squared third derivatives of the coordinates. */
-function startingTerms(model) {
+export function startingTerms(model) {
   const costs = termCosts(model);
   const user = costs.find((c) => c.symbols);
   const builtin = costs.find((c) => !c.symbols) || user;
@@ -42,31 +42,44 @@ function textLagrangians(box) {
 
 let modelOfTerms = null; // the model type the rows were made for
 
-/** Render the parameters of the term ``row``'s cost type, filled from ``cost``. */
-function renderTermParameters(row, cost) {
+/** Render the parameters of the term ``row``'s cost type, filled from ``cost``; then
+ * ``renumber`` the rows. */
+function renderTermParameters(row, cost, renumber) {
   const box = $(".term-params", row);
   const info = costInfo($("[name='type']", row).value);
   renderParameters(box, "cost", info ? info.parameters : [], { bare: true });
   textLagrangians(box);
   for (const input of $$("[name]", box)) writeParameter(input, cost[input.name]);
-  renumberTerms();
+  renumber();
 }
 
-/** One row of the terms; ``term`` is a spec term {weight, cost}. */
-export function termRow(term, model) {
+/** One row of the terms; ``term`` is a spec term {weight, cost}. Options: ``weighted``
+ * (a weight field: the submit form's sums; the fit's candidate terms have none), the rows'
+ * ``renumber`` and an extra ``className``. */
+export function termRow(term, model, { weighted = true, renumber = renumberTerms, className = "" } = {}) {
   const c = term.cost || {};
   const type = el("select", { name: "type" }, termCosts(model).map((x) => el("option", { value: x.type }, x.type)));
   if (c.type) type.value = c.type;
-  const row = el("div", { class: "term" },
-    el("label", { class: "term-weight field" }, "weight ",
-      el("input", { name: "weight", type: "number", "data-kind": "number", step: "any", min: "0", value: term.weight ?? 1 })),
+  const row = el("div", { class: `term ${className}`.trim() },
+    weighted ? el("label", { class: "term-weight field" }, "weight ",
+      el("input", { name: "weight", type: "number", "data-kind": "number", step: "any", min: "0", value: term.weight ?? 1 })) : null,
     el("label", { class: "term-type field" }, "cost ", type),
     el("div", { class: "term-params" }),
     el("button", { type: "button", class: "term-remove", title: "remove this term",
-      onclick: () => { row.remove(); renumberTerms(); } }, "×"));
-  type.addEventListener("change", () => renderTermParameters(row, {}));
-  renderTermParameters(row, c);
+      onclick: () => { row.remove(); renumber(); } }, "×"));
+  type.addEventListener("change", () => renderTermParameters(row, {}, renumber));
+  renderTermParameters(row, c, renumber);
   return row;
+}
+
+/** The cost of a term row, its parameters as typed (numbers by ``parseNumber``). */
+export function readTermCost(row, parseNumber) {
+  const cost = { type: $("[name='type']", row).value };
+  for (const input of $$(".term-params [name]", row)) {
+    const value = readParameter(input, parseNumber);
+    if (value !== undefined) cost[input.name] = value;
+  }
+  return cost;
 }
 
 /** Give every row the field names of its index, so a 422 on ``cost.terms[k]...`` lands on it. */
@@ -90,14 +103,8 @@ export function setTerms(terms, model) {
 
 /** The spec's ``terms`` from the rows (numbers as typed; the API names what is wrong). */
 export function readTerms(parseNumber) {
-  return $$("#cost-terms .term").map((row) => {
-    const cost = { type: $("[name='type']", row).value };
-    for (const input of $$(".term-params [name]", row)) {
-      const value = readParameter(input, parseNumber);
-      if (value !== undefined) cost[input.name] = value;
-    }
-    return { weight: readParameter($("[name='weight']", row), parseNumber), cost };
-  });
+  return $$("#cost-terms .term").map((row) => (
+    { weight: readParameter($("[name='weight']", row), parseNumber), cost: readTermCost(row, parseNumber) }));
 }
 
 /** Show the builder of a term-built cost (rows kept while the model stays) and the symbols

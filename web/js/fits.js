@@ -20,6 +20,7 @@ export async function showFits() {
     el("td", {}, f.method),
     el("td", {}, f.phase),
     el("td", { class: "num" }, f.raw_weights ? f.raw_weights.map((w) => fmt(w, 3)).join(" / ") : "—"),
+    el("td", {}, f.movement_id ? el("a", { href: `#/movement/${f.movement_id}` }, f.movement_id.slice(0, 8)) : "—"),
     el("td", { title: f.created_at }, new Date(f.created_at).toLocaleTimeString()))));
   $("#fits-empty").hidden = page.items.length > 0;
   if (page.items.some((f) => !TERMINAL.has(f.state))) later(() => { if (!$("#view-fits").hidden) showFits(); }, 1500);
@@ -103,6 +104,12 @@ export async function showFit(id) {
   const state = $("#fit-state");
   state.textContent = fit.state;
   state.className = `state state-${fit.state}`;
+  const back = $("#fit-movement-link"); // the stored movement the fit was made from
+  back.hidden = !fit.movement_id;
+  if (fit.movement_id) {
+    back.href = `#/movement/${fit.movement_id}`;
+    back.textContent = `measured movement ${fit.movement_id.slice(0, 8)}`;
+  }
   const p = fit.progress || {};
   $("#fit-progress").textContent = TERMINAL.has(fit.state) ? "" : `${fit.phase}: jobs ${p.jobs_finished}/${p.jobs}`;
   $("#fit-message").textContent = fit.error || "";

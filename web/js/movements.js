@@ -1,7 +1,9 @@
 /* Measured movements (#/movements, #/movement/{id}): upload a CSV or C3D file, list the stored
- * movements, and for one: its samples with the fitted expansion, the residual, and the nearest
- * computed movements overlaid (POST /v1/search from its movement_id). */
+ * movements, and for one: its samples with the fitted expansion, the residual, the nearest
+ * computed movements overlaid (POST /v1/search from its movement_id), and the fit of a cost
+ * mixture (fitform.js). */
 import { api, ApiError, apiToken, banner, getResult } from "./api.js";
+import { setupMovementFit, showMovementFit } from "./fitform.js";
 import { $, COLORS, column, el, fmt, PLOT_CONFIG } from "./util.js";
 
 /** POST the file as the body of /v1/movements:upload with the form's options as the query. */
@@ -144,9 +146,11 @@ export async function showMovement(id) {
   $("#movement-notes").textContent = (m.details.notes || []).join(" ");
   plotSamples(m);
   plotResidual(m);
+  await showMovementFit(m);
   await plotNearest(m);
 }
 
 export function setupMovements() {
   $("#movement-upload").addEventListener("submit", upload);
+  setupMovementFit();
 }
