@@ -55,3 +55,23 @@ def test_fit_command_prints_the_weights(stack: Stack, tmp_path: Path,
     assert float(rows[0][1]) == pytest.approx(0.8, abs=0.05)
     assert float(rows[1][1]) == pytest.approx(0.2, abs=0.05)
     assert "d_AB" in out and "deg" in out
+
+
+def test_fit_command_from_a_stored_movement(stack: Stack, capsys: pytest.CaptureFixture[str],
+                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    t, q = subject("msd-m3", [(0.8, HAND_JERK), (0.2, JOINT_JERK)], noise=0.003)
+    stored = stack.client.post("/v1/movements", json={
+        "model": task("msd-m3")["model"], "trajectory": {"t": t.tolist(), "values": q.tolist()}})
+    assert stored.status_code == 201, stored.text
+    monkeypatch.setattr(client_cli, "_client", lambda args: Client(
+        "http://testserver", transport=stack.client._transport))
+    terms = ["--term", "msd:3", "--term", "expression:d3q1**2+d3q2**2"]
+    code = main(["fit", "--movement", stored.json()["id"], *terms, "--method", "residual",
+                 "--quiet", "--json"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    fit = json.loads(out)
+    assert fit["movement_id"] == stored.json()["id"]
+    assert fit["result"]["raw_weights"] == pytest.approx([0.8, 0.2], abs=0.05)
+    assert main(["fit", *terms]) == 2  # neither samples nor --movement
+    assert "--movement" in capsys.readouterr().err

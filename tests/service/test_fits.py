@@ -216,7 +216,6 @@ def test_cancel_during_the_refinement_stops_it_promptly(stack: Stack) -> None:
     while _claim(stack, fit["id"]) is not None:  # given up by the stopped refinement
         assert time.monotonic() - cancelled_at < 45, "the refinement did not stop"
         time.sleep(0.1)
-    print("CANCEL-RELEASED", time.monotonic() - cancelled_at)
     log = stack.workers[-1].log.read_text()
     assert f"fit {fit['id']}: refinement stopped" in log
     job = stack.submit({**FAST_SPEC, "label": f"after-cancel-{uuid.uuid4().hex[:6]}",
