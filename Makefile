@@ -26,11 +26,9 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 test: $(STAMP)
 	@command -v chromium >/dev/null 2>&1 || { $(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq chromium >/dev/null; }
 	$(BIN)/python -m pytest -q
-	$(BIN)/ruff check --select F,B solver service
+	$(MAKE) --no-print-directory lint
 
-# The whole lint, format check and types (configured in pyproject.toml) on the packages;
-# `make test` gates on its pyflakes and bugbear rules (the style and type findings left
-# after the second round's merges are listed in docs/design.md).
+# Lint, format check and types of the packages (configured in pyproject.toml); part of `make test`.
 lint: $(STAMP)
 	$(BIN)/ruff check solver service
 	$(BIN)/ruff format --check solver service

@@ -61,7 +61,7 @@ def _spec(spec: dict[str, Any] | str | Path) -> dict[str, Any]:
 def _list(values: Iterable[Any]) -> list[Any]:
     """Lists of floats from numpy arrays or any iterables (NaN kept: the server says why)."""
     if hasattr(values, "tolist"):
-        return values.tolist()  # type: ignore[no-any-return]
+        return values.tolist()
     return [_list(v) if isinstance(v, (list, tuple)) or hasattr(v, "tolist") else v for v in values]
 
 
@@ -135,11 +135,11 @@ class Client:
         if fresh:
             body["fresh"] = True
         headers = {"Idempotency-Key": idempotency_key} if idempotency_key else {}
-        return self._request("POST", "/v1/jobs", body, headers=headers)  # type: ignore[no-any-return]
+        return self._request("POST", "/v1/jobs", body, headers=headers)
 
     def job(self, job_id: str) -> dict[str, Any]:
         """The job resource (state, progress, result summary)."""
-        return self._request("GET", f"/v1/jobs/{job_id}")  # type: ignore[no-any-return]
+        return self._request("GET", f"/v1/jobs/{job_id}")
 
     def wait(
         self,
@@ -174,7 +174,7 @@ class Client:
 
     def result(self, job_id: str) -> dict[str, Any]:
         """The solver's result JSON of a finished job."""
-        return self._request("GET", f"/v1/jobs/{job_id}/result")  # type: ignore[no-any-return]
+        return self._request("GET", f"/v1/jobs/{job_id}/result")
 
     def solve(self, spec: dict[str, Any] | str | Path, **wait: Any) -> dict[str, Any]:
         """``submit``, ``wait`` and ``result`` in one call."""
@@ -200,7 +200,7 @@ class Client:
         ``order``, ``threshold``). The answer can be passed to :meth:`search` as
         ``coefficients``.
         """
-        return self._request("POST", "/v1/projections", _samples(t, values, hand_path, options))  # type: ignore[no-any-return]
+        return self._request("POST", "/v1/projections", _samples(t, values, hand_path, options))
 
     def search(
         self,
@@ -263,7 +263,7 @@ class Client:
         body = _samples(None if hand_path is not None else t, values, hand_path, options)
         extra = {"model": model, "units": units, "ik": ik, "m": m}
         body.update({**(labels or {}), **{n: v for n, v in extra.items() if v is not None}})
-        return self._request("POST", "/v1/movements", body)  # type: ignore[no-any-return]
+        return self._request("POST", "/v1/movements", body)
 
     def upload_movement(
         self, file: str | Path | bytes, *, format: str | None = None, **options: Any
@@ -286,7 +286,7 @@ class Client:
             params=params,
             headers={"Content-Type": kind, "X-Filename": name},
         )
-        return out["items"]  # type: ignore[no-any-return]
+        return out["items"]
 
     def movements(
         self, *, limit: int = 50, cursor: str | None = None, **filters: Any
@@ -295,11 +295,11 @@ class Client:
         ``trial``, ``label``, ``model`` filters); ``next_cursor`` for the next page."""
         query = {**filters, "limit": limit, "cursor": cursor}
         params = {n: v for n, v in query.items() if v is not None}
-        return self._request("GET", "/v1/movements", params=params)  # type: ignore[no-any-return]
+        return self._request("GET", "/v1/movements", params=params)
 
     def movement(self, movement_id: str) -> dict[str, Any]:
         """A stored measured movement with its samples and projections."""
-        return self._request("GET", f"/v1/movements/{movement_id}")  # type: ignore[no-any-return]
+        return self._request("GET", f"/v1/movements/{movement_id}")
 
     # --- sweeps ----------------------------------------------------------------------
 
@@ -417,7 +417,7 @@ class Client:
 
     def cancel_fit(self, fit_id: str) -> dict[str, Any]:
         """Cancel a fit and its unfinished jobs."""
-        return self._request("POST", f"/v1/fits/{fit_id}:cancel")  # type: ignore[no-any-return]
+        return self._request("POST", f"/v1/fits/{fit_id}:cancel")
 
 
 def _samples(
@@ -519,8 +519,9 @@ def to_dataframe(answer: Any) -> Any:
     """A ``pandas.DataFrame`` of an answer's rows (its ``items``: the hits of
     :meth:`Client.search`, the table of a sweep, any answer listing ``items``; for a fit of
     :meth:`Client.fit`, one row per candidate term with its cost spec, ``raw_weight``,
-    ``weight``, ``uncertainty`` and ``min_cost``), or of a plain list of dicts. Nested values (a sweep point's ``parameters``) become columns
-    of their own, named by their keys (``model.eps``).
+    ``weight``, ``uncertainty`` and ``min_cost``), or of a plain list of dicts. Nested values
+    (a sweep point's ``parameters``) become columns of their own, named by their keys
+    (``model.eps``).
 
     Raises ``ImportError`` naming the extra to install when pandas is missing.
     """

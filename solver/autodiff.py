@@ -52,6 +52,13 @@ class Dual:
         self.g = g
         self.h = h
 
+    @property
+    def hessian(self) -> np.ndarray:
+        """The Hessian of a Dual propagated to second order."""
+        if self.h is None:
+            raise ValueError("this Dual was propagated to first order only")
+        return self.h
+
     @classmethod
     def variables(cls, values: np.ndarray, second_order: bool) -> list[Dual]:
         """Independent variables: ``values`` has shape (k, B); returns k Duals."""

@@ -283,9 +283,17 @@ class Basis(Protocol):
     :data:`BASES`.
     """
 
-    order: int
-    kind: str
     boundary: ClassVar[tuple[str, ...]]
+
+    @property
+    def order(self) -> int:
+        """The order N of the expansion."""
+        ...
+
+    @property
+    def kind(self) -> str:
+        """The basis name written in signatures (``jacobi``, ``fourier``)."""
+        ...
 
     @property
     def size(self) -> int:

@@ -47,7 +47,7 @@ __all__ = ["Certificate", "certify", "legendre", "conjugate_point"]
 
 
 class FlowTrajectory(Protocol):
-    """What the certificate reads of a shooting trajectory (:class:`solver.hybrid.FlowTrajectory`)."""
+    """The shooting trajectory the certificate reads (:class:`~solver.hybrid.FlowTrajectory`)."""
 
     times: np.ndarray
     nodes: np.ndarray
@@ -117,7 +117,8 @@ class Certificate:
 def legendre(
     lagrangian: CompiledLagrangian, t: np.ndarray, jet: np.ndarray
 ) -> tuple[float, float, float]:
-    """Smallest eigenvalue of ``W(t)`` over the samples, where it occurs, and the largest |eigenvalue|.
+    """Smallest eigenvalue of ``W(t)`` over the samples, where it occurs, and the largest
+    |eigenvalue|.
 
     Parameters
     ----------
@@ -218,6 +219,7 @@ def _locate(
     def det(tau: float) -> float:
         steps = max(1, int(np.ceil(substeps * tau / h)))
         _, part, _, _ = flow(lagrangian, np.array([t0]), tau, s0[:, None], steps, True)
+        assert part is not None  # asked for
         return reference * _det_equilibrated((part[:, :, 0] @ basis)[:mn])
 
     lo = 1e-9 * h
@@ -229,7 +231,7 @@ def _locate(
 def _hessian(
     lagrangian: CompiledLagrangian, expansion: Expansion, trajectory: FlowTrajectory
 ) -> tuple[float, float]:
-    """Smallest and largest |eigenvalue| of the Hessian of eq. 23 at the projection of ``trajectory``."""
+    """Smallest and largest |eigenvalue| of the Hessian of eq. 23 at ``trajectory``'s projection."""
     fun = ExpansionCost(lagrangian, expansion)
     hess = fun.hessian(pack(expansion.project(trajectory)))
     vals = np.linalg.eigvalsh(0.5 * (hess + hess.T))

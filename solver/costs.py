@@ -99,7 +99,7 @@ def symbol_table(model: Any, m: int, plane: str = "horizontal") -> SymbolTable:
     entry = MODELS[model.type]
     torque = None
     if model.type in COSTS["mctc"].models:
-        torque = _torques(model, MctcSpec(type="mctc", plane=plane))  # type: ignore[arg-type]
+        torque = _torques(model, MctcSpec(type="mctc", plane=plane))
     return SymbolTable(
         n=entry.n(model),
         m=m,

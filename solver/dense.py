@@ -55,6 +55,7 @@ class DenseFlow:
         p = len(times) - 1
         h = np.diff(times)
         _, _, _, states = flow(lagrangian, times[:-1], h, nodes[:-1].T, substeps, False, dense=True)
+        assert states is not None  # asked for
         dim = nodes.shape[1]
         dt = np.tile(h / substeps, substeps)  # (substeps * p,), substep-major
         t_old = (

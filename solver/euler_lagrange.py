@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 import sympy as sp
@@ -91,7 +92,7 @@ class CompiledLagrangian:
 
     # --- plain, first and second derivatives --------------------------------------
 
-    def _call(self, t, jet_vars: list) -> object:
+    def _call(self, t: np.ndarray, jet_vars: list[Any]) -> Any:
         return self._f(t, *jet_vars)
 
     def value(self, t: np.ndarray, jet: np.ndarray) -> np.ndarray:
@@ -193,8 +194,7 @@ class CompiledLagrangian:
     def weight(self, t: np.ndarray, jet: np.ndarray) -> np.ndarray:
         """``W = d^2 F / d(q^(m))^2``, shape (n, n, B) (independent of ``q^(m)``)."""
         n, m = self.n, self.m
-        d = self.derivatives(t, jet, True, slice(m * n, (m + 1) * n))
-        return d.h
+        return self.derivatives(t, jet, True, slice(m * n, (m + 1) * n)).hessian
 
     # --- Ostrogradsky canonical system --------------------------------------------
 
@@ -208,7 +208,7 @@ class CompiledLagrangian:
         jet = np.zeros((m + 1, n, b))
         jet[:m] = y[: m * n].reshape(m, n, b)
         d = self.derivatives(t, jet, True, slice(m * n, (m + 1) * n))
-        w = d.h
+        w = d.hessian
         rhs = y[(2 * m - 1) * n :] - d.g
         v = np.linalg.solve(np.moveaxis(w, -1, 0), np.moveaxis(rhs, -1, 0)[..., None])[..., 0].T
         jet[m] = v
@@ -249,7 +249,7 @@ class CompiledLagrangian:
             g[mn + n :] = grad[n:mn] - p[: mn - n]
         if not jacobian:
             return g, None, d.v
-        hess = d.h
+        hess = d.hessian
         winv = np.moveaxis(np.linalg.inv(np.moveaxis(w, -1, 0)), 0, -1)  # (n, n, B)
         dim = 2 * mn
         jac = np.zeros((dim, dim, b))
@@ -291,6 +291,7 @@ class CompiledLagrangian:
         if self.kernels is not None:
             return self.kernels.tangent(t, y, pi)
         g, jac, f = self.rhs(t, y, True)
+        assert jac is not None  # asked for
         product = np.matmul(np.moveaxis(jac, -1, 0), np.moveaxis(pi, -1, 0))
         return g, np.moveaxis(product, 0, -1), f
 
@@ -374,6 +375,6 @@ def compile_lagrangian(
                 raise
             return _cached(jet.n, m, key, source)
         compiled = _COMPILED[key] = CompiledLagrangian(jet.n, m, source, key, kernels)
-    elif cache_dir:
+    elif cache_dir and compiled.kernels is not None:
         store_kernels(compiled.kernels, cache_dir)
     return compiled

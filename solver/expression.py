@@ -20,7 +20,7 @@ from __future__ import annotations
 import ast
 import math
 import warnings
-from collections.abc import Callable, Collection
+from collections.abc import Callable, Container
 
 import sympy as sp
 
@@ -117,7 +117,7 @@ def canonical(expr: sp.Expr) -> str:
 
 
 class _Builder:
-    def __init__(self, text: str, field: str, names: Collection[str] | None) -> None:
+    def __init__(self, text: str, field: str, names: Container[str] | None) -> None:
         self.text, self.field, self.names = text, field, names
         self._line_starts = [0]
         for line in text.split("\n")[:-1]:
@@ -127,17 +127,19 @@ class _Builder:
     # --- errors ---------------------------------------------------------------------
 
     def position(self, node: ast.AST) -> int:
-        line = getattr(node, "lineno", 1) - 1
-        raw = self._lines[line].encode("utf-8")[: getattr(node, "col_offset", 0)]
-        return self._line_starts[line] + len(raw.decode("utf-8", errors="ignore")) + 1
+        return self._offset(getattr(node, "lineno", 1), getattr(node, "col_offset", 0))
+
+    def _offset(self, lineno: int, col_offset: int) -> int:
+        """1-based character position of a (1-based line, UTF-8 byte column) of the text."""
+        raw = self._lines[lineno - 1].encode("utf-8")[:col_offset]
+        return self._line_starts[lineno - 1] + len(raw.decode("utf-8", errors="ignore")) + 1
 
     def error(self, node: ast.AST, reason: str) -> ExpressionError:
         token = ast.get_source_segment(self.text, node) or type(node).__name__
         position = self.position(node)
         if isinstance(node, ast.Attribute) and node.end_col_offset is not None:
             token = f".{node.attr}"
-            end = ast.Attribute(lineno=node.end_lineno, col_offset=node.end_col_offset)
-            position = self.position(end) - len(token)
+            position = self._offset(node.end_lineno or 1, node.end_col_offset) - len(token)
         return ExpressionError(self.field, reason, token, position)
 
     # --- numbers --------------------------------------------------------------------
@@ -268,7 +270,7 @@ def _depth(tree: ast.AST) -> tuple[int, ast.AST]:
 
 
 def parse(
-    text: str, names: Collection[str] | None = None, field: str = "cost.lagrangian"
+    text: str, names: Container[str] | None = None, field: str = "cost.lagrangian"
 ) -> sp.Expr:
     """Parse a Lagrangian text into SymPy, through the whitelist only.
 
@@ -276,7 +278,7 @@ def parse(
     ----------
     text : str
         The expression, e.g. ``"d3q1**2 + d3q2**2"``.
-    names : collection of str, optional
+    names : container of str, optional
         Accepted symbol names (besides ``t`` and ``pi``); ``None`` accepts any identifier
         that is not a dunder or function name (the syntax-only check of the spec).
     field : str

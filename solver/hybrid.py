@@ -584,7 +584,7 @@ def _shoot_accurately(
     t_nodes = np.linspace(0.0, T, p + 1)
     guess = lagrangian.canonical_from_jet(t_nodes, start.jet(t_nodes, 2 * m - 1)).T
     refinements: list[dict] = []
-    iterations, history = 0, []
+    iterations, history = 0, list[float]()
     while True:
         sh = multiple_shooting(
             lagrangian,

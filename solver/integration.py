@@ -89,6 +89,7 @@ def integration_error(
     h = np.diff(times)
     y_coarse, phi_new, _, _ = flow(lagrangian, times[:-1], h, nodes[:-1].T, substeps, phi is None)
     phi = phi if phi is not None else phi_new
+    assert phi is not None  # computed when not given
     y_fine, _, _, _ = flow(lagrangian, times[:-1], h, nodes[:-1].T, 2 * substeps, False)
     defects = np.concatenate([(y_fine - y_coarse).T.reshape(-1), np.zeros(dim)])
     try:

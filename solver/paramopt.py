@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import OptimizeResult, minimize
 
+from .autodiff import Dual
 from .basis import Expansion, FourierBasis, JacobiBasis, gauss_legendre
 from .euler_lagrange import CompiledLagrangian
 from .stopping import IterationMonitor, unbounded_direction
@@ -137,9 +138,9 @@ class ExpansionCost:
         for i in range(n):
             design[:, :, i, i, :] = np.moveaxis(self.mats, 1, 0)
         self.design = design.reshape(tau.size, k, n * size)
-        self._last: tuple[bytes, object] | None = None
+        self._last: tuple[bytes, Dual] | None = None
 
-    def _derivatives(self, u: np.ndarray, second_order: bool):
+    def _derivatives(self, u: np.ndarray, second_order: bool) -> Dual:
         key = u.tobytes()
         if (
             self._last is not None
@@ -163,7 +164,7 @@ class ExpansionCost:
     def hessian(self, u: np.ndarray) -> np.ndarray:
         """Exact Hessian, shape (n size, n size): ``sum_q D_q^T (w_q d2F(tau_q)) D_q``."""
         d = self._derivatives(u, True)
-        h = np.moveaxis(d.h * self.weights, -1, 0)  # (Q, K, K)
+        h = np.moveaxis(d.hessian * self.weights, -1, 0)  # (Q, K, K)
         left = h @ self.design  # (Q, K, n size)
         return self.design.reshape(-1, self.design.shape[2]).T @ left.reshape(-1, left.shape[2])
 
@@ -283,7 +284,7 @@ def coefficients_converged(
 
 
 def newton_orders(order_min: int, order_max: int, order_step: int) -> list[int]:
-    """Orders Newton visits: doubling (at least ``order_step`` more each time) up to ``order_max``."""
+    """Orders Newton visits: doubling (by ``order_step`` at least) up to ``order_max``."""
     orders = [order_min]
     while orders[-1] < order_max:
         orders.append(min(order_max, max(orders[-1] + order_step, 2 * orders[-1])))

@@ -21,6 +21,7 @@ from .autodiff import NAMESPACE, TaylorDual
 from .basis import signature
 from .costs import COSTS, check_cost
 from .euler_lagrange import compile_lagrangian
+from .handpath import Frame
 from .hybrid import Solution, check_problem, solve
 from .legendre import check_legendre
 from .models import MODELS
@@ -173,7 +174,11 @@ def _analysis(
             out["beta"], out["gain"] = beta, gain
         else:
             try:
-                for key, frame in (("hand_path", "xy"), ("hand_chord", "chord")):
+                frames: tuple[tuple[str, Frame], ...] = (
+                    ("hand_path", "xy"),
+                    ("hand_chord", "chord"),
+                )
+                for key, frame in frames:
                     out[key] = hand_path_coefficients(x, spec.output.order, frame=frame, t=t, dx=dx)
             except ValueError:  # the hand ends where it started: no path to expand
                 pass

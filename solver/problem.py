@@ -88,7 +88,7 @@ def total_derivative(expr: sp.Expr, jet: JetSymbols, times: int = 1) -> sp.Expr:
     return expr
 
 
-class BoundaryKind(str, enum.Enum):
+class BoundaryKind(enum.StrEnum):
     """Boundary conditions: eq. 3 (``discrete``) or eq. 4 (``rhythmic``)."""
 
     DISCRETE = "discrete"
@@ -173,7 +173,8 @@ class Problem:
         if self.boundary.start.shape != (rows, self.n):
             raise ValueError(
                 f"boundary values must have shape ({rows}, {self.n}) for a "
-                f"{self.boundary.kind.value} problem with m={self.m}, got {self.boundary.start.shape}"
+                f"{self.boundary.kind.value} problem with m={self.m}, "
+                f"got {self.boundary.start.shape}"
             )
 
     @property

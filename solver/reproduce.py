@@ -82,7 +82,8 @@ def reproduce(
         print(f"\n{title}")
         print(
             f"  {'case':<24} {'N':>3} {'C (param.opt.)':>15} {'E_max':>9} "
-            f"{'C (shooting)':>15} {'E_max':>9} {'extra':>12} {'seconds':>8}  {'verdict':<12}  status"
+            f"{'C (shooting)':>15} {'E_max':>9} {'extra':>12} {'seconds':>8}  "
+            f"{'verdict':<12}  status"
         )
         for path in groups[title]:
             spec = json.loads(path.read_text())

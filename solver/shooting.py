@@ -149,7 +149,7 @@ def flow(
     y = y0.copy()
     phi = np.repeat(np.eye(dim)[:, :, None], b, axis=2) if jacobian else None
     cost = np.zeros(b)
-    states = [y.copy()] if dense else None
+    states: list[np.ndarray] = [y.copy()] if dense else []
     dt = h / substeps
     k = np.empty((_STAGES, dim, b))
     kc = np.empty((_STAGES, b))
@@ -158,14 +158,14 @@ def flow(
         ts = t0 + step * dt
         for i in range(_STAGES):
             yi = y + dt * np.tensordot(_A[i, :i], k[:i], axes=1) if i else y
-            if jacobian:  # the variational equation: (dG/dy) Pi, compiled when available
+            if phi is not None and kphi is not None:  # the variational equation, (dG/dy) Pi
                 pi = phi + dt * np.tensordot(_A[i, :i], kphi[:i], axes=1) if i else phi
                 k[i], kphi[i], kc[i] = lagrangian.rhs_tangent(ts + _C[i] * dt, yi, pi)
             else:
                 k[i], _, kc[i] = lagrangian.rhs(ts + _C[i] * dt, yi, False)
         y = y + dt * np.tensordot(_B, k, axes=1)
         cost = cost + dt * (_B @ kc)
-        if jacobian:
+        if phi is not None and kphi is not None:
             phi = phi + dt * np.tensordot(_B, kphi, axes=1)
         if dense:
             states.append(y.copy())
@@ -370,6 +370,7 @@ def multiple_shooting(
             return summary(nodes, ev, "cancelled", it, history)
         if deadline is not None and time.monotonic() > deadline:
             return summary(nodes, ev, "time_limit", it, history)
+        assert ev.phi is not None  # dropped only at a converged point, returned above
         jac = sparse.diags(1.0 / row_scale) @ _jacobian(ev.phi, bc, p, dim)
         try:
             lu = splu(jac.tocsc())

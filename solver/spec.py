@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -39,11 +39,11 @@ __all__ = [
 ]
 
 #: Hard limits on the sizes a spec may ask for (service and CLI alike).
-LIMITS = {
+LIMITS: dict[str, int] = {
     "order_max": 80,
     "intervals": 400,
     "coordinates": 8,
-    "duration": 100.0,
+    "duration": 100,
     "samples": 20001,
     "msd_m": 6,
     "sum_terms": 8,
@@ -287,9 +287,10 @@ class ExpressionSpec(_Strict):
 
 
 #: The costs a term of a sum may be (every cost but the sum itself), in catalog order.
-TERM_COST_SPECS = (MsdSpec, PathJerkSpec, MctcSpec, GeodesicSpec, ExpressionSpec)
-
-TermCostSpec = Annotated[Union[TERM_COST_SPECS], Field(discriminator="type")]  # noqa: UP007
+TermCostSpec = Annotated[
+    MsdSpec | PathJerkSpec | MctcSpec | GeodesicSpec | ExpressionSpec, Field(discriminator="type")
+]
+TERM_COST_SPECS: tuple[type[BaseModel], ...] = get_args(get_args(TermCostSpec)[0])
 
 
 class TermSpec(_Strict):
@@ -325,7 +326,10 @@ class SumSpec(_Strict):
         return self
 
 
-CostSpec = Annotated[Union[(*TERM_COST_SPECS, SumSpec)], Field(discriminator="type")]
+CostSpec = Annotated[
+    MsdSpec | PathJerkSpec | MctcSpec | GeodesicSpec | ExpressionSpec | SumSpec,
+    Field(discriminator="type"),
+]
 
 
 # --- boundary -------------------------------------------------------------------------

@@ -99,7 +99,7 @@ class SymbolTable:
             return None
         return entry[2] + (2 if entry[0] == "tau" else 0)
 
-    def __contains__(self, name: str) -> bool:
+    def __contains__(self, name: object) -> bool:
         return name in self._entries
 
     def resolve(self, jet: JetSymbols) -> Callable[[str], sp.Expr]:

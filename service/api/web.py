@@ -24,7 +24,7 @@ from typing import Any
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.responses import Response
 from fastapi.staticfiles import StaticFiles
-from starlette.routing import Mount
+from starlette.routing import BaseRoute, Mount
 
 from service.api.errors import NotFound
 from service.api.offline_docs import mount_docs
@@ -120,7 +120,7 @@ def mount_web(app: FastAPI, web_dir: Path | None = None) -> None:
     app.include_router(router)
     mount_docs(app)
     routes = app.router.routes
-    roots = [r for r in routes if isinstance(r, Mount) and r.path in ("", "/")]
+    roots: list[BaseRoute] = [r for r in routes if isinstance(r, Mount) and r.path in ("", "/")]
     if not roots:
         settings = getattr(app.state, "settings", None)
         directory = web_dir or (settings.web_dir if settings is not None else WEB_DIR)

@@ -112,5 +112,5 @@ class _Collector:
 def metrics(request: Request) -> Response:
     """Jobs by state, solve-time histogram and queue depth, in Prometheus text format."""
     registry = CollectorRegistry(auto_describe=False)
-    registry.register(_Collector(request))  # type: ignore[arg-type]
+    registry.register(_Collector(request))
     return Response(generate_latest(registry), media_type=CONTENT_TYPE_LATEST)

@@ -98,7 +98,7 @@ def _query(
             )
         if feature is None:
             raise NotFound(f"job {body.job_id} has no stored {kind} coefficients", kind=kind)
-        query = {"source": "job", "job_id": job.id}
+        query: dict[str, Any] = {"source": "job", "job_id": job.id}
         return feature.signature, kind, list(feature.vector), query, feature.result_id
     if body.movement_id is not None:
         kind = body.kind or "joint"
@@ -200,7 +200,7 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
         space=space,
         order=order,
         kind=kind,
-        method=method,  # type: ignore[arg-type]
+        method=method,
         candidates=candidates,
         rows_read=rows_read,
         recall=recall,
