@@ -170,6 +170,13 @@ def test_the_images_default_command_runs_with_its_environment(tmp_path: Path) ->
 
 #: Timings differ from run to run; everything else the README shows must be printed as shown.
 _SECONDS = re.compile(r"\d+\.\d+ s\b")
+#: So does the last digit of the cost's integration error: a difference of two cost integrals
+#: of about 800 at 1e-12 relative, i.e. summation round-off (8.3e-10 and 8.4e-10 were seen).
+_COST_ERROR = re.compile(r"(integration error .* rad, cost \d\.)\de")
+
+
+def _comparable(text: str) -> str:
+    return _COST_ERROR.sub(r"\1?e", _SECONDS.sub("<t> s", text.strip()))
 
 
 @pytest.mark.parametrize("example", ["msd-m3"])
@@ -181,6 +188,5 @@ def test_the_readme_shows_what_its_commands_print(example: str) -> None:
     done = subprocess.run([str(BIN / "armopt"), "solve", f"examples/{example}.json"], cwd=ROOT,
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    printed = _SECONDS.sub("<t> s", done.stdout.strip())
-    expected = _SECONDS.sub("<t> s", shown.group(1).strip())
+    printed, expected = _comparable(done.stdout), _comparable(shown.group(1))
     assert printed == expected, f"README shows:\n{shown.group(1)}\nthe command prints:\n{done.stdout}"
