@@ -151,26 +151,24 @@ class Stack:
     def wait(
         self, job_id: str, states: tuple[str, ...] = TERMINAL, timeout: float = 120.0
     ) -> dict[str, Any]:
-        deadline = time.monotonic() + timeout
-        while True:
-            job = self.client.get(f"/v1/jobs/{job_id}").json()
-            if job["state"] in states:
-                return job
-            if time.monotonic() > deadline:
-                logs = "\n".join(w.log.read_text()[-2000:] for w in self.workers)
-                raise AssertionError(f"job stuck in {job['state']}: {job}\n{logs}")
-            time.sleep(0.1)
+        return self._poll(f"/v1/jobs/{job_id}", states, timeout, 0.1)
 
     def wait_fit(self, fit_id: str, timeout: float = 400.0) -> dict[str, Any]:
+        return self._poll(f"/v1/fits/{fit_id}", TERMINAL, timeout, 0.3)
+
+    def _poll(
+        self, path: str, states: tuple[str, ...], timeout: float, interval: float
+    ) -> dict[str, Any]:
+        """GET ``path`` until its ``state`` is one of ``states`` (the workers' logs if not)."""
         deadline = time.monotonic() + timeout
         while True:
-            fit = self.client.get(f"/v1/fits/{fit_id}").json()
-            if fit["state"] in TERMINAL:
-                return fit
+            answer = self.client.get(path).json()
+            if answer["state"] in states:
+                return answer
             if time.monotonic() > deadline:
                 logs = "\n".join(w.log.read_text()[-3000:] for w in self.workers)
-                raise AssertionError(f"fit stuck: {fit}\n{logs}")
-            time.sleep(0.3)
+                raise AssertionError(f"{path} stuck in {answer['state']}: {answer}\n{logs}")
+            time.sleep(interval)
 
 
 def _fail_loudly(what: str, url: str, exc: Exception) -> None:
