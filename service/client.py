@@ -61,7 +61,7 @@ def _spec(spec: dict[str, Any] | str | Path) -> dict[str, Any]:
 def _list(values: Iterable[Any]) -> list[Any]:
     """Lists of floats from numpy arrays or any iterables (NaN kept: the server says why)."""
     if hasattr(values, "tolist"):
-        return values.tolist()  # type: ignore[no-any-return]
+        return values.tolist()
     return [_list(v) if isinstance(v, (list, tuple)) or hasattr(v, "tolist") else v for v in values]
 
 
@@ -135,11 +135,11 @@ class Client:
         if fresh:
             body["fresh"] = True
         headers = {"Idempotency-Key": idempotency_key} if idempotency_key else {}
-        return self._request("POST", "/v1/jobs", body, headers=headers)  # type: ignore[no-any-return]
+        return self._request("POST", "/v1/jobs", body, headers=headers)
 
     def job(self, job_id: str) -> dict[str, Any]:
         """The job resource (state, progress, result summary)."""
-        return self._request("GET", f"/v1/jobs/{job_id}")  # type: ignore[no-any-return]
+        return self._request("GET", f"/v1/jobs/{job_id}")
 
     def wait(
         self,
@@ -174,7 +174,7 @@ class Client:
 
     def result(self, job_id: str) -> dict[str, Any]:
         """The solver's result JSON of a finished job."""
-        return self._request("GET", f"/v1/jobs/{job_id}/result")  # type: ignore[no-any-return]
+        return self._request("GET", f"/v1/jobs/{job_id}/result")
 
     def solve(self, spec: dict[str, Any] | str | Path, **wait: Any) -> dict[str, Any]:
         """``submit``, ``wait`` and ``result`` in one call."""
@@ -200,7 +200,7 @@ class Client:
         ``order``, ``threshold``). The answer can be passed to :meth:`search` as
         ``coefficients``.
         """
-        return self._request("POST", "/v1/projections", _samples(t, values, hand_path, options))  # type: ignore[no-any-return]
+        return self._request("POST", "/v1/projections", _samples(t, values, hand_path, options))
 
     def search(
         self,
@@ -263,7 +263,7 @@ class Client:
         body = _samples(None if hand_path is not None else t, values, hand_path, options)
         extra = {"model": model, "units": units, "ik": ik, "m": m}
         body.update({**(labels or {}), **{n: v for n, v in extra.items() if v is not None}})
-        return self._request("POST", "/v1/movements", body)  # type: ignore[no-any-return]
+        return self._request("POST", "/v1/movements", body)
 
     def upload_movement(
         self, file: str | Path | bytes, *, format: str | None = None, **options: Any
@@ -286,7 +286,7 @@ class Client:
             params=params,
             headers={"Content-Type": kind, "X-Filename": name},
         )
-        return out["items"]  # type: ignore[no-any-return]
+        return out["items"]
 
     def movements(
         self, *, limit: int = 50, cursor: str | None = None, **filters: Any
@@ -295,11 +295,11 @@ class Client:
         ``trial``, ``label``, ``model`` filters); ``next_cursor`` for the next page."""
         query = {**filters, "limit": limit, "cursor": cursor}
         params = {n: v for n, v in query.items() if v is not None}
-        return self._request("GET", "/v1/movements", params=params)  # type: ignore[no-any-return]
+        return self._request("GET", "/v1/movements", params=params)
 
     def movement(self, movement_id: str) -> dict[str, Any]:
         """A stored measured movement with its samples and projections."""
-        return self._request("GET", f"/v1/movements/{movement_id}")  # type: ignore[no-any-return]
+        return self._request("GET", f"/v1/movements/{movement_id}")
 
     # --- sweeps ----------------------------------------------------------------------
 
@@ -354,11 +354,12 @@ class Client:
 
     def fit(
         self,
-        model: dict[str, Any] | str,
-        t: Iterable[float],
+        model: dict[str, Any] | str | None = None,
+        t: Iterable[float] | None = None,
         values: Iterable[Iterable[float]] | None = None,
         terms: Iterable[dict[str, Any]] = (),
         *,
+        movement_id: str | None = None,
         hand: Iterable[Iterable[float]] | None = None,
         method: str = "auto",
         grid: int | None = None,
@@ -371,21 +372,27 @@ class Client:
         progress: bool = True,
     ) -> dict[str, Any]:
         """Fit a mixture of the candidate cost specs ``terms`` to measured joint samples
-        (``values[i][j] = q_i(t_j)``, or a planar ``hand`` path); with ``wait`` poll (with a
-        progress bar) until the fit is finished and return it (``result`` holds ``weights``,
-        ``raw_weights``, ``distance``, ``rms``, ``uncertainty``, ``landscape``, ...)."""
-        samples: dict[str, Any] = {"t": _list(t)}
-        if values is not None:
-            samples["values"] = [_list(v) for v in values]
-        if hand is not None:
-            samples["hand"] = [_list(v) for v in hand]
+        (``t`` and ``values[i][j] = q_i(t_j)``, or a planar ``hand`` path) or to the stored
+        measured movement ``movement_id`` (its model is the default ``model``); with
+        ``wait`` poll (with a progress bar) until the fit is finished and return it
+        (``result`` holds ``weights``, ``raw_weights``, ``distance``, ``rms``,
+        ``uncertainty``, ``landscape``, ...)."""
         body: dict[str, Any] = {
             "label": label,
-            "model": {"type": model} if isinstance(model, str) else model,
-            "samples": samples,
             "terms": [{"cost": c} for c in terms],
             "method": method,
         }
+        if model is not None:
+            body["model"] = {"type": model} if isinstance(model, str) else model
+        if movement_id is not None:
+            body["movement_id"] = movement_id
+        if t is not None or values is not None or hand is not None:
+            samples: dict[str, Any] = {"t": [] if t is None else _list(t)}
+            if values is not None:
+                samples["values"] = [_list(v) for v in values]
+            if hand is not None:
+                samples["hand"] = [_list(v) for v in hand]
+            body["samples"] = samples
         for name, value in (("grid", grid), ("tol", tol), ("duration", duration)):
             if value is not None:
                 body[name] = value
@@ -417,7 +424,7 @@ class Client:
 
     def cancel_fit(self, fit_id: str) -> dict[str, Any]:
         """Cancel a fit and its unfinished jobs."""
-        return self._request("POST", f"/v1/fits/{fit_id}:cancel")  # type: ignore[no-any-return]
+        return self._request("POST", f"/v1/fits/{fit_id}:cancel")
 
 
 def _samples(
@@ -519,8 +526,9 @@ def to_dataframe(answer: Any) -> Any:
     """A ``pandas.DataFrame`` of an answer's rows (its ``items``: the hits of
     :meth:`Client.search`, the table of a sweep, any answer listing ``items``; for a fit of
     :meth:`Client.fit`, one row per candidate term with its cost spec, ``raw_weight``,
-    ``weight``, ``uncertainty`` and ``min_cost``), or of a plain list of dicts. Nested values (a sweep point's ``parameters``) become columns
-    of their own, named by their keys (``model.eps``).
+    ``weight``, ``uncertainty`` and ``min_cost``), or of a plain list of dicts. Nested values
+    (a sweep point's ``parameters``) become columns of their own, named by their keys
+    (``model.eps``).
 
     Raises ``ImportError`` naming the extra to install when pandas is missing.
     """

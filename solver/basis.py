@@ -287,12 +287,12 @@ class Basis(Protocol):
 
     @property
     def order(self) -> int:
-        """Expansion order N."""
+        """The order N of the expansion."""
         ...
 
     @property
     def kind(self) -> str:
-        """The basis' name (a key of :data:`BASES`)."""
+        """The basis name written in signatures (``jacobi``, ``fourier``)."""
         ...
 
     @property

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import OptimizeResult, minimize
 
+from .autodiff import Dual
 from .basis import Expansion, FourierBasis, JacobiBasis, gauss_legendre
 from .euler_lagrange import CompiledLagrangian
 from .stopping import IterationMonitor, unbounded_direction
@@ -138,7 +139,7 @@ class ExpansionCost:
         for i in range(n):
             design[:, :, i, i, :] = np.moveaxis(self.mats, 1, 0)
         self.design = design.reshape(tau.size, k, n * size)
-        self._last: tuple[bytes, object] | None = None
+        self._last: tuple[bytes, Dual] | None = None
 
     def with_particular(self, expansion: Expansion) -> ExpansionCost:
         """The same cost on ``expansion``, which must have this one's basis and duration
@@ -152,7 +153,7 @@ class ExpansionCost:
         out.base, out._last = base, None
         return out
 
-    def _derivatives(self, u: np.ndarray, second_order: bool):
+    def _derivatives(self, u: np.ndarray, second_order: bool) -> Dual:
         key = u.tobytes()
         if (
             self._last is not None
@@ -179,7 +180,7 @@ class ExpansionCost:
         ``B_r`` for each), not with the dense ``D``."""
         d = self._derivatives(u, True)
         m1, n, size = self.m + 1, self.n, self.mats.shape[2]
-        h = (d.h * self.weights).reshape(m1, n, m1, n, -1)  # (r, i, s, j, q)
+        h = (d.hessian * self.weights).reshape(m1, n, m1, n, -1)  # (r, i, s, j, q)
         left = np.einsum("risjq,sqp->riqjp", h, self.mats, optimize=True)
         out = np.einsum("rql,riqjp->iljp", self.mats, left, optimize=True)
         return out.reshape(n * size, n * size)
@@ -300,7 +301,7 @@ def coefficients_converged(
 
 
 def newton_orders(order_min: int, order_max: int, order_step: int) -> list[int]:
-    """Orders Newton visits: doubling (at least ``order_step`` more each time) up to ``order_max``."""
+    """Orders Newton visits: doubling (by ``order_step`` at least) up to ``order_max``."""
     orders = [order_min]
     while orders[-1] < order_max:
         orders.append(min(order_max, max(orders[-1] + order_step, 2 * orders[-1])))
