@@ -45,9 +45,9 @@ from sqlalchemy.orm import Session, undefer
 
 import solver
 from service import jobs
-from service.api.similarity_schemas import Value
 from service.config import Settings
 from service.models import Fit, FitJob, Job, JobState, Movement, Result, new_id, utcnow
+from service.values import Value
 from solver.costs import COSTS
 from solver.inverse import (
     PREDICTION_SAMPLES,

@@ -7,6 +7,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from service.values import MAX_MAGNITUDE, Value
 from solver.projection import DEFAULT_ORDER_MAX, DEFAULT_THRESHOLD, OrderRule
 from solver.spec import LIMITS
 
@@ -36,11 +37,6 @@ RULE_DESCRIPTION = (
     "ones), threshold (eq. 21), noise (the residual reaches the estimated noise level: F "
     "test against order_max at 1 %), gcv (generalised cross-validation)."
 )
-#: Largest magnitude of a sample, time, coefficient or filter value: far beyond any
-#: measured movement, and small enough that the projections (powers up to the 2m-th of
-#: the samples, eqs 13, 20) and d_AB (eq. 22) cannot overflow.
-MAX_MAGNITUDE = 1e12
-Value = Annotated[float, Field(ge=-MAX_MAGNITUDE, le=MAX_MAGNITUDE, allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0, le=MAX_MAGNITUDE, allow_inf_nan=False)]
 
 
