@@ -68,11 +68,146 @@ def available() -> bool:
     return True
 
 
+#: Version of the generated module's layout (part of every key: a new layout never loads
+#: an old file). 2: the Taylor tape of :mod:`solver.taylor`.
+FORMAT = 2
+
+
 @lru_cache(maxsize=256)
 def expression_key(expr: sp.Expr, n: int, m: int) -> str:
-    """SHA-256 of the canonical expression (its ``srepr``) and its sizes, computed once per
-    expression and process."""
-    return hashlib.sha256(f"{n}|{m}|{sp.srepr(expr)}".encode()).hexdigest()
+    """SHA-256 of the canonical expression (its ``srepr``), its sizes and :data:`FORMAT`,
+    computed once per expression and process."""
+    return hashlib.sha256(f"{FORMAT}|{n}|{m}|{sp.srepr(expr)}".encode()).hexdigest()
+
+
+# --- the Taylor tape (solver.taylor) ---------------------------------------------------
+
+
+class _Tape:
+    """Builds the tape of :mod:`solver.taylor` for SymPy expressions (memoized by node)."""
+
+    def __init__(self, symbols: list[sp.Symbol], t: sp.Symbol) -> None:
+        from . import taylor
+
+        self.op = taylor
+        self.rows: dict[sp.Basic, int] = {s: i for i, s in enumerate(symbols)}
+        self.rows[t] = len(symbols)
+        self.count = len(symbols) + 1
+        self.ops: list[tuple[int, int, int, int]] = []
+        self.consts: list[float] = []
+        self.trig: dict[int, tuple[int, int]] = {}
+
+    def _emit(self, op: int, a: int = 0, b: int = 0, c: float = 0.0, dst: int | None = None) -> int:
+        if dst is None:
+            dst, self.count = self.count, self.count + 1
+        self.ops.append((op, dst, a, b))
+        self.consts.append(float(c))
+        return dst
+
+    def const(self, value: float) -> int:
+        key = sp.Float(value)
+        if key not in self.rows:
+            self.rows[key] = self._emit(self.op.CONST, c=value)
+        return self.rows[key]
+
+    def bind(self, symbol: sp.Symbol, expr: sp.Expr) -> None:
+        """Give a common subexpression its row."""
+        self.rows[symbol] = self.row(expr)
+
+    def row(self, e: sp.Basic) -> int:
+        """The workspace row holding the series of ``e``."""
+        if e in self.rows:
+            return self.rows[e]
+        if e.is_number:
+            return self.const(float(e))  # type: ignore[arg-type]
+        out = self._node(e)
+        self.rows[e] = out
+        return out
+
+    def _product(self, rows: list[int]) -> int:
+        acc = rows[0]
+        for r in rows[1:]:
+            acc = self._emit(self.op.MUL, acc, r)
+        return acc
+
+    def _power(self, base: int, k: int) -> int:
+        """``base ** k`` for an integer k >= 1 by squaring (no division by the value)."""
+        if k == 1:
+            return base
+        half = self._power(base, k // 2)
+        sq = self._emit(self.op.MUL, half, half)
+        return self._emit(self.op.MUL, sq, base) if k % 2 else sq
+
+    def _node(self, e: sp.Basic) -> int:
+        op = self.op
+        if isinstance(e, sp.Add):
+            number = sum((a for a in e.args if a.is_number), sp.Integer(0))
+            rows = [self.row(a) for a in e.args if not a.is_number]
+            acc = rows[0]
+            for r in rows[1:]:
+                acc = self._emit(op.ADD, acc, r)
+            return self._emit(op.ADDC, acc, c=float(number)) if number != 0 else acc
+        if isinstance(e, sp.Mul):
+            coeff, factors = e.as_coeff_mul()
+            num = [f for f in factors if not (f.is_Pow and f.exp.is_number and f.exp < 0)]
+            den = [1 / f for f in factors if f not in num]
+            acc = self._product([self.row(f) for f in num]) if num else self.const(1.0)
+            if den:
+                acc = self._emit(op.DIV, acc, self._product([self.row(f) for f in den]))
+            return self._emit(op.SCALE, acc, c=float(coeff)) if coeff != 1 else acc
+        if isinstance(e, sp.Pow):
+            base, p = self.row(e.base), e.exp
+            if not p.is_number:  # b ** p = exp(p log b)
+                return self._emit(op.EXP, self._emit(op.MUL, self.row(p), self._log(base)))
+            if p.is_integer and p > 0:
+                return self._power(base, int(p))
+            if p.is_integer:
+                return self._emit(op.DIV, self.const(1.0), self._power(base, -int(p)))
+            return self._emit(op.POW, base, c=float(p))
+        if isinstance(e, sp.Function) and len(e.args) == 1:
+            a = self.row(e.args[0])
+            name = type(e).__name__
+            if name in ("sin", "cos", "tan"):
+                sin, cos = self._sincos(a)
+                if name == "tan":
+                    return self._emit(op.DIV, sin, cos)
+                return sin if name == "sin" else cos
+            if name == "exp":
+                return self._emit(op.EXP, a)
+            if name == "log":
+                return self._log(a)
+            if name == "atan":
+                h = self._emit(op.ADDC, self._emit(op.MUL, a, a), c=1.0)
+                return self._emit(op.ATAN, a, self._emit(op.DIV, self.const(1.0), h))
+            if name == "tanh":
+                return self._emit(op.TANH, a)
+        raise CompileError(f"no Taylor-mode rule for {type(e).__name__}")
+
+    def _log(self, a: int) -> int:
+        return self._emit(self.op.LOG, a, self._emit(self.op.DIV, self.const(1.0), a))
+
+    def _sincos(self, a: int) -> tuple[int, int]:
+        """Rows of ``sin a`` and ``cos a`` (one SINCOS operation fills both)."""
+        if a not in self.trig:
+            cos = self.count
+            self.count += 1
+            self.trig[a] = (self._emit(self.op.SINCOS, a, cos), cos)
+        return self.trig[a]
+
+    def build(self, exprs: list[sp.Expr]) -> str:
+        """Source lines defining the tape of ``exprs`` (after :meth:`bind` of their CSE)."""
+        outputs = [self.row(e) for e in exprs]
+        flat = [v for row in self.ops for v in row]
+        return "\n".join(
+            [
+                f"TAPE_OPS = np.array({flat}, dtype=np.int64).reshape(-1, 4)",
+                f"TAPE_CONSTS = np.array({[repr(c) for c in self.consts]}, dtype=np.float64)".replace(
+                    "'", ""
+                ),
+                f"TAPE_OUT = np.array({outputs}, dtype=np.int64)",
+                f"TAPE_ROWS = {self.count}",
+            ]
+        )
 
 
 # --- code generation -------------------------------------------------------------------
@@ -254,6 +389,11 @@ def generate_source(
         if i != j:
             lines.append(f"    h[{j}, {i}] = h[{i}, {j}]")
     lines.append(f"    return {printer.doprint(value)} + 0.0 * t")
+    tape = _Tape(symbols, t)
+    shared, outputs = sp.cse(grad, symbols=sp.numbered_symbols("_g"))
+    for symbol, sub in shared:
+        tape.bind(symbol, sub)
+    lines += ["", "", "# Taylor tape of the gradient (solver.taylor)", tape.build(outputs)]
     return "\n".join(lines) + "\n" + _DRIVERS
 
 
@@ -372,6 +512,27 @@ class Kernels:
         g, f = np.empty((self.dim, b)), np.empty(b)
         self.module.run(1, _times(t, b), _c(y), _NONE3, f, _NONE2, _NONE3, g, _NONE3)
         return g, None, f
+
+    def series(self, t: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Taylor series of the gradient ``dF/dx_k`` along input series (Taylor mode).
+
+        Parameters
+        ----------
+        t : ndarray, shape (B,)
+            The series of time is ``t + s``.
+        x : ndarray, shape (K, L, B)
+            Taylor coefficients in ``s`` of the K flat jet variables.
+
+        Returns
+        -------
+        ndarray, shape (L, K, B)
+        """
+        from .taylor import gradient_series
+
+        mod = self.module
+        return gradient_series(
+            mod.TAPE_OPS, mod.TAPE_CONSTS, mod.TAPE_OUT, mod.TAPE_ROWS, _times(t, x.shape[2]), x
+        )
 
     def tangent(
         self, t: np.ndarray, y: np.ndarray, pi: np.ndarray

@@ -152,13 +152,18 @@ class CompiledLagrangian:
         m, n = self.m, self.n
         b = jet.shape[-1]
         k = (m + 1) * n
+        coef = np.zeros((m + 1, m + 1, n, b))  # [j, r]: r-th coefficient of q^(j)
+        for j in range(m + 1):
+            for r in range(min(m + 1, jet.shape[0] - j)):
+                coef[j, r] = jet[j + r] / math.factorial(r)
+        if self.kernels is not None:
+            x = coef.transpose(0, 2, 1, 3).reshape(k, m + 1, b)
+            return self.kernels.series(t, x).reshape(m + 1, m + 1, n, b)
         args = []
         for j in range(m + 1):
             for i in range(n):
                 c = np.zeros((m + 1, 1 + k, b))
-                for r in range(m + 1):
-                    if j + r < jet.shape[0]:
-                        c[r, 0] = jet[j + r, i] / math.factorial(r)
+                c[:, 0] = coef[j, :, i]
                 c[0, 1 + j * n + i] = 1.0
                 args.append(TaylorDual(c))
         tc = np.zeros((m + 1, 1 + k, b))

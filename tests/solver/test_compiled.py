@@ -73,6 +73,47 @@ def test_numba_backend_matches_dual_numbers(name) -> None:
     assert _rel(k1, k2) <= RTOL
     # the product is the Jacobian applied to the directions
     assert _rel(k1, np.einsum("abk,bsk->ask", j2, pi)) <= RTOL
+    _taylor_mode_agrees(fast, ref, t, jet, y_state)
+
+
+def _taylor_mode_agrees(fast, ref, t, jet, y_state) -> None:
+    """Taylor mode (the tape of solver.taylor vs TaylorDual): gradient series along a jet
+    of order 2m, the momenta with the EL residual (eq. 2), jets of canonical states."""
+    m = fast.m
+    full = np.concatenate([jet, np.random.default_rng(5).standard_normal((2, *jet.shape[1:]))])
+    full = full[: 2 * m + 1]
+    assert _rel(fast.gradient_series(t, full), ref.gradient_series(t, full)) <= RTOL
+    p1, p2 = fast.momenta(t, full), ref.momenta(t, full)
+    for k in range(m + 1):  # each momentum on its own scale (E = P_0 is small)
+        assert _rel(p1[k], p2[k]) <= RTOL
+    assert _rel(fast.jet_from_canonical(t, y_state), ref.jet_from_canonical(t, y_state)) <= RTOL
+    assert _rel(fast.canonical_from_jet(t, jet), y_state) <= RTOL
+
+
+def test_taylor_tape_covers_every_supported_function() -> None:
+    """tan, exp, log, atan, tanh, sqrt, negative, rational and symbolic powers, explicit t."""
+    import sympy as sp
+
+    from solver.problem import JetSymbols
+
+    jet = JetSymbols(2, 2)
+    (a, b), (da, db) = jet.q[0], jet.q[1]
+    t = jet.t
+    expr = (
+        (da**2 + db**2) * (2 + sp.tan(a / 3)) + sp.exp(a * db / 4) + sp.log(2 + sp.cos(b))
+        + sp.atan(a * b) * da**2 + sp.tanh(da - b) + sp.sqrt(3 + a**2) * db**2
+        + 1 / (2 + b**2) + (1 + a**2) ** sp.Rational(3, 2) + (2 + sp.sin(t)) ** (1 + b / 5)
+        + sp.pi * t * a
+    )
+    fast = compile_lagrangian(expr, jet, 1)
+    ref = compile_lagrangian(expr, jet, 1, backend="dual")
+    assert fast.kernels is not None and ref.kernels is None
+    rng = np.random.default_rng(6)
+    tt = np.linspace(0.1, 0.9, 17)
+    full = 0.4 * rng.standard_normal((3, 2, tt.size))
+    assert _rel(fast.gradient_series(tt, full), ref.gradient_series(tt, full)) <= RTOL
+    y_state = ref.canonical_from_jet(tt, full[:2])
+    _taylor_mode_agrees(fast, ref, tt, full[:2], y_state)
 
 
 def test_one_compiled_signature_per_lagrangian() -> None:
