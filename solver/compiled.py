@@ -119,7 +119,7 @@ class _Tape:
         if e in self.rows:
             return self.rows[e]
         if e.is_number:
-            return self.const(float(e))  # type: ignore[arg-type]
+            return self.const(float(e))
         out = self._node(e)
         self.rows[e] = out
         return out
@@ -201,9 +201,7 @@ class _Tape:
         return "\n".join(
             [
                 f"TAPE_OPS = np.array({flat}, dtype=np.int64).reshape(-1, 4)",
-                f"TAPE_CONSTS = np.array({[repr(c) for c in self.consts]}, dtype=np.float64)".replace(
-                    "'", ""
-                ),
+                f"TAPE_CONSTS = np.array([{', '.join(map(repr, self.consts))}], dtype=np.float64)",
                 f"TAPE_OUT = np.array({outputs}, dtype=np.int64)",
                 f"TAPE_ROWS = {self.count}",
             ]

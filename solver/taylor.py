@@ -19,9 +19,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 from numba import njit
-
 
 __all__ = [
     "ADD",
@@ -44,7 +42,7 @@ CONST, COPY, ADD, ADDC, SCALE, MUL, DIV, POW, EXP, LOG, SINCOS, ATAN, TANH = ran
 
 
 @njit(cache=True, error_model="numpy")
-def _run(ops, consts, w, tmp):  # type: ignore[no-untyped-def]
+def _run(ops, consts, w, tmp):
     """Execute the tape on one point's workspace ``w`` (rows, L); ``tmp`` (2, L) scratch."""
     n_coef = w.shape[1]
     for p in range(ops.shape[0]):
@@ -142,7 +140,7 @@ def _run(ops, consts, w, tmp):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy")
-def _batch(ops, consts, outputs, rows, x, t, out):  # type: ignore[no-untyped-def]
+def _batch(ops, consts, outputs, rows, x, t, out):
     k_in, n_coef, n_b = x.shape
     w = np.zeros((rows, n_coef))
     tmp = np.zeros((2, n_coef))
