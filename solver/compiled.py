@@ -36,6 +36,7 @@ import stat
 import sys
 import types
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 import sympy as sp
@@ -210,122 +211,22 @@ class _Tape:
 
 # --- code generation -------------------------------------------------------------------
 
-_DRIVERS = '''
+_DRIVER = '''
 
 @njit(cache=CACHE, error_model="numpy")
-def _solve(a, b):
-    """Solve a x = b in place (Gaussian elimination, partial pivoting); b (n, r)."""
-    n = a.shape[0]
-    for c in range(n):
-        p = c
-        for r in range(c + 1, n):
-            if abs(a[r, c]) > abs(a[p, c]):
-                p = r
-        if p != c:
-            for j in range(n):
-                a[c, j], a[p, j] = a[p, j], a[c, j]
-            for j in range(b.shape[1]):
-                b[c, j], b[p, j] = b[p, j], b[c, j]
-        for r in range(c + 1, n):
-            f = a[r, c] / a[c, c]
-            for j in range(c, n):
-                a[r, j] -= f * a[c, j]
-            for j in range(b.shape[1]):
-                b[r, j] -= f * b[c, j]
-    for c in range(n - 1, -1, -1):
-        for j in range(b.shape[1]):
-            s = b[c, j]
-            for k in range(c + 1, n):
-                s -= a[c, k] * b[k, j]
-            b[c, j] = s / a[c, c]
-
-
-@njit(cache=CACHE, error_model="numpy")
-def run(mode, t, z, pi, v, g, h, gout, kout):
-    """The one entry point (a single call site of _point keeps compilation short).
-
-    mode 0: F, gradient, Hessian at flat jets z (K, B) into v (B,), g (K, B), h (K, K, B).
-    mode 1: canonical G (D, B) into gout and F into v, at states z (D, B).
-    mode 2: as mode 1, and (dG/dy) pi into kout for pi (D, S, B).
-    """
-    mn = M * N
-    dim = 2 * mn
+def fgh(t, z, v, g, h):
+    """F (B,), gradient (K, B) and Hessian (K, K, B) at flat jets z (K, B)."""
     xb = np.empty(K)
     gb = np.empty(K)
     hb = np.empty((K, K))
-    w = np.empty((N, N))
-    sol = np.empty((N, N + 1))
-    jac = np.zeros((dim, dim))
-    passes = 1 if mode == 0 else 2
     for b in range(t.shape[0]):
-        if mode == 0:
-            for i in range(K):
-                xb[i] = z[i, b]
-        else:
-            for i in range(K):
-                xb[i] = z[i, b] if i < mn else 0.0
-        f = 0.0
-        for p in range(passes):
-            f = _point(t[b], xb, gb, hb)
-            if p + 1 < passes:
-                # at v = 0: P_m = W v + F_v(0), W = F_vv; column 0 of sol: v, then W^-1
-                for i in range(N):
-                    for j in range(N):
-                        w[i, j] = hb[mn + i, mn + j]
-                        sol[i, 1 + j] = 1.0 if i == j else 0.0
-                    sol[i, 0] = z[dim - N + i, b] - gb[mn + i]
-                _solve(w, sol)
-                for i in range(N):
-                    xb[mn + i] = sol[i, 0]
-        v[b] = f
-        if mode == 0:
-            for i in range(K):
-                g[i, b] = gb[i]
-                for j in range(K):
-                    h[i, j, b] = hb[i, j]
-            continue
-        for i in range(mn - N):
-            gout[i, b] = z[N + i, b]
-        for i in range(N):
-            gout[mn - N + i, b] = sol[i, 0]
-            gout[mn + i, b] = gb[i]
-        for i in range(N, mn):
-            gout[mn + i, b] = gb[i] - z[mn + i - N, b]
-        if mode == 1:
-            continue
-        for i in range(mn - N):
-            jac[i, i + N] = 1.0
-        # dv/dx = -W^-1 F_vx, dv/dP_m = W^-1
-        for a in range(N):
-            for c in range(mn):
-                s = 0.0
-                for e in range(N):
-                    s -= sol[a, 1 + e] * hb[mn + e, c]
-                jac[mn - N + a, c] = s
-            for c in range(N):
-                jac[mn - N + a, dim - N + c] = sol[a, 1 + c]
-        # rows of P': F_xx + F_xv dv/dx, F_xv W^-1, and -1 on P_{k-1}
-        for a in range(mn):
-            for c in range(mn):
-                s = hb[a, c]
-                for e in range(N):
-                    s += hb[a, mn + e] * jac[mn - N + e, c]
-                jac[mn + a, c] = s
-            for c in range(N):
-                s = 0.0
-                for e in range(N):
-                    s += hb[a, mn + e] * sol[e, 1 + c]
-                jac[mn + a, dim - N + c] = s
-        for i in range(mn - N):
-            jac[mn + N + i, mn + i] = -1.0
-        for i in range(dim):
-            for s in range(pi.shape[1]):
-                kout[i, s, b] = 0.0
-            for j in range(dim):
-                a = jac[i, j]
-                if a != 0.0:
-                    for s in range(pi.shape[1]):
-                        kout[i, s, b] += a * pi[j, s, b]
+        for i in range(K):
+            xb[i] = z[i, b]
+        v[b] = _point(t[b], xb, gb, hb)
+        for i in range(K):
+            g[i, b] = gb[i]
+            for j in range(K):
+                h[i, j, b] = hb[i, j]
 '''
 
 
@@ -355,8 +256,10 @@ def generate_source(
     Returns
     -------
     str
-        A module whose entry point ``run`` (see the driver) evaluates batches; its
-        ``@njit`` decorators read the module constant ``CACHE``.
+        A module whose entry point ``fgh`` evaluates F and its derivatives for a batch,
+        with the Taylor tape of the gradient (:mod:`solver.taylor`); its ``@njit``
+        decorators read the module constant ``CACHE``. The canonical system is
+        assembled from ``fgh`` by :mod:`solver.canonical`, compiled once for all.
     """
     k = len(symbols)
     grad = [sp.diff(expr, s) for s in symbols]
@@ -392,7 +295,7 @@ def generate_source(
     for symbol, sub in shared:
         tape.bind(symbol, sub)
     lines += ["", "", "# Taylor tape of the gradient (solver.taylor)", tape.build(outputs)]
-    return "\n".join(lines) + "\n" + _DRIVERS
+    return "\n".join(lines) + "\n" + _DRIVER
 
 
 # --- loading ---------------------------------------------------------------------------
@@ -411,7 +314,7 @@ def _trusted(directory: str) -> bool:
     )
 
 
-def _verified(path: str, key: str) -> str | None:
+def _verified(path: str, key: str, prefix: str = _PREFIX) -> str | None:
     """The source in ``path`` if it hashes to its name and carries ``key``."""
     try:
         with open(path, encoding="utf-8") as fh:
@@ -421,32 +324,32 @@ def _verified(path: str, key: str) -> str | None:
     digest = hashlib.sha256(source.encode()).hexdigest()
     name = os.path.basename(path)
     if (
-        name != f"{_PREFIX}{key[:32]}_{digest[:32]}.py"
+        name != f"{prefix}{key[:32]}_{digest[:32]}.py"
         or f"key {key}\n" not in source.split("\n", 1)[0] + "\n"
     ):
         return None
     return source
 
 
-def _find(cache_dir: str, key: str) -> str | None:
+def _find(cache_dir: str, key: str, prefix: str = _PREFIX) -> str | None:
     """A verified cached source file for ``key`` in ``cache_dir``."""
-    head = f"{_PREFIX}{key[:32]}_"
+    head = f"{prefix}{key[:32]}_"
     try:
         names = sorted(f for f in os.listdir(cache_dir) if f.startswith(head) and f.endswith(".py"))
     except OSError:
         return None
     for name in names:
         path = os.path.join(cache_dir, name)
-        if _verified(path, key) is not None:
+        if _verified(path, key, prefix) is not None:
             return path
     return None
 
 
-def _write(cache_dir: str, key: str, source: str) -> str:
+def _write(cache_dir: str, key: str, source: str, prefix: str = _PREFIX) -> str:
     """Write ``source`` under its content-addressed name (replacing a corrupted file)."""
     digest = hashlib.sha256(source.encode()).hexdigest()
-    path = os.path.join(cache_dir, f"{_PREFIX}{key[:32]}_{digest[:32]}.py")
-    if _verified(path, key) != source:
+    path = os.path.join(cache_dir, f"{prefix}{key[:32]}_{digest[:32]}.py")
+    if _verified(path, key, prefix) != source:
         tmp = f"{path}.{os.getpid()}.tmp"
         with open(tmp, "w", encoding="utf-8") as fh:
             fh.write(source)
@@ -473,6 +376,35 @@ def _in_memory(source: str, key: str) -> types.ModuleType:
     return module
 
 
+def _usable(cache_dir: str | None) -> str | None:
+    """``cache_dir`` (created with mode 0700 if missing) if we may load code from it."""
+    if not cache_dir:
+        return None
+    os.makedirs(cache_dir, mode=0o700, exist_ok=True)
+    return cache_dir if _trusted(cache_dir) else None
+
+
+#: The Lagrangian-independent numba code, loaded once per process.
+_LIBRARIES: dict[str, types.ModuleType] = {}
+_LIB_PREFIX = "armoptlib_"
+
+
+def _library(name: str, cache_dir: str | None) -> types.ModuleType:
+    """The module ``solver/<name>.py`` (:mod:`solver.canonical`, :mod:`solver.taylor`)
+    loaded from a verified copy in ``cache_dir`` (numba's machine code cached beside it),
+    or compiled in memory without a usable cache directory."""
+    text = (Path(__file__).parent / f"{name}.py").read_text(encoding="utf-8")
+    key = hashlib.sha256(f"{FORMAT}|{name}|{text}".encode()).hexdigest()
+    source = f"# armopt library {name}, key {key}\n{text}"
+    directory = _usable(cache_dir)
+    path = None
+    if directory:
+        path = _find(directory, key, _LIB_PREFIX) or _write(directory, key, source, _LIB_PREFIX)
+    if name not in _LIBRARIES:
+        _LIBRARIES[name] = _import_file(path) if path else _in_memory(source, key)
+    return _LIBRARIES[name]
+
+
 class Kernels:
     """Compiled F derivatives and canonical right-hand side of one Lagrangian.
 
@@ -481,14 +413,28 @@ class Kernels:
     module : module
         The generated module (see :func:`generate_source`).
     n, m : int
+    key, source : str
+        The expression key and the module's source.
+    canonical, taylor : module
+        :mod:`solver.canonical` and :mod:`solver.taylor` as loaded by :func:`_library`.
 
     Notes
     -----
     Shapes follow :class:`solver.euler_lagrange.CompiledLagrangian`: batch axes trailing.
     """
 
-    def __init__(self, module: types.ModuleType, n: int, m: int, key: str, source: str) -> None:
+    def __init__(
+        self,
+        module: types.ModuleType,
+        n: int,
+        m: int,
+        key: str,
+        source: str,
+        canonical: types.ModuleType,
+        taylor: types.ModuleType,
+    ) -> None:
         self.module, self.n, self.m, self.key, self.source = module, n, m, key, source
+        self.lib, self.taylor = canonical, taylor
         self.k = (m + 1) * n
         self.dim = 2 * m * n
 
@@ -496,8 +442,28 @@ class Kernels:
         """F (B,), gradient (K, B) and Hessian (K, K, B) at flat jets ``x`` (K, B)."""
         b = x.shape[1]
         v, g, h = np.empty(b), np.empty((self.k, b)), np.empty((self.k, self.k, b))
-        self.module.run(0, _times(t, b), _c(x), _NONE3, v, g, h, _NONE2, _NONE3)
+        self.module.fgh(_times(t, b), _c(x), v, g, h)
         return v, g, h
+
+    def _system(
+        self, t: np.ndarray, y: np.ndarray, pi: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """G, ``(dG/dy) pi`` (empty without pi) and F: F's derivatives at ``v = 0`` give
+        ``v`` and ``W^-1`` (F is quadratic in v), then at the jet with v."""
+        n, m, b = self.n, self.m, y.shape[1]
+        y, times = _c(y), _times(t, b)
+        x = np.zeros((self.k, b))
+        x[: m * n] = y[: m * n]
+        _, g, h = self.fgh(times, x)
+        winv = np.empty((n, n, b))
+        self.lib.highest(n, m, y, g, h, x, winv)
+        f, g, h = self.fgh(times, x)
+        gout = np.empty((self.dim, b))
+        kout = _NONE3 if pi is None else np.empty((self.dim, pi.shape[1], b))
+        self.lib.rhs(
+            n, m, y, x, g, h, winv, _NONE3 if pi is None else _c(pi), gout, kout, pi is not None
+        )
+        return gout, kout, f
 
     def canonical(
         self, t: np.ndarray, y: np.ndarray, jacobian: bool
@@ -506,9 +472,7 @@ class Kernels:
         if jacobian:
             eye = np.broadcast_to(np.eye(self.dim)[:, :, None], (self.dim, self.dim, y.shape[1]))
             return self.tangent(t, y, eye)
-        b = y.shape[1]
-        g, f = np.empty((self.dim, b)), np.empty(b)
-        self.module.run(1, _times(t, b), _c(y), _NONE3, f, _NONE2, _NONE3, g, _NONE3)
+        g, _, f = self._system(t, y, None)
         return g, None, f
 
     def series(self, t: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -525,25 +489,26 @@ class Kernels:
         -------
         ndarray, shape (L, K, B)
         """
-        from .taylor import gradient_series
-
         mod = self.module
-        return gradient_series(
-            mod.TAPE_OPS, mod.TAPE_CONSTS, mod.TAPE_OUT, mod.TAPE_ROWS, _times(t, x.shape[2]), x
+        out = np.empty((x.shape[1], mod.TAPE_OUT.shape[0], x.shape[2]))
+        self.taylor.gradient_series(
+            mod.TAPE_OPS,
+            mod.TAPE_CONSTS,
+            mod.TAPE_OUT,
+            mod.TAPE_ROWS,
+            _c(x),
+            _times(t, x.shape[2]),
+            out,
         )
+        return out
 
     def tangent(
         self, t: np.ndarray, y: np.ndarray, pi: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``G`` (D, B), ``(dG/dy) Pi`` (D, S, B) and F (B,) for sensitivities ``pi`` (D, S, B)."""
-        b = y.shape[1]
-        g, f = np.empty((self.dim, b)), np.empty(b)
-        k = np.empty((self.dim, pi.shape[1], b))
-        self.module.run(2, _times(t, b), _c(y), _c(pi), f, _NONE2, _NONE3, g, k)
-        return g, k, f
+        return self._system(t, y, pi)
 
 
-_NONE2 = np.empty((0, 0))
 _NONE3 = np.empty((0, 0, 0))
 
 
@@ -558,10 +523,13 @@ def _times(t: np.ndarray | float, b: int) -> np.ndarray:
 
 
 def store_kernels(kernels: Kernels, cache_dir: str) -> None:
-    """Leave the source of kernels compiled in memory in ``cache_dir`` for other processes."""
-    os.makedirs(cache_dir, mode=0o700, exist_ok=True)
-    if _trusted(cache_dir) and _find(cache_dir, kernels.key) is None:
-        _write(cache_dir, kernels.key, kernels.source)
+    """Leave the source of kernels compiled in memory in ``cache_dir`` for other processes
+    (with the libraries they run on)."""
+    directory = _usable(cache_dir)
+    if directory and _find(directory, kernels.key) is None:
+        _write(directory, kernels.key, kernels.source)
+    for name in ("canonical", "taylor"):
+        _library(name, directory)
 
 
 def load_kernels(
@@ -582,24 +550,32 @@ def load_kernels(
     """
     key = expression_key(expr, n, m)
     module = source = None
-    if cache_dir:
-        os.makedirs(cache_dir, mode=0o700, exist_ok=True)
-        if _trusted(cache_dir):
-            path = _find(cache_dir, key)
-            if path is None:
-                source = generate_source(expr, symbols, t, n, m, key)
-                path = _write(cache_dir, key, source)
-            module = _import_file(path)
-            source = source or _verified(path, key)
+    directory = _usable(cache_dir)
+    if directory:
+        path = _find(directory, key)
+        if path is None:
+            source = generate_source(expr, symbols, t, n, m, key)
+            path = _write(directory, key, source)
+        module = _import_file(path)
+        source = source or _verified(path, key)
     if module is None or source is None:
         source = generate_source(expr, symbols, t, n, m, key)
         module = _in_memory(source, key)
-    kernels = Kernels(module, n, m, key, source)
-    dim = 2 * m * n
     from numba.core.errors import NumbaError
 
+    dim = 2 * m * n
     try:  # compile (or load) now, not inside a solve
+        kernels = Kernels(
+            module,
+            n,
+            m,
+            key,
+            source,
+            _library("canonical", cache_dir),
+            _library("taylor", cache_dir),
+        )
         kernels.tangent(np.zeros(1), np.ones((dim, 1)), np.ones((dim, 1, 1)))
+        kernels.series(np.zeros(1), np.ones((kernels.k, m + 1, 1)))
     except NumbaError as exc:
         raise CompileError(f"numba could not compile the Lagrangian {key[:12]}: {exc}") from exc
     return kernels

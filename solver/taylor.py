@@ -5,10 +5,11 @@ The Euler-Lagrange residual (eq. 2), the canonical momenta and the jets of a can
 ``dF/dq^(j)_i`` at ``t + s`` along a jet ``q^(0..2m)``. :mod:`solver.compiled` records the
 gradient of F (SymPy, common subexpressions eliminated) as a *tape* of elementary
 operations on rows of Taylor coefficients; :func:`gradient_series` runs a tape for a batch
-of points. The interpreter is one numba function for every Lagrangian (compiled once per
-installation, cached by numba; imported only with numba present), so a Lagrangian adds no
-compilation; the recurrences are
-those of :class:`solver.autodiff.TaylorDual` (the reference of the tests).
+of points. The interpreter is the same for every Lagrangian, so a Lagrangian adds no
+compilation: like :mod:`solver.canonical`, :mod:`solver.compiled` loads this source into the
+kernel cache directory (``CACHE`` true) or compiles it in memory, and only reads the
+operation codes from the module itself. The recurrences are those of
+:class:`solver.autodiff.TaylorDual` (the reference of the tests).
 
 Tape layout: int64 rows ``(op, dst, a, b)`` and a float64 constant per row. Rows ``0..K-1``
 of the workspace hold the input series ``x_k(s)``, row ``K`` the time ``t + s``.
@@ -21,27 +22,12 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = [
-    "ADD",
-    "ADDC",
-    "ATAN",
-    "CONST",
-    "COPY",
-    "DIV",
-    "EXP",
-    "LOG",
-    "MUL",
-    "POW",
-    "SCALE",
-    "SINCOS",
-    "TANH",
-    "gradient_series",
-]
+CACHE = True
 
 CONST, COPY, ADD, ADDC, SCALE, MUL, DIV, POW, EXP, LOG, SINCOS, ATAN, TANH = range(13)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=CACHE, error_model="numpy")
 def _run(ops, consts, w, tmp):
     """Execute the tape on one point's workspace ``w`` (rows, L); ``tmp`` (2, L) scratch."""
     n_coef = w.shape[1]
@@ -139,8 +125,9 @@ def _run(ops, consts, w, tmp):
                 w[d, k] = tmp[0, k]
 
 
-@njit(cache=True, error_model="numpy")
-def _batch(ops, consts, outputs, rows, x, t, out):
+@njit(cache=CACHE, error_model="numpy")
+def gradient_series(ops, consts, outputs, rows, x, t, out):
+    """Run the tape per point: inputs x (K, L, B) at times t (B,), outputs into (L, O, B)."""
     k_in, n_coef, n_b = x.shape
     w = np.zeros((rows, n_coef))
     tmp = np.zeros((2, n_coef))
@@ -157,42 +144,3 @@ def _batch(ops, consts, outputs, rows, x, t, out):
         for i in range(outputs.shape[0]):
             for k in range(n_coef):
                 out[k, i, b] = w[outputs[i], k]
-
-
-def gradient_series(
-    ops: np.ndarray,
-    consts: np.ndarray,
-    outputs: np.ndarray,
-    rows: int,
-    t: np.ndarray,
-    x: np.ndarray,
-) -> np.ndarray:
-    """Taylor series of the tape's outputs along input series, for a batch of points.
-
-    Parameters
-    ----------
-    ops : ndarray of int64, shape (P, 4)
-    consts : ndarray, shape (P,)
-    outputs : ndarray of int64, shape (O,)
-        Workspace rows of the outputs.
-    rows : int
-        Rows of the workspace.
-    t : ndarray, shape (B,)
-    x : ndarray, shape (K, L, B)
-        Taylor coefficients of the K inputs (``L = degree + 1``).
-
-    Returns
-    -------
-    ndarray, shape (L, O, B)
-    """
-    out = np.empty((x.shape[1], outputs.shape[0], x.shape[2]))
-    _batch(
-        ops,
-        consts,
-        outputs,
-        rows,
-        np.ascontiguousarray(x, dtype=float),
-        np.ascontiguousarray(t, dtype=float),
-        out,
-    )
-    return out

@@ -124,7 +124,15 @@ def test_one_compiled_signature_per_lagrangian() -> None:
     fast.rhs(t, y, True)
     fast.rhs(t[:3], y[:, :3], False)
     fast.derivatives(t, jet[:4], False)
-    assert len(fast.kernels.module.run.signatures) == 1
+    kernels = fast.kernels
+    fast.momenta(t, np.concatenate([jet, jet[:1]]))
+    for function in (
+        kernels.module.fgh,
+        kernels.lib.highest,
+        kernels.lib.rhs,
+        kernels.taylor.gradient_series,
+    ):
+        assert len(function.signatures) == 1, function
 
 
 def test_expression_key_is_computed_once(monkeypatch) -> None:
