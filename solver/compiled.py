@@ -46,9 +46,11 @@ __all__ = [
     "CompileError",
     "Kernels",
     "available",
+    "default_cache_dir",
     "expression_key",
     "generate_source",
     "load_kernels",
+    "set_default_cache_dir",
     "store_kernels",
 ]
 
@@ -88,9 +90,8 @@ class _Tape:
     """Builds the tape of :mod:`solver.taylor` for SymPy expressions (memoized by node)."""
 
     def __init__(self, symbols: list[sp.Symbol], t: sp.Symbol) -> None:
-        from . import taylor
-
-        self.op = taylor
+        # the operation codes of the interpreter as loaded (never imported from solver/)
+        self.op = _library("taylor", None)
         self.rows: dict[sp.Basic, int] = {s: i for i, s in enumerate(symbols)}
         self.rows[t] = len(symbols)
         self.count = len(symbols) + 1
@@ -384,6 +385,23 @@ def _usable(cache_dir: str | None) -> str | None:
     return cache_dir if _trusted(cache_dir) else None
 
 
+_DEFAULT_CACHE_DIR: list[str | None] = [None]
+
+
+def set_default_cache_dir(cache_dir: str | None) -> None:
+    """The cache directory of calls that name none (initially None: compile in memory).
+
+    For a host process whose solves should all share one cross-process cache without
+    passing it to every call (the test suite shares one per session with its subprocesses).
+    """
+    _DEFAULT_CACHE_DIR[0] = cache_dir or None
+
+
+def default_cache_dir() -> str | None:
+    """The directory :func:`set_default_cache_dir` set, if any."""
+    return _DEFAULT_CACHE_DIR[0]
+
+
 #: The Lagrangian-independent numba code, loaded once per process.
 _LIBRARIES: dict[str, types.ModuleType] = {}
 _LIB_PREFIX = "armoptlib_"
@@ -549,6 +567,8 @@ def load_kernels(
     Kernels
     """
     key = expression_key(expr, n, m)
+    # the libraries first: generate_source reads the tape's operation codes from them
+    libraries = _library("canonical", cache_dir), _library("taylor", cache_dir)
     module = source = None
     directory = _usable(cache_dir)
     if directory:
@@ -565,15 +585,7 @@ def load_kernels(
 
     dim = 2 * m * n
     try:  # compile (or load) now, not inside a solve
-        kernels = Kernels(
-            module,
-            n,
-            m,
-            key,
-            source,
-            _library("canonical", cache_dir),
-            _library("taylor", cache_dir),
-        )
+        kernels = Kernels(module, n, m, key, source, *libraries)
         kernels.tangent(np.zeros(1), np.ones((dim, 1)), np.ones((dim, 1, 1)))
         kernels.series(np.zeros(1), np.ones((kernels.k, m + 1, 1)))
     except NumbaError as exc:

@@ -35,7 +35,15 @@ import numpy as np
 import sympy as sp
 
 from .autodiff import NAMESPACE, Dual, TaylorDual, unsupported_functions
-from .compiled import CompileError, Kernels, available, expression_key, load_kernels, store_kernels
+from .compiled import (
+    CompileError,
+    Kernels,
+    available,
+    default_cache_dir,
+    expression_key,
+    load_kernels,
+    store_kernels,
+)
 from .problem import JetSymbols
 
 __all__ = ["CompiledLagrangian", "compile_lagrangian"]
@@ -351,7 +359,8 @@ def compile_lagrangian(
     m : int
     cache_dir : str, optional
         Directory for derived artefacts shared across processes: the numba backend's
-        generated kernels (content-addressed, verified on load, see :mod:`solver.compiled`).
+        generated kernels (content-addressed, verified on load, see :mod:`solver.compiled`);
+        default :func:`solver.compiled.default_cache_dir`.
         The lambdified source of F is never read from it (regenerated per process).
     backend : {"auto", "numba", "dual"}
         ``numba``: the compiled kernels of :mod:`solver.compiled`, compiled once per
@@ -364,6 +373,7 @@ def compile_lagrangian(
     """
     if backend not in ("auto", "numba", "dual"):
         raise ValueError(f"backend must be 'auto', 'numba' or 'dual', got {backend!r}")
+    cache_dir = cache_dir or default_cache_dir()
     key = expression_key(expr, jet.n, m)
     source = _SOURCES.get(key)
     if source is None:

@@ -37,6 +37,7 @@ from sqlalchemy.engine import make_url
 from service.api import create_app
 from service.config import ROOT, Settings
 from service.db import migrate
+from tests.conftest import KERNEL_CACHE
 
 #: Table 1, m = 1 (examples/msd-m1.json) at a low order: solves in well under a second.
 FAST_SPEC: dict[str, Any] = {
@@ -75,6 +76,7 @@ TEST_SETTINGS: dict[str, Any] = {
     "shutdown_timeout": 2.0,
     "web_dir": "",
     "warm_up_examples": "",  # the session's workers warm the test specs (make_settings)
+    "cache_dir": KERNEL_CACHE,  # one compiled-kernel cache for the session (tests/conftest.py)
 }
 
 
@@ -255,12 +257,11 @@ def make_backend(name: str, tmp: Path) -> Backend:
 
 
 def make_settings(backend: Backend, tmp: Path, **overrides: Any) -> Settings:
-    """Test settings on ``backend`` (the derivation cache is shared by the session)."""
+    """Test settings on ``backend`` (the kernel cache is shared by the session)."""
     return Settings(
         database_url=backend.database_url,
         broker_url=backend.broker_url,
         broker_prefix=backend.broker_prefix,
-        cache_dir=str(tmp.parent / "cache"),
         **{**TEST_SETTINGS, "warm_up_examples": str(_warm_up_examples(tmp.parent)), **overrides},
     )
 
