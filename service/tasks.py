@@ -141,10 +141,11 @@ celery_app = create_celery(get_settings())
 
 @signals.worker_init.connect
 def _warm_up(**_: Any) -> None:
-    """Compile the example costs before the pool forks, so workers are warm for job one."""
+    """Load the example costs' kernels before the pool forks, so workers are warm for job
+    one; on an empty cache compile them in the background instead (:mod:`service.warmup`)."""
     settings = get_settings()
     if settings.warm_up_examples is not None:
-        warmup.warm(settings.cache_dir, settings.warm_up_examples)
+        warmup.start(settings.cache_dir, settings.warm_up_examples)
 
 
 @signals.after_setup_logger.connect

@@ -1,22 +1,32 @@
-"""Worker warm-up: compile the example costs' Lagrangians before the first job.
+"""Worker warm-up: the example costs' compiled kernels, without holding jobs back.
 
-Run once in the worker's main process before its pool forks (Celery's ``worker_init``),
-on the specs of ``ARMOPT_WARM_UP_EXAMPLES`` (the shipped examples by default), so that
-every pool process starts with their compiled kernels in memory, and the cross-process
-cache (``ARMOPT_CACHE_DIR``) holds them for later processes.
-A user's first solve of one of these costs then pays no compilation.
+Run in the worker's main process before its pool forks (Celery's ``worker_init``), on the
+specs of ``ARMOPT_WARM_UP_EXAMPLES`` (the shipped examples by default), by :func:`start`:
+
+- **cache present** (the compiled libraries of this version are in ``ARMOPT_CACHE_DIR``:
+  every start after the first): :func:`warm` in this process, loading each example's
+  kernels from the cache (a fraction of a second each, a new cost compiles in seconds), so
+  that every pool process starts with them in memory;
+- **empty cache** (a first start): :func:`warm` in a background process that fills the
+  cache (about 40 s of CPU for the 13 shipped costs), and the worker takes jobs at once;
+  a job meanwhile loads what the background has compiled, or compiles its own cost.
+
+A user's solve of an example cost after warm-up pays no compilation.
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import subprocess
+import sys
 import time
 from pathlib import Path
 
 from solver import build_problem, compile_lagrangian
+from solver.compiled import libraries_cached
 
-__all__ = ["warm"]
+__all__ = ["start", "warm"]
 
 log = logging.getLogger(__name__)
 
@@ -42,3 +52,15 @@ def warm(cache_dir: str | None, examples: Path) -> list[str]:
             keys.append(compiled.key)
     log.info("warm-up: %d Lagrangians compiled in %.1f s", len(keys), time.monotonic() - start)
     return keys
+
+
+def start(cache_dir: str | None, examples: Path) -> subprocess.Popen[bytes] | None:
+    """Warm up a worker: in this process if the cache is present (or there is no cache
+    directory to fill), else in a background process; returns that process, if any."""
+    if not cache_dir or libraries_cached(cache_dir):
+        warm(cache_dir, examples)
+        return None
+    log.info("warm-up: empty kernel cache, compiling the examples in the background")
+    code = "import sys; from pathlib import Path; from service import warmup; "
+    code += "warmup.warm(sys.argv[1], Path(sys.argv[2]))"
+    return subprocess.Popen([sys.executable, "-c", code, cache_dir, str(examples)])

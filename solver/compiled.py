@@ -49,6 +49,7 @@ __all__ = [
     "default_cache_dir",
     "expression_key",
     "generate_source",
+    "libraries_cached",
     "load_kernels",
     "set_default_cache_dir",
     "store_kernels",
@@ -407,13 +408,30 @@ _LIBRARIES: dict[str, types.ModuleType] = {}
 _LIB_PREFIX = "armoptlib_"
 
 
+def _library_source(name: str) -> tuple[str, str]:
+    """Key and source (with its header) of the library ``solver/<name>.py``."""
+    text = (Path(__file__).parent / f"{name}.py").read_text(encoding="utf-8")
+    key = hashlib.sha256(f"{FORMAT}|{name}|{text}".encode()).hexdigest()
+    return key, f"# armopt library {name}, key {key}\n{text}"
+
+
+def libraries_cached(cache_dir: str | None) -> bool:
+    """Whether ``cache_dir`` holds verified copies of both libraries of this version (a
+    process that loads them from there compiles nothing but its Lagrangians' kernels)."""
+    directory = _usable(cache_dir)
+    return directory is not None and all(
+        _find(directory, _library_source(name)[0], _LIB_PREFIX) for name in _LIBRARY_NAMES
+    )
+
+
+_LIBRARY_NAMES = ("canonical", "taylor")
+
+
 def _library(name: str, cache_dir: str | None) -> types.ModuleType:
     """The module ``solver/<name>.py`` (:mod:`solver.canonical`, :mod:`solver.taylor`)
     loaded from a verified copy in ``cache_dir`` (numba's machine code cached beside it),
     or compiled in memory without a usable cache directory."""
-    text = (Path(__file__).parent / f"{name}.py").read_text(encoding="utf-8")
-    key = hashlib.sha256(f"{FORMAT}|{name}|{text}".encode()).hexdigest()
-    source = f"# armopt library {name}, key {key}\n{text}"
+    key, source = _library_source(name)
     directory = _usable(cache_dir)
     path = None
     if directory:
@@ -546,7 +564,7 @@ def store_kernels(kernels: Kernels, cache_dir: str) -> None:
     directory = _usable(cache_dir)
     if directory and _find(directory, kernels.key) is None:
         _write(directory, kernels.key, kernels.source)
-    for name in ("canonical", "taylor"):
+    for name in _LIBRARY_NAMES:
         _library(name, directory)
 
 

@@ -12,6 +12,7 @@ import kombu
 from service import broker, tasks, warmup
 from service.config import Settings
 from solver import build_problem, compile_lagrangian
+from solver.compiled import libraries_cached
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
@@ -33,6 +34,21 @@ def test_warm_compiles_each_example_lagrangian_once(tmp_path) -> None:
     assert time.perf_counter() - start < 0.5  # nothing left to compile
     assert keys == [compiled.key] and compiled.kernels is not None
     assert len(list(cache.glob("armopt_*.py"))) == 1  # left for the next processes
+
+
+def test_first_start_on_an_empty_cache_does_not_wait_for_the_compilation(tmp_path) -> None:
+    """An empty cache: the warm-up runs in the background (the worker takes jobs at once)
+    and fills the cache; the next start finds it present and warms in its own process."""
+    examples = tmp_path / "examples"
+    examples.mkdir()
+    shutil.copy(EXAMPLES / "msd-m1.json", examples / "a.json")
+    cache = tmp_path / "cache"
+    begin = time.perf_counter()
+    process = warmup.start(str(cache), examples)
+    assert process is not None and time.perf_counter() - begin < 1.0
+    assert process.wait(timeout=600) == 0
+    assert libraries_cached(str(cache)) and len(list(cache.glob("armopt_*.py"))) == 1
+    assert warmup.start(str(cache), examples) is None  # cache present: warmed in-process
 
 
 def test_worker_warms_up_before_the_pool_starts() -> None:
