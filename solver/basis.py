@@ -181,19 +181,8 @@ class JacobiBasis:
         polynomials come from their three-term recurrence (:func:`jacobi_table`), which keeps
         full relative accuracy up to the ends of the interval for orders beyond 60.
         """
-        tau = np.asarray(tau, dtype=float).ravel()
-        m, a = self.m, 2 * self.m
-        x = 2.0 * tau - 1.0
-        k = np.arange(self.size)
-        out = np.zeros((tau.size, self.size))
-        for j in range(max(0, deriv - 2 * m), deriv + 1):
-            if j > self.order:
-                break
-            wd = _weight_derivative(tau, m, deriv - j)
-            pk = np.zeros((tau.size, self.size))
-            pk[:, j:] = poch(k[j:] + 2 * a + 1, j) * jacobi_table(self.order - j, a + j, x)
-            out += math.comb(deriv, j) * wd[:, None] * pk
-        return out * (4.0**m) * self.normalization()
+        tau = np.ascontiguousarray(tau, dtype=float).ravel()
+        return _jacobi_matrix(self, tau.tobytes(), deriv)
 
     def signature(self, n: int, m: int | None = None) -> str:
         """:func:`signature` of ``n`` coordinates in this basis (``m`` is the basis's own)."""
@@ -213,6 +202,27 @@ class JacobiBasis:
         (n, K)), by Gauss-Legendre quadrature; shape (n, N + 1)."""
         tau, w = gauss_legendre(max(4 * self.size + 8 * self.m, 64))
         return 2.0 * (residual(tau) * w) @ self.matrix(tau, 0)
+
+
+@lru_cache(maxsize=256)
+def _jacobi_matrix(basis: JacobiBasis, tau_bytes: bytes, deriv: int) -> np.ndarray:
+    """:meth:`JacobiBasis.matrix`, computed once per basis, times and derivative (the same
+    quadrature nodes and output times recur in every solve of a cost); read-only."""
+    tau = np.frombuffer(tau_bytes)
+    m, a = basis.m, 2 * basis.m
+    x = 2.0 * tau - 1.0
+    k = np.arange(basis.size)
+    out = np.zeros((tau.size, basis.size))
+    for j in range(max(0, deriv - 2 * m), deriv + 1):
+        if j > basis.order:
+            break
+        wd = _weight_derivative(tau, m, deriv - j)
+        pk = np.zeros((tau.size, basis.size))
+        pk[:, j:] = poch(k[j:] + 2 * a + 1, j) * jacobi_table(basis.order - j, a + j, x)
+        out += math.comb(deriv, j) * wd[:, None] * pk
+    out *= (4.0**m) * basis.normalization()
+    out.setflags(write=False)
+    return out
 
 
 @dataclass(frozen=True)
