@@ -50,8 +50,9 @@ class Settings(BaseSettings):
     )
     warm_up_examples: Path | None = Field(
         default=ROOT / "examples",
-        description="Directory of problem specs whose Lagrangians a worker compiles when it "
-        "starts, before it takes jobs (the shipped examples); empty for none.",
+        description="Directory of problem specs whose Lagrangians a worker loads from the "
+        "kernel cache when it starts, before it takes jobs (the shipped examples); on an empty "
+        "cache it compiles them in a background process and takes jobs at once; empty for none.",
     )
     queue: str = Field(
         default="solver", description="Name of the Celery queue the solver tasks use."
