@@ -100,9 +100,9 @@ class _Tape:
         self.consts: list[float] = []
         self.trig: dict[int, tuple[int, int]] = {}
 
-    def _emit(self, op: int, a: int = 0, b: int = 0, c: float = 0.0, dst: int | None = None) -> int:
-        if dst is None:
-            dst, self.count = self.count, self.count + 1
+    def _emit(self, op: int, a: int = 0, b: int = 0, c: float = 0.0) -> int:
+        """Append an operation writing a new row; returns the row."""
+        dst, self.count = self.count, self.count + 1
         self.ops.append((op, dst, a, b))
         self.consts.append(float(c))
         return dst

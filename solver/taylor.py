@@ -24,7 +24,7 @@ from numba import njit
 
 CACHE = True
 
-CONST, COPY, ADD, ADDC, SCALE, MUL, DIV, POW, EXP, LOG, SINCOS, ATAN, TANH = range(13)
+CONST, ADD, ADDC, SCALE, MUL, DIV, POW, EXP, LOG, SINCOS, ATAN, TANH = range(12)
 
 
 @njit(cache=CACHE, error_model="numpy")
@@ -38,9 +38,6 @@ def _run(ops, consts, w, tmp):
             w[d, 0] = c
             for k in range(1, n_coef):
                 w[d, k] = 0.0
-        elif op == COPY:
-            for k in range(n_coef):
-                w[d, k] = w[a, k]
         elif op == ADD:
             for k in range(n_coef):
                 w[d, k] = w[a, k] + w[b, k]

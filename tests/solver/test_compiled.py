@@ -2,7 +2,9 @@
 
 Every example Lagrangian family is evaluated by both backends at the same points: F, its
 gradient and Hessian (parameter optimization), the canonical right-hand side G, its
-Jacobian and the Jacobian-times-sensitivities product (multiple shooting). They must agree
+Jacobian and the Jacobian-times-sensitivities product (multiple shooting), and Taylor mode
+(the gradient series along a jet, the momenta with the EL residual of eq. 2, the jets of
+canonical states: the tape of solver.taylor against TaylorDual). They must agree
 to 1e-12 relative to the size of each array. The cross-process cache is checked for what
 it loads: only files whose content hashes to their name, from a directory only we can
 write.
