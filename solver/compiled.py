@@ -77,11 +77,21 @@ def available() -> bool:
 FORMAT = 2
 
 
+@lru_cache(maxsize=1)
+def _libraries_key() -> str:
+    """Hash of the libraries' sources: a kernel module's tape and entry points are written
+    for one version of them (an edited interpreter never runs an old tape)."""
+    return hashlib.sha256(
+        "|".join(_library_source(n)[0] for n in _LIBRARY_NAMES).encode()
+    ).hexdigest()
+
+
 @lru_cache(maxsize=256)
 def expression_key(expr: sp.Expr, n: int, m: int) -> str:
-    """SHA-256 of the canonical expression (its ``srepr``), its sizes and :data:`FORMAT`,
-    computed once per expression and process."""
-    return hashlib.sha256(f"{FORMAT}|{n}|{m}|{sp.srepr(expr)}".encode()).hexdigest()
+    """SHA-256 of the canonical expression (its ``srepr``), its sizes, :data:`FORMAT` and
+    the libraries' version, computed once per expression and process."""
+    text = f"{FORMAT}|{_libraries_key()}|{n}|{m}|{sp.srepr(expr)}"
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 # --- the Taylor tape (solver.taylor) ---------------------------------------------------

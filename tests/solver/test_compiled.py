@@ -145,6 +145,15 @@ def test_expression_key_is_computed_once(monkeypatch) -> None:
     assert compile_lagrangian(problem.lagrangian, problem.jet, problem.m).key == key
 
 
+def test_kernels_of_another_library_version_are_never_loaded(monkeypatch) -> None:
+    """A cached module's tape is written for one version of the Taylor interpreter: the key
+    of a Lagrangian changes with the libraries' sources."""
+    problem = build_problem(json.loads((EXAMPLES / "msd-m1.json").read_text()))
+    key = backend.expression_key.__wrapped__(problem.lagrangian, problem.n, problem.m)
+    monkeypatch.setattr(backend, "_libraries_key", lambda: "an edited solver/taylor.py")
+    assert backend.expression_key.__wrapped__(problem.lagrangian, problem.n, problem.m) != key
+
+
 SCRIPT = r"""
 import json, sys, time
 import solver
