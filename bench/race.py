@@ -5,6 +5,7 @@ Run by hand (not a test)::
     .venv/bin/python bench/race.py                 # the race, 7 interleaved rounds
     .venv/bin/python bench/race.py --extras        # also: cold start, MCTC/geodesic, reproduce
     .venv/bin/python bench/race.py --latency       # also: msd-m1 submit -> succeeded, embedded
+    .venv/bin/python bench/race.py --cold          # only: cold start, new process, cache present
 
 One process, one BLAS thread (as a worker runs), the three methods interleaved round by
 round, so that the load of a shared machine hits them alike: the ratios are what counts.
@@ -264,10 +265,17 @@ def main() -> None:
     parser.add_argument("--extras", action="store_true",
                         help="cold start, MCTC and geodesic examples, armopt reproduce")
     parser.add_argument("--latency", action="store_true", help="embedded service latency of msd-m1")
+    parser.add_argument("--cold", action="store_true",
+                        help="only the cold start (new process, empty then present cache)")
     parser.add_argument("--submissions", type=int, default=15)
     parser.add_argument("--cache-dir", default=str(HERE.parent / ".armopt-cache"),
                         help="the workers' compiled-kernel cache (--latency)")
     args = parser.parse_args()
+    if args.cold:
+        print("cold start (new process):")
+        cold_start()
+        print(f"load average at exit: {os.getloadavg()}")
+        return
     figures = race(args.rounds)
     if args.extras:
         print("\ncold start (new process):")

@@ -496,19 +496,21 @@ class Kernels:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """G, ``(dG/dy) pi`` (empty without pi) and F: F's derivatives at ``v = 0`` give
         ``v`` and ``W^-1`` (F is quadratic in v), then at the jet with v."""
-        n, m, b = self.n, self.m, y.shape[1]
+        n, m, b, k = self.n, self.m, y.shape[1], self.k
         y, times = _c(y), _times(t, b)
-        x = np.zeros((self.k, b))
+        x = np.zeros((k, b))
         x[: m * n] = y[: m * n]
-        _, g, h = self.fgh(times, x)
+        f, g, h = np.empty(b), np.empty((k, b)), np.empty((k, k, b))
+        self.module.fgh(times, x, f, g, h)
         winv = np.empty((n, n, b))
         self.lib.highest(n, m, y, g, h, x, winv)
-        f, g, h = self.fgh(times, x)
+        self.module.fgh(times, x, f, g, h)
         gout = np.empty((self.dim, b))
-        kout = _NONE3 if pi is None else np.empty((self.dim, pi.shape[1], b))
-        self.lib.rhs(
-            n, m, y, x, g, h, winv, _NONE3 if pi is None else _c(pi), gout, kout, pi is not None
-        )
+        if pi is None:
+            self.lib.rhs(n, m, y, x, g, h, winv, _NONE3, gout, _NONE3, False)
+            return gout, _NONE3, f
+        kout = np.empty((self.dim, pi.shape[1], b))
+        self.lib.rhs(n, m, y, x, g, h, winv, _c(pi), gout, kout, True)
         return gout, kout, f
 
     def canonical(
@@ -560,11 +562,16 @@ _NONE3 = np.empty((0, 0, 0))
 
 def _c(a: np.ndarray) -> np.ndarray:
     """C-contiguous, writable float64 (one numba signature for every call)."""
-    a = np.ascontiguousarray(a, dtype=float)
-    return a if a.flags.writeable else a.copy()
+    if not (a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable):
+        a = np.ascontiguousarray(a, dtype=float)
+        a = a if a.flags.writeable else a.copy()
+    return a
 
 
 def _times(t: np.ndarray | float, b: int) -> np.ndarray:
+    """Times as a writable float64 array of shape (b,)."""
+    if isinstance(t, np.ndarray) and t.shape == (b,) and t.dtype == np.float64:
+        return _c(t)
     return _c(np.broadcast_to(np.asarray(t, dtype=float), (b,)))
 
 
