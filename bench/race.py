@@ -183,7 +183,7 @@ def cold_start() -> None:
                   f"compile {inner['compile']:.2f} s)", flush=True)
 
 
-def warm_examples(names: list[str], repeats: int = 5) -> None:
+def warm_examples(names: list[str], hs: float, repeats: int = 5) -> None:
     import solver
 
     for name in names:
@@ -194,7 +194,7 @@ def warm_examples(names: list[str], repeats: int = 5) -> None:
             t0 = time.perf_counter()
             r = solver.solve_spec(copy.deepcopy(spec))
             ts.append(time.perf_counter() - t0)
-        print(f"  {name:<18} warm median {_median(ts):.3f} s  ({r['status']}, "
+        print(f"  {name:<18} warm median {_median(ts):.3f} s = {_median(ts) / hs:.3f} HS/IPOPT ({r['status']}, "
               f"N={r['stages']['paramopt']['order']}, cost {r['cost']:.10g})", flush=True)
 
 
@@ -281,7 +281,8 @@ def main() -> None:
         print("\ncold start (new process):")
         cold_start()
         print("\nwarm examples:")
-        warm_examples(["mctc-h-T1-T2", "mctc-v-T1-T6", "geodesic-1-2", "geodesic-w1-1-4", "msd-m1"])
+        warm_examples(["mctc-h-T1-T2", "mctc-v-T1-T6", "geodesic-1-2", "geodesic-w1-1-4", "msd-m1"],
+                      figures["hs"])
         print("\nreproduce:")
         reproduce_times(figures["hs"])
     if args.latency:

@@ -34,6 +34,7 @@ from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, text
 from sqlalchemy.engine import make_url
 
+from service import warmup
 from service.api import create_app
 from service.config import ROOT, Settings
 from service.db import migrate
@@ -141,6 +142,7 @@ class Stack:
 
     def start_worker(self) -> Worker:
         log = self.tmp / f"worker-{len(self.workers)}.log"
+        warm_cache(self.settings)
         worker = Worker.start(self.env, log)
         self.workers.append(worker)
         return worker
@@ -264,6 +266,15 @@ def make_settings(backend: Backend, tmp: Path, **overrides: Any) -> Settings:
         broker_prefix=backend.broker_prefix,
         **{**TEST_SETTINGS, "warm_up_examples": str(_warm_up_examples(tmp.parent)), **overrides},
     )
+
+
+def warm_cache(settings: Settings) -> None:
+    """Compile the warm-up specs into the session's kernel cache in this process (once), so
+    that a worker finds the cache present and warms up before it takes jobs: on an empty
+    cache it would take them at once and compile in the background (service.warmup), and a
+    test job would wait for a compilation without progress."""
+    if settings.warm_up_examples is not None:
+        warmup.warm(settings.cache_dir, settings.warm_up_examples)
 
 
 def _warm_up_examples(directory: Path) -> Path:

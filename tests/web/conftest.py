@@ -29,7 +29,14 @@ import uvicorn
 from service.api import create_app
 from service.config import ROOT
 from service.db import migrate
-from tests.service.conftest import FAST_SPEC, Backend, Worker, make_settings, settings_env
+from tests.service.conftest import (
+    FAST_SPEC,
+    Backend,
+    Worker,
+    make_settings,
+    settings_env,
+    warm_cache,
+)
 
 CHROMIUM = os.environ.get("ARMOPT_TEST_CHROMIUM", "/usr/bin/chromium")
 CHROMIUM_ARGS = [
@@ -88,6 +95,7 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
     app = create_app(settings)
     mount_web(app)  # a no-op if the app factory already calls it
     with serve(app) as url:
+        warm_cache(settings)
         worker = Worker.start(settings_env(settings), tmp / "worker.log")
         try:
             with httpx.Client(base_url=url, timeout=30) as client:
