@@ -5,12 +5,18 @@ from __future__ import annotations
 
 import time
 import uuid
+from datetime import timedelta
 from typing import Any
 
+import numpy as np
 import pytest
 
+from service import fits
+from service.config import Settings
+from service.db import session_scope
+from service.models import Fit, utcnow
 from tests.fit_subjects import HAND_JERK, JOINT_JERK, subject, task
-from tests.service.conftest import TERMINAL, Stack
+from tests.service.conftest import FAST_SPEC, TERMINAL, Stack
 
 TERMS = [{"cost": HAND_JERK}, {"cost": JOINT_JERK}]
 
@@ -21,16 +27,8 @@ def _body(**extra: Any) -> dict[str, Any]:
             "samples": {"t": t.tolist(), "values": q.tolist()}, "terms": TERMS, **extra}
 
 
-def _wait_fit(stack: Stack, fit_id: str, timeout: float = 400.0) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout
-    while True:
-        fit = stack.client.get(f"/v1/fits/{fit_id}").json()
-        if fit["state"] in TERMINAL:
-            return fit
-        if time.monotonic() > deadline:
-            logs = "\n".join(w.log.read_text()[-3000:] for w in stack.workers)
-            raise AssertionError(f"fit stuck: {fit}\n{logs}")
-        time.sleep(0.3)
+def _wait_fit(stack: Stack, fit_id: str) -> dict[str, Any]:
+    return stack.wait_fit(fit_id)
 
 
 def _start(stack: Stack, body: dict[str, Any]) -> dict[str, Any]:
@@ -105,3 +103,172 @@ def test_cancelled_fit_cancels_its_jobs(stack: Stack) -> None:
                for j in response.json()["jobs"])
     assert stack.client.post("/v1/fits/nope:cancel").status_code == 404
     assert stack.client.get("/v1/fits/nope").status_code == 404
+
+
+def _store_movement(stack: Stack, **extra: Any) -> dict[str, Any]:
+    t, q = subject("msd-m3", [(0.8, HAND_JERK), (0.2, JOINT_JERK)], noise=0.003)
+    body = {"label": f"measured-{uuid.uuid4().hex[:6]}", "model": task("msd-m3")["model"],
+            "trajectory": {"t": t.tolist(), "values": q.tolist(), "m": 3}, **extra}
+    response = stack.client.post("/v1/movements", json=body)
+    assert response.status_code == 201, response.text
+    return response.json()
+
+
+def test_fit_from_a_stored_movement(stack: Stack) -> None:
+    movement = _store_movement(stack)
+    body = {"movement_id": movement["id"], "terms": TERMS, "method": "residual",
+            "label": f"from-movement-{uuid.uuid4().hex[:6]}"}
+    fit = _wait_fit(stack, _start(stack, body)["id"])
+    assert fit["state"] == "succeeded", fit
+    assert fit["movement_id"] == fit["result"]["movement_id"] == movement["id"]
+    assert fit["links"]["movement"] == f"/v1/movements/{movement['id']}"
+    # the movement's model (as stored: every parameter), by default
+    assert fit["model"] == {**fit["model"], **task("msd-m3")["model"]}
+    assert fit["result"]["raw_weights"] == pytest.approx([0.8, 0.2], abs=0.05)
+    # the same samples in the body give the same fit
+    direct = _wait_fit(stack, _start(stack, _body(method="residual"))["id"])
+    assert fit["result"]["raw_weights"] == pytest.approx(direct["result"]["raw_weights"],
+                                                         abs=1e-9)
+    listed = stack.client.get("/v1/fits", params={"movement_id": movement["id"]}).json()
+    assert [f["id"] for f in listed["items"]] == [fit["id"]]
+    assert listed["items"][0]["movement_id"] == movement["id"]
+    other = stack.client.get("/v1/fits", params={"movement_id": "nope"}).json()
+    assert other["items"] == []
+
+
+@pytest.mark.parametrize("change, field, says", [
+    ({"samples": {"t": [0, 0.5, 0.7, 1.0], "values": [[0, 1, 2, 3]] * 2}}, "movement_id",
+     "not both"),
+    ({"movement_id": None}, "samples", "'samples' or 'movement_id'"),
+    ({"movement_id": "no-such-movement"}, "movement_id", "no movement 'no-such-movement'"),
+    ({"model": {"type": "planar2", "l1": 0.31, "l2": 0.32}}, "model", "recorded with"),
+])
+def test_bad_movement_fits_are_422_naming_the_field(
+    stack: Stack, change: dict, field: str, says: str
+) -> None:
+    movement = _store_movement(stack)
+    body = {"movement_id": movement["id"], "terms": TERMS, **change}
+    response = stack.client.post("/v1/fits", json=body)
+    assert response.status_code == 422, response.text
+    problem = response.json()
+    assert problem["field"] == field and says in problem["detail"], problem
+
+
+def test_a_movement_without_a_model_needs_one(stack: Stack) -> None:
+    movement = _store_movement(stack, model=None)
+    body = {"movement_id": movement["id"], "terms": TERMS, "method": "residual"}
+    response = stack.client.post("/v1/fits", json=body)
+    assert response.status_code == 422 and response.json()["field"] == "model"
+    assert "without a model" in response.json()["detail"]
+    response = stack.client.post("/v1/fits", json={**body, "model": task("msd-m3")["model"]})
+    assert response.status_code == 202, response.text
+
+
+def test_default_boundary_is_the_projection_end_values_at_rest() -> None:
+    """Issue 13: the boundary defaults to the at-rest end values of the projected samples,
+    estimated from all of them: over 12 noisy subjects (0.003 rad) its error is less than
+    half the end samples' own noise; a given boundary is used as given."""
+    true = task("msd-m3")["boundary"]
+    q0, qT = np.array(true["start"]["q"]), np.array(true["end"]["q"])
+    estimated, samples = [], []
+    for seed in range(12):
+        t, q = subject("msd-m3", [(0.8, HAND_JERK), (0.2, JOINT_JERK)], noise=0.003,
+                       seed=seed)
+        body = fits.FitRequest.model_validate({**_body(), "samples": {
+            "t": t.tolist(), "values": q.tolist()}})
+        movement = fits.validate(body)[1]
+        estimated += [*(movement.start - q0), *(movement.end - qT)]
+        samples += [*(q[:, 0] - q0), *(q[:, -1] - qT)]
+    rms_estimated = float(np.sqrt(np.mean(np.square(estimated))))
+    rms_samples = float(np.sqrt(np.mean(np.square(samples))))
+    assert rms_samples == pytest.approx(0.003, rel=0.35)
+    assert rms_estimated < 0.5 * rms_samples, (rms_estimated, rms_samples)
+    given = {"start": {"q": [0.01, 0.5]}, "end": {"q": [2.1, 1.05]}}
+    movement = fits.validate(fits.FitRequest.model_validate({**_body(), "boundary": given}))[1]
+    assert movement.start.tolist() == [0.01, 0.5] and movement.end.tolist() == [2.1, 1.05]
+
+
+def _claim(stack: Stack, fit_id: str) -> str | None:
+    with session_scope(stack.settings.database_url) as session:
+        return session.get(Fit, fit_id).claim_token
+
+
+def _wait_refining(stack: Stack, fit_id: str, timeout: float = 300.0) -> None:
+    """Until a worker runs the fit's refinement (it holds the fit's claim)."""
+    deadline = time.monotonic() + timeout
+    while _claim(stack, fit_id) is None:
+        fit = stack.client.get(f"/v1/fits/{fit_id}").json()
+        assert fit["state"] not in TERMINAL and time.monotonic() < deadline, fit
+        time.sleep(0.2)
+
+
+def test_cancel_during_the_refinement_stops_it_promptly(stack: Stack) -> None:
+    """The refinement (tol 1e-4: up to 20 inline solves, each compiling its mixture, about
+    10 s here) stops at the cancel: between inner solves and inside the one under way (the
+    solver's cancel check); the worker is then free for other jobs."""
+    fit = _start(stack, _body(method="bilevel", grid=3, tol=1e-4,
+                              label=f"cancel-refine-{uuid.uuid4().hex[:6]}"))
+    _wait_refining(stack, fit["id"])
+    time.sleep(1.0)  # inside the first inline solve
+    cancelled_at = time.monotonic()
+    response = stack.client.post(f"/v1/fits/{fit['id']}:cancel")
+    assert response.status_code == 200 and response.json()["state"] == "cancelled"
+    while _claim(stack, fit["id"]) is not None:  # given up by the stopped refinement
+        assert time.monotonic() - cancelled_at < 45, "the refinement did not stop"
+        time.sleep(0.1)
+    log = stack.workers[-1].log.read_text()
+    assert f"fit {fit['id']}: refinement stopped" in log
+    job = stack.submit({**FAST_SPEC, "label": f"after-cancel-{uuid.uuid4().hex[:6]}",
+                        "fresh": True})
+    assert stack.wait(job["id"], timeout=60)["state"] == "succeeded"
+    after = stack.client.get(f"/v1/fits/{fit['id']}").json()
+    assert after["state"] == "cancelled" and after["result"] is None
+    assert [j for j in after["jobs"] if j["role"] == "prediction"] == []
+
+
+def test_a_fit_whose_refinement_lost_its_worker_is_requeued(stack: Stack) -> None:
+    """kill -9 of the worker running a fit's refinement: the reaper of the next worker
+    finds the fit's heartbeat stale, drops the claim and re-publishes the fit task; the
+    refinement runs again there and the fit succeeds (one lost run counted)."""
+    fit = _start(stack, _body(method="bilevel", grid=3, tol=0.3,
+                              label=f"killed-refine-{uuid.uuid4().hex[:6]}"))
+    _wait_refining(stack, fit["id"])
+    stack.workers[-1].kill()  # no shutdown, no ack, no goodbye
+    assert _claim(stack, fit["id"]) is not None
+    worker = stack.start_worker()
+    done = _wait_fit(stack, fit["id"])
+    assert done["state"] == "succeeded", done
+    assert done["attempts"] == 1
+    assert f"fit {fit['id']}: its refinement lost its worker" in worker.log.read_text()
+    result = done["result"]
+    assert result["distance"] <= min(p["distance"] for p in result["landscape"]) + 1e-12
+    assert result["raw_weights"][0] == pytest.approx(0.8, abs=0.15)
+
+
+@pytest.mark.parametrize("attempts, state", [(0, "running"), (1, "failed")])
+def test_the_reaper_requeues_a_lost_refinement_then_fails_it(
+    scratch_settings: Settings, attempts: int, state: str
+) -> None:
+    """max_attempts 2: the first lost run is re-queued (the claim dropped, the id returned
+    for publication), the second fails the fit saying why."""
+    stale = utcnow() - timedelta(seconds=2 * scratch_settings.heartbeat_timeout)
+    with session_scope(scratch_settings.database_url) as session:
+        fit = fits.create(session, fits.FitRequest.model_validate(_body()))
+        fit.state, fit.phase, fit.attempts = "running", "refine", attempts
+        fit.claim_token, fit.worker, fit.heartbeat_at = "lost-run", "w1", stale
+        fit_id = fit.id
+    with session_scope(scratch_settings.database_url) as session:
+        requeued = fits.reap(session, scratch_settings)
+        after = session.get(Fit, fit_id)
+        assert (after.state, after.claim_token, after.attempts) == (state, None, attempts + 1)
+    if state == "running":
+        assert requeued == [fit_id] and after.error is None
+    else:
+        assert requeued == [] and after.finished_at is not None
+        assert after.error == ("the worker running the fit's refine step was lost (last w1), "
+                               "2 time(s); max_attempts is 2")
+    with session_scope(scratch_settings.database_url) as session:  # a fresh beat: left alone
+        session.get(Fit, fit_id).claim_token = "live-run"
+        session.get(Fit, fit_id).heartbeat_at = utcnow()
+    with session_scope(scratch_settings.database_url) as session:
+        assert fits.reap(session, scratch_settings) == []
