@@ -184,7 +184,10 @@ def _damped_newton(
     every step with the current ``x`` and ``fun``, as SciPy's) raises ``StopIteration``, or
     when the Hessian is indefinite along a direction in which the cost is unbounded below
     (:func:`solver.stopping.unbounded_direction`, checked at the first indefinite step and
-    every fifth after it).
+    every fifth after it). It also stops, successfully, when the full Newton step would
+    lower the cost by less than :data:`ROUNDOFF` times the cost: the gradient is then at its
+    round-off floor, which can lie above ``gtol`` when its terms cancel (mctc-h-T1-T6 at
+    N = 4: max |g| 2.7e-6 against a tolerance of 2.2e-7, predicted decrease 1e-18).
     """
     u = u0.copy()
     cost, grad = fun(u)
@@ -214,6 +217,10 @@ def _damped_newton(
             try:
                 chol = np.linalg.cholesky(hess + mu * scale * np.eye(u.size))
                 step = -np.linalg.solve(chol.T, np.linalg.solve(chol, grad))
+                if mu == 0.0 and -0.5 * float(grad @ step) <= ROUNDOFF * max(1.0, abs(cost)):
+                    return OptimizeResult(
+                        x=u, fun=cost, jac=grad, nit=it, success=True, message=ROUNDOFF_MESSAGE
+                    )
                 trial_cost, trial_grad = fun(u + step)
                 if np.isfinite(trial_cost) and trial_cost <= cost:
                     break
@@ -240,6 +247,11 @@ def _damped_newton(
     return OptimizeResult(
         x=u, fun=cost, jac=grad, nit=it, success=message.startswith("gradient"), message=message
     )
+
+
+#: Newton has converged when its full step predicts a relative cost decrease below this.
+ROUNDOFF = 1e-15
+ROUNDOFF_MESSAGE = "cost decrease below round-off"
 
 
 def _positive_definite(matrix: np.ndarray) -> bool:
