@@ -5,6 +5,7 @@ Run by hand (not a test)::
     .venv/bin/python bench/race.py                 # the race, 7 interleaved rounds
     .venv/bin/python bench/race.py --extras        # also: cold start, MCTC/geodesic, reproduce
     .venv/bin/python bench/race.py --latency       # also: msd-m1 submit -> succeeded, embedded
+    .venv/bin/python bench/race.py --cold          # only: cold start, new process, cache present
 
 One process, one BLAS thread (as a worker runs), the three methods interleaved round by
 round, so that the load of a shared machine hits them alike: the ratios are what counts.
@@ -182,7 +183,7 @@ def cold_start() -> None:
                   f"compile {inner['compile']:.2f} s)", flush=True)
 
 
-def warm_examples(names: list[str], repeats: int = 5) -> None:
+def warm_examples(names: list[str], hs: float, repeats: int = 5) -> None:
     import solver
 
     for name in names:
@@ -193,7 +194,7 @@ def warm_examples(names: list[str], repeats: int = 5) -> None:
             t0 = time.perf_counter()
             r = solver.solve_spec(copy.deepcopy(spec))
             ts.append(time.perf_counter() - t0)
-        print(f"  {name:<18} warm median {_median(ts):.3f} s  ({r['status']}, "
+        print(f"  {name:<18} warm median {_median(ts):.3f} s = {_median(ts) / hs:.3f} HS/IPOPT ({r['status']}, "
               f"N={r['stages']['paramopt']['order']}, cost {r['cost']:.10g})", flush=True)
 
 
@@ -264,16 +265,24 @@ def main() -> None:
     parser.add_argument("--extras", action="store_true",
                         help="cold start, MCTC and geodesic examples, armopt reproduce")
     parser.add_argument("--latency", action="store_true", help="embedded service latency of msd-m1")
+    parser.add_argument("--cold", action="store_true",
+                        help="only the cold start (new process, empty then present cache)")
     parser.add_argument("--submissions", type=int, default=15)
     parser.add_argument("--cache-dir", default=str(HERE.parent / ".armopt-cache"),
                         help="the workers' compiled-kernel cache (--latency)")
     args = parser.parse_args()
+    if args.cold:
+        print("cold start (new process):")
+        cold_start()
+        print(f"load average at exit: {os.getloadavg()}")
+        return
     figures = race(args.rounds)
     if args.extras:
         print("\ncold start (new process):")
         cold_start()
         print("\nwarm examples:")
-        warm_examples(["mctc-h-T1-T2", "mctc-v-T1-T6", "geodesic-1-2", "geodesic-w1-1-4", "msd-m1"])
+        warm_examples(["mctc-h-T1-T2", "mctc-v-T1-T6", "geodesic-1-2", "geodesic-w1-1-4", "msd-m1"],
+                      figures["hs"])
         print("\nreproduce:")
         reproduce_times(figures["hs"])
     if args.latency:

@@ -34,9 +34,11 @@ from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, text
 from sqlalchemy.engine import make_url
 
+from service import warmup
 from service.api import create_app
 from service.config import ROOT, Settings
 from service.db import migrate
+from tests.conftest import KERNEL_CACHE
 
 #: Table 1, m = 1 (examples/msd-m1.json) at a low order: solves in well under a second.
 FAST_SPEC: dict[str, Any] = {
@@ -75,6 +77,7 @@ TEST_SETTINGS: dict[str, Any] = {
     "shutdown_timeout": 2.0,
     "web_dir": "",
     "warm_up_examples": "",  # the session's workers warm the test specs (make_settings)
+    "cache_dir": KERNEL_CACHE,  # one compiled-kernel cache for the session (tests/conftest.py)
 }
 
 
@@ -139,6 +142,7 @@ class Stack:
 
     def start_worker(self) -> Worker:
         log = self.tmp / f"worker-{len(self.workers)}.log"
+        warm_cache(self.settings)
         worker = Worker.start(self.env, log)
         self.workers.append(worker)
         return worker
@@ -264,14 +268,22 @@ def make_backend(name: str, tmp: Path) -> Backend:
 
 
 def make_settings(backend: Backend, tmp: Path, **overrides: Any) -> Settings:
-    """Test settings on ``backend`` (the derivation cache is shared by the session)."""
+    """Test settings on ``backend`` (the kernel cache is shared by the session)."""
     return Settings(
         database_url=backend.database_url,
         broker_url=backend.broker_url,
         broker_prefix=backend.broker_prefix,
-        cache_dir=str(tmp.parent / "cache"),
         **{**TEST_SETTINGS, "warm_up_examples": str(_warm_up_examples(tmp.parent)), **overrides},
     )
+
+
+def warm_cache(settings: Settings) -> None:
+    """Compile the warm-up specs into the session's kernel cache in this process (once), so
+    that a worker finds the cache present and warms up before it takes jobs: on an empty
+    cache it would take them at once and compile in the background (service.warmup), and a
+    test job would wait for a compilation without progress."""
+    if settings.warm_up_examples is not None:
+        warmup.warm(settings.cache_dir, settings.warm_up_examples)
 
 
 def _warm_up_examples(directory: Path) -> Path:
