@@ -11,7 +11,8 @@ Map of the package (Fig. 1 of the paper, left to right):
 - :mod:`solver.shooting`        multiple shooting (eqs 40-46)
 - :mod:`solver.dense`, :mod:`solver.integration`   dense output, a-posteriori integration error
 - :mod:`solver.certificate`     second-variation certificate (Legendre, Jacobi, Hessian)
-- :mod:`solver.hybrid`          ``solve``: the whole pipeline, Solution, Status
+- :mod:`solver.hybrid`          ``solve``: the whole pipeline, Solution
+- :mod:`solver.status`          Status, Stage: one status type for every stage, one MESSAGES table
 - :mod:`solver.models`, :mod:`solver.costs`   the paper's arms, paths and costs
 - :mod:`solver.analysis`        speed, curvature, power law, hand-path features
 - :mod:`solver.spec`, :mod:`solver.pipeline`  JSON spec in, result document out
@@ -24,12 +25,13 @@ __version__ = "0.1.0"
 from .basis import Expansion, FourierBasis, JacobiBasis, boundary_polynomial, distance
 from .certificate import Certificate, certify
 from .euler_lagrange import CompiledLagrangian, compile_lagrangian
-from .hybrid import MESSAGES, Solution, Status, emax, solve
+from .hybrid import Solution, emax, solve
 from .integration import IntegrationError, integration_error
 from .pipeline import build_problem, result_document, solve_spec, validate_spec
 from .problem import Boundary, BoundaryKind, JetSymbols, Problem, total_derivative
 from .result import ResultDocument
 from .spec import ProblemSpec, SolverOptions, canonical_json, spec_hash
+from .status import MESSAGES, Stage, Status, message
 
 __all__ = [
     "__version__",
@@ -48,6 +50,7 @@ __all__ = [
     "ResultDocument",
     "Solution",
     "SolverOptions",
+    "Stage",
     "Status",
     "boundary_polynomial",
     "build_problem",
@@ -57,6 +60,7 @@ __all__ = [
     "distance",
     "emax",
     "integration_error",
+    "message",
     "result_document",
     "solve",
     "solve_spec",

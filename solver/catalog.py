@@ -18,8 +18,17 @@ from .costs import COSTS, expression_symbols
 from .models import MODELS
 from .models.base import Parameter, parameters_of
 from .spec import LIMITS, CostSpec
+from .status import MESSAGES, Status
 
-__all__ = ["Catalog", "ModelInfo", "CostInfo", "BasisInfo", "ParameterInfo", "catalog"]
+__all__ = [
+    "Catalog",
+    "ModelInfo",
+    "CostInfo",
+    "BasisInfo",
+    "ParameterInfo",
+    "StatusInfo",
+    "catalog",
+]
 
 
 class ParameterInfo(BaseModel):
@@ -68,14 +77,28 @@ class BasisInfo(BaseModel):
     boundary: list[str] = Field(description="Boundary types the basis expands.")
 
 
+class StatusInfo(BaseModel):
+    """A status a stage reports (:class:`solver.status.Status`) and what it means."""
+
+    status: str = Field(description="The key in the result JSON, e.g. max_iterations.")
+    code: int = Field(description="Its number (the result's status_code).")
+    messages: dict[str, str] = Field(
+        description="Per stage reporting it (solve, paramopt, shooting, integration, "
+        "certificate, redundancy), the message (solver.status.MESSAGES)."
+    )
+
+
 class Catalog(BaseModel):
-    """Everything a client needs to build a problem spec."""
+    """Everything a client needs to build a problem spec and to read its result."""
 
     models: list[ModelInfo]
     costs: list[CostInfo]
     bases: list[BasisInfo]
     limits: dict[str, int | float] = Field(
         description="Hard limits on the sizes a spec may ask for."
+    )
+    statuses: list[StatusInfo] = Field(
+        default_factory=list, description="The one table of statuses and their messages."
     )
 
 
@@ -144,4 +167,14 @@ def catalog() -> Catalog:
             )
         )
     bases = [BasisInfo(type=name, boundary=list(cls.boundary)) for name, cls in BASES.items()]
-    return Catalog(models=models, costs=costs, bases=bases, limits=dict(LIMITS))
+    statuses = [
+        StatusInfo(
+            status=status.key,
+            code=int(status),
+            messages={
+                stage.value: table[status] for stage, table in MESSAGES.items() if status in table
+            },
+        )
+        for status in Status
+    ]
+    return Catalog(models=models, costs=costs, bases=bases, limits=dict(LIMITS), statuses=statuses)

@@ -42,6 +42,7 @@ from .euler_lagrange import CompiledLagrangian
 from .paramopt import ExpansionCost, pack
 from .problem import BoundaryKind
 from .shooting import flow
+from .status import Status
 
 __all__ = ["Certificate", "certify", "legendre", "conjugate_point"]
 
@@ -98,10 +99,16 @@ class Certificate:
     message: str
     seconds: float
 
+    @property
+    def status(self) -> Status:
+        """The verdict as a status of the ``certificate`` stage (:mod:`solver.status`)."""
+        return Status[self.verdict.upper()]
+
     def to_json(self) -> dict[str, Any]:
         """The ``certificate`` object of the result JSON."""
         return {
             "verdict": self.verdict,
+            "status": self.status.key,
             "legendre": {
                 "holds": self.legendre_holds,
                 "min_eigenvalue": self.legendre_min_eigenvalue,

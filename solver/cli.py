@@ -46,22 +46,35 @@ def _load_json(path: str) -> Any:
 
 
 def _summary(result: ResultDocument) -> str:
-    po, sh = result.stages.paramopt, result.stages.shooting
+    """Figures and status of every stage; the messages are those of the one table
+    (:data:`solver.status.MESSAGES`) that the result's blocks carry."""
+    po, sh, integration = result.stages.paramopt, result.stages.shooting, result.stages.integration
     lines = [
         f"{result.label or result.cost_type + ' on ' + result.model}",
         f"  parameter optimization  N={po.order:<3d} C={_num(po.cost, '.10g')}  "
-        f"E_max={_num(po.emax, '.2e')}  {po.seconds:.2f} s",
+        f"E_max={_num(po.emax, '.2e')}  {po.seconds:.2f} s  [{po.status}]",
     ]
+    stages = [("parameter optimization", po.status, po.message)]
     if sh:
         lines.append(
             f"  multiple shooting       it={sh.iterations:<3d} C={_num(sh.cost, '.10g')}  "
             f"E_max={_num(sh.emax, '.2e')}  defect={_num(sh.defect, '.1e')}  {sh.seconds:.2f} s"
+            f"  [{sh.status}]"
         )
+        stages.append(("multiple shooting", sh.status, sh.message))
         if sh.integration_error is not None:
             lines.append(
                 f"  integration error       {sh.integration_error:.1e} rad, cost "
                 f"{_num(sh.cost_error, '.1e')} ({sh.intervals} intervals x {sh.substeps} substeps)"
+                + (f"  [{integration.status}]" if integration else "")
             )
+    if integration:
+        stages.append(("integration error", integration.status, integration.message))
+    if result.redundancy is not None and result.redundancy.status is not None:
+        stages.append(("redundancy", result.redundancy.status, result.redundancy.message))
+    for name, status, text in stages:
+        if status != "converged" and text:
+            lines.append(f"  {name}: {text}")
     lines.append(f"  {result.message} (status {result.status})")
     lines.append(f"  {verdict_line(result)}")
     if result.analysis is not None and result.analysis.beta is not None:

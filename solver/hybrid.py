@@ -13,7 +13,6 @@ Biess A, Nagurka M, Flash T (2006) Biological Cybernetics 94:373-391.
 from __future__ import annotations
 
 import abc
-import enum
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -31,10 +30,10 @@ from .paramopt import ParamOptResult, make_expansion_factory, optimize_coefficie
 from .problem import Boundary, BoundaryKind, Problem
 from .shooting import BoundaryConditions, ShootingResult, multiple_shooting
 from .spec import LIMITS, SolverOptions
+from .status import Stage, Status, message
 
 __all__ = [
     "Status",
-    "MESSAGES",
     "Trajectory",
     "SeriesTrajectory",
     "FlowTrajectory",
@@ -46,51 +45,6 @@ __all__ = [
     "emax",
     "final_status",
 ]
-
-
-class Status(enum.IntEnum):
-    """Termination status of :func:`solve`."""
-
-    CONVERGED = 0
-    MAX_ITERATIONS = 1
-    SINGULAR_JACOBIAN = 2
-    DIVERGED = 3
-    CANCELLED = 4
-    TIME_LIMIT = 5
-    NOT_MINIMUM = 6
-    PARAMOPT_ONLY = 7
-    TOO_COARSE = 8
-    UNBOUNDED = 9
-
-
-#: The one table of termination messages.
-MESSAGES: dict[Status, str] = {
-    Status.CONVERGED: "converged: the Euler-Lagrange equations and boundary conditions hold",
-    Status.MAX_ITERATIONS: "not converged: multiple shooting reached its Newton iteration limit",
-    Status.SINGULAR_JACOBIAN: "not converged: the shooting Jacobian is singular",
-    Status.DIVERGED: "not converged: the Newton iteration diverged (no descent step found)",
-    Status.CANCELLED: "cancelled before convergence",
-    Status.TIME_LIMIT: "stopped at the time limit before convergence",
-    Status.NOT_MINIMUM: "the shooting solution is a stationary point that is not the minimum",
-    Status.PARAMOPT_ONLY: "parameter optimization only (shooting disabled): E_max is not small",
-    Status.TOO_COARSE: (
-        "not converged to the requested accuracy: the integration is too coarse even at the "
-        "finest shooting grid allowed"
-    ),
-    Status.UNBOUNDED: (
-        "the cost is unbounded below: parameter optimization found an indefinite Hessian and "
-        "a cost running away, so there is no minimum"
-    ),
-}
-
-_SHOOTING_STATUS = {
-    "converged": Status.CONVERGED,
-    "max_iterations": Status.MAX_ITERATIONS,
-    "singular_jacobian": Status.SINGULAR_JACOBIAN,
-    "diverged": Status.DIVERGED,
-    "cancelled": Status.CANCELLED,
-    "time_limit": Status.TIME_LIMIT,
-}
 
 
 class Trajectory(abc.ABC):
@@ -202,7 +156,9 @@ class NodeJetTrajectory(Trajectory):
 
 @dataclass
 class StageReport:
-    """Figures of one stage of Fig. 1."""
+    """Figures of one stage of Fig. 1, with its :class:`Status` and message
+    (:data:`solver.status.MESSAGES`); the shooting report also carries the status of the
+    integration-error control (``integration``, ``None`` if shooting did not converge)."""
 
     cost: float
     emax: float
@@ -211,7 +167,8 @@ class StageReport:
     order: int | None = None
     defect: float | None = None
     boundary_residual: float | None = None
-    status: str = ""
+    status: Status = Status.CONVERGED
+    message: str = ""
     history: list = field(default_factory=list)
     emax_flow: float | None = None
     integration_error: float | None = None
@@ -219,6 +176,8 @@ class StageReport:
     intervals: int | None = None
     substeps: int | None = None
     refinements: list = field(default_factory=list)
+    integration: Status | None = None
+    integration_message: str = ""
 
 
 @dataclass
@@ -292,7 +251,7 @@ def emax(lagrangian: CompiledLagrangian, trajectory: Trajectory, times: np.ndarr
     return float(np.max(np.sum(np.abs(e), axis=0)))
 
 
-def final_status(shooting_status: str, shooting_cost: float, paramopt_cost: float) -> Status:
+def final_status(shooting_status: Status, shooting_cost: float, paramopt_cost: float) -> Status:
     """Status of a solve from the shooting outcome and both stages' costs.
 
     A converged shooting solution is a stationary point of the cost; if it costs more than
@@ -301,7 +260,7 @@ def final_status(shooting_status: str, shooting_cost: float, paramopt_cost: floa
     relative slack 1e-9 (of ``|cost|``: costs of user Lagrangians may be negative) absorbs
     the quadrature error of the parameter-optimization cost.
     """
-    status = _SHOOTING_STATUS[shooting_status]
+    status = shooting_status
     slack = 1e-9 * abs(paramopt_cost) + 1e-12
     if status is Status.CONVERGED and shooting_cost > paramopt_cost + slack:
         return Status.NOT_MINIMUM
@@ -466,7 +425,10 @@ def solve(
         seconds=time.monotonic() - compiled,
         iterations=po.iterations,
         order=po.order,
-        status="converged" if po.converged else po.message,
+        status=po.status,
+        message=message(
+            po.status, Stage.PARAMOPT, "" if po.status is Status.CONVERGED else f" ({po.message})"
+        ),
         history=po.history,
     )
     seconds = {"compile": compiled - start, "paramopt": po_report.seconds}
@@ -483,7 +445,7 @@ def solve(
         return Solution(
             success=status is Status.CONVERGED,
             status=status,
-            message=MESSAGES[status] + detail,
+            message=message(status, Stage.SOLVE, detail),
             cost=cost,
             emax=e,
             paramopt=po_report,
@@ -523,6 +485,7 @@ def solve(
         defect=sh.defect,
         boundary_residual=sh.boundary_residual,
         status=sh.status,
+        message=message(sh.status, Stage.SHOOTING, f": {sh.reason}" if sh.reason else ""),
         history=shot.history,
         emax_flow=emax(lagrangian, traj, times),
         integration_error=None if ierr is None else ierr.q,
@@ -534,10 +497,12 @@ def solve(
     status = final_status(sh.status, cost, po.cost)
     detail = f": {sh.reason}" if sh.reason else ""
     cert: Certificate | None = None
+    integration = Status.CONVERGED
     if shot.timed_out:
-        status, detail = Status.TIME_LIMIT, " (while refining a grid too coarse for the tolerance)"
+        integration = status = Status.TIME_LIMIT
+        detail = " (while refining a grid too coarse for the tolerance)"
     elif ierr is not None and not _accurate(ierr, cost, options.tol):
-        status = Status.TOO_COARSE
+        integration = status = Status.TOO_COARSE
         detail = (
             f": estimated global integration error {ierr.q:.3g} rad, cost error {ierr.cost:.3g} "
             f"with {p} intervals x {substeps} substeps (tolerance {options.tol:g}); raise "
@@ -546,6 +511,14 @@ def solve(
     elif ierr is not None:
         cert = certify(lagrangian, kind, traj, ierr.phi, po.expansion)
         status, detail, cert = _reconcile(status, cert)
+    if ierr is not None:  # the error is estimated once shooting has converged
+        sh_report.integration = integration
+        sh_report.integration_message = message(
+            integration,
+            Stage.INTEGRATION,
+            f": {ierr.q:.3g} rad, cost {ierr.cost:.3g} with {p} intervals x {substeps} "
+            f"substeps (tolerance {options.tol:g})",
+        )
     sh_report.seconds = time.monotonic() - sh_start
     seconds["shooting"] = sh_report.seconds
     if cert is not None:
@@ -600,7 +573,7 @@ def _shoot_accurately(
         )
         iterations, history = iterations + sh.iterations, history + sh.history
         traj = FlowTrajectory(lagrangian, t_nodes, sh.nodes, substeps)
-        if sh.status != "converged":
+        if sh.status is not Status.CONVERGED:
             return _Shot(sh, traj, None, iterations, history, refinements, False)
         ierr = integration_error(
             lagrangian, t_nodes, bc, sh.nodes, substeps, sh.cost, traj.dense, sh.sensitivities

@@ -29,6 +29,7 @@ from scipy.optimize import OptimizeResult, minimize
 
 from .basis import Expansion, FourierBasis, JacobiBasis, gauss_legendre
 from .euler_lagrange import CompiledLagrangian
+from .status import Status
 from .stopping import IterationMonitor, unbounded_direction
 
 __all__ = [
@@ -72,6 +73,7 @@ class ParamOptResult:
     converged : bool
         Whether BFGS met its gradient tolerance at the final order.
     message : str
+        The optimizer's own words.
     history : list of (int, float)
         (order, cost) after each order.
     cancelled : bool
@@ -79,6 +81,10 @@ class ParamOptResult:
         Why the optimization ended early: ``""`` (it did not), ``"cancelled"``,
         ``"time_limit"`` or ``"unbounded"`` (the cost runs away along a direction of
         negative curvature, :func:`unbounded_direction`).
+    status : Status
+        The stage's status (:data:`solver.status.MESSAGES`, stage ``paramopt``):
+        ``CONVERGED``, ``MAX_ITERATIONS``, ``DIVERGED``, ``CANCELLED``, ``TIME_LIMIT`` or
+        ``UNBOUNDED``.
     """
 
     expansion: Expansion
@@ -91,6 +97,7 @@ class ParamOptResult:
     history: list[tuple[int, float]] = field(default_factory=list)
     cancelled: bool = False
     stopped: str = ""
+    status: Status = Status.CONVERGED
 
 
 def _quadrature_points(order: int, m: int, requested: int | None) -> int:
@@ -424,6 +431,7 @@ def optimize_coefficients(
                 history,
                 cancelled=reason == "cancelled",
                 stopped=reason,
+                status=Status[reason.upper()],
             )
         if (
             newton
@@ -443,7 +451,19 @@ def optimize_coefficients(
         bool(result.success),
         str(result.message),
         history,
+        status=_status(result),
     )
+
+
+def _status(result: OptimizeResult) -> Status:
+    """Status of the minimizer's result at the final order (SciPy's ``status`` 1 or the
+    damped Newton's ``"iteration limit"``: its iteration limit; any other failure: no
+    descent step, as SciPy's precision loss)."""
+    if result.success:
+        return Status.CONVERGED
+    if result.get("status") == 1 or result.message == "iteration limit":
+        return Status.MAX_ITERATIONS
+    return Status.DIVERGED
 
 
 def make_expansion_factory(

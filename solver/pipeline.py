@@ -191,7 +191,7 @@ def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
     result: dict[str, Any] = {
         "label": spec.label,
         "success": solution.success,
-        "status": solution.status.name.lower(),
+        "status": solution.status.key,
         "status_code": int(solution.status),
         "message": solution.message,
         "cost": _finite(solution.cost),
@@ -208,7 +208,8 @@ def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
                 "order": po.order,
                 "iterations": po.iterations,
                 "seconds": po.seconds,
-                "status": po.status,
+                "status": po.status.key,
+                "message": po.message,
             },
             "shooting": None
             if sh is None
@@ -219,7 +220,8 @@ def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
                 "boundary_residual": _finite(sh.boundary_residual),
                 "iterations": sh.iterations,
                 "seconds": sh.seconds,
-                "status": sh.status,
+                "status": sh.status.key,
+                "message": sh.message,
                 "residual_history": [_finite(r) for r in sh.history],
                 "emax_flow": _finite(sh.emax_flow),
                 "integration_error": _finite(sh.integration_error),
@@ -228,6 +230,9 @@ def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
                 "substeps": sh.substeps,
                 "refinements": sh.refinements,
             },
+            "integration": None
+            if sh is None or sh.integration is None
+            else {"status": sh.integration.key, "message": sh.integration_message},
         },
         "seconds": solution.seconds,
         "certificate": None if solution.certificate is None else solution.certificate.to_json(),
@@ -306,5 +311,7 @@ def redundancy_document(out: Resolution) -> ResultDocument:
         cost_vs_alpha=out.cost_vs_alpha,
         admissible_fraction=out.admissible_fraction,
         evaluations=out.evaluations,
+        status=out.status.key,
+        message=out.message,
     )
     return result_document(out.spec, out.solution).model_copy(update={"redundancy": block})

@@ -46,6 +46,7 @@ from .models import arm4
 from .problem import Problem
 from .problems import problem_of
 from .spec import DiscreteBoundarySpec, EndpointSpec, ProblemSpec, RedundancySpec, SolverOptions
+from .status import Stage, Status, message
 
 __all__ = [
     "Resolution",
@@ -111,6 +112,9 @@ class Resolution:
     evaluations : int
     cancelled : bool
     seconds : float
+    status : Status
+        Of the search over alpha (stage ``redundancy`` of :data:`solver.status.MESSAGES`):
+        ``CONVERGED`` (searched and refined), ``CANCELLED`` or ``TIME_LIMIT``.
     spec : ProblemSpec
         The final problem: the spec with ``boundary.end.q = q_final``, no redundancy block.
     solution : Solution
@@ -127,6 +131,12 @@ class Resolution:
     seconds: float
     spec: ProblemSpec
     solution: Solution
+    status: Status = Status.CONVERGED
+
+    @property
+    def message(self) -> str:
+        """What :attr:`status` means (:func:`solver.status.message`)."""
+        return message(self.status, Stage.REDUNDANCY)
 
 
 def _redundancy(spec: ProblemSpec) -> tuple[DiscreteBoundarySpec, RedundancySpec]:
@@ -328,7 +338,7 @@ def resolve(
             solution = solve(
                 problem_for(q_f), remaining(screen), should_stop=should_stop, cache_dir=cache_dir
             )
-            if solution.status.name in ("CANCELLED", "TIME_LIMIT"):
+            if solution.status in (Status.CANCELLED, Status.TIME_LIMIT):
                 return float("inf")
             c = solution.cost
             costs[a] = float(c) if np.isfinite(c) else float("inf")
@@ -354,6 +364,12 @@ def resolve(
 
     finite = {a: c for a, c in costs.items() if np.isfinite(c)}
     cancelled = bool(should_stop and should_stop())
+    if cancelled:
+        status = Status.CANCELLED
+    elif deadline is not None and time.monotonic() > deadline:
+        status = Status.TIME_LIMIT
+    else:
+        status = Status.CONVERGED
     if not finite:  # cancelled before any screening solve, or none gave a finite cost:
         finite = {float(alpha[ok][0]): float("inf")}  # the final solve reports its status
     alpha_star = min(finite, key=finite.__getitem__)
@@ -375,4 +391,5 @@ def resolve(
         seconds=time.monotonic() - start_time,
         spec=final,
         solution=solution,
+        status=status,
     )

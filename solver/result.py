@@ -22,14 +22,17 @@ stores them so), hence the ``float | None`` of the arrays.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, ClassVar
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from .status import MESSAGES, Stage, status_of
 
 __all__ = [
     "ResultDocument",
     "ParamOptStage",
     "ShootingStage",
+    "IntegrationStage",
     "Stages",
     "Coefficients",
     "BoundaryValues",
@@ -103,19 +106,59 @@ def _absent(value: Any) -> bool:
     return value is None
 
 
-class ParamOptStage(Block):
+def _status_field(stage: Stage, default: Any = ...) -> Any:
+    """The ``status`` of a stage's block: a :class:`solver.status.Status` key that ``stage``
+    reports (the JSON schema lists them)."""
+    keys = [s.key for s in MESSAGES[stage]]
+    return Field(
+        default,
+        description=f"Status of the {stage.value} stage (solver.status.MESSAGES).",
+        json_schema_extra={"enum": keys},
+    )
+
+
+class Reported(Block):
+    """A block that reports a status: ``status`` (a key of :class:`solver.status.Status`
+    that the block's stage reports) and ``message`` (:data:`solver.status.MESSAGES`).
+
+    A number or a name in any case is read as the status's key; the free text that the
+    parameter optimization wrote as its status before (``"iteration limit"``, SciPy's
+    messages) is read as its status, the text kept as ``message``
+    (:func:`solver.status.status_of`).
+    """
+
+    stage: ClassVar[Stage]
+
+    @model_validator(mode="before")
+    @classmethod
+    def _status(cls, data: Any) -> Any:
+        if not isinstance(data, dict) or data.get("status") is None:
+            return data
+        status, legacy = status_of(data["status"], cls.stage)
+        data = {**data, "status": status.key}
+        if legacy is not None and not data.get("message"):
+            data["message"] = legacy
+        return data
+
+
+class ParamOptStage(Reported):
     """Figures of the parameter optimization (sec. 2.2)."""
+
+    stage: ClassVar[Stage] = Stage.PARAMOPT
 
     cost: Number = Field(description="Cost (eq. 1) of the optimal expansion.")
     emax: Number = Field(description="E_max (eq. 58) of the expansion.")
     order: int = Field(description="Expansion order N reached.")
     iterations: int
     seconds: float
-    status: str = Field(description='"converged" or why not.')
+    status: str = _status_field(Stage.PARAMOPT)
+    message: str = Field("", description="What the status means, with the optimizer's words.")
 
 
-class ShootingStage(Block):
+class ShootingStage(Reported):
     """Figures of multiple shooting (eqs 40-46)."""
+
+    stage: ClassVar[Stage] = Stage.SHOOTING
 
     cost: Number
     emax: Number
@@ -123,7 +166,8 @@ class ShootingStage(Block):
     boundary_residual: Number
     iterations: int
     seconds: float
-    status: str
+    status: str = _status_field(Stage.SHOOTING)
+    message: str = Field("", description="What the status means.")
     residual_history: list[Number] = Field(description="Newton residual per iteration.")
     emax_flow: Number = Field(None, description="E_max on the canonical flow itself (round-off).")
     integration_error: Number = Field(
@@ -137,11 +181,24 @@ class ShootingStage(Block):
     )
 
 
+class IntegrationStage(Reported):
+    """The control of the integration error of a converged shooting solution
+    (:mod:`solver.integration`; its figures are ``integration_error``, ``cost_error`` and
+    ``refinements`` of :class:`ShootingStage`)."""
+
+    stage: ClassVar[Stage] = Stage.INTEGRATION
+
+    status: str = _status_field(Stage.INTEGRATION)
+    message: str = Field("", description="What the status means, with the error reached.")
+
+
 class Stages(Block):
-    """The two stages of Fig. 1 (``shooting`` is null when disabled or not reached)."""
+    """The two stages of Fig. 1 (``shooting`` is null when disabled or not reached) and the
+    integration-error control (absent unless shooting converged)."""
 
     paramopt: ParamOptStage
     shooting: ShootingStage | None = None
+    integration: IntegrationStage | None = Field(None, exclude_if=_absent)
 
 
 class Coefficients(Block):
@@ -231,25 +288,39 @@ class Hessian(Block):
     order: int | None
 
 
-class Certificate(Block):
+class Certificate(Reported):
     """Second-variation certificate of a converged solve (solver.certificate)."""
 
+    stage: ClassVar[Stage] = Stage.CERTIFICATE
+
     verdict: str = Field(description='"minimum", "not_minimum" or "undetermined".')
+    status: str | None = _status_field(Stage.CERTIFICATE, None)
     legendre: Legendre
     conjugate_point: ConjugatePoint
     hessian: Hessian
     message: str
     seconds: float = Field(0.0, description="Time the certificate took.")
 
+    @model_validator(mode="after")
+    def _status_is_verdict(self) -> Certificate:
+        """``status`` is the verdict (documents written before it existed lack it)."""
+        if self.status is None:
+            self.status = self.verdict
+        return self
 
-class Redundancy(Block):
+
+class Redundancy(Reported):
     """The redundancy resolution of the final posture (sec. 2.7.1)."""
+
+    stage: ClassVar[Stage] = Stage.REDUNDANCY
 
     alpha_star: float
     q_final: list[float]
     cost_vs_alpha: list[list[Number]]
     admissible_fraction: float
     evaluations: int
+    status: str | None = _status_field(Stage.REDUNDANCY, None)
+    message: str = Field("", description="What the status means.")
 
 
 class StoredCoefficients(Block):
@@ -266,13 +337,15 @@ class Features(Block):
     joint: StoredCoefficients
 
 
-class ResultDocument(Block):
+class ResultDocument(Reported):
     """The result of one solve (README, "Result JSON")."""
+
+    stage: ClassVar[Stage] = Stage.SOLVE
 
     label: str
     success: bool
-    status: str = Field(description="The solve's status name, e.g. converged, not_minimum.")
-    status_code: int
+    status: str = _status_field(Stage.SOLVE)
+    status_code: int = Field(description="The number of the status (solver.status.Status).")
     message: str
     cost: Number
     emax: Number

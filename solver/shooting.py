@@ -40,6 +40,7 @@ from scipy.sparse.linalg import splu
 from . import dop853 as _dop
 from .euler_lagrange import CompiledLagrangian
 from .problem import BoundaryKind
+from .status import Status
 
 __all__ = [
     "BoundaryConditions",
@@ -180,9 +181,9 @@ class ShootingResult:
     ----------
     nodes : ndarray, shape (p + 1, D)
         Node states ``s_k``.
-    status : str
-        ``converged``, ``max_iterations``, ``singular_jacobian``, ``diverged``,
-        ``cancelled`` or ``time_limit``.
+    status : Status
+        ``CONVERGED``, ``MAX_ITERATIONS``, ``SINGULAR_JACOBIAN``, ``DIVERGED``,
+        ``CANCELLED`` or ``TIME_LIMIT`` (:data:`solver.status.MESSAGES`, stage ``shooting``).
     iterations : int
     defect : float
         Max-norm of the continuity defects (eq. 43), scaled per component.
@@ -199,7 +200,7 @@ class ShootingResult:
     """
 
     nodes: np.ndarray
-    status: str
+    status: Status
     iterations: int
     defect: float
     boundary_residual: float
@@ -308,7 +309,7 @@ def multiple_shooting(
         Progress report ``{"stage": "shooting", "iteration": k, "residual": r}`` and a cancel
         check, both between iterations.
     deadline : float, optional
-        ``time.monotonic()`` value after which the iteration stops (status ``time_limit``).
+        ``time.monotonic()`` value after which the iteration stops (status ``TIME_LIMIT``).
 
     Returns
     -------
@@ -321,7 +322,7 @@ def multiple_shooting(
     halved until it passes the natural monotonicity test of Deuflhard's affine-invariant
     Newton method: the simplified Newton correction at the trial point, computed with the
     same LU factors, must be shorter than ``(1 - lambda/4)`` times the Newton step
-    (down to ``lambda = 2^-12``; failing that, the status is ``diverged``). Accepted steps
+    (down to ``lambda = 2^-12``; failing that, the status is ``DIVERGED``). Accepted steps
     whose residual rises :data:`RISING_STEPS` times in a row also end the iteration
     (``diverged``, :func:`rising_residual`) instead of running to ``max_iter``.
     """
@@ -339,7 +340,7 @@ def multiple_shooting(
         return _Evaluation(res / row_scale, phi, float(np.sum(cost)))
 
     def summary(
-        nodes: np.ndarray, ev: _Evaluation, status: str, it: int, history: list[float]
+        nodes: np.ndarray, ev: _Evaluation, status: Status, it: int, history: list[float]
     ) -> ShootingResult:
         defect = float(np.max(np.abs(ev.res[:-dim]))) if p else 0.0
         bres = float(np.max(np.abs(ev.res[-dim:])))
@@ -356,28 +357,28 @@ def multiple_shooting(
         if progress:
             progress({"stage": "shooting", "iteration": it, "residual": norm})
         if not np.isfinite(norm):
-            return summary(nodes, ev, "diverged", it, history)
+            return summary(nodes, ev, Status.DIVERGED, it, history)
         if norm <= tol:
-            return summary(nodes, ev, "converged", it, history)
+            return summary(nodes, ev, Status.CONVERGED, it, history)
         if it == max_iter:
             break
         rising = rising_residual(history)
         if rising:
-            result = summary(nodes, ev, "diverged", it, history)
+            result = summary(nodes, ev, Status.DIVERGED, it, history)
             result.reason = rising
             return result
         if should_stop and should_stop():
-            return summary(nodes, ev, "cancelled", it, history)
+            return summary(nodes, ev, Status.CANCELLED, it, history)
         if deadline is not None and time.monotonic() > deadline:
-            return summary(nodes, ev, "time_limit", it, history)
+            return summary(nodes, ev, Status.TIME_LIMIT, it, history)
         jac = sparse.diags(1.0 / row_scale) @ _jacobian(ev.phi, bc, p, dim)
         try:
             lu = splu(jac.tocsc())
         except RuntimeError:
-            return summary(nodes, ev, "singular_jacobian", it, history)
+            return summary(nodes, ev, Status.SINGULAR_JACOBIAN, it, history)
         step = lu.solve(-ev.res)
         if not np.all(np.isfinite(step)):
-            return summary(nodes, ev, "singular_jacobian", it, history)
+            return summary(nodes, ev, Status.SINGULAR_JACOBIAN, it, history)
         step_norm = float(np.linalg.norm(step))
         lam = 1.0
         while True:
@@ -395,7 +396,7 @@ def multiple_shooting(
                     break
             lam *= 0.5
             if lam < 2.0**-12:
-                return summary(nodes, ev, "diverged", it + 1, history)
+                return summary(nodes, ev, Status.DIVERGED, it + 1, history)
         nodes = trial
         ev = ev_t if ev_t.phi is not None or norm_t <= tol else residual(nodes, True)
-    return summary(nodes, ev, "max_iterations", max_iter, history)
+    return summary(nodes, ev, Status.MAX_ITERATIONS, max_iter, history)

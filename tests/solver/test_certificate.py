@@ -59,7 +59,7 @@ def test_oscillator_stationary_point_beyond_pi_over_k_has_its_conjugate_point() 
     exact = np.stack([np.sin(K * t), 2.0 * K * np.cos(K * t)]) / np.sin(K * T)  # (q, P = 2 q')
     bc = BoundaryConditions.build(BoundaryKind.DISCRETE, 1, 1, prob.boundary.start, prob.boundary.end)
     sh = multiple_shooting(lag, T, bc, (exact * 1.01).T, substeps=2)
-    assert sh.status == "converged"
+    assert sh.status is Status.CONVERGED
     assert sh.cost == pytest.approx(K / np.tan(K * T), rel=1e-10)
     traj = FlowTrajectory(lag, t, sh.nodes, 2)
     err = integration_error(lag, t, bc, sh.nodes, 2, sh.cost)

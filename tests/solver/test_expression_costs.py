@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from solver import Boundary, JetSymbols, Problem, build_problem, solve_spec, validate_spec
+from solver import Boundary, JetSymbols, Problem, Status, build_problem, solve_spec, validate_spec
 from solver.basis import Expansion, JacobiBasis, boundary_polynomial
 from solver.catalog import catalog
 from solver.certificate import Certificate, certify
@@ -86,7 +86,7 @@ def _stationary_certificate(problem: Problem) -> Certificate:
     bc = BoundaryConditions.build(BoundaryKind.DISCRETE, 1, 1, problem.boundary.start,
                                   problem.boundary.end)
     sh = multiple_shooting(lag, T, bc, (exact * 1.01).T, substeps=2)
-    assert sh.status == "converged" and sh.cost == pytest.approx(5 / math.tan(5 * T), rel=1e-10)
+    assert sh.status is Status.CONVERGED and sh.cost == pytest.approx(5 / math.tan(5 * T), rel=1e-10)
     err = integration_error(lag, t, bc, sh.nodes, 2, sh.cost)
     expansion = Expansion(JacobiBasis(1, 10),
                           boundary_polynomial(problem.boundary.start, problem.boundary.end, T), T)

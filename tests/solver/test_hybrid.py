@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from solver import Boundary, JetSymbols, Problem, Status, build_problem, solve
-from solver.hybrid import MESSAGES, Trajectory, final_status
+from solver.hybrid import Trajectory, final_status
+from solver.status import MESSAGES, Stage
 from solver.spec import SolverOptions
 
 from conftest import EXAMPLES, THETA0, THETAF, analytic_jet, analytic_theta, exact_cost, table1_spec
@@ -205,7 +206,7 @@ def test_deterministic(m1_problem) -> None:
 def test_final_status_flags_a_stationary_point_above_the_feasible_cost(
     shooting: str, c_shoot: float, c_param: float, expected: Status
 ) -> None:
-    assert final_status(shooting, c_shoot, c_param) is expected
-    assert (MESSAGES[expected].startswith("the shooting solution is a stationary point")) == (
+    assert final_status(Status[shooting.upper()], c_shoot, c_param) is expected
+    assert (MESSAGES[Stage.SOLVE][expected].startswith("the shooting solution is a stationary point")) == (
         expected is Status.NOT_MINIMUM
     )

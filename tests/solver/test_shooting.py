@@ -28,7 +28,7 @@ def test_degenerate_boundary_conditions_give_singular_jacobian() -> None:
     nodes = np.tile(np.concatenate([prob.boundary.start[0], [1.0, 1.0]]), (11, 1))
     blind = BoundaryConditions(np.zeros((dim, dim)), np.zeros((dim, dim)), np.ones(dim))
     res = multiple_shooting(lag, prob.duration, blind, nodes)
-    assert res.status == "singular_jacobian"
+    assert res.status is Status.SINGULAR_JACOBIAN
     assert res.boundary_residual == 1.0 and res.iterations == 0
 
 
@@ -41,7 +41,7 @@ def test_wild_initial_guess_diverges_with_its_residuals() -> None:
         res = multiple_shooting(lag, prob.duration, bc, nodes, max_iter=30)
     # the flow from such states overflows: the Newton iteration stops at once, says so, and
     # still reports the residuals it has (the boundary residual is finite)
-    assert res.status == "diverged"
+    assert res.status is Status.DIVERGED
     assert not np.isfinite(res.history[0]) and res.boundary_residual > 1.0
 
 
@@ -51,7 +51,7 @@ def test_time_limit_stops_the_shooting_stage() -> None:
     t = np.linspace(0.0, prob.duration, 21)
     guess = lag.canonical_from_jet(t, sol.trajectory.jet(t, 1)).T
     res = multiple_shooting(lag, prob.duration, bc, guess, deadline=time.monotonic())
-    assert res.status == "time_limit" and res.iterations == 0
+    assert res.status is Status.TIME_LIMIT and res.iterations == 0
     assert res.history[0] > 1e-10
 
 

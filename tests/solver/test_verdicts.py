@@ -41,7 +41,7 @@ def _shoot(prob, lag, intervals: int, substeps: int):
     guess = lag.canonical_from_jet(t, po.trajectory.jet(t, 2 * prob.m - 1)).T
     bc = BoundaryConditions.build(BoundaryKind.DISCRETE, prob.m, prob.n, prob.boundary.start, prob.boundary.end)
     sh = multiple_shooting(lag, prob.duration, bc, guess, substeps=substeps)
-    assert sh.status == "converged"
+    assert sh.status is Status.CONVERGED
     return t, bc, sh
 
 
@@ -221,7 +221,7 @@ def test_newton_stops_early_on_a_rising_residual(fine) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         res = multiple_shooting(lag, prob.duration, bc, wild, substeps=1, max_iter=200)
-    assert res.status == "diverged" and res.iterations < 10
+    assert res.status is Status.DIVERGED and res.iterations < 10
     assert res.reason.startswith("the residual rose in 3 successive Newton steps")
     h = res.history
     assert len(h) == res.iterations + 1 and h[-1] > h[-2] > h[-3] > h[-4] >= min(h)

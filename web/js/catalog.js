@@ -1,5 +1,6 @@
 /* What the server offers, from GET /v1/catalog: models (coordinates, units, hand names, parameters),
- * costs (the models they apply to, their parameters), bases and limits. The dashboard keeps no
+ * costs (the models they apply to, their parameters), bases, limits and the statuses of the stages
+ * with their messages (the solver's one table, solver.status.MESSAGES). The dashboard keeps no
  * model or cost tables of its own: every form field, label and coordinate name comes from here. */
 import { api } from "./api.js";
 
@@ -13,7 +14,7 @@ export async function loadCatalog() {
 
 /** The loaded catalog (after {@link loadCatalog}); empty lists before. */
 export function current() {
-  return catalog || { models: [], costs: [], bases: [], limits: {} };
+  return catalog || { models: [], costs: [], bases: [], limits: {}, statuses: [] };
 }
 
 export function modelInfo(type) {
@@ -58,4 +59,11 @@ export function handNames(model, dim) {
 export function parameterDefault(model, name) {
   const p = ((modelInfo(model) || {}).parameters || []).find((x) => x.name === name);
   return p ? p.default : undefined;
+}
+
+/** What ``status`` means when ``stage`` (solve, paramopt, shooting, integration, certificate,
+ * redundancy) reports it, from the catalog's status table; the status itself where it has none. */
+export function statusMessage(stage, status) {
+  const info = (current().statuses || []).find((s) => s.status === status);
+  return (info && info.messages[stage]) || status || "";
 }

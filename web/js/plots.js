@@ -1,5 +1,5 @@
 /* The job view's plots: joints, hand path and arm (2D or 3D), speed, power law, coefficients, residuals. */
-import { coordNames, coordUnit, handNames, parameterDefault } from "./catalog.js";
+import { coordNames, coordUnit, handNames, parameterDefault, statusMessage } from "./catalog.js";
 import { $, COLORS, column, el, fmt, PLOT_CONFIG } from "./util.js";
 
 export function renderJoints(r) {
@@ -143,10 +143,13 @@ export function decadeStep(values) {
 }
 
 export function renderResiduals(r) {
-  const s = r.stages || {}, p = s.paramopt || {}, sh = s.shooting;
+  const s = r.stages || {}, p = s.paramopt || {}, sh = s.shooting, integ = s.integration;
+  // A stage's message is the one of the solver's table (carried by the block, else from the catalog).
+  const said = (stage, block) => (block ? block.message || statusMessage(stage, block.status) : "");
   const rows = [
     ["", "parameter optimization", "multiple shooting"],
-    ["status", "", sh ? sh.status : "not run"],
+    ["status", p.status || "", sh ? sh.status : "not run"],
+    ["", said("paramopt", p), said("shooting", sh)],
     ["order N", p.order, ""],
     ["iterations", p.iterations, sh ? sh.iterations : ""],
     ["cost C", fmt(p.cost, 9), sh ? fmt(sh.cost, 9) : ""],
@@ -156,6 +159,7 @@ export function renderResiduals(r) {
     ["E_max on the flow", "", sh ? fmt(sh.emax_flow, 3) : ""],
     ["integration error (rad)", "", sh ? fmt(sh.integration_error, 3) : ""],
     ["cost error", "", sh ? fmt(sh.cost_error, 3) : ""],
+    ["integration error control", "", integ ? said("integration", integ) : ""],
     ["grid", "", sh && sh.intervals ? `${sh.intervals} intervals × ${sh.substeps} substeps` : ""],
     ["seconds", fmt(p.seconds, 3), sh ? fmt(sh.seconds, 3) : ""],
     ...certificateRows(r.certificate),
