@@ -116,8 +116,7 @@ def grid(
             names.append(f"{parameter['path']}={name if name is not None else _shown(value)}")
         spec["label"] = f"{prefix} [{', '.join(names)}]"[:LABEL_MAX]
         try:
-            problem = ProblemSpec.model_validate(spec)
-            solver.validate_spec(problem)
+            problem = solver.validate_spec(ProblemSpec.model_validate(spec))
         except ValidationError as exc:
             first = exc.errors()[0]
             where = ".".join(str(p) for p in first["loc"])

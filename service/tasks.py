@@ -404,7 +404,7 @@ def _run_claimed(settings: Settings, claim: jobs.Claim, worker: str) -> jobs.Job
     monitor.start()
     try:
         document = solver.solve_spec(
-            claim.spec,
+            solver.ValidatedSpec.stored(claim.spec),  # checked at submission: parsed only
             progress=monitor.report,
             should_stop=monitor.should_stop,
             cache_dir=settings.cache_dir,

@@ -30,7 +30,7 @@ from .integration import IntegrationError, integration_error
 from .pipeline import build_problem, result_document, solve_spec, validate_spec
 from .problem import Boundary, BoundaryKind, JetSymbols, Problem, total_derivative
 from .result import ResultDocument
-from .spec import ProblemSpec, SolverOptions, canonical_json, spec_hash
+from .spec import ProblemSpec, SolverOptions, ValidatedSpec, canonical_json, spec_hash
 from .status import MESSAGES, Stage, Status, message
 
 __all__ = [
@@ -52,6 +52,7 @@ __all__ = [
     "SolverOptions",
     "Stage",
     "Status",
+    "ValidatedSpec",
     "boundary_polynomial",
     "build_problem",
     "canonical_json",

@@ -14,7 +14,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field
 
 from .basis import BASES
-from .costs import COSTS, expression_symbols
+from .costs import COSTS, conditions, expression_symbols
 from .models import MODELS
 from .models.base import Parameter, parameters_of
 from .spec import LIMITS, CostSpec
@@ -51,6 +51,11 @@ class ModelInfo(BaseModel):
     hand: list[str] = Field(description="Names of the hand coordinates.")
     parameters: list[ParameterInfo]
     costs: list[str] = Field(description="Cost types defined for this model.")
+    cost_conditions: dict[str, str] = Field(
+        default_factory=dict,
+        description="Per cost type, the condition under which it applies, where it does not "
+        "apply to every spec of this model (e.g. msd on a planar arm of 2 links only).",
+    )
     boundary: list[str] = Field(description="Boundary types this model is used with.")
 
 
@@ -62,6 +67,11 @@ class CostInfo(BaseModel):
     type: str
     title: str
     models: list[str] = Field(description="Model types the cost is defined for.")
+    conditions: dict[str, str] = Field(
+        default_factory=dict,
+        description="Per model type, the condition under which the cost applies, where it "
+        "does not apply to every spec of the model.",
+    )
     parameters: list[ParameterInfo]
     symbols: dict[str, list[str]] | None = Field(
         None,
@@ -148,6 +158,7 @@ def catalog() -> Catalog:
                 hand=list(model.hand_names),
                 parameters=_info(model.parameters()),
                 costs=[c for c, entry in COSTS.items() if name in entry.models],
+                cost_conditions={c: conditions(c)[name] for c in COSTS if name in conditions(c)},
                 boundary=list(model.boundary),
             )
         )
@@ -158,6 +169,7 @@ def catalog() -> Catalog:
                 type=name,
                 title=entry.title,
                 models=[m for m in MODELS if m in entry.models],
+                conditions=conditions(name),
                 parameters=_info(*_cost_parameters(name)),
                 symbols=(
                     {m: expression_symbols(m) for m in MODELS if m in entry.models}

@@ -44,6 +44,8 @@ __all__ = [
     "Lagrangian",
     "build_lagrangian",
     "check_cost",
+    "check_determined",
+    "conditions",
     "expression_symbols",
     "symbol_table",
 ]
@@ -187,12 +189,17 @@ class CostEntry:
         The Lagrangian in the jet symbols.
     title : str
         What the cost is, in a few words (the catalog and the dashboard show it).
+    hand_only : bool
+        ``F`` depends on the joints only through the hand position (``msd``,
+        ``path_jerk``): on its own it is singular on an arm with more joints than hand
+        coordinates (:func:`check_determined`).
     """
 
     models: frozenset[str]
     order: Callable[[Any], int]
     build: Callable[[Any, Any, JetSymbols], sp.Expr]
     title: str = ""
+    hand_only: bool = False
 
 
 def _order(cost: Any) -> int:
@@ -210,6 +217,55 @@ def _check_applies(model: Any, cost: Any, field: str) -> None:
         )
 
 
+def _undetermined(cost_type: str, model_type: str) -> str:
+    """Why a hand-only cost alone is singular on a model with more joints than hand
+    coordinates, and what to do instead."""
+    dim = MODELS[model_type].dim
+    return (
+        f"cost {cost_type!r} depends on the joint angles only through the {dim} hand "
+        f"coordinates, so on an arm with more than {dim} joints d^2F/d(q^(m))^2 = J^T J has "
+        f"rank {dim} (the Legendre matrix is singular: the hand leaves the joints "
+        "undetermined and eq. 24 cannot be solved for q^(2m)); use it as a term of a 'sum' "
+        "with a joint-space term of the same order m (geodesic for m = 1, mctc for m = 3, or "
+        "an expression in the joint derivatives of order m)"
+    )
+
+
+def check_determined(model: Any, cost: Any, field: str = "cost") -> None:
+    """Refuse a hand-only cost on its own (not as a term of a ``sum``) on a model with more
+    joints than hand coordinates (a planar arm of 3 or 4 links).
+
+    Raises
+    ------
+    ValueError
+        ``"<field>: ..."`` with the reason (:func:`_undetermined`).
+    """
+    entry = COSTS[cost.type]
+    n = MODELS[model.type].n(model)
+    if entry.hand_only and n > MODELS[model.type].dim:
+        raise ValueError(
+            f"{field}: not defined for model {model.type!r} with {n} joints: "
+            + _undetermined(cost.type, model.type)
+        )
+
+
+def conditions(cost_type: str) -> dict[str, str]:
+    """Per model type, the condition under which the cost applies, where it does not apply
+    to every spec of the model (the catalog shows it): a hand-only cost on a model whose
+    specs may have more joints than hand coordinates."""
+    entry = COSTS[cost_type]
+    out = {}
+    for name in sorted(entry.models):
+        model = MODELS[name]
+        low, high = model.coordinate_counts()
+        if entry.hand_only and high > model.dim:
+            out[name] = (
+                f"on its own only with at most {model.dim} coordinates ({name} has {low} to "
+                f"{high}): " + _undetermined(cost_type, name)
+            )
+    return out
+
+
 #: Models ``msd`` applies to: those with a hand, but not arm4, whose 3 hand coordinates leave
 #: its 4 joint angles undetermined, so ``d^2F/d(q^(m))^2`` is singular everywhere and every
 #: spec would be refused (:func:`solver.hybrid.check_problem`). :func:`build_lagrangian`
@@ -218,9 +274,15 @@ MSD_MODELS = HAND_MODELS - {"arm4"}
 
 #: Costs by spec ``type``.
 COSTS: dict[str, CostEntry] = {
-    "msd": CostEntry(MSD_MODELS, lambda c: c.m, _msd, "mean-squared derivative of the hand"),
+    "msd": CostEntry(
+        MSD_MODELS, lambda c: c.m, _msd, "mean-squared derivative of the hand", hand_only=True
+    ),
     "path_jerk": CostEntry(
-        frozenset({"path"}), lambda c: 3, _path_jerk, "squared jerk of the hand along a path"
+        frozenset({"path"}),
+        lambda c: 3,
+        _path_jerk,
+        "squared jerk of the hand along a path",
+        hand_only=True,
     ),
     "mctc": CostEntry(
         frozenset({"planar2", "planar"}), lambda c: 3, _mctc, "minimum commanded torque change"

@@ -19,7 +19,7 @@ from . import __version__
 from .analysis import curvature, hand_path_coefficients, power_law, speed
 from .autodiff import NAMESPACE, TaylorDual
 from .basis import signature
-from .costs import COSTS, check_cost
+from .costs import COSTS, check_cost, check_determined
 from .euler_lagrange import compile_lagrangian
 from .hybrid import Solution, check_problem, solve
 from .legendre import check_legendre
@@ -28,7 +28,7 @@ from .problem import Problem
 from .problems import MODEL_SPEC, boundary_values, lagrangian, problem_of
 from .redundancy import Resolution, resolve, validate_redundancy
 from .result import Redundancy, ResultDocument
-from .spec import ProblemSpec
+from .spec import ProblemSpec, ValidatedSpec
 from .terms import term_values
 
 __all__ = [
@@ -48,11 +48,7 @@ __all__ = [
 FEATURE_ORDER = 20
 
 
-def _as_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
-    return spec if isinstance(spec, ProblemSpec) else ProblemSpec.model_validate(spec)
-
-
-def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
+def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ValidatedSpec:
     """Checks beyond the schema: model/cost pair, coordinates, reachable targets, for costs
     the user assembles (``sum``, ``expression``) their symbols and orders and the Legendre
     condition (:func:`check_legendre`, naming the field), and
@@ -61,6 +57,9 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     the Dual-number backend (a tenth of a second, where the numba kernels the solve uses
     take seconds: the API validates every submission).
 
+    A spec is validated once: the result is a :class:`~solver.spec.ValidatedSpec`, which
+    travels as it is (``validate_spec`` and :func:`solve_spec` return it unchecked again).
+
     Raises
     ------
     pydantic.ValidationError
@@ -68,15 +67,18 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     ValueError
         The spec is well formed but not solvable; the message names the field.
     """
-    spec = _as_spec(spec)
+    if isinstance(spec, ValidatedSpec):
+        return spec
+    spec = ProblemSpec.of(spec)
     if spec.boundary.type == "discrete" and spec.boundary.redundancy is not None:
-        return validate_redundancy(spec)
+        return ValidatedSpec.accepted(validate_redundancy(spec))
     cost = COSTS[spec.cost.type]
     if spec.model.type not in cost.models:
         raise ValueError(
             f"cost: {spec.cost.type!r} is not defined for model {spec.model.type!r} "
             f"(it applies to: {', '.join(sorted(cost.models))})"
         )
+    check_determined(spec.model, spec.cost)
     boundary_values(spec, MODELS[spec.model.type].n(spec.model), cost.order(spec.cost))
     if spec.cost.type in _USER_BUILT:
         check_cost(spec.model, spec.cost)
@@ -92,7 +94,7 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
         )
     lag = compile_lagrangian(problem.lagrangian, problem.jet, problem.m, backend="dual")
     check_problem(problem, lag, spec.solver.seed)
-    return spec
+    return ValidatedSpec.accepted(spec)
 
 
 #: Costs the user assembles, checked for the Legendre condition before solving: the spec
@@ -283,8 +285,8 @@ def solve_spec(
 ) -> ResultDocument:
     """Solve a problem spec and return its result document.
 
-    The spec is validated once (:func:`validate_spec`), then travels as a
-    :class:`~solver.spec.ProblemSpec`. Never raises for non-convergence (``success`` is
+    A :class:`~solver.spec.ValidatedSpec` is solved as it is; any other spec is validated
+    first (:func:`validate_spec`, once). Never raises for non-convergence (``success`` is
     false and ``status`` says why); raises ``pydantic.ValidationError`` / ``ValueError``
     for a bad spec.
     """

@@ -63,10 +63,6 @@ SCREENING = {"order_max": 6, "bfgs_max_iter": 500}
 _TWO_PI = 2.0 * np.pi
 
 
-def _as_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
-    return spec if isinstance(spec, ProblemSpec) else ProblemSpec.model_validate(spec)
-
-
 def screening_options(options: SolverOptions) -> SolverOptions:
     """Solver options of the grid solves: the spec's, capped at :data:`SCREENING`, no shooting.
 
@@ -249,7 +245,7 @@ def validate_redundancy(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     ValueError
         As :func:`resolve`; the message names the field.
     """
-    spec = _as_spec(spec)
+    spec = ProblemSpec.of(spec)
     _grid(spec)
     return spec
 
@@ -303,7 +299,7 @@ def resolve(
     best grid angle; a finer ``alpha_points`` guards against missing a narrow basin.
     """
     start_time = time.monotonic()
-    spec = _as_spec(spec)
+    spec = ProblemSpec.of(spec)
     _, x_f, alpha, q_grid, ok = _grid(spec)
     boundary, red = _redundancy(spec)
     model = spec.model

@@ -29,6 +29,7 @@ from .expression import MAX_LENGTH, RESERVED, ExpressionError, jet_names, parse
 
 __all__ = [
     "ProblemSpec",
+    "ValidatedSpec",
     "PlanarSpec",
     "LinkSpec",
     "SolverOptions",
@@ -444,6 +445,40 @@ class ProblemSpec(_Strict):
     boundary: BoundarySpec
     solver: SolverOptions = SolverOptions()
     output: OutputOptions = OutputOptions()
+
+    @classmethod
+    def of(cls, spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
+        """``spec`` as a :class:`ProblemSpec`: a dict is validated against the schema, a
+        ``ProblemSpec`` (or an instance of a subclass) is returned as it is."""
+        return spec if isinstance(spec, ProblemSpec) else cls.model_validate(spec)
+
+    def problem_fields(self) -> dict[str, Any]:
+        """The values of the :class:`ProblemSpec` fields (a subclass's own fields, such as a
+        submission's options, left out), as validated objects."""
+        return {name: getattr(self, name) for name in ProblemSpec.model_fields}
+
+
+class ValidatedSpec(ProblemSpec):
+    """A problem spec that :func:`solver.pipeline.validate_spec` accepted.
+
+    A spec is validated once: ``validate_spec`` returns this type (its checks beyond the
+    schema done), and :func:`solver.pipeline.solve_spec` solves it without checking it
+    again. :meth:`stored` reads the JSON of one back (a job's spec, stored after
+    ``validate_spec`` at submission): parsed against the schema, not checked again.
+    """
+
+    @classmethod
+    def accepted(cls, spec: ProblemSpec) -> ValidatedSpec:
+        """``spec`` (already validated against the schema) as checked; for ``validate_spec``."""
+        fields_set = spec.model_fields_set & set(ProblemSpec.model_fields)
+        return cls.model_construct(_fields_set=fields_set, **spec.problem_fields())
+
+    @classmethod
+    def stored(cls, data: dict[str, Any]) -> ValidatedSpec:
+        """The spec of JSON that ``validate_spec`` accepted before (``model_dump(mode="json")``
+        of a :class:`ValidatedSpec`); raises ``pydantic.ValidationError`` if it no longer
+        matches the schema."""
+        return cls.model_validate(data)
 
 
 def canonical_json(spec: ProblemSpec | dict[str, Any]) -> str:

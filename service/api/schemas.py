@@ -21,8 +21,10 @@ class JobRequest(ProblemSpec):
     )
 
     def problem(self) -> ProblemSpec:
-        """The problem spec without the submission options."""
-        return ProblemSpec.model_validate(self.model_dump(exclude={"fresh"}))
+        """The problem spec without the submission options: the fields as FastAPI
+        validated them (not validated again)."""
+        fields_set = self.model_fields_set & set(ProblemSpec.model_fields)
+        return ProblemSpec.model_construct(_fields_set=fields_set, **self.problem_fields())
 
 
 class Progress(BaseModel):

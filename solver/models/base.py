@@ -122,6 +122,12 @@ class Model:
         """Number of generalized coordinates."""
         return len(self.coordinates(spec))
 
+    def coordinate_counts(self) -> tuple[int, int]:
+        """Fewest and most coordinates a spec of this model can have (default: those of
+        :meth:`default`)."""
+        n = self.n(self.default())
+        return n, n
+
     @property
     def dim(self) -> int:
         """Dimension of the hand position."""

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ..spec import FreeSpec
+from ..spec import LIMITS, FreeSpec
 from .base import Model
 
 __all__ = ["FreeModel", "MODEL"]
@@ -37,6 +37,9 @@ class FreeModel(Model):
 
     def coordinate_units(self, spec: Any) -> tuple[str, ...]:
         return ("",) * spec.coordinates
+
+    def coordinate_counts(self) -> tuple[int, int]:
+        return 1, int(LIMITS["coordinates"])
 
     def singular(self, spec: Any, q: np.ndarray, tol: float = 1e-6) -> np.ndarray:
         """No posture of abstract coordinates is singular."""

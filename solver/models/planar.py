@@ -191,6 +191,13 @@ class PlanarModel(Model):
     def coordinates(self, spec: Any) -> tuple[str, ...]:
         return tuple(f"theta{i + 1}" for i in range(len(spec.links)))
 
+    def coordinate_counts(self) -> tuple[int, int]:
+        links = PlanarSpec.model_fields["links"].metadata
+        return (
+            next(c.min_length for c in links if hasattr(c, "min_length")),
+            next(c.max_length for c in links if hasattr(c, "max_length")),
+        )
+
     def hand_expr(self, spec: Any, q: Sequence[sp.Expr]) -> list[sp.Expr]:
         return _hand(q, spec, sp)
 

@@ -72,9 +72,8 @@ def submit_job(
     idempotency_key: IdempotencyKey = None,
 ) -> JobOut:
     """Queue a solve of the spec, or reuse the stored result of an identical spec."""
-    spec = body.problem()
-    try:
-        solver.validate_spec(spec)
+    try:  # the schema was checked by FastAPI; this is the rest, once (solver.ValidatedSpec)
+        spec = solver.validate_spec(body.problem())
     except ValueError as exc:
         log.info("unsolvable spec: %s", logs.first_line(exc))
         message = jobs.user_message(exc)
