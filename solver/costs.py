@@ -71,7 +71,8 @@ def _path_jerk(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
 def _torques(
     model: Any, cost: Any
 ) -> Callable[[Sequence[sp.Expr], Sequence[sp.Expr], Sequence[sp.Expr]], list[sp.Expr]]:
-    """Commanded torques ``tau(q, q', q'')`` of eq. 60 in the plane of an mctc spec."""
+    """Commanded torques ``tau(q, q', q'')`` of eq. 60 with the plane, viscosity and g of an
+    ``mctc`` or ``expression`` spec."""
     entry = MODELS[model.type]
     if cost.viscosity is None:
         B = entry.default_viscosity(model, cost.plane)
@@ -92,16 +93,17 @@ def _mctc(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
     return sp.Add(*[total_derivative(t, jet) ** 2 for t in tau])
 
 
-def symbol_table(model: Any, m: int, plane: str = "horizontal") -> SymbolTable:
+def symbol_table(model: Any, m: int, cost: Any = None) -> SymbolTable:
     """The symbols an expression Lagrangian of order ``m`` may use on a model.
 
-    The torques are those of the built-in ``mctc`` cost in ``plane`` (its defaults), on the
-    models ``mctc`` applies to.
+    The torques (on the models ``mctc`` applies to) are those of the built-in ``mctc`` with
+    the ``plane``, ``viscosity`` and ``g`` of ``cost`` (an ``expression`` spec; ``None``:
+    the defaults of ``mctc``).
     """
     entry = MODELS[model.type]
     torque = None
     if model.type in COSTS["mctc"].models:
-        torque = _torques(model, MctcSpec(type="mctc", plane=plane))  # type: ignore[arg-type]
+        torque = _torques(model, cost if cost is not None else MctcSpec(type="mctc"))
     return SymbolTable(
         n=entry.n(model),
         m=m,
@@ -113,7 +115,7 @@ def symbol_table(model: Any, m: int, plane: str = "horizontal") -> SymbolTable:
 
 
 def _expression(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
-    return expression_lagrangian(cost.lagrangian, symbol_table(model, cost.m, cost.plane), jet)[0]
+    return expression_lagrangian(cost.lagrangian, symbol_table(model, cost.m, cost), jet)[0]
 
 
 def _geodesic(model: Any, cost: Any, jet: JetSymbols) -> sp.Expr:
@@ -165,10 +167,10 @@ def check_cost(model: Any, cost: Any) -> None:
         _check_sum(model, cost)
         for k, term in enumerate(cost.terms):
             if term.cost.type == "expression":
-                table = symbol_table(model, term.cost.m, term.cost.plane)
+                table = symbol_table(model, term.cost.m, term.cost)
                 check_expression(term.cost.lagrangian, table, f"cost.terms[{k}].cost.lagrangian")
     elif cost.type == "expression":
-        check_expression(cost.lagrangian, symbol_table(model, cost.m, cost.plane))
+        check_expression(cost.lagrangian, symbol_table(model, cost.m, cost))
 
 
 def _weight(w: float) -> sp.Expr:

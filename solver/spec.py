@@ -196,6 +196,28 @@ class Viscosity(_Strict):
     b22: Annotated[float, Field(ge=0, le=100, allow_inf_nan=False)]
 
 
+#: The joint viscosity of the commanded torques (eq. 60): of ``mctc`` and of the torque
+#: symbols of an ``expression``.
+JointViscosity = Annotated[
+    Viscosity | None,
+    Field(
+        description="joint viscosity {b11, b12, b22}; default by plane (eqs 70-71)",
+        **_unit("kg m^2/s"),
+    ),
+]
+#: The gravitational acceleration of the commanded torques in the vertical plane.
+Gravity = Annotated[
+    float,
+    Field(
+        ge=0,
+        le=100,
+        allow_inf_nan=False,
+        description="gravitational acceleration (vertical plane)",
+        **_unit("m/s^2"),
+    ),
+]
+
+
 class MctcSpec(_Strict):
     """Minimum commanded torque change (eq. 59); viscosity defaults eqs 70-71."""
 
@@ -204,23 +226,8 @@ class MctcSpec(_Strict):
         Literal["horizontal", "vertical"],
         Field(description="horizontal or vertical (gravity along -y)"),
     ] = "horizontal"
-    viscosity: Annotated[
-        Viscosity | None,
-        Field(
-            description="joint viscosity {b11, b12, b22}; default by plane (eqs 70-71)",
-            **_unit("kg m^2/s"),
-        ),
-    ] = None
-    g: Annotated[
-        float,
-        Field(
-            ge=0,
-            le=100,
-            allow_inf_nan=False,
-            description="gravitational acceleration (vertical plane)",
-            **_unit("m/s^2"),
-        ),
-    ] = 9.81
+    viscosity: JointViscosity = None
+    g: Gravity = 9.81
 
 
 class PathJerkSpec(_Strict):
@@ -260,8 +267,9 @@ class ExpressionSpec(_Strict):
     The text is parsed by a whitelist over the Python AST (:mod:`solver.expression`), never
     evaluated. Symbols: ``q1 .. qn`` and derivatives ``dq1, ddq1, d3q1, ..`` up to ``m``,
     ``t``, ``pi``; the hand ``x, y`` (``z``) and its derivatives on models with a hand; the
-    torques ``tau1, tau2`` of eq. 60 and their derivatives (up to ``m - 2``) on planar2, in
-    ``plane`` (viscosity of eq. 70 or 71, gravity in the vertical plane, as ``mctc``).
+    torques ``tau1, tau2`` of eq. 60 and their derivatives (up to ``m - 2``) on the models
+    ``mctc`` applies to, exactly as ``mctc`` with the same ``plane``, ``viscosity`` (default
+    eq. 70 or 71) and ``g`` (vertical plane) defines them.
     Functions ``sin cos tan exp log sqrt tanh``; operators ``+ - * / **`` with numeric
     exponents ``|p| <= 12``; at most 2000 characters, nesting depth 50. ``F`` must contain
     an ``m``-th derivative, be quadratic in them with a positive-definite Hessian (checked
@@ -276,6 +284,8 @@ class ExpressionSpec(_Strict):
     plane: Annotated[
         Literal["horizontal", "vertical"], Field(description="plane of tau1, tau2 (as mctc)")
     ] = "horizontal"
+    viscosity: JointViscosity = None
+    g: Gravity = 9.81
 
     @field_validator("lagrangian")
     @classmethod

@@ -97,6 +97,36 @@ def test_unsolvable_spec_is_422(stack: Stack) -> None:
     assert response.headers["content-type"] == PROBLEM
 
 
+def test_msd_alone_on_a_redundant_planar_arm_is_422_naming_the_field(stack: Stack) -> None:
+    """A hand cost on 3 links leaves the joints undetermined (singular Legendre matrix)."""
+    link = {"l": 0.3, "m": 1.0, "r": 0.15, "I": 0.01}
+    spec = {
+        "label": "msd on three links",
+        "model": {"type": "planar", "links": [link] * 3},
+        "cost": {"type": "msd", "m": 1},
+        "boundary": {
+            "type": "discrete",
+            "start": {"q": [0.3, 0.6, 0.4]},
+            "end": {"q": [0.9, 0.8, 0.6]},
+        },
+    }
+    response = stack.client.post("/v1/jobs", json=spec)
+    assert response.status_code == 422, response.text
+    (error,) = response.json()["errors"]
+    assert error["field"] == "cost"
+    assert error["message"].startswith("not defined for model 'planar' with 3 joints")
+    assert "rank 2" in error["message"] and "'sum'" in error["message"]
+    # with a joint-space term of the same order m, the sum is well posed and accepted
+    spec["cost"] = {
+        "type": "sum",
+        "terms": [
+            {"weight": 1.0, "cost": {"type": "msd", "m": 1}},
+            {"weight": 0.1, "cost": {"type": "geodesic"}},
+        ],
+    }
+    assert stack.client.post("/v1/jobs", json=spec).status_code == 202
+
+
 def test_idempotency_key(stack: Stack) -> None:
     spec = labelled(FAST_SPEC, "idem", fresh=True)
     first = stack.submit(spec, **{"Idempotency-Key": f"key-{stack.name}"})

@@ -18,7 +18,7 @@ def test_catalog_shape_and_values(stack: Stack) -> None:
     response = stack.client.get("/v1/catalog")
     assert response.status_code == 200, response.text
     body = response.json()
-    assert set(body) == {"models", "costs", "bases", "limits"}
+    assert set(body) == {"models", "costs", "bases", "limits", "statuses"}
     models, costs = _by_type(body["models"]), _by_type(body["costs"])
     assert {"planar2", "arm4", "path", "planar"} <= models.keys()
     assert {"msd", "mctc", "geodesic", "path_jerk"} <= costs.keys()
@@ -70,6 +70,34 @@ def test_catalog_shape_and_values(stack: Stack) -> None:
     }
     assert body["limits"]["order_max"] == LIMITS["order_max"] == 80
     assert body["limits"]["intervals"] == LIMITS["intervals"] == 400
+
+
+def test_catalog_says_where_a_cost_applies_only_on_conditions(stack: Stack) -> None:
+    """msd is offered on the planar arm, but on its own only with 2 links: the catalog says
+    so on both the cost and the model, from the registries (solver.costs.conditions)."""
+    body = stack.client.get("/v1/catalog").json()
+    costs, models = _by_type(body["costs"]), _by_type(body["models"])
+    assert set(costs["msd"]["conditions"]) == {"planar"}
+    condition = costs["msd"]["conditions"]["planar"]
+    assert condition.startswith("on its own only with at most 2 coordinates (planar has 2 to 4)")
+    assert "'sum'" in condition and "rank 2" in condition
+    assert models["planar"]["cost_conditions"] == {"msd": condition}
+    assert models["planar2"]["cost_conditions"] == {} and costs["mctc"]["conditions"] == {}
+    assert costs["path_jerk"]["conditions"] == {}  # the path has one coordinate, two hand ones
+
+
+def test_catalog_lists_the_status_table(stack: Stack) -> None:
+    """One table of statuses and messages (solver.status.MESSAGES), for the dashboard."""
+    from solver.status import MESSAGES, Stage, Status
+
+    statuses = {s["status"]: s for s in stack.client.get("/v1/catalog").json()["statuses"]}
+    assert list(statuses) == [s.key for s in Status]
+    assert statuses["converged"]["code"] == 0 and statuses["unbounded"]["code"] == 9
+    assert statuses["max_iterations"]["messages"] == {
+        stage.value: MESSAGES[stage][Status.MAX_ITERATIONS]
+        for stage in (Stage.SOLVE, Stage.PARAMOPT, Stage.SHOOTING)
+    }
+    assert set(statuses["minimum"]["messages"]) == {"certificate"}
 
 
 def test_every_catalog_pair_builds_and_validates(stack: Stack) -> None:

@@ -340,3 +340,38 @@ def test_heavy_derivations_are_checked_before_queueing():
     spec["cost"]["lagrangian"] = "d3x**2 + d3q1**2"
     with pytest.raises(ValueError, match=r"must be m = 4; it has order 3"):
         validate_spec(spec)
+
+
+def _cost_along_min_jerk(lagrangian, m: int, n: int) -> float:
+    """``int_0^1 F dt`` along q(t) = q0 + dq (10 t^3 - 15 t^4 + 6 t^5) (Gauss-Legendre, 40 points)."""
+    compiled = compile_lagrangian(lagrangian.expr, lagrangian.jet, m, backend="dual")
+    x, w = np.polynomial.legendre.leggauss(40)
+    t = 0.5 * (x + 1.0)
+    s = np.polynomial.Polynomial([0, 0, 0, 10, -15, 6])
+    q0, dq = np.array([0.3, 1.2, 0.4][:n]), np.array([0.9, -0.5, 0.3][:n])
+    jet = np.stack([dq[:, None] * s.deriv(k)(t)[None, :] for k in range(m + 1)])
+    jet[0] += q0[:, None]
+    return float(0.5 * np.sum(w * compiled.value(t, jet)))
+
+
+@pytest.mark.parametrize(("model", "plane"), [
+    (Planar2Spec(type="planar2"), "horizontal"),
+    (Planar2Spec(type="planar2"), "vertical"),
+    (ProblemSpec.model_validate({"model": {"type": "planar"}, "cost": {"type": "mctc"},
+                                 "boundary": {"type": "discrete", "start": {"q": [0, 1]},
+                                              "end": {"q": [1, 1]}}}).model, "horizontal"),
+])
+def test_torque_symbols_use_the_cost_viscosity_and_g(model, plane):
+    """The torques of an expression cost have the viscosity and g of its spec, as mctc: the
+    same Lagrangian and the same cost along a trajectory (to 1e-12), and not those of the
+    plane's default viscosity."""
+    viscosity = {"b11": 0.4, "b12": 0.15, "b22": 0.9}
+    mctc = build_lagrangian(model, MctcSpec(type="mctc", plane=plane, viscosity=viscosity, g=3.7))
+    expr = build_lagrangian(model, ExpressionSpec(type="expression", m=3, plane=plane,
+                                                  viscosity=viscosity, g=3.7,
+                                                  lagrangian="dtau1**2 + dtau2**2"))
+    assert sp.simplify(expr.expr - mctc.expr) == 0
+    a, b = _cost_along_min_jerk(mctc, 3, 2), _cost_along_min_jerk(expr, 3, 2)
+    assert b == pytest.approx(a, rel=1e-12, abs=0)
+    default = _cost_along_min_jerk(build_lagrangian(model, MctcSpec(type="mctc", plane=plane)), 3, 2)
+    assert abs(default - a) > 1e-3 * a
