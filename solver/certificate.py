@@ -42,7 +42,7 @@ from .euler_lagrange import CompiledLagrangian
 from .paramopt import ExpansionCost, pack
 from .problem import BoundaryKind
 from .shooting import flow
-from .status import Status
+from .status import Stage, Status, message
 
 __all__ = ["Certificate", "certify", "legendre", "conjugate_point"]
 
@@ -296,11 +296,11 @@ def certify(
         text = f"the Hessian of eq. 23 at order {order} has the eigenvalue {h_min:.4g}"
         (failed if kind is BoundaryKind.RHYTHMIC or failed else doubts).append(text)
     if failed:
-        verdict, message = "not_minimum", "not a minimum: " + "; ".join(failed)
+        status, detail = Status.NOT_MINIMUM, ": " + "; ".join(failed)
     elif doubts:
-        verdict, message = "undetermined", "undetermined: " + "; ".join(doubts)
+        status, detail = Status.UNDETERMINED, ": " + "; ".join(doubts)
     else:
-        verdict = "minimum"
+        status = Status.MINIMUM
         checks = (
             f"the strengthened Legendre condition holds (min eigenvalue {lam:.4g}) and "
             "there is no conjugate point in (0, T]"
@@ -310,9 +310,9 @@ def certify(
                 f" for fixed ends, and the Hessian of eq. 23 at order {order} is positive "
                 f"definite (min eigenvalue {h_min:.4g})"
             )
-        message = f"a strict local minimum: {checks}"
+        detail = f": {checks}"
     return Certificate(
-        verdict=verdict,
+        verdict=status.key,
         legendre_holds=bool(leg_holds),
         legendre_min_eigenvalue=lam,
         legendre_time=t_lam,
@@ -320,6 +320,6 @@ def certify(
         conjugate_time=t_conj,
         hessian_min_eigenvalue=h_min,
         hessian_order=order,
-        message=message,
+        message=message(status, Stage.CERTIFICATE, detail),
         seconds=time.monotonic() - start,
     )

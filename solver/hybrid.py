@@ -611,14 +611,18 @@ def _reconcile(status: Status, cert: Certificate) -> tuple[Status, str, Certific
     """
     if status is Status.NOT_MINIMUM:
         why = ": its cost exceeds that of the parameter-optimization trajectory"
-        if cert.verdict == "minimum":
-            message = f"a local minimum by the second variation, but not the least cost{why}"
+        if cert.status is Status.MINIMUM:
+            text = message(
+                Status.NOT_MINIMUM,
+                Stage.CERTIFICATE,
+                f": a local minimum by the second variation, but not the least cost{why}",
+            )
         else:
-            message = f"{cert.message}; and{why}"
-        return status, why, replace(cert, verdict="not_minimum", message=message)
-    if cert.verdict == "not_minimum":
+            text = f"{cert.message}; and{why}"
+        return status, why, replace(cert, verdict=Status.NOT_MINIMUM.key, message=text)
+    if cert.status is Status.NOT_MINIMUM:
         return Status.NOT_MINIMUM, f": {cert.message}", cert
-    if cert.verdict == "undetermined":
+    if cert.status is Status.UNDETERMINED:
         return status, f"; second variation {cert.message}", cert
     return status, "", cert
 

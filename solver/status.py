@@ -103,9 +103,9 @@ MESSAGES: dict[Stage, dict[Status, str]] = {
         Status.TIME_LIMIT: "stopped at the time limit while refining the grid",
     },
     Stage.CERTIFICATE: {
-        Status.MINIMUM: "a strict local minimum by the second variation",
-        Status.NOT_MINIMUM: "not a minimum by the second variation",
-        Status.UNDETERMINED: "the second variation does not decide",
+        Status.MINIMUM: "a strict local minimum",
+        Status.NOT_MINIMUM: "not a minimum",
+        Status.UNDETERMINED: "undetermined",
     },
     Stage.REDUNDANCY: {
         Status.CONVERGED: "the grid of elbow angles was searched and refined",
