@@ -178,6 +178,18 @@ def test_geodesic_satisfies_euler_lagrange(name):
     assert np.max(np.abs(q[-1] - end)) < 1e-9
 
 
+def test_table7_theta2_theta4_with_gravity_is_2_7392585():
+    """The recomputed value nearest the "2.793" attributed to Table 7 (docs/design.md
+    section 6): C_w=1 from theta2 to theta4, a verified minimum; parameter optimization at
+    the paper's N = 15 agrees to 1e-9, so no stopping point of either method gives 2.793."""
+    result = _solve("geodesic-w1-2-4")
+    po, sh = _stages(result)
+    assert result["certificate"]["verdict"] == "minimum" and sh["emax_flow"] <= 1e-12
+    assert result["cost"] == pytest.approx(2.7392585202, abs=2e-10)
+    assert po["order"] == 15 and po["cost"] == pytest.approx(result["cost"], rel=1e-9)
+    assert abs(result["cost"] - 2.793) > 0.05
+
+
 def test_geodesic_kinetic_energy_is_conserved():
     """Without gravity the geodesic has constant speed in the metric M: F(t) = C / T."""
     result = _solve("geodesic-1-4")
