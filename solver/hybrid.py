@@ -471,7 +471,16 @@ def solve(
 
     sh_start = time.monotonic()
     bc = BoundaryConditions.build(kind, m, n, problem.boundary.start, problem.boundary.end)
-    shot = _shoot_accurately(lagrangian, T, bc, po_traj, options, progress, should_stop, deadline)
+    shot = _shoot_accurately(
+        lagrangian,
+        T,
+        bc,
+        po_traj,
+        options,
+        progress=progress,
+        should_stop=should_stop,
+        deadline=deadline,
+    )
     sh, traj, ierr, t_nodes = shot.result, shot.trajectory, shot.error, shot.trajectory.times
     p, substeps = len(t_nodes) - 1, shot.trajectory.substeps
     times = emax_times(T, p)
@@ -546,6 +555,7 @@ def _shoot_accurately(
     bc: BoundaryConditions,
     start: Trajectory,
     options: SolverOptions,
+    *,
     progress: Callable[[dict], None] | None,
     should_stop: Callable[[], bool] | None,
     deadline: float | None,
@@ -576,12 +586,24 @@ def _shoot_accurately(
         if sh.status is not Status.CONVERGED:
             return _Shot(sh, traj, None, iterations, history, refinements, False)
         ierr = integration_error(
-            lagrangian, t_nodes, bc, sh.nodes, substeps, sh.cost, traj.dense, sh.sensitivities
+            lagrangian,
+            t_nodes,
+            bc,
+            sh.nodes,
+            substeps=substeps,
+            cost=sh.cost,
+            dense=traj.dense,
+            phi=sh.sensitivities,
         )
         if _accurate(ierr, sh.cost, options.tol):
             return _Shot(sh, traj, ierr, iterations, history, refinements, False)
         finer = refinement(
-            ierr.q, options.tol, substeps, p, LIMITS["substeps"], LIMITS["intervals"]
+            ierr.q,
+            options.tol,
+            substeps=substeps,
+            intervals=p,
+            max_substeps=LIMITS["substeps"],
+            max_intervals=LIMITS["intervals"],
         )
         refinements.append(
             {

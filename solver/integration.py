@@ -54,6 +54,7 @@ def integration_error(
     times: np.ndarray,
     bc: BoundaryConditions,
     nodes: np.ndarray,
+    *,
     substeps: int,
     cost: float,
     dense: DenseFlow | None = None,
@@ -110,7 +111,13 @@ def integration_error(
 
 
 def refinement(
-    error: float, tol: float, substeps: int, intervals: int, max_substeps: int, max_intervals: int
+    error: float,
+    tol: float,
+    *,
+    substeps: int,
+    intervals: int,
+    max_substeps: int,
+    max_intervals: int,
 ) -> tuple[int, int] | None:
     """Finer ``(substeps, intervals)`` expected to bring an error of 8th order below ``tol``.
 

@@ -62,7 +62,7 @@ def test_oscillator_stationary_point_beyond_pi_over_k_has_its_conjugate_point() 
     assert sh.status is Status.CONVERGED
     assert sh.cost == pytest.approx(K / np.tan(K * T), rel=1e-10)
     traj = FlowTrajectory(lag, t, sh.nodes, 2)
-    err = integration_error(lag, t, bc, sh.nodes, 2, sh.cost)
+    err = integration_error(lag, t, bc, sh.nodes, substeps=2, cost=sh.cost)
     expansion = Expansion(JacobiBasis(1, 10), boundary_polynomial(prob.boundary.start, prob.boundary.end, T), T)
     cert = certify(lag, BoundaryKind.DISCRETE, traj, err.phi, expansion)
     assert cert.verdict == "not_minimum"

@@ -87,7 +87,7 @@ def _stationary_certificate(problem: Problem) -> Certificate:
                                   problem.boundary.end)
     sh = multiple_shooting(lag, T, bc, (exact * 1.01).T, substeps=2)
     assert sh.status is Status.CONVERGED and sh.cost == pytest.approx(5 / math.tan(5 * T), rel=1e-10)
-    err = integration_error(lag, t, bc, sh.nodes, 2, sh.cost)
+    err = integration_error(lag, t, bc, sh.nodes, substeps=2, cost=sh.cost)
     expansion = Expansion(JacobiBasis(1, 10),
                           boundary_polynomial(problem.boundary.start, problem.boundary.end, T), T)
     return certify(lag, BoundaryKind.DISCRETE, FlowTrajectory(lag, t, sh.nodes, 2), err.phi,

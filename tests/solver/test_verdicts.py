@@ -51,7 +51,7 @@ def _shoot(prob, lag, intervals: int, substeps: int):
 def test_integration_error_estimates_the_error_of_a_coarse_grid(fine) -> None:
     prob, ref = fine
     t, bc, sh = _shoot(prob, ref.lagrangian, 2, 1)
-    est = integration_error(ref.lagrangian, t, bc, sh.nodes, 1, sh.cost)
+    est = integration_error(ref.lagrangian, t, bc, sh.nodes, substeps=1, cost=sh.cost)
     true_q = np.max(np.abs(sh.nodes[:, : prob.n].T - ref.trajectory(t)))
     # the case: 2 intervals give max |dtheta| ~ 0.02 rad and a cost 3.5 % low
     assert 0.01 < true_q < 0.05
@@ -80,10 +80,14 @@ def test_too_coarse_when_the_grid_cannot_be_refined(monkeypatch) -> None:
     assert sol.certificate is None and sol.shooting.integration_error > 1e-6
 
 
+def _grid(substeps: int, intervals: int) -> dict[str, int]:
+    return {"substeps": substeps, "intervals": intervals, "max_substeps": 16, "max_intervals": 400}
+
+
 def test_refinement_grows_substeps_then_intervals() -> None:
-    assert refinement(1e-3, 1e-10, 1, 10, 16, 400) == (10, 10)  # 1.25 * 1e7^(1/8) = 9.9
-    assert refinement(1e-9, 1e-10, 16, 10, 16, 400) == (16, 20)
-    assert refinement(1e-9, 1e-10, 16, 400, 16, 400) is None
+    assert refinement(1e-3, 1e-10, **_grid(1, 10)) == (10, 10)  # 1.25 * 1e7^(1/8) = 9.9
+    assert refinement(1e-9, 1e-10, **_grid(16, 10)) == (16, 20)
+    assert refinement(1e-9, 1e-10, **_grid(16, 400)) is None
 
 
 # --- E_max on the node jets ------------------------------------------------------------
