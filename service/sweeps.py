@@ -103,7 +103,7 @@ def grid(
     if not isinstance(base_label, str) or len(base_label) > LABEL_MAX:
         raise SweepError(f"base.label: must be a string of at most {LABEL_MAX} characters")
     prefix = label or default_label(base, parameters)
-    out = []
+    out: list[tuple[dict[str, Any], ProblemSpec]] = []
     for position, combo in enumerate(itertools.product(*(range(s) for s in sizes))):
         spec = copy.deepcopy(base)
         shown: dict[str, Any] = {}

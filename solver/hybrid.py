@@ -602,8 +602,8 @@ def _shoot_accurately(
             options.tol,
             substeps=substeps,
             intervals=p,
-            max_substeps=LIMITS["substeps"],
-            max_intervals=LIMITS["intervals"],
+            max_substeps=int(LIMITS["substeps"]),
+            max_intervals=int(LIMITS["intervals"]),
         )
         refinements.append(
             {

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from typing import Any, ClassVar
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, JsonValue, model_validator
 
 from .status import MESSAGES, Stage, status_of
 
@@ -109,7 +109,7 @@ def _absent(value: Any) -> bool:
 def _status_field(stage: Stage, default: Any = ...) -> Any:
     """The ``status`` of a stage's block: a :class:`solver.status.Status` key that ``stage``
     reports (the JSON schema lists them)."""
-    keys = [s.key for s in MESSAGES[stage]]
+    keys: list[JsonValue] = [s.key for s in MESSAGES[stage]]
     return Field(
         default,
         description=f"Status of the {stage.value} stage (solver.status.MESSAGES).",
