@@ -458,14 +458,9 @@ def solve(
             emax_times=po_times,
         )
 
-    if po.stopped:
-        status = {
-            "cancelled": Status.CANCELLED,
-            "time_limit": Status.TIME_LIMIT,
-            "unbounded": Status.UNBOUNDED,
-        }[po.stopped]
-        detail = f" ({po.message})" if status is Status.UNBOUNDED else ""
-        return finish(status, po_traj, po.cost, po_report.emax, None, detail)
+    if po.stopped:  # cancelled, time_limit or unbounded: the solve ends with that status
+        detail = f" ({po.message})" if po.status is Status.UNBOUNDED else ""
+        return finish(po.status, po_traj, po.cost, po_report.emax, None, detail)
     if not options.shooting:
         return finish(Status.PARAMOPT_ONLY, po_traj, po.cost, po_report.emax, None)
 
@@ -567,7 +562,7 @@ def _shoot_accurately(
     t_nodes = np.linspace(0.0, T, p + 1)
     guess = lagrangian.canonical_from_jet(t_nodes, start.jet(t_nodes, 2 * m - 1)).T
     refinements: list[dict] = []
-    iterations, history = 0, []
+    iterations, history = 0, list[float]()
     while True:
         sh = multiple_shooting(
             lagrangian,
