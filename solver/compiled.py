@@ -36,6 +36,7 @@ import stat
 import sys
 import types
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 import sympy as sp
@@ -45,9 +46,12 @@ __all__ = [
     "CompileError",
     "Kernels",
     "available",
+    "default_cache_dir",
     "expression_key",
     "generate_source",
+    "libraries_cached",
     "load_kernels",
+    "set_default_cache_dir",
     "store_kernels",
 ]
 
@@ -68,131 +72,173 @@ def available() -> bool:
     return True
 
 
+#: Version of the generated module's layout (part of every key: a new layout never loads
+#: an old file). 2: the Taylor tape of :mod:`solver.taylor`.
+FORMAT = 2
+
+
+@lru_cache(maxsize=1)
+def _libraries_key() -> str:
+    """Hash of the libraries' sources: a kernel module's tape and entry points are written
+    for one version of them (an edited interpreter never runs an old tape)."""
+    return hashlib.sha256(
+        "|".join(_library_source(n)[0] for n in _LIBRARY_NAMES).encode()
+    ).hexdigest()
+
+
 @lru_cache(maxsize=256)
 def expression_key(expr: sp.Expr, n: int, m: int) -> str:
-    """SHA-256 of the canonical expression (its ``srepr``) and its sizes, computed once per
-    expression and process."""
-    return hashlib.sha256(f"{n}|{m}|{sp.srepr(expr)}".encode()).hexdigest()
+    """SHA-256 of the canonical expression (its ``srepr``), its sizes, :data:`FORMAT` and
+    the libraries' version, computed once per expression and process."""
+    text = f"{FORMAT}|{_libraries_key()}|{n}|{m}|{sp.srepr(expr)}"
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+# --- the Taylor tape (solver.taylor) ---------------------------------------------------
+
+
+class _Tape:
+    """Builds the tape of :mod:`solver.taylor` for SymPy expressions (memoized by node)."""
+
+    def __init__(self, symbols: list[sp.Symbol], t: sp.Symbol) -> None:
+        # the operation codes of the interpreter as loaded (never imported from solver/)
+        self.op = _library("taylor", None)
+        self.rows: dict[sp.Basic, int] = {s: i for i, s in enumerate(symbols)}
+        self.rows[t] = len(symbols)
+        self.count = len(symbols) + 1
+        self.ops: list[tuple[int, int, int, int]] = []
+        self.consts: list[float] = []
+        self.trig: dict[int, tuple[int, int]] = {}
+
+    def _emit(self, op: int, a: int = 0, b: int = 0, c: float = 0.0) -> int:
+        """Append an operation writing a new row; returns the row."""
+        dst, self.count = self.count, self.count + 1
+        self.ops.append((op, dst, a, b))
+        self.consts.append(float(c))
+        return dst
+
+    def const(self, value: float) -> int:
+        key = sp.Float(value)
+        if key not in self.rows:
+            self.rows[key] = self._emit(self.op.CONST, c=value)
+        return self.rows[key]
+
+    def bind(self, symbol: sp.Symbol, expr: sp.Expr) -> None:
+        """Give a common subexpression its row."""
+        self.rows[symbol] = self.row(expr)
+
+    def row(self, e: sp.Basic) -> int:
+        """The workspace row holding the series of ``e``."""
+        if e in self.rows:
+            return self.rows[e]
+        if e.is_number:
+            return self.const(float(e))
+        out = self._node(e)
+        self.rows[e] = out
+        return out
+
+    def _product(self, rows: list[int]) -> int:
+        acc = rows[0]
+        for r in rows[1:]:
+            acc = self._emit(self.op.MUL, acc, r)
+        return acc
+
+    def _power(self, base: int, k: int) -> int:
+        """``base ** k`` for an integer k >= 1 by squaring (no division by the value)."""
+        if k == 1:
+            return base
+        half = self._power(base, k // 2)
+        sq = self._emit(self.op.MUL, half, half)
+        return self._emit(self.op.MUL, sq, base) if k % 2 else sq
+
+    def _node(self, e: sp.Basic) -> int:
+        op = self.op
+        if isinstance(e, sp.Add):
+            number = sum((a for a in e.args if a.is_number), sp.Integer(0))
+            rows = [self.row(a) for a in e.args if not a.is_number]
+            acc = rows[0]
+            for r in rows[1:]:
+                acc = self._emit(op.ADD, acc, r)
+            return self._emit(op.ADDC, acc, c=float(number)) if number != 0 else acc
+        if isinstance(e, sp.Mul):
+            coeff, factors = e.as_coeff_mul()
+            num = [f for f in factors if not (f.is_Pow and f.exp.is_number and f.exp < 0)]
+            den = [1 / f for f in factors if f not in num]
+            acc = self._product([self.row(f) for f in num]) if num else self.const(1.0)
+            if den:
+                acc = self._emit(op.DIV, acc, self._product([self.row(f) for f in den]))
+            return self._emit(op.SCALE, acc, c=float(coeff)) if coeff != 1 else acc
+        if isinstance(e, sp.Pow):
+            base, p = self.row(e.base), e.exp
+            if not p.is_number:  # b ** p = exp(p log b)
+                return self._emit(op.EXP, self._emit(op.MUL, self.row(p), self._log(base)))
+            if p.is_integer and p > 0:
+                return self._power(base, int(p))
+            if p.is_integer:
+                return self._emit(op.DIV, self.const(1.0), self._power(base, -int(p)))
+            return self._emit(op.POW, base, c=float(p))
+        if isinstance(e, sp.Function) and len(e.args) == 1:
+            a = self.row(e.args[0])
+            name = type(e).__name__
+            if name in ("sin", "cos", "tan"):
+                sin, cos = self._sincos(a)
+                if name == "tan":
+                    return self._emit(op.DIV, sin, cos)
+                return sin if name == "sin" else cos
+            if name == "exp":
+                return self._emit(op.EXP, a)
+            if name == "log":
+                return self._log(a)
+            if name == "atan":
+                h = self._emit(op.ADDC, self._emit(op.MUL, a, a), c=1.0)
+                return self._emit(op.ATAN, a, self._emit(op.DIV, self.const(1.0), h))
+            if name == "tanh":
+                return self._emit(op.TANH, a)
+        raise CompileError(f"no Taylor-mode rule for {type(e).__name__}")
+
+    def _log(self, a: int) -> int:
+        return self._emit(self.op.LOG, a, self._emit(self.op.DIV, self.const(1.0), a))
+
+    def _sincos(self, a: int) -> tuple[int, int]:
+        """Rows of ``sin a`` and ``cos a`` (one SINCOS operation fills both)."""
+        if a not in self.trig:
+            cos = self.count
+            self.count += 1
+            self.trig[a] = (self._emit(self.op.SINCOS, a, cos), cos)
+        return self.trig[a]
+
+    def build(self, exprs: list[sp.Expr]) -> str:
+        """Source lines defining the tape of ``exprs`` (after :meth:`bind` of their CSE)."""
+        outputs = [self.row(e) for e in exprs]
+        flat = [v for row in self.ops for v in row]
+        return "\n".join(
+            [
+                f"TAPE_OPS = np.array({flat}, dtype=np.int64).reshape(-1, 4)",
+                f"TAPE_CONSTS = np.array([{', '.join(map(repr, self.consts))}], dtype=np.float64)",
+                f"TAPE_OUT = np.array({outputs}, dtype=np.int64)",
+                f"TAPE_ROWS = {self.count}",
+            ]
+        )
 
 
 # --- code generation -------------------------------------------------------------------
 
-_DRIVERS = '''
+_DRIVER = '''
 
 @njit(cache=CACHE, error_model="numpy")
-def _solve(a, b):
-    """Solve a x = b in place (Gaussian elimination, partial pivoting); b (n, r)."""
-    n = a.shape[0]
-    for c in range(n):
-        p = c
-        for r in range(c + 1, n):
-            if abs(a[r, c]) > abs(a[p, c]):
-                p = r
-        if p != c:
-            for j in range(n):
-                a[c, j], a[p, j] = a[p, j], a[c, j]
-            for j in range(b.shape[1]):
-                b[c, j], b[p, j] = b[p, j], b[c, j]
-        for r in range(c + 1, n):
-            f = a[r, c] / a[c, c]
-            for j in range(c, n):
-                a[r, j] -= f * a[c, j]
-            for j in range(b.shape[1]):
-                b[r, j] -= f * b[c, j]
-    for c in range(n - 1, -1, -1):
-        for j in range(b.shape[1]):
-            s = b[c, j]
-            for k in range(c + 1, n):
-                s -= a[c, k] * b[k, j]
-            b[c, j] = s / a[c, c]
-
-
-@njit(cache=CACHE, error_model="numpy")
-def run(mode, t, z, pi, v, g, h, gout, kout):
-    """The one entry point (a single call site of _point keeps compilation short).
-
-    mode 0: F, gradient, Hessian at flat jets z (K, B) into v (B,), g (K, B), h (K, K, B).
-    mode 1: canonical G (D, B) into gout and F into v, at states z (D, B).
-    mode 2: as mode 1, and (dG/dy) pi into kout for pi (D, S, B).
-    """
-    mn = M * N
-    dim = 2 * mn
+def fgh(t, z, v, g, h):
+    """F (B,), gradient (K, B) and Hessian (K, K, B) at flat jets z (K, B)."""
     xb = np.empty(K)
     gb = np.empty(K)
     hb = np.empty((K, K))
-    w = np.empty((N, N))
-    sol = np.empty((N, N + 1))
-    jac = np.zeros((dim, dim))
-    passes = 1 if mode == 0 else 2
     for b in range(t.shape[0]):
-        if mode == 0:
-            for i in range(K):
-                xb[i] = z[i, b]
-        else:
-            for i in range(K):
-                xb[i] = z[i, b] if i < mn else 0.0
-        f = 0.0
-        for p in range(passes):
-            f = _point(t[b], xb, gb, hb)
-            if p + 1 < passes:
-                # at v = 0: P_m = W v + F_v(0), W = F_vv; column 0 of sol: v, then W^-1
-                for i in range(N):
-                    for j in range(N):
-                        w[i, j] = hb[mn + i, mn + j]
-                        sol[i, 1 + j] = 1.0 if i == j else 0.0
-                    sol[i, 0] = z[dim - N + i, b] - gb[mn + i]
-                _solve(w, sol)
-                for i in range(N):
-                    xb[mn + i] = sol[i, 0]
-        v[b] = f
-        if mode == 0:
-            for i in range(K):
-                g[i, b] = gb[i]
-                for j in range(K):
-                    h[i, j, b] = hb[i, j]
-            continue
-        for i in range(mn - N):
-            gout[i, b] = z[N + i, b]
-        for i in range(N):
-            gout[mn - N + i, b] = sol[i, 0]
-            gout[mn + i, b] = gb[i]
-        for i in range(N, mn):
-            gout[mn + i, b] = gb[i] - z[mn + i - N, b]
-        if mode == 1:
-            continue
-        for i in range(mn - N):
-            jac[i, i + N] = 1.0
-        # dv/dx = -W^-1 F_vx, dv/dP_m = W^-1
-        for a in range(N):
-            for c in range(mn):
-                s = 0.0
-                for e in range(N):
-                    s -= sol[a, 1 + e] * hb[mn + e, c]
-                jac[mn - N + a, c] = s
-            for c in range(N):
-                jac[mn - N + a, dim - N + c] = sol[a, 1 + c]
-        # rows of P': F_xx + F_xv dv/dx, F_xv W^-1, and -1 on P_{k-1}
-        for a in range(mn):
-            for c in range(mn):
-                s = hb[a, c]
-                for e in range(N):
-                    s += hb[a, mn + e] * jac[mn - N + e, c]
-                jac[mn + a, c] = s
-            for c in range(N):
-                s = 0.0
-                for e in range(N):
-                    s += hb[a, mn + e] * sol[e, 1 + c]
-                jac[mn + a, dim - N + c] = s
-        for i in range(mn - N):
-            jac[mn + N + i, mn + i] = -1.0
-        for i in range(dim):
-            for s in range(pi.shape[1]):
-                kout[i, s, b] = 0.0
-            for j in range(dim):
-                a = jac[i, j]
-                if a != 0.0:
-                    for s in range(pi.shape[1]):
-                        kout[i, s, b] += a * pi[j, s, b]
+        for i in range(K):
+            xb[i] = z[i, b]
+        v[b] = _point(t[b], xb, gb, hb)
+        for i in range(K):
+            g[i, b] = gb[i]
+            for j in range(K):
+                h[i, j, b] = hb[i, j]
 '''
 
 
@@ -222,8 +268,10 @@ def generate_source(
     Returns
     -------
     str
-        A module whose entry point ``run`` (see the driver) evaluates batches; its
-        ``@njit`` decorators read the module constant ``CACHE``.
+        A module whose entry point ``fgh`` evaluates F and its derivatives for a batch,
+        with the Taylor tape of the gradient (:mod:`solver.taylor`); its ``@njit``
+        decorators read the module constant ``CACHE``. The canonical system is
+        assembled from ``fgh`` by :mod:`solver.canonical`, compiled once for all.
     """
     k = len(symbols)
     grad = [sp.diff(expr, s) for s in symbols]
@@ -254,7 +302,12 @@ def generate_source(
         if i != j:
             lines.append(f"    h[{j}, {i}] = h[{i}, {j}]")
     lines.append(f"    return {printer.doprint(value)} + 0.0 * t")
-    return "\n".join(lines) + "\n" + _DRIVERS
+    tape = _Tape(symbols, t)
+    shared, outputs = sp.cse(grad, symbols=sp.numbered_symbols("_g"))
+    for symbol, sub in shared:
+        tape.bind(symbol, sub)
+    lines += ["", "", "# Taylor tape of the gradient (solver.taylor)", tape.build(outputs)]
+    return "\n".join(lines) + "\n" + _DRIVER
 
 
 # --- loading ---------------------------------------------------------------------------
@@ -273,7 +326,7 @@ def _trusted(directory: str) -> bool:
     )
 
 
-def _verified(path: str, key: str) -> str | None:
+def _verified(path: str, key: str, prefix: str = _PREFIX) -> str | None:
     """The source in ``path`` if it hashes to its name and carries ``key``."""
     try:
         with open(path, encoding="utf-8") as fh:
@@ -283,32 +336,32 @@ def _verified(path: str, key: str) -> str | None:
     digest = hashlib.sha256(source.encode()).hexdigest()
     name = os.path.basename(path)
     if (
-        name != f"{_PREFIX}{key[:32]}_{digest[:32]}.py"
+        name != f"{prefix}{key[:32]}_{digest[:32]}.py"
         or f"key {key}\n" not in source.split("\n", 1)[0] + "\n"
     ):
         return None
     return source
 
 
-def _find(cache_dir: str, key: str) -> str | None:
+def _find(cache_dir: str, key: str, prefix: str = _PREFIX) -> str | None:
     """A verified cached source file for ``key`` in ``cache_dir``."""
-    head = f"{_PREFIX}{key[:32]}_"
+    head = f"{prefix}{key[:32]}_"
     try:
         names = sorted(f for f in os.listdir(cache_dir) if f.startswith(head) and f.endswith(".py"))
     except OSError:
         return None
     for name in names:
         path = os.path.join(cache_dir, name)
-        if _verified(path, key) is not None:
+        if _verified(path, key, prefix) is not None:
             return path
     return None
 
 
-def _write(cache_dir: str, key: str, source: str) -> str:
+def _write(cache_dir: str, key: str, source: str, prefix: str = _PREFIX) -> str:
     """Write ``source`` under its content-addressed name (replacing a corrupted file)."""
     digest = hashlib.sha256(source.encode()).hexdigest()
-    path = os.path.join(cache_dir, f"{_PREFIX}{key[:32]}_{digest[:32]}.py")
-    if _verified(path, key) != source:
+    path = os.path.join(cache_dir, f"{prefix}{key[:32]}_{digest[:32]}.py")
+    if _verified(path, key, prefix) != source:
         tmp = f"{path}.{os.getpid()}.tmp"
         with open(tmp, "w", encoding="utf-8") as fh:
             fh.write(source)
@@ -335,6 +388,69 @@ def _in_memory(source: str, key: str) -> types.ModuleType:
     return module
 
 
+def _usable(cache_dir: str | None) -> str | None:
+    """``cache_dir`` (created with mode 0700 if missing) if we may load code from it."""
+    if not cache_dir:
+        return None
+    os.makedirs(cache_dir, mode=0o700, exist_ok=True)
+    return cache_dir if _trusted(cache_dir) else None
+
+
+_DEFAULT_CACHE_DIR: list[str | None] = [None]
+
+
+def set_default_cache_dir(cache_dir: str | None) -> None:
+    """The cache directory of calls that name none (initially None: compile in memory).
+
+    For a host process whose solves should all share one cross-process cache without
+    passing it to every call (the test suite shares one per session with its subprocesses).
+    """
+    _DEFAULT_CACHE_DIR[0] = cache_dir or None
+
+
+def default_cache_dir() -> str | None:
+    """The directory :func:`set_default_cache_dir` set, if any."""
+    return _DEFAULT_CACHE_DIR[0]
+
+
+#: The Lagrangian-independent numba code, loaded once per process.
+_LIBRARIES: dict[str, types.ModuleType] = {}
+_LIB_PREFIX = "armoptlib_"
+
+
+def _library_source(name: str) -> tuple[str, str]:
+    """Key and source (with its header) of the library ``solver/<name>.py``."""
+    text = (Path(__file__).parent / f"{name}.py").read_text(encoding="utf-8")
+    key = hashlib.sha256(f"{FORMAT}|{name}|{text}".encode()).hexdigest()
+    return key, f"# armopt library {name}, key {key}\n{text}"
+
+
+def libraries_cached(cache_dir: str | None) -> bool:
+    """Whether ``cache_dir`` holds verified copies of both libraries of this version (a
+    process that loads them from there compiles nothing but its Lagrangians' kernels)."""
+    directory = _usable(cache_dir)
+    return directory is not None and all(
+        _find(directory, _library_source(name)[0], _LIB_PREFIX) for name in _LIBRARY_NAMES
+    )
+
+
+_LIBRARY_NAMES = ("canonical", "taylor")
+
+
+def _library(name: str, cache_dir: str | None) -> types.ModuleType:
+    """The module ``solver/<name>.py`` (:mod:`solver.canonical`, :mod:`solver.taylor`)
+    loaded from a verified copy in ``cache_dir`` (numba's machine code cached beside it),
+    or compiled in memory without a usable cache directory."""
+    key, source = _library_source(name)
+    directory = _usable(cache_dir)
+    path = None
+    if directory:
+        path = _find(directory, key, _LIB_PREFIX) or _write(directory, key, source, _LIB_PREFIX)
+    if name not in _LIBRARIES:
+        _LIBRARIES[name] = _import_file(path) if path else _in_memory(source, key)
+    return _LIBRARIES[name]
+
+
 class Kernels:
     """Compiled F derivatives and canonical right-hand side of one Lagrangian.
 
@@ -343,14 +459,28 @@ class Kernels:
     module : module
         The generated module (see :func:`generate_source`).
     n, m : int
+    key, source : str
+        The expression key and the module's source.
+    canonical, taylor : module
+        :mod:`solver.canonical` and :mod:`solver.taylor` as loaded by :func:`_library`.
 
     Notes
     -----
     Shapes follow :class:`solver.euler_lagrange.CompiledLagrangian`: batch axes trailing.
     """
 
-    def __init__(self, module: types.ModuleType, n: int, m: int, key: str, source: str) -> None:
+    def __init__(
+        self,
+        module: types.ModuleType,
+        n: int,
+        m: int,
+        key: str,
+        source: str,
+        canonical: types.ModuleType,
+        taylor: types.ModuleType,
+    ) -> None:
         self.module, self.n, self.m, self.key, self.source = module, n, m, key, source
+        self.lib, self.taylor = canonical, taylor
         self.k = (m + 1) * n
         self.dim = 2 * m * n
 
@@ -358,8 +488,30 @@ class Kernels:
         """F (B,), gradient (K, B) and Hessian (K, K, B) at flat jets ``x`` (K, B)."""
         b = x.shape[1]
         v, g, h = np.empty(b), np.empty((self.k, b)), np.empty((self.k, self.k, b))
-        self.module.run(0, _times(t, b), _c(x), _NONE3, v, g, h, _NONE2, _NONE3)
+        self.module.fgh(_times(t, b), _c(x), v, g, h)
         return v, g, h
+
+    def _system(
+        self, t: np.ndarray, y: np.ndarray, pi: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """G, ``(dG/dy) pi`` (empty without pi) and F: F's derivatives at ``v = 0`` give
+        ``v`` and ``W^-1`` (F is quadratic in v), then at the jet with v."""
+        n, m, b, k = self.n, self.m, y.shape[1], self.k
+        y, times = _c(y), _times(t, b)
+        x = np.zeros((k, b))
+        x[: m * n] = y[: m * n]
+        f, g, h = np.empty(b), np.empty((k, b)), np.empty((k, k, b))
+        self.module.fgh(times, x, f, g, h)
+        winv = np.empty((n, n, b))
+        self.lib.highest(n, m, y, g, h, x, winv)
+        self.module.fgh(times, x, f, g, h)
+        gout = np.empty((self.dim, b))
+        if pi is None:
+            self.lib.rhs(n, m, y, x, g, h, winv, _NONE3, gout, _NONE3, False)
+            return gout, _NONE3, f
+        kout = np.empty((self.dim, pi.shape[1], b))
+        self.lib.rhs(n, m, y, x, g, h, winv, _c(pi), gout, kout, True)
+        return gout, kout, f
 
     def canonical(
         self, t: np.ndarray, y: np.ndarray, jacobian: bool
@@ -368,41 +520,69 @@ class Kernels:
         if jacobian:
             eye = np.broadcast_to(np.eye(self.dim)[:, :, None], (self.dim, self.dim, y.shape[1]))
             return self.tangent(t, y, eye)
-        b = y.shape[1]
-        g, f = np.empty((self.dim, b)), np.empty(b)
-        self.module.run(1, _times(t, b), _c(y), _NONE3, f, _NONE2, _NONE3, g, _NONE3)
+        g, _, f = self._system(t, y, None)
         return g, None, f
+
+    def series(self, t: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Taylor series of the gradient ``dF/dx_k`` along input series (Taylor mode).
+
+        Parameters
+        ----------
+        t : ndarray, shape (B,)
+            The series of time is ``t + s``.
+        x : ndarray, shape (K, L, B)
+            Taylor coefficients in ``s`` of the K flat jet variables.
+
+        Returns
+        -------
+        ndarray, shape (L, K, B)
+        """
+        mod = self.module
+        out = np.empty((x.shape[1], mod.TAPE_OUT.shape[0], x.shape[2]))
+        self.taylor.gradient_series(
+            mod.TAPE_OPS,
+            mod.TAPE_CONSTS,
+            mod.TAPE_OUT,
+            mod.TAPE_ROWS,
+            _c(x),
+            _times(t, x.shape[2]),
+            out,
+        )
+        return out
 
     def tangent(
         self, t: np.ndarray, y: np.ndarray, pi: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``G`` (D, B), ``(dG/dy) Pi`` (D, S, B) and F (B,) for sensitivities ``pi`` (D, S, B)."""
-        b = y.shape[1]
-        g, f = np.empty((self.dim, b)), np.empty(b)
-        k = np.empty((self.dim, pi.shape[1], b))
-        self.module.run(2, _times(t, b), _c(y), _c(pi), f, _NONE2, _NONE3, g, k)
-        return g, k, f
+        return self._system(t, y, pi)
 
 
-_NONE2 = np.empty((0, 0))
 _NONE3 = np.empty((0, 0, 0))
 
 
 def _c(a: np.ndarray) -> np.ndarray:
     """C-contiguous, writable float64 (one numba signature for every call)."""
-    a = np.ascontiguousarray(a, dtype=float)
-    return a if a.flags.writeable else a.copy()
+    if not (a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable):
+        a = np.ascontiguousarray(a, dtype=float)
+        a = a if a.flags.writeable else a.copy()
+    return a
 
 
 def _times(t: np.ndarray | float, b: int) -> np.ndarray:
+    """Times as a writable float64 array of shape (b,)."""
+    if isinstance(t, np.ndarray) and t.shape == (b,) and t.dtype == np.float64:
+        return _c(t)
     return _c(np.broadcast_to(np.asarray(t, dtype=float), (b,)))
 
 
 def store_kernels(kernels: Kernels, cache_dir: str) -> None:
-    """Leave the source of kernels compiled in memory in ``cache_dir`` for other processes."""
-    os.makedirs(cache_dir, mode=0o700, exist_ok=True)
-    if _trusted(cache_dir) and _find(cache_dir, kernels.key) is None:
-        _write(cache_dir, kernels.key, kernels.source)
+    """Leave the source of kernels compiled in memory in ``cache_dir`` for other processes
+    (with the libraries they run on)."""
+    directory = _usable(cache_dir)
+    if directory and _find(directory, kernels.key) is None:
+        _write(directory, kernels.key, kernels.source)
+    for name in _LIBRARY_NAMES:
+        _library(name, directory)
 
 
 def load_kernels(
@@ -422,25 +602,27 @@ def load_kernels(
     Kernels
     """
     key = expression_key(expr, n, m)
+    # the libraries first: generate_source reads the tape's operation codes from them
+    libraries = _library("canonical", cache_dir), _library("taylor", cache_dir)
     module = source = None
-    if cache_dir:
-        os.makedirs(cache_dir, mode=0o700, exist_ok=True)
-        if _trusted(cache_dir):
-            path = _find(cache_dir, key)
-            if path is None:
-                source = generate_source(expr, symbols, t, n, m, key)
-                path = _write(cache_dir, key, source)
-            module = _import_file(path)
-            source = source or _verified(path, key)
+    directory = _usable(cache_dir)
+    if directory:
+        path = _find(directory, key)
+        if path is None:
+            source = generate_source(expr, symbols, t, n, m, key)
+            path = _write(directory, key, source)
+        module = _import_file(path)
+        source = source or _verified(path, key)
     if module is None or source is None:
         source = generate_source(expr, symbols, t, n, m, key)
         module = _in_memory(source, key)
-    kernels = Kernels(module, n, m, key, source)
-    dim = 2 * m * n
     from numba.core.errors import NumbaError
 
+    dim = 2 * m * n
     try:  # compile (or load) now, not inside a solve
+        kernels = Kernels(module, n, m, key, source, *libraries)
         kernels.tangent(np.zeros(1), np.ones((dim, 1)), np.ones((dim, 1, 1)))
+        kernels.series(np.zeros(1), np.ones((kernels.k, m + 1, 1)))
     except NumbaError as exc:
         raise CompileError(f"numba could not compile the Lagrangian {key[:12]}: {exc}") from exc
     return kernels

@@ -36,7 +36,15 @@ import numpy as np
 import sympy as sp
 
 from .autodiff import NAMESPACE, Dual, TaylorDual, unsupported_functions
-from .compiled import CompileError, Kernels, available, expression_key, load_kernels, store_kernels
+from .compiled import (
+    CompileError,
+    Kernels,
+    available,
+    default_cache_dir,
+    expression_key,
+    load_kernels,
+    store_kernels,
+)
 from .problem import JetSymbols
 
 __all__ = ["CompiledLagrangian", "compile_lagrangian"]
@@ -153,13 +161,18 @@ class CompiledLagrangian:
         m, n = self.m, self.n
         b = jet.shape[-1]
         k = (m + 1) * n
+        coef = np.zeros((m + 1, m + 1, n, b))  # [j, r]: r-th coefficient of q^(j)
+        for j in range(m + 1):
+            for r in range(min(m + 1, jet.shape[0] - j)):
+                coef[j, r] = jet[j + r] / math.factorial(r)
+        if self.kernels is not None:
+            x = coef.transpose(0, 2, 1, 3).reshape(k, m + 1, b)
+            return self.kernels.series(t, x).reshape(m + 1, m + 1, n, b)
         args = []
         for j in range(m + 1):
             for i in range(n):
                 c = np.zeros((m + 1, 1 + k, b))
-                for r in range(m + 1):
-                    if j + r < jet.shape[0]:
-                        c[r, 0] = jet[j + r, i] / math.factorial(r)
+                c[:, 0] = coef[j, :, i]
                 c[0, 1 + j * n + i] = 1.0
                 args.append(TaylorDual(c))
         tc = np.zeros((m + 1, 1 + k, b))
@@ -347,7 +360,8 @@ def compile_lagrangian(
     m : int
     cache_dir : str, optional
         Directory for derived artefacts shared across processes: the numba backend's
-        generated kernels (content-addressed, verified on load, see :mod:`solver.compiled`).
+        generated kernels (content-addressed, verified on load, see :mod:`solver.compiled`);
+        default :func:`solver.compiled.default_cache_dir`.
         The lambdified source of F is never read from it (regenerated per process).
     backend : {"auto", "numba", "dual"}
         ``numba``: the compiled kernels of :mod:`solver.compiled`, compiled once per
@@ -360,6 +374,7 @@ def compile_lagrangian(
     """
     if backend not in ("auto", "numba", "dual"):
         raise ValueError(f"backend must be 'auto', 'numba' or 'dual', got {backend!r}")
+    cache_dir = cache_dir or default_cache_dir()
     key = expression_key(expr, jet.n, m)
     source = _SOURCES.get(key)
     if source is None:
