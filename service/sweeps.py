@@ -103,7 +103,7 @@ def grid(
     if not isinstance(base_label, str) or len(base_label) > LABEL_MAX:
         raise SweepError(f"base.label: must be a string of at most {LABEL_MAX} characters")
     prefix = label or default_label(base, parameters)
-    out = []
+    out: list[tuple[dict[str, Any], ProblemSpec]] = []
     for position, combo in enumerate(itertools.product(*(range(s) for s in sizes))):
         spec = copy.deepcopy(base)
         shown: dict[str, Any] = {}
@@ -116,8 +116,7 @@ def grid(
             names.append(f"{parameter['path']}={name if name is not None else _shown(value)}")
         spec["label"] = f"{prefix} [{', '.join(names)}]"[:LABEL_MAX]
         try:
-            problem = ProblemSpec.model_validate(spec)
-            solver.validate_spec(problem)
+            problem = solver.validate_spec(ProblemSpec.model_validate(spec))
         except ValidationError as exc:
             first = exc.errors()[0]
             where = ".".join(str(p) for p in first["loc"])

@@ -14,12 +14,21 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field
 
 from .basis import BASES
-from .costs import COSTS, expression_symbols
+from .costs import COSTS, conditions, expression_symbols
 from .models import MODELS
 from .models.base import Parameter, parameters_of
 from .spec import LIMITS, CostSpec
+from .status import MESSAGES, Status
 
-__all__ = ["Catalog", "ModelInfo", "CostInfo", "BasisInfo", "ParameterInfo", "catalog"]
+__all__ = [
+    "Catalog",
+    "ModelInfo",
+    "CostInfo",
+    "BasisInfo",
+    "ParameterInfo",
+    "StatusInfo",
+    "catalog",
+]
 
 
 class ParameterInfo(BaseModel):
@@ -42,6 +51,11 @@ class ModelInfo(BaseModel):
     hand: list[str] = Field(description="Names of the hand coordinates.")
     parameters: list[ParameterInfo]
     costs: list[str] = Field(description="Cost types defined for this model.")
+    cost_conditions: dict[str, str] = Field(
+        default_factory=dict,
+        description="Per cost type, the condition under which it applies, where it does not "
+        "apply to every spec of this model (e.g. msd on a planar arm of 2 links only).",
+    )
     boundary: list[str] = Field(description="Boundary types this model is used with.")
 
 
@@ -53,6 +67,11 @@ class CostInfo(BaseModel):
     type: str
     title: str
     models: list[str] = Field(description="Model types the cost is defined for.")
+    conditions: dict[str, str] = Field(
+        default_factory=dict,
+        description="Per model type, the condition under which the cost applies, where it "
+        "does not apply to every spec of the model.",
+    )
     parameters: list[ParameterInfo]
     symbols: dict[str, list[str]] | None = Field(
         None,
@@ -68,14 +87,28 @@ class BasisInfo(BaseModel):
     boundary: list[str] = Field(description="Boundary types the basis expands.")
 
 
+class StatusInfo(BaseModel):
+    """A status a stage reports (:class:`solver.status.Status`) and what it means."""
+
+    status: str = Field(description="The key in the result JSON, e.g. max_iterations.")
+    code: int = Field(description="Its number (the result's status_code).")
+    messages: dict[str, str] = Field(
+        description="Per stage reporting it (solve, paramopt, shooting, integration, "
+        "certificate, redundancy), the message (solver.status.MESSAGES)."
+    )
+
+
 class Catalog(BaseModel):
-    """Everything a client needs to build a problem spec."""
+    """Everything a client needs to build a problem spec and to read its result."""
 
     models: list[ModelInfo]
     costs: list[CostInfo]
     bases: list[BasisInfo]
     limits: dict[str, int | float] = Field(
         description="Hard limits on the sizes a spec may ask for."
+    )
+    statuses: list[StatusInfo] = Field(
+        default_factory=list, description="The one table of statuses and their messages."
     )
 
 
@@ -125,6 +158,7 @@ def catalog() -> Catalog:
                 hand=list(model.hand_names),
                 parameters=_info(model.parameters()),
                 costs=[c for c, entry in COSTS.items() if name in entry.models],
+                cost_conditions={c: conditions(c)[name] for c in COSTS if name in conditions(c)},
                 boundary=list(model.boundary),
             )
         )
@@ -135,6 +169,7 @@ def catalog() -> Catalog:
                 type=name,
                 title=entry.title,
                 models=[m for m in MODELS if m in entry.models],
+                conditions=conditions(name),
                 parameters=_info(*_cost_parameters(name)),
                 symbols=(
                     {m: expression_symbols(m) for m in MODELS if m in entry.models}
@@ -144,4 +179,14 @@ def catalog() -> Catalog:
             )
         )
     bases = [BasisInfo(type=name, boundary=list(cls.boundary)) for name, cls in BASES.items()]
-    return Catalog(models=models, costs=costs, bases=bases, limits=dict(LIMITS))
+    statuses = [
+        StatusInfo(
+            status=status.key,
+            code=int(status),
+            messages={
+                stage.value: table[status] for stage, table in MESSAGES.items() if status in table
+            },
+        )
+        for status in Status
+    ]
+    return Catalog(models=models, costs=costs, bases=bases, limits=dict(LIMITS), statuses=statuses)

@@ -29,6 +29,7 @@ from .expression import MAX_LENGTH, RESERVED, ExpressionError, jet_names, parse
 
 __all__ = [
     "ProblemSpec",
+    "ValidatedSpec",
     "PlanarSpec",
     "LinkSpec",
     "SolverOptions",
@@ -195,6 +196,28 @@ class Viscosity(_Strict):
     b22: Annotated[float, Field(ge=0, le=100, allow_inf_nan=False)]
 
 
+#: The joint viscosity of the commanded torques (eq. 60): of ``mctc`` and of the torque
+#: symbols of an ``expression``.
+JointViscosity = Annotated[
+    Viscosity | None,
+    Field(
+        description="joint viscosity {b11, b12, b22}; default by plane (eqs 70-71)",
+        **_unit("kg m^2/s"),
+    ),
+]
+#: The gravitational acceleration of the commanded torques in the vertical plane.
+Gravity = Annotated[
+    float,
+    Field(
+        ge=0,
+        le=100,
+        allow_inf_nan=False,
+        description="gravitational acceleration (vertical plane)",
+        **_unit("m/s^2"),
+    ),
+]
+
+
 class MctcSpec(_Strict):
     """Minimum commanded torque change (eq. 59); viscosity defaults eqs 70-71."""
 
@@ -203,23 +226,8 @@ class MctcSpec(_Strict):
         Literal["horizontal", "vertical"],
         Field(description="horizontal or vertical (gravity along -y)"),
     ] = "horizontal"
-    viscosity: Annotated[
-        Viscosity | None,
-        Field(
-            description="joint viscosity {b11, b12, b22}; default by plane (eqs 70-71)",
-            **_unit("kg m^2/s"),
-        ),
-    ] = None
-    g: Annotated[
-        float,
-        Field(
-            ge=0,
-            le=100,
-            allow_inf_nan=False,
-            description="gravitational acceleration (vertical plane)",
-            **_unit("m/s^2"),
-        ),
-    ] = 9.81
+    viscosity: JointViscosity = None
+    g: Gravity = 9.81
 
 
 class PathJerkSpec(_Strict):
@@ -259,8 +267,9 @@ class ExpressionSpec(_Strict):
     The text is parsed by a whitelist over the Python AST (:mod:`solver.expression`), never
     evaluated. Symbols: ``q1 .. qn`` and derivatives ``dq1, ddq1, d3q1, ..`` up to ``m``,
     ``t``, ``pi``; the hand ``x, y`` (``z``) and its derivatives on models with a hand; the
-    torques ``tau1, tau2`` of eq. 60 and their derivatives (up to ``m - 2``) on planar2, in
-    ``plane`` (viscosity of eq. 70 or 71, gravity in the vertical plane, as ``mctc``).
+    torques ``tau1, tau2`` of eq. 60 and their derivatives (up to ``m - 2``) on the models
+    ``mctc`` applies to, exactly as ``mctc`` with the same ``plane``, ``viscosity`` (default
+    eq. 70 or 71) and ``g`` (vertical plane) defines them.
     Functions ``sin cos tan exp log sqrt tanh``; operators ``+ - * / **`` with numeric
     exponents ``|p| <= 12``; at most 2000 characters, nesting depth 50. ``F`` must contain
     an ``m``-th derivative, be quadratic in them with a positive-definite Hessian (checked
@@ -275,6 +284,8 @@ class ExpressionSpec(_Strict):
     plane: Annotated[
         Literal["horizontal", "vertical"], Field(description="plane of tau1, tau2 (as mctc)")
     ] = "horizontal"
+    viscosity: JointViscosity = None
+    g: Gravity = 9.81
 
     @field_validator("lagrangian")
     @classmethod
@@ -448,6 +459,40 @@ class ProblemSpec(_Strict):
     boundary: BoundarySpec
     solver: SolverOptions = SolverOptions()
     output: OutputOptions = OutputOptions()
+
+    @classmethod
+    def of(cls, spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
+        """``spec`` as a :class:`ProblemSpec`: a dict is validated against the schema, a
+        ``ProblemSpec`` (or an instance of a subclass) is returned as it is."""
+        return spec if isinstance(spec, ProblemSpec) else cls.model_validate(spec)
+
+    def problem_fields(self) -> dict[str, Any]:
+        """The values of the :class:`ProblemSpec` fields (a subclass's own fields, such as a
+        submission's options, left out), as validated objects."""
+        return {name: getattr(self, name) for name in ProblemSpec.model_fields}
+
+
+class ValidatedSpec(ProblemSpec):
+    """A problem spec that :func:`solver.pipeline.validate_spec` accepted.
+
+    A spec is validated once: ``validate_spec`` returns this type (its checks beyond the
+    schema done), and :func:`solver.pipeline.solve_spec` solves it without checking it
+    again. :meth:`stored` reads the JSON of one back (a job's spec, stored after
+    ``validate_spec`` at submission): parsed against the schema, not checked again.
+    """
+
+    @classmethod
+    def accepted(cls, spec: ProblemSpec) -> ValidatedSpec:
+        """``spec`` (already validated against the schema) as checked; for ``validate_spec``."""
+        fields_set = spec.model_fields_set & set(ProblemSpec.model_fields)
+        return cls.model_construct(_fields_set=fields_set, **spec.problem_fields())
+
+    @classmethod
+    def stored(cls, data: dict[str, Any]) -> ValidatedSpec:
+        """The spec of JSON that ``validate_spec`` accepted before (``model_dump(mode="json")``
+        of a :class:`ValidatedSpec`); raises ``pydantic.ValidationError`` if it no longer
+        matches the schema."""
+        return cls.model_validate(data)
 
 
 def canonical_json(spec: ProblemSpec | dict[str, Any]) -> str:
