@@ -203,27 +203,53 @@ def _wait_refining(stack: Stack, fit_id: str, timeout: float = 300.0) -> None:
 
 
 def test_cancel_during_the_refinement_stops_it_promptly(stack: Stack) -> None:
-    """The refinement (tol 1e-4: up to 20 inline solves, each compiling its mixture, about
-    10 s here) stops at the cancel: between inner solves and inside the one under way (the
-    solver's cancel check); the worker is then free for other jobs."""
+    """A cancel sent while the fit refines: the fit ends cancelled with no result, the
+    refinement's claim is given up at once and the worker is free for other jobs. (Each
+    inline solve is a Newton optimization within the expansion, about 0.05 s: the whole
+    refinement may end before the cancel reaches it; then the cancel applies to the
+    prediction job instead. That the refinement stops between inner solves is
+    :func:`test_the_refinement_asks_to_stop_before_each_inner_solve`.)"""
     fit = _start(stack, _body(method="bilevel", grid=3, tol=1e-4,
                               label=f"cancel-refine-{uuid.uuid4().hex[:6]}"))
     _wait_refining(stack, fit["id"])
-    time.sleep(1.0)  # inside the first inline solve
     cancelled_at = time.monotonic()
     response = stack.client.post(f"/v1/fits/{fit['id']}:cancel")
     assert response.status_code == 200 and response.json()["state"] == "cancelled"
     while _claim(stack, fit["id"]) is not None:  # given up by the stopped refinement
         assert time.monotonic() - cancelled_at < 45, "the refinement did not stop"
         time.sleep(0.1)
-    log = stack.workers[-1].log.read_text()
-    assert f"fit {fit['id']}: refinement stopped" in log
     job = stack.submit({**FAST_SPEC, "label": f"after-cancel-{uuid.uuid4().hex[:6]}",
                         "fresh": True})
     assert stack.wait(job["id"], timeout=60)["state"] == "succeeded"
     after = stack.client.get(f"/v1/fits/{fit['id']}").json()
     assert after["state"] == "cancelled" and after["result"] is None
-    assert [j for j in after["jobs"] if j["role"] == "prediction"] == []
+    predictions = [j for j in after["jobs"] if j["role"] == "prediction"]
+    if f"fit {fit['id']}: refinement stopped" in stack.workers[-1].log.read_text():
+        assert predictions == []
+    else:  # the refinement had ended: its prediction job is cancelled with the fit
+        assert [j["state"] for j in predictions] in ([], ["cancelled"])
+
+
+def test_the_refinement_asks_to_stop_before_each_inner_solve() -> None:
+    """``refine`` consults ``should_stop`` before every inline solve and stops at the first
+    yes: three solves run, the fourth is refused (the refinement needs more than four)."""
+    body = fits.FitRequest.model_validate(_body(method="bilevel", grid=3, tol=1e-4))
+    movement = fits.validate(body)[1]
+    grid = [([1.0, 0.0], 0.02), ([0.5, 0.5], 0.01), ([0.0, 1.0], 0.03)]
+    data = {"residual": {"raw_weights": [0.8, 0.2]},
+            "landscape": [{"weights": w, "distance": d} for w, d in grid]}
+    asked: list[int] = []
+
+    def should_stop() -> bool:
+        asked.append(len(asked))
+        return len(asked) > 3
+
+    with pytest.raises(fits.FitStopped):
+        fits.refine(body, movement, data, should_stop)
+    assert len(asked) == 4
+    weights, evaluations, error = fits.refine(body, movement, data)
+    assert error is None and evaluations > 4
+    assert weights[0] == pytest.approx(0.8, abs=0.1)
 
 
 def test_a_fit_whose_refinement_lost_its_worker_is_requeued(stack: Stack) -> None:
