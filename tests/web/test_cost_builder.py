@@ -41,7 +41,7 @@ def test_expression_on_a_free_model_through_the_form(page: Any, live_server: Liv
     spec = live_server.client.get(f"/v1/jobs/{job_id}").json()["spec"]
     assert (spec["model"]["type"], spec["model"]["coordinates"]) == ("free", 1)
     assert spec["cost"] == {"type": "expression", "lagrangian": "dq1**2 - 25*q1**2", "m": 1,
-                            "plane": "horizontal"}
+                            "plane": "horizontal", "viscosity": None, "g": 9.81}
     page.wait_for_selector("#job-state.state-succeeded", timeout=120_000)
     result = live_server.client.get(f"/v1/jobs/{job_id}/result").json()
     assert math.isclose(result["cost"], 5 / math.tan(2.5), rel_tol=1e-9)
