@@ -47,7 +47,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from sqlalchemy import create_engine, insert, text
+from sqlalchemy import create_engine, func, insert, select, text
 from sqlalchemy.engine import make_url
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -56,7 +56,7 @@ from service import search  # noqa: E402
 from service.db import get_engine, migrate, session_scope  # noqa: E402
 from service.features import extract_features, space_signature  # noqa: E402
 from service.models import Feature, Job, Result, utcnow  # noqa: E402
-from service.search_keys import refresh  # noqa: E402
+from service.search_keys import refresh, store_features  # noqa: E402
 
 SIG = space_signature("jacobi", 3, 2)
 LABELS = 20
@@ -164,22 +164,22 @@ def _populate(
     costs: np.ndarray,
     job_ids: list[str],
 ) -> float:
-    """Insert the arrays as rows ``first ..``; returns rows per second."""
-    engine = get_engine(url)
-    batch = 5000
+    """Insert the arrays as rows ``first ..`` by ``service.search_keys.store_features``
+    (keys computed in numpy, COPY), in transactions of 10 000; returns rows per second."""
+    batch = 10_000
     started = time.perf_counter()
     for lo in range(0, len(vectors), batch):
         chunk = range(lo, min(len(vectors), lo + batch))
-        with engine.begin() as connection:
-            connection.execute(
-                insert(Feature),
+        with session_scope(url) as session:
+            store_features(
+                session,
                 [
                     {
                         "result_id": job_ids[(first + i) % len(job_ids)],
                         "job_id": job_ids[(first + i) % len(job_ids)],
                         "kind": "joint",
                         "signature": SIG,
-                        "expansion_order": 20,
+                        "order": 20,
                         "vector": vectors[i].tolist(),
                         "boundary": None,
                         "endpoints": points[i].tolist(),
@@ -242,6 +242,31 @@ def _jobs(url: str, jobs: int) -> list[str]:
             ],
         )
     return job_ids
+
+
+def _stored(server_url: str, name: str) -> int | None:
+    """Rows of the bench's signature in database ``name``, or ``None`` if it does not exist."""
+    engine = create_engine(server_url)
+    with engine.connect() as connection:
+        exists = connection.execute(
+            text("SELECT 1 FROM pg_database WHERE datname = :name"), {"name": name}
+        ).first()
+    engine.dispose()
+    if exists is None:
+        return None
+    url = make_url(server_url).set(database=name).render_as_string(hide_password=False)
+    with get_engine(url).connect() as connection:
+        return int(
+            connection.execute(
+                select(func.count()).select_from(Feature).where(Feature.signature == SIG)
+            ).scalar_one()
+        )
+
+
+def _job_ids(url: str) -> list[str]:
+    """The bench's job ids of a reused database, in the order they were made."""
+    with get_engine(url).connect() as connection:
+        return list(connection.execute(select(Result.id).order_by(Result.cost)).scalars())
 
 
 def _vacuum(url: str) -> None:
@@ -361,26 +386,39 @@ def main() -> int:
     parser.add_argument("--plot", type=Path, help="PNG of latency against store size")
     parser.add_argument("--json", type=Path, help="write the figures as JSON")
     parser.add_argument("--keep", action="store_true", help="keep the scratch database")
+    parser.add_argument(
+        "--database",
+        help="reuse (or create and keep) this database: the rows it has are not inserted "
+        "again (same --rows and seed: the same rows), so a 1e6 store is built once",
+    )
     args = parser.parse_args()
     sizes = [int(float(s)) for s in args.rows.split(",")]
 
     base = _movements(args.movements, args.cache)
-    name = f"armopt_bench_{uuid.uuid4().hex[:8]}"
-    _admin(args.database_url, f'CREATE DATABASE "{name}"')
+    name = args.database or f"armopt_bench_{uuid.uuid4().hex[:8]}"
     url = make_url(args.database_url).set(database=name).render_as_string(hide_password=False)
+    stored = _stored(args.database_url, name) if args.database else None
+    if stored is None:
+        _admin(args.database_url, f'CREATE DATABASE "{name}"')
+    keep = args.keep or args.database is not None
     rng = np.random.default_rng(2006)
     figures: list[dict[str, Any]] = []
     try:
         migrate(url)
-        job_ids = _jobs(url, args.jobs)
+        job_ids = _job_ids(url) if stored else _jobs(url, args.jobs)
         vectors, points, costs = _rows(base, sizes[-1], rng)
         labels = [_label(i) for i in range(sizes[-1])]
-        done = 0
+        done = stored or 0
         for size in sizes:
-            new = slice(done, size)
-            rate = _populate(url, done, vectors[new], points[new], costs[new], job_ids)
-            done = size
-            _vacuum(url)
+            if size <= done and figures:
+                continue
+            rate = math.nan
+            if size > done:
+                new = slice(done, size)
+                rate = _populate(url, done, vectors[new], points[new], costs[new], job_ids)
+                done = size
+                _vacuum(url)
+            size = done
             started = time.perf_counter()
             report = refresh(url, SIG, "joint")
             rebuild = time.perf_counter() - started
@@ -403,7 +441,7 @@ def main() -> int:
         return 0 if all(f["identical"] for f in figures) else 1
     finally:
         get_engine(url).dispose()
-        if not args.keep:
+        if not keep:
             _admin(args.database_url, f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
         else:
             print(f"kept database {name}")

@@ -28,6 +28,7 @@ import solver
 from service.config import Settings
 from service.features import extract_features
 from service.models import Job, JobState, Result, new_id, utcnow
+from service.search_keys import feature_row, store_features
 from solver.result import ResultDocument, finite
 from solver.spec import ProblemSpec, canonical_json, spec_hash
 
@@ -499,7 +500,9 @@ def finish(
     session.add(result)
     session.flush()
     session.execute(update(Job).where(Job.id == claim_.job_id).values(result_id=result.id))
-    session.add_all(extract_features(document, result.id, claim_.job_id))
+    store_features(
+        session, [feature_row(f) for f in extract_features(document, result.id, claim_.job_id)]
+    )
     _settle_followers(session, claim_.job_id, result.id if success else None)
     return state
 

@@ -194,7 +194,8 @@ class Feature(Base):
     model: Mapped[str] = mapped_column(String(40), default="")
     cost_type: Mapped[str] = mapped_column(String(40), default="")
     #: Version of the :class:`SearchProjection` of the PostgreSQL ``knn_key`` (0: the
-    #: leading coefficients, set by the trigger on insert).
+    #: leading coefficients; written with the row by ``service.search_keys.store_features``,
+    #: or by the trigger on insert).
     key_version: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
 
     __table_args__ = (Index("ix_features_signature", "signature", "kind"),)
@@ -218,6 +219,9 @@ class SearchProjection(Base):
     prefix_order: Mapped[int] = mapped_column(Integer)
     mean: Mapped[list[float]] = mapped_column(JSON)
     components: Mapped[list[list[float]]] = mapped_column(JSON)
+    #: The prefix order each component reads (its weights past it are zero), so that a
+    #: query of lower order uses the components it has; ``None``: all ``prefix_order``.
+    component_orders: Mapped[list[int] | None] = mapped_column(JSON)
     #: Fit figures: sample and stored rows, captured variance, residual variance per order.
     fit: Mapped[dict[str, Any]] = mapped_column(JSON)
     #: Recall of ``method: approximate`` against the exact answer on a sample of queries.
@@ -284,7 +288,11 @@ class Movement(Base):
 
 
 class MovementFeature(Base):
-    """A coefficient vector of a measured movement (as :class:`Feature` of a result)."""
+    """A coefficient vector of a measured movement (as :class:`Feature` of a result).
+
+    ``signature`` names its space without the order (``order`` holds it); the movement's
+    labels and model are kept with the vector so that PostgreSQL filters inside the KNN
+    index ``ix_movement_features_knn`` (``knn_key`` of key version 0, by the trigger)."""
 
     __tablename__ = "movement_features"
 
@@ -298,6 +306,12 @@ class MovementFeature(Base):
     #: The projection: values, order rule, noise, residual, frame (``Projection.as_dict``).
     projection: Mapped[dict[str, Any]] = mapped_column(JSON)
     endpoints: Mapped[list[float] | None] = mapped_column(JSON)
+    label: Mapped[str] = mapped_column(String(200), default="")
+    model: Mapped[str] = mapped_column(String(40), default="")
+    subject: Mapped[str] = mapped_column(String(100), default="")
+    session: Mapped[str] = mapped_column(String(100), default="")
+    trial: Mapped[str] = mapped_column(String(100), default="")
+    key_version: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
 
     __table_args__ = (
         Index("ix_movement_features_signature", "signature", "kind"),
@@ -350,6 +364,9 @@ POSTGRES_ONLY = {
     ("column", "features", "endpoints_cube"),
     ("index", "features", "ix_features_knn"),
     ("index", "features", "ix_features_unkeyed"),
+    ("column", "movement_features", "knn_key"),
+    ("column", "movement_features", "endpoints_cube"),
+    ("index", "movement_features", "ix_movement_features_knn"),
 }
 
 

@@ -14,8 +14,8 @@ coefficient vector:
   (when its abscissa is monotone, which noise usually prevents); with ``ik`` and a planar2
   model also the joint angles by inverse kinematics and their joint projection.
 
-:func:`nearest_measured` ranks the stored measured movements of a signature by d_AB, the
-counterpart of :func:`service.search.nearest` for computed ones.
+The stored measured movements are searched by :func:`service.search.nearest` (``target
+"measured"``): the same exact KNN index and filters as computed ones.
 
 The functions take a session inside a transaction and never commit.
 """
@@ -43,7 +43,6 @@ __all__ = [
     "InvalidCursor",
     "Recording",
     "MovementFilters",
-    "MeasuredHit",
     "IK_BRANCHES",
     "joint_angles",
     "project",
@@ -51,7 +50,6 @@ __all__ = [
     "get_movement",
     "list_movements",
     "query_of_movement",
-    "nearest_measured",
 ]
 
 #: Inverse-kinematics branches of the planar2 arm. ``elbow_down``: ``0 <= theta2 <= pi``,
@@ -116,20 +114,6 @@ class MovementFilters:
     model: str | None = None
     #: A movement to leave out (the query's own).
     exclude: str | None = None
-
-
-@dataclass(frozen=True)
-class MeasuredHit:
-    """One stored measured movement near the query."""
-
-    movement_id: str
-    label: str
-    subject: str
-    session: str
-    trial: str
-    model: str
-    distance: float
-    endpoints: list[float] | None
 
 
 def _planar2(model: dict[str, Any] | None) -> Planar2Spec | None:
@@ -261,11 +245,16 @@ def store(
         MovementFeature(
             movement_id=movement.id,
             kind=p.kind,
-            signature=p.signature,
+            signature=search.parse_signature(p.signature)["space"],
             order=p.order,
             vector=p.vector,
             projection=p.as_dict(),
             endpoints=_endpoints(p, samples),
+            label=movement.label,
+            model=movement.model,
+            subject=movement.subject,
+            session=movement.session,
+            trial=movement.trial,
         )
         for p in projections
     ]
@@ -345,61 +334,3 @@ def query_of_movement(
         .limit(1)
     ).first()
     return movement, feature
-
-
-def nearest_measured(
-    session: Session,
-    signature: str,
-    kind: str,
-    vector: list[float],
-    k: int,
-    filters: MovementFilters = MovementFilters(),
-) -> tuple[list[MeasuredHit], int]:
-    """The ``k`` stored measured movements of ``signature``/``kind`` nearest ``vector`` by
-    d_AB (an exact numpy scan, ties by feature id); returns the hits and the rows ranked."""
-    space = search.query_space(signature, vector)
-    p = search.parse_signature(space.space)
-    query = _filtered(
-        select(
-            MovementFeature.id,
-            MovementFeature.signature,
-            MovementFeature.vector,
-            MovementFeature.endpoints,
-            Movement.id.label("movement_id"),
-            Movement.label,
-            Movement.subject,
-            Movement.session,
-            Movement.trial,
-            Movement.model,
-        )
-        .join(Movement, Movement.id == MovementFeature.movement_id)
-        .where(
-            MovementFeature.signature.like(f"{p['basis']}/m{p['m']}/N%"),
-            MovementFeature.kind == kind,
-        ),
-        filters,
-    )
-    # any order of the query's search space, compared on the common leading coefficients
-    rows = [
-        row
-        for row in session.execute(query).all()
-        if search.parse_signature(row.signature)["space"] == space.space
-    ]
-    if not rows:
-        return [], 0
-    d = search.distances(rows, space)
-    order = np.lexsort((np.asarray([row.id for row in rows]), d))[:k]
-    hits = [
-        MeasuredHit(
-            movement_id=rows[i].movement_id,
-            label=rows[i].label,
-            subject=rows[i].subject,
-            session=rows[i].session,
-            trial=rows[i].trial,
-            model=rows[i].model,
-            distance=float(d[i]),
-            endpoints=rows[i].endpoints,
-        )
-        for i in order
-    ]
-    return hits, len(rows)

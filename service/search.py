@@ -6,37 +6,46 @@ searches the same space. The coefficients are projections on an orthogonal basis
 12-13: ``c_k = 2 int Q phi_k``; eqs 18-19), so the leading ones do not depend on the order
 they were computed at, and two vectors of orders N_a and N_b are compared on their common
 leading coefficients: ``d_AB`` of eq. 22 over ``k <= min(N_a, N_b)`` of every coordinate
-(the first ``2 min(N_a, N_b)`` Fourier coefficients). New results store their joint
-features at :data:`~solver.pipeline.FEATURE_ORDER` (20), so a query of any order up to 20
-is compared on all its coefficients.
+(the first ``2 min(N_a, N_b)`` Fourier coefficients). New results store their joint and
+hand-path features at :data:`~solver.pipeline.FEATURE_ORDER` (20), so a query of any order
+up to 20 is compared on all its coefficients.
+
+Two stores are searched alike (:class:`Store`): computed movements (``features``, rows of
+results) and measured ones (``movement_features``, ``POST /v1/movements``), each with its
+filters inside its GiST index.
 
 Three execution paths:
 
 - **index** (PostgreSQL, exact): the GiST index ``ix_features_knn (signature, kind,
-  key_version, knn_key, label, model, cost_type, endpoints_cube)`` (migration 0004). The
-  ``knn_key`` of a row is an 8-component orthonormal projection of its coefficients: the
-  leading coefficients of each coordinate (key version 0, written by a trigger on insert,
-  :func:`key_index`), or the leading principal components of the signature's stored
-  vectors (a fitted :class:`~service.models.SearchProjection`, version >= 1, written by
-  ``service.search_keys``). For each key version in use the rows are read in KNN order of
-  the key distance, filtered inside the index (label, model, cost type, end-point box), in
-  rounds of one statement (``max(2 k, 16)`` rows per version, then 4x more), ranked by d_AB
-  in numpy, and a version's stream stops once the key distance of its last row exceeds the
-  k-th distance found so far. A key distance is a
-  lower bound of d_AB on any common leading coefficients that include the key's (an
-  orthogonal projection: ``|P (a - b)| <= |a - b|``), so no row left unread can be nearer:
-  the answer is the exact scan's. Rows without a key (fewer leading coefficients than it)
-  are ranked exactly.
-- **exact** (SQLite, a query with fewer leading coefficients than a key in use, or on
+  key_version, knn_key, label, model, cost_type, endpoints_cube)`` (migration 0004; for
+  measured movements ``ix_movement_features_knn``, migration 0007, with subject, session
+  and trial). The ``knn_key`` of a row is an orthonormal projection of its coefficients of
+  at most :data:`KEY_SIZE` components: the leading coefficients of each coordinate (key
+  version 0), or the leading principal components of the signature's stored vectors (a
+  fitted :class:`~service.models.SearchProjection`, version >= 1, ``service.search_keys``).
+  Each component reads the coefficients up to some order (:attr:`KeySpace.needs`); a
+  query of lower order than some components is matched on the components it has: its key
+  is a box, unbounded along the others, and the cube distance ``<->`` from a row's key to
+  it is the distance on those components alone. For each key version in use the rows are
+  read in KNN order of the key distance, filtered inside the index (labels, model, cost
+  type, end-point box), in rounds of one statement (``max(2 k, 16)`` rows per version,
+  then 4x more), ranked by d_AB in numpy, and a version's stream stops once the key
+  distance of its last row exceeds the k-th distance found so far. A key distance is a
+  lower bound of d_AB on any common leading coefficients that include the ones its
+  components read (an orthogonal projection: ``|P (a - b)| <= |a - b|``), so no row left
+  unread can be nearer: the answer is the exact scan's. Rows without a key (fewer leading
+  coefficients than it) are ranked exactly.
+- **exact** (SQLite, a query without a coefficient any key component reads, or on
   request): every candidate row of the signature is loaded and ranked in numpy. It is the
   reference the indexed search is tested against.
 - **approximate** (PostgreSQL, on request): the first :data:`APPROX_ROWS` rows of each
   key's KNN stream, ranked by d_AB, without the stopping bound; the recall against the
   exact answer measured on a sample of stored queries when the key was fitted is reported.
 
-Filters (model, cost type, label, end points within a tolerance) are the same on all paths:
-equality, and each given start/end value ``v`` with ``v - tol <= stored <= v + tol``
-(``<@`` of a cube box in SQL, the same comparisons in numpy).
+Filters are the same on all paths: equality on the store's label columns (computed:
+model, cost type, label; measured: model, label, subject, session, trial), and each given
+start/end value ``v`` with ``v - tol <= stored <= v + tol`` (``<@`` of a cube box in SQL,
+the same comparisons in numpy).
 """
 
 from __future__ import annotations
@@ -65,13 +74,17 @@ from sqlalchemy.dialects.postgresql import ARRAY, DOUBLE_PRECISION
 from sqlalchemy.orm import Session
 
 from service.features import SignatureError, order_of, parse_signature, per_coordinate
-from service.models import Feature, Job, Result, SearchProjection
+from service.models import Feature, Job, MovementFeature, Result, SearchProjection
 
 __all__ = [
     "KEY_SIZE",
     "APPROX_ROWS",
     "SignatureError",
     "SearchFilters",
+    "Store",
+    "COMPUTED",
+    "MEASURED",
+    "STORES",
     "Query",
     "KeySpace",
     "Hit",
@@ -148,6 +161,8 @@ class KeySpace:
     n: int
     #: Coefficients per coordinate the key reads.
     per: int
+    #: Coefficients per coordinate each component reads (its weights past them are zero).
+    needs: np.ndarray
     mean: np.ndarray | None = None
     components: np.ndarray | None = None
     recall: dict[str, Any] | None = None
@@ -155,41 +170,64 @@ class KeySpace:
 
     @classmethod
     def leading(cls, n: int) -> KeySpace:
-        return cls(0, n, key_lead(n))
+        lead = key_lead(n)
+        return cls(0, n, lead, np.tile(np.arange(1, lead + 1), n))
 
     @classmethod
     def of(cls, projection: SearchProjection, basis: str, n: int) -> KeySpace:
+        per = per_coordinate(basis, projection.prefix_order)
+        components = np.asarray(projection.components, dtype=float)
+        orders = projection.component_orders or [projection.prefix_order] * len(components)
         return cls(
             projection.version,
             n,
-            per_coordinate(basis, projection.prefix_order),
+            per,
+            np.asarray([per_coordinate(basis, o) for o in orders]),
             np.asarray(projection.mean, dtype=float),
-            np.asarray(projection.components, dtype=float),
+            components,
             projection.recall,
             projection.state == "active",
         )
 
     def keys(self, vectors: np.ndarray) -> np.ndarray:
-        """Keys of flat vectors of one length, shape (rows, size) -> (rows, KEY_SIZE);
+        """Keys of flat vectors of one length, shape (rows, size) -> (rows, components);
         the vectors must have at least :attr:`per` coefficients per coordinate."""
         rows = vectors.shape[0]
         per_x = vectors.shape[1] // self.n
         prefix = vectors.reshape(rows, self.n, per_x)[:, :, : self.per].reshape(rows, -1)
         if self.components is None:
             return prefix
+        assert self.mean is not None
         return (prefix - self.mean) @ self.components.T
 
     def key(self, query: Query) -> np.ndarray | None:
-        """The query's key, or ``None`` when it has fewer coefficients than the key reads."""
-        if query.per < self.per:
+        """The query's key: NaN for the components that read coefficients the query does
+        not have; ``None`` when it has none of them."""
+        usable = self.needs <= query.per
+        if not usable.any():
             return None
-        return self.keys(query.vector[None, :])[0]
+        if query.per >= self.per:
+            return self.keys(query.vector[None, :])[0]
+        q = query.vector.reshape(self.n, query.per)
+        if self.components is None:
+            prefix = np.full((self.n, self.per), np.nan)
+            prefix[:, : query.per] = q
+            return prefix.ravel()
+        assert self.mean is not None
+        prefix = self.mean.reshape(self.n, self.per).copy()  # no weight past a component's
+        prefix[:, : query.per] = q
+        key = self.components @ (prefix.ravel() - self.mean)
+        return np.where(usable, key, np.nan)
 
 
-def key_spaces(session: Session, space: str, kind: str) -> list[KeySpace]:
-    """The key versions rows of ``space``/``kind`` may carry: 0, then the fitted
-    projections being built or active (``service.search_keys``)."""
+def key_spaces(
+    session: Session, space: str, kind: str, store: Store | None = None
+) -> list[KeySpace]:
+    """The key versions rows of ``space``/``kind`` may carry: 0, then (computed movements)
+    the fitted projections being built or active (``service.search_keys``)."""
     p = parse_signature(space)
+    if store is not None and store.target == "measured":
+        return [KeySpace.leading(p["n"])]
     projections = session.scalars(
         select(SearchProjection)
         .where(
@@ -217,6 +255,32 @@ class SearchFilters:
     tolerance: float = 1e-6
     #: A result to leave out (the query's own).
     exclude_result: str | None = None
+    #: Measured movements only: their labels, and a movement to leave out.
+    subject: str | None = None
+    session: str | None = None
+    trial: str | None = None
+    exclude_movement: str | None = None
+
+
+@dataclass(frozen=True)
+class Store:
+    """A table of searchable vectors, its columns and the filters that apply to it."""
+
+    target: Literal["computed", "measured"]
+    table: Any
+    columns: tuple[Any, ...]
+    #: :class:`SearchFilters` field -> column compared for equality.
+    filters: tuple[tuple[str, Any], ...]
+    #: :class:`SearchFilters` field of the row to leave out, and its column.
+    exclude: tuple[str, Any]
+
+    @property
+    def name(self) -> str:
+        return str(self.table.__tablename__)
+
+    def column(self, name: str) -> Any:
+        """A PostgreSQL-only column (``knn_key``, ``endpoints_cube``) of the table."""
+        return literal_column(f"{self.name}.{name}")
 
 
 @dataclass(frozen=True)
@@ -224,8 +288,8 @@ class Hit:
     """One stored movement near the query."""
 
     feature_id: int
-    job_id: str
-    result_id: str
+    job_id: str | None
+    result_id: str | None
     label: str
     model: str
     cost_type: str
@@ -236,6 +300,11 @@ class Hit:
     #: Order of the stored vector; the distance is over ``min(order, query order)``.
     order: int = 0
     vector: list[float] | None = field(default=None, repr=False)
+    target: Literal["computed", "measured"] = "computed"
+    movement_id: str | None = None
+    subject: str | None = None
+    session: str | None = None
+    trial: str | None = None
 
     @property
     def id(self) -> int:
@@ -296,55 +365,88 @@ def _in_box(ends: list[float] | None, box: _Box) -> bool:
     return bool(np.all(e >= np.asarray(box.lower)) and np.all(e <= np.asarray(box.upper)))
 
 
-_COLUMNS: tuple[Any, ...] = (
-    Feature.id,
-    Feature.job_id,
-    Feature.result_id,
-    Feature.order.label("order"),
-    Feature.vector,
-    Feature.endpoints,
-    Feature.label,
-    Feature.model,
-    Feature.cost_type,
+COMPUTED = Store(
+    "computed",
+    Feature,
+    (
+        Feature.id,
+        Feature.job_id,
+        Feature.result_id,
+        Feature.order.label("order"),
+        Feature.vector,
+        Feature.endpoints,
+        Feature.label,
+        Feature.model,
+        Feature.cost_type,
+    ),
+    (("model", Feature.model), ("cost", Feature.cost_type), ("label", Feature.label)),
+    ("exclude_result", Feature.result_id),
 )
+MEASURED = Store(
+    "measured",
+    MovementFeature,
+    (
+        MovementFeature.id,
+        MovementFeature.movement_id,
+        MovementFeature.order.label("order"),
+        MovementFeature.vector,
+        MovementFeature.endpoints,
+        MovementFeature.label,
+        MovementFeature.model,
+        MovementFeature.subject,
+        MovementFeature.session,
+        MovementFeature.trial,
+    ),
+    (
+        ("model", MovementFeature.model),
+        ("label", MovementFeature.label),
+        ("subject", MovementFeature.subject),
+        ("session", MovementFeature.session),
+        ("trial", MovementFeature.trial),
+    ),
+    ("exclude_movement", MovementFeature.movement_id),
+)
+STORES = {"computed": COMPUTED, "measured": MEASURED}
 
 
-def _base(space: str, kind: str, filters: SearchFilters) -> Select[Any]:
-    query: Select[Any] = select(*_COLUMNS).where(Feature.signature == space, Feature.kind == kind)
-    for column, value in (
-        (Feature.model, filters.model),
-        (Feature.cost_type, filters.cost),
-        (Feature.label, filters.label),
-    ):
+def _base(store: Store, space: str, kind: str, filters: SearchFilters) -> Select[Any]:
+    table = store.table
+    query: Select[Any] = select(*store.columns).where(table.signature == space, table.kind == kind)
+    for name, column in store.filters:
+        value = getattr(filters, name)
         if value is not None:
             query = query.where(column == value)
-    if filters.exclude_result is not None:
-        query = query.where(Feature.result_id != filters.exclude_result)
+    name, column = store.exclude
+    if getattr(filters, name) is not None:
+        query = query.where(column != getattr(filters, name))
     return query
 
 
-def _cube(point: list[float] | np.ndarray) -> ColumnElement[Any]:
+def _floats(values: list[float] | np.ndarray) -> ColumnElement[Any]:
     array = ARRAY(DOUBLE_PRECISION)
-    return func.cube(cast(bindparam(None, [float(v) for v in point], type_=array), array))
+    return cast(bindparam(None, [float(v) for v in values], type_=array), array)
 
 
-def _with_box(statement: Select[Any], box: _Box | None) -> Select[Any]:
+def _cube(key: np.ndarray) -> ColumnElement[Any]:
+    """The cube of a query key: a point, or where components are NaN (the query lacks
+    their coefficients) a box unbounded along them, so that ``<->`` ignores them."""
+    missing = np.isnan(key)
+    if not missing.any():
+        return func.cube(_floats(key))
+    return func.cube(
+        _floats(np.where(missing, -np.inf, key)), _floats(np.where(missing, np.inf, key))
+    )
+
+
+def _with_box(store: Store, statement: Select[Any], box: _Box | None) -> Select[Any]:
     """The end-point filter in SQL: ``endpoints_cube <@ box`` (inside the GiST index)."""
     if box is None:
         return statement
     if not box.lower:
         return statement.where(text("false"))
-    contained = literal_column("features.endpoints_cube").op("<@", is_comparison=True)(
-        func.cube(
-            *(
-                cast(bindparam(None, b, type_=ARRAY(DOUBLE_PRECISION)), ARRAY(DOUBLE_PRECISION))
-                for b in (box.lower, box.upper)
-            )
-        )
-    )
-    return statement.where(
-        contained, func.cube_dim(literal_column("features.endpoints_cube")) == box.size
-    )
+    cube = store.column("endpoints_cube")
+    contained = cube.op("<@", is_comparison=True)(func.cube(_floats(box.lower), _floats(box.upper)))
+    return statement.where(contained, func.cube_dim(cube) == box.size)
 
 
 def distances(rows: list[Any], query: Query) -> np.ndarray:
@@ -364,35 +466,44 @@ def distances(rows: list[Any], query: Query) -> np.ndarray:
     return d
 
 
-def _rank(rows: list[Any], query: Query, k: int) -> list[Hit]:
+def _rank(rows: list[Any], query: Query, k: int, target: str = "computed") -> list[Hit]:
     """The k rows nearest ``query`` by d_AB in numpy, ties by feature id."""
     if not rows:
         return []
     d = distances(rows, query)
     ids = np.asarray([row.id for row in rows])
     order = np.lexsort((ids, d))[:k]
-    return [
-        Hit(
-            feature_id=int(rows[i].id),
-            job_id=rows[i].job_id,
-            result_id=rows[i].result_id,
-            label=rows[i].label,
-            model=rows[i].model,
-            cost_type=rows[i].cost_type,
-            cost=None,
-            emax=None,
-            distance=float(d[i]),
-            endpoints=rows[i].endpoints,
-            order=int(rows[i].order),
-            vector=rows[i].vector,
-        )
-        for i in order
-    ]
+    return [_hit(rows[i], float(d[i]), target) for i in order]
+
+
+def _hit(row: Any, distance: float, target: str) -> Hit:
+    if isinstance(row, Hit):
+        return row
+    get = row._mapping.get
+    return Hit(
+        feature_id=int(row.id),
+        job_id=get("job_id"),
+        result_id=get("result_id"),
+        label=row.label,
+        model=row.model,
+        cost_type=get("cost_type") or "",
+        cost=None,
+        emax=None,
+        distance=distance,
+        endpoints=row.endpoints,
+        order=int(row.order),
+        vector=row.vector,
+        target=target,  # type: ignore[arg-type]
+        movement_id=get("movement_id"),
+        subject=get("subject"),
+        session=get("session"),
+        trial=get("trial"),
+    )
 
 
 def _with_results(session: Session, hits: list[Hit]) -> list[Hit]:
     """The hits with their result's cost and E_max (one query for the k hits)."""
-    if not hits:
+    if not hits or hits[0].target != "computed":
         return hits
     figures = {
         row.id: row
@@ -418,30 +529,34 @@ def nearest(
     k: int,
     filters: SearchFilters = SearchFilters(),
     method: Method = "auto",
+    target: Literal["computed", "measured"] = "computed",
 ) -> Outcome:
     """The ``k`` stored movements of ``signature``/``kind`` nearest ``vector`` by d_AB.
 
     ``signature`` may carry the order (the solver's ``jacobi/m3/N10/n2/v1``) or not
     (``jacobi/m3/n2/v1``, the order then follows from the length of ``vector``); stored
     vectors of any order are compared on the leading coefficients they share with it.
+    ``target`` is the store: computed movements (results) or measured ones.
     ``method="auto"`` and ``"index"`` use the GiST index on PostgreSQL when the query has
-    the coefficients every key in use reads, and the exact scan otherwise (with a note);
+    coefficients of each key in use, and the exact scan otherwise (with a note);
     ``"approximate"`` reads a fixed number of rows per key (PostgreSQL; exact elsewhere).
     """
+    store = STORES[target]
     query = query_space(signature, vector)
     notes: list[str] = []
     postgres = session.get_bind().dialect.name == "postgresql"
     box = _box(filters, kind, query.n)
-    base = _base(query.space, kind, filters)
+    base = _base(store, query.space, kind, filters)
     if method in ("index", "approximate") and not postgres:
         notes.append("the cube index exists on PostgreSQL only; exact scan used")
     if postgres and method != "exact":
-        spaces = key_spaces(session, query.space, kind)
+        spaces = key_spaces(session, query.space, kind, store)
         short = [s for s in spaces if s.key(query) is None]
         if not short:
             return _indexed(
                 session,
-                _with_box(base, box),
+                store,
+                _with_box(store, base, box),
                 query,
                 k,
                 spaces,
@@ -449,20 +564,20 @@ def nearest(
                 notes,
             )
         notes.append(
-            f"a query of order {query.order} has fewer than the {short[0].per} leading "
-            f"coefficients per coordinate that key version {short[0].version} reads; "
-            "exact scan used"
+            f"a query of order {query.order} has none of the coefficients that key version "
+            f"{short[0].version} reads; exact scan used"
         )
     rows = list(session.execute(base).all())
     read = len(rows)
     if box is not None:
         rows = [row for row in rows if _in_box(row.endpoints, box)]
-    hits = _with_results(session, _rank(rows, query, k))
+    hits = _with_results(session, _rank(rows, query, k, target))
     return Outcome(hits, "exact", len(rows), notes, query.space, query.order, read)
 
 
 def _indexed(
     session: Session,
+    store: Store,
     statement: Select[Any],
     query: Query,
     k: int,
@@ -473,13 +588,12 @@ def _indexed(
     """The k nearest by the KNN streams of every key version, read in rounds of one
     statement each (a ``UNION ALL`` of one ``ORDER BY key distance LIMIT`` part per stream
     still open, and in the first round the rows without a key)."""
+    knn_key = store.column("knn_key")
     distances_ = []
     for space in spaces:
         point = space.key(query)
         assert point is not None
-        distances_.append(
-            literal_column("features.knn_key").op("<->", return_type=Float)(_cube(point))
-        )
+        distances_.append(knn_key.op("<->", return_type=Float)(_cube(point)))
     window = {
         i: (0, APPROX_ROWS if method == "approximate" else max(2 * k, FIRST_ROWS))
         for i in range(len(spaces))
@@ -489,7 +603,7 @@ def _indexed(
     while window:
         parts = [
             statement.add_columns(literal(i).label("part"), distances_[i].label("key_distance"))
-            .where(Feature.key_version == spaces[i].version, text("features.knn_key IS NOT NULL"))
+            .where(store.table.key_version == spaces[i].version, knn_key.is_not(None))
             .order_by(distances_[i])
             .offset(offset)
             .limit(limit)
@@ -500,11 +614,11 @@ def _indexed(
                 statement.add_columns(
                     literal(-1).label("part"),
                     null().cast(Float).label("key_distance"),
-                ).where(text("features.knn_key IS NULL"))
+                ).where(knn_key.is_(None))
             )
         rows = list(session.execute(union_all(*parts)).all())
         read += len(rows)
-        best = _rank(best + rows, query, k)
+        best = _rank(best + rows, query, k, store.target)
         first = False
         if method == "approximate":
             break

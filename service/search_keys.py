@@ -43,19 +43,20 @@ with the projection; the API reports it with approximate answers.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from sqlalchemy import func, select, tablesample, text, update
+from sqlalchemy import func, insert, select, tablesample, text, update
 from sqlalchemy.orm import Session
 
 from service.db import get_engine, session_scope
 from service.features import parse_signature, per_coordinate
 from service.models import Feature, SearchProjection
-from service.search import KEY_SIZE, KeySpace, SearchFilters, key_lead, nearest
+from service.search import KEY_SIZE, KeySpace, SearchFilters, key_lead, key_spaces, nearest
 
 __all__ = [
     "MIN_ROWS",
@@ -67,6 +68,11 @@ __all__ = [
     "DRIFT_GROWTH",
     "DRIFT_CAPTURE",
     "RECALL_QUERIES",
+    "KEY_LOW_ORDER",
+    "LOW_COMPONENTS",
+    "FEATURE_FIELDS",
+    "store_features",
+    "feature_row",
     "fit_projection",
     "rekey",
     "measure_recall",
@@ -79,8 +85,13 @@ __all__ = [
 MIN_ROWS = 1000
 #: Rows sampled for a fit.
 SAMPLE_ROWS = 20_000
-#: Highest prefix order a key reads (queries of lower order fall back to the exact scan).
+#: Highest prefix order a key reads.
 KEY_ORDER_MAX = 10
+#: Order the first components of a fitted key read at most (a query of that order or more
+#: uses the index; each component reads the leading coefficients up to its order).
+KEY_LOW_ORDER = 2
+#: Components of a fitted key that read only the coefficients up to :data:`KEY_LOW_ORDER`.
+LOW_COMPONENTS = 2
 #: Variance fraction a fitted key may leave out: it has the fewest components (2 to
 #: KEY_SIZE) that capture the rest (an R-tree prunes better in fewer dimensions; at 2e5
 #: bench rows 4 components halved the p50 of 8 with the same rows read).
@@ -95,6 +106,21 @@ DRIFT_GROWTH = 2.0
 DRIFT_CAPTURE = 0.05
 #: Stored vectors used as queries to measure the recall of ``method: approximate``.
 RECALL_QUERIES = 50
+#: The columns :func:`store_features` writes (attribute names of ``Feature``).
+FEATURE_FIELDS = (
+    "result_id",
+    "job_id",
+    "kind",
+    "signature",
+    "order",
+    "vector",
+    "boundary",
+    "endpoints",
+    "label",
+    "model",
+    "cost_type",
+)
+JSON_FIELDS = {"vector", "boundary", "endpoints"}
 
 
 def _count(session: Session, signature: str, kind: str) -> int:
@@ -129,6 +155,48 @@ def _captured(prefix: np.ndarray, components: np.ndarray, mean: np.ndarray) -> f
     centred = prefix - mean
     total = float(np.sum(centred**2))
     return float(np.sum((centred @ components.T) ** 2)) / total if total > 0 else 1.0
+
+
+def _nested(
+    full: np.ndarray, per: int, low: int, components: int, total: float
+) -> tuple[np.ndarray, list[int]]:
+    """Orthonormal key directions in the space of the first ``per`` coefficients of each
+    coordinate, nested: at most :data:`LOW_COMPONENTS` principal components of the first
+    ``low`` coefficients (zero weights past them, so that a query of that order has them),
+    then principal components of the rest of the prefix, orthogonal to those; as many in
+    all as ``components`` (the unconstrained count), one more if that leaves more than
+    :data:`KEY_RESIDUAL` of ``total`` out (at most :data:`~service.search.KEY_SIZE`).
+    Returns the directions and the coefficients per coordinate each reads."""
+    rows, n = full.shape[0], full.shape[1]
+    head = full[:, :, :low].reshape(rows, -1)
+    _, sv_low, vt_low = np.linalg.svd(head - head.mean(axis=0), full_matrices=False)
+    left_low = np.sum(sv_low**2) - np.cumsum(sv_low**2)
+    first = next(
+        (d for d in range(1, LOW_COMPONENTS + 1) if left_low[d - 1] <= KEY_RESIDUAL * total),
+        LOW_COMPONENTS,
+    )
+    first = min(first, components, vt_low.shape[0])
+    low_dirs = np.zeros((first, n, per))
+    low_dirs[:, :, :low] = vt_low[:first].reshape(first, n, low)
+    low_dirs = low_dirs.reshape(first, -1)
+    prefix = full[:, :, :per].reshape(rows, -1)
+    centred = prefix - prefix.mean(axis=0)
+    rest = centred - (centred @ low_dirs.T) @ low_dirs
+    _, sv, vt = np.linalg.svd(rest, full_matrices=False)
+    captured = float(np.sum((centred @ low_dirs.T) ** 2)) / rows
+
+    def leaves(more: int) -> float:
+        return total - captured - float(np.sum(sv[:more] ** 2)) / rows
+
+    more = min(max(0, components - first), len(sv))
+    while first + more < KEY_SIZE and more < len(sv) and leaves(more) > KEY_RESIDUAL * total:
+        more += 1
+    upper = vt[:more] - (vt[:more] @ low_dirs.T) @ low_dirs  # orthogonal to rounding
+    if more:
+        q = np.linalg.qr(upper.T)[0].T
+        upper = q * np.sign(np.sum(q * upper, axis=1))[:, None]
+    directions = np.vstack([low_dirs, upper])
+    return directions, [low] * first + [per] * more
 
 
 def fit_projection(
@@ -187,6 +255,12 @@ def fit_projection(
             KEY_SIZE,
         )
     directions = vt[: min(components, vt.shape[0])]
+    orders = [per] * len(directions)
+    low = per_coordinate(basis, KEY_LOW_ORDER)
+    if low < per:  # nested, unless that needs more components
+        nested, nested_orders = _nested(full, per, low, components, float(var.sum()))
+        if len(nested) <= len(directions):
+            directions, orders = nested, nested_orders
     prefix_order = per - 1 if basis == "jacobi" else per // 2
     version = (
         int(
@@ -206,6 +280,7 @@ def fit_projection(
         prefix_order=prefix_order,
         mean=mean.tolist(),
         components=directions.tolist(),
+        component_orders=[o - 1 if basis == "jacobi" else o // 2 for o in orders],
         recall=None,
         state="building",
         fit={
@@ -252,6 +327,19 @@ def rekey(url: str, projection_id: int, batch: int = REKEY_BATCH) -> int:
             last = rows[-1].id
             done += len(rows)
     with session_scope(url) as session:
+        postgres = session.get_bind().dialect.name == "postgresql"
+        if postgres:  # no insert holds a key of an older version from here on
+            _lock(session, signature, kind, shared=False)
+        late = session.execute(
+            select(Feature.id, Feature.vector).where(
+                *where,
+                Feature.key_version.not_in((0, version)),
+                Feature.order >= lowest_order,
+            )
+        ).all()
+        if late:  # inserted with the active key while the batches ran
+            _write_keys(session, space, late)
+            done += len(late)
         stale = (*where, Feature.key_version.not_in((0, version)), Feature.order < lowest_order)
         if session.get_bind().dialect.name == "postgresql":
             # the triggers give them back their leading-coefficient key (version 0)
@@ -273,7 +361,6 @@ def rekey(url: str, projection_id: int, batch: int = REKEY_BATCH) -> int:
             .where(SearchProjection.id == projection_id)
             .values(state="active")
         )
-        postgres = session.get_bind().dialect.name == "postgresql"
         total = _count(session, signature, kind)
     if postgres and done >= REINDEX_FRACTION * total:
         # the GiST pages were split for the old keys; rebuilt, they cluster the new ones
@@ -282,6 +369,86 @@ def rekey(url: str, projection_id: int, batch: int = REKEY_BATCH) -> int:
                 text("REINDEX INDEX CONCURRENTLY ix_features_knn")
             )
     return done
+
+
+def _lock(session: Session, signature: str, kind: str, *, shared: bool) -> None:
+    """The transaction's advisory lock on the keys of a signature (PostgreSQL): inserts
+    take it shared, the switch of the active version exclusive."""
+    name = func.hashtext(f"armopt-search-keys:{signature}:{kind}")
+    lock = func.pg_advisory_xact_lock_shared if shared else func.pg_advisory_xact_lock
+    session.execute(select(lock(name)))
+
+
+def _cube_text(values: Any) -> str:
+    return "(" + ", ".join(repr(float(v)) for v in values) + ")"
+
+
+def store_features(session: Session, rows: Sequence[Mapping[str, Any]]) -> int:
+    """Insert feature rows (mappings with the :data:`FEATURE_FIELDS` of
+    :class:`~service.models.Feature`) in the session's transaction; returns their number.
+
+    On PostgreSQL the keys are computed here, vectorized per signature, kind and length:
+    the active fitted key (``knn_key``, ``key_version``) for rows that have its
+    coefficients, else the leading coefficients (version 0), with the end points' cube;
+    the rows then go in by one ``COPY``, and the insert trigger, which keys rows that come
+    without a key, is skipped. Elsewhere one executemany ``INSERT``."""
+    if not rows:
+        return 0
+    session.flush()  # the results and jobs the rows refer to
+    table: Any = Feature.__table__
+    if session.get_bind().dialect.name != "postgresql":
+        values = [{_column(f): r[f] for f in FEATURE_FIELDS} for r in rows]
+        session.execute(insert(table), values)
+        return len(rows)
+    keys: list[str | None] = [None] * len(rows)
+    versions = [0] * len(rows)
+    groups: dict[tuple[str, str, int], list[int]] = {}
+    for i, row in enumerate(rows):
+        groups.setdefault((row["signature"], row["kind"], len(row["vector"])), []).append(i)
+    spaces: dict[tuple[str, str], list[KeySpace]] = {}
+    for signature, kind, _ in groups:
+        if (signature, kind) not in spaces:
+            _lock(session, signature, kind, shared=True)
+            in_use = key_spaces(session, signature, kind)
+            spaces[signature, kind] = [s for s in in_use[1:] if s.active][-1:] + in_use[:1]
+    for (signature, kind, size), members in groups.items():
+        per = size // parse_signature(signature)["n"]
+        space = next((s for s in spaces[signature, kind] if s.per <= per), None)
+        if space is None:
+            continue  # shorter than any key: the trigger leaves it unkeyed
+        found = space.keys(np.asarray([rows[i]["vector"] for i in members], dtype=float))
+        for i, key in zip(members, found.tolist(), strict=True):
+            keys[i], versions[i] = _cube_text(key), space.version
+    columns = [_column(f) for f in FEATURE_FIELDS]
+    statement = (
+        f"COPY features ({', '.join(columns)}, knn_key, endpoints_cube, key_version) FROM STDIN"
+    )
+    raw = session.connection().connection.driver_connection
+    assert raw is not None
+    with raw.cursor() as cursor, cursor.copy(statement) as copy:
+        for i, row in enumerate(rows):
+            ends = row["endpoints"]
+            copy.write_row(
+                (
+                    *(
+                        json.dumps(row[f]) if f in JSON_FIELDS and row[f] is not None else row[f]
+                        for f in FEATURE_FIELDS
+                    ),
+                    keys[i],
+                    _cube_text(ends) if keys[i] and ends and len(ends) <= 100 else None,
+                    versions[i],
+                )
+            )
+    return len(rows)
+
+
+def _column(field: str) -> str:
+    return "expansion_order" if field == "order" else field
+
+
+def feature_row(feature: Feature) -> dict[str, Any]:
+    """The mapping :func:`store_features` takes of a (transient) feature object."""
+    return {f: getattr(feature, f) for f in FEATURE_FIELDS}
 
 
 def _write_keys(session: Session, space: KeySpace, rows: Sequence[Any]) -> None:

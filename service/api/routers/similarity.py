@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Literal
 
 from fastapi import APIRouter
 
@@ -142,12 +142,13 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
     leading coefficients the query and each stored vector have in common (any orders).
 
     ``target`` chooses computed movements (results of jobs, the default), measured ones
-    (``POST /v1/movements``; an exact scan, filtered by model, label, subject, session) or
+    (``POST /v1/movements``; filtered by model, label, subject, session and boundary) or
     both, merged by distance. A query from a ``movement_id`` leaves that movement out.
 
-    On PostgreSQL the GiST index of the ``cube`` extension orders by ``<->`` (KNN); vectors
-    longer than cube's 100 dimensions and SQLite use an exact numpy scan, with the same
-    results. A query with no compatible stored movement returns no items and a ``message``.
+    On PostgreSQL the GiST indexes of the ``cube`` extension order by ``<->`` (KNN, exact:
+    ``service.search``), for computed and measured movements alike; SQLite uses an exact
+    numpy scan, with the same results. A query with no compatible stored movement returns
+    no items and a ``message``.
     """
     items: list[SearchHitOut] = []
     method: str = "exact"
@@ -172,23 +173,20 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
             space, order = outcome.signature, outcome.order
             messages += [message] if message else []
         if body.target in ("measured", "all"):
-            found, ranked = movements.nearest_measured(
-                session,
-                signature,
-                kind,
-                vector,
-                body.k,
-                movements.MovementFilters(
-                    subject=body.subject,
-                    session=body.session,
-                    label=body.label,
-                    model=body.model,
-                    exclude=body.movement_id,
-                ),
+            measured = _nearest(session, body, signature, kind, vector, None, "measured")
+            items += [_measured_hit(hit, measured.order) for hit in measured.hits]
+            if body.target == "measured":
+                method, notes, recall = measured.method, measured.notes, measured.recall
+                space, order = measured.signature, measured.order
+            elif measured.method != method:
+                notes = [*notes, f"measured movements: {measured.method} search"]
+            candidates = (
+                None
+                if candidates is None or measured.candidates is None
+                else candidates + measured.candidates
             )
-            items += [_measured_hit(hit) for hit in found]
-            candidates = None if candidates is None else candidates + ranked
-            if not found:
+            rows_read += measured.rows_read
+            if not measured.hits:
                 messages.append(
                     f"no stored measured {kind} movement of signature {signature} matches"
                 )
@@ -210,6 +208,38 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
     )
 
 
+def _nearest(
+    session: Any,
+    body: SearchRequest,
+    signature: str,
+    kind: str,
+    vector: list[float],
+    exclude: str | None,
+    target: Literal["computed", "measured"],
+) -> search.Outcome:
+    """The nearest stored movements of one store, with the request's filters (each store
+    applies those of its columns: cost to computed, subject and session to measured)."""
+    boundary = body.boundary
+    filters = search.SearchFilters(
+        model=body.model,
+        cost=body.cost,
+        label=body.label,
+        start=boundary.start if boundary else None,
+        end=boundary.end if boundary else None,
+        tolerance=boundary.tolerance if boundary else 1e-6,
+        exclude_result=exclude,
+        subject=body.subject,
+        session=body.session,
+        exclude_movement=body.movement_id,
+    )
+    try:
+        return search.nearest(
+            session, signature, kind, vector, body.k, filters, body.method, target
+        )
+    except search.SignatureError as exc:
+        raise Invalid(str(exc)) from exc
+
+
 def _computed(
     session: Any,
     body: SearchRequest,
@@ -219,20 +249,7 @@ def _computed(
     exclude: str | None,
 ) -> tuple[search.Outcome, str | None]:
     """The nearest computed movements and, when there are none, why."""
-    filters_in = body.boundary
-    filters = search.SearchFilters(
-        model=body.model,
-        cost=body.cost,
-        label=body.label,
-        start=filters_in.start if filters_in else None,
-        end=filters_in.end if filters_in else None,
-        tolerance=filters_in.tolerance if filters_in else 1e-6,
-        exclude_result=exclude,
-    )
-    try:
-        outcome = search.nearest(session, signature, kind, vector, body.k, filters, body.method)
-    except search.SignatureError as exc:
-        raise Invalid(str(exc)) from exc
+    outcome = _nearest(session, body, signature, kind, vector, exclude, "computed")
     message = None
     space = outcome.signature
     if not outcome.hits:
@@ -265,8 +282,10 @@ def _computed_hit(hit: search.Hit, query_order: int) -> SearchHitOut:
     )
 
 
-def _measured_hit(hit: movements.MeasuredHit) -> SearchHitOut:
+def _measured_hit(hit: search.Hit, query_order: int) -> SearchHitOut:
     return SearchHitOut(
+        order=hit.order,
+        compared_order=min(hit.order, query_order),
         job_id=None,
         label=hit.label,
         model=hit.model,
