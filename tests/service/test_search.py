@@ -155,7 +155,8 @@ def _truncated(vector: np.ndarray, order: int) -> np.ndarray:
 
 def test_search_across_orders(stack: Stack) -> None:
     """Stored vectors of orders 20, 10, 5 and 2 (order 2 has fewer leading coefficients than
-    the key), queries of orders 20, 8 and 2, with the solver's signature (with N) or the
+    the key: unkeyed), queries of orders 20, 8 and 2 (the indexed search of order 2 uses the
+    key's components of orders 0-2 only), with the solver's signature (with N) or the
     search one: each distance is over the common leading coefficients, compared with a
     reference that truncates both vectors here."""
     rng = np.random.default_rng(21)
@@ -180,7 +181,8 @@ def test_search_across_orders(stack: Stack) -> None:
             answer = _search(stack, {"vector": query.tolist(), "signature": sig, "k": 10})
             assert answer["space"] == SIG_ORDERS and answer["order"] == q_order
             assert answer["signature"] == f"jacobi/m7/N{q_order}/n2/v1"
-            assert answer["method"] == ("index" if postgres and q_order >= 3 else "exact")
+            # an order-2 query is matched on the key components it has (a box query)
+            assert answer["method"] == ("index" if postgres else "exact")
             _same(_pairs(answer), [(rows[i]["job_id"], d[i]) for i in want])
             assert [item["order"] for item in answer["items"]] == [rows[i]["order"] for i in want]
             assert all(item["compared_order"] == min(q_order, item["order"])
