@@ -97,6 +97,12 @@ class Settings(BaseSettings):
     reap_interval: float = Field(
         default=10.0, gt=0, description="Seconds between the workers' sweeps for lost jobs."
     )
+    key_refresh_interval: float = Field(
+        default=600.0,
+        ge=0,
+        description="Seconds between the workers' checks of the fitted search keys (fit, refit "
+        "on drift, key the new rows; one rebuild at a time, PostgreSQL only); 0: never.",
+    )
     store_retry_timeout: float = Field(
         default=60.0,
         ge=0,

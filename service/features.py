@@ -4,8 +4,11 @@ A result carries the expansion coefficients of its joint trajectory (``coefficie
 list per coordinate at the output order, and ``features.joint`` at the fixed
 :data:`~solver.pipeline.FEATURE_ORDER`) and, for planar hand paths, the m = 1 coefficients
 of the path ``y(x)`` (``analysis.hand_path``, eqs 72-73) and in the chord frame
-(``analysis.hand_chord``, ``solver.handpath``). Each becomes one
-:class:`~service.models.Feature` row.
+(``analysis.hand_chord``, ``solver.handpath``), at the output order and again at
+``FEATURE_ORDER`` (``features.hand_path``, ``features.hand_chord``). Each becomes one
+:class:`~service.models.Feature` row at ``FEATURE_ORDER`` (a result stored before the hand
+features had their own block keeps the output order: compared on the common leading
+coefficients all the same).
 
 The signature of a feature names the space it lives in, without the order: basis, m,
 number of coordinates and layout version (``"jacobi/m3/n2/v1"``,
@@ -149,11 +152,14 @@ def _hand(document: ResultDocument, key: str) -> tuple[str, int, list[float], An
         "start": hand[0] if hand else None,
         "end": hand[-1] if hand else None,
     }
-    vector = _finite(path.coefficients)
+    features = document.features
+    stored = getattr(features, key, None) if features is not None else None
+    order, values = (stored.order, stored.values[0]) if stored else (path.order, path.coefficients)
+    vector = _finite(values)
     if vector is None:
         return None
     frame = "chord" if key == "hand_chord" else None
-    return space_signature("jacobi", 1, 1, frame), int(path.order), vector, boundary
+    return space_signature("jacobi", 1, 1, frame), int(order), vector, boundary
 
 
 def extract_features(

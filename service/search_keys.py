@@ -78,6 +78,7 @@ __all__ = [
     "measure_recall",
     "refresh",
     "refresh_all",
+    "refresh_locked",
     "main",
 ]
 
@@ -106,6 +107,8 @@ DRIFT_GROWTH = 2.0
 DRIFT_CAPTURE = 0.05
 #: Stored vectors used as queries to measure the recall of ``method: approximate``.
 RECALL_QUERIES = 50
+#: Name of the advisory lock :func:`refresh_locked` holds (one rebuild at a time).
+REFRESH_LOCK = "armopt-search-keys-refresh"
 #: The columns :func:`store_features` writes (attribute names of ``Feature``).
 FEATURE_FIELDS = (
     "result_id",
@@ -594,6 +597,25 @@ def refresh_all(url: str, *, force: bool = False) -> list[dict[str, Any]]:
     with session_scope(url) as session:
         pairs = session.execute(select(Feature.signature, Feature.kind).distinct()).all()
     return [refresh(url, sig, kind, force=force) for sig, kind in pairs]
+
+
+def refresh_locked(url: str) -> list[dict[str, Any]] | None:
+    """:func:`refresh_all` under a session advisory lock of the database, so that one
+    rebuild runs at a time however many workers call it; ``None`` when another holds the
+    lock. Only PostgreSQL has keys (elsewhere the search is the exact scan): ``[]``."""
+    engine = get_engine(url)
+    if engine.dialect.name != "postgresql":
+        return []
+    with engine.connect() as connection:
+        name = func.hashtext(REFRESH_LOCK)
+        if not connection.execute(select(func.pg_try_advisory_lock(name))).scalar_one():
+            return None
+        connection.commit()
+        try:
+            return refresh_all(url)
+        finally:
+            connection.execute(select(func.pg_advisory_unlock(name)))
+            connection.commit()
 
 
 def main(argv: list[str] | None = None) -> int:

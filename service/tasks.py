@@ -29,7 +29,7 @@ from kombu import Queue
 from sqlalchemy.orm import Session
 
 import solver
-from service import broker, jobs, logs, warmup
+from service import broker, jobs, logs, search_keys, warmup
 from service.config import Settings, get_settings
 from service.db import UNAVAILABLE, session_scope
 
@@ -88,6 +88,54 @@ class Reaper(bootsteps.StartStopStep):
             self.tref.cancel()
 
 
+class KeyRefresher(bootsteps.StartStopStep):
+    """Worker bootstep: every ``key_refresh_interval`` seconds, in a thread of its own (a
+    rebuild of a million rows takes minutes), :func:`service.search_keys.refresh_locked`:
+    fit the search keys of signatures that have none, refit those that drifted, key the
+    rows inserted since; one rebuild at a time across all workers (an advisory lock)."""
+
+    requires = {"celery.worker.components:Timer"}
+
+    def __init__(self, worker: Any, **kwargs: Any) -> None:
+        super().__init__(worker, **kwargs)
+        self.tref: Any = None
+        self.thread: threading.Thread | None = None
+
+    def start(self, worker: Any) -> None:
+        settings = get_settings()
+        if settings.key_refresh_interval > 0:
+            self.tref = worker.timer.call_repeatedly(
+                settings.key_refresh_interval, self.tick, (settings,), priority=20
+            )
+
+    def tick(self, settings: Settings) -> threading.Thread | None:
+        """Start a refresh unless one of this worker still runs; returns its thread."""
+        if _shutting_down.is_set() or (self.thread is not None and self.thread.is_alive()):
+            return None
+        self.thread = threading.Thread(
+            target=refresh_keys, args=(settings.database_url,), name="armopt-keys", daemon=True
+        )
+        self.thread.start()
+        return self.thread
+
+    def stop(self, worker: Any) -> None:
+        if self.tref is not None:
+            self.tref.cancel()
+
+
+def refresh_keys(url: str) -> list[dict[str, Any]] | None:
+    """One :func:`service.search_keys.refresh_locked`, its actions logged; never raises."""
+    try:
+        reports = search_keys.refresh_locked(url)
+    except Exception:  # noqa: BLE001 - a failed refresh is retried at the next tick
+        log.exception("search key refresh failed")
+        return None
+    for report in reports or []:
+        if report["action"] != "none":
+            log.info("search keys: %s", report)
+    return reports
+
+
 def create_celery(settings: Settings, *, publisher: bool = False) -> Celery:
     """A Celery application configured from ``settings``.
 
@@ -133,6 +181,7 @@ def create_celery(settings: Settings, *, publisher: bool = False) -> Celery:
         accept_content=["json"],
     )
     app.steps["worker"].add(Reaper)
+    app.steps["worker"].add(KeyRefresher)
     return app
 
 

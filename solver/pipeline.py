@@ -149,14 +149,20 @@ def hand_kinematics(spec: ProblemSpec, jet: np.ndarray) -> np.ndarray:
 
 
 def _analysis(
-    spec: ProblemSpec, solution: Solution, t: np.ndarray, jet: np.ndarray
+    spec: ProblemSpec,
+    solution: Solution,
+    t: np.ndarray,
+    jet: np.ndarray,
+    features: dict[str, Any],
 ) -> dict[str, Any]:
     """Hand path, speed (eq. 81), curvature (eq. 82), power law (eq. 83), hand-path features.
 
     ``jet`` holds ``q, q', q''`` at the times ``t``. Rhythmic movements are analysed on 1000
     samples of one period, endpoint not repeated (docs/design.md section 6). A discrete planar
     movement gets its hand path in the paper's y(x) form (``hand_path``, eq. 72) and in the
-    rotation-invariant chord frame (``hand_chord``, :mod:`solver.handpath`).
+    rotation-invariant chord frame (``hand_chord``, :mod:`solver.handpath`) at the output
+    order, and both again at :data:`FEATURE_ORDER` in ``features`` (what search stores: the
+    leading coefficients are the output order's, eq. 13 being a projection).
     """
     if solution.problem.boundary.kind.value == "rhythmic":
         t = np.linspace(0.0, solution.problem.duration, 1000, endpoint=False)
@@ -175,6 +181,12 @@ def _analysis(
             try:
                 for key, frame in (("hand_path", "xy"), ("hand_chord", "chord")):
                     out[key] = hand_path_coefficients(x, spec.output.order, frame=frame, t=t, dx=dx)
+                    stored = (
+                        out[key]
+                        if spec.output.order == FEATURE_ORDER
+                        else hand_path_coefficients(x, FEATURE_ORDER, frame=frame, t=t, dx=dx)
+                    )
+                    features[key] = {"order": FEATURE_ORDER, "values": [stored["coefficients"]]}
             except ValueError:  # the hand ends where it started: no path to expand
                 pass
     return out
@@ -261,7 +273,7 @@ def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
         "solver_version": __version__,
     }
     if np.all(np.isfinite(jet[0])):
-        result["analysis"] = _analysis(spec, solution, t, jet)
+        result["analysis"] = _analysis(spec, solution, t, jet, result["features"])
         if spec.cost.type == "sum":
             result["analysis"]["terms"] = term_values(
                 spec.model, spec.cost, solution.trajectory, T, spec.solver.intervals

@@ -260,10 +260,18 @@ class StoredCoefficients(Block):
 
 
 class Features(Block):
-    """What similarity search stores of the result: the joint coefficients at the fixed
-    feature order, whatever the output order (the leading ones are the output order's)."""
+    """What similarity search stores of the result: the joint coefficients, and for a
+    discrete planar movement the hand path's (paper's y(x) form and chord frame, one vector
+    each), at the fixed feature order, whatever the output order (the leading ones are the
+    output order's)."""
 
     joint: StoredCoefficients
+    hand_path: StoredCoefficients | None = Field(
+        None, exclude_if=_absent, description="Discrete planar: y(x) (eq. 72)."
+    )
+    hand_chord: StoredCoefficients | None = Field(
+        None, exclude_if=_absent, description="Discrete planar: the chord frame."
+    )
 
 
 class ResultDocument(Block):

@@ -187,9 +187,14 @@ def test_features_carry_the_solvers_signature() -> None:
     np.testing.assert_allclose(leading, block["values"], rtol=0, atol=1e-8)  # quadrature
     assert np.max(np.abs(np.asarray(joint.vector).reshape(2, 21)[:, 11:])) > 1e-8
     assert joint.boundary == document["boundary"].to_json()
+    # the hand paths too: order 20, whose leading coefficients are the analysis' (eq. 13 as
+    # a Gauss-Legendre integral along the path at either order)
     hand = rows["hand_path"]
-    assert hand.vector == document["analysis"]["hand_path"]["coefficients"]
     assert hand.signature.startswith("jacobi/m1/") and not hand.signature.endswith("/chord")
     chord = rows["hand_chord"]
-    assert chord.vector == document["analysis"]["hand_chord"]["coefficients"]
     assert chord.signature == hand.signature + "/chord"
+    for row, key in ((hand, "hand_path"), (chord, "hand_chord")):
+        analysed = document["analysis"][key]["coefficients"]
+        assert row.order == FEATURE_ORDER and len(row.vector) == 21 != len(analysed)
+        assert row.vector == document["features"][key]["values"][0]
+        np.testing.assert_allclose(row.vector[: len(analysed)], analysed, rtol=0, atol=1e-9)
