@@ -74,6 +74,7 @@ TEST_SETTINGS: dict[str, Any] = {
     "max_attempts": 2,
     "shutdown_timeout": 2.0,
     "web_dir": "",
+    "key_refresh_interval": 0.0,  # the tests that refit keys call search_keys themselves
     "warm_up_examples": "",  # the session's workers warm the test specs (make_settings)
 }
 

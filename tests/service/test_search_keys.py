@@ -220,3 +220,139 @@ def test_approximate_reports_its_recall(stack: Stack, fitted: dict[str, Any]) ->
         assert answer["method"] == "exact" and answer["recall"] is None and measured is None
         want = _reference(rows, np.asarray(body["vector"]), 10)
         assert [item["job_id"] for item in answer["items"]] == [w[0] for w in want]
+
+
+def _decaying(rng: np.random.Generator, rows: int) -> np.ndarray:
+    """Movement-like vectors of 2 coordinates at order 20: a 4-dimensional family whose
+    coefficients decay fast (most variance in the orders up to 2), plus small noise."""
+    scale = (1.0 + np.arange(21)) ** -2.0
+    mixing = np.random.default_rng(5).normal(size=(4, 2, 21)) * scale
+    latent = rng.normal(size=(rows, 4))
+    full = np.einsum("rl,lck->rck", latent, mixing) + 1e-4 * rng.normal(size=(rows, 2, 21))
+    return full.reshape(rows, -1)
+
+
+def test_low_order_queries_use_the_nested_key(stack: Stack) -> None:
+    """The fitted key's first components read only the coefficients up to KEY_LOW_ORDER, so
+    queries of orders 2 to 9 (below the key's prefix order) use the index on those
+    components (a box query) and answer as the numpy reference; order 1 has none of them."""
+    url, sig = stack.settings.database_url, space_signature("jacobi", 10, 2)
+    rows = _insert(stack, sig, _decaying(np.random.default_rng(2), 300), "nest")
+    report = search_keys.refresh(url, sig, "joint", force=True)
+    assert report["action"] == "fit"
+    with session_scope(url) as session:
+        projection = session.scalars(
+            select(SearchProjection).where(SearchProjection.signature == sig)
+        ).one()
+        orders = projection.component_orders
+        components = np.asarray(projection.components)
+    low = search_keys.KEY_LOW_ORDER
+    assert projection.prefix_order > low and orders is not None
+    assert orders[: search_keys.LOW_COMPONENTS] == [low] * search_keys.LOW_COMPONENTS
+    assert orders[-1] == projection.prefix_order and len(orders) == len(components) <= KEY_SIZE
+    np.testing.assert_allclose(components @ components.T, np.eye(len(orders)), atol=1e-12)
+    for c, order in zip(components, orders, strict=True):  # no weight past its order
+        assert not np.any(c.reshape(2, -1)[:, order + 1 :])
+    postgres = url.startswith("postgresql")
+    rng = np.random.default_rng(4)
+    for order in (1, 2, 5):
+        query = rows[17]["vector"].reshape(2, 21)[:, : order + 1].ravel()
+        query = query + 1e-3 * rng.normal(size=query.size)
+        want = _reference(rows, query, 10)
+        with session_scope(url) as session:
+            out = nearest(session, sig, "joint", query.tolist(), 10)
+        assert out.method == ("index" if postgres and order >= low else "exact"), out.notes
+        assert [h.job_id for h in out.hits] == [w[0] for w in want]
+        np.testing.assert_allclose([h.distance for h in out.hits], [w[1] for w in want])
+        if out.method == "index":
+            assert out.rows_read < len(rows) / 3
+
+
+def test_inserts_carry_the_active_key(stack: Stack, fitted: dict[str, Any]) -> None:
+    """store_features writes the active fitted key with each row it can carry (version 1
+    here: no top-up needed), version 0 for the shorter ones; answers stay the reference's."""
+    url, sig = stack.settings.database_url, fitted["sig"]
+    template = fitted["rows"][0]
+    with session_scope(url) as session:
+        job = session.get(Feature, template["id"])
+        assert job is not None
+        result_id, job_id = job.result_id, job.job_id
+        vectors = _vectors(np.random.default_rng(30), 20, 20).tolist()
+        vectors += _vectors(np.random.default_rng(31), 5, 2).tolist()
+        written = search_keys.store_features(
+            session,
+            [
+                {
+                    "result_id": result_id, "job_id": job_id, "kind": "joint",
+                    "signature": sig, "order": len(v) // 2 - 1, "vector": v,
+                    "boundary": None, "endpoints": [0.1, 0.2, 0.3, 0.4],
+                    "label": "stored", "model": "planar2", "cost_type": "msd",
+                }
+                for v in vectors
+            ],
+        )
+        assert written == 25
+        versions = dict(
+            session.execute(
+                select(Feature.order, func.max(Feature.key_version))
+                .where(Feature.signature == sig, Feature.label == "stored")
+                .group_by(Feature.order)
+            ).all()
+        )
+        active = max(s.version for s in key_spaces(session, sig, "joint"))
+    postgres = url.startswith("postgresql")
+    assert versions == ({20: active, 2: 0} if postgres else {20: 0, 2: 0})
+    new = [
+        {"id": None, "job_id": job_id, "vector": np.asarray(v), "label": "stored"}
+        for v in vectors
+    ]
+    with session_scope(url) as session:
+        ids = session.scalars(
+            select(Feature.id).where(Feature.signature == sig, Feature.label == "stored")
+            .order_by(Feature.id)
+        ).all()
+    for row, i in zip(new, ids, strict=True):
+        row["id"] = i
+    rows = [r for r in fitted["rows"]] + new
+    _check(
+        stack, sig, rows, np.asarray(vectors[3]) + 0.002, 10,
+        SearchFilters(label="stored"), lambda r: r["label"] == "stored",
+    )
+
+
+def test_refresh_runs_one_rebuild_at_a_time(
+    stack: Stack, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The workers' refresh (KeyRefresher, in a thread) skips while another connection
+    holds the lock, then fits what is due; on SQLite (no keys) it does nothing."""
+    from service.db import get_engine
+    from service.tasks import KeyRefresher, refresh_keys
+
+    url, sig = stack.settings.database_url, space_signature("jacobi", 11, 2)
+    _insert(stack, sig, _vectors(np.random.default_rng(7), 40, 20), "lock")
+    if not url.startswith("postgresql"):
+        assert search_keys.refresh_locked(url) == [] and refresh_keys(url) == []
+        return
+    # this signature only (the others belong to other tests), due at 40 rows
+    monkeypatch.setattr(search_keys, "MIN_ROWS", 40)
+    monkeypatch.setattr(
+        search_keys, "refresh_all", lambda u, force=False: [search_keys.refresh(u, sig, "joint")]
+    )
+    lock = func.hashtext(search_keys.REFRESH_LOCK)
+    with get_engine(url).connect() as holder:
+        holder.execute(select(func.pg_advisory_lock(lock)))
+        assert search_keys.refresh_locked(url) is None  # another rebuild runs
+        holder.execute(select(func.pg_advisory_unlock(lock)))
+        holder.commit()
+    refresher = KeyRefresher.__new__(KeyRefresher)
+    refresher.thread = None
+    thread = refresher.tick(stack.settings)
+    assert thread is not None
+    thread.join(120)
+    with session_scope(url) as session:
+        states = session.scalars(
+            select(SearchProjection.state).where(SearchProjection.signature == sig)
+        ).all()
+    assert states == ["active"]
+    again = refresh_keys(url)  # nothing drifted: the next tick only keys new rows (none)
+    assert again is not None and [(r["action"], r["keyed"]) for r in again] == [("top-up", 0)]
