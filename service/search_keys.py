@@ -310,25 +310,27 @@ def rekey(url: str, projection_id: int, batch: int = REKEY_BATCH) -> int:
         space = KeySpace.of(projection, p["basis"], p["n"])
         lowest_order = projection.prefix_order
     where = (Feature.signature == signature, Feature.kind == kind)
-    done, last = 0, 0
-    while True:
+    with session_scope(url) as session:
+        lo, hi = session.execute(
+            select(func.min(Feature.id), func.max(Feature.id)).where(*where)
+        ).one()
+    done = 0
+    # ranges of ids, not ORDER BY id LIMIT: a prepared statement's generic plan of the
+    # latter sorted the whole signature for every batch
+    for start in range(lo or 0, (hi or -1) + 1, batch):
         with session_scope(url) as session:
             rows = session.execute(
-                select(Feature.id, Feature.vector)
-                .where(
+                select(Feature.id, Feature.vector).where(
                     *where,
                     Feature.key_version != version,
                     Feature.order >= lowest_order,
-                    Feature.id > last,
+                    Feature.id >= start,
+                    Feature.id < start + batch,
                 )
-                .order_by(Feature.id)
-                .limit(batch)
             ).all()
-            if not rows:
-                break
-            _write_keys(session, space, rows)
-            last = rows[-1].id
-            done += len(rows)
+            if rows:
+                _write_keys(session, space, rows)
+                done += len(rows)
     with session_scope(url) as session:
         postgres = session.get_bind().dialect.name == "postgresql"
         if postgres:  # no insert holds a key of an older version from here on
