@@ -13,8 +13,10 @@ alike, one of 20 labels (subjects) and the cost's type.
 
 At each size it
 
-- inserts the new rows (ORM batches of 5000, through the triggers and the GiST index) and
-  reports the insert rate,
+- inserts the new rows (``service.search_keys.store_features``: keys computed in numpy,
+  one COPY per 10 000 rows, through the GiST index) and reports the insert rate, with the
+  rate of the former path (an executemany INSERT whose trigger computes the key, rolled
+  back) at the same size as its peer,
 - refreshes the fitted key (``service.search_keys.refresh``: a fit when the rows have
   grown 2x, then the rebuild of the keys; reported with its time),
 - times ``service.search.nearest`` with k = 10: plain (order-20 and order-10 queries, half
@@ -191,6 +193,38 @@ def _populate(
                 ],
             )
     return len(vectors) / (time.perf_counter() - started)
+
+
+def _peer_rate(url: str, vectors: np.ndarray, points: np.ndarray, job_ids: list[str]) -> float:
+    """Rows per second of the former insert path at the current size, for the ratio: one
+    executemany ``INSERT`` (the trigger computes the key and the end-point cube), in a
+    transaction that is rolled back (the store does not change)."""
+    engine = get_engine(url)
+    started = time.perf_counter()
+    with engine.connect() as connection:
+        transaction = connection.begin()
+        connection.execute(
+            insert(Feature),
+            [
+                {
+                    "result_id": job_ids[i % len(job_ids)],
+                    "job_id": job_ids[i % len(job_ids)],
+                    "kind": "joint",
+                    "signature": SIG,
+                    "expansion_order": 20,
+                    "vector": vectors[i].tolist(),
+                    "boundary": None,
+                    "endpoints": points[i].tolist(),
+                    "label": _label(i),
+                    "model": "planar2",
+                    "cost_type": "msd",
+                }
+                for i in range(len(vectors))
+            ],
+        )
+        rate = len(vectors) / (time.perf_counter() - started)
+        transaction.rollback()
+    return rate
 
 
 def _jobs(url: str, jobs: int) -> list[str]:
@@ -387,6 +421,9 @@ def main() -> int:
     parser.add_argument("--json", type=Path, help="write the figures as JSON")
     parser.add_argument("--keep", action="store_true", help="keep the scratch database")
     parser.add_argument(
+        "--peer-rows", type=int, default=5000, help="rows of the former insert path (ratio)"
+    )
+    parser.add_argument(
         "--database",
         help="reuse (or create and keep) this database: the rows it has are not inserted "
         "again (same --rows and seed: the same rows), so a 1e6 store is built once",
@@ -418,19 +455,28 @@ def main() -> int:
                 rate = _populate(url, done, vectors[new], points[new], costs[new], job_ids)
                 done = size
                 _vacuum(url)
+            peer = _peer_rate(url, vectors[: args.peer_rows], points[: args.peer_rows], job_ids)
             size = done
             started = time.perf_counter()
             report = refresh(url, SIG, "joint")
             rebuild = time.perf_counter() - started
             _vacuum(url)
             print(
-                f"{size:>8} rows: insert {rate:,.0f} rows/s; key {report['action']} "
+                f"{size:>8} rows: insert {rate:,.0f} rows/s (the former executemany INSERT "
+                f"through the trigger: {peer:,.0f} rows/s, x{rate / peer:.2f}); "
+                f"key {report['action']} "
                 f"({report.get('reason')}), {report.get('keyed', 0)} rows keyed in "
                 f"{rebuild:.0f} s",
                 flush=True,
             )
             figure = _measure(url, vectors[:size], points[:size], labels[:size], args, rng)
-            figure.update(rows=size, insert_rate=rate, key=report, rebuild_seconds=rebuild)
+            figure.update(
+                rows=size,
+                insert_rate=rate,
+                peer_insert_rate=peer,
+                key=report,
+                rebuild_seconds=rebuild,
+            )
             figures.append(figure)
             _print(figure, figures)
         if args.json:
