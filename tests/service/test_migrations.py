@@ -107,3 +107,49 @@ def test_search_data_migrations(scratch_backend: Backend) -> None:
     assert [r["signature"] for r in _features(url)] == ["jacobi/m3/N10/n2/v1",
                                                         "jacobi/m3/N5/n2/v1"]
     command.downgrade(config, "base")
+
+
+def test_measured_features_migration(scratch_backend: Backend) -> None:
+    """0007: measured movements' features lose the order from their signature and get the
+    movement's labels (the search filters); on PostgreSQL their key; downgrade restores."""
+    url = scratch_backend.database_url
+    config = alembic_config(url)
+    command.upgrade(config, "0006_fits")
+    now = datetime.now(UTC).replace(tzinfo=None)
+    movements = sa.table("movements", *(sa.column(c) for c in (
+        "id", "label", "subject", "session", "trial", "model", "source", "samples", "units",
+        "details", "created_at")))
+    features = sa.table("movement_features", *(sa.column(c) for c in (
+        "movement_id", "kind", "signature", "expansion_order", "vector", "projection",
+        "endpoints")))
+    with get_engine(url).begin() as connection:
+        connection.execute(movements.insert().values(
+            id="m1", label="lab", subject="s1", session="d1", trial="7", model="planar2",
+            source="trajectory", samples=sa.literal({}, sa.JSON()),
+            units=sa.literal({}, sa.JSON()), details=sa.literal({}, sa.JSON()), created_at=now))
+        for kind, sig, size in (("joint", "jacobi/m3/N10/n2/v1", 22),
+                                ("hand_chord", "jacobi/m1/N8/n1/v1/chord", 9)):
+            connection.execute(features.insert().values(
+                movement_id="m1", kind=kind, signature=sig, expansion_order=size // 2 - 1
+                if kind == "joint" else 8, vector=sa.literal([0.5] * size, sa.JSON()),
+                projection=sa.literal({}, sa.JSON()),
+                endpoints=sa.literal([0.0, 0.1, 0.5, 0.6], sa.JSON())))
+    command.upgrade(config, "0007")
+    postgres = url.startswith("postgresql")
+    key = ", knn_key IS NOT NULL AS keyed" if postgres else ""
+    with get_engine(url).connect() as connection:
+        rows = [dict(r._mapping) for r in connection.execute(sa.text(
+            "SELECT signature, subject, session, trial, label, model, key_version"
+            f"{key} FROM movement_features ORDER BY kind DESC"))]
+    expected = [("jacobi/m3/n2/v1",), ("jacobi/m1/n1/v1/chord",)]
+    assert [(r["signature"],) for r in rows] == expected
+    assert all((r["subject"], r["session"], r["trial"], r["label"], r["model"],
+                r["key_version"]) == ("s1", "d1", "7", "lab", "planar2", 0) for r in rows)
+    if postgres:  # 8 leading coefficients: the order-8 hand path (9) has them, as the joint
+        assert [r["keyed"] for r in rows] == [True, True]
+    command.downgrade(config, "0006_fits")
+    with get_engine(url).connect() as connection:
+        signatures = connection.execute(sa.text(
+            "SELECT signature FROM movement_features ORDER BY kind DESC")).scalars().all()
+    assert signatures == ["jacobi/m3/N10/n2/v1", "jacobi/m1/N8/n1/v1/chord"]
+    command.downgrade(config, "base")
