@@ -487,8 +487,8 @@ def _hit(row: Any, distance: float, target: str) -> Hit:
         label=row.label,
         model=row.model,
         cost_type=get("cost_type") or "",
-        cost=None,
-        emax=None,
+        cost=get("cost"),
+        emax=get("emax"),
         distance=distance,
         endpoints=row.endpoints,
         order=int(row.order),
@@ -502,7 +502,8 @@ def _hit(row: Any, distance: float, target: str) -> Hit:
 
 
 def _with_results(session: Session, hits: list[Hit]) -> list[Hit]:
-    """The hits with their result's cost and E_max (one query for the k hits)."""
+    """The hits of the exact scan with their result's cost and E_max (one query for the k
+    hits; the indexed search reads them with the rows)."""
     if not hits or hits[0].target != "computed":
         return hits
     figures = {
@@ -589,6 +590,13 @@ def _indexed(
     statement each (a ``UNION ALL`` of one ``ORDER BY key distance LIMIT`` part per stream
     still open, and in the first round the rows without a key)."""
     knn_key = store.column("knn_key")
+    if store.target == "computed":  # the hits' cost and E_max in the same round trip
+        statement = statement.add_columns(
+            *(
+                select(column).where(Result.id == Feature.result_id).scalar_subquery().label(name)
+                for name, column in (("cost", Result.cost), ("emax", Result.emax))
+            )
+        )
     distances_ = []
     for space in spaces:
         point = space.key(query)
@@ -643,8 +651,7 @@ def _indexed(
                 else ""
             )
         )
-    hits = _with_results(session, best)
-    return Outcome(hits, method, None, notes, query.space, query.order, read, recall)
+    return Outcome(best, method, None, notes, query.space, query.order, read, recall)
 
 
 def query_of_job(session: Session, job_id: str, kind: str) -> tuple[Job | None, Feature | None]:

@@ -131,6 +131,10 @@ def test_filters_and_boundary_tolerance(stack: Stack, synthetic: list) -> None:
         })
         _same(_pairs(answer), want)
         assert all(item["model"] == "planar2" for item in answer["items"])
+        # each hit's result figures (the indexed search reads them with the rows)
+        position = {r["job_id"]: i for i, r in enumerate(synthetic)}
+        assert [(item["cost"], item["emax"]) for item in answer["items"]] == [
+            (float(position[item["job_id"]]), 0.0) for item in answer["items"]]
     start = synthetic[3]["endpoints"][:2]
     answer = _search(stack, {"vector": query.tolist(), "signature": SIG22, "k": 5,
                              "boundary": {"start": start, "end": synthetic[3]["endpoints"][2:],
