@@ -51,6 +51,7 @@ from typing import Any
 import numpy as np
 from sqlalchemy import create_engine, func, insert, select, text
 from sqlalchemy.engine import make_url
+from sqlalchemy.orm import Session
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -195,36 +196,46 @@ def _populate(
     return len(vectors) / (time.perf_counter() - started)
 
 
-def _peer_rate(url: str, vectors: np.ndarray, points: np.ndarray, job_ids: list[str]) -> float:
-    """Rows per second of the former insert path at the current size, for the ratio: one
-    executemany ``INSERT`` (the trigger computes the key and the end-point cube), in a
-    transaction that is rolled back (the store does not change)."""
-    engine = get_engine(url)
+def _probe_rates(
+    url: str, vectors: np.ndarray, points: np.ndarray, job_ids: list[str]
+) -> tuple[float, float]:
+    """Rows per second of ``store_features`` and of the former insert path (one executemany
+    ``INSERT`` whose trigger computes the key and the end-point cube) into the store at its
+    current size, the same rows each, in transactions that are rolled back (the store does
+    not change)."""
+    rows = [
+        {
+            "result_id": job_ids[i % len(job_ids)],
+            "job_id": job_ids[i % len(job_ids)],
+            "kind": "joint",
+            "signature": SIG,
+            "order": 20,
+            "vector": vectors[i].tolist(),
+            "boundary": None,
+            "endpoints": points[i].tolist(),
+            "label": _label(i),
+            "model": "planar2",
+            "cost_type": "msd",
+        }
+        for i in range(len(vectors))
+    ]
     started = time.perf_counter()
-    with engine.connect() as connection:
+    with get_engine(url).connect() as connection:
+        session = Session(bind=connection)
+        store_features(session, rows)
+        rate = len(rows) / (time.perf_counter() - started)
+        session.rollback()
+        session.close()
+    former = [{**r, "expansion_order": r["order"]} for r in rows]
+    for r in former:
+        del r["order"]
+    started = time.perf_counter()
+    with get_engine(url).connect() as connection:
         transaction = connection.begin()
-        connection.execute(
-            insert(Feature),
-            [
-                {
-                    "result_id": job_ids[i % len(job_ids)],
-                    "job_id": job_ids[i % len(job_ids)],
-                    "kind": "joint",
-                    "signature": SIG,
-                    "expansion_order": 20,
-                    "vector": vectors[i].tolist(),
-                    "boundary": None,
-                    "endpoints": points[i].tolist(),
-                    "label": _label(i),
-                    "model": "planar2",
-                    "cost_type": "msd",
-                }
-                for i in range(len(vectors))
-            ],
-        )
-        rate = len(vectors) / (time.perf_counter() - started)
+        connection.execute(insert(Feature), former)
+        peer = len(rows) / (time.perf_counter() - started)
         transaction.rollback()
-    return rate
+    return rate, peer
 
 
 def _jobs(url: str, jobs: int) -> list[str]:
@@ -421,7 +432,7 @@ def main() -> int:
     parser.add_argument("--json", type=Path, help="write the figures as JSON")
     parser.add_argument("--keep", action="store_true", help="keep the scratch database")
     parser.add_argument(
-        "--peer-rows", type=int, default=5000, help="rows of the former insert path (ratio)"
+        "--peer-rows", type=int, default=10_000, help="rows of the insert probes (rolled back)"
     )
     parser.add_argument(
         "--database",
@@ -455,16 +466,18 @@ def main() -> int:
                 rate = _populate(url, done, vectors[new], points[new], costs[new], job_ids)
                 done = size
                 _vacuum(url)
-            peer = _peer_rate(url, vectors[: args.peer_rows], points[: args.peer_rows], job_ids)
+            probe, peer = _probe_rates(
+                url, vectors[: args.peer_rows], points[: args.peer_rows], job_ids
+            )
             size = done
             started = time.perf_counter()
             report = refresh(url, SIG, "joint")
             rebuild = time.perf_counter() - started
             _vacuum(url)
             print(
-                f"{size:>8} rows: insert {rate:,.0f} rows/s (the former executemany INSERT "
-                f"through the trigger: {peer:,.0f} rows/s, x{rate / peer:.2f}); "
-                f"key {report['action']} "
+                f"{size:>8} rows: bulk insert {rate:,.0f} rows/s; into the store of this "
+                f"size {probe:,.0f} rows/s, the former executemany INSERT through the "
+                f"trigger {peer:,.0f} rows/s (x{probe / peer:.2f}); key {report['action']} "
                 f"({report.get('reason')}), {report.get('keyed', 0)} rows keyed in "
                 f"{rebuild:.0f} s",
                 flush=True,
@@ -473,6 +486,7 @@ def main() -> int:
             figure.update(
                 rows=size,
                 insert_rate=rate,
+                probe_insert_rate=probe,
                 peer_insert_rate=peer,
                 key=report,
                 rebuild_seconds=rebuild,

@@ -50,7 +50,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from sqlalchemy import func, insert, select, tablesample, text, update
+from sqlalchemy import and_, case, func, insert, select, tablesample, text, update
 from sqlalchemy.orm import Session
 
 from service.db import get_engine, session_scope
@@ -315,19 +315,18 @@ def rekey(url: str, projection_id: int, batch: int = REKEY_BATCH) -> int:
             select(func.min(Feature.id), func.max(Feature.id)).where(*where)
         ).one()
     done = 0
-    # ranges of ids, not ORDER BY id LIMIT: a prepared statement's generic plan of the
-    # latter sorted the whole signature for every batch
+    # Ranges of ids, the only condition of the WHERE clause (the others choose which
+    # vectors to read): with them there, the generic plan of the prepared statement
+    # scanned the whole GiST index for every batch (key_version <> v is a GiST operator).
+    due = and_(*where, Feature.key_version != version, Feature.order >= lowest_order)
     for start in range(lo or 0, (hi or -1) + 1, batch):
         with session_scope(url) as session:
             rows = session.execute(
-                select(Feature.id, Feature.vector).where(
-                    *where,
-                    Feature.key_version != version,
-                    Feature.order >= lowest_order,
-                    Feature.id >= start,
-                    Feature.id < start + batch,
+                select(Feature.id, case((due, Feature.vector)).label("vector")).where(
+                    Feature.id >= start, Feature.id < start + batch
                 )
             ).all()
+            rows = [row for row in rows if row.vector is not None]
             if rows:
                 _write_keys(session, space, rows)
                 done += len(rows)
