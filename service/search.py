@@ -92,7 +92,6 @@ __all__ = [
     "parse_signature",
     "query_space",
     "key_lead",
-    "key_index",
     "key_spaces",
     "distances",
     "nearest",
@@ -139,17 +138,6 @@ def query_space(signature: str, vector: list[float]) -> Query:
 def key_lead(n: int) -> int:
     """Leading coefficients per coordinate in the key: ``ceil(KEY_SIZE / n)``."""
     return math.ceil(KEY_SIZE / n)
-
-
-def key_index(n: int, per: int) -> list[int]:
-    """Positions in a flat vector (``n`` coordinates of ``per`` coefficients) of its key
-    of version 0: the first :func:`key_lead` coefficients of each coordinate (the lowest
-    orders, which carry most of a smooth movement); none when ``per`` is shorter. Mirrors
-    the trigger ``armopt_features_cube`` of migration 0003."""
-    lead = key_lead(n)
-    if per < lead:
-        return []
-    return [i * per + j for i in range(n) for j in range(lead)]
 
 
 @dataclass(frozen=True)
