@@ -521,6 +521,22 @@ def measure_recall(
     return recall
 
 
+def _unkeyed(session: Session, active: SearchProjection) -> bool:
+    """Whether a row that can carry the active key has another (inserted by a path that
+    left it to the trigger: version 0); one probe of the GiST index, not a scan."""
+    found = session.scalar(
+        select(Feature.id)
+        .where(
+            Feature.signature == active.signature,
+            Feature.kind == active.kind,
+            Feature.key_version != active.version,
+            Feature.order >= active.prefix_order,
+        )
+        .limit(1)
+    )
+    return found is not None
+
+
 def refresh(url: str, signature: str, kind: str, *, force: bool = False) -> dict[str, Any]:
     """Fit, refit or top up the keys of one signature by the rules of the module
     docstring; returns what was done and why."""
@@ -565,6 +581,15 @@ def refresh(url: str, signature: str, kind: str, *, force: bool = False) -> dict
                 "rows": count,
                 "action": "none",
                 "reason": f"fewer than {MIN_ROWS} rows",
+            }
+        if reason is None and active is not None and not _unkeyed(session, active):
+            return {
+                "signature": signature,
+                "kind": kind,
+                "rows": count,
+                "version": active.version,
+                "action": "none",
+                "reason": "every row that can carry the active key has it",
             }
         projection = fit_projection(session, signature, kind) if reason else active
         if projection is None:

@@ -354,5 +354,6 @@ def test_refresh_runs_one_rebuild_at_a_time(
             select(SearchProjection.state).where(SearchProjection.signature == sig)
         ).all()
     assert states == ["active"]
-    again = refresh_keys(url)  # nothing drifted: the next tick only keys new rows (none)
-    assert again is not None and [(r["action"], r["keyed"]) for r in again] == [("top-up", 0)]
+    again = refresh_keys(url)  # nothing drifted, no row left on version 0: nothing to do
+    assert again is not None and [r["action"] for r in again] == ["none"]
+    assert again[0]["reason"] == "every row that can carry the active key has it"
