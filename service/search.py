@@ -18,7 +18,7 @@ Three execution paths:
 
 - **index** (PostgreSQL, exact): the GiST index ``ix_features_knn (signature, kind,
   key_version, knn_key, label, model, cost_type, endpoints_cube)`` (migration 0004; for
-  measured movements ``ix_movement_features_knn``, migration 0007, with subject, session
+  measured movements ``ix_movement_features_knn``, migration 0008, with subject, session
   and trial). The ``knn_key`` of a row is an orthonormal projection of its coefficients of
   at most :data:`KEY_SIZE` components: the leading coefficients of each coordinate (key
   version 0), or the leading principal components of the signature's stored vectors (a

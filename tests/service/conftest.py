@@ -34,9 +34,11 @@ from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, text
 from sqlalchemy.engine import make_url
 
+from service import warmup
 from service.api import create_app
 from service.config import ROOT, Settings
 from service.db import migrate
+from tests.conftest import KERNEL_CACHE
 
 #: Table 1, m = 1 (examples/msd-m1.json) at a low order: solves in well under a second.
 FAST_SPEC: dict[str, Any] = {
@@ -76,6 +78,7 @@ TEST_SETTINGS: dict[str, Any] = {
     "web_dir": "",
     "key_refresh_interval": 0.0,  # the tests that refit keys call search_keys themselves
     "warm_up_examples": "",  # the session's workers warm the test specs (make_settings)
+    "cache_dir": KERNEL_CACHE,  # one compiled-kernel cache for the session (tests/conftest.py)
 }
 
 
@@ -140,6 +143,7 @@ class Stack:
 
     def start_worker(self) -> Worker:
         log = self.tmp / f"worker-{len(self.workers)}.log"
+        warm_cache(self.settings)
         worker = Worker.start(self.env, log)
         self.workers.append(worker)
         return worker
@@ -152,15 +156,24 @@ class Stack:
     def wait(
         self, job_id: str, states: tuple[str, ...] = TERMINAL, timeout: float = 120.0
     ) -> dict[str, Any]:
+        return self._poll(f"/v1/jobs/{job_id}", states, timeout, 0.1)
+
+    def wait_fit(self, fit_id: str, timeout: float = 400.0) -> dict[str, Any]:
+        return self._poll(f"/v1/fits/{fit_id}", TERMINAL, timeout, 0.3)
+
+    def _poll(
+        self, path: str, states: tuple[str, ...], timeout: float, interval: float
+    ) -> dict[str, Any]:
+        """GET ``path`` until its ``state`` is one of ``states`` (the workers' logs if not)."""
         deadline = time.monotonic() + timeout
         while True:
-            job = self.client.get(f"/v1/jobs/{job_id}").json()
-            if job["state"] in states:
-                return job
+            answer = self.client.get(path).json()
+            if answer["state"] in states:
+                return answer
             if time.monotonic() > deadline:
-                logs = "\n".join(w.log.read_text()[-2000:] for w in self.workers)
-                raise AssertionError(f"job stuck in {job['state']}: {job}\n{logs}")
-            time.sleep(0.1)
+                logs = "\n".join(w.log.read_text()[-3000:] for w in self.workers)
+                raise AssertionError(f"{path} stuck in {answer['state']}: {answer}\n{logs}")
+            time.sleep(interval)
 
 
 def _fail_loudly(what: str, url: str, exc: Exception) -> None:
@@ -256,14 +269,22 @@ def make_backend(name: str, tmp: Path) -> Backend:
 
 
 def make_settings(backend: Backend, tmp: Path, **overrides: Any) -> Settings:
-    """Test settings on ``backend`` (the derivation cache is shared by the session)."""
+    """Test settings on ``backend`` (the kernel cache is shared by the session)."""
     return Settings(
         database_url=backend.database_url,
         broker_url=backend.broker_url,
         broker_prefix=backend.broker_prefix,
-        cache_dir=str(tmp.parent / "cache"),
         **{**TEST_SETTINGS, "warm_up_examples": str(_warm_up_examples(tmp.parent)), **overrides},
     )
+
+
+def warm_cache(settings: Settings) -> None:
+    """Compile the warm-up specs into the session's kernel cache in this process (once), so
+    that a worker finds the cache present and warms up before it takes jobs: on an empty
+    cache it would take them at once and compile in the background (service.warmup), and a
+    test job would wait for a compilation without progress."""
+    if settings.warm_up_examples is not None:
+        warmup.warm(settings.cache_dir, settings.warm_up_examples)
 
 
 def _warm_up_examples(directory: Path) -> Path:

@@ -110,11 +110,11 @@ def test_search_data_migrations(scratch_backend: Backend) -> None:
 
 
 def test_measured_features_migration(scratch_backend: Backend) -> None:
-    """0007: measured movements' features lose the order from their signature and get the
+    """0008: measured movements' features lose the order from their signature and get the
     movement's labels (the search filters); on PostgreSQL their key; downgrade restores."""
     url = scratch_backend.database_url
     config = alembic_config(url)
-    command.upgrade(config, "0006_fits")
+    command.upgrade(config, "0007_fit_movements")
     now = datetime.now(UTC).replace(tzinfo=None)
     movements = sa.table("movements", *(sa.column(c) for c in (
         "id", "label", "subject", "session", "trial", "model", "source", "samples", "units",
@@ -134,7 +134,7 @@ def test_measured_features_migration(scratch_backend: Backend) -> None:
                 if kind == "joint" else 8, vector=sa.literal([0.5] * size, sa.JSON()),
                 projection=sa.literal({}, sa.JSON()),
                 endpoints=sa.literal([0.0, 0.1, 0.5, 0.6], sa.JSON())))
-    command.upgrade(config, "0007")
+    command.upgrade(config, "0008")
     postgres = url.startswith("postgresql")
     key = ", knn_key IS NOT NULL AS keyed" if postgres else ""
     with get_engine(url).connect() as connection:
@@ -147,7 +147,7 @@ def test_measured_features_migration(scratch_backend: Backend) -> None:
                 r["key_version"]) == ("s1", "d1", "7", "lab", "planar2", 0) for r in rows)
     if postgres:  # 8 leading coefficients: the order-8 hand path (9) has them, as the joint
         assert [r["keyed"] for r in rows] == [True, True]
-    command.downgrade(config, "0006_fits")
+    command.downgrade(config, "0007_fit_movements")
     with get_engine(url).connect() as connection:
         signatures = connection.execute(sa.text(
             "SELECT signature FROM movement_features ORDER BY kind DESC")).scalars().all()

@@ -1,7 +1,7 @@
 """Search: keys written by the inserter, nested key components, measured movements indexed.
 
-Revision ID: 0007
-Revises: 0006_fits
+Revision ID: 0008
+Revises: 0007_fit_movements
 Create Date: 2026-12-16
 
 On every database: ``search_projections.component_orders`` (the prefix order each fitted
@@ -30,8 +30,8 @@ from collections.abc import Sequence
 import sqlalchemy as sa
 from alembic import context, op
 
-revision: str = "0007"
-down_revision: str | None = "0006_fits"
+revision: str = "0008"
+down_revision: str | None = "0007_fit_movements"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
