@@ -460,7 +460,7 @@ def _run_claimed(settings: Settings, claim: jobs.Claim, worker: str) -> jobs.Job
     monitor.start()
     try:
         document = solver.solve_spec(
-            claim.spec,
+            solver.ValidatedSpec.stored(claim.spec),  # checked at submission: parsed only
             progress=monitor.report,
             should_stop=monitor.should_stop,
             cache_dir=settings.cache_dir,
@@ -578,16 +578,13 @@ def _refine(settings: Settings, fit_id: str, claim: str) -> fits.Step:
     monitor = FitMonitor(settings, fit_id, claim)
     monitor.start()
 
-    def solve(spec: Any, should_stop: Callable[[], bool]) -> Any:
-        return solver.solve_spec(spec, should_stop=should_stop, cache_dir=settings.cache_dir)
-
     try:
         with session_scope(settings.database_url) as session:
             inputs = fits.refinement_inputs(session, fit_id)
         weights: list[float] = []
         evaluations, error = 0, None
         if inputs is not None:
-            weights, evaluations, error = fits.refine(*inputs, solve, monitor.should_stop)
+            weights, evaluations, error = fits.refine(*inputs, monitor.should_stop)
     except fits.FitStopped:
         log.info("fit %s: refinement stopped (cancelled, or its claim was lost)", fit_id)
         _store(settings, lambda session: fits.release(session, fit_id, claim))

@@ -19,7 +19,7 @@ from . import __version__
 from .analysis import curvature, hand_path_coefficients, power_law, speed
 from .autodiff import NAMESPACE, TaylorDual
 from .basis import signature
-from .costs import COSTS, check_cost
+from .costs import COSTS, check_cost, check_determined
 from .euler_lagrange import compile_lagrangian
 from .handpath import Frame
 from .hybrid import Solution, check_problem, solve
@@ -29,7 +29,7 @@ from .problem import Problem
 from .problems import MODEL_SPEC, boundary_values, lagrangian, problem_of
 from .redundancy import Resolution, resolve, validate_redundancy
 from .result import Redundancy, ResultDocument
-from .spec import ProblemSpec
+from .spec import ProblemSpec, ValidatedSpec
 from .terms import term_values
 
 __all__ = [
@@ -49,11 +49,7 @@ __all__ = [
 FEATURE_ORDER = 20
 
 
-def _as_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
-    return spec if isinstance(spec, ProblemSpec) else ProblemSpec.model_validate(spec)
-
-
-def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
+def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ValidatedSpec:
     """Checks beyond the schema: model/cost pair, coordinates, reachable targets, for costs
     the user assembles (``sum``, ``expression``) their symbols and orders and the Legendre
     condition (:func:`check_legendre`, naming the field), and
@@ -62,6 +58,9 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     the Dual-number backend (a tenth of a second, where the numba kernels the solve uses
     take seconds: the API validates every submission).
 
+    A spec is validated once: the result is a :class:`~solver.spec.ValidatedSpec`, which
+    travels as it is (``validate_spec`` and :func:`solve_spec` return it unchecked again).
+
     Raises
     ------
     pydantic.ValidationError
@@ -69,15 +68,18 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
     ValueError
         The spec is well formed but not solvable; the message names the field.
     """
-    spec = _as_spec(spec)
+    if isinstance(spec, ValidatedSpec):
+        return spec
+    spec = ProblemSpec.of(spec)
     if spec.boundary.type == "discrete" and spec.boundary.redundancy is not None:
-        return validate_redundancy(spec)
+        return ValidatedSpec.accepted(validate_redundancy(spec))
     cost = COSTS[spec.cost.type]
     if spec.model.type not in cost.models:
         raise ValueError(
             f"cost: {spec.cost.type!r} is not defined for model {spec.model.type!r} "
             f"(it applies to: {', '.join(sorted(cost.models))})"
         )
+    check_determined(spec.model, spec.cost)
     boundary_values(spec, MODELS[spec.model.type].n(spec.model), cost.order(spec.cost))
     if spec.cost.type in _USER_BUILT:
         check_cost(spec.model, spec.cost)
@@ -93,7 +95,7 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
         )
     lag = compile_lagrangian(problem.lagrangian, problem.jet, problem.m, backend="dual")
     check_problem(problem, lag, spec.solver.seed)
-    return spec
+    return ValidatedSpec.accepted(spec)
 
 
 #: Costs the user assembles, checked for the Legendre condition before solving: the spec
@@ -208,7 +210,7 @@ def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
     result: dict[str, Any] = {
         "label": spec.label,
         "success": solution.success,
-        "status": solution.status.name.lower(),
+        "status": solution.status.key,
         "status_code": int(solution.status),
         "message": solution.message,
         "cost": _finite(solution.cost),
@@ -225,7 +227,8 @@ def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
                 "order": po.order,
                 "iterations": po.iterations,
                 "seconds": po.seconds,
-                "status": po.status,
+                "status": po.status.key,
+                "message": po.message,
             },
             "shooting": None
             if sh is None
@@ -236,7 +239,8 @@ def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
                 "boundary_residual": _finite(sh.boundary_residual),
                 "iterations": sh.iterations,
                 "seconds": sh.seconds,
-                "status": sh.status,
+                "status": sh.status.key,
+                "message": sh.message,
                 "residual_history": [_finite(r) for r in sh.history],
                 "emax_flow": _finite(sh.emax_flow),
                 "integration_error": _finite(sh.integration_error),
@@ -245,6 +249,9 @@ def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
                 "substeps": sh.substeps,
                 "refinements": sh.refinements,
             },
+            "integration": None
+            if sh is None or sh.integration is None
+            else {"status": sh.integration.key, "message": sh.integration_message},
         },
         "seconds": solution.seconds,
         "certificate": None if solution.certificate is None else solution.certificate.to_json(),
@@ -295,8 +302,8 @@ def solve_spec(
 ) -> ResultDocument:
     """Solve a problem spec and return its result document.
 
-    The spec is validated once (:func:`validate_spec`), then travels as a
-    :class:`~solver.spec.ProblemSpec`. Never raises for non-convergence (``success`` is
+    A :class:`~solver.spec.ValidatedSpec` is solved as it is; any other spec is validated
+    first (:func:`validate_spec`, once). Never raises for non-convergence (``success`` is
     false and ``status`` says why); raises ``pydantic.ValidationError`` / ``ValueError``
     for a bad spec.
     """
@@ -323,5 +330,7 @@ def redundancy_document(out: Resolution) -> ResultDocument:
         cost_vs_alpha=out.cost_vs_alpha,
         admissible_fraction=out.admissible_fraction,
         evaluations=out.evaluations,
+        status=out.status.key,
+        message=out.message,
     )
     return result_document(out.spec, out.solution).model_copy(update={"redundancy": block})
