@@ -13,8 +13,10 @@ alike, one of 20 labels (subjects) and the cost's type.
 
 At each size it
 
-- inserts the new rows (ORM batches of 5000, through the triggers and the GiST index) and
-  reports the insert rate,
+- inserts the new rows (``service.search_keys.store_features``: keys computed in numpy,
+  one COPY per 10 000 rows, through the GiST index) and reports the insert rate, with the
+  rate of the former path (an executemany INSERT whose trigger computes the key, rolled
+  back) at the same size as its peer,
 - refreshes the fitted key (``service.search_keys.refresh``: a fit when the rows have
   grown 2x, then the rebuild of the keys; reported with its time),
 - times ``service.search.nearest`` with k = 10: plain (order-20 and order-10 queries, half
@@ -47,8 +49,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from sqlalchemy import create_engine, insert, text
+from sqlalchemy import create_engine, func, insert, select, text
 from sqlalchemy.engine import make_url
+from sqlalchemy.orm import Session
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -56,7 +59,7 @@ from service import search  # noqa: E402
 from service.db import get_engine, migrate, session_scope  # noqa: E402
 from service.features import extract_features, space_signature  # noqa: E402
 from service.models import Feature, Job, Result, utcnow  # noqa: E402
-from service.search_keys import refresh  # noqa: E402
+from service.search_keys import refresh, store_features  # noqa: E402
 
 SIG = space_signature("jacobi", 3, 2)
 LABELS = 20
@@ -164,22 +167,22 @@ def _populate(
     costs: np.ndarray,
     job_ids: list[str],
 ) -> float:
-    """Insert the arrays as rows ``first ..``; returns rows per second."""
-    engine = get_engine(url)
-    batch = 5000
+    """Insert the arrays as rows ``first ..`` by ``service.search_keys.store_features``
+    (keys computed in numpy, COPY), in transactions of 10 000; returns rows per second."""
+    batch = 10_000
     started = time.perf_counter()
     for lo in range(0, len(vectors), batch):
         chunk = range(lo, min(len(vectors), lo + batch))
-        with engine.begin() as connection:
-            connection.execute(
-                insert(Feature),
+        with session_scope(url) as session:
+            store_features(
+                session,
                 [
                     {
                         "result_id": job_ids[(first + i) % len(job_ids)],
                         "job_id": job_ids[(first + i) % len(job_ids)],
                         "kind": "joint",
                         "signature": SIG,
-                        "expansion_order": 20,
+                        "order": 20,
                         "vector": vectors[i].tolist(),
                         "boundary": None,
                         "endpoints": points[i].tolist(),
@@ -191,6 +194,48 @@ def _populate(
                 ],
             )
     return len(vectors) / (time.perf_counter() - started)
+
+
+def _probe_rates(
+    url: str, vectors: np.ndarray, points: np.ndarray, job_ids: list[str]
+) -> tuple[float, float]:
+    """Rows per second of ``store_features`` and of the former insert path (one executemany
+    ``INSERT`` whose trigger computes the key and the end-point cube) into the store at its
+    current size, the same rows each, in transactions that are rolled back (the store does
+    not change)."""
+    rows = [
+        {
+            "result_id": job_ids[i % len(job_ids)],
+            "job_id": job_ids[i % len(job_ids)],
+            "kind": "joint",
+            "signature": SIG,
+            "order": 20,
+            "vector": vectors[i].tolist(),
+            "boundary": None,
+            "endpoints": points[i].tolist(),
+            "label": _label(i),
+            "model": "planar2",
+            "cost_type": "msd",
+        }
+        for i in range(len(vectors))
+    ]
+    started = time.perf_counter()
+    with get_engine(url).connect() as connection:
+        session = Session(bind=connection)
+        store_features(session, rows)
+        rate = len(rows) / (time.perf_counter() - started)
+        session.rollback()
+        session.close()
+    former = [{**r, "expansion_order": r["order"]} for r in rows]
+    for r in former:
+        del r["order"]
+    started = time.perf_counter()
+    with get_engine(url).connect() as connection:
+        transaction = connection.begin()
+        connection.execute(insert(Feature), former)
+        peer = len(rows) / (time.perf_counter() - started)
+        transaction.rollback()
+    return rate, peer
 
 
 def _jobs(url: str, jobs: int) -> list[str]:
@@ -242,6 +287,31 @@ def _jobs(url: str, jobs: int) -> list[str]:
             ],
         )
     return job_ids
+
+
+def _stored(server_url: str, name: str) -> int | None:
+    """Rows of the bench's signature in database ``name``, or ``None`` if it does not exist."""
+    engine = create_engine(server_url)
+    with engine.connect() as connection:
+        exists = connection.execute(
+            text("SELECT 1 FROM pg_database WHERE datname = :name"), {"name": name}
+        ).first()
+    engine.dispose()
+    if exists is None:
+        return None
+    url = make_url(server_url).set(database=name).render_as_string(hide_password=False)
+    with get_engine(url).connect() as connection:
+        return int(
+            connection.execute(
+                select(func.count()).select_from(Feature).where(Feature.signature == SIG)
+            ).scalar_one()
+        )
+
+
+def _job_ids(url: str) -> list[str]:
+    """The bench's job ids of a reused database, in the order they were made."""
+    with get_engine(url).connect() as connection:
+        return list(connection.execute(select(Result.id).order_by(Result.cost)).scalars())
 
 
 def _vacuum(url: str) -> None:
@@ -361,38 +431,66 @@ def main() -> int:
     parser.add_argument("--plot", type=Path, help="PNG of latency against store size")
     parser.add_argument("--json", type=Path, help="write the figures as JSON")
     parser.add_argument("--keep", action="store_true", help="keep the scratch database")
+    parser.add_argument(
+        "--peer-rows", type=int, default=10_000, help="rows of the insert probes (rolled back)"
+    )
+    parser.add_argument(
+        "--database",
+        help="reuse (or create and keep) this database: the rows it has are not inserted "
+        "again (same --rows and seed: the same rows), so a 1e6 store is built once",
+    )
     args = parser.parse_args()
     sizes = [int(float(s)) for s in args.rows.split(",")]
 
     base = _movements(args.movements, args.cache)
-    name = f"armopt_bench_{uuid.uuid4().hex[:8]}"
-    _admin(args.database_url, f'CREATE DATABASE "{name}"')
+    name = args.database or f"armopt_bench_{uuid.uuid4().hex[:8]}"
     url = make_url(args.database_url).set(database=name).render_as_string(hide_password=False)
+    stored = _stored(args.database_url, name) if args.database else None
+    if stored is None:
+        _admin(args.database_url, f'CREATE DATABASE "{name}"')
+    keep = args.keep or args.database is not None
     rng = np.random.default_rng(2006)
     figures: list[dict[str, Any]] = []
     try:
         migrate(url)
-        job_ids = _jobs(url, args.jobs)
+        job_ids = _job_ids(url) if stored else _jobs(url, args.jobs)
         vectors, points, costs = _rows(base, sizes[-1], rng)
         labels = [_label(i) for i in range(sizes[-1])]
-        done = 0
+        done = stored or 0
         for size in sizes:
-            new = slice(done, size)
-            rate = _populate(url, done, vectors[new], points[new], costs[new], job_ids)
-            done = size
-            _vacuum(url)
+            if size <= done and figures:
+                continue
+            rate = math.nan
+            if size > done:
+                new = slice(done, size)
+                rate = _populate(url, done, vectors[new], points[new], costs[new], job_ids)
+                done = size
+                _vacuum(url)
+            probe, peer = _probe_rates(
+                url, vectors[: args.peer_rows], points[: args.peer_rows], job_ids
+            )
+            size = done
             started = time.perf_counter()
             report = refresh(url, SIG, "joint")
             rebuild = time.perf_counter() - started
             _vacuum(url)
             print(
-                f"{size:>8} rows: insert {rate:,.0f} rows/s; key {report['action']} "
+                f"{size:>8} rows: bulk insert {rate:,.0f} rows/s; into the store of this "
+                f"size {probe:,.0f} rows/s, the former executemany INSERT through the "
+                f"trigger {peer:,.0f} rows/s (x{probe / peer:.2f}); key {report['action']} "
                 f"({report.get('reason')}), {report.get('keyed', 0)} rows keyed in "
                 f"{rebuild:.0f} s",
                 flush=True,
             )
             figure = _measure(url, vectors[:size], points[:size], labels[:size], args, rng)
-            figure.update(rows=size, insert_rate=rate, key=report, rebuild_seconds=rebuild)
+            figure.update(
+                rows=size,
+                insert_rate=rate,
+                probe_insert_rate=probe,
+                peer_insert_rate=peer,
+                key=report,
+                rebuild_seconds=rebuild,
+            )
             figures.append(figure)
             _print(figure, figures)
         if args.json:
@@ -403,7 +501,7 @@ def main() -> int:
         return 0 if all(f["identical"] for f in figures) else 1
     finally:
         get_engine(url).dispose()
-        if not args.keep:
+        if not keep:
             _admin(args.database_url, f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
         else:
             print(f"kept database {name}")
