@@ -345,8 +345,10 @@ def test_c3d_upload_projection_search_fit(stack: Stack, solved: list[dict[str, A
     assert details["window"] == pytest.approx([0.29, 1.29], abs=0.011)
     assert details["lengths_from_markers"] == pytest.approx([0.3, 0.32], abs=2e-3)
     assert movement["projections"]["joint"]["signature"] == "jacobi/m1/N10/n2/v1"
-    found = _search(stack, {"movement_id": movement["id"], "k": 1})
-    assert found["items"][0]["job_id"] == source["job_id"]
+    found = _search(stack, {"movement_id": movement["id"], "k": 5})
+    best = found["items"][0]["distance"]
+    # the source, or a job of the same spec solved by another test (an exact tie)
+    assert source["job_id"] in [h["job_id"] for h in found["items"] if h["distance"] == best]
     hand = _search(
         stack,
         {
