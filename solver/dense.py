@@ -16,8 +16,8 @@ Hairer E, Norsett SP, Wanner G (1993) Solving ordinary differential equations I,
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate._ivp import dop853_coefficients as _dop
 
+from . import dop853 as _dop
 from .euler_lagrange import CompiledLagrangian
 from .shooting import flow
 
@@ -68,9 +68,11 @@ class DenseFlow:
             if i == _STAGES:
                 yi = y_new
             else:
-                yi = y_old + dt * np.tensordot(_dop.A[i, :i], k[:i], axes=1) if i else y_old
+                yi = (
+                    y_old + dt * np.tensordot(_dop.A_EXTENDED[i, :i], k[:i], axes=1) if i else y_old
+                )
             k[i] = lagrangian.rhs(
-                t_old + _dop.C[i] * dt if i != _STAGES else t_old + dt, yi, False
+                t_old + _dop.C_EXTENDED[i] * dt if i != _STAGES else t_old + dt, yi, False
             )[0]
         delta = y_new - y_old
         coef = np.empty((_dop.INTERPOLATOR_POWER, dim, substeps * p))
