@@ -26,12 +26,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from fractions import Fraction
 from functools import lru_cache
 from typing import ClassVar, Literal, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.polynomial import polynomial as P
-from scipy.special import gammaln, poch
 
 __all__ = [
     "jacobi_table",
@@ -163,15 +163,15 @@ class JacobiBasis:
     def normalization(self) -> np.ndarray:
         """``C_k = h_k^(-1/2)`` of eqs 9, 11 with ``alpha = beta = 2m``; shape (N + 1,)."""
         a = 2 * self.m
-        k = np.arange(self.size, dtype=float)
-        log_h = (
-            (2 * a + 1) * math.log(2.0)
-            - np.log(2 * k + 2 * a + 1)
-            + 2 * gammaln(k + a + 1)
-            - gammaln(k + 1)
-            - gammaln(k + 2 * a + 1)
-        )
-        return np.exp(-0.5 * log_h)
+        # h_k = 2^(2a+1) / (2k+2a+1) (k+a)!^2 / (k! (k+2a)!), exact in rationals
+        h = [
+            Fraction(
+                2 ** (2 * a + 1) * math.perm(k + a, a),
+                (2 * k + 2 * a + 1) * math.perm(k + 2 * a, a),
+            )
+            for k in range(self.size)
+        ]
+        return 1.0 / np.sqrt(np.array([float(v) for v in h]))
 
     def matrix(self, tau: np.ndarray, deriv: int = 0) -> np.ndarray:
         """``d^r phi_k / d tau^r`` at ``tau``; shape (len(tau), N + 1).
@@ -204,6 +204,15 @@ class JacobiBasis:
         return 2.0 * (residual(tau) * w) @ self.matrix(tau, 0)
 
 
+def _rising(x: np.ndarray, j: int) -> np.ndarray:
+    """The rising factorial ``x (x + 1) ... (x + j - 1)`` of integers ``x`` (exact in floats
+    below 2^53; ``scipy.special.poch`` without importing scipy.special)."""
+    out = np.ones(x.shape)
+    for i in range(j):
+        out *= x + i
+    return out
+
+
 @lru_cache(maxsize=256)
 def _jacobi_matrix(basis: JacobiBasis, tau_bytes: bytes, deriv: int) -> np.ndarray:
     """:meth:`JacobiBasis.matrix`, computed once per basis, times and derivative (the same
@@ -218,7 +227,7 @@ def _jacobi_matrix(basis: JacobiBasis, tau_bytes: bytes, deriv: int) -> np.ndarr
             break
         wd = _weight_derivative(tau, m, deriv - j)
         pk = np.zeros((tau.size, basis.size))
-        pk[:, j:] = poch(k[j:] + 2 * a + 1, j) * jacobi_table(basis.order - j, a + j, x)
+        pk[:, j:] = _rising(k[j:] + 2 * a + 1, j) * jacobi_table(basis.order - j, a + j, x)
         out += math.comb(deriv, j) * wd[:, None] * pk
     out *= (4.0**m) * basis.normalization()
     out.setflags(write=False)

@@ -35,7 +35,6 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
-from scipy.optimize import brentq
 
 from .basis import Expansion
 from .euler_lagrange import CompiledLagrangian
@@ -225,6 +224,8 @@ def _locate(
     lo = 1e-9 * h
     if det(h) >= 0.0 or det(lo) <= 0.0:  # the determinant touches zero at t0 or t0 + h
         return float(t0 + h)
+    from scipy.optimize import brentq  # only when a conjugate point is bracketed
+
     return float(t0 + brentq(det, lo, h, xtol=1e-14 * max(1.0, t0 + h), rtol=1e-14))
 
 

@@ -25,7 +25,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import OptimizeResult, minimize
 
 from .autodiff import Dual
 from .basis import Expansion, FourierBasis, JacobiBasis, gauss_legendre
@@ -169,13 +168,27 @@ class ExpansionCost:
         return self.design.reshape(-1, self.design.shape[2]).T @ left.reshape(-1, left.shape[2])
 
 
+@dataclass
+class NewtonResult:
+    """Outcome of :func:`_damped_newton`, with the fields of SciPy's ``OptimizeResult`` that
+    the order loop reads (a local type: importing ``scipy.optimize`` costs half a second of
+    a cold start, and only the BFGS path needs it)."""
+
+    x: np.ndarray
+    fun: float
+    jac: np.ndarray | None = None
+    nit: int = 0
+    success: bool = False
+    message: str = ""
+
+
 def _damped_newton(
     fun: ExpansionCost,
     u0: np.ndarray,
     gtol: float,
     max_iter: int,
-    callback: Callable[[OptimizeResult], None] | None = None,
-) -> OptimizeResult:
+    callback: Callable[[NewtonResult], None] | None = None,
+) -> NewtonResult:
     """Newton's method with the exact Hessian, Levenberg-damped until the cost decreases.
 
     The step solves ``(H + mu I) du = -g`` by Cholesky; ``mu`` grows tenfold while the
@@ -205,7 +218,7 @@ def _damped_newton(
         if mu == 0.0 and not _positive_definite(hess):
             indefinite += 1
             if indefinite % 5 == 1 and unbounded_direction(fun, u)[0]:
-                return OptimizeResult(
+                return NewtonResult(
                     x=u,
                     fun=cost,
                     jac=grad,
@@ -218,7 +231,7 @@ def _damped_newton(
                 chol = np.linalg.cholesky(hess + mu * scale * np.eye(u.size))
                 step = -np.linalg.solve(chol.T, np.linalg.solve(chol, grad))
                 if mu == 0.0 and -0.5 * float(grad @ step) <= ROUNDOFF * max(1.0, abs(cost)):
-                    return OptimizeResult(
+                    return NewtonResult(
                         x=u, fun=cost, jac=grad, nit=it, success=True, message=ROUNDOFF_MESSAGE
                     )
                 trial_cost, trial_grad = fun(u + step)
@@ -228,7 +241,7 @@ def _damped_newton(
                 pass
             mu = max(10.0 * mu, 1e-12)
             if mu > 1e8:
-                return OptimizeResult(
+                return NewtonResult(
                     x=u,
                     fun=cost,
                     jac=grad,
@@ -240,11 +253,11 @@ def _damped_newton(
         mu = mu / 100.0 if mu > 1e-10 else 0.0
         if callback is not None:
             try:
-                callback(OptimizeResult(x=u, fun=cost))
+                callback(NewtonResult(x=u, fun=cost))
             except StopIteration:
                 message = "stopped by callback"
                 break
-    return OptimizeResult(
+    return NewtonResult(
         x=u, fun=cost, jac=grad, nit=it, success=message.startswith("gradient"), message=message
     )
 
@@ -402,6 +415,8 @@ def optimize_coefficients(
             if result is not None:
                 iterations += int(result.nit)
                 monitor.start(start)
+            from scipy.optimize import minimize
+
             result = minimize(
                 fun,
                 start,

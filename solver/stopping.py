@@ -16,13 +16,20 @@ from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
-from scipy.optimize import OptimizeResult
 
-__all__ = ["IterationMonitor", "unbounded_direction", "RUNAWAY"]
+__all__ = ["Iterate", "IterationMonitor", "unbounded_direction", "RUNAWAY"]
 
 #: Coefficients this many times larger than their scale at the start of an order count as
 #: running away (no trajectory the method can represent has them).
 RUNAWAY = 1e6
+
+
+class Iterate(Protocol):
+    """What a minimizer's callback receives: the current point and cost (SciPy's
+    ``OptimizeResult`` and :class:`solver.paramopt.NewtonResult` both have them)."""
+
+    x: np.ndarray
+    fun: float
 
 
 class _CostFunction(Protocol):
@@ -60,7 +67,7 @@ class IterationMonitor:
             return "time_limit"
         return ""
 
-    def __call__(self, intermediate_result: OptimizeResult) -> None:
+    def __call__(self, intermediate_result: Iterate) -> None:
         self.reason = self.check()
         x, f = intermediate_result.x, intermediate_result.fun
         if not self.reason and (not np.isfinite(f) or np.max(np.abs(x)) > RUNAWAY * self.scale):

@@ -61,6 +61,28 @@ def test_basis_is_eq10_with_eq9_eq11_normalization(m: int) -> None:
         np.testing.assert_allclose(got[:, k], ref, rtol=1e-11, atol=1e-12)
 
 
+@pytest.mark.parametrize("m", [1, 2, 4])
+def test_normalization_is_exact_to_rounding(m: int) -> None:
+    """C_k = h_k^(-1/2) (eq. 9) to one ulp up to order 120 against 40-digit arithmetic (the
+    log-gamma form loses 1e-13 there)."""
+    import mpmath
+
+    a = 2 * m
+    with mpmath.workdps(40):
+        ref = [
+            float(
+                1
+                / mpmath.sqrt(
+                    mpmath.mpf(2) ** (2 * a + 1) / (2 * k + 2 * a + 1)
+                    * mpmath.factorial(k + a) ** 2
+                    / (mpmath.factorial(k) * mpmath.factorial(k + 2 * a))
+                )
+            )
+            for k in range(121)
+        ]
+    np.testing.assert_allclose(JacobiBasis(m, 120).normalization(), ref, rtol=3e-16, atol=0)
+
+
 @pytest.mark.parametrize("m", [1, 2, 3, 4])
 def test_homogeneous_boundary_conditions(m: int) -> None:
     """phi and its first m - 1 derivatives vanish at both ends, for random coefficients."""

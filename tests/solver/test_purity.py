@@ -64,3 +64,17 @@ def test_solver_source_reads_no_environment() -> None:
         text = path.read_text()
         for word in ("os.environ", "getenv", "environ["):
             assert word not in text, f"{path.relative_to(ROOT)} uses {word}"
+
+
+def test_import_solver_loads_no_optimizer_or_special_functions() -> None:
+    """A cold start imports only what a solve needs: ``scipy.optimize`` (BFGS, brentq, the
+    inverse kinematics), ``scipy.special`` and ``scipy.integrate`` load where they are used."""
+    code = (
+        "import sys, solver; print(sorted(m for m in ('scipy.optimize', 'scipy.special', "
+        "'scipy.integrate', 'scipy.stats') if m in sys.modules))"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"
