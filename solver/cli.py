@@ -147,7 +147,14 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     )
 
 
-def _parser() -> argparse.ArgumentParser:
+#: The commands of this module; any other is a plugin's (entry-point group ``armopt.commands``).
+BUILTIN = ("solve", "distance", "reproduce")
+
+
+def _parser(plugins: bool = True) -> argparse.ArgumentParser:
+    """The command-line parser; ``plugins``: with the commands of the ``armopt.commands``
+    entry points (loading them imports their packages: the service's takes seconds, so a
+    built-in command does without)."""
     parser = argparse.ArgumentParser(
         prog="armopt", description="Optimal arm movements by the hybrid method (Biess et al. 2006)."
     )
@@ -180,7 +187,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_reproduce)
 
-    for ep in entry_points(group="armopt.commands"):
+    for ep in entry_points(group="armopt.commands") if plugins else ():
         try:
             register = ep.load()
         except ImportError as exc:
@@ -192,7 +199,9 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``armopt`` console script."""
-    args = _parser().parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    command = next((w for w in words if not w.startswith("-")), None)
+    args = _parser(plugins=command not in BUILTIN).parse_args(words)
     started = time.monotonic()
     code = int(args.func(args) or 0)
     if getattr(args, "command", "") == "solve" and not getattr(args, "json", False):
