@@ -53,8 +53,11 @@ def test_newton_reaches_the_bfgs_minimum(name) -> None:
     assert newton.converged and newton.order == bfgs.order
     assert newton.cost <= bfgs.cost * (1 + 1e-14)
     # the same minimum to 1e-14, except where BFGS stops at its gradient tolerance above
-    # it (mctc-h-T1-T6, mctc-h-T3-T6, mctc-v-T3-T6: 3e-12 .. 6e-12): never more than 1e-11
-    slack = 1e-11 if name in ("mctc-h-T1-T6", "mctc-h-T3-T6", "mctc-v-T3-T6") else 1e-14
+    # it (mctc-h-T1-T6, mctc-h-T3-T6, mctc-v-T3-T6: 3e-12 .. 6e-12; mctc-h-T1-T2 3.0e-11 and
+    # mctc-v-T1-T6 1.4e-11, where a basis normalized 1e-13 differently stops BFGS there while
+    # Newton's minimum is the same to the last bit): never more than 5e-11
+    bfgs_stops_early = ("mctc-h-T1-T2", "mctc-h-T1-T6", "mctc-h-T3-T6", "mctc-v-T1-T6", "mctc-v-T3-T6")
+    slack = 5e-11 if name in bfgs_stops_early else 1e-14
     assert bfgs.cost - newton.cost <= slack * bfgs.cost
     assert newton.iterations < bfgs.iterations
     # both visited orders end at the same one; Newton's are the doubling ones
