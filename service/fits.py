@@ -8,7 +8,8 @@ delay and the task is published again with that countdown.
 The samples are the body's, or those of a stored measured movement (``movement_id``,
 :func:`from_movement`). Unless a ``boundary`` is given, the boundary of the predictions is
 the at-rest end values of a least-squares fit of all the samples
-(:func:`solver.projection.rest_end_values`), not the two noisy end samples.
+(estimated with the coefficients, :func:`solver.inverse.measure`), not the two noisy end
+samples.
 
 - ``start``: the samples are projected and, for ``residual`` and ``auto``, the residual
   fit is computed (with its bootstrap); the grid jobs are submitted: the simplex grid for
@@ -17,12 +18,13 @@ the at-rest end values of a least-squares fit of all the samples
 - ``grid``: once every grid job is finished, ``d_AB`` of each successful one is the
   landscape; the vertices' costs are the terms' minimum costs ``C*_k`` (for ``weights``).
   ``bilevel`` / ``auto`` refine the best grid point (``auto``: or the residual fit's
-  weights, if better) by solves inline in the fit task; then the prediction job, the
-  mixture at the fitted weights, is submitted. The task running the refinement holds the
+  weights, if better) inline in the fit task, by Newton within the expansion
+  (:class:`solver.inverse.MixturePredictor`); then the prediction job, a hybrid solve of
+  the mixture at the fitted weights, is submitted. The task running the refinement holds the
   fit's claim and beats ``heartbeat_at`` (:class:`service.tasks.FitMonitor`): it stops
-  between inner solves, and stops the solve under way, once the fit is cancelled; a fit
-  whose beats stop (its worker was lost) is re-queued by the reaper (:func:`reap`), and
-  failed after ``max_attempts`` lost runs.
+  between inner solves once the fit is cancelled; a fit whose beats stop (its worker was
+  lost) is re-queued by the reaper (:func:`reap`), and failed after ``max_attempts`` lost
+  runs.
 - ``predict``: once it is finished, ``distance`` and ``rms`` are those of the prediction.
 
 Failed grid points are listed in ``result.failed`` and the best of the rest is used.
@@ -45,9 +47,12 @@ import solver
 from service import jobs
 from service.config import Settings
 from service.models import Fit, FitJob, Job, JobState, Movement, Result, new_id, utcnow
+from service.values import Value
 from solver.costs import COSTS
 from solver.inverse import (
+    PREDICTION_SAMPLES,
     MeasuredMovement,
+    MixturePredictor,
     bilevel_fit,
     effort_shares,
     joint_rms,
@@ -58,7 +63,7 @@ from solver.inverse import (
     simplex_grid,
 )
 from solver.models import MODELS
-from solver.projection import SampleError, rest_end_values
+from solver.projection import SampleError
 from solver.spec import LIMITS, ModelSpec, ProblemSpec
 
 __all__ = [
@@ -83,14 +88,9 @@ __all__ = [
 
 #: Most grid points (jobs) of one fit.
 MAX_GRID_POINTS = 200
-#: Samples of each predicted trajectory (d_AB and rms are computed from them).
-PREDICTION_SAMPLES = 401
 #: Delay before the fit task looks again at unfinished jobs, in seconds.
 POLL = 1.0
 MAX_SAMPLES = 100_000
-#: Largest magnitude of a sample or boundary value (the edge-protection bound of the API).
-MAX_MAGNITUDE = 1e12
-Value = Annotated[float, Field(ge=-MAX_MAGNITUDE, le=MAX_MAGNITUDE, allow_inf_nan=False)]
 MAX_COORDINATES = int(LIMITS["coordinates"])
 
 _MODEL: TypeAdapter[Any] = TypeAdapter(ModelSpec)
@@ -131,7 +131,7 @@ class FitEndpoint(_Strict):
 
 class FitBoundary(_Strict):
     """Boundary positions of the predictions (default: the at-rest end values of the
-    samples' least-squares fit, :func:`solver.projection.rest_end_values`); at rest."""
+    samples' least-squares fit, :func:`solver.inverse.measure`); at rest."""
 
     start: FitEndpoint
     end: FitEndpoint
@@ -236,18 +236,10 @@ def validate(body: FitRequest) -> tuple[ProblemSpec, MeasuredMovement]:
         raise FitError(_rename(where) if message else "terms", message or str(exc)) from None
     q = _joint_values(body, model)
     assert body.samples is not None
+    ends = _ends(body, n)
     m = COSTS["sum"].order(spec.cost)
     try:
-        if body.boundary is not None:
-            for side, column in (("start", 0), ("end", -1)):
-                value = getattr(body.boundary, side).q
-                if len(value) != n:
-                    raise FitError(f"boundary.{side}.q", f"{n} values needed, got {len(value)}")
-                q[:, column] = value
-        else:  # the projected samples' end values, at rest: not the two noisy end samples
-            start, end, _ = rest_end_values(body.samples.t, q, m=m, duration=body.duration)
-            q[:, 0], q[:, -1] = start, end
-        movement = measure(body.samples.t, q, m, duration=body.duration)
+        movement = measure(body.samples.t, q, m, duration=body.duration, start=ends[0], end=ends[1])
     except SampleError as exc:
         raise FitError("samples", str(exc)) from None
     k = len(body.terms)
@@ -257,6 +249,17 @@ def validate(body: FitRequest) -> tuple[ProblemSpec, MeasuredMovement]:
             "grid", f"{points} grid points for {k} terms; at most {MAX_GRID_POINTS} are allowed"
         )
     return spec, movement
+
+
+def _ends(body: FitRequest, n: int) -> tuple[list[float] | None, list[float] | None]:
+    """The given boundary positions (``None``: estimated from the samples, :func:`measure`)."""
+    if body.boundary is None:
+        return None, None
+    for side in ("start", "end"):
+        value = getattr(body.boundary, side).q
+        if len(value) != n:
+            raise FitError(f"boundary.{side}.q", f"{n} values needed, got {len(value)}")
+    return body.boundary.start.q, body.boundary.end.q
 
 
 def _model(model: dict[str, Any] | None) -> Any:
@@ -519,15 +522,15 @@ def refine(
     body: FitRequest,
     movement: MeasuredMovement,
     data: dict[str, Any],
-    solve: Callable[[ProblemSpec, Callable[[], bool]], Any],
     should_stop: Callable[[], bool] = lambda: False,
 ) -> tuple[list[float], int, str | None]:
     """The fitted raw weights (no database access): the residual fit's for ``residual``,
-    else the grid's best refined by inline solves (``auto``: the residual fit's weights are
-    a candidate start too). Returns ``(weights, inline solves, error)``.
+    else the grid's best refined inline (``auto``: the residual fit's weights are a
+    candidate start too), each inner solve a Newton parameter optimization within the
+    expansion (:class:`solver.inverse.MixturePredictor`: no compilation per weight, well
+    under a second each). Returns ``(weights, inline solves, error)``.
 
-    ``solve(spec, should_stop)`` solves one spec; ``should_stop()`` is asked before each
-    solve and by the solve under way.
+    ``should_stop()`` is asked before each inner solve.
 
     Raises
     ------
@@ -537,16 +540,14 @@ def refine(
     residual_w = np.asarray(data["residual"]["raw_weights"])
     if body.method == "residual":
         return residual_w.tolist(), 0, None
+    spec = validate(body)[0]
+    assert spec.cost.type == "sum"
+    predictor = MixturePredictor(spec.model, [t.cost for t in spec.cost.terms], movement)
 
     def objective(w: np.ndarray) -> float | None:
         if should_stop():
             raise FitStopped
-        doc = solve(_job_spec(body, movement, w, "fit refinement"), should_stop)
-        if doc["status"] == "cancelled" or should_stop():
-            raise FitStopped
-        if not doc["success"]:
-            return None
-        return predicted_distance(movement, doc["trajectory"]["t"], doc["trajectory"]["q"])
+        return predictor(w)
 
     try:
         out = bilevel_fit(
@@ -622,6 +623,7 @@ def _start(
     grid jobs."""
     assert spec.cost.type == "sum"
     terms = [t.cost for t in spec.cost.terms]
+    ends = _ends(body, movement.values.shape[0])
     residual = residual_fit(
         spec.model,
         terms,
@@ -629,6 +631,8 @@ def _start(
         movement.values,
         duration=movement.duration,
         order=movement.projection.order,
+        start=ends[0],
+        end=ends[1],
     )
     data: dict[str, Any] = {
         "projection": movement.projection.as_dict(),

@@ -21,6 +21,7 @@ Biess A, Nagurka M, Flash T (2006) Biological Cybernetics 94:373-391.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -29,6 +30,7 @@ import numpy as np
 from .autodiff import Dual
 from .basis import Expansion, FourierBasis, JacobiBasis, gauss_legendre
 from .euler_lagrange import CompiledLagrangian
+from .status import Status
 from .stopping import IterationMonitor, unbounded_direction
 
 __all__ = [
@@ -72,6 +74,7 @@ class ParamOptResult:
     converged : bool
         Whether BFGS met its gradient tolerance at the final order.
     message : str
+        The optimizer's own words.
     history : list of (int, float)
         (order, cost) after each order.
     cancelled : bool
@@ -79,6 +82,10 @@ class ParamOptResult:
         Why the optimization ended early: ``""`` (it did not), ``"cancelled"``,
         ``"time_limit"`` or ``"unbounded"`` (the cost runs away along a direction of
         negative curvature, :func:`unbounded_direction`).
+    status : Status
+        The stage's status (:data:`solver.status.MESSAGES`, stage ``paramopt``):
+        ``CONVERGED``, ``MAX_ITERATIONS``, ``DIVERGED``, ``CANCELLED``, ``TIME_LIMIT`` or
+        ``UNBOUNDED``.
     """
 
     expansion: Expansion
@@ -91,6 +98,7 @@ class ParamOptResult:
     history: list[tuple[int, float]] = field(default_factory=list)
     cancelled: bool = False
     stopped: str = ""
+    status: Status = Status.CONVERGED
 
 
 def _quadrature_points(order: int, m: int, requested: int | None) -> int:
@@ -139,6 +147,18 @@ class ExpansionCost:
         self.design = design.reshape(tau.size, k, n * size)
         self._last: tuple[bytes, Dual] | None = None
 
+    def with_particular(self, expansion: Expansion) -> ExpansionCost:
+        """The same cost on ``expansion``, which must have this one's basis and duration
+        (only the particular part, the boundary, differs): the quadrature and the design
+        matrices are shared, not recomputed."""
+        out = copy.copy(self)
+        tau = self.t / expansion.duration
+        base = expansion.particular_jet(tau, self.m)
+        for r in range(self.m + 1):
+            base[r] /= expansion.duration**r
+        out.base, out._last = base, None
+        return out
+
     def _derivatives(self, u: np.ndarray, second_order: bool) -> Dual:
         key = u.tobytes()
         if (
@@ -161,11 +181,15 @@ class ExpansionCost:
         return float(np.dot(d.v, self.weights)), grad
 
     def hessian(self, u: np.ndarray) -> np.ndarray:
-        """Exact Hessian, shape (n size, n size): ``sum_q D_q^T (w_q d2F(tau_q)) D_q``."""
+        """Exact Hessian, shape (n size, n size): ``sum_q D_q^T (w_q d2F(tau_q)) D_q``,
+        computed per block of the design (``D`` is block diagonal over the coordinates:
+        ``B_r`` for each), not with the dense ``D``."""
         d = self._derivatives(u, True)
-        h = np.moveaxis(d.hessian * self.weights, -1, 0)  # (Q, K, K)
-        left = h @ self.design  # (Q, K, n size)
-        return self.design.reshape(-1, self.design.shape[2]).T @ left.reshape(-1, left.shape[2])
+        m1, n, size = self.m + 1, self.n, self.mats.shape[2]
+        h = (d.hessian * self.weights).reshape(m1, n, m1, n, -1)  # (r, i, s, j, q)
+        left = np.einsum("risjq,sqp->riqjp", h, self.mats, optimize=True)
+        out = np.einsum("rql,riqjp->iljp", self.mats, left, optimize=True)
+        return out.reshape(n * size, n * size)
 
 
 @dataclass
@@ -452,6 +476,7 @@ def optimize_coefficients(
                 history,
                 cancelled=reason == "cancelled",
                 stopped=reason,
+                status=Status[reason.upper()],
             )
         if (
             newton
@@ -471,7 +496,19 @@ def optimize_coefficients(
         bool(result.success),
         str(result.message),
         history,
+        status=_status(result),
     )
+
+
+def _status(result: OptimizeResult) -> Status:
+    """Status of the minimizer's result at the final order (SciPy's ``status`` 1 or the
+    damped Newton's ``"iteration limit"``: its iteration limit; any other failure: no
+    descent step, as SciPy's precision loss)."""
+    if result.success:
+        return Status.CONVERGED
+    if result.get("status") == 1 or result.message == "iteration limit":
+        return Status.MAX_ITERATIONS
+    return Status.DIVERGED
 
 
 def make_expansion_factory(
