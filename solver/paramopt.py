@@ -24,8 +24,12 @@ from __future__ import annotations
 import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from scipy.optimize import OptimizeResult
 
 from .autodiff import Dual
 from .basis import Expansion, FourierBasis, JacobiBasis, gauss_legendre
@@ -500,13 +504,13 @@ def optimize_coefficients(
     )
 
 
-def _status(result: OptimizeResult) -> Status:
+def _status(result: NewtonResult | OptimizeResult) -> Status:
     """Status of the minimizer's result at the final order (SciPy's ``status`` 1 or the
     damped Newton's ``"iteration limit"``: its iteration limit; any other failure: no
     descent step, as SciPy's precision loss)."""
     if result.success:
         return Status.CONVERGED
-    if result.get("status") == 1 or result.message == "iteration limit":
+    if getattr(result, "status", None) == 1 or result.message == "iteration limit":
         return Status.MAX_ITERATIONS
     return Status.DIVERGED
 
