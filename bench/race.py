@@ -165,22 +165,42 @@ print(json.dumps({"seconds": time.perf_counter() - start, "success": result["suc
 """
 
 
-def cold_start() -> None:
-    """New process, compiled cache present: wall time to the first result."""
+#: The peer of a cold start: a new process importing what every numerical Python program
+#: imports (the ratio to it is what stays comparable under load).
+PEER = "import numpy, scipy.integrate"
+
+
+def _wall(cmd: list[str]) -> tuple[float, str]:
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=HERE.parent)
+    return time.perf_counter() - t0, proc.stdout
+
+
+def cold_start(runs: int = 5) -> None:
+    """New process, compiled cache present: wall time to the first result (in-process, and
+    ``armopt solve``), each run next to :data:`PEER`; medians of ``runs``."""
+    spec = str(EXAMPLES / "msd-m3.json")
+    armopt = str(Path(sys.executable).with_name("armopt"))
     with tempfile.TemporaryDirectory() as cache:
+        wall, out = _wall([sys.executable, "-c", COLD, spec, cache])
+        inner = json.loads(out.strip().splitlines()[-1])
+        print(f"  cold process, empty cache (compiles): {wall:.2f} s wall "
+              f"(compile {inner['compile']:.2f} s)", flush=True)
+        print(f"  load average: {os.getloadavg()}")
         rows = []
-        for attempt in range(3):
-            t0 = time.perf_counter()
-            proc = subprocess.run(
-                [sys.executable, "-c", COLD, str(EXAMPLES / "msd-m3.json"), cache],
-                capture_output=True, text=True, check=True, cwd=HERE.parent,
-            )
-            wall = time.perf_counter() - t0
-            inner = json.loads(proc.stdout.strip().splitlines()[-1])
-            rows.append((wall, inner))
-            label = "empty cache (compiles)" if attempt == 0 else "cache present"
-            print(f"  cold process, {label}: {wall:.2f} s wall (in-process {inner['seconds']:.2f} s, "
-                  f"compile {inner['compile']:.2f} s)", flush=True)
+        for _ in range(runs):
+            peer = _wall([sys.executable, "-c", PEER])[0]
+            wall, out = _wall([sys.executable, "-c", COLD, spec, cache])
+            cli = _wall([armopt, "solve", spec, "--cache-dir", cache])[0]
+            inner = json.loads(out.strip().splitlines()[-1])
+            rows.append((peer, wall, cli))
+            print(f"  cache present: solve_spec {wall:.2f} s wall (in-process {inner['seconds']:.2f} s, "
+                  f"compile {inner['compile']:.2f} s), armopt solve {cli:.2f} s; peer {peer:.2f} s",
+                  flush=True)
+        peer, wall, cli = (_median([r[i] for r in rows]) for i in range(3))
+        print(f"  median of {runs}: solve_spec {wall:.2f} s = {wall / peer:.2f} peer, armopt solve "
+              f"{cli:.2f} s = {cli / peer:.2f} peer (peer `{PEER}` {peer:.2f} s)")
+        print(f"  load average: {os.getloadavg()}", flush=True)
 
 
 def warm_examples(names: list[str], hs: float, repeats: int = 5) -> None:
