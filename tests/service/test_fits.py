@@ -193,29 +193,28 @@ def _claim(stack: Stack, fit_id: str) -> str | None:
         return session.get(Fit, fit_id).claim_token
 
 
-def _wait_refining(stack: Stack, fit_id: str, timeout: float = 300.0) -> None:
-    """Until a worker runs the fit's refinement (it holds the fit's claim)."""
+def _wait_phase(stack: Stack, fit_id: str, phase: str, timeout: float = 300.0) -> None:
+    """Until the fit reaches ``phase`` (its grid jobs done, for ``refine``)."""
     deadline = time.monotonic() + timeout
-    while _claim(stack, fit_id) is None:
-        fit = stack.client.get(f"/v1/fits/{fit_id}").json()
+    while (fit := stack.client.get(f"/v1/fits/{fit_id}").json())["phase"] != phase:
         assert fit["state"] not in TERMINAL and time.monotonic() < deadline, fit
-        time.sleep(0.2)
+        time.sleep(0.05)
 
 
-def test_cancel_during_the_refinement_stops_it_promptly(stack: Stack) -> None:
-    """A cancel sent while the fit refines: the fit ends cancelled with no result, the
-    refinement's claim is given up at once and the worker is free for other jobs. (Each
-    inline solve is a Newton optimization within the expansion, about 0.05 s: the whole
-    refinement may end before the cancel reaches it; then the cancel applies to the
-    prediction job instead. That the refinement stops between inner solves is
+def test_cancel_once_the_grid_is_done_ends_the_fit(stack: Stack) -> None:
+    """A cancel sent when the fit leaves its grid: the fit ends cancelled with no result,
+    no claim is left on it, its prediction job (if it got that far) is cancelled and the
+    worker is free for other jobs. (The refinement's inline solves take about 4 ms each
+    since the mixture predictor, the whole refinement under 0.1 s: too short to aim a
+    cancel at from outside. That it stops between inner solves is
     :func:`test_the_refinement_asks_to_stop_before_each_inner_solve`.)"""
     fit = _start(stack, _body(method="bilevel", grid=3, tol=1e-4,
                               label=f"cancel-refine-{uuid.uuid4().hex[:6]}"))
-    _wait_refining(stack, fit["id"])
+    _wait_phase(stack, fit["id"], "refine")
     cancelled_at = time.monotonic()
     response = stack.client.post(f"/v1/fits/{fit['id']}:cancel")
     assert response.status_code == 200 and response.json()["state"] == "cancelled"
-    while _claim(stack, fit["id"]) is not None:  # given up by the stopped refinement
+    while _claim(stack, fit["id"]) is not None:  # given up by a refinement under way
         assert time.monotonic() - cancelled_at < 45, "the refinement did not stop"
         time.sleep(0.1)
     job = stack.submit({**FAST_SPEC, "label": f"after-cancel-{uuid.uuid4().hex[:6]}",
@@ -223,11 +222,8 @@ def test_cancel_during_the_refinement_stops_it_promptly(stack: Stack) -> None:
     assert stack.wait(job["id"], timeout=60)["state"] == "succeeded"
     after = stack.client.get(f"/v1/fits/{fit['id']}").json()
     assert after["state"] == "cancelled" and after["result"] is None
-    predictions = [j for j in after["jobs"] if j["role"] == "prediction"]
-    if f"fit {fit['id']}: refinement stopped" in stack.workers[-1].log.read_text():
-        assert predictions == []
-    else:  # the refinement had ended: its prediction job is cancelled with the fit
-        assert [j["state"] for j in predictions] in ([], ["cancelled"])
+    predictions = [j["state"] for j in after["jobs"] if j["role"] == "prediction"]
+    assert predictions in ([], ["cancelled"])
 
 
 def test_the_refinement_asks_to_stop_before_each_inner_solve() -> None:
@@ -253,21 +249,32 @@ def test_the_refinement_asks_to_stop_before_each_inner_solve() -> None:
 
 
 def test_a_fit_whose_refinement_lost_its_worker_is_requeued(stack: Stack) -> None:
-    """kill -9 of the worker running a fit's refinement: the reaper of the next worker
-    finds the fit's heartbeat stale, drops the claim and re-publishes the fit task; the
-    refinement runs again there and the fit succeeds (one lost run counted)."""
-    fit = _start(stack, _body(method="bilevel", grid=3, tol=0.3,
-                              label=f"killed-refine-{uuid.uuid4().hex[:6]}"))
-    _wait_refining(stack, fit["id"])
-    stack.workers[-1].kill()  # no shutdown, no ack, no goodbye
-    assert _claim(stack, fit["id"]) is not None
-    worker = stack.start_worker()
-    done = _wait_fit(stack, fit["id"])
+    """A fit left as a kill -9 mid-refinement leaves it (phase ``refine``, its claim held
+    by a worker that no longer beats; planted here from a finished fit's request and grid,
+    since the refinement itself now takes under 0.1 s): the running worker's reaper finds
+    the heartbeat stale, drops the claim and re-publishes the fit task; the refinement runs
+    again and the fit succeeds with the same weights, one lost run counted."""
+    done = _wait_fit(stack, _start(stack, _body(method="bilevel", grid=3, tol=0.3,
+                                                label=f"refined-{uuid.uuid4().hex[:6]}"))["id"])
     assert done["state"] == "succeeded", done
-    assert done["attempts"] == 1
-    assert f"fit {fit['id']}: its refinement lost its worker" in worker.log.read_text()
-    result = done["result"]
-    assert result["distance"] <= min(p["distance"] for p in result["landscape"]) + 1e-12
+    stale = utcnow() - timedelta(seconds=10 * stack.settings.heartbeat_timeout)
+    with session_scope(stack.settings.database_url) as session:
+        source = session.get(Fit, done["id"])
+        assert source is not None
+        lost = Fit(label=f"killed-refine-{uuid.uuid4().hex[:6]}", request=source.request,
+                   data=source.data, state="running", phase="refine", created_at=utcnow(),
+                   progress={"phase": "refine", "finished": 0, "total": 0},
+                   claim_token="lost-run", worker="killed-worker", heartbeat_at=stale)
+        session.add(lost)
+        session.flush()
+        fit_id = lost.id
+    after = _wait_fit(stack, fit_id)
+    assert after["state"] == "succeeded", after
+    assert after["attempts"] == 1
+    logs = "".join(w.log.read_text() for w in stack.workers)
+    assert f"fit {fit_id}: its refinement lost its worker" in logs
+    result = after["result"]
+    assert result["raw_weights"] == pytest.approx(done["result"]["raw_weights"], abs=1e-9)
     assert result["raw_weights"][0] == pytest.approx(0.8, abs=0.15)
 
 
