@@ -88,7 +88,7 @@ def ours_split() -> dict[str, float]:
     jet = solution.trajectory.jet(t, 2)
     solution.coefficients(spec.output.order)
     t2 = time.perf_counter()
-    _analysis(spec, solution, t, jet)
+    _analysis(spec, solution, t, jet, {})
     t3 = time.perf_counter()
     s = solution.seconds
     return {"build": build, "compile": s["compile"], "paramopt": s["paramopt"],
