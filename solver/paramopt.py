@@ -236,6 +236,10 @@ def _damped_newton(
     it = 0
     indefinite = 0
     message = "gradient below tolerance"
+
+    def stop(message: str, success: bool = False) -> NewtonResult:
+        return NewtonResult(x=u, fun=cost, jac=grad, nit=it, success=success, message=message)
+
     while np.max(np.abs(grad)) > gtol:
         if it == max_iter:
             message = "iteration limit"
@@ -246,22 +250,13 @@ def _damped_newton(
         if mu == 0.0 and not _positive_definite(hess):
             indefinite += 1
             if indefinite % 5 == 1 and unbounded_direction(fun, u)[0]:
-                return NewtonResult(
-                    x=u,
-                    fun=cost,
-                    jac=grad,
-                    nit=it,
-                    success=False,
-                    message="indefinite Hessian along which the cost is unbounded",
-                )
+                return stop("indefinite Hessian along which the cost is unbounded")
         while True:
             try:
                 chol = np.linalg.cholesky(hess + mu * scale * np.eye(u.size))
                 step = -np.linalg.solve(chol.T, np.linalg.solve(chol, grad))
                 if mu == 0.0 and -0.5 * float(grad @ step) <= ROUNDOFF * max(1.0, abs(cost)):
-                    return NewtonResult(
-                        x=u, fun=cost, jac=grad, nit=it, success=True, message=ROUNDOFF_MESSAGE
-                    )
+                    return stop(ROUNDOFF_MESSAGE, success=True)
                 trial_cost, trial_grad = fun(u + step)
                 if np.isfinite(trial_cost) and trial_cost <= cost:
                     break
@@ -269,14 +264,7 @@ def _damped_newton(
                 pass
             mu = max(10.0 * mu, 1e-12)
             if mu > 1e8:
-                return NewtonResult(
-                    x=u,
-                    fun=cost,
-                    jac=grad,
-                    nit=it,
-                    success=False,
-                    message="no descent step (Hessian damping exhausted)",
-                )
+                return stop("no descent step (Hessian damping exhausted)")
         u, cost, grad = u + step, trial_cost, trial_grad
         mu = mu / 100.0 if mu > 1e-10 else 0.0
         if callback is not None:
@@ -285,9 +273,7 @@ def _damped_newton(
             except StopIteration:
                 message = "stopped by callback"
                 break
-    return NewtonResult(
-        x=u, fun=cost, jac=grad, nit=it, success=message.startswith("gradient"), message=message
-    )
+    return stop(message, success=message.startswith("gradient"))
 
 
 #: Newton has converged when its full step predicts a relative cost decrease below this.
