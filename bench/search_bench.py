@@ -159,6 +159,26 @@ def _label(i: int) -> str:
     return f"subject-{i % LABELS}"
 
 
+def _row(
+    index: int, vector: np.ndarray, endpoints: np.ndarray, job_ids: list[str], cost_type: str
+) -> dict[str, Any]:
+    """The ``store_features`` row of stored vector number ``index``."""
+    job_id = job_ids[index % len(job_ids)]
+    return {
+        "result_id": job_id,
+        "job_id": job_id,
+        "kind": "joint",
+        "signature": SIG,
+        "order": 20,
+        "vector": vector.tolist(),
+        "boundary": None,
+        "endpoints": endpoints.tolist(),
+        "label": _label(index),
+        "model": "planar2",
+        "cost_type": cost_type,
+    }
+
+
 def _populate(
     url: str,
     first: int,
@@ -177,19 +197,7 @@ def _populate(
             store_features(
                 session,
                 [
-                    {
-                        "result_id": job_ids[(first + i) % len(job_ids)],
-                        "job_id": job_ids[(first + i) % len(job_ids)],
-                        "kind": "joint",
-                        "signature": SIG,
-                        "order": 20,
-                        "vector": vectors[i].tolist(),
-                        "boundary": None,
-                        "endpoints": points[i].tolist(),
-                        "label": _label(first + i),
-                        "model": "planar2",
-                        "cost_type": COSTS[costs[i]]["type"],
-                    }
+                    _row(first + i, vectors[i], points[i], job_ids, COSTS[costs[i]]["type"])
                     for i in chunk
                 ],
             )
@@ -203,22 +211,7 @@ def _probe_rates(
     ``INSERT`` whose trigger computes the key and the end-point cube) into the store at its
     current size, the same rows each, in transactions that are rolled back (the store does
     not change)."""
-    rows = [
-        {
-            "result_id": job_ids[i % len(job_ids)],
-            "job_id": job_ids[i % len(job_ids)],
-            "kind": "joint",
-            "signature": SIG,
-            "order": 20,
-            "vector": vectors[i].tolist(),
-            "boundary": None,
-            "endpoints": points[i].tolist(),
-            "label": _label(i),
-            "model": "planar2",
-            "cost_type": "msd",
-        }
-        for i in range(len(vectors))
-    ]
+    rows = [_row(i, vectors[i], points[i], job_ids, "msd") for i in range(len(vectors))]
     started = time.perf_counter()
     with get_engine(url).connect() as connection:
         session = Session(bind=connection)
