@@ -15,6 +15,8 @@ from service import fits
 from service.config import Settings
 from service.db import session_scope
 from service.models import Fit, utcnow
+from solver.models import planar2
+from solver.spec import Planar2Spec
 from tests.fit_subjects import HAND_JERK, JOINT_JERK, subject, task
 from tests.service.conftest import FAST_SPEC, TERMINAL, Stack
 
@@ -37,6 +39,21 @@ def _start(stack: Stack, body: dict[str, Any]) -> dict[str, Any]:
     fit = response.json()
     assert response.headers["location"] == f"/v1/fits/{fit['id']}"
     return fit
+
+
+def test_a_hand_path_is_converted_by_the_inverse_kinematics() -> None:
+    """``samples.hand`` on planar2: the model's inverse kinematics (unique on this task's
+    elbow side) gives the joint samples back, so the fit sees the same measured movement
+    as from the joint angles themselves."""
+    joint = _body()
+    q = np.asarray(joint["samples"]["values"])
+    hand = planar2.forward_kinematics(q, Planar2Spec(**joint["model"]))
+    by_hand = {**joint, "samples": {"t": joint["samples"]["t"], "hand": hand.tolist()}}
+    from_joints = fits.validate(fits.FitRequest.model_validate(joint))[1]
+    from_hand = fits.validate(fits.FitRequest.model_validate(by_hand))[1]
+    assert np.max(np.abs(from_hand.values - q)) < 1e-12
+    assert np.max(np.abs(from_hand.coefficients - from_joints.coefficients)) < 1e-10
+    assert np.max(np.abs(from_hand.start - from_joints.start)) < 1e-10
 
 
 def test_residual_then_bilevel_fit_recover_the_mixture(stack: Stack) -> None:
