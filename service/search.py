@@ -102,7 +102,9 @@ __all__ = [
 #: Components of the KNN key, as in the trigger ``armopt_features_cube`` (migration 0003).
 KEY_SIZE = 8
 #: Least rows of each KNN stream read in the first round (2 k if more; then 4x more per
-#: round): with a filter the index must find that many matching rows.
+#: round): with a filter the index must find that many matching rows. An unfiltered query
+#: on a fitted key reads at least the rows its stream needed on the fit's sample queries
+#: (:attr:`KeySpace.first_rows`).
 FIRST_ROWS = 16
 #: Rows of each key's KNN stream that ``method: approximate`` ranks.
 APPROX_ROWS = 128
@@ -176,6 +178,15 @@ class KeySpace:
             projection.recall,
             projection.state == "active",
         )
+
+    def first_rows(self, k: int) -> int:
+        """Rows of this key's stream an unfiltered k-nearest query reads in its first round:
+        the 95th percentile of the rows the stream needed (key distance within the k-th
+        d_AB, plus one) on the stored queries of the fit's recall sample, scaled to ``k``;
+        0 when not measured."""
+        if not self.recall or "rows_needed_p95" not in self.recall:
+            return 0
+        return math.ceil(self.recall["rows_needed_p95"] * k / self.recall["k"])
 
     def keys(self, vectors: np.ndarray) -> np.ndarray:
         """Keys of flat vectors of one length, shape (rows, size) -> (rows, components);
@@ -294,11 +305,6 @@ class Hit:
     session: str | None = None
     trial: str | None = None
 
-    @property
-    def id(self) -> int:
-        """The feature id, so that hits rank alongside database rows (:func:`_rank`)."""
-        return self.feature_id
-
 
 @dataclass
 class Outcome:
@@ -315,6 +321,9 @@ class Outcome:
     rows_read: int = 0
     #: ``method: approximate``: the recall measured when its key was fitted, if any.
     recall: dict[str, Any] | None = None
+    #: ``method: index``: the rows of the longest key stream whose key distance is within
+    #: the k-th d_AB, plus one: the least first round that would have sufficed.
+    rows_needed: int | None = None
 
 
 @dataclass(frozen=True)
@@ -456,17 +465,13 @@ def distances(rows: list[Any], query: Query) -> np.ndarray:
 
 def _rank(rows: list[Any], query: Query, k: int, target: str = "computed") -> list[Hit]:
     """The k rows nearest ``query`` by d_AB in numpy, ties by feature id."""
-    if not rows:
-        return []
-    d = distances(rows, query)
-    ids = np.asarray([row.id for row in rows])
-    order = np.lexsort((ids, d))[:k]
-    return [_hit(rows[i], float(d[i]), target) for i in order]
+    best = _Nearest(query, k)
+    best.add(rows)
+    by_id = {row.id: row for row in rows}
+    return [_hit(by_id[i], d, target) for i, d in best.pairs()]
 
 
 def _hit(row: Any, distance: float, target: str) -> Hit:
-    if isinstance(row, Hit):
-        return row
     get = row._mapping.get
     return Hit(
         feature_id=int(row.id),
@@ -551,6 +556,7 @@ def nearest(
                 spaces,
                 "approximate" if method == "approximate" else "index",
                 notes,
+                filtered=box is not None or any(getattr(filters, f) for f, _ in store.filters),
             )
         notes.append(
             f"a query of order {query.order} has none of the coefficients that key version "
@@ -573,33 +579,40 @@ def _indexed(
     spaces: list[KeySpace],
     method: Literal["index", "approximate"],
     notes: list[str],
+    filtered: bool = False,
 ) -> Outcome:
     """The k nearest by the KNN streams of every key version, read in rounds of one
     statement each (a ``UNION ALL`` of one ``ORDER BY key distance LIMIT`` part per stream
-    still open, and in the first round the rows without a key)."""
+    still open, and in the first round the rows without a key). A round reads each row's
+    id, vector and key distance only; the k nearest are then read whole, with their
+    result's cost and E_max, by one more statement. The first round reads
+    ``max(2 k, FIRST_ROWS)`` rows of each stream, or for an unfiltered query the rows its
+    key needed on the fit's sample (:meth:`KeySpace.first_rows`) if more."""
+    table = store.table
     knn_key = store.column("knn_key")
-    if store.target == "computed":  # the hits' cost and E_max in the same round trip
-        statement = statement.add_columns(
-            *(
-                select(column).where(Result.id == Feature.result_id).scalar_subquery().label(name)
-                for name, column in (("cost", Result.cost), ("emax", Result.emax))
-            )
-        )
+    stream = statement.with_only_columns(table.id, table.vector)
     distances_ = []
     for space in spaces:
         point = space.key(query)
         assert point is not None
         distances_.append(knn_key.op("<->", return_type=Float)(_cube(point)))
+    least = max(2 * k, FIRST_ROWS)
     window = {
-        i: (0, APPROX_ROWS if method == "approximate" else max(2 * k, FIRST_ROWS))
-        for i in range(len(spaces))
+        i: (
+            0,
+            APPROX_ROWS
+            if method == "approximate"
+            else max(least, 0 if filtered else s.first_rows(k)),
+        )
+        for i, s in enumerate(spaces)
     }
-    best: list[Hit] = []
+    best = _Nearest(query, k)
+    key_distances: dict[int, list[float]] = {i: [] for i in window}
     read, first = 0, True
     while window:
         parts = [
-            statement.add_columns(literal(i).label("part"), distances_[i].label("key_distance"))
-            .where(store.table.key_version == spaces[i].version, knn_key.is_not(None))
+            stream.add_columns(literal(i).label("part"), distances_[i].label("key_distance"))
+            .where(table.key_version == spaces[i].version, knn_key.is_not(None))
             .order_by(distances_[i])
             .offset(offset)
             .limit(limit)
@@ -607,21 +620,22 @@ def _indexed(
         ]
         if first:
             parts.append(
-                statement.add_columns(
+                stream.add_columns(
                     literal(-1).label("part"),
                     null().cast(Float).label("key_distance"),
                 ).where(knn_key.is_(None))
             )
         rows = list(session.execute(union_all(*parts)).all())
         read += len(rows)
-        best = _rank(best + rows, query, k, store.target)
+        best.add(rows)
         first = False
         if method == "approximate":
             break
         for i, (offset, limit) in list(window.items()):
             got = [row.key_distance for row in rows if row.part == i]
+            key_distances[i] += got
             # unread rows of stream i have a key distance >= the largest read, hence d_AB >= it
-            if len(got) < limit or (len(best) == k and max(got) > best[-1].distance * (1 + 1e-9)):
+            if len(got) < limit or (best.full and max(got) > best.radius * (1 + 1e-9)):
                 del window[i]
             else:
                 window[i] = (offset + limit, 4 * limit)
@@ -639,7 +653,65 @@ def _indexed(
                 else ""
             )
         )
-    return Outcome(best, method, None, notes, query.space, query.order, read, recall)
+    needed = None
+    if method == "index" and best.full:
+        bound = best.radius * (1 + 1e-9)
+        needed = max(sum(d <= bound for d in got) + 1 for got in key_distances.values())
+    hits = best.hits(session, store)
+    return Outcome(hits, method, None, notes, query.space, query.order, read, recall, needed)
+
+
+class _Nearest:
+    """The k rows nearest a query among those read so far: their ids and d_AB, ties by id."""
+
+    def __init__(self, query: Query, k: int) -> None:
+        self.query, self.k = query, k
+        self.ids = np.empty(0, dtype=np.int64)
+        self.distances = np.empty(0)
+
+    def add(self, rows: list[Any]) -> None:
+        """Rank ``rows`` (with ``id`` and ``vector``) in with the nearest so far."""
+        if not rows:
+            return
+        ids = np.concatenate([self.ids, [row.id for row in rows]])
+        d = np.concatenate([self.distances, distances(rows, self.query)])
+        order = np.lexsort((ids, d))[: self.k]
+        self.ids, self.distances = ids[order], d[order]
+
+    @property
+    def full(self) -> bool:
+        """Whether k rows have been found."""
+        return len(self.ids) == self.k
+
+    @property
+    def radius(self) -> float:
+        """The k-th distance found (the stopping bound once :attr:`full`)."""
+        return float(self.distances[-1])
+
+    def hits(self, session: Session, store: Store) -> list[Hit]:
+        """The rows found, read whole by their ids (with the result's cost and E_max for
+        computed movements), as hits in order of distance."""
+        if not len(self.ids):
+            return []
+        statement = select(*store.columns)
+        if store.target == "computed":
+            statement = statement.add_columns(
+                *(
+                    select(column)
+                    .where(Result.id == Feature.result_id)
+                    .scalar_subquery()
+                    .label(name)
+                    for name, column in (("cost", Result.cost), ("emax", Result.emax))
+                )
+            )
+        pairs = self.pairs()
+        ids = [i for i, _ in pairs]
+        rows = {row.id: row for row in session.execute(statement.where(store.table.id.in_(ids)))}
+        return [_hit(rows[i], d, store.target) for i, d in pairs]
+
+    def pairs(self) -> list[tuple[int, float]]:
+        """The ids and distances found, nearest first."""
+        return [(int(i), float(d)) for i, d in zip(self.ids, self.distances, strict=True)]
 
 
 def query_of_job(session: Session, job_id: str, kind: str) -> tuple[Job | None, Feature | None]:

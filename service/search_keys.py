@@ -500,14 +500,22 @@ def measure_recall(
             .order_by(func.random())
             .limit(queries)
         ).all()
-    found = 0
+    found, needed = 0, []
     for vector, result_id in sample:
         with session_scope(url) as session:
             filters = SearchFilters(exclude_result=result_id)
             exact = nearest(session, signature, kind, vector, k, filters, "index")
             approx = nearest(session, signature, kind, vector, k, filters, "approximate")
         found += len({h.feature_id for h in exact.hits} & {h.feature_id for h in approx.hits})
-    recall = {"k": k, "queries": len(sample), "recall": found / max(1, k * len(sample))}
+        if exact.rows_needed is not None:
+            needed.append(exact.rows_needed)
+    recall: dict[str, Any] = {
+        "k": k,
+        "queries": len(sample),
+        "recall": found / max(1, k * len(sample)),
+    }
+    if needed:  # the first round of unfiltered queries (KeySpace.first_rows)
+        recall["rows_needed_p95"] = float(np.percentile(needed, 95))
     with session_scope(url) as session:
         session.execute(
             update(SearchProjection)

@@ -9,13 +9,20 @@ from typing import Any
 
 import numpy as np
 import pytest
-from sqlalchemy import func, select
+from sqlalchemy import func, select, update
 
 from service import search_keys
 from service.db import session_scope
 from service.features import space_signature
 from service.models import Feature, SearchProjection
-from service.search import APPROX_ROWS, KEY_SIZE, SearchFilters, key_spaces, nearest
+from service.search import (
+    APPROX_ROWS,
+    KEY_SIZE,
+    SearchFilters,
+    key_spaces,
+    nearest,
+    query_space,
+)
 from tests.service.conftest import Stack
 from tests.service.test_search import _insert
 
@@ -142,6 +149,62 @@ def test_fitted_keys_stay_exact_and_prune_more(stack: Stack, fitted: dict[str, A
             for space in (leading, fitted_key)
         ]
         assert must[1] < must[0] / 2, must
+
+
+def test_rows_needed_and_the_first_round(stack: Stack, fitted: dict[str, Any]) -> None:
+    """``rows_needed`` is the count of stream rows within the k-th distance (plus one),
+    recomputed here from numpy keys; the refit stores its 95th percentile and unfiltered
+    queries read that many rows in their first round, filtered ones ``max(2 k, 16)``."""
+    url, rows, sig = stack.settings.database_url, fitted["rows"], fitted["sig"]
+    by_id = {r["id"]: r for r in rows}
+    query = rows[40]["vector"] + 0.004
+    with session_scope(url) as session:
+        out = nearest(session, sig, "joint", query.tolist(), 10)
+        versions = dict(
+            session.execute(
+                select(Feature.id, Feature.key_version).where(Feature.signature == sig)
+            ).all()
+        )
+        spaces = key_spaces(session, sig, "joint")
+    if not url.startswith("postgresql"):
+        assert out.method == "exact" and out.rows_needed is None
+        return
+    radius = out.hits[-1].distance * (1 + 1e-9)
+    counts = []
+    for space in spaces:
+        keyed = [
+            by_id[i]["vector"]
+            for i, v in versions.items()
+            if v == space.version and len(by_id[i]["vector"]) // 2 >= space.per
+        ]
+        if keyed:
+            point = space.key(query_space(sig, query.tolist()))
+            keys = np.asarray([space.keys(np.asarray([v]))[0] for v in keyed])
+            counts.append(int(np.sum(np.linalg.norm(keys - point, axis=1) <= radius)))
+    assert out.rows_needed == max(counts) + 1 and 1 < out.rows_needed < 580
+    recall = search_keys.measure_recall(url, sig, "joint")
+    assert recall is not None and 1 <= recall["rows_needed_p95"] <= 581
+    with session_scope(url) as session:  # plant a larger first round than any query needs
+        session.execute(
+            update(SearchProjection)
+            .where(SearchProjection.signature == sig, SearchProjection.state == "active")
+            .values(recall={**recall, "rows_needed_p95": 150.0})
+        )
+    try:
+        plain = _check(stack, sig, rows, query)
+        label = rows[0]["label"]
+        filtered = _check(
+            stack,
+            sig,
+            rows,
+            query,
+            filters=SearchFilters(label=label),
+            keep=lambda r: r["label"] == label,
+        )
+    finally:
+        search_keys.measure_recall(url, sig, "joint")
+    assert plain >= 150 + 20  # the first round of the fitted stream, and the 20 unkeyed rows
+    assert filtered < 150
 
 
 def test_mixed_versions_during_a_rebuild(stack: Stack, fitted: dict[str, Any]) -> None:
@@ -283,10 +346,17 @@ def test_inserts_carry_the_active_key(stack: Stack, fitted: dict[str, Any]) -> N
             session,
             [
                 {
-                    "result_id": result_id, "job_id": job_id, "kind": "joint",
-                    "signature": sig, "order": len(v) // 2 - 1, "vector": v,
-                    "boundary": None, "endpoints": [0.1, 0.2, 0.3, 0.4],
-                    "label": "stored", "model": "planar2", "cost_type": "msd",
+                    "result_id": result_id,
+                    "job_id": job_id,
+                    "kind": "joint",
+                    "signature": sig,
+                    "order": len(v) // 2 - 1,
+                    "vector": v,
+                    "boundary": None,
+                    "endpoints": [0.1, 0.2, 0.3, 0.4],
+                    "label": "stored",
+                    "model": "planar2",
+                    "cost_type": "msd",
                 }
                 for v in vectors
             ],
@@ -303,26 +373,29 @@ def test_inserts_carry_the_active_key(stack: Stack, fitted: dict[str, Any]) -> N
     postgres = url.startswith("postgresql")
     assert versions == ({20: active, 2: 0} if postgres else {20: 0, 2: 0})
     new = [
-        {"id": None, "job_id": job_id, "vector": np.asarray(v), "label": "stored"}
-        for v in vectors
+        {"id": None, "job_id": job_id, "vector": np.asarray(v), "label": "stored"} for v in vectors
     ]
     with session_scope(url) as session:
         ids = session.scalars(
-            select(Feature.id).where(Feature.signature == sig, Feature.label == "stored")
+            select(Feature.id)
+            .where(Feature.signature == sig, Feature.label == "stored")
             .order_by(Feature.id)
         ).all()
     for row, i in zip(new, ids, strict=True):
         row["id"] = i
     rows = [r for r in fitted["rows"]] + new
     _check(
-        stack, sig, rows, np.asarray(vectors[3]) + 0.002, 10,
-        SearchFilters(label="stored"), lambda r: r["label"] == "stored",
+        stack,
+        sig,
+        rows,
+        np.asarray(vectors[3]) + 0.002,
+        10,
+        SearchFilters(label="stored"),
+        lambda r: r["label"] == "stored",
     )
 
 
-def test_refresh_runs_one_rebuild_at_a_time(
-    stack: Stack, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_refresh_runs_one_rebuild_at_a_time(stack: Stack, monkeypatch: pytest.MonkeyPatch) -> None:
     """The workers' refresh (KeyRefresher, in a thread) skips while another connection
     holds the lock, then fits what is due; on SQLite (no keys) it does nothing."""
     from service.db import get_engine
