@@ -105,8 +105,10 @@ REINDEX_FRACTION = 0.2
 DRIFT_GROWTH = 2.0
 #: Drop of the captured variance fraction (fresh sample vs fit) that triggers a refit.
 DRIFT_CAPTURE = 0.05
-#: Stored vectors used as queries to measure the recall of ``method: approximate``.
-RECALL_QUERIES = 50
+#: Stored vectors used as queries to measure the recall of ``method: approximate`` and the
+#: rows an exact stream needs (their 95th percentile sizes the first round of unfiltered
+#: queries: 200 queries keep it within a few rows from one fit to the next).
+RECALL_QUERIES = 200
 #: Name of the advisory lock :func:`refresh_locked` holds (one rebuild at a time).
 REFRESH_LOCK = "armopt-search-keys-refresh"
 #: The columns :func:`store_features` writes (attribute names of ``Feature``).
