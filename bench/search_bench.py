@@ -31,9 +31,15 @@ log(n_b / n_a)`` (1 = linear in the store). ``--plot docs/search-latency.png`` d
 against the store size (matplotlib, the ``bench`` extra); ``--json`` writes the figures.
 The database is dropped at the end unless ``--keep``.
 
+``--compare A,B`` measures two kept databases (e.g. a 1e5 and a 1e6 store) interleaved, in
+blocks of 10 queries alternating between them, so that both see the same load: the ratio of
+their p95 is the growth figure of the issue (queries: stored vectors of each database
+perturbed as above).
+
     .venv/bin/python bench/search_bench.py                          # 1e4, 1e5: ~5 min
     .venv/bin/python bench/search_bench.py --rows 10000,100000,1000000 --jobs 10000 \\
         --plot docs/search-latency.png --json docs/search-latency.json
+    .venv/bin/python bench/search_bench.py --compare armopt_bench_1e5,armopt_bench_1e6
 """
 
 from __future__ import annotations
@@ -55,7 +61,7 @@ from sqlalchemy.orm import Session
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from service import search  # noqa: E402
+from service import search, search_keys  # noqa: E402
 from service.db import get_engine, migrate, session_scope  # noqa: E402
 from service.features import extract_features, space_signature  # noqa: E402
 from service.models import Feature, Job, Result, utcnow  # noqa: E402
@@ -381,6 +387,59 @@ def _measure(
     return out
 
 
+def _stored_queries(
+    url: str, count: int, rng: np.random.Generator
+) -> list[tuple[list[float], search.SearchFilters, search.SearchFilters]]:
+    """Plain and filtered queries from ``count`` random stored rows of a kept database,
+    perturbed as in :func:`_measure` (the spread from 5000 stored vectors)."""
+    with session_scope(url) as session:
+        top = session.execute(select(func.max(Feature.id))).scalar_one()
+        picked = session.execute(
+            select(Feature.vector, Feature.endpoints, Feature.label).where(
+                Feature.id.in_(rng.integers(1, top + 1, 2 * count).tolist())
+            )
+        ).all()[:count]
+        sample = search_keys._sample(session, SIG, "joint", 5000)
+        spread = np.asarray(sample, dtype=float).std(axis=0)
+    out = []
+    for j, row in enumerate(picked):
+        vector = np.asarray(row.vector) + 0.02 * spread * rng.normal(size=spread.size)
+        if j % 2:
+            vector = vector.reshape(2, 21)[:, :11].ravel()
+        filters = search.SearchFilters(label=row.label, start=row.endpoints[:2], tolerance=0.15)
+        out.append((vector.tolist(), search.SearchFilters(), filters))
+    return out
+
+
+def _compare(server_url: str, names: list[str], count: int) -> None:
+    """p50/p95 of plain and filtered queries on kept databases, interleaved in blocks of 10
+    queries, and the ratio of each p95 to the first database's."""
+    rng = np.random.default_rng(2006)
+    urls = [
+        make_url(server_url).set(database=n).render_as_string(hide_password=False) for n in names
+    ]
+    queries = [_stored_queries(url, count, rng) for url in urls]
+    for url, qs in zip(urls, queries, strict=True):
+        _timed(url, [(q[0], q[1]) for q in qs[:5]], "index")  # warm-up
+    print(f"  load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    for which, name in ((1, "plain"), (2, "filtered")):
+        seconds: list[list[float]] = [[] for _ in urls]
+        read: list[list[int]] = [[] for _ in urls]
+        for start in range(0, count, 10):
+            for i, (url, qs) in enumerate(zip(urls, queries, strict=True)):
+                got = _timed(url, [(q[0], q[which]) for q in qs[start : start + 10]], "index")
+                seconds[i] += got[0]
+                read[i] += got[1]
+        p95_first = _percentiles(seconds[0])[1]
+        for i, db in enumerate(names):
+            p50, p95 = _percentiles(seconds[i])
+            print(
+                f"  {name:9} {db:24} p50 {p50:6.1f} ms  p95 {p95:6.1f} ms (x{p95 / p95_first:.2f})"
+                f"  rows read mean {np.mean(read[i]):5.0f}  p95 {np.percentile(read[i], 95):5.0f}"
+            )
+    print(f"  load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}", flush=True)
+
+
 def _plot(path: Path, figures: list[dict[str, Any]]) -> None:
     import matplotlib
 
@@ -432,7 +491,14 @@ def main() -> int:
         help="reuse (or create and keep) this database: the rows it has are not inserted "
         "again (same --rows and seed: the same rows), so a 1e6 store is built once",
     )
+    parser.add_argument(
+        "--compare",
+        help="kept databases, comma-separated: measure them interleaved (no inserts)",
+    )
     args = parser.parse_args()
+    if args.compare:
+        _compare(args.database_url, args.compare.split(","), args.queries)
+        return 0
     sizes = [int(float(s)) for s in args.rows.split(",")]
 
     base = _movements(args.movements, args.cache)
