@@ -62,14 +62,17 @@ from sqlalchemy import (
     and_,
     bindparam,
     cast,
+    false,
     func,
     literal,
     literal_column,
     null,
     select,
-    text,
+    true,
     union_all,
 )
+from sqlalchemy import column as sql_column
+from sqlalchemy import table as sql_table
 from sqlalchemy.dialects.postgresql import ARRAY, DOUBLE_PRECISION
 from sqlalchemy.orm import Session
 
@@ -157,6 +160,11 @@ class KeySpace:
     components: np.ndarray | None = None
     recall: dict[str, Any] | None = None
     active: bool = True
+    #: The :class:`~service.models.SearchProjection` (fitted keys only).
+    projection_id: int | None = None
+    #: Whether the projection's keys are in its ``search_keys`` partition, filled in key
+    #: order (``service.search_keys.build_key_table``): its stream reads them there.
+    key_table: bool = False
 
     @classmethod
     def leading(cls, n: int) -> KeySpace:
@@ -177,6 +185,8 @@ class KeySpace:
             components,
             projection.recall,
             projection.state == "active",
+            projection.id,
+            bool((projection.fit or {}).get("key_table")),
         )
 
     def first_rows(self, k: int) -> int:
@@ -435,15 +445,19 @@ def _cube(key: np.ndarray) -> ColumnElement[Any]:
     )
 
 
+def _in_box_sql(cube: ColumnElement[Any], box: _Box) -> list[ColumnElement[Any]]:
+    """The end-point filter on a cube column: ``cube <@ box`` (inside a GiST index)."""
+    if not box.lower:
+        return [false()]
+    contained = cube.op("<@", is_comparison=True)(func.cube(_floats(box.lower), _floats(box.upper)))
+    return [contained, func.cube_dim(cube) == box.size]
+
+
 def _with_box(store: Store, statement: Select[Any], box: _Box | None) -> Select[Any]:
-    """The end-point filter in SQL: ``endpoints_cube <@ box`` (inside the GiST index)."""
+    """The end-point filter of a store's rows in SQL."""
     if box is None:
         return statement
-    if not box.lower:
-        return statement.where(text("false"))
-    cube = store.column("endpoints_cube")
-    contained = cube.op("<@", is_comparison=True)(func.cube(_floats(box.lower), _floats(box.upper)))
-    return statement.where(contained, func.cube_dim(cube) == box.size)
+    return statement.where(*_in_box_sql(store.column("endpoints_cube"), box))
 
 
 def distances(rows: list[Any], query: Query) -> np.ndarray:
@@ -556,7 +570,7 @@ def nearest(
                 spaces,
                 "approximate" if method == "approximate" else "index",
                 notes,
-                filtered=box is not None or any(getattr(filters, f) for f, _ in store.filters),
+                _Pruning(filters, box),
             )
         notes.append(
             f"a query of order {query.order} has none of the coefficients that key version "
@@ -579,7 +593,7 @@ def _indexed(
     spaces: list[KeySpace],
     method: Literal["index", "approximate"],
     notes: list[str],
-    filtered: bool = False,
+    pruning: _Pruning,
 ) -> Outcome:
     """The k nearest by the KNN streams of every key version, read in rounds of one
     statement each (a ``UNION ALL`` of one ``ORDER BY key distance LIMIT`` part per stream
@@ -587,47 +601,60 @@ def _indexed(
     id, vector and key distance only; the k nearest are then read whole, with their
     result's cost and E_max, by one more statement. The first round reads
     ``max(2 k, FIRST_ROWS)`` rows of each stream, or for an unfiltered query the rows its
-    key needed on the fit's sample (:meth:`KeySpace.first_rows`) if more."""
+    key needed on the fit's sample (:meth:`KeySpace.first_rows`) if more.
+
+    A key version whose keys are in a ``search_keys`` partition (:attr:`KeySpace.key_table`)
+    is streamed from there, filtered by its copies of the label columns and end points; a
+    row read there is ranked only if its feature still has that key version and passes
+    every filter (``eligible``): a row re-keyed since, or whose vector changed (the trigger
+    gives it version 0), is in another stream, so each row is ranked from one stream."""
     table = store.table
     knn_key = store.column("knn_key")
     stream = statement.with_only_columns(table.id, table.vector)
-    distances_ = []
-    for space in spaces:
-        point = space.key(query)
-        assert point is not None
-        distances_.append(knn_key.op("<->", return_type=Float)(_cube(point)))
     least = max(2 * k, FIRST_ROWS)
     window = {
         i: (
             0,
             APPROX_ROWS
             if method == "approximate"
-            else max(least, 0 if filtered else s.first_rows(k)),
+            else max(least, 0 if pruning.filtered(store) else s.first_rows(k)),
         )
         for i, s in enumerate(spaces)
     }
+
+    def part(i: int, offset: int, limit: int) -> Select[Any]:
+        space = spaces[i]
+        point = space.key(query)
+        assert point is not None
+        if space.key_table:
+            return _key_table_part(statement, store, space, point, pruning, offset, limit, i)
+        distance = knn_key.op("<->", return_type=Float)(_cube(point))
+        return (
+            stream.add_columns(
+                literal(i).label("part"), distance.label("key_distance"), true().label("eligible")
+            )
+            .where(table.key_version == space.version, knn_key.is_not(None))
+            .order_by(distance)
+            .offset(offset)
+            .limit(limit)
+        )
+
     best = _Nearest(query, k)
     key_distances: dict[int, list[float]] = {i: [] for i in window}
     read, first = 0, True
     while window:
-        parts = [
-            stream.add_columns(literal(i).label("part"), distances_[i].label("key_distance"))
-            .where(table.key_version == spaces[i].version, knn_key.is_not(None))
-            .order_by(distances_[i])
-            .offset(offset)
-            .limit(limit)
-            for i, (offset, limit) in window.items()
-        ]
+        parts = [part(i, offset, limit) for i, (offset, limit) in window.items()]
         if first:
             parts.append(
                 stream.add_columns(
                     literal(-1).label("part"),
                     null().cast(Float).label("key_distance"),
+                    true().label("eligible"),
                 ).where(knn_key.is_(None))
             )
         rows = list(session.execute(union_all(*parts)).all())
         read += len(rows)
-        best.add(rows)
+        best.add([row for row in rows if row.eligible])
         first = False
         if method == "approximate":
             break
@@ -659,6 +686,84 @@ def _indexed(
         needed = max(sum(d <= bound for d in got) + 1 for got in key_distances.values())
     hits = best.hits(session, store)
     return Outcome(hits, method, None, notes, query.space, query.order, read, recall, needed)
+
+
+#: The partitioned table of fitted keys in key order (migration 0009; PostgreSQL).
+SEARCH_KEYS = sql_table(
+    "search_keys",
+    *map(
+        sql_column,
+        (
+            "projection_id",
+            "feature_id",
+            "knn_key",
+            "label",
+            "model",
+            "cost_type",
+            "endpoints_cube",
+        ),
+    ),
+)
+
+
+@dataclass(frozen=True)
+class _Pruning:
+    """The filters of a query, for the KNN scans that check them inside an index."""
+
+    filters: SearchFilters
+    box: _Box | None
+
+    def filtered(self, store: Store) -> bool:
+        """Whether any filter of the store's label columns or end points is set."""
+        return self.box is not None or any(getattr(self.filters, f) for f, _ in store.filters)
+
+    def conditions(self, store: Store) -> list[ColumnElement[Any]]:
+        """The filters on :data:`SEARCH_KEYS`' copies of the label columns and end points."""
+        out: list[ColumnElement[Any]] = [
+            SEARCH_KEYS.c[column.key] == getattr(self.filters, name)
+            for name, column in store.filters
+            if getattr(self.filters, name) is not None
+        ]
+        if self.box is not None:
+            out += _in_box_sql(SEARCH_KEYS.c.endpoints_cube, self.box)
+        return out
+
+
+def _key_table_part(
+    statement: Select[Any],
+    store: Store,
+    space: KeySpace,
+    point: np.ndarray,
+    pruning: _Pruning,
+    offset: int,
+    limit: int,
+    part: int,
+) -> Select[Any]:
+    """One round of the stream of a key version from its ``search_keys`` partition: the
+    KNN scan in a subquery (so that its LIMIT applies to the index scan), joined to the
+    features for the vectors and the ``eligible`` flag (the statement's own conditions and
+    the key version)."""
+    keys = SEARCH_KEYS
+    distance = keys.c.knn_key.op("<->", return_type=Float)(_cube(point))
+    nearest_keys = (
+        select(keys.c.feature_id, distance.label("key_distance"))
+        .where(keys.c.projection_id == space.projection_id, *pruning.conditions(store))
+        .order_by(distance)
+        .offset(offset)
+        .limit(limit)
+        .subquery()
+    )
+    table = store.table
+    eligible = table.key_version == space.version
+    if statement.whereclause is not None:
+        eligible = and_(statement.whereclause, eligible)
+    return select(
+        table.id,
+        table.vector,
+        literal(part).label("part"),
+        nearest_keys.c.key_distance,
+        eligible.label("eligible"),
+    ).join_from(nearest_keys, table, table.id == nearest_keys.c.feature_id)
 
 
 class _Nearest:

@@ -316,7 +316,7 @@ def rekey(url: str, projection_id: int, batch: int = REKEY_BATCH) -> int:
         lo, hi = session.execute(
             select(func.min(Feature.id), func.max(Feature.id)).where(*where)
         ).one()
-    done = 0
+    done, keyed = 0, []
     # Ranges of ids, the only condition of the WHERE clause (the others choose which
     # vectors to read): with them there, the generic plan of the prepared statement
     # scanned the whole GiST index for every batch (key_version <> v is a GiST operator).
@@ -332,8 +332,13 @@ def rekey(url: str, projection_id: int, batch: int = REKEY_BATCH) -> int:
             if rows:
                 _write_keys(session, space, rows)
                 done += len(rows)
+                keyed += [row.id for row in rows]
     with session_scope(url) as session:
         postgres = session.get_bind().dialect.name == "postgresql"
+    filled = _fill_key_table(url, projection_id) if postgres else None
+    if filled is not None:  # the table has every row keyed so far (and later inserts)
+        keyed = []
+    with session_scope(url) as session:
         if postgres:  # no insert holds a key of an older version from here on
             _lock(session, signature, kind, shared=False)
         late = session.execute(
@@ -346,6 +351,9 @@ def rekey(url: str, projection_id: int, batch: int = REKEY_BATCH) -> int:
         if late:  # inserted with the active key while the batches ran
             _write_keys(session, space, late)
             done += len(late)
+            keyed += [row.id for row in late]
+        if postgres:
+            _add_keys(session, projection_id, keyed, filled)
         stale = (*where, Feature.key_version.not_in((0, version)), Feature.order < lowest_order)
         if session.get_bind().dialect.name == "postgresql":
             # the triggers give them back their leading-coefficient key (version 0)
@@ -367,6 +375,8 @@ def rekey(url: str, projection_id: int, batch: int = REKEY_BATCH) -> int:
             .where(SearchProjection.id == projection_id)
             .values(state="active")
         )
+        if postgres:
+            _drop_retired_key_tables(session, signature, kind)
         total = _count(session, signature, kind)
     if postgres and done >= REINDEX_FRACTION * total:
         # the GiST pages were split for the old keys; rebuilt, they cluster the new ones
@@ -383,6 +393,131 @@ def _lock(session: Session, signature: str, kind: str, *, shared: bool) -> None:
     name = func.hashtext(f"armopt-search-keys:{signature}:{kind}")
     lock = func.pg_advisory_xact_lock_shared if shared else func.pg_advisory_xact_lock
     session.execute(select(lock(name)))
+
+
+#: The columns of ``search_keys`` (migration 0009), as :func:`store_features` and
+#: :func:`_fill_key_table` copy them.
+_COPY_KEYS = (
+    "COPY search_keys (projection_id, feature_id, knn_key, label, model, cost_type, "
+    "endpoints_cube) FROM STDIN"
+)
+
+
+def _key_table(projection_id: int) -> str:
+    """The ``search_keys`` partition of a projection."""
+    return f"search_keys_p{int(projection_id)}"
+
+
+def _morton_order(keys: np.ndarray) -> np.ndarray:
+    """Row order along a Z-order (Morton) curve of the keys: each component replaced by its
+    rank, quantized to ``64 // components`` bits, the bits interleaved."""
+    rows, dims = keys.shape
+    bits = 64 // dims
+    ranks = np.argsort(np.argsort(keys, axis=0, kind="stable"), axis=0, kind="stable")
+    cells = (ranks * ((1 << bits) - 1) // max(1, rows - 1)).astype(np.uint64)
+    code = np.zeros(rows, dtype=np.uint64)
+    for bit in range(bits):
+        for d in range(dims):
+            code |= ((cells[:, d] >> np.uint64(bit)) & np.uint64(1)) << np.uint64(bit * dims + d)
+    return np.argsort(code, kind="stable")
+
+
+def _fill_key_table(url: str, projection_id: int) -> int | None:
+    """Create and fill the ``search_keys`` partition of a projection that has none ready:
+    its rows (the features keyed with its version) written in Morton order of their keys,
+    so that the GiST index, filled in that order, prunes well. Returns the highest feature
+    id it read (rows above it are added under the exclusive lock by :func:`_add_keys`), or
+    ``None`` when the partition was ready already.
+
+    The highest id is read under the exclusive lock: no insert holding the shared lock is
+    then under way, and :func:`store_features` draws its ids under the shared lock, so every
+    row it inserts later has a higher id."""
+    with session_scope(url) as session:
+        projection = session.get(SearchProjection, projection_id)
+        assert projection is not None
+        if (projection.fit or {}).get("key_table"):
+            return None
+        _lock(session, projection.signature, projection.kind, shared=False)
+        watermark = session.scalar(select(func.max(Feature.id)))
+    with session_scope(url) as session:
+        projection = session.get(SearchProjection, projection_id)
+        assert projection is not None
+        name = _key_table(projection_id)
+        session.execute(
+            text(
+                f"CREATE TABLE IF NOT EXISTS {name} PARTITION OF search_keys "
+                f"FOR VALUES IN ({int(projection_id)})"
+            )
+        )
+        session.execute(text(f"TRUNCATE {name}"))
+        rows = session.execute(
+            text(
+                "SELECT id, knn_key::text, label, model, cost_type, endpoints_cube::text "
+                "FROM features WHERE signature = :signature AND kind = :kind "
+                "AND key_version = :version AND knn_key IS NOT NULL AND id <= :watermark"
+            ),
+            {
+                "signature": projection.signature,
+                "kind": projection.kind,
+                "version": projection.version,
+                "watermark": watermark or 0,
+            },
+        ).all()
+        if rows:
+            keys = np.asarray([[float(v) for v in row[1].strip("()").split(",")] for row in rows])
+            raw = session.connection().connection.driver_connection
+            assert raw is not None
+            with raw.cursor() as cursor, cursor.copy(_COPY_KEYS) as copy:
+                for i in _morton_order(keys):
+                    copy.write_row((projection_id, *rows[i]))
+    return int(watermark or 0)
+
+
+def _add_keys(session: Session, projection_id: int, ids: list[int], watermark: int | None) -> None:
+    """Under the exclusive lock, before the projection becomes active (or after a top-up):
+    write into its partition the keys of ``ids`` and of every row keyed with its version
+    above ``watermark``, replacing older copies, and mark the partition ready."""
+    projection = session.get(SearchProjection, projection_id)
+    assert projection is not None
+    session.execute(
+        text(
+            "INSERT INTO search_keys (projection_id, feature_id, knn_key, label, model, "
+            "cost_type, endpoints_cube) SELECT :projection, id, knn_key, label, model, "
+            "cost_type, endpoints_cube FROM features WHERE signature = :signature "
+            "AND kind = :kind AND key_version = :version AND knn_key IS NOT NULL "
+            "AND (id = ANY(CAST(:ids AS int[])) OR id > :watermark) "
+            "ON CONFLICT (projection_id, feature_id) DO UPDATE SET knn_key = EXCLUDED.knn_key, "
+            "label = EXCLUDED.label, model = EXCLUDED.model, cost_type = EXCLUDED.cost_type, "
+            "endpoints_cube = EXCLUDED.endpoints_cube"
+        ),
+        {
+            "projection": projection_id,
+            "signature": projection.signature,
+            "kind": projection.kind,
+            "version": projection.version,
+            "ids": ids,
+            "watermark": watermark if watermark is not None else 2**31 - 1,
+        },
+    )
+    name = _key_table(projection_id)
+    if (projection.fit or {}).get("key_table") != name:
+        projection.fit = {**projection.fit, "key_table": name}
+
+
+def _drop_retired_key_tables(session: Session, signature: str, kind: str) -> None:
+    """Drop the partitions of the retired projections of a signature (no row has their
+    key version any more, so no stream reads them)."""
+    retired = session.execute(
+        select(SearchProjection).where(
+            SearchProjection.signature == signature,
+            SearchProjection.kind == kind,
+            SearchProjection.state == "retired",
+        )
+    ).scalars()
+    for projection in retired:
+        if (projection.fit or {}).get("key_table"):
+            session.execute(text(f"DROP TABLE IF EXISTS {_key_table(projection.id)}"))
+            projection.fit = {k: v for k, v in projection.fit.items() if k != "key_table"}
 
 
 def _cube_text(values: Any) -> str:
@@ -425,26 +560,55 @@ def store_features(session: Session, rows: Sequence[Mapping[str, Any]]) -> int:
         found = space.keys(np.asarray([rows[i]["vector"] for i in members], dtype=float))
         for i, key in zip(members, found.tolist(), strict=True):
             keys[i], versions[i] = _cube_text(key), space.version
+    # ids drawn under the shared locks (see _fill_key_table), so that the keys can be copied
+    ids = session.scalars(
+        text(
+            "SELECT nextval(pg_get_serial_sequence('features', 'id')) FROM generate_series(1, :n)"
+        ),
+        {"n": len(rows)},
+    ).all()
+    ends = [
+        _cube_text(row["endpoints"])
+        if keys[i] and row["endpoints"] and len(row["endpoints"]) <= 100
+        else None
+        for i, row in enumerate(rows)
+    ]
     columns = [_column(f) for f in FEATURE_FIELDS]
     statement = (
-        f"COPY features ({', '.join(columns)}, knn_key, endpoints_cube, key_version) FROM STDIN"
+        f"COPY features (id, {', '.join(columns)}, knn_key, endpoints_cube, key_version) FROM STDIN"
     )
     raw = session.connection().connection.driver_connection
     assert raw is not None
     with raw.cursor() as cursor, cursor.copy(statement) as copy:
         for i, row in enumerate(rows):
-            ends = row["endpoints"]
             copy.write_row(
                 (
+                    ids[i],
                     *(
                         json.dumps(row[f]) if f in JSON_FIELDS and row[f] is not None else row[f]
                         for f in FEATURE_FIELDS
                     ),
                     keys[i],
-                    _cube_text(ends) if keys[i] and ends and len(ends) <= 100 else None,
+                    ends[i],
                     versions[i],
                 )
             )
+    tables = {
+        (signature, kind, s.version): s.projection_id
+        for (signature, kind), in_use in spaces.items()
+        for s in in_use
+        if s.key_table
+    }
+    copies = [
+        (tables[row["signature"], row["kind"], versions[i]], ids[i], keys[i], i)
+        for i, row in enumerate(rows)
+        if (row["signature"], row["kind"], versions[i]) in tables
+    ]
+    if copies:  # the active key's partition, in the order the rows came (see _fill_key_table)
+        with raw.cursor() as cursor, cursor.copy(_COPY_KEYS) as copy:
+            for projection_id, feature_id, key, i in copies:
+                labels = (rows[i]["label"], rows[i]["model"], rows[i]["cost_type"])
+                copy.write_row((projection_id, feature_id, key, *labels, ends[i]))
     return len(rows)
 
 
@@ -592,7 +756,9 @@ def refresh(url: str, signature: str, kind: str, *, force: bool = False) -> dict
                 "action": "none",
                 "reason": f"fewer than {MIN_ROWS} rows",
             }
-        if reason is None and active is not None and not _unkeyed(session, active):
+        postgres = session.get_bind().dialect.name == "postgresql"
+        sorted_keys = not postgres or active is None or bool((active.fit or {}).get("key_table"))
+        if reason is None and active is not None and sorted_keys and not _unkeyed(session, active):
             return {
                 "signature": signature,
                 "kind": kind,
@@ -619,7 +785,7 @@ def refresh(url: str, signature: str, kind: str, *, force: bool = False) -> dict
         "rows": count,
         "version": version,
         "action": "fit" if reason else "top-up",
-        "reason": reason or "new rows on version 0",
+        "reason": reason or ("new rows on version 0" if sorted_keys else "no key table"),
         "keyed": keyed,
         "seconds": round(time.perf_counter() - started, 1),
     }

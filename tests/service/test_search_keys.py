@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from sqlalchemy import func, select, update
+from sqlalchemy import func, select, text, update
 
 from service import search_keys
 from service.db import session_scope
@@ -70,6 +70,34 @@ def _check(
     return out.rows_read
 
 
+def _key_table(url: str, sig: str) -> tuple[str | None, dict[int, str], dict[int, str]]:
+    """The active projection's partition name, its keys by feature id, and the keys of the
+    features with the active version (PostgreSQL)."""
+    with session_scope(url) as session:
+        active = session.scalars(
+            select(SearchProjection).where(
+                SearchProjection.signature == sig, SearchProjection.state == "active"
+            )
+        ).one()
+        name = active.fit.get("key_table")
+        table = dict(
+            session.execute(
+                text("SELECT feature_id, knn_key::text FROM search_keys WHERE projection_id = :p"),
+                {"p": active.id},
+            ).all()
+        )
+        features = dict(
+            session.execute(
+                text(
+                    "SELECT id, knn_key::text FROM features WHERE signature = :s "
+                    "AND key_version = :v"
+                ),
+                {"s": sig, "v": active.version},
+            ).all()
+        )
+    return name, table, features
+
+
 @pytest.fixture(scope="module")
 def fitted(stack: Stack) -> dict[str, Any]:
     """A signature of 600 rows (orders 20, 10 and 2) with a fitted key version 1."""
@@ -107,6 +135,26 @@ def test_fit_and_rekey(stack: Stack, fitted: dict[str, Any]) -> None:
     assert projection.fit["captured"] > 1 - search_keys.KEY_RESIDUAL
     assert versions == {1: 580, 0: 20}
     assert [s.version for s in spaces] == [0, 1]
+    if stack.settings.database_url.startswith("postgresql"):
+        name, table, features = _key_table(stack.settings.database_url, fitted["sig"])
+        assert name == f"search_keys_p{projection.id}" and spaces[1].key_table
+        assert table == features and len(table) == 580  # every key, identical
+
+
+def test_morton_order() -> None:
+    """A 2 x 2 grid in Z order, and rank quantization: the order of a stretched copy."""
+    grid = np.asarray([[1.0, 1.0], [0.0, 0.0], [0.0, 1.0], [1.0, 0.0]])
+    assert search_keys._morton_order(grid).tolist() == [1, 3, 2, 0]
+    rng = np.random.default_rng(4)
+    keys = rng.normal(size=(500, 4))
+    order = search_keys._morton_order(keys)
+    assert sorted(order.tolist()) == list(range(500))
+    stretched = keys * [1e3, 1.0, 1e-3, 5.0] + 7.0
+    assert search_keys._morton_order(stretched).tolist() == order.tolist()
+    # neighbours along the curve are near: mean step far below the mean pair distance
+    steps = np.linalg.norm(np.diff(keys[order], axis=0), axis=1).mean()
+    pairs = np.linalg.norm(keys[:250] - keys[250:], axis=1).mean()
+    assert steps < 0.5 * pairs
 
 
 def test_fitted_keys_stay_exact_and_prune_more(stack: Stack, fitted: dict[str, Any]) -> None:
@@ -244,6 +292,59 @@ def test_mixed_versions_during_a_rebuild(stack: Stack, fitted: dict[str, Any]) -
         assert [s.version for s in key_spaces(session, sig, "joint")] == [0, 2]
     assert states == {1: "retired", 2: "active"}
     _check(stack, sig, rows, rows[650]["vector"] + 0.003)
+    if url.startswith("postgresql"):  # version 2 in its partition, version 1's dropped
+        name, table, features = _key_table(url, sig)
+        assert name == f"search_keys_p{pid}" and table == features and len(table) == 640
+        with session_scope(url) as session:
+            ids = session.scalars(
+                select(SearchProjection.id).where(SearchProjection.signature == sig)
+            ).all()
+            partitions = set(
+                session.scalars(
+                    text("SELECT relname FROM pg_class WHERE relname = ANY(:names)"),
+                    {"names": [f"search_keys_p{i}" for i in ids]},
+                )
+            )
+        assert partitions == {name}
+
+
+def test_a_changed_vector_leaves_the_key_table(stack: Stack, fitted: dict[str, Any]) -> None:
+    """A stored vector that changes gets version 0 from the trigger: its stale copy in the
+    partition is not ranked, the row is found by its new vector; the next refresh gives it
+    the active key again and replaces the copy."""
+    url, sig = stack.settings.database_url, fitted["sig"]
+    moved, target = fitted["rows"][100], fitted["rows"][300]
+    query = target["vector"] + 0.0012
+
+    def set_vector(vector: np.ndarray) -> list[dict[str, Any]]:
+        with session_scope(url) as session:
+            session.execute(
+                update(Feature)
+                .where(Feature.id == moved["id"])
+                .values(vector=[float(v) for v in vector])
+            )
+            stored = session.execute(
+                select(Feature.id, Feature.job_id, Feature.vector).where(Feature.signature == sig)
+            ).all()
+        return [{"id": i, "job_id": j, "vector": np.asarray(v)} for i, j, v in stored]
+
+    current = set_vector(target["vector"] + 0.001)
+    try:
+        _check(stack, sig, current, query)
+        if not url.startswith("postgresql"):
+            return
+        with session_scope(url) as session:
+            version = session.scalar(select(Feature.key_version).where(Feature.id == moved["id"]))
+        assert version == 0
+        report = search_keys.refresh(url, sig, "joint")
+        assert report["action"] == "top-up" and report["keyed"] == 1
+        _, table, features = _key_table(url, sig)
+        assert table == features  # the copy replaced by the new key
+        _check(stack, sig, current, query)
+    finally:
+        set_vector(moved["vector"])
+        if url.startswith("postgresql"):
+            search_keys.refresh(url, sig, "joint")
 
 
 def test_refit_rules(stack: Stack) -> None:
@@ -372,6 +473,9 @@ def test_inserts_carry_the_active_key(stack: Stack, fitted: dict[str, Any]) -> N
         active = max(s.version for s in key_spaces(session, sig, "joint"))
     postgres = url.startswith("postgresql")
     assert versions == ({20: active, 2: 0} if postgres else {20: 0, 2: 0})
+    if postgres:  # the 20 rows with the active key are in its partition at once
+        _, table, features = _key_table(url, sig)
+        assert table == features
     new = [
         {"id": None, "job_id": job_id, "vector": np.asarray(v), "label": "stored"} for v in vectors
     ]

@@ -1,0 +1,54 @@
+"""Search: the keys of each active fitted projection in a table of their own, in key order.
+
+Revision ID: 0009
+Revises: 0008
+Create Date: 2026-12-16
+
+On PostgreSQL only: ``search_keys``, partitioned by ``projection_id`` (one partition
+``search_keys_p<id>`` per active fitted projection, created and filled by
+``service.search_keys.build_key_table`` in Morton order of the keys, dropped when the
+projection is retired), with the columns the KNN scan filters on (copied from
+``features``) and the GiST index ``ix_search_keys_knn (knn_key, label, model, cost_type,
+endpoints_cube)`` on every partition. An R-tree filled in key order prunes several times
+better than one filled in the random order rows arrive in (``features``' index), and
+PostgreSQL's sorted GiST build needs a sort-support function ``cube`` does not have, so the
+order comes from the fill. A row of a partition is used only while its feature still has the
+partition's key version (``service.search``), and deleting a feature deletes its keys.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from alembic import op
+
+revision: str = "0009"
+down_revision: str | None = "0008"
+branch_labels: str | Sequence[str] | None = None
+depends_on: str | Sequence[str] | None = None
+
+
+def upgrade() -> None:
+    if op.get_bind().dialect.name != "postgresql":
+        return
+    op.execute(
+        "CREATE TABLE search_keys ("
+        "projection_id integer NOT NULL, "
+        "feature_id integer NOT NULL REFERENCES features (id) ON DELETE CASCADE, "
+        "knn_key cube NOT NULL, "
+        "label varchar(200) NOT NULL DEFAULT '', "
+        "model varchar(40) NOT NULL DEFAULT '', "
+        "cost_type varchar(40) NOT NULL DEFAULT '', "
+        "endpoints_cube cube, "
+        "PRIMARY KEY (projection_id, feature_id)"
+        ") PARTITION BY LIST (projection_id)"
+    )
+    op.execute(
+        "CREATE INDEX ix_search_keys_knn ON search_keys USING gist "
+        "(knn_key, label, model, cost_type, endpoints_cube)"
+    )
+
+
+def downgrade() -> None:
+    if op.get_bind().dialect.name == "postgresql":
+        op.execute("DROP TABLE IF EXISTS search_keys CASCADE")
