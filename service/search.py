@@ -68,6 +68,7 @@ from sqlalchemy import (
     literal_column,
     null,
     select,
+    text,
     true,
     union_all,
 )
@@ -642,6 +643,11 @@ def _indexed(
     best = _Nearest(query, k)
     key_distances: dict[int, list[float]] = {i: [] for i in window}
     read, first = 0, True
+    # The planner underestimates how many rows pass a label and end-point filter (a cube
+    # <@ has a fixed selectivity of 0.1 %) and would then sort the matching rows of a whole
+    # partition instead of reading the few nearest in KNN order: for the rounds, no sort.
+    session.execute(text("SET LOCAL enable_sort = off"))
+    session.execute(text("SET LOCAL enable_bitmapscan = off"))
     while window:
         parts = [part(i, offset, limit) for i, (offset, limit) in window.items()]
         if first:
@@ -680,6 +686,8 @@ def _indexed(
                 else ""
             )
         )
+    session.execute(text("RESET enable_sort"))
+    session.execute(text("RESET enable_bitmapscan"))
     needed = None
     if method == "index" and best.full:
         bound = best.radius * (1 + 1e-9)

@@ -470,6 +470,8 @@ def _fill_key_table(url: str, projection_id: int) -> int | None:
             with raw.cursor() as cursor, cursor.copy(_COPY_KEYS) as copy:
                 for i in _morton_order(keys):
                     copy.write_row((projection_id, *rows[i]))
+        # statistics now: without them the planner sorts the partition instead of a KNN scan
+        session.execute(text(f"ANALYZE {name}"))
     return int(watermark or 0)
 
 
