@@ -25,7 +25,14 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Dual", "TaylorDual", "NAMESPACE", "unsupported_functions"]
+__all__ = [
+    "Dual",
+    "TaylorDual",
+    "NAMESPACE",
+    "lambdified",
+    "lambdify_source",
+    "unsupported_functions",
+]
 
 
 # --- second-order dual numbers --------------------------------------------------------
@@ -409,3 +416,20 @@ def unsupported_functions(expr: Any) -> list[str]:
 
     names = {type(f).__name__.lower() for f in expr.atoms(sp.Function)}
     return sorted(names - _SUPPORTED)
+
+
+def lambdify_source(args: list[Any], expr: Any, cse: bool = False) -> str:
+    """Source of ``sympy.lambdify(args, expr)`` over :data:`NAMESPACE` (a function
+    ``_lambdifygenerated``), for :func:`lambdified` in any later process."""
+    import inspect
+
+    import sympy as sp
+
+    return inspect.getsource(sp.lambdify(args, expr, modules=[NAMESPACE], cse=cse))
+
+
+def lambdified(source: str, label: str) -> Callable[..., Any]:
+    """The function :func:`lambdify_source` wrote, run over :data:`NAMESPACE` (no SymPy)."""
+    scope: dict[str, Any] = dict(NAMESPACE)
+    exec(compile(source, f"<{label}>", "exec"), scope)
+    return scope["_lambdifygenerated"]

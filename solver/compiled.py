@@ -35,12 +35,18 @@ import os
 import stat
 import sys
 import types
+from collections.abc import Callable
 from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import sympy as sp
-from sympy.printing.pycode import PythonCodePrinter
+
+if TYPE_CHECKING:
+    import sympy as sp
+    from sympy.printing.pycode import PythonCodePrinter
+else:
+    from solver.lazy import sympy as sp
 
 __all__ = [
     "CompileError",
@@ -49,6 +55,7 @@ __all__ = [
     "default_cache_dir",
     "expression_key",
     "generate_source",
+    "kernels_of",
     "libraries_cached",
     "load_kernels",
     "set_default_cache_dir",
@@ -242,11 +249,11 @@ def fgh(t, z, v, g, h):
 '''
 
 
-class _Printer(PythonCodePrinter):
-    """Python code with ``math`` functions, valid in numba's nopython mode."""
+def _printer() -> PythonCodePrinter:
+    """A printer of Python code with ``math`` functions, valid in numba's nopython mode."""
+    from sympy.printing.pycode import PythonCodePrinter
 
-    def __init__(self) -> None:
-        super().__init__({"standard": "python3", "fully_qualified_modules": True})
+    return PythonCodePrinter({"standard": "python3", "fully_qualified_modules": True})
 
 
 def generate_source(
@@ -278,7 +285,7 @@ def generate_source(
     pairs = [(i, j) for i in range(k) for j in range(i, k)]
     hess = [sp.diff(grad[i], symbols[j]) for i, j in pairs]
     replacements, reduced = sp.cse([expr, *grad, *hess], symbols=sp.numbered_symbols("_c"))
-    printer = _Printer()
+    printer = _printer()
     lines = [
         f"# armopt compiled Lagrangian, key {key}",
         "import math",
@@ -326,8 +333,8 @@ def _trusted(directory: str) -> bool:
     )
 
 
-def _verified(path: str, key: str, prefix: str = _PREFIX) -> str | None:
-    """The source in ``path`` if it hashes to its name and carries ``key``."""
+def _verified(path: str, key: str, prefix: str = _PREFIX, suffix: str = ".py") -> str | None:
+    """The text in ``path`` if it hashes to its name and its first line carries ``key``."""
     try:
         with open(path, encoding="utf-8") as fh:
             source = fh.read()
@@ -336,32 +343,36 @@ def _verified(path: str, key: str, prefix: str = _PREFIX) -> str | None:
     digest = hashlib.sha256(source.encode()).hexdigest()
     name = os.path.basename(path)
     if (
-        name != f"{prefix}{key[:32]}_{digest[:32]}.py"
+        name != f"{prefix}{key[:32]}_{digest[:32]}{suffix}"
         or f"key {key}\n" not in source.split("\n", 1)[0] + "\n"
     ):
         return None
     return source
 
 
-def _find(cache_dir: str, key: str, prefix: str = _PREFIX) -> str | None:
-    """A verified cached source file for ``key`` in ``cache_dir``."""
+def _find(cache_dir: str, key: str, prefix: str = _PREFIX, suffix: str = ".py") -> str | None:
+    """A verified cached file for ``key`` in ``cache_dir``."""
     head = f"{prefix}{key[:32]}_"
     try:
-        names = sorted(f for f in os.listdir(cache_dir) if f.startswith(head) and f.endswith(".py"))
+        names = sorted(
+            f for f in os.listdir(cache_dir) if f.startswith(head) and f.endswith(suffix)
+        )
     except OSError:
         return None
     for name in names:
         path = os.path.join(cache_dir, name)
-        if _verified(path, key, prefix) is not None:
+        if _verified(path, key, prefix, suffix) is not None:
             return path
     return None
 
 
-def _write(cache_dir: str, key: str, source: str, prefix: str = _PREFIX) -> str:
+def _write(
+    cache_dir: str, key: str, source: str, prefix: str = _PREFIX, suffix: str = ".py"
+) -> str:
     """Write ``source`` under its content-addressed name (replacing a corrupted file)."""
     digest = hashlib.sha256(source.encode()).hexdigest()
-    path = os.path.join(cache_dir, f"{prefix}{key[:32]}_{digest[:32]}.py")
-    if _verified(path, key, prefix) != source:
+    path = os.path.join(cache_dir, f"{prefix}{key[:32]}_{digest[:32]}{suffix}")
+    if _verified(path, key, prefix, suffix) != source:
         tmp = f"{path}.{os.getpid()}.tmp"
         with open(tmp, "w", encoding="utf-8") as fh:
             fh.write(source)
@@ -602,6 +613,15 @@ def load_kernels(
     Kernels
     """
     key = expression_key(expr, n, m)
+    return kernels_of(key, n, m, lambda: generate_source(expr, symbols, t, n, m, key), cache_dir)
+
+
+def kernels_of(
+    key: str, n: int, m: int, generate: Callable[[], str], cache_dir: str | None
+) -> Kernels:
+    """The kernels of expression ``key`` (see :func:`load_kernels`): loaded from a verified
+    file in ``cache_dir``, else compiled from ``generate()`` (:func:`generate_source`,
+    called only then: a cached Lagrangian needs no SymPy)."""
     # the libraries first: generate_source reads the tape's operation codes from them
     libraries = _library("canonical", cache_dir), _library("taylor", cache_dir)
     module = source = None
@@ -609,12 +629,12 @@ def load_kernels(
     if directory:
         path = _find(directory, key)
         if path is None:
-            source = generate_source(expr, symbols, t, n, m, key)
+            source = generate()
             path = _write(directory, key, source)
         module = _import_file(path)
         source = source or _verified(path, key)
     if module is None or source is None:
-        source = generate_source(expr, symbols, t, n, m, key)
+        source = generate()
         module = _in_memory(source, key)
     from numba.core.errors import NumbaError
 

@@ -26,16 +26,20 @@ import threading
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import sympy as sp
 
 from solver.expression import ExpressionError, canonical, parse
 from solver.models import MODELS
 from solver.problem import JetSymbols, total_derivative
 from solver.spec import LIMITS, CostSpec, FreeSpec, MctcSpec, ModelSpec
 from solver.symbols import SymbolTable, check_expression, expression_lagrangian
+
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    from solver.lazy import sympy as sp
 
 __all__ = [
     "CostEntry",

@@ -28,26 +28,32 @@ Biess A, Nagurka M, Flash T (2006) Biological Cybernetics 94:373-391.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import sympy as sp
 
-from .autodiff import NAMESPACE, Dual, TaylorDual, unsupported_functions
+from .autodiff import Dual, TaylorDual, lambdified, lambdify_source, unsupported_functions
 from .compiled import (
     CompileError,
     Kernels,
     available,
     default_cache_dir,
     expression_key,
-    load_kernels,
+    generate_source,
+    kernels_of,
     store_kernels,
 )
-from .problem import JetSymbols
+from .problem import JetSymbols, Problem
 
-__all__ = ["CompiledLagrangian", "compile_lagrangian"]
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    from solver.lazy import sympy as sp
+
+__all__ = ["CompiledLagrangian", "compile_lagrangian", "compile_problem"]
 
 
 @dataclass(frozen=True)
@@ -61,11 +67,7 @@ def _compile_source(expr: sp.Expr, jet: JetSymbols, m: int) -> str:
     bad = unsupported_functions(expr)
     if bad:
         raise ValueError(f"lagrangian uses unsupported functions: {', '.join(bad)}")
-    args = [jet.t, *jet.flat(m)]
-    f = sp.lambdify(args, expr, modules=[NAMESPACE], cse=True)
-    import inspect
-
-    return inspect.getsource(f)
+    return lambdify_source([jet.t, *jet.flat(m)], expr, cse=True)
 
 
 class CompiledLagrangian:
@@ -94,9 +96,7 @@ class CompiledLagrangian:
         self, n: int, m: int, source: str, key: str, kernels: Kernels | None = None
     ) -> None:
         self.n, self.m, self.key, self.source, self.kernels = n, m, key, source, kernels
-        scope: dict = dict(NAMESPACE)
-        exec(compile(source, f"<lagrangian {key[:12]}>", "exec"), scope)
-        self._f = scope["_lambdifygenerated"]
+        self._f = lambdified(source, f"lagrangian {key[:12]}")
 
     # --- plain, first and second derivatives --------------------------------------
 
@@ -372,24 +372,61 @@ def compile_lagrangian(
     -------
     CompiledLagrangian
     """
-    if backend not in ("auto", "numba", "dual"):
-        raise ValueError(f"backend must be 'auto', 'numba' or 'dual', got {backend!r}")
-    cache_dir = cache_dir or default_cache_dir()
+    _check_backend(backend)
     key = expression_key(expr, jet.n, m)
     source = _SOURCES.get(key)
     if source is None:
         source = _SOURCES[key] = _compile_source(expr, jet, m)
+    return _compile(key, jet.n, m, source, lambda: (expr, jet), cache_dir, backend)
+
+
+def compile_problem(
+    problem: Problem, cache_dir: str | None = None, backend: str = "auto"
+) -> CompiledLagrangian:
+    """:func:`compile_lagrangian` of a problem's F; a problem built from a
+    :class:`~solver.problem.Derivation` compiles from its key and lambdified source, and
+    touches its SymPy expression only if its kernels are not in ``cache_dir``."""
+    d = problem.derivation
+    if d is None:
+        return compile_lagrangian(problem.lagrangian, problem.jet, problem.m, cache_dir, backend)
+    _check_backend(backend)
+    _SOURCES.setdefault(d.key, d.source)
+    return _compile(d.key, d.n, d.m, d.source, lambda: (d.expr, d.jet), cache_dir, backend)
+
+
+def _check_backend(backend: str) -> None:
+    if backend not in ("auto", "numba", "dual"):
+        raise ValueError(f"backend must be 'auto', 'numba' or 'dual', got {backend!r}")
+
+
+def _compile(
+    key: str,
+    n: int,
+    m: int,
+    source: str,
+    symbolic: Callable[[], tuple[sp.Expr, JetSymbols]],
+    cache_dir: str | None,
+    backend: str,
+) -> CompiledLagrangian:
+    """The compilation of expression ``key``; ``symbolic()`` gives F and its jet, asked
+    only when the numba kernels must be generated."""
+
+    def generate() -> str:
+        expr, jet = symbolic()
+        return generate_source(expr, jet.flat(m), jet.t, n, m, key)
+
+    cache_dir = cache_dir or default_cache_dir()
     if backend == "dual" or (backend == "auto" and not available()):
-        return _cached(jet.n, m, key, source)
+        return _cached(n, m, key, source)
     compiled = _COMPILED.get(key)
     if compiled is None:
         try:
-            kernels = load_kernels(expr, jet.flat(m), jet.t, jet.n, m, cache_dir)
+            kernels = kernels_of(key, n, m, generate, cache_dir)
         except CompileError:
             if backend == "numba":
                 raise
-            return _cached(jet.n, m, key, source)
-        compiled = _COMPILED[key] = CompiledLagrangian(jet.n, m, source, key, kernels)
+            return _cached(n, m, key, source)
+        compiled = _COMPILED[key] = CompiledLagrangian(n, m, source, key, kernels)
     elif cache_dir and compiled.kernels is not None:
         store_kernels(compiled.kernels, cache_dir)
     return compiled

@@ -20,9 +20,14 @@ from __future__ import annotations
 import ast
 import math
 import warnings
-from collections.abc import Callable, Container
+from collections.abc import Container
+from typing import TYPE_CHECKING
 
-import sympy as sp
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    from solver.lazy import sympy as sp
+
 
 __all__ = [
     "ExpressionError",
@@ -46,21 +51,12 @@ MAX_EXPONENT = 12
 #: Largest magnitude of a numeric constant or constant subexpression.
 MAX_NUMBER = 1e300
 
-#: The functions a Lagrangian may call (all supported by the compiled evaluation).
-FUNCTIONS: dict[str, Callable[[sp.Expr], sp.Expr]] = {
-    "sin": sp.sin,
-    "cos": sp.cos,
-    "tan": sp.tan,
-    "exp": sp.exp,
-    "log": sp.log,
-    "sqrt": sp.sqrt,
-    "tanh": sp.tanh,
-}
+#: The functions a Lagrangian may call, by their SymPy names (all supported by the compiled
+#: evaluation).
+FUNCTIONS = ("sin", "cos", "tan", "exp", "log", "sqrt", "tanh")
 
 #: Names with a fixed meaning: time and pi (and the functions).
 RESERVED = frozenset({"t", "pi", *FUNCTIONS})
-
-_TIME = sp.Symbol("t", real=True)
 
 
 class ExpressionError(ValueError):
@@ -207,7 +203,7 @@ class _Builder:
         if name == "pi":
             return sp.pi
         if name == "t":
-            return _TIME
+            return sp.Symbol("t", real=True)
         if self.names is not None and name not in self.names:
             raise self.error(node, "unknown name")
         return sp.Symbol(name, real=True)
@@ -252,7 +248,7 @@ class _Builder:
             )
         if node.keywords or len(node.args) != 1 or isinstance(node.args[0], ast.Starred):
             raise self.error(node, f"{func.id} takes exactly one argument")
-        return self.checked(node, FUNCTIONS[func.id](self.build(node.args[0])))
+        return self.checked(node, getattr(sp, func.id)(self.build(node.args[0])))
 
 
 def _depth(tree: ast.AST) -> tuple[int, ast.AST]:

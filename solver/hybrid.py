@@ -23,7 +23,7 @@ import numpy as np
 from .basis import Expansion, boundary_polynomial
 from .certificate import Certificate, certify
 from .dense import DenseFlow
-from .euler_lagrange import CompiledLagrangian, compile_lagrangian
+from .euler_lagrange import CompiledLagrangian, compile_problem
 from .hermite import hermite_derivative
 from .integration import IntegrationError, integration_error, refinement
 from .paramopt import ParamOptResult, make_expansion_factory, optimize_coefficients
@@ -396,7 +396,7 @@ def solve(
     options = options or SolverOptions()
     start = time.monotonic()
     deadline = start + options.time_limit if options.time_limit else None
-    lagrangian = compile_lagrangian(problem.lagrangian, problem.jet, problem.m, cache_dir)
+    lagrangian = compile_problem(problem, cache_dir)
     check_problem(problem, lagrangian, options.seed)
     compiled = time.monotonic()
     m, n, T = problem.m, problem.n, problem.duration

@@ -11,8 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .costs import Lagrangian
-from .euler_lagrange import compile_lagrangian
+from .euler_lagrange import CompiledLagrangian
 
 __all__ = ["check_legendre"]
 
@@ -20,14 +19,20 @@ _POINTS = 16
 
 
 def check_legendre(
-    lag: Lagrangian, q0: np.ndarray, qf: np.ndarray, duration: float, field: str, seed: int = 0
+    compiled: CompiledLagrangian,
+    q0: np.ndarray,
+    qf: np.ndarray,
+    duration: float,
+    field: str,
+    seed: int = 0,
 ) -> None:
     """Raise ``ValueError`` naming ``field`` unless ``W`` is constant in ``q^(m)`` and
     positive definite at sampled jets.
 
     Parameters
     ----------
-    lag : Lagrangian
+    compiled : CompiledLagrangian
+        F compiled with the Dual-number backend (as validation compiles it).
     q0, qf : ndarray, shape (n,)
         Start and end joint values: the sampled ``q`` lie near the segment between them,
         the derivatives are standard normal, ``t`` is uniform on ``[0, T]``.
@@ -42,8 +47,7 @@ def check_legendre(
         F is not finite at any sampled jet, not quadratic in ``q^(m)``, or ``W`` is not
         positive definite at some sampled jet (the message gives the jet).
     """
-    compiled = compile_lagrangian(lag.expr, lag.jet, lag.m, backend="dual")  # as validation
-    m, n = lag.m, lag.n
+    m, n = compiled.m, compiled.n
     rng = np.random.default_rng(seed)
     t = rng.uniform(0.0, duration, _POINTS)
     jet = rng.normal(size=(m + 1, n, _POINTS))

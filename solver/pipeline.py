@@ -10,27 +10,32 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import sympy as sp
 
 from . import __version__
 from .analysis import curvature, hand_path_coefficients, power_law, speed
-from .autodiff import NAMESPACE, TaylorDual
+from .autodiff import TaylorDual, lambdified
 from .basis import signature
 from .costs import COSTS, check_cost, check_determined
-from .euler_lagrange import compile_lagrangian
+from .derived import derive
+from .euler_lagrange import compile_problem
 from .handpath import Frame
 from .hybrid import Solution, check_problem, solve
 from .legendre import check_legendre
 from .models import MODELS
 from .problem import Problem
-from .problems import MODEL_SPEC, boundary_values, lagrangian, problem_of
+from .problems import boundary_values, problem_of
 from .redundancy import Resolution, resolve, validate_redundancy
 from .result import Redundancy, ResultDocument
 from .spec import ProblemSpec, ValidatedSpec
 from .terms import term_values
+
+if TYPE_CHECKING:
+    pass
+else:
+    pass
 
 __all__ = [
     "FEATURE_ORDER",
@@ -49,7 +54,9 @@ __all__ = [
 FEATURE_ORDER = 20
 
 
-def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ValidatedSpec:
+def validate_spec(
+    spec: ProblemSpec | dict[str, Any], cache_dir: str | None = None
+) -> ValidatedSpec:
     """Checks beyond the schema: model/cost pair, coordinates, reachable targets, for costs
     the user assembles (``sum``, ``expression``) their symbols and orders and the Legendre
     condition (:func:`check_legendre`, naming the field), and
@@ -60,6 +67,9 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ValidatedSpec:
 
     A spec is validated once: the result is a :class:`~solver.spec.ValidatedSpec`, which
     travels as it is (``validate_spec`` and :func:`solve_spec` return it unchecked again).
+    The Lagrangian comes from the derivation cache in ``cache_dir``
+    (:func:`solver.derived.derive`; default :func:`solver.compiled.default_cache_dir`):
+    every check runs on what a record holds, without SymPy for a built-in cost.
 
     Raises
     ------
@@ -83,17 +93,17 @@ def validate_spec(spec: ProblemSpec | dict[str, Any]) -> ValidatedSpec:
     boundary_values(spec, MODELS[spec.model.type].n(spec.model), cost.order(spec.cost))
     if spec.cost.type in _USER_BUILT:
         check_cost(spec.model, spec.cost)
-    problem = problem_of(spec)
+    problem = problem_of(spec, cache_dir)
+    lag = compile_problem(problem, backend="dual")
     if spec.cost.type in _USER_BUILT:
         check_legendre(
-            lagrangian(spec.model.model_dump_json(), spec.cost.model_dump_json()),
+            lag,
             problem.boundary.start[0],
             problem.boundary.end[0],
             spec.duration,
             _USER_BUILT[spec.cost.type],
             spec.solver.seed,
         )
-    lag = compile_lagrangian(problem.lagrangian, problem.jet, problem.m, backend="dual")
     check_problem(problem, lag, spec.solver.seed)
     return ValidatedSpec.accepted(spec)
 
@@ -113,12 +123,9 @@ def _finite(x: float | None) -> float | None:
 
 
 @lru_cache(maxsize=64)
-def _hand_function(model_json: str) -> Callable[..., Any]:
+def _hand_function(source: str) -> Callable[..., Any]:
     """The model's hand position compiled to run on Taylor series of the joint angles."""
-    model = MODEL_SPEC.validate_json(model_json)
-    entry = MODELS[model.type]
-    q = sp.symbols(f"q0:{entry.n(model)}", real=True)
-    return sp.lambdify(q, entry.hand_expr(model, q), modules=[NAMESPACE])
+    return lambdified(source, "hand")
 
 
 def hand_kinematics(spec: ProblemSpec, jet: np.ndarray) -> np.ndarray:
@@ -141,7 +148,10 @@ def hand_kinematics(spec: ProblemSpec, jet: np.ndarray) -> np.ndarray:
         c = np.zeros((3, 1, k))
         c[0, 0], c[1, 0], c[2, 0] = jet[0, i], jet[1, i], 0.5 * jet[2, i]
         series.append(TaylorDual(c))
-    coords = _hand_function(spec.model.model_dump_json())(*series)
+    hand = derive(spec.model.model_dump_json(), spec.cost.model_dump_json()).hand
+    if hand is None:
+        raise ValueError(f"model {spec.model.type!r} has no hand")
+    coords = _hand_function(hand)(*series)
     out = np.zeros((3, len(coords), k))
     for d, x in enumerate(coords):
         if isinstance(x, TaylorDual):
@@ -307,12 +317,12 @@ def solve_spec(
     false and ``status`` says why); raises ``pydantic.ValidationError`` / ``ValueError``
     for a bad spec.
     """
-    spec = validate_spec(spec)
+    spec = validate_spec(spec, cache_dir)
     if spec.boundary.type == "discrete" and spec.boundary.redundancy is not None:
         out = resolve(spec, progress=progress, should_stop=should_stop, cache_dir=cache_dir)
         return redundancy_document(out)
     solution = solve(
-        problem_of(spec),
+        problem_of(spec, cache_dir),
         spec.solver,
         progress=progress,
         should_stop=should_stop,

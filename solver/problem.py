@@ -2,7 +2,8 @@
 
 A *jet* of order ``r`` is the tuple ``(t, q, q', ..., q^(r))`` of an ``n``-coordinate
 trajectory. The Lagrangian ``F`` of eq. 1 is a SymPy expression in the jet symbols of
-order ``m`` (see :class:`JetSymbols`); everything numerical is derived from it.
+order ``m`` (see :class:`JetSymbols`); everything numerical is derived from it. A
+:class:`Derivation` carries what the numerical solver needs of ``F`` without SymPy.
 
 References
 ----------
@@ -13,12 +14,27 @@ movements by optimization of nonlinear performance indices. Biological Cyberneti
 from __future__ import annotations
 
 import enum
+import pickle
 from dataclasses import dataclass, field
+from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
-import sympy as sp
 
-__all__ = ["JetSymbols", "BoundaryKind", "Boundary", "Problem", "total_derivative"]
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    from solver.lazy import sympy as sp
+
+__all__ = [
+    "JetSymbols",
+    "BoundaryKind",
+    "Boundary",
+    "Derivation",
+    "Problem",
+    "check_symbols",
+    "total_derivative",
+]
 
 
 @dataclass(frozen=True)
@@ -132,7 +148,57 @@ class Boundary:
         return cls(BoundaryKind.RHYTHMIC, np.atleast_2d(q0), np.atleast_2d(qf))
 
 
+def check_symbols(expr: sp.Expr, jet: JetSymbols, m: int) -> None:
+    """Raise ``ValueError`` if ``expr`` has symbols outside ``t`` and the jet of order ``m``."""
+    allowed = {jet.t, *jet.flat(m)}
+    extra = expr.free_symbols - allowed
+    if extra:
+        names = ", ".join(sorted(str(s) for s in extra))
+        raise ValueError(f"lagrangian has symbols outside the jet of order {m}: {names}")
+
+
 @dataclass(frozen=True)
+class Derivation:
+    """A Lagrangian as the numerical solver uses it, read without SymPy
+    (:mod:`solver.derived` keeps these across processes).
+
+    Parameters
+    ----------
+    key : str
+        :func:`solver.compiled.expression_key` of ``F`` (the name of its numba kernels).
+    n, m : int
+        Number of coordinates and highest derivative in ``F``.
+    source : str
+        Python source of ``F(t, q0_0, ..., q{n-1}_m)`` as lambdified
+        (:class:`solver.euler_lagrange.CompiledLagrangian`).
+    payload : bytes
+        Pickle of ``(F, jet)``, unpickled on the first use of :attr:`expr` or :attr:`jet`.
+    """
+
+    key: str
+    n: int
+    m: int
+    source: str
+    payload: bytes = field(repr=False)
+
+    @cached_property
+    def _symbolic(self) -> tuple[sp.Expr, JetSymbols]:
+        # unevaluated: the tree as pickled, identical (srepr), in ms instead of 0.1 s
+        with sp.evaluate(False):
+            expr, jet = pickle.loads(self.payload)
+        return expr, jet
+
+    @property
+    def expr(self) -> sp.Expr:
+        """``F`` in the symbols of :attr:`jet`."""
+        return self._symbolic[0]
+
+    @property
+    def jet(self) -> JetSymbols:
+        """The jet symbols of ``F`` (order ``2 m``)."""
+        return self._symbolic[1]
+
+
 class Problem:
     """A variational problem ``min C = int_0^T F(t, q, ..., q^(m)) dt`` (eq. 1).
 
@@ -150,37 +216,85 @@ class Problem:
         Boundary values.
     name : str
         Human-readable description, used in messages.
+
+    Attributes
+    ----------
+    derivation : Derivation or None
+        Set for a problem built by :meth:`derived`: ``lagrangian`` and ``jet`` then come
+        from it on first use, and the solver compiles from it without them.
     """
 
-    lagrangian: sp.Expr
-    jet: JetSymbols
-    m: int
-    duration: float
-    boundary: Boundary
-    name: str = "problem"
+    def __init__(
+        self,
+        lagrangian: sp.Expr,
+        jet: JetSymbols,
+        m: int,
+        duration: float,
+        boundary: Boundary,
+        name: str = "problem",
+    ) -> None:
+        self._symbolic: tuple[sp.Expr, JetSymbols] | None = (lagrangian, jet)
+        self._setup(jet.n, m, duration, boundary, name, None)
 
-    def __post_init__(self) -> None:
-        if self.m < 1:
-            raise ValueError(f"m must be >= 1, got {self.m}")
-        if not (np.isfinite(self.duration) and self.duration > 0):
-            raise ValueError(f"duration must be a positive number of seconds, got {self.duration}")
-        allowed = {self.jet.t, *self.jet.flat(self.m)}
-        extra = self.lagrangian.free_symbols - allowed
-        if extra:
-            names = ", ".join(sorted(str(s) for s in extra))
-            raise ValueError(f"lagrangian has symbols outside the jet of order {self.m}: {names}")
-        rows = self.m if self.boundary.kind is BoundaryKind.DISCRETE else 1
-        if self.boundary.start.shape != (rows, self.n):
+    @classmethod
+    def derived(
+        cls, derivation: Derivation, duration: float, boundary: Boundary, name: str = "problem"
+    ) -> Problem:
+        """The problem of ``derivation`` (its ``F`` passed :func:`check_symbols` when it
+        was derived), without touching its SymPy expression."""
+        problem = cls.__new__(cls)
+        problem._symbolic = None
+        problem._setup(derivation.n, derivation.m, duration, boundary, name, derivation)
+        return problem
+
+    def _setup(
+        self,
+        n: int,
+        m: int,
+        duration: float,
+        boundary: Boundary,
+        name: str,
+        derivation: Derivation | None,
+    ) -> None:
+        self._n, self.m, self.duration, self.boundary = n, m, duration, boundary
+        self.name, self.derivation = name, derivation
+        if m < 1:
+            raise ValueError(f"m must be >= 1, got {m}")
+        if not (np.isfinite(duration) and duration > 0):
+            raise ValueError(f"duration must be a positive number of seconds, got {duration}")
+        if self._symbolic is not None:
+            check_symbols(*self._symbolic, m)
+        rows = m if boundary.kind is BoundaryKind.DISCRETE else 1
+        if boundary.start.shape != (rows, n):
             raise ValueError(
-                f"boundary values must have shape ({rows}, {self.n}) for a "
-                f"{self.boundary.kind.value} problem with m={self.m}, "
-                f"got {self.boundary.start.shape}"
+                f"boundary values must have shape ({rows}, {n}) for a "
+                f"{boundary.kind.value} problem with m={m}, "
+                f"got {boundary.start.shape}"
             )
+
+    def __repr__(self) -> str:
+        return f"Problem({self.name!r}, n={self.n}, m={self.m}, duration={self.duration})"
+
+    @property
+    def lagrangian(self) -> sp.Expr:
+        """``F`` in the symbols of :attr:`jet`."""
+        return self._symbols()[0]
+
+    @property
+    def jet(self) -> JetSymbols:
+        """Symbols used in :attr:`lagrangian`."""
+        return self._symbols()[1]
+
+    def _symbols(self) -> tuple[sp.Expr, JetSymbols]:
+        if self._symbolic is None:
+            assert self.derivation is not None  # a derived problem
+            self._symbolic = self.derivation.expr, self.derivation.jet
+        return self._symbolic
 
     @property
     def n(self) -> int:
         """Number of generalized coordinates."""
-        return self.jet.n
+        return self._n
 
     @property
     def state_dim(self) -> int:

@@ -1,5 +1,6 @@
 """From a validated spec to a :class:`~solver.problem.Problem`: boundary values (the
-model's inverse kinematics for hand targets) and the Lagrangian, built once per process.
+model's inverse kinematics for hand targets) and the Lagrangian, derived once
+(:mod:`solver.derived`: per process, and across processes in the cache directory).
 
 Used by :mod:`solver.pipeline` (one problem per spec) and :mod:`solver.redundancy` (one
 problem per candidate final posture); it imports neither.
@@ -7,15 +8,12 @@ problem per candidate final posture); it imports neither.
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import numpy as np
-from pydantic import TypeAdapter
 
-from .costs import Lagrangian, build_lagrangian
+from .derived import MODEL_SPEC, derive, lagrangian
 from .models import MODELS
 from .problem import Boundary, Problem
-from .spec import CostSpec, EndpointSpec, ModelSpec, ProblemSpec
+from .spec import EndpointSpec, ProblemSpec
 
 __all__ = [
     "MODEL_SPEC",
@@ -80,23 +78,9 @@ def boundary_values(spec: ProblemSpec, n: int, m: int) -> Boundary:
     return Boundary.rhythmic(q0, joint_values(spec, b.end, "end", n))
 
 
-#: Validator of a model spec alone (the caches key on JSON).
-MODEL_SPEC: TypeAdapter[ModelSpec] = TypeAdapter(ModelSpec)
-_COST_SPEC: TypeAdapter[CostSpec] = TypeAdapter(CostSpec)
-
-
-@lru_cache(maxsize=64)
-def lagrangian(model_json: str, cost_json: str) -> Lagrangian:
-    """The symbolic Lagrangian of a model and cost, built once per process."""
-    return build_lagrangian(
-        MODEL_SPEC.validate_json(model_json), _COST_SPEC.validate_json(cost_json)
-    )
-
-
-def problem_of(spec: ProblemSpec) -> Problem:
-    """The :class:`Problem` of a spec that :func:`solver.pipeline.validate_spec` accepted."""
-    lag = lagrangian(spec.model.model_dump_json(), spec.cost.model_dump_json())
+def problem_of(spec: ProblemSpec, cache_dir: str | None = None) -> Problem:
+    """The :class:`Problem` of a spec that :func:`solver.pipeline.validate_spec` accepted,
+    built from its record in the derivation cache (:func:`solver.derived.derive`)."""
+    d = derive(spec.model.model_dump_json(), spec.cost.model_dump_json(), cache_dir).derivation
     name = spec.label or f"{spec.cost.type} on {spec.model.type}"
-    return Problem(
-        lag.expr, lag.jet, lag.m, spec.duration, boundary_values(spec, lag.n, lag.m), name
-    )
+    return Problem.derived(d, spec.duration, boundary_values(spec, d.n, d.m), name)

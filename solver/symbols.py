@@ -21,11 +21,15 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-
-import sympy as sp
+from typing import TYPE_CHECKING
 
 from .expression import ExpressionError, derivative_name, jet_names, parse
 from .problem import JetSymbols, total_derivative
+
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    from solver.lazy import sympy as sp
 
 __all__ = ["SymbolTable", "check_expression", "expression_lagrangian"]
 

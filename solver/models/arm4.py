@@ -32,14 +32,18 @@ import functools
 from collections.abc import Callable, Sequence
 from dataclasses import astuple, dataclass
 from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import sympy as sp
 from numpy.typing import ArrayLike
 
 from solver.models.base import Model, NotDefined
 from solver.spec import Arm4Spec
+
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    from solver.lazy import sympy as sp
 
 __all__ = [
     "TABLE6",

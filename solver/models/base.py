@@ -17,11 +17,15 @@ from __future__ import annotations
 import builtins
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar, Literal, get_args, get_origin
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, get_args, get_origin
 
 import numpy as np
-import sympy as sp
 from pydantic import BaseModel
+
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    from solver.lazy import sympy as sp
 
 __all__ = ["Model", "NotDefined", "Parameter", "parameters_of", "unit_of"]
 

@@ -28,15 +28,19 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import sympy as sp
 from numpy.typing import ArrayLike
 
 from solver.models import planar2
 from solver.models.base import Model, NotDefined
 from solver.spec import PlanarSpec
+
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    from solver.lazy import sympy as sp
 
 __all__ = [
     "TWO_LINKS",
