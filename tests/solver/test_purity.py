@@ -46,14 +46,15 @@ def test_solver_runs_without_service_packages_and_writes_only_cache_dir(tmp_path
     assert out["service_loaded"] == []
     for path in out["writes"]:
         assert str(Path(path).resolve()).startswith(str(cache.resolve())), path
-    # the numba backend's generated module, the two Lagrangian-independent libraries
-    # (solver.canonical, solver.taylor) and numba's __pycache__ (the lambdified source of
-    # the Dual path is regenerated per process, never cached)
+    # the numba backend's generated module, the derivation record of the spec's model and
+    # cost (solver.derived), the two Lagrangian-independent libraries (solver.canonical,
+    # solver.taylor) and numba's __pycache__
     assert out["writes"], "the fresh process writes the compiled kernels into cache_dir"
     names = sorted(p.name for p in cache.iterdir())
-    assert len(names) == 4 and names[0] == "__pycache__", names
-    assert names[1].startswith("armopt_") and names[2].startswith("armoptlib_"), names
-    assert names[3].startswith("armoptlib_"), names
+    assert len(names) == 5 and names[0] == "__pycache__", names
+    assert names[1].startswith("armopt_") and names[2].startswith("armoptdrv_"), names
+    assert names[2].endswith(".json"), names
+    assert names[3].startswith("armoptlib_") and names[4].startswith("armoptlib_"), names
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cache"]
 
 
