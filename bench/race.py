@@ -161,7 +161,7 @@ import json, sys
 import solver
 result = solver.solve_spec(json.load(open(sys.argv[1])), cache_dir=sys.argv[2])
 print(json.dumps({"seconds": time.perf_counter() - start, "success": result["success"],
-                  "compile": result["seconds"]["compile"]}))
+                  "compile": result["seconds"]["compile"], "sympy": "sympy" in sys.modules}))
 """
 
 
@@ -195,8 +195,8 @@ def cold_start(runs: int = 5) -> None:
             inner = json.loads(out.strip().splitlines()[-1])
             rows.append((peer, wall, cli))
             print(f"  cache present: solve_spec {wall:.2f} s wall (in-process {inner['seconds']:.2f} s, "
-                  f"compile {inner['compile']:.2f} s), armopt solve {cli:.2f} s; peer {peer:.2f} s",
-                  flush=True)
+                  f"compile {inner['compile']:.2f} s, sympy imported: {inner['sympy']}), "
+                  f"armopt solve {cli:.2f} s; peer {peer:.2f} s", flush=True)
         peer, wall, cli = (_median([r[i] for r in rows]) for i in range(3))
         print(f"  median of {runs}: solve_spec {wall:.2f} s = {wall / peer:.2f} peer, armopt solve "
               f"{cli:.2f} s = {cli / peer:.2f} peer (peer `{PEER}` {peer:.2f} s)")

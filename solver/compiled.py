@@ -21,7 +21,9 @@ content-addressed name ``armopt_<key>_<sha256 of the source>.py`` and compiled w
 numba's ``cache=True`` (machine code in ``__pycache__`` beside it). A file is loaded only
 if its content hashes to its name and carries the expression key, and only from a
 directory owned by this user and writable by nobody else; otherwise the source is
-regenerated (and compiled in memory when the directory is not trusted).
+regenerated (and compiled in memory when the directory is not trusted). The derivation
+records of :mod:`solver.derived` (what a solve needs of a spec's Lagrangian without SymPy)
+live in the same directory under the same rules.
 
 The automatic-differentiation path (:class:`solver.autodiff.Dual`) stays the fallback
 (numba missing) and the reference of the tests.

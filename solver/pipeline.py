@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from functools import lru_cache
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -31,11 +31,6 @@ from .redundancy import Resolution, resolve, validate_redundancy
 from .result import Redundancy, ResultDocument
 from .spec import ProblemSpec, ValidatedSpec
 from .terms import term_values
-
-if TYPE_CHECKING:
-    pass
-else:
-    pass
 
 __all__ = [
     "FEATURE_ORDER",
