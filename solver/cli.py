@@ -8,6 +8,7 @@ them.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import sys
 import time
@@ -211,7 +212,12 @@ def _parser(plugins: bool = True) -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``armopt`` console script."""
+    """Entry point of the ``armopt`` console script.
+
+    Run as the process's command (``argv`` None) it leaves the heap to the operating system
+    at exit (:func:`gc.freeze`): the interpreter's final collection of numba's and LLVM's
+    objects took 0.2-0.25 s of every ``armopt solve`` (0.03 s frozen).
+    """
     words = list(sys.argv[1:] if argv is None else argv)
     command = next((w for w in words if not w.startswith("-")), None)
     args = _parser(plugins=command not in BUILTIN).parse_args(words)
@@ -219,6 +225,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     code = int(args.func(args) or 0)
     if getattr(args, "command", "") == "solve" and not getattr(args, "json", False):
         print(f"  wall time {time.monotonic() - started:.2f} s")
+    if argv is None:
+        gc.freeze()
     return code
 
 
