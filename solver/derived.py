@@ -20,6 +20,7 @@ another SymPy, never loads an old record. Deleting the files clears the cache.
 from __future__ import annotations
 
 import base64
+import contextlib
 import hashlib
 import json
 import pickle
@@ -192,7 +193,8 @@ def derive(model_json: str, cost_json: str, cache_dir: str | None = None) -> Rec
     if record is None:
         record = _derived(model_json, cost_json)
     if directory and not stored and _find(directory, key, _PREFIX, _SUFFIX) is None:
-        _write(directory, key, _text(key, record), _PREFIX, _SUFFIX)
+        with contextlib.suppress(OSError):  # a record not written is derived again next time
+            _write(directory, key, _text(key, record), _PREFIX, _SUFFIX)
     with _MEMO_LOCK:
         _MEMO[(model_json, cost_json)] = record
         _MEMO.move_to_end((model_json, cost_json))

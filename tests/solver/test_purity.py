@@ -69,10 +69,11 @@ def test_solver_source_reads_no_environment() -> None:
 
 def test_import_solver_loads_no_optimizer_or_special_functions() -> None:
     """A cold start imports only what a solve needs: ``scipy.optimize`` (BFGS, brentq, the
-    inverse kinematics), ``scipy.special`` and ``scipy.integrate`` load where they are used."""
+    inverse kinematics), ``scipy.special``, ``scipy.integrate`` and ``sympy`` (derivations,
+    solver.lazy) load where they are used."""
     code = (
         "import sys, solver; print(sorted(m for m in ('scipy.optimize', 'scipy.special', "
-        "'scipy.integrate', 'scipy.stats') if m in sys.modules))"
+        "'scipy.integrate', 'scipy.stats', 'sympy') if m in sys.modules))"
     )
     proc = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120
