@@ -15,7 +15,7 @@ import pytest
 import sympy as sp
 from conftest import table1_spec
 
-from solver import derived
+from solver import build_problem, derived
 from solver.compiled import expression_key
 from solver.spec import ProblemSpec
 
@@ -151,3 +151,11 @@ def test_an_untrusted_directory_is_neither_read_nor_written(tmp_path, derivation
     cache.chmod(0o775)
     derived.derive(*_jsons(table1_spec(1)), str(cache))
     assert list(cache.iterdir()) == []
+
+
+def test_a_problem_from_a_record_has_its_lagrangian_on_first_use() -> None:
+    spec = table1_spec(2)
+    problem = build_problem(spec)
+    assert problem.derivation is not None and problem.n == 2 and problem.m == 2
+    lag = derived.lagrangian(*_jsons(spec))
+    assert sp.srepr(problem.lagrangian) == sp.srepr(lag.expr) and problem.jet == lag.jet
