@@ -23,6 +23,7 @@ from solver.paramopt import (
 )
 from solver.problem import BoundaryKind
 from solver.spec import SolverOptions
+from solver.status import Status
 
 from conftest import EXAMPLES
 
@@ -55,9 +56,12 @@ def test_newton_reaches_the_bfgs_minimum(name) -> None:
     # the same minimum to 1e-14, except where BFGS stops at its gradient tolerance above
     # it (mctc-h-T1-T6, mctc-h-T3-T6, mctc-v-T3-T6: 3e-12 .. 6e-12; mctc-h-T1-T2 3.0e-11 and
     # mctc-v-T1-T6 1.4e-11, where a basis normalized 1e-13 differently stops BFGS there while
-    # Newton's minimum is the same to the last bit): never more than 5e-11
+    # Newton's minimum is the same to the last bit), or where its line search fails in the
+    # round-off of the last digits (status diverged; mctc-v-T1-T2 7.4e-11 in one CI run,
+    # < 1e-14 in others): never more than 1e-10
     bfgs_stops_early = ("mctc-h-T1-T2", "mctc-h-T1-T6", "mctc-h-T3-T6", "mctc-v-T1-T6", "mctc-v-T3-T6")
-    slack = 5e-11 if name in bfgs_stops_early else 1e-14
+    early = name in bfgs_stops_early or bfgs.status is not Status.CONVERGED
+    slack = 1e-10 if early else 1e-14
     assert bfgs.cost - newton.cost <= slack * bfgs.cost
     assert newton.iterations < bfgs.iterations
     # both visited orders end at the same one; Newton's are the doubling ones
