@@ -9,6 +9,7 @@ with the basis signature they can be compared within (docs/design.md section 5).
 from __future__ import annotations
 
 import enum
+import re
 import uuid
 from datetime import UTC, datetime
 from typing import Any
@@ -381,9 +382,16 @@ POSTGRES_ONLY = {
 }
 
 
+#: The PostgreSQL-only table of fitted keys (migration 0009) and its partitions
+#: (``search_keys_p<projection id>``, created by ``service.search_keys``), read by SQL only.
+KEY_TABLES = re.compile(r"^search_keys(_p\d+)?$")
+
+
 def include_object(
     obj: Any, name: str | None, type_: str, reflected: bool, compare_to: Any
 ) -> bool:
     """Alembic filter: leave the PostgreSQL-only objects out of model comparisons."""
-    table = getattr(getattr(obj, "table", None), "name", None)
+    table = name if type_ == "table" else getattr(getattr(obj, "table", None), "name", None)
+    if reflected and compare_to is None and KEY_TABLES.match(table or ""):
+        return False
     return not (reflected and compare_to is None and (type_, table, name) in POSTGRES_ONLY)

@@ -51,7 +51,7 @@ the same comparisons in numpy).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
@@ -478,14 +478,6 @@ def distances(rows: list[Any], query: Query) -> np.ndarray:
     return d
 
 
-def _rank(rows: list[Any], query: Query, k: int, target: str = "computed") -> list[Hit]:
-    """The k rows nearest ``query`` by d_AB in numpy, ties by feature id."""
-    best = _Nearest(query, k)
-    best.add(rows)
-    by_id = {row.id: row for row in rows}
-    return [_hit(by_id[i], d, target) for i, d in best.pairs()]
-
-
 def _hit(row: Any, distance: float, target: str) -> Hit:
     get = row._mapping.get
     return Hit(
@@ -507,27 +499,6 @@ def _hit(row: Any, distance: float, target: str) -> Hit:
         session=get("session"),
         trial=get("trial"),
     )
-
-
-def _with_results(session: Session, hits: list[Hit]) -> list[Hit]:
-    """The hits of the exact scan with their result's cost and E_max (one query for the k
-    hits; the indexed search reads them with the rows)."""
-    if not hits or hits[0].target != "computed":
-        return hits
-    figures = {
-        row.id: row
-        for row in session.execute(
-            select(Result.id, Result.cost, Result.emax).where(
-                Result.id.in_({hit.result_id for hit in hits})
-            )
-        )
-    }
-    return [
-        replace(hit, cost=figures[hit.result_id].cost, emax=figures[hit.result_id].emax)
-        if hit.result_id in figures
-        else hit
-        for hit in hits
-    ]
 
 
 def nearest(
@@ -581,7 +552,9 @@ def nearest(
     read = len(rows)
     if box is not None:
         rows = [row for row in rows if _in_box(row.endpoints, box)]
-    hits = _with_results(session, _rank(rows, query, k, target))
+    best = _Nearest(query, k)
+    best.add(rows)
+    hits = best.hits(session, store)
     return Outcome(hits, "exact", len(rows), notes, query.space, query.order, read)
 
 
