@@ -73,7 +73,7 @@ def submit_job(
 ) -> JobOut:
     """Queue a solve of the spec, or reuse the stored result of an identical spec."""
     try:  # the schema was checked by FastAPI; this is the rest, once (solver.ValidatedSpec)
-        spec = solver.validate_spec(body.problem())
+        spec = solver.validate_spec(body.problem(), cache_dir=settings.cache_dir)
     except ValueError as exc:
         log.info("unsolvable spec: %s", logs.first_line(exc))
         message = jobs.user_message(exc)
