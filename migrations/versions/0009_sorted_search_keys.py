@@ -8,8 +8,11 @@ On PostgreSQL only: ``search_keys``, partitioned by ``projection_id`` (one parti
 ``search_keys_p<id>`` per active fitted projection, created and filled by
 ``service.search_keys.build_key_table`` in Morton order of the keys, dropped when the
 projection is retired), with the columns the KNN scan filters on (copied from
-``features``) and the GiST index ``ix_search_keys_knn (knn_key, label, model, cost_type,
-endpoints_cube)`` on every partition. An R-tree filled in key order prunes several times
+``features``) and the GiST index ``ix_search_keys_knn (knn_key, label)`` on every partition
+(the label, the most selective filter, is checked inside the index; model, cost type and
+end points on the partition's rows, which are in key order too: with all five columns in
+the index an insert cost four times as much, 8-11k against 28-40k rows/s at 1e6, for the
+same filtered query times). An R-tree filled in key order prunes several times
 better than one filled in the random order rows arrive in (``features``' index), and
 PostgreSQL's sorted GiST build needs a sort-support function ``cube`` does not have, so the
 order comes from the fill. A row of a partition is used only while its feature still has the
@@ -44,8 +47,7 @@ def upgrade() -> None:
         ") PARTITION BY LIST (projection_id)"
     )
     op.execute(
-        "CREATE INDEX ix_search_keys_knn ON search_keys USING gist "
-        "(knn_key, label, model, cost_type, endpoints_cube)"
+        "CREATE INDEX ix_search_keys_knn ON search_keys USING gist (knn_key, label)"
     )
 
 
