@@ -234,6 +234,13 @@ class SearchProjection(Base):
         Index("ix_search_projections_version", "signature", "kind", "version", unique=True),
     )
 
+    @property
+    def key_table(self) -> str | None:
+        """The ``search_keys`` partition holding this projection's keys in key order, once
+        it is ready (``service.search_keys``; PostgreSQL)."""
+        name = (self.fit or {}).get("key_table")
+        return str(name) if name else None
+
 
 class Sweep(Base):
     """A grid of jobs over one or two parameters of a base spec."""

@@ -187,7 +187,7 @@ class KeySpace:
             projection.recall,
             projection.state == "active",
             projection.id,
-            bool((projection.fit or {}).get("key_table")),
+            projection.key_table is not None,
         )
 
     def first_rows(self, k: int) -> int:

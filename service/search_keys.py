@@ -355,7 +355,7 @@ def rekey(url: str, projection_id: int, batch: int = REKEY_BATCH) -> int:
         if postgres:
             _add_keys(session, projection_id, keyed, filled)
         stale = (*where, Feature.key_version.not_in((0, version)), Feature.order < lowest_order)
-        if session.get_bind().dialect.name == "postgresql":
+        if postgres:
             # the triggers give them back their leading-coefficient key (version 0)
             session.execute(update(Feature).where(*stale).values(vector=Feature.vector))
         else:
@@ -435,7 +435,7 @@ def _fill_key_table(url: str, projection_id: int) -> int | None:
     with session_scope(url) as session:
         projection = session.get(SearchProjection, projection_id)
         assert projection is not None
-        if (projection.fit or {}).get("key_table"):
+        if projection.key_table:
             return None
         _lock(session, projection.signature, projection.kind, shared=False)
         watermark = session.scalar(select(func.max(Feature.id)))
@@ -502,7 +502,7 @@ def _add_keys(session: Session, projection_id: int, ids: list[int], watermark: i
         },
     )
     name = _key_table(projection_id)
-    if (projection.fit or {}).get("key_table") != name:
+    if projection.key_table != name:
         projection.fit = {**projection.fit, "key_table": name}
 
 
@@ -517,7 +517,7 @@ def _drop_retired_key_tables(session: Session, signature: str, kind: str) -> Non
         )
     ).scalars()
     for projection in retired:
-        if (projection.fit or {}).get("key_table"):
+        if projection.key_table:
             session.execute(text(f"DROP TABLE IF EXISTS {_key_table(projection.id)}"))
             projection.fit = {k: v for k, v in projection.fit.items() if k != "key_table"}
 
@@ -759,7 +759,7 @@ def refresh(url: str, signature: str, kind: str, *, force: bool = False) -> dict
                 "reason": f"fewer than {MIN_ROWS} rows",
             }
         postgres = session.get_bind().dialect.name == "postgresql"
-        sorted_keys = not postgres or active is None or bool((active.fit or {}).get("key_table"))
+        sorted_keys = not postgres or active is None or active.key_table is not None
         if reason is None and active is not None and sorted_keys and not _unkeyed(session, active):
             return {
                 "signature": signature,
