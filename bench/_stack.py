@@ -200,7 +200,7 @@ class ServiceStack:
 def service_stack(log_dir: Path, **settings: Any) -> Iterator[ServiceStack]:
     """Create a private database and Redis, migrate, start the API with ``settings``
     (its log in ``log_dir/api.log``); stop and drop everything at exit."""
-    from service.db import migrate
+    from service.core.db import migrate
 
     database = PrivateDatabase()
     redis = PrivateRedis()

@@ -24,9 +24,9 @@ import time
 
 import numpy as np
 
-from solver.costs import build_lagrangian
-from solver.euler_lagrange import compile_lagrangian
-from solver.spec import ExpressionSpec, MctcSpec, MsdSpec, Planar2Spec
+from solver.contract.spec import ExpressionSpec, MctcSpec, MsdSpec, Planar2Spec
+from solver.derivation.euler_lagrange import compile_lagrangian
+from solver.formulation.costs import build_lagrangian
 
 ARM = Planar2Spec(type="planar2", l1=0.30, l2=0.32)
 PAIRS = [

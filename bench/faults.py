@@ -17,9 +17,9 @@ from pathlib import Path
 from typing import Any
 
 import httpx
+from _stack import FAST_SPEC, SLOW_SPEC, PrivateRedis, service_stack, wait_all, worker
 from sqlalchemy.engine import make_url
 
-from _stack import FAST_SPEC, SLOW_SPEC, PrivateRedis, service_stack, wait_all, worker
 from tests.service.tcp_proxy import TcpProxy  # _stack puts the repository root on the path
 
 TMP = Path(tempfile.mkdtemp(prefix="armopt-faults-"))
@@ -90,7 +90,7 @@ def drill_database(env: dict[str, str], database_url: str, broker_url: str) -> N
     from fastapi.testclient import TestClient
 
     from service.api import create_app
-    from service.config import Settings
+    from service.core.config import Settings
 
     url = make_url(database_url)
     proxy = TcpProxy(url.host or "127.0.0.1", url.port or 5432)

@@ -3,13 +3,13 @@
 The synthetic subject of the tests (0.8 msd(3) + 0.2 joint-angle jerk on Table 1's arm and
 boundary, 120 of 1001 samples) with Gaussian noise of 0, 0.001, 0.003 and 0.01 rad:
 
-- ``residual``: :func:`solver.inverse.residual_fit` (30 bootstrap replicates) in process;
+- ``residual``: :func:`solver.applications.inverse.residual_fit` (30 bootstrap replicates) in process;
 - ``bilevel``: the fit task's ``auto`` path: the simplex grid solved by hybrid solves in a
   pool of 1 or 2 worker processes (as the service fans the grid out as jobs: each worker has
   derived and compiled the 0.5 / 0.5 mixture, as a warm service worker has; a new mixture
-  compiles), then :func:`solver.inverse.bilevel_fit` refines inline from the better of the
+  compiles), then :func:`solver.applications.inverse.bilevel_fit` refines inline from the better of the
   grid's best and the residual fit's weights, its inner solves by
-  :class:`solver.inverse.MixturePredictor` (Newton within the expansion, no compilation),
+  :class:`solver.applications.inverse.MixturePredictor` (Newton within the expansion, no compilation),
   as the fit task does. The prediction job (one hybrid solve at the fitted weights) is
   timed apart (``predict s``).
 
@@ -33,7 +33,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from solver import solve_spec  # noqa: E402
-from solver.inverse import (  # noqa: E402
+from solver.applications.inverse import (  # noqa: E402
     MixturePredictor,
     bilevel_fit,
     measure,

@@ -30,7 +30,6 @@ from datetime import datetime
 from pathlib import Path
 
 import httpx
-
 from _stack import FAST_SPEC, MEDIUM_SPEC, service_stack, wait_all, worker
 
 TMP = Path(tempfile.mkdtemp(prefix="armopt-load-"))

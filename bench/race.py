@@ -74,9 +74,9 @@ def ours_accuracy(result: dict) -> float:
 
 def ours_split() -> dict[str, float]:
     """Stage times of one solve of the spec, output and analysis timed on their own."""
-    from solver.hybrid import solve
+    from solver.contract.spec import ProblemSpec
+    from solver.method.hybrid import solve
     from solver.pipeline import _analysis, build_problem
-    from solver.spec import ProblemSpec
 
     spec = ProblemSpec.model_validate(copy.deepcopy(SPEC))
     t0 = time.perf_counter()
@@ -243,10 +243,10 @@ def reproduce_times(hs: float) -> None:
 
 def latency(submissions: int, cache: str) -> None:
     """msd-m1 as shipped, submit -> succeeded on the embedded default, 1 s vs 0.1 s polling."""
+    import _stack
     import httpx
 
-    import _stack
-    from service.db import migrate
+    from service.core.db import migrate
 
     spec = json.loads((EXAMPLES / "msd-m1.json").read_text())
     for interval in (1.0, 0.1):

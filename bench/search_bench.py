@@ -13,13 +13,13 @@ alike, one of 20 labels (subjects) and the cost's type.
 
 At each size it
 
-- inserts the new rows (``service.search_keys.store_features``: keys computed in numpy,
+- inserts the new rows (``service.domain.search_keys.store_features``: keys computed in numpy,
   one COPY per 10 000 rows, through the GiST index) and reports the insert rate, with the
   rate of the former path (an executemany INSERT whose trigger computes the key, rolled
   back) at the same size as its peer,
-- refreshes the fitted key (``service.search_keys.refresh``: a fit when the rows have
+- refreshes the fitted key (``service.domain.search_keys.refresh``: a fit when the rows have
   grown 2x, then the rebuild of the keys; reported with its time),
-- times ``service.search.nearest`` with k = 10: plain (order-20 and order-10 queries, half
+- times ``service.domain.search.nearest`` with k = 10: plain (order-20 and order-10 queries, half
   each: perturbed stored movements), filtered (the query's label and start point within
   0.15 rad) and ``method: approximate``; p50, p95, and the rows read per query,
 - checks that indexed and exact-scan answers are identical on ``--exact-queries`` queries,
@@ -61,11 +61,11 @@ from sqlalchemy.orm import Session
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from service import search, search_keys  # noqa: E402
-from service.db import get_engine, migrate, session_scope  # noqa: E402
-from service.features import extract_features, space_signature  # noqa: E402
-from service.models import Feature, Job, Result, utcnow  # noqa: E402
-from service.search_keys import refresh, store_features  # noqa: E402
+from service.core.db import get_engine, migrate, session_scope  # noqa: E402
+from service.core.tables import Feature, Job, Result, utcnow  # noqa: E402
+from service.domain import search, search_keys  # noqa: E402
+from service.domain.features import extract_features, space_signature  # noqa: E402
+from service.domain.search_keys import refresh, store_features  # noqa: E402
 
 SIG = space_signature("jacobi", 3, 2)
 LABELS = 20
@@ -193,7 +193,7 @@ def _populate(
     costs: np.ndarray,
     job_ids: list[str],
 ) -> float:
-    """Insert the arrays as rows ``first ..`` by ``service.search_keys.store_features``
+    """Insert the arrays as rows ``first ..`` by ``service.domain.search_keys.store_features``
     (keys computed in numpy, COPY), in transactions of 10 000; returns rows per second."""
     batch = 10_000
     started = time.perf_counter()

@@ -14,7 +14,7 @@ branch of the paper), with C* = |xf - x0|^2 int_0^1 (f_m^(m))^2 dtau.
 Methods (one table row per setting):
 
 - ``hybrid``   ours, ``solver.solve_spec`` (parameter optimization + multiple shooting);
-- ``paramopt`` ours with ``solver.shooting = False``;
+- ``paramopt`` ours with ``solver.method.shooting = False``;
 - ``solve_bvp`` scipy.integrate.solve_bvp on the canonical Euler-Lagrange system of our
   package (``CompiledLagrangian.rhs`` with its exact Jacobian), initial guess = our
   parameter-optimization trajectory (order_max 20), at several tolerances;
@@ -198,10 +198,10 @@ class Setup:
     """Problem, compiled Lagrangian and parameter-optimization guess for one m."""
 
     def __init__(self, m: int) -> None:
-        from solver.euler_lagrange import compile_lagrangian
-        from solver.hybrid import solve
+        from solver.contract.spec import SolverOptions
+        from solver.derivation.euler_lagrange import compile_lagrangian
+        from solver.method.hybrid import solve
         from solver.pipeline import build_problem
-        from solver.spec import SolverOptions
 
         self.m = m
         self.prob = build_problem(base_spec(m))

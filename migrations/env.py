@@ -6,9 +6,9 @@ from logging.config import fileConfig
 
 from alembic import context
 
-from service.config import get_settings
-from service.db import get_engine
-from service.models import Base, include_object
+from service.core.config import get_settings
+from service.core.db import get_engine
+from service.core.tables import Base, include_object
 
 config = context.config
 if config.config_file_name is not None and not config.attributes.get("database_url"):

@@ -2,12 +2,12 @@
 
 Map of the package (docs/design.md sections 2 and 5):
 
-- :mod:`service.config`    the one ``Settings`` class (environment, prefix ``ARMOPT_``)
-- :mod:`service.db`        engines, sessions, Alembic migrations (``migrations/``)
-- :mod:`service.models`    ORM tables: jobs, results, features
-- :mod:`service.jobs`      every state transition of a job, as conditional SQL updates
-- :mod:`service.features`  coefficient vectors of a result, with their basis signature
-- :mod:`service.tasks`     Celery app, ``solve_job(job_id)``, the reaper of lost jobs
+- :mod:`service.core.config`    the one ``Settings`` class (environment, prefix ``ARMOPT_``)
+- :mod:`service.core.db`        engines, sessions, Alembic migrations (``migrations/``)
+- :mod:`service.core.tables`    ORM tables: jobs, results, features
+- :mod:`service.domain.jobs`      every state transition of a job, as conditional SQL updates
+- :mod:`service.domain.features`  coefficient vectors of a result, with their basis signature
+- :mod:`service.worker.tasks`     Celery app, ``solve_job(job_id)``, the reaper of lost jobs
 - :mod:`service.api`       FastAPI app factory, routers, problem+json errors
 - :mod:`service.cli`       ``armopt serve | worker | migrate | run``
 """

@@ -33,9 +33,9 @@ from sqlalchemy import select
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import OperationalError, SQLAlchemyError
 
-from service.config import get_settings
-from service.db import migrate, session_scope
-from service.models import Job, JobState
+from service.core.config import get_settings
+from service.core.db import migrate, session_scope
+from service.core.tables import Job, JobState
 
 __all__ = ["register", "worker_command", "worker_environment"]
 
@@ -64,7 +64,7 @@ def worker_command(concurrency: int | None = None) -> list[str]:
         "-m",
         "celery",
         "-A",
-        "service.tasks:celery_app",
+        "service.worker.tasks:celery_app",
         *(["--quiet"] if settings.log_format == "json" else []),  # no ASCII-art banner
         "worker",
         "--queues",
@@ -129,7 +129,7 @@ def _refuse_busy_port(host: str, port: int) -> bool:
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
-    from service import logs
+    from service.core import logs
 
     if _refuse_busy_port(args.host, args.port):
         return 1

@@ -1,37 +1,46 @@
 """armopt.solver: optimal arm movements by the hybrid method of Biess, Nagurka & Flash (2006).
 
-Map of the package (Fig. 1 of the paper, left to right):
+The package is built in layers; a module imports only its own layer or lower ones
+(``tests/test_layers.py``), from the ground up:
 
-- :mod:`solver.problem`         Problem, Boundary, jet symbols (eqs 1, 3, 4)
-- :mod:`solver.basis`           Jacobi basis (eqs 5-14), Fourier (eqs 15-20), d_AB (eq. 22)
-- :mod:`solver.autodiff`        forward-mode and Taylor-mode AD of a compiled Lagrangian
-- :mod:`solver.euler_lagrange`  EL residual (eq. 2), canonical first-order system (eqs 24-27)
-- :mod:`solver.compiled`        numba kernels generated from F (derivatives, canonical RHS)
-- :mod:`solver.paramopt`        parameter optimization of eq. 23 (sec. 2.2)
-- :mod:`solver.shooting`        multiple shooting (eqs 40-46)
-- :mod:`solver.dense`, :mod:`solver.integration`   dense output, a-posteriori integration error
-- :mod:`solver.certificate`     second-variation certificate (Legendre, Jacobi, Hessian)
-- :mod:`solver.hybrid`          ``solve``: the whole pipeline, Solution
-- :mod:`solver.status`          Status, Stage: one status type for every stage, one MESSAGES table
-- :mod:`solver.models`, :mod:`solver.costs`   the paper's arms, paths and costs
-- :mod:`solver.analysis`        speed, curvature, power law, hand-path features
-- :mod:`solver.spec`, :mod:`solver.pipeline`  JSON spec in, result document out
-- :mod:`solver.result`          the typed result document (ResultDocument)
-- :mod:`solver.catalog`         models, costs, bases and limits as data (GET /v1/catalog)
+0. :mod:`solver.support`       SymPy on first use, data directories
+1. :mod:`solver.contract`      the JSON spec, its expression language, the result, the statuses
+2. :mod:`solver.formulation`   Problem and jet symbols (eqs 1, 3, 4), models, costs
+   :mod:`solver.expansion`     Jacobi (eqs 5-14) and Fourier (eqs 15-20) bases, d_AB (eq. 22),
+   hand paths, projection of measured samples
+3. :mod:`solver.derivation`    AD, numba kernels, Euler-Lagrange equations (eqs 2, 24-27),
+   the Legendre condition, the derivation cache, spec -> Problem
+4. :mod:`solver.method`        parameter optimization (eq. 23), multiple shooting (eqs 40-46),
+   dense output, integration error, certificate, ``solve`` (Fig. 1)
+5. :mod:`solver.analysis`      speed, curvature, power law, the value of each cost term
+   :mod:`solver.applications`  redundancy resolution (sec. 2.7.1), inverse optimal control
+6. :mod:`solver.pipeline`, :mod:`solver.catalog`, :mod:`solver.reproduce`, :mod:`solver.cli`:
+   JSON spec in, result document out; what the solver offers; the ``armopt`` command
 """
 
-__version__ = "0.1.0"
-
-from .basis import Expansion, FourierBasis, JacobiBasis, boundary_polynomial, distance
-from .certificate import Certificate, certify
-from .euler_lagrange import CompiledLagrangian, compile_lagrangian
-from .hybrid import Solution, emax, solve
-from .integration import IntegrationError, integration_error
-from .pipeline import build_problem, result_document, solve_spec, validate_spec
-from .problem import Boundary, BoundaryKind, JetSymbols, Problem, total_derivative
-from .result import ResultDocument
-from .spec import ProblemSpec, SolverOptions, ValidatedSpec, canonical_json, spec_hash
-from .status import MESSAGES, Stage, Status, message
+from solver.contract.result import ResultDocument
+from solver.contract.spec import (
+    ProblemSpec,
+    SolverOptions,
+    ValidatedSpec,
+    canonical_json,
+    spec_hash,
+)
+from solver.contract.status import MESSAGES, Stage, Status, message
+from solver.derivation.euler_lagrange import CompiledLagrangian, compile_lagrangian
+from solver.expansion.basis import (
+    Expansion,
+    FourierBasis,
+    JacobiBasis,
+    boundary_polynomial,
+    distance,
+)
+from solver.formulation.problem import Boundary, BoundaryKind, JetSymbols, Problem, total_derivative
+from solver.method.certificate import Certificate, certify
+from solver.method.hybrid import Solution, emax, solve
+from solver.method.integration_error import IntegrationError, integration_error
+from solver.pipeline import build_problem, result_document, solve_spec, validate_spec
+from solver.support.version import __version__
 
 __all__ = [
     "__version__",

@@ -1,7 +1,8 @@
 """What the solver offers, as data: models, costs, bases and limits (``GET /v1/catalog``).
 
-Built from the registries (:data:`solver.models.MODELS`, :data:`solver.costs.COSTS`,
-:data:`solver.basis.BASES`) and the spec classes, so that a client (the dashboard) builds
+Built from the registries (:data:`solver.formulation.models.MODELS`,
+:data:`solver.formulation.costs.COSTS`,
+:data:`solver.expansion.basis.BASES`) and the spec classes, so that a client (the dashboard) builds
 its forms, labels and coordinate names from it instead of keeping its own tables. Keys
 may be added, never renamed.
 """
@@ -13,12 +14,12 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from .basis import BASES
-from .costs import COSTS, conditions, expression_symbols
-from .models import MODELS
-from .models.base import Parameter, parameters_of
-from .spec import LIMITS, CostSpec
-from .status import MESSAGES, Status
+from solver.contract.spec import LIMITS, CostSpec
+from solver.contract.status import MESSAGES, Status
+from solver.expansion.basis import BASES
+from solver.formulation.costs import COSTS, conditions, expression_symbols
+from solver.formulation.models import MODELS
+from solver.formulation.models.base import Parameter, parameters_of
 
 __all__ = [
     "Catalog",
@@ -88,13 +89,13 @@ class BasisInfo(BaseModel):
 
 
 class StatusInfo(BaseModel):
-    """A status a stage reports (:class:`solver.status.Status`) and what it means."""
+    """A status a stage reports (:class:`solver.contract.status.Status`) and what it means."""
 
     status: str = Field(description="The key in the result JSON, e.g. max_iterations.")
     code: int = Field(description="Its number (the result's status_code).")
     messages: dict[str, str] = Field(
         description="Per stage reporting it (solve, paramopt, shooting, integration, "
-        "certificate, redundancy), the message (solver.status.MESSAGES)."
+        "certificate, redundancy), the message (solver.contract.status.MESSAGES)."
     )
 
 

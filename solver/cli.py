@@ -20,10 +20,10 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from . import __version__
-from .basis import distance, signature
-from .resources import EXAMPLES_DIR
-from .result import ResultDocument
+from solver.contract.result import ResultDocument
+from solver.expansion.basis import distance, signature
+from solver.support.resources import EXAMPLES_DIR
+from solver.support.version import __version__
 
 __all__ = ["main", "format_validation_error", "verdict_line"]
 
@@ -48,7 +48,7 @@ def _load_json(path: str) -> Any:
 
 def _summary(result: ResultDocument) -> str:
     """Figures and status of every stage; the messages are those of the one table
-    (:data:`solver.status.MESSAGES`) that the result's blocks carry."""
+    (:data:`solver.contract.status.MESSAGES`) that the result's blocks carry."""
     po, sh, integration = result.stages.paramopt, result.stages.shooting, result.stages.integration
     lines = [
         f"{result.label or result.cost_type + ' on ' + result.model}",
@@ -97,7 +97,7 @@ def _num(value: float | None, fmt: str) -> str:
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
-    from .pipeline import solve_spec
+    from solver.pipeline import solve_spec
 
     spec = _load_json(args.spec)
     try:
@@ -151,7 +151,7 @@ def _cmd_distance(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from .reproduce import reproduce
+    from solver.reproduce import reproduce
 
     return reproduce(
         Path(args.examples) if args.examples else EXAMPLES_DIR,

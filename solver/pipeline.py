@@ -1,9 +1,9 @@
 """From a JSON problem spec to a result JSON: the contract of the CLI and the service.
 
-``solve_spec(spec)`` validates the spec, builds the :class:`~solver.problem.Problem`
-(Lagrangian from the registries of :mod:`solver.costs`, boundary values with the model's
-inverse kinematics for hand targets), runs :func:`solver.hybrid.solve`, and returns a
-:class:`~solver.result.ResultDocument` (README, "Result JSON"; docs/design.md).
+``solve_spec(spec)`` validates the spec, builds the :class:`~solver.formulation.problem.Problem`
+(Lagrangian from the registries of :mod:`solver.formulation.costs`, boundary values with the model's
+inverse kinematics for hand targets), runs :func:`solver.method.hybrid.solve`, and returns a
+:class:`~solver.contract.result.ResultDocument` (README, "Result JSON"; docs/design.md).
 """
 
 from __future__ import annotations
@@ -14,23 +14,23 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
-from .analysis import curvature, hand_path_coefficients, power_law, speed
-from .autodiff import TaylorDual, lambdified
-from .basis import signature
-from .costs import COSTS, check_cost, check_determined
-from .derived import derive
-from .euler_lagrange import compile_problem
-from .handpath import Frame
-from .hybrid import Solution, check_problem, solve
-from .legendre import check_legendre
-from .models import MODELS
-from .problem import Problem
-from .problems import boundary_values, problem_of
-from .redundancy import Resolution, resolve, validate_redundancy
-from .result import Redundancy, ResultDocument
-from .spec import ProblemSpec, ValidatedSpec
-from .terms import term_values
+from solver.analysis.kinematics import curvature, hand_path_coefficients, power_law, speed
+from solver.analysis.terms import term_values
+from solver.applications.redundancy import Resolution, resolve, validate_redundancy
+from solver.contract.result import Redundancy, ResultDocument
+from solver.contract.spec import ProblemSpec, ValidatedSpec
+from solver.derivation.autodiff import TaylorDual, lambdified
+from solver.derivation.cache import derive
+from solver.derivation.euler_lagrange import compile_problem
+from solver.derivation.from_spec import boundary_values, problem_of
+from solver.derivation.legendre import check_legendre
+from solver.expansion.basis import signature
+from solver.expansion.handpath import Frame
+from solver.formulation.costs import COSTS, check_cost, check_determined
+from solver.formulation.models import MODELS
+from solver.formulation.problem import Problem
+from solver.method.hybrid import Solution, check_problem, solve
+from solver.support.version import __version__
 
 __all__ = [
     "FEATURE_ORDER",
@@ -45,7 +45,7 @@ __all__ = [
 #: Order of the joint coefficients stored for similarity search (the result's ``features``
 #: block), whatever the output order: the coefficients are projections on an orthogonal
 #: basis (eqs 12-13, 18-19), so a search compares any two movements on their common
-#: leading coefficients (``service.search``).
+#: leading coefficients (``service.domain.search``).
 FEATURE_ORDER = 20
 
 
@@ -55,15 +55,16 @@ def validate_spec(
     """Checks beyond the schema: model/cost pair, coordinates, reachable targets, for costs
     the user assembles (``sum``, ``expression``) their symbols and orders and the Legendre
     condition (:func:`check_legendre`, naming the field), and
-    :func:`solver.hybrid.check_problem` (singular start/end postures, m = 1 rhythmic
+    :func:`solver.method.hybrid.check_problem` (singular start/end postures, m = 1 rhythmic
     movements, Lagrangians the method does not apply to) on the Lagrangian compiled with
     the Dual-number backend (a tenth of a second, where the numba kernels the solve uses
     take seconds: the API validates every submission).
 
-    A spec is validated once: the result is a :class:`~solver.spec.ValidatedSpec`, which
+    A spec is validated once: the result is a :class:`~solver.contract.spec.ValidatedSpec`, which
     travels as it is (``validate_spec`` and :func:`solve_spec` return it unchecked again).
     The Lagrangian comes from the derivation cache in ``cache_dir``
-    (:func:`solver.derived.derive`; default :func:`solver.compiled.default_cache_dir`):
+    (:func:`solver.derivation.cache.derive`; default
+    :func:`solver.derivation.kernels.default_cache_dir`):
     every check runs on what a record holds, without SymPy for a built-in cost.
 
     Raises
@@ -168,7 +169,7 @@ def _analysis(
     ``jet`` holds ``q, q', q''`` at the times ``t``. Rhythmic movements are analysed on 1000
     samples of one period, endpoint not repeated (docs/design.md section 6). A discrete planar
     movement gets its hand path in the paper's y(x) form (``hand_path``, eq. 72) and in the
-    rotation-invariant chord frame (``hand_chord``, :mod:`solver.handpath`) at the output
+    rotation-invariant chord frame (``hand_chord``, :mod:`solver.expansion.handpath`) at the output
     order, and both again at :data:`FEATURE_ORDER` in ``features`` (what search stores: the
     leading coefficients are the output order's, eq. 13 being a projection).
     """
@@ -307,7 +308,7 @@ def solve_spec(
 ) -> ResultDocument:
     """Solve a problem spec and return its result document.
 
-    A :class:`~solver.spec.ValidatedSpec` is solved as it is; any other spec is validated
+    A :class:`~solver.contract.spec.ValidatedSpec` is solved as it is; any other spec is validated
     first (:func:`validate_spec`, once). Never raises for non-convergence (``success`` is
     false and ``status`` says why); raises ``pydantic.ValidationError`` / ``ValueError``
     for a bad spec.

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .pipeline import solve_spec
-from .result import ResultDocument
+from solver.contract.result import ResultDocument
+from solver.pipeline import solve_spec
 
 __all__ = ["TABLES", "TABLE4", "table4", "reproduce"]
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from solver import solve_spec
-from solver.spec import ProblemSpec
+from solver.contract.spec import ProblemSpec
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 

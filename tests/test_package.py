@@ -1,6 +1,6 @@
 """A real package: the wheel, installed non-editable in a fresh virtual environment and run
 from a temporary directory, migrates, serves the dashboard and the catalog, solves, and
-reproduces an example (issue 16, acceptance).
+reproduces an example.
 
 The wheel is built by pip (setuptools from PyPI or the pip cache) and installed with
 ``--no-deps``; its dependencies come from this test's own environment through a ``.pth``
@@ -94,8 +94,8 @@ def test_installed_wheel_works_from_any_directory(venv: Path, tmp_path: Path) ->
     where = run(
         str(bin_ / "python"),
         "-c",
-        "import solver, service, service.db, service.config as c; "
-        "print(solver.__file__); print(service.db.MIGRATIONS_DIR); print(c.WEB_DIR)",
+        "import solver, service, service.core.db, service.core.config as c; "
+        "print(solver.__file__); print(service.core.db.MIGRATIONS_DIR); print(c.WEB_DIR)",
     )
     assert where.returncode == 0, where.stderr
     for line in where.stdout.split():

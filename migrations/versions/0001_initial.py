@@ -4,7 +4,7 @@ Revision ID: 0001
 Revises:
 Create Date: 2026-12-13
 
-Timestamps are naive UTC (``service.models.UTCDateTime`` adds the time zone on load).
+Timestamps are naive UTC (``service.core.tables.UTCDateTime`` adds the time zone on load).
 """
 
 from __future__ import annotations

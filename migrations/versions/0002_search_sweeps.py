@@ -12,8 +12,8 @@ and ``features.endpoints_cube`` (``cube`` values kept by a trigger: the key is t
 coefficients of each coordinate, about 8 components, of vectors of at most cube's 100
 dimensions, NULL for longer ones; the end points as a cube) and the GiST index
 ``ix_features_knn (signature, kind, knn_key)`` for KNN ordering by ``<->``
-(docs/design.md section 5; the search's exact pruning on the key is in ``service.search``).
-These objects are not mapped by the ORM (``service.models.POSTGRES_ONLY``).
+(docs/design.md section 5; the search's exact pruning on the key is in ``service.domain.search``).
+These objects are not mapped by the ORM (``service.core.tables.POSTGRES_ONLY``).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ down_revision: str | None = "0001"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
-#: Must match ``service.search.key_index`` (KEY_SIZE = 8).
+#: Must match ``service.domain.search.key_index`` (KEY_SIZE = 8).
 CUBE_TRIGGER = """
 CREATE OR REPLACE FUNCTION armopt_features_cube() RETURNS trigger LANGUAGE plpgsql AS $$
 DECLARE
@@ -65,7 +65,7 @@ $$
 
 
 def _endpoints(kind: str, boundary: object) -> list[float] | None:
-    """The flat start and end positions of a stored boundary (see service.features)."""
+    """The flat start and end positions of a stored boundary (see service.domain.features)."""
     if not isinstance(boundary, dict):
         return None
     start, end = boundary.get("start"), boundary.get("end")

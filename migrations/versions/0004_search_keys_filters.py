@@ -7,7 +7,7 @@ Create Date: 2026-12-16
 On every database: ``features.label``, ``features.model``, ``features.cost_type`` (the
 job's, back-filled from ``jobs``: the search filters without a join), ``features.key_version``
 (0: the leading-coefficient key) and the table ``search_projections`` (per signature and
-kind, versioned: the fitted orthonormal keys of ``service.search_keys``). Features of failed
+kind, versioned: the fitted orthonormal keys of ``service.domain.search_keys``). Features of failed
 results, which the search never returned, are deleted (they are not stored any more).
 
 On PostgreSQL: the GiST index ``ix_features_knn`` becomes

@@ -7,7 +7,7 @@ Create Date: 2026-12-16
 ``solve_claim`` holds the spec hash of the one queued or running job that solves it (a
 unique index: two API processes cannot both create the solve) and is cleared when that
 job ends; an identical submission meanwhile becomes a job that ``follows`` it and takes its
-result (``service.jobs.submit``).
+result (``service.domain.jobs.submit``).
 """
 
 from __future__ import annotations

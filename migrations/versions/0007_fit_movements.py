@@ -7,7 +7,7 @@ Create Date: 2026-12-16
 ``movement_id``: the stored measured movement a fit was made from (``GET /v1/fits?movement_id=``).
 ``claim_token``, ``worker``, ``heartbeat_at``, ``attempts``: the worker running the fit's
 inline refinement beats ``heartbeat_at``; the reaper re-queues a fit whose beats stopped
-(its worker was lost), and fails it after ``max_attempts`` lost runs (``service.fits.reap``).
+(its worker was lost), and fails it after ``max_attempts`` lost runs (``service.domain.fits.reap``).
 """
 
 from __future__ import annotations

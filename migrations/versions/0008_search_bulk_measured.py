@@ -5,14 +5,14 @@ Revises: 0007_fit_movements
 Create Date: 2026-12-16
 
 On every database: ``search_projections.component_orders`` (the prefix order each fitted
-component reads: a query of lower order uses the components it has, ``service.search``);
+component reads: a query of lower order uses the components it has, ``service.domain.search``);
 ``movement_features`` gets the search columns of ``features`` (``label``, ``model`` and the
 movement's ``subject``, ``session``, ``trial``, back-filled from ``movements``;
 ``key_version``) and its ``signature`` loses the order (``jacobi/m3/N10/n2/v1`` ->
 ``jacobi/m3/n2/v1``, as 0003 did for ``features``; the order is ``expansion_order``).
 
 On PostgreSQL: the trigger ``features_cube`` fires on insert only for rows that come without
-a key (``WHEN (NEW.knn_key IS NULL)``): ``service.search_keys.store_features`` computes the
+a key (``WHEN (NEW.knn_key IS NULL)``): ``service.domain.search_keys.store_features`` computes the
 keys of a batch in numpy (the active fitted key, or the leading coefficients) and writes
 them with COPY; the trigger still keys any other insert (version 0), and
 ``features_cube_update`` re-keys a row whose vector, signature or end points change (version
@@ -38,7 +38,7 @@ depends_on: str | Sequence[str] | None = None
 _WITH_ORDER = re.compile(r"^(\w+/m\d+)/N\d+/(n\d+/v\d+(?:/chord)?)$")
 _WITHOUT_ORDER = re.compile(r"^(\w+/m\d+)/(n\d+/v\d+(?:/chord)?)$")
 
-#: The key of version 0 (must match ``service.search.KeySpace.leading``) and the end-point
+#: The key of version 0 (must match ``service.domain.search.KeySpace.leading``) and the end-point
 #: cube of a row of ``features`` or ``movement_features`` (the same column names).
 CUBE_TRIGGER = """
 CREATE OR REPLACE FUNCTION armopt_features_cube() RETURNS trigger LANGUAGE plpgsql AS $$

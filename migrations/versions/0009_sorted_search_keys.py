@@ -6,7 +6,7 @@ Create Date: 2026-12-16
 
 On PostgreSQL only: ``search_keys``, partitioned by ``projection_id`` (one partition
 ``search_keys_p<id>`` per active fitted projection, created and filled by
-``service.search_keys.build_key_table`` in Morton order of the keys, dropped when the
+``service.domain.search_keys.build_key_table`` in Morton order of the keys, dropped when the
 projection is retired), with the columns the KNN scan filters on (copied from
 ``features``) and the GiST index ``ix_search_keys_knn (knn_key, label)`` on every partition
 (the label, the most selective filter, is checked inside the index; model, cost type and
@@ -16,7 +16,7 @@ same filtered query times). An R-tree filled in key order prunes several times
 better than one filled in the random order rows arrive in (``features``' index), and
 PostgreSQL's sorted GiST build needs a sort-support function ``cube`` does not have, so the
 order comes from the fill. A row of a partition is used only while its feature still has the
-partition's key version (``service.search``), and deleting a feature deletes its keys.
+partition's key version (``service.domain.search``), and deleting a feature deletes its keys.
 """
 
 from __future__ import annotations

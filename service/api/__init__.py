@@ -1,6 +1,6 @@
 """The HTTP API: :func:`create_app` builds the FastAPI application.
 
-Routers per resource live in :mod:`service.api.routers`; errors are mapped to problem+json in
+Routers per resource live in :mod:`service.api.routes`; errors are mapped to problem+json in
 :mod:`service.api.errors`. The static dashboard (``web/``) is served at ``/`` when present.
 """
 
@@ -16,7 +16,7 @@ from fastapi.responses import RedirectResponse
 import solver
 from service.api.edge import EdgeMiddleware, ProblemCORSMiddleware, guard_body, guard_query
 from service.api.errors import install_error_handlers
-from service.api.routers import (
+from service.api.routes import (
     catalog,
     fits,
     health,
@@ -28,10 +28,10 @@ from service.api.routers import (
 )
 from service.api.security import BodyLimitMiddleware, access
 from service.api.web import mount_web
-from service.config import Settings, get_settings
-from service.db import POOL_SIZE
-from service.outbox import Publisher
-from service.tasks import create_celery
+from service.core.config import Settings, get_settings
+from service.core.db import POOL_SIZE
+from service.worker.outbox import Publisher
+from service.worker.tasks import create_celery
 
 __all__ = ["create_app"]
 

@@ -12,8 +12,8 @@ from typing import Annotated
 from celery import Celery
 from fastapi import Depends, Request
 
-from service.config import Settings
-from service.outbox import Publisher
+from service.core.config import Settings
+from service.worker.outbox import Publisher
 
 __all__ = ["SettingsDep", "CeleryDep", "PublisherDep"]
 

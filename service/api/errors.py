@@ -16,8 +16,8 @@ from fastapi.responses import JSONResponse
 from sqlalchemy.exc import DataError, DBAPIError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from service.db import UNAVAILABLE, unreachable
-from service.logs import first_line
+from service.core.db import UNAVAILABLE, unreachable
+from service.core.logs import first_line
 
 __all__ = [
     "Problem",

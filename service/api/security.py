@@ -21,7 +21,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from service.api.errors import MEDIA_TYPE, TYPE_BASE, Problem
-from service.config import Settings
+from service.core.config import Settings
 
 __all__ = ["READ_ONLY", "OPEN", "access", "BodyLimitMiddleware", "Unauthorized", "Forbidden"]
 

@@ -28,8 +28,8 @@ from starlette.routing import BaseRoute, Mount
 
 from service.api.errors import NotFound
 from service.api.offline_docs import mount_docs
-from service.config import WEB_DIR
-from solver.resources import EXAMPLES_DIR
+from service.core.config import WEB_DIR
+from solver.support.resources import EXAMPLES_DIR
 
 __all__ = ["mount_web", "plotly_js_path", "plotly_js_version", "EXAMPLES_DIR", "WEB_DIR"]
 

@@ -34,10 +34,10 @@ from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, text
 from sqlalchemy.engine import make_url
 
-from service import warmup
 from service.api import create_app
-from service.config import ROOT, Settings
-from service.db import migrate
+from service.core.config import ROOT, Settings
+from service.core.db import migrate
+from service.worker import warmup
 from tests.conftest import KERNEL_CACHE
 
 #: Table 1, m = 1 (examples/msd-m1.json) at a low order: solves in well under a second.
@@ -281,7 +281,7 @@ def make_settings(backend: Backend, tmp: Path, **overrides: Any) -> Settings:
 def warm_cache(settings: Settings) -> None:
     """Compile the warm-up specs into the session's kernel cache in this process (once), so
     that a worker finds the cache present and warms up before it takes jobs: on an empty
-    cache it would take them at once and compile in the background (service.warmup), and a
+    cache it would take them at once and compile in the background (service.worker.warmup), and a
     test job would wait for a compilation without progress."""
     if settings.warm_up_examples is not None:
         warmup.warm(settings.cache_dir, settings.warm_up_examples)

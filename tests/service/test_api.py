@@ -9,8 +9,8 @@ from typing import Any
 
 from sqlalchemy import func, select
 
-from service.db import session_scope
-from service.models import Feature, Job
+from service.core.db import session_scope
+from service.core.tables import Feature, Job
 from tests.service.conftest import FAST_SPEC, Stack
 
 PROBLEM = "application/problem+json"

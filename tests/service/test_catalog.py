@@ -5,8 +5,8 @@ from __future__ import annotations
 from typing import Any
 
 from solver import validate_spec
-from solver.costs import build_lagrangian
-from solver.spec import LIMITS, ProblemSpec
+from solver.contract.spec import LIMITS, ProblemSpec
+from solver.formulation.costs import build_lagrangian
 from tests.service.conftest import Stack
 
 
@@ -74,7 +74,7 @@ def test_catalog_shape_and_values(stack: Stack) -> None:
 
 def test_catalog_says_where_a_cost_applies_only_on_conditions(stack: Stack) -> None:
     """msd is offered on the planar arm, but on its own only with 2 links: the catalog says
-    so on both the cost and the model, from the registries (solver.costs.conditions)."""
+    so on both the cost and the model, from the registries (solver.formulation.costs.conditions)."""
     body = stack.client.get("/v1/catalog").json()
     costs, models = _by_type(body["costs"]), _by_type(body["models"])
     assert set(costs["msd"]["conditions"]) == {"planar"}
@@ -87,8 +87,8 @@ def test_catalog_says_where_a_cost_applies_only_on_conditions(stack: Stack) -> N
 
 
 def test_catalog_lists_the_status_table(stack: Stack) -> None:
-    """One table of statuses and messages (solver.status.MESSAGES), for the dashboard."""
-    from solver.status import MESSAGES, Stage, Status
+    """One table of statuses and messages (solver.contract.status.MESSAGES), for the dashboard."""
+    from solver.contract.status import MESSAGES, Stage, Status
 
     statuses = {s["status"]: s for s in stack.client.get("/v1/catalog").json()["statuses"]}
     assert list(statuses) == [s.key for s in Status]

@@ -15,7 +15,7 @@ import httpx
 import pytest
 
 from service.cli import register, worker_command, worker_environment
-from service.config import ROOT
+from service.core.config import ROOT
 from tests.service.conftest import FAST_SPEC, SLOW_SPEC, TEST_SETTINGS
 
 ARMOPT = Path(sys.executable).with_name("armopt")

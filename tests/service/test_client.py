@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from service import client_cli
 from service.client import ApiError, Client
-from service.config import ROOT
+from service.client import cli as client_cli
+from service.core.config import ROOT
 from tests.service.conftest import FAST_SPEC, Stack
 
 
@@ -91,7 +91,7 @@ def test_client_imports_without_server_dependencies() -> None:
         "'alembic', 'pydantic_settings', 'starlette'):\n"
         "            raise ImportError('blocked ' + name)\n"
         "sys.meta_path.insert(0, Block())\n"
-        "import service.client, service.client_cli\n"
+        "import service.client, service.client.cli\n"
         "print('ok')\n"
     )
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)

@@ -19,7 +19,7 @@ import httpx
 import pytest
 import yaml
 
-from service.config import ROOT
+from service.core.config import ROOT
 from tests.service.conftest import FAST_SPEC
 from tests.service.test_cli import _free_port, _parser, _run_env, _wait_for_line
 

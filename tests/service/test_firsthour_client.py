@@ -1,4 +1,4 @@
-"""The client and CLI items of issue 18: ``submit --quiet``, ``project`` of an ``x,y`` file,
+"""The client and CLI a new user meets first: ``submit --quiet``, ``project`` of an ``x,y`` file,
 tqdm progress, ``to_dataframe()``, a sweep's default label."""
 
 from __future__ import annotations
@@ -15,10 +15,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from service import client_cli
-from service.client import Answer, Client, _Bar, _progress_bar, _TqdmBar, to_dataframe
-from service.config import ROOT
-from service.sweeps import default_label, grid
+from service.client import cli as client_cli
+from service.client.http import Answer, Client, _Bar, _progress_bar, _TqdmBar, to_dataframe
+from service.core.config import ROOT
+from service.domain.sweeps import default_label, grid
 from tests.service.conftest import FAST_SPEC, Stack
 
 
@@ -64,7 +64,7 @@ def test_project_a_hand_csv_with_an_x_y_header(
     implicit = json.loads(capsys.readouterr().out)
     assert client_cli.main(["project", str(tmp_path / "hand.csv"), "--order", "4", "--hand-path"]) == 0
     explicit = json.loads(capsys.readouterr().out)
-    # a hand path is projected in the chord frame by default (issue 14)
+    # a hand path is projected in the chord frame by default
     assert implicit == explicit and implicit["kind"] == "hand_chord"
     assert client_cli.is_hand_path_file(str(tmp_path / "hand.csv"))
     (tmp_path / "joints.csv").write_text("t,q1\n0,0\n0.5,0.2\n1,0.4\n")
@@ -80,7 +80,7 @@ def test_progress_uses_tqdm_and_falls_back_without_it(api: Client) -> None:
     assert "succeeded" in text.rsplit("\r", 1)[-1] and "\r" in text  # tqdm rewrites its line
     code = ("import sys, io\n"
             "sys.modules['tqdm'] = None\n"  # as if not installed
-            "from service.client import _progress_bar, _Bar, _TqdmBar\n"
+            "from service.client.http import _progress_bar, _Bar, _TqdmBar\n"
             "bar = _progress_bar(io.StringIO())\n"
             "print(type(bar) is _Bar)\n")
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from service import client_cli
 from service.client import Client
-from service.client_cli import main, parse_term
+from service.client import cli as client_cli
+from service.client.cli import main, parse_term
 from tests.fit_subjects import HAND_JERK, JOINT_JERK, subject, task
 from tests.service.conftest import Stack
 

@@ -11,12 +11,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from service import fits
-from service.config import Settings
-from service.db import session_scope
-from service.models import Fit, utcnow
-from solver.models import planar2
-from solver.spec import Planar2Spec
+from service.core.config import Settings
+from service.core.db import session_scope
+from service.core.tables import Fit, utcnow
+from service.domain import fits
+from solver.contract.spec import Planar2Spec
+from solver.formulation.models import planar2
 from tests.fit_subjects import HAND_JERK, JOINT_JERK, subject, task
 from tests.service.conftest import FAST_SPEC, TERMINAL, Stack
 
@@ -182,7 +182,7 @@ def test_a_movement_without_a_model_needs_one(stack: Stack) -> None:
 
 
 def test_default_boundary_is_the_projection_end_values_at_rest() -> None:
-    """Issue 13: the boundary defaults to the at-rest end values of the projected samples,
+    """The boundary defaults to the at-rest end values of the projected samples,
     estimated from all of them: over 12 noisy subjects (0.003 rad) its error is less than
     half the end samples' own noise; a given boundary is used as given."""
     true = task("msd-m3")["boundary"]

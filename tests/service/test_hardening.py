@@ -1,4 +1,4 @@
-"""Issue 15: every attack on the API is a 4xx (never a 500), on both backends."""
+"""Every attack on the API is a 4xx (never a 500), on both backends."""
 
 from __future__ import annotations
 
@@ -20,12 +20,12 @@ from sqlalchemy import func, select, text, update
 from sqlalchemy.exc import DBAPIError
 
 import solver
-from service import jobs
 from service.api import create_app
-from service.config import Settings
-from service.db import get_engine, session_scope, unreachable
-from service.models import Feature, Job, JobState, utcnow
-from solver.spec import ProblemSpec
+from service.core.config import Settings
+from service.core.db import get_engine, session_scope, unreachable
+from service.core.tables import Feature, Job, JobState, utcnow
+from service.domain import jobs
+from solver.contract.spec import ProblemSpec
 from tests.service.conftest import (
     FAST_SPEC,
     MEDIUM_SPEC,
@@ -181,8 +181,8 @@ def test_a_tiny_duration_projection_is_422_not_nulls(stack: Stack) -> None:
 def test_strict_mode_still_takes_integers_for_floats_and_every_example() -> None:
     from pydantic import TypeAdapter
 
-    from service.api.schemas import JobRequest
-    from service.config import ROOT
+    from service.api.schemas.jobs import JobRequest
+    from service.core.config import ROOT
 
     adapter = TypeAdapter(JobRequest)
     examples = sorted((ROOT / "examples").glob("*.json"))

@@ -10,13 +10,13 @@ from celery.exceptions import SoftTimeLimitExceeded
 from sqlalchemy import func, select, update
 
 import solver
-from service import jobs
-from service.config import Settings
-from service.db import session_scope
-from service.features import FEATURE_ORDER, extract_features
-from service.models import Job, JobState, Result, utcnow
-from service.tasks import run_job
-from solver.spec import ProblemSpec
+from service.core.config import Settings
+from service.core.db import session_scope
+from service.core.tables import Job, JobState, Result, utcnow
+from service.domain import jobs
+from service.domain.features import FEATURE_ORDER, extract_features
+from service.worker.tasks import run_job
+from solver.contract.spec import ProblemSpec
 from tests.service.conftest import FAST_SPEC
 
 

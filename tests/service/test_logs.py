@@ -14,8 +14,8 @@ from typing import Any
 
 import httpx
 
-from service import logs
-from service.config import ROOT, Settings
+from service.core import logs
+from service.core.config import ROOT, Settings
 from tests.service.conftest import FAST_SPEC, Worker, settings_env
 from tests.service.test_cli import _free_port
 
@@ -26,12 +26,12 @@ def _entries(log: Path) -> list[dict[str, Any]]:
 
 
 def test_json_formatter_fields() -> None:
-    record = logging.LogRecord("service.tasks", logging.WARNING, __file__, 1, "job %s: %s",
+    record = logging.LogRecord("service.worker.tasks", logging.WARNING, __file__, 1, "job %s: %s",
                                ("abc", "late"), None)
     logs.JobIdFilter().filter(record)
     entry = json.loads(logs.JsonFormatter().format(record))
     assert entry["message"] == "job abc: late" and entry["level"] == "warning"
-    assert entry["job_id"] == "-" and entry["logger"] == "service.tasks"
+    assert entry["job_id"] == "-" and entry["logger"] == "service.worker.tasks"
     token = logs.job_id.set("job-1")
     try:
         record.job_id = None
@@ -89,7 +89,7 @@ def test_api_and_worker_write_json_lines_with_the_job_id(
         api.wait(timeout=30)
 
     api_entries = _entries(api_log)
-    submitted = [e for e in api_entries if e["logger"] == "service.api.routers.jobs"]
+    submitted = [e for e in api_entries if e["logger"] == "service.api.routes.jobs"]
     assert submitted and submitted[0]["job_id"] == job_id
     assert submitted[0]["message"].startswith(f"job {job_id} submitted: planar2 msd, queued")
     posts = [e for e in api_entries if e.get("path") == "/v1/jobs" and e["method"] == "POST"]

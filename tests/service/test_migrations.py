@@ -11,8 +11,8 @@ from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 from sqlalchemy import inspect
 
-from service.db import alembic_config, get_engine, migrate
-from service.models import Base, include_object
+from service.core.db import alembic_config, get_engine, migrate
+from service.core.tables import Base, include_object
 from tests.service.conftest import Backend
 
 TABLES = {

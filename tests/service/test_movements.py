@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from service.movements import joint_angles
-from solver.models import planar2
-from solver.spec import Planar2Spec
+from service.domain.movements import joint_angles
+from solver.contract.spec import Planar2Spec
+from solver.formulation.models import planar2
 from tests.service.conftest import FAST_SPEC, Stack
 
 PROBLEM = "application/problem+json"
@@ -312,7 +312,7 @@ def _c3d_file(doc: dict[str, Any], seed: int) -> bytes:
 
 
 def test_c3d_upload_projection_search_fit(stack: Stack, solved: list[dict[str, Any]]) -> None:
-    """Issue 14 acceptance: a C3D file written here goes upload -> projection (hand path and
+    """Acceptance: a C3D file written here goes upload -> projection (hand path and
     elbow_down joint angles, l1 and l2 from the markers) -> search finding its computed
     source -> fit of a cost mixture from the stored movement, which finds the source's
     cost (msd m = 1, the hand's velocity) rather than the joints' velocity."""
@@ -394,7 +394,7 @@ def test_c3d_upload_projection_search_fit(stack: Stack, solved: list[dict[str, A
 def test_noisy_joint_samples_at_the_default_order_find_their_source(
     stack: Stack, solved: list[dict[str, Any]]
 ) -> None:
-    """Issue 14 acceptance: joint samples with 0.002 rad noise, projected with the default
+    """Acceptance: joint samples with 0.002 rad noise, projected with the default
     order rule (it stops at the noise, not at N = 10), find their source among the stored
     N = 10 results, compared on the common leading coefficients (search across orders)."""
     ours = {s["job_id"] for s in solved}  # other tests store the same specs: rank among ours

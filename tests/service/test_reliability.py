@@ -17,15 +17,24 @@ from sqlalchemy import update
 from sqlalchemy.engine import make_url
 
 import solver
-from service import jobs, tasks
 from service.api import create_app
-from service.config import Settings
-from service.db import migrate, session_scope
-from service.models import Job, utcnow
-from solver.spec import ProblemSpec
+from service.core.config import Settings
+from service.core.db import migrate, session_scope
+from service.core.tables import Job, utcnow
+from service.domain import jobs
+from service.worker import tasks
+from solver.contract.spec import ProblemSpec
 from tests.service.conftest import (
-    FAST_SPEC, MEDIUM_SPEC, SLOW_SPEC, TERMINAL, Stack, Worker, backends, make_backend,
-    make_settings, settings_env,
+    FAST_SPEC,
+    MEDIUM_SPEC,
+    SLOW_SPEC,
+    TERMINAL,
+    Stack,
+    Worker,
+    backends,
+    make_backend,
+    make_settings,
+    settings_env,
 )
 from tests.service.tcp_proxy import TcpProxy
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from solver.result import ResultDocument
+from solver.contract.result import ResultDocument
 from tests.service.conftest import FAST_SPEC, Stack
 
 

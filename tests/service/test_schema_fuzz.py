@@ -19,7 +19,7 @@ from hypothesis import HealthCheck, given, settings
 from schemathesis.checks import not_a_server_error, response_schema_conformance
 
 from service.api import create_app
-from service.db import migrate
+from service.core.db import migrate
 from tests.service.conftest import Stack, make_backend, make_settings
 
 #: Examples per operation; the whole run stays around a minute per backend.

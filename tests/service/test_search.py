@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from service.db import session_scope
-from service.features import space_signature
-from service.models import Feature, Job, Result, new_id, utcnow
+from service.core.db import session_scope
+from service.core.tables import Feature, Job, Result, new_id, utcnow
+from service.domain.features import space_signature
 from tests.service.conftest import FAST_SPEC, Stack
 
 PROBLEM = "application/problem+json"

@@ -1,4 +1,4 @@
-"""Fitted search keys (``service.search_keys``): the indexed search stays identical to a
+"""Fitted search keys (``service.domain.search_keys``): the indexed search stays identical to a
 numpy reference computed here with fitted keys, mixed key versions (rows inserted after a
 fit, a rebuild half done) and filters; the fitted key prunes more than the leading
 coefficients; the refit rules; ``method: approximate`` and its measured recall."""
@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from sqlalchemy import func, select, text, update
 
-from service import search_keys
-from service.db import session_scope
-from service.features import space_signature
-from service.models import Feature, SearchProjection
-from service.search import (
+from service.core.db import session_scope
+from service.core.tables import Feature, SearchProjection
+from service.domain import search_keys
+from service.domain.features import space_signature
+from service.domain.search import (
     APPROX_ROWS,
     KEY_SIZE,
     SearchFilters,
@@ -502,8 +502,8 @@ def test_inserts_carry_the_active_key(stack: Stack, fitted: dict[str, Any]) -> N
 def test_refresh_runs_one_rebuild_at_a_time(stack: Stack, monkeypatch: pytest.MonkeyPatch) -> None:
     """The workers' refresh (KeyRefresher, in a thread) skips while another connection
     holds the lock, then fits what is due; on SQLite (no keys) it does nothing."""
-    from service.db import get_engine
-    from service.tasks import KeyRefresher, refresh_keys
+    from service.core.db import get_engine
+    from service.worker.tasks import KeyRefresher, refresh_keys
 
     url, sig = stack.settings.database_url, space_signature("jacobi", 11, 2)
     _insert(stack, sig, _vectors(np.random.default_rng(7), 40, 20), "lock")

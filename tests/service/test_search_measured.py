@@ -9,9 +9,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from service.db import session_scope
-from service.features import space_signature
-from service.models import Movement, MovementFeature
+from service.core.db import session_scope
+from service.core.tables import Movement, MovementFeature
+from service.domain.features import space_signature
 from tests.service.conftest import Stack
 
 SIG = space_signature("jacobi", 12, 2)

@@ -1,4 +1,4 @@
-"""Issue 11: specs the solver cannot solve are refused before queueing (422 naming the field)."""
+"""Specs the solver cannot solve are refused before queueing (422 naming the field)."""
 
 from __future__ import annotations
 

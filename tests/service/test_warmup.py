@@ -9,10 +9,11 @@ from pathlib import Path
 
 import kombu
 
-from service import broker, tasks, warmup
-from service.config import Settings
+from service.core import broker
+from service.core.config import Settings
+from service.worker import tasks, warmup
 from solver import build_problem, compile_lagrangian
-from solver.compiled import libraries_cached
+from solver.derivation.kernels import libraries_cached
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 

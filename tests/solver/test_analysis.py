@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from solver.analysis import curvature, power_law, speed
-from solver.models import planar2
+from solver.analysis.kinematics import curvature, power_law, speed
+from solver.contract.spec import ProblemSpec
+from solver.formulation.models import planar2
 from solver.pipeline import hand_kinematics
-from solver.spec import ProblemSpec
 
 SPEC = ProblemSpec.model_validate({
     "model": {"type": "planar2", "l1": 0.30, "l2": 0.32},

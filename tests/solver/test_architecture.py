@@ -1,4 +1,4 @@
-"""The solver's modules depend on each other one way: no import circle (issue 16)."""
+"""The solver's modules depend on each other one way: no import circle."""
 
 from __future__ import annotations
 
@@ -41,7 +41,7 @@ def test_no_import_circle_in_solver() -> None:
     }
     # the package __init__ files re-export; the circle rule is about the modules themselves
     graph = {k: {m for m in v if not modules[m].name == "__init__.py"} for k, v in graph.items()}
-    assert "solver.pipeline" not in graph["solver.redundancy"]
+    assert "solver.pipeline" not in graph["solver.applications.redundancy"]
     state: dict[str, int] = {}
 
     def visit(node: str, path: list[str]) -> None:

@@ -1,17 +1,16 @@
 """Forward-mode (Dual) and Taylor-mode (TaylorDual) AD against SymPy derivatives.
 
 The test expression runs through the same path as a compiled Lagrangian: ``sympy.lambdify``
-with the solver's :data:`solver.autodiff.NAMESPACE` as its module.
+with the solver's :data:`solver.derivation.autodiff.NAMESPACE` as its module.
 """
 
 from __future__ import annotations
-
 
 import numpy as np
 import pytest
 import sympy as sp
 
-from solver.autodiff import NAMESPACE, Dual, TaylorDual, unsupported_functions
+from solver.derivation.autodiff import NAMESPACE, Dual, TaylorDual, unsupported_functions
 
 X, Y = sp.symbols("x y", real=True)
 #: sin, cos, exp, log, sqrt, atan, tan, integer / negative / fractional powers, division

@@ -10,7 +10,7 @@ import pytest
 from numpy.polynomial import polynomial as P
 from scipy.special import eval_jacobi
 
-from solver.basis import (
+from solver.expansion.basis import (
     Expansion,
     FourierBasis,
     JacobiBasis,

@@ -1,4 +1,4 @@
-"""Second-variation certificate (solver.certificate) on the oscillator F = q'^2 - k^2 q^2.
+"""Second-variation certificate (solver.method.certificate) on the oscillator F = q'^2 - k^2 q^2.
 
 q(0) = 0, q(T) = 1: the stationary solution is sin(kt)/sin(kT) with cost k cot(kT); the
 first point conjugate to 0 is pi/k. For T < pi/k it is the minimum; for T > pi/k the cost
@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 
 from solver import Boundary, JetSymbols, Problem, Status, compile_lagrangian, solve, solve_spec
-from solver.basis import Expansion, JacobiBasis, boundary_polynomial
-from solver.certificate import certify
-from solver.hybrid import FlowTrajectory
-from solver.integration import integration_error
-from solver.problem import BoundaryKind
-from solver.shooting import BoundaryConditions, multiple_shooting
-from solver.spec import SolverOptions
+from solver.contract.spec import SolverOptions
+from solver.expansion.basis import Expansion, JacobiBasis, boundary_polynomial
+from solver.formulation.problem import BoundaryKind
+from solver.method.certificate import certify
+from solver.method.hybrid import FlowTrajectory
+from solver.method.integration_error import integration_error
+from solver.method.shooting import BoundaryConditions, multiple_shooting
 
 K = 5.0
 

@@ -6,11 +6,10 @@ import json
 
 import numpy as np
 import pytest
+from conftest import EXAMPLES, exact_cost, table1_spec
 
 from solver import __version__
 from solver.cli import main
-
-from conftest import EXAMPLES, exact_cost, table1_spec
 
 
 def test_solve_summary(capsys) -> None:

@@ -1,4 +1,4 @@
-"""Acceptance sweep of issue 11: coarse shooting grids never give a confident wrong answer.
+"""Acceptance sweep: coarse shooting grids never give a confident wrong answer.
 
 For ``intervals`` 2, 3 and 5 on an MCTC, an MSD (with boundary velocities), an arm4
 geodesic with gravity and an ellipse case, every result either reaches the cost of a fine
@@ -13,12 +13,12 @@ import json
 from functools import cache
 
 import pytest
-
 from conftest import EXAMPLES
+
 from solver import solve_spec
 
 MCTC = {
-    "label": "MCTC T = 1 s, (0.3, 0.1) -> (-0.3, 0.3) (issue 11)",
+    "label": "MCTC T = 1 s, (0.3, 0.1) -> (-0.3, 0.3)",
     "model": {"type": "planar2"},
     "cost": {"type": "mctc", "plane": "horizontal"},
     "duration": 1.0,

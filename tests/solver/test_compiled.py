@@ -4,7 +4,7 @@ Every example Lagrangian family is evaluated by both backends at the same points
 gradient and Hessian (parameter optimization), the canonical right-hand side G, its
 Jacobian and the Jacobian-times-sensitivities product (multiple shooting), and Taylor mode
 (the gradient series along a jet, the momenta with the EL residual of eq. 2, the jets of
-canonical states: the tape of solver.taylor against TaylorDual). They must agree
+canonical states: the tape of solver.derivation.libraries.taylor against TaylorDual). They must agree
 to 1e-12 relative to the size of each array. The cross-process cache is checked for what
 it loads: only files whose content hashes to their name, from a directory only we can
 write.
@@ -19,13 +19,12 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import EXAMPLES, ROOT
 
 from solver import build_problem, compile_lagrangian
-from solver import compiled as backend
-from solver.hybrid import _particular
-from solver.paramopt import make_expansion_factory
-
-from conftest import EXAMPLES, ROOT
+from solver.derivation import kernels as backend
+from solver.method.hybrid import _particular
+from solver.method.paramopt import make_expansion_factory
 
 CASES = ["msd-m3", "msd-m1", "mctc-v-T1-T4", "geodesic-w1-2-4", "ellipse-eps0.5", "cloverleaf"]
 
@@ -79,7 +78,7 @@ def test_numba_backend_matches_dual_numbers(name) -> None:
 
 
 def _taylor_mode_agrees(fast, ref, t, jet, y_state) -> None:
-    """Taylor mode (the tape of solver.taylor vs TaylorDual): gradient series along a jet
+    """Taylor mode (the tape of solver.derivation.libraries.taylor vs TaylorDual): gradient series along a jet
     of order 2m, the momenta with the EL residual (eq. 2), jets of canonical states."""
     m = fast.m
     full = np.concatenate([jet, np.random.default_rng(5).standard_normal((2, *jet.shape[1:]))])
@@ -96,7 +95,7 @@ def test_taylor_tape_covers_every_supported_function() -> None:
     """tan, exp, log, atan, tanh, sqrt, negative, rational and symbolic powers, explicit t."""
     import sympy as sp
 
-    from solver.problem import JetSymbols
+    from solver.formulation.problem import JetSymbols
 
     jet = JetSymbols(2, 2)
     (a, b), (da, db) = jet.q[0], jet.q[1]
@@ -150,14 +149,14 @@ def test_kernels_of_another_library_version_are_never_loaded(monkeypatch) -> Non
     of a Lagrangian changes with the libraries' sources."""
     problem = build_problem(json.loads((EXAMPLES / "msd-m1.json").read_text()))
     key = backend.expression_key.__wrapped__(problem.lagrangian, problem.n, problem.m)
-    monkeypatch.setattr(backend, "_libraries_key", lambda: "an edited solver/taylor.py")
+    monkeypatch.setattr(backend, "_libraries_key", lambda: "an edited solver/derivation/libraries/taylor.py")
     assert backend.expression_key.__wrapped__(problem.lagrangian, problem.n, problem.m) != key
 
 
 SCRIPT = r"""
 import json, sys, time
 import solver
-from solver import compiled
+from solver.derivation import kernels as compiled
 spec = json.loads(sys.argv[1])
 problem = solver.build_problem(spec)
 start = time.perf_counter()

@@ -12,10 +12,7 @@ import pytest
 import sympy as sp
 from numpy.polynomial import Polynomial
 
-from solver.costs import COSTS, MODELS, Lagrangian, build_lagrangian
-from solver.models import arm4
-from solver.problem import Boundary, Problem
-from solver.spec import (
+from solver.contract.spec import (
     Arm4Spec,
     CostSpec,
     ExpressionSpec,
@@ -27,6 +24,9 @@ from solver.spec import (
     Planar2Spec,
     Viscosity,
 )
+from solver.formulation.costs import COSTS, MODELS, Lagrangian, build_lagrangian
+from solver.formulation.models import arm4
+from solver.formulation.problem import Boundary, Problem
 
 PLANAR_T1 = Planar2Spec(type="planar2", l1=0.30, l2=0.32)  # the arm of Table 1
 TABLE2 = Planar2Spec(type="planar2")

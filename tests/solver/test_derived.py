@@ -1,5 +1,5 @@
-"""The derivation cache (solver.derived): a cached solve needs no SymPy and gives the same
-result; a tampered, foreign or stale record is never loaded (issue 17)."""
+"""The derivation cache (solver.derivation.cache): a cached solve needs no SymPy and gives the same
+result; a tampered, foreign or stale record is never loaded."""
 
 from __future__ import annotations
 
@@ -15,9 +15,10 @@ import pytest
 import sympy as sp
 from conftest import table1_spec
 
-from solver import build_problem, derived
-from solver.compiled import expression_key
-from solver.spec import ProblemSpec
+from solver import build_problem
+from solver.contract.spec import ProblemSpec
+from solver.derivation import cache as derived
+from solver.derivation.kernels import expression_key
 
 SCRIPT = r"""
 import json, sys
@@ -139,7 +140,7 @@ def test_a_record_is_keyed_by_every_parameter_and_the_sources(
     derived.derive(*_jsons(longer), cache)
     assert len(derivations) == 2  # a model parameter
     _forget(monkeypatch)
-    monkeypatch.setattr(derived, "_sources_key", lambda: "an edited solver/costs.py")
+    monkeypatch.setattr(derived, "_sources_key", lambda: "an edited solver/formulation/costs.py")
     derived.derive(*_jsons(spec), cache)
     assert len(derivations) == 3  # the solver's sources
     assert len(list(tmp_path.glob("armoptdrv_*.json"))) == 3

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from solver import dop853
+from solver.method import dop853
 
 
 def test_consistency_and_quadrature_order_conditions() -> None:

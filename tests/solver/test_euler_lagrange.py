@@ -7,13 +7,12 @@ import time
 
 import numpy as np
 import pytest
+from conftest import analytic_jet
 
 from solver import compile_lagrangian
-from solver.compiled import expression_key as _expression_key
-from solver.costs import build_lagrangian
-from solver.spec import MsdSpec, Planar2Spec
-
-from conftest import analytic_jet
+from solver.contract.spec import MsdSpec, Planar2Spec
+from solver.derivation.kernels import expression_key as _expression_key
+from solver.formulation.costs import build_lagrangian
 
 ARM = Planar2Spec(type="planar2", l1=0.30, l2=0.32)
 TIMES = np.linspace(0.0, 1.0, 9)
@@ -119,7 +118,7 @@ def test_derivation_is_cached(lag, compiled) -> None:
 
 def test_cache_dir_is_never_executed_from(tmp_path, record_writes) -> None:
     """A file planted in the cache directory under the name the old disk cache used is
-    never executed: the source is regenerated in the process (issue 16)."""
+    never executed: the source is regenerated in the process."""
     fresh = build_lagrangian(Planar2Spec(type="planar2", l1=0.3017, l2=0.3203), MsdSpec(type="msd", m=2))
     cache = tmp_path / "cache"
     cache.mkdir()

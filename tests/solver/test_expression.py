@@ -14,8 +14,8 @@ import sympy.parsing.sympy_parser as sympy_parser
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from solver.expression import MAX_LENGTH, ExpressionError, canonical, jet_names, parse
-from solver.spec import ExpressionSpec
+from solver.contract.expression import MAX_LENGTH, ExpressionError, canonical, jet_names, parse
+from solver.contract.spec import ExpressionSpec
 
 q1, dq1, d3q1 = sp.symbols("q1 dq1 d3q1", real=True)
 t = sp.Symbol("t", real=True)

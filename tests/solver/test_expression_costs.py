@@ -17,20 +17,26 @@ import math
 import numpy as np
 import pytest
 import sympy as sp
+from conftest import EXAMPLES, exact_cost, table1_spec
 
 from solver import Boundary, JetSymbols, Problem, Status, build_problem, solve_spec, validate_spec
-from solver.basis import Expansion, JacobiBasis, boundary_polynomial
 from solver.catalog import catalog
-from solver.certificate import Certificate, certify
-from solver.costs import build_lagrangian, expression_symbols
-from solver.euler_lagrange import compile_lagrangian
-from solver.hybrid import FlowTrajectory
-from solver.integration import integration_error
-from solver.problem import BoundaryKind
-from solver.shooting import BoundaryConditions, multiple_shooting
-from solver.spec import ExpressionSpec, FreeSpec, MctcSpec, MsdSpec, Planar2Spec, ProblemSpec
-
-from conftest import EXAMPLES, exact_cost, table1_spec
+from solver.contract.spec import (
+    ExpressionSpec,
+    FreeSpec,
+    MctcSpec,
+    MsdSpec,
+    Planar2Spec,
+    ProblemSpec,
+)
+from solver.derivation.euler_lagrange import compile_lagrangian
+from solver.expansion.basis import Expansion, JacobiBasis, boundary_polynomial
+from solver.formulation.costs import build_lagrangian, expression_symbols
+from solver.formulation.problem import BoundaryKind
+from solver.method.certificate import Certificate, certify
+from solver.method.hybrid import FlowTrajectory
+from solver.method.integration_error import integration_error
+from solver.method.shooting import BoundaryConditions, multiple_shooting
 
 TABLE1_ARM = Planar2Spec(type="planar2", l1=0.30, l2=0.32)
 

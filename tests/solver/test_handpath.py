@@ -1,4 +1,4 @@
-"""Hand-path features (solver.handpath): eq. 13 as an integral, the chord frame, footnote 1."""
+"""Hand-path features (solver.expansion.handpath): eq. 13 as an integral, the chord frame, footnote 1."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from solver.analysis import hand_path_coefficients
-from solver.basis import JacobiBasis
-from solver.handpath import chord_frame, paper_frame, path_coefficients
-from solver.projection import SampleError, project_hand_path
+from solver.analysis.kinematics import hand_path_coefficients
+from solver.expansion.basis import JacobiBasis
+from solver.expansion.handpath import chord_frame, paper_frame, path_coefficients
+from solver.expansion.projection import SampleError, project_hand_path
 
 ORDER = 8
 

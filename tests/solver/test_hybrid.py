@@ -1,5 +1,5 @@
 """The hybrid method on the test problems of sec. 2.4 (Table 1), with analytic answers,
-and every termination status of :func:`solver.hybrid.solve`."""
+and every termination status of :func:`solver.method.hybrid.solve`."""
 
 from __future__ import annotations
 
@@ -7,13 +7,12 @@ import json
 
 import numpy as np
 import pytest
+from conftest import EXAMPLES, THETA0, THETAF, analytic_jet, analytic_theta, exact_cost, table1_spec
 
 from solver import Boundary, JetSymbols, Problem, Status, build_problem, solve
-from solver.hybrid import Trajectory, final_status
-from solver.status import MESSAGES, Stage
-from solver.spec import SolverOptions
-
-from conftest import EXAMPLES, THETA0, THETAF, analytic_jet, analytic_theta, exact_cost, table1_spec
+from solver.contract.spec import SolverOptions
+from solver.contract.status import MESSAGES, Stage
+from solver.method.hybrid import Trajectory, final_status
 
 #: Per-m options: small enough for the time budget, fine enough for the accuracy checks
 #: (the shooting integration error is ~h^8: m = 1 needs h = T/100 for 1e-9 in theta).

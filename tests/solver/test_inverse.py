@@ -1,4 +1,4 @@
-"""Inverse optimal control (solver.inverse): synthetic subjects with known mixtures are
+"""Inverse optimal control (solver.applications.inverse): synthetic subjects with known mixtures are
 recovered by the residual (weak Euler-Lagrange) fit and by the bilevel d_AB fit."""
 
 from __future__ import annotations
@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from solver.inverse import (
+from solver.applications.inverse import (
     MixturePredictor,
     bilevel_fit,
     effort_shares,
@@ -18,7 +18,7 @@ from solver.inverse import (
     simplex_grid,
     simplex_projection,
 )
-from solver.projection import SampleError
+from solver.expansion.projection import SampleError
 from tests.fit_subjects import GEODESIC, HAND_JERK, JOINT_JERK, MCTC, specs, subject
 
 TABLE1_MIX = [(0.8, HAND_JERK), (0.2, JOINT_JERK)]

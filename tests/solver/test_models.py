@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from solver.models import arm4, paths, planar2
-from solver.spec import Arm4Spec, PathSpec, Planar2Spec
+from solver.contract.spec import Arm4Spec, PathSpec, Planar2Spec
+from solver.formulation.models import arm4, paths, planar2
 
 RNG_SEED = 20060406
 TARGETS = {  # sec. 2.5, metres

@@ -27,7 +27,7 @@ import numpy as np
 import pytest
 
 from solver import solve_spec
-from solver.projection import project_hand_path
+from solver.expansion.projection import project_hand_path
 from solver.reproduce import table4
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
@@ -193,7 +193,7 @@ def test_table7_theta2_theta4_with_gravity_is_2_7392585():
 def test_geodesic_kinetic_energy_is_conserved():
     """Without gravity the geodesic has constant speed in the metric M: F(t) = C / T."""
     result = _solve("geodesic-1-4")
-    from solver.models import arm4
+    from solver.formulation.models import arm4
 
     q = np.asarray(result["trajectory"]["q"]).T
     dq = np.asarray(result["trajectory"]["dq"]).T

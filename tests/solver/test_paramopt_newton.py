@@ -12,20 +12,19 @@ import json
 
 import numpy as np
 import pytest
+from conftest import EXAMPLES
 
 from solver import build_problem, compile_lagrangian
-from solver.hybrid import _particular
-from solver.paramopt import (
+from solver.contract.spec import SolverOptions
+from solver.contract.status import Status
+from solver.formulation.problem import BoundaryKind
+from solver.method.hybrid import _particular
+from solver.method.paramopt import (
     coefficients_converged,
     make_expansion_factory,
     newton_orders,
     optimize_coefficients,
 )
-from solver.problem import BoundaryKind
-from solver.spec import SolverOptions
-from solver.status import Status
-
-from conftest import EXAMPLES
 
 CASES = sorted(
     p.stem for p in EXAMPLES.glob("*.json")

@@ -1,4 +1,4 @@
-"""The planar n-link arm (solver.models.planar): equal to planar2 at n = 2, its dynamics
+"""The planar n-link arm (solver.formulation.models.planar): equal to planar2 at n = 2, its dynamics
 checked against an independent derivation, its geodesic against scipy's solve_bvp."""
 
 from __future__ import annotations
@@ -10,9 +10,9 @@ from pydantic import ValidationError
 from scipy.integrate import solve_bvp
 
 from solver import solve_spec, validate_spec
-from solver.costs import build_lagrangian
-from solver.models import MODELS, planar, planar2
-from solver.spec import GeodesicSpec, MctcSpec, MsdSpec, Planar2Spec, PlanarSpec
+from solver.contract.spec import GeodesicSpec, MctcSpec, MsdSpec, Planar2Spec, PlanarSpec
+from solver.formulation.costs import build_lagrangian
+from solver.formulation.models import MODELS, planar, planar2
 
 ARM2 = Planar2Spec(
     type="planar2", l1=0.30, l2=0.33, m1=1.9, m2=1.2, r1=0.13, r2=0.15, I1=0.031, I2=0.041

@@ -1,13 +1,13 @@
-"""Projection of sampled data (solver.projection): eqs 5, 13, 17-20, order rule eq. 21."""
+"""Projection of sampled data (solver.expansion.projection): eqs 5, 13, 17-20, order rule eq. 21."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from solver.analysis import hand_path_coefficients
-from solver.basis import Expansion, FourierBasis, JacobiBasis, boundary_polynomial
-from solver.projection import (
+from solver.analysis.kinematics import hand_path_coefficients
+from solver.expansion.basis import Expansion, FourierBasis, JacobiBasis, boundary_polynomial
+from solver.expansion.projection import (
     SampleError,
     project_hand_path,
     project_trajectory,

@@ -47,8 +47,8 @@ def test_solver_runs_without_service_packages_and_writes_only_cache_dir(tmp_path
     for path in out["writes"]:
         assert str(Path(path).resolve()).startswith(str(cache.resolve())), path
     # the numba backend's generated module, the derivation record of the spec's model and
-    # cost (solver.derived), the two Lagrangian-independent libraries (solver.canonical,
-    # solver.taylor) and numba's __pycache__
+    # cost (solver.derivation.cache), the two Lagrangian-independent libraries (solver.derivation.libraries.canonical,
+    # solver.derivation.libraries.taylor) and numba's __pycache__
     assert out["writes"], "the fresh process writes the compiled kernels into cache_dir"
     names = sorted(p.name for p in cache.iterdir())
     assert len(names) == 5 and names[0] == "__pycache__", names
@@ -70,7 +70,7 @@ def test_solver_source_reads_no_environment() -> None:
 def test_import_solver_loads_no_optimizer_or_special_functions() -> None:
     """A cold start imports only what a solve needs: ``scipy.optimize`` (BFGS, brentq, the
     inverse kinematics), ``scipy.special``, ``scipy.integrate`` and ``sympy`` (derivations,
-    solver.lazy) load where they are used."""
+    solver.support.lazy) load where they are used."""
     code = (
         "import sys, solver; print(sorted(m for m in ('scipy.optimize', 'scipy.special', "
         "'scipy.integrate', 'scipy.stats', 'sympy') if m in sys.modules))"

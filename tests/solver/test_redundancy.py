@@ -1,4 +1,4 @@
-"""Redundancy resolution at the final target (sec. 2.7.1): solver.redundancy.resolve."""
+"""Redundancy resolution at the final target (sec. 2.7.1): solver.applications.redundancy.resolve."""
 
 from __future__ import annotations
 
@@ -8,16 +8,16 @@ import functools
 import numpy as np
 import pytest
 
-from solver.models import arm4
-from solver.pipeline import redundancy_document
-from solver.redundancy import (
+from solver.applications.redundancy import (
     Resolution,
     admissible_postures,
     resolve,
     screening_options,
     validate_redundancy,
 )
-from solver.spec import ProblemSpec, SolverOptions
+from solver.contract.spec import ProblemSpec, SolverOptions
+from solver.formulation.models import arm4
+from solver.pipeline import redundancy_document
 
 THETA1 = [np.pi / 2, -np.pi / 4, np.pi / 4, np.pi / 12]  # Table 7 start configurations
 THETA2 = [np.pi / 3, -np.pi / 12, np.pi / 8, np.pi / 4]

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from solver import ResultDocument, solve_spec
-from solver.basis import signature
-from solver.result import ShootingStage
+from solver.contract.result import ShootingStage
+from solver.expansion.basis import signature
 
 SPEC = {
     "model": {"type": "planar2"},
@@ -99,10 +99,10 @@ def test_missing_required_keys_are_rejected(document: ResultDocument) -> None:
 
 
 def test_one_signature_function() -> None:
-    import service.features
-    import solver.projection
+    import service.domain.features
+    import solver.expansion.projection
 
-    assert solver.projection.signature is signature
-    assert service.features.signature is signature
-    assert solver.basis.JacobiBasis(3, 10).signature(2) == "jacobi/m3/N10/n2/v1"
-    assert solver.basis.FourierBasis(6).signature(2, m=3) == "fourier/m3/N6/n2/v1"
+    assert solver.expansion.projection.signature is signature
+    assert service.domain.features.signature is signature
+    assert solver.expansion.basis.JacobiBasis(3, 10).signature(2) == "jacobi/m3/N10/n2/v1"
+    assert solver.expansion.basis.FourierBasis(6).signature(2, m=3) == "fourier/m3/N6/n2/v1"

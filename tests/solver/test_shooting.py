@@ -7,12 +7,12 @@ import time
 import warnings
 
 import numpy as np
-
 from conftest import EXAMPLES
+
 from solver import Status, build_problem, compile_lagrangian, solve
-from solver.problem import BoundaryKind
-from solver.shooting import BoundaryConditions, multiple_shooting
-from solver.spec import SolverOptions
+from solver.contract.spec import SolverOptions
+from solver.formulation.problem import BoundaryKind
+from solver.method.shooting import BoundaryConditions, multiple_shooting
 
 
 def _table1_m1():

@@ -1,4 +1,4 @@
-"""One status type for every stage and one message table (solver.status).
+"""One status type for every stage and one message table (solver.contract.status).
 
 Every block of the result document that reports a stage (paramopt, shooting, integration,
 certificate, redundancy, the solve itself) carries a ``status`` of :class:`Status` that its
@@ -10,16 +10,15 @@ from __future__ import annotations
 
 import pydantic
 import pytest
-
-from solver import solve_spec
-from solver.cli import _summary
-from solver.pipeline import redundancy_document
-from solver.redundancy import resolve
-from solver.result import Certificate, ParamOptStage, ResultDocument, ShootingStage
-from solver.status import MESSAGES, Stage, Status, message, status_of
-
 from conftest import table1_spec
 from test_redundancy import _spec as redundancy_spec
+
+from solver import solve_spec
+from solver.applications.redundancy import resolve
+from solver.cli import _summary
+from solver.contract.result import Certificate, ParamOptStage, ResultDocument, ShootingStage
+from solver.contract.status import MESSAGES, Stage, Status, message, status_of
+from solver.pipeline import redundancy_document
 
 
 def _stage_blocks(doc: ResultDocument) -> list[tuple[Stage, object]]:
@@ -36,7 +35,7 @@ def _stage_blocks(doc: ResultDocument) -> list[tuple[Stage, object]]:
 
 
 def test_status_numbers_never_change() -> None:
-    """The numbers 0-9 of the former solver.hybrid.Status (``status_code`` in stored
+    """The numbers 0-9 of the former solver.method.hybrid.Status (``status_code`` in stored
     results) are kept; new members are appended."""
     assert [(s.key, int(s)) for s in Status] == [
         ("converged", 0),

@@ -9,12 +9,11 @@ import json
 import pydantic
 import pytest
 import sympy as sp
+from conftest import exact_cost, table1_spec
 
 from solver import solve_spec, validate_spec
-from solver.costs import build_lagrangian
-from solver.spec import GeodesicSpec, MsdSpec, Planar2Spec, SumSpec
-
-from conftest import exact_cost, table1_spec
+from solver.contract.spec import GeodesicSpec, MsdSpec, Planar2Spec, SumSpec
+from solver.formulation.costs import build_lagrangian
 
 TABLE1_ARM = Planar2Spec(type="planar2", l1=0.30, l2=0.32)
 

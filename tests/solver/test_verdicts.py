@@ -1,4 +1,4 @@
-"""Issue 11: integration error, a flow-independent E_max, time limits, validation, Newton stops."""
+"""Integration error, a flow-independent E_max, time limits, validation, Newton stops."""
 
 from __future__ import annotations
 
@@ -9,17 +9,16 @@ import warnings
 
 import numpy as np
 import pytest
-
 from conftest import EXAMPLES
+from test_coarse_grids import MCTC
+
 from solver import Status, build_problem, solve, solve_spec, validate_spec
 from solver.cli import main
-from solver.hybrid import FlowTrajectory, NodeJetTrajectory, emax
-from solver.integration import integration_error, refinement
-from solver.problem import BoundaryKind
-from solver.shooting import BoundaryConditions, flow, multiple_shooting, rising_residual
-from solver.spec import LIMITS, SolverOptions
-
-from test_coarse_grids import MCTC
+from solver.contract.spec import LIMITS, SolverOptions
+from solver.formulation.problem import BoundaryKind
+from solver.method.hybrid import FlowTrajectory, NodeJetTrajectory, emax
+from solver.method.integration_error import integration_error, refinement
+from solver.method.shooting import BoundaryConditions, flow, multiple_shooting, rising_residual
 
 
 def _mctc(intervals: int, **solver) -> tuple:
@@ -128,7 +127,7 @@ def test_emax_rises_for_too_coarse_integration(fine) -> None:
     t, _, sh = _shoot(prob, lag, 3, 1)  # the discrete solution of a 3-interval grid
     coarse = emax(lag, NodeJetTrajectory(lag, t, sh.nodes, prob.boundary), np.linspace(0, 1, 7))
     assert coarse > 1e3 * sol.emax
-    # while on its own flow E_max stays at round-off, as it did before (issue 11, point 2)
+    # while on its own flow E_max stays at round-off, as it did before
     assert emax(lag, FlowTrajectory(lag, t, sh.nodes, 1), np.linspace(0, 1, 7)) < 1e-6
 
 

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
 import socket
+import tempfile
 import threading
 import time
 from collections.abc import Iterator
@@ -27,8 +27,8 @@ import pytest
 import uvicorn
 
 from service.api import create_app
-from service.config import ROOT
-from service.db import migrate
+from service.core.config import ROOT
+from service.core.db import migrate
 from tests.service.conftest import (
     FAST_SPEC,
     Backend,

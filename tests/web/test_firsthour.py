@@ -1,5 +1,5 @@
-"""Browser tests of what a new user meets first (issue 18) and of the dashboard built from
-GET /v1/catalog (issue 16 item 3): Playwright driving headless Debian Chromium."""
+"""Browser tests of what a new user meets first and of the dashboard built from
+GET /v1/catalog: Playwright driving headless Debian Chromium."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ import httpx
 import pytest
 
 from service.api.web import plotly_js_path
-from service.config import ROOT
+from service.core.config import ROOT
 from tests.web.conftest import WEB_FAST_SPEC, LiveServer
 from tests.web.test_dashboard import traces, unique, wait_plot
 

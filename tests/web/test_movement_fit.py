@@ -1,7 +1,7 @@
-"""The dashboard's "fit cost mixture" action of a stored measured movement (issue 14 item 4,
-issue 13 item 3): candidate terms chosen in forms built from GET /v1/catalog, the fit
-submitted with the movement's id, the fit view opened and linked back to the movement, the
-movement's fits listed; a refused fit says which term is wrong."""
+"""The dashboard's "fit cost mixture" action of a stored measured movement (candidate
+terms chosen in forms built from GET /v1/catalog, the fit submitted with the movement's id,
+the fit view opened and linked back to the movement, the movement's fits listed; a refused
+fit says which term is wrong."""
 
 from __future__ import annotations
 

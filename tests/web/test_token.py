@@ -8,8 +8,8 @@ from typing import Any
 import pytest
 
 from service.api import create_app
-from service.config import ROOT
-from service.db import migrate
+from service.core.config import ROOT
+from service.core.db import migrate
 from tests.service.conftest import Backend, make_settings
 from tests.web.conftest import WEB_FAST_SPEC, serve
 

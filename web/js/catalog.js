@@ -1,6 +1,6 @@
 /* What the server offers, from GET /v1/catalog: models (coordinates, units, hand names, parameters),
  * costs (the models they apply to, their parameters), bases, limits and the statuses of the stages
- * with their messages (the solver's one table, solver.status.MESSAGES). The dashboard keeps no
+ * with their messages (the solver's one table, solver.contract.status.MESSAGES). The dashboard keeps no
  * model or cost tables of its own: every form field, label and coordinate name comes from here. */
 import { api } from "./api.js";
 

@@ -1,0 +1,92 @@
+"""Fits of cost mixtures to measured movements: ``POST /v1/fits``, ``GET /v1/fits/{id}``,
+``POST /v1/fits/{id}:cancel``, ``GET /v1/fits`` (see :mod:`service.domain.fits`)."""
+
+from __future__ import annotations
+
+import logging
+from typing import Annotated, Any
+
+from fastapi import APIRouter, BackgroundTasks, Query, Response
+
+from service.api.deps import CeleryDep, SettingsDep
+from service.api.errors import Invalid, NotFound
+from service.core.db import session_scope
+from service.domain import fits
+from service.worker.tasks import enqueue_fit
+
+__all__ = ["router"]
+
+log = logging.getLogger(__name__)
+
+router = APIRouter(prefix="/fits", tags=["fits"])
+
+
+def _load(settings: SettingsDep, fit_id: str) -> dict[str, Any]:
+    with session_scope(settings.database_url) as session:
+        out = fits.report(session, fit_id)
+    if out is None:
+        raise NotFound(f"no fit {fit_id!r}")
+    return out
+
+
+def _publish(celery: Any, settings: Any, fit_id: str) -> None:
+    if not enqueue_fit(celery, settings, fit_id):
+        log.warning("fit %s is stored but its task was not published", fit_id)
+
+
+@router.post(
+    "",
+    status_code=202,
+    summary="Start a fit",
+    responses={422: {"description": "Bad samples, terms, model or grid (the field is named)."}},
+)
+def create_fit(
+    body: fits.FitRequest,
+    response: Response,
+    settings: SettingsDep,
+    celery: CeleryDep,
+    background: BackgroundTasks,
+) -> dict[str, Any]:
+    """Which mixture of the candidate ``terms`` explains the measured movement (``samples``,
+    or the stored movement ``movement_id``, whose model is the default): the ``residual``
+    (single-level), ``bilevel`` (d_AB over the simplex, fanned out as jobs) or ``auto``
+    (both) fit; ``GET`` the ``Location`` for its progress and result."""
+    with session_scope(settings.database_url) as session:
+        try:
+            fit = fits.create(session, body)
+        except fits.FitError as exc:
+            raise Invalid(str(exc), field=exc.field) from exc
+        fit_id = fit.id
+    background.add_task(_publish, celery, settings, fit_id)  # after the answer: never blocks it
+    response.headers["Location"] = f"/v1/fits/{fit_id}"
+    return _load(settings, fit_id)
+
+
+@router.get("", summary="List fits")
+def list_fits(
+    settings: SettingsDep,
+    limit: Annotated[int, Query(ge=1, le=200)] = 50,
+    movement_id: Annotated[
+        str | None, Query(max_length=36, description="Only the fits of this stored movement.")
+    ] = None,
+) -> dict[str, Any]:
+    """The newest fits first, with their state and raw weights."""
+    with session_scope(settings.database_url) as session:
+        return {"items": fits.list_fits(session, limit, movement_id=movement_id)}
+
+
+@router.get("/{fit_id}", summary="Get a fit")
+def get_fit(fit_id: str, settings: SettingsDep) -> dict[str, Any]:
+    """State, progress (jobs finished of the phase) and, when done, the result: ``weights``
+    (shares of effort), ``raw_weights``, ``distance``, ``rms``, ``uncertainty``,
+    ``landscape``, ``prediction_job_id``, ``method``."""
+    return _load(settings, fit_id)
+
+
+@router.post("/{fit_id}:cancel", summary="Cancel a fit")
+def cancel_fit(fit_id: str, settings: SettingsDep) -> dict[str, Any]:
+    """Cancel the fit and every unfinished job it created."""
+    with session_scope(settings.database_url) as session:
+        if fits.cancel(session, fit_id) is None:
+            raise NotFound(f"no fit {fit_id!r}")
+    return _load(settings, fit_id)

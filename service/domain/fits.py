@@ -1,0 +1,846 @@
+"""Fits of cost mixtures to measured movements (``/v1/fits``; :mod:`solver.applications.inverse`).
+
+A fit is a row of ``fits`` plus one ``fit_jobs`` row per job it created. The fit task
+(:func:`advance`, run by a worker) moves it through its phases and never waits on other
+jobs inside a worker process: when the jobs of a phase are not all finished it returns a
+delay and the task is published again with that countdown.
+
+The samples are the body's, or those of a stored measured movement (``movement_id``,
+:func:`from_movement`). Unless a ``boundary`` is given, the boundary of the predictions is
+the at-rest end values of a least-squares fit of all the samples
+(estimated with the coefficients, :func:`solver.applications.inverse.measure`), not the two noisy
+end
+samples.
+
+- ``start``: the samples are projected and, for ``residual`` and ``auto``, the residual
+  fit is computed (with its bootstrap); the grid jobs are submitted: the simplex grid for
+  ``bilevel`` / ``auto``, the K vertices (each term alone) for ``residual``. Identical
+  points reuse stored results like any submission.
+- ``grid``: once every grid job is finished, ``d_AB`` of each successful one is the
+  landscape; the vertices' costs are the terms' minimum costs ``C*_k`` (for ``weights``).
+  ``bilevel`` / ``auto`` refine the best grid point (``auto``: or the residual fit's
+  weights, if better) inline in the fit task, by Newton within the expansion
+  (:class:`solver.applications.inverse.MixturePredictor`); then the prediction job, a hybrid solve
+  of
+  the mixture at the fitted weights, is submitted. The task running the refinement holds the
+  fit's claim and beats ``heartbeat_at`` (:class:`service.worker.tasks.FitMonitor`): it stops
+  between inner solves once the fit is cancelled; a fit whose beats stop (its worker was
+  lost) is re-queued by the reaper (:func:`reap`), and failed after ``max_attempts`` lost
+  runs.
+- ``predict``: once it is finished, ``distance`` and ``rms`` are those of the prediction.
+
+Failed grid points are listed in ``result.failed`` and the best of the rest is used.
+Cancelling a fit cancels its jobs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from datetime import timedelta
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+from sqlalchemy import CursorResult, select, update
+from sqlalchemy.orm import Session, undefer
+
+import solver
+from service.core.config import Settings
+from service.core.tables import Fit, FitJob, Job, JobState, Movement, Result, new_id, utcnow
+from service.core.values import Value
+from service.domain import jobs
+from solver.applications.inverse import (
+    PREDICTION_SAMPLES,
+    MeasuredMovement,
+    MixturePredictor,
+    bilevel_fit,
+    effort_shares,
+    joint_rms,
+    measure,
+    mixture_cost,
+    predicted_distance,
+    residual_fit,
+    simplex_grid,
+)
+from solver.contract.spec import LIMITS, ModelSpec, ProblemSpec
+from solver.expansion.projection import SampleError
+from solver.formulation.costs import COSTS
+from solver.formulation.models import MODELS
+
+__all__ = [
+    "FitError",
+    "FitStopped",
+    "FitRequest",
+    "MAX_GRID_POINTS",
+    "validate",
+    "from_movement",
+    "create",
+    "advance",
+    "refinement_inputs",
+    "refine",
+    "predict",
+    "release",
+    "beat",
+    "report",
+    "cancel",
+    "reap",
+    "list_fits",
+]
+
+#: Most grid points (jobs) of one fit.
+MAX_GRID_POINTS = 200
+#: Delay before the fit task looks again at unfinished jobs, in seconds.
+POLL = 1.0
+MAX_SAMPLES = 100_000
+MAX_COORDINATES = int(LIMITS["coordinates"])
+
+_MODEL: TypeAdapter[Any] = TypeAdapter(ModelSpec)
+
+
+class FitError(ValueError):
+    """A fit request that cannot be processed; ``field`` names the body field at fault."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(f"{field}: {message}")
+        self.field = field
+
+
+class FitStopped(Exception):
+    """The refinement stopped: the fit was cancelled, or its claim was lost."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class FitSamples(_Strict):
+    """Joint samples (``values[i][j] = q_i(t_j)``) or a planar hand path (``hand[0]`` = x,
+    ``hand[1]`` = y), converted by the model's inverse kinematics where it is unique."""
+
+    t: list[Value] = Field(min_length=4, max_length=MAX_SAMPLES, description="Times, s.")
+    values: list[Annotated[list[Value], Field(max_length=MAX_SAMPLES)]] | None = Field(
+        None, max_length=MAX_COORDINATES, description="values[i][j] = q_i(t_j), rad."
+    )
+    hand: list[Annotated[list[Value], Field(max_length=MAX_SAMPLES)]] | None = Field(
+        None, max_length=3, description="hand[k][j]: hand coordinate k at t_j, m."
+    )
+
+
+class FitEndpoint(_Strict):
+    q: list[Value] = Field(max_length=MAX_COORDINATES)
+
+
+class FitBoundary(_Strict):
+    """Boundary positions of the predictions (default: the at-rest end values of the
+    samples' least-squares fit, :func:`solver.applications.inverse.measure`); at rest."""
+
+    start: FitEndpoint
+    end: FitEndpoint
+
+
+class FitTerm(_Strict):
+    cost: dict[str, Any] = Field(description="A cost spec, as a term of a sum without weight.")
+
+
+class FitRequest(_Strict):
+    """Body of ``POST /v1/fits``."""
+
+    label: Annotated[str, Field(max_length=200)] = ""
+    model: dict[str, Any] | None = Field(
+        None,
+        description='A model spec, e.g. {"type": "planar2"}; default: the movement\'s model.',
+    )
+    duration: Annotated[float, Field(gt=0, le=1e4)] | None = Field(
+        None, description="T, s; default: the samples' span."
+    )
+    samples: FitSamples | None = Field(None, description="The measured samples, or movement_id.")
+    movement_id: Annotated[str, Field(min_length=1, max_length=36)] | None = Field(
+        None, description="A stored measured movement (/v1/movements) instead of samples."
+    )
+    boundary: FitBoundary | None = None
+    terms: list[FitTerm] = Field(min_length=2, max_length=8, description="Candidate costs.")
+    method: Literal["residual", "bilevel", "auto"] = "auto"
+    grid: Annotated[int, Field(ge=2, le=50)] | None = Field(
+        None,
+        description="Points per edge of the simplex grid (default 5, 4 for 3 terms, 3 for more).",
+    )
+    tol: Annotated[float, Field(gt=0, le=0.5)] = Field(
+        1e-3, description="Tolerance of the local refinement on the weights."
+    )
+
+
+def _field(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _joint_values(body: FitRequest, model: Any) -> np.ndarray:
+    entry = MODELS[model.type]
+    n = entry.n(model)
+    s = body.samples
+    if s is None:
+        raise FitError("samples", "give 'samples' or 'movement_id'")
+    if (s.values is None) == (s.hand is None):
+        raise FitError("samples", "give exactly one of 'values' (joint samples) or 'hand'")
+    if s.values is not None:
+        if len(s.values) != n:
+            raise FitError(
+                "samples.values",
+                f"model {model.type!r} has {n} coordinates, the samples have {len(s.values)}",
+            )
+        return np.asarray(s.values, dtype=float)
+    hand = np.asarray(s.hand, dtype=float)
+    if hand.shape[0] != entry.dim:
+        raise FitError(
+            "samples.hand",
+            f"model {model.type!r} has a {entry.dim}-D hand, the samples have {hand.shape[0]} rows",
+        )
+    q = np.empty((n, hand.shape[1]))
+    for j in range(hand.shape[1]):
+        try:
+            q[:, j] = entry.inverse_kinematics(model, hand[:, j])
+        except ValueError as exc:  # NotDefined is a ValueError too
+            raise FitError(f"samples.hand[:][{j}]", str(exc)) from None
+    return np.unwrap(q, axis=1)
+
+
+def validate(body: FitRequest) -> tuple[ProblemSpec, MeasuredMovement]:
+    """Check a fit request and project its samples.
+
+    Returns the spec of the sum of all terms (weights 1; its model, duration and boundary
+    are placeholders) and the measured movement.
+
+    Raises
+    ------
+    FitError
+        Naming the field (``model``, ``terms[k].cost...``, ``samples...``, ``boundary``,
+        ``grid``).
+    """
+    model = _model(body.model)
+    n = MODELS[model.type].n(model)
+    spec_json = {
+        "model": body.model,
+        "duration": 1.0,
+        "cost": {"type": "sum", "terms": [{"weight": 1.0, "cost": t.cost} for t in body.terms]},
+        "boundary": {"type": "discrete", "start": {"q": [0.0] * n}, "end": {"q": [1.0] * n}},
+    }
+    try:
+        spec = ProblemSpec.model_validate(spec_json)
+        solver.validate_spec(spec)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        raise FitError(_rename(_field(first["loc"])), first["msg"]) from None
+    except ValueError as exc:
+        where, _, message = str(exc).partition(": ")
+        raise FitError(_rename(where) if message else "terms", message or str(exc)) from None
+    q = _joint_values(body, model)
+    assert body.samples is not None
+    ends = _ends(body, n)
+    m = COSTS["sum"].order(spec.cost)
+    try:
+        movement = measure(body.samples.t, q, m, duration=body.duration, start=ends[0], end=ends[1])
+    except SampleError as exc:
+        raise FitError("samples", str(exc)) from None
+    k = len(body.terms)
+    points = math.comb(_grid(body) - 1 + k - 1, k - 1)  # len(simplex_grid(k, grid))
+    if body.method != "residual" and points > MAX_GRID_POINTS:
+        raise FitError(
+            "grid", f"{points} grid points for {k} terms; at most {MAX_GRID_POINTS} are allowed"
+        )
+    return spec, movement
+
+
+def _ends(body: FitRequest, n: int) -> tuple[list[float] | None, list[float] | None]:
+    """The given boundary positions (``None``: estimated from the samples, :func:`measure`)."""
+    if body.boundary is None:
+        return None, None
+    for side in ("start", "end"):
+        value = getattr(body.boundary, side).q
+        if len(value) != n:
+            raise FitError(f"boundary.{side}.q", f"{n} values needed, got {len(value)}")
+    return body.boundary.start.q, body.boundary.end.q
+
+
+def _model(model: dict[str, Any] | None) -> Any:
+    if model is None:
+        raise FitError("model", "give 'model' (or a 'movement_id' whose movement has one)")
+    try:
+        return _MODEL.validate_python(model)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        raise FitError(_field(("model", *first["loc"][1:])), first["msg"]) from None
+
+
+def from_movement(session: Session, body: FitRequest) -> FitRequest:
+    """The body with the samples and, unless given, the model of its stored movement
+    (``movement_id``); the body itself if it has samples.
+
+    The movement's joint samples are used (joint angles, or the joint angles of a hand path
+    stored with ``ik``); a hand path without them is converted by the model's inverse
+    kinematics like a ``hand`` body.
+
+    Raises
+    ------
+    FitError
+        Both or neither of ``samples`` and ``movement_id``; no such movement (field
+        ``movement_id``); a ``model`` other than the movement's, or none at all (``model``).
+    """
+    if body.samples is not None and body.movement_id is not None:
+        raise FitError("movement_id", "give 'samples' or 'movement_id', not both")
+    if body.movement_id is None:
+        if body.samples is None:
+            raise FitError("samples", "give 'samples' or 'movement_id'")
+        return body
+    movement = session.get(Movement, body.movement_id, options=[undefer(Movement.samples)])
+    if movement is None:
+        raise FitError("movement_id", f"no movement {body.movement_id!r}")
+    stored = movement.samples
+    if stored.get("t") is None:
+        raise FitError("movement_id", f"movement {movement.id} has no sample times")
+    joint = stored.get("values") if movement.source == "trajectory" else stored.get("q")
+    samples = (
+        FitSamples(t=stored["t"], values=joint)
+        if joint is not None
+        else FitSamples(t=stored["t"], hand=[stored["x"], stored["y"]])
+    )
+    recorded = (movement.details or {}).get("model")
+    model = body.model if body.model is not None else recorded
+    if body.model is not None and recorded is not None:
+        given, own = _model(body.model).model_dump(), _model(recorded).model_dump()
+        if given != own:
+            raise FitError(
+                "model",
+                f"movement {movement.id} was recorded with the model {own}, not {given} "
+                "(leave 'model' out to use the movement's)",
+            )
+    if model is None:
+        raise FitError("model", f"movement {movement.id} was stored without a model: give 'model'")
+    return body.model_copy(update={"samples": samples, "model": model})
+
+
+def _rename(where: str) -> str:
+    """``cost.terms[k].cost...`` of the sum spec -> ``terms[k].cost...`` of the body."""
+    if where.startswith("cost.terms"):
+        return where[len("cost.") :]
+    return where if where.startswith(("model", "terms")) else f"terms ({where})"
+
+
+def _grid(body: FitRequest) -> int:
+    if body.grid is not None:
+        return body.grid
+    return {2: 5, 3: 4}.get(len(body.terms), 3)
+
+
+def _job_spec(
+    body: FitRequest, movement: MeasuredMovement, weights: Any, label: str
+) -> ProblemSpec:
+    """The problem of ``sum_k w_k F_k`` on the measured task (boundary at rest)."""
+    return ProblemSpec.model_validate(
+        {
+            "label": label[:200],
+            "model": body.model,
+            "cost": mixture_cost([t.cost for t in body.terms], [float(w) for w in weights]),
+            "duration": movement.duration,
+            "boundary": {
+                "type": "discrete",
+                "start": {"q": movement.start.tolist()},
+                "end": {"q": movement.end.tolist()},
+            },
+            "output": {"samples": PREDICTION_SAMPLES, "order": movement.projection.order},
+        }
+    )
+
+
+def _shown(weights: Any) -> str:
+    return "[" + ", ".join(f"{float(w):.3g}" for w in weights) + "]"
+
+
+def create(session: Session, body: FitRequest) -> Fit:
+    """Validate and store a fit (state ``queued``, phase ``start``) in the caller's
+    transaction; the caller publishes the fit task after commit.
+
+    Raises
+    ------
+    FitError
+    """
+    body = from_movement(session, body)
+    validate(body)
+    fit = Fit(
+        id=new_id(),
+        label=body.label,
+        movement_id=body.movement_id,
+        request=body.model_dump(mode="json"),
+        state=JobState.queued.value,
+        phase="start",
+        created_at=utcnow(),
+        progress={"phase": "start", "finished": 0, "total": 0},
+    )
+    session.add(fit)
+    session.flush()
+    return fit
+
+
+def _submit(
+    session: Session,
+    fit: Fit,
+    body: FitRequest,
+    movement: MeasuredMovement,
+    points: list[Any],
+    role: str,
+    start: int,
+) -> list[str]:
+    to_enqueue = []
+    for position, w in enumerate(points, start):
+        spec = _job_spec(body, movement, w, f"fit {fit.label or fit.id[:8]} {role} w={_shown(w)}")
+        job, needs_enqueue = jobs.submit(session, spec)
+        session.add(
+            FitJob(
+                fit_id=fit.id,
+                position=position,
+                role=role,
+                weights=[float(x) for x in w],
+                job_id=job.id,
+            )
+        )
+        if needs_enqueue:
+            to_enqueue.append(job.id)
+    session.flush()
+    return to_enqueue
+
+
+def _rows(session: Session, fit_id: str, role: str | None = None) -> list[Any]:
+    query = (
+        select(
+            FitJob.position,
+            FitJob.role,
+            FitJob.weights,
+            Job.id,
+            Job.state,
+            Job.error,
+            Job.result_id,
+        )
+        .join(Job, Job.id == FitJob.job_id)
+        .where(FitJob.fit_id == fit_id)
+        .order_by(FitJob.position)
+    )
+    if role is not None:
+        query = query.where(FitJob.role == role)
+    return list(session.execute(query).all())
+
+
+def _documents(session: Session, rows: list[Any]) -> dict[str, dict[str, Any]]:
+    ids = {r.result_id for r in rows if r.result_id}
+    if not ids:
+        return {}
+    results = session.scalars(
+        select(Result).options(undefer(Result.document)).where(Result.id.in_(ids))
+    ).all()
+    return {r.id: r.document for r in results}
+
+
+def _terminal(state: str) -> bool:
+    return JobState(state).terminal
+
+
+class Step:
+    """What a step of the fit task did: the jobs to publish, the delay before the next step
+    (``None``: the fit is finished, or another task carries it on), and, if the next step
+    is the refinement (run outside any transaction: it solves inline), the token of the
+    claim this task holds on it."""
+
+    def __init__(
+        self, to_enqueue: list[str], again: float | None, claim: str | None = None
+    ) -> None:
+        self.to_enqueue, self.again, self.claim = to_enqueue, again, claim
+
+    @property
+    def refine(self) -> bool:
+        return self.claim is not None
+
+
+def _updated(session: Session, statement: Any) -> int:
+    result: CursorResult[Any] = session.execute(statement)  # type: ignore[assignment]
+    return result.rowcount
+
+
+def _claim_refinement(session: Session, fit: Fit, worker: str) -> Step:
+    """Claim the refinement for this task; a fit already claimed is left to its holder
+    (or, if that holder was lost, to the reaper)."""
+    token = new_id()
+    claimed = _updated(
+        session,
+        update(Fit)
+        .where(Fit.id == fit.id, Fit.claim_token.is_(None))
+        .values(claim_token=token, worker=worker, heartbeat_at=utcnow()),
+    )
+    return Step([], 0.0, claim=token) if claimed else Step([], None)
+
+
+def advance(session: Session, fit_id: str, worker: str = "worker") -> Step:
+    """One step of the fit task (see the module docstring), in one short transaction."""
+    fit = session.get(Fit, fit_id)
+    if fit is None or _terminal(fit.state):
+        return Step([], None)
+    body = FitRequest.model_validate(fit.request)
+    try:
+        spec, movement = validate(body)
+    except FitError as exc:  # validated at submission; kept for a changed solver
+        _finish(fit, JobState.failed, error=str(exc))
+        return Step([], None)
+    fit.state = JobState.running.value
+    if fit.phase == "start":
+        return _start(session, fit, body, spec, movement)
+    if fit.phase == "refine":
+        return _claim_refinement(session, fit, worker)
+    rows = _rows(session, fit.id)
+    unfinished = [r for r in rows if not _terminal(r.state)]
+    fit.progress = {"phase": fit.phase, "finished": len(rows) - len(unfinished), "total": len(rows)}
+    if unfinished:
+        return Step([], POLL)
+    if fit.phase == "grid":
+        points, min_costs = _landscape(rows, _documents(session, rows), movement)
+        fit.data = {**(fit.data or {}), "landscape": points, "min_costs": min_costs}
+        fit.phase = "refine"
+        session.flush()
+        return _claim_refinement(session, fit, worker)
+    return _conclude(session, fit, body, movement, rows)
+
+
+def refinement_inputs(
+    session: Session, fit_id: str
+) -> tuple[FitRequest, MeasuredMovement, dict[str, Any]] | None:
+    """What the refinement needs (``None`` if the fit is not in that phase any more)."""
+    fit = session.get(Fit, fit_id)
+    if fit is None or fit.phase != "refine" or _terminal(fit.state):
+        return None
+    body = FitRequest.model_validate(fit.request)
+    return body, validate(body)[1], dict(fit.data or {})
+
+
+def refine(
+    body: FitRequest,
+    movement: MeasuredMovement,
+    data: dict[str, Any],
+    should_stop: Callable[[], bool] = lambda: False,
+) -> tuple[list[float], int, str | None]:
+    """The fitted raw weights (no database access): the residual fit's for ``residual``,
+    else the grid's best refined inline (``auto``: the residual fit's weights are a
+    candidate start too), each inner solve a Newton parameter optimization within the
+    expansion (:class:`solver.applications.inverse.MixturePredictor`: no compilation per weight,
+    well
+    under a second each). Returns ``(weights, inline solves, error)``.
+
+    ``should_stop()`` is asked before each inner solve.
+
+    Raises
+    ------
+    FitStopped
+        ``should_stop()`` said so (the fit was cancelled or its claim lost).
+    """
+    residual_w = np.asarray(data["residual"]["raw_weights"])
+    if body.method == "residual":
+        return residual_w.tolist(), 0, None
+    spec = validate(body)[0]
+    assert spec.cost.type == "sum"
+    predictor = MixturePredictor(spec.model, [t.cost for t in spec.cost.terms], movement)
+
+    def objective(w: np.ndarray) -> float | None:
+        if should_stop():
+            raise FitStopped
+        return predictor(w)
+
+    try:
+        out = bilevel_fit(
+            objective,
+            len(body.terms),
+            grid=_grid(body),
+            tol=body.tol,
+            landscape=[(p["weights"], p["distance"]) for p in data["landscape"]],
+            start=residual_w if body.method == "auto" else None,
+        )
+    except RuntimeError as exc:
+        return [], 0, str(exc)
+    return [float(w) for w in out.raw_weights], out.evaluations, None
+
+
+def release(session: Session, fit_id: str, claim: str) -> bool:
+    """Give the refinement's claim up; ``False`` if this run no longer held it."""
+    return bool(
+        _updated(
+            session,
+            update(Fit)
+            .where(Fit.id == fit_id, Fit.claim_token == claim)
+            .values(claim_token=None, worker=None),
+        )
+    )
+
+
+def beat(session: Session, fit_id: str, claim: str) -> bool:
+    """Heartbeat of the refinement; ``False`` if it should stop (the fit is finished or
+    cancelled, or this run lost its claim)."""
+    running = [JobState.queued.value, JobState.running.value]
+    return bool(
+        _updated(
+            session,
+            update(Fit)
+            .where(Fit.id == fit_id, Fit.claim_token == claim, Fit.state.in_(running))
+            .values(heartbeat_at=utcnow()),
+        )
+    )
+
+
+def predict(
+    session: Session,
+    fit_id: str,
+    claim: str,
+    weights: list[float],
+    evaluations: int,
+    error: str | None,
+) -> Step:
+    """After the refinement: submit the prediction job at ``weights`` (or fail the fit),
+    and give the claim up; nothing if this run no longer held it."""
+    if not release(session, fit_id, claim):
+        return Step([], None)
+    fit = session.get(Fit, fit_id)
+    if fit is None or fit.phase != "refine" or _terminal(fit.state):
+        return Step([], None)
+    if error is not None:
+        _finish(fit, JobState.failed, error=error)
+        return Step([], None)
+    body = FitRequest.model_validate(fit.request)
+    movement = validate(body)[1]
+    position = len(_rows(session, fit.id))
+    to_enqueue = _submit(session, fit, body, movement, [weights], "prediction", position)
+    fit.data = {**(fit.data or {}), "raw_weights": weights, "evaluations": evaluations}
+    fit.phase = "predict"
+    return Step(to_enqueue, POLL)
+
+
+def _start(
+    session: Session, fit: Fit, body: FitRequest, spec: ProblemSpec, movement: MeasuredMovement
+) -> Step:
+    """The residual fit (every method: its bootstrap is the reported uncertainty) and the
+    grid jobs."""
+    assert spec.cost.type == "sum"
+    terms = [t.cost for t in spec.cost.terms]
+    ends = _ends(body, movement.values.shape[0])
+    residual = residual_fit(
+        spec.model,
+        terms,
+        movement.t,
+        movement.values,
+        duration=movement.duration,
+        order=movement.projection.order,
+        start=ends[0],
+        end=ends[1],
+    )
+    data: dict[str, Any] = {
+        "projection": movement.projection.as_dict(),
+        "residual": residual.as_dict(),
+    }
+    k = len(body.terms)
+    points = list(np.eye(k)) if body.method == "residual" else simplex_grid(k, _grid(body))
+    to_enqueue = _submit(session, fit, body, movement, points, "grid", 0)
+    fit.data, fit.phase = data, "grid"
+    fit.progress = {"phase": "grid", "finished": 0, "total": len(points)}
+    return Step(to_enqueue, POLL)
+
+
+def _landscape(
+    rows: list[Any], documents: dict[str, dict[str, Any]], movement: MeasuredMovement
+) -> tuple[list[dict[str, Any]], list[float | None]]:
+    """Grid points with their ``d_AB`` (None where the job failed) and, per vertex, the
+    minimum cost ``C*_k`` of the term alone."""
+    points, k = [], len(rows[0].weights) if rows else 0
+    min_costs: list[float | None] = [None] * k
+    for r in rows:
+        doc = documents.get(r.result_id) if r.result_id else None
+        d = None
+        if doc is not None and doc.get("success") and r.state == JobState.succeeded.value:
+            d = predicted_distance(movement, doc["trajectory"]["t"], doc["trajectory"]["q"])
+            hot = [i for i, w in enumerate(r.weights) if w > 0]
+            if len(hot) == 1:
+                min_costs[hot[0]] = doc["cost"]
+        points.append(
+            {
+                "weights": r.weights,
+                "distance": d,
+                "job_id": r.id,
+                "state": r.state,
+                "error": None if d is not None else (r.error or (doc or {}).get("message")),
+            }
+        )
+    return points, min_costs
+
+
+def _conclude(
+    session: Session, fit: Fit, body: FitRequest, movement: MeasuredMovement, rows: list[Any]
+) -> Step:
+    data = dict(fit.data or {})
+    prediction = [r for r in rows if r.role == "prediction"][-1]
+    doc = _documents(session, [prediction]).get(prediction.result_id or "")
+    raw = data["raw_weights"]
+    min_costs = data["min_costs"]
+    distance = rms = None
+    if doc is not None and doc.get("success"):
+        t, q = doc["trajectory"]["t"], doc["trajectory"]["q"]
+        distance = predicted_distance(movement, t, q)
+        rms = joint_rms(movement, t, q)
+    residual = data["residual"]
+    fit.result = {
+        "method": body.method,
+        "movement_id": body.movement_id,
+        "boundary": {
+            "start": {"q": movement.start.tolist()},
+            "end": {"q": movement.end.tolist()},
+            "source": "given" if body.boundary is not None else "rest_end_values",
+        },
+        "terms": [t.cost for t in body.terms],
+        "raw_weights": raw,
+        "weights": effort_shares(raw, min_costs) if None not in min_costs else None,
+        "min_costs": min_costs,
+        "distance": distance,
+        "rms": None if rms is None else {"rad": rms, "deg": float(np.degrees(rms))},
+        "uncertainty": residual["uncertainty"],
+        "residual": residual,
+        "landscape": [
+            {k: p[k] for k in ("weights", "distance", "job_id", "state")} for p in data["landscape"]
+        ],
+        "failed": [
+            {"weights": p["weights"], "job_id": p["job_id"], "error": p["error"]}
+            for p in data["landscape"]
+            if p["distance"] is None
+        ],
+        "refinement_solves": data["evaluations"],
+        "prediction_job_id": prediction.id,
+        "prediction_state": prediction.state,
+        "projection": data["projection"],
+        "measured": {"t": movement.t.tolist(), "q": movement.values.T.tolist()},
+    }
+    state = JobState.succeeded if distance is not None else JobState.failed
+    _finish(
+        fit,
+        state,
+        error=None
+        if distance is not None
+        else f"the prediction job {prediction.id} did not succeed ({prediction.state})",
+    )
+    return Step([], None)
+
+
+def _finish(fit: Fit, state: JobState, error: str | None = None) -> None:
+    fit.state, fit.error, fit.finished_at = state.value, error, utcnow()
+    fit.progress = {**(fit.progress or {}), "phase": "done"}
+
+
+def reap(session: Session, settings: Settings) -> list[str]:
+    """Settle the fits whose refinement lost its worker (no heartbeat for
+    ``heartbeat_timeout``): re-queued (the claim dropped; the caller publishes the fit task
+    of each returned id) until ``max_attempts`` such runs, then failed saying so."""
+    now = utcnow()
+    stale = session.execute(
+        select(Fit.id, Fit.claim_token, Fit.attempts, Fit.worker, Fit.phase).where(
+            Fit.state.in_([JobState.queued.value, JobState.running.value]),
+            Fit.claim_token.is_not(None),
+            Fit.heartbeat_at < now - timedelta(seconds=settings.heartbeat_timeout),
+        )
+    ).all()
+    requeue = []
+    for fit in stale:
+        attempts = fit.attempts + 1
+        values: dict[str, Any] = {"claim_token": None, "worker": None, "attempts": attempts}
+        if attempts >= settings.max_attempts:
+            values.update(
+                state=JobState.failed.value,
+                finished_at=now,
+                error=f"the worker running the fit's {fit.phase} step was lost "
+                f"(last {fit.worker}), {attempts} time(s); max_attempts is "
+                f"{settings.max_attempts}",
+            )
+        settled = _updated(
+            session,
+            update(Fit)
+            .where(Fit.id == fit.id, Fit.claim_token == fit.claim_token)
+            .values(**values),
+        )
+        if settled and "state" not in values:
+            requeue.append(fit.id)
+    return requeue
+
+
+def report(session: Session, fit_id: str) -> dict[str, Any] | None:
+    """``GET /v1/fits/{id}`` (``None`` if there is no such fit)."""
+    fit = session.get(Fit, fit_id)
+    if fit is None:
+        return None
+    rows = _rows(session, fit.id)
+    finished = sum(1 for r in rows if _terminal(r.state))
+    return {
+        "id": fit.id,
+        "label": fit.label,
+        "state": fit.state,
+        "phase": fit.phase,
+        "method": fit.request.get("method", "auto"),
+        "model": fit.request["model"],
+        "terms": fit.request["terms"],
+        "created_at": fit.created_at,
+        "finished_at": fit.finished_at,
+        "progress": {**(fit.progress or {}), "jobs_finished": finished, "jobs": len(rows)},
+        "error": fit.error,
+        "attempts": fit.attempts,
+        "movement_id": fit.movement_id,
+        "result": fit.result,
+        "jobs": [
+            {"job_id": r.id, "role": r.role, "weights": r.weights, "state": r.state} for r in rows
+        ],
+        "links": _links(fit),
+    }
+
+
+def _links(fit: Fit) -> dict[str, str]:
+    links = {"self": f"/v1/fits/{fit.id}", "cancel": f"/v1/fits/{fit.id}:cancel"}
+    if fit.movement_id is not None:
+        links["movement"] = f"/v1/movements/{fit.movement_id}"
+    return links
+
+
+def cancel(session: Session, fit_id: str) -> bool | None:
+    """Cancel a fit and its jobs; ``None`` if there is no such fit, ``False`` if it was
+    already finished."""
+    fit = session.get(Fit, fit_id)
+    if fit is None:
+        return None
+    if _terminal(fit.state):
+        return False
+    _finish(fit, JobState.cancelled)
+    for r in _rows(session, fit.id):
+        if not _terminal(r.state):
+            jobs.request_cancel(session, r.id)
+    return True
+
+
+def list_fits(
+    session: Session, limit: int = 50, movement_id: str | None = None
+) -> list[dict[str, Any]]:
+    """The newest fits first (``GET /v1/fits``), those of ``movement_id`` if given."""
+    query = select(Fit)
+    if movement_id is not None:
+        query = query.where(Fit.movement_id == movement_id)
+    rows = session.scalars(query.order_by(Fit.created_at.desc(), Fit.id.desc()).limit(limit)).all()
+    return [
+        {
+            "id": f.id,
+            "label": f.label,
+            "state": f.state,
+            "phase": f.phase,
+            "method": f.request.get("method", "auto"),
+            "movement_id": f.movement_id,
+            "created_at": f.created_at,
+            "raw_weights": (f.result or {}).get("raw_weights"),
+            "links": _links(f),
+        }
+        for f in rows
+    ]

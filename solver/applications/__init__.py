@@ -1,0 +1,6 @@
+"""Layer 5, applications built on the method.
+
+- :mod:`solver.applications.redundancy`  redundancy resolution of the 4-DOF arm (sec. 2.7.1)
+- :mod:`solver.applications.inverse`     inverse optimal control: which cost mixture explains a
+  movement
+"""

@@ -1,0 +1,649 @@
+"""The hybrid method (Fig. 1): parameter optimization, then multiple shooting.
+
+``solve(problem, options)`` never raises for non-convergence: it returns a
+:class:`Solution` whose ``success``, ``status`` and ``message`` say what happened, with
+every residual. Exceptions are for misuse (a Lagrangian that is not quadratic in its
+highest derivative, a singular Hessian, a rhythmic problem whose Lagrangian is not periodic).
+
+References
+----------
+Biess A, Nagurka M, Flash T (2006) Biological Cybernetics 94:373-391.
+"""
+
+from __future__ import annotations
+
+import abc
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import NamedTuple
+
+import numpy as np
+
+from solver.contract.spec import LIMITS, SolverOptions
+from solver.contract.status import Stage, Status, message
+from solver.derivation.euler_lagrange import CompiledLagrangian, compile_problem
+from solver.expansion.basis import Expansion, boundary_polynomial
+from solver.formulation.problem import Boundary, BoundaryKind, Problem
+from solver.method.certificate import Certificate, certify
+from solver.method.dense_output import DenseFlow
+from solver.method.hermite import hermite_derivative
+from solver.method.integration_error import IntegrationError, integration_error, refinement
+from solver.method.paramopt import ParamOptResult, make_expansion_factory, optimize_coefficients
+from solver.method.shooting import BoundaryConditions, ShootingResult, multiple_shooting
+
+__all__ = [
+    "Status",
+    "Trajectory",
+    "SeriesTrajectory",
+    "FlowTrajectory",
+    "StageReport",
+    "Solution",
+    "solve",
+    "check_problem",
+    "check_postures",
+    "emax",
+    "final_status",
+]
+
+
+class Trajectory(abc.ABC):
+    """A trajectory with its derivatives at any time (the interface of both stages)."""
+
+    @abc.abstractmethod
+    def jet(self, t: np.ndarray, upto: int) -> np.ndarray:
+        """``q^(r)(t)`` for ``r = 0..upto``; shape (upto + 1, n, K)."""
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        """``q(t)``; shape (n, K)."""
+        return self.jet(t, 0)[0]
+
+
+class SeriesTrajectory(Trajectory):
+    """The parameter-optimization trajectory: an expansion (eq. 5 or 17) and coefficients.
+
+    Derivatives are term-by-term derivatives of the series (sec. 2.2).
+    """
+
+    def __init__(self, expansion: Expansion, coefficients: np.ndarray) -> None:
+        self.expansion, self.coefficients = expansion, coefficients
+
+    def jet(self, t: np.ndarray, upto: int) -> np.ndarray:
+        return self.expansion.jet(
+            np.atleast_1d(np.asarray(t, dtype=float)), self.coefficients, upto
+        )
+
+
+class FlowTrajectory(Trajectory):
+    """The shooting trajectory: the canonical flow from the converged node states (eq. 41).
+
+    ``q(t)`` for ``t`` in ``[t_k, t_k+1)`` is the flow from ``s_k``, sampled by the
+    integrator's continuous extension (:class:`solver.method.dense_output.DenseFlow`); the jet up to
+    ``q^(2m)`` follows from the canonical state (:meth:`CompiledLagrangian.jet_from_canonical`).
+    """
+
+    def __init__(
+        self, lagrangian: CompiledLagrangian, times: np.ndarray, nodes: np.ndarray, substeps: int
+    ) -> None:
+        self.lagrangian, self.times, self.nodes, self.substeps = lagrangian, times, nodes, substeps
+        self._dense: DenseFlow | None = None
+
+    @property
+    def dense(self) -> DenseFlow:
+        """The continuous extension of the flow (built on first use)."""
+        if self._dense is None:
+            self._dense = DenseFlow(self.lagrangian, self.times, self.nodes, self.substeps)
+        return self._dense
+
+    def states(self, t: np.ndarray) -> np.ndarray:
+        """Canonical states at ``t``; shape (D, K), from DOP853's continuous extension."""
+        return self.dense(t)
+
+    def jet(self, t: np.ndarray, upto: int) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        y = self.states(t)
+        n, m = self.lagrangian.n, self.lagrangian.m
+        if upto < m:  # q .. q^(m-1) are components of the canonical state
+            return y[: (upto + 1) * n].reshape(upto + 1, n, -1)
+        return self.lagrangian.jet_from_canonical(t, y)[: upto + 1]
+
+
+class NodeJetTrajectory(Trajectory):
+    """The shooting solution represented by its node jets only, independent of the flow.
+
+    At the nodes, the jets ``q^(0..2m)`` of the node states
+    (:meth:`CompiledLagrangian.jet_from_canonical`), with the prescribed boundary values of
+    eqs 3-4 in place of the flow's at ``t = 0`` and ``T`` (rhythmic: ``q(T) = q_f`` and the
+    derivatives of ``t = 0``). Between the nodes, ``q^(d)`` for ``d < 2m`` is the two-point
+    Hermite interpolant of the derivatives ``d..2m``, and ``q^(2m)`` the second derivative of
+    the Hermite interpolant of ``q^(2m-2..2m)``. Eq. 58 on this representation is small only
+    if the node jets fit together as one solution of eq. 2 that meets the boundary
+    conditions; it grows with node defects, boundary violations and integration error.
+    """
+
+    def __init__(
+        self,
+        lagrangian: CompiledLagrangian,
+        times: np.ndarray,
+        nodes: np.ndarray,
+        boundary: Boundary,
+    ) -> None:
+        m = lagrangian.m
+        jets = lagrangian.jet_from_canonical(times, nodes.T)
+        if boundary.kind is BoundaryKind.DISCRETE:
+            jets[:m, :, 0], jets[:m, :, -1] = boundary.start, boundary.end
+        else:
+            jets[1:, :, -1] = jets[1:, :, 0]
+            jets[0, :, 0], jets[0, :, -1] = boundary.start[0], boundary.end[0]
+        self.m, self.times, self.jets = m, times, jets
+
+    def jet(self, t: np.ndarray, upto: int) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        k = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 2)
+        h = self.times[k + 1] - self.times[k]
+        s = (t - self.times[k]) / h
+        left, right = self.jets[:, :, k], self.jets[:, :, k + 1]
+        top = 2 * self.m
+        low = top - 2
+        out = np.empty((upto + 1,) + left.shape[1:])
+        for d in range(upto + 1):
+            if d < top:
+                out[d] = hermite_derivative(left[d:], right[d:], h, s, 0)
+            else:
+                out[d] = hermite_derivative(left[low:], right[low:], h, s, d - low)
+        return out
+
+
+@dataclass
+class StageReport:
+    """Figures of one stage of Fig. 1, with its :class:`Status` and message
+    (:data:`solver.contract.status.MESSAGES`); the shooting report also carries the status of the
+    integration-error control (``integration``, ``None`` if shooting did not converge)."""
+
+    cost: float
+    emax: float
+    seconds: float
+    iterations: int
+    order: int | None = None
+    defect: float | None = None
+    boundary_residual: float | None = None
+    status: Status = Status.CONVERGED
+    message: str = ""
+    history: list = field(default_factory=list)
+    emax_flow: float | None = None
+    integration_error: float | None = None
+    cost_error: float | None = None
+    intervals: int | None = None
+    substeps: int | None = None
+    refinements: list = field(default_factory=list)
+    integration: Status | None = None
+    integration_message: str = ""
+
+
+@dataclass
+class Solution:
+    """Result of :func:`solve`.
+
+    Attributes
+    ----------
+    success : bool
+    status : Status
+    message : str
+    cost : float
+        Cost (eq. 1) of the returned trajectory.
+    emax : float
+        Eq. 58 on the returned trajectory.
+    paramopt, shooting : StageReport
+        Figures after each stage (``shooting`` is None when disabled).
+    trajectory : Trajectory
+        The returned trajectory (shooting if it ran, else parameter optimization).
+    expansion : Expansion
+        The parameter-optimization expansion (its basis and particular part are used
+        for projections, eqs 13 and 18-19).
+    problem : Problem
+    lagrangian : CompiledLagrangian
+    seconds : dict
+        Wall seconds per stage ("compile", "paramopt", "shooting", "total").
+    emax_times : ndarray
+        Times at which eq. 58 was evaluated.
+    certificate : Certificate or None
+        Second-variation certificate (:mod:`solver.method.certificate`) of a converged,
+        accurately integrated shooting solution.
+    """
+
+    success: bool
+    status: Status
+    message: str
+    cost: float
+    emax: float
+    paramopt: StageReport
+    shooting: StageReport | None
+    trajectory: Trajectory
+    expansion: Expansion
+    problem: Problem
+    lagrangian: CompiledLagrangian
+    seconds: dict[str, float]
+    emax_times: np.ndarray
+    certificate: Certificate | None = None
+
+    def coefficients(self, order: int) -> np.ndarray:
+        """Coefficient vectors of the returned trajectory up to ``order`` (eqs 13, 18-19).
+
+        Returns
+        -------
+        ndarray, shape (n, order + 1) for Jacobi, (n, 2 order) for Fourier.
+        """
+        return self.expansion.project(self.trajectory, order)
+
+    def emax_of(self, trajectory: Trajectory, times: np.ndarray | None = None) -> float:
+        """Eq. 58 for any trajectory: ``max_t sum_i |E_i(t)|`` at ``times``."""
+        return emax(self.lagrangian, trajectory, self.emax_times if times is None else times)
+
+
+def emax(lagrangian: CompiledLagrangian, trajectory: Trajectory, times: np.ndarray) -> float:
+    """``E_max = max_t sum_i |E_i(t)|`` (eq. 58) on a trajectory's jet at ``times``.
+
+    ``E_i`` (eq. 2) is computed by Taylor-mode differentiation of F along the jet
+    ``q^(0..2m)`` of the trajectory itself.
+    """
+    jet = trajectory.jet(times, 2 * lagrangian.m)
+    e = lagrangian.residual(times, jet)
+    return float(np.max(np.sum(np.abs(e), axis=0)))
+
+
+def final_status(shooting_status: Status, shooting_cost: float, paramopt_cost: float) -> Status:
+    """Status of a solve from the shooting outcome and both stages' costs.
+
+    A converged shooting solution is a stationary point of the cost; if it costs more than
+    the (feasible) parameter-optimization trajectory it cannot be the minimum
+    (docs/design.md section 6 on Table 3), and the solve says so (``NOT_MINIMUM``). The
+    relative slack 1e-9 (of ``|cost|``: costs of user Lagrangians may be negative) absorbs
+    the quadrature error of the parameter-optimization cost.
+    """
+    status = shooting_status
+    slack = 1e-9 * abs(paramopt_cost) + 1e-12
+    if status is Status.CONVERGED and shooting_cost > paramopt_cost + slack:
+        return Status.NOT_MINIMUM
+    return status
+
+
+def emax_times(duration: float, intervals: int) -> np.ndarray:
+    """Where eq. 58 is evaluated: the shooting nodes and the midpoints between them."""
+    return np.linspace(0.0, duration, 2 * intervals + 1)
+
+
+def check_problem(problem: Problem, lagrangian: CompiledLagrangian, seed: int = 0) -> None:
+    """Reject Lagrangians the method does not apply to, with a clear message.
+
+    Checks at random jets near the boundary values: F is quadratic in ``q^(m)`` (its
+    Hessian there does not depend on ``q^(m)``), that Hessian is nonsingular, and for
+    rhythmic problems F is invariant under ``q -> q + (qf - q0)``.
+    """
+    rng = np.random.default_rng(seed)
+    n, m = problem.n, problem.m
+    if problem.boundary.kind is BoundaryKind.RHYTHMIC and m == 1:
+        raise ValueError(
+            "boundary.type: a rhythmic movement needs a cost with m >= 2. With m = 1, eq. 4 "
+            "fixes q(0) and q(T) only; the Euler-Lagrange equations (order 2) take no further "
+            "condition, so the velocity cannot also be made periodic and the movement would "
+            "jump in velocity at t = 0 = T. Use a discrete boundary or a cost with m >= 2"
+        )
+    points = 8
+    t = rng.uniform(0.0, problem.duration, points)
+    jet = rng.normal(size=(m + 1, n, points))
+    jet[0] += problem.boundary.start[0][:, None]
+    w1 = lagrangian.weight(t, jet)
+    jet2 = jet.copy()
+    jet2[m] = rng.normal(size=(n, points)) * 3.0
+    w2 = lagrangian.weight(t, jet2)
+    scale = max(1.0, float(np.max(np.abs(w1))))
+    if not np.allclose(w1, w2, rtol=1e-8, atol=1e-10 * scale):
+        raise ValueError(
+            f"the Lagrangian of {problem.name!r} is not quadratic in its highest derivative "
+            f"q^({m}); the method (eq. 24) requires it"
+        )
+    cond = np.linalg.cond(np.moveaxis(w1, -1, 0))
+    if not np.all(np.isfinite(cond)) or np.max(cond) > 1e12:
+        raise ValueError(
+            f"the Hessian of the Lagrangian of {problem.name!r} in q^({m}) is singular "
+            f"(condition number {np.max(cond):.3g}); eq. 24 cannot be solved for q^({2 * m})"
+        )
+    if problem.boundary.kind is BoundaryKind.RHYTHMIC:
+        shifted = jet.copy()
+        shifted[0] += (problem.boundary.end[0] - problem.boundary.start[0])[:, None]
+        f1, f2 = lagrangian.value(t, jet), lagrangian.value(t, shifted)
+        if not np.allclose(f1, f2, rtol=1e-9, atol=1e-12 * max(1.0, float(np.max(np.abs(f1))))):
+            raise ValueError(
+                f"rhythmic problem {problem.name!r}: the Lagrangian is not invariant under "
+                "q -> q + (q_f - q_0), so periodic boundary conditions do not define a "
+                "periodic movement"
+            )
+    check_postures(problem, lagrangian)
+
+
+def check_postures(problem: Problem, lagrangian: CompiledLagrangian) -> None:
+    """Reject start or end postures where ``W = d^2F/d(q^(m))^2`` is singular.
+
+    There eq. 24 cannot be solved for the highest derivative (for a hand-space cost on
+    planar2: ``q2 = 0`` or ``pi``, the stretched or folded arm). ``W`` is evaluated at the
+    boundary values (``q^(m)`` and unknown derivatives zero; W does not depend on
+    ``q^(m)``).
+
+    Raises
+    ------
+    ValueError
+        Naming ``boundary.start.q`` or ``boundary.end.q``.
+    """
+    m, n = problem.m, problem.n
+    for where, rows, t in (
+        ("start", problem.boundary.start, 0.0),
+        ("end", problem.boundary.end, problem.duration),
+    ):
+        jet = np.zeros((m + 1, n, 1))
+        jet[: rows.shape[0], :, 0] = rows
+        w = lagrangian.weight(np.array([t]), jet)[:, :, 0]
+        if not np.all(np.isfinite(w)):
+            raise ValueError(
+                f"boundary.{where}: d^2F/d(q^({m}))^2 is not finite at the {where} (its values or "
+                "derivatives are too large for this cost to be evaluated)"
+            )
+        cond = np.linalg.cond(w)
+        if cond > 1e12:
+            raise ValueError(
+                f"boundary.{where}.q: the posture {np.round(rows[0], 12).tolist()} is singular for "
+                f"this cost: d^2F/d(q^({m}))^2 there has condition number {cond:.3g}, so eq. 24 "
+                f"cannot be solved for q^({2 * m}) (for a hand-space cost on planar2: q2 = 0 or pi)"
+            )
+
+
+def _particular(problem: Problem) -> np.ndarray:
+    b = problem.boundary
+    if b.kind is BoundaryKind.DISCRETE:
+        return boundary_polynomial(b.start, b.end, problem.duration)
+    return np.stack([b.start[0], b.end[0] - b.start[0]])
+
+
+def solve(
+    problem: Problem,
+    options: SolverOptions | None = None,
+    *,
+    progress: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+    cache_dir: str | None = None,
+) -> Solution:
+    """Solve a variational problem by the hybrid method (Fig. 1).
+
+    Parameters
+    ----------
+    problem : Problem
+    options : SolverOptions, optional
+    progress : callable, optional
+        Receives dicts ``{"stage": ..., "order": N}`` or ``{"stage": ..., "iteration": k,
+        "residual": r}`` between iterations.
+    should_stop : callable, optional
+        Polled between iterations; True ends the solve with status CANCELLED.
+    cache_dir : str, optional
+        Where compiled Lagrangians are kept across processes.
+
+    Returns
+    -------
+    Solution
+
+    Examples
+    --------
+    See ``examples/msd-m3.json`` and :func:`solver.pipeline.solve_spec`.
+    """
+    options = options or SolverOptions()
+    start = time.monotonic()
+    deadline = start + options.time_limit if options.time_limit else None
+    lagrangian = compile_problem(problem, cache_dir)
+    check_problem(problem, lagrangian, options.seed)
+    compiled = time.monotonic()
+    m, n, T = problem.m, problem.n, problem.duration
+    kind = problem.boundary.kind
+    make = make_expansion_factory(kind.value, m, _particular(problem), T)
+    order_min = 0 if kind is BoundaryKind.DISCRETE else 1
+    po: ParamOptResult = optimize_coefficients(
+        lagrangian,
+        make,
+        order_min=min(order_min, options.order_max),
+        order_max=options.order_max,
+        order_step=options.order_step,
+        max_iter=options.bfgs_max_iter,
+        seed=options.seed,
+        method=options.paramopt,
+        quadrature_points=options.quadrature_points,
+        progress=progress,
+        should_stop=should_stop,
+        deadline=deadline,
+    )
+    po_traj = SeriesTrajectory(po.expansion, po.coefficients)
+    po_times = emax_times(T, options.intervals)
+    po_report = StageReport(
+        cost=po.cost,
+        emax=emax(lagrangian, po_traj, po_times),
+        seconds=time.monotonic() - compiled,
+        iterations=po.iterations,
+        order=po.order,
+        status=po.status,
+        message=message(
+            po.status, Stage.PARAMOPT, "" if po.status is Status.CONVERGED else f" ({po.message})"
+        ),
+        history=po.history,
+    )
+    seconds = {"compile": compiled - start, "paramopt": po_report.seconds}
+
+    def finish(
+        status: Status,
+        traj: Trajectory,
+        cost: float,
+        e: float,
+        sh: StageReport | None,
+        detail: str = "",
+    ) -> Solution:
+        seconds["total"] = time.monotonic() - start
+        return Solution(
+            success=status is Status.CONVERGED,
+            status=status,
+            message=message(status, Stage.SOLVE, detail),
+            cost=cost,
+            emax=e,
+            paramopt=po_report,
+            shooting=sh,
+            trajectory=traj,
+            expansion=po.expansion,
+            problem=problem,
+            lagrangian=lagrangian,
+            seconds=seconds,
+            emax_times=po_times,
+        )
+
+    if po.stopped:  # cancelled, time_limit or unbounded: the solve ends with that status
+        detail = f" ({po.message})" if po.status is Status.UNBOUNDED else ""
+        return finish(po.status, po_traj, po.cost, po_report.emax, None, detail)
+    if not options.shooting:
+        return finish(Status.PARAMOPT_ONLY, po_traj, po.cost, po_report.emax, None)
+
+    sh_start = time.monotonic()
+    bc = BoundaryConditions.build(kind, m, n, problem.boundary.start, problem.boundary.end)
+    shot = _shoot_accurately(
+        lagrangian,
+        T,
+        bc,
+        po_traj,
+        options,
+        progress=progress,
+        should_stop=should_stop,
+        deadline=deadline,
+    )
+    sh, traj, ierr, t_nodes = shot.result, shot.trajectory, shot.error, shot.trajectory.times
+    p, substeps = len(t_nodes) - 1, shot.trajectory.substeps
+    times = emax_times(T, p)
+    cost = sh.cost
+    e = emax(lagrangian, NodeJetTrajectory(lagrangian, t_nodes, sh.nodes, problem.boundary), times)
+    sh_report = StageReport(
+        cost=cost,
+        emax=e,
+        seconds=time.monotonic() - sh_start,
+        iterations=shot.iterations,
+        defect=sh.defect,
+        boundary_residual=sh.boundary_residual,
+        status=sh.status,
+        message=message(sh.status, Stage.SHOOTING, f": {sh.reason}" if sh.reason else ""),
+        history=shot.history,
+        emax_flow=emax(lagrangian, traj, times),
+        integration_error=None if ierr is None else ierr.q,
+        cost_error=None if ierr is None else ierr.cost,
+        intervals=p,
+        substeps=substeps,
+        refinements=shot.refinements,
+    )
+    status = final_status(sh.status, cost, po.cost)
+    detail = f": {sh.reason}" if sh.reason else ""
+    cert: Certificate | None = None
+    integration = Status.CONVERGED
+    if shot.timed_out:
+        integration = status = Status.TIME_LIMIT
+        detail = " (while refining a grid too coarse for the tolerance)"
+    elif ierr is not None and not _accurate(ierr, cost, options.tol):
+        integration = status = Status.TOO_COARSE
+        detail = (
+            f": estimated global integration error {ierr.q:.3g} rad, cost error {ierr.cost:.3g} "
+            f"with {p} intervals x {substeps} substeps (tolerance {options.tol:g}); raise "
+            "solver.intervals"
+        )
+    elif ierr is not None:
+        cert = certify(lagrangian, kind, traj, ierr.phi, po.expansion)
+        status, detail, cert = _reconcile(status, cert)
+    if ierr is not None:  # the error is estimated once shooting has converged
+        sh_report.integration = integration
+        sh_report.integration_message = message(
+            integration,
+            Stage.INTEGRATION,
+            f": {ierr.q:.3g} rad, cost {ierr.cost:.3g} with {p} intervals x {substeps} "
+            f"substeps (tolerance {options.tol:g})",
+        )
+    sh_report.seconds = time.monotonic() - sh_start
+    seconds["shooting"] = sh_report.seconds
+    if cert is not None:
+        seconds["certificate"] = cert.seconds
+    sol = finish(status, traj, cost, e, sh_report, detail)
+    sol.certificate = cert
+    return sol
+
+
+class _Shot(NamedTuple):
+    """Outcome of :func:`_shoot_accurately`: the last Newton run and how it was reached."""
+
+    result: ShootingResult
+    trajectory: FlowTrajectory
+    error: IntegrationError | None
+    iterations: int
+    history: list[float]
+    refinements: list[dict]
+    timed_out: bool
+
+
+def _shoot_accurately(
+    lagrangian: CompiledLagrangian,
+    duration: float,
+    bc: BoundaryConditions,
+    start: Trajectory,
+    options: SolverOptions,
+    *,
+    progress: Callable[[dict], None] | None,
+    should_stop: Callable[[], bool] | None,
+    deadline: float | None,
+) -> _Shot:
+    """Multiple shooting from ``start`` (eq. 46), refined until the integration error is
+    within ``options.tol`` (:mod:`solver.method.integration_error`) or the grid is at its limits."""
+    m, T = lagrangian.m, duration
+    p, substeps = options.intervals, options.substeps
+    t_nodes = np.linspace(0.0, T, p + 1)
+    guess = lagrangian.canonical_from_jet(t_nodes, start.jet(t_nodes, 2 * m - 1)).T
+    refinements: list[dict] = []
+    iterations, history = 0, list[float]()
+    while True:
+        sh = multiple_shooting(
+            lagrangian,
+            T,
+            bc,
+            guess,
+            substeps=substeps,
+            tol=options.tol,
+            max_iter=options.newton_max_iter,
+            progress=progress,
+            should_stop=should_stop,
+            deadline=deadline,
+        )
+        iterations, history = iterations + sh.iterations, history + sh.history
+        traj = FlowTrajectory(lagrangian, t_nodes, sh.nodes, substeps)
+        if sh.status is not Status.CONVERGED:
+            return _Shot(sh, traj, None, iterations, history, refinements, False)
+        ierr = integration_error(
+            lagrangian,
+            t_nodes,
+            bc,
+            sh.nodes,
+            substeps=substeps,
+            cost=sh.cost,
+            dense=traj.dense,
+            phi=sh.sensitivities,
+        )
+        if _accurate(ierr, sh.cost, options.tol):
+            return _Shot(sh, traj, ierr, iterations, history, refinements, False)
+        finer = refinement(
+            ierr.q,
+            options.tol,
+            substeps=substeps,
+            intervals=p,
+            max_substeps=int(LIMITS["substeps"]),
+            max_intervals=int(LIMITS["intervals"]),
+        )
+        refinements.append(
+            {
+                "substeps": substeps,
+                "intervals": p,
+                "integration_error": ierr.q,
+                "cost_error": ierr.cost,
+            }
+        )
+        timed_out = deadline is not None and time.monotonic() > deadline
+        if timed_out or finer is None:
+            return _Shot(sh, traj, ierr, iterations, history, refinements, timed_out)
+        substeps, p_new = finer
+        if p_new != p:
+            p, t_nodes = p_new, np.linspace(0.0, T, p_new + 1)
+            guess = traj.states(t_nodes).T
+        else:
+            guess = sh.nodes
+
+
+def _reconcile(status: Status, cert: Certificate) -> tuple[Status, str, Certificate]:
+    """Status, message detail and certificate of a converged solve, consistent with each other.
+
+    The second variation says whether the stationary point is a local minimum; a stationary
+    point that costs more than the parameter-optimization trajectory (``NOT_MINIMUM`` from
+    :func:`final_status`) is not the minimum whatever its second variation says.
+    """
+    if status is Status.NOT_MINIMUM:
+        why = ": its cost exceeds that of the parameter-optimization trajectory"
+        if cert.status is Status.MINIMUM:
+            text = message(
+                Status.NOT_MINIMUM,
+                Stage.CERTIFICATE,
+                f": a local minimum by the second variation, but not the least cost{why}",
+            )
+        else:
+            text = f"{cert.message}; and{why}"
+        return status, why, replace(cert, verdict=Status.NOT_MINIMUM.key, message=text)
+    if cert.status is Status.NOT_MINIMUM:
+        return Status.NOT_MINIMUM, f": {cert.message}", cert
+    if cert.status is Status.UNDETERMINED:
+        return status, f"; second variation {cert.message}", cert
+    return status, "", cert
+
+
+def _accurate(err: IntegrationError, cost: float, tol: float) -> bool:
+    """Whether the integration error is within the solve's tolerance (q in rad, cost relative)."""
+    return err.q <= tol and err.cost <= tol * max(1.0, abs(cost))

@@ -1,0 +1,5 @@
+"""Layer 0, support: what every layer may use and that knows nothing of the method.
+
+- :mod:`solver.support.lazy`       SymPy imported on first use
+- :mod:`solver.support.resources`  data directories shipped with the package (``examples/``)
+"""
