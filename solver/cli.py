@@ -8,6 +8,7 @@ them.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import json
 import sys
@@ -21,6 +22,7 @@ import numpy as np
 from pydantic import ValidationError
 
 from solver.contract.result import ResultDocument
+from solver.derivation.kernels import using_cache_dir
 from solver.expansion.basis import distance, signature
 from solver.support.resources import EXAMPLES_DIR
 from solver.support.version import __version__
@@ -77,6 +79,10 @@ def _summary(result: ResultDocument) -> str:
         if status != "converged" and text:
             lines.append(f"  {name}: {text}")
     lines.append(f"  {result.message} (status {result.status})")
+    if result.backend == "dual":
+        lines.append(
+            "  derivatives by Dual numbers (this Lagrangian's numba kernels are not compiled yet)"
+        )
     lines.append(f"  {verdict_line(result)}")
     if result.analysis is not None and result.analysis.beta is not None:
         lines.append(f"  power law beta = {result.analysis.beta:.6f}")
@@ -101,7 +107,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
 
     spec = _load_json(args.spec)
     try:
-        result = solve_spec(spec, cache_dir=args.cache_dir)
+        with _cache(args):
+            result = solve_spec(spec)
     except ValidationError as exc:
         print(f"armopt: invalid spec {args.spec}:\n{format_validation_error(exc)}", file=sys.stderr)
         return 2
@@ -153,11 +160,31 @@ def _cmd_distance(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from solver.reproduce import reproduce
 
-    return reproduce(
-        Path(args.examples) if args.examples else EXAMPLES_DIR,
-        args.only,
-        args.cache_dir,
-        paper=args.paper,
+    with _cache(args):
+        return reproduce(
+            Path(args.examples) if args.examples else EXAMPLES_DIR, args.only, paper=args.paper
+        )
+
+
+def _cache(args: argparse.Namespace) -> contextlib.AbstractContextManager[None]:
+    """The kernel cache of a command: ``--cache-dir``, none with ``--no-cache``, else the
+    per-user cache (:func:`solver.derivation.kernels.user_cache_dir`: ``ARMOPT_CACHE_DIR``
+    or the platform's cache directory)."""
+    if args.no_cache:
+        return using_cache_dir(None)
+    return using_cache_dir(args.cache_dir) if args.cache_dir else contextlib.nullcontext()
+
+
+def _cache_options(p: argparse.ArgumentParser) -> None:
+    group = p.add_mutually_exclusive_group()
+    group.add_argument(
+        "--cache-dir",
+        default=None,
+        help="keep compiled Lagrangians here (default: ARMOPT_CACHE_DIR, else the per-user "
+        "cache directory, e.g. ~/.cache/armopt)",
+    )
+    group.add_argument(
+        "--no-cache", action="store_true", help="read and write no cache (compile in memory)"
     )
 
 
@@ -179,7 +206,7 @@ def _parser(plugins: bool = True) -> argparse.ArgumentParser:
     p.add_argument("spec", help="path of the problem spec")
     p.add_argument("--json", action="store_true", help="print the result JSON to stdout")
     p.add_argument("-o", "--output", help="write the result JSON to this file")
-    p.add_argument("--cache-dir", default=None, help="keep compiled Lagrangians here")
+    _cache_options(p)
     p.set_defaults(func=_cmd_solve)
 
     p = sub.add_parser("distance", help="d_AB between two result JSON files (eqs 22, 73)")
@@ -193,7 +220,7 @@ def _parser(plugins: bool = True) -> argparse.ArgumentParser:
         "--examples", default=None, help="folder of example specs (default: the packaged examples)"
     )
     p.add_argument("--only", default=None, help="only specs whose file name contains this text")
-    p.add_argument("--cache-dir", default=None)
+    _cache_options(p)
     p.add_argument(
         "--paper",
         action="store_true",

@@ -30,6 +30,7 @@ from solver.formulation.costs import COSTS, check_cost, check_determined
 from solver.formulation.models import MODELS
 from solver.formulation.problem import Problem
 from solver.method.hybrid import Solution, check_problem, solve
+from solver.support.threads import one_blas_thread
 from solver.support.version import __version__
 
 __all__ = [
@@ -124,7 +125,7 @@ def _hand_function(source: str) -> Callable[..., Any]:
     return lambdified(source, "hand")
 
 
-def hand_kinematics(spec: ProblemSpec, jet: np.ndarray) -> np.ndarray:
+def hand_kinematics(spec: ProblemSpec, jet: np.ndarray, cache_dir: str | None = None) -> np.ndarray:
     """Hand position, velocity and acceleration from the joint jet, exactly (Taylor mode).
 
     Parameters
@@ -132,6 +133,8 @@ def hand_kinematics(spec: ProblemSpec, jet: np.ndarray) -> np.ndarray:
     spec : ProblemSpec
     jet : ndarray, shape (>= 3, n, K)
         ``q, q', q''`` at K times.
+    cache_dir : str, optional
+        Of the model's derivation record (:func:`solver.derivation.cache.derive`).
 
     Returns
     -------
@@ -144,7 +147,7 @@ def hand_kinematics(spec: ProblemSpec, jet: np.ndarray) -> np.ndarray:
         c = np.zeros((3, 1, k))
         c[0, 0], c[1, 0], c[2, 0] = jet[0, i], jet[1, i], 0.5 * jet[2, i]
         series.append(TaylorDual(c))
-    hand = derive(spec.model.model_dump_json(), spec.cost.model_dump_json()).hand
+    hand = derive(spec.model.model_dump_json(), spec.cost.model_dump_json(), cache_dir).hand
     if hand is None:
         raise ValueError(f"model {spec.model.type!r} has no hand")
     coords = _hand_function(hand)(*series)
@@ -163,6 +166,7 @@ def _analysis(
     t: np.ndarray,
     jet: np.ndarray,
     features: dict[str, Any],
+    cache_dir: str | None = None,
 ) -> dict[str, Any]:
     """Hand path, speed (eq. 81), curvature (eq. 82), power law (eq. 83), hand-path features.
 
@@ -178,7 +182,7 @@ def _analysis(
         jet = solution.trajectory.jet(t, 2)
     if MODELS[spec.model.type].dim == 0:  # a free model: no hand to analyse
         return {"t": t.tolist()}
-    x, dx, ddx = hand_kinematics(spec, jet)
+    x, dx, ddx = hand_kinematics(spec, jet, cache_dir)
     out: dict[str, Any] = {"t": t.tolist(), "hand": x.T.tolist(), "speed": speed(dx).tolist()}
     if x.shape[0] == 2:
         kappa = curvature(dx, ddx)
@@ -205,7 +209,9 @@ def _analysis(
     return out
 
 
-def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
+def result_document(
+    spec: ProblemSpec, solution: Solution, cache_dir: str | None = None
+) -> ResultDocument:
     """The result document of a solved spec (README, "Result JSON")."""
     T = solution.problem.duration
     t = np.linspace(0.0, T, spec.output.samples)
@@ -289,9 +295,10 @@ def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
             "ddq": jet[2].T.tolist(),
         },
         "solver_version": __version__,
+        "backend": "dual" if solution.lagrangian.kernels is None else "numba",
     }
     if np.all(np.isfinite(jet[0])):
-        result["analysis"] = _analysis(spec, solution, t, jet, result["features"])
+        result["analysis"] = _analysis(spec, solution, t, jet, result["features"], cache_dir)
         if spec.cost.type == "sum":
             result["analysis"]["terms"] = term_values(
                 spec.model, spec.cost, solution.trajectory, T, spec.solver.intervals
@@ -311,23 +318,24 @@ def solve_spec(
     A :class:`~solver.contract.spec.ValidatedSpec` is solved as it is; any other spec is validated
     first (:func:`validate_spec`, once). Never raises for non-convergence (``success`` is
     false and ``status`` says why); raises ``pydantic.ValidationError`` / ``ValueError``
-    for a bad spec.
+    for a bad spec. BLAS runs on one thread meanwhile (:func:`one_blas_thread`).
     """
-    spec = validate_spec(spec, cache_dir)
-    if spec.boundary.type == "discrete" and spec.boundary.redundancy is not None:
-        out = resolve(spec, progress=progress, should_stop=should_stop, cache_dir=cache_dir)
-        return redundancy_document(out)
-    solution = solve(
-        problem_of(spec, cache_dir),
-        spec.solver,
-        progress=progress,
-        should_stop=should_stop,
-        cache_dir=cache_dir,
-    )
-    return result_document(spec, solution)
+    with one_blas_thread():
+        spec = validate_spec(spec, cache_dir)
+        if spec.boundary.type == "discrete" and spec.boundary.redundancy is not None:
+            out = resolve(spec, progress=progress, should_stop=should_stop, cache_dir=cache_dir)
+            return redundancy_document(out, cache_dir)
+        solution = solve(
+            problem_of(spec, cache_dir),
+            spec.solver,
+            progress=progress,
+            should_stop=should_stop,
+            cache_dir=cache_dir,
+        )
+        return result_document(spec, solution, cache_dir)
 
 
-def redundancy_document(out: Resolution) -> ResultDocument:
+def redundancy_document(out: Resolution, cache_dir: str | None = None) -> ResultDocument:
     """The result document of a redundancy resolution: the optimal movement's, with its
     ``redundancy`` block (sec. 2.7.1)."""
     block = Redundancy(
@@ -339,4 +347,5 @@ def redundancy_document(out: Resolution) -> ResultDocument:
         status=out.status.key,
         message=out.message,
     )
-    return result_document(out.spec, out.solution).model_copy(update={"redundancy": block})
+    document = result_document(out.spec, out.solution, cache_dir)
+    return document.model_copy(update={"redundancy": block})

@@ -13,6 +13,7 @@ from pathlib import Path
 from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from solver.support.cachedir import platform_cache_dir
 from solver.support.resources import data_dir
 
 __all__ = ["Settings", "get_settings"]
@@ -65,9 +66,10 @@ class Settings(BaseSettings):
         "share one Redis database.",
     )
     cache_dir: str | None = Field(
-        default=".armopt-cache",
-        description="Directory of the solver's derivation cache (shared by the workers of one "
-        "machine); empty for none.",
+        default_factory=platform_cache_dir,
+        description="Directory of the solver's derivation and kernel cache (shared by the "
+        "workers of one machine, and by the user's `armopt solve`); default the per-user cache "
+        "directory (~/.cache/armopt, or $XDG_CACHE_HOME/armopt); empty for none.",
     )
     soft_time_limit: float = Field(
         default=600.0,

@@ -22,7 +22,7 @@ stores them so), hence the ``float | None`` of the arrays.
 from __future__ import annotations
 
 import math
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, JsonValue, model_validator
 
@@ -374,6 +374,12 @@ class ResultDocument(Reported):
     boundary: BoundaryValues
     trajectory: TrajectorySamples
     solver_version: str
+    backend: Literal["numba", "dual"] | None = Field(
+        None,
+        exclude_if=_absent,
+        description="How F's derivatives were evaluated: the compiled numba kernels, or Dual "
+        "numbers (a Lagrangian's first solve, while its kernels compile in the background).",
+    )
     certificate: Certificate | None = Field(
         None, description="Second-variation certificate; null unless shooting converged accurately."
     )

@@ -28,6 +28,7 @@ Biess A, Nagurka M, Flash T (2006) Biological Cybernetics 94:373-391.
 from __future__ import annotations
 
 import math
+import pickle
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
@@ -46,10 +47,13 @@ from solver.derivation.kernels import (
     CompileError,
     Kernels,
     available,
+    compile_in_background,
+    compiling,
     default_cache_dir,
     expression_key,
     generate_source,
     kernels_of,
+    kernels_ready,
     store_kernels,
 )
 from solver.formulation.problem import JetSymbols, Problem
@@ -370,10 +374,14 @@ def compile_lagrangian(
         :mod:`solver.derivation.kernels`);
         default :func:`solver.derivation.kernels.default_cache_dir`.
         The lambdified source of F is never read from it (regenerated per process).
-    backend : {"auto", "numba", "dual"}
+    backend : {"auto", "lazy", "numba", "dual"}
         ``numba``: the compiled kernels of :mod:`solver.derivation.kernels`, compiled once per
         expression and process (and cached in ``cache_dir``); ``dual``: automatic
-        differentiation only (the reference); ``auto``: numba when it is installed.
+        differentiation only (the reference); ``auto``: numba when it is installed;
+        ``lazy`` (what a solve uses): the kernels if compiling them costs nothing (in this
+        process, or ready in ``cache_dir``), else the Dual path now while a background
+        process compiles them into ``cache_dir`` for the next solve (without a cache
+        directory: the Dual path the first time, compiled in memory from the second).
 
     Returns
     -------
@@ -384,7 +392,16 @@ def compile_lagrangian(
     source = _SOURCES.get(key)
     if source is None:
         source = _SOURCES[key] = _compile_source(expr, jet, m)
-    return _compile(key, jet.n, m, source, lambda: (expr, jet), cache_dir, backend)
+    return _compile(
+        key,
+        jet.n,
+        m,
+        source,
+        lambda: (expr, jet),
+        lambda: pickle.dumps((expr, jet)),
+        cache_dir,
+        backend,
+    )
 
 
 def compile_problem(
@@ -398,12 +415,42 @@ def compile_problem(
         return compile_lagrangian(problem.lagrangian, problem.jet, problem.m, cache_dir, backend)
     _check_backend(backend)
     _SOURCES.setdefault(d.key, d.source)
-    return _compile(d.key, d.n, d.m, d.source, lambda: (d.expr, d.jet), cache_dir, backend)
+    return _compile(
+        d.key, d.n, d.m, d.source, lambda: (d.expr, d.jet), lambda: d.payload, cache_dir, backend
+    )
+
+
+BACKENDS = ("auto", "lazy", "numba", "dual")
 
 
 def _check_backend(backend: str) -> None:
-    if backend not in ("auto", "numba", "dual"):
-        raise ValueError(f"backend must be 'auto', 'numba' or 'dual', got {backend!r}")
+    if backend not in BACKENDS:
+        raise ValueError(
+            f"backend must be one of {', '.join(map(repr, BACKENDS))}, got {backend!r}"
+        )
+
+
+#: Expressions answered once by the Dual path in this process for want of a cache directory.
+_INTERPRETED: set[str] = set()
+
+
+def _interpret_now(
+    key: str, n: int, m: int, payload: Callable[[], bytes], cache_dir: str | None
+) -> bool:
+    """Whether a ``lazy`` compilation of ``key`` answers with the Dual path this time.
+
+    Not if its kernels are ready in ``cache_dir`` (loading them compiles nothing). Else yes
+    while a background process compiles them there (started here, once); without a cache
+    directory (or once a background process ended without leaving them), yes the first time
+    and no after: the second use in this process compiles them in memory.
+    """
+    if kernels_ready(key, cache_dir):
+        return False
+    if compile_in_background(key, n, m, payload, cache_dir) or compiling(key):
+        return True
+    first = key not in _INTERPRETED
+    _INTERPRETED.add(key)
+    return first
 
 
 def _compile(
@@ -412,21 +459,25 @@ def _compile(
     m: int,
     source: str,
     symbolic: Callable[[], tuple[sp.Expr, JetSymbols]],
+    payload: Callable[[], bytes],
     cache_dir: str | None,
     backend: str,
 ) -> CompiledLagrangian:
     """The compilation of expression ``key``; ``symbolic()`` gives F and its jet, asked
-    only when the numba kernels must be generated."""
+    only when the numba kernels must be generated, ``payload()`` their pickle (for a
+    background compilation)."""
 
     def generate() -> str:
         expr, jet = symbolic()
         return generate_source(expr, jet.flat(m), jet.t, n, m, key)
 
     cache_dir = cache_dir or default_cache_dir()
-    if backend == "dual" or (backend == "auto" and not available()):
+    if backend == "dual" or (backend in ("auto", "lazy") and not available()):
         return _cached(n, m, key, source)
     compiled = _COMPILED.get(key)
     if compiled is None:
+        if backend == "lazy" and _interpret_now(key, n, m, payload, cache_dir):
+            return _cached(n, m, key, source)
         try:
             kernels = kernels_of(key, n, m, generate, cache_dir)
         except CompileError:

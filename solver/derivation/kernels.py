@@ -31,18 +31,23 @@ The automatic-differentiation path (:class:`solver.derivation.autodiff.Dual`) st
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.util
 import os
+import pickle
 import stat
+import subprocess
 import sys
 import types
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import IO, TYPE_CHECKING
 
 import numpy as np
+
+from solver.support.cachedir import user_cache_dir
 
 if TYPE_CHECKING:
     import sympy as sp
@@ -54,14 +59,19 @@ __all__ = [
     "CompileError",
     "Kernels",
     "available",
+    "compile_in_background",
+    "compile_job",
+    "compiling",
     "default_cache_dir",
     "expression_key",
     "generate_source",
     "kernels_of",
+    "kernels_ready",
     "libraries_cached",
     "load_kernels",
     "set_default_cache_dir",
     "store_kernels",
+    "using_cache_dir",
 ]
 
 _PREFIX = "armopt_"
@@ -411,28 +421,52 @@ def _in_memory(source: str, key: str) -> types.ModuleType:
 
 
 def _usable(cache_dir: str | None) -> str | None:
-    """``cache_dir`` (created with mode 0700 if missing) if we may load code from it."""
+    """``cache_dir`` (created with mode 0700 if missing) if we may load code from it; None
+    if it cannot be created (a read-only home: the solve goes on without a cache)."""
     if not cache_dir:
         return None
-    os.makedirs(cache_dir, mode=0o700, exist_ok=True)
+    try:
+        os.makedirs(cache_dir, mode=0o700, exist_ok=True)
+    except OSError:
+        return None
     return cache_dir if _trusted(cache_dir) else None
 
 
-_DEFAULT_CACHE_DIR: list[str | None] = [None]
+class _UserDefault:
+    """The initial default: :func:`user_cache_dir`, read when first asked."""
+
+
+_DEFAULT_CACHE_DIR: list[str | None | _UserDefault] = [_UserDefault()]
 
 
 def set_default_cache_dir(cache_dir: str | None) -> None:
-    """The cache directory of calls that name none (initially None: compile in memory).
+    """The cache directory of calls that name none; None: no cache (compile in memory,
+    write nothing), as ``armopt solve --no-cache``.
 
-    For a host process whose solves should all share one cross-process cache without
-    passing it to every call (the test suite shares one per session with its subprocesses).
+    Initially the per-user cache (:func:`user_cache_dir`). For a host process whose solves
+    should all share another cross-process cache without passing it to every call (the
+    test suite shares one per session with its subprocesses).
     """
     _DEFAULT_CACHE_DIR[0] = cache_dir or None
 
 
 def default_cache_dir() -> str | None:
-    """The directory :func:`set_default_cache_dir` set, if any."""
-    return _DEFAULT_CACHE_DIR[0]
+    """The directory :func:`set_default_cache_dir` set, else the per-user cache."""
+    current = _DEFAULT_CACHE_DIR[0]
+    return user_cache_dir() if isinstance(current, _UserDefault) else current
+
+
+@contextlib.contextmanager
+def using_cache_dir(cache_dir: str | None) -> Iterator[None]:
+    """:func:`set_default_cache_dir` inside the block, the former default restored after
+    (``armopt solve --cache-dir D`` and ``--no-cache``: every step of the command, the
+    analysis' derivation records included, reads or writes D, or nothing)."""
+    former = _DEFAULT_CACHE_DIR[0]
+    set_default_cache_dir(cache_dir)
+    try:
+        yield
+    finally:
+        _DEFAULT_CACHE_DIR[0] = former
 
 
 #: The Lagrangian-independent numba code, loaded once per process.
@@ -643,9 +677,13 @@ def kernels_of(
         path = _find(directory, key)
         if path is None:
             source = generate()
-            path = _write(directory, key, source)
-        module = _import_file(path)
-        source = source or _verified(path, key)
+            try:
+                path = _write(directory, key, source)
+            except OSError:  # a full disk: compiled in memory below
+                directory = path = None
+        if path is not None:
+            module = _import_file(path)
+            source = source or _verified(path, key)
     if module is None or source is None:
         source = generate()
         module = _in_memory(source, key)
@@ -658,4 +696,100 @@ def kernels_of(
         kernels.series(np.zeros(1), np.ones((kernels.k, m + 1, 1)))
     except NumbaError as exc:
         raise CompileError(f"numba could not compile the Lagrangian {key[:12]}: {exc}") from exc
+    cached = directory if hasattr(module, "__file__") else None
+    if cached and _find(cached, key, _READY, ".txt") is None:
+        with contextlib.suppress(OSError):  # not marked: compiled again by the next process
+            _write(cached, key, f"# armopt kernels ready, key {key}\n", _READY, ".txt")
     return kernels
+
+
+#: Prefix of the marker of kernels whose machine code numba has cached (written once every
+#: entry point has been compiled from, or loaded from, the cache directory).
+_READY = "armoptready_"
+
+
+def kernels_ready(key: str, cache_dir: str | None) -> bool:
+    """Whether loading the kernels of ``key`` from ``cache_dir`` compiles nothing: their
+    source and the libraries are there, verified, with numba's machine code (the marker
+    :func:`kernels_of` leaves after compiling from the directory)."""
+    directory = _usable(cache_dir)
+    return (
+        directory is not None
+        and _find(directory, key, _READY, ".txt") is not None
+        and _find(directory, key) is not None
+        and libraries_cached(directory)
+    )
+
+
+#: Background compilations started by this process, by expression key.
+_BACKGROUND: dict[str, subprocess.Popen[bytes]] = {}
+
+_CHILD = (
+    "import sys; from solver.derivation import kernels; "
+    "kernels.compile_job(sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4])"
+)
+
+
+def compile_in_background(
+    key: str, n: int, m: int, payload: Callable[[], bytes], cache_dir: str | None
+) -> bool:
+    """Compile the kernels of ``key`` into ``cache_dir`` in a background process (once per
+    key and process), for the next solve, of this process or another; returns whether one
+    was started (never without a usable cache directory).
+
+    ``payload()`` is the pickle of ``(F, jet)`` (:class:`solver.formulation.problem.Derivation`),
+    handed over in a file of the cache directory; the process runs at a lower priority,
+    detached (its output discarded), and marks the kernels ready (:func:`kernels_ready`).
+    """
+    directory = _usable(cache_dir)
+    if directory is None or key in _BACKGROUND:
+        return False
+    job = os.path.join(directory, f"armoptjob_{key[:32]}_{os.getpid()}.pickle")
+    try:
+        with open(job, "wb") as fh:
+            fh.write(payload())
+        _BACKGROUND[key] = subprocess.Popen(
+            [sys.executable, "-c", _CHILD, key, str(n), str(m), job], start_new_session=True
+        )
+    except OSError:
+        return False
+    return True
+
+
+def compiling(key: str) -> bool:
+    """Whether a background process of this process still compiles the kernels of ``key``."""
+    proc = _BACKGROUND.get(key)
+    return proc is not None and proc.poll() is None
+
+
+def compile_job(key: str, n: int, m: int, job: str) -> None:
+    """The background process of :func:`compile_in_background`: reads and removes its job
+    file, then compiles the kernels into the job's directory (nothing if they are ready)."""
+    for fd, flags in ((0, os.O_RDONLY), (1, os.O_WRONLY), (2, os.O_WRONLY)):
+        os.dup2(os.open(os.devnull, flags), fd)  # detached: no input, nobody reads its output
+    directory = os.path.dirname(job)
+    if _usable(directory) is None:
+        return
+    with open(job, "rb") as fh, sp.evaluate(False):  # the tree as pickled (Derivation)
+        expr, jet = pickle.loads(fh.read())
+    os.unlink(job)
+    if hasattr(os, "nice"):
+        os.nice(5)
+    with open(os.path.join(directory, f"armoptlock_{key[:32]}"), "w") as lock:
+        if not _locked(lock) or kernels_ready(key, directory):
+            return  # another process compiles them, or has
+        symbols = jet.flat(m)
+        kernels_of(key, n, m, lambda: generate_source(expr, symbols, jet.t, n, m, key), directory)
+
+
+def _locked(fh: IO[str]) -> bool:
+    """Take an exclusive lock on an open file without waiting (POSIX; elsewhere: yes)."""
+    try:
+        import fcntl
+    except ImportError:
+        return True
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return False
+    return True

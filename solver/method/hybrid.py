@@ -31,6 +31,7 @@ from solver.method.hermite import hermite_derivative
 from solver.method.integration_error import IntegrationError, integration_error, refinement
 from solver.method.paramopt import ParamOptResult, make_expansion_factory, optimize_coefficients
 from solver.method.shooting import BoundaryConditions, ShootingResult, multiple_shooting
+from solver.support.threads import one_blas_thread
 
 __all__ = [
     "Status",
@@ -383,20 +384,39 @@ def solve(
     should_stop : callable, optional
         Polled between iterations; True ends the solve with status CANCELLED.
     cache_dir : str, optional
-        Where compiled Lagrangians are kept across processes.
+        Where compiled Lagrangians are kept across processes (default: the per-user cache,
+        :func:`solver.derivation.kernels.default_cache_dir`). A Lagrangian whose numba
+        kernels are not compiled yet is solved by the Dual-number path while they compile
+        in the background (``backend="lazy"`` of
+        :func:`solver.derivation.euler_lagrange.compile_lagrangian`).
 
     Returns
     -------
     Solution
 
+    Notes
+    -----
+    BLAS runs on one thread during the solve (:func:`solver.support.threads.one_blas_thread`).
+
     Examples
     --------
     See ``examples/msd-m3.json`` and :func:`solver.pipeline.solve_spec`.
     """
-    options = options or SolverOptions()
+    with one_blas_thread():
+        return _solve(problem, options or SolverOptions(), progress, should_stop, cache_dir)
+
+
+def _solve(
+    problem: Problem,
+    options: SolverOptions,
+    progress: Callable[[dict], None] | None,
+    should_stop: Callable[[], bool] | None,
+    cache_dir: str | None,
+) -> Solution:
+    """:func:`solve`, its options given."""
     start = time.monotonic()
     deadline = start + options.time_limit if options.time_limit else None
-    lagrangian = compile_problem(problem, cache_dir)
+    lagrangian = compile_problem(problem, cache_dir, backend="lazy")
     check_problem(problem, lagrangian, options.seed)
     compiled = time.monotonic()
     m, n, T = problem.m, problem.n, problem.duration

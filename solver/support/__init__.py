@@ -1,5 +1,7 @@
 """Layer 0, support: what every layer may use and that knows nothing of the method.
 
+- :mod:`solver.support.cachedir`   where the per-user cache lives (ARMOPT_CACHE_DIR, XDG)
 - :mod:`solver.support.lazy`       SymPy imported on first use
 - :mod:`solver.support.resources`  data directories shipped with the package (``examples/``)
+- :mod:`solver.support.threads`    one BLAS thread per solve (threadpoolctl)
 """

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from conftest import ROOT, exact_cost, table1_spec
@@ -37,7 +38,10 @@ def test_solver_runs_without_service_packages_and_writes_only_cache_dir(tmp_path
     cache = tmp_path / "cache"
     proc = subprocess.run(
         [sys.executable, "-c", SCRIPT, json.dumps(spec), str(cache)],
-        capture_output=True, text=True, cwd=tmp_path, timeout=120,
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=120,
     )
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -46,22 +50,37 @@ def test_solver_runs_without_service_packages_and_writes_only_cache_dir(tmp_path
     assert out["service_loaded"] == []
     for path in out["writes"]:
         assert str(Path(path).resolve()).startswith(str(cache.resolve())), path
-    # the numba backend's generated module, the derivation record of the spec's model and
-    # cost (solver.derivation.cache), the two Lagrangian-independent libraries (solver.derivation.libraries.canonical,
-    # solver.derivation.libraries.taylor) and numba's __pycache__
-    assert out["writes"], "the fresh process writes the compiled kernels into cache_dir"
-    names = sorted(p.name for p in cache.iterdir())
-    assert len(names) == 5 and names[0] == "__pycache__", names
-    assert names[1].startswith("armopt_") and names[2].startswith("armoptdrv_"), names
-    assert names[2].endswith(".json"), names
-    assert names[3].startswith("armoptlib_") and names[4].startswith("armoptlib_"), names
+    # the solve: the derivation record of the spec's model and cost (solver.derivation.cache)
+    # and the job of the background compilation of its kernels (solver.derivation.kernels)
+    written = sorted({Path(p).name.split("_")[0] for p in out["writes"] if Path(p) != cache})
+    assert written == ["armoptdrv", "armoptjob"], out["writes"]
+    # the background process: the generated module, the two Lagrangian-independent libraries
+    # (solver.derivation.libraries.canonical and .taylor), numba's __pycache__, its lock and
+    # the marker of kernels ready; it removed the job
+    end = time.monotonic() + 540
+    while not list(cache.glob("armoptready_*")) and time.monotonic() < end:
+        time.sleep(0.5)
+    names = sorted(p.name.split("_")[0] for p in cache.iterdir())
+    assert names == [
+        "",
+        "armopt",
+        "armoptdrv",
+        "armoptlib",
+        "armoptlib",
+        "armoptlock",
+        "armoptready",
+    ], names
+    assert (cache / "__pycache__").is_dir()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cache"]
 
 
 def test_solver_source_reads_no_environment() -> None:
+    """Except where the per-user cache lives (ARMOPT_CACHE_DIR, the platform's cache home)."""
     sources = sorted((ROOT / "solver").rglob("*.py"))
     assert len(sources) >= 10
     for path in sources:
+        if path == ROOT / "solver" / "support" / "cachedir.py":
+            continue
         text = path.read_text()
         for word in ("os.environ", "getenv", "environ["):
             assert word not in text, f"{path.relative_to(ROOT)} uses {word}"
