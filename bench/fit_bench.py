@@ -17,6 +17,7 @@ Targets: a residual fit under 1 s; a two-term bilevel fit under 30 s with 2 work
 
     .venv/bin/python bench/fit_bench.py                 # all noise levels, 1 and 2 workers
     .venv/bin/python bench/fit_bench.py --quick         # noise 0.003 only
+    .venv/bin/python bench/fit_bench.py --recorded      # 500 samples with gaps, 2 and 3 terms, end to end
 """
 
 from __future__ import annotations
@@ -42,7 +43,15 @@ from solver.applications.inverse import (  # noqa: E402
     residual_fit,
     simplex_grid,
 )
-from tests.fit_subjects import HAND_JERK, JOINT_JERK, specs, subject, task  # noqa: E402
+from tests.fit_subjects import (  # noqa: E402
+    HAND_JERK,
+    JOINT_JERK,
+    MCTC,
+    _optimal,
+    specs,
+    subject,
+    task,
+)
 
 MIX = [(0.8, HAND_JERK), (0.2, JOINT_JERK)]
 TERMS = [HAND_JERK, JOINT_JERK]
@@ -89,13 +98,66 @@ def bilevel(
             "distance": fit.distance}
 
 
+def recorded_like(mixture: list, noise: float = 0.003, samples: int = 500, seed: int = 7):
+    """``(t, q)``: the optimal movement of ``mixture`` like a recording, ``samples`` irregular
+    samples of 1001 with two gaps (0.22-0.31 s and 0.62-0.67 s: a marker hidden) and
+    N(0, noise^2) rad."""
+    t, q = _optimal("msd-m3", json.dumps(mixture))
+    rng = np.random.default_rng(seed)
+    seen = np.flatnonzero(~(((t > 0.22) & (t < 0.31)) | ((t > 0.62) & (t < 0.67))))
+    inner = rng.choice(seen[1:-1], samples - 2, replace=False)
+    idx = np.sort(np.r_[seen[0], inner, seen[-1]])
+    return t[idx], q[:, idx] + noise * rng.standard_normal((q.shape[0], idx.size))
+
+
+def recorded(repeats: int) -> None:
+    """End to end on recorded-like subjects, 2 and 3 terms, in this process: the residual
+    fit (30 bootstrap replicates), the bilevel refinement from it (MixturePredictor, inline)
+    and the prediction (a hybrid solve at the fitted weights); the first run is cold (this
+    process has compiled nothing of the terms), the others warm."""
+    import os
+
+    print(f"load average at start: {os.getloadavg()}", flush=True)
+    for mixture in (MIX, [(0.6, HAND_JERK), (0.3, JOINT_JERK), (0.1, MCTC)]):
+        terms = [c for _, c in mixture]
+        model, costs = specs("msd-m3", terms)
+        t, q = recorded_like(mixture)
+        walls = []
+        for _ in range(repeats):
+            begin = time.perf_counter()
+            fit = residual_fit(model, costs, t, q)
+            residual_s = time.perf_counter() - begin
+            movement = measure(t, q, 3)
+            refined = bilevel_fit(MixturePredictor(model, costs, movement), len(terms), grid=3,
+                                  tol=1e-3, start=fit.raw_weights)
+            bilevel_s = time.perf_counter() - begin - residual_s
+            spec = task("msd-m3")
+            spec["cost"] = mixture_cost(terms, refined.raw_weights.tolist())
+            doc = solve_spec(spec)
+            walls.append(time.perf_counter() - begin)
+            print(f"  {len(terms)} terms, {t.size} samples: residual {residual_s:.2f} s, bilevel "
+                  f"{bilevel_s:.2f} s ({refined.evaluations} inner), prediction "
+                  f"{walls[-1] - residual_s - bilevel_s:.2f} s ({doc.status}, {doc.backend}); "
+                  f"end to end {walls[-1]:.2f} s; weights {np.round(refined.raw_weights, 4)} "
+                  f"(true {[w for w, _ in mixture]})", flush=True)
+        print(f"  {len(terms)} terms: cold {walls[0]:.2f} s, warm median "
+              f"{float(np.median(walls[1:])):.2f} s", flush=True)
+    print(f"load average at end: {os.getloadavg()}", flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--quick", action="store_true", help="noise 0.003 only")
+    parser.add_argument("--recorded", action="store_true",
+                        help="only: recorded-like subjects (500 samples, gaps), 2 and 3 terms")
+    parser.add_argument("--repeats", type=int, default=4, help="with --recorded")
     parser.add_argument("--grid", type=int, default=3)
     parser.add_argument("--tol", type=float, default=0.001)
     parser.add_argument("--json", metavar="FILE")
     args = parser.parse_args()
+    if args.recorded:
+        recorded(args.repeats)
+        return
     noises = [0.003] if args.quick else [0.0, 0.001, 0.003, 0.01]
     model, costs = specs("msd-m3", TERMS)
     _solve([0.5, 0.5])  # warm this process (derivation, compilation) for the inline solves

@@ -41,7 +41,7 @@ def integrate_cost(
     float
     """
     lag = build_lagrangian(model, cost)
-    compiled = compile_lagrangian(lag.expr, lag.jet, lag.m)
+    compiled = compile_lagrangian(lag.expr, lag.jet, lag.m, backend="dual")  # F alone
     x, w = np.polynomial.legendre.leggauss(_GAUSS_POINTS)
     edges = np.linspace(0.0, duration, intervals + 1)
     half = 0.5 * np.diff(edges)

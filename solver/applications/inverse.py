@@ -56,6 +56,7 @@ from solver.expansion.basis import Expansion, JacobiBasis, boundary_polynomial, 
 from solver.expansion.projection import Projection, SampleError, check_samples, project_trajectory
 from solver.formulation.costs import COSTS, build_lagrangian
 from solver.method.paramopt import ExpansionCost, _damped_newton, pack, unpack
+from solver.support.threads import one_blas_thread
 
 __all__ = [
     "MeasuredMovement",
@@ -245,11 +246,13 @@ def measure(
 
 
 def _term_costs(model: Any, terms: Sequence[Any], expansion: Expansion) -> list[ExpansionCost]:
-    """Each term's cost eq. 23 on ``expansion`` (derived and compiled once per process)."""
+    """Each term's cost eq. 23 on ``expansion`` (derived once per process; Dual numbers
+    until the terms' kernels are compiled, in the background, see ``backend="lazy"``)."""
     out = []
     for cost in terms:
         lag = build_lagrangian(model, cost)
-        out.append(ExpansionCost(compile_lagrangian(lag.expr, lag.jet, lag.m), expansion))
+        compiled = compile_lagrangian(lag.expr, lag.jet, lag.m, backend="lazy")
+        out.append(ExpansionCost(compiled, expansion))
     return out
 
 
@@ -403,6 +406,7 @@ class ResidualFit:
         }
 
 
+@one_blas_thread()
 def residual_fit(
     model: Any,
     terms: Sequence[Any],
@@ -573,6 +577,7 @@ class BilevelFit:
     evaluations: int = 0
 
 
+@one_blas_thread()
 def bilevel_fit(
     objective: Callable[[np.ndarray], float | None],
     k: int,
