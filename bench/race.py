@@ -1,4 +1,4 @@
-"""Race: examples/msd-m3.json as shipped vs Hermite-Simpson/IPOPT (K = 1200) vs solve_bvp.
+"""Race: examples/msd-m3.json as shipped vs Hermite-Simpson/IPOPT vs solve_bvp.
 
 Run by hand (not a test)::
 
@@ -6,6 +6,7 @@ Run by hand (not a test)::
     .venv/bin/python bench/race.py --extras        # also: cold start, MCTC/geodesic, reproduce
     .venv/bin/python bench/race.py --latency       # also: msd-m1 submit -> succeeded, embedded
     .venv/bin/python bench/race.py --cold          # only: cold start, new process, cache present
+    .venv/bin/python bench/race.py --torque        # only: MCTC and the planar n-link arm
 
 One process, one BLAS thread (as a worker runs), the three methods interleaved round by
 round, so that the load of a shared machine hits them alike: the ratios are what counts.
@@ -14,11 +15,17 @@ round, so that the load of a shared machine hits them alike: the ratios are what
   parameter optimization, numba backend, 101 output samples, analysis included);
   accuracy max|dtheta| at its 101 output times against the analytic minimum-jerk
   solution (straight hand path, inverse kinematics).
-- ``hs-ipopt``: Hermite-Simpson collocation in CasADi + IPOPT, K = 1200 intervals, the
-  NLP built once (its construction reported apart), solves reusing it
-  (:func:`solver_bench.hs_problem`); max|dtheta| at 1001 times.
+- ``hs-ipopt``: Hermite-Simpson collocation in CasADi + IPOPT on our derived Lagrangian
+  (:mod:`_peer`), on the smallest mesh of :data:`_peer.MESHES` whose cost agrees with ours to
+  1e-8 (relative), the NLP built once (its construction reported apart), solves reusing it;
+  max|dtheta| at its nodes.
 - ``solve_bvp``: scipy's collocation on our canonical system with its exact Jacobian,
   tol 1e-7 (:func:`solver_bench.bvp_problem`); max|dtheta| at 1001 times.
+
+``--torque``: Table 3 tasks (mctc-h-T1-T2, mctc-v-T1-T4), T1->T2 at T = 0.5, 2, 4 s and MCTC
+on the planar arm of 2, 3, 4 links (0.8 s between joint postures): ours warm (kernels
+compiled) against the matched HS peer, interleaved; a problem ours does not solve prints its
+diagnosis (statuses, messages, residual history).
 
 Both peers start from our parameter-optimization trajectory (order 20), which is not
 included in their times. The split of ours (compile / parameter optimization / shooting /

@@ -31,7 +31,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import scipy.sparse as sparse
@@ -45,6 +45,7 @@ from solver.method import dop853 as _dop
 __all__ = [
     "BoundaryConditions",
     "ShootingResult",
+    "conditioning",
     "flow",
     "multiple_shooting",
     "pack_nodes",
@@ -349,9 +350,17 @@ def multiple_shooting(
             nodes, status, it, defect, bres, ev.cost, history, sensitivities=ev.phi
         )
 
+    def failed(status: Status, it: int, why: str = "") -> ShootingResult:
+        """A failed run, its reason with the figures of the linearization's conditioning."""
+        result = summary(nodes, ev, status, it, history)
+        figures = conditioning(ev.phi, lu)
+        result.reason = "; ".join(r for r in (why, figures) if r)
+        return result
+
     nodes = nodes0.copy()
     history: list[float] = []
     ev = residual(nodes, True)
+    lu: Any = None
     for it in range(max_iter + 1):
         norm = float(np.max(np.abs(ev.res)))
         history.append(norm)
@@ -365,9 +374,7 @@ def multiple_shooting(
             break
         rising = rising_residual(history)
         if rising:
-            result = summary(nodes, ev, Status.DIVERGED, it, history)
-            result.reason = rising
-            return result
+            return failed(Status.DIVERGED, it, rising)
         if should_stop and should_stop():
             return summary(nodes, ev, Status.CANCELLED, it, history)
         if deadline is not None and time.monotonic() > deadline:
@@ -398,7 +405,22 @@ def multiple_shooting(
                     break
             lam *= 0.5
             if lam < 2.0**-12:
-                return summary(nodes, ev, Status.DIVERGED, it + 1, history)
+                return failed(Status.DIVERGED, it + 1)
         nodes = trial
         ev = ev_t if ev_t.phi is not None or norm_t <= tol else residual(nodes, True)
-    return summary(nodes, ev, Status.MAX_ITERATIONS, max_iter, history)
+    return failed(Status.MAX_ITERATIONS, max_iter)
+
+
+def conditioning(phi: np.ndarray | None, lu: Any) -> str:
+    """Figures of a failed Newton run's linearization: the largest interval sensitivity
+    ``max_k ||dY/ds_k||`` (eq. 46's blocks; large: the canonical flow amplifies errors over
+    one interval, more intervals shorten it) and the spread of the LU pivots of the last
+    shooting Jacobian (a lower bound of its condition number), or ``""`` without them."""
+    parts = []
+    if phi is not None and phi.size:
+        parts.append(f"interval sensitivities up to {float(np.max(np.abs(phi).sum(axis=1))):.2g}")
+    if lu is not None:
+        pivots = np.abs(lu.U.diagonal())
+        spread = float(np.max(pivots) / max(float(np.min(pivots)), 1e-300))
+        parts.append(f"Jacobian pivots spread {spread:.2g}")
+    return "linearization: " + ", ".join(parts) if parts else ""
