@@ -48,7 +48,6 @@ from solver.derivation.kernels import (
     Kernels,
     available,
     compile_in_background,
-    compiling,
     default_cache_dir,
     expression_key,
     generate_source,
@@ -440,13 +439,14 @@ def _interpret_now(
     """Whether a ``lazy`` compilation of ``key`` answers with the Dual path this time.
 
     Not if its kernels are ready in ``cache_dir`` (loading them compiles nothing). Else yes
-    while a background process compiles them there (started here, once); without a cache
-    directory (or once a background process ended without leaving them), yes the first time
-    and no after: the second use in this process compiles them in memory.
+    while they are queued for, or being compiled by, the background process
+    (:func:`solver.derivation.kernels.compile_in_background`); without a cache directory
+    (or once the background process failed on them), yes the first time and no after: the
+    second use in this process compiles them in memory.
     """
     if kernels_ready(key, cache_dir):
         return False
-    if compile_in_background(key, n, m, payload, cache_dir) or compiling(key):
+    if compile_in_background(key, n, m, payload, cache_dir):
         return True
     first = key not in _INTERPRETED
     _INTERPRETED.add(key)

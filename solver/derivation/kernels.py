@@ -60,7 +60,7 @@ __all__ = [
     "Kernels",
     "available",
     "compile_in_background",
-    "compile_job",
+    "compile_jobs",
     "compiling",
     "default_cache_dir",
     "expression_key",
@@ -721,65 +721,87 @@ def kernels_ready(key: str, cache_dir: str | None) -> bool:
     )
 
 
-#: Background compilations started by this process, by expression key.
-_BACKGROUND: dict[str, subprocess.Popen[bytes]] = {}
+#: Expression keys handed to the background process by this process, and that process.
+_JOBS: set[str] = set()
+_WORKER: list[subprocess.Popen[bytes]] = []
 
 _CHILD = (
     "import sys; from solver.derivation import kernels; "
-    "kernels.compile_job(sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4])"
+    "kernels.compile_jobs(sys.argv[1], int(sys.argv[2]))"
 )
+
+
+def _job(directory: str, key: str, pid: int) -> str:
+    return os.path.join(directory, f"armoptjob_{key[:32]}_{pid}.pickle")
 
 
 def compile_in_background(
     key: str, n: int, m: int, payload: Callable[[], bytes], cache_dir: str | None
 ) -> bool:
-    """Compile the kernels of ``key`` into ``cache_dir`` in a background process (once per
-    key and process), for the next solve, of this process or another; returns whether one
-    was started (never without a usable cache directory).
+    """Have the kernels of ``key`` compiled into ``cache_dir`` by a background process, for
+    the next solve of this process or another; returns whether they are queued or being
+    compiled (never without a usable cache directory, nor once their job has failed).
 
-    ``payload()`` is the pickle of ``(F, jet)`` (:class:`solver.formulation.problem.Derivation`),
-    handed over in a file of the cache directory; the process runs at a lower priority,
-    detached (its output discarded), and marks the kernels ready (:func:`kernels_ready`).
+    One background process per process at a time compiles the jobs in turn (the libraries
+    once), so that a run of new Lagrangians (``armopt reproduce``) does not start one
+    compilation each. A job is the pickle of ``(key, n, m, payload())``, ``payload()`` that of
+    ``(F, jet)`` (:class:`solver.formulation.problem.Derivation`), in a file of the cache
+    directory; the process runs at a lower priority, detached (its output discarded), and
+    marks the kernels it compiled ready (:func:`kernels_ready`).
     """
     directory = _usable(cache_dir)
-    if directory is None or key in _BACKGROUND:
+    if directory is None:
         return False
-    job = os.path.join(directory, f"armoptjob_{key[:32]}_{os.getpid()}.pickle")
+    job = _job(directory, key, os.getpid())
     try:
-        with open(job, "wb") as fh:
-            fh.write(payload())
-        _BACKGROUND[key] = subprocess.Popen(
-            [sys.executable, "-c", _CHILD, key, str(n), str(m), job], start_new_session=True
-        )
+        if key not in _JOBS:
+            with open(job, "wb") as fh:
+                fh.write(pickle.dumps((key, n, m, payload())))
+            _JOBS.add(key)
+        elif not os.path.exists(job):
+            return compiling(key)  # taken: being compiled, or failed
+        if not compiling(key):
+            _WORKER[:] = [
+                subprocess.Popen(
+                    [sys.executable, "-c", _CHILD, directory, str(os.getpid())],
+                    start_new_session=True,
+                )
+            ]
     except OSError:
         return False
     return True
 
 
 def compiling(key: str) -> bool:
-    """Whether a background process of this process still compiles the kernels of ``key``."""
-    proc = _BACKGROUND.get(key)
-    return proc is not None and proc.poll() is None
+    """Whether this process's background process is alive and was given the job of ``key``."""
+    return key in _JOBS and bool(_WORKER) and _WORKER[0].poll() is None
 
 
-def compile_job(key: str, n: int, m: int, job: str) -> None:
-    """The background process of :func:`compile_in_background`: reads and removes its job
-    file, then compiles the kernels into the job's directory (nothing if they are ready)."""
+def compile_jobs(directory: str, parent: int) -> None:
+    """The background process of :func:`compile_in_background`: takes the jobs of process
+    ``parent`` from ``directory`` one by one (reads, removes, compiles; nothing for kernels
+    that are ready or that another process is compiling) until there are none."""
     for fd, flags in ((0, os.O_RDONLY), (1, os.O_WRONLY), (2, os.O_WRONLY)):
         os.dup2(os.open(os.devnull, flags), fd)  # detached: no input, nobody reads its output
-    directory = os.path.dirname(job)
     if _usable(directory) is None:
         return
-    with open(job, "rb") as fh, sp.evaluate(False):  # the tree as pickled (Derivation)
-        expr, jet = pickle.loads(fh.read())
-    os.unlink(job)
     if hasattr(os, "nice"):
         os.nice(5)
-    with open(os.path.join(directory, f"armoptlock_{key[:32]}"), "w") as lock:
-        if not _locked(lock) or kernels_ready(key, directory):
-            return  # another process compiles them, or has
-        symbols = jet.flat(m)
-        kernels_of(key, n, m, lambda: generate_source(expr, symbols, jet.t, n, m, key), directory)
+    while jobs := sorted(Path(directory).glob(f"armoptjob_*_{parent}.pickle")):
+        with open(jobs[0], "rb") as fh:
+            key, n, m, payload = pickle.loads(fh.read())
+        os.unlink(jobs[0])
+        with open(os.path.join(directory, f"armoptlock_{key[:32]}"), "w") as lock:
+            if _locked(lock) and not kernels_ready(key, directory):
+                with contextlib.suppress(CompileError):  # the parent compiles it, or not
+                    _compile_job(key, n, m, payload, directory)
+
+
+def _compile_job(key: str, n: int, m: int, payload: bytes, directory: str) -> None:
+    with sp.evaluate(False):  # the tree as pickled (Derivation)
+        expr, jet = pickle.loads(payload)
+    symbols = jet.flat(m)
+    kernels_of(key, n, m, lambda: generate_source(expr, symbols, jet.t, n, m, key), directory)
 
 
 def _locked(fh: IO[str]) -> bool:
