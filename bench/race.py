@@ -346,8 +346,9 @@ def torque_race(rounds: int, only: str | None) -> None:
               f"C={ours.cost}, {ours.message}", flush=True)
         if not ours.success:
             sh = ours.stages.shooting
-            print(f"  diagnosis: {ours.stages.paramopt.message}; shooting "
-                  f"{sh.message if sh else 'not run'}; residuals {sh.history if sh else []}")
+            print(f"  diagnosis: {ours.stages.paramopt.message} (C={ours.stages.paramopt.cost}, "
+                  f"N={ours.stages.paramopt.order}); {sh.message if sh else 'no shooting'}; "
+                  f"residuals {[f'{r:.3g}' for r in sh.residual_history] if sh else []}")
             rows.append((name, None, None, None, None, ours.status))
             continue
         peer, _ = _peer.matched(spec, ours.cost)

@@ -30,7 +30,12 @@ from solver.method.dense_output import DenseFlow
 from solver.method.hermite import hermite_derivative
 from solver.method.integration_error import IntegrationError, integration_error, refinement
 from solver.method.paramopt import ParamOptResult, make_expansion_factory, optimize_coefficients
-from solver.method.shooting import BoundaryConditions, ShootingResult, multiple_shooting
+from solver.method.shooting import (
+    BoundaryConditions,
+    ShootingResult,
+    interval_sensitivity,
+    multiple_shooting,
+)
 from solver.support.threads import one_blas_thread
 
 __all__ = [
@@ -599,7 +604,21 @@ def _shoot_accurately(
         iterations, history = iterations + sh.iterations, history + sh.history
         traj = FlowTrajectory(lagrangian, t_nodes, sh.nodes, substeps)
         if sh.status is not Status.CONVERGED:
-            return _Shot(sh, traj, None, iterations, history, refinements, False)
+            growth = interval_sensitivity(sh.sensitivities)
+            if not _stiff(sh.status, growth, p):
+                return _Shot(sh, traj, None, iterations, history, refinements, False)
+            # the flow amplifies errors too much over one interval: halve the intervals
+            refinements.append(
+                {
+                    "substeps": substeps,
+                    "intervals": p,
+                    "shooting": sh.status.key,
+                    "sensitivity": growth,
+                }
+            )
+            p, t_nodes = 2 * p, np.linspace(0.0, T, 2 * p + 1)
+            guess = lagrangian.canonical_from_jet(t_nodes, start.jet(t_nodes, 2 * m - 1)).T
+            continue
         ierr = integration_error(
             lagrangian,
             t_nodes,
@@ -637,6 +656,23 @@ def _shoot_accurately(
             guess = traj.states(t_nodes).T
         else:
             guess = sh.nodes
+
+
+#: Interval sensitivity ``max_k ||dY/ds_k||`` above which a Newton run that failed is run
+#: again on twice as many intervals (the 4-link arm's MCTC: 1e7 on 100 intervals, where
+#: Newton diverges; it converges on 200). Well-posed problems stay below 1e3.
+STIFF_SENSITIVITY = 1e5
+
+
+def _stiff(status: Status, growth: float, intervals: int) -> bool:
+    """Whether a failed shooting run is retried on twice as many intervals: it diverged or
+    ran out of iterations with interval sensitivities above :data:`STIFF_SENSITIVITY`, and
+    the grid may still double (``LIMITS["intervals"]``)."""
+    return (
+        status in (Status.DIVERGED, Status.MAX_ITERATIONS)
+        and growth > STIFF_SENSITIVITY
+        and 2 * intervals <= int(LIMITS["intervals"])
+    )
 
 
 def _reconcile(status: Status, cert: Certificate) -> tuple[Status, str, Certificate]:

@@ -47,6 +47,7 @@ __all__ = [
     "ShootingResult",
     "conditioning",
     "flow",
+    "interval_sensitivity",
     "multiple_shooting",
     "pack_nodes",
     "rising_residual",
@@ -411,6 +412,11 @@ def multiple_shooting(
     return failed(Status.MAX_ITERATIONS, max_iter)
 
 
+def interval_sensitivity(phi: np.ndarray | None) -> float:
+    """``max_k ||dY/ds_k||_inf`` over the intervals' sensitivities (D, D, p); 0 without them."""
+    return 0.0 if phi is None or not phi.size else float(np.max(np.abs(phi).sum(axis=1)))
+
+
 def conditioning(phi: np.ndarray | None, lu: Any) -> str:
     """Figures of a failed Newton run's linearization: the largest interval sensitivity
     ``max_k ||dY/ds_k||`` (eq. 46's blocks; large: the canonical flow amplifies errors over
@@ -418,7 +424,10 @@ def conditioning(phi: np.ndarray | None, lu: Any) -> str:
     shooting Jacobian (a lower bound of its condition number), or ``""`` without them."""
     parts = []
     if phi is not None and phi.size:
-        parts.append(f"interval sensitivities up to {float(np.max(np.abs(phi).sum(axis=1))):.2g}")
+        parts.append(
+            f"interval sensitivities up to {interval_sensitivity(phi):.2g} (more intervals "
+            "shorten them: solver.intervals)"
+        )
     if lu is not None:
         pivots = np.abs(lu.U.diagonal())
         spread = float(np.max(pivots) / max(float(np.min(pivots)), 1e-300))
