@@ -660,7 +660,8 @@ def _shoot_accurately(
 
 #: Interval sensitivity ``max_k ||dY/ds_k||`` above which a Newton run that failed is run
 #: again on twice as many intervals (the 4-link arm's MCTC: 1e7 on 100 intervals, where
-#: Newton diverges; it converges on 200). Well-posed problems stay below 1e3.
+#: Newton diverges; it converges on 200). The examples' and the 3-link arm's converging runs
+#: measured up to 758.
 STIFF_SENSITIVITY = 1e5
 
 

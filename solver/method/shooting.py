@@ -351,11 +351,10 @@ def multiple_shooting(
             nodes, status, it, defect, bres, ev.cost, history, sensitivities=ev.phi
         )
 
-    def failed(status: Status, it: int, why: str = "") -> ShootingResult:
-        """A failed run, its reason with the figures of the linearization's conditioning."""
-        result = summary(nodes, ev, status, it, history)
-        figures = conditioning(ev.phi, lu)
-        result.reason = "; ".join(r for r in (why, figures) if r)
+    def diverged(it: int, why: str = "") -> ShootingResult:
+        """A diverged run, its reason with the figures of the linearization's conditioning."""
+        result = summary(nodes, ev, Status.DIVERGED, it, history)
+        result.reason = "; ".join(r for r in (why, conditioning(ev.phi, lu)) if r)
         return result
 
     nodes = nodes0.copy()
@@ -375,7 +374,7 @@ def multiple_shooting(
             break
         rising = rising_residual(history)
         if rising:
-            return failed(Status.DIVERGED, it, rising)
+            return diverged(it, rising)
         if should_stop and should_stop():
             return summary(nodes, ev, Status.CANCELLED, it, history)
         if deadline is not None and time.monotonic() > deadline:
@@ -406,10 +405,10 @@ def multiple_shooting(
                     break
             lam *= 0.5
             if lam < 2.0**-12:
-                return failed(Status.DIVERGED, it + 1)
+                return diverged(it + 1)
         nodes = trial
         ev = ev_t if ev_t.phi is not None or norm_t <= tol else residual(nodes, True)
-    return failed(Status.MAX_ITERATIONS, max_iter)
+    return summary(nodes, ev, Status.MAX_ITERATIONS, max_iter, history)
 
 
 def interval_sensitivity(phi: np.ndarray | None) -> float:
@@ -418,7 +417,7 @@ def interval_sensitivity(phi: np.ndarray | None) -> float:
 
 
 def conditioning(phi: np.ndarray | None, lu: Any) -> str:
-    """Figures of a failed Newton run's linearization: the largest interval sensitivity
+    """Figures of a diverged Newton run's linearization: the largest interval sensitivity
     ``max_k ||dY/ds_k||`` (eq. 46's blocks; large: the canonical flow amplifies errors over
     one interval, more intervals shorten it) and the spread of the LU pivots of the last
     shooting Jacobian (a lower bound of its condition number), or ``""`` without them."""
