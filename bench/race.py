@@ -105,7 +105,7 @@ def ours_split() -> dict[str, float]:
 
 def race(rounds: int) -> dict[str, float]:
     print(f"load average at start: {os.getloadavg()}", flush=True)
-    setup = sb.Setup(3)
+    setup = sb.Setup(3)  # compiles the kernels (backend auto): ours runs on them, warm
     print("  the peer's mesh: the smallest whose cost agrees with ours to 1e-8", flush=True)
     peer, _ = _peer.matched(SPEC, ours_call()["cost"])
     assert peer is not None, "no Hermite-Simpson mesh agrees with our cost to 1e-8"
@@ -145,7 +145,7 @@ def race(rounds: int) -> dict[str, float]:
     print(f"\nmsd-m3 race, {rounds} interleaved rounds (median [min .. max] wall s); "
           f"HS NLP construction {hs_build:.2f} s (not in the times)")
     print(f"  {'method':<10} {'median':>8} {'min':>8} {'max':>8} {'max|dth|':>9} {'|C-C*|/C*':>9}  note")
-    notes = {"ours": f"{ours['status']}, N={ours['stages']['paramopt']['order']}, "
+    notes = {"ours": f"{ours['status']}, {ours['backend']}, N={ours['stages']['paramopt']['order']}, "
                      f"newton {ours['stages']['shooting']['iterations']}",
              "hs-ipopt": hs_note, "solve_bvp": bvp_note}
     for name, ts in times.items():

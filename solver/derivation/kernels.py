@@ -633,14 +633,22 @@ def _times(t: np.ndarray | float, b: int) -> np.ndarray:
     return _c(np.broadcast_to(np.asarray(t, dtype=float), (b,)))
 
 
+#: ``(key, directory)`` of the kernels :func:`store_kernels` has left, once per process.
+_STORED: set[tuple[str, str]] = set()
+
+
 def store_kernels(kernels: Kernels, cache_dir: str) -> None:
     """Leave the source of kernels compiled in memory in ``cache_dir`` for other processes
-    (with the libraries they run on)."""
+    (with the libraries they run on); once per kernels and directory in a process (every
+    warm solve asks: the checks read the directory)."""
+    if (kernels.key, cache_dir) in _STORED:
+        return
     directory = _usable(cache_dir)
     if directory and _find(directory, kernels.key) is None:
         _write(directory, kernels.key, kernels.source)
     for name in _LIBRARY_NAMES:
         _library(name, directory)
+    _STORED.add((kernels.key, cache_dir))
 
 
 def load_kernels(
