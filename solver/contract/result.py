@@ -279,10 +279,15 @@ class Legendre(Block):
 
 
 class ConjugatePoint(Block):
-    """Jacobi condition: the first point conjugate to t = 0 in (0, T], if any."""
+    """Jacobi condition: points conjugate to t = 0 in (0, T], counted with multiplicity."""
 
     found: bool
-    time: Number = None
+    time: Number = Field(None, description="The first conjugate point (s).")
+    times: list[Number] = Field(
+        default_factory=list, description="Every distinct conjugate point found (s), ascending."
+    )
+    multiplicities: list[int] = Field(default_factory=list, description="Multiplicity of each.")
+    count: int = Field(0, description="Conjugate points counted with multiplicity.")
 
 
 class Hessian(Block):

@@ -8,13 +8,17 @@ A solution of eq. 2 with its boundary conditions is a stationary point of eq. 1.
 2. the *Jacobi condition* holds: there is no point conjugate to ``t = 0`` in ``(0, T]``.
 
 The accessory (variational) equation along the trajectory is the linearization of the
-canonical system, whose fundamental matrix over each shooting interval is the sensitivity
-``dY/ds_k`` that multiple shooting already integrates. With ``Phi(t)`` its product from 0 to
-``t``, a variation with ``dQ(0) = 0`` (the fixed boundary values ``q .. q^(m-1)``) is
-``(dQ, dP)(t) = Phi(t) (0, dP(0))``; ``t*`` is conjugate to 0 when such a variation has
-``dQ(t*) = 0`` as well, i.e. ``det Phi_QP(t*) = 0``. Sign changes of that determinant at
-the nodes (of an orthonormalized basis of that solution subspace, the determinant
-itself over- and underflows) are located by Brent's method on partial intervals.
+canonical system. The Jacobi test counts conjugate points instead of watching a sign: the
+second variation with ``dQ = 0`` at both ends (the fixed ``q .. q^(m-1)``), restricted to
+variations that solve the accessory equation on every step of the integrator (broken Jacobi
+fields), is a block-tridiagonal quadratic form in the values ``dQ_j`` at the step points
+(Morse's finite-dimensional reduction). Its number of negative eigenvalues, the Morse index,
+is the number of points conjugate to 0 in ``(0, t)`` counted with multiplicity, provided no
+single step contains a point conjugate to its own start (a step that long could not be an
+accurate DOP853 step). The index is accumulated step by step from a block LDL^T
+factorization (Sylvester's law of inertia, a discrete Riccati recursion), so a conjugate
+point of any multiplicity, or several of them between two nodes, raises the count; each is
+then located by bisection on the count over partial steps.
 
 As corroboration (and the deciding test for rhythmic movements, eq. 4, whose admissible
 variations need not vanish at the ends), the Hessian of eq. 23, the second variation on the
@@ -31,6 +35,7 @@ Gelfand IM, Fomin SV (1963) Calculus of variations, ch. 5 and sec. 29 (higher de
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -40,10 +45,11 @@ from solver.contract.status import Stage, Status, message
 from solver.derivation.euler_lagrange import CompiledLagrangian
 from solver.expansion.basis import Expansion
 from solver.formulation.problem import BoundaryKind
+from solver.method.dense_output import DenseFlow
 from solver.method.paramopt import ExpansionCost, pack
 from solver.method.shooting import flow
 
-__all__ = ["Certificate", "certify", "legendre", "conjugate_point"]
+__all__ = ["Certificate", "ConjugatePoints", "certify", "legendre", "conjugate_points"]
 
 
 class FlowTrajectory(Protocol):
@@ -53,6 +59,7 @@ class FlowTrajectory(Protocol):
     times: np.ndarray
     nodes: np.ndarray
     substeps: int
+    dense: DenseFlow
 
     def states(self, t: np.ndarray) -> np.ndarray: ...
 
@@ -61,8 +68,6 @@ class FlowTrajectory(Protocol):
 
 #: Eigenvalues below this fraction of the largest count as zero.
 _RELATIVE_ZERO = 1e-10
-#: Condition number of the propagated solution basis above which it is orthonormalized.
-_REORTHONORMALIZE = 1e6
 
 
 @dataclass(frozen=True)
@@ -86,6 +91,10 @@ class Certificate:
     message : str
     seconds : float
         Time the certificate took.
+    conjugate_times : tuple of float
+        Every conjugate point found in ``(0, T]`` (within :data:`END_TOLERANCE` of T).
+    conjugate_multiplicities : tuple of int
+        Multiplicity of each.
     """
 
     verdict: str
@@ -98,6 +107,8 @@ class Certificate:
     hessian_order: int | None
     message: str
     seconds: float
+    conjugate_times: tuple[float, ...] = ()
+    conjugate_multiplicities: tuple[int, ...] = ()
 
     @property
     def status(self) -> Status:
@@ -114,7 +125,13 @@ class Certificate:
                 "min_eigenvalue": self.legendre_min_eigenvalue,
                 "time": self.legendre_time,
             },
-            "conjugate_point": {"found": self.conjugate_found, "time": self.conjugate_time},
+            "conjugate_point": {
+                "found": self.conjugate_found,
+                "time": self.conjugate_time,
+                "times": list(self.conjugate_times),
+                "multiplicities": list(self.conjugate_multiplicities),
+                "count": sum(self.conjugate_multiplicities),
+            },
             "hessian": {"min_eigenvalue": self.hessian_min_eigenvalue, "order": self.hessian_order},
             "message": self.message,
             "seconds": self.seconds,
@@ -138,103 +155,146 @@ def legendre(
     return float(vals[k, 0]), float(t[k]), float(np.max(np.abs(vals)))
 
 
-def _det_equilibrated(a: np.ndarray) -> float:
-    """``det`` of ``a`` after positive row and column scaling (its sign is ``a``'s).
+#: A conjugate point within this fraction of T from the end counts as the end itself.
+END_TOLERANCE = 1e-9
+#: Conjugate points are located to this fraction of ``max(1, T)``.
+LOCATION_TOLERANCE = 1e-13
 
-    Near ``t = 0`` the entries of ``Phi_QP`` are graded like ``t^(i + j)``; equilibration
-    removes the grading so that the sign is not round-off.
+
+@dataclass(frozen=True)
+class ConjugatePoints:
+    """Points conjugate to ``t = 0`` found in ``(0, T (1 + END_TOLERANCE)]``.
+
+    Attributes
+    ----------
+    times : tuple of float
+        Distinct conjugate points, ascending (seconds).
+    multiplicities : tuple of int
+        Dimension of the Jacobi fields vanishing at each (rises of the Morse index).
     """
-    for _ in range(2):
-        a = a / np.maximum(np.max(np.abs(a), axis=1, keepdims=True), 1e-300)
-        a = a / np.maximum(np.max(np.abs(a), axis=0, keepdims=True), 1e-300)
-    return float(np.linalg.det(a))
+
+    times: tuple[float, ...]
+    multiplicities: tuple[int, ...]
+
+    def inside(self, duration: float) -> list[tuple[float, int]]:
+        """The points in ``(0, T)`` beyond the end tolerance."""
+        limit = duration * (1.0 - END_TOLERANCE)
+        return [(t, k) for t, k in zip(self.times, self.multiplicities, strict=True) if t < limit]
 
 
-def conjugate_point(
+def _symmetric(a: np.ndarray) -> np.ndarray:
+    return 0.5 * (a + a.T)
+
+
+def _step_form(phi: np.ndarray, mn: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(B^-1 A, B^-1, D B^-1)`` of a step's sensitivity ``Phi = [[A, B], [C, D]]``.
+
+    The second variation of the broken Jacobi field from ``dQ = a`` to ``dQ = b`` over the
+    step is ``a^T B^-1 A a - 2 a^T B^-1 b + b^T D B^-1 b`` (``[dQ^T dP]`` between its ends;
+    ``Phi`` is symplectic). ``B`` is graded like ``h^(i + j + 1)`` for m > 1, so it is
+    inverted after row and column equilibration.
+    """
+    a, b, d = phi[:mn, :mn], phi[:mn, mn:], phi[mn:, mn:]
+    rows = 1.0 / np.maximum(np.max(np.abs(b), axis=1), 1e-300)
+    cols = 1.0 / np.maximum(np.max(np.abs(b * rows[:, None]), axis=0), 1e-300)
+    binv = cols[:, None] * np.linalg.inv(rows[:, None] * b * cols[None, :]) * rows[None, :]
+    return binv @ a, binv, d @ binv
+
+
+def _index(a: np.ndarray) -> int:
+    """Number of negative eigenvalues of the symmetric ``a`` (after diagonal equilibration, a
+    congruence, which keeps the inertia and removes the grading of the entries)."""
+    s = 1.0 / np.sqrt(np.maximum(np.abs(np.diag(a)), 1e-300))
+    return int(np.sum(np.linalg.eigvalsh(_symmetric(a * s[:, None] * s[None, :])) < 0.0))
+
+
+def conjugate_points(
     lagrangian: CompiledLagrangian,
-    times: np.ndarray,
-    nodes: np.ndarray,
+    starts: np.ndarray,
+    steps: np.ndarray,
+    states: np.ndarray,
     phi: np.ndarray,
-    substeps: int,
-) -> float | None:
-    """First point conjugate to ``t = 0`` in ``(0, T]`` for fixed ``q .. q^(m-1)`` at 0, or None.
+    duration: float,
+) -> ConjugatePoints:
+    """Points conjugate to ``t = 0`` for fixed ``q .. q^(m-1)`` at 0, by the Morse index.
 
     Parameters
     ----------
-    times : ndarray, shape (p + 1,)
-    nodes : ndarray, shape (p + 1, D)
-    phi : ndarray, shape (D, D, p)
-        ``dY/ds_k`` over each interval (the accessory equation).
-    substeps : int
-        DOP853 steps per interval used for ``phi``.
+    starts, steps : ndarray, shape (S,)
+        Start and length of every integrator step, ascending, covering ``[0, T]``.
+    states : ndarray, shape (D, S)
+        Canonical state at each step's start.
+    phi : ndarray, shape (D, D, S)
+        Sensitivity ``dY/dy`` over each step (the accessory equation).
+    duration : float
+        T; the last step is extended by ``END_TOLERANCE * T`` so that a conjugate point at
+        ``T`` is found.
+
+    Returns
+    -------
+    ConjugatePoints
 
     Notes
     -----
-    ``X = Phi(t) (0, I)`` is propagated with its columns scaled to unit max-norm. Near
-    ``t = 0`` its Q block is graded like ``t^(i + j)``, which row and column equilibration
-    undo (:func:`_det_equilibrated`). Later the columns align with the fastest-growing
-    solutions; when ``X`` becomes ill-conditioned it is replaced by an orthonormal basis of
-    the same subspace (QR), with the sign of the discarded triangular factor accumulated:
-    ``sign det Phi_QP = sign det X_Q * prod sign det R``.
+    With ``M_j = [[B^-1 A, -B^-1], [-B^-T, D B^-1]]`` of step j (:func:`_step_form`), the
+    form over the interior step points has diagonal blocks ``(D B^-1)_(j-1) + (B^-1 A)_j``
+    and off-diagonal blocks ``-B_j^-1``. Its LDL^T pivots are ``P_j = R_j + (B^-1 A)_j``
+    with the Riccati recursion ``R_1 = (D B^-1)_0``,
+    ``R_(j+1) = (D B^-1)_j - B_j^-T P_j^-1 B_j^-1``; the negative eigenvalues of ``P_j``
+    are the conjugate points in ``(t_j, t_(j+1)]``. Replacing step j by its part of
+    length ``tau`` gives the count up to ``t_j + tau``, a nondecreasing step function of
+    ``tau`` whose jumps are located by bisection.
     """
     mn = lagrangian.m * lagrangian.n
-    dim = nodes.shape[1]
-    basis = np.eye(dim)[:, mn:]
-    sign = 1.0
-    reference = 0.0
-    for k in range(phi.shape[2]):
-        new = phi[:, :, k] @ basis
-        new = new / np.max(np.abs(new), axis=0, keepdims=True)
-        new_sign = sign
-        if np.linalg.cond(new) > _REORTHONORMALIZE:
-            new, r = np.linalg.qr(new)
-            new_sign = sign * float(np.sign(np.prod(np.diag(r))))
-        current = new_sign * float(np.sign(_det_equilibrated(new[:mn])))
-        if k == 0:
-            reference = current
-        elif current != reference:
-            return _locate(
-                lagrangian,
-                times[k],
-                times[k + 1] - times[k],
-                nodes[k],
-                basis,
-                mn,
-                substeps,
-                reference * sign,
+    xtol = LOCATION_TOLERANCE * max(1.0, duration)
+    found: list[tuple[float, int]] = []
+    riccati: np.ndarray | None = None  # None before the first interior point: dQ(0) = 0
+    last = len(starts) - 1
+    for j in range(len(starts)):
+        ba, binv, db = _step_form(phi[:, :, j], mn)
+        if riccati is None:
+            riccati = _symmetric(db)
+            continue
+        r = riccati
+
+        def count(tau: float, j: int = j, r: np.ndarray = r) -> int:
+            _, part, _, _ = flow(
+                lagrangian, starts[j : j + 1], tau, states[:, j : j + 1], 1, jacobian=True
             )
-        basis, sign = new, new_sign
-    return None
+            assert part is not None  # asked for
+            return _index(r + _step_form(part[:, :, 0], mn)[0])
+
+        if j == last:
+            h = steps[j] + END_TOLERANCE * duration
+            found += _bisect(count, 0.0, h, 0, count(h), xtol, starts[j])
+            break
+        pivot = _symmetric(r + ba)
+        rises = _index(pivot)
+        if rises:
+            found += _bisect(count, 0.0, steps[j], 0, rises, xtol, starts[j])
+        riccati = _symmetric(db - binv.T @ np.linalg.solve(pivot, binv))
+    return ConjugatePoints(tuple(t for t, _ in found), tuple(k for _, k in found))
 
 
-def _locate(
-    lagrangian: CompiledLagrangian,
+def _bisect(
+    count: Callable[[float], int],
+    lo: float,
+    hi: float,
+    c_lo: int,
+    c_hi: int,
+    xtol: float,
     t0: float,
-    h: float,
-    s0: np.ndarray,
-    basis: np.ndarray,
-    mn: int,
-    substeps: int,
-    reference: float,
-) -> float:
-    """Zero of ``det Phi_QP`` in ``(t0, t0 + h]`` by Brent's method on partial-interval flows.
-
-    ``basis`` spans ``Phi(t0) (0, I)``; ``reference`` is the sign that makes the determinant
-    positive before the conjugate point.
-    """
-
-    def det(tau: float) -> float:
-        steps = max(1, int(np.ceil(substeps * tau / h)))
-        _, part, _, _ = flow(lagrangian, np.array([t0]), tau, s0[:, None], steps, True)
-        assert part is not None  # asked for
-        return reference * _det_equilibrated((part[:, :, 0] @ basis)[:mn])
-
-    lo = 1e-9 * h
-    if det(h) >= 0.0 or det(lo) <= 0.0:  # the determinant touches zero at t0 or t0 + h
-        return float(t0 + h)
-    from scipy.optimize import brentq  # only when a conjugate point is bracketed
-
-    return float(t0 + brentq(det, lo, h, xtol=1e-14 * max(1.0, t0 + h), rtol=1e-14))
+) -> list[tuple[float, int]]:
+    """Jumps of the nondecreasing ``count`` in ``(lo, hi]`` as ``(t0 + tau, rise)``."""
+    if c_hi <= c_lo:
+        return []
+    if hi - lo <= xtol:
+        return [(float(t0 + 0.5 * (lo + hi)), c_hi - c_lo)]
+    mid = 0.5 * (lo + hi)
+    c_mid = count(mid)
+    return _bisect(count, lo, mid, c_lo, c_mid, xtol, t0) + _bisect(
+        count, mid, hi, c_mid, c_hi, xtol, t0
+    )
 
 
 def _hessian(
@@ -263,7 +323,8 @@ def certify(
     trajectory : FlowTrajectory
         The converged trajectory (``times``, ``nodes``, ``substeps``, ``jet``).
     phi : ndarray, shape (D, D, p)
-        Its shooting sensitivities at the nodes.
+        Its shooting sensitivities at the nodes (the step sensitivities of the Jacobi test
+        when there is one substep per interval).
     expansion : Expansion
         Expansion whose Hessian (eq. 23) corroborates the verdict.
 
@@ -279,7 +340,13 @@ def certify(
     jet[:m] = trajectory.states(t)[: m * lagrangian.n].reshape(m, lagrangian.n, -1)
     lam, t_lam, w_scale = legendre(lagrangian, t, jet)
     leg_holds = lam > _RELATIVE_ZERO * w_scale
-    t_conj = conjugate_point(lagrangian, times, trajectory.nodes, phi, trajectory.substeps)
+    dense = trajectory.dense
+    if trajectory.substeps > 1:
+        _, phi, _, _ = flow(lagrangian, dense.t_old, dense.dt, dense.y_old, 1, True)
+        assert phi is not None  # asked for
+    conj = conjugate_points(lagrangian, dense.t_old, dense.dt, dense.y_old, phi, T)
+    t_conj = conj.times[0] if conj.times else None
+    inside = conj.inside(T)
     h_min, h_scale = _hessian(lagrangian, expansion, trajectory)
     h_negative = h_min < -1e-8 * h_scale
     order = expansion.basis.order
@@ -292,10 +359,17 @@ def certify(
         )
     elif not leg_holds:
         doubts.append(f"d^2F/d(q^({m}))^2 is singular at t = {t_lam:.6g} s")
-    if t_conj is not None and t_conj < T * (1.0 - 1e-9):
-        failed.append(f"a conjugate point at t = {t_conj:.10g} s lies inside (0, T)")
+    if inside:
+        where = ", ".join(
+            f"t = {t:.10g} s" + (f" (multiplicity {k})" if k > 1 else "") for t, k in inside
+        )
+        several = "s" if sum(k for _, k in inside) > 1 else ""
+        failed.append(f"conjugate point{several} at {where} inside (0, T)")
     elif t_conj is not None:
-        doubts.append(f"the end t = T = {T:.6g} s is a conjugate point")
+        doubts.append(
+            f"the end t = T = {T:.6g} s is a conjugate point (t = {t_conj:.12g} s, within "
+            f"{END_TOLERANCE:g} T): the second variation is singular there"
+        )
     if h_negative:
         text = f"the Hessian of eq. 23 at order {order} has the eigenvalue {h_min:.4g}"
         (failed if kind is BoundaryKind.RHYTHMIC or failed else doubts).append(text)
@@ -326,4 +400,6 @@ def certify(
         hessian_order=order,
         message=message(status, Stage.CERTIFICATE, detail),
         seconds=time.monotonic() - start,
+        conjugate_times=conj.times,
+        conjugate_multiplicities=conj.multiplicities,
     )
