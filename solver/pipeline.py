@@ -230,6 +230,7 @@ def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
             "paramopt": {
                 "cost": _finite(po.cost),
                 "emax": _finite(po.emax),
+                "quadrature_error": _finite(po.quadrature_error),
                 "order": po.order,
                 "iterations": po.iterations,
                 "seconds": po.seconds,
@@ -249,6 +250,8 @@ def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
                 "message": sh.message,
                 "residual_history": [_finite(r) for r in sh.history],
                 "emax_flow": _finite(sh.emax_flow),
+                "relative_residual": _finite(sh.relative_residual),
+                "relative_residual_floor": _finite(sh.relative_residual_floor),
                 "integration_error": _finite(sh.integration_error),
                 "cost_error": _finite(sh.cost_error),
                 "intervals": sh.intervals,

@@ -149,6 +149,11 @@ class ParamOptStage(Reported):
 
     cost: Number = Field(description="Cost (eq. 1) of the optimal expansion.")
     emax: Number = Field(description="E_max (eq. 58) of the expansion.")
+    quadrature_error: Number = Field(
+        None,
+        description="Error of the optimizer's cost quadrature: its difference from a composite "
+        "Gauss-Legendre cost, plus that rule's own error estimate.",
+    )
     order: int = Field(description="Expansion order N reached.")
     iterations: int
     seconds: float
@@ -162,7 +167,10 @@ class ShootingStage(Reported):
     stage: ClassVar[Stage] = Stage.SHOOTING
 
     cost: Number
-    emax: Number
+    emax: Number = Field(
+        description="E_max (eq. 58) on the shooting solution (the flow), the paper's Table 1 "
+        "column: round-off of the terms of eq. 2."
+    )
     defect: Number = Field(description="Largest continuity defect at the nodes.")
     boundary_residual: Number
     iterations: int
@@ -170,7 +178,18 @@ class ShootingStage(Reported):
     status: str = _status_field(Stage.SHOOTING)
     message: str = Field("", description="What the status means.")
     residual_history: list[Number] = Field(description="Newton residual per iteration.")
-    emax_flow: Number = Field(None, description="E_max on the canonical flow itself (round-off).")
+    emax_flow: Number = Field(None, description="Deprecated alias of emax (one release).")
+    relative_residual: Number = Field(
+        None,
+        description="Flow-independent check: eq. 58 on the node jets (Hermite interpolation "
+        "between the nodes, boundary values at the ends) over the magnitude of the terms of "
+        "eq. 2; dimensionless.",
+    )
+    relative_residual_floor: Number = Field(
+        None,
+        description="The part of relative_residual that interpolating q^(2m) between the "
+        "nodes alone gives; relative_residual near it is the representation's floor.",
+    )
     integration_error: Number = Field(
         None, description="Estimated global integration error, max over the trajectory (rad)."
     )

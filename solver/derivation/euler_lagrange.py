@@ -27,6 +27,7 @@ Biess A, Nagurka M, Flash T (2006) Biological Cybernetics 94:373-391.
 
 from __future__ import annotations
 
+import ast
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -76,6 +77,13 @@ def _compile_source(expr: sp.Expr, jet: JetSymbols, m: int) -> str:
     return lambdify_source([jet.t, *jet.flat(m)], expr, cse=True)
 
 
+def _uses_first_argument(source: str) -> bool:
+    """Whether the function in lambdified ``source`` reads its first argument (``t``)."""
+    func = next(n for n in ast.walk(ast.parse(source)) if isinstance(n, ast.FunctionDef))
+    name = func.args.args[0].arg
+    return any(isinstance(n, ast.Name) and n.id == name for n in ast.walk(func))
+
+
 class CompiledLagrangian:
     """A Lagrangian compiled for numerical evaluation with derivatives.
 
@@ -93,6 +101,12 @@ class CompiledLagrangian:
         The compiled backend (:mod:`solver.derivation.kernels`); F's derivatives and the canonical
         right-hand side then come from it, otherwise from :class:`Dual` numbers.
 
+    Attributes
+    ----------
+    explicit_time : bool
+        Whether F depends on t explicitly (then the integrator's fixed steps may miss
+        features of F in t, which :mod:`solver.method.integration_error` samples for).
+
     Notes
     -----
     Jet arrays have shape ``(r + 1, n, B)``: derivative order, coordinate, batch.
@@ -103,6 +117,7 @@ class CompiledLagrangian:
     ) -> None:
         self.n, self.m, self.key, self.source, self.kernels = n, m, key, source, kernels
         self._f = lambdified(source, f"lagrangian {key[:12]}")
+        self.explicit_time = _uses_first_argument(source)
 
     # --- plain, first and second derivatives --------------------------------------
 
@@ -209,6 +224,14 @@ class CompiledLagrangian:
     def residual(self, t: np.ndarray, jet: np.ndarray) -> np.ndarray:
         """Euler-Lagrange residual ``E_i(t)`` (eq. 2); jet (2m + 1, n, B) -> (n, B)."""
         return self.momenta(t, jet)[0]
+
+    def residual_scale(self, t: np.ndarray, jet: np.ndarray) -> np.ndarray:
+        """Magnitude of the terms of eq. 2, ``sum_r |D^r dF/dq_i^(r)|``; (2m + 1, n, B) -> (n, B).
+
+        ``E_i`` is their alternating sum; ``E`` divided by this is the relative residual.
+        """
+        s = self.gradient_series(t, jet)
+        return sum(math.factorial(r) * np.abs(s[r, r]) for r in range(self.m + 1))
 
     def weight(self, t: np.ndarray, jet: np.ndarray) -> np.ndarray:
         """``W = d^2 F / d(q^(m))^2``, shape (n, n, B) (independent of ``q^(m)``)."""

@@ -37,7 +37,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -186,26 +186,46 @@ def _symmetric(a: np.ndarray) -> np.ndarray:
     return 0.5 * (a + a.T)
 
 
-def _step_form(phi: np.ndarray, mn: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(B^-1 A, B^-1, D B^-1)`` of a step's sensitivity ``Phi = [[A, B], [C, D]]``.
-
-    The second variation of the broken Jacobi field from ``dQ = a`` to ``dQ = b`` over the
-    step is ``a^T B^-1 A a - 2 a^T B^-1 b + b^T D B^-1 b`` (``[dQ^T dP]`` between its ends;
-    ``Phi`` is symplectic). ``B`` is graded like ``h^(i + j + 1)`` for m > 1, so it is
-    inverted after row and column equilibration.
-    """
-    a, b, d = phi[:mn, :mn], phi[:mn, mn:], phi[mn:, mn:]
-    rows = 1.0 / np.maximum(np.max(np.abs(b), axis=1), 1e-300)
-    cols = 1.0 / np.maximum(np.max(np.abs(b * rows[:, None]), axis=0), 1e-300)
-    binv = cols[:, None] * np.linalg.inv(rows[:, None] * b * cols[None, :]) * rows[None, :]
-    return binv @ a, binv, d @ binv
-
-
 def _index(a: np.ndarray) -> int:
-    """Number of negative eigenvalues of the symmetric ``a`` (after diagonal equilibration, a
-    congruence, which keeps the inertia and removes the grading of the entries)."""
+    """Number of negative eigenvalues of the symmetric part of ``a`` (after diagonal
+    equilibration, a congruence, which keeps the inertia and removes the grading of the
+    entries: ``h^(i + j + 1)`` for m > 1)."""
     s = 1.0 / np.sqrt(np.maximum(np.abs(np.diag(a)), 1e-300))
     return int(np.sum(np.linalg.eigvalsh(_symmetric(a * s[:, None] * s[None, :])) < 0.0))
+
+
+class _Frame(NamedTuple):
+    """A basis ``(x, y)`` of the Jacobi fields with ``dQ(0) = 0`` in scaled coordinates
+    ``(sq dQ, dP / sq)`` (a symplectic diagonal scaling), with ``x`` and ``y`` balanced row by
+    row: at high orders m the Q components of the fields are graded like ``t^(2m - 1 - r)``
+    and would be lost to round-off beside the P components."""
+
+    x: np.ndarray
+    y: np.ndarray
+    sq: np.ndarray
+
+    @classmethod
+    def balanced(cls, x: np.ndarray, y: np.ndarray, sq: np.ndarray) -> _Frame:
+        f = np.sqrt(
+            np.maximum(np.linalg.norm(y, axis=1), 1e-300)
+            / np.maximum(np.linalg.norm(x, axis=1), 1e-300)
+        )
+        q, _ = np.linalg.qr(np.vstack([x * f[:, None], y / f[:, None]]))
+        mn = x.shape[0]
+        return cls(q[:mn], q[mn:], sq * f)
+
+    def step(self, phi: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+        """Conjugate points over a step with sensitivity ``phi``, and the frame after it.
+
+        With ``Phi = [[A, B], [C, D]]`` (scaled) and ``x' = A x + B y``, the number is the
+        index of the symmetric ``x x'^-1 B`` (Kratz's multiplicity of focal points of a
+        symplectic step, for an invertible ``x'``); the congruence by the scaling keeps it.
+        """
+        mn = self.x.shape[0]
+        scale = np.concatenate([self.sq, 1.0 / self.sq])
+        scaled = phi * (scale[:, None] / scale[None, :])
+        new = scaled @ np.vstack([self.x, self.y])
+        return _index(self.x @ np.linalg.solve(new[:mn], scaled[:mn, mn:])), new[:mn], new[mn:]
 
 
 def conjugate_points(
@@ -236,43 +256,36 @@ def conjugate_points(
 
     Notes
     -----
-    With ``M_j = [[B^-1 A, -B^-1], [-B^-T, D B^-1]]`` of step j (:func:`_step_form`), the
-    form over the interior step points has diagonal blocks ``(D B^-1)_(j-1) + (B^-1 A)_j``
-    and off-diagonal blocks ``-B_j^-1``. Its LDL^T pivots are ``P_j = R_j + (B^-1 A)_j``
-    with the Riccati recursion ``R_1 = (D B^-1)_0``,
-    ``R_(j+1) = (D B^-1)_j - B_j^-T P_j^-1 B_j^-1``; the negative eigenvalues of ``P_j``
-    are the conjugate points in ``(t_j, t_(j+1)]``. Replacing step j by its part of
-    length ``tau`` gives the count up to ``t_j + tau``, a nondecreasing step function of
-    ``tau`` whose jumps are located by bisection.
+    The Jacobi fields with ``dQ(0) = 0`` span the frame ``(X, Y) = Phi(t) (0, I)``, kept
+    balanced and orthonormal (:class:`_Frame`; neither changes the subspace or the counts).
+    The Morse index of the broken-extremal form rises over step j by the index of
+    ``X_j X_(j+1)^-1 B_j`` (:meth:`_Frame.step`), the pivot of the block LDL^T factorization
+    of that form. Replacing step j by its part of length ``tau`` gives the count up to
+    ``t_j + tau``, a nondecreasing step function of ``tau`` whose jumps are located by
+    bisection. The first step contributes nothing (``X_0 = 0``).
     """
     mn = lagrangian.m * lagrangian.n
     xtol = LOCATION_TOLERANCE * max(1.0, duration)
     found: list[tuple[float, int]] = []
-    riccati: np.ndarray | None = None  # None before the first interior point: dQ(0) = 0
+    frame = _Frame.balanced(phi[:mn, mn:, 0], phi[mn:, mn:, 0], np.ones(mn))
     last = len(starts) - 1
-    for j in range(len(starts)):
-        ba, binv, db = _step_form(phi[:, :, j], mn)
-        if riccati is None:
-            riccati = _symmetric(db)
-            continue
-        r = riccati
+    for j in range(1, len(starts)):
 
-        def count(tau: float, j: int = j, r: np.ndarray = r) -> int:
+        def count(tau: float, j: int = j, frame: _Frame = frame) -> int:
             _, part, _, _ = flow(
                 lagrangian, starts[j : j + 1], tau, states[:, j : j + 1], 1, jacobian=True
             )
             assert part is not None  # asked for
-            return _index(r + _step_form(part[:, :, 0], mn)[0])
+            return frame.step(part[:, :, 0])[0]
 
         if j == last:
             h = steps[j] + END_TOLERANCE * duration
             found += _bisect(count, 0.0, h, 0, count(h), xtol, starts[j])
             break
-        pivot = _symmetric(r + ba)
-        rises = _index(pivot)
+        rises, x, y = frame.step(phi[:, :, j])
         if rises:
             found += _bisect(count, 0.0, steps[j], 0, rises, xtol, starts[j])
-        riccati = _symmetric(db - binv.T @ np.linalg.solve(pivot, binv))
+        frame = _Frame.balanced(x, y, frame.sq)
     return ConjugatePoints(tuple(t for t, _ in found), tuple(k for _, k in found))
 
 

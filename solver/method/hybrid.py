@@ -28,7 +28,12 @@ from solver.formulation.problem import Boundary, BoundaryKind, Problem
 from solver.method.certificate import Certificate, certify
 from solver.method.dense_output import DenseFlow
 from solver.method.hermite import hermite_derivative
-from solver.method.integration_error import IntegrationError, integration_error, refinement
+from solver.method.integration_error import (
+    IntegrationError,
+    cost_quadrature,
+    integration_error,
+    refinement,
+)
 from solver.method.paramopt import ParamOptResult, make_expansion_factory, optimize_coefficients
 from solver.method.shooting import BoundaryConditions, ShootingResult, multiple_shooting
 
@@ -43,6 +48,7 @@ __all__ = [
     "check_problem",
     "check_postures",
     "emax",
+    "relative_residual",
     "final_status",
 ]
 
@@ -158,7 +164,14 @@ class NodeJetTrajectory(Trajectory):
 class StageReport:
     """Figures of one stage of Fig. 1, with its :class:`Status` and message
     (:data:`solver.contract.status.MESSAGES`); the shooting report also carries the status of the
-    integration-error control (``integration``, ``None`` if shooting did not converge)."""
+    integration-error control (``integration``, ``None`` if shooting did not converge).
+
+    ``emax`` is eq. 58 on the stage's own trajectory (the series; the shooting flow, as in
+    Table 1 of the paper); ``emax_flow`` repeats the shooting value under its former name
+    (deprecated). ``relative_residual`` is the flow-independent check of the shooting
+    solution (:func:`relative_residual`) and ``relative_residual_floor`` the part of it that
+    interpolation alone explains. ``quadrature_error`` (parameter optimization) is the error
+    of the optimizer's cost quadrature against :func:`cost_quadrature`."""
 
     cost: float
     emax: float
@@ -171,6 +184,9 @@ class StageReport:
     message: str = ""
     history: list = field(default_factory=list)
     emax_flow: float | None = None
+    relative_residual: float | None = None
+    relative_residual_floor: float | None = None
+    quadrature_error: float | None = None
     integration_error: float | None = None
     cost_error: float | None = None
     intervals: int | None = None
@@ -251,17 +267,57 @@ def emax(lagrangian: CompiledLagrangian, trajectory: Trajectory, times: np.ndarr
     return float(np.max(np.sum(np.abs(e), axis=0)))
 
 
-def final_status(shooting_status: Status, shooting_cost: float, paramopt_cost: float) -> Status:
+def relative_residual(
+    lagrangian: CompiledLagrangian, trajectory: Trajectory, flow: Trajectory, times: np.ndarray
+) -> tuple[float, float]:
+    """Eq. 58 relative to the size of the terms of eq. 2, and its interpolation floor.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        The representation checked (the node jets, :class:`NodeJetTrajectory`).
+    flow : Trajectory
+        The shooting flow, whose ``q^(2m)`` the floor compares with.
+    times : ndarray
+
+    Returns
+    -------
+    relative : float
+        ``max_t sum_i |E_i| / max_t sum_i sum_r |D^r dF/dq_i^(r)|`` on ``trajectory``
+        (:meth:`CompiledLagrangian.residual_scale`): dimensionless, about 1e-16 for an exact
+        solution represented exactly.
+    floor : float
+        ``max_t sum_i |(W (q^(2m) - q_flow^(2m)))_i|`` over the same scale: what the
+        interpolation of the highest derivative alone contributes (``E`` depends on
+        ``q^(2m)`` through ``(-1)^m W q^(2m)``). ``relative`` near ``floor`` is the
+        representation's limit, not a defect of the solution.
+    """
+    m = lagrangian.m
+    jet = trajectory.jet(times, 2 * m)
+    scale = float(np.max(np.sum(lagrangian.residual_scale(times, jet), axis=0)))
+    scale = scale if scale > 0.0 else 1.0
+    e = float(np.max(np.sum(np.abs(lagrangian.residual(times, jet)), axis=0)))
+    exact = flow.jet(times, 2 * m)
+    w = lagrangian.weight(times, exact)
+    gap = np.einsum("ijk,jk->ik", w, jet[2 * m] - exact[2 * m])
+    return e / scale, float(np.max(np.sum(np.abs(gap), axis=0))) / scale
+
+
+def final_status(
+    shooting_status: Status, shooting_cost: float, paramopt_cost: float, error: float = 0.0
+) -> Status:
     """Status of a solve from the shooting outcome and both stages' costs.
 
     A converged shooting solution is a stationary point of the cost; if it costs more than
     the (feasible) parameter-optimization trajectory it cannot be the minimum
-    (docs/design.md section 6 on Table 3), and the solve says so (``NOT_MINIMUM``). The
-    relative slack 1e-9 (of ``|cost|``: costs of user Lagrangians may be negative) absorbs
-    the quadrature error of the parameter-optimization cost.
+    (docs/design.md section 6 on Table 3), and the solve says so (``NOT_MINIMUM``). Both
+    costs must be accurate (:func:`solve` passes the parameter-optimization trajectory's
+    cost by :func:`cost_quadrature`, not the optimizer's quadrature); ``error`` is their
+    estimated error, added to the relative slack 1e-9 (of ``|cost|``: costs of user
+    Lagrangians may be negative).
     """
     status = shooting_status
-    slack = 1e-9 * abs(paramopt_cost) + 1e-12
+    slack = 1e-9 * abs(paramopt_cost) + 1e-12 + error
     if status is Status.CONVERGED and shooting_cost > paramopt_cost + slack:
         return Status.NOT_MINIMUM
     return status
@@ -419,6 +475,7 @@ def solve(
     )
     po_traj = SeriesTrajectory(po.expansion, po.coefficients)
     po_times = emax_times(T, options.intervals)
+    po_cost, po_cost_error = cost_quadrature(lagrangian, po_traj.jet, T)
     po_report = StageReport(
         cost=po.cost,
         emax=emax(lagrangian, po_traj, po_times),
@@ -430,6 +487,7 @@ def solve(
             po.status, Stage.PARAMOPT, "" if po.status is Status.CONVERGED else f" ({po.message})"
         ),
         history=po.history,
+        quadrature_error=abs(po.cost - po_cost) + po_cost_error,
     )
     seconds = {"compile": compiled - start, "paramopt": po_report.seconds}
 
@@ -480,7 +538,9 @@ def solve(
     p, substeps = len(t_nodes) - 1, shot.trajectory.substeps
     times = emax_times(T, p)
     cost = sh.cost
-    e = emax(lagrangian, NodeJetTrajectory(lagrangian, t_nodes, sh.nodes, problem.boundary), times)
+    e = emax(lagrangian, traj, times)
+    nodejets = NodeJetTrajectory(lagrangian, t_nodes, sh.nodes, problem.boundary)
+    rel, floor = relative_residual(lagrangian, nodejets, traj, times)
     sh_report = StageReport(
         cost=cost,
         emax=e,
@@ -491,26 +551,31 @@ def solve(
         status=sh.status,
         message=message(sh.status, Stage.SHOOTING, f": {sh.reason}" if sh.reason else ""),
         history=shot.history,
-        emax_flow=emax(lagrangian, traj, times),
+        emax_flow=e,
+        relative_residual=rel,
+        relative_residual_floor=floor,
         integration_error=None if ierr is None else ierr.q,
         cost_error=None if ierr is None else ierr.cost,
         intervals=p,
         substeps=substeps,
         refinements=shot.refinements,
     )
-    status = final_status(sh.status, cost, po.cost)
+    status = final_status(
+        sh.status, cost, po_cost, po_cost_error + (ierr.cost if ierr is not None else 0.0)
+    )
     detail = f": {sh.reason}" if sh.reason else ""
     cert: Certificate | None = None
     integration = Status.CONVERGED
     if shot.timed_out:
         integration = status = Status.TIME_LIMIT
         detail = " (while refining a grid too coarse for the tolerance)"
-    elif ierr is not None and not _accurate(ierr, cost, options.tol):
+    elif ierr is not None and not ierr.within(options.tol, cost):
         integration = status = Status.TOO_COARSE
         detail = (
-            f": estimated global integration error {ierr.q:.3g} rad, cost error {ierr.cost:.3g} "
-            f"with {p} intervals x {substeps} substeps (tolerance {options.tol:g}); raise "
-            "solver.intervals"
+            f": estimated global integration error {ierr.q:.3g} rad ({ierr.relative_q():.3g} of "
+            f"its scale {ierr.scale:.3g} rad for the amplitude {ierr.amplitude:.3g} rad), "
+            f"cost error {ierr.cost:.3g} with {p} intervals x {substeps} substeps (relative "
+            f"tolerance {options.tol:g}); raise solver.intervals"
         )
     elif ierr is not None:
         cert = certify(lagrangian, kind, traj, ierr.phi, po.expansion)
@@ -520,8 +585,9 @@ def solve(
         sh_report.integration_message = message(
             integration,
             Stage.INTEGRATION,
-            f": {ierr.q:.3g} rad, cost {ierr.cost:.3g} with {p} intervals x {substeps} "
-            f"substeps (tolerance {options.tol:g})",
+            f": {ierr.q:.3g} rad ({ierr.relative_q():.3g} of its scale "
+            f"{ierr.scale:.3g} rad), cost {ierr.cost:.3g} with {p} intervals x {substeps} "
+            f"substeps (relative tolerance {options.tol:g})",
         )
     sh_report.seconds = time.monotonic() - sh_start
     seconds["shooting"] = sh_report.seconds
@@ -590,10 +656,10 @@ def _shoot_accurately(
             dense=traj.dense,
             phi=sh.sensitivities,
         )
-        if _accurate(ierr, sh.cost, options.tol):
+        if ierr.within(options.tol, sh.cost):
             return _Shot(sh, traj, ierr, iterations, history, refinements, False)
         finer = refinement(
-            ierr.q,
+            ierr.relative_q(),
             options.tol,
             substeps=substeps,
             intervals=p,
@@ -642,8 +708,3 @@ def _reconcile(status: Status, cert: Certificate) -> tuple[Status, str, Certific
     if cert.status is Status.UNDETERMINED:
         return status, f"; second variation {cert.message}", cert
     return status, "", cert
-
-
-def _accurate(err: IntegrationError, cost: float, tol: float) -> bool:
-    """Whether the integration error is within the solve's tolerance (q in rad, cost relative)."""
-    return err.q <= tol and err.cost <= tol * max(1.0, abs(cost))

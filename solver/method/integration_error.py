@@ -9,20 +9,43 @@ one, ``J delta = -(d, 0)`` (the boundary conditions (eq. 44) are linear and alre
 moves the nodes to the fine solution to first order: ``delta`` is the global error of the
 returned trajectory at the nodes, and the fine cost at ``s + delta`` minus the returned
 cost is the error of the cost.
+
+Both flows sample F and its derivatives only at their stages. A Lagrangian that depends on
+t explicitly may have a feature in t (a narrow bump of a coefficient) that falls between
+them, and then both flows agree on the same wrong trajectory. For such Lagrangians the
+right-hand side and F are also integrated along the dense output by a composite
+Gauss-Legendre rule of :data:`SAMPLES` points over ``[0, T]``, independent of the step
+size: its difference from the flow's increment over each interval is a second set of local
+errors (through the same Newton correction), and its cost integral a second cost error. The
+larger of the two estimates is returned.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse.linalg import splu
 
 from solver.derivation.euler_lagrange import CompiledLagrangian
+from solver.expansion.basis import gauss_legendre
 from solver.method.dense_output import DenseFlow
 from solver.method.shooting import BoundaryConditions, _jacobian, flow, unpack_nodes
 
-__all__ = ["IntegrationError", "integration_error", "refinement"]
+__all__ = [
+    "IntegrationError",
+    "SAMPLES",
+    "cost_quadrature",
+    "integration_error",
+    "refinement",
+    "sampled_increments",
+]
+
+#: Points of the composite Gauss-Legendre rule along the dense output (explicit-time F).
+SAMPLES = 2**15
+#: Points of each Gauss-Legendre panel of that rule.
+_PANEL = 8
 
 
 @dataclass(frozen=True)
@@ -41,12 +64,37 @@ class IntegrationError:
     phi : ndarray, shape (D, D, p)
         Sensitivities ``dY/ds_k`` of the coarse flow at the nodes (the accessory equation
         over each interval, reused by :mod:`solver.method.certificate`).
+    amplitude : float
+        Peak-to-peak range of the coordinates over the nodes, max over the coordinates (rad):
+        it sets the scale of the tolerance on ``q`` (:meth:`scale`).
+    sampled : bool
+        Whether F's explicit time dependence was sampled along the dense output.
     """
 
     q: float
     state: float
     cost: float
     phi: np.ndarray
+    amplitude: float = 0.0
+    sampled: bool = False
+
+    @property
+    def scale(self) -> float:
+        """``max(1, amplitude / 2 pi)`` rad: the unit of the tolerance on ``q``.
+
+        Movements within one turn keep the absolute tolerance in rad; larger ones are
+        judged relative to their amplitude, in turns.
+        """
+        return max(1.0, self.amplitude / (2.0 * np.pi))
+
+    def within(self, tol: float, cost: float) -> bool:
+        """Whether the error is within the relative tolerance ``tol``: ``q <= tol scale``
+        and ``cost <= tol max(1, |C|)``."""
+        return self.q <= tol * self.scale and self.cost <= tol * max(1.0, abs(cost))
+
+    def relative_q(self) -> float:
+        """``q / scale``, the error compared with the tolerance."""
+        return self.q / self.scale
 
 
 def integration_error(
@@ -92,23 +140,58 @@ def integration_error(
     phi = phi if phi is not None else phi_new
     assert phi is not None  # computed when not given
     y_fine, _, _, _ = flow(lagrangian, times[:-1], h, nodes[:-1].T, 2 * substeps, False)
-    defects = np.concatenate([(y_fine - y_coarse).T.reshape(-1), np.zeros(dim)])
+    local = [y_fine - y_coarse]
+    sampled = lagrangian.explicit_time and dense is not None
+    cost_sampled = 0.0
+    if sampled:
+        assert dense is not None  # checked above
+        g, f = sampled_increments(lagrangian, dense, times)
+        local.append(g - (y_coarse - nodes[:-1].T))
+        cost_sampled = float(abs(np.sum(f) - cost))
     try:
-        delta = unpack_nodes(splu(_jacobian(phi, bc, p, dim).tocsc()).solve(-defects), dim)
+        lu = splu(_jacobian(phi, bc, p, dim).tocsc())
+        deltas = [
+            unpack_nodes(lu.solve(-np.concatenate([d.T.reshape(-1), np.zeros(dim)])), dim)
+            for d in local
+        ]
     except RuntimeError:
-        delta = np.full_like(nodes, np.inf)
-    corrected = nodes + delta
-    _, _, c_fine, _ = flow(lagrangian, times[:-1], h, corrected[:-1].T, 2 * substeps, False)
-    scale = np.maximum(1.0, np.max(np.abs(nodes), axis=0))
-    return IntegrationError(
-        q=max(
-            float(np.max(np.abs(delta[:, :n]))),
-            dense.interpolation_error(lagrangian, n) if dense else 0.0,
-        ),
-        state=float(np.max(np.abs(delta) / scale)),
-        cost=float(abs(np.sum(c_fine) - cost)),
-        phi=phi,
+        deltas = [np.full_like(nodes, np.inf)]
+    _, _, c_fine, _ = flow(
+        lagrangian, times[:-1], h, (nodes + deltas[0])[:-1].T, 2 * substeps, False
     )
+    scale = np.maximum(1.0, np.max(np.abs(nodes), axis=0))
+    q = max(float(np.max(np.abs(d[:, :n]))) for d in deltas)
+    return IntegrationError(
+        q=max(q, dense.interpolation_error(lagrangian, n) if dense else 0.0),
+        state=max(float(np.max(np.abs(d) / scale)) for d in deltas),
+        cost=max(float(abs(np.sum(c_fine) - cost)), cost_sampled),
+        phi=phi,
+        amplitude=float(np.max(np.ptp(nodes[:, :n], axis=0))),
+        sampled=sampled,
+    )
+
+
+def sampled_increments(
+    lagrangian: CompiledLagrangian, dense: DenseFlow, times: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``int G(t, y(t)) dt`` and ``int F dt`` over every interval along the dense output.
+
+    A composite Gauss-Legendre rule with :data:`SAMPLES` points in all (panels of
+    :data:`_PANEL` points, at least one per interval) samples the canonical right-hand side
+    ``G`` and F independently of the integrator's stages.
+
+    Returns
+    -------
+    increments : ndarray, shape (D, p)
+    cost : ndarray, shape (p,)
+    """
+    p = len(times) - 1
+    x, weights = _composite(max(1, -(-SAMPLES // (_PANEL * p))))
+    h = np.diff(times)
+    t = (times[:-1, None] + h[:, None] * x[None, :]).ravel()
+    g, _, f = lagrangian.rhs(t, dense(t), False)
+    increments = np.einsum("dpk,k->dp", g.reshape(g.shape[0], p, x.size), weights) * h
+    return increments, (f.reshape(p, x.size) @ weights) * h
 
 
 def refinement(
@@ -132,3 +215,46 @@ def refinement(
     if intervals < max_intervals:
         return substeps, min(max_intervals, int(np.ceil(intervals * factor)))
     return None
+
+
+def _composite(panels: int) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes and weights on ``[0, 1]`` of ``panels`` equal Gauss-Legendre panels."""
+    tau, w = gauss_legendre(_PANEL)
+    x = ((np.arange(panels)[:, None] + tau[None, :]) / panels).ravel()
+    return x, np.tile(w, panels) / panels
+
+
+def cost_quadrature(
+    lagrangian: CompiledLagrangian,
+    jet: Callable[[np.ndarray, int], np.ndarray],
+    duration: float,
+    panels: int | None = None,
+) -> tuple[float, float]:
+    """Eq. 1 along a trajectory by composite Gauss-Legendre, with an error estimate.
+
+    Parameters
+    ----------
+    lagrangian : CompiledLagrangian
+    jet : callable
+        ``jet(t, m)``: ``q^(0..m)`` at times ``t``, shape (m + 1, n, K).
+    duration : float
+    panels : int, optional
+        Panels of :data:`_PANEL` points; default :data:`SAMPLES` points in all for an F
+        that depends on t explicitly, else 64 panels.
+
+    Returns
+    -------
+    cost : float
+        The rule with ``panels`` panels.
+    error : float
+        Its difference from the rule with half as many panels (the second rule).
+    """
+    panels = panels or (SAMPLES // _PANEL if lagrangian.explicit_time else 64)
+    x, w = _composite(panels)
+    t = duration * x
+    f = lagrangian.value(t, jet(t, lagrangian.m)) * duration
+    x2, w2 = _composite(max(1, panels // 2))
+    t2 = duration * x2
+    coarse = float(lagrangian.value(t2, jet(t2, lagrangian.m)) @ w2) * duration
+    cost = float(f @ w)
+    return cost, abs(cost - coarse)

@@ -71,8 +71,11 @@ def test_shooting_emax_small_and_paramopt_emax_large(table1) -> None:
         t = np.linspace(0, 1, 11)
         floor = np.max(np.sum(np.abs(sol.lagrangian.residual(t, analytic_jet(t, 4, 8))), axis=0))
         assert sol.shooting.emax_flow <= 10 * floor
-    # ... the reported E_max is evaluated on the node jets, independent of the flow
-    assert sol.emax == sol.shooting.emax > sol.shooting.emax_flow
+    # ... it is the reported E_max (eq. 58 on the shooting solution, Table 1); the node jets'
+    # relative residual is independent of the flow: a converged solution sits at its floor
+    assert sol.emax == sol.shooting.emax == sol.shooting.emax_flow
+    sh = sol.shooting
+    assert sh.relative_residual_floor / 10 < sh.relative_residual < 10 * sh.relative_residual_floor
     assert sol.paramopt.emax >= 1e2 * sol.emax
     assert sol.paramopt.cost >= sol.cost * (1 - 1e-9)
 

@@ -16,7 +16,7 @@ from solver import Status, build_problem, solve, solve_spec, validate_spec
 from solver.cli import main
 from solver.contract.spec import LIMITS, SolverOptions
 from solver.formulation.problem import BoundaryKind
-from solver.method.hybrid import FlowTrajectory, NodeJetTrajectory, emax
+from solver.method.hybrid import FlowTrajectory, NodeJetTrajectory, emax, relative_residual
 from solver.method.integration_error import integration_error, refinement
 from solver.method.shooting import BoundaryConditions, flow, multiple_shooting, rising_residual
 
@@ -92,15 +92,24 @@ def test_refinement_grows_substeps_then_intervals() -> None:
 # --- E_max on the node jets ------------------------------------------------------------
 
 
+def _node_emax(prob, sol) -> float:
+    """Eq. 58 on the solution's node jets (the numerator of its relative residual)."""
+    tr = sol.trajectory
+    return emax(sol.lagrangian, NodeJetTrajectory(sol.lagrangian, tr.times, tr.nodes, prob.boundary),
+                sol.emax_times)
+
+
 def test_emax_rises_for_perturbed_nodes(fine) -> None:
     prob, sol = fine
     tr = sol.trajectory
-    assert sol.emax == emax(sol.lagrangian, NodeJetTrajectory(sol.lagrangian, tr.times, tr.nodes, prob.boundary),
-                            sol.emax_times)
+    node = NodeJetTrajectory(sol.lagrangian, tr.times, tr.nodes, prob.boundary)
+    assert (sol.shooting.relative_residual, sol.shooting.relative_residual_floor) == relative_residual(
+        sol.lagrangian, node, tr, sol.emax_times)
+    assert sol.emax == sol.shooting.emax == sol.emax_of(tr)  # eq. 58 on the shooting solution
     rng = np.random.default_rng(0)
     nodes = tr.nodes * (1.0 + 1e-3 * rng.standard_normal(tr.nodes.shape))
     perturbed = NodeJetTrajectory(sol.lagrangian, tr.times, nodes, prob.boundary)
-    assert emax(sol.lagrangian, perturbed, sol.emax_times) > 1e3 * sol.emax
+    assert emax(sol.lagrangian, perturbed, sol.emax_times) > 1e3 * _node_emax(prob, sol)
     # the flow from the perturbed nodes satisfies eq. 2 in every interval: blind
     assert sol.emax_of(FlowTrajectory(sol.lagrangian, tr.times, nodes, 1)) < 1e-6
 
@@ -118,7 +127,7 @@ def test_emax_rises_for_a_flow_that_misses_its_end_conditions(fine) -> None:
     assert miss > 1e-3
     assert sol.emax_of(FlowTrajectory(lag, tr.times, nodes, 1)) < 1e-6  # the flow-based value
     wrong = NodeJetTrajectory(lag, tr.times, nodes, prob.boundary)
-    assert emax(lag, wrong, sol.emax_times) > 1e3 * sol.emax
+    assert emax(lag, wrong, sol.emax_times) > 1e3 * _node_emax(prob, sol)
 
 
 def test_emax_rises_for_too_coarse_integration(fine) -> None:
@@ -126,7 +135,7 @@ def test_emax_rises_for_too_coarse_integration(fine) -> None:
     lag = sol.lagrangian
     t, _, sh = _shoot(prob, lag, 3, 1)  # the discrete solution of a 3-interval grid
     coarse = emax(lag, NodeJetTrajectory(lag, t, sh.nodes, prob.boundary), np.linspace(0, 1, 7))
-    assert coarse > 1e3 * sol.emax
+    assert coarse > 1e3 * _node_emax(prob, sol)
     # while on its own flow E_max stays at round-off, as it did before
     assert emax(lag, FlowTrajectory(lag, t, sh.nodes, 1), np.linspace(0, 1, 7)) < 1e-6
 
