@@ -63,6 +63,11 @@ def _summary(result: ResultDocument) -> str:
             f"  [{sh.status}]"
         )
         stages.append(("multiple shooting", sh.status, sh.message))
+        if sh.relative_residual is not None:
+            lines.append(
+                f"  relative residual       {_num(sh.relative_residual, '.1e')} on the node jets "
+                f"(interpolation floor {_num(sh.relative_residual_floor, '.1e')})"
+            )
         if sh.integration_error is not None:
             lines.append(
                 f"  integration error       {sh.integration_error:.1e} rad, cost "
@@ -76,11 +81,23 @@ def _summary(result: ResultDocument) -> str:
     for name, status, text in stages:
         if status != "converged" and text:
             lines.append(f"  {name}: {text}")
+    if sh:
+        lines += [f"  {text}" for text in EMAX_LEGEND]
     lines.append(f"  {result.message} (status {result.status})")
     lines.append(f"  {verdict_line(result)}")
     if result.analysis is not None and result.analysis.beta is not None:
         lines.append(f"  power law beta = {result.analysis.beta:.6f}")
     return "\n".join(lines)
+
+
+#: One sentence each on the two residual figures of a shooting solve (``armopt solve`` and
+#: ``armopt reproduce``).
+EMAX_LEGEND = (
+    "E_max: eq. 58 on each stage's own trajectory, as in the paper's Table 1 (for shooting, "
+    "on the flow: round-off of the terms of eq. 2 for a solution).",
+    "relative residual: eq. 58 on the node jets alone over the size of the terms of eq. 2; "
+    "near its interpolation floor the nodes fit as one solution, far above it they do not.",
+)
 
 
 def verdict_line(result: ResultDocument) -> str:

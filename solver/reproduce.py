@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from solver.cli import EMAX_LEGEND
 from solver.contract.result import ResultDocument
 from solver.pipeline import solve_spec
 
@@ -66,6 +67,11 @@ def reproduce(
 ) -> int:
     """Solve every example spec and print a table per paper table; exit 1 if any failed.
 
+    The columns are the paper's (N, then C and E_max of eq. 58 for parameter optimization
+    and for multiple shooting, each on its own trajectory as in Table 1), then the shooting
+    solution's relative residual on its node jets with its interpolation floor
+    (:func:`solver.method.hybrid.relative_residual`), time, verdict and status.
+
     ``paper``: parameter optimization by the paper's successive BFGS over every order
     (``"paramopt": "bfgs"``) instead of the default Newton.
     """
@@ -82,7 +88,8 @@ def reproduce(
         print(f"\n{title}")
         print(
             f"  {'case':<24} {'N':>3} {'C (param.opt.)':>15} {'E_max':>9} "
-            f"{'C (shooting)':>15} {'E_max':>9} {'extra':>12} {'seconds':>8}  "
+            f"{'C (shooting)':>15} {'E_max':>9} {'rel. res.':>9} {'floor':>9} "
+            f"{'extra':>12} {'seconds':>8}  "
             f"{'verdict':<12}  status"
         )
         for path in groups[title]:
@@ -96,13 +103,17 @@ def reproduce(
             extra_s = f"beta={beta:.4f}" if beta is not None else ""
             sh_cost = _nan(sh.cost) if sh else float("nan")
             sh_emax = _nan(sh.emax) if sh else float("nan")
+            rel = _nan(sh.relative_residual) if sh else float("nan")
+            floor = _nan(sh.relative_residual_floor) if sh else float("nan")
             verdict = result.certificate.verdict if result.certificate is not None else "none"
             print(
                 f"  {path.stem:<24} {po.order:>3} {_nan(po.cost):>15.8g} {_nan(po.emax):>9.1e} "
-                f"{sh_cost:>15.10g} {sh_emax:>9.1e} "
+                f"{sh_cost:>15.10g} {sh_emax:>9.1e} {rel:>9.1e} {floor:>9.1e} "
                 f"{extra_s:>12} {result.seconds['total']:>8.2f}  {verdict:<12}  {result.status}"
             )
             failed += not result.success
+        for text in EMAX_LEGEND:
+            print(f"  {text}")
     rows = table4({k: v for k, v in solved.items() if v.success})
     if rows:
         print(f"\n{TABLE4}")

@@ -153,10 +153,11 @@ export function renderResiduals(r) {
     ["order N", p.order, ""],
     ["iterations", p.iterations, sh ? sh.iterations : ""],
     ["cost C", fmt(p.cost, 9), sh ? fmt(sh.cost, 9) : ""],
-    ["E_max", fmt(p.emax, 3), sh ? fmt(sh.emax, 3) : ""],
+    ["E_max (eq. 58)", fmt(p.emax, 3), sh ? fmt(sh.emax, 3) : ""],
     ["defect", "", sh ? fmt(sh.defect, 3) : ""],
     ["boundary residual", "", sh ? fmt(sh.boundary_residual, 3) : ""],
-    ["E_max on the flow", "", sh ? fmt(sh.emax_flow, 3) : ""],
+    ["relative residual (node jets)", "", sh && sh.relative_residual != null
+      ? `${fmt(sh.relative_residual, 3)} (floor ${fmt(sh.relative_residual_floor, 3)})` : ""],
     ["integration error (rad)", "", sh ? fmt(sh.integration_error, 3) : ""],
     ["cost error", "", sh ? fmt(sh.cost_error, 3) : ""],
     ["integration error control", "", integ ? said("integration", integ) : ""],
