@@ -15,10 +15,11 @@ fields), is a block-tridiagonal quadratic form in the values ``dQ_j`` at the ste
 (Morse's finite-dimensional reduction). Its number of negative eigenvalues, the Morse index,
 is the number of points conjugate to 0 in ``(0, t)`` counted with multiplicity, provided no
 single step contains a point conjugate to its own start (a step that long could not be an
-accurate DOP853 step). The index is accumulated step by step from a block LDL^T
-factorization (Sylvester's law of inertia, a discrete Riccati recursion), so a conjugate
-point of any multiplicity, or several of them between two nodes, raises the count; each is
-then located by bisection on the count over partial steps.
+accurate DOP853 step). By Sylvester's law of inertia on the block LDL^T factorization of
+that form, the index rises over each step by the number of negative eigenvalues of one
+symmetric matrix of the Jacobi-field frame (Kratz's multiplicity of focal points), so a
+conjugate point of any multiplicity, or several of them between two nodes, raises the
+count; each is then located by bisection on the count over partial steps.
 
 As corroboration (and the deciding test for rhythmic movements, eq. 4, whose admissible
 variations need not vanish at the ends), the Hessian of eq. 23, the second variation on the
@@ -30,6 +31,9 @@ derivatives at both ends are admissible there.
 References
 ----------
 Gelfand IM, Fomin SV (1963) Calculus of variations, ch. 5 and sec. 29 (higher derivatives).
+Dosly O, Elyseeva J, Simon Hilscher R (2019) Symplectic difference systems: oscillation
+and spectral theory. Birkhauser (multiplicities of focal points).
+Morse M (1934) The calculus of variations in the large, ch. IV (broken extremals).
 """
 
 from __future__ import annotations
@@ -59,7 +63,9 @@ class FlowTrajectory(Protocol):
     times: np.ndarray
     nodes: np.ndarray
     substeps: int
-    dense: DenseFlow
+
+    @property
+    def dense(self) -> DenseFlow: ...
 
     def states(self, t: np.ndarray) -> np.ndarray: ...
 
@@ -354,10 +360,12 @@ def certify(
     lam, t_lam, w_scale = legendre(lagrangian, t, jet)
     leg_holds = lam > _RELATIVE_ZERO * w_scale
     dense = trajectory.dense
+    steps = phi
     if trajectory.substeps > 1:
-        _, phi, _, _ = flow(lagrangian, dense.t_old, dense.dt, dense.y_old, 1, True)
-        assert phi is not None  # asked for
-    conj = conjugate_points(lagrangian, dense.t_old, dense.dt, dense.y_old, phi, T)
+        _, per_step, _, _ = flow(lagrangian, dense.t_old, dense.dt, dense.y_old, 1, True)
+        assert per_step is not None  # asked for
+        steps = per_step
+    conj = conjugate_points(lagrangian, dense.t_old, dense.dt, dense.y_old, steps, T)
     t_conj = conj.times[0] if conj.times else None
     inside = conj.inside(T)
     h_min, h_scale = _hessian(lagrangian, expansion, trajectory)

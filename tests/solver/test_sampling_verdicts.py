@@ -14,9 +14,9 @@ from contextlib import redirect_stdout
 
 import numpy as np
 import pytest
+from conftest import EXAMPLES
 from scipy.integrate import solve_ivp
 
-from conftest import EXAMPLES
 from solver import JetSymbols, compile_lagrangian, solve_spec
 from solver.reproduce import reproduce
 
