@@ -84,6 +84,8 @@ def test_submit_through_form_and_job_view(page: Any, offline: list[str], live_se
     residuals = page.inner_text("#residuals")
     assert "multiple shooting" in residuals and "E_max" in residuals and "defect" in residuals
     assert "integration error (rad)" in residuals and re.search(r"verdict\s+minimum\b", residuals)
+    assert "E_max (eq. 58)" in residuals and "relative residual (node jets)" in residuals
+    assert "floor" in residuals
     assert "converged" in page.inner_text("#job-summary")
     assert page.get_attribute("#job-download-json", "href") == f"/v1/jobs/{job_id}/result"
     assert page.get_attribute("#job-download-csv", "href") == f"/v1/jobs/{job_id}/trajectory.csv"
