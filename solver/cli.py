@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from solver.contract.result import ResultDocument
+from solver.contract.result import EMAX_LEGEND, ResultDocument
 from solver.expansion.basis import distance, signature
 from solver.support.resources import EXAMPLES_DIR
 from solver.support.version import __version__
@@ -88,16 +88,6 @@ def _summary(result: ResultDocument) -> str:
     if result.analysis is not None and result.analysis.beta is not None:
         lines.append(f"  power law beta = {result.analysis.beta:.6f}")
     return "\n".join(lines)
-
-
-#: One sentence each on the two residual figures of a shooting solve (``armopt solve`` and
-#: ``armopt reproduce``).
-EMAX_LEGEND = (
-    "E_max: eq. 58 on each stage's own trajectory, as in the paper's Table 1 (for shooting, "
-    "on the flow: round-off of the terms of eq. 2 for a solution).",
-    "relative residual: eq. 58 on the node jets alone over the size of the terms of eq. 2; "
-    "near its interpolation floor the nodes fit as one solution, far above it they do not.",
-)
 
 
 def verdict_line(result: ResultDocument) -> str:

@@ -8,8 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from solver.cli import EMAX_LEGEND
-from solver.contract.result import ResultDocument
+from solver.contract.result import EMAX_LEGEND, ResultDocument
 from solver.pipeline import solve_spec
 
 __all__ = ["TABLES", "TABLE4", "table4", "reproduce"]

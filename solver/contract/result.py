@@ -29,6 +29,7 @@ from pydantic import BaseModel, ConfigDict, Field, JsonValue, model_validator
 from solver.contract.status import MESSAGES, Stage, status_of
 
 __all__ = [
+    "EMAX_LEGEND",
     "ResultDocument",
     "ParamOptStage",
     "ShootingStage",
@@ -140,6 +141,16 @@ class Reported(Block):
         if legacy is not None and not data.get("message"):
             data["message"] = legacy
         return data
+
+
+#: One sentence each on the two residual figures of a shooting solve (printed by ``armopt
+#: solve`` and ``armopt reproduce``).
+EMAX_LEGEND = (
+    "E_max: eq. 58 on each stage's own trajectory, as in the paper's Table 1 (for shooting, "
+    "on the flow: round-off of the terms of eq. 2 for a solution).",
+    "relative residual: eq. 58 on the node jets alone over the size of the terms of eq. 2; "
+    "near its interpolation floor the nodes fit as one solution, far above it they do not.",
+)
 
 
 class ParamOptStage(Reported):
