@@ -7,12 +7,12 @@ STAMP  := $(VENV)/.installed
 PORT   ?= 8000
 HOST   ?= 127.0.0.1
 
-.PHONY: run test lint install bench reproduce clean
+.PHONY: run test test-fast lint docs install bench reproduce clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV) || { $(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq python3-venv && $(PYTHON) -m venv $(VENV); }
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[service,client,dev]'
+	$(BIN)/pip install --quiet -e '.[service,client,dev,docs]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -23,10 +23,21 @@ run: $(STAMP)
 # The browser tests drive Debian's Chromium; install it when missing (root or sudo).
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
+# The whole suite on every core (pytest-xdist; one kernel cache shared by the workers), then the
+# documentation build and the lint: all of it gates CI.
+JOBS ?= $(shell nproc)
 test: $(STAMP)
 	@command -v chromium >/dev/null 2>&1 || { $(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq chromium >/dev/null; }
-	$(BIN)/python -m pytest -q
-	$(MAKE) --no-print-directory lint
+	$(BIN)/python -m pytest -q -n $(JOBS) --durations=15
+	$(MAKE) --no-print-directory docs lint
+
+# The quick loop: everything but the tests marked slow.
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -n $(JOBS) -m "not slow"
+
+# The documentation site, offline, into var/site/ (strict: a broken reference fails).
+docs: $(STAMP)
+	$(BIN)/mkdocs build --quiet
 
 # Lint, format check and types of the packages (configured in pyproject.toml); part of `make test`.
 lint: $(STAMP)

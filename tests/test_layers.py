@@ -151,3 +151,12 @@ def test_the_design_document_names_every_module(package: str) -> None:
         if path.name != "__init__.py" and f"{path.stem}.py" not in layout
     )
     assert missing == []
+
+
+def test_the_design_document_names_every_route() -> None:
+    """Every path of the app's OpenAPI document is in the route table of docs/design.md."""
+    from service.api import create_app
+
+    design = (ROOT / "docs" / "design.md").read_text()
+    paths = create_app().openapi()["paths"]
+    assert sorted(p for p in paths if f"`{p}`" not in design) == []

@@ -25,12 +25,8 @@ from tests.service.test_cli import _free_port, _parser, _run_env, _wait_for_line
 
 BIN = Path(sys.executable).parent
 README = (ROOT / "README.md").read_text()
-
-
-def _section(title: str) -> str:
-    start = README.index(f"## {title}")
-    end = README.find("\n## ", start + 1)
-    return README[start:end if end > 0 else None]
+#: The guide's page of the production block.
+PRODUCTION = (ROOT / "docs" / "guide" / "production.md").read_text()
 
 
 def _sh_block(text: str) -> str:
@@ -52,7 +48,7 @@ def _stop_group(process: subprocess.Popen[Any]) -> None:
 def test_the_production_block_works_when_pasted(tmp_path: Path) -> None:
     """The README's block, with this machine's database, broker and a free port: the
     variables reach serve and the worker (a job submitted with the printed token is solved)."""
-    block = _sh_block(_section("Running in production"))
+    block = _sh_block(PRODUCTION)
     port = _free_port()
     ours = {
         "ARMOPT_DATABASE_URL": f"sqlite:///{tmp_path}/prod.db",
@@ -179,11 +175,13 @@ def _comparable(text: str) -> str:
     return _COST_ERROR.sub(r"\1?e", _SECONDS.sub("<t> s", text.strip()))
 
 
-@pytest.mark.parametrize("example", ["msd-m3"])
-def test_the_readme_shows_what_its_commands_print(example: str) -> None:
+@pytest.mark.parametrize("page", ["README.md", "docs/guide/cli.md"])
+def test_the_readme_shows_what_its_commands_print(page: str) -> None:
+    example = "msd-m3"
+    text = (ROOT / page).read_text()
     command = f".venv/bin/armopt solve examples/{example}.json"
-    after = README.index("```", README.index(command)) + 3  # past the command's own block
-    shown = re.search(r"```\n(.*?)```", README[after:], re.S)
+    after = text.index("```", text.index(command)) + 3  # past the command's own block
+    shown = re.search(r"```\n(.*?)```", text[after:], re.S)
     assert shown, f"no output block after {command!r}"
     done = subprocess.run([str(BIN / "armopt"), "solve", f"examples/{example}.json"], cwd=ROOT,
                           capture_output=True, text=True, timeout=300)
