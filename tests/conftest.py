@@ -1,9 +1,10 @@
 """One compiled-kernel cache for the whole test session and every process it starts.
 
 The numba kernels of a Lagrangian take seconds to compile, the Lagrangian-independent
-libraries (``solver.derivation.libraries.canonical``, ``solver.derivation.libraries.taylor``) more: compiled once into this session's
+libraries (``solver/derivation/libraries/``) more: compiled once into this session's
 temporary directory, they are loaded from it by the test process itself
-(``solver.derivation.kernels.set_default_cache_dir``) and by its subprocesses (``ARMOPT_CACHE_DIR``
+(``solver.derivation.kernels.set_default_cache_dir``) and by its subprocesses
+(``ARMOPT_CACHE_DIR``
 for the CLI, ``cache_dir`` of the service tests' settings). Tests of the cache itself pass
 their own directory. Set here at import, before the other conftest files read it.
 

@@ -134,9 +134,10 @@ def test_the_rule_catches_an_import_up_a_layer() -> None:
         found = _violations("solver")
     finally:
         probe.unlink()
+    rule = "layer contract may import ['support']"
     assert found == [
-        "solver.contract._layer_probe -> solver.method: layer contract may import ['support']",
-        "solver.contract._layer_probe -> solver.method.hybrid: layer contract may import ['support']",
+        f"solver.contract._layer_probe -> solver.method: {rule}",
+        f"solver.contract._layer_probe -> solver.method.hybrid: {rule}",
     ]
 
 
