@@ -144,7 +144,7 @@ def test_the_rule_catches_an_import_up_a_layer() -> None:
 @pytest.mark.parametrize("package", ["solver", "service"])
 def test_the_design_document_names_every_module(package: str) -> None:
     """docs/design.md section 2 lists each module under its layer, so it cannot drift."""
-    design = (ROOT / "docs" / "design.md").read_text()
+    design = (ROOT / "docs/design.md").read_text()
     layout = design[design.index("## 2. Layout") : design.index("## 3.")]
     missing = sorted(
         str(path.relative_to(ROOT))
@@ -158,6 +158,6 @@ def test_the_design_document_names_every_route() -> None:
     """Every path of the app's OpenAPI document is in the route table of docs/design.md."""
     from service.api import create_app
 
-    design = (ROOT / "docs" / "design.md").read_text()
+    design = (ROOT / "docs/design.md").read_text()
     paths = create_app().openapi()["paths"]
     assert sorted(p for p in paths if f"`{p}`" not in design) == []

@@ -26,7 +26,7 @@ from tests.service.test_cli import _free_port, _parser, _run_env, _wait_for_line
 BIN = Path(sys.executable).parent
 README = (ROOT / "README.md").read_text()
 #: The guide's page of the production block.
-PRODUCTION = (ROOT / "docs" / "guide" / "production.md").read_text()
+PRODUCTION = (ROOT / "docs/guide/production.md").read_text()
 
 
 def _sh_block(text: str) -> str:
