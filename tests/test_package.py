@@ -82,6 +82,7 @@ def _env(tmp: Path) -> dict[str, str]:
     return env
 
 
+@pytest.mark.slow
 def test_installed_wheel_works_from_any_directory(venv: Path, tmp_path: Path) -> None:
     bin_ = venv / "bin"
     env = _env(tmp_path)

@@ -28,6 +28,7 @@ def _oscillator(duration: float) -> Problem:
     return Problem(lagrangian, jet, 1, duration, Boundary.discrete([[0.0]], [[1.0]]), f"oscillator T={duration}")
 
 
+@pytest.mark.slow
 def test_oscillator_below_the_conjugate_point_is_a_certified_minimum() -> None:
     sol = solve(_oscillator(0.5), SolverOptions(order_max=10, intervals=50))
     assert sol.status is Status.CONVERGED and sol.success, sol.message
@@ -79,6 +80,7 @@ def test_oscillator_stationary_point_beyond_pi_over_k_has_its_conjugate_point() 
         (2, 1.3, [0.25, 0.2], [-0.1, 0.45], 12.0),  # int (s'')^2 of 3t^2 - 2t^3
     ],
 )
+@pytest.mark.slow
 def test_held_out_msd_cases_are_certified_minima_at_the_analytic_cost(m, duration, start, end, integral) -> None:
     """Other arm, durations and targets than Table 1: the hand moves on the straight line with
     the polynomial profile of the rest-to-rest MSD problem, C = integral |x_f - x_0|^2 / T^(2m-1)."""

@@ -24,6 +24,7 @@ from tests.fit_subjects import GEODESIC, HAND_JERK, JOINT_JERK, MCTC, specs, sub
 TABLE1_MIX = [(0.8, HAND_JERK), (0.2, JOINT_JERK)]
 
 
+@pytest.mark.slow
 def test_residual_fit_is_exact_on_noise_free_samples():
     t, q = subject("msd-m3", TABLE1_MIX, noise=0.0)
     model, costs = specs("msd-m3", [HAND_JERK, JOINT_JERK])
@@ -49,6 +50,7 @@ def test_residual_fit_recovers_hand_and_joint_jerk_under_noise():
 MCTC_MIX = [(0.5, MCTC), (0.5, HAND_JERK)]
 
 
+@pytest.mark.slow
 def test_residual_fit_recovers_mctc_and_hand_jerk():
     """0.5 MCTC + 0.5 msd(3) on the task of examples/mctc-h-T1-T2.json, 0.003 rad: a 0.05
     change of w moves the movement by only 0.001 rad RMS; the generalized least squares
@@ -154,6 +156,7 @@ def test_bad_input_names_the_problem():
 THREE = [(0.0004, HAND_JERK), (0.0001, JOINT_JERK), (0.9995, GEODESIC)]
 
 
+@pytest.mark.slow
 def test_three_terms_with_the_geodesic_by_both_methods():
     """0.0004 msd(3) + 0.0001 joint jerk + 0.9995 geodesic (weighted term values on the
     solution 1.29, 0.53, 1.04: each matters), 0.003 rad: both methods recover each raw

@@ -73,6 +73,7 @@ def _fourier(result: dict) -> tuple[np.ndarray, np.ndarray]:
 # --- minimum commanded torque change (sec. 2.5) -----------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", MCTC)
 def test_mctc_converges_to_a_verified_minimum(name):
     result = _solve(name)
@@ -127,6 +128,7 @@ def test_ellipse_power_law_exponent_small_eps(eps):
     assert abs(beta - (30 / 91 + 0.000336 * eps**2)) < 2e-4, beta
 
 
+@pytest.mark.slow
 def test_ellipse_power_law_exponent_stays_near_two_thirds_law():
     """Sec. 2.6.1: the asymptotic result extends in good approximation to large eps."""
     betas = [_solve(f"ellipse-eps{eps}")["analysis"]["beta"] for eps in sorted(TABLE5)]
@@ -165,6 +167,7 @@ def test_cloverleaf_two_fourier_coefficients():
 # --- geodesics (sec. 2.7) ---------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", GEODESICS)
 def test_geodesic_satisfies_euler_lagrange(name):
     result = _solve(name)
@@ -190,6 +193,7 @@ def test_table7_theta2_theta4_with_gravity_is_2_7392585():
     assert abs(result["cost"] - 2.793) > 0.05
 
 
+@pytest.mark.slow
 def test_geodesic_kinetic_energy_is_conserved():
     """Without gravity the geodesic has constant speed in the metric M: F(t) = C / T."""
     result = _solve("geodesic-1-4")

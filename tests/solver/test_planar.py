@@ -143,6 +143,7 @@ def test_inertia_matrix_matches_an_independent_derivation(spec: PlanarSpec) -> N
         np.testing.assert_allclose(planar.inertia_matrix(q, spec), mass(q), rtol=1e-12, atol=1e-14)
 
 
+@pytest.mark.slow
 def test_three_link_geodesic_matches_solve_bvp() -> None:
     """The hybrid method's geodesic of the 3-link arm against a collocation solve (scipy's
     solve_bvp) of the Euler-Lagrange equations derived independently above."""
@@ -181,6 +182,7 @@ def test_three_link_geodesic_matches_solve_bvp() -> None:
     assert result.cost == pytest.approx(T * 0.5 * y0[n:] @ mass(y0[:n]) @ y0[n:], rel=1e-6)
 
 
+@pytest.mark.slow
 def test_three_link_mctc_converges() -> None:
     result = solve_spec(
         {
