@@ -28,12 +28,14 @@ from solver.contract.spec import (
 )
 from solver.contract.status import MESSAGES, Stage, Status, message
 from solver.derivation.euler_lagrange import CompiledLagrangian, compile_lagrangian
+from solver.derivation.kernels import set_default_cache_dir
 from solver.expansion.basis import (
     Expansion,
     FourierBasis,
     JacobiBasis,
     boundary_polynomial,
     distance,
+    signature,
 )
 from solver.formulation.problem import Boundary, BoundaryKind, JetSymbols, Problem, total_derivative
 from solver.method.certificate import Certificate, certify
@@ -72,6 +74,8 @@ __all__ = [
     "integration_error",
     "message",
     "result_document",
+    "set_default_cache_dir",
+    "signature",
     "solve",
     "solve_spec",
     "spec_hash",
