@@ -14,8 +14,8 @@ place (content-addressed, verified on load), and numba's own cache files are wri
 way. The controller removes the directory when the run ends.
 
 Tests are marked by where they live: ``service`` (tests/service, real database and broker),
-``browser`` (tests/web, headless Chromium); ``slow`` marks the long ones, so that
-``pytest -m "not slow"`` is the quick loop.
+``browser`` (tests/web, headless Chromium, every one of them also ``slow``); ``slow`` marks
+the long ones, so that ``pytest -m "not slow"`` (``make test-fast``) is the quick loop.
 """
 
 from __future__ import annotations
@@ -45,6 +45,8 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         parts = Path(str(item.path)).relative_to(tests.parent).parts
         if parts[0] == "tests" and len(parts) > 2 and parts[1] in _FOLDER_MARKS:
             item.add_marker(_FOLDER_MARKS[parts[1]])
+            if parts[1] == "web":
+                item.add_marker("slow")
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:

@@ -107,6 +107,7 @@ def _ctrl_c(process: subprocess.Popen[bytes], log: Path) -> float:
     return time.monotonic() - start
 
 
+@pytest.mark.slow
 def test_run_on_a_fresh_directory_then_ctrl_c(tmp_path: Path) -> None:
     assert ARMOPT.exists(), f"the armopt console script is not installed at {ARMOPT} (make install)"
     port = _free_port()
@@ -138,6 +139,7 @@ def test_run_on_a_fresh_directory_then_ctrl_c(tmp_path: Path) -> None:
             process.wait()
 
 
+@pytest.mark.slow
 def test_ctrl_c_names_the_running_job_and_a_second_one_forces(tmp_path: Path) -> None:
     port = _free_port()
     # A worker that would wait a minute for its running solve.
@@ -164,6 +166,7 @@ def test_ctrl_c_names_the_running_job_and_a_second_one_forces(tmp_path: Path) ->
             process.wait()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", ["run", "serve", "make"])
 def test_a_busy_port_is_refused_at_once(tmp_path: Path, command: str) -> None:
     with socket.socket() as taken:

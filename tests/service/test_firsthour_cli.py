@@ -45,6 +45,7 @@ def _stop_group(process: subprocess.Popen[Any]) -> None:
             process.wait()
 
 
+@pytest.mark.slow
 def test_the_production_block_works_when_pasted(tmp_path: Path) -> None:
     """The README's block, with this machine's database, broker and a free port: the
     variables reach serve and the worker (a job submitted with the printed token is solved)."""
@@ -96,6 +97,7 @@ def test_the_production_block_works_when_pasted(tmp_path: Path) -> None:
         _stop_group(process)
 
 
+@pytest.mark.slow
 def test_migrate_waits_for_the_database(tmp_path: Path) -> None:
     env = {**_run_env(), "ARMOPT_DATABASE_URL": "postgresql+psycopg://armopt@127.0.0.1:1/armopt"}
     start = time.monotonic()
@@ -138,6 +140,7 @@ def _dockerfile() -> tuple[list[str], dict[str, str]]:
     return cmd, env
 
 
+@pytest.mark.slow
 def test_the_images_default_command_runs_with_its_environment(tmp_path: Path) -> None:
     """``docker run armopt`` runs the CMD with the image's ENV; here outside a container
     (another port: 8000 may be taken on this machine; the cache in the temporary folder)."""
@@ -175,6 +178,7 @@ def _comparable(text: str) -> str:
     return _COST_ERROR.sub(r"\1?e", _SECONDS.sub("<t> s", text.strip()))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("page", ["README.md", "docs/guide/cli.md"])
 def test_the_readme_shows_what_its_commands_print(page: str) -> None:
     example = "msd-m3"

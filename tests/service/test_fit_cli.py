@@ -36,6 +36,7 @@ def test_bad_term_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     assert "--term 'msd:x'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_fit_command_prints_the_weights(stack: Stack, tmp_path: Path,
                                         capsys: pytest.CaptureFixture[str],
                                         monkeypatch: pytest.MonkeyPatch) -> None:

@@ -56,6 +56,7 @@ def test_a_hand_path_is_converted_by_the_inverse_kinematics() -> None:
     assert np.max(np.abs(from_hand.start - from_joints.start)) < 1e-10
 
 
+@pytest.mark.slow
 def test_residual_then_bilevel_fit_recover_the_mixture(stack: Stack) -> None:
     fit = _wait_fit(stack, _start(stack, _body(method="residual"))["id"])
     assert fit["state"] == "succeeded", fit
@@ -105,6 +106,7 @@ def test_bad_input_is_422_naming_the_field(stack: Stack, change: dict, field: st
     assert field in where, problem
 
 
+@pytest.mark.slow
 def test_cancelled_fit_cancels_its_jobs(stack: Stack) -> None:
     fit = _start(stack, _body(method="bilevel", grid=6, label=f"cancel-{uuid.uuid4().hex[:6]}"))
     deadline = time.monotonic() + 60
@@ -265,6 +267,7 @@ def test_the_refinement_asks_to_stop_before_each_inner_solve() -> None:
     assert weights[0] == pytest.approx(0.8, abs=0.1)
 
 
+@pytest.mark.slow
 def test_a_fit_whose_refinement_lost_its_worker_is_requeued(stack: Stack) -> None:
     """A fit left as a kill -9 mid-refinement leaves it (phase ``refine``, its claim held
     by a worker that no longer beats; planted here from a finished fit's request and grid,
@@ -295,6 +298,7 @@ def test_a_fit_whose_refinement_lost_its_worker_is_requeued(stack: Stack) -> Non
     assert result["raw_weights"][0] == pytest.approx(0.8, abs=0.15)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("attempts, state", [(0, "running"), (1, "failed")])
 def test_the_reaper_requeues_a_lost_refinement_then_fails_it(
     scratch_settings: Settings, attempts: int, state: str

@@ -248,6 +248,7 @@ def hung_broker() -> Iterator[HungListener]:
         listener.close()
 
 
+@pytest.mark.slow
 def test_a_hung_broker_never_blocks_a_request(
     stack: Stack, scratch_settings: Settings, hung_broker: HungListener
 ) -> None:
@@ -456,6 +457,7 @@ def _sigterm_mid_solve(
     return client.get(f"/v1/jobs/{job_id}").json(), seconds, log.read_text()
 
 
+@pytest.mark.slow
 def test_sigterm_honours_the_shutdown_timeout(scratch_settings: Settings, tmp_path: Any) -> None:
     settings = scratch_settings.model_copy(update={"shutdown_timeout": 1.0})
     job, seconds, log = _sigterm_mid_solve(
@@ -473,6 +475,7 @@ def test_sigterm_honours_the_shutdown_timeout(scratch_settings: Settings, tmp_pa
         assert job["id"] in jobs.reap(session, settings)
 
 
+@pytest.mark.slow
 def test_sigterm_lets_a_solve_that_ends_in_time_finish(
     scratch_settings: Settings, tmp_path: Any
 ) -> None:

@@ -99,6 +99,7 @@ def _hostile_requests(case: schemathesis.Case) -> Iterator[dict[str, Any]]:
                    "headers": {**base["headers"], "Content-Type": "application/json"}}
 
 
+@pytest.mark.slow
 def test_api_survives_fuzzing(api: tuple[Any, Any]) -> None:
     api_schema, app = api
     client = TestClient(app, raise_server_exceptions=False)

@@ -199,6 +199,7 @@ def test_fitted_keys_stay_exact_and_prune_more(stack: Stack, fitted: dict[str, A
         assert must[1] < must[0] / 2, must
 
 
+@pytest.mark.slow
 def test_rows_needed_and_the_first_round(stack: Stack, fitted: dict[str, Any]) -> None:
     """``rows_needed`` is the count of stream rows within the k-th distance (plus one),
     recomputed here from numpy keys; the refit stores its 95th percentile and unfiltered
@@ -347,6 +348,7 @@ def test_a_changed_vector_leaves_the_key_table(stack: Stack, fitted: dict[str, A
             search_keys.refresh(url, sig, "joint")
 
 
+@pytest.mark.slow
 def test_refit_rules(stack: Stack) -> None:
     url, sig = stack.settings.database_url, space_signature("jacobi", 9, 2)
     _insert(stack, sig, _vectors(np.random.default_rng(1), 40, 20), "few")
@@ -362,6 +364,7 @@ def test_refit_rules(stack: Stack) -> None:
     assert grown["reason"] == "rows grew from 40 to 90"
 
 
+@pytest.mark.slow
 def test_approximate_reports_its_recall(stack: Stack, fitted: dict[str, Any]) -> None:
     rows, sig = fitted["rows"], fitted["sig"]
     measured = search_keys.measure_recall(stack.settings.database_url, sig, "joint")
@@ -396,6 +399,7 @@ def _decaying(rng: np.random.Generator, rows: int) -> np.ndarray:
     return full.reshape(rows, -1)
 
 
+@pytest.mark.slow
 def test_low_order_queries_use_the_nested_key(stack: Stack) -> None:
     """The fitted key's first components read only the coefficients up to KEY_LOW_ORDER, so
     queries of orders 2 to 9 (below the key's prefix order) use the index on those
