@@ -7,6 +7,7 @@ import csv
 import io
 from typing import Any
 
+import pytest
 from sqlalchemy import func, select
 
 from service.core.db import session_scope
@@ -127,6 +128,7 @@ def test_msd_alone_on_a_redundant_planar_arm_is_422_naming_the_field(stack: Stac
     assert stack.client.post("/v1/jobs", json=spec).status_code == 202
 
 
+@pytest.mark.slow
 def test_idempotency_key(stack: Stack) -> None:
     spec = labelled(FAST_SPEC, "idem", fresh=True)
     first = stack.submit(spec, **{"Idempotency-Key": f"key-{stack.name}"})

@@ -8,6 +8,8 @@ import copy
 import math
 from typing import Any
 
+import pytest
+
 from tests.service.conftest import FAST_SPEC, Stack
 
 FREE_SPEC: dict[str, Any] = {
@@ -59,6 +61,7 @@ def test_bad_sum_terms_are_422_naming_the_term(stack: Stack) -> None:
     assert fields == {"cost.terms[0].weight", "cost.terms[1].cost.lagrangian"}
 
 
+@pytest.mark.slow
 def test_expression_and_sum_jobs_solve(stack: Stack) -> None:
     free = stack.submit({**copy.deepcopy(FREE_SPEC), "label": "free", "fresh": True})
     both = stack.submit(_with_cost({"type": "sum", "terms": [

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import httpx
+import pytest
 
 from service.core import logs
 from service.core.config import ROOT, Settings
@@ -48,6 +49,7 @@ def test_json_formatter_fields() -> None:
     assert entry["message"] == '127.0.0.1:5000 - "POST /v1/jobs HTTP/1.1" 202'
 
 
+@pytest.mark.slow
 def test_api_and_worker_write_json_lines_with_the_job_id(
     scratch_settings: Settings, tmp_path: Path
 ) -> None:

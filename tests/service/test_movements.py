@@ -311,6 +311,7 @@ def _c3d_file(doc: dict[str, Any], seed: int) -> bytes:
     return out.getvalue()
 
 
+@pytest.mark.slow
 def test_c3d_upload_projection_search_fit(stack: Stack, solved: list[dict[str, Any]]) -> None:
     """Acceptance: a C3D file written here goes upload -> projection (hand path and
     elbow_down joint angles, l1 and l2 from the markers) -> search finding its computed

@@ -226,6 +226,7 @@ def test_api_recovers_by_itself_when_the_database_comes_back(
     assert client.get("/readyz").status_code == 200
 
 
+@pytest.mark.slow
 def test_a_solve_survives_a_database_outage_in_its_worker(
     postgres_settings: Settings, database_proxy: tuple[TcpProxy, str], tmp_path: Path
 ) -> None:
@@ -383,6 +384,7 @@ def test_solver_failures_end_failed_with_reason_and_residuals(
     assert job["error"].startswith(f"time limit of {scratch_settings.soft_time_limit:g} s")
 
 
+@pytest.mark.slow
 def test_time_limit_fails_the_job_and_the_worker_lives_on(
     scratch_settings: Settings, tmp_path: Any
 ) -> None:

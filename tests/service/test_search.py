@@ -300,6 +300,7 @@ def test_search_end_to_end_by_job_and_by_projected_samples(stack: Stack) -> None
         assert hp["items"][0]["distance"] < 1e-4
 
 
+@pytest.mark.slow
 def test_sweep_over_duration(stack: Stack) -> None:
     base = {**copy.deepcopy(FAST_SPEC), "label": f"sweep-{uuid.uuid4().hex[:6]}"}
     response = stack.client.post("/v1/sweeps", json={

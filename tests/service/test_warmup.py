@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import kombu
+import pytest
 
 from service.core import broker
 from service.core.config import Settings
@@ -37,6 +38,7 @@ def test_warm_compiles_each_example_lagrangian_once(tmp_path) -> None:
     assert len(list(cache.glob("armopt_*.py"))) == 1  # left for the next processes
 
 
+@pytest.mark.slow
 def test_first_start_on_an_empty_cache_does_not_wait_for_the_compilation(tmp_path) -> None:
     """An empty cache: the warm-up runs in the background (the worker takes jobs at once)
     and fills the cache; the next start finds it present and warms in its own process."""

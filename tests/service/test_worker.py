@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import time
 
+import pytest
+
 from tests.service.conftest import MEDIUM_SPEC, SLOW_SPEC, Stack
 
 
@@ -43,6 +45,7 @@ def test_cancel_queued_and_running_jobs(stack: Stack) -> None:
     assert stack.client.get(f"/v1/jobs/{queued['id']}").json()["attempts"] == 0
 
 
+@pytest.mark.slow
 def test_worker_killed_mid_solve_is_rerun(stack: Stack) -> None:
     job = stack.submit({**MEDIUM_SPEC, "label": "killed", "fresh": True})
     _wait_progress(stack, job["id"])
