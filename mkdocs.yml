@@ -33,6 +33,7 @@ nav:
       - The result document: guide/result.md
       - What E_max measures: guide/emax.md
       - Verdicts: guide/verdicts.md
+      - "Verdicts, second round: conjugate points, quadrature, E_max": verdicts.md
       - The HTTP API: guide/http.md
       - Similar movements and measured data: guide/similarity.md
       - Fitting cost mixtures: guide/fitting.md
