@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from solver.contract.result import ResultDocument
+from solver.contract.result import EMAX_LEGEND, ResultDocument
 from solver.derivation.kernels import using_cache_dir
 from solver.expansion.basis import distance, signature
 from solver.support.resources import EXAMPLES_DIR
@@ -65,6 +65,11 @@ def _summary(result: ResultDocument) -> str:
             f"  [{sh.status}]"
         )
         stages.append(("multiple shooting", sh.status, sh.message))
+        if sh.relative_residual is not None:
+            lines.append(
+                f"  relative residual       {_num(sh.relative_residual, '.1e')} on the node jets "
+                f"(interpolation floor {_num(sh.relative_residual_floor, '.1e')})"
+            )
         if sh.integration_error is not None:
             lines.append(
                 f"  integration error       {sh.integration_error:.1e} rad, cost "
@@ -78,6 +83,8 @@ def _summary(result: ResultDocument) -> str:
     for name, status, text in stages:
         if status != "converged" and text:
             lines.append(f"  {name}: {text}")
+    if sh:
+        lines += [f"  {text}" for text in EMAX_LEGEND]
     lines.append(f"  {result.message} (status {result.status})")
     if result.backend == "dual":
         lines.append(

@@ -77,6 +77,7 @@ def test_platform_cache_dir_follows_xdg_and_armopt_cache_dir(monkeypatch, tmp_pa
     assert user_cache_dir() is None
 
 
+@pytest.mark.slow
 def test_a_second_armopt_solve_loads_from_the_default_cache(tmp_path) -> None:
     spec = _spec(tmp_path, 0.3013)
     home = tmp_path / "home"
@@ -101,6 +102,7 @@ def test_a_second_armopt_solve_loads_from_the_default_cache(tmp_path) -> None:
     np.testing.assert_allclose(second["trajectory"]["q"], first["trajectory"]["q"], atol=1e-12)
 
 
+@pytest.mark.slow
 def test_no_cache_writes_nothing(tmp_path) -> None:
     spec = _spec(tmp_path, 0.3011)
     home = tmp_path / "home"
@@ -138,6 +140,7 @@ def test_dual_and_numba_solves_agree_to_1e_12(name: str, field: str, value: floa
     np.testing.assert_allclose(first.trajectory.q, second.trajectory.q, rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_lazy_compilation_answers_by_dual_numbers_until_the_kernels_are_ready(tmp_path) -> None:
     spec = table1_spec(2)
     spec["model"]["l2"] = 0.3207

@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 from conftest import ROOT, exact_cost, table1_spec
 
 SCRIPT = r"""
@@ -33,6 +34,7 @@ print(json.dumps({"success": result["success"], "cost": result["cost"], "writes"
 """
 
 
+@pytest.mark.slow
 def test_solver_runs_without_service_packages_and_writes_only_cache_dir(tmp_path) -> None:
     spec = table1_spec(1, order_max=4, intervals=100)
     cache = tmp_path / "cache"
