@@ -288,10 +288,19 @@ class Movement(Base):
     #: How the movement was made: the request's options, the file, markers, plane, window.
     details: Mapped[dict[str, Any]] = mapped_column(JSON)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    #: Index of the movement among those ``segment: "auto"`` found in its trial (from 0);
+    #: ``None`` for a trial or window stored whole.
+    segment: Mapped[int | None] = mapped_column(Integer)
+    #: Shared by the movements made from one uploaded file.
+    upload_id: Mapped[str | None] = mapped_column(String(36))
+    #: ``[{"code", "message", ...}]``: not at rest at an end, several speed peaks, out of
+    #: its plane (``service.domain.movements``); fits read them.
+    warnings: Mapped[list[dict[str, Any]]] = mapped_column(JSON, default=list, server_default="[]")
 
     __table_args__ = (
         CheckConstraint("source IN ('trajectory', 'hand_path')", name="ck_movements_source"),
         Index("ix_movements_created", "created_at", "id"),
+        Index("ix_movements_upload", "upload_id", "segment"),
     )
 
 

@@ -28,7 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from service.domain.movements import MovementError, Recording
+from service.domain.movements import MarkerOptions, MovementError, Recording, movements_of_markers
+from solver.measurement import SegmentationOptions
 
 __all__ = [
     "FileOptions",
@@ -39,13 +40,14 @@ __all__ = [
     "read_csv",
     "read_c3d",
     "is_c3d",
+    "marker_options",
 ]
 
 #: Factors to SI of the units samples may come in.
 TIME_UNITS = {"s": 1.0, "ms": 1e-3}
 ANGLE_UNITS = {"rad": 1.0, "deg": np.pi / 180}
 LENGTH_UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
-PLANES = ("xy", "xz", "yz")
+PLANES = ("auto", "xy", "xz", "yz")
 
 
 @dataclass
@@ -71,6 +73,11 @@ class FileOptions:
     joint: dict[str, Any] = field(default_factory=dict)
     hand_options: dict[str, Any] = field(default_factory=dict)
     filename: str = ""
+    #: ``none``: the window is one movement; ``auto``: the movements found in it.
+    segment: str = "none"
+    segmentation: SegmentationOptions = field(default_factory=SegmentationOptions)
+    #: The model lengths the request gave (they win over those measured from markers).
+    given: tuple[str, ...] = ()
 
 
 def is_c3d(data: bytes) -> bool:
@@ -247,62 +254,55 @@ def read_c3d(data: bytes, options: FileOptions) -> list[Recording]:
         raise MovementError(f"name the hand marker ('hand'); {what}")
     if options.plane not in PLANES:
         raise MovementError(f"plane must be one of {', '.join(PLANES)}, got {options.plane!r}")
-    axes = ["xyz".index(c) for c in options.plane]
     t = np.arange(frames.shape[0]) / rate
-    start = 0.0 if options.start is None else options.start
-    end = t[-1] if options.end is None else options.end
-    window = (t >= start - 1e-9) & (t <= end + 1e-9)
-    if window.sum() < 4:
-        raise MovementError(
-            f"the window {start:g}-{end:g} s holds {int(window.sum())} frames; {what}"
-        )
 
     def marker(name: str | None, role: str) -> np.ndarray | None:
         if name is None:
             return None
         if name not in labels:
             raise MovementError(f"no marker {name!r} ({role}); {what}")
-        points = frames[window, labels.index(name)]
-        missing = np.flatnonzero(points[:, 3] < 0)
-        if missing.size:
-            first = int(np.flatnonzero(window)[missing[0]])
-            raise MovementError(
-                f"marker {name!r} ({role}) is missing in {missing.size} frames of the window, "
-                f"the first at {t[first]:g} s; {what}"
-            )
-        return points[:, axes].T * LENGTH_UNITS[unit]
+        points = frames[:, labels.index(name)]
+        out = points[:, :3] * LENGTH_UNITS[unit]
+        out[points[:, 3] < 0] = np.nan
+        return np.asarray(out)
 
-    hand = marker(options.hand, "hand")
-    shoulder = marker(options.shoulder, "shoulder")
-    elbow = marker(options.elbow, "elbow")
-    assert hand is not None
-    details: dict[str, Any] = {
-        "format": "c3d",
-        "markers": labels,
-        "rate": rate,
-        "units": unit,
-        "hand": options.hand,
-        "shoulder": options.shoulder,
-        "elbow": options.elbow,
-        "plane": options.plane,
-        "window": [float(t[window][0]), float(t[window][-1])],
+    markers = {
+        name: points
+        for name, points in (
+            (options.hand, marker(options.hand, "hand")),
+            (options.shoulder, marker(options.shoulder, "shoulder")),
+            (options.elbow, marker(options.elbow, "elbow")),
+        )
+        if name is not None and points is not None
     }
-    if shoulder is not None:
-        hand = hand - shoulder
-    model = options.model
-    if elbow is not None and shoulder is not None and model and model.get("type") == "planar2":
-        l1 = float(np.median(np.hypot(*(elbow - shoulder))))
-        l2 = float(np.median(np.hypot(*(hand + shoulder - elbow))))
-        model = {**model, "l1": l1, "l2": l2}
-        details["lengths_from_markers"] = [l1, l2]
-    recording = _recording(
+    template = _recording(
         options,
         "hand_path",
-        t[window] - t[window][0],
-        hand,
+        None,
+        np.empty((2, 0)),
         {},
         {"time": "s", "length": unit},
-        details,
+        {"format": "c3d", "markers": labels, "rate": rate, "units": unit},
     )
-    recording.model = model
-    return [recording]
+    try:
+        return movements_of_markers(t, markers, marker_options(options), template)
+    except MovementError as exc:
+        raise MovementError(f"{exc}; {what}", **exc.fields) from None
+
+
+def marker_options(options: FileOptions) -> MarkerOptions:
+    """The :class:`~service.domain.movements.MarkerOptions` of a file's options."""
+    assert options.hand is not None
+    return MarkerOptions(
+        hand=options.hand,
+        shoulder=options.shoulder,
+        elbow=options.elbow,
+        plane=options.plane,
+        segment=options.segment,
+        start=options.start,
+        end=options.end,
+        ik=options.ik,
+        model=options.model,
+        given=options.given,
+        segmentation=options.segmentation,
+    )

@@ -30,6 +30,7 @@ __all__ = [
     "OUT_OF_PLANE_NOISE",
     "PlaneFit",
     "fit_plane",
+    "axis_plane",
     "in_plane",
     "SegmentLengths",
     "segment_lengths",
@@ -228,6 +229,39 @@ def fit_plane(
         float(np.max(np.linalg.norm(h - h[0], axis=1))),
         float("nan") if noise is None else float(noise),
         singular,
+    )
+
+
+def axis_plane(
+    name: str,
+    hand: object,
+    shoulder: object | None = None,
+    noise: float | None = None,
+) -> PlaneFit:
+    """One of the file's axis planes (``xy``, ``xz``, ``yz``) as a :class:`PlaneFit`.
+
+    Its axes are the file's (``x, y`` for ``xy``); the hand's distance from it is its
+    dropped coordinate relative to the shoulder, or to its mean without a shoulder.
+    """
+    if name not in AXIS_PLANES:
+        raise ValueError(f"plane must be one of {', '.join(AXIS_PLANES)}, got {name!r}")
+    h = _points("hand", hand)
+    a, b = ("xyz".index(c) for c in name)
+    normal = np.cross(np.eye(3)[a], np.eye(3)[b])
+    relative = h - _points("shoulder", shoulder, h.shape[0]) if shoulder is not None else h
+    distance = relative @ normal
+    if shoulder is None:
+        distance = distance - distance.mean()
+    spread = np.linalg.svd(relative - (0.0 if shoulder is not None else relative.mean(0)))
+    return PlaneFit(
+        normal,
+        np.stack([np.eye(3)[a], np.eye(3)[b]]),
+        np.zeros(3),
+        shoulder is not None,
+        distance,
+        float(np.max(np.linalg.norm(h - h[0], axis=1))),
+        float("nan") if noise is None else float(noise),
+        spread.S,
     )
 
 

@@ -14,16 +14,19 @@ from service.api.errors import Invalid, NotFound, Problem
 from service.api.schemas.movements import MovementOut, MovementPage, MovementRequest, UploadOut
 from service.core.config import Settings
 from service.core.db import session_scope
+from service.core.tables import new_id
 from service.domain import movements
 from service.domain.recordings import ANGLE_UNITS, LENGTH_UNITS, TIME_UNITS, FileOptions, read_file
 from solver.contract.spec import LIMITS, ModelSpec
 from solver.expansion.projection import OrderRule, SampleError, check_samples
+from solver.measurement import SegmentationOptions
 
 __all__ = ["router", "recording_of"]
 
 router = APIRouter(tags=["movements"])
 
 _MODEL: TypeAdapter[Any] = TypeAdapter(ModelSpec)
+DEFAULT_SEGMENTATION = SegmentationOptions()
 
 
 def recording_of(body: MovementRequest) -> movements.Recording:
@@ -79,16 +82,23 @@ def recording_of(body: MovementRequest) -> movements.Recording:
     )
 
 
-def _store_all(settings: Settings, recordings: list[movements.Recording]) -> list[MovementOut]:
+def _store_all(
+    settings: Settings, recordings: list[movements.Recording], upload_id: str | None = None
+) -> list[MovementOut]:
     out = []
     with session_scope(settings.database_url) as session:
         for number, recording in enumerate(recordings):
             try:
-                movement, rows, _ = movements.store(session, recording)
+                movement, rows, _ = movements.store(session, recording, upload_id)
             except movements.MovementError as exc:
                 trial = recording.labels.get("trial")
+                segment = recording.segment
                 where = f"trial {trial!r}: " if len(recordings) > 1 else ""
-                raise Invalid(f"{where}{exc}", trial=trial, index=number) from exc
+                if segment is not None:
+                    where += f"segment {segment}: "
+                raise Invalid(
+                    f"{where}{exc}", trial=trial, index=number, segment=segment, **exc.fields
+                ) from exc
             out.append(MovementOut.of(movement, rows))
     return out
 
@@ -150,10 +160,27 @@ async def upload_movements(
     hand: str | None = Query(None, max_length=100, description="C3D: the hand marker."),
     shoulder: str | None = Query(None, max_length=100, description="C3D: the origin marker."),
     elbow: str | None = Query(None, max_length=100, description="C3D: for l1, l2."),
-    plane: Literal["xy", "xz", "yz"] = Query("xy", description="C3D: the movement plane."),
+    plane: Literal["auto", "xy", "xz", "yz"] = Query(
+        "xy",
+        description="C3D: the movement plane; auto: fitted by principal components of the "
+        "hand relative to the shoulder.",
+    ),
     start: Annotated[float, Query(ge=0, le=1e6)] | None = Query(None, description="C3D: s."),
     end: Annotated[float, Query(ge=0, le=1e6)] | None = Query(None, description="C3D: s."),
-    ik: Literal["none", "elbow_down", "elbow_up"] = "none",
+    ik: Literal["none", "auto", "elbow_down", "elbow_up"] = Query(
+        "none", description="auto: the branch of the elbow marker."
+    ),
+    segment: Literal["none", "auto"] = Query(
+        "none", description="auto: one movement per movement found from the hand's speed."
+    ),
+    onset_fraction: float = Query(
+        DEFAULT_SEGMENTATION.onset_fraction, gt=0, lt=1, description="Of the peak speed."
+    ),
+    min_rest: float = Query(DEFAULT_SEGMENTATION.min_rest, ge=0, le=60, description="s."),
+    min_amplitude: float = Query(DEFAULT_SEGMENTATION.min_amplitude, ge=0, le=10, description="m."),
+    peak_fraction: float = Query(
+        DEFAULT_SEGMENTATION.peak_fraction, gt=0, lt=1, description="Of the peak speed."
+    ),
     m: int = Query(3, ge=1, le=LIMITS["msd_m"], description="Of the joint projections."),
     order: int | None = Query(None, ge=0, le=LIMITS["order_max"]),
     order_max: int = Query(20, ge=0, le=LIMITS["order_max"]),
@@ -162,8 +189,17 @@ async def upload_movements(
     """One movement per trial of a CSV file (columns ``trial, t, x, y`` or ``trial, t, q1,
     q2, ...``), or the hand marker of a C3D file projected on ``plane`` within the window
     ``start``-``end`` (kept as a hand path; with ``ik`` and model planar2 also as joint
-    angles). The file is the request body."""
+    angles). With ``segment=auto`` each movement found from the hand's speed is stored as
+    a movement of its own (its trial and segment index, window and end speeds); with
+    ``plane=auto`` the plane is fitted; segment lengths come from shoulder, elbow and hand
+    markers in 3-D unless ``l1``/``l2`` are given. The file is the request body."""
     data = await request.body()
+    segmentation = SegmentationOptions(
+        onset_fraction=onset_fraction,
+        min_rest=min_rest,
+        min_amplitude=min_amplitude,
+        peak_fraction=peak_fraction,
+    )
     if not data:
         raise Invalid("the request body is empty; send the CSV or C3D file as the body")
     spec = None
@@ -193,16 +229,23 @@ async def upload_movements(
         joint={**projection, "m": m},
         hand_options=projection,
         filename=request.headers.get("x-filename", "")[:200],
+        segment=segment,
+        segmentation=segmentation,
+        given=tuple(k for k, v in (("l1", l1), ("l2", l2)) if v is not None),
     )
+    upload_id = new_id()
 
-    def work() -> list[MovementOut]:
+    def work() -> UploadOut:
         try:
             recordings = read_file(data, options)
+            found = movements.segmented(recordings, segmentation) if segment == "auto" else []
         except movements.MovementError as exc:
-            raise Invalid(str(exc)) from exc
-        return _store_all(settings, recordings)
+            raise Invalid(str(exc), **exc.fields) from exc
+        stored = [part for part, _ in found] if found else recordings
+        items = _store_all(settings, stored, upload_id)
+        return UploadOut.of(upload_id, items, [report for _, report in found])
 
-    return UploadOut(items=await run_in_threadpool(work))
+    return await run_in_threadpool(work)
 
 
 @router.get("/movements", response_model=MovementPage, summary="List measured movements")
@@ -214,12 +257,18 @@ def list_movements(
     trial: str | None = Query(None, max_length=100),
     label: str | None = Query(None, max_length=200, description="Exact label."),
     model: str | None = Query(None, max_length=40, description='Model type, e.g. "planar2".'),
+    upload_id: str | None = Query(None, max_length=36, description="The movements of an upload."),
     limit: int = Query(50, ge=1, le=200),
     cursor: str | None = Query(None, description="``next_cursor`` of the previous page."),
 ) -> MovementPage:
     """Measured movements newest first, filtered, one page at a time (without samples)."""
     filters = movements.MovementFilters(
-        subject=subject, session=session, trial=trial, label=label, model=model
+        subject=subject,
+        session=session,
+        trial=trial,
+        label=label,
+        model=model,
+        upload_id=upload_id,
     )
     with session_scope(settings.database_url) as db:
         try:

@@ -11,7 +11,7 @@ from service.api.schemas.similarity import HandPathSamples, ProjectionOut, Traje
 from service.core.tables import Movement, MovementFeature
 from solver.contract.spec import LIMITS, ModelSpec
 
-__all__ = ["Units", "MovementRequest", "MovementOut", "MovementPage", "UploadOut"]
+__all__ = ["Units", "MovementRequest", "MovementOut", "MovementPage", "SegmentOut", "UploadOut"]
 
 Label = Annotated[str, Field(max_length=100)]
 IkBranch = Literal["none", "elbow_down", "elbow_up"]
@@ -87,7 +87,18 @@ class MovementOut(BaseModel):
         description="By kind: joint, hand_chord (chord frame), hand_path (paper's y(x))."
     )
     samples: dict[str, Any] | None = Field(
-        None, description="t, values (joint) or x, y (and q from 'ik'), SI; on GET of one."
+        None,
+        description="t, values (joint) or x, y (and q from 'ik'), out_of_plane (markers), SI; "
+        "on GET of one.",
+    )
+    segment: int | None = Field(
+        None, description="Index among the movements found in its trial (segment=auto)."
+    )
+    upload_id: str | None = Field(None, description="Shared by the movements of one upload.")
+    warnings: list[dict[str, Any]] = Field(
+        default_factory=list,
+        description="{code, message, ...}: not_at_rest_start, not_at_rest_end, several_peaks, "
+        "out_of_plane, elbow_branch_mixed.",
     )
     links: dict[str, str]
 
@@ -109,6 +120,9 @@ class MovementOut(BaseModel):
             details=movement.details,
             projections={f.kind: ProjectionOut(**f.projection, vector=f.vector) for f in features},
             samples=movement.samples if with_samples else None,
+            segment=movement.segment,
+            upload_id=movement.upload_id,
+            warnings=movement.warnings or [],
             links={"self": f"/v1/movements/{movement.id}"},
         )
 
@@ -120,7 +134,58 @@ class MovementPage(BaseModel):
     next_cursor: str | None = Field(description="Pass as ``cursor`` for the next page.")
 
 
+class SegmentOut(BaseModel):
+    """A movement found in a trial by ``segment=auto``."""
+
+    movement_id: str
+    trial: str
+    segment: int
+    window: list[float] = Field(description="Start and end in the trial's times, s.")
+    detected: list[float] = Field(description="Where the speed crosses onset_fraction, s.")
+    peak_speed: float = Field(description="m/s.")
+    start_speed: float = Field(description="m/s.")
+    end_speed: float = Field(description="m/s.")
+    at_rest: dict[str, bool]
+    warnings: list[dict[str, Any]]
+
+
 class UploadOut(BaseModel):
-    """The movements made from an uploaded file (one per trial)."""
+    """The movements made from an uploaded file (one per trial, or per movement found)."""
 
     items: list[MovementOut]
+    upload_id: str | None = Field(None, description="GET /v1/movements?upload_id= lists them.")
+    segments: list[SegmentOut] = Field(
+        default_factory=list, description="segment=auto: the movements found, in file order."
+    )
+    trials: list[dict[str, Any]] = Field(
+        default_factory=list,
+        description="segment=auto: per trial, how many were found, the runs discarded, the "
+        "noise and threshold and the options.",
+    )
+
+    @classmethod
+    def of(
+        cls, upload_id: str, items: list[MovementOut], reports: list[dict[str, Any]]
+    ) -> UploadOut:
+        """The answer of an upload: its movements and, segmented, what was found."""
+        segments = []
+        trials: list[dict[str, Any]] = []
+        for item, report in zip(items, reports, strict=False):
+            found = item.details.get("segment") or {}
+            segments.append(
+                SegmentOut(
+                    movement_id=item.id,
+                    trial=item.trial,
+                    segment=item.segment if item.segment is not None else found["index"],
+                    window=item.details["window"],
+                    detected=found["detected"],
+                    peak_speed=found["peak_speed"],
+                    start_speed=found["start_speed"],
+                    end_speed=found["end_speed"],
+                    at_rest=found["at_rest"],
+                    warnings=item.warnings,
+                )
+            )
+            if not any(t["trial"] == item.trial for t in trials):
+                trials.append({"trial": item.trial, **report})
+        return cls(items=items, upload_id=upload_id, segments=segments, trials=trials)
