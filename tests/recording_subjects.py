@@ -83,3 +83,26 @@ def trial(seed: int = 0, noise: float = NOISE, gaps: bool = True) -> Trial:
             j = int(round(begin * RATE))
             markers["RWRA"][j : j + length] = np.nan
     return Trial(t, markers, clean, windows, normal, axes, q)
+
+
+def to_c3d(trial: Trial, rate: float = RATE) -> bytes:
+    """The trial as a C3D file (``POINT:UNITS`` mm; a gap's frames have residual -1)."""
+    import io
+
+    import c3d
+
+    names = list(trial.markers_mm)
+    writer = c3d.Writer(point_rate=rate, point_units="mm  ")
+    for j in range(trial.t.size):
+        points = np.zeros((len(names), 5))
+        for row, name in enumerate(names):
+            xyz = trial.markers_mm[name][j]
+            if np.all(np.isfinite(xyz)):
+                points[row, :3] = xyz
+            else:
+                points[row, 3] = -1.0
+        writer.add_frames([(points, np.zeros((0, 0)))])
+    writer.set_point_labels(names)
+    out = io.BytesIO()
+    writer.write(out)
+    return out.getvalue()
