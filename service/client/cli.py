@@ -44,6 +44,11 @@ __all__ = ["register", "main", "read_samples", "parse_term"]
 #: Options of ``armopt movements upload`` passed as query parameters.
 UPLOAD_OPTIONS = (
     "format",
+    "segment",
+    "onset_fraction",
+    "min_rest",
+    "min_amplitude",
+    "peak_fraction",
     "hand",
     "shoulder",
     "elbow",
@@ -162,7 +167,11 @@ def _movement_line(movement: dict[str, Any]) -> str:
     kinds = ", ".join(f"{k} N={p['order']}" for k, p in movement["projections"].items())
     names = "/".join(v for v in (movement["subject"], movement["session"], movement["trial"]) if v)
     label = movement["label"] or "-"
-    return f"{movement['id']}  {movement['source']:10}  {names or '-':20}  {label:16}  {kinds}"
+    if movement.get("segment") is not None:
+        names = f"{names or '-'}#{movement['segment']}"
+    line = f"{movement['id']}  {movement['source']:10}  {names or '-':20}  {label:16}  {kinds}"
+    codes = [w["code"] for w in movement.get("warnings") or []]
+    return f"{line}  warnings: {', '.join(codes)}" if codes else line
 
 
 def _movements(args: argparse.Namespace) -> int:
@@ -482,8 +491,9 @@ def register(subparsers: Any) -> None:
         ("hand", "C3D hand marker"),
         ("shoulder", "C3D shoulder marker (origin)"),
         ("elbow", "C3D elbow marker (l1, l2)"),
-        ("ik", "elbow_down or elbow_up"),
-        ("plane", "C3D plane: xy, xz or yz"),
+        ("ik", "elbow_down, elbow_up or auto (the elbow marker's branch)"),
+        ("plane", "C3D plane: auto (fitted), xy, xz or yz"),
+        ("segment", "none (the window is one movement) or auto (one per movement found)"),
         ("time_unit", "s or ms"),
         ("angle_unit", "rad or deg"),
         ("length_unit", "m, cm or mm (CSV x, y)"),
@@ -497,6 +507,13 @@ def register(subparsers: Any) -> None:
             default=None,
             help="C3D trial window, s" if name in ("start", "end") else "m",
         )
+    for name, text in (
+        ("onset_fraction", "segment auto: onset/offset at this fraction of the peak speed"),
+        ("min_rest", "segment auto: the rest between two movements, s"),
+        ("min_amplitude", "segment auto: the least a movement moves the hand, m"),
+        ("peak_fraction", "speed peaks above this fraction of the peak count"),
+    ):
+        upload.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float, help=text)
     upload.add_argument("--m", type=int, default=None, help="m of joint projections")
     upload.add_argument("--order", type=int, default=None, help="N (default: order rule)")
     for name in ("label", "subject", "session", "model"):

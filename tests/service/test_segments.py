@@ -5,12 +5,16 @@ from markers in 3-D, the elbow's branch and the warnings fits read: uploads of t
 
 from __future__ import annotations
 
+import functools
 import uuid
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
+from service.client import Client
+from service.client import cli as client_cli
 from tests import recording_subjects as subjects
 from tests.service.conftest import Stack
 
@@ -183,3 +187,29 @@ def test_csv_hand_paths_and_json_bodies(stack: Stack) -> None:
     )
     assert refused.status_code == 422
     assert "found no movement" in refused.json()["detail"]
+
+
+def test_cli_uploads_segments_and_prints_their_warnings(
+    stack: Stack,
+    c3d_file: bytes,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """armopt movements upload --segment auto --plane auto: a line per movement with its
+    segment index; the whole trial's line names its warning."""
+    monkeypatch.setattr(
+        client_cli, "Client", functools.partial(Client, transport=stack.client._transport)
+    )
+    path = tmp_path / "reaches.c3d"
+    path.write_bytes(c3d_file)
+    subject = f"cli-{uuid.uuid4().hex[:6]}"
+    common = ["--hand", "RWRA", "--shoulder", "RSHO", "--elbow", "RELB", "--plane", "auto"]
+    url = ["--url", "http://testserver", "--subject", subject]
+    argv = ["movements", "upload", str(path), *common, "--segment", "auto", "--order", "6"]
+    assert client_cli.main([*argv, "--min-rest", "0.2", *url]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert [line.split()[2] for line in lines] == [f"{subject}#{i}" for i in range(4)]
+    assert not any("warnings" in line for line in lines)
+    assert client_cli.main(["movements", "upload", str(path), *common, "--order", "6", *url]) == 0
+    assert capsys.readouterr().out.strip().endswith("warnings: several_peaks")
