@@ -33,9 +33,31 @@ async function upload(event) {
     return;
   }
   out.replaceChildren(el("p", {}, `${body.items.length} movement(s) stored: `,
-    ...body.items.map((m) => el("a", { href: `#/movement/${m.id}`, class: "movement-link" }, ` ${m.trial || m.label || m.id.slice(0, 8)} `))));
+    ...body.items.map((m) => el("a", { href: `#/movement/${m.id}`, class: "movement-link" }, ` ${movementName(m)} `))),
+  segmentsTable(body));
   await listMovements();
   if (body.items.length) location.hash = `#/movement/${body.items[0].id}`;
+}
+
+/** A movement's short name: its trial (or label, or id) and its segment index. */
+function movementName(m) {
+  const name = m.trial || m.label || m.id.slice(0, 8);
+  return m.segment === null || m.segment === undefined ? name : `${name} #${m.segment}`;
+}
+
+function warningCodes(m) { return (m.warnings || []).map((w) => w.code).join(", "); }
+
+/** The movements segment=auto found in an upload: window, speeds, warnings; each opens its movement. */
+function segmentsTable(body) {
+  if (!body.segments || !body.segments.length) return null;
+  const found = (body.trials || []).map((t) => `${t.trial || "trial"}: ${t.found} found, ${t.discarded.length} discarded`).join("; ");
+  return el("div", { id: "movement-segments" }, el("p", { class: "muted" }, `Segments (${found}; onset at ${fmt(body.trials[0].options.onset_fraction * 100, 3)} % of the peak speed)`),
+    el("table", { class: "jobs segments" }, el("tr", {}, ["trial", "#", "window (s)", "peak speed (m/s)", "end speeds (m/s)", "warnings"].map((h) => el("th", {}, h))),
+      ...body.segments.map((s) => el("tr", { "data-movement": s.movement_id },
+        el("td", {}, s.trial || "—"), el("td", { class: "num" }, el("a", { href: `#/movement/${s.movement_id}` }, String(s.segment))),
+        el("td", { class: "num" }, `${fmt(s.window[0], 4)} – ${fmt(s.window[1], 4)}`), el("td", { class: "num" }, fmt(s.peak_speed, 3)),
+        el("td", { class: "num" }, `${fmt(s.start_speed, 2)} / ${fmt(s.end_speed, 2)}`),
+        el("td", { class: s.warnings.length ? "warn-codes" : "muted" }, s.warnings.map((w) => w.code).join(", ") || "none")))));
 }
 
 function projectionsText(m) {
@@ -47,11 +69,12 @@ export async function listMovements() {
   let page;
   try { page = await api("/v1/movements?limit=50"); }
   catch (exc) { table.replaceChildren(el("tr", {}, el("td", { class: "error" }, exc.message))); return; }
-  table.replaceChildren(el("tr", {}, ["created", "source", "subject / session / trial", "label", "projections"].map((h) => el("th", {}, h))),
+  table.replaceChildren(el("tr", {}, ["created", "source", "subject / session / trial", "label", "projections", "warnings"].map((h) => el("th", {}, h))),
     ...page.items.map((m) => el("tr", { "data-id": m.id },
       el("td", {}, el("a", { href: `#/movement/${m.id}` }, new Date(m.created_at).toLocaleString())),
-      el("td", {}, m.source), el("td", {}, [m.subject, m.session, m.trial].filter(Boolean).join(" / ") || "—"),
-      el("td", {}, m.label || "—"), el("td", {}, projectionsText(m)))));
+      el("td", {}, m.source), el("td", {}, movementName({ ...m, trial: [m.subject, m.session, m.trial].filter(Boolean).join(" / ") || "—" })),
+      el("td", {}, m.label || "—"), el("td", {}, projectionsText(m)),
+      el("td", { class: m.warnings && m.warnings.length ? "warn-codes" : "muted" }, warningCodes(m) || "—"))));
   $("#movements-empty").hidden = page.items.length > 0;
 }
 
@@ -135,6 +158,45 @@ async function plotNearest(m) {
     xaxis: { title: { text: "x (m)" } }, yaxis: { title: { text: "y (m)" }, scaleanchor: "x", scaleratio: 1 }, legend: { orientation: "h", y: -0.2 } }, PLOT_CONFIG);
 }
 
+/** The movement's warnings (not at rest, several peaks, out of plane, ...) under its title. */
+function showWarnings(m) {
+  const list = $("#movement-warnings");
+  const warnings = m.warnings || [];
+  list.hidden = warnings.length === 0;
+  list.replaceChildren(...warnings.map((w) => el("li", { class: "warning", "data-code": w.code }, el("strong", {}, w.code), `: ${w.message}`)));
+}
+
+const DEG = 180 / Math.PI;
+
+/** The plane report of a movement made from markers: normal, angles, out-of-plane RMS,
+ * the arm's lengths and branch, and the figure of the hand's distance from the plane. */
+function showPlane(m) {
+  const card = $("#movement-plane");
+  const p = m.details.plane_fit;
+  card.hidden = !p;
+  if (!p) return;
+  const lengths = m.details.lengths || {};
+  const rows = [
+    ["plane", p.mode === "auto" ? `fitted (closest file plane ${p.closest_axis_plane}, ${fmt(p.tilt * DEG, 3)}° off it)` : `file plane ${p.mode}`],
+    ["normal (file axes)", p.normal.map((v) => fmt(v, 3)).join(", ")],
+    ["angle to the file planes", Object.entries(p.plane_angles).map(([k, v]) => `${k} ${fmt(v * DEG, 3)}°`).join(", ")],
+    ["out of plane (RMS / max)", `${fmt(p.out_of_plane_rms * 1e3, 3)} / ${fmt(p.out_of_plane_max * 1e3, 3)} mm (warned above ${fmt(p.threshold * 1e3, 3)} mm)`],
+  ];
+  if (lengths.measured) rows.push(["segment lengths measured (3-D)", `l1 ${fmt(lengths.measured.l1, 4)} m, l2 ${fmt(lengths.measured.l2, 4)} m`]);
+  if (lengths.used) rows.push(["lengths used", Object.entries(lengths.used).map(([k, v]) => `${k} ${fmt(v, 4)} m (${lengths.source[k]})`).join(", ")]);
+  if (m.details.elbow_branch) rows.push(["elbow branch", `${m.details.elbow_branch.branch} (${fmt(m.details.elbow_branch.agreement * 100, 3)} % of samples)`]);
+  $("#movement-plane-table").replaceChildren(...rows.map(([k, v]) => el("tr", {}, el("th", {}, k), el("td", { "data-row": k }, v))));
+  const s = m.samples, d = s.out_of_plane || [];
+  const t = s.t || d.map((_, j) => j);
+  const mm = d.map((v) => v * 1e3), edge = [t[0], t[t.length - 1]];
+  Plotly.newPlot("plot-movement-plane", [
+    { x: t, y: mm, mode: "lines", name: "hand's distance from the plane (mm)", line: { color: COLORS[0] } },
+    { x: edge, y: [p.out_of_plane_rms * 1e3, p.out_of_plane_rms * 1e3], mode: "lines", name: "RMS", line: { color: COLORS[2], dash: "dot" } },
+    { x: edge, y: [p.threshold * 1e3, p.threshold * 1e3], mode: "lines", name: "warning threshold", line: { color: COLORS[1], dash: "dash" } },
+  ], { margin: { t: 10, r: 10, b: 40, l: 60 }, xaxis: { title: { text: s.t ? "t (s)" : "sample" } },
+    yaxis: { title: { text: "out of plane (mm)" } }, legend: { orientation: "h", y: -0.25 } }, PLOT_CONFIG);
+}
+
 export async function showMovement(id) {
   await listMovements();
   const detail = $("#movement-detail");
@@ -142,8 +204,11 @@ export async function showMovement(id) {
   try { m = await api(`/v1/movements/${id}`); }
   catch (exc) { detail.hidden = false; $("#movement-title").textContent = `Movement ${id}: ${exc.message}`; return; }
   detail.hidden = false;
-  $("#movement-title").textContent = `Movement ${[m.subject, m.session, m.trial].filter(Boolean).join(" / ") || m.label || m.id.slice(0, 8)} (${m.source})`;
+  const names = [m.subject, m.session, m.trial].filter(Boolean).join(" / ") || m.label || m.id.slice(0, 8);
+  $("#movement-title").textContent = `Movement ${movementName({ ...m, trial: names })} (${m.source})`;
   $("#movement-notes").textContent = (m.details.notes || []).join(" ");
+  showWarnings(m);
+  showPlane(m);
   plotSamples(m);
   plotResidual(m);
   await showMovementFit(m);

@@ -28,7 +28,9 @@ export function fmt(x, digits = 6) {
   if (typeof x !== "number") return String(x);
   if (x === 0) return "0";
   const a = Math.abs(x);
-  return a >= 1e-3 && a < 1e5 ? x.toPrecision(digits).replace(/\.?0+$/, "") : x.toExponential(2);
+  if (a < 1e-3 || a >= 1e5) return x.toExponential(2);
+  const text = x.toPrecision(digits);  // trailing zeros of the fraction only: 100, not 1
+  return text.includes(".") && !text.includes("e") ? text.replace(/\.?0+$/, "") : text;
 }
 
 export function seconds(a, b) {
