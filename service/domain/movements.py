@@ -478,7 +478,16 @@ def _lengths(
     """The model with the lengths used, and the lengths report."""
     model = options.model
     if part["elbow"] is None or part["shoulder"] is None:
-        return model, {}
+        if model is None or model.get("type") != "planar2":
+            return model, {}
+        source = {n: "given" if n in options.given else "default" for n in ("l1", "l2")}
+        arm = Planar2Spec.model_validate(model)
+        used = {"l1": arm.l1, "l2": arm.l2}
+        note = "no shoulder and elbow markers: the lengths are not measured; joint-space "
+        note += "answers depend on " + ", ".join(
+            f"{n} = {used[n]:.4g} m ({source[n]})" for n in used
+        )
+        return model, {"lengths": {"used": used, "source": source, "note": note}}
     measured = segment_lengths(part["shoulder"], part["elbow"], part["hand"])
     report: dict[str, Any] = {"measured": measured.as_dict()}
     if model is None or model.get("type") != "planar2":

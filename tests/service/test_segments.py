@@ -127,6 +127,10 @@ def test_given_lengths_win_and_out_of_reach_is_422(stack: Stack, c3d_file: bytes
     assert "ik 'auto'" in wrong["detail"]
     alone = _upload(stack, c3d_file, 422, hand="RWRA", model="planar2", ik="auto")
     assert "name it ('elbow')" in alone["detail"]
+    (hand_only,) = _upload(stack, c3d_file, hand="RWRA", model="planar2", l2=0.25)["items"]
+    lengths = hand_only["details"]["lengths"]
+    assert lengths["source"] == {"l1": "default", "l2": "given"}
+    assert "joint-space answers depend on l1 = " in lengths["note"]
 
 
 def test_whole_trial_and_window_carry_warnings(stack: Stack, c3d_file: bytes) -> None:
