@@ -79,6 +79,9 @@ def test_c3d_trial_of_four_reaches_is_four_movements(stack: Stack, c3d_file: byt
         assert details["elbow_branch"] == {"branch": "elbow_down", "agreement": 1.0}
         assert movement["details"]["ik"] == "elbow_down"
         assert set(movement["projections"]) >= {"hand_chord", "joint"}
+        # the projection's noise: that of hand minus shoulder (2.8 mm) within a factor 2
+        noise = movement["projections"]["hand_chord"]["order_rule"]["noise"]
+        assert 2.83e-3 / 2 < noise < 2 * 2.83e-3
     listed = stack.client.get("/v1/movements", params={"upload_id": out["upload_id"]}).json()
     assert sorted(m["segment"] for m in listed["items"]) == [0, 1, 2, 3]
     one = stack.client.get(f"/v1/movements/{items[2]['id']}").json()
