@@ -15,6 +15,8 @@ import pytest
 
 from service.client import Client
 from service.client import cli as client_cli
+from service.domain import movements
+from solver.measurement import SegmentationOptions
 from tests import recording_subjects as subjects
 from tests.service.conftest import Stack
 
@@ -220,3 +222,21 @@ def test_cli_uploads_segments_and_prints_their_warnings(
     assert not any("warnings" in line for line in lines)
     assert client_cli.main(["movements", "upload", str(path), *common, "--order", "6", *url]) == 0
     assert capsys.readouterr().out.strip().endswith("warnings: several_peaks")
+
+
+def test_planar2_joint_samples_are_cut_where_their_hand_moves() -> None:
+    """segment_recording on joint samples: the hand of planar2 forward kinematics gives the
+    windows; each part keeps its joint rows and starts at t = 0."""
+    trial = subjects.trial(seed=5, gaps=False)
+    model = {"type": "planar2", "l1": subjects.L1, "l2": subjects.L2}
+    recording = movements.Recording("trajectory", trial.t, trial.q, model=model)
+    parts, report = movements.segment_recording(recording, SegmentationOptions())
+    assert report["found"] == 4 and [p.segment for p in parts] == [0, 1, 2, 3]
+    for part, (start, end) in zip(parts, trial.windows, strict=True):
+        assert part.details["window"] == pytest.approx([start, end], abs=0.01)
+        assert part.t[0] == 0.0 and part.values.shape[0] == 2
+        assert part.warnings == []
+    with pytest.raises(movements.MovementError, match="needs sample times"):
+        movements.segment_recording(
+            movements.Recording("trajectory", trial.t, trial.q), SegmentationOptions()
+        )

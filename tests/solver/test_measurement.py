@@ -190,3 +190,18 @@ def test_bad_samples_and_options_say_why() -> None:
         check_movement(t[:5], np.zeros((5, 2)))
     with pytest.raises(ValueError, match="elbow marker needs the shoulder"):
         fit_plane(np.zeros((5, 3)), elbow=np.zeros((5, 3)))
+
+
+def test_irregular_times_are_resampled_for_the_filter() -> None:
+    """Jittered sample times (a CSV's): the speed is filtered on a regular grid and read
+    back at the samples; the movements and their windows are those of regular times."""
+    trial = subjects.trial(seed=3, gaps=False)
+    jitter = np.random.default_rng(4).uniform(-0.3, 0.3, trial.t.size) / subjects.RATE
+    jitter[[0, -1]] = 0.0
+    t = trial.t + jitter
+    hand = np.column_stack([np.interp(t, trial.t, c) for c in (1e-3 * trial.markers_mm["RWRA"]).T])
+    regular = segment_movements(trial.t, 1e-3 * trial.markers_mm["RWRA"])
+    jittered = segment_movements(t, hand)
+    assert len(jittered.segments) == len(regular.segments) == 4
+    for a, b in zip(jittered.segments, regular.segments, strict=True):
+        assert a.window == pytest.approx(b.window, abs=0.01)
