@@ -130,6 +130,8 @@ def test_given_lengths_win_and_out_of_reach_is_422(stack: Stack, c3d_file: bytes
     wrong = _upload(stack, c3d_file, 422, **MARKERS, plane="auto", model="planar2", ik="elbow_up")
     assert "contradicts the elbow marker" in wrong["detail"] and wrong["branch"] == "elbow_down"
     assert "ik 'auto'" in wrong["detail"]
+    lost = _upload(stack, c3d_file, 422, **MARKERS, l1=0.3)
+    assert "give model (planar2)" in lost["detail"] and lost["field"] == "model"
     alone = _upload(stack, c3d_file, 422, hand="RWRA", model="planar2", ik="auto")
     assert "name it ('elbow')" in alone["detail"]
     (hand_only,) = _upload(stack, c3d_file, hand="RWRA", model="planar2", l2=0.25)["items"]

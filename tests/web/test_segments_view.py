@@ -73,6 +73,9 @@ def test_segments_plane_report_and_warnings(
     wait_plot(page, "plot-movement-plane", count=3)
     assert traces(page, "plot-movement-plane")[0] == "hand's distance from the plane (mm)"
     assert page.locator("#movement-warnings").is_hidden()
+    page.wait_for_selector("#movement-siblings a[data-segment]")
+    assert page.locator("#movement-siblings a[data-segment]").count() == 3
+    assert page.inner_text("#movement-siblings strong").strip() == "#2"
     screenshot(page, "dashboard-segments.png")
 
     # the whole trial as one movement: its warning next to it, and in the stored list

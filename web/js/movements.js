@@ -166,6 +166,20 @@ function showWarnings(m) {
   list.replaceChildren(...warnings.map((w) => el("li", { class: "warning", "data-code": w.code }, el("strong", {}, w.code), `: ${w.message}`)));
 }
 
+/** The other movements found in the same upload, each a link (segment=auto). */
+async function showSiblings(m) {
+  const out = $("#movement-siblings");
+  out.replaceChildren();
+  if (!m.upload_id || m.segment === null || m.segment === undefined) return;
+  let page;
+  try { page = await api(`/v1/movements?upload_id=${encodeURIComponent(m.upload_id)}&limit=200`); }
+  catch (exc) { out.replaceChildren(el("span", { class: "error" }, exc.message)); return; }
+  const items = page.items.filter((s) => s.trial === m.trial).sort((a, b) => a.segment - b.segment);
+  out.replaceChildren(el("span", { class: "muted" }, "Segments of this upload: "),
+    ...items.map((s) => s.id === m.id ? el("strong", { "data-segment": s.segment }, ` #${s.segment} `)
+      : el("a", { href: `#/movement/${s.id}`, "data-segment": s.segment }, ` #${s.segment} `)));
+}
+
 const DEG = 180 / Math.PI;
 
 /** The plane report of a movement made from markers: normal, angles, out-of-plane RMS,
@@ -209,6 +223,7 @@ export async function showMovement(id) {
   $("#movement-notes").textContent = (m.details.notes || []).join(" ");
   showWarnings(m);
   showPlane(m);
+  await showSiblings(m);
   plotSamples(m);
   plotResidual(m);
   await showMovementFit(m);

@@ -203,6 +203,8 @@ async def upload_movements(
     if not data:
         raise Invalid("the request body is empty; send the CSV or C3D file as the body")
     spec = None
+    if model is None and (l1 is not None or l2 is not None):
+        raise Invalid("l1 and l2 are the lengths of a model: give model (planar2)", field="model")
     if model is not None:
         lengths = {k: v for k, v in (("l1", l1), ("l2", l2)) if v is not None}
         try:
