@@ -46,6 +46,7 @@ nav:
       - Benchmarks: guide/benchmarks.md
       - Search at scale: search-scaling.md
   - Design: design.md
+  - "Speed: the first solve, the cache, threads": speed.md
   - API reference:
       - solver: reference/solver.md
       - solver layers: reference/solver-layers.md
