@@ -6,9 +6,15 @@ the symbol table, ``+ - * / **`` with numeric exponents, and calls of
 ``sin cos tan exp log sqrt tanh`` with one argument. Everything else (attribute access,
 other calls, keywords, strings, lambdas, subscripts, comparisons, dunder names, exponents
 above :data:`MAX_EXPONENT`, text longer than :data:`MAX_LENGTH`, nesting deeper than
-:data:`MAX_DEPTH`, numbers that are not finite reals) raises :class:`ExpressionError`
-naming the field, the offending token and its position (1-based character). ``sympify``
-and ``parse_expr`` are not used: they evaluate their input.
+:data:`MAX_DEPTH`, more than :data:`MAX_NODES` nodes, numbers that are not finite reals)
+raises :class:`ExpressionError` naming the field, the offending token and its position
+(1-based character). ``sympify`` and ``parse_expr`` are not used: they evaluate their input.
+
+Complexity budgets: a text passes :data:`MAX_NODES` before any SymPy object is built; the
+Lagrangian derived from it (in the jet, through the forward kinematics and torques) is
+bounded by :data:`MAX_DERIVED` nodes (:func:`tree_size`) and by :data:`MAX_HESSIAN`, an
+estimate of the size of its second derivatives (:func:`derivative_sizes`), which the
+compiled kernels differentiate symbolically (:mod:`solver.derivation.kernels`).
 
 Names follow one grammar: a base (``q1`` .. ``qn``, ``x``, ``y``, ``z``, ``tau1``, ...)
 with an optional derivative prefix ``d`` (1st), ``dd`` (2nd) or ``d<k>`` (k-th); ``dddq1``,
@@ -35,11 +41,16 @@ __all__ = [
     "MAX_LENGTH",
     "MAX_DEPTH",
     "MAX_EXPONENT",
+    "MAX_NODES",
+    "MAX_DERIVED",
+    "MAX_HESSIAN",
     "RESERVED",
     "canonical",
     "derivative_name",
+    "derivative_sizes",
     "jet_names",
     "parse",
+    "tree_size",
 ]
 
 #: Longest accepted text (characters).
@@ -50,6 +61,15 @@ MAX_DEPTH = 50
 MAX_EXPONENT = 12
 #: Largest magnitude of a numeric constant or constant subexpression.
 MAX_NUMBER = 1e300
+#: Most nodes of the parsed text (operators, calls, names and numbers of its syntax tree).
+MAX_NODES = 500
+#: Most nodes (:func:`tree_size`) of a Lagrangian or of a hand or torque derivative derived
+#: from a text (arm4, ``d4x**2 + d4y**2 + d4z**2``: 25 356).
+MAX_DERIVED = 40_000
+#: Largest estimated size of the second derivatives of a derived Lagrangian
+#: (:func:`derivative_sizes`; arm4 with m = 4: 1.2e6, whose kernels take minutes to
+#: generate; a product of 100 sines: 3.1e6).
+MAX_HESSIAN = 1_500_000
 
 #: The functions a Lagrangian may call, by their SymPy names (all supported by the compiled
 #: evaluation).
@@ -251,18 +271,19 @@ class _Builder:
         return self.checked(node, getattr(sp, func.id)(self.build(node.args[0])))
 
 
-def _depth(tree: ast.AST) -> tuple[int, ast.AST]:
-    """Depth of the tree and its deepest node, without recursion."""
-    deepest, node_at = 0, tree
+def _shape(tree: ast.AST) -> tuple[int, ast.AST, int]:
+    """Depth of the tree, its deepest node and its number of nodes, without recursion."""
+    deepest, node_at, count = 0, tree, 0
     stack = [(tree, 1)]
     while stack:
         node, d = stack.pop()
+        count += 1
         if d > deepest:
             deepest, node_at = d, node
         stack.extend(
             (child, d + 1) for child in ast.iter_child_nodes(node) if hasattr(child, "lineno")
         )
-    return deepest, node_at
+    return deepest, node_at, count
 
 
 def parse(
@@ -312,8 +333,75 @@ def parse(
         ) from None
     except (ValueError, MemoryError, RecursionError) as exc:
         raise ExpressionError(field, f"not an expression ({exc})") from None
-    depth, node = _depth(tree.body)
+    depth, node, count = _shape(tree.body)
     builder = _Builder(text, field, names)
     if depth > MAX_DEPTH:
         raise builder.error(node, f"nested deeper than {MAX_DEPTH}")
+    if count > MAX_NODES:
+        raise ExpressionError(
+            field,
+            f"too complex: {count} nodes (operators, calls, names, numbers); at most "
+            f"{MAX_NODES} are allowed",
+        )
     return builder.build(tree.body)
+
+
+def tree_size(expr: sp.Basic, limit: int | None = None) -> int:
+    """Number of nodes of ``expr`` as a tree (shared subexpressions counted each time),
+    counting stops past ``limit`` (then ``limit + 1`` is returned, in O(limit))."""
+    count = 0
+    for _ in sp.preorder_traversal(expr):
+        count += 1
+        if limit is not None and count > limit:
+            break
+    return count
+
+
+def _sizes(node: sp.Basic, parts: list[tuple[int, int, int]]) -> tuple[int, int, int]:
+    """:func:`derivative_sizes` of a node from those of its arguments."""
+    if not parts:
+        return 1, int(bool(node.is_Symbol)), 0
+    size = 1 + sum(p[0] for p in parts)
+    if node.is_Add:
+        return size, 1 + sum(p[1] for p in parts), 1 + sum(p[2] for p in parts)
+    if node.is_Mul:  # the product rule: a term per factor, per pair of factors
+        first = second = 1
+        for i, (s, d1, d2) in enumerate(parts):
+            rest = size - s
+            if d1:
+                first += 1 + d1 + rest
+            if d2:
+                second += 1 + d2 + rest
+            for s_j, d1_j, _ in parts[i + 1 :]:
+                if d1 and d1_j:
+                    second += 1 + d1 + d1_j + rest - s_j
+        return size, first, second
+    d1, d2 = sum(p[1] for p in parts), sum(p[2] for p in parts)
+    if not d1:
+        return size, 0, 0
+    # the chain rule of f(u): f'(u) u' and f''(u) u'^2 + f'(u) u''
+    return size, 2 + size + d1, 3 + 2 * size + 2 * d1 + d2
+
+
+def derivative_sizes(expr: sp.Basic) -> tuple[int, int, int]:
+    """Tree size of ``expr`` and estimates of the tree sizes of its first and second
+    derivatives by one variable, as SymPy's product and chain rules write them out
+    (unsimplified; every symbol counted as that variable), in one pass over the shared
+    subexpressions.
+
+    Returns
+    -------
+    size, first, second : int
+    """
+    memo: dict[sp.Basic, tuple[int, int, int]] = {}
+    stack: list[tuple[sp.Basic, bool]] = [(expr, False)]
+    while stack:
+        node, ready = stack.pop()
+        if node in memo:
+            continue
+        if not ready:
+            stack.append((node, True))
+            stack.extend((arg, False) for arg in node.args if arg not in memo)
+            continue
+        memo[node] = _sizes(node, [memo[arg] for arg in node.args])
+    return memo[expr]

@@ -44,6 +44,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from solver.support import budget
+
 if TYPE_CHECKING:
     import sympy as sp
     from sympy.printing.pycode import PythonCodePrinter
@@ -285,12 +287,27 @@ def generate_source(
         decorators read the module constant ``CACHE``. The canonical system is
         assembled from ``fgh`` by :mod:`solver.derivation.libraries.canonical`, compiled once for
         all.
+
+    Raises
+    ------
+    solver.support.budget.BudgetExceeded
+        The running budget (:func:`solver.support.budget.limited`: the solve's cancel check
+        and time limit) is spent, checked before each derivative and around the
+        elimination of common subexpressions.
     """
     k = len(symbols)
-    grad = [sp.diff(expr, s) for s in symbols]
+    grad = []
+    for s in symbols:
+        budget.check()
+        grad.append(sp.diff(expr, s))
     pairs = [(i, j) for i in range(k) for j in range(i, k)]
-    hess = [sp.diff(grad[i], symbols[j]) for i, j in pairs]
+    hess = []
+    for i, j in pairs:
+        budget.check()
+        hess.append(sp.diff(grad[i], symbols[j]))
+    budget.check()
     replacements, reduced = sp.cse([expr, *grad, *hess], symbols=sp.numbered_symbols("_c"))
+    budget.check()
     printer = _printer()
     lines = [
         f"# armopt compiled Lagrangian, key {key}",

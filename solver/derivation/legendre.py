@@ -54,15 +54,21 @@ def check_legendre(
     u = rng.uniform(0.0, 1.0, _POINTS)
     jet[0] = q0[:, None] + np.outer(qf - q0, u) + 0.05 * rng.normal(size=(n, _POINTS))
     with np.errstate(all="ignore"):
+        value = compiled.value(t, jet)
         w1 = compiled.weight(t, jet)
         moved = jet.copy()
         moved[m] = 3.0 * rng.normal(size=(n, _POINTS))
         w2 = compiled.weight(t, moved)
-    ok = np.all(np.isfinite(w1), axis=(0, 1)) & np.all(np.isfinite(w2), axis=(0, 1))
+    ok = (
+        np.isfinite(value)
+        & np.all(np.isfinite(w1), axis=(0, 1))
+        & np.all(np.isfinite(w2), axis=(0, 1))
+    )
     if not np.any(ok):
         raise ValueError(
             f"{field}: F or its Hessian in q^({m}) is not finite at any of {_POINTS} sampled "
-            f"jets near the boundary values; check the domain of the functions used"
+            f"jets near the boundary values (F = {value[0]:.3g} at the first); check the "
+            f"domain of the functions used"
         )
     w1, w2 = w1[..., ok], w2[..., ok]
     scale = float(np.max(np.abs(w1)))

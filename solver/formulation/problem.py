@@ -21,6 +21,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from solver.support import budget
+
 if TYPE_CHECKING:
     import sympy as sp
 else:
@@ -90,11 +92,18 @@ def total_derivative(expr: sp.Expr, jet: JetSymbols, times: int = 1) -> sp.Expr:
     Returns
     -------
     sympy.Expr
+
+    Raises
+    ------
+    solver.support.budget.BudgetExceeded
+        The budget of the running context (:func:`solver.support.budget.limited`) is spent,
+        checked before each partial derivative.
     """
     for _ in range(times):
         out = sp.diff(expr, jet.t)
         for k in range(jet.order):
             for i in range(jet.n):
+                budget.check()
                 d = sp.diff(expr, jet.q[k][i])
                 if d != 0:
                     out += d * jet.q[k + 1][i]

@@ -23,8 +23,18 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-from solver.contract.expression import ExpressionError, derivative_name, jet_names, parse
+from solver.contract.expression import (
+    MAX_DERIVED,
+    MAX_HESSIAN,
+    ExpressionError,
+    derivative_name,
+    derivative_sizes,
+    jet_names,
+    parse,
+    tree_size,
+)
 from solver.formulation.problem import JetSymbols, total_derivative
+from solver.support.budget import BudgetExceeded
 
 if TYPE_CHECKING:
     import sympy as sp
@@ -80,6 +90,10 @@ class SymbolTable:
             out += [(f"tau{j + 1}", "tau", j, 2) for j in range(self.n)]
         return out
 
+    def _base(self, kind: str, index: int) -> str:
+        """The base name of a hand coordinate or a torque."""
+        return self.hand_names[index] if kind == "hand" else f"tau{index + 1}"
+
     def _build(self, m: int) -> dict[str, Entry]:
         entries: dict[str, Entry] = {}
         for base, kind, index, offset in self._bases():
@@ -106,26 +120,52 @@ class SymbolTable:
     def __contains__(self, name: object) -> bool:
         return name in self._entries
 
-    def resolve(self, jet: JetSymbols) -> Callable[[str], sp.Expr]:
-        """A function from a name to its SymPy expression in ``jet`` (memoized)."""
-        memo: dict[tuple[str, int, int], sp.Expr] = {}
+    def resolve(self, jet: JetSymbols, field: str = "cost.lagrangian") -> Callable[[str], sp.Expr]:
+        """A function from a name to its SymPy expression in ``jet`` (memoized).
 
-        def value(kind: str, index: int, k: int) -> sp.Expr:
+        A derivative ``d<k>x`` is the total derivative of ``d<k-1>x``, each about four to
+        six times larger than the one before (arm4: 32, 110, 487, 2170, 11 306, 66 293
+        nodes for k = 0 .. 5): a derivative whose size, at four times per order from the
+        one it starts from, would pass :data:`~solver.contract.expression.MAX_DERIVED` is
+        refused before it is taken, and so is one that does.
+
+        Raises
+        ------
+        ExpressionError
+            Naming ``field``: a derivative past the size budget.
+        """
+        memo: dict[tuple[str, int, int], tuple[sp.Expr, int]] = {}
+
+        def value(kind: str, index: int, k: int, target: int) -> sp.Expr:
             key = (kind, index, k)
             if key not in memo:
                 if kind == "q":
-                    memo[key] = jet.q[k][index]
+                    expr = jet.q[k][index]
                 elif k > 0:
-                    memo[key] = total_derivative(value(kind, index, k - 1), jet)
+                    expr = total_derivative(value(kind, index, k - 1, target), jet)
                 elif kind == "hand":
                     assert self.hand is not None
-                    memo[key] = self.hand(jet.q[0])[index]
+                    expr = self.hand(jet.q[0])[index]
                 else:
                     assert self.torque is not None
-                    memo[key] = self.torque(jet.q[0], jet.q[1], jet.q[2])[index]
-            return memo[key]
+                    expr = self.torque(jet.q[0], jet.q[1], jet.q[2])[index]
+                memo[key] = expr, 1 if kind == "q" else tree_size(expr, MAX_DERIVED)
+            expr, size = memo[key]
+            if size * 4 ** (target - k) > MAX_DERIVED:
+                name = derivative_name(self._base(kind, index), target)
+                raise ExpressionError(
+                    field,
+                    f"too complex: {name} would have more than {MAX_DERIVED} nodes (the "
+                    f"derivative of order {k} has {size})",
+                    name,
+                )
+            return expr
 
-        return lambda name: value(*self._entries[name])
+        def named(name: str) -> sp.Expr:
+            kind, index, k = self._entries[name]
+            return value(kind, index, k, k)
+
+        return named
 
 
 def check_expression(text: str, table: SymbolTable, field: str = "cost.lagrangian") -> sp.Expr:
@@ -200,9 +240,33 @@ def expression_lagrangian(
     Raises
     ------
     ExpressionError
-        As :func:`check_expression`.
+        As :func:`check_expression`; F past the complexity budgets (a derivative or F
+        itself with more than :data:`~solver.contract.expression.MAX_DERIVED` nodes, second
+        derivatives estimated past :data:`~solver.contract.expression.MAX_HESSIAN`), or a
+        derivation that ran past the time budget of its context
+        (:func:`solver.support.budget.limited`).
     """
     parsed = check_expression(text, table, field)
-    resolve = table.resolve(jet)
-    mapping = {s: resolve(s.name) for s in parsed.free_symbols if s.name != "t"}
-    return parsed.xreplace(mapping), parsed
+    resolve = table.resolve(jet, field)
+    names = sorted(
+        (s for s in parsed.free_symbols if s.name != "t"),
+        key=lambda s: -(table.order_of(s.name) or 0),  # the costliest refused first
+    )
+    try:
+        mapping = {s: resolve(s.name) for s in names}
+    except BudgetExceeded as exc:
+        raise ExpressionError(field, f"the derivation of F stopped: {exc}") from None
+    expr = parsed.xreplace(mapping)
+    size = tree_size(expr, MAX_DERIVED)
+    if size > MAX_DERIVED:
+        raise ExpressionError(
+            field, f"too complex: F in the joint derivatives has more than {MAX_DERIVED} nodes"
+        )
+    second = derivative_sizes(expr)[2]
+    if second > MAX_HESSIAN:
+        raise ExpressionError(
+            field,
+            f"too complex: the second derivatives of F, which the compiled kernels write out, "
+            f"would have about {second:.2g} nodes; at most {MAX_HESSIAN:.2g} are allowed",
+        )
+    return expr, parsed

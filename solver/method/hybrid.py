@@ -31,6 +31,7 @@ from solver.method.hermite import hermite_derivative
 from solver.method.integration_error import IntegrationError, integration_error, refinement
 from solver.method.paramopt import ParamOptResult, make_expansion_factory, optimize_coefficients
 from solver.method.shooting import BoundaryConditions, ShootingResult, multiple_shooting
+from solver.support import budget
 
 __all__ = [
     "Status",
@@ -389,6 +390,12 @@ def solve(
     -------
     Solution
 
+    Raises
+    ------
+    solver.support.budget.BudgetExceeded
+        The generation of the compiled kernels was cancelled (``should_stop``) or ran past
+        ``options.time_limit`` (the solve had not started).
+
     Examples
     --------
     See ``examples/msd-m3.json`` and :func:`solver.pipeline.solve_spec`.
@@ -396,7 +403,8 @@ def solve(
     options = options or SolverOptions()
     start = time.monotonic()
     deadline = start + options.time_limit if options.time_limit else None
-    lagrangian = compile_problem(problem, cache_dir)
+    with budget.limited(options.time_limit or None, should_stop):  # kernel generation
+        lagrangian = compile_problem(problem, cache_dir)
     check_problem(problem, lagrangian, options.seed)
     compiled = time.monotonic()
     m, n, T = problem.m, problem.n, problem.duration

@@ -2,4 +2,5 @@
 
 - :mod:`solver.support.lazy`       SymPy imported on first use
 - :mod:`solver.support.resources`  data directories shipped with the package (``examples/``)
+- :mod:`solver.support.budget`     a time budget and a cancel check for long symbolic work
 """

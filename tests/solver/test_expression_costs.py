@@ -242,8 +242,13 @@ def test_free_model_takes_no_hand_target_and_no_hand_cost():
          r"cost.lagrangian: F is not quadratic in the highest derivatives q\^\(3\)"),
         (_free("dq1**2 * sqrt(-1 - q1**2)", 1, [0.0], [1.0]),
          r"cost.lagrangian: F or its Hessian in q\^\(1\) is not finite"),
+        (_free("dq1**2 + sqrt(-1 - q1**2)", 1, [0.0], [1.0]),
+         r"cost.lagrangian: F or its Hessian in q\^\(1\) is not finite .* \(F = nan at"),
+        (_free("dq1**2 + log(-1 - q1**2)", 1, [0.0], [1.0]),
+         r"cost.lagrangian: F or its Hessian in q\^\(1\) is not finite .* \(F = nan at"),
     ],
-    ids=["unknown", "above-m", "below-m", "negative", "semidefinite", "quartic", "domain"],
+    ids=["unknown", "above-m", "below-m", "negative", "semidefinite", "quartic", "domain",
+         "nan-term-sqrt", "nan-term-log"],
 )
 def test_expression_errors_name_the_field(spec, message):
     with pytest.raises(ValueError, match=message):
