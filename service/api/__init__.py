@@ -27,6 +27,7 @@ from service.api.routes import (
     sweeps,
 )
 from service.api.security import BodyLimitMiddleware, access
+from service.api.validation import Validator
 from service.api.web import mount_web
 from service.core.config import Settings, get_settings
 from service.core.db import POOL_SIZE
@@ -41,6 +42,7 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     # Route handlers run in anyio's thread pool: no more of them at once than pooled connections.
     to_thread.current_default_thread_limiter().total_tokens = POOL_SIZE
     yield
+    app.state.validator.close()
     await to_thread.run_sync(app.state.publisher.close)
 
 
@@ -61,6 +63,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.celery = create_celery(settings, publisher=True)
     app.state.publisher = Publisher(app.state.celery, settings)
+    app.state.validator = Validator(settings)
     install_error_handlers(app)
     app.include_router(health.router)
     app.include_router(metrics.router)

@@ -1,7 +1,7 @@
-"""Dependencies of the route handlers: the settings, the Celery app and the publisher of
-the application.
+"""Dependencies of the route handlers: the settings, the Celery app, the publisher and the
+validation pool of the application.
 
-Both are ``async``: they only read ``app.state``, so they run on the event loop instead of
+All are ``async``: they only read ``app.state``, so they run on the event loop instead of
 taking a slot of the thread pool.
 """
 
@@ -12,10 +12,11 @@ from typing import Annotated
 from celery import Celery
 from fastapi import Depends, Request
 
+from service.api.validation import Validator
 from service.core.config import Settings
 from service.worker.outbox import Publisher
 
-__all__ = ["SettingsDep", "CeleryDep", "PublisherDep"]
+__all__ = ["SettingsDep", "CeleryDep", "PublisherDep", "ValidatorDep"]
 
 
 async def _settings(request: Request) -> Settings:
@@ -30,6 +31,11 @@ async def _publisher(request: Request) -> Publisher:
     return request.app.state.publisher
 
 
+async def _validator(request: Request) -> Validator:
+    return request.app.state.validator
+
+
 SettingsDep = Annotated[Settings, Depends(_settings)]
 CeleryDep = Annotated[Celery, Depends(_celery)]
 PublisherDep = Annotated[Publisher, Depends(_publisher)]
+ValidatorDep = Annotated[Validator, Depends(_validator)]

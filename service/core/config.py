@@ -164,6 +164,26 @@ class Settings(BaseSettings):
     max_body_bytes: int = Field(
         default=1 << 20, ge=1024, description="Largest request body accepted (413 beyond)."
     )
+    validation_workers: int = Field(
+        default=2,
+        ge=1,
+        le=64,
+        description="Threads of the API that validate submissions (the symbolic derivation "
+        "of user Lagrangians), off the request threads.",
+    )
+    validation_queue: int = Field(
+        default=64,
+        ge=0,
+        description="Submissions waiting for a validation thread at most; beyond, 503 with "
+        "Retry-After.",
+    )
+    validation_timeout: float = Field(
+        default=10.0,
+        gt=0,
+        le=600,
+        description="Seconds a submission's validation may take: a derivation stopped by this "
+        "budget is a 422 naming the field (docs/hardening.md).",
+    )
     retry_after: int = Field(
         default=5,
         ge=1,

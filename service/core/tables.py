@@ -357,6 +357,10 @@ class Fit(Base):
     heartbeat_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     #: Refinement runs whose worker was lost (the reaper fails the fit at ``max_attempts``).
     attempts: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    #: The task chain that carries the fit on: a task message with another token is dropped.
+    task_token: Mapped[str | None] = mapped_column(String(36))
+    #: When the latest task message was published; empty while none is (the outbox entry).
+    enqueued_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
 
     __table_args__ = (
         Index("ix_fits_created", "created_at", "id"),

@@ -12,10 +12,11 @@ the at-rest end values of a least-squares fit of all the samples
 end
 samples.
 
-- ``start``: the samples are projected and, for ``residual`` and ``auto``, the residual
-  fit is computed (with its bootstrap); the grid jobs are submitted: the simplex grid for
-  ``bilevel`` / ``auto``, the K vertices (each term alone) for ``residual``. Identical
-  points reuse stored results like any submission.
+- ``start``: the samples are projected and the residual fit is computed (with its
+  bootstrap) inline, under the fit's claim and outside any transaction (its kernels may
+  take long to compile; a cancel stops their generation); the grid jobs are submitted:
+  the simplex grid for ``bilevel`` / ``auto``, the K vertices (each term alone) for
+  ``residual``. Identical points reuse stored results like any submission.
 - ``grid``: once every grid job is finished, ``d_AB`` of each successful one is the
   landscape; the vertices' costs are the terms' minimum costs ``C*_k`` (for ``weights``).
   ``bilevel`` / ``auto`` refine the best grid point (``auto``: or the residual fit's
@@ -31,6 +32,13 @@ samples.
 
 Failed grid points are listed in ``result.failed`` and the best of the rest is used.
 Cancelling a fit cancels its jobs.
+
+No fit sticks: every transition is a conditional update on the fit's state (a cancel always
+wins over a step running meanwhile); the task messages of a fit form one chain, named by
+``task_token`` and recorded in ``enqueued_at`` when published (the outbox: a fit submitted
+while the broker is away, or whose chain was lost, is published by the reaper,
+:func:`unpublished`); a step that raises fails the fit with its reason; and everything the
+task checks is checked at submission (:func:`validate`, on the task the grid jobs will have).
 """
 
 from __future__ import annotations
@@ -42,7 +50,7 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
-from sqlalchemy import CursorResult, select, update
+from sqlalchemy import CursorResult, and_, or_, select, update
 from sqlalchemy.orm import Session, undefer
 
 import solver
@@ -76,15 +84,22 @@ __all__ = [
     "validate",
     "from_movement",
     "create",
+    "task_message",
     "advance",
-    "refinement_inputs",
+    "inline_inputs",
+    "residual",
+    "start",
     "refine",
     "predict",
     "release",
     "beat",
+    "fail",
+    "adopt",
+    "mark_published",
     "report",
     "cancel",
     "reap",
+    "unpublished",
     "list_fits",
 ]
 
@@ -185,6 +200,12 @@ def _joint_values(body: FitRequest, model: Any) -> np.ndarray:
         raise FitError("samples", "give 'samples' or 'movement_id'")
     if (s.values is None) == (s.hand is None):
         raise FitError("samples", "give exactly one of 'values' (joint samples) or 'hand'")
+    rows = s.values if s.values is not None else s.hand
+    assert rows is not None
+    where = "samples.values" if s.values is not None else "samples.hand"
+    for i, row in enumerate(rows):
+        if len(row) != len(s.t):
+            raise FitError(f"{where}[{i}]", f"{len(row)} values for {len(s.t)} times in 't'")
     if s.values is not None:
         if len(s.values) != n:
             raise FitError(
@@ -208,49 +229,78 @@ def _joint_values(body: FitRequest, model: Any) -> np.ndarray:
 
 
 def validate(body: FitRequest) -> tuple[ProblemSpec, MeasuredMovement]:
-    """Check a fit request and project its samples.
+    """Check a fit request and project its samples: everything the fit task checks.
 
-    Returns the spec of the sum of all terms (weights 1; its model, duration and boundary
-    are placeholders) and the measured movement.
+    The terms are checked as a cost first; then the samples are projected (the movement's
+    duration and, unless given, its boundary are estimated from them) and the sum of all
+    terms (weights 1) is validated on that task, the task every grid job will have: its
+    duration within the spec's limits, a boundary from the samples (not a placeholder),
+    postures the costs are defined at.
+
+    Returns
+    -------
+    spec : ProblemSpec
+        The sum of all terms (weights 1) on the measured task.
+    movement : MeasuredMovement
 
     Raises
     ------
     FitError
-        Naming the field (``model``, ``terms[k].cost...``, ``samples...``, ``boundary``,
-        ``grid``).
+        Naming the field (``model``, ``terms[k].cost...``, ``samples...``, ``duration``,
+        ``boundary...``, ``grid``): for a duration or boundary estimated from the samples,
+        ``samples.t`` and ``samples``.
     """
     model = _model(body.model)
     n = MODELS[model.type].n(model)
     spec_json = {
         "model": body.model,
-        "duration": 1.0,
         "cost": {"type": "sum", "terms": [{"weight": 1.0, "cost": t.cost} for t in body.terms]},
         "boundary": {"type": "discrete", "start": {"q": [0.0] * n}, "end": {"q": [1.0] * n}},
     }
-    try:
-        spec = ProblemSpec.model_validate(spec_json)
-        solver.validate_spec(spec)
+    try:  # the terms as a cost (the schema only: the task is not known yet)
+        m = COSTS["sum"].order(ProblemSpec.model_validate(spec_json).cost)
     except ValidationError as exc:
         first = exc.errors()[0]
         raise FitError(_rename(_field(first["loc"])), first["msg"]) from None
-    except ValueError as exc:
-        where, _, message = str(exc).partition(": ")
-        raise FitError(_rename(where) if message else "terms", message or str(exc)) from None
     q = _joint_values(body, model)
     assert body.samples is not None
     ends = _ends(body, n)
-    m = COSTS["sum"].order(spec.cost)
+    span = float(body.samples.t[-1] - body.samples.t[0])
+    if body.duration is not None and body.duration < span * (1 - 1e-9):
+        raise FitError(
+            "duration", f"{body.duration:g} s is shorter than the samples' span of {span:g} s"
+        )
     try:
         movement = measure(body.samples.t, q, m, duration=body.duration, start=ends[0], end=ends[1])
     except SampleError as exc:
         raise FitError("samples", str(exc)) from None
     k = len(body.terms)
+    try:
+        spec = _job_spec(body, movement, [1.0] * k, body.label)
+        solver.validate_spec(spec)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        raise FitError(_measured(body, _field(first["loc"])), first["msg"]) from None
+    except ValueError as exc:
+        where, _, message = str(exc).partition(": ")
+        field = _measured(body, where) if message else "terms"
+        raise FitError(field, message or str(exc)) from None
     points = math.comb(_grid(body) - 1 + k - 1, k - 1)  # len(simplex_grid(k, grid))
     if body.method != "residual" and points > MAX_GRID_POINTS:
         raise FitError(
             "grid", f"{points} grid points for {k} terms; at most {MAX_GRID_POINTS} are allowed"
         )
     return spec, movement
+
+
+def _measured(body: FitRequest, where: str) -> str:
+    """The body field of a field of the measured task's spec: its duration is the body's
+    or the samples' span, its boundary the body's or estimated from the samples."""
+    if where == "duration":
+        return "duration" if body.duration is not None else "samples.t"
+    if where.startswith("boundary"):
+        return where if body.boundary is not None else "samples"
+    return _rename(where)
 
 
 def _ends(body: FitRequest, n: int) -> tuple[list[float] | None, list[float] | None]:
@@ -285,8 +335,9 @@ def from_movement(session: Session, body: FitRequest) -> FitRequest:
     Raises
     ------
     FitError
-        Both or neither of ``samples`` and ``movement_id``; no such movement (field
-        ``movement_id``); a ``model`` other than the movement's, or none at all (``model``).
+        Both or neither of ``samples`` and ``movement_id``; no such movement, or one whose
+        samples are outside the limits of a body's (field ``movement_id``); a ``model``
+        other than the movement's, or none at all (``model``).
     """
     if body.samples is not None and body.movement_id is not None:
         raise FitError("movement_id", "give 'samples' or 'movement_id', not both")
@@ -301,11 +352,18 @@ def from_movement(session: Session, body: FitRequest) -> FitRequest:
     if stored.get("t") is None:
         raise FitError("movement_id", f"movement {movement.id} has no sample times")
     joint = stored.get("values") if movement.source == "trajectory" else stored.get("q")
-    samples = (
-        FitSamples(t=stored["t"], values=joint)
-        if joint is not None
-        else FitSamples(t=stored["t"], hand=[stored["x"], stored["y"]])
-    )
+    try:  # stored by an older release, or by a reader with other limits: checked like a body
+        samples = (
+            FitSamples(t=stored["t"], values=joint)
+            if joint is not None
+            else FitSamples(t=stored["t"], hand=[stored["x"], stored["y"]])
+        )
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        raise FitError(
+            "movement_id",
+            f"movement {movement.id}: samples.{_field(first['loc'])}: {first['msg']}",
+        ) from None
     recorded = (movement.details or {}).get("model")
     model = body.model if body.model is not None else recorded
     if body.model is not None and recorded is not None:
@@ -359,15 +417,12 @@ def _shown(weights: Any) -> str:
 
 
 def create(session: Session, body: FitRequest) -> Fit:
-    """Validate and store a fit (state ``queued``, phase ``start``) in the caller's
-    transaction; the caller publishes the fit task after commit.
+    """Store a fit (state ``queued``, phase ``start``, unpublished) in the caller's
+    transaction; the caller publishes the fit task after commit (:func:`task_message`).
 
-    Raises
-    ------
-    FitError
+    ``body`` is one that :func:`validate` accepted (with its samples: :func:`from_movement`),
+    validated outside any transaction: the API does it off its request threads.
     """
-    body = from_movement(session, body)
-    validate(body)
     fit = Fit(
         id=new_id(),
         label=body.label,
@@ -377,10 +432,17 @@ def create(session: Session, body: FitRequest) -> Fit:
         phase="start",
         created_at=utcnow(),
         progress={"phase": "start", "finished": 0, "total": 0},
+        task_token=new_id(),
     )
     session.add(fit)
     session.flush()
     return fit
+
+
+def task_message(fit: Fit) -> tuple[str, str]:
+    """The arguments of the fit's task message: its id and the token of its chain."""
+    assert fit.task_token is not None
+    return fit.id, fit.task_token
 
 
 def _submit(
@@ -445,11 +507,14 @@ def _terminal(state: str) -> bool:
     return JobState(state).terminal
 
 
+_LIVE = (JobState.queued.value, JobState.running.value)
+
+
 class Step:
     """What a step of the fit task did: the jobs to publish, the delay before the next step
     (``None``: the fit is finished, or another task carries it on), and, if the next step
-    is the refinement (run outside any transaction: it solves inline), the token of the
-    claim this task holds on it."""
+    runs inline outside any transaction (the residual fit of ``start``, which compiles
+    kernels; the refinement, which solves), the token of the claim this task holds on it."""
 
     def __init__(
         self, to_enqueue: list[str], again: float | None, claim: str | None = None
@@ -457,7 +522,7 @@ class Step:
         self.to_enqueue, self.again, self.claim = to_enqueue, again, claim
 
     @property
-    def refine(self) -> bool:
+    def inline(self) -> bool:
         return self.claim is not None
 
 
@@ -466,9 +531,9 @@ def _updated(session: Session, statement: Any) -> int:
     return result.rowcount
 
 
-def _claim_refinement(session: Session, fit: Fit, worker: str) -> Step:
-    """Claim the refinement for this task; a fit already claimed is left to its holder
-    (or, if that holder was lost, to the reaper)."""
+def _claim(session: Session, fit: Fit, worker: str) -> Step:
+    """Claim the fit's inline step for this task; a fit already claimed is left to its
+    holder (or, if that holder was lost, to the reaper)."""
     token = new_id()
     claimed = _updated(
         session,
@@ -479,22 +544,40 @@ def _claim_refinement(session: Session, fit: Fit, worker: str) -> Step:
     return Step([], 0.0, claim=token) if claimed else Step([], None)
 
 
-def advance(session: Session, fit_id: str, worker: str = "worker") -> Step:
-    """One step of the fit task (see the module docstring), in one short transaction."""
-    fit = session.get(Fit, fit_id)
-    if fit is None or _terminal(fit.state):
+def _take(session: Session, fit_id: str, token: str | None = None) -> Fit | None:
+    """The fit, moved to ``running``, if it is queued or running (and ``token`` is its
+    chain's, if given); else ``None``.
+
+    A conditional update: a cancel committed before it wins (the fit is not live), and a
+    cancel that comes after waits for this transaction's lock on the row, then wins.
+    """
+    live = [Fit.id == fit_id, Fit.state.in_(_LIVE)]
+    if token is not None:
+        live.append(or_(Fit.task_token.is_(None), Fit.task_token == token))
+    if not _updated(session, update(Fit).where(*live).values(state=JobState.running.value)):
+        return None
+    return session.get(Fit, fit_id, populate_existing=True)
+
+
+def advance(
+    session: Session, fit_id: str, worker: str = "worker", token: str | None = None
+) -> Step:
+    """One step of the fit task (see the module docstring), in one short transaction.
+
+    ``token``: the task chain's (:func:`task_message`); a message of another chain (a
+    duplicate, or one the reaper replaced) does nothing.
+    """
+    fit = _take(session, fit_id, token)
+    if fit is None:
         return Step([], None)
     body = FitRequest.model_validate(fit.request)
     try:
-        spec, movement = validate(body)
+        movement = validate(body)[1]
     except FitError as exc:  # validated at submission; kept for a changed solver
         _finish(fit, JobState.failed, error=str(exc))
         return Step([], None)
-    fit.state = JobState.running.value
-    if fit.phase == "start":
-        return _start(session, fit, body, spec, movement)
-    if fit.phase == "refine":
-        return _claim_refinement(session, fit, worker)
+    if fit.phase in ("start", "refine"):
+        return _claim(session, fit, worker)
     rows = _rows(session, fit.id)
     unfinished = [r for r in rows if not _terminal(r.state)]
     fit.progress = {"phase": fit.phase, "finished": len(rows) - len(unfinished), "total": len(rows)}
@@ -505,19 +588,40 @@ def advance(session: Session, fit_id: str, worker: str = "worker") -> Step:
         fit.data = {**(fit.data or {}), "landscape": points, "min_costs": min_costs}
         fit.phase = "refine"
         session.flush()
-        return _claim_refinement(session, fit, worker)
+        return _claim(session, fit, worker)
     return _conclude(session, fit, body, movement, rows)
 
 
-def refinement_inputs(
+def inline_inputs(
     session: Session, fit_id: str
-) -> tuple[FitRequest, MeasuredMovement, dict[str, Any]] | None:
-    """What the refinement needs (``None`` if the fit is not in that phase any more)."""
+) -> tuple[str, FitRequest, MeasuredMovement, dict[str, Any]] | None:
+    """What the inline step needs: the phase (``start`` or ``refine``), the body, the
+    measured movement and the data so far (``None`` if the fit is past them or finished)."""
     fit = session.get(Fit, fit_id)
-    if fit is None or fit.phase != "refine" or _terminal(fit.state):
+    if fit is None or fit.phase not in ("start", "refine") or _terminal(fit.state):
         return None
     body = FitRequest.model_validate(fit.request)
-    return body, validate(body)[1], dict(fit.data or {})
+    return fit.phase, body, validate(body)[1], dict(fit.data or {})
+
+
+def residual(body: FitRequest, movement: MeasuredMovement) -> dict[str, Any]:
+    """The ``start`` step's data (no database access): the projection and the residual fit
+    (every method: its bootstrap is the reported uncertainty), whose kernels may take long
+    to compile."""
+    spec = validate(body)[0]
+    assert spec.cost.type == "sum"
+    ends = _ends(body, movement.values.shape[0])
+    fitted = residual_fit(
+        spec.model,
+        [t.cost for t in spec.cost.terms],
+        movement.t,
+        movement.values,
+        duration=movement.duration,
+        order=movement.projection.order,
+        start=ends[0],
+        end=ends[1],
+    )
+    return {"projection": movement.projection.as_dict(), "residual": fitted.as_dict()}
 
 
 def refine(
@@ -619,28 +723,17 @@ def predict(
     return Step(to_enqueue, POLL)
 
 
-def _start(
-    session: Session, fit: Fit, body: FitRequest, spec: ProblemSpec, movement: MeasuredMovement
-) -> Step:
-    """The residual fit (every method: its bootstrap is the reported uncertainty) and the
-    grid jobs."""
-    assert spec.cost.type == "sum"
-    terms = [t.cost for t in spec.cost.terms]
-    ends = _ends(body, movement.values.shape[0])
-    residual = residual_fit(
-        spec.model,
-        terms,
-        movement.t,
-        movement.values,
-        duration=movement.duration,
-        order=movement.projection.order,
-        start=ends[0],
-        end=ends[1],
-    )
-    data: dict[str, Any] = {
-        "projection": movement.projection.as_dict(),
-        "residual": residual.as_dict(),
-    }
+def start(session: Session, fit_id: str, claim: str, data: dict[str, Any]) -> Step:
+    """After the residual fit (:func:`residual`): store it, submit the grid jobs (the
+    simplex grid for ``bilevel`` / ``auto``, the K vertices for ``residual``) and give the
+    claim up; nothing if this run no longer held it or the fit was cancelled meanwhile."""
+    if not release(session, fit_id, claim):
+        return Step([], None)
+    fit = session.get(Fit, fit_id)
+    if fit is None or fit.phase != "start" or _terminal(fit.state):
+        return Step([], None)
+    body = FitRequest.model_validate(fit.request)
+    movement = validate(body)[1]
     k = len(body.terms)
     points = list(np.eye(k)) if body.method == "residual" else simplex_grid(k, _grid(body))
     to_enqueue = _submit(session, fit, body, movement, points, "grid", 0)
@@ -736,14 +829,15 @@ def _finish(fit: Fit, state: JobState, error: str | None = None) -> None:
     fit.progress = {**(fit.progress or {}), "phase": "done"}
 
 
-def reap(session: Session, settings: Settings) -> list[str]:
-    """Settle the fits whose refinement lost its worker (no heartbeat for
-    ``heartbeat_timeout``): re-queued (the claim dropped; the caller publishes the fit task
-    of each returned id) until ``max_attempts`` such runs, then failed saying so."""
+def reap(session: Session, settings: Settings) -> list[tuple[str, str]]:
+    """Settle the fits whose inline step lost its worker (no heartbeat for
+    ``heartbeat_timeout``): re-queued (the claim dropped, a new task chain; the caller
+    publishes the returned messages, :func:`task_message`) until ``max_attempts`` such
+    runs, then failed saying so."""
     now = utcnow()
     stale = session.execute(
         select(Fit.id, Fit.claim_token, Fit.attempts, Fit.worker, Fit.phase).where(
-            Fit.state.in_([JobState.queued.value, JobState.running.value]),
+            Fit.state.in_(_LIVE),
             Fit.claim_token.is_not(None),
             Fit.heartbeat_at < now - timedelta(seconds=settings.heartbeat_timeout),
         )
@@ -751,7 +845,14 @@ def reap(session: Session, settings: Settings) -> list[str]:
     requeue = []
     for fit in stale:
         attempts = fit.attempts + 1
-        values: dict[str, Any] = {"claim_token": None, "worker": None, "attempts": attempts}
+        token = new_id()
+        values: dict[str, Any] = {
+            "claim_token": None,
+            "worker": None,
+            "attempts": attempts,
+            "task_token": token,
+            "enqueued_at": None,
+        }
         if attempts >= settings.max_attempts:
             values.update(
                 state=JobState.failed.value,
@@ -767,8 +868,84 @@ def reap(session: Session, settings: Settings) -> list[str]:
             .values(**values),
         )
         if settled and "state" not in values:
-            requeue.append(fit.id)
+            requeue.append((fit.id, token))
     return requeue
+
+
+def unpublished(session: Session, settings: Settings) -> list[tuple[str, str]]:
+    """The fits no task carries on, given a new task chain; the caller publishes the
+    returned messages and records it (:func:`mark_published`).
+
+    A live fit without a claim always has a task message on its way, published at
+    submission and again by each step (``enqueued_at``). One never published (the broker
+    was down at submission, or when a step ended) for ``heartbeat_timeout`` seconds, or
+    published more than ``requeue_after`` seconds ago (the broker lost the message), is
+    given a new chain: a message of the old one, if it comes after all, is dropped.
+    """
+    now = utcnow()
+    lost = session.execute(
+        select(Fit.id, Fit.task_token).where(
+            Fit.state.in_(_LIVE),
+            Fit.claim_token.is_(None),
+            or_(
+                and_(
+                    Fit.enqueued_at.is_(None),
+                    Fit.created_at < now - timedelta(seconds=settings.heartbeat_timeout),
+                ),
+                Fit.enqueued_at < now - timedelta(seconds=settings.requeue_after),
+            ),
+        )
+    ).all()
+    messages = []
+    for fit in lost:
+        token = new_id()
+        chain = (
+            Fit.task_token.is_(None) if fit.task_token is None else Fit.task_token == fit.task_token
+        )
+        if _updated(
+            session,
+            update(Fit)
+            .where(Fit.id == fit.id, Fit.claim_token.is_(None), chain)
+            .values(task_token=token, enqueued_at=None),
+        ):
+            messages.append((fit.id, token))
+    return messages
+
+
+def adopt(session: Session, fit_id: str) -> str | None:
+    """The token of the fit's task chain, given one if it has none (a fit of a release
+    before task chains); ``None`` if there is no such fit."""
+    session.execute(
+        update(Fit).where(Fit.id == fit_id, Fit.task_token.is_(None)).values(task_token=new_id())
+    )
+    return session.scalar(select(Fit.task_token).where(Fit.id == fit_id))
+
+
+def mark_published(session: Session, messages: list[tuple[str, str]]) -> None:
+    """Record the publication of these task messages (of the fits' current chains)."""
+    now = utcnow()
+    for fit_id, token in messages:
+        session.execute(
+            update(Fit).where(Fit.id == fit_id, Fit.task_token == token).values(enqueued_at=now)
+        )
+
+
+def fail(session: Session, fit_id: str, message: str) -> bool:
+    """Fail a live fit with ``message`` (its task raised); ``False`` if it was finished."""
+    return bool(
+        _updated(
+            session,
+            update(Fit)
+            .where(Fit.id == fit_id, Fit.state.in_(_LIVE))
+            .values(
+                state=JobState.failed.value,
+                error=message,
+                finished_at=utcnow(),
+                claim_token=None,
+                worker=None,
+            ),
+        )
+    )
 
 
 def report(session: Session, fit_id: str) -> dict[str, Any] | None:
@@ -809,12 +986,18 @@ def _links(fit: Fit) -> dict[str, str]:
 
 def cancel(session: Session, fit_id: str) -> bool | None:
     """Cancel a fit and its jobs; ``None`` if there is no such fit, ``False`` if it was
-    already finished."""
-    fit = session.get(Fit, fit_id)
-    if fit is None:
+    already finished.
+
+    Conditional, like every step's transition (:func:`_take`): a cancel always wins over a
+    step that runs meanwhile, which finds the fit cancelled and stops.
+    """
+    if session.get(Fit, fit_id) is None:
         return None
-    if _terminal(fit.state):
-        return False
+    cancelled = update(Fit).where(Fit.id == fit_id, Fit.state.in_(_LIVE))
+    if not _updated(session, cancelled.values(state=JobState.cancelled.value)):
+        return False  # finished before (or a step that finished it committed first)
+    fit = session.get(Fit, fit_id, populate_existing=True)
+    assert fit is not None
     _finish(fit, JobState.cancelled)
     for r in _rows(session, fit.id):
         if not _terminal(r.state):

@@ -47,6 +47,7 @@ __all__ = [
     "heartbeat",
     "finish_with_reuse",
     "finish",
+    "cancelled",
     "fail",
     "finite",
     "user_message",
@@ -474,10 +475,7 @@ def finish(
     """
     document = ResultDocument.of(document)
     if document.status == "cancelled":
-        if not _close(session, claim_, state="cancelled"):
-            return None
-        _settle_followers(session, claim_.job_id, None)
-        return JobState.cancelled
+        return cancelled(session, claim_)
     stored = document.to_json()
     stages = {"paramopt": document.stages.paramopt, "shooting": document.stages.shooting}
     result = Result(
@@ -511,6 +509,15 @@ def finish(
     )
     _settle_followers(session, claim_.job_id, result.id if success else None)
     return state
+
+
+def cancelled(session: Session, claim_: Claim) -> JobState | None:
+    """Close the run as cancelled (it stopped on the cancel request; nothing is stored);
+    ``None`` if the run no longer owned the job."""
+    if not _close(session, claim_, state=JobState.cancelled.value):
+        return None
+    _settle_followers(session, claim_.job_id, None)
+    return JobState.cancelled
 
 
 def fail(

@@ -6,6 +6,8 @@ broker connection (:func:`service.worker.tasks.publish_many`) and records the pu
 that is down, or accepts connections and never answers, only delays that thread: requests
 are answered at once, and whatever the thread could not publish (or a process that died
 before it did) is published by the reaper of any worker (:func:`service.domain.jobs.reap`).
+Fits the same way: a fit's row without ``enqueued_at`` is its outbox entry
+(:func:`service.worker.tasks.publish_fits`, :func:`service.domain.fits.unpublished`).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from collections.abc import Iterable
 from celery import Celery
 
 from service.core.config import Settings
-from service.worker.tasks import publish_many
+from service.worker.tasks import publish_fits, publish_many
 
 __all__ = ["MAX_BATCH", "Publisher"]
 
@@ -28,20 +30,32 @@ log = logging.getLogger(__name__)
 MAX_BATCH = 500
 
 
+#: What the thread publishes: a job id, or a fit's task message (fit id, chain token).
+Item = str | tuple[str, str]
+
+
 class Publisher:
-    """A background thread that publishes the tasks of committed jobs, in batches."""
+    """A background thread that publishes the tasks of committed jobs and fits, in batches."""
 
     def __init__(self, app: Celery, settings: Settings) -> None:
         self._app = app
         self._settings = settings
-        self._queue: queue.SimpleQueue[str | None] = queue.SimpleQueue()
+        self._queue: queue.SimpleQueue[Item | None] = queue.SimpleQueue()
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
 
     def publish(self, job_ids: Iterable[str]) -> None:
         """Queue the jobs for publication and return at once (the thread starts on first use)."""
-        for job_id in job_ids:
-            self._queue.put(job_id)
+        self._put(job_ids)
+
+    def publish_fits(self, messages: Iterable[tuple[str, str]]) -> None:
+        """Queue fit task messages (:func:`service.domain.fits.task_message`), as
+        :meth:`publish`; those not published are the reaper's (``fits.enqueued_at``)."""
+        self._put(messages)
+
+    def _put(self, items: Iterable[Item]) -> None:
+        for item in items:
+            self._queue.put(item)
         with self._lock:
             if self._thread is None or not self._thread.is_alive():
                 self._thread = threading.Thread(
@@ -49,7 +63,7 @@ class Publisher:
                 )
                 self._thread.start()
 
-    def _batch(self) -> tuple[list[str], bool]:
+    def _batch(self) -> tuple[list[Item], bool]:
         """The next ids to publish (waiting for the first) and whether to stop after them."""
         first = self._queue.get()
         if first is None:
@@ -57,12 +71,12 @@ class Publisher:
         batch = [first]
         while len(batch) < MAX_BATCH:
             try:
-                job_id = self._queue.get_nowait()
+                item = self._queue.get_nowait()
             except queue.Empty:
                 break
-            if job_id is None:
+            if item is None:
                 return batch, True
-            batch.append(job_id)
+            batch.append(item)
         return batch, False
 
     def _run(self) -> None:
@@ -71,11 +85,16 @@ class Publisher:
             batch, stop = self._batch()
             if not batch:
                 continue
+            job_ids = [item for item in batch if isinstance(item, str)]
+            messages = [item for item in batch if not isinstance(item, str)]
             try:
-                publish_many(self._app, self._settings, batch)
+                if job_ids:
+                    publish_many(self._app, self._settings, job_ids)
+                if messages:
+                    publish_fits(self._app, self._settings, messages)
             except Exception:  # noqa: BLE001 - e.g. the database is down: the reaper publishes
                 log.exception(
-                    "publishing %d job(s) failed; the reaper will publish them", len(batch)
+                    "publishing %d task(s) failed; the reaper will publish them", len(batch)
                 )
 
     def close(self, timeout: float = 2.0) -> None:

@@ -35,13 +35,14 @@ from service.core.config import Settings, get_settings
 from service.core.db import UNAVAILABLE, session_scope
 from service.domain import fits, jobs, search_keys
 from service.worker import warmup
+from solver.support import budget
 
 __all__ = [
     "TASK_NAME",
     "FIT_TASK_NAME",
     "FitMonitor",
     "advance_fit",
-    "enqueue_fit",
+    "publish_fits",
     "broker_queue_length",
     "create_celery",
     "enqueue",
@@ -301,6 +302,34 @@ def enqueue(app: Celery, settings: Settings, job_id: str) -> bool:
     return True
 
 
+def _send_all(
+    app: Celery, settings: Settings, task: str, messages: Sequence[Sequence[str]], countdown: float
+) -> int:
+    """Publish task messages (their arguments) over one broker connection; returns how many
+    were published before a broker failure stopped the batch (logged)."""
+    sent = 0
+    try:
+        with app.producer_or_acquire() as producer:
+            for args in messages:
+                app.send_task(
+                    task,
+                    args=list(args),
+                    queue=settings.queue,
+                    retry=False,
+                    countdown=countdown or None,
+                    producer=producer,
+                )
+                sent += 1
+    except Exception as exc:  # noqa: BLE001 - any broker failure leaves the rest for the reaper
+        log.warning(
+            "could not publish %d %s message(s) (%s); the reaper will retry",
+            len(messages) - sent,
+            task,
+            logs.first_line(exc),
+        )
+    return sent
+
+
 def publish_many(app: Celery, settings: Settings, job_ids: Sequence[str]) -> list[str]:
     """Publish the tasks of committed jobs over one broker connection, and record their
     publication in one transaction; returns the ids published.
@@ -308,27 +337,29 @@ def publish_many(app: Celery, settings: Settings, job_ids: Sequence[str]) -> lis
     A broker failure stops the batch: the jobs not published stay without a publication
     time, for the next call or the reaper (the ``jobs`` rows are the outbox).
     """
-    published: list[str] = []
-    try:
-        with app.producer_or_acquire() as producer:
-            for job_id in job_ids:
-                app.send_task(
-                    TASK_NAME,
-                    args=[job_id],
-                    queue=settings.queue,
-                    retry=False,
-                    producer=producer,
-                )
-                published.append(job_id)
-    except Exception as exc:  # noqa: BLE001 - any broker failure leaves the jobs for the reaper
-        log.warning(
-            "could not enqueue %d job(s) (%s); the reaper will retry",
-            len(job_ids) - len(published),
-            logs.first_line(exc),
-        )
+    published = list(job_ids[: _send_all(app, settings, TASK_NAME, [[i] for i in job_ids], 0.0)])
     if published:
         with session_scope(settings.database_url) as session:
             jobs.mark_enqueued(session, *published)
+    return published
+
+
+def publish_fits(
+    app: Celery,
+    settings: Settings,
+    messages: Sequence[tuple[str, str]],
+    countdown: float = 0.0,
+) -> list[tuple[str, str]]:
+    """Publish fit task messages (fit id, chain token: :func:`service.domain.fits.task_message`)
+    after ``countdown`` s, and record their publication; returns those published.
+
+    Those not published (the broker is down) stay without a publication time: the reaper
+    publishes them (:func:`service.domain.fits.unpublished`), as it does jobs.
+    """
+    published = list(messages[: _send_all(app, settings, FIT_TASK_NAME, messages, countdown)])
+    if published:
+        with session_scope(settings.database_url) as session:
+            fits.mark_published(session, published)
     return published
 
 
@@ -340,13 +371,16 @@ def reap_once(app: Celery, settings: Settings, *, settle_running: bool = True) -
     try:
         with session_scope(settings.database_url) as session:
             job_ids = jobs.reap(session, settings, settle_running=settle_running)
-            fit_ids = fits.reap(session, settings) if settle_running else []
+            lost = fits.reap(session, settings) if settle_running else []
+            unpublished = fits.unpublished(session, settings)
         for job_id in job_ids:
             log.warning("re-enqueueing job %s", job_id, extra={"job_id": job_id})
             enqueue(app, settings, job_id)
-        for fit_id in fit_ids:
-            log.warning("fit %s: its refinement lost its worker; re-enqueueing", fit_id)
-            enqueue_fit(app, settings, fit_id)
+        for fit_id, _ in lost:
+            log.warning("fit %s: its inline step lost its worker; re-enqueueing", fit_id)
+        for fit_id, _ in unpublished:
+            log.warning("fit %s: no task message carries it on; publishing one", fit_id)
+        publish_fits(app, settings, lost + unpublished)
         republish_lost(app, settings)
     except UNAVAILABLE as exc:
         log.warning("reaper sweep failed: %s", logs.first_line(exc))
@@ -471,6 +505,10 @@ def _run_claimed(settings: Settings, claim: jobs.Claim, worker: str) -> jobs.Job
         return _store(settings, lambda session: jobs.finish(session, claim, document))
     except UNAVAILABLE:
         raise  # the database stayed away: the job is left to the reaper
+    except budget.BudgetExceeded as exc:  # stopped while its kernels were generated
+        if exc.cancelled:  # or the run lost its claim: then nothing is closed
+            return _store(settings, lambda session: jobs.cancelled(session, claim))
+        message = f"solver.time_limit of {exc.seconds:g} s exceeded during kernel generation"
     except SoftTimeLimitExceeded:
         message = f"time limit of {settings.soft_time_limit:g} s exceeded"
     except ValueError as exc:  # a spec that validates but cannot be solved
@@ -529,23 +567,6 @@ def solve_job(self: Any, job_id: str) -> str | None:
     return None if state is None else state.value
 
 
-def enqueue_fit(app: Celery, settings: Settings, fit_id: str, countdown: float = 0.0) -> bool:
-    """Publish the fit task of ``fit_id`` (after ``countdown`` s); ``False`` (logged) if the
-    broker is unreachable."""
-    try:
-        app.send_task(
-            FIT_TASK_NAME,
-            args=[fit_id],
-            queue=settings.queue,
-            retry=False,
-            countdown=countdown or None,
-        )
-    except Exception as exc:  # noqa: BLE001 - any broker failure: reported to the caller
-        log.warning("could not publish the task of fit %s (%s)", fit_id, logs.first_line(exc))
-        return False
-    return True
-
-
 class FitMonitor(threading.Thread):
     """Heartbeats of a fit's refinement every ``heartbeat_interval`` s; :meth:`should_stop`
     turns true once the fit is cancelled (or finished) or the run lost its claim."""
@@ -575,24 +596,32 @@ class FitMonitor(threading.Thread):
         self.join()
 
 
-def _refine(settings: Settings, fit_id: str, claim: str) -> fits.Step:
-    """The fit's refinement under its claim, beating and stopping on cancel."""
+def _inline(settings: Settings, fit_id: str, claim: str) -> fits.Step:
+    """The fit's inline step under its claim, outside any transaction, beating: the
+    residual fit of ``start`` (whose kernels may take long to compile), or the refinement,
+    which stops between inner solves once the fit is cancelled."""
     monitor = FitMonitor(settings, fit_id, claim)
     monitor.start()
-
     try:
         with session_scope(settings.database_url) as session:
-            inputs = fits.refinement_inputs(session, fit_id)
-        weights: list[float] = []
-        evaluations, error = 0, None
-        if inputs is not None:
-            weights, evaluations, error = fits.refine(*inputs, monitor.should_stop)
-    except fits.FitStopped:
-        log.info("fit %s: refinement stopped (cancelled, or its claim was lost)", fit_id)
+            inputs = fits.inline_inputs(session, fit_id)
+        if inputs is None:
+            _store(settings, lambda session: fits.release(session, fit_id, claim))
+            return fits.Step([], None)
+        phase, body, movement, data = inputs
+        if phase == "start":
+            with budget.limited(should_stop=monitor.should_stop):  # kernel generation
+                computed = fits.residual(body, movement)
+        else:
+            weights, evaluations, error = fits.refine(body, movement, data, monitor.should_stop)
+    except (fits.FitStopped, budget.BudgetExceeded):
+        log.info("fit %s: inline step stopped (cancelled, or its claim was lost)", fit_id)
         _store(settings, lambda session: fits.release(session, fit_id, claim))
         return fits.Step([], None)
     finally:
         monitor.close()
+    if phase == "start":
+        return _store(settings, lambda session: fits.start(session, fit_id, claim, computed))
     return _store(
         settings,
         lambda session: fits.predict(session, fit_id, claim, weights, evaluations, error),
@@ -600,17 +629,34 @@ def _refine(settings: Settings, fit_id: str, claim: str) -> fits.Step:
 
 
 @celery_app.task(name=FIT_TASK_NAME, bind=True)
-def advance_fit(self: Any, fit_id: str) -> str | None:
-    """Celery task: one step of the fit ``fit_id`` (:func:`service.domain.fits.advance`); publishes
-    the jobs it created and itself again with a countdown while the fit is unfinished, so
-    that no worker process ever waits on other jobs."""
+def advance_fit(self: Any, fit_id: str, token: str | None = None) -> str | None:
+    """Celery task: one step of the fit ``fit_id`` (:func:`service.domain.fits.advance`) of
+    the task chain ``token``; publishes the jobs it created and itself again with a
+    countdown while the fit is unfinished, so that no worker process ever waits on other
+    jobs. A step that raises fails the fit with the reason (the database being away
+    excepted: the reaper carries the fit on)."""
     settings = get_settings()
     worker = self.request.hostname or "worker"
-    step = _store(settings, lambda session: fits.advance(session, fit_id, worker))
-    if step.claim is not None:
-        step = _refine(settings, fit_id, step.claim)
+    if token is None:  # a message published before fits had task chains
+        token = _store(settings, lambda session: fits.adopt(session, fit_id))
+    try:
+        step = _store(settings, lambda session: fits.advance(session, fit_id, worker, token))
+        if step.claim is not None:
+            step = _inline(settings, fit_id, step.claim)
+    except UNAVAILABLE:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any failure ends the fit, with its reason
+        log.exception("fit %s: its step failed", fit_id)
+        reason = (
+            f"{type(exc).__name__}: {logs.first_line(exc)}"
+            if isinstance(exc, ValueError | ArithmeticError)
+            else "internal error (the worker's log has the details, under this fit's id)"
+        )
+        message = f"the fit task failed: {reason}"
+        _store(settings, lambda session: fits.fail(session, fit_id, message))
+        return "failed"
     publish_many(self.app, settings, step.to_enqueue)  # the rest: the reaper's
-    if step.again is not None:
-        enqueue_fit(self.app, settings, fit_id, step.again)
+    if step.again is not None and token is not None:
+        publish_fits(self.app, settings, [(fit_id, token)], step.again)
         return "running"
     return "done"

@@ -1,5 +1,6 @@
 """POST /v1/fits: the residual and bilevel fits through the service (both backends), bad
-input named, cancellation of a fit's jobs."""
+input named, cancellation of a fit's jobs, fits that cannot stick (a final cancel, the
+outbox, a failing step, everything the task checks checked at submission)."""
 
 from __future__ import annotations
 
@@ -10,14 +11,17 @@ from typing import Any
 
 import numpy as np
 import pytest
+from fastapi.testclient import TestClient
+from sqlalchemy.orm import undefer
 
+from service.api import create_app
 from service.core.config import Settings
 from service.core.db import session_scope
-from service.core.tables import Fit, utcnow
+from service.core.tables import Fit, Movement, utcnow
 from service.domain import fits
 from solver.contract.spec import Planar2Spec
 from solver.formulation.models import planar2
-from tests.fit_subjects import HAND_JERK, JOINT_JERK, subject, task
+from tests.fit_subjects import GEODESIC, HAND_JERK, JOINT_JERK, subject, task
 from tests.service.conftest import FAST_SPEC, TERMINAL, Stack
 
 TERMS = [{"cost": HAND_JERK}, {"cost": JOINT_JERK}]
@@ -289,7 +293,7 @@ def test_a_fit_whose_refinement_lost_its_worker_is_requeued(stack: Stack) -> Non
     assert after["state"] == "succeeded", after
     assert after["attempts"] == 1
     logs = "".join(w.log.read_text() for w in stack.workers)
-    assert f"fit {fit_id}: its refinement lost its worker" in logs
+    assert f"fit {fit_id}: its inline step lost its worker" in logs
     result = after["result"]
     assert result["raw_weights"] == pytest.approx(done["result"]["raw_weights"], abs=1e-9)
     assert result["raw_weights"][0] == pytest.approx(0.8, abs=0.15)
@@ -312,7 +316,8 @@ def test_the_reaper_requeues_a_lost_refinement_then_fails_it(
         after = session.get(Fit, fit_id)
         assert (after.state, after.claim_token, after.attempts) == (state, None, attempts + 1)
     if state == "running":
-        assert requeued == [fit_id] and after.error is None
+        assert requeued == [(fit_id, after.task_token)] and after.error is None
+        assert after.enqueued_at is None, "a new chain, published by the caller"
     else:
         assert requeued == [] and after.finished_at is not None
         assert after.error == ("the worker running the fit's refine step was lost (last w1), "
@@ -322,3 +327,173 @@ def test_the_reaper_requeues_a_lost_refinement_then_fails_it(
         session.get(Fit, fit_id).heartbeat_at = utcnow()
     with session_scope(scratch_settings.database_url) as session:
         assert fits.reap(session, scratch_settings) == []
+
+
+# --- fits that cannot stick -------------------------------------------------------------
+
+
+def _fit_ids(stack: Stack) -> set[str]:
+    return {f["id"] for f in stack.client.get("/v1/fits?limit=200").json()["items"]}
+
+
+@pytest.mark.parametrize(
+    ("change", "field", "reason"),
+    [
+        ({"duration": 200.0}, "duration", "less than or equal to 100"),
+        ({"duration": 1e-9}, "duration", "shorter than the samples' span"),
+        ("span", "samples.t", "less than or equal to 100"),
+        ("unequal", "samples.values[1]", "117 values for 120 times"),
+    ],
+    ids=["duration-200", "duration-1e-9", "span-1e4-1e12", "unequal-lengths"],
+)
+def test_what_the_task_checks_is_checked_at_submission(
+    stack: Stack, change: Any, field: str, reason: str
+) -> None:
+    """Each was accepted (202) and then failed in the task, or answered 500; now a 422
+    problem naming the field, and no fit row is left behind."""
+    body = _body()
+    if change == "span":
+        body["samples"]["t"] = np.geomspace(1e4, 1e12, len(body["samples"]["t"])).tolist()
+    elif change == "unequal":
+        body["samples"]["values"][1] = body["samples"]["values"][1][:-3]
+    else:
+        body.update(change)
+    before = _fit_ids(stack)
+    response = stack.client.post("/v1/fits", json=body)
+    assert response.status_code == 422, response.text
+    assert response.headers["content-type"] == "application/problem+json"
+    assert response.json()["field"] == field, response.json()
+    assert reason in response.json()["detail"]
+    assert _fit_ids(stack) == before
+
+
+def test_a_stored_movement_past_the_limits_is_422(stack: Stack) -> None:
+    """A movement whose times reach 1.2e32 s (as an unchecked reader stored one): 422 on
+    movement_id, not a 500."""
+    movement = _store_movement(stack)
+    with session_scope(stack.settings.database_url) as session:
+        row = session.get(Movement, movement["id"], options=[undefer(Movement.samples)])
+        assert row is not None
+        row.samples = {**row.samples, "t": [t * 1.2e32 for t in row.samples["t"]]}
+    before = _fit_ids(stack)
+    response = stack.client.post(
+        "/v1/fits", json={"movement_id": movement["id"], "terms": TERMS, "method": "residual"}
+    )
+    assert response.status_code == 422, response.text
+    problem = response.json()
+    assert problem["field"] == "movement_id" and "samples.t" in problem["detail"], problem
+    assert _fit_ids(stack) == before
+
+
+@pytest.mark.parametrize(
+    "terms",
+    [[{"type": "msd", "m": 3}, {"type": "msd", "m": 2}], [{"type": "msd", "m": 3}, GEODESIC]],
+    ids=["msd3-msd2", "msd3-geodesic"],
+)
+def test_hand_costs_on_top_are_validated_on_the_samples_boundary(terms: list) -> None:
+    """Hand-space costs of the top order, no boundary given: validated on the boundary the
+    fit will use (the samples' at-rest end values), not on a placeholder [0, 0] -> [1, 1]
+    (a straight arm, singular for them)."""
+    body = fits.FitRequest.model_validate({**_body(), "terms": [{"cost": c} for c in terms]})
+    spec, movement = fits.validate(body)
+    assert spec.boundary.start.q == pytest.approx(movement.start.tolist())
+    assert abs(movement.start[1]) > 0.3  # the elbow of Table 1's task is bent
+    assert spec.duration == pytest.approx(movement.duration)
+
+
+def test_a_cancel_wins_over_a_step_running_meanwhile(scratch_settings: Settings) -> None:
+    """The interleaving of the lost cancel: the task takes the fit (start: its claim), the
+    residual fit runs outside any transaction, a cancel commits meanwhile; the step's end
+    finds the fit cancelled and submits nothing, and later steps do nothing either."""
+    url = scratch_settings.database_url
+    with session_scope(url) as session:
+        body = fits.FitRequest.model_validate(_body(method="residual"))
+        fit_id, token = fits.task_message(fits.create(session, body))
+    with session_scope(url) as session:
+        step = fits.advance(session, fit_id, "w1", token)
+    assert step.claim is not None
+    with session_scope(url) as session:
+        phase, body, movement, data = fits.inline_inputs(session, fit_id)
+    assert phase == "start"
+    computed = fits.residual(body, movement)
+    with session_scope(url) as session:
+        assert fits.cancel(session, fit_id) is True
+    with session_scope(url) as session:
+        after = fits.start(session, fit_id, step.claim, computed)
+        assert (after.to_enqueue, after.again) == ([], None)
+    with session_scope(url) as session:
+        assert fits.advance(session, fit_id, "w1", token).again is None
+        assert fits.cancel(session, fit_id) is False
+    with session_scope(url) as session:
+        fit = session.get(Fit, fit_id)
+        assert fit is not None and fit.state == "cancelled" and fit.phase == "start"
+        assert fits.report(session, fit_id)["jobs"] == []
+
+
+def test_cancel_of_a_queued_fit_is_final(stack: Stack) -> None:
+    fit = _start(stack, _body(method="residual", label=f"cancel-q-{uuid.uuid4().hex[:6]}"))
+    cancel = stack.client.post(f"/v1/fits/{fit['id']}:cancel")
+    assert cancel.status_code == 200 and cancel.json()["state"] == "cancelled"
+    deadline = time.monotonic() + 8  # the worker has taken its task by then
+    while time.monotonic() < deadline:
+        after = stack.client.get(f"/v1/fits/{fit['id']}").json()
+        assert after["state"] == "cancelled", after
+        time.sleep(0.5)
+    assert after["result"] is None
+    assert all(j["state"] in ("cancelled", "succeeded") for j in after["jobs"]), after["jobs"]
+
+
+def test_a_duplicate_task_message_does_nothing(scratch_settings: Settings) -> None:
+    """Only the fit's current chain steps it: a message of a replaced chain (the reaper
+    gave the fit a new one) or of another fit's is dropped."""
+    url = scratch_settings.database_url
+    with session_scope(url) as session:
+        fit_id, token = fits.task_message(
+            fits.create(session, fits.FitRequest.model_validate(_body()))
+        )
+    with session_scope(url) as session:
+        assert fits.advance(session, fit_id, "w1", "another-chain").claim is None
+        assert session.get(Fit, fit_id).state == "queued"
+    with session_scope(url) as session:
+        assert fits.advance(session, fit_id, "w1", token).claim is not None
+
+
+def test_a_fit_submitted_while_the_broker_is_down_finishes_after_recovery(
+    stack: Stack,
+) -> None:
+    """The API's broker is unreachable: the fit is stored unpublished (its outbox entry)
+    and answered at once; the reaper of the running worker publishes it once it has been
+    unpublished for heartbeat_timeout, and the fit finishes."""
+    down = stack.settings.model_copy(update={"broker_url": "redis://127.0.0.1:9/0"})
+    with TestClient(create_app(down)) as client:
+        started = time.monotonic()
+        response = client.post(
+            "/v1/fits", json=_body(method="residual", label=f"outage-{uuid.uuid4().hex[:6]}")
+        )
+        assert response.status_code == 202, response.text
+        assert time.monotonic() - started < 5
+    fit_id = response.json()["id"]
+    with session_scope(stack.settings.database_url) as session:
+        fit = session.get(Fit, fit_id)
+        assert fit is not None and fit.enqueued_at is None, "never published by the API"
+    done = stack.wait_fit(fit_id, timeout=300)
+    assert done["state"] == "succeeded", done
+    assert done["result"]["raw_weights"][0] == pytest.approx(0.8, abs=0.15)
+    logs = "".join(w.log.read_text() for w in stack.workers)
+    assert f"fit {fit_id}: no task message carries it on; publishing one" in logs
+
+
+def test_a_step_that_raises_fails_the_fit_with_its_reason(stack: Stack) -> None:
+    """A fit row whose request the task cannot read (stored by another release): its step
+    raises, and the fit ends failed saying why instead of staying queued."""
+    with session_scope(stack.settings.database_url) as session:
+        request = fits.FitRequest.model_validate(_body()).model_dump(mode="json")
+        broken = Fit(label="broken", request={**request, "grid": "many"}, state="queued",
+                     phase="start", created_at=utcnow() - timedelta(minutes=5),
+                     progress={"phase": "start"}, task_token="t0")
+        session.add(broken)
+        session.flush()
+        fit_id = broken.id
+    done = stack.wait_fit(fit_id, timeout=60)
+    assert done["state"] == "failed", done
+    assert done["error"].startswith("the fit task failed: ValidationError:"), done["error"]

@@ -24,19 +24,11 @@ from solver.derivation.kernels import generate_source
 from solver.formulation.problem import JetSymbols, total_derivative
 from solver.support import budget
 from solver.support.budget import BudgetExceeded
+from tests.heavy_expressions import ARM4_M6, sine_product
 
 ARM4 = {"type": "arm4"}
 ARM4_JSON = json.dumps(ARM4, separators=(",", ":"))
 PLANAR2 = {"type": "planar2"}
-
-
-def sine_product(factors: int, groups: int = 10) -> str:
-    """``d3q1**2 + d3q2**2 +`` a product of ``factors`` sines, in parenthesized groups (a
-    flat product nests deeper than MAX_DEPTH): the text of the issue, about 1.6 KB for 100."""
-    sines = [f"sin({0.5 + 0.01 * i:.2f}*q1+q2)" for i in range(factors)]
-    size = max(1, factors // groups)
-    grouped = ["(" + "*".join(sines[i : i + size]) + ")" for i in range(0, factors, size)]
-    return "d3q1**2+d3q2**2+" + "*".join(grouped)
 
 
 def _spec(model: dict, text: str, m: int) -> dict:
@@ -82,7 +74,7 @@ def test_arm4_m6_is_refused_before_its_derivation() -> None:
         match=r"cost.lagrangian: too complex: d6[xyz] would have more "
         rf"than {MAX_DERIVED} nodes \(the derivative of order 0 has \d\d\)",
     ):
-        validate_spec(_spec(ARM4, "d6x**2 + d6y**2 + d6z**2", 6))
+        validate_spec(_spec(ARM4, ARM4_M6, 6))
     assert time.monotonic() - started < 2.0  # no derivative was taken (generous: milliseconds)
 
 

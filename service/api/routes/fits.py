@@ -6,13 +6,14 @@ from __future__ import annotations
 import logging
 from typing import Annotated, Any
 
-from fastapi import APIRouter, BackgroundTasks, Query, Response
+from fastapi import APIRouter, Query, Response
+from fastapi.concurrency import run_in_threadpool
 
-from service.api.deps import CeleryDep, SettingsDep
+from service.api.deps import PublisherDep, SettingsDep, ValidatorDep
 from service.api.errors import Invalid, NotFound
+from service.core.config import Settings
 from service.core.db import session_scope
 from service.domain import fits
-from service.worker.tasks import enqueue_fit
 
 __all__ = ["router"]
 
@@ -21,17 +22,12 @@ log = logging.getLogger(__name__)
 router = APIRouter(prefix="/fits", tags=["fits"])
 
 
-def _load(settings: SettingsDep, fit_id: str) -> dict[str, Any]:
+def _load(settings: Settings, fit_id: str) -> dict[str, Any]:
     with session_scope(settings.database_url) as session:
         out = fits.report(session, fit_id)
     if out is None:
         raise NotFound(f"no fit {fit_id!r}")
     return out
-
-
-def _publish(celery: Any, settings: Any, fit_id: str) -> None:
-    if not enqueue_fit(celery, settings, fit_id):
-        log.warning("fit %s is stored but its task was not published", fit_id)
 
 
 @router.post(
@@ -40,26 +36,47 @@ def _publish(celery: Any, settings: Any, fit_id: str) -> None:
     summary="Start a fit",
     responses={422: {"description": "Bad samples, terms, model or grid (the field is named)."}},
 )
-def create_fit(
+async def create_fit(
     body: fits.FitRequest,
     response: Response,
     settings: SettingsDep,
-    celery: CeleryDep,
-    background: BackgroundTasks,
+    publisher: PublisherDep,
+    validator: ValidatorDep,
 ) -> dict[str, Any]:
     """Which mixture of the candidate ``terms`` explains the measured movement (``samples``,
     or the stored movement ``movement_id``, whose model is the default): the ``residual``
     (single-level), ``bilevel`` (d_AB over the simplex, fanned out as jobs) or ``auto``
-    (both) fit; ``GET`` the ``Location`` for its progress and result."""
+    (both) fit; ``GET`` the ``Location`` for its progress and result.
+
+    Everything the fit task checks is checked here, in the validation pool and outside any
+    transaction (:func:`service.domain.fits.validate`); the task is published off the
+    request path, and by the reaper if the broker is away."""
+    body = await run_in_threadpool(_with_samples, settings, body)
+    await validator.run(lambda: _checked(body))
+    message = await run_in_threadpool(_store, settings, body)
+    publisher.publish_fits([message])
+    response.headers["Location"] = f"/v1/fits/{message[0]}"
+    return await run_in_threadpool(_load, settings, message[0])
+
+
+def _with_samples(settings: Settings, body: fits.FitRequest) -> fits.FitRequest:
     with session_scope(settings.database_url) as session:
         try:
-            fit = fits.create(session, body)
+            return fits.from_movement(session, body)
         except fits.FitError as exc:
             raise Invalid(str(exc), field=exc.field) from exc
-        fit_id = fit.id
-    background.add_task(_publish, celery, settings, fit_id)  # after the answer: never blocks it
-    response.headers["Location"] = f"/v1/fits/{fit_id}"
-    return _load(settings, fit_id)
+
+
+def _checked(body: fits.FitRequest) -> None:
+    try:
+        fits.validate(body)
+    except fits.FitError as exc:
+        raise Invalid(str(exc), field=exc.field) from exc
+
+
+def _store(settings: Settings, body: fits.FitRequest) -> tuple[str, str]:
+    with session_scope(settings.database_url) as session:
+        return fits.task_message(fits.create(session, body))
 
 
 @router.get("", summary="List fits")

@@ -6,17 +6,20 @@ import csv
 import io
 import logging
 import re
+from dataclasses import dataclass
 from typing import Annotated, Any
 from urllib.parse import urlencode
 
 from fastapi import APIRouter, Header, Query, Response
+from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import PlainTextResponse
 
 import solver
-from service.api.deps import PublisherDep, SettingsDep
+from service.api.deps import PublisherDep, SettingsDep, ValidatorDep
 from service.api.errors import Conflict, Invalid, NotFound, Problem
 from service.api.schemas.jobs import JobOut, JobPage, JobRequest
 from service.core import logs
+from service.core.config import Settings
 from service.core.db import session_scope
 from service.core.tables import Job, JobState
 from service.domain import jobs
@@ -65,37 +68,24 @@ def _field_of(message: str) -> dict[str, Any]:
     summary="Submit a problem",
     responses={422: {"description": "Invalid spec; each bad field is named."}},
 )
-def submit_job(
+async def submit_job(
     body: JobRequest,
     response: Response,
     settings: SettingsDep,
     publisher: PublisherDep,
+    validator: ValidatorDep,
     idempotency_key: IdempotencyKey = None,
 ) -> JobOut:
-    """Queue a solve of the spec, or reuse the stored result of an identical spec."""
-    try:  # the schema was checked by FastAPI; this is the rest, once (solver.ValidatedSpec)
-        spec = solver.validate_spec(body.problem(), cache_dir=settings.cache_dir)
-    except ValueError as exc:
-        log.info("unsolvable spec: %s", logs.first_line(exc))
-        message = jobs.user_message(exc)
-        raise Invalid(message, **_field_of(message)) from exc
-    with session_scope(settings.database_url) as session:
-        try:
-            job, needs_enqueue = jobs.submit(
-                session,
-                spec,
-                fresh=body.fresh,
-                idempotency_key=idempotency_key,
-            )
-        except jobs.IdempotencyKeyReused as exc:
-            raise Invalid(
-                "Idempotency-Key was already used with a different request body",
-                job_id=exc.job_id,
-            ) from exc
-        out = JobOut.of(job)
-    if needs_enqueue:
+    """Queue a solve of the spec, or reuse the stored result of an identical spec.
+
+    The spec is validated in the validation pool (:mod:`service.api.validation`), then
+    stored in the route pool: the request holds no thread while a Lagrangian is derived.
+    """
+    spec = await validator.run(lambda: _validated(body, settings))
+    job, out = await run_in_threadpool(_store, settings, spec, body.fresh, idempotency_key)
+    if job.needs_enqueue:
         publisher.publish([job.id])  # off the request path: never waits for the broker
-    reused = " (result reused)" if job.result_reused else ""
+    reused = " (result reused)" if job.reused else ""
     log.info(
         "job %s submitted: %s %s, %s%s",
         job.id,
@@ -107,6 +97,45 @@ def submit_job(
     )
     response.headers["Location"] = f"/v1/jobs/{job.id}"
     return out
+
+
+def _validated(body: JobRequest, settings: Settings) -> solver.ValidatedSpec:
+    """The checks beyond the schema (once: :class:`solver.ValidatedSpec`), or a 422."""
+    try:
+        return solver.validate_spec(body.problem(), cache_dir=settings.cache_dir)
+    except ValueError as exc:
+        log.info("unsolvable spec: %s", logs.first_line(exc))
+        message = jobs.user_message(exc)
+        raise Invalid(message, **_field_of(message)) from exc
+
+
+@dataclass(frozen=True)
+class _Stored:
+    """What the route logs and publishes of a stored job."""
+
+    id: str
+    model: str
+    cost: str
+    state: str
+    reused: bool
+    needs_enqueue: bool
+
+
+def _store(
+    settings: Settings, spec: solver.ValidatedSpec, fresh: bool, idempotency_key: str | None
+) -> tuple[_Stored, JobOut]:
+    with session_scope(settings.database_url) as session:
+        try:
+            job, needs_enqueue = jobs.submit(
+                session, spec, fresh=fresh, idempotency_key=idempotency_key
+            )
+        except jobs.IdempotencyKeyReused as exc:
+            raise Invalid(
+                "Idempotency-Key was already used with a different request body",
+                job_id=exc.job_id,
+            ) from exc
+        stored = _Stored(job.id, job.model, job.cost, job.state, job.result_reused, needs_enqueue)
+        return stored, JobOut.of(job)
 
 
 @router.get("", response_model=JobPage, summary="List jobs")
