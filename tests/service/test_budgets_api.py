@@ -106,3 +106,27 @@ def test_a_full_validation_queue_is_503_with_retry_after(stack: Stack) -> None:
     assert response.json()["type"].endswith("validation-busy")
     with session_scope(stack.settings.database_url) as session:
         assert session.query(Job).filter(Job.label == "queue full").count() == 0
+
+
+def test_a_job_cancelled_while_its_kernels_are_generated_ends_cancelled(stack: Stack) -> None:
+    """A product of 40 sines passes the budgets (its kernels take 20-30 s to generate here);
+    the job is cancelled while they are: the generation stops at its next check (each
+    derivative of one entry, at most a few seconds) and the job ends cancelled, long before
+    the generation would have ended."""
+    spec = copy.deepcopy(FAST_SPEC)
+    offset = int(time.time() * 1000) % 997 / 1e4  # new coefficients: nothing cached
+    text = sine_product(40).replace("*q1+q2)", f"*q1+q2+{offset:.4f})")
+    spec.update(
+        label=f"kernels {offset}",
+        fresh=True,
+        cost={"type": "expression", "lagrangian": text, "m": 3},
+    )
+    job = stack.submit(spec)
+    stack.wait(job["id"], ("running",), timeout=60)
+    time.sleep(1.0)  # into the generation
+    started = time.monotonic()
+    cancel = stack.client.post(f"/v1/jobs/{job['id']}:cancel")
+    assert cancel.status_code == 202, cancel.text
+    done = stack.wait(job["id"], timeout=30)
+    assert done["state"] == "cancelled", done
+    assert time.monotonic() - started < 10.0, "stopped at a check, not at the end"
