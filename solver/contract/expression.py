@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import ast
 import math
+import re
 import warnings
 from collections.abc import Container
 from typing import TYPE_CHECKING
@@ -271,6 +272,10 @@ class _Builder:
         return self.checked(node, getattr(sp, func.id)(self.build(node.args[0])))
 
 
+#: Names, numbers and arithmetic operators of a text: each one is a node of its syntax tree.
+_TOKENS = re.compile(r"\*\*|[A-Za-z_]\w*|(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+*/]")
+
+
 def _shape(tree: ast.AST) -> tuple[int, ast.AST, int]:
     """Depth of the tree, its deepest node and its number of nodes, without recursion."""
     deepest, node_at, count = 0, tree, 0
@@ -318,6 +323,9 @@ def parse(
         )
     if not text.strip():
         raise ExpressionError(field, "empty expression")
+    tokens = len(_TOKENS.findall(text))
+    if tokens > MAX_NODES:  # each is a node of the tree: refused before the (slower) parse
+        raise _too_complex(field, f"{tokens} names, numbers and operators")
     try:
         with warnings.catch_warnings():  # e.g. "invalid decimal literal": refused below anyway
             warnings.simplefilter("ignore")
@@ -338,12 +346,12 @@ def parse(
     if depth > MAX_DEPTH:
         raise builder.error(node, f"nested deeper than {MAX_DEPTH}")
     if count > MAX_NODES:
-        raise ExpressionError(
-            field,
-            f"too complex: {count} nodes (operators, calls, names, numbers); at most "
-            f"{MAX_NODES} are allowed",
-        )
+        raise _too_complex(field, f"{count} nodes (operators, calls, names, numbers)")
     return builder.build(tree.body)
+
+
+def _too_complex(field: str, counted: str) -> ExpressionError:
+    return ExpressionError(field, f"too complex: {counted}; at most {MAX_NODES} nodes are allowed")
 
 
 def tree_size(expr: sp.Basic, limit: int | None = None) -> int:

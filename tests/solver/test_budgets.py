@@ -48,7 +48,10 @@ def _spec(model: dict, text: str, m: int) -> dict:
 def test_a_product_of_100_sines_is_refused_at_the_parse() -> None:
     text = sine_product(100)
     assert 1500 < len(text) < 2000
-    with pytest.raises(ExpressionError, match=rf"too complex: \d+ nodes .* at most {MAX_NODES}"):
+    with pytest.raises(
+        ExpressionError,
+        match=rf"too complex: 707 names, numbers and operators; at most {MAX_NODES} nodes",
+    ):
         parse(text)
     with pytest.raises(ValueError, match=r"cost.expression.lagrangian\n  Value error, too complex"):
         validate_spec(_spec(PLANAR2, text, 3))
@@ -61,8 +64,10 @@ def test_the_node_count_is_that_of_the_syntax_tree() -> None:
     with pytest.raises(ExpressionError, match="nested deeper"):
         parse(text)
     parse(sine_product(60))  # 8 nodes a factor: 480 + the rest, under the budget
-    with pytest.raises(ExpressionError, match=r"too complex: 6\d\d nodes"):
-        parse(sine_product(80))
+    with pytest.raises(ExpressionError, match=r"too complex: 501 nodes \(operators"):
+        parse(sine_product(60) + "*sin(q1)*sin(q2)*sin(q1+q2)")  # 427 + 14 tokens, 488 + 13 nodes
+    with pytest.raises(ExpressionError, match=r"too complex: 567 names, numbers and operators"):
+        parse(sine_product(80))  # counted on the text, before the parse
 
 
 def test_arm4_m6_is_refused_before_its_derivation() -> None:
