@@ -136,16 +136,18 @@ def create(
     session: Session,
     base: dict[str, Any],
     parameters: list[dict[str, Any]],
+    points: list[tuple[dict[str, Any], ProblemSpec]],
     *,
     label: str = "",
     fresh: bool = False,
 ) -> tuple[Sweep, list[str]]:
-    """Create the sweep and its jobs in the caller's transaction.
+    """Create the sweep and its jobs in the caller's transaction, from the validated
+    ``points`` of :func:`grid` (validated outside any transaction: the API does it off its
+    request threads).
 
     Returns the sweep and the ids of the jobs to publish after commit (in bulk, by
     :class:`service.worker.outbox.Publisher`).
     """
-    points = grid(base, parameters, label)
     sweep = Sweep(
         id=new_id(),
         label=label or base.get("label") or "",

@@ -609,11 +609,11 @@ def _inline(settings: Settings, fit_id: str, claim: str) -> fits.Step:
             _store(settings, lambda session: fits.release(session, fit_id, claim))
             return fits.Step([], None)
         phase, body, movement, data = inputs
-        if phase == "start":
-            with budget.limited(should_stop=monitor.should_stop):  # kernel generation
+        with budget.limited(should_stop=monitor.should_stop):  # kernel generation stops too
+            if phase == "start":
                 computed = fits.residual(body, movement)
-        else:
-            weights, evaluations, error = fits.refine(body, movement, data, monitor.should_stop)
+            else:
+                weights, evaluations, error = fits.refine(body, movement, data, monitor.should_stop)
     except (fits.FitStopped, budget.BudgetExceeded):
         log.info("fit %s: inline step stopped (cancelled, or its claim was lost)", fit_id)
         _store(settings, lambda session: fits.release(session, fit_id, claim))
