@@ -76,9 +76,12 @@ class SymbolTable:
         Callable[[Sequence[sp.Expr], Sequence[sp.Expr], Sequence[sp.Expr]], list[sp.Expr]] | None
     ) = None
     _entries: dict[str, Entry] = field(init=False, repr=False, compare=False)
+    #: The names of every order up to m + 8 (for the messages about orders above m).
+    _known: dict[str, Entry] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_entries", self._build(self.m))
+        object.__setattr__(self, "_known", self._build(self.m + 8))
 
     def _bases(self) -> list[tuple[str, str, int, int]]:
         """``(base name, kind, index, highest order)`` of every symbol family."""
@@ -112,7 +115,7 @@ class SymbolTable:
 
     def order_of(self, name: str) -> int | None:
         """The highest derivative of ``q`` that ``name`` contains (at any ``m``)."""
-        entry = self._build(self.m + 8).get(name)
+        entry = self._known.get(name)
         if entry is None:
             return None
         return entry[2] + (2 if entry[0] == "tau" else 0)

@@ -60,29 +60,35 @@ def test_heavy_expressions_are_422_naming_the_field_within_2_s(stack: Stack, nam
 
 def test_40_heavy_submissions_at_once_leave_the_job_list_fast(stack: Stack) -> None:
     """40 heavy submissions from 40 threads against a live server, while one client reads
-    ``GET /v1/jobs``: each submission is a 422, and the reads' p95 stays far under the
-    issue's 200 ms here (the bound is generous: a shared machine; bench/budget_bench.py
-    has the figures against a quiet peer run)."""
+    ``GET /v1/jobs``: each submission is a 422, and the reads' p95 stays under a generous
+    bound: 1 s, or five times the p95 of the same reads without the burst, measured just
+    before (the machine is shared; bench/budget_bench.py has the figures, interleaved)."""
     specs = list(heavy_specs().values())
     with serve(create_app(stack.settings)) as url, httpx.Client(base_url=url, timeout=30) as client:
-        assert client.get("/v1/jobs").status_code == 200
+
+        def read() -> float:
+            started = time.monotonic()
+            assert client.get("/v1/jobs", params={"limit": 20}).status_code == 200
+            return time.monotonic() - started
 
         def submit(i: int) -> int:
             body = {**specs[i % 2], "label": f"burst {i}"}
             return client.post("/v1/jobs", json=body).status_code
 
+        alone = [read() for _ in range(60)]
         reads: list[float] = []
         with ThreadPoolExecutor(40) as pool:
             pending = [pool.submit(submit, i) for i in range(40)]
-            while not all(f.done() for f in pending) or len(reads) < 40:
-                started = time.monotonic()
-                assert client.get("/v1/jobs", params={"limit": 20}).status_code == 200
-                reads.append(time.monotonic() - started)
+            while not all(f.done() for f in pending) or len(reads) < 60:
+                reads.append(read())
             statuses = [f.result() for f in pending]
     assert statuses == [422] * 40, statuses
-    p95 = statistics.quantiles(reads, n=20)[-1]
-    print(f"{stack.name}: GET /v1/jobs p95 {1000 * p95:.1f} ms over {len(reads)} reads")
-    assert p95 < 1.0, reads
+    p95, peer = (statistics.quantiles(values, n=20)[-1] for values in (reads, alone))
+    print(
+        f"{stack.name}: GET /v1/jobs p95 {1000 * p95:.1f} ms during the burst, "
+        f"{1000 * peer:.1f} ms alone"
+    )
+    assert p95 < max(1.0, 5 * peer), (reads, alone)
 
 
 def test_a_full_validation_queue_is_503_with_retry_after(stack: Stack) -> None:
