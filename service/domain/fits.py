@@ -878,9 +878,10 @@ def unpublished(session: Session, settings: Settings) -> list[tuple[str, str]]:
 
     A live fit without a claim always has a task message on its way, published at
     submission and again by each step (``enqueued_at``). One never published (the broker
-    was down at submission, or when a step ended) for ``heartbeat_timeout`` seconds, or
-    published more than ``requeue_after`` seconds ago (the broker lost the message), is
-    given a new chain: a message of the old one, if it comes after all, is dropped.
+    was down at submission) for ``heartbeat_timeout`` seconds, or last published more than
+    ``requeue_after`` seconds ago (the broker was down when a step ended, or lost the
+    message), is given a new chain: a message of the old one, if it comes after all, is
+    dropped.
     """
     now = utcnow()
     lost = session.execute(
