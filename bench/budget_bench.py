@@ -2,10 +2,11 @@
 
 The issue's acceptance: 40 submissions of the two expressions too complex to derive (a
 product of 100 sines on planar2, arm4 with m = 6), from 40 threads, leave ``GET /v1/jobs``
-p95 under 200 ms. This runs the API in-process under uvicorn on a private SQLite database
+p95 under 200 ms. This runs ``armopt serve`` (one process) on a private SQLite database
 (seeded with 200 stored jobs), and measures, interleaved round by round, the p95 of a
-reader's ``GET /v1/jobs?limit=20`` with the burst (ours) and without it (the peer: the
-same reader alone), and the latency of each heavy submission (all 422).
+reader's ``GET /v1/jobs?limit=20`` with the burst (ours) and without it (the peer: the same
+reader alone), and the latency of each heavy submission (all 422; 40 connections of one
+client). One submission of each kind warms the server first.
 
     .venv/bin/python bench/budget_bench.py [--rounds 5]
 """
@@ -15,8 +16,10 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import os
 import socket
 import statistics
+import subprocess
 import sys
 import tempfile
 import threading
@@ -25,12 +28,10 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import httpx
-import uvicorn
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from service.api import create_app  # noqa: E402
 from service.core.config import Settings  # noqa: E402
 from service.core.db import migrate, session_scope  # noqa: E402
 from service.domain import jobs  # noqa: E402
@@ -54,16 +55,35 @@ ARM4 = {
 }
 
 
-def _serve(settings: Settings) -> tuple[uvicorn.Server, str]:
+def _serve(settings: Settings) -> tuple[subprocess.Popen[bytes], str]:
+    """``armopt serve`` (one uvicorn process) on ``settings``: the server apart from the
+    bench's own client threads."""
     with socket.create_server(("127.0.0.1", 0)) as probe:
         port = probe.getsockname()[1]
-    server = uvicorn.Server(
-        uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("ARMOPT_")}
+    env.update(
+        {
+            f"ARMOPT_{k.upper()}": "" if v is None else str(v)
+            for k, v in settings.model_dump().items()
+        }
     )
-    threading.Thread(target=server.run, daemon=True).start()
-    while not server.started:
-        time.sleep(0.02)
-    return server, f"http://127.0.0.1:{port}"
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
+    server = subprocess.Popen(
+        [sys.executable, "-m", "service", "serve", "--port", str(port)],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 60
+    while True:
+        try:
+            if httpx.get(f"{url}/healthz", timeout=1).status_code == 200:
+                return server, url
+        except httpx.HTTPError:
+            assert time.monotonic() < deadline, "the server did not start"
+            time.sleep(0.2)
 
 
 def _reads(client: httpx.Client, until: threading.Event, at_least: int) -> list[float]:
@@ -75,20 +95,19 @@ def _reads(client: httpx.Client, until: threading.Event, at_least: int) -> list[
     return out
 
 
-def _burst(url: str) -> list[float]:
+def _burst(client: httpx.Client) -> list[float]:
     def submit(i: int) -> float:
-        with httpx.Client(base_url=url, timeout=60) as c:
-            started = time.perf_counter()
-            response = c.post("/v1/jobs", json={**(PLANAR, ARM4)[i % 2], "label": f"b{i}"})
-            assert response.status_code == 422, response.text
-            return time.perf_counter() - started
+        started = time.perf_counter()
+        response = client.post("/v1/jobs", json={**(PLANAR, ARM4)[i % 2], "label": f"b{i}"})
+        assert response.status_code == 422, response.text
+        return time.perf_counter() - started
 
     with ThreadPoolExecutor(40) as pool:
         return list(pool.map(submit, range(40)))
 
 
-def _burst_then(url: str, out: list[float], done: threading.Event) -> None:
-    out.extend(_burst(url))
+def _burst_then(client: httpx.Client, out: list[float], done: threading.Event) -> None:
+    out.extend(_burst(client))
     done.set()
 
 
@@ -118,10 +137,13 @@ def main() -> None:
                 ),
             )
     server, url = _serve(settings)
+    submitter = httpx.Client(base_url=url, timeout=60, limits=httpx.Limits(max_connections=40))
     ours: list[float] = []
     peer: list[float] = []
     submissions: list[float] = []
     with httpx.Client(base_url=url, timeout=60) as client:
+        for body in (PLANAR, ARM4):  # warm: SymPy imported, the models' kinematics built
+            assert client.post("/v1/jobs", json=body).status_code == 422
         for _ in range(args.rounds):
             done = threading.Event()
             timer = threading.Timer(1.0, done.set)
@@ -129,12 +151,14 @@ def main() -> None:
             peer += _reads(client, done, 40)
             done = threading.Event()
             burst: list[float] = []
-            thread = threading.Thread(target=_burst_then, args=(url, burst, done))
+            thread = threading.Thread(target=_burst_then, args=(submitter, burst, done))
             thread.start()
             ours += _reads(client, done, 40)
             thread.join()
             submissions += burst
-    server.should_exit = True
+    submitter.close()
+    server.terminate()
+    server.wait(10)
     print(f"GET /v1/jobs?limit=20, {args.rounds} rounds interleaved")
     print(
         f"  alone (peer):          p95 {1000 * p95(peer):7.1f} ms  median "
