@@ -1,7 +1,7 @@
 """The publication of a fit's task (its outbox), and the owners of jobs, fits and movements.
 
 Revision ID: 0012_owners
-Revises: 0009
+Revises: 0010_segments
 Create Date: 2026-12-24
 
 ``fits.task_token``: the fit task chain that carries the fit on (each message carries it; a
@@ -18,7 +18,7 @@ import sqlalchemy as sa
 from alembic import op
 
 revision: str = "0012_owners"
-down_revision: str | None = "0009"
+down_revision: str | None = "0010_segments"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
