@@ -26,8 +26,10 @@ __all__ = ["ValidationBusy", "Validator"]
 
 T = TypeVar("T")
 
-#: Seconds a request waits past the budget for a check stuck in one symbolic call.
-GRACE = 5.0
+#: Seconds a request waits past the budget for a check stuck in one symbolic call (the
+#: complexity budgets keep each call short; a sweep's many points share one budget and may
+#: take longer without deriving anything).
+GRACE = 60.0
 
 
 class ValidationBusy(Unavailable):
