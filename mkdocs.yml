@@ -47,6 +47,7 @@ nav:
       - Search at scale: search-scaling.md
   - Design: design.md
   - "Speed: the first solve, the cache, threads": speed.md
+  - "Hardening: budgets, fits that cannot stick": hardening.md
   - API reference:
       - solver: reference/solver.md
       - solver layers: reference/solver-layers.md

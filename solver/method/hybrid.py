@@ -41,6 +41,7 @@ from solver.method.shooting import (
     interval_sensitivity,
     multiple_shooting,
 )
+from solver.support import budget
 from solver.support.threads import one_blas_thread
 
 __all__ = [
@@ -455,6 +456,12 @@ def solve(
     -------
     Solution
 
+    Raises
+    ------
+    solver.support.budget.BudgetExceeded
+        The generation of the compiled kernels was cancelled (``should_stop``) or ran past
+        ``options.time_limit`` (the solve had not started).
+
     Notes
     -----
     BLAS runs on one thread during the solve (:func:`solver.support.threads.one_blas_thread`).
@@ -477,7 +484,8 @@ def _solve(
     """:func:`solve`, its options given."""
     start = time.monotonic()
     deadline = start + options.time_limit if options.time_limit else None
-    lagrangian = compile_problem(problem, cache_dir, backend="lazy")
+    with budget.limited(options.time_limit or None, should_stop):  # kernel generation
+        lagrangian = compile_problem(problem, cache_dir, backend="lazy")
     check_problem(problem, lagrangian, options.seed)
     compiled = time.monotonic()
     m, n, T = problem.m, problem.n, problem.duration
