@@ -745,6 +745,9 @@ def kernels_ready(key: str, cache_dir: str | None) -> bool:
     )
 
 
+#: Seconds of symbolic work a background compilation may spend on one Lagrangian (the solve
+#: it serves ran on the interpreted path meanwhile; the next solve does too if it stops).
+BACKGROUND_BUDGET = 300.0
 #: Expression keys handed to the background process by this process, and that process.
 _JOBS: set[str] = set()
 _WORKER: list[subprocess.Popen[bytes]] = []
@@ -817,8 +820,10 @@ def compile_jobs(directory: str, parent: int) -> None:
         os.unlink(jobs[0])
         with open(os.path.join(directory, f"armoptlock_{key[:32]}"), "w") as lock:
             if _locked(lock) and not kernels_ready(key, directory):
-                with contextlib.suppress(CompileError):  # the parent compiles it, or not
-                    _compile_job(key, n, m, payload, directory)
+                # the parent compiles it, or not
+                with contextlib.suppress(CompileError, budget.BudgetExceeded):
+                    with budget.limited(BACKGROUND_BUDGET):
+                        _compile_job(key, n, m, payload, directory)
 
 
 def _compile_job(key: str, n: int, m: int, payload: bytes, directory: str) -> None:

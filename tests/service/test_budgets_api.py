@@ -114,11 +114,11 @@ def test_a_full_validation_queue_is_503_with_retry_after(stack: Stack) -> None:
         assert session.query(Job).filter(Job.label == "queue full").count() == 0
 
 
-def test_a_job_cancelled_while_its_kernels_are_generated_ends_cancelled(stack: Stack) -> None:
-    """A product of 40 sines passes the budgets (its kernels take 20-30 s to generate here);
-    the job is cancelled while they are: the generation stops at its next check (each
-    derivative of one entry, at most a few seconds) and the job ends cancelled, long before
-    the generation would have ended."""
+def test_a_job_of_a_new_heavy_lagrangian_is_cancelled_at_once(stack: Stack) -> None:
+    """A product of 40 sines passes the budgets; its kernels take 20-30 s to generate here.
+    The worker does not wait for them: it solves on the interpreted path while they compile
+    in the background (docs/speed.md), so a cancel is honoured at the next iteration and the
+    job ends cancelled at once (the solve of these options runs for minutes)."""
     spec = copy.deepcopy(FAST_SPEC)
     offset = int(time.time() * 1000) % 997 / 1e4  # new coefficients: nothing cached
     text = sine_product(40).replace("*q1+q2)", f"*q1+q2+{offset:.4f})")
@@ -126,13 +126,14 @@ def test_a_job_cancelled_while_its_kernels_are_generated_ends_cancelled(stack: S
         label=f"kernels {offset}",
         fresh=True,
         cost={"type": "expression", "lagrangian": text, "m": 3},
+        solver={"order_max": 80, "intervals": 400, "paramopt": "bfgs"},
     )
     job = stack.submit(spec)
     stack.wait(job["id"], ("running",), timeout=60)
-    time.sleep(1.0)  # into the generation
+    time.sleep(1.0)
     started = time.monotonic()
     cancel = stack.client.post(f"/v1/jobs/{job['id']}:cancel")
     assert cancel.status_code == 202, cancel.text
     done = stack.wait(job["id"], timeout=30)
     assert done["state"] == "cancelled", done
-    assert time.monotonic() - started < 10.0, "stopped at a check, not at the end"
+    assert time.monotonic() - started < 10.0, "stopped at an iteration, not at the end"
