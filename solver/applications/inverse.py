@@ -53,7 +53,14 @@ from scipy.optimize import minimize, minimize_scalar
 
 from solver.derivation.euler_lagrange import compile_lagrangian
 from solver.expansion.basis import Expansion, JacobiBasis, boundary_polynomial, distance
-from solver.expansion.projection import Projection, SampleError, check_samples, project_trajectory
+from solver.expansion.projection import (
+    NoiseEstimate,
+    Projection,
+    SampleError,
+    check_movement,
+    check_samples,
+    project_trajectory,
+)
 from solver.formulation.costs import COSTS, build_lagrangian
 from solver.method.paramopt import ExpansionCost, _damped_newton, pack, unpack
 
@@ -66,12 +73,16 @@ __all__ = [
     "residual_fit",
     "simplex_grid",
     "simplex_projection",
+    "Refinement",
     "refine_on_simplex",
+    "shares_to_weights",
     "bilevel_fit",
+    "bilevel_uncertainty",
     "MixturePredictor",
     "effort_shares",
     "mixture_cost",
     "predicted_distance",
+    "predicted_coefficients",
     "joint_rms",
 ]
 
@@ -101,6 +112,8 @@ class MeasuredMovement:
         Inverse covariance of the flat coefficients (:func:`solver.method.paramopt.pack`) over the
         noise variance: ``X^T X`` of the least-squares fit, the boundary positions (when
         estimated) eliminated (their Schur complement).
+    noise : NoiseEstimate
+        The noise of the samples (:func:`solver.expansion.projection.estimate_noise`), rad.
     """
 
     t: np.ndarray
@@ -111,6 +124,7 @@ class MeasuredMovement:
     start: np.ndarray
     end: np.ndarray
     precision: np.ndarray
+    noise: NoiseEstimate
 
     @property
     def coefficients(self) -> np.ndarray:
@@ -186,7 +200,8 @@ def choose_order(
     Returns
     -------
     order, rule : int, dict
-        ``rule = {"rule": "gcv", "gcv": [...per order from 0...], "gcv_order": N_gcv}``.
+        ``rule = {"rule": "gcv", "gcv": [...per order from 0...], "gcv_order": N_gcv,
+        "at_cap": N_gcv is the highest order tried}``.
     """
     samples = t.size
     free = 2 if ends is None else 0
@@ -198,8 +213,14 @@ def choose_order(
         rss = _least_squares(t, values, m, order, duration, ends)[3] / values.shape[0]
         scores.append(samples * rss / (samples - (order + 1 + free)) ** 2)
     best = int(np.argmin(scores))
-    rule = {"rule": "gcv", "gcv": [float(s) for s in scores], "gcv_order": best}
-    return min(max(best, 2 * m), highest), rule
+    order = min(max(best, 2 * m), highest)
+    rule = {
+        "rule": "gcv",
+        "gcv": [float(s) for s in scores],
+        "gcv_order": best,
+        "at_cap": best == highest,
+    }
+    return order, rule
 
 
 def measure(
@@ -226,6 +247,7 @@ def measure(
     """
     times, q = check_samples(t, values)
     times = times - times[0]
+    noise = check_movement(times, q)
     T = float(times[-1]) if duration is None else float(duration)
     ends = None
     if start is not None and end is not None:
@@ -233,15 +255,22 @@ def measure(
     if order is None:
         order, rule = choose_order(times, q, m, T, ends=ends)
     else:
-        rule = {"rule": "given"}
-    if times.size < order + 3:
-        raise SampleError(f"too few samples for order {order}: {times.size} given")
+        rule = {"rule": "given", "at_cap": False}
+    needed = order + 3 + (2 if ends is None else 0)
+    if times.size < needed:
+        raise SampleError(
+            f"too few samples for order {order}: {times.size} given, at least {needed} needed "
+            f"({order + 1} coefficients per coordinate"
+            + (", 2 end positions" if ends is None else "")
+            + ")"
+        )
     s, e, c, rss, precision = _least_squares(times, q, m, order, T, ends)
+    rule = {**rule, "noise": noise.sigma}
     p = Projection("jacobi", m, order, c.tolist(), "joint", rule, float(np.sqrt(rss / q.size)))
     zeros = np.zeros((m - 1, q.shape[0]))
     poly = boundary_polynomial(np.vstack([s, zeros]), np.vstack([e, zeros]), T)
     expansion = Expansion(JacobiBasis(m, order), poly, T)
-    return MeasuredMovement(times, q, T, p, expansion, s, e, precision)
+    return MeasuredMovement(times, q, T, p, expansion, s, e, precision, noise)
 
 
 def _term_costs(model: Any, terms: Sequence[Any], expansion: Expansion) -> list[ExpansionCost]:
@@ -509,68 +538,118 @@ def simplex_projection(x: np.ndarray) -> np.ndarray:
     return np.maximum(x - css[rho] / (rho + 1), 0.0)
 
 
+#: Tolerance of the refinement on ``d_AB`` (absolute; ``d_AB`` of a noisy movement at its
+#: own optimum is about 1e-3).
+D_TOL = 1e-7
+#: Points per edge of the grid of shares a refinement on the shares starts from.
+SHARE_GRID = 6
+#: Refinements from the best grid points (the lowest ``d_AB`` of them is the answer).
+STARTS = 2
+#: Step in the shares of the Jacobian of :func:`bilevel_uncertainty`.
+JACOBIAN_STEP = 1e-3
+#: Most objective evaluations of a refinement: a safety limit, not a stopping rule
+#: (hitting it is reported: ``converged`` false).
+MAX_EVALS = 300
+
+
+@dataclass(frozen=True)
+class Refinement:
+    """Result of :func:`refine_on_simplex`: the weights, ``objective(w)``, the evaluations,
+    and whether it stopped on its tolerances (``converged``) rather than on the budget."""
+
+    weights: np.ndarray
+    value: float
+    evaluations: int
+    converged: bool
+
+
+def shares_to_weights(shares: np.ndarray, scales: np.ndarray) -> np.ndarray:
+    """Raw weights of effort shares: ``w_k = (s_k / C*_k) / sum_j s_j / C*_j`` (the inverse
+    of :func:`effort_shares`)."""
+    x = np.asarray(shares, dtype=float) / np.asarray(scales, dtype=float)
+    return x / x.sum()
+
+
 def refine_on_simplex(
     objective: Callable[[np.ndarray], float],
     start: np.ndarray,
     *,
     step: float,
-    tol: float = 1e-3,
-    max_evals: int = 20,
-) -> tuple[np.ndarray, float, int]:
-    """Derivative-free local minimization of ``objective(w)`` on the simplex.
+    tol: float = 1e-4,
+    ftol: float = D_TOL,
+    max_evals: int = MAX_EVALS,
+    scales: Sequence[float] | None = None,
+) -> Refinement:
+    """Derivative-free local minimization of ``objective(w)`` on the simplex, to tolerances.
 
-    Two terms: bounded Brent search on ``w_1`` in ``[start_1 - step, start_1 + step]``;
-    more: Nelder-Mead on the first ``K - 1`` weights, each point projected onto the simplex
-    (:func:`simplex_projection`). Returns ``(w, objective(w), evaluations)``.
+    The search runs on the effort shares ``s`` (:func:`effort_shares`) when the terms'
+    minimum costs ``scales`` are given, else on the raw weights: terms whose costs differ by
+    orders of magnitude put a mixture of even shares next to a vertex of the raw weights,
+    where a tolerance on the raw weights is a large step in shares. Two terms: bounded
+    Brent search on ``s_1`` over ``[0, 1]`` (``xatol = tol``); more: Nelder-Mead on the first
+    ``K - 1`` coordinates (initial simplex of edge ``step``), each point projected onto the
+    simplex (:func:`simplex_projection`), stopping when the simplex is within ``tol`` in the
+    coordinates and ``ftol`` in the objective. ``max_evals`` is a safety limit: a search
+    that reaches it is not ``converged``.
+
+    Returns
+    -------
+    Refinement
     """
+    c = None if scales is None else np.asarray(scales, dtype=float)
     start = np.asarray(start, dtype=float)
+    x0 = start if c is None else np.asarray(effort_shares(start, c))
     evals = 0
 
-    def f(w: np.ndarray) -> float:
+    def weights(x: np.ndarray) -> np.ndarray:
+        return x if c is None else shares_to_weights(x, c)
+
+    def f(x: np.ndarray) -> float:
         nonlocal evals
         evals += 1
-        return float(objective(w))
+        return float(objective(weights(x)))
 
     if start.size == 2:
-        lo, hi = max(0.0, start[0] - step), min(1.0, start[0] + step)
         out = minimize_scalar(
             lambda x: f(np.array([x, 1.0 - x])),
-            bounds=(lo, hi),
+            bounds=(0.0, 1.0),
             method="bounded",
             options={"xatol": tol, "maxiter": max_evals},
         )
-        w = np.array([out.x, 1.0 - out.x])
-        return w, float(out.fun), evals
-    simplex0 = [start[:-1]] + [start[:-1] + step * e for e in np.eye(start.size - 1)]
+        x = np.array([out.x, 1.0 - out.x])
+        return Refinement(weights(x), float(out.fun), evals, out.status == 0)
+    simplex0 = [x0[:-1]] + [x0[:-1] + step * e for e in np.eye(x0.size - 1)]
 
-    def g(x: np.ndarray) -> float:
-        return f(simplex_projection(np.append(x, 1.0 - x.sum())))
+    def g(y: np.ndarray) -> float:
+        return f(simplex_projection(np.append(y, 1.0 - y.sum())))
 
     out = minimize(
         g,
-        start[:-1],
+        x0[:-1],
         method="Nelder-Mead",
         options={
             "initial_simplex": np.array(simplex0),
             "xatol": tol,
-            "fatol": 0.0,
+            "fatol": ftol,
             "maxfev": max_evals,
         },
     )
-    w = simplex_projection(np.append(out.x, 1.0 - out.x.sum()))
-    return w, float(out.fun), evals
+    x = simplex_projection(np.append(out.x, 1.0 - out.x.sum()))
+    return Refinement(weights(x), float(out.fun), evals, out.status == 0)
 
 
 @dataclass(frozen=True)
 class BilevelFit:
     """Result of :func:`bilevel_fit`: the best weights, their ``d_AB``, the landscape
-    (``[(w, d_AB or None), ...]`` of the grid), the refinement's evaluations."""
+    (``[(w, d_AB or None), ...]`` of the grid), the refinement's evaluations and whether
+    it converged (stopped on its tolerances, not on the evaluation budget)."""
 
     raw_weights: np.ndarray
     distance: float
     landscape: list[tuple[list[float], float | None]] = field(default_factory=list)
     failed: list[list[float]] = field(default_factory=list)
     evaluations: int = 0
+    converged: bool = True
 
 
 def bilevel_fit(
@@ -578,10 +657,12 @@ def bilevel_fit(
     k: int,
     *,
     grid: int = 5,
-    tol: float = 1e-3,
-    max_evals: int = 20,
+    tol: float = 1e-4,
+    ftol: float = D_TOL,
+    max_evals: int = MAX_EVALS,
     landscape: Sequence[tuple[Sequence[float], float | None]] | None = None,
     start: np.ndarray | None = None,
+    scales: Sequence[float] | None = None,
 ) -> BilevelFit:
     """Bilevel fit: ``min_w d_AB(w)`` on the simplex, grid then local refinement.
 
@@ -594,10 +675,25 @@ def bilevel_fit(
         Number of terms.
     grid : int
         Points per edge of :func:`simplex_grid`.
+    tol, ftol, max_evals :
+        Of the refinement (:func:`refine_on_simplex`): tolerances on the weights (shares
+        when ``scales`` are given) and on ``d_AB``, and the safety limit on evaluations.
     landscape : sequence, optional
         Grid values already computed (e.g. by jobs); else computed here.
     start : ndarray, optional
         A further candidate start (e.g. the residual fit's weights).
+    scales : sequence of float, optional
+        The terms' minimum costs ``C*_k``: the refinement runs on the effort shares, and a
+        grid of :data:`SHARE_GRID` points per edge of the shares is evaluated too (a grid
+        of raw weights leaves the even mixtures of terms of different units between two of
+        its points, next to a vertex).
+
+    Notes
+    -----
+    The refinement runs from the :data:`STARTS` best points (of the grids and ``start``)
+    and the best end point is the answer: a search on the simplex can end on a face (a
+    share at 0) that is a local minimum only. ``evaluations`` counts the share grid's and
+    every refinement's; ``converged``: every refinement stopped on its tolerances.
     """
     if landscape is None:
         landscape = [(w.tolist(), objective(w)) for w in simplex_grid(k, grid)]
@@ -610,16 +706,37 @@ def bilevel_fit(
             ok.append((np.asarray(start, dtype=float), float(d0)))
     if not ok:
         raise RuntimeError(f"bilevel fit: every grid point failed ({len(failed)} points)")
-    w0, d0 = min(ok, key=lambda p: p[1])
+    evals = 0
+    if scales is not None:
+        for x in simplex_grid(k, SHARE_GRID):
+            w = shares_to_weights(x, np.asarray(scales, dtype=float))
+            d = objective(w)
+            evals += 1
+            if d is not None:
+                ok.append((w, float(d)))
 
     def safe(w: np.ndarray) -> float:
         d = objective(w)
         return np.inf if d is None else d
 
-    w, d, evals = refine_on_simplex(safe, w0, step=1.0 / (grid - 1), tol=tol, max_evals=max_evals)
-    if not d < d0:
-        w, d = w0, d0
-    return BilevelFit(w, float(d), points, failed, evals)
+    starts = sorted(ok, key=lambda p: p[1])[:STARTS]
+    best: tuple[np.ndarray, float] = starts[0]
+    converged = True
+    for w0, _ in starts:
+        out = refine_on_simplex(
+            safe,
+            w0,
+            step=1.0 / (grid - 1) if scales is None else 1.0 / (SHARE_GRID - 1),
+            tol=tol,
+            ftol=ftol,
+            max_evals=max_evals,
+            scales=scales,
+        )
+        evals += out.evaluations
+        converged = converged and out.converged
+        if out.value < best[1]:
+            best = (out.weights, out.value)
+    return BilevelFit(best[0], float(best[1]), points, failed, evals, converged)
 
 
 class MixturePredictor:
@@ -710,6 +827,71 @@ class MixturePredictor:
         out = self.trajectory(w)
         return None if out is None else predicted_distance(self.movement, *out)
 
+    def min_costs(self) -> list[float] | None:
+        """Each term's cost at its own optimum within the expansion, ``C*_k`` (None: a
+        term's optimum failed)."""
+        out = []
+        for k, fun in enumerate(self.funs):
+            u = self.optimum(np.eye(len(self.funs))[k])
+            if u is None:
+                return None
+            out.append(float(fun(u)[0]))
+        return out
+
+
+def bilevel_uncertainty(
+    predictor: MixturePredictor, raw_weights: np.ndarray, scales: Sequence[float]
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Standard deviations of the bilevel answer's shares and raw weights, by the delta
+    method through the in-expansion predictor.
+
+    The bilevel fit minimizes ``|c - u(theta)|^2`` (eq. 22) over the shares ``theta`` (the
+    first ``K - 1``; the last is ``1 - sum``), where ``c`` are the measured coefficients,
+    of covariance ``sigma^2 P^-1`` (``P``: :attr:`MeasuredMovement.precision`, ``sigma``:
+    the samples' noise, :attr:`MeasuredMovement.noise`) and ``u(theta)`` the predicted
+    optimum's coefficients on the same basis. To first order ``theta - theta* = (J^T
+    J)^-1 J^T (c - u(theta*))`` with ``J = du/dtheta`` (central differences of step
+    :data:`JACOBIAN_STEP`, one-sided at the simplex's faces), so ``cov theta = sigma^2
+    (J^T J)^-1 J^T P^-1 J (J^T J)^-1``; the raw weights' follows by the Jacobian of
+    :func:`shares_to_weights`. ``None`` if a prediction fails or ``J^T J`` is singular (the
+    shares are not identifiable at all).
+    """
+    c = np.asarray(scales, dtype=float)
+    shares = np.asarray(effort_shares(raw_weights, c))
+    k = shares.size
+
+    def coefficients(theta: np.ndarray) -> np.ndarray | None:
+        full = np.append(theta, 1.0 - theta.sum())
+        out = predictor.trajectory(shares_to_weights(np.clip(full, 0.0, None), c))
+        return None if out is None else pack(predicted_coefficients(predictor.movement, *out))
+
+    theta = shares[:-1]
+    columns = []
+    for j in range(k - 1):
+        e = np.zeros(k - 1)
+        e[j] = JACOBIAN_STEP
+        up = theta + e if shares[-1] >= JACOBIAN_STEP else theta
+        down = theta - e if theta[j] >= JACOBIAN_STEP else theta
+        hi, lo = coefficients(up), coefficients(down)
+        if hi is None or lo is None or up is down:
+            return None
+        columns.append((hi - lo) / (up[j] - down[j]))
+    jac = np.column_stack(columns)
+    try:
+        normal_inv = np.linalg.inv(jac.T @ jac)
+        noise_cov = np.linalg.inv(predictor.movement.precision)
+    except np.linalg.LinAlgError:
+        return None
+    sandwich = normal_inv @ jac.T @ noise_cov @ jac @ normal_inv
+    cov_theta = predictor.movement.noise.sigma**2 * sandwich
+    lift = np.vstack([np.eye(k - 1), -np.ones((1, k - 1))])  # shares from theta
+    cov_s = lift @ cov_theta @ lift.T
+    x = np.clip(shares, 0.0, None) / c
+    total = x.sum()
+    dw = np.diag(1.0 / (c * total)) - np.outer(x / total**2, 1.0 / c)
+    cov_w = dw @ cov_s @ dw.T
+    return np.sqrt(np.clip(np.diag(cov_s), 0, None)), np.sqrt(np.clip(np.diag(cov_w), 0, None))
+
 
 # --- helpers shared by the in-process and the service fits ------------------------------
 
@@ -736,6 +918,14 @@ def predicted_distance(
 ) -> float:
     """``d_AB`` (eq. 22) between the measured coefficients and a predicted movement's
     samples (rows of ``q`` per time) projected on the same basis, order and duration."""
+    return distance(predicted_coefficients(movement, t, q), movement.coefficients)
+
+
+def predicted_coefficients(
+    movement: MeasuredMovement, t: Sequence[float] | np.ndarray, q: Sequence[Any] | np.ndarray
+) -> np.ndarray:
+    """A predicted movement's samples (rows of ``q`` per time) projected on the measured
+    movement's basis, order and duration; shape (n, order + 1)."""
     p = movement.projection
     pred = project_trajectory(
         np.asarray(t),
@@ -744,7 +934,7 @@ def predicted_distance(
         order=p.order,
         duration=movement.duration,
     )
-    return distance(np.asarray(pred.values), movement.coefficients)
+    return np.asarray(pred.values)
 
 
 def joint_rms(

@@ -20,14 +20,32 @@ with computed movements by d_AB (eqs 22, 73).
   chord frame (the default: it needs no monotone abscissa, so noisy recordings project) or
   in the paper's y(x) form (``frame="xy"``, the one of ``analysis.hand_path``).
 
+**The noise level** is estimated from the samples alone, before any expansion
+(:func:`estimate_noise`): third-order differences of neighbouring samples (divided
+differences at irregular times, scaled to unit norm) annihilate any quadratic trend and
+leave the noise (Gasser, Sroka & Jennen-Steinmetz 1986); the largest tenth is left out so
+that the few differences that straddle the movement's fastest change do not inflate it. It does not
+depend on the order cap: an estimate taken from the residual at the highest order tried
+is the residual of a truncated expansion when the cap is too low for the movement, and is
+inflated by that truncation.
+
 **The order** (when none is given) is chosen by a rule that stops at the noise
-(:func:`choose_order`): the noise level is estimated from the residual at the highest
-order tried; when it is below ``threshold`` the data are smooth and eq. 21's rule decides
-(the smallest N with ``max_j |q_N(t_j) - q_{N+1}(t_j)| < threshold``); otherwise the order
-minimises generalised cross-validation, ``GCV(N) = (RSS/K) / (1 - p/K)^2`` (K residuals,
-p coefficients; Craven & Wahba 1979), which stops adding coefficients once they fit noise.
-Eq. 21 alone does not stop on noise: every coefficient added to a noisy fit changes it by
-about the noise, so it runs to ``order_max`` or stops at random.
+(:func:`choose_order`): when the noise level is below ``threshold`` the data are smooth
+and eq. 21's rule decides (the smallest N with ``max_j |q_N(t_j) - q_{N+1}(t_j)| <
+threshold``); otherwise ("noise") the smallest N whose residual is the noise, by an F
+test at the level :data:`NOISE_LEVEL`: ``RSS_N / (K - p_N) / sigma^2 <= F_{1 - level}(K -
+p_N, dof_sigma)`` (K residuals, ``p_N`` coefficients; an F rather than a chi^2 test because
+``sigma`` is an estimate with its own degrees of freedom). Eq. 21 alone does not stop on
+noise: every coefficient added to a noisy fit changes it by about the noise, so it runs to
+``order_max`` or stops at random. Generalised cross-validation, ``GCV(N) = (RSS/K) / (1 -
+p/K)^2`` (Craven & Wahba 1979), is the "gcv" rule. Every rule reports ``at_cap``: the
+order is the highest tried (``order_max``, or what the samples allow) without the rule
+being satisfied there, so the expansion may be truncated.
+
+**Degenerate samples** are refused with a :class:`SampleError` saying which: no movement
+(every coordinate spans less than :data:`MOVEMENT_SNR` times the noise), a hand path that
+ends where it starts (its chord within that multiple of the noise: the chord frame
+divides by it), fewer samples than the order needs.
 
 Every problem with the samples raises :class:`SampleError` (a ``ValueError``) whose message
 says what is wrong (unsorted times, NaN, too few points for the order).
@@ -36,6 +54,7 @@ References
 ----------
 Biess A, Nagurka M, Flash T (2006) Biological Cybernetics 94:373-391.
 Craven P, Wahba G (1979) Numerische Mathematik 31:377-403.
+Gasser T, Sroka L, Jennen-Steinmetz C (1986) Biometrika 73:625-633.
 """
 
 from __future__ import annotations
@@ -45,6 +64,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+from scipy.stats import chi2
 from scipy.stats import f as f_dist
 
 from solver.expansion.basis import (
@@ -65,6 +85,9 @@ __all__ = [
     "ORDER_RULES",
     "signature",
     "choose_order",
+    "NoiseEstimate",
+    "estimate_noise",
+    "check_movement",
     "check_samples",
     "project_trajectory",
     "rest_end_values",
@@ -80,6 +103,14 @@ ORDER_RULES = ("auto", "threshold", "noise", "gcv")
 OrderRule = Literal["auto", "threshold", "noise", "gcv"]
 #: Significance level of the "noise" rule's F test.
 NOISE_LEVEL = 0.01
+#: Order of the differences of :func:`estimate_noise` (polynomials below it are annihilated).
+NOISE_DIFFERENCE = 3
+#: Samples that span less than this multiple of their noise level do not move.
+MOVEMENT_SNR = 10.0
+#: Fraction of the squared differences :func:`estimate_noise` keeps (the smallest).
+_KEPT = 0.9
+#: Mean of ``Z^2`` below its ``_KEPT`` quantile, for ``Z ~ N(0, 1)``.
+_TRUNCATED_MEAN = float(chi2.cdf(chi2.ppf(_KEPT, 1), 3) / _KEPT)
 
 
 class SampleError(ValueError):
@@ -102,10 +133,12 @@ class Projection:
         One coefficient vector per coordinate (eq. 13 / eqs 18-19 layout).
     kind : "joint", "hand_path" (the paper's y(x) form) or "hand_chord" (chord frame)
     order_rule : dict
-        How the order was found (:func:`choose_order`): ``rule`` ("given", "threshold" or
-        "gcv"), ``noise`` (the estimated noise level, in the units of the samples), and
-        ``threshold``, ``met``, ``change`` (``max |q_N - q_{N+1}|``) of eq. 21 or ``gcv``
-        (the criterion at each order tried, from the lowest).
+        How the order was found (:func:`choose_order`): ``rule`` ("given", "threshold",
+        "noise" or "gcv"), ``noise`` (the noise level of the samples, :func:`estimate_noise`,
+        in their units), ``at_cap`` (the order is the highest tried without the rule being
+        met), and ``threshold``, ``met``, ``change`` (``max |q_N - q_{N+1}|``) of eq. 21,
+        ``variance_ratio`` (``RSS_N / (K - p_N) / sigma^2``) and ``level`` of the noise
+        rule, or ``gcv`` (the criterion at each order tried, from the lowest).
     rms_residual : float
         Root-mean-square difference between the samples and the fitted expansion.
     abscissa : "x", "y" or None
@@ -199,6 +232,87 @@ def check_samples(t: object, values: object) -> tuple[np.ndarray, np.ndarray]:
     return t, q
 
 
+@dataclass(frozen=True)
+class NoiseEstimate:
+    """The noise level of samples (:func:`estimate_noise`).
+
+    Attributes
+    ----------
+    sigma : float
+        Standard deviation of the noise, in the units of the samples.
+    dof : float
+        Degrees of freedom of ``sigma^2`` as a chi^2 variate (for the F tests of the order
+        rule and of a fit's verdict): ``(n (K - d)) / 3`` for ``n`` coordinates of ``K``
+        samples and differences of order ``d`` (neighbouring differences share samples:
+        measured 2.9 runs per degree of freedom at ``d = 3``, 200 samples).
+    """
+
+    sigma: float
+    dof: float
+
+
+def estimate_noise(
+    t: np.ndarray, values: np.ndarray, order: int = NOISE_DIFFERENCE
+) -> NoiseEstimate:
+    """The noise of samples, from their differences alone.
+
+    For each run of ``order + 1`` neighbouring samples, the divided difference of that order
+    (the weights ``1 / prod_{l != j} (t_j - t_l)``, scaled to unit norm) annihilates every
+    polynomial of lower degree, so on a smooth movement sampled densely enough it is the
+    noise's (Gasser, Sroka & Jennen-Steinmetz 1986, for ``order = 2``). The variance is the
+    mean of the squared differences below their 90th percentile, divided by that truncated
+    mean's value for Gaussian noise (``P(chi^2_3 <= q) / 0.9``, ``q`` the 90th percentile of
+    ``chi^2_1``): the runs across the fastest change of a movement, where the trend is not
+    annihilated, do not inflate it (relative standard deviation 0.086 on 200 samples, against
+    0.116 for the median of ``|e|``).
+
+    Parameters
+    ----------
+    t : ndarray, shape (K,)
+        Strictly increasing sample times (or sample indices, for a path without times).
+    values : ndarray, shape (n, K)
+    order : int
+        Order of the differences.
+
+    Returns
+    -------
+    NoiseEstimate
+        ``sigma = 0`` with fewer than ``order + 2`` samples.
+    """
+    q = np.atleast_2d(np.asarray(values, dtype=float))
+    t = np.asarray(t, dtype=float)
+    if t.size <= order + 1:
+        return NoiseEstimate(0.0, 1.0)
+    runs = np.lib.stride_tricks.sliding_window_view(t, order + 1)  # (K - order, order + 1)
+    gaps = runs[:, :, None] - runs[:, None, :]
+    gaps[:, np.arange(order + 1), np.arange(order + 1)] = 1.0
+    weights = 1.0 / np.prod(gaps, axis=2)
+    weights /= np.linalg.norm(weights, axis=1, keepdims=True)
+    windows = np.lib.stride_tricks.sliding_window_view(q, order + 1, axis=1)
+    squares = np.sort(np.einsum("ij,nij->ni", weights, windows).ravel() ** 2)
+    kept = squares[: max(int(_KEPT * squares.size), 1)]
+    sigma = float(np.sqrt(np.mean(kept) / _TRUNCATED_MEAN))
+    return NoiseEstimate(sigma, max(squares.size / 3.0, 1.0))
+
+
+def check_movement(t: np.ndarray, values: np.ndarray) -> NoiseEstimate:
+    """The noise of checked samples (:func:`estimate_noise`); a :class:`SampleError` if they
+    do not move (every coordinate's range within :data:`MOVEMENT_SNR` noise levels)."""
+    noise = estimate_noise(t, values)
+    extent = float(np.max(np.ptp(np.atleast_2d(values), axis=1)))
+    _check_moves(extent, noise.sigma, "no movement: the largest range of a coordinate")
+    return noise
+
+
+def _check_moves(extent: float, noise: float, what: str) -> None:
+    """A :class:`SampleError` when ``extent`` is within :data:`MOVEMENT_SNR` noise levels."""
+    if not extent > MOVEMENT_SNR * noise:
+        raise SampleError(
+            f"{what} ({extent:.3g}) is within {MOVEMENT_SNR:g} times the noise level of the "
+            f"samples ({noise:.3g}): nothing to project"
+        )
+
+
 def _trapezoid_weights(tau: np.ndarray) -> np.ndarray:
     """Trapezoidal quadrature weights of irregular nodes ``tau`` (sum = span)."""
     w = np.zeros_like(tau)
@@ -258,13 +372,13 @@ def project_trajectory(
         Of the order rule (eq. 21), in the units of ``values``.
     order_max : int
         Highest order the rule tries (also limited by the number of samples).
-    rule : "auto", "threshold" or "gcv"
-        The order rule (:func:`choose_order`).
+    rule : "auto", "threshold", "noise" or "gcv"
+        The order rule (:func:`choose_order`), with the noise level of :func:`estimate_noise`.
 
     Raises
     ------
     SampleError
-        Unsorted or non-finite samples, or too few for the order.
+        Unsorted or non-finite samples, too few for the order, or no movement.
     """
     t, q = check_samples(t, values)
     n = q.shape[0]
@@ -285,6 +399,7 @@ def project_trajectory(
         )
     if order is None and t.size < _min_points(basis, 0 if basis == "jacobi" else 1) + 1:
         raise SampleError(f"too few samples to choose an order: {t.size} given")
+    noise = check_movement(t, q)
 
     if basis == "jacobi":
         rows = []
@@ -314,7 +429,7 @@ def project_trajectory(
 
     first = 0 if basis == "jacobi" else 1
     highest = _highest(basis, t.size, order_max, first)
-    coef, fitted, info = choose_order(fit, resid, first, highest, order, threshold, rule)
+    coef, fitted, info = choose_order(fit, resid, first, highest, noise, order, threshold, rule)
     rms = float(np.sqrt(np.mean((resid - fitted) ** 2)))
     return Projection(
         basis, m, info.pop("order"), coef.tolist(), "joint", info, rms, fitted=particular.T + fitted
@@ -403,6 +518,7 @@ def choose_order(
     data: np.ndarray,
     first: int,
     highest: int,
+    noise: NoiseEstimate,
     order: int | None = None,
     threshold: float = DEFAULT_THRESHOLD,
     rule: OrderRule = "auto",
@@ -419,27 +535,27 @@ def choose_order(
         vanishes at the two end samples, which therefore carry no residual).
     first, highest : int
         The lowest and highest orders to try.
+    noise : NoiseEstimate
+        The noise of the samples (:func:`estimate_noise`), in the units of ``data``.
     order : int, optional
-        A given order: only the noise is estimated.
+        A given order.
     threshold : float
         Of eq. 21, in the units of ``data``.
-    rule : "auto", "threshold" or "gcv"
+    rule : "auto", "threshold", "noise" or "gcv"
         "threshold": eq. 21, the smallest N with ``max |q_N - q_{N+1}| < threshold`` (the
-        last order tried, with ``met = false``, if none); "gcv": the N minimising
-        ``GCV(N) = (RSS_N / K) / (1 - p_N / K)^2`` over ``first..highest`` (K residuals,
-        ``p_N`` coefficients); "auto": eq. 21 when the estimated noise is below
-        ``threshold``, GCV otherwise.
+        last order tried, with ``met = false``, if none); "noise": the smallest N whose
+        residual variance is the noise's, ``RSS_N / (K - p_N) / sigma^2 <= F_{1 - level}(K -
+        p_N, noise.dof)`` (K residuals, ``p_N`` coefficients, ``level``
+        :data:`NOISE_LEVEL`; an F test, as ``sigma`` is itself an estimate); "gcv": the N minimising
+        ``GCV(N) = (RSS_N / K) / (1 - p_N / K)^2`` over ``first..highest``; "auto": eq. 21
+        when the noise is below ``threshold``, "noise" otherwise.
 
     Returns
     -------
     coefficients, fitted, info
-        ``info``: ``order``, ``rule``, ``noise`` and the figures of the rule (module notes).
-
-    Notes
-    -----
-    The noise level is ``sqrt(RSS / (K - p))`` at the highest order tried (at the given
-    order when there is one): the residual of an expansion that has taken up the movement,
-    corrected for the coefficients it fitted.
+        ``info``: ``order``, ``rule``, ``noise``, ``at_cap`` (the order is ``highest`` and
+        the rule was not met below it: the expansion may be truncated) and the figures of
+        the rule (module notes).
     """
     residuals = data.shape[0] * max(data.shape[1] - 2, 1)
     fits: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -452,69 +568,49 @@ def choose_order(
     def rss(order_: int) -> float:
         return float(np.sum((data - get(order_)[1]) ** 2))
 
-    def noise_at(order_: int) -> float:
-        return float(np.sqrt(rss(order_) / max(residuals - get(order_)[0].size, 1)))
+    sigma = noise.sigma
+
+    def done(order_: int, **figures: object) -> tuple[np.ndarray, np.ndarray, dict]:
+        info = {"order": order_, "rule": rule, "noise": sigma, "at_cap": False, **figures}
+        return *get(order_), info
 
     if order is not None:
-        coef, fitted = get(order)
-        return (
-            coef,
-            fitted,
-            {"order": order, "rule": "given", "given": True, "noise": noise_at(order)},
-        )
-    noise = noise_at(highest)
+        rule = "given"  # type: ignore[assignment]
+        return done(order, given=True)
     if rule == "auto":
-        rule = "threshold" if noise < threshold else "noise"
+        rule = "threshold" if sigma < threshold else "noise"
     if rule == "noise":
-        p_max = get(highest)[0].size
-        dof = max(residuals - p_max, 1)
-        for order_ in range(first, highest):
-            extra = p_max - get(order_)[0].size
-            f_stat = (rss(order_) - rss(highest)) / extra / max(noise**2, 1e-300)
-            if f_stat <= f_dist.ppf(1.0 - NOISE_LEVEL, extra, dof):
-                return *get(order_), {
-                    "order": order_,
-                    "rule": "noise",
-                    "noise": noise,
-                    "f": f_stat,
-                    "level": NOISE_LEVEL,
-                }
-        return *get(highest), {
-            "order": highest,
-            "rule": "noise",
-            "noise": noise,
-            "f": None,
-            "level": NOISE_LEVEL,
-        }
+
+        def ratio(order_: int) -> float:
+            dof = max(residuals - get(order_)[0].size, 1)
+            return rss(order_) / dof / max(sigma**2, 1e-300)
+
+        for order_ in range(first, highest + 1):
+            dof = max(residuals - get(order_)[0].size, 1)
+            if ratio(order_) <= f_dist.ppf(1.0 - NOISE_LEVEL, dof, noise.dof):
+                return done(order_, level=NOISE_LEVEL, variance_ratio=ratio(order_))
+        return done(highest, level=NOISE_LEVEL, variance_ratio=ratio(highest), at_cap=True)
     if rule == "gcv":
         gcv = [
             rss(o) / residuals / (1.0 - min(get(o)[0].size / residuals, 0.999)) ** 2
             for o in range(first, highest + 1)
         ]
         best = first + int(np.argmin(gcv))
-        return *get(best), {"order": best, "rule": "gcv", "noise": noise, "gcv": gcv}
+        return done(best, gcv=gcv, at_cap=best == highest and highest > first)
     if rule != "threshold":
         raise SampleError(f"the order rule must be one of {', '.join(ORDER_RULES)}, got {rule!r}")
     change = float("inf")
     for order_ in range(first, highest):
         change = float(np.max(np.abs(get(order_)[1] - get(order_ + 1)[1])))
         if change < threshold:
-            return *get(order_), {
-                "order": order_,
-                "rule": "threshold",
-                "noise": noise,
-                "threshold": threshold,
-                "met": True,
-                "change": change,
-            }
-    return *get(highest), {
-        "order": highest,
-        "rule": "threshold",
-        "noise": noise,
-        "threshold": threshold,
-        "met": False,
-        "change": None if change == float("inf") else change,
-    }
+            return done(order_, threshold=threshold, met=True, change=change)
+    return done(
+        highest,
+        threshold=threshold,
+        met=False,
+        change=None if change == float("inf") else change,
+        at_cap=True,
+    )
 
 
 def project_hand_path(
@@ -540,8 +636,9 @@ def project_hand_path(
         ``x_0 = x_f``, footnote 1), whose abscissa must be strictly monotone.
     order : int, optional
         N; by ``rule`` when omitted (in metres here: ``threshold`` and the noise level).
-    rule : "auto", "threshold" or "gcv"
-        The order rule (:func:`choose_order`).
+    rule : "auto", "threshold", "noise" or "gcv"
+        The order rule (:func:`choose_order`); the noise level is that of the x and y
+        samples (:func:`estimate_noise`, on the sample indices: a path has no times).
 
     Notes
     -----
@@ -563,6 +660,18 @@ def project_hand_path(
     if bad.size:
         i, j = bad[0]
         raise SampleError(f"{'xy'[i]}[{j}] is {xy[i, j]} (not a finite number)")
+    noise = estimate_noise(np.arange(xy.shape[1], dtype=float), xy)
+    reach = np.hypot(*(xy - xy[:, :1]))
+    _check_moves(
+        float(reach.max()),
+        noise.sigma,
+        "no movement: the hand's largest distance from its start (m)",
+    )
+    _check_moves(
+        float(reach[-1]),
+        noise.sigma,
+        "the hand path ends where it starts: its chord (m)",
+    )
     try:
         path = path_frame(frame, xy[:, 0], xy[:, -1])
     except ValueError as exc:
@@ -596,7 +705,7 @@ def project_hand_path(
         coef = full[None, : order_ + 1]
         return coef, coef @ phi[:, : order_ + 1].T
 
-    coef, fitted, info = choose_order(fit, w[None, :], 0, highest, order, threshold, rule)
+    coef, fitted, info = choose_order(fit, w[None, :], 0, highest, noise, order, threshold, rule)
     rms = float(np.sqrt(np.mean((w - fitted[0]) ** 2)))
     kind = "hand_chord" if frame == "chord" else "hand_path"
     return Projection(
