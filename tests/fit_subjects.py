@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from solver import solve_spec
-from solver.contract.spec import ProblemSpec
+from solver.contract.spec import Planar2Spec, ProblemSpec
+from solver.formulation.models import MODELS
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -55,3 +56,49 @@ def specs(task_name: str, terms: list[dict]) -> tuple:
     spec["cost"] = {"type": "sum", "terms": [{"weight": 1.0, "cost": c} for c in terms]}
     parsed = ProblemSpec.model_validate(spec)
     return parsed.model, [t.cost for t in parsed.cost.terms]
+
+
+def truncated(task_name: str, mixture: list[tuple[float, dict]], fraction: float = 0.8,
+              noise: float = 0.003, seed: int = 7) -> tuple[np.ndarray, np.ndarray]:
+    """The optimal movement cut at ``fraction`` of its duration (not at rest at its end),
+    every 8th of the 1001 samples plus N(0, noise^2) rad."""
+    t, q = _optimal(task_name, json.dumps(mixture))
+    keep = np.flatnonzero(t <= fraction * t[-1])[::8]
+    rng = np.random.default_rng(seed)
+    return t[keep], q[:, keep] + noise * rng.standard_normal((q.shape[0], keep.size))
+
+
+def concatenated(task_name: str, mixture: list[tuple[float, dict]], pieces: int = 4,
+                 noise: float = 0.003, seed: int = 7) -> tuple[np.ndarray, np.ndarray]:
+    """``pieces`` optimal movements back and forth in the task's duration (each a
+    ``pieces``-th of it), every 4th sample plus N(0, noise^2) rad."""
+    t, q = _optimal(task_name, json.dumps(mixture))
+    times = np.concatenate([t[:-1] / pieces + i * t[-1] / pieces for i in range(pieces)])
+    rows = np.concatenate([(q if i % 2 == 0 else q[:, ::-1])[:, :-1] for i in range(pieces)], 1)
+    keep = np.arange(0, times.size, 4)
+    rng = np.random.default_rng(seed)
+    return times[keep], rows[:, keep] + noise * rng.standard_normal((q.shape[0], keep.size))
+
+
+def precise_reach(noise: float = 20e-6, distortion: float = 0.01, rest: float = 0.02,
+                  seed: int = 3) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray]:
+    """A manipulandum-like planar reach: 0.14 m in 0.32 s along a straight line, minimum-jerk
+    timing distorted by ``distortion`` (``s(tau + distortion sin(pi tau))``), ``rest`` s at
+    rest before and after, sampled at 1 kHz with N(0, noise^2) m on each hand coordinate.
+
+    Returns the model spec (Table 1's arm), the times, the joint samples (inverse
+    kinematics of the noisy hand) and the noisy hand samples.
+    """
+    model = {"type": "planar2", "l1": 0.3, "l2": 0.32}
+    spec = Planar2Spec(**model)
+    duration = 0.32
+    t = np.arange(0.0, duration + 2 * rest + 1e-9, 1e-3)
+    tau = np.clip((t - rest) / duration, 0.0, 1.0)
+    warped = np.clip(tau + distortion * np.sin(np.pi * tau), 0.0, 1.0)
+    s = 10 * warped**3 - 15 * warped**4 + 6 * warped**5
+    start, end = np.array([-0.07, 0.42]), np.array([0.07, 0.42])
+    hand = start[:, None] + np.outer(end - start, s)
+    hand = hand + noise * np.random.default_rng(seed).standard_normal(hand.shape)
+    entry = MODELS["planar2"]
+    q = np.column_stack([entry.inverse_kinematics(spec, hand[:, j]) for j in range(t.size)])
+    return model, t, np.unwrap(q, axis=1), hand

@@ -265,7 +265,7 @@ def measure(
             + ")"
         )
     s, e, c, rss, precision = _least_squares(times, q, m, order, T, ends)
-    rule = {**rule, "noise": noise.sigma}
+    rule = {**rule, "noise": noise.sigma, "ends": "estimated" if ends is None else "given"}
     p = Projection("jacobi", m, order, c.tolist(), "joint", rule, float(np.sqrt(rss / q.size)))
     zeros = np.zeros((m - 1, q.shape[0]))
     poly = boundary_polynomial(np.vstack([s, zeros]), np.vstack([e, zeros]), T)
@@ -845,48 +845,52 @@ def bilevel_uncertainty(
     """Standard deviations of the bilevel answer's shares and raw weights, by the delta
     method through the in-expansion predictor.
 
-    The bilevel fit minimizes ``|c - u(theta)|^2`` (eq. 22) over the shares ``theta`` (the
-    first ``K - 1``; the last is ``1 - sum``), where ``c`` are the measured coefficients,
-    of covariance ``sigma^2 P^-1`` (``P``: :attr:`MeasuredMovement.precision`, ``sigma``:
-    the samples' noise, :attr:`MeasuredMovement.noise`) and ``u(theta)`` the predicted
-    optimum's coefficients on the same basis. To first order ``theta - theta* = (J^T
-    J)^-1 J^T (c - u(theta*))`` with ``J = du/dtheta`` (central differences of step
-    :data:`JACOBIAN_STEP`, one-sided at the simplex's faces), so ``cov theta = sigma^2
-    (J^T J)^-1 J^T P^-1 J (J^T J)^-1``; the raw weights' follows by the Jacobian of
-    :func:`shares_to_weights`. ``None`` if a prediction fails or ``J^T J`` is singular (the
-    shares are not identifiable at all).
+    The bilevel fit minimizes ``|c - u(theta)|^2`` (eq. 22) over the shares, ``theta``
+    all but the largest (that one is ``1 - sum theta``), where ``c`` are the measured
+    coefficients, of covariance ``sigma^2 P^-1`` (``P``:
+    :attr:`MeasuredMovement.precision`, ``sigma``: the samples' noise,
+    :attr:`MeasuredMovement.noise`) and ``u(theta)`` the predicted optimum's coefficients
+    on the same basis. To first order ``theta - theta* = (J^T J)^-1 J^T (c - u(theta*))``
+    with ``J = du/dtheta`` (central differences of step :data:`JACOBIAN_STEP`, forward at
+    a face of the simplex), so ``cov theta = sigma^2 (J^T J)^-1 J^T P^-1 J (J^T J)^-1``;
+    the raw weights' follows by the Jacobian of :func:`shares_to_weights`. At a vertex or
+    an edge this is the spread of the unconstrained estimate, not the zero spread of an
+    optimum pinned to the face. Infinite where ``J^T J`` is singular (a direction of the
+    shares that does not change the prediction); ``None`` if a prediction fails.
     """
     c = np.asarray(scales, dtype=float)
     shares = np.asarray(effort_shares(raw_weights, c))
     k = shares.size
+    pivot = int(np.argmax(shares))
+    free = [j for j in range(k) if j != pivot]
+    lift = np.zeros((k, k - 1))  # shares = shares* + lift @ (theta - theta*)
+    lift[free, np.arange(k - 1)] = 1.0
+    lift[pivot] = -1.0
 
-    def coefficients(theta: np.ndarray) -> np.ndarray | None:
-        full = np.append(theta, 1.0 - theta.sum())
-        out = predictor.trajectory(shares_to_weights(np.clip(full, 0.0, None), c))
+    def coefficients(delta: np.ndarray) -> np.ndarray | None:
+        full = np.clip(shares + lift @ delta, 0.0, None)
+        out = predictor.trajectory(shares_to_weights(full, c))
         return None if out is None else pack(predicted_coefficients(predictor.movement, *out))
 
-    theta = shares[:-1]
     columns = []
     for j in range(k - 1):
-        e = np.zeros(k - 1)
-        e[j] = JACOBIAN_STEP
-        up = theta + e if shares[-1] >= JACOBIAN_STEP else theta
-        down = theta - e if theta[j] >= JACOBIAN_STEP else theta
-        hi, lo = coefficients(up), coefficients(down)
-        if hi is None or lo is None or up is down:
+        step = np.zeros(k - 1)
+        step[j] = JACOBIAN_STEP
+        back = step if shares[free[j]] >= JACOBIAN_STEP else np.zeros(k - 1)
+        hi, lo = coefficients(step), coefficients(-back)
+        if hi is None or lo is None:
             return None
-        columns.append((hi - lo) / (up[j] - down[j]))
+        columns.append((hi - lo) / (JACOBIAN_STEP + back[j]))
     jac = np.column_stack(columns)
-    try:
-        normal_inv = np.linalg.inv(jac.T @ jac)
-        noise_cov = np.linalg.inv(predictor.movement.precision)
-    except np.linalg.LinAlgError:
-        return None
-    sandwich = normal_inv @ jac.T @ noise_cov @ jac @ normal_inv
-    cov_theta = predictor.movement.noise.sigma**2 * sandwich
-    lift = np.vstack([np.eye(k - 1), -np.ones((1, k - 1))])  # shares from theta
+    normal = jac.T @ jac
+    if np.linalg.cond(normal) > 1e12:
+        inf = np.full(k, np.inf)
+        return inf, inf
+    normal_inv = np.linalg.inv(normal)
+    sandwich = normal_inv @ jac.T @ np.linalg.solve(predictor.movement.precision, jac)
+    cov_theta = predictor.movement.noise.sigma**2 * sandwich @ normal_inv
     cov_s = lift @ cov_theta @ lift.T
-    x = np.clip(shares, 0.0, None) / c
+    x = shares / c
     total = x.sum()
     dw = np.diag(1.0 / (c * total)) - np.outer(x / total**2, 1.0 / c)
     cov_w = dw @ cov_s @ dw.T
