@@ -50,17 +50,20 @@ from service.core.config import Settings
 from service.core.tables import Fit, FitJob, Job, JobState, Movement, Result, new_id, utcnow
 from service.core.values import Value
 from service.domain import jobs
+from solver.applications.assessment import Reason, assess_prediction, hand_error
 from solver.applications.inverse import (
     PREDICTION_SAMPLES,
     MeasuredMovement,
     MixturePredictor,
     bilevel_fit,
+    bilevel_uncertainty,
     effort_shares,
     joint_rms,
     measure,
     mixture_cost,
     predicted_distance,
     residual_fit,
+    share_spread,
     simplex_grid,
 )
 from solver.contract.spec import LIMITS, ModelSpec, ProblemSpec
@@ -166,7 +169,9 @@ class FitRequest(_Strict):
         description="Points per edge of the simplex grid (default 5, 4 for 3 terms, 3 for more).",
     )
     tol: Annotated[float, Field(gt=0, le=0.5)] = Field(
-        1e-3, description="Tolerance of the local refinement on the weights."
+        1e-4,
+        description="Tolerance of the bilevel refinement on the effort shares (it stops on "
+        "this and on 1e-7 in d_AB; 300 evaluations are a safety limit).",
     )
 
 
@@ -525,13 +530,16 @@ def refine(
     movement: MeasuredMovement,
     data: dict[str, Any],
     should_stop: Callable[[], bool] = lambda: False,
-) -> tuple[list[float], int, str | None]:
+) -> tuple[list[float], dict[str, Any], str | None]:
     """The fitted raw weights (no database access): the residual fit's for ``residual``,
-    else the grid's best refined inline (``auto``: the residual fit's weights are a
-    candidate start too), each inner solve a Newton parameter optimization within the
-    expansion (:class:`solver.applications.inverse.MixturePredictor`: no compilation per weight,
-    well
-    under a second each). Returns ``(weights, inline solves, error)``.
+    else the grid's best refined inline on the effort shares (``auto``: the residual fit's
+    weights are a candidate start too), each inner solve a Newton parameter optimization
+    within the expansion (:class:`solver.applications.inverse.MixturePredictor`: no
+    compilation per weight, well under a second each), with the bilevel answer's own
+    uncertainty (:func:`solver.applications.inverse.bilevel_uncertainty`). Returns
+    ``(weights, refinement, error)``; ``refinement``: ``evaluations``, ``converged``,
+    ``min_costs`` (the terms' in-expansion minimum costs) and ``uncertainty`` (``shares``,
+    ``raw_weights``; None if it could not be computed).
 
     ``should_stop()`` is asked before each inner solve.
 
@@ -542,7 +550,7 @@ def refine(
     """
     residual_w = np.asarray(data["residual"]["raw_weights"])
     if body.method == "residual":
-        return residual_w.tolist(), 0, None
+        return residual_w.tolist(), {"evaluations": 0, "converged": True}, None
     spec = validate(body)[0]
     assert spec.cost.type == "sum"
     predictor = MixturePredictor(spec.model, [t.cost for t in spec.cost.terms], movement)
@@ -552,6 +560,7 @@ def refine(
             raise FitStopped
         return predictor(w)
 
+    scales = predictor.min_costs()
     try:
         out = bilevel_fit(
             objective,
@@ -560,10 +569,25 @@ def refine(
             tol=body.tol,
             landscape=[(p["weights"], p["distance"]) for p in data["landscape"]],
             start=residual_w if body.method == "auto" else None,
+            scales=scales,
         )
     except RuntimeError as exc:
-        return [], 0, str(exc)
-    return [float(w) for w in out.raw_weights], out.evaluations, None
+        return [], {"evaluations": 0, "converged": False}, str(exc)
+    spread = None if scales is None else bilevel_uncertainty(predictor, out.raw_weights, scales)
+    refinement = {
+        "evaluations": out.evaluations,
+        "converged": out.converged,
+        "min_costs": scales,
+        "uncertainty": None
+        if spread is None
+        else {"shares": _floats(spread[0]), "raw_weights": _floats(spread[1])},
+    }
+    return [float(w) for w in out.raw_weights], refinement, None
+
+
+def _floats(values: Any) -> list[float | None]:
+    """JSON numbers (None for an infinite or undefined value)."""
+    return [float(v) if np.isfinite(v) else None for v in values]
 
 
 def release(session: Session, fit_id: str, claim: str) -> bool:
@@ -597,7 +621,7 @@ def predict(
     fit_id: str,
     claim: str,
     weights: list[float],
-    evaluations: int,
+    refinement: dict[str, Any],
     error: str | None,
 ) -> Step:
     """After the refinement: submit the prediction job at ``weights`` (or fail the fit),
@@ -614,7 +638,7 @@ def predict(
     movement = validate(body)[1]
     position = len(_rows(session, fit.id))
     to_enqueue = _submit(session, fit, body, movement, [weights], "prediction", position)
-    fit.data = {**(fit.data or {}), "raw_weights": weights, "evaluations": evaluations}
+    fit.data = {**(fit.data or {}), "raw_weights": weights, "refinement": refinement}
     fit.phase = "predict"
     return Step(to_enqueue, POLL)
 
@@ -685,12 +709,24 @@ def _conclude(
     raw = data["raw_weights"]
     min_costs = data["min_costs"]
     distance = rms = None
+    assessment: dict[str, Any] | None = None
+    hand_rms = None
+    refinement = data.get("refinement", {})
+    weights = effort_shares(raw, min_costs) if None not in min_costs else None
+    residual = data["residual"]
     if doc is not None and doc.get("success"):
         t, q = doc["trajectory"]["t"], doc["trajectory"]["q"]
         distance = predicted_distance(movement, t, q)
         rms = joint_rms(movement, t, q)
-    residual = data["residual"]
+        hand = _hand_error(body, movement, t, q)
+        hand_rms = None if hand is None else hand[0]
+        assessment = _assessment(session, body, movement, data, rms, hand, weights)
+    uncertainty = residual["uncertainty"]
+    delta = body.method != "residual" and refinement.get("uncertainty") is not None
+    if delta:
+        uncertainty = refinement["uncertainty"]["raw_weights"]
     fit.result = {
+        "assessment": assessment,
         "method": body.method,
         "movement_id": body.movement_id,
         "boundary": {
@@ -700,11 +736,14 @@ def _conclude(
         },
         "terms": [t.cost for t in body.terms],
         "raw_weights": raw,
-        "weights": effort_shares(raw, min_costs) if None not in min_costs else None,
+        "weights": weights,
         "min_costs": min_costs,
         "distance": distance,
-        "rms": None if rms is None else {"rad": rms, "deg": float(np.degrees(rms))},
-        "uncertainty": residual["uncertainty"],
+        "rms": None
+        if rms is None
+        else {"rad": rms, "deg": float(np.degrees(rms)), "hand_m": hand_rms},
+        "uncertainty": uncertainty,
+        "uncertainty_source": "delta" if delta else "bootstrap",
         "residual": residual,
         "landscape": [
             {k: p[k] for k in ("weights", "distance", "job_id", "state")} for p in data["landscape"]
@@ -714,7 +753,12 @@ def _conclude(
             for p in data["landscape"]
             if p["distance"] is None
         ],
-        "refinement_solves": data["evaluations"],
+        "refinement_solves": refinement.get("evaluations", 0),
+        "refinement": {
+            "evaluations": refinement.get("evaluations", 0),
+            "converged": refinement.get("converged", True),
+            "share_uncertainty": (refinement.get("uncertainty") or {}).get("shares"),
+        },
         "prediction_job_id": prediction.id,
         "prediction_state": prediction.state,
         "projection": data["projection"],
@@ -729,6 +773,76 @@ def _conclude(
         else f"the prediction job {prediction.id} did not succeed ({prediction.state})",
     )
     return Step([], None)
+
+
+def _hand_error(
+    body: FitRequest, movement: MeasuredMovement, t: Any, q: Any
+) -> tuple[float, float] | None:
+    """Hand-space RMS (m) of the prediction and the reach (m), for a model with a planar or
+    3-D hand (None otherwise)."""
+    model = _model(body.model)
+    entry = MODELS[model.type]
+    if entry.dim not in (2, 3):
+        return None
+    try:
+        return hand_error(movement, t, q, lambda x: entry.hand(model, x))
+    except NotImplementedError:
+        return None
+
+
+def _stored_warnings(session: Session, movement_id: str | None) -> list[Reason]:
+    """The ``warnings`` stored with a measured movement (``code`` and ``message`` each)."""
+    if movement_id is None:
+        return []
+    row = session.get(Movement, movement_id)
+    if row is None:
+        return []
+    entries = getattr(row, "warnings", None) or (row.details or {}).get("warnings") or []
+    return [
+        Reason(str(e["code"]), str(e.get("message", e["code"])))
+        for e in entries
+        if isinstance(e, dict) and e.get("code")
+    ]
+
+
+def _assessment(
+    session: Session,
+    body: FitRequest,
+    movement: MeasuredMovement,
+    data: dict[str, Any],
+    rms: float,
+    hand: tuple[float, float] | None,
+    shares: list[float] | None,
+) -> dict[str, Any]:
+    """The fit's verdict (:func:`solver.applications.assessment.assess_prediction`)."""
+    refinement = data.get("refinement", {})
+    residual = data["residual"]
+    min_costs = data["min_costs"]
+    spread: list[float] | None = None
+    other = None
+    if shares is not None:
+        residual_sd = share_spread(residual["raw_weights"], residual["uncertainty"], min_costs)
+        if body.method == "residual":
+            spread = residual_sd
+        else:
+            given = (refinement.get("uncertainty") or {}).get("shares")
+            spread = None if given is None else [np.inf if v is None else v for v in given]
+            other = (effort_shares(residual["raw_weights"], min_costs), residual_sd)
+    verdict = assess_prediction(
+        movement,
+        rms,
+        len(body.terms),
+        hand=hand,
+        warnings=_stored_warnings(session, body.movement_id),
+        residual_norm=residual["residual_norm"],
+        shares=shares,
+        uncertainty=spread,
+        residual_shares=other,
+        landscape=None if body.method == "residual" else [p["distance"] for p in data["landscape"]],
+        converged=refinement.get("converged", True),
+        evaluations=refinement.get("evaluations"),
+    )
+    return verdict.as_dict()
 
 
 def _finish(fit: Fit, state: JobState, error: str | None = None) -> None:

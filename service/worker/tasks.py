@@ -584,9 +584,10 @@ def _refine(settings: Settings, fit_id: str, claim: str) -> fits.Step:
         with session_scope(settings.database_url) as session:
             inputs = fits.refinement_inputs(session, fit_id)
         weights: list[float] = []
-        evaluations, error = 0, None
+        refinement: dict[str, Any] = {}
+        error = None
         if inputs is not None:
-            weights, evaluations, error = fits.refine(*inputs, monitor.should_stop)
+            weights, refinement, error = fits.refine(*inputs, monitor.should_stop)
     except fits.FitStopped:
         log.info("fit %s: refinement stopped (cancelled, or its claim was lost)", fit_id)
         _store(settings, lambda session: fits.release(session, fit_id, claim))
@@ -595,7 +596,7 @@ def _refine(settings: Settings, fit_id: str, claim: str) -> fits.Step:
         monitor.close()
     return _store(
         settings,
-        lambda session: fits.predict(session, fit_id, claim, weights, evaluations, error),
+        lambda session: fits.predict(session, fit_id, claim, weights, refinement, error),
     )
 
 

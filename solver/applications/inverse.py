@@ -80,6 +80,7 @@ __all__ = [
     "bilevel_uncertainty",
     "MixturePredictor",
     "effort_shares",
+    "share_spread",
     "mixture_cost",
     "predicted_distance",
     "predicted_coefficients",
@@ -906,6 +907,20 @@ def effort_shares(raw_weights: Sequence[float], min_costs: Sequence[float]) -> l
     x = np.asarray(raw_weights, dtype=float) * np.asarray(min_costs, dtype=float)
     total = x.sum()
     return (x / total).tolist() if total > 0 else [float("nan")] * x.size
+
+
+def share_spread(
+    raw_weights: Sequence[float], raw_sd: Sequence[float], min_costs: Sequence[float]
+) -> list[float]:
+    """Standard deviations of the effort shares (:func:`effort_shares`) of raw weights with
+    independent standard deviations ``raw_sd``, to first order:
+    ``ds_i/dw_j = C*_j (delta_ij X - x_i) / X^2`` (``x = w C*``, ``X = sum x``)."""
+    w, sd = np.asarray(raw_weights, dtype=float), np.asarray(raw_sd, dtype=float)
+    c = np.asarray(min_costs, dtype=float)
+    x = w * c
+    total = x.sum()
+    jac = (np.diag(np.full(w.size, total)) - x[:, None]) * c[None, :] / total**2
+    return np.sqrt((jac**2) @ sd**2).tolist()
 
 
 def mixture_cost(terms: Sequence[dict[str, Any]], weights: Sequence[float]) -> dict[str, Any]:

@@ -72,6 +72,13 @@ def test_residual_then_bilevel_fit_recover_the_mixture(stack: Stack) -> None:
     assert result["rms"]["deg"] == pytest.approx(result["rms"]["rad"] * 57.29577951, rel=1e-9)
     assert 0 < result["distance"] < min(p["distance"] for p in result["landscape"])
     assert len(result["uncertainty"]) == 2 and result["failed"] == []
+    # the verdict: the subject's mixture explains it (at the noise, 0.14 % of the reach)
+    assessment = result["assessment"]
+    assert assessment["verdict"] == "explained", assessment
+    assert assessment["rms_over_noise"] == pytest.approx(1.0, abs=0.2)
+    assert assessment["rms_over_amplitude"] < 0.01
+    assert result["rms"]["hand_m"] == pytest.approx(0.0017, rel=0.4)
+    assert result["uncertainty_source"] == "bootstrap"
     prediction = stack.client.get(f"/v1/jobs/{result['prediction_job_id']}").json()
     assert prediction["state"] == "succeeded"
 
@@ -79,6 +86,9 @@ def test_residual_then_bilevel_fit_recover_the_mixture(stack: Stack) -> None:
     assert fit["state"] == "succeeded", fit
     result = fit["result"]
     assert result["raw_weights"] == pytest.approx([0.8, 0.2], abs=0.05)
+    assert result["assessment"]["verdict"] == "explained", result["assessment"]
+    assert result["refinement"]["converged"] and result["uncertainty_source"] == "delta"
+    assert 0 < result["refinement"]["share_uncertainty"][0] < 0.05
     assert [p["weights"] for p in result["landscape"]] == [[0.0, 1.0], [0.5, 0.5], [1.0, 0.0]]
     assert result["distance"] <= min(p["distance"] for p in result["landscape"]) + 1e-12
     grid_jobs = [j for j in fit["jobs"] if j["role"] == "grid"]
@@ -260,8 +270,8 @@ def test_the_refinement_asks_to_stop_before_each_inner_solve() -> None:
     with pytest.raises(fits.FitStopped):
         fits.refine(body, movement, data, should_stop)
     assert len(asked) == 4
-    weights, evaluations, error = fits.refine(body, movement, data)
-    assert error is None and evaluations > 4
+    weights, refinement, error = fits.refine(body, movement, data)
+    assert error is None and refinement["evaluations"] > 4 and refinement["converged"]
     assert weights[0] == pytest.approx(0.8, abs=0.1)
 
 
