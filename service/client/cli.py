@@ -322,10 +322,20 @@ def _fit(args: argparse.Namespace) -> int:
     result = fit.get("result") or {}
     if not result:
         return 1
+    assessment = result.get("assessment")
+    if assessment:
+        print(
+            f"verdict {assessment['verdict']}: {assessment['rms_over_noise']:.3g} x the noise, "
+            f"{100 * assessment['rms_over_amplitude']:.3g} % of the amplitude"
+        )
+        for reason in assessment["reasons"]:
+            print(f"  {reason['code']}: {reason['message']}")
+    hand = result["rms"].get("hand_m")
     print(
         f"method {result['method']}; d_AB {result['distance']:.6g}; rms "
-        f"{result['rms']['rad']:.4g} rad ({result['rms']['deg']:.3g} deg); prediction job "
-        f"{result['prediction_job_id']}"
+        f"{result['rms']['rad']:.4g} rad ({result['rms']['deg']:.3g} deg"
+        + ("" if hand is None else f", hand {1000 * hand:.3g} mm")
+        + f"); prediction job {result['prediction_job_id']}"
     )
     print(f"{'term':40}  {'raw weight':>10}  {'share':>8}  {'+/-':>8}")
     shares = result.get("weights") or [None] * len(result["raw_weights"])
@@ -334,7 +344,8 @@ def _fit(args: argparse.Namespace) -> int:
     ):
         name = json.dumps(term, separators=(",", ":"))[:40]
         shown = f"{share:8.3f}" if share is not None else f"{'-':>8}"
-        print(f"{name:40}  {raw:10.4f}  {shown}  {err:8.3f}")
+        spread = f"{err:8.3f}" if err is not None else f"{'inf':>8}"
+        print(f"{name:40}  {raw:10.4f}  {shown}  {spread}")
     for failed in result.get("failed") or []:
         print(f"failed grid point {failed['weights']}: {failed['error']}")
     return 0

@@ -525,10 +525,10 @@ def _progress_bar(stream: TextIO) -> _Bar:
 def to_dataframe(answer: Any) -> Any:
     """A ``pandas.DataFrame`` of an answer's rows (its ``items``: the hits of
     :meth:`Client.search`, the table of a sweep, any answer listing ``items``; for a fit of
-    :meth:`Client.fit`, one row per candidate term with its cost spec, ``raw_weight``,
-    ``weight``, ``uncertainty`` and ``min_cost``), or of a plain list of dicts. Nested values
-    (a sweep point's ``parameters``) become columns of their own, named by their keys
-    (``model.eps``).
+    :meth:`Client.fit`, one row per candidate term with the fit's ``verdict`` first, its
+    cost spec, ``raw_weight``, ``weight``, ``uncertainty`` and ``min_cost``), or of a plain
+    list of dicts. Nested values (a sweep point's ``parameters``) become columns of their
+    own, named by their keys (``model.eps``).
 
     Raises ``ImportError`` naming the extra to install when pandas is missing.
     """
@@ -560,16 +560,17 @@ def to_dataframe(answer: Any) -> Any:
 
 
 def _fit_rows(result: dict[str, Any]) -> list[dict[str, Any]]:
-    """One row per term of a fit's ``result``."""
+    """One row per term of a fit's ``result``, the fit's verdict first."""
     columns = {
         "raw_weight": "raw_weights",
         "weight": "weights",
         "uncertainty": "uncertainty",
         "min_cost": "min_costs",
     }
+    verdict = (result.get("assessment") or {}).get("verdict")
     rows = []
     for k, term in enumerate(result.get("terms") or []):
-        row: dict[str, Any] = {"term": k, "cost": term}
+        row: dict[str, Any] = {"verdict": verdict, "term": k, "cost": term}
         for column, key in columns.items():
             values = result.get(key)
             row[column] = values[k] if isinstance(values, list) and k < len(values) else None

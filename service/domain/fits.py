@@ -939,13 +939,15 @@ def cancel(session: Session, fit_id: str) -> bool | None:
 def list_fits(
     session: Session, limit: int = 50, movement_id: str | None = None
 ) -> list[dict[str, Any]]:
-    """The newest fits first (``GET /v1/fits``), those of ``movement_id`` if given."""
+    """The newest fits first (``GET /v1/fits``), those of ``movement_id`` if given; each
+    with its ``verdict`` (None until it has one)."""
     query = select(Fit)
     if movement_id is not None:
         query = query.where(Fit.movement_id == movement_id)
     rows = session.scalars(query.order_by(Fit.created_at.desc(), Fit.id.desc()).limit(limit)).all()
     return [
         {
+            "verdict": ((f.result or {}).get("assessment") or {}).get("verdict"),
             "id": f.id,
             "label": f.label,
             "state": f.state,

@@ -123,8 +123,10 @@ def test_to_dataframe_of_a_fit_has_one_row_per_term() -> None:
     fit = Answer({"id": "f", "state": "succeeded", "result": {
         "terms": [{"type": "msd", "m": 3}, {"type": "expression", "lagrangian": "d3q1**2", "m": 3}],
         "raw_weights": [0.8, 0.2], "weights": [0.9, 0.1], "uncertainty": [0.01, 0.02],
-        "min_costs": [796.6, 12.5]}})
+        "min_costs": [796.6, 12.5], "assessment": {"verdict": "partly", "reasons": []}}})
     frame = fit.to_dataframe()
+    assert list(frame.columns[:2]) == ["verdict", "term"]  # the verdict first
+    assert list(frame["verdict"]) == ["partly", "partly"]
     assert list(frame["term"]) == [0, 1] and list(frame["type"]) == ["msd", "expression"]
     assert list(frame["raw_weight"]) == [0.8, 0.2] and list(frame["weight"]) == [0.9, 0.1]
     assert list(frame["uncertainty"]) == [0.01, 0.02] and list(frame["min_cost"]) == [796.6, 12.5]

@@ -54,7 +54,9 @@ def test_fit_command_prints_the_weights(stack: Stack, tmp_path: Path,
     assert len(rows) == 2
     assert float(rows[0][1]) == pytest.approx(0.8, abs=0.05)
     assert float(rows[1][1]) == pytest.approx(0.2, abs=0.05)
-    assert "d_AB" in out and "deg" in out
+    assert "d_AB" in out and "deg" in out and "hand" in out
+    # the verdict comes first
+    assert out.splitlines()[1].startswith("verdict explained:"), out
 
 
 def test_fit_command_from_a_stored_movement(stack: Stack, capsys: pytest.CaptureFixture[str],

@@ -33,6 +33,9 @@ def test_fit_view(page: Any, live_server: LiveServer) -> None:
     page.goto("/")
     page.click("#jobs-fits-link")
     page.wait_for_selector(f"#fits-table tr[data-id='{fit_id}']")
+    # the verdict is the list's first column
+    first = page.inner_text(f"#fits-table tr[data-id='{fit_id}'] td:first-child")
+    assert first == "explained"
     page.click(f"#fits-table tr[data-id='{fit_id}'] a")
     page.wait_for_selector("#fit-results:not([hidden])")
     wait_plot(page, "plot-fit-weights")
@@ -46,4 +49,8 @@ def test_fit_view(page: Any, live_server: LiveServer) -> None:
         "measured q1", "predicted q1", "measured q2", "predicted q2"]
     wait_plot(page, "plot-fit-hand", count=2)
     wait_plot(page, "plot-fit-speed", count=2)
-    assert "d_AB" in page.inner_text("#fit-summary")
+    summary = page.inner_text("#fit-summary")
+    assert "d_AB" in summary and "hand" in summary
+    # the verdict first, the title not "Fit fit ..."
+    assert summary.splitlines()[0].startswith("verdict explained")
+    assert page.inner_text("#fit-title") == f"Fit {label}"

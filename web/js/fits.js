@@ -15,6 +15,7 @@ export async function showFits() {
   const body = $("#fits-table tbody");
   const page = await api("/v1/fits?limit=100");
   body.replaceChildren(...page.items.map((f) => el("tr", { "data-id": f.id },
+    el("td", {}, verdictBadge(f.verdict)),
     el("td", {}, el("span", { class: `state state-${f.state}` }, f.state)),
     el("td", {}, el("a", { href: `#/fit/${f.id}` }, f.label || f.id.slice(0, 8))),
     el("td", {}, f.method),
@@ -24,6 +25,18 @@ export async function showFits() {
     el("td", { title: f.created_at }, new Date(f.created_at).toLocaleTimeString()))));
   $("#fits-empty").hidden = page.items.length > 0;
   if (page.items.some((f) => !TERMINAL.has(f.state))) later(() => { if (!$("#view-fits").hidden) showFits(); }, 1500);
+}
+
+/** The verdict of a fit as a badge ("—" before it has one). */
+export function verdictBadge(verdict) {
+  if (!verdict) return "—";
+  return el("span", { class: `verdict verdict-${verdict}` }, verdict.replace("_", " "));
+}
+
+/** A fit's title: its label (not prefixed when it already says "fit"), else its id. */
+export function fitTitle(fit) {
+  const label = fit.label || fit.id.slice(0, 8);
+  return /^fit\b/i.test(label) ? label : `Fit ${label}`;
 }
 
 /** Two-link planar forward kinematics for a model spec with l1 and l2 and two joints (the
@@ -61,8 +74,8 @@ function renderLandscape(fit) {
       marker: { size: 12, color: ok.map((p) => p.distance), colorscale: "Viridis", showscale: true } },
     { type: "scatterternary", mode: "markers", name: "fit", a: [r.raw_weights[0]], b: [r.raw_weights[1]], c: [r.raw_weights[2]],
       marker: { size: 14, symbol: "x", color: COLORS[1] } }],
-    { ...LAYOUT, ternary: { aaxis: { title: termName(r.terms[0]) }, baxis: { title: termName(r.terms[1]) },
-      caxis: { title: termName(r.terms[2]) } } }, PLOT_CONFIG);
+    { ...LAYOUT, ternary: { aaxis: { title: { text: termName(r.terms[0]) } }, baxis: { title: { text: termName(r.terms[1]) } },
+      caxis: { title: { text: termName(r.terms[2]) } } } }, PLOT_CONFIG);
     return;
   }
   if (k === 2) {
@@ -100,7 +113,7 @@ function renderOverlay(fit, predicted) {
 
 export async function showFit(id) {
   const fit = await api(`/v1/fits/${encodeURIComponent(id)}`);
-  $("#fit-title").textContent = `Fit ${fit.label || fit.id.slice(0, 8)}`;
+  $("#fit-title").textContent = fitTitle(fit);
   const state = $("#fit-state");
   state.textContent = fit.state;
   state.className = `state state-${fit.state}`;
@@ -118,10 +131,15 @@ export async function showFit(id) {
   const r = fit.result;
   $("#fit-results").hidden = !r;
   if (!r) { later(() => { if (!$("#view-fit").hidden) showFit(id); }, 1000); return; }
+  const a = r.assessment;
   $("#fit-summary").replaceChildren(
+    el("div", { id: "fit-verdict" }, el("b", {}, "verdict "), verdictBadge(a && a.verdict),
+      a ? ` ${fmt(a.rms_over_noise, 3)}× the noise, ${fmt(100 * a.rms_over_amplitude, 3)} % of the amplitude` : ""),
+    ...(a ? a.reasons : []).map((x) => el("div", { class: "reason", "data-code": x.code }, x.message)),
     el("div", {}, el("b", {}, "method "), r.method),
     el("div", {}, el("b", {}, "d_AB "), fmt(r.distance, 5)),
-    el("div", {}, el("b", {}, "rms "), r.rms ? `${fmt(r.rms.rad, 4)} rad (${fmt(r.rms.deg, 3)}°)` : "—"),
+    el("div", {}, el("b", {}, "rms "), r.rms ? `${fmt(r.rms.rad, 4)} rad (${fmt(r.rms.deg, 3)}°)`
+      + (r.rms.hand_m != null ? `, hand ${fmt(1000 * r.rms.hand_m, 3)} mm` : "") : "—"),
     el("div", {}, el("b", {}, "prediction "), el("a", { href: `#/job/${r.prediction_job_id}` }, r.prediction_job_id.slice(0, 8))),
     ...r.failed.map((f) => el("div", { class: "errors" }, `failed grid point ${f.weights.join(" / ")}: ${f.error}`)));
   renderWeights(fit);

@@ -60,6 +60,12 @@ export function showMovements() {
   listMovements();
 }
 
+/** The names of a movement's plane axes (a recording's "plane": xy, xz or yz). */
+function axesOf(m) {
+  const plane = (m.details && m.details.plane) || "xy";
+  return [plane[0], plane[1]];
+}
+
 /** The hand x-y of a movement's samples (a hand path, or the fit of the hand path of joint samples). */
 function handOf(m) {
   const s = m.samples;
@@ -76,7 +82,8 @@ function plotSamples(m) {
     traces.push({ x: s.x, y: s.y, mode: "markers", name: "samples", marker: { size: 4, color: COLORS[0] } });
     const fit = fitted.hand_chord;
     if (fit) traces.push({ x: fit[0], y: fit[1], mode: "lines", name: `projection (chord frame, N=${m.projections.hand_chord.order})`, line: { color: COLORS[1], width: 2 } });
-    layout = { xaxis: { title: { text: "x (m)" } }, yaxis: { title: { text: "y (m)" }, scaleanchor: "x", scaleratio: 1 } };
+    const [ax, ay] = axesOf(m);
+    layout = { xaxis: { title: { text: `${ax} (m)` } }, yaxis: { title: { text: `${ay} (m)` }, scaleanchor: "x", scaleratio: 1 } };
   } else {
     const t = s.t;
     s.values.forEach((row, i) => {
@@ -123,16 +130,21 @@ async function plotNearest(m) {
     : el("p", { class: "muted" }, res.message || "No computed movement of this signature."));
   const hand = handOf(m);
   const traces = hand ? [{ x: hand[0], y: hand[1], mode: "lines", name: "measured", line: { color: "#000", width: 3 } }] : [];
+  // each neighbour drawn from the measured start point (postures differ: shapes compare)
+  const origin = hand ? [hand[0][0], hand[1][0]] : null;
   for (const [i, it] of items.entries()) {
     try {
       const r = await getResult(it.job_id);
       const h = r.analysis && r.analysis.hand;
-      if (h && h[0].length === 2) traces.push({ x: column(h, 0), y: column(h, 1), mode: "lines",
+      if (!h || h[0].length !== 2) continue;
+      const dx = origin ? origin[0] - h[0][0] : 0, dy = origin ? origin[1] - h[0][1] : 0;
+      traces.push({ x: column(h, 0).map((v) => v + dx), y: column(h, 1).map((v) => v + dy), mode: "lines",
         name: `${it.label || it.job_id.slice(0, 8)} (d=${fmt(it.distance, 3)})`, line: { color: COLORS[(i + 1) % COLORS.length], dash: "dash" } });
     } catch (exc) { if (!(exc instanceof ApiError)) throw exc; }
   }
+  const [ax, ay] = axesOf(m);
   Plotly.newPlot("plot-movement-nearest", traces, { margin: { t: 10, r: 10, b: 40, l: 60 },
-    xaxis: { title: { text: "x (m)" } }, yaxis: { title: { text: "y (m)" }, scaleanchor: "x", scaleratio: 1 }, legend: { orientation: "h", y: -0.2 } }, PLOT_CONFIG);
+    xaxis: { title: { text: `${ax} (m)` } }, yaxis: { title: { text: `${ay} (m)` }, scaleanchor: "x", scaleratio: 1 }, legend: { orientation: "h", y: -0.2 } }, PLOT_CONFIG);
 }
 
 export async function showMovement(id) {
