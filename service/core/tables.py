@@ -110,6 +110,9 @@ class Job(Base):
     label: Mapped[str] = mapped_column(String(200), default="")
     model: Mapped[str] = mapped_column(String(40))
     cost: Mapped[str] = mapped_column(String(40))
+    #: Who made the job: ``user`` (a submission), ``fit`` or ``sweep`` (their grid and
+    #: prediction jobs; left out of the default search, migration 0011).
+    purpose: Mapped[str] = mapped_column(String(8), default="user", server_default="user")
     fresh: Mapped[bool] = mapped_column(Boolean, default=False)
     idempotency_key: Mapped[str | None] = mapped_column(String(200), unique=True)
     request_hash: Mapped[str] = mapped_column(String(64))
@@ -194,6 +197,9 @@ class Feature(Base):
     label: Mapped[str] = mapped_column(String(200), default="")
     model: Mapped[str] = mapped_column(String(40), default="")
     cost_type: Mapped[str] = mapped_column(String(40), default="")
+    #: The job's ``purpose`` (``user`` if any user job has the result): the default search
+    #: compares user movements only.
+    purpose: Mapped[str] = mapped_column(String(8), default="user", server_default="user")
     #: Version of the :class:`SearchProjection` of the PostgreSQL ``knn_key`` (0: the
     #: leading coefficients; written with the row by ``service.domain.search_keys.store_features``,
     #: or by the trigger on insert).

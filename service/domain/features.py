@@ -163,11 +163,11 @@ def _hand(document: ResultDocument, key: str) -> tuple[str, int, list[float], An
 
 
 def extract_features(
-    document: ResultDocument | dict[str, Any], result_id: str, job_id: str
+    document: ResultDocument | dict[str, Any], result_id: str, job_id: str, purpose: str = "user"
 ) -> list[Feature]:
     """The feature rows of a succeeded result document (none for a part it does not have,
     none whose coefficients are not all finite, none for a failed solve: search compares
-    succeeded movements only)."""
+    succeeded movements only), with the ``purpose`` of the jobs that have it."""
     document = ResultDocument.of(document)
     if not document.success:
         return []
@@ -189,6 +189,7 @@ def extract_features(
                     label=document.label,
                     model=document.model,
                     cost_type=document.cost_type,
+                    purpose=purpose,
                 )
             )
     return rows

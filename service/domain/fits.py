@@ -400,7 +400,7 @@ def _submit(
     to_enqueue = []
     for position, w in enumerate(points, start):
         spec = _job_spec(body, movement, w, f"fit {fit.label or fit.id[:8]} {role} w={_shown(w)}")
-        job, needs_enqueue = jobs.submit(session, spec)
+        job, needs_enqueue = jobs.submit(session, spec, purpose="fit")
         session.add(
             FitJob(
                 fit_id=fit.id,

@@ -26,7 +26,7 @@ from sqlalchemy.orm import Session, aliased, joinedload, undefer
 
 import solver
 from service.core.config import Settings
-from service.core.tables import Job, JobState, Result, new_id, utcnow
+from service.core.tables import Feature, Job, JobState, Result, new_id, utcnow
 from service.domain.features import extract_features
 from service.domain.search_keys import feature_row, store_features
 from solver.contract.result import ResultDocument, finite
@@ -134,12 +134,15 @@ def submit(
     *,
     fresh: bool = False,
     idempotency_key: str | None = None,
+    purpose: str = "user",
 ) -> tuple[Job, bool]:
     """Create a job for ``spec``, or find the one an idempotency key already made.
 
     A job whose spec has a stored successful result (same canonical hash and solver
     version) is created already succeeded, sharing that result, unless ``fresh``.
-    The job is returned with its ``result`` relationship loaded.
+    The job is returned with its ``result`` relationship loaded. ``purpose``: ``user``, or
+    ``fit`` / ``sweep`` for the jobs those create (left out of the default search); a user
+    job that reuses a fit's or a sweep's result makes its features ``user``.
 
     Returns
     -------
@@ -160,7 +163,7 @@ def submit(
             return existing, False
     tries = 3
     while True:
-        job = _new_job(spec, fresh, request_hash, idempotency_key)
+        job = _new_job(spec, fresh, request_hash, idempotency_key, purpose)
         reused = None if fresh else _reusable_result(session, job.spec_hash)
         if reused is None and not fresh:
             # The same spec being solved: this job follows that solve and takes its result.
@@ -183,7 +186,18 @@ def submit(
             if not tries:
                 raise
             continue  # another submission claimed the solve meanwhile: look again
+        if reused is not None and purpose == "user":
+            _promote(session, reused.id)
         return job, reused is None and job.follows is None
+
+
+def _promote(session: Session, result_id: str) -> None:
+    """A user job has the result ``result_id``: its features are searched by default."""
+    session.execute(
+        update(Feature)
+        .where(Feature.result_id == result_id, Feature.purpose != "user")
+        .values(purpose="user")
+    )
 
 
 def _solving(session: Session, *hashes: str) -> dict[str, str]:
@@ -222,7 +236,11 @@ def _settle_followers(session: Session, job_id: str, result_id: str | None) -> N
 
 
 def _new_job(
-    spec: ProblemSpec, fresh: bool, request_hash: str, idempotency_key: str | None = None
+    spec: ProblemSpec,
+    fresh: bool,
+    request_hash: str,
+    idempotency_key: str | None = None,
+    purpose: str = "user",
 ) -> Job:
     return Job(
         id=new_id(),
@@ -232,6 +250,7 @@ def _new_job(
         label=spec.label,
         model=spec.model.type,
         cost=spec.cost.type,
+        purpose=purpose,
         fresh=fresh,
         idempotency_key=idempotency_key,
         request_hash=request_hash,
@@ -249,11 +268,11 @@ def _settle_reuse(job: Job, reused: Result | None) -> None:
 
 
 def submit_many(
-    session: Session, specs: list[ProblemSpec], *, fresh: bool = False
+    session: Session, specs: list[ProblemSpec], *, fresh: bool = False, purpose: str = "user"
 ) -> list[tuple[Job, bool]]:
     """:func:`submit` for many specs at once (a sweep): one query for the stored results
     of all of them and one insert, instead of a round trip or three per spec."""
-    new = [_new_job(spec, fresh, _request_hash(spec, fresh)) for spec in specs]
+    new = [_new_job(spec, fresh, _request_hash(spec, fresh), None, purpose) for spec in specs]
     stored: dict[str, Result] = {}
     solving: dict[str, str] = {}
     if not fresh:
@@ -278,7 +297,7 @@ def submit_many(
         with session.begin_nested():
             session.add_all(new)
     except IntegrityError:  # another process claimed one of these solves meanwhile
-        return [submit(session, spec, fresh=fresh) for spec in specs]
+        return [submit(session, spec, fresh=fresh, purpose=purpose) for spec in specs]
     return [(job, job.result is None and job.follows is None) for job in new]
 
 
@@ -506,9 +525,12 @@ def finish(
     session.add(result)
     session.flush()
     session.execute(update(Job).where(Job.id == claim_.job_id).values(result_id=result.id))
-    store_features(
-        session, [feature_row(f) for f in extract_features(document, result.id, claim_.job_id)]
-    )
+    purposes = session.scalars(
+        select(Job.purpose).where(or_(Job.id == claim_.job_id, Job.follows == claim_.job_id))
+    ).all()
+    purpose = "user" if "user" in purposes else (purposes[0] if purposes else "user")
+    found = extract_features(document, result.id, claim_.job_id, purpose)
+    store_features(session, [feature_row(f) for f in found])
     _settle_followers(session, claim_.job_id, result.id if success else None)
     return state
 

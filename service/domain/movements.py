@@ -55,6 +55,7 @@ __all__ = [
     "project",
     "store",
     "get_movement",
+    "stored_samples",
     "list_movements",
     "query_of_movement",
 ]
@@ -277,6 +278,12 @@ def get_movement(
     """The movement ``movement_id`` (with its samples if asked), or ``None``."""
     options = [undefer(Movement.samples)] if with_samples else []
     return session.get(Movement, movement_id, options=options)
+
+
+def stored_samples(session: Session, movement_id: str) -> dict[str, Any]:
+    """The stored samples of a movement (empty if there is no such movement)."""
+    found = session.scalar(select(Movement.samples).where(Movement.id == movement_id))
+    return dict(found or {})
 
 
 def features_of(session: Session, movement_ids: list[str]) -> dict[str, list[MovementFeature]]:

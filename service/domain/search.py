@@ -46,7 +46,10 @@ Three execution paths:
 Filters are the same on all paths: equality on the store's label columns (computed:
 model, cost type, label; measured: model, label, subject, session, trial), and each given
 start/end value ``v`` with ``v - tol <= stored <= v + tol`` (``<@`` of a cube box in SQL,
-the same comparisons in numpy).
+the same comparisons in numpy). Computed movements are those of user jobs unless the
+filters ``include`` the jobs of fits or sweeps (``purpose``, migration 0011): a condition
+of the statement, checked on the rows the KNN streams read (the ``eligible`` flag of a key
+partition's rows), so the answer stays exact.
 """
 
 from __future__ import annotations
@@ -86,6 +89,7 @@ __all__ = [
     "APPROX_ROWS",
     "SignatureError",
     "SearchFilters",
+    "PURPOSES",
     "Store",
     "COMPUTED",
     "MEASURED",
@@ -271,6 +275,13 @@ class SearchFilters:
     session: str | None = None
     trial: str | None = None
     exclude_movement: str | None = None
+    #: Computed movements only: the purposes searched besides ``user`` (``fit``, ``sweep``:
+    #: the jobs fits and sweeps made, left out by default).
+    include: tuple[str, ...] = ()
+
+
+#: Purposes of computed movements (:attr:`service.core.tables.Job.purpose`) besides ``user``.
+PURPOSES = ("fit", "sweep")
 
 
 @dataclass(frozen=True)
@@ -284,6 +295,8 @@ class Store:
     filters: tuple[tuple[str, Any], ...]
     #: :class:`SearchFilters` field of the row to leave out, and its column.
     exclude: tuple[str, Any]
+    #: The column of the rows' purpose (computed movements), or None.
+    purpose: Any = None
 
     @property
     def name(self) -> str:
@@ -390,6 +403,7 @@ COMPUTED = Store(
     ),
     (("model", Feature.model), ("cost", Feature.cost_type), ("label", Feature.label)),
     ("exclude_result", Feature.result_id),
+    Feature.purpose,
 )
 MEASURED = Store(
     "measured",
@@ -428,6 +442,8 @@ def _base(store: Store, space: str, kind: str, filters: SearchFilters) -> Select
     name, column = store.exclude
     if getattr(filters, name) is not None:
         query = query.where(column != getattr(filters, name))
+    if store.purpose is not None and set(filters.include) != set(PURPOSES):
+        query = query.where(store.purpose.in_(("user", *filters.include)))
     return query
 
 

@@ -56,7 +56,15 @@ from sqlalchemy.orm import Session
 from service.core.db import get_engine, session_scope
 from service.core.tables import Feature, SearchProjection
 from service.domain.features import parse_signature, per_coordinate
-from service.domain.search import KEY_SIZE, KeySpace, SearchFilters, key_lead, key_spaces, nearest
+from service.domain.search import (
+    KEY_SIZE,
+    PURPOSES,
+    KeySpace,
+    SearchFilters,
+    key_lead,
+    key_spaces,
+    nearest,
+)
 
 __all__ = [
     "MIN_ROWS",
@@ -124,6 +132,7 @@ FEATURE_FIELDS = (
     "label",
     "model",
     "cost_type",
+    "purpose",
 )
 JSON_FIELDS = {"vector", "boundary", "endpoints"}
 
@@ -534,9 +543,11 @@ def store_features(session: Session, rows: Sequence[Mapping[str, Any]]) -> int:
     the active fitted key (``knn_key``, ``key_version``) for rows that have its
     coefficients, else the leading coefficients (version 0), with the end points' cube;
     the rows then go in by one ``COPY``, and the insert trigger, which keys rows that come
-    without a key, is skipped. Elsewhere one executemany ``INSERT``."""
+    without a key, is skipped. Elsewhere one executemany ``INSERT``. A row without a
+    ``purpose`` is a user movement's."""
     if not rows:
         return 0
+    rows = [{"purpose": "user", **r} for r in rows]
     session.flush()  # the results and jobs the rows refer to
     table: Any = Feature.__table__
     if session.get_bind().dialect.name != "postgresql":
@@ -671,7 +682,7 @@ def measure_recall(
     found, needed = 0, []
     for vector, result_id in sample:
         with session_scope(url) as session:
-            filters = SearchFilters(exclude_result=result_id)
+            filters = SearchFilters(exclude_result=result_id, include=PURPOSES)
             exact = nearest(session, signature, kind, vector, k, filters, "index")
             approx = nearest(session, signature, kind, vector, k, filters, "approximate")
         found += len({h.feature_id for h in exact.hits} & {h.feature_id for h in approx.hits})

@@ -155,7 +155,9 @@ def create(
     )
     session.add(sweep)
     session.flush()
-    submitted = jobs.submit_many(session, [spec for _, spec in points], fresh=fresh)
+    submitted = jobs.submit_many(
+        session, [spec for _, spec in points], fresh=fresh, purpose="sweep"
+    )
     session.add_all(
         SweepPoint(sweep_id=sweep.id, position=position, values=shown, job_id=job.id)
         for position, ((shown, _), (job, _)) in enumerate(zip(points, submitted, strict=True))

@@ -92,6 +92,7 @@ __all__ = [
     "project_trajectory",
     "rest_end_values",
     "project_hand_path",
+    "noise_distance",
 ]
 
 #: Threshold of the order rule of eq. 21, in the units of the samples (rad).
@@ -107,6 +108,8 @@ NOISE_LEVEL = 0.01
 NOISE_DIFFERENCE = 3
 #: Samples that span less than this multiple of their noise level do not move.
 MOVEMENT_SNR = 10.0
+#: Draws of :func:`noise_distance`.
+NOISE_DRAWS = 8
 #: Fraction of the squared differences :func:`estimate_noise` keeps (the smallest).
 _KEPT = 0.9
 #: Mean of ``Z^2`` below its ``_KEPT`` quantile, for ``Z ~ N(0, 1)``.
@@ -611,6 +614,53 @@ def choose_order(
         change=None if change == float("inf") else change,
         at_cap=True,
     )
+
+
+def noise_distance(
+    projection: Projection,
+    t: object = None,
+    sigma: float | None = None,
+    draws: int = NOISE_DRAWS,
+    seed: int = 0,
+) -> float:
+    """The distance noise alone puts a projection at: the RMS over ``draws`` of ``d_AB``
+    (eq. 22) between the projection of its own fitted samples and of those plus
+    ``N(0, sigma^2)`` (the noise of its order rule unless given), at the same basis and
+    order. Two recordings of one movement are about ``sqrt(2)`` times this apart.
+
+    Parameters
+    ----------
+    projection : Projection
+        Of :func:`project_trajectory` (then ``t``: its sample times, the duration their
+        span) or :func:`project_hand_path`.
+    """
+    fitted = projection.fitted
+    if fitted is None:
+        raise ValueError("the projection has no fitted samples")
+    noise = float(projection.order_rule.get("noise", 0.0)) if sigma is None else sigma
+    rng = np.random.default_rng(seed)
+    base = np.asarray(projection.values)
+
+    def again(values: np.ndarray) -> np.ndarray:
+        if projection.kind == "joint":
+            redone = project_trajectory(
+                t, values, basis=projection.basis, m=projection.m, order=projection.order
+            )
+        else:
+            frame = (projection.frame or {}).get("frame", "chord")
+            redone = project_hand_path(
+                values[0],
+                values[1],
+                frame=frame,
+                order=projection.order,  # type: ignore[arg-type]
+            )
+        return np.asarray(redone.values)
+
+    squares = [
+        float(np.sum((again(fitted + noise * rng.standard_normal(fitted.shape)) - base) ** 2))
+        for _ in range(draws)
+    ]
+    return float(np.sqrt(np.mean(squares)))
 
 
 def project_hand_path(

@@ -23,6 +23,7 @@ from solver.expansion.basis import signature as solver_signature
 from solver.expansion.projection import (
     Projection,
     SampleError,
+    noise_distance,
     project_hand_path,
     project_trajectory,
 )
@@ -30,6 +31,13 @@ from solver.expansion.projection import (
 __all__ = ["router", "project"]
 
 router = APIRouter(tags=["similarity"])
+
+#: ``same_task``: a nearest neighbour farther than this many noise distances of the query
+#: (:func:`solver.expansion.projection.noise_distance`; two recordings of one movement are
+#: about 1.4 apart) is not the query's movement up to noise.
+FAR_NOISE = 3.0
+#: Default tolerance of ``same_task`` on the end points: rad (joint), m (hand paths).
+SAME_TASK_TOLERANCE = {"joint": 0.05, "hand": 0.02}
 
 
 def project(body: ProjectionRequest) -> Projection:
@@ -161,8 +169,10 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
     notes: list[str] = []
     messages: list[str] = []
     rows_read, recall = 0, None
+    warnings: list[str] = []
     with session_scope(settings.database_url) as session:
         signature, kind, vector, query, exclude = _query(session, body)
+        task = _task(session, body, kind) if body.same_task else None
         try:
             q = search.query_space(signature, vector)
         except search.SignatureError as exc:
@@ -171,14 +181,14 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
         p = search.parse_signature(space)
         signature = solver_signature(p["basis"], p["m"], order, p["n"], p.get("frame"))
         if body.target in ("computed", "all"):
-            outcome, message = _computed(session, body, signature, kind, vector, exclude)
+            outcome, message = _computed(session, body, signature, kind, vector, exclude, task)
             items += [_computed_hit(hit, outcome.order) for hit in outcome.hits]
             method, candidates, notes = outcome.method, outcome.candidates, outcome.notes
             rows_read, recall = outcome.rows_read, outcome.recall
             space, order = outcome.signature, outcome.order
             messages += [message] if message else []
         if body.target in ("measured", "all"):
-            measured = _nearest(session, body, signature, kind, vector, None, "measured")
+            measured = _nearest(session, body, signature, kind, vector, None, "measured", task)
             items += [_measured_hit(hit, measured.order) for hit in measured.hits]
             if body.target == "measured":
                 method, notes, recall = measured.method, measured.notes, measured.recall
@@ -197,6 +207,14 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
                 )
     items = sorted(items, key=lambda hit: hit.distance)[: body.k]
     query.update(signature=signature, kind=kind, vector=vector)
+    if task is not None and task[1] is not None:
+        query["noise_distance"] = task[1]
+        if items and items[0].distance > FAR_NOISE * task[1]:
+            warnings.append(
+                f"the nearest stored movement is far: d_AB {items[0].distance:.4g} is "
+                f"{items[0].distance / task[1]:.3g} times the query's noise distance "
+                f"{task[1]:.3g} (the same movement up to noise: below {FAR_NOISE:g} times)"
+            )
     return SearchOut(
         items=items,
         signature=signature,
@@ -209,8 +227,63 @@ def search_movements(body: SearchRequest, settings: SettingsDep) -> SearchOut:
         recall=recall,
         message="; ".join(messages) if not items and messages else None,
         notes=notes,
+        warnings=warnings,
         query=query,
     )
+
+
+def _task(session: Any, body: SearchRequest, kind: str) -> tuple[list[float], float | None]:
+    """``same_task``: the query's end points (start then end, flat) and its noise distance
+    (None for a computed movement, or when the samples are not at hand)."""
+    if body.job_id is not None:
+        _, feature = search.query_of_job(session, body.job_id, kind)
+        assert feature is not None  # _query found it
+        ends = feature.endpoints
+        if ends is None:
+            raise Invalid("same_task: the job's movement has no end points", field="same_task")
+        return ends, None
+    if body.movement_id is not None:
+        return _movement_task(session, body.movement_id, kind)
+    assert body.samples is not None
+    projection = project(body.samples)
+    if body.samples.trajectory is not None:
+        t = body.samples.trajectory.t
+        q = [list(row) for row in body.samples.trajectory.values]
+        ends = [row[0] for row in q] + [row[-1] for row in q]
+        return ends, noise_distance(projection, t)
+    h = body.samples.hand_path
+    assert h is not None
+    return [h.x[0], h.y[0], h.x[-1], h.y[-1]], noise_distance(projection)
+
+
+def _movement_task(session: Any, movement_id: str, kind: str) -> tuple[list[float], float | None]:
+    """:func:`_task` of a stored measured movement: its stored end points, and the noise
+    distance of its samples re-projected at the stored order."""
+    movement, stored = movements.query_of_movement(session, movement_id, kind)
+    assert movement is not None and stored is not None  # _query found them
+    if stored.endpoints is None:
+        raise Invalid("same_task: the movement has no end points", field="same_task")
+    samples = movements.stored_samples(session, movement_id)
+    p = search.parse_signature(stored.signature)
+    try:
+        if kind == "joint" and samples.get("t") is not None:
+            values = samples.get("values") or samples.get("q")
+            if values is None:
+                return stored.endpoints, None
+            basis = p["basis"]
+            projection = project_trajectory(
+                samples["t"], values, basis=basis, m=p["m"], order=stored.order
+            )
+            return stored.endpoints, noise_distance(projection, samples["t"])
+        if kind != "joint" and samples.get("x") is not None:
+            frame = "chord" if kind == "hand_chord" else "xy"
+            projection = project_hand_path(
+                samples["x"], samples["y"], frame=frame, order=stored.order
+            )
+            return stored.endpoints, noise_distance(projection)
+    except SampleError:
+        pass
+    return stored.endpoints, None
 
 
 def _nearest(
@@ -221,21 +294,33 @@ def _nearest(
     vector: list[float],
     exclude: str | None,
     target: Literal["computed", "measured"],
+    task: tuple[list[float], float | None] | None = None,
 ) -> search.Outcome:
     """The nearest stored movements of one store, with the request's filters (each store
-    applies those of its columns: cost to computed, subject and session to measured)."""
+    applies those of its columns: cost to computed, subject and session to measured);
+    ``task``: the query's end points for ``same_task`` (:func:`_task`)."""
     boundary = body.boundary
+    start = boundary.start if boundary else None
+    end = boundary.end if boundary else None
+    tolerance = boundary.tolerance if boundary else 1e-6
+    if task is not None:
+        half = len(task[0]) // 2
+        start, end = task[0][:half], task[0][half:]
+        tolerance = (
+            body.same_task_tolerance or SAME_TASK_TOLERANCE["joint" if kind == "joint" else "hand"]
+        )
     filters = search.SearchFilters(
         model=body.model,
         cost=body.cost,
         label=body.label,
-        start=boundary.start if boundary else None,
-        end=boundary.end if boundary else None,
-        tolerance=boundary.tolerance if boundary else 1e-6,
+        start=start,
+        end=end,
+        tolerance=tolerance,
         exclude_result=exclude,
         subject=body.subject,
         session=body.session,
         exclude_movement=body.movement_id,
+        include=tuple(body.include),
     )
     try:
         return search.nearest(
@@ -252,9 +337,10 @@ def _computed(
     kind: str,
     vector: list[float],
     exclude: str | None,
+    task: tuple[list[float], float | None] | None = None,
 ) -> tuple[search.Outcome, str | None]:
     """The nearest computed movements and, when there are none, why."""
-    outcome = _nearest(session, body, signature, kind, vector, exclude, "computed")
+    outcome = _nearest(session, body, signature, kind, vector, exclude, "computed", task)
     message = None
     space = outcome.signature
     if not outcome.hits:

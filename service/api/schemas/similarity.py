@@ -215,6 +215,21 @@ class SearchRequest(_Strict):
     subject: str | None = Field(None, description="Measured movements of this subject only.")
     session: str | None = Field(None, description="Measured movements of this session only.")
     boundary: BoundaryFilter | None = None
+    include: list[Literal["fit", "sweep"]] = Field(
+        default_factory=list,
+        max_length=2,
+        description="Computed movements of these purposes too: the grid and prediction jobs "
+        "of fits, the points of sweeps (left out by default).",
+    )
+    same_task: bool = Field(
+        False,
+        description="Only stored movements whose start and end are the query's (within "
+        "'same_task_tolerance'), with a warning when the nearest is farther than "
+        "3 times the query's own noise distance (queries with samples or a movement_id).",
+    )
+    same_task_tolerance: Annotated[float, Field(gt=0, le=MAX_MAGNITUDE)] | None = Field(
+        None, description="Of 'same_task': default 0.05 rad (joint), 0.02 m (hand paths)."
+    )
     method: Literal["auto", "index", "exact", "approximate"] = Field(
         "auto",
         description="auto: the cube index on PostgreSQL (exact), the exact scan elsewhere; "
@@ -241,6 +256,13 @@ class SearchRequest(_Strict):
             )
         if self.vector is not None and self.signature is None:
             raise ValueError("a 'vector' needs its 'signature'")
+        if self.same_task and (self.vector is not None or self.coefficients is not None):
+            raise ValueError(
+                "'same_task' needs a query with end points: 'job_id', 'movement_id' or "
+                "'samples' (a 'vector' or 'coefficients' has none)"
+            )
+        if self.same_task and self.boundary is not None:
+            raise ValueError("give 'same_task' or 'boundary', not both")
         return self
 
 
@@ -289,6 +311,11 @@ class SearchOut(BaseModel):
     )
     message: str | None = Field(description="Why nothing was found, when so.")
     notes: list[str] = Field(description="E.g. why the exact scan was used on PostgreSQL.")
+    warnings: list[str] = Field(
+        default_factory=list,
+        description="same_task: the nearest is farther than 3 times the query's noise "
+        "distance (no stored movement is this one up to noise).",
+    )
     query: dict[str, Any] = Field(description="The query vector, its source and projection.")
 
 
