@@ -178,7 +178,7 @@ def movement_warnings(t: np.ndarray, values: np.ndarray) -> list[Reason]:
     """
     _, speed = speed_profile(t, values)
     peak = float(speed.max())
-    out = []
+    out: list[Reason] = []
     if peak <= 0:
         return out
     for code, value, where in (

@@ -901,7 +901,9 @@ def bilevel_uncertainty(
 # --- helpers shared by the in-process and the service fits ------------------------------
 
 
-def effort_shares(raw_weights: Sequence[float], min_costs: Sequence[float]) -> list[float]:
+def effort_shares(
+    raw_weights: Sequence[float] | np.ndarray, min_costs: Sequence[float] | np.ndarray
+) -> list[float]:
     """``s_k = w_k C*_k / sum_j w_j C*_j``: raw weights as shares of effort, each term
     divided by its own minimum cost ``C*_k`` for the task."""
     x = np.asarray(raw_weights, dtype=float) * np.asarray(min_costs, dtype=float)

@@ -643,17 +643,15 @@ def noise_distance(
 
     def again(values: np.ndarray) -> np.ndarray:
         if projection.kind == "joint":
+            basis: Literal["jacobi", "fourier"] = (
+                "fourier" if projection.basis == "fourier" else "jacobi"
+            )
             redone = project_trajectory(
-                t, values, basis=projection.basis, m=projection.m, order=projection.order
+                t, values, basis=basis, m=projection.m, order=projection.order
             )
         else:
-            frame = (projection.frame or {}).get("frame", "chord")
-            redone = project_hand_path(
-                values[0],
-                values[1],
-                frame=frame,
-                order=projection.order,  # type: ignore[arg-type]
-            )
+            frame: Frame = "xy" if (projection.frame or {}).get("frame") == "xy" else "chord"
+            redone = project_hand_path(values[0], values[1], frame=frame, order=projection.order)
         return np.asarray(redone.values)
 
     squares = [

@@ -276,7 +276,7 @@ def _movement_task(session: Any, movement_id: str, kind: str) -> tuple[list[floa
             )
             return stored.endpoints, noise_distance(projection, samples["t"])
         if kind != "joint" and samples.get("x") is not None:
-            frame = "chord" if kind == "hand_chord" else "xy"
+            frame: Literal["chord", "xy"] = "chord" if kind == "hand_chord" else "xy"
             projection = project_hand_path(
                 samples["x"], samples["y"], frame=frame, order=stored.order
             )
