@@ -70,16 +70,18 @@ def list_fits(
         str | None, Query(max_length=36, description="Only the fits of this stored movement.")
     ] = None,
 ) -> dict[str, Any]:
-    """The newest fits first, with their state and raw weights."""
+    """The newest fits first, with their verdict, state and raw weights."""
     with session_scope(settings.database_url) as session:
         return {"items": fits.list_fits(session, limit, movement_id=movement_id)}
 
 
 @router.get("/{fit_id}", summary="Get a fit")
 def get_fit(fit_id: str, settings: SettingsDep) -> dict[str, Any]:
-    """State, progress (jobs finished of the phase) and, when done, the result: ``weights``
-    (shares of effort), ``raw_weights``, ``distance``, ``rms``, ``uncertainty``,
-    ``landscape``, ``prediction_job_id``, ``method``."""
+    """State, progress (jobs finished of the phase) and, when done, the result: its
+    ``assessment`` (``verdict``: explained, partly or not_explained, and the reasons; the
+    state stays succeeded), ``weights`` (shares of effort), ``raw_weights``, ``distance``,
+    ``rms``, ``uncertainty``, ``refinement``, ``landscape``, ``prediction_job_id``,
+    ``method``."""
     return _load(settings, fit_id)
 
 
