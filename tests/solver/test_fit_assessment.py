@@ -30,6 +30,7 @@ from solver.expansion.projection import (
     NoiseEstimate,
     SampleError,
     estimate_noise,
+    noise_distance,
     project_hand_path,
     project_trajectory,
 )
@@ -116,6 +117,25 @@ def test_degenerate_samples_are_refused_saying_which() -> None:
     t, q = subject("msd-m3", TABLE1_MIX, noise=0.003)
     with pytest.raises(SampleError, match="too few samples for order 9: 10 given"):
         measure(t[::12], q[:, ::12], 3, order=9)
+
+
+def test_noise_distance_is_the_distance_between_two_recordings() -> None:
+    """The d_AB noise alone puts a projection at: two recordings of one movement (other noise
+    seeds) are about sqrt(2) of it apart, on joint samples and on a hand path."""
+    t, q = subject("msd-m3", TABLE1_MIX, noise=0.003)
+    one = project_trajectory(t, q, m=3)
+    apart = []
+    for seed in range(20, 30):
+        t2, q2 = subject("msd-m3", TABLE1_MIX, noise=0.003, seed=seed)
+        other = project_trajectory(t2, q2, m=3, order=one.order)
+        apart.append(np.sum((np.asarray(other.values) - np.asarray(one.values)) ** 2))
+    assert np.sqrt(np.mean(apart)) == pytest.approx(np.sqrt(2) * noise_distance(one, t), rel=0.4)
+    x, y = _lift()
+    path = project_hand_path(x, y)
+    x2, y2 = _lift(seed=2)
+    other = project_hand_path(x2, y2, order=path.order)
+    gap = np.linalg.norm(np.asarray(other.values) - np.asarray(path.values))
+    assert 0.3 < gap / (np.sqrt(2) * noise_distance(path)) < 3
 
 
 # --- the verdict -------------------------------------------------------------------------

@@ -250,10 +250,20 @@ def _task(session: Any, body: SearchRequest, kind: str) -> tuple[list[float], fl
         t = body.samples.trajectory.t
         q = [list(row) for row in body.samples.trajectory.values]
         ends = [row[0] for row in q] + [row[-1] for row in q]
-        return ends, noise_distance(projection, t)
+        return ends, _noise(projection, t)
     h = body.samples.hand_path
     assert h is not None
-    return [h.x[0], h.y[0], h.x[-1], h.y[-1]], noise_distance(projection)
+    return [h.x[0], h.y[0], h.x[-1], h.y[-1]], _noise(projection)
+
+
+def _noise(projection: Projection, t: Any = None) -> float | None:
+    """:func:`~solver.expansion.projection.noise_distance` of a query's projection (None
+    if its noisy copies cannot be projected: an "xy" hand path whose abscissa noise makes
+    non-monotone)."""
+    try:
+        return noise_distance(projection, t)
+    except SampleError:
+        return None
 
 
 def _movement_task(session: Any, movement_id: str, kind: str) -> tuple[list[float], float | None]:
@@ -274,13 +284,13 @@ def _movement_task(session: Any, movement_id: str, kind: str) -> tuple[list[floa
             projection = project_trajectory(
                 samples["t"], values, basis=basis, m=p["m"], order=stored.order
             )
-            return stored.endpoints, noise_distance(projection, samples["t"])
+            return stored.endpoints, _noise(projection, samples["t"])
         if kind != "joint" and samples.get("x") is not None:
             frame: Literal["chord", "xy"] = "chord" if kind == "hand_chord" else "xy"
             projection = project_hand_path(
                 samples["x"], samples["y"], frame=frame, order=stored.order
             )
-            return stored.endpoints, noise_distance(projection)
+            return stored.endpoints, _noise(projection)
     except SampleError:
         pass
     return stored.endpoints, None
