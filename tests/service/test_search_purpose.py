@@ -4,6 +4,7 @@ movements with the query's end points and warns when the nearest is far."""
 
 from __future__ import annotations
 
+import copy
 import uuid
 
 import pytest
@@ -12,7 +13,7 @@ from sqlalchemy import select
 from service.core.db import session_scope
 from service.core.tables import Feature, Job
 from tests.fit_subjects import HAND_JERK, JOINT_JERK, subject, task
-from tests.service.conftest import Stack
+from tests.service.conftest import FAST_SPEC, Stack
 
 MIX = [(0.8, HAND_JERK), (0.2, JOINT_JERK)]
 
@@ -69,6 +70,29 @@ def test_fit_jobs_are_left_out_of_the_default_search(stack: Stack) -> None:
     assert alone["items"][0]["job_id"] == user["id"]
     assert alone["items"][0]["distance"] > 3 * alone["query"]["noise_distance"]
     assert "far" in alone["warnings"][0]
+
+
+def test_sweep_points_are_left_out_of_the_default_search(stack: Stack) -> None:
+    label = f"sweep-purpose-{uuid.uuid4().hex[:6]}"
+    response = stack.client.post("/v1/sweeps", json={
+        "base": {**copy.deepcopy(FAST_SPEC), "label": label},
+        "parameters": [{"path": "duration", "values": [0.9, 1.1]}]})
+    assert response.status_code == 202, response.text
+    points = [row["job_id"] for row in response.json()["items"]]
+    for job_id in points:
+        assert stack.wait(job_id)["state"] == "succeeded"
+    with session_scope(stack.settings.database_url) as session:
+        assert set(session.scalars(select(Job.purpose).where(Job.id.in_(points)))) == {"sweep"}
+    second = stack.client.get(f"/v1/jobs/{points[1]}").json()
+    query = {"job_id": points[0], "k": 10, "label": second["spec"]["label"]}
+    assert stack.client.post("/v1/search", json=query).json()["items"] == []
+    asked = stack.client.post("/v1/search", json={**query, "include": ["sweep"]}).json()
+    assert [hit["job_id"] for hit in asked["items"]] == [points[1]]
+    # a user's submission of the same spec reuses the result and makes it a user movement
+    reused = stack.submit(second["spec"])
+    assert reused["state"] == "succeeded" and reused["id"] != points[1]
+    found = stack.client.post("/v1/search", json=query).json()["items"]
+    assert [hit["job_id"] for hit in found] == [points[1]]
 
 
 @pytest.mark.parametrize("body, field", [

@@ -218,6 +218,17 @@ def test_several_movements_and_a_movement_cut_short_are_not_explained() -> None:
     assert verdict.verdict == "not_explained" and verdict.reasons == [stored]
     t, q = subject("msd-m3", TABLE1_MIX, noise=0.01)
     assert movement_warnings(t, q) == []
+    # a fit's assessment finds them in the samples: the cut-short movement's prediction (the
+    # movement itself, at its noise) is still not explained
+    t, q = truncated("msd-m3", TABLE1_MIX, fraction=0.8)
+    movement = measure(t, q, 3)
+    verdict = assess_prediction(movement, movement.noise.sigma, 2)
+    assert verdict.verdict == "not_explained"
+    assert [r.code for r in verdict.reasons] == ["not_at_rest_end"]
+    t, q = concatenated("msd-m3", TABLE1_MIX)
+    verdict = assess_prediction(measure(t, q, 3), 0.003, 2)
+    assert verdict.verdict == "not_explained"
+    assert "several_peaks" in {r.code for r in verdict.reasons}
 
 
 def test_verdict_thresholds_combine_noise_and_amplitude() -> None:
