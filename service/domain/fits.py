@@ -50,7 +50,12 @@ from service.core.config import Settings
 from service.core.tables import Fit, FitJob, Job, JobState, Movement, Result, new_id, utcnow
 from service.core.values import Value
 from service.domain import jobs
-from solver.applications.assessment import Reason, assess_prediction, hand_error
+from solver.applications.assessment import (
+    Reason,
+    assess_prediction,
+    hand_error,
+    rest_window,
+)
 from solver.applications.inverse import (
     PREDICTION_SAMPLES,
     MeasuredMovement,
@@ -646,8 +651,9 @@ def predict(
 def _start(
     session: Session, fit: Fit, body: FitRequest, spec: ProblemSpec, movement: MeasuredMovement
 ) -> Step:
-    """The residual fit (every method: its bootstrap is the reported uncertainty) and the
-    grid jobs."""
+    """The residual fit (every method: its bootstrap is the reported uncertainty), the
+    residual fit of the window cut at the rest threshold (:func:`_window_fit`) and the grid
+    jobs."""
     assert spec.cost.type == "sum"
     terms = [t.cost for t in spec.cost.terms]
     ends = _ends(body, movement.values.shape[0])
@@ -664,6 +670,7 @@ def _start(
     data: dict[str, Any] = {
         "projection": movement.projection.as_dict(),
         "residual": residual.as_dict(),
+        "window": _window_fit(spec, terms, movement, ends),
     }
     k = len(body.terms)
     points = list(np.eye(k)) if body.method == "residual" else simplex_grid(k, _grid(body))
@@ -671,6 +678,35 @@ def _start(
     fit.data, fit.phase = data, "grid"
     fit.progress = {"phase": "grid", "finished": 0, "total": len(points)}
     return Step(to_enqueue, POLL)
+
+
+def _window_fit(
+    spec: ProblemSpec,
+    terms: list[Any],
+    movement: MeasuredMovement,
+    ends: tuple[list[float] | None, list[float] | None],
+) -> dict[str, Any] | None:
+    """The residual fit's raw weights on the samples of the window whose ends moved to the
+    rest threshold (:func:`solver.applications.assessment.rest_window`), or None when the
+    window has no rest to cut (or too few samples are left)."""
+    start, end = rest_window(movement.t, movement.values)
+    if start <= movement.t[0] and end >= movement.t[-1]:
+        return None
+    keep = (movement.t >= start) & (movement.t <= end)
+    try:
+        cut = residual_fit(
+            spec.model,
+            terms,
+            movement.t[keep],
+            movement.values[:, keep],
+            order=movement.projection.order,
+            start=ends[0],
+            end=ends[1],
+            bootstrap=0,
+        )
+    except (SampleError, ValueError):
+        return None
+    return {"window": [start, end], "raw_weights": cut.raw_weights.tolist()}
 
 
 def _landscape(
@@ -828,10 +864,20 @@ def _assessment(
             given = (refinement.get("uncertainty") or {}).get("shares")
             spread = None if given is None else [np.inf if v is None else v for v in given]
             other = (effort_shares(residual["raw_weights"], min_costs), residual_sd)
+    perturbed = {}
+    window = data.get("window")
+    if shares is not None and window is not None:
+        # the answer moved as the residual fit moves when the window is cut at rest
+        moved = np.subtract(
+            effort_shares(window["raw_weights"], min_costs),
+            effort_shares(residual["raw_weights"], min_costs),
+        )
+        perturbed["window_sensitive"] = (np.asarray(shares) + moved).tolist()
     verdict = assess_prediction(
         movement,
         rms,
         len(body.terms),
+        perturbed=perturbed,
         hand=hand,
         warnings=_stored_warnings(session, body.movement_id),
         residual_norm=residual["residual_norm"],

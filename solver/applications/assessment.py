@@ -53,6 +53,8 @@ __all__ = [
     "Verdict",
     "movement_warnings",
     "speed_profile",
+    "rest_window",
+    "RESTING",
     "assess",
     "assess_prediction",
     "hand_error",
@@ -81,6 +83,9 @@ PARTLY_AMPLITUDE = 0.03
 #: window is below this fraction of its peak (minimum jerk: 4.6 %; the recovery subjects up
 #: to 11 % at 0.01 rad; a movement cut at 80 % of its course: 66 %).
 REST_FRACTION = 0.2
+#: Speed below this fraction of the peak is rest (:func:`rest_window`: the threshold by which
+#: a recording's window is cut to the movement).
+RESTING = 0.05
 #: A speed peak counts when it stands out by this fraction of the highest peak.
 PEAK_PROMINENCE = 0.3
 #: Width of the windows of the speed estimate, as a fraction of the duration.
@@ -204,6 +209,18 @@ def movement_warnings(t: np.ndarray, values: np.ndarray) -> list[Reason]:
             )
         )
     return out
+
+
+def rest_window(t: np.ndarray, values: np.ndarray) -> tuple[float, float]:
+    """The window's ends moved by one rest threshold: the first and last times where the
+    speed (:func:`speed_profile`) crosses :data:`RESTING` of its peak, or the window's own
+    end where the movement is already faster than that there (a window without rest
+    padding stays as it is)."""
+    centres, speed = speed_profile(t, values)
+    moving = speed > RESTING * speed.max()
+    start = float(t[0]) if moving[0] else float(centres[np.argmax(moving)])
+    end = float(t[-1]) if moving[-1] else float(centres[moving.size - 1 - np.argmax(moving[::-1])])
+    return start, end
 
 
 def _faces(shares: np.ndarray) -> Reason | None:

@@ -15,6 +15,7 @@ from solver.applications.assessment import (
     assess_prediction,
     hand_error,
     movement_warnings,
+    rest_window,
 )
 from solver.applications.inverse import (
     MixturePredictor,
@@ -289,6 +290,18 @@ def test_precise_device_reach_is_not_called_unexplained() -> None:
         codes = {r.code for r in verdict.reasons}
         if len(terms) == 3:
             assert "unidentifiable" in codes, verdict
+
+
+def test_rest_window_cuts_rest_padding_only() -> None:
+    """The precise-device reach moves from 0.02 to 0.34 s in a 0.36 s window: the window's
+    ends move to where the speed crosses 5 % of its peak (minimum jerk: 5 % of the course
+    in); a subject without padding keeps its window."""
+    _, t, q, _ = precise_reach()
+    start, end = rest_window(t, q)
+    assert start == pytest.approx(0.02 + 0.05 * 0.32, abs=0.008)
+    assert end == pytest.approx(0.34 - 0.05 * 0.32, abs=0.008)
+    t, q = subject("msd-m3", TABLE1_MIX, noise=0.003)
+    assert rest_window(t, q) == (t[0], t[-1])
 
 
 # --- the bilevel refinement --------------------------------------------------------------
