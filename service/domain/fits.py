@@ -671,6 +671,7 @@ def _start(
         "projection": movement.projection.as_dict(),
         "residual": residual.as_dict(),
         "window": _window_fit(spec, terms, movement, ends),
+        "shoulder": _shoulder_fits(body, spec, terms, movement, ends),
     }
     k = len(body.terms)
     points = list(np.eye(k)) if body.method == "residual" else simplex_grid(k, _grid(body))
@@ -707,6 +708,46 @@ def _window_fit(
     except (SampleError, ValueError):
         return None
     return {"window": [start, end], "raw_weights": cut.raw_weights.tolist()}
+
+
+#: Shifts of the assumed shoulder (m) whose residual fits test the answer's sensitivity.
+SHOULDER_SHIFTS = ((0.05, 0.0), (0.0, 0.05), (-0.05, 0.0), (0.0, -0.05))
+
+
+def _shoulder_fits(
+    body: FitRequest,
+    spec: ProblemSpec,
+    terms: list[Any],
+    movement: MeasuredMovement,
+    ends: tuple[list[float] | None, list[float] | None],
+) -> list[dict[str, Any]]:
+    """For hand samples (``samples.hand``, planar): the residual fit's raw weights with the
+    shoulder assumed 5 cm off in each direction of the plane (the hand samples shifted the
+    other way, converted again by the inverse kinematics); shifts out of reach are left out."""
+    if body.samples is None or body.samples.hand is None or len(body.samples.hand) != 2:
+        return []
+    out = []
+    hand = np.asarray(body.samples.hand, dtype=float)
+    for shift in SHOULDER_SHIFTS:
+        moved = hand - np.asarray(shift)[:, None]
+        samples = body.samples.model_copy(update={"hand": moved.tolist()})
+        try:
+            q = _joint_values(body.model_copy(update={"samples": samples}), spec.model)
+            fit = residual_fit(
+                spec.model,
+                terms,
+                movement.t,
+                q,
+                duration=movement.duration,
+                order=movement.projection.order,
+                start=ends[0],
+                end=ends[1],
+                bootstrap=0,
+            )
+        except (FitError, SampleError, ValueError):
+            continue
+        out.append({"shift": list(shift), "raw_weights": fit.raw_weights.tolist()})
+    return out
 
 
 def _landscape(
@@ -789,6 +830,10 @@ def _conclude(
             for p in data["landscape"]
             if p["distance"] is None
         ],
+        "sensitivity": {
+            "window": data.get("window"),
+            "shoulder": data.get("shoulder") or [],
+        },
         "refinement_solves": refinement.get("evaluations", 0),
         "refinement": {
             "evaluations": refinement.get("evaluations", 0),
@@ -865,14 +910,17 @@ def _assessment(
             spread = None if given is None else [np.inf if v is None else v for v in given]
             other = (effort_shares(residual["raw_weights"], min_costs), residual_sd)
     perturbed = {}
-    window = data.get("window")
-    if shares is not None and window is not None:
-        # the answer moved as the residual fit moves when the window is cut at rest
-        moved = np.subtract(
-            effort_shares(window["raw_weights"], min_costs),
-            effort_shares(residual["raw_weights"], min_costs),
-        )
-        perturbed["window_sensitive"] = (np.asarray(shares) + moved).tolist()
+    if shares is not None:
+        # the answer moved as the residual fit moves when the input does
+        base = np.asarray(effort_shares(residual["raw_weights"], min_costs))
+        for code, fits_ in (
+            ("window_sensitive", [data["window"]] if data.get("window") else []),
+            ("shoulder_sensitive", data.get("shoulder") or []),
+        ):
+            moves = [np.asarray(effort_shares(f["raw_weights"], min_costs)) - base for f in fits_]
+            if moves:
+                largest = max(moves, key=lambda m: float(np.abs(m).max()))
+                perturbed[code] = (np.asarray(shares) + largest).tolist()
     verdict = assess_prediction(
         movement,
         rms,

@@ -336,3 +336,25 @@ def test_the_reaper_requeues_a_lost_refinement_then_fails_it(
         session.get(Fit, fit_id).heartbeat_at = utcnow()
     with session_scope(scratch_settings.database_url) as session:
         assert fits.reap(session, scratch_settings) == []
+
+
+def test_a_fit_of_hand_samples_is_tested_against_the_shoulder(stack: Stack) -> None:
+    """Hand samples: the residual fit again with the shoulder assumed 5 cm off in each
+    direction. The subject's raw weights move by about 0.5 (hand and joint jerk trade off
+    with the posture): the movement is explained, its weights sensitive to the shoulder."""
+    joint = _body(method="residual")
+    q = np.asarray(joint["samples"]["values"])
+    hand = planar2.forward_kinematics(q, Planar2Spec(**joint["model"]))
+    body = {**joint, "samples": {"t": joint["samples"]["t"], "hand": hand.tolist()}}
+    fit = _wait_fit(stack, _start(stack, body)["id"])
+    assert fit["state"] == "succeeded", fit
+    result = fit["result"]
+    shifted = result["sensitivity"]["shoulder"]
+    # -5 cm in x takes the hand out of reach at the end of this reach (left out)
+    assert [s["shift"] for s in shifted] == [[0.05, 0.0], [0.0, 0.05], [0.0, -0.05]]
+    moved = max(abs(s["raw_weights"][0] - result["raw_weights"][0]) for s in shifted)
+    assert moved > 0.2
+    assert result["sensitivity"]["window"] is None  # no rest padding to cut
+    assert result["assessment"]["verdict"] == "explained"
+    codes = {r["code"] for r in result["assessment"]["reasons"]}
+    assert "shoulder_sensitive" in codes and "window_sensitive" not in codes
