@@ -1,7 +1,7 @@
 """Who made a job: ``purpose`` (``user``, ``fit``, ``sweep``) on ``jobs`` and ``features``.
 
 Revision ID: 0011_purpose
-Revises: 0009
+Revises: 0011_fit_publishing
 Create Date: 2026-12-24
 
 The grid and prediction jobs of fits and the points of sweeps are computed movements like
@@ -20,7 +20,7 @@ import sqlalchemy as sa
 from alembic import op
 
 revision: str = "0011_purpose"
-down_revision: str | None = "0009"
+down_revision: str | None = "0011_fit_publishing"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
