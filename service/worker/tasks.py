@@ -613,7 +613,7 @@ def _inline(settings: Settings, fit_id: str, claim: str) -> fits.Step:
             if phase == "start":
                 computed = fits.residual(body, movement)
             else:
-                weights, evaluations, error = fits.refine(body, movement, data, monitor.should_stop)
+                weights, refinement, error = fits.refine(body, movement, data, monitor.should_stop)
     except (fits.FitStopped, budget.BudgetExceeded):
         log.info("fit %s: inline step stopped (cancelled, or its claim was lost)", fit_id)
         _store(settings, lambda session: fits.release(session, fit_id, claim))
@@ -624,7 +624,7 @@ def _inline(settings: Settings, fit_id: str, claim: str) -> fits.Step:
         return _store(settings, lambda session: fits.start(session, fit_id, claim, computed))
     return _store(
         settings,
-        lambda session: fits.predict(session, fit_id, claim, weights, evaluations, error),
+        lambda session: fits.predict(session, fit_id, claim, weights, refinement, error),
     )
 
 
