@@ -38,6 +38,7 @@ nav:
       - Similar movements and measured data: guide/similarity.md
       - Segmentation, plane and lengths of a recording: segmentation.md
       - Fitting cost mixtures: guide/fitting.md
+      - "Fit verdicts: when a fit does not explain the movement": fit-verdicts.md
       - The dashboard: guide/dashboard.md
       - Running in production: guide/production.md
       - Configuration: guide/configuration.md

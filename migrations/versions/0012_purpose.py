@@ -1,6 +1,6 @@
 """Who made a job: ``purpose`` (``user``, ``fit``, ``sweep``) on ``jobs`` and ``features``.
 
-Revision ID: 0011_purpose
+Revision ID: 0012_purpose
 Revises: 0011_fit_publishing
 Create Date: 2026-12-24
 
@@ -19,7 +19,7 @@ from collections.abc import Sequence
 import sqlalchemy as sa
 from alembic import op
 
-revision: str = "0011_purpose"
+revision: str = "0012_purpose"
 down_revision: str | None = "0011_fit_publishing"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
