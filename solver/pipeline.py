@@ -26,6 +26,7 @@ from solver.derivation.from_spec import boundary_values, problem_of
 from solver.derivation.legendre import check_legendre
 from solver.expansion.basis import signature
 from solver.expansion.handpath import Frame
+from solver.formulation.anthropometry import scaled, scaled_parameters
 from solver.formulation.costs import COSTS, check_cost, check_determined
 from solver.formulation.models import MODELS
 from solver.formulation.problem import Problem
@@ -60,6 +61,11 @@ def validate_spec(
     the Dual-number backend (a tenth of a second, where the numba kernels the solve uses
     take seconds: the API validates every submission).
 
+    A model with an ``anthropometry`` block is scaled to the subject here
+    (:func:`solver.formulation.anthropometry.scaled`): the validated spec carries every
+    parameter explicitly, and its result lists them with their sources
+    (``model_parameters``).
+
     A spec is validated once: the result is a :class:`~solver.contract.spec.ValidatedSpec`, which
     travels as it is (``validate_spec`` and :func:`solve_spec` return it unchecked again).
     The Lagrangian comes from the derivation cache in ``cache_dir``
@@ -77,6 +83,7 @@ def validate_spec(
     if isinstance(spec, ValidatedSpec):
         return spec
     spec = ProblemSpec.of(spec)
+    spec = spec.model_copy(update={"model": scaled(spec.model)})
     if spec.boundary.type == "discrete" and spec.boundary.redundancy is not None:
         return ValidatedSpec.accepted(validate_redundancy(spec))
     cost = COSTS[spec.cost.type]
@@ -290,6 +297,8 @@ def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
         },
         "solver_version": __version__,
     }
+    if getattr(spec.model, "anthropometry", None) is not None:
+        result["model_parameters"] = scaled_parameters(spec.model)
     if np.all(np.isfinite(jet[0])):
         result["analysis"] = _analysis(spec, solution, t, jet, result["features"])
         if spec.cost.type == "sum":

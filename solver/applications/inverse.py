@@ -54,6 +54,7 @@ from scipy.optimize import minimize, minimize_scalar
 from solver.derivation.euler_lagrange import compile_lagrangian
 from solver.expansion.basis import Expansion, JacobiBasis, boundary_polynomial, distance
 from solver.expansion.projection import Projection, SampleError, check_samples, project_trajectory
+from solver.formulation.anthropometry import scaled
 from solver.formulation.costs import COSTS, build_lagrangian
 from solver.method.paramopt import ExpansionCost, _damped_newton, pack, unpack
 
@@ -245,8 +246,10 @@ def measure(
 
 
 def _term_costs(model: Any, terms: Sequence[Any], expansion: Expansion) -> list[ExpansionCost]:
-    """Each term's cost eq. 23 on ``expansion`` (derived and compiled once per process)."""
+    """Each term's cost eq. 23 on ``expansion`` (derived and compiled once per process), on
+    the model scaled to its subject (:func:`~solver.formulation.anthropometry.scaled`)."""
     out = []
+    model = scaled(model)
     for cost in terms:
         lag = build_lagrangian(model, cost)
         out.append(ExpansionCost(compile_lagrangian(lag.expr, lag.jet, lag.m), expansion))

@@ -349,6 +349,18 @@ class Features(Block):
     )
 
 
+class ModelParameter(BaseModel):
+    """One length or inertial parameter of a scaled model and where its value came from."""
+
+    name: str
+    value: float
+    unit: str | None
+    source: str = Field(
+        description="de Leva (1996), Table 4 with the subject; 'given' (in the spec, e.g. "
+        "measured from markers); or 'default' (the paper's table)."
+    )
+
+
 class ResultDocument(Reported):
     """The result of one solve (README, "Result JSON")."""
 
@@ -380,6 +392,11 @@ class ResultDocument(Reported):
     analysis: Analysis | None = Field(None, exclude_if=_absent)
     redundancy: Redundancy | None = Field(None, exclude_if=_absent)
     features: Features | None = Field(None, exclude_if=_absent)
+    model_parameters: list[ModelParameter] | None = Field(
+        None,
+        exclude_if=_absent,
+        description="With a model's anthropometry: every parameter used and its source.",
+    )
 
     @classmethod
     def of(cls, document: ResultDocument | dict[str, Any]) -> ResultDocument:

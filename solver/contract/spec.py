@@ -28,6 +28,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from solver.contract.expression import MAX_LENGTH, RESERVED, ExpressionError, jet_names, parse
 
 __all__ = [
+    "AnthropometrySpec",
     "ProblemSpec",
     "ValidatedSpec",
     "PlanarSpec",
@@ -72,6 +73,24 @@ def _unit(unit: str) -> dict[str, Any]:
 # --- models ---------------------------------------------------------------------------
 
 
+class AnthropometrySpec(_Strict):
+    """The subject an arm is scaled to: segment masses, centres of mass and moments of
+    inertia (and lengths not given) from de Leva's (1996) table
+    (:mod:`solver.formulation.anthropometry`)."""
+
+    mass: Annotated[float, Field(gt=0, le=300, allow_inf_nan=False, description="kg")]
+    height: Annotated[float, Field(ge=0.5, le=2.5, allow_inf_nan=False, description="metres")]
+    sex: Literal["female", "male"]
+
+
+#: The subject a planar2 or arm4 spec is scaled to; parameters given in the spec (lengths
+#: measured from markers) take precedence over the table's.
+Anthropometry = Annotated[
+    AnthropometrySpec | None,
+    Field(description="{mass (kg), height (m), sex}: parameters not given from de Leva 1996"),
+]
+
+
 class Planar2Spec(_Strict):
     """Two-link planar arm (Fig. 5). Defaults: Table 2 (Nakano et al. 1999)."""
 
@@ -84,6 +103,7 @@ class Planar2Spec(_Strict):
     r2: Length = 0.17
     I1: Inertia = 0.029
     I2: Inertia = 0.047
+    anthropometry: Anthropometry = None
 
 
 class Arm4Spec(_Strict):
@@ -100,6 +120,7 @@ class Arm4Spec(_Strict):
     I1z: Inertia = 0.0164
     I2x: Inertia = 0.0840
     I2z: Inertia = 0.0140
+    anthropometry: Anthropometry = None
 
 
 class PathSpec(_Strict):
@@ -225,7 +246,7 @@ class MctcSpec(_Strict):
     type: Literal["mctc"]
     plane: Annotated[
         Literal["horizontal", "vertical"],
-        Field(description="horizontal or vertical (gravity along -y)"),
+        Field(description="horizontal or vertical (gravity along -y; -z on arm4)"),
     ] = "horizontal"
     viscosity: JointViscosity = None
     g: Gravity = 9.81
@@ -268,9 +289,10 @@ class ExpressionSpec(_Strict):
     The text is parsed by a whitelist over the Python AST (:mod:`solver.contract.expression`), never
     evaluated. Symbols: ``q1 .. qn`` and derivatives ``dq1, ddq1, d3q1, ..`` up to ``m``,
     ``t``, ``pi``; the hand ``x, y`` (``z``) and its derivatives on models with a hand; the
-    torques ``tau1, tau2`` of eq. 60 and their derivatives (up to ``m - 2``) on the models
-    ``mctc`` applies to, exactly as ``mctc`` with the same ``plane``, ``viscosity`` (default
-    eq. 70 or 71) and ``g`` (vertical plane) defines them.
+    torques ``tau1, tau2`` of eq. 60 (``tau1 .. tau4`` of the Lagrangian on arm4) and their
+    derivatives (up to ``m - 2``) on the models ``mctc`` applies to, exactly as ``mctc``
+    with the same ``plane``, ``viscosity`` (default eq. 70 or 71) and ``g`` (vertical
+    plane) defines them.
     Functions ``sin cos tan exp log sqrt tanh``; operators ``+ - * / **`` with numeric
     exponents ``|p| <= 12``; at most 2000 characters, nesting depth 50. ``F`` must contain
     an ``m``-th derivative, be quadratic in them with a positive-definite Hessian (checked
@@ -283,7 +305,7 @@ class ExpressionSpec(_Strict):
     ]
     m: Annotated[int, Field(ge=1, le=LIMITS["msd_m"], description="highest derivative in F")]
     plane: Annotated[
-        Literal["horizontal", "vertical"], Field(description="plane of tau1, tau2 (as mctc)")
+        Literal["horizontal", "vertical"], Field(description="plane of tau1, tau2, .. (as mctc)")
     ] = "horizontal"
     viscosity: JointViscosity = None
     g: Gravity = 9.81

@@ -268,23 +268,18 @@ def conditions(cost_type: str) -> dict[str, str]:
         model = MODELS[name]
         low, high = model.coordinate_counts()
         if entry.hand_only and high > model.dim:
+            has = f"{low}" if low == high else f"{low} to {high}"
             out[name] = (
-                f"on its own only with at most {model.dim} coordinates ({name} has {low} to "
-                f"{high}): " + _undetermined(cost_type, name)
+                f"on its own only with at most {model.dim} coordinates ({name} has {has}): "
+                + _undetermined(cost_type, name)
             )
     return out
 
 
-#: Models ``msd`` applies to: those with a hand, but not arm4, whose 3 hand coordinates leave
-#: its 4 joint angles undetermined, so ``d^2F/d(q^(m))^2`` is singular everywhere and every
-#: spec would be refused (:func:`solver.method.hybrid.check_problem`). :func:`build_lagrangian`
-#: still builds eq. 47 there.
-MSD_MODELS = HAND_MODELS - {"arm4"}
-
 #: Costs by spec ``type``.
 COSTS: dict[str, CostEntry] = {
     "msd": CostEntry(
-        MSD_MODELS, lambda c: c.m, _msd, "mean-squared derivative of the hand", hand_only=True
+        HAND_MODELS, lambda c: c.m, _msd, "mean-squared derivative of the hand", hand_only=True
     ),
     "path_jerk": CostEntry(
         frozenset({"path"}),
@@ -294,7 +289,10 @@ COSTS: dict[str, CostEntry] = {
         hand_only=True,
     ),
     "mctc": CostEntry(
-        frozenset({"planar2", "planar"}), lambda c: 3, _mctc, "minimum commanded torque change"
+        frozenset({"planar2", "planar", "arm4"}),
+        lambda c: 3,
+        _mctc,
+        "minimum commanded torque change",
     ),
     "geodesic": CostEntry(
         frozenset({"planar2", "arm4", "planar"}),
@@ -363,14 +361,18 @@ def build_lagrangian(model: ModelSpec, cost: CostSpec) -> Lagrangian:
 
     Notes
     -----
-    - ``msd``: ``F = |d^m x_hand / dt^m|^2`` (eq. 47), any model with a hand (offered on
-      all but arm4, where it is singular: :data:`MSD_MODELS`).
+    - ``msd``: ``F = |d^m x_hand / dt^m|^2`` (eq. 47), any model with a hand; on arm4 (and
+      planar arms of more than 2 links) only as a term of a ``sum`` with a joint term of
+      the same order: alone its Legendre matrix ``J^T J`` has rank 3 (:func:`check_determined`).
     - ``path_jerk``: ``F = |d^3 x' / dt^3|^2`` in the shape frame (eqs 75, 77), path
       models; for the ellipse this is eq. 80 in physical time, i.e. without the
       ``a^2 / T^5`` factor of normalized time.
     - ``mctc``: ``F = |d tau / dt|^2`` (eq. 59) with ``tau`` of eq. 60, planar arms;
       ``horizontal``: ``B_h`` (eq. 70), ``N = 0``; ``vertical``: ``B_v`` (eq. 71) and
-      gravity ``g`` along -y (eq. 63). A ``viscosity`` in the spec overrides ``B``.
+      gravity ``g`` along -y (eq. 63). A ``viscosity`` in the spec overrides ``B``. On arm4
+      ``tau`` are the torques of its Lagrangian (eqs 87, 102;
+      :func:`solver.formulation.models.arm4.torque_expr`), without joint viscosity (the
+      paper gives none); ``vertical``: gravity ``g`` along -z.
     - ``geodesic``: ``F = 1/2 q'^T M(q) q' + w V(q)`` (eq. 97 and eq. 103 as corrected:
       the potential inside the integral), ``m = 1``; arm4 (eqs 87, 102) or planar2
       (eq. 61 and the potential of the arm in the vertical plane).

@@ -8,9 +8,9 @@ derivative ``m``:
 - ``t`` (time, s) and ``pi``;
 - on models with a hand: ``x, y`` (and ``z`` in space) and their derivatives up to order
   ``m``, through the model's forward kinematics and total time derivatives;
-- on models with dynamics (planar2): the commanded joint torques ``tau1, tau2`` of eq. 60
-  and their derivatives up to order ``m - 2`` (``tau`` contains ``q''``), exactly as the
-  built-in ``mctc`` cost defines them.
+- on models with dynamics (planar2, planar, arm4): the commanded joint torques ``tau1, tau2``
+  of eq. 60 (``tau1 .. tau4`` of the Lagrangian on arm4) and their derivatives up to order
+  ``m - 2`` (``tau`` contains ``q''``), exactly as the built-in ``mctc`` cost defines them.
 
 :func:`expression_lagrangian` parses a text with :func:`solver.contract.expression.parse` and
 substitutes these definitions, so ``"d3x**2 + d3y**2"`` is the same SymPy expression as the

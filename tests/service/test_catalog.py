@@ -42,13 +42,13 @@ def test_catalog_shape_and_values(stack: Stack) -> None:
     assert models["free"]["hand"] == [] and models["free"]["coordinates"] == ["q1"]
     symbols = costs["expression"]["symbols"]
     assert {"q1", "d6q2", "x", "d6y", "tau1", "d4tau2", "t", "pi"} <= set(symbols["planar2"])
-    assert "z" in symbols["arm4"] and "tau1" not in symbols["arm4"]
+    assert {"z", "tau4", "d4tau4"} <= set(symbols["arm4"]) and "tau5" not in symbols["arm4"]
     assert "x" not in symbols["free"] and "q8" in symbols["free"]
     assert models["arm4"]["coordinates"] == ["theta", "eta", "zeta", "phi"]
     assert models["arm4"]["hand"] == ["x", "y", "z"]
-    # msd on arm4 is singular everywhere (3 hand coordinates, 4 joints): not offered
-    assert "msd" not in models["arm4"]["costs"] and "arm4" not in costs["msd"]["models"]
-    assert set(models["arm4"]["costs"]) == {"geodesic", "expression", "sum"}
+    # msd on arm4 alone is singular everywhere (3 hand coordinates, 4 joints): in a sum only
+    assert "rank 3" in models["arm4"]["cost_conditions"]["msd"]
+    assert set(models["arm4"]["costs"]) == {"msd", "mctc", "geodesic", "expression", "sum"}
 
     assert costs["msd"]["parameters"] == [
         {
@@ -59,7 +59,7 @@ def test_catalog_shape_and_values(stack: Stack) -> None:
             "choices": None,
         }
     ]
-    assert set(costs["mctc"]["models"]) == {"planar2", "planar"}
+    assert set(costs["mctc"]["models"]) == {"planar2", "planar", "arm4"}
     plane = {p["name"]: p for p in costs["mctc"]["parameters"]}["plane"]
     assert plane["choices"] == ["horizontal", "vertical"] and plane["default"] == "horizontal"
     assert "symbols" not in costs["msd"]
@@ -77,7 +77,10 @@ def test_catalog_says_where_a_cost_applies_only_on_conditions(stack: Stack) -> N
     so on both the cost and the model, from the registries (solver.formulation.costs.conditions)."""
     body = stack.client.get("/v1/catalog").json()
     costs, models = _by_type(body["costs"]), _by_type(body["models"])
-    assert set(costs["msd"]["conditions"]) == {"planar"}
+    assert set(costs["msd"]["conditions"]) == {"planar", "arm4"}
+    assert costs["msd"]["conditions"]["arm4"].startswith(
+        "on its own only with at most 3 coordinates (arm4 has 4)"
+    )
     condition = costs["msd"]["conditions"]["planar"]
     assert condition.startswith("on its own only with at most 2 coordinates (planar has 2 to 4)")
     assert "'sum'" in condition and "rank 2" in condition
@@ -120,6 +123,13 @@ def test_every_catalog_pair_builds_and_validates(stack: Stack) -> None:
                 cost = {k: v for k, v in example.items() if k != "type"}
             if cost_type == "sum":
                 cost = {"terms": [{"weight": 1.0, "cost": example}]}
+            if cost_type in model["cost_conditions"]:  # offered in a sum with a joint term
+                m = cost.get("m", 3)
+                joint = {**example, "m": m,
+                         "lagrangian": " + ".join(f"d{m}q{i + 1}**2" for i in range(n))}
+                cost_type, cost = "sum", {"terms": [
+                    {"weight": 1.0, "cost": {"type": cost_type, **cost}},
+                    {"weight": 1.0, "cost": joint}]}
             spec = ProblemSpec.model_validate(
                 {
                     "model": {"type": model["type"], **values},

@@ -87,10 +87,10 @@ def test_msd_planar2_is_the_squared_hand_derivative(m):
 
 
 def test_arm4_hand_acceleration_expression_is_the_squared_hand_acceleration():
-    """msd is not offered on arm4 (W singular: 3 hand coordinates, 4 joints); the same
-    integrand of eq. 47 written as an expression is the squared hand acceleration."""
-    with pytest.raises(ValueError, match="cost 'msd' is not defined for model 'arm4'"):
-        build_lagrangian(ARM4, MsdSpec(type="msd", m=2))
+    """msd on arm4 (offered inside a sum: alone W is singular, 3 hand coordinates, 4 joints)
+    and the same integrand of eq. 47 written as an expression are the squared hand
+    acceleration."""
+    msd = build_lagrangian(ARM4, MsdSpec(type="msd", m=2))
     lag = build_lagrangian(
         ARM4, ExpressionSpec(type="expression", m=2, lagrangian="ddx**2 + ddy**2 + ddz**2")
     )
@@ -98,6 +98,7 @@ def test_arm4_hand_acceleration_expression_is_the_squared_hand_acceleration():
     traj = _trajectory(4, seed=7)
     ref = np.sum(_fd_derivative(_hand_along(ARM4, traj), TIMES, 2) ** 2, axis=0)
     np.testing.assert_allclose(_evaluate(lag, traj, TIMES), ref, rtol=1e-8)
+    np.testing.assert_allclose(_evaluate(msd, traj, TIMES), ref, rtol=1e-8)
 
 
 @pytest.mark.parametrize("model", [ELLIPSE, CLOVER])
@@ -216,7 +217,6 @@ def test_geodesic_planar2_uses_eq61_and_the_vertical_potential():
 @pytest.mark.parametrize(
     "model, cost",
     [
-        (ARM4, MctcSpec(type="mctc")),
         (PLANAR_T1, PathJerkSpec(type="path_jerk")),
         (ARM4, PathJerkSpec(type="path_jerk")),
         (ELLIPSE, GeodesicSpec(type="geodesic")),

@@ -259,9 +259,12 @@ def test_planar2_symbols_and_their_orders():
         validate_spec(spec)
     spec["model"] = {"type": "arm4"}
     spec["boundary"] = {"type": "discrete", "start": {"q": [0.1] * 4}, "end": {"q": [0.2] * 4}}
-    spec["cost"]["lagrangian"] = "dx**2 + dtau1"
+    spec["cost"]["lagrangian"] = "dx**2 + dtau1"  # arm4's tau1 .. tau4 (its Lagrangian)
+    with pytest.raises(ValueError, match=r"derivative of order 3 above m = 1 'dtau1'"):
+        validate_spec(spec)
+    spec["cost"]["lagrangian"] = "dx**2 + tau5"
     with pytest.raises(ValueError, match=r"unknown name \(symbols: q1, dq1, .*, z, dz, t, pi\) "
-                                         r"'dtau1'"):
+                                         r"'tau5'"):
         validate_spec(spec)
 
 
@@ -296,7 +299,8 @@ def test_equal_expressions_share_one_derivation():
 def test_the_catalog_lists_costs_and_symbols_per_model():
     costs = {c["type"]: c for c in catalog().model_dump(mode="json")["costs"]}
     assert set(costs) == {"msd", "path_jerk", "mctc", "geodesic", "expression", "sum"}
-    assert costs["msd"]["models"] == ["planar2", "path", "planar"]  # arm4: singular W
+    assert costs["msd"]["models"] == ["planar2", "arm4", "path", "planar"]
+    assert "J^T J has rank 3" in costs["msd"]["conditions"]["arm4"]  # alone: singular W
     assert costs["expression"]["models"] == ["planar2", "arm4", "path", "planar", "free"]
     m = {p["name"]: p for p in costs["msd"]["parameters"]}["m"]
     assert (m["default"], m["unit"]) == (3, None)
@@ -309,7 +313,7 @@ def test_the_catalog_lists_costs_and_symbols_per_model():
         "x", "dx", "ddx", "d3x", "y", "dy", "ddy", "d3y",
         "tau1", "dtau1", "tau2", "dtau2", "t", "pi",
     ]
-    assert "z" in symbols["arm4"] and "tau1" not in symbols["arm4"]
+    assert {"z", "tau4", "dtau4"} <= set(symbols["arm4"])
     assert symbols["free"][:3] == ["q1", "dq1", "ddq1"] and "q8" in symbols["free"]
     assert "x" not in symbols["free"]
     assert ProblemSpec.model_validate(_free("dq1**2", 1, [0.0], [1.0])).model.coordinates == 1

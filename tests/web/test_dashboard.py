@@ -128,7 +128,7 @@ def test_422_is_shown_next_to_the_field(page: Any, live_server: LiveServer) -> N
               ' "boundary": {"type": "discrete", "start": {"q": [0,0,0,0]}, "end": {"q": [1,1,1,1]}}}')
     page.click("#submit-raw")
     page.locator("#submit-errors li[data-for='cost.bogus']").wait_for()
-    page.fill("#raw-spec", '{"model": {"type": "arm4"}, "cost": {"type": "mctc"},'
+    page.fill("#raw-spec", '{"model": {"type": "arm4"}, "cost": {"type": "path_jerk"},'
               ' "boundary": {"type": "discrete", "start": {"q": [0,0,0,0]}, "end": {"q": [1,1,1,1]}}}')
     page.click("#submit-raw")
     page.locator("#submit-errors li[data-for='cost']").wait_for()

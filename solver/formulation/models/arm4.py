@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from solver.contract.spec import Arm4Spec
-from solver.formulation.models.base import Model, NotDefined
+from solver.formulation.models.base import Model, NotDefined, lagrangian_torques
 
 if TYPE_CHECKING:
     import sympy as sp
@@ -64,6 +64,9 @@ __all__ = [
     "joint_angles",
     "elbow_circle",
     "inverse_kinematics",
+    "MarkerAngles",
+    "marker_angles",
+    "torque_expr",
     "admissible",
     "Arm4Model",
     "MODEL",
@@ -492,6 +495,176 @@ def inverse_kinematics(x_h: ArrayLike, alpha: ArrayLike, spec: Arm4Spec = TABLE6
     return joint_angles(x_e, np.broadcast_to(h, x_e.shape), spec)
 
 
+@dataclass(frozen=True)
+class MarkerAngles:
+    """Joint angles of the arm from shoulder, elbow and hand markers (:func:`marker_angles`).
+
+    Attributes
+    ----------
+    q : ndarray, shape (4, K)
+        ``(theta, eta, zeta, phi)`` per sample, rad.
+    l1, l2 : float
+        Segment lengths measured in 3-D: the medians over the samples of the
+        shoulder-elbow and elbow-hand marker distances, m.
+    lengths : ndarray, shape (2, K)
+        Those distances per sample, m.
+    residual : ndarray, shape (K,)
+        Per sample, how far the markers are from rigid segments of lengths ``l1, l2``:
+        ``sqrt((|x_e| - l1)^2 + (|x_h - x_e| - l2)^2)``, m (marker noise, skin movement,
+        a marker swap).
+    singular : ndarray of bool, shape (K,)
+        Samples at a singular posture, where the angles are one choice among many: the
+        upper arm vertical (``sin theta`` below ``tol``: the z-x-z gimbal, only
+        ``eta + zeta`` or ``eta - zeta`` is defined) or the elbow fully extended or folded
+        (``sin phi`` below ``tol``: the forearm is along the upper arm and ``zeta`` is
+        undefined).
+    """
+
+    q: np.ndarray
+    l1: float
+    l2: float
+    lengths: np.ndarray
+    residual: np.ndarray
+    singular: np.ndarray
+
+    def spec(self, spec: Arm4Spec = TABLE6) -> Arm4Spec:
+        """``spec`` with the measured segment lengths."""
+        return spec.model_copy(update={"l1": self.l1, "l2": self.l2})
+
+
+def marker_angles(
+    shoulder: ArrayLike,
+    elbow: ArrayLike | None,
+    hand: ArrayLike,
+    tol: float = 1e-6,
+) -> MarkerAngles:
+    """Inverse kinematics of the arm from markers: ``theta(x_s, x_e, x_h)`` per sample.
+
+    The unit vectors from shoulder to elbow and from elbow to hand fix the posture, the
+    segment lengths do not enter (they are measured, :class:`MarkerAngles`). With
+    ``u = (x_e - x_s) / |x_e - x_s| = -R1 e_z`` (eqs 104-106's ``l1`` terms):
+    ``theta = arccos(-u_z)``, ``eta = atan2(-u_x, u_y)`` (eqs 108-109); the forearm
+    direction ``f = (x_h - x_e) / |x_h - x_e|`` in the frame ``Rz(eta) Rx(theta)`` is
+    ``c = (-sin zeta sin phi, cos zeta sin phi, -cos phi)``, so
+    ``phi = atan2(sqrt(c_x^2 + c_y^2), -c_z)`` and ``zeta = atan2(-c_x, c_y)``: the same
+    angles as eqs 108-111 on rigid segments, without their ``arccos`` of lengths.
+
+    Parameters
+    ----------
+    shoulder, elbow, hand : array_like, shape (3, K) (shoulder also (3,) or (3, 1))
+        Marker positions in metres, in axes with z up (gravity along -z, eq. 102) and the
+        arm pointing along +y at ``eta = 0``; the shoulder is the origin of the arm.
+        ``hand`` is the end of the forearm segment (wrist or hand marker).
+    elbow : array_like or None
+        ``None`` is refused: a hand path alone leaves the elbow's rotation about the
+        shoulder-hand axis free (sec. 2.7.1).
+    tol : float
+        ``sin theta`` and ``sin phi`` below which a sample is flagged ``singular``.
+
+    Returns
+    -------
+    MarkerAngles
+
+    Raises
+    ------
+    NotDefined
+        Without an elbow marker.
+    ValueError
+        Markers of the wrong shape, not finite, or coinciding (a zero-length segment).
+
+    Notes
+    -----
+    Branch: ``theta`` and ``phi`` in ``[0, pi]`` (elbow flexion non-negative, eq. 115), so
+    the angles are unique given the elbow marker; ``eta`` and ``zeta`` in ``(-pi, pi]`` at
+    the first sample, then continuous along the samples (unwrapped, no ``2 pi`` jumps).
+    Singular postures (``singular``): ``theta = 0`` or ``pi`` and ``phi = 0`` or ``pi``.
+    """
+    if elbow is None:
+        raise NotDefined(
+            "arm4 inverse kinematics needs an elbow marker: a hand path alone leaves the "
+            "elbow free on a circle about the shoulder-hand axis at every sample (eqs "
+            "108-111 need x_e and x_h). The paper's rule (sec. 2.7.1) resolves this "
+            "redundancy only at the final target of a computed movement: from a known "
+            "initial posture, the final posture whose geodesic is shortest (a 'redundancy' "
+            "block of a discrete boundary); it does not give the postures along a "
+            "measured path"
+        )
+    h = np.asarray(hand, dtype=float)
+    if h.ndim != 2 or h.shape[0] != 3:
+        raise ValueError(f"hand must have shape (3, K), got {h.shape}")
+    e = np.asarray(elbow, dtype=float)
+    if e.shape != h.shape:
+        raise ValueError(f"elbow must have the shape of hand {h.shape}, got {e.shape}")
+    s = np.asarray(shoulder, dtype=float)
+    s = s.reshape(3, 1) if s.shape == (3,) else s
+    if s.shape not in ((3, 1), h.shape):
+        raise ValueError(f"shoulder must have shape (3,), (3, 1) or {h.shape}, got {s.shape}")
+    if not (np.all(np.isfinite(s)) and np.all(np.isfinite(e)) and np.all(np.isfinite(h))):
+        raise ValueError("markers must be finite (fill gaps before the inverse kinematics)")
+    upper, fore = e - s, h - e
+    lengths = np.stack([np.linalg.norm(upper, axis=0), np.linalg.norm(fore, axis=0)])
+    if np.any(lengths == 0):
+        k = int(np.flatnonzero(np.any(lengths == 0, axis=0))[0])
+        raise ValueError(f"markers coincide at sample {k}: a segment has length 0")
+    u, f = upper / lengths[0], fore / lengths[1]
+    theta = np.arctan2(np.hypot(u[0], u[1]), -u[2])
+    eta = np.arctan2(-u[0], u[1])
+    ce, se, ct, st = np.cos(eta), np.sin(eta), np.cos(theta), np.sin(theta)
+    g1 = -se * f[0] + ce * f[1]
+    cx = ce * f[0] + se * f[1]
+    cy = ct * g1 + st * f[2]
+    cz = ct * f[2] - st * g1
+    phi = np.arctan2(np.hypot(cx, cy), -cz)
+    zeta = np.arctan2(-cx, cy)
+    l1, l2 = (float(v) for v in np.median(lengths, axis=1))
+    return MarkerAngles(
+        q=np.stack([theta, np.unwrap(eta), np.unwrap(zeta), phi]),
+        l1=l1,
+        l2=l2,
+        lengths=lengths,
+        residual=np.hypot(lengths[0] - l1, lengths[1] - l2),
+        singular=(np.sin(theta) < tol) | (np.sin(phi) < tol),
+    )
+
+
+def torque_expr(
+    q: Sequence[sp.Expr],
+    dq: Sequence[sp.Expr],
+    ddq: Sequence[sp.Expr],
+    spec: Arm4Spec = TABLE6,
+    g: float = 0.0,
+) -> list[sp.Expr]:
+    """Symbolic joint torques of the Lagrangian ``T - V`` (eqs 87, 102).
+
+    ``tau_i = d/dt dT/dtheta'_i - dT/dtheta_i + dV/dtheta_i``
+    (:func:`~solver.formulation.models.base.lagrangian_torques`), i.e.
+    ``M theta'' + C theta' + N`` with ``M`` of eq. 96, ``C`` of eq. 100 and ``N = dV/dtheta``
+    (eq. 99 with the potential). Generalized forces conjugate to the z-x-z angles and the
+    elbow angle: ``tau1`` (elevation theta), ``tau2`` (azimuth eta), ``tau3`` (humeral
+    rotation zeta), ``tau4`` (elbow phi), N m.
+
+    Parameters
+    ----------
+    q, dq, ddq : sequence of 4 sympy.Expr
+    spec : Arm4Spec
+    g : float
+        Gravitational acceleration along -z, m/s^2; 0 (no potential term) for movements
+        without gravity.
+
+    Returns
+    -------
+    list of 4 sympy.Expr
+    """
+    c = constants(spec)
+    return lagrangian_torques(
+        lambda x, v: _kinetic(x, v, c, sp),
+        (lambda x: _potential(x, spec, g, sp)) if g != 0 else None,
+        q,
+        dq,
+        ddq,
+    )
+
+
 def admissible(
     q: ArrayLike,
     zeta_ext: float = -np.pi / 2,
@@ -549,6 +722,8 @@ class Arm4Model(Model):
         "I1z": "upper-arm moment of inertia about its long axis",
         "I2x": "forearm moment of inertia about a transverse axis",
         "I2z": "forearm moment of inertia about its long axis",
+        "anthropometry": "the subject (body mass, height, sex) the parameters not given are "
+        "scaled to (de Leva 1996)",
     }
 
     def coordinates(self, spec: Any) -> tuple[str, ...]:
@@ -574,6 +749,25 @@ class Arm4Model(Model):
 
     def potential_expr(self, spec: Any, q: Sequence[sp.Expr], g: float) -> sp.Expr:
         return potential_expr(q, spec, g)
+
+    def torque_expr(
+        self,
+        spec: Any,
+        q: Sequence[sp.Expr],
+        dq: Sequence[sp.Expr],
+        ddq: Sequence[sp.Expr],
+        viscosity: np.ndarray,
+        g: float,
+    ) -> list[sp.Expr]:
+        tau = torque_expr(q, dq, ddq, spec, g)
+        return [
+            t + sp.Add(*[float(b) * v for b, v in zip(row, dq, strict=True) if b != 0])
+            for t, row in zip(tau, viscosity, strict=True)
+        ]
+
+    def default_viscosity(self, spec: Any, plane: str) -> np.ndarray:
+        """None: the paper gives no joint viscosity for the four-DOF arm."""
+        return np.zeros((4, 4))
 
 
 MODEL = Arm4Model()

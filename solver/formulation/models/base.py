@@ -15,7 +15,7 @@ the pipeline turns it into a message naming the field).
 from __future__ import annotations
 
 import builtins
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar, Literal, get_args, get_origin
 
@@ -27,7 +27,7 @@ if TYPE_CHECKING:
 else:
     from solver.support.lazy import sympy as sp
 
-__all__ = ["Model", "NotDefined", "Parameter", "parameters_of", "unit_of"]
+__all__ = ["Model", "NotDefined", "Parameter", "lagrangian_torques", "parameters_of", "unit_of"]
 
 
 class NotDefined(ValueError):
@@ -83,6 +83,49 @@ def parameters_of(spec_class: type[BaseModel], descriptions: dict[str, str]) -> 
                 name, default, unit_of(field.description), descriptions.get(name, ""), choices
             )
         )
+    return out
+
+
+def lagrangian_torques(
+    kinetic: Callable[[Sequence[sp.Expr], Sequence[sp.Expr]], sp.Expr],
+    potential: Callable[[Sequence[sp.Expr]], sp.Expr] | None,
+    q: Sequence[sp.Expr],
+    dq: Sequence[sp.Expr],
+    ddq: Sequence[sp.Expr],
+) -> list[sp.Expr]:
+    """Joint torques of the Euler-Lagrange equations of ``L = T - V``, derived symbolically.
+
+    ``tau_i = d/dt dT/dq'_i - dT/dq_i + dV/dq_i``, the generalized forces that drive the
+    coordinates along ``q(t)`` (eq. 60 has this form for the two-link arm; eq. 99 is its
+    force-free, gravity-free case).
+
+    Parameters
+    ----------
+    kinetic : callable ``(x, v) -> sympy.Expr``
+        Kinetic energy ``T`` in coordinate and velocity symbols.
+    potential : callable ``(x) -> sympy.Expr``, optional
+        Potential energy ``V``; ``None`` for none (no gravity).
+    q, dq, ddq : sequence of sympy.Expr
+        The coordinates, velocities and accelerations to express ``tau`` in (e.g. jet
+        symbols).
+
+    Returns
+    -------
+    list of sympy.Expr
+        ``tau_1 .. tau_n``, linear in ``ddq``; never expanded or simplified.
+    """
+    n = len(q)
+    x = [sp.Dummy(f"x{i}", real=True) for i in range(n)]
+    v = [sp.Dummy(f"v{i}", real=True) for i in range(n)]
+    a = [sp.Dummy(f"a{i}", real=True) for i in range(n)]
+    T = kinetic(x, v)
+    V = potential(x) if potential is not None else sp.Integer(0)
+    back = dict(zip([*x, *v, *a], [*q, *dq, *ddq], strict=True))
+    out = []
+    for i in range(n):
+        p = sp.diff(T, v[i])
+        tau = sp.Add(*[sp.diff(p, x[j]) * v[j] + sp.diff(p, v[j]) * a[j] for j in range(n)])
+        out.append((tau - sp.diff(T, x[i]) + sp.diff(V, x[i])).xreplace(back))
     return out
 
 

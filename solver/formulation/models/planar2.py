@@ -437,6 +437,8 @@ class Planar2Model(Model):
         "r2": "elbow to forearm centre of mass",
         "I1": "upper-arm moment of inertia about its centre of mass",
         "I2": "forearm moment of inertia about its centre of mass",
+        "anthropometry": "the subject (body mass, height, sex) the parameters not given are "
+        "scaled to (de Leva 1996)",
     }
 
     def coordinates(self, spec: Any) -> tuple[str, ...]:
