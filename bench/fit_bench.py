@@ -15,15 +15,25 @@ boundary, 120 of 1001 samples) with Gaussian noise of 0, 0.001, 0.003 and 0.01 r
 
 Targets: a residual fit under 1 s; a two-term bilevel fit under 30 s with 2 workers.
 
+``--arm4``: a three-term residual fit (MCTC with gravity, joint jerk, geodesic with
+gravity) of one 3-D reach of the 4-DOF arm (a minimum-jerk joint movement, 200 Hz, its
+shoulder, elbow and hand markers with 2 mm noise converted by
+:func:`solver.formulation.models.arm4.marker_angles`), each in a fresh process: ``cold``
+with an empty kernel cache (derivation and compilation included), ``warm`` with the cache
+the cold run filled.
+
     .venv/bin/python bench/fit_bench.py                 # all noise levels, 1 and 2 workers
     .venv/bin/python bench/fit_bench.py --quick         # noise 0.003 only
+    .venv/bin/python bench/fit_bench.py --arm4          # arm4, three terms, cold and warm
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import subprocess
 import sys
+import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -89,13 +99,83 @@ def bilevel(
             "distance": fit.distance}
 
 
+ARM4_TERMS = [
+    {"type": "mctc", "plane": "vertical"},
+    {"type": "expression", "m": 3, "lagrangian": "d3q1**2 + d3q2**2 + d3q3**2 + d3q4**2"},
+    {"type": "geodesic", "gravity_weight": 1.0},
+]
+
+
+def arm4_run(cache_dir: str) -> dict:
+    """One arm4 three-term residual fit in this process with the kernel cache ``cache_dir``."""
+    from solver.contract.spec import ProblemSpec
+    from solver.derivation.kernels import set_default_cache_dir
+    from solver.formulation.models import arm4
+
+    begin = time.perf_counter()
+    set_default_cache_dir(cache_dir)
+    t = np.linspace(0.0, 1.0, 201)
+    s = 10 * t**3 - 15 * t**4 + 6 * t**5
+    q0, q1 = np.array([0.9, -0.4, 0.5, 1.5]), np.array([1.8, 0.2, 0.1, 0.7])
+    q = q0[:, None] + np.outer(q1 - q0, s)
+    shoulder = np.array([[0.1], [0.2], [1.4]])
+    rng = np.random.default_rng(1)
+    markers = [
+        x + 0.002 * rng.standard_normal(x.shape)
+        for x in (
+            np.repeat(shoulder, t.size, axis=1),
+            shoulder + arm4.elbow_position(q),
+            shoulder + arm4.forward_kinematics(q),
+        )
+    ]
+    angles = arm4.marker_angles(*markers)
+    spec = ProblemSpec.model_validate({
+        "model": {"type": "arm4", "l1": angles.l1, "l2": angles.l2},
+        "cost": {"type": "sum", "terms": [{"weight": 1.0, "cost": c} for c in ARM4_TERMS]},
+        "boundary": {"type": "discrete", "start": {"q": q0.tolist()}, "end": {"q": q1.tolist()}},
+    })
+    fit = residual_fit(spec.model, [term.cost for term in spec.cost.terms], t, angles.q,
+                       bootstrap=0)
+    return {"seconds": time.perf_counter() - begin, "raw_weights": fit.raw_weights.tolist(),
+            "residual_norm": fit.residual_norm}
+
+
+def arm4_bench() -> list[dict]:
+    """The cold and warm arm4 fits, each in a fresh process (module notes)."""
+    rows = []
+    with tempfile.TemporaryDirectory() as cache_dir:
+        for state in ("cold", "warm"):
+            out = subprocess.run(
+                [sys.executable, __file__, "--arm4-run", cache_dir],
+                check=True, capture_output=True, text=True,
+            )
+            rows.append({"method": "arm4 residual, 3 terms", "cache": state,
+                         **json.loads(out.stdout.strip().splitlines()[-1])})
+            print(json.dumps(rows[-1]), flush=True)
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--quick", action="store_true", help="noise 0.003 only")
+    parser.add_argument("--arm4", action="store_true", help="the arm4 fit, cold and warm")
+    parser.add_argument("--arm4-run", metavar="CACHE", help=argparse.SUPPRESS)
     parser.add_argument("--grid", type=int, default=3)
     parser.add_argument("--tol", type=float, default=0.001)
     parser.add_argument("--json", metavar="FILE")
     args = parser.parse_args()
+    if args.arm4_run:
+        print(json.dumps(arm4_run(args.arm4_run)))
+        return
+    if args.arm4:
+        rows = arm4_bench()
+        print(f"\n{'arm4 fit':24}  {'cache':5}  {'wall s':>7}  raw weights")
+        for r in rows:
+            weights = " / ".join(f"{w:.3f}" for w in r["raw_weights"])
+            print(f"{r['method']:24}  {r['cache']:5}  {r['seconds']:7.1f}  {weights}")
+        if args.json:
+            Path(args.json).write_text(json.dumps(rows, indent=2))
+        return
     noises = [0.003] if args.quick else [0.0, 0.001, 0.003, 0.01]
     model, costs = specs("msd-m3", TERMS)
     _solve([0.5, 0.5])  # warm this process (derivation, compilation) for the inline solves

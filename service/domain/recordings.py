@@ -11,7 +11,9 @@ positions of the ``hand`` marker (and optionally ``shoulder``, the origin of the
 projected on a movement ``plane`` (``xy``, ``xz`` or ``yz`` of the file's axes), cut to the
 trial window ``start``-``end`` (seconds from the first frame), in the file's ``POINT:UNITS``
 (mm, cm or m). The hand path is kept, and with ``ik`` (``elbow_down`` or ``elbow_up``) and a
-planar2 model also the joint angles by inverse kinematics.
+planar2 model also the joint angles by inverse kinematics. With an arm4 model the shoulder,
+elbow and hand markers are kept in 3-D (the file's axes, z up) and converted to the 4-DOF
+arm's joint angles (:func:`arm4_recording`; no ``plane``).
 
 A file that cannot be read, or options that do not fit it (a marker it does not have, a
 window outside it, unknown columns) raise :class:`~service.domain.movements.MovementError` whose
@@ -23,12 +25,13 @@ from __future__ import annotations
 import csv
 import io
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from service.domain.movements import MovementError, Recording
+from solver.formulation.models import arm4
 
 __all__ = [
     "FileOptions",
@@ -38,6 +41,8 @@ __all__ = [
     "read_file",
     "read_csv",
     "read_c3d",
+    "MARKERS",
+    "arm4_recording",
     "is_c3d",
 ]
 
@@ -128,6 +133,126 @@ def _recording(
     )
 
 
+#: The markers of the 4-DOF arm, from the shoulder out (``hand`` may be named ``wrist``).
+MARKERS = ("shoulder", "elbow", "hand")
+
+
+def arm4_recording(
+    options: FileOptions,
+    t: np.ndarray,
+    shoulder: np.ndarray,
+    elbow: np.ndarray | None,
+    hand: np.ndarray,
+    labels: dict[str, str],
+    details: dict[str, Any],
+) -> Recording:
+    """The joint-angle recording of the 4-DOF arm from its markers (the readers call it).
+
+    Parameters
+    ----------
+    options : FileOptions
+        ``model`` (``{"type": "arm4", ...}``, default Table 6's arm) and the projection
+        options; ``length_unit`` is recorded as the markers' unit.
+    t : ndarray, shape (K,)
+        Sample times, s.
+    shoulder, elbow, hand : ndarray, shape (3, K)
+        Marker positions in metres, z up (gravity along -z); ``elbow`` ``None`` is refused
+        (a hand path alone does not fix the arm's posture).
+    labels, details : dict
+        The trial's labels and where it came from (file, columns, markers).
+
+    Returns
+    -------
+    Recording
+        ``source = "trajectory"``: ``(theta, eta, zeta, phi)`` by
+        :func:`solver.formulation.models.arm4.marker_angles`; the model's ``l1``, ``l2`` are
+        the segment lengths measured in 3-D; ``details`` gain ``lengths_from_markers``,
+        ``marker_residual`` (per sample, m: the markers' distance from rigid segments) and
+        ``singular_samples`` (indices at a singular posture).
+
+    Raises
+    ------
+    MovementError
+        Without an elbow marker, or markers that do not make an arm (the message says why).
+    """
+    try:
+        angles = arm4.marker_angles(shoulder, elbow, hand)
+    except ValueError as exc:  # NotDefined is a ValueError too
+        raise MovementError(f"arm4 inverse kinematics: {exc}") from None
+    model = {**(options.model or {"type": "arm4"}), "l1": angles.l1, "l2": angles.l2}
+    recording = _recording(
+        options,
+        "trajectory",
+        t,
+        angles.q,
+        labels,
+        {"time": "s", "angle": "rad", "length": options.length_unit},
+        {
+            **details,
+            "lengths_from_markers": [angles.l1, angles.l2],
+            "marker_residual": angles.residual.tolist(),
+            "singular_samples": np.flatnonzero(angles.singular).tolist(),
+        },
+    )
+    recording.model = model
+    return recording
+
+
+def _marker_columns(lower: list[str]) -> dict[str, list[int]]:
+    """Columns of each marker present (``{marker: [ix, iy, iz]}``, ``wrist`` as ``hand``)."""
+    out = {}
+    for marker in MARKERS:
+        for name in (marker, "wrist") if marker == "hand" else (marker,):
+            cols = [f"{name}_{c}" for c in "xyz"]
+            if any(c in lower for c in cols):
+                missing = [c for c in cols if c not in lower]
+                if missing:
+                    raise MovementError(f"marker {name!r} lacks the columns {missing}")
+                out[marker] = [lower.index(c) for c in cols]
+    return out
+
+
+def _read_marker_trials(
+    header: list[str],
+    trials: dict[str, list[list[str]]],
+    cols: dict[str, list[int]],
+    time_col: int,
+    label_cols: dict[str, int],
+    options: FileOptions,
+) -> list[Recording]:
+    """The arm4 recording of each trial of a marker CSV (:func:`arm4_recording`)."""
+    if options.model is None or options.model.get("type") != "arm4":
+        raise MovementError("3-D marker columns are converted with the 4-DOF arm: give model arm4")
+    if "shoulder" not in cols or "hand" not in cols:
+        raise MovementError(
+            f"the arm4 markers are {', '.join(MARKERS)} (x, y, z each); the CSV header is {header}"
+        )
+    scale = _unit(LENGTH_UNITS, options.length_unit, "length_unit")
+    scale_t = _unit(TIME_UNITS, options.time_unit, "time_unit")
+    out = []
+    for trial, trial_rows in trials.items():
+        try:
+            xyz = {
+                m: np.array([[float(r[i]) for i in c] for r in trial_rows]).T * scale
+                for m, c in cols.items()
+            }
+            t = np.array([float(r[time_col]) for r in trial_rows]) * scale_t
+        except ValueError as exc:
+            raise MovementError(f"trial {trial!r}: a value is not a number ({exc})") from None
+        labels = {"trial": trial}
+        for name in ("subject", "session"):
+            if name in label_cols:
+                labels[name] = trial_rows[0][label_cols[name]].strip()
+        columns = [header[i] for c in cols.values() for i in c]
+        details = {"format": "csv", "columns": columns, "samples": len(trial_rows)}
+        out.append(
+            arm4_recording(
+                options, t, xyz["shoulder"], xyz.get("elbow"), xyz["hand"], labels, details
+            )
+        )
+    return out
+
+
 def read_csv(text: str, options: FileOptions) -> list[Recording]:
     """One recording per trial of a CSV file (module notes)."""
     rows = list(csv.reader(io.StringIO(text)))
@@ -146,17 +271,23 @@ def read_csv(text: str, options: FileOptions) -> list[Recording]:
         if h[:1] == "q" and h[1:].isdigit() or h[:5] == "theta" and h[5:].isdigit()
     ]
     hand_cols = [lower.index(n) for n in ("x", "y") if n in lower]
-    known = {time_col, *label_cols.values(), *joint_cols, *hand_cols}
+    markers = _marker_columns(lower)
+    marker_cols = [i for c in markers.values() for i in c]
+    known = {time_col, *label_cols.values(), *joint_cols, *hand_cols, *marker_cols}
     unknown = [header[i] for i in range(len(header)) if i not in known]
-    if unknown or (bool(joint_cols) == (len(hand_cols) == 2)):
+    kinds = bool(joint_cols) + (len(hand_cols) == 2) + bool(markers)
+    if unknown or kinds != 1:
         raise MovementError(
             f"the CSV header is {header}; expected t (or time), optional trial/subject/session, "
-            "and either x, y (a hand path) or q1, q2, ... (joint angles)"
+            "and one of x, y (a hand path), q1, q2, ... (joint angles) or shoulder_x, "
+            "shoulder_y, shoulder_z, elbow_x, .., hand_x, .. (arm4 markers)"
             + (f"; unknown columns {unknown}" if unknown else "")
         )
     source = "hand_path" if len(hand_cols) == 2 else "trajectory"
     if source == "trajectory" and time_col is None:
-        raise MovementError(f"joint angles need a time column t; the CSV header is {header}")
+        raise MovementError(
+            f"joint angles and markers need a time column t; the CSV header is {header}"
+        )
     data_cols = hand_cols if source == "hand_path" else joint_cols
     trials: dict[str, list[list[str]]] = {}
     for number, row in enumerate(rows[1:], start=2):
@@ -166,6 +297,9 @@ def read_csv(text: str, options: FileOptions) -> list[Recording]:
             )
         key = row[label_cols["trial"]].strip() if "trial" in label_cols else ""
         trials.setdefault(key, []).append(row)
+    if markers:
+        assert time_col is not None
+        return _read_marker_trials(header, trials, markers, time_col, label_cols, options)
     scale_t = _unit(TIME_UNITS, options.time_unit, "time_unit")
     scale = (
         _unit(LENGTH_UNITS, options.length_unit, "length_unit")
@@ -257,7 +391,7 @@ def read_c3d(data: bytes, options: FileOptions) -> list[Recording]:
             f"the window {start:g}-{end:g} s holds {int(window.sum())} frames; {what}"
         )
 
-    def marker(name: str | None, role: str) -> np.ndarray | None:
+    def marker(name: str | None, role: str, dims: list[int] = axes) -> np.ndarray | None:
         if name is None:
             return None
         if name not in labels:
@@ -270,8 +404,33 @@ def read_c3d(data: bytes, options: FileOptions) -> list[Recording]:
                 f"marker {name!r} ({role}) is missing in {missing.size} frames of the window, "
                 f"the first at {t[first]:g} s; {what}"
             )
-        return points[:, axes].T * LENGTH_UNITS[unit]
+        return points[:, dims].T * LENGTH_UNITS[unit]
 
+    if options.model and options.model.get("type") == "arm4":
+        if options.shoulder is None:
+            raise MovementError(f"arm4 needs the shoulder marker ('shoulder'); {what}")
+        space = [0, 1, 2]
+        shoulder3, elbow3 = (
+            marker(options.shoulder, "shoulder", space),
+            marker(options.elbow, "elbow", space),
+        )
+        hand3 = marker(options.hand, "hand", space)
+        assert shoulder3 is not None and hand3 is not None
+        markers = {"hand": options.hand, "shoulder": options.shoulder, "elbow": options.elbow}
+        window_s = [float(t[window][0]), float(t[window][-1])]
+        details = {"format": "c3d", "markers": labels, "rate": rate, "units": unit, **markers}
+        arm = replace(options, length_unit=unit)
+        return [
+            arm4_recording(
+                arm,
+                t[window] - t[window][0],
+                shoulder3,
+                elbow3,
+                hand3,
+                {},
+                {**details, "window": window_s},
+            )
+        ]
     hand = marker(options.hand, "hand")
     shoulder = marker(options.shoulder, "shoulder")
     elbow = marker(options.elbow, "elbow")

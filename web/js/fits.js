@@ -34,10 +34,43 @@ function planarHand(model, q) {
   return q.map(([a, b]) => [l1 * Math.cos(a) + l2 * Math.cos(a + b), l1 * Math.sin(a) + l2 * Math.sin(a + b)]);
 }
 
+/** The 4-DOF arm's elbow and hand (eqs 104-106, shoulder at the origin, z up) for a model
+ * spec with l1 and l2 and four joints (theta, eta, zeta, phi); null otherwise. */
+function arm4Points(model, q) {
+  if (model.l1 === undefined || model.l2 === undefined || !q.length || q[0].length !== 4) return null;
+  const { l1, l2 } = model;
+  return q.map(([th, eta, ze, ph]) => {
+    const [st, ct, se, ce, sz, cz, sp, cp] = [th, th, eta, eta, ze, ze, ph, ph].map((a, i) => (i % 2 ? Math.cos(a) : Math.sin(a)));
+    const elbow = [-l1 * se * st, l1 * ce * st, -l1 * ct];
+    const hand = [
+      elbow[0] - l2 * (cp * se * st + sp * (cz * se * ct + sz * ce)),
+      elbow[1] + l2 * (cp * ce * st + sp * (cz * ce * ct - sz * se)),
+      elbow[2] + l2 * (sp * cz * st - cp * ct)];
+    return { elbow, hand };
+  });
+}
+
+/** The measured and predicted hand paths of a 4-DOF arm in 3-D, with the arm (shoulder,
+ * elbow, hand) drawn at the start, middle and end of the measured movement. */
+function renderArm3d(measured, predictedHand) {
+  const hands = measured.map((p) => p.hand);
+  const traces = [{ type: "scatter3d", mode: "markers", name: "measured", x: column(hands, 0), y: column(hands, 1), z: column(hands, 2),
+    marker: { size: 2, color: COLORS[0] } }];
+  if (predictedHand) traces.push({ type: "scatter3d", mode: "lines", name: "predicted", x: column(predictedHand, 0), y: column(predictedHand, 1),
+    z: column(predictedHand, 2), line: { color: COLORS[1], width: 4 } });
+  [0, Math.floor(measured.length / 2), measured.length - 1].forEach((j, k) => {
+    const pts = [[0, 0, 0], measured[j].elbow, measured[j].hand];
+    traces.push({ type: "scatter3d", mode: "lines+markers", name: ["arm at start", "arm at middle", "arm at end"][k],
+      x: column(pts, 0), y: column(pts, 1), z: column(pts, 2), line: { color: COLORS[3 + k], width: 6 }, marker: { size: 3 } });
+  });
+  const axis = (name) => ({ title: { text: `${name} (m)` } });
+  Plotly.newPlot("plot-fit-hand", traces, { ...LAYOUT, scene: { xaxis: axis("x"), yaxis: axis("y"), zaxis: axis("z"), aspectmode: "data" } }, PLOT_CONFIG);
+}
+
 function speedOf(t, hand) {
   const v = [];
   for (let j = 1; j < t.length; j++) {
-    const d = Math.hypot(hand[j][0] - hand[j - 1][0], hand[j][1] - hand[j - 1][1]);
+    const d = Math.hypot(...hand[j].map((x, i) => x - hand[j - 1][i]));
     v.push([(t[j] + t[j - 1]) / 2, d / (t[j] - t[j - 1])]);
   }
   return v;
@@ -84,11 +117,15 @@ function renderOverlay(fit, predicted) {
     joints.push({ x: tr.t, y: column(tr.q, i), mode: "lines", name: `predicted q${i + 1}`, line: { color: COLORS[i] } });
   }
   Plotly.newPlot("plot-fit-joints", joints, { ...LAYOUT, xaxis: { title: { text: "t (s)" } }, yaxis: { title: { text: "q (rad)" } } }, PLOT_CONFIG);
-  const measuredHand = planarHand(fit.model, m.q), a = predicted.analysis || {};
-  const hand = [];
-  if (measuredHand) hand.push({ x: column(measuredHand, 0), y: column(measuredHand, 1), mode: "markers", name: "measured", marker: { size: 4, color: COLORS[0] } });
-  if (a.hand) hand.push({ x: column(a.hand, 0), y: column(a.hand, 1), mode: "lines", name: "predicted", line: { color: COLORS[1] } });
-  Plotly.newPlot("plot-fit-hand", hand, { ...LAYOUT, xaxis: { title: { text: "x (m)" } }, yaxis: { title: { text: "y (m)" }, scaleanchor: "x" } }, PLOT_CONFIG);
+  const arm = arm4Points(fit.model, m.q), a = predicted.analysis || {};
+  const measuredHand = arm ? arm.map((p) => p.hand) : planarHand(fit.model, m.q);
+  if (arm) renderArm3d(arm, a.hand);
+  else {
+    const hand = [];
+    if (measuredHand) hand.push({ x: column(measuredHand, 0), y: column(measuredHand, 1), mode: "markers", name: "measured", marker: { size: 4, color: COLORS[0] } });
+    if (a.hand) hand.push({ x: column(a.hand, 0), y: column(a.hand, 1), mode: "lines", name: "predicted", line: { color: COLORS[1] } });
+    Plotly.newPlot("plot-fit-hand", hand, { ...LAYOUT, xaxis: { title: { text: "x (m)" } }, yaxis: { title: { text: "y (m)" }, scaleanchor: "x" } }, PLOT_CONFIG);
+  }
   const speed = [];
   if (measuredHand) {
     const v = speedOf(m.t, measuredHand);

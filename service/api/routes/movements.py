@@ -140,13 +140,17 @@ async def upload_movements(
     subject: str = Query("", max_length=100),
     session: str = Query("", max_length=100),
     model: Literal["planar2", "arm4"] | None = Query(
-        None, description="planar2: hand paths of joint CSVs, and ik of hand paths."
+        None,
+        description="planar2: hand paths of joint CSVs, and ik of hand paths; arm4: joint "
+        "angles of 3-D shoulder, elbow and hand markers (CSV shoulder_x, .., C3D markers).",
     ),
     l1: Annotated[float, Query(gt=0, le=10)] | None = Query(None, description="m (planar2)."),
     l2: Annotated[float, Query(gt=0, le=10)] | None = Query(None, description="m (planar2)."),
     time_unit: Literal["s", "ms"] = "s",
     angle_unit: Literal["rad", "deg"] = "rad",
-    length_unit: Literal["m", "cm", "mm"] = Query("m", description="Of CSV x, y columns."),
+    length_unit: Literal["m", "cm", "mm"] = Query(
+        "m", description="Of CSV x, y or marker columns."
+    ),
     hand: str | None = Query(None, max_length=100, description="C3D: the hand marker."),
     shoulder: str | None = Query(None, max_length=100, description="C3D: the origin marker."),
     elbow: str | None = Query(None, max_length=100, description="C3D: for l1, l2."),
@@ -162,7 +166,10 @@ async def upload_movements(
     """One movement per trial of a CSV file (columns ``trial, t, x, y`` or ``trial, t, q1,
     q2, ...``), or the hand marker of a C3D file projected on ``plane`` within the window
     ``start``-``end`` (kept as a hand path; with ``ik`` and model planar2 also as joint
-    angles). The file is the request body."""
+    angles). With model arm4, the 3-D markers (CSV columns ``shoulder_x, shoulder_y,
+    shoulder_z, elbow_x, .., hand_x, ..``, or the C3D ``shoulder``, ``elbow``, ``hand``
+    markers) become the 4-DOF arm's joint angles, its l1, l2 measured. The file is the
+    request body."""
     data = await request.body()
     if not data:
         raise Invalid("the request body is empty; send the CSV or C3D file as the body")
