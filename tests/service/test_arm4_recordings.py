@@ -166,3 +166,19 @@ def test_synthetic_3d_subject_recovered_and_worse_in_the_plane():
         xy = planar2.forward_kinematics(_prediction(arm, plane_costs, flat_fit, rec.t), arm)
         plane_rms = _rms(np.outer(e1, xy[0]) + np.outer(e2, xy[1]), measured)
         assert plane_rms > 3 * space_rms, (k, plane_rms, space_rms)
+
+
+def test_a_fit_of_an_arm4_hand_path_alone_is_refused_saying_why():
+    """A hand path without the elbow leaves the arm4 posture open at every sample."""
+    from service.domain.fits import FitError, FitRequest, validate
+
+    t, (q, *_) = _minimum_jerk()
+    body = FitRequest.model_validate({
+        "model": {"type": "arm4"},
+        "samples": {"t": t.tolist(), "hand": arm4.forward_kinematics(q).tolist()},
+        "terms": [{"cost": JOINT_JERK},
+                  {"cost": {**JOINT_JERK, "lagrangian": "d3q1**2 + 2*d3q4**2"}}],
+    })
+    with pytest.raises(FitError, match=r"redundant.*sec\. 2\.7\.1.*elbow markers") as info:
+        validate(body)
+    assert info.value.field == "samples.hand[:][0]"

@@ -739,7 +739,9 @@ class Arm4Model(Model):
         raise NotDefined(
             "the arm4 model is redundant (a circle of elbow positions reaches each hand "
             "target, eqs 108-111): a hand target is the final target of a discrete boundary "
-            "with a 'redundancy' block (sec. 2.7.1)"
+            "with a 'redundancy' block (sec. 2.7.1); the joint angles of a recorded hand "
+            "need its shoulder and elbow markers too (marker_angles: upload the markers "
+            "with model arm4)"
         )
 
     def kinetic_energy_expr(
