@@ -264,7 +264,9 @@ def read_csv(text: str, options: FileOptions) -> list[Recording]:
     header = [h.strip() for h in rows[0]]
     lower = [h.lower() for h in header]
     time_col = next((lower.index(n) for n in ("t", "time") if n in lower), None)
-    label_cols = {n: lower.index(n) for n in ("trial", "subject", "session") if n in lower}
+    label_cols: dict[str, int] = {
+        n: lower.index(n) for n in ("trial", "subject", "session") if n in lower
+    }
     joint_cols = [
         i
         for i, h in enumerate(lower)
@@ -418,7 +420,7 @@ def read_c3d(data: bytes, options: FileOptions) -> list[Recording]:
         assert shoulder3 is not None and hand3 is not None
         markers = {"hand": options.hand, "shoulder": options.shoulder, "elbow": options.elbow}
         window_s = [float(t[window][0]), float(t[window][-1])]
-        details = {"format": "c3d", "markers": labels, "rate": rate, "units": unit, **markers}
+        found = {"format": "c3d", "markers": labels, "rate": rate, "units": unit, **markers}
         arm = replace(options, length_unit=unit)
         return [
             arm4_recording(
@@ -428,7 +430,7 @@ def read_c3d(data: bytes, options: FileOptions) -> list[Recording]:
                 elbow3,
                 hand3,
                 {},
-                {**details, "window": window_s},
+                {**found, "window": window_s},
             )
         ]
     hand = marker(options.hand, "hand")

@@ -182,3 +182,35 @@ def test_a_fit_of_an_arm4_hand_path_alone_is_refused_saying_why():
     with pytest.raises(FitError, match=r"redundant.*sec\. 2\.7\.1.*elbow markers") as info:
         validate(body)
     assert info.value.field == "samples.hand[:][0]"
+
+
+def test_c3d_markers_become_arm4_joint_angles():
+    """A C3D file (mm, 200 Hz) of the three markers and an unrelated one, read in 3-D."""
+    import io
+
+    import c3d
+
+    from service.domain.recordings import read_c3d
+
+    t, (q, *_) = _minimum_jerk()
+    points = [np.repeat(SHOULDER_MM, t.size, axis=1),
+              SHOULDER_MM + 1e3 * arm4.elbow_position(q),
+              SHOULDER_MM + 1e3 * arm4.forward_kinematics(q)]
+    writer = c3d.Writer(point_rate=RATE, point_units="mm  ")
+    for j in range(t.size):
+        frame = np.zeros((4, 5))
+        for row, p in enumerate(points):
+            frame[row, :3] = p[:, j]
+        frame[3, :3] = [0.0, 0.0, 900.0]
+        writer.add_frames([(frame, np.zeros((0, 0)))])
+    writer.set_point_labels(["RSHO", "RELB", "RWRA", "HEAD"])
+    out = io.BytesIO()
+    writer.write(out)
+    options = FileOptions(model={"type": "arm4"}, shoulder="RSHO", elbow="RELB", hand="RWRA")
+    (rec,) = read_c3d(out.getvalue(), options)
+    assert rec.source == "trajectory" and rec.units["length"] == "mm"
+    assert rec.details["markers"] == ["RSHO", "RELB", "RWRA", "HEAD"]
+    assert rec.details["lengths_from_markers"] == pytest.approx([0.30, 0.32], abs=1e-4)
+    np.testing.assert_allclose(rec.values, q, atol=1e-3)  # the file's float32 markers
+    with pytest.raises(MovementError, match="needs the shoulder marker"):
+        read_c3d(out.getvalue(), FileOptions(model={"type": "arm4"}, hand="RWRA"))
