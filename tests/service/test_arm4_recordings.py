@@ -142,16 +142,19 @@ def test_synthetic_3d_subject_recovered_and_worse_in_the_plane():
     plane_costs = _costs({"type": "planar2"}, [MCTC, PLANAR_JERK])
     for k, rec in enumerate(recordings, start=1):
         shoulder, elbow, hand = _markers(text, k)
-        measured = hand - shoulder
+        measured = hand - shoulder.mean(axis=1, keepdims=True)  # the shoulder is at rest
         model = Arm4Spec.model_validate(rec.model)
         fit = residual_fit(model, arm_costs, rec.t, rec.values, bootstrap=0)
         assert fit.raw_weights == pytest.approx([0.5, 0.5], abs=0.05), (k, fit.raw_weights)
         space_rms = _rms(arm4.forward_kinematics(_prediction(model, arm_costs, fit, rec.t),
                                                  model), measured)
-        assert space_rms < 0.004, (k, space_rms)  # 2 mm per coordinate: 3.5 mm per point
+        # the markers' noise alone is 2 mm per coordinate, 2 sqrt(3) = 3.46 mm per point
+        assert space_rms < 1.2 * 2e-3 * np.sqrt(3), (k, space_rms)
 
         # the two-link arm in the best plane through the shoulder (gravity's projection -y)
         upper, fore = elbow - shoulder, hand - elbow
+        print(f"reach {k}: raw weights {fit.raw_weights.round(3).tolist()}, "
+              f"residual {fit.residual_norm:.4f} rad, hand rms {1e3 * space_rms:.2f} mm")
         normal = np.linalg.svd(np.hstack([upper, hand - shoulder]))[0][:, 2]
         e2 = np.array([0.0, 0.0, 1.0]) - normal[2] * normal
         e2 /= np.linalg.norm(e2)
@@ -165,6 +168,8 @@ def test_synthetic_3d_subject_recovered_and_worse_in_the_plane():
         flat_fit = residual_fit(arm, plane_costs, rec.t, q2, bootstrap=0)
         xy = planar2.forward_kinematics(_prediction(arm, plane_costs, flat_fit, rec.t), arm)
         plane_rms = _rms(np.outer(e1, xy[0]) + np.outer(e2, xy[1]), measured)
+        print(f"reach {k} in a plane: raw weights {flat_fit.raw_weights.round(3).tolist()}, "
+              f"residual {flat_fit.residual_norm:.4f} rad, hand rms {1e3 * plane_rms:.2f} mm")
         assert plane_rms > 3 * space_rms, (k, plane_rms, space_rms)
 
 

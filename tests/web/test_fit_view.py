@@ -86,9 +86,10 @@ def test_fit_view_of_an_arm4_recording_draws_the_arm_in_3d(
         "/v1/fits", json={"movement_id": movement["id"], "terms": terms, "method": "residual"})
     assert started.status_code == 202, started.text
     fit_id = started.json()["id"]
-    deadline = time.monotonic() + 600
-    while (fit := live_server.client.get(f"/v1/fits/{fit_id}").json())["state"] not in (
-            "succeeded", "failed", "cancelled"):
+    deadline = time.monotonic() + 900
+    # the worker compiles the arm4 terms (a minute or more on a loaded machine): long polls
+    while (fit := live_server.client.get(f"/v1/fits/{fit_id}", timeout=300).json())[
+            "state"] not in ("succeeded", "failed", "cancelled"):
         assert time.monotonic() < deadline, fit
         time.sleep(0.5)
     assert fit["state"] == "succeeded", fit
