@@ -288,10 +288,19 @@ class Movement(Base):
     #: How the movement was made: the request's options, the file, markers, plane, window.
     details: Mapped[dict[str, Any]] = mapped_column(JSON)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    #: Index of the movement among those ``segment: "auto"`` found in its trial (from 0);
+    #: ``None`` for a trial or window stored whole.
+    segment: Mapped[int | None] = mapped_column(Integer)
+    #: Shared by the movements made from one uploaded file.
+    upload_id: Mapped[str | None] = mapped_column(String(36))
+    #: ``[{"code", "message", ...}]``: not at rest at an end, several speed peaks, out of
+    #: its plane (``service.domain.movements``); fits read them.
+    warnings: Mapped[list[dict[str, Any]]] = mapped_column(JSON, default=list, server_default="[]")
 
     __table_args__ = (
         CheckConstraint("source IN ('trajectory', 'hand_path')", name="ck_movements_source"),
         Index("ix_movements_created", "created_at", "id"),
+        Index("ix_movements_upload", "upload_id", "segment"),
     )
 
 
@@ -357,6 +366,10 @@ class Fit(Base):
     heartbeat_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     #: Refinement runs whose worker was lost (the reaper fails the fit at ``max_attempts``).
     attempts: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    #: The task chain that carries the fit on: a task message with another token is dropped.
+    task_token: Mapped[str | None] = mapped_column(String(36))
+    #: When the latest task message was published; empty while none is (the outbox entry).
+    enqueued_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
 
     __table_args__ = (
         Index("ix_fits_created", "created_at", "id"),

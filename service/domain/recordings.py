@@ -11,9 +11,7 @@ positions of the ``hand`` marker (and optionally ``shoulder``, the origin of the
 projected on a movement ``plane`` (``xy``, ``xz`` or ``yz`` of the file's axes), cut to the
 trial window ``start``-``end`` (seconds from the first frame), in the file's ``POINT:UNITS``
 (mm, cm or m). The hand path is kept, and with ``ik`` (``elbow_down`` or ``elbow_up``) and a
-planar2 model also the joint angles by inverse kinematics. With an arm4 model the shoulder,
-elbow and hand markers are kept in 3-D (the file's axes, z up) and converted to the 4-DOF
-arm's joint angles (:func:`arm4_recording`; no ``plane``).
+planar2 model also the joint angles by inverse kinematics.
 
 A file that cannot be read, or options that do not fit it (a marker it does not have, a
 window outside it, unknown columns) raise :class:`~service.domain.movements.MovementError` whose
@@ -25,13 +23,14 @@ from __future__ import annotations
 import csv
 import io
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from service.domain.movements import MovementError, Recording
+from service.domain.movements import MarkerOptions, MovementError, Recording, movements_of_markers
 from solver.formulation.models import arm4
+from solver.measurement import SegmentationOptions
 
 __all__ = [
     "FileOptions",
@@ -44,13 +43,14 @@ __all__ = [
     "MARKERS",
     "arm4_recording",
     "is_c3d",
+    "marker_options",
 ]
 
 #: Factors to SI of the units samples may come in.
 TIME_UNITS = {"s": 1.0, "ms": 1e-3}
 ANGLE_UNITS = {"rad": 1.0, "deg": np.pi / 180}
 LENGTH_UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
-PLANES = ("xy", "xz", "yz")
+PLANES = ("auto", "xy", "xz", "yz")
 
 
 @dataclass
@@ -76,6 +76,11 @@ class FileOptions:
     joint: dict[str, Any] = field(default_factory=dict)
     hand_options: dict[str, Any] = field(default_factory=dict)
     filename: str = ""
+    #: ``none``: the window is one movement; ``auto``: the movements found in it.
+    segment: str = "none"
+    segmentation: SegmentationOptions = field(default_factory=SegmentationOptions)
+    #: The model lengths the request gave (they win over those measured from markers).
+    given: tuple[str, ...] = ()
 
 
 def is_c3d(data: bytes) -> bool:
@@ -383,87 +388,55 @@ def read_c3d(data: bytes, options: FileOptions) -> list[Recording]:
         raise MovementError(f"name the hand marker ('hand'); {what}")
     if options.plane not in PLANES:
         raise MovementError(f"plane must be one of {', '.join(PLANES)}, got {options.plane!r}")
-    axes = ["xyz".index(c) for c in options.plane]
     t = np.arange(frames.shape[0]) / rate
-    start = 0.0 if options.start is None else options.start
-    end = t[-1] if options.end is None else options.end
-    window = (t >= start - 1e-9) & (t <= end + 1e-9)
-    if window.sum() < 4:
-        raise MovementError(
-            f"the window {start:g}-{end:g} s holds {int(window.sum())} frames; {what}"
-        )
 
-    def marker(name: str | None, role: str, dims: list[int] = axes) -> np.ndarray | None:
+    def marker(name: str | None, role: str) -> np.ndarray | None:
         if name is None:
             return None
         if name not in labels:
             raise MovementError(f"no marker {name!r} ({role}); {what}")
-        points = frames[window, labels.index(name)]
-        missing = np.flatnonzero(points[:, 3] < 0)
-        if missing.size:
-            first = int(np.flatnonzero(window)[missing[0]])
-            raise MovementError(
-                f"marker {name!r} ({role}) is missing in {missing.size} frames of the window, "
-                f"the first at {t[first]:g} s; {what}"
-            )
-        return points[:, dims].T * LENGTH_UNITS[unit]
+        points = frames[:, labels.index(name)]
+        out = points[:, :3] * LENGTH_UNITS[unit]
+        out[points[:, 3] < 0] = np.nan
+        return np.asarray(out)
 
-    if options.model and options.model.get("type") == "arm4":
-        if options.shoulder is None:
-            raise MovementError(f"arm4 needs the shoulder marker ('shoulder'); {what}")
-        space = [0, 1, 2]
-        shoulder3, elbow3 = (
-            marker(options.shoulder, "shoulder", space),
-            marker(options.elbow, "elbow", space),
+    markers = {
+        name: points
+        for name, points in (
+            (options.hand, marker(options.hand, "hand")),
+            (options.shoulder, marker(options.shoulder, "shoulder")),
+            (options.elbow, marker(options.elbow, "elbow")),
         )
-        hand3 = marker(options.hand, "hand", space)
-        assert shoulder3 is not None and hand3 is not None
-        markers = {"hand": options.hand, "shoulder": options.shoulder, "elbow": options.elbow}
-        window_s = [float(t[window][0]), float(t[window][-1])]
-        found = {"format": "c3d", "markers": labels, "rate": rate, "units": unit, **markers}
-        arm = replace(options, length_unit=unit)
-        return [
-            arm4_recording(
-                arm,
-                t[window] - t[window][0],
-                shoulder3,
-                elbow3,
-                hand3,
-                {},
-                {**found, "window": window_s},
-            )
-        ]
-    hand = marker(options.hand, "hand")
-    shoulder = marker(options.shoulder, "shoulder")
-    elbow = marker(options.elbow, "elbow")
-    assert hand is not None
-    details: dict[str, Any] = {
-        "format": "c3d",
-        "markers": labels,
-        "rate": rate,
-        "units": unit,
-        "hand": options.hand,
-        "shoulder": options.shoulder,
-        "elbow": options.elbow,
-        "plane": options.plane,
-        "window": [float(t[window][0]), float(t[window][-1])],
+        if name is not None and points is not None
     }
-    if shoulder is not None:
-        hand = hand - shoulder
-    model = options.model
-    if elbow is not None and shoulder is not None and model and model.get("type") == "planar2":
-        l1 = float(np.median(np.hypot(*(elbow - shoulder))))
-        l2 = float(np.median(np.hypot(*(hand + shoulder - elbow))))
-        model = {**model, "l1": l1, "l2": l2}
-        details["lengths_from_markers"] = [l1, l2]
-    recording = _recording(
+    template = _recording(
         options,
         "hand_path",
-        t[window] - t[window][0],
-        hand,
+        None,
+        np.empty((2, 0)),
         {},
         {"time": "s", "length": unit},
-        details,
+        {"format": "c3d", "markers": labels, "rate": rate, "units": unit},
     )
-    recording.model = model
-    return [recording]
+    try:
+        return movements_of_markers(t, markers, marker_options(options), template)
+    except MovementError as exc:
+        raise MovementError(f"{exc}; {what}", **exc.fields) from None
+
+
+def marker_options(options: FileOptions) -> MarkerOptions:
+    """The :class:`~service.domain.movements.MarkerOptions` of a file's options."""
+    assert options.hand is not None
+    return MarkerOptions(
+        hand=options.hand,
+        shoulder=options.shoulder,
+        elbow=options.elbow,
+        plane=options.plane,
+        segment=options.segment,
+        start=options.start,
+        end=options.end,
+        ik=options.ik,
+        model=options.model,
+        given=options.given,
+        segmentation=options.segmentation,
+    )

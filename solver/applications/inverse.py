@@ -57,6 +57,7 @@ from solver.expansion.projection import Projection, SampleError, check_samples, 
 from solver.formulation.anthropometry import scaled
 from solver.formulation.costs import COSTS, build_lagrangian
 from solver.method.paramopt import ExpansionCost, _damped_newton, pack, unpack
+from solver.support.threads import one_blas_thread
 
 __all__ = [
     "MeasuredMovement",
@@ -246,13 +247,15 @@ def measure(
 
 
 def _term_costs(model: Any, terms: Sequence[Any], expansion: Expansion) -> list[ExpansionCost]:
-    """Each term's cost eq. 23 on ``expansion`` (derived and compiled once per process), on
-    the model scaled to its subject (:func:`~solver.formulation.anthropometry.scaled`)."""
+    """Each term's cost eq. 23 on ``expansion`` (derived once per process; Dual numbers
+    until the terms' kernels are compiled, in the background, see ``backend="lazy"``), on the
+    model scaled to its subject (:func:`~solver.formulation.anthropometry.scaled`)."""
     out = []
     model = scaled(model)
     for cost in terms:
         lag = build_lagrangian(model, cost)
-        out.append(ExpansionCost(compile_lagrangian(lag.expr, lag.jet, lag.m), expansion))
+        compiled = compile_lagrangian(lag.expr, lag.jet, lag.m, backend="lazy")
+        out.append(ExpansionCost(compiled, expansion))
     return out
 
 
@@ -406,6 +409,7 @@ class ResidualFit:
         }
 
 
+@one_blas_thread()
 def residual_fit(
     model: Any,
     terms: Sequence[Any],
@@ -576,6 +580,7 @@ class BilevelFit:
     evaluations: int = 0
 
 
+@one_blas_thread()
 def bilevel_fit(
     objective: Callable[[np.ndarray], float | None],
     k: int,

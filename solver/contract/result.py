@@ -22,13 +22,14 @@ stores them so), hence the ``float | None`` of the arrays.
 from __future__ import annotations
 
 import math
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, JsonValue, model_validator
 
 from solver.contract.status import MESSAGES, Stage, status_of
 
 __all__ = [
+    "EMAX_LEGEND",
     "ResultDocument",
     "ParamOptStage",
     "ShootingStage",
@@ -142,6 +143,16 @@ class Reported(Block):
         return data
 
 
+#: One sentence each on the two residual figures of a shooting solve (printed by ``armopt
+#: solve`` and ``armopt reproduce``).
+EMAX_LEGEND = (
+    "E_max: eq. 58 on each stage's own trajectory, as in the paper's Table 1 (for shooting, "
+    "on the flow: round-off of the terms of eq. 2 for a solution).",
+    "relative residual: eq. 58 on the node jets alone over the size of the terms of eq. 2; "
+    "near its interpolation floor the nodes fit as one solution, far above it they do not.",
+)
+
+
 class ParamOptStage(Reported):
     """Figures of the parameter optimization (sec. 2.2)."""
 
@@ -149,6 +160,11 @@ class ParamOptStage(Reported):
 
     cost: Number = Field(description="Cost (eq. 1) of the optimal expansion.")
     emax: Number = Field(description="E_max (eq. 58) of the expansion.")
+    quadrature_error: Number = Field(
+        None,
+        description="Error of the optimizer's cost quadrature: its difference from a composite "
+        "Gauss-Legendre cost, plus that rule's own error estimate.",
+    )
     order: int = Field(description="Expansion order N reached.")
     iterations: int
     seconds: float
@@ -162,7 +178,10 @@ class ShootingStage(Reported):
     stage: ClassVar[Stage] = Stage.SHOOTING
 
     cost: Number
-    emax: Number
+    emax: Number = Field(
+        description="E_max (eq. 58) on the shooting solution (the flow), the paper's Table 1 "
+        "column: round-off of the terms of eq. 2."
+    )
     defect: Number = Field(description="Largest continuity defect at the nodes.")
     boundary_residual: Number
     iterations: int
@@ -170,7 +189,18 @@ class ShootingStage(Reported):
     status: str = _status_field(Stage.SHOOTING)
     message: str = Field("", description="What the status means.")
     residual_history: list[Number] = Field(description="Newton residual per iteration.")
-    emax_flow: Number = Field(None, description="E_max on the canonical flow itself (round-off).")
+    emax_flow: Number = Field(None, description="Deprecated alias of emax (one release).")
+    relative_residual: Number = Field(
+        None,
+        description="Flow-independent check: eq. 58 on the node jets (Hermite interpolation "
+        "between the nodes, boundary values at the ends) over the magnitude of the terms of "
+        "eq. 2; dimensionless.",
+    )
+    relative_residual_floor: Number = Field(
+        None,
+        description="The part of relative_residual that interpolating q^(2m) between the "
+        "nodes alone gives; relative_residual near it is the representation's floor.",
+    )
     integration_error: Number = Field(
         None, description="Estimated global integration error, max over the trajectory (rad)."
     )
@@ -279,10 +309,15 @@ class Legendre(Block):
 
 
 class ConjugatePoint(Block):
-    """Jacobi condition: the first point conjugate to t = 0 in (0, T], if any."""
+    """Jacobi condition: points conjugate to t = 0 in (0, T], counted with multiplicity."""
 
     found: bool
-    time: Number = None
+    time: Number = Field(None, description="The first conjugate point (s).")
+    times: list[Number] = Field(
+        default_factory=list, description="Every distinct conjugate point found (s), ascending."
+    )
+    multiplicities: list[int] = Field(default_factory=list, description="Multiplicity of each.")
+    count: int = Field(0, description="Conjugate points counted with multiplicity.")
 
 
 class Hessian(Block):
@@ -386,6 +421,12 @@ class ResultDocument(Reported):
     boundary: BoundaryValues
     trajectory: TrajectorySamples
     solver_version: str
+    backend: Literal["numba", "dual"] | None = Field(
+        None,
+        exclude_if=_absent,
+        description="How F's derivatives were evaluated: the compiled numba kernels, or Dual "
+        "numbers (a Lagrangian's first solve, while its kernels compile in the background).",
+    )
     certificate: Certificate | None = Field(
         None, description="Second-variation certificate; null unless shooting converged accurately."
     )
