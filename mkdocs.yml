@@ -46,6 +46,7 @@ nav:
       - How it works: guide/how-it-works.md
       - Benchmarks: guide/benchmarks.md
       - Search at scale: search-scaling.md
+  - "Three-dimensional reaching: the 4-DOF arm": arm4.md
   - Design: design.md
   - "Speed: the first solve, the cache, threads": speed.md
   - "Hardening: budgets, fits that cannot stick": hardening.md

@@ -61,6 +61,7 @@ from solver.expansion.projection import (
     check_samples,
     project_trajectory,
 )
+from solver.formulation.anthropometry import scaled
 from solver.formulation.costs import COSTS, build_lagrangian
 from solver.method.paramopt import ExpansionCost, _damped_newton, pack, unpack
 from solver.support.threads import one_blas_thread
@@ -277,8 +278,10 @@ def measure(
 
 def _term_costs(model: Any, terms: Sequence[Any], expansion: Expansion) -> list[ExpansionCost]:
     """Each term's cost eq. 23 on ``expansion`` (derived once per process; Dual numbers
-    until the terms' kernels are compiled, in the background, see ``backend="lazy"``)."""
+    until the terms' kernels are compiled, in the background, see ``backend="lazy"``), on the
+    model scaled to its subject (:func:`~solver.formulation.anthropometry.scaled`)."""
     out = []
+    model = scaled(model)
     for cost in terms:
         lag = build_lagrangian(model, cost)
         compiled = compile_lagrangian(lag.expr, lag.jet, lag.m, backend="lazy")

@@ -150,13 +150,17 @@ async def upload_movements(
     subject: str = Query("", max_length=100),
     session: str = Query("", max_length=100),
     model: Literal["planar2", "arm4"] | None = Query(
-        None, description="planar2: hand paths of joint CSVs, and ik of hand paths."
+        None,
+        description="planar2: hand paths of joint CSVs, and ik of hand paths; arm4: joint "
+        "angles of 3-D shoulder, elbow and hand markers (CSV shoulder_x, .., C3D markers).",
     ),
     l1: Annotated[float, Query(gt=0, le=10)] | None = Query(None, description="m (planar2)."),
     l2: Annotated[float, Query(gt=0, le=10)] | None = Query(None, description="m (planar2)."),
     time_unit: Literal["s", "ms"] = "s",
     angle_unit: Literal["rad", "deg"] = "rad",
-    length_unit: Literal["m", "cm", "mm"] = Query("m", description="Of CSV x, y columns."),
+    length_unit: Literal["m", "cm", "mm"] = Query(
+        "m", description="Of CSV x, y or marker columns."
+    ),
     hand: str | None = Query(None, max_length=100, description="C3D: the hand marker."),
     shoulder: str | None = Query(None, max_length=100, description="C3D: the origin marker."),
     elbow: str | None = Query(None, max_length=100, description="C3D: for l1, l2."),
@@ -192,7 +196,9 @@ async def upload_movements(
     angles). With ``segment=auto`` each movement found from the hand's speed is stored as
     a movement of its own (its trial and segment index, window and end speeds); with
     ``plane=auto`` the plane is fitted; segment lengths come from shoulder, elbow and hand
-    markers in 3-D unless ``l1``/``l2`` are given. The file is the request body."""
+    markers in 3-D unless ``l1``/``l2`` are given. With model arm4, the 3-D markers of a CSV
+    (columns ``shoulder_x, shoulder_y, shoulder_z, elbow_x, .., hand_x, ..``) become the
+    4-DOF arm's joint angles, its l1, l2 measured. The file is the request body."""
     data = await request.body()
     segmentation = SegmentationOptions(
         onset_fraction=onset_fraction,
