@@ -81,6 +81,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_headers=["Authorization", "Content-Type", "Idempotency-Key"],
             expose_headers=["Location", "Link", "Retry-After"],
         )
-    app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes)
+    app.add_middleware(
+        BodyLimitMiddleware,
+        limit=settings.max_body_bytes,
+        paths={"/v1/movements:upload": ("max_upload_bytes", settings.max_upload_bytes)},
+    )
     app.add_middleware(EdgeMiddleware)  # outermost: its headers and its 500 cover the rest
     return app

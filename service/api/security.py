@@ -100,16 +100,24 @@ class _TooLarge(StarletteHTTPException):
 
 
 class BodyLimitMiddleware:
-    """ASGI middleware: refuse request bodies larger than ``limit`` bytes with 413."""
+    """ASGI middleware: refuse request bodies larger than ``limit`` bytes with 413.
 
-    def __init__(self, app: Any, limit: int) -> None:
+    ``paths`` gives routes a limit of their own, with the setting that holds it (the
+    recordings of ``/v1/movements:upload``: ``max_upload_bytes``); the 413 names the setting.
+    """
+
+    def __init__(
+        self, app: Any, limit: int, paths: dict[str, tuple[str, int]] | None = None
+    ) -> None:
         self.app = app
         self.limit = limit
+        self.paths = dict(paths or {})
 
     async def __call__(self, scope: dict, receive: Any, send: Any) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        setting, limit = self.paths.get(scope.get("path", ""), ("max_body_bytes", self.limit))
         headers = dict(scope.get("headers") or [])
         length = headers.get(b"content-length")
         if length is not None:
@@ -117,8 +125,8 @@ class BodyLimitMiddleware:
                 announced = int(length)
             except ValueError:
                 announced = -1
-            if announced > self.limit:
-                await self._refuse(scope, send)
+            if announced > limit:
+                await self._refuse(scope, send, setting, limit)
                 return
         received = 0
         started = False
@@ -128,10 +136,8 @@ class BodyLimitMiddleware:
             message = await receive()
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))
-                if received > self.limit:
-                    raise _TooLarge(
-                        413, f"the request body exceeds the limit max_body_bytes={self.limit}"
-                    )
+                if received > limit:
+                    raise _TooLarge(413, f"the request body exceeds the limit {setting}={limit}")
             return message
 
         async def tracking_send(message: dict) -> None:
@@ -144,17 +150,18 @@ class BodyLimitMiddleware:
             await self.app(scope, limited_receive, tracking_send)
         except _TooLarge:
             if not started:
-                await self._refuse(scope, send)
+                await self._refuse(scope, send, setting, limit)
 
-    async def _refuse(self, scope: dict, send: Any) -> None:
+    async def _refuse(self, scope: dict, send: Any, setting: str, limit: int) -> None:
         body = json.dumps(
             {
                 "type": TYPE_BASE + "body-too-large",
                 "title": "Request body too large",
                 "status": 413,
-                "detail": f"the request body exceeds the limit max_body_bytes={self.limit}",
+                "detail": f"the request body exceeds the limit {setting}={limit} "
+                f"(ARMOPT_{setting.upper()})",
                 "instance": scope.get("path", ""),
-                "limit": {"max_body_bytes": self.limit},
+                "limit": {setting: limit},
             }
         ).encode()
         await send(

@@ -164,6 +164,12 @@ class Settings(BaseSettings):
     max_body_bytes: int = Field(
         default=1 << 20, ge=1024, description="Largest request body accepted (413 beyond)."
     )
+    max_upload_bytes: int = Field(
+        default=64 << 20,
+        ge=1024,
+        description="Largest recording accepted by /v1/movements:upload, streamed to disk "
+        "(413 beyond).",
+    )
     retry_after: int = Field(
         default=5,
         ge=1,

@@ -147,6 +147,22 @@ def joint_angles(hand: np.ndarray, arm: Planar2Spec, branch: str) -> np.ndarray:
     return np.unwrap(q, axis=1)
 
 
+def _assumed_arm(shoulder: list[float] | None, arm: Planar2Spec) -> str:
+    """The note of a hand path whose shoulder was not recorded: its joint-space answers
+    (the ``ik`` angles, the joint projection, fits of the movement) depend on the shoulder
+    position and the arm lengths the request stated or left to defaults."""
+    where = (
+        f"at {shoulder} m (shoulder_position)"
+        if shoulder is not None
+        else "at the origin of the hand coordinates"
+    )
+    return (
+        f"no shoulder marker: the shoulder is taken {where} and the arm as l1 = {arm.l1:g} m, "
+        f"l2 = {arm.l2:g} m; the joint angles, the joint projection and fits of this movement "
+        "depend on them"
+    )
+
+
 def _hand_projections(
     hand: np.ndarray, options: dict[str, Any], notes: list[str]
 ) -> list[Projection]:
@@ -208,6 +224,8 @@ def _projections(recording: Recording) -> tuple[list[Projection], dict[str, Any]
                 raise MovementError("'ik' needs the sample times 't' of the hand path")
             q = joint_angles(values, arm, recording.ik)
             samples["q"] = q.tolist()
+            if recording.details.get("shoulder") is None:
+                notes.append(_assumed_arm(recording.details.get("shoulder_position"), arm))
             projections.append(project_trajectory(t, q, **recording.joint))
         return projections, samples, notes
     except SampleError as exc:
@@ -243,8 +261,9 @@ def store(
             "model": recording.model,
             "ik": recording.ik,
             "joint": recording.joint,
-            "hand": recording.hand,
-            "notes": notes,
+            "hand": recording.details.get("hand"),
+            "hand_options": recording.hand,
+            "notes": [*recording.details.get("notes", []), *notes],
         },
     )
     session.add(movement)

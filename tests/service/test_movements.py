@@ -8,8 +8,9 @@ formats, so that every answer has a known source to find.
 from __future__ import annotations
 
 import copy
-import io
+import tempfile
 import uuid
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -287,8 +288,8 @@ def test_csv_upload_with_several_trials(stack: Stack, solved: list[dict[str, Any
 def _c3d_file(doc: dict[str, Any], seed: int) -> bytes:
     """The arm of a computed movement as motion capture: shoulder, elbow and hand markers in
     mm in the x-z plane of the lab (shoulder at (500, 1200, 1400) mm), 0.3 s at rest before
-    and after, 0.5 mm noise, 100 Hz, and an unrelated marker."""
-    import c3d
+    and after, 0.5 mm noise, 100 Hz, and an unrelated marker (written by ezc3d)."""
+    import ezc3d
 
     q = np.asarray(doc["trajectory"]["q"]).T  # 101 samples on [0, 1] s
     q = np.hstack([np.repeat(q[:, :1], 30, axis=1), q[:, 1:-1], np.repeat(q[:, -1:], 31, axis=1)])
@@ -297,18 +298,22 @@ def _c3d_file(doc: dict[str, Any], seed: int) -> bytes:
     hand = planar2.forward_kinematics(q, arm)
     shoulder = np.array([0.5, 1.4])
     rng = np.random.default_rng(seed)
-    writer = c3d.Writer(point_rate=100.0, point_units="mm  ")
-    for j in range(q.shape[1]):
-        points = np.zeros((4, 5))
-        for row, xz in enumerate((shoulder, shoulder + elbow[:, j], shoulder + hand[:, j])):
-            points[row, :3] = [xz[0] * 1e3, 1200.0, xz[1] * 1e3]
-        points[:3, :3] += rng.normal(scale=0.5, size=(3, 3))
-        points[3, :3] = [0.0, 0.0, 900.0]
-        writer.add_frames([(points, np.zeros((0, 0)))])
-    writer.set_point_labels(["RSHO", "RELB", "RFIN", "HEAD"])
-    out = io.BytesIO()
-    writer.write(out)
-    return out.getvalue()
+    points = np.ones((4, 4, q.shape[1]))
+    for row, xz in enumerate((shoulder[:, None], shoulder[:, None] + elbow,
+                              shoulder[:, None] + hand)):
+        xz = np.broadcast_to(xz, (2, q.shape[1]))
+        points[:3, row] = [xz[0] * 1e3, np.full(q.shape[1], 1200.0), xz[1] * 1e3]
+    points[:3, :3] += rng.normal(scale=0.5, size=(3, 3, q.shape[1]))
+    points[:3, 3] = np.array([[0.0], [0.0], [900.0]])
+    c3d = ezc3d.c3d()
+    c3d["parameters"]["POINT"]["RATE"]["value"] = [100.0]
+    c3d["parameters"]["POINT"]["UNITS"]["value"] = ["mm"]
+    c3d["parameters"]["POINT"]["LABELS"]["value"] = ["RSHO", "RELB", "RFIN", "HEAD"]
+    c3d["data"]["points"] = points
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "trial.c3d"
+        c3d.write(str(path))
+        return path.read_bytes()
 
 
 def test_c3d_upload_projection_search_fit(stack: Stack, solved: list[dict[str, Any]]) -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import tempfile
+from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -115,12 +117,13 @@ def create_movement(
     "/movements:upload",
     status_code=201,
     response_model=UploadOut,
-    summary="Store the movements of a CSV or C3D file",
+    summary="Store the movements of a C3D, TRC, Vicon Nexus CSV or CSV file",
     responses={
+        413: {"description": "A file larger than max_upload_bytes (ARMOPT_MAX_UPLOAD_BYTES)."},
         422: {
             "description": "A file that cannot be read, or options that do not fit "
             "it; the message says what is in the file."
-        }
+        },
     },
     openapi_extra={
         "requestBody": {
@@ -135,7 +138,9 @@ def create_movement(
 async def upload_movements(
     request: Request,
     settings: SettingsDep,
-    format: Literal["csv", "c3d"] | None = Query(None, description="Default: by content."),
+    format: Literal["csv", "c3d", "trc", "nexus_csv"] | None = Query(
+        None, description="Default: by content."
+    ),
     label: str = Query("", max_length=200),
     subject: str = Query("", max_length=100),
     session: str = Query("", max_length=100),
@@ -145,27 +150,40 @@ async def upload_movements(
     l1: Annotated[float, Query(gt=0, le=10)] | None = Query(None, description="m (planar2)."),
     l2: Annotated[float, Query(gt=0, le=10)] | None = Query(None, description="m (planar2)."),
     time_unit: Literal["s", "ms"] = "s",
-    angle_unit: Literal["rad", "deg"] = "rad",
-    length_unit: Literal["m", "cm", "mm"] = Query("m", description="Of CSV x, y columns."),
-    hand: str | None = Query(None, max_length=100, description="C3D: the hand marker."),
-    shoulder: str | None = Query(None, max_length=100, description="C3D: the origin marker."),
-    elbow: str | None = Query(None, max_length=100, description="C3D: for l1, l2."),
-    plane: Literal["xy", "xz", "yz"] = Query("xy", description="C3D: the movement plane."),
-    start: Annotated[float, Query(ge=0, le=1e6)] | None = Query(None, description="C3D: s."),
-    end: Annotated[float, Query(ge=0, le=1e6)] | None = Query(None, description="C3D: s."),
+    angle_unit: Literal["rad", "deg"] | None = Query(
+        None, description="Of CSV q columns; default rad, refused beyond ±2π."
+    ),
+    length_unit: Literal["m", "cm", "mm"] | None = Query(
+        None,
+        description="Of CSV lengths; default m, refused when the hand is farther than 3 arms "
+        "from the shoulder. Motion-capture files say their own.",
+    ),
+    hand: str | None = Query(None, max_length=100, description="The hand marker."),
+    shoulder: str | None = Query(None, max_length=100, description="The origin marker."),
+    elbow: str | None = Query(None, max_length=100, description="For l1, l2."),
+    shoulder_x: Annotated[float, Query(ge=-1e3, le=1e3)] | None = Query(
+        None, description="No shoulder marker: the shoulder's position, m (file axes)."
+    ),
+    shoulder_y: Annotated[float, Query(ge=-1e3, le=1e3)] | None = None,
+    shoulder_z: Annotated[float, Query(ge=-1e3, le=1e3)] | None = None,
+    plane: Literal["xy", "xz", "yz"] = Query("xy", description="The movement plane."),
+    start: Annotated[float, Query(ge=0, le=1e6)] | None = Query(None, description="s."),
+    end: Annotated[float, Query(ge=0, le=1e6)] | None = Query(None, description="s."),
+    max_gap: float = Query(
+        0.1, ge=0, le=10, description="Longest gap of a marker filled by a cubic spline, s."
+    ),
     ik: Literal["none", "elbow_down", "elbow_up"] = "none",
     m: int = Query(3, ge=1, le=LIMITS["msd_m"], description="Of the joint projections."),
     order: int | None = Query(None, ge=0, le=LIMITS["order_max"]),
     order_max: int = Query(20, ge=0, le=LIMITS["order_max"]),
     rule: OrderRule = "auto",
 ) -> UploadOut:
-    """One movement per trial of a CSV file (columns ``trial, t, x, y`` or ``trial, t, q1,
-    q2, ...``), or the hand marker of a C3D file projected on ``plane`` within the window
-    ``start``-``end`` (kept as a hand path; with ``ik`` and model planar2 also as joint
-    angles). The file is the request body."""
-    data = await request.body()
-    if not data:
-        raise Invalid("the request body is empty; send the CSV or C3D file as the body")
+    """One movement per trial of a CSV file (columns mapped by name: ``t``, optional
+    ``trial``, then ``x, y``, ``q1..qn`` or ``NAME_x, NAME_y[, NAME_z]``), or the ``hand``
+    marker of a C3D, TRC or Vicon Nexus CSV file, relative to the ``shoulder`` marker (or
+    ``shoulder_x/y/z``), projected on ``plane`` within the window ``start``-``end``, its gaps
+    up to ``max_gap`` filled (kept as a hand path; with ``ik`` and model planar2 also as
+    joint angles). The file is the request body, streamed to disk."""
     spec = None
     if model is not None:
         lengths = {k: v for k, v in (("l1", l1), ("l2", l2)) if v is not None}
@@ -173,6 +191,9 @@ async def upload_movements(
             spec = _MODEL.validate_python({"type": model, **lengths}).model_dump()
         except ValidationError as exc:
             raise Invalid(f"model: {exc.errors()[0]['msg']}") from None
+    position = [v for v in (shoulder_x, shoulder_y, shoulder_z) if v is not None]
+    if position and (shoulder_x is None or shoulder_y is None):
+        raise Invalid("shoulder_position: give shoulder_x and shoulder_y (and shoulder_z in 3-D)")
     projection = {"order": order, "order_max": order_max, "rule": rule}
     options = FileOptions(
         format=format,
@@ -186,23 +207,32 @@ async def upload_movements(
         hand=hand,
         shoulder=shoulder,
         elbow=elbow,
+        shoulder_position=tuple(position) or None,
         plane=plane,
         start=start,
         end=end,
+        max_gap=max_gap,
         ik=ik,
         joint={**projection, "m": m},
         hand_options=projection,
         filename=request.headers.get("x-filename", "")[:200],
     )
+    with tempfile.TemporaryDirectory(prefix="armopt-upload-") as folder:
+        path = Path(folder) / "recording"
+        with path.open("wb") as f:
+            async for chunk in request.stream():
+                f.write(chunk)
+        if path.stat().st_size == 0:
+            raise Invalid("the request body is empty; send the C3D, TRC or CSV file as the body")
 
-    def work() -> list[MovementOut]:
-        try:
-            recordings = read_file(data, options)
-        except movements.MovementError as exc:
-            raise Invalid(str(exc)) from exc
-        return _store_all(settings, recordings)
+        def work() -> list[MovementOut]:
+            try:
+                recordings = read_file(path, options)
+            except movements.MovementError as exc:
+                raise Invalid(str(exc)) from exc
+            return _store_all(settings, recordings)
 
-    return UploadOut(items=await run_in_threadpool(work))
+        return UploadOut(items=await run_in_threadpool(work))
 
 
 @router.get("/movements", response_model=MovementPage, summary="List measured movements")

@@ -1,0 +1,273 @@
+"""Captures to measured movements: markers chosen, window cut, gaps filled, units checked.
+
+For markers: the ``hand`` marker (the only one when the file has one), optionally the
+``shoulder`` (the arm's origin; else the stated ``shoulder_position``, else the file's
+origin) and the ``elbow`` (segment lengths l1, l2 as median marker distances), named as
+:func:`~.matching.find_marker` matches them; cut to the window ``start``-``end`` (s, a
+window reaching past the recording is cut to it and says so); gaps of the markers used
+filled up to ``max_gap`` (:mod:`solver.measurement.gaps`); projected on ``plane`` (``xy``,
+``xz`` or ``yz`` of the file's axes). For joint angles (CSV ``q1..qn``): the same window and
+gaps. Units not stated are checked (:mod:`.units`), and every movement stays within the
+ranges of the JSON routes (:func:`check_ranges`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from service.core.values import MAX_MAGNITUDE
+from service.domain.movements import MovementError, Recording
+from solver.contract.spec import LIMITS, Planar2Spec
+from solver.measurement import GapError, fill_gaps
+
+from .capture import Capture, GapFill
+from .files import FileOptions
+from .matching import find_marker
+from .units import check_angles, check_reach
+
+__all__ = ["PLANES", "MAX_SPAN", "check_ranges", "movement_of"]
+
+PLANES = ("xy", "xz", "yz")
+#: Longest span of a stored movement, s (the fits' largest duration).
+MAX_SPAN = 1e4
+
+
+def check_ranges(t: np.ndarray, values: np.ndarray, what: str) -> None:
+    """Refuse samples beyond the JSON routes' ranges: 2 to ``LIMITS["samples"]`` samples,
+    magnitudes within ``MAX_MAGNITUDE``, a span within :data:`MAX_SPAN` s."""
+    count = t.size
+    if not 2 <= count <= LIMITS["samples"]:
+        raise MovementError(
+            f"{what} holds {count} samples; a movement has 2 to {LIMITS['samples']} "
+            "(choose a window with start/end)"
+        )
+    largest = float(np.max(np.abs(values))) if values.size else 0.0
+    if not largest <= MAX_MAGNITUDE or not float(np.max(np.abs(t))) <= MAX_MAGNITUDE:
+        raise MovementError(f"{what}: values or times beyond ±{MAX_MAGNITUDE:g}")
+    span = float(t[-1] - t[0])
+    if not 0 < span <= MAX_SPAN:
+        raise MovementError(f"{what} spans {span:g} s; a movement spans (0, {MAX_SPAN:g}] s")
+
+
+def _window(capture: Capture, options: FileOptions) -> tuple[np.ndarray, dict[str, Any], str]:
+    """The frames of the window, its details and a note when it was cut."""
+    t = capture.t
+    if not capture.timed:
+        if options.start is not None or options.end is not None:
+            raise MovementError("start/end need the sample times: the CSV has no t column")
+        return np.ones(t.size, dtype=bool), {}, ""
+    start = float(t[0]) if options.start is None else options.start
+    end = float(t[-1]) if options.end is None else options.end
+    if end < start:
+        raise MovementError(f"the window ends ({end:g} s) before it starts ({start:g} s)")
+    inside = (t >= start - 1e-9) & (t <= end + 1e-9)
+    if inside.sum() < 4:
+        raise MovementError(
+            f"the window {start:g}-{end:g} s holds {int(inside.sum())} frames; {capture.describe()}"
+        )
+    used = [float(t[inside][0]), float(t[inside][-1])]
+    step = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    cut = (options.end is not None and end > t[-1] + step / 2) or (
+        options.start is not None and start < t[0] - step / 2
+    )
+    note = (
+        f"the window {start:g}-{end:g} s was cut to {used[0]:g}-{used[1]:g} s: the recording "
+        f"runs from {t[0]:g} to {t[-1]:g} s"
+        if cut
+        else ""
+    )
+    details = {"window": used}
+    if options.start is not None or options.end is not None:
+        details["window_asked"] = [start, end]
+    return inside, details, note
+
+
+def _filled(
+    t: np.ndarray, values: np.ndarray, name: str, role: str, max_gap: float
+) -> tuple[np.ndarray, list[GapFill]]:
+    try:
+        filled, gaps = fill_gaps(t, values, max_gap)
+    except GapError as exc:
+        gap = exc.gap
+        if gap is None:
+            raise MovementError(f"{name!r} ({role}): {exc.reason} in the window") from None
+        hint = (
+            "raise max_gap or choose a window without it"
+            if exc.reason.startswith("longer")
+            else "nothing to fill it from on that side: move the window (start/end)"
+        )
+        raise MovementError(
+            f"{name!r} ({role}) is missing for {gap.samples} frames ({gap.length:.3g} s) from "
+            f"{gap.start:.6g} s to {gap.end:.6g} s, {exc.reason}; {hint}"
+        ) from None
+    return filled, [GapFill(name, g.start, g.end, g.samples) for g in gaps]
+
+
+def _times(capture: Capture, t: np.ndarray) -> np.ndarray:
+    """Stored times: from the window's first frame for motion capture, as written in a CSV."""
+    return t if capture.format in ("csv", "marker_csv") else t - t[0]
+
+
+def _arm(model: dict[str, Any] | None) -> float:
+    """l1 + l2 of the model (planar2's defaults when it has none)."""
+    defaults = Planar2Spec(type="planar2")
+    model = model or {}
+    return float(model.get("l1", defaults.l1)) + float(model.get("l2", defaults.l2))
+
+
+def _common(capture: Capture, options: FileOptions) -> dict[str, Any]:
+    details: dict[str, Any] = {
+        "file": options.filename,
+        "format": capture.format,
+        "reader": capture.reader,
+        "vendor": capture.vendor,
+        "rate": capture.rate,
+        "frames_announced": capture.frames_announced,
+        "frames_read": capture.frames_read,
+        "unit_source": capture.unit_source,
+    }
+    return details
+
+
+def _labels(capture: Capture, options: FileOptions) -> dict[str, str]:
+    return {
+        "label": options.label,
+        "subject": options.subject,
+        "session": options.session,
+        **capture.labels,
+    }
+
+
+def movement_of(capture: Capture, options: FileOptions) -> Recording:
+    """The measured movement of a capture (module notes).
+
+    Raises
+    ------
+    MovementError
+        A marker the file does not have (with the closest names) or an ambiguous one, a
+        window outside the recording, a gap too long, a unit that looks wrong, samples
+        beyond the ranges of the JSON routes.
+    """
+    inside, window, cut = _window(capture, options)
+    t = capture.t[inside]
+    notes = [*capture.notes, *([cut] if cut else [])]
+    details = {**_common(capture, options), **window, "max_gap": options.max_gap}
+    if capture.joints is not None:
+        q = capture.joints[:, inside].T
+        gaps: list[GapFill] = []
+        for i, name in enumerate(capture.columns):
+            q[:, i : i + 1], found = _filled(t, q[:, i : i + 1], name, "joint", options.max_gap)
+            gaps += found
+        if capture.unit_source == "assumed":
+            check_angles(q.T, t)
+        check_ranges(t, q, "the trajectory")
+        return Recording(
+            "trajectory",
+            _times(capture, t),
+            q.T,
+            model=options.model,
+            ik=options.ik,
+            joint=dict(options.joint),
+            hand=dict(options.hand_options),
+            labels=_labels(capture, options),
+            units={"time": options.time_unit, "angle": capture.angle_unit},
+            details={
+                **details,
+                "columns": list(capture.columns),
+                "samples": int(t.size),
+                "gaps_filled": [g.as_dict() for g in gaps],
+                "notes": notes,
+            },
+        )
+    return _hand_movement(capture, options, inside, details, notes)
+
+
+def _hand_movement(
+    capture: Capture,
+    options: FileOptions,
+    inside: np.ndarray,
+    details: dict[str, Any],
+    notes: list[str],
+) -> Recording:
+    where = capture.describe()
+    labels = list(capture.markers)
+    if options.hand is not None:
+        hand_label = find_marker(labels, options.hand, "hand", where)
+    elif len(labels) == 1:
+        hand_label = labels[0]
+    else:
+        raise MovementError(f"name the hand marker ('hand'); {where}")
+    if options.plane not in PLANES:
+        raise MovementError(f"plane must be one of {', '.join(PLANES)}, got {options.plane!r}")
+    if capture.dims == 2 and options.plane != "xy":
+        raise MovementError(
+            f"plane {options.plane!r}: the file's markers are planar (x, y only); use plane xy"
+        )
+    axes = ["xyz".index(c) for c in options.plane]
+    t = capture.t[inside]
+    gaps: list[GapFill] = []
+
+    def marker(name: str | None, role: str) -> tuple[str | None, np.ndarray | None]:
+        if name is None:
+            return None, None
+        label = name if role == "hand" else find_marker(labels, name, role, where)
+        points, found = _filled(t, capture.markers[label][inside], label, role, options.max_gap)
+        gaps.extend(found)
+        return label, points
+
+    _, hand3 = marker(hand_label, "hand")
+    shoulder_label, shoulder3 = marker(options.shoulder, "shoulder")
+    elbow_label, elbow3 = marker(options.elbow, "elbow")
+    assert hand3 is not None
+    position = options.shoulder_position
+    if shoulder3 is None and position is not None:
+        if len(position) != capture.dims:
+            raise MovementError(
+                f"shoulder_position has {len(position)} coordinates; the file's markers have "
+                f"{capture.dims}"
+            )
+        shoulder3 = np.broadcast_to(np.asarray(position, dtype=float), hand3.shape)
+    origin = shoulder3 if shoulder3 is not None else np.zeros_like(hand3)
+    if capture.unit_source == "assumed":
+        check_reach(np.linalg.norm(hand3 - origin, axis=1), _arm(options.model), t)
+    hand = (hand3 - origin)[:, axes].T
+    check_ranges(t, hand, "the hand path")
+    model = options.model
+    details.update(
+        {
+            "markers": labels,
+            "units": capture.length_unit,
+            "hand": hand_label,
+            "shoulder": shoulder_label,
+            "elbow": elbow_label,
+            "shoulder_position": None if position is None else list(position),
+            "plane": options.plane,
+            "gaps_filled": [g.as_dict() for g in gaps],
+        }
+    )
+    if capture.format in ("csv", "marker_csv"):
+        details.update({"columns": list(capture.columns), "samples": int(t.size)})
+    if elbow3 is not None and shoulder3 is not None and model and model.get("type") == "planar2":
+        elbow = (elbow3 - shoulder3)[:, axes].T
+        l1 = float(np.median(np.hypot(*elbow)))
+        l2 = float(np.median(np.hypot(*(hand - elbow))))
+        model = {**model, "l1": l1, "l2": l2}
+        details["lengths_from_markers"] = [l1, l2]
+    details["notes"] = notes
+    return Recording(
+        "hand_path",
+        _times(capture, t) if capture.timed else None,
+        hand,
+        model=model,
+        ik=options.ik,
+        joint=dict(options.joint),
+        hand=dict(options.hand_options),
+        labels=_labels(capture, options),
+        units={
+            "time": options.time_unit if capture.format == "csv" else "s",
+            "length": capture.length_unit,
+        },
+        details=details,
+    )
