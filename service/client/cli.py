@@ -23,8 +23,11 @@ without the console script. ``--url`` defaults to ``ARMOPT_URL`` or the local se
   ``armopt fit --movement ID --term ...`` fits a stored measured movement (its model unless
   ``--model`` is given).
 
-Samples files: CSV with a header ``t,q1,...,qn`` (or ``x,y`` with ``--hand-path``), or JSON
-``{"t": [...], "values": [[...], ...]}`` / ``{"x": [...], "y": [...]}``.
+Samples files: CSV whose columns are mapped by their header names, never by position: ``t``
+(or ``time``), then ``x, y`` (a hand path) or ``q1..qn`` (joint angles); another column is
+refused naming it. Or JSON ``{"t": [...], "values": [[...], ...]}`` / ``{"x": [...], "y":
+[...]}``. Marker files (C3D, TRC, Nexus CSV, ``NAME_x`` columns) go through ``armopt movements
+upload``.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ from typing import Any
 
 from service.client.http import ApiError, Client
 
-__all__ = ["register", "main", "read_samples", "parse_term"]
+__all__ = ["register", "main", "read_samples", "parse_term", "SamplesError"]
 
 #: Options of ``armopt movements upload`` passed as query parameters.
 UPLOAD_OPTIONS = (
@@ -55,6 +58,10 @@ UPLOAD_OPTIONS = (
     "rule",
     "start",
     "end",
+    "max_gap",
+    "shoulder_x",
+    "shoulder_y",
+    "shoulder_z",
     "l1",
     "l2",
     "m",
@@ -66,22 +73,85 @@ UPLOAD_OPTIONS = (
 )
 
 
+class SamplesError(ValueError):
+    """A samples file whose columns cannot be mapped by name, or a cell that is not a number."""
+
+
+_JOINT = re.compile(r"^(?:q|theta)(\d+)$")
+EXPECTED = "t (or time), then x, y (a hand path) or q1..qn (joint angles)"
+
+
+def _columns(path: str, header: list[str]) -> dict[str, int]:
+    """Column of each name of a samples CSV header: ``t``, ``x``, ``y``, ``q1``.. (by name)."""
+    out: dict[str, int] = {}
+    unknown = []
+    for i, cell in enumerate(header):
+        name = cell.strip().lower()
+        joint = _JOINT.match(name)
+        key = "t" if name in ("t", "time") else f"q{int(joint.group(1))}" if joint else name
+        if key not in ("t", "x", "y") and not joint:
+            unknown.append(cell.strip())
+        elif key in out:
+            raise SamplesError(f"{path}: the CSV header {header} names {key!r} twice")
+        out[key] = i
+    if unknown:
+        raise SamplesError(
+            f"{path}: the CSV header {header} has columns that cannot be mapped: {unknown}; "
+            f"expected {EXPECTED}"
+        )
+    return out
+
+
 def read_samples(path: str, hand_path: bool = False) -> dict[str, Any]:
-    """Samples from a CSV (header ``t,q1,...`` or ``x,y``) or JSON file, as lists."""
+    """Samples from a CSV or JSON file, as lists, its columns mapped by their header names.
+
+    CSV: ``t`` (or ``time``), then ``x, y`` (``hand_path``: ``{"x", "y"}`` and ``"t"`` when
+    the file has it) or ``q1..qn`` (``{"t", "values"}``, the rows in the order of the
+    index). JSON: ``{"t", "values"}`` or ``{"x", "y"}`` (with ``"t"`` if given).
+
+    Raises
+    ------
+    SamplesError
+        A header with other columns, a duplicate, ``q`` indices with gaps, the columns the
+        samples need missing, a cell that is not a number (line and column).
+    """
     text = Path(path).read_text()
     if path.endswith(".json"):
         data = json.loads(text)
-        return (
-            {"x": data["x"], "y": data["y"]}
-            if hand_path
-            else {"t": data["t"], "values": data["values"]}
-        )
-    rows = [row for row in csv.reader(text.splitlines()) if row]
-    header, body = rows[0], [[float(v) for v in row] for row in rows[1:]]
-    columns = [list(c) for c in zip(*body, strict=True)] if body else [[] for _ in header]
+        if hand_path:
+            return {k: data[k] for k in ("x", "y", "t") if k in data}
+        return {"t": data["t"], "values": data["values"]}
+    rows = [(n, row) for n, row in enumerate(csv.reader(text.splitlines()), 1) if row]
+    if not rows:
+        raise SamplesError(f"{path}: the file is empty; expected a header {EXPECTED}")
+    header = rows[0][1]
+    columns = _columns(path, header)
+    joints = sorted(int(k[1:]) for k in columns if k.startswith("q"))
     if hand_path:
-        return {"x": columns[0], "y": columns[1]}
-    return {"t": columns[0], "values": columns[1:]}
+        wanted = ["x", "y"] + (["t"] if "t" in columns else [])
+    else:
+        wanted = ["t"] + [f"q{k}" for k in joints]
+    missing = [k for k in (["x", "y"] if hand_path else ["t", "q1"]) if k not in columns]
+    if missing or (not hand_path and joints != list(range(1, len(joints) + 1))):
+        raise SamplesError(
+            f"{path}: the CSV header {header} has no {missing or 'q1..qn without gaps'}; "
+            f"expected {'t, x, y (or x, y)' if hand_path else 't, q1..qn'}"
+        )
+    values: dict[str, list[float]] = {k: [] for k in wanted}
+    for line, row in rows[1:]:
+        for key in wanted:
+            column = columns[key]
+            cell = row[column].strip() if column < len(row) else ""
+            try:
+                values[key].append(float(cell))
+            except ValueError:
+                raise SamplesError(
+                    f"{path}: line {line}, column {column + 1} ({header[column].strip()}): "
+                    f"{cell[:40]!r} is not a number"
+                ) from None
+    if hand_path:
+        return values
+    return {"t": values["t"], "values": [values[f"q{k}"] for k in joints]}
 
 
 def _client(args: argparse.Namespace) -> Client:
@@ -116,14 +186,15 @@ def _submit(args: argparse.Namespace) -> int:
 
 
 def is_hand_path_file(path: str) -> bool:
-    """A CSV whose header starts ``x,y`` (or a JSON with ``x`` and ``y`` but no ``t``) holds
-    hand positions, whatever ``--hand-path`` says: there is no time column to read."""
+    """A CSV whose header names ``x`` and ``y`` and no joint (or a JSON with ``x`` and ``y``
+    but no ``values``) holds hand positions, whatever ``--hand-path`` says."""
     text = Path(path).read_text()
     if path.endswith(".json"):
         data = json.loads(text)
-        return isinstance(data, dict) and "x" in data and "y" in data and "t" not in data
+        return isinstance(data, dict) and "x" in data and "y" in data and "values" not in data
     first = next((row for row in csv.reader(text.splitlines()) if row), [])
-    return [c.strip().lower() for c in first[:2]] == ["x", "y"]
+    names = {c.strip().lower() for c in first}
+    return {"x", "y"} <= names and not any(_JOINT.match(n) for n in names)
 
 
 def _projection_body(args: argparse.Namespace, path: str) -> dict[str, Any]:
@@ -300,9 +371,15 @@ def _fit(args: argparse.Namespace) -> int:
         return 2
     columns: dict[str, Any] = {"movement_id": args.movement}
     if args.samples is not None:
-        samples = read_samples(args.samples)  # t, then q1..qn (or x, y with --hand)
+        samples = read_samples(args.samples, hand_path=args.hand)  # mapped by header name
+        if args.hand and "t" not in samples:
+            print(f"armopt fit: {args.samples} needs a time column t", file=sys.stderr)
+            return 2
         columns["t"] = samples["t"]
-        columns["hand" if args.hand else "values"] = samples["values"]
+        if args.hand:
+            columns["hand"] = [samples["x"], samples["y"]]
+        else:
+            columns["values"] = samples["values"]
     with _client(args) as api:
         fit = api.fit(
             model,
@@ -372,6 +449,9 @@ def _guard(func: Any) -> Any:
         except OSError as exc:  # an unreadable file
             print(f"armopt: {exc}", file=sys.stderr)
             return 1
+        except SamplesError as exc:
+            print(f"armopt: {exc}", file=sys.stderr)
+            return 2
 
     return run
 
@@ -477,25 +557,31 @@ def register(subparsers: Any) -> None:
     movements.add_argument("action", choices=["upload", "list", "show"])
     movements.add_argument("file", nargs="?", help="upload: CSV or C3D file; show: movement id")
     upload = movements.add_argument_group("upload (query parameters of /v1/movements:upload)")
-    upload.add_argument("--format", choices=["csv", "c3d"], default=None)
+    upload.add_argument("--format", choices=["csv", "c3d", "trc", "nexus_csv"], default=None)
     for name, text in (
-        ("hand", "C3D hand marker"),
-        ("shoulder", "C3D shoulder marker (origin)"),
-        ("elbow", "C3D elbow marker (l1, l2)"),
+        ("hand", "hand marker (NAME or Subject:NAME, any case)"),
+        ("shoulder", "shoulder marker (the origin)"),
+        ("elbow", "elbow marker (l1, l2)"),
         ("ik", "elbow_down or elbow_up"),
-        ("plane", "C3D plane: xy, xz or yz"),
+        ("plane", "movement plane: xy, xz or yz"),
         ("time_unit", "s or ms"),
-        ("angle_unit", "rad or deg"),
-        ("length_unit", "m, cm or mm (CSV x, y)"),
+        ("angle_unit", "rad or deg (CSV q columns; default rad, checked)"),
+        ("length_unit", "m, cm or mm (CSV lengths; default m, checked)"),
         ("rule", "order rule: auto, threshold, noise, gcv"),
     ):
         upload.add_argument(f"--{name.replace('_', '-')}", dest=name, default=None, help=text)
-    for name in ("start", "end", "l1", "l2"):
+    for name, text in (
+        ("start", "trial window, s"),
+        ("end", "trial window, s"),
+        ("max_gap", "longest gap filled, s (default 0.1)"),
+        ("shoulder_x", "no shoulder marker: the shoulder's x, m"),
+        ("shoulder_y", "the shoulder's y, m"),
+        ("shoulder_z", "the shoulder's z, m (3-D markers)"),
+        ("l1", "m"),
+        ("l2", "m"),
+    ):
         upload.add_argument(
-            f"--{name}",
-            type=float,
-            default=None,
-            help="C3D trial window, s" if name in ("start", "end") else "m",
+            f"--{name.replace('_', '-')}", dest=name, type=float, default=None, help=text
         )
     upload.add_argument("--m", type=int, default=None, help="m of joint projections")
     upload.add_argument("--order", type=int, default=None, help="N (default: order rule)")

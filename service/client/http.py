@@ -268,15 +268,17 @@ class Client:
     def upload_movement(
         self, file: str | Path | bytes, *, format: str | None = None, **options: Any
     ) -> list[dict[str, Any]]:
-        """Store the movements of a CSV (one per trial) or C3D file (``POST
-        /v1/movements:upload``); returns them. ``options``: the route's query parameters
-        (``hand``, ``shoulder``, ``elbow``, ``plane``, ``start``, ``end``, ``model``, ``ik``,
-        ``subject``, ``session``, ``label``, units, ``order``, ...)."""
+        """Store the movements of a CSV (one per trial), C3D, TRC or Vicon Nexus CSV file
+        (``POST /v1/movements:upload``; the format told by ``format``, a ``.c3d`` or
+        ``.trc`` suffix, else recognised by the service); returns them. ``options``: the
+        route's query parameters (``hand``, ``shoulder``, ``elbow``, ``plane``, ``start``,
+        ``end``, ``max_gap``, ``model``, ``ik``, ``subject``, ``session``, ``label``, units,
+        ``order``, ...)."""
         name = "" if isinstance(file, bytes) else Path(file).name
         data = file if isinstance(file, bytes) else Path(file).read_bytes()
         if format is None and name:
             suffix = Path(name).suffix.lower()
-            format = {".c3d": "c3d", ".csv": "csv"}.get(suffix)
+            format = {".c3d": "c3d", ".trc": "trc"}.get(suffix)
         params = {n: v for n, v in {**options, "format": format}.items() if v is not None}
         kind = "application/octet-stream" if format != "csv" else "text/csv"
         out = self._request(
