@@ -102,9 +102,10 @@ def map_columns(
         marker = _MARKER.match(name)
         canonical = f"q{int(joint.group(1))}" if joint else key
         if canonical in seen:
+            first = seen[canonical]
             raise ColumnError(
-                f"the CSV header {list(names)} names {name!r} twice (columns "
-                f"{seen[canonical] + 1} and {i + 1}); expected {EXPECTED}"
+                f"the CSV header {list(names)} names {canonical!r} twice ({names[first]!r} in "
+                f"column {first + 1}, {name!r} in column {i + 1}); expected {EXPECTED}"
             )
         seen[canonical] = i
         if key in ("t", "time"):
@@ -148,8 +149,10 @@ def map_columns(
             missing = sorted(set(range(1, max(indices) + 1)) - set(indices))
             raise ColumnError(
                 f"the CSV header {list(names)} has joint columns "
-                f"{['q' + str(k) for k in indices]}: expected q1..q{max(indices)} without gaps"
+                f"{[names[joints[k]] for k in indices]}: expected q1..qn, each once, none "
+                "skipped"
                 + (f" (missing {['q' + str(k) for k in missing]})" if missing else "")
+                + ("; indices start at 1" if 0 in joints else "")
             )
         if len(indices) > MAX_COORDINATES:
             raise ColumnError(
