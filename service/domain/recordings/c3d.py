@@ -17,7 +17,7 @@ import tempfile
 import warnings
 from pathlib import Path
 
-import ezc3d  # type: ignore[import-untyped]
+import ezc3d
 import numpy as np
 
 from service.domain.movements import MovementError

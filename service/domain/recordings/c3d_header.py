@@ -71,7 +71,7 @@ class C3DLayout:
         p = self.parameters.get(name)
         if p is None or p.kind == -1 or not p.values:
             return default
-        return float(p.values[0])  # type: ignore[arg-type]
+        return float(p.values[0])
 
     def strings(self, name: str) -> list[str]:
         """The strings of a character parameter ``GROUP:NAME`` (stripped), or ``[]``."""

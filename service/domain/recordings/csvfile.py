@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import io
+from dataclasses import replace
 
 import numpy as np
 
@@ -81,22 +82,22 @@ def read_csv(
             if name in columns.labels:
                 labels[name] = trial_rows[0][1][columns.labels[name]].strip()
         values = numbers(trial_rows, columns.data, [header[i] for i in columns.data], blank_ok=True)
-        common = {
-            "format": "csv",
-            "reader": "armopt",
-            "t": t,
-            "rate": _rate(t) if columns.time is not None else None,
-            "frames_announced": len(trial_rows),
-            "frames_read": len(trial_rows),
-            "labels": labels,
-            "columns": tuple(header[i] for i in columns.data),
-            "timed": columns.time is not None,
-        }
+        base = Capture(
+            format="csv",
+            reader="armopt",
+            t=t,
+            rate=_rate(t) if columns.time is not None else None,
+            frames_announced=len(trial_rows),
+            frames_read=len(trial_rows),
+            labels=labels,
+            columns=tuple(header[i] for i in columns.data),
+            timed=columns.time is not None,
+        )
         if columns.kind == "trajectory":
             unit = angle_unit or "rad"
             out.append(
-                Capture(
-                    **common,
+                replace(
+                    base,
                     joints=values.T * unit_factor(ANGLE_UNITS, unit, "angle_unit"),
                     angle_unit=unit,
                     unit_source="angle_unit" if angle_unit else "assumed",
@@ -105,21 +106,21 @@ def read_csv(
             continue
         unit = length_unit or "m"
         scale = unit_factor(LENGTH_UNITS, unit, "length_unit")
+        markers = {}
         if columns.kind == "hand_path":
-            markers = {"hand": values * scale}
-            dims = 2
-        else:
-            markers = {}
-            at = 0
-            for name, axes in columns.markers.items():
-                markers[name] = values[:, at : at + len(axes)] * scale
-                at += len(axes)
-            dims = len(next(iter(columns.markers.values())))
+            markers["hand"] = values * scale
+        at = 0
+        for name, axes in columns.markers.items():
+            markers[name] = values[:, at : at + len(axes)] * scale
+            at += len(axes)
         out.append(
-            Capture(
-                **common | {"format": "csv" if columns.kind == "hand_path" else "marker_csv"},
+            replace(
+                base,
+                format="csv" if columns.kind == "hand_path" else "marker_csv",
                 markers=markers,
-                dims=dims,
+                dims=2
+                if columns.kind == "hand_path"
+                else len(next(iter(columns.markers.values()))),
                 length_unit=unit,
                 unit_source="length_unit" if length_unit else "assumed",
             )

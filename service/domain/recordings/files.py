@@ -85,7 +85,8 @@ def read_captures(path: Path, options: FileOptions) -> list[Capture]:
     Raises
     ------
     MovementError
-        An unknown format, a file its reader refuses, a frame rate outside [1, 100000] Hz.
+        An unknown format, a file its reader refuses, a motion-capture frame rate outside
+        [1, 100000] Hz.
     """
     with path.open("rb") as f:
         head = f.read(4096)
@@ -108,10 +109,11 @@ def read_captures(path: Path, options: FileOptions) -> list[Capture]:
     else:
         raise MovementError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
     low, high = RATE_RANGE
-    for capture in captures:
-        if capture.rate is not None and not low <= capture.rate <= high:
+    for capture in captures:  # a CSV's times are checked as the JSON routes' (span, range)
+        rate = capture.rate if capture.format not in ("csv", "marker_csv") else None
+        if rate is not None and not low <= rate <= high:
             raise MovementError(
-                f"the {capture.format} file's frame rate is {capture.rate:g} Hz, outside "
+                f"the {capture.format} file's frame rate is {rate:g} Hz, outside "
                 f"[{low:g}, {high:g}] Hz"
             )
     return captures

@@ -90,7 +90,7 @@ def read_trc(text: str) -> Capture:
         blank_ok=True,
     )
     scale = LENGTH_UNITS[unit]
-    notes = ()
+    notes: tuple[str, ...] = ()
     if announced != len(rows):
         notes = (f"the TRC file announces {announced} frames (NumFrames) and holds {len(rows)}",)
     return Capture(
