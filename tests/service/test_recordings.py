@@ -365,3 +365,12 @@ def test_a_c3d_body_shorter_than_announced_is_read_as_far_as_it_goes(tmp_path: P
     (movement,) = read_file(half, FileOptions(hand="rfin", start=0.0, end=1.19))
     assert movement.details["window"] == pytest.approx([0.0, 0.59])
     assert any("was cut" in n for n in movement.details["notes"])
+
+
+def test_formats_recognised_by_content() -> None:
+    from service.domain.recordings import detect_format
+
+    assert detect_format((DATA / "vicon_nexus_upper_limb.c3d").read_bytes()[:4096]) == "c3d"
+    assert detect_format((DATA / "pyomeca_upper_limb.trc").read_bytes()[:4096]) == "trc"
+    assert detect_format((DATA / "vicon_nexus_upper_limb.csv").read_bytes()[:4096]) == "nexus_csv"
+    assert detect_format(b"SPEED,t\n1,2\n") == "csv"  # byte 2 is 'P', but text

@@ -34,8 +34,9 @@ BLOCK = 512
 
 
 def is_c3d(head: bytes) -> bool:
-    """Whether ``head`` (the first bytes of a file) starts like a C3D file: byte 2 is 0x50."""
-    return len(head) >= 2 and head[1] == 0x50
+    """Whether ``head`` (the first bytes of a file) starts like a C3D file: byte 2 is 0x50
+    and the header holds binary words (a text line such as ``SPEED,...`` has no NUL)."""
+    return len(head) >= 2 and head[1] == 0x50 and b"\0" in head[:512]
 
 
 @dataclass(frozen=True)

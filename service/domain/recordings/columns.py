@@ -11,8 +11,7 @@ A header row names its columns: ``t`` (or ``time``), optional ``trial``, ``subje
 
 Names are matched ignoring case and surrounding blanks. A header with a column that is none
 of these, a duplicate, a gap in ``q1..qn`` or two kinds of data is refused with the names
-expected. The module is plain Python (no numpy): the command-line client maps its sample
-files with it too.
+expected.
 """
 
 from __future__ import annotations
@@ -21,10 +20,12 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+from solver.contract.spec import LIMITS
+
 __all__ = ["MAX_COORDINATES", "ColumnError", "Columns", "map_columns", "EXPECTED"]
 
-#: Most joint coordinates of a trajectory (the JSON routes' limit, ``LIMITS["coordinates"]``).
-MAX_COORDINATES = 8
+#: Most joint coordinates of a trajectory (the JSON routes' limit).
+MAX_COORDINATES = int(LIMITS["coordinates"])
 LABEL_COLUMNS = ("trial", "subject", "session")
 EXPECTED = (
     "t (or time), optional trial/subject/session, then x, y (a hand path), "
