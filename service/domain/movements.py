@@ -148,7 +148,7 @@ def joint_angles(hand: np.ndarray, arm: Planar2Spec, branch: str) -> np.ndarray:
 
 
 def _assumed_arm(shoulder: list[float] | None, arm: Planar2Spec) -> str:
-    """The note of a hand path whose shoulder was not recorded: its joint-space answers
+    """The note of a hand path with an arm but no shoulder marker: its joint-space answers
     (the ``ik`` angles, the joint projection, fits of the movement) depend on the shoulder
     position and the arm lengths the request stated or left to defaults."""
     where = (
@@ -224,9 +224,9 @@ def _projections(recording: Recording) -> tuple[list[Projection], dict[str, Any]
                 raise MovementError("'ik' needs the sample times 't' of the hand path")
             q = joint_angles(values, arm, recording.ik)
             samples["q"] = q.tolist()
-            if recording.details.get("shoulder") is None:
-                notes.append(_assumed_arm(recording.details.get("shoulder_position"), arm))
             projections.append(project_trajectory(t, q, **recording.joint))
+        if arm is not None and recording.details.get("shoulder") is None:
+            notes.append(_assumed_arm(recording.details.get("shoulder_position"), arm))
         return projections, samples, notes
     except SampleError as exc:
         raise MovementError(f"bad samples: {exc}") from None
