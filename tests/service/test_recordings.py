@@ -374,3 +374,29 @@ def test_formats_recognised_by_content() -> None:
     assert detect_format((DATA / "pyomeca_upper_limb.trc").read_bytes()[:4096]) == "trc"
     assert detect_format((DATA / "vicon_nexus_upper_limb.csv").read_bytes()[:4096]) == "nexus_csv"
     assert detect_format(b"SPEED,t\n1,2\n") == "csv"  # byte 2 is 'P', but text
+
+
+def test_the_looping_file_of_no_points_and_two_billion_frames_is_refused(tmp_path: Path) -> None:
+    """The real Vicon file with POINT:USED 0, header word 2 = 0, and
+    TRIAL:ACTUAL_END_FIELD = 2.1e9 frames (two 16-bit words, low first): refused from its
+    header in well under a second, before any frame is read."""
+    source = tmp_path / "vicon.c3d"
+    source.write_bytes((DATA / "vicon_nexus_upper_limb.c3d").read_bytes())
+    end = inspect_c3d(source.read_bytes()).parameters["TRIAL:ACTUAL_END_FIELD"]
+    frames = 2_100_000_000
+    hostile = _patched(
+        source,
+        [
+            (_parameter(source, "POINT:USED"), struct.pack("<h", 0)),
+            (2, struct.pack("<H", 0)),
+            (end.offset, struct.pack("<HH", frames & 0xFFFF, frames >> 16)),
+        ],
+    )
+    assert inspect_c3d(hostile.read_bytes()).parameters["TRIAL:ACTUAL_END_FIELD"].values == (
+        float(frames & 0xFFFF),
+        float(frames >> 16),
+    )
+    began = time.monotonic()
+    with pytest.raises(MovementError, match="holds no 3-D points"):
+        read_file(hostile, FileOptions(hand="WRIST"))
+    assert time.monotonic() - began < 1.0

@@ -17,13 +17,13 @@ async function upload(event) {
   for (const input of form.querySelectorAll("[data-param]")) {
     if (input.value !== "" && !(input.type === "checkbox" && !input.checked)) params.set(input.dataset.param, input.value);
   }
-  if (!params.has("format")) params.set("format", /\.c3d$/i.test(file.name) ? "c3d" : "csv");
+  // C3D, TRC, Nexus CSV and CSV are told apart by the service from the file's first bytes.
   out.replaceChildren(el("p", { class: "muted" }, `uploading ${file.name}…`));
   const token = apiToken();
   let response;
   try {
     response = await fetch(`/v1/movements:upload?${params}`, { method: "POST", body: file,
-      headers: { "Content-Type": params.get("format") === "csv" ? "text/csv" : "application/octet-stream",
+      headers: { "Content-Type": /\.csv$/i.test(file.name) ? "text/csv" : "application/octet-stream",
         "X-Filename": file.name, Accept: "application/json, application/problem+json",
         ...(token ? { Authorization: `Bearer ${token}` } : {}) } });
   } catch (exc) { banner(`Cannot reach the API (${exc.message}).`); return; }
