@@ -400,3 +400,17 @@ def test_the_looping_file_of_no_points_and_two_billion_frames_is_refused(tmp_pat
     with pytest.raises(MovementError, match="holds no 3-D points"):
         read_file(hostile, FileOptions(hand="WRIST"))
     assert time.monotonic() - began < 1.0
+
+
+def test_duplicate_c3d_labels_are_kept_apart(tmp_path: Path) -> None:
+    c3d = ezc3d.c3d()
+    c3d["parameters"]["POINT"]["RATE"]["value"] = [100.0]
+    c3d["parameters"]["POINT"]["LABELS"]["value"] = ["A", "A", "A", "B"]
+    points = np.ones((4, 4, 10))
+    points[0] = np.arange(4)[:, None]
+    c3d["data"]["points"] = points
+    c3d.write(str(tmp_path / "dup.c3d"))
+    (capture,) = read_captures(tmp_path / "dup.c3d", FileOptions())
+    assert list(capture.markers) == ["A", "A#2", "A#3", "B"]
+    assert [capture.markers[n][0, 0] for n in capture.markers] == [0.0, 1e-3, 2e-3, 3e-3]
+    assert capture.unit_source == "C3D default (no POINT:UNITS)"

@@ -87,10 +87,13 @@ def read_c3d(path: Path) -> Capture:
     markers: dict[str, np.ndarray] = {}
     notes = []
     for i, label in enumerate(labels[: points.shape[1]]):
-        name = label or f"point{i + 1}"
-        if name in markers:
-            notes.append(f"marker label {name!r} appears twice; the second is {name}#2")
-            name = f"{name}#2"
+        base = label or f"point{i + 1}"
+        name, copy = base, 1
+        while name in markers:
+            copy += 1
+            name = f"{base}#{copy}"
+        if copy > 1:
+            notes.append(f"marker label {base!r} appears again: this one is {name!r}")
         markers[name] = points[:3, i, :].T * scale
     frames = points.shape[2]
     if frames != announced:
