@@ -134,16 +134,17 @@ def test_the_rule_catches_an_import_up_a_layer() -> None:
         found = _violations("solver")
     finally:
         probe.unlink()
+    rule = "layer contract may import ['support']"
     assert found == [
-        "solver.contract._layer_probe -> solver.method: layer contract may import ['support']",
-        "solver.contract._layer_probe -> solver.method.hybrid: layer contract may import ['support']",
+        f"solver.contract._layer_probe -> solver.method: {rule}",
+        f"solver.contract._layer_probe -> solver.method.hybrid: {rule}",
     ]
 
 
 @pytest.mark.parametrize("package", ["solver", "service"])
 def test_the_design_document_names_every_module(package: str) -> None:
     """docs/design.md section 2 lists each module under its layer, so it cannot drift."""
-    design = (ROOT / "docs" / "design.md").read_text()
+    design = (ROOT / "docs/design.md").read_text()
     layout = design[design.index("## 2. Layout") : design.index("## 3.")]
     missing = sorted(
         str(path.relative_to(ROOT))
@@ -151,3 +152,12 @@ def test_the_design_document_names_every_module(package: str) -> None:
         if path.name != "__init__.py" and f"{path.stem}.py" not in layout
     )
     assert missing == []
+
+
+def test_the_design_document_names_every_route() -> None:
+    """Every path of the app's OpenAPI document is in the route table of docs/design.md."""
+    from service.api import create_app
+
+    design = (ROOT / "docs/design.md").read_text()
+    paths = create_app().openapi()["paths"]
+    assert sorted(p for p in paths if f"`{p}`" not in design) == []
