@@ -414,3 +414,18 @@ def test_duplicate_c3d_labels_are_kept_apart(tmp_path: Path) -> None:
     assert list(capture.markers) == ["A", "A#2", "A#3", "B"]
     assert [capture.markers[n][0, 0] for n in capture.markers] == [0.0, 1e-3, 2e-3, 3e-3]
     assert capture.unit_source == "C3D default (no POINT:UNITS)"
+
+
+def test_a_file_that_crashes_ezc3d_is_a_refusal_not_a_crash(tmp_path: Path) -> None:
+    """One byte of the OptiTrack file's parameter section (the record of POINT:DESCRIPTIONS,
+    byte 652, 1 -> 236: the group id turns negative) makes ezc3d 1.7.2 fault (SIGSEGV, found
+    by mutating the test files); read in its own process, it is a refusal naming the
+    signal, and this process goes on."""
+    source = tmp_path / "tennis.c3d"
+    source.write_bytes((DATA / "optitrack_tennis_serve.c3d").read_bytes())
+    hostile = _patched(source, [(651, bytes([236]))])
+    assert "POINT:DESCRIPTIONS" not in inspect_c3d(hostile.read_bytes()).parameters
+    with pytest.raises(
+        MovementError, match="not a readable C3D file: the reader stopped on signal SIGSEGV"
+    ):
+        read_file(hostile, FileOptions(hand="RWRA"))

@@ -4,20 +4,24 @@
 file with no readable frame (:meth:`~.c3d_header.C3DLayout.check`). A file whose body holds
 fewer whole frames than it announces is read from a copy whose frame count (header and
 ``POINT:FRAMES``) is set to the frames present, so that the reader reads exactly those; the
-capture says how many were announced and read. Marker positions are converted from
-``POINT:UNITS`` (``mm`` when the file does not say, the C3D default) to m; frames in which
-the file marks a marker invalid (residual < 0) are NaN.
+capture says how many were announced and read. ezc3d reads in a process of its own
+(:mod:`.c3d_child`, at most :data:`READ_SECONDS`): a file that crashes it or makes it run on
+is refused like any unreadable file. Marker positions are converted from ``POINT:UNITS``
+(``mm`` when the file does not say, the C3D default) to m; frames in which the file marks a
+marker invalid (residual < 0) are NaN.
 """
 
 from __future__ import annotations
 
+import json
 import shutil
+import signal
 import struct
+import subprocess
+import sys
 import tempfile
-import warnings
 from pathlib import Path
 
-import ezc3d
 import numpy as np
 
 from service.domain.movements import MovementError
@@ -26,7 +30,11 @@ from .c3d_header import C3DLayout, inspect_c3d
 from .capture import Capture
 from .units import LENGTH_UNITS, length_unit_of
 
-__all__ = ["read_c3d"]
+__all__ = ["READ_SECONDS", "read_c3d"]
+
+#: Longest a C3D file may take to read, s.
+READ_SECONDS = 20.0
+CHILD = Path(__file__).with_name("c3d_child.py")
 
 
 def _with_frames(path: Path, layout: C3DLayout, frames: int, folder: Path) -> Path:
@@ -49,6 +57,32 @@ def _with_frames(path: Path, layout: C3DLayout, frames: int, folder: Path) -> Pa
     return copy
 
 
+def _read(source: Path, folder: Path, layout: C3DLayout) -> tuple[np.ndarray, dict]:
+    """Points and metadata of ``source`` read by ezc3d in its own process (module notes)."""
+    target = folder / "points"
+    try:
+        run = subprocess.run(
+            [sys.executable, str(CHILD), str(source), str(target)],
+            capture_output=True,
+            text=True,
+            timeout=READ_SECONDS,
+            check=False,
+        )
+    except subprocess.TimeoutExpired:
+        raise MovementError(
+            f"the C3D reader did not finish within {READ_SECONDS:g} s; {layout.describe()}"
+        ) from None
+    if run.returncode != 0:
+        lines = run.stderr.strip().splitlines()
+        if run.returncode < 0:
+            reason = f"the reader stopped on signal {signal.Signals(-run.returncode).name}"
+        else:
+            reason = lines[-1] if lines else f"the reader exited with {run.returncode}"
+        raise MovementError(f"not a readable C3D file: {reason}; {layout.describe()}")
+    meta = json.loads(Path(f"{target}.json").read_text())
+    return np.load(f"{target}.npy", allow_pickle=False), meta
+
+
 def read_c3d(path: Path) -> Capture:
     """The capture of a C3D file (module notes).
 
@@ -61,27 +95,14 @@ def read_c3d(path: Path) -> Capture:
     layout = inspect_c3d(path.read_bytes())
     layout.check()
     announced, present = layout.frames_announced, layout.frames_in_body
-    with tempfile.TemporaryDirectory(prefix="armopt-c3d-") as folder:
-        source = path if present >= announced else _with_frames(path, layout, present, Path(folder))
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            try:
-                c3d = ezc3d.c3d(str(source))
-            except Exception as exc:  # ezc3d raises ValueError/RuntimeError/IOError alike
-                raise MovementError(
-                    f"not a readable C3D file: {exc}; {layout.describe()}"
-                ) from None
-    parameters = c3d["parameters"]
-    point = parameters["POINT"]
-    labels = [str(v).strip() for v in point["LABELS"]["value"]]
-    for extra in ("LABELS2", "LABELS3", "LABELS4"):
-        if extra in point:
-            labels += [str(v).strip() for v in point[extra]["value"]]
-    points = np.asarray(c3d["data"]["points"], dtype=float)
+    with tempfile.TemporaryDirectory(prefix="armopt-c3d-") as name:
+        folder = Path(name)
+        source = path if present >= announced else _with_frames(path, layout, present, folder)
+        points, meta = _read(source, folder, layout)
+    labels = [label.strip() for label in meta["labels"]]
     if points.ndim != 3 or points.shape[2] == 0:
         raise MovementError(f"the C3D file holds no readable frame; {layout.describe()}")
-    units = point["UNITS"]["value"] if "UNITS" in point else []
-    unit_text = str(units[0]).strip() if len(units) else ""
+    unit_text = meta["unit"]
     unit = length_unit_of(unit_text, "the C3D file's POINT:UNITS") if unit_text else "mm"
     scale = LENGTH_UNITS[unit]
     markers: dict[str, np.ndarray] = {}
@@ -101,19 +122,13 @@ def read_c3d(path: Path) -> Capture:
             f"the C3D file announces {announced} frames and holds {frames} "
             f"({layout.size} bytes, {layout.frame_bytes} bytes per frame)"
         )
-    manufacturer = parameters["MANUFACTURER"] if "MANUFACTURER" in parameters else {}
-    vendor = " ".join(
-        str(manufacturer[k]["value"][0]).strip()
-        for k in ("COMPANY", "SOFTWARE")
-        if k in manufacturer and len(manufacturer[k]["value"])
-    )
     return Capture(
         format="c3d",
-        reader=f"ezc3d {ezc3d.__version__}",
+        reader=f"ezc3d {meta['version']}",
         t=np.arange(frames) / layout.rate,
         markers=markers,
         rate=layout.rate,
-        vendor=vendor,
+        vendor=meta["vendor"],
         length_unit=unit,
         unit_source="POINT:UNITS" if unit_text else "C3D default (no POINT:UNITS)",
         frames_announced=announced,

@@ -134,11 +134,17 @@ class C3DLayout:
         Raises
         ------
         MovementError
-            ``POINT:USED`` 0, a rate outside :data:`RATE_RANGE`, a data block past the end
-            of the file or a body shorter than one frame; the message says what the file
-            announces.
+            ``POINT:USED`` or ``POINT:RATE`` missing, ``POINT:USED`` 0, a rate outside
+            :data:`RATE_RANGE`, a data block past the end of the file or a body shorter than
+            one frame; the message says what the file announces.
         """
         low, high = RATE_RANGE
+        missing = [n for n in ("POINT:USED", "POINT:RATE") if n not in self.parameters]
+        if missing:
+            raise MovementError(
+                f"not a readable C3D file: the parameter section has no {' and '.join(missing)} "
+                f"(required by the C3D format); {self.describe()}"
+            )
         if self.points <= 0:
             raise MovementError(
                 f"the C3D file holds no 3-D points (POINT:USED is {self.points}); {self.describe()}"
