@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from solver.contract.result import ResultDocument
+from solver.contract.result import EMAX_LEGEND, ResultDocument
 from solver.expansion.basis import distance, signature
 from solver.support.resources import EXAMPLES_DIR
 from solver.support.version import __version__
@@ -63,6 +63,11 @@ def _summary(result: ResultDocument) -> str:
             f"  [{sh.status}]"
         )
         stages.append(("multiple shooting", sh.status, sh.message))
+        if sh.relative_residual is not None:
+            lines.append(
+                f"  relative residual       {_num(sh.relative_residual, '.1e')} on the node jets "
+                f"(interpolation floor {_num(sh.relative_residual_floor, '.1e')})"
+            )
         if sh.integration_error is not None:
             lines.append(
                 f"  integration error       {sh.integration_error:.1e} rad, cost "
@@ -76,6 +81,8 @@ def _summary(result: ResultDocument) -> str:
     for name, status, text in stages:
         if status != "converged" and text:
             lines.append(f"  {name}: {text}")
+    if sh:
+        lines += [f"  {text}" for text in EMAX_LEGEND]
     lines.append(f"  {result.message} (status {result.status})")
     lines.append(f"  {verdict_line(result)}")
     if result.analysis is not None and result.analysis.beta is not None:
