@@ -86,23 +86,22 @@ def trial(seed: int = 0, noise: float = NOISE, gaps: bool = True) -> Trial:
 
 
 def to_c3d(trial: Trial, rate: float = RATE) -> bytes:
-    """The trial as a C3D file (``POINT:UNITS`` mm; a gap's frames have residual -1)."""
-    import io
+    """The trial as a C3D file written by ezc3d (``POINT:UNITS`` mm; a gap's frames are
+    written invalid, residual -1)."""
+    import tempfile
+    from pathlib import Path
 
-    import c3d
+    import ezc3d
 
     names = list(trial.markers_mm)
-    writer = c3d.Writer(point_rate=rate, point_units="mm  ")
-    for j in range(trial.t.size):
-        points = np.zeros((len(names), 5))
-        for row, name in enumerate(names):
-            xyz = trial.markers_mm[name][j]
-            if np.all(np.isfinite(xyz)):
-                points[row, :3] = xyz
-            else:
-                points[row, 3] = -1.0
-        writer.add_frames([(points, np.zeros((0, 0)))])
-    writer.set_point_labels(names)
-    out = io.BytesIO()
-    writer.write(out)
-    return out.getvalue()
+    c3d = ezc3d.c3d()
+    c3d["parameters"]["POINT"]["RATE"]["value"] = [rate]
+    c3d["parameters"]["POINT"]["UNITS"]["value"] = ["mm"]
+    c3d["parameters"]["POINT"]["LABELS"]["value"] = names
+    points = np.ones((4, len(names), trial.t.size))
+    points[:3] = np.stack([trial.markers_mm[name].T for name in names], axis=1)
+    c3d["data"]["points"] = points
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "trial.c3d"
+        c3d.write(str(path))
+        return path.read_bytes()
