@@ -36,6 +36,7 @@ nav:
       - "Verdicts, second round: conjugate points, quadrature, E_max": verdicts.md
       - The HTTP API: guide/http.md
       - Similar movements and measured data: guide/similarity.md
+      - "Recordings: lab files in, measured movements out": recordings.md
       - Segmentation, plane and lengths of a recording: segmentation.md
       - Fitting cost mixtures: guide/fitting.md
       - The dashboard: guide/dashboard.md
