@@ -30,6 +30,7 @@ from service.domain.recordings import (
 )
 from service.domain.recordings.columns import ColumnError
 from solver.measurement import fill_gaps
+from tests import recording_subjects as subjects
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 
@@ -429,3 +430,86 @@ def test_a_file_that_crashes_ezc3d_is_a_refusal_not_a_crash(tmp_path: Path) -> N
         MovementError, match="not a readable C3D file: the reader stopped on signal SIGSEGV"
     ):
         read_file(hostile, FileOptions(hand="RWRA"))
+
+
+# --- the readers' markers into movements: segments, plane, lengths ------------------------
+
+
+def _marker_csv(tmp_path: Path, markers_mm: dict[str, np.ndarray], t: np.ndarray) -> Path:
+    """``t, NAME_x, NAME_y[, NAME_z]`` in mm, NaN written as blank cells."""
+    dims = next(iter(markers_mm.values())).shape[1]
+    header = ["t", *(f"{name}_{axis}" for name in markers_mm for axis in "xyz"[:dims])]
+    rows = [
+        [
+            f"{ti:.6f}",
+            *("" if np.isnan(v) else f"{v:.5f}" for m in markers_mm.values() for v in m[j]),
+        ]
+        for j, ti in enumerate(t)
+    ]
+    path = tmp_path / "trial.csv"
+    with path.open("w", newline="") as f:
+        csv.writer(f).writerows([header, *rows])
+    return path
+
+
+def test_a_3d_marker_csv_with_gaps_becomes_its_four_reaches(tmp_path: Path) -> None:
+    """The synthetic acceptance trial as a marker CSV in mm with its two 50 ms gaps: the
+    readers fill the gaps (listed), then segmentation finds the 4 reaches within 20 ms, the
+    plane within 1 deg of the truth, the lengths within 3 mm; markers named by bare names."""
+    trial = subjects.trial(seed=0)
+    path = _marker_csv(tmp_path, trial.markers_mm, trial.t)
+    options = FileOptions(
+        hand="rwra",
+        shoulder="rsho",
+        elbow="relb",
+        length_unit="mm",
+        plane="auto",
+        segment="auto",
+        model={"type": "planar2"},
+        ik="auto",
+    )
+    found = read_file(path, options)
+    assert [m.segment for m in found] == [0, 1, 2, 3]
+    normal, _ = subjects.plane_axes()
+    for movement, (start, end) in zip(found, trial.windows, strict=True):
+        details = movement.details
+        assert (details["hand"], details["shoulder"], details["elbow"]) == ("RWRA", "RSHO", "RELB")
+        assert abs(details["window"][0] - start) < 0.02 and abs(details["window"][1] - end) < 0.02
+        assert movement.t is not None and movement.t[0] == 0.0
+        angle = np.degrees(np.arccos(min(1.0, abs(np.dot(details["plane_fit"]["normal"], normal)))))
+        assert angle < 1.0
+        l1, l2 = details["lengths_from_markers"]
+        assert abs(l1 - subjects.L1) < 3e-3 and abs(l2 - subjects.L2) < 3e-3
+        assert movement.model == {"type": "planar2", "l1": l1, "l2": l2}
+        assert movement.ik == "elbow_down" and movement.warnings == []
+    gaps = found[0].details["gaps_filled"]
+    assert [(g["marker"], g["frames"]) for g in gaps] == [("RWRA", 10), ("RWRA", 10)]
+    assert [g["start"] for g in gaps] == pytest.approx([s for s, _ in subjects.GAPS], abs=1e-6)
+
+
+def test_a_planar_marker_csv_lies_in_z_0_and_keeps_its_coordinates(tmp_path: Path) -> None:
+    """The trial's in-plane coordinates as ``t, RWRA_x, RWRA_y, RSHO_x, RSHO_y``: plane xy
+    gives 4 movements whose samples are hand minus shoulder as written; plane auto is refused
+    for planar markers, and ik auto for a plain x, y hand path (no elbow)."""
+    trial = subjects.trial(seed=0)
+    _, axes = subjects.plane_axes()
+    planar = {name: trial.markers_mm[name] @ axes.T for name in ("RWRA", "RSHO")}
+    path = _marker_csv(tmp_path, planar, trial.t)
+    found = read_file(
+        path, FileOptions(hand="RWRA", shoulder="RSHO", length_unit="mm", segment="auto")
+    )
+    assert len(found) == 4
+    written = 1e-3 * (planar["RWRA"] - planar["RSHO"])
+    for movement in found:
+        inside = (trial.t >= movement.details["window"][0] - 1e-9) & (
+            trial.t <= movement.details["window"][1] + 1e-9
+        )
+        present = np.all(np.isfinite(written[inside]), axis=1)
+        np.testing.assert_allclose(movement.values.T[present], written[inside][present], atol=1e-8)
+        assert movement.details["plane_fit"]["mode"] == "xy"
+    with pytest.raises(MovementError, match="planar .*use plane xy"):
+        read_file(path, FileOptions(hand="RWRA", length_unit="mm", plane="auto"))
+    hand = tmp_path / "hand.csv"
+    hand.write_text("t,x,y\n" + "".join(f"{0.01 * i},{0.3 + 0.001 * i},0.2\n" for i in range(50)))
+    with pytest.raises(MovementError, match="ik 'auto' .* elbow_down or elbow_up"):
+        read_file(hand, FileOptions(model={"type": "planar2"}, ik="auto"))

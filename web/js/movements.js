@@ -1,5 +1,5 @@
-/* Measured movements (#/movements, #/movement/{id}): upload a CSV or C3D file, list the stored
- * movements, and for one: its samples with the fitted expansion, the residual, the nearest
+/* Measured movements (#/movements, #/movement/{id}): upload a C3D, TRC, Nexus CSV or CSV file,
+ * list the stored movements, and for one: its samples with the fitted expansion, the residual, the nearest
  * computed movements overlaid (POST /v1/search from its movement_id), and the fit of a cost
  * mixture (fitform.js). */
 import { api, ApiError, apiToken, banner, getResult } from "./api.js";

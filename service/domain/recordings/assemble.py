@@ -275,6 +275,11 @@ def _hand_movement(
         details=details,
     )
     if capture.format == "csv":  # a plain hand path: segmented, if asked, by the upload route
+        if options.ik == "auto":
+            raise MovementError(
+                "ik 'auto' takes the branch of the elbow marker; an x, y hand path has none: "
+                "use ik elbow_down or elbow_up"
+            )
         check_ranges(t, template.values, "the hand path")
         return [template]
     points = {"hand": hand3, "shoulder": shoulder3, "elbow": elbow3}
