@@ -13,6 +13,7 @@ from pathlib import Path
 from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from solver.support.cachedir import platform_cache_dir
 from solver.support.resources import data_dir
 
 __all__ = ["Settings", "get_settings"]
@@ -65,9 +66,10 @@ class Settings(BaseSettings):
         "share one Redis database.",
     )
     cache_dir: str | None = Field(
-        default=".armopt-cache",
-        description="Directory of the solver's derivation cache (shared by the workers of one "
-        "machine); empty for none.",
+        default_factory=platform_cache_dir,
+        description="Directory of the solver's derivation and kernel cache (shared by the "
+        "workers of one machine, and by the user's `armopt solve`); default the per-user cache "
+        "directory (~/.cache/armopt, or $XDG_CACHE_HOME/armopt); empty for none.",
     )
     soft_time_limit: float = Field(
         default=600.0,
@@ -169,6 +171,26 @@ class Settings(BaseSettings):
         ge=1024,
         description="Largest recording accepted by /v1/movements:upload, streamed to disk "
         "(413 beyond).",
+    )
+    validation_workers: int = Field(
+        default=2,
+        ge=1,
+        le=64,
+        description="Threads of the API that validate submissions (the symbolic derivation "
+        "of user Lagrangians), off the request threads.",
+    )
+    validation_queue: int = Field(
+        default=64,
+        ge=0,
+        description="Submissions waiting for a validation thread at most; beyond, 503 with "
+        "Retry-After.",
+    )
+    validation_timeout: float = Field(
+        default=10.0,
+        gt=0,
+        le=600,
+        description="Seconds a submission's validation may take: a derivation stopped by this "
+        "budget is a 422 naming the field (docs/hardening.md).",
     )
     retry_after: int = Field(
         default=5,

@@ -35,7 +35,14 @@ from solver.method.integration_error import (
     refinement,
 )
 from solver.method.paramopt import ParamOptResult, make_expansion_factory, optimize_coefficients
-from solver.method.shooting import BoundaryConditions, ShootingResult, multiple_shooting
+from solver.method.shooting import (
+    BoundaryConditions,
+    ShootingResult,
+    interval_sensitivity,
+    multiple_shooting,
+)
+from solver.support import budget
+from solver.support.threads import one_blas_thread
 
 __all__ = [
     "Status",
@@ -439,20 +446,46 @@ def solve(
     should_stop : callable, optional
         Polled between iterations; True ends the solve with status CANCELLED.
     cache_dir : str, optional
-        Where compiled Lagrangians are kept across processes.
+        Where compiled Lagrangians are kept across processes (default: the per-user cache,
+        :func:`solver.derivation.kernels.default_cache_dir`). A Lagrangian whose numba
+        kernels are not compiled yet is solved by the Dual-number path while they compile
+        in the background (``backend="lazy"`` of
+        :func:`solver.derivation.euler_lagrange.compile_lagrangian`).
 
     Returns
     -------
     Solution
 
+    Raises
+    ------
+    solver.support.budget.BudgetExceeded
+        The generation of the compiled kernels was cancelled (``should_stop``) or ran past
+        ``options.time_limit`` (the solve had not started).
+
+    Notes
+    -----
+    BLAS runs on one thread during the solve (:func:`solver.support.threads.one_blas_thread`).
+
     Examples
     --------
     See ``examples/msd-m3.json`` and :func:`solver.pipeline.solve_spec`.
     """
-    options = options or SolverOptions()
+    with one_blas_thread():
+        return _solve(problem, options or SolverOptions(), progress, should_stop, cache_dir)
+
+
+def _solve(
+    problem: Problem,
+    options: SolverOptions,
+    progress: Callable[[dict], None] | None,
+    should_stop: Callable[[], bool] | None,
+    cache_dir: str | None,
+) -> Solution:
+    """:func:`solve`, its options given."""
     start = time.monotonic()
     deadline = start + options.time_limit if options.time_limit else None
-    lagrangian = compile_problem(problem, cache_dir)
+    with budget.limited(options.time_limit or None, should_stop):  # kernel generation
+        lagrangian = compile_problem(problem, cache_dir, backend="lazy")
     check_problem(problem, lagrangian, options.seed)
     compiled = time.monotonic()
     m, n, T = problem.m, problem.n, problem.duration
@@ -645,7 +678,21 @@ def _shoot_accurately(
         iterations, history = iterations + sh.iterations, history + sh.history
         traj = FlowTrajectory(lagrangian, t_nodes, sh.nodes, substeps)
         if sh.status is not Status.CONVERGED:
-            return _Shot(sh, traj, None, iterations, history, refinements, False)
+            growth = interval_sensitivity(sh.sensitivities)
+            if not _stiff(sh.status, growth, p):
+                return _Shot(sh, traj, None, iterations, history, refinements, False)
+            # the flow amplifies errors too much over one interval: halve the intervals
+            refinements.append(
+                {
+                    "substeps": substeps,
+                    "intervals": p,
+                    "shooting": sh.status.key,
+                    "sensitivity": growth,
+                }
+            )
+            p, t_nodes = 2 * p, np.linspace(0.0, T, 2 * p + 1)
+            guess = lagrangian.canonical_from_jet(t_nodes, start.jet(t_nodes, 2 * m - 1)).T
+            continue
         ierr = integration_error(
             lagrangian,
             t_nodes,
@@ -683,6 +730,24 @@ def _shoot_accurately(
             guess = traj.states(t_nodes).T
         else:
             guess = sh.nodes
+
+
+#: Interval sensitivity ``max_k ||dY/ds_k||`` above which a Newton run that failed is run
+#: again on twice as many intervals (the 4-link arm's MCTC: 1e7 on 100 intervals, where
+#: Newton diverges; it converges on 200). The examples' and the 3-link arm's converging runs
+#: measured up to 758.
+STIFF_SENSITIVITY = 1e5
+
+
+def _stiff(status: Status, growth: float, intervals: int) -> bool:
+    """Whether a failed shooting run is retried on twice as many intervals: it diverged or
+    ran out of iterations with interval sensitivities above :data:`STIFF_SENSITIVITY`, and
+    the grid may still double (``LIMITS["intervals"]``)."""
+    return (
+        status in (Status.DIVERGED, Status.MAX_ITERATIONS)
+        and growth > STIFF_SENSITIVITY
+        and 2 * intervals <= int(LIMITS["intervals"])
+    )
 
 
 def _reconcile(status: Status, cert: Certificate) -> tuple[Status, str, Certificate]:
