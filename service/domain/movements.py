@@ -591,6 +591,22 @@ def _marker_movement(
     )
 
 
+def _assumed_arm(shoulder: list[float] | None, arm: Planar2Spec) -> str:
+    """The note of a hand path with an arm but no shoulder marker: its joint-space answers
+    (the ``ik`` angles, the joint projection, fits of the movement) depend on the shoulder
+    position and the arm lengths the request stated or left to defaults."""
+    where = (
+        f"at {shoulder} m (shoulder_position)"
+        if shoulder is not None
+        else "at the origin of the hand coordinates"
+    )
+    return (
+        f"no shoulder marker: the shoulder is taken {where} and the arm as l1 = {arm.l1:g} m, "
+        f"l2 = {arm.l2:g} m; the joint angles, the joint projection and fits of this movement "
+        "depend on them"
+    )
+
+
 def _hand_projections(
     hand: np.ndarray, options: dict[str, Any], notes: list[str]
 ) -> list[Projection]:
@@ -653,6 +669,8 @@ def _projections(recording: Recording) -> tuple[list[Projection], dict[str, Any]
             q = joint_angles(values, arm, recording.ik, t)
             samples["q"] = q.tolist()
             projections.append(project_trajectory(t, q, **recording.joint))
+        if arm is not None and recording.details.get("shoulder") is None:
+            notes.append(_assumed_arm(recording.details.get("shoulder_position"), arm))
         return projections, samples, notes
     except SampleError as exc:
         raise MovementError(f"bad samples: {exc}") from None
@@ -690,8 +708,9 @@ def store(
             "model": recording.model,
             "ik": recording.ik,
             "joint": recording.joint,
-            "hand": recording.hand,
-            "notes": notes,
+            "hand": recording.details.get("hand"),
+            "hand_options": recording.hand,
+            "notes": [*recording.details.get("notes", []), *notes],
         },
         segment=recording.segment,
         upload_id=upload_id,

@@ -1,5 +1,6 @@
 """Layer 2, measurement: recordings of the arm made ready for the expansion (pure numpy/scipy).
 
+- :mod:`solver.measurement.gaps`          gaps of a recording filled by a cubic spline, or refused
 - :mod:`solver.measurement.segmentation`  movements found from the hand's speed; at-rest and
   speed-peak checks of a movement
 - :mod:`solver.measurement.plane`         the movement plane (principal components), segment
@@ -8,6 +9,7 @@
 It sits beside the expansion and imports only the support and contract layers.
 """
 
+from solver.measurement.gaps import Gap, GapError, fill_gaps, missing_runs
 from solver.measurement.plane import (
     AXIS_PLANES,
     OUT_OF_PLANE_FRACTION,
@@ -34,6 +36,10 @@ from solver.measurement.segmentation import (
 )
 
 __all__ = [
+    "Gap",
+    "GapError",
+    "fill_gaps",
+    "missing_runs",
     "AXIS_PLANES",
     "OUT_OF_PLANE_FRACTION",
     "OUT_OF_PLANE_NOISE",

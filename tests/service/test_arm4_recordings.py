@@ -5,12 +5,14 @@ subject forced into the plane of the two-link arm."""
 from __future__ import annotations
 
 import functools
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from service.domain.movements import MovementError
-from service.domain.recordings import FileOptions, read_csv
+from service.domain.recordings import FileOptions, Recording, read_file
 from solver import solve_spec
 from solver.applications.inverse import MixturePredictor, residual_fit
 from solver.contract.spec import Arm4Spec, Planar2Spec, ProblemSpec
@@ -29,6 +31,14 @@ REACHES = [
 SHOULDER_MM = np.array([[100.0], [200.0], [1400.0]])
 RATE = 200.0
 HEADER = "trial,t," + ",".join(f"{m}_{c}" for m in ("shoulder", "elbow", "hand") for c in "xyz")
+
+
+def read_csv(text: str, options: FileOptions) -> list[Recording]:
+    """The movements of a CSV file holding ``text`` (the upload route's reader)."""
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "markers.csv"
+        path.write_text(text)
+        return read_file(path, options)
 
 
 def _spec(model: dict, terms: list[tuple[float, dict]], start, end) -> dict:
@@ -118,14 +128,12 @@ def test_marker_csv_becomes_arm4_joint_angles():
 def test_marker_csv_errors_say_what_is_wrong():
     t, reaches = _minimum_jerk()
     text = _csv(t, reaches[:1], noise_mm=0.0, seed=0)
-    with pytest.raises(MovementError, match="give model arm4"):
-        read_csv(text, FileOptions(model={"type": "planar2"}, length_unit="mm"))
     no_elbow = "\n".join(",".join(line.split(",")[:5] + line.split(",")[8:])
                          for line in text.splitlines())
     with pytest.raises(MovementError, match=r"needs an elbow marker.*sec\. 2\.7\.1"):
         read_csv(no_elbow, FileOptions(model={"type": "arm4"}, length_unit="mm"))
     partial = text.replace("hand_z", "hand_w", 1)
-    with pytest.raises(MovementError, match=r"marker 'hand' lacks the columns \['hand_z'\]"):
+    with pytest.raises(MovementError, match=r"columns that cannot be mapped: \['hand_w'\]"):
         read_csv(partial, FileOptions(model={"type": "arm4"}, length_unit="mm"))
 
 

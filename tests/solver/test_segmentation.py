@@ -23,7 +23,10 @@ from tests import recording_subjects as subjects
 
 def _filled(trial: subjects.Trial) -> dict[str, np.ndarray]:
     """The markers in m with their gaps filled by a smoothing cubic spline of the valid
-    samples (the test's own filler: the service's readers fill gaps before segmentation)."""
+    samples (the test's own filler). The readers' ``solver.measurement.fill_gaps``
+    interpolates every noisy sample: mid-gap it swings by 5-9 marker noises here (RMS 11 mm,
+    at most 20 mm on this trial), outside the bound below; the rest of this test holds
+    with it too."""
     out = {}
     for name, mm in trial.markers_mm.items():
         ok = np.all(np.isfinite(mm), axis=1)
