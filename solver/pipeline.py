@@ -24,7 +24,7 @@ from solver.derivation.cache import derive
 from solver.derivation.euler_lagrange import compile_problem
 from solver.derivation.from_spec import boundary_values, problem_of
 from solver.derivation.legendre import check_legendre
-from solver.expansion.basis import signature
+from solver.expansion.basis import basis_for, signature
 from solver.expansion.handpath import Frame
 from solver.formulation.costs import COSTS, check_cost, check_determined
 from solver.formulation.models import MODELS
@@ -86,6 +86,11 @@ def validate_spec(
             f"(it applies to: {', '.join(sorted(cost.models))})"
         )
     check_determined(spec.model, spec.cost)
+    if spec.solver.basis is not None:
+        try:
+            basis_for(spec.boundary.type, spec.solver.basis)
+        except ValueError as exc:
+            raise ValueError(f"solver.basis: {exc}") from None
     boundary_values(spec, MODELS[spec.model.type].n(spec.model), cost.order(spec.cost))
     if spec.cost.type in _USER_BUILT:
         check_cost(spec.model, spec.cost)

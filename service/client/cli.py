@@ -8,7 +8,7 @@ without the console script. ``--url`` defaults to ``ARMOPT_URL`` or the local se
 - ``armopt submit spec.json [--wait] [--fresh] [--result out.json]``
 - ``armopt search (JOB_ID | --result result.json | --coefficients proj.json | --samples s.csv)
   [-k 10] [--model M] [--cost C] [--label L] [--kind joint|hand_path] [--json]``
-- ``armopt project samples.csv|samples.json [--basis jacobi|fourier] [--m 3] [--order N]
+- ``armopt project samples.csv|samples.json [--basis BASIS] [--m 3] [--order N]
   [--hand-path] [--store]`` prints the coefficients JSON (ready for ``search
   --coefficients``); with ``--store`` it stores the samples as a measured movement instead.
 - ``armopt movements upload FILE.csv|FILE.c3d [--hand M --shoulder M --elbow M --plane xz
@@ -349,7 +349,11 @@ def _connection(parser: argparse.ArgumentParser) -> None:
 
 def _projection_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--hand-path", action="store_true", help="samples are x,y of the hand")
-    parser.add_argument("--basis", choices=["jacobi", "fourier"], default="jacobi")
+    parser.add_argument(
+        "--basis",
+        default="jacobi",
+        help="a basis of the server's catalog: jacobi (discrete), fourier (rhythmic), ...",
+    )
     parser.add_argument("--m", type=int, default=3, help="Jacobi basis order m (default 3)")
     parser.add_argument(
         "--order",

@@ -26,7 +26,7 @@ from typing import Any
 
 from service.core.tables import Feature
 from solver.contract.result import ResultDocument
-from solver.expansion.basis import LAYOUT_VERSION, signature, space_signature
+from solver.expansion.basis import BASES, LAYOUT_VERSION, signature, space_signature
 from solver.pipeline import FEATURE_ORDER
 
 __all__ = [
@@ -37,12 +37,13 @@ __all__ = [
     "space_signature",
     "parse_signature",
     "per_coordinate",
+    "order_at",
     "order_of",
     "endpoints",
     "extract_features",
 ]
 
-_SIGNATURE = re.compile(r"^(jacobi|fourier)/m(\d+)/(?:N(\d+)/)?n(\d+)/v(\d+)(/chord)?$")
+_SIGNATURE = re.compile(r"^([a-z][a-z0-9_]*)/m(\d+)/(?:N(\d+)/)?n(\d+)/v(\d+)(/chord)?$")
 
 
 class SignatureError(ValueError):
@@ -60,6 +61,10 @@ def parse_signature(sig: str) -> dict[str, Any]:
             '(or basis/m<m>/N<order>/n<coordinates>/v<layout>), e.g. "jacobi/m3/n2/v1"'
         )
     basis, m, n, v = match[1], int(match[2]), int(match[4]), int(match[5])
+    if basis not in BASES:
+        raise SignatureError(
+            f"signature {sig!r} names the unknown basis {basis!r}; known: {', '.join(BASES)}"
+        )
     return {
         "basis": basis,
         "m": m,
@@ -72,8 +77,15 @@ def parse_signature(sig: str) -> dict[str, Any]:
 
 
 def per_coordinate(basis: str, order: int) -> int:
-    """Coefficients per coordinate at ``order``: ``N + 1`` (Jacobi) or ``2 N`` (Fourier)."""
-    return order + 1 if basis == "jacobi" else 2 * order
+    """Coefficients per coordinate at ``order`` in a basis of :data:`BASES` (``N + 1``:
+    Jacobi, ``2 N``: Fourier)."""
+    return BASES[basis].size_of(order)
+
+
+def order_at(basis: str, per: int) -> int | None:
+    """The order of ``per`` coefficients per coordinate in a basis of :data:`BASES`
+    (``None`` if no order has that many: an odd count in the Fourier basis)."""
+    return BASES[basis].order_of(per)
 
 
 def order_of(sig: str, size: int) -> int:
@@ -91,13 +103,15 @@ def order_of(sig: str, size: int) -> int:
             )
         return p["order"]
     per, rest = divmod(size, n)
-    if rest or per < 1 or (basis == "fourier" and per % 2):
-        unit = "N + 1" if basis == "jacobi" else "2 N"
+    order = None if rest else order_at(basis, per)
+    if order is None:
+        first = BASES[basis].first_order
+        sizes = ", ".join(str(n * per_coordinate(basis, first + k)) for k in range(3))
         raise SignatureError(
-            f"a vector of signature {sig} has n ({unit}) = {n} ({unit}) components "
-            f"for some order N, got {size}"
+            f"a vector of signature {sig} has n = {n} times the {basis} coefficients of one "
+            f"coordinate at some order N ({sizes}, ... components), got {size}"
         )
-    return per - 1 if basis == "jacobi" else per // 2
+    return order
 
 
 def endpoints(kind: str, boundary: Any) -> list[float] | None:

@@ -55,7 +55,7 @@ from sqlalchemy.orm import Session
 
 from service.core.db import get_engine, session_scope
 from service.core.tables import Feature, SearchProjection
-from service.domain.features import parse_signature, per_coordinate
+from service.domain.features import order_at, order_of, parse_signature, per_coordinate
 from service.domain.search import KEY_SIZE, KeySpace, SearchFilters, key_lead, key_spaces, nearest
 
 __all__ = [
@@ -236,7 +236,7 @@ def fit_projection(
     var = full.var(axis=0)  # (n, top)
     residual: dict[int, float] = {}
     for per in range(lowest if order is None else top, top + 1):
-        if basis == "fourier" and per % 2:
+        if order_at(basis, per) is None:
             continue
         prefix = full[:, :, :per].reshape(len(full), -1)
         eig = np.linalg.svd(prefix - prefix.mean(axis=0), compute_uv=False) ** 2 / len(full)
@@ -266,7 +266,7 @@ def fit_projection(
         nested, nested_orders = _nested(full, per, low, components, float(var.sum()))
         if len(nested) <= len(directions):
             directions, orders = nested, nested_orders
-    prefix_order = per - 1 if basis == "jacobi" else per // 2
+    prefix_order = order_of(signature, n * per)
     version = (
         int(
             session.scalar(
@@ -285,7 +285,7 @@ def fit_projection(
         prefix_order=prefix_order,
         mean=mean.tolist(),
         components=directions.tolist(),
-        component_orders=[o - 1 if basis == "jacobi" else o // 2 for o in orders],
+        component_orders=[order_of(signature, n * o) for o in orders],
         recall=None,
         state="building",
         fit={

@@ -425,7 +425,10 @@ class SolverOptions(_Strict):
     with the exact Hessian over doubling orders N <= ``order_max``, stopped when the
     coefficients have converged) or ``bfgs`` (the paper's quasi-Newton at every order
     0, ``order_step``, ..., ``order_max``); ``bfgs_max_iter`` limits the iterations of
-    either per order.
+    either per order. ``basis`` names the expansion basis of the parameter optimization (a
+    key of :data:`solver.expansion.basis.BASES` that expands the boundary type); omitted,
+    the registered default for the boundary type (Jacobi for discrete movements, Fourier for
+    rhythmic ones), and omitted from the spec's JSON.
     """
 
     order_max: Annotated[int, Field(ge=1, le=LIMITS["order_max"])] = 20
@@ -440,6 +443,14 @@ class SolverOptions(_Strict):
     seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0
     shooting: bool = True
     time_limit: Annotated[float, Field(gt=0, le=86400)] | None = None
+    basis: Annotated[
+        str | None,
+        Field(
+            pattern=r"^[a-z][a-z0-9_]{0,31}$",
+            description="expansion basis by name (default: the boundary type's)",
+            exclude_if=lambda value: value is None,
+        ),
+    ] = None
 
 
 class OutputOptions(_Strict):

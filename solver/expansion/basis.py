@@ -28,7 +28,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from fractions import Fraction
 from functools import lru_cache
-from typing import ClassVar, Literal, Protocol, runtime_checkable
+from typing import ClassVar, Literal, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 from numpy.polynomial import polynomial as P
@@ -39,6 +39,9 @@ __all__ = [
     "FourierBasis",
     "Basis",
     "BASES",
+    "register_basis",
+    "basis_class",
+    "basis_for",
     "LAYOUT_VERSION",
     "signature",
     "space_signature",
@@ -155,11 +158,28 @@ class JacobiBasis:
     kind: Literal["jacobi"] = "jacobi"
     #: Boundary types this basis expands (eq. 5: point to point).
     boundary: ClassVar[tuple[str, ...]] = ("discrete",)
+    #: The lowest order: N = 0 is one function per coordinate.
+    first_order: ClassVar[int] = 0
+
+    @classmethod
+    def create(cls, m: int, order: int) -> JacobiBasis:
+        """The basis ``phi_k^(m)``, ``k = 0..order``."""
+        return cls(m, order)
+
+    @staticmethod
+    def size_of(order: int) -> int:
+        """Coefficients per coordinate at ``order``: ``N + 1``."""
+        return order + 1
+
+    @staticmethod
+    def order_of(size: int) -> int | None:
+        """The order N of ``size`` coefficients per coordinate, ``size - 1``."""
+        return size - 1 if size >= 1 else None
 
     @property
     def size(self) -> int:
         """Number of coefficients per coordinate, ``N + 1``."""
-        return self.order + 1
+        return self.size_of(self.order)
 
     def normalization(self) -> np.ndarray:
         """``C_k = h_k^(-1/2)`` of eqs 9, 11 with ``alpha = beta = 2m``; shape (N + 1,)."""
@@ -249,10 +269,29 @@ class FourierBasis:
     kind: Literal["fourier"] = "fourier"
     #: Boundary types this basis expands (eq. 17).
     boundary: ClassVar[tuple[str, ...]] = ("rhythmic", "periodic")
+    #: The lowest order: one harmonic.
+    first_order: ClassVar[int] = 1
+
+    @classmethod
+    def create(cls, m: int, order: int) -> FourierBasis:
+        """``order`` harmonics (the functions do not depend on the cost's order ``m``)."""
+        return cls(order)
+
+    @staticmethod
+    def size_of(order: int) -> int:
+        """Coefficients per coordinate at ``order``: ``2 N``."""
+        return 2 * order
+
+    @staticmethod
+    def order_of(size: int) -> int | None:
+        """The number of harmonics N of ``size = 2 N`` coefficients per coordinate (``None``
+        for an odd or non-positive size)."""
+        return size // 2 if size >= 2 and size % 2 == 0 else None
 
     @property
     def size(self) -> int:
-        return 2 * self.order
+        """Number of coefficients per coordinate, ``2 N``."""
+        return self.size_of(self.order)
 
     def matrix(self, tau: np.ndarray, deriv: int = 0) -> np.ndarray:
         """``d^r / d tau^r`` of the basis functions; shape (len(tau), 2N)."""
@@ -299,11 +338,33 @@ class FourierBasis:
 class Basis(Protocol):
     """What the solver, projections and search ask of an expansion basis.
 
-    A new basis is one module with a class like :class:`JacobiBasis` and a line in
-    :data:`BASES`.
+    A new basis is one module with a class like :class:`JacobiBasis` and a call of
+    :func:`register_basis` (docs/extending.md): the solver builds it by name
+    (:func:`basis_class`, the spec's ``solver.basis``) or by boundary type
+    (:func:`basis_for`), and projections, signatures and the service's search read its size
+    arithmetic (:meth:`size_of`, :meth:`order_of`) from here.
     """
 
+    #: Boundary types the basis expands (``discrete``: its functions and their first
+    #: ``m - 1`` derivatives vanish at both ends; ``rhythmic``, ``periodic``: periodic).
     boundary: ClassVar[tuple[str, ...]]
+    #: The lowest expansion order.
+    first_order: ClassVar[int]
+
+    @classmethod
+    def create(cls, m: int, order: int) -> Basis:
+        """The basis of expansion order ``order`` for a cost of order ``m``."""
+        ...
+
+    @staticmethod
+    def size_of(order: int) -> int:
+        """Coefficients per coordinate at expansion order ``order``."""
+        ...
+
+    @staticmethod
+    def order_of(size: int) -> int | None:
+        """The order of ``size`` coefficients per coordinate; ``None`` if no order has it."""
+        ...
 
     @property
     def order(self) -> int:
@@ -317,7 +378,7 @@ class Basis(Protocol):
 
     @property
     def size(self) -> int:
-        """Coefficients per coordinate."""
+        """Coefficients per coordinate, ``size_of(order)``."""
         ...
 
     def matrix(self, tau: np.ndarray, deriv: int = 0) -> np.ndarray:
@@ -341,11 +402,67 @@ class Basis(Protocol):
         ...
 
 
-#: Bases by name (the ``coefficients.basis`` of a result, the first part of a signature).
-BASES: dict[str, type[JacobiBasis] | type[FourierBasis]] = {
-    "jacobi": JacobiBasis,
-    "fourier": FourierBasis,
-}
+#: Bases by name (the ``coefficients.basis`` of a result, the first part of a signature), in
+#: the order :func:`basis_for` tries them.
+BASES: dict[str, type[Basis]] = {}
+
+B = TypeVar("B", bound=type[Basis])
+
+
+def register_basis(cls: B) -> B:
+    """Add a basis class to :data:`BASES` under its ``kind`` (usable as a class decorator).
+
+    Raises
+    ------
+    ValueError
+        Another class is registered under that name.
+    """
+    name = cls.create(1, cls.first_order).kind
+    if BASES.get(name, cls) is not cls:
+        raise ValueError(f"a basis named {name!r} is registered already: {BASES[name]!r}")
+    BASES[name] = cls
+    return cls
+
+
+def basis_class(name: str) -> type[Basis]:
+    """The registered basis called ``name``.
+
+    Raises
+    ------
+    ValueError
+        No basis has that name; the message lists the known ones.
+    """
+    try:
+        return BASES[name]
+    except KeyError:
+        raise ValueError(f"unknown basis {name!r}; known: {', '.join(BASES)}") from None
+
+
+def basis_for(boundary: str, name: str | None = None) -> type[Basis]:
+    """The basis that expands movements of boundary type ``boundary``: ``name`` if given,
+    else the first registered basis for that type (``jacobi`` for discrete movements,
+    ``fourier`` for rhythmic and periodic ones).
+
+    Raises
+    ------
+    ValueError
+        ``name`` is unknown or does not expand ``boundary``, or no basis does.
+    """
+    if name is not None:
+        cls = basis_class(name)
+        if boundary not in cls.boundary:
+            raise ValueError(
+                f"basis {name!r} expands {', '.join(cls.boundary)} movements, not {boundary}"
+            )
+        return cls
+    for cls in BASES.values():
+        if boundary in cls.boundary:
+            return cls
+    raise ValueError(f"no registered basis expands {boundary} movements")
+
+
+register_basis(JacobiBasis)
+register_basis(FourierBasis)
 
 
 def boundary_polynomial(start: np.ndarray, end: np.ndarray, duration: float) -> np.ndarray:
@@ -392,7 +509,7 @@ class Expansion:
 
     Parameters
     ----------
-    basis : JacobiBasis or FourierBasis
+    basis : Basis
         The homogeneous part.
     particular : ndarray, shape (P, n)
         Polynomial coefficients in ``tau`` of the particular part (boundary polynomial,

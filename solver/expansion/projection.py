@@ -48,8 +48,9 @@ import numpy as np
 from scipy.stats import f as f_dist
 
 from solver.expansion.basis import (
+    BASES,
     LAYOUT_VERSION,
-    FourierBasis,
+    Basis,
     JacobiBasis,
     boundary_polynomial,
     signature,
@@ -92,7 +93,8 @@ class Projection:
 
     Attributes
     ----------
-    basis : "jacobi" or "fourier"
+    basis : str
+        A key of :data:`~solver.expansion.basis.BASES` (``"jacobi"``, ``"fourier"``, ...).
     m : int
         Order of the Jacobi basis (1 for hand paths; the cost's m for joint trajectories;
         for Fourier, the m the stored movements were computed with, part of the signature).
@@ -215,16 +217,16 @@ def _fit(phi: np.ndarray, resid: np.ndarray, weights: np.ndarray) -> np.ndarray:
     return coef.T
 
 
-def _min_points(basis: str, order: int) -> int:
+def _min_points(basis: type[Basis], order: int) -> int:
     """Samples needed for ``order``: the unknowns plus the two end samples."""
-    return (order + 1 if basis == "jacobi" else 2 * order) + 2
+    return basis.size_of(order) + 2
 
 
 def project_trajectory(
     t: object,
     values: object,
     *,
-    basis: Literal["jacobi", "fourier"] = "jacobi",
+    basis: str = "jacobi",
     m: int = 3,
     order: int | None = None,
     duration: float | None = None,
@@ -243,7 +245,11 @@ def project_trajectory(
         ``t[0] + duration``.
     values : array_like, shape (n, K)
         ``q_i(t_j)``, one row per coordinate.
-    basis : "jacobi" (discrete, eq. 5) or "fourier" (rhythmic, eq. 17)
+    basis : str
+        A key of :data:`~solver.expansion.basis.BASES`: "jacobi" (discrete, eq. 5),
+        "fourier" (rhythmic, eq. 17) or a registered one. A basis for discrete movements
+        gets the boundary polynomial as its particular part, any other the line from the
+        first to the last sample.
     m : int
         Order of the Jacobi basis (the cost's highest derivative); with ``fourier`` it only
         names the signature.
@@ -268,8 +274,9 @@ def project_trajectory(
     """
     t, q = check_samples(t, values)
     n = q.shape[0]
-    if basis not in ("jacobi", "fourier"):
-        raise SampleError(f"basis must be 'jacobi' or 'fourier', got {basis!r}")
+    cls = BASES.get(basis)
+    if cls is None:
+        raise SampleError(f"basis must be one of {', '.join(map(repr, BASES))}, got {basis!r}")
     if m < 1:
         raise SampleError(f"m must be at least 1, got {m}")
     T = float(t[-1] - t[0]) if duration is None else float(duration)
@@ -278,15 +285,15 @@ def project_trajectory(
     tau = (t - t[0]) / T
     if tau[-1] > 1.0 + 1e-9:
         raise SampleError(f"samples run past the duration: t[-1] - t[0] = {t[-1] - t[0]:g} > {T:g}")
-    if order is not None and t.size < _min_points(basis, order):
+    if order is not None and t.size < _min_points(cls, order):
         raise SampleError(
             f"too few samples for order {order}: {t.size} given, at least "
-            f"{_min_points(basis, order)} needed"
+            f"{_min_points(cls, order)} needed"
         )
-    if order is None and t.size < _min_points(basis, 0 if basis == "jacobi" else 1) + 1:
+    if order is None and t.size < _min_points(cls, cls.first_order) + 1:
         raise SampleError(f"too few samples to choose an order: {t.size} given")
 
-    if basis == "jacobi":
+    if "discrete" in cls.boundary:
         rows = []
         for given, name in ((start_derivatives, "start"), (end_derivatives, "end")):
             d = np.zeros((m - 1, n)) if given is None else np.asarray(given, dtype=float)
@@ -304,16 +311,13 @@ def project_trajectory(
     resid = q - particular.T
     weights = _trapezoid_weights(tau)
 
-    def make(order_: int) -> JacobiBasis | FourierBasis:
-        return JacobiBasis(m, order_) if basis == "jacobi" else FourierBasis(order_)
-
     def fit(order_: int) -> tuple[np.ndarray, np.ndarray]:
-        phi = make(order_).matrix(tau, 0)
+        phi = cls.create(m, order_).matrix(tau, 0)
         coef = _fit(phi, resid, weights)
         return coef, coef @ phi.T  # (n, size), fitted remainder (n, K)
 
-    first = 0 if basis == "jacobi" else 1
-    highest = _highest(basis, t.size, order_max, first)
+    first = cls.first_order
+    highest = _highest(cls, t.size, order_max, first)
     coef, fitted, info = choose_order(fit, resid, first, highest, order, threshold, rule)
     rms = float(np.sqrt(np.mean((resid - fitted) ** 2)))
     return Projection(
@@ -390,7 +394,7 @@ def rest_end_values(
     return coef[:, 0].copy(), coef[:, 1].copy(), order if order is not None else best
 
 
-def _highest(basis: str, samples: int, order_max: int, first: int) -> int:
+def _highest(basis: type[Basis], samples: int, order_max: int, first: int) -> int:
     """The highest order the samples allow, at most ``order_max``."""
     highest = first
     while highest + 1 <= order_max and _min_points(basis, highest + 1) <= samples:

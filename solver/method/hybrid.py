@@ -23,7 +23,7 @@ import numpy as np
 from solver.contract.spec import LIMITS, SolverOptions
 from solver.contract.status import Stage, Status, message
 from solver.derivation.euler_lagrange import CompiledLagrangian, compile_problem
-from solver.expansion.basis import Expansion, boundary_polynomial
+from solver.expansion.basis import Expansion, basis_for, boundary_polynomial
 from solver.formulation.problem import Boundary, BoundaryKind, Problem
 from solver.method.certificate import Certificate, certify
 from solver.method.dense_output import DenseFlow
@@ -401,8 +401,8 @@ def solve(
     compiled = time.monotonic()
     m, n, T = problem.m, problem.n, problem.duration
     kind = problem.boundary.kind
-    make = make_expansion_factory(kind.value, m, _particular(problem), T)
-    order_min = 0 if kind is BoundaryKind.DISCRETE else 1
+    make = make_expansion_factory(kind.value, m, _particular(problem), T, options.basis)
+    order_min = basis_for(kind.value, options.basis).first_order
     po: ParamOptResult = optimize_coefficients(
         lagrangian,
         make,

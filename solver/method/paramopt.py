@@ -34,7 +34,7 @@ if TYPE_CHECKING:
 from solver.contract.status import Status
 from solver.derivation.autodiff import Dual
 from solver.derivation.euler_lagrange import CompiledLagrangian
-from solver.expansion.basis import Expansion, FourierBasis, JacobiBasis, gauss_legendre
+from solver.expansion.basis import Expansion, basis_for, gauss_legendre
 from solver.method.stopping import IterationMonitor, unbounded_direction
 
 __all__ = [
@@ -502,9 +502,10 @@ def _status(result: NewtonResult | OptimizeResult) -> Status:
 
 
 def make_expansion_factory(
-    kind: str, m: int, particular: np.ndarray, duration: float
+    kind: str, m: int, particular: np.ndarray, duration: float, basis: str | None = None
 ) -> Callable[[int], Expansion]:
-    """``N -> Expansion`` for the discrete (Jacobi, eq. 5) or rhythmic (Fourier, eq. 17) scheme."""
-    if kind == "discrete":
-        return lambda order: Expansion(JacobiBasis(m, order), particular, duration)
-    return lambda order: Expansion(FourierBasis(order), particular, duration)
+    """``N -> Expansion`` in the basis for the boundary type ``kind``: ``basis`` by name, or
+    the registered default (:func:`~solver.expansion.basis.basis_for`: Jacobi, eq. 5, for
+    discrete movements; Fourier, eq. 17, for rhythmic ones)."""
+    cls = basis_for(kind, basis)
+    return lambda order: Expansion(cls.create(m, order), particular, duration)

@@ -9,6 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from service.core.values import MAX_MAGNITUDE, Value
 from solver.contract.spec import LIMITS
+from solver.expansion.basis import BASES
 from solver.expansion.projection import DEFAULT_ORDER_MAX, DEFAULT_THRESHOLD, OrderRule
 
 __all__ = [
@@ -51,8 +52,11 @@ class TrajectorySamples(_Strict):
     values: list[Annotated[list[Value], Field(max_length=MAX_SAMPLES)]] = Field(
         min_length=1, max_length=COORDINATES, description="One list per coordinate."
     )
-    basis: Literal["jacobi", "fourier"] = Field(
-        "jacobi", description="jacobi: discrete movement (eq. 5); fourier: rhythmic (eq. 17)."
+    basis: str = Field(
+        "jacobi",
+        max_length=32,
+        description="A basis of the catalog: jacobi: discrete movement (eq. 5); fourier: "
+        "rhythmic (eq. 17).",
     )
     m: Annotated[int, Field(ge=1, le=LIMITS["msd_m"])] = Field(
         3, description="Order of the Jacobi basis (the cost's m); part of the signature."
@@ -68,6 +72,13 @@ class TrajectorySamples(_Strict):
     threshold: Positive = DEFAULT_THRESHOLD
     order_max: Order = DEFAULT_ORDER_MAX
     rule: OrderRule = Field("auto", description=RULE_DESCRIPTION)
+
+    @field_validator("basis")
+    @classmethod
+    def _registered(cls, basis: str) -> str:
+        if basis not in BASES:
+            raise ValueError(f"unknown basis {basis!r}; known: {', '.join(BASES)}")
+        return basis
 
     def options(self) -> dict[str, Any]:
         """The options of ``solver.expansion.projection.project_trajectory`` (without the
