@@ -9,12 +9,11 @@ may be added, never renamed.
 
 from __future__ import annotations
 
-import typing
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from solver.contract.spec import LIMITS, CostSpec
+from solver.contract.spec import LIMITS
 from solver.contract.status import MESSAGES, Status
 from solver.expansion.basis import BASES
 from solver.formulation.costs import COSTS, conditions, expression_symbols
@@ -58,6 +57,10 @@ class ModelInfo(BaseModel):
         "apply to every spec of this model (e.g. msd on a planar arm of 2 links only).",
     )
     boundary: list[str] = Field(description="Boundary types this model is used with.")
+    capabilities: list[str] = Field(
+        default_factory=list,
+        description="What the model has that costs require: hand, dynamics, torques, path.",
+    )
 
 
 class CostInfo(BaseModel):
@@ -74,6 +77,11 @@ class CostInfo(BaseModel):
         "does not apply to every spec of the model.",
     )
     parameters: list[ParameterInfo]
+    requires: list[str] = Field(
+        default_factory=list,
+        description="The model capabilities the cost needs; it applies to the models that "
+        "have them all.",
+    )
     symbols: dict[str, list[str]] | None = Field(
         None,
         description="Per model, the symbols a user expression may use (expression costs).",
@@ -113,22 +121,17 @@ class Catalog(BaseModel):
     )
 
 
-_COST_SPECS = {
-    typing.get_args(cls.model_fields["type"].annotation)[0]: cls
-    for cls in typing.get_args(typing.get_args(CostSpec)[0])
-}
-
-
 def _cost_parameters(name: str) -> tuple[list[Parameter], dict[str, str]]:
     """A cost's parameters with the descriptions and units its spec fields carry."""
-    fields = _COST_SPECS[name].model_fields
+    spec = COSTS[name].spec
+    fields = spec.model_fields
     descriptions = {k: f.description or "" for k, f in fields.items()}
     units = {
-        k: f.json_schema_extra["unit"]
+        k: str(f.json_schema_extra["unit"])
         for k, f in fields.items()
         if isinstance(f.json_schema_extra, dict) and "unit" in f.json_schema_extra
     }
-    return parameters_of(_COST_SPECS[name], descriptions), units
+    return parameters_of(spec, descriptions), units
 
 
 def _info(parameters: list[Parameter], units: dict[str, str] | None = None) -> list[ParameterInfo]:
@@ -161,6 +164,7 @@ def catalog() -> Catalog:
                 costs=[c for c, entry in COSTS.items() if name in entry.models],
                 cost_conditions={c: conditions(c)[name] for c in COSTS if name in conditions(c)},
                 boundary=list(model.boundary),
+                capabilities=sorted(model.capabilities),
             )
         )
     costs = []
@@ -172,6 +176,7 @@ def catalog() -> Catalog:
                 models=[m for m in MODELS if m in entry.models],
                 conditions=conditions(name),
                 parameters=_info(*_cost_parameters(name)),
+                requires=sorted(entry.requires),
                 symbols=(
                     {m: expression_symbols(m) for m in MODELS if m in entry.models}
                     if name == "expression"

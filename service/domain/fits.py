@@ -63,7 +63,7 @@ from solver.applications.inverse import (
     residual_fit,
     simplex_grid,
 )
-from solver.contract.spec import LIMITS, ModelSpec, ProblemSpec
+from solver.contract.spec import LIMITS, ModelSpec, ProblemSpec, SumSpec
 from solver.expansion.projection import SampleError
 from solver.formulation.costs import COSTS
 from solver.formulation.models import MODELS
@@ -544,7 +544,7 @@ def refine(
     if body.method == "residual":
         return residual_w.tolist(), 0, None
     spec = validate(body)[0]
-    assert spec.cost.type == "sum"
+    assert isinstance(spec.cost, SumSpec)
     predictor = MixturePredictor(spec.model, [t.cost for t in spec.cost.terms], movement)
 
     def objective(w: np.ndarray) -> float | None:
@@ -624,7 +624,7 @@ def _start(
 ) -> Step:
     """The residual fit (every method: its bootstrap is the reported uncertainty) and the
     grid jobs."""
-    assert spec.cost.type == "sum"
+    assert isinstance(spec.cost, SumSpec)
     terms = [t.cost for t in spec.cost.terms]
     ends = _ends(body, movement.values.shape[0])
     residual = residual_fit(

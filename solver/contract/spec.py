@@ -21,17 +21,24 @@ from __future__ import annotations
 
 import hashlib
 import json
-from typing import Annotated, Any, Literal, get_args
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from solver.contract.expression import MAX_LENGTH, RESERVED, ExpressionError, jet_names, parse
+from solver.contract.unions import SpecUnion, TypedSpec
+from solver.contract.unions import Strict as _Strict
 
 __all__ = [
     "ProblemSpec",
     "ValidatedSpec",
     "PlanarSpec",
     "LinkSpec",
+    "ModelSpec",
+    "CostSpec",
+    "MODEL_SPECS",
+    "COST_SPECS",
+    "TERM_COST_SPECS",
     "SolverOptions",
     "OutputOptions",
     "canonical_json",
@@ -60,10 +67,6 @@ Angle = Annotated[float, Field(ge=-100.0, le=100.0, allow_inf_nan=False, descrip
 Vector = Annotated[list[Finite], Field(min_length=1, max_length=LIMITS["coordinates"])]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
 def _unit(unit: str) -> dict[str, Any]:
     """Field keywords recording a parameter's unit (read by the catalog, shown in OpenAPI)."""
     return {"json_schema_extra": {"unit": unit}}
@@ -72,7 +75,7 @@ def _unit(unit: str) -> dict[str, Any]:
 # --- models ---------------------------------------------------------------------------
 
 
-class Planar2Spec(_Strict):
+class Planar2Spec(TypedSpec):
     """Two-link planar arm (Fig. 5). Defaults: Table 2 (Nakano et al. 1999)."""
 
     type: Literal["planar2"]
@@ -86,7 +89,7 @@ class Planar2Spec(_Strict):
     I2: Inertia = 0.047
 
 
-class Arm4Spec(_Strict):
+class Arm4Spec(TypedSpec):
     """Four-DOF arm (Fig. 14, eqs 87-95). Defaults: Table 6."""
 
     type: Literal["arm4"]
@@ -102,7 +105,7 @@ class Arm4Spec(_Strict):
     I2z: Inertia = 0.0140
 
 
-class PathSpec(_Strict):
+class PathSpec(TypedSpec):
     """Hand constrained to a planar shape, one coordinate: the rotation angle phi.
 
     ``ellipse``: semi-major axis ``a`` and squared eccentricity ``eps = 1 - b^2/a^2``
@@ -131,7 +134,7 @@ class LinkSpec(_Strict):
     I: Inertia  # noqa: E741 (the paper's symbol)
 
 
-class PlanarSpec(_Strict):
+class PlanarSpec(TypedSpec):
     """Planar arm of 2-4 links (solver.formulation.models.planar); default: the two links of Table
     2."""
 
@@ -145,7 +148,7 @@ class PlanarSpec(_Strict):
 CoordinateName = Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_]{0,31}$")]
 
 
-class FreeSpec(_Strict):
+class FreeSpec(TypedSpec):
     """Abstract coordinates without kinematics or dynamics, for expression costs.
 
     ``names`` (optional, one per coordinate) label the coordinates and may be used in the
@@ -172,15 +175,19 @@ class FreeSpec(_Strict):
         return self
 
 
-ModelSpec = Annotated[
-    Planar2Spec | Arm4Spec | PathSpec | PlanarSpec | FreeSpec, Field(discriminator="type")
-]
+#: The spec classes of the models by ``model.type``; a model registered with
+#: :func:`solver.formulation.models.register_model` adds its own.
+MODEL_SPECS = SpecUnion("model")
+for _cls in (Planar2Spec, Arm4Spec, PathSpec, PlanarSpec, FreeSpec):
+    MODEL_SPECS.register(_cls)
+#: A problem's ``model``: one of :data:`MODEL_SPECS`.
+ModelSpec = Annotated[TypedSpec, MODEL_SPECS]
 
 
 # --- costs ----------------------------------------------------------------------------
 
 
-class MsdSpec(_Strict):
+class MsdSpec(TypedSpec):
     """Mean-squared m-th derivative of the hand (eq. 47); m = 3 is minimum jerk."""
 
     type: Literal["msd"]
@@ -219,7 +226,7 @@ Gravity = Annotated[
 ]
 
 
-class MctcSpec(_Strict):
+class MctcSpec(TypedSpec):
     """Minimum commanded torque change (eq. 59); viscosity defaults eqs 70-71."""
 
     type: Literal["mctc"]
@@ -231,13 +238,13 @@ class MctcSpec(_Strict):
     g: Gravity = 9.81
 
 
-class PathJerkSpec(_Strict):
+class PathJerkSpec(TypedSpec):
     """Squared jerk of the hand along a path model (eqs 75, 80)."""
 
     type: Literal["path_jerk"]
 
 
-class GeodesicSpec(_Strict):
+class GeodesicSpec(TypedSpec):
     """Kinetic-energy geodesic (eq. 97) plus ``gravity_weight`` times potential (eq. 103)."""
 
     type: Literal["geodesic"]
@@ -262,7 +269,7 @@ class GeodesicSpec(_Strict):
     ] = 9.81
 
 
-class ExpressionSpec(_Strict):
+class ExpressionSpec(TypedSpec):
     """A Lagrangian ``F`` written by the user (README, "Your own cost").
 
     The text is parsed by a whitelist over the Python AST (:mod:`solver.contract.expression`), never
@@ -298,11 +305,14 @@ class ExpressionSpec(_Strict):
         return text
 
 
-#: The costs a term of a sum may be (every cost but the sum itself), in catalog order.
-TermCostSpec = Annotated[
-    MsdSpec | PathJerkSpec | MctcSpec | GeodesicSpec | ExpressionSpec, Field(discriminator="type")
-]
-TERM_COST_SPECS: tuple[type[BaseModel], ...] = get_args(get_args(TermCostSpec)[0])
+#: The spec classes of the costs by ``cost.type``, in catalog order; a cost registered with
+#: :func:`solver.formulation.costs.register_cost` adds its own.
+COST_SPECS = SpecUnion("cost")
+for _cost in (MsdSpec, PathJerkSpec, MctcSpec, GeodesicSpec, ExpressionSpec):
+    COST_SPECS.register(_cost)
+#: The costs a term of a sum may be: every cost but the sum itself.
+TERM_COST_SPECS = SpecUnion("cost term", parent=COST_SPECS, exclude=("sum",))
+TermCostSpec = Annotated[TypedSpec, TERM_COST_SPECS]
 
 
 class TermSpec(_Strict):
@@ -314,7 +324,7 @@ class TermSpec(_Strict):
     cost: TermCostSpec
 
 
-class SumSpec(_Strict):
+class SumSpec(TypedSpec):
     """Weighted sum of costs, ``F = sum_k w_k F_k`` (the integrand of eq. 1).
 
     The order ``m`` is the highest order of the terms; the terms of that order must have a
@@ -338,10 +348,9 @@ class SumSpec(_Strict):
         return self
 
 
-CostSpec = Annotated[
-    MsdSpec | PathJerkSpec | MctcSpec | GeodesicSpec | ExpressionSpec | SumSpec,
-    Field(discriminator="type"),
-]
+COST_SPECS.register(SumSpec)
+#: A problem's ``cost``: one of :data:`COST_SPECS`.
+CostSpec = Annotated[TypedSpec, COST_SPECS]
 
 
 # --- boundary -------------------------------------------------------------------------

@@ -34,8 +34,21 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from solver.contract.expression import ExpressionError, canonical, parse
-from solver.contract.spec import LIMITS, CostSpec, FreeSpec, MctcSpec, ModelSpec
-from solver.formulation.models import MODELS
+from solver.contract.spec import (
+    COST_SPECS,
+    LIMITS,
+    CostSpec,
+    ExpressionSpec,
+    FreeSpec,
+    GeodesicSpec,
+    MctcSpec,
+    ModelSpec,
+    MsdSpec,
+    PathJerkSpec,
+    SumSpec,
+)
+from solver.contract.unions import TypedSpec, tag_of
+from solver.formulation.models import CAPABILITIES, MODELS, Model
 from solver.formulation.problem import JetSymbols, total_derivative
 from solver.formulation.symbols import SymbolTable, check_expression, expression_lagrangian
 
@@ -48,6 +61,7 @@ __all__ = [
     "CostEntry",
     "MODELS",
     "COSTS",
+    "register_cost",
     "Lagrangian",
     "build_lagrangian",
     "check_cost",
@@ -56,10 +70,6 @@ __all__ = [
     "expression_symbols",
     "symbol_table",
 ]
-
-
-#: Models with a hand (the hand costs and the hand symbols apply to them).
-HAND_MODELS = frozenset(k for k, m in MODELS.items() if m.dim > 0)
 
 
 def _squared_hand_derivative(model: Any, jet: JetSymbols, m: int) -> sp.Expr:
@@ -109,7 +119,7 @@ def symbol_table(model: Any, m: int, cost: Any = None) -> SymbolTable:
     """
     entry = MODELS[model.type]
     torque = None
-    if model.type in COSTS["mctc"].models:
+    if "torques" in entry.capabilities:
         torque = _torques(model, cost if cost is not None else MctcSpec(type="mctc"))
     return SymbolTable(
         n=entry.n(model),
@@ -190,25 +200,45 @@ class CostEntry:
 
     Attributes
     ----------
-    models : frozenset of str
-        Model types the cost is defined for.
+    spec : type
+        The pydantic spec class of the cost (a :class:`~solver.contract.unions.TypedSpec`
+        whose ``type`` is the cost's name).
     order : callable ``(cost_spec) -> int``
         Highest derivative ``m`` in ``F``.
     build : callable ``(model_spec, cost_spec, jet) -> sympy.Expr``
         The Lagrangian in the jet symbols.
     title : str
         What the cost is, in a few words (the catalog and the dashboard show it).
+    requires : frozenset of str
+        The model capabilities ``F`` is built from (:data:`~solver.formulation.models.CAPABILITIES`:
+        ``hand``, ``dynamics``, ``torques``, ``path``): the cost applies to the models that
+        have them all (:attr:`models`).
     hand_only : bool
         ``F`` depends on the joints only through the hand position (``msd``,
         ``path_jerk``): on its own it is singular on an arm with more joints than hand
-        coordinates (:func:`check_determined`).
+        coordinates (:func:`check_determined`), so it does not apply to a model whose
+        specs all have more (arm4).
     """
 
-    models: frozenset[str]
+    spec: type[TypedSpec]
     order: Callable[[Any], int]
     build: Callable[[Any, Any, JetSymbols], sp.Expr]
     title: str = ""
+    requires: frozenset[str] = frozenset()
     hand_only: bool = False
+
+    def applies_to(self, model: Model[Any]) -> bool:
+        """Whether the cost is defined for ``model``: it has every required capability, and
+        a hand-only cost leaves some of its specs determined (no more joints than hand
+        coordinates)."""
+        if not self.requires <= model.capabilities:
+            return False
+        return not self.hand_only or model.coordinate_counts()[0] <= model.dim
+
+    @property
+    def models(self) -> frozenset[str]:
+        """The registered model types the cost applies to (:meth:`applies_to`)."""
+        return frozenset(name for name, model in MODELS.items() if self.applies_to(model))
 
 
 def _order(cost: Any) -> int:
@@ -275,43 +305,68 @@ def conditions(cost_type: str) -> dict[str, str]:
     return out
 
 
-#: Models ``msd`` applies to: those with a hand, but not arm4, whose 3 hand coordinates leave
-#: its 4 joint angles undetermined, so ``d^2F/d(q^(m))^2`` is singular everywhere and every
-#: spec would be refused (:func:`solver.method.hybrid.check_problem`). :func:`build_lagrangian`
-#: still builds eq. 47 there.
-MSD_MODELS = HAND_MODELS - {"arm4"}
+#: Costs by spec ``type``, in catalog order.
+COSTS: dict[str, CostEntry] = {}
 
-#: Costs by spec ``type``.
-COSTS: dict[str, CostEntry] = {
-    "msd": CostEntry(
-        MSD_MODELS, lambda c: c.m, _msd, "mean-squared derivative of the hand", hand_only=True
+
+def register_cost(entry: CostEntry) -> CostEntry:
+    """Add a cost to :data:`COSTS` under its spec class's ``type``, and the spec class to
+    the spec's ``cost`` union (:data:`solver.contract.spec.COST_SPECS`: a term of a sum may
+    be any cost but the sum).
+
+    Raises
+    ------
+    ValueError
+        Another cost has the same name, or ``requires`` names an unknown capability.
+    """
+    name = tag_of(entry.spec)
+    if COSTS.get(name, entry) is not entry:
+        raise ValueError(f"a cost of type {name!r} is registered already")
+    unknown = entry.requires - set(CAPABILITIES)
+    if unknown:
+        raise ValueError(f"cost {name!r} requires unknown capabilities {sorted(unknown)}")
+    COST_SPECS.register(entry.spec)
+    COSTS[name] = entry
+    return entry
+
+
+for _entry in (
+    CostEntry(
+        MsdSpec,
+        lambda c: c.m,
+        _msd,
+        "mean-squared derivative of the hand",
+        requires=frozenset({"hand"}),
+        hand_only=True,
     ),
-    "path_jerk": CostEntry(
-        frozenset({"path"}),
+    CostEntry(
+        PathJerkSpec,
         lambda c: 3,
         _path_jerk,
         "squared jerk of the hand along a path",
+        requires=frozenset({"path"}),
         hand_only=True,
     ),
-    "mctc": CostEntry(
-        frozenset({"planar2", "planar"}), lambda c: 3, _mctc, "minimum commanded torque change"
+    CostEntry(
+        MctcSpec,
+        lambda c: 3,
+        _mctc,
+        "minimum commanded torque change",
+        requires=frozenset({"torques"}),
     ),
-    "geodesic": CostEntry(
-        frozenset({"planar2", "arm4", "planar"}),
+    CostEntry(
+        GeodesicSpec,
         lambda c: 1,
         _geodesic,
         "kinetic-energy geodesic, plus weighted potential energy",
+        requires=frozenset({"dynamics"}),
     ),
-    "expression": CostEntry(
-        frozenset(MODELS), lambda c: c.m, _expression, "Lagrangian written as an expression"
+    CostEntry(ExpressionSpec, lambda c: c.m, _expression, "Lagrangian written as an expression"),
+    CostEntry(
+        SumSpec, lambda c: max(_order(t.cost) for t in c.terms), _sum, "weighted sum of costs"
     ),
-    "sum": CostEntry(
-        frozenset(MODELS),
-        lambda c: max(_order(t.cost) for t in c.terms),
-        _sum,
-        "weighted sum of costs",
-    ),
-}
+):
+    register_cost(_entry)
 
 
 @dataclass(frozen=True)
@@ -364,7 +419,7 @@ def build_lagrangian(model: ModelSpec, cost: CostSpec) -> Lagrangian:
     Notes
     -----
     - ``msd``: ``F = |d^m x_hand / dt^m|^2`` (eq. 47), any model with a hand (offered on
-      all but arm4, where it is singular: :data:`MSD_MODELS`).
+      all but arm4, where it is singular: ``CostEntry.hand_only``).
     - ``path_jerk``: ``F = |d^3 x' / dt^3|^2`` in the shape frame (eqs 75, 77), path
       models; for the ellipse this is eq. 80 in physical time, i.e. without the
       ``a^2 / T^5`` factor of normalized time.

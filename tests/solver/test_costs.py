@@ -4,7 +4,6 @@ independent numpy computations (finite differences of hand paths and torques).""
 from __future__ import annotations
 
 import json
-import typing
 from math import factorial
 
 import numpy as np
@@ -13,8 +12,9 @@ import sympy as sp
 from numpy.polynomial import Polynomial
 
 from solver.contract.spec import (
+    COST_SPECS,
+    MODEL_SPECS,
     Arm4Spec,
-    CostSpec,
     ExpressionSpec,
     GeodesicSpec,
     MctcSpec,
@@ -232,8 +232,9 @@ def test_incompatible_pairs_raise(model, cost):
 def test_registries_cover_the_spec_types():
     assert set(MODELS) == {"planar2", "arm4", "path", "planar", "free"}
     assert set(COSTS) == {"msd", "path_jerk", "mctc", "geodesic", "expression", "sum"}
-    union = typing.get_args(typing.get_args(CostSpec)[0])
-    assert {typing.get_args(c.model_fields["type"].annotation)[0] for c in union} == set(COSTS)
+    assert set(COST_SPECS.classes()) == set(COSTS)
+    assert {name: entry.spec for name, entry in COSTS.items()} == COST_SPECS.classes()
+    assert set(MODEL_SPECS.classes()) == set(MODELS)
     assert {k: (e.n(e.default()), e.dim) for k, e in MODELS.items()} == {
         "planar2": (2, 2),
         "arm4": (4, 3),

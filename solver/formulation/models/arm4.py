@@ -530,7 +530,7 @@ def admissible(
 # --- the model registry's entry ----------------------------------------------------------
 
 
-class Arm4Model(Model):
+class Arm4Model(Model[Arm4Spec]):
     """The four-DOF arm as a :class:`~solver.formulation.models.base.Model`."""
 
     type = "arm4"
@@ -551,16 +551,21 @@ class Arm4Model(Model):
         "I2z": "forearm moment of inertia about its long axis",
     }
 
-    def coordinates(self, spec: Any) -> tuple[str, ...]:
+    def coordinates(self, spec: Arm4Spec) -> tuple[str, ...]:
         return ("theta", "eta", "zeta", "phi")
 
-    def hand_expr(self, spec: Any, q: Sequence[sp.Expr]) -> list[sp.Expr]:
+    def hand_expr(self, spec: Arm4Spec, q: Sequence[sp.Expr]) -> list[sp.Expr]:
         return forward_kinematics_expr(q, spec)
 
-    def hand(self, spec: Any, q: np.ndarray) -> np.ndarray:
+    def hand(self, spec: Arm4Spec, q: np.ndarray) -> np.ndarray:
         return forward_kinematics(q, spec)
 
-    def inverse_kinematics(self, spec: Any, hand: np.ndarray) -> np.ndarray:
+    def chain(self, spec: Arm4Spec, q: np.ndarray) -> np.ndarray:
+        """Shoulder (the origin), elbow (:func:`elbow_position`) and hand."""
+        elbow = elbow_position(q, spec)
+        return np.stack([np.zeros_like(elbow), elbow, forward_kinematics(q, spec)])
+
+    def inverse_kinematics(self, spec: Arm4Spec, hand: np.ndarray) -> np.ndarray:
         raise NotDefined(
             "the arm4 model is redundant (a circle of elbow positions reaches each hand "
             "target, eqs 108-111): a hand target is the final target of a discrete boundary "
@@ -568,11 +573,11 @@ class Arm4Model(Model):
         )
 
     def kinetic_energy_expr(
-        self, spec: Any, q: Sequence[sp.Expr], dq: Sequence[sp.Expr]
+        self, spec: Arm4Spec, q: Sequence[sp.Expr], dq: Sequence[sp.Expr]
     ) -> sp.Expr:
         return kinetic_energy_expr(q, dq, spec)
 
-    def potential_expr(self, spec: Any, q: Sequence[sp.Expr], g: float) -> sp.Expr:
+    def potential_expr(self, spec: Arm4Spec, q: Sequence[sp.Expr], g: float) -> sp.Expr:
         return potential_expr(q, spec, g)
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import builtins
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar, Literal, get_args, get_origin
+from typing import TYPE_CHECKING, Any, ClassVar, Generic, Literal, TypeVar, get_args, get_origin
 
 import numpy as np
 from pydantic import BaseModel
@@ -27,7 +27,15 @@ if TYPE_CHECKING:
 else:
     from solver.support.lazy import sympy as sp
 
-__all__ = ["Model", "NotDefined", "Parameter", "parameters_of", "unit_of"]
+__all__ = ["Model", "NotDefined", "Parameter", "CAPABILITIES", "parameters_of", "unit_of"]
+
+#: What a model may have that a cost may require (:attr:`Model.capabilities`): a hand
+#: position, kinetic and potential energy, joint torques, a hand moving along a planar
+#: shape (the path models).
+CAPABILITIES = ("hand", "dynamics", "torques", "path")
+
+#: The spec class of a model.
+S = TypeVar("S", bound=BaseModel)
 
 
 class NotDefined(ValueError):
@@ -86,8 +94,9 @@ def parameters_of(spec_class: type[BaseModel], descriptions: dict[str, str]) -> 
     return out
 
 
-class Model:
-    """Base of the mechanical models; subclasses override what they define.
+class Model(Generic[S]):
+    """Base of the mechanical models, generic over the model's spec class ``S``;
+    subclasses override what they define.
 
     Class attributes
     ----------------
@@ -96,33 +105,39 @@ class Model:
     title : str
         Human name (catalog, dashboard).
     spec : type
-        The pydantic spec class of the model (in :mod:`solver.contract.spec`).
+        The pydantic spec class ``S`` of the model (a
+        :class:`~solver.contract.unions.TypedSpec`; the built-in ones are in
+        :mod:`solver.contract.spec`).
     hand_names : tuple of str
         Names of the hand coordinates (``("x", "y")`` in the plane).
     descriptions : dict
         Description of each spec parameter.
     boundary : tuple of str
         Boundary types the model is used with.
+    provides : frozenset of str
+        Capabilities beyond those read from the methods a model defines
+        (:attr:`capabilities`): ``{"path"}`` for the path models.
     """
 
     type: ClassVar[str]
     title: ClassVar[str]
-    spec: ClassVar[builtins.type[BaseModel]]
+    spec: builtins.type[S]
     hand_names: ClassVar[tuple[str, ...]] = ("x", "y")
     descriptions: ClassVar[dict[str, str]] = {}
     boundary: ClassVar[tuple[str, ...]] = ("discrete", "rhythmic", "periodic")
+    provides: ClassVar[frozenset[str]] = frozenset()
 
     # --- coordinates --------------------------------------------------------------------
 
-    def coordinates(self, spec: Any) -> tuple[str, ...]:
+    def coordinates(self, spec: S) -> tuple[str, ...]:
         """Names of the generalized coordinates of the model ``spec``."""
         raise NotImplementedError
 
-    def coordinate_units(self, spec: Any) -> tuple[str, ...]:
+    def coordinate_units(self, spec: S) -> tuple[str, ...]:
         """Units of the coordinates (radians unless a model says otherwise)."""
         return ("rad",) * len(self.coordinates(spec))
 
-    def n(self, spec: Any) -> int:
+    def n(self, spec: S) -> int:
         """Number of generalized coordinates."""
         return len(self.coordinates(spec))
 
@@ -137,7 +152,7 @@ class Model:
         """Dimension of the hand position."""
         return len(self.hand_names)
 
-    def default(self) -> Any:
+    def default(self) -> S:
         """The spec with every default filled in."""
         return self.spec.model_validate({"type": self.type})
 
@@ -147,15 +162,15 @@ class Model:
 
     # --- kinematics ---------------------------------------------------------------------
 
-    def hand_expr(self, spec: Any, q: Sequence[sp.Expr]) -> list[sp.Expr]:
+    def hand_expr(self, spec: S, q: Sequence[sp.Expr]) -> list[sp.Expr]:
         """Symbolic hand position (length :attr:`dim`) for coordinate expressions ``q``."""
         raise NotImplementedError
 
-    def hand(self, spec: Any, q: np.ndarray) -> np.ndarray:
+    def hand(self, spec: S, q: np.ndarray) -> np.ndarray:
         """Numeric hand position: ``q`` of shape ``(n, ...)`` -> ``(dim, ...)``, metres."""
         raise NotImplementedError
 
-    def inverse_kinematics(self, spec: Any, hand: np.ndarray) -> np.ndarray:
+    def inverse_kinematics(self, spec: S, hand: np.ndarray) -> np.ndarray:
         """The unique joint values reaching ``hand`` (shape ``(dim,)``) -> ``(n,)``.
 
         Raises
@@ -170,7 +185,18 @@ class Model:
             "does not have; give joint values 'q'"
         )
 
-    def singular(self, spec: Any, q: np.ndarray, tol: float = 1e-6) -> np.ndarray:
+    def chain(self, spec: S, q: np.ndarray) -> np.ndarray:
+        """Positions of the arm's joints from its base to the hand, for drawing it:
+        ``q`` of shape ``(n, ...)`` -> ``(P, dim, ...)``, metres, the last point the hand.
+
+        Raises
+        ------
+        NotDefined
+            The model has no links to draw (a point moving along a path, free coordinates).
+        """
+        raise NotDefined(f"model {self.type!r} has no links to draw")
+
+    def singular(self, spec: S, q: np.ndarray, tol: float = 1e-6) -> np.ndarray:
         """Which postures ``q`` (shape ``(n, ...)``) are singular -> bool array ``(...)``.
 
         Default: the hand Jacobian loses rank (its smallest singular value below ``tol``
@@ -190,19 +216,17 @@ class Model:
 
     # --- dynamics -----------------------------------------------------------------------
 
-    def kinetic_energy_expr(
-        self, spec: Any, q: Sequence[sp.Expr], dq: Sequence[sp.Expr]
-    ) -> sp.Expr:
+    def kinetic_energy_expr(self, spec: S, q: Sequence[sp.Expr], dq: Sequence[sp.Expr]) -> sp.Expr:
         """``1/2 q'^T M(q) q'`` (models with inertia)."""
         raise NotDefined(f"model {self.type!r} has no inertia (no kinetic energy)")
 
-    def potential_expr(self, spec: Any, q: Sequence[sp.Expr], g: float) -> sp.Expr:
+    def potential_expr(self, spec: S, q: Sequence[sp.Expr], g: float) -> sp.Expr:
         """Gravitational potential energy (models with inertia)."""
         raise NotDefined(f"model {self.type!r} has no masses (no potential energy)")
 
     def torque_expr(
         self,
-        spec: Any,
+        spec: S,
         q: Sequence[sp.Expr],
         dq: Sequence[sp.Expr],
         ddq: Sequence[sp.Expr],
@@ -212,7 +236,7 @@ class Model:
         """Joint torques ``M q'' + C q' + B q' + N`` (eq. 60 for planar2)."""
         raise NotDefined(f"model {self.type!r} has no joint torques")
 
-    def default_viscosity(self, spec: Any, plane: str) -> np.ndarray:
+    def default_viscosity(self, spec: S, plane: str) -> np.ndarray:
         """The joint viscosity ``B`` used by the torque-change cost in ``plane``."""
         raise NotDefined(f"model {self.type!r} has no joint viscosity")
 
@@ -225,3 +249,16 @@ class Model:
     def has_torques(self) -> bool:
         """Whether :meth:`torque_expr` is defined."""
         return type(self).torque_expr is not Model.torque_expr
+
+    @property
+    def capabilities(self) -> frozenset[str]:
+        """What the model has, of :data:`CAPABILITIES`: ``hand`` (a hand position,
+        :attr:`dim` > 0), ``dynamics`` (:attr:`has_dynamics`), ``torques``
+        (:attr:`has_torques`), and the class's :attr:`provides`. A cost applies to the models
+        that have every capability it requires (:class:`solver.formulation.costs.CostEntry`)."""
+        derived = {
+            "hand": self.dim > 0,
+            "dynamics": self.has_dynamics,
+            "torques": self.has_torques,
+        }
+        return frozenset(k for k, present in derived.items() if present) | self.provides

@@ -7,8 +7,6 @@ a test Lagrangian): no hand, no inertia, no torques; boundary values are given b
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from solver.contract.spec import LIMITS, FreeSpec
@@ -17,7 +15,7 @@ from solver.formulation.models.base import Model
 __all__ = ["FreeModel", "MODEL"]
 
 
-class FreeModel(Model):
+class FreeModel(Model[FreeSpec]):
     """Abstract coordinates as a :class:`~solver.formulation.models.base.Model`."""
 
     type = "free"
@@ -29,19 +27,19 @@ class FreeModel(Model):
         "names": "optional names of the coordinates (usable in the Lagrangian)",
     }
 
-    def default(self) -> Any:
+    def default(self) -> FreeSpec:
         return FreeSpec(type="free", coordinates=1)
 
-    def coordinates(self, spec: Any) -> tuple[str, ...]:
+    def coordinates(self, spec: FreeSpec) -> tuple[str, ...]:
         return tuple(spec.names or (f"q{i + 1}" for i in range(spec.coordinates)))
 
-    def coordinate_units(self, spec: Any) -> tuple[str, ...]:
+    def coordinate_units(self, spec: FreeSpec) -> tuple[str, ...]:
         return ("",) * spec.coordinates
 
     def coordinate_counts(self) -> tuple[int, int]:
         return 1, int(LIMITS["coordinates"])
 
-    def singular(self, spec: Any, q: np.ndarray, tol: float = 1e-6) -> np.ndarray:
+    def singular(self, spec: FreeSpec, q: np.ndarray, tol: float = 1e-6) -> np.ndarray:
         """No posture of abstract coordinates is singular."""
         return np.zeros(np.shape(q)[1:], dtype=bool)
 

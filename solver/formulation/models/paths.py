@@ -134,7 +134,7 @@ def hand_position_expr(spec: PathSpec, phi: sp.Expr) -> list[sp.Expr]:
 # --- the model registry's entry ----------------------------------------------------------
 
 
-class PathModel(Model):
+class PathModel(Model[PathSpec]):
     """The hand on a planar shape as a :class:`~solver.formulation.models.base.Model` (one
     coordinate)."""
 
@@ -142,22 +142,23 @@ class PathModel(Model):
     title = "hand along a planar path (ellipse or cloverleaf)"
     spec = PathSpec
     hand_names = ("x'", "y'")
+    provides = frozenset({"path"})
     descriptions = {
         "shape": "ellipse or cloverleaf",
         "a": "ellipse semi-major axis, or cloverleaf size",
         "eps": "squared eccentricity 1 - b^2/a^2 of the ellipse",
     }
 
-    def default(self) -> Any:
+    def default(self) -> PathSpec:
         return PathSpec(type="path", shape="ellipse")
 
-    def coordinates(self, spec: Any) -> tuple[str, ...]:
+    def coordinates(self, spec: PathSpec) -> tuple[str, ...]:
         return ("phi",)
 
-    def hand_expr(self, spec: Any, q: Sequence[sp.Expr]) -> list[sp.Expr]:
+    def hand_expr(self, spec: PathSpec, q: Sequence[sp.Expr]) -> list[sp.Expr]:
         return hand_position_expr(spec, q[0])
 
-    def hand(self, spec: Any, q: np.ndarray) -> np.ndarray:
+    def hand(self, spec: PathSpec, q: np.ndarray) -> np.ndarray:
         return hand_position(spec, np.asarray(q, dtype=float)[0])
 
 

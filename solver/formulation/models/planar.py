@@ -179,7 +179,7 @@ def viscosity(n: int, plane: str) -> np.ndarray:
     return B
 
 
-class PlanarModel(Model):
+class PlanarModel(Model[PlanarSpec]):
     """The planar n-link arm as a :class:`~solver.formulation.models.base.Model`."""
 
     type = "planar"
@@ -192,7 +192,7 @@ class PlanarModel(Model):
         "of mass (kg m^2)",
     }
 
-    def coordinates(self, spec: Any) -> tuple[str, ...]:
+    def coordinates(self, spec: PlanarSpec) -> tuple[str, ...]:
         return tuple(f"theta{i + 1}" for i in range(len(spec.links)))
 
     def coordinate_counts(self) -> tuple[int, int]:
@@ -202,13 +202,22 @@ class PlanarModel(Model):
             next(c.max_length for c in links if hasattr(c, "max_length")),
         )
 
-    def hand_expr(self, spec: Any, q: Sequence[sp.Expr]) -> list[sp.Expr]:
+    def hand_expr(self, spec: PlanarSpec, q: Sequence[sp.Expr]) -> list[sp.Expr]:
         return _hand(q, spec, sp)
 
-    def hand(self, spec: Any, q: np.ndarray) -> np.ndarray:
+    def hand(self, spec: PlanarSpec, q: np.ndarray) -> np.ndarray:
         return forward_kinematics(q, spec)
 
-    def inverse_kinematics(self, spec: Any, hand: np.ndarray) -> np.ndarray:
+    def chain(self, spec: PlanarSpec, q: np.ndarray) -> np.ndarray:
+        """The shoulder (the origin) and the distal end of each link,
+        ``sum_{a <= i} l_a e(phi_a)``; the last is the hand."""
+        q = np.asarray(q, dtype=float)
+        phi = np.stack(_angles(list(q)))
+        lengths = np.array([link.l for link in spec.links]).reshape(-1, *([1] * (q.ndim - 1)))
+        steps = np.stack([lengths * np.cos(phi), lengths * np.sin(phi)], axis=1)
+        return np.concatenate([np.zeros_like(steps[:1]), np.cumsum(steps, axis=0)])
+
+    def inverse_kinematics(self, spec: PlanarSpec, hand: np.ndarray) -> np.ndarray:
         if len(spec.links) != 2:
             raise NotDefined(
                 f"a planar arm of {len(spec.links)} links is redundant (many postures reach "
@@ -219,16 +228,16 @@ class PlanarModel(Model):
         return planar2.MODEL.inverse_kinematics(two, hand)
 
     def kinetic_energy_expr(
-        self, spec: Any, q: Sequence[sp.Expr], dq: Sequence[sp.Expr]
+        self, spec: PlanarSpec, q: Sequence[sp.Expr], dq: Sequence[sp.Expr]
     ) -> sp.Expr:
         return kinetic_energy_expr(q, dq, spec)
 
-    def potential_expr(self, spec: Any, q: Sequence[sp.Expr], g: float) -> sp.Expr:
+    def potential_expr(self, spec: PlanarSpec, q: Sequence[sp.Expr], g: float) -> sp.Expr:
         return potential_expr(q, spec, g)
 
     def torque_expr(
         self,
-        spec: Any,
+        spec: PlanarSpec,
         q: Sequence[sp.Expr],
         dq: Sequence[sp.Expr],
         ddq: Sequence[sp.Expr],
@@ -237,7 +246,7 @@ class PlanarModel(Model):
     ) -> list[sp.Expr]:
         return torque_expr(q, dq, ddq, spec, viscosity, g)
 
-    def default_viscosity(self, spec: Any, plane: str) -> np.ndarray:
+    def default_viscosity(self, spec: PlanarSpec, plane: str) -> np.ndarray:
         return viscosity(len(spec.links), plane)
 
 

@@ -421,7 +421,7 @@ def torque_expr(
 # --- the model registry's entry ----------------------------------------------------------
 
 
-class Planar2Model(Model):
+class Planar2Model(Model[Planar2Spec]):
     """The two-link planar arm as a :class:`~solver.formulation.models.base.Model`."""
 
     type = "planar2"
@@ -439,31 +439,37 @@ class Planar2Model(Model):
         "I2": "forearm moment of inertia about its centre of mass",
     }
 
-    def coordinates(self, spec: Any) -> tuple[str, ...]:
+    def coordinates(self, spec: Planar2Spec) -> tuple[str, ...]:
         return ("theta1", "theta2")
 
-    def hand_expr(self, spec: Any, q: Sequence[sp.Expr]) -> list[sp.Expr]:
+    def hand_expr(self, spec: Planar2Spec, q: Sequence[sp.Expr]) -> list[sp.Expr]:
         return forward_kinematics_expr(q, spec)
 
-    def hand(self, spec: Any, q: np.ndarray) -> np.ndarray:
+    def hand(self, spec: Planar2Spec, q: np.ndarray) -> np.ndarray:
         return forward_kinematics(q, spec)
 
-    def inverse_kinematics(self, spec: Any, hand: np.ndarray) -> np.ndarray:
+    def chain(self, spec: Planar2Spec, q: np.ndarray) -> np.ndarray:
+        """Shoulder (the origin), elbow ``l1 (cos theta1, sin theta1)`` and hand."""
+        q = _as_float(q, "q")
+        elbow = spec.l1 * np.stack([np.cos(q[0]), np.sin(q[0])])
+        return np.stack([np.zeros_like(elbow), elbow, forward_kinematics(q, spec)])
+
+    def inverse_kinematics(self, spec: Planar2Spec, hand: np.ndarray) -> np.ndarray:
         if np.size(hand) != 2:
             raise ValueError(f"planar2 needs [x, y], got {np.size(hand)} values")
         return inverse_kinematics(hand, spec)
 
     def kinetic_energy_expr(
-        self, spec: Any, q: Sequence[sp.Expr], dq: Sequence[sp.Expr]
+        self, spec: Planar2Spec, q: Sequence[sp.Expr], dq: Sequence[sp.Expr]
     ) -> sp.Expr:
         return kinetic_energy_expr(q, dq, spec)
 
-    def potential_expr(self, spec: Any, q: Sequence[sp.Expr], g: float) -> sp.Expr:
+    def potential_expr(self, spec: Planar2Spec, q: Sequence[sp.Expr], g: float) -> sp.Expr:
         return potential_expr(q, spec, g)
 
     def torque_expr(
         self,
-        spec: Any,
+        spec: Planar2Spec,
         q: Sequence[sp.Expr],
         dq: Sequence[sp.Expr],
         ddq: Sequence[sp.Expr],
@@ -472,7 +478,7 @@ class Planar2Model(Model):
     ) -> list[sp.Expr]:
         return torque_expr(q, dq, ddq, spec, viscosity, g)
 
-    def default_viscosity(self, spec: Any, plane: str) -> np.ndarray:
+    def default_viscosity(self, spec: Planar2Spec, plane: str) -> np.ndarray:
         return B_VERTICAL if plane == "vertical" else B_HORIZONTAL
 
 
