@@ -27,7 +27,7 @@ from solver.derivation.legendre import check_legendre
 from solver.expansion.basis import basis_for, signature
 from solver.expansion.handpath import Frame
 from solver.formulation.costs import COSTS, check_cost, check_determined
-from solver.formulation.models import MODELS
+from solver.formulation.models import MODELS, NotDefined
 from solver.formulation.problem import Problem
 from solver.method.hybrid import Solution, check_problem, solve
 from solver.support.version import __version__
@@ -88,7 +88,8 @@ def validate_spec(
     check_determined(spec.model, spec.cost)
     if spec.solver.basis is not None:
         try:
-            basis_for(spec.boundary.type, spec.solver.basis)
+            basis = basis_for(spec.boundary.type, spec.solver.basis)
+            basis.create(cost.order(spec.cost), basis.first_order)
         except ValueError as exc:
             raise ValueError(f"solver.basis: {exc}") from None
     boundary_values(spec, MODELS[spec.model.type].n(spec.model), cost.order(spec.cost))
@@ -185,6 +186,9 @@ def _analysis(
         return {"t": t.tolist()}
     x, dx, ddx = hand_kinematics(spec, jet)
     out: dict[str, Any] = {"t": t.tolist(), "hand": x.T.tolist(), "speed": speed(dx).tolist()}
+    arm = _arm(spec, t, jet[0])
+    if arm is not None:
+        out["arm"] = arm
     if x.shape[0] == 2:
         kappa = curvature(dx, ddx)
         out["curvature"] = [_finite(k) for k in kappa]
@@ -208,6 +212,22 @@ def _analysis(
             except ValueError:  # the hand ends where it started: no path to expand
                 pass
     return out
+
+
+#: How many instants ``analysis.arm`` draws the arm at.
+ARM_INSTANTS = 5
+
+
+def _arm(spec: ProblemSpec, t: np.ndarray, q: np.ndarray) -> dict[str, Any] | None:
+    """The arm's joints (:meth:`~solver.formulation.models.base.Model.chain`) at
+    :data:`ARM_INSTANTS` evenly spaced samples of ``t`` (``q``: shape (n, K)); ``None`` for a
+    model without links."""
+    pick = np.round(np.linspace(0, t.size - 1, ARM_INSTANTS)).astype(int)
+    try:
+        points = MODELS[spec.model.type].chain(spec.model, q[:, pick])
+    except NotDefined:
+        return None
+    return {"t": t[pick].tolist(), "points": np.moveaxis(points, -1, 0).tolist()}
 
 
 def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:

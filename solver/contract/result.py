@@ -243,6 +243,14 @@ class HandPath(Block):
     coefficients: list[Number]
 
 
+class ArmSnapshots(Block):
+    """The arm at a few instants, for drawing it: the positions of its joints from the base
+    to the hand (``Model.chain``), metres."""
+
+    t: list[float]
+    points: list[list[list[Number]]] = Field(description="Per instant, the joints' positions.")
+
+
 class CostTerm(Block):
     """One term of a ``sum`` cost on the solution: ``value = int_0^T F_k dt`` (eq. 1)."""
 
@@ -268,6 +276,9 @@ class Analysis(Block):
         None, exclude_if=_absent, description="Discrete planar: the chord frame."
     )
     terms: list[CostTerm] | None = Field(None, exclude_if=_absent, description="sum costs.")
+    arm: ArmSnapshots | None = Field(
+        None, exclude_if=_absent, description="Models with links to draw (not path, free)."
+    )
 
 
 class Legendre(Block):

@@ -64,10 +64,10 @@ def test_catalog_shape_and_values(stack: Stack) -> None:
     assert plane["choices"] == ["horizontal", "vertical"] and plane["default"] == "horizontal"
     assert "symbols" not in costs["msd"]
 
-    assert _by_type(body["bases"]) == {
-        "jacobi": {"type": "jacobi", "boundary": ["discrete"]},
-        "fourier": {"type": "fourier", "boundary": ["rhythmic", "periodic"]},
-    }
+    bases = _by_type(body["bases"])  # and any registered from outside (tests/toys.py)
+    assert list(bases)[:2] == ["jacobi", "fourier"]
+    assert bases["jacobi"] == {"type": "jacobi", "boundary": ["discrete"]}
+    assert bases["fourier"] == {"type": "fourier", "boundary": ["rhythmic", "periodic"]}
     assert body["limits"]["order_max"] == LIMITS["order_max"] == 80
     assert body["limits"]["intervals"] == LIMITS["intervals"] == 400
 

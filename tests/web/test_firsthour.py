@@ -92,7 +92,8 @@ def test_the_form_is_built_from_the_catalog(page: Any, live_server: LiveServer) 
 
 
 def test_no_model_or_cost_tables_in_the_dashboard(live_server: LiveServer) -> None:
-    """Cost names appear nowhere in web/; model names only in the arm drawing (kinematics)."""
+    """Neither cost nor model names appear in web/ (the arm is drawn from the result's
+    analysis.arm, whatever the model)."""
     cat = catalog(live_server)
     sources = {p.name: p.read_text() for p in [WEB / "index.html", *sorted((WEB / "js").glob("*.js"))]}
     for cost in cat["costs"]:
@@ -100,7 +101,7 @@ def test_no_model_or_cost_tables_in_the_dashboard(live_server: LiveServer) -> No
         assert not hits, f"cost {cost['type']!r} named in {hits}"
     for model in cat["models"]:
         hits = [name for name, text in sources.items()
-                if name != "plots.js" and re.search(rf"[\"'`]{model['type']}[\"'`]", text)]
+                if re.search(rf"[\"'`]{model['type']}[\"'`]", text)]
         assert not hits, f"model {model['type']!r} named in {hits}"
 
 

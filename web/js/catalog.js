@@ -55,12 +55,6 @@ export function handNames(model, dim) {
   return Array.from({ length: dim }, (_, i) => names[i] || ["x", "y", "z"][i]);
 }
 
-/** The default of a model parameter (e.g. l1), from the catalog. */
-export function parameterDefault(model, name) {
-  const p = ((modelInfo(model) || {}).parameters || []).find((x) => x.name === name);
-  return p ? p.default : undefined;
-}
-
 /** What ``status`` means when ``stage`` (solve, paramopt, shooting, integration, certificate,
  * redundancy) reports it, from the catalog's status table; the status itself where it has none. */
 export function statusMessage(stage, status) {

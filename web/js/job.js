@@ -76,7 +76,7 @@ export function renderJob(job, r) {
   renderSummary(job, r);
   renderTerms(r);
   renderJoints(r);
-  renderHand(job, r);
+  renderHand(r);
   renderSpeed(r);
   renderPowerLaw(r);
   renderCoefficients(r);

@@ -1,5 +1,5 @@
 /* The job view's plots: joints, hand path and arm (2D or 3D), speed, power law, coefficients, residuals. */
-import { coordNames, coordUnit, handNames, parameterDefault, statusMessage } from "./catalog.js";
+import { coordNames, coordUnit, handNames, statusMessage } from "./catalog.js";
 import { $, COLORS, column, el, fmt, PLOT_CONFIG } from "./util.js";
 
 export function renderJoints(r) {
@@ -23,33 +23,18 @@ export function renderJoints(r) {
   Plotly.newPlot("plot-joints", traces, layout, PLOT_CONFIG);
 }
 
-/** Arm segments (shoulder → elbow → hand) at a few instants, or null if the model has no arm. */
-export function armPoints(r, spec, count = 5) {
-  const q = r.trajectory.q, hand = r.analysis && r.analysis.hand;
-  if (!hand || !q || (r.model !== "planar2" && r.model !== "arm4")) return null;
-  const l1 = (spec.model && spec.model.l1) || parameterDefault(r.model, "l1");
-  // trajectory and analysis share the sampling when their lengths agree.
-  const tq = r.trajectory.t, th = r.analysis.t || tq;
-  const pick = Array.from({ length: count }, (_, k) => Math.round((k * (th.length - 1)) / (count - 1)));
-  return pick.map((j) => {
-    const t = th[j];
-    let i = tq.length === th.length ? j : tq.reduce((b, v, k) => (Math.abs(v - t) < Math.abs(tq[b] - t) ? k : b), 0);
-    const qi = q[i];
-    let elbow;
-    if (r.model === "planar2") elbow = [l1 * Math.cos(qi[0]), l1 * Math.sin(qi[0])];
-    else {
-      const [theta, eta] = qi;
-      elbow = [-l1 * Math.sin(eta) * Math.sin(theta), l1 * Math.cos(eta) * Math.sin(theta), -l1 * Math.cos(theta)];
-    }
-    const shoulder = elbow.map(() => 0);
-    return { t, points: [shoulder, elbow, hand[j]] };
-  });
+/** The arm at a few instants: its joints from the base to the hand, as the result draws them
+ * (analysis.arm, from the model's chain), or null if the model has no links to draw. */
+export function armPoints(r) {
+  const arm = r.analysis && r.analysis.arm;
+  if (!arm || !arm.points || !arm.points.length) return null;
+  return arm.points.map((points, k) => ({ t: arm.t[k], points }));
 }
 
-export function renderHand(job, r) {
+export function renderHand(r) {
   const hand = (r.analysis && r.analysis.hand) || [];
   const dim = hand.length ? hand[0].length : 2;
-  const arms = armPoints(r, job.spec);
+  const arms = armPoints(r);
   const traces = [];
   if (dim === 3) {
     $("#hand-title").textContent = "Hand path (3D) and arm";
