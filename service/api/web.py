@@ -19,7 +19,6 @@ import json
 import re
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
 
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.responses import Response
@@ -28,6 +27,7 @@ from starlette.routing import BaseRoute, Mount
 
 from service.api.errors import NotFound
 from service.api.offline_docs import mount_docs
+from service.api.schemas.health import ExampleList, ExampleRef, ExampleSpec
 from service.core.config import WEB_DIR
 from solver.support.resources import EXAMPLES_DIR
 
@@ -83,8 +83,8 @@ def plotly_js(request: Request) -> Response:
     return Response(raw, media_type="application/javascript", headers=headers)
 
 
-@router.get("/v1/examples", summary="List the example specs")
-def list_examples() -> dict[str, Any]:
+@router.get("/v1/examples", response_model=ExampleList, summary="List the example specs")
+def list_examples() -> ExampleList:
     """The problem specs of the paper's cases (``examples/*.json``), by name and label."""
     items = []
     for path in _examples():
@@ -92,19 +92,19 @@ def list_examples() -> dict[str, Any]:
             label = json.loads(path.read_text()).get("label", "")
         except (OSError, ValueError):
             continue
-        items.append({"name": path.stem, "label": label, "href": f"/v1/examples/{path.stem}"})
-    return {"items": items}
+        items.append(ExampleRef(name=path.stem, label=label, href=f"/v1/examples/{path.stem}"))
+    return ExampleList(items=items)
 
 
-@router.get("/v1/examples/{name}", summary="Get one example spec")
-def get_example(name: str) -> dict[str, Any]:
+@router.get("/v1/examples/{name}", response_model=ExampleSpec, summary="Get one example spec")
+def get_example(name: str) -> ExampleSpec:
     """The spec ``examples/{name}.json``."""
     if name.endswith(".json"):
         name = name[: -len(".json")]
     path = EXAMPLES_DIR / f"{name}.json"
     if not _NAME.match(name) or not path.is_file():
         raise NotFound(f"no example {name!r}")
-    return json.loads(path.read_text())
+    return ExampleSpec(json.loads(path.read_text()))
 
 
 def mount_web(app: FastAPI, web_dir: Path | None = None) -> None:

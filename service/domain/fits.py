@@ -41,7 +41,7 @@ from datetime import timedelta
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+from pydantic import Field, TypeAdapter, ValidationError
 from sqlalchemy import CursorResult, select, update
 from sqlalchemy.orm import Session, undefer
 
@@ -64,6 +64,7 @@ from solver.applications.inverse import (
     simplex_grid,
 )
 from solver.contract.spec import LIMITS, ModelSpec, ProblemSpec, SumSpec
+from solver.contract.unions import Strict as _Strict
 from solver.expansion.projection import SampleError
 from solver.formulation.costs import COSTS
 from solver.formulation.models import MODELS
@@ -108,10 +109,6 @@ class FitError(ValueError):
 
 class FitStopped(Exception):
     """The refinement stopped: the fit was cancelled, or its claim was lost."""
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
 
 
 class FitSamples(_Strict):

@@ -234,3 +234,29 @@ def test_health_and_readiness(stack: Stack) -> None:
 def _count_jobs(stack: Stack) -> int:
     with session_scope(stack.settings.database_url) as session:
         return session.scalar(select(func.count()).select_from(Job))
+
+
+def test_every_route_has_a_response_model_in_openapi(stack: Stack) -> None:
+    """Each operation's success response names a schema: a component (``$ref``) for JSON,
+    a string for the text media types (CSV, Prometheus); none is an untyped object."""
+    spec = stack.client.app.openapi()  # type: ignore[attr-defined]
+    operations = [
+        (method.upper(), path, op)
+        for path, ops in spec["paths"].items()
+        for method, op in ops.items()
+    ]
+    assert len(operations) >= 24
+    untyped = []
+    for method, path, op in operations:
+        success = [r for code, r in op["responses"].items() if code.startswith("2")]
+        assert len(success) == 1, (method, path)
+        content = success[0].get("content", {})
+        json_schema = content.get("application/json", {}).get("schema")
+        if json_schema is not None:
+            if "$ref" not in json_schema:
+                untyped.append((method, path, json_schema))
+            continue
+        assert content and all(c.get("schema") == {"type": "string"} for c in content.values())
+    assert untyped == []
+    for name in ("FitOut", "FitPage", "Health", "Readiness", "ExampleList", "ExampleSpec"):
+        assert name in spec["components"]["schemas"]

@@ -10,6 +10,7 @@ from fastapi import APIRouter, BackgroundTasks, Query, Response
 
 from service.api.deps import CeleryDep, SettingsDep
 from service.api.errors import Invalid, NotFound
+from service.api.schemas.fits import FitOut, FitPage, FitRequest
 from service.core.db import session_scope
 from service.domain import fits
 from service.worker.tasks import enqueue_fit
@@ -21,12 +22,12 @@ log = logging.getLogger(__name__)
 router = APIRouter(prefix="/fits", tags=["fits"])
 
 
-def _load(settings: SettingsDep, fit_id: str) -> dict[str, Any]:
+def _load(settings: SettingsDep, fit_id: str) -> FitOut:
     with session_scope(settings.database_url) as session:
         out = fits.report(session, fit_id)
     if out is None:
         raise NotFound(f"no fit {fit_id!r}")
-    return out
+    return FitOut.model_validate(out)
 
 
 def _publish(celery: Any, settings: Any, fit_id: str) -> None:
@@ -37,16 +38,17 @@ def _publish(celery: Any, settings: Any, fit_id: str) -> None:
 @router.post(
     "",
     status_code=202,
+    response_model=FitOut,
     summary="Start a fit",
     responses={422: {"description": "Bad samples, terms, model or grid (the field is named)."}},
 )
 def create_fit(
-    body: fits.FitRequest,
+    body: FitRequest,
     response: Response,
     settings: SettingsDep,
     celery: CeleryDep,
     background: BackgroundTasks,
-) -> dict[str, Any]:
+) -> FitOut:
     """Which mixture of the candidate ``terms`` explains the measured movement (``samples``,
     or the stored movement ``movement_id``, whose model is the default): the ``residual``
     (single-level), ``bilevel`` (d_AB over the simplex, fanned out as jobs) or ``auto``
@@ -62,29 +64,31 @@ def create_fit(
     return _load(settings, fit_id)
 
 
-@router.get("", summary="List fits")
+@router.get("", response_model=FitPage, summary="List fits")
 def list_fits(
     settings: SettingsDep,
     limit: Annotated[int, Query(ge=1, le=200)] = 50,
     movement_id: Annotated[
         str | None, Query(max_length=36, description="Only the fits of this stored movement.")
     ] = None,
-) -> dict[str, Any]:
+) -> FitPage:
     """The newest fits first, with their state and raw weights."""
     with session_scope(settings.database_url) as session:
-        return {"items": fits.list_fits(session, limit, movement_id=movement_id)}
+        return FitPage.model_validate(
+            {"items": fits.list_fits(session, limit, movement_id=movement_id)}
+        )
 
 
-@router.get("/{fit_id}", summary="Get a fit")
-def get_fit(fit_id: str, settings: SettingsDep) -> dict[str, Any]:
+@router.get("/{fit_id}", response_model=FitOut, summary="Get a fit")
+def get_fit(fit_id: str, settings: SettingsDep) -> FitOut:
     """State, progress (jobs finished of the phase) and, when done, the result: ``weights``
     (shares of effort), ``raw_weights``, ``distance``, ``rms``, ``uncertainty``,
     ``landscape``, ``prediction_job_id``, ``method``."""
     return _load(settings, fit_id)
 
 
-@router.post("/{fit_id}:cancel", summary="Cancel a fit")
-def cancel_fit(fit_id: str, settings: SettingsDep) -> dict[str, Any]:
+@router.post("/{fit_id}:cancel", response_model=FitOut, summary="Cancel a fit")
+def cancel_fit(fit_id: str, settings: SettingsDep) -> FitOut:
     """Cancel the fit and every unfinished job it created."""
     with session_scope(settings.database_url) as session:
         if fits.cancel(session, fit_id) is None:

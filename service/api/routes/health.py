@@ -7,6 +7,7 @@ from sqlalchemy import text
 
 from service.api.deps import CeleryDep, SettingsDep
 from service.api.errors import Unavailable
+from service.api.schemas.health import Health, Readiness
 from service.api.security import OPEN
 from service.core.db import get_engine
 
@@ -15,19 +16,20 @@ __all__ = ["router"]
 router = APIRouter(tags=["health"])
 
 
-@router.get("/healthz", summary="Liveness", openapi_extra=OPEN)
-async def healthz() -> dict[str, str]:
+@router.get("/healthz", response_model=Health, summary="Liveness", openapi_extra=OPEN)
+async def healthz() -> Health:
     """The process is up (on the event loop: never queued behind busy route handlers)."""
-    return {"status": "ok"}
+    return Health(status="ok")
 
 
 @router.get(
     "/readyz",
+    response_model=Readiness,
     summary="Readiness",
     openapi_extra=OPEN,
     responses={503: {"description": "The database or the broker is unreachable."}},
 )
-def readyz(settings: SettingsDep, celery: CeleryDep) -> dict[str, object]:
+def readyz(settings: SettingsDep, celery: CeleryDep) -> Readiness:
     """The database and the broker answer."""
     checks: dict[str, str] = {}
     try:
@@ -44,4 +46,4 @@ def readyz(settings: SettingsDep, celery: CeleryDep) -> dict[str, object]:
         checks["broker"] = f"error: {exc.__class__.__name__}"
     if any(value != "ok" for value in checks.values()):
         raise Unavailable("a dependency is unreachable", checks=checks)
-    return {"status": "ready", "checks": checks}
+    return Readiness(status="ready", checks=checks)

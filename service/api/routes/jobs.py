@@ -175,7 +175,7 @@ def get_result(job_id: str, settings: SettingsDep) -> ResultDocument:
     "/{job_id}/trajectory.csv",
     summary="Get the trajectory as CSV",
     response_class=PlainTextResponse,
-    responses={200: {"content": {"text/csv": {}}}},
+    responses={200: {"content": {"text/csv": {"schema": {"type": "string"}}}}},
 )
 def get_trajectory_csv(job_id: str, settings: SettingsDep) -> PlainTextResponse:
     """The trajectory, one row per sample: ``t, q1, ..., qn``."""

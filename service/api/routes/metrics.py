@@ -107,7 +107,7 @@ class _Collector:
     "/metrics",
     summary="Prometheus metrics",
     response_class=Response,
-    responses={200: {"content": {"text/plain": {}}}},
+    responses={200: {"content": {"text/plain": {"schema": {"type": "string"}}}}},
 )
 def metrics(request: Request) -> Response:
     """Jobs by state, solve-time histogram and queue depth, in Prometheus text format."""

@@ -6,7 +6,7 @@ from fastapi import APIRouter, Response
 
 from service.api.deps import PublisherDep, SettingsDep
 from service.api.errors import Invalid, NotFound
-from service.api.schemas.similarity import SweepOut, SweepRequest
+from service.api.schemas.sweeps import SweepOut, SweepRequest
 from service.core.db import session_scope
 from service.domain import sweeps
 

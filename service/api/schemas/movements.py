@@ -5,20 +5,17 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, Field, model_validator
 
 from service.api.schemas.similarity import HandPathSamples, ProjectionOut, TrajectorySamples
 from service.core.tables import Movement, MovementFeature
 from solver.contract.spec import LIMITS, ModelSpec
+from solver.contract.unions import Strict as _Strict
 
 __all__ = ["Units", "MovementRequest", "MovementOut", "MovementPage", "UploadOut"]
 
 Label = Annotated[str, Field(max_length=100)]
 IkBranch = Literal["none", "elbow_down", "elbow_up"]
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
 
 
 class Units(_Strict):

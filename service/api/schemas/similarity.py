@@ -1,14 +1,14 @@
-"""Bodies of the similarity routes: ``/v1/projections``, ``/v1/search``, ``/v1/sweeps``."""
+"""Bodies of the similarity routes: ``/v1/projections``, ``/v1/search``."""
 
 from __future__ import annotations
 
-from datetime import datetime
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from service.core.values import MAX_MAGNITUDE, Value
 from solver.contract.spec import LIMITS
+from solver.contract.unions import Strict as _Strict
 from solver.expansion.basis import BASES
 from solver.expansion.projection import DEFAULT_ORDER_MAX, DEFAULT_THRESHOLD, OrderRule
 
@@ -22,10 +22,6 @@ __all__ = [
     "SearchRequest",
     "SearchHitOut",
     "SearchOut",
-    "SweepParameter",
-    "SweepRequest",
-    "SweepRow",
-    "SweepOut",
 ]
 
 MAX_SAMPLES = int(LIMITS["samples"])
@@ -39,10 +35,6 @@ RULE_DESCRIPTION = (
     "test against order_max at 1 %), gcv (generalised cross-validation)."
 )
 Positive = Annotated[float, Field(gt=0, le=MAX_MAGNITUDE, allow_inf_nan=False)]
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
 
 
 class TrajectorySamples(_Strict):
@@ -301,62 +293,3 @@ class SearchOut(BaseModel):
     message: str | None = Field(description="Why nothing was found, when so.")
     notes: list[str] = Field(description="E.g. why the exact scan was used on PostgreSQL.")
     query: dict[str, Any] = Field(description="The query vector, its source and projection.")
-
-
-class SweepParameter(_Strict):
-    """One axis of the grid: a dotted path into the spec and the values it takes."""
-
-    path: str = Field(
-        min_length=1,
-        max_length=200,
-        description='e.g. "model.eps", "duration", "cost.gravity_weight", "boundary" (a target '
-        'pair as a whole boundary object), "boundary.end.q.1" (list index).',
-    )
-    values: list[Any] = Field(min_length=1, max_length=400)
-    names: list[str] | None = Field(
-        None, description="A name per value for the table and labels (e.g. target pair '1-2')."
-    )
-
-    @model_validator(mode="after")
-    def _names(self) -> SweepParameter:
-        if self.names is not None and len(self.names) != len(self.values):
-            raise ValueError("'names' needs one name per value")
-        return self
-
-
-class SweepRequest(_Strict):
-    """A base spec and a grid over one or two parameters; one job per grid point."""
-
-    base: dict[str, Any] = Field(description="A problem spec (as for POST /v1/jobs).")
-    parameters: list[SweepParameter] = Field(min_length=1, max_length=2)
-    label: str = Field("", max_length=150)
-    fresh: bool = False
-
-
-class SweepRow(BaseModel):
-    """One grid point: its parameter values, job and key figures."""
-
-    position: int
-    parameters: dict[str, Any]
-    job_id: str
-    state: str
-    cost: float | None = None
-    emax: float | None = None
-    beta: float | None = Field(None, description="Power-law exponent (rhythmic planar paths).")
-    status: str | None = None
-    error: str | None = None
-
-
-class SweepOut(BaseModel):
-    """Progress and (when done) the table of a sweep."""
-
-    id: str
-    label: str
-    parameters: list[str]
-    created_at: datetime
-    total: int
-    counts: dict[str, int] = Field(description="Jobs per state.")
-    progress: float = Field(description="Fraction of the jobs finished.")
-    done: bool
-    items: list[SweepRow] = Field(description="One row per grid point, in grid order.")
-    links: dict[str, str]
