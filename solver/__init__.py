@@ -3,7 +3,7 @@
 The package is built in layers; a module imports only its own layer or lower ones
 (``tests/test_layers.py``), from the ground up:
 
-0. :mod:`solver.support`       SymPy on first use, data directories
+0. :mod:`solver.support`       SymPy on first use, data directories, the solve's Control
 1. :mod:`solver.contract`      the JSON spec, its expression language, the result, the statuses
 2. :mod:`solver.formulation`   Problem and jet symbols (eqs 1, 3, 4), models, costs
    :mod:`solver.expansion`     Jacobi (eqs 5-14) and Fourier (eqs 15-20) bases, d_AB (eq. 22),
@@ -27,33 +27,43 @@ from solver.contract.spec import (
     spec_hash,
 )
 from solver.contract.status import MESSAGES, Stage, Status, message
+from solver.contract.unions import TypedSpec
 from solver.derivation.euler_lagrange import CompiledLagrangian, compile_lagrangian
 from solver.expansion.basis import (
+    Basis,
     Expansion,
     FourierBasis,
     JacobiBasis,
     boundary_polynomial,
     distance,
+    register_basis,
 )
+from solver.formulation.costs import CostEntry, register_cost
+from solver.formulation.models import Model, register_model
 from solver.formulation.problem import Boundary, BoundaryKind, JetSymbols, Problem, total_derivative
 from solver.method.certificate import Certificate, certify
 from solver.method.hybrid import Solution, emax, solve
 from solver.method.integration_error import IntegrationError, integration_error
 from solver.pipeline import build_problem, result_document, solve_spec, validate_spec
+from solver.support.control import Control
 from solver.support.version import __version__
 
 __all__ = [
     "__version__",
+    "Basis",
     "Boundary",
     "BoundaryKind",
     "Certificate",
     "CompiledLagrangian",
+    "Control",
+    "CostEntry",
     "Expansion",
     "IntegrationError",
     "FourierBasis",
     "JacobiBasis",
     "JetSymbols",
     "MESSAGES",
+    "Model",
     "Problem",
     "ProblemSpec",
     "ResultDocument",
@@ -61,6 +71,7 @@ __all__ = [
     "SolverOptions",
     "Stage",
     "Status",
+    "TypedSpec",
     "ValidatedSpec",
     "boundary_polynomial",
     "build_problem",
@@ -71,6 +82,9 @@ __all__ = [
     "emax",
     "integration_error",
     "message",
+    "register_basis",
+    "register_cost",
+    "register_model",
     "result_document",
     "solve",
     "solve_spec",

@@ -30,6 +30,7 @@ from solver.formulation.costs import COSTS, check_cost, check_determined
 from solver.formulation.models import MODELS, NotDefined
 from solver.formulation.problem import Problem
 from solver.method.hybrid import Solution, check_problem, solve
+from solver.support.control import Control
 from solver.support.version import __version__
 
 __all__ = [
@@ -327,8 +328,7 @@ def result_document(spec: ProblemSpec, solution: Solution) -> ResultDocument:
 def solve_spec(
     spec: ProblemSpec | dict[str, Any],
     *,
-    progress: Callable[[dict], None] | None = None,
-    should_stop: Callable[[], bool] | None = None,
+    control: Control | None = None,
     cache_dir: str | None = None,
 ) -> ResultDocument:
     """Solve a problem spec and return its result document.
@@ -336,19 +336,13 @@ def solve_spec(
     A :class:`~solver.contract.spec.ValidatedSpec` is solved as it is; any other spec is validated
     first (:func:`validate_spec`, once). Never raises for non-convergence (``success`` is
     false and ``status`` says why); raises ``pydantic.ValidationError`` / ``ValueError``
-    for a bad spec.
+    for a bad spec. ``control`` receives the stages' progress reports and may cancel the
+    solve (:class:`~solver.support.control.Control`).
     """
     spec = validate_spec(spec, cache_dir)
     if spec.boundary.type == "discrete" and spec.boundary.redundancy is not None:
-        out = resolve(spec, progress=progress, should_stop=should_stop, cache_dir=cache_dir)
-        return redundancy_document(out)
-    solution = solve(
-        problem_of(spec, cache_dir),
-        spec.solver,
-        progress=progress,
-        should_stop=should_stop,
-        cache_dir=cache_dir,
-    )
+        return redundancy_document(resolve(spec, control=control, cache_dir=cache_dir))
+    solution = solve(problem_of(spec, cache_dir), spec.solver, control=control, cache_dir=cache_dir)
     return result_document(spec, solution)
 
 

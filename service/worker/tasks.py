@@ -463,8 +463,7 @@ def _run_claimed(settings: Settings, claim: jobs.Claim, worker: str) -> jobs.Job
     try:
         document = solver.solve_spec(
             solver.ValidatedSpec.stored(claim.spec),  # checked at submission: parsed only
-            progress=monitor.report,
-            should_stop=monitor.should_stop,
+            control=solver.Control(progress=monitor.report, should_stop=monitor.should_stop),
             cache_dir=settings.cache_dir,
         )
         # The monitor keeps beating while the result is stored (retried through an outage).

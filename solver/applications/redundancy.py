@@ -34,8 +34,7 @@ movements by optimization of nonlinear performance indices. Biological Cyberneti
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -53,6 +52,7 @@ from solver.formulation.costs import COSTS
 from solver.formulation.models import arm4
 from solver.formulation.problem import Problem
 from solver.method.hybrid import Solution, solve
+from solver.support.control import Control
 
 __all__ = [
     "Resolution",
@@ -259,8 +259,7 @@ def validate_redundancy(spec: ProblemSpec | dict[str, Any]) -> ProblemSpec:
 def resolve(
     spec: ProblemSpec | dict[str, Any],
     *,
-    progress: Callable[[dict], None] | None = None,
-    should_stop: Callable[[], bool] | None = None,
+    control: Control | None = None,
     cache_dir: str | None = None,
 ) -> Resolution:
     """Optimal final posture and geodesic for a hand target of the arm4 model (sec. 2.7.1).
@@ -273,14 +272,13 @@ def resolve(
         "redundancy": {"alpha_points", "refine", "zeta_ext", "zeta_int"}}``. The spec's
         ``solver`` options are used for the final solve; the grid uses
         :func:`screening_options` of them.
-    progress : callable, optional
-        Called with ``{"stage": "redundancy", "alpha": a, "cost": c, "evaluations": k}``
-        after every screening solve.
-    should_stop : callable, optional
-        Polled between solves (and passed to them); True ends the search, and the final
-        solve then returns status ``cancelled``.
-        The spec's ``solver.time_limit`` bounds the whole resolution the same way: each
-        solve gets the time left, and the final one ends ``time_limit`` when none is.
+    control : Control, optional
+        Receives ``{"stage": "redundancy", "alpha": a, "cost": c, "evaluations": k}`` after
+        every screening solve; its cancel check is asked between solves (and passed to
+        them): a cancel ends the search, and the final solve then returns status
+        ``cancelled``. The spec's ``solver.time_limit`` bounds the whole resolution the same
+        way (the control's deadline): each solve gets the time left, and the final one ends
+        ``time_limit`` when none is.
     cache_dir : str, optional
         Passed to :func:`solver.method.hybrid.solve`.
 
@@ -306,6 +304,8 @@ def resolve(
     """
     start_time = time.monotonic()
     spec = ProblemSpec.of(spec)
+    control = (control or Control()).with_time_limit(spec.solver.time_limit)
+    quiet = replace(control, progress=None)  # the solves' own reports stay out of the search's
     _, x_f, alpha, q_grid, ok = _grid(spec)
     boundary, red = _redundancy(spec)
     model = spec.model
@@ -313,14 +313,6 @@ def resolve(
     start = boundary.start
     screen = screening_options(spec.solver)
     costs: dict[float, float] = {}
-    limit = spec.solver.time_limit
-    deadline = None if limit is None else start_time + limit
-
-    def remaining(options: SolverOptions) -> SolverOptions:
-        """``options`` with the time left of the spec's ``time_limit`` (at least 1 ns)."""
-        if deadline is None:
-            return options
-        return options.model_copy(update={"time_limit": max(1e-9, deadline - time.monotonic())})
 
     def spec_for(q_f: np.ndarray) -> ProblemSpec:
         end = EndpointSpec(q=[float(v) for v in q_f])
@@ -330,24 +322,15 @@ def resolve(
     def problem_for(q_f: np.ndarray) -> Problem:
         return problem_of(spec_for(q_f))  # the Lagrangian is built once (problems.lagrangian)
 
-    def stopped() -> bool:
-        late = deadline is not None and time.monotonic() > deadline
-        return bool(late or (should_stop and should_stop()))
-
     def evaluate(a: float, q_f: np.ndarray) -> float:
         a = float(np.mod(a, _TWO_PI))
-        if a not in costs and not stopped():
-            solution = solve(
-                problem_for(q_f), remaining(screen), should_stop=should_stop, cache_dir=cache_dir
-            )
+        if a not in costs and not control.stop_reason():
+            solution = solve(problem_for(q_f), screen, control=quiet, cache_dir=cache_dir)
             if solution.status in (Status.CANCELLED, Status.TIME_LIMIT):
                 return float("inf")
             c = solution.cost
             costs[a] = float(c) if np.isfinite(c) else float("inf")
-            if progress:
-                progress(
-                    {"stage": "redundancy", "alpha": a, "cost": costs[a], "evaluations": len(costs)}
-                )
+            control.report(stage="redundancy", alpha=a, cost=costs[a], evaluations=len(costs))
         return costs.get(a, float("inf"))
 
     for a, q_f in zip(alpha[ok], q_grid[:, ok].T, strict=True):
@@ -355,7 +338,7 @@ def resolve(
 
     h = _TWO_PI / red.alpha_points
     for _ in range(red.refine):
-        if stopped() or not costs:
+        if control.stop_reason() or not costs:
             break
         best = min(costs, key=costs.__getitem__)
         trial = best + h * np.array([-2.0, -1.0, 1.0, 2.0]) / 3.0
@@ -365,10 +348,10 @@ def resolve(
         h /= 3.0
 
     finite = {a: c for a, c in costs.items() if np.isfinite(c)}
-    cancelled = bool(should_stop and should_stop())
+    cancelled = control.cancelled()
     if cancelled:
         status = Status.CANCELLED
-    elif deadline is not None and time.monotonic() > deadline:
+    elif control.past_deadline():
         status = Status.TIME_LIMIT
     else:
         status = Status.CONVERGED
@@ -379,9 +362,7 @@ def resolve(
         :, 0
     ]
     final = spec_for(q_star)
-    solution = solve(
-        problem_for(q_star), remaining(spec.solver), should_stop=should_stop, cache_dir=cache_dir
-    )
+    solution = solve(problem_for(q_star), spec.solver, control=quiet, cache_dir=cache_dir)
     return Resolution(
         alpha_star=alpha_star,
         q_final=q_star.tolist(),

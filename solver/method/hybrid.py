@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import abc
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
@@ -31,6 +30,7 @@ from solver.method.hermite import hermite_derivative
 from solver.method.integration_error import IntegrationError, integration_error, refinement
 from solver.method.paramopt import ParamOptResult, make_expansion_factory, optimize_coefficients
 from solver.method.shooting import BoundaryConditions, ShootingResult, multiple_shooting
+from solver.support.control import Control
 
 __all__ = [
     "Status",
@@ -367,21 +367,26 @@ def solve(
     problem: Problem,
     options: SolverOptions | None = None,
     *,
-    progress: Callable[[dict], None] | None = None,
-    should_stop: Callable[[], bool] | None = None,
+    control: Control | None = None,
     cache_dir: str | None = None,
 ) -> Solution:
     """Solve a variational problem by the hybrid method (Fig. 1).
+
+    The stages: the Lagrangian is compiled and checked (:func:`check_problem`), the
+    parameter optimization minimizes eq. 23 (:func:`_parameter_optimization`), multiple
+    shooting solves the Euler-Lagrange boundary-value problem from its trajectory, refining
+    the grid until the integration error is within ``options.tol``
+    (:func:`_shoot_accurately`), and the second variation certifies the stationary point
+    (:func:`_verdict`).
 
     Parameters
     ----------
     problem : Problem
     options : SolverOptions, optional
-    progress : callable, optional
-        Receives dicts ``{"stage": ..., "order": N}`` or ``{"stage": ..., "iteration": k,
-        "residual": r}`` between iterations.
-    should_stop : callable, optional
-        Polled between iterations; True ends the solve with status CANCELLED.
+    control : Control, optional
+        Progress reports (``{"stage": ..., "order": N}`` or ``{"stage": ..., "iteration": k,
+        "residual": r}`` between iterations), cancel (status CANCELLED) and deadline; the
+        deadline is the earlier of its own and ``options.time_limit`` from now.
     cache_dir : str, optional
         Where compiled Lagrangians are kept across processes.
 
@@ -394,35 +399,98 @@ def solve(
     See ``examples/msd-m3.json`` and :func:`solver.pipeline.solve_spec`.
     """
     options = options or SolverOptions()
-    start = time.monotonic()
-    deadline = start + options.time_limit if options.time_limit else None
+    run = _Run(problem, time.monotonic())
+    control = (control or Control()).with_time_limit(options.time_limit)
     lagrangian = compile_problem(problem, cache_dir)
     check_problem(problem, lagrangian, options.seed)
-    compiled = time.monotonic()
-    m, n, T = problem.m, problem.n, problem.duration
-    kind = problem.boundary.kind
-    make = make_expansion_factory(kind.value, m, _particular(problem), T, options.basis)
-    order_min = basis_for(kind.value, options.basis).first_order
-    po: ParamOptResult = optimize_coefficients(
+    run.seconds["compile"] = time.monotonic() - run.start
+    po, po_report, po_times = _parameter_optimization(problem, lagrangian, options, control)
+    run.seconds["paramopt"] = po_report.seconds
+    po_traj = SeriesTrajectory(po.expansion, po.coefficients)
+    stage = _Stages(lagrangian, po, po_report, po_times)
+    if po.stopped:  # cancelled, time_limit or unbounded: the solve ends with that status
+        detail = f" ({po.message})" if po.status is Status.UNBOUNDED else ""
+        return run.finish(stage, po.status, po_traj, po.cost, po_report.emax, None, detail)
+    if not options.shooting:
+        return run.finish(stage, Status.PARAMOPT_ONLY, po_traj, po.cost, po_report.emax, None)
+    return _shooting(run, stage, po_traj, options, control)
+
+
+@dataclass
+class _Run:
+    """The problem of a solve, when it started and the seconds of its stages."""
+
+    problem: Problem
+    start: float
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    def finish(
+        self,
+        stage: _Stages,
+        status: Status,
+        traj: Trajectory,
+        cost: float,
+        e: float,
+        sh: StageReport | None,
+        detail: str = "",
+        cert: Certificate | None = None,
+    ) -> Solution:
+        """The :class:`Solution` of the stages run so far."""
+        self.seconds["total"] = time.monotonic() - self.start
+        return Solution(
+            success=status is Status.CONVERGED,
+            status=status,
+            message=message(status, Stage.SOLVE, detail),
+            cost=cost,
+            emax=e,
+            paramopt=stage.paramopt_report,
+            shooting=sh,
+            trajectory=traj,
+            expansion=stage.paramopt.expansion,
+            problem=self.problem,
+            lagrangian=stage.lagrangian,
+            seconds=self.seconds,
+            emax_times=stage.emax_times,
+            certificate=cert,
+        )
+
+
+class _Stages(NamedTuple):
+    """What the parameter optimization hands to the later stages."""
+
+    lagrangian: CompiledLagrangian
+    paramopt: ParamOptResult
+    paramopt_report: StageReport
+    emax_times: np.ndarray
+
+
+def _parameter_optimization(
+    problem: Problem, lagrangian: CompiledLagrangian, options: SolverOptions, control: Control
+) -> tuple[ParamOptResult, StageReport, np.ndarray]:
+    """Eq. 23 minimized over increasing orders in the solve's basis (sec. 2.2), with its
+    stage report and the times its eq. 58 was evaluated at."""
+    started = time.monotonic()
+    kind = problem.boundary.kind.value
+    make = make_expansion_factory(
+        kind, problem.m, _particular(problem), problem.duration, options.basis
+    )
+    po = optimize_coefficients(
         lagrangian,
         make,
-        order_min=min(order_min, options.order_max),
+        order_min=min(basis_for(kind, options.basis).first_order, options.order_max),
         order_max=options.order_max,
         order_step=options.order_step,
         max_iter=options.bfgs_max_iter,
         seed=options.seed,
         method=options.paramopt,
         quadrature_points=options.quadrature_points,
-        progress=progress,
-        should_stop=should_stop,
-        deadline=deadline,
+        control=control,
     )
-    po_traj = SeriesTrajectory(po.expansion, po.coefficients)
-    po_times = emax_times(T, options.intervals)
-    po_report = StageReport(
+    times = emax_times(problem.duration, options.intervals)
+    report = StageReport(
         cost=po.cost,
-        emax=emax(lagrangian, po_traj, po_times),
-        seconds=time.monotonic() - compiled,
+        emax=emax(lagrangian, SeriesTrajectory(po.expansion, po.coefficients), times),
+        seconds=time.monotonic() - started,
         iterations=po.iterations,
         order=po.order,
         status=po.status,
@@ -431,56 +499,26 @@ def solve(
         ),
         history=po.history,
     )
-    seconds = {"compile": compiled - start, "paramopt": po_report.seconds}
+    return po, report, times
 
-    def finish(
-        status: Status,
-        traj: Trajectory,
-        cost: float,
-        e: float,
-        sh: StageReport | None,
-        detail: str = "",
-    ) -> Solution:
-        seconds["total"] = time.monotonic() - start
-        return Solution(
-            success=status is Status.CONVERGED,
-            status=status,
-            message=message(status, Stage.SOLVE, detail),
-            cost=cost,
-            emax=e,
-            paramopt=po_report,
-            shooting=sh,
-            trajectory=traj,
-            expansion=po.expansion,
-            problem=problem,
-            lagrangian=lagrangian,
-            seconds=seconds,
-            emax_times=po_times,
-        )
 
-    if po.stopped:  # cancelled, time_limit or unbounded: the solve ends with that status
-        detail = f" ({po.message})" if po.status is Status.UNBOUNDED else ""
-        return finish(po.status, po_traj, po.cost, po_report.emax, None, detail)
-    if not options.shooting:
-        return finish(Status.PARAMOPT_ONLY, po_traj, po.cost, po_report.emax, None)
-
+def _shooting(
+    run: _Run, stage: _Stages, start: Trajectory, options: SolverOptions, control: Control
+) -> Solution:
+    """Multiple shooting from the parameter-optimization trajectory ``start`` (eq. 46) to
+    the accuracy of ``options.tol``, its stage report, and the solve's verdict."""
+    problem, lagrangian = run.problem, stage.lagrangian
     sh_start = time.monotonic()
-    bc = BoundaryConditions.build(kind, m, n, problem.boundary.start, problem.boundary.end)
-    shot = _shoot_accurately(
-        lagrangian,
-        T,
-        bc,
-        po_traj,
-        options,
-        progress=progress,
-        should_stop=should_stop,
-        deadline=deadline,
+    bc = BoundaryConditions.build(
+        problem.boundary.kind, problem.m, problem.n, problem.boundary.start, problem.boundary.end
     )
-    sh, traj, ierr, t_nodes = shot.result, shot.trajectory, shot.error, shot.trajectory.times
-    p, substeps = len(t_nodes) - 1, shot.trajectory.substeps
-    times = emax_times(T, p)
+    shot = _shoot_accurately(lagrangian, problem.duration, bc, start, options, control)
+    sh, traj, ierr = shot.result, shot.trajectory, shot.error
+    p, substeps = len(traj.times) - 1, traj.substeps
+    times = emax_times(problem.duration, p)
     cost = sh.cost
-    e = emax(lagrangian, NodeJetTrajectory(lagrangian, t_nodes, sh.nodes, problem.boundary), times)
+    nodes = NodeJetTrajectory(lagrangian, traj.times, sh.nodes, problem.boundary)
+    e = emax(lagrangian, nodes, times)
     sh_report = StageReport(
         cost=cost,
         emax=e,
@@ -498,38 +536,49 @@ def solve(
         substeps=substeps,
         refinements=shot.refinements,
     )
-    status = final_status(sh.status, cost, po.cost)
+    status, detail, cert = _verdict(stage, problem.boundary.kind, shot, sh_report, options.tol)
+    sh_report.seconds = time.monotonic() - sh_start
+    run.seconds["shooting"] = sh_report.seconds
+    if cert is not None:
+        run.seconds["certificate"] = cert.seconds
+    return run.finish(stage, status, traj, cost, e, sh_report, detail, cert)
+
+
+def _verdict(
+    stage: _Stages, kind: BoundaryKind, shot: _Shot, report: StageReport, tol: float
+) -> tuple[Status, str, Certificate | None]:
+    """Status, message detail and certificate of a solve that reached shooting: the
+    shooting status against the parameter-optimization cost (:func:`final_status`), then
+    the integration-error control (``report.integration``), then the second variation
+    (:func:`~solver.method.certificate.certify`, :func:`_reconcile`)."""
+    sh, ierr = shot.result, shot.error
+    p, substeps = len(shot.trajectory.times) - 1, shot.trajectory.substeps
+    status = final_status(sh.status, sh.cost, stage.paramopt.cost)
     detail = f": {sh.reason}" if sh.reason else ""
     cert: Certificate | None = None
     integration = Status.CONVERGED
     if shot.timed_out:
         integration = status = Status.TIME_LIMIT
         detail = " (while refining a grid too coarse for the tolerance)"
-    elif ierr is not None and not _accurate(ierr, cost, options.tol):
+    elif ierr is not None and not _accurate(ierr, sh.cost, tol):
         integration = status = Status.TOO_COARSE
         detail = (
             f": estimated global integration error {ierr.q:.3g} rad, cost error {ierr.cost:.3g} "
-            f"with {p} intervals x {substeps} substeps (tolerance {options.tol:g}); raise "
+            f"with {p} intervals x {substeps} substeps (tolerance {tol:g}); raise "
             "solver.intervals"
         )
     elif ierr is not None:
-        cert = certify(lagrangian, kind, traj, ierr.phi, po.expansion)
+        cert = certify(stage.lagrangian, kind, shot.trajectory, ierr.phi, stage.paramopt.expansion)
         status, detail, cert = _reconcile(status, cert)
     if ierr is not None:  # the error is estimated once shooting has converged
-        sh_report.integration = integration
-        sh_report.integration_message = message(
+        report.integration = integration
+        report.integration_message = message(
             integration,
             Stage.INTEGRATION,
             f": {ierr.q:.3g} rad, cost {ierr.cost:.3g} with {p} intervals x {substeps} "
-            f"substeps (tolerance {options.tol:g})",
+            f"substeps (tolerance {tol:g})",
         )
-    sh_report.seconds = time.monotonic() - sh_start
-    seconds["shooting"] = sh_report.seconds
-    if cert is not None:
-        seconds["certificate"] = cert.seconds
-    sol = finish(status, traj, cost, e, sh_report, detail)
-    sol.certificate = cert
-    return sol
+    return status, detail, cert
 
 
 class _Shot(NamedTuple):
@@ -550,10 +599,7 @@ def _shoot_accurately(
     bc: BoundaryConditions,
     start: Trajectory,
     options: SolverOptions,
-    *,
-    progress: Callable[[dict], None] | None,
-    should_stop: Callable[[], bool] | None,
-    deadline: float | None,
+    control: Control,
 ) -> _Shot:
     """Multiple shooting from ``start`` (eq. 46), refined until the integration error is
     within ``options.tol`` (:mod:`solver.method.integration_error`) or the grid is at its limits."""
@@ -572,9 +618,7 @@ def _shoot_accurately(
             substeps=substeps,
             tol=options.tol,
             max_iter=options.newton_max_iter,
-            progress=progress,
-            should_stop=should_stop,
-            deadline=deadline,
+            control=control,
         )
         iterations, history = iterations + sh.iterations, history + sh.history
         traj = FlowTrajectory(lagrangian, t_nodes, sh.nodes, substeps)
@@ -608,7 +652,7 @@ def _shoot_accurately(
                 "cost_error": ierr.cost,
             }
         )
-        timed_out = deadline is not None and time.monotonic() > deadline
+        timed_out = control.past_deadline()
         if timed_out or finer is None:
             return _Shot(sh, traj, ierr, iterations, history, refinements, timed_out)
         substeps, p_new = finer

@@ -36,6 +36,7 @@ from solver.derivation.autodiff import Dual
 from solver.derivation.euler_lagrange import CompiledLagrangian
 from solver.expansion.basis import Expansion, basis_for, gauss_legendre
 from solver.method.stopping import IterationMonitor, unbounded_direction
+from solver.support.control import Control
 
 __all__ = [
     "COEFFICIENT_TOL",
@@ -349,9 +350,7 @@ def optimize_coefficients(
     seed: int = 0,
     method: str = "newton",
     quadrature_points: int | None = None,
-    progress: Callable[[dict], None] | None = None,
-    should_stop: Callable[[], bool] | None = None,
-    deadline: float | None = None,
+    control: Control | None = None,
 ) -> ParamOptResult:
     """Successive minimization of eq. 23 over increasing orders N (sec. 2.2).
 
@@ -374,13 +373,10 @@ def optimize_coefficients(
         every order of the ladder, as in the paper.
     quadrature_points : int, optional
         Gauss-Legendre points; default grows with N.
-    progress : callable, optional
-        Called with ``{"stage": "paramopt", "order": N, "cost": C}`` after each order.
-    should_stop : callable, optional
-        Polled after every iteration; True stops with ``cancelled=True``.
-    deadline : float, optional
-        ``time.monotonic()`` value of the time limit, checked after every iteration
-        (``stopped="time_limit"``).
+    control : Control, optional
+        Receives ``{"stage": "paramopt", "order": N, "cost": C}`` after each order; its
+        cancel check and deadline are asked after every iteration (``stopped`` is
+        ``"cancelled"`` or ``"time_limit"``).
 
     Notes
     -----
@@ -406,7 +402,8 @@ def optimize_coefficients(
     iterations = 0
     result = None
     expansion = make_expansion(orders[0])
-    monitor = IterationMonitor(should_stop, deadline)
+    control = control or Control()
+    monitor = IterationMonitor(control)
     for order in orders:
         expansion = make_expansion(order)
         n, size = expansion.n, expansion.basis.size
@@ -442,8 +439,7 @@ def optimize_coefficients(
         coeffs = unpack(result.x, n).copy()
         iterations += int(result.nit)
         history.append((order, float(result.fun)))
-        if progress:
-            progress({"stage": "paramopt", "order": order, "cost": float(result.fun)})
+        control.report(stage="paramopt", order=order, cost=float(result.fun))
         reason = monitor.reason or monitor.check()
         if reason in ("", "runaway") and not result.success:
             unbounded, lam = unbounded_direction(fun, result.x)

@@ -28,8 +28,6 @@ Stoer J, Bulirsch R (1980) Introduction to numerical analysis. Springer.
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -41,6 +39,7 @@ from solver.contract.status import Status
 from solver.derivation.euler_lagrange import CompiledLagrangian
 from solver.formulation.problem import BoundaryKind
 from solver.method import dop853 as _dop
+from solver.support.control import Control
 
 __all__ = [
     "BoundaryConditions",
@@ -287,9 +286,7 @@ def multiple_shooting(
     substeps: int = 1,
     tol: float = 1e-10,
     max_iter: int = 30,
-    progress: Callable[[dict], None] | None = None,
-    should_stop: Callable[[], bool] | None = None,
-    deadline: float | None = None,
+    control: Control | None = None,
 ) -> ShootingResult:
     """Damped Newton on eq. 45 from the initial guess eq. 46.
 
@@ -306,11 +303,10 @@ def multiple_shooting(
     tol : float
         Convergence when the scaled max-norm of eq. 45 is below ``tol``.
     max_iter : int
-    progress, should_stop : callable, optional
-        Progress report ``{"stage": "shooting", "iteration": k, "residual": r}`` and a cancel
-        check, both between iterations.
-    deadline : float, optional
-        ``time.monotonic()`` value after which the iteration stops (status ``TIME_LIMIT``).
+    control : Control, optional
+        Receives ``{"stage": "shooting", "iteration": k, "residual": r}`` between
+        iterations, and stops them when cancelled (status ``CANCELLED``) or past its
+        deadline (``TIME_LIMIT``).
 
     Returns
     -------
@@ -349,14 +345,14 @@ def multiple_shooting(
             nodes, status, it, defect, bres, ev.cost, history, sensitivities=ev.phi
         )
 
+    control = control or Control()
     nodes = nodes0.copy()
     history: list[float] = []
     ev = residual(nodes, True)
     for it in range(max_iter + 1):
         norm = float(np.max(np.abs(ev.res)))
         history.append(norm)
-        if progress:
-            progress({"stage": "shooting", "iteration": it, "residual": norm})
+        control.report(stage="shooting", iteration=it, residual=norm)
         if not np.isfinite(norm):
             return summary(nodes, ev, Status.DIVERGED, it, history)
         if norm <= tol:
@@ -368,10 +364,10 @@ def multiple_shooting(
             result = summary(nodes, ev, Status.DIVERGED, it, history)
             result.reason = rising
             return result
-        if should_stop and should_stop():
-            return summary(nodes, ev, Status.CANCELLED, it, history)
-        if deadline is not None and time.monotonic() > deadline:
-            return summary(nodes, ev, Status.TIME_LIMIT, it, history)
+        stop = control.stop_reason()
+        if stop:
+            status = Status.CANCELLED if stop == "cancelled" else Status.TIME_LIMIT
+            return summary(nodes, ev, status, it, history)
         assert ev.phi is not None  # dropped only at a converged point, returned above
         jac = sparse.diags(1.0 / row_scale) @ _jacobian(ev.phi, bc, p, dim)
         try:

@@ -11,11 +11,11 @@ is indefinite).
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
+
+from solver.support.control import Control
 
 __all__ = ["Iterate", "IterationMonitor", "unbounded_direction", "RUNAWAY"]
 
@@ -43,14 +43,12 @@ class IterationMonitor:
 
     Parameters
     ----------
-    should_stop : callable, optional
-        Cancel check.
-    deadline : float, optional
-        ``time.monotonic()`` value of the time limit.
+    control : Control
+        The solve's cancel check and deadline.
     """
 
-    def __init__(self, should_stop: Callable[[], bool] | None, deadline: float | None) -> None:
-        self.should_stop, self.deadline = should_stop, deadline
+    def __init__(self, control: Control) -> None:
+        self.control = control
         self.reason = ""
         self.scale = 1.0
 
@@ -60,12 +58,8 @@ class IterationMonitor:
         self.scale = max(1.0, float(np.max(np.abs(u))) if u.size else 1.0)
 
     def check(self) -> str:
-        """``"cancelled"``, ``"time_limit"`` or ``""``."""
-        if self.should_stop is not None and self.should_stop():
-            return "cancelled"
-        if self.deadline is not None and time.monotonic() > self.deadline:
-            return "time_limit"
-        return ""
+        """``"cancelled"``, ``"time_limit"`` or ``""`` (:meth:`Control.stop_reason`)."""
+        return self.control.stop_reason()
 
     def __call__(self, intermediate_result: Iterate) -> None:
         self.reason = self.check()

@@ -13,6 +13,7 @@ from solver import Boundary, JetSymbols, Problem, Status, build_problem, solve
 from solver.contract.spec import SolverOptions
 from solver.contract.status import MESSAGES, Stage
 from solver.method.hybrid import Trajectory, final_status
+from solver.support.control import Control
 
 #: Per-m options: small enough for the time budget, fine enough for the accuracy checks
 #: (the shooting integration error is ~h^8: m = 1 needs h = T/100 for 1e-9 in theta).
@@ -136,7 +137,8 @@ def test_cancelled(m1_problem) -> None:
         calls.append(1)
         return True
 
-    sol = solve(m1_problem, SolverOptions(order_max=3, intervals=20), should_stop=stop)
+    options = SolverOptions(order_max=3, intervals=20)
+    sol = solve(m1_problem, options, control=Control(should_stop=stop))
     assert calls
     assert sol.status is Status.CANCELLED and not sol.success
     assert sol.shooting is None

@@ -18,6 +18,7 @@ from solver.applications.redundancy import (
 from solver.contract.spec import ProblemSpec, SolverOptions
 from solver.formulation.models import arm4
 from solver.pipeline import redundancy_document
+from solver.support.control import Control
 
 THETA1 = [np.pi / 2, -np.pi / 4, np.pi / 4, np.pi / 12]  # Table 7 start configurations
 THETA2 = [np.pi / 3, -np.pi / 12, np.pi / 8, np.pi / 4]
@@ -100,13 +101,13 @@ def test_grid_and_screening_options():
 def test_accepts_a_problem_spec_and_reports_progress():
     events = []
     spec = ProblemSpec.model_validate(_spec(alpha_points=6, refine=0))
-    out = resolve(spec, progress=events.append)
+    out = resolve(spec, control=Control(progress=events.append))
     assert len(events) == out.evaluations == len(out.cost_vs_alpha)
     assert {e["stage"] for e in events} == {"redundancy"}
 
 
 def test_cancel_stops_the_search():
-    out = resolve(_spec(), should_stop=lambda: True)
+    out = resolve(_spec(), control=Control(should_stop=lambda: True))
     assert out.cancelled and out.evaluations == 0
     result = redundancy_document(out)
     assert result.status == "cancelled" and not result.success

@@ -13,6 +13,7 @@ from solver import Status, build_problem, compile_lagrangian, solve
 from solver.contract.spec import SolverOptions
 from solver.formulation.problem import BoundaryKind
 from solver.method.shooting import BoundaryConditions, multiple_shooting
+from solver.support.control import Control
 
 
 def _table1_m1():
@@ -50,7 +51,8 @@ def test_time_limit_stops_the_shooting_stage() -> None:
     sol = solve(prob, SolverOptions(order_max=4, intervals=20, shooting=False))
     t = np.linspace(0.0, prob.duration, 21)
     guess = lag.canonical_from_jet(t, sol.trajectory.jet(t, 1)).T
-    res = multiple_shooting(lag, prob.duration, bc, guess, deadline=time.monotonic())
+    control = Control(deadline=time.monotonic())
+    res = multiple_shooting(lag, prob.duration, bc, guess, control=control)
     assert res.status is Status.TIME_LIMIT and res.iterations == 0
     assert res.history[0] > 1e-10
 

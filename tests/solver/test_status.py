@@ -19,6 +19,7 @@ from solver.cli import _summary
 from solver.contract.result import Certificate, ParamOptStage, ResultDocument, ShootingStage
 from solver.contract.status import MESSAGES, Stage, Status, message, status_of
 from solver.pipeline import redundancy_document
+from solver.support.control import Control
 
 
 def _stage_blocks(doc: ResultDocument) -> list[tuple[Stage, object]]:
@@ -90,7 +91,7 @@ def test_paramopt_iteration_limit_is_its_own_status() -> None:
 
 
 def test_cancelled_redundancy_search_reports_its_status() -> None:
-    out = resolve(redundancy_spec(), should_stop=lambda: True)
+    out = resolve(redundancy_spec(), control=Control(should_stop=lambda: True))
     assert out.status is Status.CANCELLED
     doc = redundancy_document(out)
     assert doc.redundancy.status == "cancelled"

@@ -19,6 +19,7 @@ from solver.formulation.problem import BoundaryKind
 from solver.method.hybrid import FlowTrajectory, NodeJetTrajectory, emax
 from solver.method.integration_error import integration_error, refinement
 from solver.method.shooting import BoundaryConditions, flow, multiple_shooting, rising_residual
+from solver.support.control import Control
 
 
 def _mctc(intervals: int, **solver) -> tuple:
@@ -153,7 +154,7 @@ def test_cancel_is_polled_every_iteration() -> None:
         calls.append(1)
         return len(calls) > 3
 
-    sol = solve(prob, SolverOptions(order_max=20), should_stop=stop)
+    sol = solve(prob, SolverOptions(order_max=20), control=Control(should_stop=stop))
     assert sol.status is Status.CANCELLED and sol.paramopt.iterations == 4 and sol.paramopt.order == 0
 
 
