@@ -1,7 +1,9 @@
-"""A toy model, cost and basis added from outside the package, as docs/extending.md shows.
+"""A toy model and a toy basis added from outside the package, as docs/extending.md shows.
 
 Importing this module registers them (one line each); nothing in ``solver`` or ``service``
-names them. The tests that use them (``tests/solver/test_extending.py``,
+names them (the toy cost is in ``tests/toy_cost.py``, imported in a process of its own: a
+cost offered on every model would change the catalog the other tests check). The tests that
+use them (``tests/solver/test_extending.py``,
 ``tests/service/test_extending.py``) check a solve, the catalog and a search against the
 analytic solution of the toy problem.
 
@@ -10,8 +12,6 @@ analytic solution of the toy problem.
   energy ``mass/2 (r'^2 + r^2 phi'^2)``, potential ``mass g r sin phi``. Its geodesic (the
   kinetic energy alone) is the straight line of the hand at constant speed, its cost
   ``mass |x(T) - x(0)|^2 / (2 T)``.
-- ``joint_jerk``: ``F = sum_i (d^3 q_i / dt^3)^2`` on any model (it requires no capability);
-  its minimum is the quintic of eq. 118 in each coordinate, cost ``720 |q(T) - q(0)|^2 / T^5``.
 - ``sine``: ``phi_k(tau) = sin((k + 1) pi tau)``, ``k = 0..N``, for discrete movements of
   costs of order m = 1 (the functions vanish at both ends, their derivatives do not);
   orthogonal, ``int_0^1 phi_j phi_k = delta_jk / 2``, like the Jacobi basis (eq. 12).
@@ -29,9 +29,7 @@ from pydantic import Field
 
 from solver.contract.unions import TypedSpec
 from solver.expansion.basis import gauss_legendre, register_basis, signature
-from solver.formulation.costs import CostEntry, register_cost
 from solver.formulation.models import Model, register_model
-from solver.formulation.problem import JetSymbols
 
 
 class PolarSpec(TypedSpec):
@@ -80,17 +78,6 @@ class PolarModel(Model[PolarSpec]):
 
     def potential_expr(self, spec: PolarSpec, q: Sequence[sp.Expr], g: float) -> sp.Expr:
         return sp.Float(spec.mass * g) * q[0] * sp.sin(q[1])
-
-
-class JointJerkSpec(TypedSpec):
-    """Squared jerk of the joint angles."""
-
-    type: Literal["joint_jerk"]
-
-
-def joint_jerk(model: TypedSpec, cost: JointJerkSpec, jet: JetSymbols) -> sp.Expr:
-    """``F = sum_i (d^3 q_i / dt^3)^2`` in the jet symbols (``jet.q[3]``: the third derivatives)."""
-    return sp.Add(*[d3q**2 for d3q in jet.q[3]])
 
 
 @dataclass(frozen=True)
@@ -143,5 +130,4 @@ class SineBasis:
 
 
 MODEL = register_model(PolarModel())
-register_cost(CostEntry(JointJerkSpec, lambda cost: 3, joint_jerk, "squared jerk of the joints"))
 register_basis(SineBasis)

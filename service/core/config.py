@@ -7,6 +7,7 @@ server: a SQLite database and an embedded SQLite broker, both under ``./var/``.
 
 from __future__ import annotations
 
+import importlib
 from functools import lru_cache
 from pathlib import Path
 
@@ -161,6 +162,12 @@ class Settings(BaseSettings):
     cors_origins: str = Field(
         default="", description="Comma-separated origins allowed by CORS; empty: CORS off."
     )
+    extensions: str = Field(
+        default="",
+        description="Comma-separated Python modules the API and the workers import when they "
+        "start: models, costs and bases registered from outside the package "
+        "(docs/extending.md); empty for none.",
+    )
     max_body_bytes: int = Field(
         default=1 << 20, ge=1024, description="Largest request body accepted (413 beyond)."
     )
@@ -184,6 +191,23 @@ class Settings(BaseSettings):
     def cors_origin_list(self) -> list[str]:
         """The origins of ``cors_origins``."""
         return sorted(_split(self.cors_origins))
+
+    def import_extensions(self) -> None:
+        """Import the modules of ``extensions``, in their order (their registrations run on
+        import; a module imported before is not run again).
+
+        Raises
+        ------
+        ImportError
+            A module cannot be imported; the message names it and the setting.
+        """
+        for name in (part.strip() for part in self.extensions.split(",")):
+            if not name:
+                continue
+            try:
+                importlib.import_module(name)
+            except ImportError as exc:
+                raise ImportError(f"ARMOPT_EXTENSIONS: cannot import {name!r}: {exc}") from exc
 
     @field_validator("cache_dir", "web_dir", "warm_up_examples", mode="before")
     @classmethod

@@ -109,7 +109,7 @@ def order_of(sig: str, size: int) -> int:
         sizes = ", ".join(str(n * per_coordinate(basis, first + k)) for k in range(3))
         raise SignatureError(
             f"a vector of signature {sig} has n = {n} times the {basis} coefficients of one "
-            f"coordinate at some order N ({sizes}, ... components), got {size}"
+            f"coordinate ({sizes}, ... components) for some order N, got {size}"
         )
     return order
 

@@ -149,6 +149,7 @@ def create_celery(settings: Settings, *, publisher: bool = False) -> Celery:
     never hangs on a broker that is down: the job is stored, and the reaper publishes it
     once the broker is back.
     """
+    settings.import_extensions()  # before the pool processes fork: they inherit the registries
     if broker.is_embedded(settings.broker_url):
         broker.install(settings.broker_polling_interval)
     app = Celery("armopt", broker=settings.broker_url, set_as_current=False)

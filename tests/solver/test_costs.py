@@ -232,7 +232,7 @@ def test_incompatible_pairs_raise(model, cost):
 def test_registries_cover_the_spec_types():
     # the built-in ones first, then any registered from outside (tests/toys.py)
     assert list(MODELS)[:5] == ["planar2", "arm4", "path", "planar", "free"]
-    assert list(COSTS)[:6] == ["msd", "path_jerk", "mctc", "geodesic", "expression", "sum"]
+    assert set(COSTS) == {"msd", "path_jerk", "mctc", "geodesic", "expression", "sum"}
     assert set(COST_SPECS.classes()) == set(COSTS)
     assert {name: entry.spec for name, entry in COSTS.items()} == COST_SPECS.classes()
     assert set(MODEL_SPECS.classes()) == set(MODELS)

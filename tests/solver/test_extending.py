@@ -1,9 +1,15 @@
-"""A model, a cost and a basis added from outside the package (tests/toys.py) work in a solve,
-in the catalog and in a projection, against the analytic solutions of the toy problems."""
+"""A model, a cost and a basis added from outside the package (tests/toys.py,
+tests/toy_cost.py) work in a solve, in the catalog and in a projection, against the analytic
+solutions of the toy problems."""
 
 from __future__ import annotations
 
 import copy
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -14,6 +20,8 @@ from solver.contract.spec import ProblemSpec
 from solver.expansion.projection import project_trajectory
 from solver.pipeline import solve_spec, validate_spec
 from tests.toys import SineBasis
+
+ROOT = Path(__file__).resolve().parents[2]
 
 START, END = np.array([0.3, 0.1]), np.array([0.1, 0.35])
 SPEC: dict[str, Any] = {
@@ -86,8 +94,7 @@ def test_the_catalog_derives_the_toy_models_costs_and_lists_the_basis() -> None:
     cat = catalog()
     polar = next(m for m in cat.models if m.type == "polar")
     assert polar.capabilities == ["dynamics", "hand"]
-    # no torques (mctc), no path (path_jerk); joint_jerk requires nothing
-    assert polar.costs == ["msd", "geodesic", "expression", "sum", "joint_jerk"]
+    assert polar.costs == ["msd", "geodesic", "expression", "sum"]  # no torques, no path
     assert polar.coordinates == ["r", "phi"] and polar.coordinate_units == ["m", "rad"]
     assert [(p.name, p.default, p.unit) for p in polar.parameters] == [("mass", 1.0, "kg")]
     assert "polar" in next(c for c in cat.costs if c.type == "geodesic").models
@@ -138,25 +145,39 @@ def test_samples_project_on_the_toy_basis() -> None:
     assert projection.signature == "sine/m1/N3/n2/v1"
 
 
+#: Run in a process of its own (tests/toy_cost.py): the toy cost on planar2 and on the toy
+#: model, and the catalog's models for it, as JSON.
+_COST_SCRIPT = """
+import json
+import tests.toy_cost, tests.toys
+from solver.catalog import catalog
+from solver.pipeline import solve_spec
+out = {"models": next(c.models for c in catalog().costs if c.type == "joint_jerk"), "runs": []}
+for model, start, end in (("planar2", [0.0, 1.0], [0.8, 1.6]), ("polar", [0.3, 0.1], [0.2, 0.9])):
+    doc = solve_spec({"model": {"type": model}, "cost": {"type": "joint_jerk"}, "duration": 1.0,
+                      "boundary": {"type": "discrete", "start": {"q": start}, "end": {"q": end}},
+                      "output": {"samples": 11}})
+    out["runs"].append([start, end, doc.status, doc.cost, doc.trajectory.t, doc.trajectory.q])
+print(json.dumps(out))
+"""
+
+
 def test_a_toy_cost_solves_to_the_quintic_on_every_model() -> None:
-    """``joint_jerk`` on planar2 and on the toy model: each coordinate follows eq. 118's
-    quintic, the cost is ``720 |dq|^2 / T^5``."""
-    jerk = next(c for c in catalog().costs if c.type == "joint_jerk")
-    assert jerk.requires == [] and {"planar2", "arm4", "free", "polar"} <= set(jerk.models)
-    for model, start, end in (
-        ("planar2", [0.0, 1.0], [0.8, 1.6]),
-        ("polar", [0.3, 0.1], [0.2, 0.9]),
-    ):
-        spec = {
-            "model": {"type": model},
-            "cost": {"type": "joint_jerk"},
-            "duration": 1.0,
-            "boundary": {"type": "discrete", "start": {"q": start}, "end": {"q": end}},
-            "output": {"samples": 11},
-        }
-        doc = solve_spec(spec)
+    """``joint_jerk`` (tests/toy_cost.py) on planar2 and on the toy model: each coordinate
+    follows eq. 118's quintic, the cost is ``720 |dq|^2 / T^5``."""
+    out = subprocess.run(
+        [sys.executable, "-c", _COST_SCRIPT],
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    answer = json.loads(out.stdout.splitlines()[-1])
+    assert {"planar2", "arm4", "free", "polar"} <= set(answer["models"])  # requires nothing
+    for start, end, status, cost, t, q in answer["runs"]:
         dq = np.subtract(end, start)
-        assert doc.status == "converged" and doc.cost == pytest.approx(720 * dq @ dq, rel=1e-12)
-        t = np.asarray(doc.trajectory.t)
-        s = 10 * t**3 - 15 * t**4 + 6 * t**5
-        np.testing.assert_allclose(doc.trajectory.q, start + np.outer(s, dq), atol=1e-12)
+        assert status == "converged" and cost == pytest.approx(720 * dq @ dq, rel=1e-12)
+        s = 10 * np.asarray(t) ** 3 - 15 * np.asarray(t) ** 4 + 6 * np.asarray(t) ** 5
+        np.testing.assert_allclose(q, start + np.outer(s, dq), atol=1e-12)
