@@ -29,6 +29,7 @@ from solver.contract.spec import (
 from solver.contract.status import MESSAGES, Stage, Status, message
 from solver.contract.unions import TypedSpec
 from solver.derivation.euler_lagrange import CompiledLagrangian, compile_lagrangian
+from solver.derivation.kernels import set_default_cache_dir
 from solver.expansion.basis import (
     Basis,
     Expansion,
@@ -37,6 +38,7 @@ from solver.expansion.basis import (
     boundary_polynomial,
     distance,
     register_basis,
+    signature,
 )
 from solver.formulation.costs import CostEntry, register_cost
 from solver.formulation.models import Model, register_model
@@ -86,6 +88,8 @@ __all__ = [
     "register_cost",
     "register_model",
     "result_document",
+    "set_default_cache_dir",
+    "signature",
     "solve",
     "solve_spec",
     "spec_hash",
