@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -30,7 +31,9 @@ TABLES = {
 TABLE4 = "Table 4: distance of hand paths, MJ - MCTC(h) and MCTC(h) - MCTC(v) (eq. 73)"
 
 
-def table4(results: Mapping[str, ResultDocument | dict]) -> list[tuple[str, float, float]]:
+def table4(
+    results: Mapping[str, ResultDocument | dict[str, Any]],
+) -> list[tuple[str, float, float]]:
     """Rows ``(targets, d(MJ, MCTC(h)), d(MCTC(h), MCTC(v)))`` of Table 4 (eq. 73).
 
     ``results`` maps case names (``mctc-h-T1-T4``, ...) to result documents; a target pair

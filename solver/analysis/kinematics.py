@@ -7,6 +7,8 @@ Biess A, Nagurka M, Flash T (2006) Biological Cybernetics 94:373-391.
 
 from __future__ import annotations
 
+from typing import Any, cast
+
 import numpy as np
 
 from solver.expansion.handpath import Frame, path_coefficients, path_frame
@@ -16,7 +18,7 @@ __all__ = ["speed", "curvature", "power_law", "hand_path_coefficients"]
 
 def speed(dx: np.ndarray) -> np.ndarray:
     """Hand speed ``v = sqrt(x'^2 + y'^2)`` (eq. 81); ``dx`` shape (dim, K) -> (K,)."""
-    return np.sqrt(np.sum(dx**2, axis=0))
+    return cast("np.ndarray", np.sqrt(np.sum(dx**2, axis=0)))
 
 
 def curvature(dx: np.ndarray, ddx: np.ndarray) -> np.ndarray:
@@ -49,7 +51,7 @@ def hand_path_coefficients(
     frame: Frame = "xy",
     t: np.ndarray | None = None,
     dx: np.ndarray | None = None,
-) -> dict:
+) -> dict[str, Any]:
     """Hand path expanded in the m = 1 scheme (eq. 72), for d_AB (eq. 73).
 
     Parameters

@@ -46,7 +46,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from scipy.optimize import minimize, minimize_scalar
@@ -118,7 +118,8 @@ class MeasuredMovement:
 
     def fitted(self, t: np.ndarray | None = None) -> np.ndarray:
         """The projected movement at ``t`` (default: the sample times); shape (n, K)."""
-        return self.expansion.jet(self.t if t is None else t, self.coefficients, 0)[0]
+        q: np.ndarray = self.expansion.jet(self.t if t is None else t, self.coefficients, 0)[0]
+        return q
 
 
 def _rest_steps(tau: np.ndarray, m: int, duration: float) -> np.ndarray:
@@ -307,7 +308,7 @@ def _unit_start(g: np.ndarray) -> np.ndarray:
             if resid < best_r * (1 - 1e-12):
                 best_v, best_r = v, resid
     w = best_v / norms
-    return w / w.sum()
+    return cast("np.ndarray", w / w.sum())
 
 
 def _fit_weights(
@@ -506,7 +507,7 @@ def simplex_projection(x: np.ndarray) -> np.ndarray:
     css = np.cumsum(u) - 1.0
     idx = np.arange(1, x.size + 1)
     rho = int(np.nonzero(u - css / idx > 0)[0][-1])
-    return np.maximum(x - css[rho] / (rho + 1), 0.0)
+    return cast("np.ndarray", np.maximum(x - css[rho] / (rho + 1), 0.0))
 
 
 def refine_on_simplex(
@@ -680,7 +681,7 @@ class MixturePredictor:
                 return sum(wk * c for wk, (c, _) in parts), sum(wk * g for wk, (_, g) in parts)
 
             def hessian(self, u: np.ndarray) -> np.ndarray:
-                return sum(wk * f.hessian(u) for wk, f in funs)
+                return cast("np.ndarray", sum(wk * f.hessian(u) for wk, f in funs))
 
         starts = [self.start]
         if self.solved:

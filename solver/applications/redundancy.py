@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from solver.contract.spec import (
+    Arm4Spec,
     DiscreteBoundarySpec,
     EndpointSpec,
     ProblemSpec,
@@ -182,7 +183,7 @@ def _check(spec: ProblemSpec) -> tuple[np.ndarray, np.ndarray]:
 def admissible_postures(
     x_f: np.ndarray,
     alpha: np.ndarray,
-    model: arm4.Arm4Spec,
+    model: Arm4Spec,
     zeta_ext: float,
     zeta_int: float,
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -221,7 +222,7 @@ def _grid(spec: ProblemSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
     """``q0, x_f`` and the alpha grid with its postures and admissibility; ValueError if empty."""
     q0, x_f = _check(spec)
     _, red = _redundancy(spec)
-    assert isinstance(spec.model, arm4.Arm4Spec)  # _check: the model is arm4
+    assert isinstance(spec.model, Arm4Spec)  # _check: the model is arm4
     try:
         alpha = np.arange(red.alpha_points) * (_TWO_PI / red.alpha_points)
         q_grid, ok = admissible_postures(x_f, alpha, spec.model, red.zeta_ext, red.zeta_int)
@@ -309,7 +310,7 @@ def resolve(
     _, x_f, alpha, q_grid, ok = _grid(spec)
     boundary, red = _redundancy(spec)
     model = spec.model
-    assert isinstance(model, arm4.Arm4Spec)  # _grid: the model is arm4
+    assert isinstance(model, Arm4Spec)  # _grid: the model is arm4
     start = boundary.start
     screen = screening_options(spec.solver)
     costs: dict[float, float] = {}

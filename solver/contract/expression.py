@@ -109,7 +109,7 @@ def jet_names(base: str, order: int) -> dict[str, int]:
 
 def canonical(expr: sp.Expr) -> str:
     """A canonical text of a parsed expression (equal for equal SymPy expressions)."""
-    return sp.srepr(expr)
+    return str(sp.srepr(expr))
 
 
 class _Builder:

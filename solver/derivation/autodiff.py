@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -93,10 +93,10 @@ class Dual:
         return Dual(-self.v, -self.g, None if self.h is None else -self.h)
 
     def __sub__(self, o: Any) -> Dual:
-        return self + (-o)
+        return cast("Dual", self + (-o))
 
     def __rsub__(self, o: Any) -> Dual:
-        return (-self) + o
+        return cast("Dual", (-self) + o)
 
     def __mul__(self, o: Any) -> Dual:
         if isinstance(o, Dual):
@@ -121,10 +121,10 @@ class Dual:
     def __truediv__(self, o: Any) -> Dual:
         if isinstance(o, Dual):
             return self * o.reciprocal()
-        return self * (1.0 / o)
+        return cast("Dual", self * (1.0 / o))
 
     def __rtruediv__(self, o: Any) -> Dual:
-        return self.reciprocal() * o
+        return cast("Dual", self.reciprocal() * o)
 
     def __pow__(self, c: Any) -> Dual:
         if isinstance(c, Dual):
@@ -205,14 +205,14 @@ class TaylorDual:
 
     @property
     def degree(self) -> int:
-        return self.c.shape[0] - 1
+        return int(self.c.shape[0] - 1)
 
     # coefficient (dual) algebra on arrays of shape (..., 1 + k, B)
     @staticmethod
     def _dmul(x: np.ndarray, y: np.ndarray) -> np.ndarray:
         out = x[..., :1, :] * y
         out[..., 1:, :] += x[..., 1:, :] * y[..., :1, :]
-        return out
+        return cast("np.ndarray", out)
 
     @staticmethod
     def _ddiv(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -239,10 +239,10 @@ class TaylorDual:
         return TaylorDual(-self.c)
 
     def __sub__(self, o: Any) -> TaylorDual:
-        return self + (-o)
+        return cast("TaylorDual", self + (-o))
 
     def __rsub__(self, o: Any) -> TaylorDual:
-        return (-self) + o
+        return cast("TaylorDual", (-self) + o)
 
     def __mul__(self, o: Any) -> TaylorDual:
         if not isinstance(o, TaylorDual):
@@ -288,7 +288,7 @@ class TaylorDual:
         out = np.empty_like(self.c[0])
         out[0] = f0
         out[1:] = f1 * self.c[0, 1:]
-        return out
+        return cast("np.ndarray", out)
 
     def exp(self) -> TaylorDual:
         a = self.c
@@ -345,7 +345,7 @@ class TaylorDual:
         if p == int(p) and p > 0:
             half = self ** (p // 2)
             sq = half * half
-            return sq * self if p % 2 else sq
+            return cast("TaylorDual", sq * self if p % 2 else sq)
         a = self.c
         out = np.empty_like(a)
         a0 = a[0, 0]
@@ -432,4 +432,4 @@ def lambdified(source: str, label: str) -> Callable[..., Any]:
     """The function :func:`lambdify_source` wrote, run over :data:`NAMESPACE` (no SymPy)."""
     scope: dict[str, Any] = dict(NAMESPACE)
     exec(compile(source, f"<{label}>", "exec"), scope)
-    return scope["_lambdifygenerated"]
+    return cast("Callable[..., Any]", scope["_lambdifygenerated"])

@@ -31,7 +31,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -139,7 +139,7 @@ class CompiledLagrangian:
             v, g, h = self.kernels.fgh(t, flat)
             return Dual(v, g[directions], h[directions, directions] if second_order else None)
         duals = Dual.variables(flat[directions], second_order)
-        args: list = list(flat)
+        args: list[Any] = list(flat)
         args[directions] = duals
         out = self._call(t, args)
         if not isinstance(out, Dual):  # F independent of the chosen variables
@@ -208,7 +208,7 @@ class CompiledLagrangian:
 
     def residual(self, t: np.ndarray, jet: np.ndarray) -> np.ndarray:
         """Euler-Lagrange residual ``E_i(t)`` (eq. 2); jet (2m + 1, n, B) -> (n, B)."""
-        return self.momenta(t, jet)[0]
+        return cast("np.ndarray", self.momenta(t, jet)[0])
 
     def weight(self, t: np.ndarray, jet: np.ndarray) -> np.ndarray:
         """``W = d^2 F / d(q^(m))^2``, shape (n, n, B) (independent of ``q^(m)``)."""

@@ -28,7 +28,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from fractions import Fraction
 from functools import lru_cache
-from typing import ClassVar, Literal, Protocol, TypeVar, runtime_checkable
+from typing import ClassVar, Literal, Protocol, TypeVar, cast, runtime_checkable
 
 import numpy as np
 from numpy.polynomial import polynomial as P
@@ -192,7 +192,7 @@ class JacobiBasis:
             )
             for k in range(self.size)
         ]
-        return 1.0 / np.sqrt(np.array([float(v) for v in h]))
+        return cast("np.ndarray", 1.0 / np.sqrt(np.array([float(v) for v in h])))
 
     def matrix(self, tau: np.ndarray, deriv: int = 0) -> np.ndarray:
         """``d^r phi_k / d tau^r`` at ``tau``; shape (len(tau), N + 1).
@@ -222,7 +222,7 @@ class JacobiBasis:
         """``c_ik = 2 int_0^1 Q_i(tau) phi_k(tau) dtau`` (eq. 13) of ``residual(tau)`` (shape
         (n, K)), by Gauss-Legendre quadrature; shape (n, N + 1)."""
         tau, w = gauss_legendre(max(4 * self.size + 8 * self.m, 64))
-        return 2.0 * (residual(tau) * w) @ self.matrix(tau, 0)
+        return cast("np.ndarray", 2.0 * (residual(tau) * w) @ self.matrix(tau, 0))
 
 
 def _rising(x: np.ndarray, j: int) -> np.ndarray:
@@ -524,7 +524,7 @@ class Expansion:
 
     @property
     def n(self) -> int:
-        return self.particular.shape[1]
+        return int(self.particular.shape[1])
 
     def particular_jet(self, tau: np.ndarray, upto: int) -> np.ndarray:
         """Derivatives in ``tau`` of the particular part; shape (upto + 1, n, K)."""

@@ -42,7 +42,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 from scipy.stats import f as f_dist
@@ -121,10 +121,10 @@ class Projection:
     order: int
     values: list[list[float]]
     kind: str = "joint"
-    order_rule: dict = field(default_factory=dict)
+    order_rule: dict[str, Any] = field(default_factory=dict)
     rms_residual: float = 0.0
     abscissa: str | None = None
-    frame: dict | None = None
+    frame: dict[str, Any] | None = None
     #: The expansion at the samples, shaped like them (joint values, or hand x-y); not part
     #: of :meth:`as_dict`.
     fitted: np.ndarray | None = field(default=None, repr=False, compare=False)
@@ -143,7 +143,7 @@ class Projection:
         """The flat feature vector (coordinate-major)."""
         return [v for row in self.values for v in row]
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         """The shape of the result JSON's ``coefficients`` block plus the fit figures."""
         out = {
             "kind": self.kind,
@@ -214,7 +214,7 @@ def _fit(phi: np.ndarray, resid: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """Weighted least squares ``min sum_j w_j |resid_j - phi_j c|^2``; returns (n, size)."""
     s = np.sqrt(weights)[:, None]
     coef, *_ = np.linalg.lstsq(phi * s, resid.T * s, rcond=None)
-    return coef.T
+    return cast("np.ndarray", coef.T)
 
 
 def _min_points(basis: type[Basis], order: int) -> int:
@@ -410,7 +410,7 @@ def choose_order(
     order: int | None = None,
     threshold: float = DEFAULT_THRESHOLD,
     rule: OrderRule = "auto",
-) -> tuple[np.ndarray, np.ndarray, dict]:
+) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """The expansion order of noisy or clean samples, and how it was found.
 
     Parameters

@@ -29,7 +29,7 @@ import threading
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -477,7 +477,7 @@ def _canonical_cost(cost: Any) -> dict[str, Any]:
     elif cost.type == "sum":
         for term, spec in zip(data["terms"], cost.terms, strict=True):
             term["cost"] = _canonical_cost(spec.cost)
-    return data
+    return cast("dict[str, Any]", data)
 
 
 # --- expression symbols (GET /v1/catalog) ------------------------------------------------

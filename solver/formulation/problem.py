@@ -20,6 +20,7 @@ from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 if TYPE_CHECKING:
     import sympy as sp
@@ -138,12 +139,14 @@ class Boundary:
             raise ValueError("boundary: values must be finite")
 
     @classmethod
-    def discrete(cls, start, end) -> Boundary:
+    def discrete(cls, start: ArrayLike, end: ArrayLike) -> Boundary:
         """Rest-or-moving point-to-point boundary values (eq. 3)."""
-        return cls(BoundaryKind.DISCRETE, start, end)
+        return cls(
+            BoundaryKind.DISCRETE, np.asarray(start, dtype=float), np.asarray(end, dtype=float)
+        )
 
     @classmethod
-    def rhythmic(cls, q0, qf) -> Boundary:
+    def rhythmic(cls, q0: ArrayLike, qf: ArrayLike) -> Boundary:
         """``q(0) = q0``, ``q(T) = qf`` and periodic derivatives (eq. 4)."""
         return cls(BoundaryKind.RHYTHMIC, np.atleast_2d(q0), np.atleast_2d(qf))
 

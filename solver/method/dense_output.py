@@ -15,6 +15,8 @@ Hairer E, Norsett SP, Wanner G (1993) Solving ordinary differential equations I,
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from solver.derivation.euler_lagrange import CompiledLagrangian
@@ -107,4 +109,4 @@ class DenseFlow:
         for i, f in enumerate(self.coef[::-1, :, j]):
             y += f
             y *= x if i % 2 == 0 else 1.0 - x
-        return y + self.y_old[:, j]
+        return cast("np.ndarray", y + self.y_old[:, j])

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
+from typing import cast
 
 import numpy as np
 
@@ -56,4 +57,4 @@ def hermite_derivative(
     out = np.zeros(left.shape[1:])
     for j in range(nder, 2 * k):
         out += coef[j] * (math.factorial(j) / math.factorial(j - nder)) * s ** (j - nder)
-    return out / h**nder
+    return cast("np.ndarray", out / h**nder)

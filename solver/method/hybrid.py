@@ -15,7 +15,7 @@ from __future__ import annotations
 import abc
 import time
 from dataclasses import dataclass, field, replace
-from typing import NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 
@@ -56,7 +56,7 @@ class Trajectory(abc.ABC):
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         """``q(t)``; shape (n, K)."""
-        return self.jet(t, 0)[0]
+        return cast("np.ndarray", self.jet(t, 0)[0])
 
 
 class SeriesTrajectory(Trajectory):
@@ -169,13 +169,13 @@ class StageReport:
     boundary_residual: float | None = None
     status: Status = Status.CONVERGED
     message: str = ""
-    history: list = field(default_factory=list)
+    history: list[Any] = field(default_factory=list)
     emax_flow: float | None = None
     integration_error: float | None = None
     cost_error: float | None = None
     intervals: int | None = None
     substeps: int | None = None
-    refinements: list = field(default_factory=list)
+    refinements: list[dict[str, Any]] = field(default_factory=list)
     integration: Status | None = None
     integration_message: str = ""
 
@@ -589,7 +589,7 @@ class _Shot(NamedTuple):
     error: IntegrationError | None
     iterations: int
     history: list[float]
-    refinements: list[dict]
+    refinements: list[dict[str, Any]]
     timed_out: bool
 
 
@@ -607,7 +607,7 @@ def _shoot_accurately(
     p, substeps = options.intervals, options.substeps
     t_nodes = np.linspace(0.0, T, p + 1)
     guess = lagrangian.canonical_from_jet(t_nodes, start.jet(t_nodes, 2 * m - 1)).T
-    refinements: list[dict] = []
+    refinements: list[dict[str, Any]] = []
     iterations, history = 0, list[float]()
     while True:
         sh = multiple_shooting(

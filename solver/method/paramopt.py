@@ -24,7 +24,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -194,7 +194,7 @@ class ExpansionCost:
         h = (d.hessian * self.weights).reshape(m1, n, m1, n, -1)  # (r, i, s, j, q)
         left = np.einsum("risjq,sqp->riqjp", h, self.mats, optimize=True)
         out = np.einsum("rql,riqjp->iljp", self.mats, left, optimize=True)
-        return out.reshape(n * size, n * size)
+        return cast("np.ndarray", out.reshape(n * size, n * size))
 
 
 @dataclass

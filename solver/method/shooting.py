@@ -29,7 +29,7 @@ Stoer J, Bulirsch R (1980) Introduction to numerical analysis. Springer.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 import scipy.sparse as sparse
@@ -107,7 +107,7 @@ class BoundaryConditions:
         return cls(a0, ap, c)
 
     def residual(self, s0: np.ndarray, sp: np.ndarray) -> np.ndarray:
-        return self.a0 @ s0 + self.ap @ sp - self.c
+        return cast("np.ndarray", self.a0 @ s0 + self.ap @ sp - self.c)
 
 
 def flow(

@@ -21,7 +21,7 @@ CACHE = True
 
 
 @njit(cache=CACHE, error_model="numpy")
-def _solve(a, b):
+def _solve(a: np.ndarray, b: np.ndarray) -> None:
     """Solve a x = b in place (Gaussian elimination, partial pivoting); b (n, r)."""
     n = a.shape[0]
     for c in range(n):
@@ -49,7 +49,15 @@ def _solve(a, b):
 
 
 @njit(cache=CACHE, error_model="numpy")
-def highest(n, m, y, g, h, x, winv):
+def highest(
+    n: int,
+    m: int,
+    y: np.ndarray,
+    g: np.ndarray,
+    h: np.ndarray,
+    x: np.ndarray,
+    winv: np.ndarray,
+) -> None:
     """``v = q^(m)`` and ``W^-1`` from F's derivatives at ``(q .. q^(m-1), v = 0)``.
 
     F is quadratic in v: ``P_m = W v + F_v(0)`` with ``W = F_vv``. Writes v into
@@ -73,7 +81,19 @@ def highest(n, m, y, g, h, x, winv):
 
 
 @njit(cache=CACHE, error_model="numpy")
-def rhs(n, m, y, x, g, h, winv, pi, gout, kout, tangent):
+def rhs(
+    n: int,
+    m: int,
+    y: np.ndarray,
+    x: np.ndarray,
+    g: np.ndarray,
+    h: np.ndarray,
+    winv: np.ndarray,
+    pi: np.ndarray,
+    gout: np.ndarray,
+    kout: np.ndarray,
+    tangent: bool,
+) -> None:
     """``G`` (D, B) into gout from F's derivatives at the jet x; with ``tangent`` also
     ``(dG/dy) pi`` into kout for pi (D, S, B)."""
     mn = m * n

@@ -29,7 +29,7 @@ CONST, ADD, ADDC, SCALE, MUL, DIV, POW, EXP, LOG, SINCOS, ATAN, TANH = range(12)
 
 
 @njit(cache=CACHE, error_model="numpy")
-def _run(ops, consts, w, tmp):
+def _run(ops: np.ndarray, consts: np.ndarray, w: np.ndarray, tmp: np.ndarray) -> None:
     """Execute the tape on one point's workspace ``w`` (rows, L); ``tmp`` (2, L) scratch."""
     n_coef = w.shape[1]
     for p in range(ops.shape[0]):
@@ -124,7 +124,15 @@ def _run(ops, consts, w, tmp):
 
 
 @njit(cache=CACHE, error_model="numpy")
-def gradient_series(ops, consts, outputs, rows, x, t, out):
+def gradient_series(
+    ops: np.ndarray,
+    consts: np.ndarray,
+    outputs: np.ndarray,
+    rows: int,
+    x: np.ndarray,
+    t: np.ndarray,
+    out: np.ndarray,
+) -> None:
     """Run the tape per point: inputs x (K, L, B) at times t (B,), outputs into (L, O, B)."""
     k_in, n_coef, n_b = x.shape
     w = np.zeros((rows, n_coef))

@@ -32,7 +32,7 @@ import functools
 from collections.abc import Callable, Sequence
 from dataclasses import astuple, dataclass
 from types import ModuleType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -259,7 +259,7 @@ def _inertia_function() -> Callable[..., list[Any]]:
     v = sp.symbols("v0:4", real=True)
     T = _kinetic(q, v, Arm4Constants(*c), sp)
     entries = [sp.diff(T, v[i], v[j]) for i in range(4) for j in range(4)]
-    return sp.lambdify([q, c], entries, "numpy")
+    return cast("Callable[..., list[Any]]", sp.lambdify([q, c], entries, "numpy"))
 
 
 def inertia_matrix(q: ArrayLike, spec: Arm4Spec = TABLE6) -> np.ndarray:
@@ -456,7 +456,8 @@ def elbow_circle(x_h: ArrayLike, alpha: ArrayLike, spec: Arm4Spec = TABLE6) -> n
         u = np.array([1.0, 0.0, 0.0])
     u /= np.linalg.norm(u)
     v = np.cross(n, u)
-    return (c * n)[:, None] + rho * (np.cos(a) * u[:, None] + np.sin(a) * v[:, None])
+    circle: np.ndarray = (c * n)[:, None] + rho * (np.cos(a) * u[:, None] + np.sin(a) * v[:, None])
+    return circle
 
 
 def inverse_kinematics(x_h: ArrayLike, alpha: ArrayLike, spec: Arm4Spec = TABLE6) -> np.ndarray:
@@ -515,7 +516,7 @@ def admissible(
         and ``0 < phi < pi``.
     """
     th, eta, ze, ph = _as_float(q, "q", 4)
-    return (
+    ok: np.ndarray = (
         (th >= 0)
         & (th <= np.pi)
         & (eta >= ETA_RANGE[0])
@@ -525,6 +526,7 @@ def admissible(
         & (ph > 0)
         & (ph < np.pi)
     )
+    return ok
 
 
 # --- the model registry's entry ----------------------------------------------------------

@@ -389,12 +389,13 @@ def torque(
     """
     q, dq, ddq = _as_float(q, "q"), _as_float(dq, "dq"), _as_float(ddq, "ddq")
     B = np.asarray(viscosity, dtype=float)
-    return (
+    tau: np.ndarray = (
         np.einsum("ij...,j...->i...", inertia_matrix(q, spec), ddq)
         + np.einsum("ij...,j...->i...", coriolis_matrix(q, dq, spec), dq)
         + np.einsum("ij,j...->i...", B, dq)
         + gravity_torque(q, spec, g)
     )
+    return tau
 
 
 def torque_expr(
