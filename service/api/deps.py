@@ -7,7 +7,7 @@ taking a slot of the thread pool.
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, cast
 
 from celery import Celery
 from fastapi import Depends, Request
@@ -19,7 +19,7 @@ __all__ = ["SettingsDep", "CeleryDep", "PublisherDep"]
 
 
 async def _settings(request: Request) -> Settings:
-    return request.app.state.settings
+    return cast("Settings", request.app.state.settings)
 
 
 async def _celery(request: Request) -> Celery:
@@ -27,7 +27,7 @@ async def _celery(request: Request) -> Celery:
 
 
 async def _publisher(request: Request) -> Publisher:
-    return request.app.state.publisher
+    return cast("Publisher", request.app.state.publisher)
 
 
 SettingsDep = Annotated[Settings, Depends(_settings)]

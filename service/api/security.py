@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import hmac
 import json
-from typing import Any
+from typing import Any, cast
 
 from fastapi import Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
@@ -106,7 +106,7 @@ class BodyLimitMiddleware:
         self.app = app
         self.limit = limit
 
-    async def __call__(self, scope: dict, receive: Any, send: Any) -> None:
+    async def __call__(self, scope: dict[str, Any], receive: Any, send: Any) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
@@ -123,7 +123,7 @@ class BodyLimitMiddleware:
         received = 0
         started = False
 
-        async def limited_receive() -> dict:
+        async def limited_receive() -> dict[str, Any]:
             nonlocal received
             message = await receive()
             if message["type"] == "http.request":
@@ -132,9 +132,9 @@ class BodyLimitMiddleware:
                     raise _TooLarge(
                         413, f"the request body exceeds the limit max_body_bytes={self.limit}"
                     )
-            return message
+            return cast("dict[str, Any]", message)
 
-        async def tracking_send(message: dict) -> None:
+        async def tracking_send(message: dict[str, Any]) -> None:
             nonlocal started
             if message["type"] == "http.response.start":
                 started = True
@@ -146,7 +146,7 @@ class BodyLimitMiddleware:
             if not started:
                 await self._refuse(scope, send)
 
-    async def _refuse(self, scope: dict, send: Any) -> None:
+    async def _refuse(self, scope: dict[str, Any], send: Any) -> None:
         body = json.dumps(
             {
                 "type": TYPE_BASE + "body-too-large",

@@ -35,7 +35,7 @@ import json
 import re
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from service.client.http import ApiError, Client
 
@@ -387,7 +387,7 @@ def _connect_guard(func: Any) -> Any:
 
     def run(args: argparse.Namespace) -> int:
         try:
-            return inner(args)
+            return cast("int", inner(args))
         except httpx.HTTPError as exc:
             print(f"armopt: cannot reach the service: {exc}", file=sys.stderr)
             return 1

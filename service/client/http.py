@@ -32,7 +32,7 @@ import sys
 import time
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, TextIO, cast
 
 import httpx
 
@@ -54,14 +54,14 @@ class ApiError(Exception):
 
 def _spec(spec: dict[str, Any] | str | Path) -> dict[str, Any]:
     if isinstance(spec, (str, Path)):
-        return json.loads(Path(spec).read_text())
+        return cast("dict[str, Any]", json.loads(Path(spec).read_text()))
     return spec
 
 
 def _list(values: Iterable[Any]) -> list[Any]:
     """Lists of floats from numpy arrays or any iterables (NaN kept: the server says why)."""
     if hasattr(values, "tolist"):
-        return values.tolist()
+        return cast("list[Any]", values.tolist())
     return [_list(v) if isinstance(v, (list, tuple)) or hasattr(v, "tolist") else v for v in values]
 
 
@@ -135,11 +135,11 @@ class Client:
         if fresh:
             body["fresh"] = True
         headers = {"Idempotency-Key": idempotency_key} if idempotency_key else {}
-        return self._request("POST", "/v1/jobs", body, headers=headers)
+        return cast("dict[str, Any]", self._request("POST", "/v1/jobs", body, headers=headers))
 
     def job(self, job_id: str) -> dict[str, Any]:
         """The job resource (state, progress, result summary)."""
-        return self._request("GET", f"/v1/jobs/{job_id}")
+        return cast("dict[str, Any]", self._request("GET", f"/v1/jobs/{job_id}"))
 
     def wait(
         self,
@@ -174,7 +174,7 @@ class Client:
 
     def result(self, job_id: str) -> dict[str, Any]:
         """The solver's result JSON of a finished job."""
-        return self._request("GET", f"/v1/jobs/{job_id}/result")
+        return cast("dict[str, Any]", self._request("GET", f"/v1/jobs/{job_id}/result"))
 
     def solve(self, spec: dict[str, Any] | str | Path, **wait: Any) -> dict[str, Any]:
         """``submit``, ``wait`` and ``result`` in one call."""
@@ -200,7 +200,9 @@ class Client:
         ``order``, ``threshold``). The answer can be passed to :meth:`search` as
         ``coefficients``.
         """
-        return self._request("POST", "/v1/projections", _samples(t, values, hand_path, options))
+        body = _samples(t, values, hand_path, options)
+        projection: dict[str, Any] = self._request("POST", "/v1/projections", body)
+        return projection
 
     def search(
         self,
@@ -263,7 +265,7 @@ class Client:
         body = _samples(None if hand_path is not None else t, values, hand_path, options)
         extra = {"model": model, "units": units, "ik": ik, "m": m}
         body.update({**(labels or {}), **{n: v for n, v in extra.items() if v is not None}})
-        return self._request("POST", "/v1/movements", body)
+        return cast("dict[str, Any]", self._request("POST", "/v1/movements", body))
 
     def upload_movement(
         self, file: str | Path | bytes, *, format: str | None = None, **options: Any
@@ -286,7 +288,7 @@ class Client:
             params=params,
             headers={"Content-Type": kind, "X-Filename": name},
         )
-        return out["items"]
+        return cast("list[dict[str, Any]]", out["items"])
 
     def movements(
         self, *, limit: int = 50, cursor: str | None = None, **filters: Any
@@ -295,11 +297,11 @@ class Client:
         ``trial``, ``label``, ``model`` filters); ``next_cursor`` for the next page."""
         query = {**filters, "limit": limit, "cursor": cursor}
         params = {n: v for n, v in query.items() if v is not None}
-        return self._request("GET", "/v1/movements", params=params)
+        return cast("dict[str, Any]", self._request("GET", "/v1/movements", params=params))
 
     def movement(self, movement_id: str) -> dict[str, Any]:
         """A stored measured movement with its samples and projections."""
-        return self._request("GET", f"/v1/movements/{movement_id}")
+        return cast("dict[str, Any]", self._request("GET", f"/v1/movements/{movement_id}"))
 
     # --- sweeps ----------------------------------------------------------------------
 
@@ -424,7 +426,7 @@ class Client:
 
     def cancel_fit(self, fit_id: str) -> dict[str, Any]:
         """Cancel a fit and its unfinished jobs."""
-        return self._request("POST", f"/v1/fits/{fit_id}:cancel")
+        return cast("dict[str, Any]", self._request("POST", f"/v1/fits/{fit_id}:cancel"))
 
 
 def _samples(

@@ -101,7 +101,7 @@ def order_of(sig: str, size: int) -> int:
             raise SignatureError(
                 f"a vector of signature {sig} has {expected} components, got {size}"
             )
-        return p["order"]
+        return int(p["order"])
     per, rest = divmod(size, n)
     order = None if rest else order_at(basis, per)
     if order is None:

@@ -24,7 +24,7 @@ import csv
 import io
 import warnings
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -270,7 +270,7 @@ def read_c3d(data: bytes, options: FileOptions) -> list[Recording]:
                 f"marker {name!r} ({role}) is missing in {missing.size} frames of the window, "
                 f"the first at {t[first]:g} s; {what}"
             )
-        return points[:, axes].T * LENGTH_UNITS[unit]
+        return cast("np.ndarray", points[:, axes].T * LENGTH_UNITS[unit])
 
     hand = marker(options.hand, "hand")
     shoulder = marker(options.shoulder, "shoulder")

@@ -52,6 +52,7 @@ the same comparisons in numpy).
 from __future__ import annotations
 
 import math
+import typing
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -198,7 +199,7 @@ class KeySpace:
         0 when not measured."""
         if not self.recall or "rows_needed_p95" not in self.recall:
             return 0
-        return math.ceil(self.recall["rows_needed_p95"] * k / self.recall["k"])
+        return int(math.ceil(self.recall["rows_needed_p95"] * k / self.recall["k"]))
 
     def keys(self, vectors: np.ndarray) -> np.ndarray:
         """Keys of flat vectors of one length, shape (rows, size) -> (rows, components);
@@ -209,7 +210,7 @@ class KeySpace:
         if self.components is None:
             return prefix
         assert self.mean is not None
-        return (prefix - self.mean) @ self.components.T
+        return typing.cast("np.ndarray", (prefix - self.mean) @ self.components.T)
 
     def key(self, query: Query) -> np.ndarray | None:
         """The query's key: NaN for the components that read coefficients the query does
@@ -218,7 +219,7 @@ class KeySpace:
         if not usable.any():
             return None
         if query.per >= self.per:
-            return self.keys(query.vector[None, :])[0]
+            return typing.cast("np.ndarray", self.keys(query.vector[None, :])[0])
         q = query.vector.reshape(self.n, query.per)
         if self.components is None:
             prefix = np.full((self.n, self.per), np.nan)
@@ -433,7 +434,8 @@ def _base(store: Store, space: str, kind: str, filters: SearchFilters) -> Select
 
 def _floats(values: list[float] | np.ndarray) -> ColumnElement[Any]:
     array = ARRAY(DOUBLE_PRECISION)
-    return cast(bindparam(None, [float(v) for v in values], type_=array), array)
+    out: ColumnElement[Any] = cast(bindparam(None, [float(v) for v in values], type_=array), array)
+    return out
 
 
 def _cube(key: np.ndarray) -> ColumnElement[Any]:

@@ -47,7 +47,7 @@ import json
 import sys
 import time
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from sqlalchemy import and_, case, func, insert, select, tablesample, text, update
@@ -191,7 +191,7 @@ def _nested(
     captured = float(np.sum((centred @ low_dirs.T) ** 2)) / rows
 
     def leaves(more: int) -> float:
-        return total - captured - float(np.sum(sv[:more] ** 2)) / rows
+        return cast("float", total - captured - float(np.sum(sv[:more] ** 2)) / rows)
 
     more = min(max(0, components - first), len(sv))
     while first + more < KEY_SIZE and more < len(sv) and leaves(more) > KEY_RESIDUAL * total:

@@ -26,13 +26,14 @@ from typing import Any, TypeVar
 
 from celery import Celery, bootsteps, signals
 from celery.exceptions import SoftTimeLimitExceeded
-from kombu import Queue
+from kombu.entity import Queue
 from sqlalchemy.orm import Session
 
 import solver
 from service.core import broker, logs
 from service.core.config import Settings, get_settings
 from service.core.db import UNAVAILABLE, session_scope
+from service.core.tables import JobState
 from service.domain import fits, jobs, search_keys
 from service.worker import warmup
 
@@ -439,13 +440,13 @@ class _Monitor(threading.Thread):
         self.join()
 
 
-def run_job(settings: Settings, job_id: str, worker: str) -> jobs.JobState | None:
+def run_job(settings: Settings, job_id: str, worker: str) -> JobState | None:
     """Claim and run one job; returns its final state, or ``None`` if nothing was claimed."""
     url = settings.database_url
     with session_scope(url) as session:
         claim = jobs.claim(session, job_id, worker)
         if claim is not None and not claim.fresh and jobs.finish_with_reuse(session, claim):
-            return jobs.JobState.succeeded
+            return JobState.succeeded
     if claim is None:
         log.info("job %s is not queued (delivered twice, cancelled or done): skipped", job_id)
         return None
@@ -456,7 +457,7 @@ def run_job(settings: Settings, job_id: str, worker: str) -> jobs.JobState | Non
         logs.job_id.reset(token)
 
 
-def _run_claimed(settings: Settings, claim: jobs.Claim, worker: str) -> jobs.JobState | None:
+def _run_claimed(settings: Settings, claim: jobs.Claim, worker: str) -> JobState | None:
     job_id = claim.job_id
     log.info("job %s: attempt %d on %s", job_id, claim.attempt, worker)
     monitor = _Monitor(settings, claim)
@@ -495,7 +496,7 @@ def _run_claimed(settings: Settings, claim: jobs.Claim, worker: str) -> jobs.Job
         message += " (last progress: " + ", ".join(f"{k}={v}" for k, v in latest.items()) + ")"
     log.warning("job %s failed: %s", job_id, message)
     failed = _store(settings, lambda session: jobs.fail(session, claim, message, progress=latest))
-    return jobs.JobState.failed if failed else None
+    return JobState.failed if failed else None
 
 
 def _store(settings: Settings, write: Callable[[Session], T]) -> T:
