@@ -31,18 +31,23 @@ The automatic-differentiation path (:class:`solver.derivation.autodiff.Dual`) st
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.util
 import os
+import pickle
 import stat
+import subprocess
 import sys
 import types
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import IO, TYPE_CHECKING
 
 import numpy as np
+
+from solver.support.cachedir import user_cache_dir
 
 if TYPE_CHECKING:
     import sympy as sp
@@ -54,14 +59,19 @@ __all__ = [
     "CompileError",
     "Kernels",
     "available",
+    "compile_in_background",
+    "compile_jobs",
+    "compiling",
     "default_cache_dir",
     "expression_key",
     "generate_source",
     "kernels_of",
+    "kernels_ready",
     "libraries_cached",
     "load_kernels",
     "set_default_cache_dir",
     "store_kernels",
+    "using_cache_dir",
 ]
 
 _PREFIX = "armopt_"
@@ -411,28 +421,52 @@ def _in_memory(source: str, key: str) -> types.ModuleType:
 
 
 def _usable(cache_dir: str | None) -> str | None:
-    """``cache_dir`` (created with mode 0700 if missing) if we may load code from it."""
+    """``cache_dir`` (created with mode 0700 if missing) if we may load code from it; None
+    if it cannot be created (a read-only home: the solve goes on without a cache)."""
     if not cache_dir:
         return None
-    os.makedirs(cache_dir, mode=0o700, exist_ok=True)
+    try:
+        os.makedirs(cache_dir, mode=0o700, exist_ok=True)
+    except OSError:
+        return None
     return cache_dir if _trusted(cache_dir) else None
 
 
-_DEFAULT_CACHE_DIR: list[str | None] = [None]
+class _UserDefault:
+    """The initial default: :func:`user_cache_dir`, read when first asked."""
+
+
+_DEFAULT_CACHE_DIR: list[str | None | _UserDefault] = [_UserDefault()]
 
 
 def set_default_cache_dir(cache_dir: str | None) -> None:
-    """The cache directory of calls that name none (initially None: compile in memory).
+    """The cache directory of calls that name none; None: no cache (compile in memory,
+    write nothing), as ``armopt solve --no-cache``.
 
-    For a host process whose solves should all share one cross-process cache without
-    passing it to every call (the test suite shares one per session with its subprocesses).
+    Initially the per-user cache (:func:`user_cache_dir`). For a host process whose solves
+    should all share another cross-process cache without passing it to every call (the
+    test suite shares one per session with its subprocesses).
     """
     _DEFAULT_CACHE_DIR[0] = cache_dir or None
 
 
 def default_cache_dir() -> str | None:
-    """The directory :func:`set_default_cache_dir` set, if any."""
-    return _DEFAULT_CACHE_DIR[0]
+    """The directory :func:`set_default_cache_dir` set, else the per-user cache."""
+    current = _DEFAULT_CACHE_DIR[0]
+    return user_cache_dir() if isinstance(current, _UserDefault) else current
+
+
+@contextlib.contextmanager
+def using_cache_dir(cache_dir: str | None) -> Iterator[None]:
+    """:func:`set_default_cache_dir` inside the block, the former default restored after
+    (``armopt solve --cache-dir D`` and ``--no-cache``: every step of the command, the
+    analysis' derivation records included, reads or writes D, or nothing)."""
+    former = _DEFAULT_CACHE_DIR[0]
+    set_default_cache_dir(cache_dir)
+    try:
+        yield
+    finally:
+        _DEFAULT_CACHE_DIR[0] = former
 
 
 #: The Lagrangian-independent numba code, loaded once per process.
@@ -599,14 +633,22 @@ def _times(t: np.ndarray | float, b: int) -> np.ndarray:
     return _c(np.broadcast_to(np.asarray(t, dtype=float), (b,)))
 
 
+#: ``(key, directory)`` of the kernels :func:`store_kernels` has left, once per process.
+_STORED: set[tuple[str, str]] = set()
+
+
 def store_kernels(kernels: Kernels, cache_dir: str) -> None:
     """Leave the source of kernels compiled in memory in ``cache_dir`` for other processes
-    (with the libraries they run on)."""
+    (with the libraries they run on); once per kernels and directory in a process (every
+    warm solve asks: the checks read the directory)."""
+    if (kernels.key, cache_dir) in _STORED:
+        return
     directory = _usable(cache_dir)
     if directory and _find(directory, kernels.key) is None:
         _write(directory, kernels.key, kernels.source)
     for name in _LIBRARY_NAMES:
         _library(name, directory)
+    _STORED.add((kernels.key, cache_dir))
 
 
 def load_kernels(
@@ -643,9 +685,13 @@ def kernels_of(
         path = _find(directory, key)
         if path is None:
             source = generate()
-            path = _write(directory, key, source)
-        module = _import_file(path)
-        source = source or _verified(path, key)
+            try:
+                path = _write(directory, key, source)
+            except OSError:  # a full disk: compiled in memory below
+                directory = path = None
+        if path is not None:
+            module = _import_file(path)
+            source = source or _verified(path, key)
     if module is None or source is None:
         source = generate()
         module = _in_memory(source, key)
@@ -658,4 +704,122 @@ def kernels_of(
         kernels.series(np.zeros(1), np.ones((kernels.k, m + 1, 1)))
     except NumbaError as exc:
         raise CompileError(f"numba could not compile the Lagrangian {key[:12]}: {exc}") from exc
+    cached = directory if hasattr(module, "__file__") else None
+    if cached and _find(cached, key, _READY, ".txt") is None:
+        with contextlib.suppress(OSError):  # not marked: compiled again by the next process
+            _write(cached, key, f"# armopt kernels ready, key {key}\n", _READY, ".txt")
     return kernels
+
+
+#: Prefix of the marker of kernels whose machine code numba has cached (written once every
+#: entry point has been compiled from, or loaded from, the cache directory).
+_READY = "armoptready_"
+
+
+def kernels_ready(key: str, cache_dir: str | None) -> bool:
+    """Whether loading the kernels of ``key`` from ``cache_dir`` compiles nothing: their
+    source and the libraries are there, verified, with numba's machine code (the marker
+    :func:`kernels_of` leaves after compiling from the directory)."""
+    directory = _usable(cache_dir)
+    return (
+        directory is not None
+        and _find(directory, key, _READY, ".txt") is not None
+        and _find(directory, key) is not None
+        and libraries_cached(directory)
+    )
+
+
+#: Expression keys handed to the background process by this process, and that process.
+_JOBS: set[str] = set()
+_WORKER: list[subprocess.Popen[bytes]] = []
+
+_CHILD = (
+    "import sys; from solver.derivation import kernels; "
+    "kernels.compile_jobs(sys.argv[1], int(sys.argv[2]))"
+)
+
+
+def _job(directory: str, key: str, pid: int) -> str:
+    return os.path.join(directory, f"armoptjob_{key[:32]}_{pid}.pickle")
+
+
+def compile_in_background(
+    key: str, n: int, m: int, payload: Callable[[], bytes], cache_dir: str | None
+) -> bool:
+    """Have the kernels of ``key`` compiled into ``cache_dir`` by a background process, for
+    the next solve of this process or another; returns whether they are queued or being
+    compiled (never without a usable cache directory, nor once their job has failed).
+
+    One background process per process at a time compiles the jobs in turn (the libraries
+    once), so that a run of new Lagrangians (``armopt reproduce``) does not start one
+    compilation each. A job is the pickle of ``(key, n, m, payload())``, ``payload()`` that of
+    ``(F, jet)`` (:class:`solver.formulation.problem.Derivation`), in a file of the cache
+    directory; the process runs at a lower priority, detached (its output discarded), and
+    marks the kernels it compiled ready (:func:`kernels_ready`).
+    """
+    directory = _usable(cache_dir)
+    if directory is None:
+        return False
+    job = _job(directory, key, os.getpid())
+    try:
+        if key not in _JOBS:
+            with open(job, "wb") as fh:
+                fh.write(pickle.dumps((key, n, m, payload())))
+            _JOBS.add(key)
+        elif not os.path.exists(job):
+            return compiling(key)  # taken: being compiled, or failed
+        if not compiling(key):
+            _WORKER[:] = [
+                subprocess.Popen(
+                    [sys.executable, "-c", _CHILD, directory, str(os.getpid())],
+                    start_new_session=True,
+                )
+            ]
+    except OSError:
+        return False
+    return True
+
+
+def compiling(key: str) -> bool:
+    """Whether this process's background process is alive and was given the job of ``key``."""
+    return key in _JOBS and bool(_WORKER) and _WORKER[0].poll() is None
+
+
+def compile_jobs(directory: str, parent: int) -> None:
+    """The background process of :func:`compile_in_background`: takes the jobs of process
+    ``parent`` from ``directory`` one by one (reads, removes, compiles; nothing for kernels
+    that are ready or that another process is compiling) until there are none."""
+    for fd, flags in ((0, os.O_RDONLY), (1, os.O_WRONLY), (2, os.O_WRONLY)):
+        os.dup2(os.open(os.devnull, flags), fd)  # detached: no input, nobody reads its output
+    if _usable(directory) is None:
+        return
+    if hasattr(os, "nice"):
+        os.nice(5)
+    while jobs := sorted(Path(directory).glob(f"armoptjob_*_{parent}.pickle")):
+        with open(jobs[0], "rb") as fh:
+            key, n, m, payload = pickle.loads(fh.read())
+        os.unlink(jobs[0])
+        with open(os.path.join(directory, f"armoptlock_{key[:32]}"), "w") as lock:
+            if _locked(lock) and not kernels_ready(key, directory):
+                with contextlib.suppress(CompileError):  # the parent compiles it, or not
+                    _compile_job(key, n, m, payload, directory)
+
+
+def _compile_job(key: str, n: int, m: int, payload: bytes, directory: str) -> None:
+    with sp.evaluate(False):  # the tree as pickled (Derivation)
+        expr, jet = pickle.loads(payload)
+    symbols = jet.flat(m)
+    kernels_of(key, n, m, lambda: generate_source(expr, symbols, jet.t, n, m, key), directory)
+
+
+def _locked(fh: IO[str]) -> bool:
+    """Take an exclusive lock on an open file without waiting (POSIX; elsewhere: yes)."""
+    try:
+        import fcntl
+    except ImportError:
+        return True
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return False
+    return True
