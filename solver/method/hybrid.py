@@ -40,6 +40,7 @@ from solver.method.shooting import (
     interval_sensitivity,
     multiple_shooting,
 )
+from solver.support import budget
 from solver.support.control import Control
 from solver.support.threads import one_blas_thread
 
@@ -460,6 +461,12 @@ def solve(
     -------
     Solution
 
+    Raises
+    ------
+    solver.support.budget.BudgetExceeded
+        The generation of the compiled kernels was cancelled (``control``) or ran past
+        ``options.time_limit`` (the solve had not started).
+
     Notes
     -----
     BLAS runs on one thread during the solve (:func:`solver.support.threads.one_blas_thread`).
@@ -478,7 +485,8 @@ def _solve(
     """:func:`solve`, its options and control given."""
     run = _Run(problem, time.monotonic())
     control = control.with_time_limit(options.time_limit)
-    lagrangian = compile_problem(problem, cache_dir, backend="lazy")
+    with budget.limited(control.remaining(), control.should_stop):  # kernel generation
+        lagrangian = compile_problem(problem, cache_dir, backend="lazy")
     check_problem(problem, lagrangian, options.seed)
     run.seconds["compile"] = time.monotonic() - run.start
     stage = _parameter_optimization(problem, lagrangian, options, control)
