@@ -45,6 +45,7 @@ nav:
       - Configuration: guide/configuration.md
       - Reliability, access and observability: guide/reliability.md
       - How it works: guide/how-it-works.md
+      - "Extending: a model, a cost, a basis": extending.md
       - Benchmarks: guide/benchmarks.md
       - Search at scale: search-scaling.md
   - "Three-dimensional reaching: the 4-DOF arm": arm4.md

@@ -24,13 +24,14 @@ from solver.derivation.cache import derive
 from solver.derivation.euler_lagrange import compile_problem
 from solver.derivation.from_spec import boundary_values, problem_of
 from solver.derivation.legendre import check_legendre
-from solver.expansion.basis import signature
+from solver.expansion.basis import basis_for, signature
 from solver.expansion.handpath import Frame
 from solver.formulation.anthropometry import scaled, scaled_parameters
 from solver.formulation.costs import COSTS, check_cost, check_determined
-from solver.formulation.models import MODELS
+from solver.formulation.models import MODELS, NotDefined
 from solver.formulation.problem import Problem
 from solver.method.hybrid import Solution, check_problem, solve
+from solver.support.control import Control
 from solver.support.threads import one_blas_thread
 from solver.support.version import __version__
 
@@ -94,6 +95,12 @@ def validate_spec(
             f"(it applies to: {', '.join(sorted(cost.models))})"
         )
     check_determined(spec.model, spec.cost)
+    if spec.solver.basis is not None:
+        try:
+            basis = basis_for(spec.boundary.type, spec.solver.basis)
+            basis.create(cost.order(spec.cost), basis.first_order)
+        except ValueError as exc:
+            raise ValueError(f"solver.basis: {exc}") from None
     boundary_values(spec, MODELS[spec.model.type].n(spec.model), cost.order(spec.cost))
     if spec.cost.type in _USER_BUILT:
         check_cost(spec.model, spec.cost)
@@ -191,6 +198,9 @@ def _analysis(
         return {"t": t.tolist()}
     x, dx, ddx = hand_kinematics(spec, jet, cache_dir)
     out: dict[str, Any] = {"t": t.tolist(), "hand": x.T.tolist(), "speed": speed(dx).tolist()}
+    arm = _arm(spec, t, jet[0])
+    if arm is not None:
+        out["arm"] = arm
     if x.shape[0] == 2:
         kappa = curvature(dx, ddx)
         out["curvature"] = [_finite(k) for k in kappa]
@@ -214,6 +224,22 @@ def _analysis(
             except ValueError:  # the hand ends where it started: no path to expand
                 pass
     return out
+
+
+#: How many instants ``analysis.arm`` draws the arm at.
+ARM_INSTANTS = 5
+
+
+def _arm(spec: ProblemSpec, t: np.ndarray, q: np.ndarray) -> dict[str, Any] | None:
+    """The arm's joints (:meth:`~solver.formulation.models.base.Model.chain`) at
+    :data:`ARM_INSTANTS` evenly spaced samples of ``t`` (``q``: shape (n, K)); ``None`` for a
+    model without links."""
+    pick = np.round(np.linspace(0, t.size - 1, ARM_INSTANTS)).astype(int)
+    try:
+        points = MODELS[spec.model.type].chain(spec.model, q[:, pick])
+    except NotDefined:
+        return None
+    return {"t": t[pick].tolist(), "points": np.moveaxis(points, -1, 0).tolist()}
 
 
 def result_document(
@@ -321,8 +347,7 @@ def result_document(
 def solve_spec(
     spec: ProblemSpec | dict[str, Any],
     *,
-    progress: Callable[[dict], None] | None = None,
-    should_stop: Callable[[], bool] | None = None,
+    control: Control | None = None,
     cache_dir: str | None = None,
 ) -> ResultDocument:
     """Solve a problem spec and return its result document.
@@ -330,19 +355,17 @@ def solve_spec(
     A :class:`~solver.contract.spec.ValidatedSpec` is solved as it is; any other spec is validated
     first (:func:`validate_spec`, once). Never raises for non-convergence (``success`` is
     false and ``status`` says why); raises ``pydantic.ValidationError`` / ``ValueError``
-    for a bad spec. BLAS runs on one thread meanwhile (:func:`one_blas_thread`).
+    for a bad spec. ``control`` receives the stages' progress reports and may cancel the
+    solve (:class:`~solver.support.control.Control`). BLAS runs on one thread meanwhile
+    (:func:`one_blas_thread`).
     """
     with one_blas_thread():
         spec = validate_spec(spec, cache_dir)
         if spec.boundary.type == "discrete" and spec.boundary.redundancy is not None:
-            out = resolve(spec, progress=progress, should_stop=should_stop, cache_dir=cache_dir)
+            out = resolve(spec, control=control, cache_dir=cache_dir)
             return redundancy_document(out, cache_dir)
         solution = solve(
-            problem_of(spec, cache_dir),
-            spec.solver,
-            progress=progress,
-            should_stop=should_stop,
-            cache_dir=cache_dir,
+            problem_of(spec, cache_dir), spec.solver, control=control, cache_dir=cache_dir
         )
         return result_document(spec, solution, cache_dir)
 

@@ -49,7 +49,7 @@ from datetime import timedelta
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+from pydantic import Field, TypeAdapter, ValidationError
 from sqlalchemy import CursorResult, and_, or_, select, update
 from sqlalchemy.orm import Session, undefer
 
@@ -79,7 +79,8 @@ from solver.applications.inverse import (
     share_spread,
     simplex_grid,
 )
-from solver.contract.spec import LIMITS, ModelSpec, ProblemSpec
+from solver.contract.spec import LIMITS, ModelSpec, ProblemSpec, SumSpec
+from solver.contract.unions import Strict as _Strict
 from solver.expansion.projection import SampleError
 from solver.formulation.costs import COSTS
 from solver.formulation.models import MODELS
@@ -131,10 +132,6 @@ class FitError(ValueError):
 
 class FitStopped(Exception):
     """The refinement stopped: the fit was cancelled, or its claim was lost."""
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
 
 
 class FitSamples(_Strict):
@@ -620,7 +617,7 @@ def residual(body: FitRequest, movement: MeasuredMovement) -> dict[str, Any]:
     to compile, and its refits on the window cut at rest (:func:`_window_fit`) and with the
     shoulder moved (:func:`_shoulder_fits`)."""
     spec = validate(body)[0]
-    assert spec.cost.type == "sum"
+    assert isinstance(spec.cost, SumSpec)
     ends = _ends(body, movement.values.shape[0])
     terms = [t.cost for t in spec.cost.terms]
     fitted = residual_fit(
@@ -668,7 +665,7 @@ def refine(
     if body.method == "residual":
         return residual_w.tolist(), {"evaluations": 0, "converged": True}, None
     spec = validate(body)[0]
-    assert spec.cost.type == "sum"
+    assert isinstance(spec.cost, SumSpec)
     predictor = MixturePredictor(spec.model, [t.cost for t in spec.cost.terms], movement)
 
     def objective(w: np.ndarray) -> float | None:

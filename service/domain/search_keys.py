@@ -47,7 +47,7 @@ import json
 import sys
 import time
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from sqlalchemy import and_, case, func, insert, select, tablesample, text, update
@@ -55,7 +55,7 @@ from sqlalchemy.orm import Session
 
 from service.core.db import get_engine, session_scope
 from service.core.tables import Feature, SearchProjection
-from service.domain.features import parse_signature, per_coordinate
+from service.domain.features import order_at, order_of, parse_signature, per_coordinate
 from service.domain.search import (
     KEY_SIZE,
     PURPOSES,
@@ -200,7 +200,7 @@ def _nested(
     captured = float(np.sum((centred @ low_dirs.T) ** 2)) / rows
 
     def leaves(more: int) -> float:
-        return total - captured - float(np.sum(sv[:more] ** 2)) / rows
+        return cast("float", total - captured - float(np.sum(sv[:more] ** 2)) / rows)
 
     more = min(max(0, components - first), len(sv))
     while first + more < KEY_SIZE and more < len(sv) and leaves(more) > KEY_RESIDUAL * total:
@@ -245,7 +245,7 @@ def fit_projection(
     var = full.var(axis=0)  # (n, top)
     residual: dict[int, float] = {}
     for per in range(lowest if order is None else top, top + 1):
-        if basis == "fourier" and per % 2:
+        if order_at(basis, per) is None:
             continue
         prefix = full[:, :, :per].reshape(len(full), -1)
         eig = np.linalg.svd(prefix - prefix.mean(axis=0), compute_uv=False) ** 2 / len(full)
@@ -275,7 +275,7 @@ def fit_projection(
         nested, nested_orders = _nested(full, per, low, components, float(var.sum()))
         if len(nested) <= len(directions):
             directions, orders = nested, nested_orders
-    prefix_order = per - 1 if basis == "jacobi" else per // 2
+    prefix_order = order_of(signature, n * per)
     version = (
         int(
             session.scalar(
@@ -294,7 +294,7 @@ def fit_projection(
         prefix_order=prefix_order,
         mean=mean.tolist(),
         components=directions.tolist(),
-        component_orders=[o - 1 if basis == "jacobi" else o // 2 for o in orders],
+        component_orders=[order_of(signature, n * o) for o in orders],
         recall=None,
         state="building",
         fit={

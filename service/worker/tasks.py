@@ -26,13 +26,14 @@ from typing import Any, TypeVar
 
 from celery import Celery, bootsteps, signals
 from celery.exceptions import SoftTimeLimitExceeded
-from kombu import Queue
+from kombu.entity import Queue
 from sqlalchemy.orm import Session
 
 import solver
 from service.core import broker, logs
 from service.core.config import Settings, get_settings
 from service.core.db import UNAVAILABLE, session_scope
+from service.core.tables import JobState
 from service.domain import fits, jobs, search_keys
 from service.worker import warmup
 from solver.support import budget
@@ -150,6 +151,7 @@ def create_celery(settings: Settings, *, publisher: bool = False) -> Celery:
     never hangs on a broker that is down: the job is stored, and the reaper publishes it
     once the broker is back.
     """
+    settings.import_extensions()  # before the pool processes fork: they inherit the registries
     if broker.is_embedded(settings.broker_url):
         broker.install(settings.broker_polling_interval)
     app = Celery("armopt", broker=settings.broker_url, set_as_current=False)
@@ -472,13 +474,13 @@ class _Monitor(threading.Thread):
         self.join()
 
 
-def run_job(settings: Settings, job_id: str, worker: str) -> jobs.JobState | None:
+def run_job(settings: Settings, job_id: str, worker: str) -> JobState | None:
     """Claim and run one job; returns its final state, or ``None`` if nothing was claimed."""
     url = settings.database_url
     with session_scope(url) as session:
         claim = jobs.claim(session, job_id, worker)
         if claim is not None and not claim.fresh and jobs.finish_with_reuse(session, claim):
-            return jobs.JobState.succeeded
+            return JobState.succeeded
     if claim is None:
         log.info("job %s is not queued (delivered twice, cancelled or done): skipped", job_id)
         return None
@@ -489,7 +491,7 @@ def run_job(settings: Settings, job_id: str, worker: str) -> jobs.JobState | Non
         logs.job_id.reset(token)
 
 
-def _run_claimed(settings: Settings, claim: jobs.Claim, worker: str) -> jobs.JobState | None:
+def _run_claimed(settings: Settings, claim: jobs.Claim, worker: str) -> JobState | None:
     job_id = claim.job_id
     log.info("job %s: attempt %d on %s", job_id, claim.attempt, worker)
     monitor = _Monitor(settings, claim)
@@ -497,8 +499,7 @@ def _run_claimed(settings: Settings, claim: jobs.Claim, worker: str) -> jobs.Job
     try:
         document = solver.solve_spec(
             solver.ValidatedSpec.stored(claim.spec),  # checked at submission: parsed only
-            progress=monitor.report,
-            should_stop=monitor.should_stop,
+            control=solver.Control(progress=monitor.report, should_stop=monitor.should_stop),
             cache_dir=settings.cache_dir,
         )
         # The monitor keeps beating while the result is stored (retried through an outage).
@@ -533,7 +534,7 @@ def _run_claimed(settings: Settings, claim: jobs.Claim, worker: str) -> jobs.Job
         message += " (last progress: " + ", ".join(f"{k}={v}" for k, v in latest.items()) + ")"
     log.warning("job %s failed: %s", job_id, message)
     failed = _store(settings, lambda session: jobs.fail(session, claim, message, progress=latest))
-    return jobs.JobState.failed if failed else None
+    return JobState.failed if failed else None
 
 
 def _store(settings: Settings, write: Callable[[Session], T]) -> T:

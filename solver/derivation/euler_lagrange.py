@@ -33,7 +33,7 @@ import pickle
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -157,7 +157,7 @@ class CompiledLagrangian:
             v, g, h = self.kernels.fgh(t, flat)
             return Dual(v, g[directions], h[directions, directions] if second_order else None)
         duals = Dual.variables(flat[directions], second_order)
-        args: list = list(flat)
+        args: list[Any] = list(flat)
         args[directions] = duals
         out = self._call(t, args)
         if not isinstance(out, Dual):  # F independent of the chosen variables
@@ -226,7 +226,7 @@ class CompiledLagrangian:
 
     def residual(self, t: np.ndarray, jet: np.ndarray) -> np.ndarray:
         """Euler-Lagrange residual ``E_i(t)`` (eq. 2); jet (2m + 1, n, B) -> (n, B)."""
-        return self.momenta(t, jet)[0]
+        return cast("np.ndarray", self.momenta(t, jet)[0])
 
     def residual_scale(self, t: np.ndarray, jet: np.ndarray) -> np.ndarray:
         """Magnitude of the terms of eq. 2, ``sum_r |D^r dF/dq_i^(r)|``; (2m + 1, n, B) -> (n, B).
@@ -234,7 +234,8 @@ class CompiledLagrangian:
         ``E_i`` is their alternating sum; ``E`` divided by this is the relative residual.
         """
         s = self.gradient_series(t, jet)
-        return sum(math.factorial(r) * np.abs(s[r, r]) for r in range(self.m + 1))
+        scale: np.ndarray = sum(math.factorial(r) * np.abs(s[r, r]) for r in range(self.m + 1))
+        return scale
 
     def weight(self, t: np.ndarray, jet: np.ndarray) -> np.ndarray:
         """``W = d^2 F / d(q^(m))^2``, shape (n, n, B) (independent of ``q^(m)``)."""

@@ -61,15 +61,16 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 from scipy.stats import chi2
 from scipy.stats import f as f_dist
 
 from solver.expansion.basis import (
+    BASES,
     LAYOUT_VERSION,
-    FourierBasis,
+    Basis,
     JacobiBasis,
     boundary_polynomial,
     signature,
@@ -126,7 +127,8 @@ class Projection:
 
     Attributes
     ----------
-    basis : "jacobi" or "fourier"
+    basis : str
+        A key of :data:`~solver.expansion.basis.BASES` (``"jacobi"``, ``"fourier"``, ...).
     m : int
         Order of the Jacobi basis (1 for hand paths; the cost's m for joint trajectories;
         for Fourier, the m the stored movements were computed with, part of the signature).
@@ -155,10 +157,10 @@ class Projection:
     order: int
     values: list[list[float]]
     kind: str = "joint"
-    order_rule: dict = field(default_factory=dict)
+    order_rule: dict[str, Any] = field(default_factory=dict)
     rms_residual: float = 0.0
     abscissa: str | None = None
-    frame: dict | None = None
+    frame: dict[str, Any] | None = None
     #: The expansion at the samples, shaped like them (joint values, or hand x-y); not part
     #: of :meth:`as_dict`.
     fitted: np.ndarray | None = field(default=None, repr=False, compare=False)
@@ -177,7 +179,7 @@ class Projection:
         """The flat feature vector (coordinate-major)."""
         return [v for row in self.values for v in row]
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         """The shape of the result JSON's ``coefficients`` block plus the fit figures."""
         out = {
             "kind": self.kind,
@@ -329,19 +331,19 @@ def _fit(phi: np.ndarray, resid: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """Weighted least squares ``min sum_j w_j |resid_j - phi_j c|^2``; returns (n, size)."""
     s = np.sqrt(weights)[:, None]
     coef, *_ = np.linalg.lstsq(phi * s, resid.T * s, rcond=None)
-    return coef.T
+    return cast("np.ndarray", coef.T)
 
 
-def _min_points(basis: str, order: int) -> int:
+def _min_points(basis: type[Basis], order: int) -> int:
     """Samples needed for ``order``: the unknowns plus the two end samples."""
-    return (order + 1 if basis == "jacobi" else 2 * order) + 2
+    return basis.size_of(order) + 2
 
 
 def project_trajectory(
     t: object,
     values: object,
     *,
-    basis: Literal["jacobi", "fourier"] = "jacobi",
+    basis: str = "jacobi",
     m: int = 3,
     order: int | None = None,
     duration: float | None = None,
@@ -360,7 +362,11 @@ def project_trajectory(
         ``t[0] + duration``.
     values : array_like, shape (n, K)
         ``q_i(t_j)``, one row per coordinate.
-    basis : "jacobi" (discrete, eq. 5) or "fourier" (rhythmic, eq. 17)
+    basis : str
+        A key of :data:`~solver.expansion.basis.BASES`: "jacobi" (discrete, eq. 5),
+        "fourier" (rhythmic, eq. 17) or a registered one. A basis for discrete movements
+        gets the boundary polynomial as its particular part, any other the line from the
+        first to the last sample.
     m : int
         Order of the Jacobi basis (the cost's highest derivative); with ``fourier`` it only
         names the signature.
@@ -385,8 +391,9 @@ def project_trajectory(
     """
     t, q = check_samples(t, values)
     n = q.shape[0]
-    if basis not in ("jacobi", "fourier"):
-        raise SampleError(f"basis must be 'jacobi' or 'fourier', got {basis!r}")
+    cls = BASES.get(basis)
+    if cls is None:
+        raise SampleError(f"basis must be one of {', '.join(map(repr, BASES))}, got {basis!r}")
     if m < 1:
         raise SampleError(f"m must be at least 1, got {m}")
     T = float(t[-1] - t[0]) if duration is None else float(duration)
@@ -395,16 +402,16 @@ def project_trajectory(
     tau = (t - t[0]) / T
     if tau[-1] > 1.0 + 1e-9:
         raise SampleError(f"samples run past the duration: t[-1] - t[0] = {t[-1] - t[0]:g} > {T:g}")
-    if order is not None and t.size < _min_points(basis, order):
+    if order is not None and t.size < _min_points(cls, order):
         raise SampleError(
             f"too few samples for order {order}: {t.size} given, at least "
-            f"{_min_points(basis, order)} needed"
+            f"{_min_points(cls, order)} needed"
         )
-    if order is None and t.size < _min_points(basis, 0 if basis == "jacobi" else 1) + 1:
+    if order is None and t.size < _min_points(cls, cls.first_order) + 1:
         raise SampleError(f"too few samples to choose an order: {t.size} given")
     noise = check_movement(t, q)
 
-    if basis == "jacobi":
+    if "discrete" in cls.boundary:
         rows = []
         for given, name in ((start_derivatives, "start"), (end_derivatives, "end")):
             d = np.zeros((m - 1, n)) if given is None else np.asarray(given, dtype=float)
@@ -422,16 +429,13 @@ def project_trajectory(
     resid = q - particular.T
     weights = _trapezoid_weights(tau)
 
-    def make(order_: int) -> JacobiBasis | FourierBasis:
-        return JacobiBasis(m, order_) if basis == "jacobi" else FourierBasis(order_)
-
     def fit(order_: int) -> tuple[np.ndarray, np.ndarray]:
-        phi = make(order_).matrix(tau, 0)
+        phi = cls.create(m, order_).matrix(tau, 0)
         coef = _fit(phi, resid, weights)
         return coef, coef @ phi.T  # (n, size), fitted remainder (n, K)
 
-    first = 0 if basis == "jacobi" else 1
-    highest = _highest(basis, t.size, order_max, first)
+    first = cls.first_order
+    highest = _highest(cls, t.size, order_max, first)
     coef, fitted, info = choose_order(fit, resid, first, highest, noise, order, threshold, rule)
     rms = float(np.sqrt(np.mean((resid - fitted) ** 2)))
     return Projection(
@@ -508,7 +512,7 @@ def rest_end_values(
     return coef[:, 0].copy(), coef[:, 1].copy(), order if order is not None else best
 
 
-def _highest(basis: str, samples: int, order_max: int, first: int) -> int:
+def _highest(basis: type[Basis], samples: int, order_max: int, first: int) -> int:
     """The highest order the samples allow, at most ``order_max``."""
     highest = first
     while highest + 1 <= order_max and _min_points(basis, highest + 1) <= samples:
@@ -525,7 +529,7 @@ def choose_order(
     order: int | None = None,
     threshold: float = DEFAULT_THRESHOLD,
     rule: OrderRule = "auto",
-) -> tuple[np.ndarray, np.ndarray, dict]:
+) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """The expansion order of noisy or clean samples, and how it was found.
 
     Parameters
@@ -573,7 +577,7 @@ def choose_order(
 
     sigma = noise.sigma
 
-    def done(order_: int, **figures: object) -> tuple[np.ndarray, np.ndarray, dict]:
+    def done(order_: int, **figures: object) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
         info = {"order": order_, "rule": rule, "noise": sigma, "at_cap": False, **figures}
         return *get(order_), info
 
@@ -586,7 +590,7 @@ def choose_order(
 
         def ratio(order_: int) -> float:
             dof = max(residuals - get(order_)[0].size, 1)
-            return rss(order_) / dof / max(sigma**2, 1e-300)
+            return float(rss(order_) / dof / max(sigma**2, 1e-300))
 
         for order_ in range(first, highest + 1):
             dof = max(residuals - get(order_)[0].size, 1)

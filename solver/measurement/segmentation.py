@@ -34,7 +34,7 @@ All lengths in metres, times in seconds, speeds in m/s.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from scipy.signal import butter, find_peaks, sosfiltfilt
@@ -310,7 +310,7 @@ def marker_noise(positions: object) -> float:
 def hand_speed(t: object, positions: object, cutoff: float = 6.0) -> np.ndarray:
     """Speed of the low-passed positions (m/s), shape (K,) (module notes, step 1)."""
     t_, p = _samples(t, positions)
-    return np.linalg.norm(_velocity(t_, p, cutoff), axis=1)
+    return cast("np.ndarray", np.linalg.norm(_velocity(t_, p, cutoff), axis=1))
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol, cast
 
 import numpy as np
 
@@ -189,7 +189,7 @@ class ConjugatePoints:
 
 
 def _symmetric(a: np.ndarray) -> np.ndarray:
-    return 0.5 * (a + a.T)
+    return cast("np.ndarray", 0.5 * (a + a.T))
 
 
 def _index(a: np.ndarray) -> int:

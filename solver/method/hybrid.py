@@ -14,16 +14,15 @@ from __future__ import annotations
 
 import abc
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 
 from solver.contract.spec import LIMITS, SolverOptions
 from solver.contract.status import Stage, Status, message
 from solver.derivation.euler_lagrange import CompiledLagrangian, compile_problem
-from solver.expansion.basis import Expansion, boundary_polynomial
+from solver.expansion.basis import Expansion, basis_for, boundary_polynomial
 from solver.formulation.problem import Boundary, BoundaryKind, Problem
 from solver.method.certificate import Certificate, certify
 from solver.method.dense_output import DenseFlow
@@ -42,6 +41,7 @@ from solver.method.shooting import (
     multiple_shooting,
 )
 from solver.support import budget
+from solver.support.control import Control
 from solver.support.threads import one_blas_thread
 
 __all__ = [
@@ -69,7 +69,7 @@ class Trajectory(abc.ABC):
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         """``q(t)``; shape (n, K)."""
-        return self.jet(t, 0)[0]
+        return cast("np.ndarray", self.jet(t, 0)[0])
 
 
 class SeriesTrajectory(Trajectory):
@@ -189,7 +189,7 @@ class StageReport:
     boundary_residual: float | None = None
     status: Status = Status.CONVERGED
     message: str = ""
-    history: list = field(default_factory=list)
+    history: list[Any] = field(default_factory=list)
     emax_flow: float | None = None
     relative_residual: float | None = None
     relative_residual_floor: float | None = None
@@ -198,7 +198,7 @@ class StageReport:
     cost_error: float | None = None
     intervals: int | None = None
     substeps: int | None = None
-    refinements: list = field(default_factory=list)
+    refinements: list[dict[str, Any]] = field(default_factory=list)
     integration: Status | None = None
     integration_message: str = ""
 
@@ -430,21 +430,26 @@ def solve(
     problem: Problem,
     options: SolverOptions | None = None,
     *,
-    progress: Callable[[dict], None] | None = None,
-    should_stop: Callable[[], bool] | None = None,
+    control: Control | None = None,
     cache_dir: str | None = None,
 ) -> Solution:
     """Solve a variational problem by the hybrid method (Fig. 1).
+
+    The stages: the Lagrangian is compiled and checked (:func:`check_problem`), the
+    parameter optimization minimizes eq. 23 (:func:`_parameter_optimization`), multiple
+    shooting solves the Euler-Lagrange boundary-value problem from its trajectory, refining
+    the grid until the integration error is within ``options.tol``
+    (:func:`_shoot_accurately`), and the second variation certifies the stationary point
+    (:func:`_verdict`).
 
     Parameters
     ----------
     problem : Problem
     options : SolverOptions, optional
-    progress : callable, optional
-        Receives dicts ``{"stage": ..., "order": N}`` or ``{"stage": ..., "iteration": k,
-        "residual": r}`` between iterations.
-    should_stop : callable, optional
-        Polled between iterations; True ends the solve with status CANCELLED.
+    control : Control, optional
+        Progress reports (``{"stage": ..., "order": N}`` or ``{"stage": ..., "iteration": k,
+        "residual": r}`` between iterations), cancel (status CANCELLED) and deadline; the
+        deadline is the earlier of its own and ``options.time_limit`` from now.
     cache_dir : str, optional
         Where compiled Lagrangians are kept across processes (default: the per-user cache,
         :func:`solver.derivation.kernels.default_cache_dir`). A Lagrangian whose numba
@@ -459,7 +464,7 @@ def solve(
     Raises
     ------
     solver.support.budget.BudgetExceeded
-        The generation of the compiled kernels was cancelled (``should_stop``) or ran past
+        The generation of the compiled kernels was cancelled (``control``) or ran past
         ``options.time_limit`` (the solve had not started).
 
     Notes
@@ -471,48 +476,111 @@ def solve(
     See ``examples/msd-m3.json`` and :func:`solver.pipeline.solve_spec`.
     """
     with one_blas_thread():
-        return _solve(problem, options or SolverOptions(), progress, should_stop, cache_dir)
+        return _solve(problem, options or SolverOptions(), control or Control(), cache_dir)
 
 
 def _solve(
-    problem: Problem,
-    options: SolverOptions,
-    progress: Callable[[dict], None] | None,
-    should_stop: Callable[[], bool] | None,
-    cache_dir: str | None,
+    problem: Problem, options: SolverOptions, control: Control, cache_dir: str | None
 ) -> Solution:
-    """:func:`solve`, its options given."""
-    start = time.monotonic()
-    deadline = start + options.time_limit if options.time_limit else None
-    with budget.limited(options.time_limit or None, should_stop):  # kernel generation
+    """:func:`solve`, its options and control given."""
+    run = _Run(problem, time.monotonic())
+    control = control.with_time_limit(options.time_limit)
+    with budget.limited(control.remaining(), control.should_stop):  # kernel generation
         lagrangian = compile_problem(problem, cache_dir, backend="lazy")
     check_problem(problem, lagrangian, options.seed)
-    compiled = time.monotonic()
-    m, n, T = problem.m, problem.n, problem.duration
-    kind = problem.boundary.kind
-    make = make_expansion_factory(kind.value, m, _particular(problem), T)
-    order_min = 0 if kind is BoundaryKind.DISCRETE else 1
-    po: ParamOptResult = optimize_coefficients(
+    run.seconds["compile"] = time.monotonic() - run.start
+    stage = _parameter_optimization(problem, lagrangian, options, control)
+    po, po_report = stage.paramopt, stage.paramopt_report
+    run.seconds["paramopt"] = po_report.seconds
+    po_traj = SeriesTrajectory(po.expansion, po.coefficients)
+    if po.stopped:  # cancelled, time_limit or unbounded: the solve ends with that status
+        detail = f" ({po.message})" if po.status is Status.UNBOUNDED else ""
+        return run.finish(stage, po.status, po_traj, po.cost, po_report.emax, None, detail)
+    if not options.shooting:
+        return run.finish(stage, Status.PARAMOPT_ONLY, po_traj, po.cost, po_report.emax, None)
+    return _shooting(run, stage, po_traj, options, control)
+
+
+@dataclass
+class _Run:
+    """The problem of a solve, when it started and the seconds of its stages."""
+
+    problem: Problem
+    start: float
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    def finish(
+        self,
+        stage: _Stages,
+        status: Status,
+        traj: Trajectory,
+        cost: float,
+        e: float,
+        sh: StageReport | None,
+        detail: str = "",
+        cert: Certificate | None = None,
+    ) -> Solution:
+        """The :class:`Solution` of the stages run so far."""
+        self.seconds["total"] = time.monotonic() - self.start
+        return Solution(
+            success=status is Status.CONVERGED,
+            status=status,
+            message=message(status, Stage.SOLVE, detail),
+            cost=cost,
+            emax=e,
+            paramopt=stage.paramopt_report,
+            shooting=sh,
+            trajectory=traj,
+            expansion=stage.paramopt.expansion,
+            problem=self.problem,
+            lagrangian=stage.lagrangian,
+            seconds=self.seconds,
+            emax_times=stage.emax_times,
+            certificate=cert,
+        )
+
+
+class _Stages(NamedTuple):
+    """What the parameter optimization hands to the later stages."""
+
+    lagrangian: CompiledLagrangian
+    paramopt: ParamOptResult
+    paramopt_report: StageReport
+    emax_times: np.ndarray
+    paramopt_cost: float
+    paramopt_cost_error: float
+
+
+def _parameter_optimization(
+    problem: Problem, lagrangian: CompiledLagrangian, options: SolverOptions, control: Control
+) -> _Stages:
+    """Eq. 23 minimized over increasing orders in the solve's basis (sec. 2.2), with its
+    stage report, the times its eq. 58 was evaluated at and its trajectory's accurate cost
+    (:func:`~solver.method.integration_error.cost_quadrature`)."""
+    started = time.monotonic()
+    kind = problem.boundary.kind.value
+    make = make_expansion_factory(
+        kind, problem.m, _particular(problem), problem.duration, options.basis
+    )
+    po = optimize_coefficients(
         lagrangian,
         make,
-        order_min=min(order_min, options.order_max),
+        order_min=min(basis_for(kind, options.basis).first_order, options.order_max),
         order_max=options.order_max,
         order_step=options.order_step,
         max_iter=options.bfgs_max_iter,
         seed=options.seed,
         method=options.paramopt,
         quadrature_points=options.quadrature_points,
-        progress=progress,
-        should_stop=should_stop,
-        deadline=deadline,
+        control=control,
     )
-    po_traj = SeriesTrajectory(po.expansion, po.coefficients)
-    po_times = emax_times(T, options.intervals)
-    po_cost, po_cost_error = cost_quadrature(lagrangian, po_traj.jet, T)
-    po_report = StageReport(
+    traj = SeriesTrajectory(po.expansion, po.coefficients)
+    times = emax_times(problem.duration, options.intervals)
+    cost, cost_error = cost_quadrature(lagrangian, traj.jet, problem.duration)
+    report = StageReport(
         cost=po.cost,
-        emax=emax(lagrangian, po_traj, po_times),
-        seconds=time.monotonic() - compiled,
+        emax=emax(lagrangian, traj, times),
+        seconds=time.monotonic() - started,
         iterations=po.iterations,
         order=po.order,
         status=po.status,
@@ -520,59 +588,28 @@ def _solve(
             po.status, Stage.PARAMOPT, "" if po.status is Status.CONVERGED else f" ({po.message})"
         ),
         history=po.history,
-        quadrature_error=abs(po.cost - po_cost) + po_cost_error,
+        quadrature_error=abs(po.cost - cost) + cost_error,
     )
-    seconds = {"compile": compiled - start, "paramopt": po_report.seconds}
+    return _Stages(lagrangian, po, report, times, cost, cost_error)
 
-    def finish(
-        status: Status,
-        traj: Trajectory,
-        cost: float,
-        e: float,
-        sh: StageReport | None,
-        detail: str = "",
-    ) -> Solution:
-        seconds["total"] = time.monotonic() - start
-        return Solution(
-            success=status is Status.CONVERGED,
-            status=status,
-            message=message(status, Stage.SOLVE, detail),
-            cost=cost,
-            emax=e,
-            paramopt=po_report,
-            shooting=sh,
-            trajectory=traj,
-            expansion=po.expansion,
-            problem=problem,
-            lagrangian=lagrangian,
-            seconds=seconds,
-            emax_times=po_times,
-        )
 
-    if po.stopped:  # cancelled, time_limit or unbounded: the solve ends with that status
-        detail = f" ({po.message})" if po.status is Status.UNBOUNDED else ""
-        return finish(po.status, po_traj, po.cost, po_report.emax, None, detail)
-    if not options.shooting:
-        return finish(Status.PARAMOPT_ONLY, po_traj, po.cost, po_report.emax, None)
-
+def _shooting(
+    run: _Run, stage: _Stages, start: Trajectory, options: SolverOptions, control: Control
+) -> Solution:
+    """Multiple shooting from the parameter-optimization trajectory ``start`` (eq. 46) to
+    the accuracy of ``options.tol``, its stage report, and the solve's verdict."""
+    problem, lagrangian = run.problem, stage.lagrangian
     sh_start = time.monotonic()
-    bc = BoundaryConditions.build(kind, m, n, problem.boundary.start, problem.boundary.end)
-    shot = _shoot_accurately(
-        lagrangian,
-        T,
-        bc,
-        po_traj,
-        options,
-        progress=progress,
-        should_stop=should_stop,
-        deadline=deadline,
+    bc = BoundaryConditions.build(
+        problem.boundary.kind, problem.m, problem.n, problem.boundary.start, problem.boundary.end
     )
-    sh, traj, ierr, t_nodes = shot.result, shot.trajectory, shot.error, shot.trajectory.times
-    p, substeps = len(t_nodes) - 1, shot.trajectory.substeps
-    times = emax_times(T, p)
+    shot = _shoot_accurately(lagrangian, problem.duration, bc, start, options, control)
+    sh, traj, ierr = shot.result, shot.trajectory, shot.error
+    p, substeps = len(traj.times) - 1, traj.substeps
+    times = emax_times(problem.duration, p)
     cost = sh.cost
     e = emax(lagrangian, traj, times)
-    nodejets = NodeJetTrajectory(lagrangian, t_nodes, sh.nodes, problem.boundary)
+    nodejets = NodeJetTrajectory(lagrangian, traj.times, sh.nodes, problem.boundary)
     rel, floor = relative_residual(lagrangian, nodejets, traj, times)
     sh_report = StageReport(
         cost=cost,
@@ -593,42 +630,52 @@ def _solve(
         substeps=substeps,
         refinements=shot.refinements,
     )
-    status = final_status(
-        sh.status, cost, po_cost, po_cost_error + (ierr.cost if ierr is not None else 0.0)
-    )
+    status, detail, cert = _verdict(stage, problem.boundary.kind, shot, sh_report, options.tol)
+    sh_report.seconds = time.monotonic() - sh_start
+    run.seconds["shooting"] = sh_report.seconds
+    if cert is not None:
+        run.seconds["certificate"] = cert.seconds
+    return run.finish(stage, status, traj, cost, e, sh_report, detail, cert)
+
+
+def _verdict(
+    stage: _Stages, kind: BoundaryKind, shot: _Shot, report: StageReport, tol: float
+) -> tuple[Status, str, Certificate | None]:
+    """Status, message detail and certificate of a solve that reached shooting: the
+    shooting status against the parameter-optimization cost (:func:`final_status`), then
+    the integration-error control (``report.integration``), then the second variation
+    (:func:`~solver.method.certificate.certify`, :func:`_reconcile`)."""
+    sh, ierr = shot.result, shot.error
+    p, substeps = len(shot.trajectory.times) - 1, shot.trajectory.substeps
+    error = stage.paramopt_cost_error + (ierr.cost if ierr is not None else 0.0)
+    status = final_status(sh.status, sh.cost, stage.paramopt_cost, error)
     detail = f": {sh.reason}" if sh.reason else ""
     cert: Certificate | None = None
     integration = Status.CONVERGED
     if shot.timed_out:
         integration = status = Status.TIME_LIMIT
         detail = " (while refining a grid too coarse for the tolerance)"
-    elif ierr is not None and not ierr.within(options.tol, cost):
+    elif ierr is not None and not ierr.within(tol, sh.cost):
         integration = status = Status.TOO_COARSE
         detail = (
             f": estimated global integration error {ierr.q:.3g} rad ({ierr.relative_q():.3g} of "
             f"its scale {ierr.scale:.3g} rad for the amplitude {ierr.amplitude:.3g} rad), "
             f"cost error {ierr.cost:.3g} with {p} intervals x {substeps} substeps (relative "
-            f"tolerance {options.tol:g}); raise solver.intervals"
+            f"tolerance {tol:g}); raise solver.intervals"
         )
     elif ierr is not None:
-        cert = certify(lagrangian, kind, traj, ierr.phi, po.expansion)
+        cert = certify(stage.lagrangian, kind, shot.trajectory, ierr.phi, stage.paramopt.expansion)
         status, detail, cert = _reconcile(status, cert)
     if ierr is not None:  # the error is estimated once shooting has converged
-        sh_report.integration = integration
-        sh_report.integration_message = message(
+        report.integration = integration
+        report.integration_message = message(
             integration,
             Stage.INTEGRATION,
             f": {ierr.q:.3g} rad ({ierr.relative_q():.3g} of its scale "
             f"{ierr.scale:.3g} rad), cost {ierr.cost:.3g} with {p} intervals x {substeps} "
-            f"substeps (relative tolerance {options.tol:g})",
+            f"substeps (relative tolerance {tol:g})",
         )
-    sh_report.seconds = time.monotonic() - sh_start
-    seconds["shooting"] = sh_report.seconds
-    if cert is not None:
-        seconds["certificate"] = cert.seconds
-    sol = finish(status, traj, cost, e, sh_report, detail)
-    sol.certificate = cert
-    return sol
+    return status, detail, cert
 
 
 class _Shot(NamedTuple):
@@ -639,7 +686,7 @@ class _Shot(NamedTuple):
     error: IntegrationError | None
     iterations: int
     history: list[float]
-    refinements: list[dict]
+    refinements: list[dict[str, Any]]
     timed_out: bool
 
 
@@ -649,10 +696,7 @@ def _shoot_accurately(
     bc: BoundaryConditions,
     start: Trajectory,
     options: SolverOptions,
-    *,
-    progress: Callable[[dict], None] | None,
-    should_stop: Callable[[], bool] | None,
-    deadline: float | None,
+    control: Control,
 ) -> _Shot:
     """Multiple shooting from ``start`` (eq. 46), refined until the integration error is
     within ``options.tol`` (:mod:`solver.method.integration_error`) or the grid is at its limits."""
@@ -660,7 +704,7 @@ def _shoot_accurately(
     p, substeps = options.intervals, options.substeps
     t_nodes = np.linspace(0.0, T, p + 1)
     guess = lagrangian.canonical_from_jet(t_nodes, start.jet(t_nodes, 2 * m - 1)).T
-    refinements: list[dict] = []
+    refinements: list[dict[str, Any]] = []
     iterations, history = 0, list[float]()
     while True:
         sh = multiple_shooting(
@@ -671,9 +715,7 @@ def _shoot_accurately(
             substeps=substeps,
             tol=options.tol,
             max_iter=options.newton_max_iter,
-            progress=progress,
-            should_stop=should_stop,
-            deadline=deadline,
+            control=control,
         )
         iterations, history = iterations + sh.iterations, history + sh.history
         traj = FlowTrajectory(lagrangian, t_nodes, sh.nodes, substeps)
@@ -721,7 +763,7 @@ def _shoot_accurately(
                 "cost_error": ierr.cost,
             }
         )
-        timed_out = deadline is not None and time.monotonic() > deadline
+        timed_out = control.past_deadline()
         if timed_out or finer is None:
             return _Shot(sh, traj, ierr, iterations, history, refinements, timed_out)
         substeps, p_new = finer

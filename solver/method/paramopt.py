@@ -24,7 +24,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -34,8 +34,9 @@ if TYPE_CHECKING:
 from solver.contract.status import Status
 from solver.derivation.autodiff import Dual
 from solver.derivation.euler_lagrange import CompiledLagrangian
-from solver.expansion.basis import Expansion, FourierBasis, JacobiBasis, gauss_legendre
+from solver.expansion.basis import Expansion, basis_for, gauss_legendre
 from solver.method.stopping import IterationMonitor, unbounded_direction
+from solver.support.control import Control
 
 __all__ = [
     "COEFFICIENT_TOL",
@@ -193,7 +194,7 @@ class ExpansionCost:
         h = (d.hessian * self.weights).reshape(m1, n, m1, n, -1)  # (r, i, s, j, q)
         left = np.einsum("risjq,sqp->riqjp", h, self.mats, optimize=True)
         out = np.einsum("rql,riqjp->iljp", self.mats, left, optimize=True)
-        return out.reshape(n * size, n * size)
+        return cast("np.ndarray", out.reshape(n * size, n * size))
 
 
 @dataclass
@@ -349,9 +350,7 @@ def optimize_coefficients(
     seed: int = 0,
     method: str = "newton",
     quadrature_points: int | None = None,
-    progress: Callable[[dict], None] | None = None,
-    should_stop: Callable[[], bool] | None = None,
-    deadline: float | None = None,
+    control: Control | None = None,
 ) -> ParamOptResult:
     """Successive minimization of eq. 23 over increasing orders N (sec. 2.2).
 
@@ -374,13 +373,10 @@ def optimize_coefficients(
         every order of the ladder, as in the paper.
     quadrature_points : int, optional
         Gauss-Legendre points; default grows with N.
-    progress : callable, optional
-        Called with ``{"stage": "paramopt", "order": N, "cost": C}`` after each order.
-    should_stop : callable, optional
-        Polled after every iteration; True stops with ``cancelled=True``.
-    deadline : float, optional
-        ``time.monotonic()`` value of the time limit, checked after every iteration
-        (``stopped="time_limit"``).
+    control : Control, optional
+        Receives ``{"stage": "paramopt", "order": N, "cost": C}`` after each order; its
+        cancel check and deadline are asked after every iteration (``stopped`` is
+        ``"cancelled"`` or ``"time_limit"``).
 
     Notes
     -----
@@ -406,7 +402,8 @@ def optimize_coefficients(
     iterations = 0
     result = None
     expansion = make_expansion(orders[0])
-    monitor = IterationMonitor(should_stop, deadline)
+    control = control or Control()
+    monitor = IterationMonitor(control)
     for order in orders:
         expansion = make_expansion(order)
         n, size = expansion.n, expansion.basis.size
@@ -442,8 +439,7 @@ def optimize_coefficients(
         coeffs = unpack(result.x, n).copy()
         iterations += int(result.nit)
         history.append((order, float(result.fun)))
-        if progress:
-            progress({"stage": "paramopt", "order": order, "cost": float(result.fun)})
+        control.report(stage="paramopt", order=order, cost=float(result.fun))
         reason = monitor.reason or monitor.check()
         if reason in ("", "runaway") and not result.success:
             unbounded, lam = unbounded_direction(fun, result.x)
@@ -502,9 +498,10 @@ def _status(result: NewtonResult | OptimizeResult) -> Status:
 
 
 def make_expansion_factory(
-    kind: str, m: int, particular: np.ndarray, duration: float
+    kind: str, m: int, particular: np.ndarray, duration: float, basis: str | None = None
 ) -> Callable[[int], Expansion]:
-    """``N -> Expansion`` for the discrete (Jacobi, eq. 5) or rhythmic (Fourier, eq. 17) scheme."""
-    if kind == "discrete":
-        return lambda order: Expansion(JacobiBasis(m, order), particular, duration)
-    return lambda order: Expansion(FourierBasis(order), particular, duration)
+    """``N -> Expansion`` in the basis for the boundary type ``kind``: ``basis`` by name, or
+    the registered default (:func:`~solver.expansion.basis.basis_for`: Jacobi, eq. 5, for
+    discrete movements; Fourier, eq. 17, for rhythmic ones)."""
+    cls = basis_for(kind, basis)
+    return lambda order: Expansion(cls.create(m, order), particular, duration)

@@ -17,7 +17,7 @@ import pytest
 from conftest import EXAMPLES, ROOT, table1_spec
 from threadpoolctl import threadpool_info, threadpool_limits
 
-from solver import build_problem, compile_lagrangian, solve_spec
+from solver import Control, build_problem, compile_lagrangian, solve_spec
 from solver.derivation import kernels
 from solver.derivation.kernels import using_cache_dir
 from solver.support.cachedir import platform_cache_dir, user_cache_dir
@@ -168,7 +168,7 @@ def test_a_solve_runs_on_one_blas_thread_and_restores_the_limits() -> None:
         seen.extend(lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas")
 
     with threadpool_limits(limits=2, user_api="blas"):
-        solve_spec(table1_spec(1, order_max=4, intervals=20), progress=progress)
+        solve_spec(table1_spec(1, order_max=4, intervals=20), control=Control(progress=progress))
         after = [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]
     assert seen and set(seen) == {1}
     assert set(after) == {2}

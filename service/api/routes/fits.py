@@ -4,13 +4,14 @@
 from __future__ import annotations
 
 import logging
-from typing import Annotated, Any
+from typing import Annotated
 
 from fastapi import APIRouter, Query, Response
 from fastapi.concurrency import run_in_threadpool
 
 from service.api.deps import PublisherDep, SettingsDep, ValidatorDep
 from service.api.errors import Invalid, NotFound
+from service.api.schemas.fits import FitOut, FitPage, FitRequest
 from service.core.config import Settings
 from service.core.db import session_scope
 from service.domain import fits
@@ -22,27 +23,28 @@ log = logging.getLogger(__name__)
 router = APIRouter(prefix="/fits", tags=["fits"])
 
 
-def _load(settings: Settings, fit_id: str) -> dict[str, Any]:
+def _load(settings: Settings, fit_id: str) -> FitOut:
     with session_scope(settings.database_url) as session:
         out = fits.report(session, fit_id)
     if out is None:
         raise NotFound(f"no fit {fit_id!r}")
-    return out
+    return FitOut.model_validate(out)
 
 
 @router.post(
     "",
     status_code=202,
+    response_model=FitOut,
     summary="Start a fit",
     responses={422: {"description": "Bad samples, terms, model or grid (the field is named)."}},
 )
 async def create_fit(
-    body: fits.FitRequest,
+    body: FitRequest,
     response: Response,
     settings: SettingsDep,
     publisher: PublisherDep,
     validator: ValidatorDep,
-) -> dict[str, Any]:
+) -> FitOut:
     """Which mixture of the candidate ``terms`` explains the measured movement (``samples``,
     or the stored movement ``movement_id``, whose model is the default): the ``residual``
     (single-level), ``bilevel`` (d_AB over the simplex, fanned out as jobs) or ``auto``
@@ -59,7 +61,7 @@ async def create_fit(
     return await run_in_threadpool(_load, settings, message[0])
 
 
-def _with_samples(settings: Settings, body: fits.FitRequest) -> fits.FitRequest:
+def _with_samples(settings: Settings, body: FitRequest) -> FitRequest:
     with session_scope(settings.database_url) as session:
         try:
             return fits.from_movement(session, body)
@@ -67,33 +69,35 @@ def _with_samples(settings: Settings, body: fits.FitRequest) -> fits.FitRequest:
             raise Invalid(str(exc), field=exc.field) from exc
 
 
-def _checked(body: fits.FitRequest) -> None:
+def _checked(body: FitRequest) -> None:
     try:
         fits.validate(body)
     except fits.FitError as exc:
         raise Invalid(str(exc), field=exc.field) from exc
 
 
-def _store(settings: Settings, body: fits.FitRequest) -> tuple[str, str]:
+def _store(settings: Settings, body: FitRequest) -> tuple[str, str]:
     with session_scope(settings.database_url) as session:
         return fits.task_message(fits.create(session, body))
 
 
-@router.get("", summary="List fits")
+@router.get("", response_model=FitPage, summary="List fits")
 def list_fits(
     settings: SettingsDep,
     limit: Annotated[int, Query(ge=1, le=200)] = 50,
     movement_id: Annotated[
         str | None, Query(max_length=36, description="Only the fits of this stored movement.")
     ] = None,
-) -> dict[str, Any]:
+) -> FitPage:
     """The newest fits first, with their verdict, state and raw weights."""
     with session_scope(settings.database_url) as session:
-        return {"items": fits.list_fits(session, limit, movement_id=movement_id)}
+        return FitPage.model_validate(
+            {"items": fits.list_fits(session, limit, movement_id=movement_id)}
+        )
 
 
-@router.get("/{fit_id}", summary="Get a fit")
-def get_fit(fit_id: str, settings: SettingsDep) -> dict[str, Any]:
+@router.get("/{fit_id}", response_model=FitOut, summary="Get a fit")
+def get_fit(fit_id: str, settings: SettingsDep) -> FitOut:
     """State, progress (jobs finished of the phase) and, when done, the result: its
     ``assessment`` (``verdict``: explained, partly or not_explained, and the reasons; the
     state stays succeeded), ``weights`` (shares of effort), ``raw_weights``, ``distance``,
@@ -102,8 +106,8 @@ def get_fit(fit_id: str, settings: SettingsDep) -> dict[str, Any]:
     return _load(settings, fit_id)
 
 
-@router.post("/{fit_id}:cancel", summary="Cancel a fit")
-def cancel_fit(fit_id: str, settings: SettingsDep) -> dict[str, Any]:
+@router.post("/{fit_id}:cancel", response_model=FitOut, summary="Cancel a fit")
+def cancel_fit(fit_id: str, settings: SettingsDep) -> FitOut:
     """Cancel the fit and every unfinished job it created."""
     with session_scope(settings.database_url) as session:
         if fits.cancel(session, fit_id) is None:

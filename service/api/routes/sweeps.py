@@ -9,7 +9,7 @@ from fastapi.concurrency import run_in_threadpool
 
 from service.api.deps import PublisherDep, SettingsDep, ValidatorDep
 from service.api.errors import Invalid, NotFound
-from service.api.schemas.similarity import SweepOut, SweepRequest
+from service.api.schemas.sweeps import SweepOut, SweepRequest
 from service.core.config import Settings
 from service.core.db import session_scope
 from service.domain import sweeps

@@ -1,14 +1,15 @@
-"""Bodies of the similarity routes: ``/v1/projections``, ``/v1/search``, ``/v1/sweeps``."""
+"""Bodies of the similarity routes: ``/v1/projections``, ``/v1/search``."""
 
 from __future__ import annotations
 
-from datetime import datetime
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from service.core.values import MAX_MAGNITUDE, Value
 from solver.contract.spec import LIMITS
+from solver.contract.unions import Strict as _Strict
+from solver.expansion.basis import BASES
 from solver.expansion.projection import DEFAULT_ORDER_MAX, DEFAULT_THRESHOLD, OrderRule
 
 __all__ = [
@@ -21,10 +22,6 @@ __all__ = [
     "SearchRequest",
     "SearchHitOut",
     "SearchOut",
-    "SweepParameter",
-    "SweepRequest",
-    "SweepRow",
-    "SweepOut",
 ]
 
 MAX_SAMPLES = int(LIMITS["samples"])
@@ -40,10 +37,6 @@ RULE_DESCRIPTION = (
 Positive = Annotated[float, Field(gt=0, le=MAX_MAGNITUDE, allow_inf_nan=False)]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-
 class TrajectorySamples(_Strict):
     """Sampled joint coordinates: ``values[i][j] = q_i(t[j])``."""
 
@@ -51,8 +44,11 @@ class TrajectorySamples(_Strict):
     values: list[Annotated[list[Value], Field(max_length=MAX_SAMPLES)]] = Field(
         min_length=1, max_length=COORDINATES, description="One list per coordinate."
     )
-    basis: Literal["jacobi", "fourier"] = Field(
-        "jacobi", description="jacobi: discrete movement (eq. 5); fourier: rhythmic (eq. 17)."
+    basis: str = Field(
+        "jacobi",
+        max_length=32,
+        description="A basis of the catalog: jacobi: discrete movement (eq. 5); fourier: "
+        "rhythmic (eq. 17).",
     )
     m: Annotated[int, Field(ge=1, le=LIMITS["msd_m"])] = Field(
         3, description="Order of the Jacobi basis (the cost's m); part of the signature."
@@ -68,6 +64,13 @@ class TrajectorySamples(_Strict):
     threshold: Positive = DEFAULT_THRESHOLD
     order_max: Order = DEFAULT_ORDER_MAX
     rule: OrderRule = Field("auto", description=RULE_DESCRIPTION)
+
+    @field_validator("basis")
+    @classmethod
+    def _registered(cls, basis: str) -> str:
+        if basis not in BASES:
+            raise ValueError(f"unknown basis {basis!r}; known: {', '.join(BASES)}")
+        return basis
 
     def options(self) -> dict[str, Any]:
         """The options of ``solver.expansion.projection.project_trajectory`` (without the
@@ -317,62 +320,3 @@ class SearchOut(BaseModel):
         "distance (no stored movement is this one up to noise).",
     )
     query: dict[str, Any] = Field(description="The query vector, its source and projection.")
-
-
-class SweepParameter(_Strict):
-    """One axis of the grid: a dotted path into the spec and the values it takes."""
-
-    path: str = Field(
-        min_length=1,
-        max_length=200,
-        description='e.g. "model.eps", "duration", "cost.gravity_weight", "boundary" (a target '
-        'pair as a whole boundary object), "boundary.end.q.1" (list index).',
-    )
-    values: list[Any] = Field(min_length=1, max_length=400)
-    names: list[str] | None = Field(
-        None, description="A name per value for the table and labels (e.g. target pair '1-2')."
-    )
-
-    @model_validator(mode="after")
-    def _names(self) -> SweepParameter:
-        if self.names is not None and len(self.names) != len(self.values):
-            raise ValueError("'names' needs one name per value")
-        return self
-
-
-class SweepRequest(_Strict):
-    """A base spec and a grid over one or two parameters; one job per grid point."""
-
-    base: dict[str, Any] = Field(description="A problem spec (as for POST /v1/jobs).")
-    parameters: list[SweepParameter] = Field(min_length=1, max_length=2)
-    label: str = Field("", max_length=150)
-    fresh: bool = False
-
-
-class SweepRow(BaseModel):
-    """One grid point: its parameter values, job and key figures."""
-
-    position: int
-    parameters: dict[str, Any]
-    job_id: str
-    state: str
-    cost: float | None = None
-    emax: float | None = None
-    beta: float | None = Field(None, description="Power-law exponent (rhythmic planar paths).")
-    status: str | None = None
-    error: str | None = None
-
-
-class SweepOut(BaseModel):
-    """Progress and (when done) the table of a sweep."""
-
-    id: str
-    label: str
-    parameters: list[str]
-    created_at: datetime
-    total: int
-    counts: dict[str, int] = Field(description="Jobs per state.")
-    progress: float = Field(description="Fraction of the jobs finished.")
-    done: bool
-    items: list[SweepRow] = Field(description="One row per grid point, in grid order.")
-    links: dict[str, str]

@@ -21,6 +21,7 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -57,7 +58,7 @@ def _with_frames(path: Path, layout: C3DLayout, frames: int, folder: Path) -> Pa
     return copy
 
 
-def _read(source: Path, folder: Path, layout: C3DLayout) -> tuple[np.ndarray, dict]:
+def _read(source: Path, folder: Path, layout: C3DLayout) -> tuple[np.ndarray, dict[str, Any]]:
     """Points and metadata of ``source`` read by ezc3d in its own process (module notes)."""
     target = folder / "points"
     try:

@@ -10,7 +10,7 @@ the closest labels.
 from __future__ import annotations
 
 import difflib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from service.domain.movements import MovementError
 
@@ -45,7 +45,7 @@ def find_marker(labels: Sequence[str], name: str, role: str, where: str = "") ->
     if name in labels:
         return name
     wanted = name.strip().casefold()
-    keys = [lambda label: label.strip().casefold()]
+    keys: list[Callable[[str], str]] = [lambda label: label.strip().casefold()]
     if ":" not in name:
         keys.append(lambda label: bare(label).casefold())
     for key in keys:

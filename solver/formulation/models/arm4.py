@@ -32,7 +32,7 @@ import functools
 from collections.abc import Callable, Sequence
 from dataclasses import astuple, dataclass
 from types import ModuleType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -262,7 +262,7 @@ def _inertia_function() -> Callable[..., list[Any]]:
     v = sp.symbols("v0:4", real=True)
     T = _kinetic(q, v, Arm4Constants(*c), sp)
     entries = [sp.diff(T, v[i], v[j]) for i in range(4) for j in range(4)]
-    return sp.lambdify([q, c], entries, "numpy")
+    return cast("Callable[..., list[Any]]", sp.lambdify([q, c], entries, "numpy"))
 
 
 def inertia_matrix(q: ArrayLike, spec: Arm4Spec = TABLE6) -> np.ndarray:
@@ -459,7 +459,8 @@ def elbow_circle(x_h: ArrayLike, alpha: ArrayLike, spec: Arm4Spec = TABLE6) -> n
         u = np.array([1.0, 0.0, 0.0])
     u /= np.linalg.norm(u)
     v = np.cross(n, u)
-    return (c * n)[:, None] + rho * (np.cos(a) * u[:, None] + np.sin(a) * v[:, None])
+    circle: np.ndarray = (c * n)[:, None] + rho * (np.cos(a) * u[:, None] + np.sin(a) * v[:, None])
+    return circle
 
 
 def inverse_kinematics(x_h: ArrayLike, alpha: ArrayLike, spec: Arm4Spec = TABLE6) -> np.ndarray:
@@ -688,7 +689,7 @@ def admissible(
         and ``0 < phi < pi``.
     """
     th, eta, ze, ph = _as_float(q, "q", 4)
-    return (
+    ok: np.ndarray = (
         (th >= 0)
         & (th <= np.pi)
         & (eta >= ETA_RANGE[0])
@@ -698,12 +699,13 @@ def admissible(
         & (ph > 0)
         & (ph < np.pi)
     )
+    return ok
 
 
 # --- the model registry's entry ----------------------------------------------------------
 
 
-class Arm4Model(Model):
+class Arm4Model(Model[Arm4Spec]):
     """The four-DOF arm as a :class:`~solver.formulation.models.base.Model`."""
 
     type = "arm4"
@@ -726,16 +728,21 @@ class Arm4Model(Model):
         "scaled to (de Leva 1996)",
     }
 
-    def coordinates(self, spec: Any) -> tuple[str, ...]:
+    def coordinates(self, spec: Arm4Spec) -> tuple[str, ...]:
         return ("theta", "eta", "zeta", "phi")
 
-    def hand_expr(self, spec: Any, q: Sequence[sp.Expr]) -> list[sp.Expr]:
+    def hand_expr(self, spec: Arm4Spec, q: Sequence[sp.Expr]) -> list[sp.Expr]:
         return forward_kinematics_expr(q, spec)
 
-    def hand(self, spec: Any, q: np.ndarray) -> np.ndarray:
+    def hand(self, spec: Arm4Spec, q: np.ndarray) -> np.ndarray:
         return forward_kinematics(q, spec)
 
-    def inverse_kinematics(self, spec: Any, hand: np.ndarray) -> np.ndarray:
+    def chain(self, spec: Arm4Spec, q: np.ndarray) -> np.ndarray:
+        """Shoulder (the origin), elbow (:func:`elbow_position`) and hand."""
+        elbow = elbow_position(q, spec)
+        return np.stack([np.zeros_like(elbow), elbow, forward_kinematics(q, spec)])
+
+    def inverse_kinematics(self, spec: Arm4Spec, hand: np.ndarray) -> np.ndarray:
         raise NotDefined(
             "the arm4 model is redundant (a circle of elbow positions reaches each hand "
             "target, eqs 108-111): a hand target is the final target of a discrete boundary "
@@ -745,11 +752,11 @@ class Arm4Model(Model):
         )
 
     def kinetic_energy_expr(
-        self, spec: Any, q: Sequence[sp.Expr], dq: Sequence[sp.Expr]
+        self, spec: Arm4Spec, q: Sequence[sp.Expr], dq: Sequence[sp.Expr]
     ) -> sp.Expr:
         return kinetic_energy_expr(q, dq, spec)
 
-    def potential_expr(self, spec: Any, q: Sequence[sp.Expr], g: float) -> sp.Expr:
+    def potential_expr(self, spec: Arm4Spec, q: Sequence[sp.Expr], g: float) -> sp.Expr:
         return potential_expr(q, spec, g)
 
     def torque_expr(
