@@ -349,6 +349,8 @@ def solve_spec(
     *,
     control: Control | None = None,
     cache_dir: str | None = None,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
 ) -> ResultDocument:
     """Solve a problem spec and return its result document.
 
@@ -356,9 +358,12 @@ def solve_spec(
     first (:func:`validate_spec`, once). Never raises for non-convergence (``success`` is
     false and ``status`` says why); raises ``pydantic.ValidationError`` / ``ValueError``
     for a bad spec. ``control`` receives the stages' progress reports and may cancel the
-    solve (:class:`~solver.support.control.Control`). BLAS runs on one thread meanwhile
-    (:func:`one_blas_thread`).
+    solve (:class:`~solver.support.control.Control`); ``progress`` and ``should_stop``, the
+    callbacks of earlier releases, build one when ``control`` is not given. BLAS runs on one
+    thread meanwhile (:func:`one_blas_thread`).
     """
+    if control is None and (progress is not None or should_stop is not None):
+        control = Control(progress=progress, should_stop=should_stop)
     with one_blas_thread():
         spec = validate_spec(spec, cache_dir)
         if spec.boundary.type == "discrete" and spec.boundary.redundancy is not None:

@@ -330,8 +330,8 @@ def test_messages_lost_by_the_broker_are_published_again(stack: Stack) -> None:
 def _run_with(
     monkeypatch: pytest.MonkeyPatch, settings: Settings, outcome: Any
 ) -> dict[str, Any]:
-    def fake_solve(spec: Any, progress: Any = None, **_: Any) -> dict[str, Any]:
-        progress({"stage": "shooting", "order": 6, "iteration": 3, "residual": float("nan")})
+    def fake_solve(spec: Any, control: Any = None, **_: Any) -> dict[str, Any]:
+        control.report(stage="shooting", order=6, iteration=3, residual=float("nan"))
         if isinstance(outcome, BaseException):
             raise outcome
         return outcome

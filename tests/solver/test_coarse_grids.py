@@ -16,6 +16,7 @@ import pytest
 from conftest import EXAMPLES
 
 from solver import solve_spec
+from solver.method.hybrid import STIFF_SENSITIVITY
 
 MCTC = {
     "label": "MCTC T = 1 s, (0.3, 0.1) -> (-0.3, 0.3)",
@@ -78,8 +79,14 @@ def test_coarse_grid_reaches_the_fine_cost_or_is_not_success(case: str, interval
         assert result["status"] != "not_minimum" or result["certificate"]["verdict"] == "not_minimum"
     # the grid that was finally integrated is reported, with the refinements that led to it
     assert sh["intervals"] * sh["substeps"] >= intervals
+    # each refinement had a reason: an integration error above the tolerance, or a shooting
+    # run that failed on intervals over which the flow amplifies errors too much
     tol = CASES[case]["solver"].get("tol", 1e-10)
-    assert all(
-        r["integration_error"] > tol or r["cost_error"] > tol * max(1.0, abs(fine["cost"]))
-        for r in sh["refinements"]
-    )
+    for r in sh["refinements"]:
+        if "integration_error" in r:
+            assert r["integration_error"] > tol or r["cost_error"] > tol * max(
+                1.0, abs(fine["cost"])
+            )
+        else:
+            assert r["shooting"] in ("diverged", "max_iterations"), r
+            assert r["sensitivity"] > STIFF_SENSITIVITY, r

@@ -304,9 +304,10 @@ def test_equal_expressions_share_one_derivation():
 def test_the_catalog_lists_costs_and_symbols_per_model():
     costs = {c["type"]: c for c in catalog().model_dump(mode="json")["costs"]}
     assert set(costs) == {"msd", "path_jerk", "mctc", "geodesic", "expression", "sum"}
-    assert costs["msd"]["models"] == ["planar2", "arm4", "path", "planar"]
+    # the built-in models first (a test's toy model may follow them)
+    assert costs["msd"]["models"][:4] == ["planar2", "arm4", "path", "planar"]
     assert "J^T J has rank 3" in costs["msd"]["conditions"]["arm4"]  # alone: singular W
-    assert costs["expression"]["models"] == ["planar2", "arm4", "path", "planar", "free"]
+    assert costs["expression"]["models"][:5] == ["planar2", "arm4", "path", "planar", "free"]
     m = {p["name"]: p for p in costs["msd"]["parameters"]}["m"]
     assert (m["default"], m["unit"]) == (3, None)
     g = {p["name"]: p for p in costs["mctc"]["parameters"]}["g"]

@@ -148,7 +148,7 @@ def test_not_a_redundancy_spec(edit, field):
 
 def test_costs_not_defined_on_arm4_are_rejected():
     spec = _spec()
-    spec["cost"] = {"type": "mctc"}
+    spec["cost"] = {"type": "path_jerk"}
     with pytest.raises(ValueError, match="cost"):
         validate_redundancy(spec)
 
