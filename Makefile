@@ -39,10 +39,11 @@ test-fast: $(STAMP)
 docs: $(STAMP)
 	$(BIN)/mkdocs build --quiet
 
-# Lint, format check and types of the packages (configured in pyproject.toml); part of `make test`.
+# Lint and format check of the whole tree, strict types of the packages (configured in
+# pyproject.toml); part of `make test`.
 lint: $(STAMP)
-	$(BIN)/ruff check solver service
-	$(BIN)/ruff format --check solver service
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
 bench: $(STAMP)

@@ -34,14 +34,24 @@ ADMIN_URL = os.environ.get(
 
 #: Table 1, m = 1 (examples/msd-m1.json) at a low order: solves in well under a second.
 FAST_SPEC: dict[str, Any] = {
-    **{k: v for k, v in json.loads((ROOT / "examples" / "msd-m1.json").read_text()).items() if k != "label"},
+    **{
+        k: v
+        for k, v in json.loads((ROOT / "examples" / "msd-m1.json").read_text()).items()
+        if k != "label"
+    },
     "solver": {"order_max": 6, "intervals": 20},
 }
-MEDIUM_SPEC = {**FAST_SPEC, "cost": {"type": "msd", "m": 3},
-               "solver": {"order_max": 12, "intervals": 50}}
+MEDIUM_SPEC = {
+    **FAST_SPEC,
+    "cost": {"type": "msd", "m": 3},
+    "solver": {"order_max": 12, "intervals": 50},
+}
 #: About 7 s here (order and intervals at the spec limits): runs past a 2 s time limit.
-SLOW_SPEC = {**FAST_SPEC, "cost": {"type": "msd", "m": 3},
-             "solver": {"order_max": 80, "intervals": 400, "paramopt": "bfgs"}}
+SLOW_SPEC = {
+    **FAST_SPEC,
+    "cost": {"type": "msd", "m": 3},
+    "solver": {"order_max": 80, "intervals": 400, "paramopt": "bfgs"},
+}
 
 
 def free_port() -> int:
@@ -63,9 +73,23 @@ class PrivateRedis:
 
     def start(self) -> None:
         subprocess.run(
-            ["redis-server", "--daemonize", "yes", "--bind", "127.0.0.1", "--port",
-             str(self.port), "--save", "", "--appendonly", "no", "--dir", str(self.dir),
-             "--logfile", str(self.dir / "redis.log")],
+            [
+                "redis-server",
+                "--daemonize",
+                "yes",
+                "--bind",
+                "127.0.0.1",
+                "--port",
+                str(self.port),
+                "--save",
+                "",
+                "--appendonly",
+                "no",
+                "--dir",
+                str(self.dir),
+                "--logfile",
+                str(self.dir / "redis.log"),
+            ],
             check=True,
         )
         for _ in range(100):
@@ -75,13 +99,15 @@ class PrivateRedis:
         raise RuntimeError("private redis did not start")
 
     def _ping(self) -> bool:
-        done = subprocess.run(["redis-cli", "-p", str(self.port), "ping"],
-                              capture_output=True, text=True)
+        done = subprocess.run(
+            ["redis-cli", "-p", str(self.port), "ping"], capture_output=True, text=True
+        )
         return done.stdout.strip() == "PONG"
 
     def stop(self) -> None:
-        subprocess.run(["redis-cli", "-p", str(self.port), "shutdown", "nosave"],
-                       capture_output=True)
+        subprocess.run(
+            ["redis-cli", "-p", str(self.port), "shutdown", "nosave"], capture_output=True
+        )
         for _ in range(100):
             if not self._ping():
                 return
@@ -101,9 +127,7 @@ class PrivateDatabase:
         with admin.connect() as connection:
             connection.execute(text(f'CREATE DATABASE "{self.name}"'))
         admin.dispose()
-        self.url = make_url(ADMIN_URL).set(database=self.name).render_as_string(
-            hide_password=False
-        )
+        self.url = make_url(ADMIN_URL).set(database=self.name).render_as_string(hide_password=False)
 
     def close(self) -> None:
         admin = create_engine(ADMIN_URL, isolation_level="AUTOCOMMIT")
@@ -126,8 +150,12 @@ class Process:
         self.log = log
         handle = log.open("wb")
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "service", *args], cwd=ROOT, env=env,
-            stdout=handle, stderr=subprocess.STDOUT, start_new_session=True,
+            [sys.executable, "-m", "service", *args],
+            cwd=ROOT,
+            env=env,
+            stdout=handle,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
         )
         handle.close()
 

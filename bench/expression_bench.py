@@ -46,8 +46,10 @@ def _median_seconds(f, repeats: int = 15) -> float:
 
 def main() -> None:
     rng = np.random.default_rng(0)
-    print(f"{'cost':8} {'equal':5} {'build s':>8} {'rebuild s':>9} {'builtin ms':>10} "
-          f"{'expr ms':>8} {'ratio':>6}")
+    print(
+        f"{'cost':8} {'equal':5} {'build s':>8} {'rebuild s':>9} {'builtin ms':>10} "
+        f"{'expr ms':>8} {'ratio':>6}"
+    )
     for builtin, text, rewritten in PAIRS:
         m = 3
         start = time.perf_counter()
@@ -61,10 +63,12 @@ def main() -> None:
         b = compile_lagrangian(expr.expr, expr.jet, m)
         t = rng.uniform(0, 1, 800)
         jet = rng.normal(size=(m + 1, 2, 800))
-        ta = _median_seconds(lambda: a.derivatives(t, jet, True))
-        tb = _median_seconds(lambda: b.derivatives(t, jet, True))
-        print(f"{builtin.type:8} {str(ref.expr == expr.expr):5} {build:8.3f} {rebuild:9.4f} "
-              f"{1e3 * ta:10.2f} {1e3 * tb:8.2f} {tb / ta:6.2f}")
+        ta = _median_seconds(lambda a=a, t=t, jet=jet: a.derivatives(t, jet, True))
+        tb = _median_seconds(lambda b=b, t=t, jet=jet: b.derivatives(t, jet, True))
+        print(
+            f"{builtin.type:8} {str(ref.expr == expr.expr):5} {build:8.3f} {rebuild:9.4f} "
+            f"{1e3 * ta:10.2f} {1e3 * tb:8.2f} {tb / ta:6.2f}"
+        )
 
 
 if __name__ == "__main__":

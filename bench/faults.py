@@ -53,12 +53,16 @@ def drill_kill(client: httpx.Client, env: dict[str, str]) -> None:
         time.sleep(0.05)
     w.kill()
     killed = time.monotonic()
-    print(f"(a) SIGKILL of the worker mid-solve (state {job['state']}, stage "
-          f"{job['progress'].get('stage')})")
+    print(
+        f"(a) SIGKILL of the worker mid-solve (state {job['state']}, stage "
+        f"{job['progress'].get('stage')})"
+    )
     w = worker(env, TMP / "kill-2.log")
     [done] = wait_all(client, [job_id], 120)
-    print(f"    -> {done['state']}, attempts {done['attempts']}, "
-          f"{time.monotonic() - killed:.1f} s after the kill")
+    print(
+        f"    -> {done['state']}, attempts {done['attempts']}, "
+        f"{time.monotonic() - killed:.1f} s after the kill"
+    )
     w.stop()
 
 
@@ -72,14 +76,18 @@ def drill_redis(client: httpx.Client, env: dict[str, str], redis: PrivateRedis) 
     down = time.monotonic()
     time.sleep(2.0)
     redis.start()
-    print(f"(b) Redis restarted without persistence while {states.count('queued')} jobs "
-          f"were queued (their messages lost) and 1 was running")
+    print(
+        f"(b) Redis restarted without persistence while {states.count('queued')} jobs "
+        f"were queued (their messages lost) and 1 was running"
+    )
     jobs = wait_all(client, [busy, *queued], 180)
     finished = sum(j["state"] == "succeeded" for j in jobs)
-    print(f"    -> {finished}/{len(jobs)} succeeded, the last "
-          f"{time.monotonic() - down:.1f} s after the restart "
-          f"(worker reconnected; sweeper republished after requeue_after="
-          f"{SETTINGS['requeue_after']:g} s)")
+    print(
+        f"    -> {finished}/{len(jobs)} succeeded, the last "
+        f"{time.monotonic() - down:.1f} s after the restart "
+        f"(worker reconnected; sweeper republished after requeue_after="
+        f"{SETTINGS['requeue_after']:g} s)"
+    )
     w.stop()
 
 
@@ -95,8 +103,9 @@ def drill_database(env: dict[str, str], database_url: str, broker_url: str) -> N
     url = make_url(database_url)
     proxy = TcpProxy(url.host or "127.0.0.1", url.port or 5432)
     proxied = url.set(host="127.0.0.1", port=proxy.port).render_as_string(hide_password=False)
-    settings = Settings(database_url=proxied, broker_url=broker_url,
-                        **{k: v for k, v in SETTINGS.items()})
+    settings = Settings(
+        database_url=proxied, broker_url=broker_url, **{k: v for k, v in SETTINGS.items()}
+    )
     client = TestClient(create_app(settings))
     before = client.get("/v1/jobs?limit=1").status_code
     proxy.cut()
@@ -104,8 +113,7 @@ def drill_database(env: dict[str, str], database_url: str, broker_url: str) -> N
     t0 = time.monotonic()
     for _ in range(5):
         r = client.get("/v1/jobs?limit=1")
-        answers.append((r.status_code, r.headers.get("retry-after"),
-                        r.headers.get("content-type")))
+        answers.append((r.status_code, r.headers.get("retry-after"), r.headers.get("content-type")))
     r = client.post("/v1/jobs", json={**FAST_SPEC, "label": "db down"})
     answers.append((r.status_code, r.headers.get("retry-after"), r.headers.get("content-type")))
     latency = (time.monotonic() - t0) / len(answers)
@@ -116,9 +124,11 @@ def drill_database(env: dict[str, str], database_url: str, broker_url: str) -> N
         time.sleep(0.1)
         if time.monotonic() - back > 30:
             break
-    print(f"(c) database unreachable: before {before}; during {sorted(set(answers))} "
-          f"(mean {latency * 1000:.0f} ms each); after it is back: {status} within "
-          f"{time.monotonic() - back:.2f} s, no restart")
+    print(
+        f"(c) database unreachable: before {before}; during {sorted(set(answers))} "
+        f"(mean {latency * 1000:.0f} ms each); after it is back: {status} within "
+        f"{time.monotonic() - back:.2f} s, no restart"
+    )
     proxy.close()
 
 
@@ -128,15 +138,19 @@ def drill_time_limit(client: httpx.Client, env: dict[str, str]) -> None:
     slow = submit(client, SLOW_SPEC, "past its time limit")
     fast = submit(client, FAST_SPEC, "after the time limit")
     jobs = wait_all(client, [slow, fast], 120)
-    print(f"(d) solve past its 2 s time limit -> {jobs[0]['state']}: {jobs[0]['error']!r}; "
-          f"the next job on the same worker -> {jobs[1]['state']}; worker alive: "
-          f"{w.process.poll() is None}")
+    print(
+        f"(d) solve past its 2 s time limit -> {jobs[0]['state']}: {jobs[0]['error']!r}; "
+        f"the next job on the same worker -> {jobs[1]['state']}; worker alive: "
+        f"{w.process.poll() is None}"
+    )
     w.stop()
 
 
 def main() -> None:
-    with service_stack(TMP, **SETTINGS) as stack, \
-            httpx.Client(base_url=stack.base, timeout=30) as client:
+    with (
+        service_stack(TMP, **SETTINGS) as stack,
+        httpx.Client(base_url=stack.base, timeout=30) as client,
+    ):
         drill_kill(client, stack.env)
         drill_redis(client, stack.env, stack.redis)
         drill_database(stack.env, stack.database.url, stack.redis.url)

@@ -3,13 +3,16 @@
 The synthetic subject of the tests (0.8 msd(3) + 0.2 joint-angle jerk on Table 1's arm and
 boundary, 120 of 1001 samples) with Gaussian noise of 0, 0.001, 0.003 and 0.01 rad:
 
-- ``residual``: :func:`solver.applications.inverse.residual_fit` (30 bootstrap replicates) in process;
+- ``residual``: :func:`solver.applications.inverse.residual_fit` (30 bootstrap replicates) in
+  process;
 - ``bilevel``: the fit task's ``auto`` path: the simplex grid solved by hybrid solves in a
   pool of 1 or 2 worker processes (as the service fans the grid out as jobs: each worker has
   derived and compiled the 0.5 / 0.5 mixture, as a warm service worker has; a new mixture
-  compiles), then :func:`solver.applications.inverse.bilevel_fit` refines inline from the better of the
+  compiles), then :func:`solver.applications.inverse.bilevel_fit` refines inline from the better of
+  the
   grid's best and the residual fit's weights, its inner solves by
-  :class:`solver.applications.inverse.MixturePredictor` (Newton within the expansion, no compilation),
+  :class:`solver.applications.inverse.MixturePredictor` (Newton within the expansion, no
+  compilation),
   as the fit task does. The prediction job (one hybrid solve at the fitted weights) is
   timed apart (``predict s``).
 
@@ -25,7 +28,7 @@ the cold run filled.
     .venv/bin/python bench/fit_bench.py                 # all noise levels, 1 and 2 workers
     .venv/bin/python bench/fit_bench.py --quick         # noise 0.003 only
     .venv/bin/python bench/fit_bench.py --arm4          # arm4, three terms, cold and warm
-    .venv/bin/python bench/fit_bench.py --recorded      # 500 samples with gaps, 2 and 3 terms, end to end
+    .venv/bin/python bench/fit_bench.py --recorded      # 500 samples, gaps, 2 and 3 terms
 """
 
 from __future__ import annotations
@@ -103,9 +106,15 @@ def bilevel(
     begin = time.perf_counter()
     _solve(fit.raw_weights.tolist())
     predict = time.perf_counter() - begin
-    return {"raw_weights": fit.raw_weights.tolist(), "seconds": seconds, "grid_s": grid_s,
-            "predict_s": predict, "solves": len(points), "inner": fit.evaluations + 1,
-            "distance": fit.distance}
+    return {
+        "raw_weights": fit.raw_weights.tolist(),
+        "seconds": seconds,
+        "grid_s": grid_s,
+        "predict_s": predict,
+        "solves": len(points),
+        "inner": fit.evaluations + 1,
+        "distance": fit.distance,
+    }
 
 
 ARM4_TERMS = [
@@ -138,15 +147,25 @@ def arm4_run(cache_dir: str) -> dict:
         )
     ]
     angles = arm4.marker_angles(*markers)
-    spec = ProblemSpec.model_validate({
-        "model": {"type": "arm4", "l1": angles.l1, "l2": angles.l2},
-        "cost": {"type": "sum", "terms": [{"weight": 1.0, "cost": c} for c in ARM4_TERMS]},
-        "boundary": {"type": "discrete", "start": {"q": q0.tolist()}, "end": {"q": q1.tolist()}},
-    })
-    fit = residual_fit(spec.model, [term.cost for term in spec.cost.terms], t, angles.q,
-                       bootstrap=0)
-    return {"seconds": time.perf_counter() - begin, "raw_weights": fit.raw_weights.tolist(),
-            "residual_norm": fit.residual_norm}
+    spec = ProblemSpec.model_validate(
+        {
+            "model": {"type": "arm4", "l1": angles.l1, "l2": angles.l2},
+            "cost": {"type": "sum", "terms": [{"weight": 1.0, "cost": c} for c in ARM4_TERMS]},
+            "boundary": {
+                "type": "discrete",
+                "start": {"q": q0.tolist()},
+                "end": {"q": q1.tolist()},
+            },
+        }
+    )
+    fit = residual_fit(
+        spec.model, [term.cost for term in spec.cost.terms], t, angles.q, bootstrap=0
+    )
+    return {
+        "seconds": time.perf_counter() - begin,
+        "raw_weights": fit.raw_weights.tolist(),
+        "residual_norm": fit.residual_norm,
+    }
 
 
 def arm4_bench() -> list[dict]:
@@ -156,12 +175,21 @@ def arm4_bench() -> list[dict]:
         for state in ("cold", "warm"):
             out = subprocess.run(
                 [sys.executable, __file__, "--arm4-run", cache_dir],
-                check=True, capture_output=True, text=True,
+                check=True,
+                capture_output=True,
+                text=True,
             )
-            rows.append({"method": "arm4 residual, 3 terms", "cache": state,
-                         **json.loads(out.stdout.strip().splitlines()[-1])})
+            rows.append(
+                {
+                    "method": "arm4 residual, 3 terms",
+                    "cache": state,
+                    **json.loads(out.stdout.strip().splitlines()[-1]),
+                }
+            )
             print(json.dumps(rows[-1]), flush=True)
     return rows
+
+
 def recorded_like(mixture: list, noise: float = 0.003, samples: int = 500, seed: int = 7):
     """``(t, q)``: the optimal movement of ``mixture`` like a recording, ``samples`` irregular
     samples of 1001 with two gaps (0.22-0.31 s and 0.62-0.67 s: a marker hidden) and
@@ -192,20 +220,31 @@ def recorded(repeats: int) -> None:
             fit = residual_fit(model, costs, t, q)
             residual_s = time.perf_counter() - begin
             movement = measure(t, q, 3)
-            refined = bilevel_fit(MixturePredictor(model, costs, movement), len(terms), grid=3,
-                                  tol=1e-3, start=fit.raw_weights)
+            refined = bilevel_fit(
+                MixturePredictor(model, costs, movement),
+                len(terms),
+                grid=3,
+                tol=1e-3,
+                start=fit.raw_weights,
+            )
             bilevel_s = time.perf_counter() - begin - residual_s
             spec = task("msd-m3")
             spec["cost"] = mixture_cost(terms, refined.raw_weights.tolist())
             doc = solve_spec(spec)
             walls.append(time.perf_counter() - begin)
-            print(f"  {len(terms)} terms, {t.size} samples: residual {residual_s:.2f} s, bilevel "
-                  f"{bilevel_s:.2f} s ({refined.evaluations} inner), prediction "
-                  f"{walls[-1] - residual_s - bilevel_s:.2f} s ({doc.status}, {doc.backend}); "
-                  f"end to end {walls[-1]:.2f} s; weights {np.round(refined.raw_weights, 4)} "
-                  f"(true {[w for w, _ in mixture]})", flush=True)
-        print(f"  {len(terms)} terms: cold {walls[0]:.2f} s, warm median "
-              f"{float(np.median(walls[1:])):.2f} s", flush=True)
+            print(
+                f"  {len(terms)} terms, {t.size} samples: residual {residual_s:.2f} s, bilevel "
+                f"{bilevel_s:.2f} s ({refined.evaluations} inner), prediction "
+                f"{walls[-1] - residual_s - bilevel_s:.2f} s ({doc.status}, {doc.backend}); "
+                f"end to end {walls[-1]:.2f} s; weights {np.round(refined.raw_weights, 4)} "
+                f"(true {[w for w, _ in mixture]})",
+                flush=True,
+            )
+        print(
+            f"  {len(terms)} terms: cold {walls[0]:.2f} s, warm median "
+            f"{float(np.median(walls[1:])):.2f} s",
+            flush=True,
+        )
     print(f"load average at end: {os.getloadavg()}", flush=True)
 
 
@@ -214,8 +253,11 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="noise 0.003 only")
     parser.add_argument("--arm4", action="store_true", help="the arm4 fit, cold and warm")
     parser.add_argument("--arm4-run", metavar="CACHE", help=argparse.SUPPRESS)
-    parser.add_argument("--recorded", action="store_true",
-                        help="only: recorded-like subjects (500 samples, gaps), 2 and 3 terms")
+    parser.add_argument(
+        "--recorded",
+        action="store_true",
+        help="only: recorded-like subjects (500 samples, gaps), 2 and 3 terms",
+    )
     parser.add_argument("--repeats", type=int, default=4, help="with --recorded")
     parser.add_argument("--grid", type=int, default=3)
     parser.add_argument("--tol", type=float, default=0.001)
@@ -245,24 +287,44 @@ def main() -> None:
         start = time.perf_counter()
         fit = residual_fit(model, costs, t, q)
         seconds = time.perf_counter() - start
-        rows.append({"method": "residual", "noise": noise, "workers": 0,
-                     "error": float(abs(fit.raw_weights[0] - 0.8)), "seconds": seconds,
-                     "order": fit.movement.projection.order,
-                     "uncertainty": float(fit.uncertainty[0])})
+        rows.append(
+            {
+                "method": "residual",
+                "noise": noise,
+                "workers": 0,
+                "error": float(abs(fit.raw_weights[0] - 0.8)),
+                "seconds": seconds,
+                "order": fit.movement.projection.order,
+                "uncertainty": float(fit.uncertainty[0]),
+            }
+        )
         print(json.dumps(rows[-1]), flush=True)
         for workers in (1, 2):
             out = bilevel(t, q, workers, args.grid, args.tol, fit.raw_weights)
-            rows.append({"method": "bilevel", "noise": noise, "workers": workers,
-                         "error": abs(out["raw_weights"][0] - 0.8), "seconds": out["seconds"],
-                         "grid_s": out["grid_s"], "predict_s": out["predict_s"],
-                         "solves": out["solves"], "inner": out["inner"]})
+            rows.append(
+                {
+                    "method": "bilevel",
+                    "noise": noise,
+                    "workers": workers,
+                    "error": abs(out["raw_weights"][0] - 0.8),
+                    "seconds": out["seconds"],
+                    "grid_s": out["grid_s"],
+                    "predict_s": out["predict_s"],
+                    "solves": out["solves"],
+                    "inner": out["inner"],
+                }
+            )
             print(json.dumps(rows[-1]), flush=True)
-    print(f"\n{'method':8}  {'noise rad':>9}  {'workers':>7}  {'|w1 - 0.8|':>10}  {'wall s':>7}"
-          f"  {'predict s':>9}")
+    print(
+        f"\n{'method':8}  {'noise rad':>9}  {'workers':>7}  {'|w1 - 0.8|':>10}  {'wall s':>7}"
+        f"  {'predict s':>9}"
+    )
     for r in rows:
         predict = f"{r['predict_s']:9.2f}" if "predict_s" in r else f"{'-':>9}"
-        print(f"{r['method']:8}  {r['noise']:9.3g}  {r['workers'] or '-':>7}  "
-              f"{r['error']:10.4f}  {r['seconds']:7.2f}  {predict}")
+        print(
+            f"{r['method']:8}  {r['noise']:9.3g}  {r['workers'] or '-':>7}  "
+            f"{r['error']:10.4f}  {r['seconds']:7.2f}  {predict}"
+        )
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2))
 

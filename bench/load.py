@@ -50,24 +50,40 @@ def throughput(client: httpx.Client, env: dict[str, str], jobs: int, processes: 
     w = worker(env, TMP / f"worker-{processes}.log", concurrency=processes)
     try:
         # Warm the derivation cache and the pool processes.
-        warm = [client.post("/v1/jobs", json={**THROUGHPUT_SPEC, "label": "warm", "fresh": True})
-                .json()["id"] for _ in range(processes)]
+        warm = [
+            client.post(
+                "/v1/jobs", json={**THROUGHPUT_SPEC, "label": "warm", "fresh": True}
+            ).json()["id"]
+            for _ in range(processes)
+        ]
         wait_all(client, warm, 120)
-        ids = [client.post("/v1/jobs", json={**THROUGHPUT_SPEC, "label": f"tp{processes}-{i}",
-                                             "fresh": True}).json()["id"]
-               for i in range(jobs)]
+        ids = [
+            client.post(
+                "/v1/jobs", json={**THROUGHPUT_SPEC, "label": f"tp{processes}-{i}", "fresh": True}
+            ).json()["id"]
+            for i in range(jobs)
+        ]
         done = wait_all(client, ids, 900, interval=0.5)
         ok = [j for j in done if j["state"] == "succeeded"]
         first = min(datetime.fromisoformat(j["created_at"]) for j in done)
         last = max(datetime.fromisoformat(j["finished_at"]) for j in ok) if ok else first
         elapsed = (last - first).total_seconds()
         rate = 60.0 * len(ok) / elapsed if elapsed > 0 else float("nan")
-        solve = statistics.median(
-            (datetime.fromisoformat(j["finished_at"]) - datetime.fromisoformat(j["started_at"]))
-            .total_seconds() for j in ok
-        ) if ok else float("nan")
-        print(f"  {processes} worker process(es): {len(ok)}/{jobs} solves in {elapsed:.1f} s "
-              f"= {rate:.1f} jobs/min (median solve {solve:.2f} s)")
+        solve = (
+            statistics.median(
+                (
+                    datetime.fromisoformat(j["finished_at"])
+                    - datetime.fromisoformat(j["started_at"])
+                ).total_seconds()
+                for j in ok
+            )
+            if ok
+            else float("nan")
+        )
+        print(
+            f"  {processes} worker process(es): {len(ok)}/{jobs} solves in {elapsed:.1f} s "
+            f"= {rate:.1f} jobs/min (median solve {solve:.2f} s)"
+        )
         return rate
     finally:
         w.stop()
@@ -96,8 +112,12 @@ class Phase:
 
 
 async def load(
-    clients: list[httpx.AsyncClient], total: int, seconds: float, seed_job: str,
-    rate: float | None, seed: int = 0,
+    clients: list[httpx.AsyncClient],
+    total: int,
+    seconds: float,
+    seed_job: str,
+    rate: float | None,
+    seed: int = 0,
 ) -> Phase:
     """Drive the API with ``clients``, paced at ``rate`` requests/s in all (``None``: unpaced).
 
@@ -186,13 +206,17 @@ async def phases(
 def report(phase: Phase, clients: int, rate: float | None) -> None:
     offered = f"paced at {rate:g} req/s" if rate is not None else "unpaced (capacity)"
     errors = sum(phase.errors.values())
-    print(f"  {clients} clients, {offered}: {phase.count} requests in {phase.wall:.1f} s "
-          f"({phase.count / phase.wall:.0f} req/s), errors: {errors} {phase.errors or ''}")
+    print(
+        f"  {clients} clients, {offered}: {phase.count} requests in {phase.wall:.1f} s "
+        f"({phase.count / phase.wall:.0f} req/s), errors: {errors} {phase.errors or ''}"
+    )
     print(f"    {'kind':<7} {'n':>5} {'p50 ms':>8} {'p95 ms':>8} {'p99 ms':>8} {'mean ms':>8}")
     for kind, values in phase.latencies.items():
         ms = [1000 * v for v in values]
-        print(f"    {kind:<7} {len(ms):>5} {pct(ms, 50):>8.1f} {pct(ms, 95):>8.1f} "
-              f"{pct(ms, 99):>8.1f} {statistics.fmean(ms) if ms else float('nan'):>8.1f}")
+        print(
+            f"    {kind:<7} {len(ms):>5} {pct(ms, 50):>8.1f} {pct(ms, 95):>8.1f} "
+            f"{pct(ms, 99):>8.1f} {statistics.fmean(ms) if ms else float('nan'):>8.1f}"
+        )
 
 
 def main() -> None:
@@ -201,20 +225,25 @@ def main() -> None:
     parser.add_argument("--requests", type=int, default=5000, help="bound per phase")
     parser.add_argument("--seconds", type=float, default=20.0, help="bound per phase")
     parser.add_argument(
-        "--rates", type=lambda text: [float(r) for r in text.split(",") if r],
-        default=[50.0, 100.0, 200.0, 300.0], help="offered rates in req/s, comma-separated",
+        "--rates",
+        type=lambda text: [float(r) for r in text.split(",") if r],
+        default=[50.0, 100.0, 200.0, 300.0],
+        help="offered rates in req/s, comma-separated",
     )
     parser.add_argument("--jobs", type=int, default=16, help="solves per throughput run")
     parser.add_argument("--api-workers", type=int, default=2, help="ARMOPT_API_WORKERS")
     parser.add_argument(
-        "--solving", type=int, default=0,
+        "--solving",
+        type=int,
+        default=0,
         help="worker processes solving the submitted jobs during the API load (default none)",
     )
     parser.add_argument("--skip-throughput", action="store_true")
     args = parser.parse_args()
 
-    with service_stack(TMP, web_dir="", cache_dir=str(TMP / "cache"),
-                       api_workers=args.api_workers) as stack:
+    with service_stack(
+        TMP, web_dir="", cache_dir=str(TMP / "cache"), api_workers=args.api_workers
+    ) as stack:
         env, base = stack.env, stack.base
         with httpx.Client(base_url=base, timeout=30) as client:
             if not args.skip_throughput:
@@ -227,8 +256,11 @@ def main() -> None:
             seed = client.post("/v1/jobs", json={**FAST_SPEC, "label": "seed"}).json()["id"]
             wait_all(client, [seed], 120)
             w.stop()
-        solving = (f"{args.solving} worker process(es) solving the submissions meanwhile"
-                   if args.solving else "no worker running: submissions queue up")
+        solving = (
+            f"{args.solving} worker process(es) solving the submissions meanwhile"
+            if args.solving
+            else "no worker running: submissions queue up"
+        )
         print(f"API load ({args.api_workers} API processes; {solving}):")
         busy = worker(env, TMP / "solving.log", concurrency=args.solving) if args.solving else None
         try:
@@ -239,12 +271,16 @@ def main() -> None:
         met = []
         for rate, phase in results:
             report(phase, args.clients, rate)
-            if rate is not None and not phase.errors and pct(
-                [1000 * v for v in phase.latencies["submit"]], 99
-            ) < TARGET_MS:
+            if (
+                rate is not None
+                and not phase.errors
+                and pct([1000 * v for v in phase.latencies["submit"]], 99) < TARGET_MS
+            ):
                 met.append(f"{rate:g}")
-        print(f"  submit p99 < {TARGET_MS:g} ms with zero errors at offered rates (req/s): "
-              f"{', '.join(met) or 'none'}")
+        print(
+            f"  submit p99 < {TARGET_MS:g} ms with zero errors at offered rates (req/s): "
+            f"{', '.join(met) or 'none'}"
+        )
     print(f"logs: {TMP}")
 
 

@@ -99,8 +99,14 @@ def ours_split() -> dict[str, float]:
     _analysis(spec, solution, t, jet, {})
     t3 = time.perf_counter()
     s = solution.seconds
-    return {"build": build, "compile": s["compile"], "paramopt": s["paramopt"],
-            "shooting": s.get("shooting", 0.0), "output": t2 - t1, "analysis": t3 - t2}
+    return {
+        "build": build,
+        "compile": s["compile"],
+        "paramopt": s["paramopt"],
+        "shooting": s.get("shooting", 0.0),
+        "output": t2 - t1,
+        "analysis": t3 - t2,
+    }
 
 
 def race(rounds: int) -> dict[str, float]:
@@ -130,7 +136,10 @@ def race(rounds: int) -> dict[str, float]:
             outputs[name] = fn()
             times[name].append(time.perf_counter() - t0)
         splits.append(ours_split())
-        print(f"  round {r + 1}: " + ", ".join(f"{k} {v[-1]:.3f}" for k, v in times.items()), flush=True)
+        print(
+            f"  round {r + 1}: " + ", ".join(f"{k} {v[-1]:.3f}" for k, v in times.items()),
+            flush=True,
+        )
 
     ours = outputs["ours"]
     hs_cost, hs_note = peer.cost(outputs["hs-ipopt"]), f"K = {peer.intervals}, {peer.status()}"
@@ -142,22 +151,37 @@ def race(rounds: int) -> dict[str, float]:
     }
     cost = {"ours": ours["cost"], "hs-ipopt": hs_cost, "solve_bvp": bvp_cost}
     cstar = sb.exact_cost(3)
-    print(f"\nmsd-m3 race, {rounds} interleaved rounds (median [min .. max] wall s); "
-          f"HS NLP construction {hs_build:.2f} s (not in the times)")
-    print(f"  {'method':<10} {'median':>8} {'min':>8} {'max':>8} {'max|dth|':>9} {'|C-C*|/C*':>9}  note")
-    notes = {"ours": f"{ours['status']}, {ours['backend']}, N={ours['stages']['paramopt']['order']}, "
-                     f"newton {ours['stages']['shooting']['iterations']}",
-             "hs-ipopt": hs_note, "solve_bvp": bvp_note}
+    print(
+        f"\nmsd-m3 race, {rounds} interleaved rounds (median [min .. max] wall s); "
+        f"HS NLP construction {hs_build:.2f} s (not in the times)"
+    )
+    print(
+        f"  {'method':<10} {'median':>8} {'min':>8} {'max':>8} "
+        f"{'max|dth|':>9} {'|C-C*|/C*':>9}  note"
+    )
+    notes = {
+        "ours": f"{ours['status']}, {ours['backend']}, N={ours['stages']['paramopt']['order']}, "
+        f"newton {ours['stages']['shooting']['iterations']}",
+        "hs-ipopt": hs_note,
+        "solve_bvp": bvp_note,
+    }
     for name, ts in times.items():
-        print(f"  {name:<10} {_median(ts):8.3f} {min(ts):8.3f} {max(ts):8.3f} {acc[name]:9.1e} "
-              f"{abs(cost[name] - cstar) / cstar:9.1e}  {notes[name]}")
-    ratio_hs = [a / b for a, b in zip(times["ours"], times["hs-ipopt"])]
-    ratio_bvp = [a / b for a, b in zip(times["ours"], times["solve_bvp"])]
-    print(f"  ours / hs-ipopt per round: median {_median(ratio_hs):.3f} "
-          f"[{min(ratio_hs):.3f} .. {max(ratio_hs):.3f}]  (target <= 0.5)")
+        print(
+            f"  {name:<10} {_median(ts):8.3f} {min(ts):8.3f} {max(ts):8.3f} {acc[name]:9.1e} "
+            f"{abs(cost[name] - cstar) / cstar:9.1e}  {notes[name]}"
+        )
+    ratio_hs = [a / b for a, b in zip(times["ours"], times["hs-ipopt"], strict=True)]
+    ratio_bvp = [a / b for a, b in zip(times["ours"], times["solve_bvp"], strict=True)]
+    print(
+        f"  ours / hs-ipopt per round: median {_median(ratio_hs):.3f} "
+        f"[{min(ratio_hs):.3f} .. {max(ratio_hs):.3f}]  (target <= 0.5)"
+    )
     print(f"  ours / solve_bvp per round: median {_median(ratio_bvp):.3f}")
     keys = splits[0].keys()
-    print("  split of ours (median s): " + ", ".join(f"{k} {_median([s[k] for s in splits]):.4f}" for k in keys))
+    print(
+        "  split of ours (median s): "
+        + ", ".join(f"{k} {_median([s[k] for s in splits]):.4f}" for k in keys)
+    )
     print(f"load average at end: {os.getloadavg()}", flush=True)
     return {"hs": _median(times["hs-ipopt"]), "ours": _median(times["ours"])}
 
@@ -192,8 +216,11 @@ def cold_start(runs: int = 5) -> None:
     with tempfile.TemporaryDirectory() as cache:
         wall, out = _wall([sys.executable, "-c", COLD, spec, cache])
         inner = json.loads(out.strip().splitlines()[-1])
-        print(f"  cold process, empty cache (compiles): {wall:.2f} s wall "
-              f"(compile {inner['compile']:.2f} s)", flush=True)
+        print(
+            f"  cold process, empty cache (compiles): {wall:.2f} s wall "
+            f"(compile {inner['compile']:.2f} s)",
+            flush=True,
+        )
         print(f"  load average: {os.getloadavg()}")
         rows = []
         for _ in range(runs):
@@ -202,12 +229,18 @@ def cold_start(runs: int = 5) -> None:
             cli = _wall([armopt, "solve", spec, "--cache-dir", cache])[0]
             inner = json.loads(out.strip().splitlines()[-1])
             rows.append((peer, wall, cli))
-            print(f"  cache present: solve_spec {wall:.2f} s wall (in-process {inner['seconds']:.2f} s, "
-                  f"compile {inner['compile']:.2f} s, sympy imported: {inner['sympy']}), "
-                  f"armopt solve {cli:.2f} s; peer {peer:.2f} s", flush=True)
+            print(
+                f"  cache present: solve_spec {wall:.2f} s wall "
+                f"(in-process {inner['seconds']:.2f} s, "
+                f"compile {inner['compile']:.2f} s, sympy imported: {inner['sympy']}), "
+                f"armopt solve {cli:.2f} s; peer {peer:.2f} s",
+                flush=True,
+            )
         peer, wall, cli = (_median([r[i] for r in rows]) for i in range(3))
-        print(f"  median of {runs}: solve_spec {wall:.2f} s = {wall / peer:.2f} peer, armopt solve "
-              f"{cli:.2f} s = {cli / peer:.2f} peer (peer `{PEER}` {peer:.2f} s)")
+        print(
+            f"  median of {runs}: solve_spec {wall:.2f} s = {wall / peer:.2f} peer, armopt solve "
+            f"{cli:.2f} s = {cli / peer:.2f} peer (peer `{PEER}` {peer:.2f} s)"
+        )
         print(f"  load average: {os.getloadavg()}", flush=True)
 
 
@@ -222,8 +255,12 @@ def warm_examples(names: list[str], hs: float, repeats: int = 5) -> None:
             t0 = time.perf_counter()
             r = solver.solve_spec(copy.deepcopy(spec))
             ts.append(time.perf_counter() - t0)
-        print(f"  {name:<18} warm median {_median(ts):.3f} s = {_median(ts) / hs:.3f} HS/IPOPT ({r['status']}, "
-              f"N={r['stages']['paramopt']['order']}, cost {r['cost']:.10g})", flush=True)
+        print(
+            f"  {name:<18} warm median {_median(ts):.3f} s = {_median(ts) / hs:.3f} HS/IPOPT "
+            f"({r['status']}, "
+            f"N={r['stages']['paramopt']['order']}, cost {r['cost']:.10g})",
+            flush=True,
+        )
 
 
 def reproduce_times(hs: float) -> None:
@@ -245,8 +282,11 @@ def reproduce_times(hs: float) -> None:
             code = reproduce(EXAMPLES, paper=paper)
         wall = time.perf_counter() - t0
         label = "--paper (BFGS)" if paper else "default (Newton)"
-        print(f"  armopt reproduce {label}: {wall:.2f} s = {wall / hs:.1f} HS/IPOPT solves, exit {code}",
-              flush=True)
+        print(
+            f"  armopt reproduce {label}: {wall:.2f} s = {wall / hs:.1f} HS/IPOPT solves, "
+            f"exit {code}",
+            flush=True,
+        )
 
 
 def latency(submissions: int, cache: str) -> None:
@@ -261,8 +301,13 @@ def latency(submissions: int, cache: str) -> None:
         with tempfile.TemporaryDirectory() as tmp:
             db = f"sqlite:///{tmp}/armopt.db"
             migrate(db)
-            env = _stack.environment(database_url=db, broker_url=f"sqla+sqlite:///{tmp}/broker.sqlite",
-                                     broker_polling_interval=interval, cache_dir=cache, web_dir="")
+            env = _stack.environment(
+                database_url=db,
+                broker_url=f"sqla+sqlite:///{tmp}/broker.sqlite",
+                broker_polling_interval=interval,
+                cache_dir=cache,
+                web_dir="",
+            )
             port = _stack.free_port()
             api = _stack.api(env, Path(tmp) / "api.log", port)
             # the worker warms up (compiles the example costs, or loads them from the cache)
@@ -273,15 +318,23 @@ def latency(submissions: int, cache: str) -> None:
                 with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30) as client:
                     for i in range(submissions + 1):
                         t0 = time.perf_counter()
-                        job = client.post("/v1/jobs", json={**spec, "label": f"lat{i}", "fresh": True}).json()
+                        job = client.post(
+                            "/v1/jobs", json={**spec, "label": f"lat{i}", "fresh": True}
+                        ).json()
                         while client.get(f"/v1/jobs/{job['id']}").json()["state"] not in (
-                            "succeeded", "failed", "cancelled"
+                            "succeeded",
+                            "failed",
+                            "cancelled",
                         ):
                             time.sleep(0.01)
                         if i:  # the first job is the worker's first solve
                             lat.append(time.perf_counter() - t0)
-                print(f"  polling {interval:.1f} s: msd-m1 submit -> succeeded median {_median(lat):.3f} s "
-                      f"[{min(lat):.3f} .. {max(lat):.3f}] over {len(lat)} jobs", flush=True)
+                print(
+                    f"  polling {interval:.1f} s: msd-m1 submit -> succeeded median "
+                    f"{_median(lat):.3f} s "
+                    f"[{min(lat):.3f} .. {max(lat):.3f}] over {len(lat)} jobs",
+                    flush=True,
+                )
             finally:
                 worker.stop()
                 api.stop()
@@ -297,25 +350,33 @@ LINKS4 = LINKS[:2] + [
     {"l": 0.12, "m": 0.4, "r": 0.05, "I": 0.002},
     {"l": 0.08, "m": 0.2, "r": 0.04, "I": 0.001},
 ]
-POSTURES = {2: ([0.3, 1.2], [1.0, 0.7]), 3: ([0.3, 1.2, 0.5], [1.0, 0.7, 0.1]),
-            4: ([0.3, 1.2, 0.5, 0.2], [1.0, 0.7, 0.1, -0.2])}
+POSTURES = {
+    2: ([0.3, 1.2], [1.0, 0.7]),
+    3: ([0.3, 1.2, 0.5], [1.0, 0.7, 0.1]),
+    4: ([0.3, 1.2, 0.5, 0.2], [1.0, 0.7, 0.1, -0.2]),
+}
 
 
 def planar_spec(n: int) -> dict:
     """MCTC on the planar n-link arm, 0.8 s between joint postures."""
     q0, qf = POSTURES[n]
-    return {"label": f"planar {n}-link MCTC",
-            "model": {"type": "planar", "links": LINKS4 if n == 4 else LINKS[:n]},
-            "cost": {"type": "mctc"}, "duration": 0.8,
-            "boundary": {"type": "discrete", "start": {"q": q0}, "end": {"q": qf}},
-            "solver": {"order_max": 15, "intervals": 100}}
+    return {
+        "label": f"planar {n}-link MCTC",
+        "model": {"type": "planar", "links": LINKS4 if n == 4 else LINKS[:n]},
+        "cost": {"type": "mctc"},
+        "duration": 0.8,
+        "boundary": {"type": "discrete", "start": {"q": q0}, "end": {"q": qf}},
+        "solver": {"order_max": 15, "intervals": 100},
+    }
 
 
 def torque_specs() -> dict[str, dict]:
     """The torque-cost and n-link problems of the race: Table 3 tasks, T1->T2 at other
     durations, the planar arm of 2, 3 and 4 links."""
-    specs = {name: json.loads((EXAMPLES / f"{name}.json").read_text())
-             for name in ("mctc-h-T1-T2", "mctc-v-T1-T4")}
+    specs = {
+        name: json.loads((EXAMPLES / f"{name}.json").read_text())
+        for name in ("mctc-h-T1-T2", "mctc-v-T1-T4")
+    }
     for duration in (0.5, 2.0, 4.0):
         spec = copy.deepcopy(specs["mctc-h-T1-T2"])
         spec["duration"] = duration
@@ -342,13 +403,18 @@ def torque_race(rounds: int, only: str | None) -> None:
         # warm means compiled: the kernels now (the first solve ran without them if new)
         compile_problem(solver.build_problem(copy.deepcopy(spec)), backend="numba")
         ours = solver.solve_spec(copy.deepcopy(spec))
-        print(f"  ours first solve {cold:.2f} s ({first.backend}), {ours.status}: "
-              f"C={ours.cost}, {ours.message}", flush=True)
+        print(
+            f"  ours first solve {cold:.2f} s ({first.backend}), {ours.status}: "
+            f"C={ours.cost}, {ours.message}",
+            flush=True,
+        )
         if not ours.success:
             sh = ours.stages.shooting
-            print(f"  diagnosis: {ours.stages.paramopt.message} (C={ours.stages.paramopt.cost}, "
-                  f"N={ours.stages.paramopt.order}); {sh.message if sh else 'no shooting'}; "
-                  f"residuals {[f'{r:.3g}' for r in sh.residual_history] if sh else []}")
+            print(
+                f"  diagnosis: {ours.stages.paramopt.message} (C={ours.stages.paramopt.cost}, "
+                f"N={ours.stages.paramopt.order}); {sh.message if sh else 'no shooting'}; "
+                f"residuals {[f'{r:.3g}' for r in sh.residual_history] if sh else []}"
+            )
             rows.append((name, None, None, None, None, ours.status))
             continue
         peer, _ = _peer.matched(spec, ours.cost)
@@ -364,11 +430,22 @@ def torque_race(rounds: int, only: str | None) -> None:
             peer.solve()
             times["peer"].append(time.perf_counter() - t0)
         ratio = _median([a / b for a, b in zip(times["ours"], times["peer"], strict=True)])
-        rows.append((name, _median(times["ours"]), _median(times["peer"]), peer.intervals,
-                     ratio, ours.status))
-        print(f"  ours {_median(times['ours']):.3f} s, HS K={peer.intervals} "
-              f"{_median(times['peer']):.3f} s (build {peer.build_seconds:.2f} s): "
-              f"ours / peer {ratio:.2f}", flush=True)
+        rows.append(
+            (
+                name,
+                _median(times["ours"]),
+                _median(times["peer"]),
+                peer.intervals,
+                ratio,
+                ours.status,
+            )
+        )
+        print(
+            f"  ours {_median(times['ours']):.3f} s, HS K={peer.intervals} "
+            f"{_median(times['peer']):.3f} s (build {peer.build_seconds:.2f} s): "
+            f"ours / peer {ratio:.2f}",
+            flush=True,
+        )
     print(f"\ntorque costs and n links, medians of {rounds} interleaved rounds:")
     print(f"  {'problem':<22} {'ours s':>7} {'HS s':>7} {'K':>5} {'ours/HS':>8}  status")
     for name, a, b, k, ratio, status in rows:
@@ -382,16 +459,28 @@ def torque_race(rounds: int, only: str | None) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=7)
-    parser.add_argument("--extras", action="store_true",
-                        help="cold start, MCTC and geodesic examples, armopt reproduce")
+    parser.add_argument(
+        "--extras",
+        action="store_true",
+        help="cold start, MCTC and geodesic examples, armopt reproduce",
+    )
     parser.add_argument("--latency", action="store_true", help="embedded service latency of msd-m1")
-    parser.add_argument("--cold", action="store_true",
-                        help="only the cold start (new process, empty then present cache)")
+    parser.add_argument(
+        "--cold",
+        action="store_true",
+        help="only the cold start (new process, empty then present cache)",
+    )
     parser.add_argument("--submissions", type=int, default=15)
-    parser.add_argument("--cache-dir", default=str(HERE.parent / ".armopt-cache"),
-                        help="the workers' compiled-kernel cache (--latency)")
-    parser.add_argument("--torque", action="store_true",
-                        help="only: MCTC and the planar n-link arm against the matched HS peer")
+    parser.add_argument(
+        "--cache-dir",
+        default=str(HERE.parent / ".armopt-cache"),
+        help="the workers' compiled-kernel cache (--latency)",
+    )
+    parser.add_argument(
+        "--torque",
+        action="store_true",
+        help="only: MCTC and the planar n-link arm against the matched HS peer",
+    )
     parser.add_argument("--only", default=None, help="with --torque: problems whose name has this")
     args = parser.parse_args()
     if args.torque:
@@ -407,8 +496,10 @@ def main() -> None:
         print("\ncold start (new process):")
         cold_start()
         print("\nwarm examples:")
-        warm_examples(["mctc-h-T1-T2", "mctc-v-T1-T6", "geodesic-1-2", "geodesic-w1-1-4", "msd-m1"],
-                      figures["hs"])
+        warm_examples(
+            ["mctc-h-T1-T2", "mctc-v-T1-T6", "geodesic-1-2", "geodesic-w1-1-4", "msd-m1"],
+            figures["hs"],
+        )
         print("\nreproduce:")
         reproduce_times(figures["hs"])
     if args.latency:

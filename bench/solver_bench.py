@@ -31,7 +31,8 @@ the median of ``--repeats`` later calls. Hybrid/paramopt times are around
 ``solve_spec`` (so they include ``build_problem``'s SymPy work and the result JSON);
 solve_bvp times are of the ``solve_bvp`` call only (the parameter-optimization guess,
 printed once, is not included); hs-ipopt cold = NLP construction + first solve, warm =
-median of solves reusing the constructed NLP object. Accuracy: relative cost error |C - C*| / C*, and
+median of solves reusing the constructed NLP object. Accuracy: relative cost error |C - C*| / C*,
+and
 max |dtheta| over 1001 equally spaced times against the analytic joint solution.
 E_max (eq. 58) is reported for our methods only (from the solver's own Taylor-mode
 residual); for the peers it is "n/a" (the residual of the EL equations on a jet rebuilt
@@ -86,7 +87,9 @@ def f_profile(m: int, tau: np.ndarray) -> np.ndarray:
 
 def exact_cost(m: int) -> float:
     x0, xf = hand(TH0[:, None])[:, 0], hand(THF[:, None])[:, 0]
-    integral = {2: 12.0, 3: 720.0}[m]  # int_0^1 (f_m^(m))^2: (6-12t)^2 -> 12; (60-360t+360t^2)^2 -> 720
+    integral = {2: 12.0, 3: 720.0}[
+        m
+    ]  # int_0^1 (f_m^(m))^2: (6-12t)^2 -> 12; (60-360t+360t^2)^2 -> 720
     return float(np.sum((xf - x0) ** 2) * integral)
 
 
@@ -118,8 +121,19 @@ def accuracy(m: int, q: np.ndarray, cost: float) -> tuple[float, float]:
 
 def record(m, method, settings, cold, warm, cost, q, emax, note="", extra=None):
     cerr, dth = accuracy(m, q, cost) if q is not None else (float("nan"), float("nan"))
-    row = dict(m=m, method=method, settings=settings, cold=cold, warm=warm, cost=cost,
-               cerr=cerr, dth=dth, emax=emax, note=note, extra=extra or {})
+    row = dict(
+        m=m,
+        method=method,
+        settings=settings,
+        cold=cold,
+        warm=warm,
+        cost=cost,
+        cerr=cerr,
+        dth=dth,
+        emax=emax,
+        note=note,
+        extra=extra or {},
+    )
     ROWS.append(row)
     print(f"  {fmt_row(row)}", flush=True)
     return row
@@ -136,10 +150,12 @@ def _g(x, spec=".2e"):
 
 
 def fmt_row(r) -> str:
-    return (f"m={r['m']} {r['method']:<9} {r['settings']:<28} "
-            f"cold {_g(r['cold'], '7.3f'):>7}  warm {_g(r['warm'], '7.3f'):>7}  "
-            f"|dC|/C* {_g(r['cerr'])}  max|dth| {_g(r['dth'])}  Emax {_g(r['emax'])}"
-            + (f"  {r['note']}" if r["note"] else ""))
+    return (
+        f"m={r['m']} {r['method']:<9} {r['settings']:<28} "
+        f"cold {_g(r['cold'], '7.3f'):>7}  warm {_g(r['warm'], '7.3f'):>7}  "
+        f"|dC|/C* {_g(r['cerr'])}  max|dth| {_g(r['dth'])}  Emax {_g(r['emax'])}"
+        + (f"  {r['note']}" if r["note"] else "")
+    )
 
 
 def timed(fn, repeats: int, cold_too: bool = True):
@@ -181,14 +197,28 @@ def run_ours(m: int, solver_opts: dict, repeats: int, label: str, method: str = 
     q = np.asarray(r["trajectory"]["q"]).T
     t = np.asarray(r["trajectory"]["t"])
     assert t.size == SAMPLES and np.allclose(t, T_EVAL)
-    warm_secs = {k: statistics.median(s.get(k, 0.0) for s in secs[1:]) for k in secs[0]} if len(secs) > 1 else {}
+    warm_secs = (
+        {k: statistics.median(s.get(k, 0.0) for s in secs[1:]) for k in secs[0]}
+        if len(secs) > 1
+        else {}
+    )
     sh = r["stages"]["shooting"]
     note = r["status"]
     if sh is not None:
         note += f", newton {sh['iterations']}"
     note += f", N={r['stages']['paramopt']['order']} bfgs {r['stages']['paramopt']['iterations']}"
-    return record(m, method, label, cold, warm, r["cost"], q, r["emax"], note,
-                  extra={"cold_seconds": secs[0], "warm_seconds": warm_secs})
+    return record(
+        m,
+        method,
+        label,
+        cold,
+        warm,
+        r["cost"],
+        q,
+        r["emax"],
+        note,
+        extra={"cold_seconds": secs[0], "warm_seconds": warm_secs},
+    )
 
 
 # --- shared initial guess: our parameter-optimization trajectory ----------------------
@@ -250,8 +280,9 @@ def bvp_problem(setup: Setup, tol: float, nodes: int = 101):
     def call():
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            return solve_bvp(fun, bc, x, y0, fun_jac=fun_jac, bc_jac=bc_jac, tol=tol,
-                             max_nodes=100000)
+            return solve_bvp(
+                fun, bc, x, y0, fun_jac=fun_jac, bc_jac=bc_jac, tol=tol, max_nodes=100000
+            )
 
     def finish(sol):
         note = f"status {sol.status} ({'ok' if sol.success else 'FAILED'}), nodes {sol.x.size}"
@@ -269,8 +300,18 @@ def run_bvp(setup: Setup, tol: float, repeats: int, nodes: int = 101):
     call, finish = bvp_problem(setup, tol, nodes)
     cold, warm, sol = timed(call, repeats)
     cost, q, note = finish(sol)
-    return record(setup.m, "solve_bvp", f"tol={tol:g}", cold, warm, cost, q, None, note,
-                  extra={"success": bool(sol.success), "nodes": int(sol.x.size)})
+    return record(
+        setup.m,
+        "solve_bvp",
+        f"tol={tol:g}",
+        cold,
+        warm,
+        cost,
+        q,
+        None,
+        note,
+        extra={"success": bool(sol.success), "nodes": int(sol.x.size)},
+    )
 
 
 def simpson(f: np.ndarray, t: np.ndarray) -> float:
@@ -336,19 +377,24 @@ def hs_problem(setup: Setup, intervals: int):
         g_bc = ca.vertcat(X[:, 0] - start, X[:, -1] - end)
         w = ca.vertcat(ca.vec(X), ca.vec(U), ca.vec(XM), ca.vec(UM))
         g = ca.vertcat(ca.vec(g_mid), ca.vec(g_simp), g_bc)
-        opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.tol": 1e-12,
-                "ipopt.sb": "yes"}
+        opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.tol": 1e-12, "ipopt.sb": "yes"}
         return ca.nlpsol("S", "ipopt", {"x": w, "f": J, "g": g}, opts)
 
     # CasADi vec() is column-major: node by node, matching the .T.reshape below
-    w0 = np.concatenate([x_guess.T.reshape(-1), u_guess.T.reshape(-1),
-                         xm_guess.T.reshape(-1), um_guess.T.reshape(-1)])
+    w0 = np.concatenate(
+        [
+            x_guess.T.reshape(-1),
+            u_guess.T.reshape(-1),
+            xm_guess.T.reshape(-1),
+            um_guess.T.reshape(-1),
+        ]
+    )
 
     def finish(S, res):
         stats = S.stats()
         w = np.asarray(res["x"]).ravel()
         Xs = w[: nx * (intervals + 1)].reshape(intervals + 1, nx).T  # (nx, K)
-        Us = w[nx * (intervals + 1): (nx + n) * (intervals + 1)].reshape(intervals + 1, n).T
+        Us = w[nx * (intervals + 1) : (nx + n) * (intervals + 1)].reshape(intervals + 1, n).T
         # interpolate q by piecewise Hermite polynomials matching q..q^(m) at the nodes
         q = np.empty((n, SAMPLES))
         for i in range(n):
@@ -370,47 +416,74 @@ def run_hs(setup: Setup, intervals: int, repeats: int):
     cold, warm, res = timed(solve_once, repeats)
     cold += t_build
     cost, q, note, success = finish(S, res)
-    return record(setup.m, "hs-ipopt", f"intervals={intervals}", cold, warm, cost, q, None,
-                  f"{note}, build {t_build:.2f}s", extra={"success": success})
+    return record(
+        setup.m,
+        "hs-ipopt",
+        f"intervals={intervals}",
+        cold,
+        warm,
+        cost,
+        q,
+        None,
+        f"{note}, build {t_build:.2f}s",
+        extra={"success": success},
+    )
 
 
 # --- report --------------------------------------------------------------------------
 
 
 def table() -> str:
-    head = (f"{'m':>1} {'method':<9} {'settings':<34} {'cold s':>7} {'warm s':>7} "
-            f"{'|C-C*|/C*':>9} {'max|dth|':>9} {'E_max':>8}  note")
+    head = (
+        f"{'m':>1} {'method':<9} {'settings':<34} {'cold s':>7} {'warm s':>7} "
+        f"{'|C-C*|/C*':>9} {'max|dth|':>9} {'E_max':>8}  note"
+    )
     lines = [head, "-" * len(head)]
     for r in ROWS:
         lines.append(
             f"{r['m']:>1} {r['method']:<9} {r['settings']:<34} {_g(r['cold'], '7.3f'):>7} "
             f"{_g(r['warm'], '7.3f'):>7} {_g(r['cerr'], '9.1e'):>9} {_g(r['dth'], '9.1e'):>9} "
-            f"{_g(r['emax'], '8.1e'):>8}  {r['note']}")
+            f"{_g(r['emax'], '8.1e'):>8}  {r['note']}"
+        )
     return "\n".join(lines)
 
 
 def breakdown() -> str:
-    lines = ["seconds dict of our runs (cold call | median of warm calls):",
-             f"{'m':>1} {'method':<9} {'settings':<34} {'compile':>15} {'paramopt':>15} "
-             f"{'shooting':>15} {'total':>15}"]
+    lines = [
+        "seconds dict of our runs (cold call | median of warm calls):",
+        f"{'m':>1} {'method':<9} {'settings':<34} {'compile':>15} {'paramopt':>15} "
+        f"{'shooting':>15} {'total':>15}",
+    ]
     for r in ROWS:
         if r["method"] not in ("hybrid", "paramopt"):
             continue
         c, w = r["extra"]["cold_seconds"], r["extra"]["warm_seconds"]
-        cells = [f"{c.get(k, 0.0):6.3f} |{w.get(k, float('nan')):6.3f}"
-                 for k in ("compile", "paramopt", "shooting", "total")]
-        lines.append(f"{r['m']:>1} {r['method']:<9} {r['settings']:<34} "
-                     + " ".join(f"{x:>15}" for x in cells))
+        cells = [
+            f"{c.get(k, 0.0):6.3f} |{w.get(k, float('nan')):6.3f}"
+            for k in ("compile", "paramopt", "shooting", "total")
+        ]
+        lines.append(
+            f"{r['m']:>1} {r['method']:<9} {r['settings']:<34} "
+            + " ".join(f"{x:>15}" for x in cells)
+        )
     return "\n".join(lines)
 
 
 def ratios() -> str:
-    lines = ["time ratios, ours (hybrid, warm) / cheapest peer setting (warm) with max|dth| <= ours:"]
+    lines = [
+        "time ratios, ours (hybrid, warm) / cheapest peer setting (warm) with max|dth| <= ours:"
+    ]
     for m in sorted({r["m"] for r in ROWS}):
         ours = [r for r in ROWS if r["m"] == m and r["method"] == "hybrid"]
         for peer in ("solve_bvp", "hs-ipopt"):
-            cands = [r for r in ROWS if r["m"] == m and r["method"] == peer
-                     and r["extra"].get("success", True) and np.isfinite(r["dth"])]
+            cands = [
+                r
+                for r in ROWS
+                if r["m"] == m
+                and r["method"] == peer
+                and r["extra"].get("success", True)
+                and np.isfinite(r["dth"])
+            ]
             if not cands:
                 continue
             best = min(cands, key=lambda r: r["dth"])
@@ -420,20 +493,26 @@ def ratios() -> str:
                 if ok:
                     p = min(ok, key=lambda r: r["warm"] if r["warm"] is not None else r["cold"])
                     t_p = p["warm"] if p["warm"] is not None else p["cold"]
-                    lines.append(f"  m={m} ours [{o['settings']}] {t_o:.3f}s (dth {o['dth']:.1e}) vs "
-                                 f"{peer} [{p['settings']}] {t_p:.3f}s (dth {p['dth']:.1e}): "
-                                 f"ratio {t_o / t_p:.2f}")
+                    lines.append(
+                        f"  m={m} ours [{o['settings']}] {t_o:.3f}s (dth {o['dth']:.1e}) vs "
+                        f"{peer} [{p['settings']}] {t_p:.3f}s (dth {p['dth']:.1e}): "
+                        f"ratio {t_o / t_p:.2f}"
+                    )
                 else:
-                    lines.append(f"  m={m} ours [{o['settings']}] {t_o:.3f}s (dth {o['dth']:.1e}) vs "
-                                 f"{peer}: no setting reaches it (best {best['settings']}: "
-                                 f"dth {best['dth']:.1e}, {best['warm'] or best['cold']:.3f}s)")
+                    lines.append(
+                        f"  m={m} ours [{o['settings']}] {t_o:.3f}s (dth {o['dth']:.1e}) vs "
+                        f"{peer}: no setting reaches it (best {best['settings']}: "
+                        f"dth {best['dth']:.1e}, {best['warm'] or best['cold']:.3f}s)"
+                    )
     return "\n".join(lines)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="one setting per method, m = 3 only")
-    ap.add_argument("--repeats", type=int, default=None, help="warm runs per setting (default 3, quick 1)")
+    ap.add_argument(
+        "--repeats", type=int, default=None, help="warm runs per setting (default 3, quick 1)"
+    )
     ap.add_argument("--m", type=int, nargs="*", default=None, help="which m (default 3 2; quick 3)")
     ap.add_argument("--json", default=None, help="also write the rows to this JSON file")
     args = ap.parse_args()
@@ -450,37 +529,45 @@ def main() -> None:
     else:
         hybrid_settings = [fast, dict(fast, intervals=60), dict(fast, order_max=20, order_step=20)]
         hybrid_settings += [dict(order_max=o, intervals=100, substeps=1) for o in (10, 15, 20, 30)]
-        hybrid_settings += [dict(order_max=20, intervals=50, substeps=1),
-                            dict(order_max=20, intervals=50, substeps=2),
-                            dict(order_max=20, intervals=100, substeps=2)]
+        hybrid_settings += [
+            dict(order_max=20, intervals=50, substeps=1),
+            dict(order_max=20, intervals=50, substeps=2),
+            dict(order_max=20, intervals=100, substeps=2),
+        ]
         bvp_tols = [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8]
         hs_meshes = [100, 200, 400, 800]
 
     for m in ms:
         print(f"== m = {m}: C* = {exact_cost(m):.6f}", flush=True)
-        for k, s in enumerate(hybrid_settings):
+        for _k, s in enumerate(hybrid_settings):
             label = f"N={s['order_max']} p={s['intervals']} sub={s['substeps']}"
             if s.get("paramopt") == "newton":
                 label += " newton direct"
             run_ours(m, s, repeats, label)
         run_ours(m, dict(order_max=20, shooting=False), repeats, "N=20 shooting=False", "paramopt")
         setup = Setup(m)
-        print(f"  (peer initial guess: paramopt N=20, {setup.guess_seconds:.3f}s, not in peer times)")
+        print(
+            f"  (peer initial guess: paramopt N=20, {setup.guess_seconds:.3f}s, not in peer times)"
+        )
         for tol in bvp_tols:
             run_bvp(setup, tol, repeats)
         for p in hs_meshes:
             run_hs(setup, p, repeats)
 
     print()
-    print(f"Table 1 problem, T_EVAL = {SAMPLES} times; times: wall seconds, cold = first call in "
-          f"process, warm = median of {repeats}; E_max n/a for peers (see docstring)")
+    print(
+        f"Table 1 problem, T_EVAL = {SAMPLES} times; times: wall seconds, cold = first call in "
+        f"process, warm = median of {repeats}; E_max n/a for peers (see docstring)"
+    )
     print(table())
     print()
     print(breakdown())
     print()
     print(ratios())
-    print(f"\nbenchmark wall time {time.perf_counter() - t_start:.1f}s, load average "
-          f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
+    print(
+        f"\nbenchmark wall time {time.perf_counter() - t_start:.1f}s, load average "
+        f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs"
+    )
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(ROWS, fh, indent=1, default=float)

@@ -4,7 +4,8 @@ The numba kernels of a Lagrangian take seconds to compile, the Lagrangian-indepe
 libraries (``solver/derivation/libraries/``) more: compiled once into this session's
 temporary directory, they are loaded from it by the test process itself
 (``solver.derivation.kernels.set_default_cache_dir``) and by its subprocesses
-(``ARMOPT_CACHE_DIR`` for the CLI, ``cache_dir`` of the service tests' settings). Tests of the cache itself pass
+(``ARMOPT_CACHE_DIR`` for the CLI, ``cache_dir`` of the service tests' settings). Tests of the
+cache itself pass
 their own directory. Set here at import, before the other conftest files read it.
 
 Under pytest-xdist (``make test`` runs ``-n 2``) the controller makes the directory and its

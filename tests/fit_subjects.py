@@ -31,16 +31,23 @@ def task(name: str) -> dict:
 @functools.cache
 def _optimal(task_name: str, mixture_json: str) -> tuple[np.ndarray, np.ndarray]:
     spec = task(task_name)
-    spec["cost"] = {"type": "sum", "terms": [{"weight": w, "cost": c}
-                                             for w, c in json.loads(mixture_json)]}
+    spec["cost"] = {
+        "type": "sum",
+        "terms": [{"weight": w, "cost": c} for w, c in json.loads(mixture_json)],
+    }
     spec["output"] = {"samples": 1001}
     result = solve_spec(spec)
     assert result["success"], result["message"]
     return np.array(result["trajectory"]["t"]), np.array(result["trajectory"]["q"]).T
 
 
-def subject(task_name: str, mixture: list[tuple[float, dict]], noise: float = 0.003,
-            seed: int = 7, samples: int = 120) -> tuple[np.ndarray, np.ndarray]:
+def subject(
+    task_name: str,
+    mixture: list[tuple[float, dict]],
+    noise: float = 0.003,
+    seed: int = 7,
+    samples: int = 120,
+) -> tuple[np.ndarray, np.ndarray]:
     """``(t, values)``: the optimal movement of ``sum w_k F_k`` at ``samples`` irregular
     times of 1001 (ends included) plus N(0, noise^2) rad."""
     t, q = _optimal(task_name, json.dumps(mixture))
@@ -58,8 +65,13 @@ def specs(task_name: str, terms: list[dict]) -> tuple:
     return parsed.model, [t.cost for t in parsed.cost.terms]
 
 
-def truncated(task_name: str, mixture: list[tuple[float, dict]], fraction: float = 0.8,
-              noise: float = 0.003, seed: int = 7) -> tuple[np.ndarray, np.ndarray]:
+def truncated(
+    task_name: str,
+    mixture: list[tuple[float, dict]],
+    fraction: float = 0.8,
+    noise: float = 0.003,
+    seed: int = 7,
+) -> tuple[np.ndarray, np.ndarray]:
     """The optimal movement cut at ``fraction`` of its duration (not at rest at its end),
     every 8th of the 1001 samples plus N(0, noise^2) rad."""
     t, q = _optimal(task_name, json.dumps(mixture))
@@ -68,8 +80,13 @@ def truncated(task_name: str, mixture: list[tuple[float, dict]], fraction: float
     return t[keep], q[:, keep] + noise * rng.standard_normal((q.shape[0], keep.size))
 
 
-def concatenated(task_name: str, mixture: list[tuple[float, dict]], pieces: int = 4,
-                 noise: float = 0.003, seed: int = 7) -> tuple[np.ndarray, np.ndarray]:
+def concatenated(
+    task_name: str,
+    mixture: list[tuple[float, dict]],
+    pieces: int = 4,
+    noise: float = 0.003,
+    seed: int = 7,
+) -> tuple[np.ndarray, np.ndarray]:
     """``pieces`` optimal movements back and forth in the task's duration (each a
     ``pieces``-th of it), every 4th sample plus N(0, noise^2) rad."""
     t, q = _optimal(task_name, json.dumps(mixture))
@@ -80,8 +97,9 @@ def concatenated(task_name: str, mixture: list[tuple[float, dict]], pieces: int 
     return times[keep], rows[:, keep] + noise * rng.standard_normal((q.shape[0], keep.size))
 
 
-def precise_reach(noise: float = 20e-6, distortion: float = 0.01, rest: float = 0.02,
-                  seed: int = 3) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray]:
+def precise_reach(
+    noise: float = 20e-6, distortion: float = 0.01, rest: float = 0.02, seed: int = 3
+) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray]:
     """A manipulandum-like planar reach: 0.14 m in 0.32 s along a straight line, minimum-jerk
     timing distorted by ``distortion`` (``s(tau + distortion sin(pi tau))``), ``rest`` s at
     rest before and after, sampled at 1 kHz with N(0, noise^2) m on each hand coordinate.

@@ -129,9 +129,7 @@ def upgrade() -> None:
             "ON features FOR EACH ROW EXECUTE FUNCTION armopt_features_cube()"
         )
         op.execute("UPDATE features SET vector = vector")  # fill the cubes of existing rows
-        op.execute(
-            "CREATE INDEX ix_features_knn ON features USING gist (signature, kind, knn_key)"
-        )
+        op.execute("CREATE INDEX ix_features_knn ON features USING gist (signature, kind, knn_key)")
 
 
 def downgrade() -> None:

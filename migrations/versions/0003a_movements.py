@@ -56,9 +56,7 @@ def upgrade() -> None:
         sa.Column("projection", sa.JSON(), nullable=False),
         sa.Column("endpoints", sa.JSON(), nullable=True),
     )
-    op.create_index(
-        "ix_movement_features_signature", "movement_features", ["signature", "kind"]
-    )
+    op.create_index("ix_movement_features_signature", "movement_features", ["signature", "kind"])
     op.create_index("ix_movement_features_movement", "movement_features", ["movement_id"])
 
 

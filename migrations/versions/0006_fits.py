@@ -37,7 +37,9 @@ def upgrade() -> None:
     op.create_table(
         "fit_jobs",
         sa.Column(
-            "fit_id", sa.String(36), sa.ForeignKey("fits.id", ondelete="CASCADE"),
+            "fit_id",
+            sa.String(36),
+            sa.ForeignKey("fits.id", ondelete="CASCADE"),
             primary_key=True,
         ),
         sa.Column("position", sa.Integer(), primary_key=True, autoincrement=False),

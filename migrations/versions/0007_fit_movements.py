@@ -29,9 +29,7 @@ def upgrade() -> None:
         batch.add_column(sa.Column("claim_token", sa.String(36), nullable=True))
         batch.add_column(sa.Column("worker", sa.String(200), nullable=True))
         batch.add_column(sa.Column("heartbeat_at", sa.DateTime(), nullable=True))
-        batch.add_column(
-            sa.Column("attempts", sa.Integer(), nullable=False, server_default="0")
-        )
+        batch.add_column(sa.Column("attempts", sa.Integer(), nullable=False, server_default="0"))
         batch.create_index("ix_fits_movement", ["movement_id"])
 
 

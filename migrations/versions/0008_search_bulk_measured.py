@@ -123,10 +123,7 @@ def upgrade() -> None:
     same = movements.c.id == features.c.movement_id
     op.get_bind().execute(
         features.update().values(
-            **{
-                name: sa.select(movements.c[name]).where(same).scalar_subquery()
-                for name in LABELS
-            }
+            **{name: sa.select(movements.c[name]).where(same).scalar_subquery() for name in LABELS}
         )
     )
     _resign("movement_features", _WITH_ORDER, "{0}/{2}")

@@ -46,9 +46,7 @@ def upgrade() -> None:
         "PRIMARY KEY (projection_id, feature_id)"
         ") PARTITION BY LIST (projection_id)"
     )
-    op.execute(
-        "CREATE INDEX ix_search_keys_knn ON search_keys USING gist (knn_key, label)"
-    )
+    op.execute("CREATE INDEX ix_search_keys_knn ON search_keys USING gist (knn_key, label)")
 
 
 def downgrade() -> None:

@@ -5,7 +5,8 @@ Every test runs on each available backend:
 - ``embedded``: SQLite and the kombu SQLAlchemy broker in a temporary directory (always);
 - ``production``: PostgreSQL and Redis, when ``ARMOPT_TEST_DATABASE_URL`` and
   ``ARMOPT_TEST_BROKER_URL`` are set (``.ci/run`` sets them). Each session creates its own
-  database ``armopt_test_<random>`` and Redis key prefix, and deletes them at the end. If the variables are
+  database ``armopt_test_<random>`` and Redis key prefix, and deletes them at the end. If the
+  variables are
   set but a server does not answer, the session stops with an error: no silent skip.
 
 The database-outage tests of ``test_reliability.py`` need a server to lose (a TCP proxy in
@@ -42,7 +43,11 @@ from tests.conftest import KERNEL_CACHE
 
 #: Table 1, m = 1 (examples/msd-m1.json) at a low order: solves in well under a second.
 FAST_SPEC: dict[str, Any] = {
-    **{k: v for k, v in json.loads((ROOT / "examples" / "msd-m1.json").read_text()).items() if k != "label"},
+    **{
+        k: v
+        for k, v in json.loads((ROOT / "examples" / "msd-m1.json").read_text()).items()
+        if k != "label"
+    },
     "solver": {"order_max": 6, "intervals": 20},
 }
 
@@ -103,7 +108,11 @@ class Worker:
         handle = log.open("wb")
         process = subprocess.Popen(
             [sys.executable, "-m", "service", "worker", *args],
-            cwd=ROOT, env=env, stdout=handle, stderr=subprocess.STDOUT, start_new_session=True,
+            cwd=ROOT,
+            env=env,
+            stdout=handle,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
         )
         handle.close()
         worker = cls(process, log)

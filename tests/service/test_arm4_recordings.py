@@ -64,8 +64,9 @@ def _csv(t: np.ndarray, reaches: list[np.ndarray], noise_mm: float, seed: int) -
             SHOULDER_MM + 1e3 * arm4.forward_kinematics(q),
         ]
         noisy = np.vstack([p + noise_mm * rng.standard_normal(p.shape) for p in points])
-        rows += [f"{k},{t[j]:.4f}," + ",".join(f"{v:.4f}" for v in noisy[:, j])
-                 for j in range(t.size)]
+        rows += [
+            f"{k},{t[j]:.4f}," + ",".join(f"{v:.4f}" for v in noisy[:, j]) for j in range(t.size)
+        ]
     return "\n".join(rows) + "\n"
 
 
@@ -90,7 +91,7 @@ def _subject() -> str:
 def _markers(text: str, trial: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     data = np.array([[float(v) for v in line.split(",")] for line in text.splitlines()[1:]])
     rows = data[data[:, 0] == trial]
-    return tuple(rows[:, 2 + 3 * i: 5 + 3 * i].T / 1e3 for i in range(3))  # type: ignore[return-value]
+    return tuple(rows[:, 2 + 3 * i : 5 + 3 * i].T / 1e3 for i in range(3))  # type: ignore[return-value]
 
 
 def _rms(a: np.ndarray, b: np.ndarray) -> float:
@@ -128,8 +129,9 @@ def test_marker_csv_becomes_arm4_joint_angles():
 def test_marker_csv_errors_say_what_is_wrong():
     t, reaches = _minimum_jerk()
     text = _csv(t, reaches[:1], noise_mm=0.0, seed=0)
-    no_elbow = "\n".join(",".join(line.split(",")[:5] + line.split(",")[8:])
-                         for line in text.splitlines())
+    no_elbow = "\n".join(
+        ",".join(line.split(",")[:5] + line.split(",")[8:]) for line in text.splitlines()
+    )
     with pytest.raises(MovementError, match=r"needs an elbow marker.*sec\. 2\.7\.1"):
         read_csv(no_elbow, FileOptions(model={"type": "arm4"}, length_unit="mm"))
     partial = text.replace("hand_z", "hand_w", 1)
@@ -159,15 +161,18 @@ def test_synthetic_3d_subject_recovered_and_worse_in_the_plane():
         fit = residual_fit(model, arm_costs, rec.t, rec.values, bootstrap=0, order=6)
         assert fit.raw_weights == pytest.approx([0.5, 0.5], abs=0.06), (k, fit.raw_weights)
         weights.append(fit.raw_weights)
-        space_rms = _rms(arm4.forward_kinematics(_prediction(model, arm_costs, fit, rec.t),
-                                                 model), measured)
+        space_rms = _rms(
+            arm4.forward_kinematics(_prediction(model, arm_costs, fit, rec.t), model), measured
+        )
         # the markers' noise alone is 2 mm per coordinate, 2 sqrt(3) = 3.46 mm per point
         assert space_rms < 1.2 * 2e-3 * np.sqrt(3), (k, space_rms)
 
         # the two-link arm in the best plane through the shoulder (gravity's projection -y)
         upper, fore = elbow - shoulder, hand - elbow
-        print(f"reach {k}: raw weights {fit.raw_weights.round(3).tolist()}, "
-              f"residual {fit.residual_norm:.4f} rad, hand rms {1e3 * space_rms:.2f} mm")
+        print(
+            f"reach {k}: raw weights {fit.raw_weights.round(3).tolist()}, "
+            f"residual {fit.residual_norm:.4f} rad, hand rms {1e3 * space_rms:.2f} mm"
+        )
         normal = np.linalg.svd(np.hstack([upper, hand - shoulder]))[0][:, 2]
         e2 = np.array([0.0, 0.0, 1.0]) - normal[2] * normal
         e2 /= np.linalg.norm(e2)
@@ -175,14 +180,19 @@ def test_synthetic_3d_subject_recovered_and_worse_in_the_plane():
         flat = [np.stack([e1 @ v, e2 @ v]) for v in (upper, fore)]
         a1 = np.unwrap(np.arctan2(flat[0][1], flat[0][0]))
         a2 = np.unwrap(np.arctan2(flat[1][1], flat[1][0]))
-        arm = Planar2Spec(type="planar2", l1=float(np.median(np.hypot(*flat[0]))),
-                          l2=float(np.median(np.hypot(*flat[1]))))
+        arm = Planar2Spec(
+            type="planar2",
+            l1=float(np.median(np.hypot(*flat[0]))),
+            l2=float(np.median(np.hypot(*flat[1]))),
+        )
         q2 = np.stack([a1, a2 - a1])
         flat_fit = residual_fit(arm, plane_costs, rec.t, q2, bootstrap=0, order=6)
         xy = planar2.forward_kinematics(_prediction(arm, plane_costs, flat_fit, rec.t), arm)
         plane_rms = _rms(np.outer(e1, xy[0]) + np.outer(e2, xy[1]), measured)
-        print(f"reach {k} in a plane: raw weights {flat_fit.raw_weights.round(3).tolist()}, "
-              f"residual {flat_fit.residual_norm:.4f} rad, hand rms {1e3 * plane_rms:.2f} mm")
+        print(
+            f"reach {k} in a plane: raw weights {flat_fit.raw_weights.round(3).tolist()}, "
+            f"residual {flat_fit.residual_norm:.4f} rad, hand rms {1e3 * plane_rms:.2f} mm"
+        )
         assert plane_rms > 2 * space_rms, (k, plane_rms, space_rms)
         ratios.append(plane_rms / space_rms)
     assert np.mean(weights, axis=0) == pytest.approx([0.5, 0.5], abs=0.05)
@@ -194,13 +204,16 @@ def test_a_fit_of_an_arm4_hand_path_alone_is_refused_saying_why():
     from service.domain.fits import FitError, FitRequest, validate
 
     t, (q, *_) = _minimum_jerk()
-    body = FitRequest.model_validate({
-        "model": {"type": "arm4"},
-        "samples": {"t": t.tolist(), "hand": arm4.forward_kinematics(q).tolist()},
-        "terms": [{"cost": JOINT_JERK},
-                  {"cost": {**JOINT_JERK, "lagrangian": "d3q1**2 + 2*d3q4**2"}}],
-    })
+    body = FitRequest.model_validate(
+        {
+            "model": {"type": "arm4"},
+            "samples": {"t": t.tolist(), "hand": arm4.forward_kinematics(q).tolist()},
+            "terms": [
+                {"cost": JOINT_JERK},
+                {"cost": {**JOINT_JERK, "lagrangian": "d3q1**2 + 2*d3q4**2"}},
+            ],
+        }
+    )
     with pytest.raises(FitError, match=r"redundant.*sec\. 2\.7\.1.*elbow markers") as info:
         validate(body)
     assert info.value.field == "samples.hand[:][0]"
-

@@ -117,19 +117,31 @@ def test_every_catalog_pair_builds_and_validates(stack: Stack) -> None:
             assert model["type"] in costs[cost_type]["models"]
             cost = {p["name"]: p["default"] for p in costs[cost_type]["parameters"]}
             # the user-built costs have required parameters: a velocity-squared example
-            example = {"type": "expression", "m": 1,
-                       "lagrangian": " + ".join(f"dq{i + 1}**2" for i in range(n))}
+            example = {
+                "type": "expression",
+                "m": 1,
+                "lagrangian": " + ".join(f"dq{i + 1}**2" for i in range(n)),
+            }
             if cost_type == "expression":
                 cost = {k: v for k, v in example.items() if k != "type"}
             if cost_type == "sum":
                 cost = {"terms": [{"weight": 1.0, "cost": example}]}
             if cost_type in model["cost_conditions"]:  # offered in a sum with a joint term
                 m = cost.get("m", 3)
-                joint = {**example, "m": m,
-                         "lagrangian": " + ".join(f"d{m}q{i + 1}**2" for i in range(n))}
-                cost_type, cost = "sum", {"terms": [
-                    {"weight": 1.0, "cost": {"type": cost_type, **cost}},
-                    {"weight": 1.0, "cost": joint}]}
+                joint = {
+                    **example,
+                    "m": m,
+                    "lagrangian": " + ".join(f"d{m}q{i + 1}**2" for i in range(n)),
+                }
+                cost_type, cost = (
+                    "sum",
+                    {
+                        "terms": [
+                            {"weight": 1.0, "cost": {"type": cost_type, **cost}},
+                            {"weight": 1.0, "cost": joint},
+                        ]
+                    },
+                )
             spec = ProblemSpec.model_validate(
                 {
                     "model": {"type": model["type"], **values},

@@ -82,12 +82,17 @@ def _run_env(**settings: object) -> dict[str, str]:
     return env
 
 
-def _start_run(tmp_path: Path, port: int, **settings: object) -> tuple[subprocess.Popen[bytes], Path]:
+def _start_run(
+    tmp_path: Path, port: int, **settings: object
+) -> tuple[subprocess.Popen[bytes], Path]:
     log = tmp_path / "run.log"
     with log.open("wb") as out:
         process = subprocess.Popen(
             [str(ARMOPT), "run", "--port", str(port)],
-            cwd=tmp_path, env=_run_env(**settings), stdout=out, stderr=subprocess.STDOUT,
+            cwd=tmp_path,
+            env=_run_env(**settings),
+            stdout=out,
+            stderr=subprocess.STDOUT,
         )
     return process, log
 
@@ -127,7 +132,10 @@ def test_run_on_a_fresh_directory_then_ctrl_c(tmp_path: Path) -> None:
 
         # Idle: Ctrl-C says what it stops and is done within 3 s (Celery alone takes 5-7 s).
         seconds = _ctrl_c(process, log)
-        assert "armopt: stopping the API and the worker (Ctrl-C again to stop at once)" in log.read_text()
+        assert (
+            "armopt: stopping the API and the worker (Ctrl-C again to stop at once)"
+            in log.read_text()
+        )
         assert seconds < 3.0, f"an idle `armopt run` took {seconds:.1f} s to stop"
         assert log.read_text().rstrip().endswith("armopt: stopped")
         assert not [pid for pid in children if Path(f"/proc/{pid}").exists()], "children reaped"
@@ -152,8 +160,10 @@ def test_ctrl_c_names_the_running_job_and_a_second_one_forces(tmp_path: Path) ->
             _wait_state(client, job["id"], "running")
         process.send_signal(signal.SIGINT)
         line = _wait_for_line(log, "armopt: stopping: waiting up to", process)
-        assert line == (f"armopt: stopping: waiting up to 65 s for the worker to finish its running "
-                        f"job {job['id'][:8]} (Ctrl-C again to stop at once)")
+        assert line == (
+            f"armopt: stopping: waiting up to 65 s for the worker to finish its running "
+            f"job {job['id'][:8]} (Ctrl-C again to stop at once)"
+        )
         time.sleep(0.5)
         assert process.poll() is None, "a busy worker is waited for"
         seconds = _ctrl_c(process, log)
@@ -173,10 +183,14 @@ def test_a_busy_port_is_refused_at_once(tmp_path: Path, command: str) -> None:
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         port = taken.getsockname()[1]
-        argv = (["make", "-s", "-C", str(ROOT), "run", f"PORT={port}"] if command == "make"
-                else [str(ARMOPT), command, "--port", str(port)])
-        done = subprocess.run(argv, cwd=tmp_path, env=_run_env(), capture_output=True,
-                              text=True, timeout=60)
+        argv = (
+            ["make", "-s", "-C", str(ROOT), "run", f"PORT={port}"]
+            if command == "make"
+            else [str(ARMOPT), command, "--port", str(port)]
+        )
+        done = subprocess.run(
+            argv, cwd=tmp_path, env=_run_env(), capture_output=True, text=True, timeout=60
+        )
     assert done.returncode != 0
     assert f"armopt: port {port} is in use on 127.0.0.1" in done.stderr
     assert "armopt dashboard" not in done.stdout + done.stderr

@@ -51,10 +51,15 @@ def test_a_non_positive_hessian_is_422(stack: Stack) -> None:
 
 
 def test_bad_sum_terms_are_422_naming_the_term(stack: Stack) -> None:
-    spec = _with_cost({"type": "sum", "terms": [
-        {"weight": -1, "cost": {"type": "msd", "m": 1}},
-        {"weight": 1, "cost": {"type": "expression", "lagrangian": "q1.real", "m": 1}},
-    ]})
+    spec = _with_cost(
+        {
+            "type": "sum",
+            "terms": [
+                {"weight": -1, "cost": {"type": "msd", "m": 1}},
+                {"weight": 1, "cost": {"type": "expression", "lagrangian": "q1.real", "m": 1}},
+            ],
+        }
+    )
     response = stack.client.post("/v1/jobs", json=spec)
     assert response.status_code == 422, response.text
     fields = {e["field"] for e in response.json()["errors"]}
@@ -64,10 +69,21 @@ def test_bad_sum_terms_are_422_naming_the_term(stack: Stack) -> None:
 @pytest.mark.slow
 def test_expression_and_sum_jobs_solve(stack: Stack) -> None:
     free = stack.submit({**copy.deepcopy(FREE_SPEC), "label": "free", "fresh": True})
-    both = stack.submit(_with_cost({"type": "sum", "terms": [
-        {"weight": 1.0, "cost": {"type": "msd", "m": 1}},
-        {"weight": 0.5, "cost": {"type": "expression", "lagrangian": "dq1**2 + dq2**2", "m": 1}},
-    ]}) | {"label": "sum", "fresh": True})
+    both = stack.submit(
+        _with_cost(
+            {
+                "type": "sum",
+                "terms": [
+                    {"weight": 1.0, "cost": {"type": "msd", "m": 1}},
+                    {
+                        "weight": 0.5,
+                        "cost": {"type": "expression", "lagrangian": "dq1**2 + dq2**2", "m": 1},
+                    },
+                ],
+            }
+        )
+        | {"label": "sum", "fresh": True}
+    )
     done = stack.wait(free["id"])
     assert done["state"] == "succeeded", done
     result = stack.client.get(f"/v1/jobs/{free['id']}/result").json()

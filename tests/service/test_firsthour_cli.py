@@ -66,8 +66,14 @@ def test_the_production_block_works_when_pasted(tmp_path: Path) -> None:
     env["PATH"] = f"{BIN}:{env['PATH']}"
     log = tmp_path / "block.log"
     with log.open("wb") as out:
-        process = subprocess.Popen(["bash", "-c", block], cwd=tmp_path, env=env, stdout=out,
-                                   stderr=subprocess.STDOUT, start_new_session=True)
+        process = subprocess.Popen(
+            ["bash", "-c", block],
+            cwd=tmp_path,
+            env=env,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
     try:
         line = _wait_for_line(log, "API token: ", process)
         token = line.removeprefix("API token: ").strip()
@@ -88,10 +94,16 @@ def test_the_production_block_works_when_pasted(tmp_path: Path) -> None:
             headers = {"Authorization": f"Bearer {token}"}
             job = client.post("/v1/jobs", json=FAST_SPEC, headers=headers).json()
             deadline = time.monotonic() + 90
-            while (state := client.get(f"/v1/jobs/{job['id']}", headers=headers).json()["state"]) != "succeeded":
-                assert state in ("queued", "running") and time.monotonic() < deadline, log.read_text()[-3000:]
+            while (
+                state := client.get(f"/v1/jobs/{job['id']}", headers=headers).json()["state"]
+            ) != "succeeded":
+                assert state in ("queued", "running") and time.monotonic() < deadline, (
+                    log.read_text()[-3000:]
+                )
                 time.sleep(0.2)
-        assert (tmp_path / "prod.db").exists(), "migrate, serve and the worker used the exported URL"
+        assert (tmp_path / "prod.db").exists(), (
+            "migrate, serve and the worker used the exported URL"
+        )
         assert not (tmp_path / "var").exists(), "nothing fell back to ./var/armopt.db"
     finally:
         _stop_group(process)
@@ -101,16 +113,30 @@ def test_the_production_block_works_when_pasted(tmp_path: Path) -> None:
 def test_migrate_waits_for_the_database(tmp_path: Path) -> None:
     env = {**_run_env(), "ARMOPT_DATABASE_URL": "postgresql+psycopg://armopt@127.0.0.1:1/armopt"}
     start = time.monotonic()
-    done = subprocess.run([str(BIN / "armopt"), "migrate", "--wait", "2"], cwd=tmp_path, env=env,
-                          capture_output=True, text=True, timeout=60)
+    done = subprocess.run(
+        [str(BIN / "armopt"), "migrate", "--wait", "2"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     seconds = time.monotonic() - start
     assert done.returncode == 1, done.stderr
     assert "not ready; retrying for" in done.stderr
-    assert "armopt: cannot reach the database postgresql+psycopg://armopt@127.0.0.1:1/armopt" in done.stderr
+    assert (
+        "armopt: cannot reach the database postgresql+psycopg://armopt@127.0.0.1:1/armopt"
+        in done.stderr
+    )
     assert seconds >= 2.0
-    ok = subprocess.run([str(BIN / "armopt"), "migrate", "--wait", "5"], cwd=tmp_path,
-                        env={**_run_env(), "ARMOPT_DATABASE_URL": f"sqlite:///{tmp_path}/a.db"},
-                        capture_output=True, text=True, timeout=120)
+    ok = subprocess.run(
+        [str(BIN / "armopt"), "migrate", "--wait", "5"],
+        cwd=tmp_path,
+        env={**_run_env(), "ARMOPT_DATABASE_URL": f"sqlite:///{tmp_path}/a.db"},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert ok.returncode == 0 and "migrated to the latest schema" in ok.stdout, ok.stderr
 
 
@@ -120,10 +146,15 @@ def test_the_compose_file_waits_and_checks_over_tcp() -> None:
     check = " ".join(services["postgres"]["healthcheck"]["test"])
     assert re.search(r"pg_isready -h 127\.0\.0\.1 ", check), "TCP, not the init server's socket"
     migrate = services["migrate"]
-    assert migrate["command"][:3] == ["armopt", "migrate", "--wait"] and float(migrate["command"][3]) >= 60
+    assert (
+        migrate["command"][:3] == ["armopt", "migrate", "--wait"]
+        and float(migrate["command"][3]) >= 60
+    )
     assert migrate["restart"] == "on-failure"
     for name in ("api", "worker"):
-        assert services[name]["depends_on"]["migrate"]["condition"] == "service_completed_successfully"
+        assert (
+            services[name]["depends_on"]["migrate"]["condition"] == "service_completed_successfully"
+        )
     parser = _parser()
     for name in ("migrate", "api", "worker"):
         command = services[name]["command"]
@@ -154,8 +185,14 @@ def test_the_images_default_command_runs_with_its_environment(tmp_path: Path) ->
     argv = [*cmd[:-1], str(port)]
     log = tmp_path / "image.log"
     with log.open("wb") as out:
-        process = subprocess.Popen(argv, cwd=tmp_path, env=env, stdout=out, stderr=subprocess.STDOUT,
-                                   start_new_session=True)
+        process = subprocess.Popen(
+            argv,
+            cwd=tmp_path,
+            env=env,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
     try:
         line = _wait_for_line(log, "armopt dashboard:", process)
         assert line == f"armopt dashboard: http://127.0.0.1:{port}/"
@@ -187,8 +224,15 @@ def test_the_readme_shows_what_its_commands_print(page: str) -> None:
     after = text.index("```", text.index(command)) + 3  # past the command's own block
     shown = re.search(r"```\n(.*?)```", text[after:], re.S)
     assert shown, f"no output block after {command!r}"
-    done = subprocess.run([str(BIN / "armopt"), "solve", f"examples/{example}.json"], cwd=ROOT,
-                          capture_output=True, text=True, timeout=300)
+    done = subprocess.run(
+        [str(BIN / "armopt"), "solve", f"examples/{example}.json"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stderr
     printed, expected = _comparable(done.stdout), _comparable(shown.group(1))
-    assert printed == expected, f"README shows:\n{shown.group(1)}\nthe command prints:\n{done.stdout}"
+    assert printed == expected, (
+        f"README shows:\n{shown.group(1)}\nthe command prints:\n{done.stdout}"
+    )

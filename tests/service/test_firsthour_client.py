@@ -58,11 +58,15 @@ def test_project_a_hand_csv_with_an_x_y_header(
     """``armopt project hand.csv`` reads x,y columns as a hand path (no time column)."""
     xs = [0.1 + 0.02 * i for i in range(30)]
     ys = [0.3 + 0.05 * x - 0.2 * x * x for x in xs]
-    (tmp_path / "hand.csv").write_text("x,y\n" + "\n".join(f"{x},{y}" for x, y in zip(xs, ys, strict=True)))
+    (tmp_path / "hand.csv").write_text(
+        "x,y\n" + "\n".join(f"{x},{y}" for x, y in zip(xs, ys, strict=True))
+    )
     capsys.readouterr()
     assert client_cli.main(["project", str(tmp_path / "hand.csv"), "--order", "4"]) == 0
     implicit = json.loads(capsys.readouterr().out)
-    assert client_cli.main(["project", str(tmp_path / "hand.csv"), "--order", "4", "--hand-path"]) == 0
+    assert (
+        client_cli.main(["project", str(tmp_path / "hand.csv"), "--order", "4", "--hand-path"]) == 0
+    )
     explicit = json.loads(capsys.readouterr().out)
     # a hand path is projected in the chord frame by default
     assert implicit == explicit and implicit["kind"] == "hand_chord"
@@ -73,16 +77,20 @@ def test_project_a_hand_csv_with_an_x_y_header(
 
 def test_progress_uses_tqdm_and_falls_back_without_it(api: Client) -> None:
     assert isinstance(_progress_bar(io.StringIO()), _TqdmBar)
-    job = api.submit({**copy.deepcopy(FAST_SPEC), "label": f"tqdm-{uuid.uuid4().hex[:6]}"}, fresh=True)
+    job = api.submit(
+        {**copy.deepcopy(FAST_SPEC), "label": f"tqdm-{uuid.uuid4().hex[:6]}"}, fresh=True
+    )
     stream = io.StringIO()
     assert api.wait(job["id"], interval=0.1, stream=stream)["state"] == "succeeded"
     text = stream.getvalue()
     assert "succeeded" in text.rsplit("\r", 1)[-1] and "\r" in text  # tqdm rewrites its line
-    code = ("import sys, io\n"
-            "sys.modules['tqdm'] = None\n"  # as if not installed
-            "from service.client.http import _progress_bar, _Bar, _TqdmBar\n"
-            "bar = _progress_bar(io.StringIO())\n"
-            "print(type(bar) is _Bar)\n")
+    code = (
+        "import sys, io\n"
+        "sys.modules['tqdm'] = None\n"  # as if not installed
+        "from service.client.http import _progress_bar, _Bar, _TqdmBar\n"
+        "bar = _progress_bar(io.StringIO())\n"
+        "print(type(bar) is _Bar)\n"
+    )
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     assert done.stdout.strip() == "True", done.stderr
     assert issubclass(_TqdmBar, _Bar)
@@ -113,17 +121,30 @@ def test_a_sweeps_default_label_drops_what_the_grid_changes() -> None:
     assert base["label"] == "minimum jerk along an ellipse, eps=0.5, Table 5"
     parameters = [{"path": "model.eps", "values": [0.9]}]
     assert default_label(base, parameters) == "minimum jerk along an ellipse"
-    (_, spec), = grid(base, parameters)
+    ((_, spec),) = grid(base, parameters)
     assert spec.label == "minimum jerk along an ellipse [model.eps=0.9]"
     assert grid(base, parameters, "mine")[0][1].label == "mine [model.eps=0.9]"
     assert default_label({"label": "Table 5"}, parameters) == "sweep"
 
 
 def test_to_dataframe_of_a_fit_has_one_row_per_term() -> None:
-    fit = Answer({"id": "f", "state": "succeeded", "result": {
-        "terms": [{"type": "msd", "m": 3}, {"type": "expression", "lagrangian": "d3q1**2", "m": 3}],
-        "raw_weights": [0.8, 0.2], "weights": [0.9, 0.1], "uncertainty": [0.01, 0.02],
-        "min_costs": [796.6, 12.5], "assessment": {"verdict": "partly", "reasons": []}}})
+    fit = Answer(
+        {
+            "id": "f",
+            "state": "succeeded",
+            "result": {
+                "terms": [
+                    {"type": "msd", "m": 3},
+                    {"type": "expression", "lagrangian": "d3q1**2", "m": 3},
+                ],
+                "raw_weights": [0.8, 0.2],
+                "weights": [0.9, 0.1],
+                "uncertainty": [0.01, 0.02],
+                "min_costs": [796.6, 12.5],
+                "assessment": {"verdict": "partly", "reasons": []},
+            },
+        }
+    )
     frame = fit.to_dataframe()
     assert list(frame.columns[:2]) == ["verdict", "term"]  # the verdict first
     assert list(frame["verdict"]) == ["partly", "partly"]

@@ -29,8 +29,13 @@ TERMS = [{"cost": HAND_JERK}, {"cost": JOINT_JERK}]
 
 def _body(**extra: Any) -> dict[str, Any]:
     t, q = subject("msd-m3", [(0.8, HAND_JERK), (0.2, JOINT_JERK)], noise=0.003)
-    return {"label": f"fit-{uuid.uuid4().hex[:6]}", "model": task("msd-m3")["model"],
-            "samples": {"t": t.tolist(), "values": q.tolist()}, "terms": TERMS, **extra}
+    return {
+        "label": f"fit-{uuid.uuid4().hex[:6]}",
+        "model": task("msd-m3")["model"],
+        "samples": {"t": t.tolist(), "values": q.tolist()},
+        "terms": TERMS,
+        **extra,
+    }
 
 
 def _wait_fit(stack: Stack, fit_id: str) -> dict[str, Any]:
@@ -102,16 +107,23 @@ def test_residual_then_bilevel_fit_recover_the_mixture(stack: Stack) -> None:
     assert fit["id"] in [f["id"] for f in listed]
 
 
-@pytest.mark.parametrize("change, field", [
-    ({"terms": TERMS[:1]}, "terms"),
-    ({"terms": [TERMS[0], {"cost": {"type": "expression", "m": 3, "lagrangian": "zz"}}]},
-     "terms[1].cost.lagrangian"),
-    ({"samples": {"t": [0, 0.5, 0.7, 1.0], "values": [[0, 1, 2, 3]]}}, "samples.values"),
-    ({"samples": {"t": [0, 0.5, 0.7, 1.0], "hand": [[5, 5, 5, 5], [0, 0, 0, 0]]}},
-     "samples.hand[:][0]"),
-    ({"grid": 30, "terms": TERMS * 2}, "grid"),
-    ({"samples": {"t": [0, 0.7, 0.5, 1.0], "values": [[0, 1, 2, 3]] * 2}}, "samples"),
-])
+@pytest.mark.parametrize(
+    "change, field",
+    [
+        ({"terms": TERMS[:1]}, "terms"),
+        (
+            {"terms": [TERMS[0], {"cost": {"type": "expression", "m": 3, "lagrangian": "zz"}}]},
+            "terms[1].cost.lagrangian",
+        ),
+        ({"samples": {"t": [0, 0.5, 0.7, 1.0], "values": [[0, 1, 2, 3]]}}, "samples.values"),
+        (
+            {"samples": {"t": [0, 0.5, 0.7, 1.0], "hand": [[5, 5, 5, 5], [0, 0, 0, 0]]}},
+            "samples.hand[:][0]",
+        ),
+        ({"grid": 30, "terms": TERMS * 2}, "grid"),
+        ({"samples": {"t": [0, 0.7, 0.5, 1.0], "values": [[0, 1, 2, 3]] * 2}}, "samples"),
+    ],
+)
 def test_bad_input_is_422_naming_the_field(stack: Stack, change: dict, field: str) -> None:
     response = stack.client.post("/v1/fits", json={**_body(), **change})
     assert response.status_code == 422, response.text
@@ -132,16 +144,22 @@ def test_cancelled_fit_cancels_its_jobs(stack: Stack) -> None:
     for job in response.json()["jobs"]:
         done = stack.wait(job["job_id"])
         assert done["state"] in ("cancelled", "succeeded")  # reused or finished first
-    assert any(stack.client.get(f"/v1/jobs/{j['job_id']}").json()["state"] == "cancelled"
-               for j in response.json()["jobs"])
+    assert any(
+        stack.client.get(f"/v1/jobs/{j['job_id']}").json()["state"] == "cancelled"
+        for j in response.json()["jobs"]
+    )
     assert stack.client.post("/v1/fits/nope:cancel").status_code == 404
     assert stack.client.get("/v1/fits/nope").status_code == 404
 
 
 def _store_movement(stack: Stack, **extra: Any) -> dict[str, Any]:
     t, q = subject("msd-m3", [(0.8, HAND_JERK), (0.2, JOINT_JERK)], noise=0.003)
-    body = {"label": f"measured-{uuid.uuid4().hex[:6]}", "model": task("msd-m3")["model"],
-            "trajectory": {"t": t.tolist(), "values": q.tolist(), "m": 3}, **extra}
+    body = {
+        "label": f"measured-{uuid.uuid4().hex[:6]}",
+        "model": task("msd-m3")["model"],
+        "trajectory": {"t": t.tolist(), "values": q.tolist(), "m": 3},
+        **extra,
+    }
     response = stack.client.post("/v1/movements", json=body)
     assert response.status_code == 201, response.text
     return response.json()
@@ -149,8 +167,12 @@ def _store_movement(stack: Stack, **extra: Any) -> dict[str, Any]:
 
 def test_fit_from_a_stored_movement(stack: Stack) -> None:
     movement = _store_movement(stack)
-    body = {"movement_id": movement["id"], "terms": TERMS, "method": "residual",
-            "label": f"from-movement-{uuid.uuid4().hex[:6]}"}
+    body = {
+        "movement_id": movement["id"],
+        "terms": TERMS,
+        "method": "residual",
+        "label": f"from-movement-{uuid.uuid4().hex[:6]}",
+    }
     fit = _wait_fit(stack, _start(stack, body)["id"])
     assert fit["state"] == "succeeded", fit
     assert fit["movement_id"] == fit["result"]["movement_id"] == movement["id"]
@@ -160,8 +182,7 @@ def test_fit_from_a_stored_movement(stack: Stack) -> None:
     assert fit["result"]["raw_weights"] == pytest.approx([0.8, 0.2], abs=0.05)
     # the same samples in the body give the same fit
     direct = _wait_fit(stack, _start(stack, _body(method="residual"))["id"])
-    assert fit["result"]["raw_weights"] == pytest.approx(direct["result"]["raw_weights"],
-                                                         abs=1e-9)
+    assert fit["result"]["raw_weights"] == pytest.approx(direct["result"]["raw_weights"], abs=1e-9)
     listed = stack.client.get("/v1/fits", params={"movement_id": movement["id"]}).json()
     assert [f["id"] for f in listed["items"]] == [fit["id"]]
     assert listed["items"][0]["movement_id"] == movement["id"]
@@ -169,13 +190,19 @@ def test_fit_from_a_stored_movement(stack: Stack) -> None:
     assert other["items"] == []
 
 
-@pytest.mark.parametrize("change, field, says", [
-    ({"samples": {"t": [0, 0.5, 0.7, 1.0], "values": [[0, 1, 2, 3]] * 2}}, "movement_id",
-     "not both"),
-    ({"movement_id": None}, "samples", "'samples' or 'movement_id'"),
-    ({"movement_id": "no-such-movement"}, "movement_id", "no movement 'no-such-movement'"),
-    ({"model": {"type": "planar2", "l1": 0.31, "l2": 0.32}}, "model", "recorded with"),
-])
+@pytest.mark.parametrize(
+    "change, field, says",
+    [
+        (
+            {"samples": {"t": [0, 0.5, 0.7, 1.0], "values": [[0, 1, 2, 3]] * 2}},
+            "movement_id",
+            "not both",
+        ),
+        ({"movement_id": None}, "samples", "'samples' or 'movement_id'"),
+        ({"movement_id": "no-such-movement"}, "movement_id", "no movement 'no-such-movement'"),
+        ({"model": {"type": "planar2", "l1": 0.31, "l2": 0.32}}, "model", "recorded with"),
+    ],
+)
 def test_bad_movement_fits_are_422_naming_the_field(
     stack: Stack, change: dict, field: str, says: str
 ) -> None:
@@ -205,10 +232,10 @@ def test_default_boundary_is_the_projection_end_values_at_rest() -> None:
     q0, qT = np.array(true["start"]["q"]), np.array(true["end"]["q"])
     estimated, samples = [], []
     for seed in range(12):
-        t, q = subject("msd-m3", [(0.8, HAND_JERK), (0.2, JOINT_JERK)], noise=0.003,
-                       seed=seed)
-        body = fits.FitRequest.model_validate({**_body(), "samples": {
-            "t": t.tolist(), "values": q.tolist()}})
+        t, q = subject("msd-m3", [(0.8, HAND_JERK), (0.2, JOINT_JERK)], noise=0.003, seed=seed)
+        body = fits.FitRequest.model_validate(
+            {**_body(), "samples": {"t": t.tolist(), "values": q.tolist()}}
+        )
         movement = fits.validate(body)[1]
         estimated += [*(movement.start - q0), *(movement.end - qT)]
         samples += [*(q[:, 0] - q0), *(q[:, -1] - qT)]
@@ -241,8 +268,10 @@ def test_cancel_once_the_grid_is_done_ends_the_fit(stack: Stack) -> None:
     since the mixture predictor, the whole refinement under 0.1 s: too short to aim a
     cancel at from outside. That it stops between inner solves is
     :func:`test_the_refinement_asks_to_stop_before_each_inner_solve`.)"""
-    fit = _start(stack, _body(method="bilevel", grid=3, tol=1e-4,
-                              label=f"cancel-refine-{uuid.uuid4().hex[:6]}"))
+    fit = _start(
+        stack,
+        _body(method="bilevel", grid=3, tol=1e-4, label=f"cancel-refine-{uuid.uuid4().hex[:6]}"),
+    )
     _wait_phase(stack, fit["id"], "refine")
     cancelled_at = time.monotonic()
     response = stack.client.post(f"/v1/fits/{fit['id']}:cancel")
@@ -250,8 +279,9 @@ def test_cancel_once_the_grid_is_done_ends_the_fit(stack: Stack) -> None:
     while _claim(stack, fit["id"]) is not None:  # given up by a refinement under way
         assert time.monotonic() - cancelled_at < 45, "the refinement did not stop"
         time.sleep(0.1)
-    job = stack.submit({**FAST_SPEC, "label": f"after-cancel-{uuid.uuid4().hex[:6]}",
-                        "fresh": True})
+    job = stack.submit(
+        {**FAST_SPEC, "label": f"after-cancel-{uuid.uuid4().hex[:6]}", "fresh": True}
+    )
     assert stack.wait(job["id"], timeout=60)["state"] == "succeeded"
     after = stack.client.get(f"/v1/fits/{fit['id']}").json()
     assert after["state"] == "cancelled" and after["result"] is None
@@ -265,8 +295,10 @@ def test_the_refinement_asks_to_stop_before_each_inner_solve() -> None:
     body = fits.FitRequest.model_validate(_body(method="bilevel", grid=3, tol=1e-4))
     movement = fits.validate(body)[1]
     grid = [([1.0, 0.0], 0.02), ([0.5, 0.5], 0.01), ([0.0, 1.0], 0.03)]
-    data = {"residual": {"raw_weights": [0.8, 0.2]},
-            "landscape": [{"weights": w, "distance": d} for w, d in grid]}
+    data = {
+        "residual": {"raw_weights": [0.8, 0.2]},
+        "landscape": [{"weights": w, "distance": d} for w, d in grid],
+    }
     asked: list[int] = []
 
     def should_stop() -> bool:
@@ -288,17 +320,29 @@ def test_a_fit_whose_refinement_lost_its_worker_is_requeued(stack: Stack) -> Non
     since the refinement itself now takes under 0.1 s): the running worker's reaper finds
     the heartbeat stale, drops the claim and re-publishes the fit task; the refinement runs
     again and the fit succeeds with the same weights, one lost run counted."""
-    done = _wait_fit(stack, _start(stack, _body(method="bilevel", grid=3, tol=0.3,
-                                                label=f"refined-{uuid.uuid4().hex[:6]}"))["id"])
+    done = _wait_fit(
+        stack,
+        _start(
+            stack, _body(method="bilevel", grid=3, tol=0.3, label=f"refined-{uuid.uuid4().hex[:6]}")
+        )["id"],
+    )
     assert done["state"] == "succeeded", done
     stale = utcnow() - timedelta(seconds=10 * stack.settings.heartbeat_timeout)
     with session_scope(stack.settings.database_url) as session:
         source = session.get(Fit, done["id"])
         assert source is not None
-        lost = Fit(label=f"killed-refine-{uuid.uuid4().hex[:6]}", request=source.request,
-                   data=source.data, state="running", phase="refine", created_at=utcnow(),
-                   progress={"phase": "refine", "finished": 0, "total": 0},
-                   claim_token="lost-run", worker="killed-worker", heartbeat_at=stale)
+        lost = Fit(
+            label=f"killed-refine-{uuid.uuid4().hex[:6]}",
+            request=source.request,
+            data=source.data,
+            state="running",
+            phase="refine",
+            created_at=utcnow(),
+            progress={"phase": "refine", "finished": 0, "total": 0},
+            claim_token="lost-run",
+            worker="killed-worker",
+            heartbeat_at=stale,
+        )
         session.add(lost)
         session.flush()
         fit_id = lost.id
@@ -334,8 +378,10 @@ def test_the_reaper_requeues_a_lost_refinement_then_fails_it(
         assert after.enqueued_at is None, "a new chain, published by the caller"
     else:
         assert requeued == [] and after.finished_at is not None
-        assert after.error == ("the worker running the fit's refine step was lost (last w1), "
-                               "2 time(s); max_attempts is 2")
+        assert after.error == (
+            "the worker running the fit's refine step was lost (last w1), "
+            "2 time(s); max_attempts is 2"
+        )
     with session_scope(scratch_settings.database_url) as session:  # a fresh beat: left alone
         session.get(Fit, fit_id).claim_token = "live-run"
         session.get(Fit, fit_id).heartbeat_at = utcnow()
@@ -524,9 +570,15 @@ def test_a_step_that_raises_fails_the_fit_with_its_reason(stack: Stack) -> None:
     raises, and the fit ends failed saying why instead of staying queued."""
     with session_scope(stack.settings.database_url) as session:
         request = fits.FitRequest.model_validate(_body()).model_dump(mode="json")
-        broken = Fit(label="broken", request={**request, "grid": "many"}, state="queued",
-                     phase="start", created_at=utcnow() - timedelta(minutes=5),
-                     progress={"phase": "start"}, task_token="t0")
+        broken = Fit(
+            label="broken",
+            request={**request, "grid": "many"},
+            state="queued",
+            phase="start",
+            created_at=utcnow() - timedelta(minutes=5),
+            progress={"phase": "start"},
+            task_token="t0",
+        )
         session.add(broken)
         session.flush()
         fit_id = broken.id

@@ -64,18 +64,49 @@ def _fields(response: Any) -> set[str]:
         ("POST", "/v1/jobs/%00:cancel", None, 404, None),
         ("GET", "/v1/sweeps/%00", None, 404, None),
         ("POST", "/v1/search", {"job_id": "\u0000"}, 422, "job_id"),
-        ("POST", "/v1/search", {"vector": [0.0], "signature": "s", "label": "\u0000"}, 422,
-         "label"),
-        ("POST", "/v1/search", {"vector": [0.0], "signature": "s", "model": "x\u0000"}, 422,
-         "model"),
+        (
+            "POST",
+            "/v1/search",
+            {"vector": [0.0], "signature": "s", "label": "\u0000"},
+            422,
+            "label",
+        ),
+        (
+            "POST",
+            "/v1/search",
+            {"vector": [0.0], "signature": "s", "model": "x\u0000"},
+            422,
+            "model",
+        ),
         ("POST", "/v1/search", {"vector": [0.0], "signature": "\u0000"}, 422, "signature"),
-        ("POST", "/v1/sweeps", {"base": _spec("b\u0000"), "parameters": [
-            {"path": "duration", "values": [1.0]}]}, 422, "base.label"),
-        ("POST", "/v1/sweeps", {"base": _spec("b"), "parameters": [
-            {"path": "duration", "values": [1.0], "names": ["\u0000"]}]}, 422,
-         "parameters[0].names[0]"),
-        ("POST", "/v1/sweeps", {"base": _spec("b"), "label": "\u0000", "parameters": [
-            {"path": "duration", "values": [1.0]}]}, 422, "label"),
+        (
+            "POST",
+            "/v1/sweeps",
+            {"base": _spec("b\u0000"), "parameters": [{"path": "duration", "values": [1.0]}]},
+            422,
+            "base.label",
+        ),
+        (
+            "POST",
+            "/v1/sweeps",
+            {
+                "base": _spec("b"),
+                "parameters": [{"path": "duration", "values": [1.0], "names": ["\u0000"]}],
+            },
+            422,
+            "parameters[0].names[0]",
+        ),
+        (
+            "POST",
+            "/v1/sweeps",
+            {
+                "base": _spec("b"),
+                "label": "\u0000",
+                "parameters": [{"path": "duration", "values": [1.0]}],
+            },
+            422,
+            "label",
+        ),
     ],
 )
 def test_nul_is_rejected_at_the_edge(
@@ -122,30 +153,61 @@ VECTOR_QUERY = '"signature": "jacobi/m3/N0/n2/v1", "vector": [0.1, 0.2]'
     ("url", "text", "field"),
     [
         # non-finite numbers (Python's json reads NaN, Infinity and 1e400 = inf)
-        ("/v1/sweeps", '{"base": {"label": NaN}, "parameters": ' + SWEEP_PARAMETERS + "}",
-         "base.label"),
-        ("/v1/sweeps", '{"base": {}, "parameters": [{"path": "label", "values": [NaN]}]}',
-         "parameters[0].values[0]"),
-        ("/v1/sweeps", '{"base": {"label": "' + "x" * 201 + '"}, "parameters": '
-         + SWEEP_PARAMETERS + "}", None),
+        (
+            "/v1/sweeps",
+            '{"base": {"label": NaN}, "parameters": ' + SWEEP_PARAMETERS + "}",
+            "base.label",
+        ),
+        (
+            "/v1/sweeps",
+            '{"base": {}, "parameters": [{"path": "label", "values": [NaN]}]}',
+            "parameters[0].values[0]",
+        ),
+        (
+            "/v1/sweeps",
+            '{"base": {"label": "' + "x" * 201 + '"}, "parameters": ' + SWEEP_PARAMETERS + "}",
+            None,
+        ),
         ("/v1/sweeps", '{"base": {"label": 5}, "parameters": ' + SWEEP_PARAMETERS + "}", None),
         ("/v1/search", "{" + VECTOR_QUERY.replace("0.1", "NaN") + "}", "vector[0]"),
         ("/v1/search", "{" + VECTOR_QUERY.replace("0.2", "-Infinity") + "}", "vector[1]"),
         ("/v1/search", "{" + VECTOR_QUERY.replace("0.2", "1e308") + "}", "vector[1]"),
-        ("/v1/search", "{" + VECTOR_QUERY + ', "boundary": {"start": [NaN, 0]}}',
-         "boundary.start[0]"),
-        ("/v1/search", "{" + VECTOR_QUERY + ', "boundary": {"end": [' + ", ".join(["0"] * 101)
-         + "]}}", "boundary.end"),
-        ("/v1/search", '{"coefficients": {"signature": "jacobi/m3/N1/n2/v1", '
-         '"values": [[1, 2, 3], [4]]}}', "coefficients.values"),
-        ("/v1/projections", '{"trajectory": {' + TRAJECTORY + ', "duration": 1e308}}',
-         "trajectory.duration"),
-        ("/v1/projections", '{"trajectory": {"t": [0, 0.25, 0.5, 0.75, 1], '
-         '"values": [[0, 1e308, -1e308, 1e308, 0]]}}', "trajectory.values[0][1]"),
-        ("/v1/projections", '{"trajectory": {' + TRAJECTORY
-         + ', "start_derivatives": [[NaN], [0]]}}', "trajectory.start_derivatives[0][0]"),
-        ("/v1/projections", '{"hand_path": {"x": [0, 1e400, 2], "y": [0, 1, 2]}}',
-         "hand_path.x[1]"),
+        (
+            "/v1/search",
+            "{" + VECTOR_QUERY + ', "boundary": {"start": [NaN, 0]}}',
+            "boundary.start[0]",
+        ),
+        (
+            "/v1/search",
+            "{" + VECTOR_QUERY + ', "boundary": {"end": [' + ", ".join(["0"] * 101) + "]}}",
+            "boundary.end",
+        ),
+        (
+            "/v1/search",
+            '{"coefficients": {"signature": "jacobi/m3/N1/n2/v1", "values": [[1, 2, 3], [4]]}}',
+            "coefficients.values",
+        ),
+        (
+            "/v1/projections",
+            '{"trajectory": {' + TRAJECTORY + ', "duration": 1e308}}',
+            "trajectory.duration",
+        ),
+        (
+            "/v1/projections",
+            '{"trajectory": {"t": [0, 0.25, 0.5, 0.75, 1], '
+            '"values": [[0, 1e308, -1e308, 1e308, 0]]}}',
+            "trajectory.values[0][1]",
+        ),
+        (
+            "/v1/projections",
+            '{"trajectory": {' + TRAJECTORY + ', "start_derivatives": [[NaN], [0]]}}',
+            "trajectory.start_derivatives[0][0]",
+        ),
+        (
+            "/v1/projections",
+            '{"hand_path": {"x": [0, 1e400, 2], "y": [0, 1, 2]}}',
+            "hand_path.x[1]",
+        ),
         # strict types: no strings or booleans for numbers, no strings for booleans
         ("/v1/jobs", json.dumps(_spec("strict", duration="1.0")), "duration"),
         ("/v1/jobs", json.dumps(_spec("strict", duration=True)), "duration"),
@@ -172,8 +234,11 @@ def test_numeric_query_parameters_are_strict(stack: Stack, limit: str) -> None:
 
 
 def test_a_tiny_duration_projection_is_422_not_nulls(stack: Stack) -> None:
-    response = _raw(stack, "/v1/projections",
-                    '{"trajectory": {' + TRAJECTORY + ', "duration": 1e-300, "order": 4}}')
+    response = _raw(
+        stack,
+        "/v1/projections",
+        '{"trajectory": {' + TRAJECTORY + ', "duration": 1e-300, "order": 4}}',
+    )
     assert response.status_code == 422, response.text
     assert response.json()["field"] == "trajectory"
 
@@ -208,14 +273,26 @@ def test_link_keeps_every_filter(stack: Stack) -> None:
     for _ in range(3):
         stack.wait(stack.submit(_spec(label))["id"])
     response = stack.client.get(
-        "/v1/jobs", params={"state": "succeeded", "label": label, "model": "planar2",
-                            "cost": "msd", "limit": 2},
+        "/v1/jobs",
+        params={
+            "state": "succeeded",
+            "label": label,
+            "model": "planar2",
+            "cost": "msd",
+            "limit": 2,
+        },
     )
     link = response.headers["link"]
     assert link.endswith('>; rel="next"')
-    target = link[1:link.index(">")]
-    for part in ("state=succeeded", f"label={label}", "model=planar2", "cost=msd", "limit=2",
-                 "cursor="):
+    target = link[1 : link.index(">")]
+    for part in (
+        "state=succeeded",
+        f"label={label}",
+        "model=planar2",
+        "cost=msd",
+        "limit=2",
+        "cursor=",
+    ):
         assert part in target, target
     rest = stack.client.get(target).json()["items"]
     assert len(rest) == 1 and rest[0]["label"] == label and rest[0]["state"] == "succeeded"
@@ -230,8 +307,12 @@ def test_unknown_actions_are_404(stack: Stack) -> None:
 
 
 def test_security_headers_on_every_response(stack: Stack) -> None:
-    for method, url in [("GET", "/healthz"), ("GET", "/v1/jobs/nope"), ("GET", "/openapi.json"),
-                        ("POST", "/v1/jobs")]:
+    for method, url in [
+        ("GET", "/healthz"),
+        ("GET", "/v1/jobs/nope"),
+        ("GET", "/openapi.json"),
+        ("POST", "/v1/jobs"),
+    ]:
         headers = stack.client.request(method, url).headers
         assert headers["x-content-type-options"] == "nosniff", url
         assert headers["x-frame-options"] == "DENY"
@@ -285,10 +366,15 @@ def test_a_hung_broker_never_blocks_a_request(
 
         # A 400-point sweep: stored in one transaction, published in bulk, off the request.
         started = time.monotonic()
-        response = client.post("/v1/sweeps", json={
-            "base": _spec(f"{label} sweep"),
-            "parameters": [{"path": "duration", "values": [1.0 + i / 1000 for i in range(400)]}],
-        })
+        response = client.post(
+            "/v1/sweeps",
+            json={
+                "base": _spec(f"{label} sweep"),
+                "parameters": [
+                    {"path": "duration", "values": [1.0 + i / 1000 for i in range(400)]}
+                ],
+            },
+        )
         sweep_seconds = time.monotonic() - started
         assert response.status_code == 202, response.text
         assert response.json()["total"] == 400
@@ -299,9 +385,9 @@ def test_a_hung_broker_never_blocks_a_request(
         assert hung_broker.connections >= 1, "the publisher did try the broker"
     with session_scope(settings.database_url) as session:
         unpublished = session.scalar(
-            select(func.count()).select_from(Job).where(
-                Job.label.startswith(label), Job.enqueued_at.is_(None)
-            )
+            select(func.count())
+            .select_from(Job)
+            .where(Job.label.startswith(label), Job.enqueued_at.is_(None))
         )
     assert unpublished == 5 + 16 + 400, "nothing was published: the reaper will publish them"
 
@@ -370,12 +456,20 @@ def test_a_diverged_solve_keeps_its_result_and_reason(stack: Stack, kind: str) -
 
 
 def test_docs_follow_protect_reads(scratch_settings: Settings) -> None:
-    open_reads = TestClient(create_app(scratch_settings.model_copy(
-        update={"api_tokens": "writer", "read_tokens": "reader"})))
+    open_reads = TestClient(
+        create_app(
+            scratch_settings.model_copy(update={"api_tokens": "writer", "read_tokens": "reader"})
+        )
+    )
     for path in ("/docs", "/redoc", "/openapi.json"):
         assert open_reads.get(path).status_code == 200, path
-    closed = TestClient(create_app(scratch_settings.model_copy(
-        update={"api_tokens": "writer", "read_tokens": "reader", "protect_reads": True})))
+    closed = TestClient(
+        create_app(
+            scratch_settings.model_copy(
+                update={"api_tokens": "writer", "read_tokens": "reader", "protect_reads": True}
+            )
+        )
+    )
     for path in ("/docs", "/redoc", "/openapi.json"):
         response = closed.get(path)
         assert response.status_code == 401, path
@@ -389,23 +483,31 @@ def test_docs_follow_protect_reads(scratch_settings: Settings) -> None:
 
 
 def test_a_refused_cors_preflight_is_a_problem(scratch_settings: Settings) -> None:
-    client = TestClient(create_app(scratch_settings.model_copy(
-        update={"cors_origins": "https://dashboard.example"})))
-    response = client.options("/v1/jobs", headers={
-        "Origin": "https://elsewhere.example", "Access-Control-Request-Method": "POST"})
+    client = TestClient(
+        create_app(
+            scratch_settings.model_copy(update={"cors_origins": "https://dashboard.example"})
+        )
+    )
+    response = client.options(
+        "/v1/jobs",
+        headers={"Origin": "https://elsewhere.example", "Access-Control-Request-Method": "POST"},
+    )
     assert response.status_code == 400
     assert response.headers["content-type"] == PROBLEM
     problem = response.json()
     assert problem["status"] == 400 and "origin" in problem["detail"].lower()
-    allowed = client.options("/v1/jobs", headers={
-        "Origin": "https://dashboard.example", "Access-Control-Request-Method": "POST"})
+    allowed = client.options(
+        "/v1/jobs",
+        headers={"Origin": "https://dashboard.example", "Access-Control-Request-Method": "POST"},
+    )
     assert allowed.status_code == 200
     assert allowed.headers["access-control-allow-origin"] == "https://dashboard.example"
 
 
 def test_readyz_503_is_a_problem_with_retry_after(scratch_settings: Settings) -> None:
-    client = TestClient(create_app(scratch_settings.model_copy(
-        update={"broker_url": "redis://127.0.0.1:9/0"})))
+    client = TestClient(
+        create_app(scratch_settings.model_copy(update={"broker_url": "redis://127.0.0.1:9/0"}))
+    )
     response = client.get("/readyz")
     assert response.status_code == 503
     assert response.headers["content-type"] == PROBLEM
@@ -418,7 +520,8 @@ def test_database_errors_are_classified(stack: Stack) -> None:
     engine = get_engine(stack.settings.database_url)
     statement = (
         "SELECT cube(array_fill(0::float8, ARRAY[101]))"  # cube's limit: 100 dimensions
-        if stack.name == "production" else "SELECT * FROM no_such_table"
+        if stack.name == "production"
+        else "SELECT * FROM no_such_table"
     )
     with pytest.raises(DBAPIError) as caught, engine.connect() as connection:
         connection.execute(text(statement))
@@ -429,8 +532,9 @@ def test_database_errors_are_classified(stack: Stack) -> None:
     assert unreachable(caught.value)
 
 
-def _wait_state(client: TestClient, job_id: str, states: tuple[str, ...],
-                timeout: float = 120.0) -> dict[str, Any]:
+def _wait_state(
+    client: TestClient, job_id: str, states: tuple[str, ...], timeout: float = 120.0
+) -> dict[str, Any]:
     deadline = time.monotonic() + timeout
     while (job := client.get(f"/v1/jobs/{job_id}").json())["state"] not in states:
         assert time.monotonic() < deadline, job
@@ -490,10 +594,10 @@ def test_concurrent_identical_submissions_solve_once(stack: Stack) -> None:
     spec = _spec("twenty at once", duration=1.2345)
     # Two API "processes" (apps) on the same database, ten submissions each, all at once.
     with serve(create_app(stack.settings)) as one, serve(create_app(stack.settings)) as two:
+
         def submit(i: int) -> dict[str, Any]:
             url = (one, two)[i % 2]
-            response = httpx.post(f"{url}/v1/jobs", json={**spec, "label": f"twin {i}"},
-                                  timeout=60)
+            response = httpx.post(f"{url}/v1/jobs", json={**spec, "label": f"twin {i}"}, timeout=60)
             assert response.status_code == 202, response.text
             return response.json()
 
@@ -511,12 +615,14 @@ def test_concurrent_identical_submissions_solve_once(stack: Stack) -> None:
     with session_scope(stack.settings.database_url) as session:
         result_id = done[0]["result"]["id"]
         features = session.scalar(
-            select(func.count()).select_from(Feature).where(
-                Feature.result_id == result_id, Feature.kind == "joint")
+            select(func.count())
+            .select_from(Feature)
+            .where(Feature.result_id == result_id, Feature.kind == "joint")
         )
         claims = session.scalar(
-            select(func.count()).select_from(Job).where(Job.solve_claim.is_not(None),
-                                                        Job.id.in_(ids))
+            select(func.count())
+            .select_from(Job)
+            .where(Job.solve_claim.is_not(None), Job.id.in_(ids))
         )
     assert features == 1 and claims == 0
     hits = stack.client.post("/v1/search", json={"job_id": ids[0], "k": 5}).json()["items"]
@@ -558,9 +664,7 @@ def test_a_leader_ending_while_a_follower_commits_still_settles_it(
 
 
 @pytest.mark.parametrize("ending", ["fails", "cancelled while queued", "succeeds"])
-def test_followers_take_the_result_or_are_released(
-    scratch_settings: Settings, ending: str
-) -> None:
+def test_followers_take_the_result_or_are_released(scratch_settings: Settings, ending: str) -> None:
     spec = ProblemSpec.model_validate(_spec(f"leader {ending}"))
     url = scratch_settings.database_url
     with session_scope(url) as session:
@@ -587,8 +691,11 @@ def test_followers_take_the_result_or_are_released(
             assert after.result_id == session.get(Job, leader.id).result_id
         else:
             assert after.state == "queued" and after.enqueued_at is None
-            session.execute(update(Job).where(Job.id == follower.id)
-                            .values(created_at=utcnow() - timedelta(hours=1)))
+            session.execute(
+                update(Job)
+                .where(Job.id == follower.id)
+                .values(created_at=utcnow() - timedelta(hours=1))
+            )
             assert jobs.reap(session, scratch_settings) == [follower.id]
         # A new identical submission now claims the solve itself (or reuses the result).
         third, queued = jobs.submit(session, spec)

@@ -132,10 +132,14 @@ def test_unpublished_jobs_are_published_by_the_reaper(scratch_settings: Settings
     [
         (SoftTimeLimitExceeded(), "time limit of 120 s exceeded"),
         (ValueError("boundary.end.hand: out of reach"), "boundary.end.hand: out of reach"),
-        (RuntimeError("boom"), "internal error (the worker's log has the details, under this "
-         "job's id)"),
-        (np.linalg.LinAlgError("Singular matrix"),
-         "numerical failure: a singular or ill-conditioned linear system"),
+        (
+            RuntimeError("boom"),
+            "internal error (the worker's log has the details, under this job's id)",
+        ),
+        (
+            np.linalg.LinAlgError("Singular matrix"),
+            "numerical failure: a singular or ill-conditioned linear system",
+        ),
         (OverflowError("math range error"), "numerical failure: overflow or division by zero"),
     ],
 )

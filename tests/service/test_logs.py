@@ -27,8 +27,9 @@ def _entries(log: Path) -> list[dict[str, Any]]:
 
 
 def test_json_formatter_fields() -> None:
-    record = logging.LogRecord("service.worker.tasks", logging.WARNING, __file__, 1, "job %s: %s",
-                               ("abc", "late"), None)
+    record = logging.LogRecord(
+        "service.worker.tasks", logging.WARNING, __file__, 1, "job %s: %s", ("abc", "late"), None
+    )
     logs.JobIdFilter().filter(record)
     entry = json.loads(logs.JsonFormatter().format(record))
     assert entry["message"] == "job abc: late" and entry["level"] == "warning"
@@ -41,9 +42,15 @@ def test_json_formatter_fields() -> None:
         logs.job_id.reset(token)
     assert json.loads(logs.JsonFormatter().format(record))["job_id"] == "job-1"
 
-    access = logging.LogRecord("uvicorn.access", logging.INFO, __file__, 1,
-                               '%s - "%s %s HTTP/%s" %d',
-                               ("127.0.0.1:5000", "POST", "/v1/jobs", "1.1", 202), None)
+    access = logging.LogRecord(
+        "uvicorn.access",
+        logging.INFO,
+        __file__,
+        1,
+        '%s - "%s %s HTTP/%s" %d',
+        ("127.0.0.1:5000", "POST", "/v1/jobs", "1.1", 202),
+        None,
+    )
     entry = json.loads(logs.JsonFormatter().format(access))
     assert (entry["method"], entry["path"], entry["status"]) == ("POST", "/v1/jobs", 202)
     assert entry["message"] == '127.0.0.1:5000 - "POST /v1/jobs HTTP/1.1" 202'
@@ -60,7 +67,11 @@ def test_api_and_worker_write_json_lines_with_the_job_id(
     with api_log.open("wb") as out:
         api = subprocess.Popen(
             [sys.executable, "-m", "service", "serve", "--port", str(port)],
-            cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
+            cwd=ROOT,
+            env=env,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
         )
     worker = None
     try:
@@ -80,8 +91,10 @@ def test_api_and_worker_write_json_lines_with_the_job_id(
             job_id = client.post("/v1/jobs", json={**FAST_SPEC, "label": "json logs"}).json()["id"]
             # Celery logs "succeeded" just after the job is stored: wait for that line too.
             worker_log = tmp_path / "worker.log"
-            while (client.get(f"/v1/jobs/{job_id}").json()["state"] != "succeeded"
-                   or "celery.app.trace" not in worker_log.read_text()):
+            while (
+                client.get(f"/v1/jobs/{job_id}").json()["state"] != "succeeded"
+                or "celery.app.trace" not in worker_log.read_text()
+            ):
                 assert time.monotonic() < deadline, worker_log.read_text()[-3000:]
                 time.sleep(0.1)
     finally:
@@ -103,8 +116,9 @@ def test_api_and_worker_write_json_lines_with_the_job_id(
     about_job = [e for e in worker_entries if e["job_id"] == job_id]
     assert any(e["message"].startswith(f"job {job_id}: attempt 1") for e in about_job)
     # Celery's own lines are JSON too; its line about the solve task names the job.
-    assert any(e["logger"] == "celery.apps.worker" and e["message"].endswith(" ready.")
-               for e in worker_entries)
-    assert any(e["logger"] == "celery.app.trace" and "succeeded" in e["message"]
-               for e in about_job)
+    assert any(
+        e["logger"] == "celery.apps.worker" and e["message"].endswith(" ready.")
+        for e in worker_entries
+    )
+    assert any(e["logger"] == "celery.app.trace" and "succeeded" in e["message"] for e in about_job)
     assert all(e["level"] in ("debug", "info", "warning", "error") for e in worker_entries)

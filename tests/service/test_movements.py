@@ -239,7 +239,7 @@ def _csv(trials: dict[str, np.ndarray], t: np.ndarray, columns: str) -> bytes:
     for name, values in trials.items():
         lines += [
             ",".join([name, f"{ti:.6f}", *(f"{v:.9g}" for v in row)])
-            for ti, row in zip(t, values.T)
+            for ti, row in zip(t, values.T, strict=True)
         ]
     return ("\n".join(lines) + "\n").encode()
 
@@ -259,7 +259,7 @@ def test_csv_upload_with_several_trials(stack: Stack, solved: list[dict[str, Any
     assert response.status_code == 201, response.text
     items = response.json()["items"]
     assert [m["trial"] for m in items] == ["T0", "T1", "T2"]
-    for item, source in zip(items, solved):
+    for item, source in zip(items, solved, strict=True):
         stored = np.asarray(source["doc"]["analysis"]["hand_chord"]["coefficients"])
         np.testing.assert_allclose(item["projections"]["hand_chord"]["vector"], stored, atol=1e-4)
         found = _search(
@@ -299,8 +299,9 @@ def _c3d_file(doc: dict[str, Any], seed: int) -> bytes:
     shoulder = np.array([0.5, 1.4])
     rng = np.random.default_rng(seed)
     points = np.ones((4, 4, q.shape[1]))
-    for row, xz in enumerate((shoulder[:, None], shoulder[:, None] + elbow,
-                              shoulder[:, None] + hand)):
+    for row, xz in enumerate(
+        (shoulder[:, None], shoulder[:, None] + elbow, shoulder[:, None] + hand)
+    ):
         xz = np.broadcast_to(xz, (2, q.shape[1]))
         points[:3, row] = [xz[0] * 1e3, np.full(q.shape[1], 1200.0), xz[1] * 1e3]
     points[:3, :3] += rng.normal(scale=0.5, size=(3, 3, q.shape[1]))
@@ -365,8 +366,10 @@ def test_c3d_upload_projection_search_fit(stack: Stack, solved: list[dict[str, A
         },
     )
     assert hand["items"][0]["distance"] < 2e-3
-    terms = [{"cost": {"type": "msd", "m": 1}},
-             {"cost": {"type": "expression", "m": 1, "lagrangian": "dq1**2+dq2**2"}}]
+    terms = [
+        {"cost": {"type": "msd", "m": 1}},
+        {"cost": {"type": "expression", "m": 1, "lagrangian": "dq1**2+dq2**2"}},
+    ]
     started = stack.client.post(
         "/v1/fits", json={"movement_id": movement["id"], "terms": terms, "method": "residual"}
     )

@@ -76,11 +76,16 @@ def test_hard_limits_are_422_naming_the_limit(
 def test_sweep_size_limit_is_422_naming_the_limit(scratch_settings: Settings) -> None:
     client = _client(scratch_settings)
     durations = [round(0.5 + 0.05 * i, 2) for i in range(21)]
-    response = client.post("/v1/sweeps", json={
-        "base": {**FAST_SPEC, "label": "too big"},
-        "parameters": [{"path": "duration", "values": durations},
-                       {"path": "solver.order_max", "values": list(range(5, 25))}],
-    })
+    response = client.post(
+        "/v1/sweeps",
+        json={
+            "base": {**FAST_SPEC, "label": "too big"},
+            "parameters": [
+                {"path": "duration", "values": durations},
+                {"path": "solver.order_max", "values": list(range(5, 25))},
+            ],
+        },
+    )
     assert response.status_code == 422, response.text
     assert response.headers["content-type"] == PROBLEM
     assert response.json()["detail"] == "the grid has 420 points; at most 400 are allowed"
@@ -118,13 +123,12 @@ def test_tokens_401_403_and_open_reads(scratch_settings: Settings) -> None:
     assert writer.status_code == 202, writer.text
     job_id = writer.json()["id"]
     assert client.post(f"/v1/jobs/{job_id}:cancel").status_code == 401
-    cancel = client.post(
-        f"/v1/jobs/{job_id}:cancel", headers={"Authorization": "Bearer writer-1"}
-    )
+    cancel = client.post(f"/v1/jobs/{job_id}:cancel", headers={"Authorization": "Bearer writer-1"})
     assert cancel.status_code == 202
 
-    closed = _client(scratch_settings, api_tokens="writer-1", read_tokens="reader",
-                     protect_reads=True)
+    closed = _client(
+        scratch_settings, api_tokens="writer-1", read_tokens="reader", protect_reads=True
+    )
     assert closed.get("/healthz").status_code == 200
     assert closed.get(f"/v1/jobs/{job_id}").status_code == 401
     ok = closed.get(f"/v1/jobs/{job_id}", headers={"Authorization": "Bearer reader"})
@@ -143,9 +147,7 @@ def test_cors_off_by_default(scratch_settings: Settings) -> None:
 
 
 def test_database_unreachable_is_503_with_retry_after(scratch_settings: Settings) -> None:
-    client = _client(
-        scratch_settings, database_url="postgresql+psycopg://armopt@127.0.0.1:9/none"
-    )
+    client = _client(scratch_settings, database_url="postgresql+psycopg://armopt@127.0.0.1:9/none")
     for method, path, body in (
         ("GET", "/v1/jobs", None),
         ("GET", "/v1/jobs/some-id", None),
@@ -327,9 +329,7 @@ def test_messages_lost_by_the_broker_are_published_again(stack: Stack) -> None:
     assert done["attempts"] == 1
 
 
-def _run_with(
-    monkeypatch: pytest.MonkeyPatch, settings: Settings, outcome: Any
-) -> dict[str, Any]:
+def _run_with(monkeypatch: pytest.MonkeyPatch, settings: Settings, outcome: Any) -> dict[str, Any]:
     def fake_solve(spec: Any, control: Any = None, **_: Any) -> dict[str, Any]:
         control.report(stage="shooting", order=6, iteration=3, residual=float("nan"))
         if isinstance(outcome, BaseException):
@@ -353,15 +353,17 @@ def test_solver_failures_end_failed_with_reason_and_residuals(
         update={"defect": float("nan"), "iterations": 7, "status": "diverged"}
     )
     trajectory = solved.trajectory.model_copy(update={"q": [[float("nan"), 0.0]], "t": [0.0]})
-    diverged = solved.model_copy(update={
-        "success": False,
-        "status": "diverged",
-        "message": "not converged: the Newton iteration diverged",
-        "cost": float("nan"),
-        "emax": float("inf"),
-        "stages": solved.stages.model_copy(update={"shooting": shooting}),
-        "trajectory": trajectory,
-    })
+    diverged = solved.model_copy(
+        update={
+            "success": False,
+            "status": "diverged",
+            "message": "not converged: the Newton iteration diverged",
+            "cost": float("nan"),
+            "emax": float("inf"),
+            "stages": solved.stages.model_copy(update={"shooting": shooting}),
+            "trajectory": trajectory,
+        }
+    )
     job = _run_with(monkeypatch, scratch_settings, diverged)
     assert job["state"] == "failed"
     assert job["error"].startswith("diverged: not converged")

@@ -30,8 +30,16 @@ MUTATED_LEAVES = 3
 #: Raw JSON texts sent in place of a value: NUL, non-finite and huge numbers, a huge
 #: integer, a long string, deep nesting.
 HOSTILE_JSON = (
-    '"a\\u0000b"', "NaN", "-Infinity", "1e400", "1e308", "-1e308", "1e-320",
-    "9" * 400, '"' + "x" * 5000 + '"', "[" * 500 + "]" * 500,
+    '"a\\u0000b"',
+    "NaN",
+    "-Infinity",
+    "1e400",
+    "1e308",
+    "-1e308",
+    "1e-320",
+    "9" * 400,
+    '"' + "x" * 5000 + '"',
+    "[" * 500 + "]" * 500,
 )
 #: Strings sent in place of a path or query parameter.
 HOSTILE_TEXT = ("\x00", "NaN", "1e308", "-1e400", "9" * 400, "x" * 5000, "%00")
@@ -78,9 +86,16 @@ def _with_mark(body: Any, loc: tuple[Any, ...]) -> Any:
 
 def _hostile_requests(case: schemathesis.Case) -> Iterator[dict[str, Any]]:
     """Requests derived from ``case`` with one value made hostile each."""
-    base = {"method": case.method, "url": case.formatted_path, "params": case.query or {},
-            "headers": {k: v for k, v in (case.headers or {}).items()
-                        if k.lower() not in ("content-type", "content-length")}}
+    base = {
+        "method": case.method,
+        "url": case.formatted_path,
+        "params": case.query or {},
+        "headers": {
+            k: v
+            for k, v in (case.headers or {}).items()
+            if k.lower() not in ("content-type", "content-length")
+        },
+    }
     for name in list(case.query or {})[:MUTATED_LEAVES]:
         for text in HOSTILE_TEXT:
             yield {**base, "params": {**base["params"], name: text}}
@@ -95,8 +110,11 @@ def _hostile_requests(case: schemathesis.Case) -> Iterator[dict[str, Any]]:
     for loc in list(_leaves(body))[:MUTATED_LEAVES]:
         template = json.dumps(_with_mark(body, loc))
         for text in HOSTILE_JSON:
-            yield {**base, "content": template.replace(json.dumps(_MARK), text),
-                   "headers": {**base["headers"], "Content-Type": "application/json"}}
+            yield {
+                **base,
+                "content": template.replace(json.dumps(_MARK), text),
+                "headers": {**base["headers"], "Content-Type": "application/json"},
+            }
 
 
 @pytest.mark.slow

@@ -38,22 +38,51 @@ def _insert(stack: Stack, sig: str, vectors: np.ndarray, tag: str) -> list[dict[
             model = "planar2" if i % 3 else "arm4"
             start = [float(v) for v in rng.uniform(-1, 1, 2)]
             end = [0.5, float(i % 4) * 0.1]
-            session.add(Result(
-                id=result_id, spec_hash=uuid.uuid4().hex, solver_version="test", success=True,
-                status="converged", message="", cost=float(i), emax=0.0, residuals={},
-                timings={}, document={}, created_at=utcnow(),
-            ))
+            session.add(
+                Result(
+                    id=result_id,
+                    spec_hash=uuid.uuid4().hex,
+                    solver_version="test",
+                    success=True,
+                    status="converged",
+                    message="",
+                    cost=float(i),
+                    emax=0.0,
+                    residuals={},
+                    timings={},
+                    document={},
+                    created_at=utcnow(),
+                )
+            )
             session.flush()
-            session.add(Job(
-                id=job_id, spec={}, spec_hash=uuid.uuid4().hex, solver_version="test",
-                label=f"{tag}-{i % 2}", model=model, cost="msd", fresh=False,
-                request_hash="x", state="succeeded", attempts=1, cancel_requested=False,
-                result_id=result_id, result_reused=False, created_at=utcnow(),
-            ))
+            session.add(
+                Job(
+                    id=job_id,
+                    spec={},
+                    spec_hash=uuid.uuid4().hex,
+                    solver_version="test",
+                    label=f"{tag}-{i % 2}",
+                    model=model,
+                    cost="msd",
+                    fresh=False,
+                    request_hash="x",
+                    state="succeeded",
+                    attempts=1,
+                    cancel_requested=False,
+                    result_id=result_id,
+                    result_reused=False,
+                    created_at=utcnow(),
+                )
+            )
             session.flush()
             feature = Feature(
-                result_id=result_id, job_id=job_id, kind="joint", signature=sig,
-                order=len(vector) // 2 - 1, label=f"{tag}-{i % 2}", model=model,
+                result_id=result_id,
+                job_id=job_id,
+                kind="joint",
+                signature=sig,
+                order=len(vector) // 2 - 1,
+                label=f"{tag}-{i % 2}",
+                model=model,
                 cost_type="msd",
                 vector=[float(v) for v in vector],
                 boundary={"type": "discrete", "start": [start], "end": [end]},
@@ -61,8 +90,16 @@ def _insert(stack: Stack, sig: str, vectors: np.ndarray, tag: str) -> list[dict[
             )
             session.add(feature)
             session.flush()
-            rows.append({"id": feature.id, "job_id": job_id, "vector": np.asarray(vector),
-                         "model": model, "label": f"{tag}-{i % 2}", "endpoints": [*start, *end]})
+            rows.append(
+                {
+                    "id": feature.id,
+                    "job_id": job_id,
+                    "vector": np.asarray(vector),
+                    "model": model,
+                    "label": f"{tag}-{i % 2}",
+                    "endpoints": [*start, *end],
+                }
+            )
     return rows
 
 
@@ -109,8 +146,12 @@ def test_indexed_and_exact_search_agree_with_numpy(stack: Stack, synthetic: list
         exact = _search(stack, {**body, "method": "exact"})
         assert exact["method"] == "exact" and exact["candidates"] == len(synthetic)
         _same(_pairs(exact), want)
-    assert _pairs(_search(stack, {"vector": synthetic[49]["vector"].tolist(),
-                                  "signature": SIG22, "k": 2}))[0][1] == 0.0
+    assert (
+        _pairs(
+            _search(stack, {"vector": synthetic[49]["vector"].tolist(), "signature": SIG22, "k": 2})
+        )[0][1]
+        == 0.0
+    )
 
 
 def test_filters_and_boundary_tolerance(stack: Stack, synthetic: list) -> None:
@@ -118,27 +159,47 @@ def test_filters_and_boundary_tolerance(stack: Stack, synthetic: list) -> None:
     label = synthetic[0]["label"]
     end = [0.5, 0.2]
     want = _reference(
-        synthetic, query, 7,
-        lambda r: r["model"] == "planar2" and r["label"] == label
-        and max(abs(a - b) for a, b in zip(r["endpoints"][2:], end)) <= 0.01,
+        synthetic,
+        query,
+        7,
+        lambda r: (
+            r["model"] == "planar2"
+            and r["label"] == label
+            and max(abs(a - b) for a, b in zip(r["endpoints"][2:], end, strict=True)) <= 0.01
+        ),
     )
     assert len(want) == 7
     for method in ("auto", "exact"):
-        answer = _search(stack, {
-            "vector": query.tolist(), "signature": SIG22, "k": 7, "model": "planar2",
-            "cost": "msd", "label": label, "method": method,
-            "boundary": {"end": end, "tolerance": 0.01},
-        })
+        answer = _search(
+            stack,
+            {
+                "vector": query.tolist(),
+                "signature": SIG22,
+                "k": 7,
+                "model": "planar2",
+                "cost": "msd",
+                "label": label,
+                "method": method,
+                "boundary": {"end": end, "tolerance": 0.01},
+            },
+        )
         _same(_pairs(answer), want)
         assert all(item["model"] == "planar2" for item in answer["items"])
         # each hit's result figures (the indexed search reads them with the rows)
         position = {r["job_id"]: i for i, r in enumerate(synthetic)}
         assert [(item["cost"], item["emax"]) for item in answer["items"]] == [
-            (float(position[item["job_id"]]), 0.0) for item in answer["items"]]
+            (float(position[item["job_id"]]), 0.0) for item in answer["items"]
+        ]
     start = synthetic[3]["endpoints"][:2]
-    answer = _search(stack, {"vector": query.tolist(), "signature": SIG22, "k": 5,
-                             "boundary": {"start": start, "end": synthetic[3]["endpoints"][2:],
-                                          "tolerance": 1e-9}})
+    answer = _search(
+        stack,
+        {
+            "vector": query.tolist(),
+            "signature": SIG22,
+            "k": 5,
+            "boundary": {"start": start, "end": synthetic[3]["endpoints"][2:], "tolerance": 1e-9},
+        },
+    )
     assert [item["job_id"] for item in answer["items"]] == [synthetic[3]["job_id"]]
 
 
@@ -170,15 +231,22 @@ def test_search_across_orders(stack: Stack) -> None:
     for order in (20, 10, 5, 2):
         members = [i for i in range(120) if orders[i] == order]
         vectors = np.asarray([_truncated(full[i].ravel(), order) for i in members])
-        for row, i in zip(_insert(stack, SIG_ORDERS, vectors, f"ord{order}"), members):
+        for row, i in zip(_insert(stack, SIG_ORDERS, vectors, f"ord{order}"), members, strict=True):
             rows.append({**row, "order": order, "full": full[i].ravel()})
     postgres = stack.settings.database_url.startswith("postgresql")
     seen = set()
     for q_order in (20, 8, 2):
         noisy = full[7].ravel() + 0.05 * rng.normal(size=42)
         query = _truncated(noisy, q_order)
-        d = [float(np.linalg.norm(_truncated(r["full"], min(q_order, r["order"]))
-                                  - _truncated(noisy, min(q_order, r["order"])))) for r in rows]
+        d = [
+            float(
+                np.linalg.norm(
+                    _truncated(r["full"], min(q_order, r["order"]))
+                    - _truncated(noisy, min(q_order, r["order"]))
+                )
+            )
+            for r in rows
+        ]
         want = sorted(range(len(rows)), key=lambda i: (d[i], rows[i]["id"]))[:10]
         seen |= {rows[i]["order"] for i in want}
         for sig in (SIG_ORDERS, f"jacobi/m7/N{q_order}/n2/v1"):
@@ -189,8 +257,9 @@ def test_search_across_orders(stack: Stack) -> None:
             assert answer["method"] == ("index" if postgres else "exact")
             _same(_pairs(answer), [(rows[i]["job_id"], d[i]) for i in want])
             assert [item["order"] for item in answer["items"]] == [rows[i]["order"] for i in want]
-            assert all(item["compared_order"] == min(q_order, item["order"])
-                       for item in answer["items"])
+            assert all(
+                item["compared_order"] == min(q_order, item["order"]) for item in answer["items"]
+            )
     assert seen == {20, 10, 5, 2}  # the rankings mix stored orders
 
 
@@ -215,25 +284,41 @@ def test_incompatible_and_bad_queries(stack: Stack, synthetic: list) -> None:
 def _failed_job(stack: Stack) -> str:
     job_id = new_id()
     with session_scope(stack.settings.database_url) as session:
-        session.add(Job(
-            id=job_id, spec={}, spec_hash="x", solver_version="test", label="failed",
-            model="planar2", cost="msd", fresh=False, request_hash="x", state="failed",
-            attempts=1, cancel_requested=False, result_reused=False, created_at=utcnow(),
-        ))
+        session.add(
+            Job(
+                id=job_id,
+                spec={},
+                spec_hash="x",
+                solver_version="test",
+                label="failed",
+                model="planar2",
+                cost="msd",
+                fresh=False,
+                request_hash="x",
+                state="failed",
+                attempts=1,
+                cancel_requested=False,
+                result_reused=False,
+                created_at=utcnow(),
+            )
+        )
     return job_id
 
 
 def test_projection_errors_say_why(stack: Stack) -> None:
     t = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5]
     cases = [
-        ({"t": [0.0, 0.2, 0.1, 0.3, 0.4, 0.5], "values": [[0.0] * 6], "order": 2},
-         "strictly increasing"),
+        (
+            {"t": [0.0, 0.2, 0.1, 0.3, 0.4, 0.5], "values": [[0.0] * 6], "order": 2},
+            "strictly increasing",
+        ),
         ({"t": t, "values": [[0.0, 1.0, math.nan, 0.0, 0.0, 0.0]], "order": 2}, "values[0][2]"),
         ({"t": t, "values": [[0.0] * 6], "order": 9}, "too few samples for order 9"),
     ]
     for trajectory, text in cases:
         response = stack.client.post(
-            "/v1/projections", content=_json({"trajectory": trajectory}),
+            "/v1/projections",
+            content=_json({"trajectory": trajectory}),
             headers={"content-type": "application/json"},
         )
         assert response.status_code == 422, response.text
@@ -279,8 +364,14 @@ def test_search_end_to_end_by_job_and_by_projected_samples(stack: Stack) -> None
     keep = np.sort(np.random.default_rng(5).choice(np.arange(1, t.size - 1), 60, replace=False))
     keep = np.concatenate([[0], keep, [t.size - 1]])
     noisy = q[:, keep] + np.random.default_rng(6).normal(scale=1e-4, size=(2, keep.size))
-    samples = {"trajectory": {"t": t[keep].tolist(), "values": noisy.tolist(),
-                              "m": doc["m"], "order": doc["coefficients"]["order"]}}
+    samples = {
+        "trajectory": {
+            "t": t[keep].tolist(),
+            "values": noisy.tolist(),
+            "m": doc["m"],
+            "order": doc["coefficients"]["order"],
+        }
+    }
     projection = stack.client.post("/v1/projections", json=samples).json()
     assert projection["signature"] == doc["coefficients"]["signature"]
     found = _search(stack, {"samples": samples, "k": 3, "label": f"e2e-{tag}-0"})
@@ -293,8 +384,12 @@ def test_search_end_to_end_by_job_and_by_projected_samples(stack: Stack) -> None
     # cubic Hermite interpolant, projected: along the polyline through the 101 samples
     hand = np.asarray(doc["analysis"]["hand"]).T
     for frame, kind in (("chord", "hand_chord"), ("xy", "hand_path")):
-        path = {"x": hand[0].tolist(), "y": hand[1].tolist(), "frame": frame,
-                "order": doc["analysis"][kind]["order"]}
+        path = {
+            "x": hand[0].tolist(),
+            "y": hand[1].tolist(),
+            "frame": frame,
+            "order": doc["analysis"][kind]["order"],
+        }
         hp = _search(stack, {"samples": {"hand_path": path}, "k": 1, "label": f"e2e-{tag}-0"})
         assert hp["kind"] == kind and hp["items"][0]["job_id"] == ids[0]
         assert hp["items"][0]["distance"] < 1e-4
@@ -303,11 +398,16 @@ def test_search_end_to_end_by_job_and_by_projected_samples(stack: Stack) -> None
 @pytest.mark.slow
 def test_sweep_over_duration(stack: Stack) -> None:
     base = {**copy.deepcopy(FAST_SPEC), "label": f"sweep-{uuid.uuid4().hex[:6]}"}
-    response = stack.client.post("/v1/sweeps", json={
-        "base": base,
-        "parameters": [{"path": "duration", "values": [0.8, 1.2]},
-                       {"path": "cost.m", "values": [1, 2], "names": ["m1", "m2"]}],
-    })
+    response = stack.client.post(
+        "/v1/sweeps",
+        json={
+            "base": base,
+            "parameters": [
+                {"path": "duration", "values": [0.8, 1.2]},
+                {"path": "cost.m", "values": [1, 2], "names": ["m1", "m2"]},
+            ],
+        },
+    )
     assert response.status_code == 202, response.text
     sweep = response.json()
     assert response.headers["location"] == f"/v1/sweeps/{sweep['id']}"
@@ -317,15 +417,18 @@ def test_sweep_over_duration(stack: Stack) -> None:
     done = stack.client.get(f"/v1/sweeps/{sweep['id']}").json()
     assert done["done"] and done["progress"] == 1.0 and done["counts"] == {"succeeded": 4}
     assert [r["parameters"] for r in done["items"]] == [
-        {"duration": 0.8, "cost.m": "m1"}, {"duration": 0.8, "cost.m": "m2"},
-        {"duration": 1.2, "cost.m": "m1"}, {"duration": 1.2, "cost.m": "m2"},
+        {"duration": 0.8, "cost.m": "m1"},
+        {"duration": 0.8, "cost.m": "m2"},
+        {"duration": 1.2, "cost.m": "m1"},
+        {"duration": 1.2, "cost.m": "m2"},
     ]
     costs = [r["cost"] for r in done["items"]]
     assert all(c is not None and c > 0 for c in costs)
     assert costs[0] > costs[2]  # a slower movement has a smaller mean squared velocity
 
-    bad = stack.client.post("/v1/sweeps", json={
-        "base": base, "parameters": [{"path": "cost.m", "values": [1, 99]}]})
+    bad = stack.client.post(
+        "/v1/sweeps", json={"base": base, "parameters": [{"path": "cost.m", "values": [1, 99]}]}
+    )
     assert bad.status_code == 422 and bad.json()["point"] == 1
     assert "grid point 1" in bad.json()["detail"]
     assert stack.client.get("/v1/sweeps/nope").status_code == 404

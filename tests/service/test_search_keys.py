@@ -26,6 +26,9 @@ from service.domain.search import (
 from tests.service.conftest import Stack
 from tests.service.test_search import _insert
 
+#: The empty filter set (no model, cost, label or end-point filter).
+NO_FILTERS = SearchFilters()
+
 
 def _vectors(rng: np.random.Generator, rows: int, order: int) -> np.ndarray:
     """Vectors of 2 coordinates: a 5-dimensional family whose variance is spread over all
@@ -57,7 +60,7 @@ def _check(
     rows: list,
     query: np.ndarray,
     k: int = 10,
-    filters: SearchFilters = SearchFilters(),
+    filters: SearchFilters = NO_FILTERS,
     keep=lambda r: True,
 ) -> int:
     postgres = stack.settings.database_url.startswith("postgresql")
@@ -178,7 +181,7 @@ def test_fitted_keys_stay_exact_and_prune_more(stack: Stack, fitted: dict[str, A
         SearchFilters(label=label, start=start, tolerance=0.3),
         lambda r: (
             r["label"] == label
-            and all(s - 0.3 <= e <= s + 0.3 for s, e in zip(start, r["endpoints"][:2]))
+            and all(s - 0.3 <= e <= s + 0.3 for s, e in zip(start, r["endpoints"][:2], strict=True))
         ),
     )
     if stack.settings.database_url.startswith("postgresql"):

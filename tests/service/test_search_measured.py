@@ -27,23 +27,37 @@ def measured(stack: Stack) -> list[dict[str, Any]]:
             order = 10 if i % 5 else 4
             vector = rng.normal(size=(2, order + 1)) / (1.0 + np.arange(order + 1)) ** 1.5
             labels = {
-                "subject": f"s{i % 3}", "session": f"d{i % 2}", "trial": str(i),
-                "label": f"lab{i % 4}", "model": "planar2" if i % 7 else "arm4",
+                "subject": f"s{i % 3}",
+                "session": f"d{i % 2}",
+                "trial": str(i),
+                "label": f"lab{i % 4}",
+                "model": "planar2" if i % 7 else "arm4",
             }
             ends = [float(v) for v in rng.uniform(-1, 1, 4)]
-            movement = Movement(
-                source="trajectory", samples={}, units={}, details={}, **labels
-            )
+            movement = Movement(source="trajectory", samples={}, units={}, details={}, **labels)
             session.add(movement)
             session.flush()
             feature = MovementFeature(
-                movement_id=movement.id, kind="joint", signature=SIG, order=order,
-                vector=vector.ravel().tolist(), projection={}, endpoints=ends, **labels,
+                movement_id=movement.id,
+                kind="joint",
+                signature=SIG,
+                order=order,
+                vector=vector.ravel().tolist(),
+                projection={},
+                endpoints=ends,
+                **labels,
             )
             session.add(feature)
             session.flush()
-            rows.append({"id": feature.id, "movement_id": movement.id, "vector": vector,
-                         "endpoints": ends, **labels})
+            rows.append(
+                {
+                    "id": feature.id,
+                    "movement_id": movement.id,
+                    "vector": vector,
+                    "endpoints": ends,
+                    **labels,
+                }
+            )
     return rows
 
 
@@ -62,8 +76,14 @@ def _reference(rows: list[dict[str, Any]], query: np.ndarray, k: int, keep) -> l
     "filters, keep",
     [
         ({}, lambda r: True),
-        ({"subject": "s1", "session": "d0"}, lambda r: r["subject"] == "s1" and r["session"] == "d0"),
-        ({"model": "planar2", "label": "lab2"}, lambda r: r["model"] == "planar2" and r["label"] == "lab2"),
+        (
+            {"subject": "s1", "session": "d0"},
+            lambda r: r["subject"] == "s1" and r["session"] == "d0",
+        ),
+        (
+            {"model": "planar2", "label": "lab2"},
+            lambda r: r["model"] == "planar2" and r["label"] == "lab2",
+        ),
         (
             {"boundary": {"start": [0.0, 0.0], "tolerance": 0.6}, "subject": "s2"},
             lambda r: r["subject"] == "s2" and all(abs(v) <= 0.6 for v in r["endpoints"][:2]),
@@ -79,8 +99,13 @@ def test_measured_search_is_indexed_and_exact(
         base = np.pad(measured[i]["vector"], ((0, 0), (0, 11)))[:, : order + 1]
         query = base + 0.01 * rng.normal(size=base.shape)
         want = _reference(measured, query.ravel(), 7, keep)
-        body = {"vector": query.ravel().tolist(), "signature": SIG, "k": 7,
-                "target": "measured", **filters}
+        body = {
+            "vector": query.ravel().tolist(),
+            "signature": SIG,
+            "k": 7,
+            "target": "measured",
+            **filters,
+        }
         answers = {}
         for method in ("auto", "exact"):
             response = stack.client.post("/v1/search", json={**body, "method": method})
@@ -95,6 +120,4 @@ def test_measured_search_is_indexed_and_exact(
             assert all(item["target"] == "measured" for item in answer["items"])
         if postgres and not filters:
             assert auto["rows_read"] < len(measured) / 3  # the KNN stream stopped early
-        assert all(
-            item["compared_order"] == min(order, item["order"]) for item in auto["items"]
-        )
+        assert all(item["compared_order"] == min(order, item["order"]) for item in auto["items"])

@@ -14,7 +14,7 @@ import copy
 import json
 import math
 import sys
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import mpmath as mp
@@ -42,12 +42,14 @@ def table1_spec(m: int, **solver: object) -> dict:
     return spec
 
 
-@lru_cache(maxsize=None)
+@cache
 def f_m_poly(m: int) -> sp.Expr:
     """f_m(tau) of eq. 50, expanded to a polynomial."""
     tau = sp.Symbol("tau")
     f = (
-        sp.factorial(2 * m - 1) * tau**m / (sp.factorial(m - 1) ** 2 * m)
+        sp.factorial(2 * m - 1)
+        * tau**m
+        / (sp.factorial(m - 1) ** 2 * m)
         * sp.hyper([m, 1 - m], [1 + m], tau)
     )
     return sp.expand(sp.hyperexpand(f))
@@ -66,7 +68,7 @@ def hand_start_end() -> tuple[np.ndarray, np.ndarray]:
     return x0, xf
 
 
-@lru_cache(maxsize=None)
+@cache
 def exact_cost(m: int, duration: float = T) -> float:
     """C*_m of Table 1: |x_f - x_0|^2 int_0^1 (f_m^(m))^2 dtau / T^(2m-1)."""
     tau = sp.Symbol("tau")
@@ -106,7 +108,7 @@ def analytic_jet(times: np.ndarray, m: int, order: int) -> np.ndarray:
     with mp.workdps(40):
         for k, t in enumerate(times):
             for i in range(2):
-                d = mp.diffs(lambda s: _theta_mp(s, m)[i], mp.mpf(float(t)), order)
+                d = mp.diffs(lambda s, i=i: _theta_mp(s, m)[i], mp.mpf(float(t)), order)
                 out[:, i, k] = [float(v) for v in d]
     return out
 

@@ -9,11 +9,13 @@ from solver.contract.spec import ProblemSpec
 from solver.formulation.models import planar2
 from solver.pipeline import hand_kinematics
 
-SPEC = ProblemSpec.model_validate({
-    "model": {"type": "planar2", "l1": 0.30, "l2": 0.32},
-    "cost": {"type": "msd", "m": 3},
-    "boundary": {"type": "discrete", "start": {"q": [0.0, 0.5]}, "end": {"q": [1.0, 1.0]}},
-})
+SPEC = ProblemSpec.model_validate(
+    {
+        "model": {"type": "planar2", "l1": 0.30, "l2": 0.32},
+        "cost": {"type": "msd", "m": 3},
+        "boundary": {"type": "discrete", "start": {"q": [0.0, 0.5]}, "end": {"q": [1.0, 1.0]}},
+    }
+)
 
 
 def _q(t: np.ndarray) -> np.ndarray:
@@ -39,7 +41,9 @@ def test_ellipse_at_constant_angular_speed_follows_the_one_third_power_law() -> 
     dx = np.array([-a * w * np.sin(phi), b * w * np.cos(phi)])
     ddx = np.array([-a * w**2 * np.cos(phi), -b * w**2 * np.sin(phi)])
     kappa = curvature(dx, ddx)
-    np.testing.assert_allclose(kappa, a * b / (a**2 * np.sin(phi) ** 2 + b**2 * np.cos(phi) ** 2) ** 1.5)
+    np.testing.assert_allclose(
+        kappa, a * b / (a**2 * np.sin(phi) ** 2 + b**2 * np.cos(phi) ** 2) ** 1.5
+    )
     beta, gain = power_law(speed(dx), kappa)
     assert abs(beta - 1.0 / 3.0) < 1e-12
     assert abs(gain - w * (a * b) ** (1.0 / 3.0)) < 1e-12

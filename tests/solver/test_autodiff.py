@@ -88,8 +88,12 @@ def _series_inputs(order: int, coeffs: np.ndarray, direction_count: int = 2) -> 
 @pytest.mark.parametrize("order", [1, 4, 7])
 def test_taylor_series_of_value_and_partials(order: int) -> None:
     """Taylor coefficients in s of F(x(s), y(s)) and of dF/dx, dF/dy along the curve."""
-    coeffs = np.array([[0.4, 0.3, -0.5, 0.2, 0.1, -0.05, 0.02, 0.01],
-                       [1.1, -0.2, 0.4, -0.3, 0.05, 0.02, -0.01, 0.03]])
+    coeffs = np.array(
+        [
+            [0.4, 0.3, -0.5, 0.2, 0.1, -0.05, 0.02, 0.01],
+            [1.1, -0.2, 0.4, -0.3, 0.05, 0.02, -0.01, 0.03],
+        ]
+    )
     out = _compiled()(*_series_inputs(order, coeffs))
     assert isinstance(out, TaylorDual) and out.degree == order
     import mpmath as mp
@@ -97,7 +101,8 @@ def test_taylor_series_of_value_and_partials(order: int) -> None:
     for part, expr in enumerate([EXPR, sp.diff(EXPR, X), sp.diff(EXPR, Y)]):
         f = sp.lambdify([X, Y], expr, modules="mpmath")
         with mp.workdps(40):
-            def along(s):
+
+            def along(s, f=f):
                 x = sum(mp.mpf(coeffs[0, r]) * s**r for r in range(order + 1))
                 y = sum(mp.mpf(coeffs[1, r]) * s**r for r in range(order + 1))
                 return f(x, y)

@@ -54,8 +54,10 @@ def test_basis_is_eq10_with_eq9_eq11_normalization(m: int) -> None:
     got = JacobiBasis(m, order).matrix(tau)
     for k in range(order + 1):
         h = (
-            2.0 ** (2 * a + 1) / (2 * k + 2 * a + 1)
-            * math.gamma(k + a + 1) ** 2 / (math.factorial(k) * math.gamma(k + 2 * a + 1))
+            2.0 ** (2 * a + 1)
+            / (2 * k + 2 * a + 1)
+            * math.gamma(k + a + 1) ** 2
+            / (math.factorial(k) * math.gamma(k + 2 * a + 1))
         )
         ref = h**-0.5 * 4.0**m * tau**m * (1 - tau) ** m * eval_jacobi(k, a, a, 2 * tau - 1)
         np.testing.assert_allclose(got[:, k], ref, rtol=1e-11, atol=1e-12)
@@ -73,7 +75,8 @@ def test_normalization_is_exact_to_rounding(m: int) -> None:
             float(
                 1
                 / mpmath.sqrt(
-                    mpmath.mpf(2) ** (2 * a + 1) / (2 * k + 2 * a + 1)
+                    mpmath.mpf(2) ** (2 * a + 1)
+                    / (2 * k + 2 * a + 1)
                     * mpmath.factorial(k + a) ** 2
                     / (mpmath.factorial(k) * mpmath.factorial(k + 2 * a))
                 )
@@ -139,12 +142,14 @@ def test_boundary_polynomial_eq117() -> None:
     (q0, dq0), (qf, dqf) = _random_ends(rng, 2, 3)
     T = 1.7
     p = boundary_polynomial(np.stack([q0, dq0]), np.stack([qf, dqf]), T)
-    ref = np.stack([
-        q0,
-        dq0 * T,
-        3 * (qf - q0) - T * (2 * dq0 + dqf),
-        -2 * (qf - q0) + T * (dq0 + dqf),
-    ])
+    ref = np.stack(
+        [
+            q0,
+            dq0 * T,
+            3 * (qf - q0) - T * (2 * dq0 + dqf),
+            -2 * (qf - q0) + T * (dq0 + dqf),
+        ]
+    )
     np.testing.assert_allclose(p, ref, rtol=1e-13, atol=1e-13)
 
 
@@ -154,14 +159,16 @@ def test_boundary_polynomial_eq118() -> None:
     T = 0.8
     d = qf - q0
     p = boundary_polynomial(np.stack([q0, dq0, ddq0]), np.stack([qf, dqf, ddqf]), T)
-    ref = np.stack([
-        q0,
-        dq0 * T,
-        0.5 * ddq0 * T**2,
-        0.5 * (20 * d - 4 * (2 * dqf + 3 * dq0) * T + (ddqf - 3 * ddq0) * T**2),
-        0.5 * (-30 * d + 2 * (7 * dqf + 8 * dq0) * T - (2 * ddqf - 3 * ddq0) * T**2),
-        0.5 * (12 * d - 6 * (dqf + dq0) * T + (ddqf - ddq0) * T**2),
-    ])
+    ref = np.stack(
+        [
+            q0,
+            dq0 * T,
+            0.5 * ddq0 * T**2,
+            0.5 * (20 * d - 4 * (2 * dqf + 3 * dq0) * T + (ddqf - 3 * ddq0) * T**2),
+            0.5 * (-30 * d + 2 * (7 * dqf + 8 * dq0) * T - (2 * ddqf - 3 * ddq0) * T**2),
+            0.5 * (12 * d - 6 * (dqf + dq0) * T + (ddqf - ddq0) * T**2),
+        ]
+    )
     np.testing.assert_allclose(p, ref, rtol=1e-12, atol=1e-12)
 
 

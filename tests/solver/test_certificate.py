@@ -25,7 +25,14 @@ K = 5.0
 def _oscillator(duration: float) -> Problem:
     jet = JetSymbols(1, 1)
     lagrangian = jet.q[1][0] ** 2 - K**2 * jet.q[0][0] ** 2
-    return Problem(lagrangian, jet, 1, duration, Boundary.discrete([[0.0]], [[1.0]]), f"oscillator T={duration}")
+    return Problem(
+        lagrangian,
+        jet,
+        1,
+        duration,
+        Boundary.discrete([[0.0]], [[1.0]]),
+        f"oscillator T={duration}",
+    )
 
 
 @pytest.mark.slow
@@ -58,13 +65,17 @@ def test_oscillator_stationary_point_beyond_pi_over_k_has_its_conjugate_point() 
     lag = compile_lagrangian(prob.lagrangian, prob.jet, prob.m)
     t = np.linspace(0.0, T, p + 1)
     exact = np.stack([np.sin(K * t), 2.0 * K * np.cos(K * t)]) / np.sin(K * T)  # (q, P = 2 q')
-    bc = BoundaryConditions.build(BoundaryKind.DISCRETE, 1, 1, prob.boundary.start, prob.boundary.end)
+    bc = BoundaryConditions.build(
+        BoundaryKind.DISCRETE, 1, 1, prob.boundary.start, prob.boundary.end
+    )
     sh = multiple_shooting(lag, T, bc, (exact * 1.01).T, substeps=2)
     assert sh.status is Status.CONVERGED
     assert sh.cost == pytest.approx(K / np.tan(K * T), rel=1e-10)
     traj = FlowTrajectory(lag, t, sh.nodes, 2)
     err = integration_error(lag, t, bc, sh.nodes, substeps=2, cost=sh.cost)
-    expansion = Expansion(JacobiBasis(1, 10), boundary_polynomial(prob.boundary.start, prob.boundary.end, T), T)
+    expansion = Expansion(
+        JacobiBasis(1, 10), boundary_polynomial(prob.boundary.start, prob.boundary.end, T), T
+    )
     cert = certify(lag, BoundaryKind.DISCRETE, traj, err.phi, expansion)
     assert cert.verdict == "not_minimum"
     assert cert.conjugate_found and cert.conjugate_time == pytest.approx(np.pi / K, abs=1e-9)
@@ -81,16 +92,27 @@ def test_oscillator_stationary_point_beyond_pi_over_k_has_its_conjugate_point() 
     ],
 )
 @pytest.mark.slow
-def test_held_out_msd_cases_are_certified_minima_at_the_analytic_cost(m, duration, start, end, integral) -> None:
+def test_held_out_msd_cases_are_certified_minima_at_the_analytic_cost(
+    m, duration, start, end, integral
+) -> None:
     """Other arm, durations and targets than Table 1: the hand moves on the straight line with
-    the polynomial profile of the rest-to-rest MSD problem, C = integral |x_f - x_0|^2 / T^(2m-1)."""
-    spec = {"model": {"type": "planar2", "l1": 0.33, "l2": 0.29}, "cost": {"type": "msd", "m": m},
-            "duration": duration,
-            "boundary": {"type": "discrete", "start": {"hand": start}, "end": {"hand": end}},
-            "solver": {"order_max": 12, "intervals": 60}}
+    the polynomial profile of the rest-to-rest MSD problem, C = integral |x_f - x_0|^2 /
+    T^(2m-1)."""
+    spec = {
+        "model": {"type": "planar2", "l1": 0.33, "l2": 0.29},
+        "cost": {"type": "msd", "m": m},
+        "duration": duration,
+        "boundary": {"type": "discrete", "start": {"hand": start}, "end": {"hand": end}},
+        "solver": {"order_max": 12, "intervals": 60},
+    }
     result = solve_spec(spec)
-    exact = integral * float(np.sum((np.array(end) - np.array(start)) ** 2)) / duration ** (2 * m - 1)
+    exact = (
+        integral * float(np.sum((np.array(end) - np.array(start)) ** 2)) / duration ** (2 * m - 1)
+    )
     assert result["success"], result["message"]
     assert result["cost"] == pytest.approx(exact, rel=1e-9)
     assert result["certificate"]["verdict"] == "minimum"
-    assert result["certificate"]["legendre"]["holds"] and not result["certificate"]["conjugate_point"]["found"]
+    assert (
+        result["certificate"]["legendre"]["holds"]
+        and not result["certificate"]["conjugate_point"]["found"]
+    )

@@ -20,7 +20,10 @@ def test_solve_summary(capsys) -> None:
     assert "E_max=" in text and "status converged" in text
     cost = float(text.split("multiple shooting")[1].split("C=")[1].split()[0])
     assert cost == pytest.approx(exact_cost(1), rel=1e-8)
-    assert "\n  verdict: minimum (a strict local minimum: the strengthened Legendre condition holds" in text
+    assert (
+        "\n  verdict: minimum (a strict local minimum: the strengthened Legendre condition holds"
+        in text
+    )
     assert "integration error" in text and "rad" in text
 
 
@@ -104,11 +107,31 @@ def test_distance(tmp_path, capsys) -> None:
     b = table1_spec(2, order_max=4, intervals=20)
     b["boundary"]["end"]["q"] = [2.0, 1.0]
     for name, spec in (("a", a), ("b", b)):
-        assert main(["solve", _write(tmp_path, f"{name}.json", spec), "-o", str(tmp_path / f"{name}.out.json")]) == 0
+        assert (
+            main(
+                [
+                    "solve",
+                    _write(tmp_path, f"{name}.json", spec),
+                    "-o",
+                    str(tmp_path / f"{name}.out.json"),
+                ]
+            )
+            == 0
+        )
     capsys.readouterr()
     ra = json.loads((tmp_path / "a.out.json").read_text())
     rb = json.loads((tmp_path / "b.out.json").read_text())
-    expected = float(np.sqrt(np.sum((np.asarray(ra["coefficients"]["values"]) - np.asarray(rb["coefficients"]["values"])) ** 2)))
+    expected = float(
+        np.sqrt(
+            np.sum(
+                (
+                    np.asarray(ra["coefficients"]["values"])
+                    - np.asarray(rb["coefficients"]["values"])
+                )
+                ** 2
+            )
+        )
+    )
     assert expected > 1e-3
     code = main(["distance", str(tmp_path / "a.out.json"), str(tmp_path / "b.out.json")])
     text = capsys.readouterr().out

@@ -31,9 +31,11 @@ MSD = {
     "model": {"type": "planar2", "l1": 0.3, "l2": 0.32},
     "cost": {"type": "msd", "m": 3},
     "duration": 0.8,
-    "boundary": {"type": "discrete",
-                 "start": {"q": [0.2, 1.2], "dq": [0.5, -0.3]},
-                 "end": {"q": [1.4, 0.7], "dq": [0.0, 0.4], "ddq": [1.0, 0.0]}},
+    "boundary": {
+        "type": "discrete",
+        "start": {"q": [0.2, 1.2], "dq": [0.5, -0.3]},
+        "end": {"q": [1.4, 0.7], "dq": [0.0, 0.4], "ddq": [1.0, 0.0]},
+    },
     "solver": {"order_max": 8},
 }
 
@@ -76,7 +78,9 @@ def test_coarse_grid_reaches_the_fine_cost_or_is_not_success(case: str, interval
         assert sh["integration_error"] <= 1e-10
         assert result["certificate"]["verdict"] == "minimum"
     else:
-        assert result["status"] != "not_minimum" or result["certificate"]["verdict"] == "not_minimum"
+        assert (
+            result["status"] != "not_minimum" or result["certificate"]["verdict"] == "not_minimum"
+        )
     # the grid that was finally integrated is reported, with the refinements that led to it
     assert sh["intervals"] * sh["substeps"] >= intervals
     # each refinement had a reason: an integration error above the tolerance, or a shooting

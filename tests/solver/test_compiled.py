@@ -4,7 +4,8 @@ Every example Lagrangian family is evaluated by both backends at the same points
 gradient and Hessian (parameter optimization), the canonical right-hand side G, its
 Jacobian and the Jacobian-times-sensitivities product (multiple shooting), and Taylor mode
 (the gradient series along a jet, the momenta with the EL residual of eq. 2, the jets of
-canonical states: the tape of solver.derivation.libraries.taylor against TaylorDual). They must agree
+canonical states: the tape of solver.derivation.libraries.taylor against TaylorDual). They must
+agree
 to 1e-12 relative to the size of each array. The cross-process cache is checked for what
 it loads: only files whose content hashes to their name, from a directory only we can
 write.
@@ -78,7 +79,8 @@ def test_numba_backend_matches_dual_numbers(name) -> None:
 
 
 def _taylor_mode_agrees(fast, ref, t, jet, y_state) -> None:
-    """Taylor mode (the tape of solver.derivation.libraries.taylor vs TaylorDual): gradient series along a jet
+    """Taylor mode (the tape of solver.derivation.libraries.taylor vs TaylorDual): gradient series
+    along a jet
     of order 2m, the momenta with the EL residual (eq. 2), jets of canonical states."""
     m = fast.m
     full = np.concatenate([jet, np.random.default_rng(5).standard_normal((2, *jet.shape[1:]))])
@@ -101,9 +103,15 @@ def test_taylor_tape_covers_every_supported_function() -> None:
     (a, b), (da, db) = jet.q[0], jet.q[1]
     t = jet.t
     expr = (
-        (da**2 + db**2) * (2 + sp.tan(a / 3)) + sp.exp(a * db / 4) + sp.log(2 + sp.cos(b))
-        + sp.atan(a * b) * da**2 + sp.tanh(da - b) + sp.sqrt(3 + a**2) * db**2
-        + 1 / (2 + b**2) + (1 + a**2) ** sp.Rational(3, 2) + (2 + sp.sin(t)) ** (1 + b / 5)
+        (da**2 + db**2) * (2 + sp.tan(a / 3))
+        + sp.exp(a * db / 4)
+        + sp.log(2 + sp.cos(b))
+        + sp.atan(a * b) * da**2
+        + sp.tanh(da - b)
+        + sp.sqrt(3 + a**2) * db**2
+        + 1 / (2 + b**2)
+        + (1 + a**2) ** sp.Rational(3, 2)
+        + (2 + sp.sin(t)) ** (1 + b / 5)
         + sp.pi * t * a
     )
     fast = compile_lagrangian(expr, jet, 1)
@@ -121,7 +129,9 @@ def test_one_compiled_signature_per_lagrangian() -> None:
     """Every call shape reuses the one compiled entry point (no recompilation per call)."""
     problem, fast, _ = _both("msd-m3")
     t, jet = _jets(problem, 7)
-    y = compile_lagrangian(problem.lagrangian, problem.jet, problem.m, backend="dual").canonical_from_jet(t, jet)
+    y = compile_lagrangian(
+        problem.lagrangian, problem.jet, problem.m, backend="dual"
+    ).canonical_from_jet(t, jet)
     fast.rhs(t, y, True)
     fast.rhs(t[:3], y[:, :3], False)
     fast.derivatives(t, jet[:4], False)
@@ -149,7 +159,9 @@ def test_kernels_of_another_library_version_are_never_loaded(monkeypatch) -> Non
     of a Lagrangian changes with the libraries' sources."""
     problem = build_problem(json.loads((EXAMPLES / "msd-m1.json").read_text()))
     key = backend.expression_key.__wrapped__(problem.lagrangian, problem.n, problem.m)
-    monkeypatch.setattr(backend, "_libraries_key", lambda: "an edited solver/derivation/libraries/taylor.py")
+    monkeypatch.setattr(
+        backend, "_libraries_key", lambda: "an edited solver/derivation/libraries/taylor.py"
+    )
     assert backend.expression_key.__wrapped__(problem.lagrangian, problem.n, problem.m) != key
 
 
@@ -169,7 +181,10 @@ print(json.dumps({"seconds": time.perf_counter() - start, "file": lag.kernels.mo
 def _fresh_process(spec: dict, cache: str) -> dict:
     proc = subprocess.run(
         [sys.executable, "-c", SCRIPT, json.dumps(spec), cache],
-        capture_output=True, text=True, cwd=ROOT, timeout=300,
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
     )
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout.strip().splitlines()[-1])
@@ -201,6 +216,8 @@ def test_untrusted_cache_directory_is_not_loaded_from(tmp_path) -> None:
     cache.mkdir()
     os.chmod(cache, 0o777)  # writable by others: nothing is loaded from or written to it
     key = backend.expression_key(problem.lagrangian, problem.n, problem.m)
-    kernels = backend.load_kernels(problem.lagrangian, problem.jet.flat(1), problem.jet.t, 2, 1, str(cache))
+    kernels = backend.load_kernels(
+        problem.lagrangian, problem.jet.flat(1), problem.jet.t, 2, 1, str(cache)
+    )
     assert list(cache.iterdir()) == []
     assert kernels.key == key and not hasattr(kernels.module, "__file__")

@@ -24,13 +24,15 @@ THIRD = math.pi / 3  # the conjugate point of k = 9
 
 def _oscillator(text: str, n: int, duration: float, **solver) -> dict:
     zero = [0.0] * n
-    return solve_spec({
-        "model": {"type": "free", "coordinates": n},
-        "cost": {"type": "expression", "lagrangian": text, "m": 1},
-        "duration": duration,
-        "boundary": {"type": "discrete", "start": {"q": zero}, "end": {"q": zero}},
-        "solver": solver,
-    })
+    return solve_spec(
+        {
+            "model": {"type": "free", "coordinates": n},
+            "cost": {"type": "expression", "lagrangian": text, "m": 1},
+            "duration": duration,
+            "boundary": {"type": "discrete", "start": {"q": zero}, "end": {"q": zero}},
+            "solver": solver,
+        }
+    )
 
 
 def test_isotropic_oscillator_has_a_double_conjugate_point() -> None:
@@ -92,7 +94,9 @@ def test_clamped_beam_conjugate_points_of_a_fourth_order_problem(intervals, subs
     dense = DenseFlow(lag, t, np.zeros((intervals + 1, 4)), substeps)
     _, phi, _, _ = flow(lag, dense.t_old, dense.dt, dense.y_old, 1, True)
     found = conjugate_points(lag, dense.t_old, dense.dt, dense.y_old, phi, T)
-    roots = [brentq(lambda x: math.cosh(x) * math.cos(x) - 1.0, a, b)
-             for a, b in ((4.0, 5.0), (7.0, 8.5), (10.0, 11.5), (14.0, 14.5))]
+    roots = [
+        brentq(lambda x: math.cosh(x) * math.cos(x) - 1.0, a, b)
+        for a, b in ((4.0, 5.0), (7.0, 8.5), (10.0, 11.5), (14.0, 14.5))
+    ]
     assert found.multiplicities == (1, 1, 1, 1)
     assert np.max(np.abs(np.array(found.times) - roots)) < 1e-9

@@ -61,7 +61,7 @@ def _fd_derivative(f, t: np.ndarray, order: int, h: float = 0.02, half: int = 6)
     s = np.arange(-half, half + 1)
     A = np.array([s**k / factorial(k) for k in range(s.size)], dtype=float)
     w = np.linalg.solve(A, np.eye(s.size)[order])
-    return sum(wj * f(t + sj * h) for wj, sj in zip(w, s)) / h**order
+    return sum(wj * f(t + sj * h) for wj, sj in zip(w, s, strict=True)) / h**order
 
 
 def _hand_along(model, traj):
@@ -142,15 +142,20 @@ def _torque_eq60(spec: Planar2Spec, B: np.ndarray, g: float, traj, t: np.ndarray
     (a, b), (da, db), (dda, ddb) = ([p.deriv(k)(t) if k else p(t) for p in traj] for k in range(3))
     c2, s2 = np.cos(b), np.sin(b)
     tau1 = (
-        (alpha + 2 * beta * c2) * dda + (delta + beta * c2) * ddb
-        - beta * db * s2 * da - beta * (da + db) * s2 * db
-        + B[0, 0] * da + B[0, 1] * db
+        (alpha + 2 * beta * c2) * dda
+        + (delta + beta * c2) * ddb
+        - beta * db * s2 * da
+        - beta * (da + db) * s2 * db
+        + B[0, 0] * da
+        + B[0, 1] * db
         + g * (gamma * np.cos(a) + rho * np.cos(a + b))
     )
     tau2 = (
-        (delta + beta * c2) * dda + delta * ddb
+        (delta + beta * c2) * dda
+        + delta * ddb
         + beta * da * s2 * da
-        + B[1, 0] * da + B[1, 1] * db
+        + B[1, 0] * da
+        + B[1, 1] * db
         + g * rho * np.cos(a + b)
     )
     return np.stack([tau1, tau2])
@@ -205,8 +210,12 @@ def test_geodesic_planar2_uses_eq61_and_the_vertical_potential():
     beta, delta = s.m2 * s.l1 * s.r2, s.I2 + s.m2 * s.r2**2
     gamma, rho = s.m1 * s.r1 + s.m2 * s.l1, s.m2 * s.r2
     q, dq = np.array([0.4, 1.1]), np.array([-0.7, 2.0])
-    M = np.array([[alpha + 2 * beta * np.cos(q[1]), delta + beta * np.cos(q[1])],
-                  [delta + beta * np.cos(q[1]), delta]])
+    M = np.array(
+        [
+            [alpha + 2 * beta * np.cos(q[1]), delta + beta * np.cos(q[1])],
+            [delta + beta * np.cos(q[1]), delta],
+        ]
+    )
     V = 9.81 * (gamma * np.sin(q[0]) + rho * np.sin(q[0] + q[1]))
     assert float(f(*q, *dq)) == pytest.approx(dq @ M @ dq / 2 + w * V, rel=1e-13)
 

@@ -33,7 +33,9 @@ print(json.dumps({"coefficients": result["coefficients"]["values"], "cost": resu
 def _solve_in_new_process(spec: dict, cache: str) -> dict:
     proc = subprocess.run(
         [sys.executable, "-c", SCRIPT, json.dumps(spec), cache],
-        capture_output=True, text=True, timeout=300,
+        capture_output=True,
+        text=True,
+        timeout=300,
         env={**os.environ, "OPENBLAS_NUM_THREADS": "1"},
     )
     assert proc.returncode == 0, proc.stderr

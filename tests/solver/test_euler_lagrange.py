@@ -78,7 +78,9 @@ def test_residual_of_perturbed_trajectory_is_large(compiled, exact_jet) -> None:
     pert = exact_jet.copy()
     for r in range(7):
         w = (k * np.pi) ** r
-        psi_r = np.sum(amp[:, None] * w[:, None] * np.cos(np.outer(k * np.pi, TIMES) + r * np.pi / 2), axis=0)
+        psi_r = np.sum(
+            amp[:, None] * w[:, None] * np.cos(np.outer(k * np.pi, TIMES) + r * np.pi / 2), axis=0
+        )
         pert[r] += d * psi_r
     base = np.max(np.sum(np.abs(compiled.residual(TIMES, exact_jet)), axis=0))
     got = np.max(np.sum(np.abs(compiled.residual(TIMES, pert)), axis=0))
@@ -93,15 +95,21 @@ def test_canonical_round_trip(compiled, exact_jet) -> None:
     assert back.shape == (7, 2, TIMES.size)
     # on an extremal (E = 0) the whole jet up to q^(6) is recovered
     for r in range(7):
-        np.testing.assert_allclose(back[r], exact_jet[r], rtol=1e-9, atol=1e-9 * np.max(np.abs(exact_jet[r])))
+        np.testing.assert_allclose(
+            back[r], exact_jet[r], rtol=1e-9, atol=1e-9 * np.max(np.abs(exact_jet[r]))
+        )
     # on any jet, q .. q^(5) are recovered and canonical_from_jet inverts jet_from_canonical
     rng = np.random.default_rng(3)
     other = exact_jet[:6] * (1 + 0.1 * rng.normal(size=exact_jet[:6].shape))
     y2 = compiled.canonical_from_jet(TIMES, other)
     back2 = compiled.jet_from_canonical(TIMES, y2)
     for r in range(6):
-        np.testing.assert_allclose(back2[r], other[r], rtol=1e-9, atol=1e-9 * np.max(np.abs(other[r])))
-    np.testing.assert_allclose(compiled.canonical_from_jet(TIMES, back2), y2, rtol=1e-10, atol=1e-10 * np.max(np.abs(y2)))
+        np.testing.assert_allclose(
+            back2[r], other[r], rtol=1e-9, atol=1e-9 * np.max(np.abs(other[r]))
+        )
+    np.testing.assert_allclose(
+        compiled.canonical_from_jet(TIMES, back2), y2, rtol=1e-10, atol=1e-10 * np.max(np.abs(y2))
+    )
 
 
 def test_derivation_is_cached(lag, compiled) -> None:
@@ -119,7 +127,9 @@ def test_derivation_is_cached(lag, compiled) -> None:
 def test_cache_dir_is_never_executed_from(tmp_path, record_writes) -> None:
     """A file planted in the cache directory under the name the old disk cache used is
     never executed: the source is regenerated in the process."""
-    fresh = build_lagrangian(Planar2Spec(type="planar2", l1=0.3017, l2=0.3203), MsdSpec(type="msd", m=2))
+    fresh = build_lagrangian(
+        Planar2Spec(type="planar2", l1=0.3017, l2=0.3203), MsdSpec(type="msd", m=2)
+    )
     cache = tmp_path / "cache"
     cache.mkdir()
     marker = tmp_path / "executed"

@@ -26,9 +26,15 @@ t = sp.Symbol("t", real=True)
     [
         ("dq1**2 - 25*q1**2", dq1**2 - 25 * q1**2),
         ("d3q1**2 / 2", d3q1**2 / 2),
-        ("sin(q1)*cos(t) + exp(-t) - log(2) + sqrt(q1**2 + 1) + tanh(dq1) + tan(q1)",
-         sp.sin(q1) * sp.cos(t) + sp.exp(-t) - sp.log(2) + sp.sqrt(q1**2 + 1) + sp.tanh(dq1)
-         + sp.tan(q1)),
+        (
+            "sin(q1)*cos(t) + exp(-t) - log(2) + sqrt(q1**2 + 1) + tanh(dq1) + tan(q1)",
+            sp.sin(q1) * sp.cos(t)
+            + sp.exp(-t)
+            - sp.log(2)
+            + sp.sqrt(q1**2 + 1)
+            + sp.tanh(dq1)
+            + sp.tan(q1),
+        ),
         ("pi * q1 ** 0.5", sp.pi * q1 ** sp.Float(0.5)),
         ("+q1 - -q1", 2 * q1),
         ("q1**-2", q1**-2),
@@ -119,19 +125,48 @@ def test_the_spec_reports_the_field_and_position():
 
 def test_jet_names_accept_the_aliases():
     assert jet_names("q1", 3) == {
-        "q1": 0, "dq1": 1, "ddq1": 2, "d3q1": 3, "d1q1": 1, "d2q1": 2, "dddq1": 3
+        "q1": 0,
+        "dq1": 1,
+        "ddq1": 2,
+        "d3q1": 3,
+        "d1q1": 1,
+        "d2q1": 2,
+        "dddq1": 3,
     }
 
 
 # --- fuzz ---------------------------------------------------------------------------------
 
 _ATOMS = ["q1", "dq1", "t", "pi", "2", "0.5", "0", "1e308", "x", "__class__", "'s'", "()"]
-_TOKENS = _ATOMS + ["+", "-", "*", "/", "**", "(", ")", ".", ",", "[", "]", "lambda", ":",
-                    "sin(", "exp(", "__import__(", "if", "else", "=", ";", "\n", " "]
+_TOKENS = _ATOMS + [
+    "+",
+    "-",
+    "*",
+    "/",
+    "**",
+    "(",
+    ")",
+    ".",
+    ",",
+    "[",
+    "]",
+    "lambda",
+    ":",
+    "sin(",
+    "exp(",
+    "__import__(",
+    "if",
+    "else",
+    "=",
+    ";",
+    "\n",
+    " ",
+]
 
 
 def _no_evaluation(monkeypatch: pytest.MonkeyPatch) -> None:
     """Make eval, exec and SymPy's text parser fail loudly if the parser ever reaches them."""
+
     def forbidden(*args, **kwargs):
         raise AssertionError("the parser evaluated its input")
 
@@ -170,10 +205,12 @@ _leaf = st.sampled_from(["q1", "dq1", "t", "pi", "3", "0.25"])
 def _node(children):
     return st.one_of(
         st.tuples(children, st.sampled_from(["+", "-", "*"]), children).map(
-            lambda p: f"({p[0]} {p[1]} {p[2]})"),
+            lambda p: f"({p[0]} {p[1]} {p[2]})"
+        ),
         st.tuples(children, st.integers(-3, 3)).map(lambda p: f"({p[0]})**{p[1]}"),
         st.tuples(st.sampled_from(["sin", "cos", "tanh"]), children).map(
-            lambda p: f"{p[0]}({p[1]})"),
+            lambda p: f"{p[0]}({p[1]})"
+        ),
     )
 
 
@@ -184,8 +221,9 @@ def test_fuzz_valid_expressions_match_sympy_on_the_same_tree(text):
     try:
         out = parse(text)
     except ExpressionError as exc:  # 0**-k, exponent growth: refused, never crashes
-        assert exc.reason.startswith(("division by zero", "exponent above", "not a finite",
-                                      "number out of range")), exc.reason
+        assert exc.reason.startswith(
+            ("division by zero", "exponent above", "not a finite", "number out of range")
+        ), exc.reason
         return
 
     env = {"q1": q1, "dq1": dq1, "t": t, "pi": sp.pi}

@@ -89,15 +89,20 @@ def _stationary_certificate(problem: Problem) -> Certificate:
     lag = compile_lagrangian(problem.lagrangian, problem.jet, problem.m)
     t = np.linspace(0.0, T, p + 1)
     exact = np.stack([np.sin(5 * t), 10 * np.cos(5 * t)]) / np.sin(5 * T)  # (q, P = 2 q')
-    bc = BoundaryConditions.build(BoundaryKind.DISCRETE, 1, 1, problem.boundary.start,
-                                  problem.boundary.end)
+    bc = BoundaryConditions.build(
+        BoundaryKind.DISCRETE, 1, 1, problem.boundary.start, problem.boundary.end
+    )
     sh = multiple_shooting(lag, T, bc, (exact * 1.01).T, substeps=2)
-    assert sh.status is Status.CONVERGED and sh.cost == pytest.approx(5 / math.tan(5 * T), rel=1e-10)
+    assert sh.status is Status.CONVERGED and sh.cost == pytest.approx(
+        5 / math.tan(5 * T), rel=1e-10
+    )
     err = integration_error(lag, t, bc, sh.nodes, substeps=2, cost=sh.cost)
-    expansion = Expansion(JacobiBasis(1, 10),
-                          boundary_polynomial(problem.boundary.start, problem.boundary.end, T), T)
-    return certify(lag, BoundaryKind.DISCRETE, FlowTrajectory(lag, t, sh.nodes, 2), err.phi,
-                   expansion)
+    expansion = Expansion(
+        JacobiBasis(1, 10), boundary_polynomial(problem.boundary.start, problem.boundary.end, T), T
+    )
+    return certify(
+        lag, BoundaryKind.DISCRETE, FlowTrajectory(lag, t, sh.nodes, 2), err.phi, expansion
+    )
 
 
 def test_harmonic_lagrangian_past_the_conjugate_point_is_not_a_minimum():
@@ -115,11 +120,20 @@ def test_harmonic_lagrangian_past_the_conjugate_point_is_not_a_minimum():
     assert cert.verdict == "not_minimum" and cert.legendre_holds  # W = 2: Jacobi fails
     assert cert.conjugate_found and cert.conjugate_time == pytest.approx(math.pi / 5, abs=2e-3)
     jet = JetSymbols(1, 1)
-    api = Problem(jet.q[1][0] ** 2 - 25 * jet.q[0][0] ** 2, jet, 1, 1.0,
-                  Boundary.discrete([[0.0]], [[1.0]]), "oscillator")
+    api = Problem(
+        jet.q[1][0] ** 2 - 25 * jet.q[0][0] ** 2,
+        jet,
+        1,
+        1.0,
+        Boundary.discrete([[0.0]], [[1.0]]),
+        "oscillator",
+    )
     same = _stationary_certificate(api)
     assert (cert.verdict, cert.legendre_holds, cert.conjugate_found) == (
-        same.verdict, same.legendre_holds, same.conjugate_found)
+        same.verdict,
+        same.legendre_holds,
+        same.conjugate_found,
+    )
     assert cert.conjugate_time == pytest.approx(same.conjugate_time, abs=1e-12)
     assert cert.hessian_min_eigenvalue == pytest.approx(same.hessian_min_eigenvalue, rel=1e-9)
     assert cert.hessian_min_eigenvalue < 0
@@ -131,8 +145,9 @@ def test_third_derivative_on_free_coordinates_is_the_quintic():
     assert result["cost"] == pytest.approx(3600.0, rel=1e-9)
     t = np.asarray(result["trajectory"]["t"])
     quintic = 10 * t**3 - 15 * t**4 + 6 * t**5
-    np.testing.assert_allclose(np.asarray(result["trajectory"]["q"]),
-                               np.stack([quintic, 2 * quintic], axis=1), atol=1e-9)
+    np.testing.assert_allclose(
+        np.asarray(result["trajectory"]["q"]), np.stack([quintic, 2 * quintic], axis=1), atol=1e-9
+    )
 
 
 def test_hand_jerk_expression_is_min_jerk():
@@ -150,10 +165,16 @@ def test_hand_jerk_expression_is_min_jerk():
 
 def test_min_jerk_plus_angle_jerk_is_a_minimum_above_min_jerk():
     spec = table1_spec(3)
-    spec["cost"] = {"type": "sum", "terms": [
-        {"weight": 1.0, "cost": {"type": "msd", "m": 3}},
-        {"weight": 0.2, "cost": {"type": "expression", "lagrangian": "d3q1**2 + d3q2**2", "m": 3}},
-    ]}
+    spec["cost"] = {
+        "type": "sum",
+        "terms": [
+            {"weight": 1.0, "cost": {"type": "msd", "m": 3}},
+            {
+                "weight": 0.2,
+                "cost": {"type": "expression", "lagrangian": "d3q1**2 + d3q2**2", "m": 3},
+            },
+        ],
+    }
     result = solve(spec)
     _assert_minimum(result)
     assert result["cost"] >= 796.636
@@ -166,8 +187,10 @@ def test_min_jerk_plus_angle_jerk_is_a_minimum_above_min_jerk():
 def test_mctc_written_as_an_expression_reproduces_the_builtin(name):
     builtin = json.loads((EXAMPLES / f"{name}.json").read_text())
     plane = builtin["cost"]["plane"]
-    spec = dict(builtin, cost={"type": "expression", "lagrangian": "dtau1**2 + dtau2**2", "m": 3,
-                               "plane": plane})
+    spec = dict(
+        builtin,
+        cost={"type": "expression", "lagrangian": "dtau1**2 + dtau2**2", "m": 3, "plane": plane},
+    )
     a, b = solve(builtin), solve(spec)
     _assert_minimum(a)
     _assert_minimum(b)
@@ -178,8 +201,9 @@ def test_mctc_written_as_an_expression_reproduces_the_builtin(name):
 @pytest.mark.parametrize("plane", ["horizontal", "vertical"])
 def test_torque_symbols_are_the_mctc_torques(plane):
     model = Planar2Spec(type="planar2")
-    expr = build_lagrangian(model, ExpressionSpec(type="expression", m=3, plane=plane,
-                                                  lagrangian="dtau1**2 + dtau2**2"))
+    expr = build_lagrangian(
+        model, ExpressionSpec(type="expression", m=3, plane=plane, lagrangian="dtau1**2 + dtau2**2")
+    )
     assert expr.expr == build_lagrangian(model, MctcSpec(type="mctc", plane=plane)).expr
 
 
@@ -187,10 +211,14 @@ def test_torque_symbols_are_the_mctc_torques(plane):
 
 
 def test_free_coordinate_names_are_aliases():
-    a = build_lagrangian(FreeSpec(type="free", coordinates=2, names=["s", "phi"]),
-                         ExpressionSpec(type="expression", m=2, lagrangian="dds**2 + d2phi**2"))
-    b = build_lagrangian(FreeSpec(type="free", coordinates=2),
-                         ExpressionSpec(type="expression", m=2, lagrangian="ddq1**2 + ddq2**2"))
+    a = build_lagrangian(
+        FreeSpec(type="free", coordinates=2, names=["s", "phi"]),
+        ExpressionSpec(type="expression", m=2, lagrangian="dds**2 + d2phi**2"),
+    )
+    b = build_lagrangian(
+        FreeSpec(type="free", coordinates=2),
+        ExpressionSpec(type="expression", m=2, lagrangian="ddq1**2 + ddq2**2"),
+    )
     assert a.expr == b.expr
 
 
@@ -212,7 +240,11 @@ def test_bad_free_names_are_refused(names, message):
 def test_free_model_takes_no_hand_target_and_no_hand_cost():
     spec = _free("dq1**2", 1, [0.0], [1.0])
     spec["boundary"]["end"] = {"hand": [0.1, 0.2]}
-    with pytest.raises(ValueError, match="boundary.end.hand: hand targets need a unique inverse kinematics, which model .free. does not have"):
+    with pytest.raises(
+        ValueError,
+        match="boundary.end.hand: hand targets need a unique inverse kinematics, "
+        "which model .free. does not have",
+    ):
         validate_spec(spec)
     spec = _free("dq1**2", 1, [0.0], [1.0])
     spec["cost"] = {"type": "msd", "m": 3}
@@ -226,29 +258,56 @@ def test_free_model_takes_no_hand_target_and_no_hand_cost():
 @pytest.mark.parametrize(
     "spec, message",
     [
-        (_free("dq1**2 + x", 1, [0.0], [1.0]),
-         r"cost.lagrangian: unknown name \(symbols: q1, dq1, t, pi\) 'x' at position 10"),
-        (_free("d3q1**2 + d4q1", 3, [0.0], [1.0]),
-         r"cost.lagrangian: derivative of order 4 above m = 3 'd4q1' at position 11"),
-        (_free("dq1**2", 2, [0.0], [1.0]),
-         r"cost.lagrangian: the highest derivative in the Lagrangian must be m = 2; it has "
-         r"order 1"),
-        (_free("-d3q1**2 - d3q2**2", 3, [0.0, 0.0], [1.0, 2.0]),
-         r"cost.lagrangian: the Hessian of F in the highest derivatives q\^\(3\) is not "
-         r"positive definite \(eigenvalues -2, -2"),
-        (_free("d3q1**2", 3, [0.0, 0.0], [1.0, 2.0]),
-         r"cost.lagrangian: the Hessian of F .* is not positive definite"),
-        (_free("d3q1**4 + d3q2**2", 3, [0.0, 0.0], [1.0, 2.0]),
-         r"cost.lagrangian: F is not quadratic in the highest derivatives q\^\(3\)"),
-        (_free("dq1**2 * sqrt(-1 - q1**2)", 1, [0.0], [1.0]),
-         r"cost.lagrangian: F or its Hessian in q\^\(1\) is not finite"),
-        (_free("dq1**2 + sqrt(-1 - q1**2)", 1, [0.0], [1.0]),
-         r"cost.lagrangian: F or its Hessian in q\^\(1\) is not finite .* \(F = nan at"),
-        (_free("dq1**2 + log(-1 - q1**2)", 1, [0.0], [1.0]),
-         r"cost.lagrangian: F or its Hessian in q\^\(1\) is not finite .* \(F = nan at"),
+        (
+            _free("dq1**2 + x", 1, [0.0], [1.0]),
+            r"cost.lagrangian: unknown name \(symbols: q1, dq1, t, pi\) 'x' at position 10",
+        ),
+        (
+            _free("d3q1**2 + d4q1", 3, [0.0], [1.0]),
+            r"cost.lagrangian: derivative of order 4 above m = 3 'd4q1' at position 11",
+        ),
+        (
+            _free("dq1**2", 2, [0.0], [1.0]),
+            r"cost.lagrangian: the highest derivative in the Lagrangian must be m = 2; it has "
+            r"order 1",
+        ),
+        (
+            _free("-d3q1**2 - d3q2**2", 3, [0.0, 0.0], [1.0, 2.0]),
+            r"cost.lagrangian: the Hessian of F in the highest derivatives q\^\(3\) is not "
+            r"positive definite \(eigenvalues -2, -2",
+        ),
+        (
+            _free("d3q1**2", 3, [0.0, 0.0], [1.0, 2.0]),
+            r"cost.lagrangian: the Hessian of F .* is not positive definite",
+        ),
+        (
+            _free("d3q1**4 + d3q2**2", 3, [0.0, 0.0], [1.0, 2.0]),
+            r"cost.lagrangian: F is not quadratic in the highest derivatives q\^\(3\)",
+        ),
+        (
+            _free("dq1**2 * sqrt(-1 - q1**2)", 1, [0.0], [1.0]),
+            r"cost.lagrangian: F or its Hessian in q\^\(1\) is not finite",
+        ),
+        (
+            _free("dq1**2 + sqrt(-1 - q1**2)", 1, [0.0], [1.0]),
+            r"cost.lagrangian: F or its Hessian in q\^\(1\) is not finite .* \(F = nan at",
+        ),
+        (
+            _free("dq1**2 + log(-1 - q1**2)", 1, [0.0], [1.0]),
+            r"cost.lagrangian: F or its Hessian in q\^\(1\) is not finite .* \(F = nan at",
+        ),
     ],
-    ids=["unknown", "above-m", "below-m", "negative", "semidefinite", "quartic", "domain",
-         "nan-term-sqrt", "nan-term-log"],
+    ids=[
+        "unknown",
+        "above-m",
+        "below-m",
+        "negative",
+        "semidefinite",
+        "quartic",
+        "domain",
+        "nan-term-sqrt",
+        "nan-term-log",
+    ],
 )
 def test_expression_errors_name_the_field(spec, message):
     with pytest.raises(ValueError, match=message):
@@ -260,7 +319,9 @@ def test_planar2_symbols_and_their_orders():
     spec["cost"] = {"type": "expression", "lagrangian": "d3x**2 + d3y**2 + tau1", "m": 1}
     spec["boundary"] = {"type": "discrete", "start": {"q": [0.1, 0.5]}, "end": {"q": [0.2, 0.6]}}
     spec["cost"]["lagrangian"] = "dx**2 + dy**2 + tau1"
-    with pytest.raises(ValueError, match=r"derivative of order 2 above m = 1 'tau1' at position 17"):
+    with pytest.raises(
+        ValueError, match=r"derivative of order 2 above m = 1 'tau1' at position 17"
+    ):
         validate_spec(spec)
     spec["model"] = {"type": "arm4"}
     spec["boundary"] = {"type": "discrete", "start": {"q": [0.1] * 4}, "end": {"q": [0.2] * 4}}
@@ -268,19 +329,28 @@ def test_planar2_symbols_and_their_orders():
     with pytest.raises(ValueError, match=r"derivative of order 3 above m = 1 'dtau1'"):
         validate_spec(spec)
     spec["cost"]["lagrangian"] = "dx**2 + tau5"
-    with pytest.raises(ValueError, match=r"unknown name \(symbols: q1, dq1, .*, z, dz, t, pi\) "
-                                         r"'tau5'"):
+    with pytest.raises(
+        ValueError,
+        match=r"unknown name \(symbols: q1, dq1, .*, z, dz, t, pi\) "
+        r"'tau5'",
+    ):
         validate_spec(spec)
 
 
 def test_an_expression_term_of_a_sum_is_named_by_its_path():
     spec = table1_spec(3)
-    spec["cost"] = {"type": "sum", "terms": [
-        {"weight": 1.0, "cost": {"type": "msd", "m": 3}},
-        {"weight": 0.5, "cost": {"type": "expression", "lagrangian": "d3q1**2 + w", "m": 3}},
-    ]}
-    with pytest.raises(ValueError, match=r"^cost.terms\[1\].cost.lagrangian: unknown name .* 'w' "
-                                         r"at position 11"):
+    spec["cost"] = {
+        "type": "sum",
+        "terms": [
+            {"weight": 1.0, "cost": {"type": "msd", "m": 3}},
+            {"weight": 0.5, "cost": {"type": "expression", "lagrangian": "d3q1**2 + w", "m": 3}},
+        ],
+    }
+    with pytest.raises(
+        ValueError,
+        match=r"^cost.terms\[1\].cost.lagrangian: unknown name .* 'w' "
+        r"at position 11",
+    ):
         validate_spec(spec)
 
 
@@ -289,16 +359,21 @@ def test_an_expression_term_of_a_sum_is_named_by_its_path():
 
 def test_equal_expressions_share_one_derivation():
     model = FreeSpec(type="free", coordinates=1)
-    a = build_lagrangian(model, ExpressionSpec(type="expression", m=1,
-                                               lagrangian="dq1**2 - 25*q1**2"))
-    b = build_lagrangian(model, ExpressionSpec(type="expression", m=1,
-                                               lagrangian="-25 * q1 ** 2 + (dq1)**2"))
-    c = build_lagrangian(model, ExpressionSpec(type="expression", m=1,
-                                               lagrangian="dq1**2 - 24*q1**2"))
+    a = build_lagrangian(
+        model, ExpressionSpec(type="expression", m=1, lagrangian="dq1**2 - 25*q1**2")
+    )
+    b = build_lagrangian(
+        model, ExpressionSpec(type="expression", m=1, lagrangian="-25 * q1 ** 2 + (dq1)**2")
+    )
+    c = build_lagrangian(
+        model, ExpressionSpec(type="expression", m=1, lagrangian="dq1**2 - 24*q1**2")
+    )
     assert a is b and a.key == b.key
     assert c.key != a.key
-    assert "dq1**2" not in a.key and "Symbol('dq1', real=True)" in json.loads(a.key)["cost"][
-        "lagrangian"]
+    assert (
+        "dq1**2" not in a.key
+        and "Symbol('dq1', real=True)" in json.loads(a.key)["cost"]["lagrangian"]
+    )
 
 
 def test_the_catalog_lists_costs_and_symbols_per_model():
@@ -315,9 +390,28 @@ def test_the_catalog_lists_costs_and_symbols_per_model():
     symbols = costs["expression"]["symbols"]
     assert symbols["planar2"] == expression_symbols("planar2")
     assert expression_symbols("planar2", 3) == [
-        "q1", "dq1", "ddq1", "d3q1", "q2", "dq2", "ddq2", "d3q2",
-        "x", "dx", "ddx", "d3x", "y", "dy", "ddy", "d3y",
-        "tau1", "dtau1", "tau2", "dtau2", "t", "pi",
+        "q1",
+        "dq1",
+        "ddq1",
+        "d3q1",
+        "q2",
+        "dq2",
+        "ddq2",
+        "d3q2",
+        "x",
+        "dx",
+        "ddx",
+        "d3x",
+        "y",
+        "dy",
+        "ddy",
+        "d3y",
+        "tau1",
+        "dtau1",
+        "tau2",
+        "dtau2",
+        "t",
+        "pi",
     ]
     assert {"z", "tau4", "dtau4"} <= set(symbols["arm4"])
     assert symbols["free"][:3] == ["q1", "dq1", "ddq1"] and "q8" in symbols["free"]
@@ -327,8 +421,9 @@ def test_the_catalog_lists_costs_and_symbols_per_model():
 
 def test_lagrangian_text_of_the_table_is_exactly_the_hand_derivative():
     """x, dx through forward kinematics: F = dx**2 equals the squared hand velocity."""
-    lag = build_lagrangian(TABLE1_ARM, ExpressionSpec(type="expression", m=1,
-                                                      lagrangian="dx**2 + dy**2"))
+    lag = build_lagrangian(
+        TABLE1_ARM, ExpressionSpec(type="expression", m=1, lagrangian="dx**2 + dy**2")
+    )
     f = sp.lambdify(lag.jet.flat(1), lag.expr)
     a, b, da, db = 0.3, 1.1, 0.7, -0.4
     l1, l2 = TABLE1_ARM.l1, TABLE1_ARM.l2
@@ -343,10 +438,16 @@ def test_heavy_derivations_are_checked_before_queueing():
     there too, as do the checks of names and orders."""
     spec = {
         "model": {"type": "arm4"},
-        "cost": {"type": "expression", "lagrangian": "-d4q1**2 - d4q2**2 - d4q3**2 - d4q4**2",
-                 "m": 4},
-        "boundary": {"type": "discrete", "start": {"q": [0.1, 0.2, 0.3, 0.4]},
-                     "end": {"q": [0.5, 0.6, 0.7, 0.8]}},
+        "cost": {
+            "type": "expression",
+            "lagrangian": "-d4q1**2 - d4q2**2 - d4q3**2 - d4q4**2",
+            "m": 4,
+        },
+        "boundary": {
+            "type": "discrete",
+            "start": {"q": [0.1, 0.2, 0.3, 0.4]},
+            "end": {"q": [0.5, 0.6, 0.7, 0.8]},
+        },
     }
     with pytest.raises(ValueError, match=r"cost.lagrangian: the Hessian .* not positive definite"):
         validate_spec(spec)
@@ -359,7 +460,8 @@ def test_heavy_derivations_are_checked_before_queueing():
 
 
 def _cost_along_min_jerk(lagrangian, m: int, n: int) -> float:
-    """``int_0^1 F dt`` along q(t) = q0 + dq (10 t^3 - 15 t^4 + 6 t^5) (Gauss-Legendre, 40 points)."""
+    """``int_0^1 F dt`` along q(t) = q0 + dq (10 t^3 - 15 t^4 + 6 t^5) (Gauss-Legendre, 40
+    points)."""
     compiled = compile_lagrangian(lagrangian.expr, lagrangian.jet, m, backend="dual")
     x, w = np.polynomial.legendre.leggauss(40)
     t = 0.5 * (x + 1.0)
@@ -370,24 +472,44 @@ def _cost_along_min_jerk(lagrangian, m: int, n: int) -> float:
     return float(0.5 * np.sum(w * compiled.value(t, jet)))
 
 
-@pytest.mark.parametrize(("model", "plane"), [
-    (Planar2Spec(type="planar2"), "horizontal"),
-    (Planar2Spec(type="planar2"), "vertical"),
-    (ProblemSpec.model_validate({"model": {"type": "planar"}, "cost": {"type": "mctc"},
-                                 "boundary": {"type": "discrete", "start": {"q": [0, 1]},
-                                              "end": {"q": [1, 1]}}}).model, "horizontal"),
-])
+@pytest.mark.parametrize(
+    ("model", "plane"),
+    [
+        (Planar2Spec(type="planar2"), "horizontal"),
+        (Planar2Spec(type="planar2"), "vertical"),
+        (
+            ProblemSpec.model_validate(
+                {
+                    "model": {"type": "planar"},
+                    "cost": {"type": "mctc"},
+                    "boundary": {"type": "discrete", "start": {"q": [0, 1]}, "end": {"q": [1, 1]}},
+                }
+            ).model,
+            "horizontal",
+        ),
+    ],
+)
 def test_torque_symbols_use_the_cost_viscosity_and_g(model, plane):
     """The torques of an expression cost have the viscosity and g of its spec, as mctc: the
     same Lagrangian and the same cost along a trajectory (to 1e-12), and not those of the
     plane's default viscosity."""
     viscosity = {"b11": 0.4, "b12": 0.15, "b22": 0.9}
     mctc = build_lagrangian(model, MctcSpec(type="mctc", plane=plane, viscosity=viscosity, g=3.7))
-    expr = build_lagrangian(model, ExpressionSpec(type="expression", m=3, plane=plane,
-                                                  viscosity=viscosity, g=3.7,
-                                                  lagrangian="dtau1**2 + dtau2**2"))
+    expr = build_lagrangian(
+        model,
+        ExpressionSpec(
+            type="expression",
+            m=3,
+            plane=plane,
+            viscosity=viscosity,
+            g=3.7,
+            lagrangian="dtau1**2 + dtau2**2",
+        ),
+    )
     assert sp.simplify(expr.expr - mctc.expr) == 0
     a, b = _cost_along_min_jerk(mctc, 3, 2), _cost_along_min_jerk(expr, 3, 2)
     assert b == pytest.approx(a, rel=1e-12, abs=0)
-    default = _cost_along_min_jerk(build_lagrangian(model, MctcSpec(type="mctc", plane=plane)), 3, 2)
+    default = _cost_along_min_jerk(
+        build_lagrangian(model, MctcSpec(type="mctc", plane=plane)), 3, 2
+    )
     assert abs(default - a) > 1e-3 * a

@@ -208,14 +208,16 @@ def test_several_movements_and_a_movement_cut_short_are_not_explained() -> None:
     assert 50 < int(re.search(r"is (\d+)% of the peak", found[0].message).group(1)) < 80
     noise = NoiseEstimate(0.003, 80.0)
     # the premise fails whatever the misfit (here: a prediction at the noise)
-    verdict = assess(noise=noise, samples=240, parameters=5, rms=0.003, amplitude=2.0,
-                     warnings=found)
+    verdict = assess(
+        noise=noise, samples=240, parameters=5, rms=0.003, amplitude=2.0, warnings=found
+    )
     assert verdict.verdict == "not_explained"
     assert verdict.reasons[0].code == "not_at_rest_end"
     # a warning stored with the movement counts like one found in the samples
     stored = Reason("several_peaks", "stored with the movement")
-    verdict = assess(noise=noise, samples=240, parameters=5, rms=0.003, amplitude=2.0,
-                     warnings=[stored])
+    verdict = assess(
+        noise=noise, samples=240, parameters=5, rms=0.003, amplitude=2.0, warnings=[stored]
+    )
     assert verdict.verdict == "not_explained" and verdict.reasons == [stored]
     t, q = subject("msd-m3", TABLE1_MIX, noise=0.01)
     assert movement_warnings(t, q) == []
@@ -244,16 +246,36 @@ def test_verdict_thresholds_combine_noise_and_amplitude() -> None:
     # the hand's error over the reach, where there is a hand
     hand = assess(rms=0.05, hand_rms=0.001, reach=0.2, **common)
     assert hand.verdict == "explained" and hand.rms_over_amplitude == pytest.approx(0.005)
-    flat = assess(rms=1e-4, landscape=[0.0146, 0.0196, 0.0170], converged=False,
-                  evaluations=300, shares=[0.5, 0.5], uncertainty=[0.2, 0.2], **common)
+    flat = assess(
+        rms=1e-4,
+        landscape=[0.0146, 0.0196, 0.0170],
+        converged=False,
+        evaluations=300,
+        shares=[0.5, 0.5],
+        uncertainty=[0.2, 0.2],
+        **common,
+    )
     assert flat.verdict == "explained"
-    assert [r.code for r in flat.reasons] == ["unidentifiable", "flat_landscape",
-                                               "budget_exhausted"]
-    disagree = assess(rms=1e-4, shares=[0.7, 0.3], uncertainty=[0.01, 0.01],
-                      residual_shares=([1.0, 0.0], [0.0, 0.0]), **common)
+    assert [r.code for r in flat.reasons] == [
+        "unidentifiable",
+        "flat_landscape",
+        "budget_exhausted",
+    ]
+    disagree = assess(
+        rms=1e-4,
+        shares=[0.7, 0.3],
+        uncertainty=[0.01, 0.01],
+        residual_shares=([1.0, 0.0], [0.0, 0.0]),
+        **common,
+    )
     assert [r.code for r in disagree.reasons] == ["methods_disagree"]
-    moved = assess(rms=1e-4, shares=[0.77, 0.23], uncertainty=[0.009, 0.009],
-                   perturbed={"window_sensitive": [0.42, 0.58]}, **common)
+    moved = assess(
+        rms=1e-4,
+        shares=[0.77, 0.23],
+        uncertainty=[0.009, 0.009],
+        perturbed={"window_sensitive": [0.42, 0.58]},
+        **common,
+    )
     assert [r.code for r in moved.reasons] == ["window_sensitive"]
 
 
@@ -265,12 +287,18 @@ def test_precise_device_reach_is_not_called_unexplained() -> None:
     are reported as not identifiable (their spread scaled by the misfit), not +/- 0.00."""
     model, t, q, _ = precise_reach()
     for terms in ([HAND_JERK, JOINT_JERK], CANDIDATES):
-        spec = ProblemSpec.model_validate({
-            "model": model, "duration": 1.0,
-            "cost": {"type": "sum", "terms": [{"weight": 1.0, "cost": c} for c in terms]},
-            "boundary": {"type": "discrete", "start": {"q": [0.0, 0.0]},
-                         "end": {"q": [1.0, 1.0]}},
-        })
+        spec = ProblemSpec.model_validate(
+            {
+                "model": model,
+                "duration": 1.0,
+                "cost": {"type": "sum", "terms": [{"weight": 1.0, "cost": c} for c in terms]},
+                "boundary": {
+                    "type": "discrete",
+                    "start": {"q": [0.0, 0.0]},
+                    "end": {"q": [1.0, 1.0]},
+                },
+            }
+        )
         costs = [x.cost for x in spec.cost.terms]
         movement = measure(t, q, 3)
         predictor = MixturePredictor(spec.model, costs, movement)
@@ -282,8 +310,12 @@ def test_precise_device_reach_is_not_called_unexplained() -> None:
         sd = bilevel_uncertainty(predictor, fit.raw_weights, scales)
         assert sd is not None
         verdict = assess_prediction(
-            movement, joint_rms(movement, tp, qp), len(terms), hand=hand,
-            shares=effort_shares(fit.raw_weights, scales), uncertainty=sd[0],
+            movement,
+            joint_rms(movement, tp, qp),
+            len(terms),
+            hand=hand,
+            shares=effort_shares(fit.raw_weights, scales),
+            uncertainty=sd[0],
         )
         assert verdict.verdict in ("explained", "partly"), verdict
         assert 1e-3 < hand[0] < 5e-3 and verdict.rms_over_noise > 10

@@ -1,4 +1,5 @@
-"""Hand-path features (solver.expansion.handpath): eq. 13 as an integral, the chord frame, footnote 1."""
+"""Hand-path features (solver.expansion.handpath): eq. 13 as an
+integral, the chord frame, footnote 1."""
 
 from __future__ import annotations
 

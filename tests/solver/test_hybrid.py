@@ -111,9 +111,12 @@ def test_emax_detects_a_perturbed_trajectory(table1) -> None:
     pert = _Perturbed(sol.trajectory, sol.problem.duration, 1e-6)
     # psi is exact: with d = 0 the wrapper reproduces the solution's E_max
     assert _Perturbed(sol.trajectory, 1.0, 0.0).jet(np.array([0.3]), 2 * m) == pytest.approx(
-        sol.trajectory.jet(np.array([0.3]), 2 * m))
+        sol.trajectory.jet(np.array([0.3]), 2 * m)
+    )
     assert sol.emax_of(pert) >= 1e3 * sol.shooting.emax_flow
-    assert sol.emax_of(sol.trajectory) == pytest.approx(sol.shooting.emax_flow, rel=1e-12, abs=1e-300)
+    assert sol.emax_of(sol.trajectory) == pytest.approx(
+        sol.shooting.emax_flow, rel=1e-12, abs=1e-300
+    )
 
 
 # --- statuses --------------------------------------------------------------------------
@@ -211,6 +214,6 @@ def test_final_status_flags_a_stationary_point_above_the_feasible_cost(
     shooting: str, c_shoot: float, c_param: float, expected: Status
 ) -> None:
     assert final_status(Status[shooting.upper()], c_shoot, c_param) is expected
-    assert (MESSAGES[Stage.SOLVE][expected].startswith("the shooting solution is a stationary point")) == (
-        expected is Status.NOT_MINIMUM
-    )
+    assert (
+        MESSAGES[Stage.SOLVE][expected].startswith("the shooting solution is a stationary point")
+    ) == (expected is Status.NOT_MINIMUM)

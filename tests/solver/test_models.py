@@ -92,7 +92,9 @@ def test_planar_coriolis_is_the_christoffel_form(spec, rng):
         ),
     )
     ref = sp.lambdify([q, dq], christoffel)
-    Mdot = sp.Matrix(2, 2, lambda i, j: sum(sp.diff(M[i, j], x) * v for x, v in zip(q, dq)))
+    Mdot = sp.Matrix(
+        2, 2, lambda i, j: sum(sp.diff(M[i, j], x) * v for x, v in zip(q, dq, strict=True))
+    )
     mdot = sp.lambdify([q, dq], Mdot)
     Q, DQ = rng.uniform(-3, 3, (2, 5)), rng.uniform(-5, 5, (2, 5))
     C = planar2.coriolis_matrix(Q, DQ, spec)
@@ -123,7 +125,8 @@ def test_planar_torque_is_the_euler_lagrange_operator(rng):
     L = T - V
     B = planar2.B_VERTICAL
     el = [
-        sum(sp.diff(L, dq[i], x) * v for x, v in zip(q + dq, dq + ddq)) - sp.diff(L, q[i])
+        sum(sp.diff(L, dq[i], x) * v for x, v in zip(q + dq, dq + ddq, strict=True))
+        - sp.diff(L, q[i])
         + sum(B[i, j] * dq[j] for j in range(2))
         for i in range(2)
     ]
@@ -202,16 +205,22 @@ def _appendix_b(q: np.ndarray, c: arm4.Arm4Constants) -> np.ndarray:
     sin, cos = np.sin, np.cos
     M = np.zeros((4, 4))
     M[0, 0] = (
-        I1 + 2 * A * cos(ph) + I3 * cos(ze) ** 2 + I3 * cos(ph) ** 2 * sin(ze) ** 2
+        I1
+        + 2 * A * cos(ph)
+        + I3 * cos(ze) ** 2
+        + I3 * cos(ph) ** 2 * sin(ze) ** 2
         + I4 * sin(ph) ** 2 * sin(ze) ** 2
     )
-    M[0, 1] = -(
-        (A + (I3 - I4) * cos(ph)) * cos(th) + (-I3 + I4) * cos(ze) * sin(ph) * sin(th)
-    ) * sin(ze) * sin(ph)
+    M[0, 1] = (
+        -((A + (I3 - I4) * cos(ph)) * cos(th) + (-I3 + I4) * cos(ze) * sin(ph) * sin(th))
+        * sin(ze)
+        * sin(ph)
+    )
     M[0, 2] = -(A + (I3 - I4) * cos(ph)) * sin(ph) * sin(ze)
     M[0, 3] = (I3 + A * cos(ph)) * cos(ze)
     M[1, 1] = (
-        I1 / 2 - I1 / 2 * cos(2 * th)
+        I1 / 2
+        - I1 / 2 * cos(2 * th)
         + (I2 + I3 * sin(ph) ** 2) * cos(th) ** 2
         + I4 * cos(ze) ** 2 * sin(ph) ** 2 * sin(th) ** 2
         + (I4 * cos(th) ** 2 + I3 * cos(ze) ** 2 * sin(th) ** 2) * cos(ph) ** 2
@@ -421,10 +430,14 @@ def test_arm4_admissible():
     ok = np.array([np.pi / 2, 0.0, 0.0, np.pi / 2])
     assert arm4.admissible(ok)
     violations = [
-        (0, -0.1), (0, np.pi + 0.1),  # eq. 112
-        (1, -2.5), (1, 1.1),  # eq. 113
-        (2, 1.6), (2, -1.6),  # eq. 114
-        (3, 0.0), (3, np.pi),  # eq. 115
+        (0, -0.1),
+        (0, np.pi + 0.1),  # eq. 112
+        (1, -2.5),
+        (1, 1.1),  # eq. 113
+        (2, 1.6),
+        (2, -1.6),  # eq. 114
+        (3, 0.0),
+        (3, np.pi),  # eq. 115
     ]
     for i, bad in violations:
         q = ok.copy()

@@ -43,8 +43,12 @@ MCTC = [
 #: Table 5 (sec. 2.6.1): minimal squared-jerk cost along the ellipse, a = 0.15 m, T = 1 s.
 TABLE5 = {0.1: 1315.18, 0.2: 1245.94, 0.5: 1038.14, 0.7: 899.50, 0.9: 760.70}
 GEODESICS = [
-    "geodesic-1-2", "geodesic-1-4", "geodesic-3-4",
-    "geodesic-w1-1-3", "geodesic-w1-2-4", "geodesic-w1-3-4",
+    "geodesic-1-2",
+    "geodesic-1-4",
+    "geodesic-3-4",
+    "geodesic-w1-1-3",
+    "geodesic-w1-2-4",
+    "geodesic-w1-3-4",
 ]
 
 
@@ -234,9 +238,11 @@ def test_table4_with_the_paper_axis_rule():
 def _nearest(query: np.ndarray, library: dict[str, np.ndarray]) -> str:
     """The library entry nearest ``query`` by d_AB (eq. 73) on their common leading
     coefficients (an orthogonal expansion's leading coefficients do not depend on N)."""
+
     def d(v: np.ndarray) -> float:
         k = min(v.size, query.size)
         return float(np.linalg.norm(v[:k] - query[:k]))
+
     return min(library, key=lambda name: d(library[name]))
 
 

@@ -27,7 +27,8 @@ from solver.method.paramopt import (
 )
 
 CASES = sorted(
-    p.stem for p in EXAMPLES.glob("*.json")
+    p.stem
+    for p in EXAMPLES.glob("*.json")
     if json.loads(p.read_text())["boundary"].get("redundancy") is None
 )
 
@@ -37,7 +38,9 @@ def _setup(name: str):
     problem = build_problem(spec)
     options = SolverOptions.model_validate(spec.get("solver", {}))
     lag = compile_lagrangian(problem.lagrangian, problem.jet, problem.m)
-    make = make_expansion_factory(problem.boundary.kind.value, problem.m, _particular(problem), problem.duration)
+    make = make_expansion_factory(
+        problem.boundary.kind.value, problem.m, _particular(problem), problem.duration
+    )
     order_min = 0 if problem.boundary.kind is BoundaryKind.DISCRETE else 1
     return options, lag, make, order_min
 
@@ -46,9 +49,15 @@ def _setup(name: str):
 def test_newton_reaches_the_bfgs_minimum(name) -> None:
     options, lag, make, order_min = _setup(name)
     assert options.paramopt == "newton"  # the default
-    common = {"order_min": order_min, "order_step": options.order_step,
-              "max_iter": options.bfgs_max_iter, "seed": options.seed}
-    newton = optimize_coefficients(lag, make, order_max=options.order_max, method="newton", **common)
+    common = {
+        "order_min": order_min,
+        "order_step": options.order_step,
+        "max_iter": options.bfgs_max_iter,
+        "seed": options.seed,
+    }
+    newton = optimize_coefficients(
+        lag, make, order_max=options.order_max, method="newton", **common
+    )
     bfgs = optimize_coefficients(lag, make, order_max=newton.order, method="bfgs", **common)
     assert newton.converged and newton.order == bfgs.order
     assert newton.cost <= bfgs.cost * (1 + 1e-14)
@@ -58,15 +67,21 @@ def test_newton_reaches_the_bfgs_minimum(name) -> None:
     # Newton's minimum is the same to the last bit), or where its line search fails in the
     # round-off of the last digits (status diverged; mctc-v-T1-T2 7.4e-11 in one CI run,
     # < 1e-14 in others): never more than 1e-10
-    bfgs_stops_early = ("mctc-h-T1-T2", "mctc-h-T1-T6", "mctc-h-T3-T6", "mctc-v-T1-T6", "mctc-v-T3-T6")
+    bfgs_stops_early = (
+        "mctc-h-T1-T2",
+        "mctc-h-T1-T6",
+        "mctc-h-T3-T6",
+        "mctc-v-T1-T6",
+        "mctc-v-T3-T6",
+    )
     early = name in bfgs_stops_early or bfgs.status is not Status.CONVERGED
     slack = 1e-10 if early else 1e-14
     assert bfgs.cost - newton.cost <= slack * bfgs.cost
     assert newton.iterations < bfgs.iterations
     # both visited orders end at the same one; Newton's are the doubling ones
-    assert [o for o, _ in newton.history] == newton_orders(order_min, options.order_max, options.order_step)[
-        : len(newton.history)
-    ]
+    assert [o for o, _ in newton.history] == newton_orders(
+        order_min, options.order_max, options.order_step
+    )[: len(newton.history)]
 
 
 def test_newton_stops_when_the_coefficients_have_converged() -> None:

@@ -125,7 +125,9 @@ def test_rest_end_values_are_exact_on_an_expansion_and_average_the_noise() -> No
     q0, qT = np.array([0.2, -0.4]), np.array([1.1, 0.3])
     expansion = Expansion(
         JacobiBasis(3, 2),
-        boundary_polynomial(np.vstack([q0, np.zeros((2, 2))]), np.vstack([qT, np.zeros((2, 2))]), 1.3),
+        boundary_polynomial(
+            np.vstack([q0, np.zeros((2, 2))]), np.vstack([qT, np.zeros((2, 2))]), 1.3
+        ),
         1.3,
     )
     q = expansion.jet(t, np.array([[0.05, -0.02, 0.01], [0.0, 0.03, 0.0]]), 0)[0]

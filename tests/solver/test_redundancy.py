@@ -1,4 +1,5 @@
-"""Redundancy resolution at the final target (sec. 2.7.1): solver.applications.redundancy.resolve."""
+"""Redundancy resolution at the final target (sec. 2.7.1):
+solver.applications.redundancy.resolve."""
 
 from __future__ import annotations
 
@@ -92,8 +93,13 @@ def test_free_final_posture_beats_the_prescribed_one():
 def test_grid_and_screening_options():
     opts = screening_options(SolverOptions(order_max=20, bfgs_max_iter=2000, time_limit=5.0))
     assert (opts.order_max, opts.shooting, opts.time_limit) == (6, False, None)
-    q, ok = admissible_postures(np.array(TARGET), np.linspace(0, 2 * np.pi, 24, endpoint=False),
-                                arm4.TABLE6, -np.pi / 2, np.pi / 2)
+    q, ok = admissible_postures(
+        np.array(TARGET),
+        np.linspace(0, 2 * np.pi, 24, endpoint=False),
+        arm4.TABLE6,
+        -np.pi / 2,
+        np.pi / 2,
+    )
     assert q.shape == (4, 24) and ok.dtype == bool and 0 < ok.sum() < 24
     assert np.max(np.abs(arm4.forward_kinematics(q) - np.array(TARGET)[:, None])) < 1e-9
 
@@ -133,12 +139,15 @@ def test_empty_admissible_range_is_rejected():
         resolve(_spec([0.0, 0.62, 0.0]))
 
 
-@pytest.mark.parametrize("edit, field", [
-    (lambda s: s["boundary"].update(end={"q": THETA2}), "boundary.end.hand"),
-    (lambda s: s["boundary"].update(start={"hand": TARGET}), "boundary.start.q"),
-    (lambda s: s["boundary"].pop("redundancy"), "boundary"),
-    (lambda s: s["boundary"]["redundancy"].update(zeta_ext=1.0, zeta_int=0.5), "zeta_ext"),
-])
+@pytest.mark.parametrize(
+    "edit, field",
+    [
+        (lambda s: s["boundary"].update(end={"q": THETA2}), "boundary.end.hand"),
+        (lambda s: s["boundary"].update(start={"hand": TARGET}), "boundary.start.q"),
+        (lambda s: s["boundary"].pop("redundancy"), "boundary"),
+        (lambda s: s["boundary"]["redundancy"].update(zeta_ext=1.0, zeta_int=0.5), "zeta_ext"),
+    ],
+)
 def test_not_a_redundancy_spec(edit, field):
     spec = copy.deepcopy(_spec())
     edit(spec)
@@ -155,9 +164,14 @@ def test_costs_not_defined_on_arm4_are_rejected():
 
 def test_other_models_are_rejected():
     spec = {
-        "model": {"type": "planar2"}, "cost": {"type": "msd", "m": 3},
-        "boundary": {"type": "discrete", "start": {"q": [0.0, 0.5]}, "end": {"hand": [0.1, 0.4]},
-                     "redundancy": {}},
+        "model": {"type": "planar2"},
+        "cost": {"type": "msd", "m": 3},
+        "boundary": {
+            "type": "discrete",
+            "start": {"q": [0.0, 0.5]},
+            "end": {"hand": [0.1, 0.4]},
+            "redundancy": {},
+        },
     }
     with pytest.raises(ValueError, match="arm4"):
         resolve(spec)

@@ -46,8 +46,11 @@ def _bump_cost(a: float, center: float, width: float) -> float:
         return [y[1], a * math.exp(-(((t - center) / width) ** 2)) * y[0]]
 
     y = np.array([0.0, 1.0])
-    for lo, hi in ((0.0, center - 12 * width), (center - 12 * width, center + 12 * width),
-                   (center + 12 * width, 1.0)):
+    for lo, hi in (
+        (0.0, center - 12 * width),
+        (center - 12 * width, center + 12 * width),
+        (center + 12 * width, 1.0),
+    ):
         y = solve_ivp(rhs, (lo, hi), y, method="DOP853", rtol=1e-13, atol=1e-14).y[:, -1]
     return float(y[1] / y[0])
 

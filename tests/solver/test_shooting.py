@@ -19,7 +19,9 @@ from solver.support.control import Control
 def _table1_m1():
     prob = build_problem(json.loads((EXAMPLES / "msd-m1.json").read_text()))
     lag = compile_lagrangian(prob.lagrangian, prob.jet, prob.m)
-    bc = BoundaryConditions.build(BoundaryKind.DISCRETE, prob.m, prob.n, prob.boundary.start, prob.boundary.end)
+    bc = BoundaryConditions.build(
+        BoundaryKind.DISCRETE, prob.m, prob.n, prob.boundary.start, prob.boundary.end
+    )
     return prob, lag, bc
 
 

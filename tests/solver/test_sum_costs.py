@@ -34,10 +34,15 @@ def _solve_terms(*terms: tuple[float, dict]) -> dict:
 
 
 def test_lagrangian_is_the_weighted_sum_and_m_the_highest_order():
-    cost = SumSpec.model_validate({"type": "sum", "terms": [
-        {"weight": 0.8, "cost": {"type": "msd", "m": 3}},
-        {"weight": 0.25, "cost": {"type": "geodesic"}},
-    ]})
+    cost = SumSpec.model_validate(
+        {
+            "type": "sum",
+            "terms": [
+                {"weight": 0.8, "cost": {"type": "msd", "m": 3}},
+                {"weight": 0.25, "cost": {"type": "geodesic"}},
+            ],
+        }
+    )
     lag = build_lagrangian(TABLE1_ARM, cost)
     msd = build_lagrangian(TABLE1_ARM, MsdSpec(type="msd", m=3))
     geo = build_lagrangian(TABLE1_ARM, GeodesicSpec(type="geodesic"))
@@ -82,27 +87,37 @@ def test_min_jerk_plus_geodesic_trades_one_term_against_the_other():
         ([(0.0, {"type": "msd", "m": 3})], "cost"),
         ([(-0.1, {"type": "msd", "m": 3}), (1.0, {"type": "msd", "m": 3})], "cost.terms.0.weight"),
         ([(float("inf"), {"type": "msd", "m": 3})], "cost.terms.0.weight"),
-        ([(1.0, {"type": "sum", "terms": [{"weight": 1, "cost": {"type": "msd"}}]})],
-         "cost.terms.0.cost"),
+        (
+            [(1.0, {"type": "sum", "terms": [{"weight": 1, "cost": {"type": "msd"}}]})],
+            "cost.terms.0.cost",
+        ),
     ],
     ids=["no-terms", "all-zero", "negative", "infinite", "nested-sum"],
 )
 def test_bad_terms_fail_the_schema(terms, field):
     with pytest.raises(pydantic.ValidationError) as info:
         validate_spec(_sum_spec(*terms))
-    locs = {".".join(str(p) for p in e["loc"] if p not in ("sum", "msd")) for e in info.value.errors()}
+    locs = {
+        ".".join(str(p) for p in e["loc"] if p not in ("sum", "msd")) for e in info.value.errors()
+    }
     assert any(loc.startswith(field) for loc in locs), locs
 
 
 def test_a_zero_weight_top_order_term_is_rejected():
     spec = _sum_spec((0.0, {"type": "msd", "m": 3}), (1.0, {"type": "geodesic"}))
-    with pytest.raises(ValueError, match=r"cost.terms: the terms of the highest order m = 3 "
-                                         r"have total weight 0"):
+    with pytest.raises(
+        ValueError,
+        match=r"cost.terms: the terms of the highest order m = 3 "
+        r"have total weight 0",
+    ):
         validate_spec(spec)
 
 
 def test_a_term_not_defined_for_the_model_is_named():
     spec = _sum_spec((1.0, {"type": "msd", "m": 3}), (1.0, {"type": "path_jerk"}))
-    with pytest.raises(ValueError, match=r"cost.terms\[1\].cost: cost 'path_jerk' is not "
-                                         r"defined for model 'planar2'"):
+    with pytest.raises(
+        ValueError,
+        match=r"cost.terms\[1\].cost: cost 'path_jerk' is not "
+        r"defined for model 'planar2'",
+    ):
         validate_spec(spec)

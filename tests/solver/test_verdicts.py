@@ -39,7 +39,9 @@ def _shoot(prob, lag, intervals: int, substeps: int):
     po = solve(prob, SolverOptions(order_max=8, intervals=intervals, shooting=False))
     t = np.linspace(0.0, prob.duration, intervals + 1)
     guess = lag.canonical_from_jet(t, po.trajectory.jet(t, 2 * prob.m - 1)).T
-    bc = BoundaryConditions.build(BoundaryKind.DISCRETE, prob.m, prob.n, prob.boundary.start, prob.boundary.end)
+    bc = BoundaryConditions.build(
+        BoundaryKind.DISCRETE, prob.m, prob.n, prob.boundary.start, prob.boundary.end
+    )
     sh = multiple_shooting(lag, prob.duration, bc, guess, substeps=substeps)
     assert sh.status is Status.CONVERGED
     return t, bc, sh
@@ -96,16 +98,21 @@ def test_refinement_grows_substeps_then_intervals() -> None:
 def _node_emax(prob, sol) -> float:
     """Eq. 58 on the solution's node jets (the numerator of its relative residual)."""
     tr = sol.trajectory
-    return emax(sol.lagrangian, NodeJetTrajectory(sol.lagrangian, tr.times, tr.nodes, prob.boundary),
-                sol.emax_times)
+    return emax(
+        sol.lagrangian,
+        NodeJetTrajectory(sol.lagrangian, tr.times, tr.nodes, prob.boundary),
+        sol.emax_times,
+    )
 
 
 def test_emax_rises_for_perturbed_nodes(fine) -> None:
     prob, sol = fine
     tr = sol.trajectory
     node = NodeJetTrajectory(sol.lagrangian, tr.times, tr.nodes, prob.boundary)
-    assert (sol.shooting.relative_residual, sol.shooting.relative_residual_floor) == relative_residual(
-        sol.lagrangian, node, tr, sol.emax_times)
+    assert (
+        sol.shooting.relative_residual,
+        sol.shooting.relative_residual_floor,
+    ) == relative_residual(sol.lagrangian, node, tr, sol.emax_times)
     assert sol.emax == sol.shooting.emax == sol.emax_of(tr)  # eq. 58 on the shooting solution
     rng = np.random.default_rng(0)
     nodes = tr.nodes * (1.0 + 1e-3 * rng.standard_normal(tr.nodes.shape))
@@ -164,7 +171,9 @@ def test_cancel_is_polled_every_iteration() -> None:
         return len(calls) > 3
 
     sol = solve(prob, SolverOptions(order_max=20), control=Control(should_stop=stop))
-    assert sol.status is Status.CANCELLED and sol.paramopt.iterations == 4 and sol.paramopt.order == 0
+    assert (
+        sol.status is Status.CANCELLED and sol.paramopt.iterations == 4 and sol.paramopt.order == 0
+    )
 
 
 def test_time_limit_bounds_redundancy_screening() -> None:
@@ -176,15 +185,21 @@ def test_time_limit_bounds_redundancy_screening() -> None:
     result = solve_spec(spec)
     assert result["status"] == "time_limit" and not result["success"]
     assert time.monotonic() - started < 1.0
-    assert result["redundancy"]["evaluations"] < spec["boundary"]["redundancy"].get("alpha_points", 36)
+    assert result["redundancy"]["evaluations"] < spec["boundary"]["redundancy"].get(
+        "alpha_points", 36
+    )
 
 
 # --- validation ------------------------------------------------------------------------
 
 
 def _msd_spec(q0, qf) -> dict:
-    return {"model": {"type": "planar2"}, "cost": {"type": "msd", "m": 3}, "duration": 1.0,
-            "boundary": {"type": "discrete", "start": {"q": q0}, "end": {"q": qf}}}
+    return {
+        "model": {"type": "planar2"},
+        "cost": {"type": "msd", "m": 3},
+        "duration": 1.0,
+        "boundary": {"type": "discrete", "start": {"q": q0}, "end": {"q": qf}},
+    }
 
 
 @pytest.mark.parametrize(
@@ -192,9 +207,19 @@ def _msd_spec(q0, qf) -> dict:
     [
         (_msd_spec([0.3, 0.0], [1.0, 1.0]), "boundary.start.q"),
         (_msd_spec([0.3, 1.0], [1.0, np.pi]), "boundary.end.q"),
-        ({"model": {"type": "arm4"}, "cost": {"type": "geodesic"}, "duration": 1.0,
-          "boundary": {"type": "discrete", "start": {"q": [0.0, 0.0, 0.0, 0.0]},
-                       "end": {"q": [1.0, -0.3, 0.4, 0.8]}}}, "boundary.start.q"),
+        (
+            {
+                "model": {"type": "arm4"},
+                "cost": {"type": "geodesic"},
+                "duration": 1.0,
+                "boundary": {
+                    "type": "discrete",
+                    "start": {"q": [0.0, 0.0, 0.0, 0.0]},
+                    "end": {"q": [1.0, -0.3, 0.4, 0.8]},
+                },
+            },
+            "boundary.start.q",
+        ),
     ],
 )
 def test_singular_postures_are_refused_naming_the_field(tmp_path, capsys, spec, field) -> None:
@@ -207,9 +232,19 @@ def test_singular_postures_are_refused_naming_the_field(tmp_path, capsys, spec, 
 
 
 def test_m1_rhythmic_is_refused_with_the_reason() -> None:
-    spec = {"model": {"type": "planar2"}, "cost": {"type": "geodesic"}, "duration": 1.0,
-            "boundary": {"type": "rhythmic", "start": {"q": [0.0, 1.0]}, "end": {"q": [2 * np.pi, 1.0]}}}
-    with pytest.raises(ValueError, match="^boundary.type: a rhythmic movement needs a cost with m >= 2"):
+    spec = {
+        "model": {"type": "planar2"},
+        "cost": {"type": "geodesic"},
+        "duration": 1.0,
+        "boundary": {
+            "type": "rhythmic",
+            "start": {"q": [0.0, 1.0]},
+            "end": {"q": [2 * np.pi, 1.0]},
+        },
+    }
+    with pytest.raises(
+        ValueError, match="^boundary.type: a rhythmic movement needs a cost with m >= 2"
+    ):
         validate_spec(spec)
 
 
@@ -218,7 +253,9 @@ def test_m1_rhythmic_is_refused_with_the_reason() -> None:
 
 def test_rising_residual() -> None:
     assert rising_residual([1.0, 0.1, 0.2, 0.3]) == ""  # two rises
-    assert rising_residual([1.0, 0.1, 0.2, 0.3, 0.4]).startswith("the residual rose in 3 successive")
+    assert rising_residual([1.0, 0.1, 0.2, 0.3, 0.4]).startswith(
+        "the residual rose in 3 successive"
+    )
     assert rising_residual([0.1, 0.2, 0.3, 0.4]).endswith("from 0.1 to 0.4 (best 0.1)")
     assert rising_residual([1.0, 0.1, 0.2, 0.1, 0.3]) == ""
 
@@ -228,7 +265,9 @@ def test_newton_stops_early_on_a_rising_residual(fine) -> None:
     lag = sol.lagrangian
     t = sol.trajectory.times[::10]
     guess = sol.trajectory.states(t).T
-    bc = BoundaryConditions.build(BoundaryKind.DISCRETE, prob.m, prob.n, prob.boundary.start, prob.boundary.end)
+    bc = BoundaryConditions.build(
+        BoundaryKind.DISCRETE, prob.m, prob.n, prob.boundary.start, prob.boundary.end
+    )
     rng = np.random.default_rng(1)
     wild = guess + rng.standard_normal(guess.shape) * np.maximum(1.0, np.abs(guess))
     with warnings.catch_warnings():

@@ -49,7 +49,11 @@ CHROMIUM_ARGS = [
 ]
 #: Where the browser tests save their screenshots: ``docs/`` when ARMOPT_SCREENSHOTS=1
 #: (to refresh the README's pictures), else a scratch folder, so a test run leaves the tree clean.
-DOCS = ROOT / "docs" if os.environ.get("ARMOPT_SCREENSHOTS") == "1" else Path(tempfile.mkdtemp(prefix="armopt-shots-"))
+DOCS = (
+    ROOT / "docs"
+    if os.environ.get("ARMOPT_SCREENSHOTS") == "1"
+    else Path(tempfile.mkdtemp(prefix="armopt-shots-"))
+)
 
 #: The fast spec of the browser tests: msd m = 1 with a low order and few intervals.
 WEB_FAST_SPEC: dict[str, Any] = {**FAST_SPEC, "label": "web test msd m=1"}
@@ -130,11 +134,15 @@ def browser() -> Iterator[Any]:
     try:
         from playwright.sync_api import sync_playwright
     except ImportError as exc:  # pragma: no cover - environment error
-        pytest.fail(f"playwright is not installed ({exc}); run: .venv/bin/pip install -e '.[dev]'",
-                    pytrace=False)
+        pytest.fail(
+            f"playwright is not installed ({exc}); run: .venv/bin/pip install -e '.[dev]'",
+            pytrace=False,
+        )
     if not Path(CHROMIUM).is_file():
-        pytest.fail(f"Chromium not found at {CHROMIUM}; run: apt-get update && apt-get install -y "
-                    "chromium", pytrace=False)
+        pytest.fail(
+            f"Chromium not found at {CHROMIUM}; run: apt-get update && apt-get install -y chromium",
+            pytrace=False,
+        )
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
         try:
@@ -146,7 +154,9 @@ def browser() -> Iterator[Any]:
 @pytest.fixture()
 def page(browser: Any, live_server: LiveServer) -> Iterator[Any]:
     """A fresh page on the dashboard; JavaScript errors fail the test."""
-    context = browser.new_context(viewport={"width": 1400, "height": 1000}, base_url=live_server.url)
+    context = browser.new_context(
+        viewport={"width": 1400, "height": 1000}, base_url=live_server.url
+    )
     page = context.new_page()
     errors: list[str] = []
     page.on("pageerror", lambda exc: errors.append(str(exc)))
@@ -186,8 +196,10 @@ def screenshot(page: Any, name: str, *, field_errors: bool = False) -> Path:
     selectors = ERROR_SELECTORS if field_errors else (*ERROR_SELECTORS, "#submit-errors")
     for selector in selectors:
         visible = page.eval_on_selector_all(
-            selector, "els => els.filter(e => e.offsetParent !== null && e.textContent.trim())"
-                      ".map(e => e.textContent)")
+            selector,
+            "els => els.filter(e => e.offsetParent !== null && e.textContent.trim())"
+            ".map(e => e.textContent)",
+        )
         assert not visible, f"{name} would show an error ({selector}): {visible}"
     DOCS.mkdir(exist_ok=True)
     path = DOCS / name

@@ -40,8 +40,14 @@ def test_expression_on_a_free_model_through_the_form(page: Any, live_server: Liv
     job_id = page.url.rsplit("/", 1)[1]
     spec = live_server.client.get(f"/v1/jobs/{job_id}").json()["spec"]
     assert (spec["model"]["type"], spec["model"]["coordinates"]) == ("free", 1)
-    assert spec["cost"] == {"type": "expression", "lagrangian": "dq1**2 - 25*q1**2", "m": 1,
-                            "plane": "horizontal", "viscosity": None, "g": 9.81}
+    assert spec["cost"] == {
+        "type": "expression",
+        "lagrangian": "dq1**2 - 25*q1**2",
+        "m": 1,
+        "plane": "horizontal",
+        "viscosity": None,
+        "g": 9.81,
+    }
     page.wait_for_selector("#job-state.state-succeeded", timeout=120_000)
     result = live_server.client.get(f"/v1/jobs/{job_id}/result").json()
     assert math.isclose(result["cost"], 5 / math.tan(2.5), rel_tol=1e-9)
@@ -81,7 +87,10 @@ def test_weighted_sum_through_the_form_shows_its_terms(page: Any, live_server: L
     spec = live_server.client.get(f"/v1/jobs/{job_id}").json()["spec"]
     terms = spec["cost"]["terms"]
     assert [(t["weight"], t["cost"]["type"]) for t in terms] == [
-        (1, "msd"), (0.2, "expression"), (0, "geodesic")]
+        (1, "msd"),
+        (0.2, "expression"),
+        (0, "geodesic"),
+    ]
     assert terms[0]["cost"]["m"] == 1 and terms[1]["cost"]["m"] == 1
     assert terms[1]["cost"]["lagrangian"] == "dq1**2 + dq2**2"
     page.wait_for_selector("#job-state.state-succeeded", timeout=120_000)

@@ -53,7 +53,9 @@ def test_plotly_and_examples_are_served_locally(live_server: LiveServer) -> None
     assert live_server.client.get("/v1/examples/nope").status_code == 404
 
 
-def test_submit_through_form_and_job_view(page: Any, offline: list[str], live_server: LiveServer) -> None:
+def test_submit_through_form_and_job_view(
+    page: Any, offline: list[str], live_server: LiveServer
+) -> None:
     page.goto("/#/submit")
     load_example(page, "msd-m1")
     assert page.input_value("[name='cost.m']") == "1"
@@ -70,7 +72,9 @@ def test_submit_through_form_and_job_view(page: Any, offline: list[str], live_se
     assert job["spec"]["cost"] == {"type": "msd", "m": 1}
 
     page.wait_for_selector("#job-state.state-succeeded, #job-state.state-failed", timeout=120_000)
-    assert live_server.client.get(f"/v1/jobs/{job_id}").json()["state"] == "succeeded", live_server.client.get(f"/v1/jobs/{job_id}").json()
+    assert live_server.client.get(f"/v1/jobs/{job_id}").json()["state"] == "succeeded", (
+        live_server.client.get(f"/v1/jobs/{job_id}").json()
+    )
     wait_plot(page, "plot-joints", count=6)
     assert traces(page, "plot-joints") == [
         f"{d}: {c}" for d in ("q", "dq", "ddq") for c in ("θ₁", "θ₂")
@@ -126,12 +130,18 @@ def test_422_is_shown_next_to_the_field(page: Any, live_server: LiveServer) -> N
 
     # Raw JSON: an unknown field and a model/cost mismatch are listed with their field.
     page.click(".tabs [data-tab='raw']")
-    page.fill("#raw-spec", '{"model": {"type": "arm4"}, "cost": {"type": "mctc", "bogus": 1},'
-              ' "boundary": {"type": "discrete", "start": {"q": [0,0,0,0]}, "end": {"q": [1,1,1,1]}}}')
+    page.fill(
+        "#raw-spec",
+        '{"model": {"type": "arm4"}, "cost": {"type": "mctc", "bogus": 1},'
+        ' "boundary": {"type": "discrete", "start": {"q": [0,0,0,0]}, "end": {"q": [1,1,1,1]}}}',
+    )
     page.click("#submit-raw")
     page.locator("#submit-errors li[data-for='cost.bogus']").wait_for()
-    page.fill("#raw-spec", '{"model": {"type": "arm4"}, "cost": {"type": "path_jerk"},'
-              ' "boundary": {"type": "discrete", "start": {"q": [0,0,0,0]}, "end": {"q": [1,1,1,1]}}}')
+    page.fill(
+        "#raw-spec",
+        '{"model": {"type": "arm4"}, "cost": {"type": "path_jerk"},'
+        ' "boundary": {"type": "discrete", "start": {"q": [0,0,0,0]}, "end": {"q": [1,1,1,1]}}}',
+    )
     page.click("#submit-raw")
     page.locator("#submit-errors li[data-for='cost']").wait_for()
     assert "not defined for model" in page.inner_text("#submit-errors")
@@ -143,7 +153,9 @@ def test_jobs_list_updates_live_and_cancel(page: Any, live_server: LiveServer) -
     job = live_server.submit(unique(SLOW_SPEC, label="slow", fresh=True))
     row = page.locator(f"tr[data-id='{job['id']}']")
     row.wait_for(timeout=10_000)  # appears without a reload
-    page.wait_for_selector(f"tr[data-id='{job['id']}'][data-state='running'] progress", timeout=60_000)
+    page.wait_for_selector(
+        f"tr[data-id='{job['id']}'][data-state='running'] progress", timeout=60_000
+    )
     page.click(f"tr[data-id='{job['id']}'] a")
     page.click("#job-cancel")
     page.wait_for_selector("#job-state.state-cancelled", timeout=60_000)
@@ -228,9 +240,15 @@ def test_arm4_job_shows_arm_in_3d(page: Any, live_server: LiveServer) -> None:
     elbow = page.evaluate("() => document.getElementById('plot-hand').data[1]")
     theta, eta = result["trajectory"]["q"][0][:2]
     l1 = 0.30
-    expected = [-l1 * math.sin(eta) * math.sin(theta), l1 * math.cos(eta) * math.sin(theta), -l1 * math.cos(theta)]
+    expected = [
+        -l1 * math.sin(eta) * math.sin(theta),
+        l1 * math.cos(eta) * math.sin(theta),
+        -l1 * math.cos(theta),
+    ]
     assert [elbow["x"][1], elbow["y"][1], elbow["z"][1]] == pytest.approx(expected)
-    assert [elbow["x"][2], elbow["y"][2], elbow["z"][2]] == pytest.approx(result["analysis"]["hand"][0])
+    assert [elbow["x"][2], elbow["y"][2], elbow["z"][2]] == pytest.approx(
+        result["analysis"]["hand"][0]
+    )
     wait_plot(page, "plot-joints", count=12)
     screenshot(page, "dashboard-arm4.png")
 
@@ -239,7 +257,9 @@ def test_every_example_round_trips_through_the_form(page: Any, live_server: Live
     """Loading a paper example into the form and building the spec gives the example back."""
     page.goto("/#/submit")
     page.wait_for_selector("button[data-example]")
-    names = page.eval_on_selector_all("button[data-example]", "bs => bs.map(b => b.dataset.example)")
+    names = page.eval_on_selector_all(
+        "button[data-example]", "bs => bs.map(b => b.dataset.example)"
+    )
     assert len(names) >= 29
     for name in names:
         load_example(page, name)

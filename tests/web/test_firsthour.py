@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import gzip
 import importlib.metadata
-import json
 import re
 import uuid
 from pathlib import Path
@@ -26,8 +25,11 @@ WEB = ROOT / "web"
 def fast_jobs(live_server: LiveServer) -> list[dict[str, Any]]:
     """Three succeeded fast jobs (two share a signature)."""
     bent = {**WEB_FAST_SPEC["boundary"], "end": {"q": [1.8, 1.2]}}
-    specs = [unique(WEB_FAST_SPEC, label="first-hour"), unique(WEB_FAST_SPEC, label="first-hour", boundary=bent),
-             unique(WEB_FAST_SPEC, label="first-hour", cost={"type": "msd", "m": 2})]
+    specs = [
+        unique(WEB_FAST_SPEC, label="first-hour"),
+        unique(WEB_FAST_SPEC, label="first-hour", boundary=bent),
+        unique(WEB_FAST_SPEC, label="first-hour", cost={"type": "msd", "m": 2}),
+    ]
     jobs = [live_server.wait(live_server.submit(s)["id"]) for s in specs]
     assert all(j["state"] == "succeeded" for j in jobs), jobs
     return jobs
@@ -47,8 +49,16 @@ def test_the_catalog_has_the_keys_the_dashboard_reads(live_server: LiveServer) -
     contract = catalog(live_server)
     assert set(contract) >= {"models", "costs", "bases", "limits"}
     for model in contract["models"]:
-        assert set(model) >= {"type", "title", "coordinates", "coordinate_units", "hand", "parameters",
-                              "costs", "boundary"}
+        assert set(model) >= {
+            "type",
+            "title",
+            "coordinates",
+            "coordinate_units",
+            "hand",
+            "parameters",
+            "costs",
+            "boundary",
+        }
         assert len(model["coordinates"]) == len(model["coordinate_units"])
     for cost in contract["costs"]:
         assert set(cost) >= {"type", "title", "models", "parameters"}
@@ -64,17 +74,26 @@ def test_the_form_is_built_from_the_catalog(page: Any, live_server: LiveServer) 
     assert costs == [c["type"] for c in cat["costs"]]
     for model in cat["models"]:
         page.select_option("[name='model.type']", model["type"])
-        page.wait_for_function("t => document.querySelector('[name=\"cost.type\"]').value !== '' "
-                               "&& document.querySelector('#model-fields [name]') !== null", arg=model["type"])
+        page.wait_for_function(
+            "t => document.querySelector('[name=\"cost.type\"]').value !== '' "
+            "&& document.querySelector('#model-fields [name]') !== null",
+            arg=model["type"],
+        )
         names = page.eval_on_selector_all("#model-fields [name]", "xs => xs.map(x => x.name)")
         assert names == [f"model.{p['name']}" for p in model["parameters"]], model["type"]
         for p in model["parameters"]:
-            label = page.inner_text(f"#model-fields .field[data-field='model.{p['name']}'] label span")
+            label = page.inner_text(
+                f"#model-fields .field[data-field='model.{p['name']}'] label span"
+            )
             assert label == (f"{p['name']} ({p['unit']})" if p["unit"] else p["name"])
-        enabled = page.eval_on_selector_all("[name='cost.type'] option:not([disabled])", "os => os.map(o => o.value)")
+        enabled = page.eval_on_selector_all(
+            "[name='cost.type'] option:not([disabled])", "os => os.map(o => o.value)"
+        )
         assert enabled == model["costs"], model["type"]
         assert page.input_value("[name='cost.type']") == model["costs"][0]
-        boundary = page.eval_on_selector_all("[name='boundary.type'] option", "os => os.map(o => o.value)")
+        boundary = page.eval_on_selector_all(
+            "[name='boundary.type'] option", "os => os.map(o => o.value)"
+        )
         assert boundary == model["boundary"]
         # Endpoints have one value per coordinate of the model.
         start = page.input_value("[name='boundary.start']")
@@ -95,13 +114,18 @@ def test_no_model_or_cost_tables_in_the_dashboard(live_server: LiveServer) -> No
     """Neither cost nor model names appear in web/ (the arm is drawn from the result's
     analysis.arm, whatever the model)."""
     cat = catalog(live_server)
-    sources = {p.name: p.read_text() for p in [WEB / "index.html", *sorted((WEB / "js").glob("*.js"))]}
+    sources = {
+        p.name: p.read_text() for p in [WEB / "index.html", *sorted((WEB / "js").glob("*.js"))]
+    }
     for cost in cat["costs"]:
         hits = [name for name, text in sources.items() if re.search(rf"\b{cost['type']}\b", text)]
         assert not hits, f"cost {cost['type']!r} named in {hits}"
     for model in cat["models"]:
-        hits = [name for name, text in sources.items()
-                if re.search(rf"[\"'`]{model['type']}[\"'`]", text)]
+        hits = [
+            name
+            for name, text in sources.items()
+            if re.search(rf"[\"'`]{model['type']}[\"'`]", text)
+        ]
         assert not hits, f"model {model['type']!r} named in {hits}"
 
 
@@ -125,18 +149,24 @@ def test_solve_again_applies_to_one_submission(page: Any, live_server: LiveServe
 # --------------------------------------------------------------------------- job view --
 
 
-def test_job_view_labels_ticks_and_titles(page: Any, live_server: LiveServer, fast_jobs: list[dict[str, Any]]) -> None:
+def test_job_view_labels_ticks_and_titles(
+    page: Any, live_server: LiveServer, fast_jobs: list[dict[str, Any]]
+) -> None:
     job = fast_jobs[0]
     page.goto(f"/#/job/{job['id']}")
     wait_plot(page, "plot-joints", count=6)
     wait_plot(page, "plot-residual-history")
-    titles = page.evaluate("() => document.getElementById('plot-joints')._fullLayout.yaxis.title.text")
+    titles = page.evaluate(
+        "() => document.getElementById('plot-joints')._fullLayout.yaxis.title.text"
+    )
     assert titles == "q (rad)"
     # Residual ticks: one per decade, written 1e−5 (never "1, 5, 2, 0.1, 5").
-    ticks = page.eval_on_selector_all("#plot-residual-history .ytick text", "ts => ts.map(t => t.textContent)")
+    ticks = page.eval_on_selector_all(
+        "#plot-residual-history .ytick text", "ts => ts.map(t => t.textContent)"
+    )
     assert ticks and all(re.fullmatch(r"1e[+−-]?\d+", t) for t in ticks), ticks
     exponents = [int(t[2:].replace("−", "-")) for t in ticks]
-    steps = {b - a for a, b in zip(exponents, exponents[1:], strict=False)}
+    steps = {b - a for a, b in zip(exponents, exponents[1:], strict=True)}
     assert len(steps) == 1 and steps.pop() >= 1 and len(ticks) <= 8, f"whole, even decades: {ticks}"
     assert page.is_hidden("#job-warning")
     _assert_titles_not_clipped(page)
@@ -161,7 +191,9 @@ def _assert_titles_not_clipped(page: Any) -> None:
     assert not clipped, f"clipped titles: {clipped}"
 
 
-def test_a_failed_job_warns_over_its_plots(page: Any, live_server: LiveServer, fast_jobs: list[dict[str, Any]]) -> None:
+def test_a_failed_job_warns_over_its_plots(
+    page: Any, live_server: LiveServer, fast_jobs: list[dict[str, Any]]
+) -> None:
     """The same result, as the API would show it for a job that failed after writing it."""
     job = fast_jobs[0]
     error = "multiple shooting did not converge (defect 3.1e-02 after 40 iterations)"
@@ -175,58 +207,89 @@ def test_a_failed_job_warns_over_its_plots(page: Any, live_server: LiveServer, f
     wait_plot(page, "plot-joints", count=6)
     warning = page.locator("#job-warning")
     warning.wait_for()
-    assert warning.inner_text() == (f"This job failed: {error}. The plots show the solver's last iterate, "
-                                    "not an optimal movement.")
+    assert warning.inner_text() == (
+        f"This job failed: {error}. The plots show the solver's last iterate, "
+        "not an optimal movement."
+    )
 
 
-def test_fourier_coefficients_are_a_k_and_b_k_by_harmonic(page: Any, live_server: LiveServer) -> None:
+def test_fourier_coefficients_are_a_k_and_b_k_by_harmonic(
+    page: Any, live_server: LiveServer
+) -> None:
     spec = live_server.client.get("/v1/examples/ellipse-eps0.5").json()
-    job = live_server.wait(live_server.submit(unique({**spec, "solver": {**spec["solver"], "order_max": 6,
-                                                                          "intervals": 20}}))["id"])
+    job = live_server.wait(
+        live_server.submit(
+            unique({**spec, "solver": {**spec["solver"], "order_max": 6, "intervals": 20}})
+        )["id"]
+    )
     result = live_server.client.get(f"/v1/jobs/{job['id']}/result").json()
     values = result["coefficients"]["values"][0]
     page.goto(f"/#/job/{job['id']}")
     wait_plot(page, "plot-coefficients", ".barlayer .trace", count=2)
     assert traces(page, "plot-coefficients") == ["φ: a_k", "φ: b_k"]
-    data = page.evaluate("() => document.getElementById('plot-coefficients').data.map(t => [t.x, t.y])")
+    data = page.evaluate(
+        "() => document.getElementById('plot-coefficients').data.map(t => [t.x, t.y])"
+    )
     n = len(values) // 2
     assert data[0] == [list(range(1, n + 1)), values[0::2]]
     assert data[1] == [list(range(1, n + 1)), values[1::2]]
-    assert page.evaluate("() => document.getElementById('plot-coefficients')._fullLayout.yaxis.title.text") \
+    assert (
+        page.evaluate(
+            "() => document.getElementById('plot-coefficients')._fullLayout.yaxis.title.text"
+        )
         == "a_k, b_k"
+    )
 
 
 def test_arm4_3d_axes_carry_units(page: Any, live_server: LiveServer) -> None:
     spec = live_server.client.get("/v1/examples/geodesic-1-2").json()
-    job = live_server.wait(live_server.submit(unique({**spec, "solver": {**spec["solver"], "order_max": 4,
-                                                                          "intervals": 20}}))["id"])
+    job = live_server.wait(
+        live_server.submit(
+            unique({**spec, "solver": {**spec["solver"], "order_max": 4, "intervals": 20}})
+        )["id"]
+    )
     page.goto(f"/#/job/{job['id']}")
     page.wait_for_selector("#plot-hand .gl-container, #plot-hand .main-svg")
-    page.wait_for_function("() => document.getElementById('plot-hand')._fullLayout.scene !== undefined")
-    axes = page.evaluate("() => ['xaxis', 'yaxis', 'zaxis'].map(a => "
-                         "document.getElementById('plot-hand')._fullLayout.scene[a].title.text)")
+    page.wait_for_function(
+        "() => document.getElementById('plot-hand')._fullLayout.scene !== undefined"
+    )
+    axes = page.evaluate(
+        "() => ['xaxis', 'yaxis', 'zaxis'].map(a => "
+        "document.getElementById('plot-hand')._fullLayout.scene[a].title.text)"
+    )
     assert axes == ["x (m)", "y (m)", "z (m)"]
-    names = page.evaluate("() => document.getElementById('plot-joints').data.slice(0, 4).map(t => t.name)")
+    names = page.evaluate(
+        "() => document.getElementById('plot-joints').data.slice(0, 4).map(t => t.name)"
+    )
     assert names == ["q: θ", "q: η", "q: ζ", "q: φ"]
 
 
 # ---------------------------------------------------------------------------- compare --
 
 
-def test_compare_count_picker_and_hand_path_message(page: Any, live_server: LiveServer,
-                                                    fast_jobs: list[dict[str, Any]]) -> None:
+def test_compare_count_picker_and_hand_path_message(
+    page: Any, live_server: LiveServer, fast_jobs: list[dict[str, Any]]
+) -> None:
     ids = [j["id"] for j in fast_jobs]
     page.goto(f"/#/compare?ids={ids[2]},{ids[0]}")
     page.wait_for_selector(f"#compare-picker input[data-id='{ids[0]}']")
-    picked = page.eval_on_selector_all("#compare-picker label.pick", "ls => ls.map(l => l.dataset.id)")
+    picked = page.eval_on_selector_all(
+        "#compare-picker label.pick", "ls => ls.map(l => l.dataset.id)"
+    )
     assert picked[:2] == [ids[2], ids[0]], "the compared jobs come first, in their order"
-    labels = page.eval_on_selector_all("#compare-picker label.pick", "ls => ls.map(l => l.textContent)")
+    labels = page.eval_on_selector_all(
+        "#compare-picker label.pick", "ls => ls.map(l => l.textContent)"
+    )
     assert len(set(labels)) == len(labels), "labels tell jobs apart (short id and date)"
     assert page.inner_text("#compare-count") == "2 selected"
-    height = page.evaluate("() => document.getElementById('compare-picker').getBoundingClientRect().height")
+    height = page.evaluate(
+        "() => document.getElementById('compare-picker').getBoundingClientRect().height"
+    )
     assert height > 200 or len(picked) < 8, f"a {height} px picker for {len(picked)} jobs"
     page.fill("#compare-filter", ids[1][:8])
-    shown = page.eval_on_selector_all("#compare-picker label.pick:not([hidden])", "ls => ls.map(l => l.dataset.id)")
+    shown = page.eval_on_selector_all(
+        "#compare-picker label.pick:not([hidden])", "ls => ls.map(l => l.dataset.id)"
+    )
     assert set(shown) == {ids[0], ids[1], ids[2]}, "the filter keeps the ticked jobs and the match"
 
     # The jobs list counts only what is ticked there.
@@ -240,9 +303,14 @@ def test_compare_count_picker_and_hand_path_message(page: Any, live_server: Live
       const r = (abscissa, order) => ({ analysis: { hand_path: { abscissa, order, coefficients: [] } } });
       return [handPathDistance(r('x', 10), r('y', 10)).why, handPathDistance(r('x', 10), r('x', 8)).why];
     }""")
-    assert message[0] == ("not comparable: A's hand path is expanded as a function of x, B's of y "
-                          "(eq. 73 needs the same abscissa; it follows the larger hand displacement)")
-    assert message[1] == "not comparable: the hand paths are expanded to different orders (A N=10, B N=8)"
+    assert message[0] == (
+        "not comparable: A's hand path is expanded as a function of x, B's of y "
+        "(eq. 73 needs the same abscissa; it follows the larger hand displacement)"
+    )
+    assert (
+        message[1]
+        == "not comparable: the hand paths are expanded to different orders (A N=10, B N=8)"
+    )
 
 
 # ------------------------------------------------------------------ assets and layout --
@@ -268,7 +336,9 @@ def test_plotly_is_pinned_compressed_and_cached(page: Any, live_server: LiveServ
         assert "max-age=86400" in response.headers["cache-control"]
         etag = response.headers["etag"]
         assert etag == f'"plotly.js-{served}"'
-        assert client.get("/static/plotly.min.js", headers={"If-None-Match": etag}).status_code == 304
+        assert (
+            client.get("/static/plotly.min.js", headers={"If-None-Match": etag}).status_code == 304
+        )
         plain = client.get("/static/plotly.min.js", headers={"Accept-Encoding": "identity"})
         assert "content-encoding" not in plain.headers and plain.content == raw
 
@@ -286,8 +356,9 @@ def test_favicon_and_no_404_on_load(page: Any, live_server: LiveServer) -> None:
 
 
 @pytest.mark.parametrize("route", ["#/", "#/submit", "#/job/{id}", "#/compare?ids={id},{id2}"])
-def test_a_420_px_screen_has_no_horizontal_overflow(browser: Any, live_server: LiveServer,
-                                                    fast_jobs: list[dict[str, Any]], route: str) -> None:
+def test_a_420_px_screen_has_no_horizontal_overflow(
+    browser: Any, live_server: LiveServer, fast_jobs: list[dict[str, Any]], route: str
+) -> None:
     context = browser.new_context(viewport={"width": 420, "height": 900}, base_url=live_server.url)
     page = context.new_page()
     try:
@@ -309,8 +380,10 @@ def test_a_420_px_screen_has_no_horizontal_overflow(browser: Any, live_server: L
 # ------------------------------------------------------------------------- API docs --
 
 
-@pytest.mark.parametrize(("path", "selector"), [("/docs", ".swagger-ui .info .title"),
-                                                ("/redoc", "redoc h1, .api-info h1")])
+@pytest.mark.parametrize(
+    ("path", "selector"),
+    [("/docs", ".swagger-ui .info .title"), ("/redoc", "redoc h1, .api-info h1")],
+)
 def test_api_docs_render_offline(page: Any, offline: list[str], path: str, selector: str) -> None:
     page.goto(path)
     title = page.locator(selector).first

@@ -17,15 +17,24 @@ from tests.web.test_dashboard import traces, wait_plot
 def test_fit_view(page: Any, live_server: LiveServer) -> None:
     t, q = subject("msd-m3", [(0.8, HAND_JERK), (0.2, JOINT_JERK)], noise=0.003)
     label = f"view-{uuid.uuid4().hex[:6]}"
-    response = live_server.client.post("/v1/fits", json={
-        "label": label, "model": task("msd-m3")["model"], "method": "residual",
-        "samples": {"t": t.tolist(), "values": q.tolist()},
-        "terms": [{"cost": HAND_JERK}, {"cost": JOINT_JERK}]})
+    response = live_server.client.post(
+        "/v1/fits",
+        json={
+            "label": label,
+            "model": task("msd-m3")["model"],
+            "method": "residual",
+            "samples": {"t": t.tolist(), "values": q.tolist()},
+            "terms": [{"cost": HAND_JERK}, {"cost": JOINT_JERK}],
+        },
+    )
     assert response.status_code == 202, response.text
     fit_id = response.json()["id"]
     deadline = time.monotonic() + 300
     while (fit := live_server.client.get(f"/v1/fits/{fit_id}").json())["state"] not in (
-            "succeeded", "failed", "cancelled"):
+        "succeeded",
+        "failed",
+        "cancelled",
+    ):
         assert time.monotonic() < deadline, fit
         time.sleep(0.3)
     assert fit["state"] == "succeeded", fit
@@ -46,7 +55,11 @@ def test_fit_view(page: Any, live_server: LiveServer) -> None:
     assert traces(page, "plot-fit-landscape") == ["grid d_AB", "fit"]
     wait_plot(page, "plot-fit-joints", count=4)
     assert traces(page, "plot-fit-joints") == [
-        "measured q1", "predicted q1", "measured q2", "predicted q2"]
+        "measured q1",
+        "predicted q1",
+        "measured q2",
+        "predicted q2",
+    ]
     wait_plot(page, "plot-fit-hand", count=2)
     wait_plot(page, "plot-fit-speed", count=2)
     summary = page.inner_text("#fit-summary")
@@ -78,25 +91,45 @@ def test_fit_view_of_an_arm4_recording_draws_the_arm_in_3d(
         row = [t[j], *shoulder[:, 0], *elbow[:, j], *hand[:, j]]
         lines.append(",".join(f"{v:.6f}" for v in row))
     response = live_server.client.post(
-        "/v1/movements:upload", content="\n".join(lines).encode(),
-        params={"model": "arm4", "length_unit": "mm", "m": 3,
-                "label": f"arm4-{uuid.uuid4().hex[:6]}"},
-        headers={"content-type": "text/csv"})
+        "/v1/movements:upload",
+        content="\n".join(lines).encode(),
+        params={
+            "model": "arm4",
+            "length_unit": "mm",
+            "m": 3,
+            "label": f"arm4-{uuid.uuid4().hex[:6]}",
+        },
+        headers={"content-type": "text/csv"},
+    )
     assert response.status_code == 201, response.text
     (movement,) = response.json()["items"]
     assert movement["details"]["lengths_from_markers"] == pytest.approx([0.30, 0.32], abs=1e-6)
-    terms = [{"cost": {"type": "expression", "m": 3,
-                       "lagrangian": "d3q1**2 + d3q2**2 + d3q3**2 + d3q4**2"}},
-             {"cost": {"type": "expression", "m": 3,
-                       "lagrangian": "d3q1**2 + 2*d3q2**2 + d3q3**2 + d3q4**2"}}]
+    terms = [
+        {
+            "cost": {
+                "type": "expression",
+                "m": 3,
+                "lagrangian": "d3q1**2 + d3q2**2 + d3q3**2 + d3q4**2",
+            }
+        },
+        {
+            "cost": {
+                "type": "expression",
+                "m": 3,
+                "lagrangian": "d3q1**2 + 2*d3q2**2 + d3q3**2 + d3q4**2",
+            }
+        },
+    ]
     started = live_server.client.post(
-        "/v1/fits", json={"movement_id": movement["id"], "terms": terms, "method": "residual"})
+        "/v1/fits", json={"movement_id": movement["id"], "terms": terms, "method": "residual"}
+    )
     assert started.status_code == 202, started.text
     fit_id = started.json()["id"]
     deadline = time.monotonic() + 900
     # the worker compiles the arm4 terms (a minute or more on a loaded machine): long polls
     while (fit := live_server.client.get(f"/v1/fits/{fit_id}", timeout=300).json())[
-            "state"] not in ("succeeded", "failed", "cancelled"):
+        "state"
+    ] not in ("succeeded", "failed", "cancelled"):
         assert time.monotonic() < deadline, fit
         time.sleep(0.5)
     assert fit["state"] == "succeeded", fit
@@ -104,16 +137,27 @@ def test_fit_view_of_an_arm4_recording_draws_the_arm_in_3d(
     page.goto(f"/#/fit/{fit_id}")
     page.wait_for_selector("#fit-results:not([hidden])")
     page.wait_for_function(
-        "() => (document.getElementById('plot-fit-hand').data || []).length === 5")
+        "() => (document.getElementById('plot-fit-hand').data || []).length === 5"
+    )
     assert traces(page, "plot-fit-hand") == [
-        "measured", "predicted", "arm at start", "arm at middle", "arm at end"]
+        "measured",
+        "predicted",
+        "arm at start",
+        "arm at middle",
+        "arm at end",
+    ]
     kinds = page.evaluate("() => document.getElementById('plot-fit-hand').data.map(d => d.type)")
     assert kinds == ["scatter3d"] * 5
     scene = page.evaluate("() => document.getElementById('plot-fit-hand').layout.scene")
     assert [scene[a]["title"]["text"] for a in ("xaxis", "yaxis", "zaxis")] == [
-        "x (m)", "y (m)", "z (m)"]
+        "x (m)",
+        "y (m)",
+        "z (m)",
+    ]
     # the measured hand is the marker's, relative to the shoulder: (x, y, z) of eqs 104-106
-    first = page.evaluate("() => { const d = document.getElementById('plot-fit-hand').data[0];"
-                          " return [d.x[0], d.y[0], d.z[0]]; }")
+    first = page.evaluate(
+        "() => { const d = document.getElementById('plot-fit-hand').data[0];"
+        " return [d.x[0], d.y[0], d.z[0]]; }"
+    )
     assert first == pytest.approx((hand[:, 0] - shoulder[:, 0]) / 1e3, abs=1e-6)
     wait_plot(page, "plot-fit-speed", count=2)

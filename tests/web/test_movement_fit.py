@@ -27,9 +27,14 @@ def _set_term(page: Any, k: int, cost: dict[str, Any]) -> None:
 def test_fit_cost_mixture_from_a_stored_movement(page: Any, live_server: LiveServer) -> None:
     t, q = subject("msd-m3", [(0.8, HAND_JERK), (0.2, JOINT_JERK)], noise=0.003)
     label = f"measured-{uuid.uuid4().hex[:6]}"
-    response = live_server.client.post("/v1/movements", json={
-        "label": label, "model": task("msd-m3")["model"],
-        "trajectory": {"t": t.tolist(), "values": q.tolist(), "m": 3}})
+    response = live_server.client.post(
+        "/v1/movements",
+        json={
+            "label": label,
+            "model": task("msd-m3")["model"],
+            "trajectory": {"t": t.tolist(), "values": q.tolist(), "m": 3},
+        },
+    )
     assert response.status_code == 201, response.text
     movement_id = response.json()["id"]
 
@@ -41,9 +46,11 @@ def test_fit_cost_mixture_from_a_stored_movement(page: Any, live_server: LiveSer
     offered = next(m for m in catalog["models"] if m["type"] == "planar2")["costs"]
     options = page.eval_on_selector_all(
         "#movement-fit-terms .fit-term:first-child select[name=type] option",
-        "xs => xs.map(x => x.value)")
-    assert options == [c["type"] for c in catalog["costs"]
-                       if c["type"] in offered and c["type"] != "sum"]
+        "xs => xs.map(x => x.value)",
+    )
+    assert options == [
+        c["type"] for c in catalog["costs"] if c["type"] in offered and c["type"] != "sum"
+    ]
     assert page.is_disabled("#movement-fit-terms .fit-term:first-child .term-remove")  # 2 at least
     page.click("#movement-fit-add")
     assert page.locator("#movement-fit-terms .fit-term").count() == 3

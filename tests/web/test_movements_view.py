@@ -27,7 +27,9 @@ def test_upload_csv_shows_projection_residual_and_nearest(
     t = np.asarray(result["trajectory"]["t"])
     hand = np.asarray(result["analysis"]["hand"]).T
     noisy = hand + np.random.default_rng(2).normal(scale=1e-3, size=hand.shape)
-    rows = ["trial,t,x,y"] + [f"A,{a},{x * 1e3},{y * 1e3}" for a, x, y in zip(t, *noisy)]
+    rows = ["trial,t,x,y"] + [
+        f"A,{a},{x * 1e3},{y * 1e3}" for a, x, y in zip(t, *noisy, strict=True)
+    ]
     path = tmp_path / "reach.csv"
     path.write_text("\n".join(rows) + "\n")
 
