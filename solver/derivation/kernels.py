@@ -747,7 +747,7 @@ def kernels_ready(key: str, cache_dir: str | None) -> bool:
 
 #: Seconds of symbolic work a background compilation may spend on one Lagrangian (the solve
 #: it serves ran on the interpreted path meanwhile; the next solve does too if it stops).
-BACKGROUND_BUDGET = 300.0
+BACKGROUND_BUDGET = 3600.0
 #: Expression keys handed to the background process by this process, and that process.
 _JOBS: set[str] = set()
 _WORKER: list[subprocess.Popen[bytes]] = []

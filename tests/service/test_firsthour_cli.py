@@ -209,10 +209,15 @@ _SECONDS = re.compile(r"\d+\.\d+ s\b")
 #: So does the last digit of the cost's integration error: a difference of two cost integrals
 #: of about 800 at 1e-12 relative, i.e. summation round-off (8.3e-10 and 8.4e-10 were seen).
 _COST_ERROR = re.compile(r"(integration error .* rad, cost \d\.)\de")
+#: And the digits of the shooting stage's E_max (eq. 58 on a solution: round-off of the terms
+#: of eq. 2), which depend on the evaluation path: the numba kernels, or the interpreted
+#: first solve of a Lagrangian whose kernels are still compiling (2.69e-09 and 3.43e-09 seen).
+_SHOOTING_EMAX = re.compile(r"(multiple shooting .* E_max=)\d\.\d\d(e-\d\d)")
 
 
 def _comparable(text: str) -> str:
-    return _COST_ERROR.sub(r"\1?e", _SECONDS.sub("<t> s", text.strip()))
+    text = _COST_ERROR.sub(r"\1?e", _SECONDS.sub("<t> s", text.strip()))
+    return _SHOOTING_EMAX.sub(r"\1?.??\2", text)
 
 
 @pytest.mark.slow

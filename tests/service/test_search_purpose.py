@@ -88,11 +88,14 @@ def test_fit_jobs_are_left_out_of_the_default_search(stack: Stack) -> None:
 
 def test_sweep_points_are_left_out_of_the_default_search(stack: Stack) -> None:
     label = f"sweep-purpose-{uuid.uuid4().hex[:6]}"
+    # durations no other test solves: an identical spec would reuse a stored result, whose
+    # features carry the label of the job that first solved it
+    offset = int(uuid.uuid4().hex[:4], 16) / 1e7
     response = stack.client.post(
         "/v1/sweeps",
         json={
             "base": {**copy.deepcopy(FAST_SPEC), "label": label},
-            "parameters": [{"path": "duration", "values": [0.9, 1.1]}],
+            "parameters": [{"path": "duration", "values": [0.9 + offset, 1.1 + offset]}],
         },
     )
     assert response.status_code == 202, response.text
