@@ -161,3 +161,16 @@ def test_the_design_document_names_every_route() -> None:
     design = (ROOT / "docs/design.md").read_text()
     paths = create_app().openapi()["paths"]
     assert sorted(p for p in paths if f"`{p}`" not in design) == []
+
+
+def test_the_api_reference_names_every_solver_module() -> None:
+    """docs/reference/solver-layers.md renders each module of the solver's layers."""
+    reference = (ROOT / "docs/reference/solver-layers.md").read_text()
+    missing = sorted(
+        _module(path)
+        for path in (ROOT / "solver").rglob("*.py")
+        if path.name != "__init__.py"
+        and "libraries" not in path.parts
+        and f"::: {_module(path)}\n" not in reference
+    )
+    assert missing == []
