@@ -748,9 +748,10 @@ def kernels_ready(key: str, cache_dir: str | None) -> bool:
 #: Seconds of symbolic work a background compilation may spend on one Lagrangian (the solve
 #: it serves ran on the interpreted path meanwhile; the next solve does too if it stops).
 BACKGROUND_BUDGET = 3600.0
-#: Expression keys handed to the background process by this process, and that process.
-_JOBS: set[str] = set()
-_WORKER: list[subprocess.Popen[bytes]] = []
+#: ``(cache directory, expression key)`` of the jobs this process handed to background
+#: processes, and the background process of each cache directory.
+_JOBS: set[tuple[str, str]] = set()
+_WORKERS: dict[str, subprocess.Popen[bytes]] = {}
 
 _CHILD = (
     "import sys; from solver.derivation import kernels; "
@@ -769,39 +770,50 @@ def compile_in_background(
     the next solve of this process or another; returns whether they are queued or being
     compiled (never without a usable cache directory, nor once their job has failed).
 
-    One background process per process at a time compiles the jobs in turn (the libraries
-    once), so that a run of new Lagrangians (``armopt reproduce``) does not start one
-    compilation each. A job is the pickle of ``(key, n, m, payload())``, ``payload()`` that of
-    ``(F, jet)`` (:class:`solver.formulation.problem.Derivation`), in a file of the cache
-    directory; the process runs at a lower priority, detached (its output discarded), and
-    marks the kernels it compiled ready (:func:`kernels_ready`).
+    One background process per cache directory and process at a time compiles the jobs in
+    turn (the libraries once), so that a run of new Lagrangians (``armopt reproduce``) does
+    not start one compilation each. A job is the pickle of ``(key, n, m, payload())``,
+    ``payload()`` that of ``(F, jet)`` (:class:`solver.formulation.problem.Derivation`), in a
+    file of the cache directory; the process runs at a lower priority, detached (its output
+    discarded), and marks the kernels it compiled ready (:func:`kernels_ready`).
     """
     directory = _usable(cache_dir)
     if directory is None:
         return False
     job = _job(directory, key, os.getpid())
     try:
-        if key not in _JOBS:
+        if (directory, key) not in _JOBS:
             with open(job, "wb") as fh:
                 fh.write(pickle.dumps((key, n, m, payload())))
-            _JOBS.add(key)
+            _JOBS.add((directory, key))
         elif not os.path.exists(job):
-            return compiling(key)  # taken: being compiled, or failed
-        if not compiling(key):
-            _WORKER[:] = [
-                subprocess.Popen(
-                    [sys.executable, "-c", _CHILD, directory, str(os.getpid())],
-                    start_new_session=True,
-                )
-            ]
+            return compiling(key, directory)  # taken: being compiled, or failed
+        if background_process(directory) is None:
+            _WORKERS[directory] = subprocess.Popen(
+                [sys.executable, "-c", _CHILD, directory, str(os.getpid())],
+                start_new_session=True,
+            )
     except OSError:
         return False
     return True
 
 
-def compiling(key: str) -> bool:
-    """Whether this process's background process is alive and was given the job of ``key``."""
-    return key in _JOBS and bool(_WORKER) and _WORKER[0].poll() is None
+def background_process(cache_dir: str | None) -> subprocess.Popen[bytes] | None:
+    """This process's background compilation into ``cache_dir``, while it runs."""
+    directory = _usable(cache_dir)
+    worker = None if directory is None else _WORKERS.get(directory)
+    return worker if worker is not None and worker.poll() is None else None
+
+
+def compiling(key: str, cache_dir: str | None) -> bool:
+    """Whether this process's background process of ``cache_dir`` is alive and was given
+    the job of ``key``."""
+    directory = _usable(cache_dir)
+    return (
+        directory is not None
+        and (directory, key) in _JOBS
+        and background_process(directory) is not None
+    )
 
 
 def compile_jobs(directory: str, parent: int) -> None:

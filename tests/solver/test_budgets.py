@@ -96,7 +96,7 @@ def test_the_derivative_sizes_of_arm4_hand_match_the_budget_rule() -> None:
     for _ in range(4):
         x = total_derivative(x, jet)
         sizes.append(tree_size(x))
-    growth = [b / a for a, b in zip(sizes, sizes[1:], strict=True)]
+    growth = [b / a for a, b in zip(sizes, sizes[1:], strict=False)]
     assert min(growth) > 3.4 and max(growth) < 6.0, (sizes, growth)
     assert sizes[4] < MAX_DERIVED < sizes[4] * 4
 

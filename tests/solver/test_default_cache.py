@@ -148,8 +148,9 @@ def test_lazy_compilation_answers_by_dual_numbers_until_the_kernels_are_ready(tm
     cache = str(tmp_path / "cache")
     lazy = compile_lagrangian(problem.lagrangian, problem.jet, 2, cache, backend="lazy")
     assert lazy.kernels is None and not kernels.kernels_ready(lazy.key, cache)
-    assert kernels.compiling(lazy.key)
-    assert kernels._WORKER[0].wait(timeout=540) == 0
+    assert kernels.compiling(lazy.key, cache)
+    worker = kernels.background_process(cache)
+    assert worker is not None and worker.wait(timeout=540) == 0
     assert kernels.kernels_ready(lazy.key, cache)
     ready = compile_lagrangian(problem.lagrangian, problem.jet, 2, cache, backend="lazy")
     assert ready.kernels is not None and ready.kernels.module.__file__.startswith(cache)

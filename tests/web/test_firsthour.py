@@ -166,7 +166,7 @@ def test_job_view_labels_ticks_and_titles(
     )
     assert ticks and all(re.fullmatch(r"1e[+−-]?\d+", t) for t in ticks), ticks
     exponents = [int(t[2:].replace("−", "-")) for t in ticks]
-    steps = {b - a for a, b in zip(exponents, exponents[1:], strict=True)}
+    steps = {b - a for a, b in zip(exponents, exponents[1:], strict=False)}
     assert len(steps) == 1 and steps.pop() >= 1 and len(ticks) <= 8, f"whole, even decades: {ticks}"
     assert page.is_hidden("#job-warning")
     _assert_titles_not_clipped(page)
